@@ -1,0 +1,115 @@
+"""Strict readers for fields of a parsed TOML table.
+
+Each reader takes the table, the key and a dotted location used in error
+messages, and either returns a clean Python value or raises
+:class:`~svmpc.errors.ConfigError` with a one-line message naming the field.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+from typing import Any, Mapping
+
+from svmpc.errors import ConfigError
+
+
+def read_toml(path: Path) -> dict[str, Any]:
+    """Parse a TOML file, turning I/O and syntax problems into ConfigError."""
+    try:
+        with open(path, "rb") as handle:
+            return tomllib.load(handle)
+    except FileNotFoundError:
+        raise ConfigError(f"scenario file not found: {path}") from None
+    except IsADirectoryError:
+        raise ConfigError(f"scenario path is a directory, not a file: {path}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: invalid TOML: {exc}") from None
+
+
+def reject_unknown_keys(table: Mapping[str, Any], allowed: set[str], where: str) -> None:
+    """Refuse keys that the format does not define (typos must not pass silently)."""
+    unknown = sorted(set(table) - allowed)
+    if unknown:
+        raise ConfigError(
+            f"{where}: unknown field(s) {', '.join(unknown)}; allowed: {', '.join(sorted(allowed))}"
+        )
+
+
+def sub_table(table: Mapping[str, Any], key: str, where: str) -> Mapping[str, Any]:
+    """Return a required sub-table."""
+    if key not in table:
+        raise ConfigError(f"{where}: missing table [{key}]")
+    value = table[key]
+    if not isinstance(value, Mapping):
+        raise ConfigError(f"{where}.{key}: expected a table")
+    return value
+
+
+def read_float(
+    table: Mapping[str, Any],
+    key: str,
+    where: str,
+    *,
+    minimum: float | None = None,
+    strictly_positive: bool = False,
+    default: float | None = None,
+) -> float:
+    """Read a finite real number, optionally bounded below."""
+    if key not in table:
+        if default is not None:
+            return default
+        raise ConfigError(f"{where}: missing field '{key}'")
+    value = table[key]
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{where}.{key}: expected a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ConfigError(f"{where}.{key}: must be finite, got {value}")
+    if strictly_positive and value <= 0.0:
+        raise ConfigError(f"{where}.{key}: must be > 0, got {value}")
+    if minimum is not None and value < minimum:
+        raise ConfigError(f"{where}.{key}: must be >= {minimum}, got {value}")
+    return value
+
+
+def read_int(
+    table: Mapping[str, Any], key: str, where: str, *, minimum: int, default: int | None = None
+) -> int:
+    """Read an integer no smaller than ``minimum``."""
+    if key not in table:
+        if default is not None:
+            return default
+        raise ConfigError(f"{where}: missing field '{key}'")
+    value = table[key]
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ConfigError(f"{where}.{key}: expected an integer, got {value!r}")
+    if value < minimum:
+        raise ConfigError(f"{where}.{key}: must be >= {minimum}, got {value}")
+    return value
+
+
+def read_vector(table: Mapping[str, Any], key: str, where: str, length: int) -> tuple[float, ...]:
+    """Read a list of ``length`` finite numbers."""
+    if key not in table:
+        raise ConfigError(f"{where}: missing field '{key}'")
+    value = table[key]
+    if not isinstance(value, list) or len(value) != length:
+        raise ConfigError(f"{where}.{key}: expected a list of {length} numbers, got {value!r}")
+    out = []
+    for index, item in enumerate(value):
+        if isinstance(item, bool) or not isinstance(item, (int, float)) or not math.isfinite(item):
+            raise ConfigError(f"{where}.{key}[{index}]: expected a finite number, got {item!r}")
+        out.append(float(item))
+    return tuple(out)
+
+
+def read_choice(
+    table: Mapping[str, Any], key: str, where: str, choices: tuple[str, ...], default: str
+) -> str:
+    """Read a string from a fixed set of choices."""
+    value = table.get(key, default)
+    if value not in choices:
+        raise ConfigError(f"{where}.{key}: expected one of {', '.join(choices)}, got {value!r}")
+    return value

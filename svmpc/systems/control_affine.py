@@ -1,0 +1,111 @@
+"""Control-affine systems x' = f(x) + G(x) u with box-bounded controls.
+
+Both the grid HJ solver and the simulator use this one description, so the
+two agree on the dynamics, the control bounds and the speed limits.
+
+Speed limits are modelled as *saturated axes*: a state axis that integrates one
+control directly (v' = u2) and stops at its limits, i.e. the effective rate is 0
+when the state sits at a limit and the control pushes outward.  The HJ solver
+applies that saturation inside its Hamiltonian; the simulator clamps the axis
+after each integration step; the MPC keeps the axis inside its limits with
+explicit constraints, so on a feasible plan saturation never acts.
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from svmpc.errors import StateError
+
+
+@dataclass(frozen=True)
+class SaturatedAxis:
+    """State axis ``state_index`` integrates control ``control_index`` within [lower, upper]."""
+
+    state_index: int
+    control_index: int
+    lower: float
+    upper: float
+
+
+class ControlAffineSystem(abc.ABC):
+    """Interface of a continuous-time control-affine system with box controls."""
+
+    state_dim: int
+    control_dim: int
+    periodic_axes: tuple[int, ...] = ()
+    saturated_axes: tuple[SaturatedAxis, ...] = ()
+
+    @property
+    @abc.abstractmethod
+    def control_lower(self) -> np.ndarray:
+        """Lower control bounds."""
+
+    @property
+    @abc.abstractmethod
+    def control_upper(self) -> np.ndarray:
+        """Upper control bounds."""
+
+    @abc.abstractmethod
+    def drift(self, state: Any, xp: Any = np) -> Any:
+        """f(x), written with array module ``xp`` (numpy or jax.numpy)."""
+
+    @abc.abstractmethod
+    def control_matrix(self, state: Any, xp: Any = np) -> Any:
+        """G(x), shape (state_dim, control_dim), with array module ``xp``."""
+
+    def effective_control(self, state: Any, control: Any, xp: Any = np) -> Any:
+        """The control with saturated axes' rates zeroed at their limits."""
+        for axis in self.saturated_axes:
+            value = state[..., axis.state_index]
+            rate = control[..., axis.control_index]
+            blocked = ((value <= axis.lower) & (rate < 0)) | ((value >= axis.upper) & (rate > 0))
+            if xp is np:
+                control = np.array(control, dtype=float, copy=True)
+                control[..., axis.control_index] = np.where(blocked, 0.0, rate)
+            else:
+                control = control.at[..., axis.control_index].set(xp.where(blocked, 0.0, rate))
+        return control
+
+    def dynamics(self, state: Any, control: Any, xp: Any = np) -> Any:
+        """x' = f(x) + G(x) u_eff with saturation applied."""
+        control = self.effective_control(state, control, xp)
+        return self.drift(state, xp) + self.control_matrix(state, xp) @ control
+
+    def clamp_saturated(self, state: np.ndarray) -> np.ndarray:
+        """Project saturated axes back into their limits (used after an integration step)."""
+        for axis in self.saturated_axes:
+            state[axis.state_index] = min(max(state[axis.state_index], axis.lower), axis.upper)
+        return state
+
+    def hamiltonian_maximizer(self, state: np.ndarray, costate: np.ndarray) -> np.ndarray:
+        """The control maximising costate . f(x, u) over the box (bang-bang, 0 on ties)."""
+        direction = np.asarray(costate) @ self.control_matrix(np.asarray(state))
+        return np.where(
+            direction > 0.0, self.control_upper, np.where(direction < 0.0, self.control_lower, 0.0)
+        )
+
+    def rk4_step(self, state: np.ndarray, control: np.ndarray, dt: float, substeps: int = 1) -> np.ndarray:
+        """Integrate with classical Runge-Kutta 4 under zero-order-hold control, then clamp."""
+        x = np.array(state, dtype=float)
+        h = dt / substeps
+        for _ in range(substeps):
+            k1 = self.dynamics(x, control)
+            k2 = self.dynamics(x + 0.5 * h * k1, control)
+            k3 = self.dynamics(x + 0.5 * h * k2, control)
+            k4 = self.dynamics(x + h * k3, control)
+            x = self.clamp_saturated(x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4))
+        return x
+
+    def check_state(self, state: Any) -> np.ndarray:
+        """Return ``state`` as a float vector, or raise StateError (wrong size, NaN, inf)."""
+        x = np.asarray(state, dtype=float)
+        if x.shape != (self.state_dim,):
+            raise StateError(f"expected a state of size {self.state_dim}, got shape {x.shape}")
+        if not np.all(np.isfinite(x)):
+            raise StateError(f"state is not finite: {x.tolist()}")
+        return x
