@@ -1,0 +1,203 @@
+"""The Kuka iiwa arm scenario: torque and acceleration bounds, cylinder obstacle, goal, task.
+
+A scenario is a TOML file (``scenarios/kuka_default.toml`` is the annotated
+default).  :func:`load_kuka_scenario` validates it strictly and returns a frozen
+:class:`KukaScenario`.  :meth:`KukaScenario.safety_hash` covers what a safety
+value function for the arm depends on (robot, acceleration bounds, cylinder),
+not the goal or the task timing.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import asdict, dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any, Mapping
+
+from svmpc.config.toml_fields import (
+    read_float,
+    read_int,
+    read_toml,
+    read_vector,
+    reject_unknown_keys,
+    sub_table,
+)
+from svmpc.errors import ConfigError
+
+# KUKA LBR iiwa 14 R820 data sheet, max. torque A1..A6 (N·m); see svmpc.systems.kuka_iiwa.
+_DATASHEET_TORQUES = (320.0, 320.0, 176.0, 176.0, 110.0, 40.0)
+
+
+@dataclass(frozen=True)
+class ArmConfig:
+    """Torque bounds |tau_i| <= torque_limits_i, acceleration box a_lo <= a <= a_hi (rad/s^2)."""
+
+    torque_limits: tuple[float, ...]
+    acceleration_lower: tuple[float, ...]
+    acceleration_upper: tuple[float, ...]
+    tool_offset: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class CylinderObstacle:
+    """Vertical cylinder {||p_xy - center|| <= radius, z_min <= z <= z_max}; entering it is failure."""
+
+    center: tuple[float, float]
+    radius: float
+    z_min: float
+    z_max: float
+
+
+@dataclass(frozen=True)
+class ArmTaskConfig:
+    """Goal of the end effector and the timing of the MPC."""
+
+    goal: tuple[float, float, float]
+    duration: float
+    time_step: float
+    planning_horizon: int
+    plant_substeps: int
+
+    @property
+    def steps(self) -> int:
+        """Number of control steps in the task horizon."""
+        return int(round(self.duration / self.time_step))
+
+
+@dataclass(frozen=True)
+class InitialStateConfig:
+    """How the study draws initial states (seeded)."""
+
+    count: int
+    seed: int
+    start_angle: tuple[float, float]
+    base_speed: tuple[float, float]
+    posture: tuple[float, ...]
+    posture_jitter: float
+    velocity_jitter: float
+
+
+@dataclass(frozen=True)
+class KukaScenario:
+    """A complete, validated arm scenario."""
+
+    name: str
+    arm: ArmConfig
+    cylinder: CylinderObstacle
+    task: ArmTaskConfig
+    initial_states: InitialStateConfig
+    source: str = field(default="<memory>", compare=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        """All fields as plain JSON-compatible data (without the source path)."""
+        data = asdict(self)
+        data.pop("source")
+        return data
+
+    def safety_hash(self) -> str:
+        """SHA-256 of the fields a safety value function depends on."""
+        data = self.to_dict()
+        safety = {key: data[key] for key in ("arm", "cylinder")}
+        canonical = json.dumps(safety, sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(canonical.encode()).hexdigest()
+
+
+def default_kuka_scenario_path() -> Path:
+    """Path of the arm scenario file shipped with svmpc."""
+    return Path(str(resources.files("svmpc.config") / "scenarios" / "kuka_default.toml"))
+
+
+def load_kuka_scenario(path: str | Path | None = None) -> KukaScenario:
+    """Load and validate an arm scenario file (the shipped default when ``path`` is None)."""
+    path = Path(path) if path is not None else default_kuka_scenario_path()
+    return parse_kuka_scenario(read_toml(path), source=str(path))
+
+
+def parse_kuka_scenario(data: Mapping[str, Any], source: str = "<memory>") -> KukaScenario:
+    """Validate parsed TOML into a :class:`KukaScenario`."""
+    where = Path(source).name if source != "<memory>" else "scenario"
+    reject_unknown_keys(data, {"name", "arm", "cylinder", "task", "initial_states"}, where)
+    name = data.get("name", "kuka")
+    if not isinstance(name, str) or not name:
+        raise ConfigError(f"{where}.name: expected a non-empty string")
+    arm = _parse_arm(sub_table(data, "arm", where), f"{where}.arm")
+    cylinder = _parse_cylinder(sub_table(data, "cylinder", where), f"{where}.cylinder")
+    task = _parse_task(sub_table(data, "task", where), cylinder, f"{where}.task")
+    initial = _parse_initial(sub_table(data, "initial_states", where), f"{where}.initial_states")
+    return KukaScenario(name, arm, cylinder, task, initial, source)
+
+
+def _parse_arm(table: Mapping[str, Any], where: str) -> ArmConfig:
+    reject_unknown_keys(
+        table, {"torque_limits", "acceleration_lower", "acceleration_upper", "tool_offset"}, where
+    )
+    torques = read_vector(table, "torque_limits", where, 6)
+    for i, (tau, cap) in enumerate(zip(torques, _DATASHEET_TORQUES)):
+        if not 0.0 < tau <= cap:
+            raise ConfigError(f"{where}.torque_limits[{i}]: must be in (0, {cap}] (data sheet), got {tau}")
+    lower = read_vector(table, "acceleration_lower", where, 6)
+    upper = read_vector(table, "acceleration_upper", where, 6)
+    for i, (lo, hi) in enumerate(zip(lower, upper)):
+        if not lo < 0.0 < hi:
+            raise ConfigError(f"{where}: acceleration bounds of joint {i} must satisfy lower < 0 < upper, got [{lo}, {hi}]")
+    offset = read_vector(table, "tool_offset", where, 3) if "tool_offset" in table else (0.0, 0.0, 0.0)
+    return ArmConfig(torques, lower, upper, (offset[0], offset[1], offset[2]))
+
+
+def _parse_cylinder(table: Mapping[str, Any], where: str) -> CylinderObstacle:
+    reject_unknown_keys(table, {"center", "radius", "z_min", "z_max"}, where)
+    center = read_vector(table, "center", where, 2)
+    cylinder = CylinderObstacle(
+        center=(center[0], center[1]),
+        radius=read_float(table, "radius", where, strictly_positive=True),
+        z_min=read_float(table, "z_min", where),
+        z_max=read_float(table, "z_max", where),
+    )
+    if cylinder.z_max <= cylinder.z_min:
+        raise ConfigError(f"{where}: need z_min < z_max, got [{cylinder.z_min}, {cylinder.z_max}]")
+    return cylinder
+
+
+def _parse_task(table: Mapping[str, Any], cylinder: CylinderObstacle, where: str) -> ArmTaskConfig:
+    reject_unknown_keys(
+        table, {"goal", "duration", "time_step", "planning_horizon", "plant_substeps"}, where
+    )
+    goal = read_vector(table, "goal", where, 3)
+    dx, dy = goal[0] - cylinder.center[0], goal[1] - cylinder.center[1]
+    if (dx * dx + dy * dy) ** 0.5 <= cylinder.radius and cylinder.z_min <= goal[2] <= cylinder.z_max:
+        raise ConfigError(f"{where}.goal: {goal} lies inside the cylinder")
+    duration = read_float(table, "duration", where, strictly_positive=True)
+    time_step = read_float(table, "time_step", where, strictly_positive=True)
+    steps = duration / time_step
+    if abs(steps - round(steps)) > 1e-6 or round(steps) < 1:
+        raise ConfigError(f"{where}: duration ({duration}) must be a whole number of time steps ({time_step})")
+    return ArmTaskConfig(
+        goal=(goal[0], goal[1], goal[2]),
+        duration=duration,
+        time_step=time_step,
+        planning_horizon=read_int(table, "planning_horizon", where, minimum=2),
+        plant_substeps=read_int(table, "plant_substeps", where, minimum=1, default=10),
+    )
+
+
+def _parse_initial(table: Mapping[str, Any], where: str) -> InitialStateConfig:
+    reject_unknown_keys(
+        table,
+        {"count", "seed", "start_angle", "base_speed", "posture", "posture_jitter", "velocity_jitter"},
+        where,
+    )
+    angle = read_vector(table, "start_angle", where, 2)
+    speed = read_vector(table, "base_speed", where, 2)
+    if angle[0] > angle[1] or speed[0] > speed[1]:
+        raise ConfigError(f"{where}: start_angle and base_speed must be [low, high] with low <= high")
+    return InitialStateConfig(
+        count=read_int(table, "count", where, minimum=1),
+        seed=read_int(table, "seed", where, minimum=0),
+        start_angle=angle,
+        base_speed=speed,
+        posture=read_vector(table, "posture", where, 5),
+        posture_jitter=read_float(table, "posture_jitter", where, minimum=0.0),
+        velocity_jitter=read_float(table, "velocity_jitter", where, minimum=0.0),
+    )
