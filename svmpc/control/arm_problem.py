@@ -1,0 +1,317 @@
+"""The :class:`~svmpc.control.problem_builder.ProblemBuilder` of the iiwa arm.
+
+Every node is Crocoddyl's C++ ``DifferentialActionModelFreeFwdDynamics``
+(pinocchio ABA, full actuation) integrated by ``IntegratedActionModelEuler``.
+Costs: r = phi = ||FK(q) - x_g|| (``ActivationModelSmooth2Norm``, i.e.
+sqrt(eps + ||.||^2)) plus small regularisers that keep the QP well posed.
+Constraint rows (CSQP inequality rows, ordered by name as Crocoddyl does):
+
+* ``a_acceleration``: a_lo <= ddq <= a_hi (the coffee), nodes 0..h-1;
+* ``b_torque``: |tau| <= tau_max (CSQP ignores u bounds), nodes 0..h-1;
+* ``c_cylinder``: signed distance of the end effector to the cylinder >= 0,
+  nodes 1..h-1 and the baseline's terminal node (scaled x10);
+* ``d_limits``: joint ranges and speed limits, nodes 1..h-1 and the baseline's
+  terminal node;
+* ``e_value``: V_s(x_h) >= margin on the SV-MPC terminal node (scaled x100).
+
+Node 0 has no state rows (CSQP drops their Jacobian there); its acceleration
+rows depend on u_0, so they stay.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import crocoddyl
+import numpy as np
+
+from svmpc.config.kuka_scenario import KukaScenario
+from svmpc.control.problem_builder import NodeModels, TerminalValueRow
+from svmpc.errors import ConfigError, StateError
+from svmpc.safety.value_function import SafetyValueFunction
+from svmpc.systems.cylinder_failure_set import CylinderFailureSet
+from svmpc.systems.kuka_iiwa import NQ, NX, KukaIiwa
+
+
+@dataclass(frozen=True)
+class ArmGoalTask:
+    """r = phi = ||FK(q) - goal|| (smoothed by ``smoothing`` m) plus regularisers."""
+
+    goal: tuple[float, float, float]
+    smoothing: float = 0.01
+    terminal_weight: float = 1.0
+    torque_weight: float = 1e-5
+    velocity_weight: float = 1e-3
+
+    def __post_init__(self) -> None:
+        if len(self.goal) != 3 or not np.all(np.isfinite(self.goal)):
+            raise ConfigError(f"ArmGoalTask.goal: expected 3 finite numbers, got {self.goal!r}")
+        if not self.smoothing > 0.0:
+            raise ConfigError(f"ArmGoalTask.smoothing must be > 0, got {self.smoothing}")
+
+
+@dataclass(frozen=True)
+class ArmRowScaling:
+    """Row multipliers for CSQP conditioning (violations are reported unscaled)."""
+
+    acceleration: float = 1.0
+    torque: float = 1.0
+    cylinder: float = 10.0
+    limits: float = 1.0
+
+
+class CylinderResidual(crocoddyl.ResidualModelAbstract):
+    """r(x) = signed distance of the end effector to the cylinder (1 row, q-dependent)."""
+
+    def __init__(
+        self, state: crocoddyl.StateMultibody, nu: int, robot: KukaIiwa, failure: CylinderFailureSet,
+        scale: float = 1.0,
+    ):
+        crocoddyl.ResidualModelAbstract.__init__(self, state, 1, nu, True, False, False)
+        self.scale = float(scale)
+        self.robot = KukaIiwa.__new__(KukaIiwa)
+        self.robot.__dict__.update(robot.__dict__)
+        self.robot.data = robot.model.createData()
+        self.failure = failure
+
+    def calc(self, data: Any, x: np.ndarray, u: np.ndarray | None = None) -> None:
+        data.r[0] = self.scale * self.failure.signed_distance(self.robot.ee_position(x[:NQ]))
+
+    def calcDiff(self, data: Any, x: np.ndarray, u: np.ndarray | None = None) -> None:
+        p, jac = self.robot.ee_position_jacobian(x[:NQ])
+        _, g = self.failure.signed_distance_and_gradient(p)
+        row = np.zeros((1, 2 * NQ))
+        row[0, :NQ] = self.scale * (g @ jac)
+        data.Rx = row
+
+    def createData(self, collector: Any) -> Any:
+        return crocoddyl.ResidualDataAbstract(self, collector)
+
+
+class ValueResidual(crocoddyl.ResidualModelAbstract):
+    """r(x) = V_s(x) for any SafetyValueFunction (1 row)."""
+
+    def __init__(
+        self, state: crocoddyl.StateMultibody, nu: int, value_function: SafetyValueFunction, scale: float = 1.0
+    ):
+        crocoddyl.ResidualModelAbstract.__init__(self, state, 1, nu, True, True, False)
+        self.scale = float(scale)
+        self.value_function = value_function
+
+    def calc(self, data: Any, x: np.ndarray, u: np.ndarray | None = None) -> None:
+        data.r[0] = self.scale * self.value_function.value_and_gradient(np.asarray(x), extrapolate=True)[0]
+
+    def calcDiff(self, data: Any, x: np.ndarray, u: np.ndarray | None = None) -> None:
+        _, grad = self.value_function.value_and_gradient(np.asarray(x), extrapolate=True)
+        data.Rx = self.scale * np.asarray(grad, dtype=float).reshape(1, NX)
+
+    def createData(self, collector: Any) -> Any:
+        return crocoddyl.ResidualDataAbstract(self, collector)
+
+
+class ArmProblemBuilder:
+    """Builds iiwa shooting nodes for the baseline MPC and SV-MPC."""
+
+    state_dim = NX
+    control_dim = NQ
+
+    def __init__(
+        self,
+        robot: KukaIiwa,
+        failure: CylinderFailureSet,
+        acceleration_lower: np.ndarray,
+        acceleration_upper: np.ndarray,
+        torque_limits: np.ndarray,
+        scaling: ArmRowScaling | None = None,
+    ) -> None:
+        self.robot = robot
+        self.failure = failure
+        self.a_lo = np.asarray(acceleration_lower, dtype=float)
+        self.a_hi = np.asarray(acceleration_upper, dtype=float)
+        self.tau_max = np.asarray(torque_limits, dtype=float)
+        self.scaling = scaling or ArmRowScaling()
+        self.state = crocoddyl.StateMultibody(robot.model)
+        self.actuation = crocoddyl.ActuationModelFull(self.state)
+
+    @classmethod
+    def from_scenario(cls, scenario: KukaScenario, robot: KukaIiwa | None = None) -> "ArmProblemBuilder":
+        robot = robot or KukaIiwa(scenario.arm.tool_offset)
+        return cls(
+            robot,
+            CylinderFailureSet(scenario.cylinder),
+            np.array(scenario.arm.acceleration_lower),
+            np.array(scenario.arm.acceleration_upper),
+            np.array(scenario.arm.torque_limits),
+        )
+
+    def check_state(self, state: Any) -> np.ndarray:
+        return self.robot.check_state(state)
+
+    def control_lower(self) -> np.ndarray:
+        return -self.tau_max
+
+    def control_upper(self) -> np.ndarray:
+        return self.tau_max.copy()
+
+    # -- nodes ----------------------------------------------------------------------
+    def _costs(self, task: ArmGoalTask, terminal: bool) -> crocoddyl.CostModelSum:
+        nu = self.actuation.nu
+        costs = crocoddyl.CostModelSum(self.state, nu)
+        goal = crocoddyl.ResidualModelFrameTranslation(
+            self.state, self.robot.ee_frame_id, np.array(task.goal), nu
+        )
+        activation = crocoddyl.ActivationModelSmooth2Norm(3, task.smoothing**2)
+        weight = task.terminal_weight if terminal else 1.0
+        costs.addCost("goal", crocoddyl.CostModelResidual(self.state, activation, goal), weight)
+        if not terminal:
+            costs.addCost(
+                "torque", crocoddyl.CostModelResidual(self.state, crocoddyl.ResidualModelControlGrav(self.state, nu)),
+                task.torque_weight,
+            )
+        vel_weights = np.concatenate([np.zeros(NQ), np.ones(NQ)])
+        costs.addCost(
+            "velocity",
+            crocoddyl.CostModelResidual(
+                self.state,
+                crocoddyl.ActivationModelWeightedQuad(vel_weights),
+                crocoddyl.ResidualModelState(self.state, np.zeros(NX), nu),
+            ),
+            task.velocity_weight,
+        )
+        return costs
+
+    def _constraints(
+        self, control_rows: bool, path_rows: bool, value_row: TerminalValueRow | None
+    ) -> tuple[crocoddyl.ConstraintModelManager, np.ndarray]:
+        nu = self.actuation.nu
+        s = self.scaling
+        manager = crocoddyl.ConstraintModelManager(self.state, nu)
+        scales: list[np.ndarray] = []
+        if control_rows:
+            acc = crocoddyl.ResidualModelJointAcceleration(self.state, nu)
+            manager.addConstraint(
+                "a_acceleration",
+                crocoddyl.ConstraintModelResidual(
+                    self.state, _scaled(acc, s.acceleration, self.state, nu, NQ), s.acceleration * self.a_lo,
+                    s.acceleration * self.a_hi,
+                ),
+            )
+            scales.append(np.full(NQ, s.acceleration))
+            tau = crocoddyl.ResidualModelControl(self.state, nu)
+            manager.addConstraint(
+                "b_torque",
+                crocoddyl.ConstraintModelResidual(
+                    self.state, _scaled(tau, s.torque, self.state, nu, NQ), -s.torque * self.tau_max,
+                    s.torque * self.tau_max,
+                ),
+            )
+            scales.append(np.full(NQ, s.torque))
+        if path_rows:
+            cyl = CylinderResidual(self.state, nu, self.robot, self.failure, s.cylinder)
+            manager.addConstraint(
+                "c_cylinder",
+                crocoddyl.ConstraintModelResidual(
+                    self.state, cyl, np.zeros(1), np.full(1, np.inf)
+                ),
+            )
+            scales.append(np.full(1, s.cylinder))
+            limits = crocoddyl.ResidualModelState(self.state, np.zeros(NX), nu)
+            lo = np.concatenate([self.robot.q_lower, -self.robot.v_max])
+            hi = np.concatenate([self.robot.q_upper, self.robot.v_max])
+            manager.addConstraint(
+                "d_limits",
+                crocoddyl.ConstraintModelResidual(
+                    self.state, _scaled(limits, s.limits, self.state, nu, NX), s.limits * lo, s.limits * hi
+                ),
+            )
+            scales.append(np.full(NX, s.limits))
+        if value_row is not None:
+            res = ValueResidual(self.state, nu, value_row.value_function, value_row.scale)
+            manager.addConstraint(
+                "e_value",
+                crocoddyl.ConstraintModelResidual(
+                    self.state, res,
+                    np.full(1, value_row.scale * value_row.margin), np.full(1, np.inf),
+                ),
+            )
+            scales.append(np.full(1, value_row.scale))
+        return manager, (np.concatenate(scales) if scales else np.zeros(0))
+
+    def _node(
+        self, task: ArmGoalTask, dt: float, terminal: bool, control_rows: bool, path_rows: bool,
+        value_row: TerminalValueRow | None,
+    ) -> tuple[crocoddyl.IntegratedActionModelEuler, np.ndarray]:
+        constraints, scales = self._constraints(control_rows, path_rows, value_row)
+        dam = crocoddyl.DifferentialActionModelFreeFwdDynamics(
+            self.state, self.actuation, self._costs(task, terminal), constraints
+        )
+        model = crocoddyl.IntegratedActionModelEuler(dam, 0.0 if terminal else dt)
+        # Constraint bounds are uninitialised until the first calc (stack-facts).
+        data = model.createData()
+        x = np.concatenate([np.zeros(NQ), np.zeros(NQ)])
+        if terminal:
+            model.calc(data, x)
+        else:
+            model.calc(data, x, np.zeros(NQ))
+        return model, scales
+
+    def build(
+        self, task: ArmGoalTask, horizon: int, time_step: float, value_row: TerminalValueRow | None
+    ) -> NodeModels:
+        """Nodes 0..h-1 and the terminal node (value row for SV-MPC, path rows for the baseline)."""
+        if not isinstance(task, ArmGoalTask):
+            raise ConfigError(f"the arm MPC needs an ArmGoalTask, got {type(task).__name__}")
+        if value_row is not None and value_row.value_function.state_dim != NX:
+            raise StateError(f"value function has state_dim {value_row.value_function.state_dim}, the arm has {NX}")
+        nodes = [self._node(task, time_step, False, True, False, None)]
+        nodes += [self._node(task, time_step, False, True, True, None) for _ in range(horizon - 1)]
+        terminal = self._node(task, time_step, True, False, value_row is None, value_row)
+        return NodeModels(
+            running=tuple(m for m, _ in nodes),
+            terminal=terminal[0],
+            row_scales=tuple(s for _, s in nodes) + (terminal[1],),
+        )
+
+    def set_task(self, models: NodeModels, task: ArmGoalTask) -> None:
+        """Move the goal on every node (weights stay as built)."""
+        for model in (*models.running, models.terminal):
+            model.differential.costs.costs["goal"].cost.residual.reference = np.array(task.goal)
+
+
+class _Scaled(crocoddyl.ResidualModelAbstract):
+    """s * r(x, u) for a wrapped residual (row scaling for CSQP)."""
+
+    def __init__(self, inner: Any, scale: float, state: Any, nu: int, nr: int):
+        crocoddyl.ResidualModelAbstract.__init__(self, state, nr, nu, True, True, True)
+        self.inner = inner
+        self.scale = float(scale)
+
+    def calc(self, data: Any, x: np.ndarray, u: np.ndarray | None = None) -> None:
+        if u is None:
+            self.inner.calc(data.inner, x)
+        else:
+            self.inner.calc(data.inner, x, u)
+        data.r[:] = self.scale * np.asarray(data.inner.r)
+
+    def calcDiff(self, data: Any, x: np.ndarray, u: np.ndarray | None = None) -> None:
+        if u is None:
+            self.inner.calcDiff(data.inner, x)
+        else:
+            self.inner.calcDiff(data.inner, x, u)
+        data.Rx = self.scale * np.asarray(data.inner.Rx).reshape(self.nr, -1)
+        data.Ru = self.scale * np.asarray(data.inner.Ru).reshape(self.nr, -1)
+
+    def createData(self, collector: Any) -> Any:
+        return _ScaledData(self, collector)
+
+
+class _ScaledData(crocoddyl.ResidualDataAbstract):
+    def __init__(self, model: _Scaled, collector: Any):
+        crocoddyl.ResidualDataAbstract.__init__(self, model, collector)
+        self.inner = model.inner.createData(collector)
+
+
+def _scaled(inner: Any, scale: float, state: Any, nu: int, nr: int) -> Any:
+    """The residual itself when scale == 1 (stays in C++), else a scaling wrapper."""
+    return inner if scale == 1.0 else _Scaled(inner, scale, state, nu, nr)

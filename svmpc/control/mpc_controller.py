@@ -1,0 +1,203 @@
+"""The MPC loop: SV-MPC (Problem 4) with a value function, the baseline (Problem 3) without.
+
+Each :meth:`MpcController.step` warm starts CSQP from the previous plan shifted
+by one node, runs at most ``max_sqp_iterations`` SQP iterations, checks the
+new plan (dynamics gaps and unscaled constraint rows, on the Euler model), and
+applies its first control if it is feasible.  Otherwise the plan is rejected
+and :class:`svmpc.control.fallback.FeasiblePlanFallback` supplies the control.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import crocoddyl  # noqa: F401  (must be imported before mim_solvers)
+import mim_solvers
+import numpy as np
+
+from svmpc.control.fallback import FeasiblePlanFallback
+from svmpc.control.problem_builder import NodeModels, ProblemBuilder, TerminalValueRow, row_violation
+from svmpc.control.settings import MpcSettings
+from svmpc.control.step_record import ControlSource, StepRecord
+from svmpc.errors import StateError
+from svmpc.safety.value_function import SafetyValueFunction
+
+
+class _QpIterationCounter(mim_solvers.CallbackAbstract):
+    """Sums CSQP's QP iterations over the SQP iterations of one solve."""
+
+    def __init__(self) -> None:
+        mim_solvers.CallbackAbstract.__init__(self)
+        self.total = 0
+
+    def __call__(self, solver: Any, solver_type: str) -> None:
+        self.total += int(solver.qp_iters)
+
+
+class MpcController:
+    """Receding-horizon CSQP controller with a recursive-feasibility fallback."""
+
+    def __init__(
+        self,
+        builder: ProblemBuilder,
+        task: Any,
+        settings: MpcSettings | None = None,
+        value_function: SafetyValueFunction | None = None,
+    ):
+        self.builder = builder
+        self.settings = settings or MpcSettings()
+        self.value_function = value_function
+        s = self.settings
+        if value_function is not None and getattr(value_function, "state_dim", None) != builder.state_dim:
+            raise StateError(
+                f"value function has state_dim {getattr(value_function, 'state_dim', None)}, "
+                f"the system has {builder.state_dim}"
+            )
+        value_row = (
+            TerminalValueRow(value_function, s.value_margin, s.value_scale) if value_function is not None else None
+        )
+        self.models: NodeModels = builder.build(task, s.horizon, s.time_step, value_row)
+        self._task = task
+        x0 = np.zeros(builder.state_dim)
+        self.problem = crocoddyl.ShootingProblem(x0, list(self.models.running), self.models.terminal)
+        self.solver = mim_solvers.SolverCSQP(self.problem)
+        self.solver.max_qp_iters = s.max_qp_iterations
+        self.solver.termination_tolerance = 1e-4
+        self._counter = _QpIterationCounter()
+        self.solver.setCallbacks([self._counter])
+        self.fallback = FeasiblePlanFallback(value_function)
+        self._lower = np.asarray(builder.control_lower(), dtype=float)
+        self._upper = np.asarray(builder.control_upper(), dtype=float)
+        self._lb = [np.asarray(m.g_lb, dtype=float) for m in (*self.models.running, self.models.terminal)]
+        self._ub = [np.asarray(m.g_ub, dtype=float) for m in (*self.models.running, self.models.terminal)]
+        self.records: list[StepRecord] = []
+        self._xs: np.ndarray | None = None
+        self._us: np.ndarray | None = None
+
+    # -- public API ---------------------------------------------------------------------
+    @property
+    def is_safety_value_mpc(self) -> bool:
+        return self.value_function is not None
+
+    @property
+    def task(self) -> Any:
+        return self._task
+
+    def set_task(self, task: Any) -> None:
+        """Swap the task cost (takes effect at the next step; constraints are untouched)."""
+        self.builder.set_task(self.models, task)
+        self._task = task
+
+    def reset(self) -> None:
+        """Forget the warm start, the fallback plan and the records."""
+        self._xs = self._us = None
+        self.fallback.reset()
+        self.records = []
+
+    @property
+    def fallback_count(self) -> int:
+        """Number of steps whose new plan was rejected."""
+        return sum(1 for r in self.records if r.used_fallback)
+
+    @property
+    def planned_states(self) -> np.ndarray | None:
+        """The last plan's states (h+1, nx), or None before the first step."""
+        return None if self._xs is None else self._xs.copy()
+
+    @property
+    def planned_controls(self) -> np.ndarray | None:
+        return None if self._us is None else self._us.copy()
+
+    def step(self, state: Any) -> tuple[np.ndarray, StepRecord]:
+        """Plan from ``state`` and return the control to apply now, with the step's record."""
+        x = self.builder.check_state(state)
+        s = self.settings
+        init_xs, init_us = self._warm_start(x)
+        self.problem.x0 = x
+        self._counter.total = 0
+        error: str | None = None
+        start = time.perf_counter()
+        try:
+            self.solver.solve(init_xs, init_us, s.max_sqp_iterations, False)
+        except Exception as exc:  # noqa: BLE001 - any solver failure is handled by the fallback
+            error = f"{type(exc).__name__}: {exc}"
+        solve_time = time.perf_counter() - start
+        xs, us = self._read_solution()
+        violation, cost = self._check_plan(xs, us) if error is None else (float("inf"), float("nan"))
+        if error is None and not np.isfinite(violation):
+            error = "non-finite solution"
+        feasible = error is None and violation <= s.constraint_tolerance
+        if feasible:
+            self.fallback.accept(us)
+            control, source = us[0].copy(), ControlSource.SOLVER
+        else:
+            control, source = self.fallback.next_control(x)
+            if control is None:
+                finite = us is not None and np.all(np.isfinite(us[0]))
+                control = us[0].copy() if finite else np.zeros(self.builder.control_dim)
+            control = self._check_control(control)
+        if us is not None and np.all(np.isfinite(xs)) and np.all(np.isfinite(us)):
+            self._xs, self._us = xs, us
+        else:
+            self._xs = self._us = None
+        control = np.clip(control, self._lower, self._upper)
+        record = StepRecord(
+            step=len(self.records),
+            solve_time=solve_time,
+            sqp_iterations=int(self.solver.iter),
+            qp_iterations=int(self._counter.total),
+            constraint_violation=violation,
+            cost=cost,
+            source=source,
+            control=tuple(float(c) for c in control),
+            solver_error=error,
+        )
+        self.records.append(record)
+        return control, record
+
+    # -- internals ----------------------------------------------------------------------
+    def _warm_start(self, x: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        h = self.settings.horizon
+        if self._us is None:
+            tail = self.fallback.tail()
+            us = np.zeros((h, self.builder.control_dim))
+            if tail.size:
+                us[: min(h, len(tail))] = tail[:h]
+            self.problem.x0 = x
+            xs = np.array(self.problem.rollout(list(us)))
+            return list(xs), list(us)
+        xs = np.vstack([self._xs[1:], self._xs[-1:]])
+        us = np.vstack([self._us[1:], self._us[-1:]])
+        xs[0] = x
+        return list(xs), list(us)
+
+    def _read_solution(self) -> tuple[np.ndarray | None, np.ndarray | None]:
+        try:
+            return np.array(self.solver.xs), np.array(self.solver.us)
+        except Exception:  # noqa: BLE001
+            return None, None
+
+    def _check_plan(self, xs: np.ndarray | None, us: np.ndarray | None) -> tuple[float, float]:
+        """Largest unscaled row violation or dynamics gap of the plan, and its cost."""
+        if xs is None or us is None or not (np.all(np.isfinite(xs)) and np.all(np.isfinite(us))):
+            return float("inf"), float("nan")
+        try:
+            cost = float(self.problem.calc(list(xs), list(us)))
+        except Exception:  # noqa: BLE001
+            return float("inf"), float("nan")
+        worst = 0.0
+        datas = self.problem.runningDatas
+        scales = self.models.row_scales
+        for k, data in enumerate(datas):
+            gap = float(np.max(np.abs(np.asarray(data.xnext) - xs[k + 1])))
+            worst = max(worst, gap, row_violation(np.asarray(data.g), self._lb[k], self._ub[k], scales[k]))
+        terminal = self.problem.terminalData
+        worst = max(worst, row_violation(np.asarray(terminal.g), self._lb[-1], self._ub[-1], scales[-1]))
+        return (worst if np.isfinite(cost) else float("inf")), cost
+
+    def _check_control(self, control: Any) -> np.ndarray:
+        u = np.asarray(control, dtype=float)
+        if u.shape != (self.builder.control_dim,) or not np.all(np.isfinite(u)):
+            raise StateError(f"fallback produced an invalid control {u.tolist()}")
+        return u

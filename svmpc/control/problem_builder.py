@@ -1,0 +1,97 @@
+"""The system-independent interface between the MPC controller and a system's models.
+
+A :class:`ProblemBuilder` turns a task cost, the state constraint l(x) >= 0,
+control bounds and an optional terminal value row into Crocoddyl action models,
+one per shooting node:
+
+* node 0: task cost and control-bound rows only (CSQP drops the state Jacobian
+  of node-0 constraints but still counts their violation, so node 0 carries no
+  state constraint);
+* nodes 1..h-1: task cost, path rows (l(x) >= 0, state limits), control rows;
+* node h (terminal): phi(x) and either the value row V_s(x) >= margin (SV-MPC,
+  Problem 4) or the path rows (baseline, Problem 3).
+
+The Dubins car implements it in :mod:`svmpc.control.dubins_problem`; an arm with
+C++ Crocoddyl dynamics would implement the same protocol with
+``ConstraintModelManager`` rows.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Protocol, Sequence
+
+import numpy as np
+
+from svmpc.errors import ConfigError
+from svmpc.safety.value_function import SafetyValueFunction
+
+
+@dataclass(frozen=True)
+class TerminalValueRow:
+    """The terminal constraint V_s(x_h) >= margin, passed to CSQP as scale * V >= scale * margin."""
+
+    value_function: SafetyValueFunction
+    margin: float = 0.0
+    scale: float = 100.0
+
+    def __post_init__(self) -> None:
+        if not self.scale > 0.0:
+            raise ConfigError(f"TerminalValueRow.scale must be > 0, got {self.scale}")
+
+
+@dataclass(frozen=True)
+class NodeModels:
+    """The action models of one shooting problem and the row scales of each node."""
+
+    running: tuple[Any, ...]
+    terminal: Any
+    row_scales: tuple[np.ndarray, ...]
+
+    @property
+    def horizon(self) -> int:
+        return len(self.running)
+
+
+class ProblemBuilder(Protocol):
+    """What the controller needs from a system (dimensions, models, task swap, state checks)."""
+
+    state_dim: int
+    control_dim: int
+
+    def check_state(self, state: Any) -> np.ndarray:
+        """``state`` as a finite float vector of size state_dim, or raise StateError."""
+        ...
+
+    def build(
+        self, task: Any, horizon: int, time_step: float, value_row: TerminalValueRow | None
+    ) -> NodeModels:
+        """Action models for nodes 0..h-1 and the terminal node h."""
+        ...
+
+    def set_task(self, models: NodeModels, task: Any) -> None:
+        """Replace the task cost on every node, leaving all constraints as they are."""
+        ...
+
+    def control_lower(self) -> np.ndarray:
+        """Lower control bounds (the controller clips any applied control into the box)."""
+        ...
+
+    def control_upper(self) -> np.ndarray:
+        """Upper control bounds."""
+        ...
+
+
+def row_violation(g: np.ndarray, lower: np.ndarray, upper: np.ndarray, scale: np.ndarray) -> float:
+    """Largest unscaled bound violation of scaled rows ``g`` in [lower, upper] (0 when inside)."""
+    if g.size == 0:
+        return 0.0
+    excess = np.maximum(lower - g, g - upper) / scale
+    worst = float(np.max(excess))
+    return max(worst, 0.0) if np.isfinite(worst) else float("inf")
+
+
+def check_rows(names: Sequence[str], scales: np.ndarray) -> None:
+    """Internal consistency of a row layout (one positive scale per named row)."""
+    if len(names) != scales.size or np.any(scales <= 0.0):
+        raise ConfigError(f"row layout: {len(names)} names for {scales.size} scales")

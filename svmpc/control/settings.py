@@ -1,0 +1,40 @@
+"""Settings of the MPC controller."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from svmpc.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class MpcSettings:
+    """Horizon, time step and solver budget of one MPC (SV-MPC or baseline).
+
+    ``max_sqp_iterations`` bounds the SQP iterations of each step (warm started,
+    so 1-3 suffice); ``max_qp_iterations`` bounds CSQP's ADMM iterations per SQP
+    iteration.  A plan is *feasible* when its largest unscaled constraint
+    violation and its largest dynamics gap are at most ``constraint_tolerance``.
+    ``value_margin`` is the level of the terminal constraint V_s(x_h) >= margin;
+``value_scale`` multiplies that row for conditioning (x100, stack-facts).
+    """
+
+    horizon: int = 20
+    time_step: float = 0.01
+    max_sqp_iterations: int = 3
+    max_qp_iterations: int = 200
+    constraint_tolerance: float = 1e-3
+    value_margin: float = 0.0
+    value_scale: float = 100.0
+
+    def __post_init__(self) -> None:
+        if self.horizon < 2:
+            raise ConfigError(f"MpcSettings.horizon must be >= 2, got {self.horizon}")
+        if not self.time_step > 0.0:
+            raise ConfigError(f"MpcSettings.time_step must be > 0, got {self.time_step}")
+        if self.max_sqp_iterations < 1 or self.max_qp_iterations < 1:
+            raise ConfigError("MpcSettings: iteration budgets must be >= 1")
+        if not self.value_scale > 0.0:
+            raise ConfigError(f"MpcSettings.value_scale must be > 0, got {self.value_scale}")
+        if not self.constraint_tolerance > 0.0:
+            raise ConfigError(f"MpcSettings.constraint_tolerance must be > 0, got {self.constraint_tolerance}")

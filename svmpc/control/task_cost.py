@@ -1,0 +1,46 @@
+"""Task costs of the Dubins MPC: r(x, u) on running nodes and phi(x) on the last node.
+
+The cost is a plain value object; the action models read it at every call, so a
+controller can swap the task between two MPC steps without touching the
+constraints (see :meth:`svmpc.control.mpc_controller.MpcController.set_task`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from svmpc.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class GoalDistanceCost:
+    """Distance of (px, py) to ``goal``, smoothed near zero, plus control regularisation.
+
+    r(x, u) = w_d (sqrt(d^2 + eps^2) - eps) + (w_u / 2) |u|^2 and
+    phi(x) = w_T (sqrt(d^2 + eps^2) - eps), d = ||(px, py) - goal||.
+
+    The smoothing ``eps`` (default 0.05 m) makes the cost twice differentiable at
+    the goal (the plain distance has an undefined gradient there); away from the
+    goal it differs from d by less than eps.  The control weight w_u (default
+    0.01) keeps Luu positive definite so the QP is well posed; it is kept small
+    because over a 0.1-0.4 s plan the distance is only weakly sensitive to the
+    controls (about dt^2 h^2 / 2 per unit of acceleration), and a larger weight
+    would make the car crawl.
+    """
+
+    goal: tuple[float, float]
+    smoothing: float = 0.05
+    distance_weight: float = 1.0
+    terminal_weight: float = 1.0
+    control_weight: float = 0.01
+
+    def __post_init__(self) -> None:
+        if len(self.goal) != 2 or not all(math.isfinite(g) for g in self.goal):
+            raise ConfigError(f"GoalDistanceCost.goal: expected 2 finite numbers, got {self.goal!r}")
+        if not self.smoothing > 0.0:
+            raise ConfigError(f"GoalDistanceCost.smoothing must be > 0, got {self.smoothing}")
+        if not self.control_weight > 0.0:
+            raise ConfigError(f"GoalDistanceCost.control_weight must be > 0, got {self.control_weight}")
+        if self.distance_weight < 0.0 or self.terminal_weight < 0.0:
+            raise ConfigError("GoalDistanceCost: distance and terminal weights must be >= 0")
