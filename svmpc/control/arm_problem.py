@@ -43,6 +43,7 @@ class ArmGoalTask:
     terminal_weight: float = 1.0
     torque_weight: float = 1e-5
     velocity_weight: float = 1e-3
+    acceleration_weight: float = 1e-2
 
     def __post_init__(self) -> None:
         if len(self.goal) != 3 or not np.all(np.isfinite(self.goal)):
@@ -168,6 +169,11 @@ class ArmProblemBuilder:
             costs.addCost(
                 "torque", crocoddyl.CostModelResidual(self.state, crocoddyl.ResidualModelControlGrav(self.state, nu)),
                 task.torque_weight,
+            )
+            costs.addCost(
+                "acceleration",
+                crocoddyl.CostModelResidual(self.state, crocoddyl.ResidualModelJointAcceleration(self.state, nu)),
+                task.acceleration_weight,
             )
         vel_weights = np.concatenate([np.zeros(NQ), np.ones(NQ)])
         costs.addCost(

@@ -3,7 +3,8 @@
 CSQP's ADMM QP converges slowly when constraint rows have very different
 magnitudes.  Measured (stack-facts): an unscaled value-function row stalled the
 QP near 1000 iterations; the value row x100 and obstacle rows x10 brought it to
-about 25.  Each row g_i(x) in [lb_i, ub_i] is passed as s_i g_i in [s_i lb_i, s_i ub_i];
+about 25.  Here (Dubins, default cost) control rows x0.1 halved the QP
+iterations of the baseline against x1 and x10 made them worse.  Each row g_i(x) in [lb_i, ub_i] is passed as s_i g_i in [s_i lb_i, s_i ub_i];
 violations are always reported back in unscaled units.  The value row's
 scale (x100) is a controller setting (:class:`svmpc.control.settings.MpcSettings`),
 as it is the same for every system.
@@ -23,7 +24,7 @@ class ConstraintScaling:
     obstacle: float = 10.0
     wall: float = 10.0
     speed: float = 1.0
-    control: float = 1.0
+    control: float = 0.1
 
     def __post_init__(self) -> None:
         for name in ("obstacle", "wall", "speed", "control"):

@@ -16,7 +16,9 @@ class MpcSettings:
     iteration.  A plan is *feasible* when its largest unscaled constraint
     violation and its largest dynamics gap are at most ``constraint_tolerance``.
     ``value_margin`` is the level of the terminal constraint V_s(x_h) >= margin;
-``value_scale`` multiplies that row for conditioning (x100, stack-facts).
+    ``value_scale`` multiplies that row for conditioning (stack-facts found x100
+    best for its value function; with a braking-distance value, whose gradient is
+    O(1), x10 took 75 QP iterations per step where x100 took 400-600).
     """
 
     horizon: int = 20
@@ -25,7 +27,7 @@ class MpcSettings:
     max_qp_iterations: int = 200
     constraint_tolerance: float = 1e-3
     value_margin: float = 0.0
-    value_scale: float = 100.0
+    value_scale: float = 10.0
 
     def __post_init__(self) -> None:
         if self.horizon < 2:

@@ -22,18 +22,20 @@ class GoalDistanceCost:
 
     The smoothing ``eps`` (default 0.05 m) makes the cost twice differentiable at
     the goal (the plain distance has an undefined gradient there); away from the
-    goal it differs from d by less than eps.  The control weight w_u (default
-    0.01) keeps Luu positive definite so the QP is well posed; it is kept small
-    because over a 0.1-0.4 s plan the distance is only weakly sensitive to the
-    controls (about dt^2 h^2 / 2 per unit of acceleration), and a larger weight
-    would make the car crawl.
+    goal it differs from d by less than eps.  The control weight w_u keeps Luu
+    positive definite so the QP is well posed.  Defaults w_d = w_T = 10,
+    w_u = 0.1: the ratio w_u / w_d = 0.01 is small because over a 0.1-0.4 s
+    plan the distance is only weakly sensitive to the controls (about
+    dt^2 h^2 / 2 per unit of acceleration) and a larger ratio makes the car
+    crawl; the overall scale 10 was measured to keep CSQP's QP near 25-50
+    iterations per step where w_d = 1, w_u = 0.01 stalled it at its limit.
     """
 
     goal: tuple[float, float]
     smoothing: float = 0.05
-    distance_weight: float = 1.0
-    terminal_weight: float = 1.0
-    control_weight: float = 0.01
+    distance_weight: float = 10.0
+    terminal_weight: float = 10.0
+    control_weight: float = 0.1
 
     def __post_init__(self) -> None:
         if len(self.goal) != 2 or not all(math.isfinite(g) for g in self.goal):

@@ -1,0 +1,62 @@
+"""Factories of the arm's controllers on the general MPC API.
+
+:func:`make_arm_controller` returns a :class:`~svmpc.control.mpc_controller.MpcController`
+over :class:`~svmpc.control.arm_problem.ArmProblemBuilder`: the baseline MPC
+(``value_function=None``: cylinder and joint-limit rows on nodes 1..h) or SV-MPC
+with any :class:`~svmpc.safety.value_function.SafetyValueFunction` (cylinder rows
+on nodes 1..h-1, V_s(x_h) >= margin on the terminal node).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from svmpc.config.kuka_scenario import KukaScenario
+from svmpc.control.arm_problem import ArmGoalTask, ArmProblemBuilder
+from svmpc.control.mpc_controller import MpcController
+from svmpc.control.settings import MpcSettings
+from svmpc.safety.braking_value import BrakingValueFunction
+from svmpc.safety.value_function import SafetyValueFunction
+from svmpc.systems.kuka_iiwa import KukaIiwa
+
+
+def arm_settings(scenario: KukaScenario, **overrides: float) -> MpcSettings:
+    """MPC settings of the scenario (h = 15, dt = 0.01 by default), with overrides."""
+    base = dict(
+        horizon=scenario.task.planning_horizon,
+        time_step=scenario.task.time_step,
+        max_sqp_iterations=2,
+        max_qp_iterations=200,
+        constraint_tolerance=1e-3,
+        value_margin=0.0,
+        value_scale=100.0,
+    )
+    base.update(overrides)
+    return MpcSettings(**base)  # type: ignore[arg-type]
+
+
+def make_arm_controller(
+    scenario: KukaScenario,
+    value_function: SafetyValueFunction | None,
+    settings: MpcSettings | None = None,
+    robot: KukaIiwa | None = None,
+) -> MpcController:
+    """Baseline MPC (value_function None) or SV-MPC for the scenario's goal."""
+    builder = ArmProblemBuilder.from_scenario(scenario, robot)
+    task = ArmGoalTask(goal=scenario.task.goal)
+    return MpcController(builder, task, settings or arm_settings(scenario), value_function)
+
+
+def braking_value_function(scenario: KukaScenario, robot: KukaIiwa | None = None) -> BrakingValueFunction:
+    """The certified braking value function V_b of the scenario."""
+    from svmpc.systems.cylinder_failure_set import CylinderFailureSet
+
+    robot = robot or KukaIiwa(scenario.arm.tool_offset)
+    return BrakingValueFunction(
+        robot,
+        CylinderFailureSet(scenario.cylinder),
+        np.array(scenario.arm.acceleration_lower),
+        np.array(scenario.arm.acceleration_upper),
+        np.array(scenario.arm.torque_limits),
+        control_dt=scenario.task.time_step,
+    )
