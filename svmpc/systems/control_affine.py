@@ -74,23 +74,32 @@ class ControlAffineSystem(abc.ABC):
     def dynamics(self, state: Any, control: Any, xp: Any = np) -> Any:
         """x' = f(x) + G(x) u_eff with saturation applied."""
         control = self.effective_control(state, control, xp)
-        return self.drift(state, xp) + self.control_matrix(state, xp) @ control
+        matrix = self.control_matrix(state, xp)
+        return self.drift(state, xp) + xp.matmul(matrix, control[..., None])[..., 0]
 
     def clamp_saturated(self, state: np.ndarray) -> np.ndarray:
         """Project saturated axes back into their limits (used after an integration step)."""
         for axis in self.saturated_axes:
-            state[axis.state_index] = min(max(state[axis.state_index], axis.lower), axis.upper)
+            state[..., axis.state_index] = np.clip(state[..., axis.state_index], axis.lower, axis.upper)
         return state
 
     def hamiltonian_maximizer(self, state: np.ndarray, costate: np.ndarray) -> np.ndarray:
-        """The control maximising costate . f(x, u) over the box (bang-bang, 0 on ties)."""
-        direction = np.asarray(costate) @ self.control_matrix(np.asarray(state))
+        """The control maximising costate . f(x, u) over the box (bang-bang, 0 on ties).
+
+        Works on one state or a batch (leading axes broadcast).
+        """
+        costate = np.asarray(costate, dtype=float)
+        matrix = self.control_matrix(np.asarray(state, dtype=float))
+        direction = np.matmul(costate[..., None, :], matrix)[..., 0, :]
         return np.where(
             direction > 0.0, self.control_upper, np.where(direction < 0.0, self.control_lower, 0.0)
         )
 
     def rk4_step(self, state: np.ndarray, control: np.ndarray, dt: float, substeps: int = 1) -> np.ndarray:
-        """Integrate with classical Runge-Kutta 4 under zero-order-hold control, then clamp."""
+        """Integrate with classical Runge-Kutta 4 under zero-order-hold control, then clamp.
+
+        ``state`` may be one state or a batch (N, state_dim) with controls (N, control_dim).
+        """
         x = np.array(state, dtype=float)
         h = dt / substeps
         for _ in range(substeps):

@@ -1,0 +1,145 @@
+"""Run an HJ avoid computation until the value function stops changing.
+
+hj_reachability integrates the avoid variational inequality backward in time
+(value postprocessor ``min(V, l)``) but has no notion of convergence.  This
+module advances it in chunks of ``check_interval`` simulated seconds and stops
+when ``max|V(t + chunk) - V(t)| / chunk`` falls below ``tolerance``.  Reaching
+``max_time`` first yields a report with ``converged = False``; callers must not
+present such a V as converged.
+"""
+
+from __future__ import annotations
+
+import functools
+import time as wall_clock
+from dataclasses import asdict, dataclass
+
+import hj_reachability as hj
+import jax
+import jax.numpy as jnp
+import numpy as np
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+from svmpc.safety.grid_spec import GridSpec
+from svmpc.safety.hj_dynamics import HjAvoidDynamics
+from svmpc.systems.control_affine import ControlAffineSystem
+
+
+@dataclass(frozen=True)
+class ConvergenceSettings:
+    """Accuracy scheme and stopping rule of the converged solve."""
+
+    accuracy: str = "low"
+    tolerance: float = 1e-3
+    max_time: float = 12.0
+    check_interval: float = 0.1
+
+
+@dataclass(frozen=True)
+class ConvergenceReport:
+    """What the solve did: simulated time, solver steps, final residual, wall time."""
+
+    converged: bool
+    simulated_time: float
+    solver_steps: int
+    residual: float
+    tolerance: float
+    wall_time: float
+    safe_fraction: float
+    accuracy: str
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    def summary(self) -> str:
+        state = "converged" if self.converged else "NOT CONVERGED"
+        return (
+            f"{state}: simulated {self.simulated_time:.2f} s in {self.solver_steps} steps, "
+            f"residual max|dV|/dt = {self.residual:.2e} (tolerance {self.tolerance:.0e}), "
+            f"wall {self.wall_time:.1f} s, safe fraction {100 * self.safe_fraction:.1f}% "
+            f"[accuracy '{self.accuracy}']"
+        )
+
+
+def hj_grid(spec: GridSpec) -> hj.Grid:
+    """The hj_reachability grid matching ``spec``."""
+    periodic = tuple(i for i, p in enumerate(spec.periodic) if p)
+    domain = hj.sets.Box(jnp.asarray(spec.lower, jnp.float32), jnp.asarray(spec.upper, jnp.float32))
+    if periodic:
+        return hj.Grid.from_lattice_parameters_and_boundary_conditions(
+            domain, spec.shape, periodic_dims=periodic
+        )
+    return hj.Grid.from_lattice_parameters_and_boundary_conditions(domain, spec.shape)
+
+
+@functools.partial(jax.jit, static_argnames=("dynamics",))
+def _advance(solver_settings, dynamics, grid, time, values, target_time):
+    """Integrate from ``time`` to ``target_time`` (< time); return values and step count."""
+
+    def not_done(carry):
+        return jnp.abs(target_time - carry[0]) > 0
+
+    def one_step(carry):
+        t, v, n = carry
+        t, v = solver_settings.time_integrator(solver_settings, dynamics, grid, t, v, target_time)
+        return t, v, n + 1
+
+    _, values, steps = jax.lax.while_loop(not_done, one_step, (time, values, jnp.int32(0)))
+    return values, steps
+
+
+def solve_converged_avoid(
+    system: ControlAffineSystem,
+    spec: GridSpec,
+    failure_margin: np.ndarray,
+    settings: ConvergenceSettings,
+    progress: bool = True,
+) -> tuple[np.ndarray, ConvergenceReport]:
+    """Converged safety value V_s on ``spec`` for failure margin values l at its nodes."""
+    grid = hj_grid(spec)
+    target = jnp.asarray(failure_margin, dtype=jnp.float32)
+    solver_settings = hj.SolverSettings.with_accuracy(
+        settings.accuracy, value_postprocessor=lambda t, v: jnp.minimum(v, target)
+    )
+    dynamics = HjAvoidDynamics(system)
+    values = target
+    simulated, steps, residual, converged = 0.0, 0, float("inf"), False
+    start = wall_clock.perf_counter()
+    with Progress(
+        TextColumn("[bold]HJ value[/bold]"),
+        BarColumn(),
+        TextColumn("t = {task.completed:.2f}/{task.total:.0f} s"),
+        TextColumn("residual {task.fields[residual]}"),
+        TimeElapsedColumn(),
+        disable=not progress,
+        transient=False,
+    ) as bar:
+        task = bar.add_task("solve", total=settings.max_time, residual="-")
+        while simulated < settings.max_time - 1e-9:
+            chunk = min(settings.check_interval, settings.max_time - simulated)
+            new_values, chunk_steps = _advance(
+                solver_settings, dynamics, grid, jnp.float32(-simulated), values,
+                jnp.float32(-(simulated + chunk)),
+            )
+            residual = float(jnp.max(jnp.abs(new_values - values))) / chunk
+            values = new_values
+            simulated += chunk
+            steps += int(chunk_steps)
+            bar.update(task, completed=simulated, residual=f"{residual:.2e}")
+            if not np.isfinite(residual):
+                break
+            if residual < settings.tolerance:
+                converged = True
+                break
+    values_np = np.asarray(values, dtype=np.float32)
+    report = ConvergenceReport(
+        converged=converged,
+        simulated_time=round(simulated, 6),
+        solver_steps=steps,
+        residual=residual,
+        tolerance=settings.tolerance,
+        wall_time=wall_clock.perf_counter() - start,
+        safe_fraction=float(np.mean(values_np >= 0.0)),
+        accuracy=settings.accuracy,
+    )
+    return values_np, report

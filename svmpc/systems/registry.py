@@ -1,0 +1,38 @@
+"""Rebuild a system from the plain description stored in artifacts."""
+
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+from svmpc.config.dubins_scenario import VehicleConfig
+from svmpc.errors import ArtifactError
+from svmpc.systems.control_affine import ControlAffineSystem
+from svmpc.systems.double_integrator import DoubleIntegrator
+from svmpc.systems.dubins_car import DubinsCar
+
+
+def describe_system(system: ControlAffineSystem) -> dict[str, Any]:
+    """A JSON-compatible description from which :func:`system_from_description` rebuilds it."""
+    if isinstance(system, DubinsCar):
+        v = system.vehicle
+        return {"kind": "dubins_car", "params": {
+            "max_turn_rate": v.max_turn_rate, "max_acceleration": v.max_acceleration,
+            "min_speed": v.min_speed, "max_speed": v.max_speed}}
+    if isinstance(system, DoubleIntegrator):
+        return {"kind": "double_integrator", "params": {
+            "max_acceleration": system.max_acceleration, "max_speed": system.max_speed,
+            "wall": system.wall}}
+    raise ArtifactError(f"cannot describe system of type {type(system).__name__}")
+
+
+def system_from_description(description: Mapping[str, Any]) -> ControlAffineSystem:
+    """Inverse of :func:`describe_system`."""
+    kind, params = description.get("kind"), description.get("params", {})
+    try:
+        if kind == "dubins_car":
+            return DubinsCar(VehicleConfig(**params))
+        if kind == "double_integrator":
+            return DoubleIntegrator(**params)
+    except TypeError as exc:
+        raise ArtifactError(f"artifact describes system '{kind}' with bad parameters: {exc}") from None
+    raise ArtifactError(f"artifact names an unknown system kind {kind!r}")

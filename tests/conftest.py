@@ -1,0 +1,26 @@
+"""Shared fixtures: a coarse-grid Dubins scenario and its converged value function.
+
+The coarse grid keeps the suite fast; it is the same code path as the default
+50x50x50x30 grid.  Computed once per test session.
+"""
+
+import dataclasses
+
+import pytest
+
+from svmpc.config import load_dubins_scenario
+from svmpc.safety.dubins_value import compute_dubins_value
+
+COARSE_SHAPE = (31, 31, 31, 15)
+
+
+@pytest.fixture(scope="session")
+def coarse_dubins_scenario():
+    scenario = load_dubins_scenario()
+    grid = dataclasses.replace(scenario.value_grid, shape=COARSE_SHAPE)
+    return dataclasses.replace(scenario, value_grid=grid, name="dubins-coarse-test")
+
+
+@pytest.fixture(scope="session")
+def coarse_dubins_value(coarse_dubins_scenario):
+    return compute_dubins_value(coarse_dubins_scenario, progress=False)
