@@ -1,0 +1,48 @@
+"""Figure 2 of the paper: 3D end-effector paths of each method around the cylinder."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+if TYPE_CHECKING:
+    from svmpc.studies.kuka_study import StudyResult
+
+_COLOURS = {"baseline": "tab:red"}
+
+
+def plot_ee_trajectories(result: "StudyResult", path: Path, highlight: int = 0) -> None:
+    """All trials faint, trial ``highlight`` bold, the cylinder and the goal."""
+    fig = plt.figure(figsize=(7, 6))
+    ax = fig.add_subplot(projection="3d")
+    cyl = result.scenario.cylinder
+    theta, z = np.meshgrid(np.linspace(0, 2 * np.pi, 40), np.linspace(cyl.z_min, cyl.z_max, 2))
+    ax.plot_surface(
+        cyl.center[0] + cyl.radius * np.cos(theta), cyl.center[1] + cyl.radius * np.sin(theta), z,
+        color="grey", alpha=0.3, linewidth=0,
+    )
+    for method, trials in result.trials.items():
+        colour = _COLOURS.get(method, "tab:blue")
+        for r in trials:
+            p = np.array(r.ee_path)
+            bold = r.trial == highlight
+            ax.plot(p[:, 0], p[:, 1], p[:, 2], color=colour, alpha=1.0 if bold else 0.2,
+                    linewidth=2.0 if bold else 0.8, label=method if bold else None)
+            if bold:
+                ax.scatter(*p[0], color=colour, marker="o")
+    goal = result.scenario.task.goal
+    ax.scatter(*goal, color="green", marker="*", s=150, label="goal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_zlabel("z (m)")
+    ax.set_title("End-effector paths around the cylinder")
+    ax.legend(loc="upper left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
