@@ -26,9 +26,9 @@ def arm_settings(scenario: KukaScenario, **overrides: float) -> MpcSettings:
         horizon=scenario.task.planning_horizon,
         time_step=scenario.task.time_step,
         max_sqp_iterations=2,
-        max_qp_iterations=200,
-        constraint_tolerance=1e-3,
-        value_margin=0.0,
+        max_qp_iterations=50,
+        constraint_tolerance=5e-3,
+        value_margin=0.01,
         value_scale=100.0,
     )
     base.update(overrides)

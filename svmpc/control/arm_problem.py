@@ -56,10 +56,25 @@ class ArmGoalTask:
 class ArmRowScaling:
     """Row multipliers for CSQP conditioning (violations are reported unscaled)."""
 
-    acceleration: float = 1.0
-    torque: float = 1.0
+    # ~ diag M(q) at the nominal posture: makes the rows' Jacobian in u near identity
+    acceleration: tuple[float, ...] | float = (1.765, 2.587, 0.494, 0.537, 0.013, 0.009)
+    torque: float = 0.1
     cylinder: float = 10.0
     limits: float = 1.0
+
+
+@dataclass(frozen=True)
+class ArmMargins:
+    """Back-offs of the MPC's rows from the true limits (the plant is finer than the Euler model).
+
+    Cylinder rows require d >= ``cylinder`` m; speed rows |v| <= ``speed_fraction`` v_max;
+    acceleration rows use ``acceleration_fraction`` of the box.  Success in the study
+    is judged against the true limits.
+    """
+
+    cylinder: float = 0.01
+    speed_fraction: float = 0.98
+    acceleration_fraction: float = 0.97
 
 
 class CylinderResidual(crocoddyl.ResidualModelAbstract):
@@ -125,7 +140,9 @@ class ArmProblemBuilder:
         acceleration_upper: np.ndarray,
         torque_limits: np.ndarray,
         scaling: ArmRowScaling | None = None,
+        margins: ArmMargins | None = None,
     ) -> None:
+        self.margins = margins or ArmMargins()
         self.robot = robot
         self.failure = failure
         self.a_lo = np.asarray(acceleration_lower, dtype=float)
@@ -199,11 +216,12 @@ class ArmProblemBuilder:
             manager.addConstraint(
                 "a_acceleration",
                 crocoddyl.ConstraintModelResidual(
-                    self.state, _scaled(acc, s.acceleration, self.state, nu, NQ), s.acceleration * self.a_lo,
-                    s.acceleration * self.a_hi,
+                    self.state, _scaled(acc, s.acceleration, self.state, nu, NQ),
+                    np.asarray(s.acceleration) * self.a_lo * self.margins.acceleration_fraction,
+                    np.asarray(s.acceleration) * self.a_hi * self.margins.acceleration_fraction,
                 ),
             )
-            scales.append(np.full(NQ, s.acceleration))
+            scales.append(np.broadcast_to(np.asarray(s.acceleration, dtype=float), (NQ,)).copy())
             tau = crocoddyl.ResidualModelControl(self.state, nu)
             manager.addConstraint(
                 "b_torque",
@@ -218,13 +236,14 @@ class ArmProblemBuilder:
             manager.addConstraint(
                 "c_cylinder",
                 crocoddyl.ConstraintModelResidual(
-                    self.state, cyl, np.zeros(1), np.full(1, np.inf)
+                    self.state, cyl, np.full(1, s.cylinder * self.margins.cylinder), np.full(1, np.inf)
                 ),
             )
             scales.append(np.full(1, s.cylinder))
             limits = crocoddyl.ResidualModelState(self.state, np.zeros(NX), nu)
-            lo = np.concatenate([self.robot.q_lower, -self.robot.v_max])
-            hi = np.concatenate([self.robot.q_upper, self.robot.v_max])
+            v_max = self.margins.speed_fraction * self.robot.v_max
+            lo = np.concatenate([self.robot.q_lower, -v_max])
+            hi = np.concatenate([self.robot.q_upper, v_max])
             manager.addConstraint(
                 "d_limits",
                 crocoddyl.ConstraintModelResidual(
@@ -288,10 +307,10 @@ class ArmProblemBuilder:
 class _Scaled(crocoddyl.ResidualModelAbstract):
     """s * r(x, u) for a wrapped residual (row scaling for CSQP)."""
 
-    def __init__(self, inner: Any, scale: float, state: Any, nu: int, nr: int):
+    def __init__(self, inner: Any, scale: Any, state: Any, nu: int, nr: int):
         crocoddyl.ResidualModelAbstract.__init__(self, state, nr, nu, True, True, True)
         self.inner = inner
-        self.scale = float(scale)
+        self.scale = np.broadcast_to(np.asarray(scale, dtype=float), (nr,)).copy()
 
     def calc(self, data: Any, x: np.ndarray, u: np.ndarray | None = None) -> None:
         if u is None:
@@ -305,8 +324,8 @@ class _Scaled(crocoddyl.ResidualModelAbstract):
             self.inner.calcDiff(data.inner, x)
         else:
             self.inner.calcDiff(data.inner, x, u)
-        data.Rx = self.scale * np.asarray(data.inner.Rx).reshape(self.nr, -1)
-        data.Ru = self.scale * np.asarray(data.inner.Ru).reshape(self.nr, -1)
+        data.Rx = self.scale[:, None] * np.asarray(data.inner.Rx).reshape(self.nr, -1)
+        data.Ru = self.scale[:, None] * np.asarray(data.inner.Ru).reshape(self.nr, -1)
 
     def createData(self, collector: Any) -> Any:
         return _ScaledData(self, collector)
@@ -320,4 +339,4 @@ class _ScaledData(crocoddyl.ResidualDataAbstract):
 
 def _scaled(inner: Any, scale: float, state: Any, nu: int, nr: int) -> Any:
     """The residual itself when scale == 1 (stays in C++), else a scaling wrapper."""
-    return inner if scale == 1.0 else _Scaled(inner, scale, state, nu, nr)
+    return inner if np.all(np.asarray(scale) == 1.0) else _Scaled(inner, scale, state, nu, nr)

@@ -1,0 +1,82 @@
+"""The braking safe set: gradient, and soundness by simulating the braking policy."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from svmpc.config.kuka_scenario import load_kuka_scenario
+from svmpc.control.arm_controllers import braking_value_function
+from svmpc.safety.value_function import SafetyValueFunction
+from svmpc.systems.kuka_iiwa import KukaIiwa
+
+
+@pytest.fixture(scope="module")
+def setup():
+    scenario = load_kuka_scenario()
+    robot = KukaIiwa()
+    return scenario, robot, braking_value_function(scenario, robot)
+
+
+def _sample(robot: KukaIiwa, rng: np.random.Generator, n: int) -> np.ndarray:
+    q = rng.uniform(0.8 * robot.q_lower, 0.8 * robot.q_upper, (n, 6))
+    q[:, 0] = rng.uniform(-1.2, 1.2, n)
+    q[:, 1] = rng.uniform(0.2, 1.0, n)
+    q[:, 3] = rng.uniform(-1.6, -0.6, n)
+    v = rng.uniform(-0.9 * robot.v_max, 0.9 * robot.v_max, (n, 6))
+    return np.hstack([q, v])
+
+
+def test_implements_protocol(setup) -> None:
+    _, _, value = setup
+    assert isinstance(value, SafetyValueFunction) and value.state_dim == 12
+
+
+def test_gradient_matches_finite_differences(setup) -> None:
+    _, robot, value = setup
+    rng = np.random.default_rng(3)
+    checked = 0
+    for x in _sample(robot, rng, 20):
+        v, g = value.value_and_gradient(x)
+        eps = 1e-6
+        fd = np.array([(value.value(x + eps * e) - value.value(x - eps * e)) / (2 * eps) for e in np.eye(12)])
+        if np.max(np.abs(fd)) > 1e3:  # straddles a kink of the min (rare)
+            continue
+        np.testing.assert_allclose(g, fd, atol=1e-4)
+        checked += 1
+    assert checked >= 15
+
+
+def test_braking_is_sound_by_simulation(setup) -> None:
+    """From sampled states with V_b >= 0, the braking policy on the true plant never fails."""
+    scenario, robot, value = setup
+    rng = np.random.default_rng(4)
+    kept = 0
+    for x in _sample(robot, rng, 200):
+        if value.value(x) < 0.0:
+            continue
+        kept += 1
+        # soundness condition: the torque limits realise braking along the way
+        assert value.torque_margin(x) >= 0.0
+        state = x.copy()
+        for _ in range(60):
+            tau = value.safe_control(state)
+            state = robot.step(state, tau, scenario.task.time_step, 10)
+            d = value.failure.signed_distance(robot.ee_position(state[:6]))
+            assert d > -1e-3
+            assert np.all(state[:6] >= robot.q_lower - 1e-3) and np.all(state[:6] <= robot.q_upper + 1e-3)
+        assert np.max(np.abs(state[6:])) < 0.05  # at rest
+        if kept >= 12:
+            break
+    assert kept >= 12
+
+
+def test_value_negative_inside_cylinder(setup) -> None:
+    scenario, robot, value = setup
+    # find a configuration with the end effector inside the cylinder
+    rng = np.random.default_rng(5)
+    for x in _sample(robot, rng, 2000):
+        if value.failure.contains(robot.ee_position(x[:6])):
+            assert value.value(x) < 0.0
+            return
+    pytest.skip("no sample inside the cylinder")

@@ -1,0 +1,103 @@
+"""The iiwa model, the scenario file and the cylinder residual."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from svmpc.config.kuka_scenario import load_kuka_scenario, parse_kuka_scenario
+from svmpc.config.toml_fields import read_toml
+from svmpc.errors import ConfigError
+from svmpc.systems.cylinder_failure_set import CylinderFailureSet
+from svmpc.systems.kuka_iiwa import KukaIiwa
+
+
+@pytest.fixture(scope="module")
+def robot() -> KukaIiwa:
+    return KukaIiwa()
+
+
+def test_model_has_six_dof_and_datasheet_limits(robot: KukaIiwa) -> None:
+    assert robot.model.nq == 6 and robot.model.nv == 6
+    np.testing.assert_allclose(robot.torque_limits, [320, 320, 176, 176, 110, 40])
+    np.testing.assert_allclose(np.degrees(robot.q_upper), [170, 120, 170, 120, 170, 120])
+    np.testing.assert_allclose(np.degrees(robot.q_lower), [-170, -120, -170, -120, -170, -120])
+    np.testing.assert_allclose(np.degrees(robot.v_max), [85, 85, 100, 75, 130, 135])
+    # upright arm: the end effector sits on the base axis at the summed link heights
+    p = robot.ee_position(np.zeros(6))
+    assert abs(p[0]) < 1e-9 and abs(p[1]) < 1e-9 and p[2] == pytest.approx(1.261, abs=1e-3)
+
+
+def test_fk_jacobian_matches_finite_differences(robot: KukaIiwa) -> None:
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        q = rng.uniform(robot.q_lower, robot.q_upper)
+        _, jac = robot.ee_position_jacobian(q)
+        eps = 1e-6
+        fd = np.column_stack(
+            [(robot.ee_position(q + eps * e) - robot.ee_position(q - eps * e)) / (2 * eps) for e in np.eye(6)]
+        )
+        np.testing.assert_allclose(jac, fd, atol=1e-6)
+
+
+def test_cylinder_signed_distance_and_gradient() -> None:
+    cyl = load_kuka_scenario().cylinder
+    f = CylinderFailureSet(cyl)
+    cx, cy = cyl.center
+    assert f.signed_distance(np.array([cx + cyl.radius + 0.1, cy, 0.5])) == pytest.approx(0.1)
+    assert f.signed_distance(np.array([cx, cy, 0.5])) < 0.0
+    above = np.array([cx + cyl.radius + 0.3, cy, cyl.z_max + 0.4])
+    assert f.signed_distance(above) == pytest.approx(0.5)
+    rng = np.random.default_rng(2)
+    for _ in range(20):
+        p = np.array([cx, cy, 0.5]) + rng.uniform(-0.5, 0.5, 3)
+        d, g = f.signed_distance_and_gradient(p)
+        eps = 1e-7
+        fd = np.array([(f.signed_distance(p + eps * e) - f.signed_distance(p - eps * e)) / (2 * eps) for e in np.eye(3)])
+        np.testing.assert_allclose(g, fd, atol=1e-5)
+
+
+def test_cylinder_residual_derivatives_match_finite_differences(robot: KukaIiwa) -> None:
+    import crocoddyl
+
+    from svmpc.control.arm_problem import CylinderResidual
+
+    scenario = load_kuka_scenario()
+    state = crocoddyl.StateMultibody(robot.model)
+    residual = CylinderResidual(state, 6, robot, CylinderFailureSet(scenario.cylinder), scale=10.0)
+    collector = crocoddyl.DataCollectorMultibody(robot.model.createData())
+    data = residual.createData(collector)
+    x = np.array([-0.3, 0.6, 0.1, -1.2, 0.1, 0.8, 0.5, 0, 0, 0, 0, 0])
+    residual.calc(data, x, np.zeros(6))
+    residual.calcDiff(data, x, np.zeros(6))
+    rx = np.array(data.Rx).reshape(-1)
+    fd = np.zeros(12)
+    for i in range(12):
+        e = np.zeros(12)
+        e[i] = 1e-6
+        residual.calc(data, x + e, np.zeros(6))
+        up = float(data.r[0])
+        residual.calc(data, x - e, np.zeros(6))
+        fd[i] = (up - float(data.r[0])) / 2e-6
+    np.testing.assert_allclose(rx, fd, atol=1e-5)
+
+
+def test_scenario_defaults_and_validation() -> None:
+    s = load_kuka_scenario()
+    assert s.task.duration == 1.0 and s.task.time_step == 0.01 and s.task.planning_horizon == 15
+    assert s.task.steps == 100
+    raw = read_toml(__import__("pathlib").Path(s.source))
+    raw["arm"]["torque_limits"] = [400.0, 320, 176, 176, 110, 40]
+    with pytest.raises(ConfigError, match="torque_limits"):
+        parse_kuka_scenario(raw)
+    raw = read_toml(__import__("pathlib").Path(s.source))
+    raw["cylinder"]["colour"] = "red"
+    with pytest.raises(ConfigError, match="unknown field"):
+        parse_kuka_scenario(raw)
+    raw = read_toml(__import__("pathlib").Path(s.source))
+    raw["arm"]["acceleration_lower"][0] = 1.0
+    with pytest.raises(ConfigError, match="lower < 0 < upper"):
+        parse_kuka_scenario(raw)
+    assert math.isfinite(s.cylinder.radius)
