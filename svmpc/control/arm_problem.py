@@ -114,13 +114,23 @@ class ValueResidual(crocoddyl.ResidualModelAbstract):
         crocoddyl.ResidualModelAbstract.__init__(self, state, 1, nu, True, True, False)
         self.scale = float(scale)
         self.value_function = value_function
+        self._key: bytes | None = None
+        self._cached: tuple[float, np.ndarray] = (0.0, np.zeros(NX))
+
+    def _evaluate(self, x: np.ndarray) -> tuple[float, np.ndarray]:
+        # calcDiff follows calc at the same x: evaluate V and its gradient once
+        x = np.asarray(x, dtype=float)
+        key = x.tobytes()
+        if key != self._key:
+            value, grad = self.value_function.value_and_gradient(x, extrapolate=True)
+            self._key, self._cached = key, (float(value), np.asarray(grad, dtype=float))
+        return self._cached
 
     def calc(self, data: Any, x: np.ndarray, u: np.ndarray | None = None) -> None:
-        data.r[0] = self.scale * self.value_function.value_and_gradient(np.asarray(x), extrapolate=True)[0]
+        data.r[0] = self.scale * self._evaluate(x)[0]
 
     def calcDiff(self, data: Any, x: np.ndarray, u: np.ndarray | None = None) -> None:
-        _, grad = self.value_function.value_and_gradient(np.asarray(x), extrapolate=True)
-        data.Rx = self.scale * np.asarray(grad, dtype=float).reshape(1, NX)
+        data.Rx = self.scale * self._evaluate(x)[1].reshape(1, NX)
 
     def createData(self, collector: Any) -> Any:
         return crocoddyl.ResidualDataAbstract(self, collector)
