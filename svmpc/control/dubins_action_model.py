@@ -68,6 +68,7 @@ class DubinsActionModel(crocoddyl.ActionModelAbstract):
         path_rows: bool,
         speed_rows: bool,
         value_row: TerminalValueRow | None = None,
+        path_margin: float = 0.0,
     ):
         names: list[str] = []
         scales: list[float] = []
@@ -90,13 +91,14 @@ class DubinsActionModel(crocoddyl.ActionModelAbstract):
         if path_rows:
             names += ["wall_x", "wall_y"]
             scales += [scaling.wall, scaling.wall]
-            lower += [arena.x_min * scaling.wall, arena.y_min * scaling.wall]
-            upper += [arena.x_max * scaling.wall, arena.y_max * scaling.wall]
+            m = path_margin
+            lower += [(arena.x_min + m) * scaling.wall, (arena.y_min + m) * scaling.wall]
+            upper += [(arena.x_max - m) * scaling.wall, (arena.y_max - m) * scaling.wall]
             self._obstacle_row = len(names)
             for index, _ in enumerate(obstacles):
                 names.append(f"obstacle_{index}")
                 scales.append(scaling.obstacle)
-                lower.append(0.0)
+                lower.append(path_margin * scaling.obstacle)
                 upper.append(math.inf)
         self._value_row = len(names) if value_row is not None else -1
         if value_row is not None:

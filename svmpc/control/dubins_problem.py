@@ -22,14 +22,31 @@ class DubinsProblemBuilder:
     state_dim = 4
     control_dim = 2
 
-    def __init__(self, car: DubinsCar, failure_set: PlanarFailureSet, scaling: ConstraintScaling | None = None):
+    def __init__(
+        self,
+        car: DubinsCar,
+        failure_set: PlanarFailureSet,
+        scaling: ConstraintScaling | None = None,
+        path_margin: float = 0.01,
+    ):
+        """``path_margin`` (m) tightens l(x) >= 0 to l(x) >= path_margin on planned nodes.
+
+        A plan that rides an obstacle's boundary (the constraint active) would
+        otherwise let the plant cross it by the Euler-model vs RK4-plant mismatch
+        plus the solver tolerance (measured: about 1e-3 m).
+        """
+        if not 0.0 <= path_margin < 0.5:
+            raise ConfigError(f"path_margin must be in [0, 0.5) m, got {path_margin}")
         self.car = car
         self.failure_set = failure_set
         self.scaling = scaling or ConstraintScaling()
+        self.path_margin = float(path_margin)
 
     @classmethod
-    def from_scenario(cls, scenario: DubinsScenario, scaling: ConstraintScaling | None = None) -> "DubinsProblemBuilder":
-        return cls(DubinsCar(scenario.vehicle), PlanarFailureSet.from_scenario(scenario), scaling)
+    def from_scenario(
+        cls, scenario: DubinsScenario, scaling: ConstraintScaling | None = None, path_margin: float = 0.01
+    ) -> "DubinsProblemBuilder":
+        return cls(DubinsCar(scenario.vehicle), PlanarFailureSet.from_scenario(scenario), scaling, path_margin)
 
     def check_state(self, state: Any) -> np.ndarray:
         return self.car.check_state(state)
@@ -53,7 +70,7 @@ class DubinsProblemBuilder:
         def node(**kwargs: Any) -> DubinsActionModel:
             return DubinsActionModel(
                 self.car.vehicle, self.failure_set.arena, self.failure_set.obstacles, task, time_step,
-                self.scaling, **kwargs,
+                self.scaling, path_margin=self.path_margin, **kwargs,
             )
 
         first = node(terminal=False, control_rows=True, path_rows=False, speed_rows=False)
