@@ -19,8 +19,9 @@ _COLOURS = {"baseline": "tab:red"}
 
 def plot_ee_trajectories(result: "StudyResult", path: Path, highlight: int = 0) -> None:
     """All trials faint, trial ``highlight`` bold, the cylinder and the goal."""
-    fig = plt.figure(figsize=(7, 6))
-    ax = fig.add_subplot(projection="3d")
+    fig = plt.figure(figsize=(12, 5.5))
+    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    top = fig.add_subplot(1, 2, 2)
     cyl = result.scenario.cylinder
     theta, z = np.meshgrid(np.linspace(0, 2 * np.pi, 40), np.linspace(cyl.z_min, cyl.z_max, 2))
     ax.plot_surface(
@@ -34,14 +35,22 @@ def plot_ee_trajectories(result: "StudyResult", path: Path, highlight: int = 0) 
             bold = r.trial == highlight
             ax.plot(p[:, 0], p[:, 1], p[:, 2], color=colour, alpha=1.0 if bold else 0.2,
                     linewidth=2.0 if bold else 0.8, label=method if bold else None)
+            top.plot(p[:, 0], p[:, 1], color=colour, alpha=1.0 if bold else 0.2, linewidth=2.0 if bold else 0.8)
             if bold:
                 ax.scatter(*p[0], color=colour, marker="o")
+                top.scatter(p[0, 0], p[0, 1], color=colour, marker="o")
     goal = result.scenario.task.goal
     ax.scatter(*goal, color="green", marker="*", s=150, label="goal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")
     ax.set_title("End-effector paths around the cylinder")
+    top.add_patch(plt.Circle(cyl.center, cyl.radius, color="grey", alpha=0.4))
+    top.scatter(goal[0], goal[1], color="green", marker="*", s=150)
+    top.set_aspect("equal")
+    top.set_xlabel("x (m)")
+    top.set_ylabel("y (m)")
+    top.set_title("Top view (trial %d bold)" % highlight)
     ax.legend(loc="upper left")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
