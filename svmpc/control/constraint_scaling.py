@@ -3,8 +3,10 @@
 CSQP's ADMM QP converges slowly when constraint rows have very different
 magnitudes.  Measured (stack-facts): an unscaled value-function row stalled the
 QP near 1000 iterations; the value row x100 and obstacle rows x10 brought it to
-about 25.  Here (Dubins, default cost) control rows x0.1 halved the QP
-iterations of the baseline against x1 and x10 made them worse.  Each row g_i(x) in [lb_i, ub_i] is passed as s_i g_i in [s_i lb_i, s_i ub_i];
+about 25.  Measured here (Dubins, default cost, coarse HJ grid): control rows
+x0.1 halved the baseline's QP iterations against x1 (x10 was worse); wall and
+obstacle rows x1 beat x3 and x10 (h = 20 p95 4.3 vs 6.5 ms; h = 40 median QP
+iterations 150 vs 463), so the defaults differ from stack-facts' x10.  Each row g_i(x) in [lb_i, ub_i] is passed as s_i g_i in [s_i lb_i, s_i ub_i];
 violations are always reported back in unscaled units.  The value row's
 scale (x100) is a controller setting (:class:`svmpc.control.settings.MpcSettings`),
 as it is the same for every system.
@@ -21,8 +23,8 @@ from svmpc.errors import ConfigError
 class ConstraintScaling:
     """Multipliers of each constraint family (all strictly positive)."""
 
-    obstacle: float = 10.0
-    wall: float = 10.0
+    obstacle: float = 1.0
+    wall: float = 1.0
     speed: float = 1.0
     control: float = 0.1
 
