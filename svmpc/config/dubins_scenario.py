@@ -13,7 +13,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping
@@ -92,6 +92,17 @@ class ValueGridConfig:
 
 
 @dataclass(frozen=True)
+class MpcConfig:
+    """Controller settings shared by SV-MPC and the baseline (not part of the safety hash)."""
+
+    max_sqp_iterations: int = 3
+    max_qp_iterations: int = 200
+    constraint_tolerance: float = 1e-3
+    value_margin: float = 0.1
+    path_margin: float = 0.01
+
+
+@dataclass(frozen=True)
 class DubinsScenario:
     """A complete, validated Dubins-car scenario."""
 
@@ -101,6 +112,7 @@ class DubinsScenario:
     obstacles: tuple[CircleObstacle, ...]
     task: TaskConfig
     value_grid: ValueGridConfig
+    mpc: MpcConfig = MpcConfig()
     source: str = field(default="<memory>", compare=False)
 
     def to_dict(self) -> dict[str, Any]:
@@ -122,9 +134,7 @@ class DubinsScenario:
     def with_goal(self, goal: tuple[float, float]) -> "DubinsScenario":
         """A copy with another goal (the safety hash is unchanged)."""
         task = TaskConfig(goal=goal, duration=self.task.duration, time_step=self.task.time_step)
-        return DubinsScenario(
-            self.name, self.vehicle, self.arena, self.obstacles, task, self.value_grid, self.source
-        )
+        return replace(self, task=task)
 
 
 def default_dubins_scenario_path() -> Path:
@@ -142,7 +152,7 @@ def parse_dubins_scenario(data: Mapping[str, Any], source: str = "<memory>") -> 
     """Validate parsed TOML (or artifact metadata) into a :class:`DubinsScenario`."""
     where = Path(source).name if source != "<memory>" else "scenario"
     reject_unknown_keys(
-        data, {"name", "vehicle", "arena", "obstacles", "task", "value_grid"}, where
+        data, {"name", "vehicle", "arena", "obstacles", "task", "value_grid", "mpc"}, where
     )
     name = data.get("name", "dubins")
     if not isinstance(name, str) or not name:
@@ -152,7 +162,28 @@ def parse_dubins_scenario(data: Mapping[str, Any], source: str = "<memory>") -> 
     obstacles = _parse_obstacles(data.get("obstacles", []), arena, f"{where}.obstacles")
     task = _parse_task(sub_table(data, "task", where), arena, f"{where}.task")
     grid = _parse_value_grid(sub_table(data, "value_grid", where), f"{where}.value_grid")
-    return DubinsScenario(name, vehicle, arena, obstacles, task, grid, source)
+    mpc = _parse_mpc(data.get("mpc", {}), f"{where}.mpc")
+    return DubinsScenario(name, vehicle, arena, obstacles, task, grid, mpc, source)
+
+
+def _parse_mpc(table: Any, where: str) -> MpcConfig:
+    if not isinstance(table, Mapping):
+        raise ConfigError(f"{where}: expected a table")
+    reject_unknown_keys(
+        table, {"max_sqp_iterations", "max_qp_iterations", "constraint_tolerance", "value_margin",
+                "path_margin"}, where,
+    )
+    default = MpcConfig()
+    return MpcConfig(
+        max_sqp_iterations=read_int(table, "max_sqp_iterations", where, minimum=1,
+                                    default=default.max_sqp_iterations),
+        max_qp_iterations=read_int(table, "max_qp_iterations", where, minimum=1,
+                                   default=default.max_qp_iterations),
+        constraint_tolerance=read_float(table, "constraint_tolerance", where, strictly_positive=True,
+                                        default=default.constraint_tolerance),
+        value_margin=read_float(table, "value_margin", where, minimum=0.0, default=default.value_margin),
+        path_margin=read_float(table, "path_margin", where, minimum=0.0, default=default.path_margin),
+    )
 
 
 def _parse_vehicle(table: Mapping[str, Any], where: str) -> VehicleConfig:

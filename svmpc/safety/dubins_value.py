@@ -6,13 +6,12 @@ import datetime
 import platform
 from importlib import metadata as package_metadata
 from pathlib import Path
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
 from svmpc.config.dubins_scenario import DubinsScenario, grid_bounds
 from svmpc.errors import ArtifactError, ConvergenceError
-from svmpc.safety.converged_solve import ConvergenceReport, ConvergenceSettings, solve_converged_avoid
 from svmpc.safety.grid_spec import GridSpec
 from svmpc.safety.grid_value_function import GridValueFunction
 from svmpc.safety.value_artifact import (
@@ -23,6 +22,9 @@ from svmpc.safety.value_artifact import (
 from svmpc.systems.dubins_car import DubinsCar
 from svmpc.systems.planar_failure_set import PlanarFailureSet
 from svmpc.systems.registry import describe_system
+
+if TYPE_CHECKING:  # the solver imports jax; loading an artifact must not
+    from svmpc.safety.converged_solve import ConvergenceReport
 
 DEFAULT_CACHE_DIR = Path("cache")
 
@@ -56,6 +58,8 @@ def compute_dubins_value(
     Raises ConvergenceError when the residual is still above tolerance at the
     time cap, unless ``allow_unconverged`` (then metadata says converged=False).
     """
+    from svmpc.safety.converged_solve import ConvergenceSettings, solve_converged_avoid
+
     spec = dubins_grid_spec(scenario)
     system = DubinsCar(scenario.vehicle)
     nodes = spec.node_states()

@@ -1,0 +1,1 @@
+"""Closed-loop simulation of controllers on plants, and the study metrics."""

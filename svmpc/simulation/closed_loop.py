@@ -1,0 +1,97 @@
+"""Closed-loop rollout of any controller on any plant.
+
+The controller plans from the measured state and returns the control to apply
+(and a record); the plant integrates the true dynamics over one control
+period; the failure margin l is checked on the simulated state after every
+step (and at the start).  Nothing here knows about a particular robot.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable, Protocol
+
+import numpy as np
+
+
+class Controller(Protocol):
+    """What the closed loop needs from a controller (e.g. :class:`svmpc.control.MpcController`)."""
+
+    records: list
+
+    def reset(self) -> None: ...
+
+    def step(self, state: np.ndarray) -> tuple[np.ndarray, Any]: ...
+
+
+@dataclass(frozen=True)
+class Plant:
+    """The simulated system: one control period of true dynamics and the failure margin."""
+
+    step: Callable[[np.ndarray, np.ndarray], np.ndarray]
+    failure_margin: Callable[[np.ndarray], float]
+    description: str = ""
+
+
+@dataclass(frozen=True)
+class RolloutResult:
+    """Executed trajectory, controls, per-step records and the safety outcome."""
+
+    states: np.ndarray
+    controls: np.ndarray
+    records: tuple
+    failed: bool
+    failure_step: int | None
+    min_margin: float
+    cost: float
+    metadata: dict = field(default_factory=dict)
+
+    @property
+    def fallback_count(self) -> int:
+        return sum(1 for r in self.records if getattr(r, "used_fallback", False))
+
+
+def run_closed_loop(
+    controller: Controller,
+    plant: Plant,
+    initial_state: np.ndarray,
+    steps: int,
+    running_cost: Callable[[np.ndarray, np.ndarray], float] | None = None,
+    stop_on_failure: bool = True,
+    before_step: Callable[[int, np.ndarray, Controller], None] | None = None,
+) -> RolloutResult:
+    """Run ``steps`` control periods from ``initial_state`` (the controller is reset first).
+
+    ``running_cost(x, u)`` is summed over the executed steps.  ``before_step`` is
+    called before each step (e.g. to swap the task mid-rollout).
+    """
+    controller.reset()
+    x = np.array(initial_state, dtype=float)
+    states, controls = [x.copy()], []
+    min_margin = float(plant.failure_margin(x))
+    failure_step = 0 if min_margin < 0.0 else None
+    cost = 0.0
+    for k in range(steps):
+        if failure_step is not None and stop_on_failure:
+            break
+        if before_step is not None:
+            before_step(k, x, controller)
+        u, _ = controller.step(x)
+        if running_cost is not None:
+            cost += float(running_cost(x, u))
+        x = plant.step(x, u)
+        states.append(x.copy())
+        controls.append(np.array(u, dtype=float))
+        margin = float(plant.failure_margin(x))
+        min_margin = min(min_margin, margin)
+        if margin < 0.0 and failure_step is None:
+            failure_step = k + 1
+    return RolloutResult(
+        states=np.array(states),
+        controls=np.array(controls).reshape(len(controls), -1),
+        records=tuple(controller.records),
+        failed=failure_step is not None,
+        failure_step=failure_step,
+        min_margin=min_margin,
+        cost=cost,
+    )

@@ -1,0 +1,96 @@
+"""The Dubins study's table (paper layout plus our extra columns) and output files."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+PAPER_TABLE = {
+    "SV-MPC (10)": ("100%", "93.62%"),
+    "SV-MPC (20)": ("100%", "-"),
+    "SV-MPC (40)": ("99%", "9.68%"),
+    "Baseline (10)": ("80%", "89.47%"),
+    "Baseline (20)": ("90%", "45.98%"),
+    "Baseline (40)": ("98%", "6.45%"),
+}
+
+
+def _percent(value: float | None) -> str:
+    return "-" if value is None or value != value else f"{100 * value:.1f}%"
+
+
+def table_rows(results: dict[str, Any]) -> tuple[list[str], list[list[str]]]:
+    """Header and rows of the table as strings."""
+    reference = results["config"]["reference"]
+    header = [
+        "Method", "Rollout success rate", f"% trajectories with higher cost than {reference}",
+        "Mean cost (m s, successful)", "Solve ms median / p95", "Fallback steps",
+        "Trials with a rejected plan", "Paper: success / higher cost",
+    ]
+    rows = []
+    for row in results["table"]:
+        share = row["higher_cost_than_reference"]
+        joint = row["jointly_successful_trials"]
+        paper = PAPER_TABLE.get(row["method"], ("?", "?"))
+        rows.append([
+            row["method"],
+            f"{_percent(row['success_rate'])} ({row['successes']}/{row['trials']})",
+            "-" if share is None else f"{_percent(share)} (of {joint})",
+            "-" if row["mean_cost_successful"] is None else f"{row['mean_cost_successful']:.3f}",
+            f"{row['solve_ms']['median']:.2f} / {row['solve_ms']['p95']:.2f}",
+            str(row["fallback_steps"]),
+            str(row["trials_with_rejected_plan"]),
+            f"{paper[0]} / {paper[1]}",
+        ])
+    return header, rows
+
+
+def markdown_table(results: dict[str, Any]) -> str:
+    """The table in Markdown, with a caption saying what was measured."""
+    header, rows = table_rows(results)
+    config = results["config"]
+    lines = [
+        f"Dubins study: {config['trials']} initial states drawn from V_s >= 0 (seed {config['seed']}), "
+        f"task horizon {results['scenario']['task']['duration']} s, dt {results['scenario']['task']['time_step']} s, "
+        f"scenario '{results['scenario']['name']}'. Plant: {results['plant']}. "
+        f"Cost: {results['cost_definition']}.",
+        "",
+        "| " + " | ".join(header) + " |",
+        "|" + "|".join("---" for _ in header) + "|",
+    ]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    return "\n".join(lines) + "\n"
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file and a rename."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    descriptor, temporary = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(descriptor, "w") as handle:
+            handle.write(text)
+        os.replace(temporary, path)
+    except BaseException:
+        if os.path.exists(temporary):
+            os.unlink(temporary)
+        raise
+
+
+def write_results(results: dict[str, Any], out_dir: Path) -> tuple[Path, Path]:
+    """``results.json`` and ``table.md`` in ``out_dir``."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    json_path, table_path = out_dir / "results.json", out_dir / "table.md"
+    write_text_atomic(json_path, json.dumps(results, indent=1, default=_json_default) + "\n")
+    write_text_atomic(table_path, markdown_table(results))
+    return json_path, table_path
+
+
+def _json_default(value: Any) -> Any:
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    if hasattr(value, "item"):
+        return value.item()
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
