@@ -9,7 +9,8 @@ import pytest
 
 from svmpc.config import load_dubins_scenario
 from svmpc.control import ControlSource, DubinsProblemBuilder, GoalDistanceCost, MpcController, MpcSettings
-from svmpc.control.closed_loop import run_dubins_rollout
+from svmpc.simulation.closed_loop import run_closed_loop
+from svmpc.simulation.dubins_plant import dubins_plant
 
 dubins_value = pytest.importorskip("svmpc.safety.dubins_value")
 
@@ -48,8 +49,8 @@ def _controller(scenario, builder, value_function, horizon=10):
 def test_short_horizon_baseline_fails_where_sv_mpc_does_not(scenario, builder, grid_value, x0):
     x0 = np.array(x0)
     assert grid_value.value(x0) > MARGIN
-    baseline = run_dubins_rollout(_controller(scenario, builder, None), builder.car, builder.failure_set, x0, 200)
-    sv_mpc = run_dubins_rollout(_controller(scenario, builder, grid_value), builder.car, builder.failure_set, x0, 200)
+    baseline = run_closed_loop(_controller(scenario, builder, None), dubins_plant(builder.car, builder.failure_set, 0.01), x0, 200)
+    sv_mpc = run_closed_loop(_controller(scenario, builder, grid_value), dubins_plant(builder.car, builder.failure_set, 0.01), x0, 200)
     assert baseline.failed
     assert not sv_mpc.failed and sv_mpc.min_margin > 0.0
 
@@ -72,7 +73,7 @@ def test_forced_failure_falls_back_to_grid_safe_policy(scenario, builder, grid_v
     controller_solver = controller.solver
     controller.solver = _Solver()
     x0 = np.array([-3.649, 2.215, 0.159, 0.931])
-    rollout = run_dubins_rollout(controller, builder.car, builder.failure_set, x0, 150)
+    rollout = run_closed_loop(controller, dubins_plant(builder.car, builder.failure_set, 0.01), x0, 150)
     sources = [r.source for r in rollout.records]
     assert sources.count(ControlSource.PLAN_TAIL) == controller.settings.horizon - 1
     assert sources[-1] is ControlSource.SAFE_CONTROL

@@ -9,7 +9,8 @@ import pytest
 
 from svmpc.config import load_dubins_scenario
 from svmpc.control import ControlSource, DubinsProblemBuilder, GoalDistanceCost, MpcController, MpcSettings
-from svmpc.control.closed_loop import run_dubins_rollout
+from svmpc.simulation.closed_loop import run_closed_loop
+from svmpc.simulation.dubins_plant import dubins_plant
 from svmpc.errors import StateError
 from test_control_doubles import BrakingValueFunction
 
@@ -87,8 +88,8 @@ def test_short_horizon_baseline_crashes_where_sv_mpc_stays_safe(wall_scenario, b
     """At full speed toward a wall the 0.1 s baseline sees the wall too late (braking needs 1.5 m)."""
     car, failure_set = builder.car, builder.failure_set
     x0 = np.array([0.0, 0.0, 0.0, 3.0])
-    baseline = run_dubins_rollout(_controller(builder), car, failure_set, x0, steps=200)
-    sv_mpc = run_dubins_rollout(_controller(builder, braking_value), car, failure_set, x0, steps=200)
+    baseline = run_closed_loop(_controller(builder), dubins_plant(car, failure_set, 0.01), x0, 200)
+    sv_mpc = run_closed_loop(_controller(builder, braking_value), dubins_plant(car, failure_set, 0.01), x0, 200)
     assert baseline.failed
     assert not sv_mpc.failed and sv_mpc.min_margin >= 0.0
 
@@ -116,7 +117,7 @@ def test_forced_solver_failure_uses_tail_then_safe_control(builder, braking_valu
     controller.solver = _FailingSolver(controller.solver, fail_from=5)
     car, failure_set = builder.car, builder.failure_set
     x0 = np.array([2.0, 0.0, 0.0, 3.0])  # 3 m from the wall at full speed: V = 1.5 > 0
-    rollout = run_dubins_rollout(controller, car, failure_set, x0, steps=150)
+    rollout = run_closed_loop(controller, dubins_plant(car, failure_set, 0.01), x0, 150)
     sources = [r.source for r in rollout.records]
     horizon = controller.settings.horizon
     assert sources[:5] == [ControlSource.SOLVER] * 5

@@ -7,7 +7,7 @@ from typing import Optional
 
 import typer
 
-from svmpc.cli.app import app, value_app
+from svmpc.cli.app import app, bench_app, value_app
 
 
 @value_app.command("dubins")
@@ -100,3 +100,29 @@ def dubins(
         table.add_row(*row)
     Console().print(table)
     typer.echo(f"wrote {json_path}, {table_path}, {figure_path}")
+
+
+@bench_app.command("mpc")
+def bench_mpc(
+    scenario: Optional[Path] = typer.Option(None, "--scenario", help="Scenario TOML (default: the shipped one)."),
+    rollouts: int = typer.Option(8, "--rollouts", help="Closed-loop rollouts per method and horizon."),
+    steps: int = typer.Option(0, "--steps", help="Steps per rollout (0: the task horizon)."),
+    horizons: str = typer.Option("10,20,40", "--horizons", help="Planning horizons, comma separated."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the initial states."),
+    json_out: Optional[Path] = typer.Option(None, "--json", help="Also write the figures as JSON."),
+    cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory."),
+) -> None:
+    """Per-step solve time of SV-MPC and the baseline (median, p95, p99, max)."""
+    import json
+
+    from svmpc.config import load_dubins_scenario
+    from svmpc.safety.dubins_value import load_or_compute_dubins_value
+    from svmpc.studies.dubins_report import write_text_atomic
+    from svmpc.studies.dubins_solve_time import format_benchmark, run_mpc_benchmark
+
+    loaded = load_dubins_scenario(scenario)
+    vf = load_or_compute_dubins_value(loaded, cache, progress=True, log=typer.echo)
+    result = run_mpc_benchmark(loaded, vf, _parse_horizons(horizons), rollouts, steps or None, seed)
+    typer.echo(format_benchmark(result))
+    if json_out is not None:
+        write_text_atomic(json_out, json.dumps(result, indent=2) + "\n")

@@ -7,14 +7,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from svmpc.config.dubins_scenario import DubinsScenario
+from svmpc.config.dubins_scenario import DubinsScenario, MpcConfig
 from svmpc.control import DubinsProblemBuilder, GoalDistanceCost, MpcController, MpcSettings
 from svmpc.safety.value_function import SafetyValueFunction
 from svmpc.simulation.closed_loop import Plant
+from svmpc.simulation.dubins_plant import dubins_plant
 from svmpc.systems.dubins_car import DubinsCar
 from svmpc.systems.planar_failure_set import PlanarFailureSet
-
-PLANT_SUBSTEPS = 4  # RK4 substeps per 10 ms control period (the MPC's model is one Euler step)
 
 
 @dataclass(frozen=True)
@@ -39,10 +38,14 @@ def study_methods(horizons: tuple[int, ...]) -> list[Method]:
 
 
 def build_controller(
-    scenario: DubinsScenario, method: Method, value_function: SafetyValueFunction | None
+    scenario: DubinsScenario, method: Method, value_function: SafetyValueFunction | None,
+    mpc: MpcConfig | None = None,
 ) -> MpcController:
-    """The MPC of ``method`` for ``scenario`` (value function used only by SV-MPC)."""
-    mpc = scenario.mpc
+    """The MPC of ``method`` for ``scenario`` (value function used only by SV-MPC).
+
+    ``mpc`` overrides the scenario's [mpc] settings.
+    """
+    mpc = mpc or scenario.mpc
     settings = MpcSettings(
         horizon=method.horizon,
         time_step=scenario.task.time_step,
@@ -56,16 +59,10 @@ def build_controller(
     return MpcController(builder, task, settings, value_function if method.uses_value else None)
 
 
-def dubins_plant(scenario: DubinsScenario) -> Plant:
-    """RK4 with PLANT_SUBSTEPS substeps per control period, speed clamped to its limits."""
-    car = DubinsCar(scenario.vehicle)
-    failure = PlanarFailureSet.from_scenario(scenario)
-    dt = scenario.task.time_step
-    return Plant(
-        step=lambda x, u: car.rk4_step(x, u, dt, substeps=PLANT_SUBSTEPS),
-        failure_margin=lambda x: failure.margin(x[0], x[1]),
-        description=f"RK4, {PLANT_SUBSTEPS} substeps of {dt / PLANT_SUBSTEPS * 1e3:g} ms, speed clamped",
-    )
+def scenario_plant(scenario: DubinsScenario) -> Plant:
+    """The study's plant for ``scenario`` (see :func:`svmpc.simulation.dubins_plant.dubins_plant`)."""
+    return dubins_plant(DubinsCar(scenario.vehicle), PlanarFailureSet.from_scenario(scenario),
+                        scenario.task.time_step)
 
 
 def goal_distance_cost(scenario: DubinsScenario):

@@ -28,7 +28,7 @@ from svmpc.simulation.metrics import higher_cost_share, percentiles_ms, success_
 from svmpc.studies.dubins_methods import (
     Method,
     build_controller,
-    dubins_plant,
+    scenario_plant,
     goal_distance_cost,
     study_methods,
 )
@@ -115,7 +115,7 @@ def _run_one(job: tuple[int, Method, np.ndarray]) -> TrialOutcome:
         controllers[method] = build_controller(scenario, method, _WORKER["value_function"])
     controller = controllers[method]
     result = run_closed_loop(
-        controller, dubins_plant(scenario), initial_state, scenario.task.steps,
+        controller, scenario_plant(scenario), initial_state, scenario.task.steps,
         running_cost=goal_distance_cost(scenario), stop_on_failure=True,
     )
     records = result.records
@@ -208,7 +208,7 @@ def assemble_results(
                            "created": vf.metadata.get("created")},
         "config": {"trials": config.trials, "horizons": list(config.horizons), "seed": config.seed,
                    "workers": config.workers, "reference": REFERENCE.name},
-        "plant": dubins_plant(scenario).description,
+        "plant": scenario_plant(scenario).description,
         "cost_definition": "sum over executed steps of dt * ||(px, py) - goal|| (m*s)",
         "wall_time_s": wall,
         "table": rows,
