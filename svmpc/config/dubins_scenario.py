@@ -13,6 +13,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import re
 from dataclasses import asdict, dataclass, field, replace
 from importlib import resources
 from pathlib import Path
@@ -102,6 +103,22 @@ class MpcConfig:
     path_margin: float = 0.01
 
 
+LANDMARK_NAME_PATTERN = r"[a-z][a-z0-9_]{0,31}"
+
+
+@dataclass(frozen=True)
+class Landmark:
+    """A named point in the arena that tasks may refer to ("go to the dock").
+
+    Landmarks are labels only: they change no constraint and are not part of
+    the safety hash.  A landmark may lie inside an obstacle (a task naming it is
+    valid but adversarial; the MPC then gets as close as safety allows).
+    """
+
+    name: str
+    position: tuple[float, float]
+
+
 @dataclass(frozen=True)
 class DubinsScenario:
     """A complete, validated Dubins-car scenario."""
@@ -113,7 +130,12 @@ class DubinsScenario:
     task: TaskConfig
     value_grid: ValueGridConfig
     mpc: MpcConfig = MpcConfig()
+    landmarks: tuple[Landmark, ...] = ()
     source: str = field(default="<memory>", compare=False)
+
+    def landmark_positions(self) -> dict[str, tuple[float, float]]:
+        """Landmark name -> position (the mapping task specifications are resolved against)."""
+        return {landmark.name: landmark.position for landmark in self.landmarks}
 
     def to_dict(self) -> dict[str, Any]:
         """All fields as plain JSON-compatible data (without the source path)."""
@@ -152,7 +174,7 @@ def parse_dubins_scenario(data: Mapping[str, Any], source: str = "<memory>") -> 
     """Validate parsed TOML (or artifact metadata) into a :class:`DubinsScenario`."""
     where = Path(source).name if source != "<memory>" else "scenario"
     reject_unknown_keys(
-        data, {"name", "vehicle", "arena", "obstacles", "task", "value_grid", "mpc"}, where
+        data, {"name", "vehicle", "arena", "obstacles", "task", "value_grid", "mpc", "landmarks"}, where
     )
     name = data.get("name", "dubins")
     if not isinstance(name, str) or not name:
@@ -163,7 +185,32 @@ def parse_dubins_scenario(data: Mapping[str, Any], source: str = "<memory>") -> 
     task = _parse_task(sub_table(data, "task", where), arena, f"{where}.task")
     grid = _parse_value_grid(sub_table(data, "value_grid", where), f"{where}.value_grid")
     mpc = _parse_mpc(data.get("mpc", {}), f"{where}.mpc")
-    return DubinsScenario(name, vehicle, arena, obstacles, task, grid, mpc, source)
+    landmarks = _parse_landmarks(data.get("landmarks", []), arena, f"{where}.landmarks")
+    return DubinsScenario(name, vehicle, arena, obstacles, task, grid, mpc, landmarks, source)
+
+
+def _parse_landmarks(raw: Any, arena: ArenaConfig, where: str) -> tuple[Landmark, ...]:
+    if not isinstance(raw, list):
+        raise ConfigError(f"{where}: expected an array of tables [[landmarks]]")
+    landmarks: list[Landmark] = []
+    for index, table in enumerate(raw):
+        here = f"{where}[{index}]"
+        if not isinstance(table, Mapping):
+            raise ConfigError(f"{here}: expected a table with name and position")
+        reject_unknown_keys(table, {"name", "position"}, here)
+        name = table.get("name")
+        if not isinstance(name, str) or re.fullmatch(LANDMARK_NAME_PATTERN, name) is None:
+            raise ConfigError(
+                f"{here}.name: expected lower-case letters, digits and '_' (1-32, starting with a letter), "
+                f"got {name!r}"
+            )
+        if any(existing.name == name for existing in landmarks):
+            raise ConfigError(f"{here}.name: duplicate landmark '{name}'")
+        position = read_vector(table, "position", here, 2)
+        if not _inside_arena(position, arena):
+            raise ConfigError(f"{here}.position: {position} lies outside the arena walls")
+        landmarks.append(Landmark(name=name, position=(position[0], position[1])))
+    return tuple(landmarks)
 
 
 def _parse_mpc(table: Any, where: str) -> MpcConfig:

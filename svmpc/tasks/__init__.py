@@ -1,0 +1,49 @@
+"""Task interface for an untrusted high-level planner (language model, rules, a file).
+
+A planner turns a command into a :class:`TaskSpec` (goal, waypoints, cost
+weights); :class:`TaskHolder` validates and applies it to the MPC's cost
+between steps, keeping the last valid task when a new one is rejected.  The
+safety constraints are never reachable from here.  See docs/tasks.md.
+
+Layer rule: imports only svmpc.config, svmpc.errors and svmpc.control.
+"""
+
+from svmpc.tasks.landmark_planner import LandmarkPlanner
+from svmpc.tasks.language_model_planner import LanguageModelClient, LanguageModelPlanner, extract_json_reply
+from svmpc.tasks.planner import TaskPlanner
+from svmpc.tasks.schema import shipped_schema_path, task_spec_schema
+from svmpc.tasks.task_cost_mapping import task_cost
+from svmpc.tasks.task_holder import TaskEvent, TaskHolder
+from svmpc.tasks.task_spec import (
+    Target,
+    TaskError,
+    TaskSpec,
+    TaskWeights,
+    goal_task,
+    load_task_spec,
+    parse_task_json,
+    parse_task_spec,
+    parse_task_toml,
+)
+
+__all__ = [
+    "LandmarkPlanner",
+    "LanguageModelClient",
+    "LanguageModelPlanner",
+    "Target",
+    "TaskError",
+    "TaskEvent",
+    "TaskHolder",
+    "TaskPlanner",
+    "TaskSpec",
+    "TaskWeights",
+    "extract_json_reply",
+    "goal_task",
+    "load_task_spec",
+    "parse_task_json",
+    "parse_task_spec",
+    "parse_task_toml",
+    "shipped_schema_path",
+    "task_cost",
+    "task_spec_schema",
+]

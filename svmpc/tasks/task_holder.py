@@ -1,0 +1,117 @@
+"""The controller-side holder of the active task: validation gate, waypoints, rejections.
+
+The holder is the only path from a planner to the MPC.  It accepts a new task
+only if it is a valid :class:`TaskSpec` (a planner's exception or malformed
+reply is counted as a rejection and the last valid task stays active), and it
+swaps the MPC's cost with :meth:`MpcController.set_task` between two steps.
+It advances through the route's waypoints when the car gets within
+``waypoint_radius`` of the active one.  It never touches the constraints.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Callable, Protocol
+
+import numpy as np
+
+from svmpc.tasks.planner import TaskPlanner
+from svmpc.tasks.task_cost_mapping import task_cost
+from svmpc.tasks.task_spec import Target, TaskSpec
+
+
+class TaskSettable(Protocol):
+    """What the holder needs from a controller (e.g. :class:`svmpc.control.MpcController`)."""
+
+    def set_task(self, task: Any) -> None: ...
+
+
+@dataclass(frozen=True)
+class TaskEvent:
+    """One offer to the holder: accepted or rejected, and why."""
+
+    step: int
+    accepted: bool
+    detail: str
+
+
+class TaskHolder:
+    """Keeps the last valid task, pushes its active target's cost to the controller."""
+
+    def __init__(self, controller: TaskSettable, initial: TaskSpec, cost_of: Callable[..., Any] = task_cost):
+        self.controller = controller
+        self._cost_of = cost_of
+        self.events: list[TaskEvent] = []
+        self._spec = initial
+        self._index = 0
+        self._step = 0
+        self._apply()
+
+    # -- state ---------------------------------------------------------------------------
+    @property
+    def spec(self) -> TaskSpec:
+        """The task in force (the last valid one offered)."""
+        return self._spec
+
+    @property
+    def active_target(self) -> Target:
+        return self._spec.route[self._index]
+
+    @property
+    def accepted_count(self) -> int:
+        return sum(1 for e in self.events if e.accepted)
+
+    @property
+    def rejected_count(self) -> int:
+        return sum(1 for e in self.events if not e.accepted)
+
+    # -- offers --------------------------------------------------------------------------
+    def offer(self, spec: Any, step: int | None = None) -> bool:
+        """Make ``spec`` the task if it is a TaskSpec (True), else count a rejection (False)."""
+        self._step = self._step if step is None else step
+        if not isinstance(spec, TaskSpec):
+            return self._reject(f"not a TaskSpec: {type(spec).__name__}")
+        try:
+            self._cost_of(spec, spec.route[0])  # the controller-side cost must accept it too
+        except Exception as exc:  # noqa: BLE001 - any refusal keeps the last valid task
+            return self._reject(f"{type(exc).__name__}: {exc}")
+        self._spec, self._index = spec, 0
+        self._apply()
+        self.events.append(TaskEvent(self._step, True, spec.describe()))
+        return True
+
+    def offer_command(self, planner: TaskPlanner, command: str, step: int | None = None) -> bool:
+        """Ask ``planner`` for the task of ``command``; any failure is a counted rejection."""
+        self._step = self._step if step is None else step
+        try:
+            spec = planner.plan(command)
+        except Exception as exc:  # noqa: BLE001 - the planner is untrusted
+            return self._reject(f"{type(exc).__name__}: {exc}")
+        return self.offer(spec)
+
+    # -- per step ------------------------------------------------------------------------
+    def update(self, step: int, state: np.ndarray) -> None:
+        """Advance past reached waypoints (call before each MPC step)."""
+        self._step = step
+        route = self._spec.route
+        start = self._index
+        while self._index < len(route) - 1:
+            x, y = route[self._index].position
+            if math.hypot(float(state[0]) - x, float(state[1]) - y) > self._spec.waypoint_radius:
+                break
+            self._index += 1
+        if self._index != start:
+            self._apply()
+
+    def before_step(self, step: int, state: np.ndarray, controller: Any = None) -> None:
+        """Hook for :func:`svmpc.simulation.closed_loop.run_closed_loop` (``before_step=holder.before_step``)."""
+        self.update(step, state)
+
+    # -- internals -----------------------------------------------------------------------
+    def _apply(self) -> None:
+        self.controller.set_task(self._cost_of(self._spec, self.active_target))
+
+    def _reject(self, detail: str) -> bool:
+        self.events.append(TaskEvent(self._step, False, " ".join(detail.split())[:300]))
+        return False

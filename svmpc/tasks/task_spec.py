@@ -1,0 +1,248 @@
+"""The task specification a planner hands to the MPC, and its strict parser.
+
+A task is *what* the robot should do (reach a goal, optionally through
+waypoints, with some cost weights); it never says anything about safety.  The
+format (JSON or TOML, schema in ``task_spec.schema.json``)::
+
+    {"goal": "dock",                       # a scenario landmark, or [x, y] in m
+     "waypoints": [[-3.0, 4.0], "north_bay"],  # optional, visited in order
+     "waypoint_radius": 0.3,               # optional, m
+     "weights": {"distance": 10, "terminal": 10, "control": 0.1},  # optional
+     "label": "patrol"}                    # optional free text
+
+Everything is checked: unknown fields, wrong types or lengths, NaN/inf,
+numbers out of range and unknown landmarks raise :class:`TaskError` with one
+line.  A goal inside an obstacle or outside the arena is *accepted*: it is a
+valid but adversarial task, and the safety constraints (not the parser) keep
+the robot out of the failure set.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+from svmpc.errors import ConfigError
+
+MAX_COORDINATE = 1.0e4  # m; any finite goal is a direction, this only keeps numbers sane
+MAX_WEIGHT = 1.0e5
+MIN_CONTROL_WEIGHT = 1.0e-5
+MAX_WAYPOINTS = 32
+MAX_LABEL_CHARS = 200
+MAX_TEXT_CHARS = 64_000
+DEFAULT_WAYPOINT_RADIUS = 0.3
+TOP_LEVEL_FIELDS = frozenset({"goal", "waypoints", "waypoint_radius", "weights", "label"})
+WEIGHT_FIELDS = frozenset({"distance", "terminal", "control"})
+
+
+class TaskError(ConfigError):
+    """A task specification (or a planner's reply) is malformed; the last valid task stays active."""
+
+
+@dataclass(frozen=True)
+class Target:
+    """A point to reach, with the landmark name it was given by (None for raw coordinates)."""
+
+    position: tuple[float, float]
+    landmark: str | None = None
+
+    def describe(self) -> str:
+        x, y = self.position
+        return f"{self.landmark} ({x:g}, {y:g})" if self.landmark else f"({x:g}, {y:g})"
+
+
+@dataclass(frozen=True)
+class TaskWeights:
+    """Weights of the goal-distance cost (see :class:`svmpc.control.GoalDistanceCost`)."""
+
+    distance: float = 10.0
+    terminal: float = 10.0
+    control: float = 0.1
+
+    def __post_init__(self) -> None:
+        for name in ("distance", "terminal", "control"):
+            value = getattr(self, name)
+            low = MIN_CONTROL_WEIGHT if name == "control" else 0.0
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and low <= value <= MAX_WEIGHT):
+                raise TaskError(f"task.weights.{name}: must be a finite number in [{low:g}, {MAX_WEIGHT:g}], "
+                                f"got {value!r}")
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """A validated task: reach ``waypoints`` in order, then ``goal``."""
+
+    goal: Target
+    waypoints: tuple[Target, ...] = ()
+    waypoint_radius: float = DEFAULT_WAYPOINT_RADIUS
+    weights: TaskWeights = TaskWeights()
+    label: str = ""
+
+    @property
+    def route(self) -> tuple[Target, ...]:
+        """Waypoints then the goal: the targets the controller pursues in turn."""
+        return (*self.waypoints, self.goal)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The specification in its file format (landmarks by name, so it round-trips)."""
+
+        def encode(target: Target) -> Any:
+            return target.landmark if target.landmark else list(target.position)
+
+        data: dict[str, Any] = {"goal": encode(self.goal)}
+        if self.waypoints:
+            data["waypoints"] = [encode(w) for w in self.waypoints]
+        data["waypoint_radius"] = self.waypoint_radius
+        data["weights"] = {"distance": self.weights.distance, "terminal": self.weights.terminal,
+                           "control": self.weights.control}
+        if self.label:
+            data["label"] = self.label
+        return data
+
+    def describe(self) -> str:
+        """One line for logs and figure titles."""
+        via = f" via {', '.join(w.describe() for w in self.waypoints)}" if self.waypoints else ""
+        w = self.weights
+        return (f"goal {self.goal.describe()}{via}; weights distance {w.distance:g}, terminal {w.terminal:g}, "
+                f"control {w.control:g}")
+
+
+Landmarks = Mapping[str, tuple[float, float]]
+
+
+def parse_task_spec(data: Any, landmarks: Landmarks, where: str = "task") -> TaskSpec:
+    """Validate already-parsed JSON/TOML data against the format and the scenario's landmarks."""
+    if not isinstance(data, Mapping):
+        raise TaskError(f"{where}: expected an object with a 'goal', got {_short(data)}")
+    unknown = sorted(set(data) - TOP_LEVEL_FIELDS)
+    if unknown:
+        raise TaskError(f"{where}: unknown field(s) {', '.join(map(str, unknown))}; "
+                        f"allowed: {', '.join(sorted(TOP_LEVEL_FIELDS))}")
+    if "goal" not in data:
+        raise TaskError(f"{where}: missing field 'goal'")
+    goal = _parse_target(data["goal"], landmarks, f"{where}.goal")
+    raw_waypoints = data.get("waypoints", [])
+    if not isinstance(raw_waypoints, list):
+        raise TaskError(f"{where}.waypoints: expected a list of targets, got {_short(raw_waypoints)}")
+    if len(raw_waypoints) > MAX_WAYPOINTS:
+        raise TaskError(f"{where}.waypoints: at most {MAX_WAYPOINTS} waypoints, got {len(raw_waypoints)}")
+    waypoints = tuple(_parse_target(w, landmarks, f"{where}.waypoints[{i}]") for i, w in enumerate(raw_waypoints))
+    radius = _number(data.get("waypoint_radius", DEFAULT_WAYPOINT_RADIUS), f"{where}.waypoint_radius")
+    if not 0.01 <= radius <= 10.0:
+        raise TaskError(f"{where}.waypoint_radius: must be in [0.01, 10] m, got {radius:g}")
+    weights = _parse_weights(data.get("weights", {}), f"{where}.weights")
+    label = data.get("label", "")
+    if not isinstance(label, str) or len(label) > MAX_LABEL_CHARS:
+        raise TaskError(f"{where}.label: expected a string of at most {MAX_LABEL_CHARS} characters")
+    return TaskSpec(goal=goal, waypoints=waypoints, waypoint_radius=radius, weights=weights,
+                    label=" ".join(label.split()))
+
+
+def parse_task_json(text: str, landmarks: Landmarks, where: str = "task") -> TaskSpec:
+    """Parse a JSON document (NaN, Infinity and duplicate keys are refused)."""
+    if not isinstance(text, str):
+        raise TaskError(f"{where}: expected JSON text, got {type(text).__name__}")
+    if len(text) > MAX_TEXT_CHARS:
+        raise TaskError(f"{where}: text too long ({len(text)} characters, at most {MAX_TEXT_CHARS})")
+    def refuse_constant(name: str) -> Any:
+        raise TaskError(f"{where}: JSON constant {name} is not allowed (numbers must be finite)")
+
+    def refuse_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+        data: dict[str, Any] = {}
+        for key, value in pairs:
+            if key in data:
+                raise TaskError(f"{where}: duplicate field {key!r}")
+            data[key] = value
+        return data
+
+    try:
+        data = json.loads(text, parse_constant=refuse_constant, object_pairs_hook=refuse_duplicates)
+    except json.JSONDecodeError as exc:
+        raise TaskError(f"{where}: not valid JSON ({exc.msg} at line {exc.lineno} column {exc.colno})") from None
+    except RecursionError:
+        raise TaskError(f"{where}: JSON nested too deeply") from None
+    return parse_task_spec(data, landmarks, where)
+
+
+def parse_task_toml(text: str, landmarks: Landmarks, where: str = "task") -> TaskSpec:
+    """Parse a TOML document (TOML's nan/inf are refused by the field checks)."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise TaskError(f"{where}: invalid TOML: {exc}") from None
+    return parse_task_spec(data, landmarks, where)
+
+
+def load_task_spec(path: str | Path, landmarks: Landmarks) -> TaskSpec:
+    """Load a ``.json`` or ``.toml`` task file."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in (".json", ".toml"):
+        raise TaskError(f"{path}: a task file must end in .json or .toml")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise TaskError(f"task file not found: {path}") from None
+    except (IsADirectoryError, UnicodeDecodeError) as exc:
+        raise TaskError(f"{path}: cannot read task file ({type(exc).__name__})") from None
+    parse = parse_task_json if suffix == ".json" else parse_task_toml
+    return parse(text, landmarks, where=path.name)
+
+
+def goal_task(position: tuple[float, float], weights: TaskWeights = TaskWeights()) -> TaskSpec:
+    """A plain reach task to ``position`` (checked like any parsed task)."""
+    return parse_task_spec({"goal": list(position), "weights": {"distance": weights.distance,
+                           "terminal": weights.terminal, "control": weights.control}}, {})
+
+
+# ---------------------------------------------------------------- field readers
+def _parse_target(raw: Any, landmarks: Landmarks, where: str) -> Target:
+    if isinstance(raw, str):
+        if raw not in landmarks:
+            known = ", ".join(sorted(landmarks)) or "none"
+            raise TaskError(f"{where}: unknown landmark {_short(raw)}; known: {known}")
+        x, y = landmarks[raw]
+        return Target(position=(float(x), float(y)), landmark=raw)
+    if not isinstance(raw, list) or len(raw) != 2:
+        raise TaskError(f"{where}: expected a landmark name or [x, y], got {_short(raw)}")
+    x, y = (_number(value, f"{where}[{i}]") for i, value in enumerate(raw))
+    if max(abs(x), abs(y)) > MAX_COORDINATE:
+        raise TaskError(f"{where}: coordinates must be within +-{MAX_COORDINATE:g} m, got [{x:g}, {y:g}]")
+    return Target(position=(x, y))
+
+
+def _parse_weights(raw: Any, where: str) -> TaskWeights:
+    if not isinstance(raw, Mapping):
+        raise TaskError(f"{where}: expected an object with distance/terminal/control, got {_short(raw)}")
+    unknown = sorted(set(raw) - WEIGHT_FIELDS)
+    if unknown:
+        raise TaskError(f"{where}: unknown field(s) {', '.join(map(str, unknown))}; "
+                        f"allowed: {', '.join(sorted(WEIGHT_FIELDS))}")
+    default = TaskWeights()
+    values = {name: _number(raw.get(name, getattr(default, name)), f"{where}.{name}") for name in WEIGHT_FIELDS}
+    try:
+        return TaskWeights(**values)
+    except TaskError as exc:
+        raise TaskError(str(exc).replace("task.weights", where, 1)) from None
+
+
+def _number(value: Any, where: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise TaskError(f"{where}: expected a number, got {_short(value)}")
+    try:
+        number = float(value)
+    except OverflowError:
+        raise TaskError(f"{where}: number too large") from None
+    if not math.isfinite(number):
+        raise TaskError(f"{where}: must be finite, got {number}")
+    return number
+
+
+def _short(value: Any, limit: int = 60) -> str:
+    text = repr(value)
+    text = " ".join(text.split())
+    return text if len(text) <= limit else text[: limit - 3] + "..."
