@@ -28,11 +28,13 @@ app.add_typer(bench_app, name="bench")
 
 def _register_commands() -> None:
     from svmpc.cli import dubins_commands  # noqa: F401  (registers on import)
+    from svmpc.cli import stress_commands  # noqa: F401
 
     try:
         from svmpc.cli import kuka_commands  # noqa: F401
     except ImportError:  # the arm study is optional until its module exists
         pass
+    from svmpc.cli import learned_commands  # noqa: F401  (svmpc value/verify kuka, --value learned)
 
 
 def main() -> None:

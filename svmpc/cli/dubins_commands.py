@@ -51,6 +51,69 @@ def _parse_horizons(text: str) -> tuple[int, ...]:
     return horizons
 
 
+def _parse_start(text: str) -> tuple[float, ...]:
+    import math
+
+    from svmpc.errors import ConfigError
+
+    try:
+        values = tuple(float(part) for part in text.split(","))
+    except ValueError:
+        raise ConfigError(f"--start: expected x,y,theta,v (4 numbers), got {text!r}") from None
+    if len(values) != 4 or not all(math.isfinite(v) for v in values):
+        raise ConfigError(f"--start: expected 4 finite numbers x,y,theta,v, got {text!r}")
+    return values
+
+
+def _run_task(scenario: Optional[Path], task: Optional[Path], command: Optional[str], start: Optional[str],
+              horizon: int, steps: int, seed: int, out: Path, cache: Path) -> None:
+    """One rollout of SV-MPC and the baseline with a task file or a landmark command."""
+    import json
+
+    import numpy as np
+
+    from svmpc.config import load_dubins_scenario
+    from svmpc.errors import ConfigError
+    from svmpc.plots.stress_figures import task_rollout_figure
+    from svmpc.safety.dubins_value import load_or_compute_dubins_value
+    from svmpc.studies.dubins_report import write_text_atomic
+    from svmpc.studies.dubins_stress import run_task_rollouts
+    from svmpc.studies.dubins_study import draw_initial_states
+    from svmpc.tasks import LandmarkPlanner, load_task_spec
+
+    if task is not None and command is not None:
+        raise ConfigError("give either --task or --command, not both")
+    if horizon < 2:
+        raise ConfigError(f"--task-horizon must be >= 2, got {horizon}")
+    if steps < 0:
+        raise ConfigError(f"--task-steps must be >= 0, got {steps}")
+    loaded = load_dubins_scenario(scenario)
+    landmarks = loaded.landmark_positions()
+    spec = load_task_spec(task, landmarks) if task is not None else LandmarkPlanner(landmarks).plan(command or "")
+    typer.echo(f"task: {spec.describe()}")
+    vf = load_or_compute_dubins_value(loaded, cache, progress=True, log=typer.echo)
+    x0 = np.array(_parse_start(start)) if start else draw_initial_states(loaded, vf, 1, seed)[0]
+    value = float(vf.values_at(x0[None, :])[0])
+    typer.echo(f"start {np.round(x0, 3).tolist()}, V_s = {value:.3f}"
+               + ("" if value >= 0.0 else " (outside the safe set: no safety guarantee)"))
+    runs = run_task_rollouts(loaded, vf, spec, x0, horizon, steps or None)
+    for name, run in runs.items():
+        typer.echo(f"{name}: {'FAILED at step ' + str(run['failure_step']) if run['failed'] else 'safe'}, "
+                   f"min margin {run['min_margin']:.3f} m, {run['fallback_steps']} fallback steps, "
+                   f"final distance to goal {run['final_distance_to_goal']:.2f} m")
+    out.mkdir(parents=True, exist_ok=True)
+    figure = out / "task_rollout.png"
+    targets = [t.position for t in spec.route]
+    task_rollout_figure(loaded, vf, f"{spec.describe()}\nstart V_s = {value:.3f}, horizon {horizon}",
+                        {name: (run["states"], run["failed"]) for name, run in runs.items()}, targets, figure)
+    summary = {"task": spec.to_dict(), "command": command, "task_file": str(task) if task else None,
+               "initial_state": x0.tolist(), "initial_value": value, "horizon": horizon,
+               "steps": steps or loaded.task.steps,
+               "methods": {name: {k: v for k, v in run.items() if k != "states"} for name, run in runs.items()}}
+    write_text_atomic(out / "task_rollout.json", json.dumps(summary, indent=1) + "\n")
+    typer.echo(f"wrote {figure}, {out / 'task_rollout.json'}")
+
+
 @app.command("dubins")
 def dubins(
     scenario: Optional[Path] = typer.Option(None, "--scenario", help="Scenario TOML (default: the shipped one)."),
@@ -60,9 +123,21 @@ def dubins(
     seed: int = typer.Option(0, "--seed", help="Seed of the initial states."),
     out: Path = typer.Option(Path("runs/dubins"), "--out", help="Output directory."),
     cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory."),
+    task: Optional[Path] = typer.Option(
+        None, "--task", help="Task file (.json/.toml, docs/tasks.md): run one rollout per method with it."),
+    command: Optional[str] = typer.Option(
+        None, "--command", help='A command naming landmarks ("go to the dock via north_bay"): one rollout.'),
+    start: Optional[str] = typer.Option(
+        None, "--start", help="Initial state x,y,theta,v of the --task/--command rollout (default: seeded, safe)."),
+    task_horizon: int = typer.Option(20, "--task-horizon", help="Planning horizon of the --task/--command rollout."),
+    task_steps: int = typer.Option(0, "--task-steps", help="Steps of the --task/--command rollout (0: the scenario's)."),
 ) -> None:
-    """Reproduce the Dubins-car study (the paper's Table I and Figure 1)."""
+    """Reproduce the Dubins-car study (the paper's Table I and Figure 1), or run one task (--task/--command)."""
     import os
+
+    if task is not None or command is not None:
+        _run_task(scenario, task, command, start, task_horizon, task_steps, seed, out, cache)
+        return
 
     from rich.console import Console
     from rich.table import Table

@@ -443,3 +443,38 @@ def stress_markdown(results: dict[str, Any]) -> str:
         lines.append(f"| {row['family']} | {row['method']} | {row['rollouts']} | {row['failures']} | "
                      f"{row['rollouts_with_fallback']} | {row['fallback_steps']} |")
     return "\n".join(lines) + "\n"
+
+
+# ---------------------------------------------------------------- one task, both methods
+def run_task_rollouts(
+    scenario: DubinsScenario, value_function: SafetyValueFunction, spec: TaskSpec,
+    initial_state: np.ndarray, horizon: int = 20, steps: int | None = None,
+) -> dict[str, dict[str, Any]]:
+    """SV-MPC and the baseline on one task from one state: states, outcome, targets pursued."""
+    steps = steps or scenario.task.steps
+    out: dict[str, dict[str, Any]] = {}
+    for method in (Method(True, horizon), Method(False, horizon)):
+        controller = build_controller(scenario, method, value_function)
+        holder = TaskHolder(controller, spec)
+        targets: list[tuple[float, float]] = []
+
+        def before_step(k: int, x: np.ndarray, _controller: Any, holder: TaskHolder = holder,
+                        targets: list = targets) -> None:
+            holder.update(k, x)
+            if not targets or targets[-1] != holder.active_target.position:
+                targets.append(holder.active_target.position)
+
+        start = time.perf_counter()
+        result = run_closed_loop(controller, scenario_plant(scenario), np.asarray(initial_state, dtype=float),
+                                 steps, stop_on_failure=True, before_step=before_step)
+        goal = spec.goal.position
+        final = result.states[-1]
+        out[method.name] = {
+            "key": method.key, "failed": result.failed, "failure_step": result.failure_step,
+            "min_margin": result.min_margin, "fallback_steps": result.fallback_count,
+            "final_state": final.tolist(), "final_distance_to_goal": float(math.hypot(final[0] - goal[0],
+                                                                                     final[1] - goal[1])),
+            "targets_pursued": [list(t) for t in targets], "wall_s": time.perf_counter() - start,
+            "states": result.states,
+        }
+    return out

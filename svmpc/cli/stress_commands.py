@@ -1,0 +1,56 @@
+"""``svmpc stress dubins``: the adversarial task suite (see :mod:`svmpc.studies.dubins_stress`)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from svmpc.cli.app import app
+
+stress_app = typer.Typer(help="Adversarial suites: untrusted tasks against the safety constraints.",
+                         no_args_is_help=True)
+app.add_typer(stress_app, name="stress")
+
+
+@stress_app.command("dubins")
+def stress_dubins(
+    scenario: Optional[Path] = typer.Option(None, "--scenario", help="Scenario TOML (default: the shipped one)."),
+    trials: int = typer.Option(500, "--trials", help="Adversarial trials; each is run by SV-MPC and the baseline."),
+    horizon: int = typer.Option(20, "--horizon", help="Planning horizon of both methods."),
+    workers: int = typer.Option(2, "--workers", help="Worker processes."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the initial states and the planner scripts."),
+    out: Path = typer.Option(Path("runs/stress-dubins"), "--out", help="Output directory."),
+    cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory."),
+) -> None:
+    """Goals in obstacles or outside the arena, jumping goals, extreme weights, malformed replies."""
+    import json
+
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, \
+        TimeRemainingColumn
+
+    from svmpc.config import load_dubins_scenario
+    from svmpc.plots.stress_figures import stress_figure
+    from svmpc.safety.dubins_value import cached_value_path, load_or_compute_dubins_value
+    from svmpc.studies.dubins_report import write_text_atomic
+    from svmpc.studies.dubins_stress import StressConfig, run_dubins_stress, stress_markdown
+
+    loaded = load_dubins_scenario(scenario)
+    config = StressConfig(trials=trials, horizon=horizon, seed=seed, workers=workers)
+    typer.echo(f"scenario '{loaded.name}' ({loaded.source}); {trials} adversarial trials x 2 methods, "
+               f"horizon {horizon}, seed {seed}, {workers} workers")
+    vf = load_or_compute_dubins_value(loaded, cache, progress=True, log=typer.echo)
+    with Progress(TextColumn("[bold]rollouts[/bold]"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                  TimeRemainingColumn()) as bar:
+        task = bar.add_task("rollouts", total=2 * trials)
+        results, outcomes = run_dubins_stress(
+            loaded, vf, config, value_path=cached_value_path(loaded, cache),
+            progress=lambda done, total: bar.update(task, completed=done), log=typer.echo)
+    out.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(out / "results.json", json.dumps(results, indent=1) + "\n")
+    table = stress_markdown(results)
+    write_text_atomic(out / "table.md", table)
+    stress_figure(loaded, results, outcomes, out / "stress.png")
+    typer.echo(table)
+    typer.echo(f"wrote {out / 'results.json'}, {out / 'table.md'}, {out / 'stress.png'}")
