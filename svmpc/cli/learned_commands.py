@@ -1,0 +1,102 @@
+"""``svmpc value kuka --train`` and ``svmpc verify kuka``: the learned arm value function.
+
+Importing this module also registers ``--value learned`` for ``svmpc kuka``.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from svmpc.cli.app import app, value_app
+from svmpc.safety.learned.learned_value_function import learned_value_factory
+from svmpc.studies.kuka_study import register_value_factory
+
+register_value_factory("learned", learned_value_factory)
+
+verify_app = typer.Typer(help="Verify learned safety value functions (scenario-based).", no_args_is_help=True)
+app.add_typer(verify_app, name="verify")
+
+
+def _command_line() -> str:
+    return "svmpc " + " ".join(sys.argv[1:])
+
+
+@value_app.command("kuka")
+def value_kuka(
+    train: bool = typer.Option(False, "--train", help="Train a new value function (otherwise: describe the checkpoint)."),
+    minutes: float = typer.Option(30.0, "--minutes", min=0.1, help="Wall-time budget of the training run."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Checkpoint folder (default: the shipped one)."),
+    seed: int = typer.Option(0, "--seed", help="Training seed."),
+    scenario: Optional[Path] = typer.Option(None, "--scenario", help="Scenario TOML (default: the shipped one)."),
+    log: Optional[Path] = typer.Option(None, "--log", help="Loss log file (default: <out>/loss_log.txt)."),
+) -> None:
+    """Train (--train) or describe the learned 12D safety value function of the arm."""
+    from svmpc.config.kuka_scenario import load_kuka_scenario
+    from svmpc.safety.learned.checkpoint import default_checkpoint_path, load_checkpoint, save_checkpoint
+
+    loaded = load_kuka_scenario(scenario)
+    folder = out or default_checkpoint_path()
+    if not train:
+        ckpt = load_checkpoint(folder, loaded)
+        typer.echo(json.dumps({"manifest": ckpt.manifest, "verification": ckpt.verification}, indent=1))
+        return
+    import jax
+
+    from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec
+    from svmpc.safety.learned.training import TrainingConfig, train as run_training
+    from svmpc.safety.learned.value_model import params_to_numpy
+
+    config = TrainingConfig(minutes=minutes, seed=seed)
+    typer.echo(f"training on {jax.devices()[0]} for at most {minutes:g} min (scenario '{loaded.name}')")
+    folder.mkdir(parents=True, exist_ok=True)
+    result = run_training(ArmSafetySpec.from_scenario(loaded), config, log_path=log or folder / "loss_log.txt")
+    path = save_checkpoint(folder, params_to_numpy(result.params), result.model.network, result.model.horizon,
+                           result.model.output_scale, loaded, result.summary(), _command_line())
+    typer.echo(f"{result.iterations} iterations in {result.seconds:.0f} s; final losses {result.final_losses}")
+    typer.echo(f"change between the last two time levels: {result.time_level_change}")
+    typer.echo(f"saved {path} (verify it with 'svmpc verify kuka')")
+
+
+@verify_app.command("kuka")
+def verify_kuka(
+    eps: float = typer.Option(0.01, "--eps", help="Failure-probability bound to certify."),
+    beta: float = typer.Option(1e-6, "--beta", help="1 - confidence."),
+    seed: int = typer.Option(0, "--seed", help="Sampling seed."),
+    checkpoint: Optional[Path] = typer.Option(None, "--checkpoint", help="Checkpoint folder (default: the shipped one)."),
+    scenario: Optional[Path] = typer.Option(None, "--scenario", help="Scenario TOML (default: the shipped one)."),
+    volume_samples: int = typer.Option(50_000, "--volume-samples", min=1000, help="Monte Carlo samples of the safe-set volumes."),
+) -> None:
+    """Find the level delta with P(failure in {V >= delta}) <= eps at confidence 1 - beta; save it."""
+    from rich.progress import Progress
+
+    from svmpc.config.kuka_scenario import load_kuka_scenario
+    from svmpc.errors import ConvergenceError
+    from svmpc.safety.learned.learned_value_function import LearnedValueFunction
+    from svmpc.safety.learned.verification import required_samples, save_verification, verify
+
+    loaded = load_kuka_scenario(scenario)
+    vf = LearnedValueFunction.load(loaded, path=checkpoint, delta=0.0)
+    typer.echo(f"N = {required_samples(eps, beta)} samples per set (eps={eps:g}, beta={beta:g}), "
+               f"horizon {loaded.task.steps} steps")
+    with Progress() as bar:
+        task = bar.add_task("rollouts", total=loaded.task.steps)
+
+        def report(_: str, done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total)
+
+        result = verify(vf, loaded, eps, beta, seed, volume_samples=volume_samples, progress=report)
+    path = save_verification(result, vf, loaded, _command_line())
+    vol = result.volume
+    typer.echo(f"delta = {result.delta:.4f}: {result.violations} violations in N = {result.samples}, "
+               f"eps = {result.eps_achieved:.4f} at confidence 1 - {result.rounds}x{beta:g} "
+               f"({'passed' if result.passed else 'FAILED'}; {result.rounds} test round(s))")
+    typer.echo(f"safe-set volume (of {vol['samples']} box samples): learned {vol['learned_fraction']:.4f}, "
+               f"braking {vol['braking_fraction']:.4f}, ratio {vol['ratio_learned_to_braking']:.3f}")
+    typer.echo(f"saved {path}")
+    if not result.passed:
+        raise ConvergenceError(f"verification missed eps={eps:g} after {result.rounds} rounds (eps achieved {result.eps_achieved:.4f})")

@@ -1,0 +1,160 @@
+"""The arm's avoid HJ problem in JAX: failure function, braking labels and the PDE residual.
+
+Joints are double integrators, q' = v, v' = a, a in the box [a_lo, a_hi] that the
+MPC enforces.  With time-to-go tau, the avoid value V(x, tau) = max_a min_{s<=tau}
+l(x(s)) solves the variational inequality
+
+    min{ l(x) - V,  H(x, grad_x V) - dV/dtau } = 0,   V(x, 0) = l(x),
+
+(the brief's ``dV/dt + max_a grad V . f`` with backward time t = -tau), and the
+Hamiltonian separates over the joints:
+
+    H(x, p) = p_q . v + sum_i max(p_vi a_hi_i, p_vi a_lo_i).
+
+:func:`hj_residual` builds the pointwise residual for any value function of a
+double-integrator state (it is zero on an exact solution, see the tests).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from svmpc.config.kuka_scenario import KukaScenario
+from svmpc.safety.learned.kinematics import SerialChain, ee_position
+from svmpc.systems.kuka_iiwa import NQ, KukaIiwa
+
+ValueFn = Callable[[jnp.ndarray, jnp.ndarray], jnp.ndarray]
+FailureFn = Callable[[jnp.ndarray], jnp.ndarray]
+
+
+@dataclass(frozen=True)
+class ArmSafetySpec:
+    """Everything l(x), the Hamiltonian and the braking labels of the arm depend on."""
+
+    chain: SerialChain
+    cylinder_center: tuple[float, float]
+    cylinder_radius: float
+    cylinder_z: tuple[float, float]
+    q_lower: tuple[float, ...]
+    q_upper: tuple[float, ...]
+    v_max: tuple[float, ...]
+    a_lower: tuple[float, ...]
+    a_upper: tuple[float, ...]
+    reach_radii: tuple[float, ...]
+
+    @classmethod
+    def from_scenario(cls, scenario: KukaScenario, robot: KukaIiwa | None = None) -> "ArmSafetySpec":
+        """The spec of a scenario (robot built from its tool offset unless given)."""
+        robot = robot or KukaIiwa(scenario.arm.tool_offset)
+        cyl = scenario.cylinder
+        as_tuple = lambda a: tuple(float(x) for x in np.asarray(a).reshape(-1))  # noqa: E731
+        return cls(
+            chain=SerialChain.from_robot(robot),
+            cylinder_center=(float(cyl.center[0]), float(cyl.center[1])),
+            cylinder_radius=float(cyl.radius),
+            cylinder_z=(float(cyl.z_min), float(cyl.z_max)),
+            q_lower=as_tuple(robot.q_lower),
+            q_upper=as_tuple(robot.q_upper),
+            v_max=as_tuple(robot.v_max),
+            a_lower=as_tuple(scenario.arm.acceleration_lower),
+            a_upper=as_tuple(scenario.arm.acceleration_upper),
+            reach_radii=as_tuple(robot.reach_radii),
+        )
+
+    def state_box(self) -> tuple[np.ndarray, np.ndarray]:
+        """The state box the arm uses: joint ranges x speed limits."""
+        lo = np.concatenate([self.q_lower, -np.asarray(self.v_max)])
+        hi = np.concatenate([self.q_upper, self.v_max])
+        return lo, hi
+
+    def max_stop_time(self) -> float:
+        """Longest time any joint needs to brake from its speed limit."""
+        b = np.minimum(-np.asarray(self.a_lower), np.asarray(self.a_upper))
+        return float(np.max(np.asarray(self.v_max) / b))
+
+
+def cylinder_distance(spec: ArmSafetySpec, p: jnp.ndarray) -> jnp.ndarray:
+    """Signed distance of a point to the vertical cylinder (< 0 inside), as in CylinderFailureSet."""
+    dx = p[0] - spec.cylinder_center[0]
+    dy = p[1] - spec.cylinder_center[1]
+    rho = jnp.sqrt(dx * dx + dy * dy + 1e-12)
+    d_r = rho - spec.cylinder_radius
+    d_z = jnp.maximum(spec.cylinder_z[0] - p[2], p[2] - spec.cylinder_z[1])
+    outside = jnp.sqrt(jnp.maximum(d_r, 0.0) ** 2 + jnp.maximum(d_z, 0.0) ** 2 + 1e-12)
+    return jnp.where((d_r > 0.0) & (d_z > 0.0), outside, jnp.maximum(d_r, d_z))
+
+
+def failure_value(spec: ArmSafetySpec, x: jnp.ndarray) -> jnp.ndarray:
+    """l(x) = min(cylinder distance of FK(q), joint-range margins, speed margins), one state."""
+    q, v = x[:NQ], x[NQ:]
+    d = cylinder_distance(spec, ee_position(spec.chain, q))
+    margins = jnp.concatenate([
+        q - jnp.asarray(spec.q_lower, x.dtype),
+        jnp.asarray(spec.q_upper, x.dtype) - q,
+        jnp.asarray(spec.v_max, x.dtype) - jnp.abs(v),
+    ])
+    return jnp.minimum(d, jnp.min(margins))
+
+
+def braking_value(spec: ArmSafetySpec, x: jnp.ndarray, sample_dt: float = 0.01) -> jnp.ndarray:
+    """V_b(x) of :class:`~svmpc.safety.braking_value.BrakingValueFunction`, in JAX (one state).
+
+    Sampled every ``sample_dt`` on a fixed grid long enough for the slowest joint
+    at its speed limit (the grid's tail repeats the stopping point), plus the
+    stopping time itself, minus the same inter-sample bound.
+    """
+    q, v = x[:NQ], x[NQ:]
+    a_lo, a_hi = jnp.asarray(spec.a_lower, x.dtype), jnp.asarray(spec.a_upper, x.dtype)
+    b = jnp.where(v > 0.0, -a_lo, a_hi)
+    s = jnp.sign(v)
+    t_i = jnp.abs(v) / b
+    count = int(np.ceil(spec.max_stop_time() / sample_dt)) + 1
+    times = jnp.concatenate([jnp.arange(count, dtype=x.dtype) * sample_dt, jnp.max(t_i)[None]])
+    horizon = jnp.max(t_i)
+
+    def distance_at(t: jnp.ndarray) -> jnp.ndarray:
+        tau = jnp.minimum(t, t_i)
+        qt = q + v * tau - 0.5 * s * b * tau**2
+        d = cylinder_distance(spec, ee_position(spec.chain, qt))
+        return jnp.where(t <= horizon + 1e-9, d, jnp.inf)
+
+    best = jnp.min(jax.vmap(distance_at)(times))
+    slack = 0.5 * sample_dt * jnp.dot(jnp.asarray(spec.reach_radii, x.dtype), jnp.abs(v))
+    q_stop = q + v * t_i - 0.5 * s * b * t_i**2
+    margins = jnp.concatenate([
+        q_stop - jnp.asarray(spec.q_lower, x.dtype),
+        jnp.asarray(spec.q_upper, x.dtype) - q_stop,
+        jnp.asarray(spec.v_max, x.dtype) - jnp.abs(v),
+    ])
+    return jnp.minimum(best - slack, jnp.min(margins))
+
+
+def double_integrator_hamiltonian(
+    grad: jnp.ndarray, v: jnp.ndarray, a_lower: jnp.ndarray, a_upper: jnp.ndarray
+) -> jnp.ndarray:
+    """max_a grad . f for q' = v, v' = a in a box: p_q . v + sum_i max(p_vi a_hi_i, p_vi a_lo_i)."""
+    n = v.shape[0]
+    p_q, p_v = grad[:n], grad[n:]
+    return jnp.dot(p_q, v) + jnp.sum(jnp.maximum(p_v * a_upper, p_v * a_lower))
+
+
+def hj_residual(
+    value_fn: ValueFn, failure_fn: FailureFn, a_lower: jnp.ndarray, a_upper: jnp.ndarray
+) -> Callable[[jnp.ndarray, jnp.ndarray], jnp.ndarray]:
+    """r(x, tau) = min{ l(x) - V, H(x, grad_x V) - dV/dtau } for one state (zero on the solution)."""
+    a_lower = jnp.asarray(a_lower)
+    a_upper = jnp.asarray(a_upper)
+    grad_fn = jax.value_and_grad(value_fn, argnums=(0, 1))
+
+    def residual(x: jnp.ndarray, tau: jnp.ndarray) -> jnp.ndarray:
+        value, (g_x, g_tau) = grad_fn(x, tau)
+        n = x.shape[0] // 2
+        ham = double_integrator_hamiltonian(g_x, x[n:], a_lower.astype(x.dtype), a_upper.astype(x.dtype))
+        return jnp.minimum(failure_fn(x) - value, ham - g_tau)
+
+    return residual

@@ -1,0 +1,125 @@
+"""The learned, verified safety value function of the arm (implements SafetyValueFunction).
+
+``value(x) = V(x, T) - delta``: the network's value at the trained time-to-go T
+shifted by the verified level delta, so SV-MPC's terminal row
+``value(x_h) >= margin`` means ``V(x_h, T) >= delta + margin`` and the safe set
+{value >= 0} is exactly the verified {V >= delta}.  Single-state queries run a
+float64 numpy forward pass (pinocchio FK for l); batches run in JAX (float32).
+The safe policy is bang-bang on the speed gradient, a_i = a_hi_i if dV/dv_i > 0
+else a_lo_i, turned into torques by RNEA and clipped to the torque limits.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import jax.numpy as jnp
+import numpy as np
+
+from svmpc.config.kuka_scenario import KukaScenario
+from svmpc.errors import ArtifactError
+from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec
+from svmpc.safety.learned.checkpoint import Checkpoint, default_checkpoint_path, load_checkpoint
+from svmpc.safety.learned.network import apply_numpy
+from svmpc.safety.learned.value_model import ValueModel
+from svmpc.systems.cylinder_failure_set import CylinderFailureSet
+from svmpc.systems.kuka_iiwa import NQ, NX, KukaIiwa
+
+
+class LearnedValueFunction:
+    """V(x, T) - delta from a checkpoint; implements SafetyValueFunction."""
+
+    state_dim = NX
+
+    def __init__(self, checkpoint: Checkpoint, scenario: KukaScenario, robot: KukaIiwa | None = None,
+                 delta: float | None = None) -> None:
+        self.checkpoint = checkpoint
+        self.robot = robot or KukaIiwa(scenario.arm.tool_offset)
+        self.spec = ArmSafetySpec.from_scenario(scenario, self.robot)
+        self.failure = CylinderFailureSet(scenario.cylinder)
+        self.model = ValueModel(self.spec, checkpoint.network, checkpoint.horizon, checkpoint.output_scale)
+        if delta is None:
+            if checkpoint.verification is None:
+                raise ArtifactError(f"{checkpoint.path}: not verified for these weights; run 'svmpc verify kuka' first")
+            delta = float(checkpoint.verification["delta"])
+        self.delta = float(delta)
+        self.a_lo = np.asarray(self.spec.a_lower)
+        self.a_hi = np.asarray(self.spec.a_upper)
+        lo, hi = self.spec.state_box()
+        self._centre, self._half = (lo + hi) / 2, (hi - lo) / 2
+        self._params64 = [(w.astype(np.float64), b.astype(np.float64)) for w, b in checkpoint.params]
+        self._jax_params = [(jnp.asarray(w), jnp.asarray(b)) for w, b in checkpoint.params]
+        self._batched = self.model.batched_value_and_grad()
+
+    @classmethod
+    def load(cls, scenario: KukaScenario, robot: KukaIiwa | None = None, path: str | Path | None = None,
+             delta: float | None = None) -> "LearnedValueFunction":
+        """Load a checkpoint (the shipped one by default) and apply its verified delta."""
+        folder = Path(path) if path is not None else default_checkpoint_path()
+        return cls(load_checkpoint(folder, scenario), scenario, robot, delta)
+
+    # -- the protocol -----------------------------------------------------------
+    def value(self, state: np.ndarray) -> float:
+        """V(x, T) - delta."""
+        return self.raw_value_and_gradient(self.robot.check_state(state))[0] - self.delta
+
+    def value_and_gradient(self, state: np.ndarray, extrapolate: bool = False) -> tuple[float, np.ndarray]:
+        """V(x, T) - delta and its gradient (defined on all of R^12: l < 0 outside the box)."""
+        value, grad = self.raw_value_and_gradient(self.robot.check_state(state))
+        return value - self.delta, grad
+
+    def safe_control(self, state: np.ndarray) -> np.ndarray:
+        """RNEA torque of the bang-bang acceleration maximising grad_v V . a, clipped."""
+        x = self.robot.check_state(state)
+        _, grad = self.raw_value_and_gradient(x)
+        a = self.policy_acceleration(grad[NQ:])
+        tau = self.robot.inverse_dynamics(x[:NQ], x[NQ:], a)
+        return np.clip(tau, -self.robot.torque_limits, self.robot.torque_limits)
+
+    # -- beyond the protocol ------------------------------------------------------
+    def policy_acceleration(self, grad_v: np.ndarray) -> np.ndarray:
+        """argmax_a grad_v . a over the acceleration box (a_lo where the gradient is <= 0)."""
+        return np.where(grad_v > 0.0, self.a_hi, self.a_lo)
+
+    def raw_value_and_gradient(self, x: np.ndarray) -> tuple[float, np.ndarray]:
+        """V(x, T) (without delta) and dV/dx, float64 numpy."""
+        l, g_l = self._failure_and_gradient(x)
+        tau = self.model.horizon
+        z = np.concatenate([(x - self._centre) / self._half, [1.0]])
+        out, g_z = apply_numpy(self._params64, z, self.model.network.omega0)
+        soft = math.log1p(math.exp(-abs(out))) + max(out, 0.0)
+        sigmoid = 1.0 / (1.0 + math.exp(-out))
+        scale = tau * self.model.output_scale
+        grad = g_l - scale * sigmoid * g_z[:NX] / self._half
+        return l - scale * soft, grad
+
+    def batch_value_and_gradient(self, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """V(x, T) (without delta) and dV/dx for many states (JAX, float32)."""
+        states = np.asarray(states, np.float32).reshape(-1, NX)
+        values, grads = self._batched(self._jax_params, jnp.asarray(states), jnp.float32(self.model.horizon))
+        return np.asarray(values, np.float64), np.asarray(grads, np.float64)
+
+    def _failure_and_gradient(self, x: np.ndarray) -> tuple[float, np.ndarray]:
+        robot = self.robot
+        q, v = x[:NQ], x[NQ:]
+        p, jac = robot.ee_position_jacobian(q)
+        d, g_p = self.failure.signed_distance_and_gradient(p)
+        terms = np.concatenate([[d], q - robot.q_lower, robot.q_upper - q, robot.v_max - np.abs(v)])
+        k = int(np.argmin(terms))
+        grad = np.zeros(NX)
+        if k == 0:
+            grad[:NQ] = g_p @ jac
+        elif k <= NQ:
+            grad[k - 1] = 1.0
+        elif k <= 2 * NQ:
+            grad[k - 1 - NQ] = -1.0
+        else:
+            j = k - 1 - 2 * NQ
+            grad[NQ + j] = -np.sign(v[j])
+        return float(terms[k]), grad
+
+
+def learned_value_factory(scenario: KukaScenario, robot: KukaIiwa) -> LearnedValueFunction:
+    """The study's factory for ``--value learned``: the shipped, verified checkpoint."""
+    return LearnedValueFunction.load(scenario, robot)

@@ -1,0 +1,51 @@
+"""The learned value's functional form: V(x, tau) = l(x) - tau * scale * softplus(NN(z(x, tau))).
+
+DeepReach's exact boundary condition V = l + tau * NN, with the network's term
+kept non-positive (softplus): V(x, 0) = l(x) exactly and V <= l everywhere, as
+every avoid value is.  Inputs are normalised to [-1, 1] over the state box and
+the time-to-go horizon.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from svmpc.safety.learned import network
+from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec, failure_value
+from svmpc.safety.learned.network import NetworkConfig, Params
+
+
+@dataclass(frozen=True)
+class ValueModel:
+    """How network parameters map to V(x, tau) for one arm spec."""
+
+    spec: ArmSafetySpec
+    network: NetworkConfig
+    horizon: float = 1.0  # s, the largest time-to-go trained
+    output_scale: float = 1.0
+
+    def normalise(self, x: jnp.ndarray, tau: jnp.ndarray) -> jnp.ndarray:
+        """z = (x scaled to [-1, 1] over the state box, 2 tau / T - 1)."""
+        lo, hi = self.spec.state_box()
+        centre = jnp.asarray((lo + hi) / 2, x.dtype)
+        half = jnp.asarray((hi - lo) / 2, x.dtype)
+        return jnp.concatenate([(x - centre) / half, (2.0 * tau / self.horizon - 1.0)[None]])
+
+    def value(self, params: Params, x: jnp.ndarray, tau: jnp.ndarray) -> jnp.ndarray:
+        """V(x, tau) for one state."""
+        out = network.apply(params, self.normalise(x, tau), self.network.omega0)
+        return failure_value(self.spec, x) - tau * self.output_scale * jax.nn.softplus(out)
+
+    def batched_value_and_grad(self):
+        """A jitted (params, X, tau) -> (V (n,), dV/dx (n, 12)) at one time-to-go."""
+        grad_fn = jax.value_and_grad(self.value, argnums=1)
+        return jax.jit(jax.vmap(grad_fn, in_axes=(None, 0, None)))
+
+
+def params_to_numpy(params: Params) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Copy the parameters to numpy float32 arrays."""
+    return [(np.asarray(w, np.float32), np.asarray(b, np.float32)) for w, b in params]

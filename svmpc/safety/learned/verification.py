@@ -1,0 +1,238 @@
+"""Scenario-based verification of the learned value (Lin & Bansal style) and the level search.
+
+With N i.i.d. states drawn uniformly from {V >= delta} and k of them failing
+(the learned safe policy, run on the true arm dynamics for the task horizon,
+enters the cylinder, leaves a joint range or exceeds a speed limit), then with
+confidence 1 - beta the probability that a state of {V >= delta} fails is at
+most eps = 1 - BetaInv(beta; N - k, k + 1).  With k = 0 this needs
+N >= (2/eps)(ln(1/beta) + 1) samples.
+
+The level is searched in two phases: a *calibration* set from {V >= 0} picks the
+smallest delta whose calibration failure rate is at most eps / 10, then a *fresh*
+test set from {V >= delta} gives the stated guarantee (the test samples never
+influence the level they test).  If the test misses the target, delta is raised
+to the largest failing value and tested again with fresh samples; with r test
+rounds the union bound gives confidence 1 - r beta, which the record states.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pinocchio as pin
+from scipy.stats import beta as beta_distribution
+
+from svmpc.config.kuka_scenario import KukaScenario
+from svmpc.errors import ConfigError
+from svmpc.safety.learned.arm_hj_residual import braking_value
+from svmpc.safety.learned.checkpoint import VERIFICATION_FILE, atomic_write_json
+from svmpc.safety.learned.learned_value_function import LearnedValueFunction
+from svmpc.systems.cylinder_failure_set import CylinderFailureSet
+from svmpc.systems.kuka_iiwa import NQ
+
+Progress = Callable[[str, int, int], None]
+
+
+def required_samples(eps: float, beta: float) -> int:
+    """Smallest N with N >= (2/eps)(ln(1/beta) + 1) (zero-violation form)."""
+    _check(eps, beta)
+    return int(math.ceil((2.0 / eps) * (math.log(1.0 / beta) + 1.0) - 1e-9))
+
+
+def epsilon_bound(samples: int | np.ndarray, violations: int | np.ndarray, beta: float) -> np.ndarray | float:
+    """eps = 1 - BetaInv(beta; N - k, k + 1): the failure-probability bound at confidence 1 - beta."""
+    n = np.asarray(samples, dtype=float)
+    k = np.asarray(violations, dtype=float)
+    if np.any(k < 0) or np.any(k > n) or np.any(n < 1):
+        raise ConfigError("epsilon_bound needs 0 <= k <= N and N >= 1")
+    safe_a = np.where(n - k > 0, n - k, 1.0)
+    eps = np.where(n - k > 0, 1.0 - beta_distribution.ppf(beta, safe_a, k + 1.0), 1.0)
+    return float(eps) if eps.ndim == 0 else eps
+
+
+@dataclass(frozen=True)
+class RolloutOutcome:
+    """Per state: failed?, the step of the first failure (-1 if none) and the minimum cylinder distance."""
+
+    failed: np.ndarray
+    failure_step: np.ndarray
+    min_distance: np.ndarray
+
+
+def rollout_learned_policy(vf: LearnedValueFunction, states: np.ndarray, scenario: KukaScenario,
+                           progress: Progress | None = None) -> RolloutOutcome:
+    """Roll every state out with the learned safe policy on the true dynamics for the task horizon.
+
+    Zero-order hold of the torque RNEA(q, v, a_policy) (clipped) over each control
+    step, integrated like the study's plant (``plant_substeps`` semi-implicit Euler
+    ABA substeps); the policy's gradients are evaluated for all states at once.
+    """
+    robot, task = vf.robot, scenario.task
+    model, data = robot.model, robot.model.createData()
+    fid, failure = robot.ee_frame_id, CylinderFailureSet(scenario.cylinder)
+    h = task.time_step / task.plant_substeps
+    x = np.array(states, dtype=float)
+    n = x.shape[0]
+    failed = np.zeros(n, bool)
+    first = np.full(n, -1)
+    min_d = np.full(n, np.inf)
+    tau_max = robot.torque_limits
+    for step in range(task.steps):
+        _, grads = vf.batch_value_and_gradient(x)
+        accels = np.where(grads[:, NQ:] > 0.0, vf.a_hi, vf.a_lo)
+        for i in np.flatnonzero(~failed):
+            q, v = x[i, :NQ].copy(), x[i, NQ:].copy()
+            tau = np.clip(pin.rnea(model, data, q, v, accels[i]), -tau_max, tau_max)
+            bad = False
+            for _ in range(task.plant_substeps):
+                a = pin.aba(model, data, q, v, tau)
+                v = v + h * a
+                q = q + h * v
+                pin.forwardKinematics(model, data, q)
+                d = failure.signed_distance(pin.updateFramePlacement(model, data, fid).translation)
+                min_d[i] = min(min_d[i], d)
+                bad |= d < 0.0 or bool(np.any(q < robot.q_lower) or np.any(q > robot.q_upper))
+                bad |= bool(np.any(np.abs(v) > robot.v_max * (1.0 + 1e-3)))
+            x[i, :NQ], x[i, NQ:] = q, v
+            if bad:
+                failed[i], first[i] = True, step
+        if progress is not None:
+            progress("rollouts", step + 1, task.steps)
+    return RolloutOutcome(failed, first, min_d)
+
+
+def sample_superlevel(vf: LearnedValueFunction, level: float, count: int, rng: np.random.Generator,
+                      chunk: int = 8192, max_draws: int = 5_000_000) -> tuple[np.ndarray, np.ndarray, int]:
+    """``count`` states uniform over {V >= level} within the state box, their values, and the draws used."""
+    lo, hi = vf.spec.state_box()
+    kept, values, draws = [], [], 0
+    total = 0
+    while total < count:
+        if draws >= max_draws:
+            raise ConfigError(f"{{V >= {level:.4g}}} is too small to sample {count} states ({total} in {draws} draws)")
+        x = rng.uniform(lo, hi, size=(chunk, lo.size))
+        v, _ = vf.batch_value_and_gradient(x)
+        mask = v >= level
+        kept.append(x[mask])
+        values.append(v[mask])
+        total += int(mask.sum())
+        draws += chunk
+    return np.concatenate(kept)[:count], np.concatenate(values)[:count], draws
+
+
+def calibrate_level(values: np.ndarray, failed: np.ndarray, eps: float, rate_fraction: float = 0.1) -> float:
+    """Smallest delta >= 0 whose calibration failure rate above it is <= rate_fraction * eps.
+
+    The fresh test then sees about rate_fraction * eps * N failures, well below
+    what its bound allows (e.g. ~3 of 2,964 against ~8 allowed for eps = 0.01).
+    """
+    order = np.argsort(-values)
+    v_sorted, f_sorted = values[order], failed[order]
+    n = np.arange(1, v_sorted.size + 1)
+    rate = np.cumsum(f_sorted) / n
+    ok = np.flatnonzero(rate <= rate_fraction * eps)
+    if ok.size == 0:
+        return float(max(0.0, values[failed].max() + 1e-6))
+    idx = int(ok[-1])  # the largest set (smallest level) meeting the rate
+    if idx == v_sorted.size - 1:
+        return 0.0
+    # the level sits just above the first excluded state
+    return float(max(0.0, 0.5 * (v_sorted[idx] + v_sorted[idx + 1])))
+
+
+@dataclass(frozen=True)
+class VerificationResult:
+    """The verified level and the counts behind it."""
+
+    delta: float
+    eps: float
+    beta: float
+    samples: int
+    violations: int
+    eps_achieved: float
+    passed: bool
+    rounds: int
+    confidence: float
+    calibration_samples: int
+    calibration_violations_at_zero: int
+    horizon_steps: int
+    volume: dict[str, Any]
+    seed: int
+    seconds: float
+
+    def to_record(self, vf: LearnedValueFunction, scenario: KukaScenario, command: str) -> dict[str, Any]:
+        record = asdict(self)
+        record.update(params_sha256=vf.checkpoint.params_sha256, safety_hash=scenario.safety_hash(), command=command)
+        return record
+
+
+def safe_set_volume(vf: LearnedValueFunction, delta: float, samples: int, seed: int) -> dict[str, Any]:
+    """Monte Carlo fractions of the state box in {V >= delta} and in the braking set {V_b >= 0}."""
+    rng = np.random.default_rng(seed + 1)
+    lo, hi = vf.spec.state_box()
+    x = rng.uniform(lo, hi, size=(samples, lo.size))
+    v, _ = vf.batch_value_and_gradient(x)
+    spec = vf.spec
+    braking = jax.jit(jax.vmap(lambda s: braking_value(spec, s)))
+    vb = np.concatenate([np.asarray(braking(jnp.asarray(x[i:i + 8192], jnp.float32))) for i in range(0, samples, 8192)])
+    learned, brake = v >= delta, vb >= 0.0
+    p_l, p_b = float(learned.mean()), float(brake.mean())
+    return {
+        "samples": samples,
+        "learned_fraction": p_l,
+        "braking_fraction": p_b,
+        "ratio_learned_to_braking": p_l / p_b if p_b > 0 else math.inf,
+        "braking_states_in_learned_set": float(learned[brake].mean()) if brake.any() else math.nan,
+        "learned_fraction_stderr": math.sqrt(p_l * (1 - p_l) / samples),
+        "braking_fraction_stderr": math.sqrt(p_b * (1 - p_b) / samples),
+    }
+
+
+def verify(vf: LearnedValueFunction, scenario: KukaScenario, eps: float = 0.01, beta: float = 1e-6,
+           seed: int = 0, max_rounds: int = 3, volume_samples: int = 50_000,
+           progress: Progress | None = None) -> VerificationResult:
+    """Find and test the level delta (see the module docstring)."""
+    _check(eps, beta)
+    start = time.perf_counter()
+    rng = np.random.default_rng(seed)
+    n = required_samples(eps, beta)
+    cal_x, cal_v, _ = sample_superlevel(vf, 0.0, n, rng)
+    cal = rollout_learned_policy(vf, cal_x, scenario, progress)
+    delta = calibrate_level(cal_v, cal.failed, eps)
+    rounds, k, eps_hat = 0, 0, 1.0
+    while rounds < max_rounds:
+        rounds += 1
+        test_x, test_v, _ = sample_superlevel(vf, delta, n, rng)
+        test = rollout_learned_policy(vf, test_x, scenario, progress)
+        k = int(test.failed.sum())
+        eps_hat = float(epsilon_bound(n, k, beta))
+        if eps_hat <= eps:
+            break
+        if rounds < max_rounds:
+            delta = float(test_v[test.failed].max() + 1e-6)
+    volume = safe_set_volume(vf, delta, volume_samples, seed)
+    return VerificationResult(
+        delta=delta, eps=eps, beta=beta, samples=n, violations=k, eps_achieved=eps_hat, passed=eps_hat <= eps,
+        rounds=rounds, confidence=1.0 - rounds * beta, calibration_samples=n,
+        calibration_violations_at_zero=int(cal.failed.sum()), horizon_steps=scenario.task.steps,
+        volume=volume, seed=seed, seconds=round(time.perf_counter() - start, 1),
+    )
+
+
+def save_verification(result: VerificationResult, vf: LearnedValueFunction, scenario: KukaScenario, command: str) -> Path:
+    """Write ``verification.json`` beside the checkpoint's weights (atomic)."""
+    path = vf.checkpoint.path / VERIFICATION_FILE
+    atomic_write_json(path, result.to_record(vf, scenario, command))
+    return path
+
+
+def _check(eps: float, beta: float) -> None:
+    if not (0.0 < eps < 1.0 and 0.0 < beta < 1.0):
+        raise ConfigError(f"need 0 < eps < 1 and 0 < beta < 1, got eps={eps}, beta={beta}")

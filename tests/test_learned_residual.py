@@ -1,0 +1,80 @@
+"""The HJ residual is zero on an exact avoid solution and the loss falls in a short training run."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from svmpc.config.kuka_scenario import load_kuka_scenario
+from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec, double_integrator_hamiltonian, hj_residual
+from svmpc.safety.learned.training import TrainingConfig, make_loss, sample_states, braking_labels, train
+
+WALL, BRAKE = 1.0, 2.0
+
+
+def wall_value(x: jnp.ndarray, tau: jnp.ndarray) -> jnp.ndarray:
+    """Exact avoid value of p' = v, v' = a, |a| <= BRAKE, failure p >= WALL, time-to-go tau."""
+    p, v = x[0], x[1]
+    vp = jnp.maximum(v, 0.0)
+    stop = vp / BRAKE
+    moving = WALL - p - vp * tau + 0.5 * BRAKE * tau**2
+    stopped = WALL - p - vp**2 / (2 * BRAKE)
+    return jnp.where(tau < stop, moving, stopped)
+
+
+def wall_failure(x: jnp.ndarray) -> jnp.ndarray:
+    return WALL - x[0]
+
+
+def _states():
+    rng = np.random.default_rng(0)
+    p = rng.uniform(-2.0, 0.9, 400)
+    v = rng.uniform(-2.0, 2.0, 400)
+    tau = rng.uniform(0.0, 1.5, 400)
+    keep = (np.abs(v) > 1e-3) & (np.abs(tau - np.maximum(v, 0) / BRAKE) > 1e-3)  # off the kinks
+    return jnp.asarray(np.stack([p, v], 1)[keep]), jnp.asarray(tau[keep])
+
+
+def test_residual_vanishes_on_exact_solution() -> None:
+    residual = jax.vmap(hj_residual(wall_value, wall_failure, jnp.array([-BRAKE]), jnp.array([BRAKE])))
+    x, tau = _states()
+    assert float(jnp.max(jnp.abs(residual(x, tau)))) < 1e-5
+
+
+def test_residual_detects_wrong_solution() -> None:
+    wrong = lambda x, tau: wall_failure(x) - 0.1 * tau  # noqa: E731
+    residual = jax.vmap(hj_residual(wrong, wall_failure, jnp.array([-BRAKE]), jnp.array([BRAKE])))
+    x, tau = _states()
+    assert float(jnp.mean(jnp.abs(residual(x, tau)))) > 0.05
+
+
+def test_separable_hamiltonian_respects_asymmetric_box() -> None:
+    grad = jnp.array([1.0, -2.0, 0.5, -1.0])  # p_q (2), p_v (2)
+    v = jnp.array([0.3, -0.4])
+    lo, hi = jnp.array([-1.0, -3.0]), jnp.array([2.0, 4.0])
+    # max over the box corners, brute force
+    corners = [jnp.array([a, b]) for a in (lo[0], hi[0]) for b in (lo[1], hi[1])]
+    brute = max(float(grad[:2] @ v + grad[2:] @ c) for c in corners)
+    assert float(double_integrator_hamiltonian(grad, v, lo, hi)) == pytest.approx(brute)
+
+
+def test_short_training_lowers_the_loss() -> None:
+    spec = ArmSafetySpec.from_scenario(load_kuka_scenario())
+    config = TrainingConfig(minutes=2.0, max_iterations=150, width=32, batch_size=256, label_batch_size=128,
+                            label_pool=1024, curriculum_fraction=0.01, log_every=1000)
+    key = jax.random.PRNGKey(5)
+    states = sample_states(key, spec, 1024)
+    taus = jax.random.uniform(jax.random.fold_in(key, 1), (1024,), maxval=config.horizon)
+    labels = braking_labels(spec, states)
+    from svmpc.safety.learned import network
+    from svmpc.safety.learned.value_model import ValueModel
+
+    model = ValueModel(spec, config.network_config(), config.horizon)
+    loss = jax.jit(make_loss(model, config.hinge_weight))
+    before = float(loss(network.init_params(model.network, jax.random.PRNGKey(config.seed)), states, taus, states, taus, labels)[0])
+    result = train(spec, config, progress=False)
+    after = float(loss(result.params, states, taus, states, taus, labels)[0])
+    assert result.iterations == 150
+    assert after < 0.7 * before
