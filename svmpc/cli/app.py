@@ -34,6 +34,10 @@ def _register_commands() -> None:
         from svmpc.cli import kuka_commands  # noqa: F401
     except ImportError:  # the arm study is optional until its module exists
         pass
+    try:
+        from svmpc.cli import learned_commands  # noqa: F401  (svmpc value/verify kuka, --value learned)
+    except ImportError:  # the learned value needs jax/optax
+        pass
     from svmpc.cli import learned_commands  # noqa: F401  (svmpc value/verify kuka, --value learned)
 
 
