@@ -38,7 +38,6 @@ def _register_commands() -> None:
         from svmpc.cli import learned_commands  # noqa: F401  (svmpc value/verify kuka, --value learned)
     except ImportError:  # the learned value needs jax/optax
         pass
-    from svmpc.cli import learned_commands  # noqa: F401  (svmpc value/verify kuka, --value learned)
 
 
 def main() -> None:
