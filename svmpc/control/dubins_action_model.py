@@ -119,6 +119,11 @@ class DubinsActionModel(crocoddyl.ActionModelAbstract):
         self._scaling = scaling
         self._control_rows = control_rows
 
+    @property
+    def value_row_index(self) -> int:
+        """Index of the terminal value row in g, or -1 when there is none."""
+        return self._value_row
+
     def createData(self) -> DubinsActionData:
         return DubinsActionData(self)
 

@@ -88,3 +88,13 @@ class DubinsProblemBuilder:
             raise ConfigError(f"the Dubins MPC needs a GoalDistanceCost task, got {type(task).__name__}")
         for model in (*models.running, models.terminal):
             model.task = task
+
+    def set_value_margin(self, models: NodeModels, margin: float) -> None:
+        """Set the level of the terminal value row V_s(x_h) >= margin (SV-MPC only)."""
+        terminal = models.terminal
+        row = terminal.value_row_index
+        if row < 0:
+            raise ConfigError("this problem has no terminal value row")
+        lower = np.array(terminal.g_lb, dtype=float)
+        lower[row] = margin * terminal.value_constraint.scale
+        terminal.g_lb = lower

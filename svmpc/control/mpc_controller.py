@@ -113,6 +113,7 @@ class MpcController:
         """Plan from ``state`` and return the control to apply now, with the step's record."""
         x = self.builder.check_state(state)
         s = self.settings
+        terminal_margin = self._update_terminal_margin(x)
         init_xs, init_us = self._warm_start(x)
         self.problem.x0 = x
         self._counter.total = 0
@@ -152,11 +153,25 @@ class MpcController:
             source=source,
             control=tuple(float(c) for c in control),
             solver_error=error,
+            terminal_margin=terminal_margin,
         )
         self.records.append(record)
         return control, record
 
     # -- internals ----------------------------------------------------------------------
+    def _update_terminal_margin(self, x: np.ndarray) -> float | None:
+        """The terminal level demanded at this step (see MpcSettings.adaptive_value_margin)."""
+        if self.value_function is None:
+            return None
+        margin = self.settings.value_margin
+        setter = getattr(self.builder, "set_value_margin", None)
+        if self.settings.adaptive_value_margin and setter is not None:
+            level, _ = self.value_function.value_and_gradient(x, extrapolate=True)
+            margin = min(margin, max(float(level), 0.0)) if np.isfinite(level) else 0.0
+            setter(self.models, margin)
+            self._lb[-1] = np.asarray(self.models.terminal.g_lb, dtype=float)
+        return margin
+
     def _warm_start(self, x: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
         h = self.settings.horizon
         if self._us is None:

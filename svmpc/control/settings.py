@@ -16,6 +16,12 @@ class MpcSettings:
     iteration.  A plan is *feasible* when its largest unscaled constraint
     violation and its largest dynamics gap are at most ``constraint_tolerance``.
     ``value_margin`` is the level of the terminal constraint V_s(x_h) >= margin;
+    With ``adaptive_value_margin`` (and a builder offering ``set_value_margin``)
+    each step demands V_s(x_h) >= min(value_margin, max(V_s(x_0), 0)): the
+    paper's guarantee needs only V_s(x_h) >= 0; the margin is extra robustness
+    against value-function error, demanded where it is attainable.  From a
+    state in the band 0 <= V_s < margin the plan must not lose value, instead
+    of being infeasible at every step (which would leave only the fallback).
     ``value_scale`` multiplies that row for conditioning (stack-facts found x100
     best for its value function; with a braking-distance value, whose gradient is
     O(1), x10 took 75 QP iterations per step where x100 took 400-600).
@@ -28,6 +34,7 @@ class MpcSettings:
     constraint_tolerance: float = 1e-3
     value_margin: float = 0.0
     value_scale: float = 10.0
+    adaptive_value_margin: bool = True
 
     def __post_init__(self) -> None:
         if self.horizon < 2:

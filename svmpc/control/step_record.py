@@ -28,6 +28,7 @@ class StepRecord:
     source: ControlSource
     control: tuple[float, ...]
     solver_error: str | None = None  # exception text or "non-finite solution", if any
+    terminal_margin: float | None = None  # SV-MPC: the level of V_s(x_h) >= margin demanded
 
     @property
     def used_fallback(self) -> bool:
