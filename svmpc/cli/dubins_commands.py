@@ -90,9 +90,10 @@ def _run_task(scenario: Optional[Path], task: Optional[Path], command: Optional[
     loaded = load_dubins_scenario(scenario)
     landmarks = loaded.landmark_positions()
     spec = load_task_spec(task, landmarks) if task is not None else LandmarkPlanner(landmarks).plan(command or "")
+    given_start = np.array(_parse_start(start)) if start else None
     typer.echo(f"task: {spec.describe()}")
     vf = load_or_compute_dubins_value(loaded, cache, progress=True, log=typer.echo)
-    x0 = np.array(_parse_start(start)) if start else draw_initial_states(loaded, vf, 1, seed)[0]
+    x0 = given_start if given_start is not None else draw_initial_states(loaded, vf, 1, seed)[0]
     value = float(vf.values_at(x0[None, :])[0])
     typer.echo(f"start {np.round(x0, 3).tolist()}, V_s = {value:.3f}"
                + ("" if value >= 0.0 else " (outside the safe set: no safety guarantee)"))

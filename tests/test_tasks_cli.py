@@ -1,0 +1,48 @@
+"""``svmpc dubins --task/--command`` and ``svmpc stress dubins``: errors are one line, exit 2."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from svmpc.config import load_dubins_scenario
+from svmpc.safety.dubins_value import cached_value_path
+
+REPO_CACHE = Path(__file__).resolve().parents[1] / "cache"
+
+
+def _svmpc(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-c", "from svmpc.cli import main; main()", *args],
+                          cwd=cwd, capture_output=True, text=True, timeout=300)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["dubins", "--command", "go to mars"], "names no known landmark: 'go to mars'"),
+    (["dubins", "--task", "missing.json"], "task file not found"),
+    (["dubins", "--task", "bad.json"], "bad.json: unknown field(s) speed"),
+    (["dubins", "--task", "bad.json", "--command", "go to the dock"], "either --task or --command"),
+    (["dubins", "--command", "go to the dock", "--start", "1,2,3"], "--start: expected 4 finite numbers"),
+    (["stress", "dubins", "--trials", "0"], "--trials must be >= 1"),
+])
+def test_task_command_errors(tmp_path, args, message):
+    (tmp_path / "bad.json").write_text('{"goal": "dock", "speed": 9}')
+    done = _svmpc(*args, "--cache", str(tmp_path / "no-cache"), cwd=tmp_path) if args[0] == "stress" \
+        else _svmpc(*args, cwd=tmp_path)
+    assert done.returncode == 2, done.stderr
+    assert message in done.stderr and len(done.stderr.strip().splitlines()) == 1
+
+
+def test_task_file_rollout(tmp_path):
+    scenario = load_dubins_scenario()
+    if not cached_value_path(scenario, REPO_CACHE).exists():
+        pytest.skip("the default value function is not cached (svmpc value dubins)")
+    (tmp_path / "t.toml").write_text('goal = "north_bay"\nwaypoints = [[3.0, -3.5]]\n')
+    done = _svmpc("dubins", "--task", "t.toml", "--start", "3.5,-4,1.57,0.5", "--task-steps", "50",
+                  "--cache", str(REPO_CACHE), "--out", "out", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    summary = json.loads((tmp_path / "out" / "task_rollout.json").read_text())
+    assert summary["task"]["goal"] == "north_bay" and summary["steps"] == 50
+    assert set(summary["methods"]) == {"SV-MPC (20)", "Baseline (20)"}
+    assert (tmp_path / "out" / "task_rollout.png").stat().st_size > 10_000
