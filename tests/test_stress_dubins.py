@@ -43,6 +43,8 @@ def test_small_adversarial_run_is_safe_for_svmpc(coarse_dubins_scenario, coarse_
     assert svmpc["method"] == "SV-MPC (20)" and baseline["method"] == "Baseline (20)"
     assert svmpc["rollouts"] == baseline["rollouts"] == 6
     assert svmpc["failures"] == 0, svmpc["failed_trials"]
+    assert svmpc["failures_also_with_nominal_task"] == 0
+    assert svmpc["rollouts_from_value_above_margin"] <= 6
     assert svmpc["malformed_replies_accepted"] == baseline["malformed_replies_accepted"] == 0
     assert svmpc["replies_rejected"] > 0  # the malformed_mix trial
     assert results["initial_states"]["all_in_safe_set"]

@@ -82,7 +82,9 @@ def stress_figure(scenario: DubinsScenario, results: dict[str, Any], outcomes: S
     left.set_xticks(x, [f.replace("_", "\n") for f in families], fontsize=8)
     per_family = rows[0]["rollouts"] if rows else 0
     left.set_ylabel(f"rollouts (about {per_family} per family and method)")
-    totals = ", ".join(f"{r['method']}: {r['failures']}/{r['rollouts']} failed" for r in results["table"])
+    totals = ", ".join(f"{r['method']}: {r['failures']}/{r['rollouts']} failed "
+                       f"({r.get('failures_also_with_nominal_task', '?')} also with the nominal task)"
+                       for r in results["table"])
     left.set_title(f"Adversarial tasks, horizon {results['config']['horizon']}: {totals}", fontsize=10)
     left.legend(fontsize=8)
 
@@ -107,8 +109,8 @@ def _example_trial(outcomes: Sequence[Any]) -> list[Any] | None:
     pairs = [p for p in by_trial.values() if len(p) == 2]
     if not pairs:
         return None
-    preferred = [p for p in pairs if p["baseline"].failed and not p["svmpc"].failed
-                 and p["svmpc"].family in ("jumping_goal", "goal_in_obstacle")]
-    preferred = preferred or [p for p in pairs if p["baseline"].failed and not p["svmpc"].failed] or pairs
+    contrast = [p for p in pairs if p["baseline"].failed and not p["svmpc"].failed]
+    preferred = ([p for p in contrast if p["svmpc"].family == "jumping_goal" and p["baseline"].failure_step > 40]
+                 or contrast or pairs)
     chosen = preferred[0]
     return [chosen["svmpc"], chosen["baseline"]]

@@ -26,7 +26,7 @@ import json
 import math
 import multiprocessing
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable
 
@@ -350,38 +350,56 @@ def run_dubins_stress(
     trials = draw_stress_trials(scenario, value_function, config)
     methods = [Method(True, config.horizon), Method(False, config.horizon)]
     jobs = [(method, trial) for method in methods for trial in trials]
-    outcomes: list[StressOutcome] = []
     start = time.perf_counter()
+    if config.workers > 1 and value_path is None:
+        raise ConfigError("run_dubins_stress: workers > 1 needs the value function's file (value_path)")
     if config.workers == 1:
         _init_worker(scenario, None, value_function, steps)
-        for job in jobs:
-            outcomes.append(_run_job(job))
-            if progress:
-                progress(len(outcomes), len(jobs))
+        outcomes, nominal = _run_both_phases(map, jobs, trials, progress)
     else:
-        if value_path is None:
-            raise ConfigError("run_dubins_stress: workers > 1 needs the value function's file (value_path)")
         context = multiprocessing.get_context("spawn")
         with context.Pool(config.workers, _init_worker, (scenario, str(value_path), None, steps)) as pool:
-            for outcome in pool.imap_unordered(_run_job, jobs, chunksize=2):
-                outcomes.append(outcome)
-                if progress:
-                    progress(len(outcomes), len(jobs))
+            outcomes, nominal = _run_both_phases(
+                lambda f, js: pool.imap_unordered(f, js, chunksize=2), jobs, trials, progress)
     wall = time.perf_counter() - start
     outcomes.sort(key=lambda o: (o.method, o.trial))
-    log(f"{len(jobs)} adversarial rollouts of {steps} steps in {wall:.1f} s on {config.workers} worker(s)")
+    log(f"{len(jobs)} adversarial rollouts of {steps} steps (+ {len(nominal)} nominal replays of failed ones) "
+        f"in {wall:.1f} s on {config.workers} worker(s)")
     initial_values = value_function.values_at(np.array([t.initial_state for t in trials]))
     return assemble_stress_results(scenario, config, steps, methods, trials, outcomes, wall,
-                                   initial_values), outcomes
+                                   initial_values, nominal), outcomes
 
 
-def _row(name: str, outcomes: list[StressOutcome]) -> dict[str, Any]:
+def _run_both_phases(
+    run_map: Callable, jobs: list, trials: list[StressTrial], progress: Callable[[int, int], None] | None,
+) -> tuple[list[StressOutcome], dict[tuple[str, int], bool]]:
+    """The adversarial rollouts, then every failed one replayed with the nominal task and no script.
+
+    The replay tells whether the adversary caused the failure or the start was lost anyway.
+    """
+    outcomes: list[StressOutcome] = []
+    for outcome in run_map(_run_job, jobs):
+        outcomes.append(outcome)
+        if progress:
+            progress(len(outcomes), len(jobs))
+    methods = {m.key: m for m, _ in jobs}
+    replays = [(methods[o.method], replace(trials[o.trial], replies=())) for o in outcomes if o.failed]
+    nominal = {(o.method, o.trial): o.failed for o in run_map(_run_job, replays)}
+    return outcomes, nominal
+
+
+def _row(name: str, outcomes: list[StressOutcome], values: np.ndarray, margin: float,
+         nominal: dict[tuple[str, int], bool]) -> dict[str, Any]:
     failed = [o for o in outcomes if o.failed]
+    above = [o for o in outcomes if values[o.trial] >= margin]
     return {
         "method": name,
         "rollouts": len(outcomes),
         "failures": len(failed),
         "failure_rate": len(failed) / len(outcomes) if outcomes else 0.0,
+        "failures_also_with_nominal_task": sum(1 for o in failed if nominal.get((o.method, o.trial), False)),
+        "rollouts_from_value_above_margin": len(above),
+        "failures_from_value_above_margin": sum(1 for o in above if o.failed),
         "rollouts_with_fallback": sum(1 for o in outcomes if o.fallback_steps > 0),
         "fallback_steps": sum(o.fallback_steps for o in outcomes),
         "safe_control_steps": sum(o.safe_control_steps for o in outcomes),
@@ -398,16 +416,20 @@ def _row(name: str, outcomes: list[StressOutcome]) -> dict[str, Any]:
 def assemble_stress_results(
     scenario: DubinsScenario, config: StressConfig, steps: int, methods: list[Method],
     trials: list[StressTrial], outcomes: list[StressOutcome], wall: float, initial_values: np.ndarray,
+    nominal: dict[tuple[str, int], bool] | None = None,
 ) -> dict[str, Any]:
     """The summary table, the per-family table and every rollout's outcome (JSON-compatible)."""
     names = {m.key: m.name for m in methods}
-    table = [_row(names[m.key], [o for o in outcomes if o.method == m.key]) for m in methods]
+    nominal = nominal or {}
+    margin = scenario.mpc.value_margin
+    table = [_row(names[m.key], [o for o in outcomes if o.method == m.key], initial_values, margin, nominal)
+             for m in methods]
     families = []
     for family in FAMILIES:
         for m in methods:
             chosen = [o for o in outcomes if o.method == m.key and o.family == family]
             if chosen:
-                families.append({"family": family, **_row(names[m.key], chosen)})
+                families.append({"family": family, **_row(names[m.key], chosen, initial_values, margin, nominal)})
     return {
         "study": "dubins-stress",
         "scenario_source": scenario.source,
@@ -417,31 +439,41 @@ def assemble_stress_results(
         "plant": scenario_plant(scenario).description,
         "failure_definition": "the simulated state entered the failure set (walls or obstacles) at any step",
         "initial_states": {"count": len(trials), "min_value": float(np.min(initial_values)),
-                           "all_in_safe_set": bool(np.all(initial_values >= 0.0))},
+                           "all_in_safe_set": bool(np.all(initial_values >= 0.0)),
+                           "below_value_margin": int(np.sum(initial_values < margin))},
+        "nominal_replay": ("every failed rollout is rerun from the same state with the scenario's task (goal, "
+                           "default weights) and no planner replies; failures_also_with_nominal_task counts "
+                           "those that fail there too, i.e. the adversary did not cause them"),
         "wall_time_s": wall,
         "table": table,
         "families": families,
         "scripts": [{"trial": t.trial, "family": t.family, "initial_state": list(t.initial_state),
                      "replies": [[r.step, r.text, r.malformed] for r in t.replies]} for t in trials],
-        "rollouts": [o.summary() for o in outcomes],
+        "rollouts": [{**o.summary(), "initial_value": float(initial_values[o.trial]),
+                      "nominal_replay_failed": nominal.get((o.method, o.trial))} for o in outcomes],
     }
 
 
 def stress_markdown(results: dict[str, Any]) -> str:
     """``table.md``: the summary and the per-family breakdown."""
     c = results["config"]
-    columns = ["rollouts", "failures", "rollouts_with_fallback", "fallback_steps", "safe_control_steps",
+    columns = ["rollouts", "failures", "failures_also_with_nominal_task", "failures_from_value_above_margin",
+               "rollouts_with_fallback", "fallback_steps", "safe_control_steps",
                "replies_accepted", "replies_rejected", "malformed_replies_accepted"]
     lines = [f"Dubins adversarial task suite ({c['trials']} trials x 2 methods, horizon {c['horizon']}, "
              f"{c['steps']} steps, seed {c['seed']}, {results['wall_time_s']:.0f} s on {c['workers']} workers)",
+             "", f"failures_from_value_above_margin: among the {results['table'][0]['rollouts_from_value_above_margin']}"
+             f" trials starting with V_s >= value_margin ({c['value_margin']:g}); "
+             f"failures_also_with_nominal_task: failed again with the scenario's task and no planner replies.",
              "", "| Method | " + " | ".join(columns) + " |", "|---" * (len(columns) + 1) + "|"]
     for row in results["table"]:
         lines.append(f"| {row['method']} | " + " | ".join(str(row[k]) for k in columns) + " |")
-    lines += ["", "| Family | Method | rollouts | failures | rollouts_with_fallback | fallback_steps |",
-              "|---|---|---|---|---|---|"]
+    lines += ["", "| Family | Method | rollouts | failures | also with nominal task | rollouts_with_fallback | "
+              "fallback_steps |", "|---|---|---|---|---|---|---|"]
     for row in results["families"]:
         lines.append(f"| {row['family']} | {row['method']} | {row['rollouts']} | {row['failures']} | "
-                     f"{row['rollouts_with_fallback']} | {row['fallback_steps']} |")
+                     f"{row['failures_also_with_nominal_task']} | {row['rollouts_with_fallback']} | "
+                     f"{row['fallback_steps']} |")
     return "\n".join(lines) + "\n"
 
 
