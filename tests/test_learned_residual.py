@@ -78,3 +78,25 @@ def test_short_training_lowers_the_loss() -> None:
     after = float(loss(result.params, states, taus, states, taus, labels)[0])
     assert result.iterations == 150
     assert after < 0.7 * before
+
+
+@pytest.mark.parametrize("side", range(12))
+def test_per_joint_range_values_are_exact(side: int) -> None:
+    """Each closed-form joint-range value has zero residual for its own 1-joint failure."""
+    from svmpc.safety.learned.arm_hj_residual import joint_range_values
+
+    spec = ArmSafetySpec.from_scenario(load_kuka_scenario())
+    j = side % 6
+    lower = side < 6
+    margin = (lambda x: x[j] - spec.q_lower[j]) if lower else (lambda x: spec.q_upper[j] - x[j])
+    residual = jax.vmap(hj_residual(lambda x, tau: joint_range_values(spec, x, tau)[side], margin,
+                                    jnp.asarray(spec.a_lower), jnp.asarray(spec.a_upper)))
+    lo, hi = spec.state_box()
+    rng = np.random.default_rng(side)
+    x = rng.uniform(lo, hi, size=(300, 12))
+    tau = rng.uniform(0.0, 1.0, 300)
+    b = -spec.a_lower[j] if not lower else spec.a_upper[j]
+    towards = np.maximum(x[:, 6 + j], 0.0) if not lower else np.maximum(-x[:, 6 + j], 0.0)
+    keep = (np.abs(x[:, 6 + j]) > 1e-3) & (np.abs(tau - towards / b) > 1e-3)
+    r = residual(jnp.asarray(x[keep], jnp.float32), jnp.asarray(tau[keep], jnp.float32))
+    assert float(jnp.max(jnp.abs(r))) < 1e-4

@@ -118,3 +118,23 @@ def test_shipped_checkpoint_loads(scenario) -> None:
     ckpt = load_checkpoint(default_checkpoint_path(), scenario)
     assert ckpt.manifest["training"]["iterations"] > 0
     assert json.dumps(ckpt.manifest)
+
+
+@pytest.mark.skipif(not (default_checkpoint_path() / "verification.json").is_file(), reason="shipped checkpoint not verified")
+def test_shipped_checkpoint_is_verified(scenario) -> None:
+    vf = LearnedValueFunction.load(scenario)
+    record = vf.checkpoint.verification
+    assert record["passed"] and record["eps_achieved"] <= record["eps"]
+    assert vf.delta == record["delta"] >= 0.0
+
+
+@pytest.mark.slow
+def test_shipped_level_holds_on_fresh_samples(scenario) -> None:
+    """Independent re-test of the verified level (other seed, eps = 0.05 at beta = 1e-3)."""
+    from svmpc.safety.learned.verification import epsilon_bound, required_samples, sample_superlevel
+
+    vf = LearnedValueFunction.load(scenario)
+    n = required_samples(0.05, 1e-3)
+    states, _, _ = sample_superlevel(vf, vf.delta, n, np.random.default_rng(12345))
+    outcome = rollout_learned_policy(vf, states, scenario)
+    assert epsilon_bound(n, int(outcome.failed.sum()), 1e-3) <= 0.05

@@ -70,6 +70,7 @@ def verify_kuka(
     checkpoint: Optional[Path] = typer.Option(None, "--checkpoint", help="Checkpoint folder (default: the shipped one)."),
     scenario: Optional[Path] = typer.Option(None, "--scenario", help="Scenario TOML (default: the shipped one)."),
     volume_samples: int = typer.Option(50_000, "--volume-samples", min=1000, help="Monte Carlo samples of the safe-set volumes."),
+    range_guard: float = typer.Option(0.0, "--range-guard", min=0.0, help="Policy: brake a joint whose range value is within this of V (0: pure bang-bang)."),
 ) -> None:
     """Find the level delta with P(failure in {V >= delta}) <= eps at confidence 1 - beta; save it."""
     from rich.progress import Progress
@@ -80,7 +81,7 @@ def verify_kuka(
     from svmpc.safety.learned.verification import required_samples, save_verification, verify
 
     loaded = load_kuka_scenario(scenario)
-    vf = LearnedValueFunction.load(loaded, path=checkpoint, delta=0.0)
+    vf = LearnedValueFunction.load(loaded, path=checkpoint, delta=0.0, range_guard=range_guard)
     typer.echo(f"N = {required_samples(eps, beta)} samples per set (eps={eps:g}, beta={beta:g}), "
                f"horizon {loaded.task.steps} steps")
     with Progress() as bar:

@@ -101,6 +101,31 @@ def failure_value(spec: ArmSafetySpec, x: jnp.ndarray) -> jnp.ndarray:
     return jnp.minimum(d, jnp.min(margins))
 
 
+def joint_range_values(spec: ArmSafetySpec, x: jnp.ndarray, tau: jnp.ndarray) -> jnp.ndarray:
+    """The exact avoid values of each joint's range alone (12 = lower and upper side), time-to-go tau.
+
+    A joint moving towards a limit brakes at full deceleration b: with u its speed
+    towards the limit and t* = min(tau, u / b), the value is margin - u t* + b t*^2 / 2
+    (the margin at the end of braking or of the horizon).  Each is an upper bound of
+    the arm's value (more failure can only lower it) and equals the margin at tau = 0.
+    """
+    q, v = x[:NQ], x[NQ:]
+    b_down = -jnp.asarray(spec.a_lower, x.dtype)  # decelerates a joint moving up
+    b_up = jnp.asarray(spec.a_upper, x.dtype)
+    u_up, u_lo = jnp.maximum(v, 0.0), jnp.maximum(-v, 0.0)
+    t_up, t_lo = jnp.minimum(tau, u_up / b_down), jnp.minimum(tau, u_lo / b_up)
+    upper = jnp.asarray(spec.q_upper, x.dtype) - q - u_up * t_up + 0.5 * b_down * t_up**2
+    lower = q - jnp.asarray(spec.q_lower, x.dtype) - u_lo * t_lo + 0.5 * b_up * t_lo**2
+    return jnp.concatenate([lower, upper])
+
+
+def structured_bound(spec: ArmSafetySpec, x: jnp.ndarray, tau: jnp.ndarray) -> jnp.ndarray:
+    """min(cylinder distance now, exact per-joint range values, speed margins) >= V(x, tau); = l at tau 0."""
+    d = cylinder_distance(spec, ee_position(spec.chain, x[:NQ]))
+    speed = jnp.asarray(spec.v_max, x.dtype) - jnp.abs(x[NQ:])
+    return jnp.minimum(d, jnp.minimum(jnp.min(joint_range_values(spec, x, tau)), jnp.min(speed)))
+
+
 def braking_value(spec: ArmSafetySpec, x: jnp.ndarray, sample_dt: float = 0.01) -> jnp.ndarray:
     """V_b(x) of :class:`~svmpc.safety.braking_value.BrakingValueFunction`, in JAX (one state).
 

@@ -6,7 +6,10 @@ shifted by the verified level delta, so SV-MPC's terminal row
 {value >= 0} is exactly the verified {V >= delta}.  Single-state queries run a
 float64 numpy forward pass (pinocchio FK for l); batches run in JAX (float32).
 The safe policy is bang-bang on the speed gradient, a_i = a_hi_i if dV/dv_i > 0
-else a_lo_i, turned into torques by RNEA and clipped to the torque limits.
+else a_lo_i (optionally a joint whose own range value is within ``range_guard`` of
+V brakes instead), turned into torques by RNEA and clipped to the torque limits.
+The verification record fixes delta and range_guard together: they are verified
+as a pair.
 """
 
 from __future__ import annotations
@@ -33,7 +36,7 @@ class LearnedValueFunction:
     state_dim = NX
 
     def __init__(self, checkpoint: Checkpoint, scenario: KukaScenario, robot: KukaIiwa | None = None,
-                 delta: float | None = None) -> None:
+                 delta: float | None = None, range_guard: float | None = None) -> None:
         self.checkpoint = checkpoint
         self.robot = robot or KukaIiwa(scenario.arm.tool_offset)
         self.spec = ArmSafetySpec.from_scenario(scenario, self.robot)
@@ -44,6 +47,10 @@ class LearnedValueFunction:
                 raise ArtifactError(f"{checkpoint.path}: not verified for these weights; run 'svmpc verify kuka' first")
             delta = float(checkpoint.verification["delta"])
         self.delta = float(delta)
+        if range_guard is None:
+            range_guard = float((checkpoint.verification or {}).get("range_guard", 0.0))
+        self.range_guard = float(range_guard)
+        self.control_dt = float(scenario.task.time_step)
         self.a_lo = np.asarray(self.spec.a_lower)
         self.a_hi = np.asarray(self.spec.a_upper)
         lo, hi = self.spec.state_box()
@@ -54,10 +61,10 @@ class LearnedValueFunction:
 
     @classmethod
     def load(cls, scenario: KukaScenario, robot: KukaIiwa | None = None, path: str | Path | None = None,
-             delta: float | None = None) -> "LearnedValueFunction":
-        """Load a checkpoint (the shipped one by default) and apply its verified delta."""
+             delta: float | None = None, range_guard: float | None = None) -> "LearnedValueFunction":
+        """Load a checkpoint (the shipped one by default) with its verified delta and policy setting."""
         folder = Path(path) if path is not None else default_checkpoint_path()
-        return cls(load_checkpoint(folder, scenario), scenario, robot, delta)
+        return cls(load_checkpoint(folder, scenario), scenario, robot, delta, range_guard)
 
     # -- the protocol -----------------------------------------------------------
     def value(self, state: np.ndarray) -> float:
@@ -72,8 +79,7 @@ class LearnedValueFunction:
     def safe_control(self, state: np.ndarray) -> np.ndarray:
         """RNEA torque of the bang-bang acceleration maximising grad_v V . a, clipped."""
         x = self.robot.check_state(state)
-        _, grad = self.raw_value_and_gradient(x)
-        a = self.policy_acceleration(grad[NQ:])
+        a = self.batch_policy_acceleration(x[None])[0]
         tau = self.robot.inverse_dynamics(x[:NQ], x[NQ:], a)
         return np.clip(tau, -self.robot.torque_limits, self.robot.torque_limits)
 
@@ -82,10 +88,30 @@ class LearnedValueFunction:
         """argmax_a grad_v . a over the acceleration box (a_lo where the gradient is <= 0)."""
         return np.where(grad_v > 0.0, self.a_hi, self.a_lo)
 
+    def batch_policy_acceleration(self, states: np.ndarray) -> np.ndarray:
+        """The safe policy's accelerations for many states (n, 6).
+
+        Bang-bang on dV/dv; with ``range_guard`` > 0, a joint whose own range value
+        (towards the limit it moves to) is within ``range_guard`` of V brakes instead
+        (no overshoot past rest within one control step).
+        """
+        states = np.asarray(states, float).reshape(-1, NX)
+        values, grads = self.batch_value_and_gradient(states)
+        accel = np.where(grads[:, NQ:] > 0.0, self.a_hi, self.a_lo)
+        if self.range_guard <= 0.0:
+            return accel
+        q, v = states[:, :NQ], states[:, NQ:]
+        b = np.where(v > 0.0, -self.a_lo, self.a_hi)
+        stop = q + v * np.abs(v) / (2.0 * b)
+        towards = np.where(v > 0.0, self.robot.q_upper - stop, stop - self.robot.q_lower)
+        brake = -np.sign(v) * np.minimum(b, np.abs(v) / self.control_dt)
+        near = towards <= values[:, None] + self.range_guard
+        return np.where(near, brake, accel)
+
     def raw_value_and_gradient(self, x: np.ndarray) -> tuple[float, np.ndarray]:
         """V(x, T) (without delta) and dV/dx, float64 numpy."""
-        l, g_l = self._failure_and_gradient(x)
         tau = self.model.horizon
+        l, g_l = self._bound_and_gradient(x, tau)
         z = np.concatenate([(x - self._centre) / self._half, [1.0]])
         out, g_z = apply_numpy(self._params64, z, self.model.network.omega0)
         soft = math.log1p(math.exp(-abs(out))) + max(out, 0.0)
@@ -100,20 +126,28 @@ class LearnedValueFunction:
         values, grads = self._batched(self._jax_params, jnp.asarray(states), jnp.float32(self.model.horizon))
         return np.asarray(values, np.float64), np.asarray(grads, np.float64)
 
-    def _failure_and_gradient(self, x: np.ndarray) -> tuple[float, np.ndarray]:
+    def _bound_and_gradient(self, x: np.ndarray, tau: float) -> tuple[float, np.ndarray]:
+        """B(x, tau) of the value model (cylinder now, exact per-joint range values, speeds) and dB/dx."""
         robot = self.robot
         q, v = x[:NQ], x[NQ:]
         p, jac = robot.ee_position_jacobian(q)
         d, g_p = self.failure.signed_distance_and_gradient(p)
-        terms = np.concatenate([[d], q - robot.q_lower, robot.q_upper - q, robot.v_max - np.abs(v)])
+        b_down, b_up = -self.a_lo, self.a_hi
+        u_up, u_lo = np.maximum(v, 0.0), np.maximum(-v, 0.0)
+        t_up, t_lo = np.minimum(tau, u_up / b_down), np.minimum(tau, u_lo / b_up)
+        upper = robot.q_upper - q - u_up * t_up + 0.5 * b_down * t_up**2
+        lower = q - robot.q_lower - u_lo * t_lo + 0.5 * b_up * t_lo**2
+        terms = np.concatenate([[d], lower, upper, robot.v_max - np.abs(v)])
         k = int(np.argmin(terms))
         grad = np.zeros(NX)
         if k == 0:
             grad[:NQ] = g_p @ jac
-        elif k <= NQ:
-            grad[k - 1] = 1.0
-        elif k <= 2 * NQ:
-            grad[k - 1 - NQ] = -1.0
+        elif k <= NQ:  # lower side of joint j: d/dq = 1, d/dv = t* where v < 0
+            j = k - 1
+            grad[j], grad[NQ + j] = 1.0, t_lo[j] if v[j] < 0.0 else 0.0
+        elif k <= 2 * NQ:  # upper side: d/dq = -1, d/dv = -t* where v > 0
+            j = k - 1 - NQ
+            grad[j], grad[NQ + j] = -1.0, -t_up[j] if v[j] > 0.0 else 0.0
         else:
             j = k - 1 - 2 * NQ
             grad[NQ + j] = -np.sign(v[j])

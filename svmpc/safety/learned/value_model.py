@@ -1,8 +1,12 @@
-"""The learned value's functional form: V(x, tau) = l(x) - tau * scale * softplus(NN(z(x, tau))).
+"""The learned value's functional form: V(x, tau) = B(x, tau) - tau * scale * softplus(NN(z(x, tau))).
 
-DeepReach's exact boundary condition V = l + tau * NN, with the network's term
-kept non-positive (softplus): V(x, 0) = l(x) exactly and V <= l everywhere, as
-every avoid value is.  Inputs are normalised to [-1, 1] over the state box and
+DeepReach's exact boundary condition V = l + tau * NN, with structure: B is
+:func:`~svmpc.safety.learned.arm_hj_residual.structured_bound`, the min of the
+cylinder distance now, the *exact* per-joint range values (each joint's range is
+a 1D double-integrator avoid problem with a closed-form solution) and the speed
+margins.  B(x, 0) = l(x), so V(x, 0) = l(x) exactly, and V <= B holds for the
+true value too (each term bounds it from above); the network only has to learn
+how much lower the cylinder makes V.  Inputs are normalised to [-1, 1] over the state box and
 the time-to-go horizon.
 """
 
@@ -15,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from svmpc.safety.learned import network
-from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec, failure_value
+from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec, structured_bound
 from svmpc.safety.learned.network import NetworkConfig, Params
 
 
@@ -38,7 +42,7 @@ class ValueModel:
     def value(self, params: Params, x: jnp.ndarray, tau: jnp.ndarray) -> jnp.ndarray:
         """V(x, tau) for one state."""
         out = network.apply(params, self.normalise(x, tau), self.network.omega0)
-        return failure_value(self.spec, x) - tau * self.output_scale * jax.nn.softplus(out)
+        return structured_bound(self.spec, x, tau) - tau * self.output_scale * jax.nn.softplus(out)
 
     def batched_value_and_grad(self):
         """A jitted (params, X, tau) -> (V (n,), dV/dx (n, 12)) at one time-to-go."""

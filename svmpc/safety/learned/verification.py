@@ -31,10 +31,10 @@ from scipy.stats import beta as beta_distribution
 
 from svmpc.config.kuka_scenario import KukaScenario
 from svmpc.errors import ConfigError
-from svmpc.safety.learned.arm_hj_residual import braking_value
+from svmpc.safety.learned.arm_hj_residual import braking_value, cylinder_distance
 from svmpc.safety.learned.checkpoint import VERIFICATION_FILE, atomic_write_json
+from svmpc.safety.learned.kinematics import ee_position
 from svmpc.safety.learned.learned_value_function import LearnedValueFunction
-from svmpc.systems.cylinder_failure_set import CylinderFailureSet
 from svmpc.systems.kuka_iiwa import NQ
 
 Progress = Callable[[str, int, int], None]
@@ -72,37 +72,46 @@ def rollout_learned_policy(vf: LearnedValueFunction, states: np.ndarray, scenari
 
     Zero-order hold of the torque RNEA(q, v, a_policy) (clipped) over each control
     step, integrated like the study's plant (``plant_substeps`` semi-implicit Euler
-    ABA substeps); the policy's gradients are evaluated for all states at once.
+    ABA substeps, pinocchio, per state).  The policy's gradients are evaluated for
+    all states at once, and every substep's configuration is checked (cylinder via
+    the batched JAX FK, which matches pinocchio to ~1e-7 m; joint ranges; speeds).
     """
-    robot, task = vf.robot, scenario.task
+    robot, task, spec = vf.robot, scenario.task, vf.spec
     model, data = robot.model, robot.model.createData()
-    fid, failure = robot.ee_frame_id, CylinderFailureSet(scenario.cylinder)
-    h = task.time_step / task.plant_substeps
+    sub = task.plant_substeps
+    h = task.time_step / sub
+    distance = jax.jit(jax.vmap(lambda q: cylinder_distance(spec, ee_position(spec.chain, q))))
     x = np.array(states, dtype=float)
     n = x.shape[0]
     failed = np.zeros(n, bool)
     first = np.full(n, -1)
     min_d = np.full(n, np.inf)
     tau_max = robot.torque_limits
+    v_limit = robot.v_max * (1.0 + 1e-3)
     for step in range(task.steps):
-        _, grads = vf.batch_value_and_gradient(x)
-        accels = np.where(grads[:, NQ:] > 0.0, vf.a_hi, vf.a_lo)
-        for i in np.flatnonzero(~failed):
+        alive = np.flatnonzero(~failed)
+        if alive.size == 0:
+            break
+        # fixed shapes for the jitted calls (no recompilation as states fail): all n rows
+        accels = vf.batch_policy_acceleration(x)
+        qs = np.repeat(x[:, None, :NQ], sub, axis=1)
+        vs = np.zeros((n, sub, NQ))
+        for i in alive:
             q, v = x[i, :NQ].copy(), x[i, NQ:].copy()
             tau = np.clip(pin.rnea(model, data, q, v, accels[i]), -tau_max, tau_max)
-            bad = False
-            for _ in range(task.plant_substeps):
-                a = pin.aba(model, data, q, v, tau)
-                v = v + h * a
+            for k in range(sub):
+                v = v + h * pin.aba(model, data, q, v, tau)
                 q = q + h * v
-                pin.forwardKinematics(model, data, q)
-                d = failure.signed_distance(pin.updateFramePlacement(model, data, fid).translation)
-                min_d[i] = min(min_d[i], d)
-                bad |= d < 0.0 or bool(np.any(q < robot.q_lower) or np.any(q > robot.q_upper))
-                bad |= bool(np.any(np.abs(v) > robot.v_max * (1.0 + 1e-3)))
+                qs[i, k], vs[i, k] = q, v
             x[i, :NQ], x[i, NQ:] = q, v
-            if bad:
-                failed[i], first[i] = True, step
+        d = np.asarray(distance(jnp.asarray(qs.reshape(-1, NQ), jnp.float32)), float).reshape(n, sub)[alive]
+        qa, va = qs[alive], vs[alive]
+        min_d[alive] = np.minimum(min_d[alive], d.min(axis=1))
+        bad = (d < 0.0).any(axis=1)
+        bad |= ((qa < robot.q_lower) | (qa > robot.q_upper)).any(axis=(1, 2))
+        bad |= (np.abs(va) > v_limit).any(axis=(1, 2))
+        failed[alive[bad]] = True
+        first[alive[bad]] = step
         if progress is not None:
             progress("rollouts", step + 1, task.steps)
     return RolloutOutcome(failed, first, min_d)
@@ -166,6 +175,7 @@ class VerificationResult:
     volume: dict[str, Any]
     seed: int
     seconds: float
+    range_guard: float = 0.0
 
     def to_record(self, vf: LearnedValueFunction, scenario: KukaScenario, command: str) -> dict[str, Any]:
         record = asdict(self)
@@ -222,7 +232,7 @@ def verify(vf: LearnedValueFunction, scenario: KukaScenario, eps: float = 0.01, 
         delta=delta, eps=eps, beta=beta, samples=n, violations=k, eps_achieved=eps_hat, passed=eps_hat <= eps,
         rounds=rounds, confidence=1.0 - rounds * beta, calibration_samples=n,
         calibration_violations_at_zero=int(cal.failed.sum()), horizon_steps=scenario.task.steps,
-        volume=volume, seed=seed, seconds=round(time.perf_counter() - start, 1),
+        volume=volume, seed=seed, seconds=round(time.perf_counter() - start, 1), range_guard=vf.range_guard,
     )
 
 
