@@ -51,6 +51,7 @@ class LearnedValueFunction:
             range_guard = float((checkpoint.verification or {}).get("range_guard", 0.0))
         self.range_guard = float(range_guard)
         self.control_dt = float(scenario.task.time_step)
+        self.speed_fraction = 0.98  # the MPC's speed back-off
         self.a_lo = np.asarray(self.spec.a_lower)
         self.a_hi = np.asarray(self.spec.a_upper)
         lo, hi = self.spec.state_box()
@@ -91,16 +92,20 @@ class LearnedValueFunction:
     def batch_policy_acceleration(self, states: np.ndarray) -> np.ndarray:
         """The safe policy's accelerations for many states (n, 6).
 
-        Bang-bang on dV/dv; with ``range_guard`` > 0, a joint whose own range value
+        Bang-bang on dV/dv, never pushing a speed past 98% of its limit within one
+        control step; with ``range_guard`` > 0, a joint whose own range value
         (towards the limit it moves to) is within ``range_guard`` of V brakes instead
         (no overshoot past rest within one control step).
         """
         states = np.asarray(states, float).reshape(-1, NX)
         values, grads = self.batch_value_and_gradient(states)
         accel = np.where(grads[:, NQ:] > 0.0, self.a_hi, self.a_lo)
+        q, v = states[:, :NQ], states[:, NQ:]
+        # never accelerate past the speed limit within one control step (a state-dependent bound)
+        cap = self.speed_fraction * self.robot.v_max
+        accel = np.clip(accel, np.minimum((-cap - v) / self.control_dt, 0.0), np.maximum((cap - v) / self.control_dt, 0.0))
         if self.range_guard <= 0.0:
             return accel
-        q, v = states[:, :NQ], states[:, NQ:]
         b = np.where(v > 0.0, -self.a_lo, self.a_hi)
         stop = q + v * np.abs(v) / (2.0 * b)
         towards = np.where(v > 0.0, self.robot.q_upper - stop, stop - self.robot.q_lower)
