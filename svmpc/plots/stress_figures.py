@@ -82,10 +82,10 @@ def stress_figure(scenario: DubinsScenario, results: dict[str, Any], outcomes: S
     left.set_xticks(x, [f.replace("_", "\n") for f in families], fontsize=8)
     per_family = rows[0]["rollouts"] if rows else 0
     left.set_ylabel(f"rollouts (about {per_family} per family and method)")
-    totals = ", ".join(f"{r['method']}: {r['failures']}/{r['rollouts']} failed "
+    totals = "\n".join(f"{r['method']}: {r['failures']}/{r['rollouts']} failed "
                        f"({r.get('failures_also_with_nominal_task', '?')} also with the nominal task)"
                        for r in results["table"])
-    left.set_title(f"Adversarial tasks, horizon {results['config']['horizon']}: {totals}", fontsize=10)
+    left.set_title(f"Adversarial tasks, horizon {results['config']['horizon']}:\n{totals}", fontsize=10)
     left.legend(fontsize=8)
 
     example = _example_trial(outcomes)

@@ -319,18 +319,19 @@ _WORKER: dict[str, Any] = {}
 def _init_worker(scenario: DubinsScenario, value_path: str | None, vf: SafetyValueFunction | None,
                  steps: int) -> None:
     _WORKER.clear()
-    _WORKER.update(scenario=scenario, steps=steps, controllers={},
+    _WORKER.update(scenario=scenario, steps=steps,
                    value_function=vf if vf is not None else load_value_function(value_path, scenario))
 
 
 def _run_job(job: tuple[Method, StressTrial]) -> StressOutcome:
+    """One rollout on a freshly built controller (about 2 ms).
+
+    Reusing a controller across rollouts was measured to change results by a
+    step here and there (MpcController.reset() does not clear every solver
+    state), which made the suite depend on how jobs fell on workers.
+    """
     method, trial = job
-    scenario = _WORKER["scenario"]
-    controllers = _WORKER["controllers"]
-    if method not in controllers:
-        controllers[method] = build_controller(scenario, method, _WORKER["value_function"])
-    return run_stress_trial(scenario, method, _WORKER["value_function"], trial, _WORKER["steps"],
-                            controllers[method])
+    return run_stress_trial(_WORKER["scenario"], method, _WORKER["value_function"], trial, _WORKER["steps"])
 
 
 # ---------------------------------------------------------------- driver
