@@ -57,21 +57,25 @@ def test_short_horizon_baseline_fails_where_sv_mpc_does_not(scenario, builder, g
 
 def test_forced_failure_falls_back_to_grid_safe_policy(scenario, builder, grid_value):
     controller = _controller(scenario, builder, grid_value)
-    real_solve = controller.solver.solve
     calls = {"n": 0}
+    make_solver = controller._new_solver
 
     class _Solver:
+        """Wraps each new solver (reset() rebuilds it); solve raises after 10 calls in all."""
+
+        def __init__(self):
+            self._solver = make_solver()
+
         def __getattr__(self, name):
-            return getattr(controller_solver, name)
+            return getattr(self._solver, name)
 
         def solve(self, *args):
             calls["n"] += 1
             if calls["n"] > 10:
                 raise RuntimeError("forced failure")
-            return real_solve(*args)
+            return self._solver.solve(*args)
 
-    controller_solver = controller.solver
-    controller.solver = _Solver()
+    controller._new_solver = _Solver
     x0 = np.array([-3.649, 2.215, 0.159, 0.931])
     rollout = run_closed_loop(controller, dubins_plant(builder.car, builder.failure_set, 0.01), x0, 150)
     sources = [r.source for r in rollout.records]

@@ -114,7 +114,8 @@ class _FailingSolver:
 
 def test_forced_solver_failure_uses_tail_then_safe_control(builder, braking_value):
     controller = _controller(builder, braking_value)
-    controller.solver = _FailingSolver(controller.solver, fail_from=5)
+    make_solver = controller._new_solver  # reset() rebuilds the solver: wrap every new one
+    controller._new_solver = lambda: _FailingSolver(make_solver(), fail_from=5)
     car, failure_set = builder.car, builder.failure_set
     x0 = np.array([2.0, 0.0, 0.0, 3.0])  # 3 m from the wall at full speed: V = 1.5 > 0
     rollout = run_closed_loop(controller, dubins_plant(car, failure_set, 0.01), x0, 150)

@@ -61,11 +61,8 @@ class MpcController:
         self._task = task
         x0 = np.zeros(builder.state_dim)
         self.problem = crocoddyl.ShootingProblem(x0, list(self.models.running), self.models.terminal)
-        self.solver = mim_solvers.SolverCSQP(self.problem)
-        self.solver.max_qp_iters = s.max_qp_iterations
-        self.solver.termination_tolerance = 1e-4
         self._counter = _QpIterationCounter()
-        self.solver.setCallbacks([self._counter])
+        self.solver = self._new_solver()
         self.fallback = FeasiblePlanFallback(value_function)
         self._lower = np.asarray(builder.control_lower(), dtype=float)
         self._upper = np.asarray(builder.control_upper(), dtype=float)
@@ -90,7 +87,13 @@ class MpcController:
         self._task = task
 
     def reset(self) -> None:
-        """Forget the warm start, the fallback plan and the records."""
+        """Forget the warm start, the fallback plan, the records and the solver's state.
+
+        CSQP keeps ADMM state (duals, penalty) between solves, so the solver is
+        rebuilt: a reset controller behaves exactly like a fresh one, and a
+        rollout's result does not depend on what the controller ran before.
+        """
+        self.solver = self._new_solver()
         self._xs = self._us = None
         self.fallback.reset()
         self.records = []
@@ -159,6 +162,14 @@ class MpcController:
         return control, record
 
     # -- internals ----------------------------------------------------------------------
+    def _new_solver(self) -> Any:
+        """A CSQP solver on this controller's problem, with its budget and QP counter."""
+        solver = mim_solvers.SolverCSQP(self.problem)
+        solver.max_qp_iters = self.settings.max_qp_iterations
+        solver.termination_tolerance = 1e-4
+        solver.setCallbacks([self._counter])
+        return solver
+
     def _update_terminal_margin(self, x: np.ndarray) -> float | None:
         """The terminal level demanded at this step (see MpcSettings.adaptive_value_margin)."""
         if self.value_function is None:
