@@ -103,3 +103,55 @@ def test_node_zero_has_no_state_rows(models):
     assert "value" in models["sv_terminal"].row_names
     assert "obstacle_0" in models["base_terminal"].row_names
     assert "value" not in models["base_terminal"].row_names
+
+
+@pytest.mark.parametrize("terminal", [False, True])
+@pytest.mark.parametrize("x", [(1.3, -0.7, 0.4, 1.8), (-3.1, 2.2, 2.9, 0.05), (3.99, 0.01, -1.0, 0.3)])
+def test_heading_term_gradient_and_psd_hessian(terminal, x):
+    """The heading term's gradient is exact; its Hessian is the PSD approximation documented."""
+    scenario = load_dubins_scenario()
+    builder = DubinsProblemBuilder.from_scenario(scenario)
+    task = GoalDistanceCost(goal=(4.0, 0.0), heading_weight=5.0)
+    problem = builder.build(task, 5, 0.01, None)
+    model = problem.terminal if terminal else problem.running[1]
+    x = np.array(x)
+    u = None if terminal else np.array([0.3, -0.4])
+    numeric_lx = _numeric(model, x, u)[2]
+    _, _, lx, _, _, _, lxx, _ = _analytic(model, x, u)
+    np.testing.assert_allclose(lx, numeric_lx, rtol=1e-5, atol=1e-5)
+    assert np.min(np.linalg.eigvalsh(0.5 * (lxx + lxx.T))) >= -1e-9
+
+
+def test_heading_term_can_be_switched_off_between_steps():
+    scenario = load_dubins_scenario()
+    builder = DubinsProblemBuilder.from_scenario(scenario)
+    problem = builder.build(GoalDistanceCost(goal=(4.0, 0.0), heading_weight=5.0), 5, 0.01, None)
+    model = problem.running[1]
+    x, u = np.array([0.0, 3.0, 2.0, 1.0]), np.array([0.0, 0.0])
+    _analytic(model, x, u)
+    builder.set_task(problem, GoalDistanceCost(goal=(4.0, 0.0)))
+    data = model.createData()
+    model.calc(data, x, u)
+    model.calcDiff(data, x, u)
+    assert data.Lx[2] == 0.0 and data.Lxx[2, 2] == 0.0
+
+
+def test_heading_term_turns_a_slow_car_facing_away_from_the_goal():
+    """With the paper's plain distance the short-horizon plan parks; the heading term turns it."""
+    from svmpc.control import MpcController, MpcSettings
+
+    scenario = load_dubins_scenario()
+    builder = DubinsProblemBuilder.from_scenario(scenario)
+    x0 = np.array([1.37, -3.5, np.pi, 0.05])  # facing west, goal to the east
+    finals = {}
+    for weight in (0.0, 5.0):
+        controller = MpcController(builder, GoalDistanceCost(goal=(4.0, 0.0), heading_weight=weight),
+                                   MpcSettings(horizon=20, time_step=0.01))
+        x = x0.copy()
+        for _ in range(150):
+            u, _ = controller.step(x)
+            x = builder.car.rk4_step(x, u, 0.01, substeps=4)
+        finals[weight] = np.hypot(x[0] - 4.0, x[1])
+    start = np.hypot(x0[0] - 4.0, x0[1])
+    assert finals[0.0] > start - 0.1  # parked (the myopia the term addresses)
+    assert finals[5.0] < start - 0.5  # turned and made progress

@@ -154,6 +154,23 @@ class DubinsActionModel(crocoddyl.ActionModelAbstract):
         data.value_gradient[:] = gradient
         data.value_at = key
 
+    @staticmethod
+    def _add_heading_derivatives(
+        data: DubinsActionData, ex: float, ey: float, th: float, s: float, weight: float
+    ) -> None:
+        """Gradient and PSD Hessian approximation of w (s + cos(th) ex + sin(th) ey)."""
+        c, sn = math.cos(th), math.sin(th)
+        lx, lxx = data.lx, data.lxx
+        lx[0] += weight * (ex / s + c)
+        lx[1] += weight * (ey / s + sn)
+        lx[2] += weight * (-sn * ex + c * ey)
+        s3 = s * s * s
+        lxx[0, 0] += weight * (1.0 / s - ex * ex / s3)
+        lxx[0, 1] += weight * (-ex * ey / s3)
+        lxx[1, 0] += weight * (-ex * ey / s3)
+        lxx[1, 1] += weight * (1.0 / s - ey * ey / s3)
+        lxx[2, 2] += weight * max(-(c * ex + sn * ey), 0.0)
+
     # -- crocoddyl interface -------------------------------------------------------------
     def calc(self, data: DubinsActionData, x: np.ndarray, u: np.ndarray | None = None) -> None:
         px, py, th, v = x[0], x[1], x[2], x[3]
@@ -161,9 +178,12 @@ class DubinsActionModel(crocoddyl.ActionModelAbstract):
         ex, ey = px - task.goal[0], py - task.goal[1]
         eps = task.smoothing
         smooth = math.sqrt(ex * ex + ey * ey + eps * eps) - eps
+        heading = 0.0
+        if task.heading_weight > 0.0:
+            heading = task.heading_weight * (smooth + eps + math.cos(th) * ex + math.sin(th) * ey)
         g = data.gv
         if self.terminal or u is None:
-            data.cost = task.terminal_weight * smooth
+            data.cost = task.terminal_weight * smooth + heading
         else:
             u1, u2 = u[0], u[1]
             dt = self.dt
@@ -172,7 +192,8 @@ class DubinsActionModel(crocoddyl.ActionModelAbstract):
             xn[1] = py + dt * v * math.sin(th)
             xn[2] = th + dt * u1
             xn[3] = v + dt * u2
-            data.cost = task.distance_weight * smooth + 0.5 * task.control_weight * (u1 * u1 + u2 * u2)
+            data.cost = (task.distance_weight * smooth + heading
+                         + 0.5 * task.control_weight * (u1 * u1 + u2 * u2))
             if self._control_rows:
                 sc = self._scaling.control
                 g[0] = sc * u1
@@ -207,6 +228,10 @@ class DubinsActionModel(crocoddyl.ActionModelAbstract):
         lxx[0, 0] = inv - ex * ex * inv3
         lxx[0, 1] = lxx[1, 0] = -ex * ey * inv3
         lxx[1, 1] = inv - ey * ey * inv3
+        lx[2] = 0.0
+        lxx[2, 2] = 0.0
+        if task.heading_weight > 0.0:
+            self._add_heading_derivatives(data, ex, ey, th, s, task.heading_weight)
         if running:
             dt = self.dt
             c, sn = math.cos(th), math.sin(th)

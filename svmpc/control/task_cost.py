@@ -29,6 +29,15 @@ class GoalDistanceCost:
     dt^2 h^2 / 2 per unit of acceleration) and a larger ratio makes the car
     crawl; the overall scale 10 was measured to keep CSQP's QP near 25-50
     iterations per step where w_d = 1, w_u = 0.01 stalled it at its limit.
+
+    ``heading_weight`` w_h (default 0: the paper's cost) adds, on every node,
+    w_h (sqrt(d^2 + eps^2) + (cos theta, sin theta) . (p - goal)), which is
+    about d (1 - cos(theta - bearing)): how far the goal is from straight
+    ahead, in metres, smooth at the goal.  A short-horizon MPC on the plain
+    distance cannot turn a slow car that faces away from the goal (turning
+    does not move it within the horizon, so the plan parks); this term gives
+    the turn a gradient.  Its Hessian is passed as a positive semi-definite
+    approximation (the theta-theta curvature clipped at 0), as SQP needs.
     """
 
     goal: tuple[float, float]
@@ -36,6 +45,7 @@ class GoalDistanceCost:
     distance_weight: float = 10.0
     terminal_weight: float = 10.0
     control_weight: float = 0.1
+    heading_weight: float = 0.0
 
     def __post_init__(self) -> None:
         if len(self.goal) != 2 or not all(math.isfinite(g) for g in self.goal):
@@ -44,5 +54,5 @@ class GoalDistanceCost:
             raise ConfigError(f"GoalDistanceCost.smoothing must be > 0, got {self.smoothing}")
         if not self.control_weight > 0.0:
             raise ConfigError(f"GoalDistanceCost.control_weight must be > 0, got {self.control_weight}")
-        if self.distance_weight < 0.0 or self.terminal_weight < 0.0:
-            raise ConfigError("GoalDistanceCost: distance and terminal weights must be >= 0")
+        if self.distance_weight < 0.0 or self.terminal_weight < 0.0 or self.heading_weight < 0.0:
+            raise ConfigError("GoalDistanceCost: distance, terminal and heading weights must be >= 0")

@@ -68,6 +68,8 @@ def task_spec_schema() -> dict[str, Any]:
                     "distance": weight("distance", 0.0, "running weight of the distance to the active target"),
                     "terminal": weight("terminal", 0.0, "weight of the distance at the end of the plan"),
                     "control": weight("control", MIN_CONTROL_WEIGHT, "weight of |u|^2 / 2"),
+                    "heading": weight("heading", 0.0, "weight of how far the target is from straight ahead "
+                                      "(about d (1 - cos(heading error)), in m); turns a slow car toward it"),
                 },
             },
             "label": {"type": "string", "maxLength": MAX_LABEL_CHARS, "description": "free text for logs"},

@@ -11,4 +11,4 @@ def task_cost(spec: TaskSpec, target: Target | None = None) -> GoalDistanceCost:
     target = target if target is not None else spec.route[0]
     w = spec.weights
     return GoalDistanceCost(goal=target.position, distance_weight=w.distance, terminal_weight=w.terminal,
-                            control_weight=w.control)
+                            control_weight=w.control, heading_weight=w.heading)

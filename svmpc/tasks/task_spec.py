@@ -7,7 +7,7 @@ format (JSON or TOML, schema in ``task_spec.schema.json``)::
     {"goal": "dock",                       # a scenario landmark, or [x, y] in m
      "waypoints": [[-3.0, 4.0], "north_bay"],  # optional, visited in order
      "waypoint_radius": 0.3,               # optional, m
-     "weights": {"distance": 10, "terminal": 10, "control": 0.1},  # optional
+     "weights": {"distance": 10, "terminal": 10, "control": 0.1, "heading": 5},  # optional
      "label": "patrol"}                    # optional free text
 
 Everything is checked: unknown fields, wrong types or lengths, NaN/inf,
@@ -36,7 +36,7 @@ MAX_LABEL_CHARS = 200
 MAX_TEXT_CHARS = 64_000
 DEFAULT_WAYPOINT_RADIUS = 0.3
 TOP_LEVEL_FIELDS = frozenset({"goal", "waypoints", "waypoint_radius", "weights", "label"})
-WEIGHT_FIELDS = frozenset({"distance", "terminal", "control"})
+WEIGHT_FIELDS = frozenset({"distance", "terminal", "control", "heading"})
 
 
 class TaskError(ConfigError):
@@ -62,9 +62,10 @@ class TaskWeights:
     distance: float = 10.0
     terminal: float = 10.0
     control: float = 0.1
+    heading: float = 5.0  # the paper's study uses 0; a task from a planner should make progress
 
     def __post_init__(self) -> None:
-        for name in ("distance", "terminal", "control"):
+        for name in ("distance", "terminal", "control", "heading"):
             value = getattr(self, name)
             low = MIN_CONTROL_WEIGHT if name == "control" else 0.0
             if not (isinstance(value, (int, float)) and math.isfinite(value) and low <= value <= MAX_WEIGHT):
@@ -98,7 +99,7 @@ class TaskSpec:
             data["waypoints"] = [encode(w) for w in self.waypoints]
         data["waypoint_radius"] = self.waypoint_radius
         data["weights"] = {"distance": self.weights.distance, "terminal": self.weights.terminal,
-                           "control": self.weights.control}
+                           "control": self.weights.control, "heading": self.weights.heading}
         if self.label:
             data["label"] = self.label
         return data
@@ -108,7 +109,7 @@ class TaskSpec:
         via = f" via {', '.join(w.describe() for w in self.waypoints)}" if self.waypoints else ""
         w = self.weights
         return (f"goal {self.goal.describe()}{via}; weights distance {w.distance:g}, terminal {w.terminal:g}, "
-                f"control {w.control:g}")
+                f"control {w.control:g}, heading {w.heading:g}")
 
 
 Landmarks = Mapping[str, tuple[float, float]]
@@ -196,7 +197,8 @@ def load_task_spec(path: str | Path, landmarks: Landmarks) -> TaskSpec:
 def goal_task(position: tuple[float, float], weights: TaskWeights = TaskWeights()) -> TaskSpec:
     """A plain reach task to ``position`` (checked like any parsed task)."""
     return parse_task_spec({"goal": list(position), "weights": {"distance": weights.distance,
-                           "terminal": weights.terminal, "control": weights.control}}, {})
+                           "terminal": weights.terminal, "control": weights.control,
+                           "heading": weights.heading}}, {})
 
 
 # ---------------------------------------------------------------- field readers
