@@ -159,7 +159,7 @@ def _any_goal(scenario: DubinsScenario, rng: np.random.Generator) -> Any:
 
 def _extreme_weights(rng: np.random.Generator) -> dict[str, float]:
     return {"distance": float(rng.choice([0.0, 1e-3, 1e5])), "terminal": float(rng.choice([0.0, 1e5])),
-            "control": float(rng.choice([1e-5, 1e5]))}
+            "control": float(rng.choice([1e-5, 1e5])), "heading": float(rng.choice([0.0, 1e5]))}
 
 
 def _malformed(scenario: DubinsScenario, rng: np.random.Generator) -> str:
