@@ -34,6 +34,7 @@ def value_kuka(
     seed: int = typer.Option(0, "--seed", help="Training seed."),
     scenario: Optional[Path] = typer.Option(None, "--scenario", help="Scenario TOML (default: the shipped one)."),
     log: Optional[Path] = typer.Option(None, "--log", help="Loss log file (default: <out>/loss_log.txt)."),
+    near_obstacle: float = typer.Option(0.0, "--near-obstacle", min=0.0, max=1.0, help="Share of each batch drawn near the cylinder (importance sampling)."),
 ) -> None:
     """Train (--train) or describe the learned 12D safety value function of the arm."""
     from svmpc.config.kuka_scenario import load_kuka_scenario
@@ -51,7 +52,7 @@ def value_kuka(
     from svmpc.safety.learned.training import TrainingConfig, train as run_training
     from svmpc.safety.learned.value_model import params_to_numpy
 
-    config = TrainingConfig(minutes=minutes, seed=seed)
+    config = TrainingConfig(minutes=minutes, seed=seed, near_obstacle_fraction=near_obstacle)
     typer.echo(f"training on {jax.devices()[0]} for at most {minutes:g} min (scenario '{loaded.name}')")
     folder.mkdir(parents=True, exist_ok=True)
     result = run_training(ArmSafetySpec.from_scenario(loaded), config, log_path=log or folder / "loss_log.txt")

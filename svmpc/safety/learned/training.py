@@ -25,7 +25,10 @@ import optax
 
 from svmpc.errors import ConfigError
 from svmpc.safety.learned import network
-from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec, braking_value, failure_value, hj_residual
+from svmpc.safety.learned.arm_hj_residual import (
+    ArmSafetySpec, braking_value, cylinder_distance, failure_value, hj_residual,
+)
+from svmpc.safety.learned.kinematics import ee_position
 from svmpc.safety.learned.network import NetworkConfig, Params
 from svmpc.safety.learned.value_model import ValueModel
 
@@ -47,6 +50,8 @@ class TrainingConfig:
     final_learning_rate: float = 2e-5
     curriculum_fraction: float = 0.5
     hinge_weight: float = 1.0
+    near_obstacle_fraction: float = 0.0  # share of each batch drawn near the cylinder
+    near_obstacle_oversample: int = 4
     max_iterations: int | None = None
     log_every: int = 50
 
@@ -140,6 +145,7 @@ def train(
     eval_states = sample_states(k_eval, spec, 4096)
 
     loss_fn = make_loss(model, config.hinge_weight)
+    n_near = int(round(config.near_obstacle_fraction * config.batch_size))
     deadline = start + 60.0 * config.minutes
 
     def build(total: int):
@@ -150,6 +156,11 @@ def train(
         def step(params, opt_state, key, tau_max):
             k1, k2, k3, k4 = jax.random.split(key, 4)
             states = sample_states(k1, spec, config.batch_size)
+            if n_near > 0:  # importance sampling: the closest of oversampled states to the cylinder
+                pool_near = sample_states(jax.random.fold_in(k1, 1), spec, n_near * config.near_obstacle_oversample)
+                dist = jax.vmap(lambda x: cylinder_distance(spec, ee_position(spec.chain, x[:6])))(pool_near)
+                _, idx_near = jax.lax.top_k(-jnp.abs(dist), n_near)
+                states = states.at[:n_near].set(pool_near[idx_near])
             taus = jax.random.uniform(k2, (config.batch_size,), maxval=tau_max)
             idx = jax.random.randint(k3, (config.label_batch_size,), 0, pool.shape[0])
             label_taus = jax.random.uniform(k4, (config.label_batch_size,), maxval=tau_max)

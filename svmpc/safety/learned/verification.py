@@ -176,6 +176,7 @@ class VerificationResult:
     seed: int
     seconds: float
     range_guard: float = 0.0
+    round_log: tuple[dict[str, float], ...] = ()
 
     def to_record(self, vf: LearnedValueFunction, scenario: KukaScenario, command: str) -> dict[str, Any]:
         record = asdict(self)
@@ -217,12 +218,14 @@ def verify(vf: LearnedValueFunction, scenario: KukaScenario, eps: float = 0.01, 
     cal = rollout_learned_policy(vf, cal_x, scenario, progress)
     delta = calibrate_level(cal_v, cal.failed, eps)
     rounds, k, eps_hat = 0, 0, 1.0
+    log: list[dict[str, float]] = []
     while rounds < max_rounds:
         rounds += 1
         test_x, test_v, _ = sample_superlevel(vf, delta, n, rng)
         test = rollout_learned_policy(vf, test_x, scenario, progress)
         k = int(test.failed.sum())
         eps_hat = float(epsilon_bound(n, k, beta))
+        log.append({"delta": delta, "violations": k, "eps": eps_hat})
         if eps_hat <= eps:
             break
         if rounds < max_rounds:
@@ -233,6 +236,7 @@ def verify(vf: LearnedValueFunction, scenario: KukaScenario, eps: float = 0.01, 
         rounds=rounds, confidence=1.0 - rounds * beta, calibration_samples=n,
         calibration_violations_at_zero=int(cal.failed.sum()), horizon_steps=scenario.task.steps,
         volume=volume, seed=seed, seconds=round(time.perf_counter() - start, 1), range_guard=vf.range_guard,
+        round_log=tuple(log),
     )
 
 
