@@ -10,16 +10,15 @@ cached value function valid while any change to what V_s depends on does not.
 
 from __future__ import annotations
 
-import hashlib
-import json
 import math
 import re
 from dataclasses import asdict, dataclass, field, replace
-from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping
 
 from svmpc.config.toml_fields import (
+    canonical_sha256,
+    shipped_scenario_path,
     read_choice,
     read_float,
     read_int,
@@ -150,8 +149,7 @@ class DubinsScenario:
 
     def safety_hash(self) -> str:
         """SHA-256 of the canonical JSON of :meth:`safety_dict`."""
-        canonical = json.dumps(self.safety_dict(), sort_keys=True, separators=(",", ":"))
-        return hashlib.sha256(canonical.encode()).hexdigest()
+        return canonical_sha256(self.safety_dict())
 
     def with_goal(self, goal: tuple[float, float]) -> "DubinsScenario":
         """A copy with another goal (the safety hash is unchanged)."""
@@ -161,7 +159,7 @@ class DubinsScenario:
 
 def default_dubins_scenario_path() -> Path:
     """Path of the scenario file shipped with svmpc."""
-    return Path(str(resources.files("svmpc.config") / "scenarios" / "dubins_default.toml"))
+    return shipped_scenario_path("dubins_default.toml")
 
 
 def load_dubins_scenario(path: str | Path | None = None) -> DubinsScenario:

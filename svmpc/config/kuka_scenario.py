@@ -9,14 +9,13 @@ not the goal or the task timing.
 
 from __future__ import annotations
 
-import hashlib
-import json
 from dataclasses import asdict, dataclass, field
-from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping
 
 from svmpc.config.toml_fields import (
+    canonical_sha256,
+    shipped_scenario_path,
     read_float,
     read_int,
     read_toml,
@@ -100,13 +99,12 @@ class KukaScenario:
         """SHA-256 of the fields a safety value function depends on."""
         data = self.to_dict()
         safety = {key: data[key] for key in ("arm", "cylinder")}
-        canonical = json.dumps(safety, sort_keys=True, separators=(",", ":"))
-        return hashlib.sha256(canonical.encode()).hexdigest()
+        return canonical_sha256(safety)
 
 
 def default_kuka_scenario_path() -> Path:
     """Path of the arm scenario file shipped with svmpc."""
-    return Path(str(resources.files("svmpc.config") / "scenarios" / "kuka_default.toml"))
+    return shipped_scenario_path("kuka_default.toml")
 
 
 def load_kuka_scenario(path: str | Path | None = None) -> KukaScenario:

@@ -7,8 +7,11 @@ messages, and either returns a clean Python value or raises
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 import tomllib
+from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -26,6 +29,17 @@ def read_toml(path: Path) -> dict[str, Any]:
         raise ConfigError(f"scenario path is a directory, not a file: {path}") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: invalid TOML: {exc}") from None
+
+
+def shipped_scenario_path(filename: str) -> Path:
+    """Path of a scenario file shipped in ``svmpc/config/scenarios``."""
+    return Path(str(resources.files("svmpc.config") / "scenarios" / filename))
+
+
+def canonical_sha256(data: Mapping[str, Any]) -> str:
+    """SHA-256 of the canonical JSON (sorted keys, no spaces) of ``data``."""
+    canonical = json.dumps(data, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(canonical.encode()).hexdigest()
 
 
 def reject_unknown_keys(table: Mapping[str, Any], allowed: set[str], where: str) -> None:
