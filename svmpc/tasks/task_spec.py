@@ -7,7 +7,7 @@ format (JSON or TOML, schema in ``task_spec.schema.json``)::
     {"goal": "dock",                       # a scenario landmark, or [x, y] in m
      "waypoints": [[-3.0, 4.0], "north_bay"],  # optional, visited in order
      "waypoint_radius": 0.3,               # optional, m
-     "weights": {"distance": 10, "terminal": 10, "control": 0.1, "heading": 5},  # optional
+     "weights": {"distance": 10, "terminal": 10, "control": 0.1, "heading": 1},  # optional
      "label": "patrol"}                    # optional free text
 
 Everything is checked: unknown fields, wrong types or lengths, NaN/inf,
@@ -62,7 +62,7 @@ class TaskWeights:
     distance: float = 10.0
     terminal: float = 10.0
     control: float = 0.1
-    heading: float = 5.0  # the paper's study uses 0; a task from a planner should make progress
+    heading: float = 1.0  # the paper's study uses 0; a task from a planner should make progress
 
     def __post_init__(self) -> None:
         for name in ("distance", "terminal", "control", "heading"):
