@@ -33,8 +33,9 @@ def test_value_none_runs_baseline_only() -> None:
 
 
 def test_unknown_value_is_one_line_error() -> None:
-    with pytest.raises(ConfigError, match="unknown value function 'learned'"):
-        make_value_function("learned", load_kuka_scenario(), KukaIiwa())
+    # (not "learned": importing svmpc.cli.learned_commands registers that one)
+    with pytest.raises(ConfigError, match="unknown value function 'no-such-value'"):
+        make_value_function("no-such-value", load_kuka_scenario(), KukaIiwa())
 
 
 @pytest.mark.slow

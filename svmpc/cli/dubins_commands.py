@@ -76,7 +76,7 @@ def _run_task(scenario: Optional[Path], task: Optional[Path], command: Optional[
     from svmpc.errors import ConfigError
     from svmpc.plots.stress_figures import task_rollout_figure
     from svmpc.safety.dubins_value import load_or_compute_dubins_value
-    from svmpc.studies.dubins_report import write_text_atomic
+    from svmpc.atomic_files import write_text_atomic
     from svmpc.studies.dubins_stress import run_task_rollouts
     from svmpc.studies.dubins_study import draw_initial_states
     from svmpc.tasks import LandmarkPlanner, load_task_spec
@@ -193,7 +193,7 @@ def bench_mpc(
 
     from svmpc.config import load_dubins_scenario
     from svmpc.safety.dubins_value import load_or_compute_dubins_value
-    from svmpc.studies.dubins_report import write_text_atomic
+    from svmpc.atomic_files import write_text_atomic
     from svmpc.studies.dubins_solve_time import format_benchmark, run_mpc_benchmark
 
     loaded = load_dubins_scenario(scenario)

@@ -33,7 +33,7 @@ def stress_dubins(
     from svmpc.config import load_dubins_scenario
     from svmpc.plots.stress_figures import stress_figure
     from svmpc.safety.dubins_value import cached_value_path, load_or_compute_dubins_value
-    from svmpc.studies.dubins_report import write_text_atomic
+    from svmpc.atomic_files import write_text_atomic
     from svmpc.studies.dubins_stress import StressConfig, run_dubins_stress, stress_markdown
 
     loaded = load_dubins_scenario(scenario)

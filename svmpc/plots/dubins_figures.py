@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 from typing import Sequence
 
@@ -15,6 +13,7 @@ import numpy as np  # noqa: E402
 from matplotlib.patches import Circle, Rectangle  # noqa: E402
 
 from svmpc.config.dubins_scenario import DubinsScenario  # noqa: E402
+from svmpc.plots.figure_files import save_figure_atomic  # noqa: E402
 from svmpc.safety.grid_value_function import GridValueFunction  # noqa: E402
 
 METHOD_COLORS = {
@@ -58,19 +57,6 @@ def draw_rollout(ax, states: np.ndarray, failed: bool, color: str, label: str, l
     ax.plot(states[0, 0], states[0, 1], "o", color=color, ms=5)
     if failed:
         ax.plot(states[-1, 0], states[-1, 1], "X", color="red", mec="black", ms=10, zorder=6)
-
-
-def save_figure_atomic(fig, path: Path, dpi: int = 130) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    descriptor, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".png", dir=path.parent)
-    os.close(descriptor)
-    try:
-        fig.savefig(temporary, dpi=dpi, bbox_inches="tight")
-        os.replace(temporary, path)
-    finally:
-        plt.close(fig)
-        if os.path.exists(temporary):
-            os.unlink(temporary)
 
 
 def rollouts_figure(

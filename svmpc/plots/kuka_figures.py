@@ -9,6 +9,8 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+
+from svmpc.plots.figure_files import save_figure_atomic  # noqa: E402
 import numpy as np  # noqa: E402
 
 if TYPE_CHECKING:
@@ -53,5 +55,4 @@ def plot_ee_trajectories(result: "StudyResult", path: Path, highlight: int = 0) 
     top.set_title("Top view (trial %d bold)" % highlight)
     ax.legend(loc="upper left")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure_atomic(fig, path, dpi=120)

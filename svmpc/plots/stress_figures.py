@@ -12,7 +12,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from svmpc.config.dubins_scenario import DubinsScenario  # noqa: E402
-from svmpc.plots.dubins_figures import draw_rollout, draw_scene, draw_zero_level_set, save_figure_atomic  # noqa: E402
+from svmpc.plots.dubins_figures import draw_rollout, draw_scene, draw_zero_level_set  # noqa: E402
+from svmpc.plots.figure_files import save_figure_atomic  # noqa: E402
 from svmpc.safety.grid_value_function import GridValueFunction  # noqa: E402
 
 COLORS = {"svmpc": "#3182bd", "baseline": "#e6550d"}

@@ -20,12 +20,12 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from svmpc.atomic_files import write_atomically
 from svmpc.errors import ArtifactError
 from svmpc.safety.grid_spec import GridSpec
 from svmpc.safety.grid_value_function import GridValueFunction
@@ -39,32 +39,27 @@ _REQUIRED = ("values", "lower", "upper", "shape", "periodic", "axis_names", "met
 def save_value_function(vf: GridValueFunction, path: str | Path) -> Path:
     """Write ``vf`` atomically to ``path`` (``.npz``)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     metadata = dict(vf.metadata)
     metadata.setdefault("format", FORMAT)
     metadata.setdefault("format_version", FORMAT_VERSION)
     spec = vf.spec
-    descriptor, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(descriptor, "wb") as handle:
-            np.savez(
-                handle,
-                values=vf.values.astype(np.float32),
-                lower=np.asarray(spec.lower, dtype=np.float64),
-                upper=np.asarray(spec.upper, dtype=np.float64),
-                shape=np.asarray(spec.shape, dtype=np.int64),
-                periodic=np.asarray(spec.periodic, dtype=bool),
-                axis_names=np.asarray(spec.axis_names, dtype=str),
-                metadata=np.asarray(json.dumps(metadata, sort_keys=True)),
-            )
+    arrays = {
+        "values": vf.values.astype(np.float32),
+        "lower": np.asarray(spec.lower, dtype=np.float64),
+        "upper": np.asarray(spec.upper, dtype=np.float64),
+        "shape": np.asarray(spec.shape, dtype=np.int64),
+        "periodic": np.asarray(spec.periodic, dtype=bool),
+        "axis_names": np.asarray(spec.axis_names, dtype=str),
+        "metadata": np.asarray(json.dumps(metadata, sort_keys=True)),
+    }
+
+    def write(temporary: str) -> None:
+        with open(temporary, "wb") as handle:  # a handle: np.savez would append .npz to a name
+            np.savez(handle, **arrays)
             handle.flush()
             os.fsync(handle.fileno())
-        os.replace(temporary, path)
-    except BaseException:
-        if os.path.exists(temporary):
-            os.unlink(temporary)
-        raise
-    return path
+
+    return write_atomically(path, write)
 
 
 def read_value_function(path: str | Path) -> GridValueFunction:

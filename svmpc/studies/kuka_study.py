@@ -23,6 +23,7 @@ from typing import Callable
 import numpy as np
 import pinocchio as pin
 
+from svmpc.atomic_files import write_text_atomic
 from svmpc.config.kuka_scenario import KukaScenario, load_kuka_scenario
 from svmpc.control.arm_controllers import arm_settings, braking_value_function, make_arm_controller
 from svmpc.control.settings import MpcSettings
@@ -263,8 +264,8 @@ def write_outputs(result: StudyResult, out: Path) -> list[Path]:
         },
     }
     paths = [out / "results.json", out / "table.md", out / "ee_trajectories.png"]
-    paths[0].write_text(json.dumps(payload, indent=1))
-    paths[1].write_text(format_table(result))
+    write_text_atomic(paths[0], json.dumps(payload, indent=1) + "\n")
+    write_text_atomic(paths[1], format_table(result))
     plot_ee_trajectories(result, paths[2])
     return paths
 

@@ -13,9 +13,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import platform
-import tempfile
 import time
 from dataclasses import dataclass
 from importlib import metadata, resources
@@ -24,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from svmpc.atomic_files import write_bytes_atomic, write_text_atomic
 from svmpc.config.kuka_scenario import KukaScenario
 from svmpc.errors import ArtifactError
 from svmpc.safety.learned.network import NetworkConfig
@@ -66,26 +65,9 @@ def software_versions() -> dict[str, str]:
     return versions
 
 
-def atomic_write_bytes(path: Path, payload: bytes) -> None:
-    """Write ``payload`` to ``path`` via a temporary file in the same folder and os.replace."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    descriptor, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(descriptor, "wb") as handle:
-            handle.write(payload)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.chmod(temporary, 0o644)
-        os.replace(temporary, path)
-    except BaseException:
-        if os.path.exists(temporary):
-            os.unlink(temporary)
-        raise
-
-
 def atomic_write_json(path: Path, data: dict[str, Any]) -> None:
     """JSON (sorted keys, indented) written atomically."""
-    atomic_write_bytes(path, (json.dumps(data, indent=1, sort_keys=True) + "\n").encode())
+    write_text_atomic(path, json.dumps(data, indent=1, sort_keys=True) + "\n")
 
 
 def save_checkpoint(
@@ -109,7 +91,7 @@ def save_checkpoint(
     buffer = io.BytesIO()
     np.savez(buffer, **arrays)
     payload = buffer.getvalue()
-    atomic_write_bytes(folder / PARAMS_FILE, payload)
+    write_bytes_atomic(folder / PARAMS_FILE, payload)
     manifest = {
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
