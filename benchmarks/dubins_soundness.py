@@ -16,8 +16,10 @@ import argparse
 import numpy as np
 
 from svmpc.config import load_dubins_scenario
+from svmpc.config.dubins_scenario import arena_state_bounds
 from svmpc.safety.dubins_value import cached_value_path, load_value_function
-from svmpc.simulation.safe_policy_rollouts import check_safe_policy, sample_states_above_level
+from svmpc.safety.superlevel_sampling import sample_superlevel_set
+from svmpc.simulation.safe_policy_rollouts import check_safe_policy
 from svmpc.systems.planar_failure_set import PlanarFailureSet
 
 
@@ -33,14 +35,12 @@ def main() -> None:
     scenario = load_dubins_scenario(args.scenario)
     vf = load_value_function(cached_value_path(scenario), scenario)
     failure = PlanarFailureSet.from_scenario(scenario)
-    arena = scenario.arena
-    lower = np.array([arena.x_min, arena.y_min, -np.pi, scenario.vehicle.min_speed])
-    upper = np.array([arena.x_max, arena.y_max, np.pi, scenario.vehicle.max_speed])
+    lower, upper = (np.array(bound) for bound in arena_state_bounds(scenario))
     cell = max(vf.spec.spacings[:2])
     print(f"grid {vf.spec.shape}, planar cell {cell:.3f} m, seed {args.seed}")
     for margin in (float(m) for m in args.margins.split(",")):
         rng = np.random.default_rng(args.seed)
-        states = sample_states_above_level(vf, args.samples, margin, rng, lower, upper)
+        states = sample_superlevel_set(vf, args.samples, margin, rng, lower, upper)
         result = check_safe_policy(
             vf, states, lambda s: failure.margin_grid(s[:, 0], s[:, 1]),
             args.duration, args.time_step, margin,

@@ -10,7 +10,8 @@ import pytest
 import svmpc
 from svmpc.errors import ArtifactError, StateError
 from svmpc.safety.value_artifact import save_value_function
-from svmpc.simulation.safe_policy_rollouts import check_safe_policy, sample_states_above_level
+from svmpc.safety.superlevel_sampling import sample_superlevel_set
+from svmpc.simulation.safe_policy_rollouts import check_safe_policy
 from svmpc.systems.planar_failure_set import PlanarFailureSet
 
 
@@ -154,7 +155,7 @@ def test_safe_policy_keeps_sampled_safe_states_safe(coarse_dubins_scenario, coar
     benchmarks/dubins_soundness.py and its figures are in the README.
     """
     rng = np.random.default_rng(3)
-    states = sample_states_above_level(coarse_dubins_value, 1000, 0.2, rng)
+    states = sample_superlevel_set(coarse_dubins_value, 1000, 0.2, rng)
     result = check_safe_policy(
         coarse_dubins_value, states, lambda s: _margin(coarse_dubins_scenario, s),
         duration=3.0, time_step=0.005, margin=0.2,

@@ -328,3 +328,10 @@ def grid_bounds(scenario: DubinsScenario) -> tuple[tuple[float, ...], tuple[floa
     lower = (arena.x_min - pad, arena.y_min - pad, -math.pi, vehicle.min_speed)
     upper = (arena.x_max + pad, arena.y_max + pad, math.pi, vehicle.max_speed)
     return lower, upper
+
+
+def arena_state_bounds(scenario: DubinsScenario) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """The box of states studies sample from: inside the walls, any heading, any admissible speed."""
+    arena, vehicle = scenario.arena, scenario.vehicle
+    return ((arena.x_min, arena.y_min, -math.pi, vehicle.min_speed),
+            (arena.x_max, arena.y_max, math.pi, vehicle.max_speed))

@@ -39,28 +39,6 @@ class SoundnessResult:
         )
 
 
-def sample_states_above_level(
-    vf: GridValueFunction, count: int, level: float, rng: np.random.Generator,
-    lower: np.ndarray | None = None, upper: np.ndarray | None = None,
-) -> np.ndarray:
-    """Uniform samples from the box (default: the grid) restricted to {V >= level}."""
-    lower = np.asarray(vf.spec.lower if lower is None else lower, dtype=float)
-    upper = np.asarray(vf.spec.upper if upper is None else upper, dtype=float)
-    accepted: list[np.ndarray] = []
-    total = 0
-    for _ in range(1000):
-        batch = rng.uniform(lower, upper, size=(max(4 * count, 1000), lower.size))
-        keep = batch[vf.values_at(batch) >= level]
-        accepted.append(keep)
-        total += len(keep)
-        if total >= count:
-            break
-    states = np.concatenate(accepted)[:count]
-    if len(states) < count:
-        raise RuntimeError(f"could only sample {len(states)} of {count} states with V >= {level}")
-    return states
-
-
 def check_safe_policy(
     vf: GridValueFunction,
     initial_states: np.ndarray,

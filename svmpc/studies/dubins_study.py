@@ -19,10 +19,11 @@ from typing import Any, Callable
 import numpy as np
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-from svmpc.config.dubins_scenario import DubinsScenario
+from svmpc.config.dubins_scenario import DubinsScenario, arena_state_bounds
 from svmpc.errors import ConfigError
 from svmpc.safety.dubins_value import load_value_function
 from svmpc.safety.grid_value_function import GridValueFunction
+from svmpc.safety.superlevel_sampling import sample_superlevel_set
 from svmpc.simulation.closed_loop import run_closed_loop
 from svmpc.simulation.metrics import higher_cost_share, percentiles_ms, success_rate
 from svmpc.studies.dubins_methods import (
@@ -85,15 +86,8 @@ def draw_initial_states(
     scenario: DubinsScenario, vf: GridValueFunction, count: int, seed: int
 ) -> np.ndarray:
     """``count`` states uniform in the arena x headings x speeds, restricted to V_s >= 0."""
-    rng = np.random.default_rng(seed)
-    arena, vehicle = scenario.arena, scenario.vehicle
-    lower = np.array([arena.x_min, arena.y_min, -np.pi, vehicle.min_speed])
-    upper = np.array([arena.x_max, arena.y_max, np.pi, vehicle.max_speed])
-    chosen: list[np.ndarray] = []
-    while sum(len(c) for c in chosen) < count:
-        batch = rng.uniform(lower, upper, size=(4 * count, 4))
-        chosen.append(batch[vf.values_at(batch) >= 0.0])
-    return np.concatenate(chosen)[:count]
+    lower, upper = arena_state_bounds(scenario)
+    return sample_superlevel_set(vf, count, 0.0, np.random.default_rng(seed), np.array(lower), np.array(upper))
 
 
 # ---------------------------------------------------------------- worker side
