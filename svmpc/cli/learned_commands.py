@@ -63,6 +63,57 @@ def value_kuka(
     typer.echo(f"saved {path} (verify it with 'svmpc verify kuka')")
 
 
+@value_app.command("kuka-fine-tune")
+def value_kuka_fine_tune(
+    base: Optional[Path] = typer.Option(None, "--from", help="Checkpoint to start from (default: the shipped DeepReach one)."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Checkpoint folder to write (default: the shipped one)."),
+    minutes: float = typer.Option(10.0, "--minutes", min=0.1, help="Wall-time budget of the gradient steps."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the label pool and the batches."),
+    band_labels: int = typer.Option(30_000, "--band-labels", min=1, help="Labelled states near the braking set's boundary."),
+    box_labels: int = typer.Option(20_000, "--box-labels", min=0, help="Labelled states uniform over the state box."),
+    quantile: float = typer.Option(0.1, "--quantile", min=0.01, max=0.99, help="Pinball-loss quantile of the label fit (< 0.5: conservative)."),
+    scenario: Optional[Path] = typer.Option(None, "--scenario", help="Scenario TOML (default: the shipped one)."),
+) -> None:
+    """Fine-tune a trained value on the braking-lookahead policy's value labels (then verify it)."""
+    from rich.progress import Progress
+
+    from svmpc.config.kuka_scenario import load_kuka_scenario
+    from svmpc.safety.learned.checkpoint import base_checkpoint_path, default_checkpoint_path, load_checkpoint, save_checkpoint
+    from svmpc.safety.learned.policy_fine_tuning import FineTuningConfig, build_label_pool, fine_tune
+    from svmpc.safety.learned.value_model import ValueModel, params_to_numpy
+    from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec
+
+    loaded = load_kuka_scenario(scenario)
+    start = load_checkpoint(base or base_checkpoint_path(), loaded)
+    folder = out or default_checkpoint_path()
+    if folder.resolve() == start.path.resolve():
+        raise typer.BadParameter("--out must differ from --from (the starting weights are kept)")
+    config = FineTuningConfig(minutes=minutes, seed=seed, band_labels=band_labels, box_labels=box_labels,
+                              label_quantile=quantile)
+    spec = ArmSafetySpec.from_scenario(loaded)
+    model = ValueModel(spec, start.network, start.horizon, start.output_scale)
+    import jax.numpy as jnp
+
+    params = [(jnp.asarray(w), jnp.asarray(b)) for w, b in start.params]
+    with Progress() as bar:
+        tasks: dict[str, int] = {}
+
+        def report(name: str, done: int, total: int) -> None:
+            if name not in tasks:
+                tasks[name] = bar.add_task(name, total=total)
+            bar.update(tasks[name], completed=done, total=total)
+
+        pool = build_label_pool(spec, config, loaded.task.time_step, report)
+        result = fine_tune(model, params, pool, config, report)
+    folder.mkdir(parents=True, exist_ok=True)
+    summary = result.summary(start.params_sha256, str(start.manifest.get("command", "")))
+    path = save_checkpoint(folder, params_to_numpy(result.params), start.network, start.horizon, start.output_scale,
+                           loaded, summary, _command_line())
+    typer.echo(f"label pool: {result.label_pool}")
+    typer.echo(f"{result.iterations} iterations in {result.seconds:.0f} s; losses {result.initial_losses} -> {result.final_losses}")
+    typer.echo(f"saved {path} (verify it with 'svmpc verify kuka')")
+
+
 @verify_app.command("kuka")
 def verify_kuka(
     eps: float = typer.Option(0.01, "--eps", help="Failure-probability bound to certify."),
@@ -71,17 +122,62 @@ def verify_kuka(
     checkpoint: Optional[Path] = typer.Option(None, "--checkpoint", help="Checkpoint folder (default: the shipped one)."),
     scenario: Optional[Path] = typer.Option(None, "--scenario", help="Scenario TOML (default: the shipped one)."),
     volume_samples: int = typer.Option(50_000, "--volume-samples", min=1000, help="Monte Carlo samples of the safe-set volumes."),
-    range_guard: float = typer.Option(0.0, "--range-guard", min=0.0, help="Policy: brake a joint whose range value is within this of V (0: pure bang-bang)."),
+    range_guard: float = typer.Option(0.0, "--range-guard", min=0.0, help="Alone mode: brake a joint whose range value is within this of V (0: pure bang-bang)."),
+    mode: str = typer.Option("union", "--mode", help="union: verify the extension of the braking set (lookahead policy); alone: verify {V >= delta} by itself (bang-bang policy)."),
 ) -> None:
-    """Find the level delta with P(failure in {V >= delta}) <= eps at confidence 1 - beta; save it."""
+    """Find the level delta with P(failure) <= eps at confidence 1 - beta; save it beside the weights."""
+    from svmpc.config.kuka_scenario import load_kuka_scenario
+
+    if mode not in ("union", "alone"):
+        raise typer.BadParameter(f"--mode must be 'union' or 'alone', got '{mode}'")
+    loaded = load_kuka_scenario(scenario)
+    if mode == "union":
+        _verify_union(loaded, eps, beta, seed, checkpoint, volume_samples)
+    else:
+        _verify_alone(loaded, eps, beta, seed, checkpoint, volume_samples, range_guard)
+
+
+def _verify_union(loaded, eps: float, beta: float, seed: int, checkpoint: Optional[Path], volume_samples: int) -> None:
     from rich.progress import Progress
 
-    from svmpc.config.kuka_scenario import load_kuka_scenario
+    from svmpc.errors import ConvergenceError
+    from svmpc.safety.learned.union_value_function import BrakingUnionValueFunction
+    from svmpc.safety.learned.verification import required_samples, save_union_verification, verify_union
+
+    union = BrakingUnionValueFunction.load(loaded, path=checkpoint, delta=0.0)
+    typer.echo(f"N = {required_samples(eps, beta)} samples per set (eps={eps:g}, beta={beta:g}), "
+               f"horizon {loaded.task.steps} steps, braking-lookahead policy")
+    with Progress() as bar:
+        task = bar.add_task("rollouts", total=loaded.task.steps)
+
+        def report(_: str, done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total)
+
+        result = verify_union(union, loaded, eps, beta, seed, volume_samples=volume_samples, progress=report)
+    path = save_union_verification(result, union, loaded, _command_line())
+    vol = result.volume
+    typer.echo(f"calibration: {result.calibration_violations} of {result.calibration_samples} extension states "
+               f"failed or missed the braking set; rounds {list(result.round_log)}")
+    if result.passed:
+        typer.echo(f"delta = {result.delta:.4f}: {result.violations} violations in N = {result.samples}, "
+                   f"eps = {result.eps_achieved:.4f} at confidence 1 - {result.rounds}x{beta:g}")
+    typer.echo(f"braking-set check: {result.braking_check_violations} of {result.braking_check_samples} failed")
+    typer.echo(f"volume (of {vol['samples']} box samples): braking {vol['braking_fraction']:.4f}, "
+               f"extension {vol['extension_fraction']:.4f}, union/braking {vol['ratio_union_to_braking']:.4f}")
+    typer.echo(f"saved {path}")
+    if not result.passed:
+        raise ConvergenceError(f"no extension verified at eps={eps:g} after {result.rounds} rounds "
+                               f"(eps achieved {result.eps_achieved:.4f}); the union is the braking set. {result.note}")
+
+
+def _verify_alone(loaded, eps: float, beta: float, seed: int, checkpoint: Optional[Path], volume_samples: int,
+                  range_guard: float) -> None:
+    from rich.progress import Progress
+
     from svmpc.errors import ConvergenceError
     from svmpc.safety.learned.learned_value_function import LearnedValueFunction
     from svmpc.safety.learned.verification import required_samples, save_verification, verify
 
-    loaded = load_kuka_scenario(scenario)
     vf = LearnedValueFunction.load(loaded, path=checkpoint, delta=0.0, range_guard=range_guard)
     typer.echo(f"N = {required_samples(eps, beta)} samples per set (eps={eps:g}, beta={beta:g}), "
                f"horizon {loaded.task.steps} steps")

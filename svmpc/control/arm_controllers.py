@@ -9,8 +9,6 @@ on nodes 1..h-1, V_s(x_h) >= margin on the terminal node).
 
 from __future__ import annotations
 
-import numpy as np
-
 from svmpc.config.kuka_scenario import KukaScenario
 from svmpc.control.arm_problem import ArmGoalTask, ArmProblemBuilder
 from svmpc.control.mpc_controller import MpcController
@@ -49,14 +47,4 @@ def make_arm_controller(
 
 def braking_value_function(scenario: KukaScenario, robot: KukaIiwa | None = None) -> BrakingValueFunction:
     """The certified braking value function V_b of the scenario."""
-    from svmpc.systems.cylinder_failure_set import CylinderFailureSet
-
-    robot = robot or KukaIiwa(scenario.arm.tool_offset)
-    return BrakingValueFunction(
-        robot,
-        CylinderFailureSet(scenario.cylinder),
-        np.array(scenario.arm.acceleration_lower),
-        np.array(scenario.arm.acceleration_upper),
-        np.array(scenario.arm.torque_limits),
-        control_dt=scenario.task.time_step,
-    )
+    return BrakingValueFunction.from_scenario(scenario, robot)

@@ -31,12 +31,16 @@ the best one).
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from svmpc.errors import ConfigError
 from svmpc.systems.cylinder_failure_set import CylinderFailureSet
 from svmpc.systems.kuka_iiwa import NQ, NX, KukaIiwa
+
+if TYPE_CHECKING:
+    from svmpc.config.kuka_scenario import KukaScenario
 
 
 class BrakingValueFunction:
@@ -67,6 +71,19 @@ class BrakingValueFunction:
         self.tau_max = robot.torque_limits if torque_limits is None else np.asarray(torque_limits, float)
         self.sample_dt = float(sample_dt)
         self.control_dt = float(control_dt)
+
+    @classmethod
+    def from_scenario(cls, scenario: "KukaScenario", robot: KukaIiwa | None = None) -> "BrakingValueFunction":
+        """V_b of an arm scenario (its cylinder, acceleration box, torque limits and control step)."""
+        robot = robot or KukaIiwa(scenario.arm.tool_offset)
+        return cls(
+            robot,
+            CylinderFailureSet(scenario.cylinder),
+            np.array(scenario.arm.acceleration_lower),
+            np.array(scenario.arm.acceleration_upper),
+            np.array(scenario.arm.torque_limits),
+            control_dt=scenario.task.time_step,
+        )
 
     # -- braking trajectory -------------------------------------------------
     def deceleration(self, v: np.ndarray) -> np.ndarray:

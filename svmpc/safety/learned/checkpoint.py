@@ -50,8 +50,13 @@ class Checkpoint:
 
 
 def default_checkpoint_path() -> Path:
-    """The checkpoint shipped with svmpc (trained on the default arm scenario)."""
+    """The checkpoint svmpc uses by default: the DeepReach value fine-tuned on lookahead-policy labels."""
     return Path(str(resources.files("svmpc.safety.learned") / "checkpoints" / "kuka_default"))
+
+
+def base_checkpoint_path() -> Path:
+    """The shipped DeepReach-trained checkpoint (PDE loss only), the fine-tuning's starting point."""
+    return Path(str(resources.files("svmpc.safety.learned") / "checkpoints" / "kuka_deepreach"))
 
 
 def software_versions() -> dict[str, str]:

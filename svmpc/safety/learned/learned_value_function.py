@@ -45,6 +45,9 @@ class LearnedValueFunction:
         if delta is None:
             if checkpoint.verification is None:
                 raise ArtifactError(f"{checkpoint.path}: not verified for these weights; run 'svmpc verify kuka' first")
+            if checkpoint.verification.get("mode") is not None:
+                raise ArtifactError(f"{checkpoint.path}: verified as '{checkpoint.verification['mode']}', not alone; "
+                                    "load it with BrakingUnionValueFunction or pass delta")
             delta = float(checkpoint.verification["delta"])
         self.delta = float(delta)
         if range_guard is None:
@@ -159,6 +162,16 @@ class LearnedValueFunction:
         return float(terms[k]), grad
 
 
-def learned_value_factory(scenario: KukaScenario, robot: KukaIiwa) -> LearnedValueFunction:
-    """The study's factory for ``--value learned``: the shipped, verified checkpoint."""
-    return LearnedValueFunction.load(scenario, robot)
+def learned_value_factory(scenario: KukaScenario, robot: KukaIiwa):
+    """The study's factory for ``--value learned``: the shipped, verified checkpoint.
+
+    A checkpoint verified in the union mode gives the union with the braking set
+    (:class:`~svmpc.safety.learned.union_value_function.BrakingUnionValueFunction`),
+    one verified alone gives :class:`LearnedValueFunction`.
+    """
+    from svmpc.safety.learned.union_value_function import UNION_MODE, BrakingUnionValueFunction
+
+    checkpoint = load_checkpoint(default_checkpoint_path(), scenario)
+    if (checkpoint.verification or {}).get("mode") == UNION_MODE:
+        return BrakingUnionValueFunction.load(scenario, robot)
+    return LearnedValueFunction(checkpoint, scenario, robot)

@@ -21,7 +21,7 @@ import math
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 import jax
 import jax.numpy as jnp
@@ -31,11 +31,14 @@ from scipy.stats import beta as beta_distribution
 
 from svmpc.config.kuka_scenario import KukaScenario
 from svmpc.errors import ConfigError
-from svmpc.safety.learned.arm_hj_residual import braking_value, cylinder_distance
+from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec, braking_value, cylinder_distance
 from svmpc.safety.learned.checkpoint import VERIFICATION_FILE, atomic_write_json
 from svmpc.safety.learned.kinematics import ee_position
 from svmpc.safety.learned.learned_value_function import LearnedValueFunction
-from svmpc.systems.kuka_iiwa import NQ
+from svmpc.systems.kuka_iiwa import NQ, KukaIiwa
+
+if TYPE_CHECKING:
+    from svmpc.safety.learned.union_value_function import BrakingUnionValueFunction
 
 Progress = Callable[[str, int, int], None]
 
@@ -59,24 +62,42 @@ def epsilon_bound(samples: int | np.ndarray, violations: int | np.ndarray, beta:
 
 @dataclass(frozen=True)
 class RolloutOutcome:
-    """Per state: failed?, the step of the first failure (-1 if none) and the minimum cylinder distance."""
+    """Per state: failed?, the step of the first failure (-1 if none), the minimum cylinder distance
+    and (when asked) the first step in a certified set (-1 if never)."""
 
     failed: np.ndarray
     failure_step: np.ndarray
     min_distance: np.ndarray
+    certified_step: np.ndarray | None = None
+
+
+BatchPolicy = Callable[[np.ndarray], np.ndarray]
+CertifiedTest = Callable[[np.ndarray], np.ndarray]
 
 
 def rollout_learned_policy(vf: LearnedValueFunction, states: np.ndarray, scenario: KukaScenario,
                            progress: Progress | None = None) -> RolloutOutcome:
-    """Roll every state out with the learned safe policy on the true dynamics for the task horizon.
+    """Roll every state out with the learned safe policy (see :func:`rollout_policy`)."""
+    return rollout_policy(vf.robot, vf.spec, vf.batch_policy_acceleration, states, scenario, progress=progress,
+                          alive_only=False)
+
+
+def rollout_policy(robot: KukaIiwa, spec: ArmSafetySpec, policy: BatchPolicy, states: np.ndarray,
+                   scenario: KukaScenario, certified: CertifiedTest | None = None,
+                   progress: Progress | None = None, alive_only: bool = True) -> RolloutOutcome:
+    """Roll every state out with a batch policy (states -> accelerations) on the true dynamics.
 
     Zero-order hold of the torque RNEA(q, v, a_policy) (clipped) over each control
     step, integrated like the study's plant (``plant_substeps`` semi-implicit Euler
-    ABA substeps, pinocchio, per state).  The policy's gradients are evaluated for
+    ABA substeps, pinocchio, per state), for the task horizon.  The policy runs on
     all states at once, and every substep's configuration is checked (cylinder via
     the batched JAX FK, which matches pinocchio to ~1e-7 m; joint ranges; speeds).
+    With ``certified`` (states -> bool), ``certified_step`` records the first
+    control step at which a state was in that set (-1 if never).  The policy sees
+    only the states still alive unless ``alive_only`` is False (then all rows, a
+    fixed shape for policies that recompile per batch size).
     """
-    robot, task, spec = vf.robot, scenario.task, vf.spec
+    task = scenario.task
     model, data = robot.model, robot.model.createData()
     sub = task.plant_substeps
     h = task.time_step / sub
@@ -85,6 +106,7 @@ def rollout_learned_policy(vf: LearnedValueFunction, states: np.ndarray, scenari
     n = x.shape[0]
     failed = np.zeros(n, bool)
     first = np.full(n, -1)
+    reached = np.full(n, -1)
     min_d = np.full(n, np.inf)
     tau_max = robot.torque_limits
     v_limit = robot.v_max * (1.0 + 1e-3)
@@ -92,8 +114,14 @@ def rollout_learned_policy(vf: LearnedValueFunction, states: np.ndarray, scenari
         alive = np.flatnonzero(~failed)
         if alive.size == 0:
             break
-        # fixed shapes for the jitted calls (no recompilation as states fail): all n rows
-        accels = vf.batch_policy_acceleration(x)
+        if certified is not None:
+            inside = np.asarray(certified(x), bool) & (reached < 0) & ~failed
+            reached[inside] = step
+        if alive_only:
+            accels = np.zeros((n, NQ))
+            accels[alive] = policy(x[alive])
+        else:  # fixed shapes for jitted policies (no recompilation as states fail): all n rows
+            accels = policy(x)
         qs = np.repeat(x[:, None, :NQ], sub, axis=1)
         vs = np.zeros((n, sub, NQ))
         for i in alive:
@@ -114,7 +142,10 @@ def rollout_learned_policy(vf: LearnedValueFunction, states: np.ndarray, scenari
         first[alive[bad]] = step
         if progress is not None:
             progress("rollouts", step + 1, task.steps)
-    return RolloutOutcome(failed, first, min_d)
+    if certified is not None:
+        inside = np.asarray(certified(x), bool) & (reached < 0) & ~failed
+        reached[inside] = task.steps
+    return RolloutOutcome(failed, first, min_d, reached)
 
 
 def sample_superlevel(vf: LearnedValueFunction, level: float, count: int, rng: np.random.Generator,
@@ -250,3 +281,161 @@ def save_verification(result: VerificationResult, vf: LearnedValueFunction, scen
 def _check(eps: float, beta: float) -> None:
     if not (0.0 < eps < 1.0 and 0.0 < beta < 1.0):
         raise ConfigError(f"need 0 < eps < 1 and 0 < beta < 1, got eps={eps}, beta={beta}")
+
+
+# -- the union of the braking set and the verified learned extension ------------------------------
+
+
+def sample_extension(union: "BrakingUnionValueFunction", level: float, count: int, rng: np.random.Generator,
+                     chunk: int = 16_384, max_draws: int = 2_000_000) -> tuple[np.ndarray, np.ndarray, int]:
+    """``count`` states uniform over {V(., T) >= level, V_b < 0} (the extension beyond the braking set)."""
+    lo, hi = union.learned.spec.state_box()
+    kept, values, total, draws = [], [], 0, 0
+    while total < count:
+        if draws >= max_draws:
+            raise ConfigError(f"the extension {{V >= {level:.4g}, V_b < 0}} is too small to sample {count} states "
+                              f"({total} in {draws} draws)")
+        x = rng.uniform(lo, hi, size=(chunk, lo.size))
+        vb, vl = union.batch_branches(x)
+        mask = (vl >= level) & (vb < 0.0)
+        kept.append(x[mask])
+        values.append(vl[mask])
+        total += int(mask.sum())
+        draws += chunk
+    return np.concatenate(kept)[:count], np.concatenate(values)[:count], draws
+
+
+def rollout_union_policy(union: "BrakingUnionValueFunction", states: np.ndarray, scenario: KukaScenario,
+                         progress: Progress | None = None) -> tuple[RolloutOutcome, np.ndarray]:
+    """Roll the lookahead policy out; a state *fails* if it fails or never reaches the braking set."""
+    policy = union.policy
+    outcome = rollout_policy(union.robot, union.learned.spec, policy, states, scenario,
+                             certified=lambda x: policy.braking_values(x) >= 0.0, progress=progress)
+    return outcome, outcome.failed | (outcome.certified_step < 0)
+
+
+def union_volume(union: "BrakingUnionValueFunction", delta: float, samples: int, seed: int) -> dict[str, Any]:
+    """Monte Carlo fractions of the state box: braking set, extension, union."""
+    rng = np.random.default_rng(seed + 1)
+    lo, hi = union.learned.spec.state_box()
+    x = rng.uniform(lo, hi, size=(samples, lo.size))
+    vb, vl = union.batch_branches(x)
+    brake = vb >= 0.0
+    extension = (vl >= delta) & ~brake if math.isfinite(delta) else np.zeros(samples, bool)
+    p_b, p_e = float(brake.mean()), float(extension.mean())
+    return {
+        "samples": samples,
+        "braking_fraction": p_b,
+        "extension_fraction": p_e,
+        "union_fraction": p_b + p_e,
+        "ratio_union_to_braking": (p_b + p_e) / p_b if p_b > 0 else math.inf,
+        "extension_fraction_stderr": math.sqrt(p_e * (1 - p_e) / samples),
+        "learned_alone_fraction": float((vl >= delta).mean()) if math.isfinite(delta) else 0.0,
+    }
+
+
+@dataclass(frozen=True)
+class UnionVerificationResult:
+    """The verified level of the extension, the counts behind it and the braking-set check."""
+
+    mode: str
+    policy: str
+    delta: float | None
+    eps: float
+    beta: float
+    samples: int
+    violations: int
+    eps_achieved: float
+    passed: bool
+    rounds: int
+    confidence: float
+    calibration_samples: int
+    calibration_violations: int
+    braking_check_samples: int
+    braking_check_violations: int
+    horizon_steps: int
+    volume: dict[str, Any]
+    seed: int
+    seconds: float
+    round_log: tuple[dict[str, float], ...] = ()
+    note: str = ""
+
+    def to_record(self, union: "BrakingUnionValueFunction", scenario: KukaScenario, command: str) -> dict[str, Any]:
+        record = asdict(self)
+        record.update(params_sha256=union.learned.checkpoint.params_sha256, safety_hash=scenario.safety_hash(),
+                      command=command, range_guard=0.0)
+        return record
+
+
+def verify_union(union: "BrakingUnionValueFunction", scenario: KukaScenario, eps: float = 0.01, beta: float = 1e-6,
+                 seed: int = 0, max_rounds: int = 3, volume_samples: int = 50_000, braking_check_samples: int = 500,
+                 progress: Progress | None = None) -> UnionVerificationResult:
+    """Level search for the extension (calibrate on {V >= 0, V_b < 0}, test fresh samples of {V >= delta, V_b < 0}).
+
+    The guarantee is stated for the extension alone (the braking set is certified
+    analytically); a state counts as failing if it fails or does not reach the
+    braking set within the task horizon.  ``braking_check_samples`` states of the
+    braking set are rolled out too, as a simulation check of the certified part.
+    """
+    from svmpc.safety.learned.union_value_function import UNION_MODE
+
+    _check(eps, beta)
+    start = time.perf_counter()
+    rng = np.random.default_rng(seed)
+    n = required_samples(eps, beta)
+    rounds, k, eps_hat, note = 0, 0, 1.0, ""
+    log: list[dict[str, float]] = []
+    try:
+        cal_x, cal_v, _ = sample_extension(union, 0.0, n, rng)
+    except ConfigError as err:  # the learned value adds nothing to the braking set
+        cal_x, cal_v, note, max_rounds = np.zeros((0, 2 * NQ)), np.zeros(0), f"calibration: {err}", 0
+    _, cal_failed = rollout_union_policy(union, cal_x, scenario, progress) if cal_x.size else (None, np.zeros(0, bool))
+    delta: float | None = calibrate_level(cal_v, cal_failed, eps) if cal_x.size else None
+    while rounds < max_rounds:
+        rounds += 1
+        try:
+            test_x, test_v, _ = sample_extension(union, delta, n, rng)
+        except ConfigError as err:
+            note = f"round {rounds}: {err}; no extension verified (the union is the braking set)"
+            break
+        _, failed = rollout_union_policy(union, test_x, scenario, progress)
+        k = int(failed.sum())
+        eps_hat = float(epsilon_bound(n, k, beta))
+        log.append({"delta": delta, "violations": k, "eps": eps_hat})
+        if eps_hat <= eps:
+            break
+        if rounds < max_rounds:
+            delta = float(test_v[failed].max() + 1e-6)
+    passed = eps_hat <= eps
+    if not passed:
+        delta = None
+    inside = _sample_braking_set(union, braking_check_samples, rng)
+    _, inside_failed = rollout_union_policy(union, inside, scenario, progress)
+    volume = union_volume(union, delta if delta is not None else math.inf, volume_samples, seed)
+    return UnionVerificationResult(
+        mode=UNION_MODE, policy="braking-lookahead", delta=delta, eps=eps, beta=beta, samples=n, violations=k,
+        eps_achieved=eps_hat, passed=passed, rounds=rounds, confidence=1.0 - rounds * beta,
+        calibration_samples=n, calibration_violations=int(cal_failed.sum()),
+        braking_check_samples=int(inside.shape[0]), braking_check_violations=int(inside_failed.sum()),
+        horizon_steps=scenario.task.steps, volume=volume, seed=seed, seconds=round(time.perf_counter() - start, 1),
+        round_log=tuple(log), note=note,
+    )
+
+
+def save_union_verification(result: UnionVerificationResult, union: "BrakingUnionValueFunction",
+                            scenario: KukaScenario, command: str) -> Path:
+    """Write ``verification.json`` beside the checkpoint's weights (atomic)."""
+    path = union.learned.checkpoint.path / VERIFICATION_FILE
+    atomic_write_json(path, result.to_record(union, scenario, command))
+    return path
+
+
+def _sample_braking_set(union: "BrakingUnionValueFunction", count: int, rng: np.random.Generator) -> np.ndarray:
+    lo, hi = union.learned.spec.state_box()
+    kept, total = [], 0
+    while total < count:
+        x = rng.uniform(lo, hi, size=(4 * count + 64, lo.size))
+        mask = union.policy.braking_values(x) >= 0.0
+        kept.append(x[mask])
+        total += int(mask.sum())
+    return np.concatenate(kept)[:count]

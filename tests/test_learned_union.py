@@ -1,0 +1,168 @@
+"""The braking-lookahead policy, its value labels, fine-tuning and the union with the braking set."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from svmpc.config.kuka_scenario import load_kuka_scenario
+from svmpc.safety.braking_value import BrakingValueFunction
+from svmpc.safety.learned import network
+from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec, braking_value
+from svmpc.safety.learned.checkpoint import atomic_write_json, load_checkpoint, save_checkpoint
+from svmpc.safety.learned.learned_value_function import LearnedValueFunction
+from svmpc.safety.learned.lookahead_policy import (
+    LookaheadPolicy, braking_acceleration, candidate_accelerations, policy_value_labels, step_model,
+)
+from svmpc.safety.learned.network import NetworkConfig
+from svmpc.safety.learned.policy_fine_tuning import FineTuningConfig, LabelPool, fine_tune
+from svmpc.safety.learned.union_value_function import UNION_MODE, BrakingUnionValueFunction
+from svmpc.safety.learned.value_model import ValueModel, params_to_numpy
+from svmpc.safety.value_function import SafetyValueFunction
+from svmpc.systems.kuka_iiwa import NQ, KukaIiwa
+
+NET = NetworkConfig(width=16, depth=2, omega0=5.0)
+DT = 0.01
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_kuka_scenario()
+
+
+@pytest.fixture(scope="module")
+def robot(scenario):
+    return KukaIiwa(scenario.arm.tool_offset)
+
+
+@pytest.fixture(scope="module")
+def spec(scenario, robot):
+    return ArmSafetySpec.from_scenario(scenario, robot)
+
+
+@pytest.fixture(scope="module")
+def policy(spec):
+    return LookaheadPolicy(spec, DT)
+
+
+@pytest.fixture()
+def folder(tmp_path, scenario):
+    """Random weights whose output bias makes softplus ~ 0: V ~ B, optimistic, so the extension is not empty."""
+    params = params_to_numpy(network.init_params(NET, jax.random.PRNGKey(0)))
+    w, b = params[-1]
+    params[-1] = (w * 0.0, b - 20.0)
+    return save_checkpoint(tmp_path / "ckpt", params, NET, 1.0, 1.0, scenario, {"iterations": 0}, "test")
+
+
+def _states(spec, count, seed):
+    lo, hi = spec.state_box()
+    return np.random.default_rng(seed).uniform(lo, hi, size=(count, lo.size))
+
+
+def _doomed(robot):
+    """A1 racing into its upper range limit at its speed limit: no policy can stop it."""
+    x = np.concatenate([np.array([0.0, 0.6, 0.0, -1.2, 0.0, 0.8]), np.zeros(NQ)])
+    x[0], x[NQ] = robot.q_upper[0] - 0.05, robot.v_max[0]
+    return x
+
+
+def test_policy_brakes_inside_the_braking_set_and_picks_the_best_candidate_outside(spec, policy) -> None:
+    x = _states(spec, 400, 1)
+    vb = policy.braking_values(x)
+    accel = policy(x)
+    brake = np.asarray(jax.vmap(lambda s: braking_acceleration(spec, s, DT))(jnp.asarray(x, jnp.float32)))
+    inside = vb >= 0.0
+    assert inside.any() and (~inside).any()
+    np.testing.assert_allclose(accel[inside], brake[inside], atol=1e-5)
+    score = jax.jit(jax.vmap(lambda s: braking_value(spec, s)))
+    for i in np.flatnonzero(~inside)[:20]:
+        xi = jnp.asarray(x[i], jnp.float32)
+        cands = candidate_accelerations(spec, xi, DT)
+        scores = np.asarray(score(jax.vmap(lambda a: step_model(xi, a, DT))(cands)))
+        chosen = float(score(step_model(xi, jnp.asarray(accel[i], jnp.float32), DT)[None])[0])
+        assert chosen >= scores.max() - 1e-5
+
+
+def test_candidates_respect_the_box_and_the_speed_cap(spec) -> None:
+    x = jnp.asarray(_states(spec, 1, 2)[0], jnp.float32)
+    cands = np.asarray(candidate_accelerations(spec, x, DT))
+    assert cands.shape == (1 + 2 * NQ, NQ)
+    assert np.all(cands >= np.array(spec.a_lower) - 1e-6) and np.all(cands <= np.array(spec.a_upper) + 1e-6)
+    v_next = np.asarray(x[NQ:]) + DT * cands
+    assert np.all(np.abs(v_next) <= np.maximum(0.98 * np.array(spec.v_max), np.abs(np.asarray(x[NQ:]))) + 1e-5)
+
+
+def test_labels_bound_below_by_braking_and_mark_doomed_states(spec, policy, robot) -> None:
+    x = np.vstack([_states(spec, 200, 3), _doomed(robot)])
+    y = policy_value_labels(spec, x, DT, steps=20, chunk=64)
+    vb = policy.braking_values(x)
+    assert np.all(y >= vb - 1e-6)
+    np.testing.assert_allclose(y[vb >= 0], vb[vb >= 0], atol=1e-6)  # certified: the label is V_b
+    assert y[-1] < 0.0
+
+
+def test_fine_tuning_lowers_the_label_loss(spec, scenario) -> None:
+    model = ValueModel(spec, NET, 1.0)
+    params = network.init_params(NET, jax.random.PRNGKey(1))
+    x = _states(spec, 512, 4)
+    y = policy_value_labels(spec, x, DT, steps=10, chunk=128)
+    pool = LabelPool(x, y, 0, 0.0)
+    config = FineTuningConfig(minutes=5.0, max_iterations=150, batch_size=64, label_batch_size=256, learning_rate=3e-3,
+                              final_learning_rate=1e-3, label_weight=5.0)
+    result = fine_tune(model, params, pool, config)
+    assert result.iterations == 150
+    assert result.final_losses["label_l1"] < result.initial_losses["label_l1"]
+
+
+def test_union_is_the_larger_branch_with_its_gradient(folder, scenario, robot) -> None:
+    union = BrakingUnionValueFunction.load(scenario, robot, path=folder, delta=0.05)
+    assert isinstance(union, SafetyValueFunction)
+    braking = BrakingValueFunction.from_scenario(scenario, robot)
+    learned = LearnedValueFunction.load(scenario, robot, path=folder, delta=0.05)
+    for x in _states(union.learned.spec, 30, 5):
+        v, g = union.value_and_gradient(x)
+        vb, gb = braking.value_and_gradient(x)
+        vl, gl = learned.value_and_gradient(x)
+        assert v == pytest.approx(max(vb, vl)) == pytest.approx(union.value(x))
+        np.testing.assert_allclose(g, gb if vb >= vl else gl)
+        tau = union.safe_control(x)
+        assert np.all(np.abs(tau) <= robot.torque_limits + 1e-9)
+
+
+def test_union_without_a_verified_extension_is_the_braking_set(folder, scenario, robot) -> None:
+    union = BrakingUnionValueFunction.load(scenario, robot, path=folder, delta=math.inf)
+    braking = BrakingValueFunction.from_scenario(scenario, robot)
+    for x in _states(union.learned.spec, 10, 6):
+        assert union.value(x) == pytest.approx(braking.value(x))
+
+
+def test_factory_gives_the_union_for_a_union_record(folder, scenario, robot, monkeypatch) -> None:
+    from svmpc.safety.learned import learned_value_function as module
+
+    sha = load_checkpoint(folder, scenario).params_sha256
+    atomic_write_json(folder / "verification.json", {"mode": UNION_MODE, "delta": 0.1, "params_sha256": sha,
+                                                     "safety_hash": scenario.safety_hash()})
+    monkeypatch.setattr(module, "default_checkpoint_path", lambda: folder)
+    vf = module.learned_value_factory(scenario, robot)
+    assert isinstance(vf, BrakingUnionValueFunction) and vf.delta == 0.1
+    with pytest.raises(Exception, match="union"):
+        LearnedValueFunction.load(scenario, robot, path=folder)
+
+
+def test_union_verification_runs_end_to_end(folder, scenario, robot) -> None:
+    """Tiny eps/beta and a 0.1 s horizon: the record is consistent, whatever the random weights give."""
+    from svmpc.safety.learned.verification import required_samples, verify_union
+
+    short = dataclasses.replace(scenario, task=dataclasses.replace(scenario.task, duration=0.1))
+    union = BrakingUnionValueFunction.load(short, robot, path=folder, delta=0.0)
+    result = verify_union(union, short, eps=0.3, beta=0.1, max_rounds=2, volume_samples=2000, braking_check_samples=20)
+    assert result.samples == required_samples(0.3, 0.1)
+    assert result.passed == (result.delta is not None)
+    assert result.braking_check_samples == 20
+    vol = result.volume
+    assert vol["union_fraction"] >= vol["braking_fraction"] > 0.5
