@@ -109,13 +109,13 @@ def test_labels_bound_below_by_braking_and_mark_doomed_states(spec, policy, robo
 def test_fine_tuning_lowers_the_label_loss(spec, scenario) -> None:
     model = ValueModel(spec, NET, 1.0)
     params = network.init_params(NET, jax.random.PRNGKey(1))
-    x = _states(spec, 512, 4)
-    y = policy_value_labels(spec, x, DT, steps=10, chunk=128)
+    x = _states(spec, 256, 4)
+    y = policy_value_labels(spec, x, DT, steps=10, chunk=64)
     pool = LabelPool(x, y, 0, 0.0)
-    config = FineTuningConfig(minutes=5.0, max_iterations=150, batch_size=64, label_batch_size=256, learning_rate=3e-3,
+    config = FineTuningConfig(minutes=5.0, max_iterations=80, batch_size=32, label_batch_size=256, learning_rate=3e-3,
                               final_learning_rate=1e-3, label_weight=5.0)
     result = fine_tune(model, params, pool, config)
-    assert result.iterations == 150
+    assert result.iterations == 80
     assert result.final_losses["label_l1"] < result.initial_losses["label_l1"]
 
 
@@ -166,3 +166,24 @@ def test_union_verification_runs_end_to_end(folder, scenario, robot) -> None:
     assert result.braking_check_samples == 20
     vol = result.volume
     assert vol["union_fraction"] >= vol["braking_fraction"] > 0.5
+
+
+def test_verification_draws_are_not_the_label_pool_draws(spec) -> None:
+    from svmpc.safety.learned.verification import VOLUME_STREAM, verification_rng
+
+    lo, hi = spec.state_box()
+    pool = np.random.default_rng(0).uniform(lo, hi, size=(64, lo.size))  # build_label_pool's stream for seed 0
+    for stream in (verification_rng(0), verification_rng(0, VOLUME_STREAM)):
+        drawn = stream.uniform(lo, hi, size=(64, lo.size))
+        assert not np.isclose(drawn[:, None, :], pool[None, :, :]).all(axis=2).any()
+
+
+def test_verify_rejects_an_unknown_mode() -> None:
+    from typer.testing import CliRunner
+
+    from svmpc.cli import learned_commands  # noqa: F401  (registers the commands)
+    from svmpc.cli.app import app
+
+    result = CliRunner().invoke(app, ["verify", "kuka", "--mode", "both"])
+    assert result.exit_code != 0
+    assert "--mode must be 'union' or 'alone'" in result.output

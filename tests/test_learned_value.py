@@ -122,19 +122,27 @@ def test_shipped_checkpoint_loads(scenario) -> None:
 
 @pytest.mark.skipif(not (default_checkpoint_path() / "verification.json").is_file(), reason="shipped checkpoint not verified")
 def test_shipped_checkpoint_is_verified(scenario) -> None:
-    vf = LearnedValueFunction.load(scenario)
-    record = vf.checkpoint.verification
-    assert record["passed"] and record["eps_achieved"] <= record["eps"]
-    assert vf.delta == record["delta"] >= 0.0
+    from svmpc.safety.learned.union_value_function import UNION_MODE, BrakingUnionValueFunction
+
+    record = load_checkpoint(default_checkpoint_path(), scenario).verification
+    assert record is not None and record["mode"] == UNION_MODE
+    union = BrakingUnionValueFunction.load(scenario)
+    if record["passed"]:
+        assert record["eps_achieved"] <= record["eps"] and union.delta == record["delta"] >= 0.0
+    else:  # nothing verified beyond the braking set: the union is the braking set
+        assert record["delta"] is None and union.delta == float("inf")
 
 
 @pytest.mark.slow
-def test_shipped_level_holds_on_fresh_samples(scenario) -> None:
-    """Independent re-test of the verified level (other seed, eps = 0.05 at beta = 1e-3)."""
-    from svmpc.safety.learned.verification import epsilon_bound, required_samples, sample_superlevel
+def test_shipped_extension_holds_on_fresh_samples(scenario) -> None:
+    """Independent re-test of the verified extension (other seed, eps = 0.05 at beta = 1e-3)."""
+    from svmpc.safety.learned.union_value_function import BrakingUnionValueFunction
+    from svmpc.safety.learned.verification import epsilon_bound, required_samples, rollout_union_policy, sample_extension
 
-    vf = LearnedValueFunction.load(scenario)
+    union = BrakingUnionValueFunction.load(scenario)
+    if not np.isfinite(union.delta):
+        pytest.skip("no verified extension shipped")
     n = required_samples(0.05, 1e-3)
-    states, _, _ = sample_superlevel(vf, vf.delta, n, np.random.default_rng(12345))
-    outcome = rollout_learned_policy(vf, states, scenario)
-    assert epsilon_bound(n, int(outcome.failed.sum()), 1e-3) <= 0.05
+    states, _, _ = sample_extension(union, union.delta, n, np.random.default_rng(12345))
+    _, failed = rollout_union_policy(union, states, scenario)
+    assert epsilon_bound(n, int(failed.sum()), 1e-3) <= 0.05

@@ -22,7 +22,17 @@ def kuka(
     from svmpc.config.kuka_scenario import load_kuka_scenario
     from svmpc.studies.kuka_study import run_study, write_outputs, format_table
 
-    result = run_study(load_kuka_scenario(scenario), trials=trials, value=value, steps=steps)
+    from rich.progress import Progress
+
+    with Progress() as bar:
+        tasks: dict[str, int] = {}
+
+        def report(method: str, done: int, total: int) -> None:
+            if method not in tasks:
+                tasks[method] = bar.add_task(method, total=total)
+            bar.update(tasks[method], completed=done)
+
+        result = run_study(load_kuka_scenario(scenario), trials=trials, value=value, steps=steps, progress=report)
     paths = write_outputs(result, out)
     typer.echo(format_table(result))
     typer.echo("wrote " + ", ".join(str(p) for p in paths))

@@ -16,7 +16,7 @@ import numpy as np  # noqa: E402
 if TYPE_CHECKING:
     from svmpc.studies.kuka_study import StudyResult
 
-_COLOURS = {"baseline": "tab:red"}
+_COLOURS = {"baseline": "tab:red", "sv-mpc-braking": "tab:blue", "sv-mpc-learned": "tab:purple"}
 
 
 def plot_ee_trajectories(result: "StudyResult", path: Path, highlight: int = 0) -> None:

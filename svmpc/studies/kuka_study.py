@@ -213,6 +213,18 @@ class StudyResult:
     trials: dict[str, list[TrialResult]]
     summaries: dict[str, MethodSummary]
     braking_torque_margin_min: float
+    value_notes: dict[str, str] = field(default_factory=dict)
+
+    def paired_cost(self, method: str, reference: str = "sv-mpc-braking") -> dict[str, float] | None:
+        """Trial-by-trial cost of ``method`` against ``reference`` over the trials both succeed in."""
+        if method not in self.trials or reference not in self.trials or method == reference:
+            return None
+        pairs = [(a.cost, b.cost) for a, b in zip(self.trials[method], self.trials[reference]) if a.success and b.success]
+        if not pairs:
+            return None
+        diff = np.array([a - b for a, b in pairs])
+        return {"pairs": len(pairs), "lower_cost_share": float(np.mean(diff < -1e-6)),
+                "mean_cost_difference": float(diff.mean()), "median_cost_difference": float(np.median(diff))}
 
 
 def run_study(
@@ -221,8 +233,13 @@ def run_study(
     value: str = "braking",
     settings: MpcSettings | None = None,
     steps: int | None = None,
+    progress: Callable[[str, int, int], None] | None = None,
 ) -> StudyResult:
-    """Run the baseline and (unless ``value == "none"``) SV-MPC from the same initial states."""
+    """Run the baseline and (unless ``value == "none"``) SV-MPC from the same initial states.
+
+    Any value other than braking runs beside SV-MPC with the braking set, so the
+    table compares the two on the same states (``progress(method, done, total)``).
+    """
     scenario = scenario or load_kuka_scenario()
     if steps is not None:
         task = scenario.task
@@ -238,14 +255,19 @@ def run_study(
     torque_margin = min(braking.torque_margin(x) for x in x0s)
     methods: dict[str, SafetyValueFunction | None] = {"baseline": None}
     if value != "none":
+        if value != "braking":
+            methods["sv-mpc-braking"] = braking
         methods[f"sv-mpc-{value}"] = make_value_function(value, scenario, robot)
     results: dict[str, list[TrialResult]] = {}
     for method, vf in methods.items():
-        results[method] = [
-            run_trial(method, i, x0, scenario, robot, vf, settings) for i, x0 in enumerate(x0s)
-        ]
+        results[method] = []
+        for i, x0 in enumerate(x0s):
+            results[method].append(run_trial(method, i, x0, scenario, robot, vf, settings))
+            if progress is not None:
+                progress(method, i + 1, len(x0s))
     summaries = {m: summarise(m, r) for m, r in results.items()}
-    return StudyResult(scenario, x0s, results, summaries, torque_margin)
+    notes = {m: vf.describe() for m, vf in methods.items() if vf is not None and hasattr(vf, "describe")}
+    return StudyResult(scenario, x0s, results, summaries, torque_margin, notes)
 
 
 def write_outputs(result: StudyResult, out: Path) -> list[Path]:
@@ -258,6 +280,8 @@ def write_outputs(result: StudyResult, out: Path) -> list[Path]:
         "initial_states": result.initial_states.tolist(),
         "braking_torque_margin_min_Nm": result.braking_torque_margin_min,
         "summaries": {m: asdict(s) for m, s in result.summaries.items()},
+        "value_notes": result.value_notes,
+        "paired_cost_vs_braking": {m: result.paired_cost(m) for m in result.summaries if result.paired_cost(m)},
         "trials": {
             m: [{k: v for k, v in asdict(r).items() if k not in ("solve_times",)} for r in rs]
             for m, rs in result.trials.items()
@@ -283,6 +307,14 @@ def format_table(result: StudyResult) -> str:
             f"{s.fallbacks} | {s.solve_time_median_ms:.2f} / {s.solve_time_p95_ms:.2f} |"
         )
     lines.append("")
+    for method in result.summaries:
+        paired = result.paired_cost(method)
+        if paired:
+            lines.append(f"{method} vs sv-mpc-braking, over the {paired['pairs']} trials both succeed in: lower cost in "
+                         f"{100 * paired['lower_cost_share']:.0f}%, mean cost difference {paired['mean_cost_difference']:+.4f} "
+                         f"(median {paired['median_cost_difference']:+.4f}).")
+    for method, note in result.value_notes.items():
+        lines.append(f"{method}: {note}")
     lines.append(f"Braking soundness: min torque margin over the initial states' braking trajectories "
                  f"{result.braking_torque_margin_min:.1f} N·m (>= 0 means the torque limits realise braking).")
     return "\n".join(lines) + "\n"

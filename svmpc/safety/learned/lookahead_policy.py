@@ -140,7 +140,7 @@ def policy_value_labels(spec: ArmSafetySpec, states: np.ndarray, dt: float, step
     return y
 
 
-def _padded(fn, x: np.ndarray, sizes: tuple[int, ...] = (64, 256, 1024)) -> np.ndarray:
+def _padded(fn, x: np.ndarray, sizes: tuple[int, ...] = (1, 64, 256, 1024)) -> np.ndarray:
     """fn over the rows of x in blocks padded to a few fixed sizes (no recompilation per call size)."""
     out = []
     i, n = 0, x.shape[0]

@@ -65,6 +65,20 @@ class BrakingUnionValueFunction:
         """The verified level of the learned branch."""
         return self.learned.delta
 
+    def describe(self) -> str:
+        """One line: what is verified (from the checkpoint's record)."""
+        record = self.learned.checkpoint.verification or {}
+        if record.get("mode") != UNION_MODE:
+            return f"union with delta = {self.delta:.4g} (not from a verification record)"
+        vol = record.get("volume", {})
+        if record.get("delta") is None:
+            return ("braking set only: no extension verified "
+                    f"(eps {record['eps']:g}, beta {record['beta']:g}); {record.get('note', '')}")
+        return (f"braking set + verified extension {{V >= {record['delta']:.4f}}}: {record['violations']} failures "
+                f"in N = {record['samples']}, eps = {record['eps_achieved']:.4f} at confidence {record['confidence']:.6f}; "
+                f"extension {100 * vol.get('extension_fraction', float('nan')):.2f}% of the state box, "
+                f"union / braking volume {vol.get('ratio_union_to_braking', float('nan')):.4f}")
+
     # -- the protocol -----------------------------------------------------------
     def value(self, state: np.ndarray) -> float:
         """max(V_b(x), V(x, T) - delta)."""

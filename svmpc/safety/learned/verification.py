@@ -316,7 +316,7 @@ def rollout_union_policy(union: "BrakingUnionValueFunction", states: np.ndarray,
 
 def union_volume(union: "BrakingUnionValueFunction", delta: float, samples: int, seed: int) -> dict[str, Any]:
     """Monte Carlo fractions of the state box: braking set, extension, union."""
-    rng = np.random.default_rng(seed + 1)
+    rng = verification_rng(seed, VOLUME_STREAM)
     lo, hi = union.learned.spec.state_box()
     x = rng.uniform(lo, hi, size=(samples, lo.size))
     vb, vl = union.batch_branches(x)
@@ -367,6 +367,21 @@ class UnionVerificationResult:
         return record
 
 
+VERIFICATION_STREAM = 0x5AFE  # verification draws: never the stream the fine-tuning's label pool drew from
+VOLUME_STREAM = 0xB0C5
+
+
+def verification_rng(seed: int, stream: int = VERIFICATION_STREAM) -> np.random.Generator:
+    """A generator independent of ``np.random.default_rng(seed)`` (which the fine-tuning's label pool uses).
+
+    Verification samples must be independent of the training data: with the same
+    stream the test states *are* training states (the fine-tuned value fits them
+    better than fresh ones -- measured: the extension is 0.56% of the box on the
+    pool's states against 0.89% on fresh ones).
+    """
+    return np.random.default_rng([int(seed), int(stream)])
+
+
 def verify_union(union: "BrakingUnionValueFunction", scenario: KukaScenario, eps: float = 0.01, beta: float = 1e-6,
                  seed: int = 0, max_rounds: int = 3, volume_samples: int = 50_000, braking_check_samples: int = 500,
                  progress: Progress | None = None) -> UnionVerificationResult:
@@ -381,7 +396,7 @@ def verify_union(union: "BrakingUnionValueFunction", scenario: KukaScenario, eps
 
     _check(eps, beta)
     start = time.perf_counter()
-    rng = np.random.default_rng(seed)
+    rng = verification_rng(seed)
     n = required_samples(eps, beta)
     rounds, k, eps_hat, note = 0, 0, 1.0, ""
     log: list[dict[str, float]] = []

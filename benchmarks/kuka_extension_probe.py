@@ -1,0 +1,159 @@
+"""How much does a learned value add to the arm's braking set, and how safe is that addition?
+
+Samples fresh states (seed 7 by default, never the fine-tuning's label-pool stream) uniformly
+from the state box, measures the extension {V(., T) >= level, V_b < 0} of the braking set for a
+few levels, rolls ``--rollouts`` extension states out with the braking-lookahead policy on the
+true arm (the verification's rollout: fails, or never reaches the braking set in the task
+horizon), and prints the failure rate per level, the lookahead labels of the rolled-out states
+and the cylinder clearance of the rollouts that succeed.
+
+    python benchmarks/kuka_extension_probe.py [--checkpoint PATH] [--rollouts 800] [--seed 7]
+    python benchmarks/kuka_extension_probe.py --compare-policies --checkpoint PATH [--seed 5]
+
+``--study-delta D [--trials 100]`` runs SV-MPC with the union at an *unverified* level D on the
+study's initial states and compares it with SV-MPC on the braking set (what trusting an unverified
+extension would do).
+
+``--compare-policies`` instead rolls the extension states out with four policies (braking, the
+value's bang-bang with range guard 0.05, bang-bang switched to braking inside the braking set, the
+lookahead policy) and prints each failure rate (failed on the plant; reaching the braking set is not
+required here).
+
+Figures in docs/learned_value.md come from this script (2-core CPU, about 2 minutes).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from svmpc.config.kuka_scenario import load_kuka_scenario
+from svmpc.safety.learned.lookahead_policy import policy_value_labels
+from svmpc.safety.learned.union_value_function import BrakingUnionValueFunction
+from svmpc.safety.learned.verification import rollout_union_policy
+
+LEVELS = (0.0, 0.01, 0.02, 0.03, 0.05, 0.08)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--checkpoint", default=None, help="checkpoint folder (default: the shipped one)")
+    parser.add_argument("--rollouts", type=int, default=800)
+    parser.add_argument("--box-samples", type=int, default=200_000)
+    parser.add_argument("--seed", type=int, default=7)
+    parser.add_argument("--compare-policies", action="store_true")
+    parser.add_argument("--study-delta", type=float, default=None)
+    parser.add_argument("--trials", type=int, default=100)
+    args = parser.parse_args()
+    if args.study_delta is not None:
+        study_with_unverified_level(args)
+        return
+    if args.compare_policies:
+        compare_policies(args)
+        return
+
+    scenario = load_kuka_scenario()
+    union = BrakingUnionValueFunction.load(scenario, path=args.checkpoint, delta=0.0)
+    lo, hi = union.learned.spec.state_box()
+    x = np.random.default_rng(args.seed).uniform(lo, hi, size=(args.box_samples, lo.size))
+    vb, vl = union.batch_branches(x)
+    print(f"checkpoint {union.learned.checkpoint.path.name} ({union.learned.checkpoint.params_sha256[:12]}), "
+          f"{args.box_samples} fresh box states (seed {args.seed})")
+    print(f"braking set {{V_b >= 0}}: {100 * (vb >= 0).mean():.2f}% of the box")
+    for level in LEVELS:
+        print(f"extension {{V >= {level:g}, V_b < 0}}: {100 * ((vl >= level) & (vb < 0)).mean():.3f}% of the box")
+    mask = (vl >= 0.0) & (vb < 0.0)
+    ext, values = x[mask][: args.rollouts], vl[mask][: args.rollouts]
+    start = time.perf_counter()
+    outcome, failed = rollout_union_policy(union, ext, scenario)
+    print(f"\n{ext.shape[0]} extension states rolled out with the lookahead policy in {time.perf_counter() - start:.0f} s")
+    print("| level | states | failed (or never reached the braking set) |")
+    print("|---|---|---|")
+    for level in LEVELS:
+        sel = values >= level
+        rate = f"{100 * failed[sel].mean():.1f}%" if sel.any() else "-"
+        print(f"| V >= {level:g} | {int(sel.sum())} | {rate} |")
+    labels = policy_value_labels(union.learned.spec, ext, scenario.task.time_step, 40)
+    ok = ~failed
+    q = (10, 50, 90)
+    print(f"\nlookahead labels y (model): failing states p10/p50/p90 {np.percentile(labels[failed], q).round(4)}, "
+          f"succeeding {np.percentile(labels[ok], q).round(4)}; sign agrees with the plant on "
+          f"{100 * ((labels >= 0) == ok).mean():.1f}%")
+    print(f"learned V on the same states: failing p10/p50/p90 {np.percentile(values[failed], q).round(4)}, "
+          f"succeeding {np.percentile(values[ok], q).round(4)}; corr(V, y) = {np.corrcoef(values, labels)[0, 1]:.3f}")
+    print(f"cylinder clearance of the succeeding rollouts p10/p50/p90 (m): "
+          f"{np.percentile(outcome.min_distance[ok], q).round(4)}")
+
+
+def study_with_unverified_level(args: argparse.Namespace) -> None:
+    """SV-MPC with max(V_b, V - D) at an unverified D against SV-MPC with V_b, same initial states."""
+    from svmpc.control.arm_controllers import arm_settings
+    from svmpc.safety.braking_value import BrakingValueFunction
+    from svmpc.studies.kuka_study import initial_states, run_trial
+    from svmpc.systems.kuka_iiwa import KukaIiwa
+
+    scenario = load_kuka_scenario()
+    robot = KukaIiwa(scenario.arm.tool_offset)
+    braking = BrakingValueFunction.from_scenario(scenario, robot)
+    union = BrakingUnionValueFunction.load(scenario, robot, path=args.checkpoint, delta=args.study_delta)
+    x0s = initial_states(scenario, robot, braking, args.trials)
+    settings = arm_settings(scenario)
+    rows = {}
+    for name, vf in (("sv-mpc-braking", braking), (f"sv-mpc-union, unverified delta {args.study_delta:g}", union)):
+        rows[name] = [run_trial(name, i, x0, scenario, robot, vf, settings) for i, x0 in enumerate(x0s)]
+    print(f"{args.trials} study states; checkpoint {union.learned.checkpoint.path.name}")
+    print("| method | success (first 15) | success | entered cylinder | mean cost | fallback steps |")
+    print("|---|---|---|---|---|---|")
+    for name, trials in rows.items():
+        print(f"| {name} | {sum(t.success for t in trials[:15])}/{min(15, len(trials))} | "
+              f"{sum(t.success for t in trials)}/{len(trials)} | {sum(t.entered_cylinder for t in trials)} | "
+              f"{np.mean([t.cost for t in trials]):.3f} | {sum(t.fallbacks for t in trials)} |")
+    (_, ref), (_, new) = rows.items()
+    both = [(a.cost, b.cost) for a, b in zip(new, ref) if a.success and b.success]
+    if both:
+        diff = np.array([a - b for a, b in both])
+        print(f"paired over {len(both)} trials both succeed in: lower cost in {100 * np.mean(diff < -1e-6):.0f}%, "
+              f"mean difference {diff.mean():+.4f}")
+
+
+def compare_policies(args: argparse.Namespace) -> None:
+    """Failure rates of four safe policies on the extension {V >= 0, V_b < 0}."""
+    from svmpc.safety.learned.learned_value_function import LearnedValueFunction
+    from svmpc.safety.learned.verification import rollout_policy
+    from svmpc.systems.kuka_iiwa import NQ
+
+    scenario = load_kuka_scenario()
+    union = BrakingUnionValueFunction.load(scenario, path=args.checkpoint, delta=0.0)
+    learned = LearnedValueFunction.load(scenario, union.robot, path=args.checkpoint, delta=0.0, range_guard=0.05)
+    lookahead = union.policy
+    lo, hi = learned.spec.state_box()
+    count = min(args.box_samples, 50_000)
+    x = np.random.default_rng(args.seed).uniform(lo, hi, size=(count, lo.size))
+    vb, vl = union.batch_branches(x)
+    ext = x[(vl >= 0.0) & (vb < 0.0)][: min(args.rollouts, 600)]
+    dt = scenario.task.time_step
+    a_lo, a_hi = learned.a_lo, learned.a_hi
+
+    def brake(s: np.ndarray) -> np.ndarray:
+        v = s[:, NQ:]
+        return -np.sign(v) * np.minimum(np.where(v > 0, -a_lo, a_hi), np.abs(v) / dt)
+
+    def switched(s: np.ndarray) -> np.ndarray:
+        return np.where((lookahead.braking_values(s) >= 0)[:, None], brake(s), learned.batch_policy_acceleration(s))
+
+    print(f"checkpoint {learned.checkpoint.path.name}: {ext.shape[0]} states of {{V >= 0, V_b < 0}} "
+          f"({count} box states, seed {args.seed})")
+    print("| policy | failed on the plant |")
+    print("|---|---|")
+    for name, policy, alive_only in (("braking", brake, True), ("bang-bang on dV/dv (range guard 0.05)",
+                                      learned.batch_policy_acceleration, False),
+                                     ("bang-bang, braking inside {V_b >= 0}", switched, False),
+                                     ("braking lookahead", lookahead, True)):
+        outcome = rollout_policy(union.robot, learned.spec, policy, ext, scenario, alive_only=alive_only)
+        print(f"| {name} | {100 * outcome.failed.mean():.1f}% |")
+
+
+if __name__ == "__main__":
+    main()
