@@ -67,9 +67,9 @@ def value_kuka(
 def value_kuka_fine_tune(
     base: Optional[Path] = typer.Option(None, "--from", help="Checkpoint to start from (default: the shipped DeepReach one)."),
     out: Optional[Path] = typer.Option(None, "--out", help="Checkpoint folder to write (default: the shipped one)."),
-    minutes: float = typer.Option(10.0, "--minutes", min=0.1, help="Wall-time budget of the gradient steps."),
+    minutes: float = typer.Option(20.0, "--minutes", min=0.1, help="Wall-time budget of the gradient steps."),
     seed: int = typer.Option(0, "--seed", help="Seed of the label pool and the batches."),
-    band_labels: int = typer.Option(30_000, "--band-labels", min=1, help="Labelled states near the braking set's boundary."),
+    band_labels: int = typer.Option(60_000, "--band-labels", min=1, help="Labelled states near the braking set's boundary."),
     box_labels: int = typer.Option(20_000, "--box-labels", min=0, help="Labelled states uniform over the state box."),
     quantile: float = typer.Option(0.1, "--quantile", min=0.01, max=0.99, help="Pinball-loss quantile of the label fit (< 0.5: conservative)."),
     scenario: Optional[Path] = typer.Option(None, "--scenario", help="Scenario TOML (default: the shipped one)."),

@@ -48,10 +48,10 @@ Progress = Callable[[str, int, int], None]
 class FineTuningConfig:
     """Label pool, loss weights and budget of one fine-tuning run."""
 
-    minutes: float = 10.0
+    minutes: float = 20.0
     seed: int = 0
     box_labels: int = 20_000
-    band_labels: int = 30_000
+    band_labels: int = 60_000
     band_low: float = -0.2  # V_b range of the band
     band_high: float = 0.02
     label_steps: int = 40  # control steps of each label rollout (0.4 s at 10 ms)
