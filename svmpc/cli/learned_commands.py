@@ -137,9 +137,16 @@ def verify_kuka(
         _verify_alone(loaded, eps, beta, seed, checkpoint, volume_samples, range_guard)
 
 
-def _verify_union(loaded, eps: float, beta: float, seed: int, checkpoint: Optional[Path], volume_samples: int) -> None:
+def _with_rollout_bar(steps: int, run):
+    """run(report) under a rich progress bar over the rollouts' control steps."""
     from rich.progress import Progress
 
+    with Progress() as bar:
+        task = bar.add_task("rollouts", total=steps)
+        return run(lambda _name, done, total: bar.update(task, completed=done, total=total))
+
+
+def _verify_union(loaded, eps: float, beta: float, seed: int, checkpoint: Optional[Path], volume_samples: int) -> None:
     from svmpc.errors import ConvergenceError
     from svmpc.safety.learned.union_value_function import BrakingUnionValueFunction
     from svmpc.safety.learned.verification import required_samples, save_union_verification, verify_union
@@ -147,13 +154,8 @@ def _verify_union(loaded, eps: float, beta: float, seed: int, checkpoint: Option
     union = BrakingUnionValueFunction.load(loaded, path=checkpoint, delta=0.0)
     typer.echo(f"N = {required_samples(eps, beta)} samples per set (eps={eps:g}, beta={beta:g}), "
                f"horizon {loaded.task.steps} steps, braking-lookahead policy")
-    with Progress() as bar:
-        task = bar.add_task("rollouts", total=loaded.task.steps)
-
-        def report(_: str, done: int, total: int) -> None:
-            bar.update(task, completed=done, total=total)
-
-        result = verify_union(union, loaded, eps, beta, seed, volume_samples=volume_samples, progress=report)
+    result = _with_rollout_bar(loaded.task.steps, lambda report: verify_union(
+        union, loaded, eps, beta, seed, volume_samples=volume_samples, progress=report))
     path = save_union_verification(result, union, loaded, _command_line())
     vol = result.volume
     typer.echo(f"calibration: {result.calibration_violations} of {result.calibration_samples} extension states "
@@ -172,8 +174,6 @@ def _verify_union(loaded, eps: float, beta: float, seed: int, checkpoint: Option
 
 def _verify_alone(loaded, eps: float, beta: float, seed: int, checkpoint: Optional[Path], volume_samples: int,
                   range_guard: float) -> None:
-    from rich.progress import Progress
-
     from svmpc.errors import ConvergenceError
     from svmpc.safety.learned.learned_value_function import LearnedValueFunction
     from svmpc.safety.learned.verification import required_samples, save_verification, verify
@@ -181,13 +181,8 @@ def _verify_alone(loaded, eps: float, beta: float, seed: int, checkpoint: Option
     vf = LearnedValueFunction.load(loaded, path=checkpoint, delta=0.0, range_guard=range_guard)
     typer.echo(f"N = {required_samples(eps, beta)} samples per set (eps={eps:g}, beta={beta:g}), "
                f"horizon {loaded.task.steps} steps")
-    with Progress() as bar:
-        task = bar.add_task("rollouts", total=loaded.task.steps)
-
-        def report(_: str, done: int, total: int) -> None:
-            bar.update(task, completed=done, total=total)
-
-        result = verify(vf, loaded, eps, beta, seed, volume_samples=volume_samples, progress=report)
+    result = _with_rollout_bar(loaded.task.steps, lambda report: verify(
+        vf, loaded, eps, beta, seed, volume_samples=volume_samples, progress=report))
     path = save_verification(result, vf, loaded, _command_line())
     vol = result.volume
     typer.echo(f"delta = {result.delta:.4f}: {result.violations} violations in N = {result.samples}, "
