@@ -14,6 +14,10 @@ and the cylinder clearance of the rollouts that succeed.
 study's initial states and compares it with SV-MPC on the braking set (what trusting an unverified
 extension would do).
 
+``--rollout-value [--box-samples 50000]`` measures what the lookahead policy's own rollout value y
+(the fine-tuning's label, computed online instead of learned) would add: the share of the box with
+y >= level and V_b < 0, and the plant failure rate of ``--rollouts`` such states.
+
 ``--compare-policies`` instead rolls the extension states out with four policies (braking, the
 value's bang-bang with range guard 0.05, bang-bang switched to braking inside the braking set, the
 lookahead policy) and prints each failure rate (failed on the plant; reaching the braking set is not
@@ -46,7 +50,11 @@ def main() -> None:
     parser.add_argument("--compare-policies", action="store_true")
     parser.add_argument("--study-delta", type=float, default=None)
     parser.add_argument("--trials", type=int, default=100)
+    parser.add_argument("--rollout-value", action="store_true")
     args = parser.parse_args()
+    if args.rollout_value:
+        rollout_value_extension(args)
+        return
     if args.study_delta is not None:
         study_with_unverified_level(args)
         return
@@ -85,6 +93,33 @@ def main() -> None:
           f"succeeding {np.percentile(values[ok], q).round(4)}; corr(V, y) = {np.corrcoef(values, labels)[0, 1]:.3f}")
     print(f"cylinder clearance of the succeeding rollouts p10/p50/p90 (m): "
           f"{np.percentile(outcome.min_distance[ok], q).round(4)}")
+
+
+def rollout_value_extension(args: argparse.Namespace) -> None:
+    """Extension {y >= level, V_b < 0} of the lookahead policy's rollout value y, and its plant failures."""
+    scenario = load_kuka_scenario()
+    union = BrakingUnionValueFunction.load(scenario, path=args.checkpoint, delta=0.0)
+    spec = union.learned.spec
+    lo, hi = spec.state_box()
+    x = np.random.default_rng(args.seed).uniform(lo, hi, size=(args.box_samples, lo.size))
+    vb = union.policy.braking_values(x)
+    outside = np.flatnonzero(vb < 0.0)
+    start = time.perf_counter()
+    y = policy_value_labels(spec, x[outside], scenario.task.time_step, 40)
+    seconds = time.perf_counter() - start
+    print(f"{args.box_samples} box states (seed {args.seed}); braking set {100 * (vb >= 0).mean():.2f}%; "
+          f"{outside.size} rollout values outside it in {seconds:.0f} s ({1e3 * seconds / outside.size:.1f} ms each)")
+    levels = (0.0, 0.001, 0.002, 0.005)
+    for level in levels:
+        print(f"extension {{y >= {level:g}, V_b < 0}}: {100 * (y >= level).sum() / args.box_samples:.3f}% of the box")
+    pick = outside[y >= 0.0][: args.rollouts]
+    values = y[y >= 0.0][: args.rollouts]
+    _, failed = rollout_union_policy(union, x[pick], scenario)
+    print("| level | states | failed on the plant (or never reached the braking set) |")
+    print("|---|---|---|")
+    for level in levels:
+        sel = values >= level
+        print(f"| y >= {level:g} | {int(sel.sum())} | {int(failed[sel].sum())} ({100 * failed[sel].mean():.1f}%) |")
 
 
 def study_with_unverified_level(args: argparse.Namespace) -> None:
