@@ -155,6 +155,7 @@ def study_with_unverified_level(args: argparse.Namespace) -> None:
 
 def compare_policies(args: argparse.Namespace) -> None:
     """Failure rates of four safe policies on the extension {V >= 0, V_b < 0}."""
+    from svmpc.safety.braking_value import braking_acceleration
     from svmpc.safety.learned.learned_value_function import LearnedValueFunction
     from svmpc.safety.learned.verification import rollout_policy
     from svmpc.systems.kuka_iiwa import NQ
@@ -172,8 +173,7 @@ def compare_policies(args: argparse.Namespace) -> None:
     a_lo, a_hi = learned.a_lo, learned.a_hi
 
     def brake(s: np.ndarray) -> np.ndarray:
-        v = s[:, NQ:]
-        return -np.sign(v) * np.minimum(np.where(v > 0, -a_lo, a_hi), np.abs(v) / dt)
+        return braking_acceleration(s[:, NQ:], a_lo, a_hi, dt)
 
     def switched(s: np.ndarray) -> np.ndarray:
         return np.where((lookahead.braking_values(s) >= 0)[:, None], brake(s), learned.batch_policy_acceleration(s))

@@ -22,6 +22,7 @@ from svmpc.config.toml_fields import (
     read_choice,
     read_float,
     read_int,
+    read_name,
     read_toml,
     read_vector,
     reject_unknown_keys,
@@ -174,9 +175,7 @@ def parse_dubins_scenario(data: Mapping[str, Any], source: str = "<memory>") -> 
     reject_unknown_keys(
         data, {"name", "vehicle", "arena", "obstacles", "task", "value_grid", "mpc", "landmarks"}, where
     )
-    name = data.get("name", "dubins")
-    if not isinstance(name, str) or not name:
-        raise ConfigError(f"{where}.name: expected a non-empty string")
+    name = read_name(data, where, "dubins")
     vehicle = _parse_vehicle(sub_table(data, "vehicle", where), f"{where}.vehicle")
     arena = _parse_arena(sub_table(data, "arena", where), f"{where}.arena")
     obstacles = _parse_obstacles(data.get("obstacles", []), arena, f"{where}.obstacles")

@@ -18,6 +18,7 @@ from svmpc.config.toml_fields import (
     shipped_scenario_path,
     read_float,
     read_int,
+    read_name,
     read_toml,
     read_vector,
     reject_unknown_keys,
@@ -117,9 +118,7 @@ def parse_kuka_scenario(data: Mapping[str, Any], source: str = "<memory>") -> Ku
     """Validate parsed TOML into a :class:`KukaScenario`."""
     where = Path(source).name if source != "<memory>" else "scenario"
     reject_unknown_keys(data, {"name", "arm", "cylinder", "task", "initial_states"}, where)
-    name = data.get("name", "kuka")
-    if not isinstance(name, str) or not name:
-        raise ConfigError(f"{where}.name: expected a non-empty string")
+    name = read_name(data, where, "kuka")
     arm = _parse_arm(sub_table(data, "arm", where), f"{where}.arm")
     cylinder = _parse_cylinder(sub_table(data, "cylinder", where), f"{where}.cylinder")
     task = _parse_task(sub_table(data, "task", where), cylinder, f"{where}.task")

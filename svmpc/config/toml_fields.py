@@ -119,6 +119,14 @@ def read_vector(table: Mapping[str, Any], key: str, where: str, length: int) -> 
     return tuple(out)
 
 
+def read_name(table: Mapping[str, Any], where: str, default: str) -> str:
+    """Read the optional non-empty string ``name`` (``default`` when absent)."""
+    name = table.get("name", default)
+    if not isinstance(name, str) or not name:
+        raise ConfigError(f"{where}.name: expected a non-empty string")
+    return name
+
+
 def read_choice(
     table: Mapping[str, Any], key: str, where: str, choices: tuple[str, ...], default: str
 ) -> str:

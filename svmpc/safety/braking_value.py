@@ -43,6 +43,12 @@ if TYPE_CHECKING:
     from svmpc.config.kuka_scenario import KukaScenario
 
 
+def braking_acceleration(v: np.ndarray, a_lo: np.ndarray, a_hi: np.ndarray, control_dt: float) -> np.ndarray:
+    """The braking policy's accelerations for speeds v (any leading shape): each joint decelerates at the
+    bound opposing its motion, without reversing within one control step."""
+    return -np.sign(v) * np.minimum(np.where(v > 0.0, -a_lo, a_hi), np.abs(v) / control_dt)
+
+
 class BrakingValueFunction:
     """V_b for the iiwa with a cylinder obstacle; implements SafetyValueFunction."""
 
@@ -124,7 +130,7 @@ class BrakingValueFunction:
         """Torque realising the braking acceleration (no overshoot in one control step), clipped."""
         x = self.robot.check_state(state)
         q, v = x[:NQ], x[NQ:]
-        a = -np.sign(v) * np.minimum(self.deceleration(v), np.abs(v) / self.control_dt)
+        a = braking_acceleration(v, self.a_lo, self.a_hi, self.control_dt)
         tau = self.robot.inverse_dynamics(q, v, a)
         return np.clip(tau, -self.tau_max, self.tau_max)
 

@@ -1,6 +1,8 @@
-"""Seeded uniform samples of a value function's superlevel set {V >= level} inside a box."""
+"""Seeded uniform samples of a set {x in a box : accept(x)} by rejection, and of a value's superlevel set."""
 
 from __future__ import annotations
+
+from typing import Callable
 
 import numpy as np
 
@@ -9,6 +11,33 @@ from svmpc.safety.grid_value_function import GridValueFunction
 
 MAX_BATCHES = 1000
 
+BatchScore = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]  # states -> (values, accepted mask)
+
+
+def sample_box_where(
+    score: BatchScore, lower: np.ndarray, upper: np.ndarray, count: int, rng: np.random.Generator,
+    batch: int, max_draws: int, description: str,
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """``count`` states uniform in the box with ``score``'s mask true, their values, and the draws used.
+
+    Draws batches of ``batch`` states; a ConfigError naming ``description`` once
+    ``max_draws`` states were drawn without enough accepted.
+    """
+    lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
+    states: list[np.ndarray] = []
+    values: list[np.ndarray] = []
+    total = draws = 0
+    while total < count:
+        if draws >= max_draws:
+            raise ConfigError(f"{description} is too small to sample {count} states ({total} in {draws} draws)")
+        x = rng.uniform(lower, upper, size=(batch, lower.size))
+        v, accepted = score(x)
+        states.append(x[accepted])
+        values.append(np.asarray(v)[accepted])
+        total += int(np.count_nonzero(accepted))
+        draws += batch
+    return np.concatenate(states)[:count], np.concatenate(values)[:count], draws
+
 
 def sample_superlevel_set(
     vf: GridValueFunction, count: int, level: float, rng: np.random.Generator,
@@ -16,19 +45,16 @@ def sample_superlevel_set(
 ) -> np.ndarray:
     """``count`` states uniform in the box (default: the grid) with V >= ``level``.
 
-    Rejection sampling in batches of ``4 * count``; a ConfigError if the set is
-    (nearly) empty in the box.
+    Rejection sampling in batches of ``4 * count`` (at most ``MAX_BATCHES``); a
+    ConfigError if the set is (nearly) empty in the box.
     """
     lower = np.asarray(vf.spec.lower if lower is None else lower, dtype=float)
     upper = np.asarray(vf.spec.upper if upper is None else upper, dtype=float)
-    accepted: list[np.ndarray] = []
-    total = 0
-    for _ in range(MAX_BATCHES):
-        batch = rng.uniform(lower, upper, size=(4 * count, lower.size))
-        keep = batch[vf.values_at(batch) >= level]
-        accepted.append(keep)
-        total += len(keep)
-        if total >= count:
-            return np.concatenate(accepted)[:count]
-    raise ConfigError(f"could only sample {total} of {count} states with V >= {level:g}: "
-                      f"is the safe set empty in this box?")
+
+    def score(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        v = vf.values_at(x)
+        return v, v >= level
+
+    states, _, _ = sample_box_where(score, lower, upper, count, rng, 4 * count, MAX_BATCHES * 4 * count,
+                                    f"the safe set {{V >= {level:g}}} in this box")
+    return states

@@ -281,7 +281,7 @@ def write_outputs(result: StudyResult, out: Path) -> list[Path]:
         "braking_torque_margin_min_Nm": result.braking_torque_margin_min,
         "summaries": {m: asdict(s) for m, s in result.summaries.items()},
         "value_notes": result.value_notes,
-        "paired_cost_vs_braking": {m: result.paired_cost(m) for m in result.summaries if result.paired_cost(m)},
+        "paired_cost_vs_braking": {m: p for m in result.summaries if (p := result.paired_cost(m))},
         "trials": {
             m: [{k: v for k, v in asdict(r).items() if k not in ("solve_times",)} for r in rs]
             for m, rs in result.trials.items()

@@ -22,6 +22,7 @@ import numpy as np
 
 from svmpc.config.kuka_scenario import KukaScenario
 from svmpc.errors import ArtifactError
+from svmpc.safety.braking_value import braking_acceleration
 from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec
 from svmpc.safety.learned.checkpoint import Checkpoint, default_checkpoint_path, load_checkpoint
 from svmpc.safety.learned.network import apply_numpy
@@ -112,7 +113,7 @@ class LearnedValueFunction:
         b = np.where(v > 0.0, -self.a_lo, self.a_hi)
         stop = q + v * np.abs(v) / (2.0 * b)
         towards = np.where(v > 0.0, self.robot.q_upper - stop, stop - self.robot.q_lower)
-        brake = -np.sign(v) * np.minimum(b, np.abs(v) / self.control_dt)
+        brake = braking_acceleration(v, self.a_lo, self.a_hi, self.control_dt)
         near = towards <= values[:, None] + self.range_guard
         return np.where(near, brake, accel)
 
@@ -173,5 +174,5 @@ def learned_value_factory(scenario: KukaScenario, robot: KukaIiwa):
 
     checkpoint = load_checkpoint(default_checkpoint_path(), scenario)
     if (checkpoint.verification or {}).get("mode") == UNION_MODE:
-        return BrakingUnionValueFunction.load(scenario, robot)
+        return BrakingUnionValueFunction.from_checkpoint(checkpoint, scenario, robot)
     return LearnedValueFunction(checkpoint, scenario, robot)

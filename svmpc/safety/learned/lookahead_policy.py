@@ -34,7 +34,10 @@ SPEED_FRACTION = 0.98  # never accelerate a joint past 98% of its speed limit wi
 
 
 def braking_acceleration(spec: ArmSafetySpec, x: jnp.ndarray, dt: float) -> jnp.ndarray:
-    """Decelerate every joint at its bound, without reversing within one step."""
+    """Decelerate every joint at its bound, without reversing within one step.
+
+    The JAX twin of :func:`svmpc.safety.braking_value.braking_acceleration` (one state, traceable).
+    """
     v = x[NQ:]
     b = jnp.where(v > 0.0, -jnp.asarray(spec.a_lower, x.dtype), jnp.asarray(spec.a_upper, x.dtype))
     return -jnp.sign(v) * jnp.minimum(b, jnp.abs(v) / dt)

@@ -38,7 +38,7 @@ from svmpc.errors import ConfigError
 from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec, braking_value, failure_value, hj_residual, structured_bound
 from svmpc.safety.learned.lookahead_policy import policy_value_labels
 from svmpc.safety.learned.network import Params
-from svmpc.safety.learned.training import sample_states
+from svmpc.safety.learned.training import iterations_for_budget, sample_states
 from svmpc.safety.learned.value_model import ValueModel
 
 Progress = Callable[[str, int, int], None]
@@ -189,15 +189,9 @@ def fine_tune(model: ValueModel, params: Params, pool: LabelPool, config: FineTu
     initial = _losses(evaluate, params, spec, model, xs, ys, k_eval)
     probe_opt, probe_step = build(1000)
     probe_state = probe_opt.init(params)
-    jax.block_until_ready(probe_step(params, probe_state, key))
-    t0 = time.perf_counter()
-    for i in range(5):
-        out = probe_step(params, probe_state, jax.random.fold_in(key, i))
-    jax.block_until_ready(out)
-    per_iter = (time.perf_counter() - t0) / 5
-    total = max(int(0.92 * (deadline - time.perf_counter() - 20.0) / per_iter), 10)
-    if config.max_iterations is not None:
-        total = min(total, config.max_iterations)
+    total = iterations_for_budget(
+        lambda i: probe_step(params, probe_state, key if i < 0 else jax.random.fold_in(key, i)),
+        deadline, 20.0, config.max_iterations)
     optimizer, step = build(total)
     opt_state = optimizer.init(params)
     done = 0

@@ -126,6 +126,24 @@ def time_level_change(model: ValueModel, params: Params, states: jnp.ndarray, st
             "mean_abs": float(diff.mean()), "p99_abs": float(np.percentile(diff, 99)), "states": int(states.shape[0])}
 
 
+def iterations_for_budget(probe: Callable[[int], object], deadline: float, reserve_s: float,
+                          max_iterations: int | None) -> int:
+    """Size an iteration count to a wall-time deadline.
+
+    Warms ``probe`` up with ``probe(-1)`` (compilation), times ``probe(0..4)``,
+    and fits 92% of the time left before ``deadline`` (minus ``reserve_s`` for
+    the final evaluation), at least 10 and at most ``max_iterations``.
+    """
+    jax.block_until_ready(probe(-1))
+    t0 = time.perf_counter()
+    for i in range(5):
+        out = probe(i)
+    jax.block_until_ready(out)
+    per_iter = (time.perf_counter() - t0) / 5
+    total = max(int(0.92 * (deadline - time.perf_counter() - reserve_s) / per_iter), 10)
+    return total if max_iterations is None else min(total, max_iterations)
+
+
 def train(
     spec: ArmSafetySpec,
     config: TrainingConfig,
@@ -175,18 +193,13 @@ def train(
     # Time a few iterations to size the schedule to the budget.
     probe_opt, probe_step = build(1000)
     probe_state = probe_opt.init(params)
-    key, sub = jax.random.split(key)
-    jax.block_until_ready(probe_step(params, probe_state, sub, jnp.float32(config.horizon)))
-    t0 = time.perf_counter()
-    for _ in range(5):
+
+    def probe(_: int):
+        nonlocal key
         key, sub = jax.random.split(key)
-        out = probe_step(params, probe_state, sub, jnp.float32(config.horizon))
-    jax.block_until_ready(out)
-    per_iter = (time.perf_counter() - t0) / 5
-    remaining = deadline - time.perf_counter() - 30.0
-    total = max(int(0.92 * remaining / per_iter), 10)
-    if config.max_iterations is not None:
-        total = min(total, config.max_iterations)
+        return probe_step(params, probe_state, sub, jnp.float32(config.horizon))
+
+    total = iterations_for_budget(probe, deadline, 30.0, config.max_iterations)
 
     optimizer, step = build(total)
     opt_state = optimizer.init(params)

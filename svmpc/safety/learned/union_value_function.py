@@ -22,12 +22,14 @@ numpy V_b for the MPC's terminal row (they agree to ~1e-4).
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 
 from svmpc.config.kuka_scenario import KukaScenario
 from svmpc.errors import ArtifactError
 from svmpc.safety.braking_value import BrakingValueFunction
+from svmpc.safety.learned.checkpoint import Checkpoint, default_checkpoint_path, load_checkpoint
 from svmpc.safety.learned.learned_value_function import LearnedValueFunction
 from svmpc.safety.learned.lookahead_policy import LookaheadPolicy
 from svmpc.systems.kuka_iiwa import NQ, NX, KukaIiwa
@@ -49,15 +51,22 @@ class BrakingUnionValueFunction:
     @classmethod
     def load(cls, scenario: KukaScenario, robot: KukaIiwa | None = None, path=None,
              delta: float | None = None) -> "BrakingUnionValueFunction":
-        """The union from a checkpoint whose verification record is of the union mode (or an explicit delta)."""
-        learned = LearnedValueFunction.load(scenario, robot, path, delta=delta if delta is not None else 0.0)
+        """The union from a checkpoint folder (the shipped one by default); see :meth:`from_checkpoint`."""
+        folder = Path(path) if path is not None else default_checkpoint_path()
+        return cls.from_checkpoint(load_checkpoint(folder, scenario), scenario, robot, delta)
+
+    @classmethod
+    def from_checkpoint(cls, checkpoint: Checkpoint, scenario: KukaScenario, robot: KukaIiwa | None = None,
+                        delta: float | None = None) -> "BrakingUnionValueFunction":
+        """The union from loaded weights whose verification record is of the union mode (or an explicit delta)."""
         if delta is None:
-            record = learned.checkpoint.verification
+            record = checkpoint.verification
             if record is None or record.get("mode") != UNION_MODE:
-                raise ArtifactError(f"{learned.checkpoint.path}: no '{UNION_MODE}' verification for these weights; "
+                raise ArtifactError(f"{checkpoint.path}: no '{UNION_MODE}' verification for these weights; "
                                     "run 'svmpc verify kuka' first")
             # no verified extension: delta = inf, and the union is the braking set
-            learned.delta = math.inf if record["delta"] is None else float(record["delta"])
+            delta = math.inf if record["delta"] is None else float(record["delta"])
+        learned = LearnedValueFunction(checkpoint, scenario, robot, delta=delta)
         return cls(learned, BrakingValueFunction.from_scenario(scenario, learned.robot))
 
     @property

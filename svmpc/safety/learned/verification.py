@@ -35,6 +35,7 @@ from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec, braking_value, c
 from svmpc.safety.learned.checkpoint import VERIFICATION_FILE, atomic_write_json
 from svmpc.safety.learned.kinematics import ee_position
 from svmpc.safety.learned.learned_value_function import LearnedValueFunction
+from svmpc.safety.superlevel_sampling import sample_box_where
 from svmpc.systems.kuka_iiwa import NQ, KukaIiwa
 
 if TYPE_CHECKING:
@@ -151,20 +152,13 @@ def rollout_policy(robot: KukaIiwa, spec: ArmSafetySpec, policy: BatchPolicy, st
 def sample_superlevel(vf: LearnedValueFunction, level: float, count: int, rng: np.random.Generator,
                       chunk: int = 8192, max_draws: int = 5_000_000) -> tuple[np.ndarray, np.ndarray, int]:
     """``count`` states uniform over {V >= level} within the state box, their values, and the draws used."""
-    lo, hi = vf.spec.state_box()
-    kept, values, draws = [], [], 0
-    total = 0
-    while total < count:
-        if draws >= max_draws:
-            raise ConfigError(f"{{V >= {level:.4g}}} is too small to sample {count} states ({total} in {draws} draws)")
-        x = rng.uniform(lo, hi, size=(chunk, lo.size))
+
+    def score(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         v, _ = vf.batch_value_and_gradient(x)
-        mask = v >= level
-        kept.append(x[mask])
-        values.append(v[mask])
-        total += int(mask.sum())
-        draws += chunk
-    return np.concatenate(kept)[:count], np.concatenate(values)[:count], draws
+        return v, v >= level
+
+    lo, hi = vf.spec.state_box()
+    return sample_box_where(score, lo, hi, count, rng, chunk, max_draws, f"{{V >= {level:.4g}}}")
 
 
 def calibrate_level(values: np.ndarray, failed: np.ndarray, eps: float, rate_fraction: float = 0.1) -> float:
@@ -289,20 +283,14 @@ def _check(eps: float, beta: float) -> None:
 def sample_extension(union: "BrakingUnionValueFunction", level: float, count: int, rng: np.random.Generator,
                      chunk: int = 16_384, max_draws: int = 2_000_000) -> tuple[np.ndarray, np.ndarray, int]:
     """``count`` states uniform over {V(., T) >= level, V_b < 0} (the extension beyond the braking set)."""
-    lo, hi = union.learned.spec.state_box()
-    kept, values, total, draws = [], [], 0, 0
-    while total < count:
-        if draws >= max_draws:
-            raise ConfigError(f"the extension {{V >= {level:.4g}, V_b < 0}} is too small to sample {count} states "
-                              f"({total} in {draws} draws)")
-        x = rng.uniform(lo, hi, size=(chunk, lo.size))
+
+    def score(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         vb, vl = union.batch_branches(x)
-        mask = (vl >= level) & (vb < 0.0)
-        kept.append(x[mask])
-        values.append(vl[mask])
-        total += int(mask.sum())
-        draws += chunk
-    return np.concatenate(kept)[:count], np.concatenate(values)[:count], draws
+        return vl, (vl >= level) & (vb < 0.0)
+
+    lo, hi = union.learned.spec.state_box()
+    return sample_box_where(score, lo, hi, count, rng, chunk, max_draws,
+                            f"the extension {{V >= {level:.4g}, V_b < 0}}")
 
 
 def rollout_union_policy(union: "BrakingUnionValueFunction", states: np.ndarray, scenario: KukaScenario,
@@ -400,13 +388,16 @@ def verify_union(union: "BrakingUnionValueFunction", scenario: KukaScenario, eps
     n = required_samples(eps, beta)
     rounds, k, eps_hat, note = 0, 0, 1.0, ""
     log: list[dict[str, float]] = []
+    delta: float | None = None
+    cal_failed = np.zeros(0, bool)
     try:
         cal_x, cal_v, _ = sample_extension(union, 0.0, n, rng)
-    except ConfigError as err:  # the learned value adds nothing to the braking set
-        cal_x, cal_v, note, max_rounds = np.zeros((0, 2 * NQ)), np.zeros(0), f"calibration: {err}", 0
-    _, cal_failed = rollout_union_policy(union, cal_x, scenario, progress) if cal_x.size else (None, np.zeros(0, bool))
-    delta: float | None = calibrate_level(cal_v, cal_failed, eps) if cal_x.size else None
-    while rounds < max_rounds:
+    except ConfigError as err:  # the learned value adds nothing to the braking set: no round to run
+        note = f"calibration: {err}"
+    else:
+        _, cal_failed = rollout_union_policy(union, cal_x, scenario, progress)
+        delta = calibrate_level(cal_v, cal_failed, eps)
+    while delta is not None and rounds < max_rounds:
         rounds += 1
         try:
             test_x, test_v, _ = sample_extension(union, delta, n, rng)
@@ -446,11 +437,13 @@ def save_union_verification(result: UnionVerificationResult, union: "BrakingUnio
 
 
 def _sample_braking_set(union: "BrakingUnionValueFunction", count: int, rng: np.random.Generator) -> np.ndarray:
+    """``count`` states uniform over the braking set {V_b >= 0} (float32 JAX port, the policy's switch)."""
+
+    def score(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        vb = union.policy.braking_values(x)
+        return vb, vb >= 0.0
+
     lo, hi = union.learned.spec.state_box()
-    kept, total = [], 0
-    while total < count:
-        x = rng.uniform(lo, hi, size=(4 * count + 64, lo.size))
-        mask = union.policy.braking_values(x) >= 0.0
-        kept.append(x[mask])
-        total += int(mask.sum())
-    return np.concatenate(kept)[:count]
+    batch = 4 * count + 64
+    states, _, _ = sample_box_where(score, lo, hi, count, rng, batch, 1000 * batch, "the braking set {V_b >= 0}")
+    return states
