@@ -63,8 +63,8 @@ def test_braking_is_sound_by_simulation(setup) -> None:
             tau = value.safe_control(state)
             state = robot.step(state, tau, scenario.task.time_step, 10)
             d = value.failure.signed_distance(robot.ee_position(state[:6]))
-            assert d > -1e-3
-            assert np.all(state[:6] >= robot.q_lower - 1e-3) and np.all(state[:6] <= robot.q_upper + 1e-3)
+            assert d > 0.0
+            assert np.all(state[:6] >= robot.q_lower) and np.all(state[:6] <= robot.q_upper)
         assert np.max(np.abs(state[6:])) < 0.05  # at rest
         if kept >= 12:
             break
@@ -80,3 +80,22 @@ def test_value_negative_inside_cylinder(setup) -> None:
             assert value.value(x) < 0.0
             return
     pytest.skip("no sample inside the cylinder")
+
+
+def test_braking_on_the_plant_stops_where_the_model_stops(setup) -> None:
+    """The zero-order-hold braking torque stops every joint within 2 mrad of the certificate's stop point.
+
+    (With plain RNEA torques the plant brakes up to ~12% slower and stop points moved by up to 94 mrad:
+    5 of 3,000 braking-set states then left a joint range.)
+    """
+    scenario, robot, value = setup
+    rng = np.random.default_rng(8)
+    for x in _sample(robot, rng, 6):
+        v0 = x[6:]
+        t_stop = value.stop_times(v0)
+        q_stop = value.braking_state(x, float(np.max(t_stop)))[:6]
+        state = x.copy()
+        for _ in range(int(np.ceil(np.max(t_stop) / scenario.task.time_step)) + 3):
+            state = robot.step(state, value.safe_control(state), scenario.task.time_step, scenario.task.plant_substeps)
+        assert np.max(np.abs(state[:6] - q_stop)) < 2e-3
+        assert np.max(np.abs(state[6:])) < 1e-3

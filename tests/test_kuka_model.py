@@ -101,3 +101,27 @@ def test_scenario_defaults_and_validation() -> None:
     with pytest.raises(ConfigError, match="lower < 0 < upper"):
         parse_kuka_scenario(raw)
     assert math.isfinite(s.cylinder.radius)
+
+
+def test_zoh_torque_realises_the_mean_acceleration(robot: KukaIiwa) -> None:
+    """Held for a step, RNEA(q, v, a) misses the mean acceleration a; the corrected torque meets it."""
+    rng = np.random.default_rng(11)
+    dt, sub = 0.01, 10
+    rnea_err, zoh_err = [], []
+    for _ in range(10):
+        q = rng.uniform(0.8 * robot.q_lower, 0.8 * robot.q_upper)
+        v = rng.uniform(-0.9 * robot.v_max, 0.9 * robot.v_max)
+        a = rng.uniform(-4.0, 4.0, 6)
+        for tau, errs in ((robot.inverse_dynamics(q, v, a), rnea_err), (robot.zoh_torque(q, v, a, dt, sub), zoh_err)):
+            _, vs = robot.flow(q, v, tau, dt, sub)
+            errs.append(np.max(np.abs((vs[-1] - v) / dt - a)))
+    # measured: RNEA misses by up to ~1.5 rad/s^2, the two-correction torque by ~2e-3
+    assert max(zoh_err) < 1e-2 * max(rnea_err)
+    assert max(zoh_err) < 5e-3
+
+
+def test_step_is_the_last_substep_of_flow(robot: KukaIiwa) -> None:
+    x = np.concatenate([np.full(6, 0.3), np.full(6, -0.5)])
+    tau = robot.gravity(x[:6])
+    qs, vs = robot.flow(x[:6], x[6:], tau, 0.01, 10)
+    np.testing.assert_allclose(robot.step(x, tau, 0.01, 10), np.concatenate([qs[-1], vs[-1]]))

@@ -63,6 +63,7 @@ class BrakingValueFunction:
         torque_limits: np.ndarray | None = None,
         sample_dt: float = 0.01,
         control_dt: float = 0.01,
+        plant_substeps: int = 10,
     ) -> None:
         self.robot = robot
         self.failure = failure
@@ -77,6 +78,7 @@ class BrakingValueFunction:
         self.tau_max = robot.torque_limits if torque_limits is None else np.asarray(torque_limits, float)
         self.sample_dt = float(sample_dt)
         self.control_dt = float(control_dt)
+        self.plant_substeps = int(plant_substeps)
 
     @classmethod
     def from_scenario(cls, scenario: "KukaScenario", robot: KukaIiwa | None = None) -> "BrakingValueFunction":
@@ -89,6 +91,7 @@ class BrakingValueFunction:
             np.array(scenario.arm.acceleration_upper),
             np.array(scenario.arm.torque_limits),
             control_dt=scenario.task.time_step,
+            plant_substeps=scenario.task.plant_substeps,
         )
 
     # -- braking trajectory -------------------------------------------------
@@ -127,11 +130,12 @@ class BrakingValueFunction:
         return value, grad
 
     def safe_control(self, state: np.ndarray) -> np.ndarray:
-        """Torque realising the braking acceleration (no overshoot in one control step), clipped."""
+        """Zero-order-hold torque (:meth:`KukaIiwa.zoh_torque`) realising the braking acceleration as the mean
+        over one control step (no overshoot past rest), clipped."""
         x = self.robot.check_state(state)
         q, v = x[:NQ], x[NQ:]
         a = braking_acceleration(v, self.a_lo, self.a_hi, self.control_dt)
-        tau = self.robot.inverse_dynamics(q, v, a)
+        tau = self.robot.zoh_torque(q, v, a, self.control_dt, self.plant_substeps)
         return np.clip(tau, -self.tau_max, self.tau_max)
 
     # -- soundness ------------------------------------------------------------

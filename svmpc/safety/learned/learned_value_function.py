@@ -55,6 +55,7 @@ class LearnedValueFunction:
             range_guard = float((checkpoint.verification or {}).get("range_guard", 0.0))
         self.range_guard = float(range_guard)
         self.control_dt = float(scenario.task.time_step)
+        self.plant_substeps = int(scenario.task.plant_substeps)
         self.speed_fraction = 0.98  # the MPC's speed back-off
         self.a_lo = np.asarray(self.spec.a_lower)
         self.a_hi = np.asarray(self.spec.a_upper)
@@ -82,10 +83,11 @@ class LearnedValueFunction:
         return value - self.delta, grad
 
     def safe_control(self, state: np.ndarray) -> np.ndarray:
-        """RNEA torque of the bang-bang acceleration maximising grad_v V . a, clipped."""
+        """Zero-order-hold torque (:meth:`KukaIiwa.zoh_torque`) of the bang-bang acceleration maximising
+        grad_v V . a, clipped."""
         x = self.robot.check_state(state)
         a = self.batch_policy_acceleration(x[None])[0]
-        tau = self.robot.inverse_dynamics(x[:NQ], x[NQ:], a)
+        tau = self.robot.zoh_torque(x[:NQ], x[NQ:], a, self.control_dt, self.plant_substeps)
         return np.clip(tau, -self.robot.torque_limits, self.robot.torque_limits)
 
     # -- beyond the protocol ------------------------------------------------------

@@ -100,10 +100,10 @@ class BrakingUnionValueFunction:
         return (vb, gb) if vb >= vl else (vl, gl)
 
     def safe_control(self, state: np.ndarray) -> np.ndarray:
-        """RNEA torque of the lookahead policy's acceleration, clipped to the torque limits."""
+        """Zero-order-hold torque (:meth:`KukaIiwa.zoh_torque`) of the lookahead policy's acceleration, clipped."""
         x = self.robot.check_state(state)
         a = self.policy(x[None])[0]
-        tau = self.robot.inverse_dynamics(x[:NQ], x[NQ:], a)
+        tau = self.robot.zoh_torque(x[:NQ], x[NQ:], a, self.learned.control_dt, self.learned.plant_substeps)
         return np.clip(tau, -self.robot.torque_limits, self.robot.torque_limits)
 
     # -- batches (verification, volumes) ------------------------------------------

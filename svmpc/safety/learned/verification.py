@@ -26,7 +26,6 @@ from typing import TYPE_CHECKING, Any, Callable
 import jax
 import jax.numpy as jnp
 import numpy as np
-import pinocchio as pin
 from scipy.stats import beta as beta_distribution
 
 from svmpc.config.kuka_scenario import KukaScenario
@@ -88,7 +87,8 @@ def rollout_policy(robot: KukaIiwa, spec: ArmSafetySpec, policy: BatchPolicy, st
                    progress: Progress | None = None, alive_only: bool = True) -> RolloutOutcome:
     """Roll every state out with a batch policy (states -> accelerations) on the true dynamics.
 
-    Zero-order hold of the torque RNEA(q, v, a_policy) (clipped) over each control
+    Zero-order hold of the torque realising a_policy as the step's mean acceleration
+    (:meth:`KukaIiwa.zoh_torque`, clipped) over each control
     step, integrated like the study's plant (``plant_substeps`` semi-implicit Euler
     ABA substeps, pinocchio, per state), for the task horizon.  The policy runs on
     all states at once, and every substep's configuration is checked (cylinder via
@@ -99,9 +99,7 @@ def rollout_policy(robot: KukaIiwa, spec: ArmSafetySpec, policy: BatchPolicy, st
     fixed shape for policies that recompile per batch size).
     """
     task = scenario.task
-    model, data = robot.model, robot.model.createData()
     sub = task.plant_substeps
-    h = task.time_step / sub
     distance = jax.jit(jax.vmap(lambda q: cylinder_distance(spec, ee_position(spec.chain, q))))
     x = np.array(states, dtype=float)
     n = x.shape[0]
@@ -126,13 +124,10 @@ def rollout_policy(robot: KukaIiwa, spec: ArmSafetySpec, policy: BatchPolicy, st
         qs = np.repeat(x[:, None, :NQ], sub, axis=1)
         vs = np.zeros((n, sub, NQ))
         for i in alive:
-            q, v = x[i, :NQ].copy(), x[i, NQ:].copy()
-            tau = np.clip(pin.rnea(model, data, q, v, accels[i]), -tau_max, tau_max)
-            for k in range(sub):
-                v = v + h * pin.aba(model, data, q, v, tau)
-                q = q + h * v
-                qs[i, k], vs[i, k] = q, v
-            x[i, :NQ], x[i, NQ:] = q, v
+            q, v = x[i, :NQ], x[i, NQ:]
+            tau = np.clip(robot.zoh_torque(q, v, accels[i], task.time_step, sub), -tau_max, tau_max)
+            qs[i], vs[i] = robot.flow(q, v, tau, task.time_step, sub)
+            x[i, :NQ], x[i, NQ:] = qs[i, -1], vs[i, -1]
         d = np.asarray(distance(jnp.asarray(qs.reshape(-1, NQ), jnp.float32)), float).reshape(n, sub)[alive]
         qa, va = qs[alive], vs[alive]
         min_d[alive] = np.minimum(min_d[alive], d.min(axis=1))
