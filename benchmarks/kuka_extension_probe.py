@@ -18,6 +18,10 @@ extension would do).
 (the fine-tuning's label, computed online instead of learned) would add: the share of the box with
 y >= level and V_b < 0, and the plant failure rate of ``--rollouts`` such states.
 
+``--braking-set N`` rolls N fresh braking-set states out with the braking policy on the plant, once
+with the zero-order-hold torque the safe policies use and once with plain RNEA torques, and prints
+the failures of each (the soundness of the certified part on the plant).
+
 ``--compare-policies`` instead rolls the extension states out with four policies (braking, the
 value's bang-bang with range guard 0.05, bang-bang switched to braking inside the braking set, the
 lookahead policy) and prints each failure rate (failed on the plant; reaching the braking set is not
@@ -51,7 +55,11 @@ def main() -> None:
     parser.add_argument("--study-delta", type=float, default=None)
     parser.add_argument("--trials", type=int, default=100)
     parser.add_argument("--rollout-value", action="store_true")
+    parser.add_argument("--braking-set", type=int, default=None)
     args = parser.parse_args()
+    if args.braking_set is not None:
+        braking_set_on_the_plant(args)
+        return
     if args.rollout_value:
         rollout_value_extension(args)
         return
@@ -120,6 +128,29 @@ def rollout_value_extension(args: argparse.Namespace) -> None:
     for level in levels:
         sel = values >= level
         print(f"| y >= {level:g} | {int(sel.sum())} | {int(failed[sel].sum())} ({100 * failed[sel].mean():.1f}%) |")
+
+
+def braking_set_on_the_plant(args: argparse.Namespace) -> None:
+    """Braking from fresh braking-set states on the plant: zero-order-hold torque against plain RNEA."""
+    from svmpc.safety.braking_value import braking_acceleration
+    from svmpc.safety.learned.verification import _sample_braking_set, rollout_policy
+    from svmpc.systems.kuka_iiwa import NQ, ZOH_CORRECTIONS
+
+    scenario = load_kuka_scenario()
+    union = BrakingUnionValueFunction.load(scenario, path=args.checkpoint, delta=0.0)
+    states = _sample_braking_set(union, args.braking_set, np.random.default_rng(args.seed))
+    a_lo, a_hi, dt = union.learned.a_lo, union.learned.a_hi, scenario.task.time_step
+
+    def brake(s: np.ndarray) -> np.ndarray:
+        return braking_acceleration(s[:, NQ:], a_lo, a_hi, dt)
+
+    print(f"{states.shape[0]} braking-set states (seed {args.seed}), braking on the plant for the task horizon")
+    print("| torque | failed | seconds |")
+    print("|---|---|---|")
+    for name, corrections in ((f"zero-order hold ({ZOH_CORRECTIONS} corrections)", ZOH_CORRECTIONS), ("RNEA", 0)):
+        start = time.perf_counter()
+        outcome = rollout_policy(union.robot, union.learned.spec, brake, states, scenario, zoh_corrections=corrections)
+        print(f"| {name} | {int(outcome.failed.sum())} | {time.perf_counter() - start:.0f} |")
 
 
 def study_with_unverified_level(args: argparse.Namespace) -> None:

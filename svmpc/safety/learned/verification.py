@@ -35,7 +35,7 @@ from svmpc.safety.learned.checkpoint import VERIFICATION_FILE, atomic_write_json
 from svmpc.safety.learned.kinematics import ee_position
 from svmpc.safety.learned.learned_value_function import LearnedValueFunction
 from svmpc.safety.superlevel_sampling import sample_box_where
-from svmpc.systems.kuka_iiwa import NQ, KukaIiwa
+from svmpc.systems.kuka_iiwa import NQ, ZOH_CORRECTIONS, KukaIiwa
 
 if TYPE_CHECKING:
     from svmpc.safety.learned.union_value_function import BrakingUnionValueFunction
@@ -84,7 +84,8 @@ def rollout_learned_policy(vf: LearnedValueFunction, states: np.ndarray, scenari
 
 def rollout_policy(robot: KukaIiwa, spec: ArmSafetySpec, policy: BatchPolicy, states: np.ndarray,
                    scenario: KukaScenario, certified: CertifiedTest | None = None,
-                   progress: Progress | None = None, alive_only: bool = True) -> RolloutOutcome:
+                   progress: Progress | None = None, alive_only: bool = True,
+                   zoh_corrections: int = ZOH_CORRECTIONS) -> RolloutOutcome:
     """Roll every state out with a batch policy (states -> accelerations) on the true dynamics.
 
     Zero-order hold of the torque realising a_policy as the step's mean acceleration
@@ -96,7 +97,8 @@ def rollout_policy(robot: KukaIiwa, spec: ArmSafetySpec, policy: BatchPolicy, st
     With ``certified`` (states -> bool), ``certified_step`` records the first
     control step at which a state was in that set (-1 if never).  The policy sees
     only the states still alive unless ``alive_only`` is False (then all rows, a
-    fixed shape for policies that recompile per batch size).
+    fixed shape for policies that recompile per batch size).  ``zoh_corrections=0``
+    holds plain RNEA torques instead (for comparison only).
     """
     task = scenario.task
     sub = task.plant_substeps
@@ -125,7 +127,7 @@ def rollout_policy(robot: KukaIiwa, spec: ArmSafetySpec, policy: BatchPolicy, st
         vs = np.zeros((n, sub, NQ))
         for i in alive:
             q, v = x[i, :NQ], x[i, NQ:]
-            tau = np.clip(robot.zoh_torque(q, v, accels[i], task.time_step, sub), -tau_max, tau_max)
+            tau = np.clip(robot.zoh_torque(q, v, accels[i], task.time_step, sub, zoh_corrections), -tau_max, tau_max)
             qs[i], vs[i] = robot.flow(q, v, tau, task.time_step, sub)
             x[i, :NQ], x[i, NQ:] = qs[i, -1], vs[i, -1]
         d = np.asarray(distance(jnp.asarray(qs.reshape(-1, NQ), jnp.float32)), float).reshape(n, sub)[alive]
