@@ -122,7 +122,10 @@ def rollout_value_extension(args: argparse.Namespace) -> None:
         print(f"extension {{y >= {level:g}, V_b < 0}}: {100 * (y >= level).sum() / args.box_samples:.3f}% of the box")
     pick = outside[y >= 0.0][: args.rollouts]
     values = y[y >= 0.0][: args.rollouts]
-    _, failed = rollout_union_policy(union, x[pick], scenario)
+    outcome, failed = rollout_union_policy(union, x[pick], scenario)
+    steps = outcome.certified_step[~failed]
+    print(f"control steps to reach the braking set from the saved states: p50 {np.percentile(steps, 50):.0f}, "
+          f"p90 {np.percentile(steps, 90):.0f}, max {steps.max()} (the MPC plans {scenario.task.planning_horizon})")
     print("| level | states | failed on the plant (or never reached the braking set) |")
     print("|---|---|---|")
     for level in levels:
@@ -151,6 +154,28 @@ def braking_set_on_the_plant(args: argparse.Namespace) -> None:
         start = time.perf_counter()
         outcome = rollout_policy(union.robot, union.learned.spec, brake, states, scenario, zoh_corrections=corrections)
         print(f"| {name} | {int(outcome.failed.sum())} | {time.perf_counter() - start:.0f} |")
+    braking = union.braking
+    robot, sub = union.robot, scenario.task.plant_substeps
+    errors = {ZOH_CORRECTIONS: 0.0, 0: 0.0}
+    overshoot = {ZOH_CORRECTIONS: -np.inf, 0: -np.inf}
+    sample = states[:200]
+    for x in sample:  # stop point on the plant against the certificate's stop point
+        t_stop = float(np.max(braking.stop_times(x[NQ:])))
+        q_stop = braking.braking_state(x, t_stop)[:NQ]
+        for corrections in errors:
+            q, v = x[:NQ].copy(), x[NQ:].copy()
+            for _ in range(int(np.ceil(t_stop / dt)) + 3):
+                a = braking_acceleration(v, a_lo, a_hi, dt)
+                tau = np.clip(robot.zoh_torque(q, v, a, dt, sub, corrections), -robot.torque_limits, robot.torque_limits)
+                qs, vs = robot.flow(q, v, tau, dt, sub)
+                q, v = qs[-1], vs[-1]
+            errors[corrections] = max(errors[corrections], float(np.max(np.abs(q - q_stop))))
+            moving = np.abs(x[NQ:]) > 1e-6  # past the certificate's stop point, in the direction of motion
+            past = np.sign(x[NQ:]) * (q - q_stop)
+            overshoot[corrections] = max(overshoot[corrections], float(np.max(past[moving], initial=-np.inf)))
+    for corrections, name in ((ZOH_CORRECTIONS, "zero-order hold"), (0, "RNEA")):
+        print(f"{name}, over {sample.shape[0]} of them: largest |plant stop point - certificate's| "
+              f"{1e3 * errors[corrections]:.2f} mrad, largest travel past it {1e3 * overshoot[corrections]:+.2f} mrad")
 
 
 def study_with_unverified_level(args: argparse.Namespace) -> None:

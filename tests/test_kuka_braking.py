@@ -85,7 +85,7 @@ def test_value_negative_inside_cylinder(setup) -> None:
 def test_braking_on_the_plant_stops_where_the_model_stops(setup) -> None:
     """The zero-order-hold braking torque stops every joint within 2 mrad of the certificate's stop point.
 
-    (With plain RNEA torques the plant brakes up to ~12% slower and stop points moved by up to 94 mrad:
+    (With plain RNEA torques the plant brakes slower and stop points moved by up to 93.5 mrad:
     5 of 3,000 braking-set states then left a joint range.)
     """
     scenario, robot, value = setup

@@ -169,11 +169,11 @@ class KukaIiwa:
 
         RNEA(q, v, a) realises a only at the step's start: held for a whole step
         while the speeds change, the Coriolis terms drift and the *mean* acceleration
-        misses a -- by up to 12% per joint over a braking manoeuvre, which moved
-        braking stop points by up to 94 mrad (measured).  Each correction integrates
-        the step (:meth:`flow`) and adds M(q) (a - mean realised acceleration); two
-        corrections bring the stop points of a full braking manoeuvre within 1.4 mrad
-        of the double-integrator model's.
+        misses a; over a braking manoeuvre this moved stop points by up to 93.5 mrad
+        (``benchmarks/kuka_extension_probe.py --braking-set``).  Each correction
+        integrates the step (:meth:`flow`) and adds M(q) (a - mean realised
+        acceleration); with two, the stop points land within 1.4 mrad of the
+        double-integrator model's.
         """
         q, v, a = (np.asarray(z, dtype=float) for z in (q, v, a))
         tau = pin.rnea(self.model, self.data, q, v, a).copy()

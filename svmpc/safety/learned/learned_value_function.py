@@ -7,7 +7,8 @@ shifted by the verified level delta, so SV-MPC's terminal row
 float64 numpy forward pass (pinocchio FK for l); batches run in JAX (float32).
 The safe policy is bang-bang on the speed gradient, a_i = a_hi_i if dV/dv_i > 0
 else a_lo_i (optionally a joint whose own range value is within ``range_guard`` of
-V brakes instead), turned into torques by RNEA and clipped to the torque limits.
+V brakes instead), turned into the zero-order-hold torque that realises it over the control step
+(:meth:`KukaIiwa.zoh_torque`) and clipped to the torque limits.
 The verification record fixes delta and range_guard together: they are verified
 as a pair.
 """
