@@ -13,10 +13,12 @@ from typing import Optional
 import typer
 
 from svmpc.cli.app import app, value_app
+from svmpc.safety.learned.braking_extension import braking_extension_factory
 from svmpc.safety.learned.learned_value_function import learned_value_factory
 from svmpc.studies.kuka_study import register_value_factory
 
 register_value_factory("learned", learned_value_factory)
+register_value_factory("braking-extended", braking_extension_factory)
 
 verify_app = typer.Typer(help="Verify learned safety value functions (scenario-based).", no_args_is_help=True)
 app.add_typer(verify_app, name="verify")
@@ -123,15 +125,17 @@ def verify_kuka(
     scenario: Optional[Path] = typer.Option(None, "--scenario", help="Scenario TOML (default: the shipped one)."),
     volume_samples: int = typer.Option(50_000, "--volume-samples", min=1000, help="Monte Carlo samples of the safe-set volumes."),
     range_guard: float = typer.Option(0.0, "--range-guard", min=0.0, help="Alone mode: brake a joint whose range value is within this of V (0: pure bang-bang)."),
-    mode: str = typer.Option("union", "--mode", help="union: verify the extension of the braking set (lookahead policy); alone: verify {V >= delta} by itself (bang-bang policy)."),
+    mode: str = typer.Option("union", "--mode", help="union: verify the learned extension of the braking set (lookahead policy); alone: verify {V >= delta} by itself (bang-bang policy); braking-extension: verify the relaxation c of the braking value's cylinder term (plan-then-brake policy, no weights)."),
 ) -> None:
     """Find the level delta with P(failure) <= eps at confidence 1 - beta; save it beside the weights."""
     from svmpc.config.kuka_scenario import load_kuka_scenario
 
-    if mode not in ("union", "alone"):
-        raise typer.BadParameter(f"--mode must be 'union' or 'alone', got '{mode}'")
+    if mode not in ("union", "alone", "braking-extension"):
+        raise typer.BadParameter(f"--mode must be 'union', 'alone' or 'braking-extension', got '{mode}'")
     loaded = load_kuka_scenario(scenario)
-    if mode == "union":
+    if mode == "braking-extension":
+        _verify_braking_extension(loaded, eps, beta, seed, volume_samples)
+    elif mode == "union":
         _verify_union(loaded, eps, beta, seed, checkpoint, volume_samples)
     else:
         _verify_alone(loaded, eps, beta, seed, checkpoint, volume_samples, range_guard)
@@ -144,6 +148,30 @@ def _with_rollout_bar(steps: int, run):
     with Progress() as bar:
         task = bar.add_task("rollouts", total=steps)
         return run(lambda _name, done, total: bar.update(task, completed=done, total=total))
+
+
+def _verify_braking_extension(loaded, eps: float, beta: float, seed: int, volume_samples: int) -> None:
+    from svmpc.errors import ConvergenceError
+    from svmpc.safety.learned.braking_extension import save_extension_verification, verify_braking_extension
+    from svmpc.safety.learned.verification import required_samples
+
+    typer.echo(f"N = {required_samples(eps, beta)} samples per set (eps={eps:g}, beta={beta:g}), "
+               f"horizon {loaded.task.steps} steps, plan-then-brake policy")
+    result = _with_rollout_bar(loaded.task.steps, lambda report: verify_braking_extension(
+        loaded, eps=eps, beta=beta, seed=seed, volume_samples=volume_samples, progress=report))
+    path = save_extension_verification(result, loaded, _command_line())
+    vol = result.volume
+    typer.echo(f"calibration: {result.calibration_violations} of {result.calibration_samples} states of "
+               f"E_0.03 (braking path short of clearing the cylinder by <= 3 cm) failed or missed the braking set; rounds {list(result.round_log)}")
+    if result.passed:
+        typer.echo(f"level c = {result.level:.4f}: {result.violations} violations in N = {result.samples}, "
+                   f"eps = {result.eps_achieved:.4f} at confidence 1 - {result.rounds}x{beta:g}")
+    typer.echo(f"volume (of {vol['samples']} box samples): braking {vol['braking_fraction']:.4f}, "
+               f"extension {vol['extension_fraction']:.4f}, union/braking {vol['ratio_union_to_braking']:.4f}")
+    typer.echo(f"saved {path}")
+    if not result.passed:
+        raise ConvergenceError(f"no extension of the braking set verified at eps={eps:g} after {result.rounds} rounds "
+                               f"(eps achieved {result.eps_achieved:.4f}). {result.note}")
 
 
 def _verify_union(loaded, eps: float, beta: float, seed: int, checkpoint: Optional[Path], volume_samples: int) -> None:

@@ -64,6 +64,7 @@ class BrakingValueFunction:
         sample_dt: float = 0.01,
         control_dt: float = 0.01,
         plant_substeps: int = 10,
+        cylinder_relaxation: float = 0.0,
     ) -> None:
         self.robot = robot
         self.failure = failure
@@ -79,6 +80,9 @@ class BrakingValueFunction:
         self.sample_dt = float(sample_dt)
         self.control_dt = float(control_dt)
         self.plant_substeps = int(plant_substeps)
+        if not (math.isfinite(cylinder_relaxation) and cylinder_relaxation >= 0.0):
+            raise ConfigError("braking value: cylinder_relaxation must be finite and >= 0")
+        self.cylinder_relaxation = float(cylinder_relaxation)
 
     @classmethod
     def from_scenario(cls, scenario: "KukaScenario", robot: KukaIiwa | None = None) -> "BrakingValueFunction":
@@ -175,7 +179,12 @@ class BrakingValueFunction:
             d = self.failure.signed_distance(robot.ee_position(qt))
             if d < best:
                 best, best_t = d, float(t)
-        cyl_value = best - slack
+        cyl_value = best - slack + self.cylinder_relaxation
+        now_active = False
+        if self.cylinder_relaxation > 0.0:  # relaxed: the end effector must still be outside the cylinder now
+            now = self.failure.signed_distance(robot.ee_position(q))
+            if now < cyl_value:
+                cyl_value, best_t, now_active = now, 0.0, True
         q_stop = q + v * ti - 0.5 * s * b * ti**2
         stop_margins = np.concatenate([q_stop - robot.q_lower, robot.q_upper - q_stop])
         speed_margins = robot.v_max - np.abs(v)
@@ -194,7 +203,7 @@ class BrakingValueFunction:
             g_q = g_p @ jac
             grad[:NQ] = g_q
             # d q_i(t) / d v_i = min(t, t_i) for the fixed sample time t
-            grad[NQ:] = g_q * tau - 0.5 * self.sample_dt * robot.reach_radii * s
+            grad[NQ:] = 0.0 if now_active else g_q * tau - 0.5 * self.sample_dt * robot.reach_radii * s
         elif active == 1:
             j = i_stop % NQ
             sign = 1.0 if i_stop < NQ else -1.0

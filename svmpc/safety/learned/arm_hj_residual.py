@@ -126,12 +126,11 @@ def structured_bound(spec: ArmSafetySpec, x: jnp.ndarray, tau: jnp.ndarray) -> j
     return jnp.minimum(d, jnp.minimum(jnp.min(joint_range_values(spec, x, tau)), jnp.min(speed)))
 
 
-def braking_value(spec: ArmSafetySpec, x: jnp.ndarray, sample_dt: float = 0.01) -> jnp.ndarray:
-    """V_b(x) of :class:`~svmpc.safety.braking_value.BrakingValueFunction`, in JAX (one state).
+def braking_terms(spec: ArmSafetySpec, x: jnp.ndarray, sample_dt: float = 0.01) -> tuple[jnp.ndarray, jnp.ndarray]:
+    """V_b's two parts, one state: (cylinder term, min of the stop-point range and speed margins).
 
-    Sampled every ``sample_dt`` on a fixed grid long enough for the slowest joint
-    at its speed limit (the grid's tail repeats the stopping point), plus the
-    stopping time itself, minus the same inter-sample bound.
+    The cylinder term is the sampled minimum distance along the braking path minus
+    the inter-sample bound (:func:`braking_value` is the min of the two parts).
     """
     q, v = x[:NQ], x[NQ:]
     a_lo, a_hi = jnp.asarray(spec.a_lower, x.dtype), jnp.asarray(spec.a_upper, x.dtype)
@@ -156,7 +155,30 @@ def braking_value(spec: ArmSafetySpec, x: jnp.ndarray, sample_dt: float = 0.01) 
         jnp.asarray(spec.q_upper, x.dtype) - q_stop,
         jnp.asarray(spec.v_max, x.dtype) - jnp.abs(v),
     ])
-    return jnp.minimum(best - slack, jnp.min(margins))
+    return best - slack, jnp.min(margins)
+
+
+def braking_value(spec: ArmSafetySpec, x: jnp.ndarray, sample_dt: float = 0.01) -> jnp.ndarray:
+    """V_b(x) of :class:`~svmpc.safety.braking_value.BrakingValueFunction`, in JAX (one state).
+
+    Sampled every ``sample_dt`` on a fixed grid long enough for the slowest joint
+    at its speed limit (the grid's tail repeats the stopping point), plus the
+    stopping time itself, minus the same inter-sample bound.
+    """
+    cylinder, others = braking_terms(spec, x, sample_dt)
+    return jnp.minimum(cylinder, others)
+
+
+def cylinder_relaxation_needed(spec: ArmSafetySpec, x: jnp.ndarray) -> jnp.ndarray:
+    """The smallest c >= 0 with min(cylinder term + c, cylinder distance now, other terms) >= 0 (inf if none).
+
+    0 inside the braking set; finite only where the end effector is outside the
+    cylinder now and every joint can stop in range within its speed limit, so only
+    the braking path's clearance of the cylinder is short.
+    """
+    cylinder, others = braking_terms(spec, x)
+    now = cylinder_distance(spec, ee_position(spec.chain, x[:NQ]))
+    return jnp.where((others >= 0.0) & (now >= 0.0), jnp.maximum(-cylinder, 0.0), jnp.inf)
 
 
 def double_integrator_hamiltonian(

@@ -1,0 +1,303 @@
+"""A verified extension of the arm's braking set: V_b with its cylinder clearance relaxed by c.
+
+V_b certifies the states from which braking alone is safe.  Just outside that set,
+a short optimised plan (:mod:`~svmpc.safety.learned.plan_policy`) still reaches it
+safely from almost every state whose braking path misses the cylinder by a little,
+and how little is measured by V_b's own cylinder term (on band states the plan
+saves every state with V_b >= -7.5 mm; the learned network's value ranks them far
+worse, corr 0.22 against 0.73).  So the extension relaxes that one term,
+
+    V_c(x) = min( cylinder term of V_b + c,  d(FK(q)) now,  V_b's range and speed terms ),
+
+whose safe set is the braking set plus E_c = {V_b < 0 <= V_c}: states outside the
+cylinder, every joint able to stop in range, the braking path short of clearing
+the cylinder by at most c.  c is found by the scenario approach of the learned
+value's delta: a calibration set uniform over E_cmax picks c, and fresh test sets
+uniform over E_c (the extension alone) give the guarantee: with confidence
+1 - r beta, a state drawn from E_c reaches the braking set without failing on the
+true arm (plan-then-brake, zero-order-hold torques, task horizon) with probability
+>= 1 - eps; braking keeps it safe from there.
+
+Nothing here is learned: this is the baseline a learned extension has to beat.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from svmpc.config.kuka_scenario import KukaScenario
+from svmpc.errors import ArtifactError, ConfigError
+from svmpc.safety.braking_value import BrakingValueFunction
+from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec, braking_value, cylinder_relaxation_needed
+from svmpc.safety.learned.checkpoint import atomic_write_json
+from svmpc.safety.learned.lookahead_policy import step_model
+from svmpc.safety.learned.plan_policy import PlanConfig, PlanThenBrakePolicy, PlanValues
+from svmpc.safety.learned.verification import (
+    calibrate_level,
+    epsilon_bound,
+    required_samples,
+    rollout_policy,
+    verification_rng,
+)
+from svmpc.safety.superlevel_sampling import sample_box_where
+from svmpc.systems.kuka_iiwa import NQ, NX, KukaIiwa
+
+EXTENSION_MODE = "braking-extension"
+RECORD_PATH = Path(__file__).parent / "checkpoints" / "kuka_braking_extension.json"
+MAX_LEVEL = 0.03  # m: the calibration's widest candidate relaxation (E_0.03)
+Progress = Callable[[str, int, int], None]
+
+
+class BatchBrakingValue:
+    """V_b and the cylinder relaxation each state needs, for many states (float32 JAX ports)."""
+
+    def __init__(self, spec: ArmSafetySpec) -> None:
+        self._value = jax.jit(jax.vmap(lambda x: braking_value(spec, x)))
+        self._needed = jax.jit(jax.vmap(lambda x: cylinder_relaxation_needed(spec, x)))
+
+    def __call__(self, states: np.ndarray) -> np.ndarray:
+        """V_b (n,)."""
+        return self._blocks(self._value, states)
+
+    def relaxation_needed(self, states: np.ndarray) -> np.ndarray:
+        """The smallest c putting each state in {V_c >= 0} (0 in the braking set, inf where none does)."""
+        return self._blocks(self._needed, states)
+
+    @staticmethod
+    def _blocks(fn, states: np.ndarray) -> np.ndarray:
+        x = np.asarray(states, np.float32).reshape(-1, NX)
+        if not x.shape[0]:
+            return np.zeros(0)
+        return np.concatenate([np.asarray(fn(jnp.asarray(x[i:i + 8192])), np.float64) for i in range(0, x.shape[0], 8192)])
+
+
+def sample_extension(braking: BatchBrakingValue, spec: ArmSafetySpec, level: float, count: int,
+                     rng: np.random.Generator, max_draws: int = 5_000_000) -> tuple[np.ndarray, np.ndarray]:
+    """``count`` states uniform over E_level = {V_b < 0 <= V_level} in the state box, and the relaxation each needs."""
+
+    def score(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        needed = braking.relaxation_needed(x)
+        return needed, (needed > 0.0) & (needed <= level)
+
+    lo, hi = spec.state_box()
+    states, needed, _ = sample_box_where(score, lo, hi, count, rng, 16_384, max_draws,
+                                         f"the extension E_{level:.4g} of the braking set")
+    return states, needed
+
+
+def rollout_plan_then_brake(robot: KukaIiwa, spec: ArmSafetySpec, states: np.ndarray, scenario: KukaScenario,
+                            plans: PlanValues, braking: BatchBrakingValue,
+                            progress: Progress | None = None) -> np.ndarray:
+    """Per state: failed on the plant, or never reached the braking set within the task horizon."""
+    policy = PlanThenBrakePolicy(plans, braking)
+    outcome = rollout_policy(robot, spec, policy, states, scenario, certified=lambda x: braking(x) >= 0.0,
+                             progress=progress, alive_only=False)
+    return outcome.failed | (outcome.certified_step < 0)
+
+
+@dataclass(frozen=True)
+class ExtensionVerification:
+    """The verified relaxation c of V_b's cylinder term and the counts behind it."""
+
+    mode: str
+    level: float | None
+    eps: float
+    beta: float
+    samples: int
+    violations: int
+    eps_achieved: float
+    passed: bool
+    rounds: int
+    confidence: float
+    calibration_level: float
+    calibration_samples: int
+    calibration_violations: int
+    horizon_steps: int
+    plan: dict[str, Any]
+    volume: dict[str, Any]
+    seed: int
+    seconds: float
+    round_log: tuple[dict[str, float], ...] = ()
+    note: str = ""
+
+
+def verify_braking_extension(scenario: KukaScenario, robot: KukaIiwa | None = None, eps: float = 0.01,
+                             beta: float = 1e-6, seed: int = 0, max_rounds: int = 3,
+                             plan: PlanConfig = PlanConfig(), volume_samples: int = 50_000,
+                             progress: Progress | None = None) -> ExtensionVerification:
+    """Calibrate c on E_MAX_LEVEL, then test fresh samples of E_c (module docstring)."""
+    start = time.perf_counter()
+    robot = robot or KukaIiwa(scenario.arm.tool_offset)
+    spec = ArmSafetySpec.from_scenario(scenario, robot)
+    braking = BatchBrakingValue(spec)
+    plans = PlanValues(spec, scenario.task.time_step, plan)
+    rng = verification_rng(seed)
+    n = required_samples(eps, beta)
+    cal_x, cal_needed = sample_extension(braking, spec, MAX_LEVEL, n, rng)
+    cal_failed = rollout_plan_then_brake(robot, spec, cal_x, scenario, plans, braking, progress)
+    level = MAX_LEVEL - calibrate_level(MAX_LEVEL - cal_needed, cal_failed, eps)
+    calibration_level = level
+    rounds, k, eps_hat, note = 0, 0, 1.0, ""
+    log: list[dict[str, float]] = []
+    while rounds < max_rounds and level > 0.0:
+        rounds += 1
+        try:
+            test_x, test_needed = sample_extension(braking, spec, level, n, rng)
+        except ConfigError as err:
+            note = f"round {rounds}: {err}"
+            break
+        failed = rollout_plan_then_brake(robot, spec, test_x, scenario, plans, braking, progress)
+        k = int(failed.sum())
+        eps_hat = float(epsilon_bound(n, k, beta))
+        log.append({"level": level, "violations": k, "eps": eps_hat})
+        if eps_hat <= eps:
+            break
+        if rounds < max_rounds:
+            level = float(test_needed[failed].min() - 1e-6)
+    passed = eps_hat <= eps
+    x = verification_rng(seed, 0xB0C5).uniform(*spec.state_box(), size=(volume_samples, NX))
+    needed = braking.relaxation_needed(x)
+    p_b = float((needed <= 0.0).mean())
+    p_e = float(((needed > 0.0) & (needed <= level)).mean()) if passed else 0.0
+    volume = {"samples": volume_samples, "braking_fraction": p_b, "extension_fraction": p_e,
+              "union_fraction": p_b + p_e, "ratio_union_to_braking": (p_b + p_e) / p_b if p_b > 0 else math.inf,
+              "extension_fraction_stderr": math.sqrt(p_e * (1 - p_e) / volume_samples)}
+    return ExtensionVerification(
+        mode=EXTENSION_MODE, level=level if passed else None, eps=eps, beta=beta, samples=n, violations=k,
+        eps_achieved=eps_hat, passed=passed, rounds=rounds, confidence=1.0 - rounds * beta,
+        calibration_level=calibration_level, calibration_samples=n,
+        calibration_violations=int(cal_failed.sum()), horizon_steps=scenario.task.steps, plan=asdict(plan),
+        volume=volume, seed=seed, seconds=round(time.perf_counter() - start, 1), round_log=tuple(log), note=note,
+    )
+
+
+def save_extension_verification(result: ExtensionVerification, scenario: KukaScenario, command: str,
+                                path: Path = RECORD_PATH) -> Path:
+    """Write the record (atomic), tied to the scenario's safety hash."""
+    record = asdict(result)
+    record.update(safety_hash=scenario.safety_hash(), scenario_name=scenario.name, command=command)
+    atomic_write_json(path, record)
+    return path
+
+
+def load_extension_record(scenario: KukaScenario, path: Path = RECORD_PATH) -> dict[str, Any]:
+    """The verification record for this scenario, or ArtifactError with what to run."""
+    import json
+
+    if not path.is_file():
+        raise ArtifactError(f"{path}: no braking-extension verification; run 'svmpc verify kuka --mode braking-extension'")
+    try:
+        record = json.loads(path.read_text())
+    except (OSError, ValueError) as err:
+        raise ArtifactError(f"{path}: unreadable verification record ({err})") from None
+    if record.get("mode") != EXTENSION_MODE:
+        raise ArtifactError(f"{path}: not a braking-extension record")
+    if record.get("safety_hash") != scenario.safety_hash():
+        raise ArtifactError(f"{path}: made for another scenario (safety hash differs); "
+                            "run 'svmpc verify kuka --mode braking-extension' for this one")
+    return record
+
+
+class PlanFollower:
+    """Single-state plan-then-brake for ``safe_control``: follows a plan while the state tracks its prediction."""
+
+    def __init__(self, plans: PlanValues, tolerance: float = 0.05) -> None:
+        self.plans, self.tolerance = plans, float(tolerance)
+        self._plan: np.ndarray | None = None
+        self._step = 0
+        self._expected: np.ndarray | None = None
+
+    def reset(self) -> None:
+        self._plan, self._expected = None, None
+
+    def acceleration(self, x: np.ndarray) -> np.ndarray:
+        h = self.plans.config.horizon
+        tracking = (self._plan is not None and self._step < h and self._expected is not None
+                    and float(np.max(np.abs(x - self._expected))) <= self.tolerance)
+        if not tracking:
+            _, plans = self.plans(x[None])
+            self._plan, self._step = plans[0], 0
+        a = self._plan[self._step]
+        self._step += 1
+        self._expected = np.asarray(step_model(jnp.asarray(x), jnp.asarray(a), self.plans.control_dt), float)
+        return a
+
+
+class BrakingExtensionValueFunction:
+    """V_c (V_b with its cylinder term relaxed by c) with the plan-then-brake safe policy; a SafetyValueFunction."""
+
+    state_dim = NX
+
+    def __init__(self, braking: BrakingValueFunction, level: float, plan: PlanConfig = PlanConfig(),
+                 record: dict[str, Any] | None = None) -> None:
+        self.braking = braking
+        self.level = float(level)
+        self.relaxed = BrakingValueFunction(braking.robot, braking.failure, braking.a_lo, braking.a_hi, braking.tau_max,
+                                            braking.sample_dt, braking.control_dt, braking.plant_substeps,
+                                            cylinder_relaxation=self.level)
+        self.record = record or {}
+        self.plan_config = plan
+        self.follower: PlanFollower | None = None
+
+    @classmethod
+    def load(cls, scenario: KukaScenario, robot: KukaIiwa | None = None,
+             path: Path = RECORD_PATH) -> "BrakingExtensionValueFunction":
+        """From the verification record (refused for another scenario; c = 0 when nothing was verified)."""
+        record = load_extension_record(scenario, path)
+        braking = BrakingValueFunction.from_scenario(scenario, robot)
+        level = 0.0 if record.get("level") is None else float(record["level"])
+        vf = cls(braking, level, PlanConfig(**record.get("plan", {})), record)
+        vf.attach_plans(PlanValues(ArmSafetySpec.from_scenario(scenario, braking.robot), scenario.task.time_step,
+                                   vf.plan_config))
+        return vf
+
+    def attach_plans(self, plans: PlanValues) -> None:
+        """The planner the safe policy uses outside the braking set."""
+        self.follower = PlanFollower(plans)
+
+    def describe(self) -> str:
+        """One line: what is verified."""
+        r = self.record
+        if not r:
+            return f"braking set with its cylinder clearance relaxed by {self.level:.4g} m (not from a verification record)"
+        if r.get("level") is None:
+            return f"braking set only: no extension verified (eps {r['eps']:g}, beta {r['beta']:g}); {r.get('note', '')}"
+        vol = r.get("volume", {})
+        return (f"braking set + verified extension E_c, c = {r['level']:.4f} m (plan-then-brake): {r['violations']} "
+                f"failures in N = {r['samples']}, eps = {r['eps_achieved']:.4f} at confidence {r['confidence']:.6f}; "
+                f"extension {100 * vol.get('extension_fraction', float('nan')):.2f}% of the state box, "
+                f"union / braking volume {vol.get('ratio_union_to_braking', float('nan')):.4f}")
+
+    def value(self, state: np.ndarray) -> float:
+        """V_c(x)."""
+        return self.relaxed.value(state)
+
+    def value_and_gradient(self, state: np.ndarray, extrapolate: bool = False) -> tuple[float, np.ndarray]:
+        """V_c(x) and the gradient of its active term."""
+        return self.relaxed.value_and_gradient(state)
+
+    def safe_control(self, state: np.ndarray) -> np.ndarray:
+        """Braking inside {V_b >= 0}; outside, the next action of a plan into it (zero-order-hold torque, clipped)."""
+        b = self.braking
+        x = b.robot.check_state(state)
+        if b.value(x) >= 0.0 or self.follower is None:
+            if self.follower is not None:
+                self.follower.reset()
+            return b.safe_control(x)
+        a = self.follower.acceleration(x)
+        tau = b.robot.zoh_torque(x[:NQ], x[NQ:], a, b.control_dt, b.plant_substeps)
+        return np.clip(tau, -b.tau_max, b.tau_max)
+
+
+def braking_extension_factory(scenario: KukaScenario, robot: KukaIiwa) -> BrakingExtensionValueFunction:
+    """The study's factory for ``--value braking-extended``: the verified record of this scenario."""
+    return BrakingExtensionValueFunction.load(scenario, robot)
+

@@ -1,0 +1,155 @@
+"""The plan-then-brake policy and the verified relaxation of the braking value's cylinder term."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from svmpc.config.kuka_scenario import load_kuka_scenario
+from svmpc.errors import ArtifactError
+from svmpc.safety.braking_value import BrakingValueFunction
+from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec, braking_value, failure_value
+from svmpc.safety.learned.braking_extension import (
+    BatchBrakingValue,
+    BrakingExtensionValueFunction,
+    load_extension_record,
+    rollout_plan_then_brake,
+    sample_extension,
+    save_extension_verification,
+    verify_braking_extension,
+)
+from svmpc.safety.learned.plan_policy import PlanConfig, PlanValues, plan_margins
+from svmpc.safety.value_function import SafetyValueFunction
+from svmpc.systems.kuka_iiwa import KukaIiwa
+
+SMALL_PLAN = PlanConfig(horizon=10, iterations=60)
+
+
+@pytest.fixture(scope="module")
+def setup():
+    scenario = load_kuka_scenario()
+    robot = KukaIiwa(scenario.arm.tool_offset)
+    spec = ArmSafetySpec.from_scenario(scenario, robot)
+    braking = BrakingValueFunction.from_scenario(scenario, robot)
+    batch = BatchBrakingValue(spec)
+    states, needed = sample_extension(batch, spec, 0.02, 24, np.random.default_rng(3))
+    return scenario, robot, spec, braking, batch, states, needed
+
+
+def test_relaxation_zero_is_the_braking_value(setup) -> None:
+    scenario, robot, spec, braking, batch, states, _ = setup
+    same = BrakingValueFunction(robot, braking.failure, braking.a_lo, braking.a_hi, braking.tau_max,
+                                cylinder_relaxation=0.0)
+    for x in states[:5]:
+        assert same.value(x) == pytest.approx(braking.value(x), abs=1e-12)
+
+
+def test_relaxation_needed_matches_the_relaxed_value(setup) -> None:
+    """r(x) (float32 JAX) is where the float64 relaxed value crosses zero; the extension's states are outside the braking set."""
+    _, robot, _, braking, _, states, needed = setup
+    assert np.all(needed > 0.0) and np.all(needed <= 0.02)
+    for x, r in zip(states[:8], needed[:8]):
+        assert braking.value(x) < 1e-4
+        above = BrakingValueFunction(robot, braking.failure, braking.a_lo, braking.a_hi, braking.tau_max,
+                                     cylinder_relaxation=r + 2e-4)
+        below = BrakingValueFunction(robot, braking.failure, braking.a_lo, braking.a_hi, braking.tau_max,
+                                     cylinder_relaxation=max(r - 2e-4, 0.0))
+        assert above.value(x) >= 0.0 > below.value(x)
+
+
+def test_relaxation_is_zero_inside_the_braking_set(setup) -> None:
+    _, _, spec, _, batch, _, _ = setup
+    lo, hi = spec.state_box()
+    x = np.random.default_rng(4).uniform(lo, hi, size=(2000, 12))
+    vb, needed = batch(x), batch.relaxation_needed(x)
+    assert np.all(needed[vb >= 0.0] == 0.0)
+    assert np.all(needed[vb < 0.0] > 0.0)
+
+
+def test_relaxed_gradient_matches_finite_differences(setup) -> None:
+    _, robot, _, braking, _, states, needed = setup
+    checked = 0
+    for x, r in zip(states, needed):
+        vf = BrakingValueFunction(robot, braking.failure, braking.a_lo, braking.a_hi, braking.tau_max,
+                                  cylinder_relaxation=float(r))
+        _, g = vf.value_and_gradient(x)
+        eps = 1e-6
+        fd = np.array([(vf.value(x + eps * e) - vf.value(x - eps * e)) / (2 * eps) for e in np.eye(12)])
+        if np.max(np.abs(fd)) > 1e3:  # straddles a kink of the min
+            continue
+        np.testing.assert_allclose(g, fd, atol=1e-4)
+        checked += 1
+    assert checked >= 10
+
+
+def test_plan_value_is_achieved_by_its_plan(setup) -> None:
+    """y_h >= V_b, and replaying the returned plan on the model achieves y_h = min(l(x0), its margins)."""
+    scenario, _, spec, _, batch, states, _ = setup
+    plans = PlanValues(spec, scenario.task.time_step, SMALL_PLAN)
+    y, a = plans(states[:8])
+    vb = batch(states[:8])
+    assert np.all(y >= vb - 1e-6)
+    for x0, yi, vi, plan in zip(states[:8], y, vb, a):
+        if yi > vi + 1e-6:  # the plan branch is active
+            x = jnp.asarray(x0, jnp.float32)
+            margins = plan_margins(spec, x, jnp.asarray(plan, jnp.float32), scenario.task.time_step)
+            achieved = min(float(jnp.min(margins)), float(failure_value(spec, x)))
+            assert achieved == pytest.approx(yi, abs=2e-5)
+    # the optimiser saves some of these states the braking policy cannot
+    assert np.mean(y >= 0.0) > 0.5
+    assert float(braking_value(spec, jnp.asarray(states[0], jnp.float32))) < 1e-4
+
+
+def test_plan_then_brake_saves_planned_states_on_the_plant(setup) -> None:
+    scenario, robot, spec, _, batch, states, _ = setup
+    plans = PlanValues(spec, scenario.task.time_step, SMALL_PLAN)
+    y, _ = plans(states)
+    saved = states[y >= 0.002][:6]
+    assert saved.shape[0] >= 3
+    failed = rollout_plan_then_brake(robot, spec, saved, scenario, plans, batch)
+    assert not failed.any()
+
+
+def test_verification_record_round_trip_and_refusals(setup, tmp_path) -> None:
+    scenario, robot, _, _, _, _, _ = setup
+    result = verify_braking_extension(scenario, robot, eps=0.3, beta=0.05, plan=SMALL_PLAN, volume_samples=2000)
+    n = math.ceil((2 / 0.3) * (math.log(1 / 0.05) + 1))
+    assert result.samples == n
+    path = save_extension_verification(result, scenario, "test", tmp_path / "record.json")
+    record = load_extension_record(scenario, path)
+    assert record["mode"] == "braking-extension" and record["samples"] == n
+    vf = BrakingExtensionValueFunction.load(scenario, robot, path)
+    assert isinstance(vf, SafetyValueFunction)
+    assert "braking set" in vf.describe()
+    other = dataclasses.replace(scenario, cylinder=dataclasses.replace(scenario.cylinder, radius=0.2))
+    with pytest.raises(ArtifactError, match="another scenario"):
+        load_extension_record(other, path)
+    with pytest.raises(ArtifactError, match="no braking-extension verification"):
+        load_extension_record(scenario, tmp_path / "missing.json")
+
+
+def test_safe_control_brakes_inside_and_plans_outside(setup) -> None:
+    scenario, robot, spec, braking, _, states, needed = setup
+    vf = BrakingExtensionValueFunction(braking, 0.01, SMALL_PLAN)
+    vf.attach_plans(PlanValues(spec, scenario.task.time_step, SMALL_PLAN))
+    x = states[int(np.argmax(needed))]  # the deepest state: a step of the plan does not reach the braking set
+    tau = vf.safe_control(x)
+    assert tau.shape == (6,) and np.all(np.abs(tau) <= robot.torque_limits + 1e-9)
+    # following: the next state (on the plant) continues the same plan
+    nxt = robot.step(x, tau, scenario.task.time_step, scenario.task.plant_substeps)
+    vf.safe_control(nxt)
+    assert braking.value(nxt) >= 0.0 or vf.follower._step == 2
+    inside = np.concatenate([robot.q_lower * 0.0 + 0.1, np.zeros(6)])
+    if braking.value(inside) >= 0.0:
+        np.testing.assert_allclose(vf.safe_control(inside), braking.safe_control(inside))
+
+
+def test_batch_braking_value_matches_the_jax_port(setup) -> None:
+    _, _, spec, _, batch, states, _ = setup
+    direct = np.asarray(jax.vmap(lambda s: braking_value(spec, s))(jnp.asarray(states, jnp.float32)))
+    np.testing.assert_allclose(batch(states), direct, atol=1e-6)
