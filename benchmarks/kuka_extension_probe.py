@@ -18,6 +18,9 @@ extension would do).
 (the fine-tuning's label, computed online instead of learned) would add: the share of the box with
 y >= level and V_b < 0, and the plant failure rate of ``--rollouts`` such states.
 
+``--plan-policy`` rolls the same extension states out with the plan-then-brake policy instead, labels
+them with its plan value, and prints how well the learned V and V_b each track that label.
+
 ``--braking-set N`` rolls N fresh braking-set states out with the braking policy on the plant, once
 with the zero-order-hold torque the safe policies use and once with plain RNEA torques, and prints
 the failures of each (the soundness of the certified part on the plant).
@@ -56,6 +59,7 @@ def main() -> None:
     parser.add_argument("--trials", type=int, default=100)
     parser.add_argument("--rollout-value", action="store_true")
     parser.add_argument("--braking-set", type=int, default=None)
+    parser.add_argument("--plan-policy", action="store_true")
     args = parser.parse_args()
     if args.braking_set is not None:
         braking_set_on_the_plant(args)
@@ -82,6 +86,9 @@ def main() -> None:
         print(f"extension {{V >= {level:g}, V_b < 0}}: {100 * ((vl >= level) & (vb < 0)).mean():.3f}% of the box")
     mask = (vl >= 0.0) & (vb < 0.0)
     ext, values = x[mask][: args.rollouts], vl[mask][: args.rollouts]
+    if args.plan_policy:
+        plan_policy_on_extension(union, ext, values, vb[mask][: args.rollouts], scenario)
+        return
     start = time.perf_counter()
     outcome, failed = rollout_union_policy(union, ext, scenario)
     print(f"\n{ext.shape[0]} extension states rolled out with the lookahead policy in {time.perf_counter() - start:.0f} s")
@@ -101,6 +108,30 @@ def main() -> None:
           f"succeeding {np.percentile(values[ok], q).round(4)}; corr(V, y) = {np.corrcoef(values, labels)[0, 1]:.3f}")
     print(f"cylinder clearance of the succeeding rollouts p10/p50/p90 (m): "
           f"{np.percentile(outcome.min_distance[ok], q).round(4)}")
+
+
+def plan_policy_on_extension(union: BrakingUnionValueFunction, ext: np.ndarray, values: np.ndarray,
+                             vb: np.ndarray, scenario) -> None:
+    """Failure rates of the plan-then-brake policy per level of V, and what tracks its plan value."""
+    from svmpc.safety.learned.braking_extension import BatchBrakingValue, rollout_plan_then_brake
+    from svmpc.safety.learned.plan_policy import PlanValues
+
+    spec = union.learned.spec
+    plans = PlanValues(spec, scenario.task.time_step)
+    start = time.perf_counter()
+    y, _ = plans(ext)
+    failed = rollout_plan_then_brake(union.robot, spec, ext, scenario, plans, BatchBrakingValue(spec))
+    print(f"\n{ext.shape[0]} extension states, plan-then-brake policy ({time.perf_counter() - start:.0f} s): "
+          f"plan value y >= 0 on {100 * (y >= 0).mean():.1f}%")
+    print("| level | states | failed (or never reached the braking set) |")
+    print("|---|---|---|")
+    for level in LEVELS:
+        sel = values >= level
+        print(f"| V >= {level:g} | {int(sel.sum())} | {100 * failed[sel].mean():.1f}% |")
+    for c in (0.005, 0.01, 0.015):
+        sel = vb >= -c
+        print(f"of these with V_b >= -{c:g}: {int(sel.sum())} states, {int(failed[sel].sum())} failed")
+    print(f"corr(V, y) = {np.corrcoef(values, y)[0, 1]:.3f}, corr(V_b, y) = {np.corrcoef(vb, y)[0, 1]:.3f}")
 
 
 def rollout_value_extension(args: argparse.Namespace) -> None:

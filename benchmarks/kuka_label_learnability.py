@@ -10,11 +10,14 @@ JAX networks on the rest:
 * a *residual value* V_b(x) + 0.01 softplus(NN(x, V_b)) regressed on max(y, -0.02) (MSE);
 * a *classifier* NN(x, V_b) of y >= ``--margin`` (logistic loss).
 
+``--labels plan`` labels with the plan-then-brake policy's plan value instead (15-step optimised
+plans, ~16 ms per state).
+
 It prints the held-out ranking quality (AUC) of each, against V_b alone, and the label purity of
 their top-scored states: a verifiable extension needs a top set whose states are almost all saved
 (failure rate <= eps / 10 = 0.1% for eps = 0.01).
 
-    python benchmarks/kuka_label_learnability.py [--states 30000] [--seed 11] [--iterations 8000]
+    python benchmarks/kuka_label_learnability.py [--states 30000] [--seed 11] [--iterations 8000] [--labels plan]
 
 About 7 minutes on the 2-core CPU (labels ~5.5 min, fits ~1 min).
 """
@@ -45,6 +48,8 @@ def main() -> None:
     parser.add_argument("--iterations", type=int, default=8_000)
     parser.add_argument("--width", type=int, default=128)
     parser.add_argument("--margin", type=float, default=0.001)
+    parser.add_argument("--labels", choices=("lookahead", "plan"), default="lookahead",
+                        help="label policy: the one-step braking lookahead or the plan-then-brake plan value")
     args = parser.parse_args()
 
     scenario = load_kuka_scenario()
@@ -52,8 +57,13 @@ def main() -> None:
     rng = np.random.default_rng([args.seed, LEARNABILITY_STREAM])
     start = time.perf_counter()
     x = band_states(spec, args.states, -0.1, 0.0, rng)
-    y = policy_value_labels(spec, x, scenario.task.time_step, 40)
-    print(f"{args.states} band states labelled in {time.perf_counter() - start:.0f} s (seed {args.seed}); "
+    if args.labels == "plan":
+        from svmpc.safety.learned.plan_policy import PlanValues
+
+        y, _ = PlanValues(spec, scenario.task.time_step)(x)
+    else:
+        y = policy_value_labels(spec, x, scenario.task.time_step, 40)
+    print(f"{args.states} band states, {args.labels} labels in {time.perf_counter() - start:.0f} s (seed {args.seed}); "
           f"y >= 0 on {100 * (y >= 0).mean():.1f}%, y >= {args.margin:g} on {100 * (y >= args.margin).mean():.1f}%")
 
     vb = np.asarray(jax.jit(jax.vmap(lambda s: braking_value(spec, s)))(jnp.asarray(x, jnp.float32)), float)

@@ -3,9 +3,10 @@
 V_b certifies the states from which braking alone is safe.  Just outside that set,
 a short optimised plan (:mod:`~svmpc.safety.learned.plan_policy`) still reaches it
 safely from almost every state whose braking path misses the cylinder by a little,
-and how little is measured by V_b's own cylinder term (on band states the plan
-saves every state with V_b >= -7.5 mm; the learned network's value ranks them far
-worse, corr 0.22 against 0.73).  So the extension relaxes that one term,
+and how little is measured by V_b's own cylinder term (of 800 states of the
+learned value's extension, none with V_b >= -1 cm fails under the plan, and the
+plan's margin correlates 0.73 with V_b against 0.22 with the learned value:
+``benchmarks/kuka_extension_probe.py --plan-policy``).  So the extension relaxes that one term,
 
     V_c(x) = min( cylinder term of V_b + c,  d(FK(q)) now,  V_b's range and speed terms ),
 
