@@ -21,6 +21,9 @@ y >= level and V_b < 0, and the plant failure rate of ``--rollouts`` such states
 ``--plan-policy`` rolls the same extension states out with the plan-then-brake policy instead, labels
 them with its plan value, and prints how well the learned V and V_b each track that label.
 
+``--plan-timing`` times the braking extension's run-time fallback: the first plan-then-brake call
+(JAX compilation) and single-state replans.
+
 ``--braking-set N`` rolls N fresh braking-set states out with the braking policy on the plant, once
 with the zero-order-hold torque the safe policies use and once with plain RNEA torques, and prints
 the failures of each (the soundness of the certified part on the plant).
@@ -60,7 +63,11 @@ def main() -> None:
     parser.add_argument("--rollout-value", action="store_true")
     parser.add_argument("--braking-set", type=int, default=None)
     parser.add_argument("--plan-policy", action="store_true")
+    parser.add_argument("--plan-timing", action="store_true")
     args = parser.parse_args()
+    if args.plan_timing:
+        plan_timing(args)
+        return
     if args.braking_set is not None:
         braking_set_on_the_plant(args)
         return
@@ -162,6 +169,28 @@ def rollout_value_extension(args: argparse.Namespace) -> None:
     for level in levels:
         sel = values >= level
         print(f"| y >= {level:g} | {int(sel.sum())} | {int(failed[sel].sum())} ({100 * failed[sel].mean():.1f}%) |")
+
+
+def plan_timing(args: argparse.Namespace) -> None:
+    """Wall time of BrakingExtensionValueFunction.safe_control outside the braking set (one state)."""
+    from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec
+    from svmpc.safety.learned.braking_extension import BatchBrakingValue, BrakingExtensionValueFunction, sample_extension
+
+    scenario = load_kuka_scenario()
+    vf = BrakingExtensionValueFunction.load(scenario)
+    spec = ArmSafetySpec.from_scenario(scenario, vf.braking.robot)
+    states, _ = sample_extension(BatchBrakingValue(spec), spec, vf.level, 21, np.random.default_rng(args.seed))
+    start = time.perf_counter()
+    vf.safe_control(states[0])
+    first = time.perf_counter() - start
+    times = []
+    for x in states[1:]:
+        vf.follower.reset()
+        start = time.perf_counter()
+        vf.safe_control(x)
+        times.append(time.perf_counter() - start)
+    print(f"plan-then-brake safe_control outside the braking set: first call {first:.1f} s (compilation), "
+          f"then {len(times)} replans: median {1e3 * np.median(times):.0f} ms, max {1e3 * np.max(times):.0f} ms")
 
 
 def braking_set_on_the_plant(args: argparse.Namespace) -> None:

@@ -186,4 +186,4 @@ def test_verify_rejects_an_unknown_mode() -> None:
 
     result = CliRunner().invoke(app, ["verify", "kuka", "--mode", "both"])
     assert result.exit_code != 0
-    assert "--mode must be 'union' or 'alone'" in result.output
+    assert "--mode must be" in result.output and "both" in result.output

@@ -16,7 +16,8 @@ The plan is found by Adam on a soft-min (temperature ``temperature``) of the
 margins, with accelerations a = mid + half tanh(w) inside the box, started from
 the braking sequence; the *hard* min of the best iterate is what y_h reports.
 Compared with the one-step braking lookahead it saves about the same states but
-with larger margins (measured on band states: y >= 1 mm on 61% against 35%).
+with larger margins (30,000 band states: y >= 1 mm on 62.3% against 34.6%,
+``benchmarks/kuka_label_learnability.py [--labels plan]``).
 """
 
 from __future__ import annotations
