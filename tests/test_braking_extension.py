@@ -153,3 +153,13 @@ def test_batch_braking_value_matches_the_jax_port(setup) -> None:
     _, _, spec, _, batch, states, _ = setup
     direct = np.asarray(jax.vmap(lambda s: braking_value(spec, s))(jnp.asarray(states, jnp.float32)))
     np.testing.assert_allclose(batch(states), direct, atol=1e-6)
+
+
+def test_the_shipped_record_loads_for_the_default_scenario(setup) -> None:
+    """The study's ``--value braking-extended`` loads the committed record; its value is V_b's, relaxed."""
+    scenario, robot, _, braking, _, states, needed = setup
+    vf = BrakingExtensionValueFunction.load(scenario, robot)
+    assert vf.record["passed"] and vf.level == pytest.approx(vf.record["level"])
+    assert "verified extension" in vf.describe()
+    inside = states[needed <= vf.level - 1e-3]
+    assert all(vf.value(x) >= 0.0 > braking.value(x) for x in inside[:5])
