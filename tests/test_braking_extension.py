@@ -162,4 +162,5 @@ def test_the_shipped_record_loads_for_the_default_scenario(setup) -> None:
     assert vf.record["passed"] and vf.level == pytest.approx(vf.record["level"])
     assert "verified extension" in vf.describe()
     inside = states[needed <= vf.level - 1e-3]
+    assert inside.shape[0] >= 3
     assert all(vf.value(x) >= 0.0 > braking.value(x) for x in inside[:5])
