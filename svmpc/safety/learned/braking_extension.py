@@ -35,7 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from svmpc.config.kuka_scenario import KukaScenario
-from svmpc.errors import ArtifactError, ConfigError
+from svmpc.errors import ArtifactError
 from svmpc.safety.braking_value import BrakingValueFunction
 from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec, braking_value, cylinder_relaxation_needed
 from svmpc.safety.learned.checkpoint import atomic_write_json
@@ -43,9 +43,9 @@ from svmpc.safety.learned.lookahead_policy import step_model
 from svmpc.safety.learned.plan_policy import PlanConfig, PlanThenBrakePolicy, PlanValues
 from svmpc.safety.learned.verification import (
     calibrate_level,
-    epsilon_bound,
     required_samples,
     rollout_policy,
+    run_test_rounds,
     verification_rng,
 )
 from svmpc.safety.superlevel_sampling import sample_box_where
@@ -146,23 +146,14 @@ def verify_braking_extension(scenario: KukaScenario, robot: KukaIiwa | None = No
     cal_failed = rollout_plan_then_brake(robot, spec, cal_x, scenario, plans, braking, progress)
     level = MAX_LEVEL - calibrate_level(MAX_LEVEL - cal_needed, cal_failed, eps)
     calibration_level = level
-    rounds, k, eps_hat, note = 0, 0, 1.0, ""
-    log: list[dict[str, float]] = []
-    while rounds < max_rounds and level > 0.0:
-        rounds += 1
-        try:
-            test_x, test_needed = sample_extension(braking, spec, level, n, rng)
-        except ConfigError as err:
-            note = f"round {rounds}: {err}"
-            break
-        failed = rollout_plan_then_brake(robot, spec, test_x, scenario, plans, braking, progress)
-        k = int(failed.sum())
-        eps_hat = float(epsilon_bound(n, k, beta))
-        log.append({"level": level, "violations": k, "eps": eps_hat})
-        if eps_hat <= eps:
-            break
-        if rounds < max_rounds:
-            level = float(test_needed[failed].min() - 1e-6)
+    rounds, k, eps_hat, note, log = 0, 0, 1.0, "", ()
+    if level > 0.0:
+        tests = run_test_rounds(level, lambda c: sample_extension(braking, spec, c, n, rng),
+                                lambda x: rollout_plan_then_brake(robot, spec, x, scenario, plans, braking, progress),
+                                lambda needed, failed: float(needed[failed].min() - 1e-6), n, eps, beta, max_rounds,
+                                key="level")
+        level, rounds, k, eps_hat, log, note = (tests.level, tests.rounds, tests.violations, tests.eps_achieved,
+                                                tests.log, tests.note)
     passed = eps_hat <= eps
     x = verification_rng(seed, 0xB0C5).uniform(*spec.state_box(), size=(volume_samples, NX))
     needed = braking.relaxation_needed(x)

@@ -179,6 +179,51 @@ def calibrate_level(values: np.ndarray, failed: np.ndarray, eps: float, rate_fra
 
 
 @dataclass(frozen=True)
+class TestRounds:
+    """The outcome of the test rounds: the last level tested, the counts of its round, the log."""
+
+    level: float
+    rounds: int
+    violations: int
+    eps_achieved: float
+    log: tuple[dict[str, float], ...]
+    note: str = ""
+
+
+def run_test_rounds(level: float, sample: Callable[[float], tuple[np.ndarray, np.ndarray]],
+                    failures: Callable[[np.ndarray], np.ndarray],
+                    next_level: Callable[[np.ndarray, np.ndarray], float], samples: int, eps: float, beta: float,
+                    max_rounds: int, key: str = "delta", catch_sampling: bool = True) -> TestRounds:
+    """Test fresh samples of the set at ``level``; while the bound misses eps, move the level and test again.
+
+    ``sample(level)`` draws ``samples`` states of the set and a score per state,
+    ``failures(states)`` rolls them out, and ``next_level(scores, failed)`` is the
+    level that excludes the failing states.  A set too small to sample ends the
+    rounds with a note (or raises, without ``catch_sampling``).
+    """
+    rounds, k, eps_hat, note = 0, 0, 1.0, ""
+    log: list[dict[str, float]] = []
+    while rounds < max_rounds:
+        rounds += 1
+        try:
+            states, scores = sample(level)
+        except ConfigError as err:
+            if not catch_sampling:
+                raise
+            note = f"round {rounds}: {err}"
+            break
+        failed = failures(states)
+        k = int(failed.sum())
+        eps_hat = float(epsilon_bound(samples, k, beta))
+        log.append({key: level, "violations": k, "eps": eps_hat})
+        if eps_hat <= eps:
+            break
+        if rounds < max_rounds:
+            level = next_level(scores, failed)
+    return TestRounds(level, rounds, k, eps_hat, tuple(log), note)
+
+
+@dataclass(frozen=True)
 class VerificationResult:
     """The verified level and the counts behind it."""
 
@@ -239,19 +284,15 @@ def verify(vf: LearnedValueFunction, scenario: KukaScenario, eps: float = 0.01, 
     cal_x, cal_v, _ = sample_superlevel(vf, 0.0, n, rng)
     cal = rollout_learned_policy(vf, cal_x, scenario, progress)
     delta = calibrate_level(cal_v, cal.failed, eps)
-    rounds, k, eps_hat = 0, 0, 1.0
-    log: list[dict[str, float]] = []
-    while rounds < max_rounds:
-        rounds += 1
-        test_x, test_v, _ = sample_superlevel(vf, delta, n, rng)
-        test = rollout_learned_policy(vf, test_x, scenario, progress)
-        k = int(test.failed.sum())
-        eps_hat = float(epsilon_bound(n, k, beta))
-        log.append({"delta": delta, "violations": k, "eps": eps_hat})
-        if eps_hat <= eps:
-            break
-        if rounds < max_rounds:
-            delta = float(test_v[test.failed].max() + 1e-6)
+
+    def sample(level: float) -> tuple[np.ndarray, np.ndarray]:
+        states, values, _ = sample_superlevel(vf, level, n, rng)
+        return states, values
+
+    tests = run_test_rounds(delta, sample, lambda x: rollout_learned_policy(vf, x, scenario, progress).failed,
+                            lambda values, failed: float(values[failed].max() + 1e-6), n, eps, beta, max_rounds,
+                            catch_sampling=False)
+    delta, rounds, k, eps_hat, log = tests.level, tests.rounds, tests.violations, tests.eps_achieved, tests.log
     volume = safe_set_volume(vf, delta, volume_samples, seed)
     return VerificationResult(
         delta=delta, eps=eps, beta=beta, samples=n, violations=k, eps_achieved=eps_hat, passed=eps_hat <= eps,
@@ -394,21 +435,16 @@ def verify_union(union: "BrakingUnionValueFunction", scenario: KukaScenario, eps
     else:
         _, cal_failed = rollout_union_policy(union, cal_x, scenario, progress)
         delta = calibrate_level(cal_v, cal_failed, eps)
-    while delta is not None and rounds < max_rounds:
-        rounds += 1
-        try:
-            test_x, test_v, _ = sample_extension(union, delta, n, rng)
-        except ConfigError as err:
-            note = f"round {rounds}: {err}; no extension verified (the union is the braking set)"
-            break
-        _, failed = rollout_union_policy(union, test_x, scenario, progress)
-        k = int(failed.sum())
-        eps_hat = float(epsilon_bound(n, k, beta))
-        log.append({"delta": delta, "violations": k, "eps": eps_hat})
-        if eps_hat <= eps:
-            break
-        if rounds < max_rounds:
-            delta = float(test_v[failed].max() + 1e-6)
+    if delta is not None:
+        def sample(level: float) -> tuple[np.ndarray, np.ndarray]:
+            states, values, _ = sample_extension(union, level, n, rng)
+            return states, values
+
+        tests = run_test_rounds(delta, sample, lambda x: rollout_union_policy(union, x, scenario, progress)[1],
+                                lambda values, failed: float(values[failed].max() + 1e-6), n, eps, beta, max_rounds)
+        delta, rounds, k, eps_hat, log = tests.level, tests.rounds, tests.violations, tests.eps_achieved, list(tests.log)
+        if tests.note:
+            note = f"{tests.note}; no extension verified (the union is the braking set)"
     passed = eps_hat <= eps
     if not passed:
         delta = None
