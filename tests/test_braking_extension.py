@@ -43,8 +43,7 @@ def setup():
 
 def test_relaxation_zero_is_the_braking_value(setup) -> None:
     scenario, robot, spec, braking, batch, states, _ = setup
-    same = BrakingValueFunction(robot, braking.failure, braking.a_lo, braking.a_hi, braking.tau_max,
-                                cylinder_relaxation=0.0)
+    same = braking.relaxed(0.0)
     for x in states[:5]:
         assert same.value(x) == pytest.approx(braking.value(x), abs=1e-12)
 
@@ -55,10 +54,8 @@ def test_relaxation_needed_matches_the_relaxed_value(setup) -> None:
     assert np.all(needed > 0.0) and np.all(needed <= 0.02)
     for x, r in zip(states[:8], needed[:8]):
         assert braking.value(x) < 1e-4
-        above = BrakingValueFunction(robot, braking.failure, braking.a_lo, braking.a_hi, braking.tau_max,
-                                     cylinder_relaxation=r + 2e-4)
-        below = BrakingValueFunction(robot, braking.failure, braking.a_lo, braking.a_hi, braking.tau_max,
-                                     cylinder_relaxation=max(r - 2e-4, 0.0))
+        above = braking.relaxed(r + 2e-4)
+        below = braking.relaxed(max(r - 2e-4, 0.0))
         assert above.value(x) >= 0.0 > below.value(x)
 
 
@@ -75,8 +72,7 @@ def test_relaxed_gradient_matches_finite_differences(setup) -> None:
     _, robot, _, braking, _, states, needed = setup
     checked = 0
     for x, r in zip(states, needed):
-        vf = BrakingValueFunction(robot, braking.failure, braking.a_lo, braking.a_hi, braking.tau_max,
-                                  cylinder_relaxation=float(r))
+        vf = braking.relaxed(float(r))
         _, g = vf.value_and_gradient(x)
         eps = 1e-6
         fd = np.array([(vf.value(x + eps * e) - vf.value(x - eps * e)) / (2 * eps) for e in np.eye(12)])

@@ -98,6 +98,11 @@ class BrakingValueFunction:
             plant_substeps=scenario.task.plant_substeps,
         )
 
+    def relaxed(self, cylinder_relaxation: float) -> "BrakingValueFunction":
+        """The same braking value with its cylinder term relaxed by ``cylinder_relaxation`` (m)."""
+        return BrakingValueFunction(self.robot, self.failure, self.a_lo, self.a_hi, self.tau_max, self.sample_dt,
+                                    self.control_dt, self.plant_substeps, cylinder_relaxation)
+
     # -- braking trajectory -------------------------------------------------
     def deceleration(self, v: np.ndarray) -> np.ndarray:
         """b_i > 0, the deceleration magnitude each joint brakes with."""
@@ -172,19 +177,18 @@ class BrakingValueFunction:
         b, ti = self.deceleration(v), self.stop_times(v)
         s = np.sign(v)
         slack = self._speed_bound(v)
-        best, best_t = math.inf, 0.0
-        for t in self.sample_times(v):
+        best, best_t, now = math.inf, 0.0, math.inf
+        for t in self.sample_times(v):  # the first sample is t = 0: the distance now
             tau = np.minimum(t, ti)
             qt = q + v * tau - 0.5 * s * b * tau**2
             d = self.failure.signed_distance(robot.ee_position(qt))
+            now = d if t == 0.0 else now
             if d < best:
                 best, best_t = d, float(t)
         cyl_value = best - slack + self.cylinder_relaxation
         now_active = False
-        if self.cylinder_relaxation > 0.0:  # relaxed: the end effector must still be outside the cylinder now
-            now = self.failure.signed_distance(robot.ee_position(q))
-            if now < cyl_value:
-                cyl_value, best_t, now_active = now, 0.0, True
+        if self.cylinder_relaxation > 0.0 and now < cyl_value:  # relaxed: still outside the cylinder now
+            cyl_value, best_t, now_active = now, 0.0, True
         q_stop = q + v * ti - 0.5 * s * b * ti**2
         stop_margins = np.concatenate([q_stop - robot.q_lower, robot.q_upper - q_stop])
         speed_margins = robot.v_max - np.abs(v)

@@ -126,11 +126,13 @@ def structured_bound(spec: ArmSafetySpec, x: jnp.ndarray, tau: jnp.ndarray) -> j
     return jnp.minimum(d, jnp.minimum(jnp.min(joint_range_values(spec, x, tau)), jnp.min(speed)))
 
 
-def braking_terms(spec: ArmSafetySpec, x: jnp.ndarray, sample_dt: float = 0.01) -> tuple[jnp.ndarray, jnp.ndarray]:
-    """V_b's two parts, one state: (cylinder term, min of the stop-point range and speed margins).
+def braking_terms(spec: ArmSafetySpec, x: jnp.ndarray,
+                  sample_dt: float = 0.01) -> tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray]:
+    """V_b's parts, one state: (cylinder term, min of the stop-point range and speed margins, distance now).
 
     The cylinder term is the sampled minimum distance along the braking path minus
-    the inter-sample bound (:func:`braking_value` is the min of the two parts).
+    the inter-sample bound (:func:`braking_value` is the min of the first two parts);
+    the distance now is the path's first sample (t = 0).
     """
     q, v = x[:NQ], x[NQ:]
     a_lo, a_hi = jnp.asarray(spec.a_lower, x.dtype), jnp.asarray(spec.a_upper, x.dtype)
@@ -147,7 +149,8 @@ def braking_terms(spec: ArmSafetySpec, x: jnp.ndarray, sample_dt: float = 0.01) 
         d = cylinder_distance(spec, ee_position(spec.chain, qt))
         return jnp.where(t <= horizon + 1e-9, d, jnp.inf)
 
-    best = jnp.min(jax.vmap(distance_at)(times))
+    distances = jax.vmap(distance_at)(times)
+    best = jnp.min(distances)
     slack = 0.5 * sample_dt * jnp.dot(jnp.asarray(spec.reach_radii, x.dtype), jnp.abs(v))
     q_stop = q + v * t_i - 0.5 * s * b * t_i**2
     margins = jnp.concatenate([
@@ -155,7 +158,7 @@ def braking_terms(spec: ArmSafetySpec, x: jnp.ndarray, sample_dt: float = 0.01) 
         jnp.asarray(spec.q_upper, x.dtype) - q_stop,
         jnp.asarray(spec.v_max, x.dtype) - jnp.abs(v),
     ])
-    return best - slack, jnp.min(margins)
+    return best - slack, jnp.min(margins), distances[0]
 
 
 def braking_value(spec: ArmSafetySpec, x: jnp.ndarray, sample_dt: float = 0.01) -> jnp.ndarray:
@@ -165,7 +168,7 @@ def braking_value(spec: ArmSafetySpec, x: jnp.ndarray, sample_dt: float = 0.01) 
     at its speed limit (the grid's tail repeats the stopping point), plus the
     stopping time itself, minus the same inter-sample bound.
     """
-    cylinder, others = braking_terms(spec, x, sample_dt)
+    cylinder, others, _ = braking_terms(spec, x, sample_dt)
     return jnp.minimum(cylinder, others)
 
 
@@ -176,8 +179,7 @@ def cylinder_relaxation_needed(spec: ArmSafetySpec, x: jnp.ndarray) -> jnp.ndarr
     cylinder now and every joint can stop in range within its speed limit, so only
     the braking path's clearance of the cylinder is short.
     """
-    cylinder, others = braking_terms(spec, x)
-    now = cylinder_distance(spec, ee_position(spec.chain, x[:NQ]))
+    cylinder, others, now = braking_terms(spec, x)
     return jnp.where((others >= 0.0) & (now >= 0.0), jnp.maximum(-cylinder, 0.0), jnp.inf)
 
 

@@ -39,7 +39,7 @@ from svmpc.errors import ArtifactError
 from svmpc.safety.braking_value import BrakingValueFunction
 from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec, braking_value, cylinder_relaxation_needed
 from svmpc.safety.learned.checkpoint import atomic_write_json
-from svmpc.safety.learned.lookahead_policy import step_model
+from svmpc.safety.learned.lookahead_policy import padded_map, step_model
 from svmpc.safety.learned.plan_policy import PlanConfig, PlanThenBrakePolicy, PlanValues
 from svmpc.safety.learned.verification import (
     calibrate_level,
@@ -66,18 +66,11 @@ class BatchBrakingValue:
 
     def __call__(self, states: np.ndarray) -> np.ndarray:
         """V_b (n,)."""
-        return self._blocks(self._value, states)
+        return padded_map(self._value, np.asarray(states, np.float32).reshape(-1, NX))
 
     def relaxation_needed(self, states: np.ndarray) -> np.ndarray:
         """The smallest c putting each state in {V_c >= 0} (0 in the braking set, inf where none does)."""
-        return self._blocks(self._needed, states)
-
-    @staticmethod
-    def _blocks(fn, states: np.ndarray) -> np.ndarray:
-        x = np.asarray(states, np.float32).reshape(-1, NX)
-        if not x.shape[0]:
-            return np.zeros(0)
-        return np.concatenate([np.asarray(fn(jnp.asarray(x[i:i + 8192])), np.float64) for i in range(0, x.shape[0], 8192)])
+        return padded_map(self._needed, np.asarray(states, np.float32).reshape(-1, NX))
 
 
 def sample_extension(braking: BatchBrakingValue, spec: ArmSafetySpec, level: float, count: int,
@@ -232,9 +225,7 @@ class BrakingExtensionValueFunction:
                  record: dict[str, Any] | None = None) -> None:
         self.braking = braking
         self.level = float(level)
-        self.relaxed = BrakingValueFunction(braking.robot, braking.failure, braking.a_lo, braking.a_hi, braking.tau_max,
-                                            braking.sample_dt, braking.control_dt, braking.plant_substeps,
-                                            cylinder_relaxation=self.level)
+        self.relaxed = braking.relaxed(self.level)
         self.record = record or {}
         self.plan_config = plan
         self.follower: PlanFollower | None = None

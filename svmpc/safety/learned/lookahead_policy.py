@@ -116,15 +116,15 @@ class LookaheadPolicy:
     def __call__(self, states: np.ndarray) -> np.ndarray:
         """Accelerations (n, 6) for states (n, 12)."""
         x = np.asarray(states, np.float32).reshape(-1, 2 * NQ)
-        out = _padded(self._brake, x).reshape(-1, NQ)
+        out = padded_map(self._brake, x).reshape(-1, NQ)
         todo = np.flatnonzero(self.braking_values(x) < 0.0)
         if todo.size:
-            out[todo] = _padded(self._accel, x[todo]).reshape(-1, NQ)
+            out[todo] = padded_map(self._accel, x[todo]).reshape(-1, NQ)
         return out
 
     def braking_values(self, states: np.ndarray) -> np.ndarray:
         """V_b (float32 JAX port) for states (n, 12): the switch the policy uses."""
-        return _padded(self._braking, np.asarray(states, np.float32).reshape(-1, 2 * NQ)).reshape(-1)
+        return padded_map(self._braking, np.asarray(states, np.float32).reshape(-1, 2 * NQ)).reshape(-1)
 
 
 def policy_value_labels(spec: ArmSafetySpec, states: np.ndarray, dt: float, steps: int, chunk: int = 256,
@@ -133,18 +133,22 @@ def policy_value_labels(spec: ArmSafetySpec, states: np.ndarray, dt: float, step
     braking = jax.jit(jax.vmap(lambda x: braking_value(spec, x)))
     label = jax.jit(jax.vmap(lambda x: policy_value_label(spec, x, dt, steps)))
     x = np.asarray(states, np.float32).reshape(-1, 2 * NQ)
-    y = _padded(braking, x).reshape(-1)
+    y = padded_map(braking, x).reshape(-1)
     todo = np.flatnonzero(y < 0.0)
     for i in range(0, todo.size, chunk):
         idx = todo[i:i + chunk]
-        y[idx] = _padded(label, x[idx], sizes=(chunk,)).reshape(-1)
+        y[idx] = padded_map(label, x[idx], sizes=(chunk,)).reshape(-1)
         if progress is not None:
             progress("labels", min(i + chunk, todo.size), todo.size)
     return y
 
 
-def _padded(fn, x: np.ndarray, sizes: tuple[int, ...] = (1, 64, 256, 1024)) -> np.ndarray:
-    """fn over the rows of x in blocks padded to a few fixed sizes (no recompilation per call size)."""
+def padded_map(fn, x: np.ndarray, sizes: tuple[int, ...] = (1, 64, 256, 1024)):
+    """fn over the rows of x in blocks padded to a few fixed sizes (no recompilation per call size).
+
+    fn returns an array or a tuple of arrays with one leading row per input row; the
+    result has the same structure, as float64 numpy arrays.
+    """
     out = []
     i, n = 0, x.shape[0]
     while i < n:
@@ -154,6 +158,11 @@ def _padded(fn, x: np.ndarray, sizes: tuple[int, ...] = (1, 64, 256, 1024)) -> n
         pad = size - block.shape[0]
         if pad:
             block = np.concatenate([block, np.repeat(block[-1:], pad, axis=0)])
-        out.append(np.asarray(fn(jnp.asarray(block)), np.float64)[: size - pad])
+        result = fn(jnp.asarray(block))
+        parts = result if isinstance(result, tuple) else (result,)
+        out.append(tuple(np.asarray(part, np.float64)[: size - pad] for part in parts))
         i += size
-    return np.concatenate(out) if out else np.zeros((0,))
+    if not out:
+        return np.zeros((0,))
+    joined = tuple(np.concatenate(column) for column in zip(*out))
+    return joined if len(joined) > 1 else joined[0]

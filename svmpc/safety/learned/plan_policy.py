@@ -31,7 +31,7 @@ import optax
 
 from svmpc.safety.braking_value import braking_acceleration as braking_acceleration_numpy
 from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec, braking_value, failure_value
-from svmpc.safety.learned.lookahead_policy import braking_acceleration, step_model
+from svmpc.safety.learned.lookahead_policy import braking_acceleration, padded_map, step_model
 from svmpc.systems.kuka_iiwa import NQ
 
 
@@ -108,27 +108,12 @@ class PlanValues:
         self.spec, self.config, self.control_dt = spec, config, float(control_dt)
         self._solve = jax.jit(jax.vmap(lambda x: plan_value(spec, x, self.control_dt, config)))
 
-    def __call__(self, states: np.ndarray, progress=None,
-                 sizes: tuple[int, ...] = (1, 64, 512)) -> tuple[np.ndarray, np.ndarray]:
+    def __call__(self, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """y_h (n,) and plans (n, h, 6) for states (n, 12), in blocks padded to a few fixed sizes."""
         x = np.asarray(states, np.float32).reshape(-1, 2 * NQ)
-        values, plans = [], []
-        i, n = 0, x.shape[0]
-        while i < n:
-            size = next((s for s in sizes if s >= n - i), sizes[-1])
-            chunk = x[i:i + size]
-            pad = size - chunk.shape[0]
-            if pad:
-                chunk = np.concatenate([chunk, np.repeat(chunk[-1:], pad, axis=0)])
-            y, a = self._solve(jnp.asarray(chunk))
-            values.append(np.asarray(y, np.float64)[: size - pad])
-            plans.append(np.asarray(a, np.float64)[: size - pad])
-            i += size
-            if progress is not None:
-                progress("plans", min(i, n), n)
-        if not values:
+        if not x.shape[0]:
             return np.zeros(0), np.zeros((0, self.config.horizon, NQ))
-        return np.concatenate(values), np.concatenate(plans)
+        return padded_map(self._solve, x, sizes=(1, 64, 512))
 
 
 class PlanThenBrakePolicy:
