@@ -21,8 +21,10 @@ y >= level and V_b < 0, and the plant failure rate of ``--rollouts`` such states
 ``--plan-policy`` rolls the same extension states out with the plan-then-brake policy instead, labels
 them with its plan value, and prints how well the learned V and V_b each track that label.
 
-``--plan-timing`` times the braking extension's run-time fallback: the first plan-then-brake call
-(JAX compilation) and single-state replans.
+``--plan-timing [--trials 15]`` times the braking extension's run-time fallback: the first
+plan-then-brake call (JAX compilation) and single-state replans, then counts, over that many study
+trials of SV-MPC with the extension, the plans prepared in the background while the last MPC plan's
+tail is applied, those solved on the spot, and their solve times against the tail's duration.
 
 ``--braking-set N`` rolls N fresh braking-set states out with the braking policy on the plant, once
 with the zero-order-hold torque the safe policies use and once with plain RNEA torques, and prints
@@ -172,9 +174,11 @@ def rollout_value_extension(args: argparse.Namespace) -> None:
 
 
 def plan_timing(args: argparse.Namespace) -> None:
-    """Wall time of BrakingExtensionValueFunction.safe_control outside the braking set (one state)."""
+    """The braking extension's run-time fallback: single-state plan times, then its plans in ``--trials`` study trials."""
+    from svmpc.control.arm_controllers import arm_settings, braking_value_function
     from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec
     from svmpc.safety.learned.braking_extension import BatchBrakingValue, BrakingExtensionValueFunction, sample_extension
+    from svmpc.studies.kuka_study import initial_states, run_trial
 
     scenario = load_kuka_scenario()
     vf = BrakingExtensionValueFunction.load(scenario)
@@ -191,6 +195,31 @@ def plan_timing(args: argparse.Namespace) -> None:
         times.append(time.perf_counter() - start)
     print(f"plan-then-brake safe_control outside the braking set: first call {first:.1f} s (compilation), "
           f"then {len(times)} replans: median {1e3 * np.median(times):.0f} ms, max {1e3 * np.max(times):.0f} ms")
+
+    vf = BrakingExtensionValueFunction.load(scenario)  # fresh timing counters
+    vf.safe_control(states[0])  # compile outside the trials
+    vf.follower.reset()
+    vf.follower.timing = type(vf.follower.timing)()
+    robot, settings = vf.braking.robot, arm_settings(scenario)
+    x0s = initial_states(scenario, robot, braking_value_function(scenario, robot), args.trials)
+    start = time.perf_counter()
+    fallbacks = sum(run_trial("sv-mpc-braking-extended", i, x0, scenario, robot, vf, settings).fallbacks
+                    for i, x0 in enumerate(x0s))
+    vf.follower.drain()
+    t = vf.follower.timing
+    budget = (scenario.task.planning_horizon - 1) * scenario.task.time_step
+    solve = np.asarray(t.solve_seconds)
+    print(f"\nSV-MPC with the braking extension, {len(x0s)} study trials ({time.perf_counter() - start:.0f} s, "
+          f"{fallbacks} fallback steps):")
+    print(f"plans started from the MPC plan's predicted end while its tail is applied: {t.prepared}; "
+          f"followed when the tail ran out: {t.used_prepared}; solved on the spot: {t.on_the_spot}")
+    if solve.size:
+        print(f"plan solve time: median {1e3 * np.median(solve):.0f} ms, p95 {1e3 * np.percentile(solve, 95):.0f} ms, "
+              f"max {1e3 * solve.max():.0f} ms; within the tail's {1e3 * budget:.0f} ms: "
+              f"{int((solve <= budget).sum())} of {solve.size}")
+    if t.waits:
+        print(f"simulation blocked on a prepared plan: median {1e3 * np.median(t.waits):.0f} ms, "
+              f"max {1e3 * np.max(t.waits):.0f} ms (the simulation runs slower than real time)")
 
 
 def braking_set_on_the_plant(args: argparse.Namespace) -> None:

@@ -160,3 +160,32 @@ def test_the_shipped_record_loads_for_the_default_scenario(setup) -> None:
     inside = states[needed <= vf.level - 1e-3]
     assert inside.shape[0] >= 3
     assert all(vf.value(x) >= 0.0 > braking.value(x) for x in inside[:5])
+
+
+def test_a_prepared_plan_is_followed_when_still_good_and_replaced_when_not(setup) -> None:
+    """The fallback's background plan: used if its replay from the actual state keeps y_h >= 0, else solved anew."""
+    scenario, _, spec, braking, _, states, needed = setup
+    vf = BrakingExtensionValueFunction(braking, 0.02, SMALL_PLAN)
+    plans = PlanValues(spec, scenario.task.time_step, SMALL_PLAN)
+    vf.attach_plans(plans)
+    y, _ = plans(states)
+    x = states[int(np.argmax(y))]  # a state the plan saves with the largest margin
+    assert y.max() >= 0.0
+    vf.prepare_safe_control(x)
+    vf.safe_control(x)
+    t = vf.follower.timing
+    assert (t.prepared, t.used_prepared, t.on_the_spot) == (1, 1, 0)
+    np.testing.assert_allclose(vf.follower._plan, plans(x[None])[1][0], atol=1e-6)
+    # the actual state is past joint 1's upper limit (l < 0): no plan's replay is >= 0 there, so it is solved anew
+    vf.follower.reset()
+    far = x.copy()
+    far[0] = spec.q_upper[0] + 0.01
+    vf.prepare_safe_control(x)
+    vf.safe_control(far)
+    assert (t.prepared, t.used_prepared, t.on_the_spot) == (2, 1, 1)
+    vf.follower.drain()
+    assert len(t.solve_seconds) == 3 and len(t.waits) == 2
+    inside = np.concatenate([np.zeros(6), np.zeros(6)])
+    if braking.value(inside) >= 0.0:
+        vf.prepare_safe_control(inside)  # inside the braking set: nothing to prepare
+        assert t.prepared == 2

@@ -148,3 +148,32 @@ def test_non_finite_solution_is_rejected(builder, braking_value):
     controller.solver = _NanSolver(real, fail_from=0)
     _, record = controller.step(x)
     assert record.source is ControlSource.PLAN_TAIL and record.solver_error == "non-finite solution"
+
+
+class _PreparingValue(BrakingValueFunction):
+    """A value function with the optional hook: records where the fallback says its tail ends."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.prepared: list[np.ndarray] = []
+
+    def prepare_safe_control(self, state):
+        self.prepared.append(np.array(state))
+
+
+def test_the_tail_announces_its_predicted_end_once(wall_scenario):
+    """When the tail starts being used, the value function learns the last plan's predicted end state, once."""
+    from svmpc.control.fallback import FeasiblePlanFallback
+
+    vf = _PreparingValue(wall_scenario.arena, wall_scenario.vehicle)
+    fallback = FeasiblePlanFallback(vf)
+    us, xs = np.ones((5, 2)), np.arange(24.0).reshape(6, 4)
+    fallback.accept(us, xs)
+    for _ in range(4):
+        assert fallback.next_control(xs[0])[1] == ControlSource.PLAN_TAIL
+    assert fallback.next_control(xs[0])[1] == ControlSource.SAFE_CONTROL
+    assert len(vf.prepared) == 1
+    np.testing.assert_array_equal(vf.prepared[0], xs[-1])
+    fallback.accept(us)  # no predicted states: nothing to announce
+    fallback.next_control(xs[0])
+    assert len(vf.prepared) == 1

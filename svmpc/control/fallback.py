@@ -15,23 +15,41 @@ import numpy as np
 from svmpc.control.step_record import ControlSource
 from svmpc.safety.value_function import SafetyValueFunction
 
+PREPARE_HOOK = "prepare_safe_control"  # optional method of a value function: see FeasiblePlanFallback
+
 
 class FeasiblePlanFallback:
-    """Holds the last feasible plan's controls and hands out its tail, then the safe policy."""
+    """Holds the last feasible plan's controls and hands out its tail, then the safe policy.
+
+    When the tail starts being used, a value function with an optional
+    ``prepare_safe_control(x)`` method is told the state the tail is predicted to
+    end in, so that a safe policy that needs time (a plan to solve) can start now
+    and be ready when the tail runs out, h - 1 control steps later.
+    """
 
     def __init__(self, value_function: SafetyValueFunction | None):
         self.value_function = value_function
         self._controls: np.ndarray | None = None
+        self._end_state: np.ndarray | None = None
         self._next = 0
 
-    def accept(self, controls: np.ndarray) -> None:
-        """Remember a feasible plan whose first control is being applied now."""
+    def accept(self, controls: np.ndarray, states: np.ndarray | None = None) -> None:
+        """Remember a feasible plan (controls, and optionally its predicted states) whose first control is applied now."""
         self._controls = np.array(controls, dtype=float, copy=True)
+        self._end_state = None if states is None else np.array(states[-1], dtype=float, copy=True)
         self._next = 1
 
     def reset(self) -> None:
         self._controls = None
+        self._end_state = None
         self._next = 0
+
+    def _announce_tail_end(self) -> None:
+        """Tell the value function where the tail ends (once per accepted plan)."""
+        prepare = getattr(self.value_function, PREPARE_HOOK, None)
+        if prepare is not None and self._end_state is not None:
+            prepare(self._end_state)
+        self._end_state = None
 
     @property
     def tail_left(self) -> int:
@@ -47,6 +65,7 @@ class FeasiblePlanFallback:
     def next_control(self, state: np.ndarray) -> tuple[np.ndarray | None, ControlSource]:
         """The fallback control at ``state``, or (None, UNSAFE_SOLVER) when nothing certified is left."""
         if self.tail_left > 0:
+            self._announce_tail_end()
             control = self._controls[self._next].copy()
             self._next += 1
             return control, ControlSource.PLAN_TAIL

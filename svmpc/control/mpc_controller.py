@@ -133,7 +133,7 @@ class MpcController:
             error = "non-finite solution"
         feasible = error is None and violation <= s.constraint_tolerance
         if feasible:
-            self.fallback.accept(us)
+            self.fallback.accept(us, xs)
             control, source = us[0].copy(), ControlSource.SOLVER
         else:
             control, source = self.fallback.next_control(x)

@@ -26,7 +26,8 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import asdict, dataclass
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
@@ -191,25 +192,81 @@ def load_extension_record(scenario: KukaScenario, path: Path = RECORD_PATH) -> d
     return record
 
 
+@dataclass
+class PlanTiming:
+    """How the fallback's plans were obtained: prepared during the MPC plan's tail, or solved on the spot.
+
+    A *prepared* plan is solved in a background thread from the last feasible MPC plan's
+    predicted terminal state while that plan's tail is being applied (h - 1 control
+    steps), and used when the tail runs out if, replayed from the actual state on the
+    model, it still keeps every margin nonnegative; otherwise the plan is solved on the
+    spot, which a real controller could not afford within one control step.
+    """
+
+    prepared: int = 0  # plans started during a tail
+    used_prepared: int = 0  # ... and followed when the tail ran out
+    on_the_spot: int = 0  # plans solved when needed (no prepared plan, or it failed its replay)
+    solve_seconds: list[float] = field(default_factory=list)  # every plan's solve time
+    waits: list[float] = field(default_factory=list)  # time blocked on a prepared plan when it was needed
+
+
 class PlanFollower:
     """Single-state plan-then-brake for ``safe_control``: follows a plan while the state tracks its prediction."""
 
     def __init__(self, plans: PlanValues, tolerance: float = 0.05) -> None:
         self.plans, self.tolerance = plans, float(tolerance)
+        self.timing = PlanTiming()
         self._plan: np.ndarray | None = None
         self._step = 0
         self._expected: np.ndarray | None = None
+        self._prepared: Future | None = None
+        self._executor: ThreadPoolExecutor | None = None
 
     def reset(self) -> None:
-        self._plan, self._expected = None, None
+        self._plan, self._expected, self._prepared = None, None, None
+
+    def prepare(self, state: np.ndarray) -> None:
+        """Start solving the plan from ``state`` (a predicted future state) in the background."""
+        if self._executor is None:
+            self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="svmpc-plan")
+        self._prepared = self._executor.submit(self._solve, np.array(state, float))
+        self.timing.prepared += 1
+
+    def drain(self) -> None:
+        """Wait until every background plan has finished (before reading :attr:`timing`)."""
+        if self._executor is not None:
+            self._executor.shutdown(wait=True)
+            self._executor = None
+
+    def _solve(self, x: np.ndarray) -> np.ndarray:
+        start = time.perf_counter()
+        _, plans = self.plans(x[None])
+        self.timing.solve_seconds.append(time.perf_counter() - start)
+        return plans[0]
+
+    def _take_prepared(self, x: np.ndarray) -> np.ndarray | None:
+        """The prepared plan if one exists and is still good from x (its replayed y_h >= 0), else None."""
+        future, self._prepared = self._prepared, None
+        if future is None:
+            return None
+        start = time.perf_counter()
+        plan = future.result()
+        self.timing.waits.append(time.perf_counter() - start)
+        if self.plans.replay(x, plan) < 0.0:
+            return None
+        self.timing.used_prepared += 1
+        return plan
 
     def acceleration(self, x: np.ndarray) -> np.ndarray:
         h = self.plans.config.horizon
         tracking = (self._plan is not None and self._step < h and self._expected is not None
                     and float(np.max(np.abs(x - self._expected))) <= self.tolerance)
         if not tracking:
-            _, plans = self.plans(x[None])
-            self._plan, self._step = plans[0], 0
+            plan = self._take_prepared(x)
+            if plan is None:
+                plan = self._solve(np.asarray(x, float))
+                self.timing.on_the_spot += 1
+            self._plan, self._step = plan, 0
         a = self._plan[self._step]
         self._step += 1
         self._expected = np.asarray(step_model(jnp.asarray(x), jnp.asarray(a), self.plans.control_dt), float)
@@ -266,6 +323,18 @@ class BrakingExtensionValueFunction:
     def value_and_gradient(self, state: np.ndarray, extrapolate: bool = False) -> tuple[float, np.ndarray]:
         """V_c(x) and the gradient of its active term."""
         return self.relaxed.value_and_gradient(state)
+
+    def prepare_safe_control(self, state: np.ndarray) -> None:
+        """The fallback's hint: ``safe_control`` will soon be needed near ``state`` (the MPC plan's end).
+
+        Outside the braking set, the plan from there is solved in the background while
+        the MPC plan's tail is applied (:class:`PlanTiming`).
+        """
+        x = np.asarray(state, float).reshape(-1)
+        if self.follower is None or x.shape != (NX,) or not np.all(np.isfinite(x)):
+            return
+        if self.braking.value(x) < 0.0:
+            self.follower.prepare(x)
 
     def safe_control(self, state: np.ndarray) -> np.ndarray:
         """Braking inside {V_b >= 0}; outside, the next action of a plan into it (zero-order-hold torque, clipped)."""

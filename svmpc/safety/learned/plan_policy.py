@@ -101,12 +101,25 @@ def plan_value(spec: ArmSafetySpec, x0: jnp.ndarray, dt: float, config: PlanConf
     return value, accelerations(best_w)
 
 
+def plan_replay_value(spec: ArmSafetySpec, x0: jnp.ndarray, accelerations: jnp.ndarray, dt: float) -> jnp.ndarray:
+    """The y_h that following ``accelerations`` from x0 achieves (as :func:`plan_value` reports for its own plan)."""
+    worst = jnp.min(plan_margins(spec, x0, accelerations, dt))
+    return jnp.maximum(braking_value(spec, x0), jnp.minimum(failure_value(spec, x0), worst))
+
+
 class PlanValues:
     """Batch numpy front-end of :func:`plan_value` (jitted float32, padded blocks)."""
 
     def __init__(self, spec: ArmSafetySpec, control_dt: float, config: PlanConfig = PlanConfig()) -> None:
         self.spec, self.config, self.control_dt = spec, config, float(control_dt)
         self._solve = jax.jit(jax.vmap(lambda x: plan_value(spec, x, self.control_dt, config)))
+
+        self._replay = jax.jit(lambda x, a: plan_replay_value(spec, x, a, self.control_dt))
+
+    def replay(self, state: np.ndarray, accelerations: np.ndarray) -> float:
+        """y_h of one given plan from ``state`` (the plan is not optimised): is a prepared plan still good here?"""
+        x = jnp.asarray(np.asarray(state, np.float32).reshape(2 * NQ))
+        return float(self._replay(x, jnp.asarray(accelerations, jnp.float32)))
 
     def __call__(self, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """y_h (n,) and plans (n, h, 6) for states (n, 12), in blocks padded to a few fixed sizes."""
