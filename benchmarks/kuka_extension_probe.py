@@ -26,6 +26,11 @@ plan-then-brake call (JAX compilation) and single-state replans, then counts, ov
 trials of SV-MPC with the extension, the plans prepared in the background while the last MPC plan's
 tail is applied, those solved on the spot, and their solve times against the tail's duration.
 
+``--terminal-states [--trials 100] [--rollouts 800]`` runs SV-MPC with the braking extension on the
+study's states, collects the terminal states of its accepted plans that lie in the extension E_c, and
+rolls up to ``--rollouts`` of them out with plan-then-brake on the plant: the failure rate on the
+distribution SV-MPC actually produces, against the verified bound for uniform states of E_c.
+
 ``--braking-set N`` rolls N fresh braking-set states out with the braking policy on the plant, once
 with the zero-order-hold torque the safe policies use and once with plain RNEA torques, and prints
 the failures of each (the soundness of the certified part on the plant).
@@ -66,7 +71,11 @@ def main() -> None:
     parser.add_argument("--braking-set", type=int, default=None)
     parser.add_argument("--plan-policy", action="store_true")
     parser.add_argument("--plan-timing", action="store_true")
+    parser.add_argument("--terminal-states", action="store_true")
     args = parser.parse_args()
+    if args.terminal_states:
+        terminal_states_in_the_extension(args)
+        return
     if args.plan_timing:
         plan_timing(args)
         return
@@ -220,6 +229,53 @@ def plan_timing(args: argparse.Namespace) -> None:
     if t.waits:
         print(f"simulation blocked on a prepared plan: median {1e3 * np.median(t.waits):.0f} ms, "
               f"max {1e3 * np.max(t.waits):.0f} ms (the simulation runs slower than real time)")
+
+
+def terminal_states_in_the_extension(args: argparse.Namespace) -> None:
+    """Is the extension's guarantee (uniform states of E_c) representative of where SV-MPC's plans end?"""
+    from svmpc.control.arm_controllers import arm_settings, braking_value_function
+    from svmpc.control.step_record import ControlSource
+    from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec
+    from svmpc.safety.learned.braking_extension import BatchBrakingValue, BrakingExtensionValueFunction, \
+        rollout_plan_then_brake
+    from svmpc.safety.learned.plan_policy import PlanValues
+    from svmpc.studies.kuka_study import initial_states, run_trial
+
+    scenario = load_kuka_scenario()
+    vf = BrakingExtensionValueFunction.load(scenario)
+    robot, settings = vf.braking.robot, arm_settings(scenario)
+    spec = ArmSafetySpec.from_scenario(scenario, robot)
+    x0s = initial_states(scenario, robot, braking_value_function(scenario, robot), args.trials)
+    ends: list[np.ndarray] = []
+
+    def observe(controller) -> None:
+        if controller.records[-1].source == ControlSource.SOLVER:
+            ends.append(controller.planned_states[-1])
+
+    for i, x0 in enumerate(x0s):
+        run_trial("sv-mpc-braking-extended", i, x0, scenario, robot, vf, settings, observe)
+    ends_x = np.asarray(ends)
+    braking = BatchBrakingValue(spec)
+    needed = braking.relaxation_needed(ends_x)
+    in_ext = (needed > 0.0) & (needed <= vf.level)
+    print(f"SV-MPC with the braking extension, {len(x0s)} study trials: {ends_x.shape[0]} accepted plans; "
+          f"their terminal state is in the braking set for {int((needed <= 0.0).sum())}, in the extension E_c for "
+          f"{int(in_ext.sum())}, elsewhere for {int((needed > vf.level).sum())} "
+          f"(the terminal constraint is met to the solver's tolerance)")
+    pick = np.flatnonzero(in_ext)
+    pick = pick[np.random.default_rng(args.seed).permutation(pick.size)[: args.rollouts]]
+    if not pick.size:
+        return
+    start = time.perf_counter()
+    failed = rollout_plan_then_brake(robot, spec, ends_x[pick], scenario, PlanValues(spec, scenario.task.time_step,
+                                                                                  vf.plan_config), braking)
+    r = needed[pick]
+    print(f"{pick.size} of the extension terminal states rolled out with plan-then-brake on the plant "
+          f"({time.perf_counter() - start:.0f} s): {int(failed.sum())} failed or never reached the braking set "
+          f"({100 * failed.mean():.2f}%; the verified bound for uniform states of E_c is eps = "
+          f"{vf.record.get('eps_achieved', float('nan')):.4f})")
+    print(f"relaxation they needed: median {1e3 * np.median(r):.1f} mm, p90 {1e3 * np.percentile(r, 90):.1f} mm "
+          f"(c = {1e3 * vf.level:.1f} mm)")
 
 
 def braking_set_on_the_plant(args: argparse.Namespace) -> None:

@@ -26,6 +26,7 @@ import pinocchio as pin
 from svmpc.atomic_files import write_text_atomic
 from svmpc.config.kuka_scenario import KukaScenario, load_kuka_scenario
 from svmpc.control.arm_controllers import arm_settings, braking_value_function, make_arm_controller
+from svmpc.control.mpc_controller import MpcController
 from svmpc.control.settings import MpcSettings
 from svmpc.errors import ConfigError
 from svmpc.safety.value_function import SafetyValueFunction
@@ -112,8 +113,9 @@ def run_trial(
     robot: KukaIiwa,
     value_function: SafetyValueFunction | None,
     settings: MpcSettings,
+    observe: Callable[[MpcController], None] | None = None,
 ) -> TrialResult:
-    """Roll one controller out on the plant for the task horizon."""
+    """Roll one controller out on the plant for the task horizon (``observe(controller)`` after every step)."""
     controller = make_arm_controller(scenario, value_function, settings, robot)
     failure = CylinderFailureSet(scenario.cylinder)
     task = scenario.task
@@ -129,6 +131,8 @@ def run_trial(
     cost, acc_steps, acc_excess = 0.0, 0, 0.0
     for _ in range(task.steps):
         u, _ = controller.step(np.concatenate([q, v]))
+        if observe is not None:
+            observe(controller)
         step_bad = False
         for _ in range(sub):
             a = pin.aba(model, data, q, v, u)
