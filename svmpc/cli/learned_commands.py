@@ -13,12 +13,13 @@ from typing import Optional
 import typer
 
 from svmpc.cli.app import app, value_app
-from svmpc.safety.learned.braking_extension import braking_extension_factory
+from svmpc.safety.learned.braking_extension import braking_extension_factory, learned_extension_factory
 from svmpc.safety.learned.learned_value_function import learned_value_factory
 from svmpc.studies.kuka_study import register_value_factory
 
 register_value_factory("learned", learned_value_factory)
 register_value_factory("braking-extended", braking_extension_factory)
+register_value_factory("learned-extension", learned_extension_factory)
 
 verify_app = typer.Typer(help="Verify learned safety value functions (scenario-based).", no_args_is_help=True)
 app.add_typer(verify_app, name="verify")
@@ -116,6 +117,63 @@ def value_kuka_fine_tune(
     typer.echo(f"saved {path} (verify it with 'svmpc verify kuka')")
 
 
+@value_app.command("kuka-relaxation")
+def value_kuka_relaxation(
+    train: bool = typer.Option(False, "--train", help="Label and train a new field (otherwise: describe the shipped one)."),
+    states: int = typer.Option(48_000, "--states", min=2_000, help="Labelled states of the braking set's shell E_0.06."),
+    held_out: int = typer.Option(8_000, "--held-out", min=500, help="Labels kept out of the fit for the report."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the labels and the fit."),
+    iterations: int = typer.Option(4_000, "--iterations", min=100, help="AdamW steps."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Field file (default: the shipped one)."),
+    scenario: Optional[Path] = typer.Option(None, "--scenario", help="Scenario TOML (default: the shipped one)."),
+) -> None:
+    """Train (--train) or describe the learned relaxation field of the braking value's cylinder term."""
+    from rich.progress import Progress
+
+    from svmpc.config.kuka_scenario import load_kuka_scenario
+    from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec
+    from svmpc.safety.learned.relaxation_field import FIELD_PATH, load_field, save_field
+    from svmpc.safety.learned.relaxation_training import (
+        LABEL_CACHE_DIR,
+        RelaxationTrainingConfig,
+        relaxation_labels,
+        train_field,
+    )
+
+    loaded = load_kuka_scenario(scenario)
+    path = out or FIELD_PATH
+    if not train:
+        _, record = load_field(loaded, path)
+        typer.echo(json.dumps({k: record[k] for k in ("command", "created", "params_sha256", "training")}, indent=1))
+        return
+    if held_out + 1_024 >= states:
+        raise typer.BadParameter("--held-out must leave more than 1,024 labels for the fit")
+    config = RelaxationTrainingConfig(states=states, held_out=held_out, seed=seed, iterations=iterations)
+    typer.echo(f"labelling {states} states of E_{config.c_max:g} with the plan-then-brake plan value "
+               f"(cached in cache/), then fitting {iterations} steps")
+    with Progress() as bar:
+        tasks: dict[str, int] = {}
+
+        def report(name: str, done: int, total: int) -> None:
+            if name not in tasks:
+                tasks[name] = bar.add_task(name, total=total)
+            bar.update(tasks[name], completed=done, total=total)
+
+        spec = ArmSafetySpec.from_scenario(loaded)
+        labels = relaxation_labels(loaded, spec, config, LABEL_CACHE_DIR, report)
+        field, summary = train_field(labels, config, report)
+    save_field(field, loaded, summary, _command_line(), path)
+    admitted = summary["held_out_admitted"]
+    typer.echo(f"{summary['labels']} labels ({100 * summary['saved_share']:.1f}% saved); logistic loss train "
+               f"{summary['loss_train']:.3f}, held out {summary['loss_held_out']:.3f}; {summary['seconds']:.0f} s fit")
+    typer.echo(f"held-out states admitted before the unsaved share passes each rate (of {admitted['states']}):")
+    typer.echo("| unsaved share <= | learned field | constant relaxation |")
+    typer.echo("|---|---|---|")
+    for rate, count in admitted["field"].items():
+        typer.echo(f"| {rate} | {count} | {admitted['constant'][rate]} |")
+    typer.echo(f"saved {path} (verify it with 'svmpc verify kuka --mode learned-extension')")
+
+
 @verify_app.command("kuka")
 def verify_kuka(
     eps: float = typer.Option(0.01, "--eps", help="Failure-probability bound to certify."),
@@ -125,16 +183,16 @@ def verify_kuka(
     scenario: Optional[Path] = typer.Option(None, "--scenario", help="Scenario TOML (default: the shipped one)."),
     volume_samples: int = typer.Option(50_000, "--volume-samples", min=1000, help="Monte Carlo samples of the safe-set volumes."),
     range_guard: float = typer.Option(0.0, "--range-guard", min=0.0, help="Alone mode: brake a joint whose range value is within this of V (0: pure bang-bang)."),
-    mode: str = typer.Option("union", "--mode", help="union: verify the learned extension of the braking set (lookahead policy); alone: verify {V >= delta} by itself (bang-bang policy); braking-extension: verify the relaxation c of the braking value's cylinder term (plan-then-brake policy, no weights)."),
+    mode: str = typer.Option("union", "--mode", help="union: verify the learned extension of the braking set (lookahead policy); alone: verify {V >= delta} by itself (bang-bang policy); braking-extension: verify the relaxation c of the braking value's cylinder term (plan-then-brake policy, no weights); learned-extension: verify the offset of the learned relaxation field (svmpc value kuka-relaxation)."),
 ) -> None:
     """Find the level delta with P(failure) <= eps at confidence 1 - beta; save it beside the weights."""
     from svmpc.config.kuka_scenario import load_kuka_scenario
 
-    if mode not in ("union", "alone", "braking-extension"):
-        raise typer.BadParameter(f"--mode must be 'union', 'alone' or 'braking-extension', got '{mode}'")
+    if mode not in ("union", "alone", "braking-extension", "learned-extension"):
+        raise typer.BadParameter(f"--mode must be 'union', 'alone', 'braking-extension' or 'learned-extension', got '{mode}'")
     loaded = load_kuka_scenario(scenario)
-    if mode == "braking-extension":
-        _verify_braking_extension(loaded, eps, beta, seed, volume_samples)
+    if mode in ("braking-extension", "learned-extension"):
+        _verify_braking_extension(loaded, eps, beta, seed, volume_samples, learned=mode == "learned-extension")
     elif mode == "union":
         _verify_union(loaded, eps, beta, seed, checkpoint, volume_samples)
     else:
@@ -150,24 +208,33 @@ def _with_rollout_bar(steps: int, run):
         return run(lambda _name, done, total: bar.update(task, completed=done, total=total))
 
 
-def _verify_braking_extension(loaded, eps: float, beta: float, seed: int, volume_samples: int) -> None:
+def _verify_braking_extension(loaded, eps: float, beta: float, seed: int, volume_samples: int,
+                              learned: bool = False) -> None:
     from svmpc.errors import ConvergenceError
     from svmpc.safety.learned.braking_extension import save_extension_verification, verify_braking_extension
+    from svmpc.safety.learned.relaxation_field import load_field
     from svmpc.safety.learned.verification import required_samples
 
+    field = load_field(loaded)[0] if learned else None
     typer.echo(f"N = {required_samples(eps, beta)} samples per set (eps={eps:g}, beta={beta:g}), "
-               f"horizon {loaded.task.steps} steps, plan-then-brake policy")
+               f"horizon {loaded.task.steps} steps, plan-then-brake policy"
+               + (f", learned relaxation field {field.params_sha256()[:12]}" if learned else ""))
     result = _with_rollout_bar(loaded.task.steps, lambda report: verify_braking_extension(
-        loaded, eps=eps, beta=beta, seed=seed, volume_samples=volume_samples, progress=report))
-    path = save_extension_verification(result, loaded, _command_line())
+        loaded, eps=eps, beta=beta, seed=seed, volume_samples=volume_samples, progress=report, field=field))
+    path = save_extension_verification(result, loaded, _command_line(), field=field)
     vol = result.volume
+    widest = ("E_0.03 (braking path short of clearing the cylinder by <= 3 cm)" if not learned else
+              "{r <= c_theta + 1 cm} (braking path short of clearing the cylinder by at most the field + 1 cm)")
     typer.echo(f"calibration: {result.calibration_violations} of {result.calibration_samples} states of "
-               f"E_0.03 (braking path short of clearing the cylinder by <= 3 cm) failed or missed the braking set; rounds {list(result.round_log)}")
+               f"{widest} failed or missed the braking set; rounds {list(result.round_log)}")
     if result.passed:
-        typer.echo(f"level c = {result.level:.4f}: {result.violations} violations in N = {result.samples}, "
+        name = "offset of c_theta" if learned else "level c"
+        typer.echo(f"{name} = {result.level:.4f}: {result.violations} violations in N = {result.samples}, "
                    f"eps = {result.eps_achieved:.4f} at confidence 1 - {result.rounds}x{beta:g}")
     typer.echo(f"volume (of {vol['samples']} box samples): braking {vol['braking_fraction']:.4f}, "
-               f"extension {vol['extension_fraction']:.4f}, union/braking {vol['ratio_union_to_braking']:.4f}")
+               f"extension {vol['extension_fraction']:.4f}, union/braking {vol['ratio_union_to_braking']:.4f}"
+               + (f"; the constant relaxation's extension {vol['constant_extension_fraction']:.4f}"
+                  if "constant_extension_fraction" in vol else ""))
     typer.echo(f"saved {path}")
     if not result.passed:
         raise ConvergenceError(f"no extension of the braking set verified at eps={eps:g} after {result.rounds} rounds "

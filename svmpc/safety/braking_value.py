@@ -31,7 +31,7 @@ the best one).
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Callable, Union
 
 import numpy as np
 
@@ -41,6 +41,10 @@ from svmpc.systems.kuka_iiwa import NQ, NX, KukaIiwa
 
 if TYPE_CHECKING:
     from svmpc.config.kuka_scenario import KukaScenario
+
+
+RelaxationFn = Callable[[np.ndarray], tuple[float, np.ndarray]]  # x -> (c(x) >= 0, dc/dx)
+Relaxation = Union[float, RelaxationFn]
 
 
 def braking_acceleration(v: np.ndarray, a_lo: np.ndarray, a_hi: np.ndarray, control_dt: float) -> np.ndarray:
@@ -64,7 +68,7 @@ class BrakingValueFunction:
         sample_dt: float = 0.01,
         control_dt: float = 0.01,
         plant_substeps: int = 10,
-        cylinder_relaxation: float = 0.0,
+        cylinder_relaxation: Relaxation = 0.0,
     ) -> None:
         self.robot = robot
         self.failure = failure
@@ -80,9 +84,15 @@ class BrakingValueFunction:
         self.sample_dt = float(sample_dt)
         self.control_dt = float(control_dt)
         self.plant_substeps = int(plant_substeps)
-        if not (math.isfinite(cylinder_relaxation) and cylinder_relaxation >= 0.0):
-            raise ConfigError("braking value: cylinder_relaxation must be finite and >= 0")
-        self.cylinder_relaxation = float(cylinder_relaxation)
+        if callable(cylinder_relaxation):
+            self._relaxation: RelaxationFn = cylinder_relaxation
+        else:
+            c = float(cylinder_relaxation)
+            if not (math.isfinite(c) and c >= 0.0):
+                raise ConfigError("braking value: cylinder_relaxation must be finite and >= 0")
+            zero = np.zeros(NX)
+            self._relaxation = lambda _x: (c, zero)
+        self.cylinder_relaxation = cylinder_relaxation
 
     @classmethod
     def from_scenario(cls, scenario: "KukaScenario", robot: KukaIiwa | None = None) -> "BrakingValueFunction":
@@ -98,8 +108,11 @@ class BrakingValueFunction:
             plant_substeps=scenario.task.plant_substeps,
         )
 
-    def relaxed(self, cylinder_relaxation: float) -> "BrakingValueFunction":
-        """The same braking value with its cylinder term relaxed by ``cylinder_relaxation`` (m)."""
+    def relaxed(self, cylinder_relaxation: Relaxation) -> "BrakingValueFunction":
+        """The same braking value with its cylinder term relaxed by ``cylinder_relaxation`` (m).
+
+        A constant c >= 0, or a function x -> (c(x), dc/dx) with c(x) >= 0 (a relaxation field).
+        """
         return BrakingValueFunction(self.robot, self.failure, self.a_lo, self.a_hi, self.tau_max, self.sample_dt,
                                     self.control_dt, self.plant_substeps, cylinder_relaxation)
 
@@ -185,9 +198,10 @@ class BrakingValueFunction:
             now = d if t == 0.0 else now
             if d < best:
                 best, best_t = d, float(t)
-        cyl_value = best - slack + self.cylinder_relaxation
+        relaxation, relaxation_grad = self._relaxation(x)
+        cyl_value = best - slack + relaxation
         now_active = False
-        if self.cylinder_relaxation > 0.0 and now < cyl_value:  # relaxed: still outside the cylinder now
+        if relaxation > 0.0 and now < cyl_value:  # relaxed: still outside the cylinder now
             cyl_value, best_t, now_active = now, 0.0, True
         q_stop = q + v * ti - 0.5 * s * b * ti**2
         stop_margins = np.concatenate([q_stop - robot.q_lower, robot.q_upper - q_stop])
@@ -208,6 +222,8 @@ class BrakingValueFunction:
             grad[:NQ] = g_q
             # d q_i(t) / d v_i = min(t, t_i) for the fixed sample time t
             grad[NQ:] = 0.0 if now_active else g_q * tau - 0.5 * self.sample_dt * robot.reach_radii * s
+            if not now_active:
+                grad += relaxation_grad
         elif active == 1:
             j = i_stop % NQ
             sign = 1.0 if i_stop < NQ else -1.0

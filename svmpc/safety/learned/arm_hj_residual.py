@@ -126,14 +126,8 @@ def structured_bound(spec: ArmSafetySpec, x: jnp.ndarray, tau: jnp.ndarray) -> j
     return jnp.minimum(d, jnp.minimum(jnp.min(joint_range_values(spec, x, tau)), jnp.min(speed)))
 
 
-def braking_terms(spec: ArmSafetySpec, x: jnp.ndarray,
-                  sample_dt: float = 0.01) -> tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray]:
-    """V_b's parts, one state: (cylinder term, min of the stop-point range and speed margins, distance now).
-
-    The cylinder term is the sampled minimum distance along the braking path minus
-    the inter-sample bound (:func:`braking_value` is the min of the first two parts);
-    the distance now is the path's first sample (t = 0).
-    """
+def _braking_path(spec: ArmSafetySpec, x: jnp.ndarray, sample_dt: float):
+    """The braking path's sample times and cylinder distances (inf past the stop), and its stop data."""
     q, v = x[:NQ], x[NQ:]
     a_lo, a_hi = jnp.asarray(spec.a_lower, x.dtype), jnp.asarray(spec.a_upper, x.dtype)
     b = jnp.where(v > 0.0, -a_lo, a_hi)
@@ -143,22 +137,61 @@ def braking_terms(spec: ArmSafetySpec, x: jnp.ndarray,
     times = jnp.concatenate([jnp.arange(count, dtype=x.dtype) * sample_dt, jnp.max(t_i)[None]])
     horizon = jnp.max(t_i)
 
-    def distance_at(t: jnp.ndarray) -> jnp.ndarray:
+    def distance_at(t: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
         tau = jnp.minimum(t, t_i)
-        qt = q + v * tau - 0.5 * s * b * tau**2
-        d = cylinder_distance(spec, ee_position(spec.chain, qt))
-        return jnp.where(t <= horizon + 1e-9, d, jnp.inf)
+        p = ee_position(spec.chain, q + v * tau - 0.5 * s * b * tau**2)
+        return jnp.where(t <= horizon + 1e-9, cylinder_distance(spec, p), jnp.inf), p
 
-    distances = jax.vmap(distance_at)(times)
-    best = jnp.min(distances)
-    slack = 0.5 * sample_dt * jnp.dot(jnp.asarray(spec.reach_radii, x.dtype), jnp.abs(v))
+    distances, points = jax.vmap(distance_at)(times)
     q_stop = q + v * t_i - 0.5 * s * b * t_i**2
+    return times, distances, points, horizon, q_stop
+
+
+def braking_terms(spec: ArmSafetySpec, x: jnp.ndarray,
+                  sample_dt: float = 0.01) -> tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray]:
+    """V_b's parts, one state: (cylinder term, min of the stop-point range and speed margins, distance now).
+
+    The cylinder term is the sampled minimum distance along the braking path minus
+    the inter-sample bound (:func:`braking_value` is the min of the first two parts);
+    the distance now is the path's first sample (t = 0).
+    """
+    v = x[NQ:]
+    _, distances, _, _, q_stop = _braking_path(spec, x, sample_dt)
+    slack = 0.5 * sample_dt * jnp.dot(jnp.asarray(spec.reach_radii, x.dtype), jnp.abs(v))
     margins = jnp.concatenate([
         q_stop - jnp.asarray(spec.q_lower, x.dtype),
         jnp.asarray(spec.q_upper, x.dtype) - q_stop,
         jnp.asarray(spec.v_max, x.dtype) - jnp.abs(v),
     ])
-    return best - slack, jnp.min(margins), distances[0]
+    return jnp.min(distances) - slack, jnp.min(margins), distances[0]
+
+
+BRAKING_PATH_FEATURES = (
+    "cylinder term", "stop and speed margin", "distance now", "time of closest approach", "stop time",
+    "end-effector speed", "end-effector radial speed", "height of closest approach", "planar reach gain",
+)
+
+
+def braking_path_features(spec: ArmSafetySpec, x: jnp.ndarray, sample_dt: float = 0.01) -> jnp.ndarray:
+    """What decides whether a short plan can steer the braking path around the cylinder (one state, 9 numbers).
+
+    V_b's three parts; when along the braking path the end effector comes closest to the
+    cylinder and when the last joint stops; the end effector's speed and its speed away
+    from the cylinder's axis now; the height of the closest approach; and the largest
+    planar gain of the position Jacobian (how far joint accelerations move the end
+    effector sideways).  Inputs of the learned relaxation field.
+    """
+    q, v = x[:NQ], x[NQ:]
+    cylinder, others, now = braking_terms(spec, x, sample_dt)
+    times, distances, points, horizon, _ = _braking_path(spec, x, sample_dt)
+    k = jnp.argmin(distances)
+    jac = jax.jacfwd(lambda qq: ee_position(spec.chain, qq))(q)
+    velocity = jac @ v
+    radial = points[0, :2] - jnp.asarray(spec.cylinder_center, x.dtype)
+    radial = radial / (jnp.linalg.norm(radial) + 1e-9)
+    planar_gain = jnp.sqrt(jnp.max(jnp.linalg.eigvalsh(jac[:2] @ jac[:2].T)))
+    return jnp.stack([cylinder, others, now, times[k], horizon, jnp.sqrt(jnp.dot(velocity, velocity) + 1e-12),
+                      jnp.dot(velocity[:2], radial), points[k, 2], planar_gain])
 
 
 def braking_value(spec: ArmSafetySpec, x: jnp.ndarray, sample_dt: float = 0.01) -> jnp.ndarray:

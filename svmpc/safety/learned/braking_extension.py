@@ -42,6 +42,7 @@ from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec, braking_value, c
 from svmpc.safety.learned.checkpoint import atomic_write_json
 from svmpc.safety.learned.lookahead_policy import padded_map, step_model
 from svmpc.safety.learned.plan_policy import PlanConfig, PlanThenBrakePolicy, PlanValues
+from svmpc.safety.learned.relaxation_field import FieldEvaluator, RelaxationField, load_field
 from svmpc.safety.learned.verification import (
     calibrate_level,
     required_samples,
@@ -53,8 +54,11 @@ from svmpc.safety.superlevel_sampling import sample_box_where
 from svmpc.systems.kuka_iiwa import NQ, NX, KukaIiwa
 
 EXTENSION_MODE = "braking-extension"
+LEARNED_MODE = "learned-extension"
 RECORD_PATH = Path(__file__).parent / "checkpoints" / "kuka_braking_extension.json"
+LEARNED_RECORD_PATH = Path(__file__).parent / "checkpoints" / "kuka_learned_extension.json"
 MAX_LEVEL = 0.03  # m: the calibration's widest candidate relaxation (E_0.03)
+LEARNED_CALIBRATION_LEVEL = 0.01  # m: a learned field's widest candidate offset (r <= c_theta + 1 cm)
 Progress = Callable[[str, int, int], None]
 
 
@@ -74,18 +78,46 @@ class BatchBrakingValue:
         return padded_map(self._needed, np.asarray(states, np.float32).reshape(-1, NX))
 
 
+class ExtensionFamily:
+    """The nested extensions E_level = {0 < r(x) <= min(c(x) + level, c_max)} of a relaxation field c.
+
+    r(x) is the relaxation a state needs (:meth:`BatchBrakingValue.relaxation_needed`).  With
+    the zero field, E_level is the constant relaxation's E_c (level = c); with a learned
+    field, ``level`` is the verified offset of c_theta (usually negative).  A state's
+    *margin* m(x) = r(x) - c(x) is the smallest level whose extension holds it.
+    """
+
+    def __init__(self, braking: BatchBrakingValue, c_max: float, field: FieldEvaluator | None = None) -> None:
+        self.braking, self.c_max, self.field = braking, float(c_max), field
+
+    def needed_and_margin(self, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """r(x) and m(x) = r(x) - c(x) for many states."""
+        needed = self.braking.relaxation_needed(states)
+        return needed, needed if self.field is None else needed - self.field(states)
+
+    def member(self, needed: np.ndarray, margin: np.ndarray, level: float) -> np.ndarray:
+        """In E_level."""
+        return (needed > 0.0) & (needed <= self.c_max) & (margin <= level)
+
+
+def sample_family(family: ExtensionFamily, spec: ArmSafetySpec, level: float, count: int, rng: np.random.Generator,
+                  max_draws: int = 5_000_000) -> tuple[np.ndarray, np.ndarray]:
+    """``count`` states uniform over E_level in the state box, and each one's margin m(x)."""
+
+    def score(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        needed, margin = family.needed_and_margin(x)
+        return margin, family.member(needed, margin, level)
+
+    lo, hi = spec.state_box()
+    states, margin, _ = sample_box_where(score, lo, hi, count, rng, 16_384, max_draws,
+                                         f"the extension E_{level:.4g} of the braking set")
+    return states, margin
+
+
 def sample_extension(braking: BatchBrakingValue, spec: ArmSafetySpec, level: float, count: int,
                      rng: np.random.Generator, max_draws: int = 5_000_000) -> tuple[np.ndarray, np.ndarray]:
     """``count`` states uniform over E_level = {V_b < 0 <= V_level} in the state box, and the relaxation each needs."""
-
-    def score(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        needed = braking.relaxation_needed(x)
-        return needed, (needed > 0.0) & (needed <= level)
-
-    lo, hi = spec.state_box()
-    states, needed, _ = sample_box_where(score, lo, hi, count, rng, 16_384, max_draws,
-                                         f"the extension E_{level:.4g} of the braking set")
-    return states, needed
+    return sample_family(ExtensionFamily(braking, level), spec, level, count, rng, max_draws)
 
 
 def rollout_plan_then_brake(robot: KukaIiwa, spec: ArmSafetySpec, states: np.ndarray, scenario: KukaScenario,
@@ -127,37 +159,50 @@ class ExtensionVerification:
 def verify_braking_extension(scenario: KukaScenario, robot: KukaIiwa | None = None, eps: float = 0.01,
                              beta: float = 1e-6, seed: int = 0, max_rounds: int = 3,
                              plan: PlanConfig = PlanConfig(), volume_samples: int = 50_000,
-                             progress: Progress | None = None) -> ExtensionVerification:
-    """Calibrate c on E_MAX_LEVEL, then test fresh samples of E_c (module docstring)."""
+                             progress: Progress | None = None,
+                             field: RelaxationField | None = None) -> ExtensionVerification:
+    """Calibrate the level on the widest extension, then test fresh samples of E_level (module docstring).
+
+    Without ``field``: the constant relaxation c (calibrated on E_MAX_LEVEL).  With a learned
+    field: its offset, calibrated on {0 < r <= min(c_theta + LEARNED_CALIBRATION_LEVEL, c_max)}.
+    """
     start = time.perf_counter()
     robot = robot or KukaIiwa(scenario.arm.tool_offset)
     spec = ArmSafetySpec.from_scenario(scenario, robot)
     braking = BatchBrakingValue(spec)
+    if field is None:
+        family, widest, mode = ExtensionFamily(braking, MAX_LEVEL), MAX_LEVEL, EXTENSION_MODE
+    else:
+        family = ExtensionFamily(braking, field.c_max, FieldEvaluator(field, spec))
+        widest, mode = LEARNED_CALIBRATION_LEVEL, LEARNED_MODE
     plans = PlanValues(spec, scenario.task.time_step, plan)
     rng = verification_rng(seed)
     n = required_samples(eps, beta)
-    cal_x, cal_needed = sample_extension(braking, spec, MAX_LEVEL, n, rng)
+    cal_x, cal_margin = sample_family(family, spec, widest, n, rng)
     cal_failed = rollout_plan_then_brake(robot, spec, cal_x, scenario, plans, braking, progress)
-    level = MAX_LEVEL - calibrate_level(MAX_LEVEL - cal_needed, cal_failed, eps)
+    level = widest - calibrate_level(widest - cal_margin, cal_failed, eps)
     calibration_level = level
     rounds, k, eps_hat, note, log = 0, 0, 1.0, "", ()
-    if level > 0.0:
-        tests = run_test_rounds(level, lambda c: sample_extension(braking, spec, c, n, rng),
+    if level > (0.0 if field is None else -family.c_max):
+        tests = run_test_rounds(level, lambda c: sample_family(family, spec, c, n, rng),
                                 lambda x: rollout_plan_then_brake(robot, spec, x, scenario, plans, braking, progress),
-                                lambda needed, failed: float(needed[failed].min() - 1e-6), n, eps, beta, max_rounds,
+                                lambda margin, failed: float(margin[failed].min() - 1e-6), n, eps, beta, max_rounds,
                                 key="level")
         level, rounds, k, eps_hat, log, note = (tests.level, tests.rounds, tests.violations, tests.eps_achieved,
                                                 tests.log, tests.note)
     passed = eps_hat <= eps
     x = verification_rng(seed, 0xB0C5).uniform(*spec.state_box(), size=(volume_samples, NX))
-    needed = braking.relaxation_needed(x)
+    needed, margin = family.needed_and_margin(x)
     p_b = float((needed <= 0.0).mean())
-    p_e = float(((needed > 0.0) & (needed <= level)).mean()) if passed else 0.0
+    p_e = float(family.member(needed, margin, level).mean()) if passed else 0.0
     volume = {"samples": volume_samples, "braking_fraction": p_b, "extension_fraction": p_e,
               "union_fraction": p_b + p_e, "ratio_union_to_braking": (p_b + p_e) / p_b if p_b > 0 else math.inf,
               "extension_fraction_stderr": math.sqrt(p_e * (1 - p_e) / volume_samples)}
+    if field is not None and passed:
+        p_c = float(((needed > 0.0) & (needed <= constant_level_of_record())).mean())
+        volume["constant_extension_fraction"] = p_c
     return ExtensionVerification(
-        mode=EXTENSION_MODE, level=level if passed else None, eps=eps, beta=beta, samples=n, violations=k,
+        mode=mode, level=level if passed else None, eps=eps, beta=beta, samples=n, violations=k,
         eps_achieved=eps_hat, passed=passed, rounds=rounds, confidence=1.0 - rounds * beta,
         calibration_level=calibration_level, calibration_samples=n,
         calibration_violations=int(cal_failed.sum()), horizon_steps=scenario.task.steps, plan=asdict(plan),
@@ -165,30 +210,49 @@ def verify_braking_extension(scenario: KukaScenario, robot: KukaIiwa | None = No
     )
 
 
+def constant_level_of_record(path: Path = RECORD_PATH) -> float:
+    """The shipped constant relaxation c (0 if none is recorded): the learned extension's comparison."""
+    import json
+
+    try:
+        level = json.loads(path.read_text()).get("level")
+    except (OSError, ValueError):
+        return 0.0
+    return 0.0 if level is None else float(level)
+
+
 def save_extension_verification(result: ExtensionVerification, scenario: KukaScenario, command: str,
-                                path: Path = RECORD_PATH) -> Path:
-    """Write the record (atomic), tied to the scenario's safety hash."""
+                                path: Path | None = None, field: RelaxationField | None = None) -> Path:
+    """Write the record (atomic), tied to the scenario's safety hash (and the learned field's weights)."""
+    path = path or (RECORD_PATH if field is None else LEARNED_RECORD_PATH)
     record = asdict(result)
     record.update(safety_hash=scenario.safety_hash(), scenario_name=scenario.name, command=command)
+    if field is not None:
+        record["field"] = {"params_sha256": field.params_sha256(), "c_max": field.c_max}
     atomic_write_json(path, record)
     return path
 
 
-def load_extension_record(scenario: KukaScenario, path: Path = RECORD_PATH) -> dict[str, Any]:
-    """The verification record for this scenario, or ArtifactError with what to run."""
+def load_extension_record(scenario: KukaScenario, path: Path | None = None,
+                          field: RelaxationField | None = None) -> dict[str, Any]:
+    """The verification record for this scenario (and field), or ArtifactError with what to run."""
     import json
 
+    mode = EXTENSION_MODE if field is None else LEARNED_MODE
+    path = path or (RECORD_PATH if field is None else LEARNED_RECORD_PATH)
+    run = f"run 'svmpc verify kuka --mode {mode}'"
     if not path.is_file():
-        raise ArtifactError(f"{path}: no braking-extension verification; run 'svmpc verify kuka --mode braking-extension'")
+        raise ArtifactError(f"{path}: no {mode} verification; {run}")
     try:
         record = json.loads(path.read_text())
     except (OSError, ValueError) as err:
         raise ArtifactError(f"{path}: unreadable verification record ({err})") from None
-    if record.get("mode") != EXTENSION_MODE:
-        raise ArtifactError(f"{path}: not a braking-extension record")
+    if record.get("mode") != mode:
+        raise ArtifactError(f"{path}: not a {mode} record")
     if record.get("safety_hash") != scenario.safety_hash():
-        raise ArtifactError(f"{path}: made for another scenario (safety hash differs); "
-                            "run 'svmpc verify kuka --mode braking-extension' for this one")
+        raise ArtifactError(f"{path}: made for another scenario (safety hash differs); {run} for this one")
+    if field is not None and record.get("field", {}).get("params_sha256") != field.params_sha256():
+        raise ArtifactError(f"{path}: made for another relaxation field (weights differ); {run} for this one")
     return record
 
 
@@ -273,30 +337,58 @@ class PlanFollower:
         return a
 
 
+class FieldRelaxation:
+    """x -> (clip(c_theta(x) + level, 0, c_max), its gradient): a learned field at its verified offset."""
+
+    def __init__(self, evaluator: FieldEvaluator, level: float) -> None:
+        self.evaluator, self.level = evaluator, float(level)
+        self._zero = np.zeros(NX)
+
+    def __call__(self, x: np.ndarray) -> tuple[float, np.ndarray]:
+        c, grad = self.evaluator.value_and_gradient(x)
+        value = c + self.level
+        c_max = self.evaluator.field.c_max
+        if value <= 0.0:
+            return 0.0, self._zero
+        if value >= c_max:
+            return c_max, self._zero
+        return value, grad
+
+
 class BrakingExtensionValueFunction:
-    """V_c (V_b with its cylinder term relaxed by c) with the plan-then-brake safe policy; a SafetyValueFunction."""
+    """V_b with its cylinder term relaxed (by a verified constant c, or a learned field at a verified offset),
+    with the plan-then-brake safe policy; a SafetyValueFunction."""
 
     state_dim = NX
 
     def __init__(self, braking: BrakingValueFunction, level: float, plan: PlanConfig = PlanConfig(),
-                 record: dict[str, Any] | None = None) -> None:
+                 record: dict[str, Any] | None = None, field: FieldEvaluator | None = None) -> None:
         self.braking = braking
         self.level = float(level)
-        self.relaxed = braking.relaxed(self.level)
+        self.field = field
+        self.relaxed = braking.relaxed(self.level if field is None else FieldRelaxation(field, self.level))
         self.record = record or {}
         self.plan_config = plan
         self.follower: PlanFollower | None = None
 
     @classmethod
-    def load(cls, scenario: KukaScenario, robot: KukaIiwa | None = None,
-             path: Path = RECORD_PATH) -> "BrakingExtensionValueFunction":
-        """From the verification record (refused for another scenario; c = 0 when nothing was verified)."""
-        record = load_extension_record(scenario, path)
+    def load(cls, scenario: KukaScenario, robot: KukaIiwa | None = None, path: Path | None = None,
+             learned: bool = False) -> "BrakingExtensionValueFunction":
+        """From the verification record (refused for another scenario or field; no extension when none was verified).
+
+        ``learned``: the learned relaxation field and its record, else the constant relaxation's.
+        """
         braking = BrakingValueFunction.from_scenario(scenario, robot)
-        level = 0.0 if record.get("level") is None else float(record["level"])
-        vf = cls(braking, level, PlanConfig(**record.get("plan", {})), record)
-        vf.attach_plans(PlanValues(ArmSafetySpec.from_scenario(scenario, braking.robot), scenario.task.time_step,
-                                   vf.plan_config))
+        spec = ArmSafetySpec.from_scenario(scenario, braking.robot)
+        field = load_field(scenario)[0] if learned else None
+        record = load_extension_record(scenario, path, field)
+        evaluator = None if field is None else FieldEvaluator(field, spec)
+        if record.get("level") is None:
+            level = 0.0 if field is None else -field.c_max  # nothing verified: the braking set alone
+        else:
+            level = float(record["level"])
+        vf = cls(braking, level, PlanConfig(**record.get("plan", {})), record, evaluator)
+        vf.attach_plans(PlanValues(spec, scenario.task.time_step, vf.plan_config))
         return vf
 
     def attach_plans(self, plans: PlanValues) -> None:
@@ -311,7 +403,9 @@ class BrakingExtensionValueFunction:
         if r.get("level") is None:
             return f"braking set only: no extension verified (eps {r['eps']:g}, beta {r['beta']:g}); {r.get('note', '')}"
         vol = r.get("volume", {})
-        return (f"braking set + verified extension E_c, c = {r['level']:.4f} m (plan-then-brake): {r['violations']} "
+        what = (f"extension E_c, c = {r['level']:.4f} m" if self.field is None else
+                f"learned extension (relaxation field c_theta {r['level']:+.4f} m)")
+        return (f"braking set + verified {what} (plan-then-brake): {r['violations']} "
                 f"failures in N = {r['samples']}, eps = {r['eps_achieved']:.4f} at confidence {r['confidence']:.6f}; "
                 f"extension {100 * vol.get('extension_fraction', float('nan')):.2f}% of the state box, "
                 f"union / braking volume {vol.get('ratio_union_to_braking', float('nan')):.4f}")
@@ -352,4 +446,9 @@ class BrakingExtensionValueFunction:
 def braking_extension_factory(scenario: KukaScenario, robot: KukaIiwa) -> BrakingExtensionValueFunction:
     """The study's factory for ``--value braking-extended``: the verified record of this scenario."""
     return BrakingExtensionValueFunction.load(scenario, robot)
+
+
+def learned_extension_factory(scenario: KukaScenario, robot: KukaIiwa) -> BrakingExtensionValueFunction:
+    """The study's factory for ``--value learned-extension``: the learned field and its verified offset."""
+    return BrakingExtensionValueFunction.load(scenario, robot, learned=True)
 
