@@ -19,7 +19,10 @@ uniform over E_c (the extension alone) give the guarantee: with confidence
 true arm (plan-then-brake, zero-order-hold torques, task horizon) with probability
 >= 1 - eps; braking keeps it safe from there.
 
-Nothing here is learned: this is the baseline a learned extension has to beat.
+The constant c is the zero case of a *relaxation field*: with a learned field c_theta
+(:mod:`~svmpc.safety.learned.relaxation_field`) the extension is
+E_level = {0 < r(x) <= min(c_theta(x) + level, c_max)}, and the same calibration and tests
+verify the offset ``level`` (:class:`ExtensionFamily`; ``--mode learned-extension``).
 """
 
 from __future__ import annotations
