@@ -125,3 +125,43 @@ def test_step_is_the_last_substep_of_flow(robot: KukaIiwa) -> None:
     tau = robot.gravity(x[:6])
     qs, vs = robot.flow(x[:6], x[6:], tau, 0.01, 10)
     np.testing.assert_allclose(robot.step(x, tau, 0.01, 10), np.concatenate([qs[-1], vs[-1]]))
+
+
+def test_tail_tracking_keeps_the_plant_on_the_plans_speeds(robot: KukaIiwa) -> None:
+    """A 14-step tail of an Euler-model plan: the planned torques drift open loop on the plant, tail_control does not."""
+    from svmpc.control.arm_problem import ArmProblemBuilder
+    from svmpc.control.fallback import FeasiblePlanFallback
+    from svmpc.control.step_record import ControlSource
+
+    scenario = load_kuka_scenario()
+    builder = ArmProblemBuilder.from_scenario(scenario, robot)
+    dt, sub = scenario.task.time_step, scenario.task.plant_substeps
+    rng = np.random.default_rng(4)
+    q0 = rng.uniform(0.5 * robot.q_lower, 0.5 * robot.q_upper)
+    v0 = rng.uniform(-0.7 * robot.v_max, 0.7 * robot.v_max)
+    # a plan on the MPC's model: semi-implicit Euler of ABA at each node's start
+    xs, us = [np.concatenate([q0, v0])], []
+    for k in range(15):
+        q, v = xs[-1][:6], xs[-1][6:]
+        u = robot.inverse_dynamics(q, v, 2.0 * np.sin(0.3 * k + np.arange(6)))
+        a = robot.forward_dynamics(q, v, u)
+        v_next = v + dt * a
+        xs.append(np.concatenate([q + dt * v_next, v_next]))
+        us.append(u)
+    xs, us = np.array(xs), np.array(us)
+    errors = {}
+    first = float(np.max(np.abs(robot.step(xs[0], us[0], dt, sub)[6:] - xs[1][6:])))  # one step's drift
+    for name, tracker in (("open loop", None), ("tracked", builder.tail_control)):
+        fallback = FeasiblePlanFallback(None, tracker, dt)
+        fallback.accept(us, xs)
+        x = robot.step(xs[0], us[0], dt, sub)  # the first control was applied by the solver's step
+        worst = 0.0
+        for k in range(1, 15):
+            u, source = fallback.next_control(x)
+            assert source == ControlSource.PLAN_TAIL
+            x = robot.step(x, u, dt, sub)
+            worst = max(worst, float(np.max(np.abs(x[6:] - xs[k + 1][6:]))))
+        errors[name] = worst
+    # open loop the speed error grows every step; tracked, it stays the first step's (no accumulation)
+    assert errors["open loop"] > 5.0 * first
+    assert errors["tracked"] < first + 2e-3

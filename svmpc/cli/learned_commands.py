@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import sys
+import time
 from pathlib import Path
 from typing import Optional
 
@@ -136,6 +137,7 @@ def value_kuka_relaxation(
     from svmpc.safety.learned.relaxation_training import (
         LABEL_CACHE_DIR,
         RelaxationTrainingConfig,
+        label_cache_path,
         relaxation_labels,
         train_field,
     )
@@ -160,8 +162,12 @@ def value_kuka_relaxation(
             bar.update(tasks[name], completed=done, total=total)
 
         spec = ArmSafetySpec.from_scenario(loaded)
+        cached = label_cache_path(loaded, config, LABEL_CACHE_DIR).is_file()
+        start = time.perf_counter()
         labels = relaxation_labels(loaded, spec, config, LABEL_CACHE_DIR, report)
+        label_seconds = None if cached else round(time.perf_counter() - start, 1)
         field, summary = train_field(labels, config, report)
+    summary["label_seconds"] = label_seconds  # None: the labels came from the cache
     save_field(field, loaded, summary, _command_line(), path)
     admitted = summary["held_out_admitted"]
     typer.echo(f"{summary['labels']} labels ({100 * summary['saved_share']:.1f}% saved); logistic loss train "

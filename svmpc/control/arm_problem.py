@@ -151,8 +151,10 @@ class ArmProblemBuilder:
         torque_limits: np.ndarray,
         scaling: ArmRowScaling | None = None,
         margins: ArmMargins | None = None,
+        plant_substeps: int = 10,
     ) -> None:
         self.margins = margins or ArmMargins()
+        self.plant_substeps = int(plant_substeps)
         self.robot = robot
         self.failure = failure
         self.a_lo = np.asarray(acceleration_lower, dtype=float)
@@ -171,10 +173,20 @@ class ArmProblemBuilder:
             np.array(scenario.arm.acceleration_lower),
             np.array(scenario.arm.acceleration_upper),
             np.array(scenario.arm.torque_limits),
+            plant_substeps=scenario.task.plant_substeps,
         )
 
     def check_state(self, state: Any) -> np.ndarray:
         return self.robot.check_state(state)
+
+    def tail_control(self, state: np.ndarray, planned: np.ndarray, planned_next: np.ndarray,
+                     planned_control: np.ndarray, time_step: float) -> np.ndarray:
+        """A fallback tail step: the zero-order-hold torque realising the plan's mean acceleration of this step
+        ((v_next - v) / dt on the Euler model) from the actual state, clipped to the torque box."""
+        a = (planned_next[NQ:] - planned[NQ:]) / time_step
+        q, v = state[:NQ], state[NQ:]
+        tau = self.robot.zoh_torque(q, v, a, time_step, self.plant_substeps)
+        return np.clip(tau, -self.tau_max, self.tau_max)
 
     def control_lower(self) -> np.ndarray:
         return -self.tau_max

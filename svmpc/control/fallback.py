@@ -12,8 +12,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from typing import Callable
+
 from svmpc.control.step_record import ControlSource
 from svmpc.safety.value_function import SafetyValueFunction
+
+# (actual state, planned state, planned next state, planned control, time step) -> control
+TailControl = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float], np.ndarray]
 
 PREPARE_HOOK = "prepare_safe_control"  # optional method of a value function: see FeasiblePlanFallback
 
@@ -25,22 +30,34 @@ class FeasiblePlanFallback:
     ``prepare_safe_control(x)`` method is told the state the tail is predicted to
     end in, so that a safe policy that needs time (a plan to solve) can start now
     and be ready when the tail runs out, h - 1 control steps later.
+
+    With a ``tail_control`` (a system's optional ``ProblemBuilder.tail_control``), each tail
+    step applies what it returns for the actual state and the plan's step instead of the
+    plan's control as is: the arm realises the plan's *accelerations* from the actual state,
+    because its planned torques, applied open loop on the plant, drift from the plan (a
+    joint passed its speed limit by 0.016 rad/s after 14 open-loop steps in one study trial).
     """
 
-    def __init__(self, value_function: SafetyValueFunction | None):
+    def __init__(self, value_function: SafetyValueFunction | None, tail_control: TailControl | None = None,
+                 time_step: float | None = None):
         self.value_function = value_function
+        self.tail_control = tail_control if time_step is not None else None
+        self.time_step = time_step
         self._controls: np.ndarray | None = None
+        self._states: np.ndarray | None = None
         self._end_state: np.ndarray | None = None
         self._next = 0
 
     def accept(self, controls: np.ndarray, states: np.ndarray | None = None) -> None:
         """Remember a feasible plan (controls, and optionally its predicted states) whose first control is applied now."""
         self._controls = np.array(controls, dtype=float, copy=True)
-        self._end_state = None if states is None else np.array(states[-1], dtype=float, copy=True)
+        self._states = None if states is None else np.array(states, dtype=float, copy=True)
+        self._end_state = None if states is None else self._states[-1].copy()
         self._next = 1
 
     def reset(self) -> None:
         self._controls = None
+        self._states = None
         self._end_state = None
         self._next = 0
 
@@ -66,7 +83,11 @@ class FeasiblePlanFallback:
         """The fallback control at ``state``, or (None, UNSAFE_SOLVER) when nothing certified is left."""
         if self.tail_left > 0:
             self._announce_tail_end()
-            control = self._controls[self._next].copy()
+            j = self._next
+            control = self._controls[j].copy()
+            if self.tail_control is not None and self._states is not None and j + 1 < len(self._states):
+                control = np.asarray(self.tail_control(state, self._states[j], self._states[j + 1], control,
+                                                       self.time_step), dtype=float)
             self._next += 1
             return control, ControlSource.PLAN_TAIL
         if self.value_function is not None:

@@ -63,7 +63,7 @@ class MpcController:
         self.problem = crocoddyl.ShootingProblem(x0, list(self.models.running), self.models.terminal)
         self._counter = _QpIterationCounter()
         self.solver = self._new_solver()
-        self.fallback = FeasiblePlanFallback(value_function)
+        self.fallback = FeasiblePlanFallback(value_function, getattr(builder, "tail_control", None), s.time_step)
         self._lower = np.asarray(builder.control_lower(), dtype=float)
         self._upper = np.asarray(builder.control_upper(), dtype=float)
         self._lb = [np.asarray(m.g_lb, dtype=float) for m in (*self.models.running, self.models.terminal)]

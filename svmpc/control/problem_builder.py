@@ -81,6 +81,10 @@ class ProblemBuilder(Protocol):
         """Upper control bounds."""
         ...
 
+    # Optional: ``tail_control(state, planned_state, planned_next_state, planned_control, time_step)``,
+    # the control a fallback tail step applies at the actual state (see FeasiblePlanFallback);
+    # without it the tail applies the planned controls open loop.
+
 
 def row_violation(g: np.ndarray, lower: np.ndarray, upper: np.ndarray, scale: np.ndarray) -> float:
     """Largest unscaled bound violation of scaled rows ``g`` in [lower, upper] (0 when inside)."""
