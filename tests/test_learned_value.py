@@ -110,7 +110,11 @@ def test_learned_factory_is_registered() -> None:
     from svmpc.cli import learned_commands  # noqa: F401
     from svmpc.studies.kuka_study import VALUE_FACTORIES
 
-    assert "learned" in VALUE_FACTORIES
+    from svmpc.safety.learned.braking_extension import learned_extension_factory
+    from svmpc.safety.learned.learned_value_function import learned_value_factory
+
+    assert VALUE_FACTORIES["learned"] is learned_extension_factory
+    assert VALUE_FACTORIES["learned-union"] is learned_value_factory
 
 
 @pytest.mark.skipif(not (default_checkpoint_path() / "manifest.json").is_file(), reason="no shipped checkpoint")

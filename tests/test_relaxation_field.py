@@ -190,3 +190,17 @@ def test_learned_extension_value_function_loads(setup, tmp_path, monkeypatch) ->
     c = FieldEvaluator(field, spec)(states)
     for x, r, ci in zip(states[:10], needed[:10], c[:10]):
         assert (vf.value(x) >= 0.0) == (r <= ci - 0.005) or abs(r - ci + 0.005) < 1e-4
+
+
+def test_the_shipped_field_and_record_load_for_the_default_scenario(setup) -> None:
+    """``--value learned`` loads the committed field and its record; the extension is E_level of the field."""
+    scenario, robot, spec, braking, _, states, needed = setup
+    vf = BrakingExtensionValueFunction.load(scenario, robot, learned=True)
+    assert vf.record["passed"] and vf.field is not None and vf.level == pytest.approx(vf.record["level"])
+    assert "learned extension" in vf.describe()
+    c = vf.field(states) + vf.level
+    inside = states[(needed <= c - 1e-3)]
+    assert inside.shape[0] >= 3
+    assert all(vf.value(x) >= 0.0 > braking.value(x) for x in inside[:5])
+    outside = states[needed >= c + 1e-3]
+    assert all(vf.value(x) < 0.0 for x in outside[:5])

@@ -35,7 +35,7 @@ def _register_commands() -> None:
     except ImportError:  # the arm study is optional until its module exists
         pass
     try:
-        from svmpc.cli import learned_commands  # noqa: F401  (svmpc value/verify kuka, --value learned)
+        from svmpc.cli import learned_commands  # noqa: F401  (svmpc value/verify kuka, --value learned, ...)
     except ImportError:  # the learned value needs jax/optax
         pass
 

@@ -13,7 +13,7 @@ from svmpc.cli.app import app
 @app.command("kuka")
 def kuka(
     trials: Optional[int] = typer.Option(None, "--trials", min=1, help="Initial states (default: the scenario's 15)."),
-    value: str = typer.Option("braking", "--value", help="Value function for SV-MPC: braking, none (baseline only), or a registered one such as learned."),
+    value: str = typer.Option("braking", "--value", help="Value function for SV-MPC: braking, none (baseline only), or a registered one: learned (the learned relaxation field, verified), learned-union (the DeepReach value's union), braking-extended."),
     out: Path = typer.Option(Path("results/kuka"), "--out", help="Output folder."),
     scenario: Optional[Path] = typer.Option(None, "--scenario", help="Scenario TOML (default: the shipped one)."),
     steps: Optional[int] = typer.Option(None, "--steps", min=1, help="Shorten the task to this many MPC steps (smoke runs)."),

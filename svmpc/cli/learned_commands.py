@@ -1,6 +1,6 @@
 """``svmpc value kuka --train`` and ``svmpc verify kuka``: the learned arm value function.
 
-Importing this module also registers ``--value learned`` for ``svmpc kuka``.
+Importing this module also registers ``--value learned``, ``learned-union`` and ``braking-extended`` for ``svmpc kuka``.
 """
 
 from __future__ import annotations
@@ -18,9 +18,9 @@ from svmpc.safety.learned.braking_extension import braking_extension_factory, le
 from svmpc.safety.learned.learned_value_function import learned_value_factory
 from svmpc.studies.kuka_study import register_value_factory
 
-register_value_factory("learned", learned_value_factory)
+register_value_factory("learned", learned_extension_factory)  # the learned relaxation field (Stage 4)
+register_value_factory("learned-union", learned_value_factory)  # the DeepReach value's union (Stage 2)
 register_value_factory("braking-extended", braking_extension_factory)
-register_value_factory("learned-extension", learned_extension_factory)
 
 verify_app = typer.Typer(help="Verify learned safety value functions (scenario-based).", no_args_is_help=True)
 app.add_typer(verify_app, name="verify")

@@ -452,6 +452,6 @@ def braking_extension_factory(scenario: KukaScenario, robot: KukaIiwa) -> Brakin
 
 
 def learned_extension_factory(scenario: KukaScenario, robot: KukaIiwa) -> BrakingExtensionValueFunction:
-    """The study's factory for ``--value learned-extension``: the learned field and its verified offset."""
+    """The study's factory for ``--value learned``: the learned relaxation field and its verified offset."""
     return BrakingExtensionValueFunction.load(scenario, robot, learned=True)
 

@@ -167,7 +167,7 @@ class LearnedValueFunction:
 
 
 def learned_value_factory(scenario: KukaScenario, robot: KukaIiwa):
-    """The study's factory for ``--value learned``: the shipped, verified checkpoint.
+    """The study's factory for ``--value learned-union``: the shipped, verified checkpoint.
 
     A checkpoint verified in the union mode gives the union with the braking set
     (:class:`~svmpc.safety.learned.union_value_function.BrakingUnionValueFunction`),
