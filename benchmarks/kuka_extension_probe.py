@@ -26,8 +26,8 @@ plan-then-brake call (JAX compilation) and single-state replans, then counts, ov
 trials of SV-MPC with the extension, the plans prepared in the background while the last MPC plan's
 tail is applied, those solved on the spot, and their solve times against the tail's duration.
 
-``--terminal-states [--trials 100] [--rollouts 800]`` runs SV-MPC with the braking extension on the
-study's states, collects the terminal states of its accepted plans that lie in the extension E_c, and
+``--terminal-states [--extension braking-extended|learned] [--trials 100] [--rollouts 800]`` runs SV-MPC with an extension on the
+study's states, collects the terminal states of its accepted plans that lie in the extension, and
 rolls up to ``--rollouts`` of them out with plan-then-brake on the plant: the failure rate on the
 distribution SV-MPC actually produces, against the verified bound for uniform states of E_c.
 
@@ -72,6 +72,8 @@ def main() -> None:
     parser.add_argument("--plan-policy", action="store_true")
     parser.add_argument("--plan-timing", action="store_true")
     parser.add_argument("--terminal-states", action="store_true")
+    parser.add_argument("--extension", choices=("braking-extended", "learned"), default="braking-extended",
+                        help="--terminal-states: the constant relaxation or the learned field")
     args = parser.parse_args()
     if args.terminal_states:
         terminal_states_in_the_extension(args)
@@ -232,17 +234,18 @@ def plan_timing(args: argparse.Namespace) -> None:
 
 
 def terminal_states_in_the_extension(args: argparse.Namespace) -> None:
-    """Is the extension's guarantee (uniform states of E_c) representative of where SV-MPC's plans end?"""
+    """Is the extension's guarantee (uniform states of E) representative of where SV-MPC's plans end?"""
     from svmpc.control.arm_controllers import arm_settings, braking_value_function
     from svmpc.control.step_record import ControlSource
     from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec
     from svmpc.safety.learned.braking_extension import BatchBrakingValue, BrakingExtensionValueFunction, \
-        rollout_plan_then_brake
+        ExtensionFamily, rollout_plan_then_brake
     from svmpc.safety.learned.plan_policy import PlanValues
     from svmpc.studies.kuka_study import initial_states, run_trial
 
     scenario = load_kuka_scenario()
-    vf = BrakingExtensionValueFunction.load(scenario)
+    learned = args.extension == "learned"
+    vf = BrakingExtensionValueFunction.load(scenario, learned=learned)
     robot, settings = vf.braking.robot, arm_settings(scenario)
     spec = ArmSafetySpec.from_scenario(scenario, robot)
     x0s = initial_states(scenario, robot, braking_value_function(scenario, robot), args.trials)
@@ -253,14 +256,15 @@ def terminal_states_in_the_extension(args: argparse.Namespace) -> None:
             ends.append(controller.planned_states[-1])
 
     for i, x0 in enumerate(x0s):
-        run_trial("sv-mpc-braking-extended", i, x0, scenario, robot, vf, settings, observe)
+        run_trial(f"sv-mpc-{args.extension}", i, x0, scenario, robot, vf, settings, observe)
     ends_x = np.asarray(ends)
     braking = BatchBrakingValue(spec)
-    needed = braking.relaxation_needed(ends_x)
-    in_ext = (needed > 0.0) & (needed <= vf.level)
-    print(f"SV-MPC with the braking extension, {len(x0s)} study trials: {ends_x.shape[0]} accepted plans; "
-          f"their terminal state is in the braking set for {int((needed <= 0.0).sum())}, in the extension E_c for "
-          f"{int(in_ext.sum())}, elsewhere for {int((needed > vf.level).sum())} "
+    family = ExtensionFamily(braking, vf.field.field.c_max if learned else vf.level, vf.field)
+    needed, margin = family.needed_and_margin(ends_x)
+    in_ext = family.member(needed, margin, vf.level)
+    print(f"SV-MPC with the {args.extension} extension, {len(x0s)} study trials: {ends_x.shape[0]} accepted plans; "
+          f"their terminal state is in the braking set for {int((needed <= 0.0).sum())}, in the extension for "
+          f"{int(in_ext.sum())}, elsewhere for {int(((needed > 0.0) & ~in_ext).sum())} "
           f"(the terminal constraint is met to the solver's tolerance)")
     pick = np.flatnonzero(in_ext)
     pick = pick[np.random.default_rng(args.seed).permutation(pick.size)[: args.rollouts]]
@@ -269,13 +273,14 @@ def terminal_states_in_the_extension(args: argparse.Namespace) -> None:
     start = time.perf_counter()
     failed = rollout_plan_then_brake(robot, spec, ends_x[pick], scenario, PlanValues(spec, scenario.task.time_step,
                                                                                   vf.plan_config), braking)
-    r = needed[pick]
+    r, m = needed[pick], margin[pick]
     print(f"{pick.size} of the extension terminal states rolled out with plan-then-brake on the plant "
           f"({time.perf_counter() - start:.0f} s): {int(failed.sum())} failed or never reached the braking set "
-          f"({100 * failed.mean():.2f}%; the verified bound for uniform states of E_c is eps = "
+          f"({100 * failed.mean():.2f}%; the verified bound for uniform states of the extension is eps = "
           f"{vf.record.get('eps_achieved', float('nan')):.4f})")
-    print(f"relaxation they needed: median {1e3 * np.median(r):.1f} mm, p90 {1e3 * np.percentile(r, 90):.1f} mm "
-          f"(c = {1e3 * vf.level:.1f} mm)")
+    print(f"relaxation they needed: median {1e3 * np.median(r):.1f} mm, p90 {1e3 * np.percentile(r, 90):.1f} mm; "
+          f"margin to the extension's edge (level - m): median {1e3 * np.median(vf.level - m):.1f} mm, "
+          f"p10 {1e3 * np.percentile(vf.level - m, 10):.1f} mm")
 
 
 def braking_set_on_the_plant(args: argparse.Namespace) -> None:
