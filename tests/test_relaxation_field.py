@@ -204,3 +204,18 @@ def test_the_shipped_field_and_record_load_for_the_default_scenario(setup) -> No
     assert all(vf.value(x) >= 0.0 > braking.value(x) for x in inside[:5])
     outside = states[needed >= c + 1e-3]
     assert all(vf.value(x) < 0.0 for x in outside[:5])
+
+
+def test_cli_describes_the_field_and_refuses_a_missing_one(tmp_path) -> None:
+    from typer.testing import CliRunner
+
+    from svmpc.cli import learned_commands  # noqa: F401  (registers the commands)
+    from svmpc.cli.app import app
+
+    described = CliRunner().invoke(app, ["value", "kuka-relaxation"])
+    assert described.exit_code == 0 and "params_sha256" in described.output
+    missing = CliRunner().invoke(app, ["verify", "kuka", "--mode", "learned-extension",
+                                       "--field", str(tmp_path / "none.json")])
+    assert missing.exit_code != 0
+    wrong_mode = CliRunner().invoke(app, ["verify", "kuka", "--field", str(tmp_path / "none.json")])
+    assert wrong_mode.exit_code != 0 and "--field is for" in wrong_mode.output

@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import sys
 import time
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Optional
 
@@ -79,7 +80,6 @@ def value_kuka_fine_tune(
     scenario: Optional[Path] = typer.Option(None, "--scenario", help="Scenario TOML (default: the shipped one)."),
 ) -> None:
     """Fine-tune a trained value on the braking-lookahead policy's value labels (then verify it)."""
-    from rich.progress import Progress
 
     from svmpc.config.kuka_scenario import load_kuka_scenario
     from svmpc.safety.learned.checkpoint import base_checkpoint_path, default_checkpoint_path, load_checkpoint, save_checkpoint
@@ -99,14 +99,7 @@ def value_kuka_fine_tune(
     import jax.numpy as jnp
 
     params = [(jnp.asarray(w), jnp.asarray(b)) for w, b in start.params]
-    with Progress() as bar:
-        tasks: dict[str, int] = {}
-
-        def report(name: str, done: int, total: int) -> None:
-            if name not in tasks:
-                tasks[name] = bar.add_task(name, total=total)
-            bar.update(tasks[name], completed=done, total=total)
-
+    with _named_progress_bars() as report:
         pool = build_label_pool(spec, config, loaded.task.time_step, report)
         result = fine_tune(model, params, pool, config, report)
     folder.mkdir(parents=True, exist_ok=True)
@@ -129,8 +122,6 @@ def value_kuka_relaxation(
     scenario: Optional[Path] = typer.Option(None, "--scenario", help="Scenario TOML (default: the shipped one)."),
 ) -> None:
     """Train (--train) or describe the learned relaxation field of the braking value's cylinder term."""
-    from rich.progress import Progress
-
     from svmpc.config.kuka_scenario import load_kuka_scenario
     from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec
     from svmpc.safety.learned.relaxation_field import FIELD_PATH, load_field, save_field
@@ -153,14 +144,7 @@ def value_kuka_relaxation(
     config = RelaxationTrainingConfig(states=states, held_out=held_out, seed=seed, iterations=iterations)
     typer.echo(f"labelling {states} states of E_{config.c_max:g} with the plan-then-brake plan value "
                f"(cached in cache/), then fitting {iterations} steps")
-    with Progress() as bar:
-        tasks: dict[str, int] = {}
-
-        def report(name: str, done: int, total: int) -> None:
-            if name not in tasks:
-                tasks[name] = bar.add_task(name, total=total)
-            bar.update(tasks[name], completed=done, total=total)
-
+    with _named_progress_bars() as report:
         spec = ArmSafetySpec.from_scenario(loaded)
         cached = label_cache_path(loaded, config, LABEL_CACHE_DIR).is_file()
         start = time.perf_counter()
@@ -177,7 +161,8 @@ def value_kuka_relaxation(
     typer.echo("|---|---|---|")
     for rate, count in admitted["field"].items():
         typer.echo(f"| {rate} | {count} | {admitted['constant'][rate]} |")
-    typer.echo(f"saved {path} (verify it with 'svmpc verify kuka --mode learned-extension')")
+    how = "" if out is None else f" --field {path}"
+    typer.echo(f"saved {path} (verify it with 'svmpc verify kuka --mode learned-extension{how}')")
 
 
 @verify_app.command("kuka")
@@ -189,6 +174,7 @@ def verify_kuka(
     scenario: Optional[Path] = typer.Option(None, "--scenario", help="Scenario TOML (default: the shipped one)."),
     volume_samples: int = typer.Option(50_000, "--volume-samples", min=1000, help="Monte Carlo samples of the safe-set volumes."),
     range_guard: float = typer.Option(0.0, "--range-guard", min=0.0, help="Alone mode: brake a joint whose range value is within this of V (0: pure bang-bang)."),
+    field: Optional[Path] = typer.Option(None, "--field", help="learned-extension mode: the relaxation field file (default: the shipped one; another's record is written beside it)."),
     mode: str = typer.Option("union", "--mode", help="union: verify the learned extension of the braking set (lookahead policy); alone: verify {V >= delta} by itself (bang-bang policy); braking-extension: verify the relaxation c of the braking value's cylinder term (plan-then-brake policy, no weights); learned-extension: verify the offset of the learned relaxation field (svmpc value kuka-relaxation)."),
 ) -> None:
     """Find the level delta with P(failure) <= eps at confidence 1 - beta; save it beside the weights."""
@@ -196,13 +182,32 @@ def verify_kuka(
 
     if mode not in ("union", "alone", "braking-extension", "learned-extension"):
         raise typer.BadParameter(f"--mode must be 'union', 'alone', 'braking-extension' or 'learned-extension', got '{mode}'")
+    if field is not None and mode != "learned-extension":
+        raise typer.BadParameter("--field is for --mode learned-extension")
     loaded = load_kuka_scenario(scenario)
     if mode in ("braking-extension", "learned-extension"):
-        _verify_braking_extension(loaded, eps, beta, seed, volume_samples, learned=mode == "learned-extension")
+        _verify_braking_extension(loaded, eps, beta, seed, volume_samples, learned=mode == "learned-extension",
+                                  field_path=field)
     elif mode == "union":
         _verify_union(loaded, eps, beta, seed, checkpoint, volume_samples)
     else:
         _verify_alone(loaded, eps, beta, seed, checkpoint, volume_samples, range_guard)
+
+
+@contextmanager
+def _named_progress_bars():
+    """A report(name, done, total) callback drawing one rich progress bar per name."""
+    from rich.progress import Progress
+
+    with Progress() as bar:
+        tasks: dict[str, int] = {}
+
+        def report(name: str, done: int, total: int) -> None:
+            if name not in tasks:
+                tasks[name] = bar.add_task(name, total=total)
+            bar.update(tasks[name], completed=done, total=total)
+
+        yield report
 
 
 def _with_rollout_bar(steps: int, run):
@@ -215,19 +220,22 @@ def _with_rollout_bar(steps: int, run):
 
 
 def _verify_braking_extension(loaded, eps: float, beta: float, seed: int, volume_samples: int,
-                              learned: bool = False) -> None:
+                              learned: bool = False, field_path: Optional[Path] = None) -> None:
     from svmpc.errors import ConvergenceError
     from svmpc.safety.learned.braking_extension import save_extension_verification, verify_braking_extension
     from svmpc.safety.learned.relaxation_field import load_field
     from svmpc.safety.learned.verification import required_samples
 
-    field = load_field(loaded)[0] if learned else None
+    from svmpc.safety.learned.relaxation_field import FIELD_PATH
+
+    field = load_field(loaded, field_path or FIELD_PATH)[0] if learned else None
+    record_path = None if field_path is None else field_path.with_suffix(".verification.json")
     typer.echo(f"N = {required_samples(eps, beta)} samples per set (eps={eps:g}, beta={beta:g}), "
                f"horizon {loaded.task.steps} steps, plan-then-brake policy"
                + (f", learned relaxation field {field.params_sha256()[:12]}" if learned else ""))
     result = _with_rollout_bar(loaded.task.steps, lambda report: verify_braking_extension(
         loaded, eps=eps, beta=beta, seed=seed, volume_samples=volume_samples, progress=report, field=field))
-    path = save_extension_verification(result, loaded, _command_line(), field=field)
+    path = save_extension_verification(result, loaded, _command_line(), record_path, field=field)
     vol = result.volume
     widest = ("E_0.03 (braking path short of clearing the cylinder by <= 3 cm)" if not learned else
               "{r <= c_theta + 1 cm} (braking path short of clearing the cylinder by at most the field + 1 cm)")
