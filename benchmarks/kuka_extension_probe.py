@@ -266,6 +266,10 @@ def terminal_states_in_the_extension(args: argparse.Namespace) -> None:
           f"their terminal state is in the braking set for {int((needed <= 0.0).sum())}, in the extension for "
           f"{int(in_ext.sum())}, elsewhere for {int(((needed > 0.0) & ~in_ext).sum())} "
           f"(the terminal constraint is met to the solver's tolerance)")
+    relaxation = np.clip(needed - margin + vf.level, 0.0, family.c_max)  # c(x) + level, clipped: what V relaxes by
+    print(f"relaxation of the cylinder term at the terminal states: median {1e3 * np.median(relaxation):.1f} mm, "
+          f"p10 {1e3 * np.percentile(relaxation, 10):.1f} mm, p90 {1e3 * np.percentile(relaxation, 90):.1f} mm; "
+          f"above the MPC's 10 mm terminal margin at {100 * (relaxation > 0.01).mean():.1f}% of them")
     pick = np.flatnonzero(in_ext)
     pick = pick[np.random.default_rng(args.seed).permutation(pick.size)[: args.rollouts]]
     if not pick.size:
