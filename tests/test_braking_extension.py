@@ -10,35 +10,25 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from svmpc.config.kuka_scenario import load_kuka_scenario
 from svmpc.errors import ArtifactError
-from svmpc.safety.braking_value import BrakingValueFunction
-from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec, braking_value, failure_value
+from svmpc.safety.learned.arm_hj_residual import braking_value, failure_value
 from svmpc.safety.learned.braking_extension import (
-    BatchBrakingValue,
     BrakingExtensionValueFunction,
     load_extension_record,
     rollout_plan_then_brake,
-    sample_extension,
     save_extension_verification,
     verify_braking_extension,
 )
 from svmpc.safety.learned.plan_policy import PlanConfig, PlanValues, plan_margins
 from svmpc.safety.value_function import SafetyValueFunction
-from svmpc.systems.kuka_iiwa import KukaIiwa
+from arm_extension_setup import arm_extension_setup
 
 SMALL_PLAN = PlanConfig(horizon=10, iterations=60)
 
 
 @pytest.fixture(scope="module")
 def setup():
-    scenario = load_kuka_scenario()
-    robot = KukaIiwa(scenario.arm.tool_offset)
-    spec = ArmSafetySpec.from_scenario(scenario, robot)
-    braking = BrakingValueFunction.from_scenario(scenario, robot)
-    batch = BatchBrakingValue(spec)
-    states, needed = sample_extension(batch, spec, 0.02, 24, np.random.default_rng(3))
-    return scenario, robot, spec, braking, batch, states, needed
+    return arm_extension_setup(0.02, 24, 3)
 
 
 def test_relaxation_zero_is_the_braking_value(setup) -> None:

@@ -9,12 +9,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from svmpc.config.kuka_scenario import load_kuka_scenario
 from svmpc.errors import ArtifactError
-from svmpc.safety.braking_value import BrakingValueFunction
-from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec, braking_path_features, braking_terms
+from svmpc.safety.learned.arm_hj_residual import braking_path_features, braking_terms
 from svmpc.safety.learned.braking_extension import (
-    BatchBrakingValue,
     BrakingExtensionValueFunction,
     ExtensionFamily,
     FieldRelaxation,
@@ -33,7 +30,7 @@ from svmpc.safety.learned.relaxation_training import (
     relaxation_labels,
     train_field,
 )
-from svmpc.systems.kuka_iiwa import KukaIiwa
+from arm_extension_setup import arm_extension_setup
 
 SMALL_PLAN = PlanConfig(horizon=10, iterations=60)
 
@@ -48,13 +45,7 @@ def random_field(seed: int = 0, c_max: float = 0.06) -> RelaxationField:
 
 @pytest.fixture(scope="module")
 def setup():
-    scenario = load_kuka_scenario()
-    robot = KukaIiwa(scenario.arm.tool_offset)
-    spec = ArmSafetySpec.from_scenario(scenario, robot)
-    braking = BrakingValueFunction.from_scenario(scenario, robot)
-    batch = BatchBrakingValue(spec)
-    states, needed = sample_extension(batch, spec, 0.03, 32, np.random.default_rng(5))
-    return scenario, robot, spec, braking, batch, states, needed
+    return arm_extension_setup(0.03, 32, 5)
 
 
 def test_features_start_with_the_braking_terms(setup) -> None:

@@ -223,10 +223,8 @@ def _verify_braking_extension(loaded, eps: float, beta: float, seed: int, volume
                               learned: bool = False, field_path: Optional[Path] = None) -> None:
     from svmpc.errors import ConvergenceError
     from svmpc.safety.learned.braking_extension import save_extension_verification, verify_braking_extension
-    from svmpc.safety.learned.relaxation_field import load_field
+    from svmpc.safety.learned.relaxation_field import FIELD_PATH, load_field
     from svmpc.safety.learned.verification import required_samples
-
-    from svmpc.safety.learned.relaxation_field import FIELD_PATH
 
     field = load_field(loaded, field_path or FIELD_PATH)[0] if learned else None
     record_path = None if field_path is None else field_path.with_suffix(".verification.json")

@@ -92,7 +92,6 @@ class BrakingValueFunction:
                 raise ConfigError("braking value: cylinder_relaxation must be finite and >= 0")
             zero = np.zeros(NX)
             self._relaxation = lambda _x: (c, zero)
-        self.cylinder_relaxation = cylinder_relaxation
 
     @classmethod
     def from_scenario(cls, scenario: "KukaScenario", robot: KukaIiwa | None = None) -> "BrakingValueFunction":

@@ -155,8 +155,14 @@ def braking_terms(spec: ArmSafetySpec, x: jnp.ndarray,
     the inter-sample bound (:func:`braking_value` is the min of the first two parts);
     the distance now is the path's first sample (t = 0).
     """
-    v = x[NQ:]
     _, distances, _, _, q_stop = _braking_path(spec, x, sample_dt)
+    return _terms_of_path(spec, x, distances, q_stop, sample_dt)
+
+
+def _terms_of_path(spec: ArmSafetySpec, x: jnp.ndarray, distances: jnp.ndarray, q_stop: jnp.ndarray,
+                   sample_dt: float) -> tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray]:
+    """:func:`braking_terms` from an already sampled braking path."""
+    v = x[NQ:]
     slack = 0.5 * sample_dt * jnp.dot(jnp.asarray(spec.reach_radii, x.dtype), jnp.abs(v))
     margins = jnp.concatenate([
         q_stop - jnp.asarray(spec.q_lower, x.dtype),
@@ -182,8 +188,8 @@ def braking_path_features(spec: ArmSafetySpec, x: jnp.ndarray, sample_dt: float 
     effector sideways).  Inputs of the learned relaxation field.
     """
     q, v = x[:NQ], x[NQ:]
-    cylinder, others, now = braking_terms(spec, x, sample_dt)
-    times, distances, points, horizon, _ = _braking_path(spec, x, sample_dt)
+    times, distances, points, horizon, q_stop = _braking_path(spec, x, sample_dt)
+    cylinder, others, now = _terms_of_path(spec, x, distances, q_stop, sample_dt)
     k = jnp.argmin(distances)
     jac = jax.jacfwd(lambda qq: ee_position(spec.chain, qq))(q)
     velocity = jac @ v

@@ -48,6 +48,7 @@ from svmpc.safety.learned.plan_policy import PlanConfig, PlanThenBrakePolicy, Pl
 from svmpc.safety.learned.relaxation_field import FieldEvaluator, RelaxationField, load_field
 from svmpc.safety.learned.verification import (
     calibrate_level,
+    describe_extension_record,
     required_samples,
     rollout_policy,
     run_test_rounds,
@@ -404,14 +405,10 @@ class BrakingExtensionValueFunction:
         if not r:
             return f"braking set with its cylinder clearance relaxed by {self.level:.4g} m (not from a verification record)"
         if r.get("level") is None:
-            return f"braking set only: no extension verified (eps {r['eps']:g}, beta {r['beta']:g}); {r.get('note', '')}"
-        vol = r.get("volume", {})
+            return describe_extension_record(r, "level", "")
         what = (f"extension E_c, c = {r['level']:.4f} m" if self.field is None else
                 f"learned extension (relaxation field c_theta {r['level']:+.4f} m)")
-        return (f"braking set + verified {what} (plan-then-brake): {r['violations']} "
-                f"failures in N = {r['samples']}, eps = {r['eps_achieved']:.4f} at confidence {r['confidence']:.6f}; "
-                f"extension {100 * vol.get('extension_fraction', float('nan')):.2f}% of the state box, "
-                f"union / braking volume {vol.get('ratio_union_to_braking', float('nan')):.4f}")
+        return describe_extension_record(r, "level", what + " (plan-then-brake)")
 
     def value(self, state: np.ndarray) -> float:
         """V_c(x)."""

@@ -97,14 +97,17 @@ def plan_value(spec: ArmSafetySpec, x0: jnp.ndarray, dt: float, config: PlanConf
 
     init = (w0, optimiser.init(w0), hard_worst(w0), w0)
     (_, _, best, best_w), _ = jax.lax.scan(body, init, None, length=config.iterations)
-    value = jnp.maximum(braking_value(spec, x0), jnp.minimum(failure_value(spec, x0), best))
-    return value, accelerations(best_w)
+    return _achieved_value(spec, x0, best), accelerations(best_w)
+
+
+def _achieved_value(spec: ArmSafetySpec, x0: jnp.ndarray, worst_margin: jnp.ndarray) -> jnp.ndarray:
+    """y_h of a plan whose worst margin (l along it, V_b at its end) is ``worst_margin``."""
+    return jnp.maximum(braking_value(spec, x0), jnp.minimum(failure_value(spec, x0), worst_margin))
 
 
 def plan_replay_value(spec: ArmSafetySpec, x0: jnp.ndarray, accelerations: jnp.ndarray, dt: float) -> jnp.ndarray:
     """The y_h that following ``accelerations`` from x0 achieves (as :func:`plan_value` reports for its own plan)."""
-    worst = jnp.min(plan_margins(spec, x0, accelerations, dt))
-    return jnp.maximum(braking_value(spec, x0), jnp.minimum(failure_value(spec, x0), worst))
+    return _achieved_value(spec, x0, jnp.min(plan_margins(spec, x0, accelerations, dt)))
 
 
 class PlanValues:

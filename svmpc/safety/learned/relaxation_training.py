@@ -16,6 +16,7 @@ whether learning adds anything to the verified extension.
 
 from __future__ import annotations
 
+import io
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -26,6 +27,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from svmpc.atomic_files import write_bytes_atomic
 from svmpc.config.kuka_scenario import KukaScenario
 from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec, braking_path_features
 from svmpc.safety.learned.braking_extension import BatchBrakingValue, sample_extension
@@ -98,9 +100,6 @@ def relaxation_labels(scenario: KukaScenario, spec: ArmSafetySpec, config: Relax
     labels = RelaxationLabels(x, np.concatenate(rs), np.concatenate(ys),
                               padded_map(features, x.astype(np.float32)))
     if path is not None:
-        from svmpc.atomic_files import write_bytes_atomic
-        import io
-
         buffer = io.BytesIO()
         np.savez(buffer, states=labels.states, needed=labels.needed, plan_value=labels.plan_value,
                  features=labels.features)

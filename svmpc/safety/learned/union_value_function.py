@@ -32,6 +32,7 @@ from svmpc.safety.braking_value import BrakingValueFunction
 from svmpc.safety.learned.checkpoint import Checkpoint, default_checkpoint_path, load_checkpoint
 from svmpc.safety.learned.learned_value_function import LearnedValueFunction
 from svmpc.safety.learned.lookahead_policy import LookaheadPolicy
+from svmpc.safety.learned.verification import describe_extension_record
 from svmpc.systems.kuka_iiwa import NQ, NX, KukaIiwa
 
 UNION_MODE = "braking-union"
@@ -79,14 +80,8 @@ class BrakingUnionValueFunction:
         record = self.learned.checkpoint.verification or {}
         if record.get("mode") != UNION_MODE:
             return f"union with delta = {self.delta:.4g} (not from a verification record)"
-        vol = record.get("volume", {})
-        if record.get("delta") is None:
-            return ("braking set only: no extension verified "
-                    f"(eps {record['eps']:g}, beta {record['beta']:g}); {record.get('note', '')}")
-        return (f"braking set + verified extension {{V >= {record['delta']:.4f}}}: {record['violations']} failures "
-                f"in N = {record['samples']}, eps = {record['eps_achieved']:.4f} at confidence {record['confidence']:.6f}; "
-                f"extension {100 * vol.get('extension_fraction', float('nan')):.2f}% of the state box, "
-                f"union / braking volume {vol.get('ratio_union_to_braking', float('nan')):.4f}")
+        what = "" if record.get("delta") is None else f"extension {{V >= {record['delta']:.4f}}}"
+        return describe_extension_record(record, "delta", what)
 
     # -- the protocol -----------------------------------------------------------
     def value(self, state: np.ndarray) -> float:

@@ -397,6 +397,18 @@ VERIFICATION_STREAM = 0x5AFE  # verification draws: never the stream the fine-tu
 VOLUME_STREAM = 0xB0C5
 
 
+def describe_extension_record(record: dict[str, Any], level_key: str, what: str) -> str:
+    """One line on a verification record of an extension of the braking set (``what``: the extension, named)."""
+    if record.get(level_key) is None:
+        return ("braking set only: no extension verified "
+                f"(eps {record['eps']:g}, beta {record['beta']:g}); {record.get('note', '')}")
+    vol = record.get("volume", {})
+    return (f"braking set + verified {what}: {record['violations']} failures "
+            f"in N = {record['samples']}, eps = {record['eps_achieved']:.4f} at confidence {record['confidence']:.6f}; "
+            f"extension {100 * vol.get('extension_fraction', float('nan')):.2f}% of the state box, "
+            f"union / braking volume {vol.get('ratio_union_to_braking', float('nan')):.4f}")
+
+
 def verification_rng(seed: int, stream: int = VERIFICATION_STREAM) -> np.random.Generator:
     """A generator independent of ``np.random.default_rng(seed)`` (which the fine-tuning's label pool uses).
 
