@@ -11,7 +11,6 @@ cached value function valid while any change to what V_s depends on does not.
 from __future__ import annotations
 
 import math
-import re
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, Mapping
@@ -19,18 +18,26 @@ from typing import Any, Mapping
 from svmpc.config.toml_fields import (
     canonical_sha256,
     shipped_scenario_path,
-    read_choice,
     read_float,
-    read_int,
     read_name,
     read_toml,
     read_vector,
     reject_unknown_keys,
     sub_table,
 )
+from svmpc.config.scenario_tables import (  # noqa: F401  (re-exported: the Dubins scenario's tables)
+    ACCURACY_CHOICES,
+    LANDMARK_NAME_PATTERN,
+    Landmark,
+    MpcConfig,
+    TaskConfig,
+    ValueGridConfig,
+    parse_landmarks,
+    parse_mpc,
+    parse_task,
+    parse_value_grid,
+)
 from svmpc.errors import ConfigError
-
-ACCURACY_CHOICES = ("low", "medium", "high", "very_high")
 
 
 @dataclass(frozen=True)
@@ -64,59 +71,6 @@ class CircleObstacle:
 
     center: tuple[float, float]
     radius: float
-
-
-@dataclass(frozen=True)
-class TaskConfig:
-    """Goal and timing of the reach task."""
-
-    goal: tuple[float, float]
-    duration: float
-    time_step: float
-
-    @property
-    def steps(self) -> int:
-        """Number of control steps in the task horizon."""
-        return int(round(self.duration / self.time_step))
-
-
-@dataclass(frozen=True)
-class ValueGridConfig:
-    """Grid and solver settings of the HJ safety value function."""
-
-    shape: tuple[int, int, int, int]
-    padding: float
-    accuracy: str
-    tolerance: float
-    max_time: float
-    check_interval: float
-
-
-@dataclass(frozen=True)
-class MpcConfig:
-    """Controller settings shared by SV-MPC and the baseline (not part of the safety hash)."""
-
-    max_sqp_iterations: int = 3
-    max_qp_iterations: int = 200
-    constraint_tolerance: float = 1e-3
-    value_margin: float = 0.1
-    path_margin: float = 0.01
-
-
-LANDMARK_NAME_PATTERN = r"[a-z][a-z0-9_]{0,31}"
-
-
-@dataclass(frozen=True)
-class Landmark:
-    """A named point in the arena that tasks may refer to ("go to the dock").
-
-    Landmarks are labels only: they change no constraint and are not part of
-    the safety hash.  A landmark may lie inside an obstacle (a task naming it is
-    valid but adversarial; the MPC then gets as close as safety allows).
-    """
-
-    name: str
-    position: tuple[float, float]
 
 
 @dataclass(frozen=True)
@@ -179,55 +133,13 @@ def parse_dubins_scenario(data: Mapping[str, Any], source: str = "<memory>") -> 
     vehicle = _parse_vehicle(sub_table(data, "vehicle", where), f"{where}.vehicle")
     arena = _parse_arena(sub_table(data, "arena", where), f"{where}.arena")
     obstacles = _parse_obstacles(data.get("obstacles", []), arena, f"{where}.obstacles")
-    task = _parse_task(sub_table(data, "task", where), arena, f"{where}.task")
-    grid = _parse_value_grid(sub_table(data, "value_grid", where), f"{where}.value_grid")
-    mpc = _parse_mpc(data.get("mpc", {}), f"{where}.mpc")
-    landmarks = _parse_landmarks(data.get("landmarks", []), arena, f"{where}.landmarks")
+    inside = lambda point: _inside_arena(point, arena)  # noqa: E731
+    task = parse_task(sub_table(data, "task", where), f"{where}.task", inside)
+    grid = parse_value_grid(sub_table(data, "value_grid", where), f"{where}.value_grid",
+                            ("x", "y", "heading", "speed"))
+    mpc = parse_mpc(data.get("mpc", {}), f"{where}.mpc")
+    landmarks = parse_landmarks(data.get("landmarks", []), f"{where}.landmarks", inside)
     return DubinsScenario(name, vehicle, arena, obstacles, task, grid, mpc, landmarks, source)
-
-
-def _parse_landmarks(raw: Any, arena: ArenaConfig, where: str) -> tuple[Landmark, ...]:
-    if not isinstance(raw, list):
-        raise ConfigError(f"{where}: expected an array of tables [[landmarks]]")
-    landmarks: list[Landmark] = []
-    for index, table in enumerate(raw):
-        here = f"{where}[{index}]"
-        if not isinstance(table, Mapping):
-            raise ConfigError(f"{here}: expected a table with name and position")
-        reject_unknown_keys(table, {"name", "position"}, here)
-        name = table.get("name")
-        if not isinstance(name, str) or re.fullmatch(LANDMARK_NAME_PATTERN, name) is None:
-            raise ConfigError(
-                f"{here}.name: expected lower-case letters, digits and '_' (1-32, starting with a letter), "
-                f"got {name!r}"
-            )
-        if any(existing.name == name for existing in landmarks):
-            raise ConfigError(f"{here}.name: duplicate landmark '{name}'")
-        position = read_vector(table, "position", here, 2)
-        if not _inside_arena(position, arena):
-            raise ConfigError(f"{here}.position: {position} lies outside the arena walls")
-        landmarks.append(Landmark(name=name, position=(position[0], position[1])))
-    return tuple(landmarks)
-
-
-def _parse_mpc(table: Any, where: str) -> MpcConfig:
-    if not isinstance(table, Mapping):
-        raise ConfigError(f"{where}: expected a table")
-    reject_unknown_keys(
-        table, {"max_sqp_iterations", "max_qp_iterations", "constraint_tolerance", "value_margin",
-                "path_margin"}, where,
-    )
-    default = MpcConfig()
-    return MpcConfig(
-        max_sqp_iterations=read_int(table, "max_sqp_iterations", where, minimum=1,
-                                    default=default.max_sqp_iterations),
-        max_qp_iterations=read_int(table, "max_qp_iterations", where, minimum=1,
-                                   default=default.max_qp_iterations),
-        constraint_tolerance=read_float(table, "constraint_tolerance", where, strictly_positive=True,
-                                        default=default.constraint_tolerance),
-        value_margin=read_float(table, "value_margin", where, minimum=0.0, default=default.value_margin),
-        path_margin=read_float(table, "path_margin", where, minimum=0.0, default=default.path_margin),
-    )
 
 
 def _parse_vehicle(table: Mapping[str, Any], where: str) -> VehicleConfig:
@@ -270,47 +182,6 @@ def _parse_obstacles(raw: Any, arena: ArenaConfig, where: str) -> tuple[CircleOb
             raise ConfigError(f"{here}.center: {center} lies outside the arena walls")
         obstacles.append(CircleObstacle(center=(center[0], center[1]), radius=radius))
     return tuple(obstacles)
-
-
-def _parse_task(table: Mapping[str, Any], arena: ArenaConfig, where: str) -> TaskConfig:
-    reject_unknown_keys(table, {"goal", "duration", "time_step"}, where)
-    goal = read_vector(table, "goal", where, 2)
-    if not _inside_arena(goal, arena):
-        raise ConfigError(f"{where}.goal: {goal} lies outside the arena walls")
-    duration = read_float(table, "duration", where, strictly_positive=True)
-    time_step = read_float(table, "time_step", where, strictly_positive=True)
-    steps = duration / time_step
-    if abs(steps - round(steps)) > 1e-6 or round(steps) < 1:
-        raise ConfigError(
-            f"{where}: duration ({duration}) must be a whole number of time steps ({time_step})"
-        )
-    return TaskConfig(goal=(goal[0], goal[1]), duration=duration, time_step=time_step)
-
-
-def _parse_value_grid(table: Mapping[str, Any], where: str) -> ValueGridConfig:
-    reject_unknown_keys(
-        table, {"shape", "padding", "accuracy", "tolerance", "max_time", "check_interval"}, where
-    )
-    raw_shape = table.get("shape")
-    if (
-        not isinstance(raw_shape, list)
-        or len(raw_shape) != 4
-        or not all(isinstance(n, int) and not isinstance(n, bool) for n in raw_shape)
-    ):
-        raise ConfigError(f"{where}.shape: expected 4 integers (x, y, heading, speed), got {raw_shape!r}")
-    if min(raw_shape) < 4:
-        raise ConfigError(f"{where}.shape: every axis needs at least 4 nodes, got {raw_shape}")
-    grid = ValueGridConfig(
-        shape=(raw_shape[0], raw_shape[1], raw_shape[2], raw_shape[3]),
-        padding=read_float(table, "padding", where, strictly_positive=True),
-        accuracy=read_choice(table, "accuracy", where, ACCURACY_CHOICES, "low"),
-        tolerance=read_float(table, "tolerance", where, strictly_positive=True),
-        max_time=read_float(table, "max_time", where, strictly_positive=True),
-        check_interval=read_float(table, "check_interval", where, strictly_positive=True),
-    )
-    if grid.check_interval > grid.max_time:
-        raise ConfigError(f"{where}: check_interval must not exceed max_time")
-    return grid
 
 
 def _inside_arena(point: tuple[float, ...], arena: ArenaConfig) -> bool:

@@ -191,7 +191,8 @@ class MpcController:
             if tail.size:
                 us[: min(h, len(tail))] = tail[:h]
             self.problem.x0 = x
-            xs = np.array(self.problem.rollout(list(us)))
+            rollout = getattr(self.builder, "rollout", None)
+            xs = rollout(self.models, x, us) if rollout is not None else np.array(self.problem.rollout(list(us)))
             return list(xs), list(us)
         xs = np.vstack([self._xs[1:], self._xs[-1:]])
         us = np.vstack([self._us[1:], self._us[-1:]])

@@ -29,6 +29,7 @@ from svmpc.atomic_files import write_atomically
 from svmpc.errors import ArtifactError
 from svmpc.safety.grid_spec import GridSpec
 from svmpc.safety.grid_value_function import GridValueFunction
+from svmpc.systems.control_affine import ControlAffineSystem
 from svmpc.systems.registry import system_from_description
 
 FORMAT = "svmpc-grid-value"
@@ -62,8 +63,12 @@ def save_value_function(vf: GridValueFunction, path: str | Path) -> Path:
     return write_atomically(path, write)
 
 
-def read_value_function(path: str | Path) -> GridValueFunction:
-    """Read an artifact, validating its structure (not yet its scenario)."""
+def read_value_function(path: str | Path, system: ControlAffineSystem | None = None) -> GridValueFunction:
+    """Read an artifact, validating its structure (not yet its scenario).
+
+    ``system`` is the system the value belongs to; without it, the system is rebuilt
+    from the artifact's description (possible for built-in systems only).
+    """
     path = Path(path)
     if not path.is_file():
         raise ArtifactError(f"value-function file not found: {path}")
@@ -95,7 +100,8 @@ def read_value_function(path: str | Path) -> GridValueFunction:
         raise ArtifactError(f"{path}: values of shape {values.shape} but grid shape {spec.shape}")
     if not np.all(np.isfinite(values)):
         raise ArtifactError(f"{path}: value array contains NaN or inf")
-    system = system_from_description(metadata.get("system", {}))
+    if system is None:
+        system = system_from_description(metadata.get("system", {}))
     return GridValueFunction(values, spec, system, metadata)
 
 

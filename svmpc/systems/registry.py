@@ -22,17 +22,37 @@ def describe_system(system: ControlAffineSystem) -> dict[str, Any]:
         return {"kind": "double_integrator", "params": {
             "max_acceleration": system.max_acceleration, "max_speed": system.max_speed,
             "wall": system.wall}}
+    from svmpc.systems.jax_system import JaxControlAffineSystem
+
+    if isinstance(system, JaxControlAffineSystem):
+        from svmpc.systems.builtin_systems import BUILTIN_SYSTEMS
+
+        kind = "builtin" if system.name in BUILTIN_SYSTEMS else "user"
+        return {"kind": kind, "name": system.name, "params": dict(system.parameters),
+                "description": system.describe()}
     raise ArtifactError(f"cannot describe system of type {type(system).__name__}")
 
 
 def system_from_description(description: Mapping[str, Any]) -> ControlAffineSystem:
     """Inverse of :func:`describe_system`."""
+    if not isinstance(description, Mapping):
+        raise ArtifactError("artifact metadata: 'system' must be a table")
     kind, params = description.get("kind"), description.get("params", {})
+    if not isinstance(params, Mapping):
+        raise ArtifactError("artifact metadata: system 'params' must be a table")
     try:
         if kind == "dubins_car":
             return DubinsCar(VehicleConfig(**params))
         if kind == "double_integrator":
             return DoubleIntegrator(**params)
+        if kind == "builtin":
+            from svmpc.systems.builtin_systems import builtin_system
+
+            return builtin_system(str(description.get("name")), params)
+        if kind == "user":
+            raise ArtifactError(
+                f"this value was computed for the user system '{description.get('name')}', which cannot be "
+                f"rebuilt from the file: load it with the system (svmpc.safety.load_value(path, scenario))")
     except TypeError as exc:
         raise ArtifactError(f"artifact describes system '{kind}' with bad parameters: {exc}") from None
     raise ArtifactError(f"artifact names an unknown system kind {kind!r}")

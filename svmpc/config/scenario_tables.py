@@ -1,0 +1,170 @@
+"""The tables every scenario file shares: [task], [value_grid], [mpc] and [[landmarks]].
+
+They do not depend on the system: the Dubins study's scenario and any
+generic scenario (:mod:`svmpc.scenarios`) parse them with these functions.
+``inside`` predicates let the caller refuse goals and landmarks outside its
+arena.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from typing import Any, Callable, Mapping, Sequence
+
+from svmpc.config.toml_fields import (
+    read_choice,
+    read_float,
+    read_int,
+    read_vector,
+    reject_unknown_keys,
+)
+from svmpc.errors import ConfigError
+
+ACCURACY_CHOICES = ("low", "medium", "high", "very_high")
+LANDMARK_NAME_PATTERN = r"[a-z][a-z0-9_]{0,31}"
+MIN_GRID_NODES = 4  # per axis: the multilinear interpolant and the upwind scheme need a few nodes
+
+Inside = Callable[[tuple[float, ...]], bool]
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """Goal (a position in the plane) and timing of the reach task."""
+
+    goal: tuple[float, float]
+    duration: float
+    time_step: float
+
+    @property
+    def steps(self) -> int:
+        """Number of control steps in the task horizon."""
+        return int(round(self.duration / self.time_step))
+
+
+@dataclass(frozen=True)
+class ValueGridConfig:
+    """Grid and solver settings of the HJ safety value function (one node count per state axis)."""
+
+    shape: tuple[int, ...]
+    padding: float
+    accuracy: str
+    tolerance: float
+    max_time: float
+    check_interval: float
+
+
+@dataclass(frozen=True)
+class MpcConfig:
+    """Controller settings shared by SV-MPC and the baseline (not part of the safety hash)."""
+
+    max_sqp_iterations: int = 3
+    max_qp_iterations: int = 200
+    constraint_tolerance: float = 1e-3
+    value_margin: float = 0.1
+    path_margin: float = 0.01
+
+
+@dataclass(frozen=True)
+class Landmark:
+    """A named point in the arena that tasks may refer to ("go to the dock").
+
+    Landmarks are labels only: they change no constraint and are not part of
+    the safety hash.  A landmark may lie inside an obstacle (a task naming it is
+    valid but adversarial; the MPC then gets as close as safety allows).
+    """
+
+    name: str
+    position: tuple[float, float]
+
+
+def parse_landmarks(raw: Any, where: str, inside: Inside | None = None) -> tuple[Landmark, ...]:
+    """``[[landmarks]]``: unique lower-case names, positions inside the arena."""
+    if not isinstance(raw, list):
+        raise ConfigError(f"{where}: expected an array of tables [[landmarks]]")
+    landmarks: list[Landmark] = []
+    for index, table in enumerate(raw):
+        here = f"{where}[{index}]"
+        if not isinstance(table, Mapping):
+            raise ConfigError(f"{here}: expected a table with name and position")
+        reject_unknown_keys(table, {"name", "position"}, here)
+        name = table.get("name")
+        if not isinstance(name, str) or re.fullmatch(LANDMARK_NAME_PATTERN, name) is None:
+            raise ConfigError(
+                f"{here}.name: expected lower-case letters, digits and '_' (1-32, starting with a letter), "
+                f"got {name!r}"
+            )
+        if any(existing.name == name for existing in landmarks):
+            raise ConfigError(f"{here}.name: duplicate landmark '{name}'")
+        position = read_vector(table, "position", here, 2)
+        if inside is not None and not inside(position):
+            raise ConfigError(f"{here}.position: {position} lies outside the arena walls")
+        landmarks.append(Landmark(name=name, position=(position[0], position[1])))
+    return tuple(landmarks)
+
+
+def parse_mpc(table: Any, where: str) -> MpcConfig:
+    """``[mpc]``: every field optional."""
+    if not isinstance(table, Mapping):
+        raise ConfigError(f"{where}: expected a table")
+    reject_unknown_keys(
+        table, {"max_sqp_iterations", "max_qp_iterations", "constraint_tolerance", "value_margin",
+                "path_margin"}, where,
+    )
+    default = MpcConfig()
+    return MpcConfig(
+        max_sqp_iterations=read_int(table, "max_sqp_iterations", where, minimum=1,
+                                    default=default.max_sqp_iterations),
+        max_qp_iterations=read_int(table, "max_qp_iterations", where, minimum=1,
+                                   default=default.max_qp_iterations),
+        constraint_tolerance=read_float(table, "constraint_tolerance", where, strictly_positive=True,
+                                        default=default.constraint_tolerance),
+        value_margin=read_float(table, "value_margin", where, minimum=0.0, default=default.value_margin),
+        path_margin=read_float(table, "path_margin", where, minimum=0.0, default=default.path_margin),
+    )
+
+
+def parse_task(table: Mapping[str, Any], where: str, inside: Inside | None = None) -> TaskConfig:
+    """``[task]``: goal, duration, time step (a whole number of steps)."""
+    reject_unknown_keys(table, {"goal", "duration", "time_step"}, where)
+    goal = read_vector(table, "goal", where, 2)
+    if inside is not None and not inside(goal):
+        raise ConfigError(f"{where}.goal: {goal} lies outside the arena walls")
+    duration = read_float(table, "duration", where, strictly_positive=True)
+    time_step = read_float(table, "time_step", where, strictly_positive=True)
+    steps = duration / time_step
+    if abs(steps - round(steps)) > 1e-6 or round(steps) < 1:
+        raise ConfigError(
+            f"{where}: duration ({duration}) must be a whole number of time steps ({time_step})"
+        )
+    return TaskConfig(goal=(goal[0], goal[1]), duration=duration, time_step=time_step)
+
+
+def parse_value_grid(table: Mapping[str, Any], where: str, axis_names: Sequence[str]) -> ValueGridConfig:
+    """``[value_grid]``: one node count per state axis (named in ``axis_names``) and the solver settings."""
+    reject_unknown_keys(
+        table, {"shape", "padding", "accuracy", "tolerance", "max_time", "check_interval"}, where
+    )
+    ndim = len(axis_names)
+    raw_shape = table.get("shape")
+    if (
+        not isinstance(raw_shape, list)
+        or len(raw_shape) != ndim
+        or not all(isinstance(n, int) and not isinstance(n, bool) for n in raw_shape)
+    ):
+        raise ConfigError(
+            f"{where}.shape: expected {ndim} integers ({', '.join(axis_names)}), got {raw_shape!r}"
+        )
+    if min(raw_shape) < MIN_GRID_NODES:
+        raise ConfigError(f"{where}.shape: every axis needs at least {MIN_GRID_NODES} nodes, got {raw_shape}")
+    grid = ValueGridConfig(
+        shape=tuple(raw_shape),
+        padding=read_float(table, "padding", where, strictly_positive=True),
+        accuracy=read_choice(table, "accuracy", where, ACCURACY_CHOICES, "low"),
+        tolerance=read_float(table, "tolerance", where, strictly_positive=True),
+        max_time=read_float(table, "max_time", where, strictly_positive=True),
+        check_interval=read_float(table, "check_interval", where, strictly_positive=True),
+    )
+    if grid.check_interval > grid.max_time:
+        raise ConfigError(f"{where}: check_interval must not exceed max_time")
+    return grid

@@ -1,0 +1,300 @@
+"""One shooting node of the MPC of any control-affine system, as a Crocoddyl action model.
+
+x+ = x + dt (f(x) + G(x) u) (one Euler step; its Jacobians from JAX, compiled
+to scalar code by :class:`~svmpc.control.node_functions.NodeFunctions`).
+
+Cost: the goal cost :class:`~svmpc.control.task_cost.GoalDistanceCost` on the
+system's position axes (and its heading axis, if the task asks for a heading
+term), plus the scenario's :class:`~svmpc.scenarios.custom_cost.CustomCost`.
+
+Inequality rows g in [g_lb, g_ub], each multiplied by its scale
+(:mod:`svmpc.control.constraint_scaling`), in this order:
+controls (m) | saturated axes (one per axis) | arena walls (2, linear in the position) |
+obstacles (one per shape: exact signed distance) | user failure function (1) | value (1);
+each family present or not depending on the node (see :mod:`svmpc.control.problem_builder`).
+The scalar parts use math only (a few microseconds per node).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import crocoddyl
+import numpy as np
+
+from svmpc.control.constraint_scaling import ConstraintScaling
+from svmpc.control.node_functions import NodeFunctions
+from svmpc.control.problem_builder import TerminalValueRow
+from svmpc.control.task_cost import GoalDistanceCost
+from svmpc.systems.jax_system import JaxControlAffineSystem
+
+
+class SystemActionData(crocoddyl.ActionDataAbstract):
+    """Action data with cached views (the Eigen buffers never move) and the last evaluations."""
+
+    def __init__(self, model: "SystemActionModel"):
+        crocoddyl.ActionDataAbstract.__init__(self, model)
+        n, m = model.state.nx, model.nu
+        self.xn = self.xnext
+        self.gv = self.g
+        # Eigen matrices with one row or column come back 1-D: keep 2-D views of the same buffers
+        self.fx = _matrix_view(self.Fx, n, n)
+        self.fu = _matrix_view(self.Fu, n, m)
+        self.lx = self.Lx
+        self.lu = self.Lu
+        self.lxx = _matrix_view(self.Lxx, n, n)
+        self.luu = _matrix_view(self.Luu, m, m)
+        self.lxu = _matrix_view(self.Lxu, n, m)
+        gx, gu = self.Gx, self.Gu
+        self.gx = gx.reshape(model.ng, n) if gx.ndim == 1 else gx
+        self.gu = gu.reshape(model.ng, m) if gu.ndim == 1 else gu
+        self.node_out: np.ndarray | None = None  # flat NodeFunctions outputs at node_key
+        self.node_key: bytes | None = None
+        self.state_key: bytes | None = None
+        self.terminal_cost: tuple | None = None
+        self.obstacle_gradients = np.zeros((len(model.obstacles), 2))
+        self.function_gradient = np.zeros(n)
+        self.value_gradient = np.zeros(n)
+        model.fill_constant_jacobians(self)
+
+
+def _matrix_view(array: np.ndarray, rows: int, cols: int) -> np.ndarray:
+    view = array.reshape(rows, cols)
+    assert view.base is not None or view is array, "expected a view of the Eigen buffer"
+    return view
+
+
+class SystemActionModel(crocoddyl.ActionModelAbstract):
+    """Node ``index`` of the MPC (the terminal node when ``index == horizon``)."""
+
+    def __init__(
+        self,
+        system: JaxControlAffineSystem,
+        functions: NodeFunctions,
+        index: int,
+        horizon: int,
+        task: GoalDistanceCost,
+        scaling: ConstraintScaling,
+        *,
+        arena: Any = None,
+        obstacles: tuple = (),
+        failure_function: Any = None,
+        control_rows: bool,
+        path_rows: bool,
+        saturation_rows: bool,
+        value_row: TerminalValueRow | None = None,
+        path_margin: float = 0.0,
+    ):
+        n, m = system.state_dim, system.control_dim
+        self.system = system
+        self.functions = functions
+        self.index = index
+        self.terminal = index == horizon
+        self.task = task
+        self.dt = functions.dt
+        self.scaling = scaling
+        a0, a1 = system.position_axes
+        self.axes = (a0, a1, system.heading_axis)
+        names: list[str] = []
+        scales: list[float] = []
+        lower: list[float] = []
+        upper: list[float] = []
+
+        def add(name: str, scale: float, lo: float, hi: float) -> None:
+            names.append(name)
+            scales.append(scale)
+            lower.append(lo * scale)
+            upper.append(hi * scale)
+
+        self._control_rows = control_rows and not self.terminal
+        if self._control_rows:
+            for k, name in enumerate(system.control_names):
+                add(name, scaling.control, float(system.control_lower[k]), float(system.control_upper[k]))
+        self._saturation_row = len(names)
+        self._saturated = tuple(system.saturated_axes) if saturation_rows else ()
+        for axis in self._saturated:
+            add(f"limit_{system.state_names[axis.state_index]}", scaling.speed, axis.lower, axis.upper)
+        self._wall_row = len(names) if (path_rows and arena is not None) else -1
+        if self._wall_row >= 0:
+            add("wall_x", scaling.wall, arena.x_min + path_margin, arena.x_max - path_margin)
+            add("wall_y", scaling.wall, arena.y_min + path_margin, arena.y_max - path_margin)
+        self.obstacles = tuple(obstacles) if path_rows else ()
+        self._obstacle_row = len(names)
+        for k, shape in enumerate(self.obstacles):
+            add(f"obstacle_{k}:{shape.kind}", scaling.obstacle, path_margin, math.inf)
+        self.failure_function = failure_function if path_rows else None
+        self._function_row = len(names) if self.failure_function is not None else -1
+        if self.failure_function is not None:
+            add("failure_function", scaling.obstacle, path_margin, math.inf)
+        self.value_constraint = value_row
+        self._value_row = len(names) if value_row is not None else -1
+        if value_row is not None:
+            add("value", value_row.scale, value_row.margin, math.inf)
+        crocoddyl.ActionModelAbstract.__init__(self, crocoddyl.StateVector(n), m, 1, len(names), 0)
+        self.g_lb = np.array(lower, dtype=float)
+        self.g_ub = np.array(upper, dtype=float)
+        self.row_names = tuple(names)
+        self.row_scales = np.array(scales, dtype=float)
+
+    @property
+    def value_row_index(self) -> int:
+        """Index of the terminal value row in g, or -1 when there is none."""
+        return self._value_row
+
+    def createData(self) -> SystemActionData:
+        return SystemActionData(self)
+
+    def fill_constant_jacobians(self, data: SystemActionData) -> None:
+        """Rows whose Jacobians never change: controls, saturated axes, walls."""
+        if self._control_rows:
+            for k in range(self.nu):
+                data.gu[k, k] = self.scaling.control
+        for k, axis in enumerate(self._saturated):
+            data.gx[self._saturation_row + k, axis.state_index] = self.scaling.speed
+        if self._wall_row >= 0:
+            data.gx[self._wall_row, self.axes[0]] = self.scaling.wall
+            data.gx[self._wall_row + 1, self.axes[1]] = self.scaling.wall
+
+    # ------------------------------------------------------------------ scalar parts
+    def _goal_cost(self, x: np.ndarray, running: bool) -> float:
+        task = self.task
+        a0, a1, ah = self.axes
+        ex, ey = x[a0] - task.goal[0], x[a1] - task.goal[1]
+        eps = task.smoothing
+        smooth = math.sqrt(ex * ex + ey * ey + eps * eps) - eps
+        cost = (task.distance_weight if running else task.terminal_weight) * smooth
+        if task.heading_weight > 0.0 and ah is not None:
+            th = x[ah]
+            cost += task.heading_weight * (smooth + eps + math.cos(th) * ex + math.sin(th) * ey)
+        return cost
+
+    def _goal_derivatives(self, data: SystemActionData, x: np.ndarray, running: bool) -> None:
+        task = self.task
+        a0, a1, ah = self.axes
+        ex, ey = x[a0] - task.goal[0], x[a1] - task.goal[1]
+        eps = task.smoothing
+        s = math.sqrt(ex * ex + ey * ey + eps * eps)
+        w = task.distance_weight if running else task.terminal_weight
+        inv = w / s
+        inv3 = inv / (s * s)
+        lx, lxx = data.lx, data.lxx
+        lx[:] = 0.0
+        lxx[:, :] = 0.0
+        lx[a0] = ex * inv
+        lx[a1] = ey * inv
+        lxx[a0, a0] = inv - ex * ex * inv3
+        lxx[a0, a1] = lxx[a1, a0] = -ex * ey * inv3
+        lxx[a1, a1] = inv - ey * ey * inv3
+        if task.heading_weight > 0.0 and ah is not None:
+            wh = task.heading_weight
+            th = x[ah]
+            c, sn = math.cos(th), math.sin(th)
+            lx[a0] += wh * (ex / s + c)
+            lx[a1] += wh * (ey / s + sn)
+            lx[ah] += wh * (-sn * ex + c * ey)
+            s3 = s * s * s
+            lxx[a0, a0] += wh * (1.0 / s - ex * ex / s3)
+            lxx[a0, a1] += wh * (-ex * ey / s3)
+            lxx[a1, a0] += wh * (-ex * ey / s3)
+            lxx[a1, a1] += wh * (1.0 / s - ey * ey / s3)
+            lxx[ah, ah] += wh * max(-(c * ex + sn * ey), 0.0)
+
+    def _state_rows(self, data: SystemActionData, x: np.ndarray) -> None:
+        g = data.gv
+        for k, axis in enumerate(self._saturated):
+            g[self._saturation_row + k] = self.scaling.speed * x[axis.state_index]
+        a0, a1, _ = self.axes
+        px, py = float(x[a0]), float(x[a1])
+        if self._wall_row >= 0:
+            g[self._wall_row] = self.scaling.wall * px
+            g[self._wall_row + 1] = self.scaling.wall * py
+        so = self.scaling.obstacle
+        grads = data.obstacle_gradients
+        for k, shape in enumerate(self.obstacles):
+            d, gxk, gyk = shape.clearance_and_gradient(px, py)
+            g[self._obstacle_row + k] = so * d
+            grads[k, 0] = gxk
+            grads[k, 1] = gyk
+        if self._function_row >= 0:
+            out = self.failure_function(x)  # compiled (l, dl/dx)
+            g[self._function_row] = so * float(out[0])
+            data.function_gradient[:] = out[1:]
+        if self._value_row >= 0:
+            value, gradient = self.value_constraint.value_function.value_and_gradient(x, extrapolate=True)
+            g[self._value_row] = self.value_constraint.scale * float(value)
+            data.value_gradient[:] = gradient
+
+    def _state_row_jacobians(self, data: SystemActionData) -> None:
+        gx = data.gx
+        a0, a1, _ = self.axes
+        so = self.scaling.obstacle
+        grads = data.obstacle_gradients
+        for k in range(len(self.obstacles)):
+            gx[self._obstacle_row + k, a0] = so * grads[k, 0]
+            gx[self._obstacle_row + k, a1] = so * grads[k, 1]
+        if self._function_row >= 0:
+            gx[self._function_row, :] = so * data.function_gradient
+        if self._value_row >= 0:
+            gx[self._value_row, :] = self.value_constraint.scale * data.value_gradient
+
+    # ------------------------------------------------------------------ crocoddyl interface
+    def calc(self, data: SystemActionData, x: np.ndarray, u: np.ndarray | None = None) -> None:
+        x = np.asarray(x)
+        self._state_rows(data, x)
+        data.state_key = x.tobytes()
+        if self.terminal or u is None:
+            cost = self._goal_cost(x, running=False)
+            data.terminal_cost = self.functions.evaluate_terminal(x)
+            if data.terminal_cost is not None:
+                cost += data.terminal_cost[0]
+            data.cost = cost
+            return
+        u = np.asarray(u)
+        out = data.node_out = self.functions.evaluate(x, u)
+        data.node_key = x.tobytes() + u.tobytes()
+        slices = self.functions.slices
+        data.xn[:] = out[slices["xnext"]]
+        cost = self._goal_cost(x, running=True) + 0.5 * self.task.control_weight * float(u @ u)
+        if self.functions.with_running_cost:
+            cost += float(out[slices["c"]][0])
+        data.cost = cost
+        if self._control_rows:
+            sc = self.scaling.control
+            g = data.gv
+            for k in range(self.nu):
+                g[k] = sc * u[k]
+
+    def calcDiff(self, data: SystemActionData, x: np.ndarray, u: np.ndarray | None = None) -> None:
+        x = np.asarray(x)
+        if data.state_key != x.tobytes():  # calcDiff at a point calc did not see: redo the rows
+            self._state_rows(data, x)
+            data.state_key = x.tobytes()
+        running = not (self.terminal or u is None)
+        self._goal_derivatives(data, x, running)
+        if running:
+            u = np.asarray(u)
+            if data.node_key != x.tobytes() + u.tobytes():
+                data.node_out = self.functions.evaluate(x, u)
+                data.node_key = x.tobytes() + u.tobytes()
+            out, slices, n, m = data.node_out, self.functions.slices, self.state.nx, self.nu
+            data.fx[:, :] = out[slices["A"]].reshape(n, n)
+            data.fu[:, :] = out[slices["B"]].reshape(n, m)
+            w = self.task.control_weight
+            data.lu[:] = w * u
+            data.luu[:, :] = 0.0
+            for k in range(m):
+                data.luu[k, k] = w
+            data.lxu[:, :] = 0.0
+            if self.functions.with_running_cost:
+                data.lx[:] += out[slices["cx"]]
+                data.lu[:] += out[slices["cu"]]
+                data.lxx[:, :] += out[slices["cxx"]].reshape(n, n)
+                data.luu[:, :] += out[slices["cuu"]].reshape(m, m)
+                data.lxu[:, :] += out[slices["cxu"]].reshape(n, m)
+        else:
+            terminal = self.functions.evaluate_terminal(x)
+            if terminal is not None:
+                data.lx[:] += terminal[1]
+                data.lxx[:, :] += terminal[2]
+        self._state_row_jacobians(data)

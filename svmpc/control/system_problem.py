@@ -1,0 +1,122 @@
+"""The :class:`~svmpc.control.problem_builder.ProblemBuilder` of any scenario's system.
+
+It builds :class:`~svmpc.control.system_action_model.SystemActionModel` nodes
+from one :class:`~svmpc.scenarios.scenario.Scenario`: the system's dynamics
+(Jacobians from JAX), control box, saturated axes, the failure geometry's
+rows (arena walls, one exact signed distance per obstacle, a user failure
+function) and the terminal value row.  Node 0 carries no state rows (CSQP
+drops their Jacobian there); the SV-MPC terminal node carries the value row
+instead of the path rows.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from svmpc.control.constraint_scaling import ConstraintScaling
+from svmpc.control.node_functions import NodeFunctions, compiled_failure_function
+from svmpc.control.problem_builder import NodeModels, TerminalValueRow
+from svmpc.control.system_action_model import SystemActionModel
+from svmpc.control.task_cost import GoalDistanceCost
+from svmpc.errors import ConfigError, StateError
+from svmpc.geometry import CombinedFailure, FunctionFailure, PlanarFailureGeometry
+from svmpc.scenarios.scenario import Scenario
+
+
+class SystemProblemBuilder:
+    """Builds the shooting nodes of SV-MPC or the baseline for a scenario."""
+
+    def __init__(self, scenario: Scenario, scaling: ConstraintScaling | None = None,
+                 path_margin: float | None = None):
+        """``path_margin`` (default: the scenario's [mpc] path_margin) tightens l(x) >= 0 on planned nodes."""
+        self.scenario = scenario
+        self.system = scenario.system
+        self.state_dim = self.system.state_dim
+        self.control_dim = self.system.control_dim
+        self.scaling = scaling or ConstraintScaling()
+        margin = scenario.mpc.path_margin if path_margin is None else path_margin
+        if not 0.0 <= margin < 0.5:
+            raise ConfigError(f"path_margin must be in [0, 0.5), got {margin}")
+        self.path_margin = float(margin)
+        parts = scenario.failure.parts if isinstance(scenario.failure, CombinedFailure) else (scenario.failure,)
+        self._arena, self._obstacles, functions = None, (), []
+        for part in parts:
+            if isinstance(part, PlanarFailureGeometry):
+                self._arena, self._obstacles = part.arena, tuple(part.obstacles)
+            elif isinstance(part, FunctionFailure):
+                functions.append(part)
+            else:
+                raise ConfigError(f"unsupported failure part {type(part).__name__}")
+        if len(functions) > 1:
+            raise ConfigError("the MPC supports one user failure function (combine them with jnp.minimum)")
+        self._function = None
+        if functions:
+            example = (self.system.state_lower + self.system.state_upper) / 2.0
+            self._function, _ = compiled_failure_function(functions[0].function, self.state_dim, example)
+        self._node_functions: dict[float, NodeFunctions] = {}
+
+    def check_state(self, state: Any) -> np.ndarray:
+        return self.system.check_state(state)
+
+    def control_lower(self) -> np.ndarray:
+        return self.system.control_lower
+
+    def control_upper(self) -> np.ndarray:
+        return self.system.control_upper
+
+    def build(self, task: GoalDistanceCost, horizon: int, time_step: float,
+              value_row: TerminalValueRow | None) -> NodeModels:
+        _check_task(task)
+        if value_row is not None and value_row.value_function.state_dim != self.state_dim:
+            raise StateError(f"value function has state_dim {value_row.value_function.state_dim}, the system "
+                             f"'{self.system.name}' has {self.state_dim}")
+        functions = self.node_functions(time_step)
+
+        def node(index: int, *, path: bool, value: TerminalValueRow | None = None) -> SystemActionModel:
+            return SystemActionModel(
+                self.system, functions, index, horizon, task, self.scaling, arena=self._arena,
+                obstacles=self._obstacles, failure_function=self._function, control_rows=index < horizon,
+                path_rows=path, saturation_rows=index > 0, value_row=value, path_margin=self.path_margin,
+            )
+
+        running = tuple(node(k, path=k > 0) for k in range(horizon))
+        terminal = node(horizon, path=value_row is None, value=value_row)
+        scales = tuple(m.row_scales for m in running) + (terminal.row_scales,)
+        return NodeModels(running=running, terminal=terminal, row_scales=scales)
+
+    def node_functions(self, time_step: float) -> NodeFunctions:
+        """The compiled node evaluations for ``time_step`` (compiled once per builder and step)."""
+        key = float(time_step)
+        if key not in self._node_functions:
+            self._node_functions[key] = NodeFunctions(self.system, key, self.scenario.cost)
+        return self._node_functions[key]
+
+    def rollout(self, models: NodeModels, x0: np.ndarray, controls: np.ndarray) -> np.ndarray:
+        """The model's states from x0 under ``controls`` (the MPC's Euler model)."""
+        functions = models.running[0].functions
+        states = [np.asarray(x0, dtype=float)]
+        for u in controls:
+            states.append(functions.evaluate(states[-1], np.asarray(u, dtype=float))[functions.slices["xnext"]])
+        return np.array(states)
+
+    def set_task(self, models: NodeModels, task: GoalDistanceCost) -> None:
+        _check_task(task)
+        for model in (*models.running, models.terminal):
+            model.task = task
+
+    def set_value_margin(self, models: NodeModels, margin: float) -> None:
+        """Set the level of the terminal value row V_s(x_h) >= margin (SV-MPC only)."""
+        terminal = models.terminal
+        row = terminal.value_row_index
+        if row < 0:
+            raise ConfigError("this problem has no terminal value row")
+        lower = np.array(terminal.g_lb, dtype=float)
+        lower[row] = margin * terminal.value_constraint.scale
+        terminal.g_lb = lower
+
+
+def _check_task(task: Any) -> None:
+    if not isinstance(task, GoalDistanceCost):
+        raise ConfigError(f"the MPC's task must be a GoalDistanceCost, got {type(task).__name__}")

@@ -1,0 +1,171 @@
+"""The converged grid safety value of any scenario, its memory check, artifact and cache.
+
+Same solver, stopping rule and artifact format as the Dubins study's value
+(:mod:`svmpc.safety.converged_solve`, :mod:`svmpc.safety.value_artifact`): the
+avoid problem with value postprocessor min(V, l), advanced until
+max|dV|/dt < tolerance, saturated axes handled in the Hamiltonian.  Before
+anything is allocated the solve's memory is estimated and compared with the
+machine's available memory.
+"""
+
+from __future__ import annotations
+
+import datetime
+from pathlib import Path
+from typing import TYPE_CHECKING, Callable
+
+import numpy as np
+
+from svmpc.errors import ArtifactError, ConfigError, ConvergenceError
+from svmpc.safety.dubins_value import software_versions
+from svmpc.safety.grid_spec import GridSpec
+from svmpc.safety.grid_value_function import GridValueFunction
+from svmpc.safety.value_artifact import read_value_function, save_value_function
+from svmpc.scenarios.scenario import Scenario
+from svmpc.systems.registry import describe_system
+
+if TYPE_CHECKING:
+    from svmpc.safety.converged_solve import ConvergenceReport
+
+DEFAULT_CACHE_DIR = Path("cache")
+# Bytes per grid node of a low-accuracy hj_reachability solve: values, target, two one-sided
+# derivatives per axis, the Hamiltonian's temporaries and the integrator's stages (float32).
+# Calibrated on the 50x50x50x30 Dubins grid (3.75 M nodes): 1,119 MiB peak RSS, of which about
+# 350 MiB is the interpreter with jax, i.e. ~215 B per node for 4 axes.
+_BYTES_PER_NODE_BASE = 4 * 22
+_BYTES_PER_NODE_PER_AXIS = 4 * 8
+_MEMORY_SHARE = 0.8  # of the available memory a solve may plan to use
+
+
+def scenario_grid_spec(scenario: Scenario) -> GridSpec:
+    """The value grid of a scenario (see :meth:`Scenario.grid_bounds`)."""
+    lower, upper = scenario.grid_bounds()
+    periodic = tuple(a.periodic for a in scenario.system.state_axes)
+    return GridSpec(tuple(float(v) for v in lower), tuple(float(v) for v in upper),
+                    tuple(scenario.value_grid.shape), periodic, scenario.system.state_names)
+
+
+def estimated_solve_bytes(shape: tuple[int, ...]) -> int:
+    """Estimated peak memory of the solve on a grid of ``shape`` (excluding the interpreter)."""
+    nodes = int(np.prod(np.asarray(shape, dtype=np.float64)))
+    return int(nodes * (_BYTES_PER_NODE_BASE + _BYTES_PER_NODE_PER_AXIS * len(shape)))
+
+
+def available_memory_bytes() -> int | None:
+    """MemAvailable from /proc/meminfo (None where it cannot be read)."""
+    try:
+        with open("/proc/meminfo") as handle:
+            for line in handle:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        return None
+    return None
+
+
+def check_grid_fits(shape: tuple[int, ...], available: int | None = None) -> None:
+    """Refuse a grid whose solve would not fit in the machine's available memory."""
+    needed = estimated_solve_bytes(shape)
+    available = available_memory_bytes() if available is None else available
+    if available is not None and needed > _MEMORY_SHARE * available:
+        raise ConfigError(
+            f"value grid {list(shape)} ({int(np.prod(shape)):,} nodes) needs about {needed / 2**30:.1f} GiB to "
+            f"solve, more than {_MEMORY_SHARE:.0%} of the {available / 2**30:.1f} GiB available; use fewer nodes"
+        )
+
+
+def compute_value(
+    scenario: Scenario,
+    progress: bool = True,
+    allow_unconverged: bool = False,
+    report_to: Callable[["ConvergenceReport"], None] | None = None,
+) -> GridValueFunction:
+    """Solve the scenario's avoid problem on its grid until converged.
+
+    Raises ConvergenceError when the residual is still above tolerance at the
+    time cap (unless ``allow_unconverged``), ConfigError when the grid does not
+    fit in memory or the safe set is empty.
+    """
+    check_grid_fits(tuple(scenario.value_grid.shape))
+    from svmpc.safety.converged_solve import ConvergenceSettings, solve_converged_avoid
+
+    spec = scenario_grid_spec(scenario)
+    nodes = spec.node_states()
+    margin = np.asarray(scenario.failure.margin_grid(nodes), dtype=np.float32)
+    if not np.any(margin > 0.0):
+        raise ConfigError(f"scenario '{scenario.name}': the failure set covers the whole grid (l <= 0 at every node)")
+    grid_cfg = scenario.value_grid
+    settings = ConvergenceSettings(grid_cfg.accuracy, grid_cfg.tolerance, grid_cfg.max_time, grid_cfg.check_interval)
+    values, report = solve_converged_avoid(scenario.system, spec, margin, settings, progress=progress)
+    if report_to is not None:
+        report_to(report)
+    if not report.converged and not allow_unconverged:
+        raise ConvergenceError(
+            f"safety value did NOT converge: residual {report.residual:.2e} > tolerance {report.tolerance:.0e} "
+            f"after {report.simulated_time:.2f} s simulated; raise value_grid.max_time or the tolerance "
+            f"(or pass --allow-unconverged)"
+        )
+    if report.safe_fraction == 0.0:
+        raise ConfigError(f"scenario '{scenario.name}': the safe set {{V >= 0}} is empty on this grid")
+    metadata = {
+        "system": describe_system(scenario.system),
+        "scenario": scenario.to_dict(),
+        "safety_hash": scenario.safety_hash(),
+        "solver": {"package": "hj_reachability", "accuracy": settings.accuracy, "tolerance": settings.tolerance,
+                   "max_time": settings.max_time, "check_interval": settings.check_interval,
+                   "value_postprocessor": "min(V, l)", "saturated_axes": "saturated in the Hamiltonian"},
+        "convergence": report.to_dict(),
+        "software": software_versions(),
+        "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+    }
+    return GridValueFunction(values, spec, scenario.system, metadata)
+
+
+def load_value(path: str | Path, scenario: Scenario, require_converged: bool = True) -> GridValueFunction:
+    """Load a value artifact for ``scenario``: refuse one made for another scenario or one that did not converge."""
+    vf = read_value_function(path, scenario.system)
+    recorded = vf.metadata.get("safety_hash")
+    expected = scenario.safety_hash()
+    if recorded != expected:
+        name = vf.metadata.get("scenario", {}).get("name", "?") if isinstance(vf.metadata.get("scenario"), dict) else "?"
+        raise ArtifactError(
+            f"{path} was made for another scenario ('{name}', safety hash {str(recorded)[:12]}) than "
+            f"'{scenario.name}' (hash {expected[:12]}); compute it with 'svmpc value --scenario FILE --out PATH'"
+        )
+    if vf.spec != scenario_grid_spec(scenario):
+        raise ArtifactError(f"{path}: its grid does not match the scenario's value grid")
+    if require_converged and not vf.metadata.get("convergence", {}).get("converged", False):
+        raise ArtifactError(f"{path} holds a value function that did not converge; recompute it")
+    return vf
+
+
+def cached_value_path(scenario: Scenario, cache_dir: Path = DEFAULT_CACHE_DIR) -> Path:
+    """Where the cached value of a scenario lives (named by its safety hash)."""
+    safe_name = "".join(c if c.isalnum() or c in "-_" else "-" for c in scenario.system.name)
+    return Path(cache_dir) / f"{safe_name}-{scenario.safety_hash()[:16]}.npz"
+
+
+def resolve_value(
+    scenario: Scenario,
+    value_path: Path | None = None,
+    cache_dir: Path = DEFAULT_CACHE_DIR,
+    progress: bool = True,
+    log: Callable[[str], None] = print,
+) -> tuple[GridValueFunction, Path]:
+    """The value a command uses, and its file: ``value_path`` if given, else the cache (computed if missing)."""
+    if value_path is not None:
+        vf = load_value(value_path, scenario)
+        log(f"value function: {value_path}")
+        return vf, Path(value_path)
+    path = cached_value_path(scenario, cache_dir)
+    if path.exists():
+        try:
+            vf = load_value(path, scenario)
+            log(f"value function: reusing cache {path}")
+            return vf, path
+        except ArtifactError as exc:
+            log(f"value function: cache unusable ({exc}); recomputing")
+    log(f"value function: computing on grid {list(scenario.value_grid.shape)} (cached to {path})")
+    vf = compute_value(scenario, progress=progress, report_to=lambda r: log(f"value function: {r.summary()}"))
+    save_value_function(vf, path)
+    return vf, path

@@ -1,0 +1,145 @@
+"""A scenario: one system, its failure geometry, a task, and the value and MPC settings.
+
+This one object feeds everything downstream: the grid value
+(:func:`svmpc.safety.scenario_value.compute_value`), SV-MPC and the baseline
+(:mod:`svmpc.control.system_problem`), the plant, the study and the figures.
+It is built in code (any :class:`~svmpc.systems.jax_system.JaxControlAffineSystem`,
+any failure margin) or read from a TOML file naming a built-in system
+(:func:`svmpc.scenarios.scenario_file.load_scenario`).
+
+The *safety hash* covers what V_s depends on: the system (its description and
+a fingerprint of its traced dynamics), the failure geometry and the value grid.
+A value artifact records it, so a goal or an MPC setting can change without
+invalidating a saved value, and anything else cannot.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, replace
+from typing import Any, Mapping
+
+import numpy as np
+
+from svmpc.config.scenario_tables import Landmark, MpcConfig, TaskConfig, ValueGridConfig
+from svmpc.config.toml_fields import canonical_sha256
+from svmpc.errors import ConfigError
+from svmpc.geometry import Arena, CombinedFailure, PlanarFailureGeometry
+from svmpc.scenarios.custom_cost import CustomCost
+from svmpc.systems.jax_system import JaxControlAffineSystem
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """Everything SV-MPC needs for one robot in one map."""
+
+    name: str
+    system: JaxControlAffineSystem
+    failure: Any  # PlanarFailureGeometry, FunctionFailure or CombinedFailure (svmpc.geometry)
+    task: TaskConfig
+    value_grid: ValueGridConfig
+    mpc: MpcConfig = MpcConfig()
+    landmarks: tuple[Landmark, ...] = ()
+    cost: CustomCost | None = None
+    system_table: Mapping[str, Any] | None = None  # the [system] table of a file (built-in systems)
+    source: str = field(default="<memory>")
+
+    def __post_init__(self) -> None:
+        system = self.system
+        if len(self.value_grid.shape) != system.state_dim:
+            raise ConfigError(
+                f"scenario '{self.name}': value_grid.shape has {len(self.value_grid.shape)} entries, the system "
+                f"'{system.name}' has {system.state_dim} state axes ({', '.join(system.state_names)})"
+            )
+        if system.position_axes is None:
+            raise ConfigError(f"scenario '{self.name}': the system must name its position_axes (the goal's plane)")
+        planar = self.planar_geometry
+        if planar is not None and tuple(planar.position_axes) != tuple(system.position_axes):
+            raise ConfigError(
+                f"scenario '{self.name}': the failure geometry uses state axes {planar.position_axes} as position, "
+                f"the system {tuple(system.position_axes)}"
+            )
+        if self.cost is not None:
+            self.cost.check(system.state_dim, system.control_dim)
+        for label, point in (("task.goal", self.task.goal), *((f"landmark {m.name}", m.position)
+                                                             for m in self.landmarks)):
+            if planar is not None and planar.arena is not None and not _inside(planar.arena, point):
+                raise ConfigError(f"scenario '{self.name}': {label} {tuple(point)} lies outside the arena")
+
+    # ------------------------------------------------------------------ geometry
+    @property
+    def planar_geometry(self) -> PlanarFailureGeometry | None:
+        """The shape-based part of the failure margin (None for a pure user function)."""
+        if isinstance(self.failure, PlanarFailureGeometry):
+            return self.failure
+        if isinstance(self.failure, CombinedFailure):
+            return next((p for p in self.failure.parts if isinstance(p, PlanarFailureGeometry)), None)
+        return None
+
+    @property
+    def arena(self) -> Arena | None:
+        planar = self.planar_geometry
+        return None if planar is None else planar.arena
+
+    def grid_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds of the value grid: the system's state box, the position axes spanning the arena plus padding."""
+        lower, upper = self.system.state_lower.copy(), self.system.state_upper.copy()
+        arena = self.arena
+        if arena is not None:
+            pad = self.value_grid.padding
+            a0, a1 = self.system.position_axes
+            lower[a0], upper[a0] = arena.x_min - pad, arena.x_max + pad
+            lower[a1], upper[a1] = arena.y_min - pad, arena.y_max + pad
+        return lower, upper
+
+    def sampling_box(self) -> tuple[np.ndarray, np.ndarray]:
+        """The box studies draw initial states from: inside the arena, every other axis over its bounds."""
+        lower, upper = self.system.state_lower.copy(), self.system.state_upper.copy()
+        arena = self.arena
+        if arena is not None:
+            a0, a1 = self.system.position_axes
+            lower[a0], upper[a0] = arena.x_min, arena.x_max
+            lower[a1], upper[a1] = arena.y_min, arena.y_max
+        return lower, upper
+
+    # ------------------------------------------------------------------ identity
+    def failure_description(self) -> dict[str, Any]:
+        """The failure geometry as JSON (a user function is named, with its fingerprint when it has one)."""
+        try:
+            return self.failure.to_dict()
+        except ConfigError:
+            return {"kind": "user-function", "name": getattr(self.failure, "name", "user"),
+                    "fingerprint": getattr(self.failure, "fingerprint", lambda: None)()
+                    if callable(getattr(self.failure, "fingerprint", None)) else None}
+
+    def safety_dict(self) -> dict[str, Any]:
+        """What the safety value depends on."""
+        return {"system": self.system.describe(), "failure": self.failure_description(),
+                "value_grid": asdict(self.value_grid)}
+
+    def safety_hash(self) -> str:
+        """SHA-256 of the canonical JSON of :meth:`safety_dict`."""
+        return canonical_sha256(self.safety_dict())
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-compatible record of the scenario (for results and artifacts)."""
+        return {"name": self.name, "system": self.system.describe(),
+                "system_table": dict(self.system_table) if self.system_table is not None else None,
+                "failure": self.failure_description(), "task": asdict(self.task),
+                "value_grid": asdict(self.value_grid), "mpc": asdict(self.mpc),
+                "landmarks": [asdict(m) for m in self.landmarks],
+                "custom_cost": None if self.cost is None else self.cost.name, "source": self.source}
+
+    def landmark_positions(self) -> dict[str, tuple[float, float]]:
+        return {m.name: m.position for m in self.landmarks}
+
+    def with_goal(self, goal: tuple[float, float]) -> "Scenario":
+        """A copy with another goal (same safety hash)."""
+        return replace(self, task=TaskConfig(tuple(goal), self.task.duration, self.task.time_step))
+
+    def check_state(self, state: Any) -> np.ndarray:
+        """``state`` as a finite vector of the system's size (StateError otherwise)."""
+        return self.system.check_state(state)
+
+
+def _inside(arena: Arena, point: tuple[float, ...]) -> bool:
+    return arena.x_min < point[0] < arena.x_max and arena.y_min < point[1] < arena.y_max

@@ -1,0 +1,105 @@
+"""Scenario TOML files naming a built-in system and obstacles of any primitive kind.
+
+::
+
+    name = "unicycle-boxes"
+
+    [system]                 # a built-in system and its parameters (defaults for the rest)
+    kind = "unicycle3d"
+    speed = 1.0
+    max_turn_rate = 1.5
+
+    [arena]                  # leaving this box is failure
+    x_min = -5.0
+    x_max = 5.0
+    y_min = -5.0
+    y_max = 5.0
+
+    [[obstacles]]            # kind = disc | box | polygon | half_plane
+    kind = "box"
+    center = [0.0, 0.0]
+    half_extents = [1.0, 0.5]
+    angle_deg = 30.0
+
+    [task]
+    goal = [4.0, 0.0]
+    duration = 10.0
+    time_step = 0.01
+
+    [value_grid]             # one node count per state axis of the system
+    shape = [41, 41, 36]
+    padding = 0.5
+    tolerance = 1e-3
+    max_time = 12.0
+    check_interval = 0.1
+
+    [mpc]                    # optional; see svmpc.config.scenario_tables.MpcConfig
+    [[landmarks]]            # optional named places
+
+The built-in systems are listed in :mod:`svmpc.systems.builtin_systems`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Mapping
+
+from svmpc.config.scenario_tables import parse_landmarks, parse_mpc, parse_task, parse_value_grid
+from svmpc.config.toml_fields import read_float, read_name, read_toml, reject_unknown_keys, shipped_scenario_path, sub_table
+from svmpc.errors import ConfigError
+from svmpc.geometry import Arena, PlanarFailureGeometry, shape_from_table
+from svmpc.scenarios.scenario import Scenario
+from svmpc.systems.builtin_systems import builtin_system
+
+TOP_LEVEL_KEYS = {"name", "system", "arena", "obstacles", "task", "value_grid", "mpc", "landmarks"}
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file (ConfigError with the field's location on any problem)."""
+    path = Path(path)
+    return parse_scenario(read_toml(path), source=str(path))
+
+
+def shipped_example_path(filename: str) -> Path:
+    """A scenario shipped in ``svmpc/config/scenarios``."""
+    return shipped_scenario_path(filename)
+
+
+def parse_scenario(data: Mapping[str, Any], source: str = "<memory>") -> Scenario:
+    """Validate parsed TOML into a :class:`Scenario`."""
+    where = Path(source).name if source != "<memory>" else "scenario"
+    reject_unknown_keys(data, TOP_LEVEL_KEYS, where)
+    name = read_name(data, where, "scenario")
+    system_table = dict(sub_table(data, "system", where))
+    kind = system_table.pop("kind", None)
+    if not isinstance(kind, str):
+        raise ConfigError(f"{where}.system.kind: name a built-in system (dubins4d, unicycle3d, "
+                          f"double_integrator2d, kinematic_bicycle4d), got {kind!r}")
+    system = builtin_system(kind, system_table)
+    arena = None
+    if "arena" in data:
+        table = sub_table(data, "arena", where)
+        here = f"{where}.arena"
+        reject_unknown_keys(table, {"x_min", "x_max", "y_min", "y_max"}, here)
+        arena = Arena(*(read_float(table, key, here) for key in ("x_min", "x_max", "y_min", "y_max")))
+    raw_obstacles = data.get("obstacles", [])
+    if not isinstance(raw_obstacles, list):
+        raise ConfigError(f"{where}.obstacles: expected an array of tables [[obstacles]]")
+    obstacles = []
+    for index, table in enumerate(raw_obstacles):
+        if not isinstance(table, Mapping):
+            raise ConfigError(f"{where}.obstacles[{index}]: expected a table with a kind")
+        obstacles.append(shape_from_table(table, f"{where}.obstacles[{index}]"))
+    if arena is None and not obstacles:
+        raise ConfigError(f"{where}: give an [arena] or at least one [[obstacles]] (the failure set is empty)")
+    failure = PlanarFailureGeometry(system.position_axes, arena, tuple(obstacles))
+
+    def inside(point: tuple[float, ...]) -> bool:
+        return arena is None or (arena.x_min < point[0] < arena.x_max and arena.y_min < point[1] < arena.y_max)
+
+    task = parse_task(sub_table(data, "task", where), f"{where}.task", inside)
+    grid = parse_value_grid(sub_table(data, "value_grid", where), f"{where}.value_grid", system.state_names)
+    mpc = parse_mpc(data.get("mpc", {}), f"{where}.mpc")
+    landmarks = parse_landmarks(data.get("landmarks", []), f"{where}.landmarks", inside)
+    table = {"kind": kind, **system.parameters}
+    return Scenario(name, system, failure, task, grid, mpc, landmarks, None, table, source)
