@@ -66,7 +66,7 @@ def _parse_start(text: str) -> tuple[float, ...]:
 
 
 def _run_task(scenario: Optional[Path], task: Optional[Path], command: Optional[str], start: Optional[str],
-              horizon: int, steps: int, seed: int, out: Path, cache: Path) -> None:
+              horizon: int, steps: int, seed: int, out: Path, cache: Path, value_file: Optional[Path]) -> None:
     """One rollout of SV-MPC and the baseline with a task file or a landmark command."""
     import json
 
@@ -75,7 +75,7 @@ def _run_task(scenario: Optional[Path], task: Optional[Path], command: Optional[
     from svmpc.config import load_dubins_scenario
     from svmpc.errors import ConfigError
     from svmpc.plots.stress_figures import task_rollout_figure
-    from svmpc.safety.dubins_value import load_or_compute_dubins_value
+    from svmpc.safety.dubins_value import resolve_dubins_value
     from svmpc.atomic_files import write_text_atomic
     from svmpc.studies.dubins_stress import run_task_rollouts
     from svmpc.studies.dubins_study import draw_initial_states
@@ -92,7 +92,7 @@ def _run_task(scenario: Optional[Path], task: Optional[Path], command: Optional[
     spec = load_task_spec(task, landmarks) if task is not None else LandmarkPlanner(landmarks).plan(command or "")
     given_start = np.array(_parse_start(start)) if start else None
     typer.echo(f"task: {spec.describe()}")
-    vf = load_or_compute_dubins_value(loaded, cache, progress=True, log=typer.echo)
+    vf, _ = resolve_dubins_value(loaded, value_file, cache, log=typer.echo)
     x0 = given_start if given_start is not None else draw_initial_states(loaded, vf, 1, seed)[0]
     value = float(vf.values_at(x0[None, :])[0])
     typer.echo(f"start {np.round(x0, 3).tolist()}, V_s = {value:.3f}"
@@ -124,6 +124,8 @@ def dubins(
     seed: int = typer.Option(0, "--seed", help="Seed of the initial states."),
     out: Path = typer.Option(Path("runs/dubins"), "--out", help="Output directory."),
     cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory."),
+    value: Optional[Path] = typer.Option(
+        None, "--value", help="Value-function file (svmpc value dubins --out FILE) to use instead of the cache."),
     task: Optional[Path] = typer.Option(
         None, "--task", help="Task file (.json/.toml, docs/tasks.md): run one rollout per method with it."),
     command: Optional[str] = typer.Option(
@@ -137,7 +139,7 @@ def dubins(
     import os
 
     if task is not None or command is not None:
-        _run_task(scenario, task, command, start, task_horizon, task_steps, seed, out, cache)
+        _run_task(scenario, task, command, start, task_horizon, task_steps, seed, out, cache, value)
         return
 
     from rich.console import Console
@@ -145,10 +147,10 @@ def dubins(
 
     from svmpc.config import load_dubins_scenario
     from svmpc.plots.dubins_figures import rollouts_figure
-    from svmpc.safety.dubins_value import cached_value_path, load_or_compute_dubins_value
+    from svmpc.safety.dubins_value import resolve_dubins_value
     from svmpc.studies.dubins_figure_data import example_rollouts, pick_example_trial, rollouts_of
     from svmpc.studies.dubins_methods import study_methods
-    from svmpc.studies.dubins_report import table_rows, write_results
+    from svmpc.studies.dubins_report import shows_paper_column, table_rows, write_results
     from svmpc.studies.dubins_study import REFERENCE, DubinsStudyConfig, run_dubins_study
 
     loaded = load_dubins_scenario(scenario)
@@ -156,8 +158,8 @@ def dubins(
                                workers=workers or (os.cpu_count() or 1))
     typer.echo(f"scenario '{loaded.name}' ({loaded.source}); {config.trials} trials x "
                f"{2 * len(config.horizons)} methods, seed {config.seed}, {config.workers} workers")
-    vf = load_or_compute_dubins_value(loaded, cache, progress=True, log=typer.echo)
-    results, outcomes = run_dubins_study(loaded, cached_value_path(loaded, cache), config, log=typer.echo)
+    vf, value_path = resolve_dubins_value(loaded, value, cache, log=typer.echo)
+    results, outcomes = run_dubins_study(loaded, value_path, config, log=typer.echo)
     json_path, table_path = write_results(results, out)
     names = {m.key: m.name for m in study_methods(config.horizons)}
     example = pick_example_trial(outcomes, REFERENCE.key)
@@ -168,7 +170,7 @@ def dubins(
                     names, figure_path)
     header, rows = table_rows(results)
     short = ["Method", "Success", f"Higher cost than {REFERENCE.name}", "Mean cost", "Solve ms med/p95",
-             "Fallback steps", "Rejected-plan trials", "Paper"]
+             "Fallback steps", "Rejected-plan trials"] + (["Paper"] if shows_paper_column(results) else [])
     table = Table(title=f"Dubins study ({config.trials} trials, seed {config.seed})")
     for column in short:
         table.add_column(column)
@@ -187,17 +189,19 @@ def bench_mpc(
     seed: int = typer.Option(0, "--seed", help="Seed of the initial states."),
     json_out: Optional[Path] = typer.Option(None, "--json", help="Also write the figures as JSON."),
     cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory."),
+    value: Optional[Path] = typer.Option(
+        None, "--value", help="Value-function file (svmpc value dubins --out FILE) to use instead of the cache."),
 ) -> None:
     """Per-step solve time of SV-MPC and the baseline (median, p95, p99, max)."""
     import json
 
     from svmpc.config import load_dubins_scenario
-    from svmpc.safety.dubins_value import load_or_compute_dubins_value
+    from svmpc.safety.dubins_value import resolve_dubins_value
     from svmpc.atomic_files import write_text_atomic
     from svmpc.studies.dubins_solve_time import format_benchmark, run_mpc_benchmark
 
     loaded = load_dubins_scenario(scenario)
-    vf = load_or_compute_dubins_value(loaded, cache, progress=True, log=typer.echo)
+    vf, _ = resolve_dubins_value(loaded, value, cache, log=typer.echo)
     result = run_mpc_benchmark(loaded, vf, _parse_horizons(horizons), rollouts, steps or None, seed)
     typer.echo(format_benchmark(result))
     if json_out is not None:

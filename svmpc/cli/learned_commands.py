@@ -8,7 +8,6 @@ from __future__ import annotations
 import json
 import sys
 import time
-from contextlib import contextmanager
 from pathlib import Path
 from typing import Optional
 
@@ -194,29 +193,19 @@ def verify_kuka(
         _verify_alone(loaded, eps, beta, seed, checkpoint, volume_samples, range_guard)
 
 
-@contextmanager
 def _named_progress_bars():
-    """A report(name, done, total) callback drawing one rich progress bar per name."""
-    from rich.progress import Progress
+    """A report(name, done, total) callback: one rich bar per name on a terminal, plain lines in a log."""
+    from svmpc.progress_report import named_progress
 
-    with Progress() as bar:
-        tasks: dict[str, int] = {}
-
-        def report(name: str, done: int, total: int) -> None:
-            if name not in tasks:
-                tasks[name] = bar.add_task(name, total=total)
-            bar.update(tasks[name], completed=done, total=total)
-
-        yield report
+    return named_progress()
 
 
 def _with_rollout_bar(steps: int, run):
-    """run(report) under a rich progress bar over the rollouts' control steps."""
-    from rich.progress import Progress
+    """run(report) under a progress bar over the rollouts' control steps (plain lines in a log)."""
+    from svmpc.progress_report import named_progress
 
-    with Progress() as bar:
-        task = bar.add_task("rollouts", total=steps)
-        return run(lambda _name, done, total: bar.update(task, completed=done, total=total))
+    with named_progress() as report:
+        return run(report)
 
 
 def _verify_braking_extension(loaded, eps: float, beta: float, seed: int, volume_samples: int,

@@ -23,16 +23,16 @@ def stress_dubins(
     seed: int = typer.Option(0, "--seed", help="Seed of the initial states and the planner scripts."),
     out: Path = typer.Option(Path("runs/stress-dubins"), "--out", help="Output directory."),
     cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory."),
+    value: Optional[Path] = typer.Option(
+        None, "--value", help="Value-function file (svmpc value dubins --out FILE) to use instead of the cache."),
 ) -> None:
     """Goals in obstacles or outside the arena, jumping goals, extreme weights, malformed replies."""
     import json
 
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, \
-        TimeRemainingColumn
-
     from svmpc.config import load_dubins_scenario
     from svmpc.plots.stress_figures import stress_figure
-    from svmpc.safety.dubins_value import cached_value_path, load_or_compute_dubins_value
+    from svmpc.progress_report import ProgressReport
+    from svmpc.safety.dubins_value import resolve_dubins_value
     from svmpc.atomic_files import write_text_atomic
     from svmpc.studies.dubins_stress import StressConfig, run_dubins_stress, stress_markdown
 
@@ -40,13 +40,11 @@ def stress_dubins(
     config = StressConfig(trials=trials, horizon=horizon, seed=seed, workers=workers)
     typer.echo(f"scenario '{loaded.name}' ({loaded.source}); {trials} adversarial trials x 2 methods, "
                f"horizon {horizon}, seed {seed}, {workers} workers")
-    vf = load_or_compute_dubins_value(loaded, cache, progress=True, log=typer.echo)
-    with Progress(TextColumn("[bold]rollouts[/bold]"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                  TimeRemainingColumn()) as bar:
-        task = bar.add_task("rollouts", total=2 * trials)
+    vf, value_path = resolve_dubins_value(loaded, value, cache, log=typer.echo)
+    with ProgressReport("rollouts", 2 * trials, log=typer.echo) as bar:
         results, outcomes = run_dubins_stress(
-            loaded, vf, config, value_path=cached_value_path(loaded, cache),
-            progress=lambda done, total: bar.update(task, completed=done), log=typer.echo)
+            loaded, vf, config, value_path=value_path,
+            progress=lambda done, total: bar.advance(done - bar.completed), log=typer.echo)
     out.mkdir(parents=True, exist_ok=True)
     write_text_atomic(out / "results.json", json.dumps(results, indent=1) + "\n")
     table = stress_markdown(results)

@@ -18,8 +18,8 @@ import hj_reachability as hj
 import jax
 import jax.numpy as jnp
 import numpy as np
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
+from svmpc.progress_report import ProgressReport
 from svmpc.safety.grid_spec import GridSpec
 from svmpc.safety.hj_dynamics import HjAvoidDynamics
 from svmpc.systems.control_affine import ControlAffineSystem
@@ -88,6 +88,15 @@ def _advance(solver_settings, dynamics, grid, time, values, target_time):
     return values, steps
 
 
+def _chunk_count(settings: ConvergenceSettings) -> int:
+    """How many check-interval chunks reach ``max_time`` (the solve loop's own arithmetic)."""
+    simulated, count = 0.0, 0
+    while simulated < settings.max_time - 1e-9:
+        simulated += min(settings.check_interval, settings.max_time - simulated)
+        count += 1
+    return count
+
+
 def solve_converged_avoid(
     system: ControlAffineSystem,
     spec: GridSpec,
@@ -105,16 +114,7 @@ def solve_converged_avoid(
     values = target
     simulated, steps, residual, converged = 0.0, 0, float("inf"), False
     start = wall_clock.perf_counter()
-    with Progress(
-        TextColumn("[bold]HJ value[/bold]"),
-        BarColumn(),
-        TextColumn("t = {task.completed:.2f}/{task.total:.0f} s"),
-        TextColumn("residual {task.fields[residual]}"),
-        TimeElapsedColumn(),
-        disable=not progress,
-        transient=False,
-    ) as bar:
-        task = bar.add_task("solve", total=settings.max_time, residual="-")
+    with ProgressReport("HJ value", _chunk_count(settings), enabled=progress) as bar:
         while simulated < settings.max_time - 1e-9:
             chunk = min(settings.check_interval, settings.max_time - simulated)
             new_values, chunk_steps = _advance(
@@ -125,7 +125,7 @@ def solve_converged_avoid(
             values = new_values
             simulated += chunk
             steps += int(chunk_steps)
-            bar.update(task, completed=simulated, residual=f"{residual:.2e}")
+            bar.advance(note=f"t = {simulated:.2f}/{settings.max_time:g} s, residual {residual:.2e}")
             if not np.isfinite(residual):
                 break
             if residual < settings.tolerance:

@@ -129,3 +129,26 @@ def load_or_compute_dubins_value(
                               report_to=lambda r: log(f"value function: {r.summary()}"))
     save_value_function(vf, path)
     return vf
+
+
+def resolve_dubins_value(
+    scenario: DubinsScenario,
+    value_path: Path | None,
+    cache_dir: Path = DEFAULT_CACHE_DIR,
+    log: Callable[[str], None] = print,
+    progress: bool = True,
+) -> tuple[GridValueFunction, Path]:
+    """The value function a command uses, and the file that worker processes load it from.
+
+    With ``value_path`` (``--value FILE``) that artifact is loaded and its path returned;
+    nothing is computed or cached.  A missing file, one made for another scenario or one
+    that did not converge raises ArtifactError.  Without it, the cache is used (computed
+    and saved there when absent or unusable).
+    """
+    if value_path is not None:
+        path = Path(value_path)
+        vf = load_value_function(path, scenario)
+        log(f"value function: using {path}")
+        return vf, path
+    vf = load_or_compute_dubins_value(scenario, cache_dir, progress=progress, log=log)
+    return vf, cached_value_path(scenario, cache_dir)

@@ -18,24 +18,38 @@ PAPER_TABLE = {
 }
 
 
+def shows_paper_column(results: dict[str, Any]) -> bool:
+    """Whether the paper's Table I numbers belong beside these results.
+
+    Only for the shipped default scenario (same safety hash): beside any other
+    scenario they would compare unlike things.
+    """
+    from svmpc.config import load_dubins_scenario
+
+    return results.get("safety_hash") == load_dubins_scenario().safety_hash()
+
+
 def _percent(value: float | None) -> str:
     return "-" if value is None or value != value else f"{100 * value:.1f}%"
 
 
 def table_rows(results: dict[str, Any]) -> tuple[list[str], list[list[str]]]:
-    """Header and rows of the table as strings."""
+    """Header and rows of the table as strings.
+
+    The last column, the paper's numbers, is there only when :func:`shows_paper_column`.
+    """
     reference = results["config"]["reference"]
+    paper_column = shows_paper_column(results)
     header = [
         "Method", "Rollout success rate", f"% trajectories with higher cost than {reference}",
         "Mean cost (m s, successful)", "Solve ms median / p95", "Fallback steps",
-        "Trials with a rejected plan", "Paper: success / higher cost",
-    ]
+        "Trials with a rejected plan",
+    ] + (["Paper: success / higher cost"] if paper_column else [])
     rows = []
     for row in results["table"]:
         share = row["higher_cost_than_reference"]
         joint = row["jointly_successful_trials"]
-        paper = PAPER_TABLE.get(row["method"], ("?", "?"))
-        rows.append([
+        cells = [
             row["method"],
             f"{_percent(row['success_rate'])} ({row['successes']}/{row['trials']})",
             "-" if share is None else f"{_percent(share)} (of {joint})",
@@ -43,8 +57,11 @@ def table_rows(results: dict[str, Any]) -> tuple[list[str], list[list[str]]]:
             f"{row['solve_ms']['median']:.2f} / {row['solve_ms']['p95']:.2f}",
             str(row["fallback_steps"]),
             str(row["trials_with_rejected_plan"]),
-            f"{paper[0]} / {paper[1]}",
-        ])
+        ]
+        if paper_column:
+            paper = PAPER_TABLE.get(row["method"], ("?", "?"))
+            cells.append(f"{paper[0]} / {paper[1]}")
+        rows.append(cells)
     return header, rows
 
 

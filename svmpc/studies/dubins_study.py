@@ -17,10 +17,10 @@ from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 from svmpc.config.dubins_scenario import DubinsScenario, arena_state_bounds
 from svmpc.errors import ConfigError
+from svmpc.progress_report import ProgressReport
 from svmpc.safety.dubins_value import load_value_function
 from svmpc.safety.grid_value_function import GridValueFunction
 from svmpc.safety.superlevel_sampling import sample_superlevel_set
@@ -138,22 +138,18 @@ def run_dubins_study(
     jobs = [(trial, method, initial_states[trial]) for method in methods for trial in range(config.trials)]
     outcomes: list[TrialOutcome] = []
     start = time.perf_counter()
-    with Progress(
-        TextColumn("[bold]rollouts[/bold]"), BarColumn(), MofNCompleteColumn(),
-        TimeElapsedColumn(), TimeRemainingColumn(), disable=not progress,
-    ) as bar:
-        task = bar.add_task("rollouts", total=len(jobs))
+    with ProgressReport("rollouts", len(jobs), enabled=progress, log=log) as bar:
         if config.workers == 1:
             _init_worker(scenario, str(value_path))
             for job in jobs:
                 outcomes.append(_run_one(job))
-                bar.advance(task)
+                bar.advance()
         else:
             context = multiprocessing.get_context("spawn")
             with context.Pool(config.workers, _init_worker, (scenario, str(value_path))) as pool:
                 for outcome in pool.imap_unordered(_run_one, jobs, chunksize=1):
                     outcomes.append(outcome)
-                    bar.advance(task)
+                    bar.advance()
     wall = time.perf_counter() - start
     outcomes.sort(key=lambda o: (o.method, o.trial))
     log(f"{len(jobs)} rollouts of {scenario.task.steps} steps in {wall:.1f} s on {config.workers} worker(s)")

@@ -1,0 +1,46 @@
+"""The Dubins table shows the paper's Table I column only beside the paper's (shipped default) scenario."""
+
+import copy
+
+from svmpc.config import load_dubins_scenario
+from svmpc.studies.dubins_report import PAPER_TABLE, markdown_table, shows_paper_column, table_rows
+
+
+def _results(safety_hash: str) -> dict:
+    def row(method: str, key: str, horizon: int, uses_value: bool) -> dict:
+        return {"method": method, "key": key, "horizon": horizon, "uses_value_function": uses_value,
+                "success_rate": 1.0, "successes": 2, "trials": 2, "higher_cost_than_reference": None,
+                "jointly_successful_trials": None, "mean_cost_successful": 7.5,
+                "solve_ms": {"median": 0.6, "p95": 2.1}, "fallback_steps": 0, "trials_with_rejected_plan": 0}
+
+    return {
+        "safety_hash": safety_hash,
+        "scenario": {"name": "s", "task": {"duration": 2.0, "time_step": 0.01}},
+        "config": {"trials": 2, "seed": 0, "reference": "SV-MPC (20)"},
+        "plant": "RK4", "cost_definition": "sum",
+        "table": [row("SV-MPC (20)", "svmpc-20", 20, True), row("Baseline (20)", "baseline-20", 20, False)],
+    }
+
+
+def test_paper_column_for_the_default_scenario():
+    results = _results(load_dubins_scenario().safety_hash())
+    assert shows_paper_column(results)
+    header, rows = table_rows(results)
+    assert header[-1] == "Paper: success / higher cost" and all(len(r) == len(header) for r in rows)
+    assert rows[1][-1] == f"{PAPER_TABLE['Baseline (20)'][0]} / {PAPER_TABLE['Baseline (20)'][1]}"
+    assert "Paper: success / higher cost" in markdown_table(results)
+
+
+def test_no_paper_column_for_another_scenario():
+    default = _results(load_dubins_scenario().safety_hash())
+    other = copy.deepcopy(default)
+    other["safety_hash"] = "0" * 64
+    assert not shows_paper_column(other) and not shows_paper_column({k: v for k, v in other.items()
+                                                                      if k != "safety_hash"})
+    header, rows = table_rows(other)
+    assert "Paper" not in " ".join(header) and all(len(r) == len(header) == 7 for r in rows)
+    table = markdown_table(other)
+    assert "Paper" not in table and "100%" not in table
+    # Everything but the paper column is the same.
+    full_header, full_rows = table_rows(default)
+    assert full_header[:-1] == header and [r[:-1] for r in full_rows] == rows
