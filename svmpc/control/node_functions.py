@@ -36,34 +36,43 @@ class NodeFunctions:
 
         def node(x, u):
             xnext, a, b = single(x, u, dt)
-            parts = [xnext, a.reshape(-1), b.reshape(-1)]
+            parts = (xnext, a.reshape(-1), b.reshape(-1))
             if running is not None:
                 cx, cu = jax.grad(running, argnums=(0, 1))(x, u)
                 (hxx, hxu), (_, huu) = jax.hessian(running, argnums=(0, 1))(x, u)
-                parts += [jnp.reshape(running(x, u), (1,)), cx, cu, hxx.reshape(-1), huu.reshape(-1),
-                          hxu.reshape(-1)]
-            return jnp.concatenate(parts)
+                parts += (jnp.reshape(running(x, u), (1,)), cx, cu, hxx.reshape(-1), huu.reshape(-1),
+                          hxu.reshape(-1))
+            return parts
 
         x0 = (system.state_lower + system.state_upper) / 2.0
         u0 = (system.control_lower + system.control_upper) / 2.0
-        self.running, self.backend = fast_function(node, [x0, u0], "node")
+        self.running = fast_function(node, [x0, u0], "node")
+        self.backend = self.running.backend
         self.terminal = None
         if terminal is not None:
             def terminal_node(x):
                 return jnp.concatenate([jnp.reshape(terminal(x), (1,)), jax.grad(terminal)(x),
                                         jax.hessian(terminal)(x).reshape(-1)])
 
-            self.terminal, backend = fast_function(terminal_node, [x0], "terminal")
-            if backend != self.backend:
-                self.backend = f"{self.backend} (terminal cost: {backend})"
-        sizes = [("xnext", n), ("A", n * n), ("B", n * m)]
-        if running is not None:
-            sizes += [("c", 1), ("cx", n), ("cu", m), ("cxx", n * n), ("cuu", m * m), ("cxu", n * m)]
+            self.terminal = fast_function(terminal_node, [x0], "terminal")
+            if self.terminal.backend != self.backend:
+                self.backend = f"{self.backend} (terminal cost: {self.terminal.backend})"
         self.slices: dict[str, slice] = {}
         start = 0
-        for name, size in sizes:
+        names = ("xnext", "A", "B", "c", "cx", "cu", "cxx", "cuu", "cxu")
+        for name, size in zip(names, self.running.sizes):
             self.slices[name] = slice(start, start + size)
             start += size
+
+    def buffers(self, xnext: np.ndarray) -> list[np.ndarray]:
+        """Flat output buffers of one node (``xnext`` is the data's own; the rest scratch), constants filled."""
+        buffers = [xnext] + [np.zeros(size) for size in self.running.sizes[1:]]
+        self.running.fill_constants(*buffers)
+        return buffers
+
+    def write(self, x: np.ndarray, u: np.ndarray, buffers: list[np.ndarray]) -> None:
+        """Evaluate a running node at (x, u) into ``buffers`` (from :meth:`buffers`)."""
+        self.running.write(x, u, *buffers)
 
     def evaluate(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Flat outputs of a running node (index them with :attr:`slices`)."""
@@ -83,5 +92,6 @@ def compiled_failure_function(function: Any, state_dim: int, example: np.ndarray
     import jax
     import jax.numpy as jnp
 
-    return fast_function(lambda x: jnp.concatenate([jnp.reshape(function(x), (1,)), jax.grad(function)(x)]),
+    code = fast_function(lambda x: jnp.concatenate([jnp.reshape(function(x), (1,)), jax.grad(function)(x)]),
                          [np.asarray(example, dtype=float).reshape(state_dim)], "failure")
+    return code, code.backend

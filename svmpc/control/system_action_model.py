@@ -49,10 +49,14 @@ class SystemActionData(crocoddyl.ActionDataAbstract):
         gx, gu = self.Gx, self.Gu
         self.gx = gx.reshape(model.ng, n) if gx.ndim == 1 else gx
         self.gu = gu.reshape(model.ng, m) if gu.ndim == 1 else gu
-        self.node_out: np.ndarray | None = None  # flat NodeFunctions outputs at node_key
-        self.node_key: bytes | None = None
-        self.state_key: bytes | None = None
+        self.state_key: bytes | None = None  # the state the rows were computed at
+        self.node_key: bytes | None = None  # the (x, u) the node buffers hold
         self.terminal_cost: tuple | None = None
+        if not model.terminal:
+            # xnext is written in place; Jacobians and user-cost terms go to scratch, copied in calcDiff
+            self.buffers = model.functions.buffers(self.xn)
+            self.a_matrix = self.buffers[1].reshape(n, n)
+            self.b_matrix = self.buffers[2].reshape(n, m)
         self.obstacle_gradients = np.zeros((len(model.obstacles), 2))
         self.function_gradient = np.zeros(n)
         self.value_gradient = np.zeros(n)
@@ -157,22 +161,23 @@ class SystemActionModel(crocoddyl.ActionModelAbstract):
             data.gx[self._wall_row + 1, self.axes[1]] = self.scaling.wall
 
     # ------------------------------------------------------------------ scalar parts
-    def _goal_cost(self, x: np.ndarray, running: bool) -> float:
+    def _goal_cost(self, xl: list[float], running: bool) -> float:
         task = self.task
         a0, a1, ah = self.axes
-        ex, ey = x[a0] - task.goal[0], x[a1] - task.goal[1]
+        goal = task.goal
+        ex, ey = xl[a0] - goal[0], xl[a1] - goal[1]
         eps = task.smoothing
         smooth = math.sqrt(ex * ex + ey * ey + eps * eps) - eps
         cost = (task.distance_weight if running else task.terminal_weight) * smooth
-        if task.heading_weight > 0.0 and ah is not None:
-            th = x[ah]
+        if ah is not None and task.heading_weight > 0.0:
+            th = xl[ah]
             cost += task.heading_weight * (smooth + eps + math.cos(th) * ex + math.sin(th) * ey)
         return cost
 
-    def _goal_derivatives(self, data: SystemActionData, x: np.ndarray, running: bool) -> None:
+    def _goal_derivatives(self, data: SystemActionData, xl: list[float], running: bool) -> None:
         task = self.task
         a0, a1, ah = self.axes
-        ex, ey = x[a0] - task.goal[0], x[a1] - task.goal[1]
+        ex, ey = xl[a0] - task.goal[0], xl[a1] - task.goal[1]
         eps = task.smoothing
         s = math.sqrt(ex * ex + ey * ey + eps * eps)
         w = task.distance_weight if running else task.terminal_weight
@@ -186,9 +191,9 @@ class SystemActionModel(crocoddyl.ActionModelAbstract):
         lxx[a0, a0] = inv - ex * ex * inv3
         lxx[a0, a1] = lxx[a1, a0] = -ex * ey * inv3
         lxx[a1, a1] = inv - ey * ey * inv3
-        if task.heading_weight > 0.0 and ah is not None:
+        if ah is not None and task.heading_weight > 0.0:
             wh = task.heading_weight
-            th = x[ah]
+            th = xl[ah]
             c, sn = math.cos(th), math.sin(th)
             lx[a0] += wh * (ex / s + c)
             lx[a1] += wh * (ey / s + sn)
@@ -200,25 +205,31 @@ class SystemActionModel(crocoddyl.ActionModelAbstract):
             lxx[a1, a1] += wh * (1.0 / s - ey * ey / s3)
             lxx[ah, ah] += wh * max(-(c * ex + sn * ey), 0.0)
 
-    def _state_rows(self, data: SystemActionData, x: np.ndarray) -> None:
+    def _state_rows(self, data: SystemActionData, x: np.ndarray, xl: list[float]) -> None:
         g = data.gv
-        for k, axis in enumerate(self._saturated):
-            g[self._saturation_row + k] = self.scaling.speed * x[axis.state_index]
+        row = self._saturation_row
+        speed = self.scaling.speed
+        for axis in self._saturated:
+            g[row] = speed * xl[axis.state_index]
+            row += 1
         a0, a1, _ = self.axes
-        px, py = float(x[a0]), float(x[a1])
+        px, py = xl[a0], xl[a1]
         if self._wall_row >= 0:
-            g[self._wall_row] = self.scaling.wall * px
-            g[self._wall_row + 1] = self.scaling.wall * py
-        so = self.scaling.obstacle
-        grads = data.obstacle_gradients
-        for k, shape in enumerate(self.obstacles):
-            d, gxk, gyk = shape.clearance_and_gradient(px, py)
-            g[self._obstacle_row + k] = so * d
-            grads[k, 0] = gxk
-            grads[k, 1] = gyk
+            wall = self.scaling.wall
+            g[self._wall_row] = wall * px
+            g[self._wall_row + 1] = wall * py
+        if self.obstacles:
+            so = self.scaling.obstacle
+            grads = data.obstacle_gradients
+            row = self._obstacle_row
+            for k, shape in enumerate(self.obstacles):
+                d, gxk, gyk = shape.clearance_and_gradient(px, py)
+                g[row + k] = so * d
+                grads[k, 0] = gxk
+                grads[k, 1] = gyk
         if self._function_row >= 0:
             out = self.failure_function(x)  # compiled (l, dl/dx)
-            g[self._function_row] = so * float(out[0])
+            g[self._function_row] = self.scaling.obstacle * float(out[0])
             data.function_gradient[:] = out[1:]
         if self._value_row >= 0:
             value, gradient = self.value_constraint.value_function.value_and_gradient(x, extrapolate=True)
@@ -227,71 +238,78 @@ class SystemActionModel(crocoddyl.ActionModelAbstract):
 
     def _state_row_jacobians(self, data: SystemActionData) -> None:
         gx = data.gx
-        a0, a1, _ = self.axes
-        so = self.scaling.obstacle
-        grads = data.obstacle_gradients
-        for k in range(len(self.obstacles)):
-            gx[self._obstacle_row + k, a0] = so * grads[k, 0]
-            gx[self._obstacle_row + k, a1] = so * grads[k, 1]
+        if self.obstacles:
+            a0, a1, _ = self.axes
+            so = self.scaling.obstacle
+            grads = data.obstacle_gradients
+            row = self._obstacle_row
+            for k in range(len(self.obstacles)):
+                gx[row + k, a0] = so * grads[k, 0]
+                gx[row + k, a1] = so * grads[k, 1]
         if self._function_row >= 0:
-            gx[self._function_row, :] = so * data.function_gradient
+            gx[self._function_row, :] = self.scaling.obstacle * data.function_gradient
         if self._value_row >= 0:
             gx[self._value_row, :] = self.value_constraint.scale * data.value_gradient
 
     # ------------------------------------------------------------------ crocoddyl interface
     def calc(self, data: SystemActionData, x: np.ndarray, u: np.ndarray | None = None) -> None:
-        x = np.asarray(x)
-        self._state_rows(data, x)
-        data.state_key = x.tobytes()
+        xl = x.tolist()
+        key = x.tobytes()
+        self._state_rows(data, x, xl)
+        data.state_key = key
         if self.terminal or u is None:
-            cost = self._goal_cost(x, running=False)
+            cost = self._goal_cost(xl, running=False)
             data.terminal_cost = self.functions.evaluate_terminal(x)
             if data.terminal_cost is not None:
                 cost += data.terminal_cost[0]
             data.cost = cost
             return
-        u = np.asarray(u)
-        out = data.node_out = self.functions.evaluate(x, u)
-        data.node_key = x.tobytes() + u.tobytes()
-        slices = self.functions.slices
-        data.xn[:] = out[slices["xnext"]]
-        cost = self._goal_cost(x, running=True) + 0.5 * self.task.control_weight * float(u @ u)
-        if self.functions.with_running_cost:
-            cost += float(out[slices["c"]][0])
+        functions = self.functions
+        functions.write(x, u, data.buffers)
+        data.node_key = key + u.tobytes()
+        ul = u.tolist()
+        square = 0.0
+        for value in ul:
+            square += value * value
+        cost = self._goal_cost(xl, running=True) + 0.5 * self.task.control_weight * square
+        if functions.with_running_cost:
+            cost += float(data.buffers[3][0])
         data.cost = cost
         if self._control_rows:
             sc = self.scaling.control
             g = data.gv
-            for k in range(self.nu):
-                g[k] = sc * u[k]
+            for k, value in enumerate(ul):
+                g[k] = sc * value
 
     def calcDiff(self, data: SystemActionData, x: np.ndarray, u: np.ndarray | None = None) -> None:
-        x = np.asarray(x)
-        if data.state_key != x.tobytes():  # calcDiff at a point calc did not see: redo the rows
-            self._state_rows(data, x)
-            data.state_key = x.tobytes()
+        xl = x.tolist()
+        key = x.tobytes()
+        if data.state_key != key:  # calcDiff at a point calc did not see: redo the rows
+            self._state_rows(data, x, xl)
+            data.state_key = key
         running = not (self.terminal or u is None)
-        self._goal_derivatives(data, x, running)
+        self._goal_derivatives(data, xl, running)
         if running:
-            u = np.asarray(u)
-            if data.node_key != x.tobytes() + u.tobytes():
-                data.node_out = self.functions.evaluate(x, u)
-                data.node_key = x.tobytes() + u.tobytes()
-            out, slices, n, m = data.node_out, self.functions.slices, self.state.nx, self.nu
-            data.fx[:, :] = out[slices["A"]].reshape(n, n)
-            data.fu[:, :] = out[slices["B"]].reshape(n, m)
+            if data.node_key != key + u.tobytes():
+                saved = data.xn.copy()  # keep xnext of the last calc; only the derivatives are needed
+                self.functions.write(x, u, data.buffers)
+                data.xn[:] = saved
+                data.node_key = key + u.tobytes()
+            data.fx[:, :] = data.a_matrix
+            data.fu[:, :] = data.b_matrix
             w = self.task.control_weight
-            data.lu[:] = w * u
-            data.luu[:, :] = 0.0
-            for k in range(m):
-                data.luu[k, k] = w
-            data.lxu[:, :] = 0.0
+            lu, luu = data.lu, data.luu
+            for k, value in enumerate(u.tolist()):
+                lu[k] = w * value
+                luu[k, k] = w
             if self.functions.with_running_cost:
-                data.lx[:] += out[slices["cx"]]
-                data.lu[:] += out[slices["cu"]]
-                data.lxx[:, :] += out[slices["cxx"]].reshape(n, n)
-                data.luu[:, :] += out[slices["cuu"]].reshape(m, m)
-                data.lxu[:, :] += out[slices["cxu"]].reshape(n, m)
+                n, m = self.state.nx, self.nu
+                buffers = data.buffers
+                data.lx[:] += buffers[4]
+                lu[:] += buffers[5]
+                data.lxx[:, :] += buffers[6].reshape(n, n)
+                luu[:, :] = buffers[7].reshape(m, m) + w * np.eye(m)
+                data.lxu[:, :] = buffers[8].reshape(n, m)
         else:
             terminal = self.functions.evaluate_terminal(x)
             if terminal is not None:

@@ -24,6 +24,7 @@ from svmpc.safety.grid_spec import GridSpec
 from svmpc.systems.control_affine import ControlAffineSystem
 
 _EDGE_TOLERANCE = 1e-9
+_SCALAR_QUERY_MAX_DIM = 6  # beyond, 2^d corners in Python cost more than the numpy path
 
 
 class GridValueFunction:
@@ -60,6 +61,9 @@ class GridValueFunction:
         """V(x) and dV/dx at one state."""
         if self.state_dim == 4:
             value, gradient = self._query_4d(state, extrapolate)
+            return value, np.array(gradient)
+        if self.state_dim <= _SCALAR_QUERY_MAX_DIM:
+            value, gradient = self._query_scalar(state, extrapolate)
             return value, np.array(gradient)
         values, gradients = self.values_and_gradients(np.asarray(state, dtype=float)[None, :], extrapolate)
         return float(values[0]), gradients[0]
@@ -133,6 +137,61 @@ class GridValueFunction:
             f"state {np.asarray(state).tolist()} is outside the value grid: "
             f"{name} = {float(state[axis]):.4g} not in [{lo:.4g}, {hi:.4g}]"
         )
+
+    def _cell(self, state: Any, extrapolate: bool) -> tuple[list[int], list[int], list[float]]:
+        """Per axis: flat offsets of the cell's low and high nodes and the weight of the high one."""
+        ndim = self.state_dim
+        if len(state) != ndim:
+            raise StateError(f"expected a state of size {ndim}, got {len(state)}")
+        lo, hi, weights = [0] * ndim, [0] * ndim, [0.0] * ndim
+        for axis in range(ndim):
+            coordinate = float(state[axis])
+            n = self._shape[axis]
+            position = (coordinate - self._lower[axis]) * self._inv_h[axis]
+            if not math.isfinite(position):
+                raise StateError(f"state is not finite: {list(map(float, state))}")
+            if self._periodic[axis]:
+                position %= n
+                i0 = min(int(position), n - 1)
+                i1 = i0 + 1 if i0 + 1 < n else 0
+            else:
+                if not (-_EDGE_TOLERANCE <= position <= n - 1 + _EDGE_TOLERANCE) and not extrapolate:
+                    self._raise_outside(state, axis)
+                position = min(max(position, 0.0), n - 1.0)
+                i0 = min(int(position), n - 2)
+                i1 = i0 + 1
+            stride = self._strides[axis]
+            lo[axis], hi[axis], weights[axis] = i0 * stride, i1 * stride, position - i0
+        return lo, hi, weights
+
+    def _query_scalar(self, state: Any, extrapolate: bool) -> tuple[float, list[float]]:
+        """Multilinear value and exact gradient at one state of any (small) dimension, scalar code."""
+        lo, hi, weights = self._cell(state, extrapolate)
+        ndim, flat = self.state_dim, self._flat
+        value = 0.0
+        gradient = [0.0] * ndim
+        for corner in range(1 << ndim):
+            offset = 0
+            factors = []
+            for axis in range(ndim):
+                if corner >> axis & 1:
+                    offset += hi[axis]
+                    factors.append(weights[axis])
+                else:
+                    offset += lo[axis]
+                    factors.append(1.0 - weights[axis])
+            v = flat[offset]
+            product = 1.0
+            for f in factors:
+                product *= f
+            value += v * product
+            for axis in range(ndim):
+                others = 1.0
+                for b in range(ndim):
+                    if b != axis:
+                        others *= factors[b]
+                gradient[axis] += (v * others if corner >> axis & 1 else -v * others)
+        return value, [g * self._inv_h[a] for a, g in enumerate(gradient)]
 
     def _query_4d(self, state: Any, extrapolate: bool) -> tuple[float, list[float]]:
         """Scalar 4D multilinear value and exact gradient (the MPC hot path)."""

@@ -294,12 +294,32 @@ class _Translator:
         return [_objects(np.asarray(r)) for r in results]
 
 
-def compile_scalar_function(function: Callable, example_args: Sequence[np.ndarray],
-                            name: str = "compiled") -> Callable[..., tuple[float, ...]]:
-    """``function(*arrays)`` as Python code over scalars returning all outputs flattened into one tuple.
+class ScalarCode:
+    """A compiled function: ``call`` returns every output flattened into one tuple; ``write`` fills
+    preallocated flat arrays (one per output) with only the entries that vary; ``constants`` lists,
+    per output, the (index, value) pairs that never change (fill them once)."""
 
-    The returned callable takes numpy arrays shaped like ``example_args``.
-    Raises :class:`UnsupportedTrace` when the function cannot be translated.
+    def __init__(self, call: Callable, write: Callable, constants: list[list[tuple[int, float]]],
+                 sizes: list[int], backend: str, source: str = ""):
+        self.call, self.write, self.constants, self.sizes = call, write, constants, sizes
+        self.backend, self.source = backend, source
+
+    def __call__(self, *args: np.ndarray) -> tuple[float, ...]:
+        return self.call(*args)
+
+    def fill_constants(self, *targets: np.ndarray) -> None:
+        """Write the constant entries into flat arrays ``targets`` (one per output)."""
+        for target, entries in zip(targets, self.constants):
+            for index, value in entries:
+                target[index] = value
+
+
+def compile_scalar_function(function: Callable, example_args: Sequence[np.ndarray],
+                            name: str = "compiled") -> ScalarCode:
+    """``function(*arrays) -> array or tuple of arrays`` as Python code over scalars.
+
+    The result takes numpy arrays shaped like ``example_args``.  Raises
+    :class:`UnsupportedTrace` when the function cannot be translated.
     """
     import jax
 
@@ -316,18 +336,24 @@ def compile_scalar_function(function: Callable, example_args: Sequence[np.ndarra
     with jax.enable_x64(True):  # trace and fold constants in float64
         closed = jax.make_jaxpr(function)(*examples)
         outputs = _Translator(emitter).run(closed.jaxpr, closed.consts, inputs)
-    flat = [value for out in outputs for value in np.asarray(out, dtype=object).reshape(-1)]
-    body = header + emitter.lines + [f"    return ({', '.join(_text(v) for v in flat)}{',' if len(flat) == 1 else ''})"]
-    source = f"def {name}(*args):\n" + "\n".join(body) + "\n"
+    leaves = [list(np.asarray(out, dtype=object).reshape(-1)) for out in outputs]
+    flat = [value for leaf in leaves for value in leaf]
+    ret = f"    return ({', '.join(_text(v) for v in flat)}{',' if len(flat) == 1 else ''})"
+    source = f"def {name}(*args):\n" + "\n".join(header + emitter.lines + [ret]) + "\n"
+    stores, constants = [], []
+    for k, leaf in enumerate(leaves):
+        constants.append([(i, float(v)) for i, v in enumerate(leaf) if not isinstance(v, str)])
+        stores += [f"    args[{len(examples) + k}][{i}] = {v}" for i, v in enumerate(leaf) if isinstance(v, str)]
+    writer = f"def {name}_write(*args):\n" + "\n".join(header + emitter.lines + stores + ["    return None"]) + "\n"
     namespace = dict(_NAMESPACE)
-    exec(compile(source, f"<svmpc scalar code: {name}>", "exec"), namespace)  # noqa: S102 - our own generated code
-    compiled = namespace[name]
-    compiled.source = source
-    _check_against_jax(function, compiled, examples, closed)
-    return compiled
+    exec(compile(source + "\n" + writer, f"<svmpc scalar code: {name}>", "exec"), namespace)  # noqa: S102
+    code = ScalarCode(namespace[name], namespace[f"{name}_write"], constants, [len(leaf) for leaf in leaves],
+                      "scalar code", source + "\n" + writer)
+    _check_against_jax(function, code, examples)
+    return code
 
 
-def _check_against_jax(function: Callable, compiled: Callable, examples: list[np.ndarray], closed: Any) -> None:
+def _check_against_jax(function: Callable, compiled: ScalarCode, examples: list[np.ndarray]) -> None:
     """The compiled code must equal JAX on seeded probe points (else UnsupportedTrace)."""
     import jax
 
@@ -339,25 +365,32 @@ def _check_against_jax(function: Callable, compiled: Callable, examples: list[np
             expected = np.concatenate([np.asarray(o, dtype=float).reshape(-1)
                                        for o in jax.tree_util.tree_leaves(reference(*probe))])
             got = np.asarray(compiled(*probe), dtype=float)
+            targets = [np.zeros(size) for size in compiled.sizes]
+            compiled.fill_constants(*targets)
+            compiled.write(*probe, *targets)
+            written = np.concatenate(targets) if targets else np.zeros(0)
             same = (np.isclose(got, expected, rtol=1e-9, atol=1e-12) | (np.isnan(got) & np.isnan(expected)))
-            if got.shape != expected.shape or not np.all(same):
+            if got.shape != expected.shape or not np.all(same) or not np.array_equal(written, got, equal_nan=True):
                 raise UnsupportedTrace("compiled scalar code disagrees with JAX on a probe point")
 
 
-def fast_function(function: Callable, example_args: Sequence[np.ndarray],
-                  name: str = "compiled") -> tuple[Callable[..., Any], str]:
-    """The fastest exact way to call ``function`` from Python on small arrays, and its name.
+def fast_function(function: Callable, example_args: Sequence[np.ndarray], name: str = "compiled") -> ScalarCode:
+    """The fastest exact way to call ``function`` from Python on small arrays.
 
     Scalar code when the trace translates (:func:`compile_scalar_function`), else a
-    jitted float64 JAX call (~14 us per call).  Either returns the outputs flattened.
+    jitted float64 JAX call (~14 us per call) behind the same :class:`ScalarCode` face.
     """
     try:
-        return compile_scalar_function(function, example_args, name), "scalar code"
+        return compile_scalar_function(function, example_args, name)
     except UnsupportedTrace:
         pass
     import jax
     import jax.numpy as jnp
 
+    examples = [np.asarray(a, dtype=np.float64) for a in example_args]
+    with jax.enable_x64(True):
+        shapes = [int(np.prod(leaf.shape)) for leaf in
+                  jax.tree_util.tree_leaves(jax.eval_shape(function, *examples))]
     jitted = jax.jit(lambda *args: jnp.concatenate([jnp.ravel(leaf) for leaf in
                                                     jax.tree_util.tree_leaves(function(*args))]))
 
@@ -365,4 +398,11 @@ def fast_function(function: Callable, example_args: Sequence[np.ndarray],
         with jax.enable_x64(True):
             return np.asarray(jitted(*(np.asarray(a, dtype=np.float64) for a in args)))
 
-    return call, "jax.jit"
+    def write(*args: np.ndarray) -> None:
+        out = call(*args[:len(examples)])
+        start = 0
+        for target, size in zip(args[len(examples):], shapes):
+            target[:] = out[start:start + size]
+            start += size
+
+    return ScalarCode(call, write, [[] for _ in shapes], shapes, "jax.jit")
