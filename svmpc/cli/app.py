@@ -28,6 +28,7 @@ app.add_typer(bench_app, name="bench")
 
 def _register_commands() -> None:
     from svmpc.cli import dubins_commands  # noqa: F401  (registers on import)
+    from svmpc.cli import scenario_commands  # noqa: F401
     from svmpc.cli import stress_commands  # noqa: F401
 
     try:

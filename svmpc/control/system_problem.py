@@ -55,7 +55,7 @@ class SystemProblemBuilder:
         if functions:
             example = (self.system.state_lower + self.system.state_upper) / 2.0
             self._function, _ = compiled_failure_function(functions[0].function, self.state_dim, example)
-        self._node_functions: dict[float, NodeFunctions] = {}
+
 
     def check_state(self, state: Any) -> np.ndarray:
         return self.system.check_state(state)
@@ -87,11 +87,11 @@ class SystemProblemBuilder:
         return NodeModels(running=running, terminal=terminal, row_scales=scales)
 
     def node_functions(self, time_step: float) -> NodeFunctions:
-        """The compiled node evaluations for ``time_step`` (compiled once per builder and step)."""
-        key = float(time_step)
-        if key not in self._node_functions:
-            self._node_functions[key] = NodeFunctions(self.system, key, self.scenario.cost)
-        return self._node_functions[key]
+        """The compiled node evaluations for ``time_step`` (compiled once per system, step and cost)."""
+        key = (self.system.dynamics_fingerprint(), self.system.name, float(time_step), id(self.scenario.cost))
+        if key not in _COMPILED:
+            _COMPILED[key] = (NodeFunctions(self.system, float(time_step), self.scenario.cost), self.scenario.cost)
+        return _COMPILED[key][0]
 
     def rollout(self, models: NodeModels, x0: np.ndarray, controls: np.ndarray) -> np.ndarray:
         """The model's states from x0 under ``controls`` (the MPC's Euler model)."""
@@ -115,6 +115,11 @@ class SystemProblemBuilder:
         lower = np.array(terminal.g_lb, dtype=float)
         lower[row] = margin * terminal.value_constraint.scale
         terminal.g_lb = lower
+
+
+# Compiled node functions of this process, shared by builders of the same system (a stress suite
+# builds a controller per rollout). The cost object is kept alive beside its id.
+_COMPILED: dict[tuple, tuple[NodeFunctions, Any]] = {}
 
 
 def _check_task(task: Any) -> None:

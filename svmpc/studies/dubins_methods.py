@@ -1,76 +1,58 @@
-"""The methods compared in the Dubins study and how each is built and simulated."""
+"""The methods of the Dubins study and how each is built and simulated, on the generic path.
+
+The paper's scenario file is converted once to a generic scenario
+(:func:`svmpc.scenarios.paper_scenarios.scenario_from_dubins`); its MPC is the
+generic JAX-derived model unless ``model="hand-written"`` asks for the
+hand-written Dubins action model (kept as a measured optimisation and a
+cross-check: same rows, same Euler step; see docs/custom_systems.md).
+"""
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
-
-import numpy as np
+import functools
+from dataclasses import replace
 
 from svmpc.config.dubins_scenario import DubinsScenario, MpcConfig
-from svmpc.control import DubinsProblemBuilder, GoalDistanceCost, MpcController, MpcSettings
+from svmpc.control import DubinsProblemBuilder, MpcController
+from svmpc.errors import ConfigError
 from svmpc.safety.value_function import SafetyValueFunction
+from svmpc.scenarios.paper_scenarios import scenario_from_dubins
+from svmpc.scenarios.scenario import Scenario
 from svmpc.simulation.closed_loop import Plant
-from svmpc.simulation.dubins_plant import dubins_plant
-from svmpc.systems.dubins_car import DubinsCar
-from svmpc.systems.planar_failure_set import PlanarFailureSet
+from svmpc.studies import scenario_study
+from svmpc.studies.scenario_study import Method, study_methods  # noqa: F401  (the study's methods)
+
+MODELS = ("generic", "hand-written")
 
 
-@dataclass(frozen=True)
-class Method:
-    """One row of the table: SV-MPC or the baseline at a planning horizon."""
-
-    uses_value: bool
-    horizon: int
-
-    @property
-    def name(self) -> str:
-        return f"{'SV-MPC' if self.uses_value else 'Baseline'} ({self.horizon})"
-
-    @property
-    def key(self) -> str:
-        return f"{'svmpc' if self.uses_value else 'baseline'}-{self.horizon}"
-
-
-def study_methods(horizons: tuple[int, ...]) -> list[Method]:
-    """SV-MPC at every horizon, then the baseline at every horizon (the paper's row order)."""
-    return [Method(True, h) for h in horizons] + [Method(False, h) for h in horizons]
+@functools.lru_cache(maxsize=16)
+def generic_scenario(scenario: DubinsScenario) -> Scenario:
+    """The generic scenario of a Dubins scenario (converted once per process)."""
+    return scenario_from_dubins(scenario)
 
 
 def build_controller(
     scenario: DubinsScenario, method: Method, value_function: SafetyValueFunction | None,
-    mpc: MpcConfig | None = None,
+    mpc: MpcConfig | None = None, model: str = "generic",
 ) -> MpcController:
-    """The MPC of ``method`` for ``scenario`` (value function used only by SV-MPC).
-
-    ``mpc`` overrides the scenario's [mpc] settings.
-    """
-    mpc = mpc or scenario.mpc
-    settings = MpcSettings(
-        horizon=method.horizon,
-        time_step=scenario.task.time_step,
-        max_sqp_iterations=mpc.max_sqp_iterations,
-        max_qp_iterations=mpc.max_qp_iterations,
-        constraint_tolerance=mpc.constraint_tolerance,
-        value_margin=mpc.value_margin,
-    )
-    builder = DubinsProblemBuilder.from_scenario(scenario, path_margin=mpc.path_margin)
-    task = GoalDistanceCost(goal=scenario.task.goal)
-    return MpcController(builder, task, settings, value_function if method.uses_value else None)
+    """The MPC of ``method`` for ``scenario`` (value function used only by SV-MPC); ``mpc`` overrides [mpc]."""
+    if model not in MODELS:
+        raise ConfigError(f"--model must be one of {', '.join(MODELS)}, got {model!r}")
+    if mpc is not None:
+        scenario = replace(scenario, mpc=mpc)
+    builder = None
+    if model == "hand-written":
+        builder = DubinsProblemBuilder.from_scenario(scenario, path_margin=scenario.mpc.path_margin)
+    return scenario_study.build_controller(generic_scenario(scenario), method, value_function, builder)
 
 
 def scenario_plant(scenario: DubinsScenario) -> Plant:
-    """The study's plant for ``scenario`` (see :func:`svmpc.simulation.dubins_plant.dubins_plant`)."""
-    return dubins_plant(DubinsCar(scenario.vehicle), PlanarFailureSet.from_scenario(scenario),
-                        scenario.task.time_step)
+    """The study's plant: RK4 with 4 substeps per 10 ms, speed clamped (see svmpc.simulation.system_plant)."""
+    from svmpc.simulation.system_plant import scenario_plant as generic_plant
+
+    return generic_plant(generic_scenario(scenario))
 
 
 def goal_distance_cost(scenario: DubinsScenario):
     """The paper's running cost r(x) = ||(px, py) - goal||, times dt (cost in m*s)."""
-    gx, gy = scenario.task.goal
-    dt = scenario.task.time_step
-
-    def cost(x: np.ndarray, u: np.ndarray) -> float:
-        return dt * math.hypot(x[0] - gx, x[1] - gy)
-
-    return cost
+    return scenario_study.goal_distance_cost(generic_scenario(scenario))

@@ -1,0 +1,188 @@
+"""Commands for any scenario file: ``svmpc value --scenario F``, ``svmpc run``, ``svmpc study``."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from svmpc.cli.app import app, value_app
+
+SCENARIO_HELP = "Scenario TOML naming a built-in system (examples/*.toml; docs/custom_systems.md)."
+
+
+@value_app.callback(invoke_without_command=True)
+def value_scenario(
+    context: typer.Context,
+    scenario: Optional[Path] = typer.Option(None, "--scenario", help=SCENARIO_HELP),
+    out: Optional[Path] = typer.Option(None, "--out", help="Output .npz (default: the cache run/study reuse)."),
+    cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory."),
+    allow_unconverged: bool = typer.Option(False, "--allow-unconverged",
+                                           help="Save even if the residual is above tolerance."),
+) -> None:
+    """Compute safety value functions: 'svmpc value --scenario F', or a study's own ('svmpc value dubins')."""
+    if context.invoked_subcommand is not None:
+        return
+    from svmpc.errors import ConfigError
+
+    if scenario is None:
+        raise ConfigError("give --scenario FILE, or a subcommand (svmpc value --help)")
+    from svmpc.safety.scenario_value import cached_value_path, compute_value
+    from svmpc.safety.value_artifact import save_value_function
+    from svmpc.scenarios import load_scenario
+
+    loaded = load_scenario(scenario)
+    typer.echo(f"scenario '{loaded.name}' ({loaded.source}): system {loaded.system.name}, "
+               f"grid {list(loaded.value_grid.shape)}, accuracy '{loaded.value_grid.accuracy}'")
+
+    def report(result) -> None:
+        line = result.summary()
+        typer.secho(f"WARNING: {line}", fg=typer.colors.RED, bold=True, err=True) if not result.converged \
+            else typer.echo(line)
+
+    vf = compute_value(loaded, progress=True, allow_unconverged=allow_unconverged, report_to=report)
+    path = save_value_function(vf, out or cached_value_path(loaded, cache))
+    typer.echo(f"saved {path}")
+
+
+def _parse_horizons(text: str) -> tuple[int, ...]:
+    from svmpc.errors import ConfigError
+
+    parts = [part.strip() for part in text.split(",")]
+    try:
+        horizons = tuple(int(part) for part in parts)
+    except ValueError:
+        raise ConfigError(f"--horizons: expected comma-separated integers, got {text!r}") from None
+    if not horizons or len(set(horizons)) != len(horizons):
+        raise ConfigError(f"--horizons: expected distinct integers, got {text!r}")
+    return horizons
+
+
+def _parse_state(text: str, size: int) -> tuple[float, ...]:
+    import math
+
+    from svmpc.errors import ConfigError
+
+    try:
+        values = tuple(float(part) for part in text.split(","))
+    except ValueError:
+        raise ConfigError(f"--start: expected {size} comma-separated numbers, got {text!r}") from None
+    if len(values) != size or not all(math.isfinite(v) for v in values):
+        raise ConfigError(f"--start: expected {size} finite numbers, got {text!r}")
+    return values
+
+
+@app.command("run")
+def run(
+    scenario: Path = typer.Option(..., "--scenario", help=SCENARIO_HELP),
+    value: Optional[Path] = typer.Option(None, "--value", help="Value artifact (default: cache, computed if missing)."),
+    start: Optional[str] = typer.Option(None, "--start", help="Initial state, comma separated (default: seeded, safe)."),
+    horizon: int = typer.Option(20, "--horizon", help="Planning horizon (steps)."),
+    steps: int = typer.Option(0, "--steps", help="Steps to simulate (0: the task's duration)."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the initial state."),
+    out: Path = typer.Option(Path("runs/run"), "--out", help="Output directory."),
+    cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory."),
+) -> None:
+    """One rollout of SV-MPC and of the baseline from the same state, with a figure."""
+    import json
+
+    import numpy as np
+
+    from svmpc.atomic_files import write_text_atomic
+    from svmpc.errors import ConfigError
+    from svmpc.plots.scenario_figures import single_rollout_figure
+    from svmpc.safety.scenario_value import resolve_value
+    from svmpc.scenarios import load_scenario
+    from svmpc.simulation.closed_loop import run_closed_loop
+    from svmpc.simulation.system_plant import scenario_plant
+    from svmpc.studies.scenario_study import Method, build_controller, draw_initial_states, goal_distance_cost
+
+    if not 2 <= horizon <= 1000:
+        raise ConfigError(f"--horizon must be in [2, 1000], got {horizon}")
+    if not 0 <= steps <= 1_000_000:
+        raise ConfigError(f"--steps must be in [0, 1000000], got {steps}")
+    loaded = load_scenario(scenario)
+    vf, _ = resolve_value(loaded, value, cache, log=typer.echo)
+    x0 = (loaded.check_state(_parse_state(start, loaded.system.state_dim)) if start
+          else draw_initial_states(loaded, vf, 1, seed)[0])
+    level = float(vf.values_at(x0[None, :], extrapolate=True)[0])
+    typer.echo(f"start {np.round(x0, 3).tolist()}, V_s = {level:.3f}"
+               + ("" if level >= 0.0 else " (outside the safe set: no safety guarantee)"))
+    count = steps or loaded.task.steps
+    runs, summary = {}, {}
+    for method in (Method(True, horizon), Method(False, horizon)):
+        controller = build_controller(loaded, method, vf)
+        result = run_closed_loop(controller, scenario_plant(loaded), x0, count,
+                                 running_cost=goal_distance_cost(loaded))
+        times = np.array([r.solve_time for r in result.records]) * 1e3
+        runs[method.key] = (result.states, result.failed)
+        summary[method.key] = {"failed": result.failed, "failure_step": result.failure_step,
+                               "min_margin": result.min_margin, "cost": result.cost,
+                               "fallback_steps": result.fallback_count,
+                               "solve_ms_median": float(np.median(times)) if times.size else 0.0,
+                               "states": result.states.tolist()}
+        typer.echo(f"{method.name}: {'FAILED at step ' + str(result.failure_step) if result.failed else 'safe'}, "
+                   f"min margin {result.min_margin:.3f}, cost {result.cost:.3f}, "
+                   f"{result.fallback_count} fallback steps, median solve {summary[method.key]['solve_ms_median']:.2f} ms")
+    out.mkdir(parents=True, exist_ok=True)
+    figure = out / "rollout.png"
+    single_rollout_figure(loaded, vf, runs, f"{loaded.name}: start V_s = {level:.3f}, horizon {horizon}", figure)
+    record = {"scenario": loaded.to_dict(), "initial_state": x0.tolist(), "initial_value": level,
+              "horizon": horizon, "steps": count, "seed": seed, "methods": summary}
+    write_text_atomic(out / "rollout.json", json.dumps(record, indent=1) + "\n")
+    typer.echo(f"wrote {figure}, {out / 'rollout.json'}")
+
+
+@app.command("study")
+def study(
+    scenario: Path = typer.Option(..., "--scenario", help=SCENARIO_HELP),
+    value: Optional[Path] = typer.Option(None, "--value", help="Value artifact (default: cache, computed if missing)."),
+    trials: int = typer.Option(20, "--trials", help="Seeded initial states drawn from {V_s >= 0}."),
+    horizons: str = typer.Option("10,20", "--horizons", help="Planning horizons, comma separated."),
+    workers: int = typer.Option(0, "--workers", help="Worker processes (0: number of cores)."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the initial states."),
+    out: Path = typer.Option(Path("runs/study"), "--out", help="Output directory."),
+    cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory."),
+) -> None:
+    """SV-MPC against the state-constrained baseline on seeded trials: table, results.json, figure."""
+    from rich.console import Console
+    from rich.table import Table
+
+    from svmpc.plots.scenario_figures import rollouts_figure
+    from svmpc.safety.scenario_value import resolve_value
+    from svmpc.scenarios import load_scenario
+    from svmpc.studies.dubins_figure_data import example_rollouts, pick_example_trial, rollouts_of
+    from svmpc.studies.dubins_report import table_rows, write_results
+    from svmpc.studies.scenario_study import ScenarioSource, StudyConfig, run_study, study_methods
+
+    loaded = load_scenario(scenario)
+    cores = os.cpu_count() or 1
+    config = StudyConfig(trials=trials, horizons=_parse_horizons(horizons), seed=seed,
+                         workers=min(workers or cores, cores))
+    if workers > cores:
+        typer.echo(f"note: --workers {workers} capped at the {cores} cores")
+    typer.echo(f"scenario '{loaded.name}' ({loaded.source}): {config.trials} trials x "
+               f"{2 * len(config.horizons)} methods, seed {config.seed}, {config.workers} workers")
+    _, value_path = resolve_value(loaded, value, cache, log=typer.echo)
+    results, outcomes = run_study(ScenarioSource(loaded), value_path, config, log=typer.echo)
+    json_path, table_path = write_results(results, out)
+    from svmpc.safety.scenario_value import load_value
+
+    vf = load_value(value_path, loaded)
+    names = {m.key: m.name for m in study_methods(config.horizons)}
+    example = pick_example_trial(outcomes, config.reference.key)
+    shortest = min(config.horizons)
+    figure = out / "rollouts.png"
+    rollouts_figure(loaded, vf, example_rollouts(outcomes, example), example,
+                    rollouts_of(outcomes, [f"svmpc-{shortest}", f"baseline-{shortest}"]), names,
+                    config.horizons, figure)
+    header, rows = table_rows(results)
+    table = Table(title=f"{loaded.name} ({config.trials} trials, seed {config.seed})")
+    for column in header:
+        table.add_column(column)
+    for row in rows:
+        table.add_row(*row)
+    Console(width=200).print(table)
+    typer.echo(f"wrote {json_path}, {table_path}, {figure}")

@@ -1,0 +1,290 @@
+"""The study of any scenario: SV-MPC against the state-constrained baseline over seeded trials.
+
+Initial states are drawn (seeded) from {V_s >= 0} inside the scenario's
+sampling box, and the same states serve every method and horizon.  A rollout
+lasts the task's duration; success means the plant never entered the failure
+set (checked after every control period).  Rollouts run in worker processes
+when the scenario can be rebuilt there (a scenario file, or the paper's
+Dubins scenario); a scenario built in code runs in this process.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from svmpc.config.dubins_scenario import DubinsScenario
+from svmpc.control import GoalDistanceCost, MpcController, MpcSettings
+from svmpc.control.system_problem import SystemProblemBuilder
+from svmpc.errors import ConfigError
+from svmpc.progress_report import ProgressReport
+from svmpc.safety.grid_value_function import GridValueFunction
+from svmpc.safety.superlevel_sampling import sample_superlevel_set
+from svmpc.scenarios.paper_scenarios import scenario_from_dubins
+from svmpc.scenarios.scenario import Scenario
+from svmpc.scenarios.scenario_file import load_scenario
+from svmpc.simulation.closed_loop import run_closed_loop
+from svmpc.simulation.metrics import higher_cost_share, percentiles_ms, success_rate
+from svmpc.simulation.system_plant import scenario_plant
+
+MAX_TRIALS = 100_000
+
+
+@dataclass(frozen=True)
+class Method:
+    """One row of a study table: SV-MPC or the baseline at a planning horizon."""
+
+    uses_value: bool
+    horizon: int
+
+    @property
+    def name(self) -> str:
+        return f"{'SV-MPC' if self.uses_value else 'Baseline'} ({self.horizon})"
+
+    @property
+    def key(self) -> str:
+        return f"{'svmpc' if self.uses_value else 'baseline'}-{self.horizon}"
+
+
+def study_methods(horizons: tuple[int, ...]) -> list[Method]:
+    """SV-MPC at every horizon, then the baseline at every horizon (the paper's row order)."""
+    return [Method(True, h) for h in horizons] + [Method(False, h) for h in horizons]
+
+
+@dataclass(frozen=True)
+class StudyConfig:
+    """What to run: trials, horizons, seed, parallelism, and the reference method of the cost column."""
+
+    trials: int = 20
+    horizons: tuple[int, ...] = (10, 20)
+    seed: int = 0
+    workers: int = 2
+    reference_horizon: int | None = None  # SV-MPC at this horizon (default: the middle horizon)
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.trials <= MAX_TRIALS:
+            raise ConfigError(f"--trials must be in [1, {MAX_TRIALS}], got {self.trials}")
+        if not self.horizons or min(self.horizons) < 2 or len(set(self.horizons)) != len(self.horizons):
+            raise ConfigError(f"--horizons must be distinct integers >= 2, got {self.horizons}")
+        if self.workers < 1:
+            raise ConfigError(f"--workers must be >= 1, got {self.workers}")
+
+    @property
+    def reference(self) -> Method:
+        horizon = self.reference_horizon or sorted(self.horizons)[len(self.horizons) // 2]
+        return Method(True, horizon)
+
+
+class ScenarioSource:
+    """How a worker process rebuilds the scenario and loads its value (a file path, or the Dubins scenario)."""
+
+    def __init__(self, scenario: Scenario, dubins: DubinsScenario | None = None):
+        self.scenario = scenario
+        self.dubins = dubins
+        self.path = Path(scenario.source) if scenario.system_table is not None and dubins is None else None
+        if self.path is not None and not self.path.is_file():
+            self.path = None
+
+    @property
+    def rebuildable(self) -> bool:
+        return self.dubins is not None or self.path is not None
+
+    def __getstate__(self) -> dict[str, Any]:
+        if not self.rebuildable:
+            raise ConfigError("this scenario was built in code: run it with workers=1")
+        return {"dubins": self.dubins, "path": self.path}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.dubins, self.path = state["dubins"], state["path"]
+        self.scenario = scenario_from_dubins(self.dubins) if self.dubins is not None else load_scenario(self.path)
+
+    def load_value(self, path: str | Path) -> GridValueFunction:
+        if self.dubins is not None:
+            from svmpc.safety.dubins_value import load_value_function
+
+            return load_value_function(path, self.dubins)
+        from svmpc.safety.scenario_value import load_value
+
+        return load_value(path, self.scenario)
+
+
+@dataclass(frozen=True)
+class TrialOutcome:
+    """One rollout of one method from one initial state."""
+
+    trial: int
+    method: str
+    failed: bool
+    failure_step: int | None
+    min_margin: float
+    cost: float
+    fallback_steps: int
+    rejected_plan: bool
+    solve_times: np.ndarray
+    qp_iterations: np.ndarray
+    states: np.ndarray
+
+    def summary(self) -> dict[str, Any]:
+        timing = percentiles_ms(self.solve_times)
+        return {
+            "trial": self.trial, "method": self.method, "success": not self.failed,
+            "failure_step": self.failure_step, "min_margin": self.min_margin, "cost": self.cost,
+            "fallback_steps": self.fallback_steps, "rejected_plan": self.rejected_plan,
+            "solve_ms_median": timing["median"], "solve_ms_max": timing["max"],
+            "qp_iterations_median": float(np.median(self.qp_iterations)) if self.qp_iterations.size else 0.0,
+        }
+
+
+def draw_initial_states(scenario: Scenario, vf: GridValueFunction, count: int, seed: int,
+                        level: float = 0.0) -> np.ndarray:
+    """``count`` states uniform in the scenario's sampling box, restricted to V_s >= ``level``."""
+    lower, upper = scenario.sampling_box()
+    return sample_superlevel_set(vf, count, level, np.random.default_rng(seed), lower, upper)
+
+
+def build_controller(scenario: Scenario, method: Method, value_function: Any,
+                     builder: Any | None = None) -> MpcController:
+    """The MPC of ``method`` (the value function is used by SV-MPC only)."""
+    mpc = scenario.mpc
+    settings = MpcSettings(
+        horizon=method.horizon, time_step=scenario.task.time_step, max_sqp_iterations=mpc.max_sqp_iterations,
+        max_qp_iterations=mpc.max_qp_iterations, constraint_tolerance=mpc.constraint_tolerance,
+        value_margin=mpc.value_margin,
+    )
+    builder = builder or SystemProblemBuilder(scenario, path_margin=mpc.path_margin)
+    return MpcController(builder, GoalDistanceCost(goal=scenario.task.goal), settings,
+                         value_function if method.uses_value else None)
+
+
+def goal_distance_cost(scenario: Scenario) -> Callable[[np.ndarray, np.ndarray], float]:
+    """The paper's running cost r(x) = ||position - goal||, times dt (cost in m*s)."""
+    gx, gy = scenario.task.goal
+    a0, a1 = scenario.system.position_axes
+    dt = scenario.task.time_step
+
+    def cost(x: np.ndarray, u: np.ndarray) -> float:
+        return dt * float(np.hypot(x[a0] - gx, x[a1] - gy))
+
+    return cost
+
+
+# ---------------------------------------------------------------- worker side
+_WORKER: dict[str, Any] = {}
+
+
+def _init_worker(source: ScenarioSource, value_path: str) -> None:
+    _WORKER.clear()
+    _WORKER["source"] = source
+    _WORKER["value_function"] = source.load_value(value_path)
+    _WORKER["controllers"] = {}
+
+
+def _run_one(job: tuple[int, Method, np.ndarray]) -> TrialOutcome:
+    trial, method, initial_state = job
+    scenario: Scenario = _WORKER["source"].scenario
+    controllers = _WORKER["controllers"]
+    if method not in controllers:
+        controllers[method] = build_controller(scenario, method, _WORKER["value_function"])
+    result = run_closed_loop(controllers[method], scenario_plant(scenario), initial_state, scenario.task.steps,
+                             running_cost=goal_distance_cost(scenario), stop_on_failure=True)
+    records = result.records
+    return TrialOutcome(
+        trial=trial, method=method.key, failed=result.failed, failure_step=result.failure_step,
+        min_margin=result.min_margin, cost=result.cost, fallback_steps=result.fallback_count,
+        rejected_plan=result.fallback_count > 0,
+        solve_times=np.array([r.solve_time for r in records]),
+        qp_iterations=np.array([r.qp_iterations for r in records]), states=result.states,
+    )
+
+
+# ---------------------------------------------------------------- driver side
+def run_study(
+    source: ScenarioSource,
+    value_path: Path,
+    config: StudyConfig,
+    progress: bool = True,
+    log: Callable[[str], None] = print,
+    study_name: str = "study",
+) -> tuple[dict[str, Any], list[TrialOutcome]]:
+    """Run every method on the same seeded initial states; return the results and the outcomes."""
+    scenario = source.scenario
+    vf = source.load_value(value_path)
+    initial_states = draw_initial_states(scenario, vf, config.trials, config.seed)
+    methods = study_methods(config.horizons)
+    jobs = [(trial, method, initial_states[trial]) for method in methods for trial in range(config.trials)]
+    workers = config.workers if source.rebuildable else 1
+    if workers != config.workers:
+        log(f"note: a scenario built in code runs in this process (workers {config.workers} -> 1)")
+    workers = min(workers, len(jobs))
+    outcomes: list[TrialOutcome] = []
+    start = time.perf_counter()
+    with ProgressReport("rollouts", len(jobs), enabled=progress, log=log) as bar:
+        if workers == 1:
+            _WORKER.clear()
+            _WORKER.update(source=source, value_function=vf, controllers={})
+            for job in jobs:
+                outcomes.append(_run_one(job))
+                bar.advance()
+        else:
+            context = multiprocessing.get_context("spawn")
+            with context.Pool(workers, _init_worker, (source, str(value_path))) as pool:
+                for outcome in pool.imap_unordered(_run_one, jobs, chunksize=1):
+                    outcomes.append(outcome)
+                    bar.advance()
+    wall = time.perf_counter() - start
+    outcomes.sort(key=lambda o: (o.method, o.trial))
+    log(f"{len(jobs)} rollouts of {scenario.task.steps} steps in {wall:.1f} s on {workers} worker(s)")
+    results = assemble_results(scenario, vf, config, methods, initial_states, outcomes, wall, study_name)
+    return results, outcomes
+
+
+def assemble_results(
+    scenario: Scenario, vf: GridValueFunction, config: StudyConfig, methods: list[Method],
+    initial_states: np.ndarray, outcomes: list[TrialOutcome], wall: float, study_name: str = "study",
+) -> dict[str, Any]:
+    """The table and every trial's outcome as JSON-compatible data."""
+    reference_method = config.reference
+    by_method = {m.key: sorted((o for o in outcomes if o.method == m.key), key=lambda o: o.trial) for m in methods}
+    reference = by_method.get(reference_method.key)
+    rows = []
+    for method in methods:
+        rollouts = by_method[method.key]
+        failed = [o.failed for o in rollouts]
+        costs = [o.cost for o in rollouts]
+        row: dict[str, Any] = {
+            "method": method.name, "key": method.key, "horizon": method.horizon,
+            "uses_value_function": method.uses_value, "success_rate": success_rate(failed),
+            "successes": int(len(failed) - sum(failed)), "trials": len(failed),
+        }
+        if reference is not None and method != reference_method:
+            share, count = higher_cost_share(costs, failed, [o.cost for o in reference],
+                                             [o.failed for o in reference])
+            row["higher_cost_than_reference"], row["jointly_successful_trials"] = share, count
+        else:
+            row["higher_cost_than_reference"], row["jointly_successful_trials"] = None, None
+        successful = [c for c, f in zip(costs, failed) if not f]
+        row["mean_cost_successful"] = float(np.mean(successful)) if successful else None
+        row["solve_ms"] = percentiles_ms(np.concatenate([o.solve_times for o in rollouts]))
+        row["fallback_steps"] = int(sum(o.fallback_steps for o in rollouts))
+        row["trials_with_rejected_plan"] = int(sum(o.rejected_plan for o in rollouts))
+        rows.append(row)
+    return {
+        "study": study_name,
+        "scenario": scenario.to_dict(),
+        "scenario_source": scenario.source,
+        "safety_hash": vf.metadata.get("safety_hash"),
+        "value_function": {"convergence": vf.metadata.get("convergence"), "created": vf.metadata.get("created")},
+        "config": {"trials": config.trials, "horizons": list(config.horizons), "seed": config.seed,
+                   "workers": config.workers, "reference": reference_method.name},
+        "plant": scenario_plant(scenario).description,
+        "cost_definition": "sum over executed steps of dt * ||position - goal|| (m*s)",
+        "wall_time_s": wall,
+        "table": rows,
+        "initial_states": initial_states.tolist(),
+        "trials": [o.summary() for o in outcomes],
+    }
