@@ -3,22 +3,76 @@
 Model predictive control whose terminal constraint is a Hamilton-Jacobi safety
 value function, so that any task cost can be optimised without ever entering
 the failure set.  Layers (each imports only those before it):
-config -> systems -> safety -> control -> simulation -> studies -> cli, with
-plots in :mod:`svmpc.plots`.
+config -> systems -> geometry -> scenarios -> safety -> control -> simulation
+-> studies -> plots -> cli.
+
+The public API (imported lazily, so ``import svmpc`` stays cheap)::
+
+    import jax.numpy as jnp
+    import svmpc
+
+    system = svmpc.JaxControlAffineSystem(...)          # your dynamics in jax.numpy
+    failure = svmpc.PlanarFailureGeometry((0, 1), svmpc.Arena(-5, 5, -5, 5), (svmpc.Disc((0, 0), 1.0),))
+    scenario = svmpc.Scenario("mine", system, failure, svmpc.TaskConfig((4, 0), 5.0, 0.01),
+                              svmpc.ValueGridConfig((31, 31, 24), 0.5, "low", 1e-3, 60.0, 0.1))
+    value = svmpc.compute_value(scenario)                # converged HJ safety value on the grid
+    result = svmpc.run_rollout(scenario, value, start)   # SV-MPC on the RK4 plant
+
+See docs/custom_systems.md.
 """
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
 
 __version__ = "0.1.0"
 
-__all__ = ["__version__", "load_value_function"]
+_EXPORTS = {
+    # systems
+    "JaxControlAffineSystem": "svmpc.systems.jax_system",
+    "StateAxis": "svmpc.systems.jax_system",
+    "SaturatedAxis": "svmpc.systems.control_affine",
+    "builtin_system": "svmpc.systems.builtin_systems",
+    "BUILTIN_SYSTEMS": "svmpc.systems.builtin_systems",
+    # geometry
+    "Arena": "svmpc.geometry", "Disc": "svmpc.geometry", "Box": "svmpc.geometry",
+    "ConvexPolygon": "svmpc.geometry", "HalfPlane": "svmpc.geometry",
+    "PlanarFailureGeometry": "svmpc.geometry", "FunctionFailure": "svmpc.geometry",
+    "CombinedFailure": "svmpc.geometry",
+    # scenarios and their settings
+    "Scenario": "svmpc.scenarios", "CustomCost": "svmpc.scenarios", "load_scenario": "svmpc.scenarios",
+    "TaskConfig": "svmpc.config.scenario_tables", "ValueGridConfig": "svmpc.config.scenario_tables",
+    "MpcConfig": "svmpc.config.scenario_tables", "Landmark": "svmpc.config.scenario_tables",
+    # safety values
+    "compute_value": "svmpc.safety.scenario_value", "load_value": "svmpc.safety.scenario_value",
+    "resolve_value": "svmpc.safety.scenario_value",
+    "save_value_function": "svmpc.safety.value_artifact",
+    # control, simulation, studies
+    "GoalDistanceCost": "svmpc.control.task_cost", "SystemProblemBuilder": "svmpc.control.system_problem",
+    "MpcController": "svmpc.control.mpc_controller", "MpcSettings": "svmpc.control.settings",
+    "scenario_plant": "svmpc.simulation.system_plant", "run_rollout": "svmpc.studies.scenario_study",
+    "run_study": "svmpc.studies.scenario_study", "StudyConfig": "svmpc.studies.scenario_study",
+    "ScenarioSource": "svmpc.studies.scenario_study", "draw_initial_states": "svmpc.studies.scenario_study",
+    "check_safe_policy": "svmpc.simulation.safe_policy_rollouts",
+    # figures
+    "single_rollout_figure": "svmpc.plots.scenario_figures", "rollouts_figure": "svmpc.plots.scenario_figures",
+}
+
+__all__ = ["__version__", "load_value_function", *sorted(_EXPORTS)]
+
+
+def __getattr__(name: str) -> Any:
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(_EXPORTS[name]), name)
+    raise AttributeError(f"module 'svmpc' has no attribute {name!r}")
 
 
 def load_value_function(path, scenario=None, require_converged=True):
-    """Load a saved grid safety value function (``.npz``, see :mod:`svmpc.safety.value_artifact`).
+    """Load a saved grid safety value function of the Dubins study (``.npz``, see :mod:`svmpc.safety.value_artifact`).
 
     With ``scenario`` given, an artifact made for another scenario is refused.
-    Returns a :class:`~svmpc.safety.grid_value_function.GridValueFunction` with
-    ``value(x)``, ``value_and_gradient(x)``, ``values_and_gradients(X)`` and
-    ``safe_control(x)``.
+    For a generic scenario use :func:`svmpc.load_value` (``svmpc.load_value(path, scenario)``).
     """
     from svmpc.safety.dubins_value import load_value_function as _load
 

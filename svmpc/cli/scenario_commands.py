@@ -8,7 +8,7 @@ from typing import Optional
 
 import typer
 
-from svmpc.cli.app import app, value_app
+from svmpc.cli.app import app, bench_app, value_app
 
 SCENARIO_HELP = "Scenario TOML naming a built-in system (examples/*.toml; docs/custom_systems.md)."
 
@@ -186,3 +186,46 @@ def study(
         table.add_row(*row)
     Console(width=200).print(table)
     typer.echo(f"wrote {json_path}, {table_path}, {figure}")
+
+
+@bench_app.command("soundness")
+def bench_soundness(
+    scenario: Path = typer.Option(..., "--scenario", help=SCENARIO_HELP),
+    value: Optional[Path] = typer.Option(None, "--value", help="Value artifact (default: cache, computed if missing)."),
+    samples: int = typer.Option(2000, "--samples", help="States drawn per level."),
+    duration: float = typer.Option(4.0, "--duration", help="Seconds of safe-policy rollout per state."),
+    time_step: float = typer.Option(0.005, "--time-step", help="RK4 step of the rollouts (s)."),
+    levels: str = typer.Option("0,0.05,0.1,0.2", "--levels", help="Levels delta: states are drawn from {V >= delta}."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the sampled states."),
+    cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory."),
+) -> None:
+    """Is {V >= delta} safe? Drive sampled states with the HJ safe policy on the plant and count failures."""
+    import math
+
+    import numpy as np
+
+    from svmpc.errors import ConfigError
+    from svmpc.safety.scenario_value import resolve_value
+    from svmpc.safety.superlevel_sampling import sample_superlevel_set
+    from svmpc.scenarios import load_scenario
+    from svmpc.simulation.safe_policy_rollouts import check_safe_policy
+
+    if not 1 <= samples <= 1_000_000:
+        raise ConfigError(f"--samples must be in [1, 1000000], got {samples}")
+    if not (math.isfinite(duration) and math.isfinite(time_step) and 0 < time_step <= duration <= 3600):
+        raise ConfigError("--duration and --time-step must satisfy 0 < time-step <= duration <= 3600 s")
+    try:
+        deltas = [float(part) for part in levels.split(",")]
+    except ValueError:
+        raise ConfigError(f"--levels: expected comma-separated numbers, got {levels!r}") from None
+    if not deltas or not all(math.isfinite(d) for d in deltas):
+        raise ConfigError(f"--levels: expected finite numbers, got {levels!r}")
+    loaded = load_scenario(scenario)
+    vf, _ = resolve_value(loaded, value, cache, log=typer.echo)
+    lower, upper = loaded.sampling_box()
+    typer.echo(f"scenario '{loaded.name}', grid {list(vf.spec.shape)}, spacings "
+               f"{[round(h, 3) for h in vf.spec.spacings]}, seed {seed}")
+    for delta in deltas:
+        states = sample_superlevel_set(vf, samples, delta, np.random.default_rng(seed), lower, upper)
+        result = check_safe_policy(vf, states, loaded.failure.margin_grid, duration, time_step, delta)
+        typer.echo(result.summary())

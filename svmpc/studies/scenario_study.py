@@ -288,3 +288,16 @@ def assemble_results(
         "initial_states": initial_states.tolist(),
         "trials": [o.summary() for o in outcomes],
     }
+
+
+def run_rollout(scenario: Scenario, value_function: GridValueFunction, initial_state: Any,
+                horizon: int = 20, steps: int | None = None, uses_value: bool = True):
+    """One closed-loop rollout of SV-MPC (``uses_value``) or the baseline on the scenario's plant.
+
+    Returns a :class:`~svmpc.simulation.closed_loop.RolloutResult` (states, controls, per-step
+    records, ``failed``, ``min_margin``, ``cost`` = sum of dt * distance to the goal).
+    """
+    x0 = scenario.check_state(initial_state)
+    controller = build_controller(scenario, Method(uses_value, horizon), value_function)
+    return run_closed_loop(controller, scenario_plant(scenario), x0, steps or scenario.task.steps,
+                           running_cost=goal_distance_cost(scenario))
