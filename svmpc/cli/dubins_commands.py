@@ -191,6 +191,8 @@ def bench_mpc(
     cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory."),
     value: Optional[Path] = typer.Option(
         None, "--value", help="Value-function file (svmpc value dubins --out FILE) to use instead of the cache."),
+    model: str = typer.Option("generic", "--model",
+                              help="MPC model: generic (JAX-derived), hand-written, or both (paired, same run)."),
 ) -> None:
     """Per-step solve time of SV-MPC and the baseline (median, p95, p99, max)."""
     import json
@@ -202,7 +204,13 @@ def bench_mpc(
 
     loaded = load_dubins_scenario(scenario)
     vf, _ = resolve_dubins_value(loaded, value, cache, log=typer.echo)
-    result = run_mpc_benchmark(loaded, vf, _parse_horizons(horizons), rollouts, steps or None, seed)
+    from svmpc.errors import ConfigError
+
+    choices = {"generic": ("generic",), "hand-written": ("hand-written",), "both": ("generic", "hand-written")}
+    if model not in choices:
+        raise ConfigError(f"--model must be one of {', '.join(choices)}, got {model!r}")
+    result = run_mpc_benchmark(loaded, vf, _parse_horizons(horizons), rollouts, steps or None, seed,
+                               models=choices[model])
     typer.echo(format_benchmark(result))
     if json_out is not None:
         write_text_atomic(json_out, json.dumps(result, indent=2) + "\n")

@@ -47,6 +47,7 @@ def run_mpc_benchmark(
     steps: int | None = None,
     seed: int = 0,
     max_sqp_iterations: int | None = None,
+    models: tuple[str, ...] = ("generic",),
 ) -> dict[str, Any]:
     """Solve-time statistics per horizon and method: ``result["horizons"]["20"]["sv_mpc"]["p95_ms"]``.
 
@@ -54,6 +55,9 @@ def run_mpc_benchmark(
     entered the failure set), fallbacks, median QP and SQP iterations.  Rollouts
     stop at failure, so a failing method contributes fewer steps.  Controller
     settings are the scenario's [mpc] table (``max_sqp_iterations`` overrides).
+    With several ``models`` ("generic", "hand-written"), each start state is run by
+    every model in turn (paired, so machine load affects them alike); entries of
+    models after the first are named ``sv_mpc/<model>`` and ``baseline/<model>``.
     """
     if rollouts < 1 or (steps is not None and steps < 1):
         raise ConfigError("bench mpc: rollouts and steps must be >= 1")
@@ -67,14 +71,19 @@ def run_mpc_benchmark(
         "scenario": scenario.name, "rollouts": rollouts, "steps": steps, "seed": seed,
         "time_step": scenario.task.time_step, "value_margin": mpc.value_margin,
         "max_sqp_iterations": mpc.max_sqp_iterations, "grid": list(value_function.spec.shape),
-        "machine": f"{platform.machine()}, {os.cpu_count()} cpus", "horizons": {},
+        "machine": f"{platform.machine()}, {os.cpu_count()} cpus", "models": list(models), "horizons": {},
     }
     for horizon in horizons:
         entry = {}
         for name, uses_value in (("sv_mpc", True), ("baseline", False)):
-            controller = build_controller(scenario, Method(uses_value, horizon), value_function, mpc)
-            done = [run_closed_loop(controller, plant, x0, steps) for x0 in starts]
-            entry[name] = _summary(done)
+            controllers = {model: build_controller(scenario, Method(uses_value, horizon), value_function, mpc, model)
+                           for model in models}
+            done: dict[str, list] = {model: [] for model in models}
+            for x0 in starts:
+                for model, controller in controllers.items():
+                    done[model].append(run_closed_loop(controller, plant, x0, steps))
+            for k, model in enumerate(models):
+                entry[name if k == 0 else f"{name}/{model}"] = _summary(done[model])
         result["horizons"][str(horizon)] = entry
     return result
 
@@ -85,12 +94,12 @@ def format_benchmark(result: dict[str, Any]) -> str:
         f"MPC solve time per step, {result['rollouts']} rollouts x {result['steps']} steps, "
         f"seed {result['seed']}, grid {result['grid']}, value margin {result['value_margin']}, "
         f"{result['max_sqp_iterations']} SQP it./step, {result['machine']}",
-        f"{'h':>4} {'method':<9} {'median':>8} {'p95':>8} {'p99':>8} {'max':>8}  ms   fails fallbacks qp_med",
+        f"{'h':>4} {'method':<22} {'median':>8} {'p95':>8} {'p99':>8} {'max':>8}  ms   fails fallbacks qp_med",
     ]
     for horizon, entry in result["horizons"].items():
         for name, s in entry.items():
             lines.append(
-                f"{horizon:>4} {name:<9} {s['median_ms']:8.2f} {s['p95_ms']:8.2f} {s['p99_ms']:8.2f} "
+                f"{horizon:>4} {name:<22} {s['median_ms']:8.2f} {s['p95_ms']:8.2f} {s['p99_ms']:8.2f} "
                 f"{s['max_ms']:8.2f}       {s['failures']:5d} {s['fallbacks']:9d} {s['median_qp_iterations']:6.0f}"
             )
     return "\n".join(lines)
