@@ -28,7 +28,7 @@ failure = svmpc.PlanarFailureGeometry((0, 1), svmpc.Arena(-4, 4, -4, 4), (
 ))
 scenario = svmpc.Scenario(
     "point-robot-example", system, failure, svmpc.TaskConfig(goal=(3.2, 0.0), duration=6.0, time_step=0.01),
-    svmpc.ValueGridConfig(shape=(31, 31, 13, 13), padding=0.5, accuracy="low", tolerance=1e-3, max_time=120.0,
+    svmpc.ValueGridConfig(shape=(31, 31, 13, 13), padding=0.5, accuracy="low", tolerance=1e-3, max_time=200.0,
                           check_interval=0.1),
     svmpc.MpcConfig(value_margin=0.2),
 )
