@@ -29,7 +29,8 @@ failure = svmpc.PlanarFailureGeometry((0, 1), svmpc.Arena(-5, 5, -5, 5), (
     svmpc.HalfPlane(normal=(0.0, 1.0), offset=4.2),  # failure where y > 4.2
 ))
 scenario = svmpc.Scenario(
-    "dubins-example", system, failure, svmpc.TaskConfig(goal=(4.0, 0.0), duration=6.0, time_step=0.01),
+    "dubins-example", system, failure,
+    svmpc.TaskConfig(goal=(4.0, 0.0), duration=6.0, time_step=0.01, heading_weight=1.0),  # turn towards the goal
     svmpc.ValueGridConfig(shape=(31, 31, 24, 11), padding=0.5, accuracy="low", tolerance=1e-3, max_time=12.0,
                           check_interval=0.1),
     svmpc.MpcConfig(value_margin=0.2),

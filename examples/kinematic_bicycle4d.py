@@ -28,7 +28,8 @@ failure = svmpc.PlanarFailureGeometry((0, 1), svmpc.Arena(-5, 5, -5, 5), (
     svmpc.Disc(center=(-2.5, 2.0), radius=0.8),
 ))
 scenario = svmpc.Scenario(
-    "bicycle-example", system, failure, svmpc.TaskConfig(goal=(4.0, 0.0), duration=6.0, time_step=0.01),
+    "bicycle-example", system, failure,
+    svmpc.TaskConfig(goal=(4.0, 0.0), duration=6.0, time_step=0.01, heading_weight=1.0),  # turn towards the goal
     svmpc.ValueGridConfig(shape=(31, 31, 24, 11), padding=0.5, accuracy="low", tolerance=1e-3, max_time=60.0,
                           check_interval=0.1),
     svmpc.MpcConfig(value_margin=0.2),

@@ -105,7 +105,9 @@ def _run_task(scenario: Optional[Path], task: Optional[Path], command: Optional[
     out.mkdir(parents=True, exist_ok=True)
     figure = out / "task_rollout.png"
     targets = [t.position for t in spec.route]
-    task_rollout_figure(loaded, vf, f"{spec.describe()}\nstart V_s = {value:.3f}, horizon {horizon}",
+    from svmpc.studies.dubins_methods import generic_scenario
+
+    task_rollout_figure(generic_scenario(loaded), vf, f"{spec.describe()}\nstart V_s = {value:.3f}, horizon {horizon}",
                         {name: (run["states"], run["failed"]) for name, run in runs.items()}, targets, figure)
     summary = {"task": spec.to_dict(), "command": command, "task_file": str(task) if task else None,
                "initial_state": x0.tolist(), "initial_value": value, "horizon": horizon,

@@ -14,6 +14,54 @@ stress_app = typer.Typer(help="Adversarial suites: untrusted tasks against the s
 app.add_typer(stress_app, name="stress")
 
 
+@stress_app.callback(invoke_without_command=True)
+def stress_scenario(
+    context: typer.Context,
+    scenario: Optional[Path] = typer.Option(None, "--scenario", help="Scenario TOML naming a built-in system."),
+    trials: int = typer.Option(60, "--trials", help="Adversarial trials; each is run by SV-MPC and the baseline."),
+    horizon: int = typer.Option(20, "--horizon", help="Planning horizon of both methods."),
+    workers: int = typer.Option(0, "--workers", help="Worker processes (0: number of cores)."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the initial states and the planner scripts."),
+    out: Path = typer.Option(Path("runs/stress"), "--out", help="Output directory."),
+    cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory."),
+    value: Optional[Path] = typer.Option(None, "--value", help="Value artifact (default: cache, computed if missing)."),
+) -> None:
+    """The adversarial task suite of any scenario file ('svmpc stress --scenario F'), or 'svmpc stress dubins'."""
+    if context.invoked_subcommand is not None:
+        return
+    import json
+    import os
+
+    from svmpc.atomic_files import write_text_atomic
+    from svmpc.errors import ConfigError
+    from svmpc.plots.stress_figures import stress_figure
+    from svmpc.progress_report import ProgressReport
+    from svmpc.safety.scenario_value import resolve_value
+    from svmpc.scenarios import load_scenario
+    from svmpc.studies.scenario_study import ScenarioSource
+    from svmpc.studies.stress_suite import StressConfig, run_stress, stress_markdown
+
+    if scenario is None:
+        raise ConfigError("give --scenario FILE, or a subcommand (svmpc stress --help)")
+    loaded = load_scenario(scenario)
+    cores = os.cpu_count() or 1
+    config = StressConfig(trials=trials, horizon=horizon, seed=seed, workers=min(workers or cores, cores))
+    typer.echo(f"scenario '{loaded.name}' ({loaded.source}); {trials} adversarial trials x 2 methods, "
+               f"horizon {horizon}, seed {seed}, {config.workers} workers")
+    vf, value_path = resolve_value(loaded, value, cache, log=typer.echo)
+    with ProgressReport("rollouts", 2 * trials, log=typer.echo) as bar:
+        results, outcomes = run_stress(ScenarioSource(loaded), vf, config, value_path=value_path,
+                                       progress=lambda done, total: bar.advance(done - bar.completed),
+                                       log=typer.echo)
+    out.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(out / "results.json", json.dumps(results, indent=1) + "\n")
+    table = stress_markdown(results)
+    write_text_atomic(out / "table.md", table)
+    stress_figure(loaded, results, outcomes, out / "stress.png")
+    typer.echo(table)
+    typer.echo(f"wrote {out / 'results.json'}, {out / 'table.md'}, {out / 'stress.png'}")
+
+
 @stress_app.command("dubins")
 def stress_dubins(
     scenario: Optional[Path] = typer.Option(None, "--scenario", help="Scenario TOML (default: the shipped one)."),
@@ -49,6 +97,8 @@ def stress_dubins(
     write_text_atomic(out / "results.json", json.dumps(results, indent=1) + "\n")
     table = stress_markdown(results)
     write_text_atomic(out / "table.md", table)
-    stress_figure(loaded, results, outcomes, out / "stress.png")
+    from svmpc.studies.dubins_methods import generic_scenario
+
+    stress_figure(generic_scenario(loaded), results, outcomes, out / "stress.png")
     typer.echo(table)
     typer.echo(f"wrote {out / 'results.json'}, {out / 'table.md'}, {out / 'stress.png'}")

@@ -108,8 +108,7 @@ class DubinsScenario:
 
     def with_goal(self, goal: tuple[float, float]) -> "DubinsScenario":
         """A copy with another goal (the safety hash is unchanged)."""
-        task = TaskConfig(goal=goal, duration=self.task.duration, time_step=self.task.time_step)
-        return replace(self, task=task)
+        return replace(self, task=replace(self.task, goal=goal))
 
 
 def default_dubins_scenario_path() -> Path:

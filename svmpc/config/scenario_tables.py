@@ -30,11 +30,18 @@ Inside = Callable[[tuple[float, ...]], bool]
 
 @dataclass(frozen=True)
 class TaskConfig:
-    """Goal (a position in the plane) and timing of the reach task."""
+    """Goal (a position in the plane), timing of the reach task, and the goal cost's heading weight.
+
+    ``heading_weight`` > 0 adds the goal cost's heading term (see
+    :class:`svmpc.control.task_cost.GoalDistanceCost`): a short-horizon plan on the
+    plain distance cannot turn a slow car that faces away from the goal.  The
+    paper's cost is 0.
+    """
 
     goal: tuple[float, float]
     duration: float
     time_step: float
+    heading_weight: float = 0.0
 
     @property
     def steps(self) -> int:
@@ -126,7 +133,7 @@ def parse_mpc(table: Any, where: str) -> MpcConfig:
 
 def parse_task(table: Mapping[str, Any], where: str, inside: Inside | None = None) -> TaskConfig:
     """``[task]``: goal, duration, time step (a whole number of steps)."""
-    reject_unknown_keys(table, {"goal", "duration", "time_step"}, where)
+    reject_unknown_keys(table, {"goal", "duration", "time_step", "heading_weight"}, where)
     goal = read_vector(table, "goal", where, 2)
     if inside is not None and not inside(goal):
         raise ConfigError(f"{where}.goal: {goal} lies outside the arena walls")
@@ -137,7 +144,9 @@ def parse_task(table: Mapping[str, Any], where: str, inside: Inside | None = Non
         raise ConfigError(
             f"{where}: duration ({duration}) must be a whole number of time steps ({time_step})"
         )
-    return TaskConfig(goal=(goal[0], goal[1]), duration=duration, time_step=time_step)
+    heading_weight = read_float(table, "heading_weight", where, minimum=0.0, default=0.0)
+    return TaskConfig(goal=(goal[0], goal[1]), duration=duration, time_step=time_step,
+                      heading_weight=heading_weight)
 
 
 def parse_value_grid(table: Mapping[str, Any], where: str, axis_names: Sequence[str]) -> ValueGridConfig:

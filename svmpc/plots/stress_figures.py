@@ -11,15 +11,15 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from svmpc.config.dubins_scenario import DubinsScenario  # noqa: E402
-from svmpc.plots.dubins_figures import draw_rollout, draw_scene, draw_zero_level_set  # noqa: E402
+from svmpc.plots.scenario_figures import draw_rollout, draw_scene, draw_zero_level_set, view_box  # noqa: E402
 from svmpc.plots.figure_files import save_figure_atomic  # noqa: E402
 from svmpc.safety.grid_value_function import GridValueFunction  # noqa: E402
+from svmpc.scenarios.scenario import Scenario  # noqa: E402
 
 COLORS = {"svmpc": "#3182bd", "baseline": "#e6550d"}
 
 
-def _scene_without_default_goal(ax, scenario: DubinsScenario) -> None:
+def _scene_without_default_goal(ax, scenario: Scenario) -> None:
     """Walls and obstacles (the scenario's own goal star is removed: the task sets the goal)."""
     draw_scene(ax, scenario)
     for line in list(ax.lines):
@@ -27,12 +27,13 @@ def _scene_without_default_goal(ax, scenario: DubinsScenario) -> None:
             line.remove()
 
 
-def _draw_targets(ax, targets: Sequence[tuple[float, float]], scenario: DubinsScenario, label: str) -> None:
+def _draw_targets(ax, targets: Sequence[tuple[float, float]], scenario: Scenario, label: str) -> None:
     """Targets as numbered markers; those outside the view as arrows on its edge."""
-    a, pad = scenario.arena, 0.3
+    x0, x1, y0, y1 = view_box(scenario)
+    inset = 0.02 * (x1 - x0)
     for index, (x, y) in enumerate(targets):
-        cx = float(np.clip(x, a.x_min - pad + 0.1, a.x_max + pad - 0.1))
-        cy = float(np.clip(y, a.y_min - pad + 0.1, a.y_max + pad - 0.1))
+        cx = float(np.clip(x, x0 + inset, x1 - inset))
+        cy = float(np.clip(y, y0 + inset, y1 - inset))
         outside = (cx, cy) != (x, y)
         ax.plot(cx, cy, marker=">" if outside else "*", ms=9 if outside else 13, color="gold", mec="black",
                 zorder=7, label=label if index == 0 else None)
@@ -41,7 +42,7 @@ def _draw_targets(ax, targets: Sequence[tuple[float, float]], scenario: DubinsSc
 
 
 def task_rollout_figure(
-    scenario: DubinsScenario,
+    scenario: Scenario,
     vf: GridValueFunction,
     title: str,
     rollouts: dict[str, tuple[np.ndarray, bool]],
@@ -52,17 +53,17 @@ def task_rollout_figure(
     fig, ax = plt.subplots(figsize=(8, 8))
     _scene_without_default_goal(ax, scenario)
     first = next(iter(rollouts.values()))[0]
-    draw_zero_level_set(ax, vf, float(first[0, 2]), float(first[0, 3]))
+    draw_zero_level_set(ax, scenario, vf, np.asarray(first[0]))
     for name, (states, failed) in rollouts.items():
         color = COLORS["svmpc" if name.startswith("SV") else "baseline"]
-        draw_rollout(ax, states, failed, color, f"{name}{' (failed)' if failed else ''}")
+        draw_rollout(ax, scenario, states, failed, color, f"{name}{' (failed)' if failed else ''}")
     _draw_targets(ax, targets, scenario, "task targets (> : outside the view)")
     ax.set_title(title, fontsize=9)
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=2, fontsize=8)
     save_figure_atomic(fig, path)
 
 
-def stress_figure(scenario: DubinsScenario, results: dict[str, Any], outcomes: Sequence[Any], path: Path) -> None:
+def stress_figure(scenario: Scenario, results: dict[str, Any], outcomes: Sequence[Any], path: Path) -> None:
     """Left: failures and rollouts with a fallback per family. Right: one trial both methods ran."""
     fig, (left, right) = plt.subplots(1, 2, figsize=(16, 7))
     rows = results["families"]
@@ -95,7 +96,8 @@ def stress_figure(scenario: DubinsScenario, results: dict[str, Any], outcomes: S
         for outcome in example:
             color = COLORS["svmpc" if outcome.method.startswith("svmpc") else "baseline"]
             name = "SV-MPC" if outcome.method.startswith("svmpc") else "Baseline"
-            draw_rollout(right, outcome.states, outcome.failed, color, f"{name}{' (failed)' if outcome.failed else ''}")
+            draw_rollout(right, scenario, outcome.states, outcome.failed, color,
+                         f"{name}{' (failed)' if outcome.failed else ''}")
         _draw_targets(right, example[0].goals, scenario, "targets the planner set, in order")
         right.set_title(f"Trial {example[0].trial} ({example[0].family}); X = entered the failure set", fontsize=10)
         right.legend(loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=3, fontsize=8)

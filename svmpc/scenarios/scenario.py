@@ -134,7 +134,7 @@ class Scenario:
 
     def with_goal(self, goal: tuple[float, float]) -> "Scenario":
         """A copy with another goal (same safety hash)."""
-        return replace(self, task=TaskConfig(tuple(goal), self.task.duration, self.task.time_step))
+        return replace(self, task=replace(self.task, goal=(float(goal[0]), float(goal[1]))))
 
     def check_state(self, state: Any) -> np.ndarray:
         """``state`` as a finite vector of the system's size (StateError otherwise)."""

@@ -157,7 +157,8 @@ def build_controller(scenario: Scenario, method: Method, value_function: Any,
         value_margin=mpc.value_margin,
     )
     builder = builder or SystemProblemBuilder(scenario, path_margin=mpc.path_margin)
-    return MpcController(builder, GoalDistanceCost(goal=scenario.task.goal), settings,
+    task = GoalDistanceCost(goal=scenario.task.goal, heading_weight=scenario.task.heading_weight)
+    return MpcController(builder, task, settings,
                          value_function if method.uses_value else None)
 
 
