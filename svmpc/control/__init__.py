@@ -1,6 +1,7 @@
 """MPC on Crocoddyl + mim_solvers: Safety Value MPC, the state-constrained baseline, the fallback.
 
-Layer rule: imports only svmpc.config, svmpc.systems, svmpc.safety, svmpc.errors.
+Layer rule: imports only svmpc.config, svmpc.systems, svmpc.geometry, svmpc.scenarios, svmpc.safety,
+svmpc.errors. Any scenario's MPC: :mod:`svmpc.control.system_problem`.
 See docs/control.md.
 """
 
