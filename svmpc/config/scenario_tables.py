@@ -127,8 +127,15 @@ def parse_mpc(table: Any, where: str) -> MpcConfig:
         constraint_tolerance=read_float(table, "constraint_tolerance", where, strictly_positive=True,
                                         default=default.constraint_tolerance),
         value_margin=read_float(table, "value_margin", where, minimum=0.0, default=default.value_margin),
-        path_margin=read_float(table, "path_margin", where, minimum=0.0, default=default.path_margin),
+        path_margin=_path_margin(table, where, default.path_margin),
     )
+
+
+def _path_margin(table: Mapping[str, Any], where: str, default: float) -> float:
+    margin = read_float(table, "path_margin", where, minimum=0.0, default=default)
+    if margin >= 0.5:
+        raise ConfigError(f"{where}.path_margin: must be < 0.5 m (it tightens every obstacle), got {margin}")
+    return margin
 
 
 def parse_task(table: Mapping[str, Any], where: str, inside: Inside | None = None) -> TaskConfig:

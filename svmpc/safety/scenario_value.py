@@ -11,6 +11,7 @@ machine's available memory.
 from __future__ import annotations
 
 import datetime
+import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Callable
 
@@ -47,8 +48,7 @@ def scenario_grid_spec(scenario: Scenario) -> GridSpec:
 
 def estimated_solve_bytes(shape: tuple[int, ...]) -> int:
     """Estimated peak memory of the solve on a grid of ``shape`` (excluding the interpreter)."""
-    nodes = int(np.prod(np.asarray(shape, dtype=np.float64)))
-    return int(nodes * (_BYTES_PER_NODE_BASE + _BYTES_PER_NODE_PER_AXIS * len(shape)))
+    return math.prod(int(n) for n in shape) * (_BYTES_PER_NODE_BASE + _BYTES_PER_NODE_PER_AXIS * len(shape))
 
 
 def available_memory_bytes() -> int | None:
@@ -69,7 +69,7 @@ def check_grid_fits(shape: tuple[int, ...], available: int | None = None) -> Non
     available = available_memory_bytes() if available is None else available
     if available is not None and needed > _MEMORY_SHARE * available:
         raise ConfigError(
-            f"value grid {list(shape)} ({int(np.prod(shape)):,} nodes) needs about {needed / 2**30:.1f} GiB to "
+            f"value grid {list(shape)} ({math.prod(int(n) for n in shape):,} nodes) needs about {needed / 2**30:.1f} GiB to "
             f"solve, more than {_MEMORY_SHARE:.0%} of the {available / 2**30:.1f} GiB available; use fewer nodes"
         )
 

@@ -75,7 +75,7 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<memory>") -> Scenari
     if not isinstance(kind, str):
         raise ConfigError(f"{where}.system.kind: name a built-in system (dubins4d, unicycle3d, "
                           f"double_integrator2d, kinematic_bicycle4d), got {kind!r}")
-    system = builtin_system(kind, system_table)
+    system = builtin_system(kind, system_table, where=f"{where}.system")
     arena = None
     if "arena" in data:
         table = sub_table(data, "arena", where)

@@ -133,27 +133,36 @@ BUILTIN_SYSTEMS: dict[str, BuiltinSystem] = {
 }
 
 
-def builtin_system(name: str, parameters: Mapping[str, Any] | None = None) -> JaxControlAffineSystem:
-    """Build the built-in system ``name`` with ``parameters`` (missing ones take their defaults)."""
+def builtin_system(name: str, parameters: Mapping[str, Any] | None = None,
+                   where: str = "system") -> JaxControlAffineSystem:
+    """Build the built-in system ``name`` with ``parameters`` (missing ones take their defaults).
+
+    Errors name the field as ``{where}.kind`` or ``{where}.<parameter>`` (a scenario file passes
+    its own location, e.g. ``dubins.toml.system``).
+    """
     if name not in BUILTIN_SYSTEMS:
-        raise ConfigError(f"unknown system '{name}'; built-in systems: {', '.join(sorted(BUILTIN_SYSTEMS))}")
+        raise ConfigError(f"{where}.kind: unknown system '{name}'; built-in systems: "
+                          f"{', '.join(sorted(BUILTIN_SYSTEMS))}")
     entry = BUILTIN_SYSTEMS[name]
     given = dict(parameters or {})
     unknown = sorted(set(given) - set(entry.defaults))
     if unknown:
-        raise ConfigError(f"system '{name}': unknown parameter(s) {', '.join(unknown)}; "
+        raise ConfigError(f"{where}.{unknown[0]}: unknown parameter(s) {', '.join(unknown)} of '{name}'; "
                           f"allowed: {', '.join(sorted(entry.defaults))}")
     values: dict[str, float] = {}
     for key, default in entry.defaults.items():
         value = given.get(key, default)
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise ConfigError(f"system '{name}': parameter {key} must be a finite number, got {value!r}")
+            raise ConfigError(f"{where}.{key}: must be a finite number, got {value!r}")
         if key in entry.positive and not value > 0:
-            raise ConfigError(f"system '{name}': parameter {key} must be > 0, got {value}")
+            raise ConfigError(f"{where}.{key}: must be > 0, got {value}")
         if key not in entry.positive and value < 0:
-            raise ConfigError(f"system '{name}': parameter {key} must be >= 0, got {value}")
+            raise ConfigError(f"{where}.{key}: must be >= 0, got {value}")
         values[key] = float(value)
-    return entry.build(**values)
+    try:
+        return entry.build(**values)
+    except ConfigError as exc:
+        raise ConfigError(f"{where}: {exc}") from None
 
 
 def _require(condition: bool, message: str) -> None:

@@ -124,8 +124,11 @@ class JaxControlAffineSystem(ControlAffineSystem):
             raise ConfigError(f"system '{name}': heading_axis must be a periodic state axis, got {heading_axis}")
         self.heading_axis = heading_axis
         self.parameters = dict(parameters or {})
-        self._user_drift = drift
-        self._user_matrix = control_matrix
+        import jax.numpy as jnp
+
+        # jnp.asarray: a function may return a list or tuple of scalars; it becomes one array
+        self._user_drift = lambda x: jnp.asarray(drift(x))
+        self._user_matrix = lambda x: jnp.asarray(control_matrix(x))
         self._compiled: dict[str, Any] = {}
         self._check_functions()
 
@@ -168,14 +171,27 @@ class JaxControlAffineSystem(ControlAffineSystem):
         }
 
     def dynamics_fingerprint(self) -> str:
-        """SHA-256 (first 16 hex digits) of the jaxpr of f and G."""
+        """SHA-256 (first 16 hex digits) of f and G: their jaxprs, the values of the constants the
+        jaxprs capture, and f, G at seeded probe states (float64)."""
+        if "fingerprint" in self._compiled:
+            return self._compiled["fingerprint"]
         import hashlib
 
         import jax
 
-        probe = np.zeros(self.state_dim, dtype=np.float32)
-        text = str(jax.make_jaxpr(self._user_drift)(probe)) + str(jax.make_jaxpr(self._user_matrix)(probe))
-        return hashlib.sha256(text.encode()).hexdigest()[:16]
+        digest = hashlib.sha256()
+        rng = np.random.default_rng(1)
+        probes = rng.uniform(self.state_lower, self.state_upper, size=(4, self.state_dim))
+        with jax.enable_x64(True):
+            for function in (self._user_drift, self._user_matrix):
+                closed = jax.make_jaxpr(function)(np.zeros(self.state_dim))
+                digest.update(str(closed.jaxpr).encode())
+                for const in closed.consts:
+                    digest.update(np.asarray(const, dtype=np.float64).tobytes())
+                for probe in probes:
+                    digest.update(np.round(np.asarray(function(probe), dtype=np.float64), 12).tobytes())
+        self._compiled["fingerprint"] = digest.hexdigest()[:16]
+        return self._compiled["fingerprint"]
 
     # ------------------------------------------------------------------ dynamics
     def drift(self, state: Any, xp: Any = np) -> Any:
@@ -258,9 +274,10 @@ class JaxControlAffineSystem(ControlAffineSystem):
         import jax
         import jax.numpy as jnp
 
-        lower = jnp.array([s.lower for s in self.saturated_axes])
-        upper = jnp.array([s.upper for s in self.saturated_axes])
-        index = jnp.array([s.state_index for s in self.saturated_axes], dtype=int)
+        # numpy float64 constants: traced under enable_x64 (see rk4_step) they stay exact
+        lower = np.array([s.lower for s in self.saturated_axes], dtype=np.float64)
+        upper = np.array([s.upper for s in self.saturated_axes], dtype=np.float64)
+        index = np.array([s.state_index for s in self.saturated_axes], dtype=np.int64)
         h = dt / substeps
 
         def rate(x, u):

@@ -42,8 +42,18 @@ def _sign(a: float) -> float:
     return 1.0 if a > 0.0 else (-1.0 if a < 0.0 else 0.0)
 
 
-_NAMESPACE = {"math": math, "_sqrt": _nan_sqrt, "_log": _nan_log, "_sign": _sign, "nan": math.nan,
-              "inf": math.inf}
+def _max(a: float, b: float) -> float:
+    return a if a != a or a > b else b  # NaN propagates, as in JAX
+
+
+def _min(a: float, b: float) -> float:
+    return a if a != a or a < b else b
+
+
+_NAMESPACE = {"math": math, "_sqrt": _nan_sqrt, "_log": _nan_log, "_sign": _sign, "_max": _max, "_min": _min,
+              "nan": math.nan, "inf": math.inf}
+# Python float arithmetic raises where IEEE arithmetic (JAX) returns inf or nan; such a call is redone by JAX.
+_ARITHMETIC_ERRORS = (ArithmeticError, ValueError, TypeError)
 
 _UNARY = {
     "sin": "math.sin({})", "cos": "math.cos({})", "tan": "math.tan({})", "tanh": "math.tanh({})",
@@ -54,7 +64,7 @@ _UNARY = {
     "not": "(not {})", "floor": "float(math.floor({}))", "ceil": "float(math.ceil({}))",
 }
 _BINARY = {
-    "sub": "({} - {})", "div": "({} / {})", "pow": "({} ** {})", "max": "max({}, {})", "min": "min({}, {})",
+    "sub": "({} - {})", "div": "({} / {})", "pow": "math.pow({}, {})", "max": "_max({}, {})", "min": "_min({}, {})",
     "atan2": "math.atan2({}, {})", "lt": "({} < {})", "le": "({} <= {})", "gt": "({} > {})",
     "ge": "({} >= {})", "eq": "({} == {})", "ne": "({} != {})", "and": "({} and {})", "or": "({} or {})",
     "rem": "math.fmod({}, {})", "nextafter": "math.nextafter({}, {})",
@@ -259,6 +269,16 @@ class _Translator:
             return out.reshape([a.shape[i] for i in keep])
         if name == "dot_general":
             return self.dot_general(args[0], args[1], params["dimension_numbers"])
+        if name == "pad":  # e.g. the Hessian of x[i]: the operand placed into zeros
+            config = [tuple(int(v) for v in c) for c in params["padding_config"]]
+            shape = [lo + hi + n + max(n - 1, 0) * inner for (lo, hi, inner), n in zip(config, a.shape)]
+            out = np.empty(shape, dtype=object)
+            out.fill(args[1][()])
+            for index in np.ndindex(*a.shape):
+                target = tuple(lo + i * (inner + 1) for i, (lo, _, inner) in zip(index, config))
+                if all(0 <= t < m for t, m in zip(target, shape)):
+                    out[target] = a[index]
+            return out
         raise UnsupportedTrace(f"primitive '{name}'")
 
     def sum(self, values: list[Any]) -> Any:
@@ -300,9 +320,28 @@ class ScalarCode:
     per output, the (index, value) pairs that never change (fill them once)."""
 
     def __init__(self, call: Callable, write: Callable, constants: list[list[tuple[int, float]]],
-                 sizes: list[int], backend: str, source: str = ""):
-        self.call, self.write, self.constants, self.sizes = call, write, constants, sizes
+                 sizes: list[int], backend: str, source: str = "", fallback: "ScalarCode | None" = None):
+        self._call, self._write, self.constants, self.sizes = call, write, constants, sizes
         self.backend, self.source = backend, source
+        self.fallback = fallback  # the jitted JAX function, for calls where Python arithmetic raises
+
+    def call(self, *args: np.ndarray) -> tuple[float, ...]:
+        """All outputs, flattened into one tuple."""
+        try:
+            return self._call(*args)
+        except _ARITHMETIC_ERRORS:
+            if self.fallback is None:
+                raise
+            return tuple(self.fallback.call(*args))
+
+    def write(self, *args: Any) -> None:
+        """Fill the varying entries of the output buffers that follow the inputs."""
+        try:
+            self._write(*args)
+        except _ARITHMETIC_ERRORS:
+            if self.fallback is None:
+                raise
+            self.fallback.write(*args)
 
     def __call__(self, *args: np.ndarray) -> tuple[float, ...]:
         return self.call(*args)
@@ -321,8 +360,11 @@ def compile_scalar_function(function: Callable, example_args: Sequence[np.ndarra
     The result takes numpy arrays shaped like ``example_args``.  Raises
     :class:`UnsupportedTrace` when the function cannot be translated.
     """
+    import re
+
     import jax
 
+    name = "_svmpc_" + re.sub(r"\W", "_", str(name))  # never shadows the helpers of the generated code
     examples = [np.asarray(a, dtype=np.float64) for a in example_args]
     emitter = _Emitter()
     inputs, header = [], []
@@ -348,7 +390,7 @@ def compile_scalar_function(function: Callable, example_args: Sequence[np.ndarra
     namespace = dict(_NAMESPACE)
     exec(compile(source + "\n" + writer, f"<svmpc scalar code: {name}>", "exec"), namespace)  # noqa: S102
     code = ScalarCode(namespace[name], namespace[f"{name}_write"], constants, [len(leaf) for leaf in leaves],
-                      "scalar code", source + "\n" + writer)
+                      "scalar code", source + "\n" + writer, fallback=_jitted(function, examples))
     _check_against_jax(function, code, examples)
     return code
 
@@ -384,10 +426,14 @@ def fast_function(function: Callable, example_args: Sequence[np.ndarray], name: 
         return compile_scalar_function(function, example_args, name)
     except UnsupportedTrace:
         pass
+    return _jitted(function, [np.asarray(a, dtype=np.float64) for a in example_args])
+
+
+def _jitted(function: Callable, examples: list[np.ndarray]) -> ScalarCode:
+    """``function`` as a jitted float64 JAX call behind the :class:`ScalarCode` face."""
     import jax
     import jax.numpy as jnp
 
-    examples = [np.asarray(a, dtype=np.float64) for a in example_args]
     with jax.enable_x64(True):
         shapes = [int(np.prod(leaf.shape)) for leaf in
                   jax.tree_util.tree_leaves(jax.eval_shape(function, *examples))]
