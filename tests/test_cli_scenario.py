@@ -99,3 +99,22 @@ def test_value_of_another_scenario_and_bad_start(tmp_path, tiny):
     _one_line_error(_svmpc("run", "--scenario", str(tiny), "--value", str(tmp_path / "missing.npz"),
                            cwd=tmp_path), "not found")
     _one_line_error(_svmpc("value", "--out", str(tmp_path / "x.npz"), cwd=tmp_path), "--scenario")
+
+
+def test_stress_and_soundness_on_a_scenario_file(tmp_path, tiny):
+    value = tmp_path / "v.npz"
+    assert _svmpc("value", "--scenario", str(tiny), "--out", str(value), cwd=tmp_path).returncode == 0
+    done = _svmpc("stress", "--scenario", str(tiny), "--value", str(value), "--trials", "6", "--workers", "1",
+                  "--out", str(tmp_path / "stress"), cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    results = json.loads((tmp_path / "stress" / "results.json").read_text())
+    assert results["study"] == "stress" and results["scenario"] == "dubins-mixed"
+    assert {row["method"] for row in results["table"]} == {"SV-MPC (20)", "Baseline (20)"}
+    assert sum(row["malformed_replies_accepted"] for row in results["table"]) == 0
+    assert (tmp_path / "stress" / "stress.png").exists()
+    done = _svmpc("bench", "soundness", "--scenario", str(tiny), "--value", str(value), "--samples", "30",
+                  "--duration", "0.5", "--levels", "0,0.2", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.count("sampled states with V >=") == 2
+    _one_line_error(_svmpc("bench", "soundness", "--scenario", str(tiny), "--value", str(value), "--levels", "0,x",
+                           cwd=tmp_path), "--levels")
