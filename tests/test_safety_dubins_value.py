@@ -124,7 +124,7 @@ def test_corrupt_and_missing_artifacts_are_refused(tmp_path):
         svmpc.load_value_function(tmp_path / "absent.npz")
     junk = tmp_path / "junk.npz"
     junk.write_bytes(b"not a zip file")
-    with pytest.raises(ArtifactError, match="unreadable"):
+    with pytest.raises(ArtifactError, match="not a value-function file"):
         svmpc.load_value_function(junk)
     partial = tmp_path / "partial.npz"
     np.savez(partial, values=np.zeros(3))

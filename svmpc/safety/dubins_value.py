@@ -99,6 +99,8 @@ def load_value_function(
     vf = read_value_function(path)
     if scenario is not None:
         check_scenario_hash(vf, scenario.safety_hash(), str(path))
+        if vf.spec != dubins_grid_spec(scenario):
+            raise ArtifactError(f"{path}: its grid does not match the scenario's value grid")
     if require_converged and not vf.metadata.get("convergence", {}).get("converged", False):
         raise ArtifactError(f"{path} holds a value function that did not converge; recompute it")
     return vf

@@ -10,10 +10,17 @@ Arrays (all plain numpy, ``np.load(path)`` reads them):
 ``axis_names``  str (ndim,)      e.g. px, py, theta, v
 ``metadata``    0-d str          JSON: format version, system description, scenario
                                  contents and ``safety_hash``, solver settings,
-                                 convergence report, software versions, creation time
+                                 convergence report, software versions, creation time,
+                                 and ``checksums``: the SHA-256 of every array above
 
 Writing goes to a temporary file in the target directory that is renamed over
 the destination, so an interrupted write never leaves a corrupt artifact.
+Reading checks every array against its checksum and every field's type and
+consistency (lengths, bounds, periodic axes spanning one turn, finite values):
+a value overwritten, a grid bound shifted or a checksum removed is refused with
+one line.  This detects corruption and naive edits, not a forger who recomputes
+the checksums (the file is not signed).  Format 1 (no checksums) is refused:
+recompute such a value.
 """
 
 from __future__ import annotations
@@ -33,16 +40,27 @@ from svmpc.systems.control_affine import ControlAffineSystem
 from svmpc.systems.registry import system_from_description
 
 FORMAT = "svmpc-grid-value"
-FORMAT_VERSION = 1
-_REQUIRED = ("values", "lower", "upper", "shape", "periodic", "axis_names", "metadata")
+FORMAT_VERSION = 2  # 2: checksums of every array in the metadata
+_ARRAYS = ("values", "lower", "upper", "shape", "periodic", "axis_names")
+_REQUIRED = _ARRAYS + ("metadata",)
+
+
+def array_checksum(array: np.ndarray) -> str:
+    """SHA-256 of an array's dtype, shape and bytes."""
+    import hashlib
+
+    array = np.ascontiguousarray(array)
+    digest = hashlib.sha256(f"{array.dtype.str}{array.shape}".encode())
+    digest.update(array.tobytes())
+    return digest.hexdigest()
 
 
 def save_value_function(vf: GridValueFunction, path: str | Path) -> Path:
     """Write ``vf`` atomically to ``path`` (``.npz``)."""
     path = Path(path)
     metadata = dict(vf.metadata)
-    metadata.setdefault("format", FORMAT)
-    metadata.setdefault("format_version", FORMAT_VERSION)
+    metadata["format"] = FORMAT
+    metadata["format_version"] = FORMAT_VERSION
     spec = vf.spec
     arrays = {
         "values": vf.values.astype(np.float32),
@@ -51,8 +69,9 @@ def save_value_function(vf: GridValueFunction, path: str | Path) -> Path:
         "shape": np.asarray(spec.shape, dtype=np.int64),
         "periodic": np.asarray(spec.periodic, dtype=bool),
         "axis_names": np.asarray(spec.axis_names, dtype=str),
-        "metadata": np.asarray(json.dumps(metadata, sort_keys=True)),
     }
+    metadata["checksums"] = {name: array_checksum(arrays[name]) for name in _ARRAYS}
+    arrays["metadata"] = np.asarray(json.dumps(metadata, sort_keys=True))
 
     def write(temporary: str) -> None:
         with open(temporary, "wb") as handle:  # a handle: np.savez would append .npz to a name
@@ -72,6 +91,9 @@ def read_value_function(path: str | Path, system: ControlAffineSystem | None = N
     path = Path(path)
     if not path.is_file():
         raise ArtifactError(f"value-function file not found: {path}")
+    with open(path, "rb") as handle:
+        if handle.read(4) != b"PK\x03\x04":
+            raise ArtifactError(f"{path}: not a value-function file (an .npz archive written by 'svmpc value')")
     try:
         with np.load(path, allow_pickle=False) as data:
             missing = [key for key in _REQUIRED if key not in data.files]
@@ -82,27 +104,69 @@ def read_value_function(path: str | Path, system: ControlAffineSystem | None = N
         raise
     except Exception as exc:  # zipfile / format errors from a corrupt file
         raise ArtifactError(f"{path}: unreadable value-function file ({exc.__class__.__name__}: {exc})") from None
-    try:
-        metadata = json.loads(str(arrays["metadata"]))
-    except json.JSONDecodeError as exc:
-        raise ArtifactError(f"{path}: metadata is not valid JSON ({exc})") from None
-    if metadata.get("format") != FORMAT:
-        raise ArtifactError(f"{path}: unknown format {metadata.get('format')!r}, expected {FORMAT!r}")
-    spec = GridSpec(
-        lower=tuple(float(v) for v in arrays["lower"]),
-        upper=tuple(float(v) for v in arrays["upper"]),
-        shape=tuple(int(n) for n in arrays["shape"]),
-        periodic=tuple(bool(p) for p in arrays["periodic"]),
-        axis_names=tuple(str(a) for a in arrays["axis_names"]),
-    )
+    metadata = _read_metadata(path, arrays["metadata"])
+    spec = _checked_spec(path, arrays, metadata)
     values = arrays["values"]
-    if values.shape != spec.shape:
-        raise ArtifactError(f"{path}: values of shape {values.shape} but grid shape {spec.shape}")
     if not np.all(np.isfinite(values)):
         raise ArtifactError(f"{path}: value array contains NaN or inf")
     if system is None:
         system = system_from_description(metadata.get("system", {}))
     return GridValueFunction(values, spec, system, metadata)
+
+
+def _read_metadata(path: Path, raw: np.ndarray) -> dict[str, Any]:
+    if raw.shape != () or raw.dtype.kind != "U":
+        raise ArtifactError(f"{path}: metadata must be one JSON string")
+    try:
+        metadata = json.loads(str(raw))
+    except json.JSONDecodeError as exc:
+        raise ArtifactError(f"{path}: metadata is not valid JSON ({exc})") from None
+    if not isinstance(metadata, dict):
+        raise ArtifactError(f"{path}: metadata must be a JSON object")
+    if metadata.get("format") != FORMAT:
+        raise ArtifactError(f"{path}: unknown format {metadata.get('format')!r}, expected {FORMAT!r}")
+    version = metadata.get("format_version")
+    if version != FORMAT_VERSION:
+        raise ArtifactError(f"{path}: format version {version!r}, this svmpc reads {FORMAT_VERSION} "
+                            f"(files without array checksums are refused): recompute the value")
+    if not isinstance(metadata.get("safety_hash"), str) or not isinstance(metadata.get("system", {}), dict):
+        raise ArtifactError(f"{path}: metadata needs a string safety_hash and a system table")
+    if not isinstance(metadata.get("convergence", {}), dict):
+        raise ArtifactError(f"{path}: metadata 'convergence' must be a table")
+    return metadata
+
+
+def _checked_spec(path: Path, arrays: dict[str, np.ndarray], metadata: dict[str, Any]) -> GridSpec:
+    """Every array against its checksum, then the grid's types and consistency."""
+    checksums = metadata.get("checksums")
+    if not isinstance(checksums, dict) or set(checksums) != set(_ARRAYS):
+        raise ArtifactError(f"{path}: metadata lacks the checksums of its arrays: the file was modified")
+    for name in _ARRAYS:
+        if checksums[name] != array_checksum(arrays[name]):
+            raise ArtifactError(f"{path}: array '{name}' does not match its checksum (the file was modified "
+                                f"or corrupted)")
+    lower, upper, shape = arrays["lower"], arrays["upper"], arrays["shape"]
+    periodic, names, values = arrays["periodic"], arrays["axis_names"], arrays["values"]
+    ndim = lower.shape[0] if lower.ndim == 1 else -1
+    if not (ndim >= 1 and all(a.ndim == 1 and a.shape[0] == ndim for a in (upper, shape, periodic, names))):
+        raise ArtifactError(f"{path}: grid arrays must be vectors of one length (the number of axes)")
+    if lower.dtype.kind != "f" or upper.dtype.kind != "f" or shape.dtype.kind not in "iu" \
+            or periodic.dtype.kind != "b" or names.dtype.kind != "U" or values.dtype != np.float32:
+        raise ArtifactError(f"{path}: grid arrays have the wrong types")
+    if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper)) and np.all(upper > lower)):
+        raise ArtifactError(f"{path}: grid bounds must be finite with lower < upper")
+    if np.any(shape < 2):
+        raise ArtifactError(f"{path}: every grid axis needs at least 2 nodes")
+    turn = np.abs((upper - lower) - 2.0 * np.pi) < 1e-6
+    if np.any(periodic & ~turn):
+        raise ArtifactError(f"{path}: a periodic grid axis must span one turn (2 pi)")
+    if values.shape != tuple(int(n) for n in shape):
+        raise ArtifactError(f"{path}: values of shape {values.shape} but grid shape {tuple(shape)}")
+    return GridSpec(
+        lower=tuple(float(v) for v in lower), upper=tuple(float(v) for v in upper),
+        shape=tuple(int(n) for n in shape), periodic=tuple(bool(p) for p in periodic),
+        axis_names=tuple(str(a) for a in names),
+    )
 
 
 def check_scenario_hash(vf: GridValueFunction, expected_hash: str, source: str) -> None:
