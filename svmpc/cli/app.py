@@ -22,13 +22,16 @@ app = typer.Typer(
 )
 value_app = typer.Typer(help="Compute safety value functions.", no_args_is_help=True)
 bench_app = typer.Typer(help="Benchmarks (print measured figures).", no_args_is_help=True)
+verify_app = typer.Typer(help="Certify or verify safety value functions (scenario approach).", no_args_is_help=True)
 app.add_typer(value_app, name="value")
 app.add_typer(bench_app, name="bench")
+app.add_typer(verify_app, name="verify")
 
 
 def _register_commands() -> None:
     from svmpc.cli import dubins_commands  # noqa: F401  (registers on import)
     from svmpc.cli import scenario_commands  # noqa: F401
+    from svmpc.cli import verify_commands  # noqa: F401
     from svmpc.cli import stress_commands  # noqa: F401
 
     try:

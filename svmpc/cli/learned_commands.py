@@ -13,7 +13,7 @@ from typing import Optional
 
 import typer
 
-from svmpc.cli.app import app, value_app
+from svmpc.cli.app import app, value_app, verify_app
 from svmpc.safety.learned.braking_extension import braking_extension_factory, learned_extension_factory
 from svmpc.safety.learned.learned_value_function import learned_value_factory
 from svmpc.studies.kuka_study import register_value_factory
@@ -22,8 +22,6 @@ register_value_factory("learned", learned_extension_factory)  # the learned rela
 register_value_factory("learned-union", learned_value_factory)  # the DeepReach value's union (Stage 2)
 register_value_factory("braking-extended", braking_extension_factory)
 
-verify_app = typer.Typer(help="Verify learned safety value functions (scenario-based).", no_args_is_help=True)
-app.add_typer(verify_app, name="verify")
 
 
 def _command_line() -> str:

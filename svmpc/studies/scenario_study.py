@@ -23,6 +23,7 @@ from svmpc.control import GoalDistanceCost, MpcController, MpcSettings
 from svmpc.control.system_problem import SystemProblemBuilder
 from svmpc.errors import ConfigError
 from svmpc.progress_report import ProgressReport
+from svmpc.safety.grid_certificate import certificate_of
 from svmpc.safety.grid_value_function import GridValueFunction
 from svmpc.safety.superlevel_sampling import sample_superlevel_set
 from svmpc.scenarios.paper_scenarios import scenario_from_dubins
@@ -141,20 +142,37 @@ class TrialOutcome:
 
 
 def draw_initial_states(scenario: Scenario, vf: GridValueFunction, count: int, seed: int,
-                        level: float = 0.0) -> np.ndarray:
-    """``count`` states uniform in the scenario's sampling box, restricted to V_s >= ``level``."""
+                        level: float | None = None) -> np.ndarray:
+    """``count`` states uniform in the scenario's sampling box, restricted to V_s >= ``level``.
+
+    The default level is the value's certified level (``svmpc verify``), else 0.
+    """
+    if level is None:
+        level = certified_level(vf) or 0.0
     lower, upper = scenario.sampling_box()
     return sample_superlevel_set(vf, count, level, np.random.default_rng(seed), lower, upper)
 
 
+def certified_level(value_function: Any) -> float | None:
+    """The level certified for a grid value (``svmpc verify``), or None."""
+    if not isinstance(value_function, GridValueFunction):
+        return None
+    certificate = certificate_of(value_function)
+    return None if certificate is None else certificate.level
+
+
 def build_controller(scenario: Scenario, method: Method, value_function: Any,
                      builder: Any | None = None) -> MpcController:
-    """The MPC of ``method`` (the value function is used by SV-MPC only)."""
+    """The MPC of ``method`` (the value function is used by SV-MPC only).
+
+    With a certified value, SV-MPC demands V(x_h) >= max(value_margin, certified level).
+    """
     mpc = scenario.mpc
+    level = certified_level(value_function)
     settings = MpcSettings(
         horizon=method.horizon, time_step=scenario.task.time_step, max_sqp_iterations=mpc.max_sqp_iterations,
         max_qp_iterations=mpc.max_qp_iterations, constraint_tolerance=mpc.constraint_tolerance,
-        value_margin=mpc.value_margin,
+        value_margin=mpc.value_margin if level is None else max(mpc.value_margin, level),
     )
     builder = builder or SystemProblemBuilder(scenario, path_margin=mpc.path_margin)
     task = GoalDistanceCost(goal=scenario.task.goal, heading_weight=scenario.task.heading_weight)
@@ -287,8 +305,18 @@ def assemble_results(
         "wall_time_s": wall,
         "table": rows,
         "initial_states": initial_states.tolist(),
+        "initial_states_from": initial_set_description(vf),
         "trials": [o.summary() for o in outcomes],
     }
+
+
+def initial_set_description(vf: GridValueFunction) -> str:
+    """Where the initial states were drawn from, in words."""
+    certificate = certificate_of(vf)
+    if certificate is None:
+        return "{V >= 0} (the value carries no certificate)"
+    return (f"the certified set {{V >= {certificate.level:g}}} (eps {certificate.eps:g}, beta {certificate.beta:g}, "
+            f"N = {certificate.samples}); SV-MPC demands V(x_h) >= max(value_margin, {certificate.level:g})")
 
 
 def run_rollout(scenario: Scenario, value_function: GridValueFunction, initial_state: Any,

@@ -43,7 +43,13 @@ from svmpc.safety.value_function import SafetyValueFunction
 from svmpc.scenarios.scenario import Scenario
 from svmpc.simulation.closed_loop import run_closed_loop
 from svmpc.simulation.system_plant import scenario_plant
-from svmpc.studies.scenario_study import Method, ScenarioSource, build_controller, draw_initial_states
+from svmpc.studies.scenario_study import (
+    Method,
+    ScenarioSource,
+    build_controller,
+    draw_initial_states,
+    initial_set_description,
+)
 from svmpc.tasks import LanguageModelPlanner, TaskHolder, TaskSpec, parse_task_spec
 
 FAMILIES = (
@@ -412,7 +418,7 @@ def run_stress(
         f"in {wall:.1f} s on {config.workers} worker(s)")
     initial_values = value_function.values_at(np.array([t.initial_state for t in trials]))
     return assemble_stress_results(scenario, config, steps, methods, trials, outcomes, wall,
-                                   initial_values, nominal), outcomes
+                                   initial_values, nominal, value_function), outcomes
 
 
 def _run_both_phases(
@@ -461,7 +467,7 @@ def _row(name: str, outcomes: list[StressOutcome], values: np.ndarray, margin: f
 def assemble_stress_results(
     scenario: Scenario, config: StressConfig, steps: int, methods: list[Method],
     trials: list[StressTrial], outcomes: list[StressOutcome], wall: float, initial_values: np.ndarray,
-    nominal: dict[tuple[str, int], bool] | None = None,
+    nominal: dict[tuple[str, int], bool] | None = None, value_function: Any = None,
 ) -> dict[str, Any]:
     """The summary table, the per-family table and every rollout's outcome (JSON-compatible)."""
     names = {m.key: m.name for m in methods}
@@ -484,6 +490,7 @@ def assemble_stress_results(
                    "workers": config.workers, "steps": steps, "value_margin": scenario.mpc.value_margin},
         "plant": scenario_plant(scenario).description,
         "failure_definition": "the simulated state entered the failure set (walls or obstacles) at any step",
+        "initial_states_from": initial_set_description(value_function) if value_function is not None else None,
         "initial_states": {"count": len(trials), "min_value": float(np.min(initial_values)),
                            "all_in_safe_set": bool(np.all(initial_values >= 0.0)),
                            "below_value_margin": int(np.sum(initial_values < margin))},

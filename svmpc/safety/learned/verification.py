@@ -26,7 +26,6 @@ from typing import TYPE_CHECKING, Any, Callable
 import jax
 import jax.numpy as jnp
 import numpy as np
-from scipy.stats import beta as beta_distribution
 
 from svmpc.config.kuka_scenario import KukaScenario
 from svmpc.errors import ConfigError
@@ -34,6 +33,7 @@ from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec, braking_value, c
 from svmpc.safety.learned.checkpoint import VERIFICATION_FILE, atomic_write_json
 from svmpc.safety.learned.kinematics import ee_position
 from svmpc.safety.learned.learned_value_function import LearnedValueFunction
+from svmpc.safety.scenario_approach import check_eps_beta, epsilon_bound, required_samples  # noqa: F401
 from svmpc.safety.superlevel_sampling import sample_box_where
 from svmpc.systems.kuka_iiwa import NQ, ZOH_CORRECTIONS, KukaIiwa
 
@@ -41,23 +41,6 @@ if TYPE_CHECKING:
     from svmpc.safety.learned.union_value_function import BrakingUnionValueFunction
 
 Progress = Callable[[str, int, int], None]
-
-
-def required_samples(eps: float, beta: float) -> int:
-    """Smallest N with N >= (2/eps)(ln(1/beta) + 1) (zero-violation form)."""
-    _check(eps, beta)
-    return int(math.ceil((2.0 / eps) * (math.log(1.0 / beta) + 1.0) - 1e-9))
-
-
-def epsilon_bound(samples: int | np.ndarray, violations: int | np.ndarray, beta: float) -> np.ndarray | float:
-    """eps = 1 - BetaInv(beta; N - k, k + 1): the failure-probability bound at confidence 1 - beta."""
-    n = np.asarray(samples, dtype=float)
-    k = np.asarray(violations, dtype=float)
-    if np.any(k < 0) or np.any(k > n) or np.any(n < 1):
-        raise ConfigError("epsilon_bound needs 0 <= k <= N and N >= 1")
-    safe_a = np.where(n - k > 0, n - k, 1.0)
-    eps = np.where(n - k > 0, 1.0 - beta_distribution.ppf(beta, safe_a, k + 1.0), 1.0)
-    return float(eps) if eps.ndim == 0 else eps
 
 
 @dataclass(frozen=True)
@@ -311,8 +294,7 @@ def save_verification(result: VerificationResult, vf: LearnedValueFunction, scen
 
 
 def _check(eps: float, beta: float) -> None:
-    if not (0.0 < eps < 1.0 and 0.0 < beta < 1.0):
-        raise ConfigError(f"need 0 < eps < 1 and 0 < beta < 1, got eps={eps}, beta={beta}")
+    check_eps_beta(eps, beta)
 
 
 # -- the union of the braking set and the verified learned extension ------------------------------

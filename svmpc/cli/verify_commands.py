@@ -1,0 +1,93 @@
+"""``svmpc verify --scenario F`` and ``svmpc verify dubins``: certify the level of a grid value."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from svmpc.cli.app import verify_app
+
+LEVELS_HELP = "Candidate levels delta, tried in increasing order; the first with no failure is certified."
+
+
+def _levels(text: str) -> tuple[float, ...]:
+    import math
+
+    from svmpc.errors import ConfigError
+
+    try:
+        levels = tuple(float(part) for part in text.split(","))
+    except ValueError:
+        raise ConfigError(f"--levels: expected comma-separated numbers, got {text!r}") from None
+    if not levels or not all(math.isfinite(v) and v >= 0.0 for v in levels):
+        raise ConfigError(f"--levels: expected finite numbers >= 0, got {text!r}")
+    return levels
+
+
+def _certify(vf, value_path: Path, failure_margin, box, horizon: float, time_step: float, eps: float,
+             beta: float, seed: int, levels: str) -> None:
+    from svmpc.safety.grid_certificate import CERTIFICATE_KEY, certify_level
+    from svmpc.safety.scenario_approach import required_samples
+    from svmpc.safety.value_artifact import save_value_function
+
+    typer.echo(f"N = {required_samples(eps, beta)} states per level (eps {eps:g}, beta {beta:g}), safe policy on "
+               f"the plant for {horizon:g} s, seed {seed}")
+    certificate = certify_level(vf, failure_margin, box, horizon, time_step, eps=eps, beta=beta, seed=seed,
+                                levels=_levels(levels), log=typer.echo)
+    vf.metadata[CERTIFICATE_KEY] = certificate.to_dict()
+    save_value_function(vf, value_path)
+    typer.echo(certificate.summary())
+    typer.echo(f"wrote the certificate into {value_path}: studies and stress suites using it now draw their "
+               f"initial states from {{V >= {certificate.level:g}}} and SV-MPC demands V(x_h) >= "
+               f"max(value_margin, {certificate.level:g})")
+
+
+@verify_app.callback(invoke_without_command=True)
+def verify_scenario(
+    context: typer.Context,
+    scenario: Optional[Path] = typer.Option(None, "--scenario", help="Scenario TOML naming a built-in system."),
+    value: Optional[Path] = typer.Option(None, "--value", help="Value artifact (default: cache, computed if missing)."),
+    eps: float = typer.Option(0.01, "--eps", help="Failure-probability bound."),
+    beta: float = typer.Option(1e-6, "--beta", help="Confidence parameter (the bound holds with 1 - beta)."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the sampled states."),
+    levels: str = typer.Option("0,0.02,0.05,0.1,0.15,0.2,0.3,0.5", "--levels", help=LEVELS_HELP),
+    cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory."),
+) -> None:
+    """Certify a level of a scenario's grid value ('svmpc verify --scenario F'), or see the subcommands."""
+    if context.invoked_subcommand is not None:
+        return
+    from svmpc.errors import ConfigError
+    from svmpc.safety.scenario_value import resolve_value
+    from svmpc.scenarios import load_scenario
+    from svmpc.simulation.system_plant import PLANT_SUBSTEPS  # noqa: F401  (the study's plant)
+
+    if scenario is None:
+        raise ConfigError("give --scenario FILE, or a subcommand (svmpc verify --help)")
+    loaded = load_scenario(scenario)
+    vf, path = resolve_value(loaded, value, cache, log=typer.echo)
+    _certify(vf, path, loaded.failure.margin_grid, loaded.sampling_box(), loaded.task.duration,
+             loaded.task.time_step, eps, beta, seed, levels)
+
+
+@verify_app.command("dubins")
+def verify_dubins(
+    scenario: Optional[Path] = typer.Option(None, "--scenario", help="Scenario TOML (default: the shipped one)."),
+    value: Optional[Path] = typer.Option(None, "--value", help="Value file (default: the cache)."),
+    eps: float = typer.Option(0.01, "--eps", help="Failure-probability bound."),
+    beta: float = typer.Option(1e-6, "--beta", help="Confidence parameter (the bound holds with 1 - beta)."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the sampled states."),
+    levels: str = typer.Option("0,0.02,0.05,0.1,0.15,0.2,0.3,0.5", "--levels", help=LEVELS_HELP),
+    cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory."),
+) -> None:
+    """Certify a level of the Dubins study's grid value and write it into the artifact."""
+    from svmpc.config import load_dubins_scenario
+    from svmpc.safety.dubins_value import resolve_dubins_value
+    from svmpc.studies.dubins_methods import generic_scenario
+
+    loaded = load_dubins_scenario(scenario)
+    vf, path = resolve_dubins_value(loaded, value, cache, log=typer.echo)
+    generic = generic_scenario(loaded)
+    _certify(vf, path, generic.failure.margin_grid, generic.sampling_box(), loaded.task.duration,
+             loaded.task.time_step, eps, beta, seed, levels)

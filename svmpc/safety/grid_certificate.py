@@ -1,0 +1,129 @@
+"""A certified level of a grid value: the smallest delta whose superlevel set {V >= delta} the safe
+policy keeps safe on the plant, by the scenario approach.
+
+The first-order grid solution and its multilinear interpolation are optimistic
+near the zero level (measured: 0.38 % of the Dubins car's states with V >= 0
+fail under the safe policy).  For each candidate delta in increasing order,
+N = (2/eps)(ln(1/beta) + 1) states are drawn uniformly from {V >= delta} in the
+scenario's sampling box and driven by the HJ safe policy on the study's plant
+(zero-order hold over each control period, RK4 substeps, saturated axes
+clamped) for the scenario's task duration; the margin l is checked after every
+control period.  The first delta with no failure is certified: a state drawn
+from {V >= delta} fails under the safe policy within the horizon with
+probability at most eps, at confidence 1 - beta.  The certificate (delta, eps,
+beta, N, every level tried) is stored in the value artifact's metadata.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from svmpc.errors import ConvergenceError
+from svmpc.safety.grid_value_function import GridValueFunction
+from svmpc.safety.scenario_approach import check_eps_beta, epsilon_bound, required_samples
+from svmpc.safety.superlevel_sampling import sample_superlevel_set
+
+DEFAULT_LEVELS = (0.0, 0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.5)
+CERTIFICATE_KEY = "certificate"
+
+
+@dataclass(frozen=True)
+class LevelCertificate:
+    """The certified level and how it was obtained."""
+
+    level: float
+    eps: float
+    beta: float
+    samples: int
+    horizon_s: float
+    time_step: float
+    substeps: int
+    seed: int
+    levels_tried: list[dict[str, float]] = field(default_factory=list)
+    certified_share_of_safe_set: float = float("nan")  # vol{V >= delta} / vol{V >= 0} in the box
+    wall_time_s: float = 0.0
+    method: str = ("scenario approach: HJ safe policy on the plant (zero-order hold, RK4) from N uniform "
+                   "samples of {V >= level}, zero failures allowed")
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    def summary(self) -> str:
+        return (f"certified level delta = {self.level:g}: 0 of {self.samples} sampled states of {{V >= delta}} "
+                f"failed under the safe policy within {self.horizon_s:g} s (eps = {self.eps:g} at confidence "
+                f"1 - {self.beta:g}); {{V >= delta}} is {100 * self.certified_share_of_safe_set:.1f}% of {{V >= 0}}")
+
+
+def certificate_of(vf: Any) -> LevelCertificate | None:
+    """The certificate stored in a value's metadata, or None."""
+    data = getattr(vf, "metadata", {}).get(CERTIFICATE_KEY)
+    if not isinstance(data, dict):
+        return None
+    try:
+        return LevelCertificate(**data)
+    except TypeError:
+        return None
+
+
+def safe_policy_failures(vf: GridValueFunction, states: np.ndarray, failure_margin: Callable[[np.ndarray], np.ndarray],
+                         steps: int, time_step: float, substeps: int) -> np.ndarray:
+    """Which states enter the failure set when driven by the safe policy, checked every control period."""
+    x = np.array(states, dtype=float)
+    failed = failure_margin(x) < 0.0
+    for _ in range(steps):
+        controls = vf.safe_controls(x)
+        x = vf.system.rk4_step(x, controls, time_step, substeps)
+        failed |= failure_margin(x) < 0.0
+    return failed
+
+
+def certify_level(
+    vf: GridValueFunction,
+    failure_margin: Callable[[np.ndarray], np.ndarray],
+    sampling_box: tuple[np.ndarray, np.ndarray],
+    horizon_s: float,
+    time_step: float,
+    substeps: int = 4,
+    eps: float = 0.01,
+    beta: float = 1e-6,
+    seed: int = 0,
+    levels: Sequence[float] = DEFAULT_LEVELS,
+    log: Callable[[str], None] = print,
+) -> LevelCertificate:
+    """The smallest of ``levels`` (tried in increasing order) at which no sampled state fails.
+
+    Raises ConvergenceError when every level fails.
+    """
+    check_eps_beta(eps, beta)
+    n = required_samples(eps, beta)
+    steps = int(round(horizon_s / time_step))
+    lower, upper = (np.asarray(b, dtype=float) for b in sampling_box)
+    tried: list[dict[str, float]] = []
+    start = time.perf_counter()
+    for level in sorted(float(v) for v in levels):
+        states = sample_superlevel_set(vf, n, level, np.random.default_rng([seed, len(tried)]), lower, upper)
+        failures = int(np.count_nonzero(safe_policy_failures(vf, states, failure_margin, steps, time_step,
+                                                             substeps)))
+        bound = float(epsilon_bound(n, failures, beta))
+        tried.append({"level": level, "failures": failures, "eps_bound": bound})
+        log(f"level {level:g}: {failures} of {n} states failed under the safe policy within {horizon_s:g} s "
+            f"(eps bound {bound:.4f} at confidence 1 - {beta:g})")
+        if failures == 0:
+            share = _superlevel_share(vf, level, lower, upper, seed)
+            return LevelCertificate(level, eps, beta, n, horizon_s, time_step, substeps, seed, tried, share,
+                                    time.perf_counter() - start)
+    raise ConvergenceError(f"no level certified: every level tried ({', '.join(f'{v:g}' for v in levels)}) had "
+                           f"failures under the safe policy; refine the grid or try higher levels")
+
+
+def _superlevel_share(vf: GridValueFunction, level: float, lower: np.ndarray, upper: np.ndarray,
+                      seed: int, samples: int = 200_000) -> float:
+    """Monte-Carlo vol{V >= level} / vol{V >= 0} in the box."""
+    x = np.random.default_rng([seed, 99]).uniform(lower, upper, size=(samples, lower.size))
+    v = vf.values_at(x, extrapolate=True)
+    safe = np.count_nonzero(v >= 0.0)
+    return float(np.count_nonzero(v >= level) / safe) if safe else 0.0
