@@ -36,13 +36,7 @@ scenario = svmpc.Scenario(
 )
 # 4. Everything downstream: the converged safety value, then SV-MPC and the baseline from one safe state.
 value = svmpc.compute_value(scenario)
-start = svmpc.draw_initial_states(scenario, value, 1, seed=0)[0]
-runs = {}
-for name, uses_value in (("svmpc-20", True), ("baseline-20", False)):
-    result = svmpc.run_rollout(scenario, value, start, horizon=20, uses_value=uses_value)
-    runs[name] = (result.states, result.failed)
-    print(f"{name}: {'FAILED' if result.failed else 'safe'}, min margin {result.min_margin:.3f} m, "
-          f"cost {result.cost:.2f}, {result.fallback_count} fallback steps")
+results = svmpc.compare_methods(scenario, value, seed=0, horizon=20)  # one safe start, both methods
 out = sys.argv[1] if len(sys.argv) > 1 else "runs/example_unicycle3d.png"
-svmpc.single_rollout_figure(scenario, value, runs, "unicycle3d: SV-MPC vs baseline", out)
+svmpc.single_rollout_figure(scenario, value, results, "unicycle3d: SV-MPC vs baseline", out)
 print(f"wrote {out}")

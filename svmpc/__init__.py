@@ -52,6 +52,7 @@ _EXPORTS = {
     "GoalDistanceCost": "svmpc.control.task_cost", "SystemProblemBuilder": "svmpc.control.system_problem",
     "MpcController": "svmpc.control.mpc_controller", "MpcSettings": "svmpc.control.settings",
     "scenario_plant": "svmpc.simulation.system_plant", "run_rollout": "svmpc.studies.scenario_study",
+    "compare_methods": "svmpc.studies.scenario_study",
     "run_study": "svmpc.studies.scenario_study", "StudyConfig": "svmpc.studies.scenario_study",
     "ScenarioSource": "svmpc.studies.scenario_study", "draw_initial_states": "svmpc.studies.scenario_study",
     "check_safe_policy": "svmpc.simulation.safe_policy_rollouts",

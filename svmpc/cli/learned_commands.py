@@ -13,7 +13,7 @@ from typing import Optional
 
 import typer
 
-from svmpc.cli.app import app, value_app, verify_app
+from svmpc.cli.app import value_app, verify_app
 from svmpc.safety.learned.braking_extension import braking_extension_factory, learned_extension_factory
 from svmpc.safety.learned.learned_value_function import learned_value_factory
 from svmpc.studies.kuka_study import register_value_factory

@@ -9,7 +9,7 @@ import numpy as np
 from svmpc.config.dubins_scenario import DubinsScenario
 from svmpc.control.constraint_scaling import ConstraintScaling
 from svmpc.control.dubins_action_model import DubinsActionModel
-from svmpc.control.problem_builder import NodeModels, TerminalValueRow
+from svmpc.control.problem_builder import NodeModels, TerminalValueRow, set_terminal_value_margin
 from svmpc.control.task_cost import GoalDistanceCost
 from svmpc.errors import ConfigError, StateError
 from svmpc.systems.dubins_car import DubinsCar
@@ -91,10 +91,4 @@ class DubinsProblemBuilder:
 
     def set_value_margin(self, models: NodeModels, margin: float) -> None:
         """Set the level of the terminal value row V_s(x_h) >= margin (SV-MPC only)."""
-        terminal = models.terminal
-        row = terminal.value_row_index
-        if row < 0:
-            raise ConfigError("this problem has no terminal value row")
-        lower = np.array(terminal.g_lb, dtype=float)
-        lower[row] = margin * terminal.value_constraint.scale
-        terminal.g_lb = lower
+        set_terminal_value_margin(models, margin)

@@ -86,6 +86,20 @@ class ProblemBuilder(Protocol):
     # without it the tail applies the planned controls open loop.
 
 
+def set_terminal_value_margin(models: NodeModels, margin: float) -> None:
+    """Set the level of the terminal value row V_s(x_h) >= margin of models whose terminal node has one.
+
+    For a terminal model exposing ``value_row_index`` and ``value_constraint`` (a TerminalValueRow).
+    """
+    terminal = models.terminal
+    row = terminal.value_row_index
+    if row < 0:
+        raise ConfigError("this problem has no terminal value row")
+    lower = np.array(terminal.g_lb, dtype=float)
+    lower[row] = margin * terminal.value_constraint.scale
+    terminal.g_lb = lower
+
+
 def row_violation(g: np.ndarray, lower: np.ndarray, upper: np.ndarray, scale: np.ndarray) -> float:
     """Largest unscaled bound violation of scaled rows ``g`` in [lower, upper] (0 when inside)."""
     if g.size == 0:

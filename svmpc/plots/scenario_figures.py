@@ -130,9 +130,12 @@ def rollouts_figure(
     save_figure_atomic(fig, path)
 
 
-def single_rollout_figure(scenario: Scenario, vf: GridValueFunction, runs: dict[str, tuple[np.ndarray, bool]],
-                          title: str, path: Path) -> None:
-    """One start state, SV-MPC and the baseline, over the V_s = 0 slice at the start."""
+def single_rollout_figure(scenario: Scenario, vf: GridValueFunction, runs: dict, title: str, path: Path) -> None:
+    """One start state, SV-MPC and the baseline, over the V_s = 0 slice at the start.
+
+    ``runs`` maps a method key ("svmpc-20") to (states, failed) or to a RolloutResult.
+    """
+    runs = {key: (run.states, run.failed) if hasattr(run, "states") else run for key, run in runs.items()}
     fig, ax = plt.subplots(figsize=(8, 8))
     draw_scene(ax, scenario)
     start = next(iter(runs.values()))[0][0]

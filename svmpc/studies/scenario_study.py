@@ -330,3 +330,20 @@ def run_rollout(scenario: Scenario, value_function: GridValueFunction, initial_s
     controller = build_controller(scenario, Method(uses_value, horizon), value_function)
     return run_closed_loop(controller, scenario_plant(scenario), x0, steps or scenario.task.steps,
                            running_cost=goal_distance_cost(scenario))
+
+
+def compare_methods(scenario: Scenario, value_function: GridValueFunction, start: Any = None, seed: int = 0,
+                    horizon: int = 20, log: Callable[[str], None] = print) -> dict[str, Any]:
+    """SV-MPC and the baseline from one state (default: seeded, drawn from the safe set), one line each.
+
+    Returns ``{"svmpc-H": RolloutResult, "baseline-H": RolloutResult}``.
+    """
+    x0 = draw_initial_states(scenario, value_function, 1, seed)[0] if start is None else start
+    results = {}
+    for uses_value in (True, False):
+        method = Method(uses_value, horizon)
+        result = run_rollout(scenario, value_function, x0, horizon=horizon, uses_value=uses_value)
+        results[method.key] = result
+        log(f"{method.name}: {'FAILED at step ' + str(result.failure_step) if result.failed else 'safe'}, "
+            f"min margin {result.min_margin:.3f}, cost {result.cost:.2f}, {result.fallback_count} fallback steps")
+    return results
