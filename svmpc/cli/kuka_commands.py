@@ -22,16 +22,9 @@ def kuka(
     from svmpc.config.kuka_scenario import load_kuka_scenario
     from svmpc.studies.kuka_study import run_study, write_outputs, format_table
 
-    from rich.progress import Progress
+    from svmpc.progress_report import named_progress
 
-    with Progress() as bar:
-        tasks: dict[str, int] = {}
-
-        def report(method: str, done: int, total: int) -> None:
-            if method not in tasks:
-                tasks[method] = bar.add_task(method, total=total)
-            bar.update(tasks[method], completed=done)
-
+    with named_progress(log=typer.echo) as report:  # a bar on a terminal, lines in a log
         result = run_study(load_kuka_scenario(scenario), trials=trials, value=value, steps=steps, progress=report)
     paths = write_outputs(result, out)
     typer.echo(format_table(result))
