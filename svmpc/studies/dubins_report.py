@@ -70,7 +70,8 @@ def markdown_table(results: dict[str, Any]) -> str:
     header, rows = table_rows(results)
     config = results["config"]
     lines = [
-        f"{results.get('study', 'dubins').capitalize()} study: {config['trials']} initial states drawn from V_s >= 0 (seed {config['seed']}), "
+        f"{results.get('study', 'dubins').capitalize()} study: {config['trials']} initial states drawn from "
+        f"{results.get('initial_states_from', '{V >= 0}')} (seed {config['seed']}), "
         f"task horizon {results['scenario']['task']['duration']} s, dt {results['scenario']['task']['time_step']} s, "
         f"scenario '{results['scenario']['name']}'. Plant: {results['plant']}. "
         f"Cost: {results['cost_definition']}.",

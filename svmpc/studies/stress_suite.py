@@ -516,6 +516,7 @@ def stress_markdown(results: dict[str, Any]) -> str:
     title = "Dubins" if results.get("study") == "dubins-stress" else f"'{results.get('scenario', '?')}'"
     lines = [f"{title} adversarial task suite ({c['trials']} trials x 2 methods, horizon {c['horizon']}, "
              f"{c['steps']} steps, seed {c['seed']}, {results['wall_time_s']:.0f} s on {c['workers']} workers)",
+             "", f"Initial states from {results.get('initial_states_from') or '{V >= 0}'}.",
              "", f"failures_from_value_above_margin: among the {results['table'][0]['rollouts_from_value_above_margin']}"
              f" trials starting with V_s >= value_margin ({c['value_margin']:g}); "
              f"failures_also_with_nominal_task: failed again with the scenario's task and no planner replies.",
