@@ -35,7 +35,9 @@ scenario = svmpc.Scenario(
     svmpc.MpcConfig(value_margin=0.2),
 )
 value = svmpc.compute_value(scenario)
-results = svmpc.compare_methods(scenario, value, seed=0, horizon=20)  # one safe start, both methods
+# Seed 1: seed 0 starts nearly at rest facing away from the goal, and a 0.2 s plan cannot turn a slow
+# bicycle (its turn rate is v tan(delta) / L): both methods park there (a local minimum, not a safety issue).
+results = svmpc.compare_methods(scenario, value, seed=1, horizon=20)  # one safe start, both methods
 out = sys.argv[1] if len(sys.argv) > 1 else "runs/example_kinematic_bicycle4d.png"
 svmpc.single_rollout_figure(scenario, value, results, "kinematic_bicycle4d: SV-MPC vs baseline", out)
 print(f"wrote {out}")
