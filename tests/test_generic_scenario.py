@@ -338,3 +338,27 @@ def test_scenario_in_code_checks_its_grid_and_goal(coarse_scenario):
         replace(coarse_scenario, system=builtin_system("dubins4d"))
     with pytest.raises(ConfigError, match="outside the arena"):
         coarse_scenario.with_goal((7.0, 0.0))
+
+
+def test_safety_hash_covers_user_failure_functions_and_combined_parts(coarse_scenario):
+    """A user l(x) is fingerprinted (constants included) and a combined failure hashes every part."""
+    import jax.numpy as jnp
+
+    from svmpc.geometry import CombinedFailure, FunctionFailure, PlanarFailureGeometry
+
+    def function(centre):
+        point = jnp.asarray(np.array(centre))
+        return FunctionFailure(lambda x: jnp.hypot(x[0] - point[0], x[1] - point[1]) - 0.5, 3, "pond")
+
+    planar = coarse_scenario.planar_geometry
+    moved = PlanarFailureGeometry(planar.position_axes, planar.arena,
+                                  planar.obstacles[:-1] + (Disc((-1.0, -1.0), 0.5),))
+    hashes = {
+        replace(coarse_scenario, failure=failure).safety_hash()
+        for failure in (function((1.0, 1.0)), function((2.0, 1.0)),
+                        CombinedFailure((planar, function((1.0, 1.0)))),
+                        CombinedFailure((moved, function((1.0, 1.0)))))
+    }
+    assert len(hashes) == 4
+    again = replace(coarse_scenario, failure=CombinedFailure((planar, function((1.0, 1.0)))))
+    assert again.safety_hash() in hashes

@@ -108,6 +108,10 @@ class PlanarFailureGeometry:
         """True when the state is in the failure set (l < 0)."""
         return self.margin(state) < 0.0
 
+    def describe(self) -> dict[str, Any]:
+        """What a value computed against this geometry depends on (its stored form)."""
+        return self.to_dict()
+
     def to_dict(self) -> dict[str, Any]:
         data: dict[str, Any] = {"kind": "planar", "position_axes": list(self.position_axes)}
         if self.arena is not None:
@@ -249,6 +253,13 @@ class FunctionFailure:
     def to_dict(self) -> dict[str, Any]:
         raise ConfigError("a user failure function cannot be stored; rebuild it in code")
 
+    def describe(self) -> dict[str, Any]:
+        """What a value computed against this margin depends on: its name and a fingerprint of the function."""
+        from svmpc.systems.jax_system import function_fingerprint
+
+        probes = np.random.default_rng(1).standard_normal((4, self.state_dim))
+        return {"kind": "function", "name": self.name, "fingerprint": function_fingerprint((self.function,), probes)}
+
 
 @dataclass(frozen=True)
 class CombinedFailure:
@@ -297,3 +308,7 @@ class CombinedFailure:
     def to_dict(self) -> dict[str, Any]:
         """Stored form; raises ConfigError when a part is a user function."""
         return {"kind": "combined", "parts": [p.to_dict() for p in self.parts]}
+
+    def describe(self) -> dict[str, Any]:
+        """What a value computed against this margin depends on (every part, user functions fingerprinted)."""
+        return {"kind": "combined", "parts": [p.describe() for p in self.parts]}

@@ -103,13 +103,8 @@ class Scenario:
 
     # ------------------------------------------------------------------ identity
     def failure_description(self) -> dict[str, Any]:
-        """The failure geometry as JSON (a user function is named, with its fingerprint when it has one)."""
-        try:
-            return self.failure.to_dict()
-        except ConfigError:
-            return {"kind": "user-function", "name": getattr(self.failure, "name", "user"),
-                    "fingerprint": getattr(self.failure, "fingerprint", lambda: None)()
-                    if callable(getattr(self.failure, "fingerprint", None)) else None}
+        """The failure margin as JSON: shapes as stored, user functions by name and fingerprint."""
+        return self.failure.describe()
 
     def safety_dict(self) -> dict[str, Any]:
         """What the safety value depends on."""

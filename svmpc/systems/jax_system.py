@@ -171,26 +171,10 @@ class JaxControlAffineSystem(ControlAffineSystem):
         }
 
     def dynamics_fingerprint(self) -> str:
-        """SHA-256 (first 16 hex digits) of f and G: their jaxprs, the values of the constants the
-        jaxprs capture, and f, G at seeded probe states (float64)."""
-        if "fingerprint" in self._compiled:
-            return self._compiled["fingerprint"]
-        import hashlib
-
-        import jax
-
-        digest = hashlib.sha256()
-        rng = np.random.default_rng(1)
-        probes = rng.uniform(self.state_lower, self.state_upper, size=(4, self.state_dim))
-        with jax.enable_x64(True):
-            for function in (self._user_drift, self._user_matrix):
-                closed = jax.make_jaxpr(function)(np.zeros(self.state_dim))
-                digest.update(str(closed.jaxpr).encode())
-                for const in closed.consts:
-                    digest.update(np.asarray(const, dtype=np.float64).tobytes())
-                for probe in probes:
-                    digest.update(np.round(np.asarray(function(probe), dtype=np.float64), 12).tobytes())
-        self._compiled["fingerprint"] = digest.hexdigest()[:16]
+        """Fingerprint of f and G (:func:`function_fingerprint` at seeded states of the box)."""
+        if "fingerprint" not in self._compiled:
+            probes = np.random.default_rng(1).uniform(self.state_lower, self.state_upper, size=(4, self.state_dim))
+            self._compiled["fingerprint"] = function_fingerprint((self._user_drift, self._user_matrix), probes)
         return self._compiled["fingerprint"]
 
     # ------------------------------------------------------------------ dynamics
@@ -319,6 +303,30 @@ class JaxControlAffineSystem(ControlAffineSystem):
             if np.any(broken):
                 bad = probes[int(np.argmax(broken))]
                 raise ConfigError(f"system '{self.name}': {label} is not finite at state {np.round(bad, 4).tolist()}")
+
+
+def function_fingerprint(functions: Sequence[Callable[[Any], Any]], probes: np.ndarray) -> str:
+    """SHA-256 (first 16 hex digits) of jax.numpy functions of one state: their jaxprs, the values
+    of the constants the jaxprs capture, and their outputs at ``probes`` (float64).
+
+    The jaxpr alone names a captured constant array but not its values, so two systems differing
+    only in a constant matrix would share it.
+    """
+    import hashlib
+
+    import jax
+
+    digest = hashlib.sha256()
+    probes = np.atleast_2d(np.asarray(probes, dtype=np.float64))
+    with jax.enable_x64(True):
+        for function in functions:
+            closed = jax.make_jaxpr(function)(np.zeros(probes.shape[1]))
+            digest.update(str(closed.jaxpr).encode())
+            for const in closed.consts:
+                digest.update(np.asarray(const, dtype=np.float64).tobytes())
+            for probe in probes:
+                digest.update(np.round(np.asarray(function(probe), dtype=np.float64), 12).tobytes())
+    return digest.hexdigest()[:16]
 
 
 def _float_vector(values: Sequence[float], where: str) -> np.ndarray:
