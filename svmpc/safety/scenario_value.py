@@ -12,17 +12,20 @@ from __future__ import annotations
 
 import datetime
 import math
+import platform
+from importlib import metadata as package_metadata
 from pathlib import Path
-from typing import TYPE_CHECKING, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
-from svmpc.errors import ArtifactError, ConfigError, ConvergenceError
-from svmpc.safety.dubins_value import software_versions
+from svmpc.config.scenario_tables import ValueGridConfig
+from svmpc.errors import ConfigError, ConvergenceError
 from svmpc.safety.grid_spec import GridSpec
 from svmpc.safety.grid_value_function import GridValueFunction
-from svmpc.safety.value_artifact import read_value_function, save_value_function
+from svmpc.safety.value_artifact import check_value_for, load_or_compute, read_value_function
 from svmpc.scenarios.scenario import Scenario
+from svmpc.systems.control_affine import ControlAffineSystem
 from svmpc.systems.registry import describe_system
 
 if TYPE_CHECKING:
@@ -87,30 +90,62 @@ def compute_value(
     fit in memory or the safe set is empty.
     """
     check_grid_fits(tuple(scenario.value_grid.shape))
-    from svmpc.safety.converged_solve import ConvergenceSettings, solve_converged_avoid
-
     spec = scenario_grid_spec(scenario)
     nodes = spec.node_states()
     margin = np.asarray(scenario.failure.margin_grid(nodes), dtype=np.float32)
     if not np.any(margin > 0.0):
         raise ConfigError(f"scenario '{scenario.name}': the failure set covers the whole grid (l <= 0 at every node)")
-    grid_cfg = scenario.value_grid
-    settings = ConvergenceSettings(grid_cfg.accuracy, grid_cfg.tolerance, grid_cfg.max_time, grid_cfg.check_interval)
-    values, report = solve_converged_avoid(scenario.system, spec, margin, settings, progress=progress)
+    vf = solve_grid_value(scenario.system, spec, margin, scenario.value_grid, scenario.to_dict(),
+                          scenario.safety_hash(), progress, allow_unconverged, report_to)
+    if vf.metadata["convergence"]["safe_fraction"] == 0.0:
+        raise ConfigError(f"scenario '{scenario.name}': the safe set {{V >= 0}} is empty on this grid")
+    return vf
+
+
+def software_versions() -> dict[str, str]:
+    """Versions of the packages that determine the computed value."""
+    versions = {"python": platform.python_version()}
+    for name in ("svmpc", "numpy", "jax", "jaxlib", "hj-reachability"):
+        try:
+            versions[name] = package_metadata.version(name)
+        except package_metadata.PackageNotFoundError:
+            versions[name] = "unknown"
+    return versions
+
+
+def solve_grid_value(
+    system: ControlAffineSystem,
+    spec: GridSpec,
+    failure_margin: np.ndarray,
+    grid: ValueGridConfig,
+    scenario_record: dict[str, Any],
+    safety_hash: str,
+    progress: bool = True,
+    allow_unconverged: bool = False,
+    report_to: Callable[["ConvergenceReport"], None] | None = None,
+) -> GridValueFunction:
+    """The converged avoid solve on ``spec`` for the margin l at its nodes, with the artifact's metadata.
+
+    Raises ConvergenceError when the residual is still above tolerance at the time cap, unless
+    ``allow_unconverged`` (then the metadata says converged=False).
+    """
+    from svmpc.safety.converged_solve import ConvergenceSettings, solve_converged_avoid
+
+    settings = ConvergenceSettings(grid.accuracy, grid.tolerance, grid.max_time, grid.check_interval)
+    values, report = solve_converged_avoid(system, spec, np.asarray(failure_margin, dtype=np.float32), settings,
+                                           progress=progress)
     if report_to is not None:
         report_to(report)
     if not report.converged and not allow_unconverged:
         raise ConvergenceError(
             f"safety value did NOT converge: residual {report.residual:.2e} > tolerance {report.tolerance:.0e} "
-            f"after {report.simulated_time:.2f} s simulated; raise value_grid.max_time or the tolerance "
-            f"(or pass --allow-unconverged)"
+            f"after {report.simulated_time:.2f} s simulated; raise value_grid.max_time or the tolerance in the "
+            f"scenario (or pass --allow-unconverged)"
         )
-    if report.safe_fraction == 0.0:
-        raise ConfigError(f"scenario '{scenario.name}': the safe set {{V >= 0}} is empty on this grid")
     metadata = {
-        "system": describe_system(scenario.system),
-        "scenario": scenario.to_dict(),
-        "safety_hash": scenario.safety_hash(),
+        "system": describe_system(system),
+        "scenario": scenario_record,
+        "safety_hash": safety_hash,
         "solver": {"package": "hj_reachability", "accuracy": settings.accuracy, "tolerance": settings.tolerance,
                    "max_time": settings.max_time, "check_interval": settings.check_interval,
                    "value_postprocessor": "min(V, l)", "saturated_axes": "saturated in the Hamiltonian"},
@@ -118,24 +153,14 @@ def compute_value(
         "software": software_versions(),
         "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
     }
-    return GridValueFunction(values, spec, scenario.system, metadata)
+    return GridValueFunction(values, spec, system, metadata)
 
 
 def load_value(path: str | Path, scenario: Scenario, require_converged: bool = True) -> GridValueFunction:
     """Load a value artifact for ``scenario``: refuse one made for another scenario or one that did not converge."""
     vf = read_value_function(path, scenario.system)
-    recorded = vf.metadata.get("safety_hash")
-    expected = scenario.safety_hash()
-    if recorded != expected:
-        name = vf.metadata.get("scenario", {}).get("name", "?") if isinstance(vf.metadata.get("scenario"), dict) else "?"
-        raise ArtifactError(
-            f"{path} was made for another scenario ('{name}', safety hash {str(recorded)[:12]}) than "
-            f"'{scenario.name}' (hash {expected[:12]}); compute it with 'svmpc value --scenario FILE --out PATH'"
-        )
-    if vf.spec != scenario_grid_spec(scenario):
-        raise ArtifactError(f"{path}: its grid does not match the scenario's value grid")
-    if require_converged and not vf.metadata.get("convergence", {}).get("converged", False):
-        raise ArtifactError(f"{path} holds a value function that did not converge; recompute it")
+    check_value_for(vf, str(path), scenario.safety_hash(), scenario_grid_spec(scenario),
+                    "svmpc value --scenario FILE --out PATH", require_converged)
     return vf
 
 
@@ -153,19 +178,7 @@ def resolve_value(
     log: Callable[[str], None] = print,
 ) -> tuple[GridValueFunction, Path]:
     """The value a command uses, and its file: ``value_path`` if given, else the cache (computed if missing)."""
-    if value_path is not None:
-        vf = load_value(value_path, scenario)
-        log(f"value function: {value_path}")
-        return vf, Path(value_path)
-    path = cached_value_path(scenario, cache_dir)
-    if path.exists():
-        try:
-            vf = load_value(path, scenario)
-            log(f"value function: reusing cache {path}")
-            return vf, path
-        except ArtifactError as exc:
-            log(f"value function: cache unusable ({exc}); recomputing")
-    log(f"value function: computing on grid {list(scenario.value_grid.shape)} (cached to {path})")
-    vf = compute_value(scenario, progress=progress, report_to=lambda r: log(f"value function: {r.summary()}"))
-    save_value_function(vf, path)
-    return vf, path
+    return load_or_compute(
+        value_path, cached_value_path(scenario, cache_dir), lambda path: load_value(path, scenario),
+        lambda: compute_value(scenario, progress=progress, report_to=lambda r: log(f"value function: {r.summary()}")),
+        scenario.value_grid.shape, log)

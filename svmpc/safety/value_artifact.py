@@ -28,7 +28,7 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -169,16 +169,49 @@ def _checked_spec(path: Path, arrays: dict[str, np.ndarray], metadata: dict[str,
     )
 
 
-def check_scenario_hash(vf: GridValueFunction, expected_hash: str, source: str) -> None:
-    """Refuse a value function made for another scenario."""
+def check_value_for(vf: GridValueFunction, source: str, expected_hash: str, spec: GridSpec, recompute_hint: str,
+                    require_converged: bool = True) -> None:
+    """Refuse a value made for another scenario (safety hash), on another grid, or unconverged."""
     recorded = vf.metadata.get("safety_hash")
     if recorded != expected_hash:
-        name = vf.metadata.get("scenario", {}).get("name", "?")
+        scenario = vf.metadata.get("scenario")
+        name = scenario.get("name", "?") if isinstance(scenario, dict) else "?"
         raise ArtifactError(
             f"{source} was made for another scenario ('{name}', safety hash {str(recorded)[:12]}) "
-            f"than the one in use (hash {expected_hash[:12]}); recompute it with "
-            f"'svmpc value dubins --scenario FILE --out PATH'"
+            f"than the one in use (hash {expected_hash[:12]}); recompute it with '{recompute_hint}'"
         )
+    if vf.spec != spec:
+        raise ArtifactError(f"{source}: its grid does not match the scenario's value grid")
+    if require_converged and not vf.metadata.get("convergence", {}).get("converged", False):
+        raise ArtifactError(f"{source} holds a value function that did not converge; recompute it")
+
+
+def load_or_compute(
+    value_path: str | Path | None,
+    cache_path: Path,
+    load: Callable[[Path], GridValueFunction],
+    compute: Callable[[], GridValueFunction],
+    grid_shape: Sequence[int],
+    log: Callable[[str], None] = print,
+) -> tuple[GridValueFunction, Path]:
+    """The value a command uses and its file: ``value_path`` when given (never computed), else the
+    cache file, reused when ``load`` accepts it, computed and saved there otherwise."""
+    if value_path is not None:
+        path = Path(value_path)
+        vf = load(path)
+        log(f"value function: using {path}")
+        return vf, path
+    if cache_path.exists():
+        try:
+            vf = load(cache_path)
+            log(f"value function: reusing cache {cache_path}")
+            return vf, cache_path
+        except ArtifactError as exc:
+            log(f"value function: cache unusable ({exc}); recomputing")
+    log(f"value function: computing on grid {tuple(grid_shape)} (cached to {cache_path})")
+    vf = compute()
+    save_value_function(vf, cache_path)
+    return vf, cache_path
 
 
 def metadata_summary(metadata: dict[str, Any]) -> str:
