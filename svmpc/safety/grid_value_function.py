@@ -145,18 +145,20 @@ class GridValueFunction:
             raise StateError(f"expected a state of size {ndim}, got {len(state)}")
         lo, hi, weights = [0] * ndim, [0] * ndim, [0.0] * ndim
         for axis in range(ndim):
-            coordinate = float(state[axis])
             n = self._shape[axis]
-            position = (coordinate - self._lower[axis]) * self._inv_h[axis]
-            if not math.isfinite(position):
-                raise StateError(f"state is not finite: {list(map(float, state))}")
+            position = (float(state[axis]) - self._lower[axis]) * self._inv_h[axis]
             if self._periodic[axis]:
+                if not math.isfinite(position):
+                    raise StateError(f"state is not finite: {list(map(float, state))}")
                 position %= n
                 i0 = min(int(position), n - 1)
                 i1 = i0 + 1 if i0 + 1 < n else 0
             else:
-                if not (-_EDGE_TOLERANCE <= position <= n - 1 + _EDGE_TOLERANCE) and not extrapolate:
-                    self._raise_outside(state, axis)
+                if not (-_EDGE_TOLERANCE <= position <= n - 1 + _EDGE_TOLERANCE):  # NaN lands here too
+                    if not math.isfinite(position):
+                        raise StateError(f"state is not finite: {list(map(float, state))}")
+                    if not extrapolate:
+                        self._raise_outside(state, axis)
                 position = min(max(position, 0.0), n - 1.0)
                 i0 = min(int(position), n - 2)
                 i1 = i0 + 1
@@ -195,38 +197,7 @@ class GridValueFunction:
 
     def _query_4d(self, state: Any, extrapolate: bool) -> tuple[float, list[float]]:
         """Scalar 4D multilinear value and exact gradient (the MPC hot path)."""
-        if len(state) != 4:
-            raise StateError(f"expected a state of size 4, got {len(state)}")
-        offsets_lo = [0, 0, 0, 0]
-        offsets_hi = [0, 0, 0, 0]
-        weights = [0.0, 0.0, 0.0, 0.0]
-        for axis in range(4):
-            coordinate = float(state[axis])
-            n = self._shape[axis]
-            position = (coordinate - self._lower[axis]) * self._inv_h[axis]
-            if self._periodic[axis]:
-                if not math.isfinite(position):
-                    raise StateError(f"state is not finite: {list(map(float, state))}")
-                position %= n
-                i0 = int(position)
-                if i0 >= n:
-                    i0 = n - 1
-                i1 = i0 + 1 if i0 + 1 < n else 0
-            else:
-                if not (-_EDGE_TOLERANCE <= position <= n - 1 + _EDGE_TOLERANCE):
-                    if not math.isfinite(position):
-                        raise StateError(f"state is not finite: {list(map(float, state))}")
-                    if not extrapolate:
-                        self._raise_outside(state, axis)
-                position = min(max(position, 0.0), n - 1.0)
-                i0 = int(position)
-                if i0 > n - 2:
-                    i0 = n - 2
-                i1 = i0 + 1
-            stride = self._strides[axis]
-            offsets_lo[axis] = i0 * stride
-            offsets_hi[axis] = i1 * stride
-            weights[axis] = position - i0
+        offsets_lo, offsets_hi, weights = self._cell(state, extrapolate)
         flat = self._flat
         w0, w1, w2, w3 = weights
         # Reduce along the last axis first, carrying partial derivatives.
