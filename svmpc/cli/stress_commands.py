@@ -29,17 +29,14 @@ def stress_scenario(
     """The adversarial task suite of any scenario file ('svmpc stress --scenario F'), or 'svmpc stress dubins'."""
     if context.invoked_subcommand is not None:
         return
-    import json
     import os
 
-    from svmpc.atomic_files import write_text_atomic
     from svmpc.errors import ConfigError
-    from svmpc.plots.stress_figures import stress_figure
     from svmpc.progress_report import ProgressReport
     from svmpc.safety.scenario_value import resolve_value
     from svmpc.scenarios import load_scenario
     from svmpc.studies.scenario_study import ScenarioSource
-    from svmpc.studies.stress_suite import StressConfig, run_stress, stress_markdown
+    from svmpc.studies.stress_suite import StressConfig, run_stress
 
     if scenario is None:
         raise ConfigError("give --scenario FILE, or a subcommand (svmpc stress --help)")
@@ -53,13 +50,7 @@ def stress_scenario(
         results, outcomes = run_stress(ScenarioSource(loaded), vf, config, value_path=value_path,
                                        progress=lambda done, total: bar.advance(done - bar.completed),
                                        log=typer.echo)
-    out.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(out / "results.json", json.dumps(results, indent=1) + "\n")
-    table = stress_markdown(results)
-    write_text_atomic(out / "table.md", table)
-    stress_figure(loaded, results, outcomes, out / "stress.png")
-    typer.echo(table)
-    typer.echo(f"wrote {out / 'results.json'}, {out / 'table.md'}, {out / 'stress.png'}")
+    _write_outputs(loaded, results, outcomes, out)
 
 
 @stress_app.command("dubins")
@@ -75,14 +66,11 @@ def stress_dubins(
         None, "--value", help="Value-function file (svmpc value dubins --out FILE) to use instead of the cache."),
 ) -> None:
     """Goals in obstacles or outside the arena, jumping goals, extreme weights, malformed replies."""
-    import json
 
     from svmpc.config import load_dubins_scenario
-    from svmpc.plots.stress_figures import stress_figure
     from svmpc.progress_report import ProgressReport
     from svmpc.safety.dubins_value import resolve_dubins_value
-    from svmpc.atomic_files import write_text_atomic
-    from svmpc.studies.dubins_stress import StressConfig, run_dubins_stress, stress_markdown
+    from svmpc.studies.dubins_stress import StressConfig, run_dubins_stress
 
     loaded = load_dubins_scenario(scenario)
     config = StressConfig(trials=trials, horizon=horizon, seed=seed, workers=workers)
@@ -93,12 +81,23 @@ def stress_dubins(
         results, outcomes = run_dubins_stress(
             loaded, vf, config, value_path=value_path,
             progress=lambda done, total: bar.advance(done - bar.completed), log=typer.echo)
+    from svmpc.studies.dubins_methods import generic_scenario
+
+    _write_outputs(generic_scenario(loaded), results, outcomes, out)
+
+
+def _write_outputs(scenario, results, outcomes, out: Path) -> None:
+    """results.json, table.md and stress.png of a stress run, and the table on stdout."""
+    import json
+
+    from svmpc.atomic_files import write_text_atomic
+    from svmpc.plots.stress_figures import stress_figure
+    from svmpc.studies.stress_suite import stress_markdown
+
     out.mkdir(parents=True, exist_ok=True)
     write_text_atomic(out / "results.json", json.dumps(results, indent=1) + "\n")
     table = stress_markdown(results)
     write_text_atomic(out / "table.md", table)
-    from svmpc.studies.dubins_methods import generic_scenario
-
-    stress_figure(generic_scenario(loaded), results, outcomes, out / "stress.png")
+    stress_figure(scenario, results, outcomes, out / "stress.png")
     typer.echo(table)
     typer.echo(f"wrote {out / 'results.json'}, {out / 'table.md'}, {out / 'stress.png'}")

@@ -16,10 +16,10 @@ from typing import Any, Callable
 
 import numpy as np
 
-from svmpc.config.dubins_scenario import DubinsScenario, arena_state_bounds
+from svmpc.config.dubins_scenario import DubinsScenario
 from svmpc.errors import ConfigError
 from svmpc.safety.grid_value_function import GridValueFunction
-from svmpc.safety.superlevel_sampling import sample_superlevel_set
+from svmpc.studies import scenario_study
 from svmpc.studies.dubins_methods import Method, generic_scenario
 from svmpc.studies.scenario_study import ScenarioSource, StudyConfig, TrialOutcome, run_study  # noqa: F401
 
@@ -48,8 +48,7 @@ def draw_initial_states(
     scenario: DubinsScenario, vf: GridValueFunction, count: int, seed: int
 ) -> np.ndarray:
     """``count`` states uniform in the arena x headings x speeds, restricted to V_s >= 0."""
-    lower, upper = arena_state_bounds(scenario)
-    return sample_superlevel_set(vf, count, 0.0, np.random.default_rng(seed), np.array(lower), np.array(upper))
+    return scenario_study.draw_initial_states(generic_scenario(scenario), vf, count, seed, level=0.0)
 
 
 def run_dubins_study(
