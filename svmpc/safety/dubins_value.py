@@ -12,7 +12,12 @@ from svmpc.errors import ArtifactError
 from svmpc.safety.grid_spec import GridSpec
 from svmpc.safety.grid_value_function import GridValueFunction
 from svmpc.safety.scenario_value import solve_grid_value, software_versions  # noqa: F401  (re-exported)
-from svmpc.safety.value_artifact import check_value_for, load_or_compute, read_value_function
+from svmpc.safety.value_artifact import (  # noqa: F401  (save_value_function: re-exported, as before)
+    check_value_for,
+    load_or_compute,
+    read_value_function,
+    save_value_function,
+)
 from svmpc.systems.dubins_car import DubinsCar
 from svmpc.systems.planar_failure_set import PlanarFailureSet
 
