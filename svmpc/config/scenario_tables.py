@@ -184,3 +184,14 @@ def parse_value_grid(table: Mapping[str, Any], where: str, axis_names: Sequence[
     if grid.check_interval > grid.max_time:
         raise ConfigError(f"{where}: check_interval must not exceed max_time")
     return grid
+
+
+def parse_disturbance(table: Any, where: str, axis_names: Sequence[str]) -> dict[str, float]:
+    """``[disturbance]``: {state axis name: bound b >= 0} on that axis's rate, |d| <= b.
+
+    An empty table (or every bound 0) means no disturbance.
+    """
+    if not isinstance(table, Mapping):
+        raise ConfigError(f"{where}: expected a table of state axis = bound, e.g. v = 0.3")
+    reject_unknown_keys(table, set(axis_names), where)
+    return {name: read_float(table, name, where, minimum=0.0) for name in axis_names if name in table}

@@ -6,6 +6,11 @@ module advances it in chunks of ``check_interval`` simulated seconds and stops
 when ``max|V(t + chunk) - V(t)| / chunk`` falls below ``tolerance``.  Reaching
 ``max_time`` first yields a report with ``converged = False``; callers must not
 present such a V as converged.
+
+The "low" accuracy scheme runs on :mod:`svmpc.safety.first_order_scheme`
+(hj_reachability's first-order scheme, fused; ``kernel="hj_reachability"``
+runs hj_reachability's own step, to compare); the higher accuracies run on
+hj_reachability.
 """
 
 from __future__ import annotations
@@ -23,6 +28,9 @@ from svmpc.progress_report import ProgressReport
 from svmpc.safety.grid_spec import GridSpec
 from svmpc.safety.hj_dynamics import HjAvoidDynamics
 from svmpc.systems.control_affine import ControlAffineSystem
+from svmpc.systems.rate_disturbance import RateDisturbance
+
+KERNELS = ("fused", "hj_reachability")
 
 
 @dataclass(frozen=True)
@@ -33,6 +41,15 @@ class ConvergenceSettings:
     tolerance: float = 1e-3
     max_time: float = 12.0
     check_interval: float = 0.1
+    kernel: str = "fused"  # "fused" (accuracy "low" only) or "hj_reachability"
+
+    def __post_init__(self) -> None:
+        if self.kernel not in KERNELS:
+            raise ValueError(f"kernel must be one of {KERNELS}, got {self.kernel!r}")
+
+    @property
+    def uses_fused_kernel(self) -> bool:
+        return self.kernel == "fused" and self.accuracy == "low"
 
 
 @dataclass(frozen=True)
@@ -47,6 +64,7 @@ class ConvergenceReport:
     wall_time: float
     safe_fraction: float
     accuracy: str
+    kernel: str = "hj_reachability"
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -103,24 +121,21 @@ def solve_converged_avoid(
     failure_margin: np.ndarray,
     settings: ConvergenceSettings,
     progress: bool = True,
+    disturbance: RateDisturbance | None = None,
 ) -> tuple[np.ndarray, ConvergenceReport]:
-    """Converged safety value V_s on ``spec`` for failure margin values l at its nodes."""
-    grid = hj_grid(spec)
+    """Converged safety value V_s on ``spec`` for failure margin values l at its nodes.
+
+    With a ``disturbance`` the value is robust: the disturbance minimises it.
+    """
     target = jnp.asarray(failure_margin, dtype=jnp.float32)
-    solver_settings = hj.SolverSettings.with_accuracy(
-        settings.accuracy, value_postprocessor=lambda t, v: jnp.minimum(v, target)
-    )
-    dynamics = HjAvoidDynamics(system)
+    advance = _advance_function(system, spec, target, settings, disturbance)
     values = target
     simulated, steps, residual, converged = 0.0, 0, float("inf"), False
     start = wall_clock.perf_counter()
     with ProgressReport("HJ value", _chunk_count(settings), enabled=progress) as bar:
         while simulated < settings.max_time - 1e-9:
             chunk = min(settings.check_interval, settings.max_time - simulated)
-            new_values, chunk_steps = _advance(
-                solver_settings, dynamics, grid, jnp.float32(-simulated), values,
-                jnp.float32(-(simulated + chunk)),
-            )
+            new_values, chunk_steps = advance(jnp.float32(-simulated), values, jnp.float32(-(simulated + chunk)))
             residual = float(jnp.max(jnp.abs(new_values - values))) / chunk
             values = new_values
             simulated += chunk
@@ -141,5 +156,20 @@ def solve_converged_avoid(
         wall_time=wall_clock.perf_counter() - start,
         safe_fraction=float(np.mean(values_np >= 0.0)),
         accuracy=settings.accuracy,
+        kernel="fused" if settings.uses_fused_kernel else "hj_reachability",
     )
     return values_np, report
+
+
+def _advance_function(system, spec, target, settings: ConvergenceSettings, disturbance):
+    """``advance(time, values, target_time) -> (values, steps)`` of the chosen kernel."""
+    if settings.uses_fused_kernel:
+        from svmpc.safety.first_order_scheme import build_advance
+
+        return build_advance(system, spec, target, disturbance)[0]
+    grid = hj_grid(spec)
+    solver_settings = hj.SolverSettings.with_accuracy(
+        settings.accuracy, value_postprocessor=lambda t, v: jnp.minimum(v, target)
+    )
+    dynamics = HjAvoidDynamics(system, disturbance)
+    return functools.partial(_advance, solver_settings, dynamics, grid)

@@ -30,6 +30,7 @@ from svmpc.systems.registry import describe_system
 
 if TYPE_CHECKING:
     from svmpc.safety.converged_solve import ConvergenceReport
+    from svmpc.systems.rate_disturbance import RateDisturbance
 
 DEFAULT_CACHE_DIR = Path("cache")
 # Bytes per grid node of a low-accuracy hj_reachability solve: values, target, two one-sided
@@ -96,7 +97,8 @@ def compute_value(
     if not np.any(margin > 0.0):
         raise ConfigError(f"scenario '{scenario.name}': the failure set covers the whole grid (l <= 0 at every node)")
     vf = solve_grid_value(scenario.system, spec, margin, scenario.value_grid, scenario.to_dict(),
-                          scenario.safety_hash(), progress, allow_unconverged, report_to)
+                          scenario.safety_hash(), progress, allow_unconverged, report_to,
+                          scenario.disturbance if scenario.robust else None)
     if vf.metadata["convergence"]["safe_fraction"] == 0.0:
         raise ConfigError(f"scenario '{scenario.name}': the safe set {{V >= 0}} is empty on this grid")
     return vf
@@ -123,8 +125,11 @@ def solve_grid_value(
     progress: bool = True,
     allow_unconverged: bool = False,
     report_to: Callable[["ConvergenceReport"], None] | None = None,
+    disturbance: "RateDisturbance | None" = None,
 ) -> GridValueFunction:
     """The converged avoid solve on ``spec`` for the margin l at its nodes, with the artifact's metadata.
+
+    With a ``disturbance`` the solve is the robust avoid game (the disturbance minimises V).
 
     Raises ConvergenceError when the residual is still above tolerance at the time cap, unless
     ``allow_unconverged`` (then the metadata says converged=False).
@@ -133,7 +138,7 @@ def solve_grid_value(
 
     settings = ConvergenceSettings(grid.accuracy, grid.tolerance, grid.max_time, grid.check_interval)
     values, report = solve_converged_avoid(system, spec, np.asarray(failure_margin, dtype=np.float32), settings,
-                                           progress=progress)
+                                           progress=progress, disturbance=disturbance)
     if report_to is not None:
         report_to(report)
     if not report.converged and not allow_unconverged:
@@ -146,9 +151,11 @@ def solve_grid_value(
         "system": describe_system(system),
         "scenario": scenario_record,
         "safety_hash": safety_hash,
-        "solver": {"package": "hj_reachability", "accuracy": settings.accuracy, "tolerance": settings.tolerance,
+        "solver": {"package": "hj_reachability", "kernel": report.kernel,
+                   "accuracy": settings.accuracy, "tolerance": settings.tolerance,
                    "max_time": settings.max_time, "check_interval": settings.check_interval,
-                   "value_postprocessor": "min(V, l)", "saturated_axes": "saturated in the Hamiltonian"},
+                   "value_postprocessor": "min(V, l)", "saturated_axes": "saturated in the Hamiltonian",
+                   "disturbance": None if disturbance is None else disturbance.describe(system.state_names)},
         "convergence": report.to_dict(),
         "software": software_versions(),
         "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),

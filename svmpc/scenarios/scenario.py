@@ -26,6 +26,7 @@ from svmpc.errors import ConfigError
 from svmpc.geometry import Arena, CombinedFailure, PlanarFailureGeometry
 from svmpc.scenarios.custom_cost import CustomCost
 from svmpc.systems.jax_system import JaxControlAffineSystem
+from svmpc.systems.rate_disturbance import RateDisturbance
 
 
 @dataclass(frozen=True, eq=False)
@@ -42,6 +43,7 @@ class Scenario:
     cost: CustomCost | None = None
     system_table: Mapping[str, Any] | None = None  # the [system] table of a file (built-in systems)
     source: str = field(default="<memory>")
+    disturbance: RateDisturbance | None = None  # bounded rate disturbance: the value is then robust to it
 
     def __post_init__(self) -> None:
         system = self.system
@@ -52,6 +54,9 @@ class Scenario:
             )
         if system.position_axes is None:
             raise ConfigError(f"scenario '{self.name}': the system must name its position_axes (the goal's plane)")
+        if self.disturbance is not None and self.disturbance.state_dim != system.state_dim:
+            raise ConfigError(f"scenario '{self.name}': the disturbance is for {self.disturbance.state_dim} state "
+                              f"axes, the system has {system.state_dim}")
         planar = self.planar_geometry
         if planar is not None and tuple(planar.position_axes) != tuple(system.position_axes):
             raise ConfigError(
@@ -106,10 +111,26 @@ class Scenario:
         """The failure margin as JSON: shapes as stored, user functions by name and fingerprint."""
         return self.failure.describe()
 
+    @property
+    def robust(self) -> bool:
+        """Whether the value is solved against a (non-zero) disturbance."""
+        return self.disturbance is not None and not self.disturbance.is_zero
+
+    def disturbance_description(self) -> dict[str, float] | None:
+        """{state axis: bound}, or None without a disturbance."""
+        return self.disturbance.describe(self.system.state_names) if self.robust else None
+
+    def nominal(self) -> "Scenario":
+        """The same scenario without its disturbance (the nominal value's scenario)."""
+        return replace(self, disturbance=None)
+
     def safety_dict(self) -> dict[str, Any]:
-        """What the safety value depends on."""
-        return {"system": self.system.describe(), "failure": self.failure_description(),
-                "value_grid": asdict(self.value_grid)}
+        """What the safety value depends on (the disturbance only when there is one: old hashes stay)."""
+        record = {"system": self.system.describe(), "failure": self.failure_description(),
+                  "value_grid": asdict(self.value_grid)}
+        if self.robust:
+            record["disturbance"] = self.disturbance_description()
+        return record
 
     def safety_hash(self) -> str:
         """SHA-256 of the canonical JSON of :meth:`safety_dict`."""
@@ -122,7 +143,8 @@ class Scenario:
                 "failure": self.failure_description(), "task": asdict(self.task),
                 "value_grid": asdict(self.value_grid), "mpc": asdict(self.mpc),
                 "landmarks": [asdict(m) for m in self.landmarks],
-                "custom_cost": None if self.cost is None else self.cost.name, "source": self.source}
+                "custom_cost": None if self.cost is None else self.cost.name, "source": self.source,
+                "disturbance": self.disturbance_description()}
 
     def landmark_positions(self) -> dict[str, tuple[float, float]]:
         return {m.name: m.position for m in self.landmarks}

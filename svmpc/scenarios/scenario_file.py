@@ -33,6 +33,9 @@
     max_time = 12.0
     check_interval = 0.1
 
+    [disturbance]            # optional: |d| <= bound on these state rates (robust value)
+    v = 0.3
+
     [mpc]                    # optional; see svmpc.config.scenario_tables.MpcConfig
     [[landmarks]]            # optional named places
 
@@ -44,14 +47,15 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Mapping
 
-from svmpc.config.scenario_tables import parse_landmarks, parse_mpc, parse_task, parse_value_grid
+from svmpc.config.scenario_tables import parse_disturbance, parse_landmarks, parse_mpc, parse_task, parse_value_grid
 from svmpc.config.toml_fields import read_float, read_name, read_toml, reject_unknown_keys, shipped_scenario_path, sub_table
 from svmpc.errors import ConfigError
 from svmpc.geometry import Arena, PlanarFailureGeometry, shape_from_table
 from svmpc.scenarios.scenario import Scenario
 from svmpc.systems.builtin_systems import builtin_system
+from svmpc.systems.rate_disturbance import disturbance_from_bounds
 
-TOP_LEVEL_KEYS = {"name", "system", "arena", "obstacles", "task", "value_grid", "mpc", "landmarks"}
+TOP_LEVEL_KEYS = {"name", "system", "arena", "obstacles", "task", "value_grid", "mpc", "landmarks", "disturbance"}
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -101,5 +105,9 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<memory>") -> Scenari
     grid = parse_value_grid(sub_table(data, "value_grid", where), f"{where}.value_grid", system.state_names)
     mpc = parse_mpc(data.get("mpc", {}), f"{where}.mpc")
     landmarks = parse_landmarks(data.get("landmarks", []), f"{where}.landmarks", inside)
+    disturbance = None
+    if "disturbance" in data:
+        bounds = parse_disturbance(data["disturbance"], f"{where}.disturbance", system.state_names)
+        disturbance = disturbance_from_bounds(bounds, system.state_names, f"{where}.disturbance")
     table = {"kind": kind, **system.parameters}
-    return Scenario(name, system, failure, task, grid, mpc, landmarks, None, table, source)
+    return Scenario(name, system, failure, task, grid, mpc, landmarks, None, table, source, disturbance)
