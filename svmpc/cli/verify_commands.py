@@ -27,15 +27,17 @@ def _levels(text: str) -> tuple[float, ...]:
 
 
 def _certify(vf, value_path: Path, failure_margin, box, horizon: float, time_step: float, eps: float,
-             beta: float, seed: int, levels: str) -> None:
+             beta: float, seed: int, levels: str, disturbance=None, state_names=None) -> None:
     from svmpc.safety.grid_certificate import CERTIFICATE_KEY, certify_level
     from svmpc.safety.scenario_approach import required_samples
     from svmpc.safety.value_artifact import save_value_function
 
+    against = "" if disturbance is None else ", worst-case rate disturbance"
     typer.echo(f"N = {required_samples(eps, beta)} states per level (eps {eps:g}, beta {beta:g}), safe policy on "
-               f"the plant for {horizon:g} s, seed {seed}")
+               f"the plant{against} for {horizon:g} s, seed {seed}")
     certificate = certify_level(vf, failure_margin, box, horizon, time_step, eps=eps, beta=beta, seed=seed,
-                                levels=_levels(levels), log=typer.echo)
+                                levels=_levels(levels), log=typer.echo, disturbance=disturbance,
+                                state_names=state_names)
     vf.metadata[CERTIFICATE_KEY] = certificate.to_dict()
     save_value_function(vf, value_path)
     typer.echo(certificate.summary())
@@ -68,7 +70,8 @@ def verify_scenario(
     loaded = load_scenario(scenario)
     vf, path = resolve_value(loaded, value, cache, log=typer.echo)
     _certify(vf, path, loaded.failure.margin_grid, loaded.sampling_box(), loaded.task.duration,
-             loaded.task.time_step, eps, beta, seed, levels)
+             loaded.task.time_step, eps, beta, seed, levels,
+             loaded.disturbance if loaded.robust else None, loaded.system.state_names)
 
 
 @verify_app.command("dubins")

@@ -12,6 +12,10 @@ control period.  The first delta with no failure is certified: a state drawn
 from {V >= delta} fails under the safe policy within the horizon with
 probability at most eps, at confidence 1 - beta.  The certificate (delta, eps,
 beta, N, every level tried) is stored in the value artifact's metadata.
+
+For a robust value (a scenario with a ``[disturbance]``) the plant also applies
+the worst-case disturbance of the full bound, the minimiser of grad V . d, so
+the certificate holds against that adversary.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ from svmpc.errors import ConvergenceError
 from svmpc.safety.grid_value_function import GridValueFunction
 from svmpc.safety.scenario_approach import check_eps_beta, epsilon_bound, required_samples
 from svmpc.safety.superlevel_sampling import sample_superlevel_set
+from svmpc.systems.rate_disturbance import RateDisturbance
 
 DEFAULT_LEVELS = (0.0, 0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.5)
 CERTIFICATE_KEY = "certificate"
@@ -48,13 +53,15 @@ class LevelCertificate:
     wall_time_s: float = 0.0
     method: str = ("scenario approach: HJ safe policy on the plant (zero-order hold, RK4) from N uniform "
                    "samples of {V >= level}, zero failures allowed")
+    disturbance: dict[str, float] | None = None  # worst-case rate disturbance bounds the plant applied
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
     def summary(self) -> str:
+        against = "" if not self.disturbance else f" against the worst-case disturbance {self.disturbance}"
         return (f"certified level delta = {self.level:g}: 0 of {self.samples} sampled states of {{V >= delta}} "
-                f"failed under the safe policy within {self.horizon_s:g} s (eps = {self.eps:g} at confidence "
+                f"failed under the safe policy{against} within {self.horizon_s:g} s (eps = {self.eps:g} at confidence "
                 f"1 - {self.beta:g}); {{V >= delta}} is {100 * self.certified_share_of_safe_set:.1f}% of {{V >= 0}}")
 
 
@@ -70,13 +77,20 @@ def certificate_of(vf: Any) -> LevelCertificate | None:
 
 
 def safe_policy_failures(vf: GridValueFunction, states: np.ndarray, failure_margin: Callable[[np.ndarray], np.ndarray],
-                         steps: int, time_step: float, substeps: int) -> np.ndarray:
-    """Which states enter the failure set when driven by the safe policy, checked every control period."""
+                         steps: int, time_step: float, substeps: int,
+                         disturbance: RateDisturbance | None = None) -> np.ndarray:
+    """Which states enter the failure set when driven by the safe policy, checked every control period.
+
+    With a ``disturbance`` the plant applies its worst case against ``vf`` (held over each period).
+    """
     x = np.array(states, dtype=float)
     failed = failure_margin(x) < 0.0
     for _ in range(steps):
         controls = vf.safe_controls(x)
-        x = vf.system.rk4_step(x, controls, time_step, substeps)
+        push = None
+        if disturbance is not None:
+            push = disturbance.worst_case(vf.values_and_gradients(x, extrapolate=True)[1])
+        x = vf.system.rk4_step(x, controls, time_step, substeps, push)
         failed |= failure_margin(x) < 0.0
     return failed
 
@@ -93,8 +107,12 @@ def certify_level(
     seed: int = 0,
     levels: Sequence[float] = DEFAULT_LEVELS,
     log: Callable[[str], None] = print,
+    disturbance: RateDisturbance | None = None,
+    state_names: tuple[str, ...] | None = None,
 ) -> LevelCertificate:
     """The smallest of ``levels`` (tried in increasing order) at which no sampled state fails.
+
+    With a ``disturbance`` the plant applies its worst case (see :func:`safe_policy_failures`).
 
     Raises ConvergenceError when every level fails.
     """
@@ -107,15 +125,19 @@ def certify_level(
     for level in sorted(float(v) for v in levels):
         states = sample_superlevel_set(vf, n, level, np.random.default_rng([seed, len(tried)]), lower, upper)
         failures = int(np.count_nonzero(safe_policy_failures(vf, states, failure_margin, steps, time_step,
-                                                             substeps)))
+                                                             substeps, disturbance)))
         bound = float(epsilon_bound(n, failures, beta))
         tried.append({"level": level, "failures": failures, "eps_bound": bound})
         log(f"level {level:g}: {failures} of {n} states failed under the safe policy within {horizon_s:g} s "
             f"(eps bound {bound:.4f} at confidence 1 - {beta:g})")
         if failures == 0:
             share = _superlevel_share(vf, level, lower, upper, seed)
+            described = None
+            if disturbance is not None:
+                names = state_names or tuple(f"x{i}" for i in range(disturbance.state_dim))
+                described = disturbance.describe(names)
             return LevelCertificate(level, eps, beta, n, horizon_s, time_step, substeps, seed, tried, share,
-                                    time.perf_counter() - start)
+                                    time.perf_counter() - start, disturbance=described)
     raise ConvergenceError(f"no level certified: every level tried ({', '.join(f'{v:g}' for v in levels)}) had "
                            f"failures under the safe policy; refine the grid or try higher levels")
 

@@ -10,7 +10,6 @@ Dubins scenario); a scenario built in code runs in this process.
 
 from __future__ import annotations
 
-import multiprocessing
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,7 +21,6 @@ from svmpc.config.dubins_scenario import DubinsScenario
 from svmpc.control import GoalDistanceCost, MpcController, MpcSettings
 from svmpc.control.system_problem import SystemProblemBuilder
 from svmpc.errors import ConfigError
-from svmpc.progress_report import ProgressReport
 from svmpc.safety.grid_certificate import certificate_of
 from svmpc.safety.grid_value_function import GridValueFunction
 from svmpc.safety.superlevel_sampling import sample_superlevel_set
@@ -32,6 +30,7 @@ from svmpc.scenarios.scenario_file import load_scenario
 from svmpc.simulation.closed_loop import run_closed_loop
 from svmpc.simulation.metrics import higher_cost_share, percentiles_ms, success_rate
 from svmpc.simulation.system_plant import scenario_plant
+from svmpc.studies.job_pool import run_jobs
 
 MAX_TRIALS = 100_000
 
@@ -240,21 +239,14 @@ def run_study(
     if workers != config.workers:
         log(f"note: a scenario built in code runs in this process (workers {config.workers} -> 1)")
     workers = min(workers, len(jobs))
-    outcomes: list[TrialOutcome] = []
     start = time.perf_counter()
-    with ProgressReport("rollouts", len(jobs), enabled=progress, log=log) as bar:
-        if workers == 1:
-            _WORKER.clear()
-            _WORKER.update(source=source, value_function=vf, controllers={})
-            for job in jobs:
-                outcomes.append(_run_one(job))
-                bar.advance()
-        else:
-            context = multiprocessing.get_context("spawn")
-            with context.Pool(workers, _init_worker, (source, str(value_path))) as pool:
-                for outcome in pool.imap_unordered(_run_one, jobs, chunksize=1):
-                    outcomes.append(outcome)
-                    bar.advance()
+
+    def setup_here() -> None:
+        _WORKER.clear()
+        _WORKER.update(source=source, value_function=vf, controllers={})
+
+    outcomes: list[TrialOutcome] = run_jobs(_run_one, jobs, workers, _init_worker, (source, str(value_path)),
+                                            setup_here, "rollouts", progress, log)
     wall = time.perf_counter() - start
     outcomes.sort(key=lambda o: (o.method, o.trial))
     log(f"{len(jobs)} rollouts of {scenario.task.steps} steps in {wall:.1f} s on {workers} worker(s)")

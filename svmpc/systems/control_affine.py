@@ -95,18 +95,21 @@ class ControlAffineSystem(abc.ABC):
             direction > 0.0, self.control_upper, np.where(direction < 0.0, self.control_lower, 0.0)
         )
 
-    def rk4_step(self, state: np.ndarray, control: np.ndarray, dt: float, substeps: int = 1) -> np.ndarray:
+    def rk4_step(self, state: np.ndarray, control: np.ndarray, dt: float, substeps: int = 1,
+                 disturbance: np.ndarray | None = None) -> np.ndarray:
         """Integrate with classical Runge-Kutta 4 under zero-order-hold control, then clamp.
 
         ``state`` may be one state or a batch (N, state_dim) with controls (N, control_dim).
+        ``disturbance`` (state-size, held over the step like the control) is added to every rate.
         """
         x = np.array(state, dtype=float)
         h = dt / substeps
+        d = 0.0 if disturbance is None else np.asarray(disturbance, dtype=float)
         for _ in range(substeps):
-            k1 = self.dynamics(x, control)
-            k2 = self.dynamics(x + 0.5 * h * k1, control)
-            k3 = self.dynamics(x + 0.5 * h * k2, control)
-            k4 = self.dynamics(x + h * k3, control)
+            k1 = self.dynamics(x, control) + d
+            k2 = self.dynamics(x + 0.5 * h * k1, control) + d
+            k3 = self.dynamics(x + 0.5 * h * k2, control) + d
+            k4 = self.dynamics(x + h * k3, control) + d
             x = self.clamp_saturated(x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4))
         return x
 

@@ -193,17 +193,21 @@ class JaxControlAffineSystem(ControlAffineSystem):
             return self._numpy("dynamics", state, control)
         return super().dynamics(state, control, xp)
 
-    def rk4_step(self, state: np.ndarray, control: np.ndarray, dt: float, substeps: int = 1) -> np.ndarray:
+    def rk4_step(self, state: np.ndarray, control: np.ndarray, dt: float, substeps: int = 1,
+                 disturbance: np.ndarray | None = None) -> np.ndarray:
         """RK4 with saturation and clamping, as :meth:`ControlAffineSystem.rk4_step`, in one jitted call."""
         x = np.asarray(state, dtype=float)
         u = np.asarray(control, dtype=float)
-        key = ("rk4", float(dt), int(substeps))
+        key = ("rk4", float(dt), int(substeps), disturbance is not None)
         if key not in self._compiled:
-            self._compiled[key] = self._compile_rk4(float(dt), int(substeps))
+            self._compiled[key] = self._compile_rk4(float(dt), int(substeps), disturbance is not None)
         import jax
 
         with jax.enable_x64(True):
-            return np.array(self._compiled[key](x, u), dtype=float)
+            if disturbance is None:
+                return np.array(self._compiled[key](x, u), dtype=float)
+            d = np.broadcast_to(np.asarray(disturbance, dtype=float), x.shape)
+            return np.array(self._compiled[key](x, u, d), dtype=float)
 
     def euler_functions(self) -> tuple[Callable, Callable]:
         """(single, batched) jax functions of (x, u, dt) -> (x + dt (f + G u), A, B): the MPC's model.
@@ -254,7 +258,7 @@ class JaxControlAffineSystem(ControlAffineSystem):
                 out = np.array(self._compiled[which](flat, u.reshape((-1, self.control_dim))), dtype=float)
         return out.reshape(x.shape[:-1] + out.shape[1:])
 
-    def _compile_rk4(self, dt: float, substeps: int) -> Callable:
+    def _compile_rk4(self, dt: float, substeps: int, disturbed: bool = False) -> Callable:
         import jax
         import jax.numpy as jnp
 
@@ -264,21 +268,24 @@ class JaxControlAffineSystem(ControlAffineSystem):
         index = np.array([s.state_index for s in self.saturated_axes], dtype=np.int64)
         h = dt / substeps
 
-        def rate(x, u):
-            return super(JaxControlAffineSystem, self).dynamics(x, u, jnp)
+        def one(x, u, d=None):
+            def rate(y):
+                r = super(JaxControlAffineSystem, self).dynamics(y, u, jnp)
+                return r if d is None else r + d
 
-        def one(x, u):
             for _ in range(substeps):
-                k1 = rate(x, u)
-                k2 = rate(x + 0.5 * h * k1, u)
-                k3 = rate(x + 0.5 * h * k2, u)
-                k4 = rate(x + h * k3, u)
+                k1 = rate(x)
+                k2 = rate(x + 0.5 * h * k1)
+                k3 = rate(x + 0.5 * h * k2)
+                k4 = rate(x + h * k3)
                 x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
                 if self.saturated_axes:
                     x = x.at[index].set(jnp.clip(x[index], lower, upper))
             return x
 
         single, batched = jax.jit(one), jax.jit(jax.vmap(one))
+        if disturbed:
+            return lambda x, u, d: single(x, u, d) if x.ndim == 1 else batched(x, u, d)
         return lambda x, u: single(x, u) if x.ndim == 1 else batched(x, u)
 
     def _check_functions(self) -> None:

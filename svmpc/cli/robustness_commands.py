@@ -1,0 +1,80 @@
+"""``svmpc robustness --scenario F``: robust value vs nominal value vs baseline under disturbance."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import typer
+
+from svmpc.cli.app import app
+
+SCALES_HELP = "Disturbance scales: the plant's bound is scale x the scenario's [disturbance] bound."
+
+
+def _parse_scales(text: str) -> tuple[float, ...]:
+    import math
+
+    from svmpc.errors import ConfigError
+
+    parts = [part.strip() for part in text.split(",")]
+    try:
+        scales = tuple(float(part) for part in parts)
+    except ValueError:
+        raise ConfigError(f"--scales: expected comma-separated numbers, got {text!r}") from None
+    if not all(math.isfinite(s) and s >= 0.0 for s in scales):
+        raise ConfigError(f"--scales: expected finite numbers >= 0, got {text!r}")
+    return scales
+
+
+@app.command("robustness")
+def robustness(
+    scenario: Path = typer.Option(..., "--scenario", help="Scenario TOML with a [disturbance] table."),
+    trials: int = typer.Option(30, "--trials", help="Seeded initial states per scale."),
+    horizon: int = typer.Option(20, "--horizon", help="MPC planning horizon (steps)."),
+    scales: str = typer.Option("0,0.5,1,1.5", "--scales", help=SCALES_HELP),
+    mode: str = typer.Option("worst-case", "--mode", help="worst-case, random or constant."),
+    workers: int = typer.Option(0, "--workers", help="Worker processes (0: number of cores)."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the initial states and the disturbance draws."),
+    out: Path = typer.Option(Path("runs/robustness"), "--out", help="Output directory."),
+    cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory."),
+) -> None:
+    """SV-MPC with the robust value against the nominal value and the baseline, under bounded disturbances."""
+    from svmpc.atomic_files import write_text_atomic
+    from svmpc.errors import ConfigError
+    from svmpc.plots.robustness_figures import robustness_figure
+    from svmpc.safety.scenario_value import resolve_value
+    from svmpc.scenarios import load_scenario
+    from svmpc.studies.robustness_study import RobustnessConfig, robustness_table_markdown, run_robustness_study
+    from svmpc.studies.scenario_study import ScenarioSource
+
+    loaded = load_scenario(scenario)
+    if not loaded.robust:
+        raise ConfigError(f"{scenario}: no [disturbance] table (or every bound is 0): nothing to be robust to")
+    cores = os.cpu_count() or 1
+    if workers > cores:
+        typer.echo(f"note: --workers {workers} capped at the {cores} cores")
+    config = RobustnessConfig(trials=trials, horizon=horizon, scales=_parse_scales(scales), mode=mode,
+                              seed=seed, workers=min(workers or cores, cores))
+    typer.echo(f"scenario '{loaded.name}': disturbance {loaded.disturbance_description()}, {config.mode}, scales "
+               f"{list(config.scales)}, {config.trials} trials x 3 controllers per scale, seed {config.seed}")
+    _, robust_path = resolve_value(loaded, None, cache, log=lambda line: typer.echo(f"robust {line}"))
+    _, nominal_path = resolve_value(loaded.nominal(), None, cache, log=lambda line: typer.echo(f"nominal {line}"))
+    results = run_robustness_study(ScenarioSource(loaded), str(robust_path), str(nominal_path), config,
+                                   log=typer.echo)
+    out.mkdir(parents=True, exist_ok=True)
+    table = robustness_table_markdown(results)
+    write_text_atomic(out / "results.json", json.dumps(results, indent=1, default=_json_default) + "\n")
+    write_text_atomic(out / "table.md", table)
+    robustness_figure(results, out / "robustness.png")
+    typer.echo(table)
+    typer.echo(f"wrote {out / 'results.json'}, {out / 'table.md'}, {out / 'robustness.png'}")
+
+
+def _json_default(value):
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    if hasattr(value, "item"):
+        return value.item()
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
