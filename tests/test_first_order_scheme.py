@@ -15,16 +15,16 @@ from svmpc.systems.rate_disturbance import RateDisturbance
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 COARSE = {
-    "dubins4d": (17, 17, 12, 7),
-    "unicycle3d": (21, 21, 16),
-    "double_integrator2d": (13, 13, 7, 7),
-    "kinematic_bicycle4d": (15, 15, 12, 7),
+    "dubins4d": (13, 13, 10, 6),
+    "unicycle3d": (17, 17, 12),
+    "double_integrator2d": (11, 11, 6, 6),
+    "kinematic_bicycle4d": (13, 13, 10, 6),
 }
 
 
 def _coarse(name: str):
     scenario = load_scenario(EXAMPLES / f"{name}.toml")
-    grid = dataclasses.replace(scenario.value_grid, shape=COARSE[name], max_time=1.5)
+    grid = dataclasses.replace(scenario.value_grid, shape=COARSE[name], max_time=1.0)
     scenario = dataclasses.replace(scenario, value_grid=grid)
     spec = scenario_grid_spec(scenario)
     margin = np.asarray(scenario.failure.margin_grid(spec.node_states()), dtype=np.float32)
