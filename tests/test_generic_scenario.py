@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import svmpc.config.limits as limits
 import svmpc.safety.scenario_value as scenario_value
 from svmpc.config.scenario_tables import ValueGridConfig
 from svmpc.errors import ArtifactError, ConfigError
@@ -215,7 +216,7 @@ def test_check_grid_fits_refuses_a_huge_grid_and_accepts_a_small_one():
 
 
 def test_check_grid_fits_without_a_memory_reading_does_not_refuse(monkeypatch):
-    monkeypatch.setattr(scenario_value, "available_memory_bytes", lambda: None)
+    monkeypatch.setattr(limits, "available_memory_bytes", lambda: None)
     check_grid_fits((2000,) * 4)  # documented: no reading, no refusal
 
 
@@ -226,7 +227,7 @@ def test_compute_value_refuses_a_huge_grid_before_allocating(monkeypatch):
     def no_allocation(*args, **kwargs):
         raise AssertionError("the grid was built before the memory check")
 
-    monkeypatch.setattr(scenario_value, "available_memory_bytes", lambda: 64 * GiB)
+    monkeypatch.setattr(limits, "available_memory_bytes", lambda: 64 * GiB)
     monkeypatch.setattr(scenario_value, "scenario_grid_spec", no_allocation)
     tracemalloc.start()
     start = time.perf_counter()

@@ -13,6 +13,14 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
+from svmpc.config.limits import (
+    MAX_PLANT_SUBSTEPS,
+    check_horizon,
+    check_range,
+    check_run_length,
+    check_seed,
+    check_trials,
+)
 from svmpc.config.toml_fields import (
     canonical_sha256,
     shipped_scenario_path,
@@ -170,12 +178,15 @@ def _parse_task(table: Mapping[str, Any], cylinder: CylinderObstacle, where: str
     steps = duration / time_step
     if abs(steps - round(steps)) > 1e-6 or round(steps) < 1:
         raise ConfigError(f"{where}: duration ({duration}) must be a whole number of time steps ({time_step})")
+    check_run_length(duration, time_step, where)
     return ArmTaskConfig(
         goal=(goal[0], goal[1], goal[2]),
         duration=duration,
         time_step=time_step,
-        planning_horizon=read_int(table, "planning_horizon", where, minimum=2),
-        plant_substeps=read_int(table, "plant_substeps", where, minimum=1, default=10),
+        planning_horizon=check_horizon(read_int(table, "planning_horizon", where, minimum=2),
+                                       f"{where}.planning_horizon"),
+        plant_substeps=check_range(read_int(table, "plant_substeps", where, minimum=1, default=10),
+                                   f"{where}.plant_substeps", 1, MAX_PLANT_SUBSTEPS),
     )
 
 
@@ -190,8 +201,8 @@ def _parse_initial(table: Mapping[str, Any], where: str) -> InitialStateConfig:
     if angle[0] > angle[1] or speed[0] > speed[1]:
         raise ConfigError(f"{where}: start_angle and base_speed must be [low, high] with low <= high")
     return InitialStateConfig(
-        count=read_int(table, "count", where, minimum=1),
-        seed=read_int(table, "seed", where, minimum=0),
+        count=check_trials(read_int(table, "count", where, minimum=1), f"{where}.count"),
+        seed=check_seed(read_int(table, "seed", where, minimum=0), f"{where}.seed"),
         start_angle=angle,
         base_speed=speed,
         posture=read_vector(table, "posture", where, 5),

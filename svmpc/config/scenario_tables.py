@@ -12,6 +12,7 @@ import re
 from dataclasses import dataclass
 from typing import Any, Callable, Mapping, Sequence
 
+from svmpc.config.limits import check_grid_nodes, check_run_length
 from svmpc.config.toml_fields import (
     read_choice,
     read_float,
@@ -151,6 +152,7 @@ def parse_task(table: Mapping[str, Any], where: str, inside: Inside | None = Non
         raise ConfigError(
             f"{where}: duration ({duration}) must be a whole number of time steps ({time_step})"
         )
+    check_run_length(duration, time_step, where)
     heading_weight = read_float(table, "heading_weight", where, minimum=0.0, default=0.0)
     return TaskConfig(goal=(goal[0], goal[1]), duration=duration, time_step=time_step,
                       heading_weight=heading_weight)
@@ -173,6 +175,7 @@ def parse_value_grid(table: Mapping[str, Any], where: str, axis_names: Sequence[
         )
     if min(raw_shape) < MIN_GRID_NODES:
         raise ConfigError(f"{where}.shape: every axis needs at least {MIN_GRID_NODES} nodes, got {raw_shape}")
+    check_grid_nodes(raw_shape, f"{where}.shape")
     grid = ValueGridConfig(
         shape=tuple(raw_shape),
         padding=read_float(table, "padding", where, strictly_positive=True),

@@ -10,7 +10,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import tomllib
 from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping
@@ -19,16 +18,12 @@ from svmpc.errors import ConfigError
 
 
 def read_toml(path: Path) -> dict[str, Any]:
-    """Parse a TOML file, turning I/O and syntax problems into ConfigError."""
-    try:
-        with open(path, "rb") as handle:
-            return tomllib.load(handle)
-    except FileNotFoundError:
-        raise ConfigError(f"scenario file not found: {path}") from None
-    except IsADirectoryError:
-        raise ConfigError(f"scenario path is a directory, not a file: {path}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: invalid TOML: {exc}") from None
+    """Parse a scenario TOML file: size, encoding, syntax and nesting problems become ConfigError."""
+    from svmpc.config.input_files import parse_toml_text, read_text_file
+    from svmpc.config.limits import MAX_SCENARIO_FILE_BYTES
+
+    text = read_text_file(path, "scenario file", MAX_SCENARIO_FILE_BYTES, ConfigError)
+    return parse_toml_text(text, str(path), ConfigError)
 
 
 def shipped_scenario_path(filename: str) -> Path:

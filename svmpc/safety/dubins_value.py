@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING, Callable
 import numpy as np
 
 from svmpc.config.dubins_scenario import DubinsScenario, grid_bounds
+from svmpc.config.limits import check_grid_fits
 from svmpc.errors import ArtifactError
 from svmpc.safety.grid_spec import GridSpec
 from svmpc.safety.grid_value_function import GridValueFunction
@@ -45,6 +46,7 @@ def compute_dubins_value(
     Raises ConvergenceError when the residual is still above tolerance at the
     time cap, unless ``allow_unconverged`` (then metadata says converged=False).
     """
+    check_grid_fits(tuple(scenario.value_grid.shape))
     spec = dubins_grid_spec(scenario)
     nodes = spec.node_states()
     failure = PlanarFailureSet.from_scenario(scenario)

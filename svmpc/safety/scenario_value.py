@@ -11,7 +11,6 @@ machine's available memory.
 from __future__ import annotations
 
 import datetime
-import math
 import platform
 from importlib import metadata as package_metadata
 from pathlib import Path
@@ -19,6 +18,7 @@ from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
+from svmpc.config.limits import available_memory_bytes, check_grid_fits, estimated_solve_bytes  # noqa: F401
 from svmpc.config.scenario_tables import ValueGridConfig
 from svmpc.errors import ConfigError, ConvergenceError
 from svmpc.safety.grid_spec import GridSpec
@@ -32,13 +32,6 @@ if TYPE_CHECKING:
     from svmpc.safety.converged_solve import ConvergenceReport
 
 DEFAULT_CACHE_DIR = Path("cache")
-# Bytes per grid node of a low-accuracy hj_reachability solve: values, target, two one-sided
-# derivatives per axis, the Hamiltonian's temporaries and the integrator's stages (float32).
-# Calibrated on the 50x50x50x30 Dubins grid (3.75 M nodes): 1,119 MiB peak RSS, of which about
-# 350 MiB is the interpreter with jax, i.e. ~215 B per node for 4 axes.
-_BYTES_PER_NODE_BASE = 4 * 22
-_BYTES_PER_NODE_PER_AXIS = 4 * 8
-_MEMORY_SHARE = 0.8  # of the available memory a solve may plan to use
 
 
 def scenario_grid_spec(scenario: Scenario) -> GridSpec:
@@ -47,34 +40,6 @@ def scenario_grid_spec(scenario: Scenario) -> GridSpec:
     periodic = tuple(a.periodic for a in scenario.system.state_axes)
     return GridSpec(tuple(float(v) for v in lower), tuple(float(v) for v in upper),
                     tuple(scenario.value_grid.shape), periodic, scenario.system.state_names)
-
-
-def estimated_solve_bytes(shape: tuple[int, ...]) -> int:
-    """Estimated peak memory of the solve on a grid of ``shape`` (excluding the interpreter)."""
-    return math.prod(int(n) for n in shape) * (_BYTES_PER_NODE_BASE + _BYTES_PER_NODE_PER_AXIS * len(shape))
-
-
-def available_memory_bytes() -> int | None:
-    """MemAvailable from /proc/meminfo (None where it cannot be read)."""
-    try:
-        with open("/proc/meminfo") as handle:
-            for line in handle:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        return None
-    return None
-
-
-def check_grid_fits(shape: tuple[int, ...], available: int | None = None) -> None:
-    """Refuse a grid whose solve would not fit in the machine's available memory."""
-    needed = estimated_solve_bytes(shape)
-    available = available_memory_bytes() if available is None else available
-    if available is not None and needed > _MEMORY_SHARE * available:
-        raise ConfigError(
-            f"value grid {list(shape)} ({math.prod(int(n) for n in shape):,} nodes) needs about {needed / 2**30:.1f} GiB to "
-            f"solve, more than {_MEMORY_SHARE:.0%} of the {available / 2**30:.1f} GiB available; use fewer nodes"
-        )
 
 
 def compute_value(
@@ -93,13 +58,17 @@ def compute_value(
     spec = scenario_grid_spec(scenario)
     nodes = spec.node_states()
     margin = np.asarray(scenario.failure.margin_grid(nodes), dtype=np.float32)
-    if not np.any(margin > 0.0):
-        raise ConfigError(f"scenario '{scenario.name}': the failure set covers the whole grid (l <= 0 at every node)")
-    vf = solve_grid_value(scenario.system, spec, margin, scenario.value_grid, scenario.to_dict(),
-                          scenario.safety_hash(), progress, allow_unconverged, report_to)
-    if vf.metadata["convergence"]["safe_fraction"] == 0.0:
-        raise ConfigError(f"scenario '{scenario.name}': the safe set {{V >= 0}} is empty on this grid")
-    return vf
+    return solve_grid_value(scenario.system, spec, margin, scenario.value_grid, scenario.to_dict(),
+                            scenario.safety_hash(), progress, allow_unconverged, report_to)
+
+
+def check_safe_set(scenario_name: str, symbol: str, values: np.ndarray) -> None:
+    """Refuse an empty safe set: no grid node with ``symbol`` (l or V) >= 0, reported with the fraction."""
+    safe = int(np.count_nonzero(values >= 0.0))
+    if safe == 0:
+        cause = "the failure set covers the whole grid" if symbol == "l" else "no state can avoid the failure set"
+        raise ConfigError(f"scenario '{scenario_name}': the safe set is empty ({symbol} >= 0 at 0 of "
+                          f"{values.size:,} grid nodes, safe fraction 0.0%): {cause}")
 
 
 def software_versions() -> dict[str, str]:
@@ -132,8 +101,11 @@ def solve_grid_value(
     from svmpc.safety.converged_solve import ConvergenceSettings, solve_converged_avoid
 
     settings = ConvergenceSettings(grid.accuracy, grid.tolerance, grid.max_time, grid.check_interval)
+    name = scenario_record.get("name", "?")
+    check_safe_set(name, "l", np.asarray(failure_margin))  # V <= l: no state with l >= 0, no safe set
     values, report = solve_converged_avoid(system, spec, np.asarray(failure_margin, dtype=np.float32), settings,
                                            progress=progress)
+    check_safe_set(name, "V", values)
     if report_to is not None:
         report_to(report)
     if not report.converged and not allow_unconverged:

@@ -19,13 +19,13 @@ the robot out of the failure set.
 
 from __future__ import annotations
 
-import json
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
+from svmpc.config.input_files import parse_json_text, parse_toml_text, read_text_file
+from svmpc.config.limits import MAX_TASK_FILE_BYTES, MAX_TASK_TEXT_CHARS
 from svmpc.errors import ConfigError
 
 MAX_COORDINATE = 1.0e4  # m; any finite goal is a direction, this only keeps numbers sane
@@ -33,7 +33,7 @@ MAX_WEIGHT = 1.0e5
 MIN_CONTROL_WEIGHT = 1.0e-5
 MAX_WAYPOINTS = 32
 MAX_LABEL_CHARS = 200
-MAX_TEXT_CHARS = 64_000
+MAX_TEXT_CHARS = MAX_TASK_TEXT_CHARS  # svmpc.config.limits: the same bound for JSON and TOML
 DEFAULT_WAYPOINT_RADIUS = 0.3
 TOP_LEVEL_FIELDS = frozenset({"goal", "waypoints", "waypoint_radius", "weights", "label"})
 WEIGHT_FIELDS = frozenset({"distance", "terminal", "control", "heading"})
@@ -145,37 +145,22 @@ def parse_task_spec(data: Any, landmarks: Landmarks, where: str = "task") -> Tas
 
 def parse_task_json(text: str, landmarks: Landmarks, where: str = "task") -> TaskSpec:
     """Parse a JSON document (NaN, Infinity and duplicate keys are refused)."""
-    if not isinstance(text, str):
-        raise TaskError(f"{where}: expected JSON text, got {type(text).__name__}")
-    if len(text) > MAX_TEXT_CHARS:
-        raise TaskError(f"{where}: text too long ({len(text)} characters, at most {MAX_TEXT_CHARS})")
-    def refuse_constant(name: str) -> Any:
-        raise TaskError(f"{where}: JSON constant {name} is not allowed (numbers must be finite)")
-
-    def refuse_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
-        data: dict[str, Any] = {}
-        for key, value in pairs:
-            if key in data:
-                raise TaskError(f"{where}: duplicate field {key!r}")
-            data[key] = value
-        return data
-
-    try:
-        data = json.loads(text, parse_constant=refuse_constant, object_pairs_hook=refuse_duplicates)
-    except json.JSONDecodeError as exc:
-        raise TaskError(f"{where}: not valid JSON ({exc.msg} at line {exc.lineno} column {exc.colno})") from None
-    except RecursionError:
-        raise TaskError(f"{where}: JSON nested too deeply") from None
-    return parse_task_spec(data, landmarks, where)
+    _check_text(text, "JSON", where)
+    return parse_task_spec(parse_json_text(text, where, TaskError, strict=True), landmarks, where)
 
 
 def parse_task_toml(text: str, landmarks: Landmarks, where: str = "task") -> TaskSpec:
     """Parse a TOML document (TOML's nan/inf are refused by the field checks)."""
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise TaskError(f"{where}: invalid TOML: {exc}") from None
-    return parse_task_spec(data, landmarks, where)
+    _check_text(text, "TOML", where)
+    return parse_task_spec(parse_toml_text(text, where, TaskError), landmarks, where)
+
+
+def _check_text(text: Any, syntax: str, where: str) -> None:
+    """The size and type limits every task text (file or planner reply) shares."""
+    if not isinstance(text, str):
+        raise TaskError(f"{where}: expected {syntax} text, got {type(text).__name__}")
+    if len(text) > MAX_TEXT_CHARS:
+        raise TaskError(f"{where}: text too long ({len(text)} characters, at most {MAX_TEXT_CHARS})")
 
 
 def load_task_spec(path: str | Path, landmarks: Landmarks) -> TaskSpec:
@@ -184,12 +169,7 @@ def load_task_spec(path: str | Path, landmarks: Landmarks) -> TaskSpec:
     suffix = path.suffix.lower()
     if suffix not in (".json", ".toml"):
         raise TaskError(f"{path}: a task file must end in .json or .toml")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise TaskError(f"task file not found: {path}") from None
-    except (IsADirectoryError, UnicodeDecodeError) as exc:
-        raise TaskError(f"{path}: cannot read task file ({type(exc).__name__})") from None
+    text = read_text_file(path, "task file", MAX_TASK_FILE_BYTES, TaskError)
     parse = parse_task_json if suffix == ".json" else parse_task_toml
     return parse(text, landmarks, where=path.name)
 

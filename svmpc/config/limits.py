@@ -1,0 +1,159 @@
+"""The limits policy: every bound svmpc puts on what a user may ask for, with its reason.
+
+A request beyond a limit is refused with one :class:`~svmpc.errors.ConfigError`
+line before anything is allocated or computed (docs/limits.md lists them).  The
+worker count is the exception: it is capped, with a one-line note, because a
+smaller pool gives the same results.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from typing import Callable, Iterable
+
+from svmpc.errors import ConfigError
+
+# ---------------------------------------------------------------- input files
+# A scenario file is a few hundred lines; one with thousands of obstacles is ~100 KB.
+MAX_SCENARIO_FILE_BYTES = 1 * 2**20
+# A task is a goal, <= 32 waypoints and four weights: a few hundred characters.  The same bound
+# holds for a planner's reply, which may come from an untrusted language model.
+MAX_TASK_TEXT_CHARS = 64_000
+MAX_TASK_FILE_BYTES = 4 * MAX_TASK_TEXT_CHARS  # UTF-8 takes at most 4 bytes a character
+# JSON records beside learned values (manifest, verification record, relaxation field): the largest
+# shipped one (the relaxation field's weights) is 40 KB.
+MAX_RECORD_FILE_BYTES = 8 * 2**20
+# Weights of a learned value (params.npz): the shipped network is 140 KB; 64 MiB is a network
+# hundreds of times wider, far beyond what trains on this machine.
+MAX_CHECKPOINT_PARAMS_BYTES = 64 * 2**20
+# Nesting of tables and arrays in TOML and JSON inputs: our formats use at most 3 levels; deeper
+# documents only serve to exhaust the parser's recursion.
+MAX_NESTING_DEPTH = 32
+
+# ---------------------------------------------------------------- value grids
+# jax indexes arrays with int32 and a 2**28-node grid takes ~100 GiB to solve (below): no machine
+# this runs on solves more.  Checked when a scenario is parsed, so absurd shapes never reach numpy.
+MAX_GRID_NODES = 2**28
+# A value artifact holds float32 values (4 B a node) plus small vectors and its metadata.
+MAX_ARTIFACT_BYTES = 4 * MAX_GRID_NODES + 16 * 2**20
+# Bytes per grid node of a low-accuracy hj_reachability solve: values, target, two one-sided
+# derivatives per axis, the Hamiltonian's temporaries and the integrator's stages (float32).
+# Calibrated on the 50x50x50x30 Dubins grid (3.75 M nodes): 1,119 MiB peak RSS, of which about
+# 350 MiB is the interpreter with jax, i.e. ~215 B per node for 4 axes.
+BYTES_PER_NODE_BASE = 4 * 22
+BYTES_PER_NODE_PER_AXIS = 4 * 8
+MEMORY_SHARE = 0.8  # of the available memory a solve may plan to use (the rest: the OS, other jobs)
+
+# ---------------------------------------------------------------- runs and studies
+# Steps of one simulated run (duration / time_step, or --steps): an MPC step takes 1-15 ms, so
+# 100,000 steps is up to ~25 min for one rollout; more is a typo (time_step = 1e-300).
+MAX_SIMULATION_STEPS = 100_000
+# Trials of a study or stress suite: each costs ~1 s per method; 100,000 x 6 methods is a week
+# on this machine, and the per-trial records of more would not fit in memory.
+MAX_TRIALS = 100_000
+# Planning horizon (MPC nodes): the QP grows linearly and its solve faster; at h = 40 a step
+# already takes ~14 ms, at 1000 it takes seconds.  Two nodes is the least a plan can have.
+MIN_HORIZON = 2
+MAX_HORIZON = 1000
+# RK4 substeps of the plant per control step: the shipped scenarios use 4-10; each costs a model call.
+MAX_PLANT_SUBSTEPS = 1000
+# Seeds go to numpy's default_rng and to jax.random keys: both take 0 .. 2**32 - 1.
+MAX_SEED = 2**32 - 1
+
+
+def check_range(value: int, option: str, low: int, high: int) -> int:
+    """``value`` if ``low <= value <= high``, else one ConfigError line naming ``option``."""
+    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+        raise ConfigError(f"{option} must be an integer in [{low}, {high:,}], got {value!r}")
+    return value
+
+
+def check_trials(trials: int, option: str = "--trials") -> int:
+    """A trial count in [1, MAX_TRIALS]."""
+    return check_range(trials, option, 1, MAX_TRIALS)
+
+
+def check_horizon(horizon: int, option: str = "--horizon") -> int:
+    """A planning horizon in [MIN_HORIZON, MAX_HORIZON]."""
+    return check_range(horizon, option, MIN_HORIZON, MAX_HORIZON)
+
+
+def check_seed(seed: int, option: str = "--seed") -> int:
+    """A seed in [0, MAX_SEED]."""
+    return check_range(seed, option, 0, MAX_SEED)
+
+
+def check_steps(steps: int, option: str = "--steps", allow_zero: bool = True) -> int:
+    """A step count in [0 or 1, MAX_SIMULATION_STEPS] (0 usually means "the task's")."""
+    return check_range(steps, option, 0 if allow_zero else 1, MAX_SIMULATION_STEPS)
+
+
+def check_run_length(duration: float, time_step: float, where: str) -> int:
+    """Steps of a run of ``duration`` seconds at ``time_step``; refuses more than MAX_SIMULATION_STEPS."""
+    steps = duration / time_step
+    if not math.isfinite(steps) or steps > MAX_SIMULATION_STEPS:
+        raise ConfigError(f"{where}: duration {duration:g} s at time step {time_step:g} s is "
+                          f"{steps:.3g} steps, more than the {MAX_SIMULATION_STEPS:,} a run may take")
+    return int(round(steps))
+
+
+def resolve_workers(requested: int, jobs: int, note: Callable[[str], None], option: str = "--workers") -> int:
+    """Worker processes for ``jobs`` jobs: 0 means one per core; capped at the cores and the jobs.
+
+    A cap is reported through ``note`` in one line (not an error: fewer workers give the same results).
+    """
+    cores = os.cpu_count() or 1
+    if isinstance(requested, bool) or not isinstance(requested, int) or requested < 0:
+        raise ConfigError(f"{option} must be an integer >= 0 (0: one per core), got {requested!r}")
+    workers = requested or cores
+    capped = min(workers, cores, max(jobs, 1))
+    if requested and capped < requested:
+        reason = f"the {cores} cores" if capped == cores and cores < jobs else f"the {max(jobs, 1)} jobs"
+        note(f"note: {option} {requested} capped at {capped} ({reason})")
+    return capped
+
+
+def grid_node_count(shape: Iterable[int]) -> int:
+    """Nodes of a grid (exact: Python integers do not overflow)."""
+    return math.prod(int(n) for n in shape)
+
+
+def check_grid_nodes(shape: Iterable[int], where: str) -> None:
+    """Refuse a grid of more than MAX_GRID_NODES nodes (checked when a scenario is parsed)."""
+    shape = [int(n) for n in shape]
+    nodes = grid_node_count(shape)
+    if nodes > MAX_GRID_NODES:
+        raise ConfigError(f"{where}: grid {shape} has {nodes:,} nodes, more than the {MAX_GRID_NODES:,} "
+                          f"a value grid may have; use fewer nodes")
+
+
+def estimated_solve_bytes(shape: tuple[int, ...]) -> int:
+    """Estimated peak memory of the solve on a grid of ``shape`` (excluding the interpreter)."""
+    return grid_node_count(shape) * (BYTES_PER_NODE_BASE + BYTES_PER_NODE_PER_AXIS * len(shape))
+
+
+def available_memory_bytes() -> int | None:
+    """MemAvailable from /proc/meminfo, else the free physical pages (None where neither can be read)."""
+    try:
+        with open("/proc/meminfo") as handle:
+            for line in handle:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return int(os.sysconf("SC_AVPHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+    except (OSError, ValueError, AttributeError):
+        return None
+
+
+def check_grid_fits(shape: tuple[int, ...], available: int | None = None) -> None:
+    """Refuse a grid whose solve would not fit in the machine's available memory (before allocating)."""
+    needed = estimated_solve_bytes(shape)
+    available = available_memory_bytes() if available is None else available
+    if available is not None and needed > MEMORY_SHARE * available:
+        raise ConfigError(
+            f"value grid {list(shape)} ({grid_node_count(shape):,} nodes) needs about {needed / 2**30:.1f} GiB "
+            f"to solve, more than {MEMORY_SHARE:.0%} of the {available / 2**30:.1f} GiB available; use fewer nodes"
+        )
