@@ -222,12 +222,12 @@ def test_check_grid_fits_without_a_memory_reading_does_not_refuse(monkeypatch):
 
 def test_compute_value_refuses_a_huge_grid_before_allocating(monkeypatch):
     scenario = parse_scenario(_variant(lambda d: (d.update(system={"kind": "dubins4d"}),
-                                                  d["value_grid"].update(shape=[2000] * 4))))
+                                                  d["value_grid"].update(shape=[120] * 4))))  # under the parser's node cap
 
     def no_allocation(*args, **kwargs):
         raise AssertionError("the grid was built before the memory check")
 
-    monkeypatch.setattr(limits, "available_memory_bytes", lambda: 64 * GiB)
+    monkeypatch.setattr(limits, "available_memory_bytes", lambda: 16 * GiB)
     monkeypatch.setattr(scenario_value, "scenario_grid_spec", no_allocation)
     tracemalloc.start()
     start = time.perf_counter()
