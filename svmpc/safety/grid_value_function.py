@@ -27,6 +27,26 @@ _EDGE_TOLERANCE = 1e-9
 _SCALAR_QUERY_MAX_DIM = 6  # beyond, 2^d corners in Python cost more than the numpy path
 
 
+def as_real_array(state: Any, shape: tuple[int | None, ...], what: str = "state") -> np.ndarray:
+    """``state`` as a float array of ``shape`` (None: any length), else StateError in one line.
+
+    None, strings, complex numbers, objects and wrong shapes are refused (never a raw
+    TypeError or ValueError from numpy).
+    """
+    if state is None or isinstance(state, (str, bytes)):
+        raise StateError(f"expected a {what} of real numbers, got {type(state).__name__}")
+    try:
+        array = np.asarray(state)
+    except (TypeError, ValueError) as exc:
+        raise StateError(f"expected a {what} of real numbers ({exc})") from None
+    if array.dtype.kind not in "iuf":
+        raise StateError(f"expected a {what} of real numbers, got values of type {array.dtype}")
+    if len(array.shape) != len(shape) or any(n is not None and m != n for m, n in zip(array.shape, shape)):
+        wanted = "(" + ", ".join("N" if n is None else str(n) for n in shape) + ("," if len(shape) == 1 else "") + ")"
+        raise StateError(f"expected a {what} of shape {wanted}, got shape {array.shape}")
+    return array.astype(np.float64, copy=False)
+
+
 class GridValueFunction:
     """V on a :class:`GridSpec`, plus the system it was computed for (for the safe policy)."""
 
@@ -59,6 +79,8 @@ class GridValueFunction:
 
     def value_and_gradient(self, state: Any, extrapolate: bool = False) -> tuple[float, np.ndarray]:
         """V(x) and dV/dx at one state."""
+        if not (type(state) is np.ndarray and state.dtype == np.float64 and state.shape == (self.state_dim,)):
+            state = as_real_array(state, (self.state_dim,))  # the MPC's own states skip this
         if self.state_dim == 4:
             value, gradient = self._query_4d(state, extrapolate)
             return value, np.array(gradient)
@@ -70,14 +92,14 @@ class GridValueFunction:
 
     def safe_control(self, state: Any) -> np.ndarray:
         """The HJ safe policy: argmax_u grad V(x) . f(x, u) over the control box."""
-        x = np.asarray(state, dtype=float)
+        x = as_real_array(state, (self.state_dim,))
         _, gradient = self.value_and_gradient(x, extrapolate=True)
         control = self.system.hamiltonian_maximizer(x, gradient)
         return self.system.effective_control(x, control)
 
     def safe_controls(self, states: np.ndarray) -> np.ndarray:
         """Batched safe policy for states of shape (N, ndim)."""
-        states = np.asarray(states, dtype=float)
+        states = as_real_array(states, (None, self.state_dim), "batch of states")
         _, gradients = self.values_and_gradients(states, extrapolate=True)
         controls = self.system.hamiltonian_maximizer(states, gradients)
         return self.system.effective_control(states, controls)
@@ -86,9 +108,7 @@ class GridValueFunction:
         self, states: np.ndarray, extrapolate: bool = False
     ) -> tuple[np.ndarray, np.ndarray]:
         """Batched V and dV/dx for states of shape (N, ndim)."""
-        states = np.asarray(states, dtype=float)
-        if states.ndim != 2 or states.shape[1] != self.state_dim:
-            raise StateError(f"expected states of shape (N, {self.state_dim}), got {states.shape}")
+        states = as_real_array(states, (None, self.state_dim), "batch of states")
         if not np.all(np.isfinite(states)):
             raise StateError("states contain NaN or inf")
         n_points = states.shape[0]

@@ -33,6 +33,8 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from svmpc.atomic_files import write_atomically
+from svmpc.config.input_files import check_path_argument
+from svmpc.config.limits import MAX_ARTIFACT_BYTES
 from svmpc.errors import ArtifactError
 from svmpc.safety.grid_spec import GridSpec
 from svmpc.safety.grid_value_function import GridValueFunction
@@ -88,12 +90,10 @@ def read_value_function(path: str | Path, system: ControlAffineSystem | None = N
     ``system`` is the system the value belongs to; without it, the system is rebuilt
     from the artifact's description (possible for built-in systems only).
     """
-    path = Path(path)
+    path = check_path_argument(path, "value-function file", ArtifactError)
     if not path.is_file():
         raise ArtifactError(f"value-function file not found: {path}")
-    with open(path, "rb") as handle:
-        if handle.read(4) != b"PK\x03\x04":
-            raise ArtifactError(f"{path}: not a value-function file (an .npz archive written by 'svmpc value')")
+    _check_archive(path)
     try:
         with np.load(path, allow_pickle=False) as data:
             missing = [key for key in _REQUIRED if key not in data.files]
@@ -110,8 +110,29 @@ def read_value_function(path: str | Path, system: ControlAffineSystem | None = N
     if not np.all(np.isfinite(values)):
         raise ArtifactError(f"{path}: value array contains NaN or inf")
     if system is None:
-        system = system_from_description(metadata.get("system", {}))
+        try:
+            system = system_from_description(metadata.get("system", {}))
+        except ArtifactError as exc:
+            raise ArtifactError(f"{path}: {exc}") from None
     return GridValueFunction(values, spec, system, metadata)
+
+
+def _check_archive(path: Path) -> None:
+    """An .npz (zip) archive whose members, once read, stay within MAX_ARTIFACT_BYTES."""
+    import zipfile
+
+    with open(path, "rb") as handle:
+        if handle.read(4) != b"PK\x03\x04":
+            raise ArtifactError(f"{path}: not a value-function file (an .npz archive written by 'svmpc value')")
+    size = path.stat().st_size
+    try:
+        with zipfile.ZipFile(path) as archive:
+            size = max(size, sum(member.file_size for member in archive.infolist()))
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as exc:
+        raise ArtifactError(f"{path}: unreadable value-function file ({exc.__class__.__name__}: {exc})") from None
+    if size > MAX_ARTIFACT_BYTES:
+        raise ArtifactError(f"{path}: {size:,} bytes of arrays, more than the {MAX_ARTIFACT_BYTES:,} a value "
+                            f"artifact may hold")
 
 
 def _read_metadata(path: Path, raw: np.ndarray) -> dict[str, Any]:
@@ -131,9 +152,61 @@ def _read_metadata(path: Path, raw: np.ndarray) -> dict[str, Any]:
                             f"(files without array checksums are refused): recompute the value")
     if not isinstance(metadata.get("safety_hash"), str) or not isinstance(metadata.get("system", {}), dict):
         raise ArtifactError(f"{path}: metadata needs a string safety_hash and a system table")
-    if not isinstance(metadata.get("convergence", {}), dict):
-        raise ArtifactError(f"{path}: metadata 'convergence' must be a table")
+    _check_metadata_fields(path, metadata)
     return metadata
+
+
+# The metadata fields that svmpc reads after loading, and the types they must have.
+_TABLES = ("system", "convergence", "scenario", "solver", "software")
+_CONVERGENCE_NUMBERS = ("simulated_time", "residual", "tolerance", "wall_time", "safe_fraction")
+_CERTIFICATE_NUMBERS = ("level", "eps", "beta", "horizon_s", "time_step", "certified_share_of_safe_set",
+                        "wall_time_s")
+_CERTIFICATE_INTEGERS = ("samples", "substeps", "seed")
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _check_metadata_fields(path: Path, metadata: dict[str, Any]) -> None:
+    """Schema of the metadata's tables: a wrong type is refused here, not found later by a caller."""
+    for key in _TABLES:
+        if key in metadata and not isinstance(metadata[key], dict):
+            raise ArtifactError(f"{path}: metadata '{key}' must be a table, got {type(metadata[key]).__name__}")
+    system = metadata.get("system", {})
+    if "kind" in system and not isinstance(system["kind"], str):
+        raise ArtifactError(f"{path}: metadata system 'kind' must be a string")
+    params = system.get("params", {})
+    if not isinstance(params, dict) or (system.get("kind") != "user" and not all(
+            _is_number(v) and np.isfinite(v) for v in params.values())):
+        raise ArtifactError(f"{path}: metadata system 'params' must be a table of finite numbers")
+    convergence = metadata.get("convergence", {})
+    if "converged" in convergence and not isinstance(convergence["converged"], bool):
+        raise ArtifactError(f"{path}: metadata convergence 'converged' must be true or false")
+    for key in _CONVERGENCE_NUMBERS:
+        if key in convergence and not _is_number(convergence[key]):
+            raise ArtifactError(f"{path}: metadata convergence '{key}' must be a number")
+    scenario_name = metadata.get("scenario", {}).get("name", "")
+    if not isinstance(scenario_name, str):
+        raise ArtifactError(f"{path}: metadata scenario 'name' must be a string")
+    if "certificate" in metadata:
+        _check_certificate(path, metadata["certificate"])
+
+
+def _check_certificate(path: Path, certificate: Any) -> None:
+    """A level certificate (svmpc verify): finite numbers where the studies read them."""
+    if not isinstance(certificate, dict):
+        raise ArtifactError(f"{path}: metadata 'certificate' must be a table")
+    for key in _CERTIFICATE_NUMBERS + _CERTIFICATE_INTEGERS:
+        if key not in certificate:
+            continue
+        value = certificate[key]
+        if key in _CERTIFICATE_INTEGERS and not (isinstance(value, int) and not isinstance(value, bool)):
+            raise ArtifactError(f"{path}: metadata certificate '{key}' must be an integer")
+        if not _is_number(value) or (key != "certified_share_of_safe_set" and not np.isfinite(value)):
+            raise ArtifactError(f"{path}: metadata certificate '{key}' must be a finite number")
+    if not isinstance(certificate.get("levels_tried", []), list):
+        raise ArtifactError(f"{path}: metadata certificate 'levels_tried' must be a list")
 
 
 def _checked_spec(path: Path, arrays: dict[str, np.ndarray], metadata: dict[str, Any]) -> GridSpec:
@@ -217,7 +290,8 @@ def load_or_compute(
 def metadata_summary(metadata: dict[str, Any]) -> str:
     """One line describing an artifact's origin."""
     report = metadata.get("convergence", {})
+    scenario = metadata.get("scenario", {})
     return (
-        f"scenario '{metadata.get('scenario', {}).get('name', '?')}', "
+        f"scenario '{scenario.get('name', '?') if isinstance(scenario, dict) else '?'}', "
         f"converged={report.get('converged')}, residual={report.get('residual', float('nan')):.2e}"
     )

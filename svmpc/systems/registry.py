@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any, Mapping
 
 from svmpc.config.dubins_scenario import VehicleConfig
-from svmpc.errors import ArtifactError
+from svmpc.errors import ArtifactError, ConfigError
 from svmpc.systems.control_affine import ControlAffineSystem
 from svmpc.systems.double_integrator import DoubleIntegrator
 from svmpc.systems.dubins_car import DubinsCar
@@ -40,10 +41,21 @@ def system_from_description(description: Mapping[str, Any]) -> ControlAffineSyst
     kind, params = description.get("kind"), description.get("params", {})
     if not isinstance(params, Mapping):
         raise ArtifactError("artifact metadata: system 'params' must be a table")
+    for name, value in params.items():
+        if kind != "user" and (isinstance(value, bool) or not isinstance(value, (int, float))
+                               or not math.isfinite(value)):
+            raise ArtifactError(f"artifact describes system '{kind}' with parameter {name} = {value!r:.40}, "
+                                f"not a finite number")
     try:
         if kind == "dubins_car":
-            return DubinsCar(VehicleConfig(**params))
+            vehicle = VehicleConfig(**params)
+            if not (0.0 <= vehicle.min_speed < vehicle.max_speed and vehicle.max_turn_rate > 0.0
+                    and vehicle.max_acceleration > 0.0):
+                raise ArtifactError(f"artifact describes a Dubins car with impossible limits {params}")
+            return DubinsCar(vehicle)
         if kind == "double_integrator":
+            if not all(value > 0.0 for value in params.values()):
+                raise ArtifactError(f"artifact describes a double integrator with non-positive limits {params}")
             return DoubleIntegrator(**params)
         if kind == "builtin":
             from svmpc.systems.builtin_systems import builtin_system
@@ -53,6 +65,6 @@ def system_from_description(description: Mapping[str, Any]) -> ControlAffineSyst
             raise ArtifactError(
                 f"this value was computed for the user system '{description.get('name')}', which cannot be "
                 f"rebuilt from the file: load it with the system (svmpc.safety.load_value(path, scenario))")
-    except TypeError as exc:
+    except (TypeError, ValueError, ConfigError) as exc:
         raise ArtifactError(f"artifact describes system '{kind}' with bad parameters: {exc}") from None
     raise ArtifactError(f"artifact names an unknown system kind {kind!r}")

@@ -38,7 +38,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from svmpc.config.input_files import read_json_record
 from svmpc.config.kuka_scenario import KukaScenario
+from svmpc.config.limits import MAX_RECORD_FILE_BYTES
 from svmpc.errors import ArtifactError
 from svmpc.safety.braking_value import BrakingValueFunction
 from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec, braking_value, cylinder_relaxation_needed
@@ -247,15 +249,14 @@ def load_extension_record(scenario: KukaScenario, path: Path | None = None,
     run = f"run 'svmpc verify kuka --mode {mode}'"
     if not path.is_file():
         raise ArtifactError(f"{path}: no {mode} verification; {run}")
-    try:
-        record = json.loads(path.read_text())
-    except (OSError, ValueError) as err:
-        raise ArtifactError(f"{path}: unreadable verification record ({err})") from None
+    record = read_json_record(path, "verification record", MAX_RECORD_FILE_BYTES, ArtifactError)
     if record.get("mode") != mode:
         raise ArtifactError(f"{path}: not a {mode} record")
     if record.get("safety_hash") != scenario.safety_hash():
         raise ArtifactError(f"{path}: made for another scenario (safety hash differs); {run} for this one")
-    if field is not None and record.get("field", {}).get("params_sha256") != field.params_sha256():
+    recorded_field = record.get("field", {})
+    if field is not None and (not isinstance(recorded_field, dict)
+                              or recorded_field.get("params_sha256") != field.params_sha256()):
         raise ArtifactError(f"{path}: made for another relaxation field (weights differ); {run} for this one")
     return record
 

@@ -23,6 +23,8 @@ from typing import Any
 import numpy as np
 
 from svmpc.atomic_files import write_bytes_atomic, write_text_atomic
+from svmpc.config.input_files import read_json_record, read_limited_bytes
+from svmpc.config.limits import MAX_CHECKPOINT_PARAMS_BYTES, MAX_RECORD_FILE_BYTES
 from svmpc.config.kuka_scenario import KukaScenario
 from svmpc.errors import ArtifactError
 from svmpc.safety.learned.network import NetworkConfig
@@ -124,33 +126,69 @@ def load_checkpoint(folder: str | Path, scenario: KukaScenario) -> Checkpoint:
     manifest_path, params_path = folder / MANIFEST_FILE, folder / PARAMS_FILE
     if not manifest_path.is_file() or not params_path.is_file():
         raise ArtifactError(f"no learned-value checkpoint in {folder} (need {MANIFEST_FILE} and {PARAMS_FILE}); train one with 'svmpc value kuka --train'")
-    try:
-        manifest = json.loads(manifest_path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise ArtifactError(f"{manifest_path}: unreadable manifest ({exc})") from None
-    if manifest.get("format") != FORMAT or manifest.get("format_version") != FORMAT_VERSION:
-        raise ArtifactError(f"{manifest_path}: not a {FORMAT} v{FORMAT_VERSION} checkpoint")
+    manifest = read_json_record(manifest_path, "checkpoint manifest", MAX_RECORD_FILE_BYTES, ArtifactError)
+    network, horizon, output_scale = _checked_manifest(manifest_path, manifest)
     if manifest.get("safety_hash") != scenario.safety_hash():
         raise ArtifactError(
-            f"{folder}: checkpoint was trained for scenario '{manifest.get('scenario_name')}' with another "
-            f"safety hash; retrain it for '{scenario.name}' (svmpc value kuka --train)"
+            f"{folder}: checkpoint was trained for scenario '{str(manifest.get('scenario_name'))[:60]}' with "
+            f"another safety hash; retrain it for '{scenario.name}' (svmpc value kuka --train)"
         )
-    payload = params_path.read_bytes()
+    payload = read_limited_bytes(params_path, "checkpoint weights", MAX_CHECKPOINT_PARAMS_BYTES, ArtifactError)
     digest = hashlib.sha256(payload).hexdigest()
     if digest != manifest.get("params_sha256"):
         raise ArtifactError(f"{params_path}: weights do not match the manifest (corrupt or replaced)")
-    try:
-        net = manifest["network"]
-        network = NetworkConfig(int(net["input_dim"]), int(net["width"]), int(net["depth"]), float(net["omega0"]))
-        import io
-
-        with np.load(io.BytesIO(payload), allow_pickle=False) as data:
-            params = [(np.asarray(data[f"w{i}"], np.float32), np.asarray(data[f"b{i}"], np.float32)) for i in range(network.depth + 1)]
-    except (KeyError, ValueError, OSError) as exc:
-        raise ArtifactError(f"{folder}: malformed checkpoint ({exc})") from None
+    params = _checked_params(folder, payload, network)
     verification = read_verification(folder, digest, scenario)
-    return Checkpoint(folder, params, network, float(manifest["horizon_s"]), float(manifest["output_scale"]),
-                      manifest, verification, digest)
+    return Checkpoint(folder, params, network, horizon, output_scale, manifest, verification, digest)
+
+
+# Bounds of a manifest's network: the shipped one is 13 -> 3 x 128 -> 1.
+_MAX_INPUT_DIM, _MAX_WIDTH, _MAX_DEPTH = 64, 4096, 16
+
+
+def _checked_manifest(path: Path, manifest: dict[str, Any]) -> tuple[NetworkConfig, float, float]:
+    """The manifest's schema: format, string hashes, a bounded network, finite positive scales."""
+    if manifest.get("format") != FORMAT or manifest.get("format_version") != FORMAT_VERSION:
+        raise ArtifactError(f"{path}: not a {FORMAT} v{FORMAT_VERSION} checkpoint")
+    for key in ("safety_hash", "params_sha256"):
+        if not isinstance(manifest.get(key), str):
+            raise ArtifactError(f"{path}: manifest '{key}' must be a string")
+    net = manifest.get("network")
+    if not isinstance(net, dict):
+        raise ArtifactError(f"{path}: manifest 'network' must be a table")
+    sizes = []
+    for key, high in (("input_dim", _MAX_INPUT_DIM), ("width", _MAX_WIDTH), ("depth", _MAX_DEPTH)):
+        value = net.get(key)
+        if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= high:
+            raise ArtifactError(f"{path}: manifest network '{key}' must be an integer in [1, {high}]")
+        sizes.append(value)
+    scales = []
+    for value, name in ((net.get("omega0"), "network 'omega0'"), (manifest.get("horizon_s"), "'horizon_s'"),
+                        (manifest.get("output_scale"), "'output_scale'")):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 < value < 1e6:
+            raise ArtifactError(f"{path}: manifest {name} must be a finite number > 0")
+        scales.append(float(value))
+    return NetworkConfig(*sizes, scales[0]), scales[1], scales[2]
+
+
+def _checked_params(folder: Path, payload: bytes, network: NetworkConfig) -> NumpyParams:
+    """The weights, each layer of the shape the manifest's network says."""
+    import io
+
+    sizes = [network.input_dim] + [network.width] * network.depth + [1]
+    try:
+        with np.load(io.BytesIO(payload), allow_pickle=False) as data:
+            params = [(np.asarray(data[f"w{i}"], np.float32), np.asarray(data[f"b{i}"], np.float32))
+                      for i in range(network.depth + 1)]
+    except Exception as exc:  # zip, header or key errors of a corrupt archive
+        raise ArtifactError(f"{folder}: malformed checkpoint ({type(exc).__name__}: {exc})") from None
+    for i, (w, b) in enumerate(params):
+        if w.shape != (sizes[i], sizes[i + 1]) or b.shape != (sizes[i + 1],):
+            raise ArtifactError(f"{folder}: layer {i} has weights {w.shape} and biases {b.shape}, not the "
+                                f"manifest's network {sizes}")
+        if not (np.all(np.isfinite(w)) and np.all(np.isfinite(b))):
+            raise ArtifactError(f"{folder}: layer {i} holds NaN or inf weights")
+    return params
 
 
 def read_verification(folder: Path, params_sha256: str, scenario: KukaScenario) -> dict[str, Any] | None:
@@ -158,10 +196,7 @@ def read_verification(folder: Path, params_sha256: str, scenario: KukaScenario) 
     path = folder / VERIFICATION_FILE
     if not path.is_file():
         return None
-    try:
-        record = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise ArtifactError(f"{path}: unreadable verification record ({exc})") from None
+    record = read_json_record(path, "verification record", MAX_RECORD_FILE_BYTES, ArtifactError)
     if record.get("params_sha256") != params_sha256 or record.get("safety_hash") != scenario.safety_hash():
         return None
     return record

@@ -31,7 +31,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from svmpc.config.input_files import read_json_record
 from svmpc.config.kuka_scenario import KukaScenario
+from svmpc.config.limits import MAX_RECORD_FILE_BYTES
 from svmpc.errors import ArtifactError
 from svmpc.safety.learned.arm_hj_residual import BRAKING_PATH_FEATURES, ArmSafetySpec, braking_path_features
 from svmpc.safety.learned.checkpoint import atomic_write_json, software_versions
@@ -142,8 +144,8 @@ def load_field(scenario: KukaScenario, path: Path = FIELD_PATH) -> tuple[Relaxat
     """The field and its manifest; ArtifactError if missing, corrupt, or made for another scenario."""
     if not path.is_file():
         raise ArtifactError(f"{path}: no relaxation field; run 'svmpc value kuka-relaxation --train'")
+    record = read_json_record(path, "relaxation field", MAX_RECORD_FILE_BYTES, ArtifactError)
     try:
-        record = json.loads(path.read_text())
         if record.get("format") != FORMAT:
             raise ValueError("not a relaxation-field file")
         field = RelaxationField(tuple((w, b) for w, b in record["layers"]), record["feature_mean"],
