@@ -14,11 +14,20 @@ from pathlib import Path
 from typing import Callable
 
 
+TEMPORARY_MARK = ".svmpc-"  # temporaries are named .<target>.svmpc-<pid>-<random>.tmp
+
+
 def write_atomically(path: Path, write: Callable[[str], None], suffix: str = ".tmp") -> Path:
-    """Call ``write(temporary_path)``, then rename the temporary file onto ``path``."""
+    """Call ``write(temporary_path)``, then rename the temporary file onto ``path``.
+
+    An exception or a handled signal (:mod:`svmpc.cli.interrupts`) removes the temporary file;
+    those left by a killed process (SIGKILL, power loss) are swept by the next write beside them.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    descriptor, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
+    sweep_stale_temporaries(path)
+    descriptor, temporary = tempfile.mkstemp(prefix=f".{path.name}{TEMPORARY_MARK}{os.getpid()}-", suffix=suffix,
+                                             dir=path.parent)
     os.close(descriptor)
     try:
         write(temporary)
@@ -28,6 +37,37 @@ def write_atomically(path: Path, write: Callable[[str], None], suffix: str = ".t
         if os.path.exists(temporary):
             os.unlink(temporary)
     return path
+
+
+def sweep_stale_temporaries(path: Path) -> list[Path]:
+    """Remove temporaries of ``path`` whose writing process no longer exists; return them."""
+    removed = []
+    for candidate in Path(path).parent.glob(f".{glob_escape(Path(path).name)}{TEMPORARY_MARK}*.tmp"):
+        pid_text = candidate.name[len(Path(path).name) + 1 + len(TEMPORARY_MARK):].split("-", 1)[0]
+        if pid_text.isdigit() and not _process_exists(int(pid_text)):
+            try:
+                candidate.unlink()
+                removed.append(candidate)
+            except OSError:
+                pass
+    return removed
+
+
+def glob_escape(name: str) -> str:  # noqa: D103
+    """``name`` with glob metacharacters taken literally."""
+    import glob
+
+    return glob.escape(name)
+
+
+def _process_exists(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError):
+        return True
+    return True
 
 
 def write_bytes_atomic(path: Path, payload: bytes) -> Path:

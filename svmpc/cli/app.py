@@ -45,13 +45,32 @@ def _register_commands() -> None:
 
 
 def main() -> None:
-    """Console-script entry point."""
+    """Console-script entry point: user errors and bad options as one line with exit status 2."""
+    from svmpc.cli.interrupts import run_interruptibly
+
     _register_commands()
+    status = run_interruptibly(_run_app)
+    sys.exit(status if isinstance(status, int) else 0)
+
+
+def _run_app() -> object:
     try:
-        app()
+        return app(standalone_mode=False, prog_name="svmpc")
     except SvmpcError as exc:
-        print(f"svmpc: error: {exc}", file=sys.stderr)
+        print(f"svmpc: error: {_one_line(str(exc))}", file=sys.stderr)
         sys.exit(2)
-    except KeyboardInterrupt:
-        print("svmpc: interrupted", file=sys.stderr)
-        sys.exit(130)
+    except typer.TyperException as exc:  # click's usage errors: a bad option value, an unknown command
+        if type(exc).__name__ == "NoArgsIsHelpError":
+            exc.show()
+            sys.exit(exc.exit_code)
+        message = exc.format_message() if hasattr(exc, "format_message") else str(exc)
+        command = getattr(getattr(exc, "ctx", None), "command_path", "svmpc")
+        print(f"svmpc: error: {_one_line(message)} (see '{command} --help')", file=sys.stderr)
+        sys.exit(getattr(exc, "exit_code", 2))
+    except typer.Abort:
+        print("svmpc: aborted", file=sys.stderr)
+        sys.exit(1)
+
+
+def _one_line(message: str) -> str:
+    return " ".join(message.split())

@@ -23,7 +23,10 @@ def value_dubins(
     from svmpc.safety.dubins_value import cached_value_path, compute_dubins_value
     from svmpc.safety.value_artifact import save_value_function
 
+    from svmpc.cli.output_paths import check_output_file
+
     loaded = load_dubins_scenario(scenario)
+    target = check_output_file(out or cached_value_path(loaded))  # before the computation, not after it
     typer.echo(f"scenario '{loaded.name}' ({loaded.source}), grid {loaded.value_grid.shape}, "
                f"accuracy '{loaded.value_grid.accuracy}'")
 
@@ -35,20 +38,8 @@ def value_dubins(
             typer.echo(line)
 
     vf = compute_dubins_value(loaded, progress=True, allow_unconverged=allow_unconverged, report_to=report)
-    path = save_value_function(vf, out or cached_value_path(loaded))
+    path = save_value_function(vf, target)
     typer.echo(f"saved {path}")
-
-
-def _parse_horizons(text: str) -> tuple[int, ...]:
-    from svmpc.errors import ConfigError
-
-    try:
-        horizons = tuple(int(part) for part in text.split(",") if part.strip())
-    except ValueError:
-        raise ConfigError(f"--horizons: expected comma-separated integers, got {text!r}") from None
-    if not horizons:
-        raise ConfigError("--horizons: give at least one horizon")
-    return horizons
 
 
 def _parse_start(text: str) -> tuple[float, ...]:
@@ -81,12 +72,15 @@ def _run_task(scenario: Optional[Path], task: Optional[Path], command: Optional[
     from svmpc.studies.dubins_study import draw_initial_states
     from svmpc.tasks import LandmarkPlanner, load_task_spec
 
+    from svmpc.cli.output_paths import check_output_dir
+    from svmpc.config.limits import check_horizon, check_seed, check_steps
+
     if task is not None and command is not None:
         raise ConfigError("give either --task or --command, not both")
-    if horizon < 2:
-        raise ConfigError(f"--task-horizon must be >= 2, got {horizon}")
-    if steps < 0:
-        raise ConfigError(f"--task-steps must be >= 0, got {steps}")
+    check_horizon(horizon, "--task-horizon")
+    check_steps(steps, "--task-steps")
+    check_seed(seed)
+    check_output_dir(out)
     loaded = load_dubins_scenario(scenario)
     landmarks = loaded.landmark_positions()
     spec = load_task_spec(task, landmarks) if task is not None else LandmarkPlanner(landmarks).plan(command or "")
@@ -138,8 +132,6 @@ def dubins(
     task_steps: int = typer.Option(0, "--task-steps", help="Steps of the --task/--command rollout (0: the scenario's)."),
 ) -> None:
     """Reproduce the Dubins-car study (the paper's Table I and Figure 1), or run one task (--task/--command)."""
-    import os
-
     if task is not None or command is not None:
         _run_task(scenario, task, command, start, task_horizon, task_steps, seed, out, cache, value)
         return
@@ -155,9 +147,17 @@ def dubins(
     from svmpc.studies.dubins_report import shows_paper_column, table_rows, write_results
     from svmpc.studies.dubins_study import REFERENCE, DubinsStudyConfig, run_dubins_study
 
+    from svmpc.cli.option_values import parse_horizons
+    from svmpc.cli.output_paths import check_output_dir
+    from svmpc.config.limits import check_seed, check_trials, resolve_workers
+
+    chosen = parse_horizons(horizons)
+    check_trials(trials)
+    check_seed(seed)
+    check_output_dir(out)
     loaded = load_dubins_scenario(scenario)
-    config = DubinsStudyConfig(trials=trials, horizons=_parse_horizons(horizons), seed=seed,
-                               workers=workers or (os.cpu_count() or 1))
+    config = DubinsStudyConfig(trials=trials, horizons=chosen, seed=seed,
+                               workers=resolve_workers(workers, 2 * len(chosen) * trials, typer.echo))
     typer.echo(f"scenario '{loaded.name}' ({loaded.source}); {config.trials} trials x "
                f"{2 * len(config.horizons)} methods, seed {config.seed}, {config.workers} workers")
     vf, value_path = resolve_dubins_value(loaded, value, cache, log=typer.echo)
@@ -204,14 +204,24 @@ def bench_mpc(
     from svmpc.atomic_files import write_text_atomic
     from svmpc.studies.dubins_solve_time import format_benchmark, run_mpc_benchmark
 
+    from svmpc.cli.option_values import parse_horizons
+    from svmpc.cli.output_paths import check_output_file
+    from svmpc.config.limits import check_seed, check_steps, check_trials
+    from svmpc.errors import ConfigError
+
+    chosen = parse_horizons(horizons)
+    check_trials(rollouts, "--rollouts")
+    check_steps(steps)
+    check_seed(seed)
+    if json_out is not None:
+        check_output_file(json_out, "--json")
     loaded = load_dubins_scenario(scenario)
     vf, _ = resolve_dubins_value(loaded, value, cache, log=typer.echo)
-    from svmpc.errors import ConfigError
 
     choices = {"generic": ("generic",), "hand-written": ("hand-written",), "both": ("generic", "hand-written")}
     if model not in choices:
         raise ConfigError(f"--model must be one of {', '.join(choices)}, got {model!r}")
-    result = run_mpc_benchmark(loaded, vf, _parse_horizons(horizons), rollouts, steps or None, seed,
+    result = run_mpc_benchmark(loaded, vf, chosen, rollouts, steps or None, seed,
                                models=choices[model])
     typer.echo(format_benchmark(result))
     if json_out is not None:

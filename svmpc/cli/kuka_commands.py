@@ -23,6 +23,14 @@ def kuka(
     from svmpc.studies.kuka_study import run_study, write_outputs, format_table
 
     from svmpc.progress_report import named_progress
+    from svmpc.cli.output_paths import check_output_dir
+    from svmpc.config.limits import check_steps, check_trials
+
+    if trials is not None:
+        check_trials(trials)
+    if steps is not None:
+        check_steps(steps, allow_zero=False)
+    check_output_dir(out)
 
     with named_progress(log=typer.echo) as report:  # a bar on a terminal, lines in a log
         result = run_study(load_kuka_scenario(scenario), trials=trials, value=value, steps=steps, progress=report)

@@ -14,6 +14,7 @@ from typing import Optional
 import typer
 
 from svmpc.cli.app import value_app, verify_app
+from svmpc.config.limits import MAX_SEED
 from svmpc.safety.learned.braking_extension import braking_extension_factory, learned_extension_factory
 from svmpc.safety.learned.learned_value_function import learned_value_factory
 from svmpc.studies.kuka_study import register_value_factory
@@ -33,7 +34,7 @@ def value_kuka(
     train: bool = typer.Option(False, "--train", help="Train a new value function (otherwise: describe the checkpoint)."),
     minutes: float = typer.Option(30.0, "--minutes", min=0.1, help="Wall-time budget of the training run."),
     out: Optional[Path] = typer.Option(None, "--out", help="Checkpoint folder (default: the shipped one)."),
-    seed: int = typer.Option(0, "--seed", help="Training seed."),
+    seed: int = typer.Option(0, "--seed", min=0, max=MAX_SEED, help="Training seed."),
     scenario: Optional[Path] = typer.Option(None, "--scenario", help="Scenario TOML (default: the shipped one)."),
     log: Optional[Path] = typer.Option(None, "--log", help="Loss log file (default: <out>/loss_log.txt)."),
     near_obstacle: float = typer.Option(0.0, "--near-obstacle", min=0.0, max=1.0, help="Share of each batch drawn near the cylinder (importance sampling)."),
@@ -70,7 +71,7 @@ def value_kuka_fine_tune(
     base: Optional[Path] = typer.Option(None, "--from", help="Checkpoint to start from (default: the shipped DeepReach one)."),
     out: Optional[Path] = typer.Option(None, "--out", help="Checkpoint folder to write (default: the shipped one)."),
     minutes: float = typer.Option(20.0, "--minutes", min=0.1, help="Wall-time budget of the gradient steps."),
-    seed: int = typer.Option(0, "--seed", help="Seed of the label pool and the batches."),
+    seed: int = typer.Option(0, "--seed", min=0, max=MAX_SEED, help="Seed of the label pool and the batches."),
     band_labels: int = typer.Option(60_000, "--band-labels", min=1, help="Labelled states near the braking set's boundary."),
     box_labels: int = typer.Option(20_000, "--box-labels", min=0, help="Labelled states uniform over the state box."),
     quantile: float = typer.Option(0.1, "--quantile", min=0.01, max=0.99, help="Pinball-loss quantile of the label fit (< 0.5: conservative)."),
@@ -113,7 +114,7 @@ def value_kuka_relaxation(
     train: bool = typer.Option(False, "--train", help="Label and train a new field (otherwise: describe the shipped one)."),
     states: int = typer.Option(48_000, "--states", min=2_000, help="Labelled states of the braking set's shell E_0.06."),
     held_out: int = typer.Option(8_000, "--held-out", min=500, help="Labels kept out of the fit for the report."),
-    seed: int = typer.Option(0, "--seed", help="Seed of the labels and the fit."),
+    seed: int = typer.Option(0, "--seed", min=0, max=MAX_SEED, help="Seed of the labels and the fit."),
     iterations: int = typer.Option(4_000, "--iterations", min=100, help="AdamW steps."),
     out: Optional[Path] = typer.Option(None, "--out", help="Field file (default: the shipped one)."),
     scenario: Optional[Path] = typer.Option(None, "--scenario", help="Scenario TOML (default: the shipped one)."),
@@ -166,7 +167,7 @@ def value_kuka_relaxation(
 def verify_kuka(
     eps: float = typer.Option(0.01, "--eps", help="Failure-probability bound to certify."),
     beta: float = typer.Option(1e-6, "--beta", help="1 - confidence."),
-    seed: int = typer.Option(0, "--seed", help="Sampling seed."),
+    seed: int = typer.Option(0, "--seed", min=0, max=MAX_SEED, help="Sampling seed."),
     checkpoint: Optional[Path] = typer.Option(None, "--checkpoint", help="Checkpoint folder (default: the shipped one)."),
     scenario: Optional[Path] = typer.Option(None, "--scenario", help="Scenario TOML (default: the shipped one)."),
     volume_samples: int = typer.Option(50_000, "--volume-samples", min=1000, help="Monte Carlo samples of the safe-set volumes."),

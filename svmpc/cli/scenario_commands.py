@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import Optional
 
@@ -33,7 +32,10 @@ def value_scenario(
     from svmpc.safety.value_artifact import save_value_function
     from svmpc.scenarios import load_scenario
 
+    from svmpc.cli.output_paths import check_output_file
+
     loaded = load_scenario(scenario)
+    target = check_output_file(out or cached_value_path(loaded, cache))  # before the computation
     typer.echo(f"scenario '{loaded.name}' ({loaded.source}): system {loaded.system.name}, "
                f"grid {list(loaded.value_grid.shape)}, accuracy '{loaded.value_grid.accuracy}'")
 
@@ -43,21 +45,8 @@ def value_scenario(
             else typer.echo(line)
 
     vf = compute_value(loaded, progress=True, allow_unconverged=allow_unconverged, report_to=report)
-    path = save_value_function(vf, out or cached_value_path(loaded, cache))
+    path = save_value_function(vf, target)
     typer.echo(f"saved {path}")
-
-
-def _parse_horizons(text: str) -> tuple[int, ...]:
-    from svmpc.errors import ConfigError
-
-    parts = [part.strip() for part in text.split(",")]
-    try:
-        horizons = tuple(int(part) for part in parts)
-    except ValueError:
-        raise ConfigError(f"--horizons: expected comma-separated integers, got {text!r}") from None
-    if not horizons or len(set(horizons)) != len(horizons):
-        raise ConfigError(f"--horizons: expected distinct integers, got {text!r}")
-    return horizons
 
 
 def _parse_state(text: str, size: int) -> tuple[float, ...]:
@@ -99,10 +88,13 @@ def run(
     from svmpc.simulation.system_plant import scenario_plant
     from svmpc.studies.scenario_study import Method, build_controller, draw_initial_states, goal_distance_cost
 
-    if not 2 <= horizon <= 1000:
-        raise ConfigError(f"--horizon must be in [2, 1000], got {horizon}")
-    if not 0 <= steps <= 1_000_000:
-        raise ConfigError(f"--steps must be in [0, 1000000], got {steps}")
+    from svmpc.cli.output_paths import check_output_dir
+    from svmpc.config.limits import check_horizon, check_seed, check_steps
+
+    check_horizon(horizon)
+    check_steps(steps)
+    check_seed(seed)
+    check_output_dir(out)
     loaded = load_scenario(scenario)
     vf, _ = resolve_value(loaded, value, cache, log=typer.echo)
     x0 = (loaded.check_state(_parse_state(start, loaded.system.state_dim)) if start
@@ -157,12 +149,17 @@ def study(
     from svmpc.studies.dubins_report import table_rows, write_results
     from svmpc.studies.scenario_study import ScenarioSource, StudyConfig, run_study, study_methods
 
+    from svmpc.cli.option_values import parse_horizons
+    from svmpc.cli.output_paths import check_output_dir
+    from svmpc.config.limits import check_seed, check_trials, resolve_workers
+
+    chosen = parse_horizons(horizons)
+    check_trials(trials)
+    check_seed(seed)
+    check_output_dir(out)
     loaded = load_scenario(scenario)
-    cores = os.cpu_count() or 1
-    config = StudyConfig(trials=trials, horizons=_parse_horizons(horizons), seed=seed,
-                         workers=min(workers or cores, cores))
-    if workers > cores:
-        typer.echo(f"note: --workers {workers} capped at the {cores} cores")
+    config = StudyConfig(trials=trials, horizons=chosen, seed=seed,
+                         workers=resolve_workers(workers, 2 * len(chosen) * trials, typer.echo))
     typer.echo(f"scenario '{loaded.name}' ({loaded.source}): {config.trials} trials x "
                f"{2 * len(config.horizons)} methods, seed {config.seed}, {config.workers} workers")
     _, value_path = resolve_value(loaded, value, cache, log=typer.echo)
@@ -212,8 +209,12 @@ def bench_soundness(
 
     if not 1 <= samples <= 1_000_000:
         raise ConfigError(f"--samples must be in [1, 1000000], got {samples}")
+    from svmpc.config.limits import check_run_length, check_seed
+
     if not (math.isfinite(duration) and math.isfinite(time_step) and 0 < time_step <= duration <= 3600):
         raise ConfigError("--duration and --time-step must satisfy 0 < time-step <= duration <= 3600 s")
+    check_run_length(duration, time_step, "--duration/--time-step")
+    check_seed(seed)
     try:
         deltas = [float(part) for part in levels.split(",")]
     except ValueError:

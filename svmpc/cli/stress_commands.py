@@ -29,8 +29,7 @@ def stress_scenario(
     """The adversarial task suite of any scenario file ('svmpc stress --scenario F'), or 'svmpc stress dubins'."""
     if context.invoked_subcommand is not None:
         return
-    import os
-
+    from svmpc.config.limits import resolve_workers
     from svmpc.errors import ConfigError
     from svmpc.progress_report import ProgressReport
     from svmpc.safety.scenario_value import resolve_value
@@ -40,9 +39,10 @@ def stress_scenario(
 
     if scenario is None:
         raise ConfigError("give --scenario FILE, or a subcommand (svmpc stress --help)")
+    _check_options(trials, horizon, seed, out)
     loaded = load_scenario(scenario)
-    cores = os.cpu_count() or 1
-    config = StressConfig(trials=trials, horizon=horizon, seed=seed, workers=min(workers or cores, cores))
+    config = StressConfig(trials=trials, horizon=horizon, seed=seed,
+                          workers=resolve_workers(workers, 2 * trials, typer.echo))
     typer.echo(f"scenario '{loaded.name}' ({loaded.source}); {trials} adversarial trials x 2 methods, "
                f"horizon {horizon}, seed {seed}, {config.workers} workers")
     vf, value_path = resolve_value(loaded, value, cache, log=typer.echo)
@@ -72,10 +72,14 @@ def stress_dubins(
     from svmpc.safety.dubins_value import resolve_dubins_value
     from svmpc.studies.dubins_stress import StressConfig, run_dubins_stress
 
+    from svmpc.config.limits import resolve_workers
+
+    _check_options(trials, horizon, seed, out)
     loaded = load_dubins_scenario(scenario)
-    config = StressConfig(trials=trials, horizon=horizon, seed=seed, workers=workers)
+    config = StressConfig(trials=trials, horizon=horizon, seed=seed,
+                          workers=resolve_workers(workers, 2 * trials, typer.echo))
     typer.echo(f"scenario '{loaded.name}' ({loaded.source}); {trials} adversarial trials x 2 methods, "
-               f"horizon {horizon}, seed {seed}, {workers} workers")
+               f"horizon {horizon}, seed {seed}, {config.workers} workers")
     vf, value_path = resolve_dubins_value(loaded, value, cache, log=typer.echo)
     with ProgressReport("rollouts", 2 * trials, log=typer.echo) as bar:
         results, outcomes = run_dubins_stress(
@@ -84,6 +88,17 @@ def stress_dubins(
     from svmpc.studies.dubins_methods import generic_scenario
 
     _write_outputs(generic_scenario(loaded), results, outcomes, out)
+
+
+def _check_options(trials: int, horizon: int, seed: int, out: Path) -> None:
+    """The limits policy on a stress suite's options, before anything runs."""
+    from svmpc.cli.output_paths import check_output_dir
+    from svmpc.config.limits import check_horizon, check_seed, check_trials
+
+    check_trials(trials)
+    check_horizon(horizon)
+    check_seed(seed)
+    check_output_dir(out)
 
 
 def _write_outputs(scenario, results, outcomes, out: Path) -> None:

@@ -28,10 +28,14 @@ def _levels(text: str) -> tuple[float, ...]:
 
 def _certify(vf, value_path: Path, failure_margin, box, horizon: float, time_step: float, eps: float,
              beta: float, seed: int, levels: str) -> None:
+    from svmpc.cli.output_paths import check_output_file
+    from svmpc.config.limits import check_seed
     from svmpc.safety.grid_certificate import CERTIFICATE_KEY, certify_level
     from svmpc.safety.scenario_approach import required_samples
     from svmpc.safety.value_artifact import save_value_function
 
+    check_seed(seed)
+    check_output_file(value_path, "--value")  # the certificate is written into it at the end
     typer.echo(f"N = {required_samples(eps, beta)} states per level (eps {eps:g}, beta {beta:g}), safe policy on "
                f"the plant for {horizon:g} s, seed {seed}")
     certificate = certify_level(vf, failure_margin, box, horizon, time_step, eps=eps, beta=beta, seed=seed,

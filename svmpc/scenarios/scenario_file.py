@@ -44,6 +44,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Mapping
 
+from svmpc.config.input_files import check_path_argument
 from svmpc.config.scenario_tables import parse_landmarks, parse_mpc, parse_task, parse_value_grid
 from svmpc.config.toml_fields import read_float, read_name, read_toml, reject_unknown_keys, shipped_scenario_path, sub_table
 from svmpc.errors import ConfigError
@@ -56,7 +57,7 @@ TOP_LEVEL_KEYS = {"name", "system", "arena", "obstacles", "task", "value_grid", 
 
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario file (ConfigError with the field's location on any problem)."""
-    path = Path(path)
+    path = check_path_argument(path, "scenario file", ConfigError)
     return parse_scenario(read_toml(path), source=str(path))
 
 

@@ -16,6 +16,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from svmpc.config.limits import check_trials
 from svmpc.config.dubins_scenario import DubinsScenario
 from svmpc.errors import ConfigError
 from svmpc.safety.grid_value_function import GridValueFunction
@@ -36,8 +37,7 @@ class DubinsStudyConfig:
     workers: int = 2
 
     def __post_init__(self) -> None:
-        if self.trials < 1:
-            raise ConfigError(f"--trials must be >= 1, got {self.trials}")
+        check_trials(self.trials)
         if not self.horizons or min(self.horizons) < 2:
             raise ConfigError(f"--horizons must be integers >= 2, got {self.horizons}")
         if self.workers < 1:

@@ -18,6 +18,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from svmpc.config.limits import MAX_TRIALS
 from svmpc.config.dubins_scenario import DubinsScenario
 from svmpc.control import GoalDistanceCost, MpcController, MpcSettings
 from svmpc.control.system_problem import SystemProblemBuilder
@@ -33,7 +34,6 @@ from svmpc.simulation.closed_loop import run_closed_loop
 from svmpc.simulation.metrics import higher_cost_share, percentiles_ms, success_rate
 from svmpc.simulation.system_plant import scenario_plant
 
-MAX_TRIALS = 100_000
 
 
 @dataclass(frozen=True)

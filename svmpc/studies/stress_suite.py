@@ -36,6 +36,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from svmpc.config.limits import check_trials
 from svmpc.control.step_record import ControlSource
 from svmpc.errors import ConfigError
 from svmpc.geometry import Disc
@@ -75,8 +76,7 @@ class StressConfig:
     steps: int | None = None  # default: the scenario's task horizon
 
     def __post_init__(self) -> None:
-        if self.trials < 1:
-            raise ConfigError(f"--trials must be >= 1, got {self.trials}")
+        check_trials(self.trials)
         if self.horizon < 2:
             raise ConfigError(f"--horizon must be >= 2, got {self.horizon}")
         if self.workers < 1:

@@ -1,0 +1,21 @@
+"""Command-line values shared by every command: horizons lists, checked against the limits policy."""
+
+from __future__ import annotations
+
+from svmpc.config.limits import MAX_HORIZON, MIN_HORIZON, check_horizon
+from svmpc.errors import ConfigError
+
+
+def parse_horizons(text: str, option: str = "--horizons") -> tuple[int, ...]:
+    """Comma-separated, distinct horizons in [MIN_HORIZON, MAX_HORIZON]; empty items are refused."""
+    parts = [part.strip() for part in str(text).split(",")]
+    if any(not part for part in parts):
+        raise ConfigError(f"{option}: empty item in {text!r:.80}; expected integers separated by single commas")
+    horizons = []
+    for part in parts:
+        if not part.isdigit() or len(part) > len(str(MAX_HORIZON)):
+            raise ConfigError(f"{option}: {part!r:.40} is not an integer in [{MIN_HORIZON}, {MAX_HORIZON}]")
+        horizons.append(check_horizon(int(part), option))
+    if len(set(horizons)) != len(horizons):
+        raise ConfigError(f"{option}: duplicate horizon in {text!r:.80}; give each horizon once")
+    return tuple(horizons)

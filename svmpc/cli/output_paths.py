@@ -1,0 +1,47 @@
+"""Output paths checked before any computation: a run must not fail at its end for want of a place to write."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+from svmpc.errors import ConfigError
+
+
+def _nearest_existing(path: Path) -> Path:
+    for candidate in (path, *path.parents):
+        if os.path.lexists(candidate):
+            return candidate
+    return Path(".")
+
+
+def _check_writable_folder(folder: Path, option: str, target: Path) -> None:
+    """``folder`` (existing) must be a directory in which a file can be created (probed)."""
+    if not folder.is_dir():
+        raise ConfigError(f"{option} {target}: {folder} is a file, not a directory")
+    try:
+        descriptor, probe = tempfile.mkstemp(prefix=".svmpc-write-probe-", dir=folder)
+    except OSError as exc:
+        raise ConfigError(f"{option} {target}: cannot write in {folder} ({exc.strerror or type(exc).__name__})") \
+            from None
+    os.close(descriptor)
+    os.unlink(probe)
+
+
+def check_output_file(path: Path, option: str = "--out") -> Path:
+    """A file path that can be written: not a directory, under directories (existing or creatable) we may write."""
+    path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f"{option} {path}: is a directory; give a file path (e.g. {path / 'value.npz'})")
+    _check_writable_folder(_nearest_existing(path.parent), option, path)
+    return path
+
+
+def check_output_dir(path: Path, option: str = "--out") -> Path:
+    """A directory path that exists and is writable, or can be created."""
+    path = Path(path)
+    if os.path.lexists(path) and not path.is_dir():
+        raise ConfigError(f"{option} {path}: exists and is not a directory")
+    _check_writable_folder(_nearest_existing(path), option, path)
+    return path
