@@ -8,6 +8,7 @@ goes through here.
 
 from __future__ import annotations
 
+import glob
 import os
 import tempfile
 from pathlib import Path
@@ -42,7 +43,7 @@ def write_atomically(path: Path, write: Callable[[str], None], suffix: str = ".t
 def sweep_stale_temporaries(path: Path) -> list[Path]:
     """Remove temporaries of ``path`` whose writing process no longer exists; return them."""
     removed = []
-    for candidate in Path(path).parent.glob(f".{glob_escape(Path(path).name)}{TEMPORARY_MARK}*.tmp"):
+    for candidate in Path(path).parent.glob(f".{glob.escape(Path(path).name)}{TEMPORARY_MARK}*.tmp"):
         pid_text = candidate.name[len(Path(path).name) + 1 + len(TEMPORARY_MARK):].split("-", 1)[0]
         if pid_text.isdigit() and not _process_exists(int(pid_text)):
             try:
@@ -51,13 +52,6 @@ def sweep_stale_temporaries(path: Path) -> list[Path]:
             except OSError:
                 pass
     return removed
-
-
-def glob_escape(name: str) -> str:  # noqa: D103
-    """``name`` with glob metacharacters taken literally."""
-    import glob
-
-    return glob.escape(name)
 
 
 def _process_exists(pid: int) -> bool:
