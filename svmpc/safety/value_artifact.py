@@ -177,9 +177,11 @@ def _check_metadata_fields(path: Path, metadata: dict[str, Any]) -> None:
     if "kind" in system and not isinstance(system["kind"], str):
         raise ArtifactError(f"{path}: metadata system 'kind' must be a string")
     params = system.get("params", {})
-    if not isinstance(params, dict) or (system.get("kind") != "user" and not all(
-            _is_number(v) and np.isfinite(v) for v in params.values())):
+    if not isinstance(params, dict):
         raise ArtifactError(f"{path}: metadata system 'params' must be a table of finite numbers")
+    for key, value in params.items():
+        if system.get("kind") != "user" and not (_is_number(value) and np.isfinite(value)):
+            raise ArtifactError(f"{path}: metadata system parameter {key} = {value!r:.40} is not a finite number")
     convergence = metadata.get("convergence", {})
     if "converged" in convergence and not isinstance(convergence["converged"], bool):
         raise ArtifactError(f"{path}: metadata convergence 'converged' must be true or false")
