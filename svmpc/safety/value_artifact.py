@@ -33,7 +33,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from svmpc.atomic_files import write_atomically
-from svmpc.config.input_files import check_path_argument
+from svmpc.config.input_files import check_path_argument, parse_json_text
 from svmpc.config.limits import MAX_ARTIFACT_BYTES
 from svmpc.errors import ArtifactError
 from svmpc.safety.grid_spec import GridSpec
@@ -138,10 +138,7 @@ def _check_archive(path: Path) -> None:
 def _read_metadata(path: Path, raw: np.ndarray) -> dict[str, Any]:
     if raw.shape != () or raw.dtype.kind != "U":
         raise ArtifactError(f"{path}: metadata must be one JSON string")
-    try:
-        metadata = json.loads(str(raw))
-    except json.JSONDecodeError as exc:
-        raise ArtifactError(f"{path}: metadata is not valid JSON ({exc})") from None
+    metadata = parse_json_text(str(raw), f"{path}: metadata", ArtifactError)  # "... is not valid JSON (...)"
     if not isinstance(metadata, dict):
         raise ArtifactError(f"{path}: metadata must be a JSON object")
     if metadata.get("format") != FORMAT:
