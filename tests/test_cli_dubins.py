@@ -59,7 +59,7 @@ def test_value_then_study_smoke_run(tmp_path, tiny_scenario):
     "args, message",
     [
         (["dubins", "--scenario", "/no/such/file.toml"], "scenario file not found"),
-        (["dubins", "--trials", "0"], "--trials must be >= 1"),
+        (["dubins", "--trials", "0"], "--trials must be an integer in [1,"),
         (["dubins", "--horizons", "ten"], "--horizons"),
     ],
 )

@@ -68,7 +68,7 @@ def test_value_run_study(tmp_path, tiny):
     ({"radius = 0.9": "radius = -0.9"}, "radius"),
     ({'kind = "dubins4d"': 'kind = "hovercraft"'}, "unknown system"),
     ({"shape = [17, 17, 12, 6]": "shape = [17, 17, 12]"}, "value_grid.shape"),
-    ({"shape = [17, 17, 12, 6]": "shape = [900, 900, 900, 900]"}, "GiB"),
+    ({"shape = [17, 17, 12, 6]": "shape = [900, 900, 900, 900]"}, "use fewer nodes"),  # refused at parse time (node cap)
     ({"max_speed = 2.0": "max_speed = -2.0"}, "max_speed"),
     ({"goal = [4.0, 0.0]": "goal = [40.0, 0.0]"}, "goal"),
     ({"[arena]": "[arena]\nz_min = 0.0"}, "z_min"),

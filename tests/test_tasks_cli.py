@@ -24,7 +24,7 @@ def _svmpc(*args: str, cwd: Path) -> subprocess.CompletedProcess:
     (["dubins", "--task", "bad.json"], "bad.json: unknown field(s) speed"),
     (["dubins", "--task", "bad.json", "--command", "go to the dock"], "either --task or --command"),
     (["dubins", "--command", "go to the dock", "--start", "1,2,3"], "--start: expected 4 finite numbers"),
-    (["stress", "dubins", "--trials", "0"], "--trials must be >= 1"),
+    (["stress", "dubins", "--trials", "0"], "--trials must be an integer in [1,"),
 ])
 def test_task_command_errors(tmp_path, args, message):
     (tmp_path / "bad.json").write_text('{"goal": "dock", "speed": 9}')

@@ -18,8 +18,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from svmpc.config.limits import MAX_TRIALS
 from svmpc.config.dubins_scenario import DubinsScenario
+from svmpc.config.limits import MAX_TRIALS
 from svmpc.control import GoalDistanceCost, MpcController, MpcSettings
 from svmpc.control.system_problem import SystemProblemBuilder
 from svmpc.errors import ConfigError
