@@ -18,6 +18,7 @@ from typing import Any, Callable
 import numpy as np
 
 from svmpc.config.dubins_scenario import DubinsScenario
+from svmpc.config.limits import MAX_TRIALS
 from svmpc.control import GoalDistanceCost, MpcController, MpcSettings
 from svmpc.control.system_problem import SystemProblemBuilder
 from svmpc.errors import ConfigError
@@ -32,7 +33,6 @@ from svmpc.simulation.metrics import higher_cost_share, percentiles_ms, success_
 from svmpc.simulation.system_plant import scenario_plant
 from svmpc.studies.job_pool import run_jobs
 
-MAX_TRIALS = 100_000
 
 
 @dataclass(frozen=True)
