@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import typer
@@ -49,14 +48,19 @@ def robustness(
     from svmpc.studies.robustness_study import RobustnessConfig, robustness_table_markdown, run_robustness_study
     from svmpc.studies.scenario_study import ScenarioSource
 
+    from svmpc.cli.output_paths import check_output_dir
+    from svmpc.config.limits import check_horizon, check_seed, check_trials, resolve_workers
+
+    chosen = _parse_scales(scales)
+    check_trials(trials)
+    check_seed(seed)
+    check_horizon(horizon)
+    check_output_dir(out)
     loaded = load_scenario(scenario)
     if not loaded.robust:
         raise ConfigError(f"{scenario}: no [disturbance] table (or every bound is 0): nothing to be robust to")
-    cores = os.cpu_count() or 1
-    if workers > cores:
-        typer.echo(f"note: --workers {workers} capped at the {cores} cores")
-    config = RobustnessConfig(trials=trials, horizon=horizon, scales=_parse_scales(scales), mode=mode,
-                              seed=seed, workers=min(workers or cores, cores))
+    config = RobustnessConfig(trials=trials, horizon=horizon, scales=chosen, mode=mode, seed=seed,
+                              workers=resolve_workers(workers, 3 * len(chosen) * trials, typer.echo))
     typer.echo(f"scenario '{loaded.name}': disturbance {loaded.disturbance_description()}, {config.mode}, scales "
                f"{list(config.scales)}, {config.trials} trials x 3 controllers per scale, seed {config.seed}")
     _, robust_path = resolve_value(loaded, None, cache, log=lambda line: typer.echo(f"robust {line}"))
