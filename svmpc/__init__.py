@@ -35,6 +35,8 @@ _EXPORTS = {
     "SaturatedAxis": "svmpc.systems.control_affine",
     "builtin_system": "svmpc.systems.builtin_systems",
     "BUILTIN_SYSTEMS": "svmpc.systems.builtin_systems",
+    "RateDisturbance": "svmpc.systems.rate_disturbance",
+    "disturbance_from_bounds": "svmpc.systems.rate_disturbance",
     # geometry
     "Arena": "svmpc.geometry", "Disc": "svmpc.geometry", "Box": "svmpc.geometry",
     "ConvexPolygon": "svmpc.geometry", "HalfPlane": "svmpc.geometry",
@@ -56,6 +58,9 @@ _EXPORTS = {
     "run_study": "svmpc.studies.scenario_study", "StudyConfig": "svmpc.studies.scenario_study",
     "ScenarioSource": "svmpc.studies.scenario_study", "draw_initial_states": "svmpc.studies.scenario_study",
     "check_safe_policy": "svmpc.simulation.safe_policy_rollouts",
+    "DisturbanceDraw": "svmpc.simulation.disturbance_models",
+    "run_robustness_study": "svmpc.studies.robustness_study",
+    "RobustnessConfig": "svmpc.studies.robustness_study",
     # figures
     "single_rollout_figure": "svmpc.plots.scenario_figures", "rollouts_figure": "svmpc.plots.scenario_figures",
 }
