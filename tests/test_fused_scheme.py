@@ -1,4 +1,4 @@
-"""The fused first-order scheme against hj_reachability's own step, and the robust value's properties."""
+"""The fused schemes against hj_reachability's own step, the level-set stopping rule, robust values."""
 
 from __future__ import annotations
 
@@ -31,8 +31,8 @@ def _coarse(name: str):
     return scenario, spec, margin
 
 
-def _solve(scenario, spec, margin, kernel, disturbance=None):
-    settings = ConvergenceSettings(max_time=scenario.value_grid.max_time, kernel=kernel)
+def _solve(scenario, spec, margin, kernel, disturbance=None, accuracy="low"):
+    settings = ConvergenceSettings(accuracy=accuracy, max_time=scenario.value_grid.max_time, kernel=kernel)
     return solve_converged_avoid(scenario.system, spec, margin, settings, progress=False, disturbance=disturbance)
 
 
@@ -49,6 +49,31 @@ def test_fused_kernel_equals_hj_reachability(name, disturbed):
     assert fused_report.solver_steps == reference_report.solver_steps
     assert np.max(np.abs(fused - reference)) < 1e-5  # float32 rounding of a different summation order
     assert fused_report.safe_fraction == pytest.approx(reference_report.safe_fraction, abs=1e-4)
+
+
+@pytest.mark.parametrize("accuracy, tolerance", [("medium", 2e-2), ("high", 1e-5), ("very_high", 1e-5)])
+def test_higher_order_schemes_equal_hj_reachability(accuracy, tolerance):
+    # ENO2 picks its stencil by comparing |second differences|; at exact ties (common where V is
+    # piecewise linear) the float32 rounding of another summation order picks the other stencil, a
+    # difference of O(dx |V''|) there (measured up to 6e-3 on these 13-node grids). The smooth
+    # WENO weights and the first-order scheme agree to rounding.
+    scenario, spec, margin = _coarse("dubins4d")
+    disturbance = RateDisturbance((3,), (0.2,), 4)
+    fused, fused_report = _solve(scenario, spec, margin, "fused", disturbance, accuracy)
+    reference, reference_report = _solve(scenario, spec, margin, "hj_reachability", disturbance, accuracy)
+    assert fused_report.solver_steps == reference_report.solver_steps
+    assert np.max(np.abs(fused - reference)) < tolerance
+
+
+def test_level_set_rule_stops_when_no_watched_level_moves():
+    scenario, spec, margin = _coarse("dubins4d")
+    settings = ConvergenceSettings(accuracy="medium", max_time=6.0, stop_rule="level_sets", stable_chunks=3,
+                                   tolerance=1e-9)
+    values, report = solve_converged_avoid(scenario.system, spec, margin, settings, progress=False)
+    assert report.converged and report.stop_rule == "level_sets" and report.level_crossings == 0
+    assert report.simulated_time < 6.0 and "level_sets" in report.summary()
+    with pytest.raises(ValueError, match="stop_rule"):
+        ConvergenceSettings(stop_rule="patience")
 
 
 def test_robust_value_is_below_nominal_and_shrinks_with_the_bound():
