@@ -171,6 +171,26 @@ class DubinsActionModel(crocoddyl.ActionModelAbstract):
         lxx[1, 1] += weight * (1.0 / s - ey * ey / s3)
         lxx[2, 2] += weight * max(-(c * ex + sn * ey), 0.0)
 
+    @staticmethod
+    def _add_stop_derivatives(data: DubinsActionData, task, ex: float, ey: float, v: float) -> None:
+        """Gradient and Gauss-Newton Hessian of (sqrt(w_s) h(d) v)^2 (see GoalDistanceCost)."""
+        w, h = task.stop_weight, task.stop_factor(ex, ey)
+        scale = -h / (2.0 * task.stop_radius * task.stop_radius)
+        hx, hy = scale * ex, scale * ey
+        lx, lxx = data.lx, data.lxx
+        lx[0] += 2.0 * w * h * v * v * hx
+        lx[1] += 2.0 * w * h * v * v * hy
+        lx[3] += 2.0 * w * h * h * v
+        lxx[0, 0] += 2.0 * w * v * v * hx * hx
+        lxx[0, 1] += 2.0 * w * v * v * hx * hy
+        lxx[1, 0] += 2.0 * w * v * v * hx * hy
+        lxx[1, 1] += 2.0 * w * v * v * hy * hy
+        lxx[3, 3] += 2.0 * w * h * h
+        lxx[0, 3] += 2.0 * w * h * v * hx
+        lxx[3, 0] += 2.0 * w * h * v * hx
+        lxx[1, 3] += 2.0 * w * h * v * hy
+        lxx[3, 1] += 2.0 * w * h * v * hy
+
     # -- crocoddyl interface -------------------------------------------------------------
     def calc(self, data: DubinsActionData, x: np.ndarray, u: np.ndarray | None = None) -> None:
         px, py, th, v = x[0], x[1], x[2], x[3]
@@ -181,6 +201,9 @@ class DubinsActionModel(crocoddyl.ActionModelAbstract):
         heading = 0.0
         if task.heading_weight > 0.0:
             heading = task.heading_weight * (smooth + eps + math.cos(th) * ex + math.sin(th) * ey)
+        if task.stop_weight > 0.0:
+            h = task.stop_factor(ex, ey)
+            heading += task.stop_weight * h * h * v * v  # arrive at rest (GoalDistanceCost)
         g = data.gv
         if self.terminal or u is None:
             data.cost = task.terminal_weight * smooth + heading
@@ -230,8 +253,12 @@ class DubinsActionModel(crocoddyl.ActionModelAbstract):
         lxx[1, 1] = inv - ey * ey * inv3
         lx[2] = 0.0
         lxx[2, 2] = 0.0
+        lx[3] = 0.0
+        lxx[3, 3] = lxx[0, 3] = lxx[3, 0] = lxx[1, 3] = lxx[3, 1] = 0.0
         if task.heading_weight > 0.0:
             self._add_heading_derivatives(data, ex, ey, th, s, task.heading_weight)
+        if task.stop_weight > 0.0:
+            self._add_stop_derivatives(data, task, ex, ey, v)
         if running:
             dt = self.dt
             c, sn = math.cos(th), math.sin(th)

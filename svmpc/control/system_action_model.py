@@ -100,6 +100,7 @@ class SystemActionModel(crocoddyl.ActionModelAbstract):
         self.scaling = scaling
         a0, a1 = system.position_axes
         self.axes = (a0, a1, system.heading_axis)
+        self.velocity_axes = tuple(getattr(system, "velocity_axes", ()))
         names: list[str] = []
         scales: list[float] = []
         lower: list[float] = []
@@ -172,6 +173,9 @@ class SystemActionModel(crocoddyl.ActionModelAbstract):
         if ah is not None and task.heading_weight > 0.0:
             th = xl[ah]
             cost += task.heading_weight * (smooth + eps + math.cos(th) * ex + math.sin(th) * ey)
+        if self.velocity_axes and task.stop_weight > 0.0:
+            h = task.stop_factor(ex, ey)
+            cost += task.stop_weight * h * h * sum(xl[a] * xl[a] for a in self.velocity_axes)
         return cost
 
     def _goal_derivatives(self, data: SystemActionData, xl: list[float], running: bool) -> None:
@@ -204,6 +208,32 @@ class SystemActionModel(crocoddyl.ActionModelAbstract):
             lxx[a1, a0] += wh * (-ex * ey / s3)
             lxx[a1, a1] += wh * (1.0 / s - ey * ey / s3)
             lxx[ah, ah] += wh * max(-(c * ex + sn * ey), 0.0)
+        if self.velocity_axes and task.stop_weight > 0.0:
+            self._add_stop_derivatives(data, xl, ex, ey)
+
+    def _add_stop_derivatives(self, data: SystemActionData, xl: list[float], ex: float, ey: float) -> None:
+        """Exact gradient and Gauss-Newton Hessian of sum_i rho_i^2, rho_i = sqrt(w_s) h(d) v_i."""
+        task = self.task
+        a0, a1, _ = self.axes
+        w, h = task.stop_weight, task.stop_factor(ex, ey)
+        scale = -h / (2.0 * task.stop_radius * task.stop_radius)
+        hx, hy = scale * ex, scale * ey  # dh/dp
+        lx, lxx = data.lx, data.lxx
+        square = sum(xl[a] * xl[a] for a in self.velocity_axes)
+        lx[a0] += 2.0 * w * h * square * hx
+        lx[a1] += 2.0 * w * h * square * hy
+        lxx[a0, a0] += 2.0 * w * square * hx * hx
+        lxx[a0, a1] += 2.0 * w * square * hx * hy
+        lxx[a1, a0] += 2.0 * w * square * hx * hy
+        lxx[a1, a1] += 2.0 * w * square * hy * hy
+        for a in self.velocity_axes:
+            v = xl[a]
+            lx[a] += 2.0 * w * h * h * v
+            lxx[a, a] += 2.0 * w * h * h
+            lxx[a, a0] += 2.0 * w * h * v * hx
+            lxx[a0, a] += 2.0 * w * h * v * hx
+            lxx[a, a1] += 2.0 * w * h * v * hy
+            lxx[a1, a] += 2.0 * w * h * v * hy
 
     def _state_rows(self, data: SystemActionData, x: np.ndarray, xl: list[float]) -> None:
         g = data.gv

@@ -38,6 +38,14 @@ class GoalDistanceCost:
     does not move it within the horizon, so the plan parks); this term gives
     the turn a gradient.  Its Hessian is passed as a positive semi-definite
     approximation (the theta-theta curvature clipped at 0), as SQP needs.
+
+    ``stop_weight`` w_s (default 0) asks to arrive at rest: every node, the
+    last included, adds w_s exp(-d^2 / (2 R^2)) |v|^2 with R = ``stop_radius``
+    and v the system's velocity axes.  Near the goal it drives the speed to
+    zero; a few R away it vanishes (exp(-4.5) = 1 % at 3 R), so it does not
+    fight the distance term on the way.  It is passed to the QP in
+    Gauss-Newton form: as the square of sqrt(w_s) exp(-d^2 / (4 R^2)) v, whose
+    Hessian approximation is positive semi-definite.
     """
 
     goal: tuple[float, float]
@@ -46,6 +54,8 @@ class GoalDistanceCost:
     terminal_weight: float = 10.0
     control_weight: float = 0.1
     heading_weight: float = 0.0
+    stop_weight: float = 0.0
+    stop_radius: float = 1.0
 
     def __post_init__(self) -> None:
         if len(self.goal) != 2 or not all(math.isfinite(g) for g in self.goal):
@@ -56,3 +66,11 @@ class GoalDistanceCost:
             raise ConfigError(f"GoalDistanceCost.control_weight must be > 0, got {self.control_weight}")
         if self.distance_weight < 0.0 or self.terminal_weight < 0.0 or self.heading_weight < 0.0:
             raise ConfigError("GoalDistanceCost: distance, terminal and heading weights must be >= 0")
+        if not (self.stop_weight >= 0.0 and math.isfinite(self.stop_weight)):
+            raise ConfigError(f"GoalDistanceCost.stop_weight must be finite and >= 0, got {self.stop_weight}")
+        if not (self.stop_radius > 0.0 and math.isfinite(self.stop_radius)):
+            raise ConfigError(f"GoalDistanceCost.stop_radius must be finite and > 0, got {self.stop_radius}")
+
+    def stop_factor(self, ex: float, ey: float) -> float:
+        """exp(-d^2 / (4 R^2)) at the offset (ex, ey) from the goal: the square root of the stop term's profile."""
+        return math.exp(-(ex * ex + ey * ey) / (4.0 * self.stop_radius * self.stop_radius))

@@ -42,7 +42,7 @@ def dubins4d(max_turn_rate: float = 2.5, max_acceleration: float = 3.0, min_spee
         "dubins4d", (*_PLANE, _HEADING, StateAxis("v", min_speed, max_speed)),
         ("turn_rate", "acceleration"), (-max_turn_rate, -max_acceleration), (max_turn_rate, max_acceleration),
         drift, lambda x: jnp.array([[0.0, 0.0], [0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]),
-        saturated_axes=(SaturatedAxis(3, 1, min_speed, max_speed),), heading_axis=2,
+        saturated_axes=(SaturatedAxis(3, 1, min_speed, max_speed),), heading_axis=2, velocity_axes=(3,),
         parameters=dict(max_turn_rate=max_turn_rate, max_acceleration=max_acceleration,
                         min_speed=min_speed, max_speed=max_speed),
     )
@@ -74,7 +74,7 @@ def double_integrator2d(max_acceleration: float = 2.0, max_speed: float = 2.0) -
         ("ax", "ay"), (-max_acceleration, -max_acceleration), (max_acceleration, max_acceleration),
         drift, lambda x: jnp.array([[0.0, 0.0], [0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]),
         saturated_axes=(SaturatedAxis(2, 0, -max_speed, max_speed), SaturatedAxis(3, 1, -max_speed, max_speed)),
-        parameters=dict(max_acceleration=max_acceleration, max_speed=max_speed),
+        velocity_axes=(2, 3), parameters=dict(max_acceleration=max_acceleration, max_speed=max_speed),
     )
 
 
@@ -103,7 +103,7 @@ def kinematic_bicycle4d(wheelbase: float = 0.5, max_steering_angle: float = 0.5,
         "kinematic_bicycle4d", (*_PLANE, _HEADING, StateAxis("v", min_speed, max_speed)),
         ("tan_steering", "acceleration"), (-tan_max, -max_acceleration), (tan_max, max_acceleration),
         drift, control_matrix, saturated_axes=(SaturatedAxis(3, 1, min_speed, max_speed),), heading_axis=2,
-        parameters=dict(wheelbase=wheelbase, max_steering_angle=max_steering_angle,
+        velocity_axes=(3,), parameters=dict(wheelbase=wheelbase, max_steering_angle=max_steering_angle,
                         max_acceleration=max_acceleration, min_speed=min_speed, max_speed=max_speed),
     )
 

@@ -85,10 +85,14 @@ class JaxControlAffineSystem(ControlAffineSystem):
         position_axes: tuple[int, int] | None = (0, 1),
         heading_axis: int | None = None,
         parameters: Mapping[str, float] | None = None,
+        velocity_axes: Sequence[int] = (),
     ):
         """``position_axes``: the state coordinates of the robot's position in the plane (failure
         geometry and goal costs use them); ``heading_axis``: the angle a heading cost may use;
-        ``parameters``: the numbers the system was built from (recorded in artifacts)."""
+        ``parameters``: the numbers the system was built from (recorded in artifacts);
+        ``velocity_axes``: the state coordinates whose squares sum to the robot's squared speed
+        (a task's stop-at-goal cost and its arrival check use them; () for a robot that cannot
+        stop).  They change no dynamics, so they are not part of :meth:`describe`."""
         if not isinstance(name, str) or not name:
             raise ConfigError("a system needs a non-empty name")
         self.name = name
@@ -123,6 +127,11 @@ class JaxControlAffineSystem(ControlAffineSystem):
         if heading_axis is not None and heading_axis not in self.periodic_axes:
             raise ConfigError(f"system '{name}': heading_axis must be a periodic state axis, got {heading_axis}")
         self.heading_axis = heading_axis
+        self.velocity_axes = tuple(int(a) for a in velocity_axes)
+        if len(set(self.velocity_axes)) != len(self.velocity_axes) or not all(
+                0 <= a < self.state_dim and a not in (position_axes or ()) for a in self.velocity_axes):
+            raise ConfigError(f"system '{name}': velocity_axes must name distinct non-position state axes, "
+                              f"got {tuple(velocity_axes)}")
         self.parameters = dict(parameters or {})
         import jax.numpy as jnp
 
@@ -136,6 +145,10 @@ class JaxControlAffineSystem(ControlAffineSystem):
     @property
     def state_names(self) -> tuple[str, ...]:
         return tuple(a.name for a in self.state_axes)
+
+    def speed(self, state: Sequence[float]) -> float:
+        """The robot's speed at ``state`` (the norm of its velocity axes; 0 when it has none)."""
+        return math.sqrt(sum(float(state[a]) ** 2 for a in self.velocity_axes))
 
     @property
     def state_lower(self) -> np.ndarray:

@@ -1,0 +1,82 @@
+"""The goal cost's stop-at-goal term: exact gradient, PSD Hessian, and its profile (near vs far)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from svmpc.config import load_dubins_scenario
+from svmpc.config.scenario_tables import TaskConfig, ValueGridConfig
+from svmpc.control import DubinsProblemBuilder, GoalDistanceCost
+from svmpc.control.system_problem import SystemProblemBuilder
+from svmpc.errors import ConfigError
+from svmpc.geometry import Arena, Disc, PlanarFailureGeometry
+from svmpc.scenarios import Scenario
+from svmpc.systems.builtin_systems import builtin_system
+
+GOAL = (1.0, 0.5)
+STEP = 1e-6
+
+
+def _scenario(name: str) -> Scenario:
+    system = builtin_system(name)
+    failure = PlanarFailureGeometry((0, 1), Arena(-4.0, 4.0, -4.0, 4.0), (Disc((-2.0, -2.0), 0.5),))
+    grid = ValueGridConfig((9,) * system.state_dim, 0.5, "low", 1e-3, 0.5, 0.1)
+    return Scenario(f"stop-{name}", system, failure, TaskConfig(GOAL, 1.0, 0.01), grid)
+
+
+def _cost_and_derivatives(model, x, u):
+    data = model.createData()
+    model.calc(data, x, u)
+    model.calcDiff(data, x, u)
+    n = model.state.nx
+    return float(data.cost), np.array(data.Lx, dtype=float).reshape(n), np.array(data.Lxx, dtype=float).reshape(n, n)
+
+
+def _models(name: str, task: GoalDistanceCost):
+    if name == "hand-written":
+        builder = DubinsProblemBuilder.from_scenario(load_dubins_scenario(None))
+    else:
+        builder = SystemProblemBuilder(_scenario(name))
+    nodes = builder.build(task, 4, 0.02, None)
+    return nodes.running[1], nodes.terminal
+
+
+@pytest.mark.parametrize("name", ["dubins4d", "double_integrator2d", "hand-written"])
+def test_stop_term_gradient_is_exact_and_hessian_psd(name):
+    plain = GoalDistanceCost(goal=GOAL, heading_weight=1.0)
+    stop = GoalDistanceCost(goal=GOAL, heading_weight=1.0, stop_weight=20.0, stop_radius=0.8)
+    rng = np.random.default_rng(3)
+    for terminal, model_plain, model_stop in zip((False, True), _models(name, plain), _models(name, stop)):
+        for _ in range(4):
+            x = np.array([rng.uniform(0.0, 2.0), rng.uniform(-0.5, 1.5), rng.uniform(-3, 3), rng.uniform(0.3, 1.5)])
+            u = None if terminal else rng.uniform(-0.5, 0.5, size=2)
+            c0, g0, h0 = _cost_and_derivatives(model_plain, x, u)
+            c1, g1, h1 = _cost_and_derivatives(model_stop, x, u)
+            numeric = np.zeros(4)
+            for i in range(4):
+                e = np.zeros(4)
+                e[i] = STEP
+                numeric[i] = ((_cost_and_derivatives(model_stop, x + e, u)[0]
+                               - _cost_and_derivatives(model_stop, x - e, u)[0]) / (2 * STEP))
+            np.testing.assert_allclose(g1, numeric, rtol=1e-5, atol=1e-5)
+            extra = h1 - h0
+            assert np.min(np.linalg.eigvalsh(0.5 * (extra + extra.T))) >= -1e-9
+            velocity = [3] if name != "double_integrator2d" else [2, 3]
+            d2 = (x[0] - GOAL[0]) ** 2 + (x[1] - GOAL[1]) ** 2
+            expected = 20.0 * math.exp(-d2 / (2 * 0.8**2)) * sum(x[a] ** 2 for a in velocity)
+            assert c1 - c0 == pytest.approx(expected, rel=1e-9, abs=1e-12)
+
+
+def test_stop_term_is_negligible_far_from_the_goal():
+    cost = GoalDistanceCost(goal=(0.0, 0.0), stop_weight=10.0, stop_radius=1.0)
+    near, far = cost.stop_factor(0.0, 0.0) ** 2, cost.stop_factor(3.0, 0.0) ** 2
+    assert near == 1.0 and far < 0.012
+
+
+@pytest.mark.parametrize("field, value", [("stop_weight", -1.0), ("stop_weight", math.inf), ("stop_radius", 0.0)])
+def test_stop_fields_are_validated(field, value):
+    with pytest.raises(ConfigError):
+        GoalDistanceCost(goal=(0.0, 0.0), **{field: value})
