@@ -1,4 +1,4 @@
-"""The goal cost's stop-at-goal term: exact gradient, PSD Hessian, and its profile (near vs far)."""
+"""The goal cost's stop-at-goal term: exact gradient, PSD Hessian, and its braking profile."""
 
 from __future__ import annotations
 
@@ -47,11 +47,12 @@ def _models(name: str, task: GoalDistanceCost):
 @pytest.mark.parametrize("name", ["dubins4d", "double_integrator2d", "hand-written"])
 def test_stop_term_gradient_is_exact_and_hessian_psd(name):
     plain = GoalDistanceCost(goal=GOAL, heading_weight=1.0)
-    stop = GoalDistanceCost(goal=GOAL, heading_weight=1.0, stop_weight=20.0, stop_radius=0.8)
+    stop = GoalDistanceCost(goal=GOAL, heading_weight=1.0, stop_weight=20.0, stop_deceleration=0.8)
     rng = np.random.default_rng(3)
+    checked = {True: 0, False: 0}
     for terminal, model_plain, model_stop in zip((False, True), _models(name, plain), _models(name, stop)):
         for _ in range(4):
-            x = np.array([rng.uniform(0.0, 2.0), rng.uniform(-0.5, 1.5), rng.uniform(-3, 3), rng.uniform(0.3, 1.5)])
+            x = np.array([rng.uniform(0.0, 2.0), rng.uniform(-0.5, 1.5), rng.uniform(-3, 3), rng.uniform(0.3, 2.0)])
             u = None if terminal else rng.uniform(-0.5, 0.5, size=2)
             c0, g0, h0 = _cost_and_derivatives(model_plain, x, u)
             c1, g1, h1 = _cost_and_derivatives(model_stop, x, u)
@@ -65,18 +66,24 @@ def test_stop_term_gradient_is_exact_and_hessian_psd(name):
             extra = h1 - h0
             assert np.min(np.linalg.eigvalsh(0.5 * (extra + extra.T))) >= -1e-9
             velocity = [3] if name != "double_integrator2d" else [2, 3]
-            d2 = (x[0] - GOAL[0]) ** 2 + (x[1] - GOAL[1]) ** 2
-            expected = 20.0 * math.exp(-d2 / (2 * 0.8**2)) * sum(x[a] ** 2 for a in velocity)
-            assert c1 - c0 == pytest.approx(expected, rel=1e-9, abs=1e-12)
+            s = math.sqrt((x[0] - GOAL[0]) ** 2 + (x[1] - GOAL[1]) ** 2 + 0.05**2) - 0.05
+            profile = math.sqrt(2 * 0.8 * s + 0.1**2) - 0.1
+            excess = max(0.0, math.sqrt(sum(x[a] ** 2 for a in velocity)) - profile)
+            assert c1 - c0 == pytest.approx(20.0 * excess**2, rel=1e-9, abs=1e-12)
+            checked[excess > 0.0] += 1
+    assert checked[True] >= 2 and checked[False] >= 1  # both sides of the profile were exercised
 
 
-def test_stop_term_is_negligible_far_from_the_goal():
-    cost = GoalDistanceCost(goal=(0.0, 0.0), stop_weight=10.0, stop_radius=1.0)
-    near, far = cost.stop_factor(0.0, 0.0) ** 2, cost.stop_factor(3.0, 0.0) ** 2
-    assert near == 1.0 and far < 0.012
+def test_stop_profile_is_the_braking_speed_and_zero_at_the_goal():
+    cost = GoalDistanceCost(goal=(0.0, 0.0), stop_weight=10.0, stop_deceleration=1.5)
+    far = cost.stop_residual(3.5, 0.0, 2.9)[0]  # braking from 2.9 m/s at 1.5 m/s^2 takes 2.8 m
+    assert far < 0.0
+    assert cost.stop_residual(0.0, 0.0, 0.05)[0] == pytest.approx(0.05)
+    assert cost.stop_residual(1.0, 0.0, 1.0)[0] == pytest.approx(1.0 - (math.sqrt(3.0 * (math.sqrt(1.0025) - 0.05) + 0.01) - 0.1))
 
 
-@pytest.mark.parametrize("field, value", [("stop_weight", -1.0), ("stop_weight", math.inf), ("stop_radius", 0.0)])
+@pytest.mark.parametrize("field, value", [("stop_weight", -1.0), ("stop_weight", math.inf),
+                                          ("stop_deceleration", 0.0), ("stop_blend_speed", -1.0)])
 def test_stop_fields_are_validated(field, value):
     with pytest.raises(ConfigError):
         GoalDistanceCost(goal=(0.0, 0.0), **{field: value})

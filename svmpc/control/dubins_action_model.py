@@ -173,23 +173,17 @@ class DubinsActionModel(crocoddyl.ActionModelAbstract):
 
     @staticmethod
     def _add_stop_derivatives(data: DubinsActionData, task, ex: float, ey: float, v: float) -> None:
-        """Gradient and Gauss-Newton Hessian of (sqrt(w_s) h(d) v)^2 (see GoalDistanceCost)."""
-        w, h = task.stop_weight, task.stop_factor(ex, ey)
-        scale = -h / (2.0 * task.stop_radius * task.stop_radius)
-        hx, hy = scale * ex, scale * ey
+        """Gradient and Gauss-Newton Hessian of w_s max(0, r)^2 (GoalDistanceCost.stop_residual)."""
+        r, r_ex, r_ey, _ = task.stop_residual(ex, ey, abs(v))
+        if r <= 0.0:
+            return
+        jacobian = ((0, r_ex), (1, r_ey), (3, 1.0 if v >= 0.0 else -1.0))
+        w2 = 2.0 * task.stop_weight
         lx, lxx = data.lx, data.lxx
-        lx[0] += 2.0 * w * h * v * v * hx
-        lx[1] += 2.0 * w * h * v * v * hy
-        lx[3] += 2.0 * w * h * h * v
-        lxx[0, 0] += 2.0 * w * v * v * hx * hx
-        lxx[0, 1] += 2.0 * w * v * v * hx * hy
-        lxx[1, 0] += 2.0 * w * v * v * hx * hy
-        lxx[1, 1] += 2.0 * w * v * v * hy * hy
-        lxx[3, 3] += 2.0 * w * h * h
-        lxx[0, 3] += 2.0 * w * h * v * hx
-        lxx[3, 0] += 2.0 * w * h * v * hx
-        lxx[1, 3] += 2.0 * w * h * v * hy
-        lxx[3, 1] += 2.0 * w * h * v * hy
+        for i, gi in jacobian:
+            lx[i] += w2 * r * gi
+            for j, gj in jacobian:
+                lxx[i, j] += w2 * gi * gj
 
     # -- crocoddyl interface -------------------------------------------------------------
     def calc(self, data: DubinsActionData, x: np.ndarray, u: np.ndarray | None = None) -> None:
@@ -202,8 +196,8 @@ class DubinsActionModel(crocoddyl.ActionModelAbstract):
         if task.heading_weight > 0.0:
             heading = task.heading_weight * (smooth + eps + math.cos(th) * ex + math.sin(th) * ey)
         if task.stop_weight > 0.0:
-            h = task.stop_factor(ex, ey)
-            heading += task.stop_weight * h * h * v * v  # arrive at rest (GoalDistanceCost)
+            r = task.stop_residual(ex, ey, abs(v))[0]
+            heading += task.stop_weight * r * r if r > 0.0 else 0.0  # arrive at rest (GoalDistanceCost)
         g = data.gv
         if self.terminal or u is None:
             data.cost = task.terminal_weight * smooth + heading

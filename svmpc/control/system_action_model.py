@@ -174,8 +174,10 @@ class SystemActionModel(crocoddyl.ActionModelAbstract):
             th = xl[ah]
             cost += task.heading_weight * (smooth + eps + math.cos(th) * ex + math.sin(th) * ey)
         if self.velocity_axes and task.stop_weight > 0.0:
-            h = task.stop_factor(ex, ey)
-            cost += task.stop_weight * h * h * sum(xl[a] * xl[a] for a in self.velocity_axes)
+            speed = math.sqrt(sum(xl[a] * xl[a] for a in self.velocity_axes))
+            r = task.stop_residual(ex, ey, speed)[0]
+            if r > 0.0:
+                cost += task.stop_weight * r * r
         return cost
 
     def _goal_derivatives(self, data: SystemActionData, xl: list[float], running: bool) -> None:
@@ -212,28 +214,22 @@ class SystemActionModel(crocoddyl.ActionModelAbstract):
             self._add_stop_derivatives(data, xl, ex, ey)
 
     def _add_stop_derivatives(self, data: SystemActionData, xl: list[float], ex: float, ey: float) -> None:
-        """Exact gradient and Gauss-Newton Hessian of sum_i rho_i^2, rho_i = sqrt(w_s) h(d) v_i."""
+        """Exact gradient and Gauss-Newton Hessian of w_s max(0, r)^2 (GoalDistanceCost.stop_residual)."""
         task = self.task
+        speed = math.sqrt(sum(xl[a] * xl[a] for a in self.velocity_axes))
+        r, r_ex, r_ey, _ = task.stop_residual(ex, ey, speed)
+        if r <= 0.0:
+            return
         a0, a1, _ = self.axes
-        w, h = task.stop_weight, task.stop_factor(ex, ey)
-        scale = -h / (2.0 * task.stop_radius * task.stop_radius)
-        hx, hy = scale * ex, scale * ey  # dh/dp
-        lx, lxx = data.lx, data.lxx
-        square = sum(xl[a] * xl[a] for a in self.velocity_axes)
-        lx[a0] += 2.0 * w * h * square * hx
-        lx[a1] += 2.0 * w * h * square * hy
-        lxx[a0, a0] += 2.0 * w * square * hx * hx
-        lxx[a0, a1] += 2.0 * w * square * hx * hy
-        lxx[a1, a0] += 2.0 * w * square * hx * hy
-        lxx[a1, a1] += 2.0 * w * square * hy * hy
+        jacobian = {a0: r_ex, a1: r_ey}
         for a in self.velocity_axes:
-            v = xl[a]
-            lx[a] += 2.0 * w * h * h * v
-            lxx[a, a] += 2.0 * w * h * h
-            lxx[a, a0] += 2.0 * w * h * v * hx
-            lxx[a0, a] += 2.0 * w * h * v * hx
-            lxx[a, a1] += 2.0 * w * h * v * hy
-            lxx[a1, a] += 2.0 * w * h * v * hy
+            jacobian[a] = xl[a] / speed
+        w2 = 2.0 * task.stop_weight
+        lx, lxx = data.lx, data.lxx
+        for i, gi in jacobian.items():
+            lx[i] += w2 * r * gi
+            for j, gj in jacobian.items():
+                lxx[i, j] += w2 * gi * gj
 
     def _state_rows(self, data: SystemActionData, x: np.ndarray, xl: list[float]) -> None:
         g = data.gv

@@ -40,12 +40,15 @@ class GoalDistanceCost:
     approximation (the theta-theta curvature clipped at 0), as SQP needs.
 
     ``stop_weight`` w_s (default 0) asks to arrive at rest: every node, the
-    last included, adds w_s exp(-d^2 / (2 R^2)) |v|^2 with R = ``stop_radius``
-    and v the system's velocity axes.  Near the goal it drives the speed to
-    zero; a few R away it vanishes (exp(-4.5) = 1 % at 3 R), so it does not
-    fight the distance term on the way.  It is passed to the QP in
-    Gauss-Newton form: as the square of sqrt(w_s) exp(-d^2 / (4 R^2)) v, whose
-    Hessian approximation is positive semi-definite.
+    last included, adds w_s max(0, |v| - v_ref(d))^2, |v| the speed (the norm
+    of the system's velocity axes), with the braking profile
+    v_ref(d) = sqrt(2 a s + c^2) - c, s = sqrt(d^2 + eps^2) - eps,
+    a = ``stop_deceleration`` and c = ``stop_blend_speed``: the speed from
+    which the robot stops at the goal decelerating at about a (c makes the
+    profile linear, slope a / c, in the last few millimetres, so it is
+    smooth).  The term is exactly zero wherever the robot is slower than the
+    profile, so far from the goal it never fights the distance term; it is
+    passed to the QP in Gauss-Newton form (a PSD Hessian).
     """
 
     goal: tuple[float, float]
@@ -55,7 +58,8 @@ class GoalDistanceCost:
     control_weight: float = 0.1
     heading_weight: float = 0.0
     stop_weight: float = 0.0
-    stop_radius: float = 1.0
+    stop_deceleration: float = 1.0
+    stop_blend_speed: float = 0.1
 
     def __post_init__(self) -> None:
         if len(self.goal) != 2 or not all(math.isfinite(g) for g in self.goal):
@@ -68,9 +72,19 @@ class GoalDistanceCost:
             raise ConfigError("GoalDistanceCost: distance, terminal and heading weights must be >= 0")
         if not (self.stop_weight >= 0.0 and math.isfinite(self.stop_weight)):
             raise ConfigError(f"GoalDistanceCost.stop_weight must be finite and >= 0, got {self.stop_weight}")
-        if not (self.stop_radius > 0.0 and math.isfinite(self.stop_radius)):
-            raise ConfigError(f"GoalDistanceCost.stop_radius must be finite and > 0, got {self.stop_radius}")
+        for name in ("stop_deceleration", "stop_blend_speed"):
+            value = getattr(self, name)
+            if not (value > 0.0 and math.isfinite(value)):
+                raise ConfigError(f"GoalDistanceCost.{name} must be finite and > 0, got {value}")
 
-    def stop_factor(self, ex: float, ey: float) -> float:
-        """exp(-d^2 / (4 R^2)) at the offset (ex, ey) from the goal: the square root of the stop term's profile."""
-        return math.exp(-(ex * ex + ey * ey) / (4.0 * self.stop_radius * self.stop_radius))
+    def stop_residual(self, ex: float, ey: float, speed: float) -> tuple[float, float, float, float]:
+        """r = speed - v_ref(d) at the offset (ex, ey) from the goal, and dr/dex, dr/dey, dr/dspeed.
+
+        The stop term is w_s max(0, r)^2.
+        """
+        eps = self.smoothing
+        root = math.sqrt(ex * ex + ey * ey + eps * eps)
+        a, c = self.stop_deceleration, self.stop_blend_speed
+        inner = math.sqrt(2.0 * a * (root - eps) + c * c)
+        slope = a / (inner * root)  # dv_ref/ds * ds/d|e| / |e|
+        return speed - (inner - c), -slope * ex, -slope * ey, 1.0

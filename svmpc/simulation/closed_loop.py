@@ -59,11 +59,14 @@ def run_closed_loop(
     running_cost: Callable[[np.ndarray, np.ndarray], float] | None = None,
     stop_on_failure: bool = True,
     before_step: Callable[[int, np.ndarray, Controller], None] | None = None,
+    stop_when: Callable[[int, np.ndarray], bool] | None = None,
 ) -> RolloutResult:
     """Run ``steps`` control periods from ``initial_state`` (the controller is reset first).
 
     ``running_cost(x, u)`` is summed over the executed steps.  ``before_step`` is
-    called before each step (e.g. to swap the task mid-rollout).
+    called before each step (e.g. to swap the task mid-rollout).  ``stop_when(k, x)``
+    is asked after each step k (1-based count of steps done): True ends the rollout
+    early (e.g. a task that is done).
     """
     controller.reset()
     x = np.array(initial_state, dtype=float)
@@ -86,6 +89,8 @@ def run_closed_loop(
         min_margin = min(min_margin, margin)
         if margin < 0.0 and failure_step is None:
             failure_step = k + 1
+        if stop_when is not None and stop_when(k + 1, x):
+            break
     return RolloutResult(
         states=np.array(states),
         controls=np.array(controls).reshape(len(controls), -1),

@@ -537,32 +537,12 @@ def run_task_rollouts(
     scenario: Scenario, value_function: SafetyValueFunction, spec: TaskSpec,
     initial_state: np.ndarray, horizon: int = 20, steps: int | None = None,
 ) -> dict[str, dict[str, Any]]:
-    """SV-MPC and the baseline on one task from one state: states, outcome, targets pursued."""
-    steps = steps or scenario.task.steps
-    out: dict[str, dict[str, Any]] = {}
-    for method in (Method(True, horizon), Method(False, horizon)):
-        controller = build_controller(scenario, method, value_function)
-        holder = TaskHolder(controller, spec)
-        targets: list[tuple[float, float]] = []
+    """SV-MPC and the baseline on one task from one state, as given (no route), for ``steps`` or until done.
 
-        def before_step(k: int, x: np.ndarray, _controller: Any, holder: TaskHolder = holder,
-                        targets: list = targets) -> None:
-            holder.update(k, x)
-            if not targets or targets[-1] != holder.active_target.position:
-                targets.append(holder.active_target.position)
+    ``steps`` defaults to the task's timeout; :func:`svmpc.studies.task_rollouts.run_task_rollouts` is the
+    same with the route planner.
+    """
+    from svmpc.studies.task_rollouts import run_task_rollouts as run_routed
 
-        start = time.perf_counter()
-        result = run_closed_loop(controller, scenario_plant(scenario), np.asarray(initial_state, dtype=float),
-                                 steps, stop_on_failure=True, before_step=before_step)
-        goal = spec.goal.position
-        final = result.states[-1]
-        a0, a1 = scenario.system.position_axes
-        out[method.name] = {
-            "key": method.key, "failed": result.failed, "failure_step": result.failure_step,
-            "min_margin": result.min_margin, "fallback_steps": result.fallback_count,
-            "final_state": final.tolist(), "final_distance_to_goal": float(math.hypot(final[a0] - goal[0],
-                                                                                     final[a1] - goal[1])),
-            "targets_pursued": [list(t) for t in targets], "wall_s": time.perf_counter() - start,
-            "states": result.states,
-        }
-    return out
+    timeout = None if steps is None else steps * scenario.task.time_step
+    return run_routed(scenario, value_function, spec, initial_state, horizon, timeout, use_route=False)[1]

@@ -13,7 +13,11 @@ from pathlib import Path
 from typing import Any
 
 from svmpc.tasks.task_spec import (
+    DEFAULT_ARRIVAL_SPEED,
+    DEFAULT_STOP_DECELERATION,
+    DEFAULT_TIMEOUT,
     DEFAULT_WAYPOINT_RADIUS,
+    MAX_TIMEOUT,
     MAX_COORDINATE,
     MAX_LABEL_CHARS,
     MAX_WAYPOINTS,
@@ -70,8 +74,21 @@ def task_spec_schema() -> dict[str, Any]:
                     "control": weight("control", MIN_CONTROL_WEIGHT, "weight of |u|^2 / 2"),
                     "heading": weight("heading", 0.0, "weight of how far the target is from straight ahead "
                                       "(about d (1 - cos(heading error)), in m); turns a slow car toward it"),
+                    "stop": weight("stop", 0.0, "weight of the squared speed above the braking profile "
+                                   "sqrt(2 stop_deceleration d) near the goal, when stop_at_goal"),
                 },
             },
+            "stop_at_goal": {"type": "boolean", "default": True,
+                             "description": "arrive at rest: the task is done within waypoint_radius of the goal "
+                                            "at a speed of at most arrival_speed"},
+            "stop_deceleration": {"type": "number", "minimum": 0.01, "maximum": 100.0,
+                                  "default": DEFAULT_STOP_DECELERATION,
+                                  "description": "m/s^2; the stop term holds the speed below the profile from "
+                                                 "which the robot stops at the goal braking this hard"},
+            "arrival_speed": {"type": "number", "minimum": 1e-3, "maximum": 10.0, "default": DEFAULT_ARRIVAL_SPEED,
+                              "description": "m/s; at rest below this speed"},
+            "timeout": {"type": "number", "minimum": 0.01, "maximum": MAX_TIMEOUT, "default": DEFAULT_TIMEOUT,
+                        "description": "s; a rollout of the task ends when it is done or after this long"},
             "label": {"type": "string", "maxLength": MAX_LABEL_CHARS, "description": "free text for logs"},
         },
     }

@@ -39,7 +39,14 @@ class TaskEvent:
 class TaskHolder:
     """Keeps the last valid task, pushes its active target's cost to the controller."""
 
-    def __init__(self, controller: TaskSettable, initial: TaskSpec, cost_of: Callable[..., Any] = task_cost):
+    def __init__(self, controller: TaskSettable, initial: TaskSpec, cost_of: Callable[..., Any] = task_cost,
+                 in_sight: Callable[[tuple[float, float], tuple[float, float]], bool] | None = None,
+                 position_axes: tuple[int, int] = (0, 1)):
+        """``cost_of(spec, target, final=...)`` maps the active target to the controller's cost;
+        ``in_sight(position, point)`` (e.g. :meth:`RoutePlanner.in_sight`) lets the holder pass a planned
+        route point as soon as the next target is in sight."""
+        self._in_sight = in_sight
+        self._axes = tuple(position_axes)
         self.controller = controller
         self._cost_of = cost_of
         self.events: list[TaskEvent] = []
@@ -96,9 +103,13 @@ class TaskHolder:
         self._step = step
         route = self._spec.route
         start = self._index
+        here = (float(state[self._axes[0]]), float(state[self._axes[1]]))
         while self._index < len(route) - 1:
-            x, y = route[self._index].position
-            if math.hypot(float(state[0]) - x, float(state[1]) - y) > self._spec.waypoint_radius:
+            target = route[self._index]
+            reached = math.dist(here, target.position) <= self._spec.waypoint_radius
+            passed = (target.planned and self._in_sight is not None
+                      and self._in_sight(here, route[self._index + 1].position))
+            if not (reached or passed):
                 break
             self._index += 1
         if self._index != start:
@@ -109,8 +120,13 @@ class TaskHolder:
         self.update(step, state)
 
     # -- internals -----------------------------------------------------------------------
+    @property
+    def on_final_target(self) -> bool:
+        """True once every waypoint is passed and the goal is the active target."""
+        return self._index == len(self._spec.route) - 1
+
     def _apply(self) -> None:
-        self.controller.set_task(self._cost_of(self._spec, self.active_target))
+        self.controller.set_task(self._cost_of(self._spec, self.active_target, final=self.on_final_target))
 
     def _reject(self, detail: str) -> bool:
         self.events.append(TaskEvent(self._step, False, " ".join(detail.split())[:300]))

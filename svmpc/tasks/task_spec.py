@@ -7,7 +7,11 @@ format (JSON or TOML, schema in ``task_spec.schema.json``)::
     {"goal": "dock",                       # a scenario landmark, or [x, y] in m
      "waypoints": [[-3.0, 4.0], "north_bay"],  # optional, visited in order
      "waypoint_radius": 0.3,               # optional, m
-     "weights": {"distance": 10, "terminal": 10, "control": 0.1, "heading": 1},  # optional
+     "weights": {"distance": 10, "terminal": 10, "control": 0.1, "heading": 1, "stop": 10},  # optional
+     "stop_at_goal": true,                 # optional: arrive at rest (at most arrival_speed)
+     "stop_deceleration": 1.0,             # optional, m/s^2: the braking profile of the stop term
+     "arrival_speed": 0.1,                 # optional, m/s
+     "timeout": 30.0,                      # optional, s: a rollout ends when the route is done or here
      "label": "patrol"}                    # optional free text
 
 Everything is checked: unknown fields, wrong types or lengths, NaN/inf,
@@ -22,7 +26,7 @@ from __future__ import annotations
 import json
 import math
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -35,8 +39,13 @@ MAX_WAYPOINTS = 32
 MAX_LABEL_CHARS = 200
 MAX_TEXT_CHARS = 64_000
 DEFAULT_WAYPOINT_RADIUS = 0.3
-TOP_LEVEL_FIELDS = frozenset({"goal", "waypoints", "waypoint_radius", "weights", "label"})
-WEIGHT_FIELDS = frozenset({"distance", "terminal", "control", "heading"})
+DEFAULT_TIMEOUT = 30.0  # s
+MAX_TIMEOUT = 3600.0  # s
+DEFAULT_ARRIVAL_SPEED = 0.1  # m/s
+DEFAULT_STOP_DECELERATION = 1.0  # m/s^2
+TOP_LEVEL_FIELDS = frozenset({"goal", "waypoints", "waypoint_radius", "weights", "label", "stop_at_goal",
+                              "stop_deceleration", "arrival_speed", "timeout"})
+WEIGHT_FIELDS = frozenset({"distance", "terminal", "control", "heading", "stop"})
 
 
 class TaskError(ConfigError):
@@ -45,10 +54,15 @@ class TaskError(ConfigError):
 
 @dataclass(frozen=True)
 class Target:
-    """A point to reach, with the landmark name it was given by (None for raw coordinates)."""
+    """A point to reach, with the landmark name it was given by (None for raw coordinates).
+
+    ``planned``: a point of a planned route (:mod:`svmpc.tasks.route_planner`), not one the task named;
+    the holder may pass it as soon as the next target is in sight.
+    """
 
     position: tuple[float, float]
     landmark: str | None = None
+    planned: bool = False
 
     def describe(self) -> str:
         x, y = self.position
@@ -63,9 +77,10 @@ class TaskWeights:
     terminal: float = 10.0
     control: float = 0.1
     heading: float = 1.0  # the paper's study uses 0; a task from a planner should make progress
+    stop: float = 50.0  # weight of the speed above the braking profile when the task stops at its goal
 
     def __post_init__(self) -> None:
-        for name in ("distance", "terminal", "control", "heading"):
+        for name in ("distance", "terminal", "control", "heading", "stop"):
             value = getattr(self, name)
             low = MIN_CONTROL_WEIGHT if name == "control" else 0.0
             if not (isinstance(value, (int, float)) and math.isfinite(value) and low <= value <= MAX_WEIGHT):
@@ -75,13 +90,25 @@ class TaskWeights:
 
 @dataclass(frozen=True)
 class TaskSpec:
-    """A validated task: reach ``waypoints`` in order, then ``goal``."""
+    """A validated task: reach ``waypoints`` in order, then ``goal``.
+
+    With ``stop_at_goal`` the goal's cost adds the stop term (weight
+    ``weights.stop``: the speed is held below the profile from which the robot
+    stops at the goal decelerating at ``stop_deceleration``) and the task is done on
+    *arrival*: within ``waypoint_radius`` of the goal at a speed of at most
+    ``arrival_speed``; without it, on reaching the goal's radius.  A rollout
+    of the task ends when it is done or after ``timeout`` seconds.
+    """
 
     goal: Target
     waypoints: tuple[Target, ...] = ()
     waypoint_radius: float = DEFAULT_WAYPOINT_RADIUS
     weights: TaskWeights = TaskWeights()
     label: str = ""
+    stop_at_goal: bool = True
+    stop_deceleration: float = DEFAULT_STOP_DECELERATION
+    arrival_speed: float = DEFAULT_ARRIVAL_SPEED
+    timeout: float = DEFAULT_TIMEOUT
 
     @property
     def route(self) -> tuple[Target, ...]:
@@ -99,7 +126,10 @@ class TaskSpec:
             data["waypoints"] = [encode(w) for w in self.waypoints]
         data["waypoint_radius"] = self.waypoint_radius
         data["weights"] = {"distance": self.weights.distance, "terminal": self.weights.terminal,
-                           "control": self.weights.control, "heading": self.weights.heading}
+                           "control": self.weights.control, "heading": self.weights.heading,
+                           "stop": self.weights.stop}
+        data.update(stop_at_goal=self.stop_at_goal, stop_deceleration=self.stop_deceleration,
+                    arrival_speed=self.arrival_speed, timeout=self.timeout)
         if self.label:
             data["label"] = self.label
         return data
@@ -108,8 +138,13 @@ class TaskSpec:
         """One line for logs and figure titles."""
         via = f" via {', '.join(w.describe() for w in self.waypoints)}" if self.waypoints else ""
         w = self.weights
+        stop = f", stop {w.stop:g}; stops at the goal" if self.stop_at_goal else "; passes the goal"
         return (f"goal {self.goal.describe()}{via}; weights distance {w.distance:g}, terminal {w.terminal:g}, "
-                f"control {w.control:g}, heading {w.heading:g}")
+                f"control {w.control:g}, heading {w.heading:g}{stop}; timeout {self.timeout:g} s")
+
+    def with_route(self, waypoints: tuple[Target, ...], goal: Target) -> "TaskSpec":
+        """The same task through other waypoints to another goal (e.g. a planned route)."""
+        return replace(self, waypoints=tuple(waypoints), goal=goal)
 
 
 Landmarks = Mapping[str, tuple[float, float]]
@@ -139,8 +174,23 @@ def parse_task_spec(data: Any, landmarks: Landmarks, where: str = "task") -> Tas
     label = data.get("label", "")
     if not isinstance(label, str) or len(label) > MAX_LABEL_CHARS:
         raise TaskError(f"{where}.label: expected a string of at most {MAX_LABEL_CHARS} characters")
+    stop_at_goal = data.get("stop_at_goal", True)
+    if not isinstance(stop_at_goal, bool):
+        raise TaskError(f"{where}.stop_at_goal: expected true or false, got {_short(stop_at_goal)}")
+    stop_deceleration = _bounded(data, "stop_deceleration", DEFAULT_STOP_DECELERATION, 0.01, 100.0, "m/s^2", where)
+    arrival_speed = _bounded(data, "arrival_speed", DEFAULT_ARRIVAL_SPEED, 1e-3, 10.0, "m/s", where)
+    timeout = _bounded(data, "timeout", DEFAULT_TIMEOUT, 0.01, MAX_TIMEOUT, "s", where)
     return TaskSpec(goal=goal, waypoints=waypoints, waypoint_radius=radius, weights=weights,
-                    label=" ".join(label.split()))
+                    label=" ".join(label.split()), stop_at_goal=stop_at_goal, stop_deceleration=stop_deceleration,
+                    arrival_speed=arrival_speed, timeout=timeout)
+
+
+def _bounded(data: Mapping[str, Any], key: str, default: float, low: float, high: float, unit: str,
+             where: str) -> float:
+    value = _number(data.get(key, default), f"{where}.{key}")
+    if not low <= value <= high:
+        raise TaskError(f"{where}.{key}: must be in [{low:g}, {high:g}] {unit}, got {value:g}")
+    return value
 
 
 def parse_task_json(text: str, landmarks: Landmarks, where: str = "task") -> TaskSpec:
@@ -198,7 +248,7 @@ def goal_task(position: tuple[float, float], weights: TaskWeights = TaskWeights(
     """A plain reach task to ``position`` (checked like any parsed task)."""
     return parse_task_spec({"goal": list(position), "weights": {"distance": weights.distance,
                            "terminal": weights.terminal, "control": weights.control,
-                           "heading": weights.heading}}, {})
+                           "heading": weights.heading, "stop": weights.stop}}, {})
 
 
 # ---------------------------------------------------------------- field readers
