@@ -66,55 +66,34 @@ def _parse_start(text: str) -> tuple[float, ...]:
 
 
 def _run_task(scenario: Optional[Path], task: Optional[Path], command: Optional[str], start: Optional[str],
-              horizon: int, steps: int, seed: int, out: Path, cache: Path, value_file: Optional[Path]) -> None:
-    """One rollout of SV-MPC and the baseline with a task file or a landmark command."""
-    import json
-
+              horizon: int, steps: int, seed: int, out: Path, cache: Path, value_file: Optional[Path],
+              timeout: Optional[float], route: bool, clearance: float) -> None:
+    """SV-MPC and the baseline on a task file or a landmark command, each until done or timed out."""
     import numpy as np
 
+    from svmpc.cli.task_run_output import check_timeout, read_task, run_task_and_report
     from svmpc.config import load_dubins_scenario
     from svmpc.errors import ConfigError
-    from svmpc.plots.stress_figures import task_rollout_figure
     from svmpc.safety.dubins_value import resolve_dubins_value
-    from svmpc.atomic_files import write_text_atomic
-    from svmpc.studies.dubins_stress import run_task_rollouts
+    from svmpc.studies.dubins_methods import generic_scenario
     from svmpc.studies.dubins_study import draw_initial_states
-    from svmpc.tasks import LandmarkPlanner, load_task_spec
 
-    if task is not None and command is not None:
-        raise ConfigError("give either --task or --command, not both")
     if horizon < 2:
         raise ConfigError(f"--task-horizon must be >= 2, got {horizon}")
     if steps < 0:
         raise ConfigError(f"--task-steps must be >= 0, got {steps}")
+    check_timeout(timeout)
+    if steps and timeout is not None:
+        raise ConfigError("give either --task-steps or --timeout, not both")
     loaded = load_dubins_scenario(scenario)
-    landmarks = loaded.landmark_positions()
-    spec = load_task_spec(task, landmarks) if task is not None else LandmarkPlanner(landmarks).plan(command or "")
+    spec = read_task(task, command, loaded.landmark_positions())
     given_start = np.array(_parse_start(start)) if start else None
-    typer.echo(f"task: {spec.describe()}")
     vf, _ = resolve_dubins_value(loaded, value_file, cache, log=typer.echo)
     x0 = given_start if given_start is not None else draw_initial_states(loaded, vf, 1, seed)[0]
-    value = float(vf.values_at(x0[None, :])[0])
-    typer.echo(f"start {np.round(x0, 3).tolist()}, V_s = {value:.3f}"
-               + ("" if value >= 0.0 else " (outside the safe set: no safety guarantee)"))
-    runs = run_task_rollouts(loaded, vf, spec, x0, horizon, steps or None)
-    for name, run in runs.items():
-        typer.echo(f"{name}: {'FAILED at step ' + str(run['failure_step']) if run['failed'] else 'safe'}, "
-                   f"min margin {run['min_margin']:.3f} m, {run['fallback_steps']} fallback steps, "
-                   f"final distance to goal {run['final_distance_to_goal']:.2f} m")
-    out.mkdir(parents=True, exist_ok=True)
-    figure = out / "task_rollout.png"
-    targets = [t.position for t in spec.route]
-    from svmpc.studies.dubins_methods import generic_scenario
-
-    task_rollout_figure(generic_scenario(loaded), vf, f"{spec.describe()}\nstart V_s = {value:.3f}, horizon {horizon}",
-                        {name: (run["states"], run["failed"]) for name, run in runs.items()}, targets, figure)
-    summary = {"task": spec.to_dict(), "command": command, "task_file": str(task) if task else None,
-               "initial_state": x0.tolist(), "initial_value": value, "horizon": horizon,
-               "steps": steps or loaded.task.steps,
-               "methods": {name: {k: v for k, v in run.items() if k != "states"} for name, run in runs.items()}}
-    write_text_atomic(out / "task_rollout.json", json.dumps(summary, indent=1) + "\n")
-    typer.echo(f"wrote {figure}, {out / 'task_rollout.json'}")
+    limit = steps * loaded.task.time_step if steps else timeout
+    record = {"command": command, "task_file": str(task) if task else None, "seed": seed,
+              "steps": steps or None}
+    run_task_and_report(generic_scenario(loaded), vf, spec, x0, horizon, limit, route, clearance, out, record)
 
 
 @app.command("dubins")
@@ -135,13 +114,22 @@ def dubins(
     start: Optional[str] = typer.Option(
         None, "--start", help="Initial state x,y,theta,v of the --task/--command rollout (default: seeded, safe)."),
     task_horizon: int = typer.Option(20, "--task-horizon", help="Planning horizon of the --task/--command rollout."),
-    task_steps: int = typer.Option(0, "--task-steps", help="Steps of the --task/--command rollout (0: the scenario's)."),
+    task_steps: int = typer.Option(0, "--task-steps",
+                                   help="Stop the --task/--command rollout after this many steps (0: run until done "
+                                        "or --timeout)."),
+    timeout: Optional[float] = typer.Option(
+        None, "--timeout", help="Seconds before a --task/--command rollout gives up (default: the task's, 30 s)."),
+    route: bool = typer.Option(True, "--route/--no-route",
+                               help="Plan a route around the obstacles for --task/--command (the MPC stays safe "
+                                    "either way)."),
+    clearance: float = typer.Option(0.5, "--clearance", help="Clearance (m) of the planned route from obstacles."),
 ) -> None:
     """Reproduce the Dubins-car study (the paper's Table I and Figure 1), or run one task (--task/--command)."""
     import os
 
     if task is not None or command is not None:
-        _run_task(scenario, task, command, start, task_horizon, task_steps, seed, out, cache, value)
+        _run_task(scenario, task, command, start, task_horizon, task_steps, seed, out, cache, value, timeout, route,
+                  clearance)
         return
 
     from rich.console import Console

@@ -84,8 +84,17 @@ def run(
     seed: int = typer.Option(0, "--seed", help="Seed of the initial state."),
     out: Path = typer.Option(Path("runs/run"), "--out", help="Output directory."),
     cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory."),
+    task: Optional[Path] = typer.Option(None, "--task", help="Task file (.json/.toml, docs/tasks.md): run it "
+                                        "until done or --timeout."),
+    command: Optional[str] = typer.Option(None, "--command", help='A command naming the scenario\'s landmarks '
+                                          '("go to the dock via north_bay"): run it until done or --timeout.'),
+    timeout: Optional[float] = typer.Option(None, "--timeout", help="Seconds before a --task/--command rollout "
+                                            "gives up (default: the task's, 30 s)."),
+    route: bool = typer.Option(True, "--route/--no-route", help="Plan a route around the obstacles for "
+                               "--task/--command (the MPC stays safe either way)."),
+    clearance: float = typer.Option(0.5, "--clearance", help="Clearance (m) of the planned route from obstacles."),
 ) -> None:
-    """One rollout of SV-MPC and of the baseline from the same state, with a figure."""
+    """One rollout of SV-MPC and of the baseline from the same state, with a figure (or a task: --task/--command)."""
     import json
 
     import numpy as np
@@ -104,9 +113,25 @@ def run(
     if not 0 <= steps <= 1_000_000:
         raise ConfigError(f"--steps must be in [0, 1000000], got {steps}")
     loaded = load_scenario(scenario)
+    spec = None
+    if task is not None or command is not None:
+        from svmpc.cli.task_run_output import check_timeout, read_task
+
+        check_timeout(timeout)
+        if steps and timeout is not None:
+            raise ConfigError("give either --steps or --timeout, not both")
+        spec = read_task(task, command, loaded.landmark_positions())
     vf, _ = resolve_value(loaded, value, cache, log=typer.echo)
     x0 = (loaded.check_state(_parse_state(start, loaded.system.state_dim)) if start
           else draw_initial_states(loaded, vf, 1, seed)[0])
+    if spec is not None:
+        from svmpc.cli.task_run_output import run_task_and_report
+
+        limit = steps * loaded.task.time_step if steps else timeout
+        run_task_and_report(loaded, vf, spec, x0, horizon, limit, route, clearance, out,
+                            {"scenario": loaded.to_dict(), "command": command,
+                             "task_file": str(task) if task else None, "seed": seed, "steps": steps or None})
+        return
     level = float(vf.values_at(x0[None, :], extrapolate=True)[0])
     typer.echo(f"start {np.round(x0, 3).tolist()}, V_s = {level:.3f}"
                + ("" if level >= 0.0 else " (outside the safe set: no safety guarantee)"))

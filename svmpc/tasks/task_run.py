@@ -39,7 +39,7 @@ class TaskOutcome:
     targets_pursued: tuple[tuple[float, ...], ...] = ()
     failure_step: int | None = None
 
-    def summary(self) -> str:
+    def summary(self, with_notes: bool = True) -> str:
         """One line: ``arrived in 4.31 s (0.12 m from the goal, 0.04 m/s)``, ``timed out after 30 s, ...``."""
         speed = "" if self.final_speed is None else f", {self.final_speed:.2f} m/s"
         if self.status == ARRIVED:
@@ -50,7 +50,7 @@ class TaskOutcome:
         else:
             line = (f"FAILED (entered the failure set) at {self.elapsed:.2f} s, "
                     f"{self.remaining_distance:.2f} m from the goal")
-        return line + "".join(f"; note: {note}" for note in self.notes)
+        return line + ("".join(f"; note: {note}" for note in self.notes) if with_notes else "")
 
     def to_dict(self) -> dict[str, Any]:
         return {"status": self.status, "elapsed_s": self.elapsed, "arrival_time_s": self.arrival_time,
