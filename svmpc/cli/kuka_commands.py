@@ -17,8 +17,15 @@ def kuka(
     out: Path = typer.Option(Path("results/kuka"), "--out", help="Output folder."),
     scenario: Optional[Path] = typer.Option(None, "--scenario", help="Scenario TOML (default: the shipped one)."),
     steps: Optional[int] = typer.Option(None, "--steps", min=1, help="Shorten the task to this many MPC steps (smoke runs)."),
+    reach: bool = typer.Option(False, "--reach", help="Instead of the study: reach the goal and stop there, each "
+                               "rollout until arrived or --timeout (writes reach.json)."),
+    goal: Optional[str] = typer.Option(None, "--goal", help="Goal x,y,z (m) of --reach (default: the scenario's)."),
+    timeout: float = typer.Option(10.0, "--timeout", help="Seconds before a --reach rollout gives up."),
 ) -> None:
-    """Run the arm study and write results.json, table.md and ee_trajectories.png."""
+    """Run the arm study and write results.json, table.md and ee_trajectories.png (or a reach task: --reach)."""
+    if reach:
+        _reach(trials, value, out, scenario, goal, timeout)
+        return
     from svmpc.config.kuka_scenario import load_kuka_scenario
     from svmpc.studies.kuka_study import run_study, write_outputs, format_table
 
@@ -29,3 +36,38 @@ def kuka(
     paths = write_outputs(result, out)
     typer.echo(format_table(result))
     typer.echo("wrote " + ", ".join(str(p) for p in paths))
+
+
+def _reach(trials: Optional[int], value: str, out: Path, scenario: Optional[Path], goal: Optional[str],
+           timeout: float) -> None:
+    import json
+    import math
+
+    from svmpc.atomic_files import write_text_atomic
+    from svmpc.config.kuka_scenario import load_kuka_scenario
+    from svmpc.errors import ConfigError
+    from svmpc.progress_report import named_progress
+    from svmpc.studies.kuka_reach import ReachTask, run_reach_study
+    from svmpc.tasks.task_spec import MAX_TIMEOUT
+
+    loaded = load_kuka_scenario(scenario)
+    if not (math.isfinite(timeout) and 0.0 < timeout <= MAX_TIMEOUT):
+        raise ConfigError(f"--timeout must be in (0, {MAX_TIMEOUT:g}] s, got {timeout:g}")
+    target = loaded.task.goal
+    if goal is not None:
+        try:
+            target = tuple(float(part) for part in goal.split(","))
+        except ValueError:
+            raise ConfigError(f"--goal: expected x,y,z (3 numbers), got {goal!r}") from None
+    task = ReachTask(goal=tuple(target), timeout=timeout)
+    with named_progress(log=typer.echo) as report:
+        result = run_reach_study(loaded, task, trials, value, progress=report)
+    for method, rows in result["rollouts"].items():
+        for row in rows:
+            typer.echo(f"{method} trial {row['trial']}: {row['summary']}")
+    for method, total in result["totals"].items():
+        typer.echo(f"{method}: arrived {total['arrived']}/{total['trials']}, timed out {total['timed_out']}, "
+                   f"failed {total['failed']}")
+    out.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(out / "reach.json", json.dumps(result, indent=1) + "\n")
+    typer.echo(f"wrote {out / 'reach.json'}")

@@ -321,9 +321,13 @@ class ArmProblemBuilder:
         )
 
     def set_task(self, models: NodeModels, task: ArmGoalTask) -> None:
-        """Move the goal on every node (weights stay as built)."""
+        """Move the goal on every node; set the joint-velocity weight and the terminal goal weight (the
+        other weights stay as built)."""
         for model in (*models.running, models.terminal):
-            model.differential.costs.costs["goal"].cost.residual.reference = np.array(task.goal)
+            costs = model.differential.costs.costs
+            costs["goal"].cost.residual.reference = np.array(task.goal)
+            costs["velocity"].weight = task.velocity_weight
+        models.terminal.differential.costs.costs["goal"].weight = task.terminal_weight
 
 
 class _Scaled(crocoddyl.ResidualModelAbstract):

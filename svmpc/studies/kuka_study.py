@@ -117,59 +117,83 @@ def run_trial(
 ) -> TrialResult:
     """Roll one controller out on the plant for the task horizon (``observe(controller)`` after every step)."""
     controller = make_arm_controller(scenario, value_function, settings, robot)
-    failure = CylinderFailureSet(scenario.cylinder)
     task = scenario.task
     goal = np.array(task.goal)
-    a_lo, a_hi = np.array(scenario.arm.acceleration_lower), np.array(scenario.arm.acceleration_upper)
-    sub = task.plant_substeps
-    h = task.time_step / sub
-    model, data = robot.model, robot.model.createData()
-    fid = robot.ee_frame_id
+    plant = ArmPlant(scenario, robot)
     q, v = x0[:NQ].copy(), x0[NQ:].copy()
     path = [tuple(robot.ee_position(q))]
-    min_d, entered, limits_bad = math.inf, False, False
-    cost, acc_steps, acc_excess = 0.0, 0, 0.0
+    cost = 0.0
     for _ in range(task.steps):
         u, _ = controller.step(np.concatenate([q, v]))
         if observe is not None:
             observe(controller)
-        step_bad = False
-        for _ in range(sub):
-            a = pin.aba(model, data, q, v, u)
-            excess = float(np.max(np.maximum(a_lo - a, a - a_hi)))
-            if excess > 1e-2 * float(np.min(a_hi)):
-                step_bad = True
-            acc_excess = max(acc_excess, excess)
-            v = v + h * a
-            q = q + h * v
-            pin.forwardKinematics(model, data, q)
-            p = pin.updateFramePlacement(model, data, fid).translation
-            d = failure.signed_distance(p)
-            min_d = min(min_d, d)
-            entered |= d < 0.0
-            limits_bad |= bool(np.any(q < robot.q_lower) or np.any(q > robot.q_upper))
-            limits_bad |= bool(np.any(np.abs(v) > robot.v_max * (1.0 + 1e-3)))
-        acc_steps += int(step_bad)
+        q, v = plant.step(q, v, u)
         p = robot.ee_position(q)
         path.append(tuple(float(c) for c in p))
         cost += task.time_step * float(np.linalg.norm(p - goal))
     final = float(np.linalg.norm(np.array(path[-1]) - goal))
     cost += final
-    return TrialResult(
-        method=method,
-        trial=trial,
-        success=not entered and not limits_bad,
-        entered_cylinder=entered,
-        joint_limits_violated=limits_bad,
-        min_distance=float(min_d),
-        cost=cost,
-        final_distance=final,
-        acceleration_violation_steps=acc_steps,
-        max_acceleration_excess=max(acc_excess, 0.0),
-        fallbacks=controller.fallback_count,
-        solve_times=tuple(r.solve_time for r in controller.records),
-        ee_path=tuple(path),
-    )
+    return plant.trial_result(method, trial, cost, final, controller, path)
+
+
+class ArmPlant:
+    """The study's plant: ABA integrated with ``plant_substeps`` semi-implicit Euler substeps per MPC step.
+
+    It records what the study judges: the closest approach to the cylinder (entered if < 0), joint range
+    and speed violations, and the steps whose accelerations leave the box by more than 1 %.
+    """
+
+    def __init__(self, scenario: KukaScenario, robot: KukaIiwa):
+        self.robot = robot
+        self.failure = CylinderFailureSet(scenario.cylinder)
+        self.a_lo = np.array(scenario.arm.acceleration_lower)
+        self.a_hi = np.array(scenario.arm.acceleration_upper)
+        self.substeps = scenario.task.plant_substeps
+        self.h = scenario.task.time_step / self.substeps
+        self.data = robot.model.createData()
+        self.min_distance, self.entered, self.limits_bad = math.inf, False, False
+        self.acceleration_steps, self.acceleration_excess = 0, 0.0
+
+    def step(self, q: np.ndarray, v: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """One MPC period under the torques ``u``: the new (q, v)."""
+        robot, model, data, h = self.robot, self.robot.model, self.data, self.h
+        a_lo, a_hi = self.a_lo, self.a_hi
+        step_bad = False
+        for _ in range(self.substeps):
+            a = pin.aba(model, data, q, v, u)
+            excess = float(np.max(np.maximum(a_lo - a, a - a_hi)))
+            if excess > 1e-2 * float(np.min(a_hi)):
+                step_bad = True
+            self.acceleration_excess = max(self.acceleration_excess, excess)
+            v = v + h * a
+            q = q + h * v
+            pin.forwardKinematics(model, data, q)
+            p = pin.updateFramePlacement(model, data, robot.ee_frame_id).translation
+            d = self.failure.signed_distance(p)
+            self.min_distance = min(self.min_distance, d)
+            self.entered |= d < 0.0
+            self.limits_bad |= bool(np.any(q < robot.q_lower) or np.any(q > robot.q_upper))
+            self.limits_bad |= bool(np.any(np.abs(v) > robot.v_max * (1.0 + 1e-3)))
+        self.acceleration_steps += int(step_bad)
+        return q, v
+
+    def trial_result(self, method: str, trial: int, cost: float, final: float, controller: MpcController,
+                     path: list) -> TrialResult:
+        return TrialResult(
+            method=method,
+            trial=trial,
+            success=not self.entered and not self.limits_bad,
+            entered_cylinder=self.entered,
+            joint_limits_violated=self.limits_bad,
+            min_distance=float(self.min_distance),
+            cost=cost,
+            final_distance=final,
+            acceleration_violation_steps=self.acceleration_steps,
+            max_acceleration_excess=max(self.acceleration_excess, 0.0),
+            fallbacks=controller.fallback_count,
+            solve_times=tuple(r.solve_time for r in controller.records),
+            ee_path=tuple(path),
+        )
 
 
 @dataclass(frozen=True)
