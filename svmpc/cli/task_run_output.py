@@ -49,9 +49,16 @@ def run_task_and_report(scenario: Any, value_function: Any, spec: Any, initial_s
     from svmpc.plots.stress_figures import task_rollout_figure
     from svmpc.studies.task_rollouts import run_task_rollouts
 
+    from dataclasses import replace
+
     if not (math.isfinite(clearance) and 0.0 <= clearance <= 5.0):
         raise ConfigError(f"--clearance must be in [0, 5] m, got {clearance:g}")
+    if timeout is not None:
+        spec = replace(spec, timeout=timeout)
     typer.echo(f"task: {spec.describe()}")
+    if spec.stop_at_goal and not getattr(scenario.system, "velocity_axes", ()):
+        typer.echo(f"note: system '{scenario.system.name}' names no velocity axes (it cannot stop): "
+                   "arriving means reaching the goal's radius")
     value = float(value_function.values_at(np.asarray(initial_state)[None, :], extrapolate=True)[0])
     typer.echo(f"start {np.round(initial_state, 3).tolist()}, V_s = {value:.3f}"
                + ("" if value >= 0.0 else " (outside the safe set: no safety guarantee)"))
@@ -73,7 +80,7 @@ def run_task_and_report(scenario: Any, value_function: Any, spec: Any, initial_s
                         {name: (run["states"], run["failed"]) for name, run in runs.items()}, targets, figure)
     summary = {**record, "task": spec.to_dict(), "routed_task": routed.spec.to_dict(), "route_notes": list(routed.notes),
                "initial_state": np.asarray(initial_state).tolist(), "initial_value": value, "horizon": horizon,
-               "timeout_s": spec.timeout if timeout is None else timeout,
+               "timeout_s": spec.timeout,
                "methods": {name: {k: v for k, v in run.items() if k not in ("states", "status_line")} for name, run in runs.items()}}
     write_text_atomic(out / "task_rollout.json", json.dumps(summary, indent=1) + "\n")
     typer.echo(f"wrote {figure}, {out / 'task_rollout.json'}")
