@@ -20,6 +20,7 @@ system = svmpc.JaxControlAffineSystem(
     drift=lambda x: jnp.stack([x[2], x[3], 0.0 * x[2], 0.0 * x[3]]),
     control_matrix=lambda x: jnp.array([[0.0, 0.0], [0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]),
     saturated_axes=(svmpc.SaturatedAxis(2, 0, -vmax, vmax), svmpc.SaturatedAxis(3, 1, -vmax, vmax)),
+    velocity_axes=(2, 3),
 )
 failure = svmpc.PlanarFailureGeometry((0, 1), svmpc.Arena(-4, 4, -4, 4), (
     svmpc.Box(center=(0.0, 0.0), half_extents=(0.6, 1.2)),

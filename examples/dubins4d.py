@@ -20,7 +20,7 @@ system = svmpc.JaxControlAffineSystem(
     drift=lambda x: jnp.stack([x[3] * jnp.cos(x[2]), x[3] * jnp.sin(x[2]), 0.0 * x[3], 0.0 * x[3]]),
     control_matrix=lambda x: jnp.array([[0.0, 0.0], [0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]),
     saturated_axes=(svmpc.SaturatedAxis(state_index=3, control_index=1, lower=0.0, upper=2.0),),
-    heading_axis=2,
+    heading_axis=2, velocity_axes=(3,),
 )
 failure = svmpc.PlanarFailureGeometry((0, 1), svmpc.Arena(-5, 5, -5, 5), (
     svmpc.Box(center=(0.5, 1.0), half_extents=(1.5, 0.25), angle=math.radians(-20)),

@@ -20,7 +20,7 @@ system = svmpc.JaxControlAffineSystem(
     control_names=("tan_steering", "acceleration"), control_lower=(-tan_max, -2.0), control_upper=(tan_max, 2.0),
     drift=lambda x: jnp.stack([x[3] * jnp.cos(x[2]), x[3] * jnp.sin(x[2]), 0.0 * x[3], 0.0 * x[3]]),
     control_matrix=lambda x: jnp.array([[0.0, 0.0], [0.0, 0.0], [x[3] / wheelbase, 0.0], [0.0, 1.0]]),
-    saturated_axes=(svmpc.SaturatedAxis(3, 1, 0.0, 2.0),), heading_axis=2,
+    saturated_axes=(svmpc.SaturatedAxis(3, 1, 0.0, 2.0),), heading_axis=2, velocity_axes=(3,),
 )
 failure = svmpc.PlanarFailureGeometry((0, 1), svmpc.Arena(-5, 5, -5, 5), (
     svmpc.Box(center=(0.0, 0.5), half_extents=(0.8, 0.8), angle=math.radians(45)),
