@@ -91,6 +91,12 @@ def test_enclosed_goal_moves_outside_the_enclosure_with_a_note():
     assert math.dist(leg.target, (2.0, 0.0)) <= 1.5 + 0.2 + CLEARANCE + 0.15
 
 
+def test_goal_outside_the_arena_moves_inside_with_a_note():
+    leg = _planner().plan_leg((0.0, 0.0), (30.0, 0.0))
+    assert leg.moved and "outside the arena" in leg.note
+    assert leg.target == pytest.approx((5.0 - CLEARANCE, 0.0), abs=0.11)
+
+
 def test_start_within_the_clearance_still_plans():
     planner = _planner(Disc((0.0, 0.0), 1.0))
     leg = planner.plan_leg((1.1, 0.0), (-3.0, 0.0))

@@ -121,8 +121,10 @@ class RoutePlanner:
         note = None
         final = (float(target[0]), float(target[1]))
         if gap > self.clearance + self.resolution or self.margin_at(final) < 0.0:
-            why = ("inside an obstacle" if self.margin_at(final) < 0.0
-                   else "enclosed" if self.margin_at(final) >= self.clearance else "too close to an obstacle")
+            inside = (self.xs[0] <= final[0] <= self.xs[-1]) and (self.ys[0] <= final[1] <= self.ys[-1])
+            margin = self.margin_at(final)
+            why = ("outside the arena" if not inside else "inside an obstacle" if margin < 0.0
+                   else "enclosed" if margin >= self.clearance else "too close to an obstacle")
             note = (f"target ({target[0]:g}, {target[1]:g}) is unreachable ({why}): going to the closest "
                     f"reachable point ({goal_point[0]:.2f}, {goal_point[1]:.2f}), {gap:.2f} m from it")
             final = goal_point
