@@ -25,6 +25,9 @@ def _svmpc(*args: str, cwd: Path) -> subprocess.CompletedProcess:
     (["dubins", "--task", "bad.json", "--command", "go to the dock"], "either --task or --command"),
     (["dubins", "--command", "go to the dock", "--start", "1,2,3"], "--start: expected 4 finite numbers"),
     (["stress", "dubins", "--trials", "0"], "--trials must be >= 1"),
+    (["dubins", "--command", "go to the dock", "--timeout", "0"], "--timeout must be in (0, 3600] s"),
+    (["dubins", "--command", "go to the dock", "--timeout", "5", "--task-steps", "9"], "either --task-steps or"),
+    (["dubins", "--command", "go to mars"], "refused: command names no known landmark"),
 ])
 def test_task_command_errors(tmp_path, args, message):
     (tmp_path / "bad.json").write_text('{"goal": "dock", "speed": 9}')
@@ -46,3 +49,18 @@ def test_task_file_rollout(tmp_path):
     assert summary["task"]["goal"] == "north_bay" and summary["steps"] == 50
     assert set(summary["methods"]) == {"SV-MPC (20)", "Baseline (20)"}
     assert (tmp_path / "out" / "task_rollout.png").stat().st_size > 10_000
+
+
+def test_issue_command_arrives_at_the_west_gate_and_stops(tmp_path):
+    scenario = load_dubins_scenario()
+    if not cached_value_path(scenario, REPO_CACHE).exists():
+        pytest.skip("the default value function is not cached (svmpc value dubins)")
+    done = _svmpc("dubins", "--command", "go to the north bay, then the west gate", "--cache", str(REPO_CACHE),
+                  "--out", "out", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    summary = json.loads((tmp_path / "out" / "task_rollout.json").read_text())
+    run = summary["methods"]["SV-MPC (20)"]
+    assert run["outcome"]["status"] == "arrived" and not run["failed"]
+    assert run["targets_pursued"][-1] == [-4.0, 0.0] and [0.0, 4.0] in run["targets_pursued"]
+    assert run["outcome"]["final_speed"] <= 0.1 and run["outcome"]["remaining_distance"] <= 0.3
+    assert "SV-MPC (20): arrived in" in done.stdout
