@@ -73,3 +73,23 @@ def test_landmark_command_route_reaches_both_targets(scenario, coarse_dubins_val
     pursued = [tuple(t) for t in run["targets_pursued"]]
     assert (0.0, 4.0) in pursued and pursued[-1] == (-4.0, 0.0)
     assert run["outcome"]["status"] == ARRIVED and not run["failed"]
+
+
+def test_a_generic_system_arrives_at_rest_by_its_velocity_axes():
+    from svmpc.config.scenario_tables import Landmark, TaskConfig, ValueGridConfig
+    from svmpc.geometry import Arena, Box, PlanarFailureGeometry
+    from svmpc.scenarios import Scenario
+    from svmpc.systems.builtin_systems import builtin_system
+
+    system = builtin_system("double_integrator2d")  # speed = |(vx, vy)|
+    failure = PlanarFailureGeometry((0, 1), Arena(-4.0, 4.0, -4.0, 4.0), (Box((0.0, 3.0), (0.3, 0.5)),))
+    scenario = Scenario("di-open", system, failure, TaskConfig((3.0, 0.0), 1.0, 0.01),
+                        ValueGridConfig((9, 9, 5, 5), 0.5, "low", 1e-3, 0.5, 0.1),
+                        landmarks=(Landmark("east", (3.0, 0.0)),))
+    start = np.array([-3.0, 0.0, 0.0, 0.0])
+    spec = parse_task_spec({"goal": "east", "timeout": 15.0}, scenario.landmark_positions())
+    routed = plan_task(scenario, spec, start)
+    run = run_scenario_task(scenario, None, spec, start, Method(False, 20), routed)  # the baseline: no value
+    assert run["outcome"]["status"] == ARRIVED and not run["failed"]
+    assert run["outcome"]["final_speed"] == pytest.approx(math.hypot(*run["final_state"][2:]))
+    assert run["outcome"]["final_speed"] <= 0.1
