@@ -56,14 +56,14 @@ def run_scenario_task(scenario: Scenario, value_function: SafetyValueFunction | 
     start = time.perf_counter()
     run = run_planar_task(controller, scenario_plant(scenario), routed.spec, initial_state,
                           scenario.task.time_step, system.position_axes, speed, routed.notes, timeout,
-                          routed.in_sight)
+                          routed.in_sight, routed.reroute)
     result, outcome = run.result, run.outcome
     return {
         "key": method.key, "failed": result.failed, "failure_step": result.failure_step,
         "min_margin": result.min_margin, "fallback_steps": result.fallback_count,
         "final_state": result.states[-1].tolist(), "final_distance_to_goal": outcome.remaining_distance,
         "targets_pursued": [list(t) for t in outcome.targets_pursued], "wall_s": time.perf_counter() - start,
-        "outcome": outcome.to_dict(), "summary": outcome.summary(), "status_line": outcome.summary(with_notes=False), "states": result.states,
+        "reroutes": run.extras["reroutes"], "outcome": outcome.to_dict(), "summary": outcome.summary(), "status_line": outcome.summary(with_notes=False), "states": result.states,
     }
 
 

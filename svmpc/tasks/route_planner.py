@@ -56,6 +56,7 @@ class RoutedTask:
     notes: tuple[str, ...]
     planned_waypoints: int
     in_sight: Callable[[Point, Point], bool] | None = None  # lets a holder pass planned points early
+    reroute: Callable[[TaskSpec, Point], TaskSpec] | None = None  # a new route for a task from a position
 
 
 class RoutePlanner:
@@ -151,7 +152,12 @@ class RoutePlanner:
             if index < len(route) - 1:
                 waypoints.append(final)
             position = final.position
-        return RoutedTask(spec.with_route(tuple(waypoints), final), tuple(notes), planned, self.in_sight)
+        return RoutedTask(spec.with_route(tuple(waypoints), final), tuple(notes), planned, self.in_sight,
+                          self.reroute)
+
+    def reroute(self, spec: TaskSpec, position: Point) -> TaskSpec:
+        """:meth:`route`'s task alone (for a robot that stalled on its way)."""
+        return self.route(spec, position).spec
 
     def in_sight(self, position: Point, point: Point) -> bool:
         """Whether the segment keeps half the clearance from the failure set (a route point may be passed)."""

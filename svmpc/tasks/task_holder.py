@@ -119,6 +119,19 @@ class TaskHolder:
         """Hook for :func:`svmpc.simulation.closed_loop.run_closed_loop` (``before_step=holder.before_step``)."""
         self.update(step, state)
 
+    def remaining_task(self) -> TaskSpec:
+        """The task still to do: the named targets from the active one on (planned route points dropped)."""
+        ahead = self._spec.route[self._index:]
+        waypoints = tuple(t for t in ahead[:-1] if not t.planned)
+        return self._spec.with_route(waypoints, ahead[-1])
+
+    def follow(self, spec: TaskSpec) -> None:
+        """Pursue ``spec`` from its first target: the same task re-routed (not an offer; no event)."""
+        if not isinstance(spec, TaskSpec):
+            raise TypeError(f"follow() needs a TaskSpec, got {type(spec).__name__}")
+        self._spec, self._index = spec, 0
+        self._apply()
+
     # -- internals -----------------------------------------------------------------------
     @property
     def on_final_target(self) -> bool:

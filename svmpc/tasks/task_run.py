@@ -24,6 +24,8 @@ from svmpc.tasks.task_holder import TaskHolder
 from svmpc.tasks.task_spec import TaskSpec
 
 ARRIVED, TIMED_OUT, FAILED = "arrived", "timed out", "failed"
+STALL_WINDOW = 1.0  # s
+STALL_PROGRESS = 0.05  # m
 
 
 @dataclass(frozen=True)
@@ -105,11 +107,17 @@ def run_planar_task(controller: Any, plant: Plant, spec: TaskSpec, initial_state
                     position_axes: Sequence[int], speed: Callable[[np.ndarray], float] | None = None,
                     notes: Sequence[str] = (), timeout: float | None = None,
                     in_sight: Callable[[tuple[float, float], tuple[float, float]], bool] | None = None,
+                    reroute: Callable[[TaskSpec, tuple[float, float]], TaskSpec] | None = None,
+                    stall_window: float = STALL_WINDOW, stall_progress: float = STALL_PROGRESS,
                     ) -> TaskRollout:
     """Pursue ``spec``'s route with a :class:`TaskHolder` until done or ``timeout`` (default: the spec's).
 
     Done: the goal is the active target, the position is within ``waypoint_radius`` of it and, when the
     task stops at its goal and the system has a speed, the speed is at most ``arrival_speed``.
+    ``in_sight`` lets the holder pass planned route points early; ``reroute(task, position)`` is asked
+    for a new route of the task still to do when the robot *stalls*: over ``stall_window`` seconds
+    with the same active target, it got less than ``stall_progress`` m closer to it (e.g. it stopped
+    against an obstacle that stands between it and its target).
     """
     a0, a1 = position_axes
     holder = TaskHolder(controller, spec, in_sight=in_sight, position_axes=(a0, a1))
@@ -119,8 +127,23 @@ def run_planar_task(controller: Any, plant: Plant, spec: TaskSpec, initial_state
     def distance_to_goal(x: np.ndarray) -> float:
         return math.hypot(float(x[a0]) - goal[0], float(x[a1]) - goal[1])
 
+    window = max(1, int(round(stall_window / time_step)))
+    progress: dict[str, Any] = {"since": 0, "target": None, "distance": math.inf, "reroutes": 0}
+
+    def distance_to_active(x: np.ndarray) -> float:
+        tx, ty = holder.active_target.position
+        return math.hypot(float(x[a0]) - tx, float(x[a1]) - ty)
+
     def before_step(k: int, x: np.ndarray, _controller: Any) -> None:
         holder.update(k, x)
+        if reroute is not None:
+            if holder.active_target != progress["target"]:
+                progress.update(since=k, target=holder.active_target, distance=distance_to_active(x))
+            elif k - progress["since"] >= window:
+                if progress["distance"] - distance_to_active(x) < stall_progress:
+                    holder.follow(reroute(holder.remaining_task(), (float(x[a0]), float(x[a1]))))
+                    progress["reroutes"] += 1
+                progress.update(since=k, target=holder.active_target, distance=distance_to_active(x))
         if not targets or targets[-1] != holder.active_target.position:
             targets.append(holder.active_target.position)
 
@@ -139,4 +162,5 @@ def run_planar_task(controller: Any, plant: Plant, spec: TaskSpec, initial_state
                           remaining_distance=distance_to_goal(final),
                           final_speed=None if speed is None else float(speed(final)), notes=tuple(notes),
                           targets_pursued=tuple(targets), failure_step=result.failure_step)
-    return TaskRollout(result, outcome, {"accepted": holder.accepted_count, "rejected": holder.rejected_count})
+    return TaskRollout(result, outcome, {"accepted": holder.accepted_count, "rejected": holder.rejected_count,
+                                         "reroutes": progress["reroutes"]})
