@@ -93,3 +93,42 @@ def test_a_generic_system_arrives_at_rest_by_its_velocity_axes():
     assert run["outcome"]["status"] == ARRIVED and not run["failed"]
     assert run["outcome"]["final_speed"] == pytest.approx(math.hypot(*run["final_state"][2:]))
     assert run["outcome"]["final_speed"] <= 0.1
+
+
+class _StillController:
+    """A controller whose robot never moves (records the costs it is given)."""
+
+    def __init__(self):
+        self.records, self.tasks = [], []
+
+    def reset(self):
+        self.records = []
+
+    def set_task(self, task):
+        self.tasks.append(task)
+
+    def step(self, state):
+        return np.zeros(2), None
+
+
+def test_a_stalled_robot_is_rerouted_from_where_it_stands():
+    from svmpc.simulation.closed_loop import Plant
+    from svmpc.tasks import Target
+    from svmpc.tasks.task_run import run_planar_task
+
+    plant = Plant(step=lambda x, u: x, failure_margin=lambda x: 1.0)
+    spec = parse_task_spec({"goal": [3.0, 0.0], "waypoints": [[0.0, 2.0]], "timeout": 2.5}, {})
+    routed = spec.with_route((Target((-1.0, 1.0), planned=True), *spec.waypoints), spec.goal)
+    asked = []
+
+    def reroute(task, position):
+        asked.append((task, position))
+        return task.with_route((Target((-2.0, 0.5), planned=True), *task.waypoints), task.goal)
+
+    run = run_planar_task(_StillController(), plant, routed, np.array([-2.0, 0.0, 0.0, 0.0]), 0.01, (0, 1),
+                          reroute=reroute)
+    assert run.outcome.status == TIMED_OUT and run.extras["reroutes"] == 2  # after 1 s and 2 s
+    remaining, position = asked[0]
+    assert position == (-2.0, 0.0)
+    assert [t.position for t in remaining.route] == [(0.0, 2.0), (3.0, 0.0)]  # planned points dropped
+    assert run.outcome.targets_pursued[:2] == ((-1.0, 1.0), (-2.0, 0.5))
