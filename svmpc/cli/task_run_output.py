@@ -78,10 +78,12 @@ def run_task_and_report(scenario: Any, value_function: Any, spec: Any, initial_s
     task_rollout_figure(scenario, value_function,
                         f"{spec.describe()}\nstart V_s = {value:.3f}, horizon {horizon}",
                         {name: (run["states"], run["failed"]) for name, run in runs.items()}, targets, figure)
-    summary = {**record, "task": spec.to_dict(), "routed_task": routed.spec.to_dict(), "route_notes": list(routed.notes),
+    summary = {**record, "task": spec.to_dict(), "routed_task": routed.spec.to_dict(),
+               "route_notes": list(routed.notes),
                "initial_state": np.asarray(initial_state).tolist(), "initial_value": value, "horizon": horizon,
                "timeout_s": spec.timeout,
-               "methods": {name: {k: v for k, v in run.items() if k not in ("states", "status_line")} for name, run in runs.items()}}
+               "methods": {name: {k: v for k, v in run.items() if k not in ("states", "status_line")}
+                            for name, run in runs.items()}}
     write_text_atomic(out / "task_rollout.json", json.dumps(summary, indent=1) + "\n")
     typer.echo(f"wrote {figure}, {out / 'task_rollout.json'}")
     return summary

@@ -63,7 +63,8 @@ def run_scenario_task(scenario: Scenario, value_function: SafetyValueFunction | 
         "min_margin": result.min_margin, "fallback_steps": result.fallback_count,
         "final_state": result.states[-1].tolist(), "final_distance_to_goal": outcome.remaining_distance,
         "targets_pursued": [list(t) for t in outcome.targets_pursued], "wall_s": time.perf_counter() - start,
-        "reroutes": run.extras["reroutes"], "outcome": outcome.to_dict(), "summary": outcome.summary(), "status_line": outcome.summary(with_notes=False), "states": result.states,
+        "reroutes": run.extras["reroutes"], "outcome": outcome.to_dict(), "summary": outcome.summary(),
+        "status_line": outcome.summary(with_notes=False), "states": result.states,
     }
 
 
