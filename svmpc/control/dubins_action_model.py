@@ -171,6 +171,20 @@ class DubinsActionModel(crocoddyl.ActionModelAbstract):
         lxx[1, 1] += weight * (1.0 / s - ey * ey / s3)
         lxx[2, 2] += weight * max(-(c * ex + sn * ey), 0.0)
 
+    @staticmethod
+    def _add_stop_derivatives(data: DubinsActionData, task, ex: float, ey: float, v: float) -> None:
+        """Gradient and Gauss-Newton Hessian of w_s max(0, r)^2 (GoalDistanceCost.stop_residual)."""
+        r, r_ex, r_ey, _ = task.stop_residual(ex, ey, abs(v))
+        if r <= 0.0:
+            return
+        jacobian = ((0, r_ex), (1, r_ey), (3, 1.0 if v >= 0.0 else -1.0))
+        w2 = 2.0 * task.stop_weight
+        lx, lxx = data.lx, data.lxx
+        for i, gi in jacobian:
+            lx[i] += w2 * r * gi
+            for j, gj in jacobian:
+                lxx[i, j] += w2 * gi * gj
+
     # -- crocoddyl interface -------------------------------------------------------------
     def calc(self, data: DubinsActionData, x: np.ndarray, u: np.ndarray | None = None) -> None:
         px, py, th, v = x[0], x[1], x[2], x[3]
@@ -181,6 +195,9 @@ class DubinsActionModel(crocoddyl.ActionModelAbstract):
         heading = 0.0
         if task.heading_weight > 0.0:
             heading = task.heading_weight * (smooth + eps + math.cos(th) * ex + math.sin(th) * ey)
+        if task.stop_weight > 0.0:
+            r = task.stop_residual(ex, ey, abs(v))[0]
+            heading += task.stop_weight * r * r if r > 0.0 else 0.0  # arrive at rest (GoalDistanceCost)
         g = data.gv
         if self.terminal or u is None:
             data.cost = task.terminal_weight * smooth + heading
@@ -230,8 +247,12 @@ class DubinsActionModel(crocoddyl.ActionModelAbstract):
         lxx[1, 1] = inv - ey * ey * inv3
         lx[2] = 0.0
         lxx[2, 2] = 0.0
+        lx[3] = 0.0
+        lxx[3, 3] = lxx[0, 3] = lxx[3, 0] = lxx[1, 3] = lxx[3, 1] = 0.0
         if task.heading_weight > 0.0:
             self._add_heading_derivatives(data, ex, ey, th, s, task.heading_weight)
+        if task.stop_weight > 0.0:
+            self._add_stop_derivatives(data, task, ex, ey, v)
         if running:
             dt = self.dt
             c, sn = math.cos(th), math.sin(th)

@@ -100,6 +100,7 @@ class SystemActionModel(crocoddyl.ActionModelAbstract):
         self.scaling = scaling
         a0, a1 = system.position_axes
         self.axes = (a0, a1, system.heading_axis)
+        self.velocity_axes = tuple(getattr(system, "velocity_axes", ()))
         names: list[str] = []
         scales: list[float] = []
         lower: list[float] = []
@@ -172,6 +173,11 @@ class SystemActionModel(crocoddyl.ActionModelAbstract):
         if ah is not None and task.heading_weight > 0.0:
             th = xl[ah]
             cost += task.heading_weight * (smooth + eps + math.cos(th) * ex + math.sin(th) * ey)
+        if self.velocity_axes and task.stop_weight > 0.0:
+            speed = math.sqrt(sum(xl[a] * xl[a] for a in self.velocity_axes))
+            r = task.stop_residual(ex, ey, speed)[0]
+            if r > 0.0:
+                cost += task.stop_weight * r * r
         return cost
 
     def _goal_derivatives(self, data: SystemActionData, xl: list[float], running: bool) -> None:
@@ -204,6 +210,26 @@ class SystemActionModel(crocoddyl.ActionModelAbstract):
             lxx[a1, a0] += wh * (-ex * ey / s3)
             lxx[a1, a1] += wh * (1.0 / s - ey * ey / s3)
             lxx[ah, ah] += wh * max(-(c * ex + sn * ey), 0.0)
+        if self.velocity_axes and task.stop_weight > 0.0:
+            self._add_stop_derivatives(data, xl, ex, ey)
+
+    def _add_stop_derivatives(self, data: SystemActionData, xl: list[float], ex: float, ey: float) -> None:
+        """Exact gradient and Gauss-Newton Hessian of w_s max(0, r)^2 (GoalDistanceCost.stop_residual)."""
+        task = self.task
+        speed = math.sqrt(sum(xl[a] * xl[a] for a in self.velocity_axes))
+        r, r_ex, r_ey, _ = task.stop_residual(ex, ey, speed)
+        if r <= 0.0:
+            return
+        a0, a1, _ = self.axes
+        jacobian = {a0: r_ex, a1: r_ey}
+        for a in self.velocity_axes:
+            jacobian[a] = xl[a] / speed
+        w2 = 2.0 * task.stop_weight
+        lx, lxx = data.lx, data.lxx
+        for i, gi in jacobian.items():
+            lx[i] += w2 * r * gi
+            for j, gj in jacobian.items():
+                lxx[i, j] += w2 * gi * gj
 
     def _state_rows(self, data: SystemActionData, x: np.ndarray, xl: list[float]) -> None:
         g = data.gv
