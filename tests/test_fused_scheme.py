@@ -1,4 +1,4 @@
-"""The fused schemes against hj_reachability's own step, the level-set stopping rule, robust values."""
+"""The fused schemes against hj_reachability's own step, and the robust value's properties."""
 
 from __future__ import annotations
 
@@ -63,17 +63,6 @@ def test_higher_order_schemes_equal_hj_reachability(accuracy, tolerance):
     reference, reference_report = _solve(scenario, spec, margin, "hj_reachability", disturbance, accuracy)
     assert fused_report.solver_steps == reference_report.solver_steps
     assert np.max(np.abs(fused - reference)) < tolerance
-
-
-def test_level_set_rule_stops_when_no_watched_level_moves():
-    scenario, spec, margin = _coarse("dubins4d")
-    settings = ConvergenceSettings(accuracy="medium", max_time=6.0, stop_rule="level_sets", stable_chunks=3,
-                                   tolerance=1e-9)
-    values, report = solve_converged_avoid(scenario.system, spec, margin, settings, progress=False)
-    assert report.converged and report.stop_rule == "level_sets" and report.level_crossings == 0
-    assert report.simulated_time < 6.0 and "level_sets" in report.summary()
-    with pytest.raises(ValueError, match="stop_rule"):
-        ConvergenceSettings(stop_rule="patience")
 
 
 def test_robust_value_is_below_nominal_and_shrinks_with_the_bound():

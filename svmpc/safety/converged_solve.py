@@ -31,8 +31,6 @@ from svmpc.systems.control_affine import ControlAffineSystem
 from svmpc.systems.rate_disturbance import RateDisturbance
 
 KERNELS = ("fused", "hj_reachability")
-STOP_RULES = ("residual", "level_sets")
-WATCHED_LEVELS = (0.0, 0.05, 0.1, 0.2)  # the superlevel sets the level-set rule watches (certified levels live here)
 
 
 @dataclass(frozen=True)
@@ -44,19 +42,10 @@ class ConvergenceSettings:
     max_time: float = 12.0
     check_interval: float = 0.1
     kernel: str = "fused"  # "fused" or "hj_reachability" (the same scheme, its own step)
-    # "residual": stop when max|dV|/dt < tolerance.  "level_sets": stop when no node has crossed
-    # any of WATCHED_LEVELS for ``stable_chunks`` consecutive chunks (for schemes above first
-    # order, whose residual can plateau in a limit cycle near kinks of V).
-    stop_rule: str = "residual"
-    stable_chunks: int = 10
 
     def __post_init__(self) -> None:
         if self.kernel not in KERNELS:
             raise ValueError(f"kernel must be one of {KERNELS}, got {self.kernel!r}")
-        if self.stop_rule not in STOP_RULES:
-            raise ValueError(f"stop_rule must be one of {STOP_RULES}, got {self.stop_rule!r}")
-        if self.stable_chunks < 1:
-            raise ValueError(f"stable_chunks must be >= 1, got {self.stable_chunks}")
 
     @property
     def uses_fused_kernel(self) -> bool:
@@ -76,20 +65,17 @@ class ConvergenceReport:
     safe_fraction: float
     accuracy: str
     kernel: str = "hj_reachability"
-    stop_rule: str = "residual"
-    level_crossings: int = -1  # nodes that crossed a watched level in the last chunk (-1: not counted)
 
     def to_dict(self) -> dict:
         return asdict(self)
 
     def summary(self) -> str:
         state = "converged" if self.converged else "NOT CONVERGED"
-        rule = "" if self.stop_rule == "residual" else f", stop rule '{self.stop_rule}'"
         return (
             f"{state}: simulated {self.simulated_time:.2f} s in {self.solver_steps} steps, "
             f"residual max|dV|/dt = {self.residual:.2e} (tolerance {self.tolerance:.0e}), "
             f"wall {self.wall_time:.1f} s, safe fraction {100 * self.safe_fraction:.1f}% "
-            f"[accuracy '{self.accuracy}'{rule}]"
+            f"[accuracy '{self.accuracy}']"
         )
 
 
@@ -134,24 +120,19 @@ def solve_converged_avoid(
     advance = _advance_function(system, spec, target, settings, disturbance)
     values = target
     simulated, steps, residual, converged = 0.0, 0, float("inf"), False
-    crossings, stable = -1, 0
     start = wall_clock.perf_counter()
     with ProgressReport("HJ value", _chunk_count(settings), enabled=progress) as bar:
         while simulated < settings.max_time - 1e-9:
             chunk = min(settings.check_interval, settings.max_time - simulated)
             new_values, chunk_steps = advance(jnp.float32(-simulated), values, jnp.float32(-(simulated + chunk)))
             residual = float(jnp.max(jnp.abs(new_values - values))) / chunk
-            if settings.stop_rule == "level_sets":
-                crossings = _level_crossings(values, new_values)
-                stable = stable + 1 if crossings == 0 else 0
             values = new_values
             simulated += chunk
             steps += int(chunk_steps)
-            note = "" if crossings < 0 else f", {crossings} level crossings, stable {stable}/{settings.stable_chunks}"
-            bar.advance(note=f"t = {simulated:.2f}/{settings.max_time:g} s, residual {residual:.2e}{note}")
+            bar.advance(note=f"t = {simulated:.2f}/{settings.max_time:g} s, residual {residual:.2e}")
             if not np.isfinite(residual):
                 break
-            if residual < settings.tolerance or stable >= settings.stable_chunks:
+            if residual < settings.tolerance:
                 converged = True
                 break
     values_np = np.asarray(values, dtype=np.float32)
@@ -165,15 +146,9 @@ def solve_converged_avoid(
         safe_fraction=float(np.mean(values_np >= 0.0)),
         accuracy=settings.accuracy,
         kernel="fused" if settings.uses_fused_kernel else "hj_reachability",
-        stop_rule=settings.stop_rule,
-        level_crossings=crossings,
     )
     return values_np, report
 
-
-def _level_crossings(old: jax.Array, new: jax.Array) -> int:
-    """Nodes whose side of any watched level differs between ``old`` and ``new``."""
-    return int(sum(jnp.count_nonzero((old >= level) != (new >= level)) for level in WATCHED_LEVELS))
 
 
 def _advance_function(system, spec, target, settings: ConvergenceSettings, disturbance):
