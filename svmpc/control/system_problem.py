@@ -29,8 +29,12 @@ class SystemProblemBuilder:
     """Builds the shooting nodes of SV-MPC or the baseline for a scenario."""
 
     def __init__(self, scenario: Scenario, scaling: ConstraintScaling | None = None,
-                 path_margin: float | None = None):
-        """``path_margin`` (default: the scenario's [mpc] path_margin) tightens l(x) >= 0 on planned nodes."""
+                 path_margin: float | None = None, path_rows: bool = True):
+        """``path_margin`` (default: the scenario's [mpc] path_margin) tightens l(x) >= 0 on planned nodes.
+
+        ``path_rows=False`` drops the failure rows l(x) >= 0 on every node: an unconstrained task MPC
+        (the nominal controller of a safety filter).
+        """
         self.scenario = scenario
         self.system = scenario.system
         self.state_dim = self.system.state_dim
@@ -40,6 +44,7 @@ class SystemProblemBuilder:
         if not 0.0 <= margin < 0.5:
             raise ConfigError(f"path_margin must be in [0, 0.5), got {margin}")
         self.path_margin = float(margin)
+        self.path_rows = bool(path_rows)
         parts = scenario.failure.parts if isinstance(scenario.failure, CombinedFailure) else (scenario.failure,)
         self._arena, self._obstacles, functions = None, (), []
         for part in parts:
@@ -81,8 +86,8 @@ class SystemProblemBuilder:
                 path_rows=path, saturation_rows=index > 0, value_row=value, path_margin=self.path_margin,
             )
 
-        running = tuple(node(k, path=k > 0) for k in range(horizon))
-        terminal = node(horizon, path=value_row is None, value=value_row)
+        running = tuple(node(k, path=self.path_rows and k > 0) for k in range(horizon))
+        terminal = node(horizon, path=self.path_rows and value_row is None, value=value_row)
         scales = tuple(m.row_scales for m in running) + (terminal.row_scales,)
         return NodeModels(running=running, terminal=terminal, row_scales=scales)
 
