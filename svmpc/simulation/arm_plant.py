@@ -1,0 +1,83 @@
+"""The arm's plant as a :class:`~svmpc.simulation.closed_loop.Plant`: ABA substeps, disturbance, mass error.
+
+One control period integrates pinocchio's ABA with the scenario's semi-implicit
+Euler substeps (as the arm study does).  A bounded joint-acceleration
+disturbance (a :class:`DisturbanceDraw` on the speed rates) is added to ABA's
+acceleration at every substep; ``mismatch`` K scales every link's mass and
+rotational inertia by (1 + 0.1 K).  The failure margin of a stepped state is
+the minimum over the step's substeps of l = min(cylinder distance, joint-range
+margins, speed margins), so a graze between control instants counts.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from svmpc.config.kuka_scenario import KukaScenario
+from svmpc.simulation.closed_loop import Plant
+from svmpc.simulation.disturbance_models import DisturbanceDraw
+from svmpc.simulation.model_mismatch import MISMATCH_UNIT, check_mismatch
+from svmpc.systems.cylinder_failure_set import CylinderFailureSet, joint_margins
+from svmpc.systems.kuka_iiwa import NQ, KukaIiwa
+
+SPEED_TOLERANCE = 1e-3  # relative, as the arm study counts a speed-limit violation
+
+
+def heavier_robot(scenario: KukaScenario, mismatch: float) -> KukaIiwa:
+    """The iiwa with every link's mass and rotational inertia times (1 + 0.1 K)."""
+    robot = KukaIiwa(scenario.arm.tool_offset)
+    factor = 1.0 + MISMATCH_UNIT * check_mismatch(mismatch)
+    if factor != 1.0:
+        for j in range(1, robot.model.njoints):
+            inertia = robot.model.inertias[j]
+            robot.model.inertias[j] = pin.Inertia(inertia.mass * factor, inertia.lever, inertia.inertia * factor)
+        robot.data = robot.model.createData()
+    return robot
+
+
+def arm_plant(scenario: KukaScenario, mismatch: float = 0.0, draw: DisturbanceDraw | None = None,
+              adversary: Any | None = None) -> Plant:
+    """The arm's plant (see the module docstring); ``adversary`` is the worst case's value."""
+    robot = heavier_robot(scenario, mismatch)
+    model, data = robot.model, robot.model.createData()
+    failure = CylinderFailureSet(scenario.cylinder)
+    substeps = scenario.task.plant_substeps
+    h = scenario.task.time_step / substeps
+    sample = draw.sampler(adversary) if draw is not None and not draw.disturbance.is_zero else None
+    speed_limit = robot.v_max * (1.0 + SPEED_TOLERANCE)
+    fid = robot.ee_frame_id
+
+    def margin_at(q: np.ndarray, v: np.ndarray) -> float:
+        pin.forwardKinematics(model, data, q)
+        p = pin.updateFramePlacement(model, data, fid).translation
+        return min(failure.signed_distance(p), float(np.min(joint_margins(q, robot.q_lower, robot.q_upper))),
+                   float(np.min(speed_limit - np.abs(v))))
+
+    last: dict[str, Any] = {"state": None, "margin": np.inf}
+
+    def step(x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        q, v = np.array(x[:NQ], dtype=float), np.array(x[NQ:], dtype=float)
+        push = np.zeros(NQ) if sample is None else np.asarray(sample(x), dtype=float)[NQ:]
+        worst = np.inf
+        for _ in range(substeps):
+            v = v + h * (pin.aba(model, data, q, v, u) + push)
+            q = q + h * v
+            worst = min(worst, margin_at(q, v))
+        state = np.concatenate([q, v])
+        last["state"], last["margin"] = state, worst
+        return state
+
+    def failure_margin(x: np.ndarray) -> float:
+        if last["state"] is not None and np.array_equal(last["state"], x):
+            return float(last["margin"])
+        return margin_at(np.asarray(x[:NQ], dtype=float), np.asarray(x[NQ:], dtype=float))
+
+    text = f"pinocchio ABA, {substeps} semi-implicit Euler substeps"
+    if mismatch:
+        text += f"; link masses and inertias x {1.0 + MISMATCH_UNIT * mismatch:g}"
+    if sample is not None:
+        text += f"; {draw.mode} joint-acceleration disturbance |d| <= {float(np.max(draw.disturbance.bound_vector)):g} rad/s^2"
+    return Plant(step=step, failure_margin=failure_margin, description=text)
