@@ -34,6 +34,7 @@ def _register_commands() -> None:
     from svmpc.cli import verify_commands  # noqa: F401
     from svmpc.cli import stress_commands  # noqa: F401
     from svmpc.cli import robustness_commands  # noqa: F401
+    from svmpc.cli import compare_commands  # noqa: F401
 
     try:
         from svmpc.cli import kuka_commands  # noqa: F401

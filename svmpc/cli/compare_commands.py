@@ -1,0 +1,98 @@
+"""``svmpc compare``: SV-MPC against the baseline MPC and safety filters, under disturbance and model mismatch."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from svmpc.cli.app import app
+
+DISTURBANCE_HELP = ("Disturbance bounds B1,B2,...: the plant's bound is B x the scenario's [disturbance] table "
+                    "(the arm: B rad/s^2 on every joint's acceleration).")
+CONTROLLERS_HELP = ("Comma-separated controllers: sv-mpc, baseline, lr-filter, cbf-filter, lr-filter-task, "
+                    "cbf-filter-task (the *-task filters wrap the unconstrained task MPC; grid systems only).")
+
+
+@app.command("compare")
+def compare(
+    scenario: Optional[Path] = typer.Option(None, "--scenario", help="Scenario TOML (a grid scenario; with --arm, "
+                                                                        "an arm scenario, default the shipped one)."),
+    arm: bool = typer.Option(False, "--arm", help="Compare on the Kuka iiwa arm (braking value)."),
+    trials: int = typer.Option(20, "--trials", help="Seeded initial states per disturbance bound."),
+    disturbance: str = typer.Option("0,0.5,1,1.5", "--disturbance", help=DISTURBANCE_HELP),
+    mode: str = typer.Option("worst-case", "--mode", help="worst-case, random or constant."),
+    mismatch: float = typer.Option(0.0, "--mismatch", help="Model error K (10 % per unit): grid plants' control "
+                                                           "box x (1 - 0.1 K); the arm's link masses and inertias x (1 + 0.1 K)."),
+    controllers: str = typer.Option(",".join(("sv-mpc", "baseline", "lr-filter", "cbf-filter")), "--controllers",
+                                    help=CONTROLLERS_HELP),
+    alpha: float = typer.Option(5.0, "--alpha", help="CBF-QP filter's class-K gain alpha (1/s), > 0."),
+    horizon: Optional[int] = typer.Option(None, "--horizon", help="MPC horizon (default: 20; the arm's scenario's 15)."),
+    workers: int = typer.Option(0, "--workers", help="Worker processes (0: number of cores)."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the initial states and the disturbance draws."),
+    out: Path = typer.Option(Path("runs/compare"), "--out", help="Output directory."),
+    cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory (grid scenarios)."),
+) -> None:
+    """SV-MPC, the baseline MPC, the least-restrictive and CBF-QP filters: success, cost, smoothness, time."""
+    from svmpc.atomic_files import write_text_atomic
+    from svmpc.errors import ConfigError
+    from svmpc.plots.compare_figures import compare_figure
+    from svmpc.studies.compare_study import CompareConfig, comparison_markdown, parse_controllers, parse_levels
+
+    from svmpc.cli.output_paths import check_output_dir
+    from svmpc.config.limits import check_horizon, check_seed, check_trials, resolve_workers
+
+    levels = parse_levels(disturbance)
+    chosen = parse_controllers(controllers)
+    check_trials(trials)
+    check_seed(seed)
+    if horizon is not None:
+        check_horizon(horizon)
+    check_output_dir(out)
+    if not arm and scenario is None:
+        raise ConfigError("--scenario is required (or --arm for the Kuka arm)")
+    jobs = len(chosen) * len(levels) * trials
+    if arm:
+        from svmpc.config.kuka_scenario import load_kuka_scenario
+        from svmpc.studies.kuka_compare import run_arm_comparison
+
+        loaded = load_kuka_scenario(scenario)
+        config = CompareConfig(trials, horizon or loaded.task.planning_horizon, levels, mode, mismatch, chosen,
+                               alpha, seed, resolve_workers(workers, jobs, typer.echo))
+        typer.echo(f"arm scenario '{loaded.name}': bounds {list(levels)} rad/s^2 ({mode}), mismatch K = "
+                   f"{mismatch:g}, {trials} trials x {len(chosen)} controllers per bound, seed {seed}")
+        results = run_arm_comparison(loaded, config, log=typer.echo)
+    else:
+        from svmpc.safety.scenario_value import resolve_value
+        from svmpc.scenarios import load_scenario
+        from svmpc.studies.compare_study import run_grid_comparison
+        from svmpc.studies.scenario_study import ScenarioSource
+
+        loaded = load_scenario(scenario)
+        if any(b > 0.0 for b in levels) and not loaded.robust:
+            raise ConfigError(f"{scenario}: no [disturbance] table, which defines the unit of --disturbance: "
+                              f"use --disturbance 0")
+        config = CompareConfig(trials, horizon or 20, levels, mode, mismatch, chosen, alpha, seed,
+                               resolve_workers(workers, jobs, typer.echo))
+        typer.echo(f"scenario '{loaded.name}': disturbance {loaded.disturbance_description()} x {list(levels)} "
+                   f"({mode}), mismatch K = {mismatch:g}, {trials} trials x {len(chosen)} controllers per bound, "
+                   f"seed {seed}")
+        _, value_path = resolve_value(loaded, None, cache, log=typer.echo)
+        results = run_grid_comparison(ScenarioSource(loaded), str(value_path), config, log=typer.echo)
+    out.mkdir(parents=True, exist_ok=True)
+    table = comparison_markdown(results)
+    write_text_atomic(out / "results.json", json.dumps(results, indent=1, default=_json_default) + "\n")
+    write_text_atomic(out / "table.md", table)
+    compare_figure(results, out / "compare.png")
+    typer.echo(table)
+    typer.echo(f"wrote {out / 'results.json'}, {out / 'table.md'}, {out / 'compare.png'}")
+
+
+def _json_default(value):
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    if hasattr(value, "item"):
+        return value.item()
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")

@@ -1,0 +1,382 @@
+"""``svmpc compare``: SV-MPC against the baseline MPC and two safety filters, under disturbance and mismatch.
+
+Every controller starts from the same seeded states and meets the same
+disturbance draws (:class:`~svmpc.simulation.disturbance_models.DisturbanceDraw`
+seeded by (seed, trial, level)) on the same plant, whose model error is set by
+``mismatch`` (:mod:`svmpc.simulation.model_mismatch`).  The system is a
+:class:`Bench` (controllers, plant, goal distance): :class:`GridBench` here for
+any grid scenario, :class:`svmpc.studies.kuka_compare.ArmBench` for the arm;
+a picklable *spec* rebuilds the bench in each worker process.
+
+Controllers (keys of :data:`CONTROLLERS`): SV-MPC, the state-constrained
+baseline MPC, and the least-restrictive and CBF-QP filters around the baseline
+MPC (``lr-filter``, ``cbf-filter``) or around the unconstrained task MPC
+(``lr-filter-task``, ``cbf-filter-task``; grid systems only).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any, Callable, Protocol
+
+import numpy as np
+
+from svmpc.config.limits import MAX_TRIALS
+from svmpc.control.filter_models import system_filter_model
+from svmpc.control.safety_filters import CbfQpFilter, FilterModel, LeastRestrictiveFilter
+from svmpc.control.system_problem import SystemProblemBuilder
+from svmpc.errors import ConfigError
+from svmpc.simulation.closed_loop import Controller, Plant, RolloutResult, run_closed_loop
+from svmpc.simulation.disturbance_models import DISTURBANCE_MODES, DisturbanceDraw
+from svmpc.simulation.metrics import higher_cost_share, percentiles_ms, success_rate
+from svmpc.simulation.model_mismatch import check_mismatch, weakened_actuators
+from svmpc.simulation.system_plant import scenario_plant
+from svmpc.studies.job_pool import run_jobs
+from svmpc.studies.scenario_study import (
+    Method,
+    ScenarioSource,
+    build_controller,
+    certified_level,
+    draw_initial_states,
+    goal_distance_cost,
+    initial_set_description,
+)
+
+CONTROLLERS = {
+    "sv-mpc": "SV-MPC",
+    "baseline": "Baseline MPC (state constraints)",
+    "lr-filter": "LR filter (baseline MPC)",
+    "cbf-filter": "CBF-QP filter (baseline MPC)",
+    "lr-filter-task": "LR filter (task MPC)",
+    "cbf-filter-task": "CBF-QP filter (task MPC)",
+}
+DEFAULT_CONTROLLERS = ("sv-mpc", "baseline", "lr-filter", "cbf-filter")
+REFERENCE = "sv-mpc"
+MAX_LEVELS = 16
+GRID_GOAL_TOLERANCE = 0.2  # m: "reached the goal" for the time-to-goal column
+
+
+def parse_controllers(text: str) -> tuple[str, ...]:
+    """Comma-separated controller keys, known and distinct, else ConfigError."""
+    keys = tuple(part.strip() for part in str(text).split(","))
+    unknown = [k for k in keys if k not in CONTROLLERS]
+    if unknown or not keys:
+        raise ConfigError(f"--controllers: unknown controller {unknown[0] if unknown else text!r:.40}; "
+                          f"known: {', '.join(CONTROLLERS)}")
+    if len(set(keys)) != len(keys):
+        raise ConfigError(f"--controllers: duplicate controller in {text!r:.80}")
+    return keys
+
+
+def parse_levels(text: str, option: str = "--disturbance") -> tuple[float, ...]:
+    """Comma-separated disturbance bounds: finite, >= 0, distinct; else ConfigError."""
+    parts = [part.strip() for part in str(text).split(",")]
+    try:
+        levels = tuple(float(part) for part in parts)
+    except ValueError:
+        raise ConfigError(f"{option}: expected comma-separated numbers, got {text!r:.80}") from None
+    if not all(np.isfinite(b) and b >= 0.0 for b in levels):
+        raise ConfigError(f"{option}: every bound must be a finite number >= 0, got {text!r:.80}")
+    if len(set(levels)) != len(levels) or len(levels) > MAX_LEVELS:
+        raise ConfigError(f"{option}: expected 1-{MAX_LEVELS} distinct bounds, got {text!r:.80}")
+    return levels
+
+
+@dataclass(frozen=True)
+class CompareConfig:
+    """Trials per level, MPC horizon, disturbance bounds and model, mismatch, controllers, alpha, seed, workers."""
+
+    trials: int = 20
+    horizon: int = 20
+    levels: tuple[float, ...] = (0.0, 0.5, 1.0, 1.5)
+    mode: str = "worst-case"
+    mismatch: float = 0.0
+    controllers: tuple[str, ...] = DEFAULT_CONTROLLERS
+    alpha: float = 5.0
+    seed: int = 0
+    workers: int = 2
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.trials <= MAX_TRIALS:
+            raise ConfigError(f"--trials must be in [1, {MAX_TRIALS}], got {self.trials}")
+        if self.horizon < 2:
+            raise ConfigError(f"--horizon must be >= 2, got {self.horizon}")
+        parse_levels(",".join(repr(b) for b in self.levels))
+        if self.mode not in DISTURBANCE_MODES:
+            raise ConfigError(f"--mode must be one of {', '.join(DISTURBANCE_MODES)}, got {self.mode!r}")
+        check_mismatch(self.mismatch)
+        parse_controllers(",".join(self.controllers))
+        if not (np.isfinite(self.alpha) and self.alpha > 0.0):
+            raise ConfigError(f"--alpha must be a finite number > 0, got {self.alpha}")
+        if self.workers < 1:
+            raise ConfigError(f"--workers must be >= 1, got {self.workers}")
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"trials": self.trials, "horizon": self.horizon, "disturbance_bounds": list(self.levels),
+                "mode": self.mode, "mismatch": self.mismatch, "controllers": list(self.controllers),
+                "alpha": self.alpha, "seed": self.seed, "workers": self.workers}
+
+
+class Bench(Protocol):
+    """One system of the comparison, built once per worker."""
+
+    steps: int
+    time_step: float
+    goal_tolerance: float
+    control_lower: np.ndarray
+    control_upper: np.ndarray
+    config: "CompareConfig"
+
+    def controller(self, key: str) -> Controller: ...
+
+    def plant(self, level_index: int, trial: int) -> Plant: ...
+
+    def goal_distance(self, state: np.ndarray) -> float: ...
+
+    def running_cost(self, state: np.ndarray, control: np.ndarray) -> float: ...
+
+
+def make_filter(key: str, nominal: Controller, value_function: Any, model: FilterModel, level: float,
+                alpha: float) -> Controller:
+    """The filter of ``key`` (lr-filter*, cbf-filter*) around ``nominal``."""
+    if key.startswith("lr-filter"):
+        return LeastRestrictiveFilter(nominal, value_function, model, level)
+    return CbfQpFilter(nominal, value_function, model, level, alpha)
+
+
+@dataclass(frozen=True)
+class CompareOutcome:
+    """One rollout of one controller at one disturbance bound."""
+
+    trial: int
+    controller: str
+    level: float
+    failed: bool
+    min_margin: float
+    cost: float
+    time_to_goal: float | None
+    interventions: int
+    safe_policy_steps: int
+    fallbacks: int
+    smoothness: float
+    solve_times: np.ndarray
+
+    def summary(self) -> dict[str, Any]:
+        return {"trial": self.trial, "controller": self.controller, "disturbance_bound": self.level,
+                "success": not self.failed, "min_margin": self.min_margin, "cost": self.cost,
+                "time_to_goal": self.time_to_goal, "interventions": self.interventions,
+                "safe_policy_steps": self.safe_policy_steps, "fallbacks": self.fallbacks,
+                "smoothness": self.smoothness}
+
+
+def control_smoothness(controls: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> float:
+    """Mean over steps and controls of |u_k - u_{k-1}| / (upper - lower): 0 = constant, 1 = full-range jumps."""
+    if len(controls) < 2:
+        return 0.0
+    return float(np.mean(np.abs(np.diff(controls, axis=0)) / (np.asarray(upper) - np.asarray(lower))))
+
+
+def outcome_of(result: RolloutResult, trial: int, key: str, level: float, bench: Bench) -> CompareOutcome:
+    """The metrics of one rollout."""
+    reached = next((k for k, x in enumerate(result.states) if bench.goal_distance(x) <= bench.goal_tolerance), None)
+    records = result.records
+    return CompareOutcome(
+        trial=trial, controller=key, level=level, failed=result.failed, min_margin=result.min_margin,
+        cost=result.cost, time_to_goal=None if reached is None else reached * bench.time_step,
+        interventions=sum(1 for r in records if getattr(r, "intervened", False)),
+        safe_policy_steps=sum(1 for r in records if getattr(r, "safe_policy", False)),
+        fallbacks=result.fallback_count,
+        smoothness=control_smoothness(result.controls, bench.control_lower, bench.control_upper),
+        solve_times=np.array([r.solve_time for r in records]))
+
+
+# ---------------------------------------------------------------- grid systems
+class GridBench:
+    """A grid scenario: its value (robust if the scenario has a [disturbance] table), MPCs and filters."""
+
+    def __init__(self, source: ScenarioSource, value_function: Any, config: CompareConfig):
+        scenario = source.scenario
+        self.scenario, self.value_function, self.config = scenario, value_function, config
+        if any(b > 0.0 for b in config.levels) and not scenario.robust:
+            raise ConfigError(f"scenario '{scenario.name}' has no [disturbance] table: it defines the unit of "
+                              f"--disturbance, so only --disturbance 0 can run")
+        self.steps, self.time_step = scenario.task.steps, scenario.task.time_step
+        self.goal_tolerance = GRID_GOAL_TOLERANCE
+        self.model = system_filter_model(scenario)
+        self.control_lower, self.control_upper = self.model.control_lower, self.model.control_upper
+        self.level = max(scenario.mpc.value_margin, certified_level(value_function) or 0.0)
+        self._cost = goal_distance_cost(scenario)
+        self._controllers: dict[str, Controller] = {}
+
+    def controller(self, key: str) -> Controller:
+        if key not in self._controllers:
+            self._controllers[key] = self._build(key)
+        return self._controllers[key]
+
+    def _build(self, key: str) -> Controller:
+        scenario, horizon, vf = self.scenario, self.config.horizon, self.value_function
+        if key in ("sv-mpc", "baseline"):
+            return build_controller(scenario, Method(key == "sv-mpc", horizon), vf)
+        builder = SystemProblemBuilder(scenario, path_rows=not key.endswith("-task"))
+        nominal = build_controller(scenario, Method(False, horizon), vf, builder=builder)
+        return make_filter(key, nominal, vf, self.model, self.level, self.config.alpha)
+
+    def plant(self, level_index: int, trial: int) -> Plant:
+        scenario, config = self.scenario, self.config
+        draw = None
+        if scenario.robust:
+            draw = DisturbanceDraw(scenario.disturbance.scaled(config.levels[level_index]), config.mode,
+                                   (config.seed, trial, level_index))
+        plant = scenario_plant(scenario, draw=draw, adversary=self.value_function)
+        return weakened_actuators(plant, self.control_lower, self.control_upper, config.mismatch)
+
+    def goal_distance(self, state: np.ndarray) -> float:
+        gx, gy = self.scenario.task.goal
+        a0, a1 = self.scenario.system.position_axes
+        return float(np.hypot(state[a0] - gx, state[a1] - gy))
+
+    def running_cost(self, x: np.ndarray, u: np.ndarray) -> float:
+        return self._cost(x, u)
+
+
+@dataclass(frozen=True)
+class GridCompareSpec:
+    """Rebuilds a :class:`GridBench` in a worker: the scenario source, the value's file, the config."""
+
+    source: ScenarioSource
+    value_path: str
+    config: CompareConfig
+
+    def build(self) -> GridBench:
+        return GridBench(self.source, self.source.load_value(self.value_path), self.config)
+
+
+# ---------------------------------------------------------------- worker side
+_WORKER: dict[str, Any] = {}
+
+
+def _init_worker(spec: Any) -> None:
+    _WORKER.clear()
+    _WORKER["bench"] = spec.build()
+
+
+def _run_one(job: tuple[int, str, int, np.ndarray]) -> CompareOutcome:
+    trial, key, level_index, initial_state = job
+    bench = _WORKER["bench"]
+    result = run_closed_loop(bench.controller(key), bench.plant(level_index, trial), initial_state, bench.steps,
+                             running_cost=bench.running_cost, stop_on_failure=True)
+    return outcome_of(result, trial, key, bench.config.levels[level_index], bench)
+
+
+def run_comparison(spec: Any, bench: Bench, initial_states: np.ndarray, config: CompareConfig,
+                   rebuildable: bool = True, progress: bool = True,
+                   log: Callable[[str], None] = print) -> tuple[list[CompareOutcome], float]:
+    """Every controller at every bound from the same states; the outcomes (sorted) and the wall time."""
+    jobs = [(trial, key, i, initial_states[trial]) for i in range(len(config.levels))
+            for key in config.controllers for trial in range(len(initial_states))]
+    workers = config.workers if rebuildable else 1
+
+    def setup_here() -> None:
+        _WORKER.clear()
+        _WORKER["bench"] = bench
+
+    start = time.perf_counter()
+    outcomes = run_jobs(_run_one, jobs, workers, _init_worker, (spec,), setup_here, "rollouts", progress, log)
+    wall = time.perf_counter() - start
+    order = {key: i for i, key in enumerate(config.controllers)}
+    outcomes.sort(key=lambda o: (o.level, order[o.controller], o.trial))
+    log(f"{len(jobs)} rollouts of {bench.steps} steps in {wall:.1f} s")
+    return outcomes, wall
+
+
+def run_grid_comparison(source: ScenarioSource, value_path: str, config: CompareConfig, progress: bool = True,
+                        log: Callable[[str], None] = print) -> dict[str, Any]:
+    """The comparison on a grid scenario; the results as JSON-compatible data."""
+    scenario = source.scenario
+    bench = GridBench(source, source.load_value(value_path), config)
+    initial_states = draw_initial_states(scenario, bench.value_function, config.trials, config.seed)
+    outcomes, wall = run_comparison(GridCompareSpec(source, value_path, config), bench, initial_states, config,
+                                    source.rebuildable, progress, log)
+    unit = scenario.disturbance_description() if scenario.robust else None
+    return comparison_results(
+        scenario.to_dict(), config, outcomes, wall, initial_states,
+        disturbance_unit=unit, unit_text=", ".join(f"|d_{k}| <= {v:g}" for k, v in (unit or {}).items()),
+        plant=bench.plant(0, 0).description + "; disturbance held over each control period",
+        mismatch_text=f"plant actuators saturate at {1 - 0.1 * config.mismatch:g} x the model's control box",
+        value={"safety_hash": bench.value_function.metadata.get("safety_hash"),
+               "certified_level": certified_level(bench.value_function)},
+        level=bench.level, initial_states_from=initial_set_description(bench.value_function),
+        cost_definition="sum over executed steps of dt * ||position - goal|| (m*s)",
+        goal_tolerance=bench.goal_tolerance)
+
+
+# ---------------------------------------------------------------- results
+def comparison_results(scenario: dict[str, Any], config: CompareConfig, outcomes: list[CompareOutcome],
+                       wall: float, initial_states: np.ndarray, **facts: Any) -> dict[str, Any]:
+    """results.json's content: config, facts about the system, the table and every trial."""
+    return {"study": "compare", "scenario": scenario, "config": config.to_dict(), **facts, "wall_time_s": wall,
+            "controller_names": {k: CONTROLLERS[k] for k in config.controllers},
+            "table": comparison_table(outcomes, config), "initial_states": np.asarray(initial_states).tolist(),
+            "trials": [o.summary() for o in outcomes]}
+
+
+def comparison_table(outcomes: list[CompareOutcome], config: CompareConfig) -> list[dict[str, Any]]:
+    """One row per disturbance bound and controller."""
+    rows = []
+    for level in config.levels:
+        reference = sorted((o for o in outcomes if o.controller == REFERENCE and o.level == level),
+                           key=lambda o: o.trial)
+        for key in config.controllers:
+            rollouts = sorted((o for o in outcomes if o.controller == key and o.level == level), key=lambda o: o.trial)
+            failed = [o.failed for o in rollouts]
+            successful = [o.cost for o in rollouts if not o.failed]
+            times = [o.time_to_goal for o in rollouts if o.time_to_goal is not None]
+            solve = np.concatenate([o.solve_times for o in rollouts]) if rollouts else np.zeros(0)
+            row: dict[str, Any] = {
+                "disturbance_bound": level, "controller": key, "name": CONTROLLERS[key], "trials": len(rollouts),
+                "failures": int(sum(failed)), "success_rate": success_rate(failed),
+                "mean_cost_successful": float(np.mean(successful)) if successful else None,
+                "reached_goal": len(times), "mean_time_to_goal": float(np.mean(times)) if times else None,
+                "interventions_per_rollout": float(np.mean([o.interventions for o in rollouts])),
+                "safe_policy_steps": int(sum(o.safe_policy_steps for o in rollouts)),
+                "fallback_steps": int(sum(o.fallbacks for o in rollouts)),
+                "smoothness": float(np.mean([o.smoothness for o in rollouts])), "solve_ms": percentiles_ms(solve),
+                "paired_vs_svmpc": None}
+            if reference and key != REFERENCE:
+                row["paired_vs_svmpc"] = _paired(rollouts, reference)
+            rows.append(row)
+    return rows
+
+
+def _paired(rollouts: list[CompareOutcome], reference: list[CompareOutcome]) -> dict[str, Any] | None:
+    share, count = higher_cost_share([o.cost for o in rollouts], [o.failed for o in rollouts],
+                                     [o.cost for o in reference], [o.failed for o in reference])
+    if count == 0:
+        return None
+    diff = [a.cost - b.cost for a, b in zip(rollouts, reference) if not a.failed and not b.failed]
+    return {"pairs": count, "higher_cost_share": share, "mean_cost_difference": float(np.mean(diff))}
+
+
+def comparison_markdown(results: dict[str, Any]) -> str:
+    """The table as Markdown: one row per bound and controller."""
+    config = results["config"]
+    lines = [f"Disturbance {config['mode']}, bound B x ({results.get('unit_text') or 'no unit'}); mismatch "
+             f"K = {config['mismatch']:g} ({results.get('mismatch_text')}); {config['trials']} trials per bound, "
+             f"horizon {config['horizon']}, filter level {results['level']:g}, CBF alpha {config['alpha']:g}, "
+             f"seed {config['seed']}; initial states from {results['initial_states_from']}.", "",
+             "| B | controller | success | mean cost | paired vs SV-MPC: mean diff (higher, n) | time to goal s "
+             "(reached) | interventions / rollout | fallback steps | smoothness | solve ms median / p99 |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for row in results["table"]:
+        cost = "-" if row["mean_cost_successful"] is None else f"{row['mean_cost_successful']:.3f}"
+        paired = row["paired_vs_svmpc"]
+        pair_text = "-" if paired is None else (f"{paired['mean_cost_difference']:+.3f} "
+                                                 f"({100 * paired['higher_cost_share']:.0f}%, {paired['pairs']})")
+        ttg = "-" if row["mean_time_to_goal"] is None else f"{row['mean_time_to_goal']:.2f}"
+        lines.append(
+            f"| {row['disturbance_bound']:g} | {row['name']} | {100 * row['success_rate']:.0f}% | {cost} | "
+            f"{pair_text} | {ttg} ({row['reached_goal']}/{row['trials']}) | {row['interventions_per_rollout']:.1f} | "
+            f"{row['fallback_steps']} | {row['smoothness']:.4f} | {row['solve_ms']['median']:.2f} / "
+            f"{row['solve_ms']['p99']:.2f} |")
+    return "\n".join(lines) + "\n"

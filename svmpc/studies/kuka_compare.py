@@ -1,0 +1,107 @@
+"""``svmpc compare --arm``: the comparison of :mod:`svmpc.studies.compare_study` on the iiwa arm.
+
+The value is the braking value V_b (its safe policy: brake every joint); the
+controllers are the arm's SV-MPC, its baseline MPC, and the filters around the
+baseline MPC.  The plant (:func:`svmpc.simulation.arm_plant.arm_plant`) adds a
+joint-acceleration disturbance of bound B rad/s^2 on every joint (the unit of
+``--disturbance`` on the arm: 1 rad/s^2, a third of A1's acceleration box) and
+scales the links' masses and inertias by (1 + 0.1 K).  Initial states follow
+the scenario's ``[initial_states]`` recipe with ``--seed`` as its seed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+
+from svmpc.config.kuka_scenario import KukaScenario
+from svmpc.control.arm_controllers import arm_settings, braking_value_function, make_arm_controller
+from svmpc.control.filter_models import arm_filter_model
+from svmpc.errors import ConfigError
+from svmpc.simulation.arm_plant import arm_plant
+from svmpc.simulation.closed_loop import Controller, Plant
+from svmpc.simulation.disturbance_models import DisturbanceDraw
+from svmpc.studies.compare_study import CompareConfig, comparison_results, make_filter, run_comparison
+from svmpc.studies.kuka_study import initial_states
+from svmpc.systems.kuka_iiwa import NQ, NX, KukaIiwa
+from svmpc.systems.rate_disturbance import RateDisturbance
+
+ARM_DISTURBANCE_UNIT = 1.0  # rad/s^2 on every joint's acceleration per unit of --disturbance
+ARM_GOAL_TOLERANCE = 0.05  # m: "reached the goal" for the time-to-goal column
+ARM_CONTROLLERS = ("sv-mpc", "baseline", "lr-filter", "cbf-filter")
+
+
+class ArmBench:
+    """The arm scenario's braking value, MPCs, filters and plant."""
+
+    def __init__(self, scenario: KukaScenario, config: CompareConfig):
+        unsupported = [k for k in config.controllers if k not in ARM_CONTROLLERS]
+        if unsupported:
+            raise ConfigError(f"--controllers: {unsupported[0]} is not available on the arm (no task MPC); "
+                              f"use {', '.join(ARM_CONTROLLERS)}")
+        self.scenario, self.config = scenario, config
+        self.robot = KukaIiwa(scenario.arm.tool_offset)
+        self.value_function = braking_value_function(scenario, self.robot)
+        self.settings = arm_settings(scenario, horizon=config.horizon)
+        self.level = float(self.settings.value_margin)
+        self.model = arm_filter_model(scenario, self.robot)
+        self.control_lower, self.control_upper = self.model.control_lower, self.model.control_upper
+        self.steps, self.time_step = scenario.task.steps, scenario.task.time_step
+        self.goal_tolerance = ARM_GOAL_TOLERANCE
+        self._goal = np.array(scenario.task.goal, dtype=float)
+        self._unit = RateDisturbance(tuple(range(NQ, NX)), (ARM_DISTURBANCE_UNIT,) * NQ, NX)
+        self._controllers: dict[str, Controller] = {}
+
+    def controller(self, key: str) -> Controller:
+        if key not in self._controllers:
+            vf = self.value_function if key == "sv-mpc" else None
+            mpc = make_arm_controller(self.scenario, vf, self.settings, self.robot)
+            self._controllers[key] = mpc if key in ("sv-mpc", "baseline") else make_filter(
+                key, mpc, self.value_function, self.model, self.level, self.config.alpha)
+        return self._controllers[key]
+
+    def plant(self, level_index: int, trial: int) -> Plant:
+        config = self.config
+        draw = DisturbanceDraw(self._unit.scaled(config.levels[level_index]), config.mode,
+                               (config.seed, trial, level_index))
+        return arm_plant(self.scenario, config.mismatch, draw, adversary=self.value_function)
+
+    def goal_distance(self, state: np.ndarray) -> float:
+        return float(np.linalg.norm(self.robot.ee_position(state[:NQ]) - self._goal))
+
+    def running_cost(self, x: np.ndarray, u: np.ndarray) -> float:
+        return self.time_step * self.goal_distance(x)
+
+
+@dataclass(frozen=True)
+class ArmCompareSpec:
+    """Rebuilds an :class:`ArmBench` in a worker."""
+
+    scenario: KukaScenario
+    config: CompareConfig
+
+    def build(self) -> ArmBench:
+        return ArmBench(self.scenario, self.config)
+
+
+def run_arm_comparison(scenario: KukaScenario, config: CompareConfig, progress: bool = True,
+                       log: Callable[[str], None] = print) -> dict[str, Any]:
+    """The comparison on the arm; the results as JSON-compatible data."""
+    seeded = dataclasses.replace(scenario, initial_states=dataclasses.replace(scenario.initial_states,
+                                                                              seed=config.seed))
+    bench = ArmBench(seeded, config)
+    states = initial_states(seeded, bench.robot, bench.value_function, config.trials)
+    outcomes, wall = run_comparison(ArmCompareSpec(seeded, config), bench, states, config, True, progress, log)
+    return comparison_results(
+        seeded.to_dict(), config, outcomes, wall, states,
+        disturbance_unit={"joint_acceleration_rad_s2": ARM_DISTURBANCE_UNIT},
+        unit_text=f"|d_a| <= {ARM_DISTURBANCE_UNIT:g} rad/s^2 on every joint",
+        plant=bench.plant(0, 0).description,
+        mismatch_text=f"plant link masses and inertias x {1 + 0.1 * config.mismatch:g}",
+        value={"name": "braking", "level": bench.level}, level=bench.level,
+        initial_states_from="the scenario's [initial_states] recipe within {V_b >= 0}, seeded with --seed",
+        cost_definition="sum over executed steps of dt * ||FK(q) - goal|| (m*s)",
+        goal_tolerance=bench.goal_tolerance)
