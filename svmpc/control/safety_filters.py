@@ -166,6 +166,8 @@ class CbfQpFilter(_FilterBase):
         offset = matrix @ self._lower
         qp = proxqp.dense.QP(n, 0, len(low), True)
         qp.settings.eps_abs = 1e-9
+        qp.settings.check_duality_gap = True  # without it proxqp stopped ~1e-4 (in z) short of the optimum
+        qp.settings.eps_duality_gap_abs = 1e-10
         qp.settings.verbose = False
         qp.init(hessian, gradient, None, None, (matrix * s) / scale[:, None], (low - offset) / scale,
                 np.minimum((high - offset) / scale, 1e20), np.zeros(n), np.ones(n))
