@@ -58,6 +58,12 @@ MIN_HORIZON = 2
 MAX_HORIZON = 1000
 # RK4 substeps of the plant per control step: the shipped scenarios use 4-10; each costs a model call.
 MAX_PLANT_SUBSTEPS = 1000
+# A language-model planner request (svmpc.tasks.chat_completions_client): a small local model on a
+# CPU takes tens of seconds for a task; beyond 10 min the robot has long stopped waiting.
+MAX_PLANNER_TIMEOUT = 600.0  # s
+# Bytes of one chat-completions HTTP reply: the task (<= MAX_TASK_TEXT_CHARS characters, 4 bytes
+# each in UTF-8) plus the response's envelope; more is a misbehaving server, not a task.
+MAX_PLANNER_REPLY_BYTES = 4 * MAX_TASK_TEXT_CHARS + 64 * 2**10
 # Seeds go to numpy's default_rng and to jax.random keys: both take 0 .. 2**32 - 1.
 MAX_SEED = 2**32 - 1
 

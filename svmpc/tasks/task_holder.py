@@ -97,6 +97,11 @@ class TaskHolder:
             return self._reject(f"{type(exc).__name__}: {exc}")
         return self.offer(spec)
 
+    def reject(self, reason: str, step: int | None = None) -> bool:
+        """Count a rejection decided elsewhere (a planner request that timed out, a bad reply); False."""
+        self._step = self._step if step is None else step
+        return self._reject(str(reason))
+
     # -- per step ------------------------------------------------------------------------
     def update(self, step: int, state: np.ndarray) -> None:
         """Advance past reached waypoints (call before each MPC step)."""

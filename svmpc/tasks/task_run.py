@@ -23,7 +23,7 @@ from svmpc.simulation.closed_loop import Plant, RolloutResult, run_closed_loop
 from svmpc.tasks.task_holder import TaskHolder
 from svmpc.tasks.task_spec import TaskSpec
 
-ARRIVED, TIMED_OUT, FAILED = "arrived", "timed out", "failed"
+ARRIVED, TIMED_OUT, FAILED, NO_TASK = "arrived", "timed out", "failed", "no task"
 STALL_WINDOW = 1.0  # s
 STALL_PROGRESS = 0.05  # m
 
@@ -49,6 +49,8 @@ class TaskOutcome:
         elif self.status == TIMED_OUT:
             line = (f"timed out after {self.elapsed:.1f} s, {self.remaining_distance:.2f} m from the goal"
                     f"{speed}")
+        elif self.status == NO_TASK:
+            line = f"no task from the planner after {self.elapsed:.2f} s (held {self.remaining_distance:.2f} m from the start)"
         else:
             line = (f"FAILED (entered the failure set) at {self.elapsed:.2f} s, "
                     f"{self.remaining_distance:.2f} m from the goal")

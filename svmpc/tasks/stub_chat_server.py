@@ -1,0 +1,142 @@
+"""A stand-in chat-completions server on loopback, for the tests and the stress suite.
+
+:class:`StubChatServer` (standard library ``http.server`` in a thread, bound to
+127.0.0.1 on a free port) answers ``POST /v1/chat/completions`` by playing a
+script of :class:`Behaviour` -- one per HTTP request, the last one repeated:
+a reply (any text as the message content), a delay before it, an HTTP error
+status (with ``Retry-After``), a dropped connection, an oversize body, or a
+refusal of ``response_format``.  It plays a model server that is slow,
+failing, rate-limited or returning prose; it never leaves this machine.
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+import threading
+import time
+from dataclasses import dataclass
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from typing import Any, Sequence
+
+REPLY, STATUS, DROP, OVERSIZE, NO_STRUCTURED = "reply", "status", "drop", "oversize", "no_structured"
+
+
+@dataclass(frozen=True)
+class Behaviour:
+    """What the stub does with one request: ``kind`` (module constants), the reply text, a delay (s)."""
+
+    kind: str = REPLY
+    content: str = ""
+    delay: float = 0.0
+    status: int = 200
+    retry_after: str | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"kind": self.kind, "content": self.content, "delay": self.delay, "status": self.status}
+
+
+def completion_body(content: str, model: str = "stub") -> bytes:
+    """A chat-completions response whose first choice's message is ``content``."""
+    return json.dumps({"id": "stub", "object": "chat.completion", "model": model,
+                       "choices": [{"index": 0, "finish_reason": "stop",
+                                    "message": {"role": "assistant", "content": content}}]}).encode()
+
+
+class StubChatServer:
+    """A loopback chat-completions server playing ``script``; use as a context manager."""
+
+    def __init__(self, script: Sequence[Behaviour] = (Behaviour(),), oversize_bytes: int = 2 * 2**20):
+        self.script = list(script) or [Behaviour()]
+        self.oversize_bytes = oversize_bytes
+        self.received: list[dict[str, Any]] = []  # each request's headers and JSON body (tests read them)
+        self._lock = threading.Lock()
+        self._served = 0
+        stub = self
+
+        class Handler(BaseHTTPRequestHandler):
+            protocol_version = "HTTP/1.1"
+
+            def log_message(self, *args: Any) -> None:  # quiet
+                return
+
+            def do_POST(self) -> None:  # noqa: N802 - http.server's name
+                stub._handle(self)
+
+        self._server = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+        self._server.daemon_threads = True
+        self._thread = threading.Thread(target=self._server.serve_forever, name="stub-chat-server", daemon=True)
+
+    @property
+    def base_url(self) -> str:
+        host, port = self._server.server_address[:2]
+        return f"http://{host}:{port}/v1"
+
+    def start(self) -> "StubChatServer":
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._server.shutdown()
+        self._server.server_close()
+
+    def __enter__(self) -> "StubChatServer":
+        return self.start()
+
+    def __exit__(self, *exc: Any) -> None:
+        self.stop()
+
+    def _next(self) -> Behaviour:
+        with self._lock:
+            behaviour = self.script[min(self._served, len(self.script) - 1)]
+            self._served += 1
+            return behaviour
+
+    def _handle(self, handler: BaseHTTPRequestHandler) -> None:
+        length = int(handler.headers.get("Content-Length") or 0)
+        raw = handler.rfile.read(min(length, 4 * 2**20))
+        try:
+            body = json.loads(raw)
+        except ValueError:
+            body = None
+        with self._lock:
+            self.received.append({"path": handler.path, "headers": dict(handler.headers.items()), "body": body})
+        behaviour = self._next()
+        if behaviour.delay:
+            time.sleep(behaviour.delay)
+        try:
+            if behaviour.kind == DROP:
+                handler.connection.shutdown(socket.SHUT_RDWR)
+                handler.close_connection = True
+                return
+            if behaviour.kind == NO_STRUCTURED and isinstance(body, dict) and "response_format" in body:
+                self._send(handler, 400, b'{"error": "response_format is not supported"}')
+                return
+            if behaviour.kind == STATUS:
+                extra = {"Retry-After": behaviour.retry_after} if behaviour.retry_after is not None else {}
+                self._send(handler, behaviour.status, b'{"error": "stub error"}', extra)
+                return
+            if behaviour.kind == OVERSIZE:
+                self._send(handler, 200, completion_body("{" + " " * self.oversize_bytes + "}"))
+                return
+            self._send(handler, 200, completion_body(behaviour.content))
+        except (BrokenPipeError, ConnectionResetError):  # the client gave up (its timeout): fine
+            handler.close_connection = True
+
+    @staticmethod
+    def _send(handler: BaseHTTPRequestHandler, status: int, payload: bytes, headers: dict | None = None) -> None:
+        handler.send_response(status)
+        handler.send_header("Content-Type", "application/json")
+        handler.send_header("Content-Length", str(len(payload)))
+        for name, value in (headers or {}).items():
+            handler.send_header(name, value)
+        handler.end_headers()
+        handler.wfile.write(payload)
+
+
+def closed_port_url() -> str:
+    """The URL of a loopback port nothing listens on (a server that is down)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    return f"http://127.0.0.1:{port}/v1"
