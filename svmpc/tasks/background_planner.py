@@ -40,7 +40,8 @@ class PlannerRequest:
     status: str = PENDING
     settled_step: int | None = None
     latency_s: float | None = None  # from the request to the reply (or to the deadline)
-    task: dict | None = None  # the task applied (its to_dict())
+    task: dict | None = None  # the planner's task (its to_dict())
+    task_text: str | None = None  # the task applied (after ``prepare``, e.g. routed), in one line
     reason: str | None = None  # why it was rejected
     exchange: dict | None = None  # what the client reports (attempts, HTTP statuses), if it does
     _started: float = field(default=0.0, repr=False)
@@ -48,7 +49,7 @@ class PlannerRequest:
     def to_dict(self) -> dict[str, Any]:
         return {"index": self.index, "command": self.command, "requested_step": self.requested_step,
                 "status": self.status, "settled_step": self.settled_step, "latency_s": self.latency_s,
-                "task": self.task, "reason": self.reason, "exchange": self.exchange}
+                "task": self.task, "task_text": self.task_text, "reason": self.reason, "exchange": self.exchange}
 
 
 class BackgroundPlanner:
@@ -145,7 +146,7 @@ class BackgroundPlanner:
         if isinstance(outcome, BaseException):
             self._reject(request, holder, step, f"{type(outcome).__name__}: {outcome}")
             return
-        spec = outcome
+        spec = original = outcome
         try:
             if prepare is not None:
                 spec = prepare(spec)
@@ -153,7 +154,8 @@ class BackgroundPlanner:
             self._reject(request, holder, step, f"{type(exc).__name__}: {exc}")
             return
         if holder.offer(spec, step=step):
-            request.status, request.settled_step, request.task = ACCEPTED, step, spec.to_dict()
+            request.status, request.settled_step, request.task = ACCEPTED, step, original.to_dict()
+            request.task_text = spec.describe()
         else:
             request.status, request.settled_step = REJECTED, step
             request.reason = holder.events[-1].detail

@@ -133,6 +133,11 @@ class ChatCompletionsClient:
         self._sleep = sleep
         self.last = Exchange()
 
+    @property
+    def has_api_key(self) -> bool:
+        """Whether a key is sent (the key itself is never exposed)."""
+        return self._api_key is not None
+
     def __repr__(self) -> str:  # never the key
         return (f"ChatCompletionsClient(url={self.url!r}, model={self.model!r}, "
                 f"api_key={'***' if self._api_key else None}, timeout={self.timeout:g})")

@@ -55,12 +55,15 @@ class LanguageModelPlanner:
         client: LanguageModelClient,
         landmarks: Mapping[str, tuple[float, float]],
         arena: tuple[float, float, float, float] | None = None,
+        notes: str = "",
     ):
+        """``notes``: the scenario's prompt section (:func:`svmpc.tasks.planner_prompts.scenario_prompt_section`)."""
         if not callable(client):
             raise TaskError(f"language-model client must be callable, got {type(client).__name__}")
         self.client = client
         self.landmarks = dict(landmarks)
         self.arena = arena
+        self.notes = str(notes)
 
     def prompt(self, command: str) -> str:
         """The full prompt sent to the client for ``command``."""
@@ -72,6 +75,7 @@ class LanguageModelPlanner:
         return (
             "You set the task of a mobile robot. Safety is enforced separately; you only choose where to go.\n"
             f"{arena}Known landmarks (name: [x, y] in m):\n{places or '- none'}\n"
+            f"{self.notes}"
             "Reply with exactly one JSON object that follows this JSON Schema, and nothing else:\n"
             f"{json.dumps(task_spec_schema(), separators=(',', ':'))}\n"
             f"Command: {command}\n"

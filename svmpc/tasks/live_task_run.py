@@ -154,4 +154,6 @@ def run_live_task(controller: Any, plant: Plant, background: BackgroundPlanner, 
     return LiveTaskRollout(result, outcome, tuple(r.to_dict() for r in background.requests), tuple(walls),
                            tuple(notes), {"accepted": background.accepted_count, "rejected": background.rejected_count,
                                           "reroutes": state["reroutes"],
-                                          "task_applied_step": state["applied"]})
+                                          "task_applied_step": state["applied"],
+                                          "task": holder.spec.to_dict(),
+                                          "targets": [t.position for t in holder.spec.route]})
