@@ -114,7 +114,8 @@ class StubChatServer:
                 return
             if behaviour.kind == STATUS:
                 extra = {"Retry-After": behaviour.retry_after} if behaviour.retry_after is not None else {}
-                self._send(handler, behaviour.status, b'{"error": "stub error"}', extra)
+                body = json.dumps({"error": behaviour.content or "stub error"}).encode()
+                self._send(handler, behaviour.status, body, extra)
                 return
             if behaviour.kind == OVERSIZE:
                 self._send(handler, 200, completion_body("{" + " " * self.oversize_bytes + "}"))
