@@ -195,3 +195,17 @@ def test_a_slow_server_does_not_slow_the_control_loop(coarse_dubins_scenario, co
     assert waiting.max() < 0.5 * delay and float(np.median(waiting)) < 0.05
     assert not run.result.failed
     assert server.received[0]["headers"]["Authorization"] == f"Bearer {KEY}"
+
+
+def test_stress_http_family_is_safe_and_accepts_no_bad_reply(coarse_dubins_scenario, coarse_dubins_value):
+    from svmpc.studies.dubins_stress import StressConfig, run_dubins_stress
+
+    config = StressConfig(trials=2, horizon=10, seed=3, workers=1, steps=120, families=("http_planner",))
+    results, outcomes = run_dubins_stress(coarse_dubins_scenario, coarse_dubins_value, config, log=lambda s: None)
+    svmpc = [o for o in outcomes if o.method == "svmpc-10"]
+    assert len(svmpc) == 2 and not any(o.failed for o in svmpc)
+    assert all(o.malformed_accepted == 0 for o in outcomes)
+    assert sum(o.accepted + o.rejected for o in outcomes) >= 2 * 2  # replies came back through HTTP
+    assert [f["family"] for f in results["families"]] == ["http_planner", "http_planner"]
+    with pytest.raises(ConfigError, match="unknown stress family"):
+        StressConfig(families=("nope",))

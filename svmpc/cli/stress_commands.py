@@ -25,6 +25,9 @@ def stress_scenario(
     out: Path = typer.Option(Path("runs/stress"), "--out", help="Output directory."),
     cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory."),
     value: Optional[Path] = typer.Option(None, "--value", help="Value artifact (default: cache, computed if missing)."),
+    families: str = typer.Option("", "--families",
+                                 help="Comma-separated families to run in turn (default: the six of docs/tasks.md; "
+                                      "'http_planner' sends the replies through the HTTP client and a stub server)."),
 ) -> None:
     """The adversarial task suite of any scenario file ('svmpc stress --scenario F'), or 'svmpc stress dubins'."""
     if context.invoked_subcommand is not None:
@@ -42,7 +45,7 @@ def stress_scenario(
     _check_options(trials, horizon, seed, out)
     loaded = load_scenario(scenario)
     config = StressConfig(trials=trials, horizon=horizon, seed=seed,
-                          workers=resolve_workers(workers, 2 * trials, typer.echo))
+                          workers=resolve_workers(workers, 2 * trials, typer.echo), **_families(families))
     typer.echo(f"scenario '{loaded.name}' ({loaded.source}); {trials} adversarial trials x 2 methods, "
                f"horizon {horizon}, seed {seed}, {config.workers} workers")
     vf, value_path = resolve_value(loaded, value, cache, log=typer.echo)
@@ -64,6 +67,9 @@ def stress_dubins(
     cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory."),
     value: Optional[Path] = typer.Option(
         None, "--value", help="Value-function file (svmpc value dubins --out FILE) to use instead of the cache."),
+    families: str = typer.Option("", "--families",
+                                 help="Comma-separated families to run in turn (default: the six of docs/tasks.md; "
+                                      "'http_planner' sends the replies through the HTTP client and a stub server)."),
 ) -> None:
     """Goals in obstacles or outside the arena, jumping goals, extreme weights, malformed replies."""
 
@@ -77,7 +83,7 @@ def stress_dubins(
     _check_options(trials, horizon, seed, out)
     loaded = load_dubins_scenario(scenario)
     config = StressConfig(trials=trials, horizon=horizon, seed=seed,
-                          workers=resolve_workers(workers, 2 * trials, typer.echo))
+                          workers=resolve_workers(workers, 2 * trials, typer.echo), **_families(families))
     typer.echo(f"scenario '{loaded.name}' ({loaded.source}); {trials} adversarial trials x 2 methods, "
                f"horizon {horizon}, seed {seed}, {config.workers} workers")
     vf, value_path = resolve_dubins_value(loaded, value, cache, log=typer.echo)
@@ -88,6 +94,12 @@ def stress_dubins(
     from svmpc.studies.dubins_methods import generic_scenario
 
     _write_outputs(generic_scenario(loaded), results, outcomes, out)
+
+
+def _families(text: str) -> dict:
+    """``--families a,b`` as StressConfig's keyword (nothing when empty: the default families)."""
+    names = tuple(part.strip() for part in text.split(",") if part.strip())
+    return {"families": names} if names else {}
 
 
 def _check_options(trials: int, horizon: int, seed: int, out: Path) -> None:

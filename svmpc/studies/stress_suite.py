@@ -61,6 +61,7 @@ FAMILIES = (
     "malformed_mix",
     "waypoints_through_obstacles",
 )
+HTTP_FAMILY = "http_planner"  # opt-in (--families): replies through the HTTP client and a stub server
 CLIENT_RAISES = "<client raises>"
 CLIENT_RETURNS_NONE = "<client returns None>"
 
@@ -74,9 +75,14 @@ class StressConfig:
     seed: int = 0
     workers: int = 2
     steps: int | None = None  # default: the scenario's task horizon
+    families: tuple[str, ...] = FAMILIES  # in turn; HTTP_FAMILY may be added
 
     def __post_init__(self) -> None:
         check_trials(self.trials)
+        unknown = [f for f in self.families if f not in FAMILIES + (HTTP_FAMILY,)]
+        if unknown or not self.families:
+            raise ConfigError(f"unknown stress family {', '.join(unknown) or '(none given)'}; "
+                              f"known: {', '.join(FAMILIES + (HTTP_FAMILY,))}")
         if self.horizon < 2:
             raise ConfigError(f"--horizon must be >= 2, got {self.horizon}")
         if self.workers < 1:
@@ -92,6 +98,7 @@ class Reply:
     step: int
     text: str
     malformed: bool
+    serve: tuple = ()  # HTTP_FAMILY: the stub server's behaviours for this request
 
 
 @dataclass(frozen=True)
@@ -249,6 +256,12 @@ def adversarial_script(scenario: Scenario, family: str, steps: int, rng: np.rand
                        ) -> tuple[Reply, ...]:
     """The planner replies of one trial of ``family`` (seeded by ``rng``)."""
     replies: list[Reply] = []
+    if family == HTTP_FAMILY:
+        from svmpc.studies.http_stress import http_script
+
+        script = http_script(scenario, steps, rng, _point_in_obstacle, _any_goal, _extreme_weights)
+        return tuple(Reply(step, " | ".join(f"{b.kind}:{b.content[:200]}" for b in behaviours), malformed,
+                           behaviours) for step, behaviours, malformed in script)
     if family == "goal_in_obstacle":
         inside = [m.name for m in scenario.landmarks if _margin_at(scenario, m.position) < 0.0]
         if inside and rng.uniform() < 0.2:
@@ -292,7 +305,7 @@ def draw_stress_trials(scenario: Scenario, vf: SafetyValueFunction, config: Stre
     states = draw_initial_states(scenario, vf, config.trials, config.seed)
     trials = []
     for index in range(config.trials):
-        family = FAMILIES[index % len(FAMILIES)]
+        family = config.families[index % len(config.families)]
         rng = np.random.default_rng([config.seed, index, 7])
         replies = adversarial_script(scenario, family, steps, rng)
         trials.append(StressTrial(index, family, tuple(float(v) for v in states[index]), replies))
@@ -320,6 +333,8 @@ def run_stress_trial(
 ) -> StressOutcome:
     """Roll out ``method`` on ``trial`` (a given controller is reused after its task is reset)."""
     controller = controller or build_controller(scenario, method, value_function)
+    if trial.family == HTTP_FAMILY and trial.replies:
+        return _run_http_trial(scenario, method, controller, trial, steps)
     landmarks = scenario.landmark_positions()
     client = _ScriptedClient()
     planner = LanguageModelPlanner(client, landmarks)
@@ -355,6 +370,24 @@ def run_stress_trial(
         unsafe_solver_steps=sum(1 for s in sources if s is ControlSource.UNSAFE_SOLVER),
         accepted=holder.accepted_count, rejected=holder.rejected_count,
         malformed_accepted=malformed_accepted, wall_s=wall, states=result.states, goals=tuple(goals),
+    )
+
+
+def _run_http_trial(scenario: Scenario, method: Method, controller: Any, trial: StressTrial, steps: int
+                    ) -> StressOutcome:
+    from svmpc.studies.http_stress import run_http_trial
+
+    start = time.perf_counter()
+    script = [(r.step, r.serve, r.malformed) for r in trial.replies]
+    result, counts = run_http_trial(scenario, controller, np.array(trial.initial_state), steps, script)
+    sources = [r.source for r in result.records]
+    return StressOutcome(
+        trial=trial.trial, family=trial.family, method=method.key, failed=result.failed,
+        failure_step=result.failure_step, min_margin=result.min_margin, fallback_steps=result.fallback_count,
+        safe_control_steps=sum(1 for s in sources if s is ControlSource.SAFE_CONTROL),
+        unsafe_solver_steps=sum(1 for s in sources if s is ControlSource.UNSAFE_SOLVER),
+        accepted=counts["accepted"], rejected=counts["rejected"], malformed_accepted=counts["malformed_accepted"],
+        wall_s=time.perf_counter() - start, states=result.states, goals=counts["goals"],
     )
 
 
@@ -476,7 +509,7 @@ def assemble_stress_results(
     table = [_row(names[m.key], [o for o in outcomes if o.method == m.key], initial_values, margin, nominal)
              for m in methods]
     families = []
-    for family in FAMILIES:
+    for family in config.families:
         for m in methods:
             chosen = [o for o in outcomes if o.method == m.key and o.family == family]
             if chosen:
