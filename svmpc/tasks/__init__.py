@@ -11,6 +11,8 @@ docs/tasks.md.
 Layer rule: imports only svmpc.config, svmpc.errors, svmpc.control and svmpc.simulation.
 """
 
+from svmpc.tasks.background_planner import BackgroundPlanner, PlannerRequest
+from svmpc.tasks.chat_completions_client import ChatCompletionsClient, ChatCompletionsError
 from svmpc.tasks.landmark_planner import LandmarkPlanner
 from svmpc.tasks.language_model_planner import LanguageModelClient, LanguageModelPlanner, extract_json_reply
 from svmpc.tasks.planner import TaskPlanner
@@ -32,6 +34,10 @@ from svmpc.tasks.task_spec import (
 )
 
 __all__ = [
+    "BackgroundPlanner",
+    "ChatCompletionsClient",
+    "ChatCompletionsError",
+    "PlannerRequest",
     "LandmarkPlanner",
     "LanguageModelClient",
     "LanguageModelPlanner",
