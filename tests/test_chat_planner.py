@@ -190,7 +190,7 @@ def test_a_slow_server_does_not_slow_the_control_loop(coarse_dubins_scenario, co
                         delay=delay)], deadline=3.0, client_timeout=5.0, timeout=0.2)
     assert run.requests[0]["status"] == "accepted" and run.requests[0]["latency_s"] >= delay
     walls = np.array(run.step_wall_s)
-    waiting = walls[: run.extras["task_applied_step"] - 1]
+    waiting = walls[1: run.extras["task_applied_step"] - 1]  # the first interval holds the MPC's cold start
     assert len(waiting) > 20  # the loop kept stepping while the server thought
     assert waiting.max() < 0.5 * delay and float(np.median(waiting)) < 0.05
     assert not run.result.failed
