@@ -220,3 +220,19 @@ def test_temporaries_of_dead_writers_are_swept(tmp_path):
     time.sleep(0)
     write_text_atomic(tmp_path / "r.json", "{}")
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted([live.name, foreign.name, "r.json"])
+
+
+@pytest.mark.parametrize("args", [
+    ["value", "kuka", "--train", "--out", "OUT"],
+    ["value", "kuka-fine-tune", "--out", "OUT"],
+    ["value", "kuka-relaxation", "--train", "--out", "OUT/field.npz"],
+])
+def test_learned_training_checks_its_output_before_training(tmp_path, args):
+    blocker = tmp_path / "blocker"
+    blocker.write_text("a file where a folder belongs")
+    target = str(blocker / "sub") if args[-1] == "OUT" else str(blocker / "field.npz")
+    done = subprocess.run([sys.executable, "-c", "from svmpc.cli import main; main()", *args[:-1], target],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 2, (done.stdout, done.stderr)
+    lines = [line for line in done.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and "--out" in lines[0]

@@ -99,3 +99,23 @@ def test_braking_on_the_plant_stops_where_the_model_stops(setup) -> None:
             state = robot.step(state, value.safe_control(state), scenario.task.time_step, scenario.task.plant_substeps)
         assert np.max(np.abs(state[:6] - q_stop)) < 2e-3
         assert np.max(np.abs(state[6:])) < 1e-3
+
+
+@pytest.mark.parametrize("state", [None, "abcdefghijkl", [1j] * 12, np.zeros(12, complex), [None] * 12,
+                                   {"q": 1}, object(), np.zeros(11), np.full(12, np.nan)])
+def test_bad_states_raise_state_error(setup, state):
+    from svmpc.errors import StateError
+
+    _, robot, vf = setup
+    for query in (vf.value, vf.value_and_gradient, robot.check_state):
+        with pytest.raises(StateError):
+            query(state)
+
+
+@pytest.mark.parametrize("state", [None, "abcd", [1j, 0, 0, 0], [None] * 4, object(), np.zeros(3)])
+def test_control_affine_check_state_raises_state_error(state):
+    from svmpc.errors import StateError
+    from svmpc.systems.builtin_systems import builtin_system
+
+    with pytest.raises(StateError):
+        builtin_system("dubins4d", {}, where="test").check_state(state)

@@ -210,3 +210,18 @@ def test_cli_describes_the_field_and_refuses_a_missing_one(tmp_path) -> None:
     assert missing.exit_code != 0
     wrong_mode = CliRunner().invoke(app, ["verify", "kuka", "--field", str(tmp_path / "none.json")])
     assert wrong_mode.exit_code != 0 and "--field is for" in wrong_mode.output
+
+
+def test_a_broken_label_cache_is_ignored_not_a_crash(tmp_path):
+    from svmpc.safety.learned.relaxation_training import _read_cached_labels
+
+    garbage = tmp_path / "labels.npz"
+    garbage.write_bytes(b"not an archive")
+    assert _read_cached_labels(garbage, 4) is None
+    short = tmp_path / "short.npz"
+    np.savez(short, states=np.zeros((3, 12)), needed=np.zeros(3), plan_value=np.zeros(3), features=np.zeros((3, 5)))
+    assert _read_cached_labels(short, 4) is None
+    good = tmp_path / "good.npz"
+    np.savez(good, states=np.zeros((4, 12)), needed=np.array([0.0, 1.0, np.inf, 2.0]), plan_value=np.zeros(4),
+             features=np.zeros((4, 5)))
+    assert _read_cached_labels(good, 4).needed[2] == np.inf

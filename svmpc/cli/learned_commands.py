@@ -45,6 +45,10 @@ def value_kuka(
 
     loaded = load_kuka_scenario(scenario)
     folder = out or default_checkpoint_path()
+    if train:
+        from svmpc.cli.output_paths import check_output_dir
+
+        check_output_dir(folder)  # before the training, not after it
     if not train:
         ckpt = load_checkpoint(folder, loaded)
         typer.echo(json.dumps({"manifest": ckpt.manifest, "verification": ckpt.verification}, indent=1))
@@ -90,6 +94,9 @@ def value_kuka_fine_tune(
     folder = out or default_checkpoint_path()
     if folder.resolve() == start.path.resolve():
         raise typer.BadParameter("--out must differ from --from (the starting weights are kept)")
+    from svmpc.cli.output_paths import check_output_dir
+
+    check_output_dir(folder)  # before the fine-tuning, not after it
     config = FineTuningConfig(minutes=minutes, seed=seed, band_labels=band_labels, box_labels=box_labels,
                               label_quantile=quantile)
     spec = ArmSafetySpec.from_scenario(loaded)
@@ -133,6 +140,10 @@ def value_kuka_relaxation(
 
     loaded = load_kuka_scenario(scenario)
     path = out or FIELD_PATH
+    if train:
+        from svmpc.cli.output_paths import check_output_file
+
+        check_output_file(path)  # before the fit, not after it
     if not train:
         _, record = load_field(loaded, path)
         typer.echo(json.dumps({k: record[k] for k in ("command", "created", "params_sha256", "training")}, indent=1))

@@ -81,8 +81,9 @@ def relaxation_labels(scenario: KukaScenario, spec: ArmSafetySpec, config: Relax
     """Sample and label (or load the cached labels of) ``config.states`` states of E_cmax."""
     path = None if cache_dir is None else label_cache_path(scenario, config, cache_dir)
     if path is not None and path.is_file():
-        data = np.load(path)
-        return RelaxationLabels(data["states"], data["needed"], data["plan_value"], data["features"])
+        cached = _read_cached_labels(path, config.states)
+        if cached is not None:
+            return cached
     rng = np.random.default_rng([config.seed, LABEL_STREAM])
     braking = BatchBrakingValue(spec)
     plans = PlanValues(spec, scenario.task.time_step)
@@ -181,3 +182,17 @@ def admitted_counts(score: np.ndarray, saved: np.ndarray) -> dict[str, int]:
         out[f"{rate:g}"] = int(ok.max() + 1) if ok.size else 0
     return out
 
+
+def _read_cached_labels(path: Path, count: int) -> RelaxationLabels | None:
+    """The cached labels at ``path``, or None (then they are recomputed) when the file is unreadable or wrong."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            labels = RelaxationLabels(*(np.array(data[key]) for key in ("states", "needed", "plan_value", "features")))
+    except (OSError, ValueError, KeyError, EOFError):
+        return None
+    arrays = (labels.states, labels.needed, labels.plan_value, labels.features)
+    if any(a.shape[:1] != (count,) or a.dtype.kind != "f" or np.any(np.isnan(a)) for a in arrays):
+        return None  # (needed is +inf where no relaxation up to c_max saves a state: allowed)
+    if not np.all(np.isfinite(labels.states)):
+        return None
+    return labels
