@@ -102,7 +102,7 @@ def test_braking_on_the_plant_stops_where_the_model_stops(setup) -> None:
 
 
 @pytest.mark.parametrize("state", [None, "abcdefghijkl", [1j] * 12, np.zeros(12, complex), [None] * 12,
-                                   {"q": 1}, object(), np.zeros(11), np.full(12, np.nan)])
+                                   {"q": 1}, object(), np.zeros(11), np.full(12, np.nan), [[1.0] * 6, [1.0] * 5]])
 def test_bad_states_raise_state_error(setup, state):
     from svmpc.errors import StateError
 
@@ -112,7 +112,7 @@ def test_bad_states_raise_state_error(setup, state):
             query(state)
 
 
-@pytest.mark.parametrize("state", [None, "abcd", [1j, 0, 0, 0], [None] * 4, object(), np.zeros(3)])
+@pytest.mark.parametrize("state", [None, "abcd", [1j, 0, 0, 0], [None] * 4, object(), np.zeros(3), [[1, 2], [3]]])
 def test_control_affine_check_state_raises_state_error(state):
     from svmpc.errors import StateError
     from svmpc.systems.builtin_systems import builtin_system

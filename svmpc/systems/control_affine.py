@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from svmpc.errors import StateError
-from svmpc.systems.state_arrays import as_real_array
+from svmpc.systems.state_arrays import as_real_vector
 
 
 @dataclass(frozen=True)
@@ -117,7 +117,9 @@ class ControlAffineSystem(abc.ABC):
     def check_state(self, state: Any) -> np.ndarray:
         """Return ``state`` as a float vector, or raise StateError (wrong size, NaN, inf)."""
         fast = type(state) is np.ndarray and state.dtype == np.float64 and state.shape == (self.state_dim,)
-        x = state if fast else as_real_array(state, (self.state_dim,))
+        x = state if fast else as_real_vector(state)
+        if x.shape != (self.state_dim,):
+            raise StateError(f"expected a state of size {self.state_dim}, got shape {x.shape}")
         if not np.all(np.isfinite(x)):
             raise StateError(f"state is not finite: {x.tolist()}")
         return x

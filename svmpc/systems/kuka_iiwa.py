@@ -29,7 +29,7 @@ import numpy as np
 import pinocchio as pin
 
 from svmpc.errors import ConfigError, StateError
-from svmpc.systems.state_arrays import as_real_array
+from svmpc.systems.state_arrays import as_real_vector
 
 URDF_RELATIVE_PATH = os.path.join("kuka_iiwa", "model.urdf")
 JOINT_NAMES = tuple(f"lbr_iiwa_joint_{i}" for i in range(1, 7))
@@ -118,9 +118,7 @@ class KukaIiwa:
 
     def check_state(self, state: np.ndarray) -> np.ndarray:
         """A finite float copy of a 12D state, or StateError."""
-        if state is None or isinstance(state, (str, bytes)):
-            raise StateError(f"iiwa state must be 12 finite numbers, got {type(state).__name__}")
-        x = as_real_array(state, (None,) * np.ndim(state)).reshape(-1)
+        x = as_real_vector(state).reshape(-1)
         if x.shape != (NX,) or not np.all(np.isfinite(x)):
             raise StateError(f"iiwa state must be 12 finite numbers, got shape {x.shape}")
         return x

@@ -32,3 +32,14 @@ def as_real_array(state: Any, shape: tuple[int | None, ...], what: str = "state"
         wanted = "(" + ", ".join("N" if n is None else str(n) for n in shape) + ("," if len(shape) == 1 else "") + ")"
         raise StateError(f"expected a {what} of shape {wanted}, got shape {array.shape}")
     return array.astype(np.float64, copy=False)
+
+
+def as_real_vector(state: Any, what: str = "state") -> np.ndarray:
+    """``state`` as a float array of whatever shape it has (checked by the caller), else StateError."""
+    if state is None or isinstance(state, (str, bytes)):
+        raise StateError(f"expected a {what} of real numbers, got {type(state).__name__}")
+    try:
+        ndim = np.ndim(state)
+    except (TypeError, ValueError) as exc:
+        raise StateError(f"expected a {what} of real numbers ({exc})") from None
+    return as_real_array(state, (None,) * ndim, what)
