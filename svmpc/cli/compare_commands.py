@@ -39,12 +39,13 @@ def compare(
     from svmpc.atomic_files import write_text_atomic
     from svmpc.errors import ConfigError
     from svmpc.plots.compare_figures import compare_figure
-    from svmpc.studies.compare_study import CompareConfig, comparison_markdown, parse_controllers, parse_levels
+    from svmpc.simulation.disturbance_models import parse_disturbance_levels
+    from svmpc.studies.compare_study import CompareConfig, comparison_markdown, parse_controllers
 
     from svmpc.cli.output_paths import check_output_dir
     from svmpc.config.limits import check_horizon, check_seed, check_trials, resolve_workers
 
-    levels = parse_levels(disturbance)
+    levels = parse_disturbance_levels(disturbance, "--disturbance")
     chosen = parse_controllers(controllers)
     check_trials(trials)
     check_seed(seed)

@@ -12,21 +12,6 @@ from svmpc.cli.app import app
 SCALES_HELP = "Disturbance scales: the plant's bound is scale x the scenario's [disturbance] bound."
 
 
-def _parse_scales(text: str) -> tuple[float, ...]:
-    import math
-
-    from svmpc.errors import ConfigError
-
-    parts = [part.strip() for part in text.split(",")]
-    try:
-        scales = tuple(float(part) for part in parts)
-    except ValueError:
-        raise ConfigError(f"--scales: expected comma-separated numbers, got {text!r}") from None
-    if not all(math.isfinite(s) and s >= 0.0 for s in scales):
-        raise ConfigError(f"--scales: expected finite numbers >= 0, got {text!r}")
-    return scales
-
-
 @app.command("robustness")
 def robustness(
     scenario: Path = typer.Option(..., "--scenario", help="Scenario TOML with a [disturbance] table."),
@@ -45,13 +30,14 @@ def robustness(
     from svmpc.plots.robustness_figures import robustness_figure
     from svmpc.safety.scenario_value import resolve_value
     from svmpc.scenarios import load_scenario
+    from svmpc.simulation.disturbance_models import parse_disturbance_levels
     from svmpc.studies.robustness_study import RobustnessConfig, robustness_table_markdown, run_robustness_study
     from svmpc.studies.scenario_study import ScenarioSource
 
     from svmpc.cli.output_paths import check_output_dir
     from svmpc.config.limits import check_horizon, check_seed, check_trials, resolve_workers
 
-    chosen = _parse_scales(scales)
+    chosen = parse_disturbance_levels(scales, "--scales")
     check_trials(trials)
     check_seed(seed)
     check_horizon(horizon)

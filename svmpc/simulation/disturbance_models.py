@@ -23,6 +23,25 @@ from svmpc.simulation.closed_loop import Plant
 from svmpc.systems.rate_disturbance import RateDisturbance
 
 DISTURBANCE_MODES = ("worst-case", "random", "constant")
+MAX_DISTURBANCE_LEVELS = 16  # bounds (or scales) of one sweep: each multiplies the study's rollouts
+
+
+def check_disturbance_levels(levels: tuple[float, ...], option: str) -> tuple[float, ...]:
+    """1-MAX_DISTURBANCE_LEVELS distinct finite levels >= 0 (bounds or scales of a sweep), else ConfigError."""
+    if not all(np.isfinite(b) and b >= 0.0 for b in levels):
+        raise ConfigError(f"{option}: every bound must be a finite number >= 0, got {list(levels)!r:.80}")
+    if not levels or len(set(levels)) != len(levels) or len(levels) > MAX_DISTURBANCE_LEVELS:
+        raise ConfigError(f"{option}: expected 1-{MAX_DISTURBANCE_LEVELS} distinct bounds, got {list(levels)!r:.80}")
+    return levels
+
+
+def parse_disturbance_levels(text: str, option: str) -> tuple[float, ...]:
+    """Comma-separated disturbance levels (see :func:`check_disturbance_levels`), else ConfigError."""
+    try:
+        levels = tuple(float(part.strip()) for part in str(text).split(","))
+    except ValueError:
+        raise ConfigError(f"{option}: expected comma-separated numbers, got {text!r:.80}") from None
+    return check_disturbance_levels(levels, option)
 
 
 @dataclass(frozen=True)

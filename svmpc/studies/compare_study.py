@@ -28,7 +28,7 @@ from svmpc.control.safety_filters import CbfQpFilter, FilterModel, LeastRestrict
 from svmpc.control.system_problem import SystemProblemBuilder
 from svmpc.errors import ConfigError
 from svmpc.simulation.closed_loop import Controller, Plant, RolloutResult, run_closed_loop
-from svmpc.simulation.disturbance_models import DISTURBANCE_MODES, DisturbanceDraw
+from svmpc.simulation.disturbance_models import DISTURBANCE_MODES, DisturbanceDraw, check_disturbance_levels
 from svmpc.simulation.metrics import higher_cost_share, percentiles_ms, success_rate
 from svmpc.simulation.model_mismatch import check_mismatch, weakened_actuators
 from svmpc.simulation.system_plant import scenario_plant
@@ -53,7 +53,6 @@ CONTROLLERS = {
 }
 DEFAULT_CONTROLLERS = ("sv-mpc", "baseline", "lr-filter", "cbf-filter")
 REFERENCE = "sv-mpc"
-MAX_LEVELS = 16
 GRID_GOAL_TOLERANCE = 0.2  # m: "reached the goal" for the time-to-goal column
 
 
@@ -67,20 +66,6 @@ def parse_controllers(text: str) -> tuple[str, ...]:
     if len(set(keys)) != len(keys):
         raise ConfigError(f"--controllers: duplicate controller in {text!r:.80}")
     return keys
-
-
-def parse_levels(text: str, option: str = "--disturbance") -> tuple[float, ...]:
-    """Comma-separated disturbance bounds: finite, >= 0, distinct; else ConfigError."""
-    parts = [part.strip() for part in str(text).split(",")]
-    try:
-        levels = tuple(float(part) for part in parts)
-    except ValueError:
-        raise ConfigError(f"{option}: expected comma-separated numbers, got {text!r:.80}") from None
-    if not all(np.isfinite(b) and b >= 0.0 for b in levels):
-        raise ConfigError(f"{option}: every bound must be a finite number >= 0, got {text!r:.80}")
-    if len(set(levels)) != len(levels) or len(levels) > MAX_LEVELS:
-        raise ConfigError(f"{option}: expected 1-{MAX_LEVELS} distinct bounds, got {text!r:.80}")
-    return levels
 
 
 @dataclass(frozen=True)
@@ -102,7 +87,7 @@ class CompareConfig:
             raise ConfigError(f"--trials must be in [1, {MAX_TRIALS}], got {self.trials}")
         if self.horizon < 2:
             raise ConfigError(f"--horizon must be >= 2, got {self.horizon}")
-        parse_levels(",".join(repr(b) for b in self.levels))
+        check_disturbance_levels(tuple(self.levels), "--disturbance")
         if self.mode not in DISTURBANCE_MODES:
             raise ConfigError(f"--mode must be one of {', '.join(DISTURBANCE_MODES)}, got {self.mode!r}")
         check_mismatch(self.mismatch)

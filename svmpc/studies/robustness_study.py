@@ -28,7 +28,7 @@ from svmpc.errors import ConfigError
 from svmpc.safety.grid_value_function import GridValueFunction
 from svmpc.scenarios.scenario import Scenario
 from svmpc.simulation.closed_loop import run_closed_loop
-from svmpc.simulation.disturbance_models import DISTURBANCE_MODES, DisturbanceDraw
+from svmpc.simulation.disturbance_models import DISTURBANCE_MODES, DisturbanceDraw, check_disturbance_levels
 from svmpc.simulation.metrics import percentiles_ms, success_rate
 from svmpc.simulation.system_plant import scenario_plant
 from svmpc.studies.job_pool import run_jobs
@@ -48,7 +48,6 @@ CONTROLLERS = (
     ("svmpc-nominal", "SV-MPC, nominal value", True, "nominal"),
     ("baseline", "Baseline (state constraints)", False, None),
 )
-MAX_SCALES = 16
 
 
 @dataclass(frozen=True)
@@ -67,9 +66,7 @@ class RobustnessConfig:
             raise ConfigError(f"--trials must be in [1, {MAX_TRIALS}], got {self.trials}")
         if self.horizon < 2:
             raise ConfigError(f"--horizon must be >= 2, got {self.horizon}")
-        if not self.scales or len(self.scales) > MAX_SCALES or len(set(self.scales)) != len(self.scales) or not all(
-                np.isfinite(s) and s >= 0.0 for s in self.scales):
-            raise ConfigError(f"--scales: expected 1-{MAX_SCALES} distinct finite numbers >= 0, got {self.scales}")
+        check_disturbance_levels(tuple(self.scales), "--scales")
         if self.mode not in DISTURBANCE_MODES:
             raise ConfigError(f"--mode must be one of {', '.join(DISTURBANCE_MODES)}, got {self.mode!r}")
         if self.workers < 1:
