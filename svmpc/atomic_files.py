@@ -12,7 +12,7 @@ import glob
 import os
 import tempfile
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable
 
 
 TEMPORARY_MARK = ".svmpc-"  # temporaries are named .<target>.svmpc-<pid>-<random>.tmp
@@ -79,3 +79,17 @@ def write_bytes_atomic(path: Path, payload: bytes) -> Path:
 def write_text_atomic(path: Path, text: str) -> Path:
     """Write UTF-8 ``text`` to ``path`` atomically."""
     return write_bytes_atomic(path, text.encode("utf-8"))
+
+
+def write_json_atomic(path: Path, data: Any) -> Path:
+    """``data`` as indented JSON (numpy arrays and scalars as lists and numbers), written atomically."""
+    import json
+
+    def plain(value: Any) -> Any:
+        if hasattr(value, "tolist"):
+            return value.tolist()
+        if hasattr(value, "item"):
+            return value.item()
+        raise TypeError(f"not JSON serialisable: {type(value).__name__}")
+
+    return write_text_atomic(path, json.dumps(data, indent=1, default=plain) + "\n")

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Optional
 
@@ -36,7 +35,7 @@ def compare(
     cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory (grid scenarios)."),
 ) -> None:
     """SV-MPC, the baseline MPC, the least-restrictive and CBF-QP filters: success, cost, smoothness, time."""
-    from svmpc.atomic_files import write_text_atomic
+    from svmpc.atomic_files import write_json_atomic, write_text_atomic
     from svmpc.errors import ConfigError
     from svmpc.plots.compare_figures import compare_figure
     from svmpc.simulation.disturbance_models import parse_disturbance_levels
@@ -84,16 +83,8 @@ def compare(
         results = run_grid_comparison(ScenarioSource(loaded), str(value_path), config, log=typer.echo)
     out.mkdir(parents=True, exist_ok=True)
     table = comparison_markdown(results)
-    write_text_atomic(out / "results.json", json.dumps(results, indent=1, default=_json_default) + "\n")
+    write_json_atomic(out / "results.json", results)
     write_text_atomic(out / "table.md", table)
     compare_figure(results, out / "compare.png")
     typer.echo(table)
     typer.echo(f"wrote {out / 'results.json'}, {out / 'table.md'}, {out / 'compare.png'}")
-
-
-def _json_default(value):
-    if hasattr(value, "tolist"):
-        return value.tolist()
-    if hasattr(value, "item"):
-        return value.item()
-    raise TypeError(f"not JSON serialisable: {type(value).__name__}")

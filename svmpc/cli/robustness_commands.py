@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import typer
@@ -25,7 +24,7 @@ def robustness(
     cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory."),
 ) -> None:
     """SV-MPC with the robust value against the nominal value and the baseline, under bounded disturbances."""
-    from svmpc.atomic_files import write_text_atomic
+    from svmpc.atomic_files import write_json_atomic, write_text_atomic
     from svmpc.errors import ConfigError
     from svmpc.plots.robustness_figures import robustness_figure
     from svmpc.safety.scenario_value import resolve_value
@@ -55,16 +54,8 @@ def robustness(
                                    log=typer.echo)
     out.mkdir(parents=True, exist_ok=True)
     table = robustness_table_markdown(results)
-    write_text_atomic(out / "results.json", json.dumps(results, indent=1, default=_json_default) + "\n")
+    write_json_atomic(out / "results.json", results)
     write_text_atomic(out / "table.md", table)
     robustness_figure(results, out / "robustness.png")
     typer.echo(table)
     typer.echo(f"wrote {out / 'results.json'}, {out / 'table.md'}, {out / 'robustness.png'}")
-
-
-def _json_default(value):
-    if hasattr(value, "tolist"):
-        return value.tolist()
-    if hasattr(value, "item"):
-        return value.item()
-    raise TypeError(f"not JSON serialisable: {type(value).__name__}")

@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
-from svmpc.atomic_files import write_text_atomic
+from svmpc.atomic_files import write_json_atomic, write_text_atomic
 
 PAPER_TABLE = {
     "SV-MPC (10)": ("100%", "93.62%"),
@@ -87,14 +86,6 @@ def write_results(results: dict[str, Any], out_dir: Path) -> tuple[Path, Path]:
     """``results.json`` and ``table.md`` in ``out_dir``."""
     out_dir.mkdir(parents=True, exist_ok=True)
     json_path, table_path = out_dir / "results.json", out_dir / "table.md"
-    write_text_atomic(json_path, json.dumps(results, indent=1, default=_json_default) + "\n")
+    write_json_atomic(json_path, results)
     write_text_atomic(table_path, markdown_table(results))
     return json_path, table_path
-
-
-def _json_default(value: Any) -> Any:
-    if hasattr(value, "tolist"):
-        return value.tolist()
-    if hasattr(value, "item"):
-        return value.item()
-    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
