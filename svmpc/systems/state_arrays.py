@@ -36,8 +36,6 @@ def as_real_array(state: Any, shape: tuple[int | None, ...], what: str = "state"
 
 def as_real_vector(state: Any, what: str = "state") -> np.ndarray:
     """``state`` as a float array of whatever shape it has (checked by the caller), else StateError."""
-    if state is None or isinstance(state, (str, bytes)):
-        raise StateError(f"expected a {what} of real numbers, got {type(state).__name__}")
     try:
         ndim = np.ndim(state)
     except (TypeError, ValueError) as exc:
