@@ -165,14 +165,12 @@ def _parse_cylinder(table: Mapping[str, Any], where: str) -> CylinderObstacle:
     return cylinder
 
 
-def _parse_task(table: Mapping[str, Any], cylinder: CylinderObstacle, where: str) -> ArmTaskConfig:
+def parse_arm_task(table: Mapping[str, Any], where: str) -> ArmTaskConfig:
+    """The ``[task]`` table of an arm scenario: goal, duration, time step, horizon, plant substeps."""
     reject_unknown_keys(
         table, {"goal", "duration", "time_step", "planning_horizon", "plant_substeps"}, where
     )
     goal = read_vector(table, "goal", where, 3)
-    dx, dy = goal[0] - cylinder.center[0], goal[1] - cylinder.center[1]
-    if (dx * dx + dy * dy) ** 0.5 <= cylinder.radius and cylinder.z_min <= goal[2] <= cylinder.z_max:
-        raise ConfigError(f"{where}.goal: {goal} lies inside the cylinder")
     duration = read_float(table, "duration", where, strictly_positive=True)
     time_step = read_float(table, "time_step", where, strictly_positive=True)
     steps = duration / time_step
@@ -188,6 +186,15 @@ def _parse_task(table: Mapping[str, Any], cylinder: CylinderObstacle, where: str
         plant_substeps=check_range(read_int(table, "plant_substeps", where, minimum=1, default=10),
                                    f"{where}.plant_substeps", 1, MAX_PLANT_SUBSTEPS),
     )
+
+
+def _parse_task(table: Mapping[str, Any], cylinder: CylinderObstacle, where: str) -> ArmTaskConfig:
+    task = parse_arm_task(table, where)
+    goal = task.goal
+    dx, dy = goal[0] - cylinder.center[0], goal[1] - cylinder.center[1]
+    if (dx * dx + dy * dy) ** 0.5 <= cylinder.radius and cylinder.z_min <= goal[2] <= cylinder.z_max:
+        raise ConfigError(f"{where}.goal: {goal} lies inside the cylinder")
+    return task
 
 
 def _parse_initial(table: Mapping[str, Any], where: str) -> InitialStateConfig:

@@ -1,4 +1,4 @@
-"""A certified (conservative) safety value function for the arm: brake every joint at once.
+"""A certified (conservative) safety value function for any arm: brake every joint at once.
 
 From x = (q, v) the *braking policy* decelerates every joint i at the bound of
 the acceleration box that opposes its motion (a_lo_i while v_i > 0, a_hi_i while
@@ -6,24 +6,27 @@ v_i < 0) until it is at rest, then holds still.  Joint i stops after
 t_i = |v_i| / b_i (b_i the deceleration) at q_i + v_i |v_i| / (2 b_i), moving
 monotonically.  Then
 
-    V_b(x) = min( min_k d(FK(q(t_k))) - (dt_s / 2) sum_i rho_i |v_i|,
+    V_b(x) = min( min_s [ min_k D_s(q(t_k)) - (dt_s / 2) sum_i rho_si |v_i| ],
                   stop margins q_stop - q_lo, q_hi - q_stop,
                   speed margins v_max - |v| )
 
-with samples t_k every dt_s up to T = max_i t_i, d the cylinder's signed
-distance and rho_i a bound on the distance of the end effector from axis i.
-Between samples the end effector moves at most (dt_s / 2) sum_i rho_i |v_i| from
-the nearest sample and d is 1-Lipschitz, so the sampled minimum minus that term
-is a lower bound of the continuous minimum: V_b(x) >= 0 implies the braking
-trajectory keeps the end effector out of the cylinder, the joints in range and
-the speeds within limits, and then the arm rests safely forever.
+with samples t_k every dt_s up to T = max_i t_i, D_s the signed distance of
+collision sphere s to the nearest obstacle (distance of its centre minus its
+radius; the paper's end effector is one sphere of radius 0) and rho_si a bound
+on the distance of sphere s's centre from joint axis i.  While braking the speeds
+only shrink, so between samples centre s moves at most (dt_s / 2) sum_i rho_si
+|v_i| from the nearest sample, and D_s is 1-Lipschitz in the centre: the sampled
+minimum minus that term is a lower bound of the continuous minimum.  V_b(x) >= 0
+implies the braking trajectory keeps every sphere out of every obstacle, the
+joints in range and the speeds within limits, and then the arm rests safely
+forever.
 
 **Soundness condition.**  The braking policy is admissible only if the torque
 limits can realise it: |RNEA(q(t), v(t), a_brake(t))_i| <= tau_max_i along the
 braking trajectory (and |g(q_stop)| <= tau_max at rest).  With the iiwa's torque
 limits and accelerations of a few rad/s^2 this holds with a wide margin;
 :meth:`BrakingValueFunction.torque_margin` measures it (checked on samples in
-the tests and reported by the study).  Under that condition {V_b >= 0} is a
+the tests, reported by the study for every scenario).  Under that condition {V_b >= 0} is a
 subset of the true safe set: sound, and conservative (braking is one policy, not
 the best one).
 """
@@ -36,11 +39,12 @@ from typing import TYPE_CHECKING, Callable, Union
 import numpy as np
 
 from svmpc.errors import ConfigError
-from svmpc.systems.cylinder_failure_set import CylinderFailureSet
-from svmpc.systems.kuka_iiwa import NQ, NX, KukaIiwa
+from svmpc.geometry.arm_collision import ArmCollision
+from svmpc.systems.fixed_base_arm import FixedBaseArm
 
 if TYPE_CHECKING:
     from svmpc.config.kuka_scenario import KukaScenario
+    from svmpc.scenarios.arm_scenario import ArmScenario
 
 
 RelaxationFn = Callable[[np.ndarray], tuple[float, np.ndarray]]  # x -> (c(x) >= 0, dc/dx)
@@ -54,14 +58,12 @@ def braking_acceleration(v: np.ndarray, a_lo: np.ndarray, a_hi: np.ndarray, cont
 
 
 class BrakingValueFunction:
-    """V_b for the iiwa with a cylinder obstacle; implements SafetyValueFunction."""
-
-    state_dim = NX
+    """V_b of an arm with collision spheres among obstacles; implements SafetyValueFunction."""
 
     def __init__(
         self,
-        robot: KukaIiwa,
-        failure: CylinderFailureSet,
+        robot: FixedBaseArm,
+        collision: ArmCollision,
         acceleration_lower: np.ndarray,
         acceleration_upper: np.ndarray,
         torque_limits: np.ndarray | None = None,
@@ -71,11 +73,13 @@ class BrakingValueFunction:
         cylinder_relaxation: Relaxation = 0.0,
     ) -> None:
         self.robot = robot
-        self.failure = failure
+        self.collision = collision
+        self.n = robot.nq
+        self.state_dim = 2 * self.n
         self.a_lo = np.asarray(acceleration_lower, dtype=float)
         self.a_hi = np.asarray(acceleration_upper, dtype=float)
-        if self.a_lo.shape != (NQ,) or self.a_hi.shape != (NQ,):
-            raise ConfigError("braking value: acceleration bounds must have 6 entries each")
+        if self.a_lo.shape != (self.n,) or self.a_hi.shape != (self.n,):
+            raise ConfigError(f"braking value: acceleration bounds must have {self.n} entries each")
         if not (np.all(self.a_lo < 0.0) and np.all(self.a_hi > 0.0)):
             raise ConfigError("braking value: need acceleration_lower < 0 < acceleration_upper")
         if not (sample_dt > 0.0 and control_dt > 0.0):
@@ -90,19 +94,25 @@ class BrakingValueFunction:
             c = float(cylinder_relaxation)
             if not (math.isfinite(c) and c >= 0.0):
                 raise ConfigError("braking value: cylinder_relaxation must be finite and >= 0")
-            zero = np.zeros(NX)
+            zero = np.zeros(self.state_dim)
             self._relaxation = lambda _x: (c, zero)
+        self._radii = collision.spheres.reach_radii()  # (m, n)
+        self._sphere_radius = np.asarray(collision.spheres.radii, dtype=float)
 
     @classmethod
-    def from_scenario(cls, scenario: "KukaScenario", robot: KukaIiwa | None = None) -> "BrakingValueFunction":
-        """V_b of an arm scenario (its cylinder, acceleration box, torque limits and control step)."""
-        robot = robot or KukaIiwa(scenario.arm.tool_offset)
+    def from_scenario(cls, scenario: "ArmScenario | KukaScenario",
+                      robot: FixedBaseArm | None = None) -> "BrakingValueFunction":
+        """V_b of an arm scenario (its spheres, obstacles, acceleration box, torque limits and control step)."""
+        from svmpc.scenarios.arm_setup import arm_collision, as_arm_scenario, build_arm
+
+        scenario = as_arm_scenario(scenario)
+        robot = robot or build_arm(scenario)
         return cls(
             robot,
-            CylinderFailureSet(scenario.cylinder),
-            np.array(scenario.arm.acceleration_lower),
-            np.array(scenario.arm.acceleration_upper),
-            np.array(scenario.arm.torque_limits),
+            arm_collision(scenario, robot),
+            np.array(scenario.acceleration_lower),
+            np.array(scenario.acceleration_upper),
+            robot.torque_limits,
             control_dt=scenario.task.time_step,
             plant_substeps=scenario.task.plant_substeps,
         )
@@ -112,7 +122,7 @@ class BrakingValueFunction:
 
         A constant c >= 0, or a function x -> (c(x), dc/dx) with c(x) >= 0 (a relaxation field).
         """
-        return BrakingValueFunction(self.robot, self.failure, self.a_lo, self.a_hi, self.tau_max, self.sample_dt,
+        return BrakingValueFunction(self.robot, self.collision, self.a_lo, self.a_hi, self.tau_max, self.sample_dt,
                                     self.control_dt, self.plant_substeps, cylinder_relaxation)
 
     # -- braking trajectory -------------------------------------------------
@@ -126,7 +136,7 @@ class BrakingValueFunction:
 
     def braking_state(self, x: np.ndarray, t: float) -> np.ndarray:
         """The state reached after braking for t seconds from x."""
-        q, v = x[:NQ], x[NQ:]
+        q, v = x[: self.n], x[self.n :]
         b, ti = self.deceleration(v), self.stop_times(v)
         tau = np.minimum(t, ti)
         s = np.sign(v)
@@ -146,7 +156,7 @@ class BrakingValueFunction:
     def value_and_gradient(
         self, state: np.ndarray, extrapolate: bool = False
     ) -> tuple[float, np.ndarray]:
-        """V_b(x) and the gradient of its active term (V_b is defined on all of R^12)."""
+        """V_b(x) and the gradient of its active term (V_b is defined on all of R^2n)."""
         value, grad = self._evaluate(self.robot.check_state(state), gradient=True)
         return value, grad
 
@@ -154,7 +164,7 @@ class BrakingValueFunction:
         """Zero-order-hold torque (:meth:`KukaIiwa.zoh_torque`) realising the braking acceleration as the mean
         over one control step (no overshoot past rest), clipped."""
         x = self.robot.check_state(state)
-        q, v = x[:NQ], x[NQ:]
+        q, v = x[: self.n], x[self.n :]
         a = braking_acceleration(v, self.a_lo, self.a_hi, self.control_dt)
         tau = self.robot.zoh_torque(q, v, a, self.control_dt, self.plant_substeps)
         return np.clip(tau, -self.tau_max, self.tau_max)
@@ -167,7 +177,7 @@ class BrakingValueFunction:
         (the soundness condition of V_b), including holding still at rest.
         """
         x = self.robot.check_state(state)
-        v0 = x[NQ:]
+        v0 = x[self.n :]
         ti = self.stop_times(v0)
         b = self.deceleration(v0)
         s = np.sign(v0)
@@ -175,32 +185,32 @@ class BrakingValueFunction:
         for t in np.append(self.sample_times(v0), np.max(ti) + 1.0):
             xt = self.braking_state(x, float(t))
             a = np.where(t < ti, -s * b, 0.0)
-            tau = self.robot.inverse_dynamics(xt[:NQ], xt[NQ:], a)
+            tau = self.robot.inverse_dynamics(xt[: self.n], xt[self.n :], a)
             margin = min(margin, float(np.min(self.tau_max - np.abs(tau))))
         return margin
 
     # -- implementation -------------------------------------------------------
-    def _speed_bound(self, v: np.ndarray) -> float:
-        return 0.5 * self.sample_dt * float(self.robot.reach_radii @ np.abs(v))
-
     def _evaluate(self, x: np.ndarray, gradient: bool) -> tuple[float, np.ndarray | None]:
-        robot = self.robot
-        q, v = x[:NQ], x[NQ:]
+        robot, n = self.robot, self.n
+        q, v = x[:n], x[n:]
         b, ti = self.deceleration(v), self.stop_times(v)
         s = np.sign(v)
-        slack = self._speed_bound(v)
-        best, best_t, now = math.inf, 0.0, math.inf
+        slack = 0.5 * self.sample_dt * (self._radii @ np.abs(v))  # (m,) per-sphere inter-sample bound
+        best, best_t, best_sphere, now = math.inf, 0.0, 0, math.inf
         for t in self.sample_times(v):  # the first sample is t = 0: the distance now
             tau = np.minimum(t, ti)
             qt = q + v * tau - 0.5 * s * b * tau**2
-            d = self.failure.signed_distance(robot.ee_position(qt))
-            now = d if t == 0.0 else now
-            if d < best:
-                best, best_t = d, float(t)
+            per_sphere = self.collision.pair_distances(qt).min(axis=1)  # (m,)
+            if t == 0.0:
+                now = float(per_sphere.min())
+            bounded = per_sphere - slack
+            k = int(np.argmin(bounded))
+            if bounded[k] < best:
+                best, best_t, best_sphere = float(bounded[k]), float(t), k
         relaxation, relaxation_grad = self._relaxation(x)
-        cyl_value = best - slack + relaxation
+        cyl_value = best + relaxation
         now_active = False
-        if relaxation > 0.0 and now < cyl_value:  # relaxed: still outside the cylinder now
+        if relaxation > 0.0 and now < cyl_value:  # relaxed: still outside the obstacles now
             cyl_value, best_t, now_active = now, 0.0, True
         q_stop = q + v * ti - 0.5 * s * b * ti**2
         stop_margins = np.concatenate([q_stop - robot.q_lower, robot.q_upper - q_stop])
@@ -211,23 +221,28 @@ class BrakingValueFunction:
         value = terms[active]
         if not gradient:
             return value, None
-        grad = np.zeros(NX)
+        grad = np.zeros(2 * n)
         if active == 0:
             tau = np.minimum(best_t, ti)
             qt = q + v * tau - 0.5 * s * b * tau**2
-            p, jac = robot.ee_position_jacobian(qt)
-            _, g_p = self.failure.signed_distance_and_gradient(p)
-            g_q = g_p @ jac
-            grad[:NQ] = g_q
+            distances, jacobians = self.collision.pair_distances_and_jacobians(qt)
+            k = len(self.collision.obstacles)
+            if now_active:
+                row = int(np.argmin(distances))
+            else:
+                row = best_sphere * k + int(np.argmin(distances[best_sphere * k:(best_sphere + 1) * k]))
+            g_q = jacobians[row]
+            grad[:n] = g_q
+            sphere = row // k
             # d q_i(t) / d v_i = min(t, t_i) for the fixed sample time t
-            grad[NQ:] = 0.0 if now_active else g_q * tau - 0.5 * self.sample_dt * robot.reach_radii * s
+            grad[n:] = 0.0 if now_active else g_q * tau - 0.5 * self.sample_dt * self._radii[sphere] * s
             if not now_active:
                 grad += relaxation_grad
         elif active == 1:
-            j = i_stop % NQ
-            sign = 1.0 if i_stop < NQ else -1.0
+            j = i_stop % n
+            sign = 1.0 if i_stop < n else -1.0
             grad[j] = sign
-            grad[NQ + j] = sign * ti[j]  # d q_stop / d v = |v| / b = t_i
+            grad[n + j] = sign * ti[j]  # d q_stop / d v = |v| / b = t_i
         else:
-            grad[NQ + i_speed] = -s[i_speed]
+            grad[n + i_speed] = -s[i_speed]
         return value, grad

@@ -1,0 +1,341 @@
+"""An arm scenario for any fixed-base arm: robot, collision spheres, obstacles, acceleration box, task.
+
+A scenario file (TOML) names a robot shipped offline or a URDF path, the joints
+to control (the rest locked), limit overrides, the spheres that stand for the
+robot's body (default: fitted to the URDF's collision geometry), the obstacles
+(spheres, boxes, capsules, cylinders, a table plane), the joint-acceleration
+box, the goal and the MPC timing, and how the study draws its initial states.
+``examples/arms/*.toml`` are annotated examples; :func:`load_arm_scenario`
+validates a file strictly and returns a frozen :class:`ArmScenario`.
+
+The paper's iiwa file (``svmpc/config/scenarios/kuka_default.toml``, a
+:class:`~svmpc.config.kuka_scenario.KukaScenario`) becomes an ArmScenario with
+:func:`arm_scenario_from_kuka`: its end effector is one sphere of radius 0 and
+its cylinder the only obstacle.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Mapping
+
+from svmpc.config.input_files import check_path_argument
+from svmpc.config.kuka_scenario import ArmTaskConfig, KukaScenario, parse_arm_task
+from svmpc.config.limits import check_seed, check_trials
+from svmpc.config.toml_fields import (
+    canonical_sha256,
+    read_float,
+    read_int,
+    read_name,
+    read_toml,
+    reject_unknown_keys,
+    sub_table,
+)
+from svmpc.errors import ConfigError
+from svmpc.geometry.arm_spheres import CollisionSphere
+from svmpc.geometry.solid_shapes import Cylinder, SolidShape, solid_shape_from_table
+from svmpc.systems.fixed_base_arm import ArmSpec
+from svmpc.systems.kuka_iiwa import END_EFFECTOR_LINK, iiwa_spec
+from svmpc.systems.robot_descriptions import resolve_urdf
+
+SPHERE_MODES = ("default", "end-effector", "listed")
+MAX_SPHERES = 256
+MAX_OBSTACLES = 64
+
+
+@dataclass(frozen=True)
+class ArmInitialStates:
+    """Seeded initial states: q = posture + U(-posture_jitter, posture_jitter), v likewise around ``velocity``.
+
+    Kept only if V_b >= 0, no sphere is in an obstacle and (``blocked_path``) the straight
+    segment from the end effector to the goal passes through an obstacle.
+    """
+
+    count: int
+    seed: int
+    posture: tuple[float, ...]
+    posture_jitter: tuple[float, ...]
+    velocity: tuple[float, ...]
+    velocity_jitter: tuple[float, ...]
+    blocked_path: bool = True
+
+
+@dataclass(frozen=True)
+class ArmScenario:
+    """A complete, validated arm scenario."""
+
+    name: str
+    robot_name: str
+    robot: ArmSpec
+    sphere_mode: str
+    spheres: tuple[CollisionSphere, ...]
+    max_spheres: int
+    obstacles: tuple[SolidShape, ...]
+    acceleration_lower: tuple[float, ...]
+    acceleration_upper: tuple[float, ...]
+    task: ArmTaskConfig
+    initial_states: ArmInitialStates
+    acceleration_row_scale: tuple[float, ...] | None = None
+    paper: KukaScenario | None = field(default=None, compare=False)
+    source: str = field(default="<memory>", compare=False)
+
+    @property
+    def joint_count(self) -> int:
+        """Number of controlled joints n (the state has 2n entries)."""
+        return len(self.acceleration_lower)
+
+    def with_task(self, task: ArmTaskConfig) -> "ArmScenario":
+        """The same scenario with another task (goal, duration, horizon)."""
+        paper = self.paper
+        if paper is not None:
+            paper = KukaScenario(paper.name, paper.arm, paper.cylinder, task, paper.initial_states, paper.source)
+        return replace(self, task=task, paper=paper)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-compatible data (without the source path)."""
+        spec = self.robot
+        return {
+            "name": self.name,
+            "robot": {"name": self.robot_name, "joints": list(spec.joints), "locked": dict(spec.locked),
+                      "end_effector": spec.end_effector, "tool_offset": list(spec.tool_offset),
+                      "limits": {k: (list(getattr(spec, k)) if getattr(spec, k) is not None else None)
+                                 for k in ("position_lower", "position_upper", "velocity", "torque")}},
+            "collision": {"mode": self.sphere_mode, "max_spheres": self.max_spheres,
+                          "spheres": [{"link": s.link, "center": list(s.center), "radius": s.radius}
+                                      for s in self.spheres]},
+            "obstacles": [shape.describe() for shape in self.obstacles],
+            "acceleration": {"lower": list(self.acceleration_lower), "upper": list(self.acceleration_upper)},
+            "task": {"goal": list(self.task.goal), "duration": self.task.duration, "time_step": self.task.time_step,
+                     "planning_horizon": self.task.planning_horizon, "plant_substeps": self.task.plant_substeps},
+            "initial_states": {k: (list(v) if isinstance(v, tuple) else v)
+                               for k, v in self.initial_states.__dict__.items()},
+        }
+
+    def safety_hash(self) -> str:
+        """SHA-256 of what a safety value for this arm depends on (robot, spheres, obstacles, box)."""
+        data = self.to_dict()
+        return canonical_sha256({key: data[key] for key in ("robot", "collision", "obstacles", "acceleration")})
+
+
+def load_arm_scenario(path: str | Path) -> ArmScenario:
+    """Load and validate an arm scenario file."""
+    path = check_path_argument(path, "--scenario") if not isinstance(path, Path) else path
+    return parse_arm_scenario(read_toml(Path(path)), source=str(path))
+
+
+def parse_arm_scenario(data: Mapping[str, Any], source: str = "<memory>") -> ArmScenario:
+    """Validate parsed TOML into an :class:`ArmScenario`."""
+    where = Path(source).name if source != "<memory>" else "scenario"
+    reject_unknown_keys(data, {"name", "robot", "collision", "obstacles", "acceleration", "task",
+                               "initial_states", "mpc"}, where)
+    name = read_name(data, where, "arm")
+    robot_table = sub_table(data, "robot", where)
+    robot_name, spec = _parse_robot(robot_table, f"{where}.robot")
+    n = len(spec.joints)
+    mode, spheres, max_spheres = _parse_collision(data.get("collision", {}), f"{where}.collision")
+    obstacles = _parse_obstacles(data.get("obstacles"), f"{where}.obstacles")
+    lower, upper = _parse_box(sub_table(data, "acceleration", where), f"{where}.acceleration", n)
+    task = parse_arm_task(sub_table(data, "task", where), f"{where}.task")
+    for i, shape in enumerate(obstacles):
+        if float(shape.signed_distance(_row(task.goal))[0]) <= 0.0:
+            raise ConfigError(f"{where}.task.goal: {list(task.goal)} lies inside obstacle {i} ({type(shape).__name__})")
+    initial = _parse_initial(sub_table(data, "initial_states", where), f"{where}.initial_states", n)
+    row_scale = None
+    if "mpc" in data:
+        mpc = sub_table(data, "mpc", where)
+        reject_unknown_keys(mpc, {"acceleration_row_scale"}, f"{where}.mpc")
+        row_scale = _vector(mpc, "acceleration_row_scale", f"{where}.mpc", n, positive=True)
+    return ArmScenario(name, robot_name, spec, mode, spheres, max_spheres, obstacles, lower, upper, task, initial,
+                       row_scale, None, source)
+
+
+def arm_scenario_from_kuka(kuka: KukaScenario) -> ArmScenario:
+    """The paper's iiwa scenario on the general arm path: the end effector as one point, the cylinder."""
+    cyl = kuka.cylinder
+    spec = iiwa_spec(kuka.arm.tool_offset)
+    spec = replace(spec, torque=tuple(kuka.arm.torque_limits))
+    init = kuka.initial_states
+    n = len(spec.joints)
+    posture = ((init.start_angle[0] + init.start_angle[1]) / 2.0,) + tuple(init.posture)
+    posture_jitter = ((init.start_angle[1] - init.start_angle[0]) / 2.0,) + (init.posture_jitter,) * (n - 1)
+    velocity = ((init.base_speed[0] + init.base_speed[1]) / 2.0,) + (0.0,) * (n - 1)
+    velocity_jitter = ((init.base_speed[1] - init.base_speed[0]) / 2.0,) + (init.velocity_jitter,) * (n - 1)
+    return ArmScenario(
+        name=kuka.name,
+        robot_name="iiwa",
+        robot=spec,
+        sphere_mode="end-effector",
+        spheres=(CollisionSphere(END_EFFECTOR_LINK, tuple(kuka.arm.tool_offset), 0.0),),  # type: ignore[arg-type]
+        max_spheres=1,
+        obstacles=(Cylinder.vertical(cyl.center, cyl.radius, cyl.z_min, cyl.z_max),),
+        acceleration_lower=tuple(kuka.arm.acceleration_lower),
+        acceleration_upper=tuple(kuka.arm.acceleration_upper),
+        task=kuka.task,
+        initial_states=ArmInitialStates(init.count, init.seed, posture, posture_jitter, velocity, velocity_jitter),
+        paper=kuka,
+        source=kuka.source,
+    )
+
+
+# -- tables -----------------------------------------------------------------------
+
+
+def _row(p: tuple[float, ...]) -> Any:
+    import numpy as np
+
+    return np.asarray(p, dtype=float).reshape(1, 3)
+
+
+def _vector(table: Mapping[str, Any], key: str, where: str, length: int | None, positive: bool = False,
+            default: tuple[float, ...] | None = None) -> tuple[float, ...] | None:
+    """A list of finite numbers (of ``length`` when given; > 0 with ``positive``), or ``default`` if absent."""
+    if key not in table:
+        return default
+    raw = table[key]
+    if not isinstance(raw, (list, tuple)):
+        raise ConfigError(f"{where}.{key}: expected a list of numbers, got {raw!r}")
+    values = []
+    for i, item in enumerate(raw):
+        if isinstance(item, bool) or not isinstance(item, (int, float)) or not math.isfinite(float(item)):
+            raise ConfigError(f"{where}.{key}[{i}]: expected a finite number, got {item!r}")
+        if positive and float(item) <= 0.0:
+            raise ConfigError(f"{where}.{key}[{i}]: must be > 0, got {item}")
+        values.append(float(item))
+    if length is not None and len(values) != length:
+        raise ConfigError(f"{where}.{key}: expected {length} numbers (one per controlled joint), got {len(values)}")
+    return tuple(values)
+
+
+def _per_joint(table: Mapping[str, Any], key: str, where: str, n: int, default: float) -> tuple[float, ...]:
+    """A number for every joint or a list of n numbers (>= 0)."""
+    raw = table.get(key, default)
+    if isinstance(raw, (int, float)) and not isinstance(raw, bool):
+        values: tuple[float, ...] = (float(raw),) * n
+    else:
+        values = _vector(table, key, where, n) or ()
+    for i, value in enumerate(values):
+        if not (math.isfinite(value) and value >= 0.0):
+            raise ConfigError(f"{where}.{key}[{i}]: must be finite and >= 0, got {value}")
+    return values
+
+
+def _parse_robot(table: Mapping[str, Any], where: str) -> tuple[str, ArmSpec]:
+    reject_unknown_keys(table, {"name", "urdf", "joints", "locked", "end_effector", "tool_offset", "limits"}, where)
+    if ("name" in table) == ("urdf" in table):
+        raise ConfigError(f"{where}: give exactly one of name (a shipped robot) or urdf (a file path)")
+    key = "name" if "name" in table else "urdf"
+    raw = table[key]
+    if not isinstance(raw, str) or not raw:
+        raise ConfigError(f"{where}.{key}: expected a string, got {raw!r}")
+    if key == "urdf":
+        check_path_argument(raw, f"{where}.urdf")
+    description = resolve_urdf(raw)
+    joints = table.get("joints", [])
+    if not isinstance(joints, list) or not all(isinstance(j, str) and j for j in joints):
+        raise ConfigError(f"{where}.joints: expected a list of joint names")
+    if not joints:
+        from svmpc.systems.robot_descriptions import load_urdf_model
+
+        model = load_urdf_model(description)
+        tools = set(description.tool_joints)
+        joints = [model.names[j] for j in range(1, model.njoints)
+                  if model.joints[j].nv > 0 and model.names[j] not in tools]
+    if len(set(joints)) != len(joints):
+        raise ConfigError(f"{where}.joints: a joint is listed twice")
+    locked_raw = table.get("locked", {})
+    if not isinstance(locked_raw, Mapping):
+        raise ConfigError(f"{where}.locked: expected a table of joint = value")
+    locked = {}
+    for name, value in locked_raw.items():
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(float(value)):
+            raise ConfigError(f"{where}.locked.{name}: expected a finite number, got {value!r}")
+        locked[str(name)] = float(value)
+    end_effector = table.get("end_effector", "")
+    if not isinstance(end_effector, str):
+        raise ConfigError(f"{where}.end_effector: expected a link name, got {end_effector!r}")
+    offset = _vector(table, "tool_offset", where, 3, default=(0.0, 0.0, 0.0))
+    limits: dict[str, tuple[float, ...] | None] = {}
+    if "limits" in table:
+        lt = sub_table(table, "limits", where)
+        reject_unknown_keys(lt, {"position_lower", "position_upper", "velocity", "torque"}, f"{where}.limits")
+        for k in ("position_lower", "position_upper"):
+            limits[k] = _vector(lt, k, f"{where}.limits", len(joints))
+        for k in ("velocity", "torque"):
+            limits[k] = _vector(lt, k, f"{where}.limits", len(joints), positive=True)
+    spec = ArmSpec(urdf_path=description.urdf_path, package_dirs=tuple(description.package_dirs),
+                   joints=tuple(joints), locked=locked, end_effector=end_effector,
+                   tool_offset=offset, **limits)  # type: ignore[arg-type]
+    return (raw if key == "name" else Path(raw).stem), spec
+
+
+def _parse_collision(table: Any, where: str) -> tuple[str, tuple[CollisionSphere, ...], int]:
+    if not isinstance(table, Mapping):
+        raise ConfigError(f"{where}: expected a table")
+    reject_unknown_keys(table, {"mode", "max_spheres", "spheres"}, where)
+    mode = table.get("mode", "default")
+    if mode not in SPHERE_MODES:
+        raise ConfigError(f"{where}.mode: expected one of {', '.join(SPHERE_MODES)}, got {mode!r}")
+    max_spheres = read_int(table, "max_spheres", where, minimum=1, default=32)
+    if max_spheres > MAX_SPHERES:
+        raise ConfigError(f"{where}.max_spheres: at most {MAX_SPHERES}, got {max_spheres}")
+    raw = table.get("spheres", [])
+    if not isinstance(raw, list) or len(raw) > MAX_SPHERES:
+        raise ConfigError(f"{where}.spheres: expected a list of at most {MAX_SPHERES} tables")
+    spheres = []
+    for i, item in enumerate(raw):
+        w = f"{where}.spheres[{i}]"
+        if not isinstance(item, Mapping):
+            raise ConfigError(f"{w}: expected a table with link, center, radius")
+        reject_unknown_keys(item, {"link", "center", "radius"}, w)
+        link = item.get("link")
+        if not isinstance(link, str) or not link:
+            raise ConfigError(f"{w}.link: expected a link name")
+        center = _vector(item, "center", w, 3, default=(0.0, 0.0, 0.0))
+        radius = read_float(item, "radius", w, minimum=0.0)
+        spheres.append(CollisionSphere(link, center, radius))  # type: ignore[arg-type]
+    if mode == "listed" and not spheres:
+        raise ConfigError(f"{where}: mode 'listed' needs at least one [[collision.spheres]] entry")
+    return mode, tuple(spheres), max_spheres
+
+
+def _parse_obstacles(raw: Any, where: str) -> tuple[SolidShape, ...]:
+    if raw is None:
+        raise ConfigError(f"{where}: needs at least one [[obstacles]] table (a table plane, a box...)")
+    if not isinstance(raw, list) or not 1 <= len(raw) <= MAX_OBSTACLES:
+        raise ConfigError(f"{where}: expected 1 to {MAX_OBSTACLES} [[obstacles]] tables")
+    return tuple(solid_shape_from_table(item, f"{where}[{i}]") for i, item in enumerate(raw))
+
+
+def _parse_box(table: Mapping[str, Any], where: str, n: int) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    reject_unknown_keys(table, {"lower", "upper"}, where)
+    lower = _vector(table, "lower", where, n)
+    upper = _vector(table, "upper", where, n)
+    if lower is None or upper is None:
+        raise ConfigError(f"{where}: needs lower and upper (rad/s^2, one per controlled joint)")
+    for i, (lo, hi) in enumerate(zip(lower, upper)):
+        if not lo < 0.0 < hi:
+            raise ConfigError(f"{where}: joint {i} needs lower < 0 < upper, got [{lo}, {hi}]")
+    return lower, upper
+
+
+def _parse_initial(table: Mapping[str, Any], where: str, n: int) -> ArmInitialStates:
+    reject_unknown_keys(table, {"count", "seed", "posture", "posture_jitter", "velocity", "velocity_jitter",
+                                "blocked_path"}, where)
+    posture = _vector(table, "posture", where, n)
+    if posture is None:
+        raise ConfigError(f"{where}.posture: needed ({n} joint values, rad)")
+    velocity = _vector(table, "velocity", where, n, default=(0.0,) * n)
+    blocked = table.get("blocked_path", True)
+    if not isinstance(blocked, bool):
+        raise ConfigError(f"{where}.blocked_path: expected true or false")
+    return ArmInitialStates(
+        count=check_trials(read_int(table, "count", where, minimum=1), f"{where}.count"),
+        seed=check_seed(read_int(table, "seed", where, minimum=0), f"{where}.seed"),
+        posture=posture,
+        posture_jitter=_per_joint(table, "posture_jitter", where, n, 0.0),
+        velocity=velocity or (0.0,) * n,
+        velocity_jitter=_per_joint(table, "velocity_jitter", where, n, 0.0),
+        blocked_path=blocked,
+    )

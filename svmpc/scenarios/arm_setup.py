@@ -1,0 +1,77 @@
+"""Build an arm scenario's parts: the arm model, its collision spheres among the obstacles.
+
+:func:`build_arm` loads the scenario's URDF (the paper's iiwa keeps its
+:class:`~svmpc.systems.kuka_iiwa.KukaIiwa` type); :func:`arm_collision` gives
+the spheres (the end-effector point, spheres fitted to the URDF's collision
+geometry, or the listed ones; listed spheres replace the fitted ones of their
+link) with the obstacles.  :func:`as_arm_scenario` accepts the paper's file
+format too.
+"""
+
+from __future__ import annotations
+
+from svmpc.config.kuka_scenario import KukaScenario
+from svmpc.errors import ConfigError
+from svmpc.geometry.arm_collision import ArmCollision
+from svmpc.geometry.arm_spheres import CollisionSphere, SphereModel, default_spheres
+from svmpc.scenarios.arm_scenario import ArmScenario, arm_scenario_from_kuka
+from svmpc.systems.fixed_base_arm import FixedBaseArm
+from svmpc.systems.kuka_iiwa import KukaIiwa
+
+
+def as_arm_scenario(scenario: ArmScenario | KukaScenario) -> ArmScenario:
+    """The scenario on the general arm path (the paper's iiwa file converted)."""
+    if isinstance(scenario, KukaScenario):
+        return arm_scenario_from_kuka(scenario)
+    if not isinstance(scenario, ArmScenario):
+        raise ConfigError(f"expected an arm scenario, got {type(scenario).__name__}")
+    return scenario
+
+
+def build_arm(scenario: ArmScenario | KukaScenario) -> FixedBaseArm:
+    """The scenario's arm model (a fresh instance with its own pinocchio data)."""
+    scenario = as_arm_scenario(scenario)
+    if scenario.paper is not None:
+        robot: FixedBaseArm = KukaIiwa(scenario.paper.arm.tool_offset)
+        robot.torque_limits = robot.torque_limits.copy()
+        return robot
+    return FixedBaseArm(scenario.robot)
+
+
+def collision_spheres(scenario: ArmScenario, robot: FixedBaseArm) -> tuple[CollisionSphere, ...]:
+    """The scenario's spheres: see the module docstring."""
+    listed = tuple(scenario.spheres)
+    if scenario.sphere_mode == "listed":
+        return listed
+    if scenario.sphere_mode == "end-effector":
+        frame = robot.model.frames[robot.ee_frame_id]
+        link = robot.model.frames[frame.parentFrame].name
+        return (CollisionSphere(link, tuple(scenario.robot.tool_offset), 0.0),) + listed  # type: ignore[arg-type]
+    key = (scenario.robot.key(), scenario.max_spheres)
+    if key not in _FITTED:
+        _FITTED[key] = _fit_spheres(robot, scenario.max_spheres)
+    fitted = _FITTED[key]
+    replaced = {s.link for s in listed}
+    return tuple(s for s in fitted if s.link not in replaced) + listed
+
+
+_FITTED: dict[tuple, tuple[CollisionSphere, ...]] = {}
+
+
+def _fit_spheres(robot: FixedBaseArm, max_spheres: int) -> tuple[CollisionSphere, ...]:
+    from svmpc.systems.robot_descriptions import RobotDescription, load_collision_model
+
+    spec = robot.spec
+    description = RobotDescription(name="scenario", urdf_path=spec.urdf_path, package_dirs=spec.package_dirs,
+                                   source="scenario")
+    geometry = load_collision_model(description, robot.model)
+    return tuple(default_spheres(robot.model, geometry, max_spheres=max_spheres))
+
+
+def arm_collision(scenario: ArmScenario | KukaScenario, robot: FixedBaseArm) -> ArmCollision:
+    """The scenario's collision spheres on ``robot`` among its obstacles."""
+    scenario = as_arm_scenario(scenario)
+    spheres = collision_spheres(scenario, robot)
+    if not spheres:
+        raise ConfigError(f"{scenario.name}: the arm has no collision spheres")
+    return ArmCollision(SphereModel(robot.model, spheres), tuple(scenario.obstacles))
