@@ -1,0 +1,225 @@
+"""The whole arm as spheres fixed to its links: centres, Jacobians, speed bounds, and a default fit.
+
+A :class:`CollisionSphere` sits on a URDF link (centre in the link's frame;
+radius 0 is a point, e.g. the paper's end effector).  A :class:`SphereModel`
+resolves the links of a pinocchio model (frames keep their names on a model
+reduced by ``pin.buildReducedModel``) and evaluates every sphere from one
+pinocchio pass (``computeJointJacobians``, which also runs forward
+kinematics), vectorised over spheres in numpy.  :func:`default_spheres` fits
+spheres to the URDF's collision geometry (svmpc.geometry.sphere_fitting).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from svmpc.errors import ConfigError, StateError
+from svmpc.geometry.collision_meshes import DEFAULT_SPACING, collision_surfaces
+from svmpc.geometry.sphere_fitting import slab_count, slab_spheres
+
+DEFAULT_MAX_SPHERES = 64
+DEFAULT_SPHERES_PER_ASPECT = 1.5
+MAX_SPHERES_PER_OBJECT = 8
+_REVOLUTE = ("JointModelR", "JointModelRevolute")  # RX/RY/RZ, RUBX/RUBY/RUBZ (continuous), unaligned
+_PRISMATIC = ("JointModelP",)  # PX/PY/PZ, PrismaticUnaligned
+
+
+@dataclass(frozen=True)
+class CollisionSphere:
+    """A sphere of ``radius`` (m, >= 0) centred at ``center`` in the frame of URDF link ``link``."""
+
+    link: str
+    center: tuple[float, float, float]
+    radius: float
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.link, str) or not self.link:
+            raise ConfigError(f"sphere: link must be a non-empty string, got {self.link!r}")
+        try:
+            center = tuple(float(c) for c in self.center)
+            radius = float(self.radius)
+        except (TypeError, ValueError):
+            raise ConfigError(f"sphere on {self.link}: center must be 3 numbers and radius a number") from None
+        if len(center) != 3 or not all(math.isfinite(c) for c in center):
+            raise ConfigError(f"sphere on {self.link}: center must be 3 finite numbers, got {self.center!r}")
+        if not math.isfinite(radius) or radius < 0.0:
+            raise ConfigError(f"sphere on {self.link}: radius must be finite and >= 0, got {radius}")
+        object.__setattr__(self, "center", center)
+        object.__setattr__(self, "radius", radius)
+
+    def describe(self) -> dict:
+        return {"link": self.link, "center": list(self.center), "radius": self.radius}
+
+
+def _frame_id(model: pin.Model, link: str) -> int:
+    """The BODY frame named ``link`` (any frame of that name if there is no body frame)."""
+    if model.existFrame(link, pin.FrameType.BODY):
+        return model.getFrameId(link, pin.FrameType.BODY)
+    if model.existFrame(link):
+        return model.getFrameId(link)
+    raise ConfigError(f"sphere on link {link!r}: no such link in the model")
+
+
+def _joint_kind(model: pin.Model, joint: int) -> str:
+    name = model.joints[joint].shortname()
+    if name.startswith(_PRISMATIC):
+        return "prismatic"
+    if name.startswith(_REVOLUTE):
+        return "revolute"
+    raise ConfigError(f"joint {model.names[joint]!r} is a {name}: only revolute and prismatic joints are supported")
+
+
+class SphereModel:
+    """Spheres on the links of a fixed-base pinocchio model (revolute and prismatic joints).
+
+    Array shapes: m spheres, nv joint speeds.  ``centers_and_jacobians`` uses
+    its own ``pin.Data``; the model is not modified.
+    """
+
+    def __init__(self, model: pin.Model, spheres: tuple[CollisionSphere, ...] | list[CollisionSphere]) -> None:
+        spheres = tuple(spheres)
+        if not spheres:
+            raise ConfigError("sphere model: needs at least one sphere")
+        for s in spheres:
+            if not isinstance(s, CollisionSphere):
+                raise ConfigError(f"sphere model: expected CollisionSphere, got {type(s).__name__}")
+        self.model = model
+        self.data = model.createData()
+        self.spheres = spheres
+        frames = [model.frames[_frame_id(model, s.link)] for s in spheres]
+        joints = np.array([f.parentJoint for f in frames], dtype=int)
+        offsets = np.array([f.placement.act(np.array(s.center)) for f, s in zip(frames, spheres)])
+        self._radii = np.array([s.radius for s in spheres])
+        self._joints = np.unique(joints)  # the distinct parent joints (0 = the fixed base)
+        self._slot = np.searchsorted(self._joints, joints)  # sphere -> row of self._joints
+        self._offsets = offsets  # centres in their parent joint's frame (m, 3)
+        self._mask = self._support_mask(joints)  # (m, 1, nv): 1 where joint speed i moves sphere s
+        self._rotations = np.empty((len(self._joints), 3, 3))
+        self._translations = np.empty((len(self._joints), 3))
+
+    def _support_mask(self, joints: np.ndarray) -> np.ndarray:
+        model = self.model
+        mask = np.zeros((len(joints), model.nv))
+        for s, j in enumerate(joints):
+            for k in model.supports[int(j)][1:]:
+                _joint_kind(model, k)
+                jm = model.joints[k]
+                mask[s, jm.idx_v: jm.idx_v + jm.nv] = 1.0
+        return mask[:, None, :]
+
+    @property
+    def size(self) -> int:
+        """Number of spheres m."""
+        return len(self.spheres)
+
+    def radii(self) -> np.ndarray:
+        """Sphere radii (m,)."""
+        return self._radii.copy()
+
+    def _check(self, q: np.ndarray) -> np.ndarray:
+        q = np.asarray(q, dtype=float).reshape(-1)
+        if q.shape != (self.model.nq,) or not np.all(np.isfinite(q)):
+            raise StateError(f"configuration must be {self.model.nq} finite numbers, got shape {q.shape}")
+        return q
+
+    def _gather_placements(self) -> None:
+        for row, j in enumerate(self._joints):
+            placement = self.data.oMi[int(j)]
+            self._rotations[row] = placement.rotation
+            self._translations[row] = placement.translation
+
+    def _world_centers(self) -> np.ndarray:
+        rotations = self._rotations[self._slot]
+        return self._translations[self._slot] + np.einsum("sij,sj->si", rotations, self._offsets)
+
+    def centers(self, q: np.ndarray) -> np.ndarray:
+        """Sphere centres in the world (m, 3) at configuration q."""
+        pin.forwardKinematics(self.model, self.data, self._check(q))
+        self._gather_placements()
+        return self._world_centers()
+
+    def centers_and_jacobians(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Centres (m, 3) and their translation Jacobians d centre / d v (m, 3, nv), world axes."""
+        pin.computeJointJacobians(self.model, self.data, self._check(q))
+        self._gather_placements()
+        c = self._world_centers()
+        jacobian = self.data.J  # (6, nv), spatial columns in the world frame: velocity of the point at c is v + w x c
+        linear, angular = jacobian[:3], jacobian[3:]
+        skew = np.zeros((c.shape[0], 3, 3))
+        skew[:, 0, 1], skew[:, 0, 2], skew[:, 1, 2] = -c[:, 2], c[:, 1], -c[:, 0]
+        skew[:, 1, 0], skew[:, 2, 0], skew[:, 2, 1] = c[:, 2], -c[:, 1], c[:, 0]
+        return c, (linear - skew @ angular) * self._mask
+
+    def reach_radii(self) -> np.ndarray:
+        """rho (m, nv) with ||d centre_s / dt|| <= sum_i rho[s, i] |v_i| for every q and v.
+
+        Revolute joint i: the chain length from joint i to the sphere's centre
+        (norms of the joint placements after i up to the sphere's parent joint,
+        the strokes of prismatic joints on the way, and the centre's offset in
+        its parent joint), >= the distance from axis i to the centre.
+        Prismatic joint i: 1.  0 where joint i does not move the sphere.
+        """
+        model = self.model
+        rho = np.zeros((self.size, model.nv))
+        for s in range(self.size):
+            joint = int(self._joints[self._slot[s]])
+            chain = list(model.supports[joint])[1:]
+            offset = float(np.linalg.norm(self._offsets[s]))
+            for position, i in enumerate(chain):
+                jm = model.joints[i]
+                if _joint_kind(model, i) == "prismatic":
+                    rho[s, jm.idx_v] = 1.0
+                    continue
+                length = offset
+                for k in chain[position + 1:]:
+                    length += float(np.linalg.norm(model.jointPlacements[k].translation))
+                    if _joint_kind(model, k) == "prismatic":
+                        km = model.joints[k]
+                        stroke = max(abs(model.lowerPositionLimit[km.idx_q]), abs(model.upperPositionLimit[km.idx_q]))
+                        length += float(stroke)
+                rho[s, jm.idx_v] = length
+        return rho
+
+
+def default_spheres(model: pin.Model, geometry_model: pin.GeometryModel, *,
+                    max_spheres: int = DEFAULT_MAX_SPHERES,
+                    spheres_per_aspect: float = DEFAULT_SPHERES_PER_ASPECT,
+                    include_fixed_links: bool = False,
+                    spacing: float = DEFAULT_SPACING) -> tuple[CollisionSphere, ...]:
+    """Spheres fitted to the URDF's collision geometry (``pin.buildGeomFromUrdf(..., pin.COLLISION)``).
+
+    Each collision object's surface (svmpc.geometry.collision_meshes) is cut
+    along its principal axis into ceil(spheres_per_aspect x aspect ratio)
+    slabs (at most MAX_SPHERES_PER_OBJECT), each covered by one sphere; a
+    primitive sphere is kept as it is.  When the total exceeds
+    ``max_spheres``, the objects with the most spheres give one up in turn.
+    Objects on links that no joint moves (the base) are skipped unless
+    ``include_fixed_links``.  Every surface point lies in a sphere of its link.
+    """
+    if isinstance(max_spheres, bool) or not isinstance(max_spheres, int) or max_spheres < 1:
+        raise ConfigError(f"max_spheres must be an integer >= 1, got {max_spheres!r}")
+    if not (math.isfinite(spheres_per_aspect) and spheres_per_aspect > 0.0):
+        raise ConfigError(f"spheres_per_aspect must be > 0, got {spheres_per_aspect}")
+    objects = []
+    for surface, obj in zip(collision_surfaces(model, geometry_model, spacing), geometry_model.geometryObjects):
+        moving = model.frames[obj.parentFrame].parentJoint != 0
+        if moving or include_fixed_links:
+            objects.append(surface)
+    if not objects:
+        raise ConfigError("default spheres: the model has no collision geometry on a moving link")
+    if len(objects) > max_spheres:
+        raise ConfigError(f"default spheres: max_spheres {max_spheres} is below the number of collision "
+                          f"objects ({len(objects)})")
+    counts = [1 if o.shape == "sphere" else slab_count(o.points, spheres_per_aspect, MAX_SPHERES_PER_OBJECT)
+              for o in objects]
+    while sum(counts) > max_spheres:
+        counts[int(np.argmax(counts))] -= 1
+    spheres = []
+    for surface, count in zip(objects, counts):
+        for centre, radius in slab_spheres(surface.points, count):
+            spheres.append(CollisionSphere(surface.link, tuple(float(c) for c in centre), radius))
+    return tuple(spheres)

@@ -1,0 +1,408 @@
+"""Failure regions in 3-D with exact signed distances and gradients, vectorised over points.
+
+Every shape describes a FAILURE region (an obstacle, or a table: everything
+below its top surface).  ``signed_distance(points)`` takes points of shape
+(n, 3) and returns (n,): the exact Euclidean distance to the region outside
+it, minus the exact distance to its boundary inside it (negative inside, 0 on
+the boundary).  ``signed_distance_and_gradient(points)`` also returns the
+(n, 3) gradients, of unit length everywhere; where the distance is not
+differentiable (a centre, an axis, a medial surface) the gradient returned is
+a valid one-sided one.  Shapes do not validate points (NaN in, NaN out); the
+callers check states first.
+
+``describe()`` gives a plain dict for artifacts and figures, and
+``solid_shape_from_table`` parses one shape from a TOML table.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, ClassVar, Mapping
+
+import numpy as np
+
+from svmpc.config.toml_fields import read_float, read_vector, reject_unknown_keys
+from svmpc.errors import ConfigError
+
+Vector3 = tuple[float, float, float]
+Matrix3 = tuple[Vector3, Vector3, Vector3]
+AXIS_EPS = 1e-12  # below this radial distance the radial direction is undefined (as CylinderFailureSet)
+ROTATION_TOLERANCE = 1e-9  # |R^T R - I| and |det R - 1| allowed for a given rotation matrix
+
+
+def _vector3(value: Any, name: str) -> Vector3:
+    """A finite 3-vector as a tuple of floats, or ConfigError naming ``name``."""
+    try:
+        x, y, z = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name}: expected 3 numbers, got {value!r}") from None
+    if not all(math.isfinite(c) for c in (x, y, z)):
+        raise ConfigError(f"{name}: must be finite, got {value!r}")
+    return (x, y, z)
+
+
+def _positive(value: Any, name: str) -> float:
+    """A finite float > 0, or ConfigError naming ``name``."""
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name}: expected a number, got {value!r}") from None
+    if not math.isfinite(number) or number <= 0.0:
+        raise ConfigError(f"{name}: must be finite and > 0, got {number}")
+    return number
+
+
+def _unit(value: Any, name: str) -> tuple[Vector3, float]:
+    """(value / |value|, |value|) for a finite nonzero 3-vector."""
+    v = _vector3(value, name)
+    norm = math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)
+    if norm == 0.0:
+        raise ConfigError(f"{name}: must be nonzero")
+    if abs(norm - 1.0) <= 4e-16:  # leave (nearly) unit vectors untouched: describe() round-trips
+        return v, 1.0
+    return (v[0] / norm, v[1] / norm, v[2] / norm), norm
+
+
+def _perpendicular(axis: np.ndarray) -> np.ndarray:
+    """A fixed unit vector perpendicular to ``axis``: x projected out of it (y when axis is near x)."""
+    basis = np.array([1.0, 0.0, 0.0]) if abs(axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    perp = basis - basis.dot(axis) * axis
+    return perp / np.linalg.norm(perp)
+
+
+def _rows(points: np.ndarray) -> np.ndarray:
+    return np.asarray(points, dtype=float).reshape(-1, 3)
+
+
+def rotation_from_rpy(roll: float, pitch: float, yaw: float) -> Matrix3:
+    """R = Rz(yaw) Ry(pitch) Rx(roll) (the URDF convention), as nested tuples."""
+    cr, sr, cp, sp, cy, sy = (math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch),
+                              math.cos(yaw), math.sin(yaw))
+    return ((cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr),
+            (sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr),
+            (-sp, cp * sr, cp * cr))
+
+
+def _rotation(value: Any, name: str) -> Matrix3:
+    """A proper rotation matrix (3x3, orthonormal, det +1 within ROTATION_TOLERANCE)."""
+    try:
+        rows = [list(r) for r in value]
+    except TypeError:
+        raise ConfigError(f"{name}: expected a 3x3 matrix, got {value!r}") from None
+    if len(rows) != 3:
+        raise ConfigError(f"{name}: expected a 3x3 matrix, got {len(rows)} rows")
+    matrix = tuple(_vector3(r, f"{name}[{i}]") for i, r in enumerate(rows))
+    r = np.array(matrix)
+    if np.abs(r.T @ r - np.eye(3)).max() > ROTATION_TOLERANCE or abs(np.linalg.det(r) - 1.0) > ROTATION_TOLERANCE:
+        raise ConfigError(f"{name}: not a rotation matrix (orthonormal with determinant +1)")
+    return matrix
+
+
+@dataclass(frozen=True)
+class Sphere:
+    """Closed ball of ``radius`` around ``center``."""
+
+    kind: ClassVar[str] = "sphere"
+    center: Vector3
+    radius: float
+    _c: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "center", _vector3(self.center, "sphere.center"))
+        object.__setattr__(self, "radius", _positive(self.radius, "sphere.radius"))
+        object.__setattr__(self, "_c", np.array(self.center))
+
+    def signed_distance(self, points: np.ndarray) -> np.ndarray:
+        """||p - c|| - r for points (n, 3)."""
+        return np.linalg.norm(_rows(points) - self._c, axis=1) - self.radius
+
+    def signed_distance_and_gradient(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Distances (n,) and unit gradients (n, 3); (1, 0, 0) at the centre."""
+        w = _rows(points) - self._c
+        r = np.sqrt(np.einsum("ij,ij->i", w, w))
+        at_centre = r == 0.0
+        grad = w / np.where(at_centre, 1.0, r)[:, None]
+        grad[at_centre] = (1.0, 0.0, 0.0)
+        return r - self.radius, grad
+
+    def describe(self) -> dict[str, Any]:
+        return {"type": self.kind, "center": list(self.center), "radius": self.radius}
+
+
+@dataclass(frozen=True)
+class OrientedBox:
+    """Box of ``half_extents`` along the columns of ``rotation`` (box axes in the world), around ``center``."""
+
+    kind: ClassVar[str] = "box"
+    center: Vector3
+    half_extents: Vector3
+    rotation: Matrix3 = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+    _c: np.ndarray = field(init=False, repr=False, compare=False)
+    _r: np.ndarray = field(init=False, repr=False, compare=False)
+    _h: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "center", _vector3(self.center, "box.center"))
+        half = _vector3(self.half_extents, "box.half_extents")
+        object.__setattr__(self, "half_extents",
+                           tuple(_positive(h, f"box.half_extents[{i}]") for i, h in enumerate(half)))
+        object.__setattr__(self, "rotation", _rotation(self.rotation, "box.rotation"))
+        object.__setattr__(self, "_c", np.array(self.center))
+        object.__setattr__(self, "_r", np.array(self.rotation))
+        object.__setattr__(self, "_h", np.array(self.half_extents))
+
+    def signed_distance(self, points: np.ndarray) -> np.ndarray:
+        """Signed distance to the box for points (n, 3)."""
+        local = (_rows(points) - self._c) @ self._r
+        excess = np.abs(local) - self._h
+        outside = np.linalg.norm(np.maximum(excess, 0.0), axis=1)
+        return outside + np.minimum(excess.max(axis=1), 0.0)
+
+    def signed_distance_and_gradient(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Distances (n,) and unit gradients (n, 3); inside, the normal of the nearest face."""
+        local = (_rows(points) - self._c) @ self._r
+        sign = np.where(local >= 0.0, 1.0, -1.0)
+        excess = np.abs(local) - self._h
+        positive = np.maximum(excess, 0.0)
+        outside = np.sqrt(np.einsum("ij,ij->i", positive, positive))
+        is_out = outside > 0.0
+        nearest = excess.argmax(axis=1)
+        deepest = excess[np.arange(excess.shape[0]), nearest]
+        grad_local = np.zeros_like(local)
+        grad_local[np.arange(local.shape[0]), nearest] = 1.0
+        grad_local = np.where(is_out[:, None], positive / np.where(is_out, outside, 1.0)[:, None], grad_local)
+        return np.where(is_out, outside, deepest), (sign * grad_local) @ self._r.T
+
+    def corners(self) -> np.ndarray:
+        """The eight corners in the world, shape (8, 3)."""
+        signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
+        return (signs * self._h) @ self._r.T + self._c
+
+    def describe(self) -> dict[str, Any]:
+        return {"type": self.kind, "center": list(self.center), "half_extents": list(self.half_extents),
+                "rotation": [list(row) for row in self.rotation]}
+
+
+@dataclass(frozen=True)
+class Capsule:
+    """Points within ``radius`` of the segment from ``start`` to ``end`` (start != end)."""
+
+    kind: ClassVar[str] = "capsule"
+    start: Vector3
+    end: Vector3
+    radius: float
+    _a: np.ndarray = field(init=False, repr=False, compare=False)
+    _e: np.ndarray = field(init=False, repr=False, compare=False)
+    _inv: float = field(init=False, repr=False, compare=False)
+    _perp: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "start", _vector3(self.start, "capsule.start"))
+        object.__setattr__(self, "end", _vector3(self.end, "capsule.end"))
+        object.__setattr__(self, "radius", _positive(self.radius, "capsule.radius"))
+        a, e = np.array(self.start), np.array(self.end) - np.array(self.start)
+        length2 = float(e.dot(e))
+        if length2 == 0.0:
+            raise ConfigError("capsule: start and end coincide (use a sphere)")
+        object.__setattr__(self, "_a", a)
+        object.__setattr__(self, "_e", e)
+        object.__setattr__(self, "_inv", 1.0 / length2)
+        object.__setattr__(self, "_perp", _perpendicular(e / math.sqrt(length2)))
+
+    def signed_distance(self, points: np.ndarray) -> np.ndarray:
+        """Distance to the segment minus the radius, for points (n, 3)."""
+        return self.signed_distance_and_gradient(points)[0]
+
+    def signed_distance_and_gradient(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Distances (n,) and unit gradients (n, 3); on the segment, a fixed perpendicular."""
+        w = _rows(points) - self._a
+        t = np.clip((w @ self._e) * self._inv, 0.0, 1.0)
+        w -= t[:, None] * self._e
+        r = np.sqrt(np.einsum("ij,ij->i", w, w))
+        on_axis = r == 0.0
+        grad = w / np.where(on_axis, 1.0, r)[:, None]
+        grad[on_axis] = self._perp
+        return r - self.radius, grad
+
+    def describe(self) -> dict[str, Any]:
+        return {"type": self.kind, "start": list(self.start), "end": list(self.end), "radius": self.radius}
+
+
+@dataclass(frozen=True)
+class Cylinder:
+    """Solid cylinder: |(p - center) . axis| <= half_length and radial distance <= radius (any axis).
+
+    The distance is the one of svmpc.systems.cylinder_failure_set (radial and
+    axial excesses d_r, d_z: hypot of both outside both, their max otherwise).
+    """
+
+    kind: ClassVar[str] = "cylinder"
+    center: Vector3
+    axis: Vector3
+    radius: float
+    half_length: float
+    _c: np.ndarray = field(init=False, repr=False, compare=False)
+    _a: np.ndarray = field(init=False, repr=False, compare=False)
+    _perp: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "center", _vector3(self.center, "cylinder.center"))
+        object.__setattr__(self, "axis", _unit(self.axis, "cylinder.axis")[0])
+        object.__setattr__(self, "radius", _positive(self.radius, "cylinder.radius"))
+        object.__setattr__(self, "half_length", _positive(self.half_length, "cylinder.half_length"))
+        object.__setattr__(self, "_c", np.array(self.center))
+        object.__setattr__(self, "_a", np.array(self.axis))
+        object.__setattr__(self, "_perp", _perpendicular(self._a))
+
+    @classmethod
+    def vertical(cls, center_xy: tuple[float, float], radius: float, z_min: float, z_max: float) -> "Cylinder":
+        """The cylinder {||p_xy - center_xy|| <= radius, z_min <= z <= z_max} (axis +z)."""
+        try:
+            x, y = (float(c) for c in center_xy)
+        except (TypeError, ValueError):
+            raise ConfigError(f"cylinder.center: expected 2 numbers, got {center_xy!r}") from None
+        z_lo, z_hi = float(z_min), float(z_max)
+        if not (math.isfinite(z_lo) and math.isfinite(z_hi)):
+            raise ConfigError(f"cylinder: z_min and z_max must be finite, got {z_min}, {z_max}")
+        if not z_lo < z_hi:
+            raise ConfigError(f"cylinder: need z_min < z_max, got {z_lo} >= {z_hi}")
+        return cls((x, y, 0.5 * (z_lo + z_hi)), (0.0, 0.0, 1.0), radius, 0.5 * (z_hi - z_lo))
+
+    def signed_distance(self, points: np.ndarray) -> np.ndarray:
+        """Signed distance to the cylinder for points (n, 3)."""
+        return self.signed_distance_and_gradient(points)[0]
+
+    def signed_distance_and_gradient(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Distances (n,) and unit gradients (n, 3); on the axis the radial direction is a fixed perpendicular."""
+        w = _rows(points) - self._c
+        s = w @ self._a
+        w -= s[:, None] * self._a
+        rho = np.sqrt(np.einsum("ij,ij->i", w, w))
+        off_axis = rho > AXIS_EPS
+        g_r = np.where(off_axis[:, None], w / np.where(off_axis, rho, 1.0)[:, None], self._perp)
+        d_r = rho - self.radius
+        up = s >= 0.0  # ties go to +axis, as CylinderFailureSet
+        d_z = np.where(up, s, -s) - self.half_length
+        g_z = np.where(up[:, None], self._a, -self._a)
+        corner = (d_r > 0.0) & (d_z > 0.0)
+        dist = np.sqrt(d_r * d_r + d_z * d_z)
+        radial = d_r >= d_z
+        distance = np.where(corner, dist, np.where(radial, d_r, d_z))
+        safe = np.where(corner, dist, 1.0)[:, None]
+        grad = np.where(corner[:, None], (d_r[:, None] * g_r + d_z[:, None] * g_z) / safe,
+                        np.where(radial[:, None], g_r, g_z))
+        return distance, grad
+
+    def describe(self) -> dict[str, Any]:
+        return {"type": self.kind, "center": list(self.center), "axis": list(self.axis),
+                "radius": self.radius, "half_length": self.half_length}
+
+
+@dataclass(frozen=True)
+class HalfSpace:
+    """Failure region {p : normal . p <= offset} (a table: failure is below its top); normal stored unit."""
+
+    kind: ClassVar[str] = "plane"
+    normal: Vector3
+    offset: float
+    _n: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        normal, norm = _unit(self.normal, "plane.normal")
+        try:
+            offset = float(self.offset)
+        except (TypeError, ValueError):
+            raise ConfigError(f"plane.offset: expected a number, got {self.offset!r}") from None
+        if not math.isfinite(offset):
+            raise ConfigError(f"plane.offset: must be finite, got {offset}")
+        object.__setattr__(self, "normal", normal)
+        object.__setattr__(self, "offset", offset / norm)
+        object.__setattr__(self, "_n", np.array(normal))
+
+    @classmethod
+    def table_top(cls, height: float) -> "HalfSpace":
+        """Everything at or below z = height."""
+        return cls((0.0, 0.0, 1.0), height)
+
+    def signed_distance(self, points: np.ndarray) -> np.ndarray:
+        """normal . p - offset for points (n, 3)."""
+        return _rows(points) @ self._n - self.offset
+
+    def signed_distance_and_gradient(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Distances (n,) and the gradient (the normal) for every point."""
+        p = _rows(points)
+        return p @ self._n - self.offset, np.broadcast_to(self._n, p.shape).copy()
+
+    def describe(self) -> dict[str, Any]:
+        return {"type": self.kind, "normal": list(self.normal), "offset": self.offset}
+
+
+SolidShape = Sphere | OrientedBox | Capsule | Cylinder | HalfSpace
+SOLID_SHAPE_TYPES = ("sphere", "box", "capsule", "cylinder", "plane")
+
+
+def solid_shape_from_table(table: Mapping[str, Any], where: str) -> SolidShape:
+    """Parse one 3-D failure shape from its TOML table (``type`` selects the fields).
+
+    - ``type = "sphere"``: ``center = [x, y, z]``, ``radius``.
+    - ``type = "box"``: ``center``, exactly one of ``half_extents = [hx, hy, hz]``
+      or ``size = [wx, wy, wz]`` (full widths), optional ``rpy = [roll, pitch, yaw]``
+      in RADIANS (URDF convention R = Rz Ry Rx; default: axis-aligned).
+    - ``type = "capsule"``: ``start``, ``end`` (3-vectors, distinct), ``radius``.
+    - ``type = "cylinder"``: ``radius`` and either ``center = [x, y, z]``, ``axis``,
+      ``half_length`` (any axis) or ``center = [x, y]``, ``z_min``, ``z_max`` (vertical).
+    - ``type = "plane"``: ``normal``, ``offset``; failure is normal . p <= offset
+      (a table top at height h: normal = [0, 0, 1], offset = h).
+    """
+    if not isinstance(table, Mapping):
+        raise ConfigError(f"{where}: expected a table")
+    kind = table.get("type")
+    if kind not in SOLID_SHAPE_TYPES:
+        raise ConfigError(f"{where}.type: expected one of {', '.join(SOLID_SHAPE_TYPES)}, got {kind!r}")
+    try:
+        return _parse(kind, table, where)
+    except ConfigError as exc:
+        message = str(exc)
+        if message.startswith(f"{kind}.") or message.startswith(f"{kind}:"):
+            message = where + message[len(kind):]
+        raise ConfigError(message if message.startswith(where) else f"{where}: {message}") from None
+
+
+def _positive_field(table: Mapping[str, Any], key: str, where: str) -> float:
+    return read_float(table, key, where, strictly_positive=True)
+
+
+def _parse(kind: str, table: Mapping[str, Any], where: str) -> SolidShape:
+    if kind == "sphere":
+        reject_unknown_keys(table, {"type", "center", "radius"}, where)
+        return Sphere(read_vector(table, "center", where, 3), _positive_field(table, "radius", where))
+    if kind == "box":
+        reject_unknown_keys(table, {"type", "center", "half_extents", "size", "rpy"}, where)
+        if ("half_extents" in table) == ("size" in table):
+            raise ConfigError(f"{where}: give exactly one of 'half_extents' or 'size'")
+        key = "half_extents" if "half_extents" in table else "size"
+        extents = read_vector(table, key, where, 3)
+        if min(extents) <= 0.0:
+            raise ConfigError(f"{where}.{key}: must be > 0, got {list(extents)}")
+        scale = 1.0 if key == "half_extents" else 0.5
+        rotation = rotation_from_rpy(*read_vector(table, "rpy", where, 3)) if "rpy" in table else None
+        box_args = (read_vector(table, "center", where, 3), tuple(e * scale for e in extents))
+        return OrientedBox(*box_args) if rotation is None else OrientedBox(*box_args, rotation)
+    if kind == "capsule":
+        reject_unknown_keys(table, {"type", "start", "end", "radius"}, where)
+        return Capsule(read_vector(table, "start", where, 3), read_vector(table, "end", where, 3),
+                       _positive_field(table, "radius", where))
+    if kind == "cylinder":
+        reject_unknown_keys(table, {"type", "center", "axis", "radius", "half_length", "z_min", "z_max"}, where)
+        vertical = "z_min" in table or "z_max" in table
+        if vertical and ("axis" in table or "half_length" in table):
+            raise ConfigError(f"{where}: give either z_min and z_max (vertical) or axis and half_length")
+        radius = _positive_field(table, "radius", where)
+        if vertical:
+            z_min, z_max = read_float(table, "z_min", where), read_float(table, "z_max", where)
+            return Cylinder.vertical(read_vector(table, "center", where, 2), radius, z_min, z_max)
+        return Cylinder(read_vector(table, "center", where, 3), read_vector(table, "axis", where, 3), radius,
+                        _positive_field(table, "half_length", where))
+    reject_unknown_keys(table, {"type", "normal", "offset"}, where)
+    return HalfSpace(read_vector(table, "normal", where, 3), read_float(table, "offset", where))
