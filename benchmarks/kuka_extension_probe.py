@@ -189,7 +189,7 @@ def plan_timing(args: argparse.Namespace) -> None:
     from svmpc.control.arm_controllers import arm_settings, braking_value_function
     from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec
     from svmpc.safety.learned.braking_extension import BatchBrakingValue, BrakingExtensionValueFunction, sample_extension
-    from svmpc.studies.kuka_study import initial_states, run_trial
+    from svmpc.studies.arm_study import initial_states, run_trial
 
     scenario = load_kuka_scenario()
     vf = BrakingExtensionValueFunction.load(scenario)
@@ -241,7 +241,7 @@ def terminal_states_in_the_extension(args: argparse.Namespace) -> None:
     from svmpc.safety.learned.braking_extension import BatchBrakingValue, BrakingExtensionValueFunction, \
         ExtensionFamily, rollout_plan_then_brake
     from svmpc.safety.learned.plan_policy import PlanValues
-    from svmpc.studies.kuka_study import initial_states, run_trial
+    from svmpc.studies.arm_study import initial_states, run_trial
 
     scenario = load_kuka_scenario()
     learned = args.extension == "learned"
@@ -336,7 +336,7 @@ def study_with_unverified_level(args: argparse.Namespace) -> None:
     """SV-MPC with max(V_b, V - D) at an unverified D against SV-MPC with V_b, same initial states."""
     from svmpc.control.arm_controllers import arm_settings
     from svmpc.safety.braking_value import BrakingValueFunction
-    from svmpc.studies.kuka_study import initial_states, run_trial
+    from svmpc.studies.arm_study import initial_states, run_trial
     from svmpc.systems.kuka_iiwa import KukaIiwa
 
     scenario = load_kuka_scenario()

@@ -12,7 +12,7 @@ import numpy as np
 
 from svmpc.config.kuka_scenario import load_kuka_scenario
 from svmpc.control.arm_controllers import arm_settings, braking_value_function
-from svmpc.studies.kuka_study import initial_states, run_trial
+from svmpc.studies.arm_study import initial_states, run_trial
 from svmpc.systems.kuka_iiwa import KukaIiwa
 
 

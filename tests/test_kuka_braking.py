@@ -62,7 +62,7 @@ def test_braking_is_sound_by_simulation(setup) -> None:
         for _ in range(60):
             tau = value.safe_control(state)
             state = robot.step(state, tau, scenario.task.time_step, 10)
-            d = value.failure.signed_distance(robot.ee_position(state[:6]))
+            d = float(value.collision.pair_distances(state[:6]).min())
             assert d > 0.0
             assert np.all(state[:6] >= robot.q_lower) and np.all(state[:6] <= robot.q_upper)
         assert np.max(np.abs(state[6:])) < 0.05  # at rest
@@ -76,7 +76,7 @@ def test_value_negative_inside_cylinder(setup) -> None:
     # find a configuration with the end effector inside the cylinder
     rng = np.random.default_rng(5)
     for x in _sample(robot, rng, 2000):
-        if value.failure.contains(robot.ee_position(x[:6])):
+        if float(value.collision.pair_distances(x[:6]).min()) < 0.0:
             assert value.value(x) < 0.0
             return
     pytest.skip("no sample inside the cylinder")

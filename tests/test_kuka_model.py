@@ -59,14 +59,15 @@ def test_cylinder_signed_distance_and_gradient() -> None:
         np.testing.assert_allclose(g, fd, atol=1e-5)
 
 
-def test_cylinder_residual_derivatives_match_finite_differences(robot: KukaIiwa) -> None:
+def test_collision_residual_derivatives_match_finite_differences(robot: KukaIiwa) -> None:
     import crocoddyl
 
-    from svmpc.control.arm_problem import CylinderResidual
+    from svmpc.control.arm_problem import CollisionResidual
+    from svmpc.scenarios.arm_setup import arm_collision
 
     scenario = load_kuka_scenario()
     state = crocoddyl.StateMultibody(robot.model)
-    residual = CylinderResidual(state, 6, robot, CylinderFailureSet(scenario.cylinder), scale=10.0)
+    residual = CollisionResidual(state, 6, arm_collision(scenario, robot), scale=10.0)
     collector = crocoddyl.DataCollectorMultibody(robot.model.createData())
     data = residual.createData(collector)
     x = np.array([-0.3, 0.6, 0.1, -1.2, 0.1, 0.8, 0.5, 0, 0, 0, 0, 0])

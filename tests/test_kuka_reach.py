@@ -9,7 +9,7 @@ from svmpc.config.kuka_scenario import load_kuka_scenario
 from svmpc.control.arm_controllers import arm_settings, braking_value_function
 from svmpc.errors import ConfigError
 from svmpc.studies.kuka_reach import ReachTask, run_reach
-from svmpc.studies.kuka_study import initial_states
+from svmpc.studies.arm_study import initial_states
 from svmpc.systems.kuka_iiwa import KukaIiwa
 from svmpc.tasks.task_run import ARRIVED, TIMED_OUT
 

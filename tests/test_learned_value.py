@@ -108,7 +108,7 @@ def test_rollout_counts_failures(folder, scenario) -> None:
 
 def test_learned_factory_is_registered() -> None:
     from svmpc.cli import learned_commands  # noqa: F401
-    from svmpc.studies.kuka_study import VALUE_FACTORIES
+    from svmpc.studies.arm_study import VALUE_FACTORIES
 
     from svmpc.safety.learned.braking_extension import learned_extension_factory
     from svmpc.safety.learned.learned_value_function import learned_value_factory

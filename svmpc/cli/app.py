@@ -36,6 +36,7 @@ def _register_commands() -> None:
     from svmpc.cli import robustness_commands  # noqa: F401
     from svmpc.cli import compare_commands  # noqa: F401
 
+    from svmpc.cli import arm_commands  # noqa: F401
     try:
         from svmpc.cli import kuka_commands  # noqa: F401
     except ImportError:  # the arm study is optional until its module exists

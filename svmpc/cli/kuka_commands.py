@@ -27,7 +27,7 @@ def kuka(
         _reach(trials, value, out, scenario, goal, timeout)
         return
     from svmpc.config.kuka_scenario import load_kuka_scenario
-    from svmpc.studies.kuka_study import run_study, write_outputs, format_table
+    from svmpc.studies.arm_study import run_study, write_outputs, format_table
 
     from svmpc.progress_report import named_progress
     from svmpc.cli.output_paths import check_output_dir

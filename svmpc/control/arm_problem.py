@@ -1,4 +1,4 @@
-"""The :class:`~svmpc.control.problem_builder.ProblemBuilder` of the iiwa arm.
+"""The :class:`~svmpc.control.problem_builder.ProblemBuilder` of any fixed-base arm.
 
 Every node is Crocoddyl's C++ ``DifferentialActionModelFreeFwdDynamics``
 (pinocchio ABA, full actuation) integrated by ``IntegratedActionModelEuler``.
@@ -8,8 +8,9 @@ Constraint rows (CSQP inequality rows, ordered by name as Crocoddyl does):
 
 * ``a_acceleration``: a_lo <= ddq <= a_hi (the coffee), nodes 0..h-1;
 * ``b_torque``: |tau| <= tau_max (CSQP ignores u bounds), nodes 0..h-1;
-* ``c_cylinder``: signed distance of the end effector to the cylinder >= 0,
-  nodes 1..h-1 and the baseline's terminal node (scaled x10);
+* ``c_collision``: signed distance of every collision sphere to every obstacle
+  >= 0 (one row per pair, all from one vectorised call), nodes 1..h-1 and the
+  baseline's terminal node (scaled x10);
 * ``d_limits``: joint ranges and speed limits, nodes 1..h-1 and the baseline's
   terminal node;
 * ``e_value``: V_s(x_h) >= margin on the SV-MPC terminal node (scaled x100).
@@ -29,9 +30,11 @@ import numpy as np
 from svmpc.config.kuka_scenario import KukaScenario
 from svmpc.control.problem_builder import NodeModels, TerminalValueRow
 from svmpc.errors import ConfigError, StateError
+from svmpc.geometry.arm_collision import ArmCollision
 from svmpc.safety.value_function import SafetyValueFunction
-from svmpc.systems.cylinder_failure_set import CylinderFailureSet
-from svmpc.systems.kuka_iiwa import NQ, NX, KukaIiwa
+from svmpc.scenarios.arm_scenario import ArmScenario
+from svmpc.scenarios.arm_setup import arm_collision, as_arm_scenario, build_arm
+from svmpc.systems.fixed_base_arm import FixedBaseArm
 
 
 @dataclass(frozen=True)
@@ -56,7 +59,8 @@ class ArmGoalTask:
 class ArmRowScaling:
     """Row multipliers for CSQP conditioning (violations are reported unscaled)."""
 
-    # ~ diag M(q) at the nominal posture: makes the rows' Jacobian in u near identity
+    # ~ diag M(q) at the nominal posture: makes the rows' Jacobian in u near identity (the iiwa's figures;
+    # other arms take diag M at their scenario's posture, see ArmProblemBuilder.from_scenario)
     acceleration: tuple[float, ...] | float = (1.765, 2.587, 0.494, 0.537, 0.013, 0.009)
     torque: float = 0.1
     cylinder: float = 10.0
@@ -77,29 +81,32 @@ class ArmMargins:
     acceleration_fraction: float = 0.97
 
 
-class CylinderResidual(crocoddyl.ResidualModelAbstract):
-    """r(x) = signed distance of the end effector to the cylinder (1 row, q-dependent)."""
+class CollisionResidual(crocoddyl.ResidualModelAbstract):
+    """r(x) = signed distances of every collision sphere to every obstacle (m x k rows, q-dependent)."""
 
-    def __init__(
-        self, state: crocoddyl.StateMultibody, nu: int, robot: KukaIiwa, failure: CylinderFailureSet,
-        scale: float = 1.0,
-    ):
-        crocoddyl.ResidualModelAbstract.__init__(self, state, 1, nu, True, False, False)
+    def __init__(self, state: crocoddyl.StateMultibody, nu: int, collision: ArmCollision, scale: float = 1.0):
+        self.rows = collision.spheres.size * len(collision.obstacles)
+        crocoddyl.ResidualModelAbstract.__init__(self, state, self.rows, nu, True, False, False)
         self.scale = float(scale)
-        self.robot = KukaIiwa.__new__(KukaIiwa)
-        self.robot.__dict__.update(robot.__dict__)
-        self.robot.data = robot.model.createData()
-        self.failure = failure
+        self.collision = collision
+        self.nq = state.nq
+        self._key: bytes | None = None
+        self._cached: tuple[np.ndarray, np.ndarray] = (np.zeros(self.rows), np.zeros((self.rows, self.nq)))
+
+    def _evaluate(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        key = q.tobytes()
+        if key != self._key:
+            self._key, self._cached = key, self.collision.pair_distances_and_jacobians(q)
+        return self._cached
 
     def calc(self, data: Any, x: np.ndarray, u: np.ndarray | None = None) -> None:
-        data.r[0] = self.scale * self.failure.signed_distance(self.robot.ee_position(x[:NQ]))
+        data.r[:] = self.scale * self._evaluate(np.asarray(x[: self.nq], dtype=float))[0]
 
     def calcDiff(self, data: Any, x: np.ndarray, u: np.ndarray | None = None) -> None:
-        p, jac = self.robot.ee_position_jacobian(x[:NQ])
-        _, g = self.failure.signed_distance_and_gradient(p)
-        row = np.zeros((1, 2 * NQ))
-        row[0, :NQ] = self.scale * (g @ jac)
-        data.Rx = row
+        jac = self._evaluate(np.asarray(x[: self.nq], dtype=float))[1]
+        rx = np.zeros((self.rows, 2 * self.nq))
+        rx[:, : self.nq] = self.scale * jac
+        data.Rx = rx
 
     def createData(self, collector: Any) -> Any:
         return crocoddyl.ResidualDataAbstract(self, collector)
@@ -115,7 +122,7 @@ class ValueResidual(crocoddyl.ResidualModelAbstract):
         self.scale = float(scale)
         self.value_function = value_function
         self._key: bytes | None = None
-        self._cached: tuple[float, np.ndarray] = (0.0, np.zeros(NX))
+        self._cached: tuple[float, np.ndarray] = (0.0, np.zeros(state.nx))
 
     def _evaluate(self, x: np.ndarray) -> tuple[float, np.ndarray]:
         # calcDiff follows calc at the same x: evaluate V and its gradient once
@@ -130,22 +137,19 @@ class ValueResidual(crocoddyl.ResidualModelAbstract):
         data.r[0] = self.scale * self._evaluate(x)[0]
 
     def calcDiff(self, data: Any, x: np.ndarray, u: np.ndarray | None = None) -> None:
-        data.Rx = self.scale * self._evaluate(x)[1].reshape(1, NX)
+        data.Rx = self.scale * self._evaluate(x)[1].reshape(1, -1)
 
     def createData(self, collector: Any) -> Any:
         return crocoddyl.ResidualDataAbstract(self, collector)
 
 
 class ArmProblemBuilder:
-    """Builds iiwa shooting nodes for the baseline MPC and SV-MPC."""
-
-    state_dim = NX
-    control_dim = NQ
+    """Builds an arm's shooting nodes for the baseline MPC and SV-MPC."""
 
     def __init__(
         self,
-        robot: KukaIiwa,
-        failure: CylinderFailureSet,
+        robot: FixedBaseArm,
+        collision: ArmCollision,
         acceleration_lower: np.ndarray,
         acceleration_upper: np.ndarray,
         torque_limits: np.ndarray,
@@ -156,7 +160,10 @@ class ArmProblemBuilder:
         self.margins = margins or ArmMargins()
         self.plant_substeps = int(plant_substeps)
         self.robot = robot
-        self.failure = failure
+        self.collision = collision
+        self.n = robot.nq
+        self.state_dim = 2 * self.n
+        self.control_dim = self.n
         self.a_lo = np.asarray(acceleration_lower, dtype=float)
         self.a_hi = np.asarray(acceleration_upper, dtype=float)
         self.tau_max = np.asarray(torque_limits, dtype=float)
@@ -165,14 +172,18 @@ class ArmProblemBuilder:
         self.actuation = crocoddyl.ActuationModelFull(self.state)
 
     @classmethod
-    def from_scenario(cls, scenario: KukaScenario, robot: KukaIiwa | None = None) -> "ArmProblemBuilder":
-        robot = robot or KukaIiwa(scenario.arm.tool_offset)
+    def from_scenario(cls, scenario: ArmScenario | KukaScenario,
+                      robot: FixedBaseArm | None = None) -> "ArmProblemBuilder":
+        """The builder of an arm scenario (its spheres, obstacles, box and torque limits)."""
+        scenario = as_arm_scenario(scenario)
+        robot = robot or build_arm(scenario)
         return cls(
             robot,
-            CylinderFailureSet(scenario.cylinder),
-            np.array(scenario.arm.acceleration_lower),
-            np.array(scenario.arm.acceleration_upper),
-            np.array(scenario.arm.torque_limits),
+            arm_collision(scenario, robot),
+            np.array(scenario.acceleration_lower),
+            np.array(scenario.acceleration_upper),
+            robot.torque_limits,
+            scaling=ArmRowScaling(acceleration=acceleration_row_scale(scenario, robot)),
             plant_substeps=scenario.task.plant_substeps,
         )
 
@@ -183,8 +194,9 @@ class ArmProblemBuilder:
                      planned_control: np.ndarray, time_step: float) -> np.ndarray:
         """A fallback tail step: the zero-order-hold torque realising the plan's mean acceleration of this step
         ((v_next - v) / dt on the Euler model) from the actual state, clipped to the torque box."""
-        a = (planned_next[NQ:] - planned[NQ:]) / time_step
-        q, v = state[:NQ], state[NQ:]
+        n = self.n
+        a = (planned_next[n:] - planned[n:]) / time_step
+        q, v = state[:n], state[n:]
         tau = self.robot.zoh_torque(q, v, a, time_step, self.plant_substeps)
         return np.clip(tau, -self.tau_max, self.tau_max)
 
@@ -214,13 +226,13 @@ class ArmProblemBuilder:
                 crocoddyl.CostModelResidual(self.state, crocoddyl.ResidualModelJointAcceleration(self.state, nu)),
                 task.acceleration_weight,
             )
-        vel_weights = np.concatenate([np.zeros(NQ), np.ones(NQ)])
+        vel_weights = np.concatenate([np.zeros(self.n), np.ones(self.n)])
         costs.addCost(
             "velocity",
             crocoddyl.CostModelResidual(
                 self.state,
                 crocoddyl.ActivationModelWeightedQuad(vel_weights),
-                crocoddyl.ResidualModelState(self.state, np.zeros(NX), nu),
+                crocoddyl.ResidualModelState(self.state, np.zeros(self.state_dim), nu),
             ),
             task.velocity_weight,
         )
@@ -238,41 +250,43 @@ class ArmProblemBuilder:
             manager.addConstraint(
                 "a_acceleration",
                 crocoddyl.ConstraintModelResidual(
-                    self.state, _scaled(acc, s.acceleration, self.state, nu, NQ),
+                    self.state, _scaled(acc, s.acceleration, self.state, nu, self.n),
                     np.asarray(s.acceleration) * self.a_lo * self.margins.acceleration_fraction,
                     np.asarray(s.acceleration) * self.a_hi * self.margins.acceleration_fraction,
                 ),
             )
-            scales.append(np.broadcast_to(np.asarray(s.acceleration, dtype=float), (NQ,)).copy())
+            scales.append(np.broadcast_to(np.asarray(s.acceleration, dtype=float), (self.n,)).copy())
             tau = crocoddyl.ResidualModelControl(self.state, nu)
             manager.addConstraint(
                 "b_torque",
                 crocoddyl.ConstraintModelResidual(
-                    self.state, _scaled(tau, s.torque, self.state, nu, NQ), -s.torque * self.tau_max,
+                    self.state, _scaled(tau, s.torque, self.state, nu, self.n), -s.torque * self.tau_max,
                     s.torque * self.tau_max,
                 ),
             )
-            scales.append(np.full(NQ, s.torque))
+            scales.append(np.full(self.n, s.torque))
         if path_rows:
-            cyl = CylinderResidual(self.state, nu, self.robot, self.failure, s.cylinder)
+            rows = CollisionResidual(self.state, nu, self.collision, s.cylinder)
             manager.addConstraint(
-                "c_cylinder",
+                "c_collision",
                 crocoddyl.ConstraintModelResidual(
-                    self.state, cyl, np.full(1, s.cylinder * self.margins.cylinder), np.full(1, np.inf)
+                    self.state, rows, np.full(rows.rows, s.cylinder * self.margins.cylinder),
+                    np.full(rows.rows, np.inf)
                 ),
             )
-            scales.append(np.full(1, s.cylinder))
-            limits = crocoddyl.ResidualModelState(self.state, np.zeros(NX), nu)
+            scales.append(np.full(rows.rows, s.cylinder))
+            limits = crocoddyl.ResidualModelState(self.state, np.zeros(self.state_dim), nu)
             v_max = self.margins.speed_fraction * self.robot.v_max
             lo = np.concatenate([self.robot.q_lower, -v_max])
             hi = np.concatenate([self.robot.q_upper, v_max])
             manager.addConstraint(
                 "d_limits",
                 crocoddyl.ConstraintModelResidual(
-                    self.state, _scaled(limits, s.limits, self.state, nu, NX), s.limits * lo, s.limits * hi
+                    self.state, _scaled(limits, s.limits, self.state, nu, self.state_dim), s.limits * lo,
+                    s.limits * hi
                 ),
             )
-            scales.append(np.full(NX, s.limits))
+            scales.append(np.full(self.state_dim, s.limits))
         if value_row is not None:
             res = ValueResidual(self.state, nu, value_row.value_function, value_row.scale)
             manager.addConstraint(
@@ -296,11 +310,11 @@ class ArmProblemBuilder:
         model = crocoddyl.IntegratedActionModelEuler(dam, 0.0 if terminal else dt)
         # Constraint bounds are uninitialised until the first calc (stack-facts).
         data = model.createData()
-        x = np.concatenate([np.zeros(NQ), np.zeros(NQ)])
+        x = np.zeros(self.state_dim)
         if terminal:
             model.calc(data, x)
         else:
-            model.calc(data, x, np.zeros(NQ))
+            model.calc(data, x, np.zeros(self.n))
         return model, scales
 
     def build(
@@ -309,8 +323,9 @@ class ArmProblemBuilder:
         """Nodes 0..h-1 and the terminal node (value row for SV-MPC, path rows for the baseline)."""
         if not isinstance(task, ArmGoalTask):
             raise ConfigError(f"the arm MPC needs an ArmGoalTask, got {type(task).__name__}")
-        if value_row is not None and value_row.value_function.state_dim != NX:
-            raise StateError(f"value function has state_dim {value_row.value_function.state_dim}, the arm has {NX}")
+        if value_row is not None and value_row.value_function.state_dim != self.state_dim:
+            raise StateError(f"value function has state_dim {value_row.value_function.state_dim}, "
+                             f"the arm has {self.state_dim}")
         nodes = [self._node(task, time_step, False, True, False, None)]
         nodes += [self._node(task, time_step, False, True, True, None) for _ in range(horizon - 1)]
         terminal = self._node(task, time_step, True, False, value_row is None, value_row)
@@ -361,6 +376,17 @@ class _ScaledData(crocoddyl.ResidualDataAbstract):
     def __init__(self, model: _Scaled, collector: Any):
         crocoddyl.ResidualDataAbstract.__init__(self, model, collector)
         self.inner = model.inner.createData(collector)
+
+
+def acceleration_row_scale(scenario: ArmScenario, robot: FixedBaseArm) -> tuple[float, ...]:
+    """Row multipliers of the acceleration box: the scenario's, the iiwa's figures for the paper's scenario,
+    else diag M(q) at the scenario's posture (so the rows' Jacobian in u is near identity)."""
+    if scenario.acceleration_row_scale is not None:
+        return tuple(scenario.acceleration_row_scale)
+    if scenario.paper is not None:
+        return tuple(ArmRowScaling().acceleration)  # type: ignore[arg-type]
+    diag = np.diag(robot.mass_matrix(np.asarray(scenario.initial_states.posture, dtype=float)))
+    return tuple(float(d) for d in np.maximum(diag, 1e-3))
 
 
 def _scaled(inner: Any, scale: float, state: Any, nu: int, nr: int) -> Any:

@@ -97,7 +97,6 @@ class BrakingValueFunction:
             zero = np.zeros(self.state_dim)
             self._relaxation = lambda _x: (c, zero)
         self._radii = collision.spheres.reach_radii()  # (m, n)
-        self._sphere_radius = np.asarray(collision.spheres.radii, dtype=float)
 
     @classmethod
     def from_scenario(cls, scenario: "ArmScenario | KukaScenario",

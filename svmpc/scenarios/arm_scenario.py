@@ -37,7 +37,7 @@ from svmpc.errors import ConfigError
 from svmpc.geometry.arm_spheres import CollisionSphere
 from svmpc.geometry.solid_shapes import Cylinder, SolidShape, solid_shape_from_table
 from svmpc.systems.fixed_base_arm import ArmSpec
-from svmpc.systems.kuka_iiwa import END_EFFECTOR_LINK, iiwa_spec
+from svmpc.systems.kuka_iiwa import iiwa_spec
 from svmpc.systems.robot_descriptions import resolve_urdf
 
 SPHERE_MODES = ("default", "end-effector", "listed")
@@ -121,8 +121,19 @@ class ArmScenario:
 
 def load_arm_scenario(path: str | Path) -> ArmScenario:
     """Load and validate an arm scenario file."""
-    path = check_path_argument(path, "--scenario") if not isinstance(path, Path) else path
+    path = check_path_argument(path, "--scenario", ConfigError)
     return parse_arm_scenario(read_toml(Path(path)), source=str(path))
+
+
+def load_any_arm_scenario(path: str | Path) -> ArmScenario:
+    """An arm scenario file in the general format, or in the paper's iiwa format (a ``[cylinder]`` table)."""
+    from svmpc.config.kuka_scenario import parse_kuka_scenario
+
+    path = check_path_argument(path, "--scenario", ConfigError)
+    data = read_toml(Path(path))
+    if "robot" not in data and "cylinder" in data:
+        return arm_scenario_from_kuka(parse_kuka_scenario(data, source=str(path)))
+    return parse_arm_scenario(data, source=str(path))
 
 
 def parse_arm_scenario(data: Mapping[str, Any], source: str = "<memory>") -> ArmScenario:
@@ -167,7 +178,7 @@ def arm_scenario_from_kuka(kuka: KukaScenario) -> ArmScenario:
         robot_name="iiwa",
         robot=spec,
         sphere_mode="end-effector",
-        spheres=(CollisionSphere(END_EFFECTOR_LINK, tuple(kuka.arm.tool_offset), 0.0),),  # type: ignore[arg-type]
+        spheres=(),  # mode "end-effector": the one sphere is the end-effector point
         max_spheres=1,
         obstacles=(Cylinder.vertical(cyl.center, cyl.radius, cyl.z_min, cyl.z_max),),
         acceleration_lower=tuple(kuka.arm.acceleration_lower),
@@ -230,7 +241,7 @@ def _parse_robot(table: Mapping[str, Any], where: str) -> tuple[str, ArmSpec]:
     if not isinstance(raw, str) or not raw:
         raise ConfigError(f"{where}.{key}: expected a string, got {raw!r}")
     if key == "urdf":
-        check_path_argument(raw, f"{where}.urdf")
+        check_path_argument(raw, f"{where}.urdf", ConfigError)
     description = resolve_urdf(raw)
     joints = table.get("joints", [])
     if not isinstance(joints, list) or not all(isinstance(j, str) and j for j in joints):

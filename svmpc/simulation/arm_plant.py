@@ -5,8 +5,8 @@ Euler substeps (as the arm study does).  A bounded joint-acceleration
 disturbance (a :class:`DisturbanceDraw` on the speed rates) is added to ABA's
 acceleration at every substep; ``mismatch`` K scales every link's mass and
 rotational inertia by (1 + 0.1 K).  The failure margin of a stepped state is
-the minimum over the step's substeps of l = min(cylinder distance, joint-range
-margins, speed margins), so a graze between control instants counts.
+the minimum over the step's substeps of l = min(sphere-obstacle distances,
+joint-range margins, speed margins), so a graze between control instants counts.
 """
 
 from __future__ import annotations
@@ -17,18 +17,24 @@ import numpy as np
 import pinocchio as pin
 
 from svmpc.config.kuka_scenario import KukaScenario
+from svmpc.scenarios.arm_scenario import ArmScenario
+from svmpc.scenarios.arm_setup import arm_collision, as_arm_scenario, build_arm
 from svmpc.simulation.closed_loop import Plant
 from svmpc.simulation.disturbance_models import DisturbanceDraw
 from svmpc.simulation.model_mismatch import MISMATCH_UNIT, check_mismatch
-from svmpc.systems.cylinder_failure_set import CylinderFailureSet, joint_margins
-from svmpc.systems.kuka_iiwa import NQ, KukaIiwa
+from svmpc.systems.fixed_base_arm import FixedBaseArm
 
 SPEED_TOLERANCE = 1e-3  # relative, as the arm study counts a speed-limit violation
 
 
-def heavier_robot(scenario: KukaScenario, mismatch: float) -> KukaIiwa:
-    """The iiwa with every link's mass and rotational inertia times (1 + 0.1 K)."""
-    robot = KukaIiwa(scenario.arm.tool_offset)
+def joint_margins(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """The 2n joint-range margins (q - lower, upper - q), >= 0 inside the range."""
+    return np.concatenate([q - lower, upper - q])
+
+
+def heavier_robot(scenario: ArmScenario | KukaScenario, mismatch: float) -> FixedBaseArm:
+    """The scenario's arm with every link's mass and rotational inertia times (1 + 0.1 K)."""
+    robot = build_arm(scenario)
     factor = 1.0 + MISMATCH_UNIT * check_mismatch(mismatch)
     if factor != 1.0:
         for j in range(1, robot.model.njoints):
@@ -38,29 +44,29 @@ def heavier_robot(scenario: KukaScenario, mismatch: float) -> KukaIiwa:
     return robot
 
 
-def arm_plant(scenario: KukaScenario, mismatch: float = 0.0, draw: DisturbanceDraw | None = None,
+def arm_plant(scenario: ArmScenario | KukaScenario, mismatch: float = 0.0, draw: DisturbanceDraw | None = None,
               adversary: Any | None = None) -> Plant:
     """The arm's plant (see the module docstring); ``adversary`` is the worst case's value."""
+    scenario = as_arm_scenario(scenario)
     robot = heavier_robot(scenario, mismatch)
     model, data = robot.model, robot.model.createData()
-    failure = CylinderFailureSet(scenario.cylinder)
+    collision = arm_collision(scenario, build_arm(scenario))
+    n = robot.nq
     substeps = scenario.task.plant_substeps
     h = scenario.task.time_step / substeps
     sample = draw.sampler(adversary) if draw is not None and not draw.disturbance.is_zero else None
     speed_limit = robot.v_max * (1.0 + SPEED_TOLERANCE)
-    fid = robot.ee_frame_id
 
     def margin_at(q: np.ndarray, v: np.ndarray) -> float:
-        pin.forwardKinematics(model, data, q)
-        p = pin.updateFramePlacement(model, data, fid).translation
-        return min(failure.signed_distance(p), float(np.min(joint_margins(q, robot.q_lower, robot.q_upper))),
+        return min(float(collision.pair_distances(q).min()),
+                   float(np.min(joint_margins(q, robot.q_lower, robot.q_upper))),
                    float(np.min(speed_limit - np.abs(v))))
 
     last: dict[str, Any] = {"state": None, "margin": np.inf}
 
     def step(x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        q, v = np.array(x[:NQ], dtype=float), np.array(x[NQ:], dtype=float)
-        push = np.zeros(NQ) if sample is None else np.asarray(sample(x), dtype=float)[NQ:]
+        q, v = np.array(x[:n], dtype=float), np.array(x[n:], dtype=float)
+        push = np.zeros(n) if sample is None else np.asarray(sample(x), dtype=float)[n:]
         worst = np.inf
         for _ in range(substeps):
             v = v + h * (pin.aba(model, data, q, v, u) + push)
@@ -73,7 +79,7 @@ def arm_plant(scenario: KukaScenario, mismatch: float = 0.0, draw: DisturbanceDr
     def failure_margin(x: np.ndarray) -> float:
         if last["state"] is not None and np.array_equal(last["state"], x):
             return float(last["margin"])
-        return margin_at(np.asarray(x[:NQ], dtype=float), np.asarray(x[NQ:], dtype=float))
+        return margin_at(np.asarray(x[:n], dtype=float), np.asarray(x[n:], dtype=float))
 
     text = f"pinocchio ABA, {substeps} semi-implicit Euler substeps"
     if mismatch:

@@ -25,7 +25,7 @@ from svmpc.simulation.arm_plant import arm_plant
 from svmpc.simulation.closed_loop import Controller, Plant
 from svmpc.simulation.disturbance_models import DisturbanceDraw
 from svmpc.studies.compare_study import CompareConfig, comparison_results, make_filter, run_comparison
-from svmpc.studies.kuka_study import initial_states
+from svmpc.studies.arm_study import initial_states
 from svmpc.systems.kuka_iiwa import NQ, NX, KukaIiwa
 from svmpc.systems.rate_disturbance import RateDisturbance
 

@@ -1,6 +1,6 @@
 """The arm's reach task: bring the end effector to a goal position and stop there, or time out.
 
-The study (:mod:`svmpc.studies.kuka_study`) runs the paper's fixed 1 s; a reach
+The study (:mod:`svmpc.studies.arm_study`) runs the paper's fixed 1 s; a reach
 task runs until it is done -- the end effector within ``arrival_radius`` of
 the goal with every joint slower than ``arrival_speed`` -- or its ``timeout``.
 To arrive at rest, the joint-velocity weight of the arm's goal cost is raised
@@ -8,7 +8,7 @@ near the goal by ``stop_weight`` exp(-d^2 / (2 stop_radius^2)), d the measured
 end-effector distance, set between MPC steps (far away it is the study's
 weight, so the approach is unchanged).  Outcomes are
 :class:`~svmpc.tasks.task_run.TaskOutcome` lines: arrived (time), timed out
-(distance left), or failed (entered the cylinder or left a joint limit).
+(distance left), or failed (a collision or a joint limit left).
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from svmpc.control.arm_problem import ArmGoalTask
 from svmpc.control.settings import MpcSettings
 from svmpc.errors import ConfigError
 from svmpc.safety.value_function import SafetyValueFunction
-from svmpc.studies.kuka_study import ArmPlant, TrialResult, initial_states, make_value_function
+from svmpc.studies.arm_study import ArmPlant, TrialResult, initial_states, make_value_function
 from svmpc.systems.kuka_iiwa import NQ, KukaIiwa
 from svmpc.tasks.task_run import ARRIVED, FAILED, TIMED_OUT, TaskOutcome, timeout_steps
 
@@ -109,7 +109,7 @@ def run_reach_study(scenario: KukaScenario, reach: ReachTask, trials: int | None
         for i, x0 in enumerate(x0s):
             result, outcome = run_reach(method, i, x0, scenario, robot, vf, settings, reach)
             rows[method].append({"trial": i, "summary": outcome.summary(), **outcome.to_dict(),
-                                 "entered_cylinder": result.entered_cylinder,
+                                 "collided": result.collided,
                                  "joint_limits_violated": result.joint_limits_violated,
                                  "min_distance": result.min_distance, "fallbacks": result.fallbacks})
             if progress is not None:

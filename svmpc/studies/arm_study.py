@@ -1,10 +1,10 @@
-"""The arm study (the paper's Figure 2): baseline MPC vs SV-MPC on the iiwa with a cylinder.
+"""The arm study: baseline MPC vs SV-MPC on any arm scenario (the paper's Figure 2 is the iiwa's).
 
-Initial states are drawn (seeded) from the scenario's ``[initial_states]``
-table and kept only if they lie in the braking safe set {V_b >= 0}, the end
-effector is outside the cylinder and the straight segment from the end effector
-to the goal passes through the cylinder.  Each method runs the 1 s task in
-closed loop on the plant: pinocchio ABA integrated with ``plant_substeps``
+Initial states are drawn (seeded) from the scenario's ``[initial_states]`` table
+and kept only if they lie in the braking safe set {V_b >= 0}, no collision
+sphere is in an obstacle and (``blocked_path``) the straight segment from the
+end effector to the goal passes through an obstacle.  Each method runs the task
+in closed loop on the plant: pinocchio ABA integrated with ``plant_substeps``
 semi-implicit Euler substeps per MPC step (finer than the MPC's Euler model).
 
 Value functions are looked up by name in :data:`VALUE_FACTORIES`; ``"braking"``
@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Callable
 
@@ -29,11 +29,13 @@ from svmpc.control.arm_controllers import arm_settings, braking_value_function, 
 from svmpc.control.mpc_controller import MpcController
 from svmpc.control.settings import MpcSettings
 from svmpc.errors import ConfigError
+from svmpc.geometry.arm_collision import ArmCollision
 from svmpc.safety.value_function import SafetyValueFunction
-from svmpc.systems.cylinder_failure_set import CylinderFailureSet
-from svmpc.systems.kuka_iiwa import NQ, KukaIiwa
+from svmpc.scenarios.arm_scenario import ArmScenario
+from svmpc.scenarios.arm_setup import arm_collision, as_arm_scenario, build_arm
+from svmpc.systems.fixed_base_arm import FixedBaseArm
 
-ValueFactory = Callable[[KukaScenario, KukaIiwa], SafetyValueFunction]
+ValueFactory = Callable[[ArmScenario, FixedBaseArm], SafetyValueFunction]
 
 VALUE_FACTORIES: dict[str, ValueFactory] = {"braking": braking_value_function}
 
@@ -43,7 +45,7 @@ def register_value_factory(name: str, factory: ValueFactory) -> None:
     VALUE_FACTORIES[name] = factory
 
 
-def make_value_function(name: str, scenario: KukaScenario, robot: KukaIiwa) -> SafetyValueFunction | None:
+def make_value_function(name: str, scenario: ArmScenario, robot: FixedBaseArm) -> SafetyValueFunction | None:
     """The named value function, or None for ``"none"`` (baseline only)."""
     if name == "none":
         return None
@@ -59,7 +61,7 @@ class TrialResult:
     method: str
     trial: int
     success: bool
-    entered_cylinder: bool
+    collided: bool
     joint_limits_violated: bool
     min_distance: float
     cost: float
@@ -69,33 +71,37 @@ class TrialResult:
     fallbacks: int
     solve_times: tuple[float, ...] = field(repr=False)
     ee_path: tuple[tuple[float, float, float], ...] = field(repr=False)
+    closest_distances: tuple[float, ...] = field(repr=False, default=())  # per control step, m
+    joint_path: tuple[tuple[float, ...], ...] = field(repr=False, default=())  # q per step (replays only)
+    plan_paths: tuple[tuple[tuple[float, float, float], ...], ...] = field(repr=False, default=())  # EE plans
 
 
-def segment_hits_cylinder(p0: np.ndarray, p1: np.ndarray, failure: CylinderFailureSet, samples: int = 200) -> bool:
-    """True when the straight segment p0 -> p1 passes through the cylinder."""
-    return any(failure.contains(p0 + t * (p1 - p0)) for t in np.linspace(0.0, 1.0, samples))
+def segment_hits_obstacle(p0: np.ndarray, p1: np.ndarray, collision: ArmCollision, samples: int = 200) -> bool:
+    """True when the straight segment p0 -> p1 passes through an obstacle."""
+    points = p0 + np.linspace(0.0, 1.0, samples)[:, None] * (p1 - p0)
+    return any(bool(np.any(shape.signed_distance(points) < 0.0)) for shape in collision.obstacles)
 
 
 def initial_states(
-    scenario: KukaScenario, robot: KukaIiwa, braking: SafetyValueFunction, count: int | None = None
+    scenario: ArmScenario | KukaScenario, robot: FixedBaseArm, braking: SafetyValueFunction, count: int | None = None
 ) -> np.ndarray:
-    """Seeded initial states from {V_b >= 0} whose straight way to the goal crosses the cylinder."""
+    """Seeded initial states from {V_b >= 0}, collision free, whose straight way to the goal is blocked."""
+    scenario = as_arm_scenario(scenario)
     cfg = scenario.initial_states
     count = cfg.count if count is None else count
     rng = np.random.default_rng(cfg.seed)
-    failure = CylinderFailureSet(scenario.cylinder)
+    collision = arm_collision(scenario, robot)
     goal = np.array(scenario.task.goal)
+    posture, posture_jitter = np.array(cfg.posture), np.array(cfg.posture_jitter)
+    velocity, velocity_jitter = np.array(cfg.velocity), np.array(cfg.velocity_jitter)
     states: list[np.ndarray] = []
     for _ in range(2000 * count):
-        q = np.empty(NQ)
-        v = np.empty(NQ)
-        q[0] = rng.uniform(*cfg.start_angle)
-        q[1:] = np.array(cfg.posture) + rng.uniform(-cfg.posture_jitter, cfg.posture_jitter, NQ - 1)
-        v[0] = rng.uniform(*cfg.base_speed)
-        v[1:] = rng.uniform(-cfg.velocity_jitter, cfg.velocity_jitter, NQ - 1)
+        q = posture + rng.uniform(-posture_jitter, posture_jitter)
+        v = velocity + rng.uniform(-velocity_jitter, velocity_jitter)
         x = np.concatenate([q, v])
-        p = robot.ee_position(q)
-        if failure.contains(p) or not segment_hits_cylinder(p, goal, failure):
+        if float(collision.pair_distances(q).min()) < 0.0:
+            continue
+        if cfg.blocked_path and not segment_hits_obstacle(robot.ee_position(q), goal, collision):
             continue
         if braking.value(x) < 0.0:
             continue
@@ -109,56 +115,74 @@ def run_trial(
     method: str,
     trial: int,
     x0: np.ndarray,
-    scenario: KukaScenario,
-    robot: KukaIiwa,
+    scenario: ArmScenario,
+    robot: FixedBaseArm,
     value_function: SafetyValueFunction | None,
     settings: MpcSettings,
     observe: Callable[[MpcController], None] | None = None,
+    record: bool = False,
 ) -> TrialResult:
-    """Roll one controller out on the plant for the task horizon (``observe(controller)`` after every step)."""
+    """Roll one controller out on the plant for the task horizon (``observe(controller)`` after every step).
+
+    ``record`` keeps the joint path and the end-effector path of every plan (for a replay)."""
     controller = make_arm_controller(scenario, value_function, settings, robot)
     task = scenario.task
     goal = np.array(task.goal)
     plant = ArmPlant(scenario, robot)
-    q, v = x0[:NQ].copy(), x0[NQ:].copy()
+    n = robot.nq
+    q, v = x0[:n].copy(), x0[n:].copy()
     path = [tuple(robot.ee_position(q))]
+    joints: list[tuple[float, ...]] = [tuple(q)] if record else []
+    plans: list[tuple[tuple[float, float, float], ...]] = []
     cost = 0.0
     for _ in range(task.steps):
         u, _ = controller.step(np.concatenate([q, v]))
         if observe is not None:
             observe(controller)
+        if record:
+            planned = controller.planned_states
+            points = [robot.ee_position(x[:n]) for x in planned] if planned is not None else [path[-1]]
+            plans.append(tuple(tuple(float(c) for c in p) for p in points))
         q, v = plant.step(q, v, u)
         p = robot.ee_position(q)
         path.append(tuple(float(c) for c in p))
+        if record:
+            joints.append(tuple(float(c) for c in q))
         cost += task.time_step * float(np.linalg.norm(p - goal))
     final = float(np.linalg.norm(np.array(path[-1]) - goal))
     cost += final
-    return plant.trial_result(method, trial, cost, final, controller, path)
+    result = plant.trial_result(method, trial, cost, final, controller, path)
+    if record:
+        result = replace(result, joint_path=tuple(joints), plan_paths=tuple(plans))
+    return result
 
 
 class ArmPlant:
     """The study's plant: ABA integrated with ``plant_substeps`` semi-implicit Euler substeps per MPC step.
 
-    It records what the study judges: the closest approach to the cylinder (entered if < 0), joint range
+    It records what the study judges: the closest sphere-obstacle approach (a collision if < 0), joint range
     and speed violations, and the steps whose accelerations leave the box by more than 1 %.
     """
 
-    def __init__(self, scenario: KukaScenario, robot: KukaIiwa):
+    def __init__(self, scenario: ArmScenario | KukaScenario, robot: FixedBaseArm):
+        scenario = as_arm_scenario(scenario)
         self.robot = robot
-        self.failure = CylinderFailureSet(scenario.cylinder)
-        self.a_lo = np.array(scenario.arm.acceleration_lower)
-        self.a_hi = np.array(scenario.arm.acceleration_upper)
+        self.collision = arm_collision(scenario, robot)
+        self.a_lo = np.array(scenario.acceleration_lower)
+        self.a_hi = np.array(scenario.acceleration_upper)
         self.substeps = scenario.task.plant_substeps
         self.h = scenario.task.time_step / self.substeps
         self.data = robot.model.createData()
         self.min_distance, self.entered, self.limits_bad = math.inf, False, False
         self.acceleration_steps, self.acceleration_excess = 0, 0.0
+        self.closest: list[float] = []
 
     def step(self, q: np.ndarray, v: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """One MPC period under the torques ``u``: the new (q, v)."""
         robot, model, data, h = self.robot, self.robot.model, self.data, self.h
         a_lo, a_hi = self.a_lo, self.a_hi
         step_bad = False
+        step_closest = math.inf
         for _ in range(self.substeps):
             a = pin.aba(model, data, q, v, u)
             excess = float(np.max(np.maximum(a_lo - a, a - a_hi)))
@@ -167,14 +191,14 @@ class ArmPlant:
             self.acceleration_excess = max(self.acceleration_excess, excess)
             v = v + h * a
             q = q + h * v
-            pin.forwardKinematics(model, data, q)
-            p = pin.updateFramePlacement(model, data, robot.ee_frame_id).translation
-            d = self.failure.signed_distance(p)
+            d = float(self.collision.pair_distances(q).min())
+            step_closest = min(step_closest, d)
             self.min_distance = min(self.min_distance, d)
             self.entered |= d < 0.0
             self.limits_bad |= bool(np.any(q < robot.q_lower) or np.any(q > robot.q_upper))
             self.limits_bad |= bool(np.any(np.abs(v) > robot.v_max * (1.0 + 1e-3)))
         self.acceleration_steps += int(step_bad)
+        self.closest.append(step_closest)
         return q, v
 
     def trial_result(self, method: str, trial: int, cost: float, final: float, controller: MpcController,
@@ -183,7 +207,7 @@ class ArmPlant:
             method=method,
             trial=trial,
             success=not self.entered and not self.limits_bad,
-            entered_cylinder=self.entered,
+            collided=self.entered,
             joint_limits_violated=self.limits_bad,
             min_distance=float(self.min_distance),
             cost=cost,
@@ -193,6 +217,7 @@ class ArmPlant:
             fallbacks=controller.fallback_count,
             solve_times=tuple(r.solve_time for r in controller.records),
             ee_path=tuple(path),
+            closest_distances=tuple(self.closest),
         )
 
 
@@ -205,7 +230,7 @@ class MethodSummary:
     successes: int
     success_rate: float
     mean_cost: float
-    entered_cylinder: int
+    collisions: int
     joint_limit_violations: int
     acceleration_violation_steps: int
     fallbacks: int
@@ -223,7 +248,7 @@ def summarise(method: str, results: list[TrialResult]) -> MethodSummary:
         successes=successes,
         success_rate=successes / n,
         mean_cost=float(np.mean([r.cost for r in results])),
-        entered_cylinder=sum(r.entered_cylinder for r in results),
+        collisions=sum(r.collided for r in results),
         joint_limit_violations=sum(r.joint_limits_violated for r in results),
         acceleration_violation_steps=sum(r.acceleration_violation_steps for r in results),
         fallbacks=sum(r.fallbacks for r in results),
@@ -236,7 +261,7 @@ def summarise(method: str, results: list[TrialResult]) -> MethodSummary:
 class StudyResult:
     """Everything the study produced."""
 
-    scenario: KukaScenario
+    scenario: ArmScenario
     initial_states: np.ndarray
     trials: dict[str, list[TrialResult]]
     summaries: dict[str, MethodSummary]
@@ -256,27 +281,25 @@ class StudyResult:
 
 
 def run_study(
-    scenario: KukaScenario | None = None,
+    scenario: ArmScenario | KukaScenario | None = None,
     trials: int | None = None,
     value: str = "braking",
     settings: MpcSettings | None = None,
     steps: int | None = None,
     progress: Callable[[str, int, int], None] | None = None,
+    record_replay: bool = False,
 ) -> StudyResult:
     """Run the baseline and (unless ``value == "none"``) SV-MPC from the same initial states.
 
     Any value other than braking runs beside SV-MPC with the braking set, so the
     table compares the two on the same states (``progress(method, done, total)``).
     """
-    scenario = scenario or load_kuka_scenario()
+    scenario = as_arm_scenario(scenario or load_kuka_scenario())
     if steps is not None:
         task = scenario.task
-        scenario = KukaScenario(
-            scenario.name, scenario.arm, scenario.cylinder,
-            type(task)(task.goal, steps * task.time_step, task.time_step, task.planning_horizon, task.plant_substeps),
-            scenario.initial_states, scenario.source,
-        )
-    robot = KukaIiwa(scenario.arm.tool_offset)
+        scenario = scenario.with_task(
+            type(task)(task.goal, steps * task.time_step, task.time_step, task.planning_horizon, task.plant_substeps))
+    robot = build_arm(scenario)
     settings = settings or arm_settings(scenario)
     braking = braking_value_function(scenario, robot)
     x0s = initial_states(scenario, robot, braking, trials)
@@ -290,7 +313,8 @@ def run_study(
     for method, vf in methods.items():
         results[method] = []
         for i, x0 in enumerate(x0s):
-            results[method].append(run_trial(method, i, x0, scenario, robot, vf, settings))
+            results[method].append(run_trial(method, i, x0, scenario, robot, vf, settings,
+                                             record=record_replay and i == 0))
             if progress is not None:
                 progress(method, i + 1, len(x0s))
     summaries = {m: summarise(m, r) for m, r in results.items()}
@@ -300,7 +324,7 @@ def run_study(
 
 def write_outputs(result: StudyResult, out: Path) -> list[Path]:
     """results.json, table.md and ee_trajectories.png in ``out``."""
-    from svmpc.plots.kuka_figures import plot_ee_trajectories
+    from svmpc.plots.arm_figures import plot_ee_trajectories
 
     out.mkdir(parents=True, exist_ok=True)
     payload = {
@@ -311,7 +335,8 @@ def write_outputs(result: StudyResult, out: Path) -> list[Path]:
         "value_notes": result.value_notes,
         "paired_cost_vs_braking": {m: p for m in result.summaries if (p := result.paired_cost(m))},
         "trials": {
-            m: [{k: v for k, v in asdict(r).items() if k not in ("solve_times",)} for r in rs]
+            m: [{k: v for k, v in asdict(r).items() if k not in ("solve_times", "joint_path", "plan_paths")}
+                for r in rs]
             for m, rs in result.trials.items()
         },
     }
@@ -325,13 +350,13 @@ def write_outputs(result: StudyResult, out: Path) -> list[Path]:
 def format_table(result: StudyResult) -> str:
     """The summary table as Markdown."""
     lines = [
-        "| method | success | mean cost | entered cylinder | joint-limit viol. | accel-viol. steps | fallbacks | solve median / p95 (ms) |",
+        "| method | success | mean cost | collisions | joint-limit viol. | accel-viol. steps | fallbacks | solve median / p95 (ms) |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for s in result.summaries.values():
         lines.append(
             f"| {s.method} | {s.successes}/{s.trials} ({100 * s.success_rate:.0f}%) | {s.mean_cost:.3f} | "
-            f"{s.entered_cylinder} | {s.joint_limit_violations} | {s.acceleration_violation_steps} | "
+            f"{s.collisions} | {s.joint_limit_violations} | {s.acceleration_violation_steps} | "
             f"{s.fallbacks} | {s.solve_time_median_ms:.2f} / {s.solve_time_p95_ms:.2f} |"
         )
     lines.append("")

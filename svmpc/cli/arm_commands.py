@@ -1,0 +1,48 @@
+"""``svmpc arm --scenario F``: the arm study (baseline MPC vs SV-MPC) for any arm scenario."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from svmpc.cli.app import app
+
+
+@app.command("arm")
+def arm(
+    scenario: Path = typer.Option(..., "--scenario", help="Arm scenario TOML (examples/arms/*.toml, or the paper's "
+                                  "iiwa file format)."),
+    trials: Optional[int] = typer.Option(None, "--trials", min=1, help="Initial states (default: the scenario's)."),
+    value: str = typer.Option("braking", "--value", help="Value function for SV-MPC: braking (certified), none "
+                              "(baseline only), learned (the paper's iiwa scenario only)."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Output folder (default: results/arm/<scenario name>)."),
+    steps: Optional[int] = typer.Option(None, "--steps", min=1, help="Shorten the task to this many MPC steps."),
+    replay: bool = typer.Option(False, "--replay", help="Also write replay.html: a 3-D replay of the first trial "
+                                "of each method (opens offline in a browser)."),
+) -> None:
+    """Run the arm study: results.json, table.md and ee_trajectories.png (paths and closest distances)."""
+    from svmpc.cli.output_paths import check_output_dir
+    from svmpc.config.limits import check_steps, check_trials
+    from svmpc.progress_report import named_progress
+    from svmpc.scenarios.arm_scenario import load_any_arm_scenario
+    from svmpc.studies.arm_study import format_table, run_study, write_outputs
+
+    if trials is not None:
+        check_trials(trials)
+    if steps is not None:
+        check_steps(steps, allow_zero=False)
+    loaded = load_any_arm_scenario(scenario)
+    out = out or Path("results") / "arm" / loaded.name
+    check_output_dir(out)
+    with named_progress(log=typer.echo) as report:
+        result = run_study(loaded, trials=trials, value=value, steps=steps, progress=report,
+                           record_replay=replay)
+    paths = write_outputs(result, out)
+    if replay:
+        from svmpc.studies.arm_replay_output import write_study_replay
+
+        paths.append(write_study_replay(result, out / "replay.html"))
+    typer.echo(format_table(result))
+    typer.echo("wrote " + ", ".join(str(p) for p in paths))
