@@ -26,6 +26,11 @@ DEFAULT_SPHERES_PER_ASPECT = 1.5
 MAX_SPHERES_PER_OBJECT = 8
 _REVOLUTE = ("JointModelR", "JointModelRevolute")  # RX/RY/RZ, RUBX/RUBY/RUBZ (continuous), unaligned
 _PRISMATIC = ("JointModelP",)  # PX/PY/PZ, PrismaticUnaligned
+# _SKEW9 maps c (3,) to the 3x3 cross-product matrix [c]x flattened row-major: [c]x = (c @ _SKEW9).reshape(3, 3)
+_SKEW9 = np.zeros((3, 9))
+for _i, _j, _k, _sign in ((0, 1, 2, -1.0), (0, 2, 1, 1.0), (1, 0, 2, 1.0), (1, 2, 0, -1.0), (2, 0, 1, -1.0),
+                          (2, 1, 0, 1.0)):
+    _SKEW9[_k, 3 * _i + _j] = _sign
 
 
 @dataclass(frozen=True)
@@ -94,12 +99,15 @@ class SphereModel:
         joints = np.array([f.parentJoint for f in frames], dtype=int)
         offsets = np.array([f.placement.act(np.array(s.center)) for f, s in zip(frames, spheres)])
         self._radii = np.array([s.radius for s in spheres])
-        self._joints = np.unique(joints)  # the distinct parent joints (0 = the fixed base)
+        self._joints = [int(j) for j in np.unique(joints)]  # the distinct parent joints (0 = the fixed base)
         self._slot = np.searchsorted(self._joints, joints)  # sphere -> row of self._joints
         self._offsets = offsets  # centres in their parent joint's frame (m, 3)
-        self._mask = self._support_mask(joints)  # (m, 1, nv): 1 where joint speed i moves sphere s
-        self._rotations = np.empty((len(self._joints), 3, 3))
-        self._translations = np.empty((len(self._joints), 3))
+        self._offsets_h = np.vstack([offsets.T, np.ones(len(spheres))])  # (4, m) homogeneous
+        # centre s, coordinate i is entry (4 * slot_s + i, s) of the stacked placements (4u, 4) times _offsets_h
+        rows = 4 * self._slot[None, :] + np.arange(3)[:, None]
+        self._pick = rows * len(spheres) + np.arange(len(spheres))[None, :]  # flat indices, (3, m)
+        self.mask = self._support_mask(joints)  # (m, nv): 1 where joint speed i moves sphere s
+        self._oMi = self.data.oMi
 
     def _support_mask(self, joints: np.ndarray) -> np.ndarray:
         model = self.model
@@ -109,7 +117,7 @@ class SphereModel:
                 _joint_kind(model, k)
                 jm = model.joints[k]
                 mask[s, jm.idx_v: jm.idx_v + jm.nv] = 1.0
-        return mask[:, None, :]
+        return mask
 
     @property
     def size(self) -> int:
@@ -121,38 +129,40 @@ class SphereModel:
         return self._radii.copy()
 
     def _check(self, q: np.ndarray) -> np.ndarray:
-        q = np.asarray(q, dtype=float).reshape(-1)
-        if q.shape != (self.model.nq,) or not np.all(np.isfinite(q)):
+        q = np.asarray(q, dtype=float)
+        if q.shape != (self.model.nq,) or not math.isfinite(q.sum()):
             raise StateError(f"configuration must be {self.model.nq} finite numbers, got shape {q.shape}")
         return q
 
-    def _gather_placements(self) -> None:
-        for row, j in enumerate(self._joints):
-            placement = self.data.oMi[int(j)]
-            self._rotations[row] = placement.rotation
-            self._translations[row] = placement.translation
-
     def _world_centers(self) -> np.ndarray:
-        rotations = self._rotations[self._slot]
-        return self._translations[self._slot] + np.einsum("sij,sj->si", rotations, self._offsets)
+        """Centres (3, m) from the joint placements of the last kinematics pass."""
+        oMi = self._oMi
+        stacked = np.array([oMi[j].homogeneous for j in self._joints]).reshape(-1, 4)  # (4u, 4)
+        return np.take(stacked @ self._offsets_h, self._pick)
 
     def centers(self, q: np.ndarray) -> np.ndarray:
         """Sphere centres in the world (m, 3) at configuration q."""
         pin.forwardKinematics(self.model, self.data, self._check(q))
-        self._gather_placements()
-        return self._world_centers()
+        return self._world_centers().T
+
+    def centers_and_spatial_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Centres (3, m) and the joints' spatial Jacobian (6, nv) in the world frame (one pinocchio pass).
+
+        The velocity of centre s is mask[s] * (J[:3] + J[3:] x c_s) column by
+        column (v + w x c for each joint's world twist): what
+        :meth:`centers_and_jacobians` expands and svmpc.geometry.arm_collision
+        contracts with obstacle gradients directly.
+        """
+        pin.computeJointJacobians(self.model, self.data, self._check(q))
+        return self._world_centers(), self.data.J
 
     def centers_and_jacobians(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Centres (m, 3) and their translation Jacobians d centre / d v (m, 3, nv), world axes."""
-        pin.computeJointJacobians(self.model, self.data, self._check(q))
-        self._gather_placements()
-        c = self._world_centers()
-        jacobian = self.data.J  # (6, nv), spatial columns in the world frame: velocity of the point at c is v + w x c
-        linear, angular = jacobian[:3], jacobian[3:]
-        skew = np.zeros((c.shape[0], 3, 3))
-        skew[:, 0, 1], skew[:, 0, 2], skew[:, 1, 2] = -c[:, 2], c[:, 1], -c[:, 0]
-        skew[:, 1, 0], skew[:, 2, 0], skew[:, 2, 1] = c[:, 2], -c[:, 1], c[:, 0]
-        return c, (linear - skew @ angular) * self._mask
+        c, jacobian = self.centers_and_spatial_jacobian(q)
+        m, nv = c.shape[1], jacobian.shape[1]
+        # w x c = -[c]x w for every joint column: (3m, 3) @ (3, nv)
+        cross = ((c.T @ _SKEW9).reshape(3 * m, 3) @ jacobian[3:]).reshape(m, 3, nv)
+        return c.T, (jacobian[:3] - cross) * self.mask[:, None, :]
 
     def reach_radii(self) -> np.ndarray:
         """rho (m, nv) with ||d centre_s / dt|| <= sum_i rho[s, i] |v_i| for every q and v.
@@ -166,7 +176,7 @@ class SphereModel:
         model = self.model
         rho = np.zeros((self.size, model.nv))
         for s in range(self.size):
-            joint = int(self._joints[self._slot[s]])
+            joint = self._joints[self._slot[s]]
             chain = list(model.supports[joint])[1:]
             offset = float(np.linalg.norm(self._offsets[s]))
             for position, i in enumerate(chain):

@@ -26,6 +26,7 @@ from svmpc.config.toml_fields import read_float, read_vector, reject_unknown_key
 from svmpc.errors import ConfigError
 
 Vector3 = tuple[float, float, float]
+_AXES = np.arange(3)[:, None]
 Matrix3 = tuple[Vector3, Vector3, Vector3]
 AXIS_EPS = 1e-12  # below this radial distance the radial direction is undefined (as CylinderFailureSet)
 ROTATION_TOLERANCE = 1e-9  # |R^T R - I| and |det R - 1| allowed for a given rotation matrix
@@ -71,8 +72,25 @@ def _perpendicular(axis: np.ndarray) -> np.ndarray:
     return perp / np.linalg.norm(perp)
 
 
-def _rows(points: np.ndarray) -> np.ndarray:
-    return np.asarray(points, dtype=float).reshape(-1, 3)
+def _columns(points: np.ndarray) -> np.ndarray:
+    """Points (n, 3) as a (3, n) view: the shapes work on coordinate rows (fast elementwise numpy)."""
+    return np.asarray(points, dtype=float).reshape(-1, 3).T
+
+
+class _Shape:
+    """Public (n, 3) API over the (3, n) column kernels ``_distance`` and ``_distance_and_gradient``."""
+
+    def signed_distance(self, points: np.ndarray) -> np.ndarray:
+        """Signed distances (n,) of points (n, 3); negative inside the failure region."""
+        return self._distance(_columns(points))
+
+    def signed_distance_and_gradient(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Signed distances (n,) and unit gradients (n, 3) of points (n, 3)."""
+        distance, gradient = self._distance_and_gradient(_columns(points))
+        return distance, gradient.T
+
+    def _distance(self, p: np.ndarray) -> np.ndarray:
+        return self._distance_and_gradient(p)[0]
 
 
 def rotation_from_rpy(roll: float, pitch: float, yaw: float) -> Matrix3:
@@ -100,7 +118,7 @@ def _rotation(value: Any, name: str) -> Matrix3:
 
 
 @dataclass(frozen=True)
-class Sphere:
+class Sphere(_Shape):
     """Closed ball of ``radius`` around ``center``."""
 
     kind: ClassVar[str] = "sphere"
@@ -111,19 +129,20 @@ class Sphere:
     def __post_init__(self) -> None:
         object.__setattr__(self, "center", _vector3(self.center, "sphere.center"))
         object.__setattr__(self, "radius", _positive(self.radius, "sphere.radius"))
-        object.__setattr__(self, "_c", np.array(self.center))
+        object.__setattr__(self, "_c", np.array(self.center)[:, None])
 
-    def signed_distance(self, points: np.ndarray) -> np.ndarray:
-        """||p - c|| - r for points (n, 3)."""
-        return np.linalg.norm(_rows(points) - self._c, axis=1) - self.radius
+    def _distance(self, p: np.ndarray) -> np.ndarray:
+        w = p - self._c
+        return np.sqrt(np.einsum("ij,ij->j", w, w)) - self.radius
 
-    def signed_distance_and_gradient(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Distances (n,) and unit gradients (n, 3); (1, 0, 0) at the centre."""
-        w = _rows(points) - self._c
-        r = np.sqrt(np.einsum("ij,ij->i", w, w))
+    def _distance_and_gradient(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """||p - c|| - r, gradient (p - c) / ||p - c||; (1, 0, 0) at the centre."""
+        w = p - self._c
+        r = np.sqrt(np.einsum("ij,ij->j", w, w))
         at_centre = r == 0.0
-        grad = w / np.where(at_centre, 1.0, r)[:, None]
-        grad[at_centre] = (1.0, 0.0, 0.0)
+        grad = w / np.where(at_centre, 1.0, r)
+        if at_centre.any():
+            grad[:, at_centre] = ((1.0,), (0.0,), (0.0,))
         return r - self.radius, grad
 
     def describe(self) -> dict[str, Any]:
@@ -131,7 +150,7 @@ class Sphere:
 
 
 @dataclass(frozen=True)
-class OrientedBox:
+class OrientedBox(_Shape):
     """Box of ``half_extents`` along the columns of ``rotation`` (box axes in the world), around ``center``."""
 
     kind: ClassVar[str] = "box"
@@ -141,6 +160,8 @@ class OrientedBox:
     _c: np.ndarray = field(init=False, repr=False, compare=False)
     _r: np.ndarray = field(init=False, repr=False, compare=False)
     _h: np.ndarray = field(init=False, repr=False, compare=False)
+    _rt: np.ndarray = field(init=False, repr=False, compare=False)
+    _rtc: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "center", _vector3(self.center, "box.center"))
@@ -150,34 +171,30 @@ class OrientedBox:
         object.__setattr__(self, "rotation", _rotation(self.rotation, "box.rotation"))
         object.__setattr__(self, "_c", np.array(self.center))
         object.__setattr__(self, "_r", np.array(self.rotation))
-        object.__setattr__(self, "_h", np.array(self.half_extents))
+        object.__setattr__(self, "_h", np.array(self.half_extents)[:, None])
+        object.__setattr__(self, "_rt", self._r.T.copy())
+        object.__setattr__(self, "_rtc", (self._r.T @ self._c)[:, None])
 
-    def signed_distance(self, points: np.ndarray) -> np.ndarray:
-        """Signed distance to the box for points (n, 3)."""
-        local = (_rows(points) - self._c) @ self._r
-        excess = np.abs(local) - self._h
-        outside = np.linalg.norm(np.maximum(excess, 0.0), axis=1)
-        return outside + np.minimum(excess.max(axis=1), 0.0)
+    def _distance(self, p: np.ndarray) -> np.ndarray:
+        excess = np.abs(self._rt @ p - self._rtc) - self._h
+        positive = np.maximum(excess, 0.0)
+        return np.sqrt(np.einsum("ij,ij->j", positive, positive)) + np.minimum(excess.max(axis=0), 0.0)
 
-    def signed_distance_and_gradient(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Distances (n,) and unit gradients (n, 3); inside, the normal of the nearest face."""
-        local = (_rows(points) - self._c) @ self._r
-        sign = np.where(local >= 0.0, 1.0, -1.0)
+    def _distance_and_gradient(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Outside: the distance to the nearest surface point; inside: the normal of the nearest face."""
+        local = self._rt @ p - self._rtc
         excess = np.abs(local) - self._h
         positive = np.maximum(excess, 0.0)
-        outside = np.sqrt(np.einsum("ij,ij->i", positive, positive))
-        is_out = outside > 0.0
-        nearest = excess.argmax(axis=1)
-        deepest = excess[np.arange(excess.shape[0]), nearest]
-        grad_local = np.zeros_like(local)
-        grad_local[np.arange(local.shape[0]), nearest] = 1.0
-        grad_local = np.where(is_out[:, None], positive / np.where(is_out, outside, 1.0)[:, None], grad_local)
-        return np.where(is_out, outside, deepest), (sign * grad_local) @ self._r.T
+        outside = np.sqrt(np.einsum("ij,ij->j", positive, positive))
+        nearest = excess.argmax(axis=0)
+        inside = outside == 0.0
+        grad = np.where(inside, _AXES == nearest, positive / np.where(inside, 1.0, outside))
+        return np.where(inside, excess.max(axis=0), outside), self._r @ np.copysign(grad, local)
 
     def corners(self) -> np.ndarray:
         """The eight corners in the world, shape (8, 3)."""
         signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
-        return (signs * self._h) @ self._r.T + self._c
+        return (signs * np.array(self.half_extents)) @ self._r.T + np.array(self.center)
 
     def describe(self) -> dict[str, Any]:
         return {"type": self.kind, "center": list(self.center), "half_extents": list(self.half_extents),
@@ -185,7 +202,7 @@ class OrientedBox:
 
 
 @dataclass(frozen=True)
-class Capsule:
+class Capsule(_Shape):
     """Points within ``radius`` of the segment from ``start`` to ``end`` (start != end)."""
 
     kind: ClassVar[str] = "capsule"
@@ -205,24 +222,21 @@ class Capsule:
         length2 = float(e.dot(e))
         if length2 == 0.0:
             raise ConfigError("capsule: start and end coincide (use a sphere)")
-        object.__setattr__(self, "_a", a)
-        object.__setattr__(self, "_e", e)
+        object.__setattr__(self, "_a", a[:, None])
+        object.__setattr__(self, "_e", e[:, None])
         object.__setattr__(self, "_inv", 1.0 / length2)
-        object.__setattr__(self, "_perp", _perpendicular(e / math.sqrt(length2)))
+        object.__setattr__(self, "_perp", _perpendicular(e / math.sqrt(length2))[:, None])
 
-    def signed_distance(self, points: np.ndarray) -> np.ndarray:
-        """Distance to the segment minus the radius, for points (n, 3)."""
-        return self.signed_distance_and_gradient(points)[0]
-
-    def signed_distance_and_gradient(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Distances (n,) and unit gradients (n, 3); on the segment, a fixed perpendicular."""
-        w = _rows(points) - self._a
-        t = np.clip((w @ self._e) * self._inv, 0.0, 1.0)
-        w -= t[:, None] * self._e
-        r = np.sqrt(np.einsum("ij,ij->i", w, w))
+    def _distance_and_gradient(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Distance to the segment minus the radius; on the segment, a fixed perpendicular gradient."""
+        w = p - self._a
+        t = np.clip((self._e[:, 0] @ w) * self._inv, 0.0, 1.0)
+        w -= t * self._e
+        r = np.sqrt(np.einsum("ij,ij->j", w, w))
         on_axis = r == 0.0
-        grad = w / np.where(on_axis, 1.0, r)[:, None]
-        grad[on_axis] = self._perp
+        grad = w / np.where(on_axis, 1.0, r)
+        if on_axis.any():
+            grad[:, on_axis] = self._perp
         return r - self.radius, grad
 
     def describe(self) -> dict[str, Any]:
@@ -230,7 +244,7 @@ class Capsule:
 
 
 @dataclass(frozen=True)
-class Cylinder:
+class Cylinder(_Shape):
     """Solid cylinder: |(p - center) . axis| <= half_length and radial distance <= radius (any axis).
 
     The distance is the one of svmpc.systems.cylinder_failure_set (radial and
@@ -244,6 +258,7 @@ class Cylinder:
     half_length: float
     _c: np.ndarray = field(init=False, repr=False, compare=False)
     _a: np.ndarray = field(init=False, repr=False, compare=False)
+    _minus_a: np.ndarray = field(init=False, repr=False, compare=False)
     _perp: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -251,9 +266,10 @@ class Cylinder:
         object.__setattr__(self, "axis", _unit(self.axis, "cylinder.axis")[0])
         object.__setattr__(self, "radius", _positive(self.radius, "cylinder.radius"))
         object.__setattr__(self, "half_length", _positive(self.half_length, "cylinder.half_length"))
-        object.__setattr__(self, "_c", np.array(self.center))
-        object.__setattr__(self, "_a", np.array(self.axis))
-        object.__setattr__(self, "_perp", _perpendicular(self._a))
+        object.__setattr__(self, "_c", np.array(self.center)[:, None])
+        object.__setattr__(self, "_a", np.array(self.axis)[:, None])
+        object.__setattr__(self, "_minus_a", -self._a)
+        object.__setattr__(self, "_perp", _perpendicular(np.array(self.axis))[:, None])
 
     @classmethod
     def vertical(cls, center_xy: tuple[float, float], radius: float, z_min: float, z_max: float) -> "Cylinder":
@@ -269,29 +285,21 @@ class Cylinder:
             raise ConfigError(f"cylinder: need z_min < z_max, got {z_lo} >= {z_hi}")
         return cls((x, y, 0.5 * (z_lo + z_hi)), (0.0, 0.0, 1.0), radius, 0.5 * (z_hi - z_lo))
 
-    def signed_distance(self, points: np.ndarray) -> np.ndarray:
-        """Signed distance to the cylinder for points (n, 3)."""
-        return self.signed_distance_and_gradient(points)[0]
-
-    def signed_distance_and_gradient(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Distances (n,) and unit gradients (n, 3); on the axis the radial direction is a fixed perpendicular."""
-        w = _rows(points) - self._c
-        s = w @ self._a
-        w -= s[:, None] * self._a
-        rho = np.sqrt(np.einsum("ij,ij->i", w, w))
+    def _distance_and_gradient(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Radial and axial excesses combined; on the axis the radial direction is a fixed perpendicular."""
+        w = p - self._c
+        s = (self._a[:, 0] @ w)
+        w -= s * self._a
+        rho = np.sqrt(np.einsum("ij,ij->j", w, w))
         off_axis = rho > AXIS_EPS
-        g_r = np.where(off_axis[:, None], w / np.where(off_axis, rho, 1.0)[:, None], self._perp)
+        g_r = np.where(off_axis, w / np.where(off_axis, rho, 1.0), self._perp)
         d_r = rho - self.radius
-        up = s >= 0.0  # ties go to +axis, as CylinderFailureSet
-        d_z = np.where(up, s, -s) - self.half_length
-        g_z = np.where(up[:, None], self._a, -self._a)
-        corner = (d_r > 0.0) & (d_z > 0.0)
-        dist = np.sqrt(d_r * d_r + d_z * d_z)
-        radial = d_r >= d_z
-        distance = np.where(corner, dist, np.where(radial, d_r, d_z))
-        safe = np.where(corner, dist, 1.0)[:, None]
-        grad = np.where(corner[:, None], (d_r[:, None] * g_r + d_z[:, None] * g_z) / safe,
-                        np.where(radial[:, None], g_r, g_z))
+        d_z = np.abs(s) - self.half_length
+        g_z = np.where(s >= 0.0, self._a, self._minus_a)  # ties go to +axis, as CylinderFailureSet
+        corner = np.minimum(d_r, d_z) > 0.0
+        distance = np.where(corner, np.hypot(d_r, d_z), np.maximum(d_r, d_z))
+        grad = np.where(corner, (d_r * g_r + d_z * g_z) / np.where(corner, distance, 1.0),
+                        np.where(d_r >= d_z, g_r, g_z))
         return distance, grad
 
     def describe(self) -> dict[str, Any]:
@@ -300,7 +308,7 @@ class Cylinder:
 
 
 @dataclass(frozen=True)
-class HalfSpace:
+class HalfSpace(_Shape):
     """Failure region {p : normal . p <= offset} (a table: failure is below its top); normal stored unit."""
 
     kind: ClassVar[str] = "plane"
@@ -318,21 +326,19 @@ class HalfSpace:
             raise ConfigError(f"plane.offset: must be finite, got {offset}")
         object.__setattr__(self, "normal", normal)
         object.__setattr__(self, "offset", offset / norm)
-        object.__setattr__(self, "_n", np.array(normal))
+        object.__setattr__(self, "_n", np.array(normal)[:, None])
 
     @classmethod
     def table_top(cls, height: float) -> "HalfSpace":
         """Everything at or below z = height."""
         return cls((0.0, 0.0, 1.0), height)
 
-    def signed_distance(self, points: np.ndarray) -> np.ndarray:
-        """normal . p - offset for points (n, 3)."""
-        return _rows(points) @ self._n - self.offset
+    def _distance(self, p: np.ndarray) -> np.ndarray:
+        return (self._n[:, 0] @ p) - self.offset
 
-    def signed_distance_and_gradient(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Distances (n,) and the gradient (the normal) for every point."""
-        p = _rows(points)
-        return p @ self._n - self.offset, np.broadcast_to(self._n, p.shape).copy()
+    def _distance_and_gradient(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """normal . p - offset, gradient the normal everywhere."""
+        return (self._n[:, 0] @ p) - self.offset, np.broadcast_to(self._n, p.shape).copy()
 
     def describe(self) -> dict[str, Any]:
         return {"type": self.kind, "normal": list(self.normal), "offset": self.offset}
