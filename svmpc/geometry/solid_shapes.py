@@ -139,7 +139,7 @@ class Sphere(_Shape):
         """||p - c|| - r, gradient (p - c) / ||p - c||; (1, 0, 0) at the centre."""
         w = p - self._c
         r = np.sqrt(np.einsum("ij,ij->j", w, w))
-        at_centre = r == 0.0
+        at_centre = r <= AXIS_EPS
         grad = w / np.where(at_centre, 1.0, r)
         if at_centre.any():
             grad[:, at_centre] = ((1.0,), (0.0,), (0.0,))
@@ -233,7 +233,7 @@ class Capsule(_Shape):
         t = np.clip((self._e[:, 0] @ w) * self._inv, 0.0, 1.0)
         w -= t * self._e
         r = np.sqrt(np.einsum("ij,ij->j", w, w))
-        on_axis = r == 0.0
+        on_axis = r <= AXIS_EPS
         grad = w / np.where(on_axis, 1.0, r)
         if on_axis.any():
             grad[:, on_axis] = self._perp
