@@ -1,0 +1,104 @@
+"""Sphere-obstacle pair distances: exact vs brute force, Jacobians vs finite differences, ordering."""
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from svmpc.errors import ConfigError
+from svmpc.geometry.arm_collision import ArmCollision
+from svmpc.geometry.arm_spheres import CollisionSphere, SphereModel
+from svmpc.geometry.solid_shapes import Capsule, Cylinder, HalfSpace, OrientedBox, Sphere, rotation_from_rpy
+from svmpc.systems.robot_descriptions import load_urdf_model, robot_description
+
+OBSTACLES = (
+    OrientedBox((0.5, -0.3, 0.3), (0.1, 0.15, 0.2), rotation_from_rpy(0.2, 0.1, 0.4)),
+    Cylinder.vertical((0.45, 0.35), 0.08, 0.0, 0.6),
+    Sphere((0.35, 0.0, 0.8), 0.1),
+    Capsule((-0.4, 0.3, 0.2), (-0.3, -0.3, 0.5), 0.05),
+    HalfSpace.table_top(-0.05),
+)
+
+
+@pytest.fixture(scope="module")
+def collision():
+    description = robot_description("panda")
+    full = load_urdf_model(description)
+    model = pin.buildReducedModel(full, [full.getJointId(j) for j in description.tool_joints], pin.neutral(full))
+    spheres = [CollisionSphere(link, center, radius) for link, center, radius in (
+        ("panda_link2", (0.0, -0.1, 0.0), 0.08), ("panda_link3", (0.04, 0.0, -0.06), 0.07),
+        ("panda_link4", (-0.04, 0.05, 0.0), 0.07), ("panda_link5", (0.0, 0.05, -0.15), 0.06),
+        ("panda_link7", (0.0, 0.0, 0.08), 0.05), ("panda_hand", (0.0, 0.0, 0.1), 0.0))]
+    return ArmCollision(SphereModel(model, spheres), OBSTACLES)
+
+
+def _sphere_surface(center, radius, count):
+    u = np.random.default_rng(5).normal(size=(count, 3))
+    return center + radius * u / np.linalg.norm(u, axis=1, keepdims=True)
+
+
+def test_pair_distances_are_obstacle_distance_minus_radius(collision):
+    q = np.linspace(-0.8, 0.9, 7)
+    d = collision.pair_distances(q)
+    centers = collision.spheres.centers(q)
+    radii = collision.spheres.radii()
+    assert d.shape == (6, len(OBSTACLES))
+    for o, shape in enumerate(OBSTACLES):
+        assert np.allclose(d[:, o], shape.signed_distance(centers) - radii, atol=1e-15)
+    flat, rows = collision.pair_distances_and_jacobians(q)
+    assert np.array_equal(flat, d.reshape(-1)) and rows.shape == (6 * len(OBSTACLES), 7)
+
+
+def test_separated_pairs_match_brute_force_sphere_obstacle_distance(collision):
+    """For a separated pair, the distance between the sphere's surface and the obstacle (dense samples)."""
+    rng = np.random.default_rng(3)
+    model = collision.spheres.model
+    checked = 0
+    for q in rng.uniform(model.lowerPositionLimit, model.upperPositionLimit, size=(6, 7)):
+        d = collision.pair_distances(q)
+        centers, radii = collision.spheres.centers(q), collision.spheres.radii()
+        for s in range(len(radii)):
+            if radii[s] == 0.0:
+                surface = centers[s][None]
+            else:
+                surface = _sphere_surface(centers[s], radii[s], 20_000)
+            for o, shape in enumerate(OBSTACLES):
+                if d[s, o] <= 0.0:
+                    continue
+                brute = shape.signed_distance(surface).min()
+                assert brute >= d[s, o] - 1e-12 and brute - d[s, o] < 2e-3 * max(radii[s], 1e-3) + 1e-12
+                checked += 1
+    assert checked > 50
+
+
+def test_jacobians_match_finite_differences(collision):
+    rng = np.random.default_rng(4)
+    model = collision.spheres.model
+    for q in rng.uniform(model.lowerPositionLimit, model.upperPositionLimit, size=(5, 7)):
+        d, rows = collision.pair_distances_and_jacobians(q)
+        eps = 1e-6
+        fd = np.stack([(collision.pair_distances(q + eps * e) - collision.pair_distances(q - eps * e)).reshape(-1)
+                       / (2 * eps) for e in np.eye(7)], axis=1)
+        smooth = np.abs(fd - rows).max(axis=1) < 1e-6
+        assert smooth.mean() > 0.95
+        value, gradient = collision.min_distance_and_gradient(q)
+        best = int(np.argmin(d))
+        assert value == d[best] and np.array_equal(gradient, rows[best])
+        s, o, closest = collision.closest_pair(q)
+        assert closest == value and s * len(OBSTACLES) + o == best
+
+
+def test_rows_are_gradient_times_sphere_jacobian(collision):
+    q = np.array([0.3, -0.4, 0.2, -1.8, 0.1, 1.2, 0.5])
+    _, rows = collision.pair_distances_and_jacobians(q)
+    centers, jac = collision.spheres.centers_and_jacobians(q)
+    k = len(OBSTACLES)
+    for o, shape in enumerate(OBSTACLES):
+        _, g = shape.signed_distance_and_gradient(centers)
+        assert np.allclose(rows[o::k], np.einsum("si,sin->sn", g, jac), atol=1e-13)
+
+
+def test_needs_obstacles(collision):
+    with pytest.raises(ConfigError):
+        ArmCollision(collision.spheres, ())
+    with pytest.raises(ConfigError):
+        ArmCollision(collision.spheres, ("box",))
