@@ -8,9 +8,11 @@ Constraint rows (CSQP inequality rows, ordered by name as Crocoddyl does):
 
 * ``a_acceleration``: a_lo <= ddq <= a_hi (the coffee), nodes 0..h-1;
 * ``b_torque``: |tau| <= tau_max (CSQP ignores u bounds), nodes 0..h-1;
-* ``c_collision``: signed distance of every collision sphere to every obstacle
-  >= 0 (one row per pair, all from one vectorised call), nodes 1..h-1 and the
-  baseline's terminal node (scaled x10);
+* ``c_collision``: the K smallest sphere-obstacle signed distances >= 0 (all
+  pairs from one vectorised call, then the K closest; K = ``collision_rows``,
+  8 by default, or every pair when there are fewer), nodes 1..h-1 and the
+  baseline's terminal node (scaled x10).  Every pair >= 0 exactly when the K
+  smallest are; the QP sees the K nearest pairs' linearisations;
 * ``d_limits``: joint ranges and speed limits, nodes 1..h-1 and the baseline's
   terminal node;
 * ``e_value``: V_s(x_h) >= margin on the SV-MPC terminal node (scaled x100).
@@ -71,7 +73,8 @@ class ArmRowScaling:
 class ArmMargins:
     """Back-offs of the MPC's rows from the true limits (the plant is finer than the Euler model).
 
-    Cylinder rows require d >= ``cylinder`` m; speed rows |v| <= ``speed_fraction`` v_max;
+    Collision rows require d >= ``cylinder`` m (the name is the paper's obstacle) on the
+    ``collision_rows`` closest sphere-obstacle pairs; speed rows |v| <= ``speed_fraction`` v_max;
     acceleration rows use ``acceleration_fraction`` of the box.  Success in the study
     is judged against the true limits.
     """
@@ -79,13 +82,16 @@ class ArmMargins:
     cylinder: float = 0.01
     speed_fraction: float = 0.98
     acceleration_fraction: float = 0.97
+    collision_rows: int = 8
 
 
 class CollisionResidual(crocoddyl.ResidualModelAbstract):
-    """r(x) = signed distances of every collision sphere to every obstacle (m x k rows, q-dependent)."""
+    """r(x) = the ``rows`` smallest sphere-obstacle signed distances, ascending (q-dependent)."""
 
-    def __init__(self, state: crocoddyl.StateMultibody, nu: int, collision: ArmCollision, scale: float = 1.0):
-        self.rows = collision.spheres.size * len(collision.obstacles)
+    def __init__(self, state: crocoddyl.StateMultibody, nu: int, collision: ArmCollision, scale: float = 1.0,
+                 rows: int = 8):
+        self.pairs = collision.spheres.size * len(collision.obstacles)
+        self.rows = max(1, min(int(rows), self.pairs))
         crocoddyl.ResidualModelAbstract.__init__(self, state, self.rows, nu, True, False, False)
         self.scale = float(scale)
         self.collision = collision
@@ -96,7 +102,12 @@ class CollisionResidual(crocoddyl.ResidualModelAbstract):
     def _evaluate(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         key = q.tobytes()
         if key != self._key:
-            self._key, self._cached = key, self.collision.pair_distances_and_jacobians(q)
+            distances, jacobians = self.collision.pair_distances_and_jacobians(q)
+            if self.rows < self.pairs:
+                nearest = np.argpartition(distances, self.rows - 1)[: self.rows]
+                nearest = nearest[np.argsort(distances[nearest], kind="stable")]
+                distances, jacobians = distances[nearest], jacobians[nearest]
+            self._key, self._cached = key, (distances, jacobians)
         return self._cached
 
     def calc(self, data: Any, x: np.ndarray, u: np.ndarray | None = None) -> None:
@@ -266,7 +277,7 @@ class ArmProblemBuilder:
             )
             scales.append(np.full(self.n, s.torque))
         if path_rows:
-            rows = CollisionResidual(self.state, nu, self.collision, s.cylinder)
+            rows = CollisionResidual(self.state, nu, self.collision, s.cylinder, self.margins.collision_rows)
             manager.addConstraint(
                 "c_collision",
                 crocoddyl.ConstraintModelResidual(

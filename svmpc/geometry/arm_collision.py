@@ -54,6 +54,15 @@ class ArmCollision:
             self._distances[:, o] = shape._distance(centers)
         return self._distances - self._radii[:, None]
 
+    def pair_distances_along(self, configurations: np.ndarray) -> np.ndarray:
+        """(T, m, k) pair distances at T configurations (T, nq), one vectorised call per obstacle."""
+        centers = self.spheres.centers_along(configurations)
+        count = centers.shape[1] // self._m
+        out = np.empty((count * self._m, self._k))
+        for o, shape in enumerate(self.obstacles):
+            out[:, o] = shape._distance(centers)
+        return out.reshape(count, self._m, self._k) - self._radii[None, :, None]
+
     def pair_distances_and_jacobians(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Pair distances (m*k,) and their Jacobians d/dq (m*k, nv), sphere-major rows."""
         centers, spatial = self.spheres.centers_and_spatial_jacobian(q)  # (3, m), (6, nv)

@@ -145,6 +145,24 @@ class SphereModel:
         pin.forwardKinematics(self.model, self.data, self._check(q))
         return self._world_centers().T
 
+    def centers_along(self, configurations: np.ndarray) -> np.ndarray:
+        """Centres (3, T * m) at T configurations (T, nq), sample-major: column t * m + s is sphere s at q_t.
+
+        One kinematics pass per configuration, then one product for all of them (a braking path's samples).
+        """
+        qs = np.asarray(configurations, dtype=float)
+        if qs.ndim != 2 or qs.shape[1] != self.model.nq or not math.isfinite(qs.sum()):
+            raise StateError(f"configurations must be (T, {self.model.nq}) finite numbers, got shape {qs.shape}")
+        oMi, u, m = self._oMi, len(self._joints), self.size
+        stacked = np.empty((len(qs), 4 * u, 4))
+        for t, q in enumerate(qs):
+            pin.forwardKinematics(self.model, self.data, q)
+            for row, j in enumerate(self._joints):
+                stacked[t, 4 * row:4 * row + 4] = oMi[j].homogeneous
+        products = stacked @ self._offsets_h  # (T, 4u, m)
+        centers = products.reshape(len(qs), -1)[:, self._pick]  # (T, 3, m)
+        return centers.transpose(1, 0, 2).reshape(3, len(qs) * m)
+
     def centers_and_spatial_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Centres (3, m) and the joints' spatial Jacobian (6, nv) in the world frame (one pinocchio pass).
 

@@ -195,17 +195,14 @@ class BrakingValueFunction:
         b, ti = self.deceleration(v), self.stop_times(v)
         s = np.sign(v)
         slack = 0.5 * self.sample_dt * (self._radii @ np.abs(v))  # (m,) per-sphere inter-sample bound
-        best, best_t, best_sphere, now = math.inf, 0.0, 0, math.inf
-        for t in self.sample_times(v):  # the first sample is t = 0: the distance now
-            tau = np.minimum(t, ti)
-            qt = q + v * tau - 0.5 * s * b * tau**2
-            per_sphere = self.collision.pair_distances(qt).min(axis=1)  # (m,)
-            if t == 0.0:
-                now = float(per_sphere.min())
-            bounded = per_sphere - slack
-            k = int(np.argmin(bounded))
-            if bounded[k] < best:
-                best, best_t, best_sphere = float(bounded[k]), float(t), k
+        times = self.sample_times(v)  # the first sample is t = 0: the distance now
+        tau = np.minimum(times[:, None], ti[None, :])
+        qt = q + v * tau - 0.5 * s * b * tau**2  # (T, n)
+        per_sphere = self.collision.pair_distances_along(qt).min(axis=2)  # (T, m)
+        now = float(per_sphere[0].min())
+        bounded = per_sphere - slack[None, :]
+        sample, best_sphere = np.unravel_index(int(np.argmin(bounded)), bounded.shape)
+        best, best_t = float(bounded[sample, best_sphere]), float(times[sample])
         relaxation, relaxation_grad = self._relaxation(x)
         cyl_value = best + relaxation
         now_active = False
