@@ -46,6 +46,7 @@ class ArmConfig:
     acceleration_lower: tuple[float, ...]
     acceleration_upper: tuple[float, ...]
     tool_offset: tuple[float, float, float]
+    braking_fraction: float = 1.0  # share of the box the braking set brakes with (svmpc.scenarios.arm_scenario)
 
 
 @dataclass(frozen=True)
@@ -108,6 +109,8 @@ class KukaScenario:
         """SHA-256 of the fields a safety value function depends on."""
         data = self.to_dict()
         safety = {key: data[key] for key in ("arm", "cylinder")}
+        if safety["arm"]["braking_fraction"] == 1.0:  # the full box: hashed as before the field existed
+            del safety["arm"]["braking_fraction"]
         return canonical_sha256(safety)
 
 
@@ -136,7 +139,7 @@ def parse_kuka_scenario(data: Mapping[str, Any], source: str = "<memory>") -> Ku
 
 def _parse_arm(table: Mapping[str, Any], where: str) -> ArmConfig:
     reject_unknown_keys(
-        table, {"torque_limits", "acceleration_lower", "acceleration_upper", "tool_offset"}, where
+        table, {"torque_limits", "acceleration_lower", "acceleration_upper", "tool_offset", "braking_fraction"}, where
     )
     torques = read_vector(table, "torque_limits", where, 6)
     for i, (tau, cap) in enumerate(zip(torques, _DATASHEET_TORQUES)):
@@ -148,7 +151,10 @@ def _parse_arm(table: Mapping[str, Any], where: str) -> ArmConfig:
         if not lo < 0.0 < hi:
             raise ConfigError(f"{where}: acceleration bounds of joint {i} must satisfy lower < 0 < upper, got [{lo}, {hi}]")
     offset = read_vector(table, "tool_offset", where, 3) if "tool_offset" in table else (0.0, 0.0, 0.0)
-    return ArmConfig(torques, lower, upper, (offset[0], offset[1], offset[2]))
+    braking = read_float(table, "braking_fraction", where, default=1.0)
+    if not 0.0 < braking <= 1.0:
+        raise ConfigError(f"{where}.braking_fraction: must be in (0, 1], got {braking}")
+    return ArmConfig(torques, lower, upper, (offset[0], offset[1], offset[2]), braking)
 
 
 def _parse_cylinder(table: Mapping[str, Any], where: str) -> CylinderObstacle:

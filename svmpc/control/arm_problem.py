@@ -6,7 +6,9 @@ Costs: r = phi = ||FK(q) - x_g|| (``ActivationModelSmooth2Norm``, i.e.
 sqrt(eps + ||.||^2)) plus small regularisers that keep the QP well posed.
 Constraint rows (CSQP inequality rows, ordered by name as Crocoddyl does):
 
-* ``a_acceleration``: a_lo <= ddq <= a_hi (the coffee), nodes 0..h-1;
+* ``a_acceleration``: a_lo <= ddq <= a_hi (the coffee) at the step's start, nodes 0..h-1;
+* ``a_acceleration_end``: the same box on the acceleration at the step's end under the same
+  held torque (the plant holds u for the whole step while q and v move), nodes 0..h-1;
 * ``b_torque``: |tau| <= tau_max (CSQP ignores u bounds), nodes 0..h-1;
 * ``c_collision``: the K smallest sphere-obstacle signed distances >= 0 (all
   pairs from one vectorised call, then the K closest; K = ``collision_rows``,
@@ -28,6 +30,7 @@ from typing import Any
 
 import crocoddyl
 import numpy as np
+import pinocchio as pin
 
 from svmpc.config.kuka_scenario import KukaScenario
 from svmpc.control.problem_builder import NodeModels, TerminalValueRow
@@ -83,6 +86,7 @@ class ArmMargins:
     speed_fraction: float = 0.98
     acceleration_fraction: float = 0.97
     collision_rows: int = 8
+    step_end_rows: bool = True  # also bound the acceleration at each step's end (the plant holds u)
 
 
 class CollisionResidual(crocoddyl.ResidualModelAbstract):
@@ -121,6 +125,57 @@ class CollisionResidual(crocoddyl.ResidualModelAbstract):
 
     def createData(self, collector: Any) -> Any:
         return crocoddyl.ResidualDataAbstract(self, collector)
+
+
+class StepEndAcceleration(crocoddyl.ResidualModelAbstract):
+    """r(x, u) = ABA(q1, v1, u): the acceleration at the end of the step under the held torque u.
+
+    (q1, v1) is the Euler step of the node (v1 = v + dt a0, q1 = q + dt v1 with a0 = ABA(q, v, u)); its
+    derivatives chain pinocchio's ABA derivatives at both ends.
+    """
+
+    def __init__(self, state: crocoddyl.StateMultibody, nu: int, robot: FixedBaseArm, dt: float, scale: Any = 1.0):
+        n = robot.nq
+        crocoddyl.ResidualModelAbstract.__init__(self, state, n, nu, True, True, True)
+        self.robot = robot.fresh_copy()
+        self.dt = float(dt)
+        self.n = n
+        self.scale = np.broadcast_to(np.asarray(scale, dtype=float), (n,)).copy()
+        self._end = robot.model.createData()
+
+    def calc(self, data: Any, x: np.ndarray, u: np.ndarray | None = None) -> None:
+        model, n, dt = self.robot.model, self.n, self.dt
+        q, v = x[:n], x[n:]
+        a0 = pin.aba(model, self.robot.data, q, v, u)
+        v1 = v + dt * a0
+        data.r[:] = self.scale * pin.aba(model, self._end, q + dt * v1, v1, u)
+
+    def calcDiff(self, data: Any, x: np.ndarray, u: np.ndarray | None = None) -> None:
+        model, n, dt = self.robot.model, self.n, self.dt
+        q, v = x[:n], x[n:]
+        start, end = self.robot.data, self._end
+        pin.computeABADerivatives(model, start, q, v, u)
+        a0 = start.ddq.copy()
+        a0_q, a0_v, m0_inv = start.ddq_dq.copy(), start.ddq_dv.copy(), _symmetric(start.Minv)
+        v1 = v + dt * a0
+        q1 = q + dt * v1
+        pin.computeABADerivatives(model, end, q1, v1, u)
+        a1_q, a1_v, m1_inv = end.ddq_dq, end.ddq_dv, _symmetric(end.Minv)
+        eye = np.eye(n)
+        v1_q, v1_v, v1_u = dt * a0_q, eye + dt * a0_v, dt * m0_inv
+        q1_q, q1_v, q1_u = eye + dt * v1_q, dt * v1_v, dt * v1_u
+        rx = np.hstack([a1_q @ q1_q + a1_v @ v1_q, a1_q @ q1_v + a1_v @ v1_v])
+        ru = a1_q @ q1_u + a1_v @ v1_u + m1_inv
+        data.Rx = self.scale[:, None] * rx
+        data.Ru = self.scale[:, None] * ru
+
+    def createData(self, collector: Any) -> Any:
+        return crocoddyl.ResidualDataAbstract(self, collector)
+
+
+def _symmetric(upper: np.ndarray) -> np.ndarray:
+    """pinocchio fills only the upper triangle of Minv."""
+    return np.triu(upper) + np.triu(upper, 1).T
 
 
 class ValueResidual(crocoddyl.ResidualModelAbstract):
@@ -167,6 +222,7 @@ class ArmProblemBuilder:
         scaling: ArmRowScaling | None = None,
         margins: ArmMargins | None = None,
         plant_substeps: int = 10,
+        braking_fraction: float = 1.0,
     ) -> None:
         self.margins = margins or ArmMargins()
         self.plant_substeps = int(plant_substeps)
@@ -178,6 +234,7 @@ class ArmProblemBuilder:
         self.a_lo = np.asarray(acceleration_lower, dtype=float)
         self.a_hi = np.asarray(acceleration_upper, dtype=float)
         self.tau_max = np.asarray(torque_limits, dtype=float)
+        self.braking_fraction = float(braking_fraction)
         self.scaling = scaling or ArmRowScaling()
         self.state = crocoddyl.StateMultibody(robot.model)
         self.actuation = crocoddyl.ActuationModelFull(self.state)
@@ -196,6 +253,7 @@ class ArmProblemBuilder:
             robot.torque_limits,
             scaling=ArmRowScaling(acceleration=acceleration_row_scale(scenario, robot)),
             plant_substeps=scenario.task.plant_substeps,
+            braking_fraction=scenario.braking_fraction,
         )
 
     def check_state(self, state: Any) -> np.ndarray:
@@ -204,9 +262,12 @@ class ArmProblemBuilder:
     def tail_control(self, state: np.ndarray, planned: np.ndarray, planned_next: np.ndarray,
                      planned_control: np.ndarray, time_step: float) -> np.ndarray:
         """A fallback tail step: the zero-order-hold torque realising the plan's mean acceleration of this step
-        ((v_next - v) / dt on the Euler model) from the actual state, clipped to the torque box."""
+        ((v_next - v) / dt on the Euler model, within the braking share of the box, so that the held torque's
+        drift stays in the box) from the actual state, clipped to the torque box."""
         n = self.n
         a = (planned_next[n:] - planned[n:]) / time_step
+        if self.braking_fraction < 1.0:
+            a = np.clip(a, self.braking_fraction * self.a_lo, self.braking_fraction * self.a_hi)
         q, v = state[:n], state[n:]
         tau = self.robot.zoh_torque(q, v, a, time_step, self.plant_substeps)
         return np.clip(tau, -self.tau_max, self.tau_max)
@@ -267,6 +328,17 @@ class ArmProblemBuilder:
                 ),
             )
             scales.append(np.broadcast_to(np.asarray(s.acceleration, dtype=float), (self.n,)).copy())
+            if self.step_end_rows:
+                end = StepEndAcceleration(self.state, nu, self.robot, self.time_step, s.acceleration)
+                manager.addConstraint(
+                    "a_acceleration_end",
+                    crocoddyl.ConstraintModelResidual(
+                        self.state, end,
+                        np.asarray(s.acceleration) * self.a_lo * self.margins.acceleration_fraction,
+                        np.asarray(s.acceleration) * self.a_hi * self.margins.acceleration_fraction,
+                    ),
+                )
+                scales.append(np.broadcast_to(np.asarray(s.acceleration, dtype=float), (self.n,)).copy())
             tau = crocoddyl.ResidualModelControl(self.state, nu)
             manager.addConstraint(
                 "b_torque",
@@ -337,6 +409,8 @@ class ArmProblemBuilder:
         if value_row is not None and value_row.value_function.state_dim != self.state_dim:
             raise StateError(f"value function has state_dim {value_row.value_function.state_dim}, "
                              f"the arm has {self.state_dim}")
+        self.time_step = float(time_step)
+        self.step_end_rows = bool(self.margins.step_end_rows)
         nodes = [self._node(task, time_step, False, True, False, None)]
         nodes += [self._node(task, time_step, False, True, True, None) for _ in range(horizon - 1)]
         terminal = self._node(task, time_step, True, False, value_row is None, value_row)

@@ -106,11 +106,12 @@ class BrakingValueFunction:
 
         scenario = as_arm_scenario(scenario)
         robot = robot or build_arm(scenario)
+        beta = scenario.braking_fraction  # brake at this share of the box (the plant's ZOH drift needs the rest)
         return cls(
             robot,
             arm_collision(scenario, robot),
-            np.array(scenario.acceleration_lower),
-            np.array(scenario.acceleration_upper),
+            beta * np.array(scenario.acceleration_lower),
+            beta * np.array(scenario.acceleration_upper),
             robot.torque_limits,
             control_dt=scenario.task.time_step,
             plant_substeps=scenario.task.plant_substeps,

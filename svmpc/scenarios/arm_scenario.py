@@ -43,6 +43,10 @@ from svmpc.systems.robot_descriptions import resolve_urdf
 SPHERE_MODES = ("default", "end-effector", "listed")
 MAX_SPHERES = 256
 MAX_OBSTACLES = 64
+# The braking set and the safe policy brake at this share of the acceleration box: the plant holds each
+# torque for a whole control step, and the instantaneous acceleration drifts from the step's mean; the
+# rest of the box absorbs that drift (measured per scenario: ``box margin`` in the study's table).
+DEFAULT_BRAKING_FRACTION = 0.8
 
 
 @dataclass(frozen=True)
@@ -77,6 +81,7 @@ class ArmScenario:
     acceleration_upper: tuple[float, ...]
     task: ArmTaskConfig
     initial_states: ArmInitialStates
+    braking_fraction: float = 1.0
     acceleration_row_scale: tuple[float, ...] | None = None
     paper: KukaScenario | None = field(default=None, compare=False)
     source: str = field(default="<memory>", compare=False)
@@ -106,7 +111,8 @@ class ArmScenario:
                           "spheres": [{"link": s.link, "center": list(s.center), "radius": s.radius}
                                       for s in self.spheres]},
             "obstacles": [shape.describe() for shape in self.obstacles],
-            "acceleration": {"lower": list(self.acceleration_lower), "upper": list(self.acceleration_upper)},
+            "acceleration": {"lower": list(self.acceleration_lower), "upper": list(self.acceleration_upper),
+                             "braking_fraction": self.braking_fraction},
             "task": {"goal": list(self.task.goal), "duration": self.task.duration, "time_step": self.task.time_step,
                      "planning_horizon": self.task.planning_horizon, "plant_substeps": self.task.plant_substeps},
             "initial_states": {k: (list(v) if isinstance(v, tuple) else v)
@@ -147,7 +153,11 @@ def parse_arm_scenario(data: Mapping[str, Any], source: str = "<memory>") -> Arm
     n = len(spec.joints)
     mode, spheres, max_spheres = _parse_collision(data.get("collision", {}), f"{where}.collision")
     obstacles = _parse_obstacles(data.get("obstacles"), f"{where}.obstacles")
-    lower, upper = _parse_box(sub_table(data, "acceleration", where), f"{where}.acceleration", n)
+    box = sub_table(data, "acceleration", where)
+    lower, upper = _parse_box(box, f"{where}.acceleration", n)
+    braking_fraction = read_float(box, "braking_fraction", f"{where}.acceleration", default=DEFAULT_BRAKING_FRACTION)
+    if not 0.0 < braking_fraction <= 1.0:
+        raise ConfigError(f"{where}.acceleration.braking_fraction: must be in (0, 1], got {braking_fraction}")
     task = parse_arm_task(sub_table(data, "task", where), f"{where}.task")
     for i, shape in enumerate(obstacles):
         if float(shape.signed_distance(_row(task.goal))[0]) <= 0.0:
@@ -159,7 +169,7 @@ def parse_arm_scenario(data: Mapping[str, Any], source: str = "<memory>") -> Arm
         reject_unknown_keys(mpc, {"acceleration_row_scale"}, f"{where}.mpc")
         row_scale = _vector(mpc, "acceleration_row_scale", f"{where}.mpc", n, positive=True)
     return ArmScenario(name, robot_name, spec, mode, spheres, max_spheres, obstacles, lower, upper, task, initial,
-                       row_scale, None, source)
+                       braking_fraction, row_scale, None, source)
 
 
 def arm_scenario_from_kuka(kuka: KukaScenario) -> ArmScenario:
@@ -185,6 +195,7 @@ def arm_scenario_from_kuka(kuka: KukaScenario) -> ArmScenario:
         acceleration_upper=tuple(kuka.arm.acceleration_upper),
         task=kuka.task,
         initial_states=ArmInitialStates(init.count, init.seed, posture, posture_jitter, velocity, velocity_jitter),
+        braking_fraction=kuka.arm.braking_fraction,
         paper=kuka,
         source=kuka.source,
     )
@@ -320,7 +331,7 @@ def _parse_obstacles(raw: Any, where: str) -> tuple[SolidShape, ...]:
 
 
 def _parse_box(table: Mapping[str, Any], where: str, n: int) -> tuple[tuple[float, ...], tuple[float, ...]]:
-    reject_unknown_keys(table, {"lower", "upper"}, where)
+    reject_unknown_keys(table, {"lower", "upper", "braking_fraction"}, where)
     lower = _vector(table, "lower", where, n)
     upper = _vector(table, "upper", where, n)
     if lower is None or upper is None:
