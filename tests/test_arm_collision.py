@@ -102,3 +102,11 @@ def test_needs_obstacles(collision):
         ArmCollision(collision.spheres, ())
     with pytest.raises(ConfigError):
         ArmCollision(collision.spheres, ("box",))
+
+
+def test_sphere_figure_is_written(collision, tmp_path):
+    from svmpc.plots.arm_sphere_figures import plot_arm_spheres
+
+    path = tmp_path / "spheres.png"
+    plot_arm_spheres(collision.spheres, np.zeros(7), OBSTACLES, path)
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

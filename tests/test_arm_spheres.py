@@ -147,10 +147,9 @@ def test_default_spheres_cover_every_collision_vertex(arm, request):
 
 def test_max_spheres_caps_the_total(panda):
     model, geometry, spheres = panda
-    capped = default_spheres(model, geometry, max_spheres=25)
+    assert all(s.link != "panda_link0" for s in spheres)
+    capped = default_spheres(model, geometry, max_spheres=25, include_fixed_links=True)
     assert len(capped) <= 25 < len(spheres)
+    assert any(s.link == "panda_link0" for s in capped)
     with pytest.raises(ConfigError, match="below the number of collision objects"):
         default_spheres(model, geometry, max_spheres=3)
-    assert all(s.link != "panda_link0" for s in spheres)
-    with_base = default_spheres(model, geometry, include_fixed_links=True)
-    assert any(s.link == "panda_link0" for s in with_base)
