@@ -214,16 +214,16 @@ def default_spheres(model: pin.Model, geometry_model: pin.GeometryModel, *,
         raise ConfigError(f"max_spheres must be an integer >= 1, got {max_spheres!r}")
     if not (math.isfinite(spheres_per_aspect) and spheres_per_aspect > 0.0):
         raise ConfigError(f"spheres_per_aspect must be > 0, got {spheres_per_aspect}")
-    objects = []
-    for surface, obj in zip(collision_surfaces(model, geometry_model, spacing), geometry_model.geometryObjects):
-        moving = model.frames[obj.parentFrame].parentJoint != 0
-        if moving or include_fixed_links:
-            objects.append(surface)
-    if not objects:
+    keep = [include_fixed_links or (0 <= obj.parentFrame < model.nframes
+                                    and model.frames[obj.parentFrame].parentJoint != 0)
+            for obj in geometry_model.geometryObjects]
+    if not any(keep):
         raise ConfigError("default spheres: the model has no collision geometry on a moving link")
-    if len(objects) > max_spheres:
+    if sum(keep) > max_spheres:
         raise ConfigError(f"default spheres: max_spheres {max_spheres} is below the number of collision "
-                          f"objects ({len(objects)})")
+                          f"objects ({sum(keep)})")
+    surfaces = collision_surfaces(model, geometry_model, spacing)
+    objects = [surface for surface, wanted in zip(surfaces, keep) if wanted]
     counts = [1 if o.shape == "sphere" else slab_count(o.points, spheres_per_aspect, MAX_SPHERES_PER_OBJECT)
               for o in objects]
     while sum(counts) > max_spheres:
