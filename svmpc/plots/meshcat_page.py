@@ -88,7 +88,7 @@ var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
     viewer.handle_command_bytearray(bytes);
   }}
   viewer.gui.open();
-  var start = /[#&]t=([0-9]*\.?[0-9]+)/.exec(window.location.hash);  // page.html#t=0.3: paused at 0.3 s
+  var start = /[#&]t=([0-9]*\\.?[0-9]+)/.exec(window.location.hash);  // page.html#t=0.3: paused at 0.3 s
   if (start && viewer.animator.actions.length) {{
     viewer.animator.pause();
     viewer.animator.seek(parseFloat(start[1]));
