@@ -19,8 +19,8 @@ def arm(
                               "(baseline only), learned (the paper's iiwa scenario only)."),
     out: Optional[Path] = typer.Option(None, "--out", help="Output folder (default: results/arm/<scenario name>)."),
     steps: Optional[int] = typer.Option(None, "--steps", min=1, help="Shorten the task to this many MPC steps."),
-    replay: bool = typer.Option(False, "--replay", help="Also write replay.html: a 3-D replay of the first trial "
-                                "of each method (opens offline in a browser)."),
+    replay: bool = typer.Option(False, "--replay", help="Also write replay_<method>.html: a 3-D replay of the first "
+                                "trial of each method (opens offline in a browser)."),
 ) -> None:
     """Run the arm study: results.json, table.md and ee_trajectories.png (paths and closest distances)."""
     from svmpc.cli.output_paths import check_output_dir
@@ -43,6 +43,6 @@ def arm(
     if replay:
         from svmpc.studies.arm_replay_output import write_study_replay
 
-        paths.append(write_study_replay(result, out / "replay.html"))
+        paths += write_study_replay(result, out)
     typer.echo(format_table(result))
     typer.echo("wrote " + ", ".join(str(p) for p in paths))
