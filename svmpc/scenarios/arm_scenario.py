@@ -38,7 +38,7 @@ from svmpc.geometry.arm_spheres import CollisionSphere
 from svmpc.geometry.solid_shapes import Cylinder, SolidShape, solid_shape_from_table
 from svmpc.systems.fixed_base_arm import ArmSpec
 from svmpc.systems.kuka_iiwa import iiwa_spec
-from svmpc.systems.robot_descriptions import resolve_urdf
+from svmpc.systems.robot_descriptions import load_urdf_model, resolve_urdf
 
 SPHERE_MODES = ("default", "end-effector", "listed")
 MAX_SPHERES = 256
@@ -254,14 +254,16 @@ def _parse_robot(table: Mapping[str, Any], where: str) -> tuple[str, ArmSpec]:
     if key == "urdf":
         check_path_argument(raw, f"{where}.urdf", ConfigError)
     description = resolve_urdf(raw)
+    model = load_urdf_model(description)
+    names = [model.names[j] for j in range(1, model.njoints)]
     joints = table.get("joints", [])
     if not isinstance(joints, list) or not all(isinstance(j, str) and j for j in joints):
         raise ConfigError(f"{where}.joints: expected a list of joint names")
+    for joint in joints + list(table.get("locked", {}) if isinstance(table.get("locked", {}), Mapping) else []):
+        if joint not in names:
+            raise ConfigError(f"{where}: joint '{joint}' is not in the URDF (joints: {', '.join(names)})")
     if not joints:
-        from svmpc.systems.robot_descriptions import load_urdf_model
-
-        model = load_urdf_model(description)
-        tools = set(description.tool_joints)
+        tools = set(description.tool_joints) | set(table.get("locked", {}) or {})
         joints = [model.names[j] for j in range(1, model.njoints)
                   if model.joints[j].nv > 0 and model.names[j] not in tools]
     if len(set(joints)) != len(joints):
@@ -277,6 +279,8 @@ def _parse_robot(table: Mapping[str, Any], where: str) -> tuple[str, ArmSpec]:
     end_effector = table.get("end_effector", "")
     if not isinstance(end_effector, str):
         raise ConfigError(f"{where}.end_effector: expected a link name, got {end_effector!r}")
+    if end_effector and not model.existFrame(end_effector):
+        raise ConfigError(f"{where}.end_effector: '{end_effector}' is not a link of the URDF")
     offset = _vector(table, "tool_offset", where, 3, default=(0.0, 0.0, 0.0))
     limits: dict[str, tuple[float, ...] | None] = {}
     if "limits" in table:

@@ -95,20 +95,26 @@ def initial_states(
     posture, posture_jitter = np.array(cfg.posture), np.array(cfg.posture_jitter)
     velocity, velocity_jitter = np.array(cfg.velocity), np.array(cfg.velocity_jitter)
     states: list[np.ndarray] = []
+    rejected = {"in collision": 0, "straight way to the goal not blocked": 0, "outside the braking set": 0}
     for _ in range(2000 * count):
         q = posture + rng.uniform(-posture_jitter, posture_jitter)
         v = velocity + rng.uniform(-velocity_jitter, velocity_jitter)
         x = np.concatenate([q, v])
         if float(collision.pair_distances(q).min()) < 0.0:
+            rejected["in collision"] += 1
             continue
         if cfg.blocked_path and not segment_hits_obstacle(robot.ee_position(q), goal, collision):
+            rejected["straight way to the goal not blocked"] += 1
             continue
         if braking.value(x) < 0.0:
+            rejected["outside the braking set"] += 1
             continue
         states.append(x)
         if len(states) == count:
             return np.array(states)
-    raise ConfigError(f"could draw only {len(states)} of {count} initial states; widen [initial_states]")
+    reasons = ", ".join(f"{n} {why}" for why, n in rejected.items() if n)
+    raise ConfigError(f"{scenario.name}: could draw only {len(states)} of {count} initial states in "
+                      f"{2000 * count} draws (rejected: {reasons}); widen [initial_states] or check the limits")
 
 
 def run_trial(
