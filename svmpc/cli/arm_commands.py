@@ -19,6 +19,8 @@ def arm(
                               "(baseline only), learned (the paper's iiwa scenario only)."),
     out: Optional[Path] = typer.Option(None, "--out", help="Output folder (default: results/arm/<scenario name>)."),
     steps: Optional[int] = typer.Option(None, "--steps", min=1, help="Shorten the task to this many MPC steps."),
+    damping: float = typer.Option(0.0, "--plant-damping", help="Unmodelled joint damping on the plant (N·m·s/rad)."),
+    friction: float = typer.Option(0.0, "--plant-friction", help="Unmodelled Coulomb friction on the plant (N·m)."),
     replay: bool = typer.Option(False, "--replay", help="Also write replay_<method>.html: a 3-D replay of the first "
                                 "trial of each method (opens offline in a browser)."),
 ) -> None:
@@ -27,18 +29,19 @@ def arm(
     from svmpc.config.limits import check_steps, check_trials
     from svmpc.progress_report import named_progress
     from svmpc.scenarios.arm_scenario import load_any_arm_scenario
-    from svmpc.studies.arm_study import format_table, run_study, write_outputs
+    from svmpc.studies.arm_study import PlantFriction, format_table, run_study, write_outputs
 
     if trials is not None:
         check_trials(trials)
     if steps is not None:
         check_steps(steps, allow_zero=False)
+    plant_friction = PlantFriction(damping, friction)
     loaded = load_any_arm_scenario(scenario)
     out = out or Path("results") / "arm" / loaded.name
     check_output_dir(out)
     with named_progress(log=typer.echo) as report:
         result = run_study(loaded, trials=trials, value=value, steps=steps, progress=report,
-                           record_replay=replay)
+                           record_replay=replay, friction=plant_friction)
     paths = write_outputs(result, out)
     if replay:
         from svmpc.studies.arm_replay_output import write_study_replay

@@ -170,6 +170,31 @@ class BrakingValueFunction:
         return np.clip(tau, -self.tau_max, self.tau_max)
 
     # -- soundness ------------------------------------------------------------
+    def box_margin(self, state: np.ndarray, box_lower: np.ndarray, box_upper: np.ndarray,
+                   max_steps: int = 1000) -> float:
+        """min over the braking policy's rollout on the model (held torques, every plant substep) of the
+        acceleration's distance to the box [box_lower, box_upper] (rad/s^2; < 0: the box is left).
+
+        The braking set brakes at a share of the box; the rest must absorb how the held torque's
+        acceleration drifts within each step.  >= 0 means the coffee stays in the box while braking.
+        """
+        x = self.robot.check_state(state)
+        lo, hi = np.asarray(box_lower, dtype=float), np.asarray(box_upper, dtype=float)
+        robot, n, h = self.robot, self.n, self.control_dt / self.plant_substeps
+        margin = math.inf
+        for _ in range(max_steps):
+            tau = self.safe_control(x)
+            q, v = x[:n].copy(), x[n:].copy()
+            for _ in range(self.plant_substeps):
+                a = robot.forward_dynamics(q, v, tau)
+                margin = min(margin, float(np.min(np.minimum(a - lo, hi - a))))
+                v = v + h * a
+                q = q + h * v
+            x = np.concatenate([q, v])
+            if float(np.max(np.abs(v))) < 1e-6:
+                break
+        return margin
+
     def torque_margin(self, state: np.ndarray) -> float:
         """min over the sampled braking trajectory of min_i (tau_max_i - |tau_i|) (N·m).
 

@@ -127,6 +127,7 @@ def run_trial(
     settings: MpcSettings,
     observe: Callable[[MpcController], None] | None = None,
     record: bool = False,
+    friction: "PlantFriction | None" = None,
 ) -> TrialResult:
     """Roll one controller out on the plant for the task horizon (``observe(controller)`` after every step).
 
@@ -134,7 +135,7 @@ def run_trial(
     controller = make_arm_controller(scenario, value_function, settings, robot)
     task = scenario.task
     goal = np.array(task.goal)
-    plant = ArmPlant(scenario, robot)
+    plant = ArmPlant(scenario, robot, friction)
     n = robot.nq
     q, v = x0[:n].copy(), x0[n:].copy()
     path = [tuple(robot.ee_position(q))]
@@ -163,6 +164,29 @@ def run_trial(
     return result
 
 
+@dataclass(frozen=True)
+class PlantFriction:
+    """Joint friction the MPC's model does not have: tau_f = -damping v - coulomb tanh(v / 0.01) (per joint)."""
+
+    damping: float = 0.0  # N·m·s/rad
+    coulomb: float = 0.0  # N·m
+
+    def __post_init__(self) -> None:
+        for name in ("damping", "coulomb"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ConfigError(f"plant {name} must be finite and >= 0, got {value}")
+
+    @property
+    def is_zero(self) -> bool:
+        """True when the plant has no unmodelled friction."""
+        return self.damping == 0.0 and self.coulomb == 0.0
+
+    def torque(self, v: np.ndarray) -> np.ndarray:
+        """The friction torque at joint speeds v."""
+        return -self.damping * v - self.coulomb * np.tanh(v / 0.01)
+
+
 class ArmPlant:
     """The study's plant: ABA integrated with ``plant_substeps`` semi-implicit Euler substeps per MPC step.
 
@@ -170,9 +194,11 @@ class ArmPlant:
     and speed violations, and the steps whose accelerations leave the box by more than 1 %.
     """
 
-    def __init__(self, scenario: ArmScenario | KukaScenario, robot: FixedBaseArm):
+    def __init__(self, scenario: ArmScenario | KukaScenario, robot: FixedBaseArm,
+                 friction: PlantFriction | None = None):
         scenario = as_arm_scenario(scenario)
         self.robot = robot
+        self.friction = None if friction is None or friction.is_zero else friction
         self.collision = arm_collision(scenario, robot)
         self.a_lo = np.array(scenario.acceleration_lower)
         self.a_hi = np.array(scenario.acceleration_upper)
@@ -190,7 +216,7 @@ class ArmPlant:
         step_bad = False
         step_closest = math.inf
         for _ in range(self.substeps):
-            a = pin.aba(model, data, q, v, u)
+            a = pin.aba(model, data, q, v, u if self.friction is None else u + self.friction.torque(v))
             excess = float(np.max(np.maximum(a_lo - a, a - a_hi)))
             if excess > 1e-2 * float(np.min(a_hi)):
                 step_bad = True
@@ -272,6 +298,7 @@ class StudyResult:
     trials: dict[str, list[TrialResult]]
     summaries: dict[str, MethodSummary]
     braking_torque_margin_min: float
+    braking_box_margin_min: float = math.inf
     value_notes: dict[str, str] = field(default_factory=dict)
 
     def paired_cost(self, method: str, reference: str = "sv-mpc-braking") -> dict[str, float] | None:
@@ -294,6 +321,7 @@ def run_study(
     steps: int | None = None,
     progress: Callable[[str, int, int], None] | None = None,
     record_replay: bool = False,
+    friction: PlantFriction | None = None,
 ) -> StudyResult:
     """Run the baseline and (unless ``value == "none"``) SV-MPC from the same initial states.
 
@@ -310,6 +338,8 @@ def run_study(
     braking = braking_value_function(scenario, robot)
     x0s = initial_states(scenario, robot, braking, trials)
     torque_margin = min(braking.torque_margin(x) for x in x0s)
+    box_margin = min(braking.box_margin(x, np.array(scenario.acceleration_lower), np.array(scenario.acceleration_upper))
+                     for x in x0s)
     methods: dict[str, SafetyValueFunction | None] = {"baseline": None}
     if value != "none":
         if value != "braking":
@@ -320,12 +350,12 @@ def run_study(
         results[method] = []
         for i, x0 in enumerate(x0s):
             results[method].append(run_trial(method, i, x0, scenario, robot, vf, settings,
-                                             record=record_replay and i == 0))
+                                             record=record_replay and i == 0, friction=friction))
             if progress is not None:
                 progress(method, i + 1, len(x0s))
     summaries = {m: summarise(m, r) for m, r in results.items()}
     notes = {m: vf.describe() for m, vf in methods.items() if vf is not None and hasattr(vf, "describe")}
-    return StudyResult(scenario, x0s, results, summaries, torque_margin, notes)
+    return StudyResult(scenario, x0s, results, summaries, torque_margin, box_margin, notes)
 
 
 def write_outputs(result: StudyResult, out: Path) -> list[Path]:
@@ -337,6 +367,7 @@ def write_outputs(result: StudyResult, out: Path) -> list[Path]:
         "scenario": result.scenario.to_dict(),
         "initial_states": result.initial_states.tolist(),
         "braking_torque_margin_min_Nm": result.braking_torque_margin_min,
+        "braking_box_margin_min_rad_s2": result.braking_box_margin_min,
         "summaries": {m: asdict(s) for m, s in result.summaries.items()},
         "value_notes": result.value_notes,
         "paired_cost_vs_braking": {m: p for m in result.summaries if (p := result.paired_cost(m))},
@@ -375,5 +406,7 @@ def format_table(result: StudyResult) -> str:
     for method, note in result.value_notes.items():
         lines.append(f"{method}: {note}")
     lines.append(f"Braking soundness: min torque margin over the initial states' braking trajectories "
-                 f"{result.braking_torque_margin_min:.1f} N·m (>= 0 means the torque limits realise braking).")
+                 f"{result.braking_torque_margin_min:.1f} N·m (>= 0 means the torque limits realise braking); "
+                 f"min acceleration-box margin of the braking rollouts {result.braking_box_margin_min:.2f} rad/s^2 "
+                 f"(braking at {result.scenario.braking_fraction:g} of the box; >= 0 means braking keeps the coffee).")
     return "\n".join(lines) + "\n"
