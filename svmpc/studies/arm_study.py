@@ -72,6 +72,7 @@ class TrialResult:
     solve_times: tuple[float, ...] = field(repr=False)
     ee_path: tuple[tuple[float, float, float], ...] = field(repr=False)
     closest_distances: tuple[float, ...] = field(repr=False, default=())  # per control step, m
+    friction_acceleration_bound: float = 0.0  # rad/s^2: what unmodelled plant friction can add (0 without)
     joint_path: tuple[tuple[float, ...], ...] = field(repr=False, default=())  # q per step (replays only)
     plan_paths: tuple[tuple[tuple[float, float, float], ...], ...] = field(repr=False, default=())  # EE plans
 
@@ -208,6 +209,7 @@ class ArmPlant:
         self.min_distance, self.entered, self.limits_bad = math.inf, False, False
         self.acceleration_steps, self.acceleration_excess = 0, 0.0
         self.closest: list[float] = []
+        self.friction_bound = 0.0  # sup over visited states of max_i sum_j |M^-1(q)_ij| (damping |v_j| + coulomb)
 
     def step(self, q: np.ndarray, v: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """One MPC period under the torques ``u``: the new (q, v)."""
@@ -217,6 +219,11 @@ class ArmPlant:
         step_closest = math.inf
         for _ in range(self.substeps):
             a = pin.aba(model, data, q, v, u if self.friction is None else u + self.friction.torque(v))
+            if self.friction is not None:
+                inverse = pin.computeMinverse(model, data, q)
+                inverse = np.triu(inverse) + np.triu(inverse, 1).T
+                bound = np.abs(inverse) @ (self.friction.damping * np.abs(v) + self.friction.coulomb)
+                self.friction_bound = max(self.friction_bound, float(np.max(bound)))
             excess = float(np.max(np.maximum(a_lo - a, a - a_hi)))
             if excess > 1e-2 * float(np.min(a_hi)):
                 step_bad = True
@@ -246,6 +253,7 @@ class ArmPlant:
             final_distance=final,
             acceleration_violation_steps=self.acceleration_steps,
             max_acceleration_excess=max(self.acceleration_excess, 0.0),
+            friction_acceleration_bound=self.friction_bound,
             fallbacks=controller.fallback_count,
             solve_times=tuple(r.solve_time for r in controller.records),
             ee_path=tuple(path),
@@ -265,6 +273,7 @@ class MethodSummary:
     collisions: int
     joint_limit_violations: int
     acceleration_violation_steps: int
+    max_acceleration_excess: float
     fallbacks: int
     solve_time_median_ms: float
     solve_time_p95_ms: float
@@ -283,6 +292,7 @@ def summarise(method: str, results: list[TrialResult]) -> MethodSummary:
         collisions=sum(r.collided for r in results),
         joint_limit_violations=sum(r.joint_limits_violated for r in results),
         acceleration_violation_steps=sum(r.acceleration_violation_steps for r in results),
+        max_acceleration_excess=max(r.max_acceleration_excess for r in results),
         fallbacks=sum(r.fallbacks for r in results),
         solve_time_median_ms=float(np.median(times)),
         solve_time_p95_ms=float(np.percentile(times, 95)),
@@ -387,16 +397,23 @@ def write_outputs(result: StudyResult, out: Path) -> list[Path]:
 def format_table(result: StudyResult) -> str:
     """The summary table as Markdown."""
     lines = [
-        "| method | success | mean cost | collisions | joint-limit viol. | accel-viol. steps | fallbacks | solve median / p95 (ms) |",
+        "| method | success | mean cost | collisions | joint-limit viol. | accel-viol. steps (max excess, rad/s^2) "
+        "| fallbacks | solve median / p95 (ms) |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for s in result.summaries.values():
         lines.append(
             f"| {s.method} | {s.successes}/{s.trials} ({100 * s.success_rate:.0f}%) | {s.mean_cost:.3f} | "
-            f"{s.collisions} | {s.joint_limit_violations} | {s.acceleration_violation_steps} | "
+            f"{s.collisions} | {s.joint_limit_violations} | {s.acceleration_violation_steps} "
+            f"({s.max_acceleration_excess:.2f}) | "
             f"{s.fallbacks} | {s.solve_time_median_ms:.2f} / {s.solve_time_p95_ms:.2f} |"
         )
     lines.append("")
+    bounds = [r.friction_acceleration_bound for rs in result.trials.values() for r in rs]
+    if max(bounds, default=0.0) > 0.0:
+        lines.append(f"Unmodelled plant friction can change an acceleration by at most {max(bounds):.2f} rad/s^2 "
+                     f"(sup over the visited states of max_i sum_j |M^-1_ij| (damping |v_j| + coulomb)); the MPC's model has "
+                     f"no friction, so the plant's excess over the box is bounded by this less the rows' back-off.")
     for method in result.summaries:
         paired = result.paired_cost(method)
         if paired:
