@@ -19,6 +19,8 @@ def arm(
                               "(baseline only), learned (the paper's iiwa scenario only)."),
     out: Optional[Path] = typer.Option(None, "--out", help="Output folder (default: results/arm/<scenario name>)."),
     steps: Optional[int] = typer.Option(None, "--steps", min=1, help="Shorten the task to this many MPC steps."),
+    workers: int = typer.Option(1, "--workers", min=0, help="Processes for the trials (0: one per core; capped at "
+                                "the cores)."),
     damping: float = typer.Option(0.0, "--plant-damping", help="Unmodelled joint damping on the plant (N·m·s/rad)."),
     friction: float = typer.Option(0.0, "--plant-friction", help="Unmodelled Coulomb friction on the plant (N·m)."),
     replay: bool = typer.Option(False, "--replay", help="Also write replay_<method>.html: a 3-D replay of the first "
@@ -26,7 +28,7 @@ def arm(
 ) -> None:
     """Run the arm study: results.json, table.md and ee_trajectories.png (paths and closest distances)."""
     from svmpc.cli.output_paths import check_output_dir
-    from svmpc.config.limits import check_steps, check_trials
+    from svmpc.config.limits import check_steps, check_trials, resolve_workers
     from svmpc.progress_report import named_progress
     from svmpc.scenarios.arm_scenario import load_any_arm_scenario
     from svmpc.studies.arm_study import PlantFriction, format_table, run_study, write_outputs
@@ -41,7 +43,8 @@ def arm(
     check_output_dir(out)
     with named_progress(log=typer.echo) as report:
         result = run_study(loaded, trials=trials, value=value, steps=steps, progress=report,
-                           record_replay=replay, friction=plant_friction)
+                           record_replay=replay, friction=plant_friction,
+                           workers=resolve_workers(workers, 2 * (trials or loaded.initial_states.count), typer.echo))
     paths = write_outputs(result, out)
     if replay:
         from svmpc.studies.arm_replay_output import write_study_replay

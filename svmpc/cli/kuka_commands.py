@@ -21,6 +21,7 @@ def kuka(
                                "rollout until arrived or --timeout (writes reach.json)."),
     goal: Optional[str] = typer.Option(None, "--goal", help="Goal x,y,z (m) of --reach (default: the scenario's)."),
     timeout: float = typer.Option(10.0, "--timeout", help="Seconds before a --reach rollout gives up."),
+    workers: int = typer.Option(1, "--workers", min=0, help="Processes for the study's trials (0: one per core)."),
 ) -> None:
     """Run the arm study and write results.json, table.md and ee_trajectories.png (or a reach task: --reach)."""
     if reach:
@@ -31,7 +32,7 @@ def kuka(
 
     from svmpc.progress_report import named_progress
     from svmpc.cli.output_paths import check_output_dir
-    from svmpc.config.limits import check_steps, check_trials
+    from svmpc.config.limits import check_steps, check_trials, resolve_workers
 
     if trials is not None:
         check_trials(trials)
@@ -40,7 +41,10 @@ def kuka(
     check_output_dir(out)
 
     with named_progress(log=typer.echo) as report:  # a bar on a terminal, lines in a log
-        result = run_study(load_kuka_scenario(scenario), trials=trials, value=value, steps=steps, progress=report)
+        loaded = load_kuka_scenario(scenario)
+        jobs = 3 * (trials or loaded.initial_states.count)
+        result = run_study(loaded, trials=trials, value=value, steps=steps, progress=report,
+                           workers=resolve_workers(workers, jobs, typer.echo))
     paths = write_outputs(result, out)
     typer.echo(format_table(result))
     typer.echo("wrote " + ", ".join(str(p) for p in paths))

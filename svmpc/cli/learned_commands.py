@@ -15,28 +15,7 @@ import typer
 
 from svmpc.cli.app import value_app, verify_app
 from svmpc.config.limits import MAX_SEED
-from svmpc.safety.learned.braking_extension import braking_extension_factory, learned_extension_factory
-from svmpc.safety.learned.learned_value_function import learned_value_factory
-from svmpc.errors import ConfigError
-from svmpc.studies.arm_study import register_value_factory
-
-
-def _on_paper_scenario(factory):  # type: ignore[no-untyped-def]
-    """The learned values are trained and verified for the paper's iiwa scenario only."""
-
-    def build(scenario, robot):  # type: ignore[no-untyped-def]
-        paper = getattr(scenario, "paper", scenario)
-        if paper is None:
-            raise ConfigError(f"the learned arm values are trained and verified for the paper's iiwa scenario "
-                              f"only, not {scenario.name!r}; use --value braking")
-        return factory(paper, robot)
-
-    return build
-
-
-register_value_factory("learned", _on_paper_scenario(learned_extension_factory))  # the learned relaxation field
-register_value_factory("learned-union", _on_paper_scenario(learned_value_factory))  # the DeepReach value's union
-register_value_factory("braking-extended", _on_paper_scenario(braking_extension_factory))
+import svmpc.studies.learned_arm_values  # noqa: F401  (registers --value learned, learned-union, braking-extended)
 
 
 

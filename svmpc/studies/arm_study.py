@@ -50,6 +50,11 @@ def make_value_function(name: str, scenario: ArmScenario, robot: FixedBaseArm) -
     if name == "none":
         return None
     if name not in VALUE_FACTORIES:
+        try:  # the learned values register themselves (they need jax)
+            import svmpc.studies.learned_arm_values  # noqa: F401
+        except ImportError:
+            pass
+    if name not in VALUE_FACTORIES:
         raise ConfigError(f"unknown value function '{name}'; available: none, {', '.join(sorted(VALUE_FACTORIES))}")
     return VALUE_FACTORIES[name](scenario, robot)
 
@@ -332,11 +337,14 @@ def run_study(
     progress: Callable[[str, int, int], None] | None = None,
     record_replay: bool = False,
     friction: PlantFriction | None = None,
+    workers: int = 1,
 ) -> StudyResult:
     """Run the baseline and (unless ``value == "none"``) SV-MPC from the same initial states.
 
     Any value other than braking runs beside SV-MPC with the braking set, so the
     table compares the two on the same states (``progress(method, done, total)``).
+    ``workers`` > 1 runs the trials in a local process pool (the same results:
+    each trial is a pure function of its initial state).
     """
     scenario = as_arm_scenario(scenario or load_kuka_scenario())
     if steps is not None:
@@ -356,16 +364,50 @@ def run_study(
             methods["sv-mpc-braking"] = braking
         methods[f"sv-mpc-{value}"] = make_value_function(value, scenario, robot)
     results: dict[str, list[TrialResult]] = {}
-    for method, vf in methods.items():
-        results[method] = []
-        for i, x0 in enumerate(x0s):
-            results[method].append(run_trial(method, i, x0, scenario, robot, vf, settings,
-                                             record=record_replay and i == 0, friction=friction))
-            if progress is not None:
-                progress(method, i + 1, len(x0s))
+    if workers > 1 and len(x0s) * len(methods) > 1:
+        from svmpc.studies.job_pool import run_jobs
+
+        jobs = [(method, i, x0) for method in methods for i, x0 in enumerate(x0s)]
+        setup = (scenario, value, settings, friction, record_replay)
+        done = run_jobs(_run_job, jobs, workers, _set_up_worker, setup, lambda: _set_up_worker(*setup),
+                        label="arm trials", progress=progress is not None)
+        for method in methods:
+            results[method] = sorted((r for r in done if r.method == method), key=lambda r: r.trial)
+    else:
+        for method, vf in methods.items():
+            results[method] = []
+            for i, x0 in enumerate(x0s):
+                results[method].append(run_trial(method, i, x0, scenario, robot, vf, settings,
+                                                 record=record_replay and i == 0, friction=friction))
+                if progress is not None:
+                    progress(method, i + 1, len(x0s))
     summaries = {m: summarise(m, r) for m, r in results.items()}
     notes = {m: vf.describe() for m, vf in methods.items() if vf is not None and hasattr(vf, "describe")}
     return StudyResult(scenario, x0s, results, summaries, torque_margin, box_margin, notes)
+
+
+_WORKER: dict[str, object] = {}
+
+
+def _set_up_worker(scenario: ArmScenario, value: str, settings: MpcSettings, friction: PlantFriction | None,
+                   record: bool) -> None:
+    """Build the arm and the methods' value functions once per worker process."""
+    robot = build_arm(scenario)
+    braking = braking_value_function(scenario, robot)
+    methods: dict[str, SafetyValueFunction | None] = {"baseline": None}
+    if value != "none":
+        if value != "braking":
+            methods["sv-mpc-braking"] = braking
+        methods[f"sv-mpc-{value}"] = make_value_function(value, scenario, robot)
+    _WORKER.update(scenario=scenario, robot=robot, methods=methods, settings=settings, friction=friction,
+                   record=record)
+
+
+def _run_job(job: tuple[str, int, np.ndarray]) -> TrialResult:
+    method, i, x0 = job
+    w = _WORKER
+    return run_trial(method, i, x0, w["scenario"], w["robot"], w["methods"][method], w["settings"],  # type: ignore[arg-type,index]
+                     record=bool(w["record"]) and i == 0, friction=w["friction"])  # type: ignore[arg-type]
 
 
 def write_outputs(result: StudyResult, out: Path) -> list[Path]:
