@@ -47,6 +47,9 @@ MAX_OBSTACLES = 64
 # torque for a whole control step, and the instantaneous acceleration drifts from the step's mean; the
 # rest of the box absorbs that drift (measured per scenario: ``box margin`` in the study's table).
 DEFAULT_BRAKING_FRACTION = 0.8
+# Fitted spheres cover every mesh vertex, but points of a face between the fit's 1 cm samples can lie up to
+# ~3 mm outside (docs/arm_geometry.md): their radii grow by this much.
+DEFAULT_PADDING = 0.005
 
 
 @dataclass(frozen=True)
@@ -76,6 +79,7 @@ class ArmScenario:
     sphere_mode: str
     spheres: tuple[CollisionSphere, ...]
     max_spheres: int
+    padding: float
     obstacles: tuple[SolidShape, ...]
     acceleration_lower: tuple[float, ...]
     acceleration_upper: tuple[float, ...]
@@ -107,7 +111,7 @@ class ArmScenario:
                       "end_effector": spec.end_effector, "tool_offset": list(spec.tool_offset),
                       "limits": {k: (list(getattr(spec, k)) if getattr(spec, k) is not None else None)
                                  for k in ("position_lower", "position_upper", "velocity", "torque")}},
-            "collision": {"mode": self.sphere_mode, "max_spheres": self.max_spheres,
+            "collision": {"mode": self.sphere_mode, "max_spheres": self.max_spheres, "padding": self.padding,
                           "spheres": [{"link": s.link, "center": list(s.center), "radius": s.radius}
                                       for s in self.spheres]},
             "obstacles": [shape.describe() for shape in self.obstacles],
@@ -151,7 +155,7 @@ def parse_arm_scenario(data: Mapping[str, Any], source: str = "<memory>") -> Arm
     robot_table = sub_table(data, "robot", where)
     robot_name, spec = _parse_robot(robot_table, f"{where}.robot")
     n = len(spec.joints)
-    mode, spheres, max_spheres = _parse_collision(data.get("collision", {}), f"{where}.collision")
+    mode, spheres, max_spheres, padding = _parse_collision(data.get("collision", {}), f"{where}.collision")
     obstacles = _parse_obstacles(data.get("obstacles"), f"{where}.obstacles")
     box = sub_table(data, "acceleration", where)
     lower, upper = _parse_box(box, f"{where}.acceleration", n)
@@ -168,7 +172,8 @@ def parse_arm_scenario(data: Mapping[str, Any], source: str = "<memory>") -> Arm
         mpc = sub_table(data, "mpc", where)
         reject_unknown_keys(mpc, {"acceleration_row_scale"}, f"{where}.mpc")
         row_scale = _vector(mpc, "acceleration_row_scale", f"{where}.mpc", n, positive=True)
-    return ArmScenario(name, robot_name, spec, mode, spheres, max_spheres, obstacles, lower, upper, task, initial,
+    return ArmScenario(name, robot_name, spec, mode, spheres, max_spheres, padding, obstacles, lower, upper, task,
+                       initial,
                        braking_fraction, row_scale, None, source)
 
 
@@ -190,6 +195,7 @@ def arm_scenario_from_kuka(kuka: KukaScenario) -> ArmScenario:
         sphere_mode="end-effector",
         spheres=(),  # mode "end-effector": the one sphere is the end-effector point
         max_spheres=1,
+        padding=0.0,
         obstacles=(Cylinder.vertical(cyl.center, cyl.radius, cyl.z_min, cyl.z_max),),
         acceleration_lower=tuple(kuka.arm.acceleration_lower),
         acceleration_upper=tuple(kuka.arm.acceleration_upper),
@@ -296,10 +302,10 @@ def _parse_robot(table: Mapping[str, Any], where: str) -> tuple[str, ArmSpec]:
     return (raw if key == "name" else Path(raw).stem), spec
 
 
-def _parse_collision(table: Any, where: str) -> tuple[str, tuple[CollisionSphere, ...], int]:
+def _parse_collision(table: Any, where: str) -> tuple[str, tuple[CollisionSphere, ...], int, float]:
     if not isinstance(table, Mapping):
         raise ConfigError(f"{where}: expected a table")
-    reject_unknown_keys(table, {"mode", "max_spheres", "spheres"}, where)
+    reject_unknown_keys(table, {"mode", "max_spheres", "padding", "spheres"}, where)
     mode = table.get("mode", "default")
     if mode not in SPHERE_MODES:
         raise ConfigError(f"{where}.mode: expected one of {', '.join(SPHERE_MODES)}, got {mode!r}")
@@ -323,7 +329,10 @@ def _parse_collision(table: Any, where: str) -> tuple[str, tuple[CollisionSphere
         spheres.append(CollisionSphere(link, center, radius))  # type: ignore[arg-type]
     if mode == "listed" and not spheres:
         raise ConfigError(f"{where}: mode 'listed' needs at least one [[collision.spheres]] entry")
-    return mode, tuple(spheres), max_spheres
+    padding = read_float(table, "padding", where, minimum=0.0, default=DEFAULT_PADDING)
+    if padding > 0.1:
+        raise ConfigError(f"{where}.padding: at most 0.1 m, got {padding}")
+    return mode, tuple(spheres), max_spheres, padding
 
 
 def _parse_obstacles(raw: Any, where: str) -> tuple[SolidShape, ...]:

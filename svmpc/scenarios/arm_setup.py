@@ -3,8 +3,8 @@
 :func:`build_arm` loads the scenario's URDF (the paper's iiwa keeps its
 :class:`~svmpc.systems.kuka_iiwa.KukaIiwa` type); :func:`arm_collision` gives
 the spheres (the end-effector point, spheres fitted to the URDF's collision
-geometry, or the listed ones; listed spheres replace the fitted ones of their
-link) with the obstacles.  :func:`as_arm_scenario` accepts the paper's file
+geometry and grown by the scenario's padding, or the listed ones; listed
+spheres replace the fitted ones of their link) with the obstacles.  :func:`as_arm_scenario` accepts the paper's file
 format too.
 """
 
@@ -50,7 +50,7 @@ def collision_spheres(scenario: ArmScenario, robot: FixedBaseArm) -> tuple[Colli
     key = (scenario.robot.key(), scenario.max_spheres)
     if key not in _FITTED:
         _FITTED[key] = _fit_spheres(robot, scenario.max_spheres)
-    fitted = _FITTED[key]
+    fitted = tuple(CollisionSphere(s.link, s.center, s.radius + scenario.padding) for s in _FITTED[key])
     replaced = {s.link for s in listed}
     return tuple(s for s in fitted if s.link not in replaced) + listed
 
