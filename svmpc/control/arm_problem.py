@@ -8,7 +8,8 @@ Constraint rows (CSQP inequality rows, ordered by name as Crocoddyl does):
 
 * ``a_acceleration``: a_lo <= ddq <= a_hi (the coffee) at the step's start, nodes 0..h-1;
 * ``a_acceleration_end``: the same box on the acceleration at the step's end under the same
-  held torque (the plant holds u for the whole step while q and v move), nodes 0..h-1;
+  held torque (the plant holds u for the whole step while q and v move), node 0 (the only
+  torque the plant applies; later nodes are replanned);
 * ``b_torque``: |tau| <= tau_max (CSQP ignores u bounds), nodes 0..h-1;
 * ``c_collision``: the K smallest sphere-obstacle signed distances >= 0 (all
   pairs from one vectorised call, then the K closest; K = ``collision_rows``,
@@ -86,7 +87,9 @@ class ArmMargins:
     speed_fraction: float = 0.98
     acceleration_fraction: float = 0.97
     collision_rows: int = 8
-    step_end_rows: bool = True  # also bound the acceleration at each step's end (the plant holds u)
+    step_end_nodes: int = 1  # nodes 0..N-1 also bound the acceleration at the step's end (the plant holds u;
+    # it applies node 0's torque only, the rest is replanned: on the iiwa, 8 trials, 1 node gave a lower
+    # mean cost than all 15, 1.27 against 1.44, both with 0 steps over the box)
 
 
 class CollisionResidual(crocoddyl.ResidualModelAbstract):
@@ -311,7 +314,7 @@ class ArmProblemBuilder:
         return costs
 
     def _constraints(
-        self, control_rows: bool, path_rows: bool, value_row: TerminalValueRow | None
+        self, control_rows: bool, path_rows: bool, value_row: TerminalValueRow | None, step_end: bool = False
     ) -> tuple[crocoddyl.ConstraintModelManager, np.ndarray]:
         nu = self.actuation.nu
         s = self.scaling
@@ -328,7 +331,7 @@ class ArmProblemBuilder:
                 ),
             )
             scales.append(np.broadcast_to(np.asarray(s.acceleration, dtype=float), (self.n,)).copy())
-            if self.step_end_rows:
+            if step_end:
                 end = StepEndAcceleration(self.state, nu, self.robot, self.time_step, s.acceleration)
                 manager.addConstraint(
                     "a_acceleration_end",
@@ -384,9 +387,9 @@ class ArmProblemBuilder:
 
     def _node(
         self, task: ArmGoalTask, dt: float, terminal: bool, control_rows: bool, path_rows: bool,
-        value_row: TerminalValueRow | None,
+        value_row: TerminalValueRow | None, step_end: bool = False,
     ) -> tuple[crocoddyl.IntegratedActionModelEuler, np.ndarray]:
-        constraints, scales = self._constraints(control_rows, path_rows, value_row)
+        constraints, scales = self._constraints(control_rows, path_rows, value_row, step_end)
         dam = crocoddyl.DifferentialActionModelFreeFwdDynamics(
             self.state, self.actuation, self._costs(task, terminal), constraints
         )
@@ -410,9 +413,9 @@ class ArmProblemBuilder:
             raise StateError(f"value function has state_dim {value_row.value_function.state_dim}, "
                              f"the arm has {self.state_dim}")
         self.time_step = float(time_step)
-        self.step_end_rows = bool(self.margins.step_end_rows)
-        nodes = [self._node(task, time_step, False, True, False, None)]
-        nodes += [self._node(task, time_step, False, True, True, None) for _ in range(horizon - 1)]
+        end = self.margins.step_end_nodes
+        nodes = [self._node(task, time_step, False, True, False, None, step_end=end > 0)]
+        nodes += [self._node(task, time_step, False, True, True, None, step_end=k < end) for k in range(1, horizon)]
         terminal = self._node(task, time_step, True, False, value_row is None, value_row)
         return NodeModels(
             running=tuple(m for m, _ in nodes),
