@@ -1,10 +1,11 @@
-"""The Kuka iiwa arm scenario: torque and acceleration bounds, cylinder obstacle, goal, task.
+"""The Kuka iiwa arm scenario: torque and acceleration bounds, cylinder obstacle, goal, task, places.
 
 A scenario is a TOML file (``scenarios/kuka_default.toml`` is the annotated
 default).  :func:`load_kuka_scenario` validates it strictly and returns a frozen
 :class:`KukaScenario`.  :meth:`KukaScenario.safety_hash` covers what a safety
 value function for the arm depends on (robot, acceleration bounds, cylinder),
-not the goal or the task timing.
+not the goal, the task timing or the named places (``[[places]]``: end-effector
+positions a task may name, each outside the cylinder and within the arm's reach).
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from svmpc.config.limits import (
     check_seed,
     check_trials,
 )
+from svmpc.config.scenario_tables import parse_named_points
 from svmpc.config.toml_fields import (
     canonical_sha256,
     shipped_scenario_path,
@@ -36,6 +38,13 @@ from svmpc.errors import ConfigError
 
 # KUKA LBR iiwa 14 R820 data sheet, max. torque A1..A6 (N·m); see svmpc.systems.kuka_iiwa.
 _DATASHEET_TORQUES = (320.0, 320.0, 176.0, 176.0, 110.0, 40.0)
+
+# The reach sphere of the end effector (lbr_iiwa_link_7's origin, A7 locked), in the base frame: centred
+# on the A2 axis, 0.36 m above the base; radius 0.42 + 0.40 + 0.081 m (the URDF's links, arm stretched;
+# tests/test_arm_task_spec.py checks it against sampled configurations).  A tool offset adds its length.
+ARM_SHOULDER = (0.0, 0.0, 0.36)  # m
+ARM_REACH = 0.901  # m
+MAX_PLACES = 32
 
 
 @dataclass(frozen=True)
@@ -88,6 +97,14 @@ class InitialStateConfig:
 
 
 @dataclass(frozen=True)
+class ArmPlace:
+    """A named end-effector position (m) that tasks may refer to ("put it on the shelf")."""
+
+    name: str
+    position: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
 class KukaScenario:
     """A complete, validated arm scenario."""
 
@@ -97,6 +114,21 @@ class KukaScenario:
     task: ArmTaskConfig
     initial_states: InitialStateConfig
     source: str = field(default="<memory>", compare=False)
+    places: tuple[ArmPlace, ...] = ()
+
+    def place_positions(self) -> dict[str, tuple[float, float, float]]:
+        """The named places, name -> (x, y, z) in m."""
+        return {place.name: place.position for place in self.places}
+
+    def reach_radius(self) -> float:
+        """Radius (m) of the sphere about :data:`ARM_SHOULDER` the end effector can reach."""
+        return ARM_REACH + sum(c * c for c in self.arm.tool_offset) ** 0.5
+
+    def inside_cylinder(self, point: tuple[float, ...]) -> bool:
+        """Whether the point (x, y, z) lies in the cylinder (its boundary included)."""
+        c = self.cylinder
+        dx, dy = point[0] - c.center[0], point[1] - c.center[1]
+        return (dx * dx + dy * dy) ** 0.5 <= c.radius and c.z_min <= point[2] <= c.z_max
 
     def to_dict(self) -> dict[str, Any]:
         """All fields as plain JSON-compatible data (without the source path)."""
@@ -125,13 +157,32 @@ def load_kuka_scenario(path: str | Path | None = None) -> KukaScenario:
 def parse_kuka_scenario(data: Mapping[str, Any], source: str = "<memory>") -> KukaScenario:
     """Validate parsed TOML into a :class:`KukaScenario`."""
     where = Path(source).name if source != "<memory>" else "scenario"
-    reject_unknown_keys(data, {"name", "arm", "cylinder", "task", "initial_states"}, where)
+    reject_unknown_keys(data, {"name", "arm", "cylinder", "task", "initial_states", "places"}, where)
     name = read_name(data, where, "kuka")
     arm = _parse_arm(sub_table(data, "arm", where), f"{where}.arm")
     cylinder = _parse_cylinder(sub_table(data, "cylinder", where), f"{where}.cylinder")
     task = _parse_task(sub_table(data, "task", where), cylinder, f"{where}.task")
     initial = _parse_initial(sub_table(data, "initial_states", where), f"{where}.initial_states")
-    return KukaScenario(name, arm, cylinder, task, initial, source)
+    scenario = KukaScenario(name, arm, cylinder, task, initial, source)
+    places = _parse_places(data.get("places", []), scenario, f"{where}.places")
+    return KukaScenario(name, arm, cylinder, task, initial, source, places)
+
+
+def _parse_places(raw: Any, scenario: KukaScenario, where: str) -> tuple[ArmPlace, ...]:
+    reach = scenario.reach_radius()
+
+    def problem(p: tuple[float, ...]) -> str | None:
+        if scenario.inside_cylinder(p):
+            return "lies inside the cylinder"
+        distance = sum((a - b) ** 2 for a, b in zip(p, ARM_SHOULDER)) ** 0.5
+        if distance > reach:
+            return f"is out of reach ({distance:.3f} m from the shoulder {list(ARM_SHOULDER)}, at most {reach:.3f})"
+        return None
+
+    if isinstance(raw, list) and len(raw) > MAX_PLACES:
+        raise ConfigError(f"{where}: at most {MAX_PLACES} places, got {len(raw)}")
+    points = parse_named_points(raw, where, 3, "place", problem)
+    return tuple(ArmPlace(name, (p[0], p[1], p[2])) for name, p in points)
 
 
 def _parse_arm(table: Mapping[str, Any], where: str) -> ArmConfig:

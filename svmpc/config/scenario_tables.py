@@ -86,11 +86,15 @@ class Landmark:
     position: tuple[float, float]
 
 
-def parse_landmarks(raw: Any, where: str, inside: Inside | None = None) -> tuple[Landmark, ...]:
-    """``[[landmarks]]``: unique lower-case names, positions inside the arena."""
+def parse_named_points(raw: Any, where: str, dimension: int, kind: str,
+                       problem: Callable[[tuple[float, ...]], str | None] | None = None
+                       ) -> tuple[tuple[str, tuple[float, ...]], ...]:
+    """``[[<kind>s]]`` of ``name`` + ``position``: unique lower-case names, ``dimension`` finite numbers each.
+
+    ``problem(position)`` returns why a position is refused (one line), or None."""
     if not isinstance(raw, list):
-        raise ConfigError(f"{where}: expected an array of tables [[landmarks]]")
-    landmarks: list[Landmark] = []
+        raise ConfigError(f"{where}: expected an array of tables [[{kind}s]]")
+    points: list[tuple[str, tuple[float, ...]]] = []
     for index, table in enumerate(raw):
         here = f"{where}[{index}]"
         if not isinstance(table, Mapping):
@@ -102,13 +106,23 @@ def parse_landmarks(raw: Any, where: str, inside: Inside | None = None) -> tuple
                 f"{here}.name: expected lower-case letters, digits and '_' (1-32, starting with a letter), "
                 f"got {name!r}"
             )
-        if any(existing.name == name for existing in landmarks):
-            raise ConfigError(f"{here}.name: duplicate landmark '{name}'")
-        position = read_vector(table, "position", here, 2)
-        if inside is not None and not inside(position):
-            raise ConfigError(f"{here}.position: {position} lies outside the arena walls")
-        landmarks.append(Landmark(name=name, position=(position[0], position[1])))
-    return tuple(landmarks)
+        if any(existing == name for existing, _ in points):
+            raise ConfigError(f"{here}.name: duplicate {kind} '{name}'")
+        position = read_vector(table, "position", here, dimension)
+        why = problem(position) if problem is not None else None
+        if why:
+            raise ConfigError(f"{here}.position: {position} {why}")
+        points.append((name, position))
+    return tuple(points)
+
+
+def parse_landmarks(raw: Any, where: str, inside: Inside | None = None) -> tuple[Landmark, ...]:
+    """``[[landmarks]]``: unique lower-case names, positions inside the arena."""
+    def problem(position: tuple[float, ...]) -> str | None:
+        return "lies outside the arena walls" if inside is not None and not inside(position) else None
+
+    points = parse_named_points(raw, where, 2, "landmark", problem)
+    return tuple(Landmark(name=name, position=(position[0], position[1])) for name, position in points)
 
 
 def parse_mpc(table: Any, where: str) -> MpcConfig:
