@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
+from typing import Any, Optional
 
 import typer
 
 from svmpc.cli.app import app, bench_app, value_app
+from svmpc.cli.planner_options import api_key_env_option, model_option, planner_timeout_option, planner_url_option
 
 
 @value_app.command("dubins")
@@ -58,10 +59,10 @@ def _parse_start(text: str) -> tuple[float, ...]:
 
 def _run_task(scenario: Optional[Path], task: Optional[Path], command: Optional[str], start: Optional[str],
               horizon: int, steps: int, seed: int, out: Path, cache: Path, value_file: Optional[Path],
-              timeout: Optional[float], route: bool, clearance: float, planner: Optional[dict] = None) -> None:
+              timeout: Optional[float], route: bool, clearance: float, planner: Any = None) -> None:
     """SV-MPC and the baseline on a task file or a command, each until done or timed out.
 
-    ``planner`` (the --planner-url options) sends the command to a language model instead of the
+    ``planner`` (checked --planner-url options, :class:`~svmpc.cli.planner_options.PlannerOptions`) sends the command to a language model instead of the
     landmark rules."""
     import numpy as np
 
@@ -86,12 +87,9 @@ def _run_task(scenario: Optional[Path], task: Optional[Path], command: Optional[
         raise ConfigError("give either --task-steps or --timeout, not both")
     client = None
     if planner is not None:
-        from svmpc.cli.planner_run_output import build_planner_client
+        from svmpc.tasks import task_spec_schema
 
-        if command is None:
-            raise ConfigError("--planner-url needs --command TEXT (a task file needs no planner)")
-        client = build_planner_client(planner["url"], planner["model"], planner["api_key_env"],
-                                      planner["timeout"])
+        client = planner.client(task_spec_schema())
     loaded = load_dubins_scenario(scenario)
     spec = read_task(task, command, loaded.landmark_positions()) if client is None else None
     given_start = np.array(_parse_start(start)) if start else None
@@ -103,11 +101,8 @@ def _run_task(scenario: Optional[Path], task: Optional[Path], command: Optional[
     if client is not None:
         from svmpc.cli.planner_run_output import run_planner_task_and_report
 
-        info = {"url": client.url, "model": client.model, "timeout_s": client.timeout,
-                "api_key_env": planner["api_key_env"] or "OPENAI_API_KEY (optional)",
-                "api_key_set": client.has_api_key}
         run_planner_task_and_report(loaded, generic_scenario(loaded), vf, client, command, x0, horizon, limit,
-                                    planner["timeout"], route, clearance, out, record, info)
+                                    planner.timeout, route, clearance, out, record, planner.record(client))
         return
     run_task_and_report(generic_scenario(loaded), vf, spec, x0, horizon, limit, route, clearance, out, record)
 
@@ -139,24 +134,15 @@ def dubins(
                                help="Plan a route around the obstacles for --task/--command (the MPC stays safe "
                                     "either way)."),
     clearance: float = typer.Option(0.5, "--clearance", help="Clearance (m) of the planned route from obstacles."),
-    planner_url: Optional[str] = typer.Option(
-        None, "--planner-url",
-        help="OpenAI-compatible server (e.g. http://127.0.0.1:8080/v1): a language model turns --command into the "
-             "task, in the background while the robot runs."),
-    model: Optional[str] = typer.Option(None, "--model", help="Model name for --planner-url."),
-    api_key_env: Optional[str] = typer.Option(
-        None, "--api-key-env", help="Environment variable holding the API key (default: OPENAI_API_KEY, optional)."),
-    planner_timeout: float = typer.Option(
-        30.0, "--planner-timeout", help="Seconds a --planner-url request may take before it is rejected."),
+    planner_url: Optional[str] = planner_url_option(),
+    model: Optional[str] = model_option(),
+    api_key_env: Optional[str] = api_key_env_option(),
+    planner_timeout: float = planner_timeout_option(),
 ) -> None:
     """Reproduce the Dubins-car study (the paper's Table I and Figure 1), or run one task (--task/--command)."""
-    planner = None
-    if planner_url is not None:
-        planner = {"url": planner_url, "model": model, "api_key_env": api_key_env, "timeout": planner_timeout}
-    elif model is not None or api_key_env is not None:
-        from svmpc.errors import ConfigError
+    from svmpc.cli.planner_options import planner_options
 
-        raise ConfigError("--model and --api-key-env need --planner-url URL")
+    planner = planner_options(planner_url, model, api_key_env, planner_timeout, command)
     if task is not None or command is not None or planner is not None:
         _run_task(scenario, task, command, start, task_horizon, task_steps, seed, out, cache, value, timeout, route,
                   clearance, planner)

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Optional
 
 import typer
 
 from svmpc.cli.app import app
+from svmpc.cli.planner_options import api_key_env_option, model_option, planner_timeout_option, planner_url_option
 
 
 @app.command("kuka")
@@ -20,12 +22,30 @@ def kuka(
     reach: bool = typer.Option(False, "--reach", help="Instead of the study: reach the goal and stop there, each "
                                "rollout until arrived or --timeout (writes reach.json)."),
     goal: Optional[str] = typer.Option(None, "--goal", help="Goal x,y,z (m) of --reach (default: the scenario's)."),
-    timeout: float = typer.Option(10.0, "--timeout", help="Seconds before a --reach rollout gives up."),
+    timeout: Optional[float] = typer.Option(
+        None, "--timeout", help="Seconds before a --reach rollout gives up (default 10), or a --command rollout "
+                                "after its task is applied (default: the task's, 10 s)."),
+    command: Optional[str] = typer.Option(
+        None, "--command", help='A command naming the scenario\'s places ("go to the tray, then the shelf"), '
+                                'turned into the arm\'s task by the --planner-url model.'),
+    planner_url: Optional[str] = planner_url_option(),
+    model: Optional[str] = model_option(),
+    api_key_env: Optional[str] = api_key_env_option(),
+    planner_timeout: float = planner_timeout_option(),
 ) -> None:
-    """Run the arm study and write results.json, table.md and ee_trajectories.png (or a reach task: --reach)."""
-    if reach:
-        _reach(trials, value, out, scenario, goal, timeout)
+    """Run the arm study and write results.json, table.md and ee_trajectories.png (or a reach task: --reach;
+    or a command through a language model: --command TEXT --planner-url URL --model NAME)."""
+    if command is not None or planner_url is not None or model is not None or api_key_env is not None:
+        _command(command, reach, goal, trials, steps, value, out, scenario, timeout, planner_url, model,
+                 api_key_env, planner_timeout)
         return
+    if reach:
+        _reach(trials, value, out, scenario, goal, 10.0 if timeout is None else timeout)
+        return
+    if timeout is not None:
+        from svmpc.errors import ConfigError
+
+        raise ConfigError("--timeout needs --reach or --command")
     from svmpc.config.kuka_scenario import load_kuka_scenario
     from svmpc.studies.kuka_study import run_study, write_outputs, format_table
 
@@ -44,6 +64,29 @@ def kuka(
     paths = write_outputs(result, out)
     typer.echo(format_table(result))
     typer.echo("wrote " + ", ".join(str(p) for p in paths))
+
+
+def _command(command: Optional[str], reach: bool, goal: Optional[str], trials: Optional[int],
+             steps: Optional[int], value: str, out: Path, scenario: Optional[Path], timeout: Optional[float],
+             planner_url: Optional[str], model: Optional[str], api_key_env: Optional[str],
+             planner_timeout: float) -> None:
+    from svmpc.cli.arm_planner_output import run_arm_planner_and_report
+    from svmpc.cli.output_paths import check_output_dir
+    from svmpc.cli.planner_options import planner_options
+    from svmpc.config.kuka_scenario import load_kuka_scenario
+    from svmpc.errors import ConfigError
+    from svmpc.tasks.arm_task_spec import MAX_ARM_TIMEOUT
+
+    if command is not None and planner_url is None:
+        raise ConfigError("svmpc kuka --command needs --planner-url URL --model NAME (or use --reach --goal x,y,z)")
+    if reach or goal is not None or trials is not None or steps is not None:
+        raise ConfigError("--command runs one rollout per method: drop --reach, --goal, --trials and --steps")
+    planner = planner_options(planner_url, model, api_key_env, planner_timeout, command)
+    if timeout is not None and not (math.isfinite(timeout) and 0.0 < timeout <= MAX_ARM_TIMEOUT):
+        raise ConfigError(f"--timeout must be in (0, {MAX_ARM_TIMEOUT:g}] s, got {timeout:g}")
+    check_output_dir(out)
+    loaded = load_kuka_scenario(scenario)
+    run_arm_planner_and_report(loaded, planner, command, value, timeout, out)
 
 
 def _reach(trials: Optional[int], value: str, out: Path, scenario: Optional[Path], goal: Optional[str],

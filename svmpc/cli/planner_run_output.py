@@ -1,4 +1,4 @@
-"""``svmpc dubins --command TEXT --planner-url URL --model NAME``: the task from a language model.
+"""``svmpc dubins|run --command TEXT --planner-url URL --model NAME``: the planar task from a language model.
 
 The command goes to an OpenAI-compatible chat-completions server
 (:mod:`svmpc.tasks.chat_completions_client`) from a background thread while
@@ -23,22 +23,6 @@ import typer
 from svmpc.errors import ConfigError
 
 
-def build_planner_client(planner_url: str, model: Optional[str], api_key_env: Optional[str],
-                         planner_timeout: float) -> Any:
-    """The chat-completions client of the options (every option checked first: one ConfigError line)."""
-    from svmpc.tasks import task_spec_schema
-    from svmpc.tasks.chat_completions_client import (ChatCompletionsClient, check_model_name, check_planner_timeout,
-                                                     check_planner_url, read_api_key)
-
-    check_planner_url(planner_url)
-    if model is None:
-        raise ConfigError("--planner-url needs --model NAME (the model the server serves)")
-    check_model_name(model)
-    check_planner_timeout(planner_timeout)
-    key = read_api_key(api_key_env)
-    return ChatCompletionsClient(planner_url, model, key, timeout=planner_timeout, schema=task_spec_schema())
-
-
 def request_line(request: Mapping[str, Any]) -> str:
     """``planner: request 0 accepted after 1.23 s (step 123): goal ...`` (or rejected, and why)."""
     latency = request["latency_s"]
@@ -56,7 +40,7 @@ def run_planner_task_and_report(loaded: Any, scenario: Any, value_function: Any,
     """Run both methods with the model's task, print the requests and outcomes, write the figure and JSON."""
     from svmpc.atomic_files import write_text_atomic
     from svmpc.plots.stress_figures import task_rollout_figure
-    from svmpc.studies.planner_rollouts import run_planner_rollouts
+    from svmpc.studies.planner_rollouts import landmarks_in_failure, run_planner_rollouts
     from svmpc.tasks import TaskError
     from svmpc.tasks.planner_prompts import scenario_prompt_section
 
@@ -64,14 +48,15 @@ def run_planner_task_and_report(loaded: Any, scenario: Any, value_function: Any,
         raise ConfigError(f"--clearance must be in [0, 5] m, got {clearance:g}")
     landmarks = loaded.landmark_positions()
     arena = loaded.arena
-    bounds = (arena.x_min, arena.x_max, arena.y_min, arena.y_max)
+    bounds = None if arena is None else (arena.x_min, arena.x_max, arena.y_min, arena.y_max)
     value = float(value_function.values_at(np.asarray(initial_state)[None, :], extrapolate=True)[0])
     typer.echo(f"planner: {planner_info['model']} at {planner_info['url']}; command {command!r}")
     typer.echo(f"start {np.round(initial_state, 3).tolist()}, V_s = {value:.3f}"
                + ("" if value >= 0.0 else " (outside the safe set: no safety guarantee)"))
+    section = scenario_prompt_section(loaded.name, landmarks, landmarks_in_failure(scenario, landmarks),
+                                      f"The robot (a {scenario.system.name})")
     runs = run_planner_rollouts(scenario, value_function, client, landmarks, command, initial_state, horizon,
-                                planner_timeout, timeout, use_route, clearance,
-                                scenario_prompt_section(loaded.name, landmarks), bounds)
+                                planner_timeout, timeout, use_route, clearance, section, bounds)
     methods: dict[str, Any] = {}
     for name, run in runs.items():
         requests = list(run.requests)

@@ -8,6 +8,7 @@ from typing import Optional
 import typer
 
 from svmpc.cli.app import app, bench_app, value_app
+from svmpc.cli.planner_options import api_key_env_option, model_option, planner_timeout_option, planner_url_option
 
 SCENARIO_HELP = "Scenario TOML naming a built-in system (examples/*.toml; docs/custom_systems.md)."
 
@@ -82,8 +83,13 @@ def run(
     route: bool = typer.Option(True, "--route/--no-route", help="Plan a route around the obstacles for "
                                "--task/--command (the MPC stays safe either way)."),
     clearance: float = typer.Option(0.5, "--clearance", help="Clearance (m) of the planned route from obstacles."),
+    planner_url: Optional[str] = planner_url_option(),
+    model: Optional[str] = model_option(),
+    api_key_env: Optional[str] = api_key_env_option(),
+    planner_timeout: float = planner_timeout_option(),
 ) -> None:
-    """One rollout of SV-MPC and of the baseline from the same state, with a figure (or a task: --task/--command)."""
+    """One rollout of SV-MPC and of the baseline from the same state, with a figure (or a task: --task/--command,
+    the command through a language model with --planner-url)."""
     import json
 
     import numpy as np
@@ -98,31 +104,46 @@ def run(
     from svmpc.studies.scenario_study import Method, build_controller, draw_initial_states, goal_distance_cost
 
     from svmpc.cli.output_paths import check_output_dir
+    from svmpc.cli.planner_options import planner_options
     from svmpc.config.limits import check_horizon, check_seed, check_steps
 
     check_horizon(horizon)
     check_steps(steps)
     check_seed(seed)
     check_output_dir(out)
+    if task is not None and command is not None:
+        raise ConfigError("give either --task or --command, not both")
+    planner = planner_options(planner_url, model, api_key_env, planner_timeout, command)
     loaded = load_scenario(scenario)
-    spec = None
+    spec = client = None
     if task is not None or command is not None:
         from svmpc.cli.task_run_output import check_timeout, read_task
 
         check_timeout(timeout)
         if steps and timeout is not None:
             raise ConfigError("give either --steps or --timeout, not both")
-        spec = read_task(task, command, loaded.landmark_positions())
+        if planner is None:
+            spec = read_task(task, command, loaded.landmark_positions())
+        else:
+            from svmpc.tasks import task_spec_schema
+
+            client = planner.client(task_spec_schema())
     vf, _ = resolve_value(loaded, value, cache, log=typer.echo)
     x0 = (loaded.check_state(_parse_state(start, loaded.system.state_dim)) if start
           else draw_initial_states(loaded, vf, 1, seed)[0])
-    if spec is not None:
+    if spec is not None or client is not None:
+        limit = steps * loaded.task.time_step if steps else timeout
+        record = {"scenario": loaded.to_dict(), "command": command, "task_file": str(task) if task else None,
+                  "seed": seed, "steps": steps or None}
+        if client is not None:
+            from svmpc.cli.planner_run_output import run_planner_task_and_report
+
+            run_planner_task_and_report(loaded, loaded, vf, client, command, x0, horizon, limit, planner.timeout,
+                                        route, clearance, out, record, planner.record(client))
+            return
         from svmpc.cli.task_run_output import run_task_and_report
 
-        limit = steps * loaded.task.time_step if steps else timeout
-        run_task_and_report(loaded, vf, spec, x0, horizon, limit, route, clearance, out,
-                            {"scenario": loaded.to_dict(), "command": command,
-                             "task_file": str(task) if task else None, "seed": seed, "steps": steps or None})
+        run_task_and_report(loaded, vf, spec, x0, horizon, limit, route, clearance, out, record)
         return
     level = float(vf.values_at(x0[None, :], extrapolate=True)[0])
     typer.echo(f"start {np.round(x0, 3).tolist()}, V_s = {level:.3f}"

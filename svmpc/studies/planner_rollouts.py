@@ -100,3 +100,18 @@ def run_planner_rollouts(scenario: Scenario, value_function: SafetyValueFunction
     runs[baseline.name] = run_planner_method(scenario, None, baseline, replay, command, initial_state, deadline,
                                              timeout, use_route, clearance, realtime)
     return runs
+
+
+def landmarks_in_failure(scenario: Scenario, landmarks: dict) -> tuple[str, ...]:
+    """The landmarks inside the scenario's planar failure set (none without a planar geometry)."""
+    geometry = scenario.planar_geometry
+    if geometry is None:
+        return ()
+    a0, a1 = scenario.system.position_axes
+    state = np.zeros(scenario.system.state_dim)
+    inside = []
+    for name, (x, y) in landmarks.items():
+        state[a0], state[a1] = x, y
+        if geometry.contains(state):
+            inside.append(name)
+    return tuple(sorted(inside))

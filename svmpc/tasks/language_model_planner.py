@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import json
 import re
-from typing import Mapping, Protocol
+from typing import Callable, Mapping, Protocol
 
 from svmpc.tasks.schema import task_spec_schema
 from svmpc.tasks.task_spec import MAX_TEXT_CHARS, TaskError, TaskSpec, parse_task_json
@@ -45,6 +45,20 @@ def extract_json_reply(reply: object) -> str:
         raise TaskError("planner reply: expected exactly one JSON object (no prose around it), "
                         f"got {' '.join(reply.split())[:60]!r}")
     return text
+
+
+def ask_client(client: LanguageModelClient, command: str, prompt: Callable[[str], str]) -> str:
+    """The JSON text of ``client``'s reply to ``prompt(command)``; any failure is a TaskError."""
+    if not isinstance(command, str) or not command.strip():
+        raise TaskError("command: expected a non-empty text")
+    try:
+        reply = client(prompt(command))
+    except TaskError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - a failing client is one more bad reply
+        raise TaskError(f"planner client failed: {type(exc).__name__}: {' '.join(str(exc).split())[:120]}") \
+            from None
+    return extract_json_reply(reply)
 
 
 class LanguageModelPlanner:
@@ -83,13 +97,4 @@ class LanguageModelPlanner:
 
     def plan(self, command: str) -> TaskSpec:
         """Ask the client and parse its reply (TaskError on any problem)."""
-        if not isinstance(command, str) or not command.strip():
-            raise TaskError("command: expected a non-empty text")
-        try:
-            reply = self.client(self.prompt(command))
-        except TaskError:
-            raise
-        except Exception as exc:  # noqa: BLE001 - a failing client is one more bad reply
-            raise TaskError(f"planner client failed: {type(exc).__name__}: {' '.join(str(exc).split())[:120]}") \
-                from None
-        return parse_task_json(extract_json_reply(reply), self.landmarks, where="planner reply")
+        return parse_task_json(ask_client(self.client, command, self.prompt), self.landmarks, where="planner reply")

@@ -15,7 +15,6 @@ simulated robot what it would cost a real one.
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
 
@@ -24,6 +23,7 @@ import numpy as np
 from svmpc.config.limits import MAX_SIMULATION_STEPS
 from svmpc.simulation.closed_loop import Plant, RolloutResult, run_closed_loop
 from svmpc.tasks.background_planner import BackgroundPlanner
+from svmpc.tasks.loop_clock import LoopClock
 from svmpc.tasks.task_holder import TaskHolder
 from svmpc.tasks.task_run import (ARRIVED, FAILED, NO_TASK, STALL_PROGRESS, STALL_WINDOW, TIMED_OUT, TaskOutcome,
                                   timeout_steps)
@@ -67,8 +67,7 @@ def run_live_task(controller: Any, plant: Plant, background: BackgroundPlanner, 
     state = {"x": x0, "applied": None, "limit": None, "reroute": None, "since": 0, "target": None,
              "distance": math.inf, "reroutes": 0}
     notes: list[str] = []
-    walls: list[float] = []
-    clock = {"last": None, "start": None}
+    clock = LoopClock(time_step, realtime)
     window = max(1, int(round(stall_window / time_step)))
 
     def prepare(spec: TaskSpec) -> TaskSpec:
@@ -84,17 +83,7 @@ def run_live_task(controller: Any, plant: Plant, background: BackgroundPlanner, 
         return math.hypot(float(x[a0]) - point[0], float(x[a1]) - point[1])
 
     def before_step(k: int, x: np.ndarray, _controller: Any) -> None:
-        now = time.perf_counter()
-        if clock["start"] is None:
-            clock["start"] = now
-        elif realtime:
-            wait = clock["start"] + k * time_step - now
-            if wait > 0.0:
-                time.sleep(wait)
-                now = time.perf_counter()
-        if clock["last"] is not None:
-            walls.append(now - clock["last"])
-        clock["last"] = now
+        clock.tick(k)
         state["x"] = x
         if k == 0:
             background.submit(command, 0)
@@ -151,7 +140,7 @@ def run_live_task(controller: Any, plant: Plant, background: BackgroundPlanner, 
                           remaining_distance=distance(final, goal),
                           final_speed=None if speed is None else float(speed(final)), notes=tuple(notes),
                           failure_step=result.failure_step)
-    return LiveTaskRollout(result, outcome, tuple(r.to_dict() for r in background.requests), tuple(walls),
+    return LiveTaskRollout(result, outcome, tuple(r.to_dict() for r in background.requests), tuple(clock.walls),
                            tuple(notes), {"accepted": background.accepted_count, "rejected": background.rejected_count,
                                           "reroutes": state["reroutes"],
                                           "task_applied_step": state["applied"],
