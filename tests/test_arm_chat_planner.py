@@ -1,0 +1,121 @@
+"""The arm's language-model planner against a stub model server on loopback (no outside network).
+
+SV-MPC (the braking value) runs with the planner in the background from the study's first
+initial state (the arm moving fast towards the cylinder): whatever the server does, no
+exception escapes, every bad reply is one counted rejection, the arm never enters the
+cylinder nor leaves a joint limit, the loop keeps stepping while the server is slow, and the
+API key is in no result.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from svmpc.config.kuka_scenario import load_kuka_scenario
+from svmpc.control.arm_controllers import arm_settings, braking_value_function
+from svmpc.studies.arm_planner_run import arm_workspace, run_arm_live_task, run_arm_planner_rollouts
+from svmpc.studies.kuka_study import initial_states
+from svmpc.systems.kuka_iiwa import KukaIiwa
+from svmpc.tasks.arm_language_model_planner import ArmLanguageModelPlanner
+from svmpc.tasks.arm_task_spec import arm_task_schema
+from svmpc.tasks.background_planner import BackgroundPlanner
+from svmpc.tasks.chat_completions_client import ChatCompletionsClient
+from svmpc.tasks.stub_chat_server import DROP, OVERSIZE, STATUS, Behaviour, StubChatServer, closed_port_url
+
+KEY = "sk-arm-test-77a1e"
+
+
+@pytest.fixture(scope="module")
+def arm():
+    scenario = load_kuka_scenario()
+    robot = KukaIiwa(scenario.arm.tool_offset)
+    braking = braking_value_function(scenario, robot)
+    return scenario, robot, braking, initial_states(scenario, robot, braking, 1)[0]
+
+
+def _client(url: str, scenario, timeout: float = 0.25) -> ChatCompletionsClient:
+    return ChatCompletionsClient(url, "stub-model", api_key=KEY, timeout=timeout, backoff=0.01,
+                                 schema=arm_task_schema(tuple(scenario.place_positions())))
+
+
+def _live(arm, script, deadline=0.3, client_timeout=0.25, timeout=0.3):
+    scenario, robot, braking, x0 = arm
+
+    def run(url):
+        planner = ArmLanguageModelPlanner(_client(url, scenario, client_timeout), scenario.place_positions(),
+                                          arm_workspace(scenario))
+        return run_arm_live_task("sv-mpc-braking", scenario, robot, braking, arm_settings(scenario),
+                                 BackgroundPlanner(planner, deadline), "go to the shelf", x0, timeout,
+                                 realtime=False)
+
+    if script is None:
+        return run(closed_port_url()), None
+    with StubChatServer(script) as server:
+        return run(server.base_url), server
+
+
+GOOD = '{"goal": "shelf"}'
+CASES = {
+    "correct": ([Behaviour(content=GOOD)], 1, {}),
+    "code_fence": ([Behaviour(content=f"```json\n{GOOD}\n```")], 1, {}),
+    "coordinates_and_waypoint": ([Behaviour(content='{"goal": [0.42, 0.5, 0.6], "waypoints": ["tray"]}')], 1, {}),
+    "prose": ([Behaviour(content=f"Here you go: {GOOD}")], 0, {}),
+    "goal_in_the_cylinder": ([Behaviour(content='{"goal": [0.52, 0.0, 0.5]}')], 0, {}),
+    "goal_out_of_reach": ([Behaviour(content='{"goal": [2.0, 0.0, 0.5]}')], 0, {}),
+    "extreme_weights": ([Behaviour(content='{"goal": "shelf", "weights": {"terminal": 100000, "stop": 0}}')], 0, {}),
+    "nan": ([Behaviour(content='{"goal": [NaN, 0.5, 0.5]}')], 0, {}),
+    "oversize": ([Behaviour(OVERSIZE)], 0, {}),
+    "429_then_success": ([Behaviour(STATUS, status=429, retry_after="0.05"), Behaviour(content=GOOD)], 1, {}),
+    "500": ([Behaviour(STATUS, status=500)], 0, {}),
+    "reply_after_the_timeout": ([Behaviour(content=GOOD, delay=0.6)], 0, {"client_timeout": 5.0}),
+    "dropped_connection": ([Behaviour(DROP)], 0, {}),
+    "server_down": (None, 0, {}),
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_svmpc_arm_stays_safe_and_counts_every_bad_reply(case, arm):
+    script, accepted, options = CASES[case]
+    run, _ = _live(arm, script, **options)
+    assert run.result.success and not run.result.entered_cylinder and run.result.min_distance >= 0.0
+    assert len(run.requests) == 1
+    request = run.requests[0]
+    assert run.extras["accepted"] == accepted and run.extras["rejected"] == 1 - accepted
+    assert request["status"] == ("accepted" if accepted else "rejected")
+    assert (request["reason"] is None) == bool(accepted) and request["latency_s"] is not None
+    if accepted:
+        assert run.outcome.status in ("arrived", "timed out")
+        assert run.extras["task_applied_step"] == request["settled_step"] >= 1
+        assert run.extras["task"] == request["task"]
+    else:
+        assert run.outcome.status == "no task" and run.extras["task"]["label"].startswith("hold")
+    assert KEY not in json.dumps({"requests": run.requests, "outcome": run.outcome.to_dict(),
+                                  "extras": run.extras}, default=str)
+
+
+def test_a_slow_server_does_not_slow_the_arm_loop(arm):
+    delay = 1.0
+    run, server = _live(arm, [Behaviour(content=GOOD, delay=delay)], deadline=3.0, client_timeout=5.0, timeout=0.1)
+    assert run.requests[0]["status"] == "accepted" and run.requests[0]["latency_s"] >= delay
+    waiting = np.array(run.step_wall_s)[1: run.extras["task_applied_step"] - 1]  # the first holds the cold start
+    assert len(waiting) > 20  # the arm kept being controlled while the server thought
+    assert waiting.max() < 0.5 * delay and float(np.median(waiting)) < 0.05
+    assert run.result.success
+    assert server.received[0]["headers"]["Authorization"] == f"Bearer {KEY}"
+    assert server.received[0]["body"]["response_format"]["json_schema"]["schema"]["properties"]["goal"]
+
+
+def test_the_baseline_gets_the_same_replies_replayed(arm):
+    scenario, robot, braking, x0 = arm
+    script = [Behaviour(content="prose, no task"), Behaviour(content=GOOD)]
+    with StubChatServer(script) as server:
+        runs = run_arm_planner_rollouts(scenario, robot, {"sv-mpc-braking": braking, "baseline": None},
+                                        arm_settings(scenario), _client(server.base_url, scenario), "go to the shelf",
+                                        x0, 0.3, 0.2, realtime=False)
+    assert len(server.received) == 1  # asked once: the baseline's reply is the recorded one
+    assert [run.requests[0]["status"] for run in runs.values()] == ["rejected", "rejected"]
+    assert all(run.outcome.status == "no task" for run in runs.values())
+    assert runs["sv-mpc-braking"].result.success
