@@ -125,3 +125,20 @@ def test_generic_scenario_command_through_a_stub_model_server(tmp_path, tiny):
     assert method["planner_requests"][0]["status"] == "accepted" and not method["failed"]
     prompt = server.received[0]["body"]["messages"][1]["content"]
     assert "- dock: [4, 0]" in prompt and "- west_gate: [-4, 0]" in prompt and "How to answer" in prompt
+
+
+def test_generic_prompt_section_names_the_landmarks_inside_an_obstacle(tiny):
+    from svmpc.scenarios import load_scenario
+    from svmpc.studies.planner_rollouts import landmarks_in_failure
+    from svmpc.tasks.planner_prompts import MAX_SECTION_CHARS, scenario_prompt_section
+
+    dead_end = load_scenario(REPO / "svmpc" / "config" / "scenarios" / "dubins_dead_end.toml")
+    assert landmarks_in_failure(dead_end, dead_end.landmark_positions()) == ("east_wall",)
+    mixed = load_scenario(tiny)
+    landmarks = {**mixed.landmark_positions(), "in_disc": (-2.5, -1.5), "outside": (9.0, 0.0)}
+    blocked = landmarks_in_failure(mixed, landmarks)
+    assert blocked == ("in_disc", "outside")  # the arena's walls are part of the failure set
+    section = scenario_prompt_section("not-shipped", landmarks, blocked, "The robot (a dubins4d)")
+    assert "- in_disc: blocked (inside an obstacle" in section and "- dock\n" in section
+    assert len(section) < MAX_SECTION_CHARS
+    assert section.startswith("The robot (a dubins4d) drives") and '"go to the dock" -> {"goal": "dock"}' in section

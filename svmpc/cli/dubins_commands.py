@@ -62,8 +62,8 @@ def _run_task(scenario: Optional[Path], task: Optional[Path], command: Optional[
               timeout: Optional[float], route: bool, clearance: float, planner: Any = None) -> None:
     """SV-MPC and the baseline on a task file or a command, each until done or timed out.
 
-    ``planner`` (checked --planner-url options, :class:`~svmpc.cli.planner_options.PlannerOptions`) sends the command to a language model instead of the
-    landmark rules."""
+    ``planner`` (the checked --planner-url options, a :class:`~svmpc.cli.planner_options.PlannerOptions`)
+    sends the command to a language model instead of the landmark rules."""
     import numpy as np
 
     from svmpc.cli.task_run_output import check_timeout, read_task, run_task_and_report

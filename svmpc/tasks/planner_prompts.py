@@ -58,6 +58,7 @@ def _words(name: str) -> str:
     return name.replace("_", " ")
 
 
+_BLOCKED = ": blocked (inside an obstacle or outside the walls): the robot can only get near it"
 MAX_LISTED_PLACES = 8  # a generated section lists at most this many (the prompt lists all with coordinates)
 
 
@@ -76,8 +77,7 @@ def scenario_prompt_section(name: str, landmarks: Mapping[str, tuple[float, floa
 
 def _listed(places: Mapping[str, object], blocked: Collection[str] = ()) -> str:
     names = sorted(places)
-    lines = [f"- {place}" + (": inside an obstacle (the robot can only get near it)" if place in blocked else "")
-             for place in names[:MAX_LISTED_PLACES]]
+    lines = [f"- {place}" + (_BLOCKED if place in blocked else "") for place in names[:MAX_LISTED_PLACES]]
     if len(names) > MAX_LISTED_PLACES:
         lines.append(f"- ... and {len(names) - MAX_LISTED_PLACES} more (listed above)")
     return "\n".join(lines or ["- none"]) + "\n"
