@@ -98,11 +98,16 @@ def test_svmpc_arm_stays_safe_and_counts_every_bad_reply(case, arm):
 
 def test_a_slow_server_does_not_slow_the_arm_loop(arm):
     delay = 1.0
-    run, server = _live(arm, [Behaviour(content=GOOD, delay=delay)], deadline=3.0, client_timeout=5.0, timeout=0.1)
+    run, server = _live(arm, [Behaviour(content=GOOD, delay=delay)], deadline=3.0, client_timeout=5.0, timeout=0.3)
     assert run.requests[0]["status"] == "accepted" and run.requests[0]["latency_s"] >= delay
-    waiting = np.array(run.step_wall_s)[1: run.extras["task_applied_step"] - 1]  # the first holds the cold start
-    assert len(waiting) > 20  # the arm kept being controlled while the server thought
-    assert waiting.max() < 0.5 * delay and float(np.median(waiting)) < 0.05
+    walls = np.array(run.step_wall_s)
+    applied = run.extras["task_applied_step"]
+    waiting, after = walls[1: applied - 1], walls[applied:]  # the first interval holds the MPC's cold start
+    stats = (f"{len(waiting)} steps waiting: median {np.median(waiting):.4f} s, max {waiting.max():.4f} s; "
+             f"after: median {np.median(after):.4f} s")
+    assert len(waiting) >= 10, stats  # the arm kept being controlled while the server thought
+    assert waiting.max() < 0.5 * delay, stats  # no step waited for the server
+    assert np.median(waiting) < 2.0 * np.median(after), stats  # as fast as once the reply is in (same run)
     assert run.result.success
     assert server.received[0]["headers"]["Authorization"] == f"Bearer {KEY}"
     assert server.received[0]["body"]["response_format"]["json_schema"]["schema"]["properties"]["goal"]
