@@ -7,6 +7,8 @@ a reply (any text as the message content), a delay before it, an HTTP error
 status (with ``Retry-After``), a dropped connection, an oversize body, or a
 refusal of ``response_format``.  It plays a model server that is slow,
 failing, rate-limited or returning prose; it never leaves this machine.
+``python -m svmpc.tasks.stub_chat_server --reply TEXT`` serves one fixed
+reply, for a dry run of a ``--planner-url`` command without a model.
 """
 
 from __future__ import annotations
@@ -46,7 +48,9 @@ def completion_body(content: str, model: str = "stub") -> bytes:
 class StubChatServer:
     """A loopback chat-completions server playing ``script``; use as a context manager."""
 
-    def __init__(self, script: Sequence[Behaviour] = (Behaviour(),), oversize_bytes: int = 2 * 2**20):
+    def __init__(self, script: Sequence[Behaviour] = (Behaviour(),), oversize_bytes: int = 2 * 2**20,
+                 port: int = 0):
+        """``port`` 0: a free one (see :attr:`base_url`)."""
         self.script = list(script) or [Behaviour()]
         self.oversize_bytes = oversize_bytes
         self.received: list[dict[str, Any]] = []  # each request's headers and JSON body (tests read them)
@@ -63,7 +67,7 @@ class StubChatServer:
             def do_POST(self) -> None:  # noqa: N802 - http.server's name
                 stub._handle(self)
 
-        self._server = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+        self._server = ThreadingHTTPServer(("127.0.0.1", int(port)), Handler)
         self._server.daemon_threads = True
         self._thread = threading.Thread(target=self._server.serve_forever, name="stub-chat-server", daemon=True)
 
@@ -141,3 +145,29 @@ def closed_port_url() -> str:
         probe.bind(("127.0.0.1", 0))
         port = probe.getsockname()[1]
     return f"http://127.0.0.1:{port}/v1"
+
+
+def serve(argv: Sequence[str] | None = None) -> None:
+    """``python -m svmpc.tasks.stub_chat_server --reply TEXT [--port 8089] [--delay S]``: a dry run's server.
+
+    Answers every request with ``--reply`` until interrupted, so a ``--planner-url`` command can be
+    tried end to end without a model (the URL to give is printed)."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m svmpc.tasks.stub_chat_server", description=serve.__doc__)
+    parser.add_argument("--reply", required=True, help="the message content of every answer (e.g. a task JSON)")
+    parser.add_argument("--port", type=int, default=8089, help="loopback port (0: any free one)")
+    parser.add_argument("--delay", type=float, default=0.0, help="seconds before each answer")
+    args = parser.parse_args(argv)
+    stub = StubChatServer([Behaviour(content=args.reply, delay=max(0.0, args.delay))], port=args.port)
+    print(f"stub model server at {stub.base_url} (Ctrl-C stops it)", flush=True)
+    try:
+        stub._server.serve_forever()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        stub._server.server_close()
+
+
+if __name__ == "__main__":
+    serve()
