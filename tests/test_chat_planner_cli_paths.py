@@ -142,3 +142,18 @@ def test_generic_prompt_section_names_the_landmarks_inside_an_obstacle(tiny):
     assert "- in_disc: blocked (inside an obstacle" in section and "- dock\n" in section
     assert len(section) < MAX_SECTION_CHARS
     assert section.startswith("The robot (a dubins4d) drives") and '"go to the dock" -> {"goal": "dock"}' in section
+
+
+def test_the_dry_run_server_answers_every_request_with_its_reply():
+    from svmpc.tasks.chat_completions_client import ChatCompletionsClient
+
+    server = subprocess.Popen([sys.executable, "-m", "svmpc.tasks.stub_chat_server", "--reply", '{"goal": "shelf"}',
+                               "--port", "0"], stdout=subprocess.PIPE, text=True, cwd=REPO)
+    try:
+        line = server.stdout.readline()
+        url = line.split(" at ")[1].split()[0]
+        client = ChatCompletionsClient(url, "stub", timeout=5.0)
+        assert client("a") == client("b") == '{"goal": "shelf"}'
+    finally:
+        server.terminate()
+        server.wait(timeout=10)
