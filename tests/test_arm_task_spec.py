@@ -8,13 +8,21 @@ from __future__ import annotations
 
 import json
 import math
+import tempfile
+from pathlib import Path
 
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from svmpc.config.kuka_scenario import ARM_REACH, ARM_SHOULDER, load_kuka_scenario, parse_kuka_scenario
+from svmpc.config.kuka_scenario import (
+    ARM_REACH,
+    ARM_SHOULDER,
+    default_kuka_scenario_path,
+    load_kuka_scenario,
+    parse_kuka_scenario,
+)
 from svmpc.config.toml_fields import read_toml
 from svmpc.errors import ConfigError
 from svmpc.tasks import TaskError
@@ -46,8 +54,6 @@ def _parse(task):
 
 # ---------------------------------------------------------------- the scenario's places
 def _scenario_with(places):
-    from svmpc.config.kuka_scenario import default_kuka_scenario_path
-
     data = read_toml(default_kuka_scenario_path())
     data["places"] = places
     return parse_kuka_scenario(data)
@@ -221,3 +227,21 @@ def test_holder_keeps_the_last_task_when_the_cost_refuses_one():
     assert not holder.offer(_parse({"goal": "tray"})) and holder.spec.goal.place == "shelf"
     assert "no trays" in holder.events[-1].detail
     assert isinstance(holder.spec, ArmTaskSpec)
+
+
+# ---------------------------------------------------------------- fuzzed texts (only svmpc's one-line errors)
+@settings(max_examples=150, deadline=None, database=None, suppress_health_check=list(HealthCheck))
+@given(st.data())
+def test_fuzzed_arm_task_texts_and_places_tables(data):
+    from test_fuzz_inputs import _only_our_errors, mutated_text
+
+    task = '{"goal": "shelf", "waypoints": ["tray", [0.3, 0.3, 0.8]], "weights": {"terminal": 1, "stop": 2}}'
+    text = data.draw(mutated_text(task)).decode("utf-8", "replace")
+    _only_our_errors(lambda: parse_arm_task_json(text, PLACES, WORKSPACE))
+    toml = default_kuka_scenario_path().read_text()
+    places = toml[toml.index("[[places]]"):]
+    mutated = toml[:toml.index("[[places]]")].encode() + data.draw(mutated_text(places))
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "arm.toml"
+        path.write_bytes(mutated)
+        _only_our_errors(lambda: load_kuka_scenario(path))
