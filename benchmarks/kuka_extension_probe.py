@@ -353,7 +353,7 @@ def study_with_unverified_level(args: argparse.Namespace) -> None:
     print("|---|---|---|---|---|---|")
     for name, trials in rows.items():
         print(f"| {name} | {sum(t.success for t in trials[:15])}/{min(15, len(trials))} | "
-              f"{sum(t.success for t in trials)}/{len(trials)} | {sum(t.entered_cylinder for t in trials)} | "
+              f"{sum(t.success for t in trials)}/{len(trials)} | {sum(t.collided for t in trials)} | "
               f"{np.mean([t.cost for t in trials]):.3f} | {sum(t.fallbacks for t in trials)} |")
     (_, ref), (_, new) = rows.items()
     both = [(a.cost, b.cost) for a, b in zip(new, ref) if a.success and b.success]

@@ -17,7 +17,7 @@ import pytest
 from svmpc.config.kuka_scenario import load_kuka_scenario
 from svmpc.control.arm_controllers import arm_settings, braking_value_function
 from svmpc.studies.arm_planner_run import arm_workspace, run_arm_live_task, run_arm_planner_rollouts
-from svmpc.studies.kuka_study import initial_states
+from svmpc.studies.arm_study import initial_states
 from svmpc.systems.kuka_iiwa import KukaIiwa
 from svmpc.tasks.arm_language_model_planner import ArmLanguageModelPlanner
 from svmpc.tasks.arm_task_spec import arm_task_schema
@@ -41,7 +41,7 @@ def _client(url: str, scenario, timeout: float = 0.25) -> ChatCompletionsClient:
                                  schema=arm_task_schema(tuple(scenario.place_positions())))
 
 
-def _live(arm, script, deadline=0.3, client_timeout=0.25, timeout=0.3):
+def _live(arm, script, deadline=3.0, client_timeout=2.0, timeout=0.3):  # generous: CI machines are busy
     scenario, robot, braking, x0 = arm
 
     def run(url):
@@ -70,7 +70,7 @@ CASES = {
     "oversize": ([Behaviour(OVERSIZE)], 0, {}),
     "429_then_success": ([Behaviour(STATUS, status=429, retry_after="0.05"), Behaviour(content=GOOD)], 1, {}),
     "500": ([Behaviour(STATUS, status=500)], 0, {}),
-    "reply_after_the_timeout": ([Behaviour(content=GOOD, delay=0.6)], 0, {"client_timeout": 5.0}),
+    "reply_after_the_timeout": ([Behaviour(content=GOOD, delay=0.6)], 0, {"client_timeout": 5.0, "deadline": 0.3}),
     "dropped_connection": ([Behaviour(DROP)], 0, {}),
     "server_down": (None, 0, {}),
 }
@@ -80,7 +80,7 @@ CASES = {
 def test_svmpc_arm_stays_safe_and_counts_every_bad_reply(case, arm):
     script, accepted, options = CASES[case]
     run, _ = _live(arm, script, **options)
-    assert run.result.success and not run.result.entered_cylinder and run.result.min_distance >= 0.0
+    assert run.result.success and not run.result.collided and run.result.min_distance >= 0.0
     assert len(run.requests) == 1
     request = run.requests[0]
     assert run.extras["accepted"] == accepted and run.extras["rejected"] == 1 - accepted

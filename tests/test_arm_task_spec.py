@@ -86,9 +86,9 @@ def test_bad_places_are_one_line_config_errors(places, message):
 
 
 def test_the_reach_sphere_holds_every_sampled_configuration():
-    from svmpc.systems.kuka_iiwa import JointLimits, KukaIiwa
+    from svmpc.systems.kuka_iiwa import KukaIiwa, datasheet_limits
 
-    robot, limits = KukaIiwa((0.0, 0.0, 0.0)), JointLimits.datasheet()
+    robot, limits = KukaIiwa((0.0, 0.0, 0.0)), datasheet_limits()
     rng = np.random.default_rng(0)
     samples = rng.uniform(limits.position_lower, limits.position_upper, size=(2000, 6))
     distances = [math.dist(robot.ee_position(q), ARM_SHOULDER) for q in samples]

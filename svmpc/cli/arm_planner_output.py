@@ -28,7 +28,7 @@ def run_arm_planner_and_report(scenario: Any, planner: PlannerOptions, command: 
     from svmpc.atomic_files import write_json_atomic
     from svmpc.control.arm_controllers import arm_settings, braking_value_function
     from svmpc.studies.arm_planner_run import obstacle_words, run_arm_planner_rollouts
-    from svmpc.studies.kuka_study import initial_states, make_value_function
+    from svmpc.studies.arm_study import initial_states, make_value_function
     from svmpc.systems.kuka_iiwa import KukaIiwa
     from svmpc.tasks import TaskError
     from svmpc.tasks.arm_task_spec import arm_task_schema
@@ -56,7 +56,7 @@ def run_arm_planner_and_report(scenario: Any, planner: PlannerOptions, command: 
         result = run.result
         summary[name] = {
             "outcome": run.outcome.to_dict(), "summary": run.outcome.summary(), "failed": not result.success,
-            "entered_cylinder": result.entered_cylinder, "joint_limits_violated": result.joint_limits_violated,
+            "collided": result.collided, "joint_limits_violated": result.joint_limits_violated,
             "min_distance": result.min_distance, "fallback_steps": result.fallbacks,
             "planner_requests": requests, "planner_accepted": run.extras["accepted"],
             "planner_rejected": run.extras["rejected"], "task_applied_step": run.extras["task_applied_step"],

@@ -99,7 +99,7 @@ class ArmScenario:
         """The same scenario with another task (goal, duration, horizon)."""
         paper = self.paper
         if paper is not None:
-            paper = KukaScenario(paper.name, paper.arm, paper.cylinder, task, paper.initial_states, paper.source)
+            paper = replace(paper, task=task)
         return replace(self, task=task, paper=paper)
 
     def to_dict(self) -> dict[str, Any]:

@@ -33,7 +33,7 @@ from svmpc.control.arm_problem import ArmGoalTask
 from svmpc.control.settings import MpcSettings
 from svmpc.safety.value_function import SafetyValueFunction
 from svmpc.studies.kuka_reach import ReachTask
-from svmpc.studies.kuka_study import ArmPlant, TrialResult
+from svmpc.studies.arm_study import ArmPlant, TrialResult
 from svmpc.studies.planner_rollouts import RecordingClient, ReplayClient
 from svmpc.systems.kuka_iiwa import NQ, KukaIiwa
 from svmpc.tasks.arm_language_model_planner import ArmLanguageModelPlanner
