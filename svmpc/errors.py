@@ -25,3 +25,7 @@ class StateError(SvmpcError):
 
 class ConvergenceError(SvmpcError):
     """An iterative computation did not converge within its budget."""
+
+
+class ExecutionError(SvmpcError):
+    """A batch cannot run: the cluster engine is not installed or not reachable, or its workers kept dying."""

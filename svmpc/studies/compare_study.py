@@ -27,12 +27,12 @@ from svmpc.control.filter_models import system_filter_model
 from svmpc.control.safety_filters import CbfQpFilter, FilterModel, LeastRestrictiveFilter
 from svmpc.control.system_problem import SystemProblemBuilder
 from svmpc.errors import ConfigError
+from svmpc.execution import Executor, JobBatch, LocalExecutor, StagedFile
 from svmpc.simulation.closed_loop import Controller, Plant, RolloutResult, run_closed_loop
 from svmpc.simulation.disturbance_models import DISTURBANCE_MODES, DisturbanceDraw, check_disturbance_levels
 from svmpc.simulation.metrics import higher_cost_share, percentiles_ms, success_rate
 from svmpc.simulation.model_mismatch import check_mismatch, weakened_actuators
 from svmpc.simulation.system_plant import scenario_plant
-from svmpc.studies.job_pool import run_jobs
 from svmpc.studies.scenario_study import (
     Method,
     ScenarioSource,
@@ -227,28 +227,21 @@ class GridBench:
 
 @dataclass(frozen=True)
 class GridCompareSpec:
-    """Rebuilds a :class:`GridBench` in a worker: the scenario source, the value's file, the config."""
+    """Rebuilds a :class:`GridBench` in a worker: the scenario source, the value artifact's bytes, the config."""
 
     source: ScenarioSource
-    value_path: str
+    value: StagedFile
     config: CompareConfig
 
     def build(self) -> GridBench:
-        return GridBench(self.source, self.source.load_value(self.value_path), self.config)
+        with self.value.local_copy() as path:
+            return GridBench(self.source, self.source.load_value(path), self.config)
 
 
 # ---------------------------------------------------------------- worker side
-_WORKER: dict[str, Any] = {}
-
-
-def _init_worker(spec: Any) -> None:
-    _WORKER.clear()
-    _WORKER["bench"] = spec.build()
-
-
-def _run_one(job: tuple[int, str, int, np.ndarray]) -> CompareOutcome:
+def run_compare_job(bench: Bench, job: tuple[int, str, int, np.ndarray]) -> CompareOutcome:
+    """One rollout of controller ``key`` at disturbance level ``level_index`` (a pure function of the job)."""
     trial, key, level_index, initial_state = job
-    bench = _WORKER["bench"]
     result = run_closed_loop(bench.controller(key), bench.plant(level_index, trial), initial_state, bench.steps,
                              running_cost=bench.running_cost, stop_on_failure=True)
     return outcome_of(result, trial, key, bench.config.levels[level_index], bench)
@@ -256,33 +249,37 @@ def _run_one(job: tuple[int, str, int, np.ndarray]) -> CompareOutcome:
 
 def run_comparison(spec: Any, bench: Bench, initial_states: np.ndarray, config: CompareConfig,
                    rebuildable: bool = True, progress: bool = True,
-                   log: Callable[[str], None] = print) -> tuple[list[CompareOutcome], float]:
-    """Every controller at every bound from the same states; the outcomes (sorted) and the wall time."""
+                   log: Callable[[str], None] = print, executor: Executor | None = None
+                   ) -> tuple[list[CompareOutcome], float]:
+    """Every controller at every bound from the same states; the outcomes (sorted) and the wall time.
+
+    ``spec.build()`` makes the bench in a worker; ``executor`` runs the rollouts (default: a local
+    pool of ``config.workers``; this process when the bench cannot be rebuilt).
+    """
     jobs = [(trial, key, i, initial_states[trial]) for i in range(len(config.levels))
             for key in config.controllers for trial in range(len(initial_states))]
-    workers = config.workers if rebuildable else 1
-
-    def setup_here() -> None:
-        _WORKER.clear()
-        _WORKER["bench"] = bench
-
+    if not rebuildable:
+        executor = LocalExecutor(1)
+    runner = executor if executor is not None else LocalExecutor(min(config.workers, len(jobs)))
     start = time.perf_counter()
-    outcomes = run_jobs(_run_one, jobs, workers, _init_worker, (spec,), setup_here, "rollouts", progress, log)
+    outcomes = runner.run(JobBatch(run_compare_job, spec, "rollouts", local_context=bench), jobs,
+                          progress=progress, log=log)
     wall = time.perf_counter() - start
     order = {key: i for i, key in enumerate(config.controllers)}
     outcomes.sort(key=lambda o: (o.level, order[o.controller], o.trial))
-    log(f"{len(jobs)} rollouts of {bench.steps} steps in {wall:.1f} s")
+    log(f"{len(jobs)} rollouts of {bench.steps} steps in {wall:.1f} s on {runner.description}")
     return outcomes, wall
 
 
 def run_grid_comparison(source: ScenarioSource, value_path: str, config: CompareConfig, progress: bool = True,
-                        log: Callable[[str], None] = print) -> dict[str, Any]:
+                        log: Callable[[str], None] = print, executor: Executor | None = None) -> dict[str, Any]:
     """The comparison on a grid scenario; the results as JSON-compatible data."""
     scenario = source.scenario
     bench = GridBench(source, source.load_value(value_path), config)
     initial_states = draw_initial_states(scenario, bench.value_function, config.trials, config.seed)
-    outcomes, wall = run_comparison(GridCompareSpec(source, value_path, config), bench, initial_states, config,
-                                    source.rebuildable, progress, log)
+    spec = GridCompareSpec(source, StagedFile.read(value_path), config)
+    outcomes, wall = run_comparison(spec, bench, initial_states, config, source.rebuildable, progress, log,
+                                    executor)
     unit = scenario.disturbance_description() if scenario.robust else None
     return comparison_results(
         scenario.to_dict(), config, outcomes, wall, initial_states,

@@ -25,13 +25,13 @@ from typing import Any, Callable
 import numpy as np
 
 from svmpc.errors import ConfigError
+from svmpc.execution import Executor, JobBatch, StagedFile
 from svmpc.safety.grid_value_function import GridValueFunction
 from svmpc.scenarios.scenario import Scenario
 from svmpc.simulation.closed_loop import run_closed_loop
 from svmpc.simulation.disturbance_models import DISTURBANCE_MODES, DisturbanceDraw, check_disturbance_levels
 from svmpc.simulation.metrics import percentiles_ms, success_rate
 from svmpc.simulation.system_plant import scenario_plant
-from svmpc.studies.job_pool import run_jobs
 from svmpc.studies.scenario_study import (
     MAX_TRIALS,
     Method,
@@ -40,6 +40,7 @@ from svmpc.studies.scenario_study import (
     draw_initial_states,
     goal_distance_cost,
     initial_set_description,
+    study_executor,
 )
 
 # (key, table name, uses the value, which value)
@@ -93,35 +94,44 @@ class RobustnessOutcome:
 
 
 # ---------------------------------------------------------------- worker side
-_WORKER: dict[str, Any] = {}
+@dataclass(frozen=True)
+class RobustnessWorkload:
+    """What every rollout shares: the scenario's source, both value artifacts' bytes, the config."""
+
+    source: ScenarioSource
+    robust: StagedFile
+    nominal: StagedFile
+    config: RobustnessConfig
+
+    def build(self) -> "RobustnessContext":
+        from svmpc.safety.scenario_value import load_value
+
+        scenario = self.source.scenario
+        with self.robust.local_copy() as robust, self.nominal.local_copy() as nominal:
+            values = {"robust": load_value(robust, scenario), "nominal": load_value(nominal, scenario.nominal())}
+        return RobustnessContext(scenario, values, self.config)
 
 
-def _setup(source: ScenarioSource, values: dict[str, GridValueFunction], config: RobustnessConfig) -> None:
-    _WORKER.clear()
-    _WORKER.update(source=source, values=values, config=config, controllers={})
+class RobustnessContext:
+    """A worker's scenario, both values, the config, and one controller per key (reset before each rollout)."""
+
+    def __init__(self, scenario: Scenario, values: dict[str, GridValueFunction], config: RobustnessConfig):
+        self.scenario, self.values, self.config = scenario, values, config
+        self.controllers: dict[str, Any] = {}
 
 
-def _init_worker(source: ScenarioSource, robust_path: str, nominal_path: str, config: RobustnessConfig) -> None:
-    from svmpc.safety.scenario_value import load_value
-
-    scenario = source.scenario
-    _setup(source, {"robust": load_value(robust_path, scenario),
-                    "nominal": load_value(nominal_path, scenario.nominal())}, config)
-
-
-def _run_one(job: tuple[int, str, int, np.ndarray]) -> RobustnessOutcome:
+def run_robustness_job(context: RobustnessContext, job: tuple[int, str, int, np.ndarray]) -> RobustnessOutcome:
+    """One rollout of controller ``key`` at scale ``scale_index`` (a pure function of the job)."""
     trial, key, scale_index, initial_state = job
-    scenario: Scenario = _WORKER["source"].scenario
-    config: RobustnessConfig = _WORKER["config"]
-    values = _WORKER["values"]
+    scenario, config, values = context.scenario, context.config, context.values
     _, _, uses_value, which = next(c for c in CONTROLLERS if c[0] == key)
-    if key not in _WORKER["controllers"]:
+    if key not in context.controllers:
         value = values[which] if uses_value else values["robust"]
-        _WORKER["controllers"][key] = build_controller(scenario, Method(uses_value, config.horizon), value)
+        context.controllers[key] = build_controller(scenario, Method(uses_value, config.horizon), value)
     scale = config.scales[scale_index]
     draw = DisturbanceDraw(scenario.disturbance.scaled(scale), config.mode, (config.seed, trial, scale_index))
     plant = scenario_plant(scenario, draw=draw, adversary=values["robust"])
-    result = run_closed_loop(_WORKER["controllers"][key], plant, initial_state, scenario.task.steps,
+    result = run_closed_loop(context.controllers[key], plant, initial_state, scenario.task.steps,
                              running_cost=goal_distance_cost(scenario), stop_on_failure=True)
     return RobustnessOutcome(trial, key, scale, result.failed, result.min_margin, result.cost,
                              result.fallback_count, np.array([r.solve_time for r in result.records]))
@@ -135,8 +145,12 @@ def run_robustness_study(
     config: RobustnessConfig,
     progress: bool = True,
     log: Callable[[str], None] = print,
+    executor: Executor | None = None,
 ) -> dict[str, Any]:
-    """Every controller at every scale from the same seeded states; the results as JSON-compatible data."""
+    """Every controller at every scale from the same seeded states; the results as JSON-compatible data.
+
+    ``executor`` runs the rollouts (default: a local pool of ``config.workers``).
+    """
     from svmpc.safety.scenario_value import load_value
 
     scenario = source.scenario
@@ -147,14 +161,15 @@ def run_robustness_study(
     initial_states = draw_initial_states(scenario, robust, config.trials, config.seed)
     jobs = [(trial, key, s, initial_states[trial]) for s in range(len(config.scales))
             for key, *_ in CONTROLLERS for trial in range(config.trials)]
-    workers = config.workers if source.rebuildable else 1
+    runner = study_executor(source, min(config.workers, len(jobs)), executor, log)
+    workload = RobustnessWorkload(source, StagedFile.read(robust_path), StagedFile.read(nominal_path), config)
+    batch = JobBatch(run_robustness_job, workload, "rollouts",
+                     local_context=RobustnessContext(scenario, {"robust": robust, "nominal": nominal}, config))
     start = time.perf_counter()
-    outcomes = run_jobs(_run_one, jobs, workers, _init_worker, (source, robust_path, nominal_path, config),
-                        lambda: _setup(source, {"robust": robust, "nominal": nominal}, config),
-                        "rollouts", progress, log)
+    outcomes = runner.run(batch, jobs, progress=progress, log=log)
     wall = time.perf_counter() - start
     outcomes.sort(key=lambda o: (o.scale, o.controller, o.trial))
-    log(f"{len(jobs)} rollouts of {scenario.task.steps} steps in {wall:.1f} s")
+    log(f"{len(jobs)} rollouts of {scenario.task.steps} steps in {wall:.1f} s on {runner.description}")
     return {
         "study": "robustness",
         "scenario": scenario.to_dict(),

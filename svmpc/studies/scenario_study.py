@@ -18,20 +18,21 @@ from typing import Any, Callable
 import numpy as np
 
 from svmpc.config.dubins_scenario import DubinsScenario
-from svmpc.config.limits import MAX_TRIALS
+from svmpc.config.input_files import parse_toml_text, read_text_file
+from svmpc.config.limits import MAX_SCENARIO_FILE_BYTES, MAX_TRIALS
 from svmpc.control import GoalDistanceCost, MpcController, MpcSettings
 from svmpc.control.system_problem import SystemProblemBuilder
 from svmpc.errors import ConfigError
+from svmpc.execution import Executor, JobBatch, LocalExecutor, RecordSettings, StagedFile
 from svmpc.safety.grid_certificate import certificate_of
 from svmpc.safety.grid_value_function import GridValueFunction
 from svmpc.safety.superlevel_sampling import sample_superlevel_set
 from svmpc.scenarios.paper_scenarios import scenario_from_dubins
 from svmpc.scenarios.scenario import Scenario
-from svmpc.scenarios.scenario_file import load_scenario
+from svmpc.scenarios.scenario_file import parse_scenario
 from svmpc.simulation.closed_loop import run_closed_loop
 from svmpc.simulation.metrics import higher_cost_share, percentiles_ms, success_rate
 from svmpc.simulation.system_plant import scenario_plant
-from svmpc.studies.job_pool import run_jobs
 
 
 
@@ -89,6 +90,9 @@ class ScenarioSource:
         self.path = Path(scenario.source) if scenario.system_table is not None and dubins is None else None
         if self.path is not None and not self.path.is_file():
             self.path = None
+        # The file's text travels with the source: a worker on another machine needs no copy of it.
+        self.text = None if self.path is None else read_text_file(self.path, "scenario file",
+                                                                   MAX_SCENARIO_FILE_BYTES, ConfigError)
 
     @property
     def rebuildable(self) -> bool:
@@ -97,11 +101,14 @@ class ScenarioSource:
     def __getstate__(self) -> dict[str, Any]:
         if not self.rebuildable:
             raise ConfigError("this scenario was built in code: run it with workers=1")
-        return {"dubins": self.dubins, "path": self.path}
+        return {"dubins": self.dubins, "path": self.path, "text": self.text}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
-        self.dubins, self.path = state["dubins"], state["path"]
-        self.scenario = scenario_from_dubins(self.dubins) if self.dubins is not None else load_scenario(self.path)
+        self.dubins, self.path, self.text = state["dubins"], state["path"], state["text"]
+        if self.dubins is not None:
+            self.scenario = scenario_from_dubins(self.dubins)
+        else:
+            self.scenario = parse_scenario(parse_toml_text(self.text, str(self.path), ConfigError), str(self.path))
 
     def load_value(self, path: str | Path) -> GridValueFunction:
         if self.dubins is not None:
@@ -192,24 +199,37 @@ def goal_distance_cost(scenario: Scenario) -> Callable[[np.ndarray, np.ndarray],
 
 
 # ---------------------------------------------------------------- worker side
-_WORKER: dict[str, Any] = {}
+@dataclass(frozen=True)
+class StudyWorkload:
+    """What every rollout of a study shares: the scenario's source and the value artifact's bytes."""
+
+    source: ScenarioSource
+    value: StagedFile
+
+    def build(self) -> "StudyContext":
+        with self.value.local_copy() as path:
+            return StudyContext(self.source.scenario, self.source.load_value(path))
 
 
-def _init_worker(source: ScenarioSource, value_path: str) -> None:
-    _WORKER.clear()
-    _WORKER["source"] = source
-    _WORKER["value_function"] = source.load_value(value_path)
-    _WORKER["controllers"] = {}
+class StudyContext:
+    """A worker's scenario and value, and one controller per method (reset before every rollout)."""
+
+    def __init__(self, scenario: Scenario, value_function: Any):
+        self.scenario, self.value_function = scenario, value_function
+        self._controllers: dict[Method, MpcController] = {}
+
+    def controller(self, method: Method) -> MpcController:
+        if method not in self._controllers:
+            self._controllers[method] = build_controller(self.scenario, method, self.value_function)
+        return self._controllers[method]
 
 
-def _run_one(job: tuple[int, Method, np.ndarray]) -> TrialOutcome:
+def run_trial(context: StudyContext, job: tuple[int, Method, np.ndarray]) -> TrialOutcome:
+    """One rollout of ``method`` from ``initial_state``: a pure function of the job (and the workload)."""
     trial, method, initial_state = job
-    scenario: Scenario = _WORKER["source"].scenario
-    controllers = _WORKER["controllers"]
-    if method not in controllers:
-        controllers[method] = build_controller(scenario, method, _WORKER["value_function"])
-    result = run_closed_loop(controllers[method], scenario_plant(scenario), initial_state, scenario.task.steps,
-                             running_cost=goal_distance_cost(scenario), stop_on_failure=True)
+    scenario = context.scenario
+    result = run_closed_loop(context.controller(method), scenario_plant(scenario), initial_state,
+                             scenario.task.steps, running_cost=goal_distance_cost(scenario), stop_on_failure=True)
     records = result.records
     return TrialOutcome(
         trial=trial, method=method.key, failed=result.failed, failure_step=result.failure_step,
@@ -220,6 +240,16 @@ def _run_one(job: tuple[int, Method, np.ndarray]) -> TrialOutcome:
     )
 
 
+def study_executor(source: ScenarioSource, workers: int, executor: Executor | None,
+                   log: Callable[[str], None]) -> Executor:
+    """``executor``, or the local pool of ``workers``; this process for a scenario built in code."""
+    if not source.rebuildable:
+        if workers != 1 or executor is not None:
+            log("note: a scenario built in code runs in this process")
+        return LocalExecutor(1)
+    return executor if executor is not None else LocalExecutor(workers)
+
+
 # ---------------------------------------------------------------- driver side
 def run_study(
     source: ScenarioSource,
@@ -228,28 +258,31 @@ def run_study(
     progress: bool = True,
     log: Callable[[str], None] = print,
     study_name: str = "study",
+    executor: Executor | None = None,
+    record: RecordSettings | None = None,
 ) -> tuple[dict[str, Any], list[TrialOutcome]]:
-    """Run every method on the same seeded initial states; return the results and the outcomes."""
+    """Run every method on the same seeded initial states; return the results and the outcomes.
+
+    ``executor`` runs the rollouts (default: a local pool of ``config.workers``);
+    ``record`` keeps the finished rollouts as they complete (``--resume`` skips them).
+    """
     scenario = source.scenario
     vf = source.load_value(value_path)
     initial_states = draw_initial_states(scenario, vf, config.trials, config.seed)
     methods = study_methods(config.horizons)
     jobs = [(trial, method, initial_states[trial]) for method in methods for trial in range(config.trials)]
-    workers = config.workers if source.rebuildable else 1
-    if workers != config.workers:
-        log(f"note: a scenario built in code runs in this process (workers {config.workers} -> 1)")
-    workers = min(workers, len(jobs))
+    runner = study_executor(source, min(config.workers, len(jobs)), executor, log)
+    batch = JobBatch(run_trial, StudyWorkload(source, StagedFile.read(value_path)), "rollouts",
+                     local_context=StudyContext(scenario, vf))
+    description = {"study": study_name, "scenario": scenario.to_dict(), "safety_hash": vf.metadata.get("safety_hash"),
+                   "value_sha256": batch.workload.value.sha256, "trials": config.trials,
+                   "horizons": list(config.horizons), "seed": config.seed}
     start = time.perf_counter()
-
-    def setup_here() -> None:
-        _WORKER.clear()
-        _WORKER.update(source=source, value_function=vf, controllers={})
-
-    outcomes: list[TrialOutcome] = run_jobs(_run_one, jobs, workers, _init_worker, (source, str(value_path)),
-                                            setup_here, "rollouts", progress, log)
+    outcomes: list[TrialOutcome] = runner.run(batch, jobs, progress=progress, log=log,
+                                              record=None if record is None else record.open(description, len(jobs)))
     wall = time.perf_counter() - start
     outcomes.sort(key=lambda o: (o.method, o.trial))
-    log(f"{len(jobs)} rollouts of {scenario.task.steps} steps in {wall:.1f} s on {workers} worker(s)")
+    log(f"{len(jobs)} rollouts of {scenario.task.steps} steps in {wall:.1f} s on {runner.description}")
     results = assemble_results(scenario, vf, config, methods, initial_states, outcomes, wall, study_name)
     return results, outcomes
 

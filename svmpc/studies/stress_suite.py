@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import json
 import math
-import multiprocessing
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -39,6 +38,7 @@ import numpy as np
 from svmpc.config.limits import check_trials
 from svmpc.control.step_record import ControlSource
 from svmpc.errors import ConfigError
+from svmpc.execution import Executor, JobBatch, LocalExecutor, StagedFile
 from svmpc.geometry import Disc
 from svmpc.safety.value_function import SafetyValueFunction
 from svmpc.scenarios.scenario import Scenario
@@ -391,17 +391,31 @@ def _run_http_trial(scenario: Scenario, method: Method, controller: Any, trial: 
     )
 
 
-_WORKER: dict[str, Any] = {}
+@dataclass(frozen=True)
+class StressWorkload:
+    """What every stress rollout shares: the scenario's source, the value artifact's bytes, the steps."""
+
+    source: ScenarioSource
+    value: StagedFile | None
+    steps: int
+
+    def build(self) -> "StressContext":
+        if self.value is None:
+            raise ConfigError("run_stress: workers > 1 needs the value function's file (value_path)")
+        with self.value.local_copy() as path:
+            return StressContext(self.source.scenario, self.source.load_value(path), self.steps)
 
 
-def _init_worker(source: ScenarioSource, value_path: str | None, vf: SafetyValueFunction | None,
-                 steps: int) -> None:
-    _WORKER.clear()
-    _WORKER.update(scenario=source.scenario, steps=steps,
-                   value_function=vf if vf is not None else source.load_value(value_path))
+@dataclass(frozen=True)
+class StressContext:
+    """A worker's scenario, value and rollout length."""
+
+    scenario: Scenario
+    value_function: SafetyValueFunction
+    steps: int
 
 
-def _run_job(job: tuple[Method, StressTrial]) -> StressOutcome:
+def run_stress_job(context: StressContext, job: tuple[Method, StressTrial]) -> StressOutcome:
     """One rollout on a freshly built controller (about 2 ms).
 
     Reusing a controller across rollouts was measured to change results by a
@@ -409,7 +423,7 @@ def _run_job(job: tuple[Method, StressTrial]) -> StressOutcome:
     state), which made the suite depend on how jobs fell on workers.
     """
     method, trial = job
-    return run_stress_trial(_WORKER["scenario"], method, _WORKER["value_function"], trial, _WORKER["steps"])
+    return run_stress_trial(context.scenario, method, context.value_function, trial, context.steps)
 
 
 # ---------------------------------------------------------------- driver
@@ -420,8 +434,11 @@ def run_stress(
     value_path: Path | None = None,
     progress: Callable[[int, int], None] | None = None,
     log: Callable[[str], None] = print,
+    executor: Executor | None = None,
 ) -> tuple[dict[str, Any], list[StressOutcome]]:
     """Run SV-MPC and the baseline on every trial; return the results and the outcomes.
+
+    ``executor`` runs the rollouts (default: a local pool of ``config.workers``).
 
     With ``workers > 1`` the worker processes load the value function from ``value_path``
     (a scenario built in code runs in this process).
@@ -434,41 +451,38 @@ def run_stress(
     trials = draw_stress_trials(scenario, value_function, config)
     methods = [Method(True, config.horizon), Method(False, config.horizon)]
     jobs = [(method, trial) for method in methods for trial in trials]
-    start = time.perf_counter()
-    if config.workers > 1 and value_path is None:
+    if config.workers > 1 and value_path is None and executor is None:
         raise ConfigError("run_stress: workers > 1 needs the value function's file (value_path)")
-    if config.workers == 1:
-        _init_worker(source, None, value_function, steps)
-        outcomes, nominal = _run_both_phases(map, jobs, trials, progress)
+    if value_path is None or not source.rebuildable:
+        runner: Executor = LocalExecutor(1)
     else:
-        context = multiprocessing.get_context("spawn")
-        with context.Pool(config.workers, _init_worker, (source, str(value_path), None, steps)) as pool:
-            outcomes, nominal = _run_both_phases(
-                lambda f, js: pool.imap_unordered(f, js, chunksize=2), jobs, trials, progress)
+        runner = executor if executor is not None else LocalExecutor(min(config.workers, len(jobs)))
+    staged = None if value_path is None else StagedFile.read(value_path)
+    batch = JobBatch(run_stress_job, StressWorkload(source, staged, steps), "rollouts",
+                     local_context=StressContext(scenario, value_function, steps))
+    start = time.perf_counter()
+    outcomes, nominal = _run_both_phases(runner, batch, jobs, trials, progress)
     wall = time.perf_counter() - start
     outcomes.sort(key=lambda o: (o.method, o.trial))
     log(f"{len(jobs)} adversarial rollouts of {steps} steps (+ {len(nominal)} nominal replays of failed ones) "
-        f"in {wall:.1f} s on {config.workers} worker(s)")
+        f"in {wall:.1f} s on {runner.description}")
     initial_values = value_function.values_at(np.array([t.initial_state for t in trials]))
     return assemble_stress_results(scenario, config, steps, methods, trials, outcomes, wall,
                                    initial_values, nominal, value_function), outcomes
 
 
 def _run_both_phases(
-    run_map: Callable, jobs: list, trials: list[StressTrial], progress: Callable[[int, int], None] | None,
+    runner: Executor, batch: JobBatch, jobs: list, trials: list[StressTrial],
+    progress: Callable[[int, int], None] | None,
 ) -> tuple[list[StressOutcome], dict[tuple[str, int], bool]]:
     """The adversarial rollouts, then every failed one replayed with the nominal task and no script.
 
     The replay tells whether the adversary caused the failure or the start was lost anyway.
     """
-    outcomes: list[StressOutcome] = []
-    for outcome in run_map(_run_job, jobs):
-        outcomes.append(outcome)
-        if progress:
-            progress(len(outcomes), len(jobs))
+    outcomes = runner.run(batch, jobs, progress=False, on_complete=progress)
     methods = {m.key: m for m, _ in jobs}
     replays = [(methods[o.method], replace(trials[o.trial], replies=())) for o in outcomes if o.failed]
-    nominal = {(o.method, o.trial): o.failed for o in run_map(_run_job, replays)}
+    nominal = {(o.method, o.trial): o.failed for o in runner.run(batch, replays, progress=False)}
     return outcomes, nominal
 
 
