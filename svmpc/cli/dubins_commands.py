@@ -8,6 +8,7 @@ from typing import Optional
 import typer
 
 from svmpc.cli.app import app, bench_app, value_app
+from svmpc.cli.execution_options import batch_executor, cluster_option, job_record, resume_option
 
 
 @value_app.command("dubins")
@@ -148,6 +149,8 @@ def dubins(
         None, "--api-key-env", help="Environment variable holding the API key (default: OPENAI_API_KEY, optional)."),
     planner_timeout: float = typer.Option(
         30.0, "--planner-timeout", help="Seconds a --planner-url request may take before it is rejected."),
+    cluster: Optional[str] = cluster_option(),
+    resume: bool = resume_option(),
 ) -> None:
     """Reproduce the Dubins-car study (the paper's Table I and Figure 1), or run one task (--task/--command)."""
     planner = None
@@ -186,8 +189,10 @@ def dubins(
                                workers=resolve_workers(workers, 2 * len(chosen) * trials, typer.echo))
     typer.echo(f"scenario '{loaded.name}' ({loaded.source}); {config.trials} trials x "
                f"{2 * len(config.horizons)} methods, seed {config.seed}, {config.workers} workers")
-    vf, value_path = resolve_dubins_value(loaded, value, cache, log=typer.echo)
-    results, outcomes = run_dubins_study(loaded, value_path, config, log=typer.echo)
+    with batch_executor(cluster, config.workers) as executor:
+        vf, value_path = resolve_dubins_value(loaded, value, cache, log=typer.echo)
+        results, outcomes = run_dubins_study(loaded, value_path, config, log=typer.echo, executor=executor,
+                                             record=job_record(out, resume))
     json_path, table_path = write_results(results, out)
     names = {m.key: m.name for m in study_methods(config.horizons)}
     example = pick_example_trial(outcomes, REFERENCE.key)

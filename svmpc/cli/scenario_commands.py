@@ -8,6 +8,7 @@ from typing import Optional
 import typer
 
 from svmpc.cli.app import app, bench_app, value_app
+from svmpc.cli.execution_options import batch_executor, cluster_option, job_record, resume_option
 
 SCENARIO_HELP = "Scenario TOML naming a built-in system (examples/*.toml; docs/custom_systems.md)."
 
@@ -162,6 +163,8 @@ def study(
     seed: int = typer.Option(0, "--seed", help="Seed of the initial states."),
     out: Path = typer.Option(Path("runs/study"), "--out", help="Output directory."),
     cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory."),
+    cluster: Optional[str] = cluster_option(),
+    resume: bool = resume_option(),
 ) -> None:
     """SV-MPC against the state-constrained baseline on seeded trials: table, results.json, figure."""
     from rich.console import Console
@@ -187,8 +190,10 @@ def study(
                          workers=resolve_workers(workers, 2 * len(chosen) * trials, typer.echo))
     typer.echo(f"scenario '{loaded.name}' ({loaded.source}): {config.trials} trials x "
                f"{2 * len(config.horizons)} methods, seed {config.seed}, {config.workers} workers")
-    _, value_path = resolve_value(loaded, value, cache, log=typer.echo)
-    results, outcomes = run_study(ScenarioSource(loaded), value_path, config, log=typer.echo)
+    with batch_executor(cluster, config.workers) as executor:
+        _, value_path = resolve_value(loaded, value, cache, log=typer.echo)
+        results, outcomes = run_study(ScenarioSource(loaded), value_path, config, log=typer.echo,
+                                      executor=executor, record=job_record(out, resume))
     json_path, table_path = write_results(results, out)
     from svmpc.safety.scenario_value import load_value
 

@@ -14,6 +14,7 @@ on every node.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from typing import Any, Iterator
 
@@ -85,14 +86,11 @@ class RayExecutor(Executor):
         ray = self.ray
         if not ray.is_initialized():
             try:
-                if self.address is None:
-                    ray.init(num_cpus=self.requested_workers, include_dashboard=False, log_to_driver=False,
-                             object_store_memory=LOCAL_OBJECT_STORE_BYTES)
-                else:
-                    import svmpc
-
-                    ray.init(address=self.address, log_to_driver=False,
-                             runtime_env={"py_modules": [svmpc]})
+                with warnings.catch_warnings():
+                    # Ray starts its services with subprocess (fork + exec at once), which JAX's fork hook
+                    # warns about; nothing runs between the fork and the exec.
+                    warnings.filterwarnings("ignore", message=r"os\.fork\(\) was called", category=RuntimeWarning)
+                    self._init()
             except Exception as exc:  # Ray raises ConnectionError, RuntimeError, ValueError... by version
                 target = "start a local Ray cluster" if self.address is None else f"reach {self.address}"
                 raise ExecutionError(f"--cluster: could not {target} ({exc.__class__.__name__}: "
@@ -101,6 +99,15 @@ class RayExecutor(Executor):
         self._connected = True
         self.workers = max(1, int(ray.cluster_resources().get("CPU", 1)))
         self._log(f"running on {self.description}")
+
+    def _init(self) -> None:
+        if self.address is None:
+            self.ray.init(num_cpus=self.requested_workers, include_dashboard=False, log_to_driver=False,
+                          object_store_memory=LOCAL_OBJECT_STORE_BYTES)
+        else:
+            import svmpc
+
+            self.ray.init(address=self.address, log_to_driver=False, runtime_env={"py_modules": [svmpc]})
 
     def close(self) -> None:
         if self._owned:

@@ -19,6 +19,7 @@ import numpy as np
 from svmpc.config.limits import check_trials
 from svmpc.config.dubins_scenario import DubinsScenario
 from svmpc.errors import ConfigError
+from svmpc.execution import Executor, RecordSettings
 from svmpc.safety.grid_value_function import GridValueFunction
 from svmpc.studies import scenario_study
 from svmpc.studies.dubins_methods import Method, generic_scenario
@@ -57,12 +58,18 @@ def run_dubins_study(
     config: DubinsStudyConfig,
     progress: bool = True,
     log: Callable[[str], None] = print,
+    executor: Executor | None = None,
+    record: RecordSettings | None = None,
 ) -> tuple[dict[str, Any], list[TrialOutcome]]:
-    """Run every method on the same initial states; return the results and the outcomes."""
+    """Run every method on the same initial states; return the results and the outcomes.
+
+    ``executor`` and ``record``: see :func:`svmpc.studies.scenario_study.run_study`.
+    """
     source = ScenarioSource(generic_scenario(scenario), dubins=scenario)
     engine = StudyConfig(trials=config.trials, horizons=tuple(config.horizons), seed=config.seed,
                          workers=config.workers, reference_horizon=REFERENCE.horizon)
-    results, outcomes = run_study(source, value_path, engine, progress=progress, log=log, study_name="dubins")
+    results, outcomes = run_study(source, value_path, engine, progress=progress, log=log, study_name="dubins",
+                                  executor=executor, record=record)
     results["scenario"] = scenario.to_dict()  # the paper's scenario format
     results["safety_hash"] = scenario.safety_hash()
     return results, outcomes
