@@ -35,6 +35,8 @@ def _register_commands() -> None:
     from svmpc.cli import stress_commands  # noqa: F401
     from svmpc.cli import robustness_commands  # noqa: F401
     from svmpc.cli import compare_commands  # noqa: F401
+    from svmpc.cli import sweep_commands  # noqa: F401
+    from svmpc.cli import doctor_commands  # noqa: F401
 
     try:
         from svmpc.cli import kuka_commands  # noqa: F401

@@ -64,6 +64,12 @@ MAX_PLANNER_TIMEOUT = 600.0  # s
 # Bytes of one chat-completions HTTP reply: the task (<= MAX_TASK_TEXT_CHARS characters, 4 bytes
 # each in UTF-8) plus the response's envelope; more is a misbehaving server, not a task.
 MAX_PLANNER_REPLY_BYTES = 4 * MAX_TASK_TEXT_CHARS + 64 * 2**10
+# Cells of a parameter sweep (svmpc sweep --grid): each cell is a whole study (2 methods x trials);
+# 64 cells x 2 x 20 trials is ~2,500 rollouts, about an hour on 2 cores, and the table and the
+# figure stop being readable beyond that.  A bigger design is several sweeps.
+MAX_SWEEP_CELLS = 64
+# Characters of a --grid string: 3 parameters x 16 values of a few characters each fit in 300.
+MAX_SWEEP_GRID_CHARS = 1000
 # Seeds go to numpy's default_rng and to jax.random keys: both take 0 .. 2**32 - 1.
 MAX_SEED = 2**32 - 1
 

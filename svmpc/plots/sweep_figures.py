@@ -1,0 +1,58 @@
+"""Figure of ``svmpc sweep``: success and cost against the swept parameter with the most values."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from svmpc.plots.compare_figures import STYLES  # noqa: E402
+from svmpc.plots.figure_files import save_figure_atomic  # noqa: E402
+
+AXIS_LABELS = {"horizon": "planning horizon (steps)", "disturbance": "disturbance bound B",
+               "mismatch": "model mismatch K"}
+
+
+def sweep_axis(grid: dict[str, list[float]]) -> str:
+    """The x axis: the parameter with the most values (disturbance first on a tie)."""
+    return max(("disturbance", "horizon", "mismatch"), key=lambda name: len(grid[name]))
+
+
+def sweep_figure(results: dict[str, Any], path: Path) -> None:
+    """Left: success rate; right: mean cost of successful trials; one line per controller and other cell."""
+    grid, config = results["grid"], results["config"]
+    axis = sweep_axis(grid)
+    others = [name for name in ("horizon", "disturbance", "mismatch") if name != axis and len(grid[name]) > 1]
+    fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.2))
+    series: dict[tuple, list[dict[str, Any]]] = {}
+    for row in results["table"]:
+        series.setdefault((row["controller"], *(row[name] for name in others)), []).append(row)
+    dashes = ["-", "--", ":", "-."]
+    for number, (key, rows) in enumerate(sorted(series.items(), key=lambda item: str(item[0]))):
+        rows.sort(key=lambda r: r[axis])
+        color, marker_style = STYLES.get(key[0], ("black", "x-"))
+        style = marker_style[0] + dashes[(number // 2) % len(dashes)]
+        label = rows[0]["name"] + "".join(f", {name} {value:g}" for name, value in zip(others, key[1:]))
+        xs = [r[axis] for r in rows]
+        left.plot(xs, [100 * r["success_rate"] for r in rows], style, color=color, label=label)
+        costs = [(r[axis], r["mean_cost_successful"]) for r in rows if r["mean_cost_successful"] is not None]
+        if costs:
+            right.plot(*zip(*costs), style, color=color, label=label)
+    for panel in (left, right):
+        panel.set_xlabel(AXIS_LABELS[axis])
+    left.set_ylabel("success rate (%)")
+    left.set_ylim(-2, 102)
+    left.legend(loc="lower left", fontsize=7)
+    right.set_ylabel("mean cost of successful trials (m s)")
+    fixed = [f"{name} {grid[name][0]:g}" for name in ("horizon", "disturbance", "mismatch")
+             if name != axis and len(grid[name]) == 1]
+    fig.suptitle(f"{results['scenario']['name']}: sweep over {axis}" + (f" ({', '.join(fixed)})" if fixed else "")
+                 + f", {config['mode']} disturbance, {config['trials']} trials per cell, seed {config['seed']}",
+                 fontsize=10)
+    fig.tight_layout()
+    save_figure_atomic(fig, path)
+    plt.close(fig)

@@ -1,0 +1,63 @@
+"""The cells of a parameter sweep of the scenario study: horizon x disturbance bound x model mismatch."""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+from svmpc.config.limits import MAX_SWEEP_CELLS, check_horizon
+from svmpc.errors import ConfigError
+from svmpc.simulation.disturbance_models import check_disturbance_levels
+from svmpc.simulation.model_mismatch import check_mismatch
+
+#: parameter name in --grid -> what it sets
+SWEEP_PARAMETERS = {
+    "horizon": "the MPC planning horizon (steps) of SV-MPC and the baseline",
+    "disturbance": "the plant's disturbance bound B x the scenario's [disturbance] table",
+    "mismatch": "model error K: the plant's control box x (1 - 0.1 K)",
+}
+
+
+@dataclass(frozen=True)
+class SweepCell:
+    """One study of the sweep."""
+
+    horizon: int
+    disturbance: float
+    mismatch: float
+
+    def to_dict(self) -> dict[str, float]:
+        return {"horizon": self.horizon, "disturbance": self.disturbance, "mismatch": self.mismatch}
+
+
+@dataclass(frozen=True)
+class SweepGrid:
+    """The values of every swept parameter (a parameter left out of --grid has one value)."""
+
+    horizons: tuple[int, ...] = (20,)
+    disturbances: tuple[float, ...] = (0.0,)
+    mismatches: tuple[float, ...] = (0.0,)
+
+    def __post_init__(self) -> None:
+        for horizon in self.horizons:
+            check_horizon(horizon, "--grid horizon")
+        if not self.horizons or len(set(self.horizons)) != len(self.horizons):
+            raise ConfigError(f"--grid horizon: expected distinct horizons, got {list(self.horizons)}")
+        check_disturbance_levels(tuple(self.disturbances), "--grid disturbance")
+        for mismatch in self.mismatches:
+            check_mismatch(mismatch, "--grid mismatch")
+        if not self.mismatches or len(set(self.mismatches)) != len(self.mismatches):
+            raise ConfigError(f"--grid mismatch: expected distinct values, got {list(self.mismatches)}")
+        count = len(self.horizons) * len(self.disturbances) * len(self.mismatches)
+        if count > MAX_SWEEP_CELLS:
+            raise ConfigError(f"--grid: {count} cells, more than the {MAX_SWEEP_CELLS} a sweep may have; "
+                              f"split it into several sweeps")
+
+    def cells(self) -> list[SweepCell]:
+        """Every combination, horizon slowest, mismatch fastest."""
+        return [SweepCell(h, d, m) for h, d, m in itertools.product(self.horizons, self.disturbances,
+                                                                    self.mismatches)]
+
+    def to_dict(self) -> dict[str, list[float]]:
+        return {"horizon": list(self.horizons), "disturbance": list(self.disturbances),
+                "mismatch": list(self.mismatches)}
