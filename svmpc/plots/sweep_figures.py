@@ -32,10 +32,11 @@ def sweep_figure(results: dict[str, Any], path: Path) -> None:
     for row in results["table"]:
         series.setdefault((row["controller"], *(row[name] for name in others)), []).append(row)
     dashes = ["-", "--", ":", "-."]
-    for number, (key, rows) in enumerate(sorted(series.items(), key=lambda item: str(item[0]))):
+    variants = sorted({key[1:] for key in series})  # one dash style per combination of the other parameters
+    for key, rows in sorted(series.items(), key=lambda item: str(item[0])):
         rows.sort(key=lambda r: r[axis])
         color, marker_style = STYLES.get(key[0], ("black", "x-"))
-        style = marker_style[0] + dashes[(number // 2) % len(dashes)]
+        style = marker_style[0] + dashes[variants.index(key[1:]) % len(dashes)]
         label = rows[0]["name"] + "".join(f", {name} {value:g}" for name, value in zip(others, key[1:]))
         xs = [r[axis] for r in rows]
         left.plot(xs, [100 * r["success_rate"] for r in rows], style, color=color, label=label)

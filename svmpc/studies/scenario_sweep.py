@@ -12,7 +12,7 @@ All cells' rollouts form one batch of the executor, recorded as they finish.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Callable
 
 import numpy as np
@@ -129,10 +129,8 @@ def run_sweep(source: ScenarioSource, value_path: str, config: SweepConfig, prog
     rows, trials = [], []
     for index, cell in enumerate(cells):
         mine = [o for (c, *_), o in zip(jobs, outcomes) if c == index]
-        bench_config = config.bench_config(cell.horizon, cell.mismatch)
-        for row in comparison_table(mine, bench_config):
-            if row["disturbance_bound"] == cell.disturbance:
-                rows.append({**cell.to_dict(), **row})
+        cell_config = replace(config.bench_config(cell.horizon, cell.mismatch), levels=(cell.disturbance,))
+        rows += [{**cell.to_dict(), **row} for row in comparison_table(mine, cell_config)]
         trials += [{**cell.to_dict(), **o.summary()} for o in mine]
     return {
         "study": "sweep", "scenario": scenario.to_dict(), "scenario_source": scenario.source,
