@@ -15,6 +15,7 @@ on every node.
 from __future__ import annotations
 
 import warnings
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any, Iterator
 
@@ -56,6 +57,22 @@ class _StoredBatch:
 def _ray_job(token: str, stored: _StoredBatch, index: int, job: Any) -> tuple[int, Any]:
     run_job, context = context_for(token, stored)
     return index, run_job(context, job)
+
+
+@contextmanager
+def _interrupts_unwrapped() -> Iterator[None]:
+    """Re-raise an interrupt that arrived inside Ray's compiled wait as itself.
+
+    The SIGINT/SIGTERM handler (:mod:`svmpc.cli.interrupts`) raises while Ray's Cython code
+    checks for signals, which then reports a SystemError caused by the interrupt.
+    """
+    try:
+        yield
+    except SystemError as exc:
+        cause = exc.__cause__ or exc.__context__
+        if isinstance(cause, BaseException) and not isinstance(cause, Exception):
+            raise cause from None
+        raise
 
 
 class RayExecutor(Executor):
@@ -102,8 +119,9 @@ class RayExecutor(Executor):
 
     def _init(self) -> None:
         if self.address is None:
-            self.ray.init(num_cpus=self.requested_workers, include_dashboard=False, log_to_driver=False,
-                          object_store_memory=LOCAL_OBJECT_STORE_BYTES)
+            # address "local": always a new cluster, never one that `ray start` left running on this machine.
+            self.ray.init(address="local", num_cpus=self.requested_workers, include_dashboard=False,
+                          log_to_driver=False, object_store_memory=LOCAL_OBJECT_STORE_BYTES)
         else:
             import svmpc
 
@@ -123,12 +141,17 @@ class RayExecutor(Executor):
         outstanding = [task.remote(batch.token, stored, index, job) for index, job in jobs]
         try:
             while outstanding:
-                ready, outstanding = ray.wait(outstanding, num_returns=1)
-                yield self._result(ready[0])
+                with _interrupts_unwrapped():
+                    ready, outstanding = ray.wait(outstanding, num_returns=1)
+                    result = self._result(ready[0])
+                yield result
         finally:
-            for reference in outstanding:  # done, failed or interrupted: nothing keeps running for us
+            # Done, failed or interrupted: nothing keeps running for us.  A queued task is dropped and a
+            # running one gets KeyboardInterrupt; force=True (kill the worker) crashed Ray 2.61's driver
+            # (task_manager.cc check) when many tasks were cancelled at once.
+            for reference in outstanding:
                 try:
-                    ray.cancel(reference, force=True)
+                    ray.cancel(reference, force=False)
                 except Exception:  # already finished, or the cluster is gone
                     pass
 
