@@ -25,7 +25,8 @@ GUSTS = Path(__file__).resolve().parents[1] / "examples" / "dubins4d_gusts.toml"
 
 @pytest.fixture(scope="module")
 def cluster():
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, object_store_memory=256 * 2**20)
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False,
+             object_store_memory=256 * 2**20)  # "local": a new cluster, never one running on the machine
     yield
     ray.shutdown()
 
