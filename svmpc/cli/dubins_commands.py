@@ -9,6 +9,7 @@ import typer
 
 from svmpc.cli.app import app, bench_app, value_app
 from svmpc.cli.planner_options import api_key_env_option, model_option, planner_timeout_option, planner_url_option
+from svmpc.cli.execution_options import batch_executor, cluster_option, job_record, resume_option
 
 
 @value_app.command("dubins")
@@ -138,6 +139,8 @@ def dubins(
     model: Optional[str] = model_option(),
     api_key_env: Optional[str] = api_key_env_option(),
     planner_timeout: float = planner_timeout_option(),
+    cluster: Optional[str] = cluster_option(),
+    resume: bool = resume_option(),
 ) -> None:
     """Reproduce the Dubins-car study (the paper's Table I and Figure 1), or run one task (--task/--command)."""
     from svmpc.cli.planner_options import planner_options
@@ -172,8 +175,10 @@ def dubins(
                                workers=resolve_workers(workers, 2 * len(chosen) * trials, typer.echo))
     typer.echo(f"scenario '{loaded.name}' ({loaded.source}); {config.trials} trials x "
                f"{2 * len(config.horizons)} methods, seed {config.seed}, {config.workers} workers")
-    vf, value_path = resolve_dubins_value(loaded, value, cache, log=typer.echo)
-    results, outcomes = run_dubins_study(loaded, value_path, config, log=typer.echo)
+    with batch_executor(cluster, config.workers) as executor:
+        vf, value_path = resolve_dubins_value(loaded, value, cache, log=typer.echo)
+        results, outcomes = run_dubins_study(loaded, value_path, config, log=typer.echo, executor=executor,
+                                             record=job_record(out, resume))
     json_path, table_path = write_results(results, out)
     names = {m.key: m.name for m in study_methods(config.horizons)}
     example = pick_example_trial(outcomes, REFERENCE.key)
