@@ -26,8 +26,9 @@ def _orthonormal(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return e1, np.cross(axis, e1)
 
 
-def draw_obstacle(ax: Any, shape: dict, extent: float = 1.0) -> None:
-    """Draw one obstacle (a ``describe()`` dict of svmpc.geometry.solid_shapes) on a 3-D axis."""
+def draw_obstacle(ax: Any, shape: dict, extent: float = 1.0, center: Any = (0.0, 0.0, 0.0)) -> None:
+    """Draw one obstacle (a ``describe()`` dict of svmpc.geometry.solid_shapes) on a 3-D axis (a plane as a
+    square of half-side ``extent`` around the point of the plane nearest ``center``)."""
     kind = shape["type"]
     style = dict(color="grey", alpha=0.25, linewidth=0)
     if kind == "sphere":
@@ -61,7 +62,9 @@ def draw_obstacle(ax: Any, shape: dict, extent: float = 1.0) -> None:
         n, offset = np.array(shape["normal"]), shape["offset"]
         e1, e2 = _orthonormal(n)
         s, t = np.meshgrid(np.linspace(-extent, extent, 2), np.linspace(-extent, extent, 2))
-        world = (n * offset)[:, None, None] + e1[:, None, None] * s + e2[:, None, None] * t
+        c = np.asarray(center, dtype=float)
+        foot = c - (n @ c - offset) * n
+        world = foot[:, None, None] + e1[:, None, None] * s + e2[:, None, None] * t
         ax.plot_surface(world[0], world[1], world[2], color="tan", alpha=0.2, linewidth=0)
 
 
@@ -71,9 +74,12 @@ def plot_ee_trajectories(result: "StudyResult", path: Path, highlight: int = 0) 
     fig = plt.figure(figsize=(12, 5.5))
     ax = fig.add_subplot(1, 2, 1, projection="3d")
     near = fig.add_subplot(1, 2, 2)
-    reach = float(np.max(np.abs(np.concatenate([np.array(r.ee_path) for rs in result.trials.values() for r in rs]))))
+    points = np.concatenate([np.array(r.ee_path) for rs in result.trials.values() for r in rs])
+    low, high = points.min(axis=0) - 0.15, points.max(axis=0) + 0.15  # equal scale on the three axes
+    half = float(np.max(high - low)) / 2.0
+    middle = (low + high) / 2.0
     for shape in result.scenario.obstacles:
-        draw_obstacle(ax, shape.describe(), extent=reach)
+        draw_obstacle(ax, shape.describe(), extent=half, center=middle)
     dt = result.scenario.task.time_step
     for method, trials in result.trials.items():
         colour = _COLOURS.get(method, "tab:green")
@@ -94,6 +100,10 @@ def plot_ee_trajectories(result: "StudyResult", path: Path, highlight: int = 0) 
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")
     ax.set_title(f"{result.scenario.name}: end-effector paths")
+    ax.set_xlim(middle[0] - half, middle[0] + half)
+    ax.set_ylim(middle[1] - half, middle[1] + half)
+    ax.set_zlim(max(middle[2] - half, -0.05), middle[2] + half)
+    ax.set_box_aspect((1.0, 1.0, (middle[2] + half - max(middle[2] - half, -0.05)) / (2 * half)))
     ax.legend(loc="upper left")
     near.axhline(0.0, color="black", linewidth=0.8)
     near.set_xlabel("time (s)")
