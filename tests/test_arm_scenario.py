@@ -150,3 +150,24 @@ def test_cli_bad_arm_scenario_exits_2(tmp_path: Path) -> None:
                          capture_output=True, text=True, cwd=ROOT)
     assert run.returncode == 2, run.stderr
     assert len(run.stderr.strip().splitlines()) == 1 and "Traceback" not in run.stderr
+
+
+def test_missing_urdf_file_is_one_line() -> None:
+    with pytest.raises(ConfigError) as info:
+        parse_arm_scenario(_with("robot", {"urdf": "/nonexistent/robot.urdf"}))
+    assert "robot.urdf" in str(info.value) or "not found" in str(info.value) or "nonexistent" in str(info.value)
+    assert "\n" not in str(info.value)
+
+
+def test_limits_that_empty_the_braking_set_are_one_line() -> None:
+    from svmpc.control.arm_controllers import braking_value_function
+    from svmpc.studies.arm_study import initial_states
+
+    data = _with("robot.limits", {"velocity": [0.05] * 6})  # every draw moves faster than the speed limits
+    data["initial_states"]["velocity"] = [0.5] * 6
+    data["initial_states"]["blocked_path"] = False
+    scenario = parse_arm_scenario(data)
+    robot = build_arm(scenario)
+    with pytest.raises(ConfigError, match="outside the braking set") as info:
+        initial_states(scenario, robot, braking_value_function(scenario, robot), 2)
+    assert "\n" not in str(info.value)
