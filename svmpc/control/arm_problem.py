@@ -69,7 +69,7 @@ class ArmRowScaling:
     # other arms take diag M at their scenario's posture, see ArmProblemBuilder.from_scenario)
     acceleration: tuple[float, ...] | float = (1.765, 2.587, 0.494, 0.537, 0.013, 0.009)
     torque: float = 0.1
-    cylinder: float = 10.0
+    collision: float = 10.0
     limits: float = 1.0
 
 
@@ -77,13 +77,13 @@ class ArmRowScaling:
 class ArmMargins:
     """Back-offs of the MPC's rows from the true limits (the plant is finer than the Euler model).
 
-    Collision rows require d >= ``cylinder`` m (the name is the paper's obstacle) on the
+    Collision rows require d >= ``collision`` m on the
     ``collision_rows`` closest sphere-obstacle pairs; speed rows |v| <= ``speed_fraction`` v_max;
     acceleration rows use ``acceleration_fraction`` of the box.  Success in the study
     is judged against the true limits.
     """
 
-    cylinder: float = 0.01
+    collision: float = 0.01
     speed_fraction: float = 0.98
     acceleration_fraction: float = 0.97
     collision_rows: int = 8
@@ -352,15 +352,15 @@ class ArmProblemBuilder:
             )
             scales.append(np.full(self.n, s.torque))
         if path_rows:
-            rows = CollisionResidual(self.state, nu, self.collision, s.cylinder, self.margins.collision_rows)
+            rows = CollisionResidual(self.state, nu, self.collision, s.collision, self.margins.collision_rows)
             manager.addConstraint(
                 "c_collision",
                 crocoddyl.ConstraintModelResidual(
-                    self.state, rows, np.full(rows.rows, s.cylinder * self.margins.cylinder),
+                    self.state, rows, np.full(rows.rows, s.collision * self.margins.collision),
                     np.full(rows.rows, np.inf)
                 ),
             )
-            scales.append(np.full(rows.rows, s.cylinder))
+            scales.append(np.full(rows.rows, s.collision))
             limits = crocoddyl.ResidualModelState(self.state, np.zeros(self.state_dim), nu)
             v_max = self.margins.speed_fraction * self.robot.v_max
             lo = np.concatenate([self.robot.q_lower, -v_max])
