@@ -265,15 +265,32 @@ class ArmProblemBuilder:
     def tail_control(self, state: np.ndarray, planned: np.ndarray, planned_next: np.ndarray,
                      planned_control: np.ndarray, time_step: float) -> np.ndarray:
         """A fallback tail step: the zero-order-hold torque realising the plan's mean acceleration of this step
-        ((v_next - v) / dt on the Euler model, within the braking share of the box, so that the held torque's
-        drift stays in the box) from the actual state, clipped to the torque box."""
+        ((v_next - v) / dt on the Euler model, within the braking share of the box) from the actual state,
+        clipped to the torque box.  When the held torque's drift would still leave the acceleration box during
+        the step (checked on the model's substeps), the target shrinks towards 0 (x0.75, up to 4 times)."""
         n = self.n
         a = (planned_next[n:] - planned[n:]) / time_step
         if self.braking_fraction < 1.0:
             a = np.clip(a, self.braking_fraction * self.a_lo, self.braking_fraction * self.a_hi)
         q, v = state[:n], state[n:]
-        tau = self.robot.zoh_torque(q, v, a, time_step, self.plant_substeps)
-        return np.clip(tau, -self.tau_max, self.tau_max)
+        for _ in range(5):
+            tau = np.clip(self.robot.zoh_torque(q, v, a, time_step, self.plant_substeps), -self.tau_max, self.tau_max)
+            if self._box_excess(q, v, tau, time_step) <= 0.0:
+                break
+            a = 0.75 * a
+        return tau
+
+    def _box_excess(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, time_step: float) -> float:
+        """How far the held torque's acceleration leaves the box over one step of the model's substeps."""
+        h = time_step / self.plant_substeps
+        q, v = np.array(q, dtype=float), np.array(v, dtype=float)
+        worst = -np.inf
+        for _ in range(self.plant_substeps):
+            acc = self.robot.forward_dynamics(q, v, tau)
+            worst = max(worst, float(np.max(np.maximum(self.a_lo - acc, acc - self.a_hi))))
+            v = v + h * acc
+            q = q + h * v
+        return worst
 
     def control_lower(self) -> np.ndarray:
         return -self.tau_max
