@@ -68,9 +68,13 @@ class MpcController:
         self._upper = np.asarray(builder.control_upper(), dtype=float)
         self._lb = [np.asarray(m.g_lb, dtype=float) for m in (*self.models.running, self.models.terminal)]
         self._ub = [np.asarray(m.g_ub, dtype=float) for m in (*self.models.running, self.models.terminal)]
+        self._all_ub = np.concatenate(self._ub)
+        self._all_scales = np.concatenate(self.models.row_scales)
+        self._all_lb = np.concatenate(self._lb)
         self.records: list[StepRecord] = []
         self._xs: np.ndarray | None = None
         self._us: np.ndarray | None = None
+        self._duals: list[np.ndarray] | None = None
 
     # -- public API ---------------------------------------------------------------------
     @property
@@ -95,6 +99,7 @@ class MpcController:
         """
         self.solver = self._new_solver()
         self._xs = self._us = None
+        self._duals = None
         self.fallback.reset()
         self.records = []
 
@@ -102,6 +107,11 @@ class MpcController:
     def fallback_count(self) -> int:
         """Number of steps whose new plan was rejected."""
         return sum(1 for r in self.records if r.used_fallback)
+
+    @property
+    def budget_hits(self) -> int:
+        """Number of steps whose solve was stopped by the real-time budget (MpcSettings.time_budget)."""
+        return sum(1 for r in self.records if r.budget_hit)
 
     @property
     def planned_states(self) -> np.ndarray | None:
@@ -114,11 +124,14 @@ class MpcController:
 
     def step(self, state: Any) -> tuple[np.ndarray, StepRecord]:
         """Plan from ``state`` and return the control to apply now, with the step's record."""
+        step_start = time.perf_counter()
         x = self.builder.check_state(state)
         s = self.settings
         terminal_margin = self._update_terminal_margin(x)
         init_xs, init_us = self._warm_start(x)
         self.problem.x0 = x
+        if s.shift_duals and self._duals is not None:
+            self.solver.y = shifted_duals(self._duals)
         self._counter.total = 0
         error: str | None = None
         start = time.perf_counter()
@@ -128,9 +141,11 @@ class MpcController:
             error = f"{type(exc).__name__}: {exc}"
         solve_time = time.perf_counter() - start
         xs, us = self._read_solution()
+        self._duals = self._read_duals() if error is None and s.shift_duals else None
         violation, cost = self._check_plan(xs, us) if error is None else (float("inf"), float("nan"))
         if error is None and not np.isfinite(violation):
             error = "non-finite solution"
+        budget_hit = s.time_budget is not None and bool(self.solver.max_solve_time_reached)
         feasible = error is None and violation <= s.constraint_tolerance
         if feasible:
             self.fallback.accept(us, xs)
@@ -157,6 +172,8 @@ class MpcController:
             control=tuple(float(c) for c in control),
             solver_error=error,
             terminal_margin=terminal_margin,
+            budget_hit=budget_hit,
+            step_time=time.perf_counter() - step_start,
         )
         self.records.append(record)
         return control, record
@@ -166,7 +183,12 @@ class MpcController:
         """A CSQP solver on this controller's problem, with its budget and QP counter."""
         solver = mim_solvers.SolverCSQP(self.problem)
         solver.max_qp_iters = self.settings.max_qp_iterations
-        solver.termination_tolerance = 1e-4
+        solver.termination_tolerance = self.settings.termination_tolerance
+        solver.rho_update_interval = self.settings.rho_update_interval
+        if self.settings.time_budget is not None:
+            # CSQP checks the clock before each SQP and each QP iteration and keeps its last accepted
+            # iterate; step() then checks that plan like any other (used if feasible, else the fallback)
+            solver.max_solve_time = self.settings.time_budget
         solver.setCallbacks([self._counter])
         return solver
 
@@ -181,6 +203,7 @@ class MpcController:
             margin = min(margin, max(float(level), 0.0)) if np.isfinite(level) else 0.0
             setter(self.models, margin)
             self._lb[-1] = np.asarray(self.models.terminal.g_lb, dtype=float)
+            self._all_lb[self._all_lb.size - self._lb[-1].size:] = self._lb[-1]
         return margin
 
     def _warm_start(self, x: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
@@ -205,6 +228,13 @@ class MpcController:
         except Exception:  # noqa: BLE001
             return None, None
 
+    def _read_duals(self) -> list[np.ndarray] | None:
+        try:
+            duals = [np.array(y, dtype=float) for y in self.solver.y]
+        except Exception:  # noqa: BLE001
+            return None
+        return duals if all(np.all(np.isfinite(y)) for y in duals) else None
+
     def _check_plan(self, xs: np.ndarray | None, us: np.ndarray | None) -> tuple[float, float]:
         """Largest unscaled row violation or dynamics gap of the plan, and its cost."""
         if xs is None or us is None or not (np.all(np.isfinite(xs)) and np.all(np.isfinite(us))):
@@ -213,14 +243,12 @@ class MpcController:
             cost = float(self.problem.calc(list(xs), list(us)))
         except Exception:  # noqa: BLE001
             return float("inf"), float("nan")
-        worst = 0.0
         datas = self.problem.runningDatas
-        scales = self.models.row_scales
-        for k, data in enumerate(datas):
-            gap = float(np.max(np.abs(np.asarray(data.xnext) - xs[k + 1])))
-            worst = max(worst, gap, row_violation(np.asarray(data.g), self._lb[k], self._ub[k], scales[k]))
         terminal = self.problem.terminalData
-        worst = max(worst, row_violation(np.asarray(terminal.g), self._lb[-1], self._ub[-1], scales[-1]))
+        xnext = np.array([data.xnext for data in datas])
+        worst = float(np.max(np.abs(xnext - xs[1:]))) if len(datas) else 0.0
+        g = np.concatenate([np.asarray(data.g) for data in datas] + [np.asarray(terminal.g)])
+        worst = max(worst, row_violation(g, self._all_lb, self._all_ub, self._all_scales))
         return (worst if np.isfinite(cost) else float("inf")), cost
 
     def _check_control(self, control: Any) -> np.ndarray:
@@ -228,3 +256,16 @@ class MpcController:
         if u.shape != (self.builder.control_dim,) or not np.all(np.isfinite(u)):
             raise StateError(f"fallback produced an invalid control {u.tolist()}")
         return u
+
+
+def shifted_duals(duals: list[np.ndarray]) -> list[np.ndarray]:
+    """The QP duals of the last solve moved one node earlier, like the primal warm start.
+
+    Node k takes node k+1's multipliers where the two nodes have the same rows; otherwise (node 0,
+    which has no state rows, the last running node and the terminal node) it keeps its own.
+    """
+    shifted = list(duals)
+    for k in range(len(duals) - 2):
+        if duals[k + 1].shape == duals[k].shape:
+            shifted[k] = duals[k + 1]
+    return shifted

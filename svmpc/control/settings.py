@@ -25,6 +25,17 @@ class MpcSettings:
     ``value_scale`` multiplies that row for conditioning (stack-facts found x100
     best for its value function; with a braking-distance value, whose gradient is
     O(1), x10 took 75 QP iterations per step where x100 took 400-600).
+
+    CSQP options (mim_solvers 0.3.0; measured in docs/performance.md):
+    ``termination_tolerance`` is CSQP's KKT tolerance (the plan check above, not
+    this, decides feasibility); ``rho_update_interval`` is how often (in ADMM
+    iterations) CSQP checks QP convergence and adapts its penalty.  CSQP keeps its
+    QP duals between solves (``reset_y`` is off), which is the dual warm start;
+    ``shift_duals`` moves them one node earlier first, like the primal plan
+    (measured worse: off by default).  ``time_budget`` (s) is the real-time mode:
+    CSQP stops after that much wall time (``max_solve_time``) and its last
+    accepted iterate is checked like any plan; each such step is recorded with
+    ``budget_hit``.  None: no budget.
     """
 
     horizon: int = 20
@@ -35,6 +46,10 @@ class MpcSettings:
     value_margin: float = 0.0
     value_scale: float = 10.0
     adaptive_value_margin: bool = True
+    termination_tolerance: float = 1e-4
+    rho_update_interval: int = 25
+    shift_duals: bool = False
+    time_budget: float | None = None
 
     def __post_init__(self) -> None:
         if self.horizon < 2:
@@ -45,5 +60,11 @@ class MpcSettings:
             raise ConfigError("MpcSettings: iteration budgets must be >= 1")
         if not self.value_scale > 0.0:
             raise ConfigError(f"MpcSettings.value_scale must be > 0, got {self.value_scale}")
+        if not self.termination_tolerance > 0.0:
+            raise ConfigError(f"MpcSettings.termination_tolerance must be > 0, got {self.termination_tolerance}")
+        if self.rho_update_interval < 1:
+            raise ConfigError(f"MpcSettings.rho_update_interval must be >= 1, got {self.rho_update_interval}")
+        if self.time_budget is not None and not self.time_budget > 0.0:
+            raise ConfigError(f"MpcSettings.time_budget must be > 0 (seconds) or None, got {self.time_budget}")
         if not self.constraint_tolerance > 0.0:
             raise ConfigError(f"MpcSettings.constraint_tolerance must be > 0, got {self.constraint_tolerance}")

@@ -29,6 +29,8 @@ class StepRecord:
     control: tuple[float, ...]
     solver_error: str | None = None  # exception text or "non-finite solution", if any
     terminal_margin: float | None = None  # SV-MPC: the level of V_s(x_h) >= margin demanded
+    budget_hit: bool = False  # real-time mode: the solve was stopped by MpcSettings.time_budget
+    step_time: float = float("nan")  # s, wall time of the whole step (warm start, solve, plan check)
 
     @property
     def used_fallback(self) -> bool:

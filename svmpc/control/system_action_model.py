@@ -50,6 +50,7 @@ class SystemActionData(crocoddyl.ActionDataAbstract):
         self.gx = gx.reshape(model.ng, n) if gx.ndim == 1 else gx
         self.gu = gu.reshape(model.ng, m) if gu.ndim == 1 else gu
         self.state_key: bytes | None = None  # the state the rows were computed at
+        self.calc_key: tuple | None = None  # (x, u, task) of the last complete calc: a repeat is skipped
         self.node_key: bytes | None = None  # the (x, u) the node buffers hold
         self.terminal_cost: tuple | None = None
         if not model.terminal:
@@ -92,10 +93,10 @@ class SystemActionModel(crocoddyl.ActionModelAbstract):
     ):
         n, m = system.state_dim, system.control_dim
         self.system = system
+        self._task = task
         self.functions = functions
         self.index = index
         self.terminal = index == horizon
-        self.task = task
         self.dt = functions.dt
         self.scaling = scaling
         a0, a1 = system.position_axes
@@ -141,6 +142,14 @@ class SystemActionModel(crocoddyl.ActionModelAbstract):
         self.g_ub = np.array(upper, dtype=float)
         self.row_names = tuple(names)
         self.row_scales = np.array(scales, dtype=float)
+
+    @property
+    def task(self) -> GoalDistanceCost:
+        return self._task
+
+    @task.setter
+    def task(self, task: GoalDistanceCost) -> None:
+        self._task = task  # a cached calc of the old task no longer matches (calc_key holds the task)
 
     @property
     def value_row_index(self) -> int:
@@ -279,8 +288,14 @@ class SystemActionModel(crocoddyl.ActionModelAbstract):
 
     # ------------------------------------------------------------------ crocoddyl interface
     def calc(self, data: SystemActionData, x: np.ndarray, u: np.ndarray | None = None) -> None:
-        xl = x.tolist()
+        # CSQP evaluates the accepted line-search point again at the start of the next SQP iteration
+        # (and the controller's plan check once more): a repeat of the last calc is skipped
         key = x.tobytes()
+        calc_key = (key, None if u is None else u.tobytes(), self._task)
+        if data.calc_key == calc_key:
+            return
+        data.calc_key = None
+        xl = x.tolist()
         self._state_rows(data, x, xl)
         data.state_key = key
         if self.terminal or u is None:
@@ -289,6 +304,7 @@ class SystemActionModel(crocoddyl.ActionModelAbstract):
             if data.terminal_cost is not None:
                 cost += data.terminal_cost[0]
             data.cost = cost
+            data.calc_key = calc_key
             return
         functions = self.functions
         functions.write(x, u, data.buffers)
@@ -306,6 +322,7 @@ class SystemActionModel(crocoddyl.ActionModelAbstract):
             g = data.gv
             for k, value in enumerate(ul):
                 g[k] = sc * value
+        data.calc_key = calc_key
 
     def calcDiff(self, data: SystemActionData, x: np.ndarray, u: np.ndarray | None = None) -> None:
         xl = x.tolist()
@@ -313,6 +330,7 @@ class SystemActionModel(crocoddyl.ActionModelAbstract):
         if data.state_key != key:  # calcDiff at a point calc did not see: redo the rows
             self._state_rows(data, x, xl)
             data.state_key = key
+            data.calc_key = None
         running = not (self.terminal or u is None)
         self._goal_derivatives(data, xl, running)
         if running:
@@ -320,6 +338,7 @@ class SystemActionModel(crocoddyl.ActionModelAbstract):
                 saved = data.xn.copy()  # keep xnext of the last calc; only the derivatives are needed
                 self.functions.write(x, u, data.buffers)
                 data.xn[:] = saved
+                data.calc_key = None
                 data.node_key = key + u.tobytes()
             data.fx[:, :] = data.a_matrix
             data.fu[:, :] = data.b_matrix
