@@ -185,6 +185,7 @@ class MpcController:
         solver.max_qp_iters = self.settings.max_qp_iterations
         solver.termination_tolerance = self.settings.termination_tolerance
         solver.rho_update_interval = self.settings.rho_update_interval
+        solver.adaptive_rho_tolerance = self.settings.adaptive_rho_tolerance
         if self.settings.time_budget is not None:
             # CSQP checks the clock before each SQP and each QP iteration and keeps its last accepted
             # iterate; step() then checks that plan like any other (used if feasible, else the fallback)

@@ -24,12 +24,15 @@ class MpcSettings:
     of being infeasible at every step (which would leave only the fallback).
     ``value_scale`` multiplies that row for conditioning (stack-facts found x100
     best for its value function; with a braking-distance value, whose gradient is
-    O(1), x10 took 75 QP iterations per step where x100 took 400-600).
+    O(1), x10 took 75 QP iterations per step where x100 took 400-600; with the
+    CSQP options below, x3 beat x10 on the Dubins grid value: docs/performance.md).
 
     CSQP options (mim_solvers 0.3.0; measured in docs/performance.md):
     ``termination_tolerance`` is CSQP's KKT tolerance (the plan check above, not
     this, decides feasibility); ``rho_update_interval`` is how often (in ADMM
-    iterations) CSQP checks QP convergence and adapts its penalty.  CSQP keeps its
+    iterations) CSQP checks QP convergence and may adapt its penalty rho, which it
+    does when its estimate differs from rho by more than ``adaptive_rho_tolerance``
+    (an integer factor; rho restarts at 0.1 every solve, so it must adapt quickly).  CSQP keeps its
     QP duals between solves (``reset_y`` is off), which is the dual warm start;
     ``shift_duals`` moves them one node earlier first, like the primal plan
     (measured worse: off by default).  ``time_budget`` (s) is the real-time mode:
@@ -44,10 +47,11 @@ class MpcSettings:
     max_qp_iterations: int = 200
     constraint_tolerance: float = 1e-3
     value_margin: float = 0.0
-    value_scale: float = 10.0
+    value_scale: float = 3.0
     adaptive_value_margin: bool = True
-    termination_tolerance: float = 1e-4
-    rho_update_interval: int = 25
+    termination_tolerance: float = 1e-3
+    rho_update_interval: int = 10
+    adaptive_rho_tolerance: int = 2
     shift_duals: bool = False
     time_budget: float | None = None
 
@@ -64,6 +68,8 @@ class MpcSettings:
             raise ConfigError(f"MpcSettings.termination_tolerance must be > 0, got {self.termination_tolerance}")
         if self.rho_update_interval < 1:
             raise ConfigError(f"MpcSettings.rho_update_interval must be >= 1, got {self.rho_update_interval}")
+        if self.adaptive_rho_tolerance < 1:  # CSQP takes an integer factor (size_t)
+            raise ConfigError(f"MpcSettings.adaptive_rho_tolerance must be >= 1, got {self.adaptive_rho_tolerance}")
         if self.time_budget is not None and not self.time_budget > 0.0:
             raise ConfigError(f"MpcSettings.time_budget must be > 0 (seconds) or None, got {self.time_budget}")
         if not self.constraint_tolerance > 0.0:
