@@ -1,0 +1,389 @@
+"""Benchmark: svmpc's CSQP step against CasADi (sqpmethod + qrqp, IPOPT) on the same closed-loop problem.
+
+    python benchmarks/casadi_comparison.py [--rollouts N] [--steps N] [--horizons 20,40] [--seed S]
+        [--solvers svmpc,sqpmethod,ipopt] [--json PATH] [--figure PATH]
+
+Needs the ``bench`` extra (``pip install -e '.[bench]'``: casadi).  The Dubins study's scenario,
+value function (cache/), seeded initial states (``svmpc bench mpc``'s), RK4 plant and fallback.
+The CasADi problem is built from svmpc's own node models, not from a second copy of them:
+the dynamics are the system's compiled scalar code (:mod:`svmpc.systems.scalar_code`, generated
+from its JAX definition) re-executed on CasADi symbols, the task cost is the model's own
+``_goal_cost`` evaluated on symbols, the rows, their bounds and order are the models' (unscaled:
+row scaling is CSQP's conditioning knob), the terminal value row is CasADi's linear interpolant of
+the same grid (multilinear, as svmpc's; heading wrapped, other axes clamped onto the grid, as
+svmpc's ``extrapolate=True``), and the terminal level follows the same adaptive-margin rule.
+Every solver plans from the shifted previous plan (IPOPT also from the previous multipliers) and
+every plan goes through the same check: a plan whose worst dynamics gap or unscaled row violation
+exceeds the scenario's constraint tolerance is rejected and svmpc's fallback supplies the control.
+Closed loops run side by side from the same states; times are the solver call only (the plan check
+is excluded for every solver), in wall ms on this machine (shared: compare ratios).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import math
+import re
+import sys
+import time
+import types
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from svmpc.config import load_dubins_scenario
+from svmpc.control import system_action_model
+from svmpc.control.fallback import FeasiblePlanFallback
+from svmpc.control.mpc_controller import MpcController
+from svmpc.control.step_record import ControlSource, StepRecord
+from svmpc.safety.dubins_value import resolve_dubins_value
+from svmpc.safety.grid_value_function import GridValueFunction
+from svmpc.simulation.closed_loop import run_closed_loop
+from svmpc.studies.dubins_methods import Method, build_controller, goal_distance_cost, scenario_plant
+from svmpc.studies.dubins_study import draw_initial_states
+
+PERIOD_MS = 10.0
+
+
+def _casadi() -> Any:
+    try:
+        import casadi
+    except ImportError:
+        sys.exit("casadi_comparison: casadi is not installed (pip install -e '.[bench]')")
+    return casadi
+
+
+def _math_on_symbols(ca: Any) -> types.SimpleNamespace:
+    """What the scalar code and the model's cost call as ``math.*``, on CasADi symbols."""
+    return types.SimpleNamespace(
+        sin=ca.sin, cos=ca.cos, tan=ca.tan, tanh=ca.tanh, exp=ca.exp, sqrt=ca.sqrt, asin=ca.asin,
+        acos=ca.acos, atan=ca.atan, sinh=ca.sinh, cosh=ca.cosh, log1p=ca.log1p, expm1=ca.expm1,
+        pow=ca.power, atan2=ca.atan2, fmod=ca.fmod, floor=ca.floor, ceil=ca.ceil, pi=math.pi,
+        hypot=lambda a, b: ca.sqrt(a * a + b * b), nan=math.nan, inf=math.inf)
+
+
+class _Symbols(list):
+    """A list of scalar symbols that answers ``tolist()`` like the numpy arrays the scalar code reads."""
+
+    def tolist(self) -> list:
+        return list(self)
+
+
+def _symbolic_step(ca: Any, model: Any, x: Any, u: Any) -> Any:
+    """x+ of the node's compiled Euler step (its scalar code run on CasADi symbols)."""
+    functions = model.functions
+    source = functions.running.source
+    if " if " in source:
+        raise SystemExit("casadi_comparison: the system's step has a select (jnp.where); not supported here")
+    name = re.search(r"def (\w+)\(\*args\)", source).group(1)
+    shim = _math_on_symbols(ca)
+    namespace = {"math": shim, "_sqrt": ca.sqrt, "_log": ca.log, "_sign": ca.sign, "_max": ca.fmax,
+                 "_min": ca.fmin, "nan": math.nan, "inf": math.inf}
+    exec(compile(source, "<svmpc scalar code on casadi symbols>", "exec"), namespace)  # noqa: S102
+    n, m = functions.n, functions.m
+    out = namespace[name](_Symbols(x[i] for i in range(n)), _Symbols(u[i] for i in range(m)))
+    return ca.vertcat(*out[functions.slices["xnext"]])
+
+
+@contextlib.contextmanager
+def _model_math_on_symbols(ca: Any):
+    saved = system_action_model.math
+    system_action_model.math = _math_on_symbols(ca)
+    try:
+        yield
+    finally:
+        system_action_model.math = saved
+
+
+def _node_cost(ca: Any, model: Any, x: Any, u: Any | None) -> Any:
+    if model.functions.with_running_cost or model.functions.terminal is not None:
+        raise SystemExit("casadi_comparison: user costs are not supported here")
+    xl = [x[i] for i in range(model.state.nx)]
+    with _model_math_on_symbols(ca):
+        cost = model._goal_cost(xl, running=u is not None)
+    if u is not None:
+        cost = cost + 0.5 * model.task.control_weight * ca.sumsqr(u)
+    return cost
+
+
+def _value_interpolant(ca: Any, vf: GridValueFunction) -> Any:
+    """x -> V(x): CasADi's linear interpolant of the grid (periodic axes closed by one wrapped node)."""
+    spec = vf.spec
+    values = vf.values
+    axes = []
+    for axis, (lo, h, n, periodic) in enumerate(zip(spec.lower, spec.spacings, spec.shape, spec.periodic)):
+        count = n + 1 if periodic else n
+        axes.append(list(lo + h * np.arange(count)))
+        if periodic:
+            first = np.take(values, [0], axis=axis)
+            values = np.concatenate([values, first], axis=axis)
+    table = ca.interpolant("V", "linear", axes, values.ravel(order="F"))
+    x = ca.SX.sym("x", spec.ndim)
+    clamped = []
+    for axis, (lo, h, n, periodic) in enumerate(zip(spec.lower, spec.spacings, spec.shape, spec.periodic)):
+        if periodic:
+            period = h * n
+            shifted = x[axis] - lo
+            clamped.append(lo + shifted - period * ca.floor(shifted / period))
+        else:
+            clamped.append(ca.fmin(ca.fmax(x[axis], lo), lo + h * (n - 1)))
+    return ca.Function("value", [x], [table(ca.vertcat(*clamped))])
+
+
+def _node_rows(ca: Any, model: Any, x: Any, u: Any | None, value: Any) -> list:
+    """The node's rows, unscaled, in the model's order (svmpc.control.system_action_model)."""
+    a0, a1, _ = model.axes
+    rows = []
+    for name in model.row_names:
+        if u is not None and name in model.system.control_names:
+            rows.append(u[list(model.system.control_names).index(name)])
+        elif name.startswith("limit_"):
+            rows.append(x[list(model.system.state_names).index(name[len("limit_"):])])
+        elif name == "wall_x":
+            rows.append(x[a0])
+        elif name == "wall_y":
+            rows.append(x[a1])
+        elif name.startswith("obstacle_"):
+            shape = model.obstacles[int(name.split("_")[1].split(":")[0])]
+            if shape.kind != "disc":
+                raise SystemExit(f"casadi_comparison: obstacle kind {shape.kind!r} is not supported here")
+            cx, cy = shape.center
+            rows.append(ca.sqrt((x[a0] - cx) ** 2 + (x[a1] - cy) ** 2) - shape.radius)
+        elif name == "value":
+            rows.append(value(x))
+        else:
+            raise SystemExit(f"casadi_comparison: row {name!r} is not supported here")
+    return rows
+
+
+class CasadiMpc:
+    """The SV-MPC problem of an :class:`MpcController`, solved by CasADi (same models, rows and check)."""
+
+    def __init__(self, reference: MpcController, solver: str):
+        ca = self.ca = _casadi()
+        self.reference = reference
+        self.solver_name = solver
+        models = reference.models
+        h = self.h = models.horizon
+        n, m = self.n, self.m = reference.builder.state_dim, reference.builder.control_dim
+        value = _value_interpolant(ca, reference.value_function)
+        X = ca.SX.sym("X", n, h + 1)
+        U = ca.SX.sym("U", m, h)
+        x0 = ca.SX.sym("x0", n)
+        xs_, us_ = ca.SX.sym("xs", n), ca.SX.sym("us", m)
+        step = ca.Function("step", [xs_, us_], [_symbolic_step(ca, models.running[0], xs_, us_)])
+        self._step = step
+        cost = 0
+        g, lbg, ubg = [X[:, 0] - x0], [np.zeros(n)], [np.zeros(n)]
+        for k, model in enumerate((*models.running, models.terminal)):
+            running = k < h
+            xk, uk = X[:, k], (U[:, k] if running else None)
+            cost = cost + _node_cost(ca, model, xk, uk)
+            if running:
+                g.append(X[:, k + 1] - step(xk, uk))
+                lbg.append(np.zeros(n))
+                ubg.append(np.zeros(n))
+            rows = _node_rows(ca, model, xk, uk, value)
+            if rows:
+                g.append(ca.vertcat(*rows))
+                lbg.append(np.asarray(model.g_lb, dtype=float) / model.row_scales)
+                ubg.append(np.asarray(model.g_ub, dtype=float) / model.row_scales)
+        self.value_row = -1
+        if models.terminal.value_row_index >= 0:
+            self.value_row = sum(a.size for a in lbg) - len(models.terminal.row_names) \
+                + models.terminal.value_row_index
+        w = ca.vertcat(ca.vec(X), ca.vec(U))
+        problem = {"x": w, "p": x0, "f": cost, "g": ca.vertcat(*g)}
+        self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
+        self._g = ca.Function("g", [w, x0], [problem["g"]])
+        if solver == "ipopt":
+            options = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+                       "ipopt.warm_start_init_point": "yes", "ipopt.max_iter": 100}
+            self.nlp = ca.nlpsol("ipopt", "ipopt", problem, options)
+        elif solver == "sqpmethod":
+            options = {"qpsol": "qrqp", "max_iter": reference.settings.max_sqp_iterations,
+                       "print_header": False, "print_iteration": False, "print_status": False,
+                       "print_time": False, "convexify_strategy": "regularize", "error_on_fail": False,
+                       "qpsol_options": {"print_iter": False, "print_header": False, "print_info": False,
+                                         "error_on_fail": False}}
+            self.nlp = ca.nlpsol("sqp", "sqpmethod", problem, options)
+        else:
+            raise SystemExit(f"casadi_comparison: unknown solver {solver!r}")
+        s = reference.settings
+        self.fallback = FeasiblePlanFallback(reference.value_function,
+                                             getattr(reference.builder, "tail_control", None), s.time_step)
+        self.records: list[StepRecord] = []
+        self.reset()
+
+    def reset(self) -> None:
+        self.fallback.reset()
+        self.records = []
+        self._w = self._lam_g = self._lam_x = None
+
+    def _unpack(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        n, m, h = self.n, self.m, self.h
+        xs = w[: n * (h + 1)].reshape(h + 1, n)
+        us = w[n * (h + 1):].reshape(h, m)
+        return xs, us
+
+    def _initial_guess(self, x: np.ndarray) -> np.ndarray:
+        if self._w is None:
+            us = np.zeros((self.h, self.m))
+            tail = self.fallback.tail()
+            if tail.size:
+                us[: min(self.h, len(tail))] = tail[: self.h]
+            xs = [x]
+            for u in us:
+                xs.append(np.asarray(self._step(xs[-1], u)).reshape(-1))
+            return np.concatenate([np.array(xs).reshape(-1), us.reshape(-1)])
+        xs, us = self._unpack(self._w)
+        xs = np.vstack([xs[1:], xs[-1:]])
+        us = np.vstack([us[1:], us[-1:]])
+        xs[0] = x
+        return np.concatenate([xs.reshape(-1), us.reshape(-1)])
+
+    def step(self, state: Any) -> tuple[np.ndarray, StepRecord]:
+        x = np.asarray(state, dtype=float)
+        s = self.reference.settings
+        lbg = self.lbg.copy()
+        margin = None
+        if self.value_row >= 0:
+            level, _ = self.reference.value_function.value_and_gradient(x, extrapolate=True)
+            margin = min(s.value_margin, max(float(level), 0.0)) if np.isfinite(level) else 0.0
+            if not s.adaptive_value_margin:
+                margin = s.value_margin
+            lbg[self.value_row] = margin
+        arguments = {"x0": self._initial_guess(x), "p": x, "lbg": lbg, "ubg": self.ubg}
+        if self.solver_name == "ipopt" and self._lam_g is not None:
+            arguments.update(lam_g0=self._lam_g, lam_x0=self._lam_x)
+        error = None
+        start = time.perf_counter()
+        try:
+            solution = self.nlp(**arguments)
+        except Exception as exc:  # noqa: BLE001
+            error, solution = f"{type(exc).__name__}: {exc}", None
+        solve_time = time.perf_counter() - start
+        stats = self.nlp.stats()
+        violation, cost = float("inf"), float("nan")
+        if solution is not None:
+            w = np.asarray(solution["x"]).reshape(-1)
+            g = np.asarray(self._g(w, x)).reshape(-1)
+            violation = float(max(np.max(lbg - g), np.max(g - self.ubg), 0.0))
+            cost = float(solution["f"])
+            if np.all(np.isfinite(w)):
+                self._w = w
+                self._lam_g = np.asarray(solution["lam_g"]).reshape(-1)
+                self._lam_x = np.asarray(solution["lam_x"]).reshape(-1)
+        if not np.isfinite(violation):
+            violation = float("inf")
+        if error is None and violation <= s.constraint_tolerance:
+            xs, us = self._unpack(self._w)
+            self.fallback.accept(us, xs)
+            control, source = us[0].copy(), ControlSource.SOLVER
+        else:
+            control, source = self.fallback.next_control(x)
+            if control is None:
+                control = self._unpack(self._w)[1][0].copy() if self._w is not None else np.zeros(self.m)
+        control = np.clip(control, self.reference._lower, self.reference._upper)
+        record = StepRecord(step=len(self.records), solve_time=solve_time,
+                            sqp_iterations=int(stats.get("iter_count", 0)), qp_iterations=0,
+                            constraint_violation=violation, cost=cost, source=source,
+                            control=tuple(float(c) for c in control), solver_error=error,
+                            terminal_margin=margin)
+        self.records.append(record)
+        return control, record
+
+
+class CpuTimed:
+    """A controller whose steps are also timed in process CPU time (robust to a shared machine)."""
+
+    def __init__(self, controller: Any):
+        self.controller = controller
+        self.cpu_times: list[float] = []
+
+    @property
+    def records(self) -> list:
+        return self.controller.records
+
+    def reset(self) -> None:
+        self.controller.reset()
+
+    def step(self, state: Any) -> tuple[np.ndarray, Any]:
+        start = time.process_time()
+        out = self.controller.step(state)
+        self.cpu_times.append(time.process_time() - start)
+        return out
+
+
+def summary(rollouts: list, cpu_times: list[float]) -> dict[str, float]:
+    """Per-step solve-time figures (ms), rejected plans, failures and mean closed-loop cost."""
+    records = [r for rollout in rollouts for r in rollout.records]
+    times = 1e3 * np.array([r.solve_time for r in records])
+    cpu = 1e3 * np.array(cpu_times)
+    return {"cpu_step_median_ms": float(np.median(cpu)), "cpu_step_p99_ms": float(np.percentile(cpu, 99)),"median_ms": float(np.median(times)), "p99_ms": float(np.percentile(times, 99)),
+            "max_ms": float(np.max(times)), "over_period": float(np.mean(times > PERIOD_MS)),
+            "steps": int(times.size), "rejected": sum(1 for r in records if r.used_fallback),
+            "failures": sum(1 for r in rollouts if r.failed),
+            "mean_cost": float(np.mean([r.cost for r in rollouts])), "times_ms": times.tolist()}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--rollouts", type=int, default=8)
+    parser.add_argument("--steps", type=int, default=0, help="steps per rollout (0: the task's 200)")
+    parser.add_argument("--horizons", default="20,40")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--solvers", default="svmpc,sqpmethod,ipopt")
+    parser.add_argument("--json", type=Path, default=None)
+    parser.add_argument("--figure", type=Path, default=None, help="histogram of step times (PNG)")
+    args = parser.parse_args()
+    if args.rollouts < 1 or args.steps < 0:
+        parser.error("--rollouts must be >= 1 and --steps >= 0")
+    solvers = args.solvers.split(",")
+    unknown = set(solvers) - {"svmpc", "sqpmethod", "ipopt"}
+    if unknown:
+        parser.error(f"unknown solvers {sorted(unknown)}")
+    if solvers[0] != "svmpc":
+        solvers = ["svmpc"] + [s for s in solvers if s != "svmpc"]
+    scenario = load_dubins_scenario(None)
+    vf, _ = resolve_dubins_value(scenario, None, Path("cache"), log=print)
+    steps = args.steps or scenario.task.steps
+    starts = draw_initial_states(scenario, vf, args.rollouts, args.seed)
+    plant = scenario_plant(scenario)
+    cost = goal_distance_cost(scenario)
+    result: dict[str, Any] = {"rollouts": args.rollouts, "steps": steps, "seed": args.seed, "horizons": {}}
+    print(f"{'h':>3} {'solver':<10} {'median':>7} {'p99':>7} {'max':>7} ms  >10ms  rejected fails  cost"
+          f"   median/p99 ratio to svmpc   CPU ms per step median/p99 (ratio)")
+    for horizon in (int(h) for h in args.horizons.split(",")):
+        reference = build_controller(scenario, Method(True, horizon), vf)
+        controllers = {"svmpc": CpuTimed(reference)}
+        for name in solvers[1:]:
+            controllers[name] = CpuTimed(CasadiMpc(build_controller(scenario, Method(True, horizon), vf), name))
+        done: dict[str, list] = {name: [] for name in controllers}
+        for x0 in starts:
+            for name, controller in controllers.items():
+                done[name].append(run_closed_loop(controller, plant, x0, steps, running_cost=cost))
+        entry = {name: summary(rollouts, controllers[name].cpu_times) for name, rollouts in done.items()}
+        result["horizons"][str(horizon)] = entry
+        base = entry["svmpc"]
+        for name, s in entry.items():
+            print(f"{horizon:>3} {name:<10} {s['median_ms']:7.2f} {s['p99_ms']:7.2f} {s['max_ms']:7.2f}    "
+                  f"{100 * s['over_period']:5.1f}% {s['rejected']:8d} {s['failures']:5d} {s['mean_cost']:6.3f}"
+                  f"   {s['median_ms'] / base['median_ms']:.2f} / {s['p99_ms'] / base['p99_ms']:.2f}"
+                  f"   {s['cpu_step_median_ms']:.2f} / {s['cpu_step_p99_ms']:.2f}"
+                  f" ({s['cpu_step_median_ms'] / base['cpu_step_median_ms']:.2f})")
+    if args.json is not None:
+        from svmpc.atomic_files import write_text_atomic
+
+        write_text_atomic(args.json, json.dumps(result, indent=1) + "\n")
+    if args.figure is not None:
+        from svmpc.plots.solve_time_figures import step_time_histogram
+
+        step_time_histogram(result, args.figure, PERIOD_MS)
+
+
+if __name__ == "__main__":
+    main()
