@@ -28,6 +28,12 @@ def arm_settings(scenario: KukaScenario, **overrides: float) -> MpcSettings:
         constraint_tolerance=5e-3,
         value_margin=0.01,
         value_scale=100.0,
+        # CSQP's previous penalty schedule: the generic defaults (rho checked every 10 ADMM iterations,
+        # adapted by a factor 2; faster on the Dubins car, docs/performance.md) measured worse here
+        # (`svmpc kuka`, 15 trials: baseline 3/15 against 9/15 successes, SV-MPC solve median 10.5
+        # against 6.7 ms on a loaded machine, more acceleration-violation steps)
+        rho_update_interval=25,
+        adaptive_rho_tolerance=5,
     )
     base.update(overrides)
     return MpcSettings(**base)  # type: ignore[arg-type]
