@@ -73,6 +73,7 @@ def test_relaxed_gradient_matches_finite_differences(setup) -> None:
     assert checked >= 10
 
 
+@pytest.mark.slow  # ~38 s
 def test_plan_value_is_achieved_by_its_plan(setup) -> None:
     """y_h >= V_b, and replaying the returned plan on the model achieves y_h = min(l(x0), its margins)."""
     scenario, _, spec, _, batch, states, _ = setup
@@ -152,6 +153,7 @@ def test_the_shipped_record_loads_for_the_default_scenario(setup) -> None:
     assert all(vf.value(x) >= 0.0 > braking.value(x) for x in inside[:5])
 
 
+@pytest.mark.slow  # ~50 s: plans solved on the plant in both branches
 def test_a_prepared_plan_is_followed_when_still_good_and_replaced_when_not(setup) -> None:
     """The fallback's background plan: used if its replay from the actual state keeps y_h >= 0, else solved anew."""
     scenario, _, spec, braking, _, states, needed = setup

@@ -154,6 +154,7 @@ def test_factory_gives_the_union_for_a_union_record(folder, scenario, robot, mon
         LearnedValueFunction.load(scenario, robot, path=folder)
 
 
+@pytest.mark.slow  # ~39 s: a whole scenario-approach verification
 def test_union_verification_runs_end_to_end(folder, scenario, robot) -> None:
     """Tiny eps/beta and a 0.1 s horizon: the record is consistent, whatever the random weights give."""
     from svmpc.safety.learned.verification import required_samples, verify_union

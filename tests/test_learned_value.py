@@ -106,15 +106,18 @@ def test_rollout_counts_failures(folder, scenario) -> None:
     assert outcome.failed.tolist() == [False, True]
 
 
-def test_learned_factory_is_registered() -> None:
-    from svmpc.cli import learned_commands  # noqa: F401
-    from svmpc.studies.arm_study import VALUE_FACTORIES
+def test_learned_factories_are_registered_for_the_paper_scenario_only() -> None:
+    from pathlib import Path
 
-    from svmpc.safety.learned.braking_extension import learned_extension_factory
-    from svmpc.safety.learned.learned_value_function import learned_value_factory
+    from svmpc.errors import ConfigError
+    from svmpc.scenarios.arm_scenario import load_any_arm_scenario
+    from svmpc.scenarios.arm_setup import build_arm
+    from svmpc.studies.arm_study import VALUE_FACTORIES, make_value_function
 
-    assert VALUE_FACTORIES["learned"] is learned_extension_factory
-    assert VALUE_FACTORIES["learned-union"] is learned_value_factory
+    general = load_any_arm_scenario(Path(__file__).resolve().parents[1] / "examples" / "arms" / "iiwa_cylinder.toml")
+    with pytest.raises(ConfigError, match="paper's iiwa scenario only"):
+        make_value_function("learned", general, build_arm(general))  # registers the learned values on demand
+    assert {"learned", "learned-union", "braking-extended"} <= set(VALUE_FACTORIES)
 
 
 @pytest.mark.skipif(not (default_checkpoint_path() / "manifest.json").is_file(), reason="no shipped checkpoint")
