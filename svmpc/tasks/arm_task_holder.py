@@ -16,12 +16,12 @@ import math
 from typing import Any, Callable, Sequence
 
 from svmpc.tasks.arm_task_spec import ArmTarget, ArmTaskSpec
-from svmpc.tasks.task_holder import TaskEvent, TaskSettable
+from svmpc.tasks.task_holder import TaskEvent, TaskEventLog, TaskSettable
 
 ArmCost = Callable[[ArmTaskSpec, ArmTarget, float, bool], Any]
 
 
-class ArmTaskHolder:
+class ArmTaskHolder(TaskEventLog):
     """Keeps the last valid arm task and pushes its active target's cost to the controller."""
 
     def __init__(self, controller: TaskSettable, initial: ArmTaskSpec, cost_of: ArmCost):
@@ -50,14 +50,6 @@ class ArmTaskHolder:
         """True once every waypoint is passed."""
         return self._index == len(self._spec.route) - 1
 
-    @property
-    def accepted_count(self) -> int:
-        return sum(1 for e in self.events if e.accepted)
-
-    @property
-    def rejected_count(self) -> int:
-        return sum(1 for e in self.events if not e.accepted)
-
     def offer(self, spec: Any, step: int | None = None) -> bool:
         """Make ``spec`` the task if it is an ArmTaskSpec the cost accepts (True), else count a rejection."""
         self._step = self._step if step is None else step
@@ -72,11 +64,6 @@ class ArmTaskHolder:
         self.events.append(TaskEvent(self._step, True, spec.describe()))
         return True
 
-    def reject(self, reason: str, step: int | None = None) -> bool:
-        """Count a rejection decided elsewhere (a timed-out request, a bad reply); False."""
-        self._step = self._step if step is None else step
-        return self._reject(str(reason))
-
     def update(self, step: int, position: Sequence[float]) -> float:
         """Pass reached waypoints and push the cost for the end effector at ``position``; its distance (m)."""
         self._step = step
@@ -90,6 +77,3 @@ class ArmTaskHolder:
     def _apply(self) -> None:
         self.controller.set_task(self._cost_of(self._spec, self.active_target, self._distance, self.on_final_target))
 
-    def _reject(self, detail: str) -> bool:
-        self.events.append(TaskEvent(self._step, False, " ".join(detail.split())[:300]))
-        return False

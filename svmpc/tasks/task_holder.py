@@ -36,7 +36,31 @@ class TaskEvent:
     detail: str
 
 
-class TaskHolder:
+class TaskEventLog:
+    """The offers a task holder has seen: accepted and rejected counts, rejections decided elsewhere."""
+
+    events: list[TaskEvent]
+    _step: int
+
+    @property
+    def accepted_count(self) -> int:
+        return sum(1 for e in self.events if e.accepted)
+
+    @property
+    def rejected_count(self) -> int:
+        return sum(1 for e in self.events if not e.accepted)
+
+    def reject(self, reason: str, step: int | None = None) -> bool:
+        """Count a rejection decided elsewhere (a planner request that timed out, a bad reply); False."""
+        self._step = self._step if step is None else step
+        return self._reject(str(reason))
+
+    def _reject(self, detail: str) -> bool:
+        self.events.append(TaskEvent(self._step, False, " ".join(detail.split())[:300]))
+        return False
+
+
+class TaskHolder(TaskEventLog):
     """Keeps the last valid task, pushes its active target's cost to the controller."""
 
     def __init__(self, controller: TaskSettable, initial: TaskSpec, cost_of: Callable[..., Any] = task_cost,
@@ -65,14 +89,6 @@ class TaskHolder:
     def active_target(self) -> Target:
         return self._spec.route[self._index]
 
-    @property
-    def accepted_count(self) -> int:
-        return sum(1 for e in self.events if e.accepted)
-
-    @property
-    def rejected_count(self) -> int:
-        return sum(1 for e in self.events if not e.accepted)
-
     # -- offers --------------------------------------------------------------------------
     def offer(self, spec: Any, step: int | None = None) -> bool:
         """Make ``spec`` the task if it is a TaskSpec (True), else count a rejection (False)."""
@@ -96,11 +112,6 @@ class TaskHolder:
         except Exception as exc:  # noqa: BLE001 - the planner is untrusted
             return self._reject(f"{type(exc).__name__}: {exc}")
         return self.offer(spec)
-
-    def reject(self, reason: str, step: int | None = None) -> bool:
-        """Count a rejection decided elsewhere (a planner request that timed out, a bad reply); False."""
-        self._step = self._step if step is None else step
-        return self._reject(str(reason))
 
     # -- per step ------------------------------------------------------------------------
     def update(self, step: int, state: np.ndarray) -> None:
@@ -146,6 +157,3 @@ class TaskHolder:
     def _apply(self) -> None:
         self.controller.set_task(self._cost_of(self._spec, self.active_target, final=self.on_final_target))
 
-    def _reject(self, detail: str) -> bool:
-        self.events.append(TaskEvent(self._step, False, " ".join(detail.split())[:300]))
-        return False
