@@ -8,6 +8,7 @@ from typing import Optional
 import typer
 
 from svmpc.cli.app import app
+from svmpc.cli.execution_options import batch_executor, cluster_option, job_record, resume_option
 
 DISTURBANCE_HELP = ("Disturbance bounds B1,B2,...: the plant's bound is B x the scenario's [disturbance] table "
                     "(the arm: B rad/s^2 on every joint's acceleration).")
@@ -33,6 +34,8 @@ def compare(
     seed: int = typer.Option(0, "--seed", help="Seed of the initial states and the disturbance draws."),
     out: Path = typer.Option(Path("runs/compare"), "--out", help="Output directory."),
     cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory (grid scenarios)."),
+    cluster: Optional[str] = cluster_option(),
+    resume: bool = resume_option(),
 ) -> None:
     """SV-MPC, the baseline MPC, the least-restrictive and CBF-QP filters: success, cost, smoothness, time."""
     from svmpc.atomic_files import write_json_atomic, write_text_atomic
@@ -55,6 +58,9 @@ def compare(
         raise ConfigError("--scenario is required (or --arm for the Kuka arm)")
     jobs = len(chosen) * len(levels) * trials
     if arm:
+        if cluster is not None or resume:
+            raise ConfigError("--cluster and --resume are for grid scenarios: the arm comparison runs in local "
+                              "worker processes and keeps no job record")
         from svmpc.config.kuka_scenario import load_kuka_scenario
         from svmpc.studies.kuka_compare import run_arm_comparison
 
@@ -79,8 +85,10 @@ def compare(
         typer.echo(f"scenario '{loaded.name}': disturbance {loaded.disturbance_description()} x {list(levels)} "
                    f"({mode}), mismatch K = {mismatch:g}, {trials} trials x {len(chosen)} controllers per bound, "
                    f"seed {seed}")
-        _, value_path = resolve_value(loaded, None, cache, log=typer.echo)
-        results = run_grid_comparison(ScenarioSource(loaded), str(value_path), config, log=typer.echo)
+        with batch_executor(cluster, config.workers) as executor:
+            _, value_path = resolve_value(loaded, None, cache, log=typer.echo)
+            results = run_grid_comparison(ScenarioSource(loaded), str(value_path), config, log=typer.echo,
+                                          executor=executor, record=job_record(out, resume))
     out.mkdir(parents=True, exist_ok=True)
     table = comparison_markdown(results)
     write_json_atomic(out / "results.json", results)

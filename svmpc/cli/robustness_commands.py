@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Optional
 
 import typer
 
 from svmpc.cli.app import app
+from svmpc.cli.execution_options import batch_executor, cluster_option, job_record, resume_option
 
 SCALES_HELP = "Disturbance scales: the plant's bound is scale x the scenario's [disturbance] bound."
 
@@ -22,6 +24,8 @@ def robustness(
     seed: int = typer.Option(0, "--seed", help="Seed of the initial states and the disturbance draws."),
     out: Path = typer.Option(Path("runs/robustness"), "--out", help="Output directory."),
     cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory."),
+    cluster: Optional[str] = cluster_option(),
+    resume: bool = resume_option(),
 ) -> None:
     """SV-MPC with the robust value against the nominal value and the baseline, under bounded disturbances."""
     from svmpc.atomic_files import write_json_atomic, write_text_atomic
@@ -48,10 +52,12 @@ def robustness(
                               workers=resolve_workers(workers, 3 * len(chosen) * trials, typer.echo))
     typer.echo(f"scenario '{loaded.name}': disturbance {loaded.disturbance_description()}, {config.mode}, scales "
                f"{list(config.scales)}, {config.trials} trials x 3 controllers per scale, seed {config.seed}")
-    _, robust_path = resolve_value(loaded, None, cache, log=lambda line: typer.echo(f"robust {line}"))
-    _, nominal_path = resolve_value(loaded.nominal(), None, cache, log=lambda line: typer.echo(f"nominal {line}"))
-    results = run_robustness_study(ScenarioSource(loaded), str(robust_path), str(nominal_path), config,
-                                   log=typer.echo)
+    with batch_executor(cluster, config.workers) as executor:
+        _, robust_path = resolve_value(loaded, None, cache, log=lambda line: typer.echo(f"robust {line}"))
+        _, nominal_path = resolve_value(loaded.nominal(), None, cache,
+                                        log=lambda line: typer.echo(f"nominal {line}"))
+        results = run_robustness_study(ScenarioSource(loaded), str(robust_path), str(nominal_path), config,
+                                       log=typer.echo, executor=executor, record=job_record(out, resume))
     out.mkdir(parents=True, exist_ok=True)
     table = robustness_table_markdown(results)
     write_json_atomic(out / "results.json", results)

@@ -8,6 +8,7 @@ from typing import Optional
 import typer
 
 from svmpc.cli.app import app
+from svmpc.cli.execution_options import batch_executor, cluster_option, job_record, resume_option
 
 stress_app = typer.Typer(help="Adversarial suites: untrusted tasks against the safety constraints.",
                          no_args_is_help=True)
@@ -28,9 +29,16 @@ def stress_scenario(
     families: str = typer.Option("", "--families",
                                  help="Comma-separated families to run in turn (default: the six of docs/tasks.md; "
                                       "'http_planner' sends the replies through the HTTP client and a stub server)."),
+    cluster: Optional[str] = cluster_option(),
+    resume: bool = resume_option(),
 ) -> None:
     """The adversarial task suite of any scenario file ('svmpc stress --scenario F'), or 'svmpc stress dubins'."""
     if context.invoked_subcommand is not None:
+        if cluster is not None or resume:
+            from svmpc.errors import ConfigError
+
+            raise ConfigError(f"give --cluster/--resume after the subcommand: svmpc stress "
+                              f"{context.invoked_subcommand} --cluster ...")
         return
     from svmpc.config.limits import resolve_workers
     from svmpc.errors import ConfigError
@@ -48,11 +56,12 @@ def stress_scenario(
                           workers=resolve_workers(workers, 2 * trials, typer.echo), **_families(families))
     typer.echo(f"scenario '{loaded.name}' ({loaded.source}); {trials} adversarial trials x 2 methods, "
                f"horizon {horizon}, seed {seed}, {config.workers} workers")
-    vf, value_path = resolve_value(loaded, value, cache, log=typer.echo)
-    with ProgressReport("rollouts", 2 * trials, log=typer.echo) as bar:
-        results, outcomes = run_stress(ScenarioSource(loaded), vf, config, value_path=value_path,
-                                       progress=lambda done, total: bar.advance(done - bar.completed),
-                                       log=typer.echo)
+    with batch_executor(cluster, config.workers) as executor:
+        vf, value_path = resolve_value(loaded, value, cache, log=typer.echo)
+        with ProgressReport("rollouts", 2 * trials, log=typer.echo) as bar:
+            results, outcomes = run_stress(ScenarioSource(loaded), vf, config, value_path=value_path,
+                                           progress=lambda done, total: bar.advance(done - bar.completed),
+                                           log=typer.echo, executor=executor, record=job_record(out, resume))
     _write_outputs(loaded, results, outcomes, out)
 
 
@@ -70,6 +79,8 @@ def stress_dubins(
     families: str = typer.Option("", "--families",
                                  help="Comma-separated families to run in turn (default: the six of docs/tasks.md; "
                                       "'http_planner' sends the replies through the HTTP client and a stub server)."),
+    cluster: Optional[str] = cluster_option(),
+    resume: bool = resume_option(),
 ) -> None:
     """Goals in obstacles or outside the arena, jumping goals, extreme weights, malformed replies."""
 
@@ -86,11 +97,13 @@ def stress_dubins(
                           workers=resolve_workers(workers, 2 * trials, typer.echo), **_families(families))
     typer.echo(f"scenario '{loaded.name}' ({loaded.source}); {trials} adversarial trials x 2 methods, "
                f"horizon {horizon}, seed {seed}, {config.workers} workers")
-    vf, value_path = resolve_dubins_value(loaded, value, cache, log=typer.echo)
-    with ProgressReport("rollouts", 2 * trials, log=typer.echo) as bar:
-        results, outcomes = run_dubins_stress(
-            loaded, vf, config, value_path=value_path,
-            progress=lambda done, total: bar.advance(done - bar.completed), log=typer.echo)
+    with batch_executor(cluster, config.workers) as executor:
+        vf, value_path = resolve_dubins_value(loaded, value, cache, log=typer.echo)
+        with ProgressReport("rollouts", 2 * trials, log=typer.echo) as bar:
+            results, outcomes = run_dubins_stress(
+                loaded, vf, config, value_path=value_path,
+                progress=lambda done, total: bar.advance(done - bar.completed), log=typer.echo,
+                executor=executor, record=job_record(out, resume))
     from svmpc.studies.dubins_methods import generic_scenario
 
     _write_outputs(generic_scenario(loaded), results, outcomes, out)

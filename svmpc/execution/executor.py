@@ -58,6 +58,8 @@ class Executor(ABC):
             if skipped:
                 log(f"{skipped} of {len(jobs)} {batch.label} already done ({record.path.name}): skipped")
                 bar.advance(skipped)
+                if on_complete is not None:
+                    on_complete(bar.completed, len(jobs))
             if pending:
                 stream = self._completions(batch, pending)
                 try:

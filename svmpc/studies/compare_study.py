@@ -27,7 +27,7 @@ from svmpc.control.filter_models import system_filter_model
 from svmpc.control.safety_filters import CbfQpFilter, FilterModel, LeastRestrictiveFilter
 from svmpc.control.system_problem import SystemProblemBuilder
 from svmpc.errors import ConfigError
-from svmpc.execution import Executor, JobBatch, LocalExecutor, StagedFile
+from svmpc.execution import Executor, JobBatch, LocalExecutor, RecordSettings, StagedFile
 from svmpc.simulation.closed_loop import Controller, Plant, RolloutResult, run_closed_loop
 from svmpc.simulation.disturbance_models import DISTURBANCE_MODES, DisturbanceDraw, check_disturbance_levels
 from svmpc.simulation.metrics import higher_cost_share, percentiles_ms, success_rate
@@ -249,21 +249,28 @@ def run_compare_job(bench: Bench, job: tuple[int, str, int, np.ndarray]) -> Comp
 
 def run_comparison(spec: Any, bench: Bench, initial_states: np.ndarray, config: CompareConfig,
                    rebuildable: bool = True, progress: bool = True,
-                   log: Callable[[str], None] = print, executor: Executor | None = None
+                   log: Callable[[str], None] = print, executor: Executor | None = None,
+                   record: RecordSettings | None = None, identity: dict[str, Any] | None = None,
                    ) -> tuple[list[CompareOutcome], float]:
     """Every controller at every bound from the same states; the outcomes (sorted) and the wall time.
 
     ``spec.build()`` makes the bench in a worker; ``executor`` runs the rollouts (default: a local
-    pool of ``config.workers``; this process when the bench cannot be rebuilt).
+    pool of ``config.workers``; this process when the bench cannot be rebuilt); ``record`` keeps the
+    finished rollouts (``--resume`` skips them), fingerprinted by ``identity`` (what the bench is
+    built from: scenario, value) and the config.
     """
     jobs = [(trial, key, i, initial_states[trial]) for i in range(len(config.levels))
             for key in config.controllers for trial in range(len(initial_states))]
     if not rebuildable:
         executor = LocalExecutor(1)
     runner = executor if executor is not None else LocalExecutor(min(config.workers, len(jobs)))
+    opened = None
+    if record is not None:
+        settings = {k: v for k, v in config.to_dict().items() if k != "workers"}
+        opened = record.open({"study": "compare", **(identity or {}), "config": settings}, len(jobs))
     start = time.perf_counter()
     outcomes = runner.run(JobBatch(run_compare_job, spec, "rollouts", local_context=bench), jobs,
-                          progress=progress, log=log)
+                          progress=progress, log=log, record=opened)
     wall = time.perf_counter() - start
     order = {key: i for i, key in enumerate(config.controllers)}
     outcomes.sort(key=lambda o: (o.level, order[o.controller], o.trial))
@@ -272,14 +279,17 @@ def run_comparison(spec: Any, bench: Bench, initial_states: np.ndarray, config: 
 
 
 def run_grid_comparison(source: ScenarioSource, value_path: str, config: CompareConfig, progress: bool = True,
-                        log: Callable[[str], None] = print, executor: Executor | None = None) -> dict[str, Any]:
-    """The comparison on a grid scenario; the results as JSON-compatible data."""
+                        log: Callable[[str], None] = print, executor: Executor | None = None,
+                        record: RecordSettings | None = None) -> dict[str, Any]:
+    """The comparison on a grid scenario; the results as JSON-compatible data (``executor``, ``record``:
+    see :func:`run_comparison`)."""
     scenario = source.scenario
     bench = GridBench(source, source.load_value(value_path), config)
     initial_states = draw_initial_states(scenario, bench.value_function, config.trials, config.seed)
     spec = GridCompareSpec(source, StagedFile.read(value_path), config)
+    identity = {"scenario": scenario.to_dict(), "value_sha256": spec.value.sha256}
     outcomes, wall = run_comparison(spec, bench, initial_states, config, source.rebuildable, progress, log,
-                                    executor)
+                                    executor, record, identity)
     unit = scenario.disturbance_description() if scenario.robust else None
     return comparison_results(
         scenario.to_dict(), config, outcomes, wall, initial_states,

@@ -8,6 +8,7 @@ from typing import Any, Callable
 import numpy as np
 
 from svmpc.config.dubins_scenario import DubinsScenario
+from svmpc.execution import Executor, RecordSettings
 from svmpc.safety.value_function import SafetyValueFunction
 from svmpc.studies import stress_suite
 from svmpc.studies.dubins_methods import generic_scenario
@@ -51,10 +52,14 @@ def run_dubins_stress(
     value_path: Path | None = None,
     progress: Callable[[int, int], None] | None = None,
     log: Callable[[str], None] = print,
+    executor: Executor | None = None,
+    record: RecordSettings | None = None,
 ) -> tuple[dict[str, Any], list[StressOutcome]]:
-    """SV-MPC and the baseline on every trial of the Dubins map; the results and the outcomes."""
+    """SV-MPC and the baseline on every trial of the Dubins map; the results and the outcomes
+    (``executor``, ``record``: see :func:`svmpc.studies.stress_suite.run_stress`)."""
     source = ScenarioSource(generic_scenario(scenario), dubins=scenario)
-    results, outcomes = stress_suite.run_stress(source, value_function, config, value_path, progress, log)
+    results, outcomes = stress_suite.run_stress(source, value_function, config, value_path, progress, log,
+                                                executor, record)
     results.update(study="dubins-stress", safety_hash=scenario.safety_hash())
     return results, outcomes
 

@@ -25,7 +25,7 @@ from typing import Any, Callable
 import numpy as np
 
 from svmpc.errors import ConfigError
-from svmpc.execution import Executor, JobBatch, StagedFile
+from svmpc.execution import Executor, JobBatch, RecordSettings, StagedFile
 from svmpc.safety.grid_value_function import GridValueFunction
 from svmpc.scenarios.scenario import Scenario
 from svmpc.simulation.closed_loop import run_closed_loop
@@ -146,10 +146,12 @@ def run_robustness_study(
     progress: bool = True,
     log: Callable[[str], None] = print,
     executor: Executor | None = None,
+    record: RecordSettings | None = None,
 ) -> dict[str, Any]:
     """Every controller at every scale from the same seeded states; the results as JSON-compatible data.
 
-    ``executor`` runs the rollouts (default: a local pool of ``config.workers``).
+    ``executor`` runs the rollouts (default: a local pool of ``config.workers``);
+    ``record`` keeps the finished rollouts as they complete (``--resume`` skips them).
     """
     from svmpc.safety.scenario_value import load_value
 
@@ -165,8 +167,12 @@ def run_robustness_study(
     workload = RobustnessWorkload(source, StagedFile.read(robust_path), StagedFile.read(nominal_path), config)
     batch = JobBatch(run_robustness_job, workload, "rollouts",
                      local_context=RobustnessContext(scenario, {"robust": robust, "nominal": nominal}, config))
+    description = {"study": "robustness", "scenario": scenario.to_dict(), "robust_sha256": workload.robust.sha256,
+                   "nominal_sha256": workload.nominal.sha256, "trials": config.trials, "horizon": config.horizon,
+                   "scales": list(config.scales), "mode": config.mode, "seed": config.seed}
     start = time.perf_counter()
-    outcomes = runner.run(batch, jobs, progress=progress, log=log)
+    outcomes = runner.run(batch, jobs, progress=progress, log=log,
+                          record=None if record is None else record.open(description, len(jobs)))
     wall = time.perf_counter() - start
     outcomes.sort(key=lambda o: (o.scale, o.controller, o.trial))
     log(f"{len(jobs)} rollouts of {scenario.task.steps} steps in {wall:.1f} s on {runner.description}")

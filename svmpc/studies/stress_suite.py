@@ -38,7 +38,7 @@ import numpy as np
 from svmpc.config.limits import check_trials
 from svmpc.control.step_record import ControlSource
 from svmpc.errors import ConfigError
-from svmpc.execution import Executor, JobBatch, LocalExecutor, StagedFile
+from svmpc.execution import Executor, JobBatch, JobRecord, LocalExecutor, RecordSettings, StagedFile
 from svmpc.geometry import Disc
 from svmpc.safety.value_function import SafetyValueFunction
 from svmpc.scenarios.scenario import Scenario
@@ -435,10 +435,12 @@ def run_stress(
     progress: Callable[[int, int], None] | None = None,
     log: Callable[[str], None] = print,
     executor: Executor | None = None,
+    record: RecordSettings | None = None,
 ) -> tuple[dict[str, Any], list[StressOutcome]]:
     """Run SV-MPC and the baseline on every trial; return the results and the outcomes.
 
-    ``executor`` runs the rollouts (default: a local pool of ``config.workers``).
+    ``executor`` runs the rollouts (default: a local pool of ``config.workers``); ``record`` keeps the
+    finished adversarial rollouts (``--resume`` skips them; the few nominal replays are rerun).
 
     With ``workers > 1`` the worker processes load the value function from ``value_path``
     (a scenario built in code runs in this process).
@@ -460,8 +462,16 @@ def run_stress(
     staged = None if value_path is None else StagedFile.read(value_path)
     batch = JobBatch(run_stress_job, StressWorkload(source, staged, steps), "rollouts",
                      local_context=StressContext(scenario, value_function, steps))
+    opened = None
+    if record is not None:
+        value_id = (staged.sha256 if staged is not None
+                    else (getattr(value_function, "metadata", None) or {}).get("safety_hash"))
+        description = {"study": "stress", "scenario": scenario.to_dict(), "value": value_id,
+                       "trials": config.trials, "horizon": config.horizon, "seed": config.seed, "steps": steps,
+                       "families": list(config.families)}
+        opened = record.open(description, len(jobs))
     start = time.perf_counter()
-    outcomes, nominal = _run_both_phases(runner, batch, jobs, trials, progress)
+    outcomes, nominal = _run_both_phases(runner, batch, jobs, trials, progress, opened, log)
     wall = time.perf_counter() - start
     outcomes.sort(key=lambda o: (o.method, o.trial))
     log(f"{len(jobs)} adversarial rollouts of {steps} steps (+ {len(nominal)} nominal replays of failed ones) "
@@ -473,16 +483,18 @@ def run_stress(
 
 def _run_both_phases(
     runner: Executor, batch: JobBatch, jobs: list, trials: list[StressTrial],
-    progress: Callable[[int, int], None] | None,
+    progress: Callable[[int, int], None] | None, record: JobRecord | None = None,
+    log: Callable[[str], None] = print,
 ) -> tuple[list[StressOutcome], dict[tuple[str, int], bool]]:
-    """The adversarial rollouts, then every failed one replayed with the nominal task and no script.
+    """The adversarial rollouts (kept in ``record``), then every failed one replayed with the nominal
+    task and no script.
 
     The replay tells whether the adversary caused the failure or the start was lost anyway.
     """
-    outcomes = runner.run(batch, jobs, progress=False, on_complete=progress)
+    outcomes = runner.run(batch, jobs, progress=False, on_complete=progress, record=record, log=log)
     methods = {m.key: m for m, _ in jobs}
     replays = [(methods[o.method], replace(trials[o.trial], replies=())) for o in outcomes if o.failed]
-    nominal = {(o.method, o.trial): o.failed for o in runner.run(batch, replays, progress=False)}
+    nominal = {(o.method, o.trial): o.failed for o in runner.run(batch, replays, progress=False, log=log)}
     return outcomes, nominal
 
 

@@ -1,0 +1,78 @@
+"""``--cluster`` and ``--resume`` on ``svmpc compare``, ``robustness`` and ``stress``: a malformed address
+is one line and exit 2; a rerun with ``--resume`` skips every finished job and writes the same results."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+GUSTS = Path(__file__).resolve().parents[1] / "examples" / "dubins4d_gusts.toml"
+
+COMMANDS = {
+    "compare": ["compare", "--disturbance", "0,1", "--controllers", "sv-mpc,baseline"],
+    "robustness": ["robustness", "--scales", "0,1"],
+    "stress": ["stress", "--families", "goal_in_obstacle"],
+}
+ROLLOUTS = {"compare": 2 * 2, "robustness": 3 * 2, "stress": 2}  # one trial each
+
+
+@pytest.fixture(scope="module")
+def folder(tmp_path_factory) -> Path:
+    folder = tmp_path_factory.mktemp("batch")
+    text = GUSTS.read_text().replace("shape = [31, 31, 24, 11]", "shape = [17, 17, 12, 6]")
+    (folder / "tiny.toml").write_text(text.replace("duration = 6.0", "duration = 0.3"))
+    return folder
+
+
+def _main(args: list[str], cwd: Path, monkeypatch, capsys) -> tuple[int, str, str]:
+    from svmpc.cli import main
+
+    monkeypatch.chdir(cwd)
+    monkeypatch.setattr(sys, "argv", ["svmpc", *args])
+    with pytest.raises(SystemExit) as exit_info:
+        main()
+    captured = capsys.readouterr()
+    return exit_info.value.code, captured.out, captured.err
+
+
+def _run(name: str, out: str, *extra: str) -> list[str]:
+    return [*COMMANDS[name], "--scenario", "tiny.toml", "--trials", "1", "--workers", "1", "--horizon", "10",
+            "--cache", "cache", "--out", out, *extra]
+
+
+@pytest.mark.parametrize("name", sorted(COMMANDS))
+def test_a_malformed_cluster_address_is_one_line(name, tmp_path, monkeypatch, capsys):
+    (tmp_path / "tiny.toml").write_text((GUSTS.read_text()))
+    status, _, err = _main(_run(name, "out", "--cluster", "no-port"), tmp_path, monkeypatch, capsys)
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert status == 2 and len(lines) == 1 and "--cluster" in lines[0], lines
+    assert not (tmp_path / "out").exists() and not (tmp_path / "cache").exists()
+
+
+@pytest.mark.parametrize("name", sorted(COMMANDS))
+def test_resume_skips_the_finished_jobs_and_gives_the_same_results(name, folder, monkeypatch, capsys):
+    status, _, err = _main(_run(name, name), folder, monkeypatch, capsys)
+    assert status == 0, err
+    first = json.loads((folder / name / "results.json").read_text())
+    record = (folder / name / "jobs.jsonl").read_text().splitlines()
+    assert len(record) == 1 + ROLLOUTS[name]  # the header and every rollout
+    status, out, err = _main(_run(name, name, "--resume"), folder, monkeypatch, capsys)
+    assert status == 0, err
+    assert f"{ROLLOUTS[name]} of {ROLLOUTS[name]} rollouts already done (jobs.jsonl): skipped" in out + err
+    again = json.loads((folder / name / "results.json").read_text())
+    first.pop("wall_time_s"), again.pop("wall_time_s")
+    assert again == first
+
+
+def test_compare_on_the_arm_refuses_cluster_in_one_line(tmp_path, monkeypatch, capsys):
+    status, _, err = _main(["compare", "--arm", "--cluster", "auto", "--out", "out"], tmp_path, monkeypatch, capsys)
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert status == 2 and len(lines) == 1 and "--cluster" in lines[0] and "arm" in lines[0], lines
+
+
+def test_stress_options_before_a_subcommand_are_refused(tmp_path, monkeypatch, capsys):
+    status, _, err = _main(["stress", "--resume", "dubins"], tmp_path, monkeypatch, capsys)
+    assert status == 2 and "after the subcommand" in err
