@@ -45,7 +45,7 @@ def _run(name: str, out: str, *extra: str) -> list[str]:
 
 @pytest.mark.parametrize("name", sorted(COMMANDS))
 def test_a_malformed_cluster_address_is_one_line(name, tmp_path, monkeypatch, capsys):
-    (tmp_path / "tiny.toml").write_text((GUSTS.read_text()))
+    (tmp_path / "tiny.toml").write_text(GUSTS.read_text())
     status, _, err = _main(_run(name, "out", "--cluster", "no-port"), tmp_path, monkeypatch, capsys)
     lines = [line for line in err.splitlines() if line.strip()]
     assert status == 2 and len(lines) == 1 and "--cluster" in lines[0], lines
