@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 
 from svmpc.scenarios.arm_scenario import load_any_arm_scenario
-from svmpc.studies.arm_replay_output import write_study_replay
+from svmpc.plots.arm_study_replay import write_study_replay
 from svmpc.studies.arm_study import PlantFriction, format_table, run_study, write_outputs
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -47,7 +47,7 @@ def arm(
                            workers=resolve_workers(workers, 2 * (trials or loaded.initial_states.count), typer.echo))
     paths = write_outputs(result, out)
     if replay:
-        from svmpc.studies.arm_replay_output import write_study_replay
+        from svmpc.plots.arm_study_replay import write_study_replay
 
         paths += write_study_replay(result, out)
     typer.echo(format_table(result))

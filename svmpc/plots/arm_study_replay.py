@@ -3,17 +3,20 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from svmpc.errors import ConfigError
 from svmpc.plots.arm_replay import write_arm_replay
 from svmpc.scenarios.arm_setup import arm_collision, build_arm
-from svmpc.studies.arm_study import StudyResult, TrialResult
 from svmpc.systems.urdf_visuals import reduced_visual_model
 
+if TYPE_CHECKING:
+    from svmpc.studies.arm_study import StudyResult, TrialResult
 
-def _locked_joints(result: StudyResult) -> dict[str, float]:
+
+def _locked_joints(result: "StudyResult") -> dict[str, float]:
     """Every joint of the URDF that the scenario does not control, at its locked value (0 unless given)."""
     import pinocchio as pin
 
@@ -23,7 +26,7 @@ def _locked_joints(result: StudyResult) -> dict[str, float]:
     return {name: float(spec.locked.get(name, 0.0)) for name in movable if name not in spec.joints}
 
 
-def _plans(trial: TrialResult, frames: int) -> np.ndarray:
+def _plans(trial: "TrialResult", frames: int) -> np.ndarray:
     """(frames, L, 3) end-effector plans, shorter plans (fallback steps) padded with their last point."""
     plans = [np.asarray(p, dtype=float).reshape(-1, 3) for p in trial.plan_paths] or [np.asarray(trial.ee_path[:1])]
     length = max(len(p) for p in plans)
@@ -32,7 +35,7 @@ def _plans(trial: TrialResult, frames: int) -> np.ndarray:
     return np.array(padded[:frames])
 
 
-def write_study_replay(result: StudyResult, out: Path) -> list[Path]:
+def write_study_replay(result: "StudyResult", out: Path) -> list[Path]:
     """replay_<method>.html in ``out`` for the first trial of each method (recorded with ``record_replay``)."""
     spec = result.scenario.robot
     model, visual = reduced_visual_model(spec.urdf_path, spec.package_dirs, _locked_joints(result))
