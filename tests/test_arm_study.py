@@ -32,3 +32,15 @@ def test_workers_and_friction_run(tmp_path: Path) -> None:
     assert [r.cost for r in serial.trials["baseline"]] == [r.cost for r in pooled.trials["baseline"]]
     assert serial.trials["baseline"][0].friction_acceleration_bound > 0.0
     assert "Unmodelled plant friction" in format_table(serial)
+
+
+def test_cli_arm_writes_every_output(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    run = subprocess.run([sys.executable, "-c", "from svmpc.cli import main; main()", "arm", "--scenario",
+                          str(ROOT / "examples" / "arms" / "ur5_shelf.toml"), "--trials", "1", "--steps", "2",
+                          "--out", str(tmp_path)], capture_output=True, text=True, cwd=ROOT)
+    assert run.returncode == 0, run.stderr
+    for name in ("results.json", "table.md", "ee_trajectories.png", "spheres.png"):
+        assert (tmp_path / name).stat().st_size > 0

@@ -26,7 +26,8 @@ def arm(
     replay: bool = typer.Option(False, "--replay", help="Also write replay_<method>.html: a 3-D replay of the first "
                                 "trial of each method (opens offline in a browser)."),
 ) -> None:
-    """Run the arm study: results.json, table.md and ee_trajectories.png (paths and closest distances)."""
+    """Run the arm study: results.json, table.md, ee_trajectories.png (paths and closest distances) and
+    spheres.png (the collision spheres at the first initial state, over the collision meshes)."""
     from svmpc.cli.output_paths import check_output_dir
     from svmpc.config.limits import check_steps, check_trials, resolve_workers
     from svmpc.progress_report import named_progress
@@ -46,9 +47,28 @@ def arm(
                            record_replay=replay, friction=plant_friction,
                            workers=resolve_workers(workers, 2 * (trials or loaded.initial_states.count), typer.echo))
     paths = write_outputs(result, out)
+    paths.append(_spheres_figure(result, out / "spheres.png"))
     if replay:
         from svmpc.plots.arm_study_replay import write_study_replay
 
         paths += write_study_replay(result, out)
     typer.echo(format_table(result))
     typer.echo("wrote " + ", ".join(str(p) for p in paths))
+
+
+def _spheres_figure(result, path: Path) -> Path:  # type: ignore[no-untyped-def]
+    """The scenario's spheres at the study's first initial state, with the URDF's collision surfaces."""
+    from svmpc.plots.arm_sphere_figures import plot_arm_spheres
+    from svmpc.scenarios.arm_setup import arm_collision, build_arm
+    from svmpc.systems.robot_descriptions import RobotDescription, load_collision_model
+
+    scenario = result.scenario
+    robot = build_arm(scenario)
+    collision = arm_collision(scenario, robot)
+    description = RobotDescription(name=scenario.robot_name, urdf_path=scenario.robot.urdf_path,
+                                   package_dirs=scenario.robot.package_dirs, source="scenario")
+    geometry = load_collision_model(description, robot.model)
+    plot_arm_spheres(collision.spheres, result.initial_states[0][: robot.nq], scenario.obstacles, path, geometry,
+                     title=f"{scenario.name}: {collision.spheres.size} spheres at trial 0's start")
+    return path
+
