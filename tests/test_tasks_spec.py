@@ -156,3 +156,12 @@ def test_invalid_landmarks_are_rejected(landmarks, message):
     with pytest.raises(ConfigError) as info:
         parse_dubins_scenario(data)
     assert message in str(info.value)
+
+
+@pytest.mark.parametrize("data", [{"goal": "dock", "weights": {"\n": None}}, {"goal": "dock", "a\nb": 1},
+                                  {"goal": "dock", **{f"x{i}": i for i in range(9)}}])
+def test_unknown_field_names_stay_on_one_line(data):
+    """Found by the fuzz test: a key holding a newline was echoed into a two-line message."""
+    with pytest.raises(TaskError) as info:
+        parse_task_spec(data, LANDMARKS)
+    assert "\n" not in str(info.value) and len(str(info.value)) < 300

@@ -37,13 +37,19 @@ def canonical_sha256(data: Mapping[str, Any]) -> str:
     return hashlib.sha256(canonical.encode()).hexdigest()
 
 
+def unknown_fields_message(where: str, unknown: Any, allowed: Any) -> str:
+    """One line naming the unknown keys (at most 5; a key with a newline or other unprintable character is
+    quoted, so the message stays one line)."""
+    names = sorted((key if key.isprintable() else repr(key))[:40] for key in map(str, unknown))
+    shown = ", ".join(names[:5]) + (f" and {len(names) - 5} more" if len(names) > 5 else "")
+    return f"{where}: unknown field(s) {shown}; allowed: {', '.join(sorted(allowed))}"
+
+
 def reject_unknown_keys(table: Mapping[str, Any], allowed: set[str], where: str) -> None:
     """Refuse keys that the format does not define (typos must not pass silently)."""
-    unknown = sorted(set(table) - allowed)
+    unknown = set(table) - allowed
     if unknown:
-        raise ConfigError(
-            f"{where}: unknown field(s) {', '.join(unknown)}; allowed: {', '.join(sorted(allowed))}"
-        )
+        raise ConfigError(unknown_fields_message(where, unknown, allowed))
 
 
 def sub_table(table: Mapping[str, Any], key: str, where: str) -> Mapping[str, Any]:

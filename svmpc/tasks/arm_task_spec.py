@@ -28,6 +28,7 @@ from dataclasses import dataclass
 from typing import Any, Callable, Mapping, Sequence
 
 from svmpc.config.input_files import parse_json_text
+from svmpc.config.toml_fields import unknown_fields_message
 from svmpc.tasks.task_spec import MAX_LABEL_CHARS, TaskError, _bounded, _check_text, _number, _short
 
 MAX_ARM_WAYPOINTS = 8
@@ -139,7 +140,7 @@ def parse_arm_task(data: Any, places: Places, workspace: ArmWorkspace, where: st
         raise TaskError(f"{where}: expected an object with a 'goal', got {_short(data)}")
     unknown = sorted(map(str, set(data) - ARM_FIELDS))
     if unknown:
-        raise TaskError(f"{where}: unknown field(s) {', '.join(unknown)}; allowed: {', '.join(sorted(ARM_FIELDS))}")
+        raise TaskError(unknown_fields_message(where, unknown, ARM_FIELDS))
     if "goal" not in data:
         raise TaskError(f"{where}: missing field 'goal'")
     goal = _target(data["goal"], places, workspace, f"{where}.goal")
@@ -232,8 +233,7 @@ def _weights(raw: Any, where: str) -> ArmTaskWeights:
         raise TaskError(f"{where}: expected an object with terminal/stop, got {_short(raw)}")
     unknown = sorted(map(str, set(raw) - ARM_WEIGHT_FIELDS))
     if unknown:
-        raise TaskError(f"{where}: unknown field(s) {', '.join(unknown)}; allowed: "
-                        f"{', '.join(sorted(ARM_WEIGHT_FIELDS))}")
+        raise TaskError(unknown_fields_message(where, unknown, ARM_WEIGHT_FIELDS))
     default = ArmTaskWeights()
     values = {name: _bounded(raw, name, getattr(default, name), 0.0, MAX_ARM_WEIGHT, "(weight)", where)
               for name in sorted(ARM_WEIGHT_FIELDS)}

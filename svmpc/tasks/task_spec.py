@@ -30,6 +30,7 @@ from typing import Any, Mapping
 
 from svmpc.config.input_files import parse_json_text, parse_toml_text, read_text_file
 from svmpc.config.limits import MAX_TASK_FILE_BYTES, MAX_TASK_TEXT_CHARS
+from svmpc.config.toml_fields import unknown_fields_message
 from svmpc.errors import ConfigError
 
 MAX_COORDINATE = 1.0e4  # m; any finite goal is a direction, this only keeps numbers sane
@@ -156,8 +157,7 @@ def parse_task_spec(data: Any, landmarks: Landmarks, where: str = "task") -> Tas
         raise TaskError(f"{where}: expected an object with a 'goal', got {_short(data)}")
     unknown = sorted(set(data) - TOP_LEVEL_FIELDS)
     if unknown:
-        raise TaskError(f"{where}: unknown field(s) {', '.join(map(str, unknown))}; "
-                        f"allowed: {', '.join(sorted(TOP_LEVEL_FIELDS))}")
+        raise TaskError(unknown_fields_message(where, unknown, TOP_LEVEL_FIELDS))
     if "goal" not in data:
         raise TaskError(f"{where}: missing field 'goal'")
     goal = _parse_target(data["goal"], landmarks, f"{where}.goal")
@@ -252,8 +252,7 @@ def _parse_weights(raw: Any, where: str) -> TaskWeights:
         raise TaskError(f"{where}: expected an object with distance/terminal/control, got {_short(raw)}")
     unknown = sorted(set(raw) - WEIGHT_FIELDS)
     if unknown:
-        raise TaskError(f"{where}: unknown field(s) {', '.join(map(str, unknown))}; "
-                        f"allowed: {', '.join(sorted(WEIGHT_FIELDS))}")
+        raise TaskError(unknown_fields_message(where, unknown, WEIGHT_FIELDS))
     default = TaskWeights()
     values = {name: _number(raw.get(name, getattr(default, name)), f"{where}.{name}") for name in WEIGHT_FIELDS}
     try:
