@@ -64,6 +64,7 @@ def test_study_uses_the_value_file_and_leaves_the_cache_alone(tmp_path, tiny_val
     assert "rollouts: 4/4 done in" in done.stdout
 
 
+@pytest.mark.slow  # ~37 s: three commands end to end on one value file
 def test_stress_bench_and_task_use_the_value_file(tmp_path, tiny_value):
     scenario, value = tiny_value
     cache = tmp_path / "cache"

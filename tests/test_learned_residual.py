@@ -60,6 +60,7 @@ def test_separable_hamiltonian_respects_asymmetric_box() -> None:
     assert float(double_integrator_hamiltonian(grad, v, lo, hi)) == pytest.approx(brute)
 
 
+@pytest.mark.slow  # ~33 s of DeepReach training
 def test_short_training_lowers_the_loss() -> None:
     spec = ArmSafetySpec.from_scenario(load_kuka_scenario())
     config = TrainingConfig(minutes=2.0, max_iterations=150, width=32, batch_size=256, label_batch_size=128,
