@@ -1,0 +1,420 @@
+"""Every code block in README.md and docs/*.md is checked by this file (issue 21).
+
+Blocks are read as CommonMark (markdown-it-py, which rich brings): fenced blocks and indented ones.
+By language:
+
+- ``python``: executed; the blocks of one page in order in one namespace, in the page's temporary
+  working directory (a copy of ``examples/`` and ``svmpc/config/scenarios/`` is there, so the docs'
+  relative paths resolve), each with a timeout. The python blocks of a page in ``RUN_ELSEWHERE`` are
+  run by that page's own test instead (never twice).
+- ``bash``, ``console``, ``sh``, ``shell`` and blocks without a language: command lines. In a block with
+  ``$ `` prompts only the prompted lines are commands (the rest is output); a ``\\`` continues a line,
+  ``#`` starts a comment and ``&&`` / ``;`` separate commands, as in a shell.
+
+  - ``svmpc ...`` (or ``.venv/bin/svmpc``): always parsed against the click command tree (every word of
+    the command path and every option must exist); then run in the page's temporary directory as a
+    subprocess, which must exit 0. A synopsis line (one with ``[--option ...]``) is parse-only: its
+    command path and option names are checked.
+  - ``python path/script.py ...``: the script must exist and every ``--option`` used must appear in
+    its source as a string literal.
+  - anything else (``pip``, ``git``, ``ray``, ``bash .ci/run``, ``python -m pytest``...): not run.
+- ``text``, ``toml``, ``json`` and any other language: data, not run.
+
+Markers are HTML comment lines directly above a block (several may stack; invisible once rendered):
+
+- ``<!-- test: slow -->``: run only under ``pytest -m slow`` (its commands are still parsed by default).
+- ``<!-- test: skip REASON -->``: never run (a reason is required); each one is a pytest skip with it.
+- ``<!-- test: env KEY=VALUE -->``: an environment variable for this block's code or commands.
+- ``<!-- test: expect-exit N -->``: this block's svmpc commands must exit with status N.
+- ``<!-- file: NAME -->``: the block's text is written to NAME in the temporary directory before the
+  page's later blocks run (a doc can show a scenario file, then run it).
+
+``python tests/test_docs_code_blocks.py`` prints every block with what is done with it.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shlex
+import shutil
+import signal
+import subprocess
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PAGES = ["README.md", *sorted(p.relative_to(ROOT).as_posix() for p in (ROOT / "docs").glob("*.md"))]
+# Pages whose python blocks another test runs as written, with checks of their own.
+RUN_ELSEWHERE = {"docs/arms.md": "tests/test_docs_arms.py",
+                 "docs/custom_systems.md": "tests/test_docs_custom_systems.py"}
+SHELL = {"bash", "console", "sh", "shell", ""}
+TIMEOUT_S = 120  # one block or command in the default suite
+SLOW_TIMEOUT_S = 3 * 3600  # one block or command under -m slow (full studies, training)
+COPIED = ["examples", "svmpc/config/scenarios"]  # what the docs' relative paths name
+MARKER = re.compile(r"^\s*<!--\s*(test|file):\s*(.*?)\s*-->\s*$")
+SYNOPSIS = re.compile(r"(^|\s)\[[^\]]*\]")  # an optional part in brackets: [--trials N]
+PYTHON = re.compile(r"^python(3(\.\d+)?)?$")
+CLI = ("import sys; from svmpc.cli import main; sys.argv[0] = 'svmpc'; main()")
+
+
+@dataclass
+class Block:
+    """One code block of a page and the markers above it."""
+
+    page: str
+    line: int  # 1-based line of the fence (or of an indented block's first line)
+    lang: str  # the fence's info word; "" for an indented or unlabeled block
+    text: str
+    slow: bool = False
+    skip: str | None = None
+    env: dict[str, str] = field(default_factory=dict)
+    expect_exit: int = 0
+    file: str | None = None
+
+    @property
+    def where(self) -> str:
+        """``page:line``, for messages and test ids."""
+        return f"{self.page}:{self.line}"
+
+    @property
+    def kind(self) -> str:
+        """``python``, ``shell`` or ``data``."""
+        return "python" if self.lang == "python" else "shell" if self.lang in SHELL else "data"
+
+
+@dataclass
+class Command:
+    """One simple command of a shell block."""
+
+    block: Block
+    argv: list[str]  # without the program name for svmpc; the whole command otherwise
+    kind: str  # "svmpc", "script" or "other"
+    env: dict[str, str]
+    synopsis: bool = False
+
+    @property
+    def text(self) -> str:
+        """The command as a shell line."""
+        if self.synopsis:
+            return " ".join(["svmpc", *self.argv])
+        return shlex.join(["svmpc", *self.argv] if self.kind == "svmpc" else self.argv)
+
+
+def read_blocks(page: str) -> list[Block]:
+    """The code blocks of ``page`` (relative to the repository root), with their markers."""
+    from markdown_it import MarkdownIt
+
+    source = (ROOT / page).read_text()
+    lines = source.splitlines()
+    blocks = []
+    for token in MarkdownIt("commonmark").parse(source):
+        if token.type not in ("fence", "code_block"):
+            continue
+        start = token.map[0]
+        block = Block(page, start + 1, token.info.split()[0] if token.info.strip() else "", token.content)
+        above = start - 1
+        while above >= 0 and (marker := MARKER.match(lines[above])):
+            _apply_marker(block, marker.group(1), marker.group(2))
+            above -= 1
+        blocks.append(block)
+    return blocks
+
+
+def _apply_marker(block: Block, family: str, body: str) -> None:
+    """Set ``block``'s fields from one marker; an unknown or incomplete marker is an error."""
+    word, _, rest = body.partition(" ")
+    rest = rest.strip()
+    if family == "file":
+        if not body or "/" in body or body.startswith("."):
+            raise ValueError(f"{block.where}: <!-- file: NAME --> needs a plain file name, got {body!r}")
+        block.file = body
+    elif word == "slow" and not rest:
+        block.slow = True
+    elif word == "skip":
+        if not rest:
+            raise ValueError(f"{block.where}: <!-- test: skip --> needs a reason")
+        block.skip = rest
+    elif word == "env" and re.fullmatch(r"[A-Za-z_]\w*=\S*", rest):
+        key, _, value = rest.partition("=")
+        block.env[key] = value
+    elif word == "expect-exit" and rest.isdigit():
+        block.expect_exit = int(rest)
+    else:
+        raise ValueError(f"{block.where}: unknown test marker {body!r} (slow, skip REASON, env K=V, "
+                         "expect-exit N)")
+
+
+def shell_commands(block: Block) -> list[Command]:
+    """The simple commands of a shell block, classified."""
+    raw = block.text.splitlines()
+    prompted = any(line.startswith("$ ") for line in raw)
+    logical, current, continuing = [], "", False
+    for line in raw:
+        if not continuing:
+            if prompted and not line.startswith("$ "):
+                continue
+            line = line[2:] if prompted else line
+        current += line.rstrip("\\").rstrip() + " " if line.rstrip().endswith("\\") else line
+        continuing = line.rstrip().endswith("\\")
+        if not continuing:
+            logical.append(current)
+            current = ""
+    commands = []
+    for line in logical:
+        if SYNOPSIS.search(line):  # svmpc verb --opt [--opt VALUE] ..., maybe over several lines
+            words = re.sub(r"[\[\]|]", " ", line).split()
+            if words and Path(words[0]).name == "svmpc":
+                commands.append(Command(block, words[1:], "svmpc", {}, True))
+            elif commands and commands[-1].synopsis:
+                commands[-1].argv.extend(words)
+            continue
+        lexer = shlex.shlex(line, posix=True, punctuation_chars=";&|")
+        lexer.whitespace_split, lexer.commenters = True, "#"
+        try:
+            tokens = list(lexer)
+        except ValueError:  # not shell (a formula with a quote): kept as words, never run
+            tokens = line.split()
+        part: list[str] = []
+        for token in [*tokens, ";"]:
+            if token in (";", "&&", "||", "|", "&"):
+                if part:
+                    commands.append(_classify(block, part))
+                part = []
+            else:
+                part.append(token)
+    return commands
+
+
+def _classify(block: Block, words: list[str]) -> Command:
+    """One simple command: svmpc, a python script, or another program."""
+    env = dict(block.env)
+    while words and re.fullmatch(r"[A-Za-z_]\w*=\S*", words[0]):
+        key, _, value = words.pop(0).partition("=")
+        env[key] = value
+    program = Path(words[0]).name if words else ""
+    if program == "svmpc":
+        return Command(block, words[1:], "svmpc", env)
+    if PYTHON.match(program) and len(words) > 1 and words[1].endswith(".py"):
+        return Command(block, words, "script", env)
+    return Command(block, words, "other", env)
+
+
+def _cli():
+    """The click command tree of ``svmpc`` with every sub-command registered."""
+    import typer
+
+    from svmpc.cli import app as app_module
+
+    register = getattr(app_module, "_register_commands", None)
+    if register is not None:
+        register()
+    return typer.main.get_command(app_module.app)
+
+
+def _is_group(command: object) -> bool:
+    """Whether a command of the tree has sub-commands (typer may vendor its own click: duck-typed)."""
+    return hasattr(command, "commands") and hasattr(command, "resolve_command")
+
+
+def parse_svmpc(argv: list[str]) -> str:
+    """Resolve ``svmpc ARGV``'s command path and options against the CLI; returns the path, or raises."""
+    command, path = _cli(), ["svmpc"]
+    ctx = command.make_context("svmpc", list(argv), resilient_parsing=False)
+    while _is_group(command):
+        rest = [*getattr(ctx, "_protected_args", getattr(ctx, "protected_args", [])), *ctx.args]
+        if not rest:
+            if command.invoke_without_command:
+                break
+            raise AssertionError(f"'{' '.join(path)}' needs a sub-command")
+        name, command, rest = command.resolve_command(ctx, rest)
+        path.append(name)
+        ctx = command.make_context(name, rest, parent=ctx, resilient_parsing=False)
+    return " ".join(path)
+
+
+def check_synopsis(argv: list[str]) -> None:
+    """A synopsis's command path exists and every ``--option`` it names is an option of that command."""
+    command, path = _cli(), ["svmpc"]
+    for word in argv:
+        if not _is_group(command) or word not in command.commands:
+            break
+        command, path = command.commands[word], [*path, word]
+    known = {opt for param in command.params for opt in (*param.opts, *param.secondary_opts)}
+    options = {re.sub(r"=.*", "", w) for w in argv if w.startswith("--")}
+    unknown = sorted(options - known)
+    if unknown:
+        raise AssertionError(f"'{' '.join(path)}' has no option {', '.join(unknown)}")
+
+
+def check_script(command: Command) -> None:
+    """``python SCRIPT --opt ...``: the script exists and names every option it is given."""
+    script = ROOT / command.argv[1]
+    assert script.is_file(), f"{command.block.where}: no file {command.argv[1]}"
+    source = script.read_text()
+    for word in command.argv[2:]:
+        option = word.split("=")[0]
+        if option.startswith("--") and f'"{option}"' not in source and f"'{option}'" not in source:
+            raise AssertionError(f"{command.block.where}: {command.argv[1]} has no option {option}")
+
+
+def status(block: Block) -> str:
+    """What the default suite does with ``block`` (the slow suite also runs the ``slow`` ones)."""
+    if block.kind == "data":
+        return f"file {block.file}" if block.file else "data"
+    if block.skip:
+        return f"skip: {block.skip}"
+    if block.kind == "python":
+        return f"run by {RUN_ELSEWHERE[block.page]}" if block.page in RUN_ELSEWHERE else \
+            "slow" if block.slow else "run"
+    kinds = {c.kind if not c.synopsis else "synopsis" for c in shell_commands(block)}
+    if "svmpc" in kinds:
+        return "slow (parsed)" if block.slow else "run"
+    return "parse-only" if kinds & {"synopsis", "script"} else "not run"
+
+
+def all_blocks() -> list[Block]:
+    """Every block of every page."""
+    return [block for page in PAGES for block in read_blocks(page)]
+
+
+def _runs(block: Block, slow: bool) -> bool:
+    """Whether a run of the page (default or slow) executes ``block``."""
+    if block.skip or block.kind == "data" or (block.slow and not slow):
+        return False
+    if block.kind == "python":
+        return block.page not in RUN_ELSEWHERE
+    return any(c.kind == "svmpc" and not c.synopsis for c in shell_commands(block))
+
+
+def _pages_to_run(slow: bool) -> list[str]:
+    """Pages with a block that the default (or the slow) run executes; slow: only pages with a slow one."""
+    blocks = all_blocks()
+    return [page for page in PAGES
+            if any(b.page == page and _runs(b, slow) and (b.slow or not slow) for b in blocks)]
+
+
+class _Timeout(Exception):
+    """A python block ran past its time."""
+
+
+def _exec_python(block: Block, namespace: dict, timeout_s: int) -> None:
+    """Execute one python block in ``namespace`` within ``timeout_s`` seconds."""
+    def expire(signum, frame):
+        raise _Timeout(f"{block.where}: python block ran past {timeout_s} s")
+
+    previous = signal.signal(signal.SIGALRM, expire)
+    signal.alarm(timeout_s)
+    saved = {key: os.environ.get(key) for key in block.env}
+    os.environ.update(block.env)
+    try:
+        code = compile(block.text, f"{block.where}", "exec")
+        exec(code, namespace)  # noqa: S102 - the project's own documentation
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
+        for key, value in saved.items():
+            os.environ.pop(key) if value is None else os.environ.__setitem__(key, value)
+
+
+def _run_svmpc(command: Command, cwd: Path, timeout_s: int) -> None:
+    """Run one svmpc command as a subprocess in ``cwd``; it must exit with the block's status."""
+    env = {**os.environ, **command.env}
+    try:
+        done = subprocess.run([sys.executable, "-P", "-c", CLI, *command.argv], cwd=cwd, env=env,
+                              capture_output=True, text=True, timeout=timeout_s, stdin=subprocess.DEVNULL)
+    except subprocess.TimeoutExpired:
+        raise AssertionError(f"{command.block.where}: '{command.text}' ran past {timeout_s} s") from None
+    if done.returncode != command.block.expect_exit:
+        tail = "\n".join((done.stdout + done.stderr).splitlines()[-15:])
+        raise AssertionError(f"{command.block.where}: '{command.text}' exited {done.returncode}, "
+                             f"expected {command.block.expect_exit}\n{tail}")
+
+
+def run_page(page: str, workdir: Path, slow: bool) -> list[str]:
+    """Run the page's blocks in order in ``workdir``; returns what ran, one line each."""
+    for name in COPIED:
+        shutil.copytree(ROOT / name, workdir / name)
+    timeout_s = SLOW_TIMEOUT_S if slow else TIMEOUT_S
+    namespace: dict = {"__name__": "__docs__"}
+    ran = []
+    cwd = Path.cwd()
+    os.chdir(workdir)
+    try:
+        for block in read_blocks(page):
+            if block.file and not block.skip:
+                (workdir / block.file).write_text(block.text)
+            if not _runs(block, slow):
+                continue
+            if block.kind == "python":
+                _exec_python(block, namespace, timeout_s)
+                ran.append(f"{block.where} python")
+                continue
+            for command in shell_commands(block):
+                if command.kind == "svmpc" and not command.synopsis:
+                    _run_svmpc(command, workdir, timeout_s)
+                    ran.append(f"{block.where} {command.text}")
+    finally:
+        os.chdir(cwd)
+    return ran
+
+
+def test_every_marker_is_valid_and_every_block_known():
+    """Markers parse (an unknown one or a skip without a reason fails) and every block has a status."""
+    blocks = all_blocks()
+    assert blocks
+    for block in blocks:
+        assert status(block)
+    print("\n".join(f"{b.where} [{b.lang or 'plain'}] {status(b)}" for b in blocks))
+
+
+@pytest.mark.parametrize("page", PAGES)
+def test_doc_commands_parse(page):
+    """Every svmpc command of the page names real commands and options; every script line its script's."""
+    problems = []
+    for block in read_blocks(page):
+        if block.kind != "shell":
+            continue
+        for command in shell_commands(block):
+            try:
+                if command.kind == "svmpc":
+                    (check_synopsis if command.synopsis else parse_svmpc)(command.argv)
+                elif command.kind == "script":
+                    check_script(command)
+            except Exception as exc:  # click's usage errors and the checks' assertions
+                message = exc.format_message() if hasattr(exc, "format_message") else str(exc)
+                problems.append(f"{block.where}: '{command.text}': {message}")
+    assert not problems, "\n".join(problems)
+
+
+@pytest.mark.parametrize("page", _pages_to_run(slow=False))
+def test_doc_page_runs(page, tmp_path):
+    """The page's blocks that are not marked slow or skipped run, in order, in a temporary directory."""
+    ran = run_page(page, tmp_path, slow=False)
+    assert ran
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("page", _pages_to_run(slow=True))
+def test_doc_page_runs_with_slow_blocks(page, tmp_path):
+    """With ``-m slow``: every block of the page that is not skipped runs, in order, slow ones included."""
+    assert run_page(page, tmp_path, slow=True)
+
+
+@pytest.mark.parametrize("where", [b.where for b in all_blocks() if b.skip and b.kind != "data"])
+def test_doc_block_skipped(where):
+    """Each block marked skip is reported as a skip with its reason (never skipped silently)."""
+    block = next(b for b in all_blocks() if b.where == where)
+    pytest.skip(f"{where}: {block.skip}")
+
+
+if __name__ == "__main__":
+    for block in all_blocks():
+        print(f"{block.where}\t{block.lang or 'plain'}\t{status(block)}")
+        if block.kind == "shell":
+            for command in shell_commands(block):
+                if command.kind != "other":
+                    print(f"\t{command.kind}{' synopsis' if command.synopsis else ''}: {command.text}")
