@@ -32,7 +32,7 @@ def test_site_builds_strict_without_warnings(tmp_path):
     site = tmp_path / "site"
     done = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "--config-file",
                            str(ROOT / "mkdocs.yml"), "--site-dir", str(site)],
-                          cwd=ROOT, capture_output=True, text=True, timeout=300)
+                          cwd=ROOT, capture_output=True, text=True, timeout=300, check=False)
     output = done.stdout + done.stderr
     warnings = [line for line in output.splitlines() if "WARNING" in line]
     assert done.returncode == 0 and not warnings, f"mkdocs build --strict: rc {done.returncode}\n{output}"

@@ -34,6 +34,7 @@ Markers are HTML comment lines directly above a block (several may stack; invisi
 
 from __future__ import annotations
 
+import functools
 import os
 import re
 import shlex
@@ -203,6 +204,7 @@ def _classify(block: Block, words: list[str]) -> Command:
     return Command(block, words, "other", env)
 
 
+@functools.cache
 def _cli():
     """The click command tree of ``svmpc`` with every sub-command registered."""
     import typer
@@ -276,9 +278,10 @@ def status(block: Block) -> str:
     return "parse-only" if kinds & {"synopsis", "script"} else "not run"
 
 
-def all_blocks() -> list[Block]:
+@functools.cache
+def all_blocks() -> tuple[Block, ...]:
     """Every block of every page."""
-    return [block for page in PAGES for block in read_blocks(page)]
+    return tuple(block for page in PAGES for block in read_blocks(page))
 
 
 def _runs(block: Block, slow: bool) -> bool:
@@ -317,7 +320,10 @@ def _exec_python(block: Block, namespace: dict, timeout_s: int) -> None:
         signal.alarm(0)
         signal.signal(signal.SIGALRM, previous)
         for key, value in saved.items():
-            os.environ.pop(key) if value is None else os.environ.__setitem__(key, value)
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
 
 
 def _run_svmpc(command: Command, cwd: Path, timeout_s: int) -> None:
@@ -325,7 +331,8 @@ def _run_svmpc(command: Command, cwd: Path, timeout_s: int) -> None:
     env = {**os.environ, **command.env}
     try:
         done = subprocess.run([sys.executable, "-P", "-c", CLI, *command.argv], cwd=cwd, env=env,
-                              capture_output=True, text=True, timeout=timeout_s, stdin=subprocess.DEVNULL)
+                              capture_output=True, text=True, timeout=timeout_s, stdin=subprocess.DEVNULL,
+                              check=False)
     except subprocess.TimeoutExpired:
         raise AssertionError(f"{command.block.where}: '{command.text}' ran past {timeout_s} s") from None
     if done.returncode != command.block.expect_exit:
@@ -374,6 +381,8 @@ def test_every_marker_is_valid_and_every_block_known():
 @pytest.mark.parametrize("page", PAGES)
 def test_doc_commands_parse(page):
     """Every svmpc command of the page names real commands and options; every script line its script's."""
+    import typer
+
     problems = []
     for block in read_blocks(page):
         if block.kind != "shell":
@@ -384,7 +393,7 @@ def test_doc_commands_parse(page):
                     (check_synopsis if command.synopsis else parse_svmpc)(command.argv)
                 elif command.kind == "script":
                     check_script(command)
-            except Exception as exc:  # click's usage errors and the checks' assertions
+            except (typer.TyperException, AssertionError) as exc:  # click's usage errors, the checks' own
                 message = exc.format_message() if hasattr(exc, "format_message") else str(exc)
                 problems.append(f"{block.where}: '{command.text}': {message}")
     assert not problems, "\n".join(problems)
@@ -409,6 +418,90 @@ def test_doc_block_skipped(where):
     """Each block marked skip is reported as a skip with its reason (never skipped silently)."""
     block = next(b for b in all_blocks() if b.where == where)
     pytest.skip(f"{where}: {block.skip}")
+
+
+SAMPLE = """\
+<!-- file: cfg.toml -->
+```toml
+answer = 42
+```
+
+```python
+import os, tomllib
+data = tomllib.loads(open("cfg.toml").read())
+```
+
+<!-- test: env SVMPC_DOCS_SAMPLE=yes -->
+```python
+assert data["answer"] == 42 and os.environ["SVMPC_DOCS_SAMPLE"] == "yes"
+```
+
+<!-- test: expect-exit 2 -->
+```console
+$ svmpc study --scenario missing.toml
+svmpc: error: scenario file not found: missing.toml
+```
+
+<!-- test: slow -->
+    svmpc dubins --trials 100 && pip install nothing
+
+<!-- test: skip never meant to run -->
+```python
+raise RuntimeError("a skipped block ran")
+```
+
+    svmpc stress dubins [--trials 500] [--horizon 20]
+    python benchmarks/same_results.py A B
+"""
+
+
+def test_harness_on_a_sample_page(tmp_path):
+    """The harness itself: file, env and expect-exit markers, one namespace per page, what runs."""
+    page = tmp_path / "sample.md"
+    page.write_text(SAMPLE)
+    blocks = read_blocks(str(page))
+    assert [status(b) for b in blocks] == ["file cfg.toml", "run", "run", "run", "slow (parsed)",
+                                          "skip: never meant to run", "parse-only"]
+    assert [c.kind for c in shell_commands(blocks[4])] == ["svmpc", "other"]
+    for command in shell_commands(blocks[-1]):
+        check_synopsis(command.argv) if command.synopsis else check_script(command)
+    ran = run_page(str(page), tmp_path / "work", slow=False)
+    assert [line.split(" ", 1)[1] for line in ran] == ["python", "python", "svmpc study --scenario missing.toml"]
+
+
+@pytest.mark.parametrize("text, error", [
+    ("<!-- test: skip -->\n```python\npass\n```\n", "needs a reason"),
+    ("<!-- test: fast -->\n```python\npass\n```\n", "unknown test marker"),
+    ("<!-- file: ../x.toml -->\n```toml\n```\n", "plain file name"),
+])
+def test_harness_refuses_bad_markers(tmp_path, text, error):
+    """A marker the harness does not know, or a skip without its reason, is an error, not ignored."""
+    (tmp_path / "bad.md").write_text(text)
+    with pytest.raises(ValueError, match=error):
+        read_blocks(str(tmp_path / "bad.md"))
+
+
+@pytest.mark.parametrize("line, error", [
+    ("svmpc nosuch-verb --trials 2", "No such command"),
+    ("svmpc stress dubins --no-such-option 1", "No such option"),
+    ("svmpc stress dubins [--trials 500] [--no-such-option X]", "has no option --no-such-option"),
+    ("python benchmarks/same_results.py --no-such-option", "has no option --no-such-option"),
+    ("python benchmarks/no_such_script.py", "no file"),
+])
+def test_harness_flags_wrong_commands(tmp_path, line, error):
+    """A doc naming a command, an option or a script that does not exist fails the parse check."""
+    (tmp_path / "wrong.md").write_text(f"```bash\n{line}\n```\n")
+    (command,) = shell_commands(read_blocks(str(tmp_path / "wrong.md"))[0])
+    check = check_script if command.kind == "script" else check_synopsis if command.synopsis else parse_svmpc
+    with pytest.raises(Exception, match=error):
+        check(command.argv if command.kind == "svmpc" else command)
+
+
+def test_harness_fails_on_a_failing_block(tmp_path):
+    """A python block that raises fails its page."""
+    (tmp_path / "failing.md").write_text("```python\nassert 1 == 2, 'the doc is wrong'\n```\n")
+    with pytest.raises(AssertionError, match="the doc is wrong"):
+        run_page(str(tmp_path / "failing.md"), tmp_path / "work", slow=False)
 
 
 if __name__ == "__main__":
