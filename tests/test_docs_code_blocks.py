@@ -1,4 +1,4 @@
-"""Every code block in README.md and docs/*.md is checked by this file (issue 21).
+"""Every code block in README.md and docs/**/*.md is checked by this file (issue 21).
 
 Blocks are read as CommonMark (markdown-it-py, which rich brings): fenced blocks and indented ones.
 By language:
@@ -48,7 +48,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PAGES = ["README.md", *sorted(p.relative_to(ROOT).as_posix() for p in (ROOT / "docs").glob("*.md"))]
+PAGES = ["README.md", *sorted(p.relative_to(ROOT).as_posix() for p in (ROOT / "docs").rglob("*.md"))]
 # Pages whose python blocks another test runs as written, with checks of their own.
 RUN_ELSEWHERE = {"docs/arms.md": "tests/test_docs_arms.py",
                  "docs/custom_systems.md": "tests/test_docs_custom_systems.py"}
@@ -373,6 +373,8 @@ def test_every_marker_is_valid_and_every_block_known():
     """Markers parse (an unknown one or a skip without a reason fails) and every block has a status."""
     blocks = all_blocks()
     assert blocks
+    for page, test in RUN_ELSEWHERE.items():  # a page handed to another test is run by it
+        assert (ROOT / test).is_file() and page in PAGES, f"{page}: its python blocks' test {test} is gone"
     for block in blocks:
         assert status(block)
     print("\n".join(f"{b.where} [{b.lang or 'plain'}] {status(b)}" for b in blocks))
