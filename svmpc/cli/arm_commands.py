@@ -1,4 +1,4 @@
-"""``svmpc arm --scenario F``: the arm study (baseline MPC vs SV-MPC) for any arm scenario."""
+"""``svmpc study --scenario F`` for an arm scenario ([robot] table): baseline MPC vs SV-MPC on any arm."""
 
 from __future__ import annotations
 
@@ -7,27 +7,28 @@ from typing import Optional
 
 import typer
 
-from svmpc.cli.app import app
+from svmpc.cli.app import study_app
 
 
-@app.command("arm")
+PLANT = "Plant mismatch"
+
+
+@study_app.command("arm", hidden=True)  # reached as 'svmpc study --scenario F' for a [robot] file
 def arm(
-    scenario: Path = typer.Option(..., "--scenario", help="Arm scenario TOML (examples/arms/*.toml, or the paper's "
-                                  "iiwa file format)."),
+    scenario: Path = typer.Option(..., "--scenario", help="Arm scenario TOML (examples/arms/*.toml)."),
     trials: Optional[int] = typer.Option(None, "--trials", min=1, help="Initial states (default: the scenario's)."),
-    value: str = typer.Option("braking", "--value", help="Value function for SV-MPC: braking (certified), none "
-                              "(baseline only), learned (the paper's iiwa scenario only)."),
+    value: str = typer.Option("braking", "--value", help="SV-MPC's value: braking (certified), none (baseline "
+                              "only), learned (the paper's iiwa only)."),
     out: Optional[Path] = typer.Option(None, "--out", help="Output folder (default: results/arm/<scenario name>)."),
-    steps: Optional[int] = typer.Option(None, "--steps", min=1, help="Shorten the task to this many MPC steps."),
-    workers: int = typer.Option(1, "--workers", min=0, help="Processes for the trials (0: one per core; capped at "
-                                "the cores)."),
-    damping: float = typer.Option(0.0, "--plant-damping", help="Unmodelled joint damping on the plant (N·m·s/rad)."),
-    friction: float = typer.Option(0.0, "--plant-friction", help="Unmodelled Coulomb friction on the plant (N·m)."),
-    replay: bool = typer.Option(False, "--replay", help="Also write replay_<method>.html: a 3-D replay of the first "
-                                "trial of each method (opens offline in a browser)."),
+    steps: Optional[int] = typer.Option(None, "--steps", min=1, help="Shorten the task to N MPC steps."),
+    workers: int = typer.Option(1, "--workers", min=0, help="Processes for the trials (0: one per core)."),
+    replay: bool = typer.Option(False, "--replay", help="Also write replay_<method>.html (3-D, offline)."),
+    damping: float = typer.Option(0.0, "--plant-damping", help="Unmodelled joint damping (N·m·s/rad).",
+                                  rich_help_panel=PLANT),
+    friction: float = typer.Option(0.0, "--plant-friction", help="Unmodelled Coulomb friction (N·m).",
+                                   rich_help_panel=PLANT),
 ) -> None:
-    """Run the arm study: results.json, table.md, ee_trajectories.png (paths and closest distances) and
-    spheres.png (the collision spheres at the first initial state, over the collision meshes)."""
+    """The arm study: results.json, table.md, ee_trajectories.png and spheres.png (docs/arms.md)."""
     from svmpc.cli.output_paths import check_output_dir
     from svmpc.config.limits import check_steps, check_trials, resolve_workers
     from svmpc.progress_report import named_progress

@@ -1,4 +1,8 @@
-"""``svmpc compare``: SV-MPC against the baseline MPC and safety filters, under disturbance and model mismatch."""
+"""``svmpc compare``: SV-MPC against the baseline MPC and safety filters, under disturbance and model mismatch.
+
+``svmpc compare --scenario F`` (a planar file; ``--robust``: the robust value against the nominal one, the
+robustness study) and ``svmpc compare kuka`` (the paper's iiwa, braking value).
+"""
 
 from __future__ import annotations
 
@@ -7,42 +11,99 @@ from typing import Optional
 
 import typer
 
-from svmpc.cli.app import app
+from svmpc.cli.app import SYSTEMS_PANEL, compare_app
 from svmpc.cli.execution_options import batch_executor, cluster_option, job_record, resume_option
 
-DISTURBANCE_HELP = ("Disturbance bounds B1,B2,...: the plant's bound is B x the scenario's [disturbance] table "
-                    "(the arm: B rad/s^2 on every joint's acceleration).")
-CONTROLLERS_HELP = ("Comma-separated controllers: sv-mpc, baseline, lr-filter, cbf-filter, lr-filter-task, "
-                    "cbf-filter-task (the *-task filters wrap the unconstrained task MPC; grid systems only).")
+DISTURBANCE_HELP = "Disturbance bounds B1,B2,...: B x the scenario's [disturbance] table."
+CONTROLLERS = ",".join(("sv-mpc", "baseline", "lr-filter", "cbf-filter"))
+CONTROLLERS_HELP = "Controllers: sv-mpc, baseline, lr-filter, cbf-filter, lr-filter-task, cbf-filter-task."
+MISMATCH_HELP = "Model error K: the plant's control box x (1 - 0.1 K)."
+ROBUST_HELP = "Robust value vs nominal value vs baseline (robustness.png; docs/value_function.md)."
 
 
-@app.command("compare")
+@compare_app.command("planar", hidden=True)  # reached as 'svmpc compare --scenario F' for a [system] file
 def compare(
-    scenario: Optional[Path] = typer.Option(None, "--scenario", help="Scenario TOML (a grid scenario; with --arm, "
-                                                                        "an arm scenario, default the shipped one)."),
-    arm: bool = typer.Option(False, "--arm", help="Compare on the Kuka iiwa arm (braking value)."),
-    trials: int = typer.Option(20, "--trials", help="Seeded initial states per disturbance bound."),
+    scenario: Path = typer.Option(..., "--scenario", help="Planar scenario TOML (examples/*.toml)."),
+    robust: bool = typer.Option(False, "--robust", help=ROBUST_HELP),
+    trials: Optional[int] = typer.Option(None, "--trials", help="Initial states per bound (default 20; --robust 30)."),
     disturbance: str = typer.Option("0,0.5,1,1.5", "--disturbance", help=DISTURBANCE_HELP),
     mode: str = typer.Option("worst-case", "--mode", help="worst-case, random or constant."),
-    mismatch: float = typer.Option(0.0, "--mismatch", help="Model error K (10 % per unit): grid plants' control "
-                                                           "box x (1 - 0.1 K); the arm's link masses and inertias x (1 + 0.1 K)."),
-    controllers: str = typer.Option(",".join(("sv-mpc", "baseline", "lr-filter", "cbf-filter")), "--controllers",
-                                    help=CONTROLLERS_HELP),
+    mismatch: float = typer.Option(0.0, "--mismatch", help=MISMATCH_HELP),
+    controllers: str = typer.Option(CONTROLLERS, "--controllers", help=CONTROLLERS_HELP),
     alpha: float = typer.Option(5.0, "--alpha", help="CBF-QP filter's class-K gain alpha (1/s), > 0."),
-    horizon: Optional[int] = typer.Option(None, "--horizon", help="MPC horizon (default: 20; the arm's scenario's 15)."),
-    workers: int = typer.Option(0, "--workers", help="Worker processes (0: number of cores)."),
+    horizon: int = typer.Option(20, "--horizon", help="MPC horizon (steps)."),
+    workers: int = typer.Option(0, "--workers", help="Worker processes (0: one per core)."),
     seed: int = typer.Option(0, "--seed", help="Seed of the initial states and the disturbance draws."),
-    out: Path = typer.Option(Path("runs/compare"), "--out", help="Output directory."),
-    cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory (grid scenarios)."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Output directory (runs/compare; --robust runs/robustness)."),
+    cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory."),
     cluster: Optional[str] = cluster_option(),
     resume: bool = resume_option(),
 ) -> None:
     """SV-MPC, the baseline MPC, the least-restrictive and CBF-QP filters: success, cost, smoothness, time."""
-    from svmpc.atomic_files import write_json_atomic, write_text_atomic
     from svmpc.errors import ConfigError
-    from svmpc.plots.compare_figures import compare_figure
     from svmpc.simulation.disturbance_models import parse_disturbance_levels
-    from svmpc.studies.compare_study import CompareConfig, comparison_markdown, parse_controllers
+    from svmpc.studies.compare_study import CompareConfig, parse_controllers
+
+    from svmpc.cli.output_paths import check_output_dir
+    from svmpc.config.limits import check_horizon, check_seed, check_trials, resolve_workers
+
+    if robust:
+        if controllers != CONTROLLERS or mismatch != 0.0 or alpha != 5.0:
+            raise ConfigError("--robust runs the robust value, the nominal value and the baseline: drop "
+                              "--controllers, --mismatch and --alpha")
+        _robustness(scenario, 30 if trials is None else trials, horizon, disturbance, mode, workers, seed,
+                    out or Path("runs/robustness"), cache, cluster, resume)
+        return
+    trials = 20 if trials is None else trials
+    out = out or Path("runs/compare")
+    levels = parse_disturbance_levels(disturbance, "--disturbance")
+    chosen = parse_controllers(controllers)
+    check_trials(trials)
+    check_seed(seed)
+    check_horizon(horizon)
+    check_output_dir(out)
+    from svmpc.safety.scenario_value import resolve_value
+    from svmpc.scenarios import load_scenario
+    from svmpc.studies.compare_study import run_grid_comparison
+    from svmpc.studies.scenario_study import ScenarioSource
+
+    loaded = load_scenario(scenario)
+    if any(b > 0.0 for b in levels) and not loaded.robust:
+        raise ConfigError(f"{scenario}: no [disturbance] table, which defines the unit of --disturbance: "
+                          f"use --disturbance 0")
+    config = CompareConfig(trials, horizon, levels, mode, mismatch, chosen, alpha, seed,
+                           resolve_workers(workers, len(chosen) * len(levels) * trials, typer.echo))
+    typer.echo(f"scenario '{loaded.name}': disturbance {loaded.disturbance_description()} x {list(levels)} "
+               f"({mode}), mismatch K = {mismatch:g}, {trials} trials x {len(chosen)} controllers per bound, "
+               f"seed {seed}")
+    with batch_executor(cluster, config.workers) as executor:
+        _, value_path = resolve_value(loaded, None, cache, log=typer.echo)
+        results = run_grid_comparison(ScenarioSource(loaded), str(value_path), config, log=typer.echo,
+                                      executor=executor, record=job_record(out, resume))
+    _write_comparison(results, out)
+
+
+@compare_app.command("kuka", rich_help_panel=SYSTEMS_PANEL)
+def compare_kuka(
+    scenario: Optional[Path] = typer.Option(None, "--scenario", help="iiwa scenario TOML (default: the shipped one)."),
+    trials: int = typer.Option(20, "--trials", help="Seeded initial states per disturbance bound."),
+    disturbance: str = typer.Option("0,0.5,1,1.5", "--disturbance",
+                                    help="Disturbance bounds B1,B2,...: B rad/s^2 on every joint's acceleration."),
+    mode: str = typer.Option("worst-case", "--mode", help="worst-case, random or constant."),
+    mismatch: float = typer.Option(0.0, "--mismatch", help="Model error K: link masses, inertias x (1 + 0.1 K)."),
+    controllers: str = typer.Option(CONTROLLERS, "--controllers", help=CONTROLLERS_HELP.split(", lr-filter-task")[0]
+                                    + "."),
+    alpha: float = typer.Option(5.0, "--alpha", help="CBF-QP filter's class-K gain alpha (1/s), > 0."),
+    horizon: Optional[int] = typer.Option(None, "--horizon", help="MPC horizon (default: the scenario's, 15)."),
+    workers: int = typer.Option(0, "--workers", help="Worker processes (0: one per core)."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the initial states and the disturbance draws."),
+    out: Path = typer.Option(Path("runs/compare"), "--out", help="Output directory."),
+) -> None:
+    """The comparison on the Kuka iiwa arm (braking value), in local worker processes."""
+    from svmpc.config.kuka_scenario import load_kuka_scenario
+    from svmpc.simulation.disturbance_models import parse_disturbance_levels
+    from svmpc.studies.compare_study import CompareConfig, parse_controllers
+    from svmpc.studies.kuka_compare import run_arm_comparison
 
     from svmpc.cli.output_paths import check_output_dir
     from svmpc.config.limits import check_horizon, check_seed, check_trials, resolve_workers
@@ -54,41 +115,19 @@ def compare(
     if horizon is not None:
         check_horizon(horizon)
     check_output_dir(out)
-    if not arm and scenario is None:
-        raise ConfigError("--scenario is required (or --arm for the Kuka arm)")
-    jobs = len(chosen) * len(levels) * trials
-    if arm:
-        if cluster is not None or resume:
-            raise ConfigError("--cluster and --resume are for grid scenarios: the arm comparison runs in local "
-                              "worker processes and keeps no job record")
-        from svmpc.config.kuka_scenario import load_kuka_scenario
-        from svmpc.studies.kuka_compare import run_arm_comparison
+    loaded = load_kuka_scenario(scenario)
+    config = CompareConfig(trials, horizon or loaded.task.planning_horizon, levels, mode, mismatch, chosen,
+                           alpha, seed, resolve_workers(workers, len(chosen) * len(levels) * trials, typer.echo))
+    typer.echo(f"arm scenario '{loaded.name}': bounds {list(levels)} rad/s^2 ({mode}), mismatch K = "
+               f"{mismatch:g}, {trials} trials x {len(chosen)} controllers per bound, seed {seed}")
+    _write_comparison(run_arm_comparison(loaded, config, log=typer.echo), out)
 
-        loaded = load_kuka_scenario(scenario)
-        config = CompareConfig(trials, horizon or loaded.task.planning_horizon, levels, mode, mismatch, chosen,
-                               alpha, seed, resolve_workers(workers, jobs, typer.echo))
-        typer.echo(f"arm scenario '{loaded.name}': bounds {list(levels)} rad/s^2 ({mode}), mismatch K = "
-                   f"{mismatch:g}, {trials} trials x {len(chosen)} controllers per bound, seed {seed}")
-        results = run_arm_comparison(loaded, config, log=typer.echo)
-    else:
-        from svmpc.safety.scenario_value import resolve_value
-        from svmpc.scenarios import load_scenario
-        from svmpc.studies.compare_study import run_grid_comparison
-        from svmpc.studies.scenario_study import ScenarioSource
 
-        loaded = load_scenario(scenario)
-        if any(b > 0.0 for b in levels) and not loaded.robust:
-            raise ConfigError(f"{scenario}: no [disturbance] table, which defines the unit of --disturbance: "
-                              f"use --disturbance 0")
-        config = CompareConfig(trials, horizon or 20, levels, mode, mismatch, chosen, alpha, seed,
-                               resolve_workers(workers, jobs, typer.echo))
-        typer.echo(f"scenario '{loaded.name}': disturbance {loaded.disturbance_description()} x {list(levels)} "
-                   f"({mode}), mismatch K = {mismatch:g}, {trials} trials x {len(chosen)} controllers per bound, "
-                   f"seed {seed}")
-        with batch_executor(cluster, config.workers) as executor:
-            _, value_path = resolve_value(loaded, None, cache, log=typer.echo)
-            results = run_grid_comparison(ScenarioSource(loaded), str(value_path), config, log=typer.echo,
-                                          executor=executor, record=job_record(out, resume))
+def _write_comparison(results, out: Path) -> None:  # type: ignore[no-untyped-def]
+    from svmpc.atomic_files import write_json_atomic, write_text_atomic
+    from svmpc.plots.compare_figures import compare_figure
+    from svmpc.studies.compare_study import comparison_markdown
+
     out.mkdir(parents=True, exist_ok=True)
     table = comparison_markdown(results)
     write_json_atomic(out / "results.json", results)
@@ -96,3 +135,45 @@ def compare(
     compare_figure(results, out / "compare.png")
     typer.echo(table)
     typer.echo(f"wrote {out / 'results.json'}, {out / 'table.md'}, {out / 'compare.png'}")
+
+
+def _robustness(scenario: Path, trials: int, horizon: int, disturbance: str, mode: str, workers: int, seed: int,
+                out: Path, cache: Path, cluster: Optional[str], resume: bool) -> None:
+    """SV-MPC with the robust value against the nominal value and the baseline, under bounded disturbances."""
+    from svmpc.atomic_files import write_json_atomic, write_text_atomic
+    from svmpc.errors import ConfigError
+    from svmpc.plots.robustness_figures import robustness_figure
+    from svmpc.safety.scenario_value import resolve_value
+    from svmpc.scenarios import load_scenario
+    from svmpc.simulation.disturbance_models import parse_disturbance_levels
+    from svmpc.studies.robustness_study import RobustnessConfig, robustness_table_markdown, run_robustness_study
+    from svmpc.studies.scenario_study import ScenarioSource
+
+    from svmpc.cli.output_paths import check_output_dir
+    from svmpc.config.limits import check_horizon, check_seed, check_trials, resolve_workers
+
+    chosen = parse_disturbance_levels(disturbance, "--disturbance")
+    check_trials(trials)
+    check_seed(seed)
+    check_horizon(horizon)
+    check_output_dir(out)
+    loaded = load_scenario(scenario)
+    if not loaded.robust:
+        raise ConfigError(f"{scenario}: no [disturbance] table (or every bound is 0): nothing to be robust to")
+    config = RobustnessConfig(trials=trials, horizon=horizon, scales=chosen, mode=mode, seed=seed,
+                              workers=resolve_workers(workers, 3 * len(chosen) * trials, typer.echo))
+    typer.echo(f"scenario '{loaded.name}': disturbance {loaded.disturbance_description()}, {config.mode}, scales "
+               f"{list(config.scales)}, {config.trials} trials x 3 controllers per scale, seed {config.seed}")
+    with batch_executor(cluster, config.workers) as executor:
+        _, robust_path = resolve_value(loaded, None, cache, log=lambda line: typer.echo(f"robust {line}"))
+        _, nominal_path = resolve_value(loaded.nominal(), None, cache,
+                                        log=lambda line: typer.echo(f"nominal {line}"))
+        results = run_robustness_study(ScenarioSource(loaded), str(robust_path), str(nominal_path), config,
+                                       log=typer.echo, executor=executor, record=job_record(out, resume))
+    out.mkdir(parents=True, exist_ok=True)
+    table = robustness_table_markdown(results)
+    write_json_atomic(out / "results.json", results)
+    write_text_atomic(out / "table.md", table)
+    robustness_figure(results, out / "robustness.png")
+    typer.echo(table)
+    typer.echo(f"wrote {out / 'results.json'}, {out / 'table.md'}, {out / 'robustness.png'}")

@@ -1,4 +1,4 @@
-"""Commands of the Dubins-car study: ``svmpc value dubins`` and ``svmpc dubins``."""
+"""The Dubins-car study's commands: ``svmpc value dubins``, ``svmpc study dubins`` (``svmpc dubins``), ``svmpc bench mpc``."""
 
 from __future__ import annotations
 
@@ -7,12 +7,12 @@ from typing import Any, Optional
 
 import typer
 
-from svmpc.cli.app import app, bench_app, value_app
+from svmpc.cli.app import PAPER_PANEL, SYSTEMS_PANEL, app, bench_app, study_app, value_app
 from svmpc.cli.planner_options import api_key_env_option, model_option, planner_timeout_option, planner_url_option
 from svmpc.cli.execution_options import batch_executor, cluster_option, job_record, resume_option
 
 
-@value_app.command("dubins")
+@value_app.command("dubins", rich_help_panel=SYSTEMS_PANEL)
 def value_dubins(
     scenario: Optional[Path] = typer.Option(None, "--scenario", help="Scenario TOML (default: the shipped one)."),
     out: Optional[Path] = typer.Option(None, "--out", help="Output .npz (default: the cache the main job reuses)."),
@@ -108,37 +108,40 @@ def _run_task(scenario: Optional[Path], task: Optional[Path], command: Optional[
     run_task_and_report(generic_scenario(loaded), vf, spec, x0, horizon, limit, route, clearance, out, record)
 
 
-@app.command("dubins")
+TASK = "Task rollout (--task, --command)"
+
+
+@app.command("dubins", rich_help_panel=PAPER_PANEL)
+@study_app.command("dubins", rich_help_panel=SYSTEMS_PANEL)
 def dubins(
-    scenario: Optional[Path] = typer.Option(None, "--scenario", help="Scenario TOML (default: the shipped one)."),
-    trials: int = typer.Option(100, "--trials", help="Number of random initial states (the paper: 100)."),
+    scenario: Optional[Path] = typer.Option(None, "--scenario", help="Dubins-study TOML (default: the shipped one)."),
+    trials: int = typer.Option(100, "--trials", help="Random initial states (the paper: 100)."),
     horizons: str = typer.Option("10,20,40", "--horizons", help="Planning horizons, comma separated."),
-    workers: int = typer.Option(0, "--workers", help="Worker processes (0: number of cores)."),
+    workers: int = typer.Option(0, "--workers", help="Worker processes (0: one per core)."),
     seed: int = typer.Option(0, "--seed", help="Seed of the initial states."),
     out: Path = typer.Option(Path("runs/dubins"), "--out", help="Output directory."),
     cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory."),
-    value: Optional[Path] = typer.Option(
-        None, "--value", help="Value-function file (svmpc value dubins --out FILE) to use instead of the cache."),
-    task: Optional[Path] = typer.Option(
-        None, "--task", help="Task file (.json/.toml, docs/tasks.md): run one rollout per method with it."),
-    command: Optional[str] = typer.Option(
-        None, "--command", help='A command naming landmarks ("go to the dock via north_bay"): one rollout.'),
-    start: Optional[str] = typer.Option(
-        None, "--start", help="Initial state x,y,theta,v of the --task/--command rollout (default: seeded, safe)."),
-    task_horizon: int = typer.Option(20, "--task-horizon", help="Planning horizon of the --task/--command rollout."),
-    task_steps: int = typer.Option(0, "--task-steps",
-                                   help="Stop the --task/--command rollout after this many steps (0: run until done "
-                                        "or --timeout)."),
-    timeout: Optional[float] = typer.Option(
-        None, "--timeout", help="Seconds before a --task/--command rollout gives up (default: the task's, 30 s)."),
-    route: bool = typer.Option(True, "--route/--no-route",
-                               help="Plan a route around the obstacles for --task/--command (the MPC stays safe "
-                                    "either way)."),
-    clearance: float = typer.Option(0.5, "--clearance", help="Clearance (m) of the planned route from obstacles."),
-    planner_url: Optional[str] = planner_url_option(),
-    model: Optional[str] = model_option(),
-    api_key_env: Optional[str] = api_key_env_option(),
-    planner_timeout: float = planner_timeout_option(),
+    value: Optional[Path] = typer.Option(None, "--value", help="Value file instead of the cache."),
+    task: Optional[Path] = typer.Option(None, "--task", help="Task file (docs/tasks.md): one rollout per method.",
+                                        rich_help_panel=TASK),
+    command: Optional[str] = typer.Option(None, "--command", help='Command naming landmarks ("go to the dock").',
+                                          rich_help_panel=TASK),
+    start: Optional[str] = typer.Option(None, "--start", help="Initial state x,y,theta,v (default: seeded).",
+                                        rich_help_panel=TASK),
+    task_horizon: int = typer.Option(20, "--task-horizon", help="Planning horizon of the rollout.",
+                                     rich_help_panel=TASK),
+    task_steps: int = typer.Option(0, "--task-steps", help="Stop after N steps (0: until done or --timeout).",
+                                   rich_help_panel=TASK, show_default=False),
+    timeout: Optional[float] = typer.Option(None, "--timeout", help="Seconds before it gives up (default 30).",
+                                            rich_help_panel=TASK),
+    route: bool = typer.Option(True, "--route/--no-route", help="Plan a route around the obstacles.",
+                               rich_help_panel=TASK),
+    clearance: float = typer.Option(0.5, "--clearance", help="Route's clearance from obstacles (m).",
+                                    rich_help_panel=TASK),
+    planner_url: Optional[str] = planner_url_option(TASK),
+    model: Optional[str] = model_option(TASK),
+    api_key_env: Optional[str] = api_key_env_option(TASK),
+    planner_timeout: float = planner_timeout_option(TASK),
     cluster: Optional[str] = cluster_option(),
     resume: bool = resume_option(),
 ) -> None:

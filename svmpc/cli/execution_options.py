@@ -7,9 +7,8 @@ from typing import Any, Callable
 
 import typer
 
-CLUSTER_HELP = ("Run the jobs on Ray: 'auto' starts a local cluster, HOST:PORT joins a running one "
-                "(pip install 'svmpc[cluster]'; docs/scale.md). Default: local worker processes.")
-RESUME_HELP = "Skip the jobs that OUT/jobs.jsonl records as finished by an earlier run of the same command."
+CLUSTER_HELP = "Run the jobs on Ray: auto (a local cluster) or HOST:PORT (docs/scale.md)."
+RESUME_HELP = "Skip the jobs OUT/jobs.jsonl records as finished."
 
 
 def cluster_option() -> Any:

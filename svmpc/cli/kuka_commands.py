@@ -1,4 +1,4 @@
-"""``svmpc kuka``: the arm study (baseline MPC vs SV-MPC on the iiwa)."""
+"""``svmpc study kuka`` (``svmpc kuka``): the paper's arm study (baseline MPC vs SV-MPC on the iiwa)."""
 
 from __future__ import annotations
 
@@ -8,34 +8,36 @@ from typing import Optional
 
 import typer
 
-from svmpc.cli.app import app
+from svmpc.cli.app import PAPER_PANEL, SYSTEMS_PANEL, app, study_app
 from svmpc.cli.planner_options import api_key_env_option, model_option, planner_timeout_option, planner_url_option
 
 
-@app.command("kuka")
+TASK = "Reach or command rollout (--reach, --command)"
+
+
+@app.command("kuka", rich_help_panel=PAPER_PANEL)
+@study_app.command("kuka", rich_help_panel=SYSTEMS_PANEL)
 def kuka(
     trials: Optional[int] = typer.Option(None, "--trials", min=1, help="Initial states (default: the scenario's 15)."),
-    value: str = typer.Option("braking", "--value", help="Value function for SV-MPC: braking, none (baseline only), or a registered one: learned (the learned relaxation field, verified), learned-union (the DeepReach value's union), braking-extended."),
+    value: str = typer.Option("braking", "--value", help="SV-MPC's value: braking, none (baseline only), or a "
+                              "registered one (docs/learned_value.md)."),
     out: Path = typer.Option(Path("results/kuka"), "--out", help="Output folder."),
-    scenario: Optional[Path] = typer.Option(None, "--scenario", help="Scenario TOML (default: the shipped one)."),
-    steps: Optional[int] = typer.Option(None, "--steps", min=1, help="Shorten the task to this many MPC steps (smoke runs)."),
-    reach: bool = typer.Option(False, "--reach", help="Instead of the study: reach the goal and stop there, each "
-                               "rollout until arrived or --timeout (writes reach.json)."),
-    goal: Optional[str] = typer.Option(None, "--goal", help="Goal x,y,z (m) of --reach (default: the scenario's)."),
-    timeout: Optional[float] = typer.Option(
-        None, "--timeout", help="Seconds before a --reach rollout gives up (default 10), or a --command rollout "
-                                "after its task is applied (default: the task's, 10 s)."),
-    command: Optional[str] = typer.Option(
-        None, "--command", help='A command naming the scenario\'s places ("go to the tray, then the shelf"), '
-                                'turned into the arm\'s task by the --planner-url model.'),
-    planner_url: Optional[str] = planner_url_option(),
-    model: Optional[str] = model_option(),
-    api_key_env: Optional[str] = api_key_env_option(),
-    planner_timeout: float = planner_timeout_option(),
-    workers: int = typer.Option(1, "--workers", min=0, help="Processes for the study's trials (0: one per core)."),
+    scenario: Optional[Path] = typer.Option(None, "--scenario", help="iiwa scenario TOML (default: the shipped one)."),
+    steps: Optional[int] = typer.Option(None, "--steps", min=1, help="Shorten the task to N MPC steps (smoke runs)."),
+    workers: int = typer.Option(1, "--workers", min=0, help="Processes for the trials (0: one per core)."),
+    reach: bool = typer.Option(False, "--reach", help="Reach the goal and stop: reach.json.", rich_help_panel=TASK),
+    goal: Optional[str] = typer.Option(None, "--goal", help="Goal x,y,z (m) of --reach (default: the scenario's).",
+                                       rich_help_panel=TASK),
+    timeout: Optional[float] = typer.Option(None, "--timeout", help="Seconds before a rollout gives up (default 10).",
+                                            rich_help_panel=TASK),
+    command: Optional[str] = typer.Option(None, "--command", help='Command naming places ("go to the tray").',
+                                          rich_help_panel=TASK),
+    planner_url: Optional[str] = planner_url_option(TASK),
+    model: Optional[str] = model_option(TASK),
+    api_key_env: Optional[str] = api_key_env_option(TASK),
+    planner_timeout: float = planner_timeout_option(TASK),
 ) -> None:
-    """Run the arm study and write results.json, table.md and ee_trajectories.png (or a reach task: --reach;
-    or a command through a language model: --command TEXT --planner-url URL --model NAME)."""
+    """The paper's arm study: results.json, table.md, ee_trajectories.png (or one rollout: --reach, --command)."""
     if command is not None or planner_url is not None or model is not None or api_key_env is not None:
         _command(command, reach, goal, trials, steps, value, out, scenario, timeout, planner_url, model,
                  api_key_env, planner_timeout)

@@ -21,25 +21,23 @@ from svmpc.errors import ConfigError
 DEFAULT_PLANNER_TIMEOUT = 30.0  # s
 
 
-def planner_url_option() -> Any:
-    return typer.Option(
-        None, "--planner-url",
-        help="OpenAI-compatible server (e.g. http://127.0.0.1:8080/v1): a language model turns --command into the "
-             "task, in the background while the robot runs.")
+def planner_url_option(panel: Optional[str] = None) -> Any:
+    return typer.Option(None, "--planner-url", rich_help_panel=panel,
+                        help="OpenAI-compatible server: a model turns --command into the task.")
 
 
-def model_option() -> Any:
-    return typer.Option(None, "--model", help="Model name for --planner-url.")
+def model_option(panel: Optional[str] = None) -> Any:
+    return typer.Option(None, "--model", help="Model name for --planner-url.", rich_help_panel=panel)
 
 
-def api_key_env_option() -> Any:
-    return typer.Option(
-        None, "--api-key-env", help="Environment variable holding the API key (default: OPENAI_API_KEY, optional).")
+def api_key_env_option(panel: Optional[str] = None) -> Any:
+    return typer.Option(None, "--api-key-env", help="Variable holding the API key (OPENAI_API_KEY).",
+                        rich_help_panel=panel)
 
 
-def planner_timeout_option() -> Any:
-    return typer.Option(DEFAULT_PLANNER_TIMEOUT, "--planner-timeout",
-                        help="Seconds a --planner-url request may take before it is rejected.")
+def planner_timeout_option(panel: Optional[str] = None) -> Any:
+    return typer.Option(DEFAULT_PLANNER_TIMEOUT, "--planner-timeout", rich_help_panel=panel,
+                        help="Seconds a planner request may take.")
 
 
 @dataclass(frozen=True)

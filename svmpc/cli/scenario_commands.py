@@ -1,4 +1,4 @@
-"""Commands for any scenario file: ``svmpc value --scenario F``, ``svmpc run``, ``svmpc study``."""
+"""Planar scenario files: ``svmpc value|run|study --scenario F`` and ``svmpc bench soundness --scenario F``."""
 
 from __future__ import annotations
 
@@ -7,29 +7,23 @@ from typing import Optional
 
 import typer
 
-from svmpc.cli.app import app, bench_app, value_app
+from svmpc.cli.app import bench_app, run_app, study_app, value_app
 from svmpc.cli.planner_options import api_key_env_option, model_option, planner_timeout_option, planner_url_option
 from svmpc.cli.execution_options import batch_executor, cluster_option, job_record, resume_option
 
-SCENARIO_HELP = "Scenario TOML naming a built-in system (examples/*.toml; docs/custom_systems.md)."
+TASK = "Task rollout (--task, --command)"
+SCENARIO_HELP = "Planar scenario TOML (examples/*.toml; docs/custom_systems.md)."
 
 
-@value_app.callback(invoke_without_command=True)
+@value_app.command("planar", hidden=True)  # reached as 'svmpc value --scenario F' for a [system] file
 def value_scenario(
-    context: typer.Context,
-    scenario: Optional[Path] = typer.Option(None, "--scenario", help=SCENARIO_HELP),
+    scenario: Path = typer.Option(..., "--scenario", help=SCENARIO_HELP),
     out: Optional[Path] = typer.Option(None, "--out", help="Output .npz (default: the cache run/study reuse)."),
     cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory."),
     allow_unconverged: bool = typer.Option(False, "--allow-unconverged",
                                            help="Save even if the residual is above tolerance."),
 ) -> None:
-    """Compute safety value functions: 'svmpc value --scenario F', or a study's own ('svmpc value dubins')."""
-    if context.invoked_subcommand is not None:
-        return
-    from svmpc.errors import ConfigError
-
-    if scenario is None:
-        raise ConfigError("give --scenario FILE, or a subcommand (svmpc value --help)")
+    """Compute the converged HJ safety value function of a planar scenario."""
     from svmpc.safety.scenario_value import cached_value_path, compute_value
     from svmpc.safety.value_artifact import save_value_function
     from svmpc.scenarios import load_scenario
@@ -65,7 +59,7 @@ def _parse_state(text: str, size: int) -> tuple[float, ...]:
     return values
 
 
-@app.command("run")
+@run_app.command("planar", hidden=True)  # 'svmpc run --scenario F'
 def run(
     scenario: Path = typer.Option(..., "--scenario", help=SCENARIO_HELP),
     value: Optional[Path] = typer.Option(None, "--value", help="Value artifact (default: cache, computed if missing)."),
@@ -75,22 +69,23 @@ def run(
     seed: int = typer.Option(0, "--seed", help="Seed of the initial state."),
     out: Path = typer.Option(Path("runs/run"), "--out", help="Output directory."),
     cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory."),
-    task: Optional[Path] = typer.Option(None, "--task", help="Task file (.json/.toml, docs/tasks.md): run it "
-                                        "until done or --timeout."),
-    command: Optional[str] = typer.Option(None, "--command", help='A command naming the scenario\'s landmarks '
-                                          '("go to the dock via north_bay"): run it until done or --timeout.'),
-    timeout: Optional[float] = typer.Option(None, "--timeout", help="Seconds before a --task/--command rollout "
-                                            "gives up (default: the task's, 30 s)."),
-    route: bool = typer.Option(True, "--route/--no-route", help="Plan a route around the obstacles for "
-                               "--task/--command (the MPC stays safe either way)."),
-    clearance: float = typer.Option(0.5, "--clearance", help="Clearance (m) of the planned route from obstacles."),
-    planner_url: Optional[str] = planner_url_option(),
-    model: Optional[str] = model_option(),
-    api_key_env: Optional[str] = api_key_env_option(),
-    planner_timeout: float = planner_timeout_option(),
+    task: Optional[Path] = typer.Option(None, "--task", help="Task file (docs/tasks.md): run it until done.",
+                                        rich_help_panel=TASK),
+    command: Optional[str] = typer.Option(None, "--command", help='Command naming landmarks ("go to the dock").',
+                                          rich_help_panel=TASK),
+    timeout: Optional[float] = typer.Option(None, "--timeout", help="Seconds before it gives up (default 30).",
+                                            rich_help_panel=TASK),
+    route: bool = typer.Option(True, "--route/--no-route", help="Plan a route around the obstacles.",
+                               rich_help_panel=TASK),
+    clearance: float = typer.Option(0.5, "--clearance", help="Route's clearance from obstacles (m).",
+                                    rich_help_panel=TASK),
+    planner_url: Optional[str] = planner_url_option(TASK),
+    model: Optional[str] = model_option(TASK),
+    api_key_env: Optional[str] = api_key_env_option(TASK),
+    planner_timeout: float = planner_timeout_option(TASK),
 ) -> None:
-    """One rollout of SV-MPC and of the baseline from the same state, with a figure (or a task: --task/--command,
-    the command through a language model with --planner-url)."""
+    """One rollout of SV-MPC and of the baseline from the same state: rollout.json, rollout.png (or a task:
+    --task F, --command TEXT, through a language model with --planner-url)."""
     import json
 
     import numpy as np
@@ -174,7 +169,7 @@ def run(
     typer.echo(f"wrote {figure}, {out / 'rollout.json'}")
 
 
-@app.command("study")
+@study_app.command("planar", hidden=True)  # 'svmpc study --scenario F' for a [system] file
 def study(
     scenario: Path = typer.Option(..., "--scenario", help=SCENARIO_HELP),
     value: Optional[Path] = typer.Option(None, "--value", help="Value artifact (default: cache, computed if missing)."),

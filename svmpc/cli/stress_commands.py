@@ -1,4 +1,4 @@
-"""``svmpc stress dubins``: the adversarial task suite (see :mod:`svmpc.studies.dubins_stress`)."""
+"""``svmpc stress dubins|--scenario F``: the adversarial task suites (:mod:`svmpc.studies.stress_suite`)."""
 
 from __future__ import annotations
 
@@ -7,18 +7,15 @@ from typing import Optional
 
 import typer
 
-from svmpc.cli.app import app
+from svmpc.cli.app import SYSTEMS_PANEL, stress_app
 from svmpc.cli.execution_options import batch_executor, cluster_option, job_record, resume_option
 
-stress_app = typer.Typer(help="Adversarial suites: untrusted tasks against the safety constraints.",
-                         no_args_is_help=True)
-app.add_typer(stress_app, name="stress")
+FAMILIES_HELP = "Comma-separated families (default: the six of docs/tasks.md; also http_planner)."
 
 
-@stress_app.callback(invoke_without_command=True)
+@stress_app.command("planar", hidden=True)  # reached as 'svmpc stress --scenario F' for a [system] file
 def stress_scenario(
-    context: typer.Context,
-    scenario: Optional[Path] = typer.Option(None, "--scenario", help="Scenario TOML naming a built-in system."),
+    scenario: Path = typer.Option(..., "--scenario", help="Planar scenario TOML (examples/*.toml)."),
     trials: int = typer.Option(60, "--trials", help="Adversarial trials; each is run by SV-MPC and the baseline."),
     horizon: int = typer.Option(20, "--horizon", help="Planning horizon of both methods."),
     workers: int = typer.Option(0, "--workers", help="Worker processes (0: number of cores)."),
@@ -26,30 +23,18 @@ def stress_scenario(
     out: Path = typer.Option(Path("runs/stress"), "--out", help="Output directory."),
     cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory."),
     value: Optional[Path] = typer.Option(None, "--value", help="Value artifact (default: cache, computed if missing)."),
-    families: str = typer.Option("", "--families",
-                                 help="Comma-separated families to run in turn (default: the six of docs/tasks.md; "
-                                      "'http_planner' sends the replies through the HTTP client and a stub server)."),
+    families: str = typer.Option("", "--families", help=FAMILIES_HELP),
     cluster: Optional[str] = cluster_option(),
     resume: bool = resume_option(),
 ) -> None:
-    """The adversarial task suite of any scenario file ('svmpc stress --scenario F'), or 'svmpc stress dubins'."""
-    if context.invoked_subcommand is not None:
-        if cluster is not None or resume:
-            from svmpc.errors import ConfigError
-
-            raise ConfigError(f"give --cluster/--resume after the subcommand: svmpc stress "
-                              f"{context.invoked_subcommand} --cluster ...")
-        return
+    """The adversarial task suite of a planar scenario: results.json, table.md, stress.png."""
     from svmpc.config.limits import resolve_workers
-    from svmpc.errors import ConfigError
     from svmpc.progress_report import ProgressReport
     from svmpc.safety.scenario_value import resolve_value
     from svmpc.scenarios import load_scenario
     from svmpc.studies.scenario_study import ScenarioSource
     from svmpc.studies.stress_suite import StressConfig, run_stress
 
-    if scenario is None:
-        raise ConfigError("give --scenario FILE, or a subcommand (svmpc stress --help)")
     _check_options(trials, horizon, seed, out)
     loaded = load_scenario(scenario)
     config = StressConfig(trials=trials, horizon=horizon, seed=seed,
@@ -65,7 +50,7 @@ def stress_scenario(
     _write_outputs(loaded, results, outcomes, out)
 
 
-@stress_app.command("dubins")
+@stress_app.command("dubins", rich_help_panel=SYSTEMS_PANEL)
 def stress_dubins(
     scenario: Optional[Path] = typer.Option(None, "--scenario", help="Scenario TOML (default: the shipped one)."),
     trials: int = typer.Option(500, "--trials", help="Adversarial trials; each is run by SV-MPC and the baseline."),
@@ -74,11 +59,8 @@ def stress_dubins(
     seed: int = typer.Option(0, "--seed", help="Seed of the initial states and the planner scripts."),
     out: Path = typer.Option(Path("runs/stress-dubins"), "--out", help="Output directory."),
     cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory."),
-    value: Optional[Path] = typer.Option(
-        None, "--value", help="Value-function file (svmpc value dubins --out FILE) to use instead of the cache."),
-    families: str = typer.Option("", "--families",
-                                 help="Comma-separated families to run in turn (default: the six of docs/tasks.md; "
-                                      "'http_planner' sends the replies through the HTTP client and a stub server)."),
+    value: Optional[Path] = typer.Option(None, "--value", help="Value file instead of the cache."),
+    families: str = typer.Option("", "--families", help=FAMILIES_HELP),
     cluster: Optional[str] = cluster_option(),
     resume: bool = resume_option(),
 ) -> None:

@@ -1,4 +1,4 @@
-"""``svmpc sweep``: the scenario study over a grid of horizons, disturbance bounds and model mismatch."""
+"""``svmpc sweep --scenario F``: the planar scenario study over a grid of horizons, disturbance bounds and model mismatch."""
 
 from __future__ import annotations
 
@@ -7,18 +7,16 @@ from typing import Optional
 
 import typer
 
-from svmpc.cli.app import app
+from svmpc.cli.app import sweep_app
 from svmpc.cli.execution_options import batch_executor, cluster_option, job_record, resume_option
 
-GRID_HELP = ("Space-separated NAME=V1,V2,... items, e.g. 'horizon=10,20,40 disturbance=0,0.1,0.2'. Names: "
-             "horizon (MPC steps), disturbance (B x the scenario's [disturbance] table), mismatch (K: the plant's "
-             "control box x (1 - 0.1 K)); a parameter left out has one value (horizon 20, disturbance 0, "
-             "mismatch 0).")
+GRID_HELP = ("NAME=V1,V2,... items: horizon (MPC steps), disturbance (B x the [disturbance] table), mismatch "
+             "(K: control box x (1 - 0.1 K)); e.g. 'horizon=10,20 disturbance=0,0.1' (docs/scale.md).")
 
 
-@app.command("sweep")
+@sweep_app.command("planar", hidden=True)  # reached as 'svmpc sweep --scenario F' for a [system] file
 def sweep(
-    scenario: Path = typer.Option(..., "--scenario", help="Scenario TOML naming a built-in system."),
+    scenario: Path = typer.Option(..., "--scenario", help="Planar scenario TOML (examples/*.toml)."),
     grid: str = typer.Option(..., "--grid", help=GRID_HELP),
     trials: int = typer.Option(20, "--trials", help="Seeded initial states, the same in every cell."),
     mode: str = typer.Option("worst-case", "--mode", help="Disturbance: worst-case, random or constant."),

@@ -1,4 +1,4 @@
-"""``svmpc verify --scenario F`` and ``svmpc verify dubins``: certify the level of a grid value."""
+"""``svmpc verify --scenario F`` (a planar file) and ``svmpc verify dubins``: certify the level of a grid value."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from typing import Optional
 
 import typer
 
-from svmpc.cli.app import verify_app
+from svmpc.cli.app import SYSTEMS_PANEL, verify_app
 
 LEVELS_HELP = "Candidate levels delta, tried in increasing order; the first with no failure is certified."
 
@@ -50,10 +50,9 @@ def _certify(vf, value_path: Path, failure_margin, box, horizon: float, time_ste
                f"max(value_margin, {certificate.level:g})")
 
 
-@verify_app.callback(invoke_without_command=True)
+@verify_app.command("planar", hidden=True)  # reached as 'svmpc verify --scenario F' for a [system] file
 def verify_scenario(
-    context: typer.Context,
-    scenario: Optional[Path] = typer.Option(None, "--scenario", help="Scenario TOML naming a built-in system."),
+    scenario: Path = typer.Option(..., "--scenario", help="Planar scenario TOML (examples/*.toml)."),
     value: Optional[Path] = typer.Option(None, "--value", help="Value artifact (default: cache, computed if missing)."),
     eps: float = typer.Option(0.01, "--eps", help="Failure-probability bound."),
     beta: float = typer.Option(1e-6, "--beta", help="Confidence parameter (the bound holds with 1 - beta)."),
@@ -61,16 +60,11 @@ def verify_scenario(
     levels: str = typer.Option("0,0.02,0.05,0.1,0.15,0.2,0.3,0.5", "--levels", help=LEVELS_HELP),
     cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory."),
 ) -> None:
-    """Certify a level of a scenario's grid value ('svmpc verify --scenario F'), or see the subcommands."""
-    if context.invoked_subcommand is not None:
-        return
-    from svmpc.errors import ConfigError
+    """Certify a level of a planar scenario's grid value and write it into the artifact."""
     from svmpc.safety.scenario_value import resolve_value
     from svmpc.scenarios import load_scenario
     from svmpc.simulation.system_plant import PLANT_SUBSTEPS  # noqa: F401  (the study's plant)
 
-    if scenario is None:
-        raise ConfigError("give --scenario FILE, or a subcommand (svmpc verify --help)")
     loaded = load_scenario(scenario)
     vf, path = resolve_value(loaded, value, cache, log=typer.echo)
     _certify(vf, path, loaded.failure.margin_grid, loaded.sampling_box(), loaded.task.duration,
@@ -78,7 +72,7 @@ def verify_scenario(
              loaded.disturbance if loaded.robust else None, loaded.system.state_names)
 
 
-@verify_app.command("dubins")
+@verify_app.command("dubins", rich_help_panel=SYSTEMS_PANEL)
 def verify_dubins(
     scenario: Optional[Path] = typer.Option(None, "--scenario", help="Scenario TOML (default: the shipped one)."),
     value: Optional[Path] = typer.Option(None, "--value", help="Value file (default: the cache)."),
