@@ -146,7 +146,7 @@ def test_cli_bad_arm_scenario_exits_2(tmp_path: Path) -> None:
         lower = [-3.0]
         upper = [3.0]
     """))
-    run = subprocess.run([sys.executable, "-c", "from svmpc.cli import main; main()", "arm", "--scenario", str(bad)],
+    run = subprocess.run([sys.executable, "-c", "from svmpc.cli import main; main()", "study", "--scenario", str(bad)],
                          capture_output=True, text=True, cwd=ROOT)
     assert run.returncode == 2, run.stderr
     assert len(run.stderr.strip().splitlines()) == 1 and "Traceback" not in run.stderr

@@ -38,7 +38,7 @@ def test_cli_arm_writes_every_output(tmp_path: Path) -> None:
     import subprocess
     import sys
 
-    run = subprocess.run([sys.executable, "-c", "from svmpc.cli import main; main()", "arm", "--scenario",
+    run = subprocess.run([sys.executable, "-c", "from svmpc.cli import main; main()", "study", "--scenario",
                           str(ROOT / "examples" / "arms" / "ur5_shelf.toml"), "--trials", "1", "--steps", "2",
                           "--out", str(tmp_path)], capture_output=True, text=True, cwd=ROOT)
     assert run.returncode == 0, run.stderr

@@ -1,4 +1,4 @@
-"""``--cluster`` and ``--resume`` on ``svmpc compare``, ``robustness`` and ``stress``: a malformed address
+"""``--cluster`` and ``--resume`` on ``svmpc compare`` (also ``--robust``) and ``stress``: a malformed address
 is one line and exit 2; a rerun with ``--resume`` skips every finished job and writes the same results."""
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ GUSTS = Path(__file__).resolve().parents[1] / "examples" / "dubins4d_gusts.toml"
 
 COMMANDS = {
     "compare": ["compare", "--disturbance", "0,1", "--controllers", "sv-mpc,baseline"],
-    "robustness": ["robustness", "--scales", "0,1"],
+    "robustness": ["compare", "--robust", "--disturbance", "0,1"],
     "stress": ["stress", "--families", "goal_in_obstacle"],
 }
 ROLLOUTS = {"compare": 2 * 2, "robustness": 3 * 2, "stress": 2}  # one trial each
@@ -68,11 +68,12 @@ def test_resume_skips_the_finished_jobs_and_gives_the_same_results(name, folder,
 
 
 def test_compare_on_the_arm_refuses_cluster_in_one_line(tmp_path, monkeypatch, capsys):
-    status, _, err = _main(["compare", "--arm", "--cluster", "auto", "--out", "out"], tmp_path, monkeypatch, capsys)
+    status, _, err = _main(["compare", "kuka", "--cluster", "auto", "--out", "out"], tmp_path, monkeypatch, capsys)
     lines = [line for line in err.splitlines() if line.strip()]
-    assert status == 2 and len(lines) == 1 and "--cluster" in lines[0] and "arm" in lines[0], lines
+    assert status == 2 and len(lines) == 1 and "--cluster" in lines[0] and "compare kuka" in lines[0], lines
 
 
-def test_stress_options_before_a_subcommand_are_refused(tmp_path, monkeypatch, capsys):
+def test_stress_options_before_the_system_are_refused(tmp_path, monkeypatch, capsys):
     status, _, err = _main(["stress", "--resume", "dubins"], tmp_path, monkeypatch, capsys)
-    assert status == 2 and "after the subcommand" in err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert status == 2 and len(lines) == 1 and "give a system (dubins) or --scenario F" in lines[0], lines

@@ -131,7 +131,8 @@ def test_robust_certificate_and_study_end_to_end(tmp_path):
                   "--levels", "0,0.1,0.2,0.3,0.5,0.8", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     assert "against the worst-case disturbance" in done.stdout
-    done = _svmpc("robustness", "--scenario", str(scenario), "--trials", "2", "--scales", "0,1", "--workers", "1",
+    done = _svmpc("compare", "--scenario", str(scenario), "--robust", "--trials", "2", "--disturbance", "0,1",
+                  "--workers", "1",
                   "--out", "out", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     results = json.loads((tmp_path / "out" / "results.json").read_text())
@@ -145,15 +146,16 @@ def test_robust_certificate_and_study_end_to_end(tmp_path):
 
 
 @pytest.mark.parametrize("args, fragment", [
-    (("--scales", "0,-1"), "--scales"),
-    (("--scales", "0,nan"), "--scales"),
+    (("--disturbance", "0,-1"), "--disturbance"),
+    (("--disturbance", "0,nan"), "--disturbance"),
+    (("--controllers", "sv-mpc"), "--robust"),
     (("--mode", "gentle"), "--mode"),
     (("--trials", "0"), "--trials"),
 ])
 def test_robustness_bad_input_is_one_line(tmp_path, args, fragment):
     scenario = tmp_path / "gusts.toml"
     scenario.write_text(_tiny_text())
-    done = _svmpc("robustness", "--scenario", str(scenario), *args, cwd=tmp_path)
+    done = _svmpc("compare", "--scenario", str(scenario), "--robust", *args, cwd=tmp_path)
     assert done.returncode == 2, (done.stdout, done.stderr)
     lines = [line for line in done.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and fragment in lines[0]
@@ -162,5 +164,5 @@ def test_robustness_bad_input_is_one_line(tmp_path, args, fragment):
 def test_robustness_needs_a_disturbance(tmp_path):
     scenario = tmp_path / "calm.toml"
     scenario.write_text(_tiny_text(**{"theta = 0.5": "theta = 0.0", "v = 1.0": "v = 0.0"}))
-    done = _svmpc("robustness", "--scenario", str(scenario), cwd=tmp_path)
+    done = _svmpc("compare", "--scenario", str(scenario), "--robust", cwd=tmp_path)
     assert done.returncode == 2 and "nothing to be robust to" in done.stderr
