@@ -1,4 +1,4 @@
-"""``svmpc arm --replay``: the study's first trial of each method as a self-contained 3-D HTML page."""
+"""``svmpc study --scenario ARM.toml --replay``: the first trial of each method as a self-contained 3-D HTML page."""
 
 from __future__ import annotations
 
@@ -46,7 +46,7 @@ def write_study_replay(result: "StudyResult", out: Path) -> list[Path]:
     for method, trials in result.trials.items():
         trial = trials[0]
         if not trial.joint_path:
-            raise ConfigError("the replay needs a study run with record_replay=True (svmpc arm --replay)")
+            raise ConfigError("the replay needs a study run with record_replay=True (svmpc study --scenario F --replay)")
         qs = np.asarray(trial.joint_path, dtype=float)
         if qs.shape[1] != model.nq:
             raise ConfigError(f"the replay's model has {model.nq} joints, the study's arm {qs.shape[1]}")

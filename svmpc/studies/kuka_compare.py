@@ -1,4 +1,4 @@
-"""``svmpc compare --arm``: the comparison of :mod:`svmpc.studies.compare_study` on the iiwa arm.
+"""``svmpc compare kuka``: the comparison of :mod:`svmpc.studies.compare_study` on the iiwa arm.
 
 The value is the braking value V_b (its safe policy: brake every joint); the
 controllers are the arm's SV-MPC, its baseline MPC, and the filters around the
