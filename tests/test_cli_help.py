@@ -91,7 +91,8 @@ def _main(args, monkeypatch, capsys) -> tuple[int, list[str]]:
     (["sweep"], "give --scenario F"),
     (["study", "unicycle", "--trials", "3"], "unknown system 'unicycle'"),
     (["study", "unicycle3d"], "--scenario examples/unicycle3d.toml"),
-    (["study", "planar"], "unknown system 'planar'"),  # a kind, not a system: --scenario F
+    (["study", "planar"], "unknown system 'planar'"),
+    (["run", "dubins"], "'svmpc dubins --task F'"),  # a kind, not a system: --scenario F
     (["study", "dubins", "--scenario", EXAMPLE["planar"]], "not both"),
     (["study", "--scenario", EXAMPLE["planar"], "kuka"], "not both"),
     (["sweep", "--scenario", EXAMPLE["arm"]], "is an arm scenario ([robot] table); 'svmpc sweep' takes a planar"),

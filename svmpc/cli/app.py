@@ -1,7 +1,8 @@
-"""Root of the ``svmpc`` command line.
+"""Root of the ``svmpc`` command line: the verbs, each ``svmpc VERB [SYSTEM | --scenario F]``.
 
-Each study registers its commands from its own module (``dubins_commands``,
-``kuka_commands``...).  User errors (:class:`~svmpc.errors.SvmpcError`) are
+The verbs are defined here (:mod:`svmpc.cli.command_shape` routes ``--scenario F`` by F's kind);
+each study registers its commands on them from its own module (``dubins_commands``,
+``kuka_commands``, ``scenario_commands``...).  User errors (:class:`~svmpc.errors.SvmpcError`) are
 printed as one line on stderr with exit status 2, never as a traceback.
 """
 

@@ -30,6 +30,10 @@ REMOVED = {  # old spelling -> its hint (pre-1.0: no compatibility layer, one li
     "arm": "'svmpc arm --scenario F' is now 'svmpc study --scenario F'",
     "robustness": "'svmpc robustness --scenario F' is now 'svmpc compare --scenario F --robust'",
 }
+ELSEWHERE = {  # a system a verb lacks -> where that job lives
+    ("run", "dubins"): "the Dubins study's task rollout is 'svmpc dubins --task F' or '--command TEXT'",
+    ("run", "kuka"): "the arm's rollout is 'svmpc kuka --reach' or '--command TEXT'",
+}
 REMOVED_OPTIONS = {("compare", "--arm"): "'svmpc compare --arm' is now 'svmpc compare kuka'"}
 
 
@@ -132,6 +136,9 @@ class SystemGroup(TyperGroup):
     def _unknown(self, verb: str, name: str) -> str:
         from svmpc.systems.builtin_systems import BUILTIN_SYSTEMS
 
+        hint = ELSEWHERE.get((verb.split()[-1], name))
+        if hint is not None:
+            return f"'{verb}' takes --scenario F; {hint}"
         if name in BUILTIN_SYSTEMS:
             return (f"'{name}' is a built-in system with no shipped scenario: give a scenario file naming it, "
                     f"e.g. '{verb} --scenario examples/{name}.toml'")

@@ -14,7 +14,7 @@ import typer
 from svmpc.cli.app import SYSTEMS_PANEL, compare_app
 from svmpc.cli.execution_options import batch_executor, cluster_option, job_record, resume_option
 
-DISTURBANCE_HELP = "Disturbance bounds B1,B2,...: B x the scenario's [disturbance] table."
+DISTURBANCE_HELP = "Disturbance bounds B1,B2,...: B x the scenario's \\[disturbance] table."
 CONTROLLERS = ",".join(("sv-mpc", "baseline", "lr-filter", "cbf-filter"))
 CONTROLLERS_HELP = "Controllers: sv-mpc, baseline, lr-filter, cbf-filter, lr-filter-task, cbf-filter-task."
 MISMATCH_HELP = "Model error K: the plant's control box x (1 - 0.1 K)."

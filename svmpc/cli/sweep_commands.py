@@ -10,7 +10,7 @@ import typer
 from svmpc.cli.app import sweep_app
 from svmpc.cli.execution_options import batch_executor, cluster_option, job_record, resume_option
 
-GRID_HELP = ("NAME=V1,V2,... items: horizon (MPC steps), disturbance (B x the [disturbance] table), mismatch "
+GRID_HELP = ("NAME=V1,V2,... items: horizon (MPC steps), disturbance (B x the \\[disturbance] table), mismatch "
              "(K: control box x (1 - 0.1 K)); e.g. 'horizon=10,20 disturbance=0,0.1' (docs/scale.md).")
 
 
