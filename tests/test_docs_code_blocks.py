@@ -245,7 +245,16 @@ def check_synopsis(argv: list[str]) -> None:
         if not _is_group(command) or word not in command.commands:
             break
         command, path = command.commands[word], [*path, word]
-    known = {opt for param in command.params for opt in (*param.opts, *param.secondary_opts)}
+    targets = [command]
+    if hasattr(command, "kinds") and "--scenario" in argv:  # a verb routing --scenario F by F's kind
+        given = argv[argv.index("--scenario") + 1] if argv.index("--scenario") + 1 < len(argv) else ""
+        if (ROOT / given).is_file():
+            from svmpc.cli.command_shape import scenario_kind
+
+            targets = [command.commands[scenario_kind(ROOT / given)]]
+        else:  # a placeholder (F): any kind the verb runs
+            targets = [command.commands[kind] for kind in command.kinds()]
+    known = {opt for target in targets for param in target.params for opt in (*param.opts, *param.secondary_opts)}
     options = {re.sub(r"=.*", "", w) for w in argv if w.startswith("--")}
     unknown = sorted(options - known)
     if unknown:
