@@ -15,7 +15,7 @@ from svmpc.cli.planner_options import api_key_env_option, model_option, planner_
 @app.command("kuka")
 def kuka(
     trials: Optional[int] = typer.Option(None, "--trials", min=1, help="Initial states (default: the scenario's 15)."),
-    value: str = typer.Option("braking", "--value", help="Value function for SV-MPC: braking, none (baseline only), or a registered one: learned (the learned relaxation field, verified), learned-union (the DeepReach value's union), braking-extended."),
+    value: str = typer.Option("braking", "--value", help="Value function for SV-MPC: braking, none (baseline only), extended (the braking set relaxed by a verified constant), learned (the DeepReach value in union with the braking set, verified)."),
     out: Path = typer.Option(Path("results/kuka"), "--out", help="Output folder."),
     scenario: Optional[Path] = typer.Option(None, "--scenario", help="Scenario TOML (default: the shipped one)."),
     steps: Optional[int] = typer.Option(None, "--steps", min=1, help="Shorten the task to this many MPC steps (smoke runs)."),

@@ -1,7 +1,9 @@
-"""Registers the learned arm values with the arm study: ``--value learned``, ``learned-union``, ``braking-extended``.
+"""Registers the verified arm values with the arm study: ``--value learned`` and ``--value extended``.
 
-They are trained and verified for the paper's iiwa scenario only; on any other
-arm scenario the factory is a one-line ConfigError.
+``learned``: the DeepReach value's verified union with the braking set; ``extended``
+(alias ``braking-extended``): the braking set with its cylinder term relaxed by the
+verified constant c.  Both are verified for the paper's iiwa scenario only; on any
+other arm scenario the factory is a one-line ConfigError.
 """
 
 from __future__ import annotations
@@ -9,8 +11,8 @@ from __future__ import annotations
 from typing import Any, Callable
 
 from svmpc.errors import ConfigError
-from svmpc.safety.learned.braking_extension import braking_extension_factory, learned_extension_factory
-from svmpc.safety.learned.learned_value_function import learned_value_factory
+from svmpc.safety.braking_extension import braking_extension_factory
+from svmpc.safety.learned.union_value_function import union_value_factory
 from svmpc.studies.arm_study import register_value_factory
 
 
@@ -26,9 +28,9 @@ def _on_paper_scenario(factory: Callable[[Any, Any], Any]) -> Callable[[Any, Any
 
 
 def _register() -> None:
-    register_value_factory("learned", _on_paper_scenario(learned_extension_factory))  # the learned relaxation field
-    register_value_factory("learned-union", _on_paper_scenario(learned_value_factory))  # the DeepReach union
-    register_value_factory("braking-extended", _on_paper_scenario(braking_extension_factory))
+    register_value_factory("learned", _on_paper_scenario(union_value_factory))
+    register_value_factory("extended", _on_paper_scenario(braking_extension_factory))
+    register_value_factory("braking-extended", _on_paper_scenario(braking_extension_factory))  # the old name
 
 
 _register()

@@ -11,14 +11,14 @@ Hamiltonian separates over the joints:
 
     H(x, p) = p_q . v + sum_i max(p_vi a_hi_i, p_vi a_lo_i).
 
-:func:`hj_residual` builds the pointwise residual for any value function of a
-double-integrator state (it is zero on an exact solution, see the tests).
+:class:`ArmValueProblem` is the arm as a
+:class:`~svmpc.safety.learned.problem.LearnedValueProblem` (its bound is
+:func:`structured_bound`, its hinge labels the braking value V_b).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable
 
 import jax
 import jax.numpy as jnp
@@ -27,10 +27,6 @@ import numpy as np
 from svmpc.config.kuka_scenario import KukaScenario
 from svmpc.safety.learned.kinematics import SerialChain, ee_position
 from svmpc.systems.kuka_iiwa import NQ, KukaIiwa
-
-ValueFn = Callable[[jnp.ndarray, jnp.ndarray], jnp.ndarray]
-FailureFn = Callable[[jnp.ndarray], jnp.ndarray]
-
 
 @dataclass(frozen=True)
 class ArmSafetySpec:
@@ -126,25 +122,23 @@ def structured_bound(spec: ArmSafetySpec, x: jnp.ndarray, tau: jnp.ndarray) -> j
     return jnp.minimum(d, jnp.minimum(jnp.min(joint_range_values(spec, x, tau)), jnp.min(speed)))
 
 
-def _braking_path(spec: ArmSafetySpec, x: jnp.ndarray, sample_dt: float):
-    """The braking path's sample times and cylinder distances (inf past the stop), and its stop data."""
+def _braking_path(spec: ArmSafetySpec, x: jnp.ndarray, sample_dt: float) -> tuple[jnp.ndarray, jnp.ndarray]:
+    """The braking path's cylinder distances at its sample times (inf past the stop) and the stop point."""
     q, v = x[:NQ], x[NQ:]
     a_lo, a_hi = jnp.asarray(spec.a_lower, x.dtype), jnp.asarray(spec.a_upper, x.dtype)
     b = jnp.where(v > 0.0, -a_lo, a_hi)
     s = jnp.sign(v)
     t_i = jnp.abs(v) / b
     count = int(np.ceil(spec.max_stop_time() / sample_dt)) + 1
-    times = jnp.concatenate([jnp.arange(count, dtype=x.dtype) * sample_dt, jnp.max(t_i)[None]])
     horizon = jnp.max(t_i)
+    times = jnp.concatenate([jnp.arange(count, dtype=x.dtype) * sample_dt, horizon[None]])
 
-    def distance_at(t: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
+    def distance_at(t: jnp.ndarray) -> jnp.ndarray:
         tau = jnp.minimum(t, t_i)
         p = ee_position(spec.chain, q + v * tau - 0.5 * s * b * tau**2)
-        return jnp.where(t <= horizon + 1e-9, cylinder_distance(spec, p), jnp.inf), p
+        return jnp.where(t <= horizon + 1e-9, cylinder_distance(spec, p), jnp.inf)
 
-    distances, points = jax.vmap(distance_at)(times)
-    q_stop = q + v * t_i - 0.5 * s * b * t_i**2
-    return times, distances, points, horizon, q_stop
+    return jax.vmap(distance_at)(times), q + v * t_i - 0.5 * s * b * t_i**2
 
 
 def braking_terms(spec: ArmSafetySpec, x: jnp.ndarray,
@@ -155,13 +149,7 @@ def braking_terms(spec: ArmSafetySpec, x: jnp.ndarray,
     the inter-sample bound (:func:`braking_value` is the min of the first two parts);
     the distance now is the path's first sample (t = 0).
     """
-    _, distances, _, _, q_stop = _braking_path(spec, x, sample_dt)
-    return _terms_of_path(spec, x, distances, q_stop, sample_dt)
-
-
-def _terms_of_path(spec: ArmSafetySpec, x: jnp.ndarray, distances: jnp.ndarray, q_stop: jnp.ndarray,
-                   sample_dt: float) -> tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray]:
-    """:func:`braking_terms` from an already sampled braking path."""
+    distances, q_stop = _braking_path(spec, x, sample_dt)
     v = x[NQ:]
     slack = 0.5 * sample_dt * jnp.dot(jnp.asarray(spec.reach_radii, x.dtype), jnp.abs(v))
     margins = jnp.concatenate([
@@ -170,34 +158,6 @@ def _terms_of_path(spec: ArmSafetySpec, x: jnp.ndarray, distances: jnp.ndarray, 
         jnp.asarray(spec.v_max, x.dtype) - jnp.abs(v),
     ])
     return jnp.min(distances) - slack, jnp.min(margins), distances[0]
-
-
-BRAKING_PATH_FEATURES = (
-    "cylinder term", "stop and speed margin", "distance now", "time of closest approach", "stop time",
-    "end-effector speed", "end-effector radial speed", "height of closest approach", "planar reach gain",
-)
-
-
-def braking_path_features(spec: ArmSafetySpec, x: jnp.ndarray, sample_dt: float = 0.01) -> jnp.ndarray:
-    """What decides whether a short plan can steer the braking path around the cylinder (one state, 9 numbers).
-
-    V_b's three parts; when along the braking path the end effector comes closest to the
-    cylinder and when the last joint stops; the end effector's speed and its speed away
-    from the cylinder's axis now; the height of the closest approach; and the largest
-    planar gain of the position Jacobian (how far joint accelerations move the end
-    effector sideways).  Inputs of the learned relaxation field.
-    """
-    q, v = x[:NQ], x[NQ:]
-    times, distances, points, horizon, q_stop = _braking_path(spec, x, sample_dt)
-    cylinder, others, now = _terms_of_path(spec, x, distances, q_stop, sample_dt)
-    k = jnp.argmin(distances)
-    jac = jax.jacfwd(lambda qq: ee_position(spec.chain, qq))(q)
-    velocity = jac @ v
-    radial = points[0, :2] - jnp.asarray(spec.cylinder_center, x.dtype)
-    radial = radial / (jnp.linalg.norm(radial) + 1e-9)
-    planar_gain = jnp.sqrt(jnp.max(jnp.linalg.eigvalsh(jac[:2] @ jac[:2].T)))
-    return jnp.stack([cylinder, others, now, times[k], horizon, jnp.sqrt(jnp.dot(velocity, velocity) + 1e-12),
-                      jnp.dot(velocity[:2], radial), points[k, 2], planar_gain])
 
 
 def braking_value(spec: ArmSafetySpec, x: jnp.ndarray, sample_dt: float = 0.01) -> jnp.ndarray:
@@ -231,18 +191,31 @@ def double_integrator_hamiltonian(
     return jnp.dot(p_q, v) + jnp.sum(jnp.maximum(p_v * a_upper, p_v * a_lower))
 
 
-def hj_residual(
-    value_fn: ValueFn, failure_fn: FailureFn, a_lower: jnp.ndarray, a_upper: jnp.ndarray
-) -> Callable[[jnp.ndarray, jnp.ndarray], jnp.ndarray]:
-    """r(x, tau) = min{ l(x) - V, H(x, grad_x V) - dV/dtau } for one state (zero on the solution)."""
-    a_lower = jnp.asarray(a_lower)
-    a_upper = jnp.asarray(a_upper)
-    grad_fn = jax.value_and_grad(value_fn, argnums=(0, 1))
+@dataclass(frozen=True)
+class ArmValueProblem:
+    """The arm's avoid problem for DeepReach training (a LearnedValueProblem)."""
 
-    def residual(x: jnp.ndarray, tau: jnp.ndarray) -> jnp.ndarray:
-        value, (g_x, g_tau) = grad_fn(x, tau)
-        n = x.shape[0] // 2
-        ham = double_integrator_hamiltonian(g_x, x[n:], a_lower.astype(x.dtype), a_upper.astype(x.dtype))
-        return jnp.minimum(failure_fn(x) - value, ham - g_tau)
+    spec: ArmSafetySpec
+    state_dim: int = 2 * NQ
+    periodic_axes: tuple[int, ...] = ()
 
-    return residual
+    def state_box(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.spec.state_box()
+
+    def failure(self, x: jnp.ndarray) -> jnp.ndarray:
+        return failure_value(self.spec, x)
+
+    def bound(self, x: jnp.ndarray, tau: jnp.ndarray) -> jnp.ndarray:
+        return structured_bound(self.spec, x, tau)
+
+    def hamiltonian(self, x: jnp.ndarray, p: jnp.ndarray) -> jnp.ndarray:
+        a_lo, a_hi = jnp.asarray(self.spec.a_lower, x.dtype), jnp.asarray(self.spec.a_upper, x.dtype)
+        return double_integrator_hamiltonian(p, x[NQ:], a_lo, a_hi)
+
+    def optimal_control(self, x: jnp.ndarray, p: jnp.ndarray) -> jnp.ndarray:
+        """Bang-bang joint accelerations on dV/dv."""
+        return jnp.where(p[NQ:] > 0.0, jnp.asarray(self.spec.a_upper, x.dtype), jnp.asarray(self.spec.a_lower, x.dtype))
+
+    def lower_bound(self, x: jnp.ndarray) -> jnp.ndarray:
+        """V_b: braking is one admissible policy, so V_b <= V(x, tau) for every tau."""
+        return braking_value(self.spec, x)

@@ -1,11 +1,12 @@
-"""The learned value's checkpoint: a folder with ``params.npz``, ``manifest.json`` and, once
-verified, ``verification.json``.
+"""A learned value's checkpoint: a folder with ``params.npz``, ``manifest.json`` and, once
+verified, ``verification.json`` (a :class:`~svmpc.safety.learned.verification.VerificationRecord`).
 
 ``params.npz`` holds the network weights (``w0, b0, w1, ...``, float32).  The
 manifest records how they were made (command, seed, iterations, losses, time,
 software versions) and for which scenario (``safety_hash``): loading them for a
 scenario with another hash is refused.  ``verification.json`` carries the
-verified level delta and is tied to the weights by their SHA-256.  Every file is
+verified level and is tied to the weights by their SHA-256.  A scenario is anything with a
+``name`` and a ``safety_hash()`` (the arm's KukaScenario, a DubinsScenario...).  Every file is
 written to a temporary file and renamed over the destination.
 """
 
@@ -25,11 +26,12 @@ import numpy as np
 from svmpc.atomic_files import write_bytes_atomic, write_text_atomic
 from svmpc.config.input_files import read_json_record, read_limited_bytes
 from svmpc.config.limits import MAX_CHECKPOINT_PARAMS_BYTES, MAX_RECORD_FILE_BYTES
-from svmpc.config.kuka_scenario import KukaScenario
 from svmpc.errors import ArtifactError
 from svmpc.safety.learned.network import NetworkConfig
+from svmpc.safety.learned.verification import VerificationRecord, load_record
 
-FORMAT = "svmpc-learned-arm-value"
+FORMAT = "svmpc-learned-value"
+FORMATS = (FORMAT, "svmpc-learned-arm-value")  # the second: checkpoints written before the generic path
 FORMAT_VERSION = 1
 PARAMS_FILE = "params.npz"
 MANIFEST_FILE = "manifest.json"
@@ -47,17 +49,12 @@ class Checkpoint:
     horizon: float
     output_scale: float
     manifest: dict[str, Any]
-    verification: dict[str, Any] | None
+    verification: VerificationRecord | None
     params_sha256: str
 
 
 def default_checkpoint_path() -> Path:
-    """The checkpoint svmpc uses by default: the DeepReach value fine-tuned on lookahead-policy labels."""
-    return Path(str(resources.files("svmpc.safety.learned") / "checkpoints" / "kuka_default"))
-
-
-def base_checkpoint_path() -> Path:
-    """The shipped DeepReach-trained checkpoint (PDE loss only), the fine-tuning's starting point."""
+    """The arm's shipped checkpoint: the DeepReach value trained by the HJ residual (``kuka_deepreach``)."""
     return Path(str(resources.files("svmpc.safety.learned") / "checkpoints" / "kuka_deepreach"))
 
 
@@ -83,7 +80,7 @@ def save_checkpoint(
     network: NetworkConfig,
     horizon: float,
     output_scale: float,
-    scenario: KukaScenario,
+    scenario: Any,
     training: dict[str, Any],
     command: str,
 ) -> Path:
@@ -120,18 +117,18 @@ def save_checkpoint(
     return folder
 
 
-def load_checkpoint(folder: str | Path, scenario: KukaScenario) -> Checkpoint:
+def load_checkpoint(folder: str | Path, scenario: Any) -> Checkpoint:
     """Read and validate a checkpoint for ``scenario``; ArtifactError if missing, corrupt or foreign."""
     folder = Path(folder)
     manifest_path, params_path = folder / MANIFEST_FILE, folder / PARAMS_FILE
     if not manifest_path.is_file() or not params_path.is_file():
-        raise ArtifactError(f"no learned-value checkpoint in {folder} (need {MANIFEST_FILE} and {PARAMS_FILE}); train one with 'svmpc value kuka --train'")
+        raise ArtifactError(f"no learned-value checkpoint in {folder} (need {MANIFEST_FILE} and {PARAMS_FILE}); train one first")
     manifest = read_json_record(manifest_path, "checkpoint manifest", MAX_RECORD_FILE_BYTES, ArtifactError)
     network, horizon, output_scale = _checked_manifest(manifest_path, manifest)
     if manifest.get("safety_hash") != scenario.safety_hash():
         raise ArtifactError(
             f"{folder}: checkpoint was trained for scenario '{str(manifest.get('scenario_name'))[:60]}' with "
-            f"another safety hash; retrain it for '{scenario.name}' (svmpc value kuka --train)"
+            f"another safety hash; retrain it for '{scenario.name}'"
         )
     payload = read_limited_bytes(params_path, "checkpoint weights", MAX_CHECKPOINT_PARAMS_BYTES, ArtifactError)
     digest = hashlib.sha256(payload).hexdigest()
@@ -148,7 +145,7 @@ _MAX_INPUT_DIM, _MAX_WIDTH, _MAX_DEPTH = 64, 4096, 16
 
 def _checked_manifest(path: Path, manifest: dict[str, Any]) -> tuple[NetworkConfig, float, float]:
     """The manifest's schema: format, string hashes, a bounded network, finite positive scales."""
-    if manifest.get("format") != FORMAT or manifest.get("format_version") != FORMAT_VERSION:
+    if manifest.get("format") not in FORMATS or manifest.get("format_version") != FORMAT_VERSION:
         raise ArtifactError(f"{path}: not a {FORMAT} v{FORMAT_VERSION} checkpoint")
     for key in ("safety_hash", "params_sha256"):
         if not isinstance(manifest.get(key), str):
@@ -191,12 +188,12 @@ def _checked_params(folder: Path, payload: bytes, network: NetworkConfig) -> Num
     return params
 
 
-def read_verification(folder: Path, params_sha256: str, scenario: KukaScenario) -> dict[str, Any] | None:
+def read_verification(folder: Path, params_sha256: str, scenario: Any) -> VerificationRecord | None:
     """The verification record if it exists and was made for these weights and scenario, else None."""
     path = folder / VERIFICATION_FILE
     if not path.is_file():
         return None
-    record = read_json_record(path, "verification record", MAX_RECORD_FILE_BYTES, ArtifactError)
-    if record.get("params_sha256") != params_sha256 or record.get("safety_hash") != scenario.safety_hash():
-        return None
-    return record
+    data = read_json_record(path, "verification record", MAX_RECORD_FILE_BYTES, ArtifactError)
+    if data.get("params_sha256") != params_sha256 or data.get("safety_hash") != scenario.safety_hash():
+        return None  # stale: made for other weights or another scenario
+    return load_record(path, scenario, str(data.get("mode")), params_sha256)

@@ -1,4 +1,4 @@
-"""The braking-lookahead safe policy of the arm and the policy-value labels it gives.
+"""The braking-lookahead safe policy of the arm (the union's policy; its label fine-tuning is in research/).
 
 Outside the certified braking set {V_b < 0} braking alone may hit the cylinder,
 but another short manoeuvre may still lead into the set.  The lookahead policy
@@ -7,18 +7,6 @@ tries a small family of accelerations for one control step -- brake every joint
 of its box (12 candidates) -- and applies the one whose next state has the
 largest certified braking value V_b.  Inside {V_b >= 0} it brakes, so the
 certificate holds from the first step there on.
-
-Rolled out on the double-integrator model, the policy gives a *label* for any
-state x: with s the first control step at which V_b(x_s) >= 0 (or the end of
-the rollout),
-
-    y(x) = max( V_b(x),  min( min_{t < s} l(x_t),  V_b(x_s) ) ),
-
-the value reached by "look ahead until certified, then brake" (or by braking at
-once).  Every term is achieved by an admissible policy, so y is a lower bound of
-the avoid value V_s (up to the control-step sampling of l): a correct,
-two-policy label for the learned value (the MPC-guided DeepReach idea with a
-policy that is cheap to evaluate but too slow for an MPC's terminal constraint).
 """
 
 from __future__ import annotations
@@ -27,7 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec, braking_value, failure_value
+from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec, braking_value
 from svmpc.systems.kuka_iiwa import NQ
 
 SPEED_FRACTION = 0.98  # never accelerate a joint past 98% of its speed limit within one step (the MPC's back-off)
@@ -71,34 +59,6 @@ def lookahead_acceleration(spec: ArmSafetySpec, x: jnp.ndarray, dt: float) -> jn
     return jnp.where(braking_value(spec, x) >= 0.0, cands[0], best)
 
 
-def policy_value_label(spec: ArmSafetySpec, x0: jnp.ndarray, dt: float, steps: int) -> jnp.ndarray:
-    """y(x0) of the module docstring, on the double-integrator model over at most ``steps`` control steps.
-
-    A rollout ends when it is certified (V_b >= 0), when it fails (l < 0: the
-    label is then that negative l, which marks failure but bounds nothing) or after
-    ``steps`` steps (the label then includes V_b of the last state, < 0).
-    """
-
-    def running(carry):
-        k, x, done, worst = carry
-        return (k < steps) & ~done
-
-    def body(carry):
-        k, x, done, worst = carry
-        vb = braking_value(spec, x)
-        l = failure_value(spec, x)
-        certified = vb >= 0.0
-        worst = jnp.minimum(worst, jnp.where(certified, vb, l))
-        done = certified | (l < 0.0)
-        x = jnp.where(done, x, step_model(x, lookahead_acceleration(spec, x, dt), dt))
-        return k + 1, x, done, worst
-
-    init = (jnp.asarray(0), x0, jnp.asarray(False), jnp.asarray(jnp.inf, x0.dtype))
-    _, x, done, worst = jax.lax.while_loop(running, body, init)
-    worst = jnp.where(done, worst, jnp.minimum(worst, braking_value(spec, x)))
-    return jnp.maximum(braking_value(spec, x0), worst)
-
-
 class LookaheadPolicy:
     """Batch numpy front-end of :func:`lookahead_acceleration` (one jitted float32 path for all callers).
 
@@ -125,22 +85,6 @@ class LookaheadPolicy:
     def braking_values(self, states: np.ndarray) -> np.ndarray:
         """V_b (float32 JAX port) for states (n, 12): the switch the policy uses."""
         return padded_map(self._braking, np.asarray(states, np.float32).reshape(-1, 2 * NQ)).reshape(-1)
-
-
-def policy_value_labels(spec: ArmSafetySpec, states: np.ndarray, dt: float, steps: int, chunk: int = 256,
-                        progress=None) -> np.ndarray:
-    """y(x) for many states (float32 JAX): certified states are labelled V_b, the rest rolled out in chunks."""
-    braking = jax.jit(jax.vmap(lambda x: braking_value(spec, x)))
-    label = jax.jit(jax.vmap(lambda x: policy_value_label(spec, x, dt, steps)))
-    x = np.asarray(states, np.float32).reshape(-1, 2 * NQ)
-    y = padded_map(braking, x).reshape(-1)
-    todo = np.flatnonzero(y < 0.0)
-    for i in range(0, todo.size, chunk):
-        idx = todo[i:i + chunk]
-        y[idx] = padded_map(label, x[idx], sizes=(chunk,)).reshape(-1)
-        if progress is not None:
-            progress("labels", min(i + chunk, todo.size), todo.size)
-    return y
 
 
 def padded_map(fn, x: np.ndarray, sizes: tuple[int, ...] = (1, 64, 256, 1024)):

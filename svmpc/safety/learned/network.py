@@ -42,14 +42,3 @@ def apply(params: Params, z: jnp.ndarray, omega0: float) -> jnp.ndarray:
     w, b = params[-1]
     return (h @ w + b)[0]
 
-
-def apply_numpy(params: list[tuple[np.ndarray, np.ndarray]], z: np.ndarray, omega0: float) -> tuple[float, np.ndarray]:
-    """Output and d output / dz for one input, in numpy (the hot path of single-state queries)."""
-    h = z
-    jac = np.eye(z.shape[0])
-    for w, b in params[:-1]:
-        pre = omega0 * (h @ w + b)
-        h = np.sin(pre)
-        jac = (jac @ w) * (omega0 * np.cos(pre))
-    w, b = params[-1]
-    return float((h @ w + b)[0]), (jac @ w)[:, 0]

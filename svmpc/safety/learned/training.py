@@ -1,13 +1,12 @@
-"""DeepReach-style training of the arm's safety value function (JAX + optax).
+"""DeepReach-style training of a safety value function (JAX + optax), for any LearnedValueProblem.
 
-Each iteration draws states uniformly over the arm's state box and times-to-go
+Each iteration draws states uniformly over the problem's state box and times-to-go
 tau uniformly in [0, tau_max], where tau_max grows linearly from 0 to the
 horizon over the first ``curriculum_fraction`` of the iterations (the time
-curriculum).  The loss is the mean absolute HJ residual plus a hinge
-``relu(V_b(x) - V(x, tau))`` against precomputed braking values: V_b is a
-certified lower bound of the avoid value at every time-to-go (braking is one
-admissible policy), so this is a correct one-sided label (MPC-guided DeepReach
-uses rollouts the same way).  The budget is wall time: the iteration count is
+curriculum).  The loss is the mean absolute HJ residual plus, where the problem has
+a certified lower bound L (the arm's braking value V_b: braking is one admissible
+policy), a hinge ``relu(L(x) - V(x, tau))`` on a precomputed pool: a correct
+one-sided label at every time-to-go (MPC-guided DeepReach uses rollouts the same way).  The budget is wall time: the iteration count is
 fixed after timing the first iterations, and training stops at the deadline.
 """
 
@@ -25,11 +24,8 @@ import optax
 
 from svmpc.errors import ConfigError
 from svmpc.safety.learned import network
-from svmpc.safety.learned.arm_hj_residual import (
-    ArmSafetySpec, braking_value, cylinder_distance, failure_value, hj_residual,
-)
-from svmpc.safety.learned.kinematics import ee_position
 from svmpc.safety.learned.network import NetworkConfig, Params
+from svmpc.safety.learned.problem import LearnedValueProblem, hj_residual
 from svmpc.safety.learned.value_model import ValueModel
 
 
@@ -50,13 +46,11 @@ class TrainingConfig:
     final_learning_rate: float = 2e-5
     curriculum_fraction: float = 0.5
     hinge_weight: float = 1.0
-    near_obstacle_fraction: float = 0.0  # share of each batch drawn near the cylinder
-    near_obstacle_oversample: int = 4
     max_iterations: int | None = None
     log_every: int = 50
 
-    def network_config(self) -> NetworkConfig:
-        return NetworkConfig(input_dim=13, width=self.width, depth=self.depth, omega0=self.omega0)
+    def network_config(self, state_dim: int) -> NetworkConfig:
+        return NetworkConfig(input_dim=state_dim + 1, width=self.width, depth=self.depth, omega0=self.omega0)
 
 
 @dataclass(frozen=True)
@@ -86,32 +80,30 @@ class TrainingResult:
         }
 
 
-def sample_states(key: jax.Array, spec: ArmSafetySpec, count: int) -> jnp.ndarray:
-    """Uniform samples over the arm's state box."""
-    lo, hi = spec.state_box()
+def sample_states(key: jax.Array, problem: LearnedValueProblem, count: int) -> jnp.ndarray:
+    """Uniform samples over the problem's state box."""
+    lo, hi = problem.state_box()
     return jax.random.uniform(key, (count, lo.size), minval=jnp.asarray(lo), maxval=jnp.asarray(hi))
 
 
-def braking_labels(spec: ArmSafetySpec, states: jnp.ndarray, chunk: int = 8192) -> jnp.ndarray:
-    """V_b at each state (batched JAX)."""
-    fn = jax.jit(jax.vmap(lambda x: braking_value(spec, x)))
+def lower_bound_labels(problem: LearnedValueProblem, states: jnp.ndarray, chunk: int = 8192) -> jnp.ndarray:
+    """The problem's certified lower bound at each state (batched JAX; zeros without one, unused)."""
+    if problem.lower_bound is None:
+        return jnp.zeros(states.shape[0])
+    fn = jax.jit(jax.vmap(problem.lower_bound))
     return jnp.concatenate([fn(states[i : i + chunk]) for i in range(0, states.shape[0], chunk)])
 
 
 def make_loss(model: ValueModel, hinge_weight: float) -> Callable:
-    """loss(params, X, tau, X_b, tau_b, V_b) -> (total, (residual, hinge))."""
-    spec = model.spec
-
-    def value_fn_factory(params: Params):
-        return lambda x, tau: model.value(params, x, tau)
+    """loss(params, X, tau, X_b, tau_b, L) -> (total, (residual, hinge)); no hinge without a lower bound."""
+    weight = hinge_weight if model.problem.lower_bound is not None else 0.0
 
     def loss(params, states, taus, label_states, label_taus, labels):
-        value_fn = value_fn_factory(params)
-        residual_fn = hj_residual(value_fn, lambda x: failure_value(spec, x), jnp.asarray(spec.a_lower), jnp.asarray(spec.a_upper))
-        residual = jnp.mean(jnp.abs(jax.vmap(residual_fn)(states, taus)))
+        value_fn = lambda x, tau: model.value(params, x, tau)  # noqa: E731
+        residual = jnp.mean(jnp.abs(jax.vmap(hj_residual(model.problem, value_fn))(states, taus)))
         predicted = jax.vmap(value_fn)(label_states, label_taus)
         hinge = jnp.mean(jax.nn.relu(labels - predicted))
-        return residual + hinge_weight * hinge, (residual, hinge)
+        return residual + weight * hinge, (residual, hinge)
 
     return loss
 
@@ -145,7 +137,7 @@ def iterations_for_budget(probe: Callable[[int], object], deadline: float, reser
 
 
 def train(
-    spec: ArmSafetySpec,
+    problem: LearnedValueProblem,
     config: TrainingConfig,
     log_path: Path | None = None,
     progress: bool = True,
@@ -154,16 +146,15 @@ def train(
     if config.minutes <= 0 or config.batch_size < 1:
         raise ConfigError("training needs minutes > 0 and batch_size >= 1")
     start = time.perf_counter()
-    model = ValueModel(spec, config.network_config(), horizon=config.horizon)
+    model = ValueModel(problem, config.network_config(problem.state_dim), horizon=config.horizon)
     key = jax.random.PRNGKey(config.seed)
     key, k_init, k_pool, k_eval = jax.random.split(key, 4)
     params = network.init_params(model.network, k_init)
-    pool = sample_states(k_pool, spec, config.label_pool)
-    pool_labels = braking_labels(spec, pool)
-    eval_states = sample_states(k_eval, spec, 4096)
+    pool = sample_states(k_pool, problem, config.label_pool if problem.lower_bound is not None else 1)
+    pool_labels = lower_bound_labels(problem, pool)
+    eval_states = sample_states(k_eval, problem, 4096)
 
     loss_fn = make_loss(model, config.hinge_weight)
-    n_near = int(round(config.near_obstacle_fraction * config.batch_size))
     deadline = start + 60.0 * config.minutes
 
     def build(total: int):
@@ -173,12 +164,7 @@ def train(
         @jax.jit
         def step(params, opt_state, key, tau_max):
             k1, k2, k3, k4 = jax.random.split(key, 4)
-            states = sample_states(k1, spec, config.batch_size)
-            if n_near > 0:  # importance sampling: the closest of oversampled states to the cylinder
-                pool_near = sample_states(jax.random.fold_in(k1, 1), spec, n_near * config.near_obstacle_oversample)
-                dist = jax.vmap(lambda x: cylinder_distance(spec, ee_position(spec.chain, x[:6])))(pool_near)
-                _, idx_near = jax.lax.top_k(-jnp.abs(dist), n_near)
-                states = states.at[:n_near].set(pool_near[idx_near])
+            states = sample_states(k1, problem, config.batch_size)
             taus = jax.random.uniform(k2, (config.batch_size,), maxval=tau_max)
             idx = jax.random.randint(k3, (config.label_batch_size,), 0, pool.shape[0])
             label_taus = jax.random.uniform(k4, (config.label_batch_size,), maxval=tau_max)
@@ -233,7 +219,7 @@ def train(
             bar[0].stop()
         if handle is not None:
             handle.close()
-    final = _final_losses(loss_fn, params, spec, pool, pool_labels, config, jax.random.fold_in(key, 7))
+    final = _final_losses(loss_fn, params, problem, pool, pool_labels, config, jax.random.fold_in(key, 7))
     change = time_level_change(model, params, eval_states)
     return TrainingResult(
         params=params, model=model, iterations=done, seconds=time.perf_counter() - start,
@@ -242,11 +228,11 @@ def train(
     )
 
 
-def _final_losses(loss_fn, params, spec, pool, labels, config, key) -> dict[str, float]:
+def _final_losses(loss_fn, params, problem, pool, labels, config, key) -> dict[str, float]:
     """Losses on a fresh, larger batch at the full horizon range."""
     k1, k2, k3 = jax.random.split(key, 3)
     n = 4096
-    states = sample_states(k1, spec, n)
+    states = sample_states(k1, problem, n)
     taus = jax.random.uniform(k2, (n,), maxval=config.horizon)
     idx = jax.random.randint(k3, (n,), 0, pool.shape[0])
     total, (res, hinge) = jax.jit(loss_fn)(params, states, taus, pool[idx], taus, labels[idx])
