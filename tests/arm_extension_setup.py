@@ -7,7 +7,7 @@ import numpy as np
 from svmpc.config.kuka_scenario import load_kuka_scenario
 from svmpc.safety.braking_value import BrakingValueFunction
 from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec
-from svmpc.safety.learned.braking_extension import BatchBrakingValue, sample_extension
+from svmpc.safety.braking_extension import BatchBrakingValue, sample_extension
 from svmpc.systems.kuka_iiwa import KukaIiwa
 
 

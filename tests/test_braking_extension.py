@@ -12,14 +12,14 @@ import pytest
 
 from svmpc.errors import ArtifactError
 from svmpc.safety.learned.arm_hj_residual import braking_value, failure_value
-from svmpc.safety.learned.braking_extension import (
+from svmpc.safety.braking_extension import (
     BrakingExtensionValueFunction,
     load_extension_record,
     rollout_plan_then_brake,
-    save_extension_verification,
+    save_extension_record,
     verify_braking_extension,
 )
-from svmpc.safety.learned.plan_policy import PlanConfig, PlanValues, plan_margins
+from svmpc.safety.plan_policy import PlanConfig, PlanValues, plan_margins
 from svmpc.safety.value_function import SafetyValueFunction
 from arm_extension_setup import arm_extension_setup
 
@@ -104,12 +104,13 @@ def test_plan_then_brake_saves_planned_states_on_the_plant(setup) -> None:
 
 def test_verification_record_round_trip_and_refusals(setup, tmp_path) -> None:
     scenario, robot, _, _, _, _, _ = setup
-    result = verify_braking_extension(scenario, robot, eps=0.3, beta=0.05, plan=SMALL_PLAN, volume_samples=2000)
+    result = verify_braking_extension(scenario, "test", robot, eps=0.3, beta=0.05, plan=SMALL_PLAN,
+                                      volume_samples=2000)
     n = math.ceil((2 / 0.3) * (math.log(1 / 0.05) + 1))
     assert result.samples == n
-    path = save_extension_verification(result, scenario, "test", tmp_path / "record.json")
+    path = save_extension_record(result, tmp_path / "record.json")
     record = load_extension_record(scenario, path)
-    assert record["mode"] == "braking-extension" and record["samples"] == n
+    assert record == result and record.mode == "braking-extension" and record.samples == n
     vf = BrakingExtensionValueFunction.load(scenario, robot, path)
     assert isinstance(vf, SafetyValueFunction)
     assert "braking set" in vf.describe()
@@ -143,10 +144,12 @@ def test_batch_braking_value_matches_the_jax_port(setup) -> None:
 
 
 def test_the_shipped_record_loads_for_the_default_scenario(setup) -> None:
-    """The study's ``--value braking-extended`` loads the committed record; its value is V_b's, relaxed."""
+    """The study's ``--value extended`` loads the committed record (its figures kept); its value is V_b's, relaxed."""
     scenario, robot, _, braking, _, states, needed = setup
     vf = BrakingExtensionValueFunction.load(scenario, robot)
-    assert vf.record["passed"] and vf.level == pytest.approx(vf.record["level"])
+    assert vf.record.passed and vf.level == pytest.approx(vf.record.level) == pytest.approx(0.0113126, abs=1e-6)
+    assert (vf.record.violations, vf.record.samples, vf.record.calibration_violations) == (2, 2964, 225)
+    assert vf.record.volume["extension_fraction"] == pytest.approx(0.0054)
     assert "verified extension" in vf.describe()
     inside = states[needed <= vf.level - 1e-3]
     assert inside.shape[0] >= 3

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from svmpc.config.kuka_scenario import load_kuka_scenario
-from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec, double_integrator_hamiltonian, hj_residual
-from svmpc.safety.learned.training import TrainingConfig, make_loss, sample_states, braking_labels, train
+from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec, ArmValueProblem, double_integrator_hamiltonian
+from svmpc.safety.learned.problem import box_hamiltonian, hj_residual
+from svmpc.safety.learned.training import TrainingConfig, lower_bound_labels, make_loss, sample_states, train
 
 WALL, BRAKE = 1.0, 2.0
 
@@ -28,6 +29,18 @@ def wall_failure(x: jnp.ndarray) -> jnp.ndarray:
     return WALL - x[0]
 
 
+class WallProblem:
+    """p' = v, v' = a in [lo, hi], failure p >= wall (the test's 1D problem)."""
+
+    state_dim, periodic_axes, lower_bound = 2, (), None
+
+    def __init__(self, failure, lo=-BRAKE, hi=BRAKE) -> None:
+        self.failure, self.lo, self.hi = failure, jnp.array([lo]), jnp.array([hi])
+
+    def hamiltonian(self, x, p):
+        return double_integrator_hamiltonian(p, x[1:], self.lo.astype(x.dtype), self.hi.astype(x.dtype))
+
+
 def _states():
     rng = np.random.default_rng(0)
     p = rng.uniform(-2.0, 0.9, 400)
@@ -38,14 +51,14 @@ def _states():
 
 
 def test_residual_vanishes_on_exact_solution() -> None:
-    residual = jax.vmap(hj_residual(wall_value, wall_failure, jnp.array([-BRAKE]), jnp.array([BRAKE])))
+    residual = jax.vmap(hj_residual(WallProblem(wall_failure), wall_value))
     x, tau = _states()
     assert float(jnp.max(jnp.abs(residual(x, tau)))) < 1e-5
 
 
 def test_residual_detects_wrong_solution() -> None:
     wrong = lambda x, tau: wall_failure(x) - 0.1 * tau  # noqa: E731
-    residual = jax.vmap(hj_residual(wrong, wall_failure, jnp.array([-BRAKE]), jnp.array([BRAKE])))
+    residual = jax.vmap(hj_residual(WallProblem(wall_failure), wrong))
     x, tau = _states()
     assert float(jnp.mean(jnp.abs(residual(x, tau)))) > 0.05
 
@@ -58,21 +71,25 @@ def test_separable_hamiltonian_respects_asymmetric_box() -> None:
     corners = [jnp.array([a, b]) for a in (lo[0], hi[0]) for b in (lo[1], hi[1])]
     brute = max(float(grad[:2] @ v + grad[2:] @ c) for c in corners)
     assert float(double_integrator_hamiltonian(grad, v, lo, hi)) == pytest.approx(brute)
+    # the control-affine form of the same system: f = (v, 0), G = [0; I]
+    matrix = jnp.concatenate([jnp.zeros((2, 2)), jnp.eye(2)])
+    drift = jnp.concatenate([v, jnp.zeros(2)])
+    assert float(box_hamiltonian(grad, drift, matrix, lo, hi)) == pytest.approx(brute)
 
 
 @pytest.mark.slow  # ~33 s of DeepReach training
 def test_short_training_lowers_the_loss() -> None:
-    spec = ArmSafetySpec.from_scenario(load_kuka_scenario())
+    spec = ArmValueProblem(ArmSafetySpec.from_scenario(load_kuka_scenario()))
     config = TrainingConfig(minutes=2.0, max_iterations=150, width=32, batch_size=256, label_batch_size=128,
                             label_pool=1024, curriculum_fraction=0.01, log_every=1000)
     key = jax.random.PRNGKey(5)
     states = sample_states(key, spec, 1024)
     taus = jax.random.uniform(jax.random.fold_in(key, 1), (1024,), maxval=config.horizon)
-    labels = braking_labels(spec, states)
+    labels = lower_bound_labels(spec, states)
     from svmpc.safety.learned import network
     from svmpc.safety.learned.value_model import ValueModel
 
-    model = ValueModel(spec, config.network_config(), config.horizon)
+    model = ValueModel(spec, config.network_config(spec.state_dim), config.horizon)
     loss = jax.jit(make_loss(model, config.hinge_weight))
     before = float(loss(network.init_params(model.network, jax.random.PRNGKey(config.seed)), states, taus, states, taus, labels)[0])
     result = train(spec, config, progress=False)
@@ -90,8 +107,9 @@ def test_per_joint_range_values_are_exact(side: int) -> None:
     j = side % 6
     lower = side < 6
     margin = (lambda x: x[j] - spec.q_lower[j]) if lower else (lambda x: spec.q_upper[j] - x[j])
-    residual = jax.vmap(hj_residual(lambda x, tau: joint_range_values(spec, x, tau)[side], margin,
-                                    jnp.asarray(spec.a_lower), jnp.asarray(spec.a_upper)))
+    problem = ArmValueProblem(spec)
+    one_side = type("OneSide", (), {"failure": staticmethod(margin), "hamiltonian": problem.hamiltonian})()
+    residual = jax.vmap(hj_residual(one_side, lambda x, tau: joint_range_values(spec, x, tau)[side]))
     lo, hi = spec.state_box()
     rng = np.random.default_rng(side)
     x = rng.uniform(lo, hi, size=(300, 12))

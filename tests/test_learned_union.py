@@ -1,4 +1,4 @@
-"""The braking-lookahead policy, its value labels, fine-tuning and the union with the braking set."""
+"""The braking-lookahead policy and the union of the learned value with the braking set."""
 
 from __future__ import annotations
 
@@ -11,22 +11,21 @@ import numpy as np
 import pytest
 
 from svmpc.config.kuka_scenario import load_kuka_scenario
+from svmpc.errors import ArtifactError
 from svmpc.safety.braking_value import BrakingValueFunction
 from svmpc.safety.learned import network
 from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec, braking_value
-from svmpc.safety.learned.checkpoint import atomic_write_json, load_checkpoint, save_checkpoint
-from svmpc.safety.learned.learned_value_function import LearnedValueFunction
+from svmpc.safety.learned.checkpoint import save_checkpoint
 from svmpc.safety.learned.lookahead_policy import (
-    LookaheadPolicy, braking_acceleration, candidate_accelerations, policy_value_labels, step_model,
+    LookaheadPolicy, braking_acceleration, candidate_accelerations, step_model,
 )
 from svmpc.safety.learned.network import NetworkConfig
-from svmpc.safety.learned.policy_fine_tuning import FineTuningConfig, LabelPool, fine_tune
-from svmpc.safety.learned.union_value_function import UNION_MODE, BrakingUnionValueFunction
-from svmpc.safety.learned.value_model import ValueModel, params_to_numpy
+from svmpc.safety.learned.union_value_function import BrakingUnionValueFunction
+from svmpc.safety.learned.value_model import params_to_numpy
 from svmpc.safety.value_function import SafetyValueFunction
 from svmpc.systems.kuka_iiwa import NQ, KukaIiwa
 
-NET = NetworkConfig(width=16, depth=2, omega0=5.0)
+NET = NetworkConfig(input_dim=13, width=16, depth=2, omega0=5.0)
 DT = 0.01
 
 
@@ -97,34 +96,12 @@ def test_candidates_respect_the_box_and_the_speed_cap(spec) -> None:
     assert np.all(np.abs(v_next) <= np.maximum(0.98 * np.array(spec.v_max), np.abs(np.asarray(x[NQ:]))) + 1e-5)
 
 
-def test_labels_bound_below_by_braking_and_mark_doomed_states(spec, policy, robot) -> None:
-    x = np.vstack([_states(spec, 200, 3), _doomed(robot)])
-    y = policy_value_labels(spec, x, DT, steps=20, chunk=64)
-    vb = policy.braking_values(x)
-    assert np.all(y >= vb - 1e-6)
-    np.testing.assert_allclose(y[vb >= 0], vb[vb >= 0], atol=1e-6)  # certified: the label is V_b
-    assert y[-1] < 0.0
-
-
-def test_fine_tuning_lowers_the_label_loss(spec, scenario) -> None:
-    model = ValueModel(spec, NET, 1.0)
-    params = network.init_params(NET, jax.random.PRNGKey(1))
-    x = _states(spec, 256, 4)
-    y = policy_value_labels(spec, x, DT, steps=10, chunk=64)
-    pool = LabelPool(x, y, 0, 0.0)
-    config = FineTuningConfig(minutes=5.0, max_iterations=80, batch_size=32, label_batch_size=256, learning_rate=3e-3,
-                              final_learning_rate=1e-3, label_weight=5.0)
-    result = fine_tune(model, params, pool, config)
-    assert result.iterations == 80
-    assert result.final_losses["label_l1"] < result.initial_losses["label_l1"]
-
-
 def test_union_is_the_larger_branch_with_its_gradient(folder, scenario, robot) -> None:
     union = BrakingUnionValueFunction.load(scenario, robot, path=folder, delta=0.05)
     assert isinstance(union, SafetyValueFunction)
     braking = BrakingValueFunction.from_scenario(scenario, robot)
-    learned = LearnedValueFunction.load(scenario, robot, path=folder, delta=0.05)
-    for x in _states(union.learned.spec, 30, 5):
+    learned = union.learned
+    for x in _states(union.spec, 30, 5):
         v, g = union.value_and_gradient(x)
         vb, gb = braking.value_and_gradient(x)
         vl, gl = learned.value_and_gradient(x)
@@ -137,43 +114,46 @@ def test_union_is_the_larger_branch_with_its_gradient(folder, scenario, robot) -
 def test_union_without_a_verified_extension_is_the_braking_set(folder, scenario, robot) -> None:
     union = BrakingUnionValueFunction.load(scenario, robot, path=folder, delta=math.inf)
     braking = BrakingValueFunction.from_scenario(scenario, robot)
-    for x in _states(union.learned.spec, 10, 6):
+    for x in _states(union.spec, 10, 6):
         assert union.value(x) == pytest.approx(braking.value(x))
 
 
-def test_factory_gives_the_union_for_a_union_record(folder, scenario, robot, monkeypatch) -> None:
-    from svmpc.safety.learned import learned_value_function as module
+def test_factory_gives_the_shipped_union(scenario, robot) -> None:
+    from svmpc.safety.learned.union_value_function import union_value_factory
 
-    sha = load_checkpoint(folder, scenario).params_sha256
-    atomic_write_json(folder / "verification.json", {"mode": UNION_MODE, "delta": 0.1, "params_sha256": sha,
-                                                     "safety_hash": scenario.safety_hash()})
-    monkeypatch.setattr(module, "default_checkpoint_path", lambda: folder)
-    vf = module.learned_value_factory(scenario, robot)
-    assert isinstance(vf, BrakingUnionValueFunction) and vf.delta == 0.1
-    with pytest.raises(Exception, match="union"):
-        LearnedValueFunction.load(scenario, robot, path=folder)
+    vf = union_value_factory(scenario, robot)
+    assert isinstance(vf, BrakingUnionValueFunction) and math.isinf(vf.delta)
+    assert vf.describe().startswith("braking set only")
+
+
+def test_union_needs_a_union_record(folder, scenario, robot) -> None:
+    with pytest.raises(ArtifactError, match="braking-union"):
+        BrakingUnionValueFunction.load(scenario, robot, path=folder)
 
 
 @pytest.mark.slow  # ~39 s: a whole scenario-approach verification
 def test_union_verification_runs_end_to_end(folder, scenario, robot) -> None:
     """Tiny eps/beta and a 0.1 s horizon: the record is consistent, whatever the random weights give."""
-    from svmpc.safety.learned.verification import required_samples, verify_union
+    from svmpc.safety.learned.union_value_function import save_union_record, verify_union
+    from svmpc.safety.learned.verification import required_samples
 
     short = dataclasses.replace(scenario, task=dataclasses.replace(scenario.task, duration=0.1))
     union = BrakingUnionValueFunction.load(short, robot, path=folder, delta=0.0)
-    result = verify_union(union, short, eps=0.3, beta=0.1, max_rounds=2, volume_samples=2000, braking_check_samples=20)
+    result = verify_union(union, short, "test", eps=0.3, beta=0.1, volume_samples=2000, braking_check_samples=20)
     assert result.samples == required_samples(0.3, 0.1)
-    assert result.passed == (result.delta is not None)
-    assert result.braking_check_samples == 20
-    vol = result.volume
-    assert vol["union_fraction"] >= vol["braking_fraction"] > 0.5
+    assert result.passed == (result.level is not None)
+    assert result.settings["braking_check_samples"] == 20
+    assert result.volume["ratio_union_to_braking"] >= 1.0 and result.volume["braking_fraction"] > 0.5
+    save_union_record(result, union)
+    reloaded = BrakingUnionValueFunction.load(short, robot, path=folder)
+    assert reloaded.record == result
 
 
-def test_verification_draws_are_not_the_label_pool_draws(spec) -> None:
+def test_verification_draws_are_not_the_training_draws(spec) -> None:
     from svmpc.safety.learned.verification import VOLUME_STREAM, verification_rng
 
     lo, hi = spec.state_box()
-    pool = np.random.default_rng(0).uniform(lo, hi, size=(64, lo.size))  # build_label_pool's stream for seed 0
+    pool = np.random.default_rng(0).uniform(lo, hi, size=(64, lo.size))  # a training stream for seed 0
     for stream in (verification_rng(0), verification_rng(0, VOLUME_STREAM)):
         drawn = stream.uniform(lo, hi, size=(64, lo.size))
         assert not np.isclose(drawn[:, None, :], pool[None, :, :]).all(axis=2).any()

@@ -64,9 +64,9 @@ def _fake_set(threshold: float):
 
 def test_test_rounds_raise_the_level_past_the_failures() -> None:
     sample, failures = _fake_set(0.3)
-    tests = run_test_rounds(0.1, sample, failures, lambda s, f: float(s[f].max() + 1e-6), 500, 0.05, 1e-3, 3)
+    tests = run_test_rounds(0.1, sample, failures, 500, 0.05, 1e-3, 3)
     # round 1 at 0.1 fails ~22% of its states; round 2 starts just above round 1's largest failing score
-    assert tests.rounds == 2 and tests.log[0]["delta"] == 0.1 and tests.log[0]["violations"] > 50
+    assert tests.rounds == 2 and tests.log[0]["level"] == 0.1 and tests.log[0]["violations"] > 50
     assert 0.28 < tests.level < 0.3 and tests.violations < 10
     assert tests.eps_achieved == pytest.approx(epsilon_bound(500, tests.violations, 1e-3)) and tests.eps_achieved <= 0.05
 
@@ -75,7 +75,5 @@ def test_test_rounds_stop_on_a_set_too_small_to_sample() -> None:
     def empty(level: float):
         raise ConfigError("too small")
 
-    tests = run_test_rounds(0.5, empty, lambda s: s < 0, lambda s, f: 0.0, 10, 0.1, 1e-3, 3)
+    tests = run_test_rounds(0.5, empty, lambda s: s < 0, 10, 0.1, 1e-3, 3)
     assert tests.rounds == 1 and tests.note == "round 1: too small" and tests.eps_achieved == 1.0
-    with pytest.raises(ConfigError):
-        run_test_rounds(0.5, empty, lambda s: s < 0, lambda s, f: 0.0, 10, 0.1, 1e-3, 3, catch_sampling=False)

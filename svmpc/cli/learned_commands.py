@@ -119,3 +119,39 @@ def _named_progress_bars():
     from svmpc.progress_report import named_progress
 
     return named_progress()
+
+
+@value_app.command("learned-dubins")
+def value_learned_dubins(
+    minutes: float = typer.Option(3.0, "--minutes", min=0.05, help="Wall-time budget of the training run."),
+    seed: int = typer.Option(0, "--seed", min=0, max=MAX_SEED, help="Training and comparison seed."),
+    width: int = typer.Option(64, "--width", min=4, max=1024, help="Hidden width of the SIREN network."),
+    samples: int = typer.Option(200_000, "--samples", min=1000, help="Uniform box states of the comparison."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Checkpoint folder to write (default: none)."),
+    scenario: Optional[Path] = typer.Option(None, "--scenario", help="Dubins scenario TOML (default: the shipped one)."),
+    cache: Path = typer.Option(Path("cache"), "--cache", help="Grid value cache (computed if missing)."),
+) -> None:
+    """Train a DeepReach value of the Dubins car on the generic path and compare its zero level set with the grid's."""
+    from svmpc.config import load_dubins_scenario
+    from svmpc.safety.learned.checkpoint import save_checkpoint
+    from svmpc.safety.learned.training import TrainingConfig
+    from svmpc.safety.learned.value_model import params_to_numpy
+    from svmpc.studies.learned_grid_comparison import compare_with_grid, train_dubins_value
+
+    if out is not None:
+        from svmpc.cli.output_paths import check_output_dir
+
+        check_output_dir(out)  # before the training, not after it
+    loaded = load_dubins_scenario(scenario)
+    config = TrainingConfig(minutes=minutes, seed=seed, width=width, horizon=1.5, final_learning_rate=1e-5)
+    vf, result = train_dubins_value(loaded, config)
+    typer.echo(f"{result.iterations} iterations in {result.seconds:.0f} s; final losses {result.final_losses}")
+    rows = compare_with_grid(vf, loaded, cache, samples, seed)
+    typer.echo("| value | sign agreement | IoU of {V >= 0} | false safe | false unsafe |\n|---|---|---|---|---|")
+    for name, row in rows.items():
+        typer.echo(row.line(name))
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        save_checkpoint(out, params_to_numpy(result.params), result.model.network, result.model.horizon,
+                        result.model.output_scale, loaded, result.summary(), _command_line())
+        typer.echo(f"saved {out}")

@@ -263,3 +263,34 @@ def rollout_failures(system: Any, policy: Callable[[np.ndarray], np.ndarray], ma
         x = system.rk4_step(x, policy(x), time_step, substeps)
         failed |= margin(x) < 0.0
     return failed
+
+
+def verify_alone(vf: Any, system: Any, margin: Callable[[np.ndarray], np.ndarray], scenario: Any, steps: int,
+                 time_step: float, command: str, eps: float = 0.01, beta: float = 1e-6, seed: int = 0,
+                 volume_samples: int = 50_000, substeps: int = 4) -> VerificationRecord:
+    """The level delta of a learned value alone on a control-affine plant: {V >= delta} under its own policy.
+
+    ``vf``: a LearnedValueFunction with delta 0; ``margin``: l(x) for many states (numpy).
+    """
+    from svmpc.safety.superlevel_sampling import sample_box_where
+
+    rng = verification_rng(seed)
+    box = vf.problem.state_box()
+    n = required_samples(eps, beta)
+
+    def sample(level: float) -> tuple[np.ndarray, np.ndarray]:
+        def score(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            v = vf.batch_values(x)
+            return v, v >= level
+
+        states, values, _ = sample_box_where(score, *box, n, rng, 16_384, 5_000_000, f"{{V >= {level:.4g}}}")
+        return states, values
+
+    search = search_level(sample, lambda x: rollout_failures(system, vf.batch_policy, margin, x, steps, time_step,
+                                                             substeps), 0.0, eps, beta)
+    delta = search.tests.level if search.passed else math.inf
+    volume = volume_fractions(lambda x: vf.batch_values(x) >= delta, box, volume_samples, seed,
+                              unverified=lambda x: vf.batch_values(x) >= 0.0)
+    params = vf.checkpoint.params_sha256 if vf.checkpoint is not None else None
+    return make_record(search, "alone", "hamiltonian-maximiser", scenario, steps, volume, seed, command, beta,
+                       float, params, {"substeps": substeps, "time_step": time_step})
