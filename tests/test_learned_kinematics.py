@@ -10,7 +10,7 @@ import pytest
 from svmpc.config.kuka_scenario import load_kuka_scenario
 from svmpc.control.arm_controllers import braking_value_function
 from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec, braking_value, failure_value
-from svmpc.safety.learned.kinematics import ee_position
+from svmpc.systems.jax_kinematics import ee_position
 from svmpc.systems.cylinder_failure_set import CylinderFailureSet, joint_margins
 from svmpc.systems.kuka_iiwa import NQ, KukaIiwa
 

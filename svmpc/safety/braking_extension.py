@@ -35,7 +35,7 @@ import numpy as np
 from svmpc.config.kuka_scenario import KukaScenario
 from svmpc.safety.braking_value import BrakingValueFunction
 from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec, braking_value, cylinder_relaxation_needed
-from svmpc.safety.learned.arm_plant import rollout_policy, sample_where
+from svmpc.safety.arm_rollouts import rollout_policy, sample_where
 from svmpc.safety.learned.lookahead_policy import padded_map, step_model
 from svmpc.safety.plan_policy import PlanConfig, PlanThenBrakePolicy, PlanValues
 from svmpc.safety.learned.verification import (

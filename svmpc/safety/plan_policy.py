@@ -17,7 +17,7 @@ margins, with accelerations a = mid + half tanh(w) inside the box, started from
 the braking sequence; the *hard* min of the best iterate is what y_h reports.
 Compared with the one-step braking lookahead it saves about the same states but
 with larger margins (30,000 band states: y >= 1 mm on 62.3% against 34.6%,
-``benchmarks/kuka_label_learnability.py [--labels plan]``).
+docs/learned_value.md).
 """
 
 from __future__ import annotations

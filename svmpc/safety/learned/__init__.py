@@ -1,12 +1,9 @@
-"""Learned safety values of the arm, with scenario-based verification.
+"""Learned safety values (DeepReach-style) and their scenario-based verification, for any system.
 
-The one that ships for ``--value learned``: a learned relaxation field of the braking
-value's cylinder term (:mod:`.relaxation_field`, :mod:`.relaxation_training`), verified
-as an extension of the braking set (:mod:`.braking_extension`, with the plan-then-brake
-policy of :mod:`.plan_policy`).  The DeepReach-style value (``--value learned-union``):
-:mod:`.kinematics` (vectorised JAX forward kinematics of the 6-DoF chain),
-:mod:`.arm_hj_residual` (failure function, braking labels and the avoid HJ residual of
-double-integrator joints), :mod:`.network` (SIREN-style MLP), :mod:`.training`,
-:mod:`.checkpoint`, :mod:`.learned_value_function`, :mod:`.union_value_function` and
-:mod:`.verification`.  See docs/learned_value.md.
+:mod:`.problem` (what training needs: l, H, a state box; control-affine systems in closed
+form), :mod:`.network`, :mod:`.value_model`, :mod:`.training`, :mod:`.checkpoint`,
+:mod:`.learned_value_function`, :mod:`.verification` (one level search, one
+VerificationRecord).  The arm: :mod:`.arm_hj_residual` (its problem and the JAX braking
+value), :mod:`.lookahead_policy` and :mod:`.union_value_function` (``--value learned``).
+See docs/learned_value.md.
 """

@@ -25,7 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from svmpc.config.kuka_scenario import KukaScenario
-from svmpc.safety.learned.kinematics import SerialChain, ee_position
+from svmpc.systems.jax_kinematics import SerialChain, ee_position
 from svmpc.systems.kuka_iiwa import NQ, KukaIiwa
 
 @dataclass(frozen=True)

@@ -1,4 +1,4 @@
-"""The braking-lookahead safe policy of the arm (the union's policy; its label fine-tuning is in research/).
+"""The braking-lookahead safe policy of the arm (the union's policy; see docs/learned_value.md).
 
 Outside the certified braking set {V_b < 0} braking alone may hit the cylinder,
 but another short manoeuvre may still lead into the set.  The lookahead policy

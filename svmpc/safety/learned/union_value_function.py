@@ -26,7 +26,7 @@ from svmpc.config.kuka_scenario import KukaScenario
 from svmpc.errors import ArtifactError
 from svmpc.safety.braking_value import BrakingValueFunction
 from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec, ArmValueProblem
-from svmpc.safety.learned.arm_plant import rollout_policy, sample_where
+from svmpc.safety.arm_rollouts import rollout_policy, sample_where
 from svmpc.safety.learned.checkpoint import VERIFICATION_FILE, Checkpoint, default_checkpoint_path, load_checkpoint
 from svmpc.safety.learned.learned_value_function import LearnedValueFunction
 from svmpc.safety.learned.lookahead_policy import LookaheadPolicy

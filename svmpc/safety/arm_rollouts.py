@@ -11,7 +11,7 @@ import numpy as np
 
 from svmpc.config.kuka_scenario import KukaScenario
 from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec, cylinder_distance
-from svmpc.safety.learned.kinematics import ee_position
+from svmpc.systems.jax_kinematics import ee_position
 from svmpc.safety.superlevel_sampling import sample_box_where
 from svmpc.systems.kuka_iiwa import NQ, ZOH_CORRECTIONS, KukaIiwa
 
