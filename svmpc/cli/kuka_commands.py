@@ -19,8 +19,8 @@ TASK = "Reach or command rollout (--reach, --command)"
 @study_app.command("kuka", rich_help_panel=SYSTEMS_PANEL)
 def kuka(
     trials: Optional[int] = typer.Option(None, "--trials", min=1, help="Initial states (default: the scenario's 15)."),
-    value: str = typer.Option("braking", "--value", help="SV-MPC's value: braking, none (baseline only), or a "
-                              "registered one (docs/learned_value.md)."),
+    value: str = typer.Option("braking", "--value", help="SV-MPC's value: braking, extended, learned, or none "
+                              "(baseline only); docs/learned_value.md."),
     out: Path = typer.Option(Path("results/kuka"), "--out", help="Output folder."),
     scenario: Optional[Path] = typer.Option(None, "--scenario", help="iiwa scenario TOML (default: the shipped one)."),
     steps: Optional[int] = typer.Option(None, "--steps", min=1, help="Shorten the task to N MPC steps (smoke runs)."),
