@@ -1,7 +1,7 @@
 """Benchmark: SV-MPC with the previous CSQP options against the current defaults, paired in one process.
 
     python benchmarks/csqp_options.py [--rollouts N] [--steps N] [--horizons 20,40] [--seed S]
-        [--budget-ms B]
+        [--budget-ms B] [--ablate]
 
 "previous" is main before issue 17 (KKT tolerance 1e-4, rho checked and adapted every 25 ADMM
 iterations by a factor 5, value row x10); "current" is :class:`svmpc.control.MpcSettings`' defaults;
@@ -9,6 +9,8 @@ with ``--budget-ms`` a third controller runs the current options in real-time mo
 state (``svmpc bench mpc``'s) is run by every controller in turn, so machine load hits them alike.
 Printed per controller: solve wall ms median / p99 / max, CPU ms per whole step (median / p99),
 mean QP and SQP iterations per step, rejected plans, budget hits, failures and mean closed-loop cost.
+With ``--ablate`` the controllers are instead the current defaults with one previous option at a time
+(which option changes the rejected plans?).
 """
 
 from __future__ import annotations
@@ -44,6 +46,7 @@ def main() -> None:
     parser.add_argument("--horizons", default="20,40")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--budget-ms", type=float, default=0.0)
+    parser.add_argument("--ablate", action="store_true", help="current options with one previous option each")
     args = parser.parse_args()
     scenario = load_dubins_scenario(None)
     vf, _ = resolve_dubins_value(scenario, None, Path("cache"), log=print)
@@ -54,6 +57,11 @@ def main() -> None:
     for horizon in (int(h) for h in args.horizons.split(",")):
         current = build_controller(scenario, Method(True, horizon), vf)
         controllers = {"previous": _with(current, **PREVIOUS), "current": current}
+        if args.ablate:
+            rho = {key: PREVIOUS[key] for key in ("rho_update_interval", "adaptive_rho_tolerance")}
+            controllers["current, KKT 1e-4"] = _with(current, termination_tolerance=PREVIOUS["termination_tolerance"])
+            controllers["current, rho 25 / 5"] = _with(current, **rho)
+            controllers["current, value row x10"] = _with(current, value_scale=PREVIOUS["value_scale"])
         if args.budget_ms > 0:
             controllers[f"current, {args.budget_ms:g} ms budget"] = _with(current, time_budget=args.budget_ms / 1e3)
         for controller in controllers.values():  # warm up (first calls compile) before timing

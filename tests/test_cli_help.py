@@ -22,7 +22,7 @@ EXAMPLE = {  # one scenario file of each kind
 }
 VERBS = {"value", "verify", "run", "study", "compare", "stress", "bench", "sweep", "doctor"}
 SHORTCUTS = {"dubins", "kuka"}  # svmpc study dubins | kuka
-EXTRA = {("value", "kuka-fine-tune"), ("value", "kuka-relaxation")}  # the learned value's tools (svmpc.cli.learned_commands)
+EXTRA: set[tuple[str, str]] = set()  # (verb, command) pairs allowed outside the shape: none today
 MAX_LINES, COLUMNS = 40, 100
 
 _register_commands()

@@ -1,4 +1,4 @@
-"""``svmpc value kuka --train``, ``svmpc verify kuka`` and ``svmpc value learned-dubins``: learned values.
+"""``svmpc value kuka --train``, ``svmpc verify kuka`` and ``svmpc value dubins --learned``: learned values.
 
 Importing this module also registers ``--value learned`` and ``extended`` for ``svmpc kuka``.
 """
@@ -121,17 +121,10 @@ def _named_progress_bars():
     return named_progress()
 
 
-@value_app.command("learned-dubins")
-def value_learned_dubins(
-    minutes: float = typer.Option(3.0, "--minutes", min=0.05, help="Wall-time budget of the training run."),
-    seed: int = typer.Option(0, "--seed", min=0, max=MAX_SEED, help="Training and comparison seed."),
-    width: int = typer.Option(64, "--width", min=4, max=1024, help="Hidden width of the SIREN network."),
-    samples: int = typer.Option(200_000, "--samples", min=1000, help="Uniform box states of the comparison."),
-    out: Optional[Path] = typer.Option(None, "--out", help="Checkpoint folder to write (default: none)."),
-    scenario: Optional[Path] = typer.Option(None, "--scenario", help="Dubins scenario TOML (default: the shipped one)."),
-    cache: Path = typer.Option(Path("cache"), "--cache", help="Grid value cache (computed if missing)."),
-) -> None:
-    """Train a DeepReach value of the Dubins car on the generic path and compare its zero level set with the grid's."""
+def learned_dubins_value(minutes: float, seed: int, width: int, samples: int, out: Optional[Path],
+                         scenario: Optional[Path], cache: Path) -> None:
+    """``svmpc value dubins --learned``: train a DeepReach value of the Dubins car on the generic path and
+    compare its zero level set with the grid's (``out``: a checkpoint folder, or None)."""
     from svmpc.config import load_dubins_scenario
     from svmpc.safety.learned.checkpoint import save_checkpoint
     from svmpc.safety.learned.training import TrainingConfig
