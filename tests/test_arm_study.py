@@ -7,6 +7,7 @@ from pathlib import Path
 
 from svmpc.scenarios.arm_scenario import load_any_arm_scenario
 from svmpc.plots.arm_study_replay import write_study_replay
+from svmpc.plots.arm_figures import write_figures
 from svmpc.studies.arm_study import PlantFriction, format_table, run_study, write_outputs
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -15,7 +16,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def test_panda_study_smoke_writes_outputs_and_replays(tmp_path: Path) -> None:
     scenario = load_any_arm_scenario(ROOT / "examples" / "arms" / "panda_table.toml")
     result = run_study(scenario, trials=1, steps=4, record_replay=True)
-    paths = write_outputs(result, tmp_path) + write_study_replay(result, tmp_path)
+    paths = write_outputs(result, tmp_path) + write_figures(result, tmp_path) + write_study_replay(result, tmp_path)
     assert all(p.exists() for p in paths) and len(paths) == 5
     data = json.loads((tmp_path / "results.json").read_text())
     assert set(data["summaries"]) == {"baseline", "sv-mpc-braking"}

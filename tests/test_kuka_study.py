@@ -9,7 +9,8 @@ import pytest
 
 from svmpc.config.kuka_scenario import load_kuka_scenario
 from svmpc.errors import ConfigError
-from svmpc.studies.arm_study import make_value_function, run_study, write_outputs
+from svmpc.studies.arm_study import run_study, write_outputs
+from svmpc.studies.arm_values import make_value_function
 from svmpc.systems.kuka_iiwa import KukaIiwa
 
 

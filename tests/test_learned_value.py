@@ -106,10 +106,10 @@ def test_learned_factories_are_registered_for_the_paper_scenario_only() -> None:
     from svmpc.errors import ConfigError
     from svmpc.scenarios.arm_scenario import load_any_arm_scenario
     from svmpc.scenarios.arm_setup import build_arm
-    from svmpc.studies.arm_study import VALUE_FACTORIES, make_value_function
+    from svmpc.studies.arm_values import VALUE_FACTORIES, make_value_function
 
     general = load_any_arm_scenario(Path(__file__).resolve().parents[1] / "examples" / "arms" / "iiwa_cylinder.toml")
     with pytest.raises(ConfigError, match="paper's iiwa scenario only"):
-        make_value_function("learned", general, build_arm(general))  # registers the learned values on demand
+        make_value_function("learned", general, build_arm(general))
     assert {"learned", "extended", "braking-extended"} <= set(VALUE_FACTORIES)
     assert "learned-union" not in VALUE_FACTORIES

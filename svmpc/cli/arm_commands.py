@@ -7,7 +7,7 @@ from typing import Optional
 
 import typer
 
-from svmpc.cli.app import study_app
+from svmpc.cli.verbs import study_app
 
 
 PLANT = "Plant mismatch"
@@ -33,6 +33,7 @@ def arm(
     from svmpc.config.limits import check_steps, check_trials, resolve_workers
     from svmpc.progress_report import named_progress
     from svmpc.scenarios.arm_scenario import load_any_arm_scenario
+    from svmpc.plots.arm_figures import write_figures
     from svmpc.studies.arm_study import PlantFriction, format_table, run_study, write_outputs
 
     if trials is not None:
@@ -47,7 +48,7 @@ def arm(
         result = run_study(loaded, trials=trials, value=value, steps=steps, progress=report,
                            record_replay=replay, friction=plant_friction,
                            workers=resolve_workers(workers, 2 * (trials or loaded.initial_states.count), typer.echo))
-    paths = write_outputs(result, out)
+    paths = write_outputs(result, out) + write_figures(result, out)
     paths.append(_spheres_figure(result, out / "spheres.png"))
     if replay:
         from svmpc.plots.arm_study_replay import write_study_replay

@@ -28,7 +28,8 @@ def run_arm_planner_and_report(scenario: Any, planner: PlannerOptions, command: 
     from svmpc.atomic_files import write_json_atomic
     from svmpc.control.arm_controllers import arm_settings, braking_value_function
     from svmpc.studies.arm_planner_run import obstacle_words, run_arm_planner_rollouts
-    from svmpc.studies.arm_study import initial_states, make_value_function
+    from svmpc.studies.arm_study import initial_states
+    from svmpc.studies.arm_values import make_value_function
     from svmpc.systems.kuka_iiwa import KukaIiwa
     from svmpc.tasks import TaskError
     from svmpc.tasks.arm_task_spec import arm_task_schema

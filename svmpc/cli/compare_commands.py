@@ -11,7 +11,7 @@ from typing import Optional
 
 import typer
 
-from svmpc.cli.app import SYSTEMS_PANEL, compare_app
+from svmpc.cli.verbs import SYSTEMS_PANEL, compare_app
 from svmpc.cli.execution_options import batch_executor, cluster_option, job_record, resume_option
 
 DISTURBANCE_HELP = "Disturbance bounds B1,B2,...: B x the scenario's \\[disturbance] table."

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import typer
 
-from svmpc.cli.app import app
+from svmpc.cli.verbs import app
 
 
 @app.command("doctor")

@@ -8,7 +8,7 @@ from typing import Any, Optional
 import typer
 
 from svmpc.config.limits import MAX_SEED
-from svmpc.cli.app import PAPER_PANEL, SYSTEMS_PANEL, app, bench_app, study_app, value_app
+from svmpc.cli.verbs import PAPER_PANEL, SYSTEMS_PANEL, app, bench_app, study_app, value_app
 from svmpc.cli.planner_options import api_key_env_option, model_option, planner_timeout_option, planner_url_option
 from svmpc.cli.execution_options import batch_executor, cluster_option, job_record, resume_option
 

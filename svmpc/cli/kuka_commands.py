@@ -8,7 +8,7 @@ from typing import Optional
 
 import typer
 
-from svmpc.cli.app import PAPER_PANEL, SYSTEMS_PANEL, app, study_app
+from svmpc.cli.verbs import PAPER_PANEL, SYSTEMS_PANEL, app, study_app
 from svmpc.cli.planner_options import api_key_env_option, model_option, planner_timeout_option, planner_url_option
 
 
@@ -50,6 +50,7 @@ def kuka(
 
         raise ConfigError("--timeout needs --reach or --command")
     from svmpc.config.kuka_scenario import load_kuka_scenario
+    from svmpc.plots.arm_figures import write_figures
     from svmpc.studies.arm_study import run_study, write_outputs, format_table
 
     from svmpc.progress_report import named_progress
@@ -67,7 +68,7 @@ def kuka(
         jobs = 3 * (trials or loaded.initial_states.count)
         result = run_study(loaded, trials=trials, value=value, steps=steps, progress=report,
                            workers=resolve_workers(workers, jobs, typer.echo))
-    paths = write_outputs(result, out)
+    paths = write_outputs(result, out) + write_figures(result, out)
     typer.echo(format_table(result))
     typer.echo("wrote " + ", ".join(str(p) for p in paths))
 

@@ -13,9 +13,8 @@ from typing import Optional
 
 import typer
 
-from svmpc.cli.app import value_app, verify_app
+from svmpc.cli.verbs import value_app, verify_app
 from svmpc.config.limits import MAX_SEED
-import svmpc.studies.learned_arm_values  # noqa: F401  (registers --value learned, extended)
 
 
 def _command_line() -> str:

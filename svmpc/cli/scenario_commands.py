@@ -7,7 +7,7 @@ from typing import Optional
 
 import typer
 
-from svmpc.cli.app import bench_app, run_app, study_app, value_app
+from svmpc.cli.verbs import bench_app, run_app, study_app, value_app
 from svmpc.cli.planner_options import api_key_env_option, model_option, planner_timeout_option, planner_url_option
 from svmpc.cli.execution_options import batch_executor, cluster_option, job_record, resume_option
 

@@ -7,7 +7,7 @@ from typing import Optional
 
 import typer
 
-from svmpc.cli.app import SYSTEMS_PANEL, stress_app
+from svmpc.cli.verbs import SYSTEMS_PANEL, stress_app
 from svmpc.cli.execution_options import batch_executor, cluster_option, job_record, resume_option
 
 FAMILIES_HELP = "Comma-separated families (default: the six of docs/tasks.md; also http_planner)."

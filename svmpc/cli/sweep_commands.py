@@ -7,7 +7,7 @@ from typing import Optional
 
 import typer
 
-from svmpc.cli.app import sweep_app
+from svmpc.cli.verbs import sweep_app
 from svmpc.cli.execution_options import batch_executor, cluster_option, job_record, resume_option
 
 GRID_HELP = ("NAME=V1,V2,... items: horizon (MPC steps), disturbance (B x the \\[disturbance] table), mismatch "

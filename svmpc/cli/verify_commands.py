@@ -7,7 +7,7 @@ from typing import Optional
 
 import typer
 
-from svmpc.cli.app import SYSTEMS_PANEL, verify_app
+from svmpc.cli.verbs import SYSTEMS_PANEL, verify_app
 
 LEVELS_HELP = "Candidate levels delta, tried in increasing order; the first with no failure is certified."
 

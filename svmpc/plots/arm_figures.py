@@ -112,3 +112,10 @@ def plot_ee_trajectories(result: "StudyResult", path: Path, highlight: int = 0) 
     near.legend(loc="upper right")
     fig.tight_layout()
     save_figure_atomic(fig, path, dpi=120)
+
+
+def write_figures(result: "StudyResult", out: Path) -> list[Path]:
+    """The arm study's figure in ``out``: ``ee_trajectories.png`` (paths and closest distances)."""
+    path = Path(out) / "ee_trajectories.png"
+    plot_ee_trajectories(result, path)
+    return [path]

@@ -7,9 +7,9 @@ end effector to the goal passes through an obstacle.  Each method runs the task
 in closed loop on the plant: pinocchio ABA integrated with ``plant_substeps``
 semi-implicit Euler substeps per MPC step (finer than the MPC's Euler model).
 
-Value functions are looked up by name in :data:`VALUE_FACTORIES`; ``"braking"``
-and ``"none"`` ship here, and a learned value function registers itself with
-:func:`register_value_factory` (the seam for ``--value learned``).
+Value functions are looked up by name in :mod:`svmpc.studies.arm_values`.
+The figures are drawn by :mod:`svmpc.plots.arm_figures` (plots import studies,
+not the other way round).
 """
 
 from __future__ import annotations
@@ -34,30 +34,7 @@ from svmpc.safety.value_function import SafetyValueFunction
 from svmpc.scenarios.arm_scenario import ArmScenario
 from svmpc.scenarios.arm_setup import arm_collision, as_arm_scenario, build_arm
 from svmpc.systems.fixed_base_arm import FixedBaseArm
-
-ValueFactory = Callable[[ArmScenario, FixedBaseArm], SafetyValueFunction]
-
-VALUE_FACTORIES: dict[str, ValueFactory] = {"braking": braking_value_function}
-
-
-def register_value_factory(name: str, factory: ValueFactory) -> None:
-    """Make ``--value NAME`` available (e.g. the learned value function of a later issue)."""
-    VALUE_FACTORIES[name] = factory
-
-
-def make_value_function(name: str, scenario: ArmScenario, robot: FixedBaseArm) -> SafetyValueFunction | None:
-    """The named value function, or None for ``"none"`` (baseline only)."""
-    if name == "none":
-        return None
-    if name not in VALUE_FACTORIES:
-        try:  # the learned values register themselves (they need jax)
-            import svmpc.studies.learned_arm_values  # noqa: F401
-        except ImportError:
-            pass
-    if name not in VALUE_FACTORIES:
-        raise ConfigError(f"unknown value function '{name}'; available: none, {', '.join(sorted(VALUE_FACTORIES))}")
-    return VALUE_FACTORIES[name](scenario, robot)
-
+from svmpc.studies.arm_values import make_value_function
 
 @dataclass(frozen=True)
 class TrialResult:
@@ -411,9 +388,7 @@ def _run_job(job: tuple[str, int, np.ndarray]) -> TrialResult:
 
 
 def write_outputs(result: StudyResult, out: Path) -> list[Path]:
-    """results.json, table.md and ee_trajectories.png in ``out``."""
-    from svmpc.plots.arm_figures import plot_ee_trajectories
-
+    """results.json and table.md in ``out`` (the figures: :func:`svmpc.plots.arm_figures.write_figures`)."""
     out.mkdir(parents=True, exist_ok=True)
     payload = {
         "scenario": result.scenario.to_dict(),
@@ -429,10 +404,9 @@ def write_outputs(result: StudyResult, out: Path) -> list[Path]:
             for m, rs in result.trials.items()
         },
     }
-    paths = [out / "results.json", out / "table.md", out / "ee_trajectories.png"]
+    paths = [out / "results.json", out / "table.md"]
     write_text_atomic(paths[0], json.dumps(payload, indent=1) + "\n")
     write_text_atomic(paths[1], format_table(result))
-    plot_ee_trajectories(result, paths[2])
     return paths
 
 

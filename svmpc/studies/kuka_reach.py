@@ -25,7 +25,8 @@ from svmpc.control.arm_problem import ArmGoalTask
 from svmpc.control.settings import MpcSettings
 from svmpc.errors import ConfigError
 from svmpc.safety.value_function import SafetyValueFunction
-from svmpc.studies.arm_study import ArmPlant, TrialResult, initial_states, make_value_function
+from svmpc.studies.arm_study import ArmPlant, TrialResult, initial_states
+from svmpc.studies.arm_values import make_value_function
 from svmpc.systems.kuka_iiwa import NQ, KukaIiwa
 from svmpc.tasks.task_run import ARRIVED, FAILED, TIMED_OUT, TaskOutcome, timeout_steps
 
