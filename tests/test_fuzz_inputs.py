@@ -209,7 +209,7 @@ def test_fuzzed_checkpoint_manifest(data):
         shutil.copytree(source, copy)
         (copy / "manifest.json").write_bytes(payload)
         _only_our_errors(lambda: load_checkpoint(copy, _KUKA.setdefault("s", load_kuka_scenario())))
-        _only(copy, {"manifest.json", "params.npz", "verification.json"})
+        _only(copy, {p.name for p in source.iterdir()})
 
 
 _KUKA: dict = {}

@@ -105,18 +105,33 @@ def read_int(
     return value
 
 
-def read_vector(table: Mapping[str, Any], key: str, where: str, length: int) -> tuple[float, ...]:
-    """Read a list of ``length`` finite numbers."""
+_REQUIRED: Any = object()
+
+
+def read_vector(table: Mapping[str, Any], key: str, where: str, length: int | None, *, positive: bool = False,
+                default: Any = _REQUIRED, per: str = "") -> Any:
+    """Read a list of finite numbers: ``length`` of them (any number when None), each > 0 with ``positive``.
+
+    Absent: ``default`` when one is given, else a ConfigError. ``per`` names what each number is
+    for in the length message (e.g. "one per controlled joint").
+    """
     if key not in table:
-        raise ConfigError(f"{where}: missing field '{key}'")
+        if default is _REQUIRED:
+            raise ConfigError(f"{where}: missing field '{key}'")
+        return default
     value = table[key]
-    if not isinstance(value, list) or len(value) != length:
-        raise ConfigError(f"{where}.{key}: expected a list of {length} numbers, got {value!r}")
+    count = f"{length} " if length is not None else ""
+    if not isinstance(value, (list, tuple)) or (not per and length is not None and len(value) != length):
+        raise ConfigError(f"{where}.{key}: expected a list of {count}numbers, got {value!r}")
     out = []
     for index, item in enumerate(value):
         if isinstance(item, bool) or not isinstance(item, (int, float)) or not math.isfinite(item):
             raise ConfigError(f"{where}.{key}[{index}]: expected a finite number, got {item!r}")
+        if positive and float(item) <= 0.0:
+            raise ConfigError(f"{where}.{key}[{index}]: must be > 0, got {item}")
         out.append(float(item))
+    if length is not None and len(out) != length:
+        raise ConfigError(f"{where}.{key}: expected {length} numbers ({per}), got {len(out)}")
     return tuple(out)
 
 

@@ -29,6 +29,7 @@ from svmpc.config.toml_fields import (
     read_float,
     read_int,
     read_name,
+    read_vector,
     read_toml,
     reject_unknown_keys,
     sub_table,
@@ -171,7 +172,7 @@ def parse_arm_scenario(data: Mapping[str, Any], source: str = "<memory>") -> Arm
     if "mpc" in data:
         mpc = sub_table(data, "mpc", where)
         reject_unknown_keys(mpc, {"acceleration_row_scale"}, f"{where}.mpc")
-        row_scale = _vector(mpc, "acceleration_row_scale", f"{where}.mpc", n, positive=True)
+        row_scale = read_vector(mpc, "acceleration_row_scale", f"{where}.mpc", n, positive=True, default=None, per="one per controlled joint")
     return ArmScenario(name, robot_name, spec, mode, spheres, max_spheres, padding, obstacles, lower, upper, task,
                        initial,
                        braking_fraction, row_scale, None, source)
@@ -216,33 +217,13 @@ def _row(p: tuple[float, ...]) -> Any:
     return np.asarray(p, dtype=float).reshape(1, 3)
 
 
-def _vector(table: Mapping[str, Any], key: str, where: str, length: int | None, positive: bool = False,
-            default: tuple[float, ...] | None = None) -> tuple[float, ...] | None:
-    """A list of finite numbers (of ``length`` when given; > 0 with ``positive``), or ``default`` if absent."""
-    if key not in table:
-        return default
-    raw = table[key]
-    if not isinstance(raw, (list, tuple)):
-        raise ConfigError(f"{where}.{key}: expected a list of numbers, got {raw!r}")
-    values = []
-    for i, item in enumerate(raw):
-        if isinstance(item, bool) or not isinstance(item, (int, float)) or not math.isfinite(float(item)):
-            raise ConfigError(f"{where}.{key}[{i}]: expected a finite number, got {item!r}")
-        if positive and float(item) <= 0.0:
-            raise ConfigError(f"{where}.{key}[{i}]: must be > 0, got {item}")
-        values.append(float(item))
-    if length is not None and len(values) != length:
-        raise ConfigError(f"{where}.{key}: expected {length} numbers (one per controlled joint), got {len(values)}")
-    return tuple(values)
-
-
 def _per_joint(table: Mapping[str, Any], key: str, where: str, n: int, default: float) -> tuple[float, ...]:
     """A number for every joint or a list of n numbers (>= 0)."""
     raw = table.get(key, default)
     if isinstance(raw, (int, float)) and not isinstance(raw, bool):
         values: tuple[float, ...] = (float(raw),) * n
     else:
-        values = _vector(table, key, where, n) or ()
+        values = read_vector(table, key, where, n, default=(), per="one per controlled joint")
     for i, value in enumerate(values):
         if not (math.isfinite(value) and value >= 0.0):
             raise ConfigError(f"{where}.{key}[{i}]: must be finite and >= 0, got {value}")
@@ -287,15 +268,15 @@ def _parse_robot(table: Mapping[str, Any], where: str) -> tuple[str, ArmSpec]:
         raise ConfigError(f"{where}.end_effector: expected a link name, got {end_effector!r}")
     if end_effector and not model.existFrame(end_effector):
         raise ConfigError(f"{where}.end_effector: '{end_effector}' is not a link of the URDF")
-    offset = _vector(table, "tool_offset", where, 3, default=(0.0, 0.0, 0.0))
+    offset = read_vector(table, "tool_offset", where, 3, default=(0.0, 0.0, 0.0))
     limits: dict[str, tuple[float, ...] | None] = {}
     if "limits" in table:
         lt = sub_table(table, "limits", where)
         reject_unknown_keys(lt, {"position_lower", "position_upper", "velocity", "torque"}, f"{where}.limits")
         for k in ("position_lower", "position_upper"):
-            limits[k] = _vector(lt, k, f"{where}.limits", len(joints))
+            limits[k] = read_vector(lt, k, f"{where}.limits", len(joints), default=None, per="one per controlled joint")
         for k in ("velocity", "torque"):
-            limits[k] = _vector(lt, k, f"{where}.limits", len(joints), positive=True)
+            limits[k] = read_vector(lt, k, f"{where}.limits", len(joints), positive=True, default=None, per="one per controlled joint")
     spec = ArmSpec(urdf_path=description.urdf_path, package_dirs=tuple(description.package_dirs),
                    joints=tuple(joints), locked=locked, end_effector=end_effector,
                    tool_offset=offset, **limits)  # type: ignore[arg-type]
@@ -324,7 +305,7 @@ def _parse_collision(table: Any, where: str) -> tuple[str, tuple[CollisionSphere
         link = item.get("link")
         if not isinstance(link, str) or not link:
             raise ConfigError(f"{w}.link: expected a link name")
-        center = _vector(item, "center", w, 3, default=(0.0, 0.0, 0.0))
+        center = read_vector(item, "center", w, 3, default=(0.0, 0.0, 0.0))
         radius = read_float(item, "radius", w, minimum=0.0)
         spheres.append(CollisionSphere(link, center, radius))  # type: ignore[arg-type]
     if mode == "listed" and not spheres:
@@ -345,8 +326,8 @@ def _parse_obstacles(raw: Any, where: str) -> tuple[SolidShape, ...]:
 
 def _parse_box(table: Mapping[str, Any], where: str, n: int) -> tuple[tuple[float, ...], tuple[float, ...]]:
     reject_unknown_keys(table, {"lower", "upper", "braking_fraction"}, where)
-    lower = _vector(table, "lower", where, n)
-    upper = _vector(table, "upper", where, n)
+    lower = read_vector(table, "lower", where, n, default=None, per="one per controlled joint")
+    upper = read_vector(table, "upper", where, n, default=None, per="one per controlled joint")
     if lower is None or upper is None:
         raise ConfigError(f"{where}: needs lower and upper (rad/s^2, one per controlled joint)")
     for i, (lo, hi) in enumerate(zip(lower, upper)):
@@ -358,10 +339,10 @@ def _parse_box(table: Mapping[str, Any], where: str, n: int) -> tuple[tuple[floa
 def _parse_initial(table: Mapping[str, Any], where: str, n: int) -> ArmInitialStates:
     reject_unknown_keys(table, {"count", "seed", "posture", "posture_jitter", "velocity", "velocity_jitter",
                                 "blocked_path"}, where)
-    posture = _vector(table, "posture", where, n)
+    posture = read_vector(table, "posture", where, n, default=None, per="one per controlled joint")
     if posture is None:
         raise ConfigError(f"{where}.posture: needed ({n} joint values, rad)")
-    velocity = _vector(table, "velocity", where, n, default=(0.0,) * n)
+    velocity = read_vector(table, "velocity", where, n, default=(0.0,) * n, per="one per controlled joint")
     blocked = table.get("blocked_path", True)
     if not isinstance(blocked, bool):
         raise ConfigError(f"{where}.blocked_path: expected true or false")
