@@ -51,7 +51,7 @@ def test_bad_arm_specs_are_config_errors(spec: dict, message: str) -> None:
 
 
 def test_missing_urdf_is_a_config_error() -> None:
-    with pytest.raises(ConfigError, match="cannot load URDF"):
+    with pytest.raises(ConfigError, match="URDF not found"):
         FixedBaseArm(ArmSpec(urdf_path="/does/not/exist.urdf"))
 
 

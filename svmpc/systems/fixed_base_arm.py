@@ -21,6 +21,7 @@ import numpy as np
 import pinocchio as pin
 
 from svmpc.errors import ConfigError, StateError
+from svmpc.systems.robot_descriptions import load_urdf_file
 from svmpc.systems.state_arrays import as_real_vector
 
 EE_FRAME_NAME = "ee_tool"
@@ -78,14 +79,6 @@ class ArmSpec:
         return (self.urdf_path, self.package_dirs, self.joints, tuple(sorted(self.locked.items())),
                 self.end_effector, self.tool_offset, self.position_lower, self.position_upper,
                 self.velocity, self.torque)
-
-
-def _load_urdf(path: str) -> pin.Model:
-    try:
-        return pin.buildModelFromUrdf(path)
-    except (RuntimeError, ValueError, OSError) as error:
-        first = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
-        raise ConfigError(f"cannot load URDF {path}: {first}") from None
 
 
 def _reduce(full: pin.Model, spec: ArmSpec) -> tuple[pin.Model, list[int], np.ndarray]:
@@ -149,7 +142,7 @@ def build_arm_model(spec: ArmSpec) -> tuple[pin.Model, JointLimits]:
     """The reduced pinocchio model with its end-effector frame and limits (cached per spec)."""
     key = spec.key()
     if key not in _MODELS:
-        full = _load_urdf(spec.urdf_path)
+        full = load_urdf_file(spec.urdf_path)
         reduced, _, _ = _reduce(full, spec)
         limits = _limits(reduced, spec)
         link = spec.end_effector or reduced.frames[reduced.nframes - 1].name

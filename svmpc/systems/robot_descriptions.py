@@ -164,15 +164,20 @@ def _first_line(exc: BaseException) -> str:
     return text[0] if text else type(exc).__name__
 
 
-def load_urdf_model(description: RobotDescription) -> pin.Model:
-    """The fixed-base pinocchio model of a URDF, or ConfigError in one line."""
-    if not os.path.isfile(description.urdf_path):
-        raise ConfigError(f"URDF not found: {description.urdf_path}")
+def load_urdf_file(path: str) -> pin.Model:
+    """The fixed-base pinocchio model of the URDF at ``path``, or ConfigError in one line."""
+    if not os.path.isfile(path):
+        raise ConfigError(f"URDF not found: {path}")
     try:
         with _quiet_stderr():
-            return pin.buildModelFromUrdf(description.urdf_path)
+            return pin.buildModelFromUrdf(path)
     except (ValueError, RuntimeError, OSError) as exc:
-        raise ConfigError(f"cannot parse URDF {description.urdf_path}: {_first_line(exc)}") from None
+        raise ConfigError(f"cannot load URDF {path}: {_first_line(exc)}") from None
+
+
+def load_urdf_model(description: RobotDescription) -> pin.Model:
+    """The fixed-base pinocchio model of a robot description's URDF, or ConfigError in one line."""
+    return load_urdf_file(description.urdf_path)
 
 
 def load_collision_model(description: RobotDescription, model: pin.Model) -> pin.GeometryModel:
