@@ -10,23 +10,28 @@ theme:
 # The user guide: one line per page (edit freely; a page left out is only reported as INFO).
 nav:
   - Home: index.md
+  - Getting started: getting_started.md
   - User guide:
-      - custom_systems.md
-      - value_function.md
-      - control.md
-      - tasks.md
-      - compare.md
-      - arms.md
-      - arm_geometry.md
-      - arm_replay.md
-      - kuka.md
-      - learned_value.md
-      - performance.md
-      - scale.md
-      - limits.md
-      - stack.md
-      - tasks_stress_dubins_table.md
-      - contributing.md
+      - Your own system: custom_systems.md
+      - Arms from their URDF: arms.md
+      - Arm geometry: arm_geometry.md
+      - 3-D replays: arm_replay.md
+      - Tasks and planners: tasks.md
+      - Safety filters: compare.md
+      - Verification: verification.md
+      - Grid values: value_function.md
+      - Learned values: learned_value.md
+      - Scaling out: scale.md
+      - Performance: performance.md
+      - Artifact formats: artifacts.md
+  - Results: results.md
+  - Reference:
+      - The control layer: control.md
+      - The paper's iiwa study: kuka.md
+      - Limits: limits.md
+      - The stack and its pins: stack.md
+      - The stress suite's table: tasks_stress_dubins_table.md
+      - Contributing: contributing.md
   # Generated from the docstrings: each page is one `::: svmpc.<subpackage>` directive.
   - API reference:
       - api/svmpc.md
