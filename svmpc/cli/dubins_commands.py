@@ -9,7 +9,8 @@ import typer
 
 from svmpc.config.limits import MAX_SEED
 from svmpc.cli.verbs import PAPER_PANEL, SYSTEMS_PANEL, app, bench_app, study_app, value_app
-from svmpc.cli.planner_options import api_key_env_option, model_option, planner_timeout_option, planner_url_option
+from svmpc.cli.planner_options import (api_key_env_option, clearance_option, model_option, planner_timeout_option,
+                                       planner_url_option, route_option, task_timeout_option)
 from svmpc.cli.execution_options import batch_executor, cluster_option, job_record, resume_option
 
 
@@ -152,12 +153,9 @@ def dubins(
                                      rich_help_panel=TASK),
     task_steps: int = typer.Option(0, "--task-steps", help="Stop after N steps (0: until done or --timeout).",
                                    rich_help_panel=TASK, show_default=False),
-    timeout: Optional[float] = typer.Option(None, "--timeout", help="Seconds before it gives up (default 30).",
-                                            rich_help_panel=TASK),
-    route: bool = typer.Option(True, "--route/--no-route", help="Plan a route around the obstacles.",
-                               rich_help_panel=TASK),
-    clearance: float = typer.Option(0.5, "--clearance", help="Route's clearance from obstacles (m).",
-                                    rich_help_panel=TASK),
+    timeout: Optional[float] = task_timeout_option(TASK),
+    route: bool = route_option(TASK),
+    clearance: float = clearance_option(TASK),
     planner_url: Optional[str] = planner_url_option(TASK),
     model: Optional[str] = model_option(TASK),
     api_key_env: Optional[str] = api_key_env_option(TASK),

@@ -1,4 +1,5 @@
-"""The language-model planner's options, one definition for ``svmpc dubins``, ``svmpc run`` and ``svmpc kuka``.
+"""The task rollout's and the language-model planner's options, one definition for ``svmpc dubins``,
+``svmpc run`` and ``svmpc kuka``.
 
 ``--planner-url URL --model NAME [--api-key-env NAME] [--planner-timeout S]``
 send ``--command`` to an OpenAI-compatible chat-completions server
@@ -19,6 +20,18 @@ import typer
 from svmpc.errors import ConfigError
 
 DEFAULT_PLANNER_TIMEOUT = 30.0  # s
+
+
+def task_timeout_option(panel: Optional[str] = None) -> Any:
+    return typer.Option(None, "--timeout", help="Seconds before it gives up (default 30).", rich_help_panel=panel)
+
+
+def route_option(panel: Optional[str] = None) -> Any:
+    return typer.Option(True, "--route/--no-route", help="Plan a route around the obstacles.", rich_help_panel=panel)
+
+
+def clearance_option(panel: Optional[str] = None) -> Any:
+    return typer.Option(0.5, "--clearance", help="Route's clearance from obstacles (m).", rich_help_panel=panel)
 
 
 def planner_url_option(panel: Optional[str] = None) -> Any:
