@@ -124,23 +124,28 @@ def compare_kuka(
 
 
 def _write_comparison(results, out: Path) -> None:  # type: ignore[no-untyped-def]
-    from svmpc.atomic_files import write_json_atomic, write_text_atomic
     from svmpc.plots.compare_figures import compare_figure
     from svmpc.studies.compare_study import comparison_markdown
 
+    _write_study(results, comparison_markdown(results), compare_figure, out / "compare.png")
+
+
+def _write_study(results, table: str, draw, figure: Path) -> None:  # type: ignore[no-untyped-def]
+    """results.json, table.md and the figure beside them; the table and the paths printed."""
+    from svmpc.atomic_files import write_json_atomic, write_text_atomic
+
+    out = figure.parent
     out.mkdir(parents=True, exist_ok=True)
-    table = comparison_markdown(results)
     write_json_atomic(out / "results.json", results)
     write_text_atomic(out / "table.md", table)
-    compare_figure(results, out / "compare.png")
+    draw(results, figure)
     typer.echo(table)
-    typer.echo(f"wrote {out / 'results.json'}, {out / 'table.md'}, {out / 'compare.png'}")
+    typer.echo(f"wrote {out / 'results.json'}, {out / 'table.md'}, {figure}")
 
 
 def _robustness(scenario: Path, trials: int, horizon: int, disturbance: str, mode: str, workers: int, seed: int,
                 out: Path, cache: Path, cluster: Optional[str], resume: bool) -> None:
     """SV-MPC with the robust value against the nominal value and the baseline, under bounded disturbances."""
-    from svmpc.atomic_files import write_json_atomic, write_text_atomic
     from svmpc.errors import ConfigError
     from svmpc.plots.robustness_figures import robustness_figure
     from svmpc.safety.scenario_value import resolve_value
@@ -170,10 +175,4 @@ def _robustness(scenario: Path, trials: int, horizon: int, disturbance: str, mod
                                         log=lambda line: typer.echo(f"nominal {line}"))
         results = run_robustness_study(ScenarioSource(loaded), str(robust_path), str(nominal_path), config,
                                        log=typer.echo, executor=executor, record=job_record(out, resume))
-    out.mkdir(parents=True, exist_ok=True)
-    table = robustness_table_markdown(results)
-    write_json_atomic(out / "results.json", results)
-    write_text_atomic(out / "table.md", table)
-    robustness_figure(results, out / "robustness.png")
-    typer.echo(table)
-    typer.echo(f"wrote {out / 'results.json'}, {out / 'table.md'}, {out / 'robustness.png'}")
+    _write_study(results, robustness_table_markdown(results), robustness_figure, out / "robustness.png")
