@@ -21,8 +21,8 @@ MAX_SCENARIO_FILE_BYTES = 1 * 2**20
 # holds for a planner's reply, which may come from an untrusted language model.
 MAX_TASK_TEXT_CHARS = 64_000
 MAX_TASK_FILE_BYTES = 4 * MAX_TASK_TEXT_CHARS  # UTF-8 takes at most 4 bytes a character
-# JSON records beside learned values (manifest, verification record, relaxation field): the largest
-# shipped one (the relaxation field's weights) is 40 KB.
+# JSON records beside learned values (manifest, verification record): the largest
+# shipped one is under 2 KB.
 MAX_RECORD_FILE_BYTES = 8 * 2**20
 # Weights of a learned value (params.npz): the shipped network is 140 KB; 64 MiB is a network
 # hundreds of times wider, far beyond what trains on this machine.

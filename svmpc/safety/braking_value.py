@@ -34,7 +34,7 @@ the best one).
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Callable, Union
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -47,8 +47,6 @@ if TYPE_CHECKING:
     from svmpc.scenarios.arm_scenario import ArmScenario
 
 
-RelaxationFn = Callable[[np.ndarray], tuple[float, np.ndarray]]  # x -> (c(x) >= 0, dc/dx)
-Relaxation = Union[float, RelaxationFn]
 
 
 def braking_acceleration(v: np.ndarray, a_lo: np.ndarray, a_hi: np.ndarray, control_dt: float) -> np.ndarray:
@@ -70,7 +68,7 @@ class BrakingValueFunction:
         sample_dt: float = 0.01,
         control_dt: float = 0.01,
         plant_substeps: int = 10,
-        cylinder_relaxation: Relaxation = 0.0,
+        cylinder_relaxation: float = 0.0,
     ) -> None:
         self.robot = robot
         self.collision = collision
@@ -88,14 +86,9 @@ class BrakingValueFunction:
         self.sample_dt = float(sample_dt)
         self.control_dt = float(control_dt)
         self.plant_substeps = int(plant_substeps)
-        if callable(cylinder_relaxation):
-            self._relaxation: RelaxationFn = cylinder_relaxation
-        else:
-            c = float(cylinder_relaxation)
-            if not (math.isfinite(c) and c >= 0.0):
-                raise ConfigError("braking value: cylinder_relaxation must be finite and >= 0")
-            zero = np.zeros(self.state_dim)
-            self._relaxation = lambda _x: (c, zero)
+        self.cylinder_relaxation = float(cylinder_relaxation)
+        if not (math.isfinite(self.cylinder_relaxation) and self.cylinder_relaxation >= 0.0):
+            raise ConfigError("braking value: cylinder_relaxation must be finite and >= 0")
         self._radii = collision.spheres.reach_radii()  # (m, n)
 
     @classmethod
@@ -117,10 +110,10 @@ class BrakingValueFunction:
             plant_substeps=scenario.task.plant_substeps,
         )
 
-    def relaxed(self, cylinder_relaxation: Relaxation) -> "BrakingValueFunction":
+    def relaxed(self, cylinder_relaxation: float) -> "BrakingValueFunction":
         """The same braking value with its cylinder term relaxed by ``cylinder_relaxation`` (m).
 
-        A constant c >= 0, or a function x -> (c(x), dc/dx) with c(x) >= 0 (a relaxation field).
+        A constant c >= 0 (the verified extension of :mod:`svmpc.safety.braking_extension`).
         """
         return BrakingValueFunction(self.robot, self.collision, self.a_lo, self.a_hi, self.tau_max, self.sample_dt,
                                     self.control_dt, self.plant_substeps, cylinder_relaxation)
@@ -229,7 +222,7 @@ class BrakingValueFunction:
         bounded = per_sphere - slack[None, :]
         sample, best_sphere = np.unravel_index(int(np.argmin(bounded)), bounded.shape)
         best, best_t = float(bounded[sample, best_sphere]), float(times[sample])
-        relaxation, relaxation_grad = self._relaxation(x)
+        relaxation = self.cylinder_relaxation
         cyl_value = best + relaxation
         now_active = False
         if relaxation > 0.0 and now < cyl_value:  # relaxed: still outside the obstacles now
@@ -258,8 +251,6 @@ class BrakingValueFunction:
             sphere = row // k
             # d q_i(t) / d v_i = min(t, t_i) for the fixed sample time t
             grad[n:] = 0.0 if now_active else g_q * tau - 0.5 * self.sample_dt * self._radii[sphere] * s
-            if not now_active:
-                grad += relaxation_grad
         elif active == 1:
             j = i_stop % n
             sign = 1.0 if i_stop < n else -1.0
