@@ -17,7 +17,7 @@ from pathlib import Path
 
 from svmpc.config import load_dubins_scenario
 from svmpc.safety.learned.training import TrainingConfig
-from svmpc.studies.learned_grid_comparison import compare_with_grid, dubins_problem, train_dubins_value
+from svmpc.studies.learned_grid_comparison import compare_dubins_with_grid, dubins_problem, train_dubins_value
 
 
 def main() -> None:
@@ -39,7 +39,7 @@ def main() -> None:
     print(f"trained {result.iterations} iterations in {result.seconds:.0f} s (seed {args.seed}, width {args.width}, "
           f"T = {args.horizon:g} s); final losses {result.final_losses}")
     print(f"change V(., T) - V(., T - 0.1): {result.time_level_change}")
-    rows = compare_with_grid(vf, scenario, args.cache, args.samples, args.seed)
+    rows = compare_dubins_with_grid(vf, scenario, args.cache, args.samples, args.seed)
     print(f"{args.samples} uniform states of the sampling box (seed {args.seed}); grid safe share "
           f"{100 * rows['learned'].grid_safe:.2f}%")
     print("| value | sign agreement | IoU of {V >= 0} | false safe | false unsafe |")

@@ -225,6 +225,7 @@ def test_temporaries_of_dead_writers_are_swept(tmp_path):
 @pytest.mark.parametrize("args", [
     ["value", "kuka", "--train", "--out", "OUT"],
     ["value", "dubins", "--learned", "--out", "OUT"],
+    ["value", "--scenario", str(REPO / "examples" / "unicycle3d.toml"), "--learned", "--out", "OUT"],
 ])
 def test_learned_training_checks_its_output_before_training(tmp_path, args):
     blocker = tmp_path / "blocker"

@@ -12,7 +12,8 @@ import pytest
 from svmpc.config import load_dubins_scenario
 from svmpc.safety.learned.problem import box_hamiltonian
 from svmpc.safety.learned.training import TrainingConfig
-from svmpc.studies.learned_grid_comparison import agreement, compare_with_grid, dubins_problem, train_dubins_value
+from svmpc.studies.learned_grid_comparison import (agreement, compare_dubins_with_grid, dubins_problem,
+                                                   train_dubins_value)
 
 
 @pytest.fixture(scope="module")
@@ -56,7 +57,7 @@ def test_a_short_training_run_beats_the_failure_margin_on_false_safe_states(scen
                             log_every=10_000, final_learning_rate=1e-5)
     vf, result = train_dubins_value(scenario, config)
     assert result.iterations == 1500 and result.final_losses["residual"] < result.initial_losses["residual"] * 10
-    rows = compare_with_grid(vf, scenario, _grid_cache(tmp_path), 20_000, seed=3)
+    rows = compare_dubins_with_grid(vf, scenario, _grid_cache(tmp_path), 20_000, seed=3)
     learned, baseline = rows["learned"], rows["l(x) baseline"]
     assert learned.false_safe < baseline.false_safe
     assert learned.sign_agreement > max(learned.grid_safe, 1 - learned.grid_safe)  # beats the majority class

@@ -49,6 +49,23 @@ def agreement(values: np.ndarray, reference: np.ndarray) -> ZeroSetAgreement:
                             float(np.mean(a & ~b)), float(np.mean(~a & b)), float(b.mean()))
 
 
+def train_scenario_value(scenario: Any, config: TrainingConfig,
+                         progress: bool = False) -> tuple[LearnedValueFunction, TrainingResult]:
+    """Train V(x, tau) of a generic scenario by the HJ residual; the value at the horizon with delta 0."""
+    result = train(scenario_problem(scenario), config, progress=progress)
+    return LearnedValueFunction(result.model, result.params, 0.0), result
+
+
+def compare_with_grid(vf: LearnedValueFunction, scenario: Any, grid: Any, samples: int,
+                      seed: int) -> dict[str, ZeroSetAgreement]:
+    """Agreement with ``grid`` (the scenario's grid value) of the learned value and of the baseline l(x)."""
+    lo, hi = vf.problem.state_box()
+    x = np.random.default_rng(seed).uniform(lo, hi, size=(samples, lo.size))
+    reference = grid.values_at(x, extrapolate=True)
+    return {"learned": agreement(vf.batch_values(x), reference),
+            "l(x) baseline": agreement(scenario.failure.margin_grid(x), reference)}
+
+
 def dubins_problem(scenario: DubinsScenario) -> tuple[ControlAffineProblem, Any]:
     """The generic problem of the paper's Dubins scenario, and its generic scenario."""
     generic = scenario_from_dubins(scenario)
@@ -57,19 +74,12 @@ def dubins_problem(scenario: DubinsScenario) -> tuple[ControlAffineProblem, Any]
 
 def train_dubins_value(scenario: DubinsScenario, config: TrainingConfig,
                        progress: bool = False) -> tuple[LearnedValueFunction, TrainingResult]:
-    """Train V(x, tau) for the Dubins car by the HJ residual; the value at the horizon with delta 0."""
-    problem, _ = dubins_problem(scenario)
-    result = train(problem, config, progress=progress)
-    return LearnedValueFunction(result.model, result.params, 0.0), result
+    """Train V(x, tau) for the paper's Dubins car (its generic scenario)."""
+    return train_scenario_value(scenario_from_dubins(scenario), config, progress)
 
 
-def compare_with_grid(vf: LearnedValueFunction, scenario: DubinsScenario, cache: Path, samples: int,
-                      seed: int) -> dict[str, ZeroSetAgreement]:
-    """Agreement with the grid value of the learned value and of the baseline l(x), on uniform box states."""
+def compare_dubins_with_grid(vf: LearnedValueFunction, scenario: DubinsScenario, cache: Path, samples: int,
+                             seed: int) -> dict[str, ZeroSetAgreement]:
+    """:func:`compare_with_grid` for the paper's Dubins car and its cached grid value."""
     grid, _ = resolve_dubins_value(scenario, None, cache)
-    _, generic = dubins_problem(scenario)
-    lo, hi = vf.problem.state_box()
-    x = np.random.default_rng(seed).uniform(lo, hi, size=(samples, lo.size))
-    reference = grid.values_at(x, extrapolate=True)
-    return {"learned": agreement(vf.batch_values(x), reference),
-            "l(x) baseline": agreement(generic.failure.margin_grid(x), reference)}
+    return compare_with_grid(vf, scenario_from_dubins(scenario), grid, samples, seed)
