@@ -402,3 +402,74 @@ def test_combined_failure():
         combined.to_dict()
     with pytest.raises(ConfigError):
         CombinedFailure(())
+
+
+# --- the same clearance in jax.numpy (what a learned value trains on) ---
+
+NONSMOOTH_POINTS = [(0.5, -0.3), (0.2, -0.1), (1.5, 0.3), (-1.5, -1.0), (2.0, 0.5), (0.0, 0.0)]
+
+
+@pytest.mark.parametrize("shape", SHAPES, ids=lambda s: s.kind)
+def test_jax_clearance_matches_numpy(shape):
+    import jax
+    import jax.numpy as jnp
+
+    rng = np.random.default_rng(8)
+    pts = rng.uniform(-4.0, 4.0, size=(3, 300, 2))
+    expected = shape.clearance(pts)
+    with jax.enable_x64(True):
+        got = shape.clearance(jnp.asarray(pts), jnp)
+        jitted = jax.jit(lambda p: shape.clearance(p, jnp))(jnp.asarray(pts))
+    assert got.shape == (3, 300) and got.dtype == jnp.float64
+    np.testing.assert_allclose(np.asarray(got), expected, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(jitted), expected, rtol=0, atol=1e-12)
+    single = shape.clearance(jnp.asarray(pts, jnp.float32), jnp)  # float32 stays float32
+    assert single.dtype == jnp.float32
+    np.testing.assert_allclose(np.asarray(single), expected, rtol=0, atol=1e-5)
+
+
+@pytest.mark.parametrize("shape", SHAPES, ids=lambda s: s.kind)
+def test_jax_gradient_matches_scalar_gradient(shape):
+    import jax
+    import jax.numpy as jnp
+
+    rng = np.random.default_rng(9)
+    pts = rng.uniform(-4.0, 4.0, size=(500, 2))
+    scalar = np.array([shape.clearance_and_gradient(*p)[1:] for p in pts])
+    smooth = _smooth_mask(shape, pts)
+    assert smooth.mean() > 0.9
+    with jax.enable_x64(True):
+        grad = jax.vmap(jax.grad(lambda p: shape.clearance(p, jnp)))
+        got = np.asarray(grad(jnp.asarray(pts)))
+        kinks = np.asarray(grad(jnp.asarray(NONSMOOTH_POINTS + _shape_corners(shape))))
+    np.testing.assert_allclose(got[smooth], scalar[smooth], rtol=0, atol=1e-9)
+    assert np.isfinite(got).all() and np.isfinite(kinks).all()  # no NaN at centres, vertices, edges
+
+
+def _shape_corners(shape):
+    outline = shape.boundary_polyline(8)
+    return [] if outline is None else [tuple(p) for p in outline]
+
+
+def test_margin_jax_of_every_failure_geometry():
+    import jax
+    import jax.numpy as jnp
+
+    geo = _geometry()
+    ff = FunctionFailure(lambda x: 1.5 - jnp.abs(x[2]), state_dim=3, name="speed")
+    rng = np.random.default_rng(10)
+    states = np.column_stack([rng.uniform(-4, 4, 200), rng.uniform(-3, 3, 200), rng.normal(size=200)])
+    with jax.enable_x64(True):
+        for failure in (geo, ff, CombinedFailure((geo, ff))):
+            one = jax.jit(failure.margin_jax)
+            got = np.array([float(one(jnp.asarray(x))) for x in states[:20]])
+            np.testing.assert_allclose(got, failure.margin_grid(states[:20]), rtol=0, atol=1e-12)
+            batched = np.asarray(jax.vmap(failure.margin_jax)(jnp.asarray(states)))
+            np.testing.assert_allclose(batched, failure.margin_grid(states), rtol=0, atol=1e-12)
+            grads = np.asarray(jax.vmap(jax.grad(failure.margin_jax))(jnp.asarray(states)))
+            assert grads.shape == (200, 3) and np.isfinite(grads).all()
+    np.testing.assert_allclose(np.asarray(geo.margin_jax(jnp.asarray(states))),  # planar broadcasts
+                               geo.margin_grid(states), rtol=0, atol=1e-5)
+    other_axes = PlanarFailureGeometry((1, 3), None, (Box((1.0, 2.0), (0.5, 0.2), 0.3),))
+    x = np.array([9.0, 1.0, -7.0, 3.0])
+    assert float(other_axes.margin_jax(jnp.asarray(x))) == pytest.approx(other_axes.margin(x), abs=1e-6)

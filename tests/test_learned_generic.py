@@ -10,7 +10,10 @@ import numpy as np
 import pytest
 
 from svmpc.config import load_dubins_scenario
-from svmpc.safety.learned.problem import box_hamiltonian
+from svmpc.errors import ConfigError
+from svmpc.geometry import (
+    Arena, Box, CombinedFailure, ConvexPolygon, Disc, FunctionFailure, HalfPlane, PlanarFailureGeometry)
+from svmpc.safety.learned.problem import box_hamiltonian, jax_margin
 from svmpc.safety.learned.training import TrainingConfig
 from svmpc.studies.learned_grid_comparison import agreement, compare_with_grid, dubins_problem, train_dubins_value
 
@@ -26,6 +29,20 @@ def test_the_jax_margin_is_the_failure_geometry(scenario) -> None:
     x = np.random.default_rng(0).uniform(lo - 0.5, hi + 0.5, size=(200, 4))
     ours = np.array([float(problem.failure(jnp.asarray(s))) for s in x])
     np.testing.assert_allclose(ours, generic.failure.margin_grid(x), atol=1e-5)
+
+
+def test_the_jax_margin_covers_every_shape_and_combination() -> None:
+    geo = PlanarFailureGeometry((0, 1), Arena(-3.0, 3.0, -2.0, 2.0), (
+        Disc((1.0, 0.5), 0.5), Box((-1.0, -0.5), (0.4, 0.3), 0.5),
+        ConvexPolygon(((0.0, -1.5), (1.0, -1.5), (0.5, -0.8))), HalfPlane((1.0, 1.0), 4.0)))
+    speed = FunctionFailure(lambda x: 1.5 - jnp.abs(x[2]), state_dim=3, name="speed")
+    x = np.random.default_rng(2).uniform([-4.0, -3.0, -2.0], [4.0, 3.0, 2.0], size=(100, 3))
+    for failure in (geo, speed, CombinedFailure((geo, speed))):
+        margin = jax_margin(failure)
+        ours = np.array([float(margin(jnp.asarray(s))) for s in x])
+        np.testing.assert_allclose(ours, failure.margin_grid(x), atol=1e-5)
+    with pytest.raises(ConfigError, match="margin_jax"):
+        jax_margin(object())
 
 
 def test_the_hamiltonian_is_the_maximum_over_the_box_corners(scenario) -> None:

@@ -2,7 +2,8 @@
 
 A failure margin is negative exactly on the failure set.  Every margin here
 offers the same interface: ``margin`` (one state, scalar fast path),
-``margin_grid`` (states (..., n), vectorised), and the per-row form used by
+``margin_grid`` (states (..., n), vectorised), ``margin_jax`` (jax.numpy,
+traceable and differentiable: what a learned value trains on), and the per-row form used by
 the MPC's terminal/path constraints, ``row_count`` / ``row_names`` /
 ``rows_and_gradients``, where l(x) = min over rows.
 """
@@ -20,6 +21,16 @@ from svmpc.errors import ConfigError, StateError
 from svmpc.geometry.planar_shapes import Arena, PlanarShape, shape_from_table
 
 _CHUNK = 65536
+
+
+def _jax_min(values: Sequence[Any]) -> Any:
+    """Elementwise minimum of jax arrays (one or more)."""
+    import jax.numpy as jnp
+
+    out = values[0]
+    for value in values[1:]:
+        out = jnp.minimum(out, value)
+    return out
 
 
 @dataclass(frozen=True)
@@ -91,6 +102,14 @@ class PlanarFailureGeometry:
         if not np.isfinite(points).all():
             raise StateError("states: positions contain NaN or infinity")
         return np.minimum.reduce([s.clearance(points) for s in self._shapes])
+
+    def margin_jax(self, x: Any) -> Any:
+        """l at one jax state x (n,) (or states (..., n) -> (...)): traceable, no validation."""
+        import jax.numpy as jnp
+
+        x = jnp.asarray(x)
+        points = jnp.stack([x[..., self.position_axes[0]], x[..., self.position_axes[1]]], axis=-1)
+        return _jax_min([s.clearance(points, jnp) for s in self._shapes])
 
     def rows_and_gradients(self, state: Sequence[float], out_values: np.ndarray,
                            out_gradients: np.ndarray) -> None:
@@ -240,6 +259,10 @@ class FunctionFailure:
                 out[start:start + count] = np.asarray(self._grid(self._cast(block)))[:count]
         return out.reshape(states.shape[:-1])
 
+    def margin_jax(self, x: Any) -> Any:
+        """l at one jax state x (state_dim,): the user function itself (traceable)."""
+        return self.function(x)
+
     def rows_and_gradients(self, state: Sequence[float], out_values: np.ndarray,
                            out_gradients: np.ndarray) -> None:
         """out_values[0] = l(x), out_gradients[0, :] = dl/dx (jitted autodiff)."""
@@ -293,6 +316,10 @@ class CombinedFailure:
 
     def margin_grid(self, states: np.ndarray) -> np.ndarray:
         return np.minimum.reduce([p.margin_grid(states) for p in self.parts])
+
+    def margin_jax(self, x: Any) -> Any:
+        """l at one jax state x: the min over the parts' ``margin_jax`` (traceable)."""
+        return _jax_min([p.margin_jax(x) for p in self.parts])
 
     def rows_and_gradients(self, state: Sequence[float], out_values: np.ndarray,
                            out_gradients: np.ndarray) -> None:

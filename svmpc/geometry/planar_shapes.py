@@ -5,11 +5,14 @@ signed distance from p to that region: the exact Euclidean distance to the
 region when p lies outside it (> 0), minus the exact distance to the region's
 boundary when p lies inside it (< 0), and 0 on the boundary.
 
-Each shape offers a batched numpy evaluation (``clearance``, for value grids)
-and a scalar ``math`` evaluation with gradient (``clearance_and_gradient``,
-for MPC nodes).  Where the distance is not differentiable (a disc's centre,
-a medial axis, a polygon vertex) the gradient returned is a valid one-sided
-gradient of unit length.  Shapes do not validate points: NaN in, NaN (or an
+Each shape offers a batched evaluation (``clearance``, for value grids) that is
+generic over the array namespace (``xp=numpy`` by default, or ``jax.numpy``:
+traceable and differentiable, one code for both), and a scalar ``math``
+evaluation with gradient (``clearance_and_gradient``, for MPC nodes).  Where
+the distance is not differentiable (a disc's centre, a medial axis, a polygon
+vertex) the scalar gradient is a valid one-sided gradient of unit length; jax's
+gradient of the batched form is finite there but may differ (not of unit length,
+e.g. at a disc's centre).  Shapes do not validate points: NaN in, NaN (or an
 arbitrary finite value in the scalar path) out; the failure geometry checks
 states before calling them.
 """
@@ -51,8 +54,14 @@ def _finite(value: Any, name: str, positive: bool = False) -> float:
     return number
 
 
-def _xy(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    points = np.asarray(points, dtype=float)
+def _xy(points: Any, xp: Any = np) -> tuple[Any, Any]:
+    """(x, y) of points (..., 2) in namespace ``xp``: float64 for numpy, floating dtype kept for jax."""
+    if xp is np:
+        points = np.asarray(points, dtype=float)
+    else:
+        points = xp.asarray(points)
+        if not xp.issubdtype(points.dtype, xp.floating):
+            points = points.astype(xp.result_type(float))
     if points.ndim == 0 or points.shape[-1] != 2:
         raise StateError(f"points: expected shape (..., 2), got {points.shape}")
     return points[..., 0], points[..., 1]
@@ -94,10 +103,10 @@ class Disc:
         object.__setattr__(self, "center", _point(self.center, "disc.center"))
         object.__setattr__(self, "radius", _finite(self.radius, "disc.radius", True))
 
-    def clearance(self, points: np.ndarray) -> np.ndarray:
-        """Signed distance to the disc, batched over points (..., 2)."""
-        px, py = _xy(points)
-        return np.hypot(px - self.center[0], py - self.center[1]) - self.radius
+    def clearance(self, points: Any, xp: Any = np) -> Any:
+        """Signed distance to the disc, batched over points (..., 2), in namespace ``xp``."""
+        px, py = _xy(points, xp)
+        return xp.hypot(px - self.center[0], py - self.center[1]) - self.radius
 
     def clearance_and_gradient(self, px: float, py: float) -> tuple[float, float, float]:
         """(d, dd/dpx, dd/dpy) at one point; gradient (1, 0) at the centre."""
@@ -146,14 +155,14 @@ class Box:
         object.__setattr__(self, "_cos", math.cos(self.angle))
         object.__setattr__(self, "_sin", math.sin(self.angle))
 
-    def clearance(self, points: np.ndarray) -> np.ndarray:
-        """Signed distance to the rectangle, batched over points (..., 2)."""
-        px, py = _xy(points)
+    def clearance(self, points: Any, xp: Any = np) -> Any:
+        """Signed distance to the rectangle, batched over points (..., 2), in namespace ``xp``."""
+        px, py = _xy(points, xp)
         dx, dy = px - self.center[0], py - self.center[1]
-        ux = np.abs(self._cos * dx + self._sin * dy) - self.half_extents[0]
-        uy = np.abs(-self._sin * dx + self._cos * dy) - self.half_extents[1]
-        outside = np.hypot(np.maximum(ux, 0.0), np.maximum(uy, 0.0))
-        return outside + np.minimum(np.maximum(ux, uy), 0.0)
+        ux = xp.abs(self._cos * dx + self._sin * dy) - self.half_extents[0]
+        uy = xp.abs(-self._sin * dx + self._cos * dy) - self.half_extents[1]
+        outside = xp.hypot(xp.maximum(ux, 0.0), xp.maximum(uy, 0.0))
+        return outside + xp.minimum(xp.maximum(ux, uy), 0.0)
 
     def clearance_and_gradient(self, px: float, py: float) -> tuple[float, float, float]:
         """(d, dd/dpx, dd/dpy) at one point (scalar code)."""
@@ -246,17 +255,24 @@ class ConvexPolygon:
         object.__setattr__(self, "vertices", tuple(v))
         object.__setattr__(self, "_edges", tuple(edges))
 
-    def clearance(self, points: np.ndarray) -> np.ndarray:
-        """Signed distance to the polygon, batched over points (..., 2)."""
-        px, py = _xy(points)
-        dist2 = np.full(px.shape, _INF)
-        depth = np.full(px.shape, -_INF)
+    def clearance(self, points: Any, xp: Any = np) -> Any:
+        """Signed distance to the polygon, batched over points (..., 2), in namespace ``xp``.
+
+        Outside: the distance to the nearest edge; inside: the largest (negative) edge offset.
+        The square root only sees positive squares (jax gradients stay finite on the boundary);
+        a point exactly on an edge but outside by rounding gets that rounding-sized offset.
+        """
+        px, py = _xy(points, xp)
+        dist2 = depth = None
         for x0, y0, ex, ey, inv, nx, ny, b in self._edges:
             rx, ry = px - x0, py - y0
-            t = np.clip((rx * ex + ry * ey) * inv, 0.0, 1.0)
-            np.minimum(dist2, (rx - t * ex) ** 2 + (ry - t * ey) ** 2, out=dist2)
-            np.maximum(depth, nx * px + ny * py - b, out=depth)
-        return np.where(depth > 0.0, np.sqrt(dist2), depth)
+            t = xp.clip((rx * ex + ry * ey) * inv, 0.0, 1.0)
+            d2 = (rx - t * ex) ** 2 + (ry - t * ey) ** 2
+            s = nx * px + ny * py - b
+            dist2 = d2 if dist2 is None else xp.minimum(dist2, d2)
+            depth = s if depth is None else xp.maximum(depth, s)
+        outside = (depth > 0.0) & (dist2 > 0.0)
+        return xp.where(outside, xp.sqrt(xp.where(outside, dist2, 1.0)), depth)
 
     def clearance_and_gradient(self, px: float, py: float) -> tuple[float, float, float]:
         """(d, dd/dpx, dd/dpy) at one point (scalar code, a loop over edges)."""
@@ -307,9 +323,9 @@ class HalfPlane:
         object.__setattr__(self, "normal", (nx, ny))
         object.__setattr__(self, "offset", offset)
 
-    def clearance(self, points: np.ndarray) -> np.ndarray:
-        """offset - n . p, batched over points (..., 2)."""
-        px, py = _xy(points)
+    def clearance(self, points: Any, xp: Any = np) -> Any:
+        """offset - n . p, batched over points (..., 2), in namespace ``xp``."""
+        px, py = _xy(points, xp)
         return self.offset - (self.normal[0] * px + self.normal[1] * py)
 
     def clearance_and_gradient(self, px: float, py: float) -> tuple[float, float, float]:
@@ -352,13 +368,13 @@ class Arena:
         if not self.y_min < self.y_max:
             raise ConfigError(f"arena: need y_min < y_max, got {self.y_min} >= {self.y_max}")
 
-    def clearance(self, points: np.ndarray) -> np.ndarray:
-        """Distance to the nearest wall inside; minus the distance to the box outside."""
-        px, py = _xy(points)
-        wx = np.maximum(self.x_min - px, px - self.x_max)
-        wy = np.maximum(self.y_min - py, py - self.y_max)
-        outside = np.hypot(np.maximum(wx, 0.0), np.maximum(wy, 0.0))
-        return -(outside + np.minimum(np.maximum(wx, wy), 0.0))
+    def clearance(self, points: Any, xp: Any = np) -> Any:
+        """Distance to the nearest wall inside; minus the distance to the box outside (namespace ``xp``)."""
+        px, py = _xy(points, xp)
+        wx = xp.maximum(self.x_min - px, px - self.x_max)
+        wy = xp.maximum(self.y_min - py, py - self.y_max)
+        outside = xp.hypot(xp.maximum(wx, 0.0), xp.maximum(wy, 0.0))
+        return -(outside + xp.minimum(xp.maximum(wx, wy), 0.0))
 
     def clearance_and_gradient(self, px: float, py: float) -> tuple[float, float, float]:
         """(d, dd/dpx, dd/dpy) at one point (scalar code)."""

@@ -99,28 +99,10 @@ class ControlAffineProblem:
 
 
 def jax_margin(failure: Any) -> JaxFn:
-    """l(x) in JAX of a failure geometry: a user JAX function, or planar arena and discs."""
-    if callable(getattr(failure, "function", None)):
-        return failure.function
-    shapes = ((failure.arena,) if getattr(failure, "arena", None) is not None else ()) + tuple(
-        getattr(failure, "obstacles", ()))
-    if not shapes or any(s.kind not in ("arena", "disc") for s in shapes):
-        raise ConfigError("a learned value needs a failure given as a JAX function or planar arena and discs")
-    a0, a1 = failure.position_axes
-
-    def margin(x: jnp.ndarray) -> jnp.ndarray:
-        px, py = x[a0], x[a1]
-        rows = []
-        for s in shapes:
-            if s.kind == "disc":
-                rows.append(jnp.sqrt((px - s.center[0]) ** 2 + (py - s.center[1]) ** 2 + 1e-12) - s.radius)
-            else:
-                wx, wy = jnp.maximum(s.x_min - px, px - s.x_max), jnp.maximum(s.y_min - py, py - s.y_max)
-                out = jnp.sqrt(jnp.maximum(wx, 0.0) ** 2 + jnp.maximum(wy, 0.0) ** 2 + 1e-12) * (
-                    (wx > 0.0) | (wy > 0.0))
-                rows.append(-(out + jnp.minimum(jnp.maximum(wx, wy), 0.0)))
-        return jnp.min(jnp.stack(rows))
-
+    """l(x) in JAX of a failure geometry: its ``margin_jax`` (every svmpc failure geometry has one)."""
+    margin = getattr(failure, "margin_jax", None)
+    if not callable(margin):
+        raise ConfigError(f"a learned value needs a failure with margin_jax, got a {type(failure).__name__}")
     return margin
 
 
