@@ -2,8 +2,10 @@
 
 Prints, in microseconds per call (CPU time, the minimum over batches of 200
 calls, and the median wall time; the three measured interleaved in one run): the pinocchio pass alone
-(computeJointJacobians), SphereModel.centers_and_jacobians, and
-ArmCollision.pair_distances_and_jacobians, and the numpy work beyond the
+(computeJointJacobians), SphereModel.centers_and_jacobians,
+ArmCollision.pair_distances_and_jacobians (the fused kernel: every obstacle in
+one batched expression) and its per-obstacle reference
+(pair_distances_and_jacobians_reference), and the numpy work beyond the
 pinocchio pass (the difference).  The finger joints are locked at 0.
 
 Run:  .venv/bin/python benchmarks/arm_collision_speed.py [--repeats 20000] [--seed 0]
@@ -71,10 +73,11 @@ def main() -> None:
     pinocchio_pass = lambda q: pin.computeJointJacobians(model, data, q)  # noqa: E731
     functions = {"pinocchio computeJointJacobians": pinocchio_pass,
                  "SphereModel.centers_and_jacobians": spheres.centers_and_jacobians,
-                 "ArmCollision.pair_distances_and_jacobians": collision.pair_distances_and_jacobians}
+                 "ArmCollision.pair_distances_and_jacobians": collision.pair_distances_and_jacobians,
+                 "  per-obstacle reference (before the fusion)": collision.pair_distances_and_jacobians_reference}
     for function in functions.values():
         _per_call_us(function, q_samples, 5)  # warm-up
-    rounds = 5  # interleaved, so that machine load affects the three alike
+    rounds = 5  # interleaved, so that machine load affects them alike
     cpu = {name: [] for name in functions}
     wall = {name: [] for name in functions}
     for _ in range(rounds):
@@ -88,7 +91,9 @@ def main() -> None:
     for name in functions:
         print(f"{name:44s} {min(cpu[name]):12.1f} {float(np.median(wall[name])):17.1f}")
     base, pairs = min(cpu["pinocchio computeJointJacobians"]), min(cpu["ArmCollision.pair_distances_and_jacobians"])
-    print(f"numpy work beyond the pinocchio pass (CPU): {pairs - base:.1f} us per call")
+    reference = min(cpu["  per-obstacle reference (before the fusion)"])
+    print(f"numpy work beyond the pinocchio pass (CPU): {pairs - base:.1f} us per call "
+          f"(per-obstacle reference: {reference - base:.1f} us)")
 
 if __name__ == "__main__":
     main()

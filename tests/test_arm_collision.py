@@ -110,3 +110,69 @@ def test_sphere_figure_is_written(collision, tmp_path):
     path = tmp_path / "spheres.png"
     plot_arm_spheres(collision.spheres, np.zeros(7), OBSTACLES, path)
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize("kinds", [(0,), (1,), (2,), (3,), (4,), (0, 1, 2, 3, 4), (4, 2, 2, 0, 3, 1, 0)])
+def test_fused_path_equals_per_obstacle_path(collision, kinds):
+    """The fused kernel (all obstacles in one expression) gives the per-obstacle values to 1e-12."""
+    fused = ArmCollision(collision.spheres, [OBSTACLES[k] for k in kinds])
+    rng = np.random.default_rng(11)
+    model = collision.spheres.model
+    qs = rng.uniform(model.lowerPositionLimit, model.upperPositionLimit, size=(40, 7))
+    for q in qs:
+        d, rows = fused.pair_distances_and_jacobians(q)
+        d_ref, rows_ref = fused.pair_distances_and_jacobians_reference(q)
+        assert d.shape == d_ref.shape and rows.shape == rows_ref.shape
+        assert np.abs(d - d_ref).max() <= 1e-12 and np.abs(rows - rows_ref).max() <= 1e-12
+        assert np.abs(fused.pair_distances(q) - fused.pair_distances_reference(q)).max() <= 1e-12
+    along, along_ref = fused.pair_distances_along(qs[:6]), fused.pair_distances_along_reference(qs[:6])
+    assert along.shape == along_ref.shape and np.abs(along - along_ref).max() <= 1e-12
+
+
+class _Shifted:
+    """A solid shape the fused kernel does not know (duck-typed): a sphere's distance, shifted."""
+
+    def __init__(self, shape):
+        self.shape = shape
+
+    def signed_distance_and_gradient(self, points):
+        return self.shape.signed_distance_and_gradient(points)
+
+    def _distance(self, p):
+        return self.shape._distance(p)
+
+    def _distance_and_gradient(self, p):
+        return self.shape._distance_and_gradient(p)
+
+
+def test_fused_path_keeps_other_shapes_in_their_place(collision):
+    obstacles = [OBSTACLES[0], _Shifted(Sphere((0.1, 0.2, 0.5), 0.1)), OBSTACLES[1], OBSTACLES[4]]
+    mixed = ArmCollision(collision.spheres, obstacles)
+    for q in np.random.default_rng(12).uniform(-1.5, 1.5, size=(10, 7)):
+        d, rows = mixed.pair_distances_and_jacobians(q)
+        d_ref, rows_ref = mixed.pair_distances_and_jacobians_reference(q)
+        assert np.abs(d - d_ref).max() <= 1e-12 and np.abs(rows - rows_ref).max() <= 1e-12
+
+
+def test_fused_kernel_matches_shapes_at_degenerate_points():
+    """Centres, axes, segments, faces and corners: the fused values and gradients are the shapes' own."""
+    from svmpc.geometry.arm_collision import _families
+
+    shapes = (OrientedBox((0.5, -0.3, 0.3), (0.1, 0.15, 0.2), rotation_from_rpy(0.2, 0.1, 0.4)),
+              OrientedBox((0.0, 0.0, 0.0), (0.1, 0.1, 0.1)), Sphere((0.35, 0.0, 0.8), 0.1),
+              Capsule((-0.4, 0.3, 0.2), (-0.3, -0.3, 0.5), 0.05), Capsule((0.0, 0.0, 0.0), (1.0, 0.0, 0.0), 0.1),
+              Cylinder.vertical((0.45, 0.35), 0.08, 0.0, 0.6), Cylinder((0.0, 0.0, 0.0), (1.0, 1.0, 0.0), 0.1, 0.2),
+              HalfSpace.table_top(-0.05), HalfSpace((1.0, 0.2, 0.0), 0.3))
+    points = [np.zeros(3), (0.1, 0.1, 0.1), (0.1, 0.0, 0.0), (0.5, 0.0, 0.0), (0.35, 0.0, 0.8), (-0.4, 0.3, 0.2),
+              (-0.35, 0.0, 0.35), (0.45, 0.35, 0.3), (0.45, 0.35, 0.6), (0.53, 0.35, 0.6), (0.45, 0.35, -0.1),
+              (0.0, 0.0, -0.05), (0.3, 0.0, 0.0), (0.05, 0.05, 0.0), (0.2, 0.0, 0.0)]
+    rng = np.random.default_rng(13)
+    p = np.vstack([np.array(points, dtype=float), rng.uniform(-1.0, 1.0, size=(200, 3))]).T
+    (index, kernel), = _families(shapes)
+    distance, gradient = kernel.distance_and_gradient(p)
+    assert np.array_equal(index, np.arange(len(shapes)))
+    for o, shape in enumerate(shapes):
+        d_ref, g_ref = shape._distance_and_gradient(p)
+        assert np.abs(distance[o] - d_ref).max() <= 1e-12, shape
+        assert np.abs(gradient[o] - g_ref).max() <= 1e-12, shape
+        assert np.abs(kernel.distance(p)[o] - d_ref).max() <= 1e-12
