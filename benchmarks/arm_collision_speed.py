@@ -8,7 +8,8 @@ one batched expression) and its per-obstacle reference
 (pair_distances_and_jacobians_reference), and the numpy work beyond the
 pinocchio pass (the difference).  The finger joints are locked at 0.
 
-Run:  .venv/bin/python benchmarks/arm_collision_speed.py [--repeats 20000] [--seed 0]
+Run:  .venv/bin/python benchmarks/arm_collision_speed.py [--repeats 20000] [--seed 0] [--table]
+(--table adds a table plane: the obstacle kinds of examples/arms/panda_table.toml)
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ import pinocchio as pin
 
 from svmpc.geometry.arm_collision import ArmCollision
 from svmpc.geometry.arm_spheres import SphereModel, default_spheres
-from svmpc.geometry.solid_shapes import Cylinder, OrientedBox, Sphere, rotation_from_rpy
+from svmpc.geometry.solid_shapes import Cylinder, HalfSpace, OrientedBox, Sphere, rotation_from_rpy
 from svmpc.systems.robot_descriptions import load_collision_model, load_urdf_model, robot_description
 
 OBSTACLES = (
@@ -63,10 +64,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--repeats", type=int, default=20000)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--table", action="store_true", help="add the table plane z = 0 as a fourth obstacle")
     args = parser.parse_args()
+    obstacles = OBSTACLES + ((HalfSpace.table_top(0.0),) if args.table else ())
     model, geometry = panda_arm()
     spheres = SphereModel(model, default_spheres(model, geometry))
-    collision = ArmCollision(spheres, OBSTACLES)
+    collision = ArmCollision(spheres, obstacles)
     rng = np.random.default_rng(args.seed)
     q_samples = rng.uniform(model.lowerPositionLimit, model.upperPositionLimit, size=(256, model.nq))
     data = model.createData()
@@ -85,7 +88,7 @@ def main() -> None:
             c, w = _per_call_us(function, q_samples, max(args.repeats // (rounds * 200), 1))
             cpu[name].append(c)
             wall[name].append(w)
-    print(f"Panda: nv={model.nv}, {spheres.size} spheres x {len(OBSTACLES)} obstacles = {collision.pair_count} pairs; "
+    print(f"Panda: nv={model.nv}, {spheres.size} spheres x {len(obstacles)} obstacles = {collision.pair_count} pairs; "
           f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     print(f"{'':44s} {'CPU us (min)':>12s} {'wall us (median)':>17s}")
     for name in functions:

@@ -100,10 +100,10 @@ class _SolidFamily:
         local = (self._rt3 @ p).reshape(self.size, 3, -1) - self._t  # (k, 3, n)
         radial = None
         if self._cylinders:
-            x, y = local[:, 0].copy(), local[:, 1]  # x: a copy, local[:, 0] becomes rho
-            rho = np.hypot(x, y)
-            radial = (rho, x, y)
-            local[:, 0] = np.where(self._radial, rho, x)
+            xy = local[:, :2].copy()  # a copy: local[:, 0] becomes rho
+            rho = np.hypot(xy[:, 0], xy[:, 1])
+            radial = (rho, xy)
+            local[:, 0] = np.where(self._radial, rho, xy[:, 0])
         excess = np.abs(local) - self._h
         if self._planes:
             np.maximum(excess, local - self._h_signed, out=excess)
@@ -113,7 +113,7 @@ class _SolidFamily:
         _, excess, _ = self._excess(p)
         positive = np.maximum(excess, 0.0)
         outside = np.sqrt(np.einsum("kin,kin->kn", positive, positive))
-        return np.where(outside == 0.0, excess.max(axis=1), outside) - self._rounding
+        return outside + np.minimum(excess.max(axis=1), 0.0) - self._rounding  # inside: outside = 0
 
     def distance_and_gradient(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         local, excess, radial = self._excess(p)
@@ -125,14 +125,12 @@ class _SolidFamily:
         grad = np.copysign(np.where(inside[:, None, :], face, positive / np.where(inside, 1.0, outside)[:, None, :]),
                            sign)
         if radial is not None:  # a cylinder's radial axis: (x, y) / rho, or its perpendicular (frame x) on the axis
-            rho, x, y = radial
+            rho, xy = radial
             unit = (rho > AXIS_EPS) & self._radial
-            safe = np.where(unit, rho, 1.0)
-            g_radial = grad[:, 0].copy()
-            grad[:, 0] = np.where(unit, g_radial * x / safe, g_radial)
-            grad[:, 1] = np.where(unit, g_radial * y / safe, grad[:, 1])
+            scale = grad[:, 0] / np.where(unit, rho, np.inf)  # g_rho / rho, 0 where not a radial unit
+            grad[:, :2] = np.where(unit[:, None, :], scale[:, None, :] * xy, grad[:, :2])
         grad = self._r @ grad
-        distance = np.where(outside == 0.0, excess.max(axis=1), outside) - self._rounding
+        distance = outside + np.minimum(excess.max(axis=1), 0.0) - self._rounding  # inside: outside = 0
         degenerate = inside & self._rounded
         if degenerate.any():
             grad = np.where(degenerate[:, None, :], self._first, grad)
