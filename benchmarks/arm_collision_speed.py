@@ -2,11 +2,14 @@
 
 Prints, in microseconds per call (CPU time, the minimum over batches of 200
 calls, and the median wall time; the three measured interleaved in one run): the pinocchio pass alone
-(computeJointJacobians), SphereModel.centers_and_jacobians, and
-ArmCollision.pair_distances_and_jacobians, and the numpy work beyond the
+(computeJointJacobians), SphereModel.centers_and_jacobians,
+ArmCollision.pair_distances_and_jacobians (the fused kernel: every obstacle in
+one batched expression) and its per-obstacle reference
+(pair_distances_and_jacobians_reference), and the numpy work beyond the
 pinocchio pass (the difference).  The finger joints are locked at 0.
 
-Run:  .venv/bin/python benchmarks/arm_collision_speed.py [--repeats 20000] [--seed 0]
+Run:  .venv/bin/python benchmarks/arm_collision_speed.py [--repeats 20000] [--seed 0] [--table]
+(--table adds a table plane: the obstacle kinds of examples/arms/panda_table.toml)
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ import pinocchio as pin
 
 from svmpc.geometry.arm_collision import ArmCollision
 from svmpc.geometry.arm_spheres import SphereModel, default_spheres
-from svmpc.geometry.solid_shapes import Cylinder, OrientedBox, Sphere, rotation_from_rpy
+from svmpc.geometry.solid_shapes import Cylinder, HalfSpace, OrientedBox, Sphere, rotation_from_rpy
 from svmpc.systems.robot_descriptions import load_collision_model, load_urdf_model, robot_description
 
 OBSTACLES = (
@@ -61,20 +64,23 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--repeats", type=int, default=20000)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--table", action="store_true", help="add the table plane z = 0 as a fourth obstacle")
     args = parser.parse_args()
+    obstacles = OBSTACLES + ((HalfSpace.table_top(0.0),) if args.table else ())
     model, geometry = panda_arm()
     spheres = SphereModel(model, default_spheres(model, geometry))
-    collision = ArmCollision(spheres, OBSTACLES)
+    collision = ArmCollision(spheres, obstacles)
     rng = np.random.default_rng(args.seed)
     q_samples = rng.uniform(model.lowerPositionLimit, model.upperPositionLimit, size=(256, model.nq))
     data = model.createData()
     pinocchio_pass = lambda q: pin.computeJointJacobians(model, data, q)  # noqa: E731
     functions = {"pinocchio computeJointJacobians": pinocchio_pass,
                  "SphereModel.centers_and_jacobians": spheres.centers_and_jacobians,
-                 "ArmCollision.pair_distances_and_jacobians": collision.pair_distances_and_jacobians}
+                 "ArmCollision.pair_distances_and_jacobians": collision.pair_distances_and_jacobians,
+                 "  per-obstacle reference (before the fusion)": collision.pair_distances_and_jacobians_reference}
     for function in functions.values():
         _per_call_us(function, q_samples, 5)  # warm-up
-    rounds = 5  # interleaved, so that machine load affects the three alike
+    rounds = 5  # interleaved, so that machine load affects them alike
     cpu = {name: [] for name in functions}
     wall = {name: [] for name in functions}
     for _ in range(rounds):
@@ -82,13 +88,15 @@ def main() -> None:
             c, w = _per_call_us(function, q_samples, max(args.repeats // (rounds * 200), 1))
             cpu[name].append(c)
             wall[name].append(w)
-    print(f"Panda: nv={model.nv}, {spheres.size} spheres x {len(OBSTACLES)} obstacles = {collision.pair_count} pairs; "
+    print(f"Panda: nv={model.nv}, {spheres.size} spheres x {len(obstacles)} obstacles = {collision.pair_count} pairs; "
           f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     print(f"{'':44s} {'CPU us (min)':>12s} {'wall us (median)':>17s}")
     for name in functions:
         print(f"{name:44s} {min(cpu[name]):12.1f} {float(np.median(wall[name])):17.1f}")
     base, pairs = min(cpu["pinocchio computeJointJacobians"]), min(cpu["ArmCollision.pair_distances_and_jacobians"])
-    print(f"numpy work beyond the pinocchio pass (CPU): {pairs - base:.1f} us per call")
+    reference = min(cpu["  per-obstacle reference (before the fusion)"])
+    print(f"numpy work beyond the pinocchio pass (CPU): {pairs - base:.1f} us per call "
+          f"(per-obstacle reference: {reference - base:.1f} us)")
 
 if __name__ == "__main__":
     main()
