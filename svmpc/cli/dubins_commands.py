@@ -7,14 +7,12 @@ from typing import Any, Optional
 
 import typer
 
-from svmpc.config.limits import MAX_SEED
+from svmpc.cli.learned_options import (LEARNED, learned_option, minutes_option, samples_option, seed_option,
+                                       time_horizon_option, width_option)
 from svmpc.cli.verbs import PAPER_PANEL, SYSTEMS_PANEL, app, bench_app, study_app, value_app
 from svmpc.cli.planner_options import (api_key_env_option, clearance_option, model_option, planner_timeout_option,
                                        planner_url_option, route_option, task_timeout_option)
 from svmpc.cli.execution_options import batch_executor, cluster_option, job_record, resume_option
-
-
-LEARNED = "Learned value (--learned)"
 
 
 @value_app.command("dubins", rich_help_panel=SYSTEMS_PANEL)
@@ -24,15 +22,12 @@ def value_dubins(
     allow_unconverged: bool = typer.Option(
         False, "--allow-unconverged", help="Save even if the residual is above tolerance (marked converged=false)."
     ),
-    learned: bool = typer.Option(False, "--learned", help="Train a DeepReach value instead and compare its zero level "
-                                 "set with the grid's (--out: a checkpoint folder).", rich_help_panel=LEARNED),
-    minutes: float = typer.Option(3.0, "--minutes", min=0.05, help="Training wall-time budget.", rich_help_panel=LEARNED),
-    seed: int = typer.Option(0, "--seed", min=0, max=MAX_SEED, help="Training and comparison seed.",
-                             rich_help_panel=LEARNED),
-    width: int = typer.Option(64, "--width", min=4, max=1024, help="Hidden width of the network.",
-                              rich_help_panel=LEARNED),
-    samples: int = typer.Option(200_000, "--samples", min=1000, help="Uniform states of the comparison.",
-                                rich_help_panel=LEARNED),
+    learned: bool = learned_option(),
+    minutes: float = minutes_option(),
+    seed: int = seed_option(),
+    width: int = width_option(),
+    samples: int = samples_option(),
+    time_horizon: float = time_horizon_option(),
     cache: Path = typer.Option(Path("cache"), "--cache", help="Grid value cache of --learned's comparison.",
                                rich_help_panel=LEARNED),
 ) -> None:
@@ -40,7 +35,7 @@ def value_dubins(
     if learned:
         from svmpc.cli.learned_commands import learned_dubins_value
 
-        learned_dubins_value(minutes, seed, width, samples, out, scenario, cache)
+        learned_dubins_value(minutes, seed, width, samples, out, scenario, cache, time_horizon)
         return
     from svmpc.config import load_dubins_scenario
     from svmpc.safety.dubins_value import cached_value_path, compute_dubins_value

@@ -7,7 +7,8 @@ from typing import Optional
 
 import typer
 
-from svmpc.config.limits import MAX_SEED
+from svmpc.cli.learned_options import (learned_option, minutes_option, samples_option, seed_option,
+                                       time_horizon_option, width_option)
 from svmpc.cli.verbs import bench_app, run_app, study_app, value_app
 from svmpc.cli.planner_options import (api_key_env_option, clearance_option, model_option, planner_timeout_option,
                                        planner_url_option, route_option, task_timeout_option)
@@ -17,9 +18,6 @@ TASK = "Task rollout (--task, --command)"
 SCENARIO_HELP = "Planar scenario TOML (examples/*.toml; docs/custom_systems.md)."
 
 
-LEARNED = "Learned value (--learned)"
-
-
 @value_app.command("planar", hidden=True)  # reached as 'svmpc value --scenario F' for a [system] file
 def value_scenario(
     scenario: Path = typer.Option(..., "--scenario", help=SCENARIO_HELP),
@@ -27,17 +25,12 @@ def value_scenario(
     cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory."),
     allow_unconverged: bool = typer.Option(False, "--allow-unconverged",
                                            help="Save even if the residual is above tolerance."),
-    learned: bool = typer.Option(False, "--learned", help="Train a DeepReach value instead and compare its zero level "
-                                 "set with the grid's (--out: a checkpoint folder).", rich_help_panel=LEARNED),
-    minutes: float = typer.Option(3.0, "--minutes", min=0.05, help="Training wall-time budget.", rich_help_panel=LEARNED),
-    seed: int = typer.Option(0, "--seed", min=0, max=MAX_SEED, help="Training and comparison seed.",
-                             rich_help_panel=LEARNED),
-    width: int = typer.Option(64, "--width", min=4, max=1024, help="Hidden width of the network.",
-                              rich_help_panel=LEARNED),
-    samples: int = typer.Option(200_000, "--samples", min=1000, help="Uniform states of the comparison.",
-                                rich_help_panel=LEARNED),
-    time_horizon: float = typer.Option(1.5, "--time-horizon", min=0.01, help="Horizon T (s) of V(x, T).",
-                                       rich_help_panel=LEARNED),
+    learned: bool = learned_option(),
+    minutes: float = minutes_option(),
+    seed: int = seed_option(),
+    width: int = width_option(),
+    samples: int = samples_option(),
+    time_horizon: float = time_horizon_option(),
 ) -> None:
     """Compute the converged HJ safety value function of a planar scenario (or --learned: a DeepReach value)."""
     if learned:

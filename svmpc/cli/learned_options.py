@@ -1,0 +1,38 @@
+"""The options of ``svmpc value ... --learned``, one definition for ``value dubins`` and ``value --scenario F``."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import typer
+
+from svmpc.config.limits import MAX_SEED
+
+LEARNED = "Learned value (--learned)"
+
+
+def learned_option() -> Any:
+    return typer.Option(False, "--learned", rich_help_panel=LEARNED, help="Train a DeepReach value instead and "
+                        "compare its zero level set with the grid's (--out: a checkpoint folder).")
+
+
+def minutes_option() -> Any:
+    return typer.Option(3.0, "--minutes", min=0.05, help="Training wall-time budget.", rich_help_panel=LEARNED)
+
+
+def seed_option() -> Any:
+    return typer.Option(0, "--seed", min=0, max=MAX_SEED, help="Training and comparison seed.",
+                        rich_help_panel=LEARNED)
+
+
+def width_option() -> Any:
+    return typer.Option(64, "--width", min=4, max=1024, help="Hidden width of the network.", rich_help_panel=LEARNED)
+
+
+def samples_option() -> Any:
+    return typer.Option(200_000, "--samples", min=1000, help="Uniform states of the comparison.",
+                        rich_help_panel=LEARNED)
+
+
+def time_horizon_option() -> Any:
+    return typer.Option(1.5, "--time-horizon", min=0.01, help="Horizon T (s) of V(x, T).", rich_help_panel=LEARNED)
