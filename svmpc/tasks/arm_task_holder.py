@@ -16,53 +16,28 @@ import math
 from typing import Any, Callable, Sequence
 
 from svmpc.tasks.arm_task_spec import ArmTarget, ArmTaskSpec
-from svmpc.tasks.task_holder import TaskEvent, TaskEventLog, TaskSettable
+from svmpc.tasks.task_holder import RouteTaskHolder, TaskSettable
 
 ArmCost = Callable[[ArmTaskSpec, ArmTarget, float, bool], Any]
 
 
-class ArmTaskHolder(TaskEventLog):
+class ArmTaskHolder(RouteTaskHolder):
     """Keeps the last valid arm task and pushes its active target's cost to the controller."""
+
+    spec_type = ArmTaskSpec
+    spec_name = "an ArmTaskSpec"
 
     def __init__(self, controller: TaskSettable, initial: ArmTaskSpec, cost_of: ArmCost):
         """``cost_of(spec, target, distance, final)``: the controller's task for the active target at
         end-effector distance ``distance`` (m); ``final`` when the target is the goal."""
-        self.controller = controller
-        self._cost_of = cost_of
-        self.events: list[TaskEvent] = []
-        self._spec = initial
-        self._index = 0
-        self._step = 0
         self._distance = math.inf
-        self._apply()
+        super().__init__(controller, initial, cost_of)
 
-    @property
-    def spec(self) -> ArmTaskSpec:
-        """The task in force."""
-        return self._spec
+    def _probe(self, spec: ArmTaskSpec) -> None:
+        self._cost_of(spec, spec.route[0], math.inf, len(spec.route) == 1)
 
-    @property
-    def active_target(self) -> ArmTarget:
-        return self._spec.route[self._index]
-
-    @property
-    def on_final_target(self) -> bool:
-        """True once every waypoint is passed."""
-        return self._index == len(self._spec.route) - 1
-
-    def offer(self, spec: Any, step: int | None = None) -> bool:
-        """Make ``spec`` the task if it is an ArmTaskSpec the cost accepts (True), else count a rejection."""
-        self._step = self._step if step is None else step
-        if not isinstance(spec, ArmTaskSpec):
-            return self._reject(f"not an ArmTaskSpec: {type(spec).__name__}")
-        try:
-            self._cost_of(spec, spec.route[0], math.inf, len(spec.route) == 1)
-        except Exception as exc:  # noqa: BLE001 - any refusal keeps the last valid task
-            return self._reject(f"{type(exc).__name__}: {exc}")
-        self._spec, self._index, self._distance = spec, 0, math.inf
-        self._apply()
-        self.events.append(TaskEvent(self._step, True, spec.describe()))
-        return True
+    def _accepted(self) -> None:
+        self._distance = math.inf
 
     def update(self, step: int, position: Sequence[float]) -> float:
         """Pass reached waypoints and push the cost for the end effector at ``position``; its distance (m)."""

@@ -18,7 +18,7 @@ import numpy as np
 
 from svmpc.tasks.planner import TaskPlanner
 from svmpc.tasks.task_cost_mapping import task_cost
-from svmpc.tasks.task_spec import Target, TaskSpec
+from svmpc.tasks.task_spec import TaskSpec
 
 
 class TaskSettable(Protocol):
@@ -60,8 +60,71 @@ class TaskEventLog:
         return False
 
 
-class TaskHolder(TaskEventLog):
+class RouteTaskHolder(TaskEventLog):
+    """The part every task holder shares: the last valid task, its active target, the offer gate.
+
+    A subclass names its task type (``spec_type``, ``spec_name`` for messages) and defines
+    :meth:`_probe` (the controller-side cost must accept an offered task) and :meth:`_apply`
+    (push the active target's cost to the controller).
+    """
+
+    spec_type: type = object
+    spec_name = "a task"
+
+    def __init__(self, controller: TaskSettable, initial: Any, cost_of: Callable[..., Any]):
+        self.controller = controller
+        self._cost_of = cost_of
+        self.events: list[TaskEvent] = []
+        self._spec = initial
+        self._index = 0
+        self._step = 0
+        self._apply()
+
+    @property
+    def spec(self) -> Any:
+        """The task in force (the last valid one offered)."""
+        return self._spec
+
+    @property
+    def active_target(self) -> Any:
+        return self._spec.route[self._index]
+
+    @property
+    def on_final_target(self) -> bool:
+        """True once every waypoint is passed and the goal is the active target."""
+        return self._index == len(self._spec.route) - 1
+
+    def offer(self, spec: Any, step: int | None = None) -> bool:
+        """Make ``spec`` the task if it is of this holder's type and the cost accepts it (True), else
+        count a rejection (False)."""
+        self._step = self._step if step is None else step
+        if not isinstance(spec, self.spec_type):
+            return self._reject(f"not {self.spec_name}: {type(spec).__name__}")
+        try:
+            self._probe(spec)  # the controller-side cost must accept it too
+        except Exception as exc:  # noqa: BLE001 - any refusal keeps the last valid task
+            return self._reject(f"{type(exc).__name__}: {exc}")
+        self._spec, self._index = spec, 0
+        self._accepted()
+        self._apply()
+        self.events.append(TaskEvent(self._step, True, spec.describe()))
+        return True
+
+    def _probe(self, spec: Any) -> None:
+        """Raise if the controller-side cost refuses ``spec``."""
+
+    def _accepted(self) -> None:
+        """Reset what depends on the previous task (called when an offer is accepted)."""
+
+    def _apply(self) -> None:
+        raise NotImplementedError
+
+
+class TaskHolder(RouteTaskHolder):
     """Keeps the last valid task, pushes its active target's cost to the controller."""
+
+    spec_type = TaskSpec
+    spec_name = "a TaskSpec"
 
     def __init__(self, controller: TaskSettable, initial: TaskSpec, cost_of: Callable[..., Any] = task_cost,
                  in_sight: Callable[[tuple[float, float], tuple[float, float]], bool] | None = None,
@@ -71,38 +134,10 @@ class TaskHolder(TaskEventLog):
         route point as soon as the next target is in sight."""
         self._in_sight = in_sight
         self._axes = tuple(position_axes)
-        self.controller = controller
-        self._cost_of = cost_of
-        self.events: list[TaskEvent] = []
-        self._spec = initial
-        self._index = 0
-        self._step = 0
-        self._apply()
+        super().__init__(controller, initial, cost_of)
 
-    # -- state ---------------------------------------------------------------------------
-    @property
-    def spec(self) -> TaskSpec:
-        """The task in force (the last valid one offered)."""
-        return self._spec
-
-    @property
-    def active_target(self) -> Target:
-        return self._spec.route[self._index]
-
-    # -- offers --------------------------------------------------------------------------
-    def offer(self, spec: Any, step: int | None = None) -> bool:
-        """Make ``spec`` the task if it is a TaskSpec (True), else count a rejection (False)."""
-        self._step = self._step if step is None else step
-        if not isinstance(spec, TaskSpec):
-            return self._reject(f"not a TaskSpec: {type(spec).__name__}")
-        try:
-            self._cost_of(spec, spec.route[0])  # the controller-side cost must accept it too
-        except Exception as exc:  # noqa: BLE001 - any refusal keeps the last valid task
-            return self._reject(f"{type(exc).__name__}: {exc}")
-        self._spec, self._index = spec, 0
-        self._apply()
-        self.events.append(TaskEvent(self._step, True, spec.describe()))
-        return True
+    def _probe(self, spec: TaskSpec) -> None:
+        self._cost_of(spec, spec.route[0])
 
     def offer_command(self, planner: TaskPlanner, command: str, step: int | None = None) -> bool:
         """Ask ``planner`` for the task of ``command``; any failure is a counted rejection."""
@@ -149,11 +184,6 @@ class TaskHolder(TaskEventLog):
         self._apply()
 
     # -- internals -----------------------------------------------------------------------
-    @property
-    def on_final_target(self) -> bool:
-        """True once every waypoint is passed and the goal is the active target."""
-        return self._index == len(self._spec.route) - 1
-
     def _apply(self) -> None:
         self.controller.set_task(self._cost_of(self._spec, self.active_target, final=self.on_final_target))
 
