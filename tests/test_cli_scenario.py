@@ -35,6 +35,16 @@ def tiny(tmp_path_factory) -> Path:
     return _variant(tmp_path_factory.mktemp("scenario"), "tiny")
 
 
+@pytest.fixture(scope="module")
+def tiny_value(tiny, tmp_path_factory) -> Path:
+    """The tiny scenario's value, computed once for the tests that only use it."""
+    folder = tmp_path_factory.mktemp("value")
+    value = folder / "v.npz"
+    done = _svmpc("value", "--scenario", str(tiny), "--out", str(value), cwd=folder)
+    assert done.returncode == 0, done.stderr
+    return value
+
+
 def _one_line_error(done: subprocess.CompletedProcess, fragment: str) -> None:
     assert done.returncode == 2, (done.stdout, done.stderr)
     lines = [line for line in done.stderr.splitlines() if line.strip()]
@@ -88,9 +98,8 @@ def test_obstacle_covering_the_arena_is_refused(tmp_path):
     assert not (tmp_path / "v.npz").exists()
 
 
-def test_value_of_another_scenario_and_bad_start(tmp_path, tiny):
-    value = tmp_path / "v.npz"
-    assert _svmpc("value", "--scenario", str(tiny), "--out", str(value), cwd=tmp_path).returncode == 0
+def test_value_of_another_scenario_and_bad_start(tmp_path, tiny, tiny_value):
+    value = tiny_value
     other = _variant(tmp_path, "other", **{"radius = 0.9": "radius = 0.5"})
     _one_line_error(_svmpc("run", "--scenario", str(other), "--value", str(value), cwd=tmp_path),
                     "another scenario")
@@ -101,9 +110,9 @@ def test_value_of_another_scenario_and_bad_start(tmp_path, tiny):
     _one_line_error(_svmpc("value", "--out", str(tmp_path / "x.npz"), cwd=tmp_path), "--scenario")
 
 
-def test_stress_and_soundness_on_a_scenario_file(tmp_path, tiny):
-    value = tmp_path / "v.npz"
-    assert _svmpc("value", "--scenario", str(tiny), "--out", str(value), cwd=tmp_path).returncode == 0
+@pytest.mark.slow  # heavy; the stress engine runs by default in test_stress_dubins
+def test_stress_and_soundness_on_a_scenario_file(tmp_path, tiny, tiny_value):
+    value = tiny_value
     done = _svmpc("stress", "--scenario", str(tiny), "--value", str(value), "--trials", "6", "--workers", "1",
                   "--out", str(tmp_path / "stress"), cwd=tmp_path)
     assert done.returncode == 0, done.stderr

@@ -47,6 +47,7 @@ def _refused(args: tuple[str, ...], capsys, monkeypatch) -> str:
     return stderr
 
 
+@pytest.mark.slow  # heavy; test_cli_scenario::test_value_run_study checks the same by default
 def test_study_uses_the_value_file_and_leaves_the_cache_alone(tmp_path, tiny_value):
     scenario, value = tiny_value
     cache, out = tmp_path / "cache", tmp_path / "run"

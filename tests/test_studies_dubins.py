@@ -1,5 +1,6 @@
 """The Dubins study driver: same initial states for every method, deterministic for a seed."""
 
+import pytest
 import numpy as np
 
 from svmpc.safety.value_artifact import save_value_function
@@ -19,6 +20,7 @@ def test_initial_states_are_seeded_and_safe(coarse_dubins_scenario, coarse_dubin
     assert np.all(coarse_dubins_value.values_at(first) >= 0.0)
 
 
+@pytest.mark.slow  # heavy; results in job order for any worker count: tests/test_execution_local.py
 def test_study_is_deterministic_across_worker_counts(tmp_path, coarse_dubins_scenario, coarse_dubins_value):
     path = save_value_function(coarse_dubins_value, tmp_path / "v.npz")
     serial, _ = run_dubins_study(coarse_dubins_scenario, path,
