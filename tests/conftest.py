@@ -24,3 +24,21 @@ def coarse_dubins_scenario():
 @pytest.fixture(scope="session")
 def coarse_dubins_value(coarse_dubins_scenario):
     return compute_dubins_value(coarse_dubins_scenario, progress=False)
+
+
+@pytest.fixture
+def svmpc_main(monkeypatch, capsys):
+    """Run ``svmpc ARGS`` in this process from ``cwd``: (exit status, stdout, stderr)."""
+    import sys
+
+    from svmpc.cli import main
+
+    def run(args: list[str], cwd) -> tuple[int, str, str]:
+        monkeypatch.chdir(cwd)
+        monkeypatch.setattr(sys, "argv", ["svmpc", *args])
+        with pytest.raises(SystemExit) as exit_info:
+            main()
+        captured = capsys.readouterr()
+        return exit_info.value.code, captured.out, captured.err
+
+    return run

@@ -4,7 +4,6 @@ is one line and exit 2; a rerun with ``--resume`` skips every finished job and w
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import pytest
@@ -27,39 +26,28 @@ def folder(tmp_path_factory) -> Path:
     return folder
 
 
-def _main(args: list[str], cwd: Path, monkeypatch, capsys) -> tuple[int, str, str]:
-    from svmpc.cli import main
-
-    monkeypatch.chdir(cwd)
-    monkeypatch.setattr(sys, "argv", ["svmpc", *args])
-    with pytest.raises(SystemExit) as exit_info:
-        main()
-    captured = capsys.readouterr()
-    return exit_info.value.code, captured.out, captured.err
-
-
 def _run(name: str, out: str, *extra: str) -> list[str]:
     return [*COMMANDS[name], "--scenario", "tiny.toml", "--trials", "1", "--workers", "1", "--horizon", "10",
             "--cache", "cache", "--out", out, *extra]
 
 
 @pytest.mark.parametrize("name", sorted(COMMANDS))
-def test_a_malformed_cluster_address_is_one_line(name, tmp_path, monkeypatch, capsys):
+def test_a_malformed_cluster_address_is_one_line(name, tmp_path, svmpc_main):
     (tmp_path / "tiny.toml").write_text(GUSTS.read_text())
-    status, _, err = _main(_run(name, "out", "--cluster", "no-port"), tmp_path, monkeypatch, capsys)
+    status, _, err = svmpc_main(_run(name, "out", "--cluster", "no-port"), tmp_path)
     lines = [line for line in err.splitlines() if line.strip()]
     assert status == 2 and len(lines) == 1 and "--cluster" in lines[0], lines
     assert not (tmp_path / "out").exists() and not (tmp_path / "cache").exists()
 
 
 @pytest.mark.parametrize("name", sorted(COMMANDS))
-def test_resume_skips_the_finished_jobs_and_gives_the_same_results(name, folder, monkeypatch, capsys):
-    status, _, err = _main(_run(name, name), folder, monkeypatch, capsys)
+def test_resume_skips_the_finished_jobs_and_gives_the_same_results(name, folder, svmpc_main):
+    status, _, err = svmpc_main(_run(name, name), folder)
     assert status == 0, err
     first = json.loads((folder / name / "results.json").read_text())
     record = (folder / name / "jobs.jsonl").read_text().splitlines()
     assert len(record) == 1 + ROLLOUTS[name]  # the header and every rollout
-    status, out, err = _main(_run(name, name, "--resume"), folder, monkeypatch, capsys)
+    status, out, err = svmpc_main(_run(name, name, "--resume"), folder)
     assert status == 0, err
     assert f"{ROLLOUTS[name]} of {ROLLOUTS[name]} rollouts already done (jobs.jsonl): skipped" in out + err
     again = json.loads((folder / name / "results.json").read_text())
@@ -67,13 +55,13 @@ def test_resume_skips_the_finished_jobs_and_gives_the_same_results(name, folder,
     assert again == first
 
 
-def test_compare_on_the_arm_refuses_cluster_in_one_line(tmp_path, monkeypatch, capsys):
-    status, _, err = _main(["compare", "kuka", "--cluster", "auto", "--out", "out"], tmp_path, monkeypatch, capsys)
+def test_compare_on_the_arm_refuses_cluster_in_one_line(tmp_path, svmpc_main):
+    status, _, err = svmpc_main(["compare", "kuka", "--cluster", "auto", "--out", "out"], tmp_path)
     lines = [line for line in err.splitlines() if line.strip()]
     assert status == 2 and len(lines) == 1 and "--cluster" in lines[0] and "compare kuka" in lines[0], lines
 
 
-def test_stress_options_before_the_system_are_refused(tmp_path, monkeypatch, capsys):
-    status, _, err = _main(["stress", "--resume", "dubins"], tmp_path, monkeypatch, capsys)
+def test_stress_options_before_the_system_are_refused(tmp_path, svmpc_main):
+    status, _, err = svmpc_main(["stress", "--resume", "dubins"], tmp_path)
     lines = [line for line in err.splitlines() if line.strip()]
     assert status == 2 and len(lines) == 1 and "give a system (dubins) or --scenario F" in lines[0], lines

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import pytest
@@ -125,22 +124,11 @@ def test_an_interrupted_sweep_resumes_where_it_stopped(tiny, tmp_path):
                   record=RecordSettings(tmp_path / "jobs.jsonl", resume=True), **quiet)
 
 
-def _main_in_process(args: list[str], cwd: Path, monkeypatch, capsys) -> tuple[int, str, str]:
-    from svmpc.cli import main
-
-    monkeypatch.chdir(cwd)
-    monkeypatch.setattr(sys, "argv", ["svmpc", *args])
-    with pytest.raises(SystemExit) as exit_info:
-        main()
-    captured = capsys.readouterr()
-    return exit_info.value.code, captured.out, captured.err
-
-
-def test_sweep_command_end_to_end(tiny, tmp_path, monkeypatch, capsys):
+def test_sweep_command_end_to_end(tiny, tmp_path, svmpc_main):
     path, _, _, cache = tiny
-    status, out, err = _main_in_process(["sweep", "--scenario", str(path), "--grid", "horizon=10 disturbance=0,1",
+    status, out, err = svmpc_main(["sweep", "--scenario", str(path), "--grid", "horizon=10 disturbance=0,1",
                                          "--trials", "1", "--workers", "1", "--cache", str(cache), "--out", "out"],
-                                        tmp_path, monkeypatch, capsys)
+                                        tmp_path)
     assert status == 0, err
     results = json.loads((tmp_path / "out" / "results.json").read_text())
     assert results["grid"] == {"horizon": [10], "disturbance": [0.0, 1.0], "mismatch": [0.0]}
@@ -157,17 +145,15 @@ def test_sweep_command_end_to_end(tiny, tmp_path, monkeypatch, capsys):
     (("--grid", "horizon=10", "--cluster", "nowhere"), "--cluster"),
     (("--grid", "horizon=10", "--trials", "0"), "--trials"),
 ])
-def test_sweep_bad_input_is_one_line(tmp_path, monkeypatch, capsys, args, fragment):
+def test_sweep_bad_input_is_one_line(tmp_path, svmpc_main, args, fragment):
     _tiny(tmp_path)
-    status, _, err = _main_in_process(["sweep", "--scenario", "tiny.toml", *args, "--out", "out"], tmp_path,
-                                      monkeypatch, capsys)
+    status, _, err = svmpc_main(["sweep", "--scenario", "tiny.toml", *args, "--out", "out"], tmp_path)
     lines = [line for line in err.splitlines() if line.strip()]
     assert status == 2 and len(lines) == 1 and fragment in lines[0], lines
     assert not (tmp_path / "out").exists() and not (tmp_path / "cache").exists()
 
 
-def test_sweep_needs_a_disturbance_table_for_nonzero_bounds(tmp_path, monkeypatch, capsys):
+def test_sweep_needs_a_disturbance_table_for_nonzero_bounds(tmp_path, svmpc_main):
     _tiny(tmp_path, calm=True)
-    status, _, err = _main_in_process(["sweep", "--scenario", "calm.toml", "--grid", "disturbance=0,1"], tmp_path,
-                                      monkeypatch, capsys)
+    status, _, err = svmpc_main(["sweep", "--scenario", "calm.toml", "--grid", "disturbance=0,1"], tmp_path)
     assert status == 2 and "unit of --grid disturbance" in err
