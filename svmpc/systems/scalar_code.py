@@ -21,7 +21,8 @@ from __future__ import annotations
 
 import itertools
 import math
-from typing import Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -43,11 +44,11 @@ def _sign(a: float) -> float:
 
 
 def _max(a: float, b: float) -> float:
-    return a if a != a or a > b else b  # NaN propagates, as in JAX
+    return a if a != a or a > b else b  # noqa: PLR0124 - NaN propagates, as in JAX
 
 
 def _min(a: float, b: float) -> float:
-    return a if a != a or a < b else b
+    return a if a != a or a < b else b  # noqa: PLR0124
 
 
 _NAMESPACE = {"math": math, "_sqrt": _nan_sqrt, "_log": _nan_log, "_sign": _sign, "_max": _max, "_min": _min,
@@ -75,19 +76,43 @@ _INLINE = {"pjit": "jaxpr", "jit": "jaxpr", "closed_call": "call_jaxpr", "core_c
            "checkpoint": "jaxpr"}
 
 
-class _Emitter:
-    """Straight-line code: one named temporary per scalar operation."""
+class _Dialect:
+    """How one target language writes the emitter's statements and expressions.
 
-    def __init__(self) -> None:
+    ``templates`` maps an operation (a JAX primitive name, or ``select``, ``float``,
+    ``integer_pow``) to a ``str.format`` template over the operand texts (``integer_pow``
+    also gets ``y``); ``literal`` writes a constant operand; ``statement`` binds a temporary.
+    """
+
+    def __init__(self, templates: dict[str, str], literal: Callable[[Any], str], statement: str):
+        self.templates, self.literal, self.statement = templates, literal, statement
+
+
+_PYTHON_TEMPLATES = {**_UNARY, **_BINARY, "select": "({1} if {0} else {2})", "float": "float({})",
+                     "integer_pow": "({} ** {y})"}
+
+
+class _Emitter:
+    """Straight-line code: one named temporary per scalar operation.
+
+    Constant operands are folded with the Python templates (evaluated on numbers); the
+    ``dialect`` only writes the symbolic expressions (Python unless told otherwise).
+    """
+
+    def __init__(self, dialect: _Dialect | None = None) -> None:
+        self.dialect = dialect if dialect is not None else PYTHON
         self.lines: list[str] = []
         self._names = itertools.count()
         self._seen: dict[str, str] = {}  # expression -> name (common subexpressions are computed once)
+
+    def text(self, value: Any) -> str:
+        return value if isinstance(value, str) else self.dialect.literal(value)
 
     def emit(self, expression: str) -> str:
         if expression in self._seen:
             return self._seen[expression]
         name = f"t{next(self._names)}"
-        self.lines.append(f"    {name} = {expression}")
+        self.lines.append(self.dialect.statement.format(name=name, expression=expression))
         self._seen[expression] = name
         return name
 
@@ -99,7 +124,7 @@ class _Emitter:
             return b
         if not isinstance(b, str) and b == 0:
             return a
-        return self.emit(f"{_text(a)} + {_text(b)}")
+        return self.emit(f"{self.text(a)} + {self.text(b)}")
 
     def mul(self, a: Any, b: Any) -> Any:
         if not isinstance(a, str) and not isinstance(b, str):
@@ -110,13 +135,14 @@ class _Emitter:
                     return 0.0
                 if c == 1:
                     return other
-        return self.emit(f"{_text(a)} * {_text(b)}")
+        return self.emit(f"{self.text(a)} * {self.text(b)}")
 
-    def apply(self, template: str, *args: Any) -> Any:
-        expression = template.format(*(_text(a) for a in args))
+    def apply(self, operation: str, *args: Any, **params: Any) -> Any:
+        """``operation`` (a key of the dialect's templates) of ``args``, folded when all are constants."""
         if not any(isinstance(a, str) for a in args):  # a constant element of a partly symbolic array
-            return eval(expression, dict(_NAMESPACE))  # noqa: S307 - our own template over numbers
-        return self.emit(expression)
+            expression = _PYTHON_TEMPLATES[operation].format(*(_text(a) for a in args), **params)
+            return eval(expression, dict(_NAMESPACE))
+        return self.emit(self.dialect.templates[operation].format(*(self.text(a) for a in args), **params))
 
 
 def _text(value: Any) -> str:
@@ -130,6 +156,9 @@ def _text(value: Any) -> str:
     if math.isinf(value):
         return "inf" if value > 0 else "(-inf)"
     return repr(value)
+
+
+PYTHON = _Dialect(_PYTHON_TEMPLATES, _text, "    {name} = {expression}")
 
 
 def _objects(array: Any) -> np.ndarray:
@@ -203,9 +232,9 @@ class _Translator:
         if name == "mul":
             return [_elementwise(e.mul, *args)]
         if name in _UNARY:
-            return [_elementwise(lambda a: e.apply(_UNARY[name], a), args[0])]
+            return [_elementwise(lambda a: e.apply(name, a), args[0])]
         if name in _BINARY:
-            return [_elementwise(lambda a, b: e.apply(_BINARY[name], a, b), *args)]
+            return [_elementwise(lambda a, b: e.apply(name, a, b), *args)]
         if name == "integer_pow":
             y = int(params["y"])
             return [_elementwise(lambda a: self.power(a, y), args[0])]
@@ -214,7 +243,7 @@ class _Translator:
         if name in _IDENTITY or name == "convert_element_type":
             target = params.get("new_dtype")
             if target is not None and np.issubdtype(np.dtype(target), np.floating):
-                return [_elementwise(lambda a: e.apply("float({})", a) if isinstance(a, str) else float(a), args[0])]
+                return [_elementwise(lambda a: e.apply("float", a) if isinstance(a, str) else float(a), args[0])]
             return [args[0]]
         if name == "split":
             cuts = np.cumsum(params["sizes"])[:-1]
@@ -228,14 +257,14 @@ class _Translator:
             return a
         if y == 2:
             return self.e.mul(a, a)
-        return self.e.apply("({} ** " + str(y) + ")", a)
+        return self.e.apply("integer_pow", a, y=y)
 
     def select(self, predicate: Any, cases: tuple) -> Any:
         if len(cases) != 2:
             raise UnsupportedTrace("select_n with more than two cases")
         if not isinstance(predicate, str):
             return cases[int(predicate)]
-        return self.e.apply("({1} if {0} else {2})", predicate, cases[1], cases[0])
+        return self.e.apply("select", predicate, cases[1], cases[0])
 
     def structural(self, name: str, params: dict, args: list[np.ndarray]) -> np.ndarray:
         a = args[0]
@@ -320,7 +349,7 @@ class ScalarCode:
     per output, the (index, value) pairs that never change (fill them once)."""
 
     def __init__(self, call: Callable, write: Callable, constants: list[list[tuple[int, float]]],
-                 sizes: list[int], backend: str, source: str = "", fallback: "ScalarCode | None" = None):
+                 sizes: list[int], backend: str, source: str = "", fallback: ScalarCode | None = None):
         self._call, self._write, self.constants, self.sizes = call, write, constants, sizes
         self.backend, self.source = backend, source
         self.fallback = fallback  # the jitted JAX function, for calls where Python arithmetic raises
@@ -362,8 +391,6 @@ def compile_scalar_function(function: Callable, example_args: Sequence[np.ndarra
     """
     import re
 
-    import jax
-
     name = "_svmpc_" + re.sub(r"\W", "_", str(name))  # never shadows the helpers of the generated code
     examples = [np.asarray(a, dtype=np.float64) for a in example_args]
     emitter = _Emitter()
@@ -375,10 +402,7 @@ def compile_scalar_function(function: Callable, example_args: Sequence[np.ndarra
         inputs.append(array)
         header.append(f"    {', '.join(names)}{',' if len(names) == 1 else ''} = args[{k}].tolist()"
                       if example.ndim else f"    {names[0]} = float(args[{k}])")
-    with jax.enable_x64(True):  # trace and fold constants in float64
-        closed = jax.make_jaxpr(function)(*examples)
-        outputs = _Translator(emitter).run(closed.jaxpr, closed.consts, inputs)
-    leaves = [list(np.asarray(out, dtype=object).reshape(-1)) for out in outputs]
+    leaves = _translate(function, examples, inputs, emitter)
     flat = [value for leaf in leaves for value in leaf]
     ret = f"    return ({', '.join(_text(v) for v in flat)}{',' if len(flat) == 1 else ''})"
     source = f"def {name}(*args):\n" + "\n".join(header + emitter.lines + [ret]) + "\n"
@@ -393,6 +417,19 @@ def compile_scalar_function(function: Callable, example_args: Sequence[np.ndarra
                       "scalar code", source + "\n" + writer, fallback=_jitted(function, examples))
     _check_against_jax(function, code, examples)
     return code
+
+
+def _translate(function: Callable, examples: list[np.ndarray], inputs: list[np.ndarray],
+               emitter: _Emitter) -> list[list[Any]]:
+    """Trace ``function`` at ``examples`` (float64) and emit its operations on the symbolic ``inputs``
+    (object arrays of names shaped like the examples); returns each output leaf flattened (C order),
+    its entries names or constants."""
+    import jax
+
+    with jax.enable_x64(True):  # trace and fold constants in float64
+        closed = jax.make_jaxpr(function)(*examples)
+        outputs = _Translator(emitter).run(closed.jaxpr, closed.consts, inputs)
+    return [list(np.asarray(out, dtype=object).reshape(-1)) for out in outputs]
 
 
 def _check_against_jax(function: Callable, compiled: ScalarCode, examples: list[np.ndarray]) -> None:
