@@ -71,6 +71,9 @@ class MpcConfig:
     constraint_tolerance: float = 1e-3
     value_margin: float = 0.1
     path_margin: float = 0.01
+    # which implementation runs the shooting nodes: "python", "native" (compiled) or "auto"
+    # (svmpc.control.node_backend)
+    node_backend: str = "python"
 
 
 @dataclass(frozen=True)
@@ -131,7 +134,7 @@ def parse_mpc(table: Any, where: str) -> MpcConfig:
         raise ConfigError(f"{where}: expected a table")
     reject_unknown_keys(
         table, {"max_sqp_iterations", "max_qp_iterations", "constraint_tolerance", "value_margin",
-                "path_margin"}, where,
+                "path_margin", "node_backend"}, where,
     )
     default = MpcConfig()
     return MpcConfig(
@@ -143,7 +146,16 @@ def parse_mpc(table: Any, where: str) -> MpcConfig:
                                         default=default.constraint_tolerance),
         value_margin=read_float(table, "value_margin", where, minimum=0.0, default=default.value_margin),
         path_margin=_path_margin(table, where, default.path_margin),
+        node_backend=_node_backend(table, where, default.node_backend),
     )
+
+
+def _node_backend(table: Mapping[str, Any], where: str, default: str) -> str:
+    backends = ("python", "native", "auto")  # svmpc.control.node_backend.NODE_BACKENDS (config sits below it)
+    value = table.get("node_backend", default)
+    if value not in backends:
+        raise ConfigError(f"{where}.node_backend: expected one of {', '.join(backends)}, got {value!r}")
+    return value
 
 
 def _path_margin(table: Mapping[str, Any], where: str, default: float) -> float:

@@ -7,11 +7,7 @@ Cost: the goal cost :class:`~svmpc.control.task_cost.GoalDistanceCost` on the
 system's position axes (and its heading axis, if the task asks for a heading
 term), plus the scenario's :class:`~svmpc.scenarios.custom_cost.CustomCost`.
 
-Inequality rows g in [g_lb, g_ub], each multiplied by its scale
-(:mod:`svmpc.control.constraint_scaling`), in this order:
-controls (m) | saturated axes (one per axis) | arena walls (2, linear in the position) |
-obstacles (one per shape: exact signed distance) | user failure function (1) | value (1);
-each family present or not depending on the node (see :mod:`svmpc.control.problem_builder`).
+Inequality rows: :func:`svmpc.control.node_rows.node_rows` (their order and bounds).
 The scalar parts use math only (a few microseconds per node).
 """
 
@@ -25,6 +21,7 @@ import numpy as np
 
 from svmpc.control.constraint_scaling import ConstraintScaling
 from svmpc.control.node_functions import NodeFunctions
+from svmpc.control.node_rows import node_rows
 from svmpc.control.problem_builder import TerminalValueRow
 from svmpc.control.task_cost import GoalDistanceCost
 from svmpc.systems.jax_system import JaxControlAffineSystem
@@ -102,46 +99,25 @@ class SystemActionModel(crocoddyl.ActionModelAbstract):
         a0, a1 = system.position_axes
         self.axes = (a0, a1, system.heading_axis)
         self.velocity_axes = tuple(getattr(system, "velocity_axes", ()))
-        names: list[str] = []
-        scales: list[float] = []
-        lower: list[float] = []
-        upper: list[float] = []
-
-        def add(name: str, scale: float, lo: float, hi: float) -> None:
-            names.append(name)
-            scales.append(scale)
-            lower.append(lo * scale)
-            upper.append(hi * scale)
-
-        self._control_rows = control_rows and not self.terminal
-        if self._control_rows:
-            for k, name in enumerate(system.control_names):
-                add(name, scaling.control, float(system.control_lower[k]), float(system.control_upper[k]))
-        self._saturation_row = len(names)
-        self._saturated = tuple(system.saturated_axes) if saturation_rows else ()
-        for axis in self._saturated:
-            add(f"limit_{system.state_names[axis.state_index]}", scaling.speed, axis.lower, axis.upper)
-        self._wall_row = len(names) if (path_rows and arena is not None) else -1
-        if self._wall_row >= 0:
-            add("wall_x", scaling.wall, arena.x_min + path_margin, arena.x_max - path_margin)
-            add("wall_y", scaling.wall, arena.y_min + path_margin, arena.y_max - path_margin)
-        self.obstacles = tuple(obstacles) if path_rows else ()
-        self._obstacle_row = len(names)
-        for k, shape in enumerate(self.obstacles):
-            add(f"obstacle_{k}:{shape.kind}", scaling.obstacle, path_margin, math.inf)
-        self.failure_function = failure_function if path_rows else None
-        self._function_row = len(names) if self.failure_function is not None else -1
-        if self.failure_function is not None:
-            add("failure_function", scaling.obstacle, path_margin, math.inf)
+        rows = node_rows(system, scaling, terminal=self.terminal, arena=arena, obstacles=obstacles,
+                         failure_function=failure_function, control_rows=control_rows, path_rows=path_rows,
+                         saturation_rows=saturation_rows, value_row=value_row, path_margin=path_margin)
+        names = rows.names
+        self._control_rows = rows.control_rows
+        self._saturation_row = rows.saturation_row
+        self._saturated = rows.saturated
+        self._wall_row = rows.wall_row
+        self.obstacles = rows.obstacles
+        self._obstacle_row = rows.obstacle_row
+        self.failure_function = rows.failure_function
+        self._function_row = rows.function_row
         self.value_constraint = value_row
-        self._value_row = len(names) if value_row is not None else -1
-        if value_row is not None:
-            add("value", value_row.scale, value_row.margin, math.inf)
+        self._value_row = rows.value_row
         crocoddyl.ActionModelAbstract.__init__(self, crocoddyl.StateVector(n), m, 1, len(names), 0)
-        self.g_lb = np.array(lower, dtype=float)
-        self.g_ub = np.array(upper, dtype=float)
-        self.row_names = tuple(names)
-        self.row_scales = np.array(scales, dtype=float)
+        self.g_lb = rows.lower.copy()
+        self.g_ub = rows.upper.copy()
+        self.row_names = names
+        self.row_scales = rows.scales.copy()
 
     @property
     def task(self) -> GoalDistanceCost:

@@ -16,6 +16,8 @@ from typing import Any
 import numpy as np
 
 from svmpc.control.constraint_scaling import ConstraintScaling
+from svmpc.control.native_action_model import build_native_models, native_rollout
+from svmpc.control.node_backend import build_with_backend, check_backend
 from svmpc.control.node_functions import NodeFunctions, compiled_failure_function
 from svmpc.control.problem_builder import NodeModels, TerminalValueRow, set_terminal_value_margin
 from svmpc.control.system_action_model import SystemActionModel
@@ -29,12 +31,15 @@ class SystemProblemBuilder:
     """Builds the shooting nodes of SV-MPC or the baseline for a scenario."""
 
     def __init__(self, scenario: Scenario, scaling: ConstraintScaling | None = None,
-                 path_margin: float | None = None, path_rows: bool = True):
+                 path_margin: float | None = None, path_rows: bool = True, backend: str = "python"):
         """``path_margin`` (default: the scenario's [mpc] path_margin) tightens l(x) >= 0 on planned nodes.
 
         ``path_rows=False`` drops the failure rows l(x) >= 0 on every node: an unconstrained task MPC
-        (the nominal controller of a safety filter).
+        (the nominal controller of a safety filter).  ``backend`` (:data:`NODE_BACKENDS`): "python"
+        (:class:`SystemActionModel`), "native" (compiled nodes, :mod:`svmpc.control.native_action_model`;
+        an error where they cannot be built) or "auto" (native where it can be built, else python).
         """
+        self.backend = check_backend(backend)
         self.scenario = scenario
         self.system = scenario.system
         self.state_dim = self.system.state_dim
@@ -57,6 +62,7 @@ class SystemProblemBuilder:
         if len(functions) > 1:
             raise ConfigError("the MPC supports one user failure function (combine them with jnp.minimum)")
         self._function = None
+        self._failure_jax = functions[0].function if functions else None
         if functions:
             example = (self.system.state_lower + self.system.state_upper) / 2.0
             self._function, _ = compiled_failure_function(functions[0].function, self.state_dim, example)
@@ -77,6 +83,13 @@ class SystemProblemBuilder:
         if value_row is not None and value_row.value_function.state_dim != self.state_dim:
             raise StateError(f"value function has state_dim {value_row.value_function.state_dim}, the system "
                              f"'{self.system.name}' has {self.state_dim}")
+        if self.backend != "python":
+            native = build_with_backend(self.backend, lambda: build_native_models(
+                self.system, time_step, self.scenario.cost, self.scaling, task, horizon, value_row,
+                arena=self._arena, obstacles=self._obstacles, failure_jax=self._failure_jax,
+                path_rows=self.path_rows, path_margin=self.path_margin))
+            if native is not None:
+                return native
         functions = self.node_functions(time_step)
 
         def node(index: int, *, path: bool, value: TerminalValueRow | None = None) -> SystemActionModel:
@@ -100,6 +113,8 @@ class SystemProblemBuilder:
 
     def rollout(self, models: NodeModels, x0: np.ndarray, controls: np.ndarray) -> np.ndarray:
         """The model's states from x0 under ``controls`` (the MPC's Euler model)."""
+        if not isinstance(models.running[0], SystemActionModel):
+            return native_rollout(models, x0, controls)
         functions = models.running[0].functions
         states = [np.asarray(x0, dtype=float)]
         for u in controls:

@@ -180,7 +180,7 @@ def build_controller(scenario: Scenario, method: Method, value_function: Any,
         max_qp_iterations=mpc.max_qp_iterations, constraint_tolerance=mpc.constraint_tolerance,
         value_margin=mpc.value_margin if level is None else max(mpc.value_margin, level),
     )
-    builder = builder or SystemProblemBuilder(scenario, path_margin=mpc.path_margin)
+    builder = builder or SystemProblemBuilder(scenario, path_margin=mpc.path_margin, backend=mpc.node_backend)
     task = GoalDistanceCost(goal=scenario.task.goal, heading_weight=scenario.task.heading_weight)
     return MpcController(builder, task, settings,
                          value_function if method.uses_value else None)

@@ -171,6 +171,12 @@ def _objects(array: Any) -> np.ndarray:
     return out
 
 
+def _scalar_array(value: Any) -> np.ndarray:
+    out = np.empty((), dtype=object)
+    out[()] = value
+    return out
+
+
 def _is_constant(array: np.ndarray) -> bool:
     return not any(isinstance(v, str) for v in array.reshape(-1))
 
@@ -248,6 +254,10 @@ class _Translator:
         if name == "split":
             cuts = np.cumsum(params["sizes"])[:-1]
             return [part.copy() for part in np.split(args[0], cuts, axis=params["axis"])]
+        if name == "unstack":  # x, y = points (the gradient of a shape's clearance)
+            moved = np.moveaxis(args[0], params["axis"], 0)
+            return [np.array(moved[i], dtype=object) if moved.ndim > 1 else _scalar_array(moved[i])
+                    for i in range(moved.shape[0])]
         return [self.structural(name, params, args)]
 
     def power(self, a: Any, y: int) -> Any:
@@ -336,8 +346,8 @@ class _Translator:
         return out.reshape(lshape + rshape)
 
     def fold(self, eqn: Any, args: list[np.ndarray]) -> list[np.ndarray]:
-        values = [np.asarray(a.tolist(), dtype=v.aval.dtype) if a.ndim else np.asarray(a[()], dtype=v.aval.dtype)
-                  for a, v in zip(args, eqn.invars)]
+        values = [np.asarray(a.tolist(), dtype=v.aval.dtype).reshape(a.shape) if a.ndim
+                  else np.asarray(a[()], dtype=v.aval.dtype) for a, v in zip(args, eqn.invars)]
         result = eqn.primitive.bind(*values, **eqn.params)
         results = result if eqn.primitive.multiple_results else [result]
         return [_objects(np.asarray(r)) for r in results]
