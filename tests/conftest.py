@@ -2,9 +2,15 @@
 
 The coarse grid keeps the suite fast; it is the same code path as the default
 50x50x50x30 grid.  Computed once per test session.
+
+The suite runs the MPC's ``auto`` node backend as ``python`` (``SVMPC_NODE_BACKEND``): translating
+each of the suite's hundreds of small problems to C costs more than their short rollouts save
+(measured: +6 minutes on a fresh cache).  tests/test_native_nodes.py pins the compiled nodes to the
+Python ones, number for number and in closed loop, and runs the CLI on ``auto``.
 """
 
 import dataclasses
+import os
 
 import pytest
 
@@ -12,6 +18,7 @@ from svmpc.config import load_dubins_scenario
 from svmpc.safety.dubins_value import compute_dubins_value
 
 COARSE_SHAPE = (31, 31, 31, 15)
+os.environ.setdefault("SVMPC_NODE_BACKEND", "python")  # inherited by the CLI subprocesses and workers
 
 
 @pytest.fixture(scope="session")

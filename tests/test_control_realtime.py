@@ -21,7 +21,7 @@ def _controller(**settings) -> MpcController:
     failure = PlanarFailureGeometry((0, 1), Arena(-4.0, 4.0, -4.0, 4.0), (Disc((0.0, 0.0), 0.8),))
     scenario = Scenario("realtime", builtin_system("dubins4d"), failure, TaskConfig((3.0, 1.0), 1.0, 0.01),
                         ValueGridConfig((21, 21, 16, 9), 0.5, "low", 1e-3, 0.5, 0.1))
-    return MpcController(SystemProblemBuilder(scenario), GoalDistanceCost(goal=(3.0, 1.0)),
+    return MpcController(SystemProblemBuilder(scenario, backend="python"), GoalDistanceCost(goal=(3.0, 1.0)),
                          MpcSettings(horizon=10, **settings))
 
 

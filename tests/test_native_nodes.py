@@ -219,3 +219,42 @@ def test_node_backend_is_validated():
     assert parse_mpc({"node_backend": "native"}, "[mpc]").node_backend == "native"
     with pytest.raises(ConfigError, match=r"\[mpc\].node_backend"):
         parse_mpc({"node_backend": "gpu"}, "[mpc]")
+
+
+def test_compiled_plan_check_equals_the_python_check(coarse_dubins_scenario, coarse_dubins_value):
+    scenario = scenario_from_dubins(coarse_dubins_scenario)
+    settings = MpcSettings(horizon=10, time_step=0.01, value_margin=0.1)
+    controller = MpcController(SystemProblemBuilder(scenario, backend="native"),
+                               GoalDistanceCost(goal=scenario.task.goal), settings, coarse_dubins_value)
+    assert controller._checked_plan is not None
+    for x0 in draw_dubins_states(coarse_dubins_scenario, coarse_dubins_value, 3, seed=1):
+        for _ in range(5):
+            _, record = controller.step(x0)
+            violation, cost, xs, us = controller._checked_plan(controller.solver, controller._all_scales)
+            python_xs, python_us = controller._read_solution()
+            np.testing.assert_array_equal(xs, python_xs)
+            np.testing.assert_array_equal(us, python_us)
+            assert (violation, cost) == pytest.approx(controller._check_plan(python_xs, python_us), abs=1e-12)
+            assert violation == pytest.approx(record.constraint_violation, abs=1e-12)
+    bad = np.array(controller.solver.xs)
+    bad[3, 0] = np.nan
+    controller.solver.setCandidate(list(bad), list(np.array(controller.solver.us)), False)
+    violation, cost, xs, us = controller._checked_plan(controller.solver, controller._all_scales)
+    assert violation == np.inf and np.isnan(cost) and xs is None and us is None
+
+
+def test_a_study_from_the_cli_runs_the_compiled_nodes_on_auto(tmp_path, svmpc_main, monkeypatch):
+    from pathlib import Path
+
+    from svmpc.control import native_action_model
+
+    monkeypatch.delenv("SVMPC_NODE_BACKEND", raising=False)  # the suite's python default off: the product's auto
+    gusts = Path(__file__).resolve().parents[1] / "examples" / "dubins4d_gusts.toml"
+    text = gusts.read_text().replace("shape = [31, 31, 24, 11]", "shape = [17, 17, 12, 6]")
+    (tmp_path / "tiny.toml").write_text(text.replace("duration = 6.0", "duration = 0.3"))
+    monkeypatch.setattr(native_action_model, "_NODES", {})
+    status, out, err = svmpc_main(["study", "--scenario", "tiny.toml", "--trials", "2", "--horizons", "10",
+                                   "--workers", "1", "--cache", "cache", "--out", "out"], tmp_path)
+    assert status == 0, err
+    assert native_action_model._NODES, "the study did not build compiled nodes"
+    assert (tmp_path / "out" / "results.json").exists()

@@ -226,8 +226,10 @@ def bench_mpc(
     cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory."),
     value: Optional[Path] = typer.Option(
         None, "--value", help="Value-function file (svmpc value dubins --out FILE) to use instead of the cache."),
-    model: str = typer.Option("generic", "--model",
-                              help="MPC model: generic (JAX-derived), hand-written, or both (paired, same run)."),
+    model: str = typer.Option(
+        "generic", "--model",
+        help="MPC model(s), comma separated and paired in one run: generic (the scenario's node backend), "
+             "python or native (that node backend), hand-written; both = generic,hand-written."),
 ) -> None:
     """Per-step solve time of SV-MPC and the baseline (median, p95, p99, max)."""
     import json
@@ -251,11 +253,12 @@ def bench_mpc(
     loaded = load_dubins_scenario(scenario)
     vf, _ = resolve_dubins_value(loaded, value, cache, log=typer.echo)
 
-    choices = {"generic": ("generic",), "hand-written": ("hand-written",), "both": ("generic", "hand-written")}
-    if model not in choices:
-        raise ConfigError(f"--model must be one of {', '.join(choices)}, got {model!r}")
-    result = run_mpc_benchmark(loaded, vf, chosen, rollouts, steps or None, seed,
-                               models=choices[model])
+    from svmpc.studies.dubins_methods import MODELS
+
+    names = ("generic", "hand-written") if model == "both" else tuple(m.strip() for m in model.split(","))
+    if not names or any(m not in MODELS for m in names) or len(set(names)) != len(names):
+        raise ConfigError(f"--model: expected distinct names among {', '.join(MODELS)} (or both), got {model!r}")
+    result = run_mpc_benchmark(loaded, vf, chosen, rollouts, steps or None, seed, models=names)
     typer.echo(format_benchmark(result))
     if json_out is not None:
         write_text_atomic(json_out, json.dumps(result, indent=2) + "\n")

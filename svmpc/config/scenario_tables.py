@@ -73,7 +73,7 @@ class MpcConfig:
     path_margin: float = 0.01
     # which implementation runs the shooting nodes: "python", "native" (compiled) or "auto"
     # (svmpc.control.node_backend)
-    node_backend: str = "python"
+    node_backend: str = "auto"
 
 
 @dataclass(frozen=True)

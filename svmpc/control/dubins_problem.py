@@ -9,13 +9,9 @@ import numpy as np
 from svmpc.config.dubins_scenario import DubinsScenario
 from svmpc.control.constraint_scaling import ConstraintScaling
 from svmpc.control.dubins_action_model import DubinsActionModel
-from svmpc.control.native_action_model import build_native_models
-from svmpc.control.node_backend import build_with_backend, check_backend
 from svmpc.control.problem_builder import NodeModels, TerminalValueRow, set_terminal_value_margin
 from svmpc.control.task_cost import GoalDistanceCost
 from svmpc.errors import ConfigError, StateError
-from svmpc.geometry.planar_shapes import Disc
-from svmpc.systems.builtin_systems import dubins4d
 from svmpc.systems.dubins_car import DubinsCar
 from svmpc.systems.planar_failure_set import PlanarFailureSet
 
@@ -32,17 +28,13 @@ class DubinsProblemBuilder:
         failure_set: PlanarFailureSet,
         scaling: ConstraintScaling | None = None,
         path_margin: float = 0.01,
-        backend: str = "python",
     ):
         """``path_margin`` (m) tightens l(x) >= 0 to l(x) >= path_margin on planned nodes.
 
         A plan that rides an obstacle's boundary (the constraint active) would
         otherwise let the plant cross it by the Euler-model vs RK4-plant mismatch
-        plus the solver tolerance (measured: about 1e-3 m).  ``backend``: see
-        :mod:`svmpc.control.node_backend` (the native nodes are those of the
-        ``dubins4d`` system with this car's limits, the same node).
+        plus the solver tolerance (measured: about 1e-3 m).
         """
-        self.backend = check_backend(backend)
         if not 0.0 <= path_margin < 0.5:
             raise ConfigError(f"path_margin must be in [0, 0.5) m, got {path_margin}")
         self.car = car
@@ -52,11 +44,9 @@ class DubinsProblemBuilder:
 
     @classmethod
     def from_scenario(
-        cls, scenario: DubinsScenario, scaling: ConstraintScaling | None = None, path_margin: float = 0.01,
-        backend: str = "python",
+        cls, scenario: DubinsScenario, scaling: ConstraintScaling | None = None, path_margin: float = 0.01
     ) -> "DubinsProblemBuilder":
-        return cls(DubinsCar(scenario.vehicle), PlanarFailureSet.from_scenario(scenario), scaling, path_margin,
-                   backend)
+        return cls(DubinsCar(scenario.vehicle), PlanarFailureSet.from_scenario(scenario), scaling, path_margin)
 
     def check_state(self, state: Any) -> np.ndarray:
         return self.car.check_state(state)
@@ -77,12 +67,6 @@ class DubinsProblemBuilder:
                 f"value function has state_dim {value_row.value_function.state_dim}, the car has {self.state_dim}"
             )
 
-        if self.backend != "python":
-            native = build_with_backend(self.backend, lambda: self._native_models(task, horizon, time_step,
-                                                                                  value_row))
-            if native is not None:
-                return native
-
         def node(**kwargs: Any) -> DubinsActionModel:
             return DubinsActionModel(
                 self.car.vehicle, self.failure_set.arena, self.failure_set.obstacles, task, time_step,
@@ -98,15 +82,6 @@ class DubinsProblemBuilder:
         running = (first, *middle)
         scales = tuple(m.row_scales for m in running) + (terminal.row_scales,)
         return NodeModels(running=running, terminal=terminal, row_scales=scales)
-
-    def _native_models(self, task: GoalDistanceCost, horizon: int, time_step: float,
-                       value_row: TerminalValueRow | None) -> NodeModels:
-        v = self.car.vehicle
-        system = dubins4d(v.max_turn_rate, v.max_acceleration, v.min_speed, v.max_speed)
-        discs = tuple(Disc(o.center, o.radius) for o in self.failure_set.obstacles)
-        return build_native_models(system, time_step, None, self.scaling, task, horizon, value_row,
-                                   arena=self.failure_set.arena, obstacles=discs, failure_jax=None,
-                                   path_rows=True, path_margin=self.path_margin)
 
     def set_task(self, models: NodeModels, task: GoalDistanceCost) -> None:
         if not isinstance(task, GoalDistanceCost):

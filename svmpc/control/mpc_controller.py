@@ -17,6 +17,7 @@ import mim_solvers
 import numpy as np
 
 from svmpc.control.fallback import FeasiblePlanFallback
+from svmpc.control.native_build import loaded_native_module
 from svmpc.control.problem_builder import NodeModels, ProblemBuilder, TerminalValueRow, row_violation
 from svmpc.control.settings import MpcSettings
 from svmpc.control.step_record import ControlSource, StepRecord
@@ -71,6 +72,7 @@ class MpcController:
         self._all_ub = np.concatenate(self._ub)
         self._all_scales = np.concatenate(self.models.row_scales)
         self._all_lb = np.concatenate(self._lb)
+        self._checked_plan = _native_plan_check(self.models)
         self.records: list[StepRecord] = []
         self._xs: np.ndarray | None = None
         self._us: np.ndarray | None = None
@@ -140,9 +142,12 @@ class MpcController:
         except Exception as exc:  # noqa: BLE001 - any solver failure is handled by the fallback
             error = f"{type(exc).__name__}: {exc}"
         solve_time = time.perf_counter() - start
-        xs, us = self._read_solution()
+        if error is None and self._checked_plan is not None:  # compiled nodes: read and check the plan in C++
+            violation, cost, xs, us = self._checked_plan(self.solver, self._all_scales)
+        else:
+            xs, us = self._read_solution()
+            violation, cost = self._check_plan(xs, us) if error is None else (float("inf"), float("nan"))
         self._duals = self._read_duals() if error is None and s.shift_duals else None
-        violation, cost = self._check_plan(xs, us) if error is None else (float("inf"), float("nan"))
         if error is None and not np.isfinite(violation):
             error = "non-finite solution"
         budget_hit = s.time_budget is not None and bool(self.solver.max_solve_time_reached)
@@ -257,6 +262,23 @@ class MpcController:
         if u.shape != (self.builder.control_dim,) or not np.all(np.isfinite(u)):
             raise StateError(f"fallback produced an invalid control {u.tolist()}")
         return u
+
+
+def _native_plan_check(models: NodeModels) -> Any:
+    """The compiled plan check (same numbers as ``MpcController._check_plan``) for compiled nodes, else None."""
+    module = loaded_native_module()
+    if module is None or not all(isinstance(m, module.NativeNodeModel) for m in (*models.running, models.terminal)):
+        return None
+    nx, nu = models.terminal.state.nx, models.terminal.nu
+
+    def check(solver: Any, scales: np.ndarray) -> tuple[float, float, np.ndarray | None, np.ndarray | None]:
+        violation, cost, xs, us = module.checked_plan(solver, scales)
+        if xs is None:
+            return violation, cost, None, None
+        # a one-column Eigen matrix comes back 1-D
+        return violation, cost, np.reshape(xs, (-1, nx)), np.reshape(us, (-1, nu))
+
+    return check
 
 
 def shifted_duals(duals: list[np.ndarray]) -> list[np.ndarray]:

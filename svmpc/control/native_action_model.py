@@ -19,18 +19,22 @@ Gauss-Newton form).
 
 from __future__ import annotations
 
+import hashlib
+import json
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from svmpc.atomic_files import write_text_atomic
 from svmpc.control.constraint_scaling import ConstraintScaling
 from svmpc.control.native_build import cache_directory, native_module
 from svmpc.control.node_rows import NodeRows, node_rows
 from svmpc.control.problem_builder import NodeModels, TerminalValueRow
 from svmpc.control.task_cost import GoalDistanceCost
 from svmpc.errors import ConfigError
-from svmpc.systems.c_code import CFunction, build_shared_library, compile_c_function
+from svmpc.systems.c_code import build_shared_library, compile_c_function
 
 TASK_PARAMETER_NAMES = ("goal_x", "goal_y", "smoothing", "distance_weight", "terminal_weight", "control_weight",
                         "heading_weight", "stop_weight", "stop_deceleration", "stop_blend_speed")
@@ -130,9 +134,9 @@ def node_rows_function(system: Any, scaling: ConstraintScaling, rows: NodeRows, 
     return evaluate
 
 
-def node_c_function(system: Any, time_step: float, cost: Any, scaling: ConstraintScaling, spec: NodeSpec,
-                    failure_jax: Any, name: str) -> CFunction:
-    """The generated C of one node (layout: ``native/native_nodes.cpp``)."""
+def node_function(system: Any, time_step: float, cost: Any, scaling: ConstraintScaling, spec: NodeSpec,
+                  failure_jax: Any) -> tuple[Any, list[np.ndarray]]:
+    """The node's numbers as one jax.numpy function and its example inputs (layout: ``native/native_nodes.cpp``)."""
     import jax
     import jax.numpy as jnp
 
@@ -158,7 +162,7 @@ def node_c_function(system: Any, time_step: float, cost: Any, scaling: Constrain
             gx = jax.jacfwd(rows_of, argnums=0)(x, u).reshape(g.shape[0], n)
             return jnp.reshape(c, (1,)), lx, lxx.reshape(-1), g, gx.reshape(-1)
 
-        return compile_c_function(terminal_node, [x0, p0], name, check=False)
+        return terminal_node, [x0, p0]
     single, _ = system.euler_functions()
     running = cost.running if cost is not None else None
     dt = float(time_step)
@@ -182,11 +186,16 @@ def node_c_function(system: Any, time_step: float, cost: Any, scaling: Constrain
         return (xnext, a.reshape(-1), b.reshape(-1), jnp.reshape(c, (1,)), lx, lu, lxx.reshape(-1),
                 luu.reshape(-1), lxu.reshape(-1), g, gx.reshape(-1), gu.reshape(-1))
 
-    return compile_c_function(running_node, [x0, u0, p0], name, check=False)
+    return running_node, [x0, u0, p0]
 
 
 class NativeNodes:
-    """Compiled node functions of one problem: one shared library, one C function per node spec."""
+    """Compiled node functions of one problem: one shared library, one C function per node spec.
+
+    The translation to C (a few seconds in a fresh process) is cached on disk by a hash of the
+    traced functions (their jaxprs and captured constants) and of the translator's source, so a
+    later process with the same problem only traces (milliseconds) and loads the library.
+    """
 
     def __init__(self, system: Any, time_step: float, cost: Any, scaling: ConstraintScaling,
                  specs: list[NodeSpec], failure_jax: Any = None):
@@ -194,14 +203,57 @@ class NativeNodes:
         unique: dict[tuple, NodeSpec] = {}
         for spec in specs:
             unique.setdefault(spec.key, spec)
-        self.functions: dict[tuple, CFunction] = {
-            key: node_c_function(system, time_step, cost, scaling, spec, failure_jax, f"node{k}")
-            for k, (key, spec) in enumerate(unique.items())}
-        path = build_shared_library(list(self.functions.values()), cache_directory() / "nodes")
+        functions = {key: node_function(system, time_step, cost, scaling, spec, failure_jax)
+                     for key, spec in unique.items()}
+        directory = cache_directory() / "nodes"
+        index = directory / f"problem-{_trace_digest(list(functions.values()))}.json"
+        names = _cached_symbols(index)
+        if names is None or len(names) != len(functions):
+            compiled = [compile_c_function(function, examples, f"node{k}", check=False)
+                        for k, (function, examples) in enumerate(functions.values())]
+            path = build_shared_library(compiled, directory)
+            names = [c.name for c in compiled]
+            write_text_atomic(index, json.dumps({"library": path.name, "symbols": names}))
+        else:
+            path = directory / json.loads(index.read_text())["library"]
+        self.symbols = dict(zip(functions, names))
         self.library = self.module.NodeLibrary(str(path))
 
     def symbol(self, spec: NodeSpec) -> str:
-        return self.functions[spec.key].name
+        return self.symbols[spec.key]
+
+
+def _translator_sources() -> str:
+    from svmpc.systems import c_code, scalar_code
+
+    return "".join(Path(module.__file__).read_text() for module in (c_code, scalar_code))
+
+
+def _trace_digest(functions: list[tuple[Any, list[np.ndarray]]]) -> str:
+    """A hash of what the generated C computes: every function's jaxpr and constants, the translator."""
+    import jax
+
+    digest = hashlib.sha256(_translator_sources().encode())
+    digest.update(jax.__version__.encode())
+    with jax.enable_x64(True):
+        for function, examples in functions:
+            closed = jax.make_jaxpr(function)(*examples)
+            digest.update(str(closed.jaxpr).encode())
+            for const in closed.consts:
+                digest.update(np.asarray(const).tobytes())
+            digest.update(repr([e.shape for e in examples]).encode())
+    return digest.hexdigest()[:20]
+
+
+def _cached_symbols(index: Path) -> list[str] | None:
+    """The symbols of a cached problem library, or None when absent or unreadable."""
+    try:
+        record = json.loads(index.read_text())
+        if not (index.parent / record["library"]).exists():
+            return None
+        return [str(name) for name in record["symbols"]]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
 
 
 _GRID_VALUES: dict[int, tuple[Any, Any]] = {}
@@ -251,6 +303,19 @@ def native_model_class() -> type:
             self.terminal = spec.terminal
             self.value_constraint = value_row
             self._task = task
+
+        def calc(self, data: Any, x: np.ndarray, u: np.ndarray | None = None) -> None:
+            """Python-side calls (the solvers call the C++ model directly); u = None: terminal-style."""
+            if u is None:
+                base.calc(self, data, x)
+            else:
+                base.calc(self, data, x, u)
+
+        def calcDiff(self, data: Any, x: np.ndarray, u: np.ndarray | None = None) -> None:  # noqa: N802
+            if u is None:
+                base.calcDiff(self, data, x)
+            else:
+                base.calcDiff(self, data, x, u)
 
         @property
         def task(self) -> GoalDistanceCost:

@@ -116,6 +116,11 @@ def _compile_extension(target: Path) -> None:
         temporary.unlink(missing_ok=True)
 
 
+def loaded_native_module() -> ModuleType | None:
+    """The extension if this process has loaded it (never builds it)."""
+    return _loaded
+
+
 def native_available() -> tuple[bool, str]:
     """(True, "") when the native node model can be built and loaded here, else (False, why)."""
     try:

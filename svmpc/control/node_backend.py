@@ -6,12 +6,15 @@
 * ``auto``: native where it can be built, else python (the reason is logged once).
 
 Both compute the same node (tests compare them to round-off); the native one needs a C and a C++
-compiler at first use and a grid value function for SV-MPC.
+compiler at first use and a grid value function for SV-MPC.  The environment variable
+``SVMPC_NODE_BACKEND=python`` (or ``native``) turns every ``auto`` into that backend, e.g. on a
+machine without compilers, or where many short processes would each translate their nodes again.
 """
 
 from __future__ import annotations
 
 import logging
+import os
 from typing import Any, Callable
 
 from svmpc.errors import ConfigError
@@ -26,6 +29,17 @@ def check_backend(backend: str) -> str:
     if backend not in NODE_BACKENDS:
         raise ConfigError(f"node backend must be one of {', '.join(NODE_BACKENDS)}, got {backend!r}")
     return backend
+
+
+def resolved_backend(backend: str) -> str:
+    """``backend``, with ``auto`` replaced by ``$SVMPC_NODE_BACKEND`` when that is set."""
+    check_backend(backend)
+    override = os.environ.get("SVMPC_NODE_BACKEND", "")
+    if backend != "auto" or not override:
+        return backend
+    if override not in NODE_BACKENDS:
+        raise ConfigError(f"SVMPC_NODE_BACKEND must be one of {', '.join(NODE_BACKENDS)}, got {override!r}")
+    return override
 
 
 def build_with_backend(backend: str, build_native: Callable[[], Any]) -> Any:

@@ -17,7 +17,7 @@ import numpy as np
 
 from svmpc.control.constraint_scaling import ConstraintScaling
 from svmpc.control.native_action_model import build_native_models, native_rollout
-from svmpc.control.node_backend import build_with_backend, check_backend
+from svmpc.control.node_backend import build_with_backend, check_backend, resolved_backend
 from svmpc.control.node_functions import NodeFunctions, compiled_failure_function
 from svmpc.control.problem_builder import NodeModels, TerminalValueRow, set_terminal_value_margin
 from svmpc.control.system_action_model import SystemActionModel
@@ -31,7 +31,7 @@ class SystemProblemBuilder:
     """Builds the shooting nodes of SV-MPC or the baseline for a scenario."""
 
     def __init__(self, scenario: Scenario, scaling: ConstraintScaling | None = None,
-                 path_margin: float | None = None, path_rows: bool = True, backend: str = "python"):
+                 path_margin: float | None = None, path_rows: bool = True, backend: str = "auto"):
         """``path_margin`` (default: the scenario's [mpc] path_margin) tightens l(x) >= 0 on planned nodes.
 
         ``path_rows=False`` drops the failure rows l(x) >= 0 on every node: an unconstrained task MPC
@@ -83,8 +83,9 @@ class SystemProblemBuilder:
         if value_row is not None and value_row.value_function.state_dim != self.state_dim:
             raise StateError(f"value function has state_dim {value_row.value_function.state_dim}, the system "
                              f"'{self.system.name}' has {self.state_dim}")
-        if self.backend != "python":
-            native = build_with_backend(self.backend, lambda: build_native_models(
+        backend = resolved_backend(self.backend)
+        if backend != "python":
+            native = build_with_backend(backend, lambda: build_native_models(
                 self.system, time_step, self.scenario.cost, self.scaling, task, horizon, value_row,
                 arena=self._arena, obstacles=self._obstacles, failure_jax=self._failure_jax,
                 path_rows=self.path_rows, path_margin=self.path_margin))

@@ -22,7 +22,9 @@ from svmpc.simulation.closed_loop import Plant
 from svmpc.studies import scenario_study
 from svmpc.studies.scenario_study import Method, study_methods  # noqa: F401  (the study's methods)
 
-MODELS = ("generic", "hand-written")
+# generic: the scenario's system through SystemProblemBuilder with [mpc] node_backend; python / native: the
+# same with that backend forced (svmpc.control.node_backend); hand-written: DubinsProblemBuilder
+MODELS = ("generic", "python", "native", "hand-written")
 
 
 @functools.lru_cache(maxsize=16)
@@ -43,6 +45,8 @@ def build_controller(
     builder = None
     if model == "hand-written":
         builder = DubinsProblemBuilder.from_scenario(scenario, path_margin=scenario.mpc.path_margin)
+    elif model in ("python", "native"):
+        scenario = replace(scenario, mpc=replace(scenario.mpc, node_backend=model))
     return scenario_study.build_controller(generic_scenario(scenario), method, value_function, builder)
 
 
