@@ -1,11 +1,12 @@
 """Benchmark: svmpc's CSQP step against CasADi (sqpmethod + qrqp, IPOPT) on the same closed-loop problem.
 
     python benchmarks/casadi_comparison.py [--rollouts N] [--steps N] [--horizons 20,40] [--seed S]
-        [--solvers svmpc,sqpmethod,ipopt] [--json PATH] [--figure PATH]
+        [--solvers svmpc,sqpmethod,ipopt] [--json PATH] [--figure PATH] [--python-nodes]
 
 Needs the ``bench`` extra (``pip install -e '.[bench]'``: casadi).  The Dubins study's scenario,
 value function (cache/), seeded initial states (``svmpc bench mpc``'s), RK4 plant and fallback.
-The CasADi problem is built from svmpc's own node models, not from a second copy of them:
+svmpc runs its compiled nodes (``node_backend = "native"``; ``--python-nodes`` adds a row with its
+Python nodes).  The CasADi problem is built from svmpc's own node models, not from a second copy of them:
 the dynamics are the system's compiled scalar code (:mod:`svmpc.systems.scalar_code`, generated
 from its JAX definition) re-executed on CasADi symbols, the task cost is the model's own
 ``_goal_cost`` evaluated on symbols, the rows, their bounds and order are the models' (unscaled:
@@ -339,6 +340,8 @@ def main() -> None:
     parser.add_argument("--solvers", default="svmpc,sqpmethod,ipopt")
     parser.add_argument("--json", type=Path, default=None)
     parser.add_argument("--figure", type=Path, default=None, help="histogram of step times (PNG)")
+    parser.add_argument("--python-nodes", action="store_true",
+                        help="also run svmpc with its Python node models (svmpc-py)")
     args = parser.parse_args()
     if args.rollouts < 1 or args.steps < 0:
         parser.error("--rollouts must be >= 1 and --steps >= 0")
@@ -358,10 +361,13 @@ def main() -> None:
     print(f"{'h':>3} {'solver':<10} {'median':>7} {'p99':>7} {'max':>7} ms  >10ms  rejected fails  cost"
           f"   median/p99 ratio to svmpc   CPU ms per step median/p99 (ratio)")
     for horizon in (int(h) for h in args.horizons.split(",")):
-        reference = build_controller(scenario, Method(True, horizon), vf)
+        reference = build_controller(scenario, Method(True, horizon), vf, model="native")
         controllers = {"svmpc": CpuTimed(reference)}
-        for name in solvers[1:]:
-            controllers[name] = CpuTimed(CasadiMpc(build_controller(scenario, Method(True, horizon), vf), name))
+        if args.python_nodes:
+            controllers["svmpc-py"] = CpuTimed(build_controller(scenario, Method(True, horizon), vf, model="python"))
+        for name in solvers[1:]:  # CasADi's problem is the Python node models' own code on CasADi symbols
+            python = build_controller(scenario, Method(True, horizon), vf, model="python")
+            controllers[name] = CpuTimed(CasadiMpc(python, name))
         done: dict[str, list] = {name: [] for name in controllers}
         for x0 in starts:
             for name, controller in controllers.items():

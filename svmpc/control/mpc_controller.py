@@ -62,6 +62,11 @@ class MpcController:
         self._task = task
         x0 = np.zeros(builder.state_dim)
         self.problem = crocoddyl.ShootingProblem(x0, list(self.models.running), self.models.terminal)
+        # Crocoddyl's OpenMP node loops (only with all-C++ nodes): one thread unless asked; a worker pool
+        # of studies on as many processes as cores with 2 threads each was measured to stall on spinning
+        # threads (a 600-rollout study stopped progressing)
+        if self.problem.nthreads != s.threads:  # (setting it on Python nodes prints a warning)
+            self.problem.nthreads = s.threads
         self._counter = _QpIterationCounter()
         self.solver = self._new_solver()
         self.fallback = FeasiblePlanFallback(value_function, getattr(builder, "tail_control", None), s.time_step)

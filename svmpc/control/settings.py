@@ -38,7 +38,9 @@ class MpcSettings:
     (measured worse: off by default).  ``time_budget`` (s) is the real-time mode:
     CSQP stops after that much wall time (``max_solve_time``) and its last
     accepted iterate is checked like any plan; each such step is recorded with
-    ``budget_hit``.  None: no budget.
+    ``budget_hit``.  None: no budget.  ``threads``: Crocoddyl's OpenMP threads over
+    the nodes (used only when every node is C++, as the compiled nodes are); 1 by
+    default, since studies run one process per core.
     """
 
     horizon: int = 20
@@ -54,6 +56,7 @@ class MpcSettings:
     adaptive_rho_tolerance: int = 2
     shift_duals: bool = False
     time_budget: float | None = None
+    threads: int = 1
 
     def __post_init__(self) -> None:
         if self.horizon < 2:
@@ -70,6 +73,8 @@ class MpcSettings:
             raise ConfigError(f"MpcSettings.rho_update_interval must be >= 1, got {self.rho_update_interval}")
         if self.adaptive_rho_tolerance < 1:  # CSQP takes an integer factor (size_t)
             raise ConfigError(f"MpcSettings.adaptive_rho_tolerance must be >= 1, got {self.adaptive_rho_tolerance}")
+        if isinstance(self.threads, bool) or not isinstance(self.threads, int) or not 1 <= self.threads <= 256:
+            raise ConfigError(f"MpcSettings.threads must be an integer in [1, 256], got {self.threads!r}")
         if self.time_budget is not None and not self.time_budget > 0.0:
             raise ConfigError(f"MpcSettings.time_budget must be > 0 (seconds) or None, got {self.time_budget}")
         if not self.constraint_tolerance > 0.0:
