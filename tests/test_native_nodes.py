@@ -258,3 +258,11 @@ def test_a_study_from_the_cli_runs_the_compiled_nodes_on_auto(tmp_path, svmpc_ma
     assert status == 0, err
     assert native_action_model._NODES, "the study did not build compiled nodes"
     assert (tmp_path / "out" / "results.json").exists()
+
+
+@pytest.mark.parametrize("model", ["fast", "python,python", ",", "native,gpu"])
+def test_bench_mpc_refuses_a_bad_model_list_before_any_work(tmp_path, svmpc_main, model):
+    status, _, err = svmpc_main(["bench", "mpc", "--model", model, "--cache", "cache"], tmp_path)
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert status == 2 and len(lines) == 1 and "--model" in lines[0], lines
+    assert not (tmp_path / "cache").exists()

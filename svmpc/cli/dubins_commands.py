@@ -244,7 +244,12 @@ def bench_mpc(
     from svmpc.config.limits import check_seed, check_steps, check_trials
     from svmpc.errors import ConfigError
 
+    from svmpc.studies.dubins_methods import MODELS
+
     chosen = parse_horizons(horizons)
+    names = ("generic", "hand-written") if model == "both" else tuple(m.strip() for m in model.split(","))
+    if not names or any(m not in MODELS for m in names) or len(set(names)) != len(names):
+        raise ConfigError(f"--model: expected distinct names among {', '.join(MODELS)} (or both), got {model!r}")
     check_trials(rollouts, "--rollouts")
     check_steps(steps)
     check_seed(seed)
@@ -253,11 +258,6 @@ def bench_mpc(
     loaded = load_dubins_scenario(scenario)
     vf, _ = resolve_dubins_value(loaded, value, cache, log=typer.echo)
 
-    from svmpc.studies.dubins_methods import MODELS
-
-    names = ("generic", "hand-written") if model == "both" else tuple(m.strip() for m in model.split(","))
-    if not names or any(m not in MODELS for m in names) or len(set(names)) != len(names):
-        raise ConfigError(f"--model: expected distinct names among {', '.join(MODELS)} (or both), got {model!r}")
     result = run_mpc_benchmark(loaded, vf, chosen, rollouts, steps or None, seed, models=names)
     typer.echo(format_benchmark(result))
     if json_out is not None:
