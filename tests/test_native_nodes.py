@@ -178,6 +178,7 @@ def test_native_dubins_mpc_equals_python_in_closed_loop(coarse_dubins_scenario, 
 
 
 def _broken_build(monkeypatch, tmp_path):
+    monkeypatch.delenv("SVMPC_NODE_BACKEND", raising=False)  # the suite's python default off: auto is auto
     monkeypatch.setattr(native_build, "_loaded", None)
     monkeypatch.setenv("SVMPC_NATIVE_CACHE", str(tmp_path))
     monkeypatch.setenv("CXX", str(tmp_path / "no-such-compiler"))
@@ -197,7 +198,8 @@ def test_auto_backend_falls_back_to_python_where_native_cannot_build(monkeypatch
     assert not list(tmp_path.glob("*.so"))  # nothing half-built is left behind
 
 
-def test_native_backend_refuses_a_value_that_is_not_a_grid(values):
+def test_native_backend_refuses_a_value_that_is_not_a_grid(values, monkeypatch, caplog):
+    monkeypatch.delenv("SVMPC_NODE_BACKEND", raising=False)
     class Analytic:
         state_dim = 3
 
@@ -209,16 +211,21 @@ def test_native_backend_refuses_a_value_that_is_not_a_grid(values):
     row = TerminalValueRow(Analytic(), 0.0, 10.0)
     with pytest.raises(ConfigError, match="needs a grid value function"):
         SystemProblemBuilder(scenario, backend="native").build(task, HORIZON, DT, row)
-    models = SystemProblemBuilder(scenario, backend="auto").build(task, HORIZON, DT, row)
+    with caplog.at_level(logging.WARNING):
+        models = SystemProblemBuilder(scenario, backend="auto").build(task, HORIZON, DT, row)
     assert isinstance(models.terminal, SystemActionModel)
+    assert "grid value function" in caplog.text or "needs a grid" in str(node_backend._WARNED)
 
 
-def test_node_backend_is_validated():
+def test_node_backend_is_validated(monkeypatch):
     with pytest.raises(ConfigError, match="node backend must be one of"):
         SystemProblemBuilder(_scenario("unicycle3d", False), backend="fast")
     assert parse_mpc({"node_backend": "native"}, "[mpc]").node_backend == "native"
     with pytest.raises(ConfigError, match=r"\[mpc\].node_backend"):
         parse_mpc({"node_backend": "gpu"}, "[mpc]")
+    monkeypatch.setenv("SVMPC_NODE_BACKEND", "gpu")
+    with pytest.raises(ConfigError, match="SVMPC_NODE_BACKEND must be one of"):
+        SystemProblemBuilder(_scenario("unicycle3d", False)).build(GoalDistanceCost(goal=(3.0, 1.0)), HORIZON, DT, None)
 
 
 def test_compiled_plan_check_equals_the_python_check(coarse_dubins_scenario, coarse_dubins_value):
