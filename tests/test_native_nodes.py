@@ -273,3 +273,19 @@ def test_bench_mpc_refuses_a_bad_model_list_before_any_work(tmp_path, svmpc_main
     lines = [line for line in err.splitlines() if line.strip()]
     assert status == 2 and len(lines) == 1 and "--model" in lines[0], lines
     assert not (tmp_path / "cache").exists()
+
+
+def test_an_unwritable_cache_falls_back_on_auto_and_is_one_line_on_native(monkeypatch, tmp_path, caplog):
+    monkeypatch.delenv("SVMPC_NODE_BACKEND", raising=False)
+    monkeypatch.setattr(native_build, "_loaded", None)
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    monkeypatch.setenv("SVMPC_NATIVE_CACHE", str(blocker / "cache"))  # mkdir under a file fails
+    scenario = _scenario("unicycle3d", False)
+    task = GoalDistanceCost(goal=(3.0, 1.0))
+    with caplog.at_level(logging.WARNING):
+        models = SystemProblemBuilder(scenario, backend="auto").build(task, HORIZON, DT, None)
+    assert isinstance(models.terminal, SystemActionModel)
+    with pytest.raises(ConfigError, match="native node backend: compiled-code cache") as error:
+        SystemProblemBuilder(scenario, backend="native").build(task, HORIZON, DT, None)
+    assert "\n" not in str(error.value)

@@ -39,7 +39,12 @@ def cache_directory() -> Path:
     configured = os.environ.get("SVMPC_NATIVE_CACHE")
     if configured:
         return Path(configured)
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    base = os.environ.get("XDG_CACHE_HOME")
+    if not base:
+        try:
+            base = str(Path.home() / ".cache")
+        except RuntimeError:  # no home directory
+            base = os.path.join(tempfile.gettempdir(), f"svmpc-cache-{os.getuid()}")
     return Path(base) / "svmpc" / "native"
 
 

@@ -49,6 +49,8 @@ def build_with_backend(backend: str, build_native: Callable[[], Any]) -> Any:
 
     try:
         return build_native()
+    except OSError as exc:  # the compiled-code cache cannot be written (read-only home, full disk)
+        return build_with_backend(backend, lambda: _raise(NativeBuildError(f"compiled-code cache: {exc}")))
     except (NativeBuildError, UnsupportedTrace, ConfigError) as exc:
         if backend == "native":
             raise ConfigError(f"native node backend: {exc}") from None
@@ -57,3 +59,7 @@ def build_with_backend(backend: str, build_native: Callable[[], Any]) -> Any:
             _WARNED.add(reason)
             _LOG.warning("native node backend unavailable, using the python nodes: %s", reason)
         return None
+
+
+def _raise(error: Exception) -> Any:
+    raise error
