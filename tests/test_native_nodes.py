@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from svmpc.config.scenario_tables import TaskConfig, ValueGridConfig, parse_mpc
-from svmpc.control import GoalDistanceCost, MpcController, MpcSettings, native_build
+from svmpc.control import GoalDistanceCost, MpcController, MpcSettings, native_build, node_backend
 from svmpc.control.native_build import native_available
 from svmpc.control.problem_builder import TerminalValueRow
 from svmpc.control.system_action_model import SystemActionModel

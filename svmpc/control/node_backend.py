@@ -50,7 +50,8 @@ def build_with_backend(backend: str, build_native: Callable[[], Any]) -> Any:
     try:
         return build_native()
     except OSError as exc:  # the compiled-code cache cannot be written (read-only home, full disk)
-        return build_with_backend(backend, lambda: _raise(NativeBuildError(f"compiled-code cache: {exc}")))
+        error = NativeBuildError(f"compiled-code cache: {exc}")
+        return build_with_backend(backend, lambda: _raise(error))
     except (NativeBuildError, UnsupportedTrace, ConfigError) as exc:
         if backend == "native":
             raise ConfigError(f"native node backend: {exc}") from None
