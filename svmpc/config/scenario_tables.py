@@ -62,6 +62,10 @@ class ValueGridConfig:
     check_interval: float
 
 
+# which implementation runs the MPC's shooting nodes (svmpc.control.node_backend says what each means)
+NODE_BACKENDS = ("python", "native", "auto")
+
+
 @dataclass(frozen=True)
 class MpcConfig:
     """Controller settings shared by SV-MPC and the baseline (not part of the safety hash)."""
@@ -151,10 +155,9 @@ def parse_mpc(table: Any, where: str) -> MpcConfig:
 
 
 def _node_backend(table: Mapping[str, Any], where: str, default: str) -> str:
-    backends = ("python", "native", "auto")  # svmpc.control.node_backend.NODE_BACKENDS (config sits below it)
     value = table.get("node_backend", default)
-    if value not in backends:
-        raise ConfigError(f"{where}.node_backend: expected one of {', '.join(backends)}, got {value!r}")
+    if value not in NODE_BACKENDS:
+        raise ConfigError(f"{where}.node_backend: expected one of {', '.join(NODE_BACKENDS)}, got {value!r}")
     return value
 
 

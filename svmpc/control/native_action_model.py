@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import weakref
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -256,7 +257,7 @@ def _cached_symbols(index: Path) -> list[str] | None:
         return None
 
 
-_GRID_VALUES: dict[int, tuple[Any, Any]] = {}
+_GRID_VALUES: "weakref.WeakKeyDictionary[Any, Any]" = weakref.WeakKeyDictionary()
 
 
 def native_grid_value(value_function: Any) -> Any:
@@ -265,14 +266,13 @@ def native_grid_value(value_function: Any) -> Any:
 
     if not isinstance(value_function, GridValueFunction):
         raise ConfigError(f"the native node backend needs a grid value function, got {type(value_function).__name__}")
-    cached = _GRID_VALUES.get(id(value_function))
-    if cached is not None and cached[1] is value_function:
-        return cached[0]
-    spec = value_function.spec
-    grid = native_module().GridValue(
-        np.ascontiguousarray(value_function.values, dtype=float).reshape(-1), [int(s) for s in spec.shape],
-        [float(v) for v in spec.lower], [float(h) for h in spec.spacings], [bool(p) for p in spec.periodic])
-    _GRID_VALUES[id(value_function)] = (grid, value_function)
+    grid = _GRID_VALUES.get(value_function)
+    if grid is None:
+        spec = value_function.spec
+        grid = native_module().GridValue(
+            np.ascontiguousarray(value_function.values, dtype=float).reshape(-1), [int(s) for s in spec.shape],
+            [float(v) for v in spec.lower], [float(h) for h in spec.spacings], [bool(p) for p in spec.periodic])
+        _GRID_VALUES[value_function] = grid
     return grid
 
 

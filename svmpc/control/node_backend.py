@@ -17,9 +17,10 @@ import logging
 import os
 from typing import Any, Callable
 
+from svmpc.config.scenario_tables import NODE_BACKENDS
 from svmpc.errors import ConfigError
 
-NODE_BACKENDS = ("python", "native", "auto")
+__all__ = ["NODE_BACKENDS", "build_with_backend", "check_backend", "resolved_backend"]
 _LOG = logging.getLogger(__name__)
 _WARNED: set[str] = set()
 
@@ -49,18 +50,12 @@ def build_with_backend(backend: str, build_native: Callable[[], Any]) -> Any:
 
     try:
         return build_native()
-    except OSError as exc:  # the compiled-code cache cannot be written (read-only home, full disk)
-        error = NativeBuildError(f"compiled-code cache: {exc}")
-        return build_with_backend(backend, lambda: _raise(error))
-    except (NativeBuildError, UnsupportedTrace, ConfigError) as exc:
+    except (NativeBuildError, UnsupportedTrace, ConfigError, OSError) as exc:
+        # OSError: the compiled-code cache cannot be written (read-only home, full disk)
+        reason = f"compiled-code cache: {exc}" if isinstance(exc, OSError) else str(exc)
         if backend == "native":
-            raise ConfigError(f"native node backend: {exc}") from None
-        reason = str(exc)
+            raise ConfigError(f"native node backend: {reason}") from None
         if reason not in _WARNED:
             _WARNED.add(reason)
             _LOG.warning("native node backend unavailable, using the python nodes: %s", reason)
         return None
-
-
-def _raise(error: Exception) -> Any:
-    raise error

@@ -17,9 +17,17 @@ import numpy as np
 
 from svmpc.control.constraint_scaling import ConstraintScaling
 from svmpc.control.native_action_model import build_native_models, native_rollout
-from svmpc.control.node_backend import build_with_backend, check_backend, resolved_backend
+from svmpc.control.node_backend import (
+    build_with_backend,
+    check_backend,
+    resolved_backend,
+)
 from svmpc.control.node_functions import NodeFunctions, compiled_failure_function
-from svmpc.control.problem_builder import NodeModels, TerminalValueRow, set_terminal_value_margin
+from svmpc.control.problem_builder import (
+    NodeModels,
+    TerminalValueRow,
+    set_terminal_value_margin,
+)
 from svmpc.control.system_action_model import SystemActionModel
 from svmpc.control.task_cost import GoalDistanceCost
 from svmpc.errors import ConfigError, StateError
@@ -61,11 +69,8 @@ class SystemProblemBuilder:
                 raise ConfigError(f"unsupported failure part {type(part).__name__}")
         if len(functions) > 1:
             raise ConfigError("the MPC supports one user failure function (combine them with jnp.minimum)")
-        self._function = None
         self._failure_jax = functions[0].function if functions else None
-        if functions:
-            example = (self.system.state_lower + self.system.state_upper) / 2.0
-            self._function, _ = compiled_failure_function(functions[0].function, self.state_dim, example)
+        self._compiled_failure: Any = None  # its Python scalar code, compiled for the python nodes only
 
 
     def check_state(self, state: Any) -> np.ndarray:
@@ -92,11 +97,12 @@ class SystemProblemBuilder:
             if native is not None:
                 return native
         functions = self.node_functions(time_step)
+        failure = self._python_failure_function()
 
         def node(index: int, *, path: bool, value: TerminalValueRow | None = None) -> SystemActionModel:
             return SystemActionModel(
                 self.system, functions, index, horizon, task, self.scaling, arena=self._arena,
-                obstacles=self._obstacles, failure_function=self._function, control_rows=index < horizon,
+                obstacles=self._obstacles, failure_function=failure, control_rows=index < horizon,
                 path_rows=path, saturation_rows=index > 0, value_row=value, path_margin=self.path_margin,
             )
 
@@ -104,6 +110,13 @@ class SystemProblemBuilder:
         terminal = node(horizon, path=self.path_rows and value_row is None, value=value_row)
         scales = tuple(m.row_scales for m in running) + (terminal.row_scales,)
         return NodeModels(running=running, terminal=terminal, row_scales=scales)
+
+    def _python_failure_function(self) -> Any:
+        """The user failure function as (x -> (l, dl/dx)) scalar code, or None (compiled once)."""
+        if self._failure_jax is not None and self._compiled_failure is None:
+            example = (self.system.state_lower + self.system.state_upper) / 2.0
+            self._compiled_failure, _ = compiled_failure_function(self._failure_jax, self.state_dim, example)
+        return self._compiled_failure
 
     def node_functions(self, time_step: float) -> NodeFunctions:
         """The compiled node evaluations for ``time_step`` (compiled once per system, step and cost)."""
