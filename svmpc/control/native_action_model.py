@@ -19,6 +19,7 @@ Gauss-Newton form).
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import weakref
@@ -208,15 +209,15 @@ class NativeNodes:
                      for key, spec in unique.items()}
         directory = cache_directory() / "nodes"
         index = directory / f"problem-{_trace_digest(list(functions.values()))}.json"
-        names = _cached_symbols(index)
-        if names is None or len(names) != len(functions):
+        cached = _cached_library(index)
+        if cached is not None and len(cached[1]) == len(functions):
+            path, names = cached
+        else:
             compiled = [compile_c_function(function, examples, f"node{k}", check=False)
                         for k, (function, examples) in enumerate(functions.values())]
             path = build_shared_library(compiled, directory)
             names = [c.name for c in compiled]
             write_text_atomic(index, json.dumps({"library": path.name, "symbols": names}))
-        else:
-            path = directory / json.loads(index.read_text())["library"]
         self.symbols = dict(zip(functions, names))
         self.library = self.module.NodeLibrary(str(path))
 
@@ -224,6 +225,7 @@ class NativeNodes:
         return self.symbols[spec.key]
 
 
+@functools.lru_cache(maxsize=1)
 def _translator_sources() -> str:
     from svmpc.systems import c_code, scalar_code
 
@@ -246,13 +248,14 @@ def _trace_digest(functions: list[tuple[Any, list[np.ndarray]]]) -> str:
     return digest.hexdigest()[:20]
 
 
-def _cached_symbols(index: Path) -> list[str] | None:
-    """The symbols of a cached problem library, or None when absent or unreadable."""
+def _cached_library(index: Path) -> tuple[Path, list[str]] | None:
+    """(library path, symbols) of a cached problem library, or None when absent or unreadable."""
     try:
         record = json.loads(index.read_text())
-        if not (index.parent / record["library"]).exists():
+        library = index.parent / record["library"]
+        if not library.exists():
             return None
-        return [str(name) for name in record["symbols"]]
+        return library, [str(name) for name in record["symbols"]]
     except (OSError, ValueError, KeyError, TypeError):
         return None
 
