@@ -179,7 +179,7 @@ def test_native_dubins_mpc_equals_python_in_closed_loop(coarse_dubins_scenario, 
 
 def _broken_build(monkeypatch, tmp_path):
     monkeypatch.delenv("SVMPC_NODE_BACKEND", raising=False)  # the suite's python default off: auto is auto
-    monkeypatch.setattr(native_build, "_loaded", None)
+    monkeypatch.setattr(native_build, "_loaded", {})
     monkeypatch.setenv("SVMPC_NATIVE_CACHE", str(tmp_path))
     monkeypatch.setenv("CXX", str(tmp_path / "no-such-compiler"))
 
@@ -277,7 +277,7 @@ def test_bench_mpc_refuses_a_bad_model_list_before_any_work(tmp_path, svmpc_main
 
 def test_an_unwritable_cache_falls_back_on_auto_and_is_one_line_on_native(monkeypatch, tmp_path, caplog):
     monkeypatch.delenv("SVMPC_NODE_BACKEND", raising=False)
-    monkeypatch.setattr(native_build, "_loaded", None)
+    monkeypatch.setattr(native_build, "_loaded", {})
     blocker = tmp_path / "file"
     blocker.write_text("not a directory")
     monkeypatch.setenv("SVMPC_NATIVE_CACHE", str(blocker / "cache"))  # mkdir under a file fails

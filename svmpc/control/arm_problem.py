@@ -22,6 +22,10 @@ Constraint rows (CSQP inequality rows, ordered by name as Crocoddyl does):
 
 Node 0 has no state rows (CSQP drops their Jacobian there); its acceleration
 rows depend on u_0, so they stay.
+
+The rows written in Python here (collision, step-end acceleration, row scaling) have compiled twins
+(:mod:`svmpc.control.native_arm_rows`), chosen by ``backend`` as for the planar systems
+(:mod:`svmpc.control.node_backend`); the value row stays the value function's own code.
 """
 
 from __future__ import annotations
@@ -34,6 +38,7 @@ import numpy as np
 import pinocchio as pin
 
 from svmpc.config.kuka_scenario import KukaScenario
+from svmpc.control.node_backend import build_with_backend, check_backend, resolved_backend
 from svmpc.control.problem_builder import NodeModels, TerminalValueRow
 from svmpc.errors import ConfigError, StateError
 from svmpc.geometry.arm_collision import ArmCollision
@@ -110,9 +115,8 @@ class CollisionResidual(crocoddyl.ResidualModelAbstract):
         key = q.tobytes()
         if key != self._key:
             distances, jacobians = self.collision.pair_distances_and_jacobians(q)
-            if self.rows < self.pairs:
-                nearest = np.argpartition(distances, self.rows - 1)[: self.rows]
-                nearest = nearest[np.argsort(distances[nearest], kind="stable")]
+            if self.rows < self.pairs:  # ties in pair order, as the compiled rows
+                nearest = np.argsort(distances, kind="stable")[: self.rows]
                 distances, jacobians = distances[nearest], jacobians[nearest]
             self._key, self._cached = key, (distances, jacobians)
         return self._cached
@@ -226,8 +230,11 @@ class ArmProblemBuilder:
         margins: ArmMargins | None = None,
         plant_substeps: int = 10,
         braking_fraction: float = 1.0,
+        backend: str = "auto",
     ) -> None:
         self.margins = margins or ArmMargins()
+        self.backend = check_backend(backend)
+        self._compiled: Any = None  # the compiled row factory of the last build
         self.plant_substeps = int(plant_substeps)
         self.robot = robot
         self.collision = collision
@@ -244,7 +251,7 @@ class ArmProblemBuilder:
 
     @classmethod
     def from_scenario(cls, scenario: ArmScenario | KukaScenario,
-                      robot: FixedBaseArm | None = None) -> "ArmProblemBuilder":
+                      robot: FixedBaseArm | None = None, backend: str = "auto") -> "ArmProblemBuilder":
         """The builder of an arm scenario (its spheres, obstacles, box and torque limits)."""
         scenario = as_arm_scenario(scenario)
         robot = robot or build_arm(scenario)
@@ -257,6 +264,7 @@ class ArmProblemBuilder:
             scaling=ArmRowScaling(acceleration=acceleration_row_scale(scenario, robot)),
             plant_substeps=scenario.task.plant_substeps,
             braking_fraction=scenario.braking_fraction,
+            backend=backend,
         )
 
     def check_state(self, state: Any) -> np.ndarray:
@@ -330,11 +338,20 @@ class ArmProblemBuilder:
         )
         return costs
 
+    def _scaled(self, inner: Any, scale: Any, nr: int) -> Any:
+        """The residual itself when scale == 1 (stays in C++), else scaled (compiled or Python)."""
+        if np.all(np.asarray(scale) == 1.0):
+            return inner
+        if self._compiled is not None:
+            return self._compiled.scaled(inner, scale)
+        return _Scaled(inner, scale, self.state, self.actuation.nu, nr)
+
     def _constraints(
         self, control_rows: bool, path_rows: bool, value_row: TerminalValueRow | None, step_end: bool = False
     ) -> tuple[crocoddyl.ConstraintModelManager, np.ndarray]:
         nu = self.actuation.nu
         s = self.scaling
+        compiled = self._compiled
         manager = crocoddyl.ConstraintModelManager(self.state, nu)
         scales: list[np.ndarray] = []
         if control_rows:
@@ -342,14 +359,16 @@ class ArmProblemBuilder:
             manager.addConstraint(
                 "a_acceleration",
                 crocoddyl.ConstraintModelResidual(
-                    self.state, _scaled(acc, s.acceleration, self.state, nu, self.n),
+                    self.state, self._scaled(acc, s.acceleration, self.n),
                     np.asarray(s.acceleration) * self.a_lo * self.margins.acceleration_fraction,
                     np.asarray(s.acceleration) * self.a_hi * self.margins.acceleration_fraction,
                 ),
             )
             scales.append(np.broadcast_to(np.asarray(s.acceleration, dtype=float), (self.n,)).copy())
             if step_end:
-                end = StepEndAcceleration(self.state, nu, self.robot, self.time_step, s.acceleration)
+                end = (compiled.step_end_acceleration(self.state, nu, self.time_step, self._acceleration_scale())
+                       if compiled is not None
+                       else StepEndAcceleration(self.state, nu, self.robot, self.time_step, s.acceleration))
                 manager.addConstraint(
                     "a_acceleration_end",
                     crocoddyl.ConstraintModelResidual(
@@ -363,21 +382,23 @@ class ArmProblemBuilder:
             manager.addConstraint(
                 "b_torque",
                 crocoddyl.ConstraintModelResidual(
-                    self.state, _scaled(tau, s.torque, self.state, nu, self.n), -s.torque * self.tau_max,
+                    self.state, self._scaled(tau, s.torque, self.n), -s.torque * self.tau_max,
                     s.torque * self.tau_max,
                 ),
             )
             scales.append(np.full(self.n, s.torque))
         if path_rows:
-            rows = CollisionResidual(self.state, nu, self.collision, s.collision, self.margins.collision_rows)
+            rows = (compiled.collision(self.state, nu, self.margins.collision_rows, s.collision)
+                    if compiled is not None
+                    else CollisionResidual(self.state, nu, self.collision, s.collision, self.margins.collision_rows))
             manager.addConstraint(
                 "c_collision",
                 crocoddyl.ConstraintModelResidual(
-                    self.state, rows, np.full(rows.rows, s.collision * self.margins.collision),
-                    np.full(rows.rows, np.inf)
+                    self.state, rows, np.full(rows.nr, s.collision * self.margins.collision),
+                    np.full(rows.nr, np.inf)
                 ),
             )
-            scales.append(np.full(rows.rows, s.collision))
+            scales.append(np.full(rows.nr, s.collision))
             limits = crocoddyl.ResidualModelState(self.state, np.zeros(self.state_dim), nu)
             v_max = self.margins.speed_fraction * self.robot.v_max
             lo = np.concatenate([self.robot.q_lower, -v_max])
@@ -385,13 +406,15 @@ class ArmProblemBuilder:
             manager.addConstraint(
                 "d_limits",
                 crocoddyl.ConstraintModelResidual(
-                    self.state, _scaled(limits, s.limits, self.state, nu, self.state_dim), s.limits * lo,
+                    self.state, self._scaled(limits, s.limits, self.state_dim), s.limits * lo,
                     s.limits * hi
                 ),
             )
             scales.append(np.full(self.state_dim, s.limits))
         if value_row is not None:
-            res = ValueResidual(self.state, nu, value_row.value_function, value_row.scale)
+            res = compiled.value_row(self.state, nu, value_row.value_function, value_row.scale) if compiled else None
+            if res is None:
+                res = ValueResidual(self.state, nu, value_row.value_function, value_row.scale)
             manager.addConstraint(
                 "e_value",
                 crocoddyl.ConstraintModelResidual(
@@ -430,6 +453,7 @@ class ArmProblemBuilder:
             raise StateError(f"value function has state_dim {value_row.value_function.state_dim}, "
                              f"the arm has {self.state_dim}")
         self.time_step = float(time_step)
+        self._compiled = self._compiled_rows()
         end = self.margins.step_end_nodes
         nodes = [self._node(task, time_step, False, True, False, None, step_end=end > 0)]
         nodes += [self._node(task, time_step, False, True, True, None, step_end=k < end) for k in range(1, horizon)]
@@ -439,6 +463,23 @@ class ArmProblemBuilder:
             terminal=terminal[0],
             row_scales=tuple(s for _, s in nodes) + (terminal[1],),
         )
+
+    def _compiled_rows(self) -> Any:
+        """The compiled row factory (svmpc.control.native_arm_rows), or None for the Python rows."""
+        backend = resolved_backend(self.backend)
+        if backend == "python":
+            return None
+        from svmpc.control.native_arm_rows import ArmRowFactory
+
+        return build_with_backend(backend, lambda: ArmRowFactory(self.collision))
+
+    def _acceleration_scale(self) -> np.ndarray:
+        return np.broadcast_to(np.asarray(self.scaling.acceleration, dtype=float), (self.n,)).copy()
+
+    @property
+    def compiled_rows(self) -> bool:
+        """Whether the last :meth:`build` used the compiled rows."""
+        return self._compiled is not None
 
     def set_task(self, models: NodeModels, task: ArmGoalTask) -> None:
         """Move the goal on every node; set the joint-velocity weight and the terminal goal weight (the
@@ -493,7 +534,3 @@ def acceleration_row_scale(scenario: ArmScenario, robot: FixedBaseArm) -> tuple[
     diag = np.diag(robot.mass_matrix(np.asarray(scenario.initial_states.posture, dtype=float)))
     return tuple(float(d) for d in np.maximum(diag, 1e-3))
 
-
-def _scaled(inner: Any, scale: float, state: Any, nu: int, nr: int) -> Any:
-    """The residual itself when scale == 1 (stays in C++), else a scaling wrapper."""
-    return inner if np.all(np.asarray(scale) == 1.0) else _Scaled(inner, scale, state, nu, nr)

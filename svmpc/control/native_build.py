@@ -1,7 +1,10 @@
-"""Build and load svmpc's compiled Crocoddyl node model (``native/native_nodes.cpp``).
+"""Build and load svmpc's compiled Crocoddyl extensions (``native/*.cpp``).
 
-The extension is compiled once per machine, the first time a native MPC is
-built (about 10-20 s), against the C++ headers that ship in the pinned
+* ``native_nodes.cpp``: the planar systems' node model and the plan check (:func:`native_module`);
+* ``arm_rows.cpp``: an arm's constraint residuals on pinocchio (:func:`arm_rows_module`).
+
+Each extension is compiled once per machine, the first time it is needed
+(about 15 s for the node model, about 40 s for the arm's rows), against the C++ headers that ship in the pinned
 Crocoddyl, Boost and Eigen wheels (cmeel), and cached under
 ``$SVMPC_NATIVE_CACHE`` (default ``~/.cache/svmpc/native``) by a hash of its
 source, the Crocoddyl version and the Python ABI: a later process imports the
@@ -29,9 +32,8 @@ from types import ModuleType
 from svmpc.systems.c_code import NativeBuildError
 
 _LOG = logging.getLogger(__name__)
-_SOURCE = Path(__file__).with_name("native") / "native_nodes.cpp"
-_MODULE_NAME = "svmpc_native_nodes"
-_loaded: ModuleType | None = None
+_SOURCES = Path(__file__).with_name("native")
+_loaded: dict[str, ModuleType] = {}
 
 
 def cache_directory() -> Path:
@@ -64,30 +66,48 @@ def cmeel_prefix() -> Path:
 
 def native_module() -> ModuleType:
     """The compiled node-model extension, built on first use (see the module docstring)."""
-    global _loaded
-    if _loaded is not None:
-        return _loaded
+    return _extension("svmpc_native_nodes", "native_nodes.cpp", ("crocoddyl",), (), "15 s")
+
+
+def arm_rows_module() -> ModuleType:
+    """The compiled arm-row extension (pinocchio residuals), built on first use."""
+    return _extension("svmpc_arm_rows", "arm_rows.cpp", ("crocoddyl", "pinocchio_default"), _PINOCCHIO_DEFINES, "40 s")
+
+
+# what pinocchio's CMake targets (pinocchio_headers, pinocchio_default) add to a compile: its joint variant
+# needs the larger Boost.MPL limits, and the template instantiations come from libpinocchio_default
+_PINOCCHIO_DEFINES = ("BOOST_MPL_LIMIT_LIST_SIZE=30", "BOOST_MPL_LIMIT_VECTOR_SIZE=30",
+                      "BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS", "BOOST_FUSION_INVOKE_MAX_ARITY=12",
+                      "PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION")
+
+
+def _extension(name: str, source_name: str, libraries: tuple[str, ...], defines: tuple[str, ...],
+               duration: str) -> ModuleType:
+    if name in _loaded:
+        return _loaded[name]
     import crocoddyl  # registers the base classes the extension derives from
 
-    source = _SOURCE.read_text()
+    source = _SOURCES / source_name
+    text = source.read_text()
     suffix = importlib.machinery.EXTENSION_SUFFIXES[0]
-    key = hashlib.sha256(f"{source}\0{crocoddyl.__version__}\0{suffix}\0{sys.version}".encode()).hexdigest()[:16]
-    target = cache_directory() / f"{_MODULE_NAME}-{key}{suffix}"
+    key = hashlib.sha256(f"{text}\0{crocoddyl.__version__}\0{suffix}\0{sys.version}".encode()).hexdigest()[:16]
+    target = cache_directory() / f"{name}-{key}{suffix}"
     if not target.exists():
-        _compile_extension(target)
-    spec = importlib.util.spec_from_file_location(_MODULE_NAME, target)
+        _compile_extension(source, target, libraries, defines, duration)
+    spec = importlib.util.spec_from_file_location(name, target)
     if spec is None or spec.loader is None:
         raise NativeBuildError(f"cannot import {target}")
     module = importlib.util.module_from_spec(spec)
     try:
         spec.loader.exec_module(module)
     except ImportError as exc:
-        raise NativeBuildError(f"cannot import the native node model {target}: {exc}") from None
-    _loaded = module
+        raise NativeBuildError(f"cannot import the compiled extension {target}: {exc}") from None
+    _loaded[name] = module
     return module
 
 
-def _compile_extension(target: Path) -> None:
+def _compile_extension(source: Path, target: Path, libraries: tuple[str, ...], defines: tuple[str, ...],
+                       duration: str) -> None:
     compiler = os.environ.get("CXX", "c++")
     if shutil.which(compiler) is None:
         raise NativeBuildError(f"no C++ compiler '{compiler}' on PATH (set CXX, or use the python node backend)")
@@ -95,35 +115,38 @@ def _compile_extension(target: Path) -> None:
     python_include = sysconfig.get_paths()["include"]
     if not (Path(python_include) / "Python.h").exists():
         raise NativeBuildError(f"Python's headers are not under {python_include}")
-    libraries = prefix / "lib"
+    library_dir = prefix / "lib"
     boost_python = f"boost_python{sys.version_info.major}{sys.version_info.minor}"
     target.parent.mkdir(parents=True, exist_ok=True)
-    _LOG.info("compiling svmpc's native node model once (about 15 s) into %s", target)
+    _LOG.info("compiling svmpc's %s once (about %s) into %s", source.name, duration, target)
     with tempfile.NamedTemporaryFile(dir=target.parent, suffix=".tmp", delete=False) as handle:
         temporary = Path(handle.name)
     command = [
         compiler, "-O2", "-std=c++17", "-shared", "-fPIC",
-        "-DPINOCCHIO_ENABLE_COMPATIBILITY_WITH_VERSION_2",
+        "-DPINOCCHIO_ENABLE_COMPATIBILITY_WITH_VERSION_2", *(f"-D{define}" for define in defines),
         f"-I{prefix / 'include'}", f"-I{prefix / 'include' / 'eigen3'}", f"-I{python_include}",
-        str(_SOURCE), "-o", str(temporary),
-        f"-L{libraries}", "-lcrocoddyl", f"-l{boost_python}", "-ldl", f"-Wl,-rpath,{libraries}",
+        # pinocchio 4 keeps its version-2 header paths (which Crocoddyl includes) under include/pinocchio/deprecated
+        f"-I{prefix / 'include' / 'pinocchio' / 'deprecated'}",
+        str(source), "-o", str(temporary),
+        f"-L{library_dir}", *(f"-l{library}" for library in libraries), f"-l{boost_python}", "-ldl",
+        f"-Wl,-rpath,{library_dir}",
     ]
     try:
         result = subprocess.run(command, capture_output=True, text=True, timeout=600, check=False)
         if result.returncode != 0:
             errors = [line for line in result.stderr.splitlines() if "error" in line]
             first = errors[0] if errors else (result.stderr.strip().splitlines() or ["(no output)"])[-1]
-            raise NativeBuildError(f"{compiler} could not build the native node model: {first.strip()}")
+            raise NativeBuildError(f"{compiler} could not build {source.name}: {first.strip()}")
         os.replace(temporary, target)
     except subprocess.TimeoutExpired:
-        raise NativeBuildError(f"{compiler} did not finish building the native node model in 600 s") from None
+        raise NativeBuildError(f"{compiler} did not finish building {source.name} in 600 s") from None
     finally:
         temporary.unlink(missing_ok=True)
 
 
 def loaded_native_module() -> ModuleType | None:
-    """The extension if this process has loaded it (never builds it)."""
-    return _loaded
+    """The node-model extension if this process has loaded it (never builds it)."""
+    return _loaded.get("svmpc_native_nodes")
 
 
 def native_available() -> tuple[bool, str]:

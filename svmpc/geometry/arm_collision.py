@@ -96,6 +96,18 @@ class _SolidFamily:
         self._radial = np.array([isinstance(shape, Cylinder) for shape in shapes])[:, None]  # (k, 1)
         self._cylinders = bool(self._radial.any())
 
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The family's numbers, one row per obstacle (the compiled rows' input, svmpc.control.native_arm_rows):
+        frames (k, 9) row-major, origins, halves and signed halves (k, 3), rounding and radial (k,)."""
+        return {
+            "frames": self._r.reshape(self.size, 9).copy(),
+            "origins": self._t[:, :, 0].copy(),
+            "halves": self._h[:, :, 0].copy(),
+            "signed_halves": self._h_signed[:, :, 0].copy(),
+            "rounding": self._rounding[:, 0].copy(),
+            "radial": self._radial[:, 0].astype(float),
+        }
+
     def _excess(self, p: np.ndarray) -> tuple[np.ndarray, ...]:
         local = (self._rt3 @ p).reshape(self.size, 3, -1) - self._t  # (k, 3, n)
         radial = None
@@ -187,6 +199,12 @@ class ArmCollision:
         self._mask3 = spheres.mask[:, None, :]  # (m, 1, nv)
         # reference path: per pair [g (3), outer(c, g) (9)]; its row times [J_lin; _EPS9 @ J_ang] is g . (v + w x c)
         self._pair_mask = np.repeat(spheres.mask, self._k, axis=0)  # (m*k, nv)
+
+    @property
+    def fused_solids(self) -> _SolidFamily | None:
+        """The one fused kernel holding every obstacle in order, or None when some shape is not a box,
+        sphere, capsule, cylinder or plane."""
+        return self._single if isinstance(self._single, _SolidFamily) else None
 
     @property
     def pair_count(self) -> int:

@@ -128,6 +128,14 @@ class SphereModel:
         """Sphere radii (m,)."""
         return self._radii.copy()
 
+    def parent_joints(self) -> list[int]:
+        """Each sphere's parent joint (pinocchio joint index; 0 is the fixed base)."""
+        return [self._joints[slot] for slot in self._slot]
+
+    def joint_offsets(self) -> np.ndarray:
+        """Centres (m, 3) in their parent joint's frame."""
+        return self._offsets.copy()
+
     def _check(self, q: np.ndarray) -> np.ndarray:
         q = np.asarray(q, dtype=float)
         if q.shape != (self.model.nq,) or not math.isfinite(q.sum()):

@@ -1,0 +1,68 @@
+"""An arm's constraint rows compiled in C++ (``native/arm_rows.cpp``): no Python per node call.
+
+:func:`compiled_arm_rows` turns the arm's spheres and obstacles into the compiled sphere rows' input
+once; :class:`ArmRowFactory` makes the residuals that
+:class:`~svmpc.control.arm_problem.ArmProblemBuilder` puts into its constraint manager: the K
+nearest sphere-obstacle distances, the step-end acceleration, row scaling and the braking value
+row.  They compute what the Python residuals of :mod:`svmpc.control.arm_problem` and
+:class:`~svmpc.safety.braking_value.BrakingValueFunction` compute (the tests compare them to
+round-off).  Obstacles must be boxes, spheres, capsules, cylinders or planes (the fused kernel of
+:mod:`svmpc.geometry.arm_collision`); any other shape is a ConfigError, which the ``auto`` backend
+turns into the Python rows.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from svmpc.control.native_build import arm_rows_module
+from svmpc.errors import ConfigError
+from svmpc.geometry.arm_collision import ArmCollision
+from svmpc.safety.braking_value import BrakingValueFunction
+from svmpc.safety.value_function import SafetyValueFunction
+
+
+class ArmRowFactory:
+    """The compiled residuals of one arm (its spheres and obstacles are converted once)."""
+
+    def __init__(self, collision: ArmCollision) -> None:
+        self.module = arm_rows_module()
+        self.spheres, self.obstacles = self._geometry(collision)
+
+    def _geometry(self, collision: ArmCollision) -> tuple[Any, Any]:
+        solids = collision.fused_solids
+        if solids is None:
+            kinds = sorted({type(shape).__name__ for shape in collision.obstacles})
+            raise ConfigError(f"compiled arm rows support boxes, spheres, capsules, cylinders and planes, "
+                              f"not all of {', '.join(kinds)}")
+        spheres = collision.spheres
+        return (self.module.ArmSpheres(spheres.parent_joints(), spheres.joint_offsets(), spheres.radii(),
+                                       np.asarray(spheres.mask, dtype=float)),
+                self.module.SolidObstacles(**solids.arrays()))
+
+    def value_row(self, state: Any, nu: int, value_function: SafetyValueFunction, scale: float) -> Any | None:
+        """r = scale * V(x) in C++ for a braking value (its own spheres and obstacles), else None."""
+        if type(value_function) is not BrakingValueFunction:
+            return None
+        vf = value_function
+        spheres, obstacles = self._geometry(vf.collision)
+        robot = vf.robot
+        value = self.module.BrakingValue(
+            state, spheres, obstacles, vf.a_lo, vf.a_hi, np.asarray(robot.q_lower, dtype=float),
+            np.asarray(robot.q_upper, dtype=float), np.asarray(robot.v_max, dtype=float),
+            vf.collision.spheres.reach_radii(), vf.sample_dt, vf.cylinder_relaxation)
+        return self.module.BrakingValueResidual(state, nu, value, float(scale))
+
+    def collision(self, state: Any, nu: int, rows: int, scale: float) -> Any:
+        """r = scale * the ``rows`` smallest sphere-obstacle distances, ascending."""
+        return self.module.SphereObstacleResidual(state, nu, self.spheres, self.obstacles, int(rows), float(scale))
+
+    def step_end_acceleration(self, state: Any, nu: int, dt: float, scale: np.ndarray) -> Any:
+        """r = scale * ABA(q1, v1, u) after the node's Euler step under the held torque."""
+        return self.module.StepEndAccelerationResidual(state, nu, float(dt), np.asarray(scale, dtype=float))
+
+    def scaled(self, inner: Any, scale: np.ndarray) -> Any:
+        """r = scale * inner(x, u)."""
+        return self.module.ScaledResidual(inner, np.broadcast_to(np.asarray(scale, dtype=float), (inner.nr,)).copy())
