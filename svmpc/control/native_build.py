@@ -4,7 +4,7 @@
 * ``arm_rows.cpp``: an arm's constraint residuals on pinocchio (:func:`arm_rows_module`).
 
 Each extension is compiled once per machine, the first time it is needed
-(about 15 s for the node model, about 40 s for the arm's rows), against the C++ headers that ship in the pinned
+(about 15 s for the node model, about 20 s for the arm's rows), against the C++ headers that ship in the pinned
 Crocoddyl, Boost and Eigen wheels (cmeel), and cached under
 ``$SVMPC_NATIVE_CACHE`` (default ``~/.cache/svmpc/native``) by a hash of its
 source, the Crocoddyl version and the Python ABI: a later process imports the
@@ -71,7 +71,7 @@ def native_module() -> ModuleType:
 
 def arm_rows_module() -> ModuleType:
     """The compiled arm-row extension (pinocchio residuals), built on first use."""
-    return _extension("svmpc_arm_rows", "arm_rows.cpp", ("crocoddyl", "pinocchio_default"), _PINOCCHIO_DEFINES, "40 s")
+    return _extension("svmpc_arm_rows", "arm_rows.cpp", ("crocoddyl", "pinocchio_default"), _PINOCCHIO_DEFINES, "20 s")
 
 
 # what pinocchio's CMake targets (pinocchio_headers, pinocchio_default) add to a compile: its joint variant

@@ -269,10 +269,13 @@ class StepEndAccelerationResidualTpl : public crocoddyl::ResidualModelAbstractTp
   void calc(const std::shared_ptr<ResidualDataAbstract>& data, const VectorRef& x, const VectorRef& u) override {
     Data* d = static_cast<Data*>(data.get());
     const long n = static_cast<long>(this->nr_);
-    const VectorXd a0 = pinocchio::aba(*model_, d->start, x.head(n), x.tail(n), u);
+    // (Ref arguments: the instantiation libpinocchio_default ships, not a new one compiled here)
+    const VectorXd a0 = pinocchio::aba(*model_, d->start, VectorRef(x.head(n)), VectorRef(x.tail(n)), u,
+                                       pinocchio::Convention::LOCAL);
     d->v1 = x.tail(n) + dt_ * a0;
     d->q1 = x.head(n) + dt_ * d->v1;
-    d->r = scale_.cwiseProduct(pinocchio::aba(*model_, d->end, d->q1, d->v1, u));
+    d->r = scale_.cwiseProduct(
+        pinocchio::aba(*model_, d->end, VectorRef(d->q1), VectorRef(d->v1), u, pinocchio::Convention::LOCAL));
   }
   void calc(const std::shared_ptr<ResidualDataAbstract>&, const VectorRef&) override {
     throw std::invalid_argument("step-end acceleration rows need a control");
