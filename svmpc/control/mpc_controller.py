@@ -17,7 +17,7 @@ import mim_solvers
 import numpy as np
 
 from svmpc.control.fallback import FeasiblePlanFallback
-from svmpc.control.native_build import loaded_native_module
+from svmpc.control.native_build import loaded_native_module, native_module
 from svmpc.control.problem_builder import NodeModels, ProblemBuilder, TerminalValueRow, row_violation
 from svmpc.control.settings import MpcSettings
 from svmpc.control.step_record import ControlSource, StepRecord
@@ -77,7 +77,7 @@ class MpcController:
         self._all_ub = np.concatenate(self._ub)
         self._all_scales = np.concatenate(self.models.row_scales)
         self._all_lb = np.concatenate(self._lb)
-        self._checked_plan = _native_plan_check(self.models)
+        self._checked_plan = _native_plan_check(self.models, builder)
         self.records: list[StepRecord] = []
         self._xs: np.ndarray | None = None
         self._us: np.ndarray | None = None
@@ -269,11 +269,21 @@ class MpcController:
         return u
 
 
-def _native_plan_check(models: NodeModels) -> Any:
-    """The compiled plan check (same numbers as ``MpcController._check_plan``) for compiled nodes, else None."""
+def _native_plan_check(models: NodeModels, builder: ProblemBuilder) -> Any:
+    """The compiled plan check (same numbers as ``MpcController._check_plan``) for compiled nodes or a builder
+    whose rows are compiled (``builder.compiled_rows``), else None."""
+    from svmpc.systems.c_code import NativeBuildError
+
     module = loaded_native_module()
-    if module is None or not all(isinstance(m, module.NativeNodeModel) for m in (*models.running, models.terminal)):
-        return None
+    compiled_nodes = module is not None and all(
+        isinstance(m, module.NativeNodeModel) for m in (*models.running, models.terminal))
+    if not compiled_nodes:
+        if not getattr(builder, "compiled_rows", False):
+            return None
+        try:
+            module = native_module()
+        except NativeBuildError:
+            return None
     nx, nu = models.terminal.state.nx, models.terminal.nu
 
     def check(solver: Any, scales: np.ndarray) -> tuple[float, float, np.ndarray | None, np.ndarray | None]:
