@@ -71,65 +71,79 @@ struct ArmSpheres {
 // Boxes, spheres, capsules, cylinders and planes, each a rounded box in its own frame
 // (svmpc.geometry.arm_collision._SolidFamily holds the same numbers).
 struct SolidObstacles {
+  struct Solid {
+    EIGEN_MAKE_ALIGNED_OPERATOR_NEW
+    Eigen::Matrix3d frame;  // columns: the obstacle's axes
+    double origin[3], half[3], signed_half[3];
+    bool signed_axis[3];  // a plane's normal: its gradient points out on both sides
+    double rounding;
+    bool radial;  // a cylinder: (x, y) -> radial distance
+  };
+
   SolidObstacles(const MatrixXd& frames, const MatrixXd& origins, const MatrixXd& halves, const MatrixXd& signed_halves,
-                 const VectorXd& rounding, const VectorXd& radial)
-      : frames(frames), origins(origins), halves(halves), signed_halves(signed_halves), rounding(rounding),
-        radial(radial) {
+                 const VectorXd& rounding, const VectorXd& radial) {
     const long k = frames.rows();
     if (k < 1 || frames.cols() != 9 || origins.rows() != k || origins.cols() != 3 || halves.rows() != k ||
         halves.cols() != 3 || signed_halves.rows() != k || signed_halves.cols() != 3 || rounding.size() != k ||
         radial.size() != k)
       throw std::invalid_argument("obstacles: frames (k, 9), origins, halves, signed halves (k, 3), "
                                   "rounding and radial (k) must agree");
+    solids.resize(k);
+    for (long o = 0; o < k; ++o) {
+      Solid& solid = solids[o];
+      for (int i = 0; i < 3; ++i) {
+        for (int j = 0; j < 3; ++j) solid.frame(i, j) = frames(o, 3 * i + j);  // row o: R_o row-major
+        solid.origin[i] = origins(o, i);
+        solid.half[i] = halves(o, i);
+        solid.signed_half[i] = signed_halves(o, i);
+        solid.signed_axis[i] = std::isfinite(signed_halves(o, i));
+      }
+      solid.rounding = rounding[o];
+      solid.radial = radial[o] != 0.0;
+    }
   }
-  long size() const { return frames.rows(); }
+  long size() const { return static_cast<long>(solids.size()); }
 
   // Signed distance of point p to obstacle o; its gradient (world axes) into `gradient` when not null.
   double distance(long o, const Eigen::Vector3d& p, Eigen::Vector3d* gradient) const {
-    Eigen::Matrix3d Rm;  // row o of frames holds R_o row-major; its columns are the obstacle's axes
-    for (int i = 0; i < 3; ++i)
-      for (int j = 0; j < 3; ++j) Rm(i, j) = frames(o, 3 * i + j);
+    const Solid& solid = solids[o];
     double local[3];
-    for (int i = 0; i < 3; ++i) local[i] = Rm(0, i) * p[0] + Rm(1, i) * p[1] + Rm(2, i) * p[2] - origins(o, i);
-    const bool is_radial = radial[o] != 0.0;
+    for (int i = 0; i < 3; ++i) local[i] = solid.frame.col(i).dot(p) - solid.origin[i];  // R^T p - t
     const double xy0 = local[0], xy1 = local[1];
-    const double rho = is_radial ? std::hypot(xy0, xy1) : 0.0;
-    if (is_radial) local[0] = rho;
+    const double rho = solid.radial ? std::sqrt(xy0 * xy0 + xy1 * xy1) : 0.0;
+    if (solid.radial) local[0] = rho;
     double excess[3], positive[3];
     int face = 0;
     for (int i = 0; i < 3; ++i) {
-      excess[i] = std::max(std::abs(local[i]) - halves(o, i), local[i] - signed_halves(o, i));
+      excess[i] = std::max(std::abs(local[i]) - solid.half[i], local[i] - solid.signed_half[i]);
       positive[i] = std::max(excess[i], 0.0);
       if (excess[i] > excess[face]) face = i;
     }
     const double outside =
         std::sqrt(positive[0] * positive[0] + positive[1] * positive[1] + positive[2] * positive[2]);
-    const double result = outside + std::min(excess[face], 0.0) - rounding[o];
+    const double result = outside + std::min(excess[face], 0.0) - solid.rounding;
     if (gradient == nullptr) return result;
-    const bool rounded = rounding[o] > 0.0;
+    const bool rounded = solid.rounding > 0.0;
     const bool inside = outside <= (rounded ? kAxisEps : 0.0);
     if (inside && rounded) {  // a sphere's centre or a capsule's segment: the frame's first axis
-      *gradient = Rm.col(0);
+      *gradient = solid.frame.col(0);
       return result;
     }
     double g[3];
     for (int i = 0; i < 3; ++i) {
-      // a plane's signed axis points out on both sides
-      const double sign = std::isfinite(signed_halves(o, i)) ? 1.0 : local[i];
       const double magnitude = inside ? (i == face ? 1.0 : 0.0) : positive[i] / outside;
-      g[i] = std::copysign(magnitude, sign);
+      g[i] = std::copysign(magnitude, solid.signed_axis[i] ? 1.0 : local[i]);
     }
-    if (is_radial && rho > kAxisEps) {  // back from (rho, -) to (x, y)
+    if (solid.radial && rho > kAxisEps) {  // back from (rho, -) to (x, y)
       const double scale = g[0] / rho;
       g[0] = scale * xy0;
       g[1] = scale * xy1;
     }
-    *gradient = Rm * Eigen::Vector3d(g[0], g[1], g[2]);
+    *gradient = solid.frame * Eigen::Vector3d(g[0], g[1], g[2]);
     return result;
   }
 
-  MatrixXd frames, origins, halves, signed_halves;
-  VectorXd rounding, radial;
+  std::vector<Solid, Eigen::aligned_allocator<Solid>> solids;
 };
 
 // r = the `rows` smallest d_o(c_s(q)) - r_s over all sphere-obstacle pairs, ascending (ties by pair
@@ -166,9 +180,9 @@ class SphereObstacleResidualTpl : public crocoddyl::ResidualModelAbstractTpl<Sca
     calc(data, x, this->unone_);
   }
 
+  // (Crocoddyl's contract: calcDiff follows calc at the same point, so calc's centres and order stand)
   void calcDiff(const std::shared_ptr<ResidualDataAbstract>& data, const VectorRef&, const VectorRef&) override {
     Data* d = static_cast<Data*>(data.get());
-    select(d);
     const pinocchio::Data& pin = *d->pinocchio;
     const long k = obstacles_->size(), nv = static_cast<long>(this->state_->get_nv());
     d->Rx.setZero();
@@ -218,9 +232,13 @@ class SphereObstacleResidualTpl : public crocoddyl::ResidualModelAbstractTpl<Sca
     }
     std::iota(d->order.begin(), d->order.end(), 0L);
     if (static_cast<long>(this->nr_) == m * k) return;  // every pair: in pair order
+    // ascending, ties by pair index, NaN last (a strict weak order even on a diverged iterate)
     const std::vector<double>& distances = d->distances;
-    std::stable_sort(d->order.begin(), d->order.end(),
-                     [&distances](long a, long b) { return distances[a] < distances[b]; });
+    std::partial_sort(d->order.begin(), d->order.begin() + this->nr_, d->order.end(), [&distances](long a, long b) {
+      const double da = std::isnan(distances[a]) ? INFINITY : distances[a];
+      const double db = std::isnan(distances[b]) ? INFINITY : distances[b];
+      return da < db || (da == db && a < b);
+    });
   }
 
   std::shared_ptr<ArmSpheres> spheres_;
