@@ -1,56 +1,99 @@
 """Per-step solve time of the arm MPC (baseline and SV-MPC with V_b) on any arm scenario.
 
-Usage: python benchmarks/arm_solve_time.py [--scenario F] [--trials N] [--profile]
-The default scenario is the paper's iiwa file.  Targets (issues 14 and 17): the
-iiwa at h = 15 median <= 2.5 ms, p99 <= 8 ms; the Panda with >= 20 spheres and
-3 obstacles median <= 3 ms, p99 <= 10 ms.  ``--profile`` prints where an
-SV-MPC step's time goes (cProfile, top functions by own time).
+Usage: python benchmarks/arm_solve_time.py [--scenario F] [--trials N] [--backends B,..] [--threads T,..]
+                                           [--profile]
+
+The default scenario is the paper's iiwa file.  Every combination of node backend (``python``: the
+rows written in Python; ``native``: the compiled rows, svmpc.control.native_arm_rows) and Crocoddyl
+thread count runs the same seeded rollouts.  The compiled combinations run first: Crocoddyl turns
+its multithreading off for the whole process once a model written in Python exists, so a thread
+count above 1 only acts before the first ``python`` run.  It prints the solve time per step (CSQP's solve, the value row
+included) and the whole step's (the plan check, warm start and records too), the QP iterations,
+the rejected plans and the rollouts' mean cost.  Targets (issue 17): the iiwa at h = 15 median
+<= 2.5 ms, p99 <= 8 ms, max <= 12 ms; the Panda with >= 20 spheres and 3 obstacles median <= 3 ms,
+p99 <= 10 ms.  ``--profile`` prints where an SV-MPC step's time goes on the first combination
+(cProfile, top functions by own time: Python only; C++ shows as its caller's own time).
 """
 
 from __future__ import annotations
 
 import argparse
 import cProfile
+import os
 import pstats
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from svmpc.config.kuka_scenario import load_kuka_scenario
 from svmpc.control.arm_controllers import arm_settings, braking_value_function
+from svmpc.control.node_backend import check_backend
 from svmpc.scenarios.arm_scenario import arm_scenario_from_kuka, load_any_arm_scenario
 from svmpc.scenarios.arm_setup import arm_collision, build_arm
 from svmpc.studies.arm_study import initial_states, run_trial
 
 
+@dataclass
+class Tally:
+    solve: list[float] = field(default_factory=list)
+    step: list[float] = field(default_factory=list)
+    qp: list[int] = field(default_factory=list)
+    rejected: int = 0
+    costs: list[float] = field(default_factory=list)
+
+
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__)
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--scenario", default=None, help="arm scenario TOML (default: the paper's iiwa)")
     parser.add_argument("--trials", type=int, default=3)
+    parser.add_argument("--backends", default="native", help="comma list of python, native (default native)")
+    parser.add_argument("--threads", default="1", help="comma list of Crocoddyl thread counts (default 1)")
     parser.add_argument("--profile", action="store_true")
     args = parser.parse_args()
+    backends = [check_backend(b) for b in args.backends.split(",")]
+    threads = [int(t) for t in args.threads.split(",")]
     scenario = (load_any_arm_scenario(args.scenario) if args.scenario
                 else arm_scenario_from_kuka(load_kuka_scenario()))
     robot = build_arm(scenario)
     collision = arm_collision(scenario, robot)
     braking = braking_value_function(scenario, robot)
-    settings = arm_settings(scenario)
+    base = arm_settings(scenario)
     x0s = initial_states(scenario, robot, braking, args.trials)
     print(f"{scenario.name}: {robot.nq} joints, {collision.spheres.size} spheres, {len(scenario.obstacles)} "
-          f"obstacles; h = {settings.horizon}, dt = {settings.time_step}, SQP <= {settings.max_sqp_iterations}, "
-          f"QP <= {settings.max_qp_iterations}, {args.trials} rollouts of {scenario.task.steps} steps")
-    for name, vf in (("baseline", None), ("sv-mpc-braking", braking)):
-        profile = cProfile.Profile() if args.profile and vf is not None else None
-        if profile:
-            profile.enable()
-        times = np.concatenate(
-            [run_trial(name, i, x, scenario, robot, vf, settings).solve_times for i, x in enumerate(x0s)]
-        ) * 1e3
-        if profile:
-            profile.disable()
-        print(f"{name:16s} median {np.median(times):6.2f} ms   p99 {np.percentile(times, 99):6.2f} ms   "
-              f"max {np.max(times):6.2f} ms   over 10 ms {np.mean(times > 10.0):6.1%}   ({times.size} steps)")
-        if profile:
-            pstats.Stats(profile).sort_stats("tottime").print_stats(12)
+          f"obstacles; h = {base.horizon}, dt = {base.time_step}, SQP <= {base.max_sqp_iterations}, "
+          f"QP <= {base.max_qp_iterations}, {args.trials} rollouts of {scenario.task.steps} steps")
+    combos = [(backend, count) for backend in sorted(backends, key=lambda b: b == "python") for count in threads]
+    tallies = {(m, b, t): Tally() for m in ("baseline", "sv-mpc-braking") for b, t in combos}
+    profile = cProfile.Profile() if args.profile else None
+    for backend, count in combos:
+        for i, x0 in enumerate(x0s):
+            os.environ["SVMPC_NODE_BACKEND"] = backend  # the study's builders are on auto
+            settings = arm_settings(scenario, threads=count)
+            for method, vf in (("baseline", None), ("sv-mpc-braking", braking)):
+                tally = tallies[(method, backend, count)]
+                profiling = profile is not None and vf is not None and (backend, count) == combos[0]
+                if profiling:
+                    profile.enable()
+                records = []
+                result = run_trial(method, i, x0, scenario, robot, vf, settings,
+                                   observe=lambda c: records.append(c.records[-1]))
+                if profiling:
+                    profile.disable()
+                tally.solve += [r.solve_time * 1e3 for r in records]
+                tally.step += [r.step_time * 1e3 for r in records]
+                tally.qp += [r.qp_iterations for r in records]
+                tally.rejected += sum(r.used_fallback for r in records)
+                tally.costs.append(result.cost)
+    print(f"{'method':16s} {'backend':8s} {'thr':>3s}  solve median / p99 / max ms   step median / p99 ms  "
+          f"over 10 ms  QP iters  rejected  mean cost")
+    for (method, backend, count), tally in tallies.items():
+        solve, step = np.array(tally.solve), np.array(tally.step)
+        print(f"{method:16s} {backend:8s} {count:3d}  {np.median(solve):6.2f} / {np.percentile(solve, 99):6.2f} / "
+              f"{solve.max():6.2f}      {np.median(step):6.2f} / {np.percentile(step, 99):6.2f}     "
+              f"{np.mean(step > 10.0):6.1%}   {np.median(tally.qp):6.0f}   {tally.rejected:5d} / {solve.size}"
+              f"   {np.mean(tally.costs):.4f}")
+    if profile is not None:
+        pstats.Stats(profile).sort_stats("tottime").print_stats(12)
 
 
 if __name__ == "__main__":
