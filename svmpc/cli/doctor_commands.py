@@ -1,4 +1,4 @@
-"""``svmpc doctor``: versions, the pinned stack, JAX's devices, the cores and the native node backend."""
+"""``svmpc doctor``: versions, the pinned stack, JAX's devices, the cores and the compiled MPC code."""
 
 from __future__ import annotations
 
@@ -28,12 +28,15 @@ def doctor() -> None:
     if backend == "cpu":
         typer.echo("  (no GPU seen by JAX: the grid solve and the training run on the CPU; docs/scale.md says how "
                    "to install JAX with CUDA)")
-    from svmpc.control.native_build import cache_directory, native_available
+    from svmpc.control.native_build import arm_rows_module, cache_directory, native_available
 
     typer.echo("native node backend: checking (the first check compiles it, about 15 s)")
     available, why = native_available()
     typer.echo(f"  available (compiled code cached under {cache_directory()})" if available
                else f"  unavailable, the MPC runs its python nodes: {why}")
+    typer.echo("compiled arm rows: checking (the first check compiles them, about 20 s)")
+    available, why = native_available(arm_rows_module)
+    typer.echo("  available" if available else f"  unavailable, the arm MPC runs its python rows: {why}")
     broken = [c.distribution for c in checks if not c.ok]
     typer.echo("the pinned stack imports cleanly" if not broken else f"PROBLEMS: {', '.join(broken)}")
     if broken:

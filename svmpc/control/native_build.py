@@ -28,6 +28,7 @@ import sysconfig
 import tempfile
 from pathlib import Path
 from types import ModuleType
+from typing import Callable
 
 from svmpc.systems.c_code import NativeBuildError
 
@@ -149,10 +150,11 @@ def loaded_native_module() -> ModuleType | None:
     return _loaded.get("svmpc_native_nodes")
 
 
-def native_available() -> tuple[bool, str]:
-    """(True, "") when the native node model can be built and loaded here, else (False, why)."""
+def native_available(build: Callable[[], ModuleType] | None = None) -> tuple[bool, str]:
+    """(True, "") when the extension ``build`` makes (default: the node model) can be built and loaded here,
+    else (False, why)."""
     try:
-        native_module()
+        (build or native_module)()
     except NativeBuildError as exc:
         return False, str(exc)
     return True, ""

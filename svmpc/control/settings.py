@@ -39,8 +39,11 @@ class MpcSettings:
     CSQP stops after that much wall time (``max_solve_time``) and its last
     accepted iterate is checked like any plan; each such step is recorded with
     ``budget_hit``.  None: no budget.  ``threads``: Crocoddyl's OpenMP threads over
-    the nodes (used only when every node is C++, as the compiled nodes are); 1 by
-    default, since studies run one process per core.
+    the nodes (used only when every node is C++, as the compiled nodes and the
+    compiled arm rows are, and only in a process where no Crocoddyl model written in
+    Python was ever made: Crocoddyl then turns multithreading off for good); 1 by
+    default, since studies run one process per core.  One controller alone on a
+    machine gains from more (docs/performance.md, "Arms").
     """
 
     horizon: int = 20
