@@ -5,8 +5,11 @@ calls, and the median wall time; the three measured interleaved in one run): the
 (computeJointJacobians), SphereModel.centers_and_jacobians,
 ArmCollision.pair_distances_and_jacobians (the fused kernel: every obstacle in
 one batched expression) and its per-obstacle reference
-(pair_distances_and_jacobians_reference), and the numpy work beyond the
-pinocchio pass (the difference).  The finger joints are locked at 0.
+(pair_distances_and_jacobians_reference), the numpy work beyond the
+pinocchio pass (the difference), and the compiled row that the MPC uses
+(svmpc.control.native_arm_rows: every pair, the 8 nearest kept, their Jacobians;
+called from Python with its own pinocchio pass and data, so an upper bound of its
+cost inside a node), when it can be built.  The finger joints are locked at 0.
 
 Run:  .venv/bin/python benchmarks/arm_collision_speed.py [--repeats 20000] [--seed 0] [--table]
 (--table adds a table plane: the obstacle kinds of examples/arms/panda_table.toml)
@@ -78,6 +81,9 @@ def main() -> None:
                  "SphereModel.centers_and_jacobians": spheres.centers_and_jacobians,
                  "ArmCollision.pair_distances_and_jacobians": collision.pair_distances_and_jacobians,
                  "  per-obstacle reference (before the fusion)": collision.pair_distances_and_jacobians_reference}
+    compiled = _compiled_row(model, collision)
+    if compiled is not None:
+        functions["compiled row (8 nearest, calc + calcDiff)"] = compiled
     for function in functions.values():
         _per_call_us(function, q_samples, 5)  # warm-up
     rounds = 5  # interleaved, so that machine load affects them alike
@@ -97,6 +103,24 @@ def main() -> None:
     reference = min(cpu["  per-obstacle reference (before the fusion)"])
     print(f"numpy work beyond the pinocchio pass (CPU): {pairs - base:.1f} us per call "
           f"(per-obstacle reference: {reference - base:.1f} us)")
+
+def _compiled_row(model: pin.Model, collision: ArmCollision):
+    """q -> the compiled sphere rows' (r, Rx, Ru) at (q, 0), or None where they cannot be built."""
+    import crocoddyl
+
+    from svmpc.control.native_arm_rows import ArmRowFactory
+    from svmpc.systems.c_code import NativeBuildError
+
+    try:
+        factory = ArmRowFactory(collision)
+    except NativeBuildError as exc:
+        print(f"(compiled row not measured: {exc})")
+        return None
+    state = crocoddyl.StateMultibody(model)
+    row = factory.collision(state, model.nv, 8, 1.0)
+    zeros = np.zeros(model.nv)
+    return lambda q: factory.module.evaluate_residual(row, np.concatenate([q, zeros]), zeros)
+
 
 if __name__ == "__main__":
     main()
