@@ -261,3 +261,16 @@ def test_a_non_finite_state_is_an_error_not_a_value(iiwa):
     x = np.full(2 * robot.nq, np.nan)
     with pytest.raises(ValueError, match="finite"):
         factory.module.evaluate_residual(row, x, np.zeros(robot.nq))
+
+
+def test_a_braking_value_among_other_shapes_keeps_its_python_row(iiwa):
+    scenario, robot = iiwa
+
+    class Ball(Sphere):  # a user shape: not in the fused kernel
+        pass
+
+    base = BrakingValueFunction.from_scenario(scenario, robot)
+    collision = ArmCollision(base.collision.spheres, (Ball((0.5, 0.0, 0.5), 0.1),))
+    value = BrakingValueFunction(robot, collision, base.a_lo, base.a_hi)
+    factory = ArmRowFactory(arm_collision(scenario, robot))
+    assert factory.value_row(crocoddyl.StateMultibody(robot.model), robot.nq, value, 1.0) is None

@@ -1,20 +1,21 @@
 """An arm's constraint rows compiled in C++ (``native/arm_rows.cpp``): no Python per node call.
 
-:func:`compiled_arm_rows` turns the arm's spheres and obstacles into the compiled sphere rows' input
-once; :class:`ArmRowFactory` makes the residuals that
+:class:`ArmRowFactory` converts the arm's spheres and obstacles into the compiled rows' input once
+and makes the residuals that
 :class:`~svmpc.control.arm_problem.ArmProblemBuilder` puts into its constraint manager: the K
 nearest sphere-obstacle distances, the step-end acceleration, row scaling and the braking value
 row.  They compute what the Python residuals of :mod:`svmpc.control.arm_problem` and
 :class:`~svmpc.safety.braking_value.BrakingValueFunction` compute (the tests compare them to
 round-off).  Obstacles must be boxes, spheres, capsules, cylinders or planes (the fused kernel of
 :mod:`svmpc.geometry.arm_collision`); any other shape is a ConfigError, which the ``auto`` backend
-turns into the Python rows.
+turns into the Python rows; a value other than the braking value keeps its Python row.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
+import crocoddyl
 import numpy as np
 
 from svmpc.control.native_build import arm_rows_module
@@ -44,15 +45,16 @@ class ArmRowFactory:
 
     def value_row(self, state: Any, nu: int, value_function: SafetyValueFunction, scale: float) -> Any | None:
         """r = scale * V(x) in C++ for a braking value (its own spheres and obstacles), else None."""
-        if type(value_function) is not BrakingValueFunction:
+        if type(value_function) is not BrakingValueFunction or value_function.collision.fused_solids is None:
             return None
         vf = value_function
         spheres, obstacles = self._geometry(vf.collision)
         robot = vf.robot
-        value = self.module.BrakingValue(
-            state, spheres, obstacles, vf.a_lo, vf.a_hi, np.asarray(robot.q_lower, dtype=float),
-            np.asarray(robot.q_upper, dtype=float), np.asarray(robot.v_max, dtype=float),
-            vf.collision.spheres.reach_radii(), vf.sample_dt, vf.cylinder_relaxation)
+        value = self.module.BrakingValue(  # on the value's own robot model (the same arm as the node's state)
+            crocoddyl.StateMultibody(robot.model), spheres, obstacles, vf.a_lo, vf.a_hi,
+            np.asarray(robot.q_lower, dtype=float), np.asarray(robot.q_upper, dtype=float),
+            np.asarray(robot.v_max, dtype=float), vf.collision.spheres.reach_radii(), vf.sample_dt,
+            vf.cylinder_relaxation)
         return self.module.BrakingValueResidual(state, nu, value, float(scale))
 
     def collision(self, state: Any, nu: int, rows: int, scale: float) -> Any:
