@@ -89,7 +89,8 @@ def _extension(name: str, source_name: str, libraries: tuple[str, ...], defines:
     import crocoddyl  # registers the base classes the extension derives from
 
     source = _SOURCES / source_name
-    text = source.read_text()
+    # the key covers the headers too (native/*.hpp, included by the sources)
+    text = "\0".join(path.read_text() for path in [source, *sorted(_SOURCES.glob("*.hpp"))])
     suffix = importlib.machinery.EXTENSION_SUFFIXES[0]
     key = hashlib.sha256(f"{text}\0{crocoddyl.__version__}\0{suffix}\0{sys.version}".encode()).hexdigest()[:16]
     target = cache_directory() / f"{name}-{key}{suffix}"

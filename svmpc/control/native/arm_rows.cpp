@@ -12,10 +12,9 @@
 // The sphere rows read the joint placements and world Jacobians that the differential action
 // model's own pinocchio pass leaves in the shared data (as Crocoddyl's frame residuals do): calc
 // after ABA + updateGlobalPlacements, calcDiff after computeABADerivatives (or computeAllTerms on
-// the terminal node).  Built at run time by svmpc/control/native_build.py.
+// the terminal node).  The geometry is in arm_geometry.hpp and the braking value in
+// braking_value.hpp.  Built at run time by svmpc/control/native_build.py.
 #include <boost/python.hpp>
-#include <algorithm>
-#include <cmath>
 #include <crocoddyl/core/residual-base.hpp>
 #include <crocoddyl/multibody/data/multibody.hpp>
 #include <crocoddyl/multibody/states/multibody.hpp>
@@ -24,127 +23,21 @@
 #include <pinocchio/algorithm/aba-derivatives.hpp>
 #include <pinocchio/algorithm/aba.hpp>
 #include <pinocchio/algorithm/jacobian.hpp>
-#include <pinocchio/algorithm/kinematics.hpp>
-#include <stdexcept>
-#include <vector>
 
-namespace bp = boost::python;
+#include "arm_geometry.hpp"
+#include "braking_value.hpp"
+
 using crocoddyl::DataCollectorAbstract;
 using crocoddyl::ResidualDataAbstract;
 using crocoddyl::ResidualModelAbstract;
-using crocoddyl::StateMultibody;
-using Eigen::MatrixXd;
-using Eigen::VectorXd;
-typedef Eigen::Ref<const VectorXd> VectorRef;
 
 namespace {
-const double kAxisEps = 1e-12;  // svmpc.geometry.solid_shapes.AXIS_EPS
-
-std::vector<int> int_list(const bp::list& values) {
-  std::vector<int> out;
-  for (long i = 0; i < bp::len(values); ++i) out.push_back(bp::extract<int>(values[i]));
-  return out;
-}
-
 pinocchio::Data* shared_pinocchio(DataCollectorAbstract* collector) {
   crocoddyl::DataCollectorMultibody* d = dynamic_cast<crocoddyl::DataCollectorMultibody*>(collector);
   if (d == nullptr) throw std::invalid_argument("the sphere rows need a multibody action model's data");
   return d->pinocchio;
 }
 }  // namespace
-
-// Collision spheres fixed to the links of a pinocchio model.
-struct ArmSpheres {
-  ArmSpheres(const bp::list& joints, const MatrixXd& offsets, const VectorXd& radii, const MatrixXd& mask)
-      : joints(int_list(joints)), offsets(offsets), radii(radii), mask(mask) {
-    const long m = static_cast<long>(this->joints.size());
-    if (m < 1 || offsets.rows() != m || offsets.cols() != 3 || radii.size() != m || mask.rows() != m)
-      throw std::invalid_argument("spheres: joints, offsets (m, 3), radii (m) and mask (m, nv) must agree");
-  }
-  long size() const { return static_cast<long>(joints.size()); }
-  std::vector<int> joints;  // parent joint of each sphere
-  MatrixXd offsets;          // centres in their parent joint's frame
-  VectorXd radii;
-  MatrixXd mask;  // 1 where joint speed i moves sphere s
-};
-
-// Boxes, spheres, capsules, cylinders and planes, each a rounded box in its own frame
-// (svmpc.geometry.arm_collision._SolidFamily holds the same numbers).
-struct SolidObstacles {
-  struct Solid {
-    EIGEN_MAKE_ALIGNED_OPERATOR_NEW
-    Eigen::Matrix3d frame;  // columns: the obstacle's axes
-    double origin[3], half[3], signed_half[3];
-    bool signed_axis[3];  // a plane's normal: its gradient points out on both sides
-    double rounding;
-    bool radial;  // a cylinder: (x, y) -> radial distance
-  };
-
-  SolidObstacles(const MatrixXd& frames, const MatrixXd& origins, const MatrixXd& halves, const MatrixXd& signed_halves,
-                 const VectorXd& rounding, const VectorXd& radial) {
-    const long k = frames.rows();
-    if (k < 1 || frames.cols() != 9 || origins.rows() != k || origins.cols() != 3 || halves.rows() != k ||
-        halves.cols() != 3 || signed_halves.rows() != k || signed_halves.cols() != 3 || rounding.size() != k ||
-        radial.size() != k)
-      throw std::invalid_argument("obstacles: frames (k, 9), origins, halves, signed halves (k, 3), "
-                                  "rounding and radial (k) must agree");
-    solids.resize(k);
-    for (long o = 0; o < k; ++o) {
-      Solid& solid = solids[o];
-      for (int i = 0; i < 3; ++i) {
-        for (int j = 0; j < 3; ++j) solid.frame(i, j) = frames(o, 3 * i + j);  // row o: R_o row-major
-        solid.origin[i] = origins(o, i);
-        solid.half[i] = halves(o, i);
-        solid.signed_half[i] = signed_halves(o, i);
-        solid.signed_axis[i] = std::isfinite(signed_halves(o, i));
-      }
-      solid.rounding = rounding[o];
-      solid.radial = radial[o] != 0.0;
-    }
-  }
-  long size() const { return static_cast<long>(solids.size()); }
-
-  // Signed distance of point p to obstacle o; its gradient (world axes) into `gradient` when not null.
-  double distance(long o, const Eigen::Vector3d& p, Eigen::Vector3d* gradient) const {
-    const Solid& solid = solids[o];
-    double local[3];
-    for (int i = 0; i < 3; ++i) local[i] = solid.frame.col(i).dot(p) - solid.origin[i];  // R^T p - t
-    const double xy0 = local[0], xy1 = local[1];
-    const double rho = solid.radial ? std::sqrt(xy0 * xy0 + xy1 * xy1) : 0.0;
-    if (solid.radial) local[0] = rho;
-    double excess[3], positive[3];
-    int face = 0;
-    for (int i = 0; i < 3; ++i) {
-      excess[i] = std::max(std::abs(local[i]) - solid.half[i], local[i] - solid.signed_half[i]);
-      positive[i] = std::max(excess[i], 0.0);
-      if (excess[i] > excess[face]) face = i;
-    }
-    const double outside =
-        std::sqrt(positive[0] * positive[0] + positive[1] * positive[1] + positive[2] * positive[2]);
-    const double result = outside + std::min(excess[face], 0.0) - solid.rounding;
-    if (gradient == nullptr) return result;
-    const bool rounded = solid.rounding > 0.0;
-    const bool inside = outside <= (rounded ? kAxisEps : 0.0);
-    if (inside && rounded) {  // a sphere's centre or a capsule's segment: the frame's first axis
-      *gradient = solid.frame.col(0);
-      return result;
-    }
-    double g[3];
-    for (int i = 0; i < 3; ++i) {
-      const double magnitude = inside ? (i == face ? 1.0 : 0.0) : positive[i] / outside;
-      g[i] = std::copysign(magnitude, solid.signed_axis[i] ? 1.0 : local[i]);
-    }
-    if (solid.radial && rho > kAxisEps) {  // back from (rho, -) to (x, y)
-      const double scale = g[0] / rho;
-      g[0] = scale * xy0;
-      g[1] = scale * xy1;
-    }
-    *gradient = solid.frame * Eigen::Vector3d(g[0], g[1], g[2]);
-    return result;
-  }
-
-  std::vector<Solid, Eigen::aligned_allocator<Solid>> solids;
-};
 
 // r = the `rows` smallest d_o(c_s(q)) - r_s over all sphere-obstacle pairs, ascending (ties by pair
 // index, sphere-major: pair s * k + o), times `scale`; every pair in pair order when rows >= pairs.
@@ -419,144 +312,6 @@ struct ScaledDataTpl : public crocoddyl::ResidualDataAbstractTpl<Scalar> {
   ScaledDataTpl(Model<Scalar>* const model, DataCollectorAbstract* const collector)
       : Base(model, collector), inner(model->inner()->createData(collector)) {}
   std::shared_ptr<ResidualDataAbstract> inner;
-};
-
-// V_b(x) of an arm braking every joint at once (svmpc/safety/braking_value.py's _evaluate, term by term):
-// min over the sampled braking path of the sphere-obstacle distances less the inter-sample bound, the stop
-// positions' joint-range margins and the speed margins; the gradient is the active term's.
-class BrakingValue {
- public:
-  BrakingValue(std::shared_ptr<StateMultibody> state, std::shared_ptr<ArmSpheres> spheres,
-               std::shared_ptr<SolidObstacles> obstacles, const VectorXd& a_lo, const VectorXd& a_hi,
-               const VectorXd& q_lower, const VectorXd& q_upper, const VectorXd& v_max, const MatrixXd& reach,
-               double sample_dt, double cylinder_relaxation)
-      : model_(state->get_pinocchio()), data_(*model_), spheres_(spheres), obstacles_(obstacles), a_lo_(a_lo),
-        a_hi_(a_hi), q_lower_(q_lower), q_upper_(q_upper), v_max_(v_max), reach_(reach), sample_dt_(sample_dt),
-        relaxation_(cylinder_relaxation), n_(model_->nq) {
-    const long n = n_;
-    if (model_->nv != n || a_lo.size() != n || a_hi.size() != n || q_lower.size() != n || q_upper.size() != n ||
-        v_max.size() != n || reach.rows() != spheres->size() || reach.cols() != n || spheres->mask.cols() != n)
-      throw std::invalid_argument("braking value: bounds (n), reach radii (m, n) and the model must agree");
-    if (!(sample_dt > 0.0)) throw std::invalid_argument("braking value: sample_dt must be > 0");
-  }
-  long state_dim() const { return 2 * n_; }
-
-  // V_b(x); its gradient into `gradient` (size 2n).
-  double evaluate(const VectorRef& x, Eigen::Ref<VectorXd> gradient) {
-    const long n = n_, m = spheres_->size(), k = obstacles_->size();
-    if (x.size() != 2 * n || !x.allFinite()) throw std::invalid_argument("braking value: state must be 2n finite numbers");
-    const VectorXd q = x.head(n), v = x.tail(n);
-    VectorXd b(n), ti(n), s(n);
-    for (long i = 0; i < n; ++i) {
-      b[i] = v[i] > 0.0 ? -a_lo_[i] : a_hi_[i];
-      ti[i] = std::abs(v[i]) / b[i];
-      s[i] = v[i] > 0.0 ? 1.0 : (v[i] < 0.0 ? -1.0 : 0.0);
-    }
-    const VectorXd slack = 0.5 * sample_dt_ * (reach_ * v.cwiseAbs());
-    const double horizon = ti.maxCoeff();
-    const long count = static_cast<long>(std::ceil(horizon / sample_dt_ - 1e-12));
-    double best = INFINITY, best_t = 0.0, now = INFINITY;
-    long best_sphere = 0;
-    for (long sample = 0; sample <= count; ++sample) {
-      const double t = sample < count ? sample * sample_dt_ : horizon;
-      forward(braked(q, v, b, ti, s, t), false);
-      for (long sphere = 0; sphere < m; ++sphere) {
-        double nearest = INFINITY;
-        for (long o = 0; o < k; ++o)
-          nearest = std::min(nearest, obstacles_->distance(o, centers_[sphere], nullptr) - spheres_->radii[sphere]);
-        if (sample == 0) now = std::min(now, nearest);
-        const double bounded = nearest - slack[sphere];
-        if (bounded < best) best = bounded, best_t = t, best_sphere = sphere;
-      }
-    }
-    double cyl_value = best + relaxation_;
-    bool now_active = false;
-    if (relaxation_ > 0.0 && now < cyl_value) cyl_value = now, best_t = 0.0, now_active = true;
-    VectorXd q_stop(n);
-    for (long i = 0; i < n; ++i) q_stop[i] = q[i] + v[i] * ti[i] - 0.5 * s[i] * b[i] * ti[i] * ti[i];
-    long i_stop = 0, i_speed = 0;
-    double stop = INFINITY, speed = INFINITY;
-    for (long i = 0; i < 2 * n; ++i) {
-      const double margin = i < n ? q_stop[i] - q_lower_[i] : q_upper_[i - n] - q_stop[i - n];
-      if (margin < stop) stop = margin, i_stop = i;
-    }
-    for (long i = 0; i < n; ++i) {
-      const double margin = v_max_[i] - std::abs(v[i]);
-      if (margin < speed) speed = margin, i_speed = i;
-    }
-    gradient.setZero();
-    if (cyl_value <= stop && cyl_value <= speed) {
-      const VectorXd qt = braked(q, v, b, ti, s, best_t);
-      forward(qt, true);
-      // the active pair: the nearest of all pairs now (relaxed), else the best sphere's nearest obstacle
-      long row = -1;
-      double nearest = INFINITY;
-      for (long sphere = now_active ? 0 : best_sphere; sphere < (now_active ? m : best_sphere + 1); ++sphere)
-        for (long o = 0; o < k; ++o) {
-          const double d = obstacles_->distance(o, centers_[sphere], nullptr) - spheres_->radii[sphere];
-          if (d < nearest) nearest = d, row = sphere * k + o;
-        }
-      const long sphere = row / k;
-      Eigen::Vector3d g;
-      obstacles_->distance(row % k, centers_[sphere], &g);
-      for (long j = 0; j < n; ++j) {
-        if (spheres_->mask(sphere, j) == 0.0) continue;
-        const Eigen::Vector3d vj = data_.J.block<3, 1>(0, j), wj = data_.J.block<3, 1>(3, j);
-        gradient[j] = g.dot(vj + wj.cross(centers_[sphere]));
-      }
-      if (!now_active)
-        for (long i = 0; i < n; ++i)
-          gradient[n + i] = gradient[i] * std::min(best_t, ti[i]) - 0.5 * sample_dt_ * reach_(sphere, i) * s[i];
-      return cyl_value;
-    }
-    if (stop <= speed) {
-      const long j = i_stop % n;
-      const double sign = i_stop < n ? 1.0 : -1.0;
-      gradient[j] = sign;
-      gradient[n + j] = sign * ti[j];  // d q_stop / d v = |v| / b = t_i
-      return stop;
-    }
-    gradient[n + i_speed] = -s[i_speed];
-    return speed;
-  }
-
-  bp::tuple value_and_gradient(const VectorXd& x) {
-    VectorXd gradient(2 * n_);
-    const double value = evaluate(x, gradient);
-    return bp::make_tuple(value, gradient);
-  }
-
- private:
-  VectorXd braked(const VectorXd& q, const VectorXd& v, const VectorXd& b, const VectorXd& ti, const VectorXd& s,
-                  double t) const {
-    VectorXd qt(n_);
-    for (long i = 0; i < n_; ++i) {
-      const double tau = std::min(t, ti[i]);
-      qt[i] = q[i] + v[i] * tau - 0.5 * s[i] * b[i] * tau * tau;
-    }
-    return qt;
-  }
-  void forward(const VectorXd& q, bool jacobians) {
-    if (jacobians)
-      pinocchio::computeJointJacobians(*model_, data_, q);
-    else
-      pinocchio::forwardKinematics(*model_, data_, q);
-    centers_.resize(spheres_->size());
-    for (long sphere = 0; sphere < spheres_->size(); ++sphere) {
-      const pinocchio::SE3& placement = data_.oMi[spheres_->joints[sphere]];
-      centers_[sphere] = placement.rotation() * spheres_->offsets.row(sphere).transpose() + placement.translation();
-    }
-  }
-
-  std::shared_ptr<pinocchio::Model> model_;
-  pinocchio::Data data_;
-  std::shared_ptr<ArmSpheres> spheres_;
-  std::shared_ptr<SolidObstacles> obstacles_;
-  VectorXd a_lo_, a_hi_, q_lower_, q_upper_, v_max_;
-  MatrixXd reach_;
-  double sample_dt_, relaxation_;
-  long n_;
-  std::vector<Eigen::Vector3d, Eigen::aligned_allocator<Eigen::Vector3d>> centers_;
 };
 
 // r = scale * V_b(x) (1 row), on the terminal node; V_b is evaluated once per point (calc, then calcDiff).
