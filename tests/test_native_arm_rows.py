@@ -274,3 +274,18 @@ def test_a_braking_value_among_other_shapes_keeps_its_python_row(iiwa):
     value = BrakingValueFunction(robot, collision, base.a_lo, base.a_hi)
     factory = ArmRowFactory(arm_collision(scenario, robot))
     assert factory.value_row(crocoddyl.StateMultibody(robot.model), robot.nq, value, 1.0) is None
+
+
+def test_the_verified_extension_row_is_its_relaxed_braking_value(iiwa):
+    from svmpc.safety.braking_extension import BrakingExtensionValueFunction
+
+    scenario, robot = iiwa
+    extension = BrakingExtensionValueFunction(BrakingValueFunction.from_scenario(scenario, robot), 0.0113)
+    state = crocoddyl.StateMultibody(robot.model)
+    factory = ArmRowFactory(arm_collision(scenario, robot))
+    row = factory.value_row(state, robot.nq, extension, 1.0)
+    for x, u in _states(robot, 60, seed=11, speed=0.6):
+        r, rx, _ = _compiled(factory, row, x, u)
+        v, g = extension.value_and_gradient(x)
+        assert r[0] == pytest.approx(v, abs=1e-12)
+        np.testing.assert_allclose(rx[0], g, rtol=0, atol=1e-12)

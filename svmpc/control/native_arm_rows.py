@@ -6,7 +6,9 @@ and makes the residuals that
 nearest sphere-obstacle distances, the step-end acceleration, row scaling and the braking value
 row.  They compute what the Python residuals of :mod:`svmpc.control.arm_problem` and
 :class:`~svmpc.safety.braking_value.BrakingValueFunction` compute (the tests compare them to
-round-off).  Obstacles must be boxes, spheres, capsules, cylinders or planes (the fused kernel of
+round-off); the verified extension of the braking set
+(:class:`~svmpc.safety.braking_extension.BrakingExtensionValueFunction`) is its relaxed braking
+value.  Obstacles must be boxes, spheres, capsules, cylinders or planes (the fused kernel of
 :mod:`svmpc.geometry.arm_collision`); any other shape is a ConfigError, which the ``auto`` backend
 turns into the Python rows; a value other than the braking value keeps its Python row.
 """
@@ -45,6 +47,10 @@ class ArmRowFactory:
 
     def value_row(self, state: Any, nu: int, value_function: SafetyValueFunction, scale: float) -> Any | None:
         """r = scale * V(x) in C++ for a braking value (its own spheres and obstacles), else None."""
+        from svmpc.safety.braking_extension import BrakingExtensionValueFunction  # (imports JAX: only here)
+
+        if type(value_function) is BrakingExtensionValueFunction:
+            value_function = value_function.relaxed  # its value and gradient are the relaxed braking value's
         if type(value_function) is not BrakingValueFunction or value_function.collision.fused_solids is None:
             return None
         vf = value_function
