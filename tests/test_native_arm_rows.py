@@ -289,3 +289,21 @@ def test_the_verified_extension_row_is_its_relaxed_braking_value(iiwa):
         v, g = extension.value_and_gradient(x)
         assert r[0] == pytest.approx(v, abs=1e-12)
         np.testing.assert_allclose(rx[0], g, rtol=0, atol=1e-12)
+
+
+def test_the_compiled_plan_check_equals_the_python_one(iiwa):
+    from svmpc.control.mpc_controller import MpcController
+
+    scenario, robot = iiwa
+    value = braking_value_function(scenario, robot)
+    builder = ArmProblemBuilder.from_scenario(scenario, robot, backend="native")
+    controller = MpcController(builder, ArmGoalTask(goal=scenario.task.goal), arm_settings(scenario), value)
+    assert controller._checked_plan is not None
+    x = initial_states(scenario, robot, value, 1)[0]
+    for _ in range(5):
+        control, record = controller.step(x)
+        violation, cost, xs, us = controller._checked_plan(controller.solver, controller._all_scales)
+        expected = controller._check_plan(np.array(controller.solver.xs), np.array(controller.solver.us))
+        assert violation == pytest.approx(expected[0], abs=1e-12) and cost == pytest.approx(expected[1], rel=1e-12)
+        np.testing.assert_array_equal(xs, np.array(controller.solver.xs))
+        x = xs[1]

@@ -17,7 +17,7 @@ import mim_solvers
 import numpy as np
 
 from svmpc.control.fallback import FeasiblePlanFallback
-from svmpc.control.native_build import loaded_native_module, native_module
+from svmpc.control.native_build import arm_rows_module, loaded_native_module
 from svmpc.control.problem_builder import NodeModels, ProblemBuilder, TerminalValueRow, row_violation
 from svmpc.control.settings import MpcSettings
 from svmpc.control.step_record import ControlSource, StepRecord
@@ -271,19 +271,14 @@ class MpcController:
 
 def _native_plan_check(models: NodeModels, builder: ProblemBuilder) -> Any:
     """The compiled plan check (same numbers as ``MpcController._check_plan``) for compiled nodes or a builder
-    whose rows are compiled (``builder.compiled_rows``), else None."""
-    from svmpc.systems.c_code import NativeBuildError
-
+    whose rows are compiled (``builder.compiled_rows``; the arm-row extension has the same check), else None."""
     module = loaded_native_module()
     compiled_nodes = module is not None and all(
         isinstance(m, module.NativeNodeModel) for m in (*models.running, models.terminal))
     if not compiled_nodes:
         if not getattr(builder, "compiled_rows", False):
             return None
-        try:
-            module = native_module()
-        except NativeBuildError:
-            return None
+        module = arm_rows_module()  # (already built: the builder's rows come from it)
     nx, nu = models.terminal.state.nx, models.terminal.nu
 
     def check(solver: Any, scales: np.ndarray) -> tuple[float, float, np.ndarray | None, np.ndarray | None]:

@@ -12,8 +12,8 @@
 // The sphere rows read the joint placements and world Jacobians that the differential action
 // model's own pinocchio pass leaves in the shared data (as Crocoddyl's frame residuals do): calc
 // after ABA + updateGlobalPlacements, calcDiff after computeABADerivatives (or computeAllTerms on
-// the terminal node).  The geometry is in arm_geometry.hpp and the braking value in
-// braking_value.hpp.  Built at run time by svmpc/control/native_build.py.
+// the terminal node).  The geometry is in arm_geometry.hpp, the braking value in braking_value.hpp;
+// the plan check (plan_check.hpp) is the one the planar node model exposes too.  Built at run time by svmpc/control/native_build.py.
 #include <boost/python.hpp>
 #include <crocoddyl/core/residual-base.hpp>
 #include <crocoddyl/multibody/data/multibody.hpp>
@@ -26,6 +26,7 @@
 
 #include "arm_geometry.hpp"
 #include "braking_value.hpp"
+#include "plan_check.hpp"
 
 using crocoddyl::DataCollectorAbstract;
 using crocoddyl::ResidualDataAbstract;
@@ -438,5 +439,6 @@ BOOST_PYTHON_MODULE(svmpc_arm_rows) {
       "BrakingValueResidual", bp::init<std::shared_ptr<StateMultibody>, std::size_t, std::shared_ptr<BrakingValue>,
                                        double>(
                                   (bp::arg("state"), bp::arg("nu"), bp::arg("value"), bp::arg("scale"))));
+  bp::def("checked_plan", &svmpc_plan::checked_plan, (bp::arg("solver"), bp::arg("scales")));
   bp::def("evaluate_residual", &evaluate_residual, (bp::arg("residual"), bp::arg("x"), bp::arg("u")));
 }
