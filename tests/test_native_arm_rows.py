@@ -307,3 +307,17 @@ def test_the_compiled_plan_check_equals_the_python_one(iiwa):
         assert violation == pytest.approx(expected[0], abs=1e-12) and cost == pytest.approx(expected[1], rel=1e-12)
         np.testing.assert_array_equal(xs, np.array(controller.solver.xs))
         x = xs[1]
+
+
+def test_threads_that_crocoddyl_ignores_are_logged_once(iiwa, caplog, monkeypatch):
+    import svmpc.control.mpc_controller as mpc
+
+    scenario, robot = iiwa
+    monkeypatch.setattr(mpc, "_WARNED_THREADS", [])
+    settings = arm_settings(scenario, threads=2)
+    python = ArmProblemBuilder.from_scenario(scenario, robot, backend="python")
+    with caplog.at_level(logging.WARNING):
+        for _ in range(2):  # a Python model exists in this process: Crocoddyl keeps 1 thread
+            controller = mpc.MpcController(python, ArmGoalTask(goal=scenario.task.goal), settings, None)
+    assert controller.problem.nthreads == 1
+    assert caplog.text.count("MpcSettings.threads = 2 has no effect") == 1

@@ -9,6 +9,7 @@ and :class:`svmpc.control.fallback.FeasiblePlanFallback` supplies the control.
 
 from __future__ import annotations
 
+import logging
 import time
 from typing import Any
 
@@ -23,6 +24,10 @@ from svmpc.control.settings import MpcSettings
 from svmpc.control.step_record import ControlSource, StepRecord
 from svmpc.errors import StateError
 from svmpc.safety.value_function import SafetyValueFunction
+
+
+_LOG = logging.getLogger(__name__)
+_WARNED_THREADS: list[int] = []  # the thread warning is logged once per process
 
 
 class _QpIterationCounter(mim_solvers.CallbackAbstract):
@@ -67,6 +72,11 @@ class MpcController:
         # threads (a 600-rollout study stopped progressing)
         if self.problem.nthreads != s.threads:  # (setting it on Python nodes prints a warning)
             self.problem.nthreads = s.threads
+            if self.problem.nthreads != s.threads and s.threads > 1 and not _WARNED_THREADS:
+                _WARNED_THREADS.append(s.threads)
+                _LOG.warning("MpcSettings.threads = %d has no effect: Crocoddyl turns multithreading off for the "
+                             "whole process once a model written in Python exists (the python node backend, a "
+                             "Python value row); this process runs its nodes on 1 thread", s.threads)
         self._counter = _QpIterationCounter()
         self.solver = self._new_solver()
         self.fallback = FeasiblePlanFallback(value_function, getattr(builder, "tail_control", None), s.time_step)
