@@ -11,10 +11,6 @@
 #include <vector>
 
 namespace bp = boost::python;
-using crocoddyl::DataCollectorAbstract;
-using crocoddyl::ResidualDataAbstract;
-using crocoddyl::ResidualModelAbstract;
-using crocoddyl::StateMultibody;
 using Eigen::MatrixXd;
 using Eigen::VectorXd;
 typedef Eigen::Ref<const VectorXd> VectorRef;
@@ -22,7 +18,7 @@ typedef Eigen::Ref<const VectorXd> VectorRef;
 namespace svmpc_arm {
 const double kAxisEps = 1e-12;  // svmpc.geometry.solid_shapes.AXIS_EPS
 
-std::vector<int> int_list(const bp::list& values) {
+inline std::vector<int> int_list(const bp::list& values) {
   std::vector<int> out;
   for (long i = 0; i < bp::len(values); ++i) out.push_back(bp::extract<int>(values[i]));
   return out;

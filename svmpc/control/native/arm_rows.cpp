@@ -31,6 +31,7 @@
 using crocoddyl::DataCollectorAbstract;
 using crocoddyl::ResidualDataAbstract;
 using crocoddyl::ResidualModelAbstract;
+using crocoddyl::StateMultibody;
 
 namespace {
 pinocchio::Data* shared_pinocchio(DataCollectorAbstract* collector) {
