@@ -321,3 +321,22 @@ def test_threads_that_crocoddyl_ignores_are_logged_once(iiwa, caplog, monkeypatc
             controller = mpc.MpcController(python, ArmGoalTask(goal=scenario.task.goal), settings, None)
     assert controller.problem.nthreads == 1
     assert caplog.text.count("MpcSettings.threads = 2 has no effect") == 1
+
+
+def test_an_arm_scenario_chooses_its_rows_in_its_mpc_table(tmp_path, monkeypatch):
+    from svmpc.scenarios.arm_scenario import load_arm_scenario
+
+    monkeypatch.delenv("SVMPC_NODE_BACKEND", raising=False)
+    text = open("examples/arms/iiwa_cylinder.toml").read()
+    for backend, compiled in (("python", False), ("native", True)):
+        path = tmp_path / f"{backend}.toml"
+        path.write_text(text + f'\n[mpc]\nnode_backend = "{backend}"\n')
+        scenario = load_arm_scenario(path)
+        assert scenario.node_backend == backend
+        builder = ArmProblemBuilder.from_scenario(scenario)
+        builder.build(ArmGoalTask(goal=scenario.task.goal), 3, 0.01, None)
+        assert builder.compiled_rows is compiled
+    path = tmp_path / "bad.toml"
+    path.write_text(text + '\n[mpc]\nnode_backend = "gpu"\n')
+    with pytest.raises(ConfigError, match="bad.toml.mpc.node_backend: expected one of .*got .gpu."):
+        load_arm_scenario(path)

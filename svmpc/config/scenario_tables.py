@@ -150,11 +150,12 @@ def parse_mpc(table: Any, where: str) -> MpcConfig:
                                         default=default.constraint_tolerance),
         value_margin=read_float(table, "value_margin", where, minimum=0.0, default=default.value_margin),
         path_margin=_path_margin(table, where, default.path_margin),
-        node_backend=_node_backend(table, where, default.node_backend),
+        node_backend=read_node_backend(table, where, default.node_backend),
     )
 
 
-def _node_backend(table: Mapping[str, Any], where: str, default: str) -> str:
+def read_node_backend(table: Mapping[str, Any], where: str, default: str = "auto") -> str:
+    """``table.node_backend``: one of :data:`NODE_BACKENDS` (a planar or an arm scenario's ``[mpc]``)."""
     value = table.get("node_backend", default)
     if value not in NODE_BACKENDS:
         raise ConfigError(f"{where}.node_backend: expected one of {', '.join(NODE_BACKENDS)}, got {value!r}")

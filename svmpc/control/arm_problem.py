@@ -251,8 +251,9 @@ class ArmProblemBuilder:
 
     @classmethod
     def from_scenario(cls, scenario: ArmScenario | KukaScenario,
-                      robot: FixedBaseArm | None = None, backend: str = "auto") -> "ArmProblemBuilder":
-        """The builder of an arm scenario (its spheres, obstacles, box and torque limits)."""
+                      robot: FixedBaseArm | None = None, backend: str | None = None) -> "ArmProblemBuilder":
+        """The builder of an arm scenario (its spheres, obstacles, box and torque limits; its ``[mpc]
+        node_backend`` unless ``backend`` is given)."""
         scenario = as_arm_scenario(scenario)
         robot = robot or build_arm(scenario)
         return cls(
@@ -264,7 +265,7 @@ class ArmProblemBuilder:
             scaling=ArmRowScaling(acceleration=acceleration_row_scale(scenario, robot)),
             plant_substeps=scenario.task.plant_substeps,
             braking_fraction=scenario.braking_fraction,
-            backend=backend,
+            backend=backend or scenario.node_backend,
         )
 
     def check_state(self, state: Any) -> np.ndarray:

@@ -24,6 +24,7 @@ from typing import Any, Mapping
 from svmpc.config.input_files import check_path_argument
 from svmpc.config.kuka_scenario import ArmTaskConfig, KukaScenario, parse_arm_task
 from svmpc.config.limits import check_seed, check_trials
+from svmpc.config.scenario_tables import read_node_backend
 from svmpc.config.toml_fields import (
     canonical_sha256,
     read_float,
@@ -88,6 +89,7 @@ class ArmScenario:
     initial_states: ArmInitialStates
     braking_fraction: float = 1.0
     acceleration_row_scale: tuple[float, ...] | None = None
+    node_backend: str = "auto"  # [mpc] node_backend: auto | native | python (svmpc.control.node_backend)
     paper: KukaScenario | None = field(default=None, compare=False)
     source: str = field(default="<memory>", compare=False)
 
@@ -168,14 +170,15 @@ def parse_arm_scenario(data: Mapping[str, Any], source: str = "<memory>") -> Arm
         if float(shape.signed_distance(_row(task.goal))[0]) <= 0.0:
             raise ConfigError(f"{where}.task.goal: {list(task.goal)} lies inside obstacle {i} ({type(shape).__name__})")
     initial = _parse_initial(sub_table(data, "initial_states", where), f"{where}.initial_states", n)
-    row_scale = None
+    row_scale, node_backend = None, "auto"
     if "mpc" in data:
         mpc = sub_table(data, "mpc", where)
-        reject_unknown_keys(mpc, {"acceleration_row_scale"}, f"{where}.mpc")
-        row_scale = read_vector(mpc, "acceleration_row_scale", f"{where}.mpc", n, positive=True, default=None, per="one per controlled joint")
+        reject_unknown_keys(mpc, {"acceleration_row_scale", "node_backend"}, f"{where}.mpc")
+        row_scale = read_vector(mpc, "acceleration_row_scale", f"{where}.mpc", n, positive=True, default=None,
+                                per="one per controlled joint")
+        node_backend = read_node_backend(mpc, f"{where}.mpc")
     return ArmScenario(name, robot_name, spec, mode, spheres, max_spheres, padding, obstacles, lower, upper, task,
-                       initial,
-                       braking_fraction, row_scale, None, source)
+                       initial, braking_fraction, row_scale, node_backend, None, source)
 
 
 def arm_scenario_from_kuka(kuka: KukaScenario) -> ArmScenario:
