@@ -340,3 +340,13 @@ def test_an_arm_scenario_chooses_its_rows_in_its_mpc_table(tmp_path, monkeypatch
     path.write_text(text + '\n[mpc]\nnode_backend = "gpu"\n')
     with pytest.raises(ConfigError, match="bad.toml.mpc.node_backend: expected one of .*got .gpu."):
         load_arm_scenario(path)
+
+
+def test_a_diverged_iterate_fails_the_solve_instead_of_hanging(iiwa):
+    scenario, robot = iiwa
+    state = crocoddyl.StateMultibody(robot.model)
+    factory = ArmRowFactory(arm_collision(scenario, robot))
+    row = factory.value_row(state, robot.nq, braking_value_function(scenario, robot), 1.0)
+    x = np.concatenate([np.zeros(robot.nq), np.full(robot.nq, 1e6)])  # rad/s: hours of braking
+    with pytest.raises(ValueError, match="more than 100000 samples"):
+        factory.module.evaluate_residual(row, x, np.zeros(robot.nq))

@@ -3,6 +3,7 @@
 #pragma once
 #include <crocoddyl/multibody/states/multibody.hpp>
 #include <memory>
+#include <string>
 #include <pinocchio/algorithm/jacobian.hpp>
 #include <pinocchio/algorithm/kinematics.hpp>
 
@@ -15,6 +16,8 @@ using crocoddyl::StateMultibody;
 // positions' joint-range margins and the speed margins; the gradient is the active term's.
 class BrakingValue {
  public:
+  static constexpr double kMaxSamples = 1e5;  // 1,000 s of braking at the default 0.01 s samples
+
   BrakingValue(std::shared_ptr<StateMultibody> state, std::shared_ptr<ArmSpheres> spheres,
                std::shared_ptr<SolidObstacles> obstacles, const VectorXd& a_lo, const VectorXd& a_hi,
                const VectorXd& q_lower, const VectorXd& q_upper, const VectorXd& v_max, const MatrixXd& reach,
@@ -43,7 +46,13 @@ class BrakingValue {
     }
     const VectorXd slack = 0.5 * sample_dt_ * (reach_ * v.cwiseAbs());
     const double horizon = ti.maxCoeff();
-    const long count = static_cast<long>(std::ceil(horizon / sample_dt_ - 1e-12));
+    const double samples = std::ceil(horizon / sample_dt_ - 1e-12);
+    // a diverged iterate (speeds far beyond any limit) would sample for hours: refused, so the solve fails
+    // (the controller's fallback takes over) instead of hanging
+    if (!(samples <= kMaxSamples))
+      throw std::invalid_argument("braking value: the braking path from this state needs more than " +
+                                  std::to_string(static_cast<long>(kMaxSamples)) + " samples");
+    const long count = static_cast<long>(samples);
     double best = INFINITY, best_t = 0.0, now = INFINITY;
     long best_sphere = 0;
     for (long sample = 0; sample <= count; ++sample) {
