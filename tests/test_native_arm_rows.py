@@ -350,3 +350,7 @@ def test_a_diverged_iterate_fails_the_solve_instead_of_hanging(iiwa):
     x = np.concatenate([np.zeros(robot.nq), np.full(robot.nq, 1e6)])  # rad/s: hours of braking
     with pytest.raises(ValueError, match="more than 100000 samples"):
         factory.module.evaluate_residual(row, x, np.zeros(robot.nq))
+    from svmpc.errors import StateError
+
+    with pytest.raises(StateError, match="more than 100000 samples"):  # the Python value refuses it alike
+        braking_value_function(scenario, robot).value(x)

@@ -38,7 +38,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from svmpc.errors import ConfigError
+from svmpc.errors import ConfigError, StateError
 from svmpc.geometry.arm_collision import ArmCollision
 from svmpc.systems.fixed_base_arm import FixedBaseArm
 
@@ -47,6 +47,9 @@ if TYPE_CHECKING:
     from svmpc.scenarios.arm_scenario import ArmScenario
 
 
+
+
+MAX_SAMPLES = 100_000  # braking-path samples: 1,000 s of braking at the default 0.01 s (as native/braking_value.hpp)
 
 
 def braking_acceleration(v: np.ndarray, a_lo: np.ndarray, a_hi: np.ndarray, control_dt: float) -> np.ndarray:
@@ -136,9 +139,13 @@ class BrakingValueFunction:
         return np.concatenate([q + v * tau - 0.5 * s * b * tau**2, v - s * b * tau])
 
     def sample_times(self, v: np.ndarray) -> np.ndarray:
-        """0, dt_s, 2 dt_s, ... and T = max_i t_i (the last sample)."""
+        """0, dt_s, 2 dt_s, ... and T = max_i t_i (the last sample); at most MAX_SAMPLES of them (speeds far
+        beyond any limit, e.g. a diverged solver iterate, are a StateError rather than hours of sampling)."""
         horizon = float(np.max(self.stop_times(v)))
-        count = int(math.ceil(horizon / self.sample_dt - 1e-12))
+        samples = math.ceil(horizon / self.sample_dt - 1e-12)
+        if not samples <= MAX_SAMPLES:
+            raise StateError(f"braking value: the braking path from this state needs more than {MAX_SAMPLES} samples")
+        count = int(samples)
         return np.append(np.arange(count) * self.sample_dt, horizon)
 
     # -- the protocol ---------------------------------------------------------
