@@ -1,7 +1,9 @@
 """Build and load svmpc's compiled Crocoddyl extensions (``native/*.cpp``).
 
-* ``native_nodes.cpp``: the planar systems' node model and the plan check (:func:`native_module`);
-* ``arm_rows.cpp``: an arm's constraint residuals on pinocchio (:func:`arm_rows_module`).
+* ``native_nodes.cpp``: the planar systems' node model (:func:`native_module`);
+* ``arm_rows.cpp``: an arm's constraint residuals on pinocchio (:func:`arm_rows_module`);
+
+both with the MPC's plan check (``native/plan_check.hpp``).
 
 Each extension is compiled once per machine, the first time it is needed
 (about 15 s for the node model, about 20 s for the arm's rows), against the C++ headers that ship in the pinned
