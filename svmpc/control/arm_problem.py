@@ -365,7 +365,7 @@ class ArmProblemBuilder:
                     np.asarray(s.acceleration) * self.a_hi * self.margins.acceleration_fraction,
                 ),
             )
-            scales.append(np.broadcast_to(np.asarray(s.acceleration, dtype=float), (self.n,)).copy())
+            scales.append(self._acceleration_scale())
             if step_end:
                 end = (compiled.step_end_acceleration(self.state, nu, self.time_step, self._acceleration_scale())
                        if compiled is not None
@@ -378,7 +378,7 @@ class ArmProblemBuilder:
                         np.asarray(s.acceleration) * self.a_hi * self.margins.acceleration_fraction,
                     ),
                 )
-                scales.append(np.broadcast_to(np.asarray(s.acceleration, dtype=float), (self.n,)).copy())
+                scales.append(self._acceleration_scale())
             tau = crocoddyl.ResidualModelControl(self.state, nu)
             manager.addConstraint(
                 "b_torque",
@@ -475,6 +475,7 @@ class ArmProblemBuilder:
         return build_with_backend(backend, lambda: ArmRowFactory(self.collision))
 
     def _acceleration_scale(self) -> np.ndarray:
+        """The acceleration rows' multipliers, one per joint."""
         return np.broadcast_to(np.asarray(self.scaling.acceleration, dtype=float), (self.n,)).copy()
 
     @property

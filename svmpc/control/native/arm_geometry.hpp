@@ -34,6 +34,26 @@ struct ArmSpheres {
       throw std::invalid_argument("spheres: joints, offsets (m, 3), radii (m) and mask (m, nv) must agree");
   }
   long size() const { return static_cast<long>(joints.size()); }
+
+  // Centre of sphere s in the world, from its parent joint's placement (pinocchio's oMi).
+  template <typename Placement>
+  Eigen::Vector3d center(long s, const Placement& placement) const {
+    return placement.rotation() * offsets.row(s).transpose() + placement.translation();
+  }
+
+  // out(j) = scale * g . (v_j + w_j x c) for every joint j that moves sphere s (others untouched): the
+  // derivative of a distance with gradient g at the sphere's centre c, from the world-frame joint twists J
+  // (pinocchio's data.J, 6 x nv, linear part first).
+  template <typename Jacobian, typename Out>
+  void distance_derivative(long s, const Eigen::Vector3d& c, const Eigen::Vector3d& g, const Jacobian& J,
+                           double scale, Out&& out) const {
+    for (long j = 0; j < mask.cols(); ++j) {
+      if (mask(s, j) == 0.0) continue;
+      const Eigen::Vector3d v = J.template block<3, 1>(0, j), w = J.template block<3, 1>(3, j);
+      out(j) = scale * g.dot(v + w.cross(c));
+    }
+  }
+
   std::vector<int> joints;  // parent joint of each sphere
   MatrixXd offsets;          // centres in their parent joint's frame
   VectorXd radii;

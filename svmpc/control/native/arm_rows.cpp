@@ -13,7 +13,8 @@
 // model's own pinocchio pass leaves in the shared data (as Crocoddyl's frame residuals do): calc
 // after ABA + updateGlobalPlacements, calcDiff after computeABADerivatives (or computeAllTerms on
 // the terminal node).  The geometry is in arm_geometry.hpp, the braking value in braking_value.hpp;
-// the plan check (plan_check.hpp) is the one the planar node model exposes too.  Built at run time by svmpc/control/native_build.py.
+// the plan check (plan_check.hpp) is the one the planar node model exposes too.  Built at run time
+// by svmpc/control/native_build.py.
 #include <boost/python.hpp>
 #include <crocoddyl/core/residual-base.hpp>
 #include <crocoddyl/multibody/data/multibody.hpp>
@@ -58,8 +59,7 @@ class SphereObstacleResidualTpl : public crocoddyl::ResidualModelAbstractTpl<Sca
       : Base(state, clamp_rows(rows, spheres, obstacles), nu, true, false, false),
         spheres_(spheres),
         obstacles_(obstacles),
-        scale_(scale),
-        nq_(state->get_nq()) {
+        scale_(scale) {
     if (spheres_->mask.cols() != static_cast<long>(state->get_nv()))
       throw std::invalid_argument("spheres: the mask's columns differ from the model's joint speeds");
     for (int j : spheres_->joints)
@@ -79,20 +79,14 @@ class SphereObstacleResidualTpl : public crocoddyl::ResidualModelAbstractTpl<Sca
   void calcDiff(const std::shared_ptr<ResidualDataAbstract>& data, const VectorRef&, const VectorRef&) override {
     Data* d = static_cast<Data*>(data.get());
     const pinocchio::Data& pin = *d->pinocchio;
-    const long k = obstacles_->size(), nv = static_cast<long>(this->state_->get_nv());
+    const long k = obstacles_->size();
     d->Rx.setZero();
     for (long i = 0; i < static_cast<long>(this->nr_); ++i) {
       const long pair = d->order[i], s = pair / k, o = pair % k;
       const Eigen::Vector3d& c = d->centers[s];
       Eigen::Vector3d g;
       obstacles_->distance(o, c, &g);
-      // the centre's velocity per joint speed: v_j + w_j x c (world-frame joint twists), masked
-      for (long j = 0; j < nv; ++j) {
-        if (spheres_->mask(s, j) == 0.0) continue;
-        const Eigen::Vector3d v = pin.J.template block<3, 1>(0, j);
-        const Eigen::Vector3d w = pin.J.template block<3, 1>(3, j);
-        d->Rx(i, j) = scale_ * g.dot(v + w.cross(c));
-      }
+      spheres_->distance_derivative(s, c, g, pin.J, scale_, d->Rx.row(i));
     }
   }
   void calcDiff(const std::shared_ptr<ResidualDataAbstract>& data, const VectorRef& x) override {
@@ -120,8 +114,7 @@ class SphereObstacleResidualTpl : public crocoddyl::ResidualModelAbstractTpl<Sca
     const pinocchio::Data& pin = *d->pinocchio;
     const long m = spheres_->size(), k = obstacles_->size();
     for (long s = 0; s < m; ++s) {
-      const pinocchio::SE3& placement = pin.oMi[spheres_->joints[s]];
-      d->centers[s] = placement.rotation() * spheres_->offsets.row(s).transpose() + placement.translation();
+      d->centers[s] = spheres_->center(s, pin.oMi[spheres_->joints[s]]);
       for (long o = 0; o < k; ++o)
         d->distances[s * k + o] = obstacles_->distance(o, d->centers[s], nullptr) - spheres_->radii[s];
     }
@@ -139,7 +132,6 @@ class SphereObstacleResidualTpl : public crocoddyl::ResidualModelAbstractTpl<Sca
   std::shared_ptr<ArmSpheres> spheres_;
   std::shared_ptr<SolidObstacles> obstacles_;
   double scale_;
-  std::size_t nq_;
 };
 
 template <typename Scalar>
@@ -295,7 +287,6 @@ class ScaledResidualTpl : public crocoddyl::ResidualModelAbstractTpl<Scalar> {
     return std::allocate_shared<Data>(Eigen::aligned_allocator<Data>(), this, collector);
   }
   const std::shared_ptr<ResidualModelAbstract>& inner() const { return inner_; }
-  const VectorXd& scale() const { return scale_; }
 
  private:
   static const std::shared_ptr<ResidualModelAbstract>& checked(const std::shared_ptr<ResidualModelAbstract>& inner) {
@@ -433,8 +424,7 @@ BOOST_PYTHON_MODULE(svmpc_arm_rows) {
                           (bp::arg("state"), bp::arg("spheres"), bp::arg("obstacles"), bp::arg("a_lo"),
                            bp::arg("a_hi"), bp::arg("q_lower"), bp::arg("q_upper"), bp::arg("v_max"),
                            bp::arg("reach"), bp::arg("sample_dt"), bp::arg("cylinder_relaxation"))))
-      .add_property("state_dim", &BrakingValue::state_dim)
-      .def("value_and_gradient", &BrakingValue::value_and_gradient);
+      .add_property("state_dim", &BrakingValue::state_dim);
   bp::class_<BrakingValueResidual, bp::bases<ResidualModelAbstract>, std::shared_ptr<BrakingValueResidual>,
              boost::noncopyable>(
       "BrakingValueResidual", bp::init<std::shared_ptr<StateMultibody>, std::size_t, std::shared_ptr<BrakingValue>,

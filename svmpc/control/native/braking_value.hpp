@@ -97,11 +97,7 @@ class BrakingValue {
       const long sphere = row / k;
       Eigen::Vector3d g;
       obstacles_->distance(row % k, centers_[sphere], &g);
-      for (long j = 0; j < n; ++j) {
-        if (spheres_->mask(sphere, j) == 0.0) continue;
-        const Eigen::Vector3d vj = data_.J.block<3, 1>(0, j), wj = data_.J.block<3, 1>(3, j);
-        gradient[j] = g.dot(vj + wj.cross(centers_[sphere]));
-      }
+      spheres_->distance_derivative(sphere, centers_[sphere], g, data_.J, 1.0, gradient);
       if (!now_active)
         for (long i = 0; i < n; ++i)
           gradient[n + i] = gradient[i] * std::min(best_t, ti[i]) - 0.5 * sample_dt_ * reach_(sphere, i) * s[i];
@@ -116,12 +112,6 @@ class BrakingValue {
     }
     gradient[n + i_speed] = -s[i_speed];
     return speed;
-  }
-
-  bp::tuple value_and_gradient(const VectorXd& x) {
-    VectorXd gradient(2 * n_);
-    const double value = evaluate(x, gradient);
-    return bp::make_tuple(value, gradient);
   }
 
  private:
@@ -140,10 +130,8 @@ class BrakingValue {
     else
       pinocchio::forwardKinematics(*model_, data_, q);
     centers_.resize(spheres_->size());
-    for (long sphere = 0; sphere < spheres_->size(); ++sphere) {
-      const pinocchio::SE3& placement = data_.oMi[spheres_->joints[sphere]];
-      centers_[sphere] = placement.rotation() * spheres_->offsets.row(sphere).transpose() + placement.translation();
-    }
+    for (long sphere = 0; sphere < spheres_->size(); ++sphere)
+      centers_[sphere] = spheres_->center(sphere, data_.oMi[spheres_->joints[sphere]]);
   }
 
   std::shared_ptr<pinocchio::Model> model_;
