@@ -65,21 +65,10 @@ _EXPORTS = {
     "single_rollout_figure": "svmpc.plots.scenario_figures", "rollouts_figure": "svmpc.plots.scenario_figures",
 }
 
-__all__ = ["__version__", "load_value_function", *sorted(_EXPORTS)]
+__all__ = ["__version__", *sorted(_EXPORTS)]
 
 
 def __getattr__(name: str) -> Any:
     if name in _EXPORTS:
         return getattr(importlib.import_module(_EXPORTS[name]), name)
     raise AttributeError(f"module 'svmpc' has no attribute {name!r}")
-
-
-def load_value_function(path, scenario=None, require_converged=True):
-    """Load a saved grid safety value function of the Dubins study (``.npz``, see :mod:`svmpc.safety.value_artifact`).
-
-    With ``scenario`` given, an artifact made for another scenario is refused.
-    For a generic scenario use :func:`svmpc.load_value` (``svmpc.load_value(path, scenario)``).
-    """
-    from svmpc.safety.dubins_value import load_value_function as _load
-
-    return _load(path, scenario=scenario, require_converged=require_converged)

@@ -1,7 +1,9 @@
-"""Shared fixtures: a coarse-grid Dubins scenario and its converged value function.
+"""Shared fixtures: the shipped Dubins scenario on a coarse grid, and its converged value function.
 
 The coarse grid keeps the suite fast; it is the same code path as the default
-50x50x50x30 grid.  Computed once per test session.
+50x50x50x30 grid.  The coarse scenario is a file (the shipped one with another
+``[value_grid] shape``), so worker processes rebuild it like any user's file.
+Computed once per test session.
 
 The suite runs the MPC's ``auto`` node backend as ``python`` (``SVMPC_NODE_BACKEND``): translating
 each of the suite's hundreds of small problems to C costs more than their short rollouts save
@@ -9,28 +11,43 @@ each of the suite's hundreds of small problems to C costs more than their short 
 Python ones, number for number and in closed loop, and runs the CLI on ``auto``.
 """
 
-import dataclasses
 import os
 
 import pytest
 
-from svmpc.config import load_dubins_scenario
-from svmpc.safety.dubins_value import compute_dubins_value
+from svmpc.safety.scenario_value import compute_value
+from svmpc.scenarios import load_scenario
+from svmpc.scenarios.shipped import shipped_path
 
 COARSE_SHAPE = (31, 31, 31, 15)
 os.environ.setdefault("SVMPC_NODE_BACKEND", "python")  # inherited by the CLI subprocesses and workers
 
 
+def coarse_scenario_file(folder, name: str = "dubins", shape=COARSE_SHAPE):
+    """The shipped scenario ``name`` written to ``folder`` with a coarse value grid: its path."""
+    text = shipped_path(name).read_text()
+    start = text.index("shape = [", text.index("[value_grid]"))
+    end = text.index("]", start) + 1
+    text = text[:start] + f"shape = [{', '.join(str(n) for n in shape)}]" + text[end:]
+    text = text.replace(f'name = "{name}"', f'name = "{name}-coarse-test"', 1)
+    path = folder / f"{name}-coarse.toml"
+    path.write_text(text)
+    return path
+
+
 @pytest.fixture(scope="session")
-def coarse_dubins_scenario():
-    scenario = load_dubins_scenario()
-    grid = dataclasses.replace(scenario.value_grid, shape=COARSE_SHAPE)
-    return dataclasses.replace(scenario, value_grid=grid, name="dubins-coarse-test")
+def coarse_dubins_path(tmp_path_factory):
+    return coarse_scenario_file(tmp_path_factory.mktemp("scenarios"))
+
+
+@pytest.fixture(scope="session")
+def coarse_dubins_scenario(coarse_dubins_path):
+    return load_scenario(coarse_dubins_path)
 
 
 @pytest.fixture(scope="session")
 def coarse_dubins_value(coarse_dubins_scenario):
-    return compute_dubins_value(coarse_dubins_scenario, progress=False)
+    return compute_value(coarse_dubins_scenario, progress=False)
 
 
 @pytest.fixture

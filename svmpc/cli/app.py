@@ -1,8 +1,8 @@
 """Root of the ``svmpc`` command line: the verbs, each ``svmpc VERB [SYSTEM | --scenario F]``.
 
 The verbs are defined in :mod:`svmpc.cli.verbs` (:mod:`svmpc.cli.command_shape` routes
-``--scenario F`` by F's kind); each study registers its commands on them from its own module (``dubins_commands``,
-``kuka_commands``, ``scenario_commands``...).  User errors (:class:`~svmpc.errors.SvmpcError`) are
+``--scenario F`` by F's kind); each study registers its commands on them from its own module (``scenario_commands``,
+``kuka_commands``, ``bench_commands``...).  User errors (:class:`~svmpc.errors.SvmpcError`) are
 printed as one line on stderr with exit status 2, never as a traceback.
 """
 
@@ -17,8 +17,8 @@ from svmpc.errors import SvmpcError
 
 def _register_commands() -> None:
     """Import every command module (each registers its commands on the verbs)."""
-    from svmpc.cli import dubins_commands  # noqa: F401  (registers on import: the order of the help)
-    from svmpc.cli import scenario_commands  # noqa: F401
+    from svmpc.cli import scenario_commands  # noqa: F401  (registers on import: the order of the help)
+    from svmpc.cli import bench_commands  # noqa: F401
     from svmpc.cli import verify_commands  # noqa: F401
     from svmpc.cli import stress_commands  # noqa: F401
     from svmpc.cli import compare_commands  # noqa: F401

@@ -1,12 +1,12 @@
 """The shape every ``svmpc`` verb shares: ``svmpc VERB [SYSTEM | --scenario F] [OPTIONS]``.
 
 A verb is a :class:`SystemGroup`.  Its sub-commands are named after scenario
-*kinds*: ``dubins`` and ``kuka`` are also built-in systems (the paper's two
-scenarios, typed as ``svmpc study dubins``); ``planar`` and ``arm`` are hidden
-and reached only through ``--scenario F``, which reads F's tables to pick the
-kind (:func:`scenario_kind`) and runs that kind's command with ``--scenario F``.
-A system's own command still takes ``--scenario F`` for a variant file of its
-format (``svmpc study dubins --scenario my_dubins.toml``).
+*kinds*: ``planar`` and ``arm`` are hidden and reached only through
+``--scenario F``, which reads F's tables to pick the kind (:func:`scenario_kind`)
+and runs that kind's command with ``--scenario F``.  A shipped scenario's name
+(:mod:`svmpc.scenarios.shipped`, e.g. ``svmpc study dubins``) is the same as
+``--scenario`` with its file.  ``kuka`` is still a kind of its own (the paper's
+iiwa file format), typed as ``svmpc study kuka``.
 
 Shape errors are click usage errors: one line, exit status 2 (svmpc.cli.app).
 """
@@ -22,18 +22,17 @@ from typer.core import TyperGroup
 KINDS = {  # kind -> what the file looks like (its identifying table)
     "planar": "a planar scenario ([system] table)",
     "arm": "an arm scenario ([robot] table)",
-    "dubins": "a Dubins-study scenario ([vehicle] table)",
     "kuka": "a paper iiwa scenario ([arm] and [cylinder] tables)",
 }
-SYSTEM_KINDS = ("dubins", "kuka")  # kinds that are also built-in systems, with a shipped scenario
+SYSTEM_KINDS = ("kuka",)  # kinds that are also built-in systems, with a shipped scenario
 REMOVED = {  # old spelling -> its hint (pre-1.0: no compatibility layer, one line and exit 2)
     "arm": "'svmpc arm --scenario F' is now 'svmpc study --scenario F'",
     "robustness": "'svmpc robustness --scenario F' is now 'svmpc compare --scenario F --robust'",
 }
 ELSEWHERE = {  # a system a verb lacks -> where that job lives
-    ("run", "dubins"): "the Dubins study's task rollout is 'svmpc dubins --task F' or '--command TEXT'",
     ("run", "kuka"): "the arm's rollout is 'svmpc kuka --reach' or '--command TEXT'",
 }
+ALIASES = {"dubins": ("study", "dubins")}  # svmpc dubins: the paper's Table I, i.e. svmpc study dubins
 REMOVED_OPTIONS = {("compare", "--arm"): "'svmpc compare --arm' is now 'svmpc compare kuka'"}
 
 
@@ -49,10 +48,12 @@ def scenario_kind(path: str | Path) -> str:
     if "cylinder" in data or "arm" in data:
         return "kuka"
     if "vehicle" in data:
-        return "dubins"
+        raise ConfigError(f"--scenario {path}: the [vehicle] format is gone; write the car as a planar scenario "
+                          f"([system] kind = \"dubins4d\", obstacles with kind = \"disc\"), as the shipped "
+                          f"svmpc/config/scenarios/dubins.toml does")
     if "system" in data:
         return "planar"
-    raise ConfigError(f"--scenario {path}: no [system], [robot], [vehicle] or [arm]/[cylinder] table, so not a "
+    raise ConfigError(f"--scenario {path}: no [system], [robot] or [arm]/[cylinder] table, so not a "
                       f"scenario file (docs/custom_systems.md, docs/arms.md)")
 
 
@@ -74,8 +75,11 @@ class SystemGroup(TyperGroup):
         return [kind for kind in KINDS if kind in self.commands]
 
     def systems(self) -> list[str]:
-        """The built-in systems this verb takes as its positional."""
-        return [name for name in SYSTEM_KINDS if name in self.commands and not self.commands[name].hidden]
+        """The names this verb takes as its positional: shipped scenarios of its kinds, then built-in systems."""
+        from svmpc.scenarios.shipped import shipped_names
+
+        shipped = [name for name in shipped_names() if "planar" in self.commands]
+        return shipped + [name for name in SYSTEM_KINDS if name in self.commands and not self.commands[name].hidden]
 
     def _choices(self) -> str:
         systems = " | ".join(self.systems())
@@ -109,13 +113,20 @@ class SystemGroup(TyperGroup):
         for (name, option), hint in REMOVED_OPTIONS.items():
             if ctx.info_name == name and option in args:
                 ctx.fail(hint)
+        if args and not args[0].startswith("-") and args[0] in self.systems() and args[0] not in self.commands:
+            from svmpc.scenarios.shipped import shipped_path  # svmpc VERB dubins: --scenario <its file>
+
+            given, _ = _split_scenario(args[1:])
+            if given is not None:
+                ctx.fail(f"give either the scenario '{args[0]}' or --scenario F, not both")
+            args = ["--scenario", str(shipped_path(args[0])), *args[1:]]
         if args and not args[0].startswith("-"):  # svmpc VERB SYSTEM ...
             name = args[0]
             command = self.commands.get(name)
             if command is None or command.hidden:
                 ctx.fail(self._unknown(verb, name))
             given, _ = _split_scenario(args[1:])
-            if name in KINDS and given:  # svmpc VERB dubins --scenario F: F must be a Dubins-study file
+            if name in KINDS and given:  # svmpc VERB kuka --scenario F: F must be a file of that kind
                 kind = scenario_kind(given)
                 if kind != name:
                     ctx.fail(f"give either the system '{name}' or --scenario F, not both ({given} is {KINDS[kind]})")
@@ -152,9 +163,12 @@ class SystemGroup(TyperGroup):
 
 
 class RootGroup(TyperGroup):
-    """``svmpc``: removed commands answer with their new spelling (one line, exit 2)."""
+    """``svmpc``: aliases of a verb and a name (:data:`ALIASES`); removed commands answer with their new
+    spelling (one line, exit 2)."""
 
     def resolve_command(self, ctx: Any, args: list[str]) -> tuple[Optional[str], Any, list[str]]:
+        if args and args[0] in ALIASES:
+            args = [*ALIASES[args[0]], *args[1:]]
         if args and args[0] in REMOVED and args[0] not in self.commands:
             raise UsageError(REMOVED[args[0]], ctx)
         return super().resolve_command(ctx, args)

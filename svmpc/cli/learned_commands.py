@@ -1,4 +1,4 @@
-"""``svmpc value kuka --train``, ``svmpc verify kuka`` and ``svmpc value dubins --learned``: learned values.
+"""``svmpc value kuka --train``, ``svmpc verify kuka`` and the learned value of a planar scenario (``svmpc value dubins --learned``): learned values.
 
 Importing this module also registers ``--value learned`` and ``extended`` for ``svmpc kuka``.
 """
@@ -118,19 +118,6 @@ def _named_progress_bars():
     from svmpc.progress_report import named_progress
 
     return named_progress()
-
-
-def learned_dubins_value(minutes: float, seed: int, width: int, samples: int, out: Optional[Path],
-                         scenario: Optional[Path], cache: Path, horizon: float = 1.5) -> None:
-    """``svmpc value dubins --learned``: the paper's Dubins car (see :func:`learned_value`)."""
-    from svmpc.config import load_dubins_scenario
-    from svmpc.safety.dubins_value import resolve_dubins_value
-    from svmpc.scenarios.paper_scenarios import scenario_from_dubins
-
-    _check_out(out)
-    loaded = load_dubins_scenario(scenario)
-    learned_value(minutes, seed, width, samples, out, horizon, scenario_from_dubins(loaded), loaded,
-                  lambda: resolve_dubins_value(loaded, None, cache)[0])
 
 
 def learned_scenario_value(minutes: float, seed: int, width: int, samples: int, out: Optional[Path],

@@ -180,15 +180,25 @@ def run(
     typer.echo(f"wrote {figure}, {out / 'rollout.json'}")
 
 
+def default_run_dir(name: str) -> Path:
+    """``runs/NAME``: a study's output folder, named after its scenario."""
+    return Path("runs") / "".join(c if c.isalnum() or c in "-_" else "-" for c in name)
+
+
 @study_app.command("planar", hidden=True)  # 'svmpc study --scenario F' for a [system] file
 def study(
     scenario: Path = typer.Option(..., "--scenario", help=SCENARIO_HELP),
     value: Optional[Path] = typer.Option(None, "--value", help="Value artifact (default: cache, computed if missing)."),
-    trials: int = typer.Option(20, "--trials", help="Seeded initial states drawn from {V_s >= 0}."),
-    horizons: str = typer.Option("10,20", "--horizons", help="Planning horizons, comma separated."),
+    trials: Optional[int] = typer.Option(None, "--trials", show_default=False,
+                                         help="Seeded initial states drawn from {V_s >= 0} (default: the "
+                                              "scenario's \\[study] trials, else 20)."),
+    horizons: Optional[str] = typer.Option(None, "--horizons", show_default=False,
+                                           help="Planning horizons, comma separated (default: the scenario's "
+                                                "\\[study] horizons, else 10,20)."),
     workers: int = typer.Option(0, "--workers", help="Worker processes (0: number of cores)."),
     seed: int = typer.Option(0, "--seed", help="Seed of the initial states."),
-    out: Path = typer.Option(Path("runs/study"), "--out", help="Output directory."),
+    out: Optional[Path] = typer.Option(None, "--out", show_default=False,
+                                       help="Output directory (default: runs/NAME, NAME the scenario's name)."),
     cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory."),
     cluster: Optional[str] = cluster_option(),
     resume: bool = resume_option(),
@@ -200,20 +210,24 @@ def study(
     from svmpc.plots.scenario_figures import rollouts_figure
     from svmpc.safety.scenario_value import resolve_value
     from svmpc.scenarios import load_scenario
-    from svmpc.studies.dubins_figure_data import example_rollouts, pick_example_trial, rollouts_of
-    from svmpc.studies.dubins_report import table_rows, write_results
+    from svmpc.studies.example_trials import example_rollouts, pick_example_trial, rollouts_of
+    from svmpc.studies.study_report import table_rows, write_results
     from svmpc.studies.scenario_study import ScenarioSource, StudyConfig, run_study, study_methods
 
     from svmpc.cli.option_values import parse_horizons
     from svmpc.cli.output_paths import check_output_dir
     from svmpc.config.limits import check_seed, check_trials, resolve_workers
 
-    chosen = parse_horizons(horizons)
+    loaded = load_scenario(scenario)
+    defaults = loaded.study
+    chosen = parse_horizons(horizons) if horizons is not None else defaults.horizons
+    trials = defaults.trials if trials is None else trials
     check_trials(trials)
     check_seed(seed)
+    out = default_run_dir(loaded.name) if out is None else out
     check_output_dir(out)
-    loaded = load_scenario(scenario)
-    config = StudyConfig(trials=trials, horizons=chosen, seed=seed,
+    reference = defaults.reference_horizon if defaults.reference_horizon in chosen else None
+    config = StudyConfig(trials=trials, horizons=chosen, seed=seed, reference_horizon=reference,
                          workers=resolve_workers(workers, 2 * len(chosen) * trials, typer.echo))
     typer.echo(f"scenario '{loaded.name}' ({loaded.source}): {config.trials} trials x "
                f"{2 * len(config.horizons)} methods, seed {config.seed}, {config.workers} workers")

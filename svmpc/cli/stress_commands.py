@@ -1,4 +1,4 @@
-"""``svmpc stress dubins|--scenario F``: the adversarial task suites (:mod:`svmpc.studies.stress_suite`)."""
+"""``svmpc stress --scenario F`` (or a shipped name, ``svmpc stress dubins``): the adversarial task suites (:mod:`svmpc.studies.stress_suite`)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from typing import Optional
 
 import typer
 
-from svmpc.cli.verbs import SYSTEMS_PANEL, stress_app
+from svmpc.cli.verbs import stress_app
 from svmpc.cli.execution_options import batch_executor, cluster_option, job_record, resume_option
 
 FAMILIES_HELP = "Comma-separated families (default: the six of docs/tasks.md; also http_planner)."
@@ -48,47 +48,6 @@ def stress_scenario(
                                            progress=lambda done, total: bar.advance(done - bar.completed),
                                            log=typer.echo, executor=executor, record=job_record(out, resume))
     _write_outputs(loaded, results, outcomes, out)
-
-
-@stress_app.command("dubins", rich_help_panel=SYSTEMS_PANEL)
-def stress_dubins(
-    scenario: Optional[Path] = typer.Option(None, "--scenario", help="Scenario TOML (default: the shipped one)."),
-    trials: int = typer.Option(500, "--trials", help="Adversarial trials; each is run by SV-MPC and the baseline."),
-    horizon: int = typer.Option(20, "--horizon", help="Planning horizon of both methods."),
-    workers: int = typer.Option(2, "--workers", help="Worker processes."),
-    seed: int = typer.Option(0, "--seed", help="Seed of the initial states and the planner scripts."),
-    out: Path = typer.Option(Path("runs/stress-dubins"), "--out", help="Output directory."),
-    cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory."),
-    value: Optional[Path] = typer.Option(None, "--value", help="Value file instead of the cache."),
-    families: str = typer.Option("", "--families", help=FAMILIES_HELP),
-    cluster: Optional[str] = cluster_option(),
-    resume: bool = resume_option(),
-) -> None:
-    """Goals in obstacles or outside the arena, jumping goals, extreme weights, malformed replies."""
-
-    from svmpc.config import load_dubins_scenario
-    from svmpc.progress_report import ProgressReport
-    from svmpc.safety.dubins_value import resolve_dubins_value
-    from svmpc.studies.dubins_stress import StressConfig, run_dubins_stress
-
-    from svmpc.config.limits import resolve_workers
-
-    _check_options(trials, horizon, seed, out)
-    loaded = load_dubins_scenario(scenario)
-    config = StressConfig(trials=trials, horizon=horizon, seed=seed,
-                          workers=resolve_workers(workers, 2 * trials, typer.echo), **_families(families))
-    typer.echo(f"scenario '{loaded.name}' ({loaded.source}); {trials} adversarial trials x 2 methods, "
-               f"horizon {horizon}, seed {seed}, {config.workers} workers")
-    with batch_executor(cluster, config.workers) as executor:
-        vf, value_path = resolve_dubins_value(loaded, value, cache, log=typer.echo)
-        with ProgressReport("rollouts", 2 * trials, log=typer.echo) as bar:
-            results, outcomes = run_dubins_stress(
-                loaded, vf, config, value_path=value_path,
-                progress=lambda done, total: bar.advance(done - bar.completed), log=typer.echo,
-                executor=executor, record=job_record(out, resume))
-    from svmpc.studies.dubins_methods import generic_scenario
-
-    _write_outputs(generic_scenario(loaded), results, outcomes, out)
 
 
 def _families(text: str) -> dict:

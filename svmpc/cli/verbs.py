@@ -1,6 +1,6 @@
 """The verbs of the ``svmpc`` command line, each ``svmpc VERB [SYSTEM | --scenario F]``.
 
-The command modules (``dubins_commands``, ``kuka_commands``, ``scenario_commands``...) register their
+The command modules (``scenario_commands``, ``kuka_commands``, ``bench_commands``...) register their
 commands on these; :mod:`svmpc.cli.app` imports them and runs the root.
 """
 
@@ -12,10 +12,10 @@ from svmpc.cli.command_shape import RootGroup, SystemGroup
 
 ROOT_HELP = """Safety Value MPC: MPC with a Hamilton-Jacobi safety value function as terminal constraint.
 
-Every verb has one shape: svmpc VERB [SYSTEM | --scenario F] [OPTIONS]. SYSTEM is one of the
-paper's scenarios (dubins, kuka); F is a scenario TOML, whose tables give its kind: \\[system]
-planar (examples/*.toml), \\[robot] arm (examples/arms/), \\[vehicle] Dubins study, \\[arm] and
-\\[cylinder] the paper's iiwa. bench takes a benchmark name first: svmpc bench NAME --scenario F.
+Every verb has one shape: svmpc VERB [NAME | --scenario F] [OPTIONS]. NAME is a shipped scenario
+(dubins: the paper's car) or the paper's arm (kuka); F is a scenario TOML, whose tables give its
+kind: \\[system] planar (examples/*.toml), \\[robot] arm (examples/arms/), \\[arm] and \\[cylinder]
+the paper's iiwa. bench takes a benchmark name first: svmpc bench NAME --scenario F.
 svmpc dubins and svmpc kuka are svmpc study dubins and svmpc study kuka."""
 
 SYSTEMS_PANEL = "Systems"  # a verb's built-in systems, in its help
@@ -48,3 +48,9 @@ sweep_app = _verb("sweep", "The study over a grid of horizons, disturbance bound
 bench_app = typer.Typer(help="Benchmarks (print measured figures): svmpc bench NAME [--scenario F].",
                         no_args_is_help=True)
 app.add_typer(bench_app, name="bench")
+
+
+@app.command("dubins", rich_help_panel=PAPER_PANEL)
+def dubins_alias() -> None:  # pragma: no cover  (svmpc.cli.command_shape.RootGroup routes it to the study)
+    """The paper's Table I: svmpc study dubins (the shipped scenario dubins, 100 trials, horizons 10, 20, 40)."""
+    raise AssertionError("svmpc dubins is routed to svmpc study dubins")

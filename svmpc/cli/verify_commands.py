@@ -1,4 +1,4 @@
-"""``svmpc verify --scenario F`` (a planar file) and ``svmpc verify dubins``: certify the level of a grid value."""
+"""``svmpc verify --scenario F`` (a planar file, or a shipped name: ``svmpc verify dubins``): certify a grid value."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from typing import Optional
 
 import typer
 
-from svmpc.cli.verbs import SYSTEMS_PANEL, verify_app
+from svmpc.cli.verbs import verify_app
 
 LEVELS_HELP = "Candidate levels delta, tried in increasing order; the first with no failure is certified."
 
@@ -70,25 +70,3 @@ def verify_scenario(
     _certify(vf, path, loaded.failure.margin_grid, loaded.sampling_box(), loaded.task.duration,
              loaded.task.time_step, eps, beta, seed, levels,
              loaded.disturbance if loaded.robust else None, loaded.system.state_names)
-
-
-@verify_app.command("dubins", rich_help_panel=SYSTEMS_PANEL)
-def verify_dubins(
-    scenario: Optional[Path] = typer.Option(None, "--scenario", help="Scenario TOML (default: the shipped one)."),
-    value: Optional[Path] = typer.Option(None, "--value", help="Value file (default: the cache)."),
-    eps: float = typer.Option(0.01, "--eps", help="Failure-probability bound."),
-    beta: float = typer.Option(1e-6, "--beta", help="Confidence parameter (the bound holds with 1 - beta)."),
-    seed: int = typer.Option(0, "--seed", help="Seed of the sampled states."),
-    levels: str = typer.Option("0,0.02,0.05,0.1,0.15,0.2,0.3,0.5", "--levels", help=LEVELS_HELP),
-    cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory."),
-) -> None:
-    """Certify a level of the Dubins study's grid value and write it into the artifact."""
-    from svmpc.config import load_dubins_scenario
-    from svmpc.safety.dubins_value import resolve_dubins_value
-    from svmpc.studies.dubins_methods import generic_scenario
-
-    loaded = load_dubins_scenario(scenario)
-    vf, path = resolve_dubins_value(loaded, value, cache, log=typer.echo)
-    generic = generic_scenario(loaded)
-    _certify(vf, path, generic.failure.margin_grid, generic.sampling_box(), loaded.task.duration,
-             loaded.task.time_step, eps, beta, seed, levels)

@@ -1,25 +1,5 @@
 """Typed, validated configuration objects loaded from TOML files (lowest layer)."""
 
-from svmpc.config.dubins_scenario import (
-    ArenaConfig,
-    CircleObstacle,
-    DubinsScenario,
-    MpcConfig,
-    TaskConfig,
-    ValueGridConfig,
-    VehicleConfig,
-    default_dubins_scenario_path,
-    load_dubins_scenario,
-)
+from svmpc.config.scenario_tables import Landmark, MpcConfig, StudyDefaults, TaskConfig, ValueGridConfig
 
-__all__ = [
-    "ArenaConfig",
-    "CircleObstacle",
-    "DubinsScenario",
-    "MpcConfig",
-    "TaskConfig",
-    "ValueGridConfig",
-    "VehicleConfig",
-    "default_dubins_scenario_path",
-    "load_dubins_scenario",
-]
+__all__ = ["Landmark", "MpcConfig", "StudyDefaults", "TaskConfig", "ValueGridConfig"]

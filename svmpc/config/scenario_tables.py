@@ -1,4 +1,4 @@
-"""The tables every scenario file shares: [task], [value_grid], [mpc] and [[landmarks]].
+"""The tables every scenario file shares: [task], [value_grid], [mpc], [study] and [[landmarks]].
 
 They do not depend on the system: the Dubins study's scenario and any
 generic scenario (:mod:`svmpc.scenarios`) parse them with these functions.
@@ -12,7 +12,7 @@ import re
 from dataclasses import dataclass
 from typing import Any, Callable, Mapping, Sequence
 
-from svmpc.config.limits import check_grid_nodes, check_run_length
+from svmpc.config.limits import MAX_HORIZON, MAX_TRIALS, MIN_HORIZON, check_grid_nodes, check_run_length
 from svmpc.config.toml_fields import (
     read_choice,
     read_float,
@@ -78,6 +78,40 @@ class MpcConfig:
     # which implementation runs the shooting nodes: "python", "native" (compiled) or "auto"
     # (svmpc.control.node_backend)
     node_backend: str = "auto"
+
+
+@dataclass(frozen=True)
+class StudyDefaults:
+    """What ``svmpc study`` runs on a scenario unless its options say otherwise (not in the safety hash).
+
+    ``reference_horizon``: the SV-MPC horizon that the cost column compares every method with
+    (None: the middle horizon).
+    """
+
+    trials: int = 20
+    horizons: tuple[int, ...] = (10, 20)
+    reference_horizon: int | None = None
+
+
+def parse_study(table: Any, where: str) -> StudyDefaults:
+    """``[study]``: every field optional; the reference horizon must be one of the horizons."""
+    if not isinstance(table, Mapping):
+        raise ConfigError(f"{where}: expected a table")
+    reject_unknown_keys(table, {"trials", "horizons", "reference_horizon"}, where)
+    default = StudyDefaults()
+    trials = read_int(table, "trials", where, minimum=1, default=default.trials)
+    if trials > MAX_TRIALS:
+        raise ConfigError(f"{where}.trials: at most {MAX_TRIALS}, got {trials}")
+    raw = table.get("horizons", list(default.horizons))
+    if (not isinstance(raw, list) or not raw or len(set(raw)) != len(raw)
+            or not all(isinstance(h, int) and not isinstance(h, bool) and MIN_HORIZON <= h <= MAX_HORIZON
+                       for h in raw)):
+        raise ConfigError(f"{where}.horizons: expected distinct integers in [{MIN_HORIZON}, {MAX_HORIZON}], "
+                          f"got {raw!r}")
+    reference = table.get("reference_horizon")
+    if reference is not None and reference not in raw:
+        raise ConfigError(f"{where}.reference_horizon: must be one of the horizons {raw}, got {reference!r}")
+    return StudyDefaults(trials=trials, horizons=tuple(raw), reference_horizon=reference)
 
 
 @dataclass(frozen=True)

@@ -6,7 +6,6 @@ See docs/control.md.
 """
 
 from svmpc.control.constraint_scaling import ConstraintScaling
-from svmpc.control.dubins_problem import DubinsProblemBuilder
 from svmpc.control.mpc_controller import MpcController
 from svmpc.control.problem_builder import NodeModels, ProblemBuilder, TerminalValueRow
 from svmpc.control.settings import MpcSettings
@@ -16,7 +15,6 @@ from svmpc.control.task_cost import GoalDistanceCost
 __all__ = [
     "ConstraintScaling",
     "ControlSource",
-    "DubinsProblemBuilder",
     "GoalDistanceCost",
     "MpcController",
     "MpcSettings",

@@ -11,9 +11,9 @@ one per shooting node:
 * node h (terminal): phi(x) and either the value row V_s(x) >= margin (SV-MPC,
   Problem 4) or the path rows (baseline, Problem 3).
 
-The Dubins car implements it in :mod:`svmpc.control.dubins_problem`; an arm with
-C++ Crocoddyl dynamics would implement the same protocol with
-``ConstraintModelManager`` rows.
+Every planar scenario implements it in :mod:`svmpc.control.system_problem`; an arm,
+with C++ Crocoddyl dynamics and ``ConstraintModelManager`` rows, in
+:mod:`svmpc.control.arm_problem`.
 """
 
 from __future__ import annotations

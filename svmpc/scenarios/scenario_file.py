@@ -37,6 +37,7 @@
     v = 0.3
 
     [mpc]                    # optional; see svmpc.config.scenario_tables.MpcConfig
+    [study]                  # optional: trials, horizons, reference_horizon of 'svmpc study' 
     [[landmarks]]            # optional named places
 
 The built-in systems are listed in :mod:`svmpc.systems.builtin_systems`.
@@ -48,7 +49,8 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from svmpc.config.input_files import check_path_argument
-from svmpc.config.scenario_tables import parse_disturbance, parse_landmarks, parse_mpc, parse_task, parse_value_grid
+from svmpc.config.scenario_tables import (parse_disturbance, parse_landmarks, parse_mpc, parse_study, parse_task,
+                                          parse_value_grid)
 from svmpc.config.toml_fields import read_float, read_name, read_toml, reject_unknown_keys, shipped_scenario_path, sub_table
 from svmpc.errors import ConfigError
 from svmpc.geometry import Arena, PlanarFailureGeometry, shape_from_table
@@ -56,7 +58,8 @@ from svmpc.scenarios.scenario import Scenario
 from svmpc.systems.builtin_systems import builtin_system
 from svmpc.systems.rate_disturbance import disturbance_from_bounds
 
-TOP_LEVEL_KEYS = {"name", "system", "arena", "obstacles", "task", "value_grid", "mpc", "landmarks", "disturbance"}
+TOP_LEVEL_KEYS = {"name", "system", "arena", "obstacles", "task", "value_grid", "mpc", "landmarks", "disturbance",
+                  "study"}
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -110,5 +113,6 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<memory>") -> Scenari
     if "disturbance" in data:
         bounds = parse_disturbance(data["disturbance"], f"{where}.disturbance", system.state_names)
         disturbance = disturbance_from_bounds(bounds, system.state_names, f"{where}.disturbance")
+    study = parse_study(data.get("study", {}), f"{where}.study")
     table = {"kind": kind, **system.parameters}
-    return Scenario(name, system, failure, task, grid, mpc, landmarks, None, table, source, disturbance)
+    return Scenario(name, system, failure, task, grid, mpc, landmarks, None, table, source, disturbance, study)

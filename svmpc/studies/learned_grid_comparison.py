@@ -1,6 +1,6 @@
 """A learned value of a generic system against its grid value: the agreement of the zero level sets.
 
-The check of the generic learned-value path on the paper's Dubins car: DeepReach
+The check of the generic learned-value path (e.g. on the paper's Dubins car): DeepReach
 training by the HJ residual (:mod:`svmpc.safety.learned.training`) on the
 :class:`~svmpc.safety.learned.problem.ControlAffineProblem` of the generic scenario,
 then, on uniform states of the sampling box, how often sign(V_learned) equals
@@ -12,17 +12,13 @@ is the failure margin l itself as the value (what DeepReach's V(x, 0) = l starts
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from svmpc.config.dubins_scenario import DubinsScenario
-from svmpc.safety.dubins_value import resolve_dubins_value
 from svmpc.safety.learned.learned_value_function import LearnedValueFunction
-from svmpc.safety.learned.problem import ControlAffineProblem, scenario_problem
+from svmpc.safety.learned.problem import scenario_problem
 from svmpc.safety.learned.training import TrainingConfig, TrainingResult, train
-from svmpc.scenarios.paper_scenarios import scenario_from_dubins
 
 
 @dataclass(frozen=True)
@@ -64,22 +60,3 @@ def compare_with_grid(vf: LearnedValueFunction, scenario: Any, grid: Any, sample
     reference = grid.values_at(x, extrapolate=True)
     return {"learned": agreement(vf.batch_values(x), reference),
             "l(x) baseline": agreement(scenario.failure.margin_grid(x), reference)}
-
-
-def dubins_problem(scenario: DubinsScenario) -> tuple[ControlAffineProblem, Any]:
-    """The generic problem of the paper's Dubins scenario, and its generic scenario."""
-    generic = scenario_from_dubins(scenario)
-    return scenario_problem(generic), generic
-
-
-def train_dubins_value(scenario: DubinsScenario, config: TrainingConfig,
-                       progress: bool = False) -> tuple[LearnedValueFunction, TrainingResult]:
-    """Train V(x, tau) for the paper's Dubins car (its generic scenario)."""
-    return train_scenario_value(scenario_from_dubins(scenario), config, progress)
-
-
-def compare_dubins_with_grid(vf: LearnedValueFunction, scenario: DubinsScenario, cache: Path, samples: int,
-                             seed: int) -> dict[str, ZeroSetAgreement]:
-    """:func:`compare_with_grid` for the paper's Dubins car and its cached grid value."""
-    grid, _ = resolve_dubins_value(scenario, None, cache)
-    return compare_with_grid(vf, scenario_from_dubins(scenario), grid, samples, seed)

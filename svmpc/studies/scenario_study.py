@@ -4,8 +4,8 @@ Initial states are drawn (seeded) from {V_s >= 0} inside the scenario's
 sampling box, and the same states serve every method and horizon.  A rollout
 lasts the task's duration; success means the plant never entered the failure
 set (checked after every control period).  Rollouts run in worker processes
-when the scenario can be rebuilt there (a scenario file, or the paper's
-Dubins scenario); a scenario built in code runs in this process.
+when the scenario can be rebuilt there (a scenario file); a scenario built
+in code runs in this process.
 """
 
 from __future__ import annotations
@@ -17,7 +17,6 @@ from typing import Any, Callable
 
 import numpy as np
 
-from svmpc.config.dubins_scenario import DubinsScenario
 from svmpc.config.input_files import parse_toml_text, read_text_file
 from svmpc.config.limits import MAX_SCENARIO_FILE_BYTES, MAX_TRIALS
 from svmpc.control import GoalDistanceCost, MpcController, MpcSettings
@@ -27,7 +26,6 @@ from svmpc.execution import Executor, JobBatch, LocalExecutor, RecordSettings, S
 from svmpc.safety.grid_certificate import certificate_of
 from svmpc.safety.grid_value_function import GridValueFunction
 from svmpc.safety.superlevel_sampling import sample_superlevel_set
-from svmpc.scenarios.paper_scenarios import scenario_from_dubins
 from svmpc.scenarios.scenario import Scenario
 from svmpc.scenarios.scenario_file import parse_scenario
 from svmpc.simulation.closed_loop import run_closed_loop
@@ -82,39 +80,36 @@ class StudyConfig:
 
 
 class ScenarioSource:
-    """How a worker process rebuilds the scenario and loads its value (a file path, or the Dubins scenario)."""
+    """How a worker process rebuilds the scenario and loads its value (the scenario file's text)."""
 
-    def __init__(self, scenario: Scenario, dubins: DubinsScenario | None = None):
+    def __init__(self, scenario: Scenario):
         self.scenario = scenario
-        self.dubins = dubins
-        self.path = Path(scenario.source) if scenario.system_table is not None and dubins is None else None
+        self.path = Path(scenario.source) if scenario.system_table is not None else None
         if self.path is not None and not self.path.is_file():
             self.path = None
         # The file's text travels with the source: a worker on another machine needs no copy of it.
         self.text = None if self.path is None else read_text_file(self.path, "scenario file",
                                                                    MAX_SCENARIO_FILE_BYTES, ConfigError)
+        if self.text is not None and self._rebuilt().safety_hash() != scenario.safety_hash():
+            self.path = self.text = None  # changed in code after loading: the file no longer describes it
+
+    def _rebuilt(self) -> Scenario:
+        return parse_scenario(parse_toml_text(self.text, str(self.path), ConfigError), str(self.path))
 
     @property
     def rebuildable(self) -> bool:
-        return self.dubins is not None or self.path is not None
+        return self.path is not None
 
     def __getstate__(self) -> dict[str, Any]:
         if not self.rebuildable:
             raise ConfigError("this scenario was built in code: run it with workers=1")
-        return {"dubins": self.dubins, "path": self.path, "text": self.text}
+        return {"path": self.path, "text": self.text}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
-        self.dubins, self.path, self.text = state["dubins"], state["path"], state["text"]
-        if self.dubins is not None:
-            self.scenario = scenario_from_dubins(self.dubins)
-        else:
-            self.scenario = parse_scenario(parse_toml_text(self.text, str(self.path), ConfigError), str(self.path))
+        self.path, self.text = state["path"], state["text"]
+        self.scenario = self._rebuilt()
 
     def load_value(self, path: str | Path) -> GridValueFunction:
-        if self.dubins is not None:
-            from svmpc.safety.dubins_value import load_value_function
-
-            return load_value_function(path, self.dubins)
         from svmpc.safety.scenario_value import load_value
 
         return load_value(path, self.scenario)

@@ -20,7 +20,7 @@ SV-MPC and the baseline (the same MPC without the terminal value constraint)
 run every trial from the same state with the same script.  Failure = the
 simulated (RK4) state entered the failure set.  Points inside a disc are drawn
 in polar form, inside any other shape by rejection from its bounding box; the
-paper's Dubins suite (:mod:`svmpc.studies.dubins_stress`) is this suite on its
+paper's Dubins suite (``svmpc stress dubins``) is this suite on its
 scenario.
 """
 

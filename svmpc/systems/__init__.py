@@ -1,14 +1,10 @@
-"""Dynamics and failure sets (lowest layer above configuration)."""
+"""Dynamics: control-affine systems in JAX, the built-ins, fixed-base arms from their URDF."""
 
 from svmpc.systems.control_affine import ControlAffineSystem, SaturatedAxis
 from svmpc.systems.double_integrator import DoubleIntegrator
-from svmpc.systems.dubins_car import DubinsCar
-from svmpc.systems.planar_failure_set import PlanarFailureSet
 
 __all__ = [
     "ControlAffineSystem",
     "DoubleIntegrator",
-    "DubinsCar",
-    "PlanarFailureSet",
     "SaturatedAxis",
 ]

@@ -5,20 +5,13 @@ from __future__ import annotations
 import math
 from typing import Any, Mapping
 
-from svmpc.config.dubins_scenario import VehicleConfig
 from svmpc.errors import ArtifactError, ConfigError
 from svmpc.systems.control_affine import ControlAffineSystem
 from svmpc.systems.double_integrator import DoubleIntegrator
-from svmpc.systems.dubins_car import DubinsCar
 
 
 def describe_system(system: ControlAffineSystem) -> dict[str, Any]:
     """A JSON-compatible description from which :func:`system_from_description` rebuilds it."""
-    if isinstance(system, DubinsCar):
-        v = system.vehicle
-        return {"kind": "dubins_car", "params": {
-            "max_turn_rate": v.max_turn_rate, "max_acceleration": v.max_acceleration,
-            "min_speed": v.min_speed, "max_speed": v.max_speed}}
     if isinstance(system, DoubleIntegrator):
         return {"kind": "double_integrator", "params": {
             "max_acceleration": system.max_acceleration, "max_speed": system.max_speed,
@@ -48,11 +41,8 @@ def system_from_description(description: Mapping[str, Any]) -> ControlAffineSyst
                                 f"not a finite number")
     try:
         if kind == "dubins_car":
-            vehicle = VehicleConfig(**params)
-            if not (0.0 <= vehicle.min_speed < vehicle.max_speed and vehicle.max_turn_rate > 0.0
-                    and vehicle.max_acceleration > 0.0):
-                raise ArtifactError(f"artifact describes a Dubins car with impossible limits {params}")
-            return DubinsCar(vehicle)
+            raise ArtifactError("this value was made for the removed [vehicle] scenario format: recompute it "
+                                "(svmpc value dubins)")
         if kind == "double_integrator":
             if not all(value > 0.0 for value in params.values()):
                 raise ArtifactError(f"artifact describes a double integrator with non-positive limits {params}")

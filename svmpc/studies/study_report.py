@@ -1,4 +1,4 @@
-"""The Dubins study's table (paper layout plus our extra columns) and output files."""
+"""A study's table (the paper's layout plus svmpc's own columns) and its output files."""
 
 from __future__ import annotations
 
@@ -7,25 +7,11 @@ from typing import Any
 
 from svmpc.atomic_files import write_json_atomic, write_text_atomic
 
-PAPER_TABLE = {
-    "SV-MPC (10)": ("100%", "93.62%"),
-    "SV-MPC (20)": ("100%", "-"),
-    "SV-MPC (40)": ("99%", "9.68%"),
-    "Baseline (10)": ("80%", "89.47%"),
-    "Baseline (20)": ("90%", "45.98%"),
-    "Baseline (40)": ("98%", "6.45%"),
-}
-
-
 def shows_paper_column(results: dict[str, Any]) -> bool:
-    """Whether the paper's Table I numbers belong beside these results.
+    """Whether a published table (:mod:`svmpc.studies.published_results`) belongs beside these results."""
+    from svmpc.studies.published_results import published_for
 
-    Only for the shipped default scenario (same safety hash): beside any other
-    scenario they would compare unlike things.
-    """
-    from svmpc.config import load_dubins_scenario
-
-    return results.get("safety_hash") == load_dubins_scenario().safety_hash()
+    return published_for(results) is not None
 
 
 def _percent(value: float | None) -> str:
@@ -35,10 +21,13 @@ def _percent(value: float | None) -> str:
 def table_rows(results: dict[str, Any]) -> tuple[list[str], list[list[str]]]:
     """Header and rows of the table as strings.
 
-    The last column, the paper's numbers, is there only when :func:`shows_paper_column`.
+    The last column, the published numbers, is there only for a shipped scenario that has them.
     """
+    from svmpc.studies.published_results import published_for
+
     reference = results["config"]["reference"]
-    paper_column = shows_paper_column(results)
+    published = published_for(results)
+    paper_column = published is not None
     header = [
         "Method", "Rollout success rate", f"% trajectories with higher cost than {reference}",
         "Mean cost (m s, successful)", "Solve ms median / p95", "Fallback steps",
@@ -58,7 +47,7 @@ def table_rows(results: dict[str, Any]) -> tuple[list[str], list[list[str]]]:
             str(row["trials_with_rejected_plan"]),
         ]
         if paper_column:
-            paper = PAPER_TABLE.get(row["method"], ("?", "?"))
+            paper = published.rows.get(row["method"], ("?", "?"))
             cells.append(f"{paper[0]} / {paper[1]}")
         rows.append(cells)
     return header, rows
@@ -69,7 +58,7 @@ def markdown_table(results: dict[str, Any]) -> str:
     header, rows = table_rows(results)
     config = results["config"]
     lines = [
-        f"{results.get('study', 'dubins').capitalize()} study: {config['trials']} initial states drawn from "
+        f"{results.get('study', 'the').capitalize()} study: {config['trials']} initial states drawn from "
         f"{results.get('initial_states_from', '{V >= 0}')} (seed {config['seed']}), "
         f"task horizon {results['scenario']['task']['duration']} s, dt {results['scenario']['task']['time_step']} s, "
         f"scenario '{results['scenario']['name']}'. Plant: {results['plant']}. "

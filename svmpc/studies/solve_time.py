@@ -15,12 +15,15 @@ from typing import Any
 
 import numpy as np
 
-from svmpc.config.dubins_scenario import DubinsScenario
 from svmpc.errors import ConfigError
 from svmpc.safety.grid_value_function import GridValueFunction
+from svmpc.scenarios.scenario import Scenario
 from svmpc.simulation.closed_loop import RolloutResult, run_closed_loop
-from svmpc.studies.dubins_methods import Method, build_controller, scenario_plant
-from svmpc.studies.dubins_study import draw_initial_states
+from svmpc.simulation.system_plant import scenario_plant
+from svmpc.studies.scenario_study import Method, build_controller, draw_initial_states
+
+# scenario: the scenario's own [mpc] node_backend; python / native: that node backend forced
+MODELS = ("scenario", "python", "native")
 
 
 def _summary(rollouts: list[RolloutResult]) -> dict[str, float | int]:
@@ -40,14 +43,14 @@ def _summary(rollouts: list[RolloutResult]) -> dict[str, float | int]:
 
 
 def run_mpc_benchmark(
-    scenario: DubinsScenario,
+    scenario: Scenario,
     value_function: GridValueFunction,
     horizons: tuple[int, ...] = (10, 20, 40),
     rollouts: int = 8,
     steps: int | None = None,
     seed: int = 0,
     max_sqp_iterations: int | None = None,
-    models: tuple[str, ...] = ("generic",),
+    models: tuple[str, ...] = ("scenario",),
 ) -> dict[str, Any]:
     """Solve-time statistics per horizon and method: ``result["horizons"]["20"]["sv_mpc"]["p95_ms"]``.
 
@@ -55,17 +58,20 @@ def run_mpc_benchmark(
     entered the failure set), fallbacks, median QP and SQP iterations.  Rollouts
     stop at failure, so a failing method contributes fewer steps.  Controller
     settings are the scenario's [mpc] table (``max_sqp_iterations`` overrides).
-    With several ``models`` ("generic", "hand-written"), each start state is run by
+    With several ``models`` (:data:`MODELS`), each start state is run by
     every model in turn (paired, so machine load affects them alike); entries of
     models after the first are named ``sv_mpc/<model>`` and ``baseline/<model>``.
     """
     if rollouts < 1 or (steps is not None and steps < 1):
         raise ConfigError("bench mpc: rollouts and steps must be >= 1")
+    unknown = [m for m in models if m not in MODELS]
+    if unknown or not models or len(set(models)) != len(models):
+        raise ConfigError(f"--model: expected distinct names among {', '.join(MODELS)}, got {','.join(models)!r}")
     steps = steps or scenario.task.steps
     mpc = scenario.mpc
     if max_sqp_iterations is not None:
         mpc = dataclasses.replace(mpc, max_sqp_iterations=max_sqp_iterations)
-    starts = draw_initial_states(scenario, value_function, rollouts, seed)
+    starts = draw_initial_states(scenario, value_function, rollouts, seed, level=0.0)
     plant = scenario_plant(scenario)
     result: dict[str, Any] = {
         "scenario": scenario.name, "rollouts": rollouts, "steps": steps, "seed": seed,
@@ -76,8 +82,8 @@ def run_mpc_benchmark(
     for horizon in horizons:
         entry = {}
         for name, uses_value in (("sv_mpc", True), ("baseline", False)):
-            controllers = {model: build_controller(scenario, Method(uses_value, horizon), value_function, mpc, model)
-                           for model in models}
+            controllers = {model: build_controller(_with_mpc(scenario, mpc, model), Method(uses_value, horizon),
+                                                   value_function) for model in models}
             done: dict[str, list] = {model: [] for model in models}
             for x0 in starts:
                 for model, controller in controllers.items():
@@ -86,6 +92,13 @@ def run_mpc_benchmark(
                 entry[name if k == 0 else f"{name}/{model}"] = _summary(done[model])
         result["horizons"][str(horizon)] = entry
     return result
+
+
+def _with_mpc(scenario: Scenario, mpc: Any, model: str) -> Scenario:
+    """``scenario`` with the [mpc] settings ``mpc``, its node backend forced unless ``model`` is "scenario"."""
+    if model != "scenario":
+        mpc = dataclasses.replace(mpc, node_backend=model)
+    return dataclasses.replace(scenario, mpc=mpc)
 
 
 def format_benchmark(result: dict[str, Any]) -> str:
