@@ -17,22 +17,9 @@ import pytest
 
 from svmpc.safety.scenario_value import compute_value
 from svmpc.scenarios import load_scenario
-from svmpc.scenarios.shipped import shipped_path
+from shipped_files import COARSE_SHAPE, coarse_scenario_file
 
-COARSE_SHAPE = (31, 31, 31, 15)
 os.environ.setdefault("SVMPC_NODE_BACKEND", "python")  # inherited by the CLI subprocesses and workers
-
-
-def coarse_scenario_file(folder, name: str = "dubins", shape=COARSE_SHAPE):
-    """The shipped scenario ``name`` written to ``folder`` with a coarse value grid: its path."""
-    text = shipped_path(name).read_text()
-    start = text.index("shape = [", text.index("[value_grid]"))
-    end = text.index("]", start) + 1
-    text = text[:start] + f"shape = [{', '.join(str(n) for n in shape)}]" + text[end:]
-    text = text.replace(f'name = "{name}"', f'name = "{name}-coarse-test"', 1)
-    path = folder / f"{name}-coarse.toml"
-    path.write_text(text)
-    return path
 
 
 @pytest.fixture(scope="session")

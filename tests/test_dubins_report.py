@@ -3,7 +3,7 @@
 import copy
 
 from svmpc.config import load_dubins_scenario
-from svmpc.studies.dubins_report import PAPER_TABLE, markdown_table, shows_paper_column, table_rows
+from svmpc.studies.study_report import PAPER_TABLE, markdown_table, shows_paper_column, table_rows
 
 
 def _results(safety_hash: str) -> dict:

@@ -1,4 +1,4 @@
-"""The Dubins-car safety value function: properties, queries, artifact, soundness."""
+"""The grid safety value of the paper's car (the shipped scenario, coarse): properties, queries, artifact."""
 
 import dataclasses
 import json
@@ -12,11 +12,11 @@ from svmpc.errors import ArtifactError, StateError
 from svmpc.safety.value_artifact import save_value_function
 from svmpc.safety.superlevel_sampling import sample_superlevel_set
 from svmpc.simulation.safe_policy_rollouts import check_safe_policy
-from svmpc.systems.planar_failure_set import PlanarFailureSet
+from svmpc.geometry import PlanarFailureGeometry
 
 
 def _margin(scenario, states):
-    return PlanarFailureSet.from_scenario(scenario).margin_grid(states[..., 0], states[..., 1])
+    return scenario.failure.margin_grid(states)
 
 
 def test_converged_with_report(coarse_dubins_value):
@@ -104,7 +104,7 @@ def test_artifact_round_trip_and_numpy_only_format(tmp_path, coarse_dubins_scena
         meta = json.loads(str(data["metadata"]))
     assert meta["safety_hash"] == coarse_dubins_scenario.safety_hash()
     assert {"convergence", "solver", "software", "scenario"} <= set(meta)
-    loaded = svmpc.load_value_function(path, coarse_dubins_scenario)
+    loaded = svmpc.load_value(path, coarse_dubins_scenario)
     state = [0.5, 3.0, 1.0, 2.0]
     assert loaded.value(state) == pytest.approx(coarse_dubins_value.value(state), abs=1e-6)
     np.testing.assert_allclose(loaded.safe_control(state), coarse_dubins_value.safe_control(state))
@@ -112,24 +112,26 @@ def test_artifact_round_trip_and_numpy_only_format(tmp_path, coarse_dubins_scena
 
 def test_artifact_for_another_scenario_is_refused(tmp_path, coarse_dubins_scenario, coarse_dubins_value):
     path = save_value_function(coarse_dubins_value, tmp_path / "v.npz")
-    moved = dataclasses.replace(coarse_dubins_scenario, obstacles=coarse_dubins_scenario.obstacles[1:])
+    planar = coarse_dubins_scenario.failure
+    moved = dataclasses.replace(coarse_dubins_scenario, failure=PlanarFailureGeometry(
+        planar.position_axes, planar.arena, planar.obstacles[1:]))
     with pytest.raises(ArtifactError, match="another scenario"):
-        svmpc.load_value_function(path, moved)
+        svmpc.load_value(path, moved)
     # A new goal does not change what V depends on.
-    svmpc.load_value_function(path, coarse_dubins_scenario.with_goal((1.0, 4.0)))
+    svmpc.load_value(path, coarse_dubins_scenario.with_goal((1.0, 4.0)))
 
 
-def test_corrupt_and_missing_artifacts_are_refused(tmp_path):
+def test_corrupt_and_missing_artifacts_are_refused(tmp_path, coarse_dubins_scenario):
     with pytest.raises(ArtifactError, match="not found"):
-        svmpc.load_value_function(tmp_path / "absent.npz")
+        svmpc.load_value(tmp_path / "absent.npz", coarse_dubins_scenario)
     junk = tmp_path / "junk.npz"
     junk.write_bytes(b"not a zip file")
     with pytest.raises(ArtifactError, match="not a value-function file"):
-        svmpc.load_value_function(junk)
+        svmpc.load_value(junk, coarse_dubins_scenario)
     partial = tmp_path / "partial.npz"
     np.savez(partial, values=np.zeros(3))
     with pytest.raises(ArtifactError, match="missing"):
-        svmpc.load_value_function(partial)
+        svmpc.load_value(partial, coarse_dubins_scenario)
 
 
 def test_failed_write_keeps_the_previous_artifact(tmp_path, coarse_dubins_value, monkeypatch):
@@ -152,7 +154,7 @@ def test_safe_policy_keeps_sampled_safe_states_safe(coarse_dubins_scenario, coar
     On this coarse grid (cells of ~0.4 m) states right at the zero level set
     can fail through interpolation error, so the check samples V >= 0.2
     (half a cell); the full-grid study at margin 0 is in
-    benchmarks/dubins_soundness.py and its figures are in the README.
+    svmpc bench soundness dubins and its figures are in the README.
     """
     rng = np.random.default_rng(3)
     states = sample_superlevel_set(coarse_dubins_value, 1000, 0.2, rng)

@@ -1,0 +1,19 @@
+"""Shipped scenarios as test files: the same file with a coarse value grid (fast to solve)."""
+
+from pathlib import Path
+
+from svmpc.scenarios.shipped import shipped_path
+
+COARSE_SHAPE = (31, 31, 31, 15)
+
+
+def coarse_scenario_file(folder: Path, name: str = "dubins", shape=COARSE_SHAPE) -> Path:
+    """The shipped scenario ``name`` written to ``folder`` with a coarse value grid: its path."""
+    text = shipped_path(name).read_text()
+    start = text.index("shape = [", text.index("[value_grid]"))
+    end = text.index("]", start) + 1
+    text = text[:start] + f"shape = [{', '.join(str(n) for n in shape)}]" + text[end:]
+    text = text.replace(f'name = "{name}"', f'name = "{name}-coarse-test"', 1)
+    path = folder / f"{name}-coarse.toml"
+    path.write_text(text)
+    return path
