@@ -2,13 +2,14 @@
 
 import numpy as np
 
-from svmpc.control import DubinsProblemBuilder, GoalDistanceCost, MpcController, MpcSettings
+from svmpc.control import GoalDistanceCost, MpcController, MpcSettings
+from svmpc.control.system_problem import SystemProblemBuilder
 
 
 def _controller(scenario, value_function, adaptive=True):
     settings = MpcSettings(horizon=10, time_step=scenario.task.time_step, value_margin=0.1,
                            adaptive_value_margin=adaptive)
-    return MpcController(DubinsProblemBuilder.from_scenario(scenario), GoalDistanceCost(scenario.task.goal),
+    return MpcController(SystemProblemBuilder(scenario), GoalDistanceCost(scenario.task.goal),
                          settings, value_function)
 
 

@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from svmpc.config.dubins_scenario import ArenaConfig, VehicleConfig
+from svmpc.geometry import Arena
 from svmpc.errors import StateError
 
 
@@ -24,13 +24,13 @@ class BrakingValueFunction:
 
     state_dim = 4
 
-    def __init__(self, arena: ArenaConfig, vehicle: VehicleConfig):
+    def __init__(self, arena: Arena, max_acceleration: float):
         self.arena = arena
-        self.vehicle = vehicle
+        self.max_acceleration = max_acceleration
 
     def _terms(self, x: np.ndarray) -> list[tuple[float, np.ndarray]]:
         px, py, th, v = (float(c) for c in x)
-        a = self.vehicle.max_acceleration
+        a = self.max_acceleration
         c, s = math.cos(th), math.sin(th)
         stop = v * v / (2.0 * a)
         out = []
@@ -62,4 +62,4 @@ class BrakingValueFunction:
 
     def safe_control(self, state: np.ndarray) -> np.ndarray:
         self._check(state)
-        return np.array([0.0, -self.vehicle.max_acceleration])
+        return np.array([0.0, -self.max_acceleration])

@@ -7,10 +7,12 @@ import dataclasses
 import numpy as np
 import pytest
 
-from svmpc.config import load_dubins_scenario
-from svmpc.control import ControlSource, DubinsProblemBuilder, GoalDistanceCost, MpcController, MpcSettings
+from svmpc.control import ControlSource, GoalDistanceCost, MpcController, MpcSettings
+from svmpc.control.system_problem import SystemProblemBuilder
+from svmpc.geometry import PlanarFailureGeometry
+from svmpc.scenarios.shipped import load_shipped
 from svmpc.simulation.closed_loop import run_closed_loop
-from svmpc.simulation.dubins_plant import dubins_plant
+from svmpc.simulation.system_plant import scenario_plant
 from svmpc.errors import StateError
 from test_control_doubles import BrakingValueFunction
 
@@ -18,17 +20,19 @@ from test_control_doubles import BrakingValueFunction
 @pytest.fixture(scope="module")
 def wall_scenario():
     """The default vehicle and arena without obstacles: only the walls can be hit."""
-    return dataclasses.replace(load_dubins_scenario(), obstacles=())
+    scenario = load_shipped("dubins")
+    walls = PlanarFailureGeometry(scenario.failure.position_axes, scenario.arena, ())
+    return dataclasses.replace(scenario, failure=walls)
 
 
 @pytest.fixture(scope="module")
 def builder(wall_scenario):
-    return DubinsProblemBuilder.from_scenario(wall_scenario)
+    return SystemProblemBuilder(wall_scenario)
 
 
 @pytest.fixture(scope="module")
 def braking_value(wall_scenario):
-    return BrakingValueFunction(wall_scenario.arena, wall_scenario.vehicle)
+    return BrakingValueFunction(wall_scenario.arena, wall_scenario.system.parameters["max_acceleration"])
 
 
 def _controller(builder, value_function=None, horizon=10, goal=(4.6, 0.0)):
@@ -86,10 +90,10 @@ def test_step_record_is_complete_and_frozen(builder):
 
 def test_short_horizon_baseline_crashes_where_sv_mpc_stays_safe(wall_scenario, builder, braking_value):
     """At full speed toward a wall the 0.1 s baseline sees the wall too late (braking needs 1.5 m)."""
-    car, failure_set = builder.car, builder.failure_set
+    plant = scenario_plant(wall_scenario)
     x0 = np.array([0.0, 0.0, 0.0, 3.0])
-    baseline = run_closed_loop(_controller(builder), dubins_plant(car, failure_set, 0.01), x0, 200)
-    sv_mpc = run_closed_loop(_controller(builder, braking_value), dubins_plant(car, failure_set, 0.01), x0, 200)
+    baseline = run_closed_loop(_controller(builder), plant, x0, 200)
+    sv_mpc = run_closed_loop(_controller(builder, braking_value), plant, x0, 200)
     assert baseline.failed
     assert not sv_mpc.failed and sv_mpc.min_margin >= 0.0
 
@@ -112,13 +116,12 @@ class _FailingSolver:
         return getattr(self._solver, name)
 
 
-def test_forced_solver_failure_uses_tail_then_safe_control(builder, braking_value):
+def test_forced_solver_failure_uses_tail_then_safe_control(wall_scenario, builder, braking_value):
     controller = _controller(builder, braking_value)
     make_solver = controller._new_solver  # reset() rebuilds the solver: wrap every new one
     controller._new_solver = lambda: _FailingSolver(make_solver(), fail_from=5)
-    car, failure_set = builder.car, builder.failure_set
     x0 = np.array([2.0, 0.0, 0.0, 3.0])  # 3 m from the wall at full speed: V = 1.5 > 0
-    rollout = run_closed_loop(controller, dubins_plant(car, failure_set, 0.01), x0, 150)
+    rollout = run_closed_loop(controller, scenario_plant(wall_scenario), x0, 150)
     sources = [r.source for r in rollout.records]
     horizon = controller.settings.horizon
     assert sources[:5] == [ControlSource.SOLVER] * 5
@@ -165,7 +168,7 @@ def test_the_tail_announces_its_predicted_end_once(wall_scenario):
     """When the tail starts being used, the value function learns the last plan's predicted end state, once."""
     from svmpc.control.fallback import FeasiblePlanFallback
 
-    vf = _PreparingValue(wall_scenario.arena, wall_scenario.vehicle)
+    vf = _PreparingValue(wall_scenario.arena, wall_scenario.system.parameters["max_acceleration"])
     fallback = FeasiblePlanFallback(vf)
     us, xs = np.ones((5, 2)), np.arange(24.0).reshape(6, 4)
     fallback.accept(us, xs)

@@ -3,8 +3,8 @@
 import numpy as np
 
 from svmpc.simulation.closed_loop import run_closed_loop
-from svmpc.studies.dubins_methods import Method, build_controller, scenario_plant
-from svmpc.studies.dubins_study import draw_initial_states
+from svmpc.simulation.system_plant import scenario_plant
+from svmpc.studies.scenario_study import Method, build_controller, draw_initial_states
 
 
 def test_reused_controller_matches_fresh_controller(coarse_dubins_scenario, coarse_dubins_value):
