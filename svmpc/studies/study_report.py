@@ -53,12 +53,16 @@ def table_rows(results: dict[str, Any]) -> tuple[list[str], list[list[str]]]:
     return header, rows
 
 
+def _title(study: str) -> str:
+    return "Study" if study == "study" else f"{study.capitalize()} study"
+
+
 def markdown_table(results: dict[str, Any]) -> str:
     """The table in Markdown, with a caption saying what was measured."""
     header, rows = table_rows(results)
     config = results["config"]
     lines = [
-        f"{results.get('study', 'the').capitalize()} study: {config['trials']} initial states drawn from "
+        f"{_title(results.get('study', 'study'))}: {config['trials']} initial states drawn from "
         f"{results.get('initial_states_from', '{V >= 0}')} (seed {config['seed']}), "
         f"task horizon {results['scenario']['task']['duration']} s, dt {results['scenario']['task']['time_step']} s, "
         f"scenario '{results['scenario']['name']}'. Plant: {results['plant']}. "
