@@ -1,5 +1,5 @@
-"""The generic MPC node (SystemActionModel) against finite differences, the generic Dubins MPC against the
-hand-written one in closed loop, and a closed-loop SV-MPC rollout of the unicycle."""
+"""The generic MPC node (SystemActionModel) against finite differences, and a closed-loop SV-MPC rollout of
+the unicycle."""
 
 from __future__ import annotations
 
@@ -14,23 +14,18 @@ import numpy as np
 import pytest
 
 from svmpc.config.scenario_tables import MpcConfig, TaskConfig, ValueGridConfig
-from svmpc.control import ControlSource, DubinsProblemBuilder, GoalDistanceCost, MpcController, MpcSettings
+from svmpc.control import ControlSource, GoalDistanceCost, MpcController, MpcSettings
 from svmpc.control.problem_builder import TerminalValueRow
 from svmpc.control.system_problem import SystemProblemBuilder
 from svmpc.errors import ConfigError
 from svmpc.geometry import Arena, Box, Disc, PlanarFailureGeometry
 from svmpc.safety.scenario_value import compute_value
 from svmpc.scenarios import CustomCost, Scenario, parse_scenario
-from svmpc.scenarios.paper_scenarios import scenario_from_dubins
 from svmpc.simulation.closed_loop import run_closed_loop
-from svmpc.simulation.dubins_plant import dubins_plant
 from svmpc.simulation.system_plant import scenario_plant
-from svmpc.studies.dubins_study import draw_initial_states as draw_dubins_states
 from svmpc.studies.scenario_study import draw_initial_states
 from svmpc.systems.builtin_systems import builtin_system
-from svmpc.systems.dubins_car import DubinsCar
 from svmpc.systems.jax_system import JaxControlAffineSystem, StateAxis
-from svmpc.systems.planar_failure_set import PlanarFailureSet
 
 BUILTINS = ("unicycle3d", "dubins4d", "double_integrator2d", "kinematic_bicycle4d")
 SHAPES = {3: (21, 21, 16), 4: (21, 21, 16, 9)}
@@ -269,38 +264,6 @@ def test_node_functions_of_a_changed_system_are_not_reused():
         steps.append(functions.evaluate(x, u)[functions.slices["xnext"]][2])
         assert system.dynamics(x, u)[2] == gain
     assert steps == pytest.approx([0.1, 0.2])
-
-
-# ------------------------------------------------------------------ generic Dubins MPC == hand-written Dubins MPC
-@pytest.fixture(scope="module")
-def dubins_setup(coarse_dubins_scenario, coarse_dubins_value):
-    scenario = coarse_dubins_scenario
-    plant = dubins_plant(DubinsCar(scenario.vehicle), PlanarFailureSet.from_scenario(scenario), scenario.task.time_step)
-    starts = draw_dubins_states(scenario, coarse_dubins_value, 3, seed=0)
-    return scenario, plant, starts
-
-
-@pytest.mark.parametrize("method", ["sv-mpc", "baseline"])
-def test_generic_dubins_mpc_equals_hand_written_in_closed_loop(dubins_setup, coarse_dubins_value, method):
-    scenario, plant, starts = dubins_setup
-    value = coarse_dubins_value if method == "sv-mpc" else None
-    settings = MpcSettings(horizon=10, time_step=0.01, value_margin=0.1)
-    task = GoalDistanceCost(goal=scenario.task.goal)
-    generic = MpcController(SystemProblemBuilder(scenario_from_dubins(scenario)), task, settings, value)
-    hand = MpcController(DubinsProblemBuilder.from_scenario(scenario), task, settings, value)
-    solver_steps = 0
-    for x0 in starts:
-        a = run_closed_loop(generic, plant, x0, 100)
-        b = run_closed_loop(hand, plant, x0, 100)
-        assert a.states.shape == b.states.shape
-        np.testing.assert_allclose(a.states, b.states, rtol=0, atol=1e-6, err_msg=f"{method} from {x0}")
-        np.testing.assert_allclose(a.controls, b.controls, rtol=0, atol=1e-6, err_msg=f"{method} from {x0}")
-        assert [r.source for r in a.records] == [r.source for r in b.records]
-        assert (a.failed, a.failure_step) == (b.failed, b.failure_step)
-        if method == "sv-mpc":
-            assert not a.failed
-        solver_steps += sum(r.source == ControlSource.SOLVER for r in a.records)
-    assert solver_steps > 150  # the comparison is of solver outputs, not of fallbacks
 
 
 # ------------------------------------------------------------------ SV-MPC of the unicycle in closed loop

@@ -1,19 +1,18 @@
-"""The generic path's systems: built-in JAX systems against hand-written formulas and DubinsCar,
+"""The generic path's systems: built-in JAX systems against hand-written formulas and a numpy car,
 the jitted RK4 against the numpy base implementation, construction checks, fingerprints."""
 
 from __future__ import annotations
 
 import json
 import math
+from typing import NamedTuple
 
 import numpy as np
 import pytest
 
-from svmpc.config.dubins_scenario import VehicleConfig
 from svmpc.errors import ConfigError
 from svmpc.systems.builtin_systems import BUILTIN_SYSTEMS, builtin_system
 from svmpc.systems.control_affine import ControlAffineSystem, SaturatedAxis
-from svmpc.systems.dubins_car import DubinsCar
 from svmpc.systems.jax_system import JaxControlAffineSystem, StateAxis
 
 BUILTINS = sorted(BUILTIN_SYSTEMS)
@@ -119,7 +118,44 @@ def test_builtin_saturation_zeroes_outward_rates_at_limits(systems, name):
             assert np.all(rate * sign < 0.0)
 
 
-# ------------------------------------------------------------------ dubins4d against DubinsCar
+# ------------------------------------------------------------------ dubins4d against the paper's formulas
+class VehicleConfig(NamedTuple):
+    max_turn_rate: float
+    max_acceleration: float
+    min_speed: float
+    max_speed: float
+
+
+class DubinsCar(ControlAffineSystem):
+    """The paper's car written out in numpy (a reference, independent of the JAX system):
+    px' = v cos(theta), py' = v sin(theta), theta' = u1, v' = u2 with v in [v_min, v_max]."""
+
+    state_dim = 4
+    control_dim = 2
+    periodic_axes = (2,)
+
+    def __init__(self, vehicle: VehicleConfig):
+        self.saturated_axes = (SaturatedAxis(3, 1, vehicle.min_speed, vehicle.max_speed),)
+        self._lower = np.array([-vehicle.max_turn_rate, -vehicle.max_acceleration])
+        self._upper = np.array([vehicle.max_turn_rate, vehicle.max_acceleration])
+
+    @property
+    def control_lower(self) -> np.ndarray:
+        return self._lower
+
+    @property
+    def control_upper(self) -> np.ndarray:
+        return self._upper
+
+    def drift(self, state, xp=np):
+        theta, v = state[..., 2], state[..., 3]
+        zero = xp.zeros_like(v)
+        return xp.stack([v * xp.cos(theta), v * xp.sin(theta), zero, zero], axis=-1)
+
+    def control_matrix(self, state, xp=np):
+        return xp.array([[0.0, 0.0], [0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+
+
 VEHICLES = [VehicleConfig(2.5, 3.0, 0.0, 3.0), VehicleConfig(1.7, 2.2, 0.5, 2.5)]
 
 

@@ -1,9 +1,12 @@
-"""The Dubins table shows the paper's Table I column only beside the paper's (shipped default) scenario."""
+"""A study's table shows a published column (the paper's Table I) only beside its shipped scenario."""
 
 import copy
 
-from svmpc.config import load_dubins_scenario
-from svmpc.studies.study_report import PAPER_TABLE, markdown_table, shows_paper_column, table_rows
+from svmpc.scenarios.shipped import load_shipped
+from svmpc.studies.published_results import PUBLISHED
+from svmpc.studies.study_report import markdown_table, shows_paper_column, table_rows
+
+PAPER_TABLE = next(table.rows for table in PUBLISHED if table.scenario == "dubins")
 
 
 def _results(safety_hash: str) -> dict:
@@ -23,7 +26,7 @@ def _results(safety_hash: str) -> dict:
 
 
 def test_paper_column_for_the_default_scenario():
-    results = _results(load_dubins_scenario().safety_hash())
+    results = _results(load_shipped("dubins").safety_hash())
     assert shows_paper_column(results)
     header, rows = table_rows(results)
     assert header[-1] == "Paper: success / higher cost" and all(len(r) == len(header) for r in rows)
@@ -32,7 +35,7 @@ def test_paper_column_for_the_default_scenario():
 
 
 def test_no_paper_column_for_another_scenario():
-    default = _results(load_dubins_scenario().safety_hash())
+    default = _results(load_shipped("dubins").safety_hash())
     other = copy.deepcopy(default)
     other["safety_hash"] = "0" * 64
     assert not shows_paper_column(other) and not shows_paper_column({k: v for k, v in other.items()
