@@ -11,7 +11,6 @@ import pytest
 from svmpc.errors import ConvergenceError
 from svmpc.safety.grid_certificate import certificate_of, certify_level, safe_policy_failures
 from svmpc.safety.scenario_approach import epsilon_bound, required_samples
-from svmpc.studies.dubins_methods import generic_scenario
 
 
 def test_sample_counts_and_bounds():
@@ -21,7 +20,7 @@ def test_sample_counts_and_bounds():
 
 
 def test_certify_level_finds_the_first_level_without_failures(coarse_dubins_scenario, coarse_dubins_value):
-    scenario = generic_scenario(coarse_dubins_scenario)
+    scenario = coarse_dubins_scenario
     lines = []
     certificate = certify_level(coarse_dubins_value, scenario.failure.margin_grid, scenario.sampling_box(),
                                 horizon_s=1.0, time_step=0.01, eps=0.2, beta=0.1, seed=3,
@@ -41,7 +40,7 @@ def test_certify_level_finds_the_first_level_without_failures(coarse_dubins_scen
 
 
 def test_no_level_certified_is_a_clear_error(coarse_dubins_scenario, coarse_dubins_value):
-    scenario = generic_scenario(coarse_dubins_scenario)
+    scenario = coarse_dubins_scenario
 
     def everything_fails(states):
         return -np.ones(len(states))

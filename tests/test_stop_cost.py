@@ -7,9 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from svmpc.config import load_dubins_scenario
 from svmpc.config.scenario_tables import TaskConfig, ValueGridConfig
-from svmpc.control import DubinsProblemBuilder, GoalDistanceCost
+from svmpc.control import GoalDistanceCost
 from svmpc.control.system_problem import SystemProblemBuilder
 from svmpc.errors import ConfigError
 from svmpc.geometry import Arena, Disc, PlanarFailureGeometry
@@ -36,15 +35,12 @@ def _cost_and_derivatives(model, x, u):
 
 
 def _models(name: str, task: GoalDistanceCost):
-    if name == "hand-written":
-        builder = DubinsProblemBuilder.from_scenario(load_dubins_scenario(None))
-    else:
-        builder = SystemProblemBuilder(_scenario(name))
+    builder = SystemProblemBuilder(_scenario(name))
     nodes = builder.build(task, 4, 0.02, None)
     return nodes.running[1], nodes.terminal
 
 
-@pytest.mark.parametrize("name", ["dubins4d", "double_integrator2d", "hand-written"])
+@pytest.mark.parametrize("name", ["dubins4d", "double_integrator2d"])
 def test_stop_term_gradient_is_exact_and_hessian_psd(name):
     plain = GoalDistanceCost(goal=GOAL, heading_weight=1.0)
     stop = GoalDistanceCost(goal=GOAL, heading_weight=1.0, stop_weight=20.0, stop_deceleration=0.8)

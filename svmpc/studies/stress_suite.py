@@ -572,7 +572,7 @@ def stress_markdown(results: dict[str, Any]) -> str:
     columns = ["rollouts", "failures", "failures_also_with_nominal_task", "failures_from_value_above_margin",
                "rollouts_with_fallback", "fallback_steps", "safe_control_steps",
                "replies_accepted", "replies_rejected", "malformed_replies_accepted"]
-    title = "Dubins" if results.get("study") == "dubins-stress" else f"'{results.get('scenario', '?')}'"
+    title = f"'{results.get('scenario', '?')}'"
     lines = [f"{title} adversarial task suite ({c['trials']} trials x 2 methods, horizon {c['horizon']}, "
              f"{c['steps']} steps, seed {c['seed']}, {results['wall_time_s']:.0f} s on {c['workers']} workers)",
              "", f"Initial states from {results.get('initial_states_from') or '{V >= 0}'}.",

@@ -5,13 +5,14 @@ import json
 import numpy as np
 import pytest
 
-from svmpc.studies.dubins_methods import Method, build_controller, scenario_plant
-from svmpc.studies.dubins_stress import (
+from svmpc.simulation.system_plant import scenario_plant
+from svmpc.studies.scenario_study import Method, ScenarioSource, build_controller
+from svmpc.studies.stress_suite import (
     FAMILIES,
     StressConfig,
     adversarial_script,
     draw_stress_trials,
-    run_dubins_stress,
+    run_stress,
     run_task_rollouts,
     stress_markdown,
 )
@@ -38,7 +39,8 @@ def test_scripts_are_seeded_and_cover_every_family(coarse_dubins_scenario, coars
 
 def test_small_adversarial_run_is_safe_for_svmpc(coarse_dubins_scenario, coarse_dubins_value):
     config = StressConfig(trials=6, horizon=20, seed=0, workers=1, steps=120)
-    results, outcomes = run_dubins_stress(coarse_dubins_scenario, coarse_dubins_value, config, log=lambda s: None)
+    results, outcomes = run_stress(ScenarioSource(coarse_dubins_scenario), coarse_dubins_value, config,
+                                   log=lambda s: None)
     svmpc, baseline = results["table"]
     assert svmpc["method"] == "SV-MPC (20)" and baseline["method"] == "Baseline (20)"
     assert svmpc["rollouts"] == baseline["rollouts"] == 6
@@ -50,7 +52,7 @@ def test_small_adversarial_run_is_safe_for_svmpc(coarse_dubins_scenario, coarse_
     assert results["initial_states"]["all_in_safe_set"]
     assert {r["family"] for r in results["families"]} == set(FAMILIES)
     json.dumps(results)  # JSON-compatible
-    assert stress_markdown(results).startswith("Dubins adversarial task suite")
+    assert stress_markdown(results).startswith("'dubins-coarse-test' adversarial task suite")
 
 
 def test_task_swap_mid_rollout_never_touches_constraints(coarse_dubins_scenario, coarse_dubins_value):
