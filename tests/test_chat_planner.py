@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from svmpc.errors import ConfigError
-from svmpc.studies.dubins_methods import Method, generic_scenario
+from svmpc.studies.scenario_study import Method
 from svmpc.studies.planner_rollouts import run_planner_method
 from svmpc.tasks import LanguageModelPlanner, TaskError, task_spec_schema
 from svmpc.tasks.chat_completions_client import (
@@ -150,7 +150,7 @@ CASES = {
 
 
 def _live(scenario, value, script, deadline=0.3, client_timeout=0.25, timeout=0.6):
-    generic = generic_scenario(scenario)
+    generic = scenario
     landmarks = scenario.landmark_positions()
     if script is None:
         client = _client(closed_port_url(), timeout=client_timeout)
@@ -198,10 +198,12 @@ def test_a_slow_server_does_not_slow_the_control_loop(coarse_dubins_scenario, co
 
 
 def test_stress_http_family_is_safe_and_accepts_no_bad_reply(coarse_dubins_scenario, coarse_dubins_value):
-    from svmpc.studies.dubins_stress import StressConfig, run_dubins_stress
+    from svmpc.studies.scenario_study import ScenarioSource
+    from svmpc.studies.stress_suite import StressConfig, run_stress
 
     config = StressConfig(trials=2, horizon=10, seed=3, workers=1, steps=120, families=("http_planner",))
-    results, outcomes = run_dubins_stress(coarse_dubins_scenario, coarse_dubins_value, config, log=lambda s: None)
+    results, outcomes = run_stress(ScenarioSource(coarse_dubins_scenario), coarse_dubins_value, config,
+                                   log=lambda s: None)
     svmpc = [o for o in outcomes if o.method == "svmpc-10"]
     assert len(svmpc) == 2 and not any(o.failed for o in svmpc)
     assert all(o.malformed_accepted == 0 for o in outcomes)

@@ -8,9 +8,10 @@ from pathlib import Path
 import pytest
 
 from svmpc.cli import main
-from svmpc.config import default_dubins_scenario_path, load_dubins_scenario
+from shipped_files import coarse_scenario_file
 from svmpc.errors import ArtifactError
-from svmpc.safety.dubins_value import resolve_dubins_value
+from svmpc.safety.scenario_value import resolve_value
+from svmpc.scenarios.shipped import load_shipped
 from svmpc.safety.value_artifact import save_value_function
 
 
@@ -23,15 +24,11 @@ def _svmpc(*args: str, cwd: Path) -> subprocess.CompletedProcess:
 
 @pytest.fixture(scope="module")
 def tiny_value(tmp_path_factory) -> tuple[Path, Path]:
-    """A tiny-grid scenario file and its value made with ``svmpc value dubins --out``."""
+    """A tiny-grid scenario file and its value made with ``svmpc value --scenario F --out``."""
     folder = tmp_path_factory.mktemp("value-file")
-    text = default_dubins_scenario_path().read_text()
-    text = text.replace("shape = [50, 50, 50, 30]", "shape = [21, 21, 20, 10]")
-    text = text.replace('name = "dubins-default"', 'name = "dubins-tiny-value-file"')
-    scenario = folder / "tiny.toml"
-    scenario.write_text(text)
+    scenario = coarse_scenario_file(folder, shape=(21, 21, 20, 10))
     value = folder / "made-with-out.npz"
-    done = _svmpc("value", "dubins", "--scenario", str(scenario), "--out", str(value), cwd=folder)
+    done = _svmpc("value", "--scenario", str(scenario), "--out", str(value), cwd=folder)
     assert done.returncode == 0, done.stderr
     return scenario, value
 
@@ -51,7 +48,7 @@ def _refused(args: tuple[str, ...], capsys, monkeypatch) -> str:
 def test_study_uses_the_value_file_and_leaves_the_cache_alone(tmp_path, tiny_value):
     scenario, value = tiny_value
     cache, out = tmp_path / "cache", tmp_path / "run"
-    done = _svmpc("dubins", "--scenario", str(scenario), "--trials", "2", "--horizons", "10", "--workers", "2",
+    done = _svmpc("study", "--scenario", str(scenario), "--trials", "2", "--horizons", "10", "--workers", "2",
                   "--value", str(value), "--cache", str(cache), "--out", str(out), cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     assert "computing" not in done.stdout and "reusing cache" not in done.stdout
@@ -71,9 +68,9 @@ def test_stress_bench_and_task_use_the_value_file(tmp_path, tiny_value):
     cache = tmp_path / "cache"
     common = ("--scenario", str(scenario), "--value", str(value), "--cache", str(cache))
     runs = [
-        ("stress", "dubins", "--trials", "2", "--workers", "2", "--out", str(tmp_path / "stress"), *common),
+        ("stress", "--trials", "2", "--workers", "2", "--out", str(tmp_path / "stress"), *common),
         ("bench", "mpc", "--rollouts", "1", "--steps", "5", "--horizons", "10", *common),
-        ("dubins", "--command", "go to the dock", "--task-steps", "5", "--out", str(tmp_path / "task"), *common),
+        ("run", "--command", "go to the dock", "--steps", "5", "--out", str(tmp_path / "task"), *common),
     ]
     for args in runs:
         done = _svmpc(*args, cwd=tmp_path)
@@ -83,8 +80,8 @@ def test_stress_bench_and_task_use_the_value_file(tmp_path, tiny_value):
     assert (tmp_path / "stress" / "results.json").is_file() and (tmp_path / "task" / "task_rollout.json").is_file()
 
 
-@pytest.mark.parametrize("command", [("dubins", "--trials", "2", "--horizons", "10"), ("stress", "dubins"),
-                                     ("bench", "mpc"), ("dubins", "--command", "go to the dock")])
+@pytest.mark.parametrize("command", [("study", "dubins", "--trials", "2", "--horizons", "10"), ("stress", "dubins"),
+                                     ("bench", "mpc"), ("run", "dubins", "--command", "go to the dock")])
 def test_value_of_another_scenario_is_refused(tmp_path, tiny_value, command, capsys, monkeypatch):
     _, value = tiny_value  # the tiny grid's value, against the shipped default scenario
     stderr = _refused((*command, "--value", str(value), "--cache", str(tmp_path / "cache")), capsys, monkeypatch)
@@ -93,21 +90,21 @@ def test_value_of_another_scenario_is_refused(tmp_path, tiny_value, command, cap
 
 
 @pytest.mark.parametrize("command", [("dubins",), ("stress", "dubins"), ("bench", "mpc"),
-                                     ("dubins", "--command", "go to the dock")])
+                                     ("run", "dubins", "--command", "go to the dock")])
 def test_missing_value_file_exits_2(tmp_path, command, capsys, monkeypatch):
     args = (*command, "--value", str(tmp_path / "missing.npz"), "--cache", str(tmp_path / "cache"))
     assert "value-function file not found" in _refused(args, capsys, monkeypatch)
     assert not (tmp_path / "cache").exists()
 
 
-def test_resolve_dubins_value(tmp_path, coarse_dubins_scenario, coarse_dubins_value):
+def test_resolve_value(tmp_path, coarse_dubins_scenario, coarse_dubins_value):
     path = save_value_function(coarse_dubins_value, tmp_path / "coarse.npz")
     logged: list[str] = []
-    vf, used = resolve_dubins_value(coarse_dubins_scenario, path, tmp_path / "cache", log=logged.append)
+    vf, used = resolve_value(coarse_dubins_scenario, path, tmp_path / "cache", log=logged.append)
     assert used == path and logged == [f"value function: using {path}"]
     assert vf.metadata["safety_hash"] == coarse_dubins_scenario.safety_hash()
     assert not (tmp_path / "cache").exists()
     with pytest.raises(ArtifactError, match="made for another scenario"):
-        resolve_dubins_value(load_dubins_scenario(), path, tmp_path / "cache", log=logged.append)
+        resolve_value(load_shipped("dubins"), path, tmp_path / "cache", log=logged.append)
     with pytest.raises(ArtifactError, match="not found"):
-        resolve_dubins_value(coarse_dubins_scenario, tmp_path / "none.npz", tmp_path / "cache", log=logged.append)
+        resolve_value(coarse_dubins_scenario, tmp_path / "none.npz", tmp_path / "cache", log=logged.append)

@@ -27,10 +27,9 @@ from svmpc.geometry import (
 )
 from svmpc.safety.scenario_value import compute_value
 from svmpc.scenarios import CustomCost, Scenario
-from svmpc.scenarios.paper_scenarios import scenario_from_dubins
 from svmpc.simulation.closed_loop import run_closed_loop
 from svmpc.simulation.system_plant import scenario_plant
-from svmpc.studies.dubins_study import draw_initial_states as draw_dubins_states
+from svmpc.studies.scenario_study import draw_initial_states as draw_dubins_states
 from svmpc.systems.builtin_systems import builtin_system
 
 AVAILABLE, WHY = native_available()
@@ -162,7 +161,7 @@ def test_native_task_swap_and_value_margin(values):
 
 @pytest.mark.parametrize("with_value", [True, False])
 def test_native_dubins_mpc_equals_python_in_closed_loop(coarse_dubins_scenario, coarse_dubins_value, with_value):
-    scenario = scenario_from_dubins(coarse_dubins_scenario)
+    scenario = coarse_dubins_scenario
     value = coarse_dubins_value if with_value else None
     plant = scenario_plant(scenario)
     settings = MpcSettings(horizon=10, time_step=0.01, value_margin=0.1)
@@ -229,7 +228,7 @@ def test_node_backend_is_validated(monkeypatch):
 
 
 def test_compiled_plan_check_equals_the_python_check(coarse_dubins_scenario, coarse_dubins_value):
-    scenario = scenario_from_dubins(coarse_dubins_scenario)
+    scenario = coarse_dubins_scenario
     settings = MpcSettings(horizon=10, time_step=0.01, value_margin=0.1)
     controller = MpcController(SystemProblemBuilder(scenario, backend="native"),
                                GoalDistanceCost(goal=scenario.task.goal), settings, coarse_dubins_value)

@@ -8,7 +8,6 @@ import math
 import numpy as np
 import pytest
 
-from svmpc.studies.dubins_methods import generic_scenario
 from svmpc.studies.scenario_study import Method
 from svmpc.studies.task_rollouts import plan_task, run_scenario_task
 from svmpc.tasks import LandmarkPlanner, parse_task_spec
@@ -20,7 +19,7 @@ SV_MPC = Method(True, 20)
 
 @pytest.fixture(scope="module")
 def scenario(coarse_dubins_scenario):
-    return generic_scenario(coarse_dubins_scenario)
+    return coarse_dubins_scenario
 
 
 def _run(scenario, value, data, start=START, timeout=None, use_route=True):

@@ -1,4 +1,4 @@
-"""``svmpc dubins --task/--command`` and ``svmpc stress dubins``: errors are one line, exit 2."""
+"""``svmpc run dubins --task/--command`` and ``svmpc stress dubins``: errors are one line, exit 2."""
 
 import json
 import subprocess
@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from svmpc.config import load_dubins_scenario
-from svmpc.safety.dubins_value import cached_value_path
+from svmpc.safety.scenario_value import cached_value_path
+from svmpc.scenarios.shipped import load_shipped
 
 REPO_CACHE = Path(__file__).resolve().parents[1] / "cache"
 
@@ -19,15 +19,15 @@ def _svmpc(*args: str, cwd: Path) -> subprocess.CompletedProcess:
 
 
 @pytest.mark.parametrize("args, message", [
-    (["dubins", "--command", "go to mars"], "names no known landmark: 'go to mars'"),
-    (["dubins", "--task", "missing.json"], "task file not found"),
-    (["dubins", "--task", "bad.json"], "bad.json: unknown field(s) speed"),
-    (["dubins", "--task", "bad.json", "--command", "go to the dock"], "either --task or --command"),
-    (["dubins", "--command", "go to the dock", "--start", "1,2,3"], "--start: expected 4 finite numbers"),
+    (["run", "dubins", "--command", "go to mars"], "names no known landmark: 'go to mars'"),
+    (["run", "dubins", "--task", "missing.json"], "task file not found"),
+    (["run", "dubins", "--task", "bad.json"], "bad.json: unknown field(s) speed"),
+    (["run", "dubins", "--task", "bad.json", "--command", "go to the dock"], "either --task or --command"),
+    (["run", "dubins", "--command", "go to the dock", "--start", "1,2,3"], "--start: expected 4 finite numbers"),
     (["stress", "dubins", "--trials", "0"], "--trials must be an integer in [1,"),
-    (["dubins", "--command", "go to the dock", "--timeout", "0"], "--timeout must be in (0, 3600] s"),
-    (["dubins", "--command", "go to the dock", "--timeout", "5", "--task-steps", "9"], "either --task-steps or"),
-    (["dubins", "--command", "go to mars"], "refused: command names no known landmark"),
+    (["run", "dubins", "--command", "go to the dock", "--timeout", "0"], "--timeout must be in (0, 3600] s"),
+    (["run", "dubins", "--command", "go to the dock", "--timeout", "5", "--steps", "9"], "either --steps or"),
+    (["run", "dubins", "--command", "go to mars"], "refused: command names no known landmark"),
 ])
 def test_task_command_errors(tmp_path, args, message):
     (tmp_path / "bad.json").write_text('{"goal": "dock", "speed": 9}')
@@ -38,11 +38,11 @@ def test_task_command_errors(tmp_path, args, message):
 
 
 def test_task_file_rollout(tmp_path):
-    scenario = load_dubins_scenario()
+    scenario = load_shipped("dubins")
     if not cached_value_path(scenario, REPO_CACHE).exists():
         pytest.skip("the default value function is not cached (svmpc value dubins)")
     (tmp_path / "t.toml").write_text('goal = "north_bay"\nwaypoints = [[3.0, -3.5]]\n')
-    done = _svmpc("dubins", "--task", "t.toml", "--start", "3.5,-4,1.57,0.5", "--task-steps", "50",
+    done = _svmpc("run", "dubins", "--task", "t.toml", "--start", "3.5,-4,1.57,0.5", "--steps", "50",
                   "--cache", str(REPO_CACHE), "--out", "out", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     summary = json.loads((tmp_path / "out" / "task_rollout.json").read_text())
@@ -52,10 +52,10 @@ def test_task_file_rollout(tmp_path):
 
 
 def test_issue_command_arrives_at_the_west_gate_and_stops(tmp_path):
-    scenario = load_dubins_scenario()
+    scenario = load_shipped("dubins")
     if not cached_value_path(scenario, REPO_CACHE).exists():
         pytest.skip("the default value function is not cached (svmpc value dubins)")
-    done = _svmpc("dubins", "--command", "go to the north bay, then the west gate", "--cache", str(REPO_CACHE),
+    done = _svmpc("run", "dubins", "--command", "go to the north bay, then the west gate", "--cache", str(REPO_CACHE),
                   "--out", "out", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     summary = json.loads((tmp_path / "out" / "task_rollout.json").read_text())

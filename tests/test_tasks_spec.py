@@ -5,10 +5,9 @@ import math
 
 import pytest
 
-from svmpc.config import load_dubins_scenario
-from svmpc.config.dubins_scenario import parse_dubins_scenario
 from svmpc.config.toml_fields import read_toml
-from svmpc.config import default_dubins_scenario_path
+from svmpc.scenarios import parse_scenario
+from svmpc.scenarios.shipped import load_shipped, shipped_path
 from svmpc.errors import ConfigError, SvmpcError
 from svmpc.tasks import (
     TaskError,
@@ -134,11 +133,11 @@ def test_published_schema_matches_parser_and_files():
 
 
 def test_scenario_landmarks_are_parsed_and_not_in_the_safety_hash():
-    scenario = load_dubins_scenario()
+    scenario = load_shipped("dubins")
     assert scenario.landmark_positions()["dock"] == scenario.task.goal
     assert "pillar" in scenario.landmark_positions()
-    data = read_toml(default_dubins_scenario_path())
-    bare = parse_dubins_scenario({k: v for k, v in data.items() if k != "landmarks"})
+    data = read_toml(shipped_path("dubins"))
+    bare = parse_scenario({k: v for k, v in data.items() if k != "landmarks"})
     assert bare.landmarks == () and bare.safety_hash() == scenario.safety_hash()
 
 
@@ -151,10 +150,10 @@ def test_scenario_landmarks_are_parsed_and_not_in_the_safety_hash():
     ([{"name": "x", "position": [0.0, float("nan")]}], "expected a finite number"),
 ])
 def test_invalid_landmarks_are_rejected(landmarks, message):
-    data = read_toml(default_dubins_scenario_path())
+    data = read_toml(shipped_path("dubins"))
     data["landmarks"] = landmarks if isinstance(landmarks, list) else [landmarks]
     with pytest.raises(ConfigError) as info:
-        parse_dubins_scenario(data)
+        parse_scenario(data)
     assert message in str(info.value)
 
 

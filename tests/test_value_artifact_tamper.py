@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from svmpc.errors import ArtifactError
-from svmpc.safety.dubins_value import load_value_function
+from svmpc.safety.scenario_value import load_value as load_value_function
 from svmpc.safety.value_artifact import read_value_function, save_value_function
 
 

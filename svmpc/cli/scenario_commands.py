@@ -135,9 +135,9 @@ def run(
             from svmpc.tasks import task_spec_schema
 
             client = planner.client(task_spec_schema())
+    given = loaded.check_state(_parse_state(start, loaded.system.state_dim)) if start else None  # before the value
     vf, _ = resolve_value(loaded, value, cache, log=typer.echo)
-    x0 = (loaded.check_state(_parse_state(start, loaded.system.state_dim)) if start
-          else draw_initial_states(loaded, vf, 1, seed)[0])
+    x0 = given if given is not None else draw_initial_states(loaded, vf, 1, seed)[0]
     if spec is not None or client is not None:
         limit = steps * loaded.task.time_step if steps else timeout
         record = {"scenario": loaded.to_dict(), "command": command, "task_file": str(task) if task else None,

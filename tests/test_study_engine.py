@@ -1,10 +1,10 @@
-"""The Dubins study driver: same initial states for every method, deterministic for a seed."""
+"""The study engine on the paper's car: same initial states for every method, deterministic for a seed."""
 
 import pytest
 import numpy as np
 
 from svmpc.safety.value_artifact import save_value_function
-from svmpc.studies.dubins_study import DubinsStudyConfig, draw_initial_states, run_dubins_study
+from svmpc.studies.scenario_study import ScenarioSource, StudyConfig, draw_initial_states, run_study
 
 
 def _outcomes(results):
@@ -23,12 +23,11 @@ def test_initial_states_are_seeded_and_safe(coarse_dubins_scenario, coarse_dubin
 @pytest.mark.slow  # heavy; results in job order for any worker count: tests/test_execution_local.py
 def test_study_is_deterministic_across_worker_counts(tmp_path, coarse_dubins_scenario, coarse_dubins_value):
     path = save_value_function(coarse_dubins_value, tmp_path / "v.npz")
-    serial, _ = run_dubins_study(coarse_dubins_scenario, path,
-                                 DubinsStudyConfig(trials=2, horizons=(10,), seed=3, workers=1),
-                                 progress=False, log=lambda _: None)
-    parallel, outcomes = run_dubins_study(coarse_dubins_scenario, path,
-                                          DubinsStudyConfig(trials=2, horizons=(10,), seed=3, workers=2),
-                                          progress=False, log=lambda _: None)
+    source = ScenarioSource(coarse_dubins_scenario)
+    serial, _ = run_study(source, path, StudyConfig(trials=2, horizons=(10,), seed=3, workers=1),
+                          progress=False, log=lambda _: None)
+    parallel, outcomes = run_study(source, path, StudyConfig(trials=2, horizons=(10,), seed=3, workers=2),
+                                   progress=False, log=lambda _: None)
     assert _outcomes(serial) == _outcomes(parallel)
     # Every method starts from the same states.
     starts = {o.method: [tuple(o.states[0])] for o in outcomes if o.trial == 0}
