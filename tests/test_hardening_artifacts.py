@@ -1,7 +1,7 @@
 """Value artifacts, learned-value checkpoints and the Python API under hostile inputs (issue 18).
 
 Case 4 (artifact metadata of the wrong type, arrays that disagree, ``max_speed = "fast"``), case 10
-(``value()`` with wrong shapes or types, ``load_value_function(None)``), case 11 (a text file
+(``value()`` with wrong shapes or types, ``read_value_function(None)``), case 11 (a text file
 given as a value function) and the checkpoint manifest of the learned values.  The artifacts are
 small hand-made grids: no solve.
 """
@@ -12,26 +12,25 @@ import shutil
 import numpy as np
 import pytest
 
-from svmpc.config import load_dubins_scenario
 from svmpc.errors import ArtifactError, StateError
-from svmpc.safety.dubins_value import dubins_grid_spec, load_value_function
+from svmpc.safety.scenario_value import scenario_grid_spec
 from svmpc.safety.grid_spec import GridSpec
 from svmpc.safety.grid_value_function import GridValueFunction
 from svmpc.safety.value_artifact import array_checksum, metadata_summary, read_value_function, save_value_function
-from svmpc.systems.dubins_car import DubinsCar
+from svmpc.scenarios.shipped import load_shipped
 from svmpc.systems.registry import describe_system
 
 
 @pytest.fixture(scope="module")
 def small_value():
-    scenario = load_dubins_scenario()
-    full = dubins_grid_spec(scenario)
+    scenario = load_shipped("dubins")
+    full = scenario_grid_spec(scenario)
     spec = GridSpec(full.lower, full.upper, (6, 6, 5, 4), full.periodic, full.axis_names)
     x = spec.node_states()
     values = (np.hypot(x[..., 0], x[..., 1]) - 1.0).astype(np.float32)
-    metadata = {"system": describe_system(DubinsCar(scenario.vehicle)), "safety_hash": "0" * 64,
+    metadata = {"system": describe_system(scenario.system), "safety_hash": "0" * 64,
                 "scenario": {"name": "small"}, "convergence": {"converged": True, "residual": 1e-4}}
-    return GridValueFunction(values, spec, DubinsCar(scenario.vehicle), metadata)
+    return GridValueFunction(values, spec, scenario.system, metadata)
 
 
 @pytest.fixture()
@@ -94,9 +93,9 @@ def test_the_hand_made_artifact_loads_and_answers(saved):
     (lambda m: m.update(checksums="none"), "checksums"),
     (lambda m: m["system"]["params"].update(max_speed="fast"), "max_speed"),
     (lambda m: m["system"]["params"].update(max_speed=None), "max_speed"),
-    (lambda m: m["system"]["params"].update(max_speed=-1.0), "limits"),
+    (lambda m: m["system"]["params"].update(max_speed=-1.0), "max_speed: must be > 0"),
     (lambda m: m["system"].update(params=[]), "params"),
-    (lambda m: m["system"].update(kind=["dubins_car"]), "kind"),
+    (lambda m: m["system"].update(kind=["builtin"]), "kind"),
     (lambda m: m["convergence"].update(converged="yes"), "converged"),
     (lambda m: m["convergence"].update(residual="small"), "residual"),
     (lambda m: m.update(certificate=[0.1]), "certificate"),
@@ -168,7 +167,7 @@ def test_value_api_accepts_lists_tuples_and_integers(small_value):
 @pytest.mark.parametrize("argument", [None, 123, 1.5, ["v.npz"], ""])
 def test_load_value_function_of_a_non_path_raises_artifact_error(argument):
     with pytest.raises(ArtifactError, match="expected a file path"):
-        load_value_function(argument)
+        read_value_function(argument)
 
 
 # ---------------------------------------------------------------- case 11
@@ -177,7 +176,7 @@ def test_text_file_as_a_value_is_a_sensible_one_line_error(tmp_path, name):
     path = tmp_path / name
     path.write_text("these are my notes\n")
     with pytest.raises(ArtifactError) as info:
-        load_value_function(path)
+        read_value_function(path)
     assert "not a value-function file" in str(info.value) and "pickle" not in str(info.value)
 
 

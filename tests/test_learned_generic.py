@@ -9,19 +9,23 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from svmpc.config import load_dubins_scenario
 from svmpc.errors import ConfigError
 from svmpc.geometry import (
     Arena, Box, CombinedFailure, ConvexPolygon, Disc, FunctionFailure, HalfPlane, PlanarFailureGeometry)
-from svmpc.safety.learned.problem import box_hamiltonian, jax_margin
+from svmpc.safety.learned.problem import box_hamiltonian, jax_margin, scenario_problem
 from svmpc.safety.learned.training import TrainingConfig
-from svmpc.studies.learned_grid_comparison import (agreement, compare_dubins_with_grid, dubins_problem,
-                                                   train_dubins_value)
+from svmpc.safety.scenario_value import resolve_value
+from svmpc.scenarios.shipped import load_shipped
+from svmpc.studies.learned_grid_comparison import agreement, compare_with_grid, train_scenario_value
+
+
+def dubins_problem(scenario):
+    return scenario_problem(scenario), scenario
 
 
 @pytest.fixture(scope="module")
 def scenario():
-    return load_dubins_scenario()
+    return load_shipped("dubins")
 
 
 def test_the_jax_margin_is_the_failure_geometry(scenario) -> None:
@@ -72,9 +76,10 @@ def test_a_short_training_run_beats_the_failure_margin_on_false_safe_states(scen
     """The learned zero set is compared with the cached grid's; the dangerous error must fall below l(x)'s."""
     config = TrainingConfig(minutes=2.0, max_iterations=1500, width=32, batch_size=512, horizon=1.5, seed=3,
                             log_every=10_000, final_learning_rate=1e-5)
-    vf, result = train_dubins_value(scenario, config)
+    vf, result = train_scenario_value(scenario, config)
     assert result.iterations == 1500 and result.final_losses["residual"] < result.initial_losses["residual"] * 10
-    rows = compare_dubins_with_grid(vf, scenario, _grid_cache(tmp_path), 20_000, seed=3)
+    grid, _ = resolve_value(scenario, None, _grid_cache(tmp_path))
+    rows = compare_with_grid(vf, scenario, grid, 20_000, seed=3)
     learned, baseline = rows["learned"], rows["l(x) baseline"]
     assert learned.false_safe < baseline.false_safe
     assert learned.sign_agreement > max(learned.grid_safe, 1 - learned.grid_safe)  # beats the majority class
@@ -84,7 +89,7 @@ def _grid_cache(tmp_path):
     from pathlib import Path
 
     shipped = Path("cache")
-    return shipped if any(shipped.glob("dubins-*.npz")) else tmp_path  # computed when absent (minutes)
+    return shipped if any(shipped.glob("dubins4d-*.npz")) else tmp_path  # computed when absent (minutes)
 
 
 @pytest.mark.slow  # ~20 s
@@ -92,7 +97,7 @@ def test_verification_alone_runs_on_the_plant(scenario) -> None:
     from svmpc.safety.learned.verification import required_samples, verify_alone
 
     config = TrainingConfig(minutes=1.0, max_iterations=200, width=16, batch_size=256, horizon=1.5, log_every=10_000)
-    vf, _ = train_dubins_value(scenario, config)
+    vf, _ = train_scenario_value(scenario, config)
     _, generic = dubins_problem(scenario)
     short = dataclasses.replace(scenario, task=dataclasses.replace(scenario.task, duration=0.2))
     record = verify_alone(vf, generic.system, generic.failure.margin_grid, short, short.task.steps,

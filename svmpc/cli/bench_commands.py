@@ -36,10 +36,11 @@ def bench_mpc(
     from svmpc.safety.scenario_value import resolve_value
     from svmpc.scenarios import load_scenario
     from svmpc.scenarios.shipped import shipped_names, shipped_path
-    from svmpc.studies.solve_time import format_benchmark, run_mpc_benchmark
+    from svmpc.studies.solve_time import check_models, format_benchmark, run_mpc_benchmark
 
     chosen = parse_horizons(horizons)
     names = tuple(m.strip() for m in model.split(","))
+    check_models(names)
     check_trials(rollouts, "--rollouts")
     check_steps(steps)
     check_seed(seed)

@@ -64,9 +64,7 @@ def run_mpc_benchmark(
     """
     if rollouts < 1 or (steps is not None and steps < 1):
         raise ConfigError("bench mpc: rollouts and steps must be >= 1")
-    unknown = [m for m in models if m not in MODELS]
-    if unknown or not models or len(set(models)) != len(models):
-        raise ConfigError(f"--model: expected distinct names among {', '.join(MODELS)}, got {','.join(models)!r}")
+    check_models(models)
     steps = steps or scenario.task.steps
     mpc = scenario.mpc
     if max_sqp_iterations is not None:
@@ -92,6 +90,12 @@ def run_mpc_benchmark(
                 entry[name if k == 0 else f"{name}/{model}"] = _summary(done[model])
         result["horizons"][str(horizon)] = entry
     return result
+
+
+def check_models(models: tuple[str, ...]) -> None:
+    """Refuse an empty, repeated or unknown model name (ConfigError naming the choices)."""
+    if not models or any(m not in MODELS for m in models) or len(set(models)) != len(models):
+        raise ConfigError(f"--model: expected distinct names among {', '.join(MODELS)}, got {','.join(models)!r}")
 
 
 def _with_mpc(scenario: Scenario, mpc: Any, model: str) -> Scenario:
