@@ -64,4 +64,4 @@ def test_compare_on_the_arm_refuses_cluster_in_one_line(tmp_path, svmpc_main):
 def test_stress_options_before_the_system_are_refused(tmp_path, svmpc_main):
     status, _, err = svmpc_main(["stress", "--resume", "dubins"], tmp_path)
     lines = [line for line in err.splitlines() if line.strip()]
-    assert status == 2 and len(lines) == 1 and "give a system (dubins) or --scenario F" in lines[0], lines
+    assert status == 2 and len(lines) == 1 and "give a scenario name (dubins) or --scenario F" in lines[0], lines

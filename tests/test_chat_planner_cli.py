@@ -27,7 +27,7 @@ def _svmpc(*args: str, cwd: Path, env: dict | None = None) -> subprocess.Complet
     (["--model", "m"], "--model and --api-key-env need --planner-url"),
 ])
 def test_bad_planner_options_are_one_line_and_exit_2(tmp_path, extra, message):
-    done = _svmpc("dubins", "--command", "go to the dock", *extra, cwd=tmp_path)
+    done = _svmpc("run", "dubins", "--command", "go to the dock", *extra, cwd=tmp_path)
     assert done.returncode == 2, done.stderr
     assert message in done.stderr and len(done.stderr.strip().splitlines()) == 1
 
@@ -37,7 +37,7 @@ def test_issue_command_through_a_stub_model_server(tmp_path):
     key = "sk-cli-test-51d2"
     reply = '```json\n{"goal": "north_bay", "waypoints": ["dock"]}\n```'
     with StubChatServer([Behaviour(content=reply, delay=0.3)]) as server:
-        done = _svmpc("dubins", "--command", "go to the dock, then the north bay", "--planner-url", server.base_url,
+        done = _svmpc("run", "dubins", "--command", "go to the dock, then the north bay", "--planner-url", server.base_url,
                       "--model", "stub", "--api-key-env", "SVMPC_TEST_KEY", "--timeout", "15",
                       "--cache", str(REPO / "cache"), "--out", str(tmp_path / "out"), cwd=tmp_path,
                       env={"SVMPC_TEST_KEY": key})

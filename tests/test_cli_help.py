@@ -1,4 +1,4 @@
-"""The command tree's shape: ``svmpc VERB [SYSTEM | --scenario F]``, every help on one screen, and the shape's
+"""The command tree's shape: ``svmpc VERB [NAME | --scenario F]``, every help on one screen, and the shape's
 bad input as one line with exit status 2 (nothing is computed: these run in seconds)."""
 
 from __future__ import annotations
@@ -17,11 +17,11 @@ ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = {  # one scenario file of each kind
     "planar": ROOT / "examples" / "dubins4d_gusts.toml",
     "arm": ROOT / "examples" / "arms" / "panda_table.toml",
-    "dubins": ROOT / "svmpc" / "config" / "scenarios" / "dubins_default.toml",
+    "dubins": ROOT / "svmpc" / "config" / "scenarios" / "dubins.toml",
     "kuka": ROOT / "svmpc" / "config" / "scenarios" / "kuka_default.toml",
 }
 VERBS = {"value", "verify", "run", "study", "compare", "stress", "bench", "sweep", "doctor"}
-SHORTCUTS = {"dubins", "kuka"}  # svmpc study dubins | kuka
+SHORTCUTS = {"dubins", "kuka"}  # svmpc dubins | kuka: svmpc study dubins | kuka
 EXTRA: set[tuple[str, str]] = set()  # (verb, command) pairs allowed outside the shape: none today
 MAX_LINES, COLUMNS = 40, 100
 
@@ -35,6 +35,8 @@ def _paths(command, path: tuple[str, ...] = ()):  # every invocable help: (argv 
         sub = command.commands[name]
         if sub.hidden:  # a scenario kind: reached only as --scenario F
             yield (*path, "--scenario", str(EXAMPLE[name])), sub
+        elif path == () and name == "dubins":  # an alias of svmpc study dubins
+            yield ("study", "dubins"), sub
         else:
             yield from _paths(sub, (*path, name))
 
@@ -54,8 +56,18 @@ def test_every_help_fits_a_screen(path):
 def test_the_root_has_the_verbs_and_the_paper_shortcuts():
     assert set(TREE.commands) == VERBS | SHORTCUTS
     study = TREE.commands["study"]
-    for name in SHORTCUTS:  # the shortcut is the study's system command, option for option
-        assert [p.opts for p in TREE.commands[name].params] == [p.opts for p in study.commands[name].params]
+    # svmpc kuka is the study's command, option for option; svmpc dubins is routed to svmpc study dubins
+    assert [p.opts for p in TREE.commands["kuka"].params] == [p.opts for p in study.commands["kuka"].params]
+
+
+def test_svmpc_dubins_is_the_study_of_the_shipped_car(monkeypatch, capsys):
+    from svmpc.cli import main
+
+    monkeypatch.setattr(sys, "argv", ["svmpc", "dubins", "--help"])
+    with pytest.raises(SystemExit) as exit_info:
+        main()
+    out = " ".join(capsys.readouterr().out.split())
+    assert exit_info.value.code == 0 and "svmpc study --scenario" in out and "dubins.toml" in out
 
 
 @pytest.mark.parametrize("verb", sorted(VERBS - {"bench", "doctor"}))
@@ -86,14 +98,16 @@ def _main(args, monkeypatch, capsys) -> tuple[int, list[str]]:
 
 
 @pytest.mark.parametrize("args, fragment", [
-    (["study"], "give a system (dubins | kuka) or --scenario F"),
-    (["study", "--trials", "3"], "give a system (dubins | kuka) or --scenario F"),
-    (["sweep"], "give --scenario F"),
+    (["study"], "give a scenario name (dubins | kuka) or --scenario F"),
+    (["study", "--trials", "3"], "give a scenario name (dubins | kuka) or --scenario F"),
+    (["run"], "give a scenario name (dubins) or --scenario F"),
+    (["sweep"], "give a scenario name (dubins) or --scenario F"),
     (["study", "unicycle", "--trials", "3"], "unknown system 'unicycle'"),
     (["study", "unicycle3d"], "--scenario examples/unicycle3d.toml"),
     (["study", "planar"], "unknown system 'planar'"),
-    (["run", "dubins"], "'svmpc dubins --task F'"),  # a kind, not a system: --scenario F
+    (["run", "kuka"], "'svmpc kuka --reach'"),  # a kind, not a system: --scenario F
     (["study", "dubins", "--scenario", EXAMPLE["planar"]], "not both"),
+    (["study", "--scenario", EXAMPLE["planar"], "dubins"], "not both"),
     (["study", "--scenario", EXAMPLE["planar"], "kuka"], "not both"),
     (["sweep", "--scenario", EXAMPLE["arm"]], "is an arm scenario ([robot] table); 'svmpc sweep' takes a planar"),
     (["stress", "--scenario", EXAMPLE["kuka"]], "is a paper iiwa scenario"),
@@ -116,12 +130,14 @@ def test_shape_errors_are_one_line_exit_2(args, fragment, monkeypatch, capsys, t
 @pytest.mark.parametrize("verb, kind, marker", [
     ("study", "planar", "--horizons"),
     ("study", "arm", "--plant-damping"),
-    ("study", "dubins", "--task-horizon"),
+    ("study", "dubins", "--horizons"),
     ("study", "kuka", "--reach"),
     ("compare", "planar", "--robust"),
     ("compare", "kuka", "rad/s^2"),
     ("stress", "dubins", "--families"),
     ("value", "dubins", "--allow-unconverged"),
+    ("run", "dubins", "--planner-url"),
+    ("verify", "dubins", "--levels"),
 ])
 def test_a_scenario_runs_its_kinds_command(verb, kind, marker):
     done = CliRunner().invoke(app, [verb, "--scenario", str(EXAMPLE[kind]), "--help"], env={"COLUMNS": "100"},

@@ -128,19 +128,18 @@ def test_fuzzed_task_files(data):
 
 # ---------------------------------------------------------------- value-artifact metadata
 def _small_artifact(folder: Path) -> Path:
-    from svmpc.config import load_dubins_scenario
-    from svmpc.safety.dubins_value import dubins_grid_spec
+    from svmpc.safety.scenario_value import scenario_grid_spec
+    from svmpc.scenarios.shipped import load_shipped
     from svmpc.safety.grid_spec import GridSpec
     from svmpc.safety.grid_value_function import GridValueFunction
     from svmpc.safety.value_artifact import save_value_function
-    from svmpc.systems.dubins_car import DubinsCar
     from svmpc.systems.registry import describe_system
 
-    scenario = load_dubins_scenario()
-    full = dubins_grid_spec(scenario)
+    scenario = load_shipped("dubins")
+    full = scenario_grid_spec(scenario)
     spec = GridSpec(full.lower, full.upper, (5, 5, 4, 3), full.periodic, full.axis_names)
     values = (np.hypot(*np.moveaxis(spec.node_states()[..., :2], -1, 0)) - 1.0).astype(np.float32)
-    metadata = {"system": describe_system(DubinsCar(scenario.vehicle)), "safety_hash": "0" * 64,
+    metadata = {"system": describe_system(scenario.system), "safety_hash": "0" * 64,
                 "scenario": {"name": "fuzz"}, "convergence": {"converged": True, "residual": 1e-4,
                                                               "safe_fraction": 0.5},
                 "certificate": {"level": 0.05, "eps": 0.01, "beta": 1e-6, "samples": 10, "horizon_s": 2.0,

@@ -41,13 +41,12 @@ def _refused(monkeypatch, capsys, *args, fragment=""):
 @pytest.fixture()
 def no_computation(monkeypatch):
     """Any value solve or study run fails the test: refusals must come first."""
-    from svmpc.safety import dubins_value, scenario_value
+    from svmpc.safety import scenario_value
 
     def forbidden(*args, **kwargs):
         raise AssertionError("computed before the refusal")
 
-    for module, name in ((dubins_value, "compute_dubins_value"), (scenario_value, "compute_value"),
-                         (dubins_value, "resolve_dubins_value"), (scenario_value, "resolve_value")):
+    for module, name in ((scenario_value, "compute_value"), (scenario_value, "resolve_value")):
         monkeypatch.setattr(module, name, forbidden)
 
 
@@ -117,7 +116,7 @@ def test_a_writable_out_path_passes_and_leaves_no_probe(tmp_path):
     (["stress", "dubins", "--horizon", "99999999"], "--horizon"),
     (["run", "--scenario", REPO / "examples/unicycle3d.toml", "--steps", "100000000"], "--steps"),
     (["bench", "mpc", "--horizons", "10,10"], "duplicate"),
-    (["dubins", "--command", "go to the dock", "--task-horizon", "5000"], "--task-horizon"),
+    (["run", "dubins", "--command", "go to the dock", "--horizon", "5000"], "--horizon"),
     (["kuka", "--trials", "1000000000"], "--trials"),
     (["dubins", "--workers", "-3"], "--workers"),
 ])

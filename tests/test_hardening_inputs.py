@@ -114,13 +114,13 @@ def test_available_memory_is_read_from_the_machine():
     assert available is None or available > 0
 
 
-def test_dubins_value_checks_memory_before_solving(monkeypatch, coarse_dubins_scenario):
-    from svmpc.safety import dubins_value
+def test_the_value_checks_memory_before_solving(monkeypatch, coarse_dubins_scenario):
+    from svmpc.safety import scenario_value
 
     monkeypatch.setattr(limits, "available_memory_bytes", lambda: 2**20)  # 1 MiB free
-    monkeypatch.setattr(dubins_value, "dubins_grid_spec", lambda s: pytest.fail("built the grid first"))
+    monkeypatch.setattr(scenario_value, "scenario_grid_spec", lambda s: pytest.fail("built the grid first"))
     with pytest.raises(ConfigError, match="GiB available"):
-        dubins_value.compute_dubins_value(coarse_dubins_scenario, progress=False)
+        scenario_value.compute_value(coarse_dubins_scenario, progress=False)
 
 
 # ---------------------------------------------------------------- case 3: run length

@@ -83,7 +83,7 @@ class SystemGroup(TyperGroup):
 
     def _choices(self) -> str:
         systems = " | ".join(self.systems())
-        return f"a system ({systems}) or --scenario F" if systems else "--scenario F"
+        return f"a scenario name ({systems}) or --scenario F" if systems else "--scenario F"
 
     def _accepts(self, escape: bool = False) -> str:
         """What --scenario takes here, e.g. 'a planar scenario ([system] table) or an arm scenario (...)'."""
