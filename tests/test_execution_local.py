@@ -79,6 +79,7 @@ def test_record_resumes_drops_a_torn_line_and_refuses_another_run(tmp_path):
     record.append(0, {"x": (1, 2.5)})
     with open(path, "a") as handle:
         handle.write('{"index": 3, "result": {"__tup')  # killed while writing
+    record.close()  # the run ended (a process that dies releases its record the same way)
     resumed = JobRecord(path, "run-a", 4, resume=True).finished(4)
     assert sorted(resumed) == [0, 2] and resumed[0] == {"x": (1, 2.5)}
     assert path.read_text().endswith("\n") and path.read_text().count("\n") == 3  # header + 2 lines

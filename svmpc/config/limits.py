@@ -72,6 +72,14 @@ MAX_SWEEP_CELLS = 64
 MAX_SWEEP_GRID_CHARS = 1000
 # Seeds go to numpy's default_rng and to jax.random keys: both take 0 .. 2**32 - 1.
 MAX_SEED = 2**32 - 1
+# The job record of a run (OUT/jobs.jsonl, --resume).  One line holds one rollout's result: a
+# 100,000-step rollout of a 14-state arm (states, solve times, QP iterations as base64) is ~17 MB,
+# so 64 MiB a line leaves room; a line longer than that is not recorded (a --resume reruns the job).
+# The whole record is held to 256 MiB: --resume streams it line by line, but keeps every result it
+# decodes (~3/4 of the text), and a bigger record is not one svmpc wrote.  A run whose record is
+# full stops recording (one note); its results are unaffected.
+MAX_JOB_RECORD_LINE_BYTES = 64 * 2**20
+MAX_JOB_RECORD_BYTES = 256 * 2**20
 
 
 def check_range(value: int, option: str, low: int, high: int) -> int:

@@ -45,12 +45,25 @@ class Executor(ABC):
 
     def run(self, batch: JobBatch, jobs: Sequence[Any], *, progress: bool = True, log: Log = print,
             record: JobRecord | None = None, on_complete: Callable[[int, int], None] | None = None) -> list[Any]:
-        """Every job's result, in the order of ``jobs``; ``on_complete(done, total)`` after each job."""
+        """Every job's result, in the order of ``jobs``; ``on_complete(done, total)`` after each job.
+
+        ``record`` is closed (its lock released) when the run returns or raises.
+        """
+        try:
+            return self._run(batch, jobs, progress, log, record, on_complete)
+        finally:
+            if record is not None:
+                record.close()
+
+    def _run(self, batch: JobBatch, jobs: Sequence[Any], progress: bool, log: Log, record: JobRecord | None,
+             on_complete: Callable[[int, int], None] | None) -> list[Any]:
         results: list[Any] = [None] * len(jobs)
         done = [False] * len(jobs)
         skipped = 0
         if record is not None:
-            for index, result in record.finished(len(jobs)).items():
+            if record.replaced:
+                log(f"note: {record.path} held finished jobs; without --resume the record starts afresh")
+            for index, result in record.finished(jobs, batch.check).items():
                 results[index], done[index] = result, True
                 skipped += 1
         pending = [(index, job) for index, job in enumerate(jobs) if not done[index]]
@@ -67,8 +80,9 @@ class Executor(ABC):
                         if done[index]:
                             raise RuntimeError(f"job {index} of {batch.label} completed twice")
                         results[index], done[index] = result, True
-                        if record is not None:
-                            record.append(index, result)
+                        if record is not None and not record.full and not record.append(index, result):
+                            log(f"note: {record.path} is full (MAX_JOB_RECORD_BYTES): later {batch.label} are "
+                                f"not recorded, and a --resume reruns them")
                         bar.advance()
                         if on_complete is not None:
                             on_complete(bar.completed, len(jobs))

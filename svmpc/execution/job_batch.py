@@ -20,7 +20,11 @@ class JobBatch:
     ``run_job`` must be a module-level function (it is pickled by reference).
     ``local_context`` is a context already built in this process (the driver's
     scenario and value), used when the batch runs here; it is never pickled.
-    ``token`` names the batch in the workers' context cache.
+    ``token`` names the batch in the workers' context cache.  ``check(job,
+    result)`` (driver side only) raises ValueError, naming why, for a result
+    read back from a job record (``--resume``) that is not one of ``job``'s:
+    another trial or method, a field of the wrong type, an array of the wrong
+    shape.
     """
 
     run_job: Callable[[Any, Any], Any]
@@ -28,6 +32,7 @@ class JobBatch:
     label: str = "rollouts"
     local_context: Any = field(default=None, compare=False, repr=False)
     token: str = field(default_factory=lambda: uuid.uuid4().hex)
+    check: Callable[[Any, Any], None] | None = field(default=None, compare=False, repr=False)
 
 
 # ---------------------------------------------------------------- the worker side

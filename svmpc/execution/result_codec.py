@@ -3,8 +3,11 @@
 Arrays are stored as their raw bytes (base64) with dtype and shape, and finite
 floats as JSON numbers (Python writes the shortest repr that reads back to the
 same double), so a decoded result equals the original bit for bit.  Only
-dataclasses and enums defined in svmpc modules are decoded; anything else in a
-record is refused.
+dataclasses and enums defined in svmpc modules are decoded, and a dataclass's
+fields must hold what their annotations say (``bool``, ``int``, ``float``,
+``str``, arrays, ``X | None``, tuples...): a record edited to say
+``failed: "yes"`` is refused rather than decoded.  Anything else in a record is
+refused.
 """
 
 from __future__ import annotations
@@ -12,8 +15,11 @@ from __future__ import annotations
 import base64
 import dataclasses
 import enum
+import functools
 import importlib
 import math
+import types
+import typing
 from typing import Any
 
 import numpy as np
@@ -85,7 +91,9 @@ def decode_result(data: Any, where: str = "job record") -> Any:
             cls = _trusted_class(data["__dataclass__"], where)
             if not dataclasses.is_dataclass(cls):
                 raise ValueError(f"{data['__dataclass__']} is not a dataclass")
-            return cls(**{k: decode_result(v, where) for k, v in data["fields"].items()})
+            fields = {k: decode_result(v, where) for k, v in data["fields"].items()}
+            _check_field_types(cls, fields, where)
+            return cls(**fields)
     except ArtifactError:
         raise
     except (KeyError, TypeError, ValueError, AttributeError) as exc:
@@ -112,3 +120,54 @@ def _trusted_class(name: Any, where: str, base: type | None = None) -> type:
     if not isinstance(target, type) or (base is not None and not issubclass(target, base)):
         raise ArtifactError(f"{where}: {name!r:.60} is not a class a job result may hold")
     return target
+
+
+@functools.lru_cache(maxsize=None)
+def _field_hints(cls: type) -> dict[str, Any]:
+    """The resolved annotations of ``cls``'s fields ({} when they cannot be resolved: then none is checked)."""
+    try:
+        return typing.get_type_hints(cls)
+    except Exception:  # a forward reference only a type checker sees
+        return {}
+
+
+def _check_field_types(cls: type, fields: dict[str, Any], where: str) -> None:
+    hints = _field_hints(cls)
+    for name, value in fields.items():
+        if name in hints and not _conforms(value, hints[name]):
+            raise ArtifactError(f"{where}: field {name!r:.40} of a {cls.__name__} holds a {type(value).__name__}, "
+                                f"not {_hint_name(hints[name])}")
+
+
+def _conforms(value: Any, hint: Any) -> bool:
+    """Whether ``value`` is what ``hint`` says (hints this does not know are accepted)."""
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if hint is Any:
+        return True
+    if hint is type(None):
+        return value is None
+    if origin in (typing.Union, types.UnionType):
+        return any(_conforms(value, arg) for arg in args)
+    if hint is bool:
+        return isinstance(value, (bool, np.bool_))
+    if hint is int:
+        return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+    if hint is float:
+        return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+    if origin is tuple:
+        if not isinstance(value, tuple):
+            return False
+        if len(args) == 2 and args[1] is Ellipsis:
+            return all(_conforms(v, args[0]) for v in value)
+        return not args or (len(args) == len(value) and all(_conforms(v, a) for v, a in zip(value, args)))
+    if origin is list:
+        return isinstance(value, list) and (not args or all(_conforms(v, args[0]) for v in value))
+    if origin is dict:
+        return isinstance(value, dict)
+    if isinstance(hint, type):
+        return isinstance(value, hint)
+    return True  # Literal, Callable, type variables...: not checked here
+
+
+def _hint_name(hint: Any) -> str:
+    return getattr(hint, "__name__", None) or str(hint).replace("typing.", "")[:60]
