@@ -266,6 +266,7 @@ class JobRecord:
 def _open_locked(path: Path) -> int:
     """A read-write descriptor of the regular file ``path`` (created if absent), under an exclusive flock."""
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
         if os.path.lexists(path) and not stat.S_ISREG(os.lstat(path).st_mode):
             raise ExecutionError(f"{path}: not a regular file (a job record is a plain file); remove it")
         descriptor = os.open(path, os.O_RDWR | os.O_APPEND | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o644)

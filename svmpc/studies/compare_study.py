@@ -28,6 +28,7 @@ from svmpc.control.safety_filters import CbfQpFilter, FilterModel, LeastRestrict
 from svmpc.control.system_problem import SystemProblemBuilder
 from svmpc.errors import ConfigError
 from svmpc.execution import Executor, JobBatch, LocalExecutor, RecordSettings, StagedFile
+from svmpc.execution.result_checks import expect_equal, expect_type, expect_vector
 from svmpc.simulation.closed_loop import Controller, Plant, RolloutResult, run_closed_loop
 from svmpc.simulation.disturbance_models import DISTURBANCE_MODES, DisturbanceDraw, check_disturbance_levels
 from svmpc.simulation.metrics import higher_cost_share, percentiles_ms, success_rate
@@ -247,6 +248,19 @@ def run_compare_job(bench: Bench, job: tuple[int, str, int, np.ndarray]) -> Comp
     return outcome_of(result, trial, key, bench.config.levels[level_index], bench)
 
 
+def check_compare_outcome(trial: int, controller: str, outcome: Any) -> None:
+    """Refuse (ValueError) a recorded outcome that is not of ``trial`` and ``controller`` (``--resume``)."""
+    expect_type(outcome, CompareOutcome)
+    expect_equal("trial", outcome.trial, trial)
+    expect_equal("controller", outcome.controller, controller)
+    expect_vector("solve_times", outcome.solve_times, kind="f")
+
+
+def check_compare_job(job: tuple[int, str, int, np.ndarray], outcome: Any) -> None:
+    """:func:`check_compare_outcome` for a job of :func:`run_compare_job`."""
+    check_compare_outcome(job[0], job[1], outcome)
+
+
 def run_comparison(spec: Any, bench: Bench, initial_states: np.ndarray, config: CompareConfig,
                    rebuildable: bool = True, progress: bool = True,
                    log: Callable[[str], None] = print, executor: Executor | None = None,
@@ -269,7 +283,8 @@ def run_comparison(spec: Any, bench: Bench, initial_states: np.ndarray, config: 
         settings = {k: v for k, v in config.to_dict().items() if k != "workers"}
         opened = record.open({"study": "compare", **(identity or {}), "config": settings}, len(jobs))
     start = time.perf_counter()
-    outcomes = runner.run(JobBatch(run_compare_job, spec, "rollouts", local_context=bench), jobs,
+    batch = JobBatch(run_compare_job, spec, "rollouts", local_context=bench, check=check_compare_job)
+    outcomes = runner.run(batch, jobs,
                           progress=progress, log=log, record=opened)
     wall = time.perf_counter() - start
     order = {key: i for i, key in enumerate(config.controllers)}

@@ -26,6 +26,7 @@ import numpy as np
 
 from svmpc.errors import ConfigError
 from svmpc.execution import Executor, JobBatch, RecordSettings, StagedFile
+from svmpc.execution.result_checks import expect_equal, expect_type, expect_vector
 from svmpc.safety.grid_value_function import GridValueFunction
 from svmpc.scenarios.scenario import Scenario
 from svmpc.simulation.closed_loop import run_closed_loop
@@ -137,6 +138,14 @@ def run_robustness_job(context: RobustnessContext, job: tuple[int, str, int, np.
                              result.fallback_count, np.array([r.solve_time for r in result.records]))
 
 
+def check_robustness_job(job: tuple[int, str, int, np.ndarray], outcome: Any) -> None:
+    """Refuse (ValueError) a recorded outcome that is not one of ``job``'s (``--resume``)."""
+    expect_type(outcome, RobustnessOutcome)
+    expect_equal("trial", outcome.trial, job[0])
+    expect_equal("controller", outcome.controller, job[1])
+    expect_vector("solve_times", outcome.solve_times, kind="f")
+
+
 # ---------------------------------------------------------------- driver side
 def run_robustness_study(
     source: ScenarioSource,
@@ -166,7 +175,8 @@ def run_robustness_study(
     runner = study_executor(source, min(config.workers, len(jobs)), executor, log)
     workload = RobustnessWorkload(source, StagedFile.read(robust_path), StagedFile.read(nominal_path), config)
     batch = JobBatch(run_robustness_job, workload, "rollouts",
-                     local_context=RobustnessContext(scenario, {"robust": robust, "nominal": nominal}, config))
+                     local_context=RobustnessContext(scenario, {"robust": robust, "nominal": nominal}, config),
+                     check=check_robustness_job)
     description = {"study": "robustness", "scenario": scenario.to_dict(), "robust_sha256": workload.robust.sha256,
                    "nominal_sha256": workload.nominal.sha256, "trials": config.trials, "horizon": config.horizon,
                    "scales": list(config.scales), "mode": config.mode, "seed": config.seed}

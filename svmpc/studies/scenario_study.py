@@ -24,6 +24,7 @@ from svmpc.control import GoalDistanceCost, MpcController, MpcSettings
 from svmpc.control.system_problem import SystemProblemBuilder
 from svmpc.errors import ConfigError
 from svmpc.execution import Executor, JobBatch, LocalExecutor, RecordSettings, StagedFile
+from svmpc.execution.result_checks import expect_equal, expect_failure_step, expect_states, expect_type, expect_vector
 from svmpc.safety.grid_certificate import certificate_of
 from svmpc.safety.grid_value_function import GridValueFunction
 from svmpc.safety.superlevel_sampling import sample_superlevel_set
@@ -240,6 +241,18 @@ def run_trial(context: StudyContext, job: tuple[int, Method, np.ndarray]) -> Tri
     )
 
 
+def check_trial(job: tuple[int, Method, np.ndarray], outcome: Any) -> None:
+    """Refuse (ValueError) a recorded outcome that is not one of ``job``'s (``--resume``)."""
+    trial, method, initial_state = job
+    expect_type(outcome, TrialOutcome)
+    expect_equal("trial", outcome.trial, trial)
+    expect_equal("method", outcome.method, method.key)
+    rows = expect_states(outcome.states, initial_state, len(initial_state))
+    expect_failure_step(outcome.failed, outcome.failure_step, rows)
+    expect_vector("solve_times", outcome.solve_times, rows - 1, "f")
+    expect_vector("qp_iterations", outcome.qp_iterations, rows - 1, "iu")
+
+
 def study_executor(source: ScenarioSource, workers: int, executor: Executor | None,
                    log: Callable[[str], None]) -> Executor:
     """``executor``, or the local pool of ``workers``; this process for a scenario built in code."""
@@ -273,7 +286,7 @@ def run_study(
     jobs = [(trial, method, initial_states[trial]) for method in methods for trial in range(config.trials)]
     runner = study_executor(source, min(config.workers, len(jobs)), executor, log)
     batch = JobBatch(run_trial, StudyWorkload(source, StagedFile.read(value_path)), "rollouts",
-                     local_context=StudyContext(scenario, vf))
+                     local_context=StudyContext(scenario, vf), check=check_trial)
     description = {"study": study_name, "scenario": scenario.to_dict(), "safety_hash": vf.metadata.get("safety_hash"),
                    "value_sha256": batch.workload.value.sha256, "trials": config.trials,
                    "horizons": list(config.horizons), "seed": config.seed}

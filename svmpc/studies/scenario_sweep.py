@@ -26,6 +26,7 @@ from svmpc.studies.compare_study import (
     CompareConfig,
     CompareOutcome,
     GridBench,
+    check_compare_outcome,
     comparison_table,
     run_compare_job,
 )
@@ -102,6 +103,11 @@ def run_sweep_job(context: SweepContext, job: tuple[int, str, int, np.ndarray]) 
     return run_compare_job(context.bench(cell), (trial, controller, level_index, initial_state))
 
 
+def check_sweep_job(job: tuple[int, str, int, np.ndarray], outcome: Any) -> None:
+    """Refuse (ValueError) a recorded outcome that is not one of ``job``'s (``--resume``)."""
+    check_compare_outcome(job[2], job[1], outcome)
+
+
 def run_sweep(source: ScenarioSource, value_path: str, config: SweepConfig, progress: bool = True,
               log: Callable[[str], None] = print, executor: Executor | None = None,
               record: RecordSettings | None = None) -> dict[str, Any]:
@@ -116,7 +122,8 @@ def run_sweep(source: ScenarioSource, value_path: str, config: SweepConfig, prog
     jobs = [(c, key, trial, initial_states[trial]) for c in range(len(cells)) for key in SWEEP_CONTROLLERS
             for trial in range(config.trials)]
     workload = SweepWorkload(source, StagedFile.read(value_path), config)
-    batch = JobBatch(run_sweep_job, workload, "rollouts", local_context=SweepContext(source, vf, config))
+    batch = JobBatch(run_sweep_job, workload, "rollouts", local_context=SweepContext(source, vf, config),
+                     check=check_sweep_job)
     runner = study_executor(source, min(config.workers, len(jobs)), executor, log)
     description = {"study": "sweep", "scenario": scenario.to_dict(), "value_sha256": workload.value.sha256,
                    "grid": config.grid.to_dict(), "trials": config.trials, "mode": config.mode, "seed": config.seed}

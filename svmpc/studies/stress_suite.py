@@ -39,6 +39,7 @@ from svmpc.config.limits import check_trials
 from svmpc.control.step_record import ControlSource
 from svmpc.errors import ConfigError
 from svmpc.execution import Executor, JobBatch, JobRecord, LocalExecutor, RecordSettings, StagedFile
+from svmpc.execution.result_checks import expect_equal, expect_failure_step, expect_states, expect_type
 from svmpc.geometry import Disc
 from svmpc.safety.value_function import SafetyValueFunction
 from svmpc.scenarios.scenario import Scenario
@@ -426,6 +427,17 @@ def run_stress_job(context: StressContext, job: tuple[Method, StressTrial]) -> S
     return run_stress_trial(context.scenario, method, context.value_function, trial, context.steps)
 
 
+def check_stress_job(job: tuple[Method, StressTrial], outcome: Any) -> None:
+    """Refuse (ValueError) a recorded outcome that is not one of ``job``'s (``--resume``)."""
+    method, trial = job
+    expect_type(outcome, StressOutcome)
+    expect_equal("trial", outcome.trial, trial.trial)
+    expect_equal("family", outcome.family, trial.family)
+    expect_equal("method", outcome.method, method.key)
+    rows = expect_states(outcome.states, None, len(trial.initial_state))
+    expect_failure_step(outcome.failed, outcome.failure_step, rows)
+
+
 # ---------------------------------------------------------------- driver
 def run_stress(
     source: ScenarioSource,
@@ -461,7 +473,7 @@ def run_stress(
         runner = executor if executor is not None else LocalExecutor(min(config.workers, len(jobs)))
     staged = None if value_path is None else StagedFile.read(value_path)
     batch = JobBatch(run_stress_job, StressWorkload(source, staged, steps), "rollouts",
-                     local_context=StressContext(scenario, value_function, steps))
+                     local_context=StressContext(scenario, value_function, steps), check=check_stress_job)
     opened = None
     if record is not None:
         value_id = (staged.sha256 if staged is not None
