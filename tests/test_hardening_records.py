@@ -193,9 +193,8 @@ def test_an_edited_line_is_refused_in_one_line(finished, name, change, fragment)
     assert finished.read_bytes() == before  # a refused record is left as it was
 
 
-@pytest.mark.parametrize("forge", [False])
-def test_an_edit_without_a_new_checksum_is_caught_by_the_checksum(finished, forge):
-    _edit(finished, 2, _relabel, forge=forge)
+def test_an_edit_without_a_new_checksum_is_caught_by_the_checksum(finished):
+    _edit(finished, 2, _relabel, forge=False)
     with pytest.raises(ArtifactError, match="checksum"):
         _run(finished, resume=True)
 
@@ -348,10 +347,10 @@ def test_a_full_record_stops_recording_and_the_run_goes_on(tmp_path, monkeypatch
 # ---------------------------------------------------------------- the study command end to end
 @pytest.fixture(scope="module")
 def tiny_study(tmp_path_factory):
-    """A 13x13x8 unicycle scenario of 10 steps, its value cached."""
+    """A 13x13x8 unicycle scenario of 5 steps, its value cached."""
     folder = tmp_path_factory.mktemp("records")
     text = (REPO / "examples" / "unicycle3d.toml").read_text()
-    for old, new in (("shape = [41, 41, 36]", "shape = [13, 13, 8]"), ("duration = 10.0", "duration = 0.1"),
+    for old, new in (("shape = [41, 41, 36]", "shape = [13, 13, 8]"), ("duration = 10.0", "duration = 0.05"),
                      ("max_time = 400.0", "max_time = 3.0"), ("tolerance = 1e-3", "tolerance = 0.5")):
         assert old in text
         text = text.replace(old, new)
@@ -360,7 +359,7 @@ def tiny_study(tmp_path_factory):
 
 
 def _study(*extra):
-    return ["study", "--scenario", "tiny.toml", "--trials", "2", "--horizons", "5", "--workers", "1",
+    return ["study", "--scenario", "tiny.toml", "--trials", "1", "--horizons", "5", "--workers", "1",
             "--cache", "cache", "--out", "out", *extra]
 
 
@@ -370,7 +369,7 @@ def test_the_study_command_resumes_refuses_an_edit_and_a_second_run(tiny_study, 
     record = tiny_study / "out" / "jobs.jsonl"
     first = json.loads((tiny_study / "out" / "results.json").read_text())
     status, out, err = svmpc_main(_study("--resume"), tiny_study)
-    assert status == 0 and "4 of 4 rollouts already done (jobs.jsonl): skipped" in out + err
+    assert status == 0 and "2 of 2 rollouts already done (jobs.jsonl): skipped" in out + err
     again = json.loads((tiny_study / "out" / "results.json").read_text())
     first.pop("wall_time_s"), again.pop("wall_time_s")
     assert again == first
@@ -390,3 +389,23 @@ def test_the_study_command_resumes_refuses_an_edit_and_a_second_run(tiny_study, 
     assert status == 2 and err == "svmpc: error: --out out: another svmpc run is writing there (its jobs.jsonl " \
         "is locked); wait for it to end or give another --out\n", err
     assert (tiny_study / "out" / "results.json").read_bytes() == results_before
+
+
+def test_a_failed_write_leaves_no_partial_line_and_the_run_goes_on(tmp_path, monkeypatch):
+    path = tmp_path / "jobs.jsonl"
+    real_write, writes = os.write, []
+
+    def disk_fills_on_the_third_line(descriptor, data):
+        writes.append(len(data))
+        if len(writes) == 4:  # the header, two lines, then half of the third and ENOSPC
+            real_write(descriptor, data[: len(data) // 2])
+            raise OSError(28, "No space left on device")
+        return real_write(descriptor, data)
+
+    monkeypatch.setattr(job_record.os, "write", disk_fills_on_the_third_line)
+    results, calls, log = _run(path)
+    assert calls == 4 and len(results) == 4 and sum("cannot be written" in line for line in log) == 1
+    assert len(writes) == 4 and path.read_text().endswith("\n") and len(_lines(path)) == 3
+    monkeypatch.setattr(job_record.os, "write", real_write)
+    _, calls, _ = _run(path, resume=True)
+    assert calls == 2

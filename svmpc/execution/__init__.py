@@ -9,7 +9,8 @@ same in any order, on any number of workers, locally or on the cluster.
 - :mod:`~svmpc.execution.local_executor`: this process or a spawn pool (the default).
 - :mod:`~svmpc.execution.ray_executor`: Ray, imported only when asked for (``--cluster``).
 - :mod:`~svmpc.execution.executor_choice`: the ``--cluster`` value to an executor.
-- :mod:`~svmpc.execution.job_record`: finished jobs as JSON lines, for ``--resume``.
+- :mod:`~svmpc.execution.job_record`: finished jobs as JSON lines, for ``--resume``, held by one run.
+- :mod:`~svmpc.execution.result_checks`: what a study asks of a result read back from a record.
 """
 
 from svmpc.execution.executor import Executor

@@ -81,8 +81,8 @@ class Executor(ABC):
                             raise RuntimeError(f"job {index} of {batch.label} completed twice")
                         results[index], done[index] = result, True
                         if record is not None and not record.full and not record.append(index, result):
-                            log(f"note: {record.path} is full (MAX_JOB_RECORD_BYTES): later {batch.label} are "
-                                f"not recorded, and a --resume reruns them")
+                            log(f"note: {record.path} is full (MAX_JOB_RECORD_BYTES) or cannot be written: later "
+                                f"{batch.label} are not recorded, and a --resume reruns them")
                         bar.advance()
                         if on_complete is not None:
                             on_complete(bar.completed, len(jobs))

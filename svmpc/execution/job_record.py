@@ -90,7 +90,7 @@ class JobRecord:
         self.path = Path(path)
         self.fingerprint = fingerprint
         self.jobs = int(jobs)
-        self.full = False  # set when a result was not recorded (the record or the line too big)
+        self.full = False  # set when a result was not recorded (too big, or the write failed): none is after it
         self.replaced = False  # set when a run without --resume dropped the job lines that were there
         self._digests: list[str | None] | None = None
         self._appended: dict[int, Any] = {}  # what this record object wrote (before the run took it)
@@ -158,8 +158,16 @@ class JobRecord:
         if len(payload) > MAX_JOB_RECORD_LINE_BYTES or self._size + len(payload) > MAX_JOB_RECORD_BYTES:
             self.full = True
             return False
-        _write_all(self._descriptor, payload)
-        os.fsync(self._descriptor)
+        try:
+            _write_all(self._descriptor, payload)
+            os.fsync(self._descriptor)
+        except OSError:  # a full disk, an I/O error: the run goes on, unrecorded from here
+            self.full = True
+            try:
+                os.ftruncate(self._descriptor, self._size)  # no partial line is left for the next one to glue on
+            except OSError:
+                pass  # the partial line has no newline: a --resume drops it as torn
+            return False
         self._size += len(payload)
         self._appended[index] = result
         return True
