@@ -14,7 +14,6 @@ import os
 import subprocess
 import sys
 import textwrap
-import time
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +21,7 @@ import pytest
 
 from svmpc.config import limits
 from svmpc.errors import ArtifactError, ExecutionError
-from svmpc.execution import JobBatch, JobRecord, LocalExecutor, RecordSettings
+from svmpc.execution import JobBatch, LocalExecutor, RecordSettings
 from svmpc.execution import job_record
 from svmpc.studies.scenario_study import Method, TrialOutcome, check_trial
 
