@@ -6,7 +6,8 @@ the model's arm task (a named place of the scenario or [x, y, z]; targets in
 the cylinder or out of reach are refused) is applied at the first step after
 its reply (:mod:`svmpc.studies.arm_planner_run`).  Every request is printed
 and written to ``task_rollout.json`` (latency, the task or why it was
-rejected); the API key never is.  A run in which the planner gave no valid
+rejected); the API key never is (server text comes back redacted from the
+client, and every line and the record pass its ``redact`` once more).  A run in which the planner gave no valid
 task ends with one line and exit status 2, after the results are written.
 """
 
@@ -19,7 +20,7 @@ import numpy as np
 import typer
 
 from svmpc.cli.planner_options import PlannerOptions
-from svmpc.cli.planner_run_output import request_line
+from svmpc.cli.planner_run_output import redacted, redactor, request_line
 
 
 def run_arm_planner_and_report(scenario: Any, planner: PlannerOptions, command: str, value: str,
@@ -37,6 +38,11 @@ def run_arm_planner_and_report(scenario: Any, planner: PlannerOptions, command: 
 
     places = scenario.place_positions()
     client = planner.client(arm_task_schema(tuple(places)))
+    redact = redactor(client)
+
+    def echo(line: str) -> None:
+        typer.echo(redact(line))
+
     robot = KukaIiwa(scenario.arm.tool_offset)
     braking = braking_value_function(scenario, robot)
     x0 = initial_states(scenario, robot, braking, 1)[0]
@@ -44,8 +50,8 @@ def run_arm_planner_and_report(scenario: Any, planner: PlannerOptions, command: 
     if value != "none":
         methods[f"sv-mpc-{value}"] = braking if value == "braking" else make_value_function(value, scenario, robot)
     methods["baseline"] = None
-    typer.echo(f"planner: {client.model} at {client.url}; command {command!r}")
-    typer.echo(f"places: {', '.join(sorted(places)) or 'none'}; start q = {np.round(x0[:6], 3).tolist()}, "
+    echo(f"planner: {client.model} at {client.url}; command {command!r}")
+    echo(f"places: {', '.join(sorted(places)) or 'none'}; start q = {np.round(x0[:6], 3).tolist()}, "
                f"dq = {np.round(x0[6:], 3).tolist()}")
     notes = arm_prompt_section(scenario.name, places, obstacle_words(scenario))
     runs = run_arm_planner_rollouts(scenario, robot, methods, arm_settings(scenario), client, command, x0,
@@ -66,16 +72,16 @@ def run_arm_planner_and_report(scenario: Any, planner: PlannerOptions, command: 
             "final_ee_position": list(result.ee_path[-1]),
         }
         for request in requests:
-            typer.echo(f"{name}: {request_line(request)}")
-        typer.echo(f"{name}: {run.outcome.summary()}; min distance to the cylinder {result.min_distance:.3f} m, "
+            echo(f"{name}: {request_line(request)}")
+        echo(f"{name}: {run.outcome.summary()}; min distance to the cylinder {result.min_distance:.3f} m, "
                    f"{result.fallbacks} fallback steps"
                    + ("; joint limit violated" if result.joint_limits_violated else ""))
     record = {"command": command, "planner": planner.record(client), "scenario": scenario.to_dict(),
               "initial_state": x0.tolist(), "timeout_s": timeout, "methods": summary}
     out.mkdir(parents=True, exist_ok=True)
-    path = write_json_atomic(out / "task_rollout.json", record)
-    typer.echo(f"wrote {path}")
+    path = write_json_atomic(out / "task_rollout.json", redacted(record, redact))
+    echo(f"wrote {path}")
     if all(m["task_applied_step"] is None for m in summary.values()):
         reasons = [r["reason"] for m in summary.values() for r in m["planner_requests"] if r["reason"]]
-        raise TaskError(f"refused: the planner gave no valid task ({reasons[0] if reasons else 'no reply'})")
+        raise TaskError(redact(f"refused: the planner gave no valid task ({reasons[0] if reasons else 'no reply'})"))
     return record

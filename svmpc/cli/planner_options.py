@@ -7,7 +7,7 @@ send ``--command`` to an OpenAI-compatible chat-completions server
 them together (one ConfigError line, before any computation) and
 :meth:`PlannerOptions.client` builds the client; :meth:`PlannerOptions.record`
 is what the results say about the planner -- the key's variable name and
-whether a key was set, never the key.
+whether a key was set, never the key (the URL is recorded redacted too).
 """
 
 from __future__ import annotations
@@ -71,7 +71,7 @@ class PlannerOptions:
 
     def record(self, client: Any) -> dict[str, Any]:
         """What the results record about the planner (never the key)."""
-        return {"url": client.url, "model": client.model, "timeout_s": client.timeout,
+        return {"url": client.redact(client.url), "model": client.model, "timeout_s": client.timeout,
                 "api_key_env": self.api_key_env or "OPENAI_API_KEY (optional)", "api_key_set": client.has_api_key}
 
 

@@ -5,7 +5,11 @@ The command goes to an OpenAI-compatible chat-completions server
 the robot already runs (holding where it is); the model's task is applied at
 the first step after its reply (:mod:`svmpc.studies.planner_rollouts`).  Every
 request is printed and written to ``task_rollout.json`` (latency, the task or
-why it was rejected); the API key never is.  A run in which the planner gave
+why it was rejected); the API key never is: the client returns server text
+already redacted, and every line printed and the record written here pass
+its :meth:`~svmpc.tasks.ChatCompletionsClient.redact` once more (the
+command and the URL are the user's text, which the client never sees come
+back).  A run in which the planner gave
 no valid task ends with one line and exit status 2 (after the results are
 written).
 """
@@ -15,12 +19,29 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import Any, Mapping, Optional
+from typing import Any, Callable, Mapping, Optional
 
 import numpy as np
 import typer
 
 from svmpc.errors import ConfigError
+
+
+def redactor(client: Any) -> Callable[[str], str]:
+    """The client's ``redact`` (the API key to ``***``), or no change for a client without a key."""
+    redact = getattr(client, "redact", None)
+    return redact if callable(redact) else (lambda text: text)
+
+
+def redacted(data: Any, redact: Callable[[str], str]) -> Any:
+    """``data`` (JSON-like: dicts, lists, text) with ``redact`` applied to every string, keys included."""
+    if isinstance(data, str):
+        return redact(data)
+    if isinstance(data, Mapping):
+        return {redacted(k, redact) if isinstance(k, str) else k: redacted(v, redact) for k, v in data.items()}
+    if isinstance(data, (list, tuple)):
+        return [redacted(item, redact) for item in data]
+    return data
 
 
 def request_line(request: Mapping[str, Any]) -> str:
@@ -46,12 +67,17 @@ def run_planner_task_and_report(loaded: Any, scenario: Any, value_function: Any,
 
     if not (math.isfinite(clearance) and 0.0 <= clearance <= 5.0):
         raise ConfigError(f"--clearance must be in [0, 5] m, got {clearance:g}")
+    redact = redactor(client)
+
+    def echo(line: str) -> None:
+        typer.echo(redact(line))
+
     landmarks = loaded.landmark_positions()
     arena = loaded.arena
     bounds = None if arena is None else (arena.x_min, arena.x_max, arena.y_min, arena.y_max)
     value = float(value_function.values_at(np.asarray(initial_state)[None, :], extrapolate=True)[0])
-    typer.echo(f"planner: {planner_info['model']} at {planner_info['url']}; command {command!r}")
-    typer.echo(f"start {np.round(initial_state, 3).tolist()}, V_s = {value:.3f}"
+    echo(f"planner: {planner_info['model']} at {planner_info['url']}; command {command!r}")
+    echo(f"start {np.round(initial_state, 3).tolist()}, V_s = {value:.3f}"
                + ("" if value >= 0.0 else " (outside the safe set: no safety guarantee)"))
     section = scenario_prompt_section(loaded.name, landmarks, landmarks_in_failure(scenario, landmarks),
                                       f"The robot (a {scenario.system.name})")
@@ -71,23 +97,23 @@ def run_planner_task_and_report(loaded: Any, scenario: Any, value_function: Any,
             "final_state": run.result.states[-1].tolist(),
         }
         for request in requests:
-            typer.echo(f"{name}: {request_line(request)}")
+            echo(f"{name}: {request_line(request)}")
         for note in run.route_notes:
-            typer.echo(f"{name}: note: {note}")
-        typer.echo(f"{name}: {run.outcome.summary(with_notes=False)}; min margin {run.result.min_margin:.3f} m, "
+            echo(f"{name}: note: {note}")
+        echo(f"{name}: {run.outcome.summary(with_notes=False)}; min margin {run.result.min_margin:.3f} m, "
                    f"{run.result.fallback_count} fallback steps")
     out.mkdir(parents=True, exist_ok=True)
     figure = out / "task_rollout.png"
     first = next(iter(runs.values()))
     task_rollout_figure(scenario, value_function,
-                        f"{command[:80]}\n{planner_info['model']}; start V_s = {value:.3f}, horizon {horizon}",
+                        f"{redact(command)[:80]}\n{planner_info['model']}; start V_s = {value:.3f}, horizon {horizon}",
                         {name: (run.result.states, run.result.failed) for name, run in runs.items()},
                         first.extras["targets"], figure)
     summary = {**record, "planner": dict(planner_info), "initial_state": np.asarray(initial_state).tolist(),
                "initial_value": value, "horizon": horizon, "timeout_s": timeout, "methods": methods}
-    write_text_atomic(out / "task_rollout.json", json.dumps(summary, indent=1) + "\n")
-    typer.echo(f"wrote {figure}, {out / 'task_rollout.json'}")
+    write_text_atomic(out / "task_rollout.json", json.dumps(redacted(summary, redact), indent=1) + "\n")
+    echo(f"wrote {figure}, {out / 'task_rollout.json'}")
     if all(m["task_applied_step"] is None for m in methods.values()):
         reasons = [r["reason"] for m in methods.values() for r in m["planner_requests"] if r["reason"]]
-        raise TaskError(f"refused: the planner gave no valid task ({reasons[0] if reasons else 'no reply'})")
+        raise TaskError(redact(f"refused: the planner gave no valid task ({reasons[0] if reasons else 'no reply'})"))
     return summary

@@ -4,9 +4,14 @@
 127.0.0.1 on a free port) answers ``POST /v1/chat/completions`` by playing a
 script of :class:`Behaviour` -- one per HTTP request, the last one repeated:
 a reply (any text as the message content), a delay before it, an HTTP error
-status (with ``Retry-After``), a dropped connection, an oversize body, or a
-refusal of ``response_format``.  It plays a model server that is slow,
-failing, rate-limited or returning prose; it never leaves this machine.
+status (with ``Retry-After``), a dropped connection, an oversize body, a
+refusal of ``response_format``, a redirect (``Location`` = the content), a
+reply or error body quoting the key it was sent (``{key}`` in the content),
+an answer trickled one byte every ``delay`` seconds, or a raw body (the
+content as the whole HTTP body, e.g. JSON nested too deeply).  It plays a
+model server that is slow, failing, rate-limited, hostile or returning
+prose; it never leaves this machine.  GET requests are recorded and
+answered the same way (a client that followed a redirect would send one).
 ``python -m svmpc.tasks.stub_chat_server --reply TEXT`` serves one fixed
 reply, for a dry run of a ``--planner-url`` command without a model.
 """
@@ -22,6 +27,7 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any, Sequence
 
 REPLY, STATUS, DROP, OVERSIZE, NO_STRUCTURED = "reply", "status", "drop", "oversize", "no_structured"
+REDIRECT, ECHO_KEY, TRICKLE, RAW = "redirect", "echo_key", "trickle", "raw"
 
 
 @dataclass(frozen=True)
@@ -67,6 +73,9 @@ class StubChatServer:
             def do_POST(self) -> None:  # noqa: N802 - http.server's name
                 stub._handle(self)
 
+            def do_GET(self) -> None:  # noqa: N802 - http.server's name
+                stub._handle(self)
+
         self._server = ThreadingHTTPServer(("127.0.0.1", int(port)), Handler)
         self._server.daemon_threads = True
         self._thread = threading.Thread(target=self._server.serve_forever, name="stub-chat-server", daemon=True)
@@ -104,9 +113,9 @@ class StubChatServer:
         except ValueError:
             body = None
         with self._lock:
-            self.received.append({"path": handler.path, "headers": dict(handler.headers.items()), "body": body})
+            self.received.append({"method": handler.command, "path": handler.path, "headers": dict(handler.headers.items()), "body": body})
         behaviour = self._next()
-        if behaviour.delay:
+        if behaviour.delay and behaviour.kind != TRICKLE:
             time.sleep(behaviour.delay)
         try:
             if behaviour.kind == DROP:
@@ -121,12 +130,42 @@ class StubChatServer:
                 body = json.dumps({"error": behaviour.content or "stub error"}).encode()
                 self._send(handler, behaviour.status, body, extra)
                 return
+            if behaviour.kind == REDIRECT:
+                status = behaviour.status if 300 <= behaviour.status < 400 else 302
+                self._send(handler, status, b"", {"Location": behaviour.content})
+                return
+            if behaviour.kind == ECHO_KEY:
+                token = str(handler.headers.get("Authorization") or "").removeprefix("Bearer ")
+                text = behaviour.content.replace("{key}", token)
+                if behaviour.status != 200:
+                    self._send(handler, behaviour.status, json.dumps({"error": text}).encode())
+                else:
+                    self._send(handler, 200, completion_body(text))
+                return
+            if behaviour.kind == TRICKLE:
+                self._trickle(handler, completion_body(behaviour.content), behaviour.delay or 1.0)
+                return
+            if behaviour.kind == RAW:
+                self._send(handler, 200, behaviour.content.encode())
+                return
             if behaviour.kind == OVERSIZE:
                 self._send(handler, 200, completion_body("{" + " " * self.oversize_bytes + "}"))
                 return
             self._send(handler, 200, completion_body(behaviour.content))
         except (BrokenPipeError, ConnectionResetError):  # the client gave up (its timeout): fine
             handler.close_connection = True
+
+    @staticmethod
+    def _trickle(handler: BaseHTTPRequestHandler, payload: bytes, interval: float) -> None:
+        """The whole answer (status line, headers, body), one byte every ``interval`` seconds."""
+        head = (f"HTTP/1.1 200 OK\r\nContent-Type: application/json\r\nContent-Length: {len(payload)}\r\n"
+                "Connection: close\r\n\r\n").encode()
+        handler.close_connection = True
+        for i in range(len(head) + len(payload)):
+            byte = head[i:i + 1] if i < len(head) else payload[i - len(head):i - len(head) + 1]
+            handler.wfile.write(byte)
+            handler.wfile.flush()
+            time.sleep(interval)
 
     @staticmethod
     def _send(handler: BaseHTTPRequestHandler, status: int, payload: bytes, headers: dict | None = None) -> None:
