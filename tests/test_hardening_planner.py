@@ -233,3 +233,65 @@ def test_cli_a_redirect_is_refused_in_one_line_and_the_other_host_gets_nothing(t
     assert code == 2 and "HTTP 302: redirects are refused" in err and len(err.strip().splitlines()) == 1
     assert other.received == [] and KEY not in out + err
     assert Path(tmp_path / "out" / "task_rollout.json").exists()
+
+
+# ---------------------------------------------------------------- over TLS
+@pytest.fixture(scope="module")
+def tls(tmp_path_factory):
+    """(server context, client context) for a self-signed certificate of 127.0.0.1."""
+    import datetime
+    import ipaddress
+    import ssl
+
+    pytest.importorskip("cryptography")
+    from cryptography import x509
+    from cryptography.hazmat.primitives import hashes, serialization
+    from cryptography.hazmat.primitives.asymmetric import ec
+    from cryptography.x509.oid import NameOID
+
+    key = ec.generate_private_key(ec.SECP256R1())
+    name = x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, "127.0.0.1")])
+    now = datetime.datetime.now(datetime.timezone.utc)
+    cert = (x509.CertificateBuilder().subject_name(name).issuer_name(name).public_key(key.public_key())
+            .serial_number(1).not_valid_before(now - datetime.timedelta(minutes=5))
+            .not_valid_after(now + datetime.timedelta(days=1))
+            .add_extension(x509.SubjectAlternativeName([x509.IPAddress(ipaddress.ip_address("127.0.0.1"))]),
+                           critical=False)
+            .add_extension(x509.BasicConstraints(ca=True, path_length=None), critical=True)
+            .sign(key, hashes.SHA256()))
+    folder = tmp_path_factory.mktemp("tls")
+    (folder / "cert.pem").write_bytes(cert.public_bytes(serialization.Encoding.PEM))
+    (folder / "key.pem").write_bytes(key.private_bytes(serialization.Encoding.PEM,
+                                                       serialization.PrivateFormat.PKCS8,
+                                                       serialization.NoEncryption()))
+    server = ssl.SSLContext(ssl.PROTOCOL_TLS_SERVER)
+    server.load_cert_chain(folder / "cert.pem", folder / "key.pem")
+    return server, ssl.create_default_context(cafile=str(folder / "cert.pem"))
+
+
+def _https(script, server_context) -> StubChatServer:
+    stub = StubChatServer(script)
+    stub._server.socket = server_context.wrap_socket(stub._server.socket, server_side=True)
+    return stub
+
+
+def test_https_works_and_a_redirect_from_https_to_http_is_refused(tls):
+    server_context, client_context = tls
+    with StubChatServer([Behaviour(content=GOOD)]) as plain, \
+            _https([Behaviour(content=GOOD), Behaviour(REDIRECT, content=plain.base_url)], server_context) as secure:
+        client = _client(secure.base_url.replace("http://", "https://"), tls_context=client_context)
+        assert client("prompt") == GOOD
+        message = _error(client)
+    assert "HTTP 302: redirects are refused (to http://127.0.0.1:" in message
+    assert plain.received == [] and secure.received[0]["headers"]["Authorization"] == f"Bearer {KEY}"
+
+
+def test_https_unverified_is_refused_and_a_trickle_is_cut_off(tls):
+    server_context, client_context = tls
+    with _https([Behaviour(TRICKLE, content=GOOD, delay=1.0)], server_context) as secure:
+        url = secure.base_url.replace("http://", "https://")
+        assert "CERTIFICATE_VERIFY_FAILED" in _error(_client(url))  # the system's CAs do not know it
+        client = _client(url, tls_context=client_context, timeout=1.5)
+        start = time.monotonic()
+        message = _error(client)
+    assert "no reply within 1.5 s" in message and time.monotonic() - start < 2.5

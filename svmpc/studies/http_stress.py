@@ -29,7 +29,7 @@ from svmpc.tasks.chat_completions_client import ChatCompletionsClient
 from svmpc.tasks.stub_chat_server import DROP, OVERSIZE, STATUS, Behaviour, StubChatServer
 
 HTTP_FAMILY = "http_planner"
-CLIENT_TIMEOUT = 0.5  # s per socket operation
+CLIENT_TIMEOUT = 0.5  # s, a whole client call
 DEADLINE = 0.3  # s: a request without a valid reply by then is rejected
 SPACING = 40  # steps between requests (0.4 s at 10 ms)
 

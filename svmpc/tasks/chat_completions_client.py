@@ -175,16 +175,17 @@ class ChatCompletionsClient:
     def __init__(self, base_url: str, model: str, api_key: str | None = None, timeout: float = DEFAULT_TIMEOUT,
                  retries: int = DEFAULT_RETRIES, backoff: float = DEFAULT_BACKOFF, max_backoff: float = MAX_BACKOFF,
                  max_reply_bytes: int = MAX_PLANNER_REPLY_BYTES, schema: Mapping[str, Any] | None = None,
-                 sleep: Callable[[float], None] = time.sleep):
+                 sleep: Callable[[float], None] = time.sleep, tls_context: ssl.SSLContext | None = None):
         """``timeout``: seconds for a whole call (retries included); ``schema``: the JSON Schema sent as
-        ``response_format`` (None: plain text replies only)."""
+        ``response_format`` (None: plain text replies only); ``tls_context``: how an https server is
+        verified (default: the system's certificate authorities, host names checked)."""
         self.url = chat_completions_url(base_url)
         parsed = urllib.parse.urlsplit(self.url)
         self._https = parsed.scheme == "https"
         self._host = parsed.hostname
         self._port = parsed.port or (443 if self._https else 80)
         self._path = (parsed.path or "/") + (f"?{parsed.query}" if parsed.query else "")
-        self._tls: ssl.SSLContext | None = None
+        self._tls = tls_context
         self.model = check_model_name(model)
         self.timeout = check_planner_timeout(timeout, "planner timeout")
         if isinstance(retries, bool) or not isinstance(retries, int) or not 0 <= retries <= 10:
