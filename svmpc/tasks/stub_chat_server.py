@@ -152,7 +152,7 @@ class StubChatServer:
                 self._send(handler, 200, completion_body("{" + " " * self.oversize_bytes + "}"))
                 return
             self._send(handler, 200, completion_body(behaviour.content))
-        except (BrokenPipeError, ConnectionResetError):  # the client gave up (its timeout): fine
+        except OSError:  # the client gave up (its timeout) or went away mid-answer (TLS too): fine
             handler.close_connection = True
 
     @staticmethod
