@@ -7,8 +7,9 @@ the cylinder or out of reach are refused) is applied at the first step after
 its reply (:mod:`svmpc.studies.arm_planner_run`).  Every request is printed
 and written to ``task_rollout.json`` (latency, the task or why it was
 rejected); the API key never is (server text comes back redacted from the
-client, and every line and the record pass its ``redact`` once more).  A run in which the planner gave no valid
-task ends with one line and exit status 2, after the results are written.
+client, and every line and the record pass its ``redact`` once more).  A run
+in which the planner gave no valid task ends with one line and exit status 2,
+after the results are written.
 """
 
 from __future__ import annotations
@@ -52,7 +53,7 @@ def run_arm_planner_and_report(scenario: Any, planner: PlannerOptions, command: 
     methods["baseline"] = None
     echo(f"planner: {client.model} at {client.url}; command {command!r}")
     echo(f"places: {', '.join(sorted(places)) or 'none'}; start q = {np.round(x0[:6], 3).tolist()}, "
-               f"dq = {np.round(x0[6:], 3).tolist()}")
+         f"dq = {np.round(x0[6:], 3).tolist()}")
     notes = arm_prompt_section(scenario.name, places, obstacle_words(scenario))
     runs = run_arm_planner_rollouts(scenario, robot, methods, arm_settings(scenario), client, command, x0,
                                     planner.timeout, timeout, notes)
@@ -74,8 +75,8 @@ def run_arm_planner_and_report(scenario: Any, planner: PlannerOptions, command: 
         for request in requests:
             echo(f"{name}: {request_line(request)}")
         echo(f"{name}: {run.outcome.summary()}; min distance to the cylinder {result.min_distance:.3f} m, "
-                   f"{result.fallbacks} fallback steps"
-                   + ("; joint limit violated" if result.joint_limits_violated else ""))
+             f"{result.fallbacks} fallback steps"
+             + ("; joint limit violated" if result.joint_limits_violated else ""))
     record = {"command": command, "planner": planner.record(client), "scenario": scenario.to_dict(),
               "initial_state": x0.tolist(), "timeout_s": timeout, "methods": summary}
     out.mkdir(parents=True, exist_ok=True)
@@ -83,5 +84,6 @@ def run_arm_planner_and_report(scenario: Any, planner: PlannerOptions, command: 
     echo(f"wrote {path}")
     if all(m["task_applied_step"] is None for m in summary.values()):
         reasons = [r["reason"] for m in summary.values() for r in m["planner_requests"] if r["reason"]]
-        raise TaskError(redact(f"refused: the planner gave no valid task ({reasons[0] if reasons else 'no reply'})"))
+        reason = reasons[0] if reasons else "no reply"
+        raise TaskError(redact(f"refused: the planner gave no valid task ({reason})"))
     return record

@@ -9,9 +9,8 @@ why it was rejected); the API key never is: the client returns server text
 already redacted, and every line printed and the record written here pass
 its :meth:`~svmpc.tasks.ChatCompletionsClient.redact` once more (the
 command and the URL are the user's text, which the client never sees come
-back).  A run in which the planner gave
-no valid task ends with one line and exit status 2 (after the results are
-written).
+back).  A run in which the planner gave no valid task ends with one line and
+exit status 2 (after the results are written).
 """
 
 from __future__ import annotations
@@ -101,7 +100,7 @@ def run_planner_task_and_report(loaded: Any, scenario: Any, value_function: Any,
         for note in run.route_notes:
             echo(f"{name}: note: {note}")
         echo(f"{name}: {run.outcome.summary(with_notes=False)}; min margin {run.result.min_margin:.3f} m, "
-                   f"{run.result.fallback_count} fallback steps")
+             f"{run.result.fallback_count} fallback steps")
     out.mkdir(parents=True, exist_ok=True)
     figure = out / "task_rollout.png"
     first = next(iter(runs.values()))
@@ -115,5 +114,6 @@ def run_planner_task_and_report(loaded: Any, scenario: Any, value_function: Any,
     echo(f"wrote {figure}, {out / 'task_rollout.json'}")
     if all(m["task_applied_step"] is None for m in methods.values()):
         reasons = [r["reason"] for m in methods.values() for r in m["planner_requests"] if r["reason"]]
-        raise TaskError(redact(f"refused: the planner gave no valid task ({reasons[0] if reasons else 'no reply'})"))
+        reason = reasons[0] if reasons else "no reply"
+        raise TaskError(redact(f"refused: the planner gave no valid task ({reason})"))
     return summary

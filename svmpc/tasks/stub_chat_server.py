@@ -113,7 +113,8 @@ class StubChatServer:
         except ValueError:
             body = None
         with self._lock:
-            self.received.append({"method": handler.command, "path": handler.path, "headers": dict(handler.headers.items()), "body": body})
+            self.received.append({"method": handler.command, "path": handler.path,
+                                  "headers": dict(handler.headers.items()), "body": body})
         behaviour = self._next()
         if behaviour.delay and behaviour.kind != TRICKLE:
             time.sleep(behaviour.delay)
