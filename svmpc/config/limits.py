@@ -31,6 +31,32 @@ MAX_CHECKPOINT_PARAMS_BYTES = 64 * 2**20
 # documents only serve to exhaust the parser's recursion.
 MAX_NESTING_DEPTH = 32
 
+# A robot's URDF: the largest in example-robot-data (tiago_dual.urdf) is 211 KB, the shipped arms'
+# 11-21 KB; read whole before parsing, so this bounds the parser's memory (a 1 GiB URDF peaked at 4.6 GB).
+MAX_URDF_FILE_BYTES = 4 * 2**20
+# One mesh file a URDF references (STL, DAE, OBJ...): the largest the shipped arms use is 4.8 MB
+# (z1_Link01.dae); all of a URDF's meshes together may hold a few times that many bytes.
+MAX_MESH_FILE_BYTES = 64 * 2**20
+MAX_URDF_MESH_BYTES = 256 * 2**20
+# Links (and joints) of one URDF: a PR2 has ~90 links, a dual-arm TIAGo ~120.
+MAX_URDF_LINKS = 512
+# Joints an arm scenario controls: the shipped arms have 6-7; the MPC's state has 2 entries a joint and
+# each step's QP grows with their square, and spheres, reach radii and braking paths with their count.
+MAX_ARM_JOINTS = 32
+# A link's mass and the entries of its inertia matrix: a whole 1,000 kg-payload industrial arm weighs
+# 4.7 t; masses beyond these are typos (1e308) whose dynamics overflow to inf and NaN.
+MAX_LINK_MASS = 1e5  # kg
+MAX_LINK_INERTIA = 1e5  # kg m^2
+
+# ---------------------------------------------------------------- braking paths
+# Samples of one braking path of the braking value (svmpc.safety.braking_value, and kMaxSamples of
+# control/native/braking_value.hpp), taken every BRAKING_SAMPLE_STEP: 1,000 s of braking.  An arm
+# scenario whose acceleration box makes a joint brake longer from its speed limit is refused when
+# it is parsed; in the solver the same bound refuses a diverged iterate's endless path.
+MAX_BRAKING_SAMPLES = 100_000
+BRAKING_SAMPLE_STEP = 0.01  # s
+MAX_BRAKING_TIME = MAX_BRAKING_SAMPLES * BRAKING_SAMPLE_STEP  # s
+
 # ---------------------------------------------------------------- value grids
 # jax indexes arrays with int32 and a 2**28-node grid takes ~100 GiB to solve (below): no machine
 # this runs on solves more.  Checked when a scenario is parsed, so absurd shapes never reach numpy.

@@ -10,8 +10,10 @@ Names resolve to URDFs that installed packages carry (nothing is downloaded):
   ``example_robot_data.getModelPath``).
 
 Any other URDF is given by its path (:func:`resolve_urdf`).  Loading a URDF
-(:func:`load_urdf_model`, :func:`load_collision_model`) turns every failure
-into one ConfigError line; the parser's own console output is swallowed.
+(:func:`load_urdf_model`, :func:`load_collision_model`) reads it once, bounded
+and checked (:mod:`svmpc.systems.urdf_files`: size, links, inertials, meshes),
+and turns every failure into one ConfigError line; the parser's own console
+output is swallowed.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from typing import Iterator
 import pinocchio as pin
 
 from svmpc.errors import ConfigError
+from svmpc.systems.urdf_files import UrdfText, package_roots, read_urdf
 
 
 @dataclass(frozen=True)
@@ -165,14 +168,35 @@ def _first_line(exc: BaseException) -> str:
 
 
 def load_urdf_file(path: str) -> pin.Model:
-    """The fixed-base pinocchio model of the URDF at ``path``, or ConfigError in one line."""
-    if not os.path.isfile(path):
-        raise ConfigError(f"URDF not found: {path}")
+    """The fixed-base pinocchio model of the URDF at ``path``, or ConfigError in one line.
+
+    The file is read once, bounded and checked (:func:`~svmpc.systems.urdf_files.read_urdf`), and
+    pinocchio parses that text: it never opens the file itself.
+    """
+    return model_from_urdf_text(read_urdf(path))
+
+
+def model_from_urdf_text(urdf: UrdfText) -> pin.Model:
+    """The fixed-base pinocchio model of a checked URDF, or ConfigError in one line."""
     try:
         with _quiet_stderr():
-            return pin.buildModelFromUrdf(path)
+            return pin.buildModelFromXML(urdf.text)
     except (ValueError, RuntimeError, OSError) as exc:
-        raise ConfigError(f"cannot load URDF {path}: {_first_line(exc)}") from None
+        raise ConfigError(f"cannot load URDF {urdf.path}: {_first_line(exc)}") from None
+
+
+def geometry_from_urdf_text(urdf: UrdfText, model: pin.Model, kind: str,
+                            package_dirs: tuple[str, ...] | list[str]) -> pin.GeometryModel:
+    """The ``kind`` ("collision" or "visual") geometry of a checked URDF for ``model``, its meshes checked
+    first (:meth:`~svmpc.systems.urdf_files.UrdfText.check_meshes`), or ConfigError in one line."""
+    roots = package_roots(urdf.path, package_dirs)
+    urdf.check_meshes(kind, roots)
+    geometry_type = pin.COLLISION if kind == "collision" else pin.VISUAL
+    try:
+        with _quiet_stderr():
+            return pin.buildGeomFromUrdfString(model, urdf.text, geometry_type, package_dirs=list(roots))
+    except (ValueError, RuntimeError, OSError) as exc:
+        raise ConfigError(f"cannot load the {kind} geometry of {urdf.path}: {_first_line(exc)}") from None
 
 
 def load_urdf_model(description: RobotDescription) -> pin.Model:
@@ -182,10 +206,4 @@ def load_urdf_model(description: RobotDescription) -> pin.Model:
 
 def load_collision_model(description: RobotDescription, model: pin.Model) -> pin.GeometryModel:
     """The URDF's collision geometry for ``model`` (meshes through coal), or ConfigError in one line."""
-    try:
-        with _quiet_stderr():
-            return pin.buildGeomFromUrdf(model, description.urdf_path, pin.COLLISION,
-                                         package_dirs=list(description.package_dirs))
-    except (ValueError, RuntimeError, OSError) as exc:
-        raise ConfigError(f"cannot load the collision geometry of {description.urdf_path}: "
-                          f"{_first_line(exc)}") from None
+    return geometry_from_urdf_text(read_urdf(description.urdf_path), model, "collision", description.package_dirs)

@@ -14,6 +14,8 @@ import numpy as np
 import pinocchio as pin
 
 from svmpc.errors import ConfigError
+from svmpc.systems.robot_descriptions import geometry_from_urdf_text, model_from_urdf_text
+from svmpc.systems.urdf_files import read_urdf
 
 
 def reduced_visual_model(urdf_path: str | Path, package_dirs: Sequence[str | Path] = (),
@@ -21,18 +23,15 @@ def reduced_visual_model(urdf_path: str | Path, package_dirs: Sequence[str | Pat
     """(model, visual geometry) of ``urdf_path`` with ``locked_joints`` (name -> position) removed.
 
     ``package_dirs`` are the folders that ``package://`` and relative mesh paths resolve against
-    (the URDF's own folder is always one). A missing file, an unparsable URDF or an unknown joint
-    is one ConfigError line.
+    (the URDF's own folder is always one). A missing file, an unparsable or hostile URDF
+    (:mod:`svmpc.systems.urdf_files`), a mesh outside those folders or an unknown joint is one
+    ConfigError line.
     """
     urdf = Path(urdf_path)
-    if not urdf.is_file():
-        raise ConfigError(f"URDF not found: {urdf}")
+    text = read_urdf(urdf)
     folders = [str(urdf.parent)] + [str(folder) for folder in package_dirs]
-    try:
-        full = pin.buildModelFromUrdf(str(urdf))
-        visual = pin.buildGeomFromUrdf(full, str(urdf), pin.GeometryType.VISUAL, package_dirs=folders)
-    except (RuntimeError, ValueError) as exc:
-        raise ConfigError(f"cannot load {urdf.name}: {str(exc).splitlines()[0] if str(exc) else 'unparsable'}") from None
+    full = model_from_urdf_text(text)
+    visual = geometry_from_urdf_text(text, full, "visual", folders)
     locked = dict(locked_joints or {})
     reference = pin.neutral(full)
     ids = []
