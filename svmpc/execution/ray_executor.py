@@ -14,6 +14,8 @@ on every node.
 
 from __future__ import annotations
 
+import logging
+import socket
 import warnings
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -30,6 +32,10 @@ MAX_TASK_RETRIES = 3
 # results in flight; Ray's default (30 % of RAM) is far more than a study needs on a shared machine.
 LOCAL_OBJECT_STORE_BYTES = 512 * 2**20
 INSTALL_HINT = "pip install 'svmpc[cluster]'"
+# Seconds to wait for a cluster's address to accept a TCP connection before Ray is asked to join it.
+PROBE_TIMEOUT = 10.0
+# The driver's "ray" logger: warnings and errors only (svmpc reports what it connected to itself).
+RAY_LOGGING_LEVEL = logging.WARNING
 
 
 def import_ray() -> Any:
@@ -39,6 +45,22 @@ def import_ray() -> Any:
     except ImportError:
         raise ExecutionError(f"--cluster needs Ray, which is not installed: {INSTALL_HINT}") from None
     return ray
+
+
+def probe_address(address: str, timeout: float = PROBE_TIMEOUT) -> None:
+    """One ExecutionError line unless something accepts a TCP connection at ``address`` (HOST:PORT or
+    ray://HOST:PORT); Ray itself retries an unreachable address for minutes, logging each try."""
+    host, _, port = address.removeprefix("ray://").rpartition(":")
+    host = host.strip("[]")
+    try:
+        with socket.create_connection((host, int(port)), timeout=timeout):
+            pass
+    except (OSError, ValueError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else type(exc).__name__
+        if isinstance(exc, socket.timeout):
+            reason = f"no answer within {timeout:g} s"
+        raise ExecutionError(f"--cluster: nothing answers at {address} ({reason}); is the Ray head running there?") \
+            from None
 
 
 @dataclass(frozen=True)
@@ -102,6 +124,8 @@ class RayExecutor(Executor):
             return
         ray = self.ray
         if not ray.is_initialized():
+            if self.address is not None:
+                probe_address(self.address)
             try:
                 with warnings.catch_warnings():
                     # Ray starts its services with subprocess (fork + exec at once), which JAX's fork hook
@@ -118,14 +142,17 @@ class RayExecutor(Executor):
         self._log(f"running on {self.description}")
 
     def _init(self) -> None:
+        # Ray's own INFO lines ("Connecting to existing Ray cluster at ...", "Started a local Ray instance")
+        # would precede svmpc's one-line error, or its "running on ..." line: only its warnings reach stderr.
+        quiet = {"log_to_driver": False, "logging_level": RAY_LOGGING_LEVEL}
         if self.address is None:
             # address "local": always a new cluster, never one that `ray start` left running on this machine.
             self.ray.init(address="local", num_cpus=self.requested_workers, include_dashboard=False,
-                          log_to_driver=False, object_store_memory=LOCAL_OBJECT_STORE_BYTES)
+                          object_store_memory=LOCAL_OBJECT_STORE_BYTES, **quiet)
         else:
             import svmpc
 
-            self.ray.init(address=self.address, log_to_driver=False, runtime_env={"py_modules": [svmpc]})
+            self.ray.init(address=self.address, runtime_env={"py_modules": [svmpc]}, **quiet)
 
     def close(self) -> None:
         if self._owned:

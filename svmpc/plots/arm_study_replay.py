@@ -18,10 +18,10 @@ if TYPE_CHECKING:
 
 def _locked_joints(result: "StudyResult") -> dict[str, float]:
     """Every joint of the URDF that the scenario does not control, at its locked value (0 unless given)."""
-    import pinocchio as pin
+    from svmpc.systems.robot_descriptions import load_urdf_file
 
     spec = result.scenario.robot
-    full = pin.buildModelFromUrdf(spec.urdf_path)
+    full = load_urdf_file(spec.urdf_path)
     movable = [full.names[j] for j in range(1, full.njoints) if full.joints[j].nq == 1]
     return {name: float(spec.locked.get(name, 0.0)) for name in movable if name not in spec.joints}
 

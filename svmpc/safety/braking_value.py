@@ -38,6 +38,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from svmpc.config.limits import BRAKING_SAMPLE_STEP, MAX_BRAKING_SAMPLES
 from svmpc.errors import ConfigError, StateError
 from svmpc.geometry.arm_collision import ArmCollision
 from svmpc.systems.fixed_base_arm import FixedBaseArm
@@ -46,10 +47,10 @@ if TYPE_CHECKING:
     from svmpc.config.kuka_scenario import KukaScenario
     from svmpc.scenarios.arm_scenario import ArmScenario
 
-
-
-
-MAX_SAMPLES = 100_000  # braking-path samples: 1,000 s of braking at the default 0.01 s (as native/braking_value.hpp)
+# Braking-path samples: 1,000 s of braking at the default 0.01 s (as native/braking_value.hpp).  An arm
+# scenario's box is checked against it when parsed (svmpc.scenarios.arm_scenario.check_braking_time); here
+# it refuses a diverged solver iterate's endless path.
+MAX_SAMPLES = MAX_BRAKING_SAMPLES
 
 
 def braking_acceleration(v: np.ndarray, a_lo: np.ndarray, a_hi: np.ndarray, control_dt: float) -> np.ndarray:
@@ -68,7 +69,7 @@ class BrakingValueFunction:
         acceleration_lower: np.ndarray,
         acceleration_upper: np.ndarray,
         torque_limits: np.ndarray | None = None,
-        sample_dt: float = 0.01,
+        sample_dt: float = BRAKING_SAMPLE_STEP,
         control_dt: float = 0.01,
         plant_substeps: int = 10,
         cylinder_relaxation: float = 0.0,

@@ -23,7 +23,14 @@ from typing import Any, Mapping
 
 from svmpc.config.input_files import check_path_argument
 from svmpc.config.kuka_scenario import ArmTaskConfig, KukaScenario, parse_arm_task
-from svmpc.config.limits import check_seed, check_trials
+from svmpc.config.limits import (
+    BRAKING_SAMPLE_STEP,
+    MAX_ARM_JOINTS,
+    MAX_BRAKING_SAMPLES,
+    MAX_BRAKING_TIME,
+    check_seed,
+    check_trials,
+)
 from svmpc.config.scenario_tables import read_node_backend
 from svmpc.config.toml_fields import (
     canonical_sha256,
@@ -38,9 +45,10 @@ from svmpc.config.toml_fields import (
 from svmpc.errors import ConfigError
 from svmpc.geometry.arm_spheres import CollisionSphere
 from svmpc.geometry.solid_shapes import Cylinder, SolidShape, solid_shape_from_table
-from svmpc.systems.fixed_base_arm import ArmSpec
+from svmpc.systems.fixed_base_arm import ArmSpec, build_arm_model
 from svmpc.systems.kuka_iiwa import iiwa_spec
-from svmpc.systems.robot_descriptions import load_urdf_model, resolve_urdf
+from svmpc.systems.robot_descriptions import model_from_urdf_text, resolve_urdf
+from svmpc.systems.urdf_files import read_urdf
 
 SPHERE_MODES = ("default", "end-effector", "listed")
 MAX_SPHERES = 256
@@ -177,8 +185,10 @@ def parse_arm_scenario(data: Mapping[str, Any], source: str = "<memory>") -> Arm
         row_scale = read_vector(mpc, "acceleration_row_scale", f"{where}.mpc", n, positive=True, default=None,
                                 per="one per controlled joint")
         node_backend = read_node_backend(mpc, f"{where}.mpc")
-    return ArmScenario(name, robot_name, spec, mode, spheres, max_spheres, padding, obstacles, lower, upper, task,
-                       initial, braking_fraction, row_scale, node_backend, None, source)
+    scenario = ArmScenario(name, robot_name, spec, mode, spheres, max_spheres, padding, obstacles, lower, upper,
+                           task, initial, braking_fraction, row_scale, node_backend, None, source)
+    check_braking_time(scenario, f"{where}.acceleration", ("lower", "upper"))
+    return scenario
 
 
 def arm_scenario_from_kuka(kuka: KukaScenario) -> ArmScenario:
@@ -192,7 +202,7 @@ def arm_scenario_from_kuka(kuka: KukaScenario) -> ArmScenario:
     posture_jitter = ((init.start_angle[1] - init.start_angle[0]) / 2.0,) + (init.posture_jitter,) * (n - 1)
     velocity = ((init.base_speed[0] + init.base_speed[1]) / 2.0,) + (0.0,) * (n - 1)
     velocity_jitter = ((init.base_speed[1] - init.base_speed[0]) / 2.0,) + (init.velocity_jitter,) * (n - 1)
-    return ArmScenario(
+    scenario = ArmScenario(
         name=kuka.name,
         robot_name="iiwa",
         robot=spec,
@@ -209,6 +219,39 @@ def arm_scenario_from_kuka(kuka: KukaScenario) -> ArmScenario:
         paper=kuka,
         source=kuka.source,
     )
+    where = Path(kuka.source).name if kuka.source != "<memory>" else "scenario"
+    check_braking_time(scenario, f"{where}.arm", ("acceleration_lower", "acceleration_upper"))
+    return scenario
+
+
+def braking_time(speed: float, bound: float, braking_fraction: float) -> float:
+    """Seconds a joint at ``speed`` takes to stop, braking at ``braking_fraction`` of the box bound ``bound``."""
+    return abs(speed) / (braking_fraction * abs(bound))
+
+
+def check_braking_time(scenario: ArmScenario, where: str, keys: tuple[str, str]) -> None:
+    """Refuse an acceleration box under which a joint brakes longer than MAX_BRAKING_TIME.
+
+    The braking value samples the braking path every BRAKING_SAMPLE_STEP up to the slowest joint's stop,
+    at most MAX_BRAKING_SAMPLES times.  From any state within the speed limits (and from the fastest
+    initial state drawn) that path must fit; a bound this small is refused here, in one line naming it,
+    rather than in the solver.  (``keys``: the names of the lower and upper bounds in the file.)
+    """
+    spec = scenario.robot
+    speeds = spec.velocity if spec.velocity is not None else build_arm_model(spec)[1].velocity
+    init = scenario.initial_states
+    beta = scenario.braking_fraction
+    for i, joint in enumerate(spec.joints):
+        speed = max(float(speeds[i]), abs(init.velocity[i]) + init.velocity_jitter[i])
+        for key, bound in zip(keys, (scenario.acceleration_lower[i], scenario.acceleration_upper[i])):
+            seconds = braking_time(speed, bound, beta)
+            if math.isfinite(seconds) and math.ceil(seconds / BRAKING_SAMPLE_STEP - 1e-12) <= MAX_BRAKING_SAMPLES:
+                continue
+            raise ConfigError(
+                f"{where}.{key}[{i}] = {bound:g} rad/s^2 (joint '{joint}'): braking at {beta:g} x that from "
+                f"{speed:g} rad/s takes {seconds:.3g} s, more than the {MAX_BRAKING_TIME:g} s a braking path "
+                f"may take ({MAX_BRAKING_SAMPLES:,} samples of {BRAKING_SAMPLE_STEP:g} s); use a bound of at least "
+                f"{speed / (beta * MAX_BRAKING_TIME):.3g} rad/s^2 in magnitude")
 
 
 # -- tables -----------------------------------------------------------------------
@@ -244,7 +287,9 @@ def _parse_robot(table: Mapping[str, Any], where: str) -> tuple[str, ArmSpec]:
     if key == "urdf":
         check_path_argument(raw, f"{where}.urdf", ConfigError)
     description = resolve_urdf(raw)
-    model = load_urdf_model(description)
+    urdf = read_urdf(description.urdf_path)  # bounded and checked: size, links, inertials
+    model = model_from_urdf_text(urdf)
+    urdf.check_meshes("collision", description.package_dirs)  # missing, outside the package, too big
     names = [model.names[j] for j in range(1, model.njoints)]
     joints = table.get("joints", [])
     if not isinstance(joints, list) or not all(isinstance(j, str) and j for j in joints):
@@ -258,6 +303,9 @@ def _parse_robot(table: Mapping[str, Any], where: str) -> tuple[str, ArmSpec]:
                   if model.joints[j].nv > 0 and model.names[j] not in tools]
     if len(set(joints)) != len(joints):
         raise ConfigError(f"{where}.joints: a joint is listed twice")
+    if len(joints) > MAX_ARM_JOINTS:
+        raise ConfigError(f"{where}: {len(joints)} controlled joints, more than the {MAX_ARM_JOINTS} an arm scenario "
+                          "may control; list the ones to control in joints = [...] (the others are locked)")
     locked_raw = table.get("locked", {})
     if not isinstance(locked_raw, Mapping):
         raise ConfigError(f"{where}.locked: expected a table of joint = value")

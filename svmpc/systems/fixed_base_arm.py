@@ -20,6 +20,7 @@ from typing import Mapping, Sequence
 import numpy as np
 import pinocchio as pin
 
+from svmpc.config.limits import MAX_ARM_JOINTS
 from svmpc.errors import ConfigError, StateError
 from svmpc.systems.robot_descriptions import load_urdf_file
 from svmpc.systems.state_arrays import as_real_vector
@@ -86,6 +87,9 @@ def _reduce(full: pin.Model, spec: ArmSpec) -> tuple[pin.Model, list[int], np.nd
     names = [full.names[j] for j in range(1, full.njoints)]
     movable = [n for n in names if full.joints[full.getJointId(n)].nv > 0]
     controlled = list(spec.joints) if spec.joints else movable
+    if len(controlled) > MAX_ARM_JOINTS:
+        raise ConfigError(f"{len(controlled)} controlled joints, more than the {MAX_ARM_JOINTS} an arm may have; "
+                          "name the ones to control (the others are locked)")
     for name in list(controlled) + list(spec.locked):
         if name not in names:
             raise ConfigError(f"joint '{name}' is not in the URDF's model (joints: {', '.join(movable)})")
@@ -190,8 +194,14 @@ class FixedBaseArm:
     def check_state(self, state: np.ndarray) -> np.ndarray:
         """A finite float copy of a 2n state, or StateError."""
         x = as_real_vector(state).reshape(-1)
-        if x.shape != (self.state_dim,) or not np.all(np.isfinite(x)):
+        if x.shape != (self.state_dim,):
             raise StateError(f"arm state must be {self.state_dim} finite numbers, got shape {x.shape}")
+        bad = np.flatnonzero(~np.isfinite(x))
+        if bad.size:
+            first = int(bad[0])
+            part = f"q[{first}]" if first < self.nq else f"v[{first - self.nq}]"
+            raise StateError(f"arm state has {bad.size} non-finite entries of {self.state_dim} (first {part} = "
+                             f"{x[first]}): the dynamics or the solver diverged")
         return x
 
     def check_configuration(self, q: Sequence[float], where: str) -> np.ndarray:
