@@ -230,10 +230,10 @@ def parse_arm_task(table: Mapping[str, Any], where: str) -> ArmTaskConfig:
     goal = read_vector(table, "goal", where, 3)
     duration = read_float(table, "duration", where, strictly_positive=True)
     time_step = read_float(table, "time_step", where, strictly_positive=True)
+    check_run_length(duration, time_step, where)  # first: a huge ratio (1e308 s) would overflow round()
     steps = duration / time_step
     if abs(steps - round(steps)) > 1e-6 or round(steps) < 1:
         raise ConfigError(f"{where}: duration ({duration}) must be a whole number of time steps ({time_step})")
-    check_run_length(duration, time_step, where)
     return ArmTaskConfig(
         goal=(goal[0], goal[1], goal[2]),
         duration=duration,

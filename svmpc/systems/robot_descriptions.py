@@ -136,6 +136,8 @@ def resolve_urdf(name_or_path: str) -> RobotDescription:
         raise ConfigError(f"unknown robot {name_or_path!r}; known robots: {', '.join(available_robots())}"
                           " (or give a URDF path)")
     path = os.path.abspath(os.path.expanduser(name_or_path))
+    if os.path.isdir(path):
+        raise ConfigError(f"URDF path is a directory, not a file: {name_or_path}")
     if not os.path.isfile(path):
         raise ConfigError(f"URDF not found: {name_or_path}")
     if not os.access(path, os.R_OK):
