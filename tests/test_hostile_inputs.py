@@ -82,6 +82,7 @@ blocked_path = false
 {extra}"""
 
 
+KUKA_TEXT = (Path(__file__).resolve().parents[1] / "svmpc/config/scenarios/kuka_default.toml").read_text()
 UR5 = 'name = "ur5"'
 UR5_POSTURE = "[0.0, -1.2, 1.6, -1.97, -1.57, 0.0]"
 
@@ -162,6 +163,9 @@ CASES = [
          STUDY, "acceleration.upper[5] = 1e-09"),
     Case("subnormal-acceleration-bound", _with_chain(chain_urdf(), arm_toml(upper="[3.0, 5e-324, 3.0]")), STUDY,
          "a braking path may take"),
+    Case("tiny-acceleration-bound-paper-iiwa", {"s.toml": KUKA_TEXT.replace("acceleration_upper = [3.0,",
+                                                                             "acceleration_upper = [3e-7,")},
+         STUDY, "arm.acceleration_upper[0] = 3e-07 rad/s^2 (joint 'lbr_iiwa_joint_1')"),
     Case("zero-lower-bound", _with_chain(chain_urdf(), arm_toml(lower="[0.0, -3.0, -3.0]")), STUDY,
          "lower < 0 < upper"),
     Case("negative-upper-bound", _with_chain(chain_urdf(), arm_toml(upper="[3.0, 3.0, -0.5]")), STUDY,

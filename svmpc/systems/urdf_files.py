@@ -210,7 +210,7 @@ def check_urdf_text(text: str, path: str) -> UrdfText:
         for kind in GEOMETRY_KINDS:
             for element in link.findall(kind):
                 for mesh in element.findall("geometry/mesh"):
-                    meshes.append(UrdfMesh(name, kind, (mesh.get("filename") or "").strip()))
+                    meshes.append(UrdfMesh(name, kind, mesh.get("filename") or ""))
     return UrdfText(path, text, len(links), len(joints), tuple(meshes))
 
 
@@ -220,6 +220,8 @@ def read_urdf(path: Any) -> UrdfText:
     if not os.path.isfile(path):  # a folder, a FIFO, a device: never opened
         if os.path.isdir(path):
             raise ConfigError(f"URDF path is a directory, not a file: {path}")
-        raise ConfigError(f"URDF not found: {path}" if not os.path.exists(path) else f"URDF {path} is not a regular file")
+        if not os.path.exists(path):
+            raise ConfigError(f"URDF not found: {path}")
+        raise ConfigError(f"URDF {path} is not a regular file")
     payload = read_limited_bytes(Path(path), "URDF", MAX_URDF_FILE_BYTES, ConfigError)
     return check_urdf_text(decode_text(payload, f"URDF {path}", ConfigError), str(path))
