@@ -31,6 +31,32 @@ MAX_CHECKPOINT_PARAMS_BYTES = 64 * 2**20
 # documents only serve to exhaust the parser's recursion.
 MAX_NESTING_DEPTH = 32
 
+# A robot's URDF: the largest in example-robot-data (tiago_dual.urdf) is 211 KB, the shipped arms'
+# 11-21 KB; read whole before parsing, so this bounds the parser's memory (a 1 GiB URDF peaked at 4.6 GB).
+MAX_URDF_FILE_BYTES = 4 * 2**20
+# One mesh file a URDF references (STL, DAE, OBJ...): the largest the shipped arms use is 4.8 MB
+# (z1_Link01.dae); all of a URDF's meshes together may hold a few times that many bytes.
+MAX_MESH_FILE_BYTES = 64 * 2**20
+MAX_URDF_MESH_BYTES = 256 * 2**20
+# Links (and joints) of one URDF: a PR2 has ~90 links, a dual-arm TIAGo ~120.
+MAX_URDF_LINKS = 512
+# Joints an arm scenario controls: the shipped arms have 6-7; the MPC's state has 2 entries a joint and
+# each step's QP grows with their square, and spheres, reach radii and braking paths with their count.
+MAX_ARM_JOINTS = 32
+# A link's mass and the entries of its inertia matrix: a whole 1,000 kg-payload industrial arm weighs
+# 4.7 t; masses beyond these are typos (1e308) whose dynamics overflow to inf and NaN.
+MAX_LINK_MASS = 1e5  # kg
+MAX_LINK_INERTIA = 1e5  # kg m^2
+
+# ---------------------------------------------------------------- braking paths
+# Samples of one braking path of the braking value (svmpc.safety.braking_value, and kMaxSamples of
+# control/native/braking_value.hpp), taken every BRAKING_SAMPLE_STEP: 1,000 s of braking.  An arm
+# scenario whose acceleration box makes a joint brake longer from its speed limit is refused when
+# it is parsed; in the solver the same bound refuses a diverged iterate's endless path.
+MAX_BRAKING_SAMPLES = 100_000
+BRAKING_SAMPLE_STEP = 0.01  # s
+MAX_BRAKING_TIME = MAX_BRAKING_SAMPLES * BRAKING_SAMPLE_STEP  # s
+
 # ---------------------------------------------------------------- value grids
 # jax indexes arrays with int32 and a 2**28-node grid takes ~100 GiB to solve (below): no machine
 # this runs on solves more.  Checked when a scenario is parsed, so absurd shapes never reach numpy.
@@ -72,6 +98,14 @@ MAX_SWEEP_CELLS = 64
 MAX_SWEEP_GRID_CHARS = 1000
 # Seeds go to numpy's default_rng and to jax.random keys: both take 0 .. 2**32 - 1.
 MAX_SEED = 2**32 - 1
+# The job record of a run (OUT/jobs.jsonl, --resume).  One line holds one rollout's result: a
+# 100,000-step rollout of a 14-state arm (states, solve times, QP iterations as base64) is ~17 MB,
+# so 64 MiB a line leaves room; a line longer than that is not recorded (a --resume reruns the job).
+# The whole record is held to 256 MiB: --resume streams it line by line, but keeps every result it
+# decodes (~3/4 of the text), and a bigger record is not one svmpc wrote.  A run whose record is
+# full stops recording (one note); its results are unaffected.
+MAX_JOB_RECORD_LINE_BYTES = 64 * 2**20
+MAX_JOB_RECORD_BYTES = 256 * 2**20
 
 
 def check_range(value: int, option: str, low: int, high: int) -> int:
