@@ -144,7 +144,7 @@ def _small_artifact(folder: Path) -> Path:
                                                               "safe_fraction": 0.5},
                 "certificate": {"level": 0.05, "eps": 0.01, "beta": 1e-6, "samples": 10, "horizon_s": 2.0,
                                 "time_step": 0.01, "substeps": 4, "seed": 0, "levels_tried": []}}
-    return save_value_function(GridValueFunction(values, spec, DubinsCar(scenario.vehicle), metadata),
+    return save_value_function(GridValueFunction(values, spec, scenario.system, metadata),
                                folder / "v.npz")
 
 
