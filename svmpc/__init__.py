@@ -11,12 +11,16 @@ The public API (imported lazily, so ``import svmpc`` stays cheap)::
     import jax.numpy as jnp
     import svmpc
 
-    system = svmpc.JaxControlAffineSystem(...)          # your dynamics in jax.numpy
+    scenario = svmpc.load_scenario("examples/dubins4d.toml")   # or svmpc.load_shipped("dubins")
+    value = svmpc.compute_value(scenario)                      # converged HJ safety value on the grid
+    controller = svmpc.Controller.for_scenario(scenario, value)
+    u, record = controller.step(x)                             # one SV-MPC step from the state x
+    result = svmpc.run_rollout(scenario, value, x)             # SV-MPC on the RK4 plant
+
+    system = svmpc.JaxControlAffineSystem(...)                 # or your own dynamics in jax.numpy
     failure = svmpc.PlanarFailureGeometry((0, 1), svmpc.Arena(-5, 5, -5, 5), (svmpc.Disc((0, 0), 1.0),))
     scenario = svmpc.Scenario("mine", system, failure, svmpc.TaskConfig((4, 0), 5.0, 0.01),
-                              svmpc.ValueGridConfig((31, 31, 24), 0.5, "low", 1e-3, 60.0, 0.1))
-    value = svmpc.compute_value(scenario)                # converged HJ safety value on the grid
-    result = svmpc.run_rollout(scenario, value, start)   # SV-MPC on the RK4 plant
+                              svmpc.ValueGridConfig((31, 31, 24)))
 
 See docs/custom_systems.md.
 """
@@ -44,6 +48,7 @@ _EXPORTS = {
     "CombinedFailure": "svmpc.geometry",
     # scenarios and their settings
     "Scenario": "svmpc.scenarios", "CustomCost": "svmpc.scenarios", "load_scenario": "svmpc.scenarios",
+    "load_shipped": "svmpc.scenarios.shipped", "StudyDefaults": "svmpc.config.scenario_tables",
     "TaskConfig": "svmpc.config.scenario_tables", "ValueGridConfig": "svmpc.config.scenario_tables",
     "MpcConfig": "svmpc.config.scenario_tables", "Landmark": "svmpc.config.scenario_tables",
     # safety values
@@ -53,6 +58,7 @@ _EXPORTS = {
     # control, simulation, studies
     "GoalDistanceCost": "svmpc.control.task_cost", "SystemProblemBuilder": "svmpc.control.system_problem",
     "MpcController": "svmpc.control.mpc_controller", "MpcSettings": "svmpc.control.settings",
+    "Controller": "svmpc.control.mpc_controller",
     "scenario_plant": "svmpc.simulation.system_plant", "run_rollout": "svmpc.studies.scenario_study",
     "compare_methods": "svmpc.studies.scenario_study",
     "run_study": "svmpc.studies.scenario_study", "StudyConfig": "svmpc.studies.scenario_study",
@@ -68,7 +74,10 @@ _EXPORTS = {
 __all__ = ["__version__", *sorted(_EXPORTS)]
 
 
+_ALIASES = {"Controller": "MpcController"}  # the public name of the MPC with its fallback
+
+
 def __getattr__(name: str) -> Any:
     if name in _EXPORTS:
-        return getattr(importlib.import_module(_EXPORTS[name]), name)
+        return getattr(importlib.import_module(_EXPORTS[name]), _ALIASES.get(name, name))
     raise AttributeError(f"module 'svmpc' has no attribute {name!r}")

@@ -8,6 +8,7 @@ arena.
 
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass
 from typing import Any, Callable, Mapping, Sequence
@@ -52,14 +53,31 @@ class TaskConfig:
 
 @dataclass(frozen=True)
 class ValueGridConfig:
-    """Grid and solver settings of the HJ safety value function (one node count per state axis)."""
+    """Grid and solver settings of the HJ safety value function (one node count per state axis).
+
+    Only ``shape`` is required: ``ValueGridConfig((31, 31, 24))``.  ``padding`` (m) extends the
+    position axes past the arena's walls; the solve stops when max|dV|/dt < ``tolerance``, checked
+    every ``check_interval`` s of simulated time, and fails after ``max_time`` s.
+    """
 
     shape: tuple[int, ...]
-    padding: float
-    accuracy: str
-    tolerance: float
-    max_time: float
-    check_interval: float
+    padding: float = 0.5
+    accuracy: str = "low"
+    tolerance: float = 1e-3
+    max_time: float = 12.0
+    check_interval: float = 0.1
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "shape", tuple(self.shape))
+        if self.accuracy not in ACCURACY_CHOICES:
+            raise ConfigError(f"value grid accuracy: expected one of {', '.join(ACCURACY_CHOICES)}, "
+                              f"got {self.accuracy!r}")
+        if not all(isinstance(n, int) and not isinstance(n, bool) and n >= MIN_GRID_NODES for n in self.shape):
+            raise ConfigError(f"value grid shape: expected integers >= {MIN_GRID_NODES}, got {self.shape!r}")
+        for name in ("padding", "tolerance", "max_time", "check_interval"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ConfigError(f"value grid {name}: expected a finite number > 0, got {value!r}")
 
 
 # which implementation runs the MPC's shooting nodes (svmpc.control.node_backend says what each means)

@@ -107,6 +107,17 @@ class MpcController:
         self.builder.set_task(self.models, task)
         self._task = task
 
+    @classmethod
+    def for_scenario(cls, scenario: Any, value_function: SafetyValueFunction | None = None, horizon: int = 20,
+                     builder: ProblemBuilder | None = None) -> "MpcController":
+        """SV-MPC of a planar scenario with ``value_function`` (the baseline without), its ``[mpc]`` settings.
+
+        ``controller.step(x)`` returns the control and its record (:mod:`svmpc.control.scenario_controller`).
+        """
+        from svmpc.control.scenario_controller import controller_for_scenario
+
+        return controller_for_scenario(scenario, value_function, horizon, builder)
+
     def reset(self) -> None:
         """Forget the warm start, the fallback plan, the records and the solver's state.
 

@@ -76,6 +76,14 @@ def certificate_of(vf: Any) -> LevelCertificate | None:
         return None
 
 
+def certified_level(value_function: Any) -> float | None:
+    """The level certified for a grid value (``svmpc verify``), or None."""
+    if not isinstance(value_function, GridValueFunction):
+        return None
+    certificate = certificate_of(value_function)
+    return None if certificate is None else certificate.level
+
+
 def safe_policy_failures(vf: GridValueFunction, states: np.ndarray, failure_margin: Callable[[np.ndarray], np.ndarray],
                          steps: int, time_step: float, substeps: int,
                          disturbance: RateDisturbance | None = None) -> np.ndarray:

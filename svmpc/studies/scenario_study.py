@@ -19,12 +19,11 @@ import numpy as np
 
 from svmpc.config.input_files import parse_toml_text, read_text_file
 from svmpc.config.limits import MAX_SCENARIO_FILE_BYTES, MAX_TRIALS
-from svmpc.control import GoalDistanceCost, MpcController, MpcSettings
-from svmpc.control.system_problem import SystemProblemBuilder
+from svmpc.control import MpcController
 from svmpc.errors import ConfigError
 from svmpc.execution import Executor, JobBatch, LocalExecutor, RecordSettings, StagedFile
 from svmpc.execution.result_checks import expect_equal, expect_failure_step, expect_states, expect_type, expect_vector
-from svmpc.safety.grid_certificate import certificate_of
+from svmpc.safety.grid_certificate import certificate_of, certified_level  # noqa: F401  (re-exported)
 from svmpc.safety.grid_value_function import GridValueFunction
 from svmpc.safety.superlevel_sampling import sample_superlevel_set
 from svmpc.scenarios.scenario import Scenario
@@ -155,31 +154,11 @@ def draw_initial_states(scenario: Scenario, vf: GridValueFunction, count: int, s
     return sample_superlevel_set(vf, count, level, np.random.default_rng(seed), lower, upper)
 
 
-def certified_level(value_function: Any) -> float | None:
-    """The level certified for a grid value (``svmpc verify``), or None."""
-    if not isinstance(value_function, GridValueFunction):
-        return None
-    certificate = certificate_of(value_function)
-    return None if certificate is None else certificate.level
-
-
 def build_controller(scenario: Scenario, method: Method, value_function: Any,
                      builder: Any | None = None) -> MpcController:
-    """The MPC of ``method`` (the value function is used by SV-MPC only).
-
-    With a certified value, SV-MPC demands V(x_h) >= max(value_margin, certified level).
-    """
-    mpc = scenario.mpc
-    level = certified_level(value_function)
-    settings = MpcSettings(
-        horizon=method.horizon, time_step=scenario.task.time_step, max_sqp_iterations=mpc.max_sqp_iterations,
-        max_qp_iterations=mpc.max_qp_iterations, constraint_tolerance=mpc.constraint_tolerance,
-        value_margin=mpc.value_margin if level is None else max(mpc.value_margin, level),
-    )
-    builder = builder or SystemProblemBuilder(scenario, path_margin=mpc.path_margin, backend=mpc.node_backend)
-    task = GoalDistanceCost(goal=scenario.task.goal, heading_weight=scenario.task.heading_weight)
-    return MpcController(builder, task, settings,
-                         value_function if method.uses_value else None)
+    """The MPC of ``method`` (the value function is used by SV-MPC only): :meth:`MpcController.for_scenario`."""
+    return MpcController.for_scenario(scenario, value_function if method.uses_value else None, method.horizon,
+                                      builder)
 
 
 def goal_distance_cost(scenario: Scenario) -> Callable[[np.ndarray, np.ndarray], float]:

@@ -16,7 +16,7 @@ from typing import Collection, Mapping
 MAX_SECTION_CHARS = 1500
 
 SCENARIO_NOTES: dict[str, str] = {
-    "dubins-default": (
+    "dubins": (
         "The map is a 10 m x 10 m yard with round obstacles; the centre one holds the pillar.\n"
         "- dock: the charging dock on the east side.\n"
         "- north_bay / south_bay: parking bays at the top / bottom.\n"
