@@ -3,8 +3,9 @@
     python benchmarks/casadi_comparison.py [--rollouts N] [--steps N] [--horizons 20,40] [--seed S]
         [--solvers svmpc,sqpmethod,ipopt] [--json PATH] [--figure PATH] [--python-nodes]
 
-Needs the ``bench`` extra (``pip install -e '.[bench]'``: casadi).  The Dubins study's scenario,
-value function (cache/), seeded initial states (``svmpc bench mpc``'s), RK4 plant and fallback.
+Needs the ``bench`` extra (``pip install -e '.[bench]'``: casadi).  The shipped ``dubins`` scenario
+(svmpc/config/scenarios/dubins.toml), its value function (cache/), seeded initial states (``svmpc bench
+mpc``'s), RK4 plant and fallback.
 svmpc runs its compiled nodes (``node_backend = "native"``; ``--python-nodes`` adds a row with its
 Python nodes).  The CasADi problem is built from svmpc's own node models, not from a second copy of them:
 the dynamics are the system's compiled scalar code (:mod:`svmpc.systems.scalar_code`, generated
@@ -24,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import json
 import math
 import re
@@ -35,18 +37,24 @@ from typing import Any
 
 import numpy as np
 
-from svmpc.config import load_dubins_scenario
 from svmpc.control import system_action_model
 from svmpc.control.fallback import FeasiblePlanFallback
 from svmpc.control.mpc_controller import MpcController
 from svmpc.control.step_record import ControlSource, StepRecord
-from svmpc.safety.dubins_value import resolve_dubins_value
 from svmpc.safety.grid_value_function import GridValueFunction
+from svmpc.safety.scenario_value import resolve_value
+from svmpc.scenarios.shipped import load_shipped
 from svmpc.simulation.closed_loop import run_closed_loop
-from svmpc.studies.dubins_methods import Method, build_controller, goal_distance_cost, scenario_plant
-from svmpc.studies.dubins_study import draw_initial_states
+from svmpc.simulation.system_plant import scenario_plant
+from svmpc.studies.scenario_study import Method, build_controller, draw_initial_states, goal_distance_cost
 
 PERIOD_MS = 10.0
+
+
+def _controller(scenario: Any, method: Method, vf: GridValueFunction, backend: str) -> MpcController:
+    """The study's MPC of ``method`` with the ``[mpc] node_backend`` forced to ``backend`` (python / native)."""
+    forced = dataclasses.replace(scenario, mpc=dataclasses.replace(scenario.mpc, node_backend=backend))
+    return build_controller(forced, method, vf)
 
 
 def _casadi() -> Any:
@@ -351,22 +359,22 @@ def main() -> None:
         parser.error(f"unknown solvers {sorted(unknown)}")
     if solvers[0] != "svmpc":
         solvers = ["svmpc"] + [s for s in solvers if s != "svmpc"]
-    scenario = load_dubins_scenario(None)
-    vf, _ = resolve_dubins_value(scenario, None, Path("cache"), log=print)
+    scenario = load_shipped("dubins")
+    vf, _ = resolve_value(scenario, None, Path("cache"), log=print)
     steps = args.steps or scenario.task.steps
-    starts = draw_initial_states(scenario, vf, args.rollouts, args.seed)
+    starts = draw_initial_states(scenario, vf, args.rollouts, args.seed, level=0.0)
     plant = scenario_plant(scenario)
     cost = goal_distance_cost(scenario)
     result: dict[str, Any] = {"rollouts": args.rollouts, "steps": steps, "seed": args.seed, "horizons": {}}
     print(f"{'h':>3} {'solver':<10} {'median':>7} {'p99':>7} {'max':>7} ms  >10ms  rejected fails  cost"
           f"   median/p99 ratio to svmpc   CPU ms per step median/p99 (ratio)")
     for horizon in (int(h) for h in args.horizons.split(",")):
-        reference = build_controller(scenario, Method(True, horizon), vf, model="native")
+        reference = _controller(scenario, Method(True, horizon), vf, "native")
         controllers = {"svmpc": CpuTimed(reference)}
         if args.python_nodes:
-            controllers["svmpc-py"] = CpuTimed(build_controller(scenario, Method(True, horizon), vf, model="python"))
+            controllers["svmpc-py"] = CpuTimed(_controller(scenario, Method(True, horizon), vf, "python"))
         for name in solvers[1:]:  # CasADi's problem is the Python node models' own code on CasADi symbols
-            python = build_controller(scenario, Method(True, horizon), vf, model="python")
+            python = _controller(scenario, Method(True, horizon), vf, "python")
             controllers[name] = CpuTimed(CasadiMpc(python, name))
         done: dict[str, list] = {name: [] for name in controllers}
         for x0 in starts:

@@ -7,6 +7,7 @@
 iterations by a factor 5, value row x10); "current" is :class:`svmpc.control.MpcSettings`' defaults;
 with ``--budget-ms`` a third controller runs the current options in real-time mode.  Each start
 state (``svmpc bench mpc``'s) is run by every controller in turn, so machine load hits them alike.
+The scenario is the shipped ``dubins`` (svmpc/config/scenarios/dubins.toml) with its cached value.
 Printed per controller: solve wall ms median / p99 / max, CPU ms per whole step (median / p99),
 mean QP and SQP iterations per step, rejected plans, budget hits, failures and mean closed-loop cost.
 With ``--ablate`` the controllers are instead the current defaults with one previous option at a time
@@ -22,12 +23,12 @@ from pathlib import Path
 
 import numpy as np
 
-from svmpc.config import load_dubins_scenario
 from svmpc.control import MpcController
-from svmpc.safety.dubins_value import resolve_dubins_value
+from svmpc.safety.scenario_value import resolve_value
+from svmpc.scenarios.shipped import load_shipped
 from svmpc.simulation.closed_loop import run_closed_loop
-from svmpc.studies.dubins_methods import Method, build_controller, goal_distance_cost, scenario_plant
-from svmpc.studies.dubins_study import draw_initial_states
+from svmpc.simulation.system_plant import scenario_plant
+from svmpc.studies.scenario_study import Method, build_controller, draw_initial_states, goal_distance_cost
 
 PREVIOUS = {"termination_tolerance": 1e-4, "rho_update_interval": 25, "adaptive_rho_tolerance": 5,
             "value_scale": 10.0}
@@ -48,10 +49,10 @@ def main() -> None:
     parser.add_argument("--budget-ms", type=float, default=0.0)
     parser.add_argument("--ablate", action="store_true", help="current options with one previous option each")
     args = parser.parse_args()
-    scenario = load_dubins_scenario(None)
-    vf, _ = resolve_dubins_value(scenario, None, Path("cache"), log=print)
+    scenario = load_shipped("dubins")
+    vf, _ = resolve_value(scenario, None, Path("cache"), log=print)
     steps = args.steps or scenario.task.steps
-    starts = draw_initial_states(scenario, vf, args.rollouts, args.seed)
+    starts = draw_initial_states(scenario, vf, args.rollouts, args.seed, level=0.0)
     plant = scenario_plant(scenario)
     cost = goal_distance_cost(scenario)
     for horizon in (int(h) for h in args.horizons.split(",")):

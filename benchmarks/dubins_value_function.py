@@ -1,12 +1,14 @@
 """Benchmark: wall time and peak memory to the converged V on the default grid, and query time.
 
 Run:  .venv/bin/python benchmarks/dubins_value_function.py [--scenario FILE] [--out PATH] [--peer-seconds S]
-Prints the convergence report, peak resident memory of this process, and the
-time of one value-and-gradient query (scalar path) and of a batched query.
-The artifact is written to the cache path the main job reuses.  Then, as a
-peer in the same run, it times hj_reachability's own step against the fused
-kernel over the first S simulated seconds (default 0.3) on the same grid and
-prints the largest difference of their results.
+``--scenario`` is a planar scenario file (default: the shipped ``dubins``,
+svmpc/config/scenarios/dubins.toml).  Prints the convergence report, peak
+resident memory of this process, and the time of one value-and-gradient query
+(scalar path) and of a batched query.  The artifact is written to the cache
+path the main job reuses (``svmpc value dubins``'s).  Then, as a peer in the
+same run, it times hj_reachability's own step against the fused kernel over the
+first S simulated seconds (default 0.3) on the same grid (the scenario's own
+system and failure margin) and prints the largest difference of their results.
 """
 
 from __future__ import annotations
@@ -18,20 +20,30 @@ import timeit
 
 import numpy as np
 
-from svmpc.config import load_dubins_scenario
-from svmpc.safety.dubins_value import cached_value_path, compute_dubins_value
+from svmpc.safety.scenario_value import cached_value_path, compute_value
 from svmpc.safety.value_artifact import save_value_function
 
 
+def load(path: str | None):
+    """The scenario of ``--scenario`` (a planar scenario file), default the shipped ``dubins``."""
+    if path is None:
+        from svmpc.scenarios.shipped import load_shipped
+
+        return load_shipped("dubins")
+    from svmpc.scenarios import load_scenario
+
+    return load_scenario(path)
+
+
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--scenario", default=None)
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--scenario", default=None, help="planar scenario TOML (default: the shipped dubins)")
     parser.add_argument("--out", default=None)
     parser.add_argument("--peer-seconds", type=float, default=0.3)
     args = parser.parse_args()
-    scenario = load_dubins_scenario(args.scenario)
+    scenario = load(args.scenario)
     start = time.perf_counter()
-    vf = compute_dubins_value(scenario, progress=True, report_to=lambda r: print(r.summary()))
+    vf = compute_value(scenario, progress=True, report_to=lambda r: print(r.summary()))
     total = time.perf_counter() - start
     path = save_value_function(vf, args.out or cached_value_path(scenario))
     peak_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
@@ -51,22 +63,25 @@ def main() -> None:
 
 
 def compare_kernels(scenario, seconds: float) -> None:
-    """ms per step of hj_reachability's step and of the fused kernel over ``seconds`` simulated (after JIT)."""
+    """ms per step of hj_reachability's step and of the fused kernel over ``seconds`` simulated (after JIT).
+
+    Both run the scenario's own system (``scenario.system``) from its failure margin l on the value grid.
+    """
     import jax.numpy as jnp
 
     from svmpc.safety.converged_solve import ConvergenceSettings, _advance_function
-    from svmpc.safety.dubins_value import dubins_grid_spec
-    from svmpc.systems.dubins_car import DubinsCar
-    from svmpc.systems.planar_failure_set import PlanarFailureSet
+    from svmpc.safety.scenario_value import scenario_grid_spec
 
-    spec = dubins_grid_spec(scenario)
+    spec = scenario_grid_spec(scenario)
     nodes = spec.node_states()
-    margin = PlanarFailureSet.from_scenario(scenario).margin_grid(nodes[..., 0], nodes[..., 1])
-    target = jnp.asarray(margin, dtype=jnp.float32)
-    system = DubinsCar(scenario.vehicle)
+    target = jnp.asarray(scenario.failure.margin_grid(nodes), dtype=jnp.float32)
+    system = scenario.system
+    disturbance = scenario.disturbance if scenario.robust else None
+    accuracy = scenario.value_grid.accuracy
     results = {}
     for kernel in ("hj_reachability", "fused"):
-        advance = _advance_function(system, spec, target, ConvergenceSettings(kernel=kernel), None)
+        advance = _advance_function(system, spec, target, ConvergenceSettings(accuracy=accuracy, kernel=kernel),
+                                    disturbance)
         advance(jnp.float32(0.0), target, jnp.float32(-0.01))[0].block_until_ready()  # compile
         start = time.perf_counter()
         values, steps = advance(jnp.float32(0.0), target, jnp.float32(-seconds))

@@ -3,8 +3,9 @@
 1. 1D double integrator braking before a wall (closed-form V_s): max and mean
    |V - V_exact|, the largest optimistic error (V > V_exact: unsafe direction)
    and misclassified nodes, per accuracy scheme and grid size.
-2. The default Dubins scenario on a coarse 31x31x31x15 grid: does each scheme
-   converge (residual below tolerance before the time cap)?
+2. The shipped Dubins scenario (svmpc/config/scenarios/dubins.toml) on a coarse
+   31x31x31x15 grid: does each scheme converge (residual below tolerance before
+   the time cap)?
 
 Run:  .venv/bin/python benchmarks/hj_accuracy.py [--skip-dubins]
 """
@@ -16,11 +17,11 @@ import dataclasses
 
 import numpy as np
 
-from svmpc.config import load_dubins_scenario
 from svmpc.errors import ConvergenceError
 from svmpc.safety.converged_solve import ConvergenceSettings, solve_converged_avoid
-from svmpc.safety.dubins_value import compute_dubins_value
 from svmpc.safety.grid_spec import GridSpec
+from svmpc.safety.scenario_value import compute_value
+from svmpc.scenarios.shipped import load_shipped
 from svmpc.systems import DoubleIntegrator
 
 
@@ -46,13 +47,13 @@ def double_integrator_table() -> None:
 
 
 def dubins_convergence() -> None:
-    scenario = load_dubins_scenario()
-    print("\nDubins default scenario, coarse grid 31x31x31x15, tolerance 1e-3, cap 12 s simulated")
+    scenario = load_shipped("dubins")
+    print("\nDubins shipped scenario, coarse grid 31x31x31x15, tolerance 1e-3, cap 12 s simulated")
     for accuracy in ("low", "medium"):
         grid = dataclasses.replace(scenario.value_grid, shape=(31, 31, 31, 15), accuracy=accuracy)
         coarse = dataclasses.replace(scenario, value_grid=grid)
         try:
-            compute_dubins_value(coarse, progress=False, report_to=lambda r: print(f"  {r.summary()}"))
+            compute_value(coarse, progress=False, report_to=lambda r: print(f"  {r.summary()}"))
         except ConvergenceError:
             pass
 

@@ -1,4 +1,4 @@
-"""A learned value of the Dubins car (generic path, DeepReach by the HJ residual) against its grid value.
+"""A learned value of the Dubins car (DeepReach by the HJ residual) against its grid value.
 
     python benchmarks/learned_vs_grid.py [--minutes 3] [--seed 0] [--samples 200000] [--verify]
 
@@ -7,6 +7,7 @@ sampling box (seeded), the agreement of {V_learned >= 0} with the grid's {V >= 0
 sign agreement, IoU, false-safe share (learned safe, grid unsafe) and false-unsafe
 share, against the baseline V = l(x).  ``--verify`` also runs the scenario-approach
 verification of the learned value alone on the study's plant (RK4, its own policy).
+The car is the shipped ``dubins`` scenario (svmpc/config/scenarios/dubins.toml).
 """
 
 from __future__ import annotations
@@ -15,9 +16,10 @@ import argparse
 import time
 from pathlib import Path
 
-from svmpc.config import load_dubins_scenario
 from svmpc.safety.learned.training import TrainingConfig
-from svmpc.studies.learned_grid_comparison import compare_dubins_with_grid, dubins_problem, train_dubins_value
+from svmpc.safety.scenario_value import resolve_value
+from svmpc.scenarios.shipped import load_shipped
+from svmpc.studies.learned_grid_comparison import compare_with_grid, train_scenario_value
 
 
 def main() -> None:
@@ -31,15 +33,16 @@ def main() -> None:
     parser.add_argument("--cache", type=Path, default=Path("cache"), help="grid value cache (computed if missing)")
     parser.add_argument("--verify", action="store_true")
     args = parser.parse_args()
-    scenario = load_dubins_scenario()
+    scenario = load_shipped("dubins")
     config = TrainingConfig(minutes=args.minutes, seed=args.seed, width=args.width, horizon=args.horizon,
                             max_iterations=args.max_iterations, final_learning_rate=1e-5)
     start = time.perf_counter()
-    vf, result = train_dubins_value(scenario, config)
+    vf, result = train_scenario_value(scenario, config)
     print(f"trained {result.iterations} iterations in {result.seconds:.0f} s (seed {args.seed}, width {args.width}, "
           f"T = {args.horizon:g} s); final losses {result.final_losses}")
     print(f"change V(., T) - V(., T - 0.1): {result.time_level_change}")
-    rows = compare_dubins_with_grid(vf, scenario, args.cache, args.samples, args.seed)
+    grid, _ = resolve_value(scenario, None, args.cache, log=print)
+    rows = compare_with_grid(vf, scenario, grid, args.samples, args.seed)
     print(f"{args.samples} uniform states of the sampling box (seed {args.seed}); grid safe share "
           f"{100 * rows['learned'].grid_safe:.2f}%")
     print("| value | sign agreement | IoU of {V >= 0} | false safe | false unsafe |")
@@ -49,8 +52,7 @@ def main() -> None:
     if args.verify:
         from svmpc.safety.learned.verification import verify_alone
 
-        _, generic = dubins_problem(scenario)
-        record = verify_alone(vf, generic.system, generic.failure.margin_grid, scenario, scenario.task.steps,
+        record = verify_alone(vf, scenario.system, scenario.failure.margin_grid, scenario, scenario.task.steps,
                               scenario.task.time_step, "python benchmarks/learned_vs_grid.py --verify",
                               seed=args.seed)
         print(f"verification alone: calibration {record.calibration_violations} of {record.calibration_samples} "

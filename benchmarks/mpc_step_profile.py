@@ -4,7 +4,7 @@
 
 Times each call of the generic node model's calc/calcDiff (and counts the calcs that were computed,
 not skipped as repeats), the controller's plan check, warm-start shift and terminal-margin query,
-over closed loops from ``svmpc bench mpc``'s seeded states.  CSQP's C++ (Riccati passes of the
+over closed loops of the shipped ``dubins`` scenario from ``svmpc bench mpc``'s seeded states.  CSQP's C++ (Riccati passes of the
 ADMM QP, line search bookkeeping) is the solve time minus the node calls made inside the solve.
 Wrapping every call adds about 0.3 us per call.
 """
@@ -17,12 +17,12 @@ from pathlib import Path
 
 import numpy as np
 
-from svmpc.config import load_dubins_scenario
 from svmpc.control import mpc_controller, system_action_model
-from svmpc.safety.dubins_value import resolve_dubins_value
+from svmpc.safety.scenario_value import resolve_value
+from svmpc.scenarios.shipped import load_shipped
 from svmpc.simulation.closed_loop import run_closed_loop
-from svmpc.studies.dubins_methods import Method, build_controller, scenario_plant
-from svmpc.studies.dubins_study import draw_initial_states
+from svmpc.simulation.system_plant import scenario_plant
+from svmpc.studies.scenario_study import Method, build_controller, draw_initial_states
 
 TOTALS: dict[str, float] = {}
 COUNTS: dict[str, int] = {}
@@ -70,9 +70,9 @@ def main() -> None:
     parser.add_argument("--horizons", default="20,40")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
-    scenario = load_dubins_scenario(None)
-    vf, _ = resolve_dubins_value(scenario, None, Path("cache"), log=print)
-    starts = draw_initial_states(scenario, vf, args.rollouts, args.seed)
+    scenario = load_shipped("dubins")
+    vf, _ = resolve_value(scenario, None, Path("cache"), log=print)
+    starts = draw_initial_states(scenario, vf, args.rollouts, args.seed, level=0.0)
     plant = scenario_plant(scenario)
     _instrument()
     for horizon in (int(h) for h in args.horizons.split(",")):

@@ -3,7 +3,8 @@
     python benchmarks/native_nodes.py [--rollouts N] [--steps N] [--horizons 20,40] [--seed S]
         [--baseline] [--budget-ms B] [--json FILE]
 
-The same controller (the Dubins study's scenario, grid value, CSQP options) is built twice, with
+The same controller (the shipped ``dubins`` scenario, svmpc/config/scenarios/dubins.toml, its grid
+value and CSQP options) is built twice, with
 ``[mpc] node_backend = "python"`` and ``"native"`` (svmpc.control.node_backend), and each seeded
 start state (``svmpc bench mpc``'s) is run by both in turn, so machine load hits them alike.
 Printed per backend: solve wall ms median / p99 / max, whole-step ms median / p99, the share of
@@ -23,19 +24,19 @@ from pathlib import Path
 
 import numpy as np
 
-from svmpc.config import load_dubins_scenario
 from svmpc.control import MpcController
-from svmpc.safety.dubins_value import resolve_dubins_value
+from svmpc.safety.scenario_value import resolve_value
+from svmpc.scenarios.shipped import load_shipped
 from svmpc.simulation.closed_loop import run_closed_loop
-from svmpc.studies.dubins_methods import (
-    Method,
-    build_controller,
-    goal_distance_cost,
-    scenario_plant,
-)
-from svmpc.studies.dubins_study import draw_initial_states
+from svmpc.simulation.system_plant import scenario_plant
+from svmpc.studies.scenario_study import Method, build_controller, draw_initial_states, goal_distance_cost
 
 BACKENDS = ("python", "native")
+
+
+def with_backend(scenario, backend: str):
+    """``scenario`` with its ``[mpc] node_backend`` forced to ``backend``."""
+    return dataclasses.replace(scenario, mpc=dataclasses.replace(scenario.mpc, node_backend=backend))
 
 
 def main() -> None:
@@ -48,18 +49,17 @@ def main() -> None:
     parser.add_argument("--budget-ms", type=float, default=0.0, help="also run native with this time budget")
     parser.add_argument("--json", type=Path, default=None, help="write the per-step solve times here")
     args = parser.parse_args()
-    scenario = load_dubins_scenario(None)
-    vf, _ = resolve_dubins_value(scenario, None, Path("cache"), log=print)
+    scenario = load_shipped("dubins")
+    vf, _ = resolve_value(scenario, None, Path("cache"), log=print)
     steps = args.steps or scenario.task.steps
-    starts = draw_initial_states(scenario, vf, args.rollouts, args.seed)
+    starts = draw_initial_states(scenario, vf, args.rollouts, args.seed, level=0.0)
     plant = scenario_plant(scenario)
     cost = goal_distance_cost(scenario)
     out: dict[str, dict[str, list[float]]] = {}
     for horizon in (int(h) for h in args.horizons.split(",")):
         method = Method(not args.baseline, horizon)
         controllers = {
-            backend: build_controller(scenario, method, vf, dataclasses.replace(scenario.mpc, node_backend=backend))
-            for backend in BACKENDS}
+            backend: build_controller(with_backend(scenario, backend), method, vf) for backend in BACKENDS}
         if args.budget_ms > 0:
             native = controllers["native"]
             settings = dataclasses.replace(native.settings, time_budget=args.budget_ms / 1e3)

@@ -1,6 +1,7 @@
 """Do landmark commands finish?  Arrival share, time to arrive and collisions, with and without the route.
 
-For each shipped map (the default Dubins map and the dead-end map), TRIALS
+For each shipped map (the default Dubins map, the shipped ``dubins`` scenario,
+and the dead-end map), TRIALS
 seeded commands "go to the A" or "go to the A, then the B" between random
 landmarks (those outside the failure set), each from a random start state of
 {V_s >= 0} (the study's sampler), go through the real landmark planner and run
@@ -30,20 +31,18 @@ _WORKER: dict[str, Any] = {}
 
 
 def load_map(name: str, cache: Path):
-    """The generic scenario and value function of a shipped map."""
-    if name == "default":
-        from svmpc.config import load_dubins_scenario
-        from svmpc.safety.dubins_value import resolve_dubins_value
-        from svmpc.studies.dubins_methods import generic_scenario
-
-        loaded = load_dubins_scenario(None)
-        vf, _ = resolve_dubins_value(loaded, None, cache, log=lambda _: None)
-        return generic_scenario(loaded), vf
+    """The scenario and value function of a shipped map."""
     from svmpc.safety.scenario_value import resolve_value
-    from svmpc.scenarios import load_scenario
-    from svmpc.scenarios.scenario_file import shipped_example_path
 
-    scenario = load_scenario(shipped_example_path("dubins_dead_end.toml"))
+    if name == "default":
+        from svmpc.scenarios.shipped import load_shipped
+
+        scenario = load_shipped("dubins")
+    else:
+        from svmpc.scenarios import load_scenario
+        from svmpc.scenarios.scenario_file import shipped_example_path
+
+        scenario = load_scenario(shipped_example_path("dubins_dead_end.toml"))
     vf, _ = resolve_value(scenario, None, cache, progress=False, log=lambda _: None)
     return scenario, vf
 
