@@ -110,13 +110,26 @@ class MpcController:
     @classmethod
     def for_scenario(cls, scenario: Any, value_function: SafetyValueFunction | None = None, horizon: int = 20,
                      builder: ProblemBuilder | None = None) -> "MpcController":
-        """SV-MPC of a planar scenario with ``value_function`` (the baseline without), its ``[mpc]`` settings.
+        """SV-MPC of a planar scenario at ``horizon`` with ``value_function`` (the baseline without).
 
-        ``controller.step(x)`` returns the control and its record (:mod:`svmpc.control.scenario_controller`).
+        Its settings are the scenario's ``[mpc]`` table and task; its cost the goal distance of ``[task]``.
+        With a certified value (``svmpc verify``), SV-MPC demands V(x_h) >= max(value_margin, level).
+        ``controller.step(x)`` returns the control and its record.
         """
-        from svmpc.control.scenario_controller import controller_for_scenario
+        from svmpc.control.system_problem import SystemProblemBuilder
+        from svmpc.control.task_cost import GoalDistanceCost
+        from svmpc.safety.grid_certificate import certified_level
 
-        return controller_for_scenario(scenario, value_function, horizon, builder)
+        mpc = scenario.mpc
+        level = certified_level(value_function)
+        settings = MpcSettings(
+            horizon=horizon, time_step=scenario.task.time_step, max_sqp_iterations=mpc.max_sqp_iterations,
+            max_qp_iterations=mpc.max_qp_iterations, constraint_tolerance=mpc.constraint_tolerance,
+            value_margin=mpc.value_margin if level is None else max(mpc.value_margin, level),
+        )
+        builder = builder or SystemProblemBuilder(scenario, path_margin=mpc.path_margin, backend=mpc.node_backend)
+        task = GoalDistanceCost(goal=scenario.task.goal, heading_weight=scenario.task.heading_weight)
+        return cls(builder, task, settings, value_function)
 
     def reset(self) -> None:
         """Forget the warm start, the fallback plan, the records and the solver's state.
