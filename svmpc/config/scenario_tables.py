@@ -240,8 +240,12 @@ def parse_task(table: Mapping[str, Any], where: str, inside: Inside | None = Non
                       heading_weight=heading_weight)
 
 
+_GRID_DEFAULTS = {name: f.default for name, f in ValueGridConfig.__dataclass_fields__.items() if name != "shape"}
+
+
 def parse_value_grid(table: Mapping[str, Any], where: str, axis_names: Sequence[str]) -> ValueGridConfig:
-    """``[value_grid]``: one node count per state axis (named in ``axis_names``) and the solver settings."""
+    """``[value_grid]``: one node count per state axis (named in ``axis_names``); the solver settings default
+    to :class:`ValueGridConfig`'s."""
     reject_unknown_keys(
         table, {"shape", "padding", "accuracy", "tolerance", "max_time", "check_interval"}, where
     )
@@ -260,11 +264,12 @@ def parse_value_grid(table: Mapping[str, Any], where: str, axis_names: Sequence[
     check_grid_nodes(raw_shape, f"{where}.shape")
     grid = ValueGridConfig(
         shape=tuple(raw_shape),
-        padding=read_float(table, "padding", where, strictly_positive=True),
-        accuracy=read_choice(table, "accuracy", where, ACCURACY_CHOICES, "low"),
-        tolerance=read_float(table, "tolerance", where, strictly_positive=True),
-        max_time=read_float(table, "max_time", where, strictly_positive=True),
-        check_interval=read_float(table, "check_interval", where, strictly_positive=True),
+        padding=read_float(table, "padding", where, strictly_positive=True, default=_GRID_DEFAULTS["padding"]),
+        accuracy=read_choice(table, "accuracy", where, ACCURACY_CHOICES, _GRID_DEFAULTS["accuracy"]),
+        tolerance=read_float(table, "tolerance", where, strictly_positive=True, default=_GRID_DEFAULTS["tolerance"]),
+        max_time=read_float(table, "max_time", where, strictly_positive=True, default=_GRID_DEFAULTS["max_time"]),
+        check_interval=read_float(table, "check_interval", where, strictly_positive=True,
+                                  default=_GRID_DEFAULTS["check_interval"]),
     )
     if grid.check_interval > grid.max_time:
         raise ConfigError(f"{where}: check_interval must not exceed max_time")

@@ -4,8 +4,8 @@
 
     name = "unicycle-boxes"
 
-    [system]                 # a built-in system and its parameters (defaults for the rest)
-    kind = "unicycle3d"
+    [system]                 # a built-in system and its parameters (defaults for the rest),
+    kind = "unicycle3d"      # or python = "my_robot.py:make_system" (your factory; the rest: its arguments)
     speed = 1.0
     max_turn_rate = 1.5
 
@@ -56,6 +56,7 @@ from svmpc.errors import ConfigError
 from svmpc.geometry import Arena, PlanarFailureGeometry, shape_from_table
 from svmpc.scenarios.scenario import Scenario
 from svmpc.systems.builtin_systems import builtin_system
+from svmpc.systems.python_factory import system_from_factory
 from svmpc.systems.rate_disturbance import disturbance_from_bounds
 
 TOP_LEVEL_KEYS = {"name", "system", "arena", "obstacles", "task", "value_grid", "mpc", "landmarks", "disturbance",
@@ -80,10 +81,21 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<memory>") -> Scenari
     name = read_name(data, where, "scenario")
     system_table = dict(sub_table(data, "system", where))
     kind = system_table.pop("kind", None)
-    if not isinstance(kind, str):
-        raise ConfigError(f"{where}.system.kind: name a built-in system (dubins4d, unicycle3d, "
-                          f"double_integrator2d, kinematic_bicycle4d), got {kind!r}")
-    system = builtin_system(kind, system_table, where=f"{where}.system")
+    factory = system_table.pop("python", None)
+    if factory is not None:
+        if kind is not None:
+            raise ConfigError(f"{where}.system: give either kind (a built-in system) or python (your factory), "
+                              f"not both")
+        base_dir = Path(source).parent if source != "<memory>" else Path.cwd()
+        system = system_from_factory(factory, base_dir, system_table, where=f"{where}.system")
+        system_record = {"python": factory, **system_table}
+    else:
+        if not isinstance(kind, str):
+            raise ConfigError(f"{where}.system.kind: name a built-in system (dubins4d, unicycle3d, "
+                              f"double_integrator2d, kinematic_bicycle4d) or give python = \"FILE.py:FUNCTION\", "
+                              f"got {kind!r}")
+        system = builtin_system(kind, system_table, where=f"{where}.system")
+        system_record = {"kind": kind, **system.parameters}
     arena = None
     if "arena" in data:
         table = sub_table(data, "arena", where)
@@ -114,5 +126,5 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<memory>") -> Scenari
         bounds = parse_disturbance(data["disturbance"], f"{where}.disturbance", system.state_names)
         disturbance = disturbance_from_bounds(bounds, system.state_names, f"{where}.disturbance")
     study = parse_study(data.get("study", {}), f"{where}.study")
-    table = {"kind": kind, **system.parameters}
-    return Scenario(name, system, failure, task, grid, mpc, landmarks, None, table, source, disturbance, study)
+    return Scenario(name, system, failure, task, grid, mpc, landmarks, None, system_record, source, disturbance,
+                    study)
