@@ -92,6 +92,6 @@ def value_arm(
         result = braking_set_report(loaded, value, samples=samples, seed=seed, progress=report)
     for line in result.lines():
         typer.echo(line)
-    path = write_json_atomic(out / "value_report.json",
-                             {**result.to_dict(), "scenario_file": str(scenario), "scenario_hash": loaded.safety_hash()})
+    record = {**result.to_dict(), "scenario_file": str(scenario), "scenario_hash": loaded.safety_hash()}
+    path = write_json_atomic(out / "value_report.json", record)
     typer.echo(f"wrote {path}")
