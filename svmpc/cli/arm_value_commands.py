@@ -31,7 +31,7 @@ def verify_arm(
     from svmpc.atomic_files import write_json_atomic
     from svmpc.cli.output_paths import check_output_dir
     from svmpc.cli.scenario_commands import default_run_dir
-    from svmpc.cli.verify_commands import _levels
+    from svmpc.cli.verify_commands import parse_levels
     from svmpc.config.limits import check_seed
     from svmpc.control.arm_controllers import braking_value_function
     from svmpc.errors import ConvergenceError
@@ -40,7 +40,7 @@ def verify_arm(
     from svmpc.scenarios.arm_setup import build_arm
     from svmpc.studies.arm_braking_check import certify_braking_level, check_samples
 
-    candidates = _levels(levels)
+    candidates = parse_levels(levels)
     samples = check_samples(eps, beta)
     check_seed(seed)
     loaded = load_any_arm_scenario(scenario)

@@ -12,7 +12,7 @@ from svmpc.cli.verbs import verify_app
 LEVELS_HELP = "Candidate levels delta, tried in increasing order; the first with no failure is certified."
 
 
-def _levels(text: str) -> tuple[float, ...]:
+def parse_levels(text: str) -> tuple[float, ...]:
     import math
 
     from svmpc.errors import ConfigError
@@ -40,7 +40,7 @@ def _certify(vf, value_path: Path, failure_margin, box, horizon: float, time_ste
     typer.echo(f"N = {required_samples(eps, beta)} states per level (eps {eps:g}, beta {beta:g}), safe policy on "
                f"the plant{against} for {horizon:g} s, seed {seed}")
     certificate = certify_level(vf, failure_margin, box, horizon, time_step, eps=eps, beta=beta, seed=seed,
-                                levels=_levels(levels), log=typer.echo, disturbance=disturbance,
+                                levels=parse_levels(levels), log=typer.echo, disturbance=disturbance,
                                 state_names=state_names)
     vf.metadata[CERTIFICATE_KEY] = certificate.to_dict()
     save_value_function(vf, value_path)

@@ -34,6 +34,7 @@ from typing import Any, Callable, Protocol, Sequence
 
 import numpy as np
 
+from svmpc.config.limits import MAX_CHECK_SAMPLES
 from svmpc.errors import ConfigError, StateError
 from svmpc.safety.scenario_approach import check_eps_beta, epsilon_bound, required_samples
 from svmpc.scenarios.arm_scenario import ArmScenario, braking_time
@@ -53,8 +54,6 @@ HOLD_STEPS = 5
 # Draws of the box per state kept: a level whose set is under 1/20 of the box is refused rather than
 # sampled for minutes (its states would hardly be the study's).
 DRAWS_PER_STATE = 20
-# Rollouts a check may ask for (N per level): each is ~0.1 s; as the studies' trial bound.
-MAX_CHECK_SAMPLES = 100_000
 
 COVERS = ("the collision spheres (not the URDF's meshes) against the scenario's obstacles, the joint ranges and "
           "speed limits, checked at every plant substep (not between substeps), on the nominal ABA plant with the "
