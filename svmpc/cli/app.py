@@ -25,6 +25,7 @@ def _register_commands() -> None:
     from svmpc.cli import sweep_commands  # noqa: F401
     from svmpc.cli import doctor_commands  # noqa: F401
     from svmpc.cli import arm_commands  # noqa: F401
+    from svmpc.cli import arm_run_commands  # noqa: F401  (svmpc run --scenario ARM)
     try:
         from svmpc.cli import kuka_commands  # noqa: F401
     except ImportError:  # the arm study is optional until its module exists
