@@ -240,9 +240,16 @@ def parse_svmpc(argv: list[str]) -> str:
 
 def check_synopsis(argv: list[str]) -> None:
     """A synopsis's command path exists and every ``--option`` it names is an option of that command."""
+    from svmpc.cli.command_shape import ALIASES
+    from svmpc.scenarios.shipped import shipped_names, shipped_path
+
+    if argv and argv[0] in ALIASES:  # svmpc dubins ...: svmpc study dubins ...
+        argv = [*ALIASES[argv[0]], *argv[1:]]
     command, path = _cli(), ["svmpc"]
-    for word in argv:
+    for index, word in enumerate(argv):
         if not _is_group(command) or word not in command.commands:
+            if hasattr(command, "kinds") and word in shipped_names():  # svmpc VERB NAME: --scenario <its file>
+                argv = [*argv[:index], "--scenario", str(shipped_path(word).relative_to(ROOT)), *argv[index + 1:]]
             break
         command, path = command.commands[word], [*path, word]
     targets = [command]
