@@ -27,6 +27,8 @@ from svmpc.studies.scenario_study import draw_initial_states
 from svmpc.systems.builtin_systems import builtin_system
 from svmpc.systems.jax_system import JaxControlAffineSystem, StateAxis
 
+from derivative_checks import analytic_action_derivatives, check_action_model
+
 BUILTINS = ("unicycle3d", "dubins4d", "double_integrator2d", "kinematic_bicycle4d")
 SHAPES = {3: (21, 21, 16), 4: (21, 21, 16, 9)}
 GOAL = (3.0, 1.0)
@@ -81,49 +83,6 @@ def _evaluate(model, x, u):
     return xnext, float(data.cost), np.array(data.g, dtype=float).reshape(-1)
 
 
-def _gradients(model, x, u):
-    data = model.createData()
-    model.calc(data, x, u)
-    model.calcDiff(data, x, u)
-    return np.array(data.Lx, dtype=float).reshape(-1), np.array(data.Lu, dtype=float).reshape(-1)
-
-
-def _analytic(model, x, u):
-    n, m, ng = model.state.nx, model.nu, model.ng
-    data = model.createData()
-    model.calc(data, x, u)
-    model.calcDiff(data, x, u)
-    return dict(
-        Fx=np.array(data.Fx).reshape(n, n), Fu=np.array(data.Fu).reshape(n, m), Lx=np.array(data.Lx).reshape(n),
-        Lu=np.array(data.Lu).reshape(m), Lxx=np.array(data.Lxx).reshape(n, n), Luu=np.array(data.Luu).reshape(m, m),
-        Lxu=np.array(data.Lxu).reshape(n, m), Gx=np.array(data.Gx).reshape(ng, n), Gu=np.array(data.Gu).reshape(ng, m),
-    )
-
-
-def _numeric(model, x, u):
-    """Central differences of xnext, cost and g, and of the analytic Lx, Lu (for the Hessian blocks)."""
-    n, m, ng = model.state.nx, model.nu, model.ng
-    r = dict(Fx=np.zeros((n, n)), Fu=np.zeros((n, m)), Lx=np.zeros(n), Lu=np.zeros(m), Lxx=np.zeros((n, n)),
-             Luu=np.zeros((m, m)), Lxu=np.zeros((n, m)), Gx=np.zeros((ng, n)), Gu=np.zeros((ng, m)))
-    for i in range(n):
-        e = np.zeros(n)
-        e[i] = STEP
-        (a, ca, ga), (b, cb, gb) = _evaluate(model, x + e, u), _evaluate(model, x - e, u)
-        r["Fx"][:, i], r["Lx"][i], r["Gx"][:, i] = (a - b) / (2 * STEP), (ca - cb) / (2 * STEP), (ga - gb) / (2 * STEP)
-        r["Lxx"][:, i] = (_gradients(model, x + e, u)[0] - _gradients(model, x - e, u)[0]) / (2 * STEP)
-    if u is not None:
-        for j in range(m):
-            e = np.zeros(m)
-            e[j] = STEP
-            (a, ca, ga), (b, cb, gb) = _evaluate(model, x, u + e), _evaluate(model, x, u - e)
-            r["Fu"][:, j], r["Lu"][j], r["Gu"][:, j] = ((a - b) / (2 * STEP), (ca - cb) / (2 * STEP),
-                                                        (ga - gb) / (2 * STEP))
-            (lxa, lua), (lxb, lub) = _gradients(model, x, u + e), _gradients(model, x, u - e)
-            r["Luu"][:, j] = (lua - lub) / (2 * STEP)
-            r["Lxu"][:, j] = (lxa - lxb) / (2 * STEP)
-    return r
-
-
 def _states(scenario, value, count, seed):
     """States inside the arena, clear of obstacles and goal, saturated axes inside their limits, and away
     from the value grid's cell faces (where the multilinear interpolant's gradient jumps)."""
@@ -163,14 +122,10 @@ def test_node_derivatives_match_finite_differences(node_models, name, with_cost,
             model = entry[node]
             terminal = node.endswith("terminal")
             control = None if terminal else u
-            analytic, numeric = _analytic(model, x, control), _numeric(model, x, control)
-            for label in analytic:
-                if terminal and label in ("Fx", "Fu", "Lu", "Gu", "Luu", "Lxu"):
-                    continue
-                if label == "Lxx" and heading > 0.0:
-                    continue  # the heading term's Hessian is a PSD approximation (checked below)
-                np.testing.assert_allclose(analytic[label], numeric[label], rtol=1e-5, atol=2e-5,
-                                           err_msg=f"{name} cost={with_cost} heading={heading} {node} {label} x={x}")
+            # the heading term's Hessian is a PSD approximation (checked below)
+            analytic = check_action_model(model, x, control, rtol=1e-5, atol=2e-5, step=STEP,
+                                          skip=("Lxx",) if heading > 0.0 else (),
+                                          err_msg=f"{name} cost={with_cost} heading={heading} {node} x={x}")
             if heading > 0.0:
                 lxx = analytic["Lxx"]
                 assert np.min(np.linalg.eigvalsh(0.5 * (lxx + lxx.T))) >= -1e-9 or with_cost
@@ -213,7 +168,7 @@ def test_calcdiff_without_calc_at_the_same_point(node_models):
     xnext = np.array(data.xnext)
     model.calcDiff(data, x2, u)
     np.testing.assert_array_equal(np.array(data.xnext), xnext)
-    reference = _analytic(model, x2, u)
+    reference = analytic_action_derivatives(model, x2, u)
     np.testing.assert_allclose(np.array(data.Fx), reference["Fx"], rtol=1e-14)
     np.testing.assert_allclose(np.array(data.Lx), reference["Lx"], rtol=1e-14)
     np.testing.assert_allclose(np.array(data.Gx), reference["Gx"], rtol=1e-14)

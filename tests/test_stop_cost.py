@@ -15,6 +15,8 @@ from svmpc.geometry import Arena, Disc, PlanarFailureGeometry
 from svmpc.scenarios import Scenario
 from svmpc.systems.builtin_systems import builtin_system
 
+from derivative_checks import check_gradient
+
 GOAL = (1.0, 0.5)
 STEP = 1e-6
 
@@ -52,13 +54,8 @@ def test_stop_term_gradient_is_exact_and_hessian_psd(name):
             u = None if terminal else rng.uniform(-0.5, 0.5, size=2)
             c0, g0, h0 = _cost_and_derivatives(model_plain, x, u)
             c1, g1, h1 = _cost_and_derivatives(model_stop, x, u)
-            numeric = np.zeros(4)
-            for i in range(4):
-                e = np.zeros(4)
-                e[i] = STEP
-                numeric[i] = ((_cost_and_derivatives(model_stop, x + e, u)[0]
-                               - _cost_and_derivatives(model_stop, x - e, u)[0]) / (2 * STEP))
-            np.testing.assert_allclose(g1, numeric, rtol=1e-5, atol=1e-5)
+            check_gradient(lambda xx: _cost_and_derivatives(model_stop, xx, u)[0], g1, x, rtol=1e-5, atol=1e-5,
+                           step=STEP)
             extra = h1 - h0
             assert np.min(np.linalg.eigvalsh(0.5 * (extra + extra.T))) >= -1e-9
             velocity = [3] if name != "double_integrator2d" else [2, 3]
