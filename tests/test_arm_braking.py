@@ -12,6 +12,8 @@ from svmpc.scenarios.arm_scenario import load_any_arm_scenario
 from svmpc.scenarios.arm_setup import build_arm
 from svmpc.simulation.arm_plant import arm_plant
 
+from derivative_checks import check_gradient
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -60,6 +62,4 @@ def test_gradient_matches_finite_differences(case) -> None:  # type: ignore[no-u
     scenario, robot, value = case
     x = _sample_safe(scenario, robot, value, 1, seed=5)[0]
     v0, g = value.value_and_gradient(x)
-    eps = 1e-6
-    fd = np.array([(value.value(x + eps * e) - value.value(x - eps * e)) / (2 * eps) for e in np.eye(len(x))])
-    np.testing.assert_allclose(g, fd, atol=1e-5)
+    check_gradient(value.value, g, x, rtol=1e-7, atol=1e-5, step=1e-6)

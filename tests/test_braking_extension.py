@@ -22,6 +22,7 @@ from svmpc.safety.braking_extension import (
 from svmpc.safety.plan_policy import PlanConfig, PlanValues, plan_margins
 from svmpc.safety.value_function import SafetyValueFunction
 from arm_extension_setup import arm_extension_setup
+from derivative_checks import numeric_jacobian
 
 SMALL_PLAN = PlanConfig(horizon=10, iterations=60)
 
@@ -64,8 +65,7 @@ def test_relaxed_gradient_matches_finite_differences(setup) -> None:
     for x, r in zip(states, needed):
         vf = braking.relaxed(float(r))
         _, g = vf.value_and_gradient(x)
-        eps = 1e-6
-        fd = np.array([(vf.value(x + eps * e) - vf.value(x - eps * e)) / (2 * eps) for e in np.eye(12)])
+        fd = numeric_jacobian(vf.value, x, step=1e-6)
         if np.max(np.abs(fd)) > 1e3:  # straddles a kink of the min
             continue
         np.testing.assert_allclose(g, fd, atol=1e-4)

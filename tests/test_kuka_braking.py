@@ -10,6 +10,8 @@ from svmpc.control.arm_controllers import braking_value_function
 from svmpc.safety.value_function import SafetyValueFunction
 from svmpc.systems.kuka_iiwa import KukaIiwa
 
+from derivative_checks import numeric_jacobian
+
 
 @pytest.fixture(scope="module")
 def setup():
@@ -38,8 +40,7 @@ def test_gradient_matches_finite_differences(setup) -> None:
     checked = 0
     for x in _sample(robot, rng, 20):
         v, g = value.value_and_gradient(x)
-        eps = 1e-6
-        fd = np.array([(value.value(x + eps * e) - value.value(x - eps * e)) / (2 * eps) for e in np.eye(12)])
+        fd = numeric_jacobian(value.value, x, step=1e-6)
         if np.max(np.abs(fd)) > 1e3:  # straddles a kink of the min (rare)
             continue
         np.testing.assert_allclose(g, fd, atol=1e-4)

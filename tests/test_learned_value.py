@@ -19,6 +19,8 @@ from svmpc.safety.learned.network import NetworkConfig
 from svmpc.safety.learned.value_model import params_to_numpy
 from svmpc.safety.value_function import SafetyValueFunction
 
+from derivative_checks import numeric_jacobian
+
 NET = NetworkConfig(input_dim=13, width=16, depth=2, omega0=5.0)
 
 
@@ -77,7 +79,7 @@ def test_value_protocol_and_gradient(folder, scenario) -> None:
     for x, bv, bg in zip(states, batch_v, batch_g):
         value, grad = vf.value_and_gradient(x)
         assert value == pytest.approx(bv - 0.05, abs=1e-5) and np.max(np.abs(grad - bg)) < 1e-4
-        fd = np.array([(vf.value(x + 1e-3 * e) - vf.value(x - 1e-3 * e)) / 2e-3 for e in np.eye(12)])
+        fd = numeric_jacobian(vf.value, x, step=1e-3)
         assert np.max(np.abs(fd - grad)) < 2e-2  # float32 central differences
     assert vf.batch_policy(states).shape == (4, 6)
 

@@ -14,6 +14,8 @@ from svmpc.safety.superlevel_sampling import sample_superlevel_set
 from svmpc.simulation.safe_policy_rollouts import check_safe_policy
 from svmpc.geometry import PlanarFailureGeometry
 
+from derivative_checks import numeric_jacobian
+
 
 def _margin(scenario, states):
     return scenario.failure.margin_grid(states)
@@ -68,11 +70,9 @@ def test_gradient_matches_finite_differences(coarse_dubins_value):
     checked = 0
     for state in rng.uniform(np.array(spec.lower) + 0.5, np.array(spec.upper) - 0.5, size=(50, 4)):
         _, gradient = coarse_dubins_value.value_and_gradient(state)
+        fd = numeric_jacobian(coarse_dubins_value.value, state, step=h)
         for axis in range(4):
-            step = np.zeros(4)
-            step[axis] = h
-            fd = (coarse_dubins_value.value(state + step) - coarse_dubins_value.value(state - step)) / (2 * h)
-            assert fd == pytest.approx(gradient[axis], rel=1e-4, abs=1e-6)
+            assert fd[axis] == pytest.approx(gradient[axis], rel=1e-4, abs=1e-6)
             checked += 1
     assert checked == 200
 
