@@ -23,6 +23,8 @@ from svmpc.geometry import (
     shape_from_table,
 )
 
+from derivative_checks import numeric_jacobian, numeric_pointwise_gradient
+
 BOUNDARY_SAMPLES = 20_000
 
 
@@ -125,9 +127,7 @@ def test_scalar_matches_batched_and_gradient(shape):
     assert np.all(np.isfinite(scalar))
     np.testing.assert_allclose(scalar[:, 0], batched, rtol=0, atol=1e-12)
     np.testing.assert_allclose(np.hypot(scalar[:, 1], scalar[:, 2]), 1.0, atol=1e-12)
-    h = 1e-6
-    fd = np.column_stack([(shape.clearance(pts + e) - shape.clearance(pts - e)) / (2 * h)
-                          for e in np.eye(2) * h])
+    fd = numeric_pointwise_gradient(shape.clearance, pts, step=1e-6)
     smooth = _smooth_mask(shape, pts)
     assert smooth.mean() > 0.9
     np.testing.assert_allclose(scalar[smooth, 1:], fd[smooth], atol=1e-6)
@@ -298,8 +298,7 @@ def test_planar_geometry_margin_and_rows():
         np.testing.assert_allclose(values, parts_x, atol=1e-12)
         assert np.all(grads[:, 2] == 0.0)
         for k, shape in enumerate(shapes):
-            fd = [(shape.clearance(x[:2] + e) - shape.clearance(x[:2] - e)) / (2 * h)
-                  for e in np.eye(2) * h]
+            fd = numeric_jacobian(shape.clearance, x[:2], step=h)
             if _smooth_mask(shape, x[None, :2])[0]:
                 np.testing.assert_allclose(grads[k, :2], fd, atol=1e-6)
 

@@ -18,6 +18,8 @@ from svmpc.geometry.solid_shapes import (
 )
 from svmpc.systems.cylinder_failure_set import CylinderFailureSet
 
+from derivative_checks import numeric_pointwise_gradient
+
 RNG_SEED = 0
 
 
@@ -94,9 +96,7 @@ def test_gradients_are_unit_and_match_finite_differences(index):
     d, g = shape.signed_distance_and_gradient(points)
     assert np.allclose(d, shape.signed_distance(points), atol=1e-15, rtol=0)
     assert np.allclose(np.linalg.norm(g, axis=1), 1.0, atol=1e-12)
-    eps = 1e-6
-    fd = np.stack([(shape.signed_distance(points + eps * e) - shape.signed_distance(points - eps * e)) / (2 * eps)
-                   for e in np.eye(3)], axis=1)
+    fd = numeric_pointwise_gradient(shape.signed_distance, points, step=1e-6)
     smooth = np.abs(fd - g).max(axis=1) < 1e-5
     assert smooth.mean() > 0.99  # the rest lie within eps of a kink (medial surfaces, edges)
 
