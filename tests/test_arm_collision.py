@@ -10,6 +10,8 @@ from svmpc.geometry.arm_spheres import CollisionSphere, SphereModel
 from svmpc.geometry.solid_shapes import Capsule, Cylinder, HalfSpace, OrientedBox, Sphere, rotation_from_rpy
 from svmpc.systems.robot_descriptions import load_urdf_model, robot_description
 
+from derivative_checks import numeric_jacobian
+
 OBSTACLES = (
     OrientedBox((0.5, -0.3, 0.3), (0.1, 0.15, 0.2), rotation_from_rpy(0.2, 0.1, 0.4)),
     Cylinder.vertical((0.45, 0.35), 0.08, 0.0, 0.6),
@@ -75,9 +77,7 @@ def test_jacobians_match_finite_differences(collision):
     model = collision.spheres.model
     for q in rng.uniform(model.lowerPositionLimit, model.upperPositionLimit, size=(5, 7)):
         d, rows = collision.pair_distances_and_jacobians(q)
-        eps = 1e-6
-        fd = np.stack([(collision.pair_distances(q + eps * e) - collision.pair_distances(q - eps * e)).reshape(-1)
-                       / (2 * eps) for e in np.eye(7)], axis=1)
+        fd = numeric_jacobian(lambda qq: collision.pair_distances(qq).reshape(-1), q, step=1e-6)
         smooth = np.abs(fd - rows).max(axis=1) < 1e-6
         assert smooth.mean() > 0.95
         value, gradient = collision.min_distance_and_gradient(q)

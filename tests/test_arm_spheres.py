@@ -10,6 +10,8 @@ from svmpc.geometry.collision_meshes import collision_surfaces
 from svmpc.systems.kuka_iiwa import END_EFFECTOR_LINK, KukaIiwa
 from svmpc.systems.robot_descriptions import load_collision_model, load_urdf_model, robot_description
 
+from derivative_checks import numeric_jacobian
+
 
 def _arm(name, lock_tools=True):
     description = robot_description(name)
@@ -59,8 +61,7 @@ def test_jacobians_match_finite_differences_and_pinocchio_frames(panda):
             reference = pin.getFrameJacobian(probe, data, fid, pin.LOCAL_WORLD_ALIGNED)[:3]
             assert np.allclose(jac[k], reference, atol=1e-12)
             assert np.allclose(centers[k], data.oMf[fid].translation, atol=1e-12)
-        eps = 1e-6
-        fd = np.stack([(sm.centers(q + eps * e) - sm.centers(q - eps * e)) / (2 * eps) for e in np.eye(model.nv)], -1)
+        fd = numeric_jacobian(sm.centers, q, step=1e-6)
         assert np.abs(fd - jac).max() < 1e-8
 
 

@@ -11,6 +11,8 @@ from svmpc.errors import ConfigError, StateError
 from svmpc.systems.fixed_base_arm import ArmSpec, FixedBaseArm
 from svmpc.systems.robot_descriptions import robot_description
 
+from derivative_checks import numeric_residual_derivatives
+
 PANDA_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
 
 
@@ -91,13 +93,6 @@ def test_step_end_acceleration_rows_match_finite_differences(panda: FixedBaseArm
     residual.calc(data, x, u)
     residual.calcDiff(data, x, u)
     rx, ru = np.array(data.Rx), np.array(data.Ru)
-
-    def r(xx: np.ndarray, uu: np.ndarray) -> np.ndarray:
-        residual.calc(data, xx, uu)
-        return np.array(data.r).copy()
-
-    eps = 1e-6
-    fx = np.array([(r(x + eps * e, u) - r(x - eps * e, u)) / (2 * eps) for e in np.eye(14)]).T
-    fu = np.array([(r(x, u + eps * e) - r(x, u - eps * e)) / (2 * eps) for e in np.eye(7)]).T
+    fx, fu = numeric_residual_derivatives(residual, data, x, u, step=1e-6)
     np.testing.assert_allclose(rx, fx, atol=1e-4 * max(1.0, np.abs(rx).max()))
     np.testing.assert_allclose(ru, fu, atol=1e-4 * max(1.0, np.abs(ru).max()))

@@ -13,6 +13,8 @@ from svmpc.errors import ConfigError
 from svmpc.systems.cylinder_failure_set import CylinderFailureSet
 from svmpc.systems.kuka_iiwa import KukaIiwa
 
+from derivative_checks import check_gradient, numeric_residual_derivatives
+
 
 @pytest.fixture(scope="module")
 def robot() -> KukaIiwa:
@@ -35,11 +37,7 @@ def test_fk_jacobian_matches_finite_differences(robot: KukaIiwa) -> None:
     for _ in range(5):
         q = rng.uniform(robot.q_lower, robot.q_upper)
         _, jac = robot.ee_position_jacobian(q)
-        eps = 1e-6
-        fd = np.column_stack(
-            [(robot.ee_position(q + eps * e) - robot.ee_position(q - eps * e)) / (2 * eps) for e in np.eye(6)]
-        )
-        np.testing.assert_allclose(jac, fd, atol=1e-6)
+        check_gradient(robot.ee_position, jac, q, rtol=1e-7, atol=1e-6, step=1e-6)
 
 
 def test_cylinder_signed_distance_and_gradient() -> None:
@@ -54,9 +52,7 @@ def test_cylinder_signed_distance_and_gradient() -> None:
     for _ in range(20):
         p = np.array([cx, cy, 0.5]) + rng.uniform(-0.5, 0.5, 3)
         d, g = f.signed_distance_and_gradient(p)
-        eps = 1e-7
-        fd = np.array([(f.signed_distance(p + eps * e) - f.signed_distance(p - eps * e)) / (2 * eps) for e in np.eye(3)])
-        np.testing.assert_allclose(g, fd, atol=1e-5)
+        check_gradient(f.signed_distance, g, p, rtol=1e-7, atol=1e-5, step=1e-7)
 
 
 def test_collision_residual_derivatives_match_finite_differences(robot: KukaIiwa) -> None:
@@ -74,15 +70,8 @@ def test_collision_residual_derivatives_match_finite_differences(robot: KukaIiwa
     residual.calc(data, x, np.zeros(6))
     residual.calcDiff(data, x, np.zeros(6))
     rx = np.array(data.Rx).reshape(-1)
-    fd = np.zeros(12)
-    for i in range(12):
-        e = np.zeros(12)
-        e[i] = 1e-6
-        residual.calc(data, x + e, np.zeros(6))
-        up = float(data.r[0])
-        residual.calc(data, x - e, np.zeros(6))
-        fd[i] = (up - float(data.r[0])) / 2e-6
-    np.testing.assert_allclose(rx, fd, atol=1e-5)
+    fd, _ = numeric_residual_derivatives(residual, data, x, np.zeros(6), step=1e-6)
+    np.testing.assert_allclose(rx, fd.reshape(-1), atol=1e-5)
 
 
 def test_scenario_defaults_and_validation() -> None:

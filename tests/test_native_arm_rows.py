@@ -32,6 +32,8 @@ from svmpc.scenarios.arm_scenario import arm_scenario_from_kuka, load_any_arm_sc
 from svmpc.scenarios.arm_setup import arm_collision, build_arm
 from svmpc.studies.arm_study import initial_states, run_trial
 
+from derivative_checks import numeric_jacobian
+
 try:
     native_build.arm_rows_module()
     AVAILABLE, WHY = True, ""
@@ -113,13 +115,10 @@ def test_sphere_rows_jacobian_matches_finite_differences(panda):
         r, rx, _ = _compiled(factory, everything, x, u)  # every pair, in pair order
         _, rx8, _ = _compiled(factory, compiled, x, u)
         np.testing.assert_array_equal(rx8, rx[np.argsort(r, kind="stable")[:8]])
-        step = 1e-7
+        fd = numeric_jacobian(lambda xx: _compiled(factory, everything, xx, u)[0], x, step=1e-7,
+                              indices=range(robot.nq))
         for j in range(robot.nq):
-            dx = np.zeros_like(x)
-            dx[j] = step
-            up, _, _ = _compiled(factory, everything, x + dx, u)
-            down, _, _ = _compiled(factory, everything, x - dx, u)
-            np.testing.assert_allclose((up - down) / (2 * step), rx[:, j], atol=2e-6)
+            np.testing.assert_allclose(fd[:, j], rx[:, j], atol=2e-6)
 
 
 def test_step_end_acceleration_and_scaled_rows_equal_the_python_rows(iiwa):
