@@ -125,9 +125,9 @@ def test_bad_option_values_are_one_line_before_any_work(monkeypatch, capsys, no_
 
 
 def test_one_horizon_parser_for_every_command():
-    from svmpc.cli import dubins_commands, scenario_commands
+    from svmpc.cli import bench_commands, scenario_commands
 
-    assert not hasattr(dubins_commands, "_parse_horizons") and not hasattr(scenario_commands, "_parse_horizons")
+    assert not hasattr(bench_commands, "_parse_horizons") and not hasattr(scenario_commands, "_parse_horizons")
     assert parse_horizons("10, 20,40") == (10, 20, 40)
     for text in ("", "10,", ",10", "10,,20", "10,10", "ten", "1e3", "-5", str(limits.MAX_HORIZON + 1)):
         with pytest.raises(ConfigError):
