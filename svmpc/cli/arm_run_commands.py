@@ -27,7 +27,7 @@ def arm_run(
 ) -> None:
     """One rollout of SV-MPC and of the baseline from the same state: rollout.json, rollout.png (docs/arms.md)."""
     from svmpc.cli.output_paths import check_output_dir
-    from svmpc.cli.scenario_commands import default_run_dir
+    from svmpc.cli.output_paths import default_run_dir
     from svmpc.config.limits import check_seed, check_steps
     from svmpc.errors import ConfigError
     from svmpc.plots.arm_figures import plot_ee_trajectories

@@ -30,7 +30,7 @@ def verify_arm(
     """Certify a level of an arm's braking set on the plant: verification.json (docs/arms.md)."""
     from svmpc.atomic_files import write_json_atomic
     from svmpc.cli.output_paths import check_output_dir
-    from svmpc.cli.scenario_commands import default_run_dir
+    from svmpc.cli.output_paths import default_run_dir
     from svmpc.cli.verify_commands import parse_levels
     from svmpc.config.limits import check_seed
     from svmpc.control.arm_controllers import braking_value_function
@@ -75,7 +75,7 @@ def value_arm(
     """The arm's braking set (analytic, no grid): its share of the box, braking times, torque margins."""
     from svmpc.atomic_files import write_json_atomic
     from svmpc.cli.output_paths import check_output_dir
-    from svmpc.cli.scenario_commands import default_run_dir
+    from svmpc.cli.output_paths import default_run_dir
     from svmpc.config.limits import check_range, check_seed
     from svmpc.control.arm_controllers import braking_value_function
     from svmpc.progress_report import named_progress

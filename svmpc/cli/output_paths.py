@@ -9,6 +9,11 @@ from pathlib import Path
 from svmpc.errors import ConfigError
 
 
+def default_run_dir(name: str) -> Path:
+    """``runs/NAME``: a command's default output folder, named after its scenario (safe characters only)."""
+    return Path("runs") / "".join(c if c.isalnum() or c in "-_" else "-" for c in name)
+
+
 def _nearest_existing(path: Path) -> Path:
     for candidate in (path, *path.parents):
         if os.path.lexists(candidate):

@@ -180,11 +180,6 @@ def run(
     typer.echo(f"wrote {figure}, {out / 'rollout.json'}")
 
 
-def default_run_dir(name: str) -> Path:
-    """``runs/NAME``: a study's output folder, named after its scenario."""
-    return Path("runs") / "".join(c if c.isalnum() or c in "-_" else "-" for c in name)
-
-
 @study_app.command("planar", hidden=True)  # 'svmpc study --scenario F' for a [system] file
 def study(
     scenario: Path = typer.Option(..., "--scenario", help=SCENARIO_HELP),
@@ -215,7 +210,7 @@ def study(
     from svmpc.studies.scenario_study import ScenarioSource, StudyConfig, run_study, study_methods
 
     from svmpc.cli.option_values import parse_horizons
-    from svmpc.cli.output_paths import check_output_dir
+    from svmpc.cli.output_paths import check_output_dir, default_run_dir
     from svmpc.config.limits import check_seed, check_trials, resolve_workers
 
     loaded = load_scenario(scenario)

@@ -6,6 +6,7 @@ map they would compare unlike things.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Any, Mapping
 
@@ -33,12 +34,15 @@ PUBLISHED = (
 
 def published_for(results: Mapping[str, Any]) -> PublishedTable | None:
     """The published table of the shipped scenario whose safety hash ``results`` records, if any."""
-    from svmpc.scenarios.shipped import load_shipped
-
     safety_hash = results.get("safety_hash")
     if safety_hash is None:
         return None
-    for table in PUBLISHED:
-        if load_shipped(table.scenario).safety_hash() == safety_hash:
-            return table
-    return None
+    return next((table for table in PUBLISHED if _shipped_hash(table.scenario) == safety_hash), None)
+
+
+@functools.lru_cache(maxsize=None)
+def _shipped_hash(name: str) -> str:
+    """The safety hash of a shipped scenario (loading it builds its system: once per process)."""
+    from svmpc.scenarios.shipped import load_shipped
+
+    return load_shipped(name).safety_hash()
