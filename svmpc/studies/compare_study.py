@@ -34,11 +34,11 @@ from svmpc.simulation.disturbance_models import DISTURBANCE_MODES, DisturbanceDr
 from svmpc.simulation.metrics import higher_cost_share, percentiles_ms, success_rate
 from svmpc.simulation.model_mismatch import check_mismatch, weakened_actuators
 from svmpc.simulation.system_plant import scenario_plant
+from svmpc.safety.grid_certificate import certified_level
 from svmpc.studies.scenario_study import (
     Method,
     ScenarioSource,
     build_controller,
-    certified_level,
     draw_initial_states,
     goal_distance_cost,
     initial_set_description,

@@ -23,7 +23,7 @@ from svmpc.control import MpcController
 from svmpc.errors import ConfigError
 from svmpc.execution import Executor, JobBatch, LocalExecutor, RecordSettings, StagedFile
 from svmpc.execution.result_checks import expect_equal, expect_failure_step, expect_states, expect_type, expect_vector
-from svmpc.safety.grid_certificate import certificate_of, certified_level  # noqa: F401  (re-exported)
+from svmpc.safety.grid_certificate import certificate_of, certified_level
 from svmpc.safety.grid_value_function import GridValueFunction
 from svmpc.safety.superlevel_sampling import sample_superlevel_set
 from svmpc.scenarios.scenario import Scenario

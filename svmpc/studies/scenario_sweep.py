@@ -30,9 +30,9 @@ from svmpc.studies.compare_study import (
     comparison_table,
     run_compare_job,
 )
+from svmpc.safety.grid_certificate import certified_level
 from svmpc.studies.scenario_study import (
     ScenarioSource,
-    certified_level,
     draw_initial_states,
     initial_set_description,
     study_executor,
