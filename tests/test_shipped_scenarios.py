@@ -83,3 +83,23 @@ def test_every_verb_takes_the_shipped_name(tmp_path, svmpc_main, verb):
 def test_a_name_and_a_file_together_are_refused(tmp_path, svmpc_main):
     status, _, err = svmpc_main(["study", "dubins", "--scenario", str(shipped_path("dubins"))], tmp_path)
     assert status == 2 and "not both" in err
+
+
+def test_shipped_kuka_arm_file_is_the_paper_scenario():
+    """The arm-format kuka.toml holds exactly the paper's iiwa scenario (the old [arm]+[cylinder] file)."""
+    from dataclasses import fields
+
+    from svmpc.config.kuka_scenario import load_kuka_scenario
+    from svmpc.config.toml_fields import shipped_scenario_path
+    from svmpc.scenarios.arm_scenario import arm_scenario_from_kuka, load_arm_scenario
+
+    new = load_arm_scenario(shipped_scenario_path("kuka.toml"))
+    old = arm_scenario_from_kuka(load_kuka_scenario())
+    unused_in_end_effector_mode = {"max_spheres", "padding"}
+    differ = {f.name for f in fields(new) if getattr(new, f.name) != getattr(old, f.name)}
+    assert differ <= {"name", "robot", "paper", "source"} | unused_in_end_effector_mode
+    assert new.sphere_mode == "end-effector"
+    for key in ("joints", "locked", "end_effector", "tool_offset", "position_lower", "position_upper",
+                "velocity", "torque"):
+        assert getattr(new.robot, key) == getattr(old.robot, key), key
+    assert new.place_positions()["tray"] == (0.42, -0.52, 0.55)

@@ -15,10 +15,6 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from svmpc.config.limits import (
-    MAX_PLANT_SUBSTEPS,
-    check_horizon,
-    check_range,
-    check_run_length,
     check_seed,
     check_trials,
 )
@@ -34,6 +30,7 @@ from svmpc.config.toml_fields import (
     reject_unknown_keys,
     sub_table,
 )
+from svmpc.config.arm_task import ArmTaskConfig, parse_arm_task
 from svmpc.errors import ConfigError
 
 # KUKA LBR iiwa 14 R820 data sheet, max. torque A1..A6 (N·m); see svmpc.systems.kuka_iiwa.
@@ -66,22 +63,6 @@ class CylinderObstacle:
     radius: float
     z_min: float
     z_max: float
-
-
-@dataclass(frozen=True)
-class ArmTaskConfig:
-    """Goal of the end effector and the timing of the MPC."""
-
-    goal: tuple[float, float, float]
-    duration: float
-    time_step: float
-    planning_horizon: int
-    plant_substeps: int
-
-    @property
-    def steps(self) -> int:
-        """Number of control steps in the task horizon."""
-        return int(round(self.duration / self.time_step))
 
 
 @dataclass(frozen=True)
@@ -220,29 +201,6 @@ def _parse_cylinder(table: Mapping[str, Any], where: str) -> CylinderObstacle:
     if cylinder.z_max <= cylinder.z_min:
         raise ConfigError(f"{where}: need z_min < z_max, got [{cylinder.z_min}, {cylinder.z_max}]")
     return cylinder
-
-
-def parse_arm_task(table: Mapping[str, Any], where: str) -> ArmTaskConfig:
-    """The ``[task]`` table of an arm scenario: goal, duration, time step, horizon, plant substeps."""
-    reject_unknown_keys(
-        table, {"goal", "duration", "time_step", "planning_horizon", "plant_substeps"}, where
-    )
-    goal = read_vector(table, "goal", where, 3)
-    duration = read_float(table, "duration", where, strictly_positive=True)
-    time_step = read_float(table, "time_step", where, strictly_positive=True)
-    check_run_length(duration, time_step, where)  # first: a huge ratio (1e308 s) would overflow round()
-    steps = duration / time_step
-    if abs(steps - round(steps)) > 1e-6 or round(steps) < 1:
-        raise ConfigError(f"{where}: duration ({duration}) must be a whole number of time steps ({time_step})")
-    return ArmTaskConfig(
-        goal=(goal[0], goal[1], goal[2]),
-        duration=duration,
-        time_step=time_step,
-        planning_horizon=check_horizon(read_int(table, "planning_horizon", where, minimum=2),
-                                       f"{where}.planning_horizon"),
-        plant_substeps=check_range(read_int(table, "plant_substeps", where, minimum=1, default=10),
-                                   f"{where}.plant_substeps", 1, MAX_PLANT_SUBSTEPS),
-    )
 
 
 def _parse_task(table: Mapping[str, Any], cylinder: CylinderObstacle, where: str) -> ArmTaskConfig:

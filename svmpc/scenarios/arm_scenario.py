@@ -22,7 +22,8 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from svmpc.config.input_files import check_path_argument
-from svmpc.config.kuka_scenario import ArmTaskConfig, KukaScenario, parse_arm_task
+from svmpc.config.arm_task import ArmTaskConfig, parse_arm_task
+from svmpc.config.kuka_scenario import KukaScenario
 from svmpc.config.limits import (
     BRAKING_SAMPLE_STEP,
     MAX_ARM_JOINTS,
@@ -31,7 +32,7 @@ from svmpc.config.limits import (
     check_seed,
     check_trials,
 )
-from svmpc.config.scenario_tables import read_node_backend
+from svmpc.config.scenario_tables import parse_named_points, read_node_backend
 from svmpc.config.toml_fields import (
     canonical_sha256,
     read_float,
@@ -53,6 +54,7 @@ from svmpc.systems.urdf_files import read_urdf
 SPHERE_MODES = ("default", "end-effector", "listed")
 MAX_SPHERES = 256
 MAX_OBSTACLES = 64
+MAX_PLACES = 32
 # The braking set and the safe policy brake at this share of the acceleration box: the plant holds each
 # torque for a whole control step, and the instantaneous acceleration drifts from the step's mean; the
 # rest of the box absorbs that drift (measured per scenario: ``box margin`` in the study's table).
@@ -100,6 +102,11 @@ class ArmScenario:
     node_backend: str = "auto"  # [mpc] node_backend: auto | native | python (svmpc.control.node_backend)
     paper: KukaScenario | None = field(default=None, compare=False)
     source: str = field(default="<memory>", compare=False)
+    places: tuple[tuple[str, tuple[float, float, float]], ...] = ()  # [[places]]: labels, not in the safety hash
+
+    def place_positions(self) -> dict[str, tuple[float, float, float]]:
+        """The named end-effector places a task may refer to, name -> (x, y, z) in m."""
+        return dict(self.places)
 
     @property
     def joint_count(self) -> int:
@@ -132,6 +139,7 @@ class ArmScenario:
                      "planning_horizon": self.task.planning_horizon, "plant_substeps": self.task.plant_substeps},
             "initial_states": {k: (list(v) if isinstance(v, tuple) else v)
                                for k, v in self.initial_states.__dict__.items()},
+            "places": [{"name": name, "position": list(p)} for name, p in self.places],
         }
 
     def safety_hash(self) -> str:
@@ -161,7 +169,7 @@ def parse_arm_scenario(data: Mapping[str, Any], source: str = "<memory>") -> Arm
     """Validate parsed TOML into an :class:`ArmScenario`."""
     where = Path(source).name if source != "<memory>" else "scenario"
     reject_unknown_keys(data, {"name", "robot", "collision", "obstacles", "acceleration", "task",
-                               "initial_states", "mpc"}, where)
+                               "initial_states", "mpc", "places"}, where)
     name = read_name(data, where, "arm")
     robot_table = sub_table(data, "robot", where)
     robot_name, spec = _parse_robot(robot_table, f"{where}.robot")
@@ -185,8 +193,9 @@ def parse_arm_scenario(data: Mapping[str, Any], source: str = "<memory>") -> Arm
         row_scale = read_vector(mpc, "acceleration_row_scale", f"{where}.mpc", n, positive=True, default=None,
                                 per="one per controlled joint")
         node_backend = read_node_backend(mpc, f"{where}.mpc")
+    places = _parse_places(data.get("places", []), f"{where}.places", obstacles)
     scenario = ArmScenario(name, robot_name, spec, mode, spheres, max_spheres, padding, obstacles, lower, upper,
-                           task, initial, braking_fraction, row_scale, node_backend, None, source)
+                           task, initial, braking_fraction, row_scale, node_backend, None, source, places)
     check_braking_time(scenario, f"{where}.acceleration", ("lower", "upper"))
     return scenario
 
@@ -218,6 +227,7 @@ def arm_scenario_from_kuka(kuka: KukaScenario) -> ArmScenario:
         braking_fraction=kuka.arm.braking_fraction,
         paper=kuka,
         source=kuka.source,
+        places=tuple((place.name, place.position) for place in kuka.places),
     )
     where = Path(kuka.source).name if kuka.source != "<memory>" else "scenario"
     check_braking_time(scenario, f"{where}.arm", ("acceleration_lower", "acceleration_upper"))
@@ -385,6 +395,22 @@ def _parse_box(table: Mapping[str, Any], where: str, n: int) -> tuple[tuple[floa
         if not lo < 0.0 < hi:
             raise ConfigError(f"{where}: joint {i} needs lower < 0 < upper, got [{lo}, {hi}]")
     return lower, upper
+
+
+def _parse_places(raw: Any, where: str, obstacles: tuple[SolidShape, ...]
+                  ) -> tuple[tuple[str, tuple[float, float, float]], ...]:
+    """``[[places]]``: named end-effector positions (m), each outside every obstacle."""
+
+    def problem(position: tuple[float, ...]) -> str | None:
+        for i, shape in enumerate(obstacles):
+            if float(shape.signed_distance(_row(position))[0]) <= 0.0:
+                return f"lies inside obstacle {i} ({type(shape).__name__})"
+        return None
+
+    points = parse_named_points(raw, where, 3, "place", problem)
+    if len(points) > MAX_PLACES:
+        raise ConfigError(f"{where}: at most {MAX_PLACES} places, got {len(points)}")
+    return tuple((name, (p[0], p[1], p[2])) for name, p in points)
 
 
 def _parse_initial(table: Mapping[str, Any], where: str, n: int) -> ArmInitialStates:
