@@ -7,7 +7,7 @@ Computed once per test session.
 
 The suite runs the MPC's ``auto`` node backend as ``python`` (``SVMPC_NODE_BACKEND``): translating
 each of the suite's hundreds of small problems to C costs more than their short rollouts save
-(measured: +6 minutes on a fresh cache).  tests/test_native_nodes.py pins the compiled nodes to the
+(measured: +6 minutes on a fresh cache).  tests/unit/control/test_native_nodes.py pins the compiled nodes to the
 Python ones, number for number and in closed loop, and runs the CLI on ``auto``.
 """
 

@@ -6,6 +6,8 @@ from svmpc.scenarios.shipped import shipped_path
 
 COARSE_SHAPE = (31, 31, 31, 15)
 
+REPO_ROOT = Path(__file__).resolve().parents[1]  # the repository (tests/ sits at its top)
+
 
 def coarse_scenario_file(folder: Path, name: str = "dubins", shape=COARSE_SHAPE) -> Path:
     """The shipped scenario ``name`` written to ``folder`` with a coarse value grid: its path."""

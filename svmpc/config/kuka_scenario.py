@@ -38,7 +38,7 @@ _DATASHEET_TORQUES = (320.0, 320.0, 176.0, 176.0, 110.0, 40.0)
 
 # The reach sphere of the end effector (lbr_iiwa_link_7's origin, A7 locked), in the base frame: centred
 # on the A2 axis, 0.36 m above the base; radius 0.42 + 0.40 + 0.081 m (the URDF's links, arm stretched;
-# tests/test_arm_task_spec.py checks it against sampled configurations).  A tool offset adds its length.
+# tests/unit/tasks/test_arm_task_spec.py checks it against sampled configurations).  A tool offset adds its length.
 ARM_SHOULDER = (0.0, 0.0, 0.36)  # m
 ARM_REACH = 0.901  # m
 MAX_PLACES = 32

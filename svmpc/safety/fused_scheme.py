@@ -19,7 +19,7 @@ differences in *how*, none in *what*:
   Hamiltonian is a few multiply-adds per node, and the step is one jitted
   expression that XLA fuses into a handful of loops over the grid.
 
-``tests/test_fused_scheme.py`` checks it against hj_reachability on the same
+``tests/unit/safety/test_fused_scheme.py`` checks it against hj_reachability on the same
 grids (converged solves, every built-in system, with and without a
 disturbance, first order and above): they agree to float32 rounding.  On the
 default 50x50x50x30 Dubins grid a first-order step takes ~30x less time

@@ -1,7 +1,7 @@
 // The arm's collision geometry for svmpc's compiled rows (arm_rows.cpp): spheres fixed to the links
 // of a pinocchio model, and boxes, spheres, capsules, cylinders and planes as rounded boxes in their
 // own frames (the fused kernel of svmpc/geometry/arm_collision.py, compared with it to 1e-12 by
-// tests/test_native_arm_rows.py).
+// tests/unit/control/test_native_arm_rows.py).
 #pragma once
 #include <boost/python.hpp>
 #include <algorithm>

@@ -1,0 +1,84 @@
+"""The certified level of a grid value: scenario approach over safe-policy rollouts on the plant."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from svmpc.errors import ConvergenceError
+from svmpc.safety.grid_certificate import certificate_of, certify_level, safe_policy_failures
+from svmpc.safety.scenario_approach import epsilon_bound, required_samples
+from shipped_files import REPO_ROOT
+
+
+def test_sample_counts_and_bounds():
+    assert required_samples(0.01, 1e-6) == 2964
+    assert epsilon_bound(2964, 0, 1e-6) == pytest.approx(0.00465, abs=1e-5)
+    assert epsilon_bound(100, 100, 0.1) == 1.0
+
+
+def test_certify_level_finds_the_first_level_without_failures(coarse_dubins_scenario, coarse_dubins_value):
+    scenario = coarse_dubins_scenario
+    lines = []
+    certificate = certify_level(coarse_dubins_value, scenario.failure.margin_grid, scenario.sampling_box(),
+                                horizon_s=1.0, time_step=0.01, eps=0.2, beta=0.1, seed=3,
+                                levels=(0.0, 0.1, 0.3, 0.6), log=lines.append)
+    assert certificate.samples == required_samples(0.2, 0.1)
+    assert certificate.levels_tried[-1]["failures"] == 0 and certificate.level == certificate.levels_tried[-1]["level"]
+    assert all(row["failures"] > 0 for row in certificate.levels_tried[:-1])
+    assert 0.0 < certificate.certified_share_of_safe_set <= 1.0
+    assert len(lines) == len(certificate.levels_tried)
+    # the certificate is what it says: no state of {V >= level} drawn anew fails either (same N, new seed)
+    from svmpc.safety.superlevel_sampling import sample_superlevel_set
+
+    lower, upper = scenario.sampling_box()
+    states = sample_superlevel_set(coarse_dubins_value, 20, certificate.level, np.random.default_rng(11), lower, upper)
+    failed = safe_policy_failures(coarse_dubins_value, states, scenario.failure.margin_grid, 100, 0.01, 4)
+    assert failed.sum() <= 2  # eps = 0.2: a bound on the rate, so a few are allowed, not most
+
+
+def test_no_level_certified_is_a_clear_error(coarse_dubins_scenario, coarse_dubins_value):
+    scenario = coarse_dubins_scenario
+
+    def everything_fails(states):
+        return -np.ones(len(states))
+
+    with pytest.raises(ConvergenceError, match="no level certified"):
+        certify_level(coarse_dubins_value, everything_fails, scenario.sampling_box(), 0.1, 0.01, eps=0.5,
+                      beta=0.5, levels=(0.0, 0.1))
+
+
+def test_verify_writes_the_certificate_and_the_study_uses_it(tmp_path):
+    example = REPO_ROOT / "examples" / "dubins4d.toml"
+    text = example.read_text().replace("shape = [31, 31, 24, 11]", "shape = [17, 17, 12, 6]")
+    text = text.replace("duration = 6.0", "duration = 0.3")
+    scenario = tmp_path / "tiny.toml"
+    scenario.write_text(text)
+    value = tmp_path / "v.npz"
+
+    def svmpc(*args):
+        return subprocess.run([sys.executable, "-c", "from svmpc.cli import main; main()", *args], cwd=tmp_path,
+                              capture_output=True, text=True, timeout=600)
+
+    assert svmpc("value", "--scenario", str(scenario), "--out", str(value)).returncode == 0
+    done = svmpc("verify", "--scenario", str(scenario), "--value", str(value), "--eps", "0.1", "--beta", "0.01",
+                 "--levels", "0,0.1,0.2,0.4,0.8")
+    assert done.returncode == 0, done.stderr
+    assert "certified level" in done.stdout
+    from svmpc.safety.scenario_value import load_value
+    from svmpc.scenarios import load_scenario
+
+    vf = load_value(value, load_scenario(scenario))  # still loads: checksums rewritten, hash unchanged
+    certificate = certificate_of(vf)
+    assert certificate is not None and certificate.eps == 0.1 and certificate.samples == required_samples(0.1, 0.01)
+    done = svmpc("study", "--scenario", str(scenario), "--value", str(value), "--trials", "2", "--horizons", "10",
+                 "--workers", "1", "--out", str(tmp_path / "study"))
+    assert done.returncode == 0, done.stderr
+    results = json.loads((tmp_path / "study" / "results.json").read_text())
+    assert "certified set" in results["initial_states_from"]
+    assert min(vf.values_at(np.array(results["initial_states"]))) >= certificate.level
+    bad = svmpc("verify", "--scenario", str(scenario), "--value", str(value), "--eps", "2")
+    assert bad.returncode == 2 and "eps" in bad.stderr

@@ -1,0 +1,48 @@
+"""The arm study on a whole-arm scenario (Panda, 32 spheres, 4 obstacles): outputs, replay, workers."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from svmpc.scenarios.arm_scenario import load_any_arm_scenario
+from svmpc.plots.arm_study_replay import write_study_replay
+from svmpc.plots.arm_figures import write_figures
+from svmpc.studies.arm_study import PlantFriction, format_table, run_study, write_outputs
+from shipped_files import REPO_ROOT
+
+ROOT = REPO_ROOT
+
+
+def test_panda_study_smoke_writes_outputs_and_replays(tmp_path: Path) -> None:
+    scenario = load_any_arm_scenario(ROOT / "examples" / "arms" / "panda_table.toml")
+    result = run_study(scenario, trials=1, steps=4, record_replay=True)
+    paths = write_outputs(result, tmp_path) + write_figures(result, tmp_path) + write_study_replay(result, tmp_path)
+    assert all(p.exists() for p in paths) and len(paths) == 5
+    data = json.loads((tmp_path / "results.json").read_text())
+    assert set(data["summaries"]) == {"baseline", "sv-mpc-braking"}
+    assert data["braking_torque_margin_min_Nm"] >= 0.0
+    trial = result.trials["sv-mpc-braking"][0]
+    assert len(trial.closest_distances) == 4 and len(trial.joint_path) == 5 and len(trial.plan_paths) == 4
+    assert "collisions" in format_table(result) and "acceleration-box margin" in format_table(result)
+
+
+def test_workers_and_friction_run(tmp_path: Path) -> None:
+    scenario = load_any_arm_scenario(ROOT / "examples" / "arms" / "ur5_shelf.toml")
+    serial = run_study(scenario, trials=2, steps=3, value="none", friction=PlantFriction(0.5, 0.2))
+    pooled = run_study(scenario, trials=2, steps=3, value="none", friction=PlantFriction(0.5, 0.2), workers=2)
+    assert [r.cost for r in serial.trials["baseline"]] == [r.cost for r in pooled.trials["baseline"]]
+    assert serial.trials["baseline"][0].friction_acceleration_bound > 0.0
+    assert "Unmodelled plant friction" in format_table(serial)
+
+
+def test_cli_arm_writes_every_output(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    run = subprocess.run([sys.executable, "-c", "from svmpc.cli import main; main()", "study", "--scenario",
+                          str(ROOT / "examples" / "arms" / "ur5_shelf.toml"), "--trials", "1", "--steps", "2",
+                          "--out", str(tmp_path)], capture_output=True, text=True, cwd=ROOT)
+    assert run.returncode == 0, run.stderr
+    for name in ("results.json", "table.md", "ee_trajectories.png", "spheres.png"):
+        assert (tmp_path / name).stat().st_size > 0

@@ -1,0 +1,35 @@
+"""The study engine on the paper's car: same initial states for every method, deterministic for a seed."""
+
+import pytest
+import numpy as np
+
+from svmpc.safety.value_artifact import save_value_function
+from svmpc.studies.scenario_study import ScenarioSource, StudyConfig, draw_initial_states, run_study
+
+
+def _outcomes(results):
+    return [(t["trial"], t["method"], t["success"], round(t["cost"], 9)) for t in results["trials"]]
+
+
+def test_initial_states_are_seeded_and_safe(coarse_dubins_scenario, coarse_dubins_value):
+    first = draw_initial_states(coarse_dubins_scenario, coarse_dubins_value, 20, seed=7)
+    again = draw_initial_states(coarse_dubins_scenario, coarse_dubins_value, 20, seed=7)
+    other = draw_initial_states(coarse_dubins_scenario, coarse_dubins_value, 20, seed=8)
+    np.testing.assert_array_equal(first, again)
+    assert not np.array_equal(first, other)
+    assert np.all(coarse_dubins_value.values_at(first) >= 0.0)
+
+
+@pytest.mark.slow  # heavy; results in job order for any worker count: tests/unit/execution/test_execution_local.py
+def test_study_is_deterministic_across_worker_counts(tmp_path, coarse_dubins_scenario, coarse_dubins_value):
+    path = save_value_function(coarse_dubins_value, tmp_path / "v.npz")
+    source = ScenarioSource(coarse_dubins_scenario)
+    serial, _ = run_study(source, path, StudyConfig(trials=2, horizons=(10,), seed=3, workers=1),
+                          progress=False, log=lambda _: None)
+    parallel, outcomes = run_study(source, path, StudyConfig(trials=2, horizons=(10,), seed=3, workers=2),
+                                   progress=False, log=lambda _: None)
+    assert _outcomes(serial) == _outcomes(parallel)
+    # Every method starts from the same states.
+    starts = {o.method: [tuple(o.states[0])] for o in outcomes if o.trial == 0}
+    assert starts["svmpc-10"] == starts["baseline-10"]
+    assert [row["method"] for row in parallel["table"]] == ["SV-MPC (10)", "Baseline (10)"]
