@@ -30,7 +30,8 @@ REMOVED = {  # old spelling -> its hint (pre-1.0: no compatibility layer, one li
     "robustness": "'svmpc robustness --scenario F' is now 'svmpc compare --scenario F --robust'",
 }
 ELSEWHERE = {  # a system a verb lacks -> where that job lives
-    ("run", "kuka"): "the arm's rollout is 'svmpc kuka --reach' or '--command TEXT'",
+    ("run", "kuka"): ("the iiwa's rollout or task is 'svmpc run --scenario svmpc/config/scenarios/kuka.toml' "
+                      "(--goal PLACE, --task FILE, --command TEXT)"),
 }
 ALIASES = {"dubins": ("study", "dubins")}  # svmpc dubins: the paper's Table I, i.e. svmpc study dubins
 REMOVED_OPTIONS = {("compare", "--arm"): "'svmpc compare --arm' is now 'svmpc compare kuka'"}

@@ -2,17 +2,12 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Optional
 
 import typer
 
 from svmpc.cli.verbs import PAPER_PANEL, SYSTEMS_PANEL, app, study_app
-from svmpc.cli.planner_options import api_key_env_option, model_option, planner_timeout_option, planner_url_option
-
-
-TASK = "Reach or command rollout (--reach, --command)"
 
 
 @app.command("kuka", rich_help_panel=PAPER_PANEL)
@@ -25,30 +20,9 @@ def kuka(
     scenario: Optional[Path] = typer.Option(None, "--scenario", help="iiwa scenario TOML (default: the shipped one)."),
     steps: Optional[int] = typer.Option(None, "--steps", min=1, help="Shorten the task to N MPC steps (smoke runs)."),
     workers: int = typer.Option(1, "--workers", min=0, help="Processes for the trials (0: one per core)."),
-    reach: bool = typer.Option(False, "--reach", help="Reach the goal and stop: reach.json.", rich_help_panel=TASK),
-    goal: Optional[str] = typer.Option(None, "--goal", help="Goal x,y,z (m) of --reach (default: the scenario's).",
-                                       rich_help_panel=TASK),
-    timeout: Optional[float] = typer.Option(None, "--timeout", help="Seconds before a rollout gives up (default 10).",
-                                            rich_help_panel=TASK),
-    command: Optional[str] = typer.Option(None, "--command", help='Command naming places ("go to the tray").',
-                                          rich_help_panel=TASK),
-    planner_url: Optional[str] = planner_url_option(TASK),
-    model: Optional[str] = model_option(TASK),
-    api_key_env: Optional[str] = api_key_env_option(TASK),
-    planner_timeout: float = planner_timeout_option(TASK),
 ) -> None:
-    """The paper's arm study: results.json, table.md, ee_trajectories.png (or one rollout: --reach, --command)."""
-    if command is not None or planner_url is not None or model is not None or api_key_env is not None:
-        _command(command, reach, goal, trials, steps, value, out, scenario, timeout, planner_url, model,
-                 api_key_env, planner_timeout)
-        return
-    if reach:
-        _reach(trials, value, out, scenario, goal, 10.0 if timeout is None else timeout)
-        return
-    if timeout is not None:
-        from svmpc.errors import ConfigError
-
-        raise ConfigError("--timeout needs --reach or --command")
+    """The paper's arm study: results.json, table.md, ee_trajectories.png (a task on the arm: 'svmpc run
+    --scenario svmpc/config/scenarios/kuka.toml --goal PLACE', docs/arms.md)."""
     from svmpc.config.kuka_scenario import load_kuka_scenario
     from svmpc.plots.arm_figures import write_figures
     from svmpc.studies.arm_study import run_study, write_outputs, format_table
@@ -72,60 +46,3 @@ def kuka(
     typer.echo(format_table(result))
     typer.echo("wrote " + ", ".join(str(p) for p in paths))
 
-
-def _command(command: Optional[str], reach: bool, goal: Optional[str], trials: Optional[int],
-             steps: Optional[int], value: str, out: Path, scenario: Optional[Path], timeout: Optional[float],
-             planner_url: Optional[str], model: Optional[str], api_key_env: Optional[str],
-             planner_timeout: float) -> None:
-    from svmpc.cli.arm_planner_output import run_arm_planner_and_report
-    from svmpc.cli.output_paths import check_output_dir
-    from svmpc.cli.planner_options import planner_options
-    from svmpc.config.kuka_scenario import load_kuka_scenario
-    from svmpc.errors import ConfigError
-    from svmpc.tasks.arm_task_spec import MAX_ARM_TIMEOUT
-
-    if command is not None and planner_url is None:
-        raise ConfigError("svmpc kuka --command needs --planner-url URL --model NAME (or use --reach --goal x,y,z)")
-    if reach or goal is not None or trials is not None or steps is not None:
-        raise ConfigError("--command runs one rollout per method: drop --reach, --goal, --trials and --steps")
-    planner = planner_options(planner_url, model, api_key_env, planner_timeout, command)
-    if timeout is not None and not (math.isfinite(timeout) and 0.0 < timeout <= MAX_ARM_TIMEOUT):
-        raise ConfigError(f"--timeout must be in (0, {MAX_ARM_TIMEOUT:g}] s, got {timeout:g}")
-    check_output_dir(out)
-    loaded = load_kuka_scenario(scenario)
-    run_arm_planner_and_report(loaded, planner, command, value, timeout, out)
-
-
-def _reach(trials: Optional[int], value: str, out: Path, scenario: Optional[Path], goal: Optional[str],
-           timeout: float) -> None:
-    import json
-    import math
-
-    from svmpc.atomic_files import write_text_atomic
-    from svmpc.config.kuka_scenario import load_kuka_scenario
-    from svmpc.errors import ConfigError
-    from svmpc.progress_report import named_progress
-    from svmpc.studies.kuka_reach import ReachTask, run_reach_study
-    from svmpc.tasks.task_spec import MAX_TIMEOUT
-
-    loaded = load_kuka_scenario(scenario)
-    if not (math.isfinite(timeout) and 0.0 < timeout <= MAX_TIMEOUT):
-        raise ConfigError(f"--timeout must be in (0, {MAX_TIMEOUT:g}] s, got {timeout:g}")
-    target = loaded.task.goal
-    if goal is not None:
-        try:
-            target = tuple(float(part) for part in goal.split(","))
-        except ValueError:
-            raise ConfigError(f"--goal: expected x,y,z (3 numbers), got {goal!r}") from None
-    task = ReachTask(goal=tuple(target), timeout=timeout)
-    with named_progress(log=typer.echo) as report:
-        result = run_reach_study(loaded, task, trials, value, progress=report)
-    for method, rows in result["rollouts"].items():
-        for row in rows:
-            typer.echo(f"{method} trial {row['trial']}: {row['summary']}")
-    for method, total in result["totals"].items():
-        typer.echo(f"{method}: arrived {total['arrived']}/{total['trials']}, timed out {total['timed_out']}, "
-                   f"failed {total['failed']}")
-    out.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(out / "reach.json", json.dumps(result, indent=1) + "\n")
-    typer.echo(f"wrote {out / 'reach.json'}")

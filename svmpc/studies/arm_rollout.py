@@ -83,6 +83,16 @@ def draw_start(scenario: ArmScenario, robot: FixedBaseArm, braking: SafetyValueF
     return initial_states(scenario, robot, braking, 1)[0]
 
 
+def describe_start(scenario: ArmScenario, robot: FixedBaseArm, braking: SafetyValueFunction,
+                   x0: np.ndarray) -> tuple[float, float, str]:
+    """V_b at the start, its closest sphere-obstacle distance (m), and the line that says both."""
+    level = float(braking.value(x0))
+    clearance = float(arm_collision(scenario, robot).pair_distances(x0[: robot.nq]).min())
+    note = "" if level >= 0.0 else " (outside the braking set: no safety guarantee)"
+    note += "" if clearance >= 0.0 else " (a sphere is in an obstacle)"
+    return level, clearance, f"start {np.round(x0, 3).tolist()}, V_b = {level:.3f}, clearance {clearance:.3f} m{note}"
+
+
 @dataclass(frozen=True)
 class ArmRollout:
     """One rollout per method from one start (``study``: the one-state study the figures draw)."""
@@ -111,12 +121,9 @@ def run_rollout(scenario: ArmScenario, robot: FixedBaseArm, start: np.ndarray | 
     check_value_name(value)
     braking = braking_value_function(scenario, robot)
     x0 = np.array(start, dtype=float) if start is not None else draw_start(scenario, robot, braking, seed)
-    level = float(braking.value(x0))
-    clearance = float(arm_collision(scenario, robot).pair_distances(x0[: robot.nq]).min())
+    level, clearance, line = describe_start(scenario, robot, braking, x0)
     if announce is not None:
-        note = "" if level >= 0.0 else " (outside the braking set: no safety guarantee)"
-        note += "" if clearance >= 0.0 else " (a sphere is in an obstacle)"
-        announce(f"start {np.round(x0, 3).tolist()}, V_b = {level:.3f}, clearance {clearance:.3f} m{note}")
+        announce(line)
     methods: dict[str, SafetyValueFunction | None] = {"baseline": None}
     if value == "braking":
         methods["sv-mpc-braking"] = braking

@@ -277,6 +277,21 @@ class FixedBaseArm:
             tau = tau + mass @ (a - (vs[-1] - v) / dt)
         return tau
 
+    def reach_sphere(self) -> tuple[tuple[float, float, float], float]:
+        """(centre, radius) of a ball holding the end effector for every q: about the first joint of its chain.
+
+        The first joint's origin is fixed in the base frame; the radius is the sum of the joint-to-joint
+        distances after it and the end-effector offset (a chain of rigid segments, so an outer bound)."""
+        model = self.model
+        j = int(model.frames[self.ee_frame_id].parentJoint)
+        while j > 0 and int(model.parents[j]) > 0:
+            j = int(model.parents[j])
+        if j == 0:  # the end effector on the base: it reaches only its own point
+            x, y, z = (float(c) for c in model.frames[self.ee_frame_id].placement.translation)
+            return (x, y, z), 0.0
+        x, y, z = (float(c) for c in model.jointPlacements[j].translation)
+        return (x, y, z), float(self.reach_radii[model.joints[j].idx_v])
+
     def _reach_radii(self) -> np.ndarray:
         """rho_i >= distance from joint axis i to the end effector, for every q (a chain of rigid segments)."""
         model = self.model

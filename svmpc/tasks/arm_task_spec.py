@@ -25,9 +25,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
-from svmpc.config.input_files import parse_json_text
+from svmpc.config.input_files import parse_json_text, read_text_file
+from svmpc.config.limits import MAX_TASK_FILE_BYTES
 from svmpc.config.toml_fields import unknown_fields_message
 from svmpc.tasks.task_spec import MAX_LABEL_CHARS, TaskError, _bounded, _check_text, _number, _short
 
@@ -51,7 +53,8 @@ Places = Mapping[str, Sequence[float]]
 
 @dataclass(frozen=True)
 class ArmWorkspace:
-    """Where an arm target may be: not ``inside_obstacle(p)``, within ``reach_radius`` of ``reach_center``."""
+    """Where an arm target may be: not ``inside_obstacle(p)``, within ``reach_radius`` of ``reach_center``
+    (a ball holding every end-effector position, e.g. :meth:`FixedBaseArm.reach_sphere`)."""
 
     inside_obstacle: Callable[[Point], bool]
     reach_center: Point
@@ -63,7 +66,8 @@ class ArmWorkspace:
             return "lies inside the obstacle"
         distance = math.dist(point, self.reach_center)
         if distance > self.reach_radius:
-            return f"is out of reach ({distance:.2f} m from the shoulder, at most {self.reach_radius:.2f} m)"
+            return (f"is out of reach ({distance:.2f} m from the arm's first joint, at most "
+                    f"{self.reach_radius:.2f} m)")
         return None
 
 
@@ -168,6 +172,35 @@ def parse_arm_task_json(text: str, places: Places, workspace: ArmWorkspace, wher
     """Parse a JSON document (NaN, Infinity and duplicate keys refused), then :func:`parse_arm_task`."""
     _check_text(text, "JSON", where)
     return parse_arm_task(parse_json_text(text, where, TaskError, strict=True), places, workspace, where)
+
+
+def load_arm_task_spec(path: str | Path, places: Places, workspace: ArmWorkspace) -> ArmTaskSpec:
+    """Load a ``.json`` arm task file (at most MAX_TASK_FILE_BYTES), checked like a planner's reply."""
+    path = Path(path)
+    if path.suffix.lower() != ".json":
+        raise TaskError(f"{path}: an arm task file must end in .json")
+    text = read_text_file(path, "task file", MAX_TASK_FILE_BYTES, TaskError)
+    return parse_arm_task_json(text, places, workspace, where=path.name)
+
+
+def parse_arm_goal(text: str, places: Places, workspace: ArmWorkspace, where: str = "--goal") -> ArmTarget:
+    """``x,y,z`` (m, 3 finite numbers) or a place name: a target checked against the workspace."""
+    text = str(text).strip()
+    if "," in text:
+        parts = text.split(",")
+        try:
+            values = [float(part) for part in parts]
+        except ValueError:
+            values = []
+        if len(values) != 3 or not all(math.isfinite(v) for v in values):
+            raise TaskError(f"{where}: expected x,y,z (3 finite numbers, m) or a place name, got {_short(text)}")
+        raw: Any = values
+    else:
+        raw = text
+        if raw not in places:
+            known = ", ".join(sorted(places)) or "none (the scenario has no [[places]])"
+            raise TaskError(f"{where}: unknown place {_short(text)} (known: {known}); or give x,y,z in m")
+    return _target(raw, places, workspace, where)
 
 
 def arm_task_schema(place_names: Sequence[str] = ()) -> dict[str, Any]:
