@@ -1,7 +1,8 @@
 """The arm's language-model planner against a stub model server on loopback (no outside network).
 
-SV-MPC (the braking value) runs with the planner in the background from the study's first
-initial state (the arm moving fast towards the cylinder): whatever the server does, no
+SV-MPC (the braking value) runs on the paper's iiwa (the shipped arm file kuka.toml, built as any
+arm) with the planner in the background from the study's first initial state (the arm moving fast
+towards the cylinder): whatever the server does, no
 exception escapes, every bad reply is one counted rejection, the arm never enters the
 cylinder nor leaves a joint limit, the loop keeps stepping while the server is slow, and the
 API key is in no result.
@@ -10,15 +11,17 @@ API key is in no result.
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from svmpc.config.kuka_scenario import load_kuka_scenario
 from svmpc.control.arm_controllers import arm_settings, braking_value_function
-from svmpc.studies.arm_planner_run import arm_workspace, run_arm_live_task, run_arm_planner_rollouts
-from svmpc.studies.arm_study import initial_states
-from svmpc.systems.kuka_iiwa import KukaIiwa
+from svmpc.scenarios.arm_scenario import load_arm_scenario
+from svmpc.scenarios.arm_setup import build_arm
+from svmpc.studies.arm_planner_run import run_arm_live_task, run_arm_planner_rollouts
+from svmpc.studies.arm_rollout import draw_start
+from svmpc.studies.arm_task_run import arm_workspace
 from svmpc.tasks.arm_language_model_planner import ArmLanguageModelPlanner
 from svmpc.tasks.arm_task_spec import arm_task_schema
 from svmpc.tasks.background_planner import BackgroundPlanner
@@ -26,14 +29,15 @@ from svmpc.tasks.chat_completions_client import ChatCompletionsClient
 from svmpc.tasks.stub_chat_server import DROP, OVERSIZE, STATUS, Behaviour, StubChatServer, closed_port_url
 
 KEY = "sk-arm-test-77a1e"
+KUKA = Path(__file__).resolve().parents[1] / "svmpc" / "config" / "scenarios" / "kuka.toml"
 
 
 @pytest.fixture(scope="module")
 def arm():
-    scenario = load_kuka_scenario()
-    robot = KukaIiwa(scenario.arm.tool_offset)
+    scenario = load_arm_scenario(KUKA)
+    robot = build_arm(scenario)
     braking = braking_value_function(scenario, robot)
-    return scenario, robot, braking, initial_states(scenario, robot, braking, 1)[0]
+    return scenario, robot, braking, draw_start(scenario, robot, braking)
 
 
 def _client(url: str, scenario, timeout: float = 0.25) -> ChatCompletionsClient:
@@ -46,7 +50,7 @@ def _live(arm, script, deadline=3.0, client_timeout=2.0, timeout=0.3):  # genero
 
     def run(url):
         planner = ArmLanguageModelPlanner(_client(url, scenario, client_timeout), scenario.place_positions(),
-                                          arm_workspace(scenario))
+                                          arm_workspace(scenario, robot))
         return run_arm_live_task("sv-mpc-braking", scenario, robot, braking, arm_settings(scenario),
                                  BackgroundPlanner(planner, deadline), "go to the shelf", x0, timeout,
                                  realtime=False)

@@ -1,4 +1,4 @@
-"""``svmpc run --scenario F`` and ``svmpc kuka`` with ``--command ... --planner-url URL --model NAME``.
+"""``svmpc run --scenario F`` (planar and arm files) with ``--command ... --planner-url URL --model NAME``.
 
 Bad options are one line and exit 2 (in-process, before any computation); the arm command runs
 on a stub model server in-process; the generic-scenario command end to end (a subprocess that
@@ -20,6 +20,7 @@ from svmpc.tasks.stub_chat_server import Behaviour, StubChatServer
 
 REPO = Path(__file__).resolve().parents[1]
 EXAMPLE = REPO / "examples" / "dubins4d.toml"
+KUKA = str(REPO / "svmpc" / "config" / "scenarios" / "kuka.toml")
 KEY = "sk-paths-test-0b7e"
 
 
@@ -41,15 +42,17 @@ def tiny(tmp_path_factory) -> Path:
 
 URL = "http://127.0.0.1:9/v1"
 BAD = [
-    (["kuka", "--command", "go to the shelf"], "needs --planner-url URL --model NAME"),
-    (["kuka", "--command", "go", "--planner-url", URL, "--model", "m", "--reach"], "drop --reach"),
-    (["kuka", "--planner-url", URL, "--model", "m"], "--planner-url needs --command TEXT"),
-    (["kuka", "--command", "go", "--planner-url", URL], "--planner-url needs --model NAME"),
-    (["kuka", "--command", "go", "--planner-url", URL, "--model", "m", "--timeout", "1e9"], "--timeout must be in"),
-    (["kuka", "--command", "go", "--planner-url", URL, "--model", "m", "--planner-timeout", "0"],
+    (["run", "--scenario", KUKA, "--command", "go to the shelf"], "needs --planner-url URL --model NAME"),
+    (["run", "--scenario", KUKA, "--command", "go", "--planner-url", URL, "--model", "m", "--goal", "shelf"],
+     "give one of --goal, --task or --command"),
+    (["run", "--scenario", KUKA, "--planner-url", URL, "--model", "m"], "--planner-url needs --command TEXT"),
+    (["run", "--scenario", KUKA, "--command", "go", "--planner-url", URL], "--planner-url needs --model NAME"),
+    (["run", "--scenario", KUKA, "--command", "go", "--planner-url", URL, "--model", "m", "--timeout", "1e9"],
+     "--timeout must be in"),
+    (["run", "--scenario", KUKA, "--command", "go", "--planner-url", URL, "--model", "m", "--planner-timeout", "0"],
      "--planner-timeout must be in (0, 600] s"),
-    (["kuka", "--model", "m"], "--model and --api-key-env need --planner-url"),
-    (["kuka", "--timeout", "3"], "--timeout needs --reach or --command"),
+    (["run", "--scenario", KUKA, "--model", "m"], "--model and --api-key-env need --planner-url"),
+    (["run", "--scenario", KUKA, "--timeout", "3"], "--timeout needs --goal, --task or --command"),
     (["run", "--scenario", "TINY", "--command", "go", "--planner-url", "ftp://h/v1", "--model", "m"],
      "--planner-url must be an http:// or https:// URL"),
     (["run", "--scenario", "TINY", "--api-key-env", "K"], "--model and --api-key-env need --planner-url"),
@@ -61,7 +64,7 @@ BAD = [
 ]
 
 
-@pytest.mark.parametrize("args, message", BAD, ids=[f"{a[0]}: {m}" for a, m in BAD])
+@pytest.mark.parametrize("args, message", BAD, ids=[f"{Path(a[2]).stem}: {m}" for a, m in BAD])
 def test_bad_planner_options_are_one_line_and_exit_2(args, message, tiny, tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     args = [str(tiny) if a == "TINY" else a for a in args] + ["--out", str(tmp_path / "out")]
@@ -76,8 +79,9 @@ def test_arm_command_through_a_stub_model_server(tmp_path, monkeypatch, capsys):
     reply = '```json\n{"goal": "shelf", "waypoints": ["tray"]}\n```'
     with StubChatServer([Behaviour(content=reply, delay=0.2)]) as server:
         code, out, err = _svmpc_in_process(
-            ["kuka", "--command", "go to the tray, then the shelf", "--planner-url", server.base_url, "--model",
-             "stub", "--api-key-env", "SVMPC_TEST_KEY", "--timeout", "0.3", "--out", str(tmp_path / "out")],
+            ["run", "--scenario", KUKA, "--command", "go to the tray, then the shelf", "--planner-url",
+             server.base_url, "--model", "stub", "--api-key-env", "SVMPC_TEST_KEY", "--timeout", "0.3",
+             "--out", str(tmp_path / "out")],
             monkeypatch, capsys)
     assert code == 0, err
     assert "sv-mpc-braking: planner: request 0 accepted after" in out and "baseline: planner: request 0" in out
@@ -97,8 +101,8 @@ def test_arm_command_through_a_stub_model_server(tmp_path, monkeypatch, capsys):
 def test_arm_command_with_only_bad_replies_is_refused_after_writing_results(tmp_path, monkeypatch, capsys):
     with StubChatServer([Behaviour(content='{"goal": [0.52, 0.0, 0.5]}')]) as server:  # inside the cylinder
         code, out, err = _svmpc_in_process(
-            ["kuka", "--command", "go into the post", "--planner-url", server.base_url, "--model", "stub",
-             "--value", "none", "--out", str(tmp_path / "out")], monkeypatch, capsys)
+            ["run", "--scenario", KUKA, "--command", "go into the post", "--planner-url", server.base_url,
+             "--model", "stub", "--value", "none", "--out", str(tmp_path / "out")], monkeypatch, capsys)
     assert code == 2 and "refused: the planner gave no valid task" in err and "inside the obstacle" in err
     assert len(err.strip().splitlines()) == 1
     result = json.loads((tmp_path / "out" / "task_rollout.json").read_text())

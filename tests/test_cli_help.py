@@ -105,7 +105,7 @@ def _main(args, monkeypatch, capsys) -> tuple[int, list[str]]:
     (["study", "unicycle", "--trials", "3"], "unknown system 'unicycle'"),
     (["study", "unicycle3d"], "--scenario examples/unicycle3d.toml"),
     (["study", "planar"], "unknown system 'planar'"),
-    (["run", "kuka"], "'svmpc kuka --reach'"),  # a kind, not a system: --scenario F
+    (["run", "kuka"], "'svmpc run --scenario svmpc/config/scenarios/kuka.toml'"),  # the iiwa's arm file
     (["study", "dubins", "--scenario", EXAMPLE["planar"]], "not both"),
     (["study", "--scenario", EXAMPLE["planar"], "dubins"], "not both"),
     (["study", "--scenario", EXAMPLE["planar"], "kuka"], "not both"),
@@ -131,7 +131,8 @@ def test_shape_errors_are_one_line_exit_2(args, fragment, monkeypatch, capsys, t
     ("study", "planar", "--horizons"),
     ("study", "arm", "--plant-damping"),
     ("study", "dubins", "--horizons"),
-    ("study", "kuka", "--reach"),
+    ("study", "kuka", "extended, learned"),
+    ("run", "arm", "--goal"),
     ("compare", "planar", "--robust"),
     ("compare", "kuka", "rad/s^2"),
     ("stress", "dubins", "--families"),

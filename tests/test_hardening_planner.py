@@ -28,6 +28,7 @@ from svmpc.tasks.chat_completions_client import (
 from svmpc.tasks.stub_chat_server import ECHO_KEY, RAW, REDIRECT, STATUS, TRICKLE, Behaviour, StubChatServer
 
 KEY = "kq7Zx-hardening-3e9f1b2a"
+KUKA = str(Path(__file__).resolve().parents[1] / "svmpc" / "config" / "scenarios" / "kuka.toml")
 LANDMARKS = {"dock": (4.0, 0.0), "north_bay": (0.0, 4.0)}
 GOOD = '{"goal": "dock"}'
 
@@ -209,7 +210,7 @@ def test_cli_an_echoing_server_and_a_key_in_the_command_leave_no_key_anywhere(tm
     script = [Behaviour(ECHO_KEY, content='{"goal": "{key}"}')]
     with StubChatServer(script) as server:
         code, out, err = _svmpc(
-            ["kuka", "--command", f"go to {KEY}", "--planner-url", server.base_url, "--model", "stub",
+            ["run", "--scenario", KUKA, "--command", f"go to {KEY}", "--planner-url", server.base_url, "--model", "stub",
              "--api-key-env", "SVMPC_TEST_KEY", "--value", "none", "--out", str(tmp_path / "out")],
             monkeypatch, capsys)
     assert code == 2 and "refused: the planner gave no valid task" in err and len(err.strip().splitlines()) == 1
@@ -227,7 +228,7 @@ def test_cli_a_redirect_is_refused_in_one_line_and_the_other_host_gets_nothing(t
     with StubChatServer([Behaviour(content='{"goal": "shelf"}')]) as other, \
             StubChatServer([Behaviour(REDIRECT, content=other.base_url + "/chat/completions")]) as configured:
         code, out, err = _svmpc(
-            ["kuka", "--command", "go to the shelf", "--planner-url", configured.base_url, "--model", "stub",
+            ["run", "--scenario", KUKA, "--command", "go to the shelf", "--planner-url", configured.base_url, "--model", "stub",
              "--api-key-env", "SVMPC_TEST_KEY", "--value", "none", "--out", str(tmp_path / "out")],
             monkeypatch, capsys)
     assert code == 2 and "HTTP 302: redirects are refused" in err and len(err.strip().splitlines()) == 1
