@@ -30,11 +30,11 @@ def arm_run(
                                        help="Output folder (default: runs/run-<scenario name>)."),
     replay: bool = typer.Option(False, "--replay", help="Also write replay_<method>.html (3-D, offline)."),
     goal: Optional[str] = typer.Option(None, "--goal", show_default=False, rich_help_panel=TASK,
-                                       help="Reach x,y,z (m) or a \\[[places]] name and stop there."),
+                                       help="Reach x,y,z (m) or a place of the file and stop there."),
     task: Optional[Path] = typer.Option(None, "--task", show_default=False, rich_help_panel=TASK,
                                         help="Arm task file (JSON: goal, waypoints...; docs/arms.md)."),
     command: Optional[str] = typer.Option(None, "--command", show_default=False, rich_help_panel=TASK,
-                                          help='Command naming \\[[places]] ("reach the shelf"), for a '
+                                          help='Command naming the file\'s places ("reach the shelf"), for a '
                                                'language model (--planner-url).'),
     timeout: Optional[float] = typer.Option(None, "--timeout", show_default=False, rich_help_panel=TASK,
                                             help="Seconds before a task gives up (default: the task's, 10)."),
