@@ -142,3 +142,13 @@ def test_a_command_naming_a_place_out_of_the_arms_reach_is_refused_in_one_line(t
     assert len(err.strip().splitlines()) == 1
     record = json.loads((tmp_path / "o" / "task_rollout.json").read_text())
     assert record["methods"]["baseline"]["status"] == "no task"
+
+
+def test_a_place_of_the_file_out_of_the_arms_reach_is_refused_as_a_goal(tmp_path, monkeypatch, capsys):
+    text = UR5.read_text() + '\n[[places]]\nname = "moon"\nposition = [0.0, 0.0, 1.5]\n'  # outside no obstacle
+    scenario = tmp_path / "ur5_moon.toml"
+    scenario.write_text(text)
+    code, _, err = _svmpc(["run", "--scenario", scenario, "--goal", "moon", "--out", tmp_path / "o"], monkeypatch,
+                          capsys)
+    assert code == 2 and "--goal: moon (0, 0, 1.5) is out of reach (1.41 m from the arm's first joint" in err, err
+    assert len(err.strip().splitlines()) == 1 and not (tmp_path / "o").exists()

@@ -91,11 +91,14 @@ ARM_SCENARIO_NOTES: dict[str, str] = {
         "- home: above the arm's base.\n"
     ),
 }
+ARM_SCENARIO_NOTES["kuka"] = ARM_SCENARIO_NOTES["kuka-default"]  # the same iiwa and places as an arm file
 
 
 def arm_prompt_section(name: str, places: Mapping[str, tuple[float, float, float]], obstacle: str = "") -> str:
     """The arm prompt's scenario part: the obstacle in words, the places (a note, or their list), how to answer."""
     note = ARM_SCENARIO_NOTES.get(name)
+    if note is not None and sorted(places) != sorted(line[2:].split(":")[0] for line in note.splitlines()):
+        note = None  # a file of that name with other places: list its own
     head = "The arm stands at the origin." + (f" {obstacle}" if obstacle else "") + " Named places:\n"
     if note is None:
         return (head + _listed(places) + _how("place", "[x, y, z]", places))[:MAX_SECTION_CHARS]
