@@ -77,7 +77,7 @@ def _method_line(name: str, run: Any) -> str:
             f"{result.fallbacks} fallback steps" + "".join(f"; {w}" for w in why))
 
 
-def _write(scenario: Any, robot: Any, braking: Any, x0: np.ndarray, runs: Mapping[str, Any],
+def _write(scenario: Any, braking: Any, x0: np.ndarray, runs: Mapping[str, Any],
            record: dict[str, Any], out: Path, echo: Callable[[str], None],
            redact: Callable[[str], str] = lambda text: text) -> dict[str, Any]:
     """task_rollout.json and rollout.png (the paths, the goal the last task's) in ``out``."""
@@ -116,7 +116,7 @@ def run_arm_task_and_report(scenario: Any, robot: Any, braking: Any, methods: Ma
         runs[name] = run_arm_task(name, scenario, robot, vf, settings, x0, task=spec, timeout=timeout)
         typer.echo(_method_line(name, runs[name]))
     record.update(task=spec.to_dict(), timeout_s=timeout)
-    return _write(scenario, robot, braking, x0, runs, record, out, typer.echo)
+    return _write(scenario, braking, x0, runs, record, out, typer.echo)
 
 
 def run_arm_planner_and_report(scenario: Any, robot: Any, braking: Any, methods: Mapping[str, Any],
@@ -146,7 +146,7 @@ def run_arm_planner_and_report(scenario: Any, robot: Any, braking: Any, methods:
             echo(f"{name}: {request_line(request)}")
         echo(_method_line(name, run))
     record.update(planner=planner.record(client), timeout_s=timeout)
-    summary = _write(scenario, robot, braking, x0, runs, record, out, echo, redact)
+    summary = _write(scenario, braking, x0, runs, record, out, echo, redact)
     if all(m["task_applied_step"] is None for m in summary["methods"].values()):
         reasons = [r["reason"] for m in summary["methods"].values() for r in m["planner_requests"] if r["reason"]]
         reason = reasons[0] if reasons else "no reply"
