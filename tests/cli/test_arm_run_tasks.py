@@ -12,10 +12,11 @@ from pathlib import Path
 
 import pytest
 
+from shipped_files import REPO_ROOT
 from svmpc.cli import main
 from svmpc.tasks.stub_chat_server import Behaviour, StubChatServer
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = REPO_ROOT
 KUKA = ROOT / "svmpc" / "config" / "scenarios" / "kuka.toml"
 PANDA = ROOT / "examples" / "arms" / "panda_table.toml"
 UR5 = ROOT / "examples" / "arms" / "ur5_shelf.toml"

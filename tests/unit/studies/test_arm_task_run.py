@@ -7,11 +7,11 @@ any arm (FixedBaseArm), and the workspace is the arm's own reach ball and obstac
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from shipped_files import REPO_ROOT
 from svmpc.control.arm_controllers import arm_settings, braking_value_function
 from svmpc.scenarios.arm_scenario import load_arm_scenario
 from svmpc.scenarios.arm_setup import build_arm
@@ -22,7 +22,7 @@ from svmpc.tasks import TaskError
 from svmpc.tasks.arm_task_spec import ArmTarget, ArmTaskSpec, parse_arm_goal, parse_arm_task
 from svmpc.tasks.task_run import ARRIVED, TIMED_OUT
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = REPO_ROOT
 KUKA = ROOT / "svmpc" / "config" / "scenarios" / "kuka.toml"
 ARMS = [KUKA, ROOT / "examples" / "arms" / "panda_table.toml", ROOT / "examples" / "arms" / "ur5_shelf.toml"]
 
