@@ -2,7 +2,8 @@
 
     python benchmarks/same_results.py runs/dubins/results.json runs/dubins-cluster/results.json
 
-Timing fields (wall_time_s, solve_ms*, mean_rollout_s, wall_s) are measurements of
+Timing fields (wall_time_s, solve_ms*, mean_rollout_s, wall_s; the arm study's
+solve_time_median_ms and solve_time_p95_ms) are measurements of
 the machine, not results, and are left out; everything else (every trial's outcome,
 cost, margin, fallback count, QP iterations, the initial states, the config) must be
 equal exactly, floats included.  Prints the first differences; exit status 0 when equal.
@@ -14,7 +15,8 @@ import json
 import sys
 from typing import Any, Iterator
 
-TIMING_KEYS = ("wall_time_s", "solve_ms", "solve_ms_median", "solve_ms_max", "mean_rollout_s", "wall_s")
+TIMING_KEYS = ("wall_time_s", "solve_ms", "solve_ms_median", "solve_ms_max", "mean_rollout_s", "wall_s",
+               "solve_time_median_ms", "solve_time_p95_ms")
 
 
 def without_timings(data: Any) -> Any:

@@ -60,13 +60,15 @@ def run_closed_loop(
     stop_on_failure: bool = True,
     before_step: Callable[[int, np.ndarray, Controller], None] | None = None,
     stop_when: Callable[[int, np.ndarray], bool] | None = None,
+    after_step: Callable[[int, np.ndarray, Controller], None] | None = None,
 ) -> RolloutResult:
     """Run ``steps`` control periods from ``initial_state`` (the controller is reset first).
 
     ``running_cost(x, u)`` is summed over the executed steps.  ``before_step`` is
-    called before each step (e.g. to swap the task mid-rollout).  ``stop_when(k, x)``
-    is asked after each step k (1-based count of steps done): True ends the rollout
-    early (e.g. a task that is done).
+    called before each step (e.g. to swap the task mid-rollout).  ``after_step(k, x,
+    controller)`` is called after each step k (1-based count of steps done) with the
+    stepped state (e.g. to record a path or the plan).  ``stop_when(k, x)`` is asked
+    after that: True ends the rollout early (e.g. a task that is done).
     """
     controller.reset()
     x = np.array(initial_state, dtype=float)
@@ -89,6 +91,8 @@ def run_closed_loop(
         min_margin = min(min_margin, margin)
         if margin < 0.0 and failure_step is None:
             failure_step = k + 1
+        if after_step is not None:
+            after_step(k + 1, x, controller)
         if stop_when is not None and stop_when(k + 1, x):
             break
     return RolloutResult(

@@ -29,12 +29,13 @@ from svmpc.control.arm_controllers import arm_settings, braking_value_function, 
 from svmpc.control.mpc_controller import MpcController
 from svmpc.control.settings import MpcSettings
 from svmpc.errors import ConfigError
+from svmpc.execution import Executor, JobBatch, LocalExecutor, RecordSettings
 from svmpc.geometry.arm_collision import ArmCollision
 from svmpc.safety.value_function import SafetyValueFunction
 from svmpc.scenarios.arm_scenario import ArmScenario
 from svmpc.scenarios.arm_setup import arm_collision, as_arm_scenario, build_arm
 from svmpc.systems.fixed_base_arm import FixedBaseArm
-from svmpc.studies.arm_values import make_value_function
+from svmpc.simulation.closed_loop import Plant, run_closed_loop
 
 @dataclass(frozen=True)
 class TrialResult:
@@ -111,40 +112,60 @@ def run_trial(
     observe: Callable[[MpcController], None] | None = None,
     record: bool = False,
     friction: "PlantFriction | None" = None,
+    controller: MpcController | None = None,
 ) -> TrialResult:
     """Roll one controller out on the plant for the task horizon (``observe(controller)`` after every step).
 
+    The loop is :func:`~svmpc.simulation.closed_loop.run_closed_loop` on the :class:`ArmPlant` (which
+    measures what the study judges) with an :class:`EndEffectorTrace` (path, cost, plans).
+    ``controller`` (of this method; reset before the rollout) is reused instead of building a new one;
     ``record`` keeps the joint path and the end-effector path of every plan (for a replay)."""
-    controller = make_arm_controller(scenario, value_function, settings, robot)
-    task = scenario.task
-    goal = np.array(task.goal)
+    if controller is None:
+        controller = make_arm_controller(scenario, value_function, settings, robot)
     plant = ArmPlant(scenario, robot, friction)
-    n = robot.nq
-    q, v = x0[:n].copy(), x0[n:].copy()
-    path = [tuple(robot.ee_position(q))]
-    joints: list[tuple[float, ...]] = [tuple(q)] if record else []
-    plans: list[tuple[tuple[float, float, float], ...]] = []
-    cost = 0.0
-    for _ in range(task.steps):
-        u, _ = controller.step(np.concatenate([q, v]))
-        if observe is not None:
-            observe(controller)
-        if record:
-            planned = controller.planned_states
-            points = [robot.ee_position(x[:n]) for x in planned] if planned is not None else [path[-1]]
-            plans.append(tuple(tuple(float(c) for c in p) for p in points))
-        q, v = plant.step(q, v, u)
-        p = robot.ee_position(q)
-        path.append(tuple(float(c) for c in p))
-        if record:
-            joints.append(tuple(float(c) for c in q))
-        cost += task.time_step * float(np.linalg.norm(p - goal))
-    final = float(np.linalg.norm(np.array(path[-1]) - goal))
-    cost += final
-    result = plant.trial_result(method, trial, cost, final, controller, path)
+    trace = EndEffectorTrace(robot, np.array(scenario.task.goal), scenario.task.time_step, x0, record, observe)
+    run_closed_loop(controller, plant.closed_loop_plant(), x0, scenario.task.steps, stop_on_failure=False,
+                    after_step=trace.after_step)
+    final = float(np.linalg.norm(np.array(trace.path[-1]) - trace.goal))
+    result = plant.trial_result(method, trial, trace.cost + final, final, controller, trace.path)
     if record:
-        result = replace(result, joint_path=tuple(joints), plan_paths=tuple(plans))
+        result = replace(result, joint_path=tuple(trace.joints), plan_paths=tuple(trace.plans))
     return result
+
+
+class EndEffectorTrace:
+    """The end-effector path of a rollout and its cost, sum over steps of dt ||p - goal|| (plus the final
+    distance, added by the caller); with ``record`` also the joint path and every plan's end-effector path.
+
+    ``after_step`` is the closed loop's hook (:func:`~svmpc.simulation.closed_loop.run_closed_loop`).
+    """
+
+    def __init__(self, robot: FixedBaseArm, goal: np.ndarray, time_step: float, x0: np.ndarray,
+                 record: bool = False, observe: Callable[[MpcController], None] | None = None):
+        self.robot, self.goal, self.time_step = robot, goal, time_step
+        self.record, self.observe = record, observe
+        self.n = robot.nq
+        q = np.array(x0[: self.n], dtype=float)
+        self.path: list[tuple] = [tuple(robot.ee_position(q))]
+        self.joints: list[tuple[float, ...]] = [tuple(q)] if record else []
+        self.plans: list[tuple[tuple[float, float, float], ...]] = []
+        self.cost = 0.0
+
+    def after_step(self, _k: int, x: np.ndarray, controller: MpcController) -> None:
+        """Record the stepped state ``x`` (and the plan the controller applied)."""
+        robot, n = self.robot, self.n
+        if self.observe is not None:
+            self.observe(controller)
+        if self.record:
+            planned = controller.planned_states
+            points = [robot.ee_position(s[:n]) for s in planned] if planned is not None else [self.path[-1]]
+            self.plans.append(tuple(tuple(float(c) for c in p) for p in points))
+        q = x[:n]
+        p = robot.ee_position(q)
+        self.path.append(tuple(float(c) for c in p))
+        if self.record:
+            self.joints.append(tuple(float(c) for c in q))
+        self.cost += self.time_step * float(np.linalg.norm(p - self.goal))
 
 
 @dataclass(frozen=True)
@@ -175,6 +196,10 @@ class ArmPlant:
 
     It records what the study judges: the closest sphere-obstacle approach (a collision if < 0), joint range
     and speed violations, and the steps whose accelerations leave the box by more than 1 %.
+    :meth:`closed_loop_plant` is the same plant on states x = (q, v), for
+    :func:`~svmpc.simulation.closed_loop.run_closed_loop`: its failure margin of a stepped state is the
+    minimum over the step's substeps of l = min(sphere-obstacle distances, joint-range margins, speed
+    margins), negative exactly when the step collided or left the joint or speed limits.
     """
 
     def __init__(self, scenario: ArmScenario | KukaScenario, robot: FixedBaseArm,
@@ -192,13 +217,15 @@ class ArmPlant:
         self.acceleration_steps, self.acceleration_excess = 0, 0.0
         self.closest: list[float] = []
         self.friction_bound = 0.0  # sup over visited states of max_i sum_j |M^-1(q)_ij| (damping |v_j| + coulomb)
+        self.speed_limit = robot.v_max * (1.0 + 1e-3)
+        self.step_margin = math.inf  # the last step's failure margin (min over its substeps)
 
     def step(self, q: np.ndarray, v: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """One MPC period under the torques ``u``: the new (q, v)."""
         robot, model, data, h = self.robot, self.robot.model, self.data, self.h
         a_lo, a_hi = self.a_lo, self.a_hi
         step_bad = False
-        step_closest = math.inf
+        step_closest = step_margin = math.inf
         for _ in range(self.substeps):
             a = pin.aba(model, data, q, v, u if self.friction is None else u + self.friction.torque(v))
             if self.friction is not None:
@@ -217,10 +244,41 @@ class ArmPlant:
             self.min_distance = min(self.min_distance, d)
             self.entered |= d < 0.0
             self.limits_bad |= bool(np.any(q < robot.q_lower) or np.any(q > robot.q_upper))
-            self.limits_bad |= bool(np.any(np.abs(v) > robot.v_max * (1.0 + 1e-3)))
+            self.limits_bad |= bool(np.any(np.abs(v) > self.speed_limit))
+            step_margin = min(step_margin, d, self._limit_margin(q, v))
         self.acceleration_steps += int(step_bad)
         self.closest.append(step_closest)
+        self.step_margin = step_margin
         return q, v
+
+    def _limit_margin(self, q: np.ndarray, v: np.ndarray) -> float:
+        robot = self.robot
+        return min(float(np.min(q - robot.q_lower)), float(np.min(robot.q_upper - q)),
+                   float(np.min(self.speed_limit - np.abs(v))))
+
+    def failure_margin(self, q: np.ndarray, v: np.ndarray) -> float:
+        """l at (q, v): min(sphere-obstacle distances, joint-range margins, speed margins)."""
+        return min(float(self.collision.pair_distances(q).min()), self._limit_margin(q, v))
+
+    def closed_loop_plant(self) -> Plant:
+        """This plant on states x = (q, v) (its counters keep what the study judges)."""
+        n = self.robot.nq
+        stepped: dict[str, np.ndarray | None] = {"state": None}
+
+        def step(x: np.ndarray, u: np.ndarray) -> np.ndarray:
+            q, v = self.step(np.array(x[:n], dtype=float), np.array(x[n:], dtype=float), u)
+            stepped["state"] = np.concatenate([q, v])
+            return stepped["state"].copy()
+
+        def failure_margin(x: np.ndarray) -> float:
+            if stepped["state"] is not None and np.array_equal(stepped["state"], x):
+                return self.step_margin  # over the substeps, so a graze between control instants counts
+            return self.failure_margin(np.asarray(x[:n], dtype=float), np.asarray(x[n:], dtype=float))
+
+        text = f"pinocchio ABA, {self.substeps} semi-implicit Euler substeps"
+        if self.friction is not None:
+            text += f"; joint friction {self.friction.damping:g} N·m·s/rad, {self.friction.coulomb:g} N·m"
+        return Plant(step=step, failure_margin=failure_margin, description=text)
 
     def trial_result(self, method: str, trial: int, cost: float, final: float, controller: MpcController,
                      path: list) -> TrialResult:
@@ -315,13 +373,18 @@ def run_study(
     record_replay: bool = False,
     friction: PlantFriction | None = None,
     workers: int = 1,
+    executor: Executor | None = None,
+    record: RecordSettings | None = None,
+    log: Callable[[str], None] = print,
 ) -> StudyResult:
     """Run the baseline and (unless ``value == "none"``) SV-MPC from the same initial states.
 
     Any value other than braking runs beside SV-MPC with the braking set, so the
-    table compares the two on the same states (``progress(method, done, total)``).
-    ``workers`` > 1 runs the trials in a local process pool (the same results:
-    each trial is a pure function of its initial state).
+    table compares the two on the same states (``progress("arm trials", done, total)``).
+    The trials are one :class:`~svmpc.execution.JobBatch`: ``executor`` runs them
+    (default: a local pool of ``workers``, this process for one), ``record`` keeps
+    the finished ones as they complete (``--resume`` skips them).  Each trial is a
+    pure function of its job, so the results are the same on any executor.
     """
     scenario = as_arm_scenario(scenario or load_kuka_scenario())
     if steps is not None:
@@ -335,56 +398,23 @@ def run_study(
     torque_margin = min(braking.torque_margin(x) for x in x0s)
     box_margin = min(braking.box_margin(x, np.array(scenario.acceleration_lower), np.array(scenario.acceleration_upper))
                      for x in x0s)
-    methods: dict[str, SafetyValueFunction | None] = {"baseline": None}
-    if value != "none":
-        if value != "braking":
-            methods["sv-mpc-braking"] = braking
-        methods[f"sv-mpc-{value}"] = make_value_function(value, scenario, robot)
-    results: dict[str, list[TrialResult]] = {}
-    if workers > 1 and len(x0s) * len(methods) > 1:
-        from svmpc.studies.job_pool import run_jobs
+    from svmpc.studies.arm_trial_batch import ArmStudyWorkload, ArmTrialCheck, ArmTrialContext, run_arm_trial, \
+        study_value_functions
 
-        jobs = [(method, i, x0) for method in methods for i, x0 in enumerate(x0s)]
-        setup = (scenario, value, settings, friction, record_replay)
-        done = run_jobs(_run_job, jobs, workers, _set_up_worker, setup, lambda: _set_up_worker(*setup),
-                        label="arm trials", progress=progress is not None)
-        for method in methods:
-            results[method] = sorted((r for r in done if r.method == method), key=lambda r: r.trial)
-    else:
-        for method, vf in methods.items():
-            results[method] = []
-            for i, x0 in enumerate(x0s):
-                results[method].append(run_trial(method, i, x0, scenario, robot, vf, settings,
-                                                 record=record_replay and i == 0, friction=friction))
-                if progress is not None:
-                    progress(method, i + 1, len(x0s))
+    methods = study_value_functions(value, scenario, robot, braking)
+    friction = None if friction is None or friction.is_zero else friction
+    workload = ArmStudyWorkload(scenario, value, settings, friction, record_replay)
+    jobs = [(method, i, x0) for method in methods for i, x0 in enumerate(x0s)]
+    batch = JobBatch(run_arm_trial, workload, "arm trials", local_context=ArmTrialContext(workload, robot, methods),
+                     check=ArmTrialCheck(robot, scenario.task.steps, record_replay))
+    runner = executor if executor is not None else LocalExecutor(min(max(int(workers), 1), len(jobs)))
+    report = None if progress is None else (lambda done, total: progress("arm trials", done, total))
+    opened = None if record is None else record.open(workload.fingerprint_description(len(x0s)), len(jobs))
+    done: list[TrialResult] = runner.run(batch, jobs, progress=False, log=log, record=opened, on_complete=report)
+    results = {method: done[k * len(x0s):(k + 1) * len(x0s)] for k, method in enumerate(methods)}
     summaries = {m: summarise(m, r) for m, r in results.items()}
     notes = {m: vf.describe() for m, vf in methods.items() if vf is not None and hasattr(vf, "describe")}
     return StudyResult(scenario, x0s, results, summaries, torque_margin, box_margin, notes)
-
-
-_WORKER: dict[str, object] = {}
-
-
-def _set_up_worker(scenario: ArmScenario, value: str, settings: MpcSettings, friction: PlantFriction | None,
-                   record: bool) -> None:
-    """Build the arm and the methods' value functions once per worker process."""
-    robot = build_arm(scenario)
-    braking = braking_value_function(scenario, robot)
-    methods: dict[str, SafetyValueFunction | None] = {"baseline": None}
-    if value != "none":
-        if value != "braking":
-            methods["sv-mpc-braking"] = braking
-        methods[f"sv-mpc-{value}"] = make_value_function(value, scenario, robot)
-    _WORKER.update(scenario=scenario, robot=robot, methods=methods, settings=settings, friction=friction,
-                   record=record)
-
-
-def _run_job(job: tuple[str, int, np.ndarray]) -> TrialResult:
-    method, i, x0 = job
-    w = _WORKER
-    return run_trial(method, i, x0, w["scenario"], w["robot"], w["methods"][method], w["settings"],  # type: ignore[arg-type,index]
-                     record=bool(w["record"]) and i == 0, friction=w["friction"])  # type: ignore[arg-type]
 
 
 def write_outputs(result: StudyResult, out: Path) -> list[Path]:

@@ -1,0 +1,126 @@
+"""The arm study's trials as one :class:`~svmpc.execution.JobBatch` (any executor, ``--resume``).
+
+A job is (method, trial index, initial state): a few hundred bytes.  The
+workload (the scenario, the value's name, the MPC settings, the plant's
+friction) is pickled once per worker, whose context builds the arm, the
+methods' value functions and one controller per method once per process;
+each trial resets its method's controller (a reset controller behaves exactly
+like a fresh one), so a trial is a pure function of its job.  The job record's
+fingerprint covers the scenario (with its safety hash and the URDF's SHA-256),
+the value, the settings, the friction and the trial count.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from svmpc.control.arm_controllers import braking_value_function, make_arm_controller
+from svmpc.control.mpc_controller import MpcController
+from svmpc.control.settings import MpcSettings
+from svmpc.execution.result_checks import expect_equal, expect_type
+from svmpc.safety.value_function import SafetyValueFunction
+from svmpc.scenarios.arm_scenario import ArmScenario
+from svmpc.scenarios.arm_setup import build_arm
+from svmpc.studies.arm_study import PlantFriction, TrialResult, run_trial
+from svmpc.studies.arm_values import make_value_function
+from svmpc.systems.fixed_base_arm import FixedBaseArm
+
+
+def study_value_functions(value: str, scenario: ArmScenario, robot: FixedBaseArm,
+                          braking: SafetyValueFunction) -> dict[str, SafetyValueFunction | None]:
+    """The study's methods and their value functions: the baseline (None), then SV-MPC (``value``; with
+    SV-MPC on the braking set beside it when ``value`` is another one)."""
+    methods: dict[str, SafetyValueFunction | None] = {"baseline": None}
+    if value != "none":
+        if value != "braking":
+            methods["sv-mpc-braking"] = braking
+        methods[f"sv-mpc-{value}"] = make_value_function(value, scenario, robot)
+    return methods
+
+
+@dataclass(frozen=True)
+class ArmStudyWorkload:
+    """What every trial of a study shares (picklable); ``build()`` makes a worker's arm and value functions."""
+
+    scenario: ArmScenario
+    value: str
+    settings: MpcSettings
+    friction: PlantFriction | None
+    record_replay: bool
+
+    def build(self) -> "ArmTrialContext":
+        robot = build_arm(self.scenario)
+        braking = braking_value_function(self.scenario, robot)
+        return ArmTrialContext(self, robot, study_value_functions(self.value, self.scenario, robot, braking))
+
+    def fingerprint_description(self, trials: int) -> dict:
+        """What the trials depend on, for the job record's fingerprint (not the workers or the cluster)."""
+        scenario = self.scenario
+        return {"study": "arm", "scenario": scenario.to_dict(), "safety_hash": scenario.safety_hash(),
+                "urdf_sha256": _file_sha256(scenario.robot.urdf_path), "node_backend": scenario.node_backend,
+                "value": self.value, "settings": asdict(self.settings),
+                "friction": None if self.friction is None else asdict(self.friction),
+                "record_replay": self.record_replay, "trials": trials}
+
+
+def _file_sha256(path: str) -> str | None:
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError:
+        return None
+
+
+class ArmTrialContext:
+    """A worker's arm, the methods' value functions and one controller per method (reset before every trial)."""
+
+    def __init__(self, workload: ArmStudyWorkload, robot: FixedBaseArm,
+                 methods: dict[str, SafetyValueFunction | None]):
+        self.workload, self.robot, self.methods = workload, robot, methods
+        self._controllers: dict[str, MpcController] = {}
+
+    def controller(self, method: str) -> MpcController:
+        if method not in self._controllers:
+            w = self.workload
+            self._controllers[method] = make_arm_controller(w.scenario, self.methods[method], w.settings, self.robot)
+        return self._controllers[method]
+
+
+def run_arm_trial(context: ArmTrialContext, job: tuple[str, int, np.ndarray]) -> TrialResult:
+    """One trial: ``job`` is (method, trial index, initial state)."""
+    method, trial, x0 = job
+    w = context.workload
+    return run_trial(method, trial, x0, w.scenario, context.robot, context.methods[method], w.settings,
+                     record=w.record_replay and trial == 0, friction=w.friction,
+                     controller=context.controller(method))
+
+
+@dataclass(frozen=True)
+class ArmTrialCheck:
+    """Refuses (ValueError) a recorded trial that is not one of its job's (``--resume``)."""
+
+    robot: FixedBaseArm
+    steps: int
+    record_replay: bool
+
+    def __call__(self, job: tuple[str, int, np.ndarray], result: object) -> None:
+        method, trial, x0 = job
+        expect_type(result, TrialResult)
+        assert isinstance(result, TrialResult)
+        expect_equal("method", result.method, method)
+        expect_equal("trial", result.trial, trial)
+        lengths = {"ee_path": (len(result.ee_path), self.steps + 1),
+                   "closest_distances": (len(result.closest_distances), self.steps),
+                   "solve_times": (len(result.solve_times), self.steps)}
+        replay = self.record_replay and trial == 0
+        lengths["joint_path"] = (len(result.joint_path), self.steps + 1 if replay else 0)
+        lengths["plan_paths"] = (len(result.plan_paths), self.steps if replay else 0)
+        for name, (got, want) in lengths.items():
+            if got != want:
+                raise ValueError(f"{name} of {got} entries, not {want}")
+        start = tuple(self.robot.ee_position(np.array(x0[: self.robot.nq], dtype=float)))
+        if not all(len(p) == 3 for p in result.ee_path) or result.ee_path[0] != start:
+            raise ValueError("its end-effector path does not start at the job's initial state")
