@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 from svmpc.scenarios.arm_scenario import load_any_arm_scenario
@@ -31,6 +32,8 @@ def test_workers_and_friction_run(tmp_path: Path) -> None:
     serial = run_study(scenario, trials=2, steps=3, value="none", friction=PlantFriction(0.5, 0.2))
     pooled = run_study(scenario, trials=2, steps=3, value="none", friction=PlantFriction(0.5, 0.2), workers=2)
     assert [r.cost for r in serial.trials["baseline"]] == [r.cost for r in pooled.trials["baseline"]]
+    assert [replace(r, solve_times=()) for r in serial.trials["baseline"]] == \
+        [replace(r, solve_times=()) for r in pooled.trials["baseline"]]  # every field, the paths included
     assert serial.trials["baseline"][0].friction_acceleration_bound > 0.0
     assert "Unmodelled plant friction" in format_table(serial)
 

@@ -7,6 +7,7 @@ from typing import Optional
 
 import typer
 
+from svmpc.cli.execution_options import batch_executor, cluster_option, job_record, resume_option
 from svmpc.cli.verbs import study_app
 
 
@@ -27,8 +28,11 @@ def arm(
                                   rich_help_panel=PLANT),
     friction: float = typer.Option(0.0, "--plant-friction", help="Unmodelled Coulomb friction (N·m).",
                                    rich_help_panel=PLANT),
+    cluster: Optional[str] = cluster_option(),
+    resume: bool = resume_option(),
 ) -> None:
-    """The arm study: results.json, table.md, ee_trajectories.png and spheres.png (docs/arms.md)."""
+    """The arm study: results.json, table.md, ee_trajectories.png and spheres.png (docs/arms.md); the trials
+    on the local pool or Ray (--cluster), recorded in OUT/jobs.jsonl (--resume skips the finished ones)."""
     from svmpc.cli.output_paths import check_output_dir
     from svmpc.config.limits import check_steps, check_trials, resolve_workers
     from svmpc.progress_report import named_progress
@@ -44,10 +48,11 @@ def arm(
     loaded = load_any_arm_scenario(scenario)
     out = out or Path("results") / "arm" / loaded.name
     check_output_dir(out)
-    with named_progress(log=typer.echo) as report:
+    workers = resolve_workers(workers, 2 * (trials or loaded.initial_states.count), typer.echo)
+    with batch_executor(cluster, workers) as executor, named_progress(log=typer.echo) as report:
         result = run_study(loaded, trials=trials, value=value, steps=steps, progress=report,
-                           record_replay=replay, friction=plant_friction,
-                           workers=resolve_workers(workers, 2 * (trials or loaded.initial_states.count), typer.echo))
+                           record_replay=replay, friction=plant_friction, executor=executor,
+                           record=job_record(out, resume), log=typer.echo)
     paths = write_outputs(result, out) + write_figures(result, out)
     paths.append(_spheres_figure(result, out / "spheres.png"))
     if replay:

@@ -8,6 +8,7 @@ from typing import Optional
 
 import typer
 
+from svmpc.cli.execution_options import batch_executor, cluster_option, job_record, resume_option
 from svmpc.cli.verbs import PAPER_PANEL, SYSTEMS_PANEL, app, study_app
 from svmpc.cli.planner_options import api_key_env_option, model_option, planner_timeout_option, planner_url_option
 
@@ -36,8 +37,14 @@ def kuka(
     model: Optional[str] = model_option(TASK),
     api_key_env: Optional[str] = api_key_env_option(TASK),
     planner_timeout: float = planner_timeout_option(TASK),
+    cluster: Optional[str] = cluster_option(),
+    resume: bool = resume_option(),
 ) -> None:
     """The paper's arm study: results.json, table.md, ee_trajectories.png (or one rollout: --reach, --command)."""
+    if (cluster is not None or resume) and (reach or command is not None or planner_url is not None):
+        from svmpc.errors import ConfigError
+
+        raise ConfigError("--cluster and --resume are for the study; --reach and --command run one rollout here")
     if command is not None or planner_url is not None or model is not None or api_key_env is not None:
         _command(command, reach, goal, trials, steps, value, out, scenario, timeout, planner_url, model,
                  api_key_env, planner_timeout)
@@ -63,11 +70,11 @@ def kuka(
         check_steps(steps, allow_zero=False)
     check_output_dir(out)
 
-    with named_progress(log=typer.echo) as report:  # a bar on a terminal, lines in a log
-        loaded = load_kuka_scenario(scenario)
-        jobs = 3 * (trials or loaded.initial_states.count)
-        result = run_study(loaded, trials=trials, value=value, steps=steps, progress=report,
-                           workers=resolve_workers(workers, jobs, typer.echo))
+    loaded = load_kuka_scenario(scenario)
+    workers = resolve_workers(workers, 3 * (trials or loaded.initial_states.count), typer.echo)
+    with batch_executor(cluster, workers) as executor, named_progress(log=typer.echo) as report:
+        result = run_study(loaded, trials=trials, value=value, steps=steps, progress=report, executor=executor,
+                           record=job_record(out, resume), log=typer.echo)
     paths = write_outputs(result, out) + write_figures(result, out)
     typer.echo(format_table(result))
     typer.echo("wrote " + ", ".join(str(p) for p in paths))
