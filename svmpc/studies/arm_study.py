@@ -6,6 +6,11 @@ sphere is in an obstacle and (``blocked_path``) the straight segment from the
 end effector to the goal passes through an obstacle.  Each method runs the task
 in closed loop on the plant: pinocchio ABA integrated with ``plant_substeps``
 semi-implicit Euler substeps per MPC step (finer than the MPC's Euler model).
+The loop is the one every study uses (:func:`~svmpc.simulation.closed_loop.run_closed_loop`):
+:class:`ArmPlant` steps the plant and measures what the study judges, and
+:class:`EndEffectorTrace` records the end-effector path, the cost and the plans.
+The trials run as one job batch on any executor (:mod:`svmpc.studies.arm_trial_batch`:
+a local pool, Ray, a resumable job record).
 
 Value functions are looked up by name in :mod:`svmpc.studies.arm_values`.
 The figures are drawn by :mod:`svmpc.plots.arm_figures` (plots import studies,
