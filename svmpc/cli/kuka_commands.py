@@ -7,6 +7,7 @@ from typing import Optional
 
 import typer
 
+from svmpc.cli.execution_options import batch_executor, cluster_option, job_record, resume_option
 from svmpc.cli.verbs import PAPER_PANEL, SYSTEMS_PANEL, app, study_app
 
 
@@ -20,6 +21,8 @@ def kuka(
     scenario: Optional[Path] = typer.Option(None, "--scenario", help="iiwa scenario TOML (default: the shipped one)."),
     steps: Optional[int] = typer.Option(None, "--steps", min=1, help="Shorten the task to N MPC steps (smoke runs)."),
     workers: int = typer.Option(1, "--workers", min=0, help="Processes for the trials (0: one per core)."),
+    cluster: Optional[str] = cluster_option(),
+    resume: bool = resume_option(),
 ) -> None:
     """The paper's arm study: results.json, table.md, ee_trajectories.png (a task on the arm: 'svmpc run
     --scenario svmpc/config/scenarios/kuka.toml --goal PLACE', docs/arms.md)."""
@@ -37,11 +40,11 @@ def kuka(
         check_steps(steps, allow_zero=False)
     check_output_dir(out)
 
-    with named_progress(log=typer.echo) as report:  # a bar on a terminal, lines in a log
-        loaded = load_kuka_scenario(scenario)
-        jobs = 3 * (trials or loaded.initial_states.count)
-        result = run_study(loaded, trials=trials, value=value, steps=steps, progress=report,
-                           workers=resolve_workers(workers, jobs, typer.echo))
+    loaded = load_kuka_scenario(scenario)
+    workers = resolve_workers(workers, 3 * (trials or loaded.initial_states.count), typer.echo)
+    with batch_executor(cluster, workers) as executor, named_progress(log=typer.echo) as report:
+        result = run_study(loaded, trials=trials, value=value, steps=steps, progress=report, executor=executor,
+                           record=job_record(out, resume), log=typer.echo)
     paths = write_outputs(result, out) + write_figures(result, out)
     typer.echo(format_table(result))
     typer.echo("wrote " + ", ".join(str(p) for p in paths))
