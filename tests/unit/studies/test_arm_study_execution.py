@@ -11,11 +11,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from shipped_files import REPO_ROOT
 from svmpc.execution import LocalExecutor, RecordSettings
 from svmpc.scenarios.arm_scenario import load_any_arm_scenario
 from svmpc.studies.arm_study import PlantFriction, run_study, write_outputs
 
-ARMS = Path(__file__).resolve().parents[1] / "examples" / "arms"
+ARMS = REPO_ROOT / "examples" / "arms"
 TIMINGS = ("solve_time_median_ms", "solve_time_p95_ms")
 STUDY = {"trials": 2, "steps": 3, "friction": PlantFriction(0.5, 0.2), "log": lambda _: None}
 
