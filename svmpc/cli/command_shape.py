@@ -5,8 +5,8 @@ A verb is a :class:`SystemGroup`.  Its sub-commands are named after scenario
 ``--scenario F``, which reads F's tables to pick the kind (:func:`scenario_kind`)
 and runs that kind's command with ``--scenario F``.  A shipped scenario's name
 (:mod:`svmpc.scenarios.shipped`, e.g. ``svmpc study dubins``) is the same as
-``--scenario`` with its file.  ``kuka`` is still a kind of its own (the paper's
-iiwa file format), typed as ``svmpc study kuka``.
+``--scenario`` with its file (``dubins``: the paper's car, planar; ``kuka``: the paper's
+iiwa, an arm).
 
 Shape errors are click usage errors: one line, exit status 2 (svmpc.cli.app).
 """
@@ -22,18 +22,16 @@ from typer.core import TyperGroup
 KINDS = {  # kind -> what the file looks like (its identifying table)
     "planar": "a planar scenario ([system] table)",
     "arm": "an arm scenario ([robot] table)",
-    "kuka": "a paper iiwa scenario ([arm] and [cylinder] tables)",
 }
-SYSTEM_KINDS = ("kuka",)  # kinds that are also built-in systems, with a shipped scenario
 REMOVED = {  # old spelling -> its hint (pre-1.0: no compatibility layer, one line and exit 2)
     "arm": "'svmpc arm --scenario F' is now 'svmpc study --scenario F'",
     "robustness": "'svmpc robustness --scenario F' is now 'svmpc compare --scenario F --robust'",
 }
-ELSEWHERE = {  # a system a verb lacks -> where that job lives
-    ("run", "kuka"): ("the iiwa's rollout or task is 'svmpc run --scenario svmpc/config/scenarios/kuka.toml' "
-                      "(--goal PLACE, --task FILE, --command TEXT)"),
+ELSEWHERE: dict[tuple[str, str], str] = {}  # (verb, system) a verb lacks -> where that job lives
+ALIASES = {  # svmpc dubins | kuka: the paper's Table I | Figure 2, i.e. svmpc study dubins | kuka
+    "dubins": ("study", "dubins"),
+    "kuka": ("study", "kuka"),
 }
-ALIASES = {"dubins": ("study", "dubins")}  # svmpc dubins: the paper's Table I, i.e. svmpc study dubins
 REMOVED_OPTIONS = {("compare", "--arm"): "'svmpc compare --arm' is now 'svmpc compare kuka'"}
 
 
@@ -47,14 +45,16 @@ def scenario_kind(path: str | Path) -> str:
     if "robot" in data:
         return "arm"
     if "cylinder" in data or "arm" in data:
-        return "kuka"
+        raise ConfigError(f"--scenario {path}: the [arm] + [cylinder] format is gone; write the arm as an arm "
+                          f"scenario ([robot], [[obstacles]] with type = \"cylinder\"), as the shipped "
+                          f"svmpc/config/scenarios/kuka.toml does")
     if "vehicle" in data:
         raise ConfigError(f"--scenario {path}: the [vehicle] format is gone; write the car as a planar scenario "
                           f"([system] kind = \"dubins4d\", obstacles with kind = \"disc\"), as the shipped "
                           f"svmpc/config/scenarios/dubins.toml does")
     if "system" in data:
         return "planar"
-    raise ConfigError(f"--scenario {path}: no [system], [robot] or [arm]/[cylinder] table, so not a "
+    raise ConfigError(f"--scenario {path}: no [system] or [robot] table, so not a "
                       f"scenario file (docs/custom_systems.md, docs/arms.md)")
 
 
@@ -76,11 +76,10 @@ class SystemGroup(TyperGroup):
         return [kind for kind in KINDS if kind in self.commands]
 
     def systems(self) -> list[str]:
-        """The names this verb takes as its positional: shipped scenarios of its kinds, then built-in systems."""
-        from svmpc.scenarios.shipped import shipped_names
+        """The names this verb takes as its positional: the shipped scenarios of its kinds."""
+        from svmpc.scenarios.shipped import shipped_kind, shipped_names
 
-        shipped = [name for name in shipped_names() if "planar" in self.commands]
-        return shipped + [name for name in SYSTEM_KINDS if name in self.commands and not self.commands[name].hidden]
+        return [name for name in shipped_names() if shipped_kind(name) in self.commands]
 
     def _choices(self) -> str:
         systems = " | ".join(self.systems())
@@ -127,10 +126,6 @@ class SystemGroup(TyperGroup):
             if command is None or command.hidden:
                 ctx.fail(self._unknown(verb, name))
             given, _ = _split_scenario(args[1:])
-            if name in KINDS and given:  # svmpc VERB kuka --scenario F: F must be a file of that kind
-                kind = scenario_kind(given)
-                if kind != name:
-                    ctx.fail(f"give either the system '{name}' or --scenario F, not both ({given} is {KINDS[kind]})")
             return args
         scenario, rest = _split_scenario(args)
         if scenario is None:

@@ -1,6 +1,6 @@
 """The verbs of the ``svmpc`` command line, each ``svmpc VERB [SYSTEM | --scenario F]``.
 
-The command modules (``scenario_commands``, ``kuka_commands``, ``bench_commands``...) register their
+The command modules (``scenario_commands``, ``arm_commands``, ``bench_commands``...) register their
 commands on these; :mod:`svmpc.cli.app` imports them and runs the root.
 """
 
@@ -13,10 +13,10 @@ from svmpc.cli.command_shape import RootGroup, SystemGroup
 ROOT_HELP = """Safety Value MPC: MPC with a Hamilton-Jacobi safety value function as terminal constraint.
 
 Every verb has one shape: svmpc VERB [NAME | --scenario F] [OPTIONS]. NAME is a shipped scenario
-(dubins: the paper's car) or the paper's arm (kuka); F is a scenario TOML, whose tables give its
-kind: \\[system] planar (examples/*.toml), \\[robot] arm (examples/arms/), \\[arm] and \\[cylinder]
-the paper's iiwa. bench takes a benchmark name first: svmpc bench NAME --scenario F.
-svmpc dubins and svmpc kuka are svmpc study dubins and svmpc study kuka."""
+(dubins: the paper's car; kuka: the paper's iiwa arm); F is a scenario TOML, whose tables give its
+kind: \\[system] planar (examples/*.toml), \\[robot] arm (examples/arms/). bench takes a benchmark
+name first: svmpc bench NAME --scenario F. svmpc dubins and svmpc kuka are svmpc study dubins and
+svmpc study kuka."""
 
 SYSTEMS_PANEL = "Systems"  # a verb's built-in systems, in its help
 PAPER_PANEL = "The paper's studies (svmpc study dubins | kuka)"
@@ -54,3 +54,9 @@ app.add_typer(bench_app, name="bench")
 def dubins_alias() -> None:  # pragma: no cover  (svmpc.cli.command_shape.RootGroup routes it to the study)
     """The paper's Table I: svmpc study dubins (the shipped scenario dubins, 100 trials, horizons 10, 20, 40)."""
     raise AssertionError("svmpc dubins is routed to svmpc study dubins")
+
+
+@app.command("kuka", rich_help_panel=PAPER_PANEL)
+def kuka_alias() -> None:  # pragma: no cover  (svmpc.cli.command_shape.RootGroup routes it to the study)
+    """The paper's arm study (Figure 2): svmpc study kuka (the shipped arm scenario kuka, the iiwa)."""
+    raise AssertionError("svmpc kuka is routed to svmpc study kuka")
