@@ -31,9 +31,12 @@ REMOVED = {  # old spelling -> its hint (pre-1.0: no compatibility layer, one li
 }
 ELSEWHERE = {  # a system a verb lacks -> where that job lives
     ("run", "kuka"): "the arm's rollout is 'svmpc kuka --reach' or '--command TEXT'",
+    **{(verb, "kuka"): f"the paper's iiwa is 'svmpc {verb} --scenario svmpc/config/scenarios/kuka.toml'"
+       for verb in ("compare", "stress", "sweep")},
 }
 ALIASES = {"dubins": ("study", "dubins")}  # svmpc dubins: the paper's Table I, i.e. svmpc study dubins
-REMOVED_OPTIONS = {("compare", "--arm"): "'svmpc compare --arm' is now 'svmpc compare kuka'"}
+REMOVED_OPTIONS = {("compare", "--arm"): "'svmpc compare --arm' is now "
+                                         "'svmpc compare --scenario svmpc/config/scenarios/kuka.toml'"}
 
 
 def scenario_kind(path: str | Path) -> str:

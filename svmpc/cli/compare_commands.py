@@ -1,7 +1,7 @@
 """``svmpc compare``: SV-MPC against the baseline MPC and safety filters, under disturbance and model mismatch.
 
-``svmpc compare --scenario F`` (a planar file; ``--robust``: the robust value against the nominal one, the
-robustness study) and ``svmpc compare kuka`` (the paper's iiwa, braking value).
+``svmpc compare --scenario F``: a planar file (``--robust``: the robust value against the nominal one, the
+robustness study) or an arm file (braking value; the paper's iiwa is svmpc/config/scenarios/kuka.toml).
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from typing import Optional
 
 import typer
 
-from svmpc.cli.verbs import SYSTEMS_PANEL, compare_app
+from svmpc.cli.verbs import compare_app
 from svmpc.cli.execution_options import batch_executor, cluster_option, job_record, resume_option
 
 DISTURBANCE_HELP = "Disturbance bounds B1,B2,...: B x the scenario's \\[disturbance] table."
@@ -83,9 +83,9 @@ def compare(
     _write_comparison(results, out)
 
 
-@compare_app.command("kuka", rich_help_panel=SYSTEMS_PANEL)
-def compare_kuka(
-    scenario: Optional[Path] = typer.Option(None, "--scenario", help="iiwa scenario TOML (default: the shipped one)."),
+@compare_app.command("arm", hidden=True)  # reached as 'svmpc compare --scenario F' for a [robot] file
+def compare_arm(
+    scenario: Path = typer.Option(..., "--scenario", help="Arm scenario TOML (examples/arms/*.toml)."),
     trials: int = typer.Option(20, "--trials", help="Seeded initial states per disturbance bound."),
     disturbance: str = typer.Option("0,0.5,1,1.5", "--disturbance",
                                     help="Disturbance bounds B1,B2,...: B rad/s^2 on every joint's acceleration."),
@@ -94,19 +94,20 @@ def compare_kuka(
     controllers: str = typer.Option(CONTROLLERS, "--controllers", help=CONTROLLERS_HELP.split(", lr-filter-task")[0]
                                     + "."),
     alpha: float = typer.Option(5.0, "--alpha", help="CBF-QP filter's class-K gain alpha (1/s), > 0."),
-    horizon: Optional[int] = typer.Option(None, "--horizon", help="MPC horizon (default: the scenario's, 15)."),
+    horizon: Optional[int] = typer.Option(None, "--horizon", help="MPC horizon (default: the scenario's)."),
+    steps: Optional[int] = typer.Option(None, "--steps", help="Shorten the task to N MPC steps."),
     workers: int = typer.Option(0, "--workers", help="Worker processes (0: one per core)."),
     seed: int = typer.Option(0, "--seed", help="Seed of the initial states and the disturbance draws."),
     out: Path = typer.Option(Path("runs/compare"), "--out", help="Output directory."),
 ) -> None:
-    """The comparison on the Kuka iiwa arm (braking value), in local worker processes."""
-    from svmpc.config.kuka_scenario import load_kuka_scenario
+    """The comparison on an arm (braking value): results.json, table.md, compare.png (docs/arms.md)."""
+    from svmpc.scenarios.arm_scenario import load_arm_scenario
     from svmpc.simulation.disturbance_models import parse_disturbance_levels
+    from svmpc.studies.arm_compare import arm_run_scenario, check_arm_controllers, run_arm_comparison
     from svmpc.studies.compare_study import CompareConfig, parse_controllers
-    from svmpc.studies.kuka_compare import run_arm_comparison
 
     from svmpc.cli.output_paths import check_output_dir
-    from svmpc.config.limits import check_horizon, check_seed, check_trials, resolve_workers
+    from svmpc.config.limits import check_horizon, check_seed, check_steps, check_trials, resolve_workers
 
     levels = parse_disturbance_levels(disturbance, "--disturbance")
     chosen = parse_controllers(controllers)
@@ -114,12 +115,16 @@ def compare_kuka(
     check_seed(seed)
     if horizon is not None:
         check_horizon(horizon)
+    if steps is not None:
+        check_steps(steps, allow_zero=False)
     check_output_dir(out)
-    loaded = load_kuka_scenario(scenario)
+    loaded = arm_run_scenario(load_arm_scenario(scenario), steps=steps)
     config = CompareConfig(trials, horizon or loaded.task.planning_horizon, levels, mode, mismatch, chosen,
                            alpha, seed, resolve_workers(workers, len(chosen) * len(levels) * trials, typer.echo))
+    check_arm_controllers(chosen)
     typer.echo(f"arm scenario '{loaded.name}': bounds {list(levels)} rad/s^2 ({mode}), mismatch K = "
-               f"{mismatch:g}, {trials} trials x {len(chosen)} controllers per bound, seed {seed}")
+               f"{mismatch:g}, {trials} trials x {len(chosen)} controllers per bound, {loaded.task.steps} steps, "
+               f"seed {seed}")
     _write_comparison(run_arm_comparison(loaded, config, log=typer.echo), out)
 
 

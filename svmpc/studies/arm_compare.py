@@ -1,12 +1,15 @@
-"""``svmpc compare kuka``: the comparison of :mod:`svmpc.studies.compare_study` on the iiwa arm.
+"""``svmpc compare --scenario ARM``: the comparison of :mod:`svmpc.studies.compare_study` on any arm.
 
 The value is the braking value V_b (its safe policy: brake every joint); the
-controllers are the arm's SV-MPC, its baseline MPC, and the filters around the
-baseline MPC.  The plant (:func:`svmpc.simulation.arm_plant.arm_plant`) adds a
-joint-acceleration disturbance of bound B rad/s^2 on every joint (the unit of
-``--disturbance`` on the arm: 1 rad/s^2, a third of A1's acceleration box) and
-scales the links' masses and inertias by (1 + 0.1 K).  Initial states follow
-the scenario's ``[initial_states]`` recipe with ``--seed`` as its seed.
+controllers are the arm's SV-MPC, its baseline MPC, and the least-restrictive
+and CBF-QP filters around the baseline MPC.  The plant
+(:func:`svmpc.simulation.arm_plant.arm_plant`) adds a joint-acceleration
+disturbance of bound B rad/s^2 on every joint (the unit of ``--disturbance`` on
+an arm: 1 rad/s^2) and scales the links' masses and inertias by (1 + 0.1 K).
+A rollout fails when the plant's state leaves the failure margin's set: a
+sphere in an obstacle, a joint out of range or over its speed limit, at any
+substep.  Initial states follow the scenario's ``[initial_states]`` recipe with
+``--seed`` as its seed.
 """
 
 from __future__ import annotations
@@ -17,16 +20,18 @@ from typing import Any, Callable
 
 import numpy as np
 
-from svmpc.config.kuka_scenario import KukaScenario
+from svmpc.config.arm_task import ArmTaskConfig
 from svmpc.control.arm_controllers import arm_settings, braking_value_function, make_arm_controller
 from svmpc.control.filter_models import arm_filter_model
 from svmpc.errors import ConfigError
+from svmpc.execution import Executor
+from svmpc.scenarios.arm_scenario import ArmScenario
+from svmpc.scenarios.arm_setup import build_arm
 from svmpc.simulation.arm_plant import arm_plant
 from svmpc.simulation.closed_loop import Controller, Plant
 from svmpc.simulation.disturbance_models import DisturbanceDraw
-from svmpc.studies.compare_study import CompareConfig, comparison_results, make_filter, run_comparison
 from svmpc.studies.arm_study import initial_states
-from svmpc.systems.kuka_iiwa import NQ, NX, KukaIiwa
+from svmpc.studies.compare_study import CompareConfig, comparison_results, make_filter, run_comparison
 from svmpc.systems.rate_disturbance import RateDisturbance
 
 ARM_DISTURBANCE_UNIT = 1.0  # rad/s^2 on every joint's acceleration per unit of --disturbance
@@ -34,16 +39,34 @@ ARM_GOAL_TOLERANCE = 0.05  # m: "reached the goal" for the time-to-goal column
 ARM_CONTROLLERS = ("sv-mpc", "baseline", "lr-filter", "cbf-filter")
 
 
-class ArmBench:
-    """The arm scenario's braking value, MPCs, filters and plant."""
+def arm_run_scenario(scenario: ArmScenario, seed: int | None = None, steps: int | None = None) -> ArmScenario:
+    """The scenario with its ``[initial_states]`` seed replaced by ``seed`` and its task cut to ``steps``."""
+    if seed is not None:
+        scenario = dataclasses.replace(scenario, initial_states=dataclasses.replace(scenario.initial_states,
+                                                                                    seed=seed))
+    if steps is not None:
+        task = scenario.task
+        scenario = scenario.with_task(ArmTaskConfig(task.goal, steps * task.time_step, task.time_step,
+                                                    task.planning_horizon, task.plant_substeps))
+    return scenario
 
-    def __init__(self, scenario: KukaScenario, config: CompareConfig):
-        unsupported = [k for k in config.controllers if k not in ARM_CONTROLLERS]
-        if unsupported:
-            raise ConfigError(f"--controllers: {unsupported[0]} is not available on the arm (no task MPC); "
-                              f"use {', '.join(ARM_CONTROLLERS)}")
+
+def check_arm_controllers(controllers: tuple[str, ...]) -> None:
+    """Refuse (ConfigError) a controller an arm does not have: the filters around a task MPC."""
+    unsupported = [k for k in controllers if k not in ARM_CONTROLLERS]
+    if unsupported:
+        raise ConfigError(f"--controllers: {unsupported[0]} is not available on an arm (no task MPC); "
+                          f"use {', '.join(ARM_CONTROLLERS)}")
+
+
+class ArmBench:
+    """An arm scenario's braking value, MPCs, filters and plant (a bench of :func:`run_comparison`)."""
+
+    def __init__(self, scenario: ArmScenario, config: CompareConfig):
+        check_arm_controllers(config.controllers)
         self.scenario, self.config = scenario, config
-        self.robot = KukaIiwa(scenario.arm.tool_offset)
+        self.robot = build_arm(scenario)
+        n = self.robot.nq
         self.value_function = braking_value_function(scenario, self.robot)
         self.settings = arm_settings(scenario, horizon=config.horizon)
         self.level = float(self.settings.value_margin)
@@ -52,7 +75,7 @@ class ArmBench:
         self.steps, self.time_step = scenario.task.steps, scenario.task.time_step
         self.goal_tolerance = ARM_GOAL_TOLERANCE
         self._goal = np.array(scenario.task.goal, dtype=float)
-        self._unit = RateDisturbance(tuple(range(NQ, NX)), (ARM_DISTURBANCE_UNIT,) * NQ, NX)
+        self._unit = RateDisturbance(tuple(range(n, 2 * n)), (ARM_DISTURBANCE_UNIT,) * n, 2 * n)
         self._controllers: dict[str, Controller] = {}
 
     def controller(self, key: str) -> Controller:
@@ -70,7 +93,7 @@ class ArmBench:
         return arm_plant(self.scenario, config.mismatch, draw, adversary=self.value_function)
 
     def goal_distance(self, state: np.ndarray) -> float:
-        return float(np.linalg.norm(self.robot.ee_position(state[:NQ]) - self._goal))
+        return float(np.linalg.norm(self.robot.ee_position(state[: self.robot.nq]) - self._goal))
 
     def running_cost(self, x: np.ndarray, u: np.ndarray) -> float:
         return self.time_step * self.goal_distance(x)
@@ -80,21 +103,21 @@ class ArmBench:
 class ArmCompareSpec:
     """Rebuilds an :class:`ArmBench` in a worker."""
 
-    scenario: KukaScenario
+    scenario: ArmScenario
     config: CompareConfig
 
     def build(self) -> ArmBench:
         return ArmBench(self.scenario, self.config)
 
 
-def run_arm_comparison(scenario: KukaScenario, config: CompareConfig, progress: bool = True,
-                       log: Callable[[str], None] = print) -> dict[str, Any]:
-    """The comparison on the arm; the results as JSON-compatible data."""
-    seeded = dataclasses.replace(scenario, initial_states=dataclasses.replace(scenario.initial_states,
-                                                                              seed=config.seed))
+def run_arm_comparison(scenario: ArmScenario, config: CompareConfig, progress: bool = True,
+                       log: Callable[[str], None] = print, executor: Executor | None = None) -> dict[str, Any]:
+    """The comparison on an arm (its ``[initial_states]`` seeded with ``config.seed``), as JSON-compatible data."""
+    seeded = arm_run_scenario(scenario, seed=config.seed)
     bench = ArmBench(seeded, config)
     states = initial_states(seeded, bench.robot, bench.value_function, config.trials)
-    outcomes, wall = run_comparison(ArmCompareSpec(seeded, config), bench, states, config, True, progress, log)
+    outcomes, wall = run_comparison(ArmCompareSpec(seeded, config), bench, states, config, True, progress, log,
+                                    executor)
     return comparison_results(
         seeded.to_dict(), config, outcomes, wall, states,
         disturbance_unit={"joint_acceleration_rad_s2": ARM_DISTURBANCE_UNIT},
@@ -104,4 +127,6 @@ def run_arm_comparison(scenario: KukaScenario, config: CompareConfig, progress: 
         value={"name": "braking", "level": bench.level}, level=bench.level,
         initial_states_from="the scenario's [initial_states] recipe within {V_b >= 0}, seeded with --seed",
         cost_definition="sum over executed steps of dt * ||FK(q) - goal|| (m*s)",
+        failure_definition="a collision sphere in an obstacle, a joint out of range or over its speed limit, "
+                           "at any plant substep",
         goal_tolerance=bench.goal_tolerance)
