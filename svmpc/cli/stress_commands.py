@@ -1,4 +1,7 @@
-"""``svmpc stress --scenario F`` (or a shipped name, ``svmpc stress dubins``): the adversarial task suites (:mod:`svmpc.studies.stress_suite`)."""
+"""``svmpc stress --scenario F`` (or a shipped name, ``svmpc stress dubins``): the adversarial task suites.
+
+A planar file runs :mod:`svmpc.studies.stress_suite`, an arm file :mod:`svmpc.studies.arm_stress`.
+"""
 
 from __future__ import annotations
 
@@ -48,6 +51,45 @@ def stress_scenario(
                                            progress=lambda done, total: bar.advance(done - bar.completed),
                                            log=typer.echo, executor=executor, record=job_record(out, resume))
     _write_outputs(loaded, results, outcomes, out)
+
+
+@stress_app.command("arm", hidden=True)  # reached as 'svmpc stress --scenario F' for a [robot] file
+def stress_arm(
+    scenario: Path = typer.Option(..., "--scenario", help="Arm scenario TOML (examples/arms/*.toml)."),
+    trials: int = typer.Option(12, "--trials", help="Adversarial trials; each is run by SV-MPC and the baseline."),
+    horizon: Optional[int] = typer.Option(None, "--horizon", help="MPC horizon (default: the scenario's)."),
+    steps: Optional[int] = typer.Option(None, "--steps", help="Shorten the task to N MPC steps."),
+    workers: int = typer.Option(0, "--workers", help="Worker processes (0: number of cores)."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the initial states and the goal schedules."),
+    out: Path = typer.Option(Path("runs/stress"), "--out", help="Output directory."),
+    families: str = typer.Option("", "--families", help="Comma-separated families (default: the six of "
+                                 "docs/arms.md)."),
+) -> None:
+    """The adversarial goal suite of an arm: collisions, limit violations, fallbacks (results.json, table.md)."""
+    from svmpc.atomic_files import write_json_atomic, write_text_atomic
+    from svmpc.config.limits import check_steps, resolve_workers
+    from svmpc.scenarios.arm_scenario import load_arm_scenario
+    from svmpc.studies.arm_compare import arm_run_scenario
+    from svmpc.studies.arm_stress import ArmStressConfig, arm_stress_markdown, run_arm_stress
+
+    _check_options(trials, 2 if horizon is None else horizon, seed, out)
+    if steps is not None:
+        check_steps(steps, allow_zero=False)
+    names = _families(families)
+    ArmStressConfig(trials=trials, horizon=horizon, seed=seed, **names)  # bad families: refused before loading
+    loaded = arm_run_scenario(load_arm_scenario(scenario), steps=steps)
+    config = ArmStressConfig(trials=trials, horizon=horizon, seed=seed,
+                             workers=resolve_workers(workers, 2 * trials, typer.echo), **names)
+    typer.echo(f"arm scenario '{loaded.name}' ({loaded.source}); {trials} adversarial trials x 2 methods, "
+               f"horizon {horizon or loaded.task.planning_horizon}, {loaded.task.steps} steps, seed {seed}, "
+               f"{config.workers} workers")
+    results = run_arm_stress(loaded, config, log=typer.echo)
+    table = arm_stress_markdown(results)
+    out.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(out / "results.json", results)
+    write_text_atomic(out / "table.md", table)
+    typer.echo(table)
+    typer.echo(f"wrote {out / 'results.json'}, {out / 'table.md'}")
 
 
 def _families(text: str) -> dict:
