@@ -1,4 +1,6 @@
-"""``svmpc sweep --scenario F``: the planar scenario study over a grid of horizons, disturbance bounds and model mismatch."""
+"""``svmpc sweep --scenario F``: the study over a grid: a planar file's horizons, disturbance bounds and model
+mismatch (:mod:`svmpc.studies.scenario_sweep`), an arm file's horizons and value margins
+(:mod:`svmpc.studies.arm_sweep`)."""
 
 from __future__ import annotations
 
@@ -62,5 +64,50 @@ def sweep(
     write_json_atomic(out / "results.json", results)
     write_text_atomic(out / "table.md", table)
     sweep_figure(results, out / "sweep.png")
+    typer.echo(table)
+    typer.echo(f"wrote {out / 'results.json'}, {out / 'table.md'}, {out / 'sweep.png'}")
+
+
+ARM_GRID_HELP = ("NAME=V1,V2,... items: horizon (MPC steps), margin (SV-MPC's V_b(x_h) >= margin, m); "
+                 "e.g. 'horizon=10,15,20 margin=0,0.01'.")
+
+
+@sweep_app.command("arm", hidden=True)  # reached as 'svmpc sweep --scenario F' for a [robot] file
+def sweep_arm(
+    scenario: Path = typer.Option(..., "--scenario", help="Arm scenario TOML (examples/arms/*.toml)."),
+    grid: str = typer.Option("horizon=10,15,20", "--grid", help=ARM_GRID_HELP),
+    trials: int = typer.Option(10, "--trials", help="Seeded initial states, the same in every cell."),
+    steps: Optional[int] = typer.Option(None, "--steps", help="Shorten the task to N MPC steps."),
+    workers: int = typer.Option(0, "--workers", help="Worker processes (0: number of cores)."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the initial states."),
+    out: Path = typer.Option(Path("runs/sweep"), "--out", help="Output directory."),
+) -> None:
+    """SV-MPC against the baseline in every cell of a horizon x margin grid: results.json, table.md, sweep.png."""
+    from svmpc.atomic_files import write_json_atomic, write_text_atomic
+    from svmpc.plots.arm_sweep_figures import arm_sweep_figure
+    from svmpc.scenarios.arm_scenario import load_arm_scenario
+    from svmpc.studies.arm_compare import arm_run_scenario
+    from svmpc.studies.arm_sweep import ArmSweepConfig, arm_sweep_markdown, parse_arm_sweep_grid, run_arm_sweep
+
+    from svmpc.cli.output_paths import check_output_dir
+    from svmpc.config.limits import check_seed, check_steps, check_trials, resolve_workers
+
+    cells = parse_arm_sweep_grid(grid)
+    check_trials(trials)
+    check_seed(seed)
+    if steps is not None:
+        check_steps(steps, allow_zero=False)
+    check_output_dir(out)
+    loaded = arm_run_scenario(load_arm_scenario(scenario), steps=steps)
+    rollouts = len(cells.horizons) * (len(cells.margins) + 1) * trials
+    config = ArmSweepConfig(cells, trials, seed, resolve_workers(workers, rollouts, typer.echo))
+    typer.echo(f"arm scenario '{loaded.name}': {len(cells.cells())} cells ({grid.strip()}), {trials} trials, "
+               f"{rollouts} rollouts of {loaded.task.steps} steps, seed {seed}")
+    results = run_arm_sweep(loaded, config, log=typer.echo)
+    table = arm_sweep_markdown(results)
+    out.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(out / "results.json", results)
+    write_text_atomic(out / "table.md", table)
+    arm_sweep_figure(results, out / "sweep.png")
     typer.echo(table)
     typer.echo(f"wrote {out / 'results.json'}, {out / 'table.md'}, {out / 'sweep.png'}")

@@ -97,6 +97,9 @@ MAX_PLANNER_REPLY_BYTES = 4 * MAX_TASK_TEXT_CHARS + 64 * 2**10
 # 64 cells x 2 x 20 trials is ~2,500 rollouts, about an hour on 2 cores, and the table and the
 # figure stop being readable beyond that.  A bigger design is several sweeps.
 MAX_SWEEP_CELLS = 64
+# An arm's value margin (svmpc sweep --scenario ARM --grid margin=...): V_b is a clearance in metres, and a
+# terminal margin beyond 1 m exceeds any arm's room among its obstacles, so SV-MPC's terminal set is empty.
+MAX_VALUE_MARGIN = 1.0
 # Characters of a --grid string: 3 parameters x 16 values of a few characters each fit in 300.
 MAX_SWEEP_GRID_CHARS = 1000
 # Seeds go to numpy's default_rng and to jax.random keys: both take 0 .. 2**32 - 1.
