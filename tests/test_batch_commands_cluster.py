@@ -55,10 +55,11 @@ def test_resume_skips_the_finished_jobs_and_gives_the_same_results(name, folder,
     assert again == first
 
 
-def test_compare_on_the_arm_refuses_cluster_in_one_line(tmp_path, svmpc_main):
-    status, _, err = svmpc_main(["compare", "kuka", "--cluster", "auto", "--out", "out"], tmp_path)
+def test_compare_on_an_arm_refuses_cluster_in_one_line(tmp_path, svmpc_main):
+    kuka = Path(__file__).resolve().parents[1] / "svmpc" / "config" / "scenarios" / "kuka.toml"
+    status, _, err = svmpc_main(["compare", "--scenario", str(kuka), "--cluster", "auto", "--out", "out"], tmp_path)
     lines = [line for line in err.splitlines() if line.strip()]
-    assert status == 2 and len(lines) == 1 and "--cluster" in lines[0] and "compare kuka" in lines[0], lines
+    assert status == 2 and len(lines) == 1 and "--cluster" in lines[0] and "svmpc compare" in lines[0], lines
 
 
 def test_stress_options_before_the_system_are_refused(tmp_path, svmpc_main):

@@ -1,4 +1,4 @@
-"""``svmpc compare``: end to end on a tiny grid scenario (and the arm, slow), and bad input."""
+"""``svmpc compare``: end to end on a tiny grid scenario (and the paper's arm file, slow), and bad input."""
 
 from __future__ import annotations
 
@@ -56,7 +56,8 @@ def test_compare_end_to_end_on_a_tiny_grid_scenario(tmp_path):
 
 @pytest.mark.slow
 def test_compare_end_to_end_on_the_arm(tmp_path):
-    done = _svmpc("compare", "kuka", "--trials", "2", "--disturbance", "0,2", "--mismatch", "2", "--workers", "1",
+    kuka = Path(__file__).resolve().parents[1] / "svmpc" / "config" / "scenarios" / "kuka.toml"
+    done = _svmpc("compare", "--scenario", str(kuka), "--trials", "2", "--disturbance", "0,2", "--mismatch", "2", "--workers", "1",
                   "--out", "arm", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     results = _check_outputs(tmp_path / "arm", {0.0, 2.0}, {"sv-mpc", "baseline", "lr-filter", "cbf-filter"}, 2)

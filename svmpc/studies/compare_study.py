@@ -5,7 +5,7 @@ disturbance draws (:class:`~svmpc.simulation.disturbance_models.DisturbanceDraw`
 seeded by (seed, trial, level)) on the same plant, whose model error is set by
 ``mismatch`` (:mod:`svmpc.simulation.model_mismatch`).  The system is a
 :class:`Bench` (controllers, plant, goal distance): :class:`GridBench` here for
-any grid scenario, :class:`svmpc.studies.kuka_compare.ArmBench` for the arm;
+any grid scenario, :class:`svmpc.studies.arm_compare.ArmBench` for any arm;
 a picklable *spec* rebuilds the bench in each worker process.
 
 Controllers (keys of :data:`CONTROLLERS`): SV-MPC, the state-constrained
