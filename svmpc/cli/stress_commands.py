@@ -67,16 +67,18 @@ def stress_arm(
 ) -> None:
     """The adversarial goal suite of an arm: collisions, limit violations, fallbacks (results.json, table.md)."""
     from svmpc.atomic_files import write_json_atomic, write_text_atomic
-    from svmpc.config.limits import check_steps, resolve_workers
+    from svmpc.cli.output_paths import check_output_dir
+    from svmpc.config.limits import check_seed, check_steps, resolve_workers
     from svmpc.scenarios.arm_scenario import load_arm_scenario
     from svmpc.studies.arm_compare import arm_run_scenario
     from svmpc.studies.arm_stress import ArmStressConfig, arm_stress_markdown, run_arm_stress
 
-    _check_options(trials, 2 if horizon is None else horizon, seed, out)
+    names = _families(families)
+    ArmStressConfig(trials=trials, horizon=horizon, seed=seed, **names)  # trials, horizon, families
+    check_seed(seed)
     if steps is not None:
         check_steps(steps, allow_zero=False)
-    names = _families(families)
-    ArmStressConfig(trials=trials, horizon=horizon, seed=seed, **names)  # bad families: refused before loading
+    check_output_dir(out)
     loaded = arm_run_scenario(load_arm_scenario(scenario), steps=steps)
     config = ArmStressConfig(trials=trials, horizon=horizon, seed=seed,
                              workers=resolve_workers(workers, 2 * trials, typer.echo), **names)

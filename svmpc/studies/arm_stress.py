@@ -29,7 +29,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from svmpc.config.limits import check_trials
+from svmpc.config.limits import check_horizon, check_trials
 from svmpc.control.arm_controllers import arm_settings, braking_value_function, make_arm_controller
 from svmpc.control.arm_problem import ArmGoalTask
 from svmpc.control.step_record import ControlSource
@@ -71,6 +71,8 @@ class ArmStressConfig:
 
     def __post_init__(self) -> None:
         check_trials(self.trials)
+        if self.horizon is not None:
+            check_horizon(self.horizon)
         unknown = [f for f in self.families if f not in ARM_FAMILIES]
         if unknown or not self.families:
             raise ConfigError(f"--families: unknown arm stress family {', '.join(unknown) or '(none given)'}; "
