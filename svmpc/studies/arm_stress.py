@@ -9,8 +9,12 @@ steps.  The families:
 - ``goal_behind_obstacle``: a free goal whose straight way from the start passes through an obstacle;
 - ``goal_out_of_reach``: the goal lies 1.5-3 x the arm's reach from its first joint;
 - ``jumping_goal``: a new goal every step, drawn from the kinds above and free space;
-- ``full_speed_into_obstacle``: the arm starts moving towards the nearest obstacle as fast as the braking
-  set admits (joint speeds at most the limits), its goal inside that obstacle, terminal weight 100;
+- ``full_speed_into_obstacle``: the arm starts moving towards the nearest obstacle as fast as
+  {V_b >= value margin} admits (the margin SV-MPC's terminal constraint keeps; joint speeds at most the
+  limits), its goal inside that obstacle, terminal weight 100.  Measured (seed 0, 12 trials): on
+  kuka.toml, which brakes at the full box (``braking_fraction = 1``), SV-MPC grazed the cylinder by
+  1.3 mm in one such trial (55 safe-policy steps): the plant holds each torque over a step, so its braking
+  lags the braking path's, and no share of the box is left to absorb that (the 0.8 default is);
 - ``goal_at_joint_limit``: the goal is FK of the start posture with one joint 0.3 rad past a limit.
 
 SV-MPC (braking value) and the baseline MPC run every trial from the same state
@@ -193,10 +197,10 @@ class GoalSampler:
                 else self.out_of_reach(rng) if kind == 2 else self.free(rng))
 
 
-def full_speed_state(x: np.ndarray, goal: np.ndarray, robot: FixedBaseArm, braking: SafetyValueFunction
-                     ) -> np.ndarray:
-    """``x``'s posture moving its end effector straight at ``goal``, as fast as {V_b >= 0} and the speed limits
-    admit (bisection on the speed; ``x`` itself if no faster such state is found)."""
+def full_speed_state(x: np.ndarray, goal: np.ndarray, robot: FixedBaseArm, braking: SafetyValueFunction,
+                     level: float = 0.0) -> np.ndarray:
+    """``x``'s posture moving its end effector straight at ``goal``, as fast as {V_b >= level} and the speed
+    limits admit (bisection on the speed; ``x`` itself if no faster such state is found)."""
     n = robot.nq
     q = x[:n]
     position, jacobian = robot.ee_position_jacobian(q)
@@ -205,12 +209,12 @@ def full_speed_state(x: np.ndarray, goal: np.ndarray, robot: FixedBaseArm, braki
         return x
     top = float(np.min(robot.v_max / np.maximum(np.abs(direction), 1e-12)))
     low, high = 0.0, top
-    if braking.value(np.concatenate([q, high * direction])) >= 0.0:
+    if braking.value(np.concatenate([q, high * direction])) >= level:
         low = high
     else:
         for _ in range(30):
             middle = 0.5 * (low + high)
-            if braking.value(np.concatenate([q, middle * direction])) >= 0.0:
+            if braking.value(np.concatenate([q, middle * direction])) >= level:
                 low = middle
             else:
                 high = middle
@@ -235,8 +239,9 @@ def _change(step: int, point: tuple[np.ndarray, str], weight: float = 1.0) -> Go
 
 
 def arm_stress_trial(index: int, family: str, x0: np.ndarray, steps: int, sampler: GoalSampler,
-                     braking: SafetyValueFunction, rng: np.random.Generator) -> ArmStressTrial:
-    """The trial of ``family`` from ``x0`` (its state may be sped up) with its goal schedule."""
+                     braking: SafetyValueFunction, rng: np.random.Generator, level: float = 0.0) -> ArmStressTrial:
+    """The trial of ``family`` from ``x0`` (full_speed_into_obstacle: sped up within {V_b >= level}) with its
+    goal schedule."""
     robot = sampler.robot
     start = robot.ee_position(x0[: robot.nq])
     goals: list[GoalChange]
@@ -250,7 +255,7 @@ def arm_stress_trial(index: int, family: str, x0: np.ndarray, steps: int, sample
         goals = [_change(k, sampler.any(rng, start)) for k in range(steps)]
     elif family == "full_speed_into_obstacle":
         point = sampler.inside(rng, near=start)
-        x0 = full_speed_state(x0, point[0], robot, braking)
+        x0 = full_speed_state(x0, point[0], robot, braking, level)
         goals = [_change(0, point, PULL_WEIGHT)]
     elif family == "goal_at_joint_limit":
         goals = [_change(0, (past_limit_goal(x0[: robot.nq], robot, rng), "joint_limit"))]
@@ -265,11 +270,13 @@ def draw_arm_stress_trials(scenario: ArmScenario, config: ArmStressConfig) -> li
     braking = braking_value_function(scenario, robot)
     states = initial_states(scenario, robot, braking, config.trials)
     sampler = GoalSampler(scenario, robot, arm_collision(scenario, robot))
+    level = arm_settings(scenario).value_margin
     trials = []
     for index in range(config.trials):
         family = config.families[index % len(config.families)]
         rng = np.random.default_rng([config.seed, index, 11])
-        trials.append(arm_stress_trial(index, family, states[index], scenario.task.steps, sampler, braking, rng))
+        trials.append(arm_stress_trial(index, family, states[index], scenario.task.steps, sampler, braking, rng,
+                                       level))
     return trials
 
 
@@ -373,7 +380,7 @@ def run_arm_stress(scenario: ArmScenario, config: ArmStressConfig, progress: boo
                                 "inside an obstacle at any plant substep",
         "limit_definition": "a joint out of its range or over its speed limit (1e-3 relative) at any plant substep",
         "initial_states": {"count": len(trials), "from": "the scenario's [initial_states] recipe within "
-                           "{V_b >= 0}, seeded with --seed (full_speed_into_obstacle: sped up within it)",
+                           "{V_b >= 0}, seeded with --seed (full_speed_into_obstacle: sped up within {V_b >= value margin})",
                            "min_braking_value": float(min(initial_values)),
                            "all_in_braking_set": bool(min(initial_values) >= 0.0)},
         "wall_time_s": wall, "table": table, "families": families,
