@@ -3,7 +3,7 @@ stress suite's adversarial goals and states are what their families say."""
 
 from __future__ import annotations
 
-from pathlib import Path
+from shipped_files import REPO_ROOT
 
 import numpy as np
 import pytest
