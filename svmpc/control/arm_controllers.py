@@ -9,7 +9,6 @@ on nodes 1..h-1, V_s(x_h) >= margin on the terminal node).
 
 from __future__ import annotations
 
-from svmpc.config.kuka_scenario import KukaScenario
 from svmpc.scenarios.arm_scenario import ArmScenario
 from svmpc.control.arm_problem import ArmGoalTask, ArmProblemBuilder
 from svmpc.control.mpc_controller import MpcController
@@ -19,7 +18,7 @@ from svmpc.safety.value_function import SafetyValueFunction
 from svmpc.systems.fixed_base_arm import FixedBaseArm
 
 
-def arm_settings(scenario: ArmScenario | KukaScenario, **overrides: float) -> MpcSettings:
+def arm_settings(scenario: ArmScenario, **overrides: float) -> MpcSettings:
     """MPC settings of the scenario (h = 15, dt = 0.01 by default), with overrides."""
     base = dict(
         horizon=scenario.task.planning_horizon,
@@ -41,7 +40,7 @@ def arm_settings(scenario: ArmScenario | KukaScenario, **overrides: float) -> Mp
 
 
 def make_arm_controller(
-    scenario: ArmScenario | KukaScenario,
+    scenario: ArmScenario,
     value_function: SafetyValueFunction | None,
     settings: MpcSettings | None = None,
     robot: FixedBaseArm | None = None,
@@ -52,6 +51,6 @@ def make_arm_controller(
     return MpcController(builder, task, settings or arm_settings(scenario), value_function)
 
 
-def braking_value_function(scenario: ArmScenario | KukaScenario, robot: FixedBaseArm | None = None) -> BrakingValueFunction:
+def braking_value_function(scenario: ArmScenario, robot: FixedBaseArm | None = None) -> BrakingValueFunction:
     """The certified braking value function V_b of the scenario."""
     return BrakingValueFunction.from_scenario(scenario, robot)

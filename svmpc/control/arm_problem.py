@@ -37,7 +37,6 @@ import crocoddyl
 import numpy as np
 import pinocchio as pin
 
-from svmpc.config.kuka_scenario import KukaScenario
 from svmpc.control.node_backend import build_with_backend, check_backend, resolved_backend
 from svmpc.control.problem_builder import NodeModels, TerminalValueRow
 from svmpc.errors import ConfigError, StateError
@@ -250,7 +249,7 @@ class ArmProblemBuilder:
         self.actuation = crocoddyl.ActuationModelFull(self.state)
 
     @classmethod
-    def from_scenario(cls, scenario: ArmScenario | KukaScenario,
+    def from_scenario(cls, scenario: ArmScenario,
                       robot: FixedBaseArm | None = None, backend: str | None = None) -> "ArmProblemBuilder":
         """The builder of an arm scenario (its spheres, obstacles, box and torque limits; its ``[mpc]
         node_backend`` unless ``backend`` is given)."""

@@ -12,10 +12,10 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from svmpc.config.kuka_scenario import KukaScenario
 from svmpc.control.safety_filters import FilterModel
 from svmpc.scenarios.scenario import Scenario
-from svmpc.systems.kuka_iiwa import NQ, KukaIiwa
+from svmpc.scenarios.arm_scenario import ArmScenario
+from svmpc.systems.fixed_base_arm import FixedBaseArm
 
 ACCELERATION_BACKOFF = 0.97  # as the arm MPC: the plant is finer than the model
 
@@ -32,31 +32,34 @@ def system_filter_model(scenario: Scenario) -> FilterModel:
                        control_upper=np.asarray(system.control_upper, dtype=float))
 
 
-def arm_filter_model(scenario: KukaScenario, robot: KukaIiwa) -> FilterModel:
+def arm_filter_model(scenario: ArmScenario, robot: FixedBaseArm) -> FilterModel:
     """The arm's f, G (torque input), torque box and acceleration box; x+ = the model's flow over one step.
 
     The acceleration box a_lo <= M^-1 (tau - h) <= a_hi (the arm MPC's rows, at 97 % as its back-off) is
     linear in tau: the CBF-QP keeps it as ``rows``.
     """
+    from svmpc.scenarios.arm_setup import as_arm_scenario
+
+    scenario = as_arm_scenario(scenario)
     model, data = robot.model, robot.model.createData()
-    dt, substeps = scenario.task.time_step, scenario.task.plant_substeps
-    limits = np.asarray(scenario.arm.torque_limits, dtype=float)
+    dt, substeps, n = scenario.task.time_step, scenario.task.plant_substeps, robot.nq
+    limits = np.asarray(robot.torque_limits, dtype=float)
 
     def affine(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        q, v = x[:NQ], x[NQ:]
+        q, v = x[:n], x[n:]
         mass = pin.crba(model, data, q)
         mass = np.triu(mass) + np.triu(mass, 1).T
         inverse = np.linalg.inv(mass)
-        bias = pin.rnea(model, data, q, v, np.zeros(NQ))
+        bias = pin.rnea(model, data, q, v, np.zeros(n))
         drift = np.concatenate([v, -inverse @ bias])
-        return drift, np.vstack([np.zeros((NQ, NQ)), inverse])
+        return drift, np.vstack([np.zeros((n, n)), inverse])
 
-    a_lo = ACCELERATION_BACKOFF * np.asarray(scenario.arm.acceleration_lower, dtype=float)
-    a_hi = ACCELERATION_BACKOFF * np.asarray(scenario.arm.acceleration_upper, dtype=float)
+    a_lo = ACCELERATION_BACKOFF * np.asarray(scenario.acceleration_lower, dtype=float)
+    a_hi = ACCELERATION_BACKOFF * np.asarray(scenario.acceleration_upper, dtype=float)
 
     def rows(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         drift, matrix = affine(x)
-        inverse, bias_acceleration = matrix[NQ:], drift[NQ:]
+        inverse, bias_acceleration = matrix[n:], drift[n:]
         return inverse, a_lo - bias_acceleration, a_hi - bias_acceleration
 
     return FilterModel(predict=lambda x, u: robot.step(x, u, dt, substeps), affine=affine,

@@ -9,11 +9,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from svmpc.config.kuka_scenario import KukaScenario
-from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec, cylinder_distance
-from svmpc.systems.jax_kinematics import ee_position
+from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec, clearance
 from svmpc.safety.superlevel_sampling import sample_box_where
-from svmpc.systems.kuka_iiwa import NQ, ZOH_CORRECTIONS, KukaIiwa
+from svmpc.scenarios.arm_scenario import ArmScenario
+from svmpc.systems.fixed_base_arm import ZOH_CORRECTIONS, FixedBaseArm
 
 Progress = Callable[[str, int, int], None]
 BatchPolicy = Callable[[np.ndarray], np.ndarray]
@@ -21,7 +20,7 @@ BatchPolicy = Callable[[np.ndarray], np.ndarray]
 
 @dataclass(frozen=True)
 class RolloutOutcome:
-    """Per state: failed?, the step of the first failure (-1 if none), the minimum cylinder distance
+    """Per state: failed?, the step of the first failure (-1 if none), the minimum clearance
     and (when asked) the first step in a certified set (-1 if never)."""
 
     failed: np.ndarray
@@ -30,24 +29,25 @@ class RolloutOutcome:
     certified_step: np.ndarray | None = None
 
 
-def rollout_policy(robot: KukaIiwa, spec: ArmSafetySpec, policy: BatchPolicy, states: np.ndarray,
-                   scenario: KukaScenario, certified: Callable[[np.ndarray], np.ndarray] | None = None,
+def rollout_policy(robot: FixedBaseArm, spec: ArmSafetySpec, policy: BatchPolicy, states: np.ndarray,
+                   scenario: ArmScenario, certified: Callable[[np.ndarray], np.ndarray] | None = None,
                    progress: Progress | None = None, alive_only: bool = True,
                    zoh_corrections: int = ZOH_CORRECTIONS) -> RolloutOutcome:
     """Roll every state out with a batch policy (states -> accelerations) on the true dynamics.
 
     Zero-order hold of the torque realising the policy's acceleration as the step's mean
-    (:meth:`KukaIiwa.zoh_torque`, clipped), integrated like the study's plant
+    (:meth:`FixedBaseArm.zoh_torque`, clipped), integrated like the study's plant
     (``plant_substeps`` semi-implicit Euler ABA substeps, pinocchio) for the task
-    horizon; every substep is checked (cylinder via the batched JAX FK, ~1e-7 m from
-    pinocchio; joint ranges; speeds).  With ``certified`` (states -> bool),
+    horizon; every substep is checked (every sphere against every obstacle via the batched
+    JAX FK, ~1e-7 m from pinocchio; joint ranges; speeds).  With ``certified`` (states -> bool),
     ``certified_step`` is the first control step in that set.  The policy sees only
     the states still alive unless ``alive_only`` is False (all rows: fixed shapes).
     ``zoh_corrections=0`` holds plain RNEA torques instead (for comparison only).
     """
     task = scenario.task
     sub = task.plant_substeps
-    distance = jax.jit(jax.vmap(lambda q: cylinder_distance(spec, ee_position(spec.chain, q))))
+    nq = robot.nq
+    distance = jax.jit(jax.vmap(lambda q: clearance(spec, q)))
     x = np.array(states, dtype=float)
     n = x.shape[0]
     failed = np.zeros(n, bool)
@@ -60,18 +60,18 @@ def rollout_policy(robot: KukaIiwa, spec: ArmSafetySpec, policy: BatchPolicy, st
         if certified is not None:
             reached[np.asarray(certified(x), bool) & (reached < 0) & ~failed] = step
         if alive_only:
-            accels = np.zeros((n, NQ))
+            accels = np.zeros((n, nq))
             accels[alive] = policy(x[alive])
         else:
             accels = policy(x)
-        qs = np.repeat(x[:, None, :NQ], sub, axis=1)
-        vs = np.zeros((n, sub, NQ))
+        qs = np.repeat(x[:, None, :nq], sub, axis=1)
+        vs = np.zeros((n, sub, nq))
         for i in alive:
-            q, v = x[i, :NQ], x[i, NQ:]
+            q, v = x[i, :nq], x[i, nq:]
             tau = np.clip(robot.zoh_torque(q, v, accels[i], task.time_step, sub, zoh_corrections), -tau_max, tau_max)
             qs[i], vs[i] = robot.flow(q, v, tau, task.time_step, sub)
-            x[i, :NQ], x[i, NQ:] = qs[i, -1], vs[i, -1]
-        d = np.asarray(distance(jnp.asarray(qs.reshape(-1, NQ), jnp.float32)), float).reshape(n, sub)[alive]
+            x[i, :nq], x[i, nq:] = qs[i, -1], vs[i, -1]
+        d = np.asarray(distance(jnp.asarray(qs.reshape(-1, nq), jnp.float32)), float).reshape(n, sub)[alive]
         qa, va = qs[alive], vs[alive]
         min_d[alive] = np.minimum(min_d[alive], d.min(axis=1))
         bad = (d < 0.0).any(axis=1)

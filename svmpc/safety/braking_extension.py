@@ -32,9 +32,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from svmpc.config.kuka_scenario import KukaScenario
+from svmpc.errors import ArtifactError
 from svmpc.safety.braking_value import BrakingValueFunction
-from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec, braking_value, cylinder_relaxation_needed
+from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec, braking_value, clearance_relaxation_needed
 from svmpc.safety.arm_rollouts import rollout_policy, sample_where
 from svmpc.safety.learned.lookahead_policy import padded_map, step_model
 from svmpc.safety.plan_policy import PlanConfig, PlanThenBrakePolicy, PlanValues
@@ -42,12 +42,14 @@ from svmpc.safety.learned.verification import (
     VerificationRecord, load_record, make_record, required_samples, save_record, search_level, verification_rng,
     volume_fractions,
 )
-from svmpc.systems.kuka_iiwa import NQ, NX, KukaIiwa
+from svmpc.scenarios.arm_scenario import ArmScenario
+from svmpc.systems.fixed_base_arm import FixedBaseArm
 
 EXTENSION_MODE = "braking-extension"
 RECORD_PATH = Path(__file__).parent / "learned" / "checkpoints" / "kuka_braking_extension.json"
+RECORD_FILE = "extension.json"  # an arm's record in a value folder (svmpc verify --scenario F --mode extended)
 MAX_LEVEL = 0.03  # m: the calibration's widest candidate relaxation (E_0.03)
-RERUN = "svmpc verify kuka --mode extended"
+RERUN = "svmpc verify --scenario F --mode extended --value DIR"
 Progress = Callable[[str, int, int], None]
 
 
@@ -55,16 +57,17 @@ class BatchBrakingValue:
     """V_b and the cylinder relaxation each state needs, for many states (float32 JAX ports)."""
 
     def __init__(self, spec: ArmSafetySpec) -> None:
+        self.state_dim = 2 * spec.nq
         self._value = jax.jit(jax.vmap(lambda x: braking_value(spec, x)))
-        self._needed = jax.jit(jax.vmap(lambda x: cylinder_relaxation_needed(spec, x)))
+        self._needed = jax.jit(jax.vmap(lambda x: clearance_relaxation_needed(spec, x)))
 
     def __call__(self, states: np.ndarray) -> np.ndarray:
-        """V_b (n,)."""
-        return padded_map(self._value, np.asarray(states, np.float32).reshape(-1, NX))
+        """V_b (k,)."""
+        return padded_map(self._value, np.asarray(states, np.float32).reshape(-1, self.state_dim))
 
     def relaxation_needed(self, states: np.ndarray) -> np.ndarray:
         """The smallest c putting each state in {V_c >= 0} (0 in the braking set, inf where none does)."""
-        return padded_map(self._needed, np.asarray(states, np.float32).reshape(-1, NX))
+        return padded_map(self._needed, np.asarray(states, np.float32).reshape(-1, self.state_dim))
 
 
 def sample_extension(braking: BatchBrakingValue, spec: ArmSafetySpec, level: float, count: int,
@@ -79,7 +82,7 @@ def sample_extension(braking: BatchBrakingValue, spec: ArmSafetySpec, level: flo
                         max_draws=max_draws)
 
 
-def rollout_plan_then_brake(robot: KukaIiwa, spec: ArmSafetySpec, states: np.ndarray, scenario: KukaScenario,
+def rollout_plan_then_brake(robot: FixedBaseArm, spec: ArmSafetySpec, states: np.ndarray, scenario: ArmScenario,
                             plans: PlanValues, braking: BatchBrakingValue,
                             progress: Progress | None = None) -> np.ndarray:
     """Per state: failed on the plant, or never reached the braking set within the task horizon."""
@@ -88,11 +91,13 @@ def rollout_plan_then_brake(robot: KukaIiwa, spec: ArmSafetySpec, states: np.nda
     return outcome.failed | (outcome.certified_step < 0)
 
 
-def verify_braking_extension(scenario: KukaScenario, command: str, robot: KukaIiwa | None = None,
+def verify_braking_extension(scenario: ArmScenario, command: str, robot: FixedBaseArm | None = None,
                              eps: float = 0.01, beta: float = 1e-6, seed: int = 0, plan: PlanConfig = PlanConfig(),
                              volume_samples: int = 50_000, progress: Progress | None = None) -> VerificationRecord:
     """Calibrate c on E_MAX_LEVEL, then test fresh samples of E_c (module docstring); score = -r(x)."""
-    robot = robot or KukaIiwa(scenario.arm.tool_offset)
+    from svmpc.scenarios.arm_setup import build_arm
+
+    robot = robot or build_arm(scenario)
     spec = ArmSafetySpec.from_scenario(scenario, robot)
     braking = BatchBrakingValue(spec)
     plans = PlanValues(spec, scenario.task.time_step, plan)
@@ -119,14 +124,39 @@ def verify_braking_extension(scenario: KukaScenario, command: str, robot: KukaIi
                        command, beta, lambda level: -level, settings={"plan": asdict(plan)})
 
 
-def load_extension_record(scenario: KukaScenario, path: Path | None = None) -> VerificationRecord:
+def extension_record_path(folder: Path | None) -> Path:
+    """Where an extension record lives: ``folder``/extension.json (a file path is taken as it is), or the
+    shipped record (the paper's iiwa) when no folder is named."""
+    if folder is None:
+        return RECORD_PATH
+    folder = Path(folder)
+    return folder if folder.suffix == ".json" else folder / RECORD_FILE
+
+
+def load_extension_record(scenario: ArmScenario, path: Path | None = None) -> VerificationRecord:
     """The shipped (or given) record for this scenario, or ArtifactError with what to run."""
-    return load_record(path or RECORD_PATH, scenario, EXTENSION_MODE, rerun=RERUN)
+    target = extension_record_path(path)
+    if path is None and not _shipped_for(scenario):
+        raise ArtifactError(f"no verified extension shipped for scenario '{scenario.name}'; run '{RERUN}' and "
+                            "use --value extended:DIR")
+    return load_record(target, scenario, EXTENSION_MODE, rerun=RERUN)
+
+
+def _shipped_for(scenario: ArmScenario) -> bool:
+    """Whether the shipped record was made for this scenario's safety hash (read without validation)."""
+    import json
+
+    try:
+        return json.loads(RECORD_PATH.read_text()).get("safety_hash") == scenario.safety_hash()
+    except (OSError, ValueError):
+        return False
 
 
 def save_extension_record(record: VerificationRecord, path: Path | None = None) -> Path:
     """Write the record (default: the shipped one)."""
-    return save_record(record, path or RECORD_PATH)
+    target = extension_record_path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    return save_record(record, target)
 
 
 @dataclass
@@ -214,11 +244,10 @@ class BrakingExtensionValueFunction:
     """V_b with its cylinder term relaxed by a verified constant c, with the plan-then-brake safe policy;
     a SafetyValueFunction."""
 
-    state_dim = NX
-
     def __init__(self, braking: BrakingValueFunction, level: float, plan: PlanConfig = PlanConfig(),
                  record: VerificationRecord | None = None) -> None:
         self.braking = braking
+        self.state_dim = braking.state_dim
         self.level = float(level)
         self.relaxed = braking.relaxed(self.level)
         self.record = record
@@ -226,7 +255,7 @@ class BrakingExtensionValueFunction:
         self.follower: PlanFollower | None = None
 
     @classmethod
-    def load(cls, scenario: KukaScenario, robot: KukaIiwa | None = None,
+    def load(cls, scenario: ArmScenario, robot: FixedBaseArm | None = None,
              path: Path | None = None) -> "BrakingExtensionValueFunction":
         """From the verification record (refused for another scenario; c = 0 when nothing was verified)."""
         braking = BrakingValueFunction.from_scenario(scenario, robot)
@@ -263,7 +292,7 @@ class BrakingExtensionValueFunction:
         the MPC plan's tail is applied (:class:`PlanTiming`).
         """
         x = np.asarray(state, float).reshape(-1)
-        if self.follower is None or x.shape != (NX,) or not np.all(np.isfinite(x)):
+        if self.follower is None or x.shape != (self.state_dim,) or not np.all(np.isfinite(x)):
             return
         if self.braking.value(x) < 0.0:
             self.follower.prepare(x)
@@ -277,10 +306,13 @@ class BrakingExtensionValueFunction:
                 self.follower.reset()
             return b.safe_control(x)
         a = self.follower.acceleration(x)
-        tau = b.robot.zoh_torque(x[:NQ], x[NQ:], a, b.control_dt, b.plant_substeps)
+        n = b.n
+        tau = b.robot.zoh_torque(x[:n], x[n:], a, b.control_dt, b.plant_substeps)
         return np.clip(tau, -b.tau_max, b.tau_max)
 
 
-def braking_extension_factory(scenario: KukaScenario, robot: KukaIiwa) -> BrakingExtensionValueFunction:
-    """The study's factory for ``--value extended``: the verified record of this scenario."""
-    return BrakingExtensionValueFunction.load(scenario, robot)
+def braking_extension_factory(scenario: ArmScenario, robot: FixedBaseArm,
+                              folder: Path | None = None) -> BrakingExtensionValueFunction:
+    """The study's factory for ``--value extended[:DIR]``: the verified record of this scenario (DIR's, or the
+    shipped one)."""
+    return BrakingExtensionValueFunction.load(scenario, robot, folder)

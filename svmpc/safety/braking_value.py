@@ -44,7 +44,6 @@ from svmpc.geometry.arm_collision import ArmCollision
 from svmpc.systems.fixed_base_arm import FixedBaseArm
 
 if TYPE_CHECKING:
-    from svmpc.config.kuka_scenario import KukaScenario
     from svmpc.scenarios.arm_scenario import ArmScenario
 
 # Braking-path samples: 1,000 s of braking at the default 0.01 s (as native/braking_value.hpp).  An arm
@@ -96,7 +95,7 @@ class BrakingValueFunction:
         self._radii = collision.spheres.reach_radii()  # (m, n)
 
     @classmethod
-    def from_scenario(cls, scenario: "ArmScenario | KukaScenario",
+    def from_scenario(cls, scenario: "ArmScenario",
                       robot: FixedBaseArm | None = None) -> "BrakingValueFunction":
         """V_b of an arm scenario (its spheres, obstacles, acceleration box, torque limits and control step)."""
         from svmpc.scenarios.arm_setup import arm_collision, as_arm_scenario, build_arm
@@ -162,7 +161,7 @@ class BrakingValueFunction:
         return value, grad
 
     def safe_control(self, state: np.ndarray) -> np.ndarray:
-        """Zero-order-hold torque (:meth:`KukaIiwa.zoh_torque`) realising the braking acceleration as the mean
+        """Zero-order-hold torque (:meth:`FixedBaseArm.zoh_torque`) realising the braking acceleration as the mean
         over one control step (no overshoot past rest), clipped."""
         x = self.robot.check_state(state)
         q, v = x[: self.n], x[self.n :]

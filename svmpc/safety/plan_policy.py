@@ -32,7 +32,6 @@ import optax
 from svmpc.safety.braking_value import braking_acceleration as braking_acceleration_numpy
 from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec, braking_value, failure_value
 from svmpc.safety.learned.lookahead_policy import braking_acceleration, padded_map, step_model
-from svmpc.systems.kuka_iiwa import NQ
 
 
 @dataclass(frozen=True)
@@ -58,7 +57,7 @@ def plan_margins(spec: ArmSafetySpec, x0: jnp.ndarray, accelerations: jnp.ndarra
 
 
 def braking_plan(spec: ArmSafetySpec, x0: jnp.ndarray, dt: float, horizon: int) -> jnp.ndarray:
-    """(h, 6) accelerations of the braking policy from x0 (the optimiser's start)."""
+    """(h, n) accelerations of the braking policy from x0 (the optimiser's start)."""
 
     def body(x, _):
         a = braking_acceleration(spec, x, dt)
@@ -69,7 +68,7 @@ def braking_plan(spec: ArmSafetySpec, x0: jnp.ndarray, dt: float, horizon: int) 
 
 
 def plan_value(spec: ArmSafetySpec, x0: jnp.ndarray, dt: float, config: PlanConfig) -> tuple[jnp.ndarray, jnp.ndarray]:
-    """y_h(x0) of the module docstring and the (h, 6) plan that achieves it (one state, traceable)."""
+    """y_h(x0) of the module docstring and the (h, n) plan that achieves it (one state, traceable)."""
     a_lo, a_hi = jnp.asarray(spec.a_lower, x0.dtype), jnp.asarray(spec.a_upper, x0.dtype)
     mid, half = (a_lo + a_hi) / 2, (a_hi - a_lo) / 2
 
@@ -121,14 +120,15 @@ class PlanValues:
 
     def replay(self, state: np.ndarray, accelerations: np.ndarray) -> float:
         """y_h of one given plan from ``state`` (the plan is not optimised): is a prepared plan still good here?"""
-        x = jnp.asarray(np.asarray(state, np.float32).reshape(2 * NQ))
+        x = jnp.asarray(np.asarray(state, np.float32).reshape(2 * self.spec.nq))
         return float(self._replay(x, jnp.asarray(accelerations, jnp.float32)))
 
     def __call__(self, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """y_h (n,) and plans (n, h, 6) for states (n, 12), in blocks padded to a few fixed sizes."""
-        x = np.asarray(states, np.float32).reshape(-1, 2 * NQ)
+        """y_h (k,) and plans (k, h, n) for states (k, 2n), in blocks padded to a few fixed sizes."""
+        n = self.spec.nq
+        x = np.asarray(states, np.float32).reshape(-1, 2 * n)
         if not x.shape[0]:
-            return np.zeros(0), np.zeros((0, self.config.horizon, NQ))
+            return np.zeros(0), np.zeros((0, self.config.horizon, n))
         return padded_map(self._solve, x, sizes=(1, 64, 512))
 
 
@@ -148,17 +148,18 @@ class PlanThenBrakePolicy:
         self._step: np.ndarray | None = None
 
     def __call__(self, states: np.ndarray) -> np.ndarray:
-        x = np.asarray(states, float).reshape(-1, 2 * NQ)
+        nq = self.values.spec.nq
+        x = np.asarray(states, float).reshape(-1, 2 * nq)
         n, h = x.shape[0], self.values.config.horizon
         inside = self.braking_values(x) >= 0.0
         if self._plans is None or self._plans.shape[0] != n:
-            self._plans, self._step = np.zeros((n, h, NQ)), np.full(n, h)
+            self._plans, self._step = np.zeros((n, h, nq)), np.full(n, h)
             todo = np.flatnonzero(~inside)
             if todo.size:
                 _, plans = self.values(x[todo])
                 self._plans[todo], self._step[todo] = plans, 0
         spec = self.values.spec
-        out = braking_acceleration_numpy(x[:, NQ:], np.asarray(spec.a_lower), np.asarray(spec.a_upper),
+        out = braking_acceleration_numpy(x[:, nq:], np.asarray(spec.a_lower), np.asarray(spec.a_upper),
                                          self.values.control_dt)
         self._step[inside] = h  # reached the braking set: the plan is done
         follow = np.flatnonzero(self._step < h)

@@ -1,7 +1,7 @@
 """The arm's avoid HJ problem in JAX: failure function, braking labels and the PDE residual.
 
 Joints are double integrators, q' = v, v' = a, a in the box [a_lo, a_hi] that the
-MPC enforces.  With time-to-go tau, the avoid value V(x, tau) = max_a min_{s<=tau}
+MPC enforces (times the scenario's braking fraction, the box the braking set brakes with).  With time-to-go tau, the avoid value V(x, tau) = max_a min_{s<=tau}
 l(x(s)) solves the variational inequality
 
     min{ l(x) - V,  H(x, grad_x V) - dV/dtau } = 0,   V(x, 0) = l(x),
@@ -19,48 +19,71 @@ Hamiltonian separates over the joints:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from svmpc.config.kuka_scenario import KukaScenario
-from svmpc.systems.jax_kinematics import SerialChain, ee_position
-from svmpc.systems.kuka_iiwa import NQ, KukaIiwa
+from svmpc.geometry.jax_shapes import obstacle_distances
+from svmpc.geometry.solid_shapes import SolidShape
+from svmpc.systems.jax_kinematics import ArmKinematics, sphere_centers
+
+if TYPE_CHECKING:
+    from svmpc.scenarios.arm_scenario import ArmScenario
+    from svmpc.systems.fixed_base_arm import FixedBaseArm
+
 
 @dataclass(frozen=True)
 class ArmSafetySpec:
-    """Everything l(x), the Hamiltonian and the braking labels of the arm depend on."""
+    """Everything l(x), the Hamiltonian and the braking labels of an arm depend on.
 
-    chain: SerialChain
-    cylinder_center: tuple[float, float]
-    cylinder_radius: float
-    cylinder_z: tuple[float, float]
+    The arm's collision spheres (centres from ``kinematics``, radii ``radii``) among
+    ``obstacles``; the joint ranges and speed limits; the acceleration box the
+    braking set brakes with (the scenario's box times its braking fraction) and
+    ``reach_radii`` (m spheres x n joints: the speed bound of each centre, as the
+    numpy braking value's).
+    """
+
+    kinematics: ArmKinematics
+    radii: tuple[float, ...]
+    obstacles: tuple[SolidShape, ...]
     q_lower: tuple[float, ...]
     q_upper: tuple[float, ...]
     v_max: tuple[float, ...]
     a_lower: tuple[float, ...]
     a_upper: tuple[float, ...]
-    reach_radii: tuple[float, ...]
+    reach_radii: tuple[tuple[float, ...], ...]
+    safety_hash: str = ""
 
     @classmethod
-    def from_scenario(cls, scenario: KukaScenario, robot: KukaIiwa | None = None) -> "ArmSafetySpec":
-        """The spec of a scenario (robot built from its tool offset unless given)."""
-        robot = robot or KukaIiwa(scenario.arm.tool_offset)
-        cyl = scenario.cylinder
+    def from_scenario(cls, scenario: "ArmScenario", robot: "FixedBaseArm | None" = None) -> "ArmSafetySpec":
+        """The spec of an arm scenario (its robot built unless given): spheres x obstacles, limits, box."""
+        from svmpc.scenarios.arm_setup import arm_collision, as_arm_scenario, build_arm
+
+        scenario = as_arm_scenario(scenario)
+        robot = robot or build_arm(scenario)
+        collision = arm_collision(scenario, robot)
+        spheres = collision.spheres
         as_tuple = lambda a: tuple(float(x) for x in np.asarray(a).reshape(-1))  # noqa: E731
+        beta = scenario.braking_fraction
         return cls(
-            chain=SerialChain.from_robot(robot),
-            cylinder_center=(float(cyl.center[0]), float(cyl.center[1])),
-            cylinder_radius=float(cyl.radius),
-            cylinder_z=(float(cyl.z_min), float(cyl.z_max)),
+            kinematics=ArmKinematics.from_robot(robot, spheres),
+            radii=as_tuple(spheres.radii()),
+            obstacles=tuple(scenario.obstacles),
             q_lower=as_tuple(robot.q_lower),
             q_upper=as_tuple(robot.q_upper),
             v_max=as_tuple(robot.v_max),
-            a_lower=as_tuple(scenario.arm.acceleration_lower),
-            a_upper=as_tuple(scenario.arm.acceleration_upper),
-            reach_radii=as_tuple(robot.reach_radii),
+            a_lower=as_tuple(beta * np.array(scenario.acceleration_lower)),
+            a_upper=as_tuple(beta * np.array(scenario.acceleration_upper)),
+            reach_radii=tuple(as_tuple(row) for row in spheres.reach_radii()),
+            safety_hash=scenario.safety_hash(),
         )
+
+    @property
+    def nq(self) -> int:
+        """Number of controlled joints n (states have 2n entries)."""
+        return len(self.q_lower)
 
     def state_box(self) -> tuple[np.ndarray, np.ndarray]:
         """The state box the arm uses: joint ranges x speed limits."""
@@ -74,21 +97,22 @@ class ArmSafetySpec:
         return float(np.max(np.asarray(self.v_max) / b))
 
 
-def cylinder_distance(spec: ArmSafetySpec, p: jnp.ndarray) -> jnp.ndarray:
-    """Signed distance of a point to the vertical cylinder (< 0 inside), as in CylinderFailureSet."""
-    dx = p[0] - spec.cylinder_center[0]
-    dy = p[1] - spec.cylinder_center[1]
-    rho = jnp.sqrt(dx * dx + dy * dy + 1e-12)
-    d_r = rho - spec.cylinder_radius
-    d_z = jnp.maximum(spec.cylinder_z[0] - p[2], p[2] - spec.cylinder_z[1])
-    outside = jnp.sqrt(jnp.maximum(d_r, 0.0) ** 2 + jnp.maximum(d_z, 0.0) ** 2 + 1e-12)
-    return jnp.where((d_r > 0.0) & (d_z > 0.0), outside, jnp.maximum(d_r, d_z))
+def sphere_clearances(spec: ArmSafetySpec, q: jnp.ndarray) -> jnp.ndarray:
+    """D_s(q) per sphere (m,): the nearest obstacle's signed distance at its centre minus its radius."""
+    centers = sphere_centers(spec.kinematics, q)
+    return obstacle_distances(spec.obstacles, centers) - jnp.asarray(spec.radii, q.dtype)
+
+
+def clearance(spec: ArmSafetySpec, q: jnp.ndarray) -> jnp.ndarray:
+    """min over spheres and obstacles of the pair distance at configuration q (< 0: in collision)."""
+    return jnp.min(sphere_clearances(spec, q))
 
 
 def failure_value(spec: ArmSafetySpec, x: jnp.ndarray) -> jnp.ndarray:
-    """l(x) = min(cylinder distance of FK(q), joint-range margins, speed margins), one state."""
-    q, v = x[:NQ], x[NQ:]
-    d = cylinder_distance(spec, ee_position(spec.chain, q))
+    """l(x) = min(clearance of q, joint-range margins, speed margins), one state."""
+    n = spec.nq
+    q, v = x[:n], x[n:]
+    d = clearance(spec, q)
     margins = jnp.concatenate([
         q - jnp.asarray(spec.q_lower, x.dtype),
         jnp.asarray(spec.q_upper, x.dtype) - q,
@@ -98,14 +122,15 @@ def failure_value(spec: ArmSafetySpec, x: jnp.ndarray) -> jnp.ndarray:
 
 
 def joint_range_values(spec: ArmSafetySpec, x: jnp.ndarray, tau: jnp.ndarray) -> jnp.ndarray:
-    """The exact avoid values of each joint's range alone (12 = lower and upper side), time-to-go tau.
+    """The exact avoid values of each joint's range alone (2n: lower and upper side), time-to-go tau.
 
     A joint moving towards a limit brakes at full deceleration b: with u its speed
     towards the limit and t* = min(tau, u / b), the value is margin - u t* + b t*^2 / 2
     (the margin at the end of braking or of the horizon).  Each is an upper bound of
     the arm's value (more failure can only lower it) and equals the margin at tau = 0.
     """
-    q, v = x[:NQ], x[NQ:]
+    n = spec.nq
+    q, v = x[:n], x[n:]
     b_down = -jnp.asarray(spec.a_lower, x.dtype)  # decelerates a joint moving up
     b_up = jnp.asarray(spec.a_upper, x.dtype)
     u_up, u_lo = jnp.maximum(v, 0.0), jnp.maximum(-v, 0.0)
@@ -116,15 +141,18 @@ def joint_range_values(spec: ArmSafetySpec, x: jnp.ndarray, tau: jnp.ndarray) ->
 
 
 def structured_bound(spec: ArmSafetySpec, x: jnp.ndarray, tau: jnp.ndarray) -> jnp.ndarray:
-    """min(cylinder distance now, exact per-joint range values, speed margins) >= V(x, tau); = l at tau 0."""
-    d = cylinder_distance(spec, ee_position(spec.chain, x[:NQ]))
-    speed = jnp.asarray(spec.v_max, x.dtype) - jnp.abs(x[NQ:])
+    """min(clearance now, exact per-joint range values, speed margins) >= V(x, tau); = l at tau 0."""
+    n = spec.nq
+    d = clearance(spec, x[:n])
+    speed = jnp.asarray(spec.v_max, x.dtype) - jnp.abs(x[n:])
     return jnp.minimum(d, jnp.minimum(jnp.min(joint_range_values(spec, x, tau)), jnp.min(speed)))
 
 
 def _braking_path(spec: ArmSafetySpec, x: jnp.ndarray, sample_dt: float) -> tuple[jnp.ndarray, jnp.ndarray]:
-    """The braking path's cylinder distances at its sample times (inf past the stop) and the stop point."""
-    q, v = x[:NQ], x[NQ:]
+    """The braking path's per-sphere clearances (samples, m) at its sample times (inf past the stop), and
+    the stop point."""
+    n = spec.nq
+    q, v = x[:n], x[n:]
     a_lo, a_hi = jnp.asarray(spec.a_lower, x.dtype), jnp.asarray(spec.a_upper, x.dtype)
     b = jnp.where(v > 0.0, -a_lo, a_hi)
     s = jnp.sign(v)
@@ -135,29 +163,31 @@ def _braking_path(spec: ArmSafetySpec, x: jnp.ndarray, sample_dt: float) -> tupl
 
     def distance_at(t: jnp.ndarray) -> jnp.ndarray:
         tau = jnp.minimum(t, t_i)
-        p = ee_position(spec.chain, q + v * tau - 0.5 * s * b * tau**2)
-        return jnp.where(t <= horizon + 1e-9, cylinder_distance(spec, p), jnp.inf)
+        d = sphere_clearances(spec, q + v * tau - 0.5 * s * b * tau**2)
+        return jnp.where(t <= horizon + 1e-9, d, jnp.inf)
 
     return jax.vmap(distance_at)(times), q + v * t_i - 0.5 * s * b * t_i**2
 
 
 def braking_terms(spec: ArmSafetySpec, x: jnp.ndarray,
                   sample_dt: float = 0.01) -> tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray]:
-    """V_b's parts, one state: (cylinder term, min of the stop-point range and speed margins, distance now).
+    """V_b's parts, one state: (clearance term, min of the stop-point range and speed margins, clearance now).
 
-    The cylinder term is the sampled minimum distance along the braking path minus
-    the inter-sample bound (:func:`braking_value` is the min of the first two parts);
-    the distance now is the path's first sample (t = 0).
+    The clearance term is, per sphere, the sampled minimum clearance along the braking
+    path minus that sphere's inter-sample bound, minimised over the spheres
+    (:func:`braking_value` is the min of the first two parts); the clearance now is the
+    path's first sample (t = 0).
     """
     distances, q_stop = _braking_path(spec, x, sample_dt)
-    v = x[NQ:]
-    slack = 0.5 * sample_dt * jnp.dot(jnp.asarray(spec.reach_radii, x.dtype), jnp.abs(v))
+    v = x[spec.nq:]
+    speeds = jnp.abs(v)
+    slack = 0.5 * sample_dt * jax.vmap(lambda row: jnp.dot(row, speeds))(jnp.asarray(spec.reach_radii, x.dtype))
     margins = jnp.concatenate([
         q_stop - jnp.asarray(spec.q_lower, x.dtype),
         jnp.asarray(spec.q_upper, x.dtype) - q_stop,
-        jnp.asarray(spec.v_max, x.dtype) - jnp.abs(v),
+        jnp.asarray(spec.v_max, x.dtype) - speeds,
     ])
-    return jnp.min(distances) - slack, jnp.min(margins), distances[0]
+    return jnp.min(jnp.min(distances, axis=0) - slack), jnp.min(margins), jnp.min(distances[0])
 
 
 def braking_value(spec: ArmSafetySpec, x: jnp.ndarray, sample_dt: float = 0.01) -> jnp.ndarray:
@@ -167,19 +197,19 @@ def braking_value(spec: ArmSafetySpec, x: jnp.ndarray, sample_dt: float = 0.01) 
     at its speed limit (the grid's tail repeats the stopping point), plus the
     stopping time itself, minus the same inter-sample bound.
     """
-    cylinder, others, _ = braking_terms(spec, x, sample_dt)
-    return jnp.minimum(cylinder, others)
+    obstacles, others, _ = braking_terms(spec, x, sample_dt)
+    return jnp.minimum(obstacles, others)
 
 
-def cylinder_relaxation_needed(spec: ArmSafetySpec, x: jnp.ndarray) -> jnp.ndarray:
-    """The smallest c >= 0 with min(cylinder term + c, cylinder distance now, other terms) >= 0 (inf if none).
+def clearance_relaxation_needed(spec: ArmSafetySpec, x: jnp.ndarray) -> jnp.ndarray:
+    """The smallest c >= 0 with min(clearance term + c, clearance now, other terms) >= 0 (inf if none).
 
-    0 inside the braking set; finite only where the end effector is outside the
-    cylinder now and every joint can stop in range within its speed limit, so only
-    the braking path's clearance of the cylinder is short.
+    0 inside the braking set; finite only where every sphere is outside every obstacle
+    now and every joint can stop in range within its speed limit, so only the braking
+    path's clearance of the obstacles is short.
     """
-    cylinder, others, now = braking_terms(spec, x)
-    return jnp.where((others >= 0.0) & (now >= 0.0), jnp.maximum(-cylinder, 0.0), jnp.inf)
+    obstacles, others, now = braking_terms(spec, x)
+    return jnp.where((others >= 0.0) & (now >= 0.0), jnp.maximum(-obstacles, 0.0), jnp.inf)
 
 
 def double_integrator_hamiltonian(
@@ -196,8 +226,11 @@ class ArmValueProblem:
     """The arm's avoid problem for DeepReach training (a LearnedValueProblem)."""
 
     spec: ArmSafetySpec
-    state_dim: int = 2 * NQ
     periodic_axes: tuple[int, ...] = ()
+
+    @property
+    def state_dim(self) -> int:
+        return 2 * self.spec.nq
 
     def state_box(self) -> tuple[np.ndarray, np.ndarray]:
         return self.spec.state_box()
@@ -210,11 +243,11 @@ class ArmValueProblem:
 
     def hamiltonian(self, x: jnp.ndarray, p: jnp.ndarray) -> jnp.ndarray:
         a_lo, a_hi = jnp.asarray(self.spec.a_lower, x.dtype), jnp.asarray(self.spec.a_upper, x.dtype)
-        return double_integrator_hamiltonian(p, x[NQ:], a_lo, a_hi)
+        return double_integrator_hamiltonian(p, x[self.spec.nq:], a_lo, a_hi)
 
     def optimal_control(self, x: jnp.ndarray, p: jnp.ndarray) -> jnp.ndarray:
         """Bang-bang joint accelerations on dV/dv."""
-        return jnp.where(p[NQ:] > 0.0, jnp.asarray(self.spec.a_upper, x.dtype), jnp.asarray(self.spec.a_lower, x.dtype))
+        return jnp.where(p[self.spec.nq:] > 0.0, jnp.asarray(self.spec.a_upper, x.dtype), jnp.asarray(self.spec.a_lower, x.dtype))
 
     def lower_bound(self, x: jnp.ndarray) -> jnp.ndarray:
         """V_b: braking is one admissible policy, so V_b <= V(x, tau) for every tau."""

@@ -6,7 +6,7 @@ manifest records how they were made (command, seed, iterations, losses, time,
 software versions) and for which scenario (``safety_hash``): loading them for a
 scenario with another hash is refused.  ``verification.json`` carries the
 verified level and is tied to the weights by their SHA-256.  A scenario is anything with a
-``name`` and a ``safety_hash()`` (the arm's KukaScenario, a planar Scenario...).  Every file is
+``name`` and a ``safety_hash()`` (an ArmScenario, a planar Scenario...).  Every file is
 written to a temporary file and renamed over the destination.
 """
 

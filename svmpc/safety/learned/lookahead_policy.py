@@ -1,10 +1,10 @@
 """The braking-lookahead safe policy of the arm (the union's policy; see docs/learned_value.md).
 
-Outside the certified braking set {V_b < 0} braking alone may hit the cylinder,
+Outside the certified braking set {V_b < 0} braking alone may hit an obstacle,
 but another short manoeuvre may still lead into the set.  The lookahead policy
 tries a small family of accelerations for one control step -- brake every joint
 (the braking policy's step), or brake every joint but one, which goes to a bound
-of its box (12 candidates) -- and applies the one whose next state has the
+of its box (2n candidates) -- and applies the one whose next state has the
 largest certified braking value V_b.  Inside {V_b >= 0} it brakes, so the
 certificate holds from the first step there on.
 """
@@ -16,7 +16,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec, braking_value
-from svmpc.systems.kuka_iiwa import NQ
 
 SPEED_FRACTION = 0.98  # never accelerate a joint past 98% of its speed limit within one step (the MPC's back-off)
 
@@ -26,27 +25,28 @@ def braking_acceleration(spec: ArmSafetySpec, x: jnp.ndarray, dt: float) -> jnp.
 
     The JAX twin of :func:`svmpc.safety.braking_value.braking_acceleration` (one state, traceable).
     """
-    v = x[NQ:]
+    v = x[spec.nq:]
     b = jnp.where(v > 0.0, -jnp.asarray(spec.a_lower, x.dtype), jnp.asarray(spec.a_upper, x.dtype))
     return -jnp.sign(v) * jnp.minimum(b, jnp.abs(v) / dt)
 
 
 def candidate_accelerations(spec: ArmSafetySpec, x: jnp.ndarray, dt: float) -> jnp.ndarray:
-    """(13, 6): braking, then braking with joint j at its lower or upper bound; speed-capped."""
+    """(2n + 1, n): braking, then braking with joint j at its lower or upper bound; speed-capped."""
     brake = braking_acceleration(spec, x, dt)
     a_lo, a_hi = jnp.asarray(spec.a_lower, x.dtype), jnp.asarray(spec.a_upper, x.dtype)
-    eye = jnp.eye(NQ, dtype=x.dtype)
+    eye = jnp.eye(spec.nq, dtype=x.dtype)
     to_lower = brake[None, :] * (1.0 - eye) + eye * a_lo[None, :]
     to_upper = brake[None, :] * (1.0 - eye) + eye * a_hi[None, :]
     cands = jnp.concatenate([brake[None, :], to_lower, to_upper])
-    v = x[NQ:]
+    v = x[spec.nq:]
     cap = SPEED_FRACTION * jnp.asarray(spec.v_max, x.dtype)
     return jnp.clip(cands, jnp.minimum((-cap - v) / dt, 0.0), jnp.maximum((cap - v) / dt, 0.0))
 
 
 def step_model(x: jnp.ndarray, a: jnp.ndarray, dt: float) -> jnp.ndarray:
     """Exact double-integrator step under constant acceleration a."""
-    q, v = x[:NQ], x[NQ:]
+    n = x.shape[0] // 2
+    q, v = x[:n], x[n:]
     return jnp.concatenate([q + v * dt + 0.5 * a * dt * dt, v + a * dt])
 
 
@@ -74,17 +74,18 @@ class LookaheadPolicy:
         self._braking = jax.jit(jax.vmap(lambda x: braking_value(spec, x)))
 
     def __call__(self, states: np.ndarray) -> np.ndarray:
-        """Accelerations (n, 6) for states (n, 12)."""
-        x = np.asarray(states, np.float32).reshape(-1, 2 * NQ)
-        out = padded_map(self._brake, x).reshape(-1, NQ)
+        """Accelerations (k, n) for states (k, 2n)."""
+        n = self.spec.nq
+        x = np.asarray(states, np.float32).reshape(-1, 2 * n)
+        out = padded_map(self._brake, x).reshape(-1, n)
         todo = np.flatnonzero(self.braking_values(x) < 0.0)
         if todo.size:
-            out[todo] = padded_map(self._accel, x[todo]).reshape(-1, NQ)
+            out[todo] = padded_map(self._accel, x[todo]).reshape(-1, n)
         return out
 
     def braking_values(self, states: np.ndarray) -> np.ndarray:
-        """V_b (float32 JAX port) for states (n, 12): the switch the policy uses."""
-        return padded_map(self._braking, np.asarray(states, np.float32).reshape(-1, 2 * NQ)).reshape(-1)
+        """V_b (float32 JAX port) for states (k, 2n): the switch the policy uses."""
+        return padded_map(self._braking, np.asarray(states, np.float32).reshape(-1, 2 * self.spec.nq)).reshape(-1)
 
 
 def padded_map(fn, x: np.ndarray, sizes: tuple[int, ...] = (1, 64, 256, 1024)):

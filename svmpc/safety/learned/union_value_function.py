@@ -22,7 +22,6 @@ from typing import Callable
 
 import numpy as np
 
-from svmpc.config.kuka_scenario import KukaScenario
 from svmpc.errors import ArtifactError
 from svmpc.safety.braking_value import BrakingValueFunction
 from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec, ArmValueProblem
@@ -33,7 +32,8 @@ from svmpc.safety.learned.lookahead_policy import LookaheadPolicy
 from svmpc.safety.learned.verification import (
     VerificationRecord, make_record, required_samples, save_record, search_level, verification_rng, volume_fractions,
 )
-from svmpc.systems.kuka_iiwa import NQ, NX, KukaIiwa
+from svmpc.scenarios.arm_scenario import ArmScenario
+from svmpc.systems.fixed_base_arm import FixedBaseArm
 
 UNION_MODE = "braking-union"
 Progress = Callable[[str, int, int], None]
@@ -42,29 +42,31 @@ Progress = Callable[[str, int, int], None]
 class BrakingUnionValueFunction:
     """max(V_b, V(., T) - delta) with the braking-lookahead policy; implements SafetyValueFunction."""
 
-    state_dim = NX
-
-    def __init__(self, checkpoint: Checkpoint, scenario: KukaScenario, robot: KukaIiwa | None = None,
+    def __init__(self, checkpoint: Checkpoint, scenario: ArmScenario, robot: FixedBaseArm | None = None,
                  delta: float | None = None) -> None:
         record = checkpoint.verification
         if delta is None:
             if record is None or record.mode != UNION_MODE:
                 raise ArtifactError(f"{checkpoint.path}: no '{UNION_MODE}' verification for these weights; "
-                                    "run 'svmpc verify kuka' first")
+                                    f"run 'svmpc verify --scenario F --mode learned --value {checkpoint.path}' first")
             delta = math.inf if record.level is None else record.level
         self.record = record if record is not None and record.mode == UNION_MODE else None
         self.braking = BrakingValueFunction.from_scenario(scenario, robot)
         self.robot = self.braking.robot
+        self.state_dim = self.braking.state_dim
         self.spec = ArmSafetySpec.from_scenario(scenario, self.robot)
         self.learned = LearnedValueFunction.from_checkpoint(checkpoint, ArmValueProblem(self.spec), delta)
         self.control_dt, self.plant_substeps = float(scenario.task.time_step), int(scenario.task.plant_substeps)
         self.policy = LookaheadPolicy(self.spec, self.control_dt)
 
     @classmethod
-    def load(cls, scenario: KukaScenario, robot: KukaIiwa | None = None, path: str | Path | None = None,
+    def load(cls, scenario: ArmScenario, robot: FixedBaseArm | None = None, path: str | Path | None = None,
              delta: float | None = None) -> "BrakingUnionValueFunction":
         """The union from a checkpoint folder (the shipped one by default) and its verified delta."""
         folder = Path(path) if path is not None else default_checkpoint_path()
+        if path is None and not _shipped_for(folder, scenario):
+            raise ArtifactError(f"no learned value shipped for scenario '{scenario.name}'; train one with 'svmpc "
+                                "value --scenario F --learned --out DIR', verify it, and use --value learned:DIR")
         return cls(load_checkpoint(folder, scenario), scenario, robot, delta)
 
     @property
@@ -92,10 +94,11 @@ class BrakingUnionValueFunction:
         return (vb, gb) if vb >= vl else (vl, gl)
 
     def safe_control(self, state: np.ndarray) -> np.ndarray:
-        """Zero-order-hold torque (:meth:`KukaIiwa.zoh_torque`) of the lookahead policy's acceleration, clipped."""
+        """Zero-order-hold torque (:meth:`FixedBaseArm.zoh_torque`) of the lookahead policy's acceleration, clipped."""
         x = self.robot.check_state(state)
         a = self.policy(x[None])[0]
-        tau = self.robot.zoh_torque(x[:NQ], x[NQ:], a, self.control_dt, self.plant_substeps)
+        n = self.robot.nq
+        tau = self.robot.zoh_torque(x[:n], x[n:], a, self.control_dt, self.plant_substeps)
         return np.clip(tau, -self.robot.torque_limits, self.robot.torque_limits)
 
     def batch_branches(self, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -103,7 +106,17 @@ class BrakingUnionValueFunction:
         return self.policy.braking_values(states), self.learned.batch_value_and_gradient(states)[0]
 
 
-def verify_union(union: BrakingUnionValueFunction, scenario: KukaScenario, command: str, eps: float = 0.01,
+def _shipped_for(folder: Path, scenario: ArmScenario) -> bool:
+    """Whether the shipped checkpoint's manifest names this scenario's safety hash (read without validation)."""
+    import json
+
+    try:
+        return json.loads((folder / "manifest.json").read_text()).get("safety_hash") == scenario.safety_hash()
+    except (OSError, ValueError):
+        return False
+
+
+def verify_union(union: BrakingUnionValueFunction, scenario: ArmScenario, command: str, eps: float = 0.01,
                  beta: float = 1e-6, seed: int = 0, volume_samples: int = 50_000,
                  braking_check_samples: int = 500, progress: Progress | None = None) -> VerificationRecord:
     """Level search for the extension: calibrate on {V >= 0, V_b < 0}, test fresh samples of {V >= delta, V_b < 0}.
@@ -155,6 +168,8 @@ def save_union_record(record: VerificationRecord, union: BrakingUnionValueFuncti
     return save_record(record, union.learned.checkpoint.path / VERIFICATION_FILE)
 
 
-def union_value_factory(scenario: KukaScenario, robot: KukaIiwa) -> BrakingUnionValueFunction:
-    """The study's factory for ``--value learned``: the shipped checkpoint's verified union."""
-    return BrakingUnionValueFunction.load(scenario, robot)
+def union_value_factory(scenario: ArmScenario, robot: FixedBaseArm,
+                        folder: Path | None = None) -> BrakingUnionValueFunction:
+    """The study's factory for ``--value learned[:DIR]``: the verified union of DIR's checkpoint (or the
+    shipped one)."""
+    return BrakingUnionValueFunction.load(scenario, robot, folder)
