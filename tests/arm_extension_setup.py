@@ -4,17 +4,19 @@ from __future__ import annotations
 
 import numpy as np
 
-from svmpc.config.kuka_scenario import load_kuka_scenario
+from svmpc.config.toml_fields import shipped_scenario_path
+from svmpc.scenarios.arm_scenario import load_arm_scenario
+from svmpc.scenarios.arm_setup import build_arm
 from svmpc.safety.braking_value import BrakingValueFunction
 from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec
 from svmpc.safety.braking_extension import BatchBrakingValue, sample_extension
-from svmpc.systems.kuka_iiwa import KukaIiwa
+
 
 
 def arm_extension_setup(level: float, count: int, seed: int):
     """(scenario, robot, spec, V_b, batch V_b, ``count`` states of E_level, the relaxation each needs)."""
-    scenario = load_kuka_scenario()
-    robot = KukaIiwa(scenario.arm.tool_offset)
+    scenario = load_arm_scenario(shipped_scenario_path("kuka.toml"))
+    robot = build_arm(scenario)
     spec = ArmSafetySpec.from_scenario(scenario, robot)
     braking = BrakingValueFunction.from_scenario(scenario, robot)
     batch = BatchBrakingValue(spec)

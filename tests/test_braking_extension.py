@@ -10,6 +10,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from svmpc.geometry.solid_shapes import Cylinder
+
 from svmpc.errors import ArtifactError
 from svmpc.safety.learned.arm_hj_residual import braking_value, failure_value
 from svmpc.safety.braking_extension import (
@@ -114,7 +116,7 @@ def test_verification_record_round_trip_and_refusals(setup, tmp_path) -> None:
     vf = BrakingExtensionValueFunction.load(scenario, robot, path)
     assert isinstance(vf, SafetyValueFunction)
     assert "braking set" in vf.describe()
-    other = dataclasses.replace(scenario, cylinder=dataclasses.replace(scenario.cylinder, radius=0.2))
+    other = dataclasses.replace(scenario, obstacles=(Cylinder.vertical((0.52, 0.0), 0.2, 0.0, 1.0),))
     with pytest.raises(ArtifactError, match="another scenario"):
         load_extension_record(other, path)
     with pytest.raises(ArtifactError, match="no braking-extension verification"):

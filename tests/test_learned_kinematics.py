@@ -7,18 +7,20 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from svmpc.config.kuka_scenario import load_kuka_scenario
+from svmpc.config.toml_fields import shipped_scenario_path
+from svmpc.scenarios.arm_scenario import load_arm_scenario
+from svmpc.scenarios.arm_setup import build_arm
 from svmpc.control.arm_controllers import braking_value_function
 from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec, braking_value, failure_value
 from svmpc.systems.jax_kinematics import ee_position
-from svmpc.systems.cylinder_failure_set import CylinderFailureSet, joint_margins
-from svmpc.systems.kuka_iiwa import NQ, KukaIiwa
+from svmpc.systems.cylinder_failure_set import joint_margins
+NQ = 6  # the paper's iiwa (A7 locked)
 
 
 @pytest.fixture(scope="module")
 def setup():
-    scenario = load_kuka_scenario()
-    robot = KukaIiwa(scenario.arm.tool_offset)
+    scenario = load_arm_scenario(shipped_scenario_path("kuka.toml"))
+    robot = build_arm(scenario)
     spec = ArmSafetySpec.from_scenario(scenario, robot)
     lo, hi = spec.state_box()
     states = np.random.default_rng(3).uniform(lo, hi, size=(40, 12))
@@ -27,14 +29,14 @@ def setup():
 
 def test_fk_matches_pinocchio(setup) -> None:
     _, robot, spec, states = setup
-    fk = np.asarray(jax.vmap(lambda q: ee_position(spec.chain, q))(jnp.asarray(states[:, :NQ], jnp.float32)))
+    fk = np.asarray(jax.vmap(lambda q: ee_position(spec.kinematics, q))(jnp.asarray(states[:, :NQ], jnp.float32)))
     expected = np.array([robot.ee_position(x[:NQ]) for x in states])
     assert np.max(np.abs(fk - expected)) < 1e-5
 
 
 def test_fk_jacobian_matches_pinocchio(setup) -> None:
     _, robot, spec, states = setup
-    jac = jax.jit(jax.jacfwd(lambda q: ee_position(spec.chain, q)))
+    jac = jax.jit(jax.jacfwd(lambda q: ee_position(spec.kinematics, q)))
     for x in states[:5]:
         _, expected = robot.ee_position_jacobian(x[:NQ])
         assert np.max(np.abs(np.asarray(jac(jnp.asarray(x[:NQ], jnp.float32))) - expected)) < 1e-4
@@ -42,11 +44,11 @@ def test_fk_jacobian_matches_pinocchio(setup) -> None:
 
 def test_failure_value_matches_numpy(setup) -> None:
     scenario, robot, spec, states = setup
-    failure = CylinderFailureSet(scenario.cylinder)
+    cylinder = scenario.obstacles[0]
     got = np.asarray(jax.vmap(lambda x: failure_value(spec, x))(jnp.asarray(states, jnp.float32)))
     for x, value in zip(states, got):
         q, v = x[:NQ], x[NQ:]
-        expected = min(failure.signed_distance(robot.ee_position(q)),
+        expected = min(float(cylinder.signed_distance(robot.ee_position(q)[None])[0]),
                        float(np.min(joint_margins(q, robot.q_lower, robot.q_upper))),
                        float(np.min(robot.v_max - np.abs(v))))
         assert value == pytest.approx(expected, abs=1e-5)

@@ -10,7 +10,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from svmpc.config.kuka_scenario import load_kuka_scenario
+from svmpc.config.toml_fields import shipped_scenario_path
+from svmpc.scenarios.arm_scenario import load_arm_scenario
+from svmpc.scenarios.arm_setup import build_arm
 from svmpc.errors import ArtifactError
 from svmpc.safety.braking_value import BrakingValueFunction
 from svmpc.safety.learned import network
@@ -23,7 +25,7 @@ from svmpc.safety.learned.network import NetworkConfig
 from svmpc.safety.learned.union_value_function import BrakingUnionValueFunction
 from svmpc.safety.learned.value_model import params_to_numpy
 from svmpc.safety.value_function import SafetyValueFunction
-from svmpc.systems.kuka_iiwa import NQ, KukaIiwa
+NQ = 6  # the paper's iiwa (A7 locked)
 
 NET = NetworkConfig(input_dim=13, width=16, depth=2, omega0=5.0)
 DT = 0.01
@@ -31,12 +33,12 @@ DT = 0.01
 
 @pytest.fixture(scope="module")
 def scenario():
-    return load_kuka_scenario()
+    return load_arm_scenario(shipped_scenario_path("kuka.toml"))
 
 
 @pytest.fixture(scope="module")
 def robot(scenario):
-    return KukaIiwa(scenario.arm.tool_offset)
+    return build_arm(scenario)
 
 
 @pytest.fixture(scope="module")

@@ -9,7 +9,9 @@ import jax
 import numpy as np
 import pytest
 
-from svmpc.config.kuka_scenario import load_kuka_scenario
+from svmpc.config.toml_fields import shipped_scenario_path
+from svmpc.scenarios.arm_scenario import load_arm_scenario
+from svmpc.scenarios.arm_setup import build_arm
 from svmpc.errors import ArtifactError
 from svmpc.safety.learned import network
 from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec, ArmValueProblem
@@ -26,7 +28,7 @@ NET = NetworkConfig(input_dim=13, width=16, depth=2, omega0=5.0)
 
 @pytest.fixture(scope="module")
 def scenario():
-    return load_kuka_scenario()
+    return load_arm_scenario(shipped_scenario_path("kuka.toml"))
 
 
 @pytest.fixture()
@@ -36,8 +38,10 @@ def folder(tmp_path, scenario):
 
 
 def _other_scenario(scenario):
-    cylinder = dataclasses.replace(scenario.cylinder, radius=scenario.cylinder.radius + 0.05)
-    return dataclasses.replace(scenario, cylinder=cylinder, name="kuka-wider-cylinder")
+    from svmpc.geometry.solid_shapes import Cylinder
+
+    return dataclasses.replace(scenario, obstacles=(Cylinder.vertical((0.52, 0.0), 0.2, 0.0, 1.0),),
+                               name="kuka-wider-cylinder")
 
 
 def test_round_trip_and_manifest(folder, scenario) -> None:
@@ -102,16 +106,18 @@ def test_the_shipped_checkpoint_carries_its_union_record(scenario) -> None:
     assert record.level is None and record.volume["ratio_union_to_braking"] == 1.0  # nothing verified: the union is V_b
 
 
-def test_learned_factories_are_registered_for_the_paper_scenario_only() -> None:
+def test_learned_factories_need_a_record_of_the_scenario(tmp_path) -> None:
     from pathlib import Path
 
-    from svmpc.errors import ConfigError
+    from svmpc.errors import ArtifactError
     from svmpc.scenarios.arm_scenario import load_any_arm_scenario
     from svmpc.scenarios.arm_setup import build_arm
     from svmpc.studies.arm_values import VALUE_FACTORIES, make_value_function
 
     general = load_any_arm_scenario(Path(__file__).resolve().parents[1] / "examples" / "arms" / "iiwa_cylinder.toml")
-    with pytest.raises(ConfigError, match="paper's iiwa scenario only"):
+    with pytest.raises(ArtifactError, match="no learned value shipped for scenario 'iiwa-cylinder'"):
         make_value_function("learned", general, build_arm(general))
+    with pytest.raises(ArtifactError, match="no learned-value checkpoint"):
+        make_value_function(f"learned:{tmp_path}", general, build_arm(general))
     assert {"learned", "extended", "braking-extended"} <= set(VALUE_FACTORIES)
     assert "learned-union" not in VALUE_FACTORIES
