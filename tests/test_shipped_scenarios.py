@@ -97,7 +97,13 @@ def test_shipped_kuka_arm_file_is_the_paper_scenario():
     old = arm_scenario_from_kuka(load_kuka_scenario())
     unused_in_end_effector_mode = {"max_spheres", "padding"}
     differ = {f.name for f in fields(new) if getattr(new, f.name) != getattr(old, f.name)}
-    assert differ <= {"name", "robot", "paper", "source"} | unused_in_end_effector_mode
+    assert differ <= {"name", "robot", "paper", "source", "acceleration_row_scale"} | unused_in_end_effector_mode
+    from svmpc.control.arm_problem import ArmRowScaling, acceleration_row_scale
+    from svmpc.scenarios.arm_setup import build_arm
+
+    # the old format's rows took the iiwa's figures; kuka.toml names them, so the MPC is the same
+    assert acceleration_row_scale(new, build_arm(new)) == acceleration_row_scale(old, build_arm(old)) \
+        == tuple(ArmRowScaling().acceleration)
     assert new.sphere_mode == "end-effector"
     for key in ("joints", "locked", "end_effector", "tool_offset", "position_lower", "position_upper",
                 "velocity", "torque"):

@@ -18,7 +18,8 @@ def arm(
     scenario: Path = typer.Option(..., "--scenario", help="Arm scenario TOML (examples/arms/*.toml)."),
     trials: Optional[int] = typer.Option(None, "--trials", min=1, help="Initial states (default: the scenario's)."),
     value: str = typer.Option("braking", "--value", help="SV-MPC's value: braking (certified), none (baseline "
-                              "only), learned (the paper's iiwa only)."),
+                              "only), extended[:DIR] or learned[:DIR] (a verified record in the value folder "
+                              "DIR; without DIR the ones shipped for kuka.toml); docs/learned_value.md."),
     out: Optional[Path] = typer.Option(None, "--out", help="Output folder (default: results/arm/<scenario name>)."),
     steps: Optional[int] = typer.Option(None, "--steps", min=1, help="Shorten the task to N MPC steps."),
     workers: int = typer.Option(1, "--workers", min=0, help="Processes for the trials (0: one per core)."),
