@@ -11,6 +11,7 @@ REPO = Path(__file__).resolve().parents[1]
 IIWA = str(REPO / "examples" / "arms" / "iiwa_cylinder.toml")  # one sphere: the cheapest arm to train
 
 
+@pytest.mark.slow  # ~60 s: the training step compiles three times (probe, run, final losses), whatever the budget
 def test_value_learned_trains_a_checkpoint_bound_to_the_scenario(tmp_path, svmpc_main, monkeypatch) -> None:
     import svmpc.cli.arm_value_commands as commands
     from svmpc.safety.learned.checkpoint import load_checkpoint
@@ -30,6 +31,13 @@ def test_value_learned_trains_a_checkpoint_bound_to_the_scenario(tmp_path, svmpc
     code, _, stderr = svmpc_main(["study", "--scenario", IIWA, "--value", f"learned:{out}", "--trials", "1",
                                   "--steps", "1", "--out", str(tmp_path / "study")], tmp_path)
     assert code == 2 and "no 'braking-union' verification" in stderr and len(stderr.strip().splitlines()) == 1
+
+
+def test_value_learned_checks_its_output_before_training(tmp_path, svmpc_main) -> None:
+    blocker = tmp_path / "blocker"
+    blocker.write_text("a file where a folder belongs")
+    code, _, stderr = svmpc_main(["value", "--scenario", IIWA, "--learned", "--out", str(blocker)], tmp_path)
+    assert code == 2 and "exists and is not a directory" in stderr, stderr
 
 
 @pytest.mark.parametrize("args, message", [
