@@ -11,7 +11,7 @@ import typer
 from typer.testing import CliRunner
 
 from svmpc.cli.app import _register_commands, app
-from svmpc.cli.command_shape import KINDS, SYSTEM_KINDS, SystemGroup
+from svmpc.cli.command_shape import KINDS, SystemGroup
 from shipped_files import REPO_ROOT
 
 ROOT = REPO_ROOT
@@ -19,7 +19,7 @@ EXAMPLE = {  # one scenario file of each kind
     "planar": ROOT / "examples" / "dubins4d_gusts.toml",
     "arm": ROOT / "examples" / "arms" / "panda_table.toml",
     "dubins": ROOT / "svmpc" / "config" / "scenarios" / "dubins.toml",
-    "kuka": ROOT / "svmpc" / "config" / "scenarios" / "kuka_default.toml",
+    "kuka": ROOT / "svmpc" / "config" / "scenarios" / "kuka.toml",
 }
 VERBS = {"value", "verify", "run", "study", "compare", "stress", "bench", "sweep", "doctor"}
 SHORTCUTS = {"dubins", "kuka"}  # svmpc dubins | kuka: svmpc study dubins | kuka
@@ -36,8 +36,8 @@ def _paths(command, path: tuple[str, ...] = ()):  # every invocable help: (argv 
         sub = command.commands[name]
         if sub.hidden:  # a scenario kind: reached only as --scenario F
             yield (*path, "--scenario", str(EXAMPLE[name])), sub
-        elif path == () and name == "dubins":  # an alias of svmpc study dubins
-            yield ("study", "dubins"), sub
+        elif path == () and name in SHORTCUTS:  # an alias of svmpc study dubins | kuka
+            yield ("study", name), sub
         else:
             yield from _paths(sub, (*path, name))
 
@@ -56,19 +56,17 @@ def test_every_help_fits_a_screen(path):
 
 def test_the_root_has_the_verbs_and_the_paper_shortcuts():
     assert set(TREE.commands) == VERBS | SHORTCUTS
-    study = TREE.commands["study"]
-    # svmpc kuka is the study's command, option for option; svmpc dubins is routed to svmpc study dubins
-    assert [p.opts for p in TREE.commands["kuka"].params] == [p.opts for p in study.commands["kuka"].params]
 
 
-def test_svmpc_dubins_is_the_study_of_the_shipped_car(monkeypatch, capsys):
+@pytest.mark.parametrize("name", sorted(SHORTCUTS))
+def test_svmpc_dubins_and_kuka_are_the_studies_of_the_shipped_files(name, monkeypatch, capsys):
     from svmpc.cli import main
 
-    monkeypatch.setattr(sys, "argv", ["svmpc", "dubins", "--help"])
+    monkeypatch.setattr(sys, "argv", ["svmpc", name, "--help"])
     with pytest.raises(SystemExit) as exit_info:
         main()
     out = " ".join(capsys.readouterr().out.split())
-    assert exit_info.value.code == 0 and "svmpc study --scenario" in out and "dubins.toml" in out
+    assert exit_info.value.code == 0 and "svmpc study --scenario" in out and f"{name}.toml" in out
 
 
 @pytest.mark.parametrize("verb", sorted(VERBS - {"bench", "doctor"}))
@@ -79,7 +77,7 @@ def test_every_verb_takes_a_system_or_a_scenario(verb):
         if (verb, name) in EXTRA:
             continue
         assert name in KINDS, f"svmpc {verb} {name}: not a system nor a scenario kind"
-        assert command.hidden == (name not in SYSTEM_KINDS), name
+        assert command.hidden, name  # reached as --scenario F or a shipped name
         assert any("--scenario" in p.opts for p in command.params), f"svmpc {verb} {name} has no --scenario"
 
 
@@ -101,31 +99,29 @@ def _main(args, monkeypatch, capsys) -> tuple[int, list[str]]:
 @pytest.mark.parametrize("args, fragment", [
     (["study"], "give a scenario name (dubins | kuka) or --scenario F"),
     (["study", "--trials", "3"], "give a scenario name (dubins | kuka) or --scenario F"),
-    (["run"], "give a scenario name (dubins) or --scenario F"),
-    (["sweep"], "give a scenario name (dubins) or --scenario F"),
+    (["run"], "give a scenario name (dubins | kuka) or --scenario F"),
+    (["sweep"], "give a scenario name (dubins | kuka) or --scenario F"),
     (["study", "unicycle", "--trials", "3"], "unknown system 'unicycle'"),
     (["study", "unicycle3d"], "--scenario examples/unicycle3d.toml"),
     (["study", "planar"], "unknown system 'planar'"),
-    (["run", "kuka"], "'svmpc run --scenario svmpc/config/scenarios/kuka.toml'"),  # the iiwa's arm file
     (["study", "dubins", "--scenario", EXAMPLE["planar"]], "not both"),
     (["study", "--scenario", EXAMPLE["planar"], "dubins"], "not both"),
     (["study", "--scenario", EXAMPLE["planar"], "kuka"], "not both"),
-    (["sweep", "--scenario", EXAMPLE["kuka"]], "is a paper iiwa scenario ([arm] and [cylinder] tables); "
-                                               "'svmpc sweep' takes a planar"),
-    (["stress", "--scenario", EXAMPLE["kuka"]], "is a paper iiwa scenario"),
-    (["compare", "--scenario", EXAMPLE["kuka"]], "'svmpc compare' takes"),
-    (["compare", "kuka"], "'svmpc compare --scenario svmpc/config/scenarios/kuka.toml'"),
-    (["stress", "kuka", "--trials", "1"], "'svmpc stress --scenario svmpc/config/scenarios/kuka.toml'"),
-    (["sweep", "kuka"], "'svmpc sweep --scenario svmpc/config/scenarios/kuka.toml'"),
+    (["study", "kuka", "--scenario", EXAMPLE["arm"]], "not both"),
+    (["sweep", "--scenario", "OLD_KUKA"], "the [arm] + [cylinder] format is gone"),
     (["study", "--scenario", ROOT / "pyproject.toml"], "not a scenario file"),
     (["study", "--scenario", ROOT / "missing.toml"], "missing.toml"),
     (["study", "--scenario"], "--scenario needs a scenario file"),
     (["arm", "--scenario", EXAMPLE["arm"]], "'svmpc arm --scenario F' is now 'svmpc study --scenario F'"),
     (["robustness", "--scenario", EXAMPLE["planar"]], "is now 'svmpc compare --scenario F --robust'"),
-    (["compare", "--arm"], "is now 'svmpc compare --scenario svmpc/config/scenarios/kuka.toml'"),
+    (["compare", "--arm"], "is now 'svmpc compare kuka'"),
     (["compare", "--scenario", EXAMPLE["planar"], "--robust", "--mismatch", "1"], "drop --controllers"),
 ])
 def test_shape_errors_are_one_line_exit_2(args, fragment, monkeypatch, capsys, tmp_path):
+    if "OLD_KUKA" in args:  # a file in the removed paper-iiwa format
+        old = tmp_path.parent / "old_kuka.toml"
+        old.write_text('name = "old"\n[arm]\ntorque_limits = [1.0]\n[cylinder]\nradius = 0.1\n')
+        args = [str(old) if a == "OLD_KUKA" else a for a in args]
     monkeypatch.chdir(tmp_path)
     status, lines = _main(args, monkeypatch, capsys)
     assert status == 2 and len(lines) == 1 and fragment in lines[0], lines
@@ -136,7 +132,7 @@ def test_shape_errors_are_one_line_exit_2(args, fragment, monkeypatch, capsys, t
     ("study", "planar", "--horizons"),
     ("study", "arm", "--plant-damping"),
     ("study", "dubins", "--horizons"),
-    ("study", "kuka", "extended, learned"),
+    ("study", "kuka", "--plant-damping"),
     ("run", "arm", "--goal"),
     ("compare", "planar", "--robust"),
     ("compare", "arm", "rad/s^2"),
