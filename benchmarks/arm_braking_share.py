@@ -12,10 +12,9 @@ import dataclasses
 
 import numpy as np
 
-from svmpc.config.kuka_scenario import load_kuka_scenario
 from svmpc.safety.braking_value import BrakingValueFunction
 from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec
-from svmpc.scenarios.arm_scenario import arm_scenario_from_kuka
+from svmpc.scenarios.shipped import load_shipped
 from svmpc.scenarios.arm_setup import build_arm
 
 
@@ -24,12 +23,12 @@ def main() -> None:
     parser.add_argument("--samples", type=int, default=20000)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
-    kuka = load_kuka_scenario()
+    kuka = load_shipped("kuka")
     spec = ArmSafetySpec.from_scenario(kuka, build_arm(kuka))
     lo, hi = (np.asarray(b) for b in spec.state_box())
     states = np.random.default_rng(args.seed).uniform(lo, hi, (args.samples, lo.size))
     for beta in (1.0, 0.8):
-        scenario = dataclasses.replace(arm_scenario_from_kuka(kuka), braking_fraction=beta)
+        scenario = dataclasses.replace(kuka, braking_fraction=beta)
         value = BrakingValueFunction.from_scenario(scenario)
         inside = np.mean([value.value(x) >= 0.0 for x in states])
         print(f"braking at {beta:g} of the box: {100 * inside:.2f}% of the state box in {{V_b >= 0}}")

@@ -2,8 +2,8 @@
 
 Usage: python benchmarks/arm_replay_demo.py [--out runs/arm_replay_demo.html] [--steps N]
 
-The arm starts from the scenario's nominal initial state (A1 at the middle of
-its start range, turning towards the goal at the middle of its speed range) and
+The arm starts from the shipped ``kuka`` scenario's nominal initial state (its
+``[initial_states]`` posture and velocity, no jitter: A1 turning towards the goal) and
 runs the braking policy V_b.safe_control on the arm plant.  At each step the
 "plan" drawn is the braking policy's own prediction of the end-effector path
 over the planning horizon; the one collision sphere is the paper's end-effector
@@ -19,21 +19,18 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from svmpc.config.kuka_scenario import load_kuka_scenario
 from svmpc.plots.arm_replay import write_arm_replay
 from svmpc.safety.braking_value import BrakingValueFunction
+from svmpc.scenarios.arm_setup import build_arm
+from svmpc.scenarios.shipped import load_shipped
 from svmpc.simulation.arm_plant import arm_plant
-from svmpc.systems.kuka_iiwa import LOCKED_JOINT, NQ, KukaIiwa, iiwa_urdf_path
 from svmpc.systems.urdf_visuals import reduced_visual_model
 
 
 def nominal_start(scenario) -> np.ndarray:
     """The scenario's initial-state box at its centre (no jitter)."""
     cfg = scenario.initial_states
-    q = np.concatenate([[np.mean(cfg.start_angle)], cfg.posture])
-    v = np.zeros(NQ)
-    v[0] = np.mean(cfg.base_speed)
-    return np.concatenate([q, v])
+    return np.concatenate([cfg.posture, cfg.velocity])
 
 
 def main() -> None:
@@ -42,8 +39,9 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=None, help="control steps (default: the task's)")
     args = parser.parse_args()
 
-    scenario = load_kuka_scenario()
-    robot = KukaIiwa(scenario.arm.tool_offset)
+    scenario = load_shipped("kuka")
+    robot = build_arm(scenario)
+    NQ = robot.nq
     braking = BrakingValueFunction.from_scenario(scenario, robot)
     plant = arm_plant(scenario)
     steps = scenario.task.steps if args.steps is None else args.steps
@@ -64,12 +62,10 @@ def main() -> None:
     print(f"{steps} steps of {dt:g} s; final speed {np.linalg.norm(states_array[-1, NQ:]):.3g} rad/s; "
           f"min failure margin {min(margins):.3f}")
 
-    model, visual = reduced_visual_model(iiwa_urdf_path(), locked_joints={LOCKED_JOINT: 0.0})
+    spec = scenario.robot
+    model, visual = reduced_visual_model(spec.urdf_path, spec.package_dirs, locked_joints=dict(spec.locked))
     assert np.allclose(pin.neutral(model), pin.neutral(robot.model))
-    cylinder = scenario.cylinder
-    obstacles = [{"type": "cylinder", "center": [*cylinder.center, 0.5 * (cylinder.z_min + cylinder.z_max)],
-                  "axis": [0.0, 0.0, 1.0], "radius": cylinder.radius,
-                  "half_length": 0.5 * (cylinder.z_max - cylinder.z_min)}]
+    obstacles = [shape.describe() for shape in scenario.obstacles]
     started = time.perf_counter()
     path = write_arm_replay(args.out, model, visual, q, dt, (ee[:, None, :], np.zeros(1)), obstacles,
                             np.array(plans), f"iiwa braking rollout ({scenario.name})")

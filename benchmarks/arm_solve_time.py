@@ -25,10 +25,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from svmpc.config.kuka_scenario import load_kuka_scenario
 from svmpc.control.arm_controllers import arm_settings, braking_value_function
 from svmpc.control.node_backend import check_backend
-from svmpc.scenarios.arm_scenario import arm_scenario_from_kuka, load_any_arm_scenario
+from svmpc.scenarios.arm_scenario import load_arm_scenario
+from svmpc.scenarios.shipped import load_shipped
 from svmpc.scenarios.arm_setup import arm_collision, build_arm
 from svmpc.studies.arm_study import initial_states, run_trial
 
@@ -52,8 +52,7 @@ def main() -> None:
     args = parser.parse_args()
     backends = [check_backend(b) for b in args.backends.split(",")]
     threads = [int(t) for t in args.threads.split(",")]
-    scenario = (load_any_arm_scenario(args.scenario) if args.scenario
-                else arm_scenario_from_kuka(load_kuka_scenario()))
+    scenario = load_arm_scenario(args.scenario) if args.scenario else load_shipped("kuka")
     robot = build_arm(scenario)
     collision = arm_collision(scenario, robot)
     braking = braking_value_function(scenario, robot)

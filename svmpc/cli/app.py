@@ -27,10 +27,6 @@ def _register_commands() -> None:
     from svmpc.cli import arm_commands  # noqa: F401
     from svmpc.cli import arm_value_commands  # noqa: F401  (svmpc verify/value --scenario ARMFILE)
     from svmpc.cli import arm_run_commands  # noqa: F401  (svmpc run --scenario ARM)
-    try:
-        from svmpc.cli import learned_commands  # noqa: F401  (svmpc value/verify kuka, --value learned, ...)
-    except ImportError:  # the learned value needs jax/optax
-        pass
 
 
 def main() -> None:

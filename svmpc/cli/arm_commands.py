@@ -37,7 +37,7 @@ def arm(
     from svmpc.cli.output_paths import check_output_dir
     from svmpc.config.limits import check_steps, check_trials, resolve_workers
     from svmpc.progress_report import named_progress
-    from svmpc.scenarios.arm_scenario import load_any_arm_scenario
+    from svmpc.scenarios.arm_scenario import load_arm_scenario
     from svmpc.plots.arm_figures import write_figures
     from svmpc.studies.arm_study import PlantFriction, format_table, run_study, write_outputs
 
@@ -46,7 +46,7 @@ def arm(
     if steps is not None:
         check_steps(steps, allow_zero=False)
     plant_friction = PlantFriction(damping, friction)
-    loaded = load_any_arm_scenario(scenario)
+    loaded = load_arm_scenario(scenario)
     out = out or Path("results") / "arm" / loaded.name
     check_output_dir(out)
     workers = resolve_workers(workers, 2 * (trials or loaded.initial_states.count), typer.echo)

@@ -50,7 +50,7 @@ def arm_run(
     from svmpc.cli.planner_options import planner_options
     from svmpc.config.limits import check_seed, check_steps
     from svmpc.errors import ConfigError
-    from svmpc.scenarios.arm_scenario import load_any_arm_scenario
+    from svmpc.scenarios.arm_scenario import load_arm_scenario
     from svmpc.scenarios.arm_setup import build_arm
     from svmpc.studies.arm_rollout import check_value_name, parse_start, with_steps
 
@@ -78,7 +78,7 @@ def arm_run(
             raise ConfigError("--replay draws the plain rollout: drop it with --goal, --task or --command")
     elif timeout is not None:
         raise ConfigError("--timeout needs --goal, --task or --command")
-    loaded = load_any_arm_scenario(scenario)
+    loaded = load_arm_scenario(scenario)
     loaded = loaded if tasked else with_steps(loaded, steps)
     out = check_output_dir(out or default_run_dir(f"run-{loaded.name}"))
     robot = build_arm(loaded)

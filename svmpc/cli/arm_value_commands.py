@@ -78,14 +78,14 @@ def verify_arm(
     from svmpc.control.arm_controllers import braking_value_function
     from svmpc.errors import ConvergenceError
     from svmpc.progress_report import named_progress
-    from svmpc.scenarios.arm_scenario import load_any_arm_scenario
+    from svmpc.scenarios.arm_scenario import load_arm_scenario
     from svmpc.scenarios.arm_setup import build_arm
     from svmpc.studies.arm_braking_check import certify_braking_level, check_samples
 
     candidates = parse_levels(levels)
     samples = check_samples(eps, beta)
     check_seed(seed)
-    loaded = load_any_arm_scenario(scenario)
+    loaded = load_arm_scenario(scenario)
     out = check_output_dir(out or default_run_dir(f"verify-{loaded.name}"))
     robot = build_arm(loaded)
     value = braking_value_function(loaded, robot)
@@ -114,12 +114,12 @@ def verify_arm_value(scenario: Path, mode: str, value_dir: Optional[Path], eps: 
     from svmpc.errors import ConvergenceError
     from svmpc.progress_report import named_progress
     from svmpc.safety.learned.verification import required_samples
-    from svmpc.scenarios.arm_scenario import load_any_arm_scenario
+    from svmpc.scenarios.arm_scenario import load_arm_scenario
     from svmpc.scenarios.arm_setup import build_arm
 
     check_seed(seed)
     required_samples(eps, beta)  # eps and beta checked before anything is built
-    loaded = load_any_arm_scenario(scenario)
+    loaded = load_arm_scenario(scenario)
     folder = value_dir if value_dir is not None else default_value_dir(loaded)
     robot = build_arm(loaded)
     policy = "braking-lookahead" if mode == "learned" else "plan-then-brake"
@@ -169,11 +169,11 @@ def train_arm_value(scenario: Path, minutes: float, seed: int, width: int, out: 
     from svmpc.safety.learned.checkpoint import save_checkpoint
     from svmpc.safety.learned.training import TrainingConfig, train as run_training
     from svmpc.safety.learned.value_model import params_to_numpy
-    from svmpc.scenarios.arm_scenario import load_any_arm_scenario
+    from svmpc.scenarios.arm_scenario import load_arm_scenario
     from svmpc.scenarios.arm_setup import build_arm
 
     check_seed(seed)
-    loaded = load_any_arm_scenario(scenario)
+    loaded = load_arm_scenario(scenario)
     folder = out if out is not None else default_value_dir(loaded)
     if folder is None:
         from svmpc.safety.learned.checkpoint import default_checkpoint_path
@@ -217,13 +217,13 @@ def value_arm(
     from svmpc.config.limits import check_range, check_seed
     from svmpc.control.arm_controllers import braking_value_function
     from svmpc.progress_report import named_progress
-    from svmpc.scenarios.arm_scenario import load_any_arm_scenario
+    from svmpc.scenarios.arm_scenario import load_arm_scenario
     from svmpc.scenarios.arm_setup import build_arm
     from svmpc.studies.arm_braking_check import MAX_CHECK_SAMPLES, braking_set_report
 
     check_range(samples, "--samples", 1, MAX_CHECK_SAMPLES)
     check_seed(seed)
-    loaded = load_any_arm_scenario(scenario)
+    loaded = load_arm_scenario(scenario)
     out = check_output_dir(out or default_run_dir(f"value-{loaded.name}"))
     value = braking_value_function(loaded, build_arm(loaded))
     with named_progress(log=typer.echo) as report:

@@ -1,74 +1,20 @@
-"""``svmpc value kuka --train`` and ``svmpc verify kuka`` (the arm path of the shipped kuka.toml: svmpc.cli.arm_value_commands) and the learned value of a planar scenario (``svmpc value dubins --learned``): learned values.
+"""The learned value of a planar scenario (``svmpc value dubins --learned``).
 
-Importing this module also registers ``--value learned`` and ``extended`` for ``svmpc kuka``.
+An arm's learned and extended values are ``svmpc value --scenario ARM --learned`` and
+``svmpc verify --scenario ARM --mode learned|extended`` (:mod:`svmpc.cli.arm_value_commands`).
 """
 
 from __future__ import annotations
 
-import json
 import sys
-from dataclasses import asdict
 from pathlib import Path
 from typing import Optional
 
 import typer
 
-from svmpc.cli.verbs import value_app, verify_app
-from svmpc.config.limits import MAX_SEED
-
 
 def _command_line() -> str:
     return "svmpc " + " ".join(sys.argv[1:])
-
-
-def _kuka_file(scenario: Optional[Path]) -> Path:
-    """The scenario file of ``svmpc value kuka`` / ``verify kuka``: the shipped kuka.toml unless given."""
-    from svmpc.config.toml_fields import shipped_scenario_path
-
-    return scenario if scenario is not None else shipped_scenario_path("kuka.toml")
-
-
-@value_app.command("kuka")
-def value_kuka(
-    train: bool = typer.Option(False, "--train", help="Train a new value function (otherwise: describe the checkpoint)."),
-    minutes: float = typer.Option(30.0, "--minutes", min=0.01, help="Wall-time budget of the training run."),
-    out: Optional[Path] = typer.Option(None, "--out", help="Checkpoint folder (default: the shipped one)."),
-    seed: int = typer.Option(0, "--seed", min=0, max=MAX_SEED, help="Training seed."),
-    scenario: Optional[Path] = typer.Option(None, "--scenario", help="Arm scenario TOML (default: the shipped kuka.toml)."),
-    log: Optional[Path] = typer.Option(None, "--log", help="Loss log file (default: <out>/loss_log.txt)."),
-) -> None:
-    """Train (--train) or describe the learned safety value of the arm: 'svmpc value --scenario F --learned'."""
-    from svmpc.cli.arm_value_commands import default_value_dir, train_arm_value
-    from svmpc.safety.learned.checkpoint import default_checkpoint_path, load_checkpoint
-    from svmpc.scenarios.arm_scenario import load_any_arm_scenario
-
-    path = _kuka_file(scenario)
-    if train:
-        train_arm_value(path, minutes, seed, 128, out, log)  # the shipped checkpoint's width
-        return
-    loaded = load_any_arm_scenario(path)
-    ckpt = load_checkpoint(out or default_value_dir(loaded) or default_checkpoint_path(), loaded)
-    record = None if ckpt.verification is None else asdict(ckpt.verification)
-    typer.echo(json.dumps({"manifest": ckpt.manifest, "verification": record}, indent=1))
-
-
-@verify_app.command("kuka")
-def verify_kuka(
-    eps: float = typer.Option(0.01, "--eps", help="Failure-probability bound to certify."),
-    beta: float = typer.Option(1e-6, "--beta", help="1 - confidence."),
-    seed: int = typer.Option(0, "--seed", min=0, max=MAX_SEED, help="Sampling seed."),
-    checkpoint: Optional[Path] = typer.Option(None, "--checkpoint", help="The value folder (default: the shipped records)."),
-    scenario: Optional[Path] = typer.Option(None, "--scenario", help="Arm scenario TOML (default: the shipped kuka.toml)."),
-    volume_samples: int = typer.Option(50_000, "--volume-samples", min=1000, help="Monte Carlo samples of the safe-set volumes."),
-    mode: str = typer.Option("union", "--mode", help="union (or learned): the learned value's extension of the braking set; extended (or braking-extension): the braking set's relaxed extension. As 'svmpc verify --scenario F --mode M --value DIR'."),
-) -> None:
-    """Find the verified level with P(failure) <= eps at confidence 1 - beta and save its record."""
-    from svmpc.cli.arm_value_commands import MODE_ALIASES, verify_arm_value
-
-    mode = MODE_ALIASES.get(mode, mode)
-    if mode not in ("learned", "extended"):
-        raise typer.BadParameter(f"--mode must be 'union' (learned) or 'extended', got '{mode}'")
-    verify_arm_value(_kuka_file(scenario), mode, checkpoint, eps, beta, seed, volume_samples)
 
 
 def _named_progress_bars():

@@ -43,7 +43,7 @@ from svmpc.errors import ConfigError, StateError
 from svmpc.geometry.arm_collision import ArmCollision
 from svmpc.safety.value_function import SafetyValueFunction
 from svmpc.scenarios.arm_scenario import ArmScenario
-from svmpc.scenarios.arm_setup import arm_collision, as_arm_scenario, build_arm
+from svmpc.scenarios.arm_setup import arm_collision, build_arm
 from svmpc.systems.fixed_base_arm import FixedBaseArm
 
 
@@ -253,7 +253,6 @@ class ArmProblemBuilder:
                       robot: FixedBaseArm | None = None, backend: str | None = None) -> "ArmProblemBuilder":
         """The builder of an arm scenario (its spheres, obstacles, box and torque limits; its ``[mpc]
         node_backend`` unless ``backend`` is given)."""
-        scenario = as_arm_scenario(scenario)
         robot = robot or build_arm(scenario)
         return cls(
             robot,
@@ -526,12 +525,10 @@ class _ScaledData(crocoddyl.ResidualDataAbstract):
 
 
 def acceleration_row_scale(scenario: ArmScenario, robot: FixedBaseArm) -> tuple[float, ...]:
-    """Row multipliers of the acceleration box: the scenario's, the iiwa's figures for the paper's scenario,
-    else diag M(q) at the scenario's posture (so the rows' Jacobian in u is near identity)."""
+    """Row multipliers of the acceleration box: the scenario's ``[mpc] acceleration_row_scale``, else
+    diag M(q) at the scenario's posture (so the rows' Jacobian in u is near identity)."""
     if scenario.acceleration_row_scale is not None:
         return tuple(scenario.acceleration_row_scale)
-    if scenario.paper is not None:
-        return tuple(ArmRowScaling().acceleration)  # type: ignore[arg-type]
     diag = np.diag(robot.mass_matrix(np.asarray(scenario.initial_states.posture, dtype=float)))
     return tuple(float(d) for d in np.maximum(diag, 1e-3))
 

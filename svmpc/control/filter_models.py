@@ -38,9 +38,6 @@ def arm_filter_model(scenario: ArmScenario, robot: FixedBaseArm) -> FilterModel:
     The acceleration box a_lo <= M^-1 (tau - h) <= a_hi (the arm MPC's rows, at 97 % as its back-off) is
     linear in tau: the CBF-QP keeps it as ``rows``.
     """
-    from svmpc.scenarios.arm_setup import as_arm_scenario
-
-    scenario = as_arm_scenario(scenario)
     model, data = robot.model, robot.model.createData()
     dt, substeps, n = scenario.task.time_step, scenario.task.plant_substeps, robot.nq
     limits = np.asarray(robot.torque_limits, dtype=float)

@@ -28,7 +28,7 @@ from svmpc.errors import ConfigError
 Vector3 = tuple[float, float, float]
 _AXES = np.arange(3)[:, None]
 Matrix3 = tuple[Vector3, Vector3, Vector3]
-AXIS_EPS = 1e-12  # below this radial distance the radial direction is undefined (as CylinderFailureSet)
+AXIS_EPS = 1e-12  # below this radial distance the radial direction is undefined 
 ROTATION_TOLERANCE = 1e-9  # |R^T R - I| and |det R - 1| allowed for a given rotation matrix
 
 
@@ -247,7 +247,7 @@ class Capsule(_Shape):
 class Cylinder(_Shape):
     """Solid cylinder: |(p - center) . axis| <= half_length and radial distance <= radius (any axis).
 
-    The distance is the one of svmpc.systems.cylinder_failure_set (radial and
+    The distance is the paper's iiwa cylinder distance (radial and
     axial excesses d_r, d_z: hypot of both outside both, their max otherwise).
     """
 
@@ -295,7 +295,7 @@ class Cylinder(_Shape):
         g_r = np.where(off_axis, w / np.where(off_axis, rho, 1.0), self._perp)
         d_r = rho - self.radius
         d_z = np.abs(s) - self.half_length
-        g_z = np.where(s >= 0.0, self._a, self._minus_a)  # ties go to +axis, as CylinderFailureSet
+        g_z = np.where(s >= 0.0, self._a, self._minus_a)  # ties go to +axis
         corner = np.minimum(d_r, d_z) > 0.0
         distance = np.where(corner, np.hypot(d_r, d_z), np.maximum(d_r, d_z))
         grad = np.where(corner, (d_r * g_r + d_z * g_z) / np.where(corner, distance, 1.0),

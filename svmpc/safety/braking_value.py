@@ -98,9 +98,8 @@ class BrakingValueFunction:
     def from_scenario(cls, scenario: "ArmScenario",
                       robot: FixedBaseArm | None = None) -> "BrakingValueFunction":
         """V_b of an arm scenario (its spheres, obstacles, acceleration box, torque limits and control step)."""
-        from svmpc.scenarios.arm_setup import arm_collision, as_arm_scenario, build_arm
+        from svmpc.scenarios.arm_setup import arm_collision, build_arm
 
-        scenario = as_arm_scenario(scenario)
         robot = robot or build_arm(scenario)
         beta = scenario.braking_fraction  # brake at this share of the box (the plant's ZOH drift needs the rest)
         return cls(

@@ -8,10 +8,8 @@ box, the goal and the MPC timing, and how the study draws its initial states.
 ``examples/arms/*.toml`` are annotated examples; :func:`load_arm_scenario`
 validates a file strictly and returns a frozen :class:`ArmScenario`.
 
-The paper's iiwa file (``svmpc/config/scenarios/kuka_default.toml``, a
-:class:`~svmpc.config.kuka_scenario.KukaScenario`) becomes an ArmScenario with
-:func:`arm_scenario_from_kuka`: its end effector is one sphere of radius 0 and
-its cylinder the only obstacle.
+The paper's iiwa is the shipped file ``svmpc/config/scenarios/kuka.toml``: its
+end effector is one sphere of radius 0 and its cylinder the only obstacle.
 """
 
 from __future__ import annotations
@@ -23,7 +21,6 @@ from typing import Any, Mapping
 
 from svmpc.config.input_files import check_path_argument
 from svmpc.config.arm_task import ArmTaskConfig, parse_arm_task
-from svmpc.config.kuka_scenario import KukaScenario
 from svmpc.config.limits import (
     BRAKING_SAMPLE_STEP,
     MAX_ARM_JOINTS,
@@ -45,9 +42,8 @@ from svmpc.config.toml_fields import (
 )
 from svmpc.errors import ConfigError
 from svmpc.geometry.arm_spheres import CollisionSphere
-from svmpc.geometry.solid_shapes import Cylinder, SolidShape, solid_shape_from_table
+from svmpc.geometry.solid_shapes import SolidShape, solid_shape_from_table
 from svmpc.systems.fixed_base_arm import ArmSpec, build_arm_model
-from svmpc.systems.kuka_iiwa import iiwa_spec
 from svmpc.systems.robot_descriptions import model_from_urdf_text, resolve_urdf
 from svmpc.systems.urdf_files import read_urdf
 
@@ -100,7 +96,6 @@ class ArmScenario:
     braking_fraction: float = 1.0
     acceleration_row_scale: tuple[float, ...] | None = None
     node_backend: str = "auto"  # [mpc] node_backend: auto | native | python (svmpc.control.node_backend)
-    paper: KukaScenario | None = field(default=None, compare=False)
     source: str = field(default="<memory>", compare=False)
     places: tuple[tuple[str, tuple[float, float, float]], ...] = ()  # [[places]]: labels, not in the safety hash
 
@@ -115,10 +110,7 @@ class ArmScenario:
 
     def with_task(self, task: ArmTaskConfig) -> "ArmScenario":
         """The same scenario with another task (goal, duration, horizon)."""
-        paper = self.paper
-        if paper is not None:
-            paper = replace(paper, task=task)
-        return replace(self, task=task, paper=paper)
+        return replace(self, task=task)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-compatible data (without the source path)."""
@@ -154,17 +146,6 @@ def load_arm_scenario(path: str | Path) -> ArmScenario:
     return parse_arm_scenario(read_toml(Path(path)), source=str(path))
 
 
-def load_any_arm_scenario(path: str | Path) -> ArmScenario:
-    """An arm scenario file in the general format, or in the paper's iiwa format (a ``[cylinder]`` table)."""
-    from svmpc.config.kuka_scenario import parse_kuka_scenario
-
-    path = check_path_argument(path, "--scenario", ConfigError)
-    data = read_toml(Path(path))
-    if "robot" not in data and "cylinder" in data:
-        return arm_scenario_from_kuka(parse_kuka_scenario(data, source=str(path)))
-    return parse_arm_scenario(data, source=str(path))
-
-
 def parse_arm_scenario(data: Mapping[str, Any], source: str = "<memory>") -> ArmScenario:
     """Validate parsed TOML into an :class:`ArmScenario`."""
     where = Path(source).name if source != "<memory>" else "scenario"
@@ -195,42 +176,8 @@ def parse_arm_scenario(data: Mapping[str, Any], source: str = "<memory>") -> Arm
         node_backend = read_node_backend(mpc, f"{where}.mpc")
     places = _parse_places(data.get("places", []), f"{where}.places", obstacles)
     scenario = ArmScenario(name, robot_name, spec, mode, spheres, max_spheres, padding, obstacles, lower, upper,
-                           task, initial, braking_fraction, row_scale, node_backend, None, source, places)
+                           task, initial, braking_fraction, row_scale, node_backend, source, places)
     check_braking_time(scenario, f"{where}.acceleration", ("lower", "upper"))
-    return scenario
-
-
-def arm_scenario_from_kuka(kuka: KukaScenario) -> ArmScenario:
-    """The paper's iiwa scenario on the general arm path: the end effector as one point, the cylinder."""
-    cyl = kuka.cylinder
-    spec = iiwa_spec(kuka.arm.tool_offset)
-    spec = replace(spec, torque=tuple(kuka.arm.torque_limits))
-    init = kuka.initial_states
-    n = len(spec.joints)
-    posture = ((init.start_angle[0] + init.start_angle[1]) / 2.0,) + tuple(init.posture)
-    posture_jitter = ((init.start_angle[1] - init.start_angle[0]) / 2.0,) + (init.posture_jitter,) * (n - 1)
-    velocity = ((init.base_speed[0] + init.base_speed[1]) / 2.0,) + (0.0,) * (n - 1)
-    velocity_jitter = ((init.base_speed[1] - init.base_speed[0]) / 2.0,) + (init.velocity_jitter,) * (n - 1)
-    scenario = ArmScenario(
-        name=kuka.name,
-        robot_name="iiwa",
-        robot=spec,
-        sphere_mode="end-effector",
-        spheres=(),  # mode "end-effector": the one sphere is the end-effector point
-        max_spheres=1,
-        padding=0.0,
-        obstacles=(Cylinder.vertical(cyl.center, cyl.radius, cyl.z_min, cyl.z_max),),
-        acceleration_lower=tuple(kuka.arm.acceleration_lower),
-        acceleration_upper=tuple(kuka.arm.acceleration_upper),
-        task=kuka.task,
-        initial_states=ArmInitialStates(init.count, init.seed, posture, posture_jitter, velocity, velocity_jitter),
-        braking_fraction=kuka.arm.braking_fraction,
-        paper=kuka,
-        source=kuka.source,
-        places=tuple((place.name, place.position) for place in kuka.places),
-    )
-    where = Path(kuka.source).name if kuka.source != "<memory>" else "scenario"
-    check_braking_time(scenario, f"{where}.arm", ("acceleration_lower", "acceleration_upper"))
     return scenario
 
 

@@ -1,40 +1,22 @@
 """Build an arm scenario's parts: the arm model, its collision spheres among the obstacles.
 
-:func:`build_arm` loads the scenario's URDF (the paper's iiwa keeps its
-:class:`~svmpc.systems.kuka_iiwa.KukaIiwa` type); :func:`arm_collision` gives
-the spheres (the end-effector point, spheres fitted to the URDF's collision
+:func:`build_arm` loads the scenario's URDF; :func:`arm_collision` gives the
+spheres (the end-effector point, spheres fitted to the URDF's collision
 geometry and grown by the scenario's padding, or the listed ones; listed
-spheres replace the fitted ones of their link) with the obstacles.  :func:`as_arm_scenario` accepts the paper's file
-format too.
+spheres replace the fitted ones of their link) with the obstacles.
 """
 
 from __future__ import annotations
 
-from svmpc.config.kuka_scenario import KukaScenario
 from svmpc.errors import ConfigError
 from svmpc.geometry.arm_collision import ArmCollision
 from svmpc.geometry.arm_spheres import CollisionSphere, SphereModel, default_spheres
-from svmpc.scenarios.arm_scenario import ArmScenario, arm_scenario_from_kuka
+from svmpc.scenarios.arm_scenario import ArmScenario
 from svmpc.systems.fixed_base_arm import FixedBaseArm
-from svmpc.systems.kuka_iiwa import KukaIiwa
 
 
-def as_arm_scenario(scenario: ArmScenario | KukaScenario) -> ArmScenario:
-    """The scenario on the general arm path (the paper's iiwa file converted)."""
-    if isinstance(scenario, KukaScenario):
-        return arm_scenario_from_kuka(scenario)
-    if not isinstance(scenario, ArmScenario):
-        raise ConfigError(f"expected an arm scenario, got {type(scenario).__name__}")
-    return scenario
-
-
-def build_arm(scenario: ArmScenario | KukaScenario) -> FixedBaseArm:
+def build_arm(scenario: ArmScenario) -> FixedBaseArm:
     """The scenario's arm model (a fresh instance with its own pinocchio data)."""
-    scenario = as_arm_scenario(scenario)
-    if scenario.paper is not None:
-        robot: FixedBaseArm = KukaIiwa(scenario.paper.arm.tool_offset)
-        robot.torque_limits = robot.torque_limits.copy()
-        return robot
     return FixedBaseArm(scenario.robot)
 
 
@@ -68,9 +50,8 @@ def _fit_spheres(robot: FixedBaseArm, max_spheres: int) -> tuple[CollisionSphere
     return tuple(default_spheres(robot.model, geometry, max_spheres=max_spheres))
 
 
-def arm_collision(scenario: ArmScenario | KukaScenario, robot: FixedBaseArm) -> ArmCollision:
+def arm_collision(scenario: ArmScenario, robot: FixedBaseArm) -> ArmCollision:
     """The scenario's collision spheres on ``robot`` among its obstacles."""
-    scenario = as_arm_scenario(scenario)
     spheres = collision_spheres(scenario, robot)
     if not spheres:
         raise ConfigError(f"{scenario.name}: the arm has no collision spheres")

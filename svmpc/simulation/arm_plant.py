@@ -16,9 +16,8 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from svmpc.config.kuka_scenario import KukaScenario
 from svmpc.scenarios.arm_scenario import ArmScenario
-from svmpc.scenarios.arm_setup import arm_collision, as_arm_scenario, build_arm
+from svmpc.scenarios.arm_setup import arm_collision, build_arm
 from svmpc.simulation.closed_loop import Plant
 from svmpc.simulation.disturbance_models import DisturbanceDraw
 from svmpc.simulation.model_mismatch import MISMATCH_UNIT, check_mismatch
@@ -32,7 +31,7 @@ def joint_margins(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.nda
     return np.concatenate([q - lower, upper - q])
 
 
-def heavier_robot(scenario: ArmScenario | KukaScenario, mismatch: float) -> FixedBaseArm:
+def heavier_robot(scenario: ArmScenario, mismatch: float) -> FixedBaseArm:
     """The scenario's arm with every link's mass and rotational inertia times (1 + 0.1 K)."""
     robot = build_arm(scenario)
     factor = 1.0 + MISMATCH_UNIT * check_mismatch(mismatch)
@@ -44,10 +43,9 @@ def heavier_robot(scenario: ArmScenario | KukaScenario, mismatch: float) -> Fixe
     return robot
 
 
-def arm_plant(scenario: ArmScenario | KukaScenario, mismatch: float = 0.0, draw: DisturbanceDraw | None = None,
+def arm_plant(scenario: ArmScenario, mismatch: float = 0.0, draw: DisturbanceDraw | None = None,
               adversary: Any | None = None) -> Plant:
     """The arm's plant (see the module docstring); ``adversary`` is the worst case's value."""
-    scenario = as_arm_scenario(scenario)
     robot = heavier_robot(scenario, mismatch)
     model, data = robot.model, robot.model.createData()
     collision = arm_collision(scenario, build_arm(scenario))

@@ -29,7 +29,6 @@ import numpy as np
 import pinocchio as pin
 
 from svmpc.atomic_files import write_text_atomic
-from svmpc.config.kuka_scenario import KukaScenario, load_kuka_scenario
 from svmpc.control.arm_controllers import arm_settings, braking_value_function, make_arm_controller
 from svmpc.control.mpc_controller import MpcController
 from svmpc.control.settings import MpcSettings
@@ -38,7 +37,7 @@ from svmpc.execution import Executor, JobBatch, LocalExecutor, RecordSettings
 from svmpc.geometry.arm_collision import ArmCollision
 from svmpc.safety.value_function import SafetyValueFunction
 from svmpc.scenarios.arm_scenario import ArmScenario
-from svmpc.scenarios.arm_setup import arm_collision, as_arm_scenario, build_arm
+from svmpc.scenarios.arm_setup import arm_collision, build_arm
 from svmpc.systems.fixed_base_arm import FixedBaseArm
 from svmpc.simulation.closed_loop import Plant, run_closed_loop
 
@@ -72,10 +71,9 @@ def segment_hits_obstacle(p0: np.ndarray, p1: np.ndarray, collision: ArmCollisio
 
 
 def initial_states(
-    scenario: ArmScenario | KukaScenario, robot: FixedBaseArm, braking: SafetyValueFunction, count: int | None = None
+    scenario: ArmScenario, robot: FixedBaseArm, braking: SafetyValueFunction, count: int | None = None
 ) -> np.ndarray:
     """Seeded initial states from {V_b >= 0}, collision free, whose straight way to the goal is blocked."""
-    scenario = as_arm_scenario(scenario)
     cfg = scenario.initial_states
     count = cfg.count if count is None else count
     rng = np.random.default_rng(cfg.seed)
@@ -207,9 +205,8 @@ class ArmPlant:
     margins), negative exactly when the step collided or left the joint or speed limits.
     """
 
-    def __init__(self, scenario: ArmScenario | KukaScenario, robot: FixedBaseArm,
+    def __init__(self, scenario: ArmScenario, robot: FixedBaseArm,
                  friction: PlantFriction | None = None):
-        scenario = as_arm_scenario(scenario)
         self.robot = robot
         self.friction = None if friction is None or friction.is_zero else friction
         self.collision = arm_collision(scenario, robot)
@@ -369,7 +366,7 @@ class StudyResult:
 
 
 def run_study(
-    scenario: ArmScenario | KukaScenario | None = None,
+    scenario: ArmScenario | None = None,
     trials: int | None = None,
     value: str = "braking",
     settings: MpcSettings | None = None,
@@ -391,7 +388,10 @@ def run_study(
     the finished ones as they complete (``--resume`` skips them).  Each trial is a
     pure function of its job, so the results are the same on any executor.
     """
-    scenario = as_arm_scenario(scenario or load_kuka_scenario())
+    if scenario is None:
+        from svmpc.scenarios.shipped import load_shipped
+
+        scenario = load_shipped("kuka")  # the paper's iiwa
     if steps is not None:
         task = scenario.task
         scenario = scenario.with_task(

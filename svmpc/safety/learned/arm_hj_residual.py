@@ -59,9 +59,8 @@ class ArmSafetySpec:
     @classmethod
     def from_scenario(cls, scenario: "ArmScenario", robot: "FixedBaseArm | None" = None) -> "ArmSafetySpec":
         """The spec of an arm scenario (its robot built unless given): spheres x obstacles, limits, box."""
-        from svmpc.scenarios.arm_setup import arm_collision, as_arm_scenario, build_arm
+        from svmpc.scenarios.arm_setup import arm_collision, build_arm
 
-        scenario = as_arm_scenario(scenario)
         robot = robot or build_arm(scenario)
         collision = arm_collision(scenario, robot)
         spheres = collision.spheres
