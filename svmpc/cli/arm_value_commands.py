@@ -199,7 +199,7 @@ def train_arm_value(scenario: Path, minutes: float, seed: int, width: int, out: 
 @value_app.command("arm", hidden=True)  # reached as 'svmpc value --scenario F' for a [robot] file
 def value_arm(
     scenario: Path = typer.Option(..., "--scenario", help="Arm scenario TOML (examples/arms/*.toml)."),
-    samples: int = typer.Option(2000, "--samples", help="States drawn from the [initial_states] box."),
+    samples: int = typer.Option(2000, "--samples", help="States drawn from the \\[initial_states] box."),
     seed: int = typer.Option(0, "--seed", help="Seed of the sampled states (--learned: of the training)."),
     out: Optional[Path] = typer.Option(None, "--out", help="Output folder (default: runs/value-<scenario name>; "
                                        "--learned: the checkpoint folder, the shipped one for the shipped kuka)."),

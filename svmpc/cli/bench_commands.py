@@ -23,7 +23,7 @@ def bench_mpc(
     value: Optional[Path] = typer.Option(None, "--value", help="Value artifact (default: cache, computed if missing)."),
     model: str = typer.Option(
         "scenario", "--model",
-        help="Node backend(s), comma separated and paired in one run: scenario (its [mpc] node_backend), "
+        help="Node backend(s), comma separated and paired in one run: scenario (its \\[mpc] node_backend), "
              "python, native."),
 ) -> None:
     """Per-step solve time of SV-MPC and the baseline (median, p95, p99, max)."""

@@ -20,7 +20,7 @@ def _record(folder: Path) -> dict:
 
 def test_run_writes_both_methods_from_the_studys_first_state(svmpc_main, tmp_path):
     from svmpc.control.arm_controllers import braking_value_function
-    from svmpc.scenarios.arm_scenario import load_any_arm_scenario
+    from svmpc.scenarios.arm_scenario import load_arm_scenario
     from svmpc.scenarios.arm_setup import build_arm
     from svmpc.studies.arm_study import initial_states
 
@@ -35,7 +35,7 @@ def test_run_writes_both_methods_from_the_studys_first_state(svmpc_main, tmp_pat
         assert record["solve_ms"]["median"] > 0.0 and isinstance(record["success"], bool)
         assert any(line.startswith(f"{method}: ") and "min clearance" in line and "final distance" in line
                    for line in out.splitlines()), out
-    scenario = load_any_arm_scenario(PANDA)
+    scenario = load_arm_scenario(PANDA)
     robot = build_arm(scenario)
     study_start = initial_states(scenario, robot, braking_value_function(scenario, robot), 1)[0]
     assert np.allclose(data["start"], study_start) and data["seed"] == scenario.initial_states.seed

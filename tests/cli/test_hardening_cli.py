@@ -223,7 +223,7 @@ def test_temporaries_of_dead_writers_are_swept(tmp_path):
 
 
 @pytest.mark.parametrize("args", [
-    ["value", "kuka", "--train", "--out", "OUT"],
+    ["value", "kuka", "--learned", "--out", "OUT"],
     ["value", "dubins", "--learned", "--out", "OUT"],
     ["value", "--scenario", str(REPO / "examples" / "unicycle3d.toml"), "--learned", "--out", "OUT"],
 ])

@@ -10,7 +10,6 @@ import crocoddyl
 import numpy as np
 import pytest
 
-from svmpc.config.kuka_scenario import load_kuka_scenario
 from svmpc.control import native_build
 from svmpc.control.arm_controllers import arm_settings, braking_value_function
 from svmpc.control.arm_problem import (
@@ -28,7 +27,8 @@ from svmpc.geometry.arm_collision import ArmCollision
 from svmpc.geometry.arm_spheres import CollisionSphere, SphereModel
 from svmpc.geometry.solid_shapes import Capsule, Cylinder, HalfSpace, OrientedBox, Sphere, rotation_from_rpy
 from svmpc.safety.braking_value import BrakingValueFunction
-from svmpc.scenarios.arm_scenario import arm_scenario_from_kuka, load_any_arm_scenario
+from svmpc.scenarios.arm_scenario import load_arm_scenario
+from svmpc.scenarios.shipped import load_shipped
 from svmpc.scenarios.arm_setup import arm_collision, build_arm
 from svmpc.studies.arm_study import initial_states, run_trial
 
@@ -52,13 +52,13 @@ OBSTACLES = (  # every kind the fused kernel holds, placed so that random postur
 
 @pytest.fixture(scope="module")
 def iiwa():
-    scenario = arm_scenario_from_kuka(load_kuka_scenario())
+    scenario = load_shipped("kuka")
     return scenario, build_arm(scenario)
 
 
 @pytest.fixture(scope="module")
 def panda():
-    scenario = load_any_arm_scenario("examples/arms/panda_table.toml")
+    scenario = load_arm_scenario("examples/arms/panda_table.toml")
     robot = build_arm(scenario)
     spheres = SphereModel(robot.model, [CollisionSphere(link, center, radius) for link, center, radius in (
         ("panda_link2", (0.0, -0.1, 0.0), 0.08), ("panda_link3", (0.04, 0.0, -0.06), 0.07),

@@ -13,11 +13,12 @@ from svmpc.errors import ConfigError, StateError
 from svmpc.plots.arm_replay import write_arm_replay
 from svmpc.plots.meshcat_page import read_page_commands
 from svmpc.plots.replay_obstacles import check_obstacles, obstacle_commands, rotation_taking
-from svmpc.systems.kuka_iiwa import LOCKED_JOINT, iiwa_urdf_path
+from svmpc.systems.robot_descriptions import resolve_urdf
 from svmpc.systems.urdf_visuals import reduced_visual_model
 from meshcat.path import Path as ScenePath
 
 T = 12
+IIWA_URDF = resolve_urdf("iiwa").urdf_path  # the paper's arm (the shipped scenario kuka)
 OBSTACLES = [
     {"type": "sphere", "center": [0.3, 0.5, 0.8], "radius": 0.1},
     {"type": "box", "center": [-0.4, 0.3, 0.3], "half_extents": [0.1, 0.2, 0.05],
@@ -31,7 +32,7 @@ XML_NAMESPACES = {"http://www.w3.org/1999/xhtml"}  # identifiers inside three.js
 
 @pytest.fixture(scope="module")
 def iiwa():
-    return reduced_visual_model(iiwa_urdf_path(), locked_joints={LOCKED_JOINT: 0.0})
+    return reduced_visual_model(IIWA_URDF, locked_joints={"lbr_iiwa_joint_7": 0.0})  # kuka.toml's arm
 
 
 @pytest.fixture(scope="module")
@@ -216,7 +217,7 @@ def test_bad_input_is_one_line(iiwa, tmp_path, mutate, error, words):
 
 def test_a_visual_model_of_another_robot_is_refused(iiwa, tmp_path):
     model, _ = iiwa  # 6 DoF; the unreduced geometry hangs link 7 on joint 7, which the reduced model lacks
-    _, full_visual = reduced_visual_model(iiwa_urdf_path())
+    _, full_visual = reduced_visual_model(IIWA_URDF)
     with pytest.raises(ConfigError, match="same reduced model"):
         write_arm_replay(tmp_path / "r.html", model, full_visual, np.zeros((2, 6)), 0.01)
 
@@ -247,4 +248,4 @@ def test_urdf_visuals_bad_input_is_one_line(tmp_path):
     with pytest.raises(ConfigError, match="cannot load bad.urdf"):
         reduced_visual_model(tmp_path / "bad.urdf")
     with pytest.raises(ConfigError, match="no joint named 'elbow'"):
-        reduced_visual_model(iiwa_urdf_path(), locked_joints={"elbow": 0.0})
+        reduced_visual_model(IIWA_URDF, locked_joints={"elbow": 0.0})

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from svmpc.safety.braking_value import BrakingValueFunction
-from svmpc.scenarios.arm_scenario import load_any_arm_scenario
+from svmpc.scenarios.arm_scenario import load_arm_scenario
 from svmpc.scenarios.arm_setup import build_arm
 from svmpc.simulation.arm_plant import arm_plant
 
@@ -20,7 +20,7 @@ ROOT = REPO_ROOT
 
 @pytest.fixture(scope="module", params=["panda_table", "ur5_shelf"])
 def case(request: pytest.FixtureRequest):  # type: ignore[no-untyped-def]
-    scenario = load_any_arm_scenario(ROOT / "examples" / "arms" / f"{request.param}.toml")
+    scenario = load_arm_scenario(ROOT / "examples" / "arms" / f"{request.param}.toml")
     robot = build_arm(scenario)
     return scenario, robot, BrakingValueFunction.from_scenario(scenario, robot)
 

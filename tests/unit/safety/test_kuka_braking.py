@@ -5,22 +5,23 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from svmpc.config.kuka_scenario import load_kuka_scenario
 from svmpc.control.arm_controllers import braking_value_function
 from svmpc.safety.value_function import SafetyValueFunction
-from svmpc.systems.kuka_iiwa import KukaIiwa
+from svmpc.scenarios.arm_setup import build_arm
+from svmpc.scenarios.shipped import load_shipped
+from svmpc.systems.fixed_base_arm import FixedBaseArm
 
 from derivative_checks import numeric_jacobian
 
 
 @pytest.fixture(scope="module")
 def setup():
-    scenario = load_kuka_scenario()
-    robot = KukaIiwa()
+    scenario = load_shipped("kuka")
+    robot = build_arm(scenario)
     return scenario, robot, braking_value_function(scenario, robot)
 
 
-def _sample(robot: KukaIiwa, rng: np.random.Generator, n: int) -> np.ndarray:
+def _sample(robot: FixedBaseArm, rng: np.random.Generator, n: int) -> np.ndarray:
     q = rng.uniform(0.8 * robot.q_lower, 0.8 * robot.q_upper, (n, 6))
     q[:, 0] = rng.uniform(-1.2, 1.2, n)
     q[:, 1] = rng.uniform(0.2, 1.0, n)

@@ -108,10 +108,10 @@ def test_the_shipped_checkpoint_carries_its_union_record(scenario) -> None:
 
 
 def test_learned_factories_need_a_record_of_the_scenario(tmp_path) -> None:
-    from svmpc.scenarios.arm_scenario import load_any_arm_scenario
+    from svmpc.scenarios.arm_scenario import load_arm_scenario
     from svmpc.studies.arm_values import VALUE_FACTORIES, make_value_function
 
-    general = load_any_arm_scenario(REPO_ROOT / "examples" / "arms" / "iiwa_cylinder.toml")
+    general = load_arm_scenario(REPO_ROOT / "examples" / "arms" / "iiwa_cylinder.toml")
     with pytest.raises(ArtifactError, match="no learned value shipped for scenario 'iiwa-cylinder'"):
         make_value_function("learned", general, build_arm(general))
     with pytest.raises(ArtifactError, match="no learned-value checkpoint"):

@@ -6,7 +6,7 @@ import json
 from dataclasses import replace
 from pathlib import Path
 
-from svmpc.scenarios.arm_scenario import load_any_arm_scenario
+from svmpc.scenarios.arm_scenario import load_arm_scenario
 from svmpc.plots.arm_study_replay import write_study_replay
 from svmpc.plots.arm_figures import write_figures
 from svmpc.studies.arm_study import PlantFriction, format_table, run_study, write_outputs
@@ -16,7 +16,7 @@ ROOT = REPO_ROOT
 
 
 def test_panda_study_smoke_writes_outputs_and_replays(tmp_path: Path) -> None:
-    scenario = load_any_arm_scenario(ROOT / "examples" / "arms" / "panda_table.toml")
+    scenario = load_arm_scenario(ROOT / "examples" / "arms" / "panda_table.toml")
     result = run_study(scenario, trials=1, steps=4, record_replay=True)
     paths = write_outputs(result, tmp_path) + write_figures(result, tmp_path) + write_study_replay(result, tmp_path)
     assert all(p.exists() for p in paths) and len(paths) == 5
@@ -29,7 +29,7 @@ def test_panda_study_smoke_writes_outputs_and_replays(tmp_path: Path) -> None:
 
 
 def test_workers_and_friction_run(tmp_path: Path) -> None:
-    scenario = load_any_arm_scenario(ROOT / "examples" / "arms" / "ur5_shelf.toml")
+    scenario = load_arm_scenario(ROOT / "examples" / "arms" / "ur5_shelf.toml")
     serial = run_study(scenario, trials=2, steps=3, value="none", friction=PlantFriction(0.5, 0.2))
     pooled = run_study(scenario, trials=2, steps=3, value="none", friction=PlantFriction(0.5, 0.2), workers=2)
     assert [r.cost for r in serial.trials["baseline"]] == [r.cost for r in pooled.trials["baseline"]]

@@ -13,7 +13,7 @@ import pytest
 
 from shipped_files import REPO_ROOT
 from svmpc.execution import LocalExecutor, RecordSettings
-from svmpc.scenarios.arm_scenario import load_any_arm_scenario
+from svmpc.scenarios.arm_scenario import load_arm_scenario
 from svmpc.studies.arm_study import PlantFriction, run_study, write_outputs
 
 ARMS = REPO_ROOT / "examples" / "arms"
@@ -48,7 +48,7 @@ def _results(result, folder: Path) -> dict:
 
 @pytest.fixture(scope="module")
 def ur5():
-    return load_any_arm_scenario(ARMS / "ur5_shelf.toml")
+    return load_arm_scenario(ARMS / "ur5_shelf.toml")
 
 
 @pytest.fixture(scope="module")

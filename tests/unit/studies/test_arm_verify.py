@@ -10,7 +10,7 @@ import pytest
 
 from svmpc.control.arm_controllers import braking_value_function
 from svmpc.safety.scenario_approach import required_samples
-from svmpc.scenarios.arm_scenario import load_any_arm_scenario
+from svmpc.scenarios.arm_scenario import load_arm_scenario
 from svmpc.scenarios.arm_setup import build_arm
 from svmpc.studies.arm_braking_check import brake_on_plant, certify_braking_level, draw_level_states, sampling_box
 from shipped_files import REPO_ROOT
@@ -22,7 +22,7 @@ LOOSE = ["--eps", "0.3", "--beta", "0.1"]  # N = 23
 
 @pytest.fixture(scope="module")
 def iiwa():
-    scenario = load_any_arm_scenario(ARM)
+    scenario = load_arm_scenario(ARM)
     robot = build_arm(scenario)
     return scenario, robot, braking_value_function(scenario, robot)
 

@@ -7,11 +7,11 @@ import json
 import numpy as np
 import pytest
 
-from svmpc.config.kuka_scenario import load_kuka_scenario
 from svmpc.errors import ConfigError
 from svmpc.studies.arm_study import run_study, write_outputs
 from svmpc.studies.arm_values import make_value_function
-from svmpc.systems.kuka_iiwa import KukaIiwa
+from svmpc.scenarios.arm_setup import build_arm
+from svmpc.scenarios.shipped import load_shipped
 
 
 def test_study_smoke(tmp_path) -> None:
@@ -34,9 +34,9 @@ def test_value_none_runs_baseline_only() -> None:
 
 
 def test_unknown_value_is_one_line_error() -> None:
-    # (not "learned": importing svmpc.cli.learned_commands registers that one)
+    kuka = load_shipped("kuka")
     with pytest.raises(ConfigError, match="unknown value function 'no-such-value'"):
-        make_value_function("no-such-value", load_kuka_scenario(), KukaIiwa())
+        make_value_function("no-such-value", kuka, build_arm(kuka))
 
 
 @pytest.mark.slow
