@@ -17,6 +17,9 @@ The public API (imported lazily, so ``import svmpc`` stays cheap)::
     u, record = controller.step(x)                             # one SV-MPC step from the state x
     result = svmpc.run_rollout(scenario, value, x)             # SV-MPC on the RK4 plant
 
+    arm = svmpc.load_scenario("examples/arms/panda_table.toml")  # an arm: the same four calls
+    braking = svmpc.compute_value(arm)                         # its certified braking set V_b
+
     system = svmpc.JaxControlAffineSystem(...)                 # or your own dynamics in jax.numpy
     failure = svmpc.PlanarFailureGeometry((0, 1), svmpc.Arena(-5, 5, -5, 5), (svmpc.Disc((0, 0), 1.0),))
     scenario = svmpc.Scenario("mine", system, failure, svmpc.TaskConfig((4, 0), 5.0, 0.01),
@@ -47,7 +50,8 @@ _EXPORTS = {
     "PlanarFailureGeometry": "svmpc.geometry", "FunctionFailure": "svmpc.geometry",
     "CombinedFailure": "svmpc.geometry",
     # scenarios and their settings
-    "Scenario": "svmpc.scenarios", "CustomCost": "svmpc.scenarios", "load_scenario": "svmpc.scenarios",
+    "Scenario": "svmpc.scenarios", "CustomCost": "svmpc.scenarios", "load_scenario": "svmpc.scenarios.scenario_kinds",
+    "ArmScenario": "svmpc.scenarios.arm_scenario",
     "load_shipped": "svmpc.scenarios.shipped", "StudyDefaults": "svmpc.config.scenario_tables",
     "TaskConfig": "svmpc.config.scenario_tables", "ValueGridConfig": "svmpc.config.scenario_tables",
     "MpcConfig": "svmpc.config.scenario_tables", "Landmark": "svmpc.config.scenario_tables",
@@ -74,7 +78,10 @@ _EXPORTS = {
 __all__ = ["__version__", *sorted(_EXPORTS)]
 
 
-_ALIASES = {"Controller": "MpcController"}  # the public name of the MPC with its fallback
+_ALIASES = {  # public name -> the name in its module
+    "Controller": "MpcController",  # the MPC with its fallback
+    "load_scenario": "load_any_scenario",  # either kind, from a file or a shipped name
+}
 
 
 def __getattr__(name: str) -> Any:

@@ -40,22 +40,9 @@ def scenario_kind(path: str | Path) -> str:
     from svmpc.config.input_files import check_path_argument
     from svmpc.config.toml_fields import read_toml
     from svmpc.errors import ConfigError
+    from svmpc.scenarios.scenario_kinds import file_kind
 
-    data = read_toml(check_path_argument(path, "--scenario", ConfigError))
-    if "robot" in data:
-        return "arm"
-    if "cylinder" in data or "arm" in data:
-        raise ConfigError(f"--scenario {path}: the [arm] + [cylinder] format is gone; write the arm as an arm "
-                          f"scenario ([robot], [[obstacles]] with type = \"cylinder\"), as the shipped "
-                          f"svmpc/config/scenarios/kuka.toml does")
-    if "vehicle" in data:
-        raise ConfigError(f"--scenario {path}: the [vehicle] format is gone; write the car as a planar scenario "
-                          f"([system] kind = \"dubins4d\", obstacles with kind = \"disc\"), as the shipped "
-                          f"svmpc/config/scenarios/dubins.toml does")
-    if "system" in data:
-        return "planar"
-    raise ConfigError(f"--scenario {path}: no [system] or [robot] table, so not a "
-                      f"scenario file (docs/custom_systems.md, docs/arms.md)")
+    return file_kind(read_toml(check_path_argument(path, "--scenario", ConfigError)), f"--scenario {path}")
 
 
 def _split_scenario(args: list[str]) -> tuple[Optional[str], list[str]]:

@@ -108,18 +108,27 @@ class MpcController:
         self._task = task
 
     @classmethod
-    def for_scenario(cls, scenario: Any, value_function: SafetyValueFunction | None = None, horizon: int = 20,
-                     builder: ProblemBuilder | None = None) -> "MpcController":
-        """SV-MPC of a planar scenario at ``horizon`` with ``value_function`` (the baseline without).
+    def for_scenario(cls, scenario: Any, value_function: SafetyValueFunction | None = None,
+                     horizon: int | None = None, builder: ProblemBuilder | None = None) -> "MpcController":
+        """SV-MPC of a scenario with ``value_function`` (the baseline without), planar or arm.
 
-        Its settings are the scenario's ``[mpc]`` table and task; its cost the goal distance of ``[task]``.
-        With a certified value (``svmpc verify``), SV-MPC demands V(x_h) >= max(value_margin, level).
-        ``controller.step(x)`` returns the control and its record.
+        Planar: at ``horizon`` (default 20), its settings the scenario's ``[mpc]`` table and task, its
+        cost the goal distance of ``[task]``; with a certified value (``svmpc verify``), SV-MPC demands
+        V(x_h) >= max(value_margin, level).  Arm: the study's controller (the task's planning horizon
+        unless ``horizon``).  ``controller.step(x)`` returns the control and its record.
         """
+        from svmpc.scenarios.arm_scenario import ArmScenario
+
+        if isinstance(scenario, ArmScenario):
+            from svmpc.control.arm_controllers import arm_settings, make_arm_controller
+
+            settings = arm_settings(scenario) if horizon is None else arm_settings(scenario, horizon=horizon)
+            return make_arm_controller(scenario, value_function, settings)
         from svmpc.control.system_problem import SystemProblemBuilder
         from svmpc.control.task_cost import GoalDistanceCost
         from svmpc.safety.grid_certificate import certified_level
 
+        horizon = 20 if horizon is None else horizon
         mpc = scenario.mpc
         level = certified_level(value_function)
         settings = MpcSettings(

@@ -49,12 +49,18 @@ def compute_value(
     allow_unconverged: bool = False,
     report_to: Callable[["ConvergenceReport"], None] | None = None,
 ) -> GridValueFunction:
-    """Solve the scenario's avoid problem on its grid until converged.
+    """Solve the scenario's avoid problem on its grid until converged (an arm scenario: its braking set).
 
     Raises ConvergenceError when the residual is still above tolerance at the
     time cap (unless ``allow_unconverged``), ConfigError when the grid does not
     fit in memory or the safe set is empty.
     """
+    from svmpc.scenarios.arm_scenario import ArmScenario
+
+    if isinstance(scenario, ArmScenario):  # no grid: the certified braking set V_b (docs/arms.md)
+        from svmpc.safety.braking_value import BrakingValueFunction
+
+        return BrakingValueFunction.from_scenario(scenario)  # type: ignore[return-value]
     check_grid_fits(tuple(scenario.value_grid.shape))
     spec = scenario_grid_spec(scenario)
     nodes = spec.node_states()

@@ -18,3 +18,4 @@ def test_arms_guide_code_runs(monkeypatch, capsys):
     out = capsys.readouterr().out
     assert "spheres; closest pair" in out and "V_b at rest" in out
     assert namespace["braking"].value(namespace["x"]) >= 0.0
+    assert "V_b = " in out and "safe: True" in out  # the first script: SV-MPC from the Panda's posture
