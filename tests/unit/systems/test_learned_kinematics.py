@@ -7,19 +7,23 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from svmpc.config.toml_fields import shipped_scenario_path
-from svmpc.scenarios.arm_scenario import load_arm_scenario
+from svmpc.scenarios.shipped import load_shipped
 from svmpc.scenarios.arm_setup import build_arm
 from svmpc.control.arm_controllers import braking_value_function
 from svmpc.safety.learned.arm_hj_residual import ArmSafetySpec, braking_value, failure_value
 from svmpc.systems.jax_kinematics import ee_position
-from svmpc.systems.cylinder_failure_set import joint_margins
+
 NQ = 6  # the paper's iiwa (A7 locked)
+
+
+def joint_margins(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """The joint-range margins (q - lower, upper - q), >= 0 inside the range."""
+    return np.concatenate([q - lower, upper - q])
 
 
 @pytest.fixture(scope="module")
 def setup():
-    scenario = load_arm_scenario(shipped_scenario_path("kuka.toml"))
+    scenario = load_shipped("kuka")
     robot = build_arm(scenario)
     spec = ArmSafetySpec.from_scenario(scenario, robot)
     lo, hi = spec.state_box()

@@ -5,7 +5,6 @@ import os
 import pytest
 
 from svmpc.errors import ConfigError
-from svmpc.systems.kuka_iiwa import iiwa_urdf_path
 from svmpc.systems.robot_descriptions import (
     available_robots,
     load_collision_model,
@@ -33,7 +32,11 @@ def test_every_listed_robot_loads_offline_with_its_collision_geometry():
 
 
 def test_iiwa_is_the_urdf_the_paper_study_loads():
-    assert robot_description("iiwa").urdf_path == iiwa_urdf_path()
+    pybullet_data = pytest.importorskip("pybullet_data")
+    from svmpc.scenarios.shipped import load_shipped
+
+    pybullet_iiwa = os.path.join(pybullet_data.getDataPath(), "kuka_iiwa", "model.urdf")
+    assert robot_description("iiwa").urdf_path == pybullet_iiwa == load_shipped("kuka").robot.urdf_path
     assert "example-robot-data 5.0.0" in robot_description("panda").source
 
 

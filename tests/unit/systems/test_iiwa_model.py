@@ -1,4 +1,4 @@
-"""The iiwa model, the scenario file and the cylinder residual."""
+"""The paper's iiwa (the shipped arm file kuka.toml): the model, the file's validation, the cylinder residual."""
 
 from __future__ import annotations
 
@@ -7,21 +7,28 @@ import math
 import numpy as np
 import pytest
 
-from svmpc.config.kuka_scenario import load_kuka_scenario, parse_kuka_scenario
 from svmpc.config.toml_fields import read_toml
 from svmpc.errors import ConfigError
-from svmpc.systems.cylinder_failure_set import CylinderFailureSet
-from svmpc.systems.kuka_iiwa import KukaIiwa
+from svmpc.geometry.solid_shapes import Cylinder
+from svmpc.scenarios.arm_scenario import ArmScenario, parse_arm_scenario
+from svmpc.scenarios.arm_setup import build_arm
+from svmpc.scenarios.shipped import load_shipped, shipped_path
+from svmpc.systems.fixed_base_arm import FixedBaseArm
 
 from derivative_checks import check_gradient, numeric_residual_derivatives
 
 
 @pytest.fixture(scope="module")
-def robot() -> KukaIiwa:
-    return KukaIiwa()
+def scenario() -> ArmScenario:
+    return load_shipped("kuka")
 
 
-def test_model_has_six_dof_and_datasheet_limits(robot: KukaIiwa) -> None:
+@pytest.fixture(scope="module")
+def robot(scenario: ArmScenario) -> FixedBaseArm:
+    return build_arm(scenario)
+
+
+def test_model_has_six_dof_and_datasheet_limits(robot: FixedBaseArm) -> None:
     assert robot.model.nq == 6 and robot.model.nv == 6
     np.testing.assert_allclose(robot.torque_limits, [320, 320, 176, 176, 110, 40])
     np.testing.assert_allclose(np.degrees(robot.q_upper), [170, 120, 170, 120, 170, 120])
@@ -32,7 +39,7 @@ def test_model_has_six_dof_and_datasheet_limits(robot: KukaIiwa) -> None:
     assert abs(p[0]) < 1e-9 and abs(p[1]) < 1e-9 and p[2] == pytest.approx(1.261, abs=1e-3)
 
 
-def test_fk_jacobian_matches_finite_differences(robot: KukaIiwa) -> None:
+def test_fk_jacobian_matches_finite_differences(robot: FixedBaseArm) -> None:
     rng = np.random.default_rng(1)
     for _ in range(5):
         q = rng.uniform(robot.q_lower, robot.q_upper)
@@ -40,28 +47,32 @@ def test_fk_jacobian_matches_finite_differences(robot: KukaIiwa) -> None:
         check_gradient(robot.ee_position, jac, q, rtol=1e-7, atol=1e-6, step=1e-6)
 
 
-def test_cylinder_signed_distance_and_gradient() -> None:
-    cyl = load_kuka_scenario().cylinder
-    f = CylinderFailureSet(cyl)
-    cx, cy = cyl.center
-    assert f.signed_distance(np.array([cx + cyl.radius + 0.1, cy, 0.5])) == pytest.approx(0.1)
-    assert f.signed_distance(np.array([cx, cy, 0.5])) < 0.0
-    above = np.array([cx + cyl.radius + 0.3, cy, cyl.z_max + 0.4])
-    assert f.signed_distance(above) == pytest.approx(0.5)
+def test_cylinder_signed_distance_and_gradient(scenario: ArmScenario) -> None:
+    (cyl,) = scenario.obstacles
+    assert isinstance(cyl, Cylinder) and cyl.axis == (0.0, 0.0, 1.0)
+    cx, cy, _ = cyl.center
+    z_max = cyl.center[2] + cyl.half_length
+
+    def distance(p: np.ndarray) -> float:
+        return float(cyl.signed_distance(p[None])[0])
+
+    assert distance(np.array([cx + cyl.radius + 0.1, cy, 0.5])) == pytest.approx(0.1)
+    assert distance(np.array([cx, cy, 0.5])) < 0.0
+    above = np.array([cx + cyl.radius + 0.3, cy, z_max + 0.4])
+    assert distance(above) == pytest.approx(0.5)
     rng = np.random.default_rng(2)
     for _ in range(20):
         p = np.array([cx, cy, 0.5]) + rng.uniform(-0.5, 0.5, 3)
-        d, g = f.signed_distance_and_gradient(p)
-        check_gradient(f.signed_distance, g, p, rtol=1e-7, atol=1e-5, step=1e-7)
+        _, g = cyl.signed_distance_and_gradient(p[None])
+        check_gradient(distance, g[0], p, rtol=1e-7, atol=1e-5, step=1e-7)
 
 
-def test_collision_residual_derivatives_match_finite_differences(robot: KukaIiwa) -> None:
+def test_collision_residual_derivatives_match_finite_differences(scenario: ArmScenario, robot: FixedBaseArm) -> None:
     import crocoddyl
 
     from svmpc.control.arm_problem import CollisionResidual
     from svmpc.scenarios.arm_setup import arm_collision
 
-    scenario = load_kuka_scenario()
     state = crocoddyl.StateMultibody(robot.model)
     residual = CollisionResidual(state, 6, arm_collision(scenario, robot), scale=10.0)
     collector = crocoddyl.DataCollectorMultibody(robot.model.createData())
@@ -74,26 +85,26 @@ def test_collision_residual_derivatives_match_finite_differences(robot: KukaIiwa
     np.testing.assert_allclose(rx, fd.reshape(-1), atol=1e-5)
 
 
-def test_scenario_defaults_and_validation() -> None:
-    s = load_kuka_scenario()
+def test_scenario_defaults_and_validation(scenario: ArmScenario) -> None:
+    s = scenario
     assert s.task.duration == 1.0 and s.task.time_step == 0.01 and s.task.planning_horizon == 15
     assert s.task.steps == 100
-    raw = read_toml(__import__("pathlib").Path(s.source))
-    raw["arm"]["torque_limits"] = [400.0, 320, 176, 176, 110, 40]
-    with pytest.raises(ConfigError, match="torque_limits"):
-        parse_kuka_scenario(raw)
-    raw = read_toml(__import__("pathlib").Path(s.source))
-    raw["cylinder"]["colour"] = "red"
+    raw = read_toml(shipped_path("kuka"))
+    raw["robot"]["limits"]["torque"] = [-320.0, 320, 176, 176, 110, 40]
+    with pytest.raises(ConfigError, match="torque"):
+        parse_arm_scenario(raw)
+    raw = read_toml(shipped_path("kuka"))
+    raw["obstacles"][0]["colour"] = "red"
     with pytest.raises(ConfigError, match="unknown field"):
-        parse_kuka_scenario(raw)
-    raw = read_toml(__import__("pathlib").Path(s.source))
-    raw["arm"]["acceleration_lower"][0] = 1.0
+        parse_arm_scenario(raw)
+    raw = read_toml(shipped_path("kuka"))
+    raw["acceleration"]["lower"][0] = 1.0
     with pytest.raises(ConfigError, match="lower < 0 < upper"):
-        parse_kuka_scenario(raw)
-    assert math.isfinite(s.cylinder.radius)
+        parse_arm_scenario(raw)
+    assert math.isfinite(s.obstacles[0].radius)
 
 
-def test_zoh_torque_realises_the_mean_acceleration(robot: KukaIiwa) -> None:
+def test_zoh_torque_realises_the_mean_acceleration(robot: FixedBaseArm) -> None:
     """Held for a step, RNEA(q, v, a) misses the mean acceleration a; the corrected torque meets it."""
     rng = np.random.default_rng(11)
     dt, sub = 0.01, 10
@@ -110,20 +121,19 @@ def test_zoh_torque_realises_the_mean_acceleration(robot: KukaIiwa) -> None:
     assert max(zoh_err) < 5e-3
 
 
-def test_step_is_the_last_substep_of_flow(robot: KukaIiwa) -> None:
+def test_step_is_the_last_substep_of_flow(robot: FixedBaseArm) -> None:
     x = np.concatenate([np.full(6, 0.3), np.full(6, -0.5)])
     tau = robot.gravity(x[:6])
     qs, vs = robot.flow(x[:6], x[6:], tau, 0.01, 10)
     np.testing.assert_allclose(robot.step(x, tau, 0.01, 10), np.concatenate([qs[-1], vs[-1]]))
 
 
-def test_tail_tracking_keeps_the_plant_on_the_plans_speeds(robot: KukaIiwa) -> None:
+def test_tail_tracking_keeps_the_plant_on_the_plans_speeds(scenario: ArmScenario, robot: FixedBaseArm) -> None:
     """A 14-step tail of an Euler-model plan: the planned torques drift open loop on the plant, tail_control does not."""
     from svmpc.control.arm_problem import ArmProblemBuilder
     from svmpc.control.fallback import FeasiblePlanFallback
     from svmpc.control.step_record import ControlSource
 
-    scenario = load_kuka_scenario()
     builder = ArmProblemBuilder.from_scenario(scenario, robot)
     dt, sub = scenario.task.time_step, scenario.task.plant_substeps
     rng = np.random.default_rng(4)
