@@ -7,7 +7,7 @@ import pytest
 from svmpc.errors import ConfigError, StateError
 from svmpc.geometry.arm_spheres import CollisionSphere, SphereModel, default_spheres
 from svmpc.geometry.collision_meshes import collision_surfaces
-from svmpc.systems.kuka_iiwa import END_EFFECTOR_LINK, KukaIiwa
+from svmpc.systems.fixed_base_arm import FixedBaseArm
 from svmpc.systems.robot_descriptions import load_collision_model, load_urdf_model, robot_description
 
 from derivative_checks import numeric_jacobian
@@ -80,9 +80,16 @@ def test_reach_radii_bound_sphere_speeds(panda, ur5):
 
 
 def test_reach_radii_reproduce_the_iiwa_end_effector_bound():
+    from dataclasses import replace
+
+    from svmpc.scenarios.shipped import load_shipped
+
+    spec = load_shipped("kuka").robot  # the paper's iiwa: A7 locked, the end effector lbr_iiwa_link_7
+    assert spec.end_effector == "lbr_iiwa_link_7"
     for offset in ((0.0, 0.0, 0.0), (0.0, 0.05, 0.126)):
-        arm = KukaIiwa(tool_offset=offset)
-        sm = SphereModel(arm.model, [CollisionSphere(END_EFFECTOR_LINK, offset, 0.0)])
+        arm = FixedBaseArm(replace(spec, tool_offset=offset))
+        assert arm.nq == 6
+        sm = SphereModel(arm.model, [CollisionSphere(spec.end_effector, offset, 0.0)])
         assert np.allclose(sm.reach_radii()[0], arm.reach_radii, atol=1e-15)
         q = np.linspace(-1.0, 1.0, 6)
         centers, jac = sm.centers_and_jacobians(q)

@@ -5,7 +5,6 @@ import math
 import numpy as np
 import pytest
 
-from svmpc.config.kuka_scenario import CylinderObstacle
 from svmpc.errors import ConfigError
 from svmpc.geometry.solid_shapes import (
     Capsule,
@@ -16,7 +15,6 @@ from svmpc.geometry.solid_shapes import (
     rotation_from_rpy,
     solid_shape_from_table,
 )
-from svmpc.systems.cylinder_failure_set import CylinderFailureSet
 
 from derivative_checks import numeric_pointwise_gradient
 
@@ -125,10 +123,30 @@ def test_gradient_is_a_valid_one_sided_gradient_at_kinks(index):
     assert np.all(ahead - d >= step * (1 - 1e-6) - 1e-15)
 
 
-def test_vertical_cylinder_matches_the_iiwa_cylinder_failure_set():
-    obstacle = CylinderObstacle((0.5, -0.2), 0.1, 0.0, 0.6)
-    reference = CylinderFailureSet(obstacle)
-    cylinder = Cylinder.vertical(obstacle.center, obstacle.radius, obstacle.z_min, obstacle.z_max)
+def _paper_cylinder_distance(center, radius, z_min, z_max, p):
+    """The paper's iiwa cylinder distance, point by point (the former scalar reference): d and dd/dp.
+
+    d_r = ||p_xy - c|| - R, d_z = max(z_min - z, z - z_max); hypot(d_r, d_z) outside both, max otherwise.
+    On the axis the radial direction is +x; a tie in z goes to +z."""
+    dx, dy = float(p[0]) - center[0], float(p[1]) - center[1]
+    rho = math.hypot(dx, dy)
+    d_r = rho - radius
+    g_r = np.array([dx / rho, dy / rho, 0.0]) if rho > 1e-12 else np.array([1.0, 0.0, 0.0])
+    z = float(p[2])
+    if z - z_max >= z_min - z:
+        d_z, g_z = z - z_max, np.array([0.0, 0.0, 1.0])
+    else:
+        d_z, g_z = z_min - z, np.array([0.0, 0.0, -1.0])
+    if d_r > 0.0 and d_z > 0.0:
+        dist = math.hypot(d_r, d_z)
+        return dist, (d_r * g_r + d_z * g_z) / dist
+    return (d_r, g_r) if d_r >= d_z else (d_z, g_z)
+
+
+def test_vertical_cylinder_matches_the_paper_cylinder_distance():
+    center, radius, z_min, z_max = (0.5, -0.2), 0.1, 0.0, 0.6
+    cylinder = Cylinder.vertical(center, radius, z_min, z_max)
+    assert cylinder.center == (0.5, -0.2, 0.3) and cylinder.axis == (0.0, 0.0, 1.0) and cylinder.half_length == 0.3
     rng = np.random.default_rng(3)
     points = np.vstack([
         rng.uniform([0.2, -0.5, -0.3], [0.8, 0.1, 0.9], size=(3000, 3)),
@@ -138,9 +156,21 @@ def test_vertical_cylinder_matches_the_iiwa_cylinder_failure_set():
     ])
     d, g = cylinder.signed_distance_and_gradient(points)
     for p, dd, gg in zip(points, d, g):
-        ref_d, ref_g = reference.signed_distance_and_gradient(p)
+        ref_d, ref_g = _paper_cylinder_distance(center, radius, z_min, z_max, p)
         assert abs(dd - ref_d) <= 1e-12
         assert np.abs(gg - ref_g).max() <= 1e-12
+
+
+@pytest.mark.parametrize("args, message", [
+    (((0.5,), 0.1, 0.0, 1.0), "2 numbers"),
+    (((0.5, 0.0), 0.1, 1.0, 1.0), "z_min < z_max"),
+    (((0.5, 0.0), 0.1, 0.0, float("inf")), "finite"),
+    (((0.5, 0.0), -0.1, 0.0, 1.0), "radius"),
+])
+def test_bad_vertical_cylinders_are_one_line_config_errors(args, message):
+    with pytest.raises(ConfigError, match=message) as info:
+        Cylinder.vertical(*args)
+    assert "\n" not in str(info.value)
 
 
 def test_half_space_is_a_table_top():
