@@ -1,7 +1,8 @@
-"""The arm's task: the scenario's [[places]], the strict parser, its schema, the prompt and the holder.
+"""The arm's task: an arm file's [[places]], the strict parser, its schema, the prompt and the holder.
 
-Analytic cases (a place inside the cylinder, out of reach), a sampled property (the reach sphere
-holds every configuration of the arm), and fuzzed replies (only TaskError may escape).
+Analytic cases (a place inside the cylinder, a target out of reach), a sampled property (the arm's
+reach sphere holds every configuration), and fuzzed replies (only TaskError may escape).  The
+places come from the shipped arm file kuka.toml (the paper's iiwa).
 """
 
 from __future__ import annotations
@@ -16,15 +17,11 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from svmpc.config.kuka_scenario import (
-    ARM_REACH,
-    ARM_SHOULDER,
-    default_kuka_scenario_path,
-    load_kuka_scenario,
-    parse_kuka_scenario,
-)
 from svmpc.config.toml_fields import read_toml
 from svmpc.errors import ConfigError
+from svmpc.scenarios.arm_scenario import load_arm_scenario, parse_arm_scenario
+from svmpc.scenarios.arm_setup import build_arm
+from svmpc.scenarios.shipped import load_shipped, shipped_path
 from svmpc.tasks import TaskError
 from svmpc.tasks.arm_language_model_planner import ArmLanguageModelPlanner
 from svmpc.tasks.arm_task_holder import ArmTaskHolder
@@ -52,25 +49,49 @@ def _parse(task):
     return parse_arm_task_json(task if isinstance(task, str) else json.dumps(task), PLACES, WORKSPACE)
 
 
-# ---------------------------------------------------------------- the scenario's places
+# ---------------------------------------------------------------- an arm file's places
+@pytest.fixture(scope="module")
+def kuka():
+    scenario = load_shipped("kuka")
+    return scenario, build_arm(scenario)
+
+
+def _kuka_workspace(scenario, robot):
+    from svmpc.studies.arm_task_run import arm_workspace
+
+    return arm_workspace(scenario, robot)
+
+
 def _scenario_with(places):
-    data = read_toml(default_kuka_scenario_path())
+    data = read_toml(shipped_path("kuka"))
     data["places"] = places
-    return parse_kuka_scenario(data)
+    return parse_arm_scenario(data)
 
 
-def test_default_scenario_places_are_outside_the_cylinder_and_in_reach():
-    scenario = load_kuka_scenario()
+def test_shipped_places_are_outside_the_cylinder_and_in_reach(kuka):
+    scenario, robot = kuka
     assert set(scenario.place_positions()) == {"shelf", "tray", "bin", "home"}
+    (cylinder,) = scenario.obstacles
+    center, radius = robot.reach_sphere()
     for position in scenario.place_positions().values():
-        assert not scenario.inside_cylinder(position)
-        assert math.dist(position, ARM_SHOULDER) <= scenario.reach_radius()
+        assert float(cylinder.signed_distance(np.array([position]))[0]) > 0.0
+        assert math.dist(position, center) <= radius
+        assert _kuka_workspace(scenario, robot).problem(position) is None
     assert "places" in scenario.to_dict()
 
 
+def test_a_place_out_of_reach_loads_but_a_task_naming_it_is_refused(kuka):
+    """Places are labels (checked against the obstacles only); the reach ball refuses a task's target."""
+    scenario = _scenario_with([{"name": "moon", "position": [0.0, 0.0, 2.0]}])
+    workspace = _kuka_workspace(scenario, kuka[1])
+    with pytest.raises(TaskError, match="is out of reach") as caught:
+        parse_arm_task({"goal": "moon"}, scenario.place_positions(), workspace)
+    assert "\n" not in str(caught.value)
+
+
 @pytest.mark.parametrize("places, message", [
-    ([{"name": "post", "position": [0.52, 0.0, 0.5]}], "lies inside the cylinder"),
-    ([{"name": "moon", "position": [0.0, 0.0, 2.0]}], "is out of reach"),
+    ([{"name": "post", "position": [0.52, 0.0, 0.5]}], "lies inside obstacle 0 (Cylinder)"),
+    ([{"name": "lid", "position": [0.52, 0.0, 1.0]}], "lies inside obstacle 0 (Cylinder)"),  # on its top face
     ([{"name": "a", "position": [0.4, 0.5, 0.5]}, {"name": "a", "position": [0.4, -0.5, 0.5]}], "duplicate place"),
     ([{"name": "Shelf", "position": [0.4, 0.5, 0.5]}], "lower-case"),
     ([{"name": "a", "position": [0.4, 0.5]}], "list of 3 numbers"),
@@ -85,15 +106,14 @@ def test_bad_places_are_one_line_config_errors(places, message):
     assert message in str(caught.value) and "\n" not in str(caught.value)
 
 
-def test_the_reach_sphere_holds_every_sampled_configuration():
-    from svmpc.systems.kuka_iiwa import KukaIiwa, datasheet_limits
-
-    robot, limits = KukaIiwa((0.0, 0.0, 0.0)), datasheet_limits()
+def test_the_reach_sphere_holds_every_sampled_configuration(kuka):
+    _, robot = kuka
+    center, radius = robot.reach_sphere()
     rng = np.random.default_rng(0)
-    samples = rng.uniform(limits.position_lower, limits.position_upper, size=(2000, 6))
-    distances = [math.dist(robot.ee_position(q), ARM_SHOULDER) for q in samples]
-    assert max(distances) <= ARM_REACH
-    assert math.dist(robot.ee_position(np.zeros(6)), ARM_SHOULDER) > ARM_REACH - 1e-3  # stretched: the radius is tight
+    samples = rng.uniform(robot.q_lower, robot.q_upper, size=(2000, 6))
+    distances = [math.dist(robot.ee_position(q), center) for q in samples]
+    assert max(distances) <= radius
+    assert math.dist(robot.ee_position(np.zeros(6)), center) > radius - 1e-3  # stretched: the radius is tight
 
 
 # ---------------------------------------------------------------- the parser
@@ -166,8 +186,8 @@ def test_the_schema_accepts_what_the_parser_accepts():
 
 
 # ---------------------------------------------------------------- the prompt
-def test_prompt_sections_are_short_and_name_every_place():
-    scenario = load_kuka_scenario()
+def test_prompt_sections_are_short_and_name_every_place(kuka):
+    scenario, _ = kuka
     section = arm_prompt_section(scenario.name, scenario.place_positions(), "A post stands there.")
     assert all(name in section for name in scenario.place_positions()) and len(section) < MAX_SECTION_CHARS
     many = {f"p{i:02d}_" + "x" * 28: (0.4, 0.5, 0.5) for i in range(32)}  # the worst case a file allows
@@ -230,18 +250,32 @@ def test_holder_keeps_the_last_task_when_the_cost_refuses_one():
 
 
 # ---------------------------------------------------------------- fuzzed texts (only svmpc's one-line errors)
+def _fuzz_helpers():
+    """The mutators of tests/integration/test_fuzz_inputs.py (importable when this file runs alone too)."""
+    import importlib
+    import sys
+
+    from shipped_files import REPO_ROOT
+
+    folder = str(REPO_ROOT / "tests" / "integration")
+    if folder not in sys.path:
+        sys.path.append(folder)
+    module = importlib.import_module("test_fuzz_inputs")
+    return module._only_our_errors, module.mutated_text
+
+
 @settings(max_examples=150, deadline=None, database=None, suppress_health_check=list(HealthCheck))
 @given(st.data())
 def test_fuzzed_arm_task_texts_and_places_tables(data):
-    from test_fuzz_inputs import _only_our_errors, mutated_text
+    _only_our_errors, mutated_text = _fuzz_helpers()
 
     task = '{"goal": "shelf", "waypoints": ["tray", [0.3, 0.3, 0.8]], "weights": {"terminal": 1, "stop": 2}}'
     text = data.draw(mutated_text(task)).decode("utf-8", "replace")
     _only_our_errors(lambda: parse_arm_task_json(text, PLACES, WORKSPACE))
-    toml = default_kuka_scenario_path().read_text()
+    toml = shipped_path("kuka").read_text()
     places = toml[toml.index("[[places]]"):]
     mutated = toml[:toml.index("[[places]]")].encode() + data.draw(mutated_text(places))
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "arm.toml"
         path.write_bytes(mutated)
-        _only_our_errors(lambda: load_kuka_scenario(path))
+        _only_our_errors(lambda: load_arm_scenario(path))
