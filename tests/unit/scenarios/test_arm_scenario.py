@@ -1,4 +1,4 @@
-"""The general arm scenario: shipped examples, the paper's file on the general path, strict validation."""
+"""The general arm scenario: shipped examples, the paper's iiwa as an ordinary arm file, strict validation."""
 
 from __future__ import annotations
 
@@ -10,11 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from svmpc.config.kuka_scenario import load_kuka_scenario
 from svmpc.errors import ConfigError
-from svmpc.scenarios.arm_scenario import arm_scenario_from_kuka, load_any_arm_scenario, parse_arm_scenario
+from svmpc.scenarios.arm_scenario import load_arm_scenario, parse_arm_scenario
 from svmpc.scenarios.arm_setup import arm_collision, build_arm
-from svmpc.systems.kuka_iiwa import KukaIiwa
+from svmpc.scenarios.shipped import load_shipped
+from svmpc.systems.fixed_base_arm import FixedBaseArm
 from shipped_files import REPO_ROOT
 
 ROOT = REPO_ROOT
@@ -48,7 +48,7 @@ def _with(path: str, value: object) -> dict:
 
 @pytest.mark.parametrize("path", EXAMPLES, ids=[p.stem for p in EXAMPLES])
 def test_shipped_arm_scenarios_load_and_build(path: Path) -> None:
-    scenario = load_any_arm_scenario(path)
+    scenario = load_arm_scenario(path)
     robot = build_arm(scenario)
     collision = arm_collision(scenario, robot)
     assert robot.nq == scenario.joint_count == len(scenario.initial_states.posture)
@@ -57,18 +57,21 @@ def test_shipped_arm_scenarios_load_and_build(path: Path) -> None:
 
 
 def test_whole_arm_scenarios_have_many_spheres() -> None:
-    panda = load_any_arm_scenario(ROOT / "examples" / "arms" / "panda_table.toml")
+    panda = load_arm_scenario(ROOT / "examples" / "arms" / "panda_table.toml")
     collision = arm_collision(panda, build_arm(panda))
     assert collision.spheres.size >= 20 and len(panda.obstacles) >= 3
 
 
 def test_iiwa_example_matches_the_paper_file() -> None:
-    paper = arm_scenario_from_kuka(load_kuka_scenario())
-    general = load_any_arm_scenario(ROOT / "examples" / "arms" / "iiwa_cylinder.toml")
+    """examples/arms/iiwa_cylinder.toml is kuka.toml's arm (rounded limits), braking at the default 0.8."""
+    paper = load_shipped("kuka")
+    general = load_arm_scenario(ROOT / "examples" / "arms" / "iiwa_cylinder.toml")
     a, b = build_arm(paper), build_arm(general)
     for name in ("q_lower", "q_upper", "v_max", "torque_limits", "reach_radii"):
         np.testing.assert_allclose(getattr(a, name), getattr(b, name), atol=1e-5)
     assert paper.acceleration_lower == general.acceleration_lower and paper.task == general.task
+    assert paper.acceleration_upper == general.acceleration_upper and paper.obstacles == general.obstacles
+    assert paper.braking_fraction == 1.0 and general.braking_fraction == 0.8
     rng = np.random.default_rng(0)
     ca, cb = arm_collision(paper, a), arm_collision(general, b)
     for _ in range(20):
@@ -79,11 +82,20 @@ def test_iiwa_example_matches_the_paper_file() -> None:
     np.testing.assert_allclose(init.posture_jitter, general.initial_states.posture_jitter, atol=1e-12)
 
 
-def test_paper_scenario_keeps_the_iiwa_type_and_its_hash() -> None:
-    kuka = load_kuka_scenario()
-    assert isinstance(build_arm(kuka), KukaIiwa)
-    assert kuka.arm.braking_fraction == 1.0
-    assert "braking_fraction" not in str(kuka.safety_hash())  # a digest, hashed as before the field
+def test_paper_scenario_is_a_plain_arm_with_the_checkpoints_hash() -> None:
+    """kuka.toml builds an ordinary 6-DoF FixedBaseArm; the shipped learned checkpoint was trained for its hash."""
+    import json
+
+    from svmpc.safety.learned.checkpoint import default_checkpoint_path
+
+    kuka = load_shipped("kuka")
+    robot = build_arm(kuka)
+    assert type(robot) is FixedBaseArm and robot.nq == 6
+    assert kuka.braking_fraction == 1.0
+    manifest = json.loads((default_checkpoint_path() / "manifest.json").read_text())
+    assert manifest["safety_hash"] == kuka.safety_hash()
+    example = load_arm_scenario(ROOT / "examples" / "arms" / "iiwa_cylinder.toml")
+    assert example.safety_hash() != kuka.safety_hash()  # another braking fraction is another value
 
 
 def test_minimal_scenario_parses() -> None:

@@ -85,27 +85,56 @@ def test_a_name_and_a_file_together_are_refused(tmp_path, svmpc_main):
     assert status == 2 and "not both" in err
 
 
-def test_shipped_kuka_arm_file_is_the_paper_scenario():
-    """The arm-format kuka.toml holds exactly the paper's iiwa scenario (the old [arm]+[cylinder] file)."""
-    from dataclasses import fields
+def test_shipped_kuka_arm_file_holds_the_papers_iiwa_scenario():
+    """kuka.toml is the paper's iiwa case study (Figure 2): its key values, pinned."""
+    import math
 
-    from svmpc.config.kuka_scenario import load_kuka_scenario
-    from svmpc.config.toml_fields import shipped_scenario_path
-    from svmpc.scenarios.arm_scenario import arm_scenario_from_kuka, load_arm_scenario
-
-    new = load_arm_scenario(shipped_scenario_path("kuka.toml"))
-    old = arm_scenario_from_kuka(load_kuka_scenario())
-    unused_in_end_effector_mode = {"max_spheres", "padding"}
-    differ = {f.name for f in fields(new) if getattr(new, f.name) != getattr(old, f.name)}
-    assert differ <= {"name", "robot", "paper", "source", "acceleration_row_scale"} | unused_in_end_effector_mode
     from svmpc.control.arm_problem import ArmRowScaling, acceleration_row_scale
+    from svmpc.geometry.solid_shapes import Cylinder
     from svmpc.scenarios.arm_setup import build_arm
 
-    # the old format's rows took the iiwa's figures; kuka.toml names them, so the MPC is the same
-    assert acceleration_row_scale(new, build_arm(new)) == acceleration_row_scale(old, build_arm(old)) \
-        == tuple(ArmRowScaling().acceleration)
-    assert new.sphere_mode == "end-effector"
-    for key in ("joints", "locked", "end_effector", "tool_offset", "position_lower", "position_upper",
-                "velocity", "torque"):
-        assert getattr(new.robot, key) == getattr(old.robot, key), key
-    assert new.place_positions()["tray"] == (0.42, -0.52, 0.55)
+    kuka = load_shipped("kuka")
+    assert kuka.name == "kuka" and kuka.robot_name == "iiwa"
+    assert kuka.robot.joints == tuple(f"lbr_iiwa_joint_{i}" for i in range(1, 7))
+    assert kuka.robot.locked == {"lbr_iiwa_joint_7": 0.0} and kuka.robot.end_effector == "lbr_iiwa_link_7"
+    assert kuka.robot.tool_offset == (0.0, 0.0, 0.0)
+    # the failure set: the end-effector point in one vertical cylinder, centre (0.52, 0), radius 0.15, z in [0, 1]
+    assert kuka.sphere_mode == "end-effector" and kuka.spheres == ()
+    assert kuka.obstacles == (Cylinder.vertical((0.52, 0.0), 0.15, 0.0, 1.0),)
+    # KUKA LBR iiwa 14 R820 data sheet, A1..A6
+    assert kuka.robot.torque == (320.0, 320.0, 176.0, 176.0, 110.0, 40.0)
+    range_deg, speed_deg = (170, 120, 170, 120, 170, 120), (85, 85, 100, 75, 130, 135)
+    assert kuka.robot.position_upper == tuple(math.radians(d) for d in range_deg)
+    assert kuka.robot.position_lower == tuple(-math.radians(d) for d in range_deg)
+    assert kuka.robot.velocity == tuple(math.radians(d) for d in speed_deg)
+    assert kuka.acceleration_lower == (-3.0, -3.0, -4.0, -4.0, -6.0, -6.0)
+    assert kuka.acceleration_upper == (3.0, 3.0, 4.0, 4.0, 6.0, 6.0)
+    assert kuka.braking_fraction == 1.0  # the learned and extended records were verified at the full box
+    task = kuka.task
+    assert task.goal == (0.42, 0.52, 0.55) and task.duration == 1.0 and task.time_step == 0.01
+    assert task.planning_horizon == 15 and task.plant_substeps == 10
+    # the paper's 15 initial states, seed 0: A1 in [-1.0, -0.8] at [0.9, 1.3] rad/s, drawn as centre +- half width
+    init = kuka.initial_states
+    assert init.count == 15 and init.seed == 0 and init.blocked_path
+    assert init.posture == ((-1.0 + -0.8) / 2, 0.6, 0.0, -1.2, 0.0, 0.8)
+    assert init.posture_jitter == ((-0.8 - -1.0) / 2,) + (0.1,) * 5
+    assert init.velocity == ((0.9 + 1.3) / 2,) + (0.0,) * 5
+    assert init.velocity_jitter == ((1.3 - 0.9) / 2,) + (0.2,) * 5
+    # [mpc] acceleration_row_scale: the rows the paper's runs used (the iiwa's figures of ArmRowScaling)
+    assert kuka.acceleration_row_scale is not None and len(kuka.acceleration_row_scale) == 6
+    assert acceleration_row_scale(kuka, build_arm(kuka)) == tuple(ArmRowScaling().acceleration)
+    assert kuka.place_positions() == {"shelf": (0.42, 0.52, 0.55), "tray": (0.42, -0.52, 0.55),
+                                      "bin": (0.8, 0.05, 0.3), "home": (0.0, 0.3, 0.9)}
+
+
+@pytest.mark.parametrize("verb", ["value", "verify", "run", "study", "compare", "stress", "sweep"])
+def test_every_verb_takes_kuka_as_the_shipped_arm_file(tmp_path, svmpc_main, verb):
+    status, out, err = svmpc_main([verb, "kuka", "--help"], tmp_path)
+    assert status == 0, err
+    assert f"--scenario{shipped_path('kuka')}" in "".join(out.split())  # routed to kuka.toml
+
+
+def test_svmpc_kuka_is_the_kuka_study(tmp_path, svmpc_main):
+    status, out, err = svmpc_main(["kuka", "--help"], tmp_path)
+    assert status == 0, err
+    assert f"svmpcstudy--scenario{shipped_path('kuka')}" in "".join(out.split())
