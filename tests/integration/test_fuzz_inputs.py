@@ -195,8 +195,8 @@ def test_fuzzed_artifact_metadata(data):
 @FUZZ
 @given(st.data())
 def test_fuzzed_checkpoint_manifest(data):
-    from svmpc.config.kuka_scenario import load_kuka_scenario
     from svmpc.safety.learned.checkpoint import default_checkpoint_path, load_checkpoint
+    from svmpc.scenarios.shipped import load_shipped
 
     source = default_checkpoint_path()
     manifest = json.loads((source / "manifest.json").read_text())
@@ -208,7 +208,7 @@ def test_fuzzed_checkpoint_manifest(data):
         copy = Path(folder) / "ckpt"
         shutil.copytree(source, copy)
         (copy / "manifest.json").write_bytes(payload)
-        _only_our_errors(lambda: load_checkpoint(copy, _KUKA.setdefault("s", load_kuka_scenario())))
+        _only_our_errors(lambda: load_checkpoint(copy, _KUKA.setdefault("s", load_shipped("kuka"))))
         _only(copy, {p.name for p in source.iterdir()})
 
 

@@ -192,9 +192,9 @@ def checkpoint_copy(tmp_path):
 
 @pytest.fixture(scope="module")
 def kuka():
-    from svmpc.config.kuka_scenario import load_kuka_scenario
+    from svmpc.scenarios.shipped import load_shipped
 
-    return load_kuka_scenario()
+    return load_shipped("kuka")  # the paper's iiwa, for which the shipped checkpoint was trained
 
 
 def _edit_manifest(folder, edit):

@@ -83,7 +83,24 @@ blocked_path = false
 {extra}"""
 
 
-KUKA_TEXT = (REPO_ROOT / "svmpc/config/scenarios/kuka_default.toml").read_text()
+KUKA_TEXT = (REPO_ROOT / "svmpc/config/scenarios/kuka.toml").read_text()  # the paper's iiwa, an arm file
+# The removed [arm] + [cylinder] format of the paper's iiwa (a file of it is refused, with the way to kuka.toml).
+OLD_KUKA_FORMAT = """name = "kuka-default"
+[arm]
+torque_limits = [320.0, 320.0, 176.0, 176.0, 110.0, 40.0]
+acceleration_lower = [-3.0, -3.0, -4.0, -4.0, -6.0, -6.0]
+acceleration_upper = [3.0, 3.0, 4.0, 4.0, 6.0, 6.0]
+[cylinder]
+center = [0.52, 0.0]
+radius = 0.15
+z_min = 0.0
+z_max = 1.0
+[task]
+goal = [0.42, 0.52, 0.55]
+duration = 1.0
+time_step = 0.01
+planning_horizon = 15
+"""
 UR5 = 'name = "ur5"'
 UR5_POSTURE = "[0.0, -1.2, 1.6, -1.97, -1.57, 0.0]"
 
@@ -164,9 +181,9 @@ CASES = [
          STUDY, "acceleration.upper[5] = 1e-09"),
     Case("subnormal-acceleration-bound", _with_chain(chain_urdf(), arm_toml(upper="[3.0, 5e-324, 3.0]")), STUDY,
          "a braking path may take"),
-    Case("tiny-acceleration-bound-paper-iiwa", {"s.toml": KUKA_TEXT.replace("acceleration_upper = [3.0,",
-                                                                             "acceleration_upper = [3e-7,")},
-         STUDY, "arm.acceleration_upper[0] = 3e-07 rad/s^2 (joint 'lbr_iiwa_joint_1')"),
+    Case("tiny-acceleration-bound-paper-iiwa", {"s.toml": KUKA_TEXT.replace("\nupper = [3.0,", "\nupper = [3e-7,")},
+         STUDY, "acceleration.upper[0] = 3e-07 rad/s^2 (joint 'lbr_iiwa_joint_1')"),
+    Case("removed-kuka-format", {"s.toml": OLD_KUKA_FORMAT}, STUDY, "the [arm] + [cylinder] format is gone"),
     Case("zero-lower-bound", _with_chain(chain_urdf(), arm_toml(lower="[0.0, -3.0, -3.0]")), STUDY,
          "lower < 0 < upper"),
     Case("negative-upper-bound", _with_chain(chain_urdf(), arm_toml(upper="[3.0, 3.0, -0.5]")), STUDY,
@@ -285,16 +302,18 @@ def test_the_case_list_is_long_enough() -> None:
 
 def test_the_unmodified_inputs_load(tmp_path, monkeypatch) -> None:
     """The base files of the table are valid: each case's refusal comes from its one change."""
-    from svmpc.scenarios.arm_scenario import load_any_arm_scenario
+    from svmpc.scenarios.arm_scenario import load_arm_scenario
     from svmpc.scenarios.arm_setup import arm_collision, build_arm
 
     _write(tmp_path, _with_chain(chain_urdf(mesh="meshes/link.stl"), **{"pkg/robot/meshes/link.stl": STL}))
     monkeypatch.chdir(tmp_path)
-    scenario = load_any_arm_scenario(tmp_path / "s.toml")
+    scenario = load_arm_scenario(tmp_path / "s.toml")
     assert scenario.joint_count == 3
     arm_collision(scenario, build_arm(scenario))
     (tmp_path / "ur5.toml").write_text(arm_toml(UR5, 6, posture=UR5_POSTURE))
-    assert load_any_arm_scenario(tmp_path / "ur5.toml").joint_count == 6
+    assert load_arm_scenario(tmp_path / "ur5.toml").joint_count == 6
+    (tmp_path / "kuka.toml").write_text(KUKA_TEXT)
+    assert load_arm_scenario(tmp_path / "kuka.toml").joint_count == 6
 
 
 STL = "solid t\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 0.01 0 0\nvertex 0 0.01 0\nendloop\nendfacet\n" \
