@@ -27,7 +27,7 @@ nav:
   - Results: results.md
   - Reference:
       - The control layer: control.md
-      - The paper's iiwa study: kuka.md
+      - The paper's iiwa arm: kuka.md
       - Limits: limits.md
       - The stack and its pins: stack.md
       - The stress suite's table: tasks_stress_dubins_table.md
