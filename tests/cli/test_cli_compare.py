@@ -57,7 +57,7 @@ def test_compare_end_to_end_on_a_tiny_grid_scenario(tmp_path):
 
 @pytest.mark.slow
 def test_compare_end_to_end_on_the_arm(tmp_path):
-    kuka = Path(__file__).resolve().parents[1] / "svmpc" / "config" / "scenarios" / "kuka.toml"
+    kuka = REPO_ROOT / "svmpc" / "config" / "scenarios" / "kuka.toml"
     done = _svmpc("compare", "--scenario", str(kuka), "--trials", "2", "--disturbance", "0,2", "--mismatch", "2", "--workers", "1",
                   "--out", "arm", cwd=tmp_path)
     assert done.returncode == 0, done.stderr

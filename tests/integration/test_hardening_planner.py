@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 
+from shipped_files import REPO_ROOT
 from svmpc.cli import main
 from svmpc.errors import ConfigError
 from svmpc.tasks import LanguageModelPlanner, TaskError
@@ -28,7 +29,7 @@ from svmpc.tasks.chat_completions_client import (
 from svmpc.tasks.stub_chat_server import ECHO_KEY, RAW, REDIRECT, STATUS, TRICKLE, Behaviour, StubChatServer
 
 KEY = "kq7Zx-hardening-3e9f1b2a"
-KUKA = str(Path(__file__).resolve().parents[1] / "svmpc" / "config" / "scenarios" / "kuka.toml")
+KUKA = str(REPO_ROOT / "svmpc" / "config" / "scenarios" / "kuka.toml")
 LANDMARKS = {"dock": (4.0, 0.0), "north_bay": (0.0, 4.0)}
 GOOD = '{"goal": "dock"}'
 

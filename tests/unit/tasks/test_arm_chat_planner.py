@@ -11,11 +11,11 @@ API key is in no result.
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from shipped_files import REPO_ROOT
 from svmpc.control.arm_controllers import arm_settings, braking_value_function
 from svmpc.scenarios.arm_scenario import load_arm_scenario
 from svmpc.scenarios.arm_setup import build_arm
@@ -29,7 +29,7 @@ from svmpc.tasks.chat_completions_client import ChatCompletionsClient
 from svmpc.tasks.stub_chat_server import DROP, OVERSIZE, STATUS, Behaviour, StubChatServer, closed_port_url
 
 KEY = "sk-arm-test-77a1e"
-KUKA = Path(__file__).resolve().parents[1] / "svmpc" / "config" / "scenarios" / "kuka.toml"
+KUKA = REPO_ROOT / "svmpc" / "config" / "scenarios" / "kuka.toml"
 
 
 @pytest.fixture(scope="module")
