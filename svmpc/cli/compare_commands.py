@@ -99,8 +99,11 @@ def compare_arm(
     workers: int = typer.Option(0, "--workers", help="Worker processes (0: one per core)."),
     seed: int = typer.Option(0, "--seed", help="Seed of the initial states and the disturbance draws."),
     out: Path = typer.Option(Path("runs/compare"), "--out", help="Output directory."),
+    cluster: Optional[str] = cluster_option(),
+    resume: bool = resume_option(),
 ) -> None:
-    """The comparison on an arm (braking value): results.json, table.md, compare.png (docs/arms.md)."""
+    """The comparison on an arm (braking value): results.json, table.md, compare.png (docs/arms.md); the rollouts
+    on the local pool or Ray (--cluster), recorded in OUT/jobs.jsonl (--resume skips the finished ones)."""
     from svmpc.scenarios.arm_scenario import load_arm_scenario
     from svmpc.simulation.disturbance_models import parse_disturbance_levels
     from svmpc.studies.arm_compare import arm_run_scenario, check_arm_controllers, run_arm_comparison
@@ -125,7 +128,10 @@ def compare_arm(
     typer.echo(f"arm scenario '{loaded.name}': bounds {list(levels)} rad/s^2 ({mode}), mismatch K = "
                f"{mismatch:g}, {trials} trials x {len(chosen)} controllers per bound, {loaded.task.steps} steps, "
                f"seed {seed}")
-    _write_comparison(run_arm_comparison(loaded, config, log=typer.echo), out)
+    with batch_executor(cluster, config.workers) as executor:
+        results = run_arm_comparison(loaded, config, log=typer.echo, executor=executor,
+                                     record=job_record(out, resume))
+    _write_comparison(results, out)
 
 
 def _write_comparison(results, out: Path) -> None:  # type: ignore[no-untyped-def]

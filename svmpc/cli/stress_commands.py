@@ -64,8 +64,11 @@ def stress_arm(
     out: Path = typer.Option(Path("runs/stress"), "--out", help="Output directory."),
     families: str = typer.Option("", "--families", help="Comma-separated families (default: the six of "
                                  "docs/arms.md)."),
+    cluster: Optional[str] = cluster_option(),
+    resume: bool = resume_option(),
 ) -> None:
-    """The adversarial goal suite of an arm: collisions, limit violations, fallbacks (results.json, table.md)."""
+    """The adversarial goal suite of an arm: collisions, limit violations, fallbacks (results.json, table.md); the
+    rollouts on the local pool or Ray (--cluster), recorded in OUT/jobs.jsonl (--resume skips the finished ones)."""
     from svmpc.atomic_files import write_json_atomic, write_text_atomic
     from svmpc.cli.output_paths import check_output_dir
     from svmpc.config.limits import check_seed, check_steps, resolve_workers
@@ -85,7 +88,8 @@ def stress_arm(
     typer.echo(f"arm scenario '{loaded.name}' ({loaded.source}); {trials} adversarial trials x 2 methods, "
                f"horizon {horizon or loaded.task.planning_horizon}, {loaded.task.steps} steps, seed {seed}, "
                f"{config.workers} workers")
-    results = run_arm_stress(loaded, config, log=typer.echo)
+    with batch_executor(cluster, config.workers) as executor:
+        results = run_arm_stress(loaded, config, log=typer.echo, executor=executor, record=job_record(out, resume))
     table = arm_stress_markdown(results)
     out.mkdir(parents=True, exist_ok=True)
     write_json_atomic(out / "results.json", results)

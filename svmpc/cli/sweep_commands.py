@@ -81,8 +81,12 @@ def sweep_arm(
     workers: int = typer.Option(0, "--workers", help="Worker processes (0: number of cores)."),
     seed: int = typer.Option(0, "--seed", help="Seed of the initial states."),
     out: Path = typer.Option(Path("runs/sweep"), "--out", help="Output directory."),
+    cluster: Optional[str] = cluster_option(),
+    resume: bool = resume_option(),
 ) -> None:
-    """SV-MPC against the baseline in every cell of a horizon x margin grid: results.json, table.md, sweep.png."""
+    """SV-MPC against the baseline in every cell of a horizon x margin grid: results.json, table.md, sweep.png;
+    the rollouts on the local pool or Ray (--cluster), recorded in OUT/jobs.jsonl (--resume skips the finished
+    ones)."""
     from svmpc.atomic_files import write_json_atomic, write_text_atomic
     from svmpc.plots.arm_sweep_figures import arm_sweep_figure
     from svmpc.scenarios.arm_scenario import load_arm_scenario
@@ -103,7 +107,8 @@ def sweep_arm(
     config = ArmSweepConfig(cells, trials, seed, resolve_workers(workers, rollouts, typer.echo))
     typer.echo(f"arm scenario '{loaded.name}': {len(cells.cells())} cells ({grid.strip()}), {trials} trials, "
                f"{rollouts} rollouts of {loaded.task.steps} steps, seed {seed}")
-    results = run_arm_sweep(loaded, config, log=typer.echo)
+    with batch_executor(cluster, config.workers) as executor:
+        results = run_arm_sweep(loaded, config, log=typer.echo, executor=executor, record=job_record(out, resume))
     table = arm_sweep_markdown(results)
     out.mkdir(parents=True, exist_ok=True)
     write_json_atomic(out / "results.json", results)

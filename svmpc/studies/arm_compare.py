@@ -24,12 +24,13 @@ from svmpc.config.arm_task import ArmTaskConfig
 from svmpc.control.arm_controllers import arm_settings, braking_value_function, make_arm_controller
 from svmpc.control.filter_models import arm_filter_model
 from svmpc.errors import ConfigError
-from svmpc.execution import Executor
+from svmpc.execution import Executor, RecordSettings
 from svmpc.scenarios.arm_scenario import ArmScenario
 from svmpc.scenarios.arm_setup import build_arm
 from svmpc.simulation.arm_plant import arm_plant
 from svmpc.simulation.closed_loop import Controller, Plant
 from svmpc.simulation.disturbance_models import DisturbanceDraw
+from svmpc.studies.arm_run_identity import arm_run_identity
 from svmpc.studies.arm_study import initial_states
 from svmpc.studies.compare_study import CompareConfig, comparison_results, make_filter, run_comparison
 from svmpc.systems.rate_disturbance import RateDisturbance
@@ -111,13 +112,18 @@ class ArmCompareSpec:
 
 
 def run_arm_comparison(scenario: ArmScenario, config: CompareConfig, progress: bool = True,
-                       log: Callable[[str], None] = print, executor: Executor | None = None) -> dict[str, Any]:
-    """The comparison on an arm (its ``[initial_states]`` seeded with ``config.seed``), as JSON-compatible data."""
+                       log: Callable[[str], None] = print, executor: Executor | None = None,
+                       record: RecordSettings | None = None) -> dict[str, Any]:
+    """The comparison on an arm (its ``[initial_states]`` seeded with ``config.seed``), as JSON-compatible data.
+
+    ``record`` keeps the finished rollouts (``--resume`` skips them), fingerprinted by the scenario, its
+    safety hash, its URDF's SHA-256, the value and the config (not the workers)."""
     seeded = arm_run_scenario(scenario, seed=config.seed)
     bench = ArmBench(seeded, config)
     states = initial_states(seeded, bench.robot, bench.value_function, config.trials)
+    identity = {**arm_run_identity(seeded), "value": "braking"}
     outcomes, wall = run_comparison(ArmCompareSpec(seeded, config), bench, states, config, True, progress, log,
-                                    executor)
+                                    executor, record, identity)
     return comparison_results(
         seeded.to_dict(), config, outcomes, wall, states,
         disturbance_unit={"joint_acceleration_rad_s2": ARM_DISTURBANCE_UNIT},

@@ -38,13 +38,14 @@ from svmpc.control.arm_controllers import arm_settings, braking_value_function, 
 from svmpc.control.arm_problem import ArmGoalTask
 from svmpc.control.step_record import ControlSource
 from svmpc.errors import ConfigError
-from svmpc.execution import Executor, JobBatch, LocalExecutor
+from svmpc.execution import Executor, JobBatch, LocalExecutor, RecordSettings
 from svmpc.execution.result_checks import expect_equal, expect_type
 from svmpc.geometry.arm_collision import ArmCollision
 from svmpc.safety.value_function import SafetyValueFunction
 from svmpc.scenarios.arm_scenario import ArmScenario
 from svmpc.scenarios.arm_setup import arm_collision, build_arm
 from svmpc.studies.arm_compare import arm_run_scenario
+from svmpc.studies.arm_run_identity import arm_run_identity
 from svmpc.studies.arm_study import ArmPlant, initial_states, segment_hits_obstacle
 from svmpc.systems.fixed_base_arm import FixedBaseArm
 
@@ -351,8 +352,12 @@ def check_arm_stress_job(job: tuple[str, ArmStressTrial], outcome: Any) -> None:
 
 # ---------------------------------------------------------------- the suite
 def run_arm_stress(scenario: ArmScenario, config: ArmStressConfig, progress: bool = True,
-                   log: Callable[[str], None] = print, executor: Executor | None = None) -> dict[str, Any]:
-    """Both methods on every trial (the scenario's recipe seeded with ``config.seed``); the results as JSON data."""
+                   log: Callable[[str], None] = print, executor: Executor | None = None,
+                   record: RecordSettings | None = None) -> dict[str, Any]:
+    """Both methods on every trial (the scenario's recipe seeded with ``config.seed``); the results as JSON data.
+
+    ``record`` keeps the finished rollouts (``--resume`` skips them), fingerprinted by the scenario, its
+    safety hash, its URDF's SHA-256 and the suite's settings (not the workers)."""
     scenario = arm_run_scenario(scenario, seed=config.seed)
     horizon = config.horizon or scenario.task.planning_horizon
     trials = draw_arm_stress_trials(scenario, config)
@@ -361,8 +366,12 @@ def run_arm_stress(scenario: ArmScenario, config: ArmStressConfig, progress: boo
     batch = JobBatch(run_arm_stress_job, ArmStressWorkload(scenario, horizon), "rollouts", local_context=context,
                      check=check_arm_stress_job)
     runner = executor if executor is not None else LocalExecutor(min(config.workers, len(jobs)))
+    description = {"study": "arm-stress", **arm_run_identity(scenario), "trials": config.trials,
+                   "horizon": horizon, "seed": config.seed, "steps": scenario.task.steps,
+                   "families": list(config.families)}
     start = time.perf_counter()
-    outcomes = runner.run(batch, jobs, progress=progress, log=log)
+    outcomes = runner.run(batch, jobs, progress=progress, log=log,
+                          record=None if record is None else record.open(description, len(jobs)))
     wall = time.perf_counter() - start
     log(f"{len(jobs)} adversarial rollouts of {scenario.task.steps} steps in {wall:.1f} s on {runner.description}")
     initial_values = [context.braking.value(np.array(t.initial_state)) for t in trials]

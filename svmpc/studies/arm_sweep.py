@@ -25,11 +25,12 @@ from svmpc.config.limits import (
 )
 from svmpc.control.arm_controllers import arm_settings, braking_value_function
 from svmpc.errors import ConfigError
-from svmpc.execution import Executor, JobBatch, LocalExecutor
+from svmpc.execution import Executor, JobBatch, LocalExecutor, RecordSettings
 from svmpc.execution.result_checks import expect_equal, expect_type
 from svmpc.scenarios.arm_scenario import ArmScenario
 from svmpc.scenarios.arm_setup import build_arm
 from svmpc.studies.arm_compare import arm_run_scenario
+from svmpc.studies.arm_run_identity import arm_run_identity
 from svmpc.studies.arm_study import TrialResult, initial_states, run_trial
 
 ARM_SWEEP_PARAMETERS = {
@@ -192,8 +193,12 @@ def _row(horizon: int, margin: float | None, method: str, results: list[TrialRes
 
 
 def run_arm_sweep(scenario: ArmScenario, config: ArmSweepConfig, progress: bool = True,
-                  log: Callable[[str], None] = print, executor: Executor | None = None) -> dict[str, Any]:
-    """Every cell's rollouts as one batch (the recipe seeded with ``config.seed``); the results as JSON data."""
+                  log: Callable[[str], None] = print, executor: Executor | None = None,
+                  record: RecordSettings | None = None) -> dict[str, Any]:
+    """Every cell's rollouts as one batch (the recipe seeded with ``config.seed``); the results as JSON data.
+
+    ``record`` keeps the finished rollouts (``--resume`` skips them), fingerprinted by the scenario, its
+    safety hash, its URDF's SHA-256, the grid, the trials and the seed (not the workers)."""
     scenario = arm_run_scenario(scenario, seed=config.seed)
     context = ArmSweepContext(scenario)
     states = initial_states(scenario, context.robot, context.braking, config.trials)
@@ -201,8 +206,11 @@ def run_arm_sweep(scenario: ArmScenario, config: ArmSweepConfig, progress: bool 
     batch = JobBatch(run_arm_sweep_job, ArmSweepWorkload(scenario), "rollouts", local_context=context,
                      check=check_arm_sweep_job)
     runner = executor if executor is not None else LocalExecutor(min(config.workers, len(jobs)))
+    description = {"study": "arm-sweep", **arm_run_identity(scenario), "grid": config.grid.to_dict(),
+                   "trials": config.trials, "seed": config.seed}
     start = time.perf_counter()
-    outcomes = runner.run(batch, jobs, progress=progress, log=log)
+    outcomes = runner.run(batch, jobs, progress=progress, log=log,
+                          record=None if record is None else record.open(description, len(jobs)))
     wall = time.perf_counter() - start
     log(f"{len(jobs)} rollouts ({len(config.grid.cells())} cells) of {scenario.task.steps} steps in {wall:.1f} s "
         f"on {runner.description}")

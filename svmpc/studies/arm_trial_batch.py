@@ -12,9 +12,7 @@ the value, the settings, the friction and the trial count.
 
 from __future__ import annotations
 
-import hashlib
 from dataclasses import asdict, dataclass
-from pathlib import Path
 
 import numpy as np
 
@@ -25,6 +23,7 @@ from svmpc.execution.result_checks import expect_equal, expect_type
 from svmpc.safety.value_function import SafetyValueFunction
 from svmpc.scenarios.arm_scenario import ArmScenario
 from svmpc.scenarios.arm_setup import build_arm
+from svmpc.studies.arm_run_identity import arm_run_identity
 from svmpc.studies.arm_study import PlantFriction, TrialResult, run_trial
 from svmpc.studies.arm_values import make_value_function
 from svmpc.systems.fixed_base_arm import FixedBaseArm
@@ -59,19 +58,10 @@ class ArmStudyWorkload:
 
     def fingerprint_description(self, trials: int) -> dict:
         """What the trials depend on, for the job record's fingerprint (not the workers or the cluster)."""
-        scenario = self.scenario
-        return {"study": "arm", "scenario": scenario.to_dict(), "safety_hash": scenario.safety_hash(),
-                "urdf_sha256": _file_sha256(scenario.robot.urdf_path), "node_backend": scenario.node_backend,
-                "value": self.value, "settings": asdict(self.settings),
+        return {"study": "arm", **arm_run_identity(self.scenario), "value": self.value,
+                "settings": asdict(self.settings),
                 "friction": None if self.friction is None else asdict(self.friction),
                 "record_replay": self.record_replay, "trials": trials}
-
-
-def _file_sha256(path: str) -> str | None:
-    try:
-        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
-    except OSError:
-        return None
 
 
 class ArmTrialContext:
