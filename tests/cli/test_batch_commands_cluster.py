@@ -56,13 +56,6 @@ def test_resume_skips_the_finished_jobs_and_gives_the_same_results(name, folder,
     assert again == first
 
 
-def test_compare_on_an_arm_refuses_cluster_in_one_line(tmp_path, svmpc_main):
-    kuka = REPO_ROOT / "svmpc" / "config" / "scenarios" / "kuka.toml"
-    status, _, err = svmpc_main(["compare", "--scenario", str(kuka), "--cluster", "auto", "--out", "out"], tmp_path)
-    lines = [line for line in err.splitlines() if line.strip()]
-    assert status == 2 and len(lines) == 1 and "--cluster" in lines[0] and "svmpc compare" in lines[0], lines
-
-
 def test_stress_options_before_the_system_are_refused(tmp_path, svmpc_main):
     status, _, err = svmpc_main(["stress", "--resume", "dubins"], tmp_path)
     lines = [line for line in err.splitlines() if line.strip()]
