@@ -1,7 +1,8 @@
 """``--cluster`` and ``--resume`` on ``svmpc compare|stress|sweep --scenario ARM``: a run interrupted, then
 resumed, writes the results of an uninterrupted one; a ``--resume`` of a finished run reruns nothing and
 writes the same results; a record of another run is refused in one line (exit 2) and left as it was; a
-malformed ``--cluster`` is one line and writes nothing."""
+malformed ``--cluster`` is one line and writes nothing; a run interrupted here and resumed on a local Ray
+cluster equals the uninterrupted one (slow)."""
 
 from __future__ import annotations
 
@@ -130,3 +131,20 @@ def test_a_malformed_cluster_address_is_one_line(verb, tmp_path, svmpc_main):
     lines = _one_line(err)
     assert status == 2 and len(lines) == 1 and "--cluster" in lines[0], lines
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("verb", sorted(VERBS))
+def test_an_arm_run_interrupted_here_and_resumed_on_ray_equals_the_uninterrupted_one(verb, tmp_path, svmpc_main,
+                                                                                     monkeypatch, whole):
+    pytest.importorskip("ray")
+    _, module, rollouts, finished = VERBS[verb]
+    commands = importlib.import_module(f"svmpc.cli.{module}")
+    with monkeypatch.context() as patch:
+        patch.setattr(commands, "batch_executor", lambda cluster, workers: _Interrupted(finished))
+        status, _, err = svmpc_main(_args(verb, "out"), tmp_path)
+    assert status == 130, err
+    status, out, err = svmpc_main(_args(verb, "out", "--cluster", "auto", "--resume"), tmp_path)
+    assert status == 0, err
+    assert f"{finished} of {rollouts} rollouts already done (jobs.jsonl): skipped" in out + err
+    assert _results(tmp_path / "out") == _results(whole(verb))
