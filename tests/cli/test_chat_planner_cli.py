@@ -1,22 +1,20 @@
 """``svmpc dubins --command ... --planner-url URL --model NAME``: bad options, and a run on a stub server."""
 
 import json
-import os
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 from svmpc.tasks.stub_chat_server import Behaviour, StubChatServer
 from shipped_files import REPO_ROOT
+from cli_runner import svmpc_in_process
 
 REPO = REPO_ROOT
 
 
 def _svmpc(*args: str, cwd: Path, env: dict | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-c", "from svmpc.cli import main; main()", *args], cwd=cwd,
-                          capture_output=True, text=True, timeout=300, env={**os.environ, **(env or {})})
+    return svmpc_in_process(*args, cwd=cwd, env=env)  # tests/cli_runner.py: as the subprocess, without its imports
 
 
 @pytest.mark.parametrize("extra, message", [

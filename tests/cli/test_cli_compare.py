@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 from shipped_files import REPO_ROOT
+from cli_runner import svmpc_in_process
 
 GUSTS = REPO_ROOT / "examples" / "dubins4d_gusts.toml"
 
@@ -24,8 +25,7 @@ def _tiny_text(**replacements: str) -> str:
 
 
 def _svmpc(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-c", "from svmpc.cli import main; main()", *args],
-                          cwd=cwd, capture_output=True, text=True, timeout=600)
+    return svmpc_in_process(*args, cwd=cwd)  # tests/cli_runner.py: as the subprocess, without its imports
 
 
 def _check_outputs(out: Path, bounds: set[float], controllers: set[str], trials: int) -> dict:

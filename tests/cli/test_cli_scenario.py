@@ -5,18 +5,17 @@ Every bad input is one line on stderr, exit status 2, and nothing written.
 
 import json
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 from shipped_files import REPO_ROOT
+from cli_runner import svmpc_in_process
 
 EXAMPLE = REPO_ROOT / "examples" / "dubins4d.toml"
 
 
 def _svmpc(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-c", "from svmpc.cli import main; main()", *args],
-                          cwd=cwd, capture_output=True, text=True, timeout=600)
+    return svmpc_in_process(*args, cwd=cwd)  # tests/cli_runner.py: as the subprocess, without its imports
 
 
 def _variant(folder: Path, name: str, **replacements: str) -> Path:

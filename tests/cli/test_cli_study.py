@@ -2,7 +2,6 @@
 
 import json
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -10,13 +9,11 @@ import pytest
 
 from shipped_files import coarse_scenario_file
 from svmpc.scenarios.shipped import shipped_path
+from cli_runner import svmpc_in_process
 
 
 def _svmpc(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-c", "from svmpc.cli import main; main()", *args],
-        cwd=cwd, capture_output=True, text=True, timeout=600,
-    )
+    return svmpc_in_process(*args, cwd=cwd)  # tests/cli_runner.py: as the subprocess, without its imports
 
 
 @pytest.fixture(scope="module")

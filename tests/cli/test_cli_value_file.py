@@ -13,13 +13,11 @@ from svmpc.errors import ArtifactError
 from svmpc.safety.scenario_value import resolve_value
 from svmpc.scenarios.shipped import load_shipped
 from svmpc.safety.value_artifact import save_value_function
+from cli_runner import svmpc_in_process
 
 
 def _svmpc(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-c", "from svmpc.cli import main; main()", *args],
-        cwd=cwd, capture_output=True, text=True, timeout=600,
-    )
+    return svmpc_in_process(*args, cwd=cwd)  # tests/cli_runner.py: as the subprocess, without its imports
 
 
 @pytest.fixture(scope="module")

@@ -2,7 +2,6 @@
 
 import json
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -10,13 +9,13 @@ import pytest
 from svmpc.safety.scenario_value import cached_value_path
 from svmpc.scenarios.shipped import load_shipped
 from shipped_files import REPO_ROOT
+from cli_runner import svmpc_in_process
 
 REPO_CACHE = REPO_ROOT / "cache"
 
 
 def _svmpc(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-c", "from svmpc.cli import main; main()", *args],
-                          cwd=cwd, capture_output=True, text=True, timeout=300)
+    return svmpc_in_process(*args, cwd=cwd)  # tests/cli_runner.py: as the subprocess, without its imports
 
 
 @pytest.mark.parametrize("args, message", [

@@ -40,8 +40,6 @@ import re
 import shlex
 import shutil
 import signal
-import subprocess
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -60,7 +58,6 @@ COPIED = ["examples", "svmpc/config/scenarios"]  # what the docs' relative paths
 MARKER = re.compile(r"^\s*<!--\s*(test|file):\s*(.*?)\s*-->\s*$")
 SYNOPSIS = re.compile(r"(^|\s)\[[^\]]*\]")  # an optional part in brackets: [--trials N]
 PYTHON = re.compile(r"^python(3(\.\d+)?)?$")
-CLI = ("import sys; from svmpc.cli import main; sys.argv[0] = 'svmpc'; main()")
 
 
 @dataclass
@@ -344,14 +341,19 @@ def _exec_python(block: Block, namespace: dict, timeout_s: int) -> None:
 
 
 def _run_svmpc(command: Command, cwd: Path, timeout_s: int) -> None:
-    """Run one svmpc command as a subprocess in ``cwd``; it must exit with the block's status."""
-    env = {**os.environ, **command.env}
+    """Run one svmpc command in ``cwd`` (in this process: tests/cli_runner.py); it must exit with the block's status."""
+    from cli_runner import svmpc_in_process
+
+    def expire(signum, frame):
+        raise _Timeout(f"{command.block.where}: '{command.text}' ran past {timeout_s} s")
+
+    previous = signal.signal(signal.SIGALRM, expire)
+    signal.alarm(timeout_s)
     try:
-        done = subprocess.run([sys.executable, "-P", "-c", CLI, *command.argv], cwd=cwd, env=env,
-                              capture_output=True, text=True, timeout=timeout_s, stdin=subprocess.DEVNULL,
-                              check=False)
-    except subprocess.TimeoutExpired:
-        raise AssertionError(f"{command.block.where}: '{command.text}' ran past {timeout_s} s") from None
+        done = svmpc_in_process(*command.argv, cwd=cwd, env=dict(command.env))
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
     if done.returncode != command.block.expect_exit:
         tail = "\n".join((done.stdout + done.stderr).splitlines()[-15:])
         raise AssertionError(f"{command.block.where}: '{command.text}' exited {done.returncode}, "

@@ -1,8 +1,6 @@
 """The certified level of a grid value: scenario approach over safe-policy rollouts on the plant."""
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +10,7 @@ from svmpc.errors import ConvergenceError
 from svmpc.safety.grid_certificate import certificate_of, certify_level, safe_policy_failures
 from svmpc.safety.scenario_approach import epsilon_bound, required_samples
 from shipped_files import REPO_ROOT
+from cli_runner import svmpc_in_process
 
 
 def test_sample_counts_and_bounds():
@@ -60,8 +59,7 @@ def test_verify_writes_the_certificate_and_the_study_uses_it(tmp_path):
     value = tmp_path / "v.npz"
 
     def svmpc(*args):
-        return subprocess.run([sys.executable, "-c", "from svmpc.cli import main; main()", *args], cwd=tmp_path,
-                              capture_output=True, text=True, timeout=600)
+        return svmpc_in_process(*args, cwd=tmp_path)
 
     assert svmpc("value", "--scenario", str(scenario), "--out", str(value)).returncode == 0
     done = svmpc("verify", "--scenario", str(scenario), "--value", str(value), "--eps", "0.1", "--beta", "0.01",

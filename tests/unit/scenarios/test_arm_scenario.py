@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
 import textwrap
 from pathlib import Path
 
@@ -159,8 +157,9 @@ def test_cli_bad_arm_scenario_exits_2(tmp_path: Path) -> None:
         lower = [-3.0]
         upper = [3.0]
     """))
-    run = subprocess.run([sys.executable, "-c", "from svmpc.cli import main; main()", "study", "--scenario", str(bad)],
-                         capture_output=True, text=True, cwd=ROOT)
+    from cli_runner import svmpc_in_process
+
+    run = svmpc_in_process("study", "--scenario", bad, cwd=ROOT)
     assert run.returncode == 2, run.stderr
     assert len(run.stderr.strip().splitlines()) == 1 and "Traceback" not in run.stderr
 

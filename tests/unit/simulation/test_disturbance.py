@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +16,7 @@ from svmpc.simulation.system_plant import scenario_plant
 from svmpc.systems.control_affine import ControlAffineSystem
 from svmpc.systems.rate_disturbance import RateDisturbance, disturbance_from_bounds
 from shipped_files import REPO_ROOT
+from cli_runner import svmpc_in_process
 
 GUSTS = REPO_ROOT / "examples" / "dubins4d_gusts.toml"
 
@@ -121,8 +121,7 @@ def test_plant_draws_are_seeded_and_the_same_for_every_controller():
 
 
 def _svmpc(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-c", "from svmpc.cli import main; main()", *args],
-                          cwd=cwd, capture_output=True, text=True, timeout=600)
+    return svmpc_in_process(*args, cwd=cwd)  # tests/cli_runner.py: as the subprocess, without its imports
 
 
 def test_robust_certificate_and_study_end_to_end(tmp_path):

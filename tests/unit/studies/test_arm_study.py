@@ -40,12 +40,10 @@ def test_workers_and_friction_run(tmp_path: Path) -> None:
 
 
 def test_cli_arm_writes_every_output(tmp_path: Path) -> None:
-    import subprocess
-    import sys
+    from cli_runner import svmpc_in_process
 
-    run = subprocess.run([sys.executable, "-c", "from svmpc.cli import main; main()", "study", "--scenario",
-                          str(ROOT / "examples" / "arms" / "ur5_shelf.toml"), "--trials", "1", "--steps", "2",
-                          "--out", str(tmp_path)], capture_output=True, text=True, cwd=ROOT)
+    run = svmpc_in_process("study", "--scenario", ROOT / "examples" / "arms" / "ur5_shelf.toml", "--trials", "1",
+                           "--steps", "2", "--out", tmp_path, cwd=ROOT)
     assert run.returncode == 0, run.stderr
     for name in ("results.json", "table.md", "ee_trajectories.png", "spheres.png"):
         assert (tmp_path / name).stat().st_size > 0
