@@ -5,6 +5,7 @@ manifest, each mutated by Hypothesis (issue 18).  Together they run in well unde
 """
 
 import json
+import os
 import shutil
 import tempfile
 from pathlib import Path
@@ -17,7 +18,9 @@ from svmpc.errors import SvmpcError
 from shipped_files import REPO_ROOT
 
 REPO = REPO_ROOT
-FUZZ = settings(max_examples=400, deadline=None, database=None, suppress_health_check=list(HealthCheck))
+# Examples per fuzzed input: 150 in the default suite (its time budget); SVMPC_FUZZ_EXAMPLES=2000 for a long hunt.
+FUZZ_EXAMPLES = int(os.environ.get("SVMPC_FUZZ_EXAMPLES", "150"))
+FUZZ = settings(max_examples=FUZZ_EXAMPLES, deadline=None, database=None, suppress_health_check=list(HealthCheck))
 
 NASTY = ["", "nan", "inf", "-inf", "1e309", "-0", "0", "-1", "9" * 5000, '"fast"', "[]", "{}", "[[]]",
          "true", "1e-300", "\"\\u0000\"", "[1, 2, 3]", "[" * 50 + "]" * 50, "2024-01-01", "0x10"]
@@ -87,7 +90,7 @@ def _only(folder: Path, names: set[str]) -> None:
 SCENARIO_TEXT = (REPO / "examples" / "unicycle3d.toml").read_text()
 
 
-@settings(FUZZ, max_examples=200)  # each example builds a system: ~50 ms
+@settings(FUZZ, max_examples=min(200, FUZZ_EXAMPLES))  # each example builds a system: ~50 ms
 @given(mutated_text(SCENARIO_TEXT))
 def test_fuzzed_scenario_files(payload):
     from svmpc.scenarios import load_scenario

@@ -94,6 +94,7 @@ def test_plan_value_is_achieved_by_its_plan(setup) -> None:
     assert float(braking_value(spec, jnp.asarray(states[0], jnp.float32))) < 1e-4
 
 
+@pytest.mark.slow  # 25 s of plant rollouts; test_safe_control_brakes_inside_and_plans_outside keeps the policy's step
 def test_plan_then_brake_saves_planned_states_on_the_plant(setup) -> None:
     scenario, robot, spec, _, batch, states, _ = setup
     plans = PlanValues(spec, scenario.task.time_step, SMALL_PLAN)

@@ -58,6 +58,7 @@ def test_failure_value_matches_numpy(setup) -> None:
         assert value == pytest.approx(expected, abs=1e-5)
 
 
+@pytest.mark.slow  # 12 s; tests/unit/safety/test_arm_value_layer.py compares the JAX V_b with numpy on three arms
 def test_braking_labels_match_braking_value(setup) -> None:
     scenario, robot, spec, states = setup
     braking = braking_value_function(scenario, robot)
