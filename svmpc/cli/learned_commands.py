@@ -17,13 +17,6 @@ def _command_line() -> str:
     return "svmpc " + " ".join(sys.argv[1:])
 
 
-def _named_progress_bars():
-    """A report(name, done, total) callback: one rich bar per name on a terminal, plain lines in a log."""
-    from svmpc.progress_report import named_progress
-
-    return named_progress()
-
-
 def learned_scenario_value(minutes: float, seed: int, width: int, samples: int, out: Optional[Path],
                            scenario: Path, cache: Path, horizon: float) -> None:
     """``svmpc value --scenario F --learned``: any planar scenario (see :func:`learned_value`)."""
