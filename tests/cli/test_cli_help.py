@@ -4,7 +4,6 @@ bad input as one line with exit status 2 (nothing is computed: these run in seco
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
 import pytest
 import typer

@@ -2,7 +2,6 @@
 and the arm's compare, stress and sweep run end to end (one tiny run each)."""
 
 import json
-from pathlib import Path
 
 import pytest
 from shipped_files import REPO_ROOT

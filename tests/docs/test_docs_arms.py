@@ -1,7 +1,6 @@
 """docs/arms.md's Python block runs as written (from the repository root, where its paths point)."""
 
 import re
-from pathlib import Path
 from shipped_files import REPO_ROOT
 
 ROOT = REPO_ROOT

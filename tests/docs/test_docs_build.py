@@ -8,7 +8,6 @@ test is skipped with that reason.
 import importlib.util
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 from shipped_files import REPO_ROOT

@@ -6,7 +6,6 @@ without touching svmpc's code.
 """
 
 import re
-from pathlib import Path
 from shipped_files import REPO_ROOT
 
 DOC = REPO_ROOT / "docs" / "custom_systems.md"

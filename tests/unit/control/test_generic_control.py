@@ -7,7 +7,6 @@ import copy
 import math
 import tomllib
 from dataclasses import replace
-from pathlib import Path
 
 import jax.numpy as jnp
 import numpy as np

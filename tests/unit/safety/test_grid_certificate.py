@@ -1,7 +1,6 @@
 """The certified level of a grid value: scenario approach over safe-policy rollouts on the plant."""
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest

@@ -8,7 +8,6 @@ import time
 import tomllib
 import tracemalloc
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
