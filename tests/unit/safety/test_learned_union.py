@@ -161,12 +161,11 @@ def test_verification_draws_are_not_the_training_draws(spec) -> None:
         assert not np.isclose(drawn[:, None, :], pool[None, :, :]).all(axis=2).any()
 
 
-def test_verify_rejects_an_unknown_mode() -> None:
-    from typer.testing import CliRunner
+def test_verify_rejects_an_unknown_mode(tmp_path) -> None:
+    from cli_runner import svmpc_in_process
 
-    from svmpc.cli import learned_commands  # noqa: F401  (registers the commands)
-    from svmpc.cli.app import app
-
-    result = CliRunner().invoke(app, ["verify", "kuka", "--mode", "both"])
-    assert result.exit_code != 0
-    assert "--mode must be" in result.output and "both" in result.output
+    done = svmpc_in_process("verify", "kuka", "--mode", "both", cwd=tmp_path)
+    lines = [line for line in done.stderr.splitlines() if line.strip()]
+    assert done.returncode == 2 and len(lines) == 1, done.stderr
+    assert "--mode must be" in lines[0] and "both" in lines[0]
+    assert not any(tmp_path.iterdir())
