@@ -23,26 +23,10 @@ def parse_horizons(text: str, option: str = "--horizons") -> tuple[int, ...]:
 
 def parse_sweep_grid(text: str, option: str = "--grid"):
     """``'horizon=10,20 disturbance=0,0.5'``: space-separated NAME=V1,V2,... items, each parameter once."""
-    from svmpc.config.limits import MAX_SWEEP_GRID_CHARS
     from svmpc.simulation.disturbance_models import parse_disturbance_levels
-    from svmpc.studies.sweep_grid import SWEEP_PARAMETERS, SweepGrid
+    from svmpc.studies.sweep_grid import SWEEP_PARAMETERS, SweepGrid, split_grid
 
-    text = str(text)
-    if len(text) > MAX_SWEEP_GRID_CHARS:
-        raise ConfigError(f"{option}: {len(text):,} characters, more than the {MAX_SWEEP_GRID_CHARS:,} a grid may have")
-    items = text.split()
-    if not items:
-        raise ConfigError(f"{option}: empty; expected e.g. 'horizon=10,20,40 disturbance=0,0.1,0.2'")
-    values: dict[str, str] = {}
-    for item in items:
-        name, equals, listed = item.partition("=")
-        if not equals or not name:
-            raise ConfigError(f"{option}: {item!r:.40} is not NAME=V1,V2,...; expected e.g. 'horizon=10,20'")
-        if name not in SWEEP_PARAMETERS:
-            raise ConfigError(f"{option}: unknown parameter {name!r:.40}; known: {', '.join(SWEEP_PARAMETERS)}")
-        if name in values:
-            raise ConfigError(f"{option}: parameter {name!r} given twice")
-        values[name] = listed
+    values = split_grid(text, option, SWEEP_PARAMETERS, "horizon=10,20,40 disturbance=0,0.1,0.2")
     fields = {}
     if "horizon" in values:
         fields["horizons"] = parse_horizons(values["horizon"], f"{option} horizon")

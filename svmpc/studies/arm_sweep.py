@@ -18,7 +18,6 @@ import numpy as np
 
 from svmpc.config.limits import (
     MAX_SWEEP_CELLS,
-    MAX_SWEEP_GRID_CHARS,
     MAX_VALUE_MARGIN,
     check_horizon,
     check_trials,
@@ -32,6 +31,7 @@ from svmpc.scenarios.arm_setup import build_arm
 from svmpc.studies.arm_compare import arm_run_scenario
 from svmpc.studies.arm_run_identity import arm_run_identity
 from svmpc.studies.arm_study import TrialResult, initial_states, run_trial
+from svmpc.studies.sweep_grid import split_grid
 
 ARM_SWEEP_PARAMETERS = {
     "horizon": "the MPC planning horizon (steps) of SV-MPC and the baseline",
@@ -90,24 +90,7 @@ def _integers(listed: str, option: str) -> tuple[int, ...]:
 
 def parse_arm_sweep_grid(text: str, option: str = "--grid") -> ArmSweepGrid:
     """``'horizon=10,15,20 margin=0,0.01'``: space-separated NAME=V1,V2,... items, each parameter once."""
-    text = str(text)
-    if len(text) > MAX_SWEEP_GRID_CHARS:
-        raise ConfigError(f"{option}: {len(text):,} characters, more than the {MAX_SWEEP_GRID_CHARS:,} a grid may "
-                          f"have")
-    items = text.split()
-    if not items:
-        raise ConfigError(f"{option}: empty; expected e.g. 'horizon=10,15,20 margin=0,0.01'")
-    values: dict[str, str] = {}
-    for item in items:
-        name, equals, listed = item.partition("=")
-        if not equals or not name:
-            raise ConfigError(f"{option}: {item!r:.40} is not NAME=V1,V2,...; expected e.g. 'horizon=10,20'")
-        if name not in ARM_SWEEP_PARAMETERS:
-            raise ConfigError(f"{option}: unknown parameter {name!r:.40} for an arm; known: "
-                              f"{', '.join(ARM_SWEEP_PARAMETERS)}")
-        if name in values:
-            raise ConfigError(f"{option}: parameter {name!r} given twice")
-        values[name] = listed
+    values = split_grid(text, option, ARM_SWEEP_PARAMETERS, "horizon=10,15,20 margin=0,0.01", " for an arm")
     if "horizon" not in values:
         raise ConfigError(f"{option}: needs horizon=H1,H2,... (an arm sweeps the horizon, and optionally margin)")
     fields: dict[str, Any] = {"horizons": _integers(values["horizon"], f"{option} horizon")}

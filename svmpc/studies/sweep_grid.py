@@ -5,7 +5,7 @@ from __future__ import annotations
 import itertools
 from dataclasses import dataclass
 
-from svmpc.config.limits import MAX_SWEEP_CELLS, check_horizon
+from svmpc.config.limits import MAX_SWEEP_CELLS, MAX_SWEEP_GRID_CHARS, check_horizon
 from svmpc.errors import ConfigError
 from svmpc.simulation.disturbance_models import check_disturbance_levels
 from svmpc.simulation.model_mismatch import check_mismatch
@@ -61,3 +61,26 @@ class SweepGrid:
     def to_dict(self) -> dict[str, list[float]]:
         return {"horizon": list(self.horizons), "disturbance": list(self.disturbances),
                 "mismatch": list(self.mismatches)}
+
+
+def split_grid(text: str, option: str, known: tuple[str, ...] | dict, example: str, whose: str = "") -> dict[str, str]:
+    """``--grid`` text -> {NAME: "V1,V2,..."}: space-separated NAME=V1,V2,... items, each a known
+    parameter, each once (``example`` is the grid an empty text is told to look like; ``whose`` follows
+    "unknown parameter X", e.g. " for an arm")."""
+    text = str(text)
+    if len(text) > MAX_SWEEP_GRID_CHARS:
+        raise ConfigError(f"{option}: {len(text):,} characters, more than the {MAX_SWEEP_GRID_CHARS:,} a grid may have")
+    items = text.split()
+    if not items:
+        raise ConfigError(f"{option}: empty; expected e.g. '{example}'")
+    values: dict[str, str] = {}
+    for item in items:
+        name, equals, listed = item.partition("=")
+        if not equals or not name:
+            raise ConfigError(f"{option}: {item!r:.40} is not NAME=V1,V2,...; expected e.g. 'horizon=10,20'")
+        if name not in known:
+            raise ConfigError(f"{option}: unknown parameter {name!r:.40}{whose}; known: {', '.join(known)}")
+        if name in values:
+            raise ConfigError(f"{option}: parameter {name!r} given twice")
+        values[name] = listed
+    return values
