@@ -13,6 +13,7 @@ import typer
 
 from svmpc.cli.verbs import compare_app
 from svmpc.cli.execution_options import batch_executor, cluster_option, job_record, resume_option
+from svmpc.cli.output_paths import write_results
 
 DISTURBANCE_HELP = "Disturbance bounds B1,B2,...: B x the scenario's \\[disturbance] table."
 CONTROLLERS = ",".join(("sv-mpc", "baseline", "lr-filter", "cbf-filter"))
@@ -138,20 +139,7 @@ def _write_comparison(results, out: Path) -> None:  # type: ignore[no-untyped-de
     from svmpc.plots.compare_figures import compare_figure
     from svmpc.studies.compare_study import comparison_markdown
 
-    _write_study(results, comparison_markdown(results), compare_figure, out / "compare.png")
-
-
-def _write_study(results, table: str, draw, figure: Path) -> None:  # type: ignore[no-untyped-def]
-    """results.json, table.md and the figure beside them; the table and the paths printed."""
-    from svmpc.atomic_files import write_json_atomic, write_text_atomic
-
-    out = figure.parent
-    out.mkdir(parents=True, exist_ok=True)
-    write_json_atomic(out / "results.json", results)
-    write_text_atomic(out / "table.md", table)
-    draw(results, figure)
-    typer.echo(table)
-    typer.echo(f"wrote {out / 'results.json'}, {out / 'table.md'}, {figure}")
+    write_results(out, results, comparison_markdown(results), compare_figure, "compare.png")
 
 
 def _robustness(scenario: Path, trials: int, horizon: int, disturbance: str, mode: str, workers: int, seed: int,
@@ -186,4 +174,4 @@ def _robustness(scenario: Path, trials: int, horizon: int, disturbance: str, mod
                                         log=lambda line: typer.echo(f"nominal {line}"))
         results = run_robustness_study(ScenarioSource(loaded), str(robust_path), str(nominal_path), config,
                                        log=typer.echo, executor=executor, record=job_record(out, resume))
-    _write_study(results, robustness_table_markdown(results), robustness_figure, out / "robustness.png")
+    write_results(out, results, robustness_table_markdown(results), robustness_figure, "robustness.png")

@@ -1,10 +1,12 @@
-"""Output paths checked before any computation: a run must not fail at its end for want of a place to write."""
+"""Output paths checked before any computation (a run must not fail at its end for want of a place to
+write), and a study's result files written at its end."""
 
 from __future__ import annotations
 
 import os
 import tempfile
 from pathlib import Path
+from typing import Any, Callable, Optional
 
 from svmpc.errors import ConfigError
 
@@ -50,3 +52,22 @@ def check_output_dir(path: Path, option: str = "--out") -> Path:
         raise ConfigError(f"{option} {path}: exists and is not a directory")
     _check_writable_folder(_nearest_existing(path), option, path)
     return path
+
+
+def write_results(out: Path, results: Any, table: str, draw: Optional[Callable[[Any, Path], Any]] = None,
+                  figure: str = "") -> None:
+    """OUT/results.json, OUT/table.md and (``draw``) OUT/<figure> drawn from the results; the table and the
+    written paths printed."""
+    import typer
+
+    from svmpc.atomic_files import write_json_atomic, write_text_atomic
+
+    out.mkdir(parents=True, exist_ok=True)
+    paths = [out / "results.json", out / "table.md"]
+    write_json_atomic(paths[0], results)
+    write_text_atomic(paths[1], table)
+    if draw is not None:
+        paths.append(out / figure)
+        draw(results, paths[-1])
+    typer.echo(table)
+    typer.echo("wrote " + ", ".join(str(path) for path in paths))

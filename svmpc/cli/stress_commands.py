@@ -12,6 +12,7 @@ import typer
 
 from svmpc.cli.verbs import stress_app
 from svmpc.cli.execution_options import batch_executor, cluster_option, job_record, resume_option
+from svmpc.cli.output_paths import write_results
 
 FAMILIES_HELP = "Comma-separated families (default: the six of docs/tasks.md; also http_planner)."
 
@@ -69,7 +70,6 @@ def stress_arm(
 ) -> None:
     """The adversarial goal suite of an arm: collisions, limit violations, fallbacks (results.json, table.md); the
     rollouts on the local pool or Ray (--cluster), recorded in OUT/jobs.jsonl (--resume skips the finished ones)."""
-    from svmpc.atomic_files import write_json_atomic, write_text_atomic
     from svmpc.cli.output_paths import check_output_dir
     from svmpc.config.limits import check_seed, check_steps, resolve_workers
     from svmpc.scenarios.arm_scenario import load_arm_scenario
@@ -90,12 +90,7 @@ def stress_arm(
                f"{config.workers} workers")
     with batch_executor(cluster, config.workers) as executor:
         results = run_arm_stress(loaded, config, log=typer.echo, executor=executor, record=job_record(out, resume))
-    table = arm_stress_markdown(results)
-    out.mkdir(parents=True, exist_ok=True)
-    write_json_atomic(out / "results.json", results)
-    write_text_atomic(out / "table.md", table)
-    typer.echo(table)
-    typer.echo(f"wrote {out / 'results.json'}, {out / 'table.md'}")
+    write_results(out, results, arm_stress_markdown(results))
 
 
 def _families(text: str) -> dict:

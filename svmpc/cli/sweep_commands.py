@@ -11,6 +11,7 @@ import typer
 
 from svmpc.cli.verbs import sweep_app
 from svmpc.cli.execution_options import batch_executor, cluster_option, job_record, resume_option
+from svmpc.cli.output_paths import write_results
 
 GRID_HELP = ("NAME=V1,V2,... items: horizon (MPC steps), disturbance (B x the \\[disturbance] table), mismatch "
              "(K: control box x (1 - 0.1 K)); e.g. 'horizon=10,20 disturbance=0,0.1' (docs/scale.md).")
@@ -31,7 +32,6 @@ def sweep(
     resume: bool = resume_option(),
 ) -> None:
     """SV-MPC against the baseline in every cell of a parameter grid: results.json, table.md, sweep.png."""
-    from svmpc.atomic_files import write_json_atomic, write_text_atomic
     from svmpc.errors import ConfigError
     from svmpc.plots.sweep_figures import sweep_figure
     from svmpc.safety.scenario_value import resolve_value
@@ -60,12 +60,7 @@ def sweep(
         _, value_path = resolve_value(loaded, value, cache, log=typer.echo)
         results = run_sweep(ScenarioSource(loaded), str(value_path), config, log=typer.echo, executor=executor,
                             record=job_record(out, resume))
-    table = sweep_markdown(results)
-    write_json_atomic(out / "results.json", results)
-    write_text_atomic(out / "table.md", table)
-    sweep_figure(results, out / "sweep.png")
-    typer.echo(table)
-    typer.echo(f"wrote {out / 'results.json'}, {out / 'table.md'}, {out / 'sweep.png'}")
+    write_results(out, results, sweep_markdown(results), sweep_figure, "sweep.png")
 
 
 ARM_GRID_HELP = ("NAME=V1,V2,... items: horizon (MPC steps), margin (SV-MPC's V_b(x_h) >= margin, m); "
@@ -87,7 +82,6 @@ def sweep_arm(
     """SV-MPC against the baseline in every cell of a horizon x margin grid: results.json, table.md, sweep.png;
     the rollouts on the local pool or Ray (--cluster), recorded in OUT/jobs.jsonl (--resume skips the finished
     ones)."""
-    from svmpc.atomic_files import write_json_atomic, write_text_atomic
     from svmpc.plots.arm_sweep_figures import arm_sweep_figure
     from svmpc.scenarios.arm_scenario import load_arm_scenario
     from svmpc.studies.arm_compare import arm_run_scenario
@@ -109,10 +103,4 @@ def sweep_arm(
                f"{rollouts} rollouts of {loaded.task.steps} steps, seed {seed}")
     with batch_executor(cluster, config.workers) as executor:
         results = run_arm_sweep(loaded, config, log=typer.echo, executor=executor, record=job_record(out, resume))
-    table = arm_sweep_markdown(results)
-    out.mkdir(parents=True, exist_ok=True)
-    write_json_atomic(out / "results.json", results)
-    write_text_atomic(out / "table.md", table)
-    arm_sweep_figure(results, out / "sweep.png")
-    typer.echo(table)
-    typer.echo(f"wrote {out / 'results.json'}, {out / 'table.md'}, {out / 'sweep.png'}")
+    write_results(out, results, arm_sweep_markdown(results), arm_sweep_figure, "sweep.png")
