@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 from shipped_files import REPO_ROOT
 
-from svmpc.execution import LocalExecutor
+from interrupted_executor import InterruptedExecutor
 
 UR5 = REPO_ROOT / "examples" / "arms" / "ur5_shelf.toml"
 COMMON = ["--scenario", str(UR5), "--trials", "1", "--steps", "3", "--workers", "1"]
@@ -23,21 +23,6 @@ VERBS = {  # the verb's tiny run, its CLI module, its rollouts, how many finish 
     "sweep": (["sweep", "--grid", "horizon=10 margin=0,0.01"], "sweep_commands", 3, 1),
 }
 MEASURED = {"wall_time_s", "wall_s", "solve_ms", "solve_ms_median", "solve_ms_p95"}  # clock readings
-
-
-class _Interrupted(LocalExecutor):
-    """The local executor in this process, interrupted (as by Ctrl-C) after ``count`` jobs."""
-
-    def __init__(self, count: int):
-        super().__init__(1)
-        self.count, self.ran = count, 0
-
-    def _completions(self, batch, jobs):
-        for item in super()._completions(batch, jobs):
-            if self.ran == self.count:
-                raise KeyboardInterrupt
-            self.ran += 1
-            yield item
 
 
 def _args(verb: str, out: str, *extra: str) -> list[str]:
@@ -86,7 +71,7 @@ def test_an_interrupted_arm_run_resumed_equals_the_uninterrupted_one(verb, tmp_p
 
     commands = importlib.import_module(f"svmpc.cli.{module}")
     with monkeypatch.context() as patch:
-        patch.setattr(commands, "batch_executor", lambda cluster, workers: _Interrupted(finished))
+        patch.setattr(commands, "batch_executor", lambda cluster, workers: InterruptedExecutor(finished))
         status, _, err = svmpc_main(_args(verb, "out"), tmp_path)
     assert status == 130, err  # as after Ctrl-C
     record = tmp_path / "out" / "jobs.jsonl"
@@ -141,7 +126,7 @@ def test_an_arm_run_interrupted_here_and_resumed_on_ray_equals_the_uninterrupted
     _, module, rollouts, finished = VERBS[verb]
     commands = importlib.import_module(f"svmpc.cli.{module}")
     with monkeypatch.context() as patch:
-        patch.setattr(commands, "batch_executor", lambda cluster, workers: _Interrupted(finished))
+        patch.setattr(commands, "batch_executor", lambda cluster, workers: InterruptedExecutor(finished))
         status, _, err = svmpc_main(_args(verb, "out"), tmp_path)
     assert status == 130, err
     status, out, err = svmpc_main(_args(verb, "out", "--cluster", "auto", "--resume"), tmp_path)

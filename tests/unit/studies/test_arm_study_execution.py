@@ -15,25 +15,11 @@ from shipped_files import REPO_ROOT
 from svmpc.execution import LocalExecutor, RecordSettings
 from svmpc.scenarios.arm_scenario import load_arm_scenario
 from svmpc.studies.arm_study import PlantFriction, run_study, write_outputs
+from interrupted_executor import InterruptedExecutor
 
 ARMS = REPO_ROOT / "examples" / "arms"
 TIMINGS = ("solve_time_median_ms", "solve_time_p95_ms")
 STUDY = {"trials": 2, "steps": 3, "friction": PlantFriction(0.5, 0.2), "log": lambda _: None}
-
-
-class _Interrupted(LocalExecutor):
-    """The local executor in this process, interrupted (as by Ctrl-C) after ``count`` jobs."""
-
-    def __init__(self, count: int):
-        super().__init__(1)
-        self.count, self.ran = count, 0
-
-    def _completions(self, batch, jobs):
-        for item in super()._completions(batch, jobs):
-            if self.ran == self.count:
-                raise KeyboardInterrupt
-            self.ran += 1
-            yield item
 
 
 def _results(result, folder: Path) -> dict:
@@ -61,7 +47,7 @@ def whole(ur5, tmp_path_factory):
 def _interrupted_then_resumed(ur5, record: Path, count: int, executor) -> tuple[object, list[str]]:
     """The study interrupted after ``count`` trials, then resumed on ``executor``: its result and log."""
     with pytest.raises(KeyboardInterrupt):
-        run_study(ur5, executor=_Interrupted(count), record=RecordSettings(record), **STUDY)
+        run_study(ur5, executor=InterruptedExecutor(count), record=RecordSettings(record), **STUDY)
     assert len(record.read_text().splitlines()) == 1 + count  # the header and the finished trials
     notes: list[str] = []
     resumed = run_study(ur5, executor=executor, record=RecordSettings(record, resume=True),

@@ -11,6 +11,7 @@ from svmpc.config.limits import MAX_SWEEP_CELLS
 from svmpc.errors import ConfigError
 from svmpc.execution import LocalExecutor, RecordSettings
 from shipped_files import REPO_ROOT
+from interrupted_executor import InterruptedExecutor
 
 GUSTS = REPO_ROOT / "examples" / "dubins4d_gusts.toml"
 TIMINGS = ("wall_time_s", "solve_ms")
@@ -74,21 +75,6 @@ def test_too_many_cells_is_refused_at_the_limit():
         parse_sweep_grid(f"horizon={horizons} disturbance=0,1,2")
 
 
-class _Interrupted(LocalExecutor):
-    """The local executor, interrupted (as by Ctrl-C) after ``count`` jobs; counts the jobs it ran."""
-
-    def __init__(self, count: int | None = None):
-        super().__init__(1)
-        self.count, self.ran = count, 0
-
-    def _completions(self, batch, jobs):
-        for item in super()._completions(batch, jobs):
-            if self.ran == self.count:
-                raise KeyboardInterrupt
-            self.ran += 1
-            yield item
-
-
 def _without_timings(data):
     if isinstance(data, dict):
         return {k: _without_timings(v) for k, v in data.items() if k not in TIMINGS}
@@ -106,12 +92,12 @@ def test_an_interrupted_sweep_resumes_where_it_stopped(tiny, tmp_path):
     config = SweepConfig(parse_sweep_grid("horizon=10,20 disturbance=0,1"), trials=2, seed=3, workers=1)
     quiet = {"progress": False, "log": lambda _: None}
     record = RecordSettings(tmp_path / "jobs.jsonl")
-    stopped = _Interrupted(count=5)
+    stopped = InterruptedExecutor(count=5)
     with pytest.raises(KeyboardInterrupt):
         run_sweep(ScenarioSource(scenario), str(value_path), config, executor=stopped, record=record, **quiet)
     lines = (tmp_path / "jobs.jsonl").read_text().splitlines()
     assert len(lines) == 1 + 5  # the header and the five finished jobs, written as they completed
-    resumed_by = _Interrupted()
+    resumed_by = InterruptedExecutor()
     resumed = run_sweep(ScenarioSource(scenario), str(value_path), config, executor=resumed_by,
                         record=RecordSettings(tmp_path / "jobs.jsonl", resume=True), **quiet)
     assert resumed_by.ran == 16 - 5  # only the jobs the record did not hold
