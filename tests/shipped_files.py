@@ -19,3 +19,15 @@ def coarse_scenario_file(folder: Path, name: str = "dubins", shape=COARSE_SHAPE)
     path = folder / f"{name}-coarse.toml"
     path.write_text(text)
     return path
+
+
+def tiny_gusts_text(**replacements: str) -> str:
+    """examples/dubins4d_gusts.toml on a 17x17x12x6 grid and a 0.3 s task, with ``old=new`` text replacements
+    (each must occur): a disturbed scenario whose value and study take seconds."""
+    text = (REPO_ROOT / "examples" / "dubins4d_gusts.toml").read_text()
+    text = text.replace("shape = [31, 31, 24, 11]", "shape = [17, 17, 12, 6]").replace("duration = 6.0",
+                                                                                      "duration = 0.3")
+    for old, new in replacements.items():
+        assert old in text, old
+        text = text.replace(old, new)
+    return text

@@ -1,8 +1,6 @@
 """``svmpc dubins --command ... --planner-url URL --model NAME``: bad options, and a run on a stub server."""
 
 import json
-import subprocess
-from pathlib import Path
 
 import pytest
 
@@ -11,10 +9,6 @@ from shipped_files import REPO_ROOT
 from cli_runner import svmpc_in_process
 
 REPO = REPO_ROOT
-
-
-def _svmpc(*args: str, cwd: Path, env: dict | None = None) -> subprocess.CompletedProcess:
-    return svmpc_in_process(*args, cwd=cwd, env=env)  # tests/cli_runner.py: as the subprocess, without its imports
 
 
 @pytest.mark.parametrize("extra, message", [
@@ -26,7 +20,7 @@ def _svmpc(*args: str, cwd: Path, env: dict | None = None) -> subprocess.Complet
     (["--model", "m"], "--model and --api-key-env need --planner-url"),
 ])
 def test_bad_planner_options_are_one_line_and_exit_2(tmp_path, extra, message):
-    done = _svmpc("run", "dubins", "--command", "go to the dock", *extra, cwd=tmp_path)
+    done = svmpc_in_process("run", "dubins", "--command", "go to the dock", *extra, cwd=tmp_path)
     assert done.returncode == 2, done.stderr
     assert message in done.stderr and len(done.stderr.strip().splitlines()) == 1
 
@@ -36,7 +30,7 @@ def test_issue_command_through_a_stub_model_server(tmp_path):
     key = "sk-cli-test-51d2"
     reply = '```json\n{"goal": "north_bay", "waypoints": ["dock"]}\n```'
     with StubChatServer([Behaviour(content=reply, delay=0.3)]) as server:
-        done = _svmpc("run", "dubins", "--command", "go to the dock, then the north bay", "--planner-url", server.base_url,
+        done = svmpc_in_process("run", "dubins", "--command", "go to the dock, then the north bay", "--planner-url", server.base_url,
                       "--model", "stub", "--api-key-env", "SVMPC_TEST_KEY", "--timeout", "15",
                       "--cache", str(REPO / "cache"), "--out", str(tmp_path / "out"), cwd=tmp_path,
                       env={"SVMPC_TEST_KEY": key})

@@ -3,29 +3,15 @@
 from __future__ import annotations
 
 import json
-import subprocess
 import sys
 from pathlib import Path
 
 import pytest
-from shipped_files import REPO_ROOT
+from shipped_files import REPO_ROOT, tiny_gusts_text
 from cli_runner import svmpc_in_process
 
 GUSTS = REPO_ROOT / "examples" / "dubins4d_gusts.toml"
 
-
-def _tiny_text(**replacements: str) -> str:
-    text = GUSTS.read_text()
-    text = text.replace("shape = [31, 31, 24, 11]", "shape = [17, 17, 12, 6]").replace("duration = 6.0",
-                                                                                      "duration = 0.3")
-    for old, new in replacements.items():
-        assert old in text, old
-        text = text.replace(old, new)
-    return text
-
-
-def _svmpc(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return svmpc_in_process(*args, cwd=cwd)  # tests/cli_runner.py: as the subprocess, without its imports
 
 
 def _check_outputs(out: Path, bounds: set[float], controllers: set[str], trials: int) -> dict:
@@ -44,8 +30,8 @@ def _check_outputs(out: Path, bounds: set[float], controllers: set[str], trials:
 
 
 def test_compare_end_to_end_on_a_tiny_grid_scenario(tmp_path):
-    (tmp_path / "gusts.toml").write_text(_tiny_text())
-    done = _svmpc("compare", "--scenario", "gusts.toml", "--trials", "2", "--disturbance", "0,1", "--mismatch", "1",
+    (tmp_path / "gusts.toml").write_text(tiny_gusts_text())
+    done = svmpc_in_process("compare", "--scenario", "gusts.toml", "--trials", "2", "--disturbance", "0,1", "--mismatch", "1",
                   "--controllers", "sv-mpc,baseline,lr-filter,cbf-filter-task", "--alpha", "3", "--workers", "1",
                   "--seed", "4", "--out", "out", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
@@ -58,7 +44,7 @@ def test_compare_end_to_end_on_a_tiny_grid_scenario(tmp_path):
 @pytest.mark.slow
 def test_compare_end_to_end_on_the_arm(tmp_path):
     kuka = REPO_ROOT / "svmpc" / "config" / "scenarios" / "kuka.toml"
-    done = _svmpc("compare", "--scenario", str(kuka), "--trials", "2", "--disturbance", "0,2", "--mismatch", "2", "--workers", "1",
+    done = svmpc_in_process("compare", "--scenario", str(kuka), "--trials", "2", "--disturbance", "0,2", "--mismatch", "2", "--workers", "1",
                   "--out", "arm", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     results = _check_outputs(tmp_path / "arm", {0.0, 2.0}, {"sv-mpc", "baseline", "lr-filter", "cbf-filter"}, 2)
@@ -75,7 +61,7 @@ def test_compare_end_to_end_on_the_arm(tmp_path):
     (("--mismatch", "nan"), "--mismatch"),
 ])
 def test_compare_bad_input_is_one_line(tmp_path, monkeypatch, capsys, args, fragment):
-    (tmp_path / "gusts.toml").write_text(_tiny_text())
+    (tmp_path / "gusts.toml").write_text(tiny_gusts_text())
     status, stderr = _main_in_process(["compare", "--scenario", "gusts.toml", *args, "--out", "out"], tmp_path,
                                       monkeypatch, capsys)
     assert status == 2, stderr
@@ -85,7 +71,7 @@ def test_compare_bad_input_is_one_line(tmp_path, monkeypatch, capsys, args, frag
 
 
 def test_compare_needs_a_disturbance_table_for_nonzero_bounds(tmp_path, monkeypatch, capsys):
-    (tmp_path / "calm.toml").write_text(_tiny_text(**{"theta = 0.5": "theta = 0.0", "v = 1.0": "v = 0.0"}))
+    (tmp_path / "calm.toml").write_text(tiny_gusts_text(**{"theta = 0.5": "theta = 0.0", "v = 1.0": "v = 0.0"}))
     status, stderr = _main_in_process(["compare", "--scenario", "calm.toml", "--disturbance", "0,1"], tmp_path,
                                       monkeypatch, capsys)
     assert status == 2 and "unit of --disturbance" in stderr

@@ -14,10 +14,6 @@ from cli_runner import svmpc_in_process
 EXAMPLE = REPO_ROOT / "examples" / "dubins4d.toml"
 
 
-def _svmpc(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return svmpc_in_process(*args, cwd=cwd)  # tests/cli_runner.py: as the subprocess, without its imports
-
-
 def _variant(folder: Path, name: str, **replacements: str) -> Path:
     text = EXAMPLE.read_text()
     text = text.replace("shape = [31, 31, 24, 11]", "shape = [17, 17, 12, 6]")
@@ -40,7 +36,7 @@ def tiny_value(tiny, tmp_path_factory) -> Path:
     """The tiny scenario's value, computed once for the tests that only use it."""
     folder = tmp_path_factory.mktemp("value")
     value = folder / "v.npz"
-    done = _svmpc("value", "--scenario", str(tiny), "--out", str(value), cwd=folder)
+    done = svmpc_in_process("value", "--scenario", str(tiny), "--out", str(value), cwd=folder)
     assert done.returncode == 0, done.stderr
     return value
 
@@ -54,17 +50,17 @@ def _one_line_error(done: subprocess.CompletedProcess, fragment: str) -> None:
 
 def test_value_run_study(tmp_path, tiny):
     value = tmp_path / "v.npz"
-    done = _svmpc("value", "--scenario", str(tiny), "--out", str(value), cwd=tmp_path)
+    done = svmpc_in_process("value", "--scenario", str(tiny), "--out", str(value), cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     assert "converged" in done.stdout and value.exists()
 
-    done = _svmpc("run", "--scenario", str(tiny), "--value", str(value), "--out", str(tmp_path / "run"), cwd=tmp_path)
+    done = svmpc_in_process("run", "--scenario", str(tiny), "--value", str(value), "--out", str(tmp_path / "run"), cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     record = json.loads((tmp_path / "run" / "rollout.json").read_text())
     assert set(record["methods"]) == {"svmpc-20", "baseline-20"} and (tmp_path / "run" / "rollout.png").exists()
 
     out = tmp_path / "study"
-    done = _svmpc("study", "--scenario", str(tiny), "--value", str(value), "--trials", "2", "--horizons", "10",
+    done = svmpc_in_process("study", "--scenario", str(tiny), "--value", str(value), "--trials", "2", "--horizons", "10",
                   "--workers", "2", "--out", str(out), "--cache", str(tmp_path / "cache"), cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     assert "computing" not in done.stdout and not (tmp_path / "cache").exists()
@@ -86,14 +82,14 @@ def test_value_run_study(tmp_path, tiny):
 def test_bad_scenario_is_one_line_exit_2_nothing_written(tmp_path, replacement, fragment):
     bad = _variant(tmp_path, "bad", **replacement)
     out = tmp_path / "out.npz"
-    done = _svmpc("value", "--scenario", str(bad), "--out", str(out), cwd=tmp_path)
+    done = svmpc_in_process("value", "--scenario", str(bad), "--out", str(out), cwd=tmp_path)
     _one_line_error(done, fragment)
     assert not out.exists() and not (tmp_path / "cache").exists()
 
 
 def test_obstacle_covering_the_arena_is_refused(tmp_path):
     bad = _variant(tmp_path, "covered", **{"radius = 0.9": "radius = 20.0"})
-    done = _svmpc("value", "--scenario", str(bad), "--out", str(tmp_path / "v.npz"), cwd=tmp_path)
+    done = svmpc_in_process("value", "--scenario", str(bad), "--out", str(tmp_path / "v.npz"), cwd=tmp_path)
     _one_line_error(done, "whole grid")
     assert not (tmp_path / "v.npz").exists()
 
@@ -101,19 +97,19 @@ def test_obstacle_covering_the_arena_is_refused(tmp_path):
 def test_value_of_another_scenario_and_bad_start(tmp_path, tiny, tiny_value):
     value = tiny_value
     other = _variant(tmp_path, "other", **{"radius = 0.9": "radius = 0.5"})
-    _one_line_error(_svmpc("run", "--scenario", str(other), "--value", str(value), cwd=tmp_path),
+    _one_line_error(svmpc_in_process("run", "--scenario", str(other), "--value", str(value), cwd=tmp_path),
                     "another scenario")
-    _one_line_error(_svmpc("run", "--scenario", str(tiny), "--value", str(value), "--start", "0,0,nan,1",
+    _one_line_error(svmpc_in_process("run", "--scenario", str(tiny), "--value", str(value), "--start", "0,0,nan,1",
                            cwd=tmp_path), "--start")
-    _one_line_error(_svmpc("run", "--scenario", str(tiny), "--value", str(tmp_path / "missing.npz"),
+    _one_line_error(svmpc_in_process("run", "--scenario", str(tiny), "--value", str(tmp_path / "missing.npz"),
                            cwd=tmp_path), "not found")
-    _one_line_error(_svmpc("value", "--out", str(tmp_path / "x.npz"), cwd=tmp_path), "--scenario")
+    _one_line_error(svmpc_in_process("value", "--out", str(tmp_path / "x.npz"), cwd=tmp_path), "--scenario")
 
 
 @pytest.mark.slow  # heavy; the stress engine runs by default in test_stress_dubins
 def test_stress_and_soundness_on_a_scenario_file(tmp_path, tiny, tiny_value):
     value = tiny_value
-    done = _svmpc("stress", "--scenario", str(tiny), "--value", str(value), "--trials", "6", "--workers", "1",
+    done = svmpc_in_process("stress", "--scenario", str(tiny), "--value", str(value), "--trials", "6", "--workers", "1",
                   "--out", str(tmp_path / "stress"), cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     results = json.loads((tmp_path / "stress" / "results.json").read_text())
@@ -121,9 +117,9 @@ def test_stress_and_soundness_on_a_scenario_file(tmp_path, tiny, tiny_value):
     assert {row["method"] for row in results["table"]} == {"SV-MPC (20)", "Baseline (20)"}
     assert sum(row["malformed_replies_accepted"] for row in results["table"]) == 0
     assert (tmp_path / "stress" / "stress.png").exists()
-    done = _svmpc("bench", "soundness", "--scenario", str(tiny), "--value", str(value), "--samples", "30",
+    done = svmpc_in_process("bench", "soundness", "--scenario", str(tiny), "--value", str(value), "--samples", "30",
                   "--duration", "0.5", "--levels", "0,0.2", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     assert done.stdout.count("sampled states with V >=") == 2
-    _one_line_error(_svmpc("bench", "soundness", "--scenario", str(tiny), "--value", str(value), "--levels", "0,x",
+    _one_line_error(svmpc_in_process("bench", "soundness", "--scenario", str(tiny), "--value", str(value), "--levels", "0,x",
                            cwd=tmp_path), "--levels")

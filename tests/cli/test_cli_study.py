@@ -1,7 +1,6 @@
 """End-to-end: ``svmpc value`` and ``svmpc study`` on the paper's car (coarse), and their errors."""
 
 import json
-import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -12,10 +11,6 @@ from svmpc.scenarios.shipped import shipped_path
 from cli_runner import svmpc_in_process
 
 
-def _svmpc(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return svmpc_in_process(*args, cwd=cwd)  # tests/cli_runner.py: as the subprocess, without its imports
-
-
 @pytest.fixture(scope="module")
 def tiny_scenario(tmp_path_factory) -> Path:
     return coarse_scenario_file(tmp_path_factory.mktemp("scenario"), shape=(21, 21, 20, 10))
@@ -23,12 +18,12 @@ def tiny_scenario(tmp_path_factory) -> Path:
 
 def test_value_then_study_smoke_run(tmp_path, tiny_scenario):
     out_value = tmp_path / "v.npz"
-    done = _svmpc("value", "--scenario", str(tiny_scenario), "--out", str(out_value), cwd=tmp_path)
+    done = svmpc_in_process("value", "--scenario", str(tiny_scenario), "--out", str(out_value), cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     assert "converged" in done.stdout and out_value.exists()
 
     out = tmp_path / "run"
-    done = _svmpc("study", "--scenario", str(tiny_scenario), "--trials", "2", "--horizons", "10",
+    done = svmpc_in_process("study", "--scenario", str(tiny_scenario), "--trials", "2", "--horizons", "10",
                   "--workers", "2", "--out", str(out), "--cache", str(tmp_path / "cache"), cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     results = json.loads((out / "results.json").read_text())
@@ -41,7 +36,7 @@ def test_value_then_study_smoke_run(tmp_path, tiny_scenario):
     assert states.shape == (2, 4)
 
     # A second run reuses the cached value function.
-    again = _svmpc("study", "--scenario", str(tiny_scenario), "--trials", "1", "--horizons", "10",
+    again = svmpc_in_process("study", "--scenario", str(tiny_scenario), "--trials", "1", "--horizons", "10",
                    "--workers", "1", "--out", str(out), "--cache", str(tmp_path / "cache"), cwd=tmp_path)
     assert again.returncode == 0, again.stderr
     assert "reusing cache" in again.stdout
@@ -56,7 +51,7 @@ def test_value_then_study_smoke_run(tmp_path, tiny_scenario):
     ],
 )
 def test_bad_input_gives_one_line_error(tmp_path, args, message):
-    done = _svmpc(*args, cwd=tmp_path)
+    done = svmpc_in_process(*args, cwd=tmp_path)
     assert done.returncode == 2
     assert message in done.stderr
     assert "Traceback" not in done.stderr and len(done.stderr.strip().splitlines()) == 1
@@ -65,5 +60,5 @@ def test_bad_input_gives_one_line_error(tmp_path, args, message):
 def test_malformed_scenario_is_one_line_error(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text(shipped_path("dubins").read_text().replace("radius = 1.0", "radius = -2"))
-    done = _svmpc("value", "--scenario", str(bad), cwd=tmp_path)
+    done = svmpc_in_process("value", "--scenario", str(bad), cwd=tmp_path)
     assert done.returncode == 2 and "must be > 0" in done.stderr and "Traceback" not in done.stderr

@@ -1,7 +1,6 @@
 """``--value FILE``: the commands use a value file by its path, never computing or caching one."""
 
 import json
-import subprocess
 import sys
 from pathlib import Path
 
@@ -16,17 +15,13 @@ from svmpc.safety.value_artifact import save_value_function
 from cli_runner import svmpc_in_process
 
 
-def _svmpc(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return svmpc_in_process(*args, cwd=cwd)  # tests/cli_runner.py: as the subprocess, without its imports
-
-
 @pytest.fixture(scope="module")
 def tiny_value(tmp_path_factory) -> tuple[Path, Path]:
     """A tiny-grid scenario file and its value made with ``svmpc value --scenario F --out``."""
     folder = tmp_path_factory.mktemp("value-file")
     scenario = coarse_scenario_file(folder, shape=(21, 21, 20, 10))
     value = folder / "made-with-out.npz"
-    done = _svmpc("value", "--scenario", str(scenario), "--out", str(value), cwd=folder)
+    done = svmpc_in_process("value", "--scenario", str(scenario), "--out", str(value), cwd=folder)
     assert done.returncode == 0, done.stderr
     return scenario, value
 
@@ -46,7 +41,7 @@ def _refused(args: tuple[str, ...], capsys, monkeypatch) -> str:
 def test_study_uses_the_value_file_and_leaves_the_cache_alone(tmp_path, tiny_value):
     scenario, value = tiny_value
     cache, out = tmp_path / "cache", tmp_path / "run"
-    done = _svmpc("study", "--scenario", str(scenario), "--trials", "2", "--horizons", "10", "--workers", "2",
+    done = svmpc_in_process("study", "--scenario", str(scenario), "--trials", "2", "--horizons", "10", "--workers", "2",
                   "--value", str(value), "--cache", str(cache), "--out", str(out), cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     assert "computing" not in done.stdout and "reusing cache" not in done.stdout
@@ -71,7 +66,7 @@ def test_stress_bench_and_task_use_the_value_file(tmp_path, tiny_value):
         ("run", "--command", "go to the dock", "--steps", "5", "--out", str(tmp_path / "task"), *common),
     ]
     for args in runs:
-        done = _svmpc(*args, cwd=tmp_path)
+        done = svmpc_in_process(*args, cwd=tmp_path)
         assert done.returncode == 0, (args, done.stderr)
         assert "computing" not in done.stdout and f"value function: using {value}" in done.stdout, args
     assert not cache.exists() or not any(cache.iterdir())

@@ -1,8 +1,6 @@
 """``svmpc run dubins --task/--command`` and ``svmpc stress dubins``: errors are one line, exit 2."""
 
 import json
-import subprocess
-from pathlib import Path
 
 import pytest
 
@@ -12,10 +10,6 @@ from shipped_files import REPO_ROOT
 from cli_runner import svmpc_in_process
 
 REPO_CACHE = REPO_ROOT / "cache"
-
-
-def _svmpc(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return svmpc_in_process(*args, cwd=cwd)  # tests/cli_runner.py: as the subprocess, without its imports
 
 
 @pytest.mark.parametrize("args, message", [
@@ -31,8 +25,8 @@ def _svmpc(*args: str, cwd: Path) -> subprocess.CompletedProcess:
 ])
 def test_task_command_errors(tmp_path, args, message):
     (tmp_path / "bad.json").write_text('{"goal": "dock", "speed": 9}')
-    done = _svmpc(*args, "--cache", str(tmp_path / "no-cache"), cwd=tmp_path) if args[0] == "stress" \
-        else _svmpc(*args, cwd=tmp_path)
+    done = svmpc_in_process(*args, "--cache", str(tmp_path / "no-cache"), cwd=tmp_path) if args[0] == "stress" \
+        else svmpc_in_process(*args, cwd=tmp_path)
     assert done.returncode == 2, done.stderr
     assert message in done.stderr and len(done.stderr.strip().splitlines()) == 1
 
@@ -42,7 +36,7 @@ def test_task_file_rollout(tmp_path):
     if not cached_value_path(scenario, REPO_CACHE).exists():
         pytest.skip("the default value function is not cached (svmpc value dubins)")
     (tmp_path / "t.toml").write_text('goal = "north_bay"\nwaypoints = [[3.0, -3.5]]\n')
-    done = _svmpc("run", "dubins", "--task", "t.toml", "--start", "3.5,-4,1.57,0.5", "--steps", "50",
+    done = svmpc_in_process("run", "dubins", "--task", "t.toml", "--start", "3.5,-4,1.57,0.5", "--steps", "50",
                   "--cache", str(REPO_CACHE), "--out", "out", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     summary = json.loads((tmp_path / "out" / "task_rollout.json").read_text())
@@ -55,7 +49,7 @@ def test_issue_command_arrives_at_the_west_gate_and_stops(tmp_path):
     scenario = load_shipped("dubins")
     if not cached_value_path(scenario, REPO_CACHE).exists():
         pytest.skip("the default value function is not cached (svmpc value dubins)")
-    done = _svmpc("run", "dubins", "--command", "go to the north bay, then the west gate", "--cache", str(REPO_CACHE),
+    done = svmpc_in_process("run", "dubins", "--command", "go to the north bay, then the west gate", "--cache", str(REPO_CACHE),
                   "--out", "out", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     summary = json.loads((tmp_path / "out" / "task_rollout.json").read_text())

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,20 +13,11 @@ from svmpc.simulation.disturbance_models import DisturbanceDraw
 from svmpc.simulation.system_plant import scenario_plant
 from svmpc.systems.control_affine import ControlAffineSystem
 from svmpc.systems.rate_disturbance import RateDisturbance, disturbance_from_bounds
-from shipped_files import REPO_ROOT
+from shipped_files import REPO_ROOT, tiny_gusts_text
 from cli_runner import svmpc_in_process
 
 GUSTS = REPO_ROOT / "examples" / "dubins4d_gusts.toml"
 
-
-def _tiny_text(**replacements: str) -> str:
-    text = GUSTS.read_text()
-    text = text.replace("shape = [31, 31, 24, 11]", "shape = [17, 17, 12, 6]").replace("duration = 6.0",
-                                                                                      "duration = 0.3")
-    for old, new in replacements.items():
-        assert old in text, old
-        text = text.replace(old, new)
-    return text
 
 
 def _tomllib_parse(text: str) -> dict:
@@ -38,13 +27,13 @@ def _tomllib_parse(text: str) -> dict:
 
 
 def test_table_resolves_axis_names_and_enters_the_safety_hash():
-    scenario = parse_scenario(_tomllib_parse(_tiny_text()), source="gusts.toml")
+    scenario = parse_scenario(_tomllib_parse(tiny_gusts_text()), source="gusts.toml")
     assert scenario.robust and scenario.disturbance.axes == (2, 3)
     assert scenario.disturbance_description() == {"theta": 0.5, "v": 1.0}
     nominal = scenario.nominal()
     assert not nominal.robust and nominal.safety_hash() != scenario.safety_hash()
     assert "disturbance" not in nominal.safety_dict()  # scenarios without one keep their old hash
-    zero = parse_scenario(_tomllib_parse(_tiny_text(**{"theta = 0.5": "theta = 0.0", "v = 1.0": "v = 0.0"})))
+    zero = parse_scenario(_tomllib_parse(tiny_gusts_text(**{"theta = 0.5": "theta = 0.0", "v = 1.0": "v = 0.0"})))
     assert not zero.robust and zero.safety_hash() == nominal.safety_hash()
 
 
@@ -56,7 +45,7 @@ def test_table_resolves_axis_names_and_enters_the_safety_hash():
 ])
 def test_bad_tables_are_config_errors(old, new, fragment):
     with pytest.raises(ConfigError, match=fragment):
-        parse_scenario(_tomllib_parse(_tiny_text(**{old: new})))
+        parse_scenario(_tomllib_parse(tiny_gusts_text(**{old: new})))
 
 
 def test_rate_disturbance_rules():
@@ -120,18 +109,14 @@ def test_plant_draws_are_seeded_and_the_same_for_every_controller():
         DisturbanceDraw(scenario.disturbance, "gentle")
 
 
-def _svmpc(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return svmpc_in_process(*args, cwd=cwd)  # tests/cli_runner.py: as the subprocess, without its imports
-
-
 def test_robust_certificate_and_study_end_to_end(tmp_path):
     scenario = tmp_path / "gusts.toml"
-    scenario.write_text(_tiny_text())
-    done = _svmpc("verify", "--scenario", str(scenario), "--eps", "0.2", "--beta", "0.01",
+    scenario.write_text(tiny_gusts_text())
+    done = svmpc_in_process("verify", "--scenario", str(scenario), "--eps", "0.2", "--beta", "0.01",
                   "--levels", "0,0.1,0.2,0.3,0.5,0.8", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     assert "against the worst-case disturbance" in done.stdout
-    done = _svmpc("compare", "--scenario", str(scenario), "--robust", "--trials", "2", "--disturbance", "0,1",
+    done = svmpc_in_process("compare", "--scenario", str(scenario), "--robust", "--trials", "2", "--disturbance", "0,1",
                   "--workers", "1",
                   "--out", "out", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
@@ -154,8 +139,8 @@ def test_robust_certificate_and_study_end_to_end(tmp_path):
 ])
 def test_robustness_bad_input_is_one_line(tmp_path, args, fragment):
     scenario = tmp_path / "gusts.toml"
-    scenario.write_text(_tiny_text())
-    done = _svmpc("compare", "--scenario", str(scenario), "--robust", *args, cwd=tmp_path)
+    scenario.write_text(tiny_gusts_text())
+    done = svmpc_in_process("compare", "--scenario", str(scenario), "--robust", *args, cwd=tmp_path)
     assert done.returncode == 2, (done.stdout, done.stderr)
     lines = [line for line in done.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and fragment in lines[0]
@@ -163,6 +148,6 @@ def test_robustness_bad_input_is_one_line(tmp_path, args, fragment):
 
 def test_robustness_needs_a_disturbance(tmp_path):
     scenario = tmp_path / "calm.toml"
-    scenario.write_text(_tiny_text(**{"theta = 0.5": "theta = 0.0", "v = 1.0": "v = 0.0"}))
-    done = _svmpc("compare", "--scenario", str(scenario), "--robust", cwd=tmp_path)
+    scenario.write_text(tiny_gusts_text(**{"theta = 0.5": "theta = 0.0", "v = 1.0": "v = 0.0"}))
+    done = svmpc_in_process("compare", "--scenario", str(scenario), "--robust", cwd=tmp_path)
     assert done.returncode == 2 and "nothing to be robust to" in done.stderr
