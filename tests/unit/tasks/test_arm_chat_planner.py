@@ -122,8 +122,8 @@ def test_the_baseline_gets_the_same_replies_replayed(arm):
     script = [Behaviour(content="prose, no task"), Behaviour(content=GOOD)]
     with StubChatServer(script) as server:
         runs = run_arm_planner_rollouts(scenario, robot, {"sv-mpc-braking": braking, "baseline": None},
-                                        arm_settings(scenario), _client(server.base_url, scenario), "go to the shelf",
-                                        x0, 0.3, 0.2, realtime=False)
+                                        arm_settings(scenario), _client(server.base_url, scenario, 2.0),
+                                        "go to the shelf", x0, 3.0, 0.2, realtime=False)  # generous: busy CI
     assert len(server.received) == 1  # asked once: the baseline's reply is the recorded one
     assert [run.requests[0]["status"] for run in runs.values()] == ["rejected", "rejected"]
     assert all(run.outcome.status == "no task" for run in runs.values())
