@@ -21,6 +21,14 @@ def parse_horizons(text: str, option: str = "--horizons") -> tuple[int, ...]:
     return tuple(horizons)
 
 
+def parse_numbers(text: str, option: str) -> tuple[float, ...]:
+    """Comma-separated numbers, else one ConfigError line naming ``option``."""
+    try:
+        return tuple(float(part) for part in str(text).split(","))
+    except ValueError:
+        raise ConfigError(f"{option}: expected comma-separated numbers, got {text!r:.60}") from None
+
+
 def parse_sweep_grid(text: str, option: str = "--grid"):
     """``'horizon=10,20 disturbance=0,0.5'``: space-separated NAME=V1,V2,... items, each parameter once."""
     from svmpc.simulation.disturbance_models import parse_disturbance_levels
@@ -30,9 +38,12 @@ def parse_sweep_grid(text: str, option: str = "--grid"):
     fields = {}
     if "horizon" in values:
         fields["horizons"] = parse_horizons(values["horizon"], f"{option} horizon")
-    for name, key in (("disturbance", "disturbances"), ("mismatch", "mismatches")):
+    for name, key in (("disturbance", "disturbances"), ("mismatch", "mismatches"), ("margin", "margins")):
         if name in values:
             if any(not part.strip() for part in values[name].split(",")):
                 raise ConfigError(f"{option} {name}: empty item in {values[name]!r:.60}")
-            fields[key] = parse_disturbance_levels(values[name], f"{option} {name}")
+            if name == "margin":  # SweepGrid checks each margin and that they are distinct
+                fields[key] = parse_numbers(values[name], f"{option} {name}")
+            else:
+                fields[key] = parse_disturbance_levels(values[name], f"{option} {name}")
     return SweepGrid(**fields)

@@ -97,8 +97,9 @@ MAX_PLANNER_REPLY_BYTES = 4 * MAX_TASK_TEXT_CHARS + 64 * 2**10
 # 64 cells x 2 x 20 trials is ~2,500 rollouts, about an hour on 2 cores, and the table and the
 # figure stop being readable beyond that.  A bigger design is several sweeps.
 MAX_SWEEP_CELLS = 64
-# An arm's value margin (svmpc sweep --scenario ARM --grid margin=...): V_b is a clearance in metres, and a
-# terminal margin beyond 1 m exceeds any arm's room among its obstacles, so SV-MPC's terminal set is empty.
+# SV-MPC's value margin (svmpc sweep --grid margin=...): a value is a clearance in metres (the braking
+# value of an arm, l's unit on a planar map), and a terminal margin beyond 1 m exceeds any shipped
+# scenario's room among its obstacles, so SV-MPC's terminal set is empty.
 MAX_VALUE_MARGIN = 1.0
 # Characters of a --grid string: 3 parameters x 16 values of a few characters each fit in 300.
 MAX_SWEEP_GRID_CHARS = 1000
@@ -129,6 +130,13 @@ def check_trials(trials: int, option: str = "--trials") -> int:
 def check_horizon(horizon: int, option: str = "--horizon") -> int:
     """A planning horizon in [MIN_HORIZON, MAX_HORIZON]."""
     return check_range(horizon, option, MIN_HORIZON, MAX_HORIZON)
+
+
+def check_value_margin(margin: float, option: str = "--grid margin") -> float:
+    """A value margin in [0, MAX_VALUE_MARGIN]."""
+    if not (isinstance(margin, (int, float)) and math.isfinite(margin) and 0.0 <= margin <= MAX_VALUE_MARGIN):
+        raise ConfigError(f"{option}: each margin must be in [0, {MAX_VALUE_MARGIN:g}], got {margin!r}")
+    return float(margin)
 
 
 def check_seed(seed: int, option: str = "--seed") -> int:

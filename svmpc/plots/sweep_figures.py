@@ -14,30 +14,38 @@ from svmpc.plots.compare_figures import STYLES  # noqa: E402
 from svmpc.plots.figure_files import save_figure_atomic  # noqa: E402
 
 AXIS_LABELS = {"horizon": "planning horizon (steps)", "disturbance": "disturbance bound B",
-               "mismatch": "model mismatch K"}
+               "mismatch": "model mismatch K", "margin": "SV-MPC's value margin m"}
+PARAMETERS = ("horizon", "disturbance", "mismatch", "margin")
 
 
-def sweep_axis(grid: dict[str, list[float]]) -> str:
+def sweep_axis(grid: dict[str, list]) -> str:
     """The x axis: the parameter with the most values (disturbance first on a tie)."""
-    return max(("disturbance", "horizon", "mismatch"), key=lambda name: len(grid[name]))
+    return max(("disturbance", "horizon", "mismatch", "margin"), key=lambda name: len(grid.get(name, [None])))
+
+
+def _text(value: Any) -> str:
+    return "scenario's" if value is None else f"{value:g}"
 
 
 def sweep_figure(results: dict[str, Any], path: Path) -> None:
     """Left: success rate; right: mean cost of successful trials; one line per controller and other cell."""
     grid, config = results["grid"], results["config"]
     axis = sweep_axis(grid)
-    others = [name for name in ("horizon", "disturbance", "mismatch") if name != axis and len(grid[name]) > 1]
+    others = [name for name in PARAMETERS if name != axis and len(grid.get(name, [None])) > 1]
     fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.2))
     series: dict[tuple, list[dict[str, Any]]] = {}
     for row in results["table"]:
         series.setdefault((row["controller"], *(row[name] for name in others)), []).append(row)
     dashes = ["-", "--", ":", "-."]
-    variants = sorted({key[1:] for key in series})  # one dash style per combination of the other parameters
+    variants = sorted({key[1:] for key in series}, key=str)  # one dash style per combination of the other parameters
     for key, rows in sorted(series.items(), key=lambda item: str(item[0])):
-        rows.sort(key=lambda r: r[axis])
         color, marker_style = STYLES.get(key[0], ("black", "x-"))
         style = marker_style[0] + dashes[variants.index(key[1:]) % len(dashes)]
-        label = rows[0]["name"] + "".join(f", {name} {value:g}" for name, value in zip(others, key[1:]))
+        label = rows[0]["name"] + "".join(f", {name} {value:g}" for name, value in zip(others, key[1:])
+                                          if value is not None)
+        if rows[0][axis] is None:  # the baseline has no margin: one value, drawn across the margins
+            rows = [{**rows[0], axis: x} for x in grid[axis]]
+        rows.sort(key=lambda r: r[axis])
         xs = [r[axis] for r in rows]
         left.plot(xs, [100 * r["success_rate"] for r in rows], style, color=color, label=label)
         costs = [(r[axis], r["mean_cost_successful"]) for r in rows if r["mean_cost_successful"] is not None]
@@ -49,8 +57,7 @@ def sweep_figure(results: dict[str, Any], path: Path) -> None:
     left.set_ylim(-2, 102)
     left.legend(loc="lower left", fontsize=7)
     right.set_ylabel("mean cost of successful trials (m s)")
-    fixed = [f"{name} {grid[name][0]:g}" for name in ("horizon", "disturbance", "mismatch")
-             if name != axis and len(grid[name]) == 1]
+    fixed = [f"{name} {_text(grid[name][0])}" for name in PARAMETERS if name != axis and len(grid.get(name, [None])) == 1]
     fig.suptitle(f"{results['scenario']['name']}: sweep over {axis}" + (f" ({', '.join(fixed)})" if fixed else "")
                  + f", {config['mode']} disturbance, {config['trials']} trials per cell, seed {config['seed']}",
                  fontsize=10)

@@ -32,7 +32,12 @@ from svmpc.simulation.closed_loop import Controller, Plant
 from svmpc.simulation.disturbance_models import DisturbanceDraw
 from svmpc.studies.arm_run_identity import arm_run_identity
 from svmpc.studies.arm_study import initial_states
-from svmpc.studies.compare_study import CompareConfig, comparison_results, make_filter, run_comparison
+from svmpc.studies.compare_study import (
+    CompareConfig,
+    ComparisonSetup,
+    make_filter,
+    run_setup_comparison,
+)
 from svmpc.systems.rate_disturbance import RateDisturbance
 
 ARM_DISTURBANCE_UNIT = 1.0  # rad/s^2 on every joint's acceleration per unit of --disturbance
@@ -69,8 +74,9 @@ class ArmBench:
         self.robot = build_arm(scenario)
         n = self.robot.nq
         self.value_function = braking_value_function(scenario, self.robot)
-        self.settings = arm_settings(scenario, horizon=config.horizon)
-        self.level = float(self.settings.value_margin)
+        margin = {} if config.value_margin is None else {"value_margin": config.value_margin}
+        self.settings = arm_settings(scenario, horizon=config.horizon, **margin)
+        self.level = self.value_margin = float(self.settings.value_margin)
         self.model = arm_filter_model(scenario, self.robot)
         self.control_lower, self.control_upper = self.model.control_lower, self.model.control_upper
         self.steps, self.time_step = scenario.task.steps, scenario.task.time_step
@@ -111,21 +117,12 @@ class ArmCompareSpec:
         return ArmBench(self.scenario, self.config)
 
 
-def run_arm_comparison(scenario: ArmScenario, config: CompareConfig, progress: bool = True,
-                       log: Callable[[str], None] = print, executor: Executor | None = None,
-                       record: RecordSettings | None = None) -> dict[str, Any]:
-    """The comparison on an arm (its ``[initial_states]`` seeded with ``config.seed``), as JSON-compatible data.
-
-    ``record`` keeps the finished rollouts (``--resume`` skips them), fingerprinted by the scenario, its
-    safety hash, its URDF's SHA-256, the value and the config (not the workers)."""
+def arm_comparison_setup(scenario: ArmScenario, config: CompareConfig) -> ComparisonSetup:
+    """An arm with its braking value (``[initial_states]`` seeded with ``config.seed``)."""
     seeded = arm_run_scenario(scenario, seed=config.seed)
     bench = ArmBench(seeded, config)
     states = initial_states(seeded, bench.robot, bench.value_function, config.trials)
-    identity = {**arm_run_identity(seeded), "value": "braking"}
-    outcomes, wall = run_comparison(ArmCompareSpec(seeded, config), bench, states, config, True, progress, log,
-                                    executor, record, identity)
-    return comparison_results(
-        seeded.to_dict(), config, outcomes, wall, states,
+    facts = dict(
         disturbance_unit={"joint_acceleration_rad_s2": ARM_DISTURBANCE_UNIT},
         unit_text=f"|d_a| <= {ARM_DISTURBANCE_UNIT:g} rad/s^2 on every joint",
         plant=bench.plant(0, 0).description,
@@ -136,3 +133,15 @@ def run_arm_comparison(scenario: ArmScenario, config: CompareConfig, progress: b
         failure_definition="a collision sphere in an obstacle, a joint out of range or over its speed limit, "
                            "at any plant substep",
         goal_tolerance=bench.goal_tolerance)
+    return ComparisonSetup(seeded.to_dict(), ArmCompareSpec(seeded, config), bench, states,
+                           {**arm_run_identity(seeded), "value": "braking"}, facts, source=seeded.source)
+
+
+def run_arm_comparison(scenario: ArmScenario, config: CompareConfig, progress: bool = True,
+                       log: Callable[[str], None] = print, executor: Executor | None = None,
+                       record: RecordSettings | None = None) -> dict[str, Any]:
+    """The comparison on an arm (:func:`~svmpc.studies.compare_study.run_setup_comparison`).
+
+    ``record`` keeps the finished rollouts (``--resume`` skips them), fingerprinted by the scenario, its
+    safety hash, its URDF's SHA-256, the value and the config (not the workers)."""
+    return run_setup_comparison(arm_comparison_setup(scenario, config), config, progress, log, executor, record)

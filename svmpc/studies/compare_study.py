@@ -16,13 +16,14 @@ MPC (``lr-filter``, ``cbf-filter``) or around the unconstrained task MPC
 
 from __future__ import annotations
 
+import dataclasses
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Callable, Protocol
 
 import numpy as np
 
-from svmpc.config.limits import MAX_TRIALS
+from svmpc.config.limits import MAX_TRIALS, check_value_margin
 from svmpc.control.filter_models import system_filter_model
 from svmpc.control.safety_filters import CbfQpFilter, FilterModel, LeastRestrictiveFilter
 from svmpc.control.system_problem import SystemProblemBuilder
@@ -82,8 +83,11 @@ class CompareConfig:
     alpha: float = 5.0
     seed: int = 0
     workers: int = 2
+    value_margin: float | None = None  # SV-MPC's V(x_h) >= margin; None: the scenario's own
 
     def __post_init__(self) -> None:
+        if self.value_margin is not None:
+            check_value_margin(self.value_margin)
         if not 1 <= self.trials <= MAX_TRIALS:
             raise ConfigError(f"--trials must be in [1, {MAX_TRIALS}], got {self.trials}")
         if self.horizon < 2:
@@ -99,9 +103,10 @@ class CompareConfig:
             raise ConfigError(f"--workers must be >= 1, got {self.workers}")
 
     def to_dict(self) -> dict[str, Any]:
+        margin = {} if self.value_margin is None else {"value_margin": self.value_margin}
         return {"trials": self.trials, "horizon": self.horizon, "disturbance_bounds": list(self.levels),
                 "mode": self.mode, "mismatch": self.mismatch, "controllers": list(self.controllers),
-                "alpha": self.alpha, "seed": self.seed, "workers": self.workers}
+                "alpha": self.alpha, "seed": self.seed, "workers": self.workers, **margin}
 
 
 class Bench(Protocol):
@@ -110,6 +115,7 @@ class Bench(Protocol):
     steps: int
     time_step: float
     goal_tolerance: float
+    value_margin: float  # SV-MPC's terminal margin: V(x_h) >= value_margin
     control_lower: np.ndarray
     control_upper: np.ndarray
     config: "CompareConfig"
@@ -183,7 +189,11 @@ class GridBench:
 
     def __init__(self, source: ScenarioSource, value_function: Any, config: CompareConfig):
         scenario = source.scenario
+        if config.value_margin is not None:
+            scenario = dataclasses.replace(scenario, mpc=dataclasses.replace(scenario.mpc,
+                                                                             value_margin=config.value_margin))
         self.scenario, self.value_function, self.config = scenario, value_function, config
+        self.value_margin = float(scenario.mpc.value_margin)
         if any(b > 0.0 for b in config.levels) and not scenario.robust:
             raise ConfigError(f"scenario '{scenario.name}' has no [disturbance] table: it defines the unit of "
                               f"--disturbance, so only --disturbance 0 can run")
@@ -293,21 +303,37 @@ def run_comparison(spec: Any, bench: Bench, initial_states: np.ndarray, config: 
     return outcomes, wall
 
 
-def run_grid_comparison(source: ScenarioSource, value_path: str, config: CompareConfig, progress: bool = True,
-                        log: Callable[[str], None] = print, executor: Executor | None = None,
-                        record: RecordSettings | None = None) -> dict[str, Any]:
-    """The comparison on a grid scenario; the results as JSON-compatible data (``executor``, ``record``:
-    see :func:`run_comparison`)."""
+@dataclass(frozen=True)
+class ComparisonSetup:
+    """One system ready for the comparison and the sweep, whatever its kind.
+
+    ``spec`` rebuilds the bench in a worker (a frozen dataclass with a ``config`` field and ``build()``),
+    ``bench`` is that bench here, ``initial_states`` the seeded states every controller starts from,
+    ``identity`` what a job record is fingerprinted by (scenario, value), ``facts`` the kind's entries of
+    results.json (units, plant, definitions)."""
+
+    scenario: dict[str, Any]
+    spec: Any
+    bench: Bench
+    initial_states: np.ndarray
+    identity: dict[str, Any]
+    facts: dict[str, Any] = field(default_factory=dict)
+    rebuildable: bool = True
+    source: str = "<memory>"  # the scenario file
+
+    def bench_for(self, config: CompareConfig) -> Bench:
+        """The bench with ``config`` (another horizon, mismatch or margin)."""
+        return dataclasses.replace(self.spec, config=config).build()
+
+
+def grid_comparison_setup(source: ScenarioSource, value_path: str, config: CompareConfig) -> ComparisonSetup:
+    """A grid scenario with its value artifact (initial states seeded with ``config.seed``)."""
     scenario = source.scenario
     bench = GridBench(source, source.load_value(value_path), config)
     initial_states = draw_initial_states(scenario, bench.value_function, config.trials, config.seed)
     spec = GridCompareSpec(source, StagedFile.read(value_path), config)
-    identity = {"scenario": scenario.to_dict(), "value_sha256": spec.value.sha256}
-    outcomes, wall = run_comparison(spec, bench, initial_states, config, source.rebuildable, progress, log,
-                                    executor, record, identity)
     unit = scenario.disturbance_description() if scenario.robust else None
-    return comparison_results(
-        scenario.to_dict(), config, outcomes, wall, initial_states,
+    facts = dict(
         disturbance_unit=unit, unit_text=", ".join(f"|d_{k}| <= {v:g}" for k, v in (unit or {}).items()),
         plant=bench.plant(0, 0).description + "; disturbance held over each control period",
         mismatch_text=f"plant actuators saturate at {1 - 0.1 * config.mismatch:g} x the model's control box",
@@ -316,6 +342,27 @@ def run_grid_comparison(source: ScenarioSource, value_path: str, config: Compare
         level=bench.level, initial_states_from=initial_set_description(bench.value_function),
         cost_definition="sum over executed steps of dt * ||position - goal|| (m*s)",
         goal_tolerance=bench.goal_tolerance)
+    return ComparisonSetup(scenario.to_dict(), spec, bench, initial_states,
+                           {"scenario": scenario.to_dict(), "value_sha256": spec.value.sha256}, facts,
+                           source.rebuildable, scenario.source)
+
+
+def run_setup_comparison(setup: ComparisonSetup, config: CompareConfig, progress: bool = True,
+                         log: Callable[[str], None] = print, executor: Executor | None = None,
+                         record: RecordSettings | None = None) -> dict[str, Any]:
+    """The comparison of any kind's system; the results as JSON-compatible data (``executor``, ``record``:
+    see :func:`run_comparison`)."""
+    outcomes, wall = run_comparison(setup.spec, setup.bench, setup.initial_states, config, setup.rebuildable,
+                                    progress, log, executor, record, setup.identity)
+    return comparison_results(setup.scenario, config, outcomes, wall, setup.initial_states, **setup.facts)
+
+
+def run_grid_comparison(source: ScenarioSource, value_path: str, config: CompareConfig, progress: bool = True,
+                        log: Callable[[str], None] = print, executor: Executor | None = None,
+                        record: RecordSettings | None = None) -> dict[str, Any]:
+    """The comparison on a grid scenario (:func:`run_setup_comparison`)."""
+    return run_setup_comparison(grid_comparison_setup(source, value_path, config), config, progress, log,
+                                executor, record)
 
 
 # ---------------------------------------------------------------- results

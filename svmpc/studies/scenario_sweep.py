@@ -1,45 +1,47 @@
-"""``svmpc sweep``: the scenario study (SV-MPC against the baseline) over a grid of parameters.
+"""``svmpc sweep``: SV-MPC against the baseline over a grid of parameters, for any scenario kind.
 
-Every cell (horizon, disturbance bound B, mismatch K) runs both methods from
-the same seeded initial states, and meets the same disturbance draws, seeded
-by (seed, trial, index of B): a cell differs from another only in its
-parameters.  The disturbance and the mismatch are those of ``svmpc compare``
-(:class:`~svmpc.studies.compare_study.GridBench`): B scales the scenario's
-``[disturbance]`` table (so B > 0 needs one), K weakens the plant's actuators.
+Every cell (horizon h, disturbance bound B, model error K, SV-MPC's value
+margin m) runs both controllers of ``svmpc compare`` from the same seeded
+initial states, and meets the same disturbance draws, seeded by (seed, trial,
+index of B): a cell differs from another only in its parameters.  The system is
+a :class:`~svmpc.studies.compare_study.ComparisonSetup` -- a planar scenario
+with its grid value (:func:`~svmpc.studies.compare_study.grid_comparison_setup`)
+or an arm with its braking value
+(:func:`~svmpc.studies.arm_compare.arm_comparison_setup`) -- so B, K and the
+failure check are those of the comparison on that kind.  The baseline has no
+value: it runs once per (h, B, K), at the first margin, and its rows have none.
 All cells' rollouts form one batch of the executor, recorded as they finish.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Any, Callable
 
 import numpy as np
 
 from svmpc.config.limits import check_trials
 from svmpc.errors import ConfigError
-from svmpc.execution import Executor, JobBatch, RecordSettings, StagedFile
+from svmpc.execution import Executor, JobBatch, LocalExecutor, RecordSettings
 from svmpc.simulation.disturbance_models import DISTURBANCE_MODES
 from svmpc.studies.compare_study import (
     CONTROLLERS,
+    Bench,
     CompareConfig,
     CompareOutcome,
-    GridBench,
+    ComparisonSetup,
     check_compare_outcome,
     comparison_table,
     run_compare_job,
 )
-from svmpc.safety.grid_certificate import certified_level
-from svmpc.studies.scenario_study import (
-    ScenarioSource,
-    draw_initial_states,
-    initial_set_description,
-    study_executor,
-)
 from svmpc.studies.sweep_grid import SWEEP_PARAMETERS, SweepCell, SweepGrid
 
 SWEEP_CONTROLLERS = ("sv-mpc", "baseline")
+#: the setup's facts that results.json keeps (the others describe the comparison's filters)
+KIND_FACTS = ("disturbance_unit", "plant", "value", "initial_states_from", "cost_definition",
+              "failure_definition")
 
 
 @dataclass(frozen=True)
@@ -59,40 +61,44 @@ class SweepConfig:
         if self.workers < 1:
             raise ConfigError(f"--workers must be >= 1, got {self.workers}")
 
-    def bench_config(self, horizon: int, mismatch: float) -> CompareConfig:
-        """The comparison settings of the cells at ``horizon`` and ``mismatch`` (every disturbance bound)."""
-        return CompareConfig(trials=self.trials, horizon=horizon, levels=tuple(self.grid.disturbances),
-                             mode=self.mode, mismatch=mismatch, controllers=SWEEP_CONTROLLERS, seed=self.seed,
-                             workers=1)
+    def bench_config(self, cell: SweepCell | None = None) -> CompareConfig:
+        """The comparison settings of ``cell`` (every disturbance bound; default: the first cell)."""
+        cell = cell or self.grid.cells()[0]
+        return CompareConfig(trials=self.trials, horizon=cell.horizon, levels=tuple(self.grid.disturbances),
+                             mode=self.mode, mismatch=cell.mismatch, controllers=SWEEP_CONTROLLERS,
+                             seed=self.seed, workers=1, value_margin=cell.margin)
+
+
+class SweepContext:
+    """A worker's benches: one per (horizon, mismatch, margin), rebuilt from the setup's spec."""
+
+    def __init__(self, spec: Any, config: SweepConfig, built: Bench | None = None):
+        self.spec, self.config = spec, config
+        self.cells = config.grid.cells()
+        self._benches: dict[tuple, Bench] = {}
+        if built is not None:
+            self._benches[self._key(self.cells[0])] = built
+
+    @staticmethod
+    def _key(cell: SweepCell) -> tuple:
+        return cell.horizon, cell.mismatch, cell.margin
+
+    def bench(self, cell: SweepCell) -> Bench:
+        key = self._key(cell)
+        if key not in self._benches:
+            self._benches[key] = dataclasses.replace(self.spec, config=self.config.bench_config(cell)).build()
+        return self._benches[key]
 
 
 @dataclass(frozen=True)
 class SweepWorkload:
-    """What every rollout of the sweep shares: the scenario's source, the value artifact's bytes, the config."""
+    """Rebuilds a :class:`SweepContext` in a worker."""
 
-    source: ScenarioSource
-    value: StagedFile
+    spec: Any
     config: SweepConfig
 
-    def build(self) -> "SweepContext":
-        with self.value.local_copy() as path:
-            return SweepContext(self.source, self.source.load_value(path), self.config)
-
-
-class SweepContext:
-    """A worker's scenario and value, and one bench (controllers, plants) per (horizon, mismatch)."""
-
-    def __init__(self, source: ScenarioSource, value_function: Any, config: SweepConfig):
-        self.source, self.value_function, self.config = source, value_function, config
-        self.cells = config.grid.cells()
-        self._benches: dict[tuple[int, float], GridBench] = {}
-
-    def bench(self, cell: SweepCell) -> GridBench:
-        key = (cell.horizon, cell.mismatch)
-        if key not in self._benches:
-            self._benches[key] = GridBench(self.source, self.value_function,
-                                           self.config.bench_config(cell.horizon, cell.mismatch))
-        return self._benches[key]
+    def build(self) -> SweepContext:
+        return SweepContext(self.spec, self.config)
 
 
 def run_sweep_job(context: SweepContext, job: tuple[int, str, int, np.ndarray]) -> CompareOutcome:
@@ -108,64 +114,72 @@ def check_sweep_job(job: tuple[int, str, int, np.ndarray], outcome: Any) -> None
     check_compare_outcome(job[2], job[1], outcome)
 
 
-def run_sweep(source: ScenarioSource, value_path: str, config: SweepConfig, progress: bool = True,
+def cell_controllers(grid: SweepGrid, cell: SweepCell) -> tuple[str, ...]:
+    """The controllers run in ``cell``: the baseline only at the first margin (it has no value)."""
+    return SWEEP_CONTROLLERS if cell.margin == grid.margins[0] else ("sv-mpc",)
+
+
+def run_sweep(setup: ComparisonSetup, config: SweepConfig, progress: bool = True,
               log: Callable[[str], None] = print, executor: Executor | None = None,
               record: RecordSettings | None = None) -> dict[str, Any]:
-    """Every cell's study as one batch; the results as JSON-compatible data."""
-    scenario = source.scenario
-    if any(b > 0.0 for b in config.grid.disturbances) and not scenario.robust:
-        raise ConfigError(f"scenario '{scenario.name}' has no [disturbance] table, which defines the unit of "
-                          f"--grid disturbance: sweep disturbance=0 only")
-    vf = source.load_value(value_path)
-    initial_states = draw_initial_states(scenario, vf, config.trials, config.seed)
+    """Every cell's rollouts as one batch; the results as JSON-compatible data.
+
+    ``setup`` is built with ``config.bench_config()``; ``record`` keeps the finished rollouts
+    (``--resume`` skips them), fingerprinted by the setup's identity, the grid, the trials, the
+    disturbance model and the seed (not the workers)."""
+    states = setup.initial_states
     cells = config.grid.cells()
-    jobs = [(c, key, trial, initial_states[trial]) for c in range(len(cells)) for key in SWEEP_CONTROLLERS
-            for trial in range(config.trials)]
-    workload = SweepWorkload(source, StagedFile.read(value_path), config)
-    batch = JobBatch(run_sweep_job, workload, "rollouts", local_context=SweepContext(source, vf, config),
-                     check=check_sweep_job)
-    runner = study_executor(source, min(config.workers, len(jobs)), executor, log)
-    description = {"study": "sweep", "scenario": scenario.to_dict(), "value_sha256": workload.value.sha256,
-                   "grid": config.grid.to_dict(), "trials": config.trials, "mode": config.mode, "seed": config.seed}
+    jobs = [(c, key, trial, states[trial]) for c, cell in enumerate(cells)
+            for key in cell_controllers(config.grid, cell) for trial in range(config.trials)]
+    batch = JobBatch(run_sweep_job, SweepWorkload(setup.spec, config), "rollouts",
+                     local_context=SweepContext(setup.spec, config, setup.bench), check=check_sweep_job)
+    if not setup.rebuildable:
+        executor = LocalExecutor(1)
+    runner = executor if executor is not None else LocalExecutor(min(config.workers, len(jobs)))
+    description = {"study": "sweep", **setup.identity, "grid": config.grid.to_dict(), "trials": config.trials,
+                   "mode": config.mode, "seed": config.seed}
     start = time.perf_counter()
     outcomes = runner.run(batch, jobs, progress=progress, log=log,
                           record=None if record is None else record.open(description, len(jobs)))
     wall = time.perf_counter() - start
-    log(f"{len(jobs)} rollouts ({len(cells)} cells) of {scenario.task.steps} steps in {wall:.1f} s on "
-        f"{runner.description}")
+    steps = setup.bench.steps
+    log(f"{len(jobs)} rollouts ({len(cells)} cells) of {steps} steps in {wall:.1f} s on {runner.description}")
     rows, trials = [], []
     for index, cell in enumerate(cells):
         mine = [o for (c, *_), o in zip(jobs, outcomes) if c == index]
-        cell_config = replace(config.bench_config(cell.horizon, cell.mismatch), levels=(cell.disturbance,))
-        rows += [{**cell.to_dict(), **row} for row in comparison_table(mine, cell_config)]
+        cell_config = dataclasses.replace(config.bench_config(cell), levels=(cell.disturbance,),
+                                          controllers=cell_controllers(config.grid, cell))
+        margin = setup.bench.value_margin if cell.margin is None else cell.margin
+        for row in comparison_table(mine, cell_config):
+            rows.append({**cell.to_dict(), **row, "margin": margin if row["controller"] == "sv-mpc" else None})
         trials += [{**cell.to_dict(), **o.summary()} for o in mine]
     return {
-        "study": "sweep", "scenario": scenario.to_dict(), "scenario_source": scenario.source,
+        "study": "sweep", "scenario": setup.scenario, "scenario_source": setup.source,
         "grid": config.grid.to_dict(), "parameters": SWEEP_PARAMETERS,
         "config": {"trials": config.trials, "mode": config.mode, "seed": config.seed, "workers": config.workers,
-                   "controllers": list(SWEEP_CONTROLLERS)},
-        "disturbance_unit": scenario.disturbance_description() if scenario.robust else None,
-        "value": {"safety_hash": vf.metadata.get("safety_hash"), "certified_level": certified_level(vf)},
-        "initial_states_from": initial_set_description(vf),
-        "cost_definition": "sum over executed steps of dt * ||position - goal|| (m*s)",
+                   "steps": steps, "controllers": list(SWEEP_CONTROLLERS)},
+        **{k: setup.facts[k] for k in KIND_FACTS if k in setup.facts},
         "controller_names": {k: CONTROLLERS[k] for k in SWEEP_CONTROLLERS},
-        "wall_time_s": wall, "table": rows, "initial_states": initial_states.tolist(), "trials": trials,
+        "wall_time_s": wall, "table": rows, "initial_states": np.asarray(states).tolist(), "trials": trials,
     }
 
 
 def sweep_markdown(results: dict[str, Any]) -> str:
-    """``table.md``: one row per cell and controller."""
+    """``table.md``: one row per cell and controller (the baseline once per horizon, B and K)."""
     config = results["config"]
-    lines = [f"Sweep of '{results['scenario']['name']}': {config['trials']} trials per cell, {config['mode']} "
-             f"disturbance, seed {config['seed']}; initial states from {results['initial_states_from']}.", "",
-             "| horizon | B | K | controller | success | failures | mean cost | paired vs SV-MPC: mean diff "
-             "(higher, n) | fallback steps | solve ms median |", "|---|---|---|---|---|---|---|---|---|---|"]
+    failure = f" Failure: {results['failure_definition']}." if results.get("failure_definition") else ""
+    lines = [f"Sweep of '{results['scenario']['name']}': {config['trials']} trials per cell, {config['steps']} "
+             f"steps, {config['mode']} disturbance, seed {config['seed']}; initial states from "
+             f"{results['initial_states_from']}.{failure}", "",
+             "| horizon | B | K | margin | controller | success | failures | mean cost | paired vs SV-MPC: mean "
+             "diff (higher, n) | fallback steps | solve ms median / p99 |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for row in results["table"]:
         cost = "-" if row["mean_cost_successful"] is None else f"{row['mean_cost_successful']:.3f}"
         paired = row["paired_vs_svmpc"]
         pair_text = "-" if paired is None else (f"{paired['mean_cost_difference']:+.3f} "
                                                  f"({100 * paired['higher_cost_share']:.0f}%, {paired['pairs']})")
-        lines.append(f"| {row['horizon']} | {row['disturbance']:g} | {row['mismatch']:g} | {row['name']} | "
+        margin = "-" if row["margin"] is None else f"{row['margin']:g}"
+        lines.append(f"| {row['horizon']} | {row['disturbance']:g} | {row['mismatch']:g} | {margin} | {row['name']} | "
                      f"{100 * row['success_rate']:.0f}% | {row['failures']} | {cost} | {pair_text} | "
-                     f"{row['fallback_steps']} | {row['solve_ms']['median']:.2f} |")
+                     f"{row['fallback_steps']} | {row['solve_ms']['median']:.2f} / {row['solve_ms']['p99']:.2f} |")
     return "\n".join(lines) + "\n"

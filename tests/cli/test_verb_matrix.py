@@ -26,7 +26,7 @@ def test_every_verb_on_every_kind(tmp_path, svmpc_main, verb, kind):
 ARM_RUNS = {  # verb -> (options of one tiny run, what its results.json must hold)
     "compare": ["--trials", "1", "--steps", "3", "--disturbance", "0,1", "--mismatch", "1"],
     "stress": ["--trials", "6", "--steps", "3"],
-    "sweep": ["--trials", "1", "--steps", "3", "--grid", "horizon=5,8 margin=0,0.02"],
+    "sweep": ["--trials", "1", "--steps", "3", "--grid", "horizon=5,8 margin=0,0.02 disturbance=0,1"],
 }
 
 
@@ -49,8 +49,9 @@ def test_the_arm_batch_verbs_run(tmp_path, svmpc_main, verb):
         assert results["table"][0]["collisions"] == 0 and len(results["rollouts"]) == 12
         assert "ArmPlant" in results["collision_definition"]
     else:
-        cells = {(r["horizon"], r["margin"], r["method"]) for r in results["table"]}
-        assert cells == {(h, m, "sv-mpc") for h in (5, 8) for m in (0.0, 0.02)} | {(5, None, "baseline"),
-                                                                                 (8, None, "baseline")}
-        assert all(r["trials"] == 1 for r in results["table"])
+        cells = {(r["horizon"], r["disturbance"], r["margin"], r["controller"]) for r in results["table"]}
+        assert cells == ({(h, b, m, "sv-mpc") for h in (5, 8) for b in (0.0, 1.0) for m in (0.0, 0.02)}
+                         | {(h, b, None, "baseline") for h in (5, 8) for b in (0.0, 1.0)})
+        assert all(r["trials"] == 1 for r in results["table"]) and len(results["trials"]) == 12
+        assert "rad/s^2" in results["parameters"]["disturbance"] and results["failure_definition"]
         assert (tmp_path / "out" / "sweep.png").stat().st_size > 0

@@ -45,8 +45,10 @@ def test_grid_cells_and_defaults():
     grid = parse_sweep_grid("horizon=10,20,40  disturbance=0,0.1,0.2")
     assert grid.horizons == (10, 20, 40) and grid.disturbances == (0.0, 0.1, 0.2) and grid.mismatches == (0.0,)
     cells = grid.cells()
-    assert len(cells) == 9 and cells[0].to_dict() == {"horizon": 10, "disturbance": 0.0, "mismatch": 0.0}
+    assert len(cells) == 9 and cells[0].to_dict() == {"horizon": 10, "disturbance": 0.0, "mismatch": 0.0,
+                                                      "margin": None}
     assert parse_sweep_grid("mismatch=0,2").cells()[1].mismatch == 2.0
+    assert [c.margin for c in parse_sweep_grid("horizon=10 margin=0,0.05").cells()] == [0.0, 0.05]
 
 
 @pytest.mark.parametrize("text, fragment", [
@@ -55,7 +57,8 @@ def test_grid_cells_and_defaults():
     ("horizon=10,,20", "empty item"), ("horizon=1", "horizon"), ("horizon=10,10", "duplicate"),
     ("horizon=1e1", "horizon"), ("disturbance=-1", "disturbance"), ("disturbance=nan", "disturbance"),
     ("disturbance=0,,1", "empty item"), ("disturbance=a", "disturbance"), ("mismatch=10", "mismatch"),
-    ("mismatch=inf", "mismatch"), ("horizon=" + ",".join(str(h) for h in range(2, 80)), "cells"),
+    ("mismatch=inf", "mismatch"), ("margin=2", "margin"), ("margin=nan", "margin"), ("margin=0,0", "margin"),
+    ("horizon=" + ",".join(str(h) for h in range(2, 80)), "cells"),
     ("x" * 5000, "characters"),
 ])
 def test_bad_grids_are_one_line(text, fragment):
@@ -83,32 +86,52 @@ def _without_timings(data):
     return data
 
 
+def _sweep(scenario, value_path, config, **options):
+    from svmpc.studies.compare_study import grid_comparison_setup
+    from svmpc.studies.scenario_study import ScenarioSource
+    from svmpc.studies.scenario_sweep import run_sweep
+
+    setup = grid_comparison_setup(ScenarioSource(scenario), str(value_path), config.bench_config())
+    return run_sweep(setup, config, progress=False, log=lambda _: None, **options)
+
+
 def test_an_interrupted_sweep_resumes_where_it_stopped(tiny, tmp_path):
     from svmpc.cli.option_values import parse_sweep_grid
-    from svmpc.studies.scenario_study import ScenarioSource
-    from svmpc.studies.scenario_sweep import SweepConfig, run_sweep
+    from svmpc.studies.scenario_sweep import SweepConfig
 
     _, scenario, value_path, _ = tiny
     config = SweepConfig(parse_sweep_grid("horizon=10,20 disturbance=0,1"), trials=2, seed=3, workers=1)
-    quiet = {"progress": False, "log": lambda _: None}
     record = RecordSettings(tmp_path / "jobs.jsonl")
     stopped = InterruptedExecutor(count=5)
     with pytest.raises(KeyboardInterrupt):
-        run_sweep(ScenarioSource(scenario), str(value_path), config, executor=stopped, record=record, **quiet)
+        _sweep(scenario, value_path, config, executor=stopped, record=record)
     lines = (tmp_path / "jobs.jsonl").read_text().splitlines()
     assert len(lines) == 1 + 5  # the header and the five finished jobs, written as they completed
     resumed_by = InterruptedExecutor()
-    resumed = run_sweep(ScenarioSource(scenario), str(value_path), config, executor=resumed_by,
-                        record=RecordSettings(tmp_path / "jobs.jsonl", resume=True), **quiet)
+    resumed = _sweep(scenario, value_path, config, executor=resumed_by,
+                     record=RecordSettings(tmp_path / "jobs.jsonl", resume=True))
     assert resumed_by.ran == 16 - 5  # only the jobs the record did not hold
-    whole = run_sweep(ScenarioSource(scenario), str(value_path), config, executor=LocalExecutor(1), **quiet)
+    whole = _sweep(scenario, value_path, config, executor=LocalExecutor(1))
     assert _without_timings(resumed) == _without_timings(whole)
     assert {(r["horizon"], r["disturbance"], r["controller"]) for r in whole["table"]} == {
         (h, d, c) for h in (10, 20) for d in (0.0, 1.0) for c in ("sv-mpc", "baseline")}
     other = SweepConfig(parse_sweep_grid("horizon=10,20 disturbance=0,1"), trials=2, seed=4, workers=1)
     with pytest.raises(Exception, match="another run"):  # a record of other options is not mixed in
-        run_sweep(ScenarioSource(scenario), str(value_path), other,
-                  record=RecordSettings(tmp_path / "jobs.jsonl", resume=True), **quiet)
+        _sweep(scenario, value_path, other, record=RecordSettings(tmp_path / "jobs.jsonl", resume=True))
+
+
+def test_margins_run_svmpc_in_every_cell_and_the_baseline_once(tiny):
+    from svmpc.cli.option_values import parse_sweep_grid
+    from svmpc.studies.scenario_sweep import SweepConfig
+
+    _, scenario, value_path, _ = tiny
+    config = SweepConfig(parse_sweep_grid("horizon=10 margin=0,0.3"), trials=2, seed=0, workers=1)
+    results = _sweep(scenario, value_path, config)
+    rows = [(r["controller"], r["margin"]) for r in results["table"]]
+    assert rows == [("sv-mpc", 0.0), ("baseline", None), ("sv-mpc", 0.3)]
+    assert len(results["trials"]) == 3 * 2
+    default = _sweep(scenario, value_path, SweepConfig(parse_sweep_grid("horizon=10"), trials=1, workers=1))
+    assert default["table"][0]["margin"] == scenario.mpc.value_margin  # the scenario's own margin, stated
 
 
 def test_sweep_command_end_to_end(tiny, tmp_path, svmpc_main):
@@ -118,9 +141,9 @@ def test_sweep_command_end_to_end(tiny, tmp_path, svmpc_main):
                                         tmp_path)
     assert status == 0, err
     results = json.loads((tmp_path / "out" / "results.json").read_text())
-    assert results["grid"] == {"horizon": [10], "disturbance": [0.0, 1.0], "mismatch": [0.0]}
+    assert results["grid"] == {"horizon": [10], "disturbance": [0.0, 1.0], "mismatch": [0.0], "margin": [None]}
     assert len(results["table"]) == 4 and len(results["trials"]) == 4
-    assert "| horizon | B | K |" in (tmp_path / "out" / "table.md").read_text()
+    assert "| horizon | B | K | margin |" in (tmp_path / "out" / "table.md").read_text()
     assert (tmp_path / "out" / "sweep.png").stat().st_size > 10_000
     assert (tmp_path / "out" / "jobs.jsonl").exists()
 
