@@ -70,13 +70,24 @@ def compute_value(
                             scenario.disturbance if scenario.robust else None)
 
 
-def check_safe_set(scenario_name: str, symbol: str, values: np.ndarray) -> None:
-    """Refuse an empty safe set: no grid node with ``symbol`` (l or V) >= 0, reported with the fraction."""
+def check_safe_set(scenario_name: str, symbol: str, values: np.ndarray, admissible: int = 0) -> None:
+    """Refuse an empty safe set: no grid node with ``symbol`` (l or V) >= 0, reported with the fraction.
+
+    For V, ``admissible`` is the number of nodes with l >= 0: a V that is negative everywhere although
+    they exist means either that no state can stay safe, or that the grid is too coarse (a coarse
+    grid's numerical dissipation erodes {V >= 0}); the message says both and names a finer grid."""
     safe = int(np.count_nonzero(values >= 0.0))
-    if safe == 0:
-        cause = "the failure set covers the whole grid" if symbol == "l" else "no state can avoid the failure set"
-        raise ConfigError(f"scenario '{scenario_name}': the safe set is empty ({symbol} >= 0 at 0 of "
-                          f"{values.size:,} grid nodes, safe fraction 0.0%): {cause}")
+    if safe > 0:
+        return
+    if symbol == "l":
+        cause = "the failure set covers the whole grid"
+    else:
+        finer = [2 * n - 1 for n in values.shape]
+        cause = (f"no state can avoid the failure set, or the grid is too coarse: l >= 0 at {admissible:,} nodes, "
+                 f"and a coarse grid's numerical dissipation erodes the safe set; solve again on a finer grid "
+                 f"(e.g. [value_grid] shape = {finer}) before concluding that none is safe")
+    raise ConfigError(f"scenario '{scenario_name}': the safe set is empty ({symbol} >= 0 at 0 of "
+                      f"{values.size:,} grid nodes, safe fraction 0.0%): {cause}")
 
 
 def software_versions() -> dict[str, str]:
@@ -116,7 +127,7 @@ def solve_grid_value(
     check_safe_set(name, "l", np.asarray(failure_margin))  # V <= l: no state with l >= 0, no safe set
     values, report = solve_converged_avoid(system, spec, np.asarray(failure_margin, dtype=np.float32), settings,
                                            progress=progress, disturbance=disturbance)
-    check_safe_set(name, "V", values)
+    check_safe_set(name, "V", values, int(np.count_nonzero(np.asarray(failure_margin) >= 0.0)))
     if report_to is not None:
         report_to(report)
     if not report.converged and not allow_unconverged:

@@ -202,3 +202,16 @@ def test_empty_value_superlevel_set_is_reported_after_the_solve():
     check_safe_set("s", "V", np.array([-1.0, 0.0]))  # one safe node: accepted
     with pytest.raises(SvmpcError, match="safe fraction 0.0%"):
         check_safe_set("s", "V", np.array([-1.0, -0.5]))
+
+
+def test_an_eroded_value_names_a_finer_grid():
+    """V < 0 everywhere although l >= 0 somewhere: the message says the grid may be too coarse."""
+    import numpy as np
+
+    from svmpc.safety.scenario_value import check_safe_set
+
+    with pytest.raises(SvmpcError) as info:
+        check_safe_set("pendulum", "V", -np.ones((181, 121)), admissible=4_000)
+    message = str(info.value)
+    assert "\n" not in message and "too coarse" in message and "4,000 nodes" in message
+    assert "shape = [361, 241]" in message
