@@ -22,6 +22,11 @@ import numpy as np
 from svmpc.errors import StateError
 from svmpc.systems.state_arrays import as_real_vector
 
+# A switching function within this share of its bound |costate| |G_j| is a tie (docs/verification.md): the
+# one-state and batched interpolants differ by round-off (~1e-16 relative), far below it, while a real
+# preference of 1e-9 of the gradient's size moves V by less than the solver's own accuracy.
+TIE_TOLERANCE = 1e-9
+
 
 @dataclass(frozen=True)
 class SaturatedAxis:
@@ -85,16 +90,20 @@ class ControlAffineSystem(abc.ABC):
         return state
 
     def hamiltonian_maximizer(self, state: np.ndarray, costate: np.ndarray) -> np.ndarray:
-        """The control maximising costate . f(x, u) over the box (bang-bang, 0 on ties).
+        """The control maximising costate . f(x, u) over the box (bang-bang; on ties the box's point nearest 0).
 
-        Works on one state or a batch (leading axes broadcast).
+        A tie is a switching function ``(costate . G)_j`` within ``TIE_TOLERANCE`` of its bound
+        ``|costate| |G_j|``: round-off, not a preference.  So a gradient computed two ways
+        (the one-state and the batched interpolant) gives the same control.  Works on one state or a
+        batch (leading axes broadcast).
         """
         costate = np.asarray(costate, dtype=float)
         matrix = self.control_matrix(np.asarray(state, dtype=float))
         direction = np.matmul(costate[..., None, :], matrix)[..., 0, :]
-        return np.where(
-            direction > 0.0, self.control_upper, np.where(direction < 0.0, self.control_lower, 0.0)
-        )
+        size = np.linalg.norm(costate, axis=-1)[..., None] * np.linalg.norm(matrix, axis=-2)  # bounds |direction|
+        tie = np.abs(direction) <= TIE_TOLERANCE * size
+        neutral = np.clip(0.0, self.control_lower, self.control_upper)
+        return np.where(tie, neutral, np.where(direction > 0.0, self.control_upper, self.control_lower))
 
     def rk4_step(self, state: np.ndarray, control: np.ndarray, dt: float, substeps: int = 1,
                  disturbance: np.ndarray | None = None) -> np.ndarray:

@@ -164,3 +164,13 @@ def test_safe_policy_keeps_sampled_safe_states_safe(coarse_dubins_scenario, coar
     )
     assert result.samples == 1000
     assert result.failures == 0, result.summary()
+
+
+def test_the_one_state_and_batched_safe_policies_are_one_policy(coarse_dubins_value, coarse_dubins_scenario):
+    """The fallback (one state) and the certified policy (batched) pick the same control everywhere: their
+    gradients differ by round-off, which the Hamiltonian maximiser's tie rule does not act on."""
+    lower, upper = coarse_dubins_scenario.sampling_box()
+    states = np.random.default_rng(0).uniform(lower, upper, size=(2000, len(lower)))
+    one = np.array([coarse_dubins_value.safe_control(x) for x in states])
+    np.testing.assert_array_equal(one, coarse_dubins_value.safe_controls(states))
+    assert np.any(one == 0.0) and np.any(one != 0.0)  # ties and bangs both occur
