@@ -106,10 +106,13 @@ def test_plan_then_brake_saves_planned_states_on_the_plant(setup) -> None:
 
 
 def test_verification_record_round_trip_and_refusals(setup, tmp_path) -> None:
-    scenario, robot, _, _, _, _, _ = setup
-    result = verify_braking_extension(scenario, "test", robot, eps=0.3, beta=0.05, plan=SMALL_PLAN,
-                                      volume_samples=2000)
-    n = math.ceil((2 / 0.3) * (math.log(1 / 0.05) + 1))
+    from svmpc.studies.arm_compare import arm_run_scenario
+
+    full, robot, _, _, _, _, _ = setup
+    scenario = arm_run_scenario(full, steps=30)  # a short rollout per sample: the record is what is tested
+    result = verify_braking_extension(scenario, "test", robot, eps=0.5, beta=0.2, plan=SMALL_PLAN,
+                                      volume_samples=500)  # a loose certificate: the record is what is tested
+    n = math.ceil((2 / 0.5) * (math.log(1 / 0.2) + 1))
     assert result.samples == n
     path = save_extension_record(result, tmp_path / "record.json")
     record = load_extension_record(scenario, path)
