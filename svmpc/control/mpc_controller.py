@@ -95,10 +95,6 @@ class MpcController:
 
     # -- public API ---------------------------------------------------------------------
     @property
-    def is_safety_value_mpc(self) -> bool:
-        return self.value_function is not None
-
-    @property
     def task(self) -> Any:
         return self._task
 
@@ -167,10 +163,6 @@ class MpcController:
     def planned_states(self) -> np.ndarray | None:
         """The last plan's states (h+1, nx), or None before the first step."""
         return None if self._xs is None else self._xs.copy()
-
-    @property
-    def planned_controls(self) -> np.ndarray | None:
-        return None if self._us is None else self._us.copy()
 
     def step(self, state: Any) -> tuple[np.ndarray, StepRecord]:
         """Plan from ``state`` and return the control to apply now, with the step's record."""

@@ -19,7 +19,7 @@ with C++ Crocoddyl dynamics and ``ConstraintModelManager`` rows, in
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Protocol, Sequence
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -107,9 +107,3 @@ def row_violation(g: np.ndarray, lower: np.ndarray, upper: np.ndarray, scale: np
     excess = np.maximum(lower - g, g - upper) / scale
     worst = float(np.max(excess))
     return max(worst, 0.0) if np.isfinite(worst) else float("inf")
-
-
-def check_rows(names: Sequence[str], scales: np.ndarray) -> None:
-    """Internal consistency of a row layout (one positive scale per named row)."""
-    if len(names) != scales.size or np.any(scales <= 0.0):
-        raise ConfigError(f"row layout: {len(names)} names for {scales.size} scales")

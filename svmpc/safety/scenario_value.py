@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
-from svmpc.config.limits import available_memory_bytes, check_grid_fits, estimated_solve_bytes  # noqa: F401
+from svmpc.config.limits import check_grid_fits
 from svmpc.config.scenario_tables import ValueGridConfig
 from svmpc.errors import ConfigError, ConvergenceError
 from svmpc.safety.grid_spec import GridSpec
