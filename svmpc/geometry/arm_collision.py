@@ -254,23 +254,6 @@ class ArmCollision:
         return out
 
     # -- the per-obstacle path (one call per obstacle), kept as the reference of the fused one ------------
-    def pair_distances_reference(self, q: np.ndarray) -> np.ndarray:
-        """pair_distances with one call per obstacle (the fused path's reference)."""
-        centers = self.spheres.centers(q).T
-        out = np.empty((self._m, self._k))
-        for o, shape in enumerate(self.obstacles):
-            out[:, o] = shape._distance(centers)
-        return out - self._radii[:, None]
-
-    def pair_distances_along_reference(self, configurations: np.ndarray) -> np.ndarray:
-        """pair_distances_along with one call per obstacle (the fused path's reference)."""
-        centers = self.spheres.centers_along(configurations)
-        count = centers.shape[1] // self._m
-        out = np.empty((count * self._m, self._k))
-        for o, shape in enumerate(self.obstacles):
-            out[:, o] = shape._distance(centers)
-        return out.reshape(count, self._m, self._k) - self._radii[None, :, None]
-
     def pair_distances_and_jacobians_reference(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """pair_distances_and_jacobians with one call per obstacle (the fused path's reference)."""
         centers, spatial = self.spheres.centers_and_spatial_jacobian(q)  # (3, m), (6, nv)

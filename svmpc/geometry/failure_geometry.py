@@ -12,13 +12,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from svmpc.config.toml_fields import reject_unknown_keys
 from svmpc.errors import ConfigError, StateError
-from svmpc.geometry.planar_shapes import Arena, PlanarShape, shape_from_table
+from svmpc.geometry.planar_shapes import Arena, PlanarShape
 
 _CHUNK = 65536
 
@@ -138,36 +137,6 @@ class PlanarFailureGeometry:
         data["obstacles"] = [s.to_dict() for s in self.obstacles]
         return data
 
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any], where: str = "failure") -> "PlanarFailureGeometry":
-        """Parse the form written by :meth:`to_dict` (``kind`` optional, also in the arena)."""
-        if not isinstance(data, Mapping):
-            raise ConfigError(f"{where}: expected a table")
-        reject_unknown_keys(data, {"kind", "position_axes", "arena", "obstacles"}, where)
-        if data.get("kind", "planar") != "planar":
-            raise ConfigError(f"{where}.kind: expected 'planar', got {data['kind']!r}")
-        axes = data.get("position_axes")
-        if (not isinstance(axes, list) or len(axes) != 2
-                or any(isinstance(a, bool) or not isinstance(a, int) for a in axes)):
-            raise ConfigError(f"{where}.position_axes: expected a list of 2 integers, got {axes!r}")
-        arena = None
-        if "arena" in data:
-            table = data["arena"]
-            if isinstance(table, Mapping) and "kind" not in table:
-                table = {"kind": "arena", **table}
-            arena = shape_from_table(table, f"{where}.arena")
-            if not isinstance(arena, Arena):
-                raise ConfigError(f"{where}.arena.kind: expected 'arena', got {table['kind']!r}")
-        obstacles = data.get("obstacles", [])
-        if not isinstance(obstacles, list):
-            raise ConfigError(f"{where}.obstacles: expected a list of tables")
-        shapes = tuple(shape_from_table(table, f"{where}.obstacles[{i}]")
-                       for i, table in enumerate(obstacles))
-        try:
-            return cls((axes[0], axes[1]), arena, shapes)
-        except ConfigError as exc:
-            raise ConfigError(f"{where}: {exc}") from None
-
 
 @dataclass(frozen=True)
 class FunctionFailure:
@@ -273,9 +242,6 @@ class FunctionFailure:
     def contains(self, state: Sequence[float]) -> bool:
         return self.margin(state) < 0.0
 
-    def to_dict(self) -> dict[str, Any]:
-        raise ConfigError("a user failure function cannot be stored; rebuild it in code")
-
     def describe(self) -> dict[str, Any]:
         """What a value computed against this margin depends on: its name and a fingerprint of the function."""
         from svmpc.systems.jax_system import function_fingerprint
@@ -331,10 +297,6 @@ class CombinedFailure:
 
     def contains(self, state: Sequence[float]) -> bool:
         return self.margin(state) < 0.0
-
-    def to_dict(self) -> dict[str, Any]:
-        """Stored form; raises ConfigError when a part is a user function."""
-        return {"kind": "combined", "parts": [p.to_dict() for p in self.parts]}
 
     def describe(self) -> dict[str, Any]:
         """What a value computed against this margin depends on (every part, user functions fingerprinted)."""

@@ -112,6 +112,26 @@ def test_sphere_figure_is_written(collision, tmp_path):
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def _pair_distances_per_obstacle(collision, q):
+    """pair_distances with one call per obstacle (the fused path's reference)."""
+    centers = collision.spheres.centers(q).T
+    out = np.empty((collision.spheres.size, len(collision.obstacles)))
+    for o, shape in enumerate(collision.obstacles):
+        out[:, o] = shape._distance(centers)
+    return out - collision.spheres.radii()[:, None]
+
+
+def _pair_distances_along_per_obstacle(collision, configurations):
+    """pair_distances_along with one call per obstacle (the fused path's reference)."""
+    m, k = collision.spheres.size, len(collision.obstacles)
+    centers = collision.spheres.centers_along(configurations)
+    count = centers.shape[1] // m
+    out = np.empty((count * m, k))
+    for o, shape in enumerate(collision.obstacles):
+        out[:, o] = shape._distance(centers)
+    return out.reshape(count, m, k) - collision.spheres.radii()[None, :, None]
+
+
 @pytest.mark.parametrize("kinds", [(0,), (1,), (2,), (3,), (4,), (0, 1, 2, 3, 4), (4, 2, 2, 0, 3, 1, 0)])
 def test_fused_path_equals_per_obstacle_path(collision, kinds):
     """The fused kernel (all obstacles in one expression) gives the per-obstacle values to 1e-12."""
@@ -124,8 +144,8 @@ def test_fused_path_equals_per_obstacle_path(collision, kinds):
         d_ref, rows_ref = fused.pair_distances_and_jacobians_reference(q)
         assert d.shape == d_ref.shape and rows.shape == rows_ref.shape
         assert np.abs(d - d_ref).max() <= 1e-12 and np.abs(rows - rows_ref).max() <= 1e-12
-        assert np.abs(fused.pair_distances(q) - fused.pair_distances_reference(q)).max() <= 1e-12
-    along, along_ref = fused.pair_distances_along(qs[:6]), fused.pair_distances_along_reference(qs[:6])
+        assert np.abs(fused.pair_distances(q) - _pair_distances_per_obstacle(fused, q)).max() <= 1e-12
+    along, along_ref = fused.pair_distances_along(qs[:6]), _pair_distances_along_per_obstacle(fused, qs[:6])
     assert along.shape == along_ref.shape and np.abs(along - along_ref).max() <= 1e-12
 
 

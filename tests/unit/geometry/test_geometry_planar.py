@@ -326,21 +326,6 @@ def test_planar_geometry_other_axes():
         PlanarFailureGeometry((0, 1), None, (Arena(0, 1, 0, 1),))
 
 
-def test_planar_geometry_round_trip():
-    geo = _geometry()
-    data = json.loads(json.dumps(geo.to_dict()))
-    assert PlanarFailureGeometry.from_dict(data) == geo
-    no_arena = PlanarFailureGeometry((2, 0), None, (Disc((0, 0), 1.0),))
-    assert PlanarFailureGeometry.from_dict(no_arena.to_dict()) == no_arena
-    table = {"position_axes": [0, 1], "arena": {"x_min": 0, "x_max": 1, "y_min": 0, "y_max": 1}}
-    assert PlanarFailureGeometry.from_dict(table).arena == Arena(0, 1, 0, 1)
-    for bad in ({**data, "extra": 1}, {**data, "position_axes": [0]},
-                {**data, "arena": {"kind": "disc", "center": [0, 0], "radius": 1}},
-                {**data, "obstacles": [{"kind": "disc"}]}):
-        with pytest.raises(ConfigError, match="failure"):
-            PlanarFailureGeometry.from_dict(bad, "failure")
-
-
 def test_function_failure():
     import jax.numpy as jnp
 
@@ -364,8 +349,6 @@ def test_function_failure():
     np.testing.assert_allclose(ff.margin_grid(big), np.hypot(big[:, 0], big[:, 1]) - 1.0, atol=1e-5)
     with pytest.raises(StateError):
         ff.margin(np.zeros(4))
-    with pytest.raises(ConfigError, match="cannot be stored"):
-        ff.to_dict()
 
 
 def test_function_failure_rejects_bad_functions():
@@ -397,8 +380,6 @@ def test_combined_failure():
     combined.rows_and_gradients(states[0], values, grads)
     assert min(values) == pytest.approx(combined.margin(states[0]), abs=1e-6)
     assert grads[5, 2] == pytest.approx(-np.sign(states[0, 2]))
-    with pytest.raises(ConfigError):
-        combined.to_dict()
     with pytest.raises(ConfigError):
         CombinedFailure(())
 
