@@ -25,7 +25,6 @@ import shlex
 import shutil
 import subprocess
 import sys
-import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from svmpc.atomic_files import write_atomically, write_text_atomic
 from svmpc.systems.scalar_code import (
     _PYTHON_TEMPLATES,
     UnsupportedTrace,
@@ -217,14 +217,13 @@ def build_shared_library(functions: Sequence[CFunction], directory: Path) -> Pat
     if library.exists():
         return library
     c_path = directory / f"svmpc_{digest}.c"
-    _write_atomically(c_path, source)
+    write_text_atomic(c_path, source)
     compiler = os.environ.get("CC", "cc")
     command = shlex.split(compiler) or ["cc"]
     if shutil.which(command[0]) is None:
         raise NativeBuildError(f"C compiler '{compiler}' not found (set CC to a C compiler)")
-    handle, temporary = tempfile.mkstemp(prefix=f".{library.name}.", suffix=".tmp", dir=directory)
-    os.close(handle)
-    try:
+
+    def compile_into(temporary: str) -> None:
         try:
             result = subprocess.run([*command, *CFLAGS, "-o", temporary, str(c_path), *LIBS],
                                     capture_output=True, text=True, check=False)
@@ -233,11 +232,8 @@ def build_shared_library(functions: Sequence[CFunction], directory: Path) -> Pat
         if result.returncode != 0:
             raise NativeBuildError(f"C compiler '{compiler}' failed on {c_path.name} "
                                    f"(exit {result.returncode}): {_first_error(result.stderr + result.stdout)}")
-        os.replace(temporary, library)
-    finally:
-        if os.path.exists(temporary):
-            os.unlink(temporary)
-    return library
+
+    return write_atomically(library, compile_into)
 
 
 def _first_error(output: str) -> str:
@@ -246,14 +242,3 @@ def _first_error(output: str) -> str:
         if "error" in line.lower():
             return line
     return lines[0] if lines else "no diagnostic"
-
-
-def _write_atomically(path: Path, text: str) -> None:
-    handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(handle, "w") as stream:
-            stream.write(text)
-        os.replace(temporary, path)
-    finally:
-        if os.path.exists(temporary):
-            os.unlink(temporary)

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Mapping, Sequence
+from typing import Mapping
 
 import numpy as np
 import pinocchio as pin
@@ -203,13 +203,6 @@ class FixedBaseArm:
             raise StateError(f"arm state has {bad.size} non-finite entries of {self.state_dim} (first {part} = "
                              f"{x[first]}): the dynamics or the solver diverged")
         return x
-
-    def check_configuration(self, q: Sequence[float], where: str) -> np.ndarray:
-        """A finite n-vector within the joint ranges, or ConfigError naming ``where``."""
-        arr = np.asarray(q, dtype=float).reshape(-1)
-        if arr.shape != (self.nq,) or not np.all(np.isfinite(arr)):
-            raise ConfigError(f"{where}: expected {self.nq} finite joint values, got {len(arr)}")
-        return arr
 
     def ee_position(self, q: np.ndarray) -> np.ndarray:
         """FK(q): end-effector position in the world frame."""
