@@ -39,10 +39,10 @@ def load_map(name: str, cache: Path):
 
         scenario = load_shipped("dubins")
     else:
+        from svmpc.config.toml_fields import shipped_scenario_path
         from svmpc.scenarios import load_scenario
-        from svmpc.scenarios.scenario_file import shipped_example_path
 
-        scenario = load_scenario(shipped_example_path("dubins_dead_end.toml"))
+        scenario = load_scenario(shipped_scenario_path("dubins_dead_end.toml"))
     vf, _ = resolve_value(scenario, None, cache, progress=False, log=lambda _: None)
     return scenario, vf
 

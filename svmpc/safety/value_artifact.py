@@ -284,13 +284,3 @@ def load_or_compute(
     vf = compute()
     save_value_function(vf, cache_path)
     return vf, cache_path
-
-
-def metadata_summary(metadata: dict[str, Any]) -> str:
-    """One line describing an artifact's origin."""
-    report = metadata.get("convergence", {})
-    scenario = metadata.get("scenario", {})
-    return (
-        f"scenario '{scenario.get('name', '?') if isinstance(scenario, dict) else '?'}', "
-        f"converged={report.get('converged')}, residual={report.get('residual', float('nan')):.2e}"
-    )

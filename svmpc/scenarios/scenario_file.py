@@ -51,7 +51,7 @@ from typing import Any, Mapping
 from svmpc.config.input_files import check_path_argument
 from svmpc.config.scenario_tables import (parse_disturbance, parse_landmarks, parse_mpc, parse_study, parse_task,
                                           parse_value_grid)
-from svmpc.config.toml_fields import read_float, read_name, read_toml, reject_unknown_keys, shipped_scenario_path, sub_table
+from svmpc.config.toml_fields import read_float, read_name, read_toml, reject_unknown_keys, sub_table
 from svmpc.errors import ConfigError
 from svmpc.geometry import Arena, PlanarFailureGeometry, shape_from_table
 from svmpc.scenarios.scenario import Scenario
@@ -67,11 +67,6 @@ def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario file (ConfigError with the field's location on any problem)."""
     path = check_path_argument(path, "scenario file", ConfigError)
     return parse_scenario(read_toml(path), source=str(path))
-
-
-def shipped_example_path(filename: str) -> Path:
-    """A scenario shipped in ``svmpc/config/scenarios``."""
-    return shipped_scenario_path(filename)
 
 
 def parse_scenario(data: Mapping[str, Any], source: str = "<memory>") -> Scenario:

@@ -167,7 +167,7 @@ def _artifact_arrays() -> dict:
 @given(st.data())
 def test_fuzzed_artifact_metadata(data):
     from svmpc.safety.grid_certificate import certificate_of
-    from svmpc.safety.value_artifact import check_value_for, metadata_summary, read_value_function
+    from svmpc.safety.value_artifact import check_value_for, read_value_function
 
     arrays = _artifact_arrays()
     metadata = json.loads(str(arrays["metadata"]))
@@ -183,7 +183,6 @@ def test_fuzzed_artifact_metadata(data):
 
         def use():
             vf = read_value_function(path)
-            metadata_summary(vf.metadata)
             certificate = certificate_of(vf)
             if certificate is not None:
                 max(0.1, certificate.level)

@@ -16,7 +16,7 @@ from svmpc.errors import ArtifactError, StateError
 from svmpc.safety.scenario_value import scenario_grid_spec
 from svmpc.safety.grid_spec import GridSpec
 from svmpc.safety.grid_value_function import GridValueFunction
-from svmpc.safety.value_artifact import array_checksum, metadata_summary, read_value_function, save_value_function
+from svmpc.safety.value_artifact import array_checksum, read_value_function, save_value_function
 from svmpc.scenarios.shipped import load_shipped
 from svmpc.systems.registry import describe_system
 
@@ -71,7 +71,6 @@ def _with_metadata(saved, tmp_path, edit):
 def _refused(path, fragment=""):
     with pytest.raises(ArtifactError) as info:
         vf = read_value_function(path)
-        metadata_summary(vf.metadata)  # what the CLI prints of a cached value
         vf.safe_control(np.array([0.0, 2.0, 0.0, 1.0]))
     assert fragment in str(info.value) and "\n" not in str(info.value)
 

@@ -14,6 +14,7 @@ import pytest
 
 import svmpc.config.limits as limits
 import svmpc.safety.scenario_value as scenario_value
+from svmpc.config.limits import estimated_solve_bytes
 from svmpc.config.scenario_tables import ValueGridConfig
 from svmpc.errors import ArtifactError, ConfigError
 from svmpc.geometry import Box, ConvexPolygon, Disc
@@ -21,7 +22,6 @@ from svmpc.safety.scenario_value import (
     cached_value_path,
     check_grid_fits,
     compute_value,
-    estimated_solve_bytes,
     load_value,
     resolve_value,
     scenario_grid_spec,
