@@ -32,18 +32,20 @@ Point = tuple[float, float]
 _INF = math.inf
 
 
-def _point(value: Any, name: str) -> Point:
-    """A finite 2-vector as a tuple of floats, or ConfigError naming ``name``."""
+def finite_point(value: Any, name: str, size: int = 2) -> tuple[float, ...]:
+    """A finite ``size``-vector (a planar point by default) as a tuple of floats, or ConfigError naming ``name``."""
     try:
-        x, y = (float(v) for v in value)
+        coordinates = tuple(float(v) for v in value)
     except (TypeError, ValueError):
-        raise ConfigError(f"{name}: expected 2 numbers, got {value!r}") from None
-    if not (math.isfinite(x) and math.isfinite(y)):
+        coordinates = ()
+    if len(coordinates) != size:
+        raise ConfigError(f"{name}: expected {size} numbers, got {value!r}")
+    if not all(math.isfinite(c) for c in coordinates):
         raise ConfigError(f"{name}: must be finite, got {value!r}")
-    return (x, y)
+    return coordinates
 
 
-def _finite(value: Any, name: str, positive: bool = False) -> float:
+def finite_number(value: Any, name: str, positive: bool = False) -> float:
     """A finite (optionally > 0) float, or ConfigError naming ``name``."""
     try:
         number = float(value)
@@ -100,8 +102,8 @@ class Disc:
     radius: float
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "center", _point(self.center, "disc.center"))
-        object.__setattr__(self, "radius", _finite(self.radius, "disc.radius", True))
+        object.__setattr__(self, "center", finite_point(self.center, "disc.center"))
+        object.__setattr__(self, "radius", finite_number(self.radius, "disc.radius", True))
 
     def clearance(self, points: Any, xp: Any = np) -> Any:
         """Signed distance to the disc, batched over points (..., 2), in namespace ``xp``."""
@@ -145,11 +147,11 @@ class Box:
     _sin: float = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "center", _point(self.center, "box.center"))
-        hx, hy = _point(self.half_extents, "box.half_extents")
-        hx, hy = _finite(hx, "box.half_extents[0]", True), _finite(hy, "box.half_extents[1]", True)
+        object.__setattr__(self, "center", finite_point(self.center, "box.center"))
+        hx, hy = finite_point(self.half_extents, "box.half_extents")
+        hx, hy = finite_number(hx, "box.half_extents[0]", True), finite_number(hy, "box.half_extents[1]", True)
         object.__setattr__(self, "half_extents", (hx, hy))
-        angle, degrees = _snap_to_degrees(_finite(self.angle, "box.angle"))
+        angle, degrees = _snap_to_degrees(finite_number(self.angle, "box.angle"))
         object.__setattr__(self, "angle", angle)
         object.__setattr__(self, "_deg", degrees)
         object.__setattr__(self, "_cos", math.cos(self.angle))
@@ -225,7 +227,7 @@ class ConvexPolygon:
             raise ConfigError("polygon.vertices: expected a list of [x, y] points") from None
         if len(raw) < 3:
             raise ConfigError(f"polygon.vertices: need at least 3 vertices, got {len(raw)}")
-        v = [_point(p, f"polygon.vertices[{i}]") for i, p in enumerate(raw)]
+        v = [finite_point(p, f"polygon.vertices[{i}]") for i, p in enumerate(raw)]
         n = len(v)
         for i in range(n):
             if v[i] == v[i - 1]:
@@ -313,8 +315,8 @@ class HalfPlane:
     offset: float
 
     def __post_init__(self) -> None:
-        nx, ny = _point(self.normal, "half_plane.normal")
-        offset = _finite(self.offset, "half_plane.offset")
+        nx, ny = finite_point(self.normal, "half_plane.normal")
+        offset = finite_number(self.offset, "half_plane.offset")
         norm = math.hypot(nx, ny)
         if norm == 0.0:
             raise ConfigError("half_plane.normal: must be nonzero")
@@ -362,7 +364,7 @@ class Arena:
 
     def __post_init__(self) -> None:
         for name in ("x_min", "x_max", "y_min", "y_max"):
-            object.__setattr__(self, name, _finite(getattr(self, name), f"arena.{name}"))
+            object.__setattr__(self, name, finite_number(getattr(self, name), f"arena.{name}"))
         if not self.x_min < self.x_max:
             raise ConfigError(f"arena: need x_min < x_max, got {self.x_min} >= {self.x_max}")
         if not self.y_min < self.y_max:

@@ -24,6 +24,7 @@ import numpy as np
 
 from svmpc.config.toml_fields import read_float, read_vector, reject_unknown_keys
 from svmpc.errors import ConfigError
+from svmpc.geometry.planar_shapes import finite_number, finite_point
 
 Vector3 = tuple[float, float, float]
 _AXES = np.arange(3)[:, None]
@@ -32,31 +33,9 @@ AXIS_EPS = 1e-12  # below this radial distance the radial direction is undefined
 ROTATION_TOLERANCE = 1e-9  # |R^T R - I| and |det R - 1| allowed for a given rotation matrix
 
 
-def _vector3(value: Any, name: str) -> Vector3:
-    """A finite 3-vector as a tuple of floats, or ConfigError naming ``name``."""
-    try:
-        x, y, z = (float(v) for v in value)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{name}: expected 3 numbers, got {value!r}") from None
-    if not all(math.isfinite(c) for c in (x, y, z)):
-        raise ConfigError(f"{name}: must be finite, got {value!r}")
-    return (x, y, z)
-
-
-def _positive(value: Any, name: str) -> float:
-    """A finite float > 0, or ConfigError naming ``name``."""
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{name}: expected a number, got {value!r}") from None
-    if not math.isfinite(number) or number <= 0.0:
-        raise ConfigError(f"{name}: must be finite and > 0, got {number}")
-    return number
-
-
 def _unit(value: Any, name: str) -> tuple[Vector3, float]:
     """(value / |value|, |value|) for a finite nonzero 3-vector."""
-    v = _vector3(value, name)
+    v = finite_point(value, name, 3)
     norm = math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)
     if norm == 0.0:
         raise ConfigError(f"{name}: must be nonzero")
@@ -110,7 +89,7 @@ def _rotation(value: Any, name: str) -> Matrix3:
         raise ConfigError(f"{name}: expected a 3x3 matrix, got {value!r}") from None
     if len(rows) != 3:
         raise ConfigError(f"{name}: expected a 3x3 matrix, got {len(rows)} rows")
-    matrix = tuple(_vector3(r, f"{name}[{i}]") for i, r in enumerate(rows))
+    matrix = tuple(finite_point(r, f"{name}[{i}]", 3) for i, r in enumerate(rows))
     r = np.array(matrix)
     if np.abs(r.T @ r - np.eye(3)).max() > ROTATION_TOLERANCE or abs(np.linalg.det(r) - 1.0) > ROTATION_TOLERANCE:
         raise ConfigError(f"{name}: not a rotation matrix (orthonormal with determinant +1)")
@@ -127,8 +106,8 @@ class Sphere(_Shape):
     _c: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "center", _vector3(self.center, "sphere.center"))
-        object.__setattr__(self, "radius", _positive(self.radius, "sphere.radius"))
+        object.__setattr__(self, "center", finite_point(self.center, "sphere.center", 3))
+        object.__setattr__(self, "radius", finite_number(self.radius, "sphere.radius", True))
         object.__setattr__(self, "_c", np.array(self.center)[:, None])
 
     def _distance(self, p: np.ndarray) -> np.ndarray:
@@ -164,10 +143,10 @@ class OrientedBox(_Shape):
     _rtc: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "center", _vector3(self.center, "box.center"))
-        half = _vector3(self.half_extents, "box.half_extents")
+        object.__setattr__(self, "center", finite_point(self.center, "box.center", 3))
+        half = finite_point(self.half_extents, "box.half_extents", 3)
         object.__setattr__(self, "half_extents",
-                           tuple(_positive(h, f"box.half_extents[{i}]") for i, h in enumerate(half)))
+                           tuple(finite_number(h, f"box.half_extents[{i}]", True) for i, h in enumerate(half)))
         object.__setattr__(self, "rotation", _rotation(self.rotation, "box.rotation"))
         object.__setattr__(self, "_c", np.array(self.center))
         object.__setattr__(self, "_r", np.array(self.rotation))
@@ -215,9 +194,9 @@ class Capsule(_Shape):
     _perp: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "start", _vector3(self.start, "capsule.start"))
-        object.__setattr__(self, "end", _vector3(self.end, "capsule.end"))
-        object.__setattr__(self, "radius", _positive(self.radius, "capsule.radius"))
+        object.__setattr__(self, "start", finite_point(self.start, "capsule.start", 3))
+        object.__setattr__(self, "end", finite_point(self.end, "capsule.end", 3))
+        object.__setattr__(self, "radius", finite_number(self.radius, "capsule.radius", True))
         a, e = np.array(self.start), np.array(self.end) - np.array(self.start)
         length2 = float(e.dot(e))
         if length2 == 0.0:
@@ -262,10 +241,10 @@ class Cylinder(_Shape):
     _perp: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "center", _vector3(self.center, "cylinder.center"))
+        object.__setattr__(self, "center", finite_point(self.center, "cylinder.center", 3))
         object.__setattr__(self, "axis", _unit(self.axis, "cylinder.axis")[0])
-        object.__setattr__(self, "radius", _positive(self.radius, "cylinder.radius"))
-        object.__setattr__(self, "half_length", _positive(self.half_length, "cylinder.half_length"))
+        object.__setattr__(self, "radius", finite_number(self.radius, "cylinder.radius", True))
+        object.__setattr__(self, "half_length", finite_number(self.half_length, "cylinder.half_length", True))
         object.__setattr__(self, "_c", np.array(self.center)[:, None])
         object.__setattr__(self, "_a", np.array(self.axis)[:, None])
         object.__setattr__(self, "_minus_a", -self._a)
