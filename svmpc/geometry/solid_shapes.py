@@ -354,14 +354,11 @@ def solid_shape_from_table(table: Mapping[str, Any], where: str) -> SolidShape:
         raise ConfigError(message if message.startswith(where) else f"{where}: {message}") from None
 
 
-def _positive_field(table: Mapping[str, Any], key: str, where: str) -> float:
-    return read_float(table, key, where, strictly_positive=True)
-
-
 def _parse(kind: str, table: Mapping[str, Any], where: str) -> SolidShape:
     if kind == "sphere":
         reject_unknown_keys(table, {"type", "center", "radius"}, where)
-        return Sphere(read_vector(table, "center", where, 3), _positive_field(table, "radius", where))
+        return Sphere(read_vector(table, "center", where, 3),
+                      read_float(table, "radius", where, strictly_positive=True))
     if kind == "box":
         reject_unknown_keys(table, {"type", "center", "half_extents", "size", "rpy"}, where)
         if ("half_extents" in table) == ("size" in table):
@@ -377,17 +374,17 @@ def _parse(kind: str, table: Mapping[str, Any], where: str) -> SolidShape:
     if kind == "capsule":
         reject_unknown_keys(table, {"type", "start", "end", "radius"}, where)
         return Capsule(read_vector(table, "start", where, 3), read_vector(table, "end", where, 3),
-                       _positive_field(table, "radius", where))
+                       read_float(table, "radius", where, strictly_positive=True))
     if kind == "cylinder":
         reject_unknown_keys(table, {"type", "center", "axis", "radius", "half_length", "z_min", "z_max"}, where)
         vertical = "z_min" in table or "z_max" in table
         if vertical and ("axis" in table or "half_length" in table):
             raise ConfigError(f"{where}: give either z_min and z_max (vertical) or axis and half_length")
-        radius = _positive_field(table, "radius", where)
+        radius = read_float(table, "radius", where, strictly_positive=True)
         if vertical:
             z_min, z_max = read_float(table, "z_min", where), read_float(table, "z_max", where)
             return Cylinder.vertical(read_vector(table, "center", where, 2), radius, z_min, z_max)
         return Cylinder(read_vector(table, "center", where, 3), read_vector(table, "axis", where, 3), radius,
-                        _positive_field(table, "half_length", where))
+                        read_float(table, "half_length", where, strictly_positive=True))
     reject_unknown_keys(table, {"type", "normal", "offset"}, where)
     return HalfSpace(read_vector(table, "normal", where, 3), read_float(table, "offset", where))
