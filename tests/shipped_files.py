@@ -1,5 +1,7 @@
 """Shipped scenarios as test files: the same file with a coarse value grid (fast to solve)."""
 
+import functools
+import tempfile
 from pathlib import Path
 
 from svmpc.scenarios.shipped import shipped_path
@@ -31,3 +33,16 @@ def tiny_gusts_text(**replacements: str) -> str:
         assert old in text, old
         text = text.replace(old, new)
     return text
+
+
+@functools.lru_cache(maxsize=1)
+def iiwa_point_file() -> Path:
+    """examples/arms/iiwa_cylinder.toml with the paper's body, the end-effector point only: the cheapest arm
+    (one sphere), written once per test process."""
+    text = (REPO_ROOT / "examples" / "arms" / "iiwa_cylinder.toml").read_text()
+    whole = 'mode = "default"                   # spheres fitted to every moving link\'s collision mesh\nmax_spheres = 32'
+    assert whole in text
+    path = Path(tempfile.mkdtemp(prefix="svmpc-iiwa-point-")) / "iiwa_point.toml"
+    path.write_text(text.replace(whole, 'mode = "end-effector"').replace('name = "iiwa-cylinder"',
+                                                                      'name = "iiwa-point"'))
+    return path

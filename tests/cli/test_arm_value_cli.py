@@ -5,10 +5,10 @@ from __future__ import annotations
 import json
 
 import pytest
-from shipped_files import REPO_ROOT
+from shipped_files import REPO_ROOT, iiwa_point_file
 
 REPO = REPO_ROOT
-IIWA = str(REPO / "examples" / "arms" / "iiwa_cylinder.toml")  # one sphere: the cheapest arm to train
+IIWA = str(iiwa_point_file())  # one sphere: the cheapest arm to train
 
 
 @pytest.mark.slow  # ~60 s: the training step compiles three times (probe, run, final losses), whatever the budget
@@ -45,7 +45,7 @@ def test_value_learned_checks_its_output_before_training(tmp_path, svmpc_main) -
     (["verify", "--scenario", IIWA, "--mode", "learned", "--value", "EMPTY"], "no learned-value checkpoint"),
     (["verify", "--scenario", IIWA, "--mode", "learned"], "no learned-value checkpoint"),
     (["study", "--scenario", IIWA, "--value", "extended", "--trials", "1", "--steps", "1", "--out", "S"],
-     "no verified extension shipped for scenario 'iiwa-cylinder'"),
+     "no verified extension shipped for scenario 'iiwa-point'"),
     (["study", "--scenario", IIWA, "--value", "braking:somewhere", "--trials", "1", "--steps", "1", "--out", "S"],
      "takes no record folder"),
 ])

@@ -61,7 +61,8 @@ def test_whole_arm_scenarios_have_many_spheres() -> None:
 
 
 def test_iiwa_example_matches_the_paper_file() -> None:
-    """examples/arms/iiwa_cylinder.toml is kuka.toml's arm (rounded limits), braking at the default 0.8."""
+    """examples/arms/iiwa_cylinder.toml is kuka.toml's arm (rounded limits), braking at the default 0.8 and
+    checked with its whole body, of which the paper's end-effector point is one sphere."""
     paper = load_shipped("kuka")
     general = load_arm_scenario(ROOT / "examples" / "arms" / "iiwa_cylinder.toml")
     a, b = build_arm(paper), build_arm(general)
@@ -72,9 +73,11 @@ def test_iiwa_example_matches_the_paper_file() -> None:
     assert paper.braking_fraction == 1.0 and general.braking_fraction == 0.8
     rng = np.random.default_rng(0)
     ca, cb = arm_collision(paper, a), arm_collision(general, b)
-    for _ in range(20):
+    assert paper.sphere_mode == "end-effector" and general.sphere_mode == "default"
+    assert len(ca.pair_distances(a.q_lower * 0.0)) == 1 < len(cb.pair_distances(b.q_lower * 0.0))
+    for _ in range(20):  # the whole body is never farther from the cylinder than the end effector alone
         q = rng.uniform(a.q_lower, a.q_upper)
-        np.testing.assert_allclose(ca.pair_distances(q), cb.pair_distances(q), atol=1e-12)
+        assert cb.pair_distances(q).min() <= ca.pair_distances(q).min() + 0.05
     init = paper.initial_states
     np.testing.assert_allclose(init.posture, general.initial_states.posture, atol=1e-12)
     np.testing.assert_allclose(init.posture_jitter, general.initial_states.posture_jitter, atol=1e-12)

@@ -12,10 +12,10 @@ from svmpc.safety.scenario_approach import required_samples
 from svmpc.scenarios.arm_scenario import load_arm_scenario
 from svmpc.scenarios.arm_setup import build_arm
 from svmpc.studies.arm_braking_check import brake_on_plant, certify_braking_level, draw_level_states, sampling_box
-from shipped_files import REPO_ROOT
+from shipped_files import REPO_ROOT, iiwa_point_file
 
 ROOT = REPO_ROOT
-ARM = str(ROOT / "examples" / "arms" / "iiwa_cylinder.toml")  # the fastest arm: one point among one cylinder
+ARM = str(iiwa_point_file())  # the fastest arm: one point among one cylinder
 LOOSE = ["--eps", "0.3", "--beta", "0.1"]  # N = 23
 
 
