@@ -23,10 +23,6 @@ class Interrupted(BaseException):
         super().__init__(signum)
         self.signum = signum
 
-    @property
-    def exit_status(self) -> int:
-        return 128 + self.signum
-
 
 def _raise_interrupted(signum: int, frame: object) -> None:
     raise Interrupted(signum)

@@ -18,7 +18,6 @@ kind: \\[system] planar (examples/*.toml), \\[robot] arm (examples/arms/). bench
 name first: svmpc bench NAME --scenario F. svmpc dubins and svmpc kuka are svmpc study dubins and
 svmpc study kuka."""
 
-SYSTEMS_PANEL = "Systems"  # a verb's built-in systems, in its help
 PAPER_PANEL = "The paper's studies (svmpc study dubins | kuka)"
 
 app = typer.Typer(

@@ -63,7 +63,6 @@ def verify_scenario(
     """Certify a level of a planar scenario's grid value and write it into the artifact."""
     from svmpc.safety.scenario_value import resolve_value
     from svmpc.scenarios import load_scenario
-    from svmpc.simulation.system_plant import PLANT_SUBSTEPS  # noqa: F401  (the study's plant)
 
     loaded = load_scenario(scenario)
     vf, path = resolve_value(loaded, value, cache, log=typer.echo)

@@ -54,11 +54,6 @@ _START_AFRESH = "remove it or run without --resume"
 ResultCheck = Callable[[Any, Any], None]
 
 
-def run_fingerprint(description: dict[str, Any]) -> str:
-    """SHA-256 of the canonical JSON of what a run's jobs depend on (not the workers or the cluster)."""
-    return canonical_sha256(description)
-
-
 def job_digest(job: Any) -> str | None:
     """SHA-256 of a job's exact encoding; None for a job the result codec cannot write."""
     try:
@@ -76,7 +71,7 @@ class RecordSettings:
 
     def open(self, description: dict[str, Any], jobs: int) -> "JobRecord":
         """The record of the run that ``description`` (JSON-compatible) names, with ``jobs`` jobs, locked."""
-        return JobRecord(self.path, run_fingerprint(description), jobs, self.resume)
+        return JobRecord(self.path, canonical_sha256(description), jobs, self.resume)
 
 
 class JobRecord:

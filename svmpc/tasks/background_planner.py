@@ -114,16 +114,6 @@ class BackgroundPlanner:
             settled.append(request)
         return settled
 
-    def wait(self, timeout: float) -> bool:
-        """Block until every request has a result (or ``timeout`` s); for tests and the end of a run."""
-        end = self._clock() + timeout
-        while self._clock() < end:
-            with self._lock:
-                if all(r.status != PENDING for r in self.requests) or self._done.qsize() >= self.pending:
-                    return True
-            time.sleep(0.005)
-        return False
-
     def close(self) -> None:
         """Stop the worker after its current request; requests still pending are marked unsettled."""
         with self._lock:

@@ -40,9 +40,6 @@ class Behaviour:
     status: int = 200
     retry_after: str | None = None
 
-    def to_dict(self) -> dict[str, Any]:
-        return {"kind": self.kind, "content": self.content, "delay": self.delay, "status": self.status}
-
 
 def completion_body(content: str, model: str = "stub") -> bytes:
     """A chat-completions response whose first choice's message is ``content``."""

@@ -224,13 +224,6 @@ def load_task_spec(path: str | Path, landmarks: Landmarks) -> TaskSpec:
     return parse(text, landmarks, where=path.name)
 
 
-def goal_task(position: tuple[float, float], weights: TaskWeights = TaskWeights()) -> TaskSpec:
-    """A plain reach task to ``position`` (checked like any parsed task)."""
-    return parse_task_spec({"goal": list(position), "weights": {"distance": weights.distance,
-                           "terminal": weights.terminal, "control": weights.control,
-                           "heading": weights.heading, "stop": weights.stop}}, {})
-
-
 # ---------------------------------------------------------------- field readers
 def _parse_target(raw: Any, landmarks: Landmarks, where: str) -> Target:
     if isinstance(raw, str):

@@ -12,7 +12,6 @@ from svmpc.errors import ConfigError, SvmpcError
 from svmpc.tasks import (
     TaskError,
     TaskSpec,
-    goal_task,
     load_task_spec,
     parse_task_json,
     parse_task_spec,
@@ -41,7 +40,6 @@ def test_defaults_match_goal_distance_cost():
     cost = task_cost(parse_task_spec({"goal": [1, 2]}, {}))
     assert cost.goal == (1.0, 2.0)
     assert (cost.distance_weight, cost.terminal_weight, cost.control_weight) == (10.0, 10.0, 0.1)
-    assert goal_task((1.0, 2.0)) == parse_task_spec({"goal": [1.0, 2.0]}, {})
 
 
 def test_adversarial_goals_are_valid_tasks():
