@@ -3,69 +3,17 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from svmpc.plots.figure_files import save_figure_atomic  # noqa: E402
+from svmpc.plots.arm_sphere_figures import draw_obstacle
+from svmpc.plots.figure_files import plt, save_figure_atomic
 
 if TYPE_CHECKING:
     from svmpc.studies.arm_study import StudyResult
 
 _COLOURS = {"baseline": "tab:red", "sv-mpc-braking": "tab:blue", "sv-mpc-learned": "tab:purple"}
-
-
-def _orthonormal(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    helper = np.array([1.0, 0.0, 0.0]) if abs(axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    e1 = np.cross(axis, helper)
-    e1 /= np.linalg.norm(e1)
-    return e1, np.cross(axis, e1)
-
-
-def draw_obstacle(ax: Any, shape: dict, extent: float = 1.0, center: Any = (0.0, 0.0, 0.0)) -> None:
-    """Draw one obstacle (a ``describe()`` dict of svmpc.geometry.solid_shapes) on a 3-D axis (a plane as a
-    square of half-side ``extent`` around the point of the plane nearest ``center``)."""
-    kind = shape["type"]
-    style = dict(color="grey", alpha=0.25, linewidth=0)
-    if kind == "sphere":
-        u, w = np.meshgrid(np.linspace(0, 2 * np.pi, 24), np.linspace(0, np.pi, 12))
-        c, r = np.array(shape["center"]), shape["radius"]
-        ax.plot_surface(c[0] + r * np.cos(u) * np.sin(w), c[1] + r * np.sin(u) * np.sin(w), c[2] + r * np.cos(w), **style)
-    elif kind in ("cylinder", "capsule"):
-        if kind == "cylinder":
-            axis, c = np.array(shape["axis"]), np.array(shape["center"])
-            a, b = c - shape["half_length"] * axis, c + shape["half_length"] * axis
-        else:
-            a, b = np.array(shape["start"]), np.array(shape["end"])
-            axis = (b - a) / max(np.linalg.norm(b - a), 1e-12)
-        e1, e2 = _orthonormal(axis)
-        theta, t = np.meshgrid(np.linspace(0, 2 * np.pi, 32), np.linspace(0.0, 1.0, 2))
-        r = shape["radius"]
-        pts = a[:, None, None] + (b - a)[:, None, None] * t + r * (e1[:, None, None] * np.cos(theta)
-                                                                  + e2[:, None, None] * np.sin(theta))
-        ax.plot_surface(pts[0], pts[1], pts[2], **style)
-    elif kind == "box":
-        c, h, rot = np.array(shape["center"]), np.array(shape["half_extents"]), np.array(shape["rotation"])
-        for axis in range(3):
-            for sign in (-1.0, 1.0):
-                i, j = [k for k in range(3) if k != axis]
-                s, t = np.meshgrid(np.linspace(-1, 1, 2), np.linspace(-1, 1, 2))
-                local = np.zeros((3,) + s.shape)
-                local[axis], local[i], local[j] = sign * h[axis], s * h[i], t * h[j]
-                world = c[:, None, None] + np.einsum("ab,bij->aij", rot, local)
-                ax.plot_surface(world[0], world[1], world[2], **style)
-    elif kind == "plane":
-        n, offset = np.array(shape["normal"]), shape["offset"]
-        e1, e2 = _orthonormal(n)
-        s, t = np.meshgrid(np.linspace(-extent, extent, 2), np.linspace(-extent, extent, 2))
-        c = np.asarray(center, dtype=float)
-        foot = c - (n @ c - offset) * n
-        world = foot[:, None, None] + e1[:, None, None] * s + e2[:, None, None] * t
-        ax.plot_surface(world[0], world[1], world[2], color="tan", alpha=0.2, linewidth=0)
 
 
 def plot_ee_trajectories(result: "StudyResult", path: Path, highlight: int = 0) -> None:
@@ -79,7 +27,7 @@ def plot_ee_trajectories(result: "StudyResult", path: Path, highlight: int = 0) 
     half = float(np.max(high - low)) / 2.0
     middle = (low + high) / 2.0
     for shape in result.scenario.obstacles:
-        draw_obstacle(ax, shape.describe(), extent=half, center=middle)
+        draw_obstacle(ax, shape, middle, half, colour="grey", alpha=0.25)
     dt = result.scenario.task.time_step
     for method, trials in result.trials.items():
         colour = _COLOURS.get(method, "tab:green")

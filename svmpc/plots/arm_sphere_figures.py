@@ -5,18 +5,14 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Sequence
 
-import matplotlib
+import numpy as np
+import pinocchio as pin
+from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pinocchio as pin  # noqa: E402
-from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
-
-from svmpc.geometry.arm_spheres import SphereModel  # noqa: E402
-from svmpc.geometry.collision_meshes import collision_surfaces  # noqa: E402
-from svmpc.geometry.solid_shapes import Capsule, Cylinder, HalfSpace, OrientedBox, Sphere, SolidShape  # noqa: E402
-from svmpc.plots.figure_files import save_figure_atomic  # noqa: E402
+from svmpc.geometry.arm_spheres import SphereModel
+from svmpc.geometry.collision_meshes import collision_surfaces
+from svmpc.geometry.solid_shapes import Capsule, Cylinder, HalfSpace, OrientedBox, Sphere, SolidShape
+from svmpc.plots.figure_files import plt, save_figure_atomic
 
 _MESH_POINTS = 6000  # at most this many collision-surface points are drawn (a random subset)
 
@@ -33,13 +29,13 @@ def _frame_basis(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return e1, np.cross(axis, e1)
 
 
-def _tube(ax, start: np.ndarray, end: np.ndarray, radius: float, colour: str) -> None:
+def _tube(ax, start: np.ndarray, end: np.ndarray, radius: float, colour: str, alpha: float) -> None:
     axis = end - start
     e1, e2 = _frame_basis(axis / np.linalg.norm(axis))
     theta, t = np.meshgrid(np.linspace(0, 2 * np.pi, 28), np.linspace(0.0, 1.0, 2))
     ring = radius * (np.cos(theta)[..., None] * e1 + np.sin(theta)[..., None] * e2)
     surface = start + t[..., None] * axis + ring
-    ax.plot_surface(surface[..., 0], surface[..., 1], surface[..., 2], color=colour, alpha=0.3, linewidth=0)
+    ax.plot_surface(surface[..., 0], surface[..., 1], surface[..., 2], color=colour, alpha=alpha, linewidth=0)
 
 
 def _obstacle_extent(shape: SolidShape) -> np.ndarray | None:
@@ -58,33 +54,34 @@ def _obstacle_extent(shape: SolidShape) -> np.ndarray | None:
     return None
 
 
-def _draw_obstacle(ax, shape: SolidShape, extent: tuple[np.ndarray, np.ndarray], colour: str = "tab:grey") -> None:
+def draw_obstacle(ax, shape: SolidShape, centre: np.ndarray, half: float, colour: str = "tab:grey",
+                  alpha: float = 0.3) -> None:
+    """Draw one obstacle on a 3-D axis (a half-space as a square of half-side ``half`` around the point of
+    its plane nearest ``centre``)."""
     if isinstance(shape, Sphere):
         x, y, z = _unit_sphere(20)
         c, r = shape.center, shape.radius
-        ax.plot_surface(c[0] + r * x, c[1] + r * y, c[2] + r * z, color=colour, alpha=0.3, linewidth=0)
+        ax.plot_surface(c[0] + r * x, c[1] + r * y, c[2] + r * z, color=colour, alpha=alpha, linewidth=0)
     elif isinstance(shape, OrientedBox):
         corners = shape.corners()  # index 4 ix + 2 iy + iz for the signs along the box axes
         faces = [[0, 1, 3, 2], [4, 5, 7, 6], [0, 1, 5, 4], [2, 3, 7, 6], [0, 2, 6, 4], [1, 3, 7, 5]]
-        ax.add_collection3d(Poly3DCollection([corners[f] for f in faces], facecolor=colour, alpha=0.3,
+        ax.add_collection3d(Poly3DCollection([corners[f] for f in faces], facecolor=colour, alpha=alpha,
                                              edgecolor="dimgray", linewidth=0.6))
     elif isinstance(shape, Capsule):
         a, b = np.array(shape.start), np.array(shape.end)
-        _tube(ax, a, b, shape.radius, colour)
+        _tube(ax, a, b, shape.radius, colour, alpha)
         x, y, z = _unit_sphere(16)
         for c in (a, b):
             ax.plot_surface(c[0] + shape.radius * x, c[1] + shape.radius * y, c[2] + shape.radius * z,
-                            color=colour, alpha=0.3, linewidth=0)
+                            color=colour, alpha=alpha, linewidth=0)
     elif isinstance(shape, Cylinder):
         c, a = np.array(shape.center), np.array(shape.axis)
-        _tube(ax, c - shape.half_length * a, c + shape.half_length * a, shape.radius, colour)
+        _tube(ax, c - shape.half_length * a, c + shape.half_length * a, shape.radius, colour, alpha)
     elif isinstance(shape, HalfSpace):
-        lo, hi = extent
         n = np.array(shape.normal)
         e1, e2 = _frame_basis(n)
-        centre = 0.5 * (lo + hi)
+        centre = np.asarray(centre, dtype=float)
         centre = centre - (centre @ n - shape.offset) * n  # onto the plane
-        half = 0.6 * float(np.max(hi - lo))
         s, t = np.meshgrid([-half, half], [-half, half])
         patch = centre + s[..., None] * e1 + t[..., None] * e2
         ax.plot_surface(patch[..., 0], patch[..., 1], patch[..., 2], color="tan", alpha=0.25, linewidth=0)
@@ -124,7 +121,7 @@ def plot_arm_spheres(sphere_model: SphereModel, q: np.ndarray, obstacles: Sequen
     clouds += [e for e in map(_obstacle_extent, obstacles) if e is not None]
     lo, hi = np.vstack(clouds).min(axis=0), np.vstack(clouds).max(axis=0)
     for shape in obstacles:
-        _draw_obstacle(ax, shape, (lo, hi))
+        draw_obstacle(ax, shape, 0.5 * (lo + hi), 0.6 * float(np.max(hi - lo)))
     middle, half = 0.5 * (lo + hi), 0.5 * float(np.max(hi - lo)) * 1.1
     ax.set_xlim(middle[0] - half, middle[0] + half)
     ax.set_ylim(middle[1] - half, middle[1] + half)

@@ -6,12 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-
-from svmpc.plots.figure_files import save_figure_atomic  # noqa: E402
+from svmpc.plots.figure_files import plt, save_figure_atomic
 
 
 def arm_sweep_figure(results: dict[str, Any], path: Path) -> None:

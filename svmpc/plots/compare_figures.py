@@ -5,12 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-
-from svmpc.plots.figure_files import save_figure_atomic  # noqa: E402
+from svmpc.plots.figure_files import plt, save_figure_atomic
 
 STYLES = {"sv-mpc": ("#3182bd", "o-"), "baseline": ("#e6550d", "^-"), "lr-filter": ("#31a354", "s--"),
           "cbf-filter": ("#756bb1", "D--"), "lr-filter-task": ("#a1d99b", "s:"), "cbf-filter-task": ("#bcbddc", "D:")}

@@ -5,12 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-
-from svmpc.plots.figure_files import save_figure_atomic  # noqa: E402
+from svmpc.plots.figure_files import plt, save_figure_atomic
 
 STYLES = {"svmpc-robust": ("#3182bd", "o-"), "svmpc-nominal": ("#9ecae1", "s--"), "baseline": ("#e6550d", "^-")}
 

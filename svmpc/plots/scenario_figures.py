@@ -5,16 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Sequence
 
-import matplotlib
+import numpy as np
+from matplotlib.patches import Polygon, Rectangle
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.patches import Polygon, Rectangle  # noqa: E402
-
-from svmpc.plots.figure_files import save_figure_atomic  # noqa: E402
-from svmpc.safety.grid_value_function import GridValueFunction  # noqa: E402
-from svmpc.scenarios.scenario import Scenario  # noqa: E402
+from svmpc.plots.figure_files import plt, save_figure_atomic
+from svmpc.safety.grid_value_function import GridValueFunction
+from svmpc.scenarios.scenario import Scenario
 
 SVMPC_COLORS = ("#9ecae1", "#3182bd", "#08519c", "#08306b")
 BASELINE_COLORS = ("#fdae6b", "#e6550d", "#a63603", "#7f2704")

@@ -5,16 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Sequence
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from svmpc.plots.scenario_figures import draw_rollout, draw_scene, draw_zero_level_set, view_box  # noqa: E402
-from svmpc.plots.figure_files import save_figure_atomic  # noqa: E402
-from svmpc.safety.grid_value_function import GridValueFunction  # noqa: E402
-from svmpc.scenarios.scenario import Scenario  # noqa: E402
+from svmpc.plots.scenario_figures import draw_rollout, draw_scene, draw_zero_level_set, view_box
+from svmpc.plots.figure_files import plt, save_figure_atomic
+from svmpc.safety.grid_value_function import GridValueFunction
+from svmpc.scenarios.scenario import Scenario
 
 COLORS = {"svmpc": "#3182bd", "baseline": "#e6550d"}
 

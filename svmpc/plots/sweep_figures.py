@@ -5,13 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import matplotlib
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-
-from svmpc.plots.compare_figures import STYLES  # noqa: E402
-from svmpc.plots.figure_files import save_figure_atomic  # noqa: E402
+from svmpc.plots.compare_figures import STYLES
+from svmpc.plots.figure_files import plt, save_figure_atomic
 
 AXIS_LABELS = {"horizon": "planning horizon (steps)", "disturbance": "disturbance bound B",
                "mismatch": "model mismatch K"}
@@ -56,4 +52,3 @@ def sweep_figure(results: dict[str, Any], path: Path) -> None:
                  fontsize=10)
     fig.tight_layout()
     save_figure_atomic(fig, path)
-    plt.close(fig)
