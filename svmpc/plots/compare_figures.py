@@ -11,6 +11,16 @@ STYLES = {"sv-mpc": ("#3182bd", "o-"), "baseline": ("#e6550d", "^-"), "lr-filter
           "cbf-filter": ("#756bb1", "D--"), "lr-filter-task": ("#a1d99b", "s:"), "cbf-filter-task": ("#bcbddc", "D:")}
 
 
+def plot_success_and_cost(left, right, rows: list[dict[str, Any]], axis: str, style: str, color: str,
+                          label: str) -> None:
+    """One controller's success rate (``left``) and mean cost of its successful trials (``right``) against
+    the rows' ``axis``."""
+    left.plot([r[axis] for r in rows], [100 * r["success_rate"] for r in rows], style, color=color, label=label)
+    costs = [(r[axis], r["mean_cost_successful"]) for r in rows if r["mean_cost_successful"] is not None]
+    if costs:
+        right.plot(*zip(*costs), style, color=color, label=label)
+
+
 def compare_figure(results: dict[str, Any], path: Path) -> None:
     """Left: success rate; right: mean cost of successful trials; both against the disturbance bound B."""
     config = results["config"]
@@ -18,12 +28,7 @@ def compare_figure(results: dict[str, Any], path: Path) -> None:
     for key in config["controllers"]:
         rows = sorted((r for r in results["table"] if r["controller"] == key), key=lambda r: r["disturbance_bound"])
         color, style = STYLES.get(key, ("black", "x-"))
-        bounds = [r["disturbance_bound"] for r in rows]
-        left.plot(bounds, [100 * r["success_rate"] for r in rows], style, color=color, label=rows[0]["name"])
-        costs = [(r["disturbance_bound"], r["mean_cost_successful"]) for r in rows
-                 if r["mean_cost_successful"] is not None]
-        if costs:
-            right.plot(*zip(*costs), style, color=color, label=rows[0]["name"])
+        plot_success_and_cost(left, right, rows, "disturbance_bound", style, color, rows[0]["name"])
     left.set_xlabel(f"disturbance bound B (unit: {results.get('unit_text') or '-'})")
     left.set_ylabel("success rate (%)")
     left.set_ylim(-2, 102)

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from svmpc.plots.compare_figures import plot_success_and_cost
 from svmpc.plots.figure_files import plt, save_figure_atomic
 
 STYLES = {"svmpc-robust": ("#3182bd", "o-"), "svmpc-nominal": ("#9ecae1", "s--"), "baseline": ("#e6550d", "^-")}
@@ -19,11 +20,7 @@ def robustness_figure(results: dict[str, Any], path: Path) -> None:
         if not rows:
             continue
         color, style = STYLES[key]
-        scales = [r["scale"] for r in rows]
-        left.plot(scales, [100 * r["success_rate"] for r in rows], style, color=color, label=rows[0]["name"])
-        costs = [(r["scale"], r["mean_cost_successful"]) for r in rows if r["mean_cost_successful"] is not None]
-        if costs:
-            right.plot(*zip(*costs), style, color=color, label=rows[0]["name"])
+        plot_success_and_cost(left, right, rows, "scale", style, color, rows[0]["name"])
     bounds = ", ".join(f"{k} {v:g}" for k, v in (results["disturbance_bounds"] or {}).items())
     left.set_xlabel(f"disturbance scale (1 = the robust value's bound: {bounds})")
     left.set_ylabel("success rate (%)")

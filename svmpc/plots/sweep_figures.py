@@ -6,7 +6,7 @@ from pathlib import Path
 from typing import Any
 
 
-from svmpc.plots.compare_figures import STYLES
+from svmpc.plots.compare_figures import STYLES, plot_success_and_cost
 from svmpc.plots.figure_files import plt, save_figure_atomic
 
 AXIS_LABELS = {"horizon": "planning horizon (steps)", "disturbance": "disturbance bound B",
@@ -34,11 +34,7 @@ def sweep_figure(results: dict[str, Any], path: Path) -> None:
         color, marker_style = STYLES.get(key[0], ("black", "x-"))
         style = marker_style[0] + dashes[variants.index(key[1:]) % len(dashes)]
         label = rows[0]["name"] + "".join(f", {name} {value:g}" for name, value in zip(others, key[1:]))
-        xs = [r[axis] for r in rows]
-        left.plot(xs, [100 * r["success_rate"] for r in rows], style, color=color, label=label)
-        costs = [(r[axis], r["mean_cost_successful"]) for r in rows if r["mean_cost_successful"] is not None]
-        if costs:
-            right.plot(*zip(*costs), style, color=color, label=label)
+        plot_success_and_cost(left, right, rows, axis, style, color, label)
     for panel in (left, right):
         panel.set_xlabel(AXIS_LABELS[axis])
     left.set_ylabel("success rate (%)")
