@@ -17,6 +17,7 @@ from typing import Optional
 
 import typer
 
+from svmpc.cli.learned_commands import command_line
 from svmpc.cli.verbs import value_app, verify_app
 
 ARM_LEVELS_HELP = ("Candidate levels delta (m of clearance), tried in increasing order; the first with no failure "
@@ -40,12 +41,6 @@ def default_value_dir(loaded) -> Optional[Path]:  # type: ignore[no-untyped-def]
     except (OSError, ValueError):
         shipped = None
     return None if shipped == loaded.safety_hash() else default_run_dir(f"value-{loaded.name}")
-
-
-def _command_line() -> str:
-    import sys
-
-    return "svmpc " + " ".join(sys.argv[1:])
 
 
 @verify_app.command("arm", hidden=True)  # reached as 'svmpc verify --scenario F' for a [robot] file
@@ -130,7 +125,7 @@ def verify_arm_value(scenario: Path, mode: str, value_dir: Optional[Path], eps: 
             from svmpc.safety.learned.union_value_function import BrakingUnionValueFunction, save_union_record, verify_union
 
             union = BrakingUnionValueFunction.load(loaded, robot, path=folder, delta=0.0)
-            record = verify_union(union, loaded, _command_line(), eps, beta, seed, volume_samples, progress=report)
+            record = verify_union(union, loaded, command_line(), eps, beta, seed, volume_samples, progress=report)
             path = save_union_record(record, union)
         else:
             from svmpc.cli.output_paths import check_output_dir
@@ -138,7 +133,7 @@ def verify_arm_value(scenario: Path, mode: str, value_dir: Optional[Path], eps: 
 
             if folder is not None and folder.suffix != ".json":
                 check_output_dir(folder, "--value")
-            record = verify_braking_extension(loaded, _command_line(), robot, eps=eps, beta=beta, seed=seed,
+            record = verify_braking_extension(loaded, command_line(), robot, eps=eps, beta=beta, seed=seed,
                                               volume_samples=volume_samples, progress=report)
             path = save_extension_record(record, folder)
     vol = record.volume
@@ -189,7 +184,7 @@ def train_arm_value(scenario: Path, minutes: float, seed: int, width: int, out: 
     folder.mkdir(parents=True, exist_ok=True)
     result = run_training(ArmValueProblem(spec), config, log_path=log or folder / "loss_log.txt")
     path = save_checkpoint(folder, params_to_numpy(result.params), result.model.network, result.model.horizon,
-                           result.model.output_scale, loaded, result.summary(), _command_line())
+                           result.model.output_scale, loaded, result.summary(), command_line())
     typer.echo(f"{result.iterations} iterations in {result.seconds:.0f} s; final losses {result.final_losses}")
     typer.echo(f"change between the last two time levels: {result.time_level_change}")
     typer.echo(f"saved {path} (verify it with 'svmpc verify --scenario {scenario} --mode learned --value {path}')")

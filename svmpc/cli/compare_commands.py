@@ -13,6 +13,7 @@ import typer
 
 from svmpc.cli.verbs import compare_app
 from svmpc.cli.execution_options import batch_executor, cluster_option, job_record, resume_option
+from svmpc.cli.option_values import check_run_options
 from svmpc.cli.output_paths import write_results
 
 DISTURBANCE_HELP = "Disturbance bounds B1,B2,...: B x the scenario's \\[disturbance] table."
@@ -45,8 +46,7 @@ def compare(
     from svmpc.simulation.disturbance_models import parse_disturbance_levels
     from svmpc.studies.compare_study import CompareConfig, parse_controllers
 
-    from svmpc.cli.output_paths import check_output_dir
-    from svmpc.config.limits import check_horizon, check_seed, check_trials, resolve_workers
+    from svmpc.config.limits import resolve_workers
 
     if robust:
         if controllers != CONTROLLERS or mismatch != 0.0 or alpha != 5.0:
@@ -59,10 +59,7 @@ def compare(
     out = out or Path("runs/compare")
     levels = parse_disturbance_levels(disturbance, "--disturbance")
     chosen = parse_controllers(controllers)
-    check_trials(trials)
-    check_seed(seed)
-    check_horizon(horizon)
-    check_output_dir(out)
+    check_run_options(out, trials=trials, seed=seed, horizon=horizon)
     from svmpc.safety.scenario_value import resolve_value
     from svmpc.scenarios import load_scenario
     from svmpc.studies.compare_study import run_grid_comparison
@@ -110,18 +107,11 @@ def compare_arm(
     from svmpc.studies.arm_compare import arm_run_scenario, check_arm_controllers, run_arm_comparison
     from svmpc.studies.compare_study import CompareConfig, parse_controllers
 
-    from svmpc.cli.output_paths import check_output_dir
-    from svmpc.config.limits import check_horizon, check_seed, check_steps, check_trials, resolve_workers
+    from svmpc.config.limits import resolve_workers
 
     levels = parse_disturbance_levels(disturbance, "--disturbance")
     chosen = parse_controllers(controllers)
-    check_trials(trials)
-    check_seed(seed)
-    if horizon is not None:
-        check_horizon(horizon)
-    if steps is not None:
-        check_steps(steps, allow_zero=False)
-    check_output_dir(out)
+    check_run_options(out, trials=trials, seed=seed, horizon=horizon, steps=steps)
     loaded = arm_run_scenario(load_arm_scenario(scenario), steps=steps)
     config = CompareConfig(trials, horizon or loaded.task.planning_horizon, levels, mode, mismatch, chosen,
                            alpha, seed, resolve_workers(workers, len(chosen) * len(levels) * trials, typer.echo))
@@ -153,14 +143,10 @@ def _robustness(scenario: Path, trials: int, horizon: int, disturbance: str, mod
     from svmpc.studies.robustness_study import RobustnessConfig, robustness_table_markdown, run_robustness_study
     from svmpc.studies.scenario_study import ScenarioSource
 
-    from svmpc.cli.output_paths import check_output_dir
-    from svmpc.config.limits import check_horizon, check_seed, check_trials, resolve_workers
+    from svmpc.config.limits import resolve_workers
 
     chosen = parse_disturbance_levels(disturbance, "--disturbance")
-    check_trials(trials)
-    check_seed(seed)
-    check_horizon(horizon)
-    check_output_dir(out)
+    check_run_options(out, trials=trials, seed=seed, horizon=horizon)
     loaded = load_scenario(scenario)
     if not loaded.robust:
         raise ConfigError(f"{scenario}: no [disturbance] table (or every bound is 0): nothing to be robust to")

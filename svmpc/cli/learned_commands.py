@@ -13,7 +13,8 @@ from typing import Optional
 import typer
 
 
-def _command_line() -> str:
+def command_line() -> str:
+    """The command line as run, for the records a command writes."""
     return "svmpc " + " ".join(sys.argv[1:])
 
 
@@ -56,5 +57,5 @@ def learned_value(minutes: float, seed: int, width: int, samples: int, out: Opti
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         save_checkpoint(out, params_to_numpy(result.params), result.model.network, result.model.horizon,
-                        result.model.output_scale, hashed, result.summary(), _command_line())
+                        result.model.output_scale, hashed, result.summary(), command_line())
         typer.echo(f"saved {out}")

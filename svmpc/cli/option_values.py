@@ -2,8 +2,28 @@
 
 from __future__ import annotations
 
-from svmpc.config.limits import MAX_HORIZON, MIN_HORIZON, check_horizon
+from pathlib import Path
+from typing import Optional
+
+from svmpc.config.limits import MAX_HORIZON, MIN_HORIZON, check_horizon, check_seed, check_steps, check_trials
 from svmpc.errors import ConfigError
+
+
+def check_run_options(out: Path, trials: Optional[int] = None, seed: Optional[int] = None,
+                      horizon: Optional[int] = None, steps: Optional[int] = None) -> None:
+    """The limits policy on a batch command's options (those given, in this order), then ``--out``, before
+    anything runs; ``--steps`` here is at least 1."""
+    from svmpc.cli.output_paths import check_output_dir
+
+    if trials is not None:
+        check_trials(trials)
+    if seed is not None:
+        check_seed(seed)
+    if horizon is not None:
+        check_horizon(horizon)
+    if steps is not None:
+        check_steps(steps, allow_zero=False)
+    check_output_dir(out)
 
 
 def parse_horizons(text: str, option: str = "--horizons") -> tuple[int, ...]:

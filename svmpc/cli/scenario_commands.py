@@ -209,18 +209,16 @@ def study(
     from svmpc.studies.study_report import table_rows, write_results
     from svmpc.studies.scenario_study import ScenarioSource, StudyConfig, run_study, study_methods
 
-    from svmpc.cli.option_values import parse_horizons
-    from svmpc.cli.output_paths import check_output_dir, default_run_dir
-    from svmpc.config.limits import check_seed, check_trials, resolve_workers
+    from svmpc.cli.option_values import check_run_options, parse_horizons
+    from svmpc.cli.output_paths import default_run_dir
+    from svmpc.config.limits import resolve_workers
 
     loaded = load_scenario(scenario)
     defaults = loaded.study
     chosen = parse_horizons(horizons) if horizons is not None else defaults.horizons
     trials = defaults.trials if trials is None else trials
-    check_trials(trials)
-    check_seed(seed)
     out = default_run_dir(loaded.name) if out is None else out
-    check_output_dir(out)
+    check_run_options(out, trials=trials, seed=seed)
     reference = defaults.reference_horizon if defaults.reference_horizon in chosen else None
     config = StudyConfig(trials=trials, horizons=chosen, seed=seed, reference_horizon=reference,
                          workers=resolve_workers(workers, 2 * len(chosen) * trials, typer.echo))
@@ -267,6 +265,7 @@ def bench_soundness(
 
     import numpy as np
 
+    from svmpc.cli.verify_commands import parse_levels
     from svmpc.errors import ConfigError
     from svmpc.safety.scenario_value import resolve_value
     from svmpc.safety.superlevel_sampling import sample_superlevel_set
@@ -281,12 +280,7 @@ def bench_soundness(
         raise ConfigError("--duration and --time-step must satisfy 0 < time-step <= duration <= 3600 s")
     check_run_length(duration, time_step, "--duration/--time-step")
     check_seed(seed)
-    try:
-        deltas = [float(part) for part in levels.split(",")]
-    except ValueError:
-        raise ConfigError(f"--levels: expected comma-separated numbers, got {levels!r}") from None
-    if not deltas or not all(math.isfinite(d) for d in deltas):
-        raise ConfigError(f"--levels: expected finite numbers, got {levels!r}")
+    deltas = parse_levels(levels, minimum=None)
     loaded = load_scenario(scenario)
     vf, _ = resolve_value(loaded, value, cache, log=typer.echo)
     lower, upper = loaded.sampling_box()

@@ -12,6 +12,7 @@ import typer
 
 from svmpc.cli.verbs import stress_app
 from svmpc.cli.execution_options import batch_executor, cluster_option, job_record, resume_option
+from svmpc.cli.option_values import check_run_options
 from svmpc.cli.output_paths import write_results
 
 FAMILIES_HELP = "Comma-separated families (default: the six of docs/tasks.md; also http_planner)."
@@ -37,9 +38,10 @@ def stress_scenario(
     from svmpc.safety.scenario_value import resolve_value
     from svmpc.scenarios import load_scenario
     from svmpc.studies.scenario_study import ScenarioSource
-    from svmpc.studies.stress_suite import StressConfig, run_stress
+    from svmpc.plots.stress_figures import stress_figure
+    from svmpc.studies.stress_suite import StressConfig, run_stress, stress_markdown
 
-    _check_options(trials, horizon, seed, out)
+    check_run_options(out, trials=trials, seed=seed, horizon=horizon)
     loaded = load_scenario(scenario)
     config = StressConfig(trials=trials, horizon=horizon, seed=seed,
                           workers=resolve_workers(workers, 2 * trials, typer.echo), **_families(families))
@@ -51,7 +53,8 @@ def stress_scenario(
             results, outcomes = run_stress(ScenarioSource(loaded), vf, config, value_path=value_path,
                                            progress=lambda done, total: bar.advance(done - bar.completed),
                                            log=typer.echo, executor=executor, record=job_record(out, resume))
-    _write_outputs(loaded, results, outcomes, out)
+    write_results(out, results, stress_markdown(results),
+                  lambda data, path: stress_figure(loaded, data, outcomes, path), "stress.png")
 
 
 @stress_app.command("arm", hidden=True)  # reached as 'svmpc stress --scenario F' for a [robot] file
@@ -70,18 +73,14 @@ def stress_arm(
 ) -> None:
     """The adversarial goal suite of an arm: collisions, limit violations, fallbacks (results.json, table.md); the
     rollouts on the local pool or Ray (--cluster), recorded in OUT/jobs.jsonl (--resume skips the finished ones)."""
-    from svmpc.cli.output_paths import check_output_dir
-    from svmpc.config.limits import check_seed, check_steps, resolve_workers
+    from svmpc.config.limits import resolve_workers
     from svmpc.scenarios.arm_scenario import load_arm_scenario
     from svmpc.studies.arm_compare import arm_run_scenario
     from svmpc.studies.arm_stress import ArmStressConfig, arm_stress_markdown, run_arm_stress
 
     names = _families(families)
     ArmStressConfig(trials=trials, horizon=horizon, seed=seed, **names)  # trials, horizon, families
-    check_seed(seed)
-    if steps is not None:
-        check_steps(steps, allow_zero=False)
-    check_output_dir(out)
+    check_run_options(out, seed=seed, steps=steps)
     loaded = arm_run_scenario(load_arm_scenario(scenario), steps=steps)
     config = ArmStressConfig(trials=trials, horizon=horizon, seed=seed,
                              workers=resolve_workers(workers, 2 * trials, typer.echo), **names)
@@ -97,31 +96,3 @@ def _families(text: str) -> dict:
     """``--families a,b`` as StressConfig's keyword (nothing when empty: the default families)."""
     names = tuple(part.strip() for part in text.split(",") if part.strip())
     return {"families": names} if names else {}
-
-
-def _check_options(trials: int, horizon: int, seed: int, out: Path) -> None:
-    """The limits policy on a stress suite's options, before anything runs."""
-    from svmpc.cli.output_paths import check_output_dir
-    from svmpc.config.limits import check_horizon, check_seed, check_trials
-
-    check_trials(trials)
-    check_horizon(horizon)
-    check_seed(seed)
-    check_output_dir(out)
-
-
-def _write_outputs(scenario, results, outcomes, out: Path) -> None:
-    """results.json, table.md and stress.png of a stress run, and the table on stdout."""
-    import json
-
-    from svmpc.atomic_files import write_text_atomic
-    from svmpc.plots.stress_figures import stress_figure
-    from svmpc.studies.stress_suite import stress_markdown
-
-    out.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(out / "results.json", json.dumps(results, indent=1) + "\n")
-    table = stress_markdown(results)
-    write_text_atomic(out / "table.md", table)
-    stress_figure(scenario, results, outcomes, out / "stress.png")
-    typer.echo(table)
-    typer.echo(f"wrote {out / 'results.json'}, {out / 'table.md'}, {out / 'stress.png'}")

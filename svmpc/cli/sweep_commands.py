@@ -11,6 +11,7 @@ import typer
 
 from svmpc.cli.verbs import sweep_app
 from svmpc.cli.execution_options import batch_executor, cluster_option, job_record, resume_option
+from svmpc.cli.option_values import check_run_options, parse_sweep_grid
 from svmpc.cli.output_paths import write_results
 
 GRID_HELP = ("NAME=V1,V2,... items: horizon (MPC steps), disturbance (B x the \\[disturbance] table), mismatch "
@@ -39,14 +40,10 @@ def sweep(
     from svmpc.studies.scenario_study import ScenarioSource
     from svmpc.studies.scenario_sweep import SWEEP_CONTROLLERS, SweepConfig, run_sweep, sweep_markdown
 
-    from svmpc.cli.option_values import parse_sweep_grid
-    from svmpc.cli.output_paths import check_output_dir
-    from svmpc.config.limits import check_seed, check_trials, resolve_workers
+    from svmpc.config.limits import resolve_workers
 
     cells = parse_sweep_grid(grid)
-    check_trials(trials)
-    check_seed(seed)
-    check_output_dir(out)
+    check_run_options(out, trials=trials, seed=seed)
     loaded = load_scenario(scenario)
     if any(b > 0.0 for b in cells.disturbances) and not loaded.robust:
         raise ConfigError(f"{scenario}: no [disturbance] table, which defines the unit of --grid disturbance: "
@@ -87,15 +84,10 @@ def sweep_arm(
     from svmpc.studies.arm_compare import arm_run_scenario
     from svmpc.studies.arm_sweep import ArmSweepConfig, arm_sweep_markdown, parse_arm_sweep_grid, run_arm_sweep
 
-    from svmpc.cli.output_paths import check_output_dir
-    from svmpc.config.limits import check_seed, check_steps, check_trials, resolve_workers
+    from svmpc.config.limits import resolve_workers
 
     cells = parse_arm_sweep_grid(grid)
-    check_trials(trials)
-    check_seed(seed)
-    if steps is not None:
-        check_steps(steps, allow_zero=False)
-    check_output_dir(out)
+    check_run_options(out, trials=trials, seed=seed, steps=steps)
     loaded = arm_run_scenario(load_arm_scenario(scenario), steps=steps)
     rollouts = len(cells.horizons) * (len(cells.margins) + 1) * trials
     config = ArmSweepConfig(cells, trials, seed, resolve_workers(workers, rollouts, typer.echo))

@@ -12,7 +12,8 @@ from svmpc.cli.verbs import verify_app
 LEVELS_HELP = "Candidate levels delta, tried in increasing order; the first with no failure is certified."
 
 
-def parse_levels(text: str) -> tuple[float, ...]:
+def parse_levels(text: str, minimum: float | None = 0.0) -> tuple[float, ...]:
+    """``--levels``: comma-separated finite numbers (each at least ``minimum`` unless it is None)."""
     import math
 
     from svmpc.errors import ConfigError
@@ -21,8 +22,9 @@ def parse_levels(text: str) -> tuple[float, ...]:
         levels = tuple(float(part) for part in text.split(","))
     except ValueError:
         raise ConfigError(f"--levels: expected comma-separated numbers, got {text!r}") from None
-    if not levels or not all(math.isfinite(v) and v >= 0.0 for v in levels):
-        raise ConfigError(f"--levels: expected finite numbers >= 0, got {text!r}")
+    if not levels or not all(math.isfinite(v) and (minimum is None or v >= minimum) for v in levels):
+        raise ConfigError(f"--levels: expected finite numbers{'' if minimum is None else f' >= {minimum:g}'}, "
+                          f"got {text!r}")
     return levels
 
 
