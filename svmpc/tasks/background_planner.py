@@ -55,17 +55,13 @@ class PlannerRequest:
 class BackgroundPlanner:
     """``planner`` run in a worker thread; results collected by the control loop between steps."""
 
-    def __init__(self, planner: TaskPlanner, deadline: float, prepare: Callable[[TaskSpec], TaskSpec] | None = None,
-                 clock: Callable[[], float] = time.monotonic):
-        """``deadline`` (s): a request without a reply by then is rejected; ``prepare(spec)`` is applied
-        to each valid task in the control loop before it is offered (e.g. route planning from where the
-        robot is then)."""
+    def __init__(self, planner: TaskPlanner, deadline: float):
+        """``deadline`` (s): a request without a reply by then is rejected."""
         if not (isinstance(deadline, (int, float)) and math.isfinite(deadline) and deadline > 0.0):
             raise ConfigError(f"planner deadline must be a finite number of seconds > 0, got {deadline!r}")
         self.planner = planner
         self.deadline = float(deadline)
-        self.prepare = prepare
-        self._clock = clock
+        self._clock = time.monotonic
         self.requests: list[PlannerRequest] = []
         self._jobs: queue.Queue = queue.Queue()
         self._done: queue.Queue = queue.Queue()
@@ -93,7 +89,8 @@ class BackgroundPlanner:
               ) -> list[PlannerRequest]:
         """Offer every reply that arrived to ``holder`` at ``step``; reject requests past the deadline.
 
-        ``prepare`` (default: the constructor's) maps each valid task before it is offered."""
+        ``prepare(spec)`` maps each valid task before it is offered (e.g. route planning from where the
+        robot is then)."""
         settled: list[PlannerRequest] = []
         while True:
             try:
@@ -103,7 +100,7 @@ class BackgroundPlanner:
             if request.status != PENDING:  # timed out already: the late reply is dropped
                 continue
             request.exchange, request.latency_s = exchange, latency
-            self._settle(request, holder, step, outcome, prepare or self.prepare)
+            self._settle(request, holder, step, outcome, prepare)
             settled.append(request)
         now = self._clock()
         with self._lock:

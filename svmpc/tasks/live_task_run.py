@@ -25,8 +25,7 @@ from svmpc.simulation.closed_loop import Plant, RolloutResult, run_closed_loop
 from svmpc.tasks.background_planner import BackgroundPlanner
 from svmpc.tasks.loop_clock import LoopClock
 from svmpc.tasks.task_holder import TaskHolder
-from svmpc.tasks.task_run import (ARRIVED, FAILED, NO_TASK, STALL_PROGRESS, STALL_WINDOW, TIMED_OUT, TaskOutcome,
-                                  timeout_steps)
+from svmpc.tasks.task_run import ARRIVED, FAILED, NO_TASK, TIMED_OUT, StallWatch, TaskOutcome, timeout_steps
 from svmpc.tasks.task_spec import TaskSpec, parse_task_spec
 
 
@@ -53,8 +52,7 @@ def run_live_task(controller: Any, plant: Plant, background: BackgroundPlanner, 
                   speed: Callable[[np.ndarray], float] | None = None, timeout: float | None = None,
                   route: Callable[[TaskSpec, tuple[float, float]], Any] | None = None,
                   in_sight: Callable[[tuple[float, float], tuple[float, float]], bool] | None = None,
-                  realtime: bool = False, max_steps: int = MAX_SIMULATION_STEPS,
-                  stall_window: float = STALL_WINDOW, stall_progress: float = STALL_PROGRESS) -> LiveTaskRollout:
+                  realtime: bool = False) -> LiveTaskRollout:
     """Ask ``background`` for ``command`` at step 0 and run until the outcome is known (module docstring).
 
     ``timeout`` (s) overrides the planner task's own; ``route(spec, position)`` returns a
@@ -64,11 +62,10 @@ def run_live_task(controller: Any, plant: Plant, background: BackgroundPlanner, 
     x0 = np.asarray(initial_state, dtype=float)
     holder = TaskHolder(controller, hold_task((float(x0[a0]), float(x0[a1]))), in_sight=in_sight,
                         position_axes=(a0, a1))
-    state = {"x": x0, "applied": None, "limit": None, "reroute": None, "since": 0, "target": None,
-             "distance": math.inf, "reroutes": 0}
+    state = {"x": x0, "applied": None, "limit": None, "reroute": None}
     notes: list[str] = []
     clock = LoopClock(time_step, realtime)
-    window = max(1, int(round(stall_window / time_step)))
+    watch = StallWatch(holder, (a0, a1), time_step)
 
     def prepare(spec: TaskSpec) -> TaskSpec:
         if route is None:
@@ -92,16 +89,10 @@ def run_live_task(controller: Any, plant: Plant, background: BackgroundPlanner, 
                 state["applied"] = k
                 spec = holder.spec
                 state["limit"] = timeout_steps(spec.timeout if timeout is None else timeout, time_step)
-                state["target"] = None
+                watch.reset()
         holder.update(k, x)
         if state["reroute"] is not None and state["applied"] is not None:
-            if holder.active_target != state["target"]:
-                state.update(since=k, target=holder.active_target, distance=distance(x, holder.active_target.position))
-            elif k - state["since"] >= window:
-                if state["distance"] - distance(x, holder.active_target.position) < stall_progress:
-                    holder.follow(state["reroute"](holder.remaining_task(), (float(x[a0]), float(x[a1]))))
-                    state["reroutes"] += 1
-                state.update(since=k, target=holder.active_target, distance=distance(x, holder.active_target.position))
+            watch.check(k, x, state["reroute"])
 
     def done(x: np.ndarray) -> bool:
         spec = holder.spec
@@ -127,8 +118,8 @@ def run_live_task(controller: Any, plant: Plant, background: BackgroundPlanner, 
         return False
 
     try:
-        result = run_closed_loop(controller, plant, x0, max_steps, stop_on_failure=True, before_step=before_step,
-                                 stop_when=stop_when)
+        result = run_closed_loop(controller, plant, x0, MAX_SIMULATION_STEPS, stop_on_failure=True,
+                                 before_step=before_step, stop_when=stop_when)
     finally:
         background.close()
     final = result.states[-1]
@@ -142,7 +133,7 @@ def run_live_task(controller: Any, plant: Plant, background: BackgroundPlanner, 
                           failure_step=result.failure_step)
     return LiveTaskRollout(result, outcome, tuple(r.to_dict() for r in background.requests), tuple(clock.walls),
                            tuple(notes), {"accepted": background.accepted_count, "rejected": background.rejected_count,
-                                          "reroutes": state["reroutes"],
+                                          "reroutes": watch.reroutes,
                                           "task_applied_step": state["applied"],
                                           "task": holder.spec.to_dict(),
                                           "targets": [t.position for t in holder.spec.route]})

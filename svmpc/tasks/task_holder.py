@@ -36,32 +36,9 @@ class TaskEvent:
     detail: str
 
 
-class TaskEventLog:
-    """The offers a task holder has seen: accepted and rejected counts, rejections decided elsewhere."""
-
-    events: list[TaskEvent]
-    _step: int
-
-    @property
-    def accepted_count(self) -> int:
-        return sum(1 for e in self.events if e.accepted)
-
-    @property
-    def rejected_count(self) -> int:
-        return sum(1 for e in self.events if not e.accepted)
-
-    def reject(self, reason: str, step: int | None = None) -> bool:
-        """Count a rejection decided elsewhere (a planner request that timed out, a bad reply); False."""
-        self._step = self._step if step is None else step
-        return self._reject(str(reason))
-
-    def _reject(self, detail: str) -> bool:
-        self.events.append(TaskEvent(self._step, False, " ".join(detail.split())[:300]))
-        return False
-
-
-class RouteTaskHolder(TaskEventLog):
-    """The part every task holder shares: the last valid task, its active target, the offer gate.
+class RouteTaskHolder:
+    """The part every task holder shares: the last valid task, its active target, the offer gate, and the
+    offers it has seen (accepted and rejected counts, rejections decided elsewhere).
 
     A subclass names its task type (``spec_type``, ``spec_name`` for messages) and defines
     :meth:`_probe` (the controller-side cost must accept an offered task) and :meth:`_apply`
@@ -79,6 +56,23 @@ class RouteTaskHolder(TaskEventLog):
         self._index = 0
         self._step = 0
         self._apply()
+
+    @property
+    def accepted_count(self) -> int:
+        return sum(1 for e in self.events if e.accepted)
+
+    @property
+    def rejected_count(self) -> int:
+        return sum(1 for e in self.events if not e.accepted)
+
+    def reject(self, reason: str, step: int | None = None) -> bool:
+        """Count a rejection decided elsewhere (a planner request that timed out, a bad reply); False."""
+        self._step = self._step if step is None else step
+        return self._reject(str(reason))
+
+    def _reject(self, detail: str) -> bool:
+        self.events.append(TaskEvent(self._step, False, " ".join(detail.split())[:300]))
+        return False
 
     @property
     def spec(self) -> Any:

@@ -72,6 +72,36 @@ class TaskRollout:
     extras: dict = field(default_factory=dict)
 
 
+class StallWatch:
+    """Re-routes a holder's remaining task when the robot *stalls*: over :data:`STALL_WINDOW` seconds with
+    the same active target, it got less than :data:`STALL_PROGRESS` m closer to it (e.g. it stopped against
+    an obstacle that stands between it and its target)."""
+
+    def __init__(self, holder: TaskHolder, position_axes: Sequence[int], time_step: float):
+        self.holder = holder
+        self.axes = tuple(position_axes)
+        self.window = max(1, int(round(STALL_WINDOW / time_step)))
+        self.reroutes = 0
+        self.reset()
+
+    def reset(self) -> None:
+        """Watch afresh from the next check (a new task)."""
+        self._since, self._target, self._distance = 0, None, math.inf
+
+    def check(self, k: int, x: np.ndarray, reroute: Callable[[TaskSpec, tuple[float, float]], TaskSpec]) -> None:
+        """Before step ``k`` at state ``x``: ``reroute(task, position)`` the remaining task if the robot stalled."""
+        holder = self.holder
+        here = (float(x[self.axes[0]]), float(x[self.axes[1]]))
+        if holder.active_target == self._target:
+            if k - self._since < self.window:
+                return
+            if self._distance - math.dist(here, self._target.position) < STALL_PROGRESS:
+                holder.follow(reroute(holder.remaining_task(), here))
+                self.reroutes += 1
+        self._since, self._target = k, holder.active_target
+        self._distance = math.dist(here, self._target.position)
+
+
 def timeout_steps(timeout: float, time_step: float) -> int:
     """Control steps within ``timeout`` seconds (at least one)."""
     if not (math.isfinite(timeout) and timeout > 0.0):
@@ -110,16 +140,13 @@ def run_planar_task(controller: Any, plant: Plant, spec: TaskSpec, initial_state
                     notes: Sequence[str] = (), timeout: float | None = None,
                     in_sight: Callable[[tuple[float, float], tuple[float, float]], bool] | None = None,
                     reroute: Callable[[TaskSpec, tuple[float, float]], TaskSpec] | None = None,
-                    stall_window: float = STALL_WINDOW, stall_progress: float = STALL_PROGRESS,
                     ) -> TaskRollout:
     """Pursue ``spec``'s route with a :class:`TaskHolder` until done or ``timeout`` (default: the spec's).
 
     Done: the goal is the active target, the position is within ``waypoint_radius`` of it and, when the
     task stops at its goal and the system has a speed, the speed is at most ``arrival_speed``.
     ``in_sight`` lets the holder pass planned route points early; ``reroute(task, position)`` is asked
-    for a new route of the task still to do when the robot *stalls*: over ``stall_window`` seconds
-    with the same active target, it got less than ``stall_progress`` m closer to it (e.g. it stopped
-    against an obstacle that stands between it and its target).
+    for a new route of the task still to do when the robot *stalls* (:class:`StallWatch`).
     """
     a0, a1 = position_axes
     holder = TaskHolder(controller, spec, in_sight=in_sight, position_axes=(a0, a1))
@@ -129,23 +156,12 @@ def run_planar_task(controller: Any, plant: Plant, spec: TaskSpec, initial_state
     def distance_to_goal(x: np.ndarray) -> float:
         return math.hypot(float(x[a0]) - goal[0], float(x[a1]) - goal[1])
 
-    window = max(1, int(round(stall_window / time_step)))
-    progress: dict[str, Any] = {"since": 0, "target": None, "distance": math.inf, "reroutes": 0}
-
-    def distance_to_active(x: np.ndarray) -> float:
-        tx, ty = holder.active_target.position
-        return math.hypot(float(x[a0]) - tx, float(x[a1]) - ty)
+    watch = StallWatch(holder, (a0, a1), time_step)
 
     def before_step(k: int, x: np.ndarray, _controller: Any) -> None:
         holder.update(k, x)
         if reroute is not None:
-            if holder.active_target != progress["target"]:
-                progress.update(since=k, target=holder.active_target, distance=distance_to_active(x))
-            elif k - progress["since"] >= window:
-                if progress["distance"] - distance_to_active(x) < stall_progress:
-                    holder.follow(reroute(holder.remaining_task(), (float(x[a0]), float(x[a1]))))
-                    progress["reroutes"] += 1
-                progress.update(since=k, target=holder.active_target, distance=distance_to_active(x))
+            watch.check(k, x, reroute)
         if not targets or targets[-1] != holder.active_target.position:
             targets.append(holder.active_target.position)
 
@@ -165,4 +181,4 @@ def run_planar_task(controller: Any, plant: Plant, spec: TaskSpec, initial_state
                           final_speed=None if speed is None else float(speed(final)), notes=tuple(notes),
                           targets_pursued=tuple(targets), failure_step=result.failure_step)
     return TaskRollout(result, outcome, {"accepted": holder.accepted_count, "rejected": holder.rejected_count,
-                                         "reroutes": progress["reroutes"]})
+                                         "reroutes": watch.reroutes})
