@@ -23,7 +23,7 @@ import numpy as np
 import typer
 
 from svmpc.cli.planner_options import PlannerOptions
-from svmpc.cli.planner_run_output import redacted, redactor, request_line
+from svmpc.cli.planner_run_output import redacted, request_line
 from svmpc.errors import ConfigError
 
 
@@ -131,7 +131,7 @@ def run_arm_planner_and_report(scenario: Any, robot: Any, braking: Any, methods:
 
     places = scenario.place_positions()
     client = planner.client(arm_task_schema(tuple(places)))
-    redact = redactor(client)
+    redact = client.redact
 
     def echo(line: str) -> None:
         typer.echo(redact(line))

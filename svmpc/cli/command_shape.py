@@ -27,7 +27,6 @@ REMOVED = {  # old spelling -> its hint (pre-1.0: no compatibility layer, one li
     "arm": "'svmpc arm --scenario F' is now 'svmpc study --scenario F'",
     "robustness": "'svmpc robustness --scenario F' is now 'svmpc compare --scenario F --robust'",
 }
-ELSEWHERE: dict[tuple[str, str], str] = {}  # (verb, system) a verb lacks -> where that job lives
 ALIASES = {  # svmpc dubins | kuka: the paper's Table I | Figure 2, i.e. svmpc study dubins | kuka
     "dubins": ("study", "dubins"),
     "kuka": ("study", "kuka"),
@@ -107,13 +106,8 @@ class SystemGroup(TyperGroup):
             if given is not None:
                 ctx.fail(f"give either the scenario '{args[0]}' or --scenario F, not both")
             args = ["--scenario", str(shipped_path(args[0])), *args[1:]]
-        if args and not args[0].startswith("-"):  # svmpc VERB SYSTEM ...
-            name = args[0]
-            command = self.commands.get(name)
-            if command is None or command.hidden:
-                ctx.fail(self._unknown(verb, name))
-            given, _ = _split_scenario(args[1:])
-            return args
+        if args and not args[0].startswith("-"):  # svmpc VERB NAME: every sub-command is a hidden kind
+            ctx.fail(self._unknown(verb, args[0]))
         scenario, rest = _split_scenario(args)
         if scenario is None:
             ctx.fail(f"give {self._choices()}")
@@ -130,9 +124,6 @@ class SystemGroup(TyperGroup):
     def _unknown(self, verb: str, name: str) -> str:
         from svmpc.systems.builtin_systems import BUILTIN_SYSTEMS
 
-        hint = ELSEWHERE.get((verb.split()[-1], name))
-        if hint is not None:
-            return f"'{verb}' takes --scenario F; {hint}"
         if name in BUILTIN_SYSTEMS:
             return (f"'{name}' is a built-in system with no shipped scenario: give a scenario file naming it, "
                     f"e.g. '{verb} --scenario examples/{name}.toml'")

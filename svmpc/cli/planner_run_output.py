@@ -26,12 +26,6 @@ import typer
 from svmpc.errors import ConfigError
 
 
-def redactor(client: Any) -> Callable[[str], str]:
-    """The client's ``redact`` (the API key to ``***``), or no change for a client without a key."""
-    redact = getattr(client, "redact", None)
-    return redact if callable(redact) else (lambda text: text)
-
-
 def redacted(data: Any, redact: Callable[[str], str]) -> Any:
     """``data`` (JSON-like: dicts, lists, text) with ``redact`` applied to every string, keys included."""
     if isinstance(data, str):
@@ -53,7 +47,7 @@ def request_line(request: Mapping[str, Any]) -> str:
     return f"planner: request {request['index']} {request['status']}{after}{step}: {request['reason']}"
 
 
-def run_planner_task_and_report(loaded: Any, scenario: Any, value_function: Any, client: Any, command: str,
+def run_planner_task_and_report(scenario: Any, value_function: Any, client: Any, command: str,
                                 initial_state: np.ndarray, horizon: int, timeout: Optional[float],
                                 planner_timeout: float, use_route: bool, clearance: float, out: Path,
                                 record: Mapping[str, Any], planner_info: Mapping[str, Any]) -> dict[str, Any]:
@@ -66,19 +60,19 @@ def run_planner_task_and_report(loaded: Any, scenario: Any, value_function: Any,
 
     if not (math.isfinite(clearance) and 0.0 <= clearance <= 5.0):
         raise ConfigError(f"--clearance must be in [0, 5] m, got {clearance:g}")
-    redact = redactor(client)
+    redact = client.redact
 
     def echo(line: str) -> None:
         typer.echo(redact(line))
 
-    landmarks = loaded.landmark_positions()
-    arena = loaded.arena
+    landmarks = scenario.landmark_positions()
+    arena = scenario.arena
     bounds = None if arena is None else (arena.x_min, arena.x_max, arena.y_min, arena.y_max)
     value = float(value_function.values_at(np.asarray(initial_state)[None, :], extrapolate=True)[0])
     echo(f"planner: {planner_info['model']} at {planner_info['url']}; command {command!r}")
     echo(f"start {np.round(initial_state, 3).tolist()}, V_s = {value:.3f}"
                + ("" if value >= 0.0 else " (outside the safe set: no safety guarantee)"))
-    section = scenario_prompt_section(loaded.name, landmarks, landmarks_in_failure(scenario, landmarks),
+    section = scenario_prompt_section(scenario.name, landmarks, landmarks_in_failure(scenario, landmarks),
                                       f"The robot (a {scenario.system.name})")
     runs = run_planner_rollouts(scenario, value_function, client, landmarks, command, initial_state, horizon,
                                 planner_timeout, timeout, use_route, clearance, section, bounds)

@@ -145,7 +145,7 @@ def run(
         if client is not None:
             from svmpc.cli.planner_run_output import run_planner_task_and_report
 
-            run_planner_task_and_report(loaded, loaded, vf, client, command, x0, horizon, limit, planner.timeout,
+            run_planner_task_and_report(loaded, vf, client, command, x0, horizon, limit, planner.timeout,
                                         route, clearance, out, record, planner.record(client))
             return
         from svmpc.cli.task_run_output import run_task_and_report

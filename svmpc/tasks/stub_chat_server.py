@@ -28,6 +28,7 @@ from typing import Any, Sequence
 
 REPLY, STATUS, DROP, OVERSIZE, NO_STRUCTURED = "reply", "status", "drop", "oversize", "no_structured"
 REDIRECT, ECHO_KEY, TRICKLE, RAW = "redirect", "echo_key", "trickle", "raw"
+OVERSIZE_BYTES = 2 * 2**20  # of an OVERSIZE answer's message content
 
 
 @dataclass(frozen=True)
@@ -51,11 +52,9 @@ def completion_body(content: str, model: str = "stub") -> bytes:
 class StubChatServer:
     """A loopback chat-completions server playing ``script``; use as a context manager."""
 
-    def __init__(self, script: Sequence[Behaviour] = (Behaviour(),), oversize_bytes: int = 2 * 2**20,
-                 port: int = 0):
+    def __init__(self, script: Sequence[Behaviour] = (Behaviour(),), port: int = 0):
         """``port`` 0: a free one (see :attr:`base_url`)."""
         self.script = list(script) or [Behaviour()]
-        self.oversize_bytes = oversize_bytes
         self.received: list[dict[str, Any]] = []  # each request's headers and JSON body (tests read them)
         self._lock = threading.Lock()
         self._served = 0
@@ -147,7 +146,7 @@ class StubChatServer:
                 self._send(handler, 200, behaviour.content.encode())
                 return
             if behaviour.kind == OVERSIZE:
-                self._send(handler, 200, completion_body("{" + " " * self.oversize_bytes + "}"))
+                self._send(handler, 200, completion_body("{" + " " * OVERSIZE_BYTES + "}"))
                 return
             self._send(handler, 200, completion_body(behaviour.content))
         except OSError:  # the client gave up (its timeout) or went away mid-answer (TLS too): fine

@@ -120,15 +120,15 @@ class TaskHolder(RouteTaskHolder):
     spec_type = TaskSpec
     spec_name = "a TaskSpec"
 
-    def __init__(self, controller: TaskSettable, initial: TaskSpec, cost_of: Callable[..., Any] = task_cost,
+    def __init__(self, controller: TaskSettable, initial: TaskSpec,
                  in_sight: Callable[[tuple[float, float], tuple[float, float]], bool] | None = None,
                  position_axes: tuple[int, int] = (0, 1)):
-        """``cost_of(spec, target, final=...)`` maps the active target to the controller's cost;
-        ``in_sight(position, point)`` (e.g. :meth:`RoutePlanner.in_sight`) lets the holder pass a planned
-        route point as soon as the next target is in sight."""
+        """``in_sight(position, point)`` (e.g. :meth:`RoutePlanner.in_sight`) lets the holder pass a planned
+        route point as soon as the next target is in sight; :func:`~svmpc.tasks.task_cost` maps the active
+        target to the controller's cost."""
         self._in_sight = in_sight
         self._axes = tuple(position_axes)
-        super().__init__(controller, initial, cost_of)
+        super().__init__(controller, initial, task_cost)
 
     def _probe(self, spec: TaskSpec) -> None:
         self._cost_of(spec, spec.route[0])
