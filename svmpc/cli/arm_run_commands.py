@@ -69,9 +69,10 @@ def arm_run(
                           "or give --goal PLACE or --task FILE")
     tasked = goal is not None or task is not None or command is not None
     if tasked:
-        from svmpc.cli.arm_task_output import check_arm_timeout
+        from svmpc.cli.task_run_output import check_timeout
+        from svmpc.tasks.arm_task_spec import MAX_ARM_TIMEOUT
 
-        check_arm_timeout(timeout)
+        check_timeout(timeout, MAX_ARM_TIMEOUT)
         if steps is not None and timeout is not None:
             raise ConfigError("give either --steps or --timeout, not both")
         if replay:

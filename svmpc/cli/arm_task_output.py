@@ -15,7 +15,6 @@ after the results are written.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Any, Callable, Mapping, Optional
 
@@ -25,14 +24,6 @@ import typer
 from svmpc.cli.planner_options import PlannerOptions
 from svmpc.cli.planner_run_output import redacted, request_line
 from svmpc.errors import ConfigError
-
-
-def check_arm_timeout(timeout: Optional[float]) -> None:
-    """``--timeout`` of an arm task: a number of seconds in (0, MAX_ARM_TIMEOUT]."""
-    from svmpc.tasks.arm_task_spec import MAX_ARM_TIMEOUT
-
-    if timeout is not None and not (math.isfinite(timeout) and 0.0 < timeout <= MAX_ARM_TIMEOUT):
-        raise ConfigError(f"--timeout must be in (0, {MAX_ARM_TIMEOUT:g}] s, got {timeout:g}")
 
 
 def given_task(scenario: Any, robot: Any, goal: Optional[str], task: Optional[Path]) -> Any:

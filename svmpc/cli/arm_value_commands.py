@@ -153,8 +153,7 @@ def verify_arm_value(scenario: Path, mode: str, value_dir: Optional[Path], eps: 
                                f"(eps achieved {record.eps_achieved:.4f}); the safe set is the braking set. {record.note}")
 
 
-def train_arm_value(scenario: Path, minutes: float, seed: int, width: int, out: Optional[Path],
-                    log: Optional[Path] = None) -> Path:
+def train_arm_value(scenario: Path, minutes: float, seed: int, width: int, out: Optional[Path]) -> Path:
     """``svmpc value --scenario F --learned``: train a DeepReach value of the arm into a checkpoint folder."""
     import jax
 
@@ -175,14 +174,12 @@ def train_arm_value(scenario: Path, minutes: float, seed: int, width: int, out: 
 
         folder = default_checkpoint_path()
     check_output_dir(folder)  # before the training, not after it
-    if log is not None:
-        check_output_dir(log.parent, "--log")
     config = TrainingConfig(minutes=minutes, seed=seed, width=width, label_pool=TRAINING_LABEL_POOL)
     spec = ArmSafetySpec.from_scenario(loaded, build_arm(loaded))
     typer.echo(f"training on {jax.devices()[0]} for at most {minutes:g} min (scenario '{loaded.name}', "
                f"{len(spec.radii)} spheres, {len(spec.obstacles)} obstacles, width {width})")
     folder.mkdir(parents=True, exist_ok=True)
-    result = run_training(ArmValueProblem(spec), config, log_path=log or folder / "loss_log.txt")
+    result = run_training(ArmValueProblem(spec), config, log_path=folder / "loss_log.txt")
     path = save_checkpoint(folder, params_to_numpy(result.params), result.model.network, result.model.horizon,
                            result.model.output_scale, loaded, result.summary(), command_line())
     typer.echo(f"{result.iterations} iterations in {result.seconds:.0f} s; final losses {result.final_losses}")

@@ -125,8 +125,9 @@ def run(
     spec = client = None
     if task is not None or command is not None:
         from svmpc.cli.task_run_output import check_timeout, read_task
+        from svmpc.tasks.task_spec import MAX_TIMEOUT
 
-        check_timeout(timeout)
+        check_timeout(timeout, MAX_TIMEOUT)
         if steps and timeout is not None:
             raise ConfigError("give either --steps or --timeout, not both")
         if planner is None:

@@ -23,8 +23,6 @@ def read_task(task: Optional[Path], command: Optional[str], landmarks: Mapping[s
     """The task of ``--task FILE`` or ``--command TEXT`` (exactly one); a refused command is a TaskError."""
     from svmpc.tasks import LandmarkPlanner, TaskError, load_task_spec
 
-    if task is not None and command is not None:
-        raise ConfigError("give either --task or --command, not both")
     if task is not None:
         return load_task_spec(task, landmarks)
     try:
@@ -33,12 +31,10 @@ def read_task(task: Optional[Path], command: Optional[str], landmarks: Mapping[s
         raise TaskError(f"refused: {exc}") from None
 
 
-def check_timeout(timeout: Optional[float]) -> None:
-    """``--timeout`` must be a positive number of seconds (at most an hour)."""
-    from svmpc.tasks.task_spec import MAX_TIMEOUT
-
-    if timeout is not None and not (math.isfinite(timeout) and 0.0 < timeout <= MAX_TIMEOUT):
-        raise ConfigError(f"--timeout must be in (0, {MAX_TIMEOUT:g}] s, got {timeout:g}")
+def check_timeout(timeout: Optional[float], maximum: float) -> None:
+    """``--timeout`` must be a positive number of seconds, at most ``maximum`` (a task format's bound)."""
+    if timeout is not None and not (math.isfinite(timeout) and 0.0 < timeout <= maximum):
+        raise ConfigError(f"--timeout must be in (0, {maximum:g}] s, got {timeout:g}")
 
 
 def run_task_and_report(scenario: Any, value_function: Any, spec: Any, initial_state: np.ndarray, horizon: int,
