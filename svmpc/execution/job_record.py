@@ -101,12 +101,6 @@ class JobRecord:
             raise
 
     # ------------------------------------------------------------ life
-    def __enter__(self) -> "JobRecord":
-        return self
-
-    def __exit__(self, *exc: Any) -> None:
-        self.close()
-
     def close(self) -> None:
         """Release the record (its lock); later appends are refused."""
         if getattr(self, "_descriptor", None) is not None:
