@@ -24,7 +24,7 @@ one line).  A valid task only sets the MPC's cost; the constraints stay.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
@@ -119,7 +119,7 @@ class ArmTaskSpec:
             data["waypoints"] = [encode(w) for w in self.waypoints]
         data.update(waypoint_radius=self.waypoint_radius, arrival_radius=self.arrival_radius,
                     arrival_speed=self.arrival_speed,
-                    weights={"terminal": self.weights.terminal, "stop": self.weights.stop}, timeout=self.timeout)
+                    weights=asdict(self.weights), timeout=self.timeout)
         if self.label:
             data["label"] = self.label
         return data

@@ -446,12 +446,9 @@ def _os_reason(error: OSError) -> str:
 
 def _retry_after(response: http.client.HTTPResponse, cap: float) -> float | None:
     """The ``Retry-After`` seconds (capped), or None when absent or not a number of seconds."""
-    value = response.getheader("Retry-After")
     try:
-        seconds = float(value) if value is not None else None
+        seconds = float(response.getheader("Retry-After"))  # None (absent): TypeError
     except (TypeError, ValueError):
-        return None
-    if seconds is None:
         return None
     return min(cap, seconds) if math.isfinite(seconds) and seconds >= 0.0 else None
 

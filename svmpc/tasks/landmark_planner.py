@@ -11,15 +11,14 @@ from __future__ import annotations
 import re
 from typing import Mapping
 
-from svmpc.tasks.task_spec import MAX_TEXT_CHARS, TaskError, TaskSpec, TaskWeights, parse_task_spec
+from svmpc.tasks.task_spec import MAX_TEXT_CHARS, TaskError, TaskSpec, parse_task_spec
 
 
 class LandmarkPlanner:
     """Turns "go to <landmark> [via <landmark>, ...]" into a task (no model, no network)."""
 
-    def __init__(self, landmarks: Mapping[str, tuple[float, float]], weights: TaskWeights = TaskWeights()):
+    def __init__(self, landmarks: Mapping[str, tuple[float, float]]):
         self.landmarks = dict(landmarks)
-        self.weights = weights
         # Longest names first so that "north_bay_2" is not read as "north_bay".
         names = sorted(self.landmarks, key=len, reverse=True)
         self._pattern = re.compile(
@@ -44,10 +43,8 @@ class LandmarkPlanner:
             route = tail + head
         else:
             route = head + tail
-        w = self.weights
-        data = {"goal": route[-1], "waypoints": route[:-1], "label": command.strip()[:200],
-                "weights": {"distance": w.distance, "terminal": w.terminal, "control": w.control}}
-        return parse_task_spec(data, self.landmarks, where="command")
+        data = {"goal": route[-1], "waypoints": route[:-1], "label": command.strip()[:200]}
+        return parse_task_spec(data, self.landmarks, where="command")  # the default weights
 
     def _names(self, text: str) -> list[str]:
         if self._pattern is None or not text:

@@ -24,7 +24,7 @@ the robot out of the failure set.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -126,9 +126,7 @@ class TaskSpec:
         if self.waypoints:
             data["waypoints"] = [encode(w) for w in self.waypoints]
         data["waypoint_radius"] = self.waypoint_radius
-        data["weights"] = {"distance": self.weights.distance, "terminal": self.weights.terminal,
-                           "control": self.weights.control, "heading": self.weights.heading,
-                           "stop": self.weights.stop}
+        data["weights"] = asdict(self.weights)
         data.update(stop_at_goal=self.stop_at_goal, stop_deceleration=self.stop_deceleration,
                     arrival_speed=self.arrival_speed, timeout=self.timeout)
         if self.label:
