@@ -106,9 +106,7 @@ def run(
     from svmpc.plots.scenario_figures import single_rollout_figure
     from svmpc.safety.scenario_value import resolve_value
     from svmpc.scenarios import load_scenario
-    from svmpc.simulation.closed_loop import run_closed_loop
-    from svmpc.simulation.system_plant import scenario_plant
-    from svmpc.studies.scenario_study import Method, build_controller, draw_initial_states, goal_distance_cost
+    from svmpc.studies.scenario_study import Method, draw_initial_states, run_rollout
 
     from svmpc.cli.output_paths import check_output_dir
     from svmpc.cli.planner_options import planner_options
@@ -159,9 +157,7 @@ def run(
     count = steps or loaded.task.steps
     runs, summary = {}, {}
     for method in (Method(True, horizon), Method(False, horizon)):
-        controller = build_controller(loaded, method, vf)
-        result = run_closed_loop(controller, scenario_plant(loaded), x0, count,
-                                 running_cost=goal_distance_cost(loaded))
+        result = run_rollout(loaded, vf, x0, horizon, count, method.uses_value)
         times = np.array([r.solve_time for r in result.records]) * 1e3
         runs[method.key] = (result.states, result.failed)
         summary[method.key] = {"failed": result.failed, "failure_step": result.failure_step,
