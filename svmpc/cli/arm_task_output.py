@@ -15,7 +15,6 @@ after the results are written.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Any, Callable, Mapping, Optional
 
@@ -23,16 +22,8 @@ import numpy as np
 import typer
 
 from svmpc.cli.planner_options import PlannerOptions
-from svmpc.cli.planner_run_output import redacted, redactor, request_line
+from svmpc.cli.planner_run_output import redacted, request_line
 from svmpc.errors import ConfigError
-
-
-def check_arm_timeout(timeout: Optional[float]) -> None:
-    """``--timeout`` of an arm task: a number of seconds in (0, MAX_ARM_TIMEOUT]."""
-    from svmpc.tasks.arm_task_spec import MAX_ARM_TIMEOUT
-
-    if timeout is not None and not (math.isfinite(timeout) and 0.0 < timeout <= MAX_ARM_TIMEOUT):
-        raise ConfigError(f"--timeout must be in (0, {MAX_ARM_TIMEOUT:g}] s, got {timeout:g}")
 
 
 def given_task(scenario: Any, robot: Any, goal: Optional[str], task: Optional[Path]) -> Any:
@@ -131,7 +122,7 @@ def run_arm_planner_and_report(scenario: Any, robot: Any, braking: Any, methods:
 
     places = scenario.place_positions()
     client = planner.client(arm_task_schema(tuple(places)))
-    redact = redactor(client)
+    redact = client.redact
 
     def echo(line: str) -> None:
         typer.echo(redact(line))

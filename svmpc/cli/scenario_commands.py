@@ -106,9 +106,7 @@ def run(
     from svmpc.plots.scenario_figures import single_rollout_figure
     from svmpc.safety.scenario_value import resolve_value
     from svmpc.scenarios import load_scenario
-    from svmpc.simulation.closed_loop import run_closed_loop
-    from svmpc.simulation.system_plant import scenario_plant
-    from svmpc.studies.scenario_study import Method, build_controller, draw_initial_states, goal_distance_cost
+    from svmpc.studies.scenario_study import Method, draw_initial_states, run_rollout
 
     from svmpc.cli.output_paths import check_output_dir
     from svmpc.cli.planner_options import planner_options
@@ -125,8 +123,9 @@ def run(
     spec = client = None
     if task is not None or command is not None:
         from svmpc.cli.task_run_output import check_timeout, read_task
+        from svmpc.tasks.task_spec import MAX_TIMEOUT
 
-        check_timeout(timeout)
+        check_timeout(timeout, MAX_TIMEOUT)
         if steps and timeout is not None:
             raise ConfigError("give either --steps or --timeout, not both")
         if planner is None:
@@ -145,7 +144,7 @@ def run(
         if client is not None:
             from svmpc.cli.planner_run_output import run_planner_task_and_report
 
-            run_planner_task_and_report(loaded, loaded, vf, client, command, x0, horizon, limit, planner.timeout,
+            run_planner_task_and_report(loaded, vf, client, command, x0, horizon, limit, planner.timeout,
                                         route, clearance, out, record, planner.record(client))
             return
         from svmpc.cli.task_run_output import run_task_and_report
@@ -158,9 +157,7 @@ def run(
     count = steps or loaded.task.steps
     runs, summary = {}, {}
     for method in (Method(True, horizon), Method(False, horizon)):
-        controller = build_controller(loaded, method, vf)
-        result = run_closed_loop(controller, scenario_plant(loaded), x0, count,
-                                 running_cost=goal_distance_cost(loaded))
+        result = run_rollout(loaded, vf, x0, horizon, count, method.uses_value)
         times = np.array([r.solve_time for r in result.records]) * 1e3
         runs[method.key] = (result.states, result.failed)
         summary[method.key] = {"failed": result.failed, "failure_step": result.failure_step,
@@ -209,18 +206,16 @@ def study(
     from svmpc.studies.study_report import table_rows, write_results
     from svmpc.studies.scenario_study import ScenarioSource, StudyConfig, run_study, study_methods
 
-    from svmpc.cli.option_values import parse_horizons
-    from svmpc.cli.output_paths import check_output_dir, default_run_dir
-    from svmpc.config.limits import check_seed, check_trials, resolve_workers
+    from svmpc.cli.option_values import check_run_options, parse_horizons
+    from svmpc.cli.output_paths import default_run_dir
+    from svmpc.config.limits import resolve_workers
 
     loaded = load_scenario(scenario)
     defaults = loaded.study
     chosen = parse_horizons(horizons) if horizons is not None else defaults.horizons
     trials = defaults.trials if trials is None else trials
-    check_trials(trials)
-    check_seed(seed)
     out = default_run_dir(loaded.name) if out is None else out
-    check_output_dir(out)
+    check_run_options(out, trials=trials, seed=seed)
     reference = defaults.reference_horizon if defaults.reference_horizon in chosen else None
     config = StudyConfig(trials=trials, horizons=chosen, seed=seed, reference_horizon=reference,
                          workers=resolve_workers(workers, 2 * len(chosen) * trials, typer.echo))
@@ -267,6 +262,7 @@ def bench_soundness(
 
     import numpy as np
 
+    from svmpc.cli.verify_commands import parse_levels
     from svmpc.errors import ConfigError
     from svmpc.safety.scenario_value import resolve_value
     from svmpc.safety.superlevel_sampling import sample_superlevel_set
@@ -281,12 +277,7 @@ def bench_soundness(
         raise ConfigError("--duration and --time-step must satisfy 0 < time-step <= duration <= 3600 s")
     check_run_length(duration, time_step, "--duration/--time-step")
     check_seed(seed)
-    try:
-        deltas = [float(part) for part in levels.split(",")]
-    except ValueError:
-        raise ConfigError(f"--levels: expected comma-separated numbers, got {levels!r}") from None
-    if not deltas or not all(math.isfinite(d) for d in deltas):
-        raise ConfigError(f"--levels: expected finite numbers, got {levels!r}")
+    deltas = parse_levels(levels, minimum=None)
     loaded = load_scenario(scenario)
     vf, _ = resolve_value(loaded, value, cache, log=typer.echo)
     lower, upper = loaded.sampling_box()

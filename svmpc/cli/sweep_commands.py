@@ -10,6 +10,7 @@ import typer
 
 from svmpc.cli.verbs import sweep_app
 from svmpc.cli.execution_options import batch_executor, cluster_option, job_record, resume_option
+from svmpc.cli.option_values import check_run_options, parse_sweep_grid
 from svmpc.cli.output_paths import write_results
 
 GRID_HELP = ("NAME=V1,V2,... items: horizon (MPC steps), disturbance (B: x the \\[disturbance] table; on an arm "
@@ -20,16 +21,12 @@ GRID_HELP = ("NAME=V1,V2,... items: horizon (MPC steps), disturbance (B: x the \
 def _run(out: Path, grid: str, trials: int, mode: str, workers: int, seed: int, cluster: Optional[str],
          resume: bool, name: str, setup_of: Callable[[Any], Any]) -> None:
     """The sweep of ``setup_of(bench config)``'s system: checks, the batch, results.json, table.md, sweep.png."""
-    from svmpc.cli.option_values import parse_sweep_grid
-    from svmpc.cli.output_paths import check_output_dir
-    from svmpc.config.limits import check_seed, check_trials, resolve_workers
+    from svmpc.config.limits import resolve_workers
     from svmpc.plots.sweep_figures import sweep_figure
     from svmpc.studies.scenario_sweep import SweepConfig, cell_controllers, run_sweep, sweep_markdown
 
     cells = parse_sweep_grid(grid)
-    check_trials(trials)
-    check_seed(seed)
-    check_output_dir(out)
+    check_run_options(out, trials=trials, seed=seed)
     rollouts = sum(len(cell_controllers(cells, cell)) for cell in cells.cells()) * trials
     config = SweepConfig(cells, trials, mode, seed, resolve_workers(workers, rollouts, typer.echo))
     typer.echo(f"{name}: {len(cells.cells())} cells ({grid.strip()}), {trials} trials, {rollouts} rollouts, "
@@ -55,7 +52,6 @@ def sweep(
     resume: bool = resume_option(),
 ) -> None:
     """SV-MPC against the baseline in every cell of a parameter grid: results.json, table.md, sweep.png."""
-    from svmpc.cli.option_values import parse_sweep_grid
     from svmpc.errors import ConfigError
     from svmpc.safety.scenario_value import resolve_value
     from svmpc.scenarios import load_scenario

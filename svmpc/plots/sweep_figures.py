@@ -5,13 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import matplotlib
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-
-from svmpc.plots.compare_figures import STYLES  # noqa: E402
-from svmpc.plots.figure_files import save_figure_atomic  # noqa: E402
+from svmpc.plots.compare_figures import STYLES, plot_success_and_cost
+from svmpc.plots.figure_files import plt, save_figure_atomic
 
 AXIS_LABELS = {"horizon": "planning horizon (steps)", "disturbance": "disturbance bound B",
                "mismatch": "model mismatch K", "margin": "SV-MPC's value margin m"}
@@ -46,11 +42,7 @@ def sweep_figure(results: dict[str, Any], path: Path) -> None:
         if rows[0][axis] is None:  # the baseline has no margin: one value, drawn across the margins
             rows = [{**rows[0], axis: x} for x in grid[axis]]
         rows.sort(key=lambda r: r[axis])
-        xs = [r[axis] for r in rows]
-        left.plot(xs, [100 * r["success_rate"] for r in rows], style, color=color, label=label)
-        costs = [(r[axis], r["mean_cost_successful"]) for r in rows if r["mean_cost_successful"] is not None]
-        if costs:
-            right.plot(*zip(*costs), style, color=color, label=label)
+        plot_success_and_cost(left, right, rows, axis, style, color, label)
     for panel in (left, right):
         panel.set_xlabel(AXIS_LABELS[axis])
     left.set_ylabel("success rate (%)")
@@ -63,4 +55,3 @@ def sweep_figure(results: dict[str, Any], path: Path) -> None:
                  fontsize=10)
     fig.tight_layout()
     save_figure_atomic(fig, path)
-    plt.close(fig)
