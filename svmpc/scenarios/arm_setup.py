@@ -3,7 +3,8 @@
 :func:`build_arm` loads the scenario's URDF; :func:`arm_collision` gives the
 spheres (the end-effector point, spheres fitted to the URDF's collision
 geometry and grown by the scenario's padding, or the listed ones; listed
-spheres replace the fitted ones of their link) with the obstacles.
+spheres replace the fitted ones of their link) with the obstacles; :func:`mesh_referee`
+the URDF's collision meshes against the obstacles (the study's stricter referee).
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from __future__ import annotations
 from svmpc.errors import ConfigError
 from svmpc.geometry.arm_collision import ArmCollision
 from svmpc.geometry.arm_spheres import CollisionSphere, SphereModel, default_spheres
+from svmpc.geometry.mesh_referee import MeshReferee
 from svmpc.scenarios.arm_scenario import ArmScenario
 from svmpc.systems.fixed_base_arm import FixedBaseArm
 
@@ -56,3 +58,13 @@ def arm_collision(scenario: ArmScenario, robot: FixedBaseArm) -> ArmCollision:
     if not spheres:
         raise ConfigError(f"{scenario.name}: the arm has no collision spheres")
     return ArmCollision(SphereModel(robot.model, spheres), tuple(scenario.obstacles))
+
+
+def mesh_referee(scenario: ArmScenario, robot: FixedBaseArm) -> MeshReferee:
+    """The referee of ``scenario`` on ``robot``: the URDF's collision meshes against the obstacles."""
+    from svmpc.systems.robot_descriptions import RobotDescription, load_collision_model
+
+    description = RobotDescription(name=scenario.robot_name, urdf_path=scenario.robot.urdf_path,
+                                   package_dirs=scenario.robot.package_dirs, source="scenario")
+    geometry = load_collision_model(description, robot.model)
+    return MeshReferee(robot.model, geometry, scenario.obstacles, where=scenario.name)
