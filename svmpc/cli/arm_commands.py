@@ -25,6 +25,9 @@ def arm(
     steps: Optional[int] = typer.Option(None, "--steps", min=1, help="Shorten the task to N MPC steps."),
     workers: int = typer.Option(1, "--workers", min=0, help="Processes for the trials (0: one per core)."),
     replay: bool = typer.Option(False, "--replay", help="Also write replay_<method>.html (3-D, offline)."),
+    referee: str = typer.Option("mesh", "--referee", help="mesh: also judge every plant substep by the URDF's "
+                                "collision meshes (coal distances; the table's mesh columns; success stays the "
+                                "controller's collision model), none: do not (docs/arms.md)."),
     damping: float = typer.Option(0.0, "--plant-damping", help="Unmodelled joint damping (N·m·s/rad).",
                                   rich_help_panel=PLANT),
     friction: float = typer.Option(0.0, "--plant-friction", help="Unmodelled Coulomb friction (N·m).",
@@ -39,12 +42,15 @@ def arm(
     from svmpc.progress_report import named_progress
     from svmpc.scenarios.arm_scenario import load_arm_scenario
     from svmpc.plots.arm_figures import write_figures
-    from svmpc.studies.arm_study import PlantFriction, format_table, run_study, write_outputs
+    from svmpc.errors import ConfigError
+    from svmpc.studies.arm_study import REFEREES, PlantFriction, format_table, run_study, write_outputs
 
     if trials is not None:
         check_trials(trials)
     if steps is not None:
         check_steps(steps, allow_zero=False)
+    if referee not in REFEREES:
+        raise ConfigError(f"--referee must be one of {', '.join(REFEREES)}, got {referee!r}")
     plant_friction = PlantFriction(damping, friction)
     loaded = load_arm_scenario(scenario)
     out = out or Path("results") / "arm" / loaded.name
@@ -53,7 +59,7 @@ def arm(
     with batch_executor(cluster, workers) as executor, named_progress(log=typer.echo) as report:
         result = run_study(loaded, trials=trials, value=value, steps=steps, progress=report,
                            record_replay=replay, friction=plant_friction, executor=executor,
-                           record=job_record(out, resume), log=typer.echo)
+                           record=job_record(out, resume), log=typer.echo, referee=referee)
     paths = write_outputs(result, out) + write_figures(result, out)
     paths.append(_spheres_figure(result, out / "spheres.png"))
     if replay:

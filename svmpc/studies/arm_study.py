@@ -35,6 +35,7 @@ from svmpc.control.settings import MpcSettings
 from svmpc.errors import ConfigError
 from svmpc.execution import Executor, JobBatch, LocalExecutor, RecordSettings
 from svmpc.geometry.arm_collision import ArmCollision
+from svmpc.geometry.mesh_referee import MeshReferee
 from svmpc.safety.value_function import SafetyValueFunction
 from svmpc.scenarios.arm_scenario import ArmScenario
 from svmpc.scenarios.arm_setup import arm_collision, build_arm
@@ -62,6 +63,12 @@ class TrialResult:
     friction_acceleration_bound: float = 0.0  # rad/s^2: what unmodelled plant friction can add (0 without)
     joint_path: tuple[tuple[float, ...], ...] = field(repr=False, default=())  # q per step (replays only)
     plan_paths: tuple[tuple[tuple[float, float, float], ...], ...] = field(repr=False, default=())  # EE plans
+    # the mesh referee's (the URDF's collision meshes, every substep; None: not refereed)
+    mesh_min_distance: float | None = None  # m, the smallest signed mesh-obstacle distance
+    mesh_collided: bool | None = None  # a mesh touched or entered an obstacle
+
+
+REFEREES = ("mesh", "none")  # the study's second judge: the URDF's collision meshes, or none
 
 
 def segment_hits_obstacle(p0: np.ndarray, p1: np.ndarray, collision: ArmCollision, samples: int = 200) -> bool:
@@ -116,16 +123,18 @@ def run_trial(
     record: bool = False,
     friction: "PlantFriction | None" = None,
     controller: MpcController | None = None,
+    referee: MeshReferee | None = None,
 ) -> TrialResult:
     """Roll one controller out on the plant for the task horizon (``observe(controller)`` after every step).
 
     The loop is :func:`~svmpc.simulation.closed_loop.run_closed_loop` on the :class:`ArmPlant` (which
     measures what the study judges) with an :class:`EndEffectorTrace` (path, cost, plans).
     ``controller`` (of this method; reset before the rollout) is reused instead of building a new one;
-    ``record`` keeps the joint path and the end-effector path of every plan (for a replay)."""
+    ``record`` keeps the joint path and the end-effector path of every plan (for a replay); ``referee``
+    (:func:`~svmpc.scenarios.arm_setup.mesh_referee`) also judges every substep by the URDF's meshes."""
     if controller is None:
         controller = make_arm_controller(scenario, value_function, settings, robot)
-    plant = ArmPlant(scenario, robot, friction)
+    plant = ArmPlant(scenario, robot, friction, referee)
     trace = EndEffectorTrace(robot, np.array(scenario.task.goal), scenario.task.time_step, x0, record, observe)
     run_closed_loop(controller, plant.closed_loop_plant(), x0, scenario.task.steps, stop_on_failure=False,
                     after_step=trace.after_step)
@@ -203,10 +212,14 @@ class ArmPlant:
     :func:`~svmpc.simulation.closed_loop.run_closed_loop`: its failure margin of a stepped state is the
     minimum over the step's substeps of l = min(sphere-obstacle distances, joint-range margins, speed
     margins), negative exactly when the step collided or left the joint or speed limits.
+
+    With a ``referee`` (:class:`~svmpc.geometry.mesh_referee.MeshReferee`) it also keeps the smallest
+    signed distance between the URDF's collision meshes and the obstacles over every substep
+    (``mesh_min_distance``) and whether it went below 0 (``mesh_entered``); the spheres still decide success.
     """
 
     def __init__(self, scenario: ArmScenario, robot: FixedBaseArm,
-                 friction: PlantFriction | None = None):
+                 friction: PlantFriction | None = None, referee: MeshReferee | None = None):
         self.robot = robot
         self.friction = None if friction is None or friction.is_zero else friction
         self.collision = arm_collision(scenario, robot)
@@ -221,6 +234,8 @@ class ArmPlant:
         self.friction_bound = 0.0  # sup over visited states of max_i sum_j |M^-1(q)_ij| (damping |v_j| + coulomb)
         self.speed_limit = robot.v_max * (1.0 + 1e-3)
         self.step_margin = math.inf  # the last step's failure margin (min over its substeps)
+        self.referee = referee
+        self.mesh_min_distance, self.mesh_entered = math.inf, False
 
     def step(self, q: np.ndarray, v: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """One MPC period under the torques ``u``: the new (q, v)."""
@@ -245,6 +260,9 @@ class ArmPlant:
             step_closest = min(step_closest, d)
             self.min_distance = min(self.min_distance, d)
             self.entered |= d < 0.0
+            if self.referee is not None:  # only a pair that can lower the running minimum is computed
+                self.mesh_min_distance = self.referee.min_distance_below(q, self.mesh_min_distance)
+                self.mesh_entered |= self.mesh_min_distance < 0.0
             self.limits_bad |= bool(np.any(q < robot.q_lower) or np.any(q > robot.q_upper))
             self.limits_bad |= bool(np.any(np.abs(v) > self.speed_limit))
             step_margin = min(step_margin, d, self._limit_margin(q, v))
@@ -300,6 +318,8 @@ class ArmPlant:
             solve_times=tuple(r.solve_time for r in controller.records),
             ee_path=tuple(path),
             closest_distances=tuple(self.closest),
+            mesh_min_distance=None if self.referee is None else float(self.mesh_min_distance),
+            mesh_collided=None if self.referee is None else bool(self.mesh_entered),
         )
 
 
@@ -319,9 +339,15 @@ class MethodSummary:
     fallbacks: int
     solve_time_median_ms: float
     solve_time_p95_ms: float
+    mesh_collisions: int | None = None  # trials the mesh referee saw a mesh touch an obstacle (None: not refereed)
+    mesh_min_distance: float | None = None  # m, the smallest mesh clearance over the trials
 
 
 def summarise(method: str, results: list[TrialResult]) -> MethodSummary:
+    refereed = [r for r in results if r.mesh_min_distance is not None]
+    if refereed and len(refereed) != len(results):
+        raise ConfigError(f"{method}: {len(refereed)} of {len(results)} trials were refereed by the meshes; "
+                          "a summary needs all or none")
     times = np.concatenate([np.array(r.solve_times) for r in results]) * 1e3
     n = len(results)
     successes = sum(r.success for r in results)
@@ -338,6 +364,8 @@ def summarise(method: str, results: list[TrialResult]) -> MethodSummary:
         fallbacks=sum(r.fallbacks for r in results),
         solve_time_median_ms=float(np.median(times)),
         solve_time_p95_ms=float(np.percentile(times, 95)),
+        mesh_collisions=sum(bool(r.mesh_collided) for r in refereed) if refereed else None,
+        mesh_min_distance=min(float(r.mesh_min_distance) for r in refereed) if refereed else None,  # type: ignore[arg-type]
     )
 
 
@@ -378,6 +406,7 @@ def run_study(
     executor: Executor | None = None,
     record: RecordSettings | None = None,
     log: Callable[[str], None] = print,
+    referee: str = "mesh",
 ) -> StudyResult:
     """Run the baseline and (unless ``value == "none"``) SV-MPC from the same initial states.
 
@@ -387,7 +416,11 @@ def run_study(
     (default: a local pool of ``workers``, this process for one), ``record`` keeps
     the finished ones as they complete (``--resume`` skips them).  Each trial is a
     pure function of its job, so the results are the same on any executor.
+    ``referee`` "mesh" also judges every plant substep by the URDF's collision meshes
+    (:class:`~svmpc.geometry.mesh_referee.MeshReferee`; success stays the spheres'), "none" does not.
     """
+    if referee not in REFEREES:
+        raise ConfigError(f"referee must be one of {', '.join(REFEREES)}, got {referee!r}")
     if scenario is None:
         from svmpc.scenarios.shipped import load_shipped
 
@@ -408,10 +441,10 @@ def run_study(
 
     methods = study_value_functions(value, scenario, robot, braking)
     friction = None if friction is None or friction.is_zero else friction
-    workload = ArmStudyWorkload(scenario, value, settings, friction, record_replay)
+    workload = ArmStudyWorkload(scenario, value, settings, friction, record_replay, referee)
     jobs = [(method, i, x0) for method in methods for i, x0 in enumerate(x0s)]
     batch = JobBatch(run_arm_trial, workload, "arm trials", local_context=ArmTrialContext(workload, robot, methods),
-                     check=ArmTrialCheck(robot, scenario.task.steps, record_replay))
+                     check=ArmTrialCheck(robot, scenario.task.steps, record_replay, referee != "none"))
     runner = executor if executor is not None else LocalExecutor(min(max(int(workers), 1), len(jobs)))
     report = None if progress is None else (lambda done, total: progress("arm trials", done, total))
     opened = None if record is None else record.open(workload.fingerprint_description(len(x0s)), len(jobs))
@@ -446,20 +479,31 @@ def write_outputs(result: StudyResult, out: Path) -> list[Path]:
 
 
 def format_table(result: StudyResult) -> str:
-    """The summary table as Markdown."""
+    """The summary table as Markdown (with the mesh referee's columns when the trials were refereed)."""
+    refereed = any(s.mesh_collisions is not None for s in result.summaries.values())
+    mesh_header = " mesh collisions | min mesh clearance (m) |" if refereed else ""
     lines = [
         "| method | success | mean cost | collisions | joint-limit viol. | accel-viol. steps (max excess, rad/s^2) "
-        "| fallbacks | solve median / p95 (ms) |",
-        "|---|---|---|---|---|---|---|---|",
+        "| fallbacks | solve median / p95 (ms) |" + mesh_header,
+        "|---|---|---|---|---|---|---|---|" + ("---|---|" if refereed else ""),
     ]
     for s in result.summaries.values():
+        mesh = ""
+        if refereed:
+            mesh = (" - | - |" if s.mesh_collisions is None or s.mesh_min_distance is None
+                    else f" {s.mesh_collisions} | {s.mesh_min_distance:+.4f} |")
         lines.append(
             f"| {s.method} | {s.successes}/{s.trials} ({100 * s.success_rate:.0f}%) | {s.mean_cost:.3f} | "
             f"{s.collisions} | {s.joint_limit_violations} | {s.acceleration_violation_steps} "
             f"({s.max_acceleration_excess:.2f}) | "
-            f"{s.fallbacks} | {s.solve_time_median_ms:.2f} / {s.solve_time_p95_ms:.2f} |"
+            f"{s.fallbacks} | {s.solve_time_median_ms:.2f} / {s.solve_time_p95_ms:.2f} |" + mesh
         )
     lines.append("")
+    if refereed:
+        lines.append("Collisions and success are judged by the controller's collision model (its spheres or point); "
+                     "mesh collisions count the trials in which a URDF collision mesh touched an obstacle at some plant "
+                     "substep (the mesh referee, coal's distances), and the clearance is the smallest signed "
+                     "mesh-obstacle distance over the trials (negative: in contact).")
     bounds = [r.friction_acceleration_bound for rs in result.trials.values() for r in rs]
     if max(bounds, default=0.0) > 0.0:
         lines.append(f"Unmodelled plant friction can change an acceleration by at most {max(bounds):.2f} rad/s^2 "

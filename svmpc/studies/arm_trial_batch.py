@@ -2,12 +2,13 @@
 
 A job is (method, trial index, initial state): a few hundred bytes.  The
 workload (the scenario, the value's name, the MPC settings, the plant's
-friction) is pickled once per worker, whose context builds the arm, the
-methods' value functions and one controller per method once per process;
+friction, the referee) is pickled once per worker, whose context builds the
+arm, the methods' value functions, the mesh referee and one controller per
+method once per process;
 each trial resets its method's controller (a reset controller behaves exactly
 like a fresh one), so a trial is a pure function of its job.  The job record's
 fingerprint covers the scenario (with its safety hash and the URDF's SHA-256),
-the value, the settings, the friction and the trial count.
+the value, the settings, the friction, the referee and the trial count.
 """
 
 from __future__ import annotations
@@ -22,7 +23,8 @@ from svmpc.control.settings import MpcSettings
 from svmpc.execution.result_checks import expect_equal, expect_type
 from svmpc.safety.value_function import SafetyValueFunction
 from svmpc.scenarios.arm_scenario import ArmScenario
-from svmpc.scenarios.arm_setup import build_arm
+from svmpc.geometry.mesh_referee import MeshReferee
+from svmpc.scenarios.arm_setup import build_arm, mesh_referee
 from svmpc.studies.arm_run_identity import arm_run_identity
 from svmpc.studies.arm_study import PlantFriction, TrialResult, run_trial
 from svmpc.studies.arm_values import make_value_function
@@ -50,6 +52,7 @@ class ArmStudyWorkload:
     settings: MpcSettings
     friction: PlantFriction | None
     record_replay: bool
+    referee: str = "mesh"  # "mesh": the URDF's collision meshes also judge every substep; "none"
 
     def build(self) -> "ArmTrialContext":
         robot = build_arm(self.scenario)
@@ -61,7 +64,7 @@ class ArmStudyWorkload:
         return {"study": "arm", **arm_run_identity(self.scenario), "value": self.value,
                 "settings": asdict(self.settings),
                 "friction": None if self.friction is None else asdict(self.friction),
-                "record_replay": self.record_replay, "trials": trials}
+                "record_replay": self.record_replay, "referee": self.referee, "trials": trials}
 
 
 class ArmTrialContext:
@@ -71,6 +74,8 @@ class ArmTrialContext:
                  methods: dict[str, SafetyValueFunction | None]):
         self.workload, self.robot, self.methods = workload, robot, methods
         self._controllers: dict[str, MpcController] = {}
+        self.referee: MeshReferee | None = (mesh_referee(workload.scenario, robot)
+                                            if workload.referee == "mesh" else None)
 
     def controller(self, method: str) -> MpcController:
         if method not in self._controllers:
@@ -85,7 +90,7 @@ def run_arm_trial(context: ArmTrialContext, job: tuple[str, int, np.ndarray]) ->
     w = context.workload
     return run_trial(method, trial, x0, w.scenario, context.robot, context.methods[method], w.settings,
                      record=w.record_replay and trial == 0, friction=w.friction,
-                     controller=context.controller(method))
+                     controller=context.controller(method), referee=context.referee)
 
 
 @dataclass(frozen=True)
@@ -95,6 +100,7 @@ class ArmTrialCheck:
     robot: FixedBaseArm
     steps: int
     record_replay: bool
+    refereed: bool = False  # the trials carry the mesh referee's verdict
 
     def __call__(self, job: tuple[str, int, np.ndarray], result: object) -> None:
         method, trial, x0 = job
@@ -111,6 +117,10 @@ class ArmTrialCheck:
         for name, (got, want) in lengths.items():
             if got != want:
                 raise ValueError(f"{name} of {got} entries, not {want}")
+        if (result.mesh_min_distance is not None) != self.refereed or (result.mesh_collided is not None) != self.refereed:
+            raise ValueError("its mesh referee fields do not match the study's referee")
+        if self.refereed and bool(result.mesh_collided) != (float(result.mesh_min_distance) < 0.0):  # type: ignore[arg-type]
+            raise ValueError("its mesh collision verdict disagrees with its mesh clearance")
         start = tuple(self.robot.ee_position(np.array(x0[: self.robot.nq], dtype=float)))
         if not all(len(p) == 3 for p in result.ee_path) or result.ee_path[0] != start:
             raise ValueError("its end-effector path does not start at the job's initial state")

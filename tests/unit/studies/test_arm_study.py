@@ -47,3 +47,39 @@ def test_cli_arm_writes_every_output(tmp_path: Path) -> None:
     assert run.returncode == 0, run.stderr
     for name in ("results.json", "table.md", "ee_trajectories.png", "spheres.png"):
         assert (tmp_path / name).stat().st_size > 0
+
+
+def test_mesh_referee_columns_are_written_and_round_trip(tmp_path: Path) -> None:
+    """A tiny study on the paper's iiwa (one point checked): the mesh referee's verdict in results.json and the
+    table, the record's codec keeps it, a record without it is refused, and --referee none leaves it out."""
+    import pytest
+
+    from svmpc.errors import ConfigError
+    from svmpc.execution.result_codec import decode_result, encode_result
+    from svmpc.scenarios.arm_setup import build_arm
+    from svmpc.scenarios.shipped import load_shipped
+    from svmpc.studies.arm_trial_batch import ArmTrialCheck
+
+    scenario = load_shipped("kuka")
+    result = run_study(scenario, trials=1, steps=5, value="none", log=lambda _: None)
+    write_outputs(result, tmp_path)
+    data = json.loads((tmp_path / "results.json").read_text())
+    trial, summary = data["trials"]["baseline"][0], data["summaries"]["baseline"]
+    assert isinstance(trial["mesh_min_distance"], float) and trial["mesh_collided"] == (trial["mesh_min_distance"] < 0)
+    assert summary["mesh_min_distance"] == trial["mesh_min_distance"] and summary["mesh_collisions"] in (0, 1)
+    assert "mesh collisions" in (tmp_path / "table.md").read_text()
+    recorded = result.trials["baseline"][0]
+    assert decode_result(json.loads(json.dumps(encode_result(recorded), allow_nan=False))) == recorded
+    robot = build_arm(scenario)
+    job = ("baseline", 0, result.initial_states[0])
+    ArmTrialCheck(robot, 5, False, True)(job, recorded)
+    with pytest.raises(ValueError, match="mesh referee"):
+        ArmTrialCheck(robot, 5, False, True)(job, replace(recorded, mesh_min_distance=None, mesh_collided=None))
+    with pytest.raises(ValueError, match="mesh referee"):
+        ArmTrialCheck(robot, 5, False, False)(job, recorded)
+    with pytest.raises(ValueError, match="disagrees"):
+        ArmTrialCheck(robot, 5, False, True)(job, replace(recorded, mesh_collided=not recorded.mesh_collided))
+    plain = run_study(scenario, trials=1, steps=2, value="none", referee="none", log=lambda _: None)
+    assert plain.trials["baseline"][0].mesh_min_distance is None and "mesh" not in format_table(plain)
+    with pytest.raises(ConfigError, match="referee"):
+        run_study(scenario, trials=1, steps=2, value="none", referee="spheres")
