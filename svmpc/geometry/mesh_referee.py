@@ -33,6 +33,7 @@ import numpy as np
 import pinocchio as pin
 
 from svmpc.errors import ConfigError
+from svmpc.geometry.arm_collision import _SolidFamily
 from svmpc.geometry.solid_shapes import Capsule, Cylinder, HalfSpace, OrientedBox, SolidShape, Sphere
 
 
@@ -110,7 +111,12 @@ class MeshReferee:
                 hull = _convex_hull(vertices)
             self._hulls.append(hull)
             self._vertices.append(vertices)
-        self._centres, self._radii = np.array(centres), np.array(radii)
+        self._radii = np.array(radii)
+        # each object's placement in its joint's frame (4 x 4), and its bounding ball's centre (object frame)
+        self._joints, self._joint_of = np.unique([obj.parentJoint for obj in moving], return_inverse=True)
+        self._local = np.array([obj.placement.homogeneous for obj in moving])
+        self._centres = np.array(centres)
+        self._family = _SolidFamily(list(obstacles))  # every obstacle's signed distance in one call
         count = referee.ngeoms
         self._obstacle_geometry = []
         for index, shape in enumerate(obstacles):
@@ -164,39 +170,54 @@ class MeshReferee:
             raise ConfigError(f"mesh referee: q must be {self.model.nq} finite numbers, got shape {q.shape}")
         return q
 
-    def _placements(self, q: np.ndarray) -> list[pin.SE3]:
-        pin.updateGeometryPlacements(self.model, self._data, self.geometry, self._geometry_data,
-                                     self._configuration(q))
-        return [self._geometry_data.oMg[i] for i in range(self.object_count)]
+    def _placements(self, q: np.ndarray) -> np.ndarray:
+        """(objects, 4, 4) world placements of the robot's objects at ``q`` (joint placement x object's)."""
+        pin.forwardKinematics(self.model, self._data, self._configuration(q))
+        joints = np.array([self._data.oMi[int(j)].homogeneous for j in self._joints])
+        return joints[self._joint_of] @ self._local
 
-    def _pair(self, robot_object: int, index: int, placement: pin.SE3, skip_at: float = -math.inf) -> float:
-        """The pair's signed distance; ``skip_at``: skip (return the hull's distance) when that is at least it."""
-        transform = coal.Transform3s(placement.rotation, placement.translation)
+    def _pair(self, robot_object: int, index: int, placement: np.ndarray) -> float:
+        """The pair's signed distance (coal's; in contact the deepest vertex's when that is deeper)."""
+        rotation, translation = placement[:3, :3], placement[:3, 3]
         obstacle, at = self._obstacle_geometry[index]
-        hull = self._hulls[robot_object]
-        if hull is not None and math.isfinite(skip_at):
-            bound = self._distance(hull, transform, obstacle, at)
-            if bound - _BOUND_TOLERANCE >= skip_at:
-                return bound
-        distance = self._distance(self.geometry.geometryObjects[robot_object].geometry, transform, obstacle, at)
+        shape = self.geometry.geometryObjects[robot_object].geometry
+        distance = self._distance(shape, coal.Transform3s(rotation, translation), obstacle, at)
         vertices = self._vertices[robot_object]
         if distance < 0.0 and vertices is not None:  # coal's depth for a mesh is not the deepest point's
-            world = vertices @ placement.rotation.T + placement.translation
+            world = vertices @ rotation.T + translation
             distance = min(distance, float(self.obstacles[index].signed_distance(world).min()))
         return distance
 
     def _search(self, q: np.ndarray, ceiling: float) -> tuple[float, int, int]:
-        """Branch and bound over the pairs: (min(distance, ceiling), its object, its obstacle)."""
+        """Branch and bound over the pairs: (min(distance, ceiling), its object, its obstacle).
+
+        Pairs in the order of their bounding balls' bounds until a bound reaches the best distance so
+        far: a primitive's distance is computed at once, a mesh's hull distance is kept; then the meshes
+        in the order of their hulls' distances until one reaches the best."""
         placements = self._placements(q)
-        centres = np.array([p.act(c) for p, c in zip(placements, self._centres)])
-        balls = np.array([shape.signed_distance(centres) for shape in self.obstacles]).T - self._radii[:, None]
+        centres = np.einsum("oij,oj->io", placements[:, :3, :3], self._centres) + placements[:, :3, 3].T
+        balls = self._family.distance(centres).T - self._radii[:, None]  # (objects, obstacles)
         best, where = ceiling, (-1, -1)
         k = len(self.obstacles)
+        meshes: list[tuple[float, int, int]] = []
         for pair in np.argsort(balls, axis=None):
             robot_object, index = divmod(int(pair), k)
             if balls[robot_object, index] - _BOUND_TOLERANCE >= best:
                 break
-            distance = self._pair(robot_object, index, placements[robot_object], best)
+            hull = self._hulls[robot_object]
+            if hull is None:
+                distance = self._pair(robot_object, index, placements[robot_object])
+                if distance < best:
+                    best, where = distance, (robot_object, index)
+                continue
+            rotation, translation = placements[robot_object, :3, :3], placements[robot_object, :3, 3]
+            obstacle, at = self._obstacle_geometry[index]
+            meshes.append((self._distance(hull, coal.Transform3s(rotation, translation), obstacle, at),
+                           robot_object, index))
+        for bound, robot_object, index in sorted(meshes):
+            if bound - _BOUND_TOLERANCE >= best:
+                break
+            distance = self._pair(robot_object, index, placements[robot_object])
             if distance < best:
                 best, where = distance, (robot_object, index)
         if not math.isfinite(best):
