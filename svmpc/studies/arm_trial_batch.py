@@ -100,7 +100,7 @@ class ArmTrialCheck:
     robot: FixedBaseArm
     steps: int
     record_replay: bool
-    refereed: bool = False  # the trials carry the mesh referee's verdict
+    refereed: bool = True  # the trials carry the mesh referee's verdict (the study's default referee)
 
     def __call__(self, job: tuple[str, int, np.ndarray], result: object) -> None:
         method, trial, x0 = job
