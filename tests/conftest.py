@@ -39,14 +39,14 @@ def coarse_dubins_value(coarse_dubins_scenario):
 
 @pytest.fixture
 def svmpc_main(monkeypatch, capsys):
-    """Run ``svmpc ARGS`` in this process from ``cwd``: (exit status, stdout, stderr)."""
+    """Run ``svmpc ARGS`` (each made a string) in this process from ``cwd``: (exit status, stdout, stderr)."""
     import sys
 
     from svmpc.cli import main
 
-    def run(args: list[str], cwd) -> tuple[int, str, str]:
+    def run(args: list, cwd) -> tuple[int, str, str]:
         monkeypatch.chdir(cwd)
-        monkeypatch.setattr(sys, "argv", ["svmpc", *args])
+        monkeypatch.setattr(sys, "argv", ["svmpc", *map(str, args)])
         with pytest.raises(SystemExit) as exit_info:
             main()
         captured = capsys.readouterr()
