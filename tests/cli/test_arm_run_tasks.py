@@ -7,13 +7,11 @@ arm file (the iiwa's kuka.toml, the Panda, the UR5) and writes task_rollout.json
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import pytest
 
 from shipped_files import REPO_ROOT
-from svmpc.cli import main
 from svmpc.tasks.stub_chat_server import Behaviour, StubChatServer
 
 ROOT = REPO_ROOT
@@ -21,14 +19,6 @@ KUKA = ROOT / "svmpc" / "config" / "scenarios" / "kuka.toml"
 PANDA = ROOT / "examples" / "arms" / "panda_table.toml"
 UR5 = ROOT / "examples" / "arms" / "ur5_shelf.toml"
 URL = "http://127.0.0.1:9/v1"
-
-
-def _svmpc(args, monkeypatch, capsys) -> tuple[int, str, str]:
-    monkeypatch.setattr(sys, "argv", ["svmpc", *map(str, args)])
-    with pytest.raises(SystemExit) as done:
-        main()
-    out, err = capsys.readouterr()
-    return done.value.code, out, err
 
 
 def _task_file(tmp_path: Path, text: str, name: str = "task.json") -> Path:
@@ -74,8 +64,7 @@ BAD = [
 
 
 @pytest.mark.parametrize("scenario, args, message", BAD, ids=[f"{s.stem}: {m}" for s, _, m in BAD])
-def test_bad_task_inputs_are_one_line_and_exit_2(scenario, args, message, tmp_path, monkeypatch, capsys):
-    monkeypatch.chdir(tmp_path)
+def test_bad_task_inputs_are_one_line_and_exit_2(scenario, args, message, tmp_path, svmpc_main):
     resolved = []
     for a in args:
         if a.startswith("TASK:"):
@@ -85,16 +74,16 @@ def test_bad_task_inputs_are_one_line_and_exit_2(scenario, args, message, tmp_pa
         elif a == "MISSING":
             a = str(tmp_path / "missing.json")
         resolved.append(a)
-    code, _, err = _svmpc(["run", "--scenario", scenario, *resolved, "--out", tmp_path / "out"], monkeypatch, capsys)
+    code, _, err = svmpc_main(["run", "--scenario", scenario, *resolved, "--out", tmp_path / "out"], tmp_path)
     assert code == 2, err
     assert message in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
     assert not (tmp_path / "out").exists()
 
 
 @pytest.mark.parametrize("scenario, goal", [(UR5, "top"), (KUKA, "0.42,-0.52,0.55")], ids=["ur5", "kuka"])
-def test_a_reach_task_runs_on_any_arm_and_writes_its_record(scenario, goal, tmp_path, monkeypatch, capsys):
-    code, out, err = _svmpc(["run", "--scenario", scenario, "--goal", goal, "--steps", "3", "--out", tmp_path / "o"],
-                            monkeypatch, capsys)
+def test_a_reach_task_runs_on_any_arm_and_writes_its_record(scenario, goal, tmp_path, svmpc_main):
+    code, out, err = svmpc_main(["run", "--scenario", scenario, "--goal", goal, "--steps", "3",
+                                 "--out", tmp_path / "o"], tmp_path)
     assert code == 0, err
     assert "baseline: timed out after 0.0 s" in out and "sv-mpc-braking: timed out after 0.0 s" in out
     record = json.loads((tmp_path / "o" / "task_rollout.json").read_text())
@@ -107,10 +96,10 @@ def test_a_reach_task_runs_on_any_arm_and_writes_its_record(scenario, goal, tmp_
     assert (tmp_path / "o" / "rollout.png").stat().st_size > 10_000
 
 
-def test_a_task_file_on_the_panda_goes_through_its_waypoint(tmp_path, monkeypatch, capsys):
+def test_a_task_file_on_the_panda_goes_through_its_waypoint(tmp_path, svmpc_main):
     task = _task_file(tmp_path, '{"goal": "table", "waypoints": ["home", [0.4, 0.2, 0.5]], "label": "tidy"}')
-    code, out, err = _svmpc(["run", "--scenario", PANDA, "--task", task, "--value", "none", "--steps", "2",
-                             "--out", tmp_path / "o"], monkeypatch, capsys)
+    code, out, err = svmpc_main(["run", "--scenario", PANDA, "--task", task, "--value", "none", "--steps", "2",
+                                 "--out", tmp_path / "o"], tmp_path)
     assert code == 0, err
     assert "task: goal table (0.42, 0.42, 0.3) via home (0.3, 0, 0.55), (0.4, 0.2, 0.5)" in out
     record = json.loads((tmp_path / "o" / "task_rollout.json").read_text())
@@ -118,11 +107,11 @@ def test_a_task_file_on_the_panda_goes_through_its_waypoint(tmp_path, monkeypatc
     assert record["methods"]["baseline"]["targets"] == [[0.3, 0.0, 0.55], [0.4, 0.2, 0.5], [0.42, 0.42, 0.3]]
 
 
-def test_a_command_on_the_panda_through_a_stub_model_server(tmp_path, monkeypatch, capsys):
+def test_a_command_on_the_panda_through_a_stub_model_server(tmp_path, svmpc_main):
     with StubChatServer([Behaviour(content='{"goal": "table", "waypoints": ["tray"]}', delay=0.05)]) as server:
-        code, out, err = _svmpc(["run", "--scenario", PANDA, "--command", "go to the tray, then the table",
-                                 "--planner-url", server.base_url, "--model", "stub", "--value", "none",
-                                 "--timeout", "0.05", "--out", tmp_path / "o"], monkeypatch, capsys)
+        code, out, err = svmpc_main(["run", "--scenario", PANDA, "--command", "go to the tray, then the table",
+                                     "--planner-url", server.base_url, "--model", "stub", "--value", "none",
+                                     "--timeout", "0.05", "--out", tmp_path / "o"], tmp_path)
     assert code == 0, err
     assert "baseline: planner: request 0 accepted after" in out and "places: home, table, tray" in out
     record = json.loads((tmp_path / "o" / "task_rollout.json").read_text())
@@ -134,22 +123,21 @@ def test_a_command_on_the_panda_through_a_stub_model_server(tmp_path, monkeypatc
     assert "within 1.09 m of [0, 0, 0.333]" in prompt  # the Panda's own reach ball, not the iiwa's
 
 
-def test_a_command_naming_a_place_out_of_the_arms_reach_is_refused_in_one_line(tmp_path, monkeypatch, capsys):
+def test_a_command_naming_a_place_out_of_the_arms_reach_is_refused_in_one_line(tmp_path, svmpc_main):
     with StubChatServer([Behaviour(content='{"goal": [0.0, 0.0, 1.5]}')]) as server:  # 1.41 m up from the UR5
-        code, out, err = _svmpc(["run", "--scenario", UR5, "--command", "go up", "--planner-url", server.base_url,
-                                 "--model", "stub", "--value", "none", "--out", tmp_path / "o"],
-                                monkeypatch, capsys)
+        code, out, err = svmpc_main(["run", "--scenario", UR5, "--command", "go up", "--planner-url",
+                                     server.base_url, "--model", "stub", "--value", "none", "--out", tmp_path / "o"],
+                                    tmp_path)
     assert code == 2 and "refused: the planner gave no valid task" in err and "is out of reach" in err, err
     assert len(err.strip().splitlines()) == 1
     record = json.loads((tmp_path / "o" / "task_rollout.json").read_text())
     assert record["methods"]["baseline"]["status"] == "no task"
 
 
-def test_a_place_of_the_file_out_of_the_arms_reach_is_refused_as_a_goal(tmp_path, monkeypatch, capsys):
+def test_a_place_of_the_file_out_of_the_arms_reach_is_refused_as_a_goal(tmp_path, svmpc_main):
     text = UR5.read_text() + '\n[[places]]\nname = "moon"\nposition = [0.0, 0.0, 1.5]\n'  # outside no obstacle
     scenario = tmp_path / "ur5_moon.toml"
     scenario.write_text(text)
-    code, _, err = _svmpc(["run", "--scenario", scenario, "--goal", "moon", "--out", tmp_path / "o"], monkeypatch,
-                          capsys)
+    code, _, err = svmpc_main(["run", "--scenario", scenario, "--goal", "moon", "--out", tmp_path / "o"], tmp_path)
     assert code == 2 and "--goal: moon (0, 0, 1.5) is out of reach (1.41 m from the arm's first joint" in err, err
     assert len(err.strip().splitlines()) == 1 and not (tmp_path / "o").exists()
