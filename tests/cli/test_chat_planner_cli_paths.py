@@ -15,7 +15,6 @@ from pathlib import Path
 
 import pytest
 
-from svmpc.cli import main
 from svmpc.tasks.stub_chat_server import Behaviour, StubChatServer
 from shipped_files import REPO_ROOT
 
@@ -23,14 +22,6 @@ REPO = REPO_ROOT
 EXAMPLE = REPO / "examples" / "dubins4d.toml"
 KUKA = str(REPO / "svmpc" / "config" / "scenarios" / "kuka.toml")
 KEY = "sk-paths-test-0b7e"
-
-
-def _svmpc_in_process(args, monkeypatch, capsys) -> tuple[int, str, str]:
-    monkeypatch.setattr(sys, "argv", ["svmpc", *args])
-    with pytest.raises(SystemExit) as done:
-        main()
-    out, err = capsys.readouterr()
-    return done.value.code, out, err
 
 
 @pytest.fixture(scope="module")
@@ -66,24 +57,22 @@ BAD = [
 
 
 @pytest.mark.parametrize("args, message", BAD, ids=[f"{Path(a[2]).stem}: {m}" for a, m in BAD])
-def test_bad_planner_options_are_one_line_and_exit_2(args, message, tiny, tmp_path, monkeypatch, capsys):
-    monkeypatch.chdir(tmp_path)
+def test_bad_planner_options_are_one_line_and_exit_2(args, message, tiny, tmp_path, svmpc_main):
     args = [str(tiny) if a == "TINY" else a for a in args] + ["--out", str(tmp_path / "out")]
-    code, _, err = _svmpc_in_process(args, monkeypatch, capsys)
+    code, _, err = svmpc_main(args, tmp_path)
     assert code == 2, err
     assert message in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert not (tmp_path / "out").exists() and not (tmp_path / "cache").exists()
 
 
-def test_arm_command_through_a_stub_model_server(tmp_path, monkeypatch, capsys):
+def test_arm_command_through_a_stub_model_server(tmp_path, monkeypatch, svmpc_main):
     monkeypatch.setenv("SVMPC_TEST_KEY", KEY)
     reply = '```json\n{"goal": "shelf", "waypoints": ["tray"]}\n```'
     with StubChatServer([Behaviour(content=reply, delay=0.2)]) as server:
-        code, out, err = _svmpc_in_process(
+        code, out, err = svmpc_main(
             ["run", "--scenario", KUKA, "--command", "go to the tray, then the shelf", "--planner-url",
              server.base_url, "--model", "stub", "--api-key-env", "SVMPC_TEST_KEY", "--timeout", "0.3",
-             "--out", str(tmp_path / "out")],
-            monkeypatch, capsys)
+             "--out", str(tmp_path / "out")], tmp_path)
     assert code == 0, err
     assert "sv-mpc-braking: planner: request 0 accepted after" in out and "baseline: planner: request 0" in out
     text = (tmp_path / "out" / "task_rollout.json").read_text()
@@ -99,11 +88,11 @@ def test_arm_command_through_a_stub_model_server(tmp_path, monkeypatch, capsys):
     assert "shelf: [0.42, 0.52, 0.55]" in prompt and "radius 0.15 m" in prompt
 
 
-def test_arm_command_with_only_bad_replies_is_refused_after_writing_results(tmp_path, monkeypatch, capsys):
+def test_arm_command_with_only_bad_replies_is_refused_after_writing_results(tmp_path, svmpc_main):
     with StubChatServer([Behaviour(content='{"goal": [0.52, 0.0, 0.5]}')]) as server:  # inside the cylinder
-        code, out, err = _svmpc_in_process(
+        code, out, err = svmpc_main(
             ["run", "--scenario", KUKA, "--command", "go into the post", "--planner-url", server.base_url,
-             "--model", "stub", "--value", "none", "--out", str(tmp_path / "out")], monkeypatch, capsys)
+             "--model", "stub", "--value", "none", "--out", str(tmp_path / "out")], tmp_path)
     assert code == 2 and "refused: the planner gave no valid task" in err and "inside the obstacle" in err
     assert len(err.strip().splitlines()) == 1
     result = json.loads((tmp_path / "out" / "task_rollout.json").read_text())
