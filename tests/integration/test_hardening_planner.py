@@ -9,14 +9,12 @@ writes; one deadline bounds the whole call; a reply nested too deeply is the cli
 from __future__ import annotations
 
 import json
-import sys
 import time
 from pathlib import Path
 
 import pytest
 
 from shipped_files import REPO_ROOT
-from svmpc.cli import main
 from svmpc.errors import ConfigError
 from svmpc.tasks import LanguageModelPlanner, TaskError
 from svmpc.tasks.chat_completions_client import (
@@ -198,22 +196,13 @@ def test_the_nesting_scan_ignores_brackets_inside_strings(text, deep):
 
 
 # ---------------------------------------------------------------- through the command line
-def _svmpc(args, monkeypatch, capsys) -> tuple[int, str, str]:
-    monkeypatch.setattr(sys, "argv", ["svmpc", *args])
-    with pytest.raises(SystemExit) as done:
-        main()
-    out, err = capsys.readouterr()
-    return done.value.code, out, err
-
-
-def test_cli_an_echoing_server_and_a_key_in_the_command_leave_no_key_anywhere(tmp_path, monkeypatch, capsys):
+def test_cli_an_echoing_server_and_a_key_in_the_command_leave_no_key_anywhere(tmp_path, monkeypatch, svmpc_main):
     monkeypatch.setenv("SVMPC_TEST_KEY", KEY)
     script = [Behaviour(ECHO_KEY, content='{"goal": "{key}"}')]
     with StubChatServer(script) as server:
-        code, out, err = _svmpc(
+        code, out, err = svmpc_main(
             ["run", "--scenario", KUKA, "--command", f"go to {KEY}", "--planner-url", server.base_url, "--model", "stub",
-             "--api-key-env", "SVMPC_TEST_KEY", "--value", "none", "--out", str(tmp_path / "out")],
-            monkeypatch, capsys)
+             "--api-key-env", "SVMPC_TEST_KEY", "--value", "none", "--out", str(tmp_path / "out")], tmp_path)
     assert code == 2 and "refused: the planner gave no valid task" in err and len(err.strip().splitlines()) == 1
     assert "unknown place '***'" in err
     files = {path.name: path.read_bytes() for path in (tmp_path / "out").iterdir()}
@@ -224,14 +213,13 @@ def test_cli_an_echoing_server_and_a_key_in_the_command_leave_no_key_anywhere(tm
     assert result["command"] == "go to ***" and result["planner"]["api_key_set"] is True
 
 
-def test_cli_a_redirect_is_refused_in_one_line_and_the_other_host_gets_nothing(tmp_path, monkeypatch, capsys):
+def test_cli_a_redirect_is_refused_in_one_line_and_the_other_host_gets_nothing(tmp_path, monkeypatch, svmpc_main):
     monkeypatch.setenv("SVMPC_TEST_KEY", KEY)
     with StubChatServer([Behaviour(content='{"goal": "shelf"}')]) as other, \
             StubChatServer([Behaviour(REDIRECT, content=other.base_url + "/chat/completions")]) as configured:
-        code, out, err = _svmpc(
+        code, out, err = svmpc_main(
             ["run", "--scenario", KUKA, "--command", "go to the shelf", "--planner-url", configured.base_url, "--model", "stub",
-             "--api-key-env", "SVMPC_TEST_KEY", "--value", "none", "--out", str(tmp_path / "out")],
-            monkeypatch, capsys)
+             "--api-key-env", "SVMPC_TEST_KEY", "--value", "none", "--out", str(tmp_path / "out")], tmp_path)
     assert code == 2 and "HTTP 302: redirects are refused" in err and len(err.strip().splitlines()) == 1
     assert other.received == [] and KEY not in out + err
     assert Path(tmp_path / "out" / "task_rollout.json").exists()
