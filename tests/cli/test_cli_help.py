@@ -3,8 +3,6 @@ bad input as one line with exit status 2 (nothing is computed: these run in seco
 
 from __future__ import annotations
 
-import sys
-
 import pytest
 import typer
 from typer.testing import CliRunner
@@ -58,14 +56,10 @@ def test_the_root_has_the_verbs_and_the_paper_shortcuts():
 
 
 @pytest.mark.parametrize("name", sorted(SHORTCUTS))
-def test_svmpc_dubins_and_kuka_are_the_studies_of_the_shipped_files(name, monkeypatch, capsys):
-    from svmpc.cli import main
-
-    monkeypatch.setattr(sys, "argv", ["svmpc", name, "--help"])
-    with pytest.raises(SystemExit) as exit_info:
-        main()
-    out = " ".join(capsys.readouterr().out.split())
-    assert exit_info.value.code == 0 and "svmpc study --scenario" in out and f"{name}.toml" in out
+def test_svmpc_dubins_and_kuka_are_the_studies_of_the_shipped_files(name, tmp_path, svmpc_main):
+    status, out, _ = svmpc_main([name, "--help"], tmp_path)
+    out = " ".join(out.split())
+    assert status == 0 and "svmpc study --scenario" in out and f"{name}.toml" in out
 
 
 @pytest.mark.parametrize("verb", sorted(VERBS - {"bench", "doctor"}))
@@ -83,16 +77,6 @@ def test_every_verb_takes_a_system_or_a_scenario(verb):
 def test_bench_takes_a_benchmark_name_and_a_scenario():
     for name, command in TREE.commands["bench"].commands.items():
         assert any("--scenario" in p.opts for p in command.params), name
-
-
-def _main(args, monkeypatch, capsys) -> tuple[int, list[str]]:
-    from svmpc.cli import main
-
-    monkeypatch.setattr(sys, "argv", ["svmpc", *map(str, args)])
-    with pytest.raises(SystemExit) as exit_info:
-        main()
-    err = capsys.readouterr().err
-    return exit_info.value.code, [line for line in err.splitlines() if line.strip()]
 
 
 @pytest.mark.parametrize("args, fragment", [
@@ -116,13 +100,13 @@ def _main(args, monkeypatch, capsys) -> tuple[int, list[str]]:
     (["compare", "--arm"], "is now 'svmpc compare kuka'"),
     (["compare", "--scenario", EXAMPLE["planar"], "--robust", "--mismatch", "1"], "drop --controllers"),
 ])
-def test_shape_errors_are_one_line_exit_2(args, fragment, monkeypatch, capsys, tmp_path):
+def test_shape_errors_are_one_line_exit_2(args, fragment, svmpc_main, tmp_path):
     if "OLD_KUKA" in args:  # a file in the removed paper-iiwa format
         old = tmp_path.parent / "old_kuka.toml"
         old.write_text('name = "old"\n[arm]\ntorque_limits = [1.0]\n[cylinder]\nradius = 0.1\n')
         args = [str(old) if a == "OLD_KUKA" else a for a in args]
-    monkeypatch.chdir(tmp_path)
-    status, lines = _main(args, monkeypatch, capsys)
+    status, _, err = svmpc_main(args, tmp_path)
+    lines = [line for line in err.splitlines() if line.strip()]
     assert status == 2 and len(lines) == 1 and fragment in lines[0], lines
     assert not any(tmp_path.iterdir())  # refused before anything is written
 
