@@ -1,4 +1,4 @@
-"""Shipped scenarios as test files: the same file with a coarse value grid (fast to solve)."""
+"""Scenarios as test files: the shipped ones with a coarse value grid (fast to solve), and tiny ones."""
 
 import functools
 import tempfile
@@ -29,6 +29,41 @@ def tiny_gusts_text(**replacements: str) -> str:
     text = (REPO_ROOT / "examples" / "dubins4d_gusts.toml").read_text()
     text = text.replace("shape = [31, 31, 24, 11]", "shape = [17, 17, 12, 6]").replace("duration = 6.0",
                                                                                       "duration = 0.3")
+    for old, new in replacements.items():
+        assert old in text, old
+        text = text.replace(old, new)
+    return text
+
+
+TINY_UNICYCLE = """name = "tiny"
+[system]
+kind = "unicycle3d"
+[arena]
+x_min = -2.0
+x_max = 2.0
+y_min = -2.0
+y_max = 2.0
+[[obstacles]]
+kind = "disc"
+center = [0.0, 0.0]
+radius = 0.3
+[task]
+goal = [1.5, 0.0]
+duration = 2.0
+time_step = 0.01
+[value_grid]
+shape = [9, 9, 8]
+padding = 0.5
+tolerance = 1e-2
+max_time = 2.0
+check_interval = 0.5
+"""
+
+
+def tiny_unicycle_text(**replacements: str) -> str:
+    """A unicycle3d scenario (one disc in a 4 m square, a 9x9x8 grid) with ``old=new`` text replacements (each
+    must occur): a planar file that parses at once and whose value takes about a second."""
+    text = TINY_UNICYCLE
     for old, new in replacements.items():
         assert old in text, old
         text = text.replace(old, new)

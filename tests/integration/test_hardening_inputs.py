@@ -11,35 +11,14 @@ from svmpc.config.limits import MAX_GRID_NODES, MAX_SIMULATION_STEPS, MAX_TASK_T
 from svmpc.errors import ConfigError, SvmpcError
 from svmpc.scenarios import load_scenario
 from svmpc.tasks import TaskError, load_task_spec
-
-SCENARIO = """name = "tiny"
-[system]
-kind = "unicycle3d"
-[arena]
-x_min = -2.0
-x_max = 2.0
-y_min = -2.0
-y_max = 2.0
-[[obstacles]]
-kind = "disc"
-center = [0.0, 0.0]
-radius = 0.3
-[task]
-goal = [1.5, 0.0]
-duration = {duration}
-time_step = {time_step}
-[value_grid]
-shape = {shape}
-padding = 0.5
-tolerance = 1e-2
-max_time = 2.0
-check_interval = 0.5
-"""
+from shipped_files import tiny_unicycle_text
 
 
 def _scenario(tmp_path, duration="2.0", time_step="0.01", shape="[9, 9, 8]", extra=""):
     path = tmp_path / "s.toml"
-    path.write_text(SCENARIO.format(duration=duration, time_step=time_step, shape=shape) + extra)
+    path.write_text(tiny_unicycle_text(**{"duration = 2.0": f"duration = {duration}",
+                                          "time_step = 0.01": f"time_step = {time_step}",
+                                          "shape = [9, 9, 8]": f"shape = {shape}"}) + extra)
     return path
 
 
@@ -56,7 +35,7 @@ def test_the_tiny_scenario_loads(tmp_path):
 # ---------------------------------------------------------------- case 1: bytes that are not UTF-8 text
 @pytest.mark.parametrize("payload, fragment", [
     (b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR\xff\xfe", "NUL bytes"),
-    (SCENARIO.format(duration=2, time_step=0.01, shape="[9,9,8]").encode("utf-16"), "UTF-16"),
+    (tiny_unicycle_text().encode("utf-16"), "UTF-16"),
     (b"name = \"caf\xe9\"\n", "not UTF-8"),
 ])
 def test_binary_or_utf16_scenario_is_one_config_error(tmp_path, payload, fragment):
@@ -183,10 +162,8 @@ def test_small_task_files_still_load(tmp_path):
 def test_obstacle_over_the_whole_arena_reports_the_empty_safe_set(tmp_path):
     from svmpc.safety.scenario_value import compute_value
 
-    path = _scenario(tmp_path, extra="")
-    text = path.read_text().replace("radius = 0.3", "radius = 10.0").replace("goal = [1.5, 0.0]",
-                                                                             "goal = [1.5, 1.5]")
-    path.write_text(text)
+    path = tmp_path / "s.toml"
+    path.write_text(tiny_unicycle_text(**{"radius = 0.3": "radius = 10.0", "goal = [1.5, 0.0]": "goal = [1.5, 1.5]"}))
     scenario = load_scenario(path)  # parses: a valid (if useless) failure set
     with pytest.raises(ConfigError) as info:
         compute_value(scenario, progress=False)
