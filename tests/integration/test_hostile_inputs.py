@@ -22,7 +22,7 @@ from typing import Callable
 import pytest
 
 from svmpc.config import limits
-from shipped_files import REPO_ROOT
+from shipped_files import REPO_ROOT, tiny_unicycle_text
 
 # ---------------------------------------------------------------- inputs
 
@@ -104,29 +104,11 @@ planning_horizon = 15
 UR5 = 'name = "ur5"'
 UR5_POSTURE = "[0.0, -1.2, 1.6, -1.97, -1.57, 0.0]"
 
-PLANAR = """name = "tiny"
-[system]
-kind = "unicycle3d"
-[arena]
-x_min = -2.0
-x_max = 2.0
-y_min = -2.0
-y_max = 2.0
-[[obstacles]]
-kind = "disc"
-center = [0.0, 0.0]
-radius = {radius}
-[task]
-goal = [1.5, 0.0]
-duration = 2.0
-time_step = 0.01
-[value_grid]
-shape = [9, 9, 8]
-padding = 0.5
-tolerance = 1.0
-max_time = 2.0
-check_interval = 0.5
-"""
+
+def planar_toml(radius: float) -> str:
+    """The tiny unicycle scenario with a disc of ``radius`` and a loose tolerance (its value converges at once)."""
+    return tiny_unicycle_text(**{"radius = 0.3": f"radius = {radius}", "tolerance = 1e-2": "tolerance = 1.0"})
+
 
 URDF = "pkg/robot/arm.urdf"
 STUDY = ["study", "--scenario", "s.toml", "--out", "out"]
@@ -263,9 +245,9 @@ CASES = [
          "--workers"),
     Case("arm-steps-too-many", {"s.toml": arm_toml(UR5, 6, posture=UR5_POSTURE)},
          STUDY + ["--steps", str(limits.MAX_SIMULATION_STEPS + 1)], "--steps"),
-    Case("planar-value-of-another-scenario", {"s.toml": PLANAR.format(radius=0.4)},
+    Case("planar-value-of-another-scenario", {"s.toml": planar_toml(0.4)},
          STUDY + ["--value", "v.npz", "--trials", "1"], "v.npz was made for another scenario", needs_value=True),
-    Case("cluster-unreachable", {"s.toml": PLANAR.format(radius=0.3)},
+    Case("cluster-unreachable", {"s.toml": planar_toml(0.3)},
          STUDY + ["--value", "v.npz", "--trials", "1", "--cluster", "127.0.0.1:1"], "nothing answers at 127.0.0.1:1",
          needs_value=True),
 ]
@@ -279,7 +261,7 @@ def planar_value(tmp_path_factory) -> Path:
     from svmpc.scenarios import load_scenario
 
     folder = tmp_path_factory.mktemp("value")
-    (folder / "s.toml").write_text(PLANAR.format(radius=0.3))
+    (folder / "s.toml").write_text(planar_toml(0.3))
     vf = compute_value(load_scenario(folder / "s.toml"), progress=False)
     return save_value_function(vf, folder / "v.npz")
 
