@@ -68,6 +68,8 @@ def stress_arm(
     out: Path = typer.Option(Path("runs/stress"), "--out", help="Output directory."),
     families: str = typer.Option("", "--families", help="Comma-separated families (default: the six of "
                                  "docs/arms.md)."),
+    referee: str = typer.Option("mesh", "--referee", help="mesh: also judge every plant substep by the URDF's "
+                                "collision meshes (coal), reported beside the spheres' verdict; none: leave it out."),
     cluster: Optional[str] = cluster_option(),
     resume: bool = resume_option(),
 ) -> None:
@@ -79,10 +81,10 @@ def stress_arm(
     from svmpc.studies.arm_stress import ArmStressConfig, arm_stress_markdown, run_arm_stress
 
     names = _families(families)
-    ArmStressConfig(trials=trials, horizon=horizon, seed=seed, **names)  # trials, horizon, families
+    ArmStressConfig(trials=trials, horizon=horizon, seed=seed, referee=referee, **names)  # trials, horizon, ...
     check_run_options(out, seed=seed, steps=steps)
     loaded = arm_run_scenario(load_arm_scenario(scenario), steps=steps)
-    config = ArmStressConfig(trials=trials, horizon=horizon, seed=seed,
+    config = ArmStressConfig(trials=trials, horizon=horizon, seed=seed, referee=referee,
                              workers=resolve_workers(workers, 2 * trials, typer.echo), **names)
     typer.echo(f"arm scenario '{loaded.name}' ({loaded.source}); {trials} adversarial trials x 2 methods, "
                f"horizon {horizon or loaded.task.planning_horizon}, {loaded.task.steps} steps, seed {seed}, "

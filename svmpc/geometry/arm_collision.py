@@ -5,7 +5,7 @@ the pair distance is d_k(c_s(q)) - r_s: the exact signed distance between
 the sphere and the obstacle when they are apart, and negative when they
 overlap.  Its Jacobian is grad d_k(c_s)^T J_s(q).  Every box, sphere, capsule,
 cylinder and plane is evaluated on all m centres in one fused, batched numpy
-expression (_SolidFamily: each as a rounded box in its own frame), so the
+expression (SolidFamily: each as a rounded box in its own frame), so the
 numpy call count per MPC node does not grow with the obstacles; other shapes
 get one call each.  The ``*_reference`` methods are the per-obstacle path
 (each shape's own kernel), kept to check the fused one against (to 1e-12).
@@ -27,7 +27,7 @@ from svmpc.geometry.arm_spheres import _SKEW9, SphereModel
 from svmpc.geometry.solid_shapes import AXIS_EPS, Capsule, Cylinder, HalfSpace, OrientedBox, SolidShape, Sphere
 
 
-class _SolidFamily:
+class SolidFamily:
     """Every box, sphere, capsule, cylinder and plane at once, as a rounded box in its own frame.
 
     In obstacle o's frame (columns of R_o, origin t_o) a point has coordinates
@@ -172,7 +172,7 @@ def _families(obstacles: tuple[SolidShape, ...]) -> list[tuple[np.ndarray, objec
     solid = [o for o, shape in enumerate(obstacles) if type(shape) in (OrientedBox, Sphere, Capsule, Cylinder, HalfSpace)]
     other = [o for o in range(len(obstacles)) if o not in solid]
     families = [(np.array(index), kernel([obstacles[o] for o in index]))
-                for kernel, index in ((_SolidFamily, solid), (_OtherFamily, other)) if index]
+                for kernel, index in ((SolidFamily, solid), (_OtherFamily, other)) if index]
     return families
 
 
@@ -201,10 +201,10 @@ class ArmCollision:
         self._pair_mask = np.repeat(spheres.mask, self._k, axis=0)  # (m*k, nv)
 
     @property
-    def fused_solids(self) -> _SolidFamily | None:
+    def fused_solids(self) -> SolidFamily | None:
         """The one fused kernel holding every obstacle in order, or None when some shape is not a box,
         sphere, capsule, cylinder or plane."""
-        return self._single if isinstance(self._single, _SolidFamily) else None
+        return self._single if isinstance(self._single, SolidFamily) else None
 
     @property
     def pair_count(self) -> int:

@@ -33,7 +33,7 @@ import numpy as np
 import pinocchio as pin
 
 from svmpc.errors import ConfigError
-from svmpc.geometry.arm_collision import _SolidFamily
+from svmpc.geometry.arm_collision import SolidFamily
 from svmpc.geometry.solid_shapes import Capsule, Cylinder, HalfSpace, OrientedBox, SolidShape, Sphere
 
 
@@ -116,7 +116,7 @@ class MeshReferee:
         self._joints, self._joint_of = np.unique([obj.parentJoint for obj in moving], return_inverse=True)
         self._local = np.array([obj.placement.homogeneous for obj in moving])
         self._centres = np.array(centres)
-        self._family = _SolidFamily(list(obstacles))  # every obstacle's signed distance in one call
+        self._family = SolidFamily(list(obstacles))  # every obstacle's signed distance in one call
         count = referee.ngeoms
         self._obstacle_geometry = []
         for index, shape in enumerate(obstacles):

@@ -21,7 +21,9 @@ SV-MPC (braking value) and the baseline MPC run every trial from the same state
 with the same schedule.  A collision is judged by the arm study's own check
 (:class:`svmpc.studies.arm_study.ArmPlant`): the closest collision sphere is
 inside an obstacle at any plant substep; a limit violation, a joint out of range
-or over its speed limit at any substep.
+or over its speed limit at any substep.  With ``referee = "mesh"`` (the default)
+the URDF's collision meshes judge every substep too
+(:class:`~svmpc.geometry.mesh_referee.MeshReferee`), as in the arm study.
 """
 
 from __future__ import annotations
@@ -43,10 +45,10 @@ from svmpc.execution.result_checks import expect_equal, expect_type
 from svmpc.geometry.arm_collision import ArmCollision
 from svmpc.safety.value_function import SafetyValueFunction
 from svmpc.scenarios.arm_scenario import ArmScenario
-from svmpc.scenarios.arm_setup import arm_collision, build_arm
+from svmpc.scenarios.arm_setup import arm_collision, build_arm, mesh_referee
 from svmpc.studies.arm_compare import arm_run_scenario
 from svmpc.studies.arm_run_identity import arm_run_identity
-from svmpc.studies.arm_study import ArmPlant, initial_states, segment_hits_obstacle
+from svmpc.studies.arm_study import REFEREES, ArmPlant, initial_states, segment_hits_obstacle
 from svmpc.systems.fixed_base_arm import FixedBaseArm
 
 ARM_FAMILIES = (
@@ -73,8 +75,11 @@ class ArmStressConfig:
     seed: int = 0
     workers: int = 1
     families: tuple[str, ...] = ARM_FAMILIES
+    referee: str = "mesh"  # "mesh": the URDF's collision meshes also judge every substep; "none"
 
     def __post_init__(self) -> None:
+        if self.referee not in REFEREES:
+            raise ConfigError(f"--referee must be one of {', '.join(REFEREES)}, got {self.referee!r}")
         check_trials(self.trials)
         if self.horizon is not None:
             check_horizon(self.horizon)
@@ -125,9 +130,12 @@ class ArmStressOutcome:
     final_distance: float
     wall_s: float
     solve_times: tuple[float, ...] = field(repr=False, default=())
+    mesh_min_distance: float | None = None  # the mesh referee's smallest distance (None: not refereed)
+    mesh_collided: bool | None = None
 
     def summary(self) -> dict[str, Any]:
         return {"trial": self.trial, "family": self.family, "method": self.method, "collided": self.collided,
+                "mesh_collided": self.mesh_collided, "mesh_min_distance": self.mesh_min_distance,
                 "limits_violated": self.limits_violated, "min_distance": self.min_distance,
                 "fallback_steps": self.fallback_steps, "safe_control_steps": self.safe_control_steps,
                 "unsafe_solver_steps": self.unsafe_solver_steps,
@@ -285,9 +293,10 @@ def draw_arm_stress_trials(scenario: ArmScenario, config: ArmStressConfig) -> li
 class ArmStressContext:
     """A worker's arm, braking value, MPC settings and one controller per method (reset per rollout)."""
 
-    def __init__(self, scenario: ArmScenario, horizon: int):
+    def __init__(self, scenario: ArmScenario, horizon: int, referee: str = "mesh"):
         self.scenario = scenario
         self.robot = build_arm(scenario)
+        self.referee = mesh_referee(scenario, self.robot) if referee == "mesh" else None
         self.braking = braking_value_function(scenario, self.robot)
         self.settings = arm_settings(scenario, horizon=horizon)
         self._controllers: dict[str, Any] = {}
@@ -307,9 +316,10 @@ class ArmStressWorkload:
 
     scenario: ArmScenario
     horizon: int
+    referee: str = "mesh"
 
     def build(self) -> ArmStressContext:
-        return ArmStressContext(self.scenario, self.horizon)
+        return ArmStressContext(self.scenario, self.horizon, self.referee)
 
 
 def run_arm_stress_job(context: ArmStressContext, job: tuple[str, ArmStressTrial]) -> ArmStressOutcome:
@@ -318,7 +328,7 @@ def run_arm_stress_job(context: ArmStressContext, job: tuple[str, ArmStressTrial
     start = time.perf_counter()
     robot, scenario = context.robot, context.scenario
     controller = context.controller(method)
-    plant = ArmPlant(scenario, robot)
+    plant = ArmPlant(scenario, robot, referee=context.referee)
     n = robot.nq
     x0 = np.array(trial.initial_state)
     q, v = x0[:n].copy(), x0[n:].copy()
@@ -340,14 +350,22 @@ def run_arm_stress_job(context: ArmStressContext, job: tuple[str, ArmStressTrial
         unsafe_solver_steps=sum(1 for r in records if r.source is ControlSource.UNSAFE_SOLVER),
         acceleration_violation_steps=plant.acceleration_steps,
         final_distance=float(np.linalg.norm(robot.ee_position(q) - goal)),
-        wall_s=time.perf_counter() - start, solve_times=tuple(r.solve_time for r in records))
+        wall_s=time.perf_counter() - start, solve_times=tuple(r.solve_time for r in records),
+        mesh_min_distance=None if context.referee is None else float(plant.mesh_min_distance),
+        mesh_collided=None if context.referee is None else bool(plant.mesh_entered))
 
 
-def check_arm_stress_job(job: tuple[str, ArmStressTrial], outcome: Any) -> None:
-    """Refuse (ValueError) an outcome that is not of ``job``'s trial and method."""
-    expect_type(outcome, ArmStressOutcome)
-    expect_equal("trial", outcome.trial, job[1].trial)
-    expect_equal("method", outcome.method, job[0])
+@dataclass(frozen=True)
+class ArmStressCheck:
+    """Refuse (ValueError) an outcome that is not of the job's trial and method, or refereed otherwise."""
+
+    refereed: bool
+
+    def __call__(self, job: tuple[str, ArmStressTrial], outcome: Any) -> None:
+        expect_type(outcome, ArmStressOutcome)
+        expect_equal("trial", outcome.trial, job[1].trial)
+        expect_equal("method", outcome.method, job[0])
+        expect_equal("refereed", outcome.mesh_min_distance is not None, self.refereed)
 
 
 # ---------------------------------------------------------------- the suite
@@ -362,13 +380,13 @@ def run_arm_stress(scenario: ArmScenario, config: ArmStressConfig, progress: boo
     horizon = config.horizon or scenario.task.planning_horizon
     trials = draw_arm_stress_trials(scenario, config)
     jobs = [(method, trial) for method in METHODS for trial in trials]
-    context = ArmStressContext(scenario, horizon)
-    batch = JobBatch(run_arm_stress_job, ArmStressWorkload(scenario, horizon), "rollouts", local_context=context,
-                     check=check_arm_stress_job)
+    context = ArmStressContext(scenario, horizon, config.referee)
+    batch = JobBatch(run_arm_stress_job, ArmStressWorkload(scenario, horizon, config.referee), "rollouts",
+                     local_context=context, check=ArmStressCheck(config.referee == "mesh"))
     runner = executor if executor is not None else LocalExecutor(min(config.workers, len(jobs)))
     description = {"study": "arm-stress", **arm_run_identity(scenario), "trials": config.trials,
                    "horizon": horizon, "seed": config.seed, "steps": scenario.task.steps,
-                   "families": list(config.families)}
+                   "families": list(config.families), "referee": config.referee}
     start = time.perf_counter()
     outcomes = runner.run(batch, jobs, progress=progress, log=log,
                           record=None if record is None else record.open(description, len(jobs)))
@@ -383,11 +401,14 @@ def run_arm_stress(scenario: ArmScenario, config: ArmStressConfig, progress: boo
         "safety_hash": scenario.safety_hash(),
         "config": {"trials": config.trials, "horizon": horizon, "seed": config.seed, "workers": config.workers,
                    "steps": scenario.task.steps, "value_margin": context.settings.value_margin,
-                   "families": list(config.families)},
+                   "families": list(config.families), "referee": config.referee},
         "method_names": METHODS,
         "collision_definition": "the arm study's check (svmpc.studies.arm_study.ArmPlant): a collision sphere "
                                 "inside an obstacle at any plant substep",
         "limit_definition": "a joint out of its range or over its speed limit (1e-3 relative) at any plant substep",
+        "referee_definition": None if config.referee == "none" else (
+            "the mesh referee (svmpc.geometry.mesh_referee): a URDF collision mesh touches an obstacle at a plant "
+            "substep, by coal's distances; mesh clearance: the smallest such distance (negative: in contact)"),
         "initial_states": {"count": len(trials), "from": "the scenario's [initial_states] recipe within "
                            "{V_b >= 0}, seeded with --seed (full_speed_into_obstacle: sped up within {V_b >= value margin})",
                            "min_braking_value": float(min(initial_values)),
@@ -414,27 +435,42 @@ def _row(method: str, outcomes: list[ArmStressOutcome]) -> dict[str, Any]:
         "solve_ms_median": float(np.median(times)) if times.size else float("nan"),
         "solve_ms_p95": float(np.percentile(times, 95)) if times.size else float("nan"),
         "collided_trials": [o.trial for o in outcomes if o.collided],
+        "mesh_collisions": (sum(bool(o.mesh_collided) for o in outcomes)
+                            if outcomes and outcomes[0].mesh_min_distance is not None else None),
+        "mesh_min_distance": (min(float(o.mesh_min_distance) for o in outcomes)  # type: ignore[arg-type]
+                              if outcomes and outcomes[0].mesh_min_distance is not None else None),
     }
 
 
+def _mesh(row: dict[str, Any]) -> str:
+    """The referee's cells of a row ('' when not refereed)."""
+    if row.get("mesh_collisions") is None:
+        return ""
+    return f" {row['mesh_collisions']} | {row['mesh_min_distance']:+.4f} |"
+
+
 def arm_stress_markdown(results: dict[str, Any]) -> str:
-    """``table.md``: the summary and the per-family breakdown."""
+    """``table.md``: the summary and the per-family breakdown (with the mesh referee's columns if refereed)."""
     c = results["config"]
     columns = ["rollouts", "collisions", "limit_violations", "rollouts_with_fallback", "fallback_steps",
                "safe_control_steps", "unsafe_solver_steps", "acceleration_violation_steps"]
+    refereed = bool(results.get("referee_definition"))
+    mesh_header, mesh_rule = (" mesh collisions | min mesh clearance m |", "---|---|") if refereed else ("", "")
+    referee = f" Referee: {results['referee_definition']}." if refereed else ""
     lines = [f"'{results['scenario']['name']}' adversarial goal suite ({c['trials']} trials x 2 methods, horizon "
              f"{c['horizon']}, {c['steps']} steps, seed {c['seed']}, {results['wall_time_s']:.0f} s).", "",
-             f"Collision: {results['collision_definition']}. Limit violation: {results['limit_definition']}. "
-             f"Initial states: {results['initial_states']['from']}.", "",
-             "| Method | " + " | ".join(columns) + " | min distance m | solve ms median / p95 |",
-             "|---" * (len(columns) + 3) + "|"]
+             f"Collision: {results['collision_definition']}. Limit violation: {results['limit_definition']}."
+             f"{referee} Initial states: {results['initial_states']['from']}.", "",
+             "| Method | " + " | ".join(columns) + " | min distance m | solve ms median / p95 |" + mesh_header,
+             "|---" * (len(columns) + 3) + "|" + mesh_rule]
     for row in results["table"]:
         lines.append(f"| {row['name']} | " + " | ".join(str(row[k]) for k in columns)
-                     + f" | {row['min_distance']:.4f} | {row['solve_ms_median']:.2f} / {row['solve_ms_p95']:.2f} |")
+                     + f" | {row['min_distance']:.4f} | {row['solve_ms_median']:.2f} / {row['solve_ms_p95']:.2f} |"
+                     + _mesh(row))
     lines += ["", "| Family | Method | rollouts | collisions | limit violations | rollouts with fallback | "
-              "fallback steps | min distance m |", "|---|---|---|---|---|---|---|---|"]
+              "fallback steps | min distance m |" + mesh_header, "|---|---|---|---|---|---|---|---|" + mesh_rule]
     for row in results["families"]:
         lines.append(f"| {row['family']} | {row['name']} | {row['rollouts']} | {row['collisions']} | "
                      f"{row['limit_violations']} | {row['rollouts_with_fallback']} | {row['fallback_steps']} | "
-                     f"{row['min_distance']:.4f} |")
+                     f"{row['min_distance']:.4f} |" + _mesh(row))
     return "\n".join(lines) + "\n"

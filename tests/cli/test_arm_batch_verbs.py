@@ -33,6 +33,7 @@ PANDA = ROOT / "examples" / "arms" / "panda_table.toml"
     ("stress", ["--horizon", "1"], "--horizon"),
     ("stress", ["--steps", "0"], "--steps"),
     ("stress", ["--seed", "-1"], "--seed"),
+    ("stress", ["--referee", "sideways"], "--referee"),
     ("sweep", ["--grid", ""], "--grid"),
     ("sweep", ["--grid", "margin=0,0"], "distinct margins"),
     ("sweep", ["--grid", "horizon=1"], "--grid horizon"),

@@ -47,7 +47,8 @@ def test_the_arm_batch_verbs_run(tmp_path, svmpc_main, verb):
         assert [r["method"] for r in results["table"]] == ["sv-mpc", "baseline"]
         assert {t["family"] for t in results["scripts"]} == set(results["config"]["families"])
         assert results["table"][0]["collisions"] == 0 and len(results["rollouts"]) == 12
-        assert "ArmPlant" in results["collision_definition"]
+        assert "ArmPlant" in results["collision_definition"] and "mesh" in results["referee_definition"]
+        assert results["table"][0]["mesh_collisions"] is not None and "mesh collisions" in out
     else:
         cells = {(r["horizon"], r["disturbance"], r["margin"], r["controller"]) for r in results["table"]}
         assert cells == ({(h, b, m, "sv-mpc") for h in (5, 8) for b in (0.0, 1.0) for m in (0.0, 0.02)}

@@ -61,7 +61,7 @@ struct ArmSpheres {
 };
 
 // Boxes, spheres, capsules, cylinders and planes, each a rounded box in its own frame
-// (svmpc.geometry.arm_collision._SolidFamily holds the same numbers).
+// (svmpc.geometry.arm_collision.SolidFamily holds the same numbers).
 struct SolidObstacles {
   struct Solid {
     EIGEN_MAKE_ALIGNED_OPERATOR_NEW
