@@ -11,10 +11,7 @@ steps.  The families:
 - ``jumping_goal``: a new goal every step, drawn from the kinds above and free space;
 - ``full_speed_into_obstacle``: the arm starts moving towards the nearest obstacle as fast as
   {V_b >= value margin} admits (the margin SV-MPC's terminal constraint keeps; joint speeds at most the
-  limits), its goal inside that obstacle, terminal weight 100.  Measured (seed 0, 12 trials): on
-  kuka.toml, which brakes at the full box (``braking_fraction = 1``), SV-MPC grazed the cylinder by
-  1.3 mm in one such trial (55 safe-policy steps): the plant holds each torque over a step, so its braking
-  lags the braking path's, and no share of the box is left to absorb that (the 0.8 default is);
+  limits), its goal inside that obstacle, terminal weight 100 (measured in docs/arms.md);
 - ``goal_at_joint_limit``: the goal is FK of the start posture with one joint 0.3 rad past a limit.
 
 SV-MPC (braking value) and the baseline MPC run every trial from the same state
