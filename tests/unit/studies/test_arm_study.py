@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import json
-from dataclasses import replace
+from dataclasses import fields, replace
 from pathlib import Path
+
+import pytest
 
 from svmpc.scenarios.arm_scenario import load_arm_scenario
 from svmpc.plots.arm_study_replay import write_study_replay
@@ -33,8 +35,12 @@ def test_workers_and_friction_run(tmp_path: Path) -> None:
     serial = run_study(scenario, trials=2, steps=3, value="none", friction=PlantFriction(0.5, 0.2))
     pooled = run_study(scenario, trials=2, steps=3, value="none", friction=PlantFriction(0.5, 0.2), workers=2)
     assert [r.cost for r in serial.trials["baseline"]] == [r.cost for r in pooled.trials["baseline"]]
-    assert [replace(r, solve_times=()) for r in serial.trials["baseline"]] == \
-        [replace(r, solve_times=()) for r in pooled.trials["baseline"]]  # every field, the paths included
+    for a, b in zip(serial.trials["baseline"], pooled.trials["baseline"]):  # every field, the paths included
+        differ = [f.name for f in fields(a) if f.name not in ("solve_times", "mesh_min_distance")
+                  and getattr(a, f.name) != getattr(b, f.name)]
+        assert not differ, f"trial {a.trial}: {differ} differ between the serial and the pooled run"
+        # the referee's coal distances: equal up to round-off (once seen to differ under a loaded run)
+        assert a.mesh_min_distance == pytest.approx(b.mesh_min_distance, abs=1e-9)
     assert serial.trials["baseline"][0].friction_acceleration_bound > 0.0
     assert "Unmodelled plant friction" in format_table(serial)
 
