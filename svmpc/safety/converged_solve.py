@@ -9,7 +9,9 @@ present such a V as converged.
 
 Every accuracy runs on :mod:`svmpc.safety.fused_scheme` (hj_reachability's
 schemes, fused for control-affine systems); ``kernel="hj_reachability"`` runs
-hj_reachability's own step, to compare.
+hj_reachability's own step, to compare.  ``sharding`` (a
+:class:`~svmpc.safety.grid_sharding.GridSharding`) runs the fused kernel on a
+device mesh; None (one device) is the unsharded solve.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ import numpy as np
 
 from svmpc.progress_report import ProgressReport
 from svmpc.safety.fused_scheme import hj_grid
+from svmpc.safety.grid_sharding import GridSharding
 from svmpc.safety.grid_spec import GridSpec
 from svmpc.safety.hj_dynamics import HjAvoidDynamics
 from svmpc.systems.control_affine import ControlAffineSystem
@@ -111,13 +114,20 @@ def solve_converged_avoid(
     settings: ConvergenceSettings,
     progress: bool = True,
     disturbance: RateDisturbance | None = None,
+    sharding: GridSharding | None = None,
 ) -> tuple[np.ndarray, ConvergenceReport]:
     """Converged safety value V_s on ``spec`` for failure margin values l at its nodes.
 
-    With a ``disturbance`` the value is robust: the disturbance minimises it.
+    With a ``disturbance`` the value is robust: the disturbance minimises it.  With a ``sharding``
+    the fused kernel runs on its device mesh (the same steps; values equal to round-off).
     """
-    target = jnp.asarray(failure_margin, dtype=jnp.float32)
-    advance = _advance_function(system, spec, target, settings, disturbance)
+    if sharding is None:
+        target = jnp.asarray(failure_margin, dtype=jnp.float32)
+    else:
+        if not settings.uses_fused_kernel:
+            raise ValueError("a sharded solve runs on the fused kernel only")
+        target = sharding.put(np.asarray(failure_margin, dtype=np.float32))
+    advance = _advance_function(system, spec, target, settings, disturbance, sharding)
     values = target
     simulated, steps, residual, converged = 0.0, 0, float("inf"), False
     start = wall_clock.perf_counter()
@@ -135,7 +145,7 @@ def solve_converged_avoid(
             if residual < settings.tolerance:
                 converged = True
                 break
-    values_np = np.asarray(values, dtype=np.float32)
+    values_np = np.asarray(values if sharding is None else sharding.gather(values), dtype=np.float32)
     report = ConvergenceReport(
         converged=converged,
         simulated_time=round(simulated, 6),
@@ -151,12 +161,14 @@ def solve_converged_avoid(
 
 
 
-def _advance_function(system, spec, target, settings: ConvergenceSettings, disturbance):
+def _advance_function(system, spec, target, settings: ConvergenceSettings, disturbance, sharding=None):
     """``advance(time, values, target_time) -> (values, steps)`` of the chosen kernel."""
     if settings.uses_fused_kernel:
         from svmpc.safety.fused_scheme import build_advance
 
-        return build_advance(system, spec, target, disturbance, settings.accuracy)[0]
+        if sharding is None:
+            return build_advance(system, spec, target, disturbance, settings.accuracy)[0]
+        return build_advance(system, spec, target, disturbance, settings.accuracy, sharding)[0]
     grid = hj_grid(spec)
     solver_settings = hj.SolverSettings.with_accuracy(
         settings.accuracy, value_postprocessor=lambda t, v: jnp.minimum(v, target)

@@ -24,6 +24,12 @@ grids (converged solves, every built-in system, with and without a
 disturbance, first order and above): they agree to float32 rounding.  On the
 default 50x50x50x30 Dubins grid a first-order step takes ~30x less time
 (docs/value_function.md).
+
+Given a :class:`~svmpc.safety.grid_sharding.GridSharding`, every node array
+(the coefficients, l, V) lives on the device mesh with the leading axis
+partitioned, and the same step is jitted over it: XLA's SPMD partitioner adds
+the halo exchange of the leading axis's stencils.  Without one (one device)
+the step is built exactly as before.
 """
 
 from __future__ import annotations
@@ -35,6 +41,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from svmpc.safety.grid_sharding import GridSharding
 from svmpc.safety.grid_spec import GridSpec
 from svmpc.systems.control_affine import ControlAffineSystem
 from svmpc.systems.rate_disturbance import RateDisturbance
@@ -90,12 +97,15 @@ def build_advance(
     failure_margin: jax.Array,
     disturbance: RateDisturbance | None = None,
     accuracy: str = "low",
+    sharding: GridSharding | None = None,
 ) -> tuple[Advance, float]:
     """A jitted ``advance(time, values, target_time) -> (values, steps)`` and its CFL step.
 
     ``advance`` integrates the avoid VI backward from ``time`` to ``target_time``
     (< time) in CFL steps, the last one shortened to land on ``target_time``,
     exactly as hj_reachability's ``step`` does, with its scheme for ``accuracy``.
+    With a ``sharding`` the values it takes and returns are arrays on its mesh
+    (:meth:`GridSharding.put`), and so are the node coefficients.
     """
     if accuracy not in TVD_ORDER:
         raise ValueError(f"accuracy must be one of {tuple(TVD_ORDER)}, got {accuracy!r}")
@@ -103,9 +113,13 @@ def build_advance(
     order = TVD_ORDER[accuracy]
     n, m = spec.ndim, system.control_dim
     grid = hj_grid(spec)  # hj_reachability's own float32 nodes and spacings: bit-equal inputs to its scheme
-    states = grid.states
-    drift = system.drift(states, jnp)
-    matrix = system.control_matrix(states, jnp)
+    if sharding is None:
+        states = grid.states
+        drift = system.drift(states, jnp)
+        matrix = system.control_matrix(states, jnp)
+    else:  # every device builds its own rows of the nodes and their coefficients
+        states = _sharded_states(grid, sharding)
+        drift, matrix = jax.jit(lambda x: (system.drift(x, jnp), system.control_matrix(x, jnp)))(states)
     lower = np.asarray(system.control_lower, dtype=np.float32)
     upper = np.asarray(system.control_upper, dtype=np.float32)
     magnitude = np.maximum(np.abs(lower), np.abs(upper))
@@ -124,9 +138,15 @@ def build_advance(
         for axis in system.saturated_axes
     ]
     del states, drift, matrix, dissipation
-    target = jnp.asarray(failure_margin, dtype=jnp.float32)
+    if sharding is None:
+        target = jnp.asarray(failure_margin, dtype=jnp.float32)
+    else:
+        target = failure_margin if isinstance(failure_margin, jax.Array) and failure_margin.sharding == \
+            sharding.spec(n) else sharding.put(np.asarray(failure_margin, dtype=np.float32))
 
-    def rate(values: jax.Array) -> jax.Array:
+    coefficients = (f, g, alpha, saturated, target)
+
+    def rate(values: jax.Array, f, g, alpha, saturated) -> jax.Array:
         left, right = zip(*(_one_sided_derivatives(values, i, spacings[i], spec.periodic[i], upwind_scheme)
                             for i in range(n)))
         p = [(left[i] + right[i]) / 2 for i in range(n)]
@@ -147,31 +167,75 @@ def build_advance(
         smoothing = sum(alpha[i] * (right[i] - left[i]) / 2 for i in range(n) if not _is_zero(alpha[i]))
         return hamiltonian + smoothing
 
-    def _tvd_runge_kutta(v: jax.Array, step: jax.Array) -> jax.Array:
+    def _tvd_runge_kutta(v: jax.Array, step: jax.Array, coefficients) -> jax.Array:
         """hj_reachability's TVD Runge-Kutta step of ``order`` (before the postprocessor)."""
-        v1 = v + step * rate(v)
+        f, g, alpha, saturated, _ = coefficients
+        v1 = v + step * rate(v, f, g, alpha, saturated)
         if order == 1:
             return v1
-        v2 = v1 + step * rate(v1)
+        v2 = v1 + step * rate(v1, f, g, alpha, saturated)
         if order == 2:
             return (v + v2) / 2
         v_half = (3 / 4) * v + (1 / 4) * v2
-        return (1 / 3) * v + (2 / 3) * (v_half + step * rate(v_half))
+        return (1 / 3) * v + (2 / 3) * (v_half + step * rate(v_half, f, g, alpha, saturated))
 
-    @jax.jit
-    def advance(time: jax.Array, values: jax.Array, target_time: jax.Array) -> tuple[jax.Array, jax.Array]:
+    def integrate(coefficients, time: jax.Array, values: jax.Array, target_time: jax.Array,
+                  keep: Callable[[jax.Array], jax.Array]) -> tuple[jax.Array, jax.Array]:
+        target = coefficients[-1]
+
         def not_done(carry):
             return jnp.abs(target_time - carry[0]) > 0
 
         def one_step(carry):
             t, v, count = carry
             step = jnp.minimum(time_step, jnp.abs(target_time - t))
-            return t - step, jnp.minimum(_tvd_runge_kutta(v, step), target), count + 1
+            return t - step, keep(jnp.minimum(_tvd_runge_kutta(v, step, coefficients), target)), count + 1
 
         _, values, steps = jax.lax.while_loop(not_done, one_step, (time, values, jnp.int32(0)))
         return values, steps
 
-    return advance, float(time_step)
+    if sharding is None:
+        @jax.jit
+        def advance(time: jax.Array, values: jax.Array, target_time: jax.Array) -> tuple[jax.Array, jax.Array]:
+            return integrate(coefficients, time, values, target_time, lambda v: v)
+
+        return advance, float(time_step)
+    return _sharded_advance(integrate, coefficients, sharding), float(time_step)
+
+
+def _sharded_states(grid: hj.Grid, sharding: GridSharding) -> jax.Array:
+    """``grid.states`` as an array on the mesh, each device's rows built from the coordinate vectors."""
+    vectors = [np.asarray(v) for v in grid.coordinate_vectors]
+    shape = (*(len(v) for v in vectors), len(vectors))
+
+    def rows(index: slice) -> np.ndarray:
+        return np.stack(np.meshgrid(vectors[0][index], *vectors[1:], indexing="ij"), -1)
+
+    return sharding.put_rows(shape, vectors[0].dtype, rows)
+
+
+def _sharded_advance(integrate: Callable, coefficients, sharding: GridSharding) -> Advance:
+    """``advance`` jitted over the mesh: the node coefficients are its arguments, the carry held on the mesh.
+
+    Python floats among the coefficients (folded constants) stay constants of the trace; only the
+    arrays are passed, so they keep their layout on the mesh.
+    """
+    leaves, tree = jax.tree_util.tree_flatten(coefficients)
+    where = [i for i, leaf in enumerate(leaves) if isinstance(leaf, jax.Array)]
+    arrays = [leaves[i] for i in where]
+
+    @jax.jit
+    def on_mesh(arrays, time, values, target_time):
+        rebuilt = list(leaves)
+        for i, array in zip(where, arrays):
+            rebuilt[i] = array
+        return integrate(jax.tree_util.tree_unflatten(tree, rebuilt), time, sharding.constrain(values),
+                         target_time, sharding.constrain)
+
+    def advance(time: jax.Array, values: jax.Array, target_time: jax.Array) -> tuple[jax.Array, jax.Array]:
+        return on_mesh(arrays, time, values, target_time)
+
+    return advance
 
 
 def hj_grid(spec: GridSpec) -> hj.Grid:
