@@ -13,6 +13,7 @@ from svmpc.cli.verbs import bench_app, run_app, study_app, value_app
 from svmpc.cli.planner_options import (api_key_env_option, clearance_option, model_option, planner_timeout_option,
                                        planner_url_option, route_option, task_timeout_option)
 from svmpc.cli.execution_options import batch_executor, cluster_option, job_record, resume_option
+from svmpc.cli.value_devices import coordinator_option, devices_option, process_id_option, processes_option
 
 TASK = "Task rollout (--task, --command)"
 SCENARIO_HELP = "Planar scenario TOML (examples/*.toml; docs/custom_systems.md)."
@@ -31,13 +32,25 @@ def value_scenario(
     width: int = width_option(),
     samples: int = samples_option(),
     time_horizon: float = time_horizon_option(),
+    devices: Optional[int] = devices_option(),
+    coordinator: Optional[str] = coordinator_option(),
+    processes: int = processes_option(),
+    process_id: int = process_id_option(),
 ) -> None:
     """Compute the converged HJ safety value function of a planar scenario (or --learned: a DeepReach value)."""
     if learned:
+        if devices is not None or coordinator is not None or processes != 1:
+            from svmpc.errors import ConfigError
+
+            raise ConfigError("--devices and the multi-process options shard the grid solve; --learned trains on "
+                              "one device")
         from svmpc.cli.learned_commands import learned_scenario_value
 
         learned_scenario_value(minutes, seed, width, samples, out, scenario, cache, time_horizon)
         return
+    from svmpc.cli.value_devices import prepare_devices
+
+    count = prepare_devices(scenario, devices, coordinator, processes, process_id)  # before JAX starts
     from svmpc.safety.scenario_value import cached_value_path, compute_value
     from svmpc.safety.value_artifact import save_value_function
     from svmpc.scenarios import load_scenario
@@ -46,15 +59,29 @@ def value_scenario(
 
     loaded = load_scenario(scenario)
     target = check_output_file(out or cached_value_path(loaded, cache))  # before the computation
-    typer.echo(f"scenario '{loaded.name}' ({loaded.source}): system {loaded.system.name}, "
-               f"grid {list(loaded.value_grid.shape)}, accuracy '{loaded.value_grid.accuracy}'")
+    if count > 1:
+        from svmpc.safety.grid_sharding import check_devices_divide
+
+        check_devices_divide(loaded.value_grid.shape, count, "--devices", loaded.system.state_names[0])
+    lead = process_id == 0  # of a multi-process solve, process 0 reports and saves
+    sharded = f", sharded over {count} devices" + (f" in {processes} processes" if processes > 1 else "") \
+        if count > 1 else ""
+    if lead:
+        typer.echo(f"scenario '{loaded.name}' ({loaded.source}): system {loaded.system.name}, "
+                   f"grid {list(loaded.value_grid.shape)}, accuracy '{loaded.value_grid.accuracy}'{sharded}")
 
     def report(result) -> None:
         line = result.summary()
+        if not lead:
+            return
         typer.secho(f"WARNING: {line}", fg=typer.colors.RED, bold=True, err=True) if not result.converged \
             else typer.echo(line)
 
-    vf = compute_value(loaded, progress=True, allow_unconverged=allow_unconverged, report_to=report)
+    vf = compute_value(loaded, progress=lead, allow_unconverged=allow_unconverged, report_to=report,
+                       devices=count if devices is not None else None)
+    if not lead:
+        typer.echo(f"process {process_id} of {processes}: done (process 0 saves the value)")
+        return
     path = save_value_function(vf, target)
     typer.echo(f"saved {path}")
 

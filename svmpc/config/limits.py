@@ -69,7 +69,16 @@ MAX_ARTIFACT_BYTES = 4 * MAX_GRID_NODES + 16 * 2**20
 # 350 MiB is the interpreter with jax, i.e. ~215 B per node for 4 axes.
 BYTES_PER_NODE_BASE = 4 * 22
 BYTES_PER_NODE_PER_AXIS = 4 * 8
+# Sharded over D devices (svmpc.safety.grid_sharding) the same bytes a node hold for each device's
+# rows of the leading axis: XLA's compiled step on 4 CPU devices holds 17 float32 arrays a local node
+# ("low"; 24-30 "medium", 37 "very_high", halo buffers included; docs/scale.md), under the 54 above.
 MEMORY_SHARE = 0.8  # of the available memory a solve may plan to use (the rest: the OS, other jobs)
+# Devices one value solve may be sharded over (svmpc value --devices, [value] devices): 128 hosts of
+# 8 GPUs, beyond any cluster a grid value runs on.  The grid bounds it further: the leading axis is
+# split evenly, so the count must divide it (each device holds at least one of its nodes).
+MAX_VALUE_DEVICES = 1024
+# Processes of a multi-host solve (jax.distributed): one a host, as many as the devices at most.
+MAX_VALUE_PROCESSES = MAX_VALUE_DEVICES
 
 # ---------------------------------------------------------------- runs and studies
 # Steps of one simulated run (duration / time_step, or --steps): an MPC step takes 1-15 ms, so
@@ -188,13 +197,23 @@ def check_grid_nodes(shape: Iterable[int], where: str) -> None:
                           f"a value grid may have; use fewer nodes")
 
 
-def estimated_solve_bytes(shape: tuple[int, ...]) -> int:
-    """Estimated peak memory of the solve on a grid of ``shape`` (excluding the interpreter)."""
-    return grid_node_count(shape) * (BYTES_PER_NODE_BASE + BYTES_PER_NODE_PER_AXIS * len(shape))
+def estimated_solve_bytes(shape: tuple[int, ...], devices: int = 1) -> int:
+    """Estimated peak memory of the solve on a grid of ``shape`` (excluding the interpreter), per device when
+    its leading axis is split over ``devices``."""
+    shape = tuple(int(n) for n in shape)
+    rows = -(-shape[0] // devices)
+    return rows * grid_node_count(shape[1:]) * (BYTES_PER_NODE_BASE + BYTES_PER_NODE_PER_AXIS * len(shape))
 
 
 def available_memory_bytes() -> int | None:
-    """MemAvailable from /proc/meminfo, else the free physical pages (None where neither can be read)."""
+    """Available RAM: psutil's where installed, else MemAvailable from /proc/meminfo, else the free
+    physical pages (None where none can be read)."""
+    try:
+        import psutil
+
+        return int(psutil.virtual_memory().available)
+    except (ImportError, OSError, AttributeError):
+        pass
     try:
         with open("/proc/meminfo") as handle:
             for line in handle:
@@ -208,12 +227,42 @@ def available_memory_bytes() -> int | None:
         return None
 
 
-def check_grid_fits(shape: tuple[int, ...], available: int | None = None) -> None:
-    """Refuse a grid whose solve would not fit in the machine's available memory (before allocating)."""
-    needed = estimated_solve_bytes(shape)
+def check_value_devices(devices: int, option: str = "--devices") -> int:
+    """A device count in [1, MAX_VALUE_DEVICES]."""
+    return check_range(devices, option, 1, MAX_VALUE_DEVICES)
+
+
+def devices_to_fit(shape: tuple[int, ...], capacity: float) -> int | None:
+    """The least device count that divides the leading axis and gives each device at most ``capacity`` bytes."""
+    leading = int(shape[0])
+    for count in range(1, min(leading, MAX_VALUE_DEVICES) + 1):
+        if leading % count == 0 and estimated_solve_bytes(shape, count) <= capacity:
+            return count
+    return None
+
+
+def check_grid_fits(shape: tuple[int, ...], available: int | None = None, devices: int = 1,
+                    devices_per_pool: int | None = None, pool: str = "available") -> None:
+    """Refuse a grid whose solve would not fit in memory (before allocating).
+
+    ``available`` is the memory of one pool (None: this host's available RAM) and ``devices_per_pool``
+    how many of the solve's ``devices`` draw on it (default all of them: the CPU devices of one host;
+    a GPU is a pool of its own).  The refusal says how many devices of that memory the grid would need.
+    """
+    per_device = estimated_solve_bytes(shape, devices)
+    sharing = devices if devices_per_pool is None else devices_per_pool
     available = available_memory_bytes() if available is None else available
-    if available is not None and needed > MEMORY_SHARE * available:
-        raise ConfigError(
-            f"value grid {list(shape)} ({grid_node_count(shape):,} nodes) needs about {needed / 2**30:.1f} GiB "
-            f"to solve, more than {MEMORY_SHARE:.0%} of the {available / 2**30:.1f} GiB available; use fewer nodes"
-        )
+    if available is None or per_device * sharing <= MEMORY_SHARE * available:
+        return
+    nodes = f"value grid {list(shape)} ({grid_node_count(shape):,} nodes)"
+    budget = f"more than {MEMORY_SHARE:.0%} of the {available / 2**30:.1f} GiB {pool}"
+    if devices == 1 and sharing == 1:
+        need = f"needs about {per_device / 2**30:.1f} GiB to solve, {budget}"
+    else:
+        need = (f"needs about {per_device / 2**30:.1f} GiB per device on {devices} devices "
+                f"({per_device * sharing / 2**30:.1f} GiB for the {sharing} that share it), {budget}")
+    enough = devices_to_fit(shape, MEMORY_SHARE * available)
+    if enough is None:
+        raise ConfigError(f"{nodes} {need}; no device count that divides its leading axis fits it: use fewer nodes")
+    raise ConfigError(f"{nodes} {need}; it would need {enough} devices with {available / 2**30:.1f} GiB each "
+                      f"(GPUs, or hosts through jax.distributed: docs/scale.md), or use fewer nodes")

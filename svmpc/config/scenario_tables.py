@@ -1,4 +1,4 @@
-"""The tables every scenario file shares: [task], [value_grid], [mpc], [study] and [[landmarks]].
+"""The tables every scenario file shares: [task], [value_grid], [value], [mpc], [study] and [[landmarks]].
 
 They do not depend on the system: the Dubins study's scenario and any
 generic scenario (:mod:`svmpc.scenarios`) parse them with these functions.
@@ -13,7 +13,8 @@ import re
 from dataclasses import dataclass
 from typing import Any, Callable, Mapping, Sequence
 
-from svmpc.config.limits import MAX_HORIZON, MAX_TRIALS, MIN_HORIZON, check_grid_nodes, check_run_length
+from svmpc.config.limits import (MAX_HORIZON, MAX_TRIALS, MAX_VALUE_DEVICES, MIN_HORIZON, check_grid_nodes,
+                                 check_run_length)
 from svmpc.config.toml_fields import (
     read_choice,
     read_float,
@@ -78,6 +79,38 @@ class ValueGridConfig:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ConfigError(f"value grid {name}: expected a finite number > 0, got {value!r}")
+
+
+@dataclass(frozen=True)
+class ValueSolveConfig:
+    """How the grid value is solved, not what it is (so not in the safety hash).
+
+    ``devices``: how many JAX devices the solve is sharded over (its leading grid axis split evenly;
+    docs/scale.md).  1 is the unsharded solve.
+    """
+
+    devices: int = 1
+
+    def __post_init__(self) -> None:
+        if isinstance(self.devices, bool) or not isinstance(self.devices, int) or \
+                not 1 <= self.devices <= MAX_VALUE_DEVICES:
+            raise ConfigError(f"value devices: expected an integer in [1, {MAX_VALUE_DEVICES:,}], got {self.devices!r}")
+
+
+def parse_value_solve(table: Any, where: str, shape: Sequence[int]) -> ValueSolveConfig:
+    """``[value]``: ``devices`` (default 1), which must divide the leading axis of ``shape``."""
+    if not isinstance(table, Mapping):
+        raise ConfigError(f"{where}: expected a table, e.g. devices = 2")
+    reject_unknown_keys(table, {"devices"}, where)
+    devices = read_int(table, "devices", where, minimum=1, default=1)
+    if devices > MAX_VALUE_DEVICES:
+        raise ConfigError(f"{where}.devices: must be <= {MAX_VALUE_DEVICES:,}, got {devices}")
+    first = int(shape[0])
+    if first % devices:
+        below, above = first - first % devices, first + devices - first % devices
+        raise ConfigError(f"{where}.devices: {devices} devices do not divide the leading value_grid axis "
+                          f"({first} nodes), which is split evenly: give it {below or devices} or {above} nodes")
+    return ValueSolveConfig(devices)
 
 
 # which implementation runs the MPC's shooting nodes (svmpc.control.node_backend says what each means)

@@ -235,6 +235,7 @@ def _sharded_advance(integrate: Callable, coefficients, sharding: GridSharding) 
     def advance(time: jax.Array, values: jax.Array, target_time: jax.Array) -> tuple[jax.Array, jax.Array]:
         return on_mesh(arrays, time, values, target_time)
 
+    advance.lower = lambda *args: on_mesh.lower(arrays, *args)  # type: ignore[attr-defined]  # as a jitted one's
     return advance
 
 

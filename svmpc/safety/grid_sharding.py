@@ -150,7 +150,8 @@ def grid_sharding(devices: int, shape: Sequence[int], where: str = "--devices",
     available = jax.devices()
     if devices > len(available):
         platform = available[0].platform
-        hint = (f"on a CPU start with XLA_FLAGS={HOST_DEVICE_FLAG}={devices} (svmpc value sets it itself)"
+        hint = (f"on a CPU start with XLA_FLAGS={HOST_DEVICE_FLAG}={devices} (svmpc value sets it unless "
+                f"XLA_FLAGS already names a count)"
                 if platform == "cpu" else f"this host has {len(available)}")
         raise ConfigError(f"{where} {devices}: JAX sees {len(available)} {platform} device(s); {hint}")
     if jax.process_count() > 1 and devices != len(available):
@@ -158,3 +159,23 @@ def grid_sharding(devices: int, shape: Sequence[int], where: str = "--devices",
                           f"({len(available)} in all)")
     return GridSharding(Mesh(np.array(available[:devices]), (MESH_AXIS,)))
 
+
+
+def memory_pool(sharding: GridSharding) -> tuple[int | None, int, str]:
+    """(bytes of one memory pool, how many of the mesh's devices share it, its name) for the memory check.
+
+    A GPU reports its own limit (``memory_stats()['bytes_limit']``) and is a pool of its own; CPU
+    devices report none and share this host's RAM (None: :func:`svmpc.config.limits.available_memory_bytes`).
+    """
+    import jax
+
+    first = sharding.mesh.devices.flat[0]
+    try:
+        stats = first.memory_stats()
+    except (RuntimeError, NotImplementedError, AttributeError):
+        stats = None
+    if stats and stats.get("bytes_limit"):
+        return int(stats["bytes_limit"]), 1, f"of {first.platform} memory a device has"
+    here = jax.process_index()
+    local = sum(1 for device in sharding.mesh.devices.flat if device.process_index == here)
+    return None, max(local, 1), "available on this host"

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
-from svmpc.config.limits import check_grid_fits
+from svmpc.config.limits import check_grid_fits, check_value_devices
 from svmpc.config.scenario_tables import ValueGridConfig
 from svmpc.errors import ConfigError, ConvergenceError
 from svmpc.safety.grid_spec import GridSpec
@@ -30,6 +30,7 @@ from svmpc.systems.registry import describe_system
 
 if TYPE_CHECKING:
     from svmpc.safety.converged_solve import ConvergenceReport
+    from svmpc.safety.grid_sharding import GridSharding
     from svmpc.systems.rate_disturbance import RateDisturbance
 
 DEFAULT_CACHE_DIR = Path("cache")
@@ -48,12 +49,17 @@ def compute_value(
     progress: bool = True,
     allow_unconverged: bool = False,
     report_to: Callable[["ConvergenceReport"], None] | None = None,
+    devices: int | None = None,
+    devices_option: str = "--devices",
 ) -> GridValueFunction:
     """Solve the scenario's avoid problem on its grid until converged (an arm scenario: its braking set).
 
+    ``devices`` (default: the scenario's ``[value] devices``, 1) shards the solve over that many JAX
+    devices (docs/scale.md); one device is the unsharded solve.
+
     Raises ConvergenceError when the residual is still above tolerance at the
     time cap (unless ``allow_unconverged``), ConfigError when the grid does not
-    fit in memory or the safe set is empty.
+    fit in memory (per device), the devices do not divide its leading axis, or the safe set is empty.
     """
     from svmpc.scenarios.arm_scenario import ArmScenario
 
@@ -61,13 +67,23 @@ def compute_value(
         from svmpc.safety.braking_value import BrakingValueFunction
 
         return BrakingValueFunction.from_scenario(scenario)  # type: ignore[return-value]
-    check_grid_fits(tuple(scenario.value_grid.shape))
+    devices = scenario.value_solve.devices if devices is None else check_value_devices(devices, devices_option)
+    shape = tuple(scenario.value_grid.shape)
+    sharding = None
+    if devices == 1:
+        check_grid_fits(shape)
+    else:
+        from svmpc.safety.grid_sharding import grid_sharding, memory_pool
+
+        sharding = grid_sharding(devices, shape, devices_option, f"{scenario.system.state_names[0]}")
+        available, sharing, pool = memory_pool(sharding)
+        check_grid_fits(shape, available, devices, sharing, pool)
     spec = scenario_grid_spec(scenario)
     nodes = spec.node_states()
     margin = np.asarray(scenario.failure.margin_grid(nodes), dtype=np.float32)
     return solve_grid_value(scenario.system, spec, margin, scenario.value_grid, scenario.to_dict(),
                             scenario.safety_hash(), progress, allow_unconverged, report_to,
-                            scenario.disturbance if scenario.robust else None)
+                            scenario.disturbance if scenario.robust else None, sharding)
 
 
 def check_safe_set(scenario_name: str, symbol: str, values: np.ndarray, admissible: int = 0) -> None:
@@ -112,10 +128,12 @@ def solve_grid_value(
     allow_unconverged: bool = False,
     report_to: Callable[["ConvergenceReport"], None] | None = None,
     disturbance: "RateDisturbance | None" = None,
+    sharding: "GridSharding | None" = None,
 ) -> GridValueFunction:
     """The converged avoid solve on ``spec`` for the margin l at its nodes, with the artifact's metadata.
 
-    With a ``disturbance`` the solve is the robust avoid game (the disturbance minimises V).
+    With a ``disturbance`` the solve is the robust avoid game (the disturbance minimises V); with a
+    ``sharding`` it runs on that device mesh.
 
     Raises ConvergenceError when the residual is still above tolerance at the time cap, unless
     ``allow_unconverged`` (then the metadata says converged=False).
@@ -126,7 +144,7 @@ def solve_grid_value(
     name = scenario_record.get("name", "?")
     check_safe_set(name, "l", np.asarray(failure_margin))  # V <= l: no state with l >= 0, no safe set
     values, report = solve_converged_avoid(system, spec, np.asarray(failure_margin, dtype=np.float32), settings,
-                                           progress=progress, disturbance=disturbance)
+                                           progress=progress, disturbance=disturbance, sharding=sharding)
     check_safe_set(name, "V", values, int(np.count_nonzero(np.asarray(failure_margin) >= 0.0)))
     if report_to is not None:
         report_to(report)
@@ -144,7 +162,8 @@ def solve_grid_value(
                    "accuracy": settings.accuracy, "tolerance": settings.tolerance,
                    "max_time": settings.max_time, "check_interval": settings.check_interval,
                    "value_postprocessor": "min(V, l)", "saturated_axes": "saturated in the Hamiltonian",
-                   "disturbance": None if disturbance is None else disturbance.describe(system.state_names)},
+                   "disturbance": None if disturbance is None else disturbance.describe(system.state_names),
+                   **({} if sharding is None else {"devices": sharding.devices})},
         "convergence": report.to_dict(),
         "software": software_versions(),
         "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),

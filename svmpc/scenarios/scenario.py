@@ -20,7 +20,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from svmpc.config.scenario_tables import Landmark, MpcConfig, StudyDefaults, TaskConfig, ValueGridConfig
+from svmpc.config.scenario_tables import (Landmark, MpcConfig, StudyDefaults, TaskConfig, ValueGridConfig,
+                                          ValueSolveConfig)
 from svmpc.config.toml_fields import canonical_sha256
 from svmpc.errors import ConfigError
 from svmpc.geometry import Arena, CombinedFailure, PlanarFailureGeometry
@@ -45,6 +46,7 @@ class Scenario:
     source: str = field(default="<memory>")
     disturbance: RateDisturbance | None = None  # bounded rate disturbance: the value is then robust to it
     study: StudyDefaults = StudyDefaults()  # what 'svmpc study' runs by default ([study] of a file)
+    value_solve: ValueSolveConfig = ValueSolveConfig()  # how the value is solved ([value]: devices); not hashed
 
     def __post_init__(self) -> None:
         system = self.system
@@ -145,7 +147,8 @@ class Scenario:
                 "value_grid": asdict(self.value_grid), "mpc": asdict(self.mpc),
                 "landmarks": [asdict(m) for m in self.landmarks],
                 "custom_cost": None if self.cost is None else self.cost.name, "source": self.source,
-                "disturbance": self.disturbance_description(), "study": asdict(self.study)}
+                "disturbance": self.disturbance_description(), "study": asdict(self.study),
+                **({"value": asdict(self.value_solve)} if self.value_solve != ValueSolveConfig() else {})}
 
     def landmark_positions(self) -> dict[str, tuple[float, float]]:
         return {m.name: m.position for m in self.landmarks}

@@ -50,7 +50,7 @@ from typing import Any, Mapping
 
 from svmpc.config.input_files import check_path_argument
 from svmpc.config.scenario_tables import (parse_disturbance, parse_landmarks, parse_mpc, parse_study, parse_task,
-                                          parse_value_grid)
+                                          parse_value_grid, parse_value_solve)
 from svmpc.config.toml_fields import read_float, read_name, read_toml, reject_unknown_keys, sub_table
 from svmpc.errors import ConfigError
 from svmpc.geometry import Arena, PlanarFailureGeometry, shape_from_table
@@ -60,7 +60,7 @@ from svmpc.systems.python_factory import system_from_factory
 from svmpc.systems.rate_disturbance import disturbance_from_bounds
 
 TOP_LEVEL_KEYS = {"name", "system", "arena", "obstacles", "task", "value_grid", "mpc", "landmarks", "disturbance",
-                  "study"}
+                  "study", "value"}
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -87,7 +87,7 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<memory>") -> Scenari
     else:
         if not isinstance(kind, str):
             raise ConfigError(f"{where}.system.kind: name a built-in system (dubins4d, unicycle3d, "
-                              f"double_integrator2d, kinematic_bicycle4d) or give python = \"FILE.py:FUNCTION\", "
+                              f"double_integrator2d, kinematic_bicycle4d, kinematic_car5d) or give python = \"FILE.py:FUNCTION\", "
                               f"got {kind!r}")
         system = builtin_system(kind, system_table, where=f"{where}.system")
         system_record = {"kind": kind, **system.parameters}
@@ -121,5 +121,6 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<memory>") -> Scenari
         bounds = parse_disturbance(data["disturbance"], f"{where}.disturbance", system.state_names)
         disturbance = disturbance_from_bounds(bounds, system.state_names, f"{where}.disturbance")
     study = parse_study(data.get("study", {}), f"{where}.study")
+    solve = parse_value_solve(data.get("value", {}), f"{where}.value", grid.shape)
     return Scenario(name, system, failure, task, grid, mpc, landmarks, None, system_record, source, disturbance,
-                    study)
+                    study, solve)

@@ -6,6 +6,7 @@
 | ``unicycle3d`` | px, py, theta (constant speed) | turn rate |
 | ``double_integrator2d`` | px, py, vx, vy (each velocity saturated) | ax, ay |
 | ``kinematic_bicycle4d`` | px, py, theta, v (v saturated) | tan(steering angle), acceleration |
+| ``kinematic_car5d`` | px, py, theta, v, delta (v and the steering angle delta saturated) | acceleration, steering rate |
 
 Each is an ordinary :class:`~svmpc.systems.jax_system.JaxControlAffineSystem`:
 a user system is built exactly the same way (see docs/custom_systems.md).  The
@@ -108,6 +109,38 @@ def kinematic_bicycle4d(wheelbase: float = 0.5, max_steering_angle: float = 0.5,
     )
 
 
+def kinematic_car5d(wheelbase: float = 0.5, max_steering_angle: float = 0.5, max_steering_rate: float = 1.5,
+                    max_acceleration: float = 2.0, min_speed: float = 0.0,
+                    max_speed: float = 2.0) -> JaxControlAffineSystem:
+    """A car whose steering angle is a state: theta' = v tan(delta) / L, v' = a, delta' = omega.
+
+    Five state axes (px, py, theta, v, delta); it must steer before it turns, at most
+    ``max_steering_rate`` rad/s, and the angle stops at +-``max_steering_angle``.
+    """
+    import jax.numpy as jnp
+
+    _require(0.0 < max_steering_angle < math.pi / 2, "kinematic_car5d: max_steering_angle must be in (0, pi/2)")
+    _require(min_speed < max_speed, f"kinematic_car5d: max_speed ({max_speed}) must exceed min_speed")
+
+    def drift(x):
+        zero = jnp.zeros_like(x[3])
+        return jnp.stack([x[3] * jnp.cos(x[2]), x[3] * jnp.sin(x[2]), x[3] * jnp.tan(x[4]) / wheelbase, zero, zero])
+
+    return JaxControlAffineSystem(
+        "kinematic_car5d", (*_PLANE, _HEADING, StateAxis("v", min_speed, max_speed),
+                            StateAxis("delta", -max_steering_angle, max_steering_angle)),
+        ("acceleration", "steering_rate"), (-max_acceleration, -max_steering_rate),
+        (max_acceleration, max_steering_rate),
+        drift, lambda x: jnp.array([[0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]),
+        saturated_axes=(SaturatedAxis(3, 0, min_speed, max_speed),
+                        SaturatedAxis(4, 1, -max_steering_angle, max_steering_angle)),
+        heading_axis=2, velocity_axes=(3,),
+        parameters=dict(wheelbase=wheelbase, max_steering_angle=max_steering_angle,
+                        max_steering_rate=max_steering_rate, max_acceleration=max_acceleration,
+                        min_speed=min_speed, max_speed=max_speed),
+    )
+
+
 @dataclass(frozen=True)
 class BuiltinSystem:
     """A named factory and the defaults of its parameters (all floats)."""
@@ -130,6 +163,10 @@ BUILTIN_SYSTEMS: dict[str, BuiltinSystem] = {
         "kinematic_bicycle4d", kinematic_bicycle4d,
         dict(wheelbase=0.5, max_steering_angle=0.5, max_acceleration=2.0, min_speed=0.0, max_speed=2.0),
         ("wheelbase", "max_steering_angle", "max_acceleration", "max_speed")),
+    "kinematic_car5d": BuiltinSystem(
+        "kinematic_car5d", kinematic_car5d,
+        dict(wheelbase=0.5, max_steering_angle=0.5, max_steering_rate=1.5, max_acceleration=2.0, min_speed=0.0,
+             max_speed=2.0), ("wheelbase", "max_steering_angle", "max_steering_rate", "max_acceleration", "max_speed")),
 }
 
 
