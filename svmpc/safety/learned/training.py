@@ -211,7 +211,7 @@ def train(
                     handle.write(" ".join(f"{k}={v:.6g}" for k, v in last.items()) + "\n")
                     handle.flush()
                 if bar is not None:
-                    bar[0].update(bar[1], completed=done, description=f"loss {last['loss']:.4f}")
+                    bar[0].update(bar[1], completed=done, description=f"{device_label()}: loss {last['loss']:.4f}")
             if time.perf_counter() > deadline:
                 break
     finally:
@@ -246,4 +246,11 @@ def _progress(enabled: bool, total: int):
 
     bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
     bar.start()
-    return bar, bar.add_task("training", total=total)
+    return bar, bar.add_task(f"training on {device_label()}", total=total)
+
+
+def device_label() -> str:
+    """The JAX device the training runs on (JAX's default: a GPU where one is installed), e.g. ``gpu NVIDIA H100``."""
+    device = jax.devices()[0]
+    kind = str(getattr(device, "device_kind", ""))
+    return device.platform if kind.lower() in ("", device.platform) else f"{device.platform} {kind}"

@@ -115,3 +115,11 @@ def test_the_memory_check_is_per_device_and_names_the_devices_a_grid_needs():
         limits.check_grid_fits(shape, available=gpu, devices=4)
     with pytest.raises(ConfigError, match="no device count that divides its leading axis fits it"):
         limits.check_grid_fits((7, 50, 50, 30, 10), available=gpu // 100, devices=1)
+
+
+def test_the_learned_value_training_names_its_jax_device():
+    import jax
+
+    from svmpc.safety.learned.training import device_label
+
+    assert device_label().startswith(jax.devices()[0].platform)
