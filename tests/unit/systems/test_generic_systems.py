@@ -25,6 +25,8 @@ PARAMETERS = {
     "double_integrator2d": dict(max_acceleration=1.5, max_speed=1.25),
     "kinematic_bicycle4d": dict(wheelbase=0.8, max_steering_angle=0.6, max_acceleration=1.5, min_speed=0.25,
                                 max_speed=2.5),
+    "kinematic_car5d": dict(wheelbase=0.8, max_steering_angle=0.625, max_steering_rate=1.25, max_acceleration=1.5,
+                            min_speed=0.25, max_speed=2.5),
 }
 
 
@@ -36,6 +38,13 @@ def _reference(name: str, p: dict, x: np.ndarray) -> tuple[np.ndarray, np.ndarra
         s = p["speed"]
         f = np.stack([s * np.cos(x[..., 2]), s * np.sin(x[..., 2]), zero], axis=-1)
         g = np.stack([zero, zero, one], axis=-1)[..., None]
+        return f, g
+    if name == "kinematic_car5d":
+        v = x[..., 3]
+        f = np.stack([v * np.cos(x[..., 2]), v * np.sin(x[..., 2]), v * np.tan(x[..., 4]) / p["wheelbase"], zero,
+                      zero], axis=-1)
+        g = np.zeros(x.shape[:-1] + (5, 2))
+        g[..., 3, 0] = g[..., 4, 1] = 1.0
         return f, g
     if name == "double_integrator2d":
         f = np.stack([x[..., 2], x[..., 3], zero, zero], axis=-1)
@@ -375,6 +384,9 @@ def test_periodic_axis_spanning_one_turn_elsewhere_is_accepted():
     ("double_integrator2d", {"max_acceleration": 0}, "max_acceleration: must be > 0"),
     ("kinematic_bicycle4d", {"wheelbase": -0.5}, "wheelbase: must be > 0"),
     ("kinematic_bicycle4d", {"max_steering_angle": 2.0}, "max_steering_angle"),
+    ("kinematic_car5d", {"max_steering_angle": 2.0}, "max_steering_angle"),
+    ("kinematic_car5d", {"max_steering_rate": 0.0}, "max_steering_rate: must be > 0"),
+    ("kinematic_car5d", {"min_speed": 3.0}, "must exceed min_speed"),
     ("unicycle3d", {"speed": "fast"}, "finite number"),
     ("unicycle3d", {"speed": True}, "finite number"),
     ("unicycle3d", {"speed": [1.0]}, "finite number"),
