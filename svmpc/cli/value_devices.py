@@ -20,13 +20,13 @@ PANEL = "Devices (docs/scale.md)"
 
 
 def devices_option() -> Any:
-    return typer.Option(None, "--devices", rich_help_panel=PANEL, help="JAX devices to shard the grid solve over "
-                        "(default: the file's [value] devices, else 1); on a CPU svmpc asks XLA for that many.")
+    return typer.Option(None, "--devices", rich_help_panel=PANEL, help="Devices to shard the grid solve over "
+                        "(\\[value] devices, else 1).")
 
 
 def coordinator_option() -> Any:
     return typer.Option(None, "--coordinator", envvar="SVMPC_COORDINATOR", rich_help_panel=PANEL,
-                        help="HOST:PORT of process 0, for a solve over several processes (jax.distributed).")
+                        help="HOST:PORT of process 0 of a multi-host solve.")
 
 
 def processes_option() -> Any:
