@@ -35,13 +35,14 @@ from svmpc.scenarios import load_scenario
 from svmpc.systems.rate_disturbance import RateDisturbance
 
 out = {}
+accuracies = json.loads(sys.argv[2])
 for name, shape in json.loads(sys.argv[1]).items():
     scenario = load_scenario(f"examples/{name}.toml")
     scenario = dataclasses.replace(scenario, value_grid=dataclasses.replace(scenario.value_grid, shape=tuple(shape)))
     spec = scenario_grid_spec(scenario)
     margin = np.asarray(scenario.failure.margin_grid(spec.node_states()), dtype=np.float32)
     disturbance = RateDisturbance((spec.ndim - 1,), (0.2,), spec.ndim) if name == "dubins4d" else None
-    for accuracy in (("low", "medium") if name == "dubins4d" else ("low",)):
+    for accuracy in accuracies:
         settings = ConvergenceSettings(accuracy=accuracy, max_time=0.2)
         for devices in (1, 4):
             values, report = solve_converged_avoid(scenario.system, spec, margin, settings, progress=False,
@@ -52,18 +53,33 @@ print(json.dumps(out))
 """
 
 
-@pytest.fixture(scope="module")
-def solves():
+def _solve(shapes: dict, accuracies: tuple[str, ...]) -> dict:
+    """Each system's solves on 1 and 4 forced CPU devices, in a child process: {name/accuracy/devices: run}."""
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4", JAX_PLATFORMS="cpu",
                PYTHONPATH=str(REPO_ROOT))
-    done = subprocess.run([sys.executable, "-c", CHILD, json.dumps(SHAPES)], cwd=REPO_ROOT, env=env,
-                          capture_output=True, text=True, timeout=300)
+    done = subprocess.run([sys.executable, "-c", CHILD, json.dumps(shapes), json.dumps(accuracies)], cwd=REPO_ROOT,
+                          env=env, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-2000:]
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
+@pytest.fixture(scope="module")
+def solves():
+    return _solve(SHAPES, ("low",))  # compiling dominates: ~10 jits, tens of seconds on 2 cores
+
+
 @pytest.mark.parametrize("name", sorted(SHAPES))
 def test_sharded_value_equals_the_single_device_value(solves, name):
+    _check_same_as_one_device(solves, name)
+
+
+@pytest.mark.slow
+def test_second_order_sharded_value_equals_the_single_device_value():
+    """The disturbed Dubins car at "medium" (second order, TVD RK2): wider stencils, the same halo rule."""
+    _check_same_as_one_device(_solve({"dubins4d": SHAPES["dubins4d"]}, ("medium",)), "dubins4d")
+
+
+def _check_same_as_one_device(solves: dict, name: str) -> None:
     runs = {key: run for key, run in solves.items() if key.startswith(f"{name}/")}
     assert runs
     for key, run in runs.items():
