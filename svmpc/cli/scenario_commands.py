@@ -192,6 +192,10 @@ def study(
     out: Optional[Path] = typer.Option(None, "--out", show_default=False,
                                        help="Output directory (default: runs/NAME, NAME the scenario's name)."),
     cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory."),
+    referee: str = typer.Option("continuous", "--referee",
+                                help="continuous: also judge l(x) along the plant's path between the control "
+                                     "samples (the table's referee column; success stays the samples'), none: "
+                                     "do not (docs/verification.md)."),
     cluster: Optional[str] = cluster_option(),
     resume: bool = resume_option(),
 ) -> None:
@@ -218,7 +222,7 @@ def study(
     check_run_options(out, trials=trials, seed=seed)
     reference = defaults.reference_horizon if defaults.reference_horizon in chosen else None
     config = StudyConfig(trials=trials, horizons=chosen, seed=seed, reference_horizon=reference,
-                         workers=resolve_workers(workers, 2 * len(chosen) * trials, typer.echo))
+                         workers=resolve_workers(workers, 2 * len(chosen) * trials, typer.echo), referee=referee)
     typer.echo(f"scenario '{loaded.name}' ({loaded.source}): {config.trials} trials x "
                f"{2 * len(config.horizons)} methods, seed {config.seed}, {config.workers} workers")
     with batch_executor(cluster, config.workers) as executor:

@@ -3,7 +3,9 @@
 The controller plans from the measured state and returns the control to apply
 (and a record); the plant integrates the true dynamics over one control
 period; the failure margin l is checked on the simulated state after every
-step (and at the start).  Nothing here knows about a particular robot.
+step (and at the start).  A plant with a *referee* also reports the smallest l
+along its continuous path between those samples (a stricter judge than the
+controller's own samples).  Nothing here knows about a particular robot.
 """
 
 from __future__ import annotations
@@ -26,11 +28,18 @@ class Controller(Protocol):
 
 @dataclass(frozen=True)
 class Plant:
-    """The simulated system: one control period of true dynamics and the failure margin."""
+    """The simulated system: one control period of true dynamics and the failure margin.
+
+    ``refereed_step(x, u)`` (optional) returns the same next state as ``step`` and the smallest
+    failure margin along the path in between (the referee's verdict on that period);
+    ``referee`` says in words what that referee checks.
+    """
 
     step: Callable[[np.ndarray, np.ndarray], np.ndarray]
     failure_margin: Callable[[np.ndarray], float]
     description: str = ""
+    refereed_step: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, float]] | None = None
+    referee: str = ""
 
 
 @dataclass(frozen=True)
@@ -45,6 +54,15 @@ class RolloutResult:
     min_margin: float
     cost: float
     metadata: dict = field(default_factory=dict)
+    # the plant's referee (None: not refereed): the smallest l along the continuous path, and the
+    # first step whose path entered the failure set (the samples may all be outside it)
+    referee_min_margin: float | None = None
+    referee_failure_step: int | None = None
+
+    @property
+    def referee_failed(self) -> bool | None:
+        """Whether the referee saw the path enter the failure set (None: not refereed)."""
+        return None if self.referee_min_margin is None else self.referee_failure_step is not None
 
     @property
     def fallback_count(self) -> int:
@@ -76,6 +94,8 @@ def run_closed_loop(
     min_margin = float(plant.failure_margin(x))
     failure_step = 0 if min_margin < 0.0 else None
     cost = 0.0
+    refereed = plant.refereed_step is not None
+    referee_min, referee_failure = (min_margin, failure_step) if refereed else (None, None)
     for k in range(steps):
         if failure_step is not None and stop_on_failure:
             break
@@ -84,13 +104,23 @@ def run_closed_loop(
         u, _ = controller.step(x)
         if running_cost is not None:
             cost += float(running_cost(x, u))
-        x = plant.step(x, u)
+        if plant.refereed_step is not None:
+            x, along = plant.refereed_step(x, u)
+            referee_min = min(referee_min, float(along))  # type: ignore[type-var]
+            if along < 0.0 and referee_failure is None:
+                referee_failure = k + 1
+        else:
+            x = plant.step(x, u)
         states.append(x.copy())
         controls.append(np.array(u, dtype=float))
         margin = float(plant.failure_margin(x))
         min_margin = min(min_margin, margin)
         if margin < 0.0 and failure_step is None:
             failure_step = k + 1
+        if refereed and margin < referee_min:  # the referee's path holds the samples too
+            referee_min = margin
+            if margin < 0.0 and referee_failure is None:
+                referee_failure = k + 1
         if after_step is not None:
             after_step(k + 1, x, controller)
         if stop_when is not None and stop_when(k + 1, x):
@@ -103,4 +133,6 @@ def run_closed_loop(
         failure_step=failure_step,
         min_margin=min_margin,
         cost=cost,
+        referee_min_margin=referee_min,
+        referee_failure_step=referee_failure,
     )

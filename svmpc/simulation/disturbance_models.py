@@ -79,14 +79,25 @@ class DisturbanceDraw:
 
 
 def disturbed_plant(plant_step: Callable[..., np.ndarray], failure_margin: Callable[[np.ndarray], float],
-                    draw: DisturbanceDraw, adversary: Any | None, description: str) -> Plant:
-    """A :class:`Plant` whose step applies ``draw``'s disturbance: ``plant_step(x, u, disturbance=d)``."""
+                    draw: DisturbanceDraw, adversary: Any | None, description: str,
+                    refereed_step: Callable[..., tuple[np.ndarray, float]] | None = None,
+                    referee: str = "") -> Plant:
+    """A :class:`Plant` whose step applies ``draw``'s disturbance: ``plant_step(x, u, disturbance=d)``.
+
+    ``refereed_step(x, u, disturbance=d)`` (optional) is the same step with the referee's verdict.
+    """
     sample = draw.sampler(adversary)
     bounds = draw.disturbance.bound_vector
 
     def step(x: np.ndarray, u: np.ndarray) -> np.ndarray:
         return plant_step(x, u, disturbance=sample(x))
 
+    judged = None
+    if refereed_step is not None:
+        def judged(x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, float]:
+            return refereed_step(x, u, disturbance=sample(x))
+
     text = ", ".join(f"{b:g}" for b in bounds)
     return Plant(step=step, failure_margin=failure_margin,
-                 description=f"{description}; {draw.mode} rate disturbance |d| <= ({text})")
+                 description=f"{description}; {draw.mode} rate disturbance |d| <= ({text})",
+                 refereed_step=judged, referee=referee)

@@ -36,6 +36,8 @@ def weakened_actuators(plant: Plant, lower: np.ndarray, upper: np.ndarray, misma
     if factor == 1.0:
         return plant
     low, high = factor * np.asarray(lower, dtype=float), factor * np.asarray(upper, dtype=float)
-    base_step = plant.step
+    base_step, base_refereed = plant.step, plant.refereed_step
+    judged = None if base_refereed is None else (lambda x, u: base_refereed(x, np.clip(u, low, high)))
     return Plant(step=lambda x, u: base_step(x, np.clip(u, low, high)), failure_margin=plant.failure_margin,
-                 description=f"{plant.description}; actuators saturate at {factor:g} x the model's control box")
+                 description=f"{plant.description}; actuators saturate at {factor:g} x the model's control box",
+                 refereed_step=judged, referee=plant.referee)

@@ -3,7 +3,9 @@
 Initial states are drawn (seeded) from {V_s >= 0} inside the scenario's
 sampling box, and the same states serve every method and horizon.  A rollout
 lasts the task's duration; success means the plant never entered the failure
-set (checked after every control period).  Rollouts run in worker processes
+set (checked after every control period).  The referee (``referee="continuous"``,
+the default) also checks l along the plant's continuous path between those
+samples; its verdict and the smallest clearance are columns of the table.  Rollouts run in worker processes
 when the scenario can be rebuilt there (a scenario file); a scenario built
 in code runs in this process.
 """
@@ -30,7 +32,7 @@ from svmpc.scenarios.scenario import Scenario
 from svmpc.scenarios.scenario_file import parse_scenario
 from svmpc.simulation.closed_loop import run_closed_loop
 from svmpc.simulation.metrics import higher_cost_share, percentiles_ms, success_rate
-from svmpc.simulation.system_plant import scenario_plant
+from svmpc.simulation.system_plant import check_referee, scenario_plant
 
 
 
@@ -64,8 +66,10 @@ class StudyConfig:
     seed: int = 0
     workers: int = 2
     reference_horizon: int | None = None  # SV-MPC at this horizon (default: the middle horizon)
+    referee: str = "continuous"  # the second judge (svmpc.simulation.system_plant.REFEREES)
 
     def __post_init__(self) -> None:
+        check_referee(self.referee)
         if not 1 <= self.trials <= MAX_TRIALS:
             raise ConfigError(f"--trials must be in [1, {MAX_TRIALS}], got {self.trials}")
         if not self.horizons or min(self.horizons) < 2 or len(set(self.horizons)) != len(self.horizons):
@@ -130,12 +134,16 @@ class TrialOutcome:
     solve_times: np.ndarray
     qp_iterations: np.ndarray
     states: np.ndarray
+    # the referee's (l along the continuous path; None: not refereed)
+    referee_min_margin: float | None = None
+    referee_failure_step: int | None = None
 
     def summary(self) -> dict[str, Any]:
         timing = percentiles_ms(self.solve_times)
         return {
             "trial": self.trial, "method": self.method, "success": not self.failed,
             "failure_step": self.failure_step, "min_margin": self.min_margin, "cost": self.cost,
+            "referee_min_margin": self.referee_min_margin, "referee_failure_step": self.referee_failure_step,
             "fallback_steps": self.fallback_steps, "rejected_plan": self.rejected_plan,
             "solve_ms_median": timing["median"], "solve_ms_max": timing["max"],
             "qp_iterations_median": float(np.median(self.qp_iterations)) if self.qp_iterations.size else 0.0,
@@ -180,17 +188,18 @@ class StudyWorkload:
 
     source: ScenarioSource
     value: StagedFile
+    referee: str = "continuous"
 
     def build(self) -> "StudyContext":
         with self.value.local_copy() as path:
-            return StudyContext(self.source.scenario, self.source.load_value(path))
+            return StudyContext(self.source.scenario, self.source.load_value(path), self.referee)
 
 
 class StudyContext:
     """A worker's scenario and value, and one controller per method (reset before every rollout)."""
 
-    def __init__(self, scenario: Scenario, value_function: Any):
-        self.scenario, self.value_function = scenario, value_function
+    def __init__(self, scenario: Scenario, value_function: Any, referee: str = "continuous"):
+        self.scenario, self.value_function, self.referee = scenario, value_function, referee
         self._controllers: dict[Method, MpcController] = {}
 
     def controller(self, method: Method) -> MpcController:
@@ -203,8 +212,9 @@ def run_trial(context: StudyContext, job: tuple[int, Method, np.ndarray]) -> Tri
     """One rollout of ``method`` from ``initial_state``: a pure function of the job (and the workload)."""
     trial, method, initial_state = job
     scenario = context.scenario
-    result = run_closed_loop(context.controller(method), scenario_plant(scenario), initial_state,
-                             scenario.task.steps, running_cost=goal_distance_cost(scenario), stop_on_failure=True)
+    result = run_closed_loop(context.controller(method), scenario_plant(scenario, referee=context.referee),
+                             initial_state, scenario.task.steps, running_cost=goal_distance_cost(scenario),
+                             stop_on_failure=True)
     records = result.records
     return TrialOutcome(
         trial=trial, method=method.key, failed=result.failed, failure_step=result.failure_step,
@@ -212,6 +222,7 @@ def run_trial(context: StudyContext, job: tuple[int, Method, np.ndarray]) -> Tri
         rejected_plan=result.fallback_count > 0,
         solve_times=np.array([r.solve_time for r in records]),
         qp_iterations=np.array([r.qp_iterations for r in records]), states=result.states,
+        referee_min_margin=result.referee_min_margin, referee_failure_step=result.referee_failure_step,
     )
 
 
@@ -259,11 +270,11 @@ def run_study(
     methods = study_methods(config.horizons)
     jobs = [(trial, method, initial_states[trial]) for method in methods for trial in range(config.trials)]
     runner = study_executor(source, min(config.workers, len(jobs)), executor, log)
-    batch = JobBatch(run_trial, StudyWorkload(source, StagedFile.read(value_path)), "rollouts",
-                     local_context=StudyContext(scenario, vf), check=check_trial)
+    batch = JobBatch(run_trial, StudyWorkload(source, StagedFile.read(value_path), config.referee), "rollouts",
+                     local_context=StudyContext(scenario, vf, config.referee), check=check_trial)
     description = {"study": study_name, "scenario": scenario.to_dict(), "safety_hash": vf.metadata.get("safety_hash"),
                    "value_sha256": batch.workload.value.sha256, "trials": config.trials,
-                   "horizons": list(config.horizons), "seed": config.seed}
+                   "horizons": list(config.horizons), "seed": config.seed, "referee": config.referee}
     start = time.perf_counter()
     outcomes: list[TrialOutcome] = runner.run(batch, jobs, progress=progress, log=log,
                                               record=None if record is None else record.open(description, len(jobs)))
@@ -303,6 +314,10 @@ def assemble_results(
         row["solve_ms"] = percentiles_ms(np.concatenate([o.solve_times for o in rollouts]))
         row["fallback_steps"] = int(sum(o.fallback_steps for o in rollouts))
         row["trials_with_rejected_plan"] = int(sum(o.rejected_plan for o in rollouts))
+        judged = [o.referee_min_margin for o in rollouts if o.referee_min_margin is not None]
+        row["referee_collisions"] = (int(sum(o.referee_failure_step is not None for o in rollouts))
+                                     if judged else None)
+        row["referee_min_margin"] = float(min(judged)) if judged else None
         rows.append(row)
     return {
         "study": study_name,
@@ -311,8 +326,9 @@ def assemble_results(
         "safety_hash": vf.metadata.get("safety_hash"),
         "value_function": {"convergence": vf.metadata.get("convergence"), "created": vf.metadata.get("created")},
         "config": {"trials": config.trials, "horizons": list(config.horizons), "seed": config.seed,
-                   "workers": config.workers, "reference": reference_method.name},
+                   "workers": config.workers, "reference": reference_method.name, "referee": config.referee},
         "plant": scenario_plant(scenario).description,
+        "referee": scenario_plant(scenario, referee=config.referee).referee or None,
         "cost_definition": "sum over executed steps of dt * ||position - goal|| (m*s)",
         "wall_time_s": wall,
         "table": rows,

@@ -28,11 +28,13 @@ def table_rows(results: dict[str, Any]) -> tuple[list[str], list[list[str]]]:
     reference = results["config"]["reference"]
     published = published_for(results)
     paper_column = published is not None
+    refereed = any(row.get("referee_collisions") is not None for row in results["table"])
     header = [
         "Method", "Rollout success rate", f"% trajectories with higher cost than {reference}",
         "Mean cost (m s, successful)", "Solve ms median / p95", "Fallback steps",
         "Trials with a rejected plan",
-    ] + (["Paper: success / higher cost"] if paper_column else [])
+    ] + (["Referee: collisions / min clearance"] if refereed else []) + (
+        ["Paper: success / higher cost"] if paper_column else [])
     rows = []
     for row in results["table"]:
         share = row["higher_cost_than_reference"]
@@ -46,6 +48,9 @@ def table_rows(results: dict[str, Any]) -> tuple[list[str], list[list[str]]]:
             str(row["fallback_steps"]),
             str(row["trials_with_rejected_plan"]),
         ]
+        if refereed:
+            clearance = row.get("referee_min_margin")
+            cells.append("-" if clearance is None else f"{row['referee_collisions']} / {clearance:+.4f}")
         if paper_column:
             paper = published.rows.get(row["method"], ("?", "?"))
             cells.append(f"{paper[0]} / {paper[1]}")
@@ -66,7 +71,9 @@ def markdown_table(results: dict[str, Any]) -> str:
         f"{results.get('initial_states_from', '{V >= 0}')} (seed {config['seed']}), "
         f"task horizon {results['scenario']['task']['duration']} s, dt {results['scenario']['task']['time_step']} s, "
         f"scenario '{results['scenario']['name']}'. Plant: {results['plant']}. "
-        f"Cost: {results['cost_definition']}.",
+        f"Cost: {results['cost_definition']}." + (
+            f" Referee: {results['referee']}; success counts the samples, the referee the path."
+            if results.get("referee") else ""),
         "",
         "| " + " | ".join(header) + " |",
         "|" + "|".join("---" for _ in header) + "|",
