@@ -31,8 +31,16 @@ def value_scenario(
     width: int = width_option(),
     samples: int = samples_option(),
     time_horizon: float = time_horizon_option(),
+    resolution_check: bool = typer.Option(
+        False, "--resolution-check",
+        help="Also solve on the grid of half the nodes and say whether the zero level is resolved "
+             "(docs/value_function.md); exit status 3 when it is not."),
 ) -> None:
     """Compute the converged HJ safety value function of a planar scenario (or --learned: a DeepReach value)."""
+    if learned and resolution_check:
+        from svmpc.errors import ConfigError
+
+        raise ConfigError("--resolution-check compares grid values; a --learned value has no grid")
     if learned:
         from svmpc.cli.learned_commands import learned_scenario_value
 
@@ -57,6 +65,14 @@ def value_scenario(
     vf = compute_value(loaded, progress=True, allow_unconverged=allow_unconverged, report_to=report)
     path = save_value_function(vf, target)
     typer.echo(f"saved {path}")
+    if resolution_check:
+        from svmpc.safety.resolution_check import compare_resolutions
+
+        verdict = compare_resolutions(loaded, vf)
+        if not verdict.resolved:
+            typer.secho(f"WARNING: {verdict.summary()}", fg=typer.colors.RED, bold=True, err=True)
+            raise typer.Exit(3)
+        typer.echo(verdict.summary())
 
 
 def _parse_state(text: str, size: int) -> tuple[float, ...]:

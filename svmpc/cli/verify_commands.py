@@ -12,6 +12,14 @@ from svmpc.cli.verbs import verify_app
 LEVELS_HELP = "Candidate levels delta, tried in increasing order; the first with no failure is certified."
 
 
+def band_option() -> float:
+    """``--band W``: N more states a level from the boundary band {delta <= V < delta + W}; 0: none."""
+    from svmpc.safety.grid_certificate import DEFAULT_BAND
+
+    return typer.Option(DEFAULT_BAND, "--band", help="Width of the boundary band {delta <= V < delta + W} from which "
+                        "each level draws N more states (0: uniform states only).")
+
+
 def parse_levels(text: str, minimum: float | None = 0.0) -> tuple[float, ...]:
     """``--levels``: comma-separated finite numbers (each at least ``minimum`` unless it is None)."""
     import math
@@ -29,7 +37,7 @@ def parse_levels(text: str, minimum: float | None = 0.0) -> tuple[float, ...]:
 
 
 def _certify(vf, value_path: Path, failure_margin, box, horizon: float, time_step: float, eps: float,
-             beta: float, seed: int, levels: str, disturbance=None, state_names=None) -> None:
+             beta: float, seed: int, levels: str, disturbance=None, state_names=None, band: float = 0.1) -> None:
     from svmpc.cli.output_paths import check_output_file
     from svmpc.config.limits import check_seed
     from svmpc.safety.grid_certificate import CERTIFICATE_KEY, certify_level
@@ -43,7 +51,7 @@ def _certify(vf, value_path: Path, failure_margin, box, horizon: float, time_ste
                f"the plant{against} for {horizon:g} s, seed {seed}")
     certificate = certify_level(vf, failure_margin, box, horizon, time_step, eps=eps, beta=beta, seed=seed,
                                 levels=parse_levels(levels), log=typer.echo, disturbance=disturbance,
-                                state_names=state_names)
+                                state_names=state_names, band=None if band == 0 else band)
     vf.metadata[CERTIFICATE_KEY] = certificate.to_dict()
     save_value_function(vf, value_path)
     typer.echo(certificate.summary())
@@ -61,6 +69,7 @@ def verify_scenario(
     seed: int = typer.Option(0, "--seed", help="Seed of the sampled states."),
     levels: str = typer.Option("0,0.02,0.05,0.1,0.15,0.2,0.3,0.5", "--levels", help=LEVELS_HELP),
     cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory."),
+    band: float = band_option(),
 ) -> None:
     """Certify a level of a planar scenario's grid value and write it into the artifact."""
     from svmpc.safety.scenario_value import resolve_value
@@ -70,4 +79,4 @@ def verify_scenario(
     vf, path = resolve_value(loaded, value, cache, log=typer.echo)
     _certify(vf, path, loaded.failure.margin_grid, loaded.sampling_box(), loaded.task.duration,
              loaded.task.time_step, eps, beta, seed, levels,
-             loaded.disturbance if loaded.robust else None, loaded.system.state_names)
+             loaded.disturbance if loaded.robust else None, loaded.system.state_names, band)

@@ -101,6 +101,9 @@ MAX_SWEEP_CELLS = 64
 # value of an arm, l's unit on a planar map), and a terminal margin beyond 1 m exceeds any shipped
 # scenario's room among its obstacles, so SV-MPC's terminal set is empty.
 MAX_VALUE_MARGIN = 1.0
+# SV-MPC's terminal level V_s(x_h) >= margin, the same default in TOML ([mpc] value_margin) and in
+# MpcSettings: robustness against value error, demanded where attainable (MpcSettings docstring)
+DEFAULT_VALUE_MARGIN = 0.1
 # Characters of a --grid string: 3 parameters x 16 values of a few characters each fit in 300.
 MAX_SWEEP_GRID_CHARS = 1000
 # Seeds go to numpy's default_rng and to jax.random keys: both take 0 .. 2**32 - 1.

@@ -13,7 +13,8 @@ import re
 from dataclasses import dataclass
 from typing import Any, Callable, Mapping, Sequence
 
-from svmpc.config.limits import MAX_HORIZON, MAX_TRIALS, MIN_HORIZON, check_grid_nodes, check_run_length
+from svmpc.config.limits import (DEFAULT_VALUE_MARGIN, MAX_HORIZON, MAX_TRIALS, MIN_HORIZON, check_grid_nodes,
+                                 check_run_length)
 from svmpc.config.toml_fields import (
     read_choice,
     read_float,
@@ -91,7 +92,7 @@ class MpcConfig:
     max_sqp_iterations: int = 3
     max_qp_iterations: int = 200
     constraint_tolerance: float = 1e-3
-    value_margin: float = 0.1
+    value_margin: float = DEFAULT_VALUE_MARGIN
     path_margin: float = 0.01
     # which implementation runs the shooting nodes: "python", "native" (compiled) or "auto"
     # (svmpc.control.node_backend)

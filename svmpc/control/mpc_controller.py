@@ -92,6 +92,7 @@ class MpcController:
         self._xs: np.ndarray | None = None
         self._us: np.ndarray | None = None
         self._duals: list[np.ndarray] | None = None
+        self._terminal_level: float | None = None  # the ratchet of MpcSettings.adaptive_value_margin
 
     # -- public API ---------------------------------------------------------------------
     @property
@@ -146,6 +147,7 @@ class MpcController:
         self.solver = self._new_solver()
         self._xs = self._us = None
         self._duals = None
+        self._terminal_level = None
         self.fallback.reset()
         self.records = []
 
@@ -246,10 +248,16 @@ class MpcController:
         setter = getattr(self.builder, "set_value_margin", None)
         if self.settings.adaptive_value_margin and setter is not None:
             level, _ = self.value_function.value_and_gradient(x, extrapolate=True)
-            margin = min(margin, max(float(level), 0.0)) if np.isfinite(level) else 0.0
+            attainable = min(margin, max(float(level), 0.0)) if np.isfinite(level) else 0.0
+            # a ratchet: the level rises with V(x0) up to the margin and never follows it down
+            if self._terminal_level is None or attainable > self._terminal_level:
+                self._terminal_level = attainable
+            margin = self._terminal_level
             setter(self.models, margin)
             self._lb[-1] = np.asarray(self.models.terminal.g_lb, dtype=float)
+            self._ub[-1] = np.asarray(self.models.terminal.g_ub, dtype=float)
             self._all_lb[self._all_lb.size - self._lb[-1].size:] = self._lb[-1]
+            self._all_ub[self._all_ub.size - self._ub[-1].size:] = self._ub[-1]
         return margin
 
     def _warm_start(self, x: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:

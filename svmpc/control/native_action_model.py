@@ -32,7 +32,7 @@ import numpy as np
 from svmpc.atomic_files import write_text_atomic
 from svmpc.control.constraint_scaling import ConstraintScaling
 from svmpc.control.native_build import cache_directory, native_module
-from svmpc.control.node_rows import NodeRows, node_rows
+from svmpc.control.node_rows import NodeRows, node_rows, terminal_level_bounds
 from svmpc.control.problem_builder import NodeModels, TerminalValueRow
 from svmpc.control.task_cost import GoalDistanceCost
 from svmpc.errors import ConfigError
@@ -299,8 +299,9 @@ def native_model_class() -> type:
             code_rows = len(spec.rows.names) - (1 if value_row is not None else 0)
             base.__init__(self, nodes.library, nodes.symbol(spec), system.state_dim, system.control_dim,
                           spec.terminal, code_rows, task_parameters(task), grid, scale)
-            self.g_lb = spec.rows.lower
-            self.g_ub = spec.rows.upper
+            self.node_rows = spec.rows
+            self.g_lb, self.g_ub = (terminal_level_bounds(spec.rows, value_row.margin) if value_row is not None
+                                    else (spec.rows.lower, spec.rows.upper))
             self.row_names = spec.rows.names
             self.row_scales = spec.rows.scales.copy()
             self.terminal = spec.terminal
@@ -362,7 +363,7 @@ def build_native_models(system: Any, time_step: float, cost: Any, scaling: Const
         return NodeSpec(index == horizon, rows)
 
     specs = [spec(k, path_rows and k > 0) for k in range(horizon)]
-    specs.append(spec(horizon, path_rows and value_row is None, value_row))
+    specs.append(spec(horizon, path_rows, value_row))  # SV-MPC's terminal: l rows beside V (node_rows)
     key = (system.dynamics_fingerprint(), system.name, float(time_step), id(cost), repr(scaling), repr(arena),
            repr(obstacles), id(failure_jax), float(path_margin), tuple(sorted({s.key for s in specs})))
     if key not in _NODES:

@@ -5,6 +5,10 @@ Rows g in [g_lb, g_ub], each multiplied by its scale
 controls (m) | saturated axes (one per axis) | arena walls (2, linear in the position) |
 obstacles (one per shape: exact signed distance) | user failure function (1) | value (1);
 each family present or not depending on the node (see :mod:`svmpc.control.problem_builder`).
+SV-MPC's terminal node has both the failure rows and the value row: the true V_s is <= l
+everywhere, so demanding l(x_h) >= level beside V_s(x_h) >= level is sound, and it keeps an
+interpolated V that reads above l (near corners and thin shapes) from passing a plan
+(:func:`terminal_level_bounds`).
 The Python node model (:mod:`svmpc.control.system_action_model`) and the compiled one
 (:mod:`svmpc.control.native_action_model`) share this layout.
 """
@@ -38,6 +42,29 @@ class NodeRows:
     failure_function: Any
     function_row: int
     value_row: int
+    path_margin: float = 0.0  # the failure rows' level: l(x) >= path_margin
+
+
+def terminal_level_bounds(rows: NodeRows, level: float) -> tuple[np.ndarray, np.ndarray]:
+    """Scaled (lower, upper) bounds of ``rows`` demanding V_s >= level and min over l >= level.
+
+    The failure rows (walls, obstacles, the user's function) keep their path margin where that is
+    higher than ``level``; the value row takes ``level``.
+    """
+    lower, upper = rows.lower.copy(), rows.upper.copy()
+    if rows.value_row >= 0:
+        lower[rows.value_row] = level * rows.scales[rows.value_row]
+    shift = max(0.0, float(level) - rows.path_margin)
+    if shift > 0.0:
+        if rows.wall_row >= 0:
+            walls = slice(rows.wall_row, rows.wall_row + 2)
+            lower[walls] += shift * rows.scales[walls]
+            upper[walls] -= shift * rows.scales[walls]
+        obstacles = slice(rows.obstacle_row, rows.obstacle_row + len(rows.obstacles))
+        lower[obstacles] += shift * rows.scales[obstacles]
+        if rows.function_row >= 0:
+            lower[rows.function_row] += shift * rows.scales[rows.function_row]
+    return lower, upper
 
 
 def node_rows(
@@ -94,4 +121,5 @@ def node_rows(
         upper=np.array(upper, dtype=float), control_rows=with_controls, saturated=saturated,
         saturation_row=saturation_row, wall_row=wall_row, obstacles=shapes, obstacle_row=obstacle_row,
         failure_function=function, function_row=function_row, value_row=value_index,
+        path_margin=float(path_margin),
     )

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from svmpc.config.limits import DEFAULT_VALUE_MARGIN
 from svmpc.errors import ConfigError
 
 
@@ -17,11 +18,15 @@ class MpcSettings:
     violation and its largest dynamics gap are at most ``constraint_tolerance``.
     ``value_margin`` is the level of the terminal constraint V_s(x_h) >= margin;
     With ``adaptive_value_margin`` (and a builder offering ``set_value_margin``)
-    each step demands V_s(x_h) >= min(value_margin, max(V_s(x_0), 0)): the
-    paper's guarantee needs only V_s(x_h) >= 0; the margin is extra robustness
-    against value-function error, demanded where it is attainable.  From a
-    state in the band 0 <= V_s < margin the plan must not lose value, instead
-    of being infeasible at every step (which would leave only the fallback).
+    the demanded level is a ratchet over the rollout: it starts at
+    min(value_margin, max(V_s(x_0), 0)), rises with V_s(x_0) up to value_margin
+    and never follows V_s down (a reset starts it again).  The paper's guarantee
+    needs only V_s(x_h) >= 0; the margin is extra robustness against
+    value-function error, demanded where it is attainable.  From a state in the
+    band 0 <= V_s < margin the plan must not lose value, instead of being
+    infeasible at every step (which would leave only the fallback); and a value
+    that errs low along the way cannot talk the demand down with it.  The
+    terminal node also demands l(x_h) >= the level (the true V_s is <= l).
     ``value_scale`` multiplies that row for conditioning (stack-facts found x100
     best for its value function; with a braking-distance value, whose gradient is
     O(1), x10 took 75 QP iterations per step where x100 took 400-600; with the
@@ -51,7 +56,7 @@ class MpcSettings:
     max_sqp_iterations: int = 3
     max_qp_iterations: int = 200
     constraint_tolerance: float = 1e-3
-    value_margin: float = 0.0
+    value_margin: float = DEFAULT_VALUE_MARGIN  # as [mpc] value_margin in TOML
     value_scale: float = 3.0
     adaptive_value_margin: bool = True
     termination_tolerance: float = 1e-3

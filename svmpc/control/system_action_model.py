@@ -21,7 +21,7 @@ import numpy as np
 
 from svmpc.control.constraint_scaling import ConstraintScaling
 from svmpc.control.node_functions import NodeFunctions
-from svmpc.control.node_rows import node_rows
+from svmpc.control.node_rows import node_rows, terminal_level_bounds
 from svmpc.control.problem_builder import TerminalValueRow
 from svmpc.control.task_cost import GoalDistanceCost
 from svmpc.systems.jax_system import JaxControlAffineSystem
@@ -114,8 +114,9 @@ class SystemActionModel(crocoddyl.ActionModelAbstract):
         self.value_constraint = value_row
         self._value_row = rows.value_row
         crocoddyl.ActionModelAbstract.__init__(self, crocoddyl.StateVector(n), m, 1, len(names), 0)
-        self.g_lb = rows.lower.copy()
-        self.g_ub = rows.upper.copy()
+        self.node_rows = rows
+        self.g_lb, self.g_ub = terminal_level_bounds(rows, value_row.margin) if value_row is not None else (
+            rows.lower.copy(), rows.upper.copy())
         self.row_names = names
         self.row_scales = rows.scales.copy()
 

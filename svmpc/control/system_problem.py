@@ -107,7 +107,7 @@ class SystemProblemBuilder:
             )
 
         running = tuple(node(k, path=self.path_rows and k > 0) for k in range(horizon))
-        terminal = node(horizon, path=self.path_rows and value_row is None, value=value_row)
+        terminal = node(horizon, path=self.path_rows, value=value_row)  # SV-MPC: l rows beside V (node_rows)
         scales = tuple(m.row_scales for m in running) + (terminal.row_scales,)
         return NodeModels(running=running, terminal=terminal, row_scales=scales)
 

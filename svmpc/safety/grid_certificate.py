@@ -7,11 +7,19 @@ fail under the safe policy).  For each candidate delta in increasing order,
 N = (2/eps)(ln(1/beta) + 1) states are drawn uniformly from {V >= delta} in the
 scenario's sampling box and driven by the HJ safe policy on the study's plant
 (zero-order hold over each control period, RK4 substeps, saturated axes
-clamped) for the scenario's task duration; the margin l is checked after every
-control period.  The first delta with no failure is certified: a state drawn
+clamped) for the scenario's task duration; the margin l is checked along the
+plant's continuous path (RK4's dense output, :mod:`svmpc.systems.dense_path`,
+8 points per substep), not only after each control period.  The first delta with no failure is certified: a state drawn
 from {V >= delta} fails under the safe policy within the horizon with
 probability at most eps, at confidence 1 - beta.  The certificate (delta, eps,
 beta, N, every level tried) is stored in the value artifact's metadata.
+
+Uniform states rarely start where SV-MPC's plans end, on the boundary of the set.  So each level
+also draws N states from the *band* {delta <= V < delta + band} (default 0.1, in l's unit), the
+layer along the boundary where the interpolant is least exact and corners and thin shapes
+show; a level is certified only if neither draw has a failure.  Each draw bounds the failure
+probability of its own distribution by eps at confidence 1 - beta; both hold together at
+confidence 1 - 2 beta (union bound).
 
 For a robust value (a scenario with a ``[disturbance]``) the plant also applies
 the worst-case disturbance of the full bound, the minimiser of grad V . d, so
@@ -26,14 +34,17 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from svmpc.errors import ConvergenceError
+from svmpc.errors import ConfigError, ConvergenceError
 from svmpc.safety.grid_value_function import GridValueFunction
 from svmpc.safety.scenario_approach import check_eps_beta, epsilon_bound, required_samples
 from svmpc.safety.superlevel_sampling import sample_superlevel_set
+from svmpc.systems.dense_path import rk4_dense_path
 from svmpc.systems.rate_disturbance import RateDisturbance
 
 DEFAULT_LEVELS = (0.0, 0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.5)
 CERTIFICATE_KEY = "certificate"
+PATH_CHECK = "; l checked along the continuous path (RK4 dense output), not only at the control samples"
+DEFAULT_BAND = 0.1  # width of the boundary band {delta <= V < delta + band} drawn beside the uniform states
 
 
 @dataclass(frozen=True)
@@ -54,15 +65,20 @@ class LevelCertificate:
     method: str = ("scenario approach: HJ safe policy on the plant (zero-order hold, RK4) from N uniform "
                    "samples of {V >= level}, zero failures allowed")
     disturbance: dict[str, float] | None = None  # worst-case rate disturbance bounds the plant applied
+    band: float | None = None  # N more states from {level <= V < level + band} at every level (None: none)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
     def summary(self) -> str:
         against = "" if not self.disturbance else f" against the worst-case disturbance {self.disturbance}"
-        return (f"certified level delta = {self.level:g}: 0 of {self.samples} sampled states of {{V >= delta}} "
-                f"failed under the safe policy{against} within {self.horizon_s:g} s (eps = {self.eps:g} at confidence "
-                f"1 - {self.beta:g}); {{V >= delta}} is {100 * self.certified_share_of_safe_set:.1f}% of {{V >= 0}}")
+        band = "" if not self.band else (f", nor 0 of {self.samples} of the band {{delta <= V < delta + "
+                                         f"{self.band:g}}}")
+        confidence = self.beta if not self.band else 2 * self.beta
+        return (f"certified level delta = {self.level:g}: 0 of {self.samples} sampled states of {{V >= delta}}{band} "
+                f"failed under the safe policy{against} within {self.horizon_s:g} s (eps = {self.eps:g} for each, at "
+                f"confidence 1 - {confidence:g}); {{V >= delta}} is {100 * self.certified_share_of_safe_set:.1f}% "
+                f"of {{V >= 0}}")
 
 
 def certificate_of(vf: Any) -> LevelCertificate | None:
@@ -86,10 +102,12 @@ def certified_level(value_function: Any) -> float | None:
 
 def safe_policy_failures(vf: GridValueFunction, states: np.ndarray, failure_margin: Callable[[np.ndarray], np.ndarray],
                          steps: int, time_step: float, substeps: int,
-                         disturbance: RateDisturbance | None = None) -> np.ndarray:
-    """Which states enter the failure set when driven by the safe policy, checked every control period.
+                         disturbance: RateDisturbance | None = None, continuous: bool = True) -> np.ndarray:
+    """Which states enter the failure set when driven by the safe policy.
 
-    With a ``disturbance`` the plant applies its worst case against ``vf`` (held over each period).
+    ``continuous``: l is checked along the path between the samples (RK4's dense output), else
+    after every control period only.  With a ``disturbance`` the plant applies its worst case
+    against ``vf`` (held over each period).
     """
     x = np.array(states, dtype=float)
     failed = failure_margin(x) < 0.0
@@ -98,8 +116,13 @@ def safe_policy_failures(vf: GridValueFunction, states: np.ndarray, failure_marg
         push = None
         if disturbance is not None:
             push = disturbance.worst_case(vf.values_and_gradients(x, extrapolate=True)[1])
-        x = vf.system.rk4_step(x, controls, time_step, substeps, push)
-        failed |= failure_margin(x) < 0.0
+        if continuous:
+            path = rk4_dense_path(vf.system, x, controls, time_step, substeps, push)
+            x = path.end
+            failed |= np.min(failure_margin(path.samples), axis=0) < 0.0
+        else:
+            x = vf.system.rk4_step(x, controls, time_step, substeps, push)
+            failed |= failure_margin(x) < 0.0
     return failed
 
 
@@ -117,10 +140,12 @@ def certify_level(
     log: Callable[[str], None] = print,
     disturbance: RateDisturbance | None = None,
     state_names: tuple[str, ...] | None = None,
+    band: float | None = DEFAULT_BAND,
 ) -> LevelCertificate:
     """The smallest of ``levels`` (tried in increasing order) at which no sampled state fails.
 
     With a ``disturbance`` the plant applies its worst case (see :func:`safe_policy_failures`).
+    With a ``band`` (> 0) every level also draws N states from {level <= V < level + band}.
 
     Raises ConvergenceError when every level fails.
     """
@@ -130,22 +155,40 @@ def certify_level(
     lower, upper = (np.asarray(b, dtype=float) for b in sampling_box)
     tried: list[dict[str, float]] = []
     start = time.perf_counter()
+    if band is not None and not (np.isfinite(band) and band > 0.0):
+        raise ConfigError(f"--band must be a positive number, got {band}")
+
+    def failures_among(states: np.ndarray) -> int:
+        return int(np.count_nonzero(safe_policy_failures(vf, states, failure_margin, steps, time_step,
+                                                         substeps, disturbance)))
+
     for level in sorted(float(v) for v in levels):
-        states = sample_superlevel_set(vf, n, level, np.random.default_rng([seed, len(tried)]), lower, upper)
-        failures = int(np.count_nonzero(safe_policy_failures(vf, states, failure_margin, steps, time_step,
-                                                             substeps, disturbance)))
+        rng = np.random.default_rng([seed, len(tried)])
+        failures = failures_among(sample_superlevel_set(vf, n, level, rng, lower, upper))
         bound = float(epsilon_bound(n, failures, beta))
-        tried.append({"level": level, "failures": failures, "eps_bound": bound})
-        log(f"level {level:g}: {failures} of {n} states failed under the safe policy within {horizon_s:g} s "
-            f"(eps bound {bound:.4f} at confidence 1 - {beta:g})")
+        entry = {"level": level, "failures": failures, "eps_bound": bound}
+        line = (f"level {level:g}: {failures} of {n} states failed under the safe policy within {horizon_s:g} s "
+                f"(eps bound {bound:.4f} at confidence 1 - {beta:g})")
+        if band is not None:
+            band_states = sample_superlevel_set(vf, n, level, np.random.default_rng([seed, len(tried), 1]),
+                                                lower, upper, below=level + band)
+            entry["band_failures"] = band_failures = failures_among(band_states)
+            entry["band_eps_bound"] = float(epsilon_bound(n, band_failures, beta))
+            line += f"; {band_failures} of {n} in the band {{{level:g} <= V < {level + band:g}}}"
+            failures += band_failures
+        tried.append(entry)
+        log(line)
         if failures == 0:
             share = _superlevel_share(vf, level, lower, upper, seed)
             described = None
             if disturbance is not None:
                 names = state_names or tuple(f"x{i}" for i in range(disturbance.state_dim))
                 described = disturbance.describe(names)
+            method = LevelCertificate.method + PATH_CHECK
+            if band is not None:
+                method += f"; also N uniform samples of the band {{level <= V < level + {band:g}}}"
             return LevelCertificate(level, eps, beta, n, horizon_s, time_step, substeps, seed, tried, share,
-                                    time.perf_counter() - start, disturbance=described)
+                                    time.perf_counter() - start, disturbance=described, band=band, method=method)
     raise ConvergenceError(f"no level certified: every level tried ({', '.join(f'{v:g}' for v in levels)}) had "
                            f"failures under the safe policy; refine the grid or try higher levels")
 

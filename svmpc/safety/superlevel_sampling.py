@@ -41,10 +41,11 @@ def sample_box_where(
 
 def sample_superlevel_set(
     vf: GridValueFunction, count: int, level: float, rng: np.random.Generator,
-    lower: np.ndarray | None = None, upper: np.ndarray | None = None,
+    lower: np.ndarray | None = None, upper: np.ndarray | None = None, below: float | None = None,
 ) -> np.ndarray:
-    """``count`` states uniform in the box (default: the grid) with V >= ``level``.
+    """``count`` states uniform in the box (default: the grid) with V >= ``level`` (and V < ``below``).
 
+    With ``below`` the states lie in the band level <= V < below, the layer along the set's boundary.
     Rejection sampling in batches of ``4 * count`` (at most ``MAX_BATCHES``); a
     ConfigError if the set is (nearly) empty in the box.
     """
@@ -53,8 +54,9 @@ def sample_superlevel_set(
 
     def score(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         v = vf.values_at(x)
-        return v, v >= level
+        return v, (v >= level) if below is None else (v >= level) & (v < below)
 
+    described = f"{{V >= {level:g}}}" if below is None else f"the band {{{level:g} <= V < {below:g}}}"
     states, _, _ = sample_box_where(score, lower, upper, count, rng, 4 * count, MAX_BATCHES * 4 * count,
-                                    f"the safe set {{V >= {level:g}}} in this box")
+                                    f"the safe set {described} in this box")
     return states

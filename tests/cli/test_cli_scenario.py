@@ -123,3 +123,20 @@ def test_stress_and_soundness_on_a_scenario_file(tmp_path, tiny, tiny_value):
     assert done.stdout.count("sampled states with V >=") == 2
     _one_line_error(svmpc_in_process("bench", "soundness", "--scenario", str(tiny), "--value", str(value), "--levels", "0,x",
                            cwd=tmp_path), "--levels")
+
+
+def test_value_resolution_check_says_whether_the_zero_level_is_resolved(tmp_path, tiny):
+    done = svmpc_in_process("value", "--scenario", str(tiny), "--out", str(tmp_path / "v.npz"), "--resolution-check",
+                            cwd=tmp_path)
+    lines = [line for line in (done.stdout + done.stderr).splitlines() if "resolution check:" in line]
+    assert len(lines) == 1 and "[9, 9, 6, 4]" in lines[0], (done.stdout, done.stderr)
+    # the exit status follows the verdict: 0 resolved, 3 not (with a finer grid named)
+    assert done.returncode == (0 if "is resolved" in lines[0] else 3), lines[0]
+    if done.returncode == 3:
+        assert "[33, 33, 24, 11]" in lines[0]
+    assert (tmp_path / "v.npz").exists()  # the value itself is saved either way
+
+
+def test_value_resolution_check_of_a_learned_value_is_refused(tmp_path, tiny):
+    done = svmpc_in_process("value", "--scenario", str(tiny), "--learned", "--resolution-check", cwd=tmp_path)
+    _one_line_error(done, "no grid")

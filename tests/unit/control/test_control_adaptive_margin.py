@@ -1,4 +1,5 @@
-"""SV-MPC demands V_s(x_h) >= min(margin, V_s(x_0)): the margin only where it is attainable."""
+"""SV-MPC demands V_s(x_h) >= min(margin, V_s(x_0)): the margin only where it is attainable, as a
+ratchet that never follows V_s down within a rollout."""
 
 import numpy as np
 
@@ -46,3 +47,16 @@ def test_baseline_has_no_terminal_margin(coarse_dubins_scenario, coarse_dubins_v
     controller = _controller(coarse_dubins_scenario, None)
     _, record = controller.step(np.array([0.0, 3.0, 0.0, 1.0]))
     assert record.terminal_margin is None
+
+
+def test_the_level_never_follows_the_value_down(coarse_dubins_scenario, coarse_dubins_value):
+    high = _state_with_value_between(coarse_dubins_value, 0.06, 0.09)
+    low = _state_with_value_between(coarse_dubins_value, 0.01, 0.03)
+    controller = _controller(coarse_dubins_scenario, coarse_dubins_value)
+    _, first = controller.step(high)
+    _, second = controller.step(low)  # the value fell: the demand stays
+    assert first.terminal_margin == coarse_dubins_value.value(high)
+    assert second.terminal_margin == first.terminal_margin
+    controller.reset()  # a new rollout starts the ratchet again
+    _, fresh = controller.step(low)
+    assert fresh.terminal_margin == coarse_dubins_value.value(low)

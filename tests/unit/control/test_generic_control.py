@@ -138,15 +138,37 @@ def test_node_rows_and_bounds(node_models):
     assert entry["first"].row_names == ("turn_rate", "acceleration")
     assert entry["path"].row_names == ("turn_rate", "acceleration", "limit_v", "wall_x", "wall_y",
                                        "obstacle_0:disc", "obstacle_1:box")
-    assert entry["sv_terminal"].row_names == ("limit_v", "value")
-    assert entry["base_terminal"].row_names == ("limit_v", "wall_x", "wall_y", "obstacle_0:disc", "obstacle_1:box")
-    assert entry["sv_terminal"].value_row_index == 1
+    failure_rows = ("limit_v", "wall_x", "wall_y", "obstacle_0:disc", "obstacle_1:box")
+    assert entry["sv_terminal"].row_names == failure_rows + ("value",)  # min(V, l) >= level: both rows
+    assert entry["base_terminal"].row_names == failure_rows
+    assert entry["sv_terminal"].value_row_index == 5
     unicycle = node_models[("unicycle3d", False, 0.0)]
     assert unicycle["first"].row_names == ("turn_rate",)
-    assert unicycle["sv_terminal"].row_names == ("value",)
+    assert unicycle["sv_terminal"].row_names[-1] == "value"
     path = entry["path"]
     np.testing.assert_allclose(path.g_lb[:2] / path.row_scales[:2], [-2.5, -3.0])
     np.testing.assert_allclose(path.g_lb[3:5], [-4.0 + 0.01, -4.0 + 0.01])  # walls tightened by path_margin
+
+
+def test_the_terminal_level_tightens_the_failure_rows_too(node_models):
+    """SV-MPC's terminal demands l(x_h) >= level beside V(x_h) >= level (the true V is <= l)."""
+    from svmpc.control.problem_builder import set_terminal_value_margin
+
+    entry = node_models[("dubins4d", False, 0.0)]
+    terminal = entry["sv_terminal"]
+    rows, scales = terminal.node_rows, terminal.row_scales
+    lower, upper = np.array(terminal.g_lb), np.array(terminal.g_ub)
+    models = type("Models", (), {"terminal": terminal})()
+    try:
+        set_terminal_value_margin(models, 0.25)
+        np.testing.assert_allclose(terminal.g_lb[1:5] / scales[1:5], [-4.0 + 0.25, -4.0 + 0.25, 0.25, 0.25])
+        np.testing.assert_allclose(terminal.g_ub[1:3] / scales[1:3], [4.0 - 0.25, 4.0 - 0.25])
+        assert terminal.g_lb[5] / scales[5] == pytest.approx(0.25)
+        set_terminal_value_margin(models, 0.0)  # below the path margin: the failure rows keep theirs
+        np.testing.assert_allclose(terminal.g_lb[1:5] / scales[1:5], [-4.0 + 0.01, -4.0 + 0.01, 0.01, 0.01])
+        assert terminal.g_lb[5] == 0.0 and rows.path_margin == pytest.approx(0.01)
+    finally:
+        terminal.g_lb, terminal.g_ub = lower, upper
 
 
 def test_node_value_row_is_the_scaled_value(node_models):
@@ -254,4 +276,6 @@ def test_unicycle_sv_mpc_stays_safe_from_seeded_states(unicycle):
         assert result.min_margin >= 0.0
         assert len(result.states) == 201
         solver = sum(r.source == ControlSource.SOLVER for r in result.records)
-        assert solver > 100, f"only {solver} solver steps from {x0}"
+        # on this coarse grid V reads above l near the walls, and the terminal's l >= level rows then
+        # reject some plans that V alone would pass: 98 to 200 of 200 steps come from the solver
+        assert solver >= 80, f"only {solver} solver steps from {x0}"

@@ -25,8 +25,11 @@ def test_certify_level_finds_the_first_level_without_failures(coarse_dubins_scen
                                 horizon_s=1.0, time_step=0.01, eps=0.2, beta=0.1, seed=3,
                                 levels=(0.0, 0.1, 0.3, 0.6), log=lines.append)
     assert certificate.samples == required_samples(0.2, 0.1)
-    assert certificate.levels_tried[-1]["failures"] == 0 and certificate.level == certificate.levels_tried[-1]["level"]
-    assert all(row["failures"] > 0 for row in certificate.levels_tried[:-1])
+    last = certificate.levels_tried[-1]
+    assert last["failures"] == last["band_failures"] == 0 and certificate.level == last["level"]
+    # a level is refused if either draw, uniform or boundary band, has a failure
+    assert all(row["failures"] + row["band_failures"] > 0 for row in certificate.levels_tried[:-1])
+    assert certificate.band == 0.1 and "band" in certificate.method and "band" in certificate.summary()
     assert 0.0 < certificate.certified_share_of_safe_set <= 1.0
     assert len(lines) == len(certificate.levels_tried)
     # the certificate is what it says: no state of {V >= level} drawn anew fails either (same N, new seed)
@@ -36,6 +39,24 @@ def test_certify_level_finds_the_first_level_without_failures(coarse_dubins_scen
     states = sample_superlevel_set(coarse_dubins_value, 20, certificate.level, np.random.default_rng(11), lower, upper)
     failed = safe_policy_failures(coarse_dubins_value, states, scenario.failure.margin_grid, 100, 0.01, 4)
     assert failed.sum() <= 2  # eps = 0.2: a bound on the rate, so a few are allowed, not most
+
+
+def test_the_band_draw_lies_in_the_band(coarse_dubins_scenario, coarse_dubins_value):
+    from svmpc.safety.superlevel_sampling import sample_superlevel_set
+
+    lower, upper = coarse_dubins_scenario.sampling_box()
+    states = sample_superlevel_set(coarse_dubins_value, 200, 0.1, np.random.default_rng(5), lower, upper, below=0.2)
+    values = coarse_dubins_value.values_at(states)
+    assert states.shape == (200, 4) and np.all((values >= 0.1) & (values < 0.2))
+
+
+@pytest.mark.parametrize("band", [-0.1, float("nan")])
+def test_a_band_that_is_not_positive_is_refused(coarse_dubins_scenario, coarse_dubins_value, band):
+    from svmpc.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="--band"):
+        certify_level(coarse_dubins_value, coarse_dubins_scenario.failure.margin_grid,
+                      coarse_dubins_scenario.sampling_box(), 0.1, 0.01, eps=0.5, beta=0.5, levels=(0.0,), band=band)
 
 
 def test_no_level_certified_is_a_clear_error(coarse_dubins_scenario, coarse_dubins_value):
