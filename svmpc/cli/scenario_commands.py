@@ -32,12 +32,20 @@ def value_scenario(
     width: int = width_option(),
     samples: int = samples_option(),
     time_horizon: float = time_horizon_option(),
+    resolution_check: bool = typer.Option(
+        False, "--resolution-check",
+        help="Also solve on the grid of half the nodes and say whether the zero level is resolved "
+             "(docs/value_function.md); exit status 3 when it is not."),
     devices: Optional[int] = devices_option(),
     coordinator: Optional[str] = coordinator_option(),
     processes: int = processes_option(),
     process_id: int = process_id_option(),
 ) -> None:
     """Compute the converged HJ safety value function of a planar scenario (or --learned: a DeepReach value)."""
+    if learned and resolution_check:
+        from svmpc.errors import ConfigError
+
+        raise ConfigError("--resolution-check compares grid values; a --learned value has no grid")
     if learned:
         if devices is not None or coordinator is not None or processes != 1:
             from svmpc.errors import ConfigError
@@ -84,6 +92,14 @@ def value_scenario(
         return
     path = save_value_function(vf, target)
     typer.echo(f"saved {path}")
+    if resolution_check:
+        from svmpc.safety.resolution_check import compare_resolutions
+
+        verdict = compare_resolutions(loaded, vf)
+        if not verdict.resolved:
+            typer.secho(f"WARNING: {verdict.summary()}", fg=typer.colors.RED, bold=True, err=True)
+            raise typer.Exit(3)
+        typer.echo(verdict.summary())
 
 
 def _parse_state(text: str, size: int) -> tuple[float, ...]:
@@ -219,6 +235,10 @@ def study(
     out: Optional[Path] = typer.Option(None, "--out", show_default=False,
                                        help="Output directory (default: runs/NAME, NAME the scenario's name)."),
     cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory."),
+    referee: str = typer.Option("continuous", "--referee",
+                                help="continuous: also judge l(x) along the plant's path between the control "
+                                     "samples (the table's referee column; success stays the samples'), none: "
+                                     "do not (docs/verification.md)."),
     cluster: Optional[str] = cluster_option(),
     resume: bool = resume_option(),
 ) -> None:
@@ -245,7 +265,7 @@ def study(
     check_run_options(out, trials=trials, seed=seed)
     reference = defaults.reference_horizon if defaults.reference_horizon in chosen else None
     config = StudyConfig(trials=trials, horizons=chosen, seed=seed, reference_horizon=reference,
-                         workers=resolve_workers(workers, 2 * len(chosen) * trials, typer.echo))
+                         workers=resolve_workers(workers, 2 * len(chosen) * trials, typer.echo), referee=referee)
     typer.echo(f"scenario '{loaded.name}' ({loaded.source}): {config.trials} trials x "
                f"{2 * len(config.horizons)} methods, seed {config.seed}, {config.workers} workers")
     with batch_executor(cluster, config.workers) as executor:
