@@ -31,12 +31,12 @@ def coordinator_option() -> Any:
 
 def processes_option() -> Any:
     return typer.Option(1, "--num-processes", envvar="SVMPC_NUM_PROCESSES", rich_help_panel=PANEL,
-                        help="Processes of a multi-host solve (one a host).")
+                        show_default=False, help="Processes of a multi-host solve (one a host; default 1).")
 
 
 def process_id_option() -> Any:
     return typer.Option(0, "--process-id", envvar="SVMPC_PROCESS_ID", rich_help_panel=PANEL,
-                        help="This process's index in [0, --num-processes).")
+                        show_default=False, help="This process's index in [0, --num-processes) (default 0).")
 
 
 def _file_devices(scenario: Path) -> int:

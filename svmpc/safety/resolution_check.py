@@ -127,7 +127,8 @@ def compare_resolutions(scenario: "Scenario", fine: "GridValueFunction",
     periodic = tuple(a.periodic for a in scenario.system.state_axes)
     coarse_scenario = with_grid_shape(scenario, coarser_shape(tuple(scenario.value_grid.shape), periodic))
     try:
-        coarse = compute_value(coarse_scenario, progress=progress, allow_unconverged=True)
+        # one device: the coarse grid has 2^-d of the nodes, and its leading axis need not divide
+        coarse = compute_value(coarse_scenario, progress=progress, allow_unconverged=True, devices=1)
     except ConfigError as error:
         if "safe set is empty" not in str(error):
             raise

@@ -67,7 +67,10 @@ def compute_value(
         from svmpc.safety.braking_value import BrakingValueFunction
 
         return BrakingValueFunction.from_scenario(scenario)  # type: ignore[return-value]
-    devices = scenario.value_solve.devices if devices is None else check_value_devices(devices, devices_option)
+    if devices is None:
+        devices, devices_option = scenario.value_solve.devices, f"{scenario.source}: [value] devices ="
+    else:
+        devices = check_value_devices(devices, devices_option)
     shape = tuple(scenario.value_grid.shape)
     sharding = None
     if devices == 1:
@@ -195,5 +198,25 @@ def resolve_value(
     """The value a command uses, and its file: ``value_path`` if given, else the cache (computed if missing)."""
     return load_or_compute(
         value_path, cached_value_path(scenario, cache_dir), lambda path: load_value(path, scenario),
-        lambda: compute_value(scenario, progress=progress, report_to=lambda r: log(f"value function: {r.summary()}")),
+        lambda: compute_value(scenario, progress=progress, report_to=lambda r: log(f"value function: {r.summary()}"),
+                              devices=devices_here(scenario, log)),
         scenario.value_grid.shape, log)
+
+
+def devices_here(scenario: Scenario, log: Callable[[str], None] = print) -> int:
+    """The scenario's ``[value] devices`` where JAX sees that many, else 1 (said in ``log``).
+
+    Only ``svmpc value`` can ask XLA for CPU devices before JAX starts; a run or a study that has to
+    compute a missing value solves it on the devices there are (the same value to round-off).
+    """
+    wanted = scenario.value_solve.devices
+    if wanted == 1:
+        return 1
+    import jax
+
+    seen = len(jax.devices())
+    if seen >= wanted:
+        return wanted
+    log(f"value function: [value] devices = {wanted}, but JAX sees {seen} device(s) here: solving on one "
+        f"(`svmpc value --scenario F` shards it; docs/scale.md)")
+    return 1

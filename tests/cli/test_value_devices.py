@@ -144,3 +144,19 @@ def test_a_value_table_leaves_the_safety_hash_and_the_record_of_other_files_alon
     one, two = load_scenario(plain), load_scenario(sharded)
     assert one.safety_hash() == two.safety_hash() and two.value_solve.devices == 2
     assert "value" not in one.to_dict() and two.to_dict()["value"] == {"devices": 2}
+
+
+def test_a_run_that_computes_a_missing_value_solves_it_on_the_devices_there_are(tmp_path):
+    """Only ``svmpc value`` asks XLA for CPU devices before JAX starts: a run or a study that must compute a
+    value whose file says ``[value] devices = 2`` solves it on this process's one device, and says so."""
+    import jax
+
+    from svmpc.safety.scenario_value import devices_here
+    from svmpc.scenarios import load_scenario
+
+    path = tmp_path / "sharded.toml"
+    path.write_text(TINY + "[value]\ndevices = 2\n")
+    said: list[str] = []
+    assert len(jax.devices()) == 1  # the test process: no forced host devices
+    assert devices_here(load_scenario(path), said.append) == 1
+    assert len(said) == 1 and "[value] devices = 2, but JAX sees 1 device(s) here: solving on one" in said[0]
