@@ -153,10 +153,14 @@ class CompareOutcome:
     fallbacks: int
     smoothness: float
     solve_times: np.ndarray
+    # the plant's referee (l along the continuous path between samples; None: not refereed)
+    referee_min_margin: float | None = None
+    referee_failure_step: int | None = None
 
     def summary(self) -> dict[str, Any]:
         return {"trial": self.trial, "controller": self.controller, "disturbance_bound": self.level,
                 "success": not self.failed, "min_margin": self.min_margin, "cost": self.cost,
+                "referee_min_margin": self.referee_min_margin, "referee_failure_step": self.referee_failure_step,
                 "time_to_goal": self.time_to_goal, "interventions": self.interventions,
                 "safe_policy_steps": self.safe_policy_steps, "fallbacks": self.fallbacks,
                 "smoothness": self.smoothness}
@@ -180,7 +184,8 @@ def outcome_of(result: RolloutResult, trial: int, key: str, level: float, bench:
         safe_policy_steps=sum(1 for r in records if getattr(r, "safe_policy", False)),
         fallbacks=result.fallback_count,
         smoothness=control_smoothness(result.controls, bench.control_lower, bench.control_upper),
-        solve_times=np.array([r.solve_time for r in records]))
+        solve_times=np.array([r.solve_time for r in records]),
+        referee_min_margin=result.referee_min_margin, referee_failure_step=result.referee_failure_step)
 
 
 # ---------------------------------------------------------------- grid systems
@@ -387,9 +392,12 @@ def comparison_table(outcomes: list[CompareOutcome], config: CompareConfig) -> l
             successful = [o.cost for o in rollouts if not o.failed]
             times = [o.time_to_goal for o in rollouts if o.time_to_goal is not None]
             solve = np.concatenate([o.solve_times for o in rollouts]) if rollouts else np.zeros(0)
+            judged = [o for o in rollouts if o.referee_min_margin is not None]
             row: dict[str, Any] = {
                 "disturbance_bound": level, "controller": key, "name": CONTROLLERS[key], "trials": len(rollouts),
                 "failures": int(sum(failed)), "success_rate": success_rate(failed),
+                "referee_failures": sum(1 for o in judged if o.referee_failure_step is not None) if judged else None,
+                "referee_min_clearance": min(o.referee_min_margin for o in judged) if judged else None,
                 "mean_cost_successful": float(np.mean(successful)) if successful else None,
                 "reached_goal": len(times), "mean_time_to_goal": float(np.mean(times)) if times else None,
                 "interventions_per_rollout": float(np.mean([o.interventions for o in rollouts])),
@@ -419,17 +427,20 @@ def comparison_markdown(results: dict[str, Any]) -> str:
              f"K = {config['mismatch']:g} ({results.get('mismatch_text')}); {config['trials']} trials per bound, "
              f"horizon {config['horizon']}, filter level {results['level']:g}, CBF alpha {config['alpha']:g}, "
              f"seed {config['seed']}; initial states from {results['initial_states_from']}.", "",
-             "| B | controller | success | mean cost | paired vs SV-MPC: mean diff (higher, n) | time to goal s "
-             "(reached) | interventions / rollout | fallback steps | smoothness | solve ms median / p99 |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "| B | controller | success | referee: collisions / min clearance | mean cost | paired vs SV-MPC: mean "
+             "diff (higher, n) | time to goal s (reached) | interventions / rollout | fallback steps | smoothness | "
+             "solve ms median / p99 |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for row in results["table"]:
         cost = "-" if row["mean_cost_successful"] is None else f"{row['mean_cost_successful']:.3f}"
         paired = row["paired_vs_svmpc"]
         pair_text = "-" if paired is None else (f"{paired['mean_cost_difference']:+.3f} "
                                                  f"({100 * paired['higher_cost_share']:.0f}%, {paired['pairs']})")
         ttg = "-" if row["mean_time_to_goal"] is None else f"{row['mean_time_to_goal']:.2f}"
+        referee = ("-" if row.get("referee_failures") is None
+                   else f"{row['referee_failures']} / {row['referee_min_clearance']:.4f}")
         lines.append(
-            f"| {row['disturbance_bound']:g} | {row['name']} | {100 * row['success_rate']:.0f}% | {cost} | "
+            f"| {row['disturbance_bound']:g} | {row['name']} | {100 * row['success_rate']:.0f}% | {referee} | {cost} | "
             f"{pair_text} | {ttg} ({row['reached_goal']}/{row['trials']}) | {row['interventions_per_rollout']:.1f} | "
             f"{row['fallback_steps']} | {row['smoothness']:.4f} | {row['solve_ms']['median']:.2f} / "
             f"{row['solve_ms']['p99']:.2f} |")

@@ -87,11 +87,15 @@ class RobustnessOutcome:
     cost: float
     fallback_steps: int
     solve_times: np.ndarray
+    # the plant's referee (l along the continuous path between samples; None: not refereed)
+    referee_min_margin: float | None = None
+    referee_failure_step: int | None = None
 
     def summary(self) -> dict[str, Any]:
         return {"trial": self.trial, "controller": self.controller, "scale": self.scale,
                 "success": not self.failed, "min_margin": self.min_margin, "cost": self.cost,
-                "fallback_steps": self.fallback_steps}
+                "fallback_steps": self.fallback_steps, "referee_min_margin": self.referee_min_margin,
+                "referee_failure_step": self.referee_failure_step}
 
 
 # ---------------------------------------------------------------- worker side
@@ -135,7 +139,8 @@ def run_robustness_job(context: RobustnessContext, job: tuple[int, str, int, np.
     result = run_closed_loop(context.controllers[key], plant, initial_state, scenario.task.steps,
                              running_cost=goal_distance_cost(scenario), stop_on_failure=True)
     return RobustnessOutcome(trial, key, scale, result.failed, result.min_margin, result.cost,
-                             result.fallback_count, np.array([r.solve_time for r in result.records]))
+                             result.fallback_count, np.array([r.solve_time for r in result.records]),
+                             result.referee_min_margin, result.referee_failure_step)
 
 
 def check_robustness_job(job: tuple[int, str, int, np.ndarray], outcome: Any) -> None:
@@ -220,8 +225,12 @@ def _table(outcomes: list[RobustnessOutcome], config: RobustnessConfig) -> list[
             failed = [o.failed for o in rollouts]
             successful = [o.cost for o in rollouts if not o.failed]
             times = np.concatenate([o.solve_times for o in rollouts]) if rollouts else np.zeros(0)
+            judged = [o for o in rollouts if o.referee_min_margin is not None]
             rows.append({"scale": scale, "controller": key, "name": name, "trials": len(rollouts),
                          "failures": int(sum(failed)), "success_rate": success_rate(failed),
+                         "referee_failures": (sum(1 for o in judged if o.referee_failure_step is not None)
+                                              if judged else None),
+                         "referee_min_clearance": min(o.referee_min_margin for o in judged) if judged else None,
                          "mean_cost_successful": float(np.mean(successful)) if successful else None,
                          "fallback_steps": int(sum(o.fallback_steps for o in rollouts)),
                          "solve_ms": percentiles_ms(times)})
@@ -235,10 +244,13 @@ def robustness_table_markdown(results: dict[str, Any]) -> str:
     lines = [f"Disturbance {config['mode']}, bound = scale x ({bounds}); {config['trials']} trials per scale, "
              f"horizon {config['horizon']}, seed {config['seed']}; initial states from "
              f"{results['initial_states_from']}.", "",
-             "| scale | controller | success | failures | mean cost (successful) | fallback steps | solve ms median |",
-             "|---|---|---|---|---|---|---|"]
+             "| scale | controller | success | failures | referee: collisions / min clearance | mean cost (successful) "
+             "| fallback steps | solve ms median |",
+             "|---|---|---|---|---|---|---|---|"]
     for row in results["table"]:
         cost = "-" if row["mean_cost_successful"] is None else f"{row['mean_cost_successful']:.2f}"
+        referee = ("-" if row.get("referee_failures") is None
+                   else f"{row['referee_failures']} / {row['referee_min_clearance']:.4f}")
         lines.append(f"| {row['scale']:g} | {row['name']} | {100 * row['success_rate']:.0f}% | {row['failures']} | "
-                     f"{cost} | {row['fallback_steps']} | {row['solve_ms']['median']:.2f} |")
+                     f"{referee} | {cost} | {row['fallback_steps']} | {row['solve_ms']['median']:.2f} |")
     return "\n".join(lines) + "\n"

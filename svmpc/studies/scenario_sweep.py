@@ -171,15 +171,18 @@ def sweep_markdown(results: dict[str, Any]) -> str:
     lines = [f"Sweep of '{results['scenario']['name']}': {config['trials']} trials per cell, {config['steps']} "
              f"steps, {config['mode']} disturbance, seed {config['seed']}; initial states from "
              f"{results['initial_states_from']}.{failure}", "",
-             "| horizon | B | K | margin | controller | success | failures | mean cost | paired vs SV-MPC: mean "
-             "diff (higher, n) | fallback steps | solve ms median / p99 |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| horizon | B | K | margin | controller | success | failures | referee: collisions / min clearance | "
+             "mean cost | paired vs SV-MPC: mean diff (higher, n) | fallback steps | solve ms median / p99 |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for row in results["table"]:
         cost = "-" if row["mean_cost_successful"] is None else f"{row['mean_cost_successful']:.3f}"
         paired = row["paired_vs_svmpc"]
         pair_text = "-" if paired is None else (f"{paired['mean_cost_difference']:+.3f} "
                                                  f"({100 * paired['higher_cost_share']:.0f}%, {paired['pairs']})")
         margin = "-" if row["margin"] is None else f"{row['margin']:g}"
+        referee = ("-" if row.get("referee_failures") is None
+                   else f"{row['referee_failures']} / {row['referee_min_clearance']:.4f}")
         lines.append(f"| {row['horizon']} | {row['disturbance']:g} | {row['mismatch']:g} | {margin} | {row['name']} | "
-                     f"{100 * row['success_rate']:.0f}% | {row['failures']} | {cost} | {pair_text} | "
+                     f"{100 * row['success_rate']:.0f}% | {row['failures']} | {referee} | {cost} | {pair_text} | "
                      f"{row['fallback_steps']} | {row['solve_ms']['median']:.2f} / {row['solve_ms']['p99']:.2f} |")
     return "\n".join(lines) + "\n"

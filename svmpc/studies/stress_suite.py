@@ -131,11 +131,20 @@ class StressOutcome:
     wall_s: float
     states: np.ndarray = field(repr=False)
     goals: tuple[tuple[float, float], ...] = ()
+    # the plant's referee (l along the continuous path between samples; None: not refereed)
+    referee_min_margin: float | None = None
+    referee_failure_step: int | None = None
+
+    @property
+    def referee_failed(self) -> bool:
+        """Whether the referee saw the path enter the failure set (between or at the samples)."""
+        return self.referee_failure_step is not None
 
     def summary(self) -> dict[str, Any]:
         return {
             "trial": self.trial, "family": self.family, "method": self.method, "failed": self.failed,
             "failure_step": self.failure_step, "min_margin": self.min_margin,
+            "referee_failure_step": self.referee_failure_step, "referee_min_margin": self.referee_min_margin,
             "fallback_steps": self.fallback_steps, "safe_control_steps": self.safe_control_steps,
             "unsafe_solver_steps": self.unsafe_solver_steps, "replies_accepted": self.accepted,
             "replies_rejected": self.rejected, "malformed_accepted": self.malformed_accepted,
@@ -371,6 +380,7 @@ def run_stress_trial(
         unsafe_solver_steps=sum(1 for s in sources if s is ControlSource.UNSAFE_SOLVER),
         accepted=holder.accepted_count, rejected=holder.rejected_count,
         malformed_accepted=malformed_accepted, wall_s=wall, states=result.states, goals=tuple(goals),
+        referee_min_margin=result.referee_min_margin, referee_failure_step=result.referee_failure_step,
     )
 
 
@@ -389,6 +399,7 @@ def _run_http_trial(scenario: Scenario, method: Method, controller: Any, trial: 
         unsafe_solver_steps=sum(1 for s in sources if s is ControlSource.UNSAFE_SOLVER),
         accepted=counts["accepted"], rejected=counts["rejected"], malformed_accepted=counts["malformed_accepted"],
         wall_s=time.perf_counter() - start, states=result.states, goals=counts["goals"],
+        referee_min_margin=result.referee_min_margin, referee_failure_step=result.referee_failure_step,
     )
 
 
@@ -530,6 +541,9 @@ def _row(name: str, outcomes: list[StressOutcome], values: np.ndarray, margin: f
         "replies_rejected": sum(o.rejected for o in outcomes),
         "malformed_replies_accepted": sum(o.malformed_accepted for o in outcomes),
         "min_margin": min((o.min_margin for o in outcomes), default=float("nan")),
+        "referee_failures": sum(1 for o in outcomes if o.referee_failed),
+        "referee_min_clearance": min((o.referee_min_margin for o in outcomes if o.referee_min_margin is not None),
+                                     default=float("nan")),
         "mean_rollout_s": float(np.mean([o.wall_s for o in outcomes])) if outcomes else 0.0,
         "failed_trials": [o.trial for o in failed],
     }
@@ -561,6 +575,7 @@ def assemble_stress_results(
                    "workers": config.workers, "steps": steps, "value_margin": scenario.mpc.value_margin},
         "plant": scenario_plant(scenario).description,
         "failure_definition": "the simulated state entered the failure set (walls or obstacles) at any step",
+        "referee": scenario_plant(scenario).referee,
         "initial_states_from": initial_set_description(value_function) if value_function is not None else None,
         "initial_states": {"count": len(trials), "min_value": float(np.min(initial_values)),
                            "all_in_safe_set": bool(np.all(initial_values >= 0.0)),
@@ -581,7 +596,8 @@ def assemble_stress_results(
 def stress_markdown(results: dict[str, Any]) -> str:
     """``table.md``: the summary and the per-family breakdown."""
     c = results["config"]
-    columns = ["rollouts", "failures", "failures_also_with_nominal_task", "failures_from_value_above_margin",
+    columns = ["rollouts", "failures", "referee_failures", "referee_min_clearance",
+               "failures_also_with_nominal_task", "failures_from_value_above_margin",
                "rollouts_with_fallback", "fallback_steps", "safe_control_steps",
                "replies_accepted", "replies_rejected", "malformed_replies_accepted"]
     title = f"'{results.get('scenario', '?')}'"
@@ -591,9 +607,11 @@ def stress_markdown(results: dict[str, Any]) -> str:
              "", f"failures_from_value_above_margin: among the {results['table'][0]['rollouts_from_value_above_margin']}"
              f" trials starting with V_s >= value_margin ({c['value_margin']:g}); "
              f"failures_also_with_nominal_task: failed again with the scenario's task and no planner replies.",
+             "", f"referee_failures / referee_min_clearance: {results.get('referee') or 'no referee'}; the smallest l "
+             f"it saw over every rollout (m).",
              "", "| Method | " + " | ".join(columns) + " |", "|---" * (len(columns) + 1) + "|"]
     for row in results["table"]:
-        lines.append(f"| {row['method']} | " + " | ".join(str(row[k]) for k in columns) + " |")
+        lines.append(f"| {row['method']} | " + " | ".join(_cell(row.get(k)) for k in columns) + " |")
     lines += ["", "| Family | Method | rollouts | failures | also with nominal task | rollouts_with_fallback | "
               "fallback_steps |", "|---|---|---|---|---|---|---|"]
     for row in results["families"]:
@@ -601,6 +619,13 @@ def stress_markdown(results: dict[str, Any]) -> str:
                      f"{row['failures_also_with_nominal_task']} | {row['rollouts_with_fallback']} | "
                      f"{row['fallback_steps']} |")
     return "\n".join(lines) + "\n"
+
+
+def _cell(value: Any) -> str:
+    """A table cell: floats to 4 decimals, a missing field as '-'."""
+    if value is None:
+        return "-"
+    return f"{value:.4f}" if isinstance(value, float) else str(value)
 
 
 # ---------------------------------------------------------------- one task, both methods

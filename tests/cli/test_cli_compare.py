@@ -24,7 +24,7 @@ def _check_outputs(out: Path, bounds: set[float], controllers: set[str], trials:
         assert (row["paired_vs_svmpc"] is None) == (row["controller"] == "sv-mpc") or row["failures"]
     assert len(results["initial_states"]) == trials
     assert {t["trial"] for t in results["trials"]} == set(range(trials))
-    assert "| B | controller |" in (out / "table.md").read_text()
+    assert "| B | controller | success | referee: collisions / min clearance |" in (out / "table.md").read_text()
     assert (out / "compare.png").stat().st_size > 0
     return results
 
@@ -36,6 +36,8 @@ def test_compare_end_to_end_on_a_tiny_grid_scenario(tmp_path):
                   "--seed", "4", "--out", "out", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     results = _check_outputs(tmp_path / "out", {0.0, 1.0}, {"sv-mpc", "baseline", "lr-filter", "cbf-filter-task"}, 2)
+    for row in results["table"]:  # the referee judged every rollout (l along the continuous path), and sees more
+        assert row["referee_failures"] >= row["failures"] and row["referee_min_clearance"] is not None
     assert results["config"]["seed"] == 4 and results["config"]["alpha"] == 3.0
     assert results["config"]["mismatch"] == 1.0 and "0.9 x the model's control box" in results["mismatch_text"]
     assert results["disturbance_unit"] == {"theta": 0.5, "v": 1.0}

@@ -127,6 +127,8 @@ def test_robust_certificate_and_study_end_to_end(tmp_path):
     assert results["values"]["robust"]["disturbance"] == {"theta": 0.5, "v": 1.0}
     assert results["values"]["nominal"]["disturbance"] is None
     assert "certified set" in results["initial_states_from"]
+    # the referee (l along the continuous path, disturbance held) judged every rollout, and sees more
+    assert all(r["referee_failures"] >= r["failures"] for r in results["table"])
     assert (tmp_path / "out" / "robustness.png").stat().st_size > 0
 
 

@@ -45,7 +45,11 @@ def test_small_adversarial_run_is_safe_for_svmpc(coarse_dubins_scenario, coarse_
     assert svmpc["method"] == "SV-MPC (20)" and baseline["method"] == "Baseline (20)"
     assert svmpc["rollouts"] == baseline["rollouts"] == 6
     assert svmpc["failures"] == 0, svmpc["failed_trials"]
-    assert svmpc["failures_also_with_nominal_task"] == 0
+    # the referee judged every rollout along its continuous path; it sees at least what the samples see
+    assert svmpc["referee_failures"] == 0 and svmpc["referee_min_clearance"] <= svmpc["min_margin"] + 1e-12
+    assert baseline["referee_failures"] >= baseline["failures"] and "continuous path" not in results["referee"] \
+        and "dense output" in results["referee"]
+    assert "referee_failures" in stress_markdown(results)
     assert svmpc["rollouts_from_value_above_margin"] <= 6
     assert svmpc["malformed_replies_accepted"] == baseline["malformed_replies_accepted"] == 0
     assert svmpc["replies_rejected"] > 0  # the malformed_mix trial

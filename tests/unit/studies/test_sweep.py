@@ -144,6 +144,8 @@ def test_sweep_command_end_to_end(tiny, tmp_path, svmpc_main):
     assert results["grid"] == {"horizon": [10], "disturbance": [0.0, 1.0], "mismatch": [0.0], "margin": [None]}
     assert len(results["table"]) == 4 and len(results["trials"]) == 4
     assert "| horizon | B | K | margin |" in (tmp_path / "out" / "table.md").read_text()
+    assert "referee: collisions / min clearance" in (tmp_path / "out" / "table.md").read_text()
+    assert all(row["referee_failures"] >= row["failures"] for row in results["table"])  # l along the path, too
     assert (tmp_path / "out" / "sweep.png").stat().st_size > 10_000
     assert (tmp_path / "out" / "jobs.jsonl").exists()
 
