@@ -27,6 +27,7 @@ from svmpc.execution import Executor, JobBatch, LocalExecutor, RecordSettings, S
 from svmpc.execution.result_checks import expect_equal, expect_failure_step, expect_states, expect_type, expect_vector
 from svmpc.safety.grid_certificate import certificate_of, certified_level
 from svmpc.safety.grid_value_function import GridValueFunction
+from svmpc.safety.scenario_approach import epsilon_bound
 from svmpc.safety.superlevel_sampling import sample_superlevel_set
 from svmpc.scenarios.scenario import Scenario
 from svmpc.scenarios.scenario_file import parse_scenario
@@ -34,6 +35,7 @@ from svmpc.simulation.closed_loop import run_closed_loop
 from svmpc.simulation.metrics import higher_cost_share, percentiles_ms, success_rate
 from svmpc.simulation.system_plant import check_referee, scenario_plant
 
+CLOSED_LOOP_BETA = 1e-6  # confidence 1 - beta of the study's closed-loop scenario bound (as verify's default)
 
 
 @dataclass(frozen=True)
@@ -318,6 +320,10 @@ def assemble_results(
         row["referee_collisions"] = (int(sum(o.referee_failure_step is not None for o in rollouts))
                                      if judged else None)
         row["referee_min_margin"] = float(min(judged)) if judged else None
+        # the trials are a scenario-approach sample of the closed loop itself: N uniform starts of the initial
+        # set, k referee collisions -> a bound on the failure probability of a start drawn the same way
+        row["closed_loop_eps_bound"] = (float(epsilon_bound(len(rollouts), row["referee_collisions"],
+                                                            CLOSED_LOOP_BETA)) if judged and rollouts else None)
         rows.append(row)
     return {
         "study": study_name,
@@ -329,6 +335,7 @@ def assemble_results(
                    "workers": config.workers, "reference": reference_method.name, "referee": config.referee},
         "plant": scenario_plant(scenario).description,
         "referee": scenario_plant(scenario, referee=config.referee).referee or None,
+        "closed_loop_beta": CLOSED_LOOP_BETA,
         "cost_definition": "sum over executed steps of dt * ||position - goal|| (m*s)",
         "wall_time_s": wall,
         "table": rows,

@@ -79,6 +79,15 @@ def markdown_table(results: dict[str, Any]) -> str:
         "|" + "|".join("---" for _ in header) + "|",
     ]
     lines += ["| " + " | ".join(row) + " |" for row in rows]
+    bounds = [row for row in results["table"] if row.get("closed_loop_eps_bound") is not None
+              and row.get("uses_value_function")]
+    if bounds:
+        beta = results.get("closed_loop_beta", 1e-6)
+        lines += ["", "Closed loop by the scenario approach (the trials' starts are uniform in the initial set, "
+                  "the referee judges each): " + "; ".join(
+                      f"{row['method']}: {row['referee_collisions']} of {row['trials']} failed, so a start drawn "
+                      f"the same way fails with probability at most {row['closed_loop_eps_bound']:.3f}"
+                      for row in bounds) + f" (confidence 1 - {beta:g} each)."]
     return "\n".join(lines) + "\n"
 
 

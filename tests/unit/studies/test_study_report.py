@@ -47,3 +47,17 @@ def test_no_paper_column_for_another_scenario():
     # Everything but the paper column is the same.
     full_header, full_rows = table_rows(default)
     assert full_header[:-1] == header and [r[:-1] for r in full_rows] == rows
+
+
+def test_the_closed_loop_scenario_bound_follows_the_referee():
+    from svmpc.safety.scenario_approach import epsilon_bound
+
+    results = _results("0" * 64)
+    for row, collisions in zip(results["table"], (0, 1)):
+        row.update(trials=300, referee_collisions=collisions, referee_min_margin=0.01 - collisions,
+                   closed_loop_eps_bound=float(epsilon_bound(300, collisions, 1e-6)))
+    table = markdown_table(results)
+    # SV-MPC's row only (the baseline has no value to certify): 0 of 300 -> eps <= 2 (ln 1e6 + 1) / 300 at most
+    assert "SV-MPC (20): 0 of 300 failed" in table and "Baseline (20): 1 of 300" not in table
+    assert f"at most {epsilon_bound(300, 0, 1e-6):.3f}" in table and epsilon_bound(300, 0, 1e-6) < 0.1
+    assert epsilon_bound(300, 1, 1e-6) > epsilon_bound(300, 0, 1e-6)
