@@ -239,6 +239,8 @@ def study(
                                 help="continuous: also judge l(x) along the plant's path between the control "
                                      "samples (the table's referee column; success stays the samples'), none: "
                                      "do not (docs/verification.md)."),
+    starts: str = typer.Option("uniform", "--starts",
+                               help="Initial states: uniform in {V >= delta}, or band: {delta <= V < delta + 0.1}."),
     cluster: Optional[str] = cluster_option(),
     resume: bool = resume_option(),
 ) -> None:
@@ -265,7 +267,8 @@ def study(
     check_run_options(out, trials=trials, seed=seed)
     reference = defaults.reference_horizon if defaults.reference_horizon in chosen else None
     config = StudyConfig(trials=trials, horizons=chosen, seed=seed, reference_horizon=reference,
-                         workers=resolve_workers(workers, 2 * len(chosen) * trials, typer.echo), referee=referee)
+                         workers=resolve_workers(workers, 2 * len(chosen) * trials, typer.echo), referee=referee,
+                         starts=starts)
     typer.echo(f"scenario '{loaded.name}' ({loaded.source}): {config.trials} trials x "
                f"{2 * len(config.horizons)} methods, seed {config.seed}, {config.workers} workers")
     with batch_executor(cluster, config.workers) as executor:

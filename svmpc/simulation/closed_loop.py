@@ -127,7 +127,8 @@ def run_closed_loop(
             break
     return RolloutResult(
         states=np.array(states),
-        controls=np.array(controls).reshape(len(controls), -1),
+        # a start already in the failure set runs no step (stop_on_failure): no controls, no columns
+        controls=np.array(controls).reshape(len(controls), -1) if controls else np.zeros((0, 0)),
         records=tuple(controller.records),
         failed=failure_step is not None,
         failure_step=failure_step,

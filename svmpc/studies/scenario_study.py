@@ -25,7 +25,7 @@ from svmpc.control import MpcController
 from svmpc.errors import ConfigError
 from svmpc.execution import Executor, JobBatch, LocalExecutor, RecordSettings, StagedFile
 from svmpc.execution.result_checks import expect_equal, expect_failure_step, expect_states, expect_type, expect_vector
-from svmpc.safety.grid_certificate import certificate_of, certified_level
+from svmpc.safety.grid_certificate import DEFAULT_BAND, certificate_of, certified_level
 from svmpc.safety.grid_value_function import GridValueFunction
 from svmpc.safety.scenario_approach import epsilon_bound
 from svmpc.safety.superlevel_sampling import sample_superlevel_set
@@ -36,6 +36,7 @@ from svmpc.simulation.metrics import higher_cost_share, percentiles_ms, success_
 from svmpc.simulation.system_plant import check_referee, scenario_plant
 
 CLOSED_LOOP_BETA = 1e-6  # confidence 1 - beta of the study's closed-loop scenario bound (as verify's default)
+STARTS = ("uniform", "band")  # where a study's initial states are drawn (StudyConfig.starts)
 
 
 @dataclass(frozen=True)
@@ -69,9 +70,12 @@ class StudyConfig:
     workers: int = 2
     reference_horizon: int | None = None  # SV-MPC at this horizon (default: the middle horizon)
     referee: str = "continuous"  # the second judge (svmpc.simulation.system_plant.REFEREES)
+    starts: str = "uniform"  # "uniform" in {V >= delta}, or "band": in {delta <= V < delta + DEFAULT_BAND}
 
     def __post_init__(self) -> None:
         check_referee(self.referee)
+        if self.starts not in STARTS:
+            raise ConfigError(f"--starts must be one of {', '.join(STARTS)}, got {self.starts!r}")
         if not 1 <= self.trials <= MAX_TRIALS:
             raise ConfigError(f"--trials must be in [1, {MAX_TRIALS}], got {self.trials}")
         if not self.horizons or min(self.horizons) < 2 or len(set(self.horizons)) != len(self.horizons):
@@ -153,15 +157,17 @@ class TrialOutcome:
 
 
 def draw_initial_states(scenario: Scenario, vf: GridValueFunction, count: int, seed: int,
-                        level: float | None = None) -> np.ndarray:
+                        level: float | None = None, band: float | None = None) -> np.ndarray:
     """``count`` states uniform in the scenario's sampling box, restricted to V_s >= ``level``.
 
-    The default level is the value's certified level (``svmpc verify``), else 0.
+    The default level is the value's certified level (``svmpc verify``), else 0.  With ``band`` the
+    states lie in the boundary band level <= V_s < level + band (where SV-MPC's plans end).
     """
     if level is None:
         level = certified_level(vf) or 0.0
     lower, upper = scenario.sampling_box()
-    return sample_superlevel_set(vf, count, level, np.random.default_rng(seed), lower, upper)
+    below = None if band is None else level + band
+    return sample_superlevel_set(vf, count, level, np.random.default_rng(seed), lower, upper, below=below)
 
 
 def build_controller(scenario: Scenario, method: Method, value_function: Any,
@@ -268,7 +274,8 @@ def run_study(
     """
     scenario = source.scenario
     vf = source.load_value(value_path)
-    initial_states = draw_initial_states(scenario, vf, config.trials, config.seed)
+    initial_states = draw_initial_states(scenario, vf, config.trials, config.seed,
+                                         band=DEFAULT_BAND if config.starts == "band" else None)
     methods = study_methods(config.horizons)
     jobs = [(trial, method, initial_states[trial]) for method in methods for trial in range(config.trials)]
     runner = study_executor(source, min(config.workers, len(jobs)), executor, log)
@@ -277,6 +284,8 @@ def run_study(
     description = {"study": study_name, "scenario": scenario.to_dict(), "safety_hash": vf.metadata.get("safety_hash"),
                    "value_sha256": batch.workload.value.sha256, "trials": config.trials,
                    "horizons": list(config.horizons), "seed": config.seed, "referee": config.referee}
+    if config.starts != "uniform":  # a uniform study's fingerprint is what it was before starts existed
+        description["starts"] = config.starts
     start = time.perf_counter()
     outcomes: list[TrialOutcome] = runner.run(batch, jobs, progress=progress, log=log,
                                               record=None if record is None else record.open(description, len(jobs)))
@@ -332,7 +341,8 @@ def assemble_results(
         "safety_hash": vf.metadata.get("safety_hash"),
         "value_function": {"convergence": vf.metadata.get("convergence"), "created": vf.metadata.get("created")},
         "config": {"trials": config.trials, "horizons": list(config.horizons), "seed": config.seed,
-                   "workers": config.workers, "reference": reference_method.name, "referee": config.referee},
+                   "workers": config.workers, "reference": reference_method.name, "referee": config.referee,
+                   "starts": config.starts},
         "plant": scenario_plant(scenario).description,
         "referee": scenario_plant(scenario, referee=config.referee).referee or None,
         "closed_loop_beta": CLOSED_LOOP_BETA,
@@ -340,7 +350,8 @@ def assemble_results(
         "wall_time_s": wall,
         "table": rows,
         "initial_states": initial_states.tolist(),
-        "initial_states_from": initial_set_description(vf),
+        "initial_states_from": initial_set_description(vf) + (
+            f"; starts in its boundary band {{delta <= V < delta + {DEFAULT_BAND:g}}}" if config.starts == "band" else ""),
         "trials": [o.summary() for o in outcomes],
     }
 

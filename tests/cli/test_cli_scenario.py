@@ -68,6 +68,14 @@ def test_value_run_study(tmp_path, tiny):
     assert [row["key"] for row in results["table"]] == ["svmpc-10", "baseline-10"]
     assert "Paper" not in (out / "table.md").read_text()
     assert (out / "rollouts.png").exists()
+    assert "closed loop by the scenario approach" in (out / "table.md").read_text().lower()
+
+    band = tmp_path / "band"
+    done = svmpc_in_process("study", "--scenario", str(tiny), "--value", str(value), "--trials", "2", "--horizons", "10",
+                            "--workers", "1", "--starts", "band", "--out", str(band), cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    results = json.loads((band / "results.json").read_text())
+    assert results["config"]["starts"] == "band" and "boundary band" in results["initial_states_from"]
 
 
 @pytest.mark.parametrize("replacement, fragment", [

@@ -20,6 +20,16 @@ def test_initial_states_are_seeded_and_safe(coarse_dubins_scenario, coarse_dubin
     assert np.all(coarse_dubins_value.values_at(first) >= 0.0)
 
 
+def test_band_starts_lie_in_the_boundary_band(coarse_dubins_scenario, coarse_dubins_value):
+    from svmpc.errors import ConfigError
+
+    band = draw_initial_states(coarse_dubins_scenario, coarse_dubins_value, 50, seed=7, level=0.05, band=0.1)
+    values = coarse_dubins_value.values_at(band)
+    assert np.all((values >= 0.05) & (values < 0.15))
+    with pytest.raises(ConfigError, match="--starts"):
+        StudyConfig(starts="corners")
+
+
 @pytest.mark.slow  # heavy; results in job order for any worker count: tests/unit/execution/test_execution_local.py
 def test_study_is_deterministic_across_worker_counts(tmp_path, coarse_dubins_scenario, coarse_dubins_value):
     path = save_value_function(coarse_dubins_value, tmp_path / "v.npz")
