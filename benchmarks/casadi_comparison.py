@@ -1,7 +1,7 @@
 """Benchmark: svmpc's CSQP step against CasADi (sqpmethod + qrqp, IPOPT) on the same closed-loop problem.
 
     python benchmarks/casadi_comparison.py [--rollouts N] [--steps N] [--horizons 20,40] [--seed S]
-        [--solvers svmpc,sqpmethod,ipopt] [--json PATH] [--figure PATH] [--python-nodes]
+        [--solvers svmpc,sqpmethod,ipopt] [--json PATH] [--figure PATH] [--python-nodes] [--filter-line-search]
 
 Needs the ``bench`` extra (``pip install -e '.[bench]'``: casadi).  The shipped ``dubins`` scenario
 (svmpc/config/scenarios/dubins.toml), its value function (cache/), seeded initial states (``svmpc bench
@@ -40,6 +40,7 @@ import numpy as np
 from svmpc.control import system_action_model
 from svmpc.control.fallback import FeasiblePlanFallback
 from svmpc.control.mpc_controller import MpcController
+from svmpc.control.node_rows import terminal_level_bounds
 from svmpc.control.step_record import ControlSource, StepRecord
 from svmpc.safety.grid_value_function import GridValueFunction
 from svmpc.safety.scenario_value import resolve_value
@@ -201,9 +202,9 @@ class CasadiMpc:
                 lbg.append(np.asarray(model.g_lb, dtype=float) / model.row_scales)
                 ubg.append(np.asarray(model.g_ub, dtype=float) / model.row_scales)
         self.value_row = -1
+        self._terminal_rows = slice(sum(a.size for a in lbg) - len(models.terminal.row_names), None)
         if models.terminal.value_row_index >= 0:
-            self.value_row = sum(a.size for a in lbg) - len(models.terminal.row_names) \
-                + models.terminal.value_row_index
+            self.value_row = self._terminal_rows.start + models.terminal.value_row_index
         w = ca.vertcat(ca.vec(X), ca.vec(U))
         problem = {"x": w, "p": x0, "f": cost, "g": ca.vertcat(*g)}
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
@@ -231,6 +232,7 @@ class CasadiMpc:
         self.fallback.reset()
         self.records = []
         self._w = self._lam_g = self._lam_x = None
+        self._level: float | None = None  # the terminal level's ratchet (MpcController's rule)
 
     def _unpack(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         n, m, h = self.n, self.m, self.h
@@ -257,15 +259,21 @@ class CasadiMpc:
     def step(self, state: Any) -> tuple[np.ndarray, StepRecord]:
         x = np.asarray(state, dtype=float)
         s = self.reference.settings
-        lbg = self.lbg.copy()
+        lbg, ubg = self.lbg.copy(), self.ubg.copy()
         margin = None
-        if self.value_row >= 0:
-            level, _ = self.reference.value_function.value_and_gradient(x, extrapolate=True)
-            margin = min(s.value_margin, max(float(level), 0.0)) if np.isfinite(level) else 0.0
-            if not s.adaptive_value_margin:
-                margin = s.value_margin
-            lbg[self.value_row] = margin
-        arguments = {"x0": self._initial_guess(x), "p": x, "lbg": lbg, "ubg": self.ubg}
+        if self.value_row >= 0:  # the controller's terminal rule: min(V, l) >= a level that never follows V down
+            margin = s.value_margin
+            if s.adaptive_value_margin:
+                level, _ = self.reference.value_function.value_and_gradient(x, extrapolate=True)
+                attainable = min(s.value_margin, max(float(level), 0.0)) if np.isfinite(level) else 0.0
+                if self._level is None or attainable > self._level:
+                    self._level = attainable
+                margin = self._level
+            terminal = self.reference.models.terminal
+            lower, upper = terminal_level_bounds(terminal.node_rows, margin)
+            lbg[self._terminal_rows] = lower / terminal.row_scales
+            ubg[self._terminal_rows] = upper / terminal.row_scales
+        arguments = {"x0": self._initial_guess(x), "p": x, "lbg": lbg, "ubg": ubg}
         if self.solver_name == "ipopt" and self._lam_g is not None:
             arguments.update(lam_g0=self._lam_g, lam_x0=self._lam_x)
         error = None
@@ -280,7 +288,7 @@ class CasadiMpc:
         if solution is not None:
             w = np.asarray(solution["x"]).reshape(-1)
             g = np.asarray(self._g(w, x)).reshape(-1)
-            violation = float(max(np.max(lbg - g), np.max(g - self.ubg), 0.0))
+            violation = float(max(np.max(lbg - g), np.max(g - ubg), 0.0))
             cost = float(solution["f"])
             if np.all(np.isfinite(w)):
                 self._w = w
@@ -350,6 +358,8 @@ def main() -> None:
     parser.add_argument("--figure", type=Path, default=None, help="histogram of step times (PNG)")
     parser.add_argument("--python-nodes", action="store_true",
                         help="also run svmpc with its Python node models (svmpc-py)")
+    parser.add_argument("--filter-line-search", action="store_true",
+                        help="also run svmpc with CSQP's filter line search (svmpc-filt; the default is the merit one)")
     args = parser.parse_args()
     if args.rollouts < 1 or args.steps < 0:
         parser.error("--rollouts must be >= 1 and --steps >= 0")
@@ -373,6 +383,9 @@ def main() -> None:
         controllers = {"svmpc": CpuTimed(reference)}
         if args.python_nodes:
             controllers["svmpc-py"] = CpuTimed(_controller(scenario, Method(True, horizon), vf, "python"))
+        if args.filter_line_search:
+            filtered = dataclasses.replace(reference.settings, line_search="filter")
+            controllers["svmpc-filt"] = CpuTimed(MpcController(reference.builder, reference.task, filtered, vf))
         for name in solvers[1:]:  # CasADi's problem is the Python node models' own code on CasADi symbols
             python = _controller(scenario, Method(True, horizon), vf, "python")
             controllers[name] = CpuTimed(CasadiMpc(python, name))

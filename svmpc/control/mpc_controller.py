@@ -172,6 +172,9 @@ class MpcController:
         x = self.builder.check_state(state)
         s = self.settings
         terminal_margin = self._update_terminal_margin(x)
+        # a cold start (no previous plan) gets more iterations: its plan is the next step's warm start
+        iterations = s.max_sqp_iterations if self._us is not None else max(s.max_sqp_iterations,
+                                                                            s.cold_start_sqp_iterations)
         init_xs, init_us = self._warm_start(x)
         self.problem.x0 = x
         if s.shift_duals and self._duals is not None:
@@ -180,7 +183,7 @@ class MpcController:
         error: str | None = None
         start = time.perf_counter()
         try:
-            self.solver.solve(init_xs, init_us, s.max_sqp_iterations, False)
+            self.solver.solve(init_xs, init_us, iterations, False)
         except Exception as exc:  # noqa: BLE001 - any solver failure is handled by the fallback
             error = f"{type(exc).__name__}: {exc}"
         solve_time = time.perf_counter() - start
@@ -233,6 +236,14 @@ class MpcController:
         solver.termination_tolerance = self.settings.termination_tolerance
         solver.rho_update_interval = self.settings.rho_update_interval
         solver.adaptive_rho_tolerance = self.settings.adaptive_rho_tolerance
+        if self.settings.line_search == "merit":
+            # CSQP's filter (its default) accepts a step that lowers the cost, the gaps or the violations; the
+            # merit line search asks the step to lower cost + mu (gaps + violations): mu < 0 tells CSQP to use
+            # 10 x the largest multiplier (the exact-penalty weight; docs/performance.md, "Rejected plans")
+            solver.use_filter_line_search = False
+            penalty = -1.0 if self.settings.merit_penalty is None else float(self.settings.merit_penalty)
+            solver.mu_dynamic = penalty
+            solver.mu_constraint = penalty
         if self.settings.time_budget is not None:
             # CSQP checks the clock before each SQP and each QP iteration and keeps its last accepted
             # iterate; step() then checks that plan like any other (used if feasible, else the fallback)

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from svmpc.config.limits import DEFAULT_VALUE_MARGIN
 from svmpc.errors import ConfigError
+
+LINE_SEARCHES = ("merit", "filter")  # MpcSettings.line_search
 
 
 @dataclass(frozen=True)
@@ -49,11 +52,26 @@ class MpcSettings:
     Python was ever made: Crocoddyl then turns multithreading off for good); 1 by
     default, since studies run one process per core.  One controller alone on a
     machine gains from more (docs/performance.md, "Arms").
+
+    ``line_search`` is how CSQP accepts an SQP step.  "merit" (the default): the
+    first of the step lengths 1, 1/2, ... that lowers the exact-penalty merit
+    cost + mu (dynamics gaps + row violations, L1); ``merit_penalty`` is mu, and
+    None (the default) lets CSQP set it to 10 x the largest multiplier of the
+    current iterate, which an exact penalty needs.  "filter": CSQP's own default,
+    a filter of size one, which accepts any step that lowers the cost, the gaps
+    or the row violations; on the Dubins car at h = 40 it accepted steps that
+    bought cost with dynamics gaps, the SQP cycled, and 9-20 % of the plans were
+    rejected, against none with "merit" (docs/performance.md, "Rejected plans").
+    ``cold_start_sqp_iterations`` bounds the SQP iterations of a step that has no
+    previous plan to start from (the first step, or after a reset): its plan is
+    the next step's warm start, and 3 iterations from zero controls left that
+    one far enough from the optimum that the next 3 did not close its gaps.
     """
 
     horizon: int = 20
     time_step: float = 0.01
     max_sqp_iterations: int = 3
+    cold_start_sqp_iterations: int = 10
     max_qp_iterations: int = 200
     constraint_tolerance: float = 1e-3
     value_margin: float = DEFAULT_VALUE_MARGIN  # as [mpc] value_margin in TOML
@@ -65,13 +83,15 @@ class MpcSettings:
     shift_duals: bool = False
     time_budget: float | None = None
     threads: int = 1
+    line_search: str = "merit"
+    merit_penalty: float | None = None
 
     def __post_init__(self) -> None:
         if self.horizon < 2:
             raise ConfigError(f"MpcSettings.horizon must be >= 2, got {self.horizon}")
         if not self.time_step > 0.0:
             raise ConfigError(f"MpcSettings.time_step must be > 0, got {self.time_step}")
-        if self.max_sqp_iterations < 1 or self.max_qp_iterations < 1:
+        if self.max_sqp_iterations < 1 or self.max_qp_iterations < 1 or self.cold_start_sqp_iterations < 1:
             raise ConfigError("MpcSettings: iteration budgets must be >= 1")
         if not self.value_scale > 0.0:
             raise ConfigError(f"MpcSettings.value_scale must be > 0, got {self.value_scale}")
@@ -85,5 +105,10 @@ class MpcSettings:
             raise ConfigError(f"MpcSettings.threads must be an integer in [1, 256], got {self.threads!r}")
         if self.time_budget is not None and not self.time_budget > 0.0:
             raise ConfigError(f"MpcSettings.time_budget must be > 0 (seconds) or None, got {self.time_budget}")
+        if self.line_search not in LINE_SEARCHES:
+            raise ConfigError(f"MpcSettings.line_search must be one of {', '.join(LINE_SEARCHES)}, "
+                              f"got {self.line_search!r}")
+        if self.merit_penalty is not None and not (self.merit_penalty > 0.0 and math.isfinite(self.merit_penalty)):
+            raise ConfigError(f"MpcSettings.merit_penalty must be finite and > 0 or None, got {self.merit_penalty}")
         if not self.constraint_tolerance > 0.0:
             raise ConfigError(f"MpcSettings.constraint_tolerance must be > 0, got {self.constraint_tolerance}")

@@ -1,0 +1,146 @@
+"""Benchmark: SV-MPC's rejected plans with CSQP's line searches and cold-start budgets, paired in one process.
+
+    python benchmarks/rejected_plans.py [--rollouts N] [--steps N] [--horizons 20,40] [--seed S] [--json PATH]
+
+A plan is rejected when its worst dynamics gap or unscaled row violation exceeds the scenario's
+constraint tolerance (the fallback then acts).  Controllers, each from :class:`svmpc.control.MpcSettings`'
+defaults with one change: "current" (the defaults: merit line search, 10 SQP iterations on a cold
+start), "filter" (CSQP's own filter line search), "cold 3" (3 SQP iterations on a cold start too) and
+"previous" (both: main before the merit line search).  Each start state (``svmpc bench mpc``'s) is run
+by every controller in turn.  The scenario is the shipped ``dubins`` with its cached value.
+
+Printed per controller: rejected plans, of which in the first 3 steps of a rollout (after the cold
+start), whose worst violation is a row of node 1 (x_1's position is x_0's Euler step: no control
+moves it, so no solver can repair it) or a dynamics gap; failures (the plant's l < 0), the mean
+closed-loop cost and its change against "current", QP and SQP iterations per step.  The counts do not
+depend on machine load; no times are printed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from svmpc.control import MpcController
+from svmpc.safety.scenario_value import resolve_value
+from svmpc.scenarios.shipped import load_shipped
+from svmpc.simulation.closed_loop import run_closed_loop
+from svmpc.simulation.system_plant import scenario_plant
+from svmpc.studies.scenario_study import Method, build_controller, draw_initial_states, goal_distance_cost
+
+VARIANTS: dict[str, dict[str, Any]] = {
+    "current": {},
+    "filter": {"line_search": "filter"},
+    "cold 3": {"cold_start_sqp_iterations": 3},
+    "previous": {"line_search": "filter", "cold_start_sqp_iterations": 3},
+}
+
+
+def _with(controller: MpcController, **changes: Any) -> MpcController:
+    settings = dataclasses.replace(controller.settings, **changes)
+    return MpcController(controller.builder, controller.task, settings, controller.value_function)
+
+
+class _Classified:
+    """A controller whose rejected plans are sorted by where their worst violation is (on a probe's models)."""
+
+    def __init__(self, controller: MpcController, probe: MpcController):
+        self.controller, self.probe = controller, probe
+        self.kinds: dict[str, int] = {"node-1 row": 0, "dynamics gap": 0, "other row": 0, "no plan": 0}
+
+    @property
+    def records(self) -> list:
+        return self.controller.records
+
+    def reset(self) -> None:
+        self.controller.reset()
+
+    def step(self, state: Any) -> tuple[np.ndarray, Any]:
+        control, record = self.controller.step(state)
+        if record.used_fallback:
+            self.kinds[self._kind(record)] += 1
+        return control, record
+
+    def _kind(self, record: Any) -> str:
+        xs, us = self.controller._xs, self.controller._us
+        if xs is None or us is None or record.terminal_margin is None:
+            return "no plan"
+        probe = self.probe
+        probe.builder.set_value_margin(probe.models, record.terminal_margin)
+        probe.problem.x0 = xs[0]
+        probe.problem.calc(list(xs), list(us))
+        datas = [*probe.problem.runningDatas, probe.problem.terminalData]
+        models = [*probe.models.running, probe.models.terminal]
+        worst, kind = 0.0, "dynamics gap"
+        for k, (model, data) in enumerate(zip(models, datas)):
+            if k < len(models) - 1:
+                gap = float(np.max(np.abs(np.asarray(data.xnext) - xs[k + 1])))
+                if gap > worst:
+                    worst, kind = gap, "dynamics gap"
+            g = np.asarray(data.g, dtype=float).reshape(-1)
+            if g.size:
+                excess = np.maximum(np.asarray(model.g_lb) - g, g - np.asarray(model.g_ub)) / probe.models.row_scales[k]
+                if float(np.max(excess)) > worst:
+                    worst, kind = float(np.max(excess)), "node-1 row" if k == 1 else "other row"
+        return kind
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--rollouts", type=int, default=32)
+    parser.add_argument("--steps", type=int, default=0, help="steps per rollout (0: the task's 200)")
+    parser.add_argument("--horizons", default="20,40")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--json", type=Path, default=None)
+    args = parser.parse_args()
+    if args.rollouts < 1 or args.steps < 0:
+        parser.error("--rollouts must be >= 1 and --steps >= 0")
+    scenario = load_shipped("dubins")
+    vf, _ = resolve_value(scenario, None, Path("cache"), log=print)
+    steps = args.steps or scenario.task.steps
+    starts = draw_initial_states(scenario, vf, args.rollouts, args.seed, level=0.0)
+    plant = scenario_plant(scenario)
+    cost = goal_distance_cost(scenario)
+    result: dict[str, Any] = {"rollouts": args.rollouts, "steps": steps, "seed": args.seed, "horizons": {}}
+    print(f"{'h':>3} {'controller':<9} {'rejected':>9} {'steps 0-2':>9} {'node 1':>7} {'gap':>5} {'other':>6} "
+          f"{'fails':>5} {'mean cost':>10} {'vs current':>10} {'QP/step':>8} {'SQP/step':>8}")
+    for horizon in (int(h) for h in args.horizons.split(",")):
+        reference = build_controller(scenario, Method(True, horizon), vf)
+        controllers = {name: _Classified(_with(reference, **changes), _with(reference, **changes))
+                       for name, changes in VARIANTS.items()}
+        done: dict[str, list] = {name: [] for name in controllers}
+        for x0 in starts:
+            for name, controller in controllers.items():
+                done[name].append(run_closed_loop(controller, plant, x0, steps, running_cost=cost))
+        entry: dict[str, Any] = {}
+        for name, rollouts in done.items():
+            records = [r for rollout in rollouts for r in rollout.records]
+            entry[name] = {
+                "rejected": sum(r.used_fallback for r in records),
+                "rejected_first_steps": sum(r.used_fallback for rollout in rollouts for r in rollout.records[:3]),
+                **{k.replace(" ", "_").replace("-", "_"): v for k, v in controllers[name].kinds.items()},
+                "failures": sum(1 for r in rollouts if r.failed),
+                "mean_cost": float(np.mean([r.cost for r in rollouts])),
+                "qp_per_step": float(np.mean([r.qp_iterations for r in records])),
+                "sqp_per_step": float(np.mean([r.sqp_iterations for r in records])),
+            }
+        base = entry["current"]["mean_cost"]
+        for name, s in entry.items():
+            print(f"{horizon:>3} {name:<9} {s['rejected']:>9d} {s['rejected_first_steps']:>9d} {s['node_1_row']:>7d} "
+                  f"{s['dynamics_gap']:>5d} {s['other_row'] + s['no_plan']:>6d} {s['failures']:>5d} "
+                  f"{s['mean_cost']:>10.4f} {100 * (s['mean_cost'] / base - 1):>+9.2f}% "
+                  f"{s['qp_per_step']:>8.1f} {s['sqp_per_step']:>8.2f}")
+        result["horizons"][str(horizon)] = entry
+    if args.json is not None:
+        from svmpc.atomic_files import write_text_atomic
+
+        write_text_atomic(args.json, json.dumps(result, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()
