@@ -5,8 +5,9 @@
 A plan is rejected when its worst dynamics gap or unscaled row violation exceeds the scenario's
 constraint tolerance (the fallback then acts).  Controllers, each from :class:`svmpc.control.MpcSettings`'
 defaults with one change: "current" (the defaults: merit line search, 10 SQP iterations on a cold
-start), "filter" (CSQP's own filter line search), "cold 3" (3 SQP iterations on a cold start too) and
-"previous" (both: main before the merit line search).  Each start state (``svmpc bench mpc``'s) is run
+start, a cold start after a rejected plan), "filter" (CSQP's own filter line search), "cold 3" (3 SQP
+iterations on a cold start too), "no restart" (the rejected plan, shifted, is the next warm start) and
+"previous" (all three: main before this change).  Each start state (``svmpc bench mpc``'s) is run
 by every controller in turn.  The scenario is the shipped ``dubins`` with its cached value.
 
 Printed per controller: rejected plans, of which in the first 3 steps of a rollout (after the cold
@@ -37,7 +38,8 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "current": {},
     "filter": {"line_search": "filter"},
     "cold 3": {"cold_start_sqp_iterations": 3},
-    "previous": {"line_search": "filter", "cold_start_sqp_iterations": 3},
+    "no restart": {"restart_after_rejection": False},
+    "previous": {"line_search": "filter", "cold_start_sqp_iterations": 3, "restart_after_rejection": False},
 }
 
 
@@ -67,8 +69,11 @@ class _Classified:
         return control, record
 
     def _kind(self, record: Any) -> str:
-        xs, us = self.controller._xs, self.controller._us
-        if xs is None or us is None or record.terminal_margin is None:
+        try:  # the solver's last iterate: the rejected plan
+            xs, us = np.array(self.controller.solver.xs), np.array(self.controller.solver.us)
+        except Exception:  # noqa: BLE001
+            return "no plan"
+        if record.terminal_margin is None or not (np.all(np.isfinite(xs)) and np.all(np.isfinite(us))):
             return "no plan"
         probe = self.probe
         probe.builder.set_value_margin(probe.models, record.terminal_margin)
@@ -107,7 +112,7 @@ def main() -> None:
     plant = scenario_plant(scenario)
     cost = goal_distance_cost(scenario)
     result: dict[str, Any] = {"rollouts": args.rollouts, "steps": steps, "seed": args.seed, "horizons": {}}
-    print(f"{'h':>3} {'controller':<9} {'rejected':>9} {'steps 0-2':>9} {'node 1':>7} {'gap':>5} {'other':>6} "
+    print(f"{'h':>3} {'controller':<10} {'rejected':>9} {'steps 0-2':>9} {'node 1':>7} {'gap':>5} {'other':>6} "
           f"{'fails':>5} {'mean cost':>10} {'vs current':>10} {'QP/step':>8} {'SQP/step':>8}")
     for horizon in (int(h) for h in args.horizons.split(",")):
         reference = build_controller(scenario, Method(True, horizon), vf)
@@ -131,7 +136,7 @@ def main() -> None:
             }
         base = entry["current"]["mean_cost"]
         for name, s in entry.items():
-            print(f"{horizon:>3} {name:<9} {s['rejected']:>9d} {s['rejected_first_steps']:>9d} {s['node_1_row']:>7d} "
+            print(f"{horizon:>3} {name:<10} {s['rejected']:>9d} {s['rejected_first_steps']:>9d} {s['node_1_row']:>7d} "
                   f"{s['dynamics_gap']:>5d} {s['other_row'] + s['no_plan']:>6d} {s['failures']:>5d} "
                   f"{s['mean_cost']:>10.4f} {100 * (s['mean_cost'] / base - 1):>+9.2f}% "
                   f"{s['qp_per_step']:>8.1f} {s['sqp_per_step']:>8.2f}")

@@ -34,12 +34,14 @@ def arm_settings(scenario: ArmScenario, **overrides: float) -> MpcSettings:
         # against 6.7 ms on a loaded machine, more acceleration-violation steps)
         rho_update_interval=25,
         adaptive_rho_tolerance=5,
-        # CSQP's filter line search and no longer cold start: the generic defaults (merit line search,
-        # 10 SQP iterations on a cold start; they removed the Dubins car's rejected plans) rejected more
-        # here, with 2 SQP x 50 QP iterations (iiwa, 3 x 100 steps, SV-MPC: merit 84 and a 10-iteration
-        # cold start 38 rejected plans against 21; docs/performance.md, "Rejected plans")
+        # CSQP's filter line search, no longer cold start, and the rejected plan as the next warm start: the
+        # generic defaults (they removed the Dubins car's rejected plans) rejected more here, with 2 SQP x 50
+        # QP iterations (iiwa, 3 x 100 steps, SV-MPC: merit line search 84, a 10-iteration cold start 38 and
+        # a restart from the fallback's tail 300 rejected plans, against 21; docs/performance.md,
+        # "Rejected plans")
         line_search="filter",
         cold_start_sqp_iterations=2,
+        restart_after_rejection=False,
     )
     base.update(overrides)
     return MpcSettings(**base)  # type: ignore[arg-type]

@@ -163,7 +163,8 @@ class MpcController:
 
     @property
     def planned_states(self) -> np.ndarray | None:
-        """The last plan's states (h+1, nx), or None before the first step."""
+        """The last plan's states (h+1, nx), or None before the first step and after a rejected plan
+        (``MpcSettings.restart_after_rejection``: the next step starts from the fallback's tail)."""
         return None if self._xs is None else self._xs.copy()
 
     def step(self, state: Any) -> tuple[np.ndarray, StepRecord]:
@@ -206,7 +207,8 @@ class MpcController:
                 finite = us is not None and np.all(np.isfinite(us[0]))
                 control = us[0].copy() if finite else np.zeros(self.builder.control_dim)
             control = self._check_control(control)
-        if us is not None and np.all(np.isfinite(xs)) and np.all(np.isfinite(us)):
+        keep = feasible or not s.restart_after_rejection  # (else the next step starts from the fallback's tail)
+        if keep and us is not None and np.all(np.isfinite(xs)) and np.all(np.isfinite(us)):
             self._xs, self._us = xs, us
         else:
             self._xs = self._us = None

@@ -66,12 +66,17 @@ class MpcSettings:
     previous plan to start from (the first step, or after a reset): its plan is
     the next step's warm start, and 3 iterations from zero controls left that
     one far enough from the optimum that the next 3 did not close its gaps.
+    ``restart_after_rejection``: after a rejected plan the next step starts cold,
+    from the fallback's remaining tail (the controls the plant is now given),
+    instead of from the rejected plan shifted; measured fewer rejected plans in
+    a row where the problem stays infeasible for a while (a start in the band).
     """
 
     horizon: int = 20
     time_step: float = 0.01
     max_sqp_iterations: int = 3
     cold_start_sqp_iterations: int = 10
+    restart_after_rejection: bool = True
     max_qp_iterations: int = 200
     constraint_tolerance: float = 1e-3
     value_margin: float = DEFAULT_VALUE_MARGIN  # as [mpc] value_margin in TOML

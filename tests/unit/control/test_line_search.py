@@ -49,10 +49,31 @@ def test_the_solver_gets_the_merit_line_search_and_keeps_it_after_a_reset():
     assert _controller(line_search="filter").solver.use_filter_line_search is True
 
 
-def test_arms_keep_the_filter_and_their_cold_start():
+def test_arms_keep_the_filter_their_cold_start_and_warm_start():
     settings = arm_settings(load_shipped("kuka"))
     assert settings.line_search == "filter"
     assert settings.cold_start_sqp_iterations == settings.max_sqp_iterations
+    assert settings.restart_after_rejection is False
+
+
+def _rejecting(**settings) -> MpcController:
+    """A controller whose every plan is rejected (a tolerance no plan meets)."""
+    return _controller(constraint_tolerance=1e-300, max_sqp_iterations=1, cold_start_sqp_iterations=4,
+                       termination_tolerance=1e-12, **settings)
+
+
+def test_after_a_rejected_plan_the_next_step_starts_cold_from_the_fallback():
+    start = np.array([-2.0, 0.5, 0.0, 1.0])
+    controller = _rejecting()
+    _, first = controller.step(start)
+    assert first.used_fallback and controller.planned_states is None
+    _, second = controller.step(start)  # cold again: the cold-start budget
+    assert second.used_fallback and second.sqp_iterations == first.sqp_iterations > 1
+    kept = _rejecting(restart_after_rejection=False)
+    kept.step(start)
+    assert kept.planned_states is not None  # the rejected plan is the next warm start
+    _, warm = kept.step(start)
+    assert warm.sqp_iterations <= 1
 
 
 def test_a_cold_start_gets_its_own_iteration_budget():
