@@ -83,7 +83,7 @@ def markdown_table(results: dict[str, Any]) -> str:
               and row.get("uses_value_function")]
     if bounds:
         beta = results.get("closed_loop_beta", 1e-6)
-        lines += ["", "Closed loop by the scenario approach (the trials' starts are uniform in the initial set, "
+        lines += ["", "Closed loop by the scenario approach (the trials' starts are uniform in the set named above, "
                   "the referee judges each): " + "; ".join(
                       f"{row['method']}: {row['referee_collisions']} of {row['trials']} failed, so a start drawn "
                       f"the same way fails with probability at most {row['closed_loop_eps_bound']:.3f}"
