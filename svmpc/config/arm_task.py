@@ -1,35 +1,73 @@
-"""The ``[task]`` table of an arm scenario: the end effector's goal and the MPC's timing."""
+"""The ``[task]`` table of an arm scenario: the end effector's goal, arrival, and the MPC's timing.
+
+A study's trial runs until the arm *arrives* -- the end effector within ``arrival_radius`` of the
+goal with every joint slower than ``arrival_speed`` -- or ``duration`` (its timeout) has passed.
+"""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Mapping
 
-from svmpc.config.limits import MAX_PLANT_SUBSTEPS, check_horizon, check_range, check_run_length
+import numpy as np
+
+from svmpc.config.limits import (
+    MAX_ARRIVAL_RADIUS,
+    MAX_ARRIVAL_SPEED,
+    MAX_PLANT_SUBSTEPS,
+    MIN_ARRIVAL_RADIUS,
+    MIN_ARRIVAL_SPEED,
+    check_bounded,
+    check_horizon,
+    check_range,
+    check_run_length,
+)
 from svmpc.config.toml_fields import read_float, read_int, read_vector, reject_unknown_keys
 from svmpc.errors import ConfigError
 
 
+DEFAULT_ARRIVAL_RADIUS = 0.05  # m
+DEFAULT_ARRIVAL_SPEED = 0.05  # rad/s, every joint
+
+
 @dataclass(frozen=True)
 class ArmTaskConfig:
-    """Goal of the end effector and the timing of the MPC."""
+    """Goal of the end effector, when it counts as arrived, and the timing of the MPC.
+
+    ``duration`` is the timeout: a trial ends on arrival or after that long."""
 
     goal: tuple[float, float, float]
     duration: float
     time_step: float
     planning_horizon: int
     plant_substeps: int
+    arrival_radius: float = DEFAULT_ARRIVAL_RADIUS  # m: the end effector this close to the goal ...
+    arrival_speed: float = DEFAULT_ARRIVAL_SPEED  # rad/s: ... with every joint slower than this
+
+    def __post_init__(self) -> None:
+        check_bounded(self.arrival_radius, "[task].arrival_radius", MIN_ARRIVAL_RADIUS, MAX_ARRIVAL_RADIUS, "m")
+        check_bounded(self.arrival_speed, "[task].arrival_speed", MIN_ARRIVAL_SPEED, MAX_ARRIVAL_SPEED, "rad/s")
 
     @property
     def steps(self) -> int:
         """Number of control steps in the task horizon."""
         return int(round(self.duration / self.time_step))
 
+    def arrived(self, distance: float, joint_speeds: np.ndarray) -> bool:
+        """Arrival: the end effector within ``arrival_radius`` (m) of the goal, every |v_i| <= ``arrival_speed``."""
+        return bool(distance <= self.arrival_radius and float(np.max(np.abs(joint_speeds))) <= self.arrival_speed)
+
+    def with_steps(self, steps: int) -> "ArmTaskConfig":
+        """The same task with a timeout of ``steps`` control steps."""
+        return replace(self, duration=steps * self.time_step)
+
 
 def parse_arm_task(table: Mapping[str, Any], where: str) -> ArmTaskConfig:
-    """The ``[task]`` table of an arm scenario: goal, duration, time step, horizon, plant substeps."""
+    """The ``[task]`` table of an arm scenario: goal, duration (the timeout), time step, horizon, plant
+    substeps, arrival radius and speed."""
     reject_unknown_keys(
-        table, {"goal", "duration", "time_step", "planning_horizon", "plant_substeps"}, where
+        table, {"goal", "duration", "time_step", "planning_horizon", "plant_substeps", "arrival_radius",
+                "arrival_speed"}, where
     )
     goal = read_vector(table, "goal", where, 3)
     duration = read_float(table, "duration", where, strictly_positive=True)
@@ -46,4 +84,8 @@ def parse_arm_task(table: Mapping[str, Any], where: str) -> ArmTaskConfig:
                                        f"{where}.planning_horizon"),
         plant_substeps=check_range(read_int(table, "plant_substeps", where, minimum=1, default=10),
                                    f"{where}.plant_substeps", 1, MAX_PLANT_SUBSTEPS),
+        arrival_radius=check_bounded(read_float(table, "arrival_radius", where, default=DEFAULT_ARRIVAL_RADIUS),
+                                     f"{where}.arrival_radius", MIN_ARRIVAL_RADIUS, MAX_ARRIVAL_RADIUS, "m"),
+        arrival_speed=check_bounded(read_float(table, "arrival_speed", where, default=DEFAULT_ARRIVAL_SPEED),
+                                    f"{where}.arrival_speed", MIN_ARRIVAL_SPEED, MAX_ARRIVAL_SPEED, "rad/s"),
     )

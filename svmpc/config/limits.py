@@ -101,6 +101,13 @@ MAX_SWEEP_CELLS = 64
 # value of an arm, l's unit on a planar map), and a terminal margin beyond 1 m exceeds any shipped
 # scenario's room among its obstacles, so SV-MPC's terminal set is empty.
 MAX_VALUE_MARGIN = 1.0
+# An arm's arrival tolerances (a scenario's [task] arrival_radius / arrival_speed, a task file's): the end
+# effector within the radius of its goal with every joint slower than the speed.  Below 1 cm the MPC's
+# 2 SQP iterations a step do not settle (docs/arms.md, "Arrival"); beyond 20 cm "at the goal" means
+# nothing on a 1 m arm.  Below 0.005 rad/s a rest is lost in the plant's 1e-3 integration noise over a
+# step; beyond 1 rad/s a joint is not at rest.
+MIN_ARRIVAL_RADIUS, MAX_ARRIVAL_RADIUS = 0.01, 0.2  # m
+MIN_ARRIVAL_SPEED, MAX_ARRIVAL_SPEED = 0.005, 1.0  # rad/s, every joint
 # Characters of a --grid string: 3 parameters x 16 values of a few characters each fit in 300.
 MAX_SWEEP_GRID_CHARS = 1000
 # Seeds go to numpy's default_rng and to jax.random keys: both take 0 .. 2**32 - 1.
@@ -120,6 +127,14 @@ def check_range(value: int, option: str, low: int, high: int) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
         raise ConfigError(f"{option} must be an integer in [{low}, {high:,}], got {value!r}")
     return value
+
+
+def check_bounded(value: float, where: str, low: float, high: float, unit: str) -> float:
+    """A finite real ``value`` in [low, high], else one ConfigError line naming ``where``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+            or not low <= value <= high:
+        raise ConfigError(f"{where} must be a number in [{low:g}, {high:g}] {unit}, got {value!r}")
+    return float(value)
 
 
 def check_trials(trials: int, option: str = "--trials") -> int:

@@ -20,7 +20,6 @@ from typing import Any, Callable
 
 import numpy as np
 
-from svmpc.config.arm_task import ArmTaskConfig
 from svmpc.control.arm_controllers import arm_settings, braking_value_function, make_arm_controller
 from svmpc.control.filter_models import arm_filter_model
 from svmpc.errors import ConfigError
@@ -52,8 +51,7 @@ def arm_run_scenario(scenario: ArmScenario, seed: int | None = None, steps: int 
                                                                                     seed=seed))
     if steps is not None:
         task = scenario.task
-        scenario = scenario.with_task(ArmTaskConfig(task.goal, steps * task.time_step, task.time_step,
-                                                    task.planning_horizon, task.plant_substeps))
+        scenario = scenario.with_task(task.with_steps(steps))
     return scenario
 
 

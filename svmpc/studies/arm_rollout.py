@@ -72,7 +72,7 @@ def with_steps(scenario: ArmScenario, steps: int | None) -> ArmScenario:
         return scenario
     task = scenario.task
     return scenario.with_task(
-        type(task)(task.goal, steps * task.time_step, task.time_step, task.planning_horizon, task.plant_substeps))
+        task.with_steps(steps))
 
 
 def draw_start(scenario: ArmScenario, robot: FixedBaseArm, braking: SafetyValueFunction,

@@ -41,6 +41,7 @@ from svmpc.scenarios.arm_scenario import ArmScenario
 from svmpc.scenarios.arm_setup import arm_collision, build_arm
 from svmpc.systems.fixed_base_arm import FixedBaseArm
 from svmpc.simulation.closed_loop import Plant, run_closed_loop
+from svmpc.studies.arm_arrival import ArrivalWatch
 
 @dataclass(frozen=True)
 class TrialResult:
@@ -66,6 +67,14 @@ class TrialResult:
     # the mesh referee's (the URDF's collision meshes, every substep; None: not refereed)
     mesh_min_distance: float | None = None  # m, the smallest signed mesh-obstacle distance
     mesh_collided: bool | None = None  # a mesh touched or entered an obstacle
+    # arrival (the scenario's [task] arrival_radius / arrival_speed at a control instant): the trial ends there
+    arrived: bool = False
+    arrival_time: float | None = None  # s from the start (None: not arrived before the timeout)
+
+    @property
+    def reached(self) -> bool:
+        """Arrived at the goal without a collision or a limit left on the way."""
+        return self.arrived and self.success
 
 
 REFEREES = ("mesh", "none")  # the study's second judge: the URDF's collision meshes, or none
@@ -125,9 +134,13 @@ def run_trial(
     controller: MpcController | None = None,
     referee: MeshReferee | None = None,
 ) -> TrialResult:
-    """Roll one controller out on the plant for the task horizon (``observe(controller)`` after every step).
+    """Roll one controller out on the plant until it arrives or the task's duration (its timeout) has
+    passed (``observe(controller)`` after every step).
 
-    The loop is :func:`~svmpc.simulation.closed_loop.run_closed_loop` on the :class:`ArmPlant` (which
+    Arrival (:class:`~svmpc.studies.arm_arrival.ArrivalWatch`): the end effector within the task's
+    ``arrival_radius`` of the goal with every joint slower than ``arrival_speed``; the goal cost's
+    joint-velocity weight rises near the goal so that the arm comes to rest there.  A collision does
+    not end the trial (the study judges the whole rollout).  The loop is :func:`~svmpc.simulation.closed_loop.run_closed_loop` on the :class:`ArmPlant` (which
     measures what the study judges) with an :class:`EndEffectorTrace` (path, cost, plans).
     ``controller`` (of this method; reset before the rollout) is reused instead of building a new one;
     ``record`` keeps the joint path and the end-effector path of every plan (for a replay); ``referee``
@@ -136,10 +149,13 @@ def run_trial(
         controller = make_arm_controller(scenario, value_function, settings, robot)
     plant = ArmPlant(scenario, robot, friction, referee)
     trace = EndEffectorTrace(robot, np.array(scenario.task.goal), scenario.task.time_step, x0, record, observe)
+    watch = ArrivalWatch(scenario.task, robot.ee_position, robot.nq)
     run_closed_loop(controller, plant.closed_loop_plant(), x0, scenario.task.steps, stop_on_failure=False,
-                    after_step=trace.after_step)
+                    before_step=watch.before_step, after_step=trace.after_step, stop_when=watch.stop_when)
     final = float(np.linalg.norm(np.array(trace.path[-1]) - trace.goal))
     result = plant.trial_result(method, trial, trace.cost + final, final, controller, trace.path)
+    if watch.arrival_step is not None:
+        result = replace(result, arrived=True, arrival_time=watch.arrival_step * scenario.task.time_step)
     if record:
         result = replace(result, joint_path=tuple(trace.joints), plan_paths=tuple(trace.plans))
     return result
@@ -341,6 +357,10 @@ class MethodSummary:
     solve_time_p95_ms: float
     mesh_collisions: int | None = None  # trials the mesh referee saw a mesh touch an obstacle (None: not refereed)
     mesh_min_distance: float | None = None  # m, the smallest mesh clearance over the trials
+    reaches: int = 0  # trials that arrived at the goal without a collision or a limit left
+    reach_rate: float = 0.0
+    time_to_goal_median: float | None = None  # s, over the reaching trials (None: none reached)
+    time_to_goal_max: float | None = None  # s
 
 
 def summarise(method: str, results: list[TrialResult]) -> MethodSummary:
@@ -351,6 +371,7 @@ def summarise(method: str, results: list[TrialResult]) -> MethodSummary:
     times = np.concatenate([np.array(r.solve_times) for r in results]) * 1e3
     n = len(results)
     successes = sum(r.success for r in results)
+    arrivals = [float(r.arrival_time) for r in results if r.reached and r.arrival_time is not None]
     return MethodSummary(
         method=method,
         trials=n,
@@ -366,6 +387,10 @@ def summarise(method: str, results: list[TrialResult]) -> MethodSummary:
         solve_time_p95_ms=float(np.percentile(times, 95)),
         mesh_collisions=sum(bool(r.mesh_collided) for r in refereed) if refereed else None,
         mesh_min_distance=min(float(r.mesh_min_distance) for r in refereed) if refereed else None,  # type: ignore[arg-type]
+        reaches=len(arrivals),
+        reach_rate=len(arrivals) / n,
+        time_to_goal_median=float(np.median(arrivals)) if arrivals else None,
+        time_to_goal_max=max(arrivals) if arrivals else None,
     )
 
 
@@ -428,7 +453,7 @@ def run_study(
     if steps is not None:
         task = scenario.task
         scenario = scenario.with_task(
-            type(task)(task.goal, steps * task.time_step, task.time_step, task.planning_horizon, task.plant_substeps))
+            task.with_steps(steps))
     robot = build_arm(scenario)
     settings = settings or arm_settings(scenario)
     braking = braking_value_function(scenario, robot)
@@ -444,7 +469,8 @@ def run_study(
     workload = ArmStudyWorkload(scenario, value, settings, friction, record_replay, referee)
     jobs = [(method, i, x0) for method in methods for i, x0 in enumerate(x0s)]
     batch = JobBatch(run_arm_trial, workload, "arm trials", local_context=ArmTrialContext(workload, robot, methods),
-                     check=ArmTrialCheck(robot, scenario.task.steps, record_replay, referee != "none"))
+                     check=ArmTrialCheck(robot, scenario.task.steps, record_replay, referee != "none",
+                                         scenario.task.time_step))
     runner = executor if executor is not None else LocalExecutor(min(max(int(workers), 1), len(jobs)))
     report = None if progress is None else (lambda done, total: progress("arm trials", done, total))
     opened = None if record is None else record.open(workload.fingerprint_description(len(x0s)), len(jobs))
@@ -478,14 +504,21 @@ def write_outputs(result: StudyResult, out: Path) -> list[Path]:
     return paths
 
 
+def reach_cells(summary: MethodSummary) -> str:
+    """The reach and time-to-goal cells of a table row: ``9/10 (90%) | 0.84 / 1.20``."""
+    times = ("-" if summary.time_to_goal_median is None or summary.time_to_goal_max is None
+             else f"{summary.time_to_goal_median:.2f} / {summary.time_to_goal_max:.2f}")
+    return f"{summary.reaches}/{summary.trials} ({100 * summary.reach_rate:.0f}%) | {times}"
+
+
 def format_table(result: StudyResult) -> str:
     """The summary table as Markdown (with the mesh referee's columns when the trials were refereed)."""
     refereed = any(s.mesh_collisions is not None for s in result.summaries.values())
     mesh_header = " mesh collisions | min mesh clearance (m) |" if refereed else ""
     lines = [
-        "| method | success | mean cost | collisions | joint-limit viol. | accel-viol. steps (max excess, rad/s^2) "
-        "| fallbacks | solve median / p95 (ms) |" + mesh_header,
-        "|---|---|---|---|---|---|---|---|" + ("---|---|" if refereed else ""),
+        "| method | success | reach | time to goal, median / max (s) | mean cost | collisions | joint-limit viol. "
+        "| accel-viol. steps (max excess, rad/s^2) | fallbacks | solve median / p95 (ms) |" + mesh_header,
+        "|---|---|---|---|---|---|---|---|---|---|" + ("---|---|" if refereed else ""),
     ]
     for s in result.summaries.values():
         mesh = ""
@@ -493,12 +526,17 @@ def format_table(result: StudyResult) -> str:
             mesh = (" - | - |" if s.mesh_collisions is None or s.mesh_min_distance is None
                     else f" {s.mesh_collisions} | {s.mesh_min_distance:+.4f} |")
         lines.append(
-            f"| {s.method} | {s.successes}/{s.trials} ({100 * s.success_rate:.0f}%) | {s.mean_cost:.3f} | "
+            f"| {s.method} | {s.successes}/{s.trials} ({100 * s.success_rate:.0f}%) | {reach_cells(s)} | "
+            f"{s.mean_cost:.3f} | "
             f"{s.collisions} | {s.joint_limit_violations} | {s.acceleration_violation_steps} "
             f"({s.max_acceleration_excess:.2f}) | "
             f"{s.fallbacks} | {s.solve_time_median_ms:.2f} / {s.solve_time_p95_ms:.2f} |" + mesh
         )
     lines.append("")
+    task = result.scenario.task
+    lines.append(f"Reach: trials that arrived -- the end effector within {task.arrival_radius:g} m of the goal with "
+                 f"every joint slower than {task.arrival_speed:g} rad/s -- with no collision and no limit left, "
+                 f"within the {task.duration:g} s timeout; the time to goal is over those trials.")
     if refereed:
         lines.append("Collisions and success are judged by the controller's collision model (its spheres or point); "
                      "mesh collisions count the trials in which a URDF collision mesh touched an obstacle at some plant "

@@ -31,6 +31,7 @@ from svmpc.control.arm_problem import ArmGoalTask
 from svmpc.control.settings import MpcSettings
 from svmpc.safety.value_function import SafetyValueFunction
 from svmpc.scenarios.arm_scenario import ArmScenario
+from svmpc.studies.arm_arrival import STOP_RADIUS, stop_velocity_weight  # noqa: F401 (STOP_RADIUS: re-exported)
 from svmpc.studies.arm_study import ArmPlant, TrialResult
 from svmpc.systems.fixed_base_arm import FixedBaseArm
 from svmpc.tasks.arm_task_holder import ArmTaskHolder
@@ -39,12 +40,6 @@ from svmpc.tasks.background_planner import ACCEPTED, BackgroundPlanner
 from svmpc.tasks.loop_clock import LoopClock
 from svmpc.tasks.task_run import ARRIVED, FAILED, NO_TASK, TIMED_OUT, TaskOutcome, timeout_steps
 
-STOP_RADIUS = 0.1  # m: the width of the stop weight's bump about the goal
-
-
-def stop_velocity_weight(base: float, stop: float, distance: float) -> float:
-    """The joint-velocity weight at end-effector distance ``distance`` (m) from the goal."""
-    return base + stop * math.exp(-distance * distance / (2.0 * STOP_RADIUS ** 2))
 
 
 def arm_goal_cost(spec: ArmTaskSpec, target: ArmTarget, distance: float, final: bool) -> ArmGoalTask:

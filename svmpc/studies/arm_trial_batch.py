@@ -13,6 +13,7 @@ the value, the settings, the friction, the referee and the trial count.
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -29,6 +30,11 @@ from svmpc.studies.arm_run_identity import arm_run_identity
 from svmpc.studies.arm_study import PlantFriction, TrialResult, run_trial
 from svmpc.studies.arm_values import make_value_function
 from svmpc.systems.fixed_base_arm import FixedBaseArm
+
+
+# The version of the recorded trial's fields: 2 added arrival (``arrived``, ``arrival_time``) and trials that
+# end there, so a record of version 1 (whose trials ran the whole duration) is another run's.
+TRIAL_FIELDS_VERSION = 2
 
 
 def study_value_functions(value: str, scenario: ArmScenario, robot: FixedBaseArm,
@@ -61,7 +67,8 @@ class ArmStudyWorkload:
 
     def fingerprint_description(self, trials: int) -> dict:
         """What the trials depend on, for the job record's fingerprint (not the workers or the cluster)."""
-        return {"study": "arm", **arm_run_identity(self.scenario), "value": self.value,
+        return {"study": "arm", "trial_fields": TRIAL_FIELDS_VERSION, **arm_run_identity(self.scenario),
+                "value": self.value,
                 "settings": asdict(self.settings),
                 "friction": None if self.friction is None else asdict(self.friction),
                 "record_replay": self.record_replay, "referee": self.referee, "trials": trials}
@@ -101,6 +108,7 @@ class ArmTrialCheck:
     steps: int
     record_replay: bool
     refereed: bool = True  # the trials carry the mesh referee's verdict (the study's default referee)
+    time_step: float = 0.01  # s, the task's control period (arrival times are whole steps of it)
 
     def __call__(self, job: tuple[str, int, np.ndarray], result: object) -> None:
         method, trial, x0 = job
@@ -108,12 +116,13 @@ class ArmTrialCheck:
         assert isinstance(result, TrialResult)
         expect_equal("method", result.method, method)
         expect_equal("trial", result.trial, trial)
-        lengths = {"ee_path": (len(result.ee_path), self.steps + 1),
-                   "closest_distances": (len(result.closest_distances), self.steps),
-                   "solve_times": (len(result.solve_times), self.steps)}
+        ran = self._steps_run(result)
+        lengths = {"ee_path": (len(result.ee_path), ran + 1),
+                   "closest_distances": (len(result.closest_distances), ran),
+                   "solve_times": (len(result.solve_times), ran)}
         replay = self.record_replay and trial == 0
-        lengths["joint_path"] = (len(result.joint_path), self.steps + 1 if replay else 0)
-        lengths["plan_paths"] = (len(result.plan_paths), self.steps if replay else 0)
+        lengths["joint_path"] = (len(result.joint_path), ran + 1 if replay else 0)
+        lengths["plan_paths"] = (len(result.plan_paths), ran if replay else 0)
         for name, (got, want) in lengths.items():
             if got != want:
                 raise ValueError(f"{name} of {got} entries, not {want}")
@@ -124,3 +133,14 @@ class ArmTrialCheck:
         start = tuple(self.robot.ee_position(np.array(x0[: self.robot.nq], dtype=float)))
         if not all(len(p) == 3 for p in result.ee_path) or result.ee_path[0] != start:
             raise ValueError("its end-effector path does not start at the job's initial state")
+
+    def _steps_run(self, result: TrialResult) -> int:
+        """The steps the trial ran: all of them, or up to its arrival (whole steps, at most all)."""
+        if not isinstance(result.arrived, bool) or result.arrived != (result.arrival_time is not None):
+            raise ValueError("its arrival fields disagree (arrived without a time, or a time without arrival)")
+        if result.arrival_time is None:
+            return self.steps
+        steps = float(result.arrival_time) / self.time_step
+        if not (math.isfinite(steps) and abs(steps - round(steps)) < 1e-6 and 1 <= round(steps) <= self.steps):
+            raise ValueError(f"its arrival time {result.arrival_time!r} s is not a step of the task")
+        return int(round(steps))

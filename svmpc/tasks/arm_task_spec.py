@@ -29,7 +29,14 @@ from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 from svmpc.config.input_files import parse_json_text, read_text_file
-from svmpc.config.limits import MAX_TASK_FILE_BYTES
+from svmpc.config.arm_task import DEFAULT_ARRIVAL_RADIUS, DEFAULT_ARRIVAL_SPEED
+from svmpc.config.limits import (
+    MAX_ARRIVAL_RADIUS,
+    MAX_ARRIVAL_SPEED,
+    MAX_TASK_FILE_BYTES,
+    MIN_ARRIVAL_RADIUS,
+    MIN_ARRIVAL_SPEED,
+)
 from svmpc.config.toml_fields import unknown_fields_message
 from svmpc.tasks.task_spec import MAX_LABEL_CHARS, TaskError, _bounded, _check_text, _number, _short
 
@@ -38,8 +45,6 @@ MAX_ARM_WEIGHT = 10.0
 MAX_ARM_TIMEOUT = 120.0  # s
 DEFAULT_ARM_TIMEOUT = 10.0  # s
 DEFAULT_WAYPOINT_RADIUS = 0.1  # m
-DEFAULT_ARRIVAL_RADIUS = 0.05  # m (the reach task's)
-DEFAULT_ARRIVAL_SPEED = 0.05  # rad/s, every joint
 DEFAULT_TERMINAL_WEIGHT = 1.0  # the study's
 DEFAULT_STOP_WEIGHT = 0.5  # the reach task's
 ARM_FIELDS = frozenset({"goal", "waypoints", "waypoint_radius", "arrival_radius", "arrival_speed", "weights",
@@ -161,8 +166,10 @@ def parse_arm_task(data: Any, places: Places, workspace: ArmWorkspace, where: st
     return ArmTaskSpec(
         goal=goal, waypoints=waypoints,
         waypoint_radius=_bounded(data, "waypoint_radius", DEFAULT_WAYPOINT_RADIUS, 0.01, 0.5, "m", where),
-        arrival_radius=_bounded(data, "arrival_radius", DEFAULT_ARRIVAL_RADIUS, 0.01, 0.2, "m", where),
-        arrival_speed=_bounded(data, "arrival_speed", DEFAULT_ARRIVAL_SPEED, 0.005, 1.0, "rad/s", where),
+        arrival_radius=_bounded(data, "arrival_radius", DEFAULT_ARRIVAL_RADIUS, MIN_ARRIVAL_RADIUS, MAX_ARRIVAL_RADIUS, "m",
+                                where),
+        arrival_speed=_bounded(data, "arrival_speed", DEFAULT_ARRIVAL_SPEED, MIN_ARRIVAL_SPEED, MAX_ARRIVAL_SPEED,
+                               "rad/s", where),
         weights=weights,
         timeout=_bounded(data, "timeout", DEFAULT_ARM_TIMEOUT, 0.01, MAX_ARM_TIMEOUT, "s", where),
         label=" ".join(label.split()))
@@ -230,8 +237,8 @@ def arm_task_schema(place_names: Sequence[str] = ()) -> dict[str, Any]:
             "waypoints": {"type": "array", "maxItems": MAX_ARM_WAYPOINTS, "items": target("a waypoint"),
                           "description": "visited in order before the goal"},
             "waypoint_radius": number(0.01, 0.5, DEFAULT_WAYPOINT_RADIUS, "m"),
-            "arrival_radius": number(0.01, 0.2, DEFAULT_ARRIVAL_RADIUS, "m"),
-            "arrival_speed": number(0.005, 1.0, DEFAULT_ARRIVAL_SPEED, "rad/s, every joint"),
+            "arrival_radius": number(MIN_ARRIVAL_RADIUS, MAX_ARRIVAL_RADIUS, DEFAULT_ARRIVAL_RADIUS, "m"),
+            "arrival_speed": number(MIN_ARRIVAL_SPEED, MAX_ARRIVAL_SPEED, DEFAULT_ARRIVAL_SPEED, "rad/s, every joint"),
             "weights": {"type": "object", "additionalProperties": False, "properties": {
                 "terminal": number(0.0, MAX_ARM_WEIGHT, DEFAULT_TERMINAL_WEIGHT,
                                    "weight of the goal distance at the end of the plan"),
