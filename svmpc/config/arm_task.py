@@ -28,6 +28,9 @@ from svmpc.errors import ConfigError
 
 DEFAULT_ARRIVAL_RADIUS = 0.05  # m
 DEFAULT_ARRIVAL_SPEED = 0.05  # rad/s, every joint
+# How a trial's cost leads the arm to its goal: "joint" along a joint route around the obstacles to a rest
+# configuration at the goal (svmpc.studies.arm_arrival), "none" straight at the goal (the paper's cost).
+ROUTES = ("joint", "none")
 
 
 @dataclass(frozen=True)
@@ -43,8 +46,11 @@ class ArmTaskConfig:
     plant_substeps: int
     arrival_radius: float = DEFAULT_ARRIVAL_RADIUS  # m: the end effector this close to the goal ...
     arrival_speed: float = DEFAULT_ARRIVAL_SPEED  # rad/s: ... with every joint slower than this
+    route: str = "joint"  # ROUTES
 
     def __post_init__(self) -> None:
+        if self.route not in ROUTES:
+            raise ConfigError(f"[task].route must be one of {', '.join(ROUTES)}, got {self.route!r}")
         check_bounded(self.arrival_radius, "[task].arrival_radius", MIN_ARRIVAL_RADIUS, MAX_ARRIVAL_RADIUS, "m")
         check_bounded(self.arrival_speed, "[task].arrival_speed", MIN_ARRIVAL_SPEED, MAX_ARRIVAL_SPEED, "rad/s")
 
@@ -64,11 +70,14 @@ class ArmTaskConfig:
 
 def parse_arm_task(table: Mapping[str, Any], where: str) -> ArmTaskConfig:
     """The ``[task]`` table of an arm scenario: goal, duration (the timeout), time step, horizon, plant
-    substeps, arrival radius and speed."""
+    substeps, arrival radius and speed, route."""
     reject_unknown_keys(
         table, {"goal", "duration", "time_step", "planning_horizon", "plant_substeps", "arrival_radius",
-                "arrival_speed"}, where
+                "arrival_speed", "route"}, where
     )
+    route = table.get("route", "joint")
+    if route not in ROUTES:
+        raise ConfigError(f"{where}.route: expected one of {', '.join(repr(r) for r in ROUTES)}, got {route!r}")
     goal = read_vector(table, "goal", where, 3)
     duration = read_float(table, "duration", where, strictly_positive=True)
     time_step = read_float(table, "time_step", where, strictly_positive=True)
@@ -88,4 +97,5 @@ def parse_arm_task(table: Mapping[str, Any], where: str) -> ArmTaskConfig:
                                      f"{where}.arrival_radius", MIN_ARRIVAL_RADIUS, MAX_ARRIVAL_RADIUS, "m"),
         arrival_speed=check_bounded(read_float(table, "arrival_speed", where, default=DEFAULT_ARRIVAL_SPEED),
                                     f"{where}.arrival_speed", MIN_ARRIVAL_SPEED, MAX_ARRIVAL_SPEED, "rad/s"),
+        route=route,
     )

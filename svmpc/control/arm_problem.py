@@ -49,7 +49,8 @@ from svmpc.systems.fixed_base_arm import FixedBaseArm
 
 @dataclass(frozen=True)
 class ArmGoalTask:
-    """r = phi = ||FK(q) - goal|| (smoothed by ``smoothing`` m) plus regularisers."""
+    """r = phi = ||FK(q) - goal|| (smoothed by ``smoothing`` m) plus regularisers, and optionally a pull
+    towards a configuration, ``posture_weight`` ||q - posture||^2 (a joint route's carrot; weight 0: none)."""
 
     goal: tuple[float, float, float]
     smoothing: float = 0.01
@@ -57,12 +58,18 @@ class ArmGoalTask:
     torque_weight: float = 1e-5
     velocity_weight: float = 1e-3
     acceleration_weight: float = 1e-2
+    posture: tuple[float, ...] | None = None
+    posture_weight: float = 0.0
 
     def __post_init__(self) -> None:
         if len(self.goal) != 3 or not np.all(np.isfinite(self.goal)):
             raise ConfigError(f"ArmGoalTask.goal: expected 3 finite numbers, got {self.goal!r}")
         if not self.smoothing > 0.0:
             raise ConfigError(f"ArmGoalTask.smoothing must be > 0, got {self.smoothing}")
+        if not (np.isfinite(self.posture_weight) and self.posture_weight >= 0.0):
+            raise ConfigError(f"ArmGoalTask.posture_weight must be finite and >= 0, got {self.posture_weight}")
+        if self.posture is not None and not np.all(np.isfinite(self.posture)):
+            raise ConfigError(f"ArmGoalTask.posture: expected finite numbers, got {self.posture!r}")
 
 
 @dataclass(frozen=True)
@@ -335,7 +342,19 @@ class ArmProblemBuilder:
             ),
             task.velocity_weight,
         )
+        costs.addCost("posture", crocoddyl.CostModelResidual(
+            self.state, crocoddyl.ActivationModelWeightedQuad(np.concatenate([np.ones(self.n), np.zeros(self.n)])),
+            crocoddyl.ResidualModelState(self.state, self._posture_reference(task), nu)), task.posture_weight)
         return costs
+
+    def _posture_reference(self, task: ArmGoalTask) -> np.ndarray:
+        """(posture, 0): the state the posture cost pulls q towards (zeros without a posture)."""
+        reference = np.zeros(self.state_dim)
+        if task.posture is not None:
+            if len(task.posture) != self.n:
+                raise ConfigError(f"ArmGoalTask.posture: expected {self.n} joint positions, got {len(task.posture)}")
+            reference[: self.n] = task.posture
+        return reference
 
     def _scaled(self, inner: Any, scale: Any, nr: int) -> Any:
         """The residual itself when scale == 1 (stays in C++), else scaled (compiled or Python)."""
@@ -482,12 +501,14 @@ class ArmProblemBuilder:
         return self._compiled is not None
 
     def set_task(self, models: NodeModels, task: ArmGoalTask) -> None:
-        """Move the goal on every node; set the joint-velocity weight and the terminal goal weight (the
-        other weights stay as built)."""
+        """Move the goal on every node; set the joint-velocity weight, the posture pull and the terminal goal
+        weight (the other weights stay as built)."""
         for model in (*models.running, models.terminal):
             costs = model.differential.costs.costs
             costs["goal"].cost.residual.reference = np.array(task.goal)
             costs["velocity"].weight = task.velocity_weight
+            costs["posture"].cost.residual.reference = self._posture_reference(task)
+            costs["posture"].weight = task.posture_weight
         models.terminal.differential.costs.costs["goal"].weight = task.terminal_weight
 
 

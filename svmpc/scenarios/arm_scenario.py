@@ -129,7 +129,8 @@ class ArmScenario:
                              "braking_fraction": self.braking_fraction},
             "task": {"goal": list(self.task.goal), "duration": self.task.duration, "time_step": self.task.time_step,
                      "planning_horizon": self.task.planning_horizon, "plant_substeps": self.task.plant_substeps,
-                     "arrival_radius": self.task.arrival_radius, "arrival_speed": self.task.arrival_speed},
+                     "arrival_radius": self.task.arrival_radius, "arrival_speed": self.task.arrival_speed,
+                     "route": self.task.route},
             "initial_states": {k: (list(v) if isinstance(v, tuple) else v)
                                for k, v in self.initial_states.__dict__.items()},
             "places": [{"name": name, "position": list(p)} for name, p in self.places],

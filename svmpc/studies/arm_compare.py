@@ -40,7 +40,7 @@ from svmpc.studies.compare_study import (
 from svmpc.systems.rate_disturbance import RateDisturbance
 
 ARM_DISTURBANCE_UNIT = 1.0  # rad/s^2 on every joint's acceleration per unit of --disturbance
-ARM_GOAL_TOLERANCE = 0.05  # m: "reached the goal" for the time-to-goal column
+ARM_GOAL_TOLERANCE = 0.05  # m: the default [task] arrival_radius (the bench uses the scenario's)
 ARM_CONTROLLERS = ("sv-mpc", "baseline", "lr-filter", "cbf-filter")
 
 
@@ -78,7 +78,7 @@ class ArmBench:
         self.model = arm_filter_model(scenario, self.robot)
         self.control_lower, self.control_upper = self.model.control_lower, self.model.control_upper
         self.steps, self.time_step = scenario.task.steps, scenario.task.time_step
-        self.goal_tolerance = ARM_GOAL_TOLERANCE
+        self.goal_tolerance = scenario.task.arrival_radius  # the time-to-goal column: first within it
         self._goal = np.array(scenario.task.goal, dtype=float)
         self._unit = RateDisturbance(tuple(range(n, 2 * n)), (ARM_DISTURBANCE_UNIT,) * n, 2 * n)
         self._controllers: dict[str, Controller] = {}

@@ -145,12 +145,15 @@ def solve_ms(result: TrialResult) -> dict[str, float]:
 
 
 def method_line(method: str, result: TrialResult) -> str:
-    """One line: failed or safe, min clearance, cost, fallback steps, final distance, median solve time."""
+    """One line: failed or safe, arrived (when) or not, min clearance, cost, fallback steps, final distance,
+    median solve time."""
     why = [what for what, bad in (("collision", result.collided), ("joint limits", result.joint_limits_violated))
            if bad]
     box = (f", {result.acceleration_violation_steps} steps over the acceleration box"
            if result.acceleration_violation_steps else "")
-    return (f"{method}: {'FAILED (' + ', '.join(why) + ')' if why else 'safe'}, "
+    arrival = (f"arrived in {result.arrival_time:.2f} s" if result.arrived and result.arrival_time is not None
+               else "not arrived")
+    return (f"{method}: {'FAILED (' + ', '.join(why) + ')' if why else 'safe'}, {arrival}, "
             f"min clearance {result.min_distance:.3f} m, cost {result.cost:.3f}, "
             f"{result.fallbacks} fallback steps, final distance {result.final_distance:.3f} m, "
             f"median solve {solve_ms(result)['median']:.2f} ms{box}")
@@ -164,6 +167,7 @@ def rollout_record(rollout: ArmRollout) -> dict:
         methods[method] = {
             "success": r.success, "collided": r.collided, "joint_limits_violated": r.joint_limits_violated,
             "min_clearance_m": r.min_distance, "cost": r.cost, "final_distance_m": r.final_distance,
+            "arrived": r.arrived, "reached": r.reached, "arrival_time_s": r.arrival_time,
             "fallback_steps": r.fallbacks, "acceleration_violation_steps": r.acceleration_violation_steps,
             "max_acceleration_excess_rad_s2": r.max_acceleration_excess, "solve_ms": solve_ms(r),
             "ee_path": [list(p) for p in r.ee_path], "closest_distances_m": list(r.closest_distances),

@@ -40,6 +40,7 @@ from svmpc.errors import ConfigError
 from svmpc.execution import Executor, JobBatch, LocalExecutor, RecordSettings
 from svmpc.execution.result_checks import expect_equal, expect_type
 from svmpc.geometry.arm_collision import ArmCollision
+from svmpc.safety.arm_goal_reach import goal_witness
 from svmpc.safety.value_function import SafetyValueFunction
 from svmpc.scenarios.arm_scenario import ArmScenario
 from svmpc.scenarios.arm_setup import arm_collision, build_arm, mesh_referee
@@ -57,6 +58,9 @@ ARM_FAMILIES = (
     "goal_at_joint_limit",
 )
 METHODS = {"sv-mpc": "SV-MPC (braking value)", "baseline": "Baseline MPC (state constraints)"}
+STRESS_WITNESS_STARTS = 32  # IK starts of a stress goal's witness (a rollout's last goal; 0.1-0.3 s)
+# The version of a recorded outcome's fields: 2 added the goal's reachability and the arrival time.
+OUTCOME_FIELDS_VERSION = 2
 PULL_WEIGHT = 100.0  # terminal weight of full_speed_into_obstacle's goal (the task's default is 1)
 PAST_LIMIT = 0.3  # rad: goal_at_joint_limit's joint beyond its limit
 REACH_SAMPLES = 256  # random postures that estimate the arm's reach
@@ -129,6 +133,13 @@ class ArmStressOutcome:
     solve_times: tuple[float, ...] = field(repr=False, default=())
     mesh_min_distance: float | None = None  # the mesh referee's smallest distance (None: not refereed)
     mesh_collided: bool | None = None
+    goal_reachable: bool = False  # the last goal has a witness (svmpc.safety.arm_goal_reach.goal_witness)
+    arrival_time: float | None = None  # s: first arrival at the last goal after it was set (None: never)
+
+    @property
+    def reached(self) -> bool:
+        """Arrived at its last goal, a reachable one, with no collision and no limit left."""
+        return self.goal_reachable and self.arrival_time is not None and not self.collided and not self.limits_violated
 
     def summary(self) -> dict[str, Any]:
         return {"trial": self.trial, "family": self.family, "method": self.method, "collided": self.collided,
@@ -137,7 +148,8 @@ class ArmStressOutcome:
                 "fallback_steps": self.fallback_steps, "safe_control_steps": self.safe_control_steps,
                 "unsafe_solver_steps": self.unsafe_solver_steps,
                 "acceleration_violation_steps": self.acceleration_violation_steps,
-                "final_goal_distance": self.final_distance, "wall_s": self.wall_s}
+                "final_goal_distance": self.final_distance, "wall_s": self.wall_s,
+                "goal_reachable": self.goal_reachable, "arrival_time_s": self.arrival_time, "reached": self.reached}
 
 
 # ---------------------------------------------------------------- adversarial goals
@@ -331,13 +343,19 @@ def run_arm_stress_job(context: ArmStressContext, job: tuple[str, ArmStressTrial
     q, v = x0[:n].copy(), x0[n:].copy()
     schedule = {change.step: change for change in trial.goals}
     goal = np.array(scenario.task.goal, dtype=float)
+    arrival: int | None = None  # the first step count at which the arm is at its current goal, at rest
     for k in range(scenario.task.steps):
         change = schedule.get(k)
         if change is not None:
             controller.set_task(ArmGoalTask(goal=change.goal, terminal_weight=change.weight))
             goal = np.array(change.goal)
+            arrival = None
         u, _ = controller.step(np.concatenate([q, v]))
         q, v = plant.step(q, v, u)
+        if arrival is None and scenario.task.arrived(float(np.linalg.norm(robot.ee_position(q) - goal)), v):
+            arrival = k + 1
+    reach = goal_witness(robot, context.braking, goal, scenario.task.arrival_radius, context.settings.value_margin,
+                         x0[:n], starts=STRESS_WITNESS_STARTS, seed=trial.trial)
     records = controller.records
     return ArmStressOutcome(
         trial=trial.trial, family=trial.family, method=method, collided=plant.entered,
@@ -349,7 +367,8 @@ def run_arm_stress_job(context: ArmStressContext, job: tuple[str, ArmStressTrial
         final_distance=float(np.linalg.norm(robot.ee_position(q) - goal)),
         wall_s=time.perf_counter() - start, solve_times=tuple(r.solve_time for r in records),
         mesh_min_distance=None if context.referee is None else float(plant.mesh_min_distance),
-        mesh_collided=None if context.referee is None else bool(plant.mesh_entered))
+        mesh_collided=None if context.referee is None else bool(plant.mesh_entered),
+        goal_reachable=reach.reachable, arrival_time=None if arrival is None else arrival * scenario.task.time_step)
 
 
 @dataclass(frozen=True)
@@ -357,12 +376,20 @@ class ArmStressCheck:
     """Refuse (ValueError) an outcome that is not of the job's trial and method, or refereed otherwise."""
 
     refereed: bool
+    steps: int = 0  # the suite's steps (0: arrival times not checked)
+    time_step: float = 0.01  # s, the control period (arrival times are whole steps of it)
 
     def __call__(self, job: tuple[str, ArmStressTrial], outcome: Any) -> None:
         expect_type(outcome, ArmStressOutcome)
         expect_equal("trial", outcome.trial, job[1].trial)
         expect_equal("method", outcome.method, job[0])
         expect_equal("refereed", outcome.mesh_min_distance is not None, self.refereed)
+        if not isinstance(outcome.goal_reachable, bool):
+            raise ValueError(f"its goal_reachable is {outcome.goal_reachable!r}, not a bool")
+        if outcome.arrival_time is not None and self.steps:
+            steps = float(outcome.arrival_time) / self.time_step
+            if not (math.isfinite(steps) and abs(steps - round(steps)) < 1e-6 and 1 <= round(steps) <= self.steps):
+                raise ValueError(f"its arrival time {outcome.arrival_time!r} s is not a step of the suite")
 
 
 # ---------------------------------------------------------------- the suite
@@ -379,9 +406,11 @@ def run_arm_stress(scenario: ArmScenario, config: ArmStressConfig, progress: boo
     jobs = [(method, trial) for method in METHODS for trial in trials]
     context = ArmStressContext(scenario, horizon, config.referee)
     batch = JobBatch(run_arm_stress_job, ArmStressWorkload(scenario, horizon, config.referee), "rollouts",
-                     local_context=context, check=ArmStressCheck(config.referee == "mesh"))
+                     local_context=context, check=ArmStressCheck(config.referee == "mesh", scenario.task.steps,
+                                                        scenario.task.time_step))
     runner = executor if executor is not None else LocalExecutor(min(config.workers, len(jobs)))
-    description = {"study": "arm-stress", **arm_run_identity(scenario), "trials": config.trials,
+    description = {"study": "arm-stress", "outcome_fields": OUTCOME_FIELDS_VERSION, **arm_run_identity(scenario),
+                   "trials": config.trials,
                    "horizon": horizon, "seed": config.seed, "steps": scenario.task.steps,
                    "families": list(config.families), "referee": config.referee}
     start = time.perf_counter()
@@ -436,7 +465,17 @@ def _row(method: str, outcomes: list[ArmStressOutcome]) -> dict[str, Any]:
                             if outcomes and outcomes[0].mesh_min_distance is not None else None),
         "mesh_min_distance": (min(float(o.mesh_min_distance) for o in outcomes)  # type: ignore[arg-type]
                               if outcomes and outcomes[0].mesh_min_distance is not None else None),
+        "reachable_goals": sum(o.goal_reachable for o in outcomes),
+        "reached": sum(o.reached for o in outcomes),
+        "time_to_goal_median_s": (float(np.median(arrivals)) if (arrivals := [float(o.arrival_time) for o in outcomes
+                                  if o.reached and o.arrival_time is not None]) else None),
     }
+
+
+def _reach(row: dict[str, Any]) -> str:
+    """The reach cells of a row: reached of the reachable goals, and the median time to goal."""
+    time_cell = "-" if row.get("time_to_goal_median_s") is None else f"{row['time_to_goal_median_s']:.2f}"
+    return f" {row['reached']}/{row['reachable_goals']} | {time_cell} |"
 
 
 def _mesh(row: dict[str, Any]) -> str:
@@ -457,17 +496,22 @@ def arm_stress_markdown(results: dict[str, Any]) -> str:
     lines = [f"'{results['scenario']['name']}' adversarial goal suite ({c['trials']} trials x 2 methods, horizon "
              f"{c['horizon']}, {c['steps']} steps, seed {c['seed']}, {results['wall_time_s']:.0f} s).", "",
              f"Collision: {results['collision_definition']}. Limit violation: {results['limit_definition']}."
-             f"{referee} Initial states: {results['initial_states']['from']}.", "",
-             "| Method | " + " | ".join(columns) + " | min distance m | solve ms median / p95 |" + mesh_header,
-             "|---" * (len(columns) + 3) + "|" + mesh_rule]
+             f"{referee} Initial states: {results['initial_states']['from']}. Reached: the end effector at its last "
+             f"goal (within the scenario's arrival radius, every joint under its arrival speed) after that goal was "
+             f"set, with no collision or limit left, among the rollouts whose last goal is reachable (a rest "
+             f"configuration there in the braking set was found); the suite runs its fixed steps.", "",
+             "| Method | " + " | ".join(columns) + " | min distance m | solve ms median / p95 |" + mesh_header
+             + " reached / reachable goals | time to goal median s |",
+             "|---" * (len(columns) + 3) + "|" + mesh_rule + "---|---|"]
     for row in results["table"]:
         lines.append(f"| {row['name']} | " + " | ".join(str(row[k]) for k in columns)
                      + f" | {row['min_distance']:.4f} | {row['solve_ms_median']:.2f} / {row['solve_ms_p95']:.2f} |"
-                     + _mesh(row))
+                     + _mesh(row) + _reach(row))
     lines += ["", "| Family | Method | rollouts | collisions | limit violations | rollouts with fallback | "
-              "fallback steps | min distance m |" + mesh_header, "|---|---|---|---|---|---|---|---|" + mesh_rule]
+              "fallback steps | min distance m |" + mesh_header + " reached / reachable goals | time to goal median s |",
+              "|---|---|---|---|---|---|---|---|" + mesh_rule + "---|---|"]
     for row in results["families"]:
         lines.append(f"| {row['family']} | {row['name']} | {row['rollouts']} | {row['collisions']} | "
                      f"{row['limit_violations']} | {row['rollouts_with_fallback']} | {row['fallback_steps']} | "
-                     f"{row['min_distance']:.4f} |" + _mesh(row))
+                     f"{row['min_distance']:.4f} |" + _mesh(row) + _reach(row))
     return "\n".join(lines) + "\n"

@@ -36,12 +36,14 @@ from svmpc.errors import ConfigError
 from svmpc.execution import Executor, JobBatch, LocalExecutor, RecordSettings
 from svmpc.geometry.arm_collision import ArmCollision
 from svmpc.geometry.mesh_referee import MeshReferee
+from svmpc.safety.arm_goal_reach import GoalReach, goal_witness
+from svmpc.safety.braking_value import BrakingValueFunction
 from svmpc.safety.value_function import SafetyValueFunction
 from svmpc.scenarios.arm_scenario import ArmScenario
 from svmpc.scenarios.arm_setup import arm_collision, build_arm
 from svmpc.systems.fixed_base_arm import FixedBaseArm
 from svmpc.simulation.closed_loop import Plant, run_closed_loop
-from svmpc.studies.arm_arrival import ArrivalWatch
+from svmpc.studies.arm_arrival import ArrivalWatch, trial_route
 
 @dataclass(frozen=True)
 class TrialResult:
@@ -133,13 +135,16 @@ def run_trial(
     friction: "PlantFriction | None" = None,
     controller: MpcController | None = None,
     referee: MeshReferee | None = None,
+    routed: bool | None = None,
 ) -> TrialResult:
     """Roll one controller out on the plant until it arrives or the task's duration (its timeout) has
     passed (``observe(controller)`` after every step).
 
     Arrival (:class:`~svmpc.studies.arm_arrival.ArrivalWatch`): the end effector within the task's
     ``arrival_radius`` of the goal with every joint slower than ``arrival_speed``; the goal cost's
-    joint-velocity weight rises near the goal so that the arm comes to rest there.  A collision does
+    joint-velocity weight rises near the goal so that the arm comes to rest there.  With the task's
+    ``route = "joint"`` (or ``routed``) the cost leads the arm along a joint route around the obstacles
+    (:func:`~svmpc.studies.arm_arrival.trial_route`), the same for every method.  A collision does
     not end the trial (the study judges the whole rollout).  The loop is :func:`~svmpc.simulation.closed_loop.run_closed_loop` on the :class:`ArmPlant` (which
     measures what the study judges) with an :class:`EndEffectorTrace` (path, cost, plans).
     ``controller`` (of this method; reset before the rollout) is reused instead of building a new one;
@@ -149,7 +154,12 @@ def run_trial(
         controller = make_arm_controller(scenario, value_function, settings, robot)
     plant = ArmPlant(scenario, robot, friction, referee)
     trace = EndEffectorTrace(robot, np.array(scenario.task.goal), scenario.task.time_step, x0, record, observe)
-    watch = ArrivalWatch(scenario.task, robot.ee_position, robot.nq)
+    route = None
+    if scenario.task.route == "joint" if routed is None else routed:
+        braking = (value_function if isinstance(value_function, BrakingValueFunction)
+                   else braking_value_function(scenario, robot))  # the route is the same for every method
+        _, route = trial_route(scenario.task, robot, plant.collision, braking, x0[: robot.nq], settings.value_margin)
+    watch = ArrivalWatch(scenario.task, robot.ee_position, robot.nq, route=route)
     run_closed_loop(controller, plant.closed_loop_plant(), x0, scenario.task.steps, stop_on_failure=False,
                     before_step=watch.before_step, after_step=trace.after_step, stop_when=watch.stop_when)
     final = float(np.linalg.norm(np.array(trace.path[-1]) - trace.goal))
@@ -405,6 +415,7 @@ class StudyResult:
     braking_torque_margin_min: float
     braking_box_margin_min: float = math.inf
     value_notes: dict[str, str] = field(default_factory=dict)
+    goal_reach: GoalReach | None = None  # the goal's verdict (reachable with a witness, or why not)
 
     def paired_cost(self, method: str, reference: str = "sv-mpc-braking") -> dict[str, float] | None:
         """Trial-by-trial cost of ``method`` against ``reference`` over the trials both succeed in."""
@@ -478,7 +489,15 @@ def run_study(
     results = {method: done[k * len(x0s):(k + 1) * len(x0s)] for k, method in enumerate(methods)}
     summaries = {m: summarise(m, r) for m, r in results.items()}
     notes = {m: vf.describe() for m, vf in methods.items() if vf is not None and hasattr(vf, "describe")}
-    return StudyResult(scenario, x0s, results, summaries, torque_margin, box_margin, notes)
+    return StudyResult(scenario, x0s, results, summaries, torque_margin, box_margin, notes,
+                       study_goal_reach(scenario, robot, braking, settings.value_margin))
+
+
+def study_goal_reach(scenario: ArmScenario, robot: FixedBaseArm, braking: SafetyValueFunction,
+                     level: float) -> GoalReach:
+    """The study's goal's verdict: a rest configuration at it in {V_b >= level} (seeded from the posture)."""
+    return goal_witness(robot, braking, scenario.task.goal, scenario.task.arrival_radius, level,
+                        np.array(scenario.initial_states.posture), seed=scenario.initial_states.seed)
 
 
 def write_outputs(result: StudyResult, out: Path) -> list[Path]:
@@ -491,6 +510,9 @@ def write_outputs(result: StudyResult, out: Path) -> list[Path]:
         "braking_box_margin_min_rad_s2": result.braking_box_margin_min,
         "summaries": {m: asdict(s) for m, s in result.summaries.items()},
         "value_notes": result.value_notes,
+        "goal": {"position": list(result.scenario.task.goal), "arrival_radius_m": result.scenario.task.arrival_radius,
+                 "arrival_speed_rad_s": result.scenario.task.arrival_speed, "timeout_s": result.scenario.task.duration,
+                 **({} if result.goal_reach is None else result.goal_reach.to_dict())},
         "paired_cost_vs_braking": {m: p for m in result.summaries if (p := result.paired_cost(m))},
         "trials": {
             m: [{k: v for k, v in asdict(r).items() if k not in ("solve_times", "joint_path", "plan_paths")}
@@ -537,6 +559,11 @@ def format_table(result: StudyResult) -> str:
     lines.append(f"Reach: trials that arrived -- the end effector within {task.arrival_radius:g} m of the goal with "
                  f"every joint slower than {task.arrival_speed:g} rad/s -- with no collision and no limit left, "
                  f"within the {task.duration:g} s timeout; the time to goal is over those trials.")
+    if result.goal_reach is not None:
+        verdict = result.goal_reach
+        lines.append(f"Goal {list(task.goal)}: {verdict.status.upper() if not verdict.reachable else verdict.status} "
+                     f"({verdict.note})" + ("" if verdict.reachable else
+                                            "; no method can arrive, so its reach rate says nothing of SV-MPC") + ".")
     if refereed:
         lines.append("Collisions and success are judged by the controller's collision model (its spheres or point); "
                      "mesh collisions count the trials in which a URDF collision mesh touched an obstacle at some plant "

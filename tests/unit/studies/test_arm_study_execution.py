@@ -134,3 +134,20 @@ def test_an_arm_study_resumed_on_two_local_workers_or_on_ray_equals_the_uninterr
         assert np.array_equal(resumed.initial_states, whole[0].initial_states)
     finally:
         ray.shutdown()
+
+
+@pytest.mark.parametrize("setting", ["arrival_radius = 0.08", "arrival_speed = 0.1", 'route = "none"'])
+def test_a_record_with_other_arrival_settings_is_refused_in_one_line(setting, tmp_path, svmpc_main):
+    """The task's arrival radius, arrival speed and route are in the record's fingerprint."""
+    text = (ARMS / "ur5_shelf.toml").read_text()
+    assert "\n[task]\n" in text
+    (tmp_path / "other.toml").write_text(text.replace("\n[task]\n", f"\n[task]\n{setting}\n"))
+    common = ["--trials", "1", "--steps", "2", "--out", "out", "--referee", "none"]
+    status, _, err = svmpc_main(["study", "--scenario", str(ARMS / "ur5_shelf.toml"), *common], tmp_path)
+    assert status == 0, err
+    record = tmp_path / "out" / "jobs.jsonl"
+    before = record.read_bytes()
+    status, _, err = svmpc_main(["study", "--scenario", "other.toml", *common, "--resume"], tmp_path)
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert status == 2 and len(lines) == 1 and "records another run" in lines[0], lines
+    assert record.read_bytes() == before
