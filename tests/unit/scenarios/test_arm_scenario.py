@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import textwrap
 from pathlib import Path
 
@@ -68,7 +70,11 @@ def test_iiwa_example_matches_the_paper_file() -> None:
     a, b = build_arm(paper), build_arm(general)
     for name in ("q_lower", "q_upper", "v_max", "torque_limits", "reach_radii"):
         np.testing.assert_allclose(getattr(a, name), getattr(b, name), atol=1e-5)
-    assert paper.acceleration_lower == general.acceleration_lower and paper.task == general.task
+    assert paper.acceleration_lower == general.acceleration_lower
+    # the same task but for the timeout (the paper's 1 s task; the example runs until arrival, at most 5 s)
+    # and the cost's route (the paper's straight goal cost; the example's joint route around the cylinder)
+    assert replace(paper.task, duration=general.task.duration, route=general.task.route) == general.task
+    assert (paper.task.duration, paper.task.route) == (1.0, "none") and general.task.route == "joint"
     assert paper.acceleration_upper == general.acceleration_upper and paper.obstacles == general.obstacles
     assert paper.braking_fraction == 1.0 and general.braking_fraction == 0.8
     rng = np.random.default_rng(0)
