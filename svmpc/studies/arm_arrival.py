@@ -36,7 +36,11 @@ from svmpc.tasks.arm_joint_route import DEFAULT_CLEARANCE, JointRoutePursuit, pl
 from svmpc.tasks.arm_task_spec import DEFAULT_STOP_WEIGHT
 
 STOP_RADIUS = 0.1  # m: the width of the stop weight's bump about the goal
-ROUTE_WEIGHT = 10.0  # the joint pull towards the route's carrot, per rad^2 (the goal cost is 1 per m)
+# The joint pull towards the route's carrot, per rad^2 (the goal cost is 1 per m).  At 10 the pull asked for
+# accelerations on the box's bound, CSQP's 50 QP iterations left plans over it by more than the 5e-3
+# tolerance, and SV-MPC fell back at rest until the timeout in 2 of 20 Panda trials (docs/arms.md, "Where
+# SV-MPC stalled"); at 3 the same trials arrive.
+ROUTE_WEIGHT = 3.0
 # rad: the route keeps this far inside the joint ranges.  A rest near a joint limit has a small braking value
 # (its stop margin), and SV-MPC's terminal row V_b >= margin can leave no plan there: the arm then brakes
 # and holds on the safe policy.
