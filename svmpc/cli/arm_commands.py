@@ -22,7 +22,13 @@ def arm(
                               "only), extended[:DIR] or learned[:DIR] (a verified record in the value folder "
                               "DIR; without DIR the ones shipped for kuka.toml); docs/learned_value.md."),
     out: Optional[Path] = typer.Option(None, "--out", help="Output folder (default: results/arm/<scenario name>)."),
-    steps: Optional[int] = typer.Option(None, "--steps", min=1, help="Shorten the task to N MPC steps."),
+    steps: Optional[int] = typer.Option(None, "--steps", min=1, help="The timeout in MPC steps (default: the "
+                                        "task's duration); a trial ends earlier on arrival."),
+    horizon: Optional[int] = typer.Option(None, "--horizon", help="The MPC's planning horizon in steps (default: "
+                                          "the scenario's)."),
+    route: Optional[str] = typer.Option(None, "--route", help="joint: the cost follows a joint route around the "
+                                        "obstacles to a rest at the goal; none: straight at the goal (default: "
+                                        "the scenario's [task] route; docs/arms.md)."),
     workers: int = typer.Option(1, "--workers", min=0, help="Processes for the trials (0: one per core)."),
     replay: bool = typer.Option(False, "--replay", help="Also write replay_<method>.html (3-D, offline)."),
     referee: str = typer.Option("mesh", "--referee", help="mesh: also judge every plant substep by the URDF's "
@@ -38,7 +44,10 @@ def arm(
     """The arm study: results.json, table.md, ee_trajectories.png and spheres.png (docs/arms.md); the trials
     on the local pool or Ray (--cluster), recorded in OUT/jobs.jsonl (--resume skips the finished ones)."""
     from svmpc.cli.output_paths import check_output_dir
-    from svmpc.config.limits import check_steps, check_trials, resolve_workers
+    from dataclasses import replace
+
+    from svmpc.config.arm_task import ROUTES
+    from svmpc.config.limits import check_horizon, check_steps, check_trials, resolve_workers
     from svmpc.progress_report import named_progress
     from svmpc.scenarios.arm_scenario import load_arm_scenario
     from svmpc.plots.arm_figures import write_figures
@@ -51,8 +60,15 @@ def arm(
         check_steps(steps, allow_zero=False)
     if referee not in REFEREES:
         raise ConfigError(f"--referee must be one of {', '.join(REFEREES)}, got {referee!r}")
+    if route is not None and route not in ROUTES:
+        raise ConfigError(f"--route must be one of {', '.join(ROUTES)}, got {route!r}")
+    if horizon is not None:
+        check_horizon(horizon, "--horizon")
     plant_friction = PlantFriction(damping, friction)
     loaded = load_arm_scenario(scenario)
+    if route is not None or horizon is not None:
+        loaded = replace(loaded, task=replace(loaded.task, route=route or loaded.task.route,
+                                              planning_horizon=horizon or loaded.task.planning_horizon))
     out = out or Path("results") / "arm" / loaded.name
     check_output_dir(out)
     workers = resolve_workers(workers, 2 * (trials or loaded.initial_states.count), typer.echo)
