@@ -45,6 +45,11 @@ ROUTE_WEIGHT = 3.0
 # (its stop margin), and SV-MPC's terminal row V_b >= margin can leave no plan there: the arm then brakes
 # and holds on the safe policy.
 ROUTE_JOINT_MARGIN = 0.1
+# CSQP's QP iterations on the step after a rejected plan (the study's budget is 50).  With 50, a plan from a
+# state at rest could miss a light wrist joint's acceleration rows by ~0.03 rad/s^2 (the rows are scaled by
+# diag M(q), the check is not), be rejected, and the next warm start be that plan again: SV-MPC held still on
+# its safe policy until the timeout in 3 of 20 whole-arm iiwa trials (docs/arms.md, "Where SV-MPC stalled").
+RETRY_QP_ITERATIONS = 200
 
 
 def stop_velocity_weight(base: float, stop: float, distance: float) -> float:
@@ -73,7 +78,13 @@ class ArrivalWatch:
         return float(np.linalg.norm(self.ee_position(np.asarray(x[: self.nq], dtype=float)) - self.goal))
 
     def before_step(self, _k: int, x: np.ndarray, controller) -> None:
-        """Set the goal cost's joint-velocity weight for the measured distance."""
+        """Set the goal cost's joint-velocity weight for the measured distance, and the QP budget: a retry's
+        (``RETRY_QP_ITERATIONS``) after a rejected plan, else the settings'."""
+        solver, records = getattr(controller, "solver", None), getattr(controller, "records", None)
+        if solver is not None and records is not None:
+            retry = bool(records) and records[-1].used_fallback
+            solver.max_qp_iters = (max(RETRY_QP_ITERATIONS, controller.settings.max_qp_iterations) if retry
+                                   else controller.settings.max_qp_iterations)
         weight = stop_velocity_weight(self.base.velocity_weight, self.stop, self.distance(x))
         task = replace(self.base, velocity_weight=weight)
         if self.route is not None:

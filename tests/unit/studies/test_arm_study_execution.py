@@ -151,3 +151,12 @@ def test_a_record_with_other_arrival_settings_is_refused_in_one_line(setting, tm
     lines = [line for line in err.splitlines() if line.strip()]
     assert status == 2 and len(lines) == 1 and "records another run" in lines[0], lines
     assert record.read_bytes() == before
+
+
+@pytest.mark.parametrize("option", [["--route", "sideways"], ["--horizon", "1"]])
+def test_a_bad_route_or_horizon_is_one_line(option, tmp_path, svmpc_main):
+    status, _, err = svmpc_main(["study", "--scenario", str(ARMS / "ur5_shelf.toml"), *option, "--out", "out"],
+                                tmp_path)
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert status == 2 and len(lines) == 1 and option[0] in lines[0], lines
+    assert not (tmp_path / "out").exists()
