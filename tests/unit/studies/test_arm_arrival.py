@@ -84,3 +84,23 @@ def test_the_stress_table_reports_reached_of_reachable_goals(panda):
     assert "reached / reachable goals" in text and "time to goal median s" in text
     for row in results["families"]:  # a goal inside an obstacle or beyond the reach ball has no witness
         assert row["reachable_goals"] == 0 and row["reached"] == 0
+
+
+def test_the_step_after_a_rejected_plan_gets_the_retry_qp_budget(panda):
+    from types import SimpleNamespace
+
+    from svmpc.studies.arm_arrival import RETRY_QP_ITERATIONS
+
+    scenario, robot = panda
+    watch = ArrivalWatch(scenario.task, robot.ee_position, robot.nq)
+    x = np.concatenate([np.array(scenario.initial_states.posture), np.zeros(robot.nq)])
+    controller = SimpleNamespace(solver=SimpleNamespace(max_qp_iters=0), settings=arm_settings(scenario),
+                                 records=[], set_task=lambda task: None)
+    watch.before_step(0, x, controller)
+    assert controller.solver.max_qp_iters == controller.settings.max_qp_iterations
+    controller.records.append(SimpleNamespace(used_fallback=True))
+    watch.before_step(1, x, controller)
+    assert controller.solver.max_qp_iters == RETRY_QP_ITERATIONS > controller.settings.max_qp_iterations
+    controller.records.append(SimpleNamespace(used_fallback=False))
+    watch.before_step(2, x, controller)
+    assert controller.solver.max_qp_iters == controller.settings.max_qp_iterations
