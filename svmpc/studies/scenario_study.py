@@ -3,7 +3,9 @@
 Initial states are drawn (seeded) from {V_s >= 0} inside the scenario's
 sampling box, and the same states serve every method and horizon.  A rollout
 lasts the task's duration; success means the plant never entered the failure
-set (checked after every control period).  Rollouts run in worker processes
+set (checked after every control period).  The referee (``referee="continuous"``,
+the default) also checks l along the plant's continuous path between those
+samples; its verdict and the smallest clearance are columns of the table.  Rollouts run in worker processes
 when the scenario can be rebuilt there (a scenario file); a scenario built
 in code runs in this process.
 """
@@ -23,15 +25,18 @@ from svmpc.control import MpcController
 from svmpc.errors import ConfigError
 from svmpc.execution import Executor, JobBatch, LocalExecutor, RecordSettings, StagedFile
 from svmpc.execution.result_checks import expect_equal, expect_failure_step, expect_states, expect_type, expect_vector
-from svmpc.safety.grid_certificate import certificate_of, certified_level
+from svmpc.safety.grid_certificate import DEFAULT_BAND, certificate_of, certified_level
 from svmpc.safety.grid_value_function import GridValueFunction
+from svmpc.safety.scenario_approach import epsilon_bound
 from svmpc.safety.superlevel_sampling import sample_superlevel_set
 from svmpc.scenarios.scenario import Scenario
 from svmpc.scenarios.scenario_file import parse_scenario
 from svmpc.simulation.closed_loop import run_closed_loop
 from svmpc.simulation.metrics import higher_cost_share, percentiles_ms, success_rate
-from svmpc.simulation.system_plant import scenario_plant
+from svmpc.simulation.system_plant import check_referee, scenario_plant
 
+CLOSED_LOOP_BETA = 1e-6  # confidence 1 - beta of the study's closed-loop scenario bound (as verify's default)
+STARTS = ("uniform", "band")  # where a study's initial states are drawn (StudyConfig.starts)
 
 
 @dataclass(frozen=True)
@@ -64,8 +69,13 @@ class StudyConfig:
     seed: int = 0
     workers: int = 2
     reference_horizon: int | None = None  # SV-MPC at this horizon (default: the middle horizon)
+    referee: str = "continuous"  # the second judge (svmpc.simulation.system_plant.REFEREES)
+    starts: str = "uniform"  # "uniform" in {V >= delta}, or "band": in {delta <= V < delta + DEFAULT_BAND}
 
     def __post_init__(self) -> None:
+        check_referee(self.referee)
+        if self.starts not in STARTS:
+            raise ConfigError(f"--starts must be one of {', '.join(STARTS)}, got {self.starts!r}")
         if not 1 <= self.trials <= MAX_TRIALS:
             raise ConfigError(f"--trials must be in [1, {MAX_TRIALS}], got {self.trials}")
         if not self.horizons or min(self.horizons) < 2 or len(set(self.horizons)) != len(self.horizons):
@@ -130,12 +140,16 @@ class TrialOutcome:
     solve_times: np.ndarray
     qp_iterations: np.ndarray
     states: np.ndarray
+    # the referee's (l along the continuous path; None: not refereed)
+    referee_min_margin: float | None = None
+    referee_failure_step: int | None = None
 
     def summary(self) -> dict[str, Any]:
         timing = percentiles_ms(self.solve_times)
         return {
             "trial": self.trial, "method": self.method, "success": not self.failed,
             "failure_step": self.failure_step, "min_margin": self.min_margin, "cost": self.cost,
+            "referee_min_margin": self.referee_min_margin, "referee_failure_step": self.referee_failure_step,
             "fallback_steps": self.fallback_steps, "rejected_plan": self.rejected_plan,
             "solve_ms_median": timing["median"], "solve_ms_max": timing["max"],
             "qp_iterations_median": float(np.median(self.qp_iterations)) if self.qp_iterations.size else 0.0,
@@ -143,15 +157,17 @@ class TrialOutcome:
 
 
 def draw_initial_states(scenario: Scenario, vf: GridValueFunction, count: int, seed: int,
-                        level: float | None = None) -> np.ndarray:
+                        level: float | None = None, band: float | None = None) -> np.ndarray:
     """``count`` states uniform in the scenario's sampling box, restricted to V_s >= ``level``.
 
-    The default level is the value's certified level (``svmpc verify``), else 0.
+    The default level is the value's certified level (``svmpc verify``), else 0.  With ``band`` the
+    states lie in the boundary band level <= V_s < level + band (where SV-MPC's plans end).
     """
     if level is None:
         level = certified_level(vf) or 0.0
     lower, upper = scenario.sampling_box()
-    return sample_superlevel_set(vf, count, level, np.random.default_rng(seed), lower, upper)
+    below = None if band is None else level + band
+    return sample_superlevel_set(vf, count, level, np.random.default_rng(seed), lower, upper, below=below)
 
 
 def build_controller(scenario: Scenario, method: Method, value_function: Any,
@@ -180,17 +196,18 @@ class StudyWorkload:
 
     source: ScenarioSource
     value: StagedFile
+    referee: str = "continuous"
 
     def build(self) -> "StudyContext":
         with self.value.local_copy() as path:
-            return StudyContext(self.source.scenario, self.source.load_value(path))
+            return StudyContext(self.source.scenario, self.source.load_value(path), self.referee)
 
 
 class StudyContext:
     """A worker's scenario and value, and one controller per method (reset before every rollout)."""
 
-    def __init__(self, scenario: Scenario, value_function: Any):
-        self.scenario, self.value_function = scenario, value_function
+    def __init__(self, scenario: Scenario, value_function: Any, referee: str = "continuous"):
+        self.scenario, self.value_function, self.referee = scenario, value_function, referee
         self._controllers: dict[Method, MpcController] = {}
 
     def controller(self, method: Method) -> MpcController:
@@ -203,8 +220,9 @@ def run_trial(context: StudyContext, job: tuple[int, Method, np.ndarray]) -> Tri
     """One rollout of ``method`` from ``initial_state``: a pure function of the job (and the workload)."""
     trial, method, initial_state = job
     scenario = context.scenario
-    result = run_closed_loop(context.controller(method), scenario_plant(scenario), initial_state,
-                             scenario.task.steps, running_cost=goal_distance_cost(scenario), stop_on_failure=True)
+    result = run_closed_loop(context.controller(method), scenario_plant(scenario, referee=context.referee),
+                             initial_state, scenario.task.steps, running_cost=goal_distance_cost(scenario),
+                             stop_on_failure=True)
     records = result.records
     return TrialOutcome(
         trial=trial, method=method.key, failed=result.failed, failure_step=result.failure_step,
@@ -212,6 +230,7 @@ def run_trial(context: StudyContext, job: tuple[int, Method, np.ndarray]) -> Tri
         rejected_plan=result.fallback_count > 0,
         solve_times=np.array([r.solve_time for r in records]),
         qp_iterations=np.array([r.qp_iterations for r in records]), states=result.states,
+        referee_min_margin=result.referee_min_margin, referee_failure_step=result.referee_failure_step,
     )
 
 
@@ -255,15 +274,18 @@ def run_study(
     """
     scenario = source.scenario
     vf = source.load_value(value_path)
-    initial_states = draw_initial_states(scenario, vf, config.trials, config.seed)
+    initial_states = draw_initial_states(scenario, vf, config.trials, config.seed,
+                                         band=DEFAULT_BAND if config.starts == "band" else None)
     methods = study_methods(config.horizons)
     jobs = [(trial, method, initial_states[trial]) for method in methods for trial in range(config.trials)]
     runner = study_executor(source, min(config.workers, len(jobs)), executor, log)
-    batch = JobBatch(run_trial, StudyWorkload(source, StagedFile.read(value_path)), "rollouts",
-                     local_context=StudyContext(scenario, vf), check=check_trial)
+    batch = JobBatch(run_trial, StudyWorkload(source, StagedFile.read(value_path), config.referee), "rollouts",
+                     local_context=StudyContext(scenario, vf, config.referee), check=check_trial)
     description = {"study": study_name, "scenario": scenario.to_dict(), "safety_hash": vf.metadata.get("safety_hash"),
                    "value_sha256": batch.workload.value.sha256, "trials": config.trials,
-                   "horizons": list(config.horizons), "seed": config.seed}
+                   "horizons": list(config.horizons), "seed": config.seed, "referee": config.referee}
+    if config.starts != "uniform":  # a uniform study's fingerprint is what it was before starts existed
+        description["starts"] = config.starts
     start = time.perf_counter()
     outcomes: list[TrialOutcome] = runner.run(batch, jobs, progress=progress, log=log,
                                               record=None if record is None else record.open(description, len(jobs)))
@@ -303,6 +325,14 @@ def assemble_results(
         row["solve_ms"] = percentiles_ms(np.concatenate([o.solve_times for o in rollouts]))
         row["fallback_steps"] = int(sum(o.fallback_steps for o in rollouts))
         row["trials_with_rejected_plan"] = int(sum(o.rejected_plan for o in rollouts))
+        judged = [o.referee_min_margin for o in rollouts if o.referee_min_margin is not None]
+        row["referee_collisions"] = (int(sum(o.referee_failure_step is not None for o in rollouts))
+                                     if judged else None)
+        row["referee_min_margin"] = float(min(judged)) if judged else None
+        # the trials are a scenario-approach sample of the closed loop itself: N uniform starts of the initial
+        # set, k referee collisions -> a bound on the failure probability of a start drawn the same way
+        row["closed_loop_eps_bound"] = (float(epsilon_bound(len(rollouts), row["referee_collisions"],
+                                                            CLOSED_LOOP_BETA)) if judged and rollouts else None)
         rows.append(row)
     return {
         "study": study_name,
@@ -311,13 +341,17 @@ def assemble_results(
         "safety_hash": vf.metadata.get("safety_hash"),
         "value_function": {"convergence": vf.metadata.get("convergence"), "created": vf.metadata.get("created")},
         "config": {"trials": config.trials, "horizons": list(config.horizons), "seed": config.seed,
-                   "workers": config.workers, "reference": reference_method.name},
+                   "workers": config.workers, "reference": reference_method.name, "referee": config.referee,
+                   "starts": config.starts},
         "plant": scenario_plant(scenario).description,
+        "referee": scenario_plant(scenario, referee=config.referee).referee or None,
+        "closed_loop_beta": CLOSED_LOOP_BETA,
         "cost_definition": "sum over executed steps of dt * ||position - goal|| (m*s)",
         "wall_time_s": wall,
         "table": rows,
         "initial_states": initial_states.tolist(),
-        "initial_states_from": initial_set_description(vf),
+        "initial_states_from": initial_set_description(vf) + (
+            f"; starts in its boundary band {{delta <= V < delta + {DEFAULT_BAND:g}}}" if config.starts == "band" else ""),
         "trials": [o.summary() for o in outcomes],
     }
 
