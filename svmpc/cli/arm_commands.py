@@ -27,13 +27,11 @@ def arm(
     horizon: Optional[int] = typer.Option(None, "--horizon", help="The MPC's planning horizon in steps (default: "
                                           "the scenario's)."),
     route: Optional[str] = typer.Option(None, "--route", help="joint: the cost follows a joint route around the "
-                                        "obstacles to a rest at the goal; none: straight at the goal (default: "
-                                        "the scenario's [task] route; docs/arms.md)."),
+                                        "obstacles; none: straight at the goal (default: the scenario's)."),
     workers: int = typer.Option(1, "--workers", min=0, help="Processes for the trials (0: one per core)."),
     replay: bool = typer.Option(False, "--replay", help="Also write replay_<method>.html (3-D, offline)."),
-    referee: str = typer.Option("mesh", "--referee", help="mesh: also judge every plant substep by the URDF's "
-                                "collision meshes (coal distances; the table's mesh columns; success stays the "
-                                "controller's collision model), none: do not (docs/arms.md)."),
+    referee: str = typer.Option("mesh", "--referee", help="mesh: also judge every substep by the URDF's collision "
+                                "meshes (the table's mesh columns); none: do not (docs/arms.md)."),
     damping: float = typer.Option(0.0, "--plant-damping", help="Unmodelled joint damping (N·m·s/rad).",
                                   rich_help_panel=PLANT),
     friction: float = typer.Option(0.0, "--plant-friction", help="Unmodelled Coulomb friction (N·m).",
