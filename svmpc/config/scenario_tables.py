@@ -117,6 +117,9 @@ def parse_value_solve(table: Any, where: str, shape: Sequence[int]) -> ValueSolv
 NODE_BACKENDS = ("python", "native", "auto")
 
 
+LINE_SEARCHES = ("merit", "filter")  # [mpc] line_search, MpcSettings.line_search
+
+
 @dataclass(frozen=True)
 class MpcConfig:
     """Controller settings shared by SV-MPC and the baseline (not part of the safety hash)."""
@@ -129,6 +132,9 @@ class MpcConfig:
     # which implementation runs the shooting nodes: "python", "native" (compiled) or "auto"
     # (svmpc.control.node_backend)
     node_backend: str = "auto"
+    # how CSQP accepts an SQP step: "merit" (the default; the filter let the SQP cycle at long
+    # horizons, docs/performance.md section 7) or "filter"
+    line_search: str = "merit"
 
 
 @dataclass(frozen=True)
@@ -223,8 +229,11 @@ def parse_mpc(table: Any, where: str) -> MpcConfig:
         raise ConfigError(f"{where}: expected a table")
     reject_unknown_keys(
         table, {"max_sqp_iterations", "max_qp_iterations", "constraint_tolerance", "value_margin",
-                "path_margin", "node_backend"}, where,
+                "path_margin", "node_backend", "line_search"}, where,
     )
+    line_search = table.get("line_search", MpcConfig.line_search)
+    if line_search not in LINE_SEARCHES:
+        raise ConfigError(f"{where}.line_search: expected one of {', '.join(LINE_SEARCHES)}, got {line_search!r}")
     default = MpcConfig()
     return MpcConfig(
         max_sqp_iterations=read_int(table, "max_sqp_iterations", where, minimum=1,
@@ -236,6 +245,7 @@ def parse_mpc(table: Any, where: str) -> MpcConfig:
         value_margin=read_float(table, "value_margin", where, minimum=0.0, default=default.value_margin),
         path_margin=_path_margin(table, where, default.path_margin),
         node_backend=read_node_backend(table, where, default.node_backend),
+        line_search=line_search,
     )
 
 

@@ -6,9 +6,8 @@ import math
 from dataclasses import dataclass
 
 from svmpc.config.limits import DEFAULT_VALUE_MARGIN
+from svmpc.config.scenario_tables import LINE_SEARCHES  # MpcSettings.line_search, as [mpc] line_search
 from svmpc.errors import ConfigError
-
-LINE_SEARCHES = ("merit", "filter")  # MpcSettings.line_search
 
 
 @dataclass(frozen=True)

@@ -363,3 +363,16 @@ def test_safety_hash_covers_user_failure_functions_and_combined_parts(coarse_sce
     assert len(hashes) == 4
     again = replace(coarse_scenario, failure=CombinedFailure((planar, function((1.0, 1.0)))))
     assert again.safety_hash() in hashes
+
+
+def test_mpc_line_search_reaches_the_controller():
+    from svmpc.control.mpc_controller import MpcController
+
+    assert parse_scenario(_variant()).mpc.line_search == "merit"  # the default, as MpcSettings'
+    scenario = parse_scenario(_variant(lambda d: d.setdefault("mpc", {}).update(line_search="filter")))
+    assert scenario.mpc.line_search == "filter"
+    vf = compute_value(parse_scenario(_variant(lambda d: d["value_grid"].update(shape=[9, 9, 8]))),
+                       progress=False, allow_unconverged=True)
+    assert MpcController.for_scenario(scenario, vf).settings.line_search == "filter"
+    with pytest.raises(ConfigError, match="line_search"):
+        parse_scenario(_variant(lambda d: d.setdefault("mpc", {}).update(line_search="armijo")))
