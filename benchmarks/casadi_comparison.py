@@ -43,11 +43,10 @@ from svmpc.control.mpc_controller import MpcController
 from svmpc.control.node_rows import terminal_level_bounds
 from svmpc.control.step_record import ControlSource, StepRecord
 from svmpc.safety.grid_value_function import GridValueFunction
-from svmpc.safety.scenario_value import resolve_value
-from svmpc.scenarios.shipped import load_shipped
 from svmpc.simulation.closed_loop import run_closed_loop
-from svmpc.simulation.system_plant import scenario_plant
-from svmpc.studies.scenario_study import Method, build_controller, draw_initial_states, goal_distance_cost
+from svmpc.studies.scenario_study import Method, build_controller
+
+from dubins_bench import dubins_bench  # benchmarks/dubins_bench.py (run as python benchmarks/NAME.py)
 
 PERIOD_MS = 10.0
 
@@ -369,12 +368,9 @@ def main() -> None:
         parser.error(f"unknown solvers {sorted(unknown)}")
     if solvers[0] != "svmpc":
         solvers = ["svmpc"] + [s for s in solvers if s != "svmpc"]
-    scenario = load_shipped("dubins")
-    vf, _ = resolve_value(scenario, None, Path("cache"), log=print)
-    steps = args.steps or scenario.task.steps
-    starts = draw_initial_states(scenario, vf, args.rollouts, args.seed, level=0.0)
-    plant = scenario_plant(scenario)
-    cost = goal_distance_cost(scenario)
+    bench = dubins_bench(args.rollouts, args.seed, args.steps)
+    scenario, vf, steps, starts, plant, cost = (bench.scenario, bench.vf, bench.steps, bench.starts, bench.plant,
+                                                bench.cost)
     result: dict[str, Any] = {"rollouts": args.rollouts, "steps": steps, "seed": args.seed, "horizons": {}}
     print(f"{'h':>3} {'solver':<10} {'median':>7} {'p99':>7} {'max':>7} ms  >10ms  rejected fails  cost"
           f"   median/p99 ratio to svmpc   CPU ms per step median/p99 (ratio)")
@@ -384,8 +380,7 @@ def main() -> None:
         if args.python_nodes:
             controllers["svmpc-py"] = CpuTimed(_controller(scenario, Method(True, horizon), vf, "python"))
         if args.filter_line_search:
-            filtered = dataclasses.replace(reference.settings, line_search="filter")
-            controllers["svmpc-filt"] = CpuTimed(MpcController(reference.builder, reference.task, filtered, vf))
+            controllers["svmpc-filt"] = CpuTimed(reference.with_settings(line_search="filter"))
         for name in solvers[1:]:  # CasADi's problem is the Python node models' own code on CasADi symbols
             python = _controller(scenario, Method(True, horizon), vf, "python")
             controllers[name] = CpuTimed(CasadiMpc(python, name))

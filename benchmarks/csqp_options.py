@@ -17,27 +17,17 @@ With ``--ablate`` the controllers are instead the current defaults with one prev
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import time
-from pathlib import Path
 
 import numpy as np
 
-from svmpc.control import MpcController
-from svmpc.safety.scenario_value import resolve_value
-from svmpc.scenarios.shipped import load_shipped
 from svmpc.simulation.closed_loop import run_closed_loop
-from svmpc.simulation.system_plant import scenario_plant
-from svmpc.studies.scenario_study import Method, build_controller, draw_initial_states, goal_distance_cost
+from svmpc.studies.scenario_study import Method, build_controller
+
+from dubins_bench import dubins_bench  # benchmarks/dubins_bench.py (run as python benchmarks/NAME.py)
 
 PREVIOUS = {"termination_tolerance": 1e-4, "rho_update_interval": 25, "adaptive_rho_tolerance": 5,
             "value_scale": 10.0}
-
-
-def _with(controller: MpcController, **changes) -> MpcController:
-    """The same controller with other settings (rebuilt so the value row's scale takes effect)."""
-    settings = dataclasses.replace(controller.settings, **changes)
-    return MpcController(controller.builder, controller.task, settings, controller.value_function)
 
 
 def main() -> None:
@@ -49,22 +39,21 @@ def main() -> None:
     parser.add_argument("--budget-ms", type=float, default=0.0)
     parser.add_argument("--ablate", action="store_true", help="current options with one previous option each")
     args = parser.parse_args()
-    scenario = load_shipped("dubins")
-    vf, _ = resolve_value(scenario, None, Path("cache"), log=print)
-    steps = args.steps or scenario.task.steps
-    starts = draw_initial_states(scenario, vf, args.rollouts, args.seed, level=0.0)
-    plant = scenario_plant(scenario)
-    cost = goal_distance_cost(scenario)
+    bench = dubins_bench(args.rollouts, args.seed, args.steps)
+    scenario, vf, steps, starts, plant, cost = (bench.scenario, bench.vf, bench.steps, bench.starts, bench.plant,
+                                                bench.cost)
     for horizon in (int(h) for h in args.horizons.split(",")):
         current = build_controller(scenario, Method(True, horizon), vf)
-        controllers = {"previous": _with(current, **PREVIOUS), "current": current}
+        controllers = {"previous": current.with_settings(**PREVIOUS), "current": current}
         if args.ablate:
             rho = {key: PREVIOUS[key] for key in ("rho_update_interval", "adaptive_rho_tolerance")}
-            controllers["current, KKT 1e-4"] = _with(current, termination_tolerance=PREVIOUS["termination_tolerance"])
-            controllers["current, rho 25 / 5"] = _with(current, **rho)
-            controllers["current, value row x10"] = _with(current, value_scale=PREVIOUS["value_scale"])
+            controllers["current, KKT 1e-4"] = current.with_settings(
+                termination_tolerance=PREVIOUS["termination_tolerance"])
+            controllers["current, rho 25 / 5"] = current.with_settings(**rho)
+            controllers["current, value row x10"] = current.with_settings(value_scale=PREVIOUS["value_scale"])
         if args.budget_ms > 0:
-            controllers[f"current, {args.budget_ms:g} ms budget"] = _with(current, time_budget=args.budget_ms / 1e3)
+            controllers[f"current, {args.budget_ms:g} ms budget"] = current.with_settings(
+                time_budget=args.budget_ms / 1e3)
         for controller in controllers.values():  # warm up (first calls compile) before timing
             run_closed_loop(controller, plant, starts[0], 5)
         runs = {name: [] for name in controllers}

@@ -24,12 +24,10 @@ from pathlib import Path
 
 import numpy as np
 
-from svmpc.control import MpcController
-from svmpc.safety.scenario_value import resolve_value
-from svmpc.scenarios.shipped import load_shipped
 from svmpc.simulation.closed_loop import run_closed_loop
-from svmpc.simulation.system_plant import scenario_plant
-from svmpc.studies.scenario_study import Method, build_controller, draw_initial_states, goal_distance_cost
+from svmpc.studies.scenario_study import Method, build_controller
+
+from dubins_bench import dubins_bench  # benchmarks/dubins_bench.py (run as python benchmarks/NAME.py)
 
 BACKENDS = ("python", "native")
 
@@ -49,12 +47,9 @@ def main() -> None:
     parser.add_argument("--budget-ms", type=float, default=0.0, help="also run native with this time budget")
     parser.add_argument("--json", type=Path, default=None, help="write the per-step solve times here")
     args = parser.parse_args()
-    scenario = load_shipped("dubins")
-    vf, _ = resolve_value(scenario, None, Path("cache"), log=print)
-    steps = args.steps or scenario.task.steps
-    starts = draw_initial_states(scenario, vf, args.rollouts, args.seed, level=0.0)
-    plant = scenario_plant(scenario)
-    cost = goal_distance_cost(scenario)
+    bench = dubins_bench(args.rollouts, args.seed, args.steps)
+    scenario, vf, steps, starts, plant, cost = (bench.scenario, bench.vf, bench.steps, bench.starts, bench.plant,
+                                                bench.cost)
     out: dict[str, dict[str, list[float]]] = {}
     for horizon in (int(h) for h in args.horizons.split(",")):
         method = Method(not args.baseline, horizon)
@@ -62,9 +57,8 @@ def main() -> None:
             backend: build_controller(with_backend(scenario, backend), method, vf) for backend in BACKENDS}
         if args.budget_ms > 0:
             native = controllers["native"]
-            settings = dataclasses.replace(native.settings, time_budget=args.budget_ms / 1e3)
-            controllers[f"native, {args.budget_ms:g} ms budget"] = MpcController(
-                native.builder, native.task, settings, native.value_function)
+            controllers[f"native, {args.budget_ms:g} ms budget"] = native.with_settings(
+                time_budget=args.budget_ms / 1e3)
         for controller in controllers.values():  # warm up (first calls compile) before timing
             run_closed_loop(controller, plant, starts[0], 5)
         runs = {name: [] for name in controllers}

@@ -20,7 +20,6 @@ depend on machine load; no times are printed.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 from pathlib import Path
 from typing import Any
@@ -28,11 +27,10 @@ from typing import Any
 import numpy as np
 
 from svmpc.control import MpcController
-from svmpc.safety.scenario_value import resolve_value
-from svmpc.scenarios.shipped import load_shipped
 from svmpc.simulation.closed_loop import run_closed_loop
-from svmpc.simulation.system_plant import scenario_plant
-from svmpc.studies.scenario_study import Method, build_controller, draw_initial_states, goal_distance_cost
+from svmpc.studies.scenario_study import Method, build_controller
+
+from dubins_bench import dubins_bench  # benchmarks/dubins_bench.py (run as python benchmarks/NAME.py)
 
 VARIANTS: dict[str, dict[str, Any]] = {
     "current": {},
@@ -41,11 +39,6 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "no restart": {"restart_after_rejection": False},
     "previous": {"line_search": "filter", "cold_start_sqp_iterations": 3, "restart_after_rejection": False},
 }
-
-
-def _with(controller: MpcController, **changes: Any) -> MpcController:
-    settings = dataclasses.replace(controller.settings, **changes)
-    return MpcController(controller.builder, controller.task, settings, controller.value_function)
 
 
 class _Classified:
@@ -105,18 +98,15 @@ def main() -> None:
     args = parser.parse_args()
     if args.rollouts < 1 or args.steps < 0:
         parser.error("--rollouts must be >= 1 and --steps >= 0")
-    scenario = load_shipped("dubins")
-    vf, _ = resolve_value(scenario, None, Path("cache"), log=print)
-    steps = args.steps or scenario.task.steps
-    starts = draw_initial_states(scenario, vf, args.rollouts, args.seed, level=0.0)
-    plant = scenario_plant(scenario)
-    cost = goal_distance_cost(scenario)
+    bench = dubins_bench(args.rollouts, args.seed, args.steps)
+    scenario, vf, steps, starts, plant, cost = (bench.scenario, bench.vf, bench.steps, bench.starts, bench.plant,
+                                                bench.cost)
     result: dict[str, Any] = {"rollouts": args.rollouts, "steps": steps, "seed": args.seed, "horizons": {}}
     print(f"{'h':>3} {'controller':<10} {'rejected':>9} {'steps 0-2':>9} {'node 1':>7} {'gap':>5} {'other':>6} "
           f"{'fails':>5} {'mean cost':>10} {'vs current':>10} {'QP/step':>8} {'SQP/step':>8}")
     for horizon in (int(h) for h in args.horizons.split(",")):
         reference = build_controller(scenario, Method(True, horizon), vf)
-        controllers = {name: _Classified(_with(reference, **changes), _with(reference, **changes))
+        controllers = {name: _Classified(reference.with_settings(**changes), reference.with_settings(**changes))
                        for name, changes in VARIANTS.items()}
         done: dict[str, list] = {name: [] for name in controllers}
         for x0 in starts:

@@ -9,6 +9,7 @@ and :class:`svmpc.control.fallback.FeasiblePlanFallback` supplies the control.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from typing import Any
@@ -137,6 +138,11 @@ class MpcController:
         builder = builder or SystemProblemBuilder(scenario, path_margin=mpc.path_margin, backend=mpc.node_backend)
         task = GoalDistanceCost(goal=scenario.task.goal, heading_weight=scenario.task.heading_weight)
         return cls(builder, task, settings, value_function)
+
+    def with_settings(self, **changes: Any) -> "MpcController":
+        """A new controller on the same problem, task and value, with ``changes`` to its settings."""
+        settings = dataclasses.replace(self.settings, **changes)
+        return MpcController(self.builder, self.task, settings, self.value_function)
 
     def reset(self) -> None:
         """Forget the warm start, the fallback plan, the records and the solver's state.

@@ -106,3 +106,13 @@ def test_the_merit_line_search_does_not_cycle_where_the_filter_did():
         rejected[line_search] = rollout.fallback_count
     assert rejected["merit"] == 0
     assert rejected["filter"] > 0  # the control group: this start exercises the cycle
+
+
+def test_with_settings_changes_only_the_settings():
+    controller = _controller()
+    filtered = controller.with_settings(line_search="filter")
+    assert filtered is not controller and filtered.solver.use_filter_line_search is True
+    assert (filtered.builder, filtered.task, filtered.value_function) == \
+        (controller.builder, controller.task, controller.value_function)
+    assert filtered.settings == dataclasses.replace(controller.settings, line_search="filter")
+    assert controller.settings.line_search == "merit" and controller.solver.use_filter_line_search is False
