@@ -11,7 +11,7 @@
 
 from __future__ import annotations
 
-from typing import Sequence
+from typing import Any, Iterable, Sequence
 
 import numpy as np
 
@@ -49,3 +49,18 @@ def percentiles_ms(seconds: Sequence[float]) -> dict[str, float]:
         "p99": float(np.percentile(values, 99)),
         "max": float(np.max(values)),
     }
+
+
+def referee_verdict(outcomes: Iterable[Any]) -> tuple[int | None, float | None]:
+    """The referee's collisions and smallest clearance over rollouts with ``referee_min_margin`` and
+    ``referee_failure_step`` (None, None when none was refereed)."""
+    judged = [o for o in outcomes if o.referee_min_margin is not None]
+    if not judged:
+        return None, None
+    return (sum(1 for o in judged if o.referee_failure_step is not None),
+            float(min(o.referee_min_margin for o in judged)))
+
+
+def referee_cell(collisions: int | None, clearance: float | None) -> str:
+    """A table cell "collisions / min clearance", or "-" when not refereed."""
+    return "-" if collisions is None else f"{collisions} / {clearance:.4f}"

@@ -32,7 +32,7 @@ from svmpc.execution import Executor, JobBatch, LocalExecutor, RecordSettings, S
 from svmpc.execution.result_checks import expect_equal, expect_type, expect_vector
 from svmpc.simulation.closed_loop import Controller, Plant, RolloutResult, run_closed_loop
 from svmpc.simulation.disturbance_models import DISTURBANCE_MODES, DisturbanceDraw, check_disturbance_levels
-from svmpc.simulation.metrics import higher_cost_share, percentiles_ms, success_rate
+from svmpc.simulation.metrics import higher_cost_share, percentiles_ms, referee_cell, referee_verdict, success_rate
 from svmpc.simulation.model_mismatch import check_mismatch, weakened_actuators
 from svmpc.simulation.system_plant import scenario_plant
 from svmpc.safety.grid_certificate import certified_level
@@ -392,12 +392,11 @@ def comparison_table(outcomes: list[CompareOutcome], config: CompareConfig) -> l
             successful = [o.cost for o in rollouts if not o.failed]
             times = [o.time_to_goal for o in rollouts if o.time_to_goal is not None]
             solve = np.concatenate([o.solve_times for o in rollouts]) if rollouts else np.zeros(0)
-            judged = [o for o in rollouts if o.referee_min_margin is not None]
+            referee_failures, referee_clearance = referee_verdict(rollouts)
             row: dict[str, Any] = {
                 "disturbance_bound": level, "controller": key, "name": CONTROLLERS[key], "trials": len(rollouts),
                 "failures": int(sum(failed)), "success_rate": success_rate(failed),
-                "referee_failures": sum(1 for o in judged if o.referee_failure_step is not None) if judged else None,
-                "referee_min_clearance": min(o.referee_min_margin for o in judged) if judged else None,
+                "referee_failures": referee_failures, "referee_min_clearance": referee_clearance,
                 "mean_cost_successful": float(np.mean(successful)) if successful else None,
                 "reached_goal": len(times), "mean_time_to_goal": float(np.mean(times)) if times else None,
                 "interventions_per_rollout": float(np.mean([o.interventions for o in rollouts])),
@@ -437,8 +436,7 @@ def comparison_markdown(results: dict[str, Any]) -> str:
         pair_text = "-" if paired is None else (f"{paired['mean_cost_difference']:+.3f} "
                                                  f"({100 * paired['higher_cost_share']:.0f}%, {paired['pairs']})")
         ttg = "-" if row["mean_time_to_goal"] is None else f"{row['mean_time_to_goal']:.2f}"
-        referee = ("-" if row.get("referee_failures") is None
-                   else f"{row['referee_failures']} / {row['referee_min_clearance']:.4f}")
+        referee = referee_cell(row.get("referee_failures"), row.get("referee_min_clearance"))
         lines.append(
             f"| {row['disturbance_bound']:g} | {row['name']} | {100 * row['success_rate']:.0f}% | {referee} | {cost} | "
             f"{pair_text} | {ttg} ({row['reached_goal']}/{row['trials']}) | {row['interventions_per_rollout']:.1f} | "

@@ -31,7 +31,7 @@ from svmpc.safety.grid_value_function import GridValueFunction
 from svmpc.scenarios.scenario import Scenario
 from svmpc.simulation.closed_loop import run_closed_loop
 from svmpc.simulation.disturbance_models import DISTURBANCE_MODES, DisturbanceDraw, check_disturbance_levels
-from svmpc.simulation.metrics import percentiles_ms, success_rate
+from svmpc.simulation.metrics import percentiles_ms, referee_cell, referee_verdict, success_rate
 from svmpc.simulation.system_plant import scenario_plant
 from svmpc.studies.scenario_study import (
     MAX_TRIALS,
@@ -225,12 +225,10 @@ def _table(outcomes: list[RobustnessOutcome], config: RobustnessConfig) -> list[
             failed = [o.failed for o in rollouts]
             successful = [o.cost for o in rollouts if not o.failed]
             times = np.concatenate([o.solve_times for o in rollouts]) if rollouts else np.zeros(0)
-            judged = [o for o in rollouts if o.referee_min_margin is not None]
+            referee_failures, referee_clearance = referee_verdict(rollouts)
             rows.append({"scale": scale, "controller": key, "name": name, "trials": len(rollouts),
                          "failures": int(sum(failed)), "success_rate": success_rate(failed),
-                         "referee_failures": (sum(1 for o in judged if o.referee_failure_step is not None)
-                                              if judged else None),
-                         "referee_min_clearance": min(o.referee_min_margin for o in judged) if judged else None,
+                         "referee_failures": referee_failures, "referee_min_clearance": referee_clearance,
                          "mean_cost_successful": float(np.mean(successful)) if successful else None,
                          "fallback_steps": int(sum(o.fallback_steps for o in rollouts)),
                          "solve_ms": percentiles_ms(times)})
@@ -249,8 +247,7 @@ def robustness_table_markdown(results: dict[str, Any]) -> str:
              "|---|---|---|---|---|---|---|---|"]
     for row in results["table"]:
         cost = "-" if row["mean_cost_successful"] is None else f"{row['mean_cost_successful']:.2f}"
-        referee = ("-" if row.get("referee_failures") is None
-                   else f"{row['referee_failures']} / {row['referee_min_clearance']:.4f}")
+        referee = referee_cell(row.get("referee_failures"), row.get("referee_min_clearance"))
         lines.append(f"| {row['scale']:g} | {row['name']} | {100 * row['success_rate']:.0f}% | {row['failures']} | "
                      f"{referee} | {cost} | {row['fallback_steps']} | {row['solve_ms']['median']:.2f} |")
     return "\n".join(lines) + "\n"

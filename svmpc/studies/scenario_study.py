@@ -32,7 +32,7 @@ from svmpc.safety.superlevel_sampling import sample_superlevel_set
 from svmpc.scenarios.scenario import Scenario
 from svmpc.scenarios.scenario_file import parse_scenario
 from svmpc.simulation.closed_loop import run_closed_loop
-from svmpc.simulation.metrics import higher_cost_share, percentiles_ms, success_rate
+from svmpc.simulation.metrics import higher_cost_share, percentiles_ms, referee_verdict, success_rate
 from svmpc.simulation.system_plant import check_referee, scenario_plant
 
 CLOSED_LOOP_BETA = 1e-6  # confidence 1 - beta of the study's closed-loop scenario bound (as verify's default)
@@ -325,14 +325,12 @@ def assemble_results(
         row["solve_ms"] = percentiles_ms(np.concatenate([o.solve_times for o in rollouts]))
         row["fallback_steps"] = int(sum(o.fallback_steps for o in rollouts))
         row["trials_with_rejected_plan"] = int(sum(o.rejected_plan for o in rollouts))
-        judged = [o.referee_min_margin for o in rollouts if o.referee_min_margin is not None]
-        row["referee_collisions"] = (int(sum(o.referee_failure_step is not None for o in rollouts))
-                                     if judged else None)
-        row["referee_min_margin"] = float(min(judged)) if judged else None
+        row["referee_collisions"], row["referee_min_margin"] = referee_verdict(rollouts)
         # the trials are a scenario-approach sample of the closed loop itself: N uniform starts of the initial
         # set, k referee collisions -> a bound on the failure probability of a start drawn the same way
         row["closed_loop_eps_bound"] = (float(epsilon_bound(len(rollouts), row["referee_collisions"],
-                                                            CLOSED_LOOP_BETA)) if judged and rollouts else None)
+                                                            CLOSED_LOOP_BETA))
+                                        if row["referee_collisions"] is not None else None)
         rows.append(row)
     return {
         "study": study_name,

@@ -26,6 +26,7 @@ from svmpc.config.limits import check_trials
 from svmpc.errors import ConfigError
 from svmpc.execution import Executor, JobBatch, LocalExecutor, RecordSettings
 from svmpc.simulation.disturbance_models import DISTURBANCE_MODES
+from svmpc.simulation.metrics import referee_cell
 from svmpc.studies.compare_study import (
     CONTROLLERS,
     Bench,
@@ -180,8 +181,7 @@ def sweep_markdown(results: dict[str, Any]) -> str:
         pair_text = "-" if paired is None else (f"{paired['mean_cost_difference']:+.3f} "
                                                  f"({100 * paired['higher_cost_share']:.0f}%, {paired['pairs']})")
         margin = "-" if row["margin"] is None else f"{row['margin']:g}"
-        referee = ("-" if row.get("referee_failures") is None
-                   else f"{row['referee_failures']} / {row['referee_min_clearance']:.4f}")
+        referee = referee_cell(row.get("referee_failures"), row.get("referee_min_clearance"))
         lines.append(f"| {row['horizon']} | {row['disturbance']:g} | {row['mismatch']:g} | {margin} | {row['name']} | "
                      f"{100 * row['success_rate']:.0f}% | {row['failures']} | {referee} | {cost} | {pair_text} | "
                      f"{row['fallback_steps']} | {row['solve_ms']['median']:.2f} / {row['solve_ms']['p99']:.2f} |")

@@ -44,6 +44,7 @@ from svmpc.geometry import Disc
 from svmpc.safety.value_function import SafetyValueFunction
 from svmpc.scenarios.scenario import Scenario
 from svmpc.simulation.closed_loop import run_closed_loop
+from svmpc.simulation.metrics import referee_verdict
 from svmpc.simulation.system_plant import scenario_plant
 from svmpc.studies.scenario_study import (
     Method,
@@ -134,11 +135,6 @@ class StressOutcome:
     # the plant's referee (l along the continuous path between samples; None: not refereed)
     referee_min_margin: float | None = None
     referee_failure_step: int | None = None
-
-    @property
-    def referee_failed(self) -> bool:
-        """Whether the referee saw the path enter the failure set (between or at the samples)."""
-        return self.referee_failure_step is not None
 
     def summary(self) -> dict[str, Any]:
         return {
@@ -525,6 +521,7 @@ def _row(name: str, outcomes: list[StressOutcome], values: np.ndarray, margin: f
          nominal: dict[tuple[str, int], bool]) -> dict[str, Any]:
     failed = [o for o in outcomes if o.failed]
     above = [o for o in outcomes if values[o.trial] >= margin]
+    referee_failures, referee_clearance = referee_verdict(outcomes)
     return {
         "method": name,
         "rollouts": len(outcomes),
@@ -541,9 +538,8 @@ def _row(name: str, outcomes: list[StressOutcome], values: np.ndarray, margin: f
         "replies_rejected": sum(o.rejected for o in outcomes),
         "malformed_replies_accepted": sum(o.malformed_accepted for o in outcomes),
         "min_margin": min((o.min_margin for o in outcomes), default=float("nan")),
-        "referee_failures": sum(1 for o in outcomes if o.referee_failed),
-        "referee_min_clearance": min((o.referee_min_margin for o in outcomes if o.referee_min_margin is not None),
-                                     default=float("nan")),
+        "referee_failures": referee_failures or 0,
+        "referee_min_clearance": float("nan") if referee_clearance is None else referee_clearance,
         "mean_rollout_s": float(np.mean([o.wall_s for o in outcomes])) if outcomes else 0.0,
         "failed_trials": [o.trial for o in failed],
     }

@@ -30,3 +30,16 @@ def test_equal_trajectories_are_not_higher_cost():
 def test_percentiles_in_milliseconds():
     stats = percentiles_ms(np.array([0.001, 0.002, 0.003]))
     assert stats["median"] == 2.0 and stats["max"] == 3.0
+
+
+def test_referee_verdict_counts_only_refereed_rollouts():
+    from types import SimpleNamespace as Rollout
+
+    from svmpc.simulation.metrics import referee_cell, referee_verdict
+
+    rollouts = [Rollout(referee_min_margin=0.02, referee_failure_step=None),
+                Rollout(referee_min_margin=-0.01, referee_failure_step=7),
+                Rollout(referee_min_margin=None, referee_failure_step=None)]
+    assert referee_verdict(rollouts) == (1, -0.01)
+    assert referee_verdict(rollouts[2:]) == (None, None) and referee_verdict([]) == (None, None)
+    assert referee_cell(1, -0.01) == "1 / -0.0100" and referee_cell(None, None) == "-"
