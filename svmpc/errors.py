@@ -15,6 +15,10 @@ class ConfigError(SvmpcError):
     """A scenario or settings file is malformed or inconsistent."""
 
 
+class EmptySafeSetError(ConfigError):
+    """A grid value (or its failure margin) is negative at every node: no safe set on that grid."""
+
+
 class ArtifactError(SvmpcError):
     """A saved artifact is missing, corrupt, or made for another scenario."""
 

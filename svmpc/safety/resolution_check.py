@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from svmpc.errors import ConfigError
+from svmpc.errors import ConfigError, EmptySafeSetError
 
 if TYPE_CHECKING:
     from svmpc.safety.grid_value_function import GridValueFunction
@@ -129,9 +129,7 @@ def compare_resolutions(scenario: "Scenario", fine: "GridValueFunction",
     try:
         # one device: the coarse grid has 2^-d of the nodes, and its leading axis need not divide
         coarse = compute_value(coarse_scenario, progress=progress, allow_unconverged=True, devices=1)
-    except ConfigError as error:
-        if "safe set is empty" not in str(error):
-            raise
+    except EmptySafeSetError:
         from svmpc.safety.grid_value_function import GridValueFunction
         from svmpc.safety.scenario_value import scenario_grid_spec
 

@@ -20,7 +20,7 @@ import numpy as np
 
 from svmpc.config.limits import check_grid_fits, check_value_devices
 from svmpc.config.scenario_tables import ValueGridConfig
-from svmpc.errors import ConfigError, ConvergenceError
+from svmpc.errors import ConfigError, ConvergenceError, EmptySafeSetError
 from svmpc.safety.grid_spec import GridSpec
 from svmpc.safety.grid_value_function import GridValueFunction
 from svmpc.safety.value_artifact import check_value_for, load_or_compute, read_value_function
@@ -105,7 +105,7 @@ def check_safe_set(scenario_name: str, symbol: str, values: np.ndarray, admissib
         cause = (f"no state can avoid the failure set, or the grid is too coarse: l >= 0 at {admissible:,} nodes, "
                  f"and a coarse grid's numerical dissipation erodes the safe set; solve again on a finer grid "
                  f"(e.g. [value_grid] shape = {finer}) before concluding that none is safe")
-    raise ConfigError(f"scenario '{scenario_name}': the safe set is empty ({symbol} >= 0 at 0 of "
+    raise EmptySafeSetError(f"scenario '{scenario_name}': the safe set is empty ({symbol} >= 0 at 0 of "
                       f"{values.size:,} grid nodes, safe fraction 0.0%): {cause}")
 
 

@@ -70,3 +70,30 @@ def test_a_tolerance_outside_the_unit_interval_is_refused(tolerance):
     value = _value((21, 21, 8), _disc(0.8))
     with pytest.raises(ConfigError, match="resolution tolerance"):
         compare_values(value, value, tolerance)
+
+
+def test_an_empty_coarse_safe_set_counts_as_nothing_safe_there(monkeypatch):
+    import svmpc.safety.scenario_value as scenario_value
+    from svmpc.errors import EmptySafeSetError
+    from svmpc.safety.resolution_check import compare_resolutions
+
+    def empty(*args, **kwargs):
+        raise EmptySafeSetError("scenario 'x': the safe set is empty")
+
+    class Axis:
+        periodic = False
+
+    class Grid:
+        shape = (21, 21, 16)
+
+    class Scenario:  # only what the coarse grid is made from
+        system = type("System", (), {"state_axes": (Axis, Axis, type("P", (), {"periodic": True}))})()
+        value_grid = Grid
+
+    fine = _value((21, 21, 16), _disc(0.8))
+    monkeypatch.setattr(scenario_value, "compute_value", empty)
+    monkeypatch.setattr("svmpc.safety.resolution_check.with_grid_shape", lambda s, shape: s)
+    monkeypatch.setattr(scenario_value, "scenario_grid_spec", lambda s: GridSpec(LOWER, UPPER, (11, 11, 8), PERIODIC,
+                                                                                   ("px", "py", "theta")))
+    report = compare_resolutions(Scenario(), fine)
+    assert report.coarse_safe == 0 and report.gained == report.fine_safe > 0 and not report.resolved
