@@ -11,7 +11,9 @@ from __future__ import annotations
 
 from svmpc.scenarios.arm_scenario import ArmScenario
 from svmpc.control.arm_problem import ArmGoalTask, ArmProblemBuilder
+from svmpc.control.moving_obstacle_rows import MoverMpcController, MoverRowSet
 from svmpc.control.mpc_controller import MpcController
+from svmpc.errors import ConfigError
 from svmpc.control.settings import MpcSettings
 from svmpc.safety.braking_value import BrakingValueFunction
 from svmpc.safety.value_function import SafetyValueFunction
@@ -52,11 +54,21 @@ def make_arm_controller(
     value_function: SafetyValueFunction | None,
     settings: MpcSettings | None = None,
     robot: FixedBaseArm | None = None,
+    movers: MoverRowSet | None = None,
 ) -> MpcController:
-    """Baseline MPC (value_function None) or SV-MPC for the scenario's goal."""
-    builder = ArmProblemBuilder.from_scenario(scenario, robot)
+    """Baseline MPC (value_function None) or SV-MPC for the scenario's goal.
+
+    A scenario with ``[[movers]]`` needs their rows (``movers``, a
+    :class:`~svmpc.control.moving_obstacle_rows.MoverRowSet` whose observations are updated every
+    control period; :func:`svmpc.studies.arm_movers.mover_controller` builds them); without them it is
+    refused rather than run blind to the movers."""
+    if scenario.movers and movers is None:
+        raise ConfigError(f"{scenario.name}: its [[movers]] need the moving-obstacle rows; `svmpc study` runs them "
+                          "(docs/arms.md, Moving obstacles), other commands do not yet")
+    builder = ArmProblemBuilder.from_scenario(scenario, robot, movers=movers)
     task = ArmGoalTask(goal=scenario.task.goal)
-    return MpcController(builder, task, settings or arm_settings(scenario), value_function)
+    kind = MpcController if movers is None else MoverMpcController
+    return kind(builder, task, settings or arm_settings(scenario), value_function)
 
 
 def braking_value_function(scenario: ArmScenario, robot: FixedBaseArm | None = None) -> BrakingValueFunction:

@@ -237,8 +237,10 @@ class ArmProblemBuilder:
         plant_substeps: int = 10,
         braking_fraction: float = 1.0,
         backend: str = "auto",
+        movers: Any = None,
     ) -> None:
         self.margins = margins or ArmMargins()
+        self.movers = movers  # a MoverRowSet (svmpc.control.moving_obstacle_rows): rows against moving obstacles
         self.backend = check_backend(backend)
         self._compiled: Any = None  # the compiled row factory of the last build
         self.plant_substeps = int(plant_substeps)
@@ -257,9 +259,10 @@ class ArmProblemBuilder:
 
     @classmethod
     def from_scenario(cls, scenario: ArmScenario,
-                      robot: FixedBaseArm | None = None, backend: str | None = None) -> "ArmProblemBuilder":
+                      robot: FixedBaseArm | None = None, backend: str | None = None,
+                      movers: Any = None) -> "ArmProblemBuilder":
         """The builder of an arm scenario (its spheres, obstacles, box and torque limits; its ``[mpc]
-        node_backend`` unless ``backend`` is given)."""
+        node_backend`` unless ``backend`` is given; ``movers``: a MoverRowSet for its moving obstacles)."""
         robot = robot or build_arm(scenario)
         return cls(
             robot,
@@ -271,6 +274,7 @@ class ArmProblemBuilder:
             plant_substeps=scenario.task.plant_substeps,
             braking_fraction=scenario.braking_fraction,
             backend=backend or scenario.node_backend,
+            movers=movers,
         )
 
     def check_state(self, state: Any) -> np.ndarray:
@@ -365,7 +369,8 @@ class ArmProblemBuilder:
         return _Scaled(inner, scale, self.state, self.actuation.nu, nr)
 
     def _constraints(
-        self, control_rows: bool, path_rows: bool, value_row: TerminalValueRow | None, step_end: bool = False
+        self, control_rows: bool, path_rows: bool, value_row: TerminalValueRow | None, step_end: bool = False,
+        node_time: float = 0.0,
     ) -> tuple[crocoddyl.ConstraintModelManager, np.ndarray]:
         nu = self.actuation.nu
         s = self.scaling
@@ -417,6 +422,13 @@ class ArmProblemBuilder:
                 ),
             )
             scales.append(np.full(rows.nr, s.collision))
+            if self.movers is not None:  # (rows are ordered by name: c_collision_movers follows c_collision)
+                moving = self.movers.path_residual(self.state, nu, node_time, self.margins.collision_rows,
+                                                   s.collision, compiled)
+                manager.addConstraint("c_collision_movers", crocoddyl.ConstraintModelResidual(
+                    self.state, moving, np.full(moving.nr, s.collision * self.margins.collision),
+                    np.full(moving.nr, np.inf)))
+                scales.append(np.full(moving.nr, s.collision))
             limits = crocoddyl.ResidualModelState(self.state, np.zeros(self.state_dim), nu)
             v_max = self.margins.speed_fraction * self.robot.v_max
             lo = np.concatenate([self.robot.q_lower, -v_max])
@@ -441,13 +453,19 @@ class ArmProblemBuilder:
                 ),
             )
             scales.append(np.full(1, value_row.scale))
+            moving = None if self.movers is None else self.movers.value_residual(self.state, nu, node_time,
+                                                                                 value_row.scale)
+            if moving is not None:  # W(x_h; h dt) >= margin beside V_b(x_h) >= margin (e_value_movers follows)
+                manager.addConstraint("e_value_movers", crocoddyl.ConstraintModelResidual(
+                    self.state, moving, np.full(1, value_row.scale * value_row.margin), np.full(1, np.inf)))
+                scales.append(np.full(1, value_row.scale))
         return manager, (np.concatenate(scales) if scales else np.zeros(0))
 
     def _node(
         self, task: ArmGoalTask, dt: float, terminal: bool, control_rows: bool, path_rows: bool,
-        value_row: TerminalValueRow | None, step_end: bool = False,
+        value_row: TerminalValueRow | None, step_end: bool = False, node_time: float = 0.0,
     ) -> tuple[crocoddyl.IntegratedActionModelEuler, np.ndarray]:
-        constraints, scales = self._constraints(control_rows, path_rows, value_row, step_end)
+        constraints, scales = self._constraints(control_rows, path_rows, value_row, step_end, node_time)
         dam = crocoddyl.DifferentialActionModelFreeFwdDynamics(
             self.state, self.actuation, self._costs(task, terminal), constraints
         )
@@ -474,8 +492,10 @@ class ArmProblemBuilder:
         self._compiled = self._compiled_rows()
         end = self.margins.step_end_nodes
         nodes = [self._node(task, time_step, False, True, False, None, step_end=end > 0)]
-        nodes += [self._node(task, time_step, False, True, True, None, step_end=k < end) for k in range(1, horizon)]
-        terminal = self._node(task, time_step, True, False, value_row is None, value_row)
+        nodes += [self._node(task, time_step, False, True, True, None, step_end=k < end, node_time=k * time_step)
+                  for k in range(1, horizon)]
+        terminal = self._node(task, time_step, True, False, value_row is None, value_row,
+                              node_time=horizon * time_step)
         return NodeModels(
             running=tuple(m for m, _ in nodes),
             terminal=terminal[0],

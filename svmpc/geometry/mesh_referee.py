@@ -133,6 +133,17 @@ class MeshReferee:
             request.enable_signed_distance = True
         self._request = coal.DistanceRequest()
         self._request.enable_signed_distance = True
+        self._robot_objects = count
+
+    def move_obstacle(self, index: int, shape: SolidShape) -> None:
+        """Replace obstacle ``index`` by ``shape`` (a moving obstacle at the time of a substep)."""
+        primitive, placement = obstacle_geometry(shape)
+        self._obstacle_geometry[index] = (primitive, coal.Transform3s(placement.rotation, placement.translation))
+        self.geometry.geometryObjects[self._robot_objects + index].placement = placement
+        obstacles = list(self.obstacles)
+        obstacles[index] = shape
+        self.obstacles = tuple(obstacles)
+        self._family = SolidFamily(obstacles)
 
     @property
     def object_count(self) -> int:

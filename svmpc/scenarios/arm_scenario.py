@@ -42,6 +42,7 @@ from svmpc.config.toml_fields import (
 )
 from svmpc.errors import ConfigError
 from svmpc.geometry.arm_spheres import CollisionSphere
+from svmpc.geometry.moving_obstacles import MovingObstacle, parse_movers
 from svmpc.geometry.solid_shapes import SolidShape, solid_shape_from_table
 from svmpc.systems.fixed_base_arm import ArmSpec, build_arm_model
 from svmpc.systems.robot_descriptions import model_from_urdf_text, resolve_urdf
@@ -98,6 +99,8 @@ class ArmScenario:
     node_backend: str = "auto"  # [mpc] node_backend: auto | native | python (svmpc.control.node_backend)
     source: str = field(default="<memory>", compare=False)
     places: tuple[tuple[str, tuple[float, float, float]], ...] = ()  # [[places]]: labels, not in the safety hash
+    # [[movers]]: obstacles of bounded speed (svmpc.geometry.moving_obstacles); in the safety hash when present
+    movers: tuple[MovingObstacle, ...] = ()
 
     def place_positions(self) -> dict[str, tuple[float, float, float]]:
         """The named end-effector places a task may refer to, name -> (x, y, z) in m."""
@@ -134,12 +137,14 @@ class ArmScenario:
             "initial_states": {k: (list(v) if isinstance(v, tuple) else v)
                                for k, v in self.initial_states.__dict__.items()},
             "places": [{"name": name, "position": list(p)} for name, p in self.places],
+            **({"movers": [m.describe() for m in self.movers]} if self.movers else {}),
         }
 
     def safety_hash(self) -> str:
-        """SHA-256 of what a safety value for this arm depends on (robot, spheres, obstacles, box)."""
+        """SHA-256 of what a safety value for this arm depends on (robot, spheres, obstacles, box; movers if any)."""
         data = self.to_dict()
-        return canonical_sha256({key: data[key] for key in ("robot", "collision", "obstacles", "acceleration")})
+        keys = ("robot", "collision", "obstacles", "acceleration") + (("movers",) if self.movers else ())
+        return canonical_sha256({key: data[key] for key in keys})
 
 
 def load_arm_scenario(path: str | Path) -> ArmScenario:
@@ -152,7 +157,7 @@ def parse_arm_scenario(data: Mapping[str, Any], source: str = "<memory>") -> Arm
     """Validate parsed TOML into an :class:`ArmScenario`."""
     where = Path(source).name if source != "<memory>" else "scenario"
     reject_unknown_keys(data, {"name", "robot", "collision", "obstacles", "acceleration", "task",
-                               "initial_states", "mpc", "places"}, where)
+                               "initial_states", "mpc", "places", "movers"}, where)
     name = read_name(data, where, "arm")
     robot_table = sub_table(data, "robot", where)
     robot_name, spec = _parse_robot(robot_table, f"{where}.robot")
@@ -177,8 +182,9 @@ def parse_arm_scenario(data: Mapping[str, Any], source: str = "<memory>") -> Arm
                                 per="one per controlled joint")
         node_backend = read_node_backend(mpc, f"{where}.mpc")
     places = _parse_places(data.get("places", []), f"{where}.places", obstacles)
+    movers = parse_movers(data.get("movers"), f"{where}.movers")
     scenario = ArmScenario(name, robot_name, spec, mode, spheres, max_spheres, padding, obstacles, lower, upper,
-                           task, initial, braking_fraction, row_scale, node_backend, source, places)
+                           task, initial, braking_fraction, row_scale, node_backend, source, places, movers)
     check_braking_time(scenario, f"{where}.acceleration", ("lower", "upper"))
     return scenario
 

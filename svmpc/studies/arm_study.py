@@ -23,7 +23,7 @@ import json
 import math
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 import pinocchio as pin
@@ -44,6 +44,9 @@ from svmpc.scenarios.arm_setup import arm_collision, build_arm
 from svmpc.systems.fixed_base_arm import FixedBaseArm
 from svmpc.simulation.closed_loop import Plant, run_closed_loop
 from svmpc.studies.arm_arrival import ArrivalWatch, trial_route
+
+if TYPE_CHECKING:
+    from svmpc.studies.arm_movers import MoverJudge, MoverTrial
 
 @dataclass(frozen=True)
 class TrialResult:
@@ -72,6 +75,18 @@ class TrialResult:
     # arrival (the scenario's [task] arrival_radius / arrival_speed at a control instant): the trial ends there
     arrived: bool = False
     arrival_time: float | None = None  # s from the start (None: not arrived before the timeout)
+    # moving obstacles ([[movers]], svmpc.studies.arm_movers; None: the scenario has none): the spheres' and the
+    # meshes' clearance to the movers' true positions at every substep, contacts while moving and at rest
+    mover_min_distance: float | None = None
+    mover_moving_min_distance: float | None = None
+    mover_collided: bool | None = None
+    mover_rest_contact: bool | None = None
+    mesh_mover_min_distance: float | None = None
+    mesh_mover_moving_min_distance: float | None = None
+    mesh_mover_collided: bool | None = None
+    mesh_mover_rest_contact: bool | None = None
+    protective_stops: int = 0  # SSM: protective stops triggered
+    protective_stop_steps: int = 0  # SSM: control steps spent stopped
 
     @property
     def reached(self) -> bool:
@@ -136,6 +151,7 @@ def run_trial(
     controller: MpcController | None = None,
     referee: MeshReferee | None = None,
     routed: bool | None = None,
+    movers: "MoverTrial | None" = None,
 ) -> TrialResult:
     """Roll one controller out on the plant until it arrives or the task's duration (its timeout) has
     passed (``observe(controller)`` after every step).
@@ -149,10 +165,12 @@ def run_trial(
     measures what the study judges) with an :class:`EndEffectorTrace` (path, cost, plans).
     ``controller`` (of this method; reset before the rollout) is reused instead of building a new one;
     ``record`` keeps the joint path and the end-effector path of every plan (for a replay); ``referee``
-    (:func:`~svmpc.scenarios.arm_setup.mesh_referee`) also judges every substep by the URDF's meshes."""
+    (:func:`~svmpc.scenarios.arm_setup.mesh_referee`) also judges every substep by the URDF's meshes;
+    ``movers`` (:class:`~svmpc.studies.arm_movers.MoverTrial`) feeds the movers' observations to the
+    controller before every step and judges every substep against their true positions."""
     if controller is None:
         controller = make_arm_controller(scenario, value_function, settings, robot)
-    plant = ArmPlant(scenario, robot, friction, referee)
+    plant = ArmPlant(scenario, robot, friction, referee, None if movers is None else movers.judge)
     trace = EndEffectorTrace(robot, np.array(scenario.task.goal), scenario.task.time_step, x0, record, observe)
     route = None
     if scenario.task.route == "joint" if routed is None else routed:
@@ -160,8 +178,15 @@ def run_trial(
                    else braking_value_function(scenario, robot))  # the route is the same for every method
         _, route = trial_route(scenario.task, robot, plant.collision, braking, x0[: robot.nq], settings.value_margin)
     watch = ArrivalWatch(scenario.task, robot.ee_position, robot.nq, route=route)
+    before_step = watch.before_step
+    if movers is not None:
+        movers.start()
+
+        def before_step(k: int, x: np.ndarray, controller: MpcController) -> None:
+            movers.before_step(k, x, controller)
+            watch.before_step(k, x, controller)
     run_closed_loop(controller, plant.closed_loop_plant(), x0, scenario.task.steps, stop_on_failure=False,
-                    before_step=watch.before_step, after_step=trace.after_step, stop_when=watch.stop_when)
+                    before_step=before_step, after_step=trace.after_step, stop_when=watch.stop_when)
     final = float(np.linalg.norm(np.array(trace.path[-1]) - trace.goal))
     result = plant.trial_result(method, trial, trace.cost + final, final, controller, trace.path)
     if watch.arrival_step is not None:
@@ -245,8 +270,11 @@ class ArmPlant:
     """
 
     def __init__(self, scenario: ArmScenario, robot: FixedBaseArm,
-                 friction: PlantFriction | None = None, referee: MeshReferee | None = None):
+                 friction: PlantFriction | None = None, referee: MeshReferee | None = None,
+                 movers: "MoverJudge | None" = None):
         self.robot = robot
+        self.movers = movers  # judges every substep against the moving obstacles (svmpc.studies.arm_movers)
+        self.substeps_done = 0
         self.friction = None if friction is None or friction.is_zero else friction
         self.collision = arm_collision(scenario, robot)
         self.a_lo = np.array(scenario.acceleration_lower)
@@ -289,6 +317,9 @@ class ArmPlant:
             if self.referee is not None:  # only a pair that can lower the running minimum is computed
                 self.mesh_min_distance = self.referee.min_distance_below(q, self.mesh_min_distance)
                 self.mesh_entered |= self.mesh_min_distance < 0.0
+            self.substeps_done += 1
+            if self.movers is not None:
+                self.movers.judge(q, v, self.substeps_done * h)
             self.limits_bad |= bool(np.any(q < robot.q_lower) or np.any(q > robot.q_upper))
             self.limits_bad |= bool(np.any(np.abs(v) > self.speed_limit))
             step_margin = min(step_margin, d, self._limit_margin(q, v))
@@ -328,10 +359,13 @@ class ArmPlant:
 
     def trial_result(self, method: str, trial: int, cost: float, final: float, controller: MpcController,
                      path: list) -> TrialResult:
+        movers = {} if self.movers is None else self.movers.fields()
+        stops = {"protective_stops": int(getattr(controller, "protective_stops", 0)),
+                 "protective_stop_steps": int(getattr(controller, "stop_steps", 0))}
         return TrialResult(
             method=method,
             trial=trial,
-            success=not self.entered and not self.limits_bad,
+            success=not self.entered and not self.limits_bad and not movers.get("mover_collided", False),
             collided=self.entered,
             joint_limits_violated=self.limits_bad,
             min_distance=float(self.min_distance),
@@ -346,6 +380,7 @@ class ArmPlant:
             closest_distances=tuple(self.closest),
             mesh_min_distance=None if self.referee is None else float(self.mesh_min_distance),
             mesh_collided=None if self.referee is None else bool(self.mesh_entered),
+            **movers, **stops,
         )
 
 
@@ -489,6 +524,11 @@ def run_study(
     results = {method: done[k * len(x0s):(k + 1) * len(x0s)] for k, method in enumerate(methods)}
     summaries = {m: summarise(m, r) for m, r in results.items()}
     notes = {m: vf.describe() for m, vf in methods.items() if vf is not None and hasattr(vf, "describe")}
+    if scenario.movers:
+        from svmpc.studies.arm_movers import initial_mover_margin
+
+        notes["movers"] = (f"the braking certificate against each trial's movers at its start, min W(x0; 0) = "
+                           f"{initial_mover_margin(scenario, braking, x0s):+.3f} m (>= 0: every start is certified)")
     return StudyResult(scenario, x0s, results, summaries, torque_margin, box_margin, notes,
                        study_goal_reach(scenario, robot, braking, settings.value_margin))
 
@@ -582,6 +622,10 @@ def format_table(result: StudyResult) -> str:
                          f"(median {paired['median_cost_difference']:+.4f}).")
     for method, note in result.value_notes.items():
         lines.append(f"{method}: {note}")
+    if result.scenario.movers:
+        from svmpc.studies.arm_movers import mover_table
+
+        lines.append(mover_table(result))
     lines.append(f"Braking soundness: min torque margin over the initial states' braking trajectories "
                  f"{result.braking_torque_margin_min:.1f} N·m (>= 0 means the torque limits realise braking); "
                  f"min acceleration-box margin of the braking rollouts {result.braking_box_margin_min:.2f} rad/s^2 "

@@ -41,6 +41,10 @@ def study_value_functions(value: str, scenario: ArmScenario, robot: FixedBaseArm
                           braking: SafetyValueFunction) -> dict[str, SafetyValueFunction | None]:
     """The study's methods and their value functions: the baseline (None), then SV-MPC (``value``; with
     SV-MPC on the braking set beside it when ``value`` is another one)."""
+    if scenario.movers:  # the baseline, SSM and SV-MPC among moving obstacles (svmpc.studies.arm_movers)
+        from svmpc.studies.arm_movers import mover_methods
+
+        return mover_methods(value, braking)  # type: ignore[arg-type]
     methods: dict[str, SafetyValueFunction | None] = {"baseline": None}
     if value != "none":
         if value != "braking":
@@ -83,12 +87,39 @@ class ArmTrialContext:
         self._controllers: dict[str, MpcController] = {}
         self.referee: MeshReferee | None = (mesh_referee(workload.scenario, robot)
                                             if workload.referee == "mesh" else None)
+        self.observations, self.mover_referee = None, None  # the movers' (a scenario with [[movers]])
+        if workload.scenario.movers:
+            from svmpc.geometry.moving_obstacles import MoverObservations
+            from svmpc.studies.arm_movers import mover_referee
+
+            self.observations = MoverObservations(workload.scenario.movers)
+            self.mover_referee = mover_referee(workload.scenario, robot) if workload.referee == "mesh" else None
 
     def controller(self, method: str) -> MpcController:
         if method not in self._controllers:
             w = self.workload
-            self._controllers[method] = make_arm_controller(w.scenario, self.methods[method], w.settings, self.robot)
+            if self.observations is not None:
+                from svmpc.studies.arm_movers import mover_controller
+
+                self._controllers[method] = mover_controller(method, w.scenario, self.robot, self.braking(),
+                                                             w.settings, self.observations)
+            else:
+                self._controllers[method] = make_arm_controller(w.scenario, self.methods[method], w.settings,
+                                                                self.robot)
         return self._controllers[method]
+
+    def braking(self) -> SafetyValueFunction:
+        """The scenario's braking value (SV-MPC's; SSM's stopping data)."""
+        value = self.methods.get("sv-mpc-braking")
+        return value if value is not None else braking_value_function(self.workload.scenario, self.robot)
+
+    def movers(self, trial: int):  # type: ignore[no-untyped-def]
+        """Trial ``trial``'s movers (None without [[movers]])."""
+        if self.observations is None:
+            return None
+        from svmpc.studies.arm_movers import MoverTrial
+
+        return MoverTrial(self.workload.scenario, self.robot, trial, self.observations, self.mover_referee)
 
 
 def run_arm_trial(context: ArmTrialContext, job: tuple[str, int, np.ndarray]) -> TrialResult:
@@ -97,7 +128,7 @@ def run_arm_trial(context: ArmTrialContext, job: tuple[str, int, np.ndarray]) ->
     w = context.workload
     return run_trial(method, trial, x0, w.scenario, context.robot, context.methods[method], w.settings,
                      record=w.record_replay and trial == 0, friction=w.friction,
-                     controller=context.controller(method), referee=context.referee)
+                     controller=context.controller(method), referee=context.referee, movers=context.movers(trial))
 
 
 @dataclass(frozen=True)

@@ -96,6 +96,15 @@ struct SolidObstacles {
   }
   long size() const { return static_cast<long>(solids.size()); }
 
+  // Move obstacle o to a new origin (R_o^T times its centre) with a new rounding radius: the moving obstacles'
+  // rows (svmpc/control/moving_obstacle_rows.py) refresh a mover's position and growth every control period.
+  void move(long o, const VectorXd& origin, double rounding) {
+    if (o < 0 || o >= size() || origin.size() != 3 || !origin.allFinite() || !(rounding >= 0.0))
+      throw std::invalid_argument("obstacles: move needs an obstacle's index, 3 finite numbers and a rounding >= 0");
+    for (int i = 0; i < 3; ++i) solids[o].origin[i] = origin[i];
+    solids[o].rounding = rounding;
+  }
+
   // Signed distance of point p to obstacle o; its gradient (world axes) into `gradient` when not null.
   double distance(long o, const Eigen::Vector3d& p, Eigen::Vector3d* gradient) const {
     const Solid& solid = solids[o];

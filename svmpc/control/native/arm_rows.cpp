@@ -400,7 +400,8 @@ BOOST_PYTHON_MODULE(svmpc_arm_rows) {
       "SolidObstacles", bp::init<MatrixXd, MatrixXd, MatrixXd, MatrixXd, VectorXd, VectorXd>(
                             (bp::arg("frames"), bp::arg("origins"), bp::arg("halves"), bp::arg("signed_halves"),
                              bp::arg("rounding"), bp::arg("radial"))))
-      .add_property("size", &SolidObstacles::size);
+      .add_property("size", &SolidObstacles::size)
+      .def("move", &SolidObstacles::move, (bp::arg("index"), bp::arg("origin"), bp::arg("rounding")));
   bp::class_<SphereObstacleResidual, bp::bases<ResidualModelAbstract>, std::shared_ptr<SphereObstacleResidual>,
              boost::noncopyable>(
       "SphereObstacleResidual",
