@@ -1,0 +1,27 @@
+"""The arm study among people: its methods, the movers' judge (spheres and meshes) and the table."""
+
+from __future__ import annotations
+
+import pytest
+
+from shipped_files import REPO_ROOT
+from svmpc.errors import ConfigError
+from svmpc.scenarios.arm_scenario import load_arm_scenario
+from svmpc.studies.arm_movers import MOVER_METHODS
+from svmpc.studies.arm_study import format_table, run_study
+
+
+def test_study_among_people_runs_every_method_and_judges_the_movers() -> None:
+    scenario = load_arm_scenario(REPO_ROOT / "examples" / "arms" / "panda_people.toml")
+    result = run_study(scenario, trials=1, steps=25, referee="mesh", log=lambda line: None)
+    assert tuple(result.trials) == MOVER_METHODS
+    for trials in result.trials.values():
+        (trial,) = trials
+        assert trial.mover_min_distance is not None and trial.mesh_mover_min_distance is not None
+        assert trial.mover_collided is False and trial.mesh_mover_collided is False  # the person is still far
+        assert trial.mover_min_distance > 0.5
+    assert "min W(x0; 0) = +" in result.value_notes["movers"]
+    table = format_table(result)
+    assert "People (moving obstacles)" in table and "| ssm | 0 | 0 |" in table
+    with pytest.raises(ConfigError, match="braking value only"):
+        run_study(scenario, trials=1, steps=2, value="none", referee="none", log=lambda line: None)
