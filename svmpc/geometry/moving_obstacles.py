@@ -299,8 +299,10 @@ class MoverObservations:
         """Call ``listener()`` after every observation."""
         self._listeners.append(listener)
 
-    def reset(self, movers: Sequence[MovingObstacle] | None = None, time: float = 0.0) -> None:
-        """Start a rollout: the movers (same shapes and bounds; e.g. another trial's tracks) at ``time``."""
+    def reset(self, movers: Sequence[MovingObstacle] | None = None, time: float = 0.0,
+              positions: np.ndarray | Sequence[Sequence[float]] | None = None) -> None:
+        """Start a rollout at ``time``: the movers (same shapes and bounds; e.g. another trial's tracks) at
+        ``positions`` (k, 3), or where their tracks are then (a mover without a track stays where it was)."""
         if movers is not None:
             movers = tuple(movers)
             if len(movers) != len(self.movers) or any(
@@ -313,6 +315,9 @@ class MoverObservations:
         else:
             for feed in self.feeds:
                 feed.reset(feed.mover.position_at(time) if feed.mover.track else feed.position, time)
+        if positions is not None:
+            for feed, p in zip(self.feeds, np.asarray(positions, dtype=float).reshape(len(self.feeds), 3)):
+                feed.reset(p, time)
         self._notify()
 
     def observe(self, positions: np.ndarray | Sequence[Sequence[float]], time: float) -> None:
