@@ -20,6 +20,11 @@ Constraint rows (CSQP inequality rows, ordered by name as Crocoddyl does):
   terminal node;
 * ``e_value``: V_s(x_h) >= margin on the SV-MPC terminal node (scaled x100).
 
+With moving obstacles (``movers``, a :class:`~svmpc.control.moving_obstacle_rows.MoverRowSet`) the
+path nodes also get ``c_collision_movers`` (the nearest sphere-mover clearances, node k against
+each mover grown by its speed bound times k dt) and SV-MPC's terminal node ``e_value_movers`` (the
+braking certificate against the movers); without them the nodes are exactly as above.
+
 Node 0 has no state rows (CSQP drops their Jacobian there); its acceleration
 rows depend on u_0, so they stay.
 

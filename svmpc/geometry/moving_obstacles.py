@@ -116,7 +116,8 @@ class MovingObstacle:
 
     def __post_init__(self) -> None:
         if self.shape not in MOVER_SHAPES:
-            raise ConfigError(f"mover {self.name!r}: shape must be one of {', '.join(MOVER_SHAPES)}, got {self.shape!r}")
+            raise ConfigError(f"mover {self.name!r}: shape must be one of {', '.join(MOVER_SHAPES)}, "
+                              f"got {self.shape!r}")
         for key in ("radius", "max_speed"):
             value = getattr(self, key)
             if not (math.isfinite(value) and value > 0.0):

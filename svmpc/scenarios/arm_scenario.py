@@ -4,7 +4,8 @@ A scenario file (TOML) names a robot shipped offline or a URDF path, the joints
 to control (the rest locked), limit overrides, the spheres that stand for the
 robot's body (default: fitted to the URDF's collision geometry), the obstacles
 (spheres, boxes, capsules, cylinders, a table plane), the joint-acceleration
-box, the goal and the MPC timing, and how the study draws its initial states.
+box, the goal and the MPC timing, how the study draws its initial states, and optionally obstacles
+that move at a bounded speed (``[[movers]]``, :mod:`svmpc.geometry.moving_obstacles`).
 ``examples/arms/*.toml`` are annotated examples; :func:`load_arm_scenario`
 validates a file strictly and returns a frozen :class:`ArmScenario`.
 

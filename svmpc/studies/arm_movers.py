@@ -7,7 +7,8 @@ Methods (:data:`MOVER_METHODS`), all from the same initial states and on the sam
 * ``ssm``: ISO/TS 15066 speed and separation monitoring (:mod:`svmpc.control.speed_separation`) around
   the MPC of the static obstacles: a protective stop (braking) while a mover is closer than S_p;
 * ``sv-mpc-braking``: SV-MPC, node k clear of every mover grown by max_speed * k dt and the braking
-  certificate from the terminal node against the movers grown over the braking (:mod:`svmpc.control.moving_obstacle_rows`).
+  certificate from the terminal node against the movers grown over the braking
+  (:mod:`svmpc.control.moving_obstacle_rows`).
 
 Each trial draws its movers' tracks (a mover's ``crossing``, seeded by the trial index; a scripted track
 is the same for every trial).  The controller observes every mover on its track at each control instant;
@@ -190,5 +191,6 @@ def mover_table(result: "StudyResult") -> str:
     lines.append("")
     lines.append(f"A collision is a contact with a mover at a plant substep while some joint moves faster than "
                  f"{REST_SPEED:g} rad/s; a contact at rest (a person walking into the standing arm) is counted apart. "
-                 "Success and reach also require no collision with a mover.")
+                 "Success and reach also require no collision with a mover; the collisions column above counts the "
+                 "static obstacles.")
     return "\n".join(lines) + "\n"

@@ -60,7 +60,8 @@ def test_bad_movers_are_one_line_config_errors(table: dict, message: str) -> Non
 def test_a_too_fast_track_exits_2_with_one_line(tmp_path) -> None:
     text = (REPO_ROOT / "examples" / "arms" / "panda_people.toml").read_text()
     start = text.index("[movers.crossing]")
-    bad = text[:start] + "waypoints = [{time = 0.0, position = [2.0, 0.0, 0.9]}, {time = 0.5, position = [1.0, 0.0, 0.9]}]\n"
+    bad = text[:start] + ("waypoints = [{time = 0.0, position = [2.0, 0.0, 0.9]}, "
+                          "{time = 0.5, position = [1.0, 0.0, 0.9]}]\n")
     path = tmp_path / "fast.toml"
     path.write_text(bad)
     done = svmpc_in_process("study", "--scenario", str(path), "--trials", "1", cwd=tmp_path)
