@@ -19,23 +19,26 @@ def arm(
     scenario: Path = typer.Option(..., "--scenario", help="Arm scenario TOML (examples/arms/*.toml)."),
     trials: Optional[int] = typer.Option(None, "--trials", min=1, help="Initial states (default: the scenario's)."),
     value: str = typer.Option("braking", "--value", help="SV-MPC's value: braking (certified), none (baseline "
-                              "only), extended[:DIR] or learned[:DIR] (a verified record in the value folder "
-                              "DIR; without DIR the ones shipped for kuka.toml); docs/learned_value.md."),
+                              "only), extended[:DIR] or learned[:DIR] (docs/learned_value.md)."),
     out: Optional[Path] = typer.Option(None, "--out", help="Output folder (default: results/arm/<scenario name>)."),
     steps: Optional[int] = typer.Option(None, "--steps", min=1, help="The timeout in MPC steps (default: the "
                                         "task's duration); a trial ends earlier on arrival."),
     horizon: Optional[int] = typer.Option(None, "--horizon", help="The MPC's planning horizon in steps (default: "
                                           "the scenario's)."),
-    route: Optional[str] = typer.Option(None, "--route", help="joint: the cost follows a joint route around the "
-                                        "obstacles; none: straight at the goal (default: the scenario's)."),
+    route: Optional[str] = typer.Option(None, "--route", help="joint (around the obstacles) or none (straight at "
+                                        "the goal); default: the scenario's."),
     workers: int = typer.Option(1, "--workers", min=0, help="Processes for the trials (0: one per core)."),
     replay: bool = typer.Option(False, "--replay", help="Also write replay_<method>.html (3-D, offline)."),
     referee: str = typer.Option("mesh", "--referee", help="mesh: also judge every substep by the URDF's collision "
-                                "meshes (the table's mesh columns); none: do not (docs/arms.md)."),
+                                "meshes; none: do not."),
     damping: float = typer.Option(0.0, "--plant-damping", help="Unmodelled joint damping (N·m·s/rad).",
                                   rich_help_panel=PLANT),
     friction: float = typer.Option(0.0, "--plant-friction", help="Unmodelled Coulomb friction (N·m).",
                                    rich_help_panel=PLANT),
+    inertia: Optional[float] = typer.Option(None, "--plant-inertia", help="Link inertias off by +/- this share "
+                                            "(seeded corners; default: the scenario's model_error).", rich_help_panel=PLANT),
+    observer: bool = typer.Option(False, "--torque-observer", help="Add the last period's missed torque to "
+                                  "every command.", rich_help_panel=PLANT),
     cluster: Optional[str] = cluster_option(),
     resume: bool = resume_option(),
 ) -> None:
@@ -50,7 +53,7 @@ def arm(
     from svmpc.scenarios.arm_scenario import load_arm_scenario
     from svmpc.plots.arm_figures import write_figures
     from svmpc.errors import ConfigError
-    from svmpc.studies.arm_study import REFEREES, PlantFriction, format_table, run_study, write_outputs
+    from svmpc.studies.arm_study import REFEREES, PlantError, format_table, run_study, write_outputs
 
     if trials is not None:
         check_trials(trials)
@@ -62,8 +65,11 @@ def arm(
         raise ConfigError(f"--route must be one of {', '.join(ROUTES)}, got {route!r}")
     if horizon is not None:
         check_horizon(horizon, "--horizon")
-    plant_friction = PlantFriction(damping, friction)
     loaded = load_arm_scenario(scenario)
+    stated = loaded.model_error
+    if inertia is None:
+        inertia = 0.0 if stated is None else stated.inertia
+    plant_friction = PlantError(damping, friction, inertia)
     if route is not None or horizon is not None:
         loaded = replace(loaded, task=replace(loaded.task, route=route or loaded.task.route,
                                               planning_horizon=horizon or loaded.task.planning_horizon))
@@ -73,7 +79,8 @@ def arm(
     with batch_executor(cluster, workers) as executor, named_progress(log=typer.echo) as report:
         result = run_study(loaded, trials=trials, value=value, steps=steps, progress=report,
                            record_replay=replay, friction=plant_friction, executor=executor,
-                           record=job_record(out, resume), log=typer.echo, referee=referee)
+                           record=job_record(out, resume), log=typer.echo, referee=referee,
+                           torque_observer=observer)
     paths = write_outputs(result, out) + write_figures(result, out)
     paths.append(_spheres_figure(result, out / "spheres.png"))
     if replay:

@@ -198,6 +198,9 @@ def value_arm(
     learned: bool = typer.Option(False, "--learned", help="Train a learned (DeepReach) value of the arm instead."),
     minutes: float = typer.Option(10.0, "--minutes", min=0.01, help="--learned: wall-time budget of the training."),
     width: int = typer.Option(64, "--width", min=8, max=1024, help="--learned: hidden units per layer (3 layers)."),
+    model_error: Optional[float] = typer.Option(None, "--model-error", help="Also search for a plant with link "
+                                                "inertias off by +/- this share that leaves the box (default: the "
+                                                "scenario's [model_error], if any)."),
 ) -> None:
     """The arm's braking set (analytic, no grid): its share of the box, braking times, torque margins."""
     if learned:
@@ -223,5 +226,36 @@ def value_arm(
     for line in result.lines():
         typer.echo(line)
     record = {**result.to_dict(), "scenario_file": str(scenario), "scenario_hash": loaded.safety_hash()}
+    if model_error is not None or loaded.model_error is not None:
+        record["model_error"] = _model_error_report(loaded, model_error, seed)
     path = write_json_atomic(out / "value_report.json", record)
     typer.echo(f"wrote {path}")
+
+
+def _model_error_report(loaded, share: Optional[float], seed: int) -> dict:  # type: ignore[no-untyped-def]
+    """The witness search at the stated (or ``share``) link-inertia error, with and without the torque observer."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    from svmpc.config.model_error_bounds import ModelErrorBounds
+    from svmpc.scenarios.arm_setup import build_arm
+    from svmpc.safety.model_error import acceleration_witness, certifiable_inertia
+
+    bounds = loaded.model_error or ModelErrorBounds()
+    if share is not None:
+        bounds = replace(bounds, inertia=ModelErrorBounds(inertia=share).inertia)
+    robot = build_arm(loaded)
+    lower, upper = np.array(loaded.acceleration_lower), np.array(loaded.acceleration_upper)
+    report = {"bounds": bounds.to_dict(), "searches": []}
+    typer.echo(f"model error: link inertias +/-{100 * bounds.inertia:g} %, damping {bounds.damping:g} N·m·s/rad, "
+               f"Coulomb {bounds.coulomb:g} N·m (seeded search, seed {seed})")
+    for observer in (False, True):
+        witness = acceleration_witness(robot, replace(bounds, observer=observer), lower, upper,
+                                       loaded.braking_fraction, observer, seed=seed)
+        best = certifiable_inertia(robot, lower, upper, loaded.braking_fraction, observer, seed=seed)
+        typer.echo(f"  {witness.line()}; certifiable: link inertias within +/-{100 * best:.1f} %")
+        report["searches"].append({"observer": observer, "certified": witness.certified, "samples": witness.samples,
+                                   "error_rad_s2": list(witness.error), "spare_rad_s2": list(witness.spare),
+                                   "largest_certifiable_inertia": best})
+    return report

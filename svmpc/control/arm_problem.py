@@ -260,12 +260,18 @@ class ArmProblemBuilder:
                       robot: FixedBaseArm | None = None, backend: str | None = None) -> "ArmProblemBuilder":
         """The builder of an arm scenario (its spheres, obstacles, box and torque limits; its ``[mpc]
         node_backend`` unless ``backend`` is given)."""
+        from svmpc.safety.model_error import certified_decel_error
+
         robot = robot or build_arm(scenario)
+        # under a stated model error the plant's acceleration may differ from the plan's by the certified
+        # error: the rows keep the plan that far inside the box, so the plant's stays in it
+        error = certified_decel_error(scenario, robot)
+        error = np.zeros(robot.nq) if error is None else error
         return cls(
             robot,
             arm_collision(scenario, robot),
-            np.array(scenario.acceleration_lower),
-            np.array(scenario.acceleration_upper),
+            np.array(scenario.acceleration_lower) + error,
+            np.array(scenario.acceleration_upper) - error,
             robot.torque_limits,
             scaling=ArmRowScaling(acceleration=acceleration_row_scale(scenario, robot)),
             plant_substeps=scenario.task.plant_substeps,

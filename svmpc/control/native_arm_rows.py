@@ -53,6 +53,8 @@ class ArmRowFactory:
             value_function = value_function.relaxed  # its value and gradient are the relaxed braking value's
         if type(value_function) is not BrakingValueFunction or value_function.collision.fused_solids is None:
             return None
+        if value_function.decel_error is not None:
+            return None  # the model-error tube is not compiled: the Python row
         vf = value_function
         spheres, obstacles = self._geometry(vf.collision)
         robot = vf.robot

@@ -72,6 +72,7 @@ class BrakingValueFunction:
         control_dt: float = 0.01,
         plant_substeps: int = 10,
         cylinder_relaxation: float = 0.0,
+        decel_error: np.ndarray | None = None,
     ) -> None:
         self.robot = robot
         self.collision = collision
@@ -93,12 +94,29 @@ class BrakingValueFunction:
         if not (math.isfinite(self.cylinder_relaxation) and self.cylinder_relaxation >= 0.0):
             raise ConfigError("braking value: cylinder_relaxation must be finite and >= 0")
         self._radii = collision.spheres.reach_radii()  # (m, n)
+        # model error: each joint's braking deceleration may be off by up to decel_error (rad/s^2), so the
+        # braking path lies within w_i = tube_i v_i^2 of the model's (tube_i = d_i / (2 b_i (b_i - d_i)))
+        self.decel_error = None if decel_error is None else np.asarray(decel_error, dtype=float)
+        if self.decel_error is not None:
+            if self.decel_error.shape != (self.n,) or not np.all(np.isfinite(self.decel_error)) \
+                    or np.any(self.decel_error < 0.0):
+                raise ConfigError(f"braking value: decel_error must be {self.n} finite numbers >= 0")
+            slowest = np.minimum(-self.a_lo, self.a_hi)
+            if np.any(self.decel_error >= slowest):
+                j = int(np.argmax(self.decel_error - slowest))
+                raise ConfigError(f"braking value: joint {j + 1}'s deceleration may be off by "
+                                  f"{self.decel_error[j]:.3g} rad/s^2, not less than its braking deceleration "
+                                  f"{slowest[j]:.3g}: braking cannot be certified")
+            if not np.any(self.decel_error > 0.0):
+                self.decel_error = None
 
     @classmethod
     def from_scenario(cls, scenario: "ArmScenario",
                       robot: FixedBaseArm | None = None) -> "BrakingValueFunction":
         """V_b of an arm scenario (its spheres, obstacles, acceleration box, torque limits and control step)."""
         from svmpc.scenarios.arm_setup import arm_collision, build_arm
+
+        from svmpc.safety.model_error import certified_decel_error
 
         robot = robot or build_arm(scenario)
         beta = scenario.braking_fraction  # brake at this share of the box (the plant's ZOH drift needs the rest)
@@ -110,6 +128,7 @@ class BrakingValueFunction:
             robot.torque_limits,
             control_dt=scenario.task.time_step,
             plant_substeps=scenario.task.plant_substeps,
+            decel_error=certified_decel_error(scenario, robot),
         )
 
     def relaxed(self, cylinder_relaxation: float) -> "BrakingValueFunction":
@@ -118,7 +137,14 @@ class BrakingValueFunction:
         A constant c >= 0 (the verified extension of :mod:`svmpc.safety.braking_extension`).
         """
         return BrakingValueFunction(self.robot, self.collision, self.a_lo, self.a_hi, self.tau_max, self.sample_dt,
-                                    self.control_dt, self.plant_substeps, cylinder_relaxation)
+                                    self.control_dt, self.plant_substeps, cylinder_relaxation, self.decel_error)
+
+    def tube_gains(self, v: np.ndarray) -> np.ndarray:
+        """tube_i with w_i = tube_i v_i^2 the farthest joint i's braking path can lie from the model's (0: exact)."""
+        if self.decel_error is None:
+            return np.zeros(self.n)
+        b = self.deceleration(v)
+        return self.decel_error / (2.0 * b * (b - self.decel_error))
 
     # -- braking trajectory -------------------------------------------------
     def deceleration(self, v: np.ndarray) -> np.ndarray:
@@ -220,6 +246,9 @@ class BrakingValueFunction:
         b, ti = self.deceleration(v), self.stop_times(v)
         s = np.sign(v)
         slack = 0.5 * self.sample_dt * (self._radii @ np.abs(v))  # (m,) per-sphere inter-sample bound
+        tube = self.tube_gains(v)
+        if self.decel_error is not None:  # plus how far the model error can move the sphere off the path
+            slack = slack + self._radii @ (tube * v**2)
         times = self.sample_times(v)  # the first sample is t = 0: the distance now
         tau = np.minimum(times[:, None], ti[None, :])
         qt = q + v * tau - 0.5 * s * b * tau**2  # (T, n)
@@ -235,6 +264,8 @@ class BrakingValueFunction:
             cyl_value, best_t, now_active = now, 0.0, True
         q_stop = q + v * ti - 0.5 * s * b * ti**2
         stop_margins = np.concatenate([q_stop - robot.q_lower, robot.q_upper - q_stop])
+        if self.decel_error is not None:
+            stop_margins = stop_margins - np.concatenate([tube * v**2, tube * v**2])
         speed_margins = robot.v_max - np.abs(v)
         i_stop, i_speed = int(np.argmin(stop_margins)), int(np.argmin(speed_margins))
         terms = (cyl_value, float(stop_margins[i_stop]), float(speed_margins[i_speed]))
@@ -256,12 +287,13 @@ class BrakingValueFunction:
             grad[:n] = g_q
             sphere = row // k
             # d q_i(t) / d v_i = min(t, t_i) for the fixed sample time t
-            grad[n:] = 0.0 if now_active else g_q * tau - 0.5 * self.sample_dt * self._radii[sphere] * s
+            grad[n:] = 0.0 if now_active else (g_q * tau - 0.5 * self.sample_dt * self._radii[sphere] * s
+                                               - 2.0 * self._radii[sphere] * tube * v)
         elif active == 1:
             j = i_stop % n
             sign = 1.0 if i_stop < n else -1.0
             grad[j] = sign
-            grad[n + j] = sign * ti[j]  # d q_stop / d v = |v| / b = t_i
+            grad[n + j] = sign * ti[j] - 2.0 * tube[j] * v[j]  # d q_stop / d v = |v| / b = t_i; d w / d v
         else:
             grad[n + i_speed] = -s[i_speed]
         return value, grad

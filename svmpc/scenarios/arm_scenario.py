@@ -30,6 +30,7 @@ from svmpc.config.limits import (
     check_trials,
 )
 from svmpc.config.scenario_tables import parse_named_points, read_node_backend
+from svmpc.config.model_error_bounds import ModelErrorBounds, parse_model_error
 from svmpc.config.toml_fields import (
     canonical_sha256,
     read_float,
@@ -98,6 +99,7 @@ class ArmScenario:
     node_backend: str = "auto"  # [mpc] node_backend: auto | native | python (svmpc.control.node_backend)
     source: str = field(default="<memory>", compare=False)
     places: tuple[tuple[str, tuple[float, float, float]], ...] = ()  # [[places]]: labels, not in the safety hash
+    model_error: ModelErrorBounds | None = None  # [model_error]: how far the model may be off (None: exact)
 
     def place_positions(self) -> dict[str, tuple[float, float, float]]:
         """The named end-effector places a task may refer to, name -> (x, y, z) in m."""
@@ -134,12 +136,14 @@ class ArmScenario:
             "initial_states": {k: (list(v) if isinstance(v, tuple) else v)
                                for k, v in self.initial_states.__dict__.items()},
             "places": [{"name": name, "position": list(p)} for name, p in self.places],
+            **({} if self.model_error is None else {"model_error": self.model_error.to_dict()}),
         }
 
     def safety_hash(self) -> str:
         """SHA-256 of what a safety value for this arm depends on (robot, spheres, obstacles, box)."""
         data = self.to_dict()
-        return canonical_sha256({key: data[key] for key in ("robot", "collision", "obstacles", "acceleration")})
+        return canonical_sha256({key: data[key] for key in ("robot", "collision", "obstacles", "acceleration",
+                                                            "model_error") if key in data})
 
 
 def load_arm_scenario(path: str | Path) -> ArmScenario:
@@ -152,7 +156,7 @@ def parse_arm_scenario(data: Mapping[str, Any], source: str = "<memory>") -> Arm
     """Validate parsed TOML into an :class:`ArmScenario`."""
     where = Path(source).name if source != "<memory>" else "scenario"
     reject_unknown_keys(data, {"name", "robot", "collision", "obstacles", "acceleration", "task",
-                               "initial_states", "mpc", "places"}, where)
+                               "initial_states", "mpc", "places", "model_error"}, where)
     name = read_name(data, where, "arm")
     robot_table = sub_table(data, "robot", where)
     robot_name, spec = _parse_robot(robot_table, f"{where}.robot")
@@ -178,7 +182,9 @@ def parse_arm_scenario(data: Mapping[str, Any], source: str = "<memory>") -> Arm
         node_backend = read_node_backend(mpc, f"{where}.mpc")
     places = _parse_places(data.get("places", []), f"{where}.places", obstacles)
     scenario = ArmScenario(name, robot_name, spec, mode, spheres, max_spheres, padding, obstacles, lower, upper,
-                           task, initial, braking_fraction, row_scale, node_backend, source, places)
+                           task, initial, braking_fraction, row_scale, node_backend, source, places,
+                           parse_model_error(sub_table(data, "model_error", where), f"{where}.model_error")
+                           if "model_error" in data else None)
     check_braking_time(scenario, f"{where}.acceleration", ("lower", "upper"))
     return scenario
 

@@ -31,14 +31,30 @@ def joint_margins(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.nda
     return np.concatenate([q - lower, upper - q])
 
 
+MAX_INERTIA_ERROR = 0.5  # relative: a link's mass stays at least half the model's
+
+
+def link_scales(robot: FixedBaseArm, bound: float, seed: int, trial: int) -> tuple[float, ...]:
+    """Per moving link, 1 - bound or 1 + bound (a seeded corner of the +/- bound box; seed and trial pick it)."""
+    signs = np.random.default_rng([int(seed), int(trial), 0x1E77]).choice((-1.0, 1.0), size=robot.model.njoints - 1)
+    return tuple(float(1.0 + bound * s) for s in signs)
+
+
+def scaled_links(model: pin.Model, scales: tuple[float, ...] | list[float]) -> pin.Model:
+    """A copy of ``model`` with link j's mass and rotational inertia (about its centre of mass) times scales[j-1]."""
+    scaled = model.copy()
+    for j, factor in enumerate(scales, start=1):
+        inertia = model.inertias[j]
+        scaled.inertias[j] = pin.Inertia(inertia.mass * factor, inertia.lever, inertia.inertia * factor)
+    return scaled
+
+
 def heavier_robot(scenario: ArmScenario, mismatch: float) -> FixedBaseArm:
     """The scenario's arm with every link's mass and rotational inertia times (1 + 0.1 K)."""
     robot = build_arm(scenario)
     factor = 1.0 + MISMATCH_UNIT * check_mismatch(mismatch)
     if factor != 1.0:
-        for j in range(1, robot.model.njoints):
-            inertia = robot.model.inertias[j]
-            robot.model.inertias[j] = pin.Inertia(inertia.mass * factor, inertia.lever, inertia.inertia * factor)
+        robot.model = scaled_links(robot.model, [factor] * (robot.model.njoints - 1))
         robot.data = robot.model.createData()
     return robot
 

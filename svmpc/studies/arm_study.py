@@ -31,6 +31,7 @@ import pinocchio as pin
 from svmpc.atomic_files import write_text_atomic
 from svmpc.control.arm_controllers import arm_settings, braking_value_function, make_arm_controller
 from svmpc.control.mpc_controller import MpcController
+from svmpc.control.torque_observer import TorqueObserver
 from svmpc.control.settings import MpcSettings
 from svmpc.errors import ConfigError
 from svmpc.execution import Executor, JobBatch, LocalExecutor, RecordSettings
@@ -42,6 +43,7 @@ from svmpc.safety.value_function import SafetyValueFunction
 from svmpc.scenarios.arm_scenario import ArmScenario
 from svmpc.scenarios.arm_setup import arm_collision, build_arm
 from svmpc.systems.fixed_base_arm import FixedBaseArm
+from svmpc.simulation.arm_plant import MAX_INERTIA_ERROR, link_scales, scaled_links
 from svmpc.simulation.closed_loop import Plant, run_closed_loop
 from svmpc.studies.arm_arrival import ArrivalWatch, trial_route
 
@@ -132,10 +134,11 @@ def run_trial(
     settings: MpcSettings,
     observe: Callable[[MpcController], None] | None = None,
     record: bool = False,
-    friction: "PlantFriction | None" = None,
+    friction: "PlantError | None" = None,
     controller: MpcController | None = None,
     referee: MeshReferee | None = None,
     routed: bool | None = None,
+    torque_observer: bool = False,
 ) -> TrialResult:
     """Roll one controller out on the plant until it arrives or the task's duration (its timeout) has
     passed (``observe(controller)`` after every step).
@@ -149,10 +152,16 @@ def run_trial(
     measures what the study judges) with an :class:`EndEffectorTrace` (path, cost, plans).
     ``controller`` (of this method; reset before the rollout) is reused instead of building a new one;
     ``record`` keeps the joint path and the end-effector path of every plan (for a replay); ``referee``
-    (:func:`~svmpc.scenarios.arm_setup.mesh_referee`) also judges every substep by the URDF's meshes."""
+    (:func:`~svmpc.scenarios.arm_setup.mesh_referee`) also judges every substep by the URDF's meshes;
+    ``friction`` is what the plant has that the model lacks (:class:`PlantError`; its link inertias are
+    trial ``trial``'s corner); ``torque_observer`` puts a :class:`~svmpc.control.torque_observer.TorqueObserver`
+    between the controller and the plant."""
     if controller is None:
         controller = make_arm_controller(scenario, value_function, settings, robot)
-    plant = ArmPlant(scenario, robot, friction, referee)
+    stated = scenario.model_error
+    observer = (TorqueObserver(robot, scenario.task.time_step, scenario.task.plant_substeps)
+                if torque_observer or (stated is not None and stated.observer) else None)
+    plant = ArmPlant(scenario, robot, friction, referee, trial, observer)
     trace = EndEffectorTrace(robot, np.array(scenario.task.goal), scenario.task.time_step, x0, record, observe)
     route = None
     if scenario.task.route == "joint" if routed is None else routed:
@@ -207,22 +216,33 @@ class EndEffectorTrace:
 
 
 @dataclass(frozen=True)
-class PlantFriction:
-    """Joint friction the MPC's model does not have: tau_f = -damping v - coulomb tanh(v / 0.01) (per joint)."""
+class PlantError:
+    """What the plant has and the MPC's model does not: joint friction tau_f = -damping v - coulomb
+    tanh(v / 0.01) (per joint), and each link's mass and rotational inertia times 1 +/- ``inertia``
+    (a seeded corner per trial and link: :func:`~svmpc.simulation.arm_plant.link_scales`)."""
 
     damping: float = 0.0  # N·m·s/rad
     coulomb: float = 0.0  # N·m
+    inertia: float = 0.0  # relative: 0.1 is +/-10 %
 
     def __post_init__(self) -> None:
-        for name in ("damping", "coulomb"):
+        for name in ("damping", "coulomb", "inertia"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ConfigError(f"plant {name} must be finite and >= 0, got {value}")
+        if self.inertia >= MAX_INERTIA_ERROR:
+            raise ConfigError(f"--plant-inertia must be below {MAX_INERTIA_ERROR:g} (a link's mass stays "
+                              f"positive), got {self.inertia:g}")
 
     @property
     def is_zero(self) -> bool:
-        """True when the plant has no unmodelled friction."""
-        return self.damping == 0.0 and self.coulomb == 0.0
+        """True when the plant is the model."""
+        return self.damping == 0.0 and self.coulomb == 0.0 and self.inertia == 0.0
+
+    @property
+    def has_friction(self) -> bool:
+        """True when the plant has unmodelled joint friction."""
+        return self.damping != 0.0 or self.coulomb != 0.0
 
     def torque(self, v: np.ndarray) -> np.ndarray:
         """The friction torque at joint speeds v."""
@@ -245,15 +265,24 @@ class ArmPlant:
     """
 
     def __init__(self, scenario: ArmScenario, robot: FixedBaseArm,
-                 friction: PlantFriction | None = None, referee: MeshReferee | None = None):
+                 friction: PlantError | None = None, referee: MeshReferee | None = None,
+                 trial: int = 0, observer: TorqueObserver | None = None):
         self.robot = robot
-        self.friction = None if friction is None or friction.is_zero else friction
+        error = None if friction is None or friction.is_zero else friction
+        self.friction = error if error is not None and error.has_friction else None
+        # the plant's dynamics: the model's, or with every link's inertia at a seeded corner of +/- inertia
+        self.scales = (None if error is None or error.inertia == 0.0
+                       else link_scales(robot, error.inertia, scenario.initial_states.seed, trial))
+        self.model = robot.model if self.scales is None else scaled_links(robot.model, self.scales)
+        self.observer = observer
+        if observer is not None:
+            observer.reset()
         self.collision = arm_collision(scenario, robot)
         self.a_lo = np.array(scenario.acceleration_lower)
         self.a_hi = np.array(scenario.acceleration_upper)
         self.substeps = scenario.task.plant_substeps
         self.h = scenario.task.time_step / self.substeps
-        self.data = robot.model.createData()
+        self.data = self.model.createData()
         self.min_distance, self.entered, self.limits_bad = math.inf, False, False
         self.acceleration_steps, self.acceleration_excess = 0, 0.0
         self.closest: list[float] = []
@@ -265,8 +294,11 @@ class ArmPlant:
 
     def step(self, q: np.ndarray, v: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """One MPC period under the torques ``u``: the new (q, v)."""
-        robot, model, data, h = self.robot, self.robot.model, self.data, self.h
+        robot, model, data, h = self.robot, self.model, self.data, self.h
         a_lo, a_hi = self.a_lo, self.a_hi
+        q0, v0 = q, v
+        if self.observer is not None:
+            u = self.observer.command(u)
         step_bad = False
         step_closest = step_margin = math.inf
         for _ in range(self.substeps):
@@ -295,6 +327,8 @@ class ArmPlant:
         self.acceleration_steps += int(step_bad)
         self.closest.append(step_closest)
         self.step_margin = step_margin
+        if self.observer is not None:
+            self.observer.observe(q0, v0, u, v)
         return q, v
 
     def _limit_margin(self, q: np.ndarray, v: np.ndarray) -> float:
@@ -324,6 +358,10 @@ class ArmPlant:
         text = f"pinocchio ABA, {self.substeps} semi-implicit Euler substeps"
         if self.friction is not None:
             text += f"; joint friction {self.friction.damping:g} N·m·s/rad, {self.friction.coulomb:g} N·m"
+        if self.scales is not None:
+            text += "; link inertias x " + ", ".join(f"{s:g}" for s in self.scales)
+        if self.observer is not None:
+            text += "; a joint-torque observer adds the last period's missed torque"
         return Plant(step=step, failure_margin=failure_margin, description=text)
 
     def trial_result(self, method: str, trial: int, cost: float, final: float, controller: MpcController,
@@ -437,12 +475,13 @@ def run_study(
     steps: int | None = None,
     progress: Callable[[str, int, int], None] | None = None,
     record_replay: bool = False,
-    friction: PlantFriction | None = None,
+    friction: PlantError | None = None,
     workers: int = 1,
     executor: Executor | None = None,
     record: RecordSettings | None = None,
     log: Callable[[str], None] = print,
     referee: str = "mesh",
+    torque_observer: bool = False,
 ) -> StudyResult:
     """Run the baseline and (unless ``value == "none"``) SV-MPC from the same initial states.
 
@@ -477,7 +516,7 @@ def run_study(
 
     methods = study_value_functions(value, scenario, robot, braking)
     friction = None if friction is None or friction.is_zero else friction
-    workload = ArmStudyWorkload(scenario, value, settings, friction, record_replay, referee)
+    workload = ArmStudyWorkload(scenario, value, settings, friction, record_replay, referee, torque_observer)
     jobs = [(method, i, x0) for method in methods for i, x0 in enumerate(x0s)]
     batch = JobBatch(run_arm_trial, workload, "arm trials", local_context=ArmTrialContext(workload, robot, methods),
                      check=ArmTrialCheck(robot, scenario.task.steps, record_replay, referee != "none",

@@ -2,7 +2,7 @@
 
 A job is (method, trial index, initial state): a few hundred bytes.  The
 workload (the scenario, the value's name, the MPC settings, the plant's
-friction, the referee) is pickled once per worker, whose context builds the
+plant's error, the observer, the referee) is pickled once per worker, whose context builds the
 arm, the methods' value functions, the mesh referee and one controller per
 method once per process;
 each trial resets its method's controller (a reset controller behaves exactly
@@ -27,7 +27,7 @@ from svmpc.scenarios.arm_scenario import ArmScenario
 from svmpc.geometry.mesh_referee import MeshReferee
 from svmpc.scenarios.arm_setup import build_arm, mesh_referee
 from svmpc.studies.arm_run_identity import arm_run_identity
-from svmpc.studies.arm_study import PlantFriction, TrialResult, run_trial
+from svmpc.studies.arm_study import PlantError, TrialResult, run_trial
 from svmpc.studies.arm_values import make_value_function
 from svmpc.systems.fixed_base_arm import FixedBaseArm
 
@@ -56,9 +56,10 @@ class ArmStudyWorkload:
     scenario: ArmScenario
     value: str
     settings: MpcSettings
-    friction: PlantFriction | None
+    friction: PlantError | None
     record_replay: bool
     referee: str = "mesh"  # "mesh": the URDF's collision meshes also judge every substep; "none"
+    torque_observer: bool = False  # a joint-torque observer between the controller and the plant
 
     def build(self) -> "ArmTrialContext":
         robot = build_arm(self.scenario)
@@ -71,7 +72,8 @@ class ArmStudyWorkload:
                 "value": self.value,
                 "settings": asdict(self.settings),
                 "friction": None if self.friction is None else asdict(self.friction),
-                "record_replay": self.record_replay, "referee": self.referee, "trials": trials}
+                "record_replay": self.record_replay, "referee": self.referee, "trials": trials,
+                **({"torque_observer": True} if self.torque_observer else {})}
 
 
 class ArmTrialContext:
@@ -97,7 +99,8 @@ def run_arm_trial(context: ArmTrialContext, job: tuple[str, int, np.ndarray]) ->
     w = context.workload
     return run_trial(method, trial, x0, w.scenario, context.robot, context.methods[method], w.settings,
                      record=w.record_replay and trial == 0, friction=w.friction,
-                     controller=context.controller(method), referee=context.referee)
+                     controller=context.controller(method), referee=context.referee,
+                     torque_observer=w.torque_observer)
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,7 @@ import pytest
 from svmpc.scenarios.arm_scenario import load_arm_scenario
 from svmpc.plots.arm_study_replay import write_study_replay
 from svmpc.plots.arm_figures import write_figures
-from svmpc.studies.arm_study import PlantFriction, format_table, run_study, write_outputs
+from svmpc.studies.arm_study import PlantError, format_table, run_study, write_outputs
 from shipped_files import REPO_ROOT
 
 ROOT = REPO_ROOT
@@ -32,8 +32,8 @@ def test_panda_study_smoke_writes_outputs_and_replays(tmp_path: Path) -> None:
 
 def test_workers_and_friction_run(tmp_path: Path) -> None:
     scenario = load_arm_scenario(ROOT / "examples" / "arms" / "ur5_shelf.toml")
-    serial = run_study(scenario, trials=2, steps=3, value="none", friction=PlantFriction(0.5, 0.2))
-    pooled = run_study(scenario, trials=2, steps=3, value="none", friction=PlantFriction(0.5, 0.2), workers=2)
+    serial = run_study(scenario, trials=2, steps=3, value="none", friction=PlantError(0.5, 0.2))
+    pooled = run_study(scenario, trials=2, steps=3, value="none", friction=PlantError(0.5, 0.2), workers=2)
     assert [r.cost for r in serial.trials["baseline"]] == [r.cost for r in pooled.trials["baseline"]]
     for a, b in zip(serial.trials["baseline"], pooled.trials["baseline"]):  # every field, the paths included
         differ = [f.name for f in fields(a) if f.name not in ("solve_times", "mesh_min_distance")
@@ -89,3 +89,37 @@ def test_mesh_referee_columns_are_written_and_round_trip(tmp_path: Path) -> None
     assert plain.trials["baseline"][0].mesh_min_distance is None and "mesh" not in format_table(plain)
     with pytest.raises(ConfigError, match="referee"):
         run_study(scenario, trials=1, steps=2, value="none", referee="spheres")
+
+
+def test_an_inertia_error_plant_and_the_torque_observer_run_and_say_so(tmp_path: Path) -> None:
+    """--plant-inertia scales the plant's links (seeded corners, the same for every method); the observer
+    changes the torques the plant gets; both are in the plant's description and the record's fingerprint."""
+    from svmpc.studies.arm_trial_batch import ArmStudyWorkload
+
+    scenario = load_arm_scenario(ROOT / "examples" / "arms" / "ur5_shelf.toml")
+    exact = run_study(scenario, trials=1, steps=3, value="none", referee="none", log=lambda _: None)
+    heavy = run_study(scenario, trials=1, steps=3, value="none", referee="none", log=lambda _: None,
+                      friction=PlantError(inertia=0.1))
+    observed = run_study(scenario, trials=1, steps=3, value="none", referee="none", log=lambda _: None,
+                         friction=PlantError(inertia=0.1), torque_observer=True)
+    paths = [r.trials["baseline"][0].ee_path for r in (exact, heavy, observed)]
+    assert paths[0] != paths[1] != paths[2]
+    from svmpc.control.arm_controllers import arm_settings
+
+    base = ArmStudyWorkload(scenario, "none", arm_settings(scenario), None, False)
+    assert "torque_observer" not in base.fingerprint_description(1)
+    assert replace(base, torque_observer=True).fingerprint_description(1)["torque_observer"] is True
+    with pytest.raises(Exception, match="plant-inertia must be below"):
+        PlantError(inertia=0.6)
+
+
+def test_cli_refuses_a_model_error_the_box_cannot_absorb(tmp_path: Path) -> None:
+    from cli_runner import svmpc_in_process
+
+    text = (ROOT / "examples" / "arms" / "panda_table.toml").read_text() + "\n[model_error]\ninertia = 0.1\n"
+    path = tmp_path / "panda_error.toml"
+    path.write_text(text)
+    run = svmpc_in_process("study", "--scenario", path, "--trials", "1", "--steps", "2", "--out", tmp_path / "o",
+                           cwd=ROOT)
+    assert run.returncode == 2 and "cannot be certified" in run.stderr and "Traceback" not in run.stderr
+    assert len(run.stderr.strip().splitlines()) == 1

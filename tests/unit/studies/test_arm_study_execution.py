@@ -14,12 +14,12 @@ import pytest
 from shipped_files import REPO_ROOT
 from svmpc.execution import LocalExecutor, RecordSettings
 from svmpc.scenarios.arm_scenario import load_arm_scenario
-from svmpc.studies.arm_study import PlantFriction, run_study, write_outputs
+from svmpc.studies.arm_study import PlantError, run_study, write_outputs
 from interrupted_executor import InterruptedExecutor
 
 ARMS = REPO_ROOT / "examples" / "arms"
 TIMINGS = ("solve_time_median_ms", "solve_time_p95_ms")
-STUDY = {"trials": 2, "steps": 3, "friction": PlantFriction(0.5, 0.2), "log": lambda _: None}
+STUDY = {"trials": 2, "steps": 3, "friction": PlantError(0.5, 0.2), "log": lambda _: None}
 
 
 def _results(result, folder: Path) -> dict:
