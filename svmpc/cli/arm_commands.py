@@ -36,7 +36,7 @@ def arm(
     friction: float = typer.Option(0.0, "--plant-friction", help="Unmodelled Coulomb friction (N·m).",
                                    rich_help_panel=PLANT),
     inertia: Optional[float] = typer.Option(None, "--plant-inertia", help="Link inertias off by +/- this share "
-                                            "(seeded corners; default: the scenario's model_error).", rich_help_panel=PLANT),
+                                            "(uniform then seeded corners; default: the scenario's model_error).", rich_help_panel=PLANT),
     observer: bool = typer.Option(False, "--torque-observer", help="Add the last period's missed torque to "
                                   "every command.", rich_help_panel=PLANT),
     cluster: Optional[str] = cluster_option(),

@@ -35,8 +35,13 @@ MAX_INERTIA_ERROR = 0.5  # relative: a link's mass stays at least half the model
 
 
 def link_scales(robot: FixedBaseArm, bound: float, seed: int, trial: int) -> tuple[float, ...]:
-    """Per moving link, 1 - bound or 1 + bound (a seeded corner of the +/- bound box; seed and trial pick it)."""
-    signs = np.random.default_rng([int(seed), int(trial), 0x1E77]).choice((-1.0, 1.0), size=robot.model.njoints - 1)
+    """Per moving link, 1 - bound or 1 + bound: trial 0 every link heavier, trial 1 every link lighter (the
+    uniform corners: all gravity errors of one sign), every later trial a seeded corner (seed and trial pick it)."""
+    links = robot.model.njoints - 1
+    if trial in (0, 1):
+        signs = np.full(links, 1.0 if trial == 0 else -1.0)
+    else:
+        signs = np.random.default_rng([int(seed), int(trial), 0x1E77]).choice((-1.0, 1.0), size=links)
     return tuple(float(1.0 + bound * s) for s in signs)
 
 

@@ -111,6 +111,7 @@ def test_the_tube_bounds_the_braking_path_of_a_slower_or_faster_deceleration(pan
 
 def test_link_scales_are_seeded_corners_and_scaled_links_scale_every_mass(panda) -> None:  # type: ignore[no-untyped-def]
     _, robot = panda
+    assert set(link_scales(robot, 0.1, seed=0, trial=0)) == {1.1} and set(link_scales(robot, 0.1, 5, 1)) == {0.9}
     scales = link_scales(robot, 0.1, seed=0, trial=3)
     assert scales == link_scales(robot, 0.1, seed=0, trial=3) and set(scales) <= {0.9, 1.1}
     assert scales != link_scales(robot, 0.1, seed=0, trial=4) or scales != link_scales(robot, 0.1, seed=1, trial=3)
