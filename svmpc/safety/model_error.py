@@ -8,8 +8,9 @@ is all that the plant's acceleration may differ from the model's while the box s
 
 The check searches (seeded) for a plant within the bounds (each link at a corner, 1 +/- inertia; the
 largest friction), a state (q in the joint ranges, |v| up to the speed limits) and commands in the box under
-which the plant's acceleration differs from the model's by more than the spare.  Such a witness *proves* that
-the bound cannot be certified: the scenario is refused, with the witness.  Two ways of commanding:
+which the plant's acceleration differs from the model's by more than the spare.  Such a witness shows that
+the spare cannot absorb the stated error, so this certificate is impossible for it: the scenario is refused,
+with the witness.  Two ways of commanding:
 
 - ``observer = False``: the model's torque for the commanded acceleration, held (what the MPC and the
   braking policy send);
