@@ -408,6 +408,16 @@ PlanarShape = Disc | Box | ConvexPolygon | HalfPlane | Arena
 SHAPE_KINDS = ("disc", "box", "polygon", "half_plane", "arena")
 
 
+def shape_corners(shape: Any) -> np.ndarray:
+    """The convex corners of an obstacle, shape (k, 2): a box's four, a polygon's vertices; none for a disc or
+    a half-plane (their boundaries have no corner)."""
+    if isinstance(shape, Box):
+        return shape.corners()
+    if isinstance(shape, ConvexPolygon):
+        return np.array(shape.vertices, dtype=float).reshape(-1, 2)
+    return np.zeros((0, 2))
+
+
 def _read_points(table: Mapping[str, Any], key: str, where: str) -> list[Point]:
     value = table.get(key)
     if not isinstance(value, list):

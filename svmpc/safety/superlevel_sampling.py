@@ -42,10 +42,13 @@ def sample_box_where(
 def sample_superlevel_set(
     vf: GridValueFunction, count: int, level: float, rng: np.random.Generator,
     lower: np.ndarray | None = None, upper: np.ndarray | None = None, below: float | None = None,
+    near: tuple[np.ndarray, tuple[int, int], float] | None = None,
 ) -> np.ndarray:
     """``count`` states uniform in the box (default: the grid) with V >= ``level`` (and V < ``below``).
 
     With ``below`` the states lie in the band level <= V < below, the layer along the set's boundary.
+    With ``near = (points, axes, radius)`` they also lie with their position (the state's ``axes``) within
+    ``radius`` of one of the (k, 2) ``points`` (e.g. the obstacles' corners).
     Rejection sampling in batches of ``4 * count`` (at most ``MAX_BATCHES``); a
     ConfigError if the set is (nearly) empty in the box.
     """
@@ -54,9 +57,16 @@ def sample_superlevel_set(
 
     def score(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         v = vf.values_at(x)
-        return v, (v >= level) if below is None else (v >= level) & (v < below)
+        mask = (v >= level) if below is None else (v >= level) & (v < below)
+        if near is not None:
+            points, (a0, a1), radius = near
+            gaps = np.hypot(x[:, a0, None] - points[None, :, 0], x[:, a1, None] - points[None, :, 1])
+            mask = mask & (gaps.min(axis=1) <= radius)
+        return v, mask
 
     described = f"{{V >= {level:g}}}" if below is None else f"the band {{{level:g} <= V < {below:g}}}"
+    if near is not None:
+        described += f" within {near[2]:g} of a corner"
     states, _, _ = sample_box_where(score, lower, upper, count, rng, 4 * count, MAX_BATCHES * 4 * count,
                                     f"the safe set {described} in this box")
     return states

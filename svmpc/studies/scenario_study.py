@@ -23,6 +23,7 @@ from svmpc.config.input_files import parse_toml_text, read_text_file
 from svmpc.config.limits import MAX_SCENARIO_FILE_BYTES, MAX_TRIALS
 from svmpc.control import MpcController
 from svmpc.errors import ConfigError
+from svmpc.geometry.planar_shapes import shape_corners
 from svmpc.execution import Executor, JobBatch, LocalExecutor, RecordSettings, StagedFile
 from svmpc.execution.result_checks import expect_equal, expect_failure_step, expect_states, expect_type, expect_vector
 from svmpc.safety.grid_certificate import DEFAULT_BAND, certificate_of, certified_level
@@ -36,7 +37,8 @@ from svmpc.simulation.metrics import higher_cost_share, percentiles_ms, referee_
 from svmpc.simulation.system_plant import check_referee, scenario_plant
 
 CLOSED_LOOP_BETA = 1e-6  # confidence 1 - beta of the study's closed-loop scenario bound (as verify's default)
-STARTS = ("uniform", "band")  # where a study's initial states are drawn (StudyConfig.starts)
+STARTS = ("uniform", "band", "corner")  # where a study's initial states are drawn (StudyConfig.starts)
+CORNER_RADIUS = 0.25  # "corner" starts: the position within this of an obstacle's corner (l's unit)
 
 
 @dataclass(frozen=True)
@@ -70,7 +72,8 @@ class StudyConfig:
     workers: int = 2
     reference_horizon: int | None = None  # SV-MPC at this horizon (default: the middle horizon)
     referee: str = "continuous"  # the second judge (svmpc.simulation.system_plant.REFEREES)
-    starts: str = "uniform"  # "uniform" in {V >= delta}, or "band": in {delta <= V < delta + DEFAULT_BAND}
+    starts: str = "uniform"  # "uniform" in {V >= delta}; "band": in {delta <= V < delta + DEFAULT_BAND};
+    # "corner": in {V >= delta} with the position within CORNER_RADIUS of an obstacle's corner
 
     def __post_init__(self) -> None:
         check_referee(self.referee)
@@ -157,17 +160,30 @@ class TrialOutcome:
 
 
 def draw_initial_states(scenario: Scenario, vf: GridValueFunction, count: int, seed: int,
-                        level: float | None = None, band: float | None = None) -> np.ndarray:
+                        level: float | None = None, band: float | None = None,
+                        corner_radius: float | None = None) -> np.ndarray:
     """``count`` states uniform in the scenario's sampling box, restricted to V_s >= ``level``.
 
     The default level is the value's certified level (``svmpc verify``), else 0.  With ``band`` the
-    states lie in the boundary band level <= V_s < level + band (where SV-MPC's plans end).
+    states lie in the boundary band level <= V_s < level + band (where SV-MPC's plans end); with
+    ``corner_radius`` their position lies that close to an obstacle's corner (where a coarse grid's
+    interpolated V reaches furthest into the obstacle).
     """
     if level is None:
         level = certified_level(vf) or 0.0
     lower, upper = scenario.sampling_box()
     below = None if band is None else level + band
-    return sample_superlevel_set(vf, count, level, np.random.default_rng(seed), lower, upper, below=below)
+    near = None
+    if corner_radius is not None:
+        planar = scenario.planar_geometry
+        corners = (np.zeros((0, 2)) if planar is None else
+                   np.concatenate([shape_corners(shape) for shape in planar.obstacles] + [np.zeros((0, 2))]))
+        if not len(corners):
+            raise ConfigError(f"scenario '{scenario.name}': --starts corner needs an obstacle with corners "
+                              "(a box or a polygon)")
+        near = (corners, tuple(scenario.system.position_axes), float(corner_radius))
+    return sample_superlevel_set(vf, count, level, np.random.default_rng(seed), lower, upper, below=below,
+                                 near=near)
 
 
 def build_controller(scenario: Scenario, method: Method, value_function: Any,
@@ -275,7 +291,8 @@ def run_study(
     scenario = source.scenario
     vf = source.load_value(value_path)
     initial_states = draw_initial_states(scenario, vf, config.trials, config.seed,
-                                         band=DEFAULT_BAND if config.starts == "band" else None)
+                                         band=DEFAULT_BAND if config.starts == "band" else None,
+                                         corner_radius=CORNER_RADIUS if config.starts == "corner" else None)
     methods = study_methods(config.horizons)
     jobs = [(trial, method, initial_states[trial]) for method in methods for trial in range(config.trials)]
     runner = study_executor(source, min(config.workers, len(jobs)), executor, log)
@@ -349,7 +366,8 @@ def assemble_results(
         "table": rows,
         "initial_states": initial_states.tolist(),
         "initial_states_from": initial_set_description(vf) + (
-            f"; starts in its boundary band {{delta <= V < delta + {DEFAULT_BAND:g}}}" if config.starts == "band" else ""),
+            f"; starts in its boundary band {{delta <= V < delta + {DEFAULT_BAND:g}}}" if config.starts == "band" else
+            f"; starts within {CORNER_RADIUS:g} of an obstacle's corner" if config.starts == "corner" else ""),
         "trials": [o.summary() for o in outcomes],
     }
 
