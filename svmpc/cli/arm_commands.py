@@ -11,7 +11,7 @@ from svmpc.cli.execution_options import batch_executor, cluster_option, job_reco
 from svmpc.cli.verbs import study_app
 
 
-PLANT = "Plant mismatch"
+PLANT = "Plant"
 
 
 @study_app.command("arm", hidden=True)  # reached as 'svmpc study --scenario F' for a [robot] file
@@ -32,6 +32,9 @@ def arm(
     replay: bool = typer.Option(False, "--replay", help="Also write replay_<method>.html (3-D, offline)."),
     referee: str = typer.Option("mesh", "--referee", help="mesh: also judge every substep by the URDF's collision "
                                 "meshes (the table's mesh columns); none: do not (docs/arms.md)."),
+    plant: str = typer.Option("svmpc", "--plant", help="svmpc: pinocchio ABA; mujoco: the closed loop in MuJoCo "
+                              "from the same URDF, with MuJoCo's contact verdicts (docs/arms.md).",
+                              rich_help_panel=PLANT),
     damping: float = typer.Option(0.0, "--plant-damping", help="Unmodelled joint damping (N·m·s/rad).",
                                   rich_help_panel=PLANT),
     friction: float = typer.Option(0.0, "--plant-friction", help="Unmodelled Coulomb friction (N·m).",
@@ -50,7 +53,7 @@ def arm(
     from svmpc.scenarios.arm_scenario import load_arm_scenario
     from svmpc.plots.arm_figures import write_figures
     from svmpc.errors import ConfigError
-    from svmpc.studies.arm_study import REFEREES, PlantFriction, format_table, run_study, write_outputs
+    from svmpc.studies.arm_study import PLANTS, REFEREES, PlantFriction, format_table, run_study, write_outputs
 
     if trials is not None:
         check_trials(trials)
@@ -58,6 +61,8 @@ def arm(
         check_steps(steps, allow_zero=False)
     if referee not in REFEREES:
         raise ConfigError(f"--referee must be one of {', '.join(REFEREES)}, got {referee!r}")
+    if plant not in PLANTS:
+        raise ConfigError(f"--plant must be one of {', '.join(PLANTS)}, got {plant!r}")
     if route is not None and route not in ROUTES:
         raise ConfigError(f"--route must be one of {', '.join(ROUTES)}, got {route!r}")
     if horizon is not None:
@@ -73,7 +78,7 @@ def arm(
     with batch_executor(cluster, workers) as executor, named_progress(log=typer.echo) as report:
         result = run_study(loaded, trials=trials, value=value, steps=steps, progress=report,
                            record_replay=replay, friction=plant_friction, executor=executor,
-                           record=job_record(out, resume), log=typer.echo, referee=referee)
+                           record=job_record(out, resume), log=typer.echo, referee=referee, plant=plant)
     paths = write_outputs(result, out) + write_figures(result, out)
     paths.append(_spheres_figure(result, out / "spheres.png"))
     if replay:

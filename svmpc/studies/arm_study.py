@@ -72,6 +72,9 @@ class TrialResult:
     # arrival (the scenario's [task] arrival_radius / arrival_speed at a control instant): the trial ends there
     arrived: bool = False
     arrival_time: float | None = None  # s from the start (None: not arrived before the timeout)
+    # MuJoCo's robot-obstacle contacts (the MuJoCo plant only, svmpc.studies.arm_plants; None: svmpc's plant)
+    contact_min_distance: float | None = None  # m, the smallest signed contact distance (at most the 5 cm gap)
+    contact_collided: bool | None = None  # a link's collision geometry touched or entered an obstacle
 
     @property
     def reached(self) -> bool:
@@ -80,6 +83,7 @@ class TrialResult:
 
 
 REFEREES = ("mesh", "none")  # the study's second judge: the URDF's collision meshes, or none
+PLANTS = ("svmpc", "mujoco")  # the closed loop's plant: pinocchio ABA (ArmPlant) or MuJoCo (arm_plants)
 
 
 def segment_hits_obstacle(p0: np.ndarray, p1: np.ndarray, collision: ArmCollision, samples: int = 200) -> bool:
@@ -136,6 +140,7 @@ def run_trial(
     controller: MpcController | None = None,
     referee: MeshReferee | None = None,
     routed: bool | None = None,
+    plant_factory: "Callable[..., ArmPlant] | None" = None,
 ) -> TrialResult:
     """Roll one controller out on the plant until it arrives or the task's duration (its timeout) has
     passed (``observe(controller)`` after every step).
@@ -149,10 +154,12 @@ def run_trial(
     measures what the study judges) with an :class:`EndEffectorTrace` (path, cost, plans).
     ``controller`` (of this method; reset before the rollout) is reused instead of building a new one;
     ``record`` keeps the joint path and the end-effector path of every plan (for a replay); ``referee``
-    (:func:`~svmpc.scenarios.arm_setup.mesh_referee`) also judges every substep by the URDF's meshes."""
+    (:func:`~svmpc.scenarios.arm_setup.mesh_referee`) also judges every substep by the URDF's meshes;
+    ``plant_factory(scenario, robot, friction, referee)`` builds another plant than :class:`ArmPlant`
+    (:func:`~svmpc.studies.arm_plants.plant_factory`: MuJoCo's)."""
     if controller is None:
         controller = make_arm_controller(scenario, value_function, settings, robot)
-    plant = ArmPlant(scenario, robot, friction, referee)
+    plant = (plant_factory or ArmPlant)(scenario, robot, friction, referee)
     trace = EndEffectorTrace(robot, np.array(scenario.task.goal), scenario.task.time_step, x0, record, observe)
     route = None
     if scenario.task.route == "joint" if routed is None else routed:
@@ -265,23 +272,21 @@ class ArmPlant:
 
     def step(self, q: np.ndarray, v: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """One MPC period under the torques ``u``: the new (q, v)."""
-        robot, model, data, h = self.robot, self.robot.model, self.data, self.h
+        robot, model, data = self.robot, self.robot.model, self.data
         a_lo, a_hi = self.a_lo, self.a_hi
         step_bad = False
         step_closest = step_margin = math.inf
         for _ in range(self.substeps):
-            a = pin.aba(model, data, q, v, u if self.friction is None else u + self.friction.torque(v))
             if self.friction is not None:
                 inverse = pin.computeMinverse(model, data, q)
                 inverse = np.triu(inverse) + np.triu(inverse, 1).T
                 bound = np.abs(inverse) @ (self.friction.damping * np.abs(v) + self.friction.coulomb)
                 self.friction_bound = max(self.friction_bound, float(np.max(bound)))
+            q, v, a = self._substep(q, v, u if self.friction is None else u + self.friction.torque(v))
             excess = float(np.max(np.maximum(a_lo - a, a - a_hi)))
             if excess > 1e-2 * float(np.min(a_hi)):
                 step_bad = True
             self.acceleration_excess = max(self.acceleration_excess, excess)
-            v = v + h * a
-            q = q + h * v
             d = float(self.collision.pair_distances(q).min())
             step_closest = min(step_closest, d)
             self.min_distance = min(self.min_distance, d)
@@ -296,6 +301,16 @@ class ArmPlant:
         self.closest.append(step_closest)
         self.step_margin = step_margin
         return q, v
+
+    def _substep(self, q: np.ndarray, v: np.ndarray, torque: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One substep of the integrator under ``torque``: the new (q, v) and the acceleration it used."""
+        a = pin.aba(self.robot.model, self.data, q, v, torque)
+        v = v + self.h * a
+        return q + self.h * v, v, a
+
+    def description(self) -> str:
+        """One line: the plant's dynamics and integrator."""
+        return f"pinocchio ABA, {self.substeps} semi-implicit Euler substeps"
 
     def _limit_margin(self, q: np.ndarray, v: np.ndarray) -> float:
         robot = self.robot
@@ -321,7 +336,7 @@ class ArmPlant:
                 return self.step_margin  # over the substeps, so a graze between control instants counts
             return self.failure_margin(np.asarray(x[:n], dtype=float), np.asarray(x[n:], dtype=float))
 
-        text = f"pinocchio ABA, {self.substeps} semi-implicit Euler substeps"
+        text = self.description()
         if self.friction is not None:
             text += f"; joint friction {self.friction.damping:g} N·m·s/rad, {self.friction.coulomb:g} N·m"
         return Plant(step=step, failure_margin=failure_margin, description=text)
@@ -371,6 +386,8 @@ class MethodSummary:
     reach_rate: float = 0.0
     time_to_goal_median: float | None = None  # s, over the reaching trials (None: none reached)
     time_to_goal_max: float | None = None  # s
+    contact_collisions: int | None = None  # trials in which MuJoCo's contacts went below 0 (None: svmpc's plant)
+    contact_min_distance: float | None = None  # m, the smallest MuJoCo contact distance over the trials
 
 
 def summarise(method: str, results: list[TrialResult]) -> MethodSummary:
@@ -382,6 +399,7 @@ def summarise(method: str, results: list[TrialResult]) -> MethodSummary:
     n = len(results)
     successes = sum(r.success for r in results)
     arrivals = [float(r.arrival_time) for r in results if r.reached and r.arrival_time is not None]
+    contacts = [r for r in results if r.contact_min_distance is not None]
     return MethodSummary(
         method=method,
         trials=n,
@@ -401,6 +419,8 @@ def summarise(method: str, results: list[TrialResult]) -> MethodSummary:
         reach_rate=len(arrivals) / n,
         time_to_goal_median=float(np.median(arrivals)) if arrivals else None,
         time_to_goal_max=max(arrivals) if arrivals else None,
+        contact_collisions=sum(bool(r.contact_collided) for r in contacts) if contacts else None,
+        contact_min_distance=min(float(r.contact_min_distance) for r in contacts) if contacts else None,  # type: ignore[arg-type]
     )
 
 
@@ -416,6 +436,8 @@ class StudyResult:
     braking_box_margin_min: float = math.inf
     value_notes: dict[str, str] = field(default_factory=dict)
     goal_reach: GoalReach | None = None  # the goal's verdict (reachable with a witness, or why not)
+    plant: str = "svmpc"  # PLANTS: the plant the closed loops ran on
+    plant_description: str = "pinocchio ABA"  # what that plant is (its dynamics, integrator, version)
 
     def paired_cost(self, method: str, reference: str = "sv-mpc-braking") -> dict[str, float] | None:
         """Trial-by-trial cost of ``method`` against ``reference`` over the trials both succeed in."""
@@ -443,6 +465,7 @@ def run_study(
     record: RecordSettings | None = None,
     log: Callable[[str], None] = print,
     referee: str = "mesh",
+    plant: str = "svmpc",
 ) -> StudyResult:
     """Run the baseline and (unless ``value == "none"``) SV-MPC from the same initial states.
 
@@ -454,9 +477,13 @@ def run_study(
     pure function of its job, so the results are the same on any executor.
     ``referee`` "mesh" also judges every plant substep by the URDF's collision meshes
     (:class:`~svmpc.geometry.mesh_referee.MeshReferee`; success stays the spheres'), "none" does not.
+    ``plant`` "svmpc" runs the closed loops on :class:`ArmPlant`, "mujoco" in MuJoCo
+    (:class:`~svmpc.studies.arm_plants.MujocoArmPlant`; the trials also carry MuJoCo's contact verdicts).
     """
     if referee not in REFEREES:
         raise ConfigError(f"referee must be one of {', '.join(REFEREES)}, got {referee!r}")
+    if plant not in PLANTS:
+        raise ConfigError(f"plant must be one of {', '.join(PLANTS)}, got {plant!r}")
     if scenario is None:
         from svmpc.scenarios.shipped import load_shipped
 
@@ -475,13 +502,16 @@ def run_study(
     from svmpc.studies.arm_trial_batch import ArmStudyWorkload, ArmTrialCheck, ArmTrialContext, run_arm_trial, \
         study_value_functions
 
+    from svmpc.studies.arm_plants import describe_plant
+
+    plant_text = describe_plant(plant, scenario, robot)  # MuJoCo's: its model is built (and checked) here first
     methods = study_value_functions(value, scenario, robot, braking)
     friction = None if friction is None or friction.is_zero else friction
-    workload = ArmStudyWorkload(scenario, value, settings, friction, record_replay, referee)
+    workload = ArmStudyWorkload(scenario, value, settings, friction, record_replay, referee, plant)
     jobs = [(method, i, x0) for method in methods for i, x0 in enumerate(x0s)]
     batch = JobBatch(run_arm_trial, workload, "arm trials", local_context=ArmTrialContext(workload, robot, methods),
                      check=ArmTrialCheck(robot, scenario.task.steps, record_replay, referee != "none",
-                                         scenario.task.time_step))
+                                         scenario.task.time_step, contacts=plant == "mujoco"))
     runner = executor if executor is not None else LocalExecutor(min(max(int(workers), 1), len(jobs)))
     report = None if progress is None else (lambda done, total: progress("arm trials", done, total))
     opened = None if record is None else record.open(workload.fingerprint_description(len(x0s)), len(jobs))
@@ -490,7 +520,7 @@ def run_study(
     summaries = {m: summarise(m, r) for m, r in results.items()}
     notes = {m: vf.describe() for m, vf in methods.items() if vf is not None and hasattr(vf, "describe")}
     return StudyResult(scenario, x0s, results, summaries, torque_margin, box_margin, notes,
-                       study_goal_reach(scenario, robot, braking, settings.value_margin))
+                       study_goal_reach(scenario, robot, braking, settings.value_margin), plant, plant_text)
 
 
 def study_goal_reach(scenario: ArmScenario, robot: FixedBaseArm, braking: SafetyValueFunction,
@@ -505,6 +535,7 @@ def write_outputs(result: StudyResult, out: Path) -> list[Path]:
     out.mkdir(parents=True, exist_ok=True)
     payload = {
         "scenario": result.scenario.to_dict(),
+        "plant": {"name": result.plant, "description": result.plant_description},
         "initial_states": result.initial_states.tolist(),
         "braking_torque_margin_min_Nm": result.braking_torque_margin_min,
         "braking_box_margin_min_rad_s2": result.braking_box_margin_min,
@@ -536,17 +567,22 @@ def reach_cells(summary: MethodSummary) -> str:
 def format_table(result: StudyResult) -> str:
     """The summary table as Markdown (with the mesh referee's columns when the trials were refereed)."""
     refereed = any(s.mesh_collisions is not None for s in result.summaries.values())
+    contacts = any(s.contact_collisions is not None for s in result.summaries.values())
     mesh_header = " mesh collisions | min mesh clearance (m) |" if refereed else ""
+    mesh_header += " MuJoCo contact collisions | min contact distance (m) |" if contacts else ""
     lines = [
         "| method | success | reach | time to goal, median / max (s) | mean cost | collisions | joint-limit viol. "
         "| accel-viol. steps (max excess, rad/s^2) | fallbacks | solve median / p95 (ms) |" + mesh_header,
-        "|---|---|---|---|---|---|---|---|---|---|" + ("---|---|" if refereed else ""),
+        "|---|---|---|---|---|---|---|---|---|---|" + ("---|---|" if refereed else "") + ("---|---|" if contacts else ""),
     ]
     for s in result.summaries.values():
         mesh = ""
         if refereed:
             mesh = (" - | - |" if s.mesh_collisions is None or s.mesh_min_distance is None
                     else f" {s.mesh_collisions} | {s.mesh_min_distance:+.4f} |")
+        if contacts:
+            mesh += (" - | - |" if s.contact_collisions is None or s.contact_min_distance is None
+                     else f" {s.contact_collisions} | {s.contact_min_distance:+.4f} |")
         lines.append(
             f"| {s.method} | {s.successes}/{s.trials} ({100 * s.success_rate:.0f}%) | {reach_cells(s)} | "
             f"{s.mean_cost:.3f} | "
@@ -569,6 +605,12 @@ def format_table(result: StudyResult) -> str:
                      "mesh collisions count the trials in which a URDF collision mesh touched an obstacle at some plant "
                      "substep (the mesh referee, coal's distances), and the clearance is the smallest signed "
                      "mesh-obstacle distance over the trials (negative: in contact).")
+    if result.plant != "svmpc":
+        lines.append(f"Plant: {result.plant_description}.")
+    if contacts:
+        lines.append("MuJoCo contact collisions count the trials in which one of MuJoCo's robot-obstacle contacts "
+                     "(a link's collision geometry, meshes as their convex hulls) had a negative distance after some "
+                     "MuJoCo step; the distance is the smallest over the trials, capped at the 0.05 m detection gap.")
     bounds = [r.friction_acceleration_bound for rs in result.trials.values() for r in rs]
     if max(bounds, default=0.0) > 0.0:
         lines.append(f"Unmodelled plant friction can change an acceleration by at most {max(bounds):.2f} rad/s^2 "

@@ -2,13 +2,14 @@
 
 A job is (method, trial index, initial state): a few hundred bytes.  The
 workload (the scenario, the value's name, the MPC settings, the plant's
-friction, the referee) is pickled once per worker, whose context builds the
-arm, the methods' value functions, the mesh referee and one controller per
-method once per process;
+friction, the referee, the plant) is pickled once per worker, whose context builds the
+arm, the methods' value functions, the mesh referee, MuJoCo's model (``plant = "mujoco"``)
+and one controller per method once per process;
 each trial resets its method's controller (a reset controller behaves exactly
 like a fresh one), so a trial is a pure function of its job.  The job record's
 fingerprint covers the scenario (with its safety hash and the URDF's SHA-256),
-the value, the settings, the friction, the referee and the trial count.
+the value, the settings, the friction, the referee, the trial count and, for MuJoCo's plant, the plant
+with MuJoCo's version (svmpc's plant adds nothing, so records written before the choice existed resume).
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from svmpc.safety.value_function import SafetyValueFunction
 from svmpc.scenarios.arm_scenario import ArmScenario
 from svmpc.geometry.mesh_referee import MeshReferee
 from svmpc.scenarios.arm_setup import build_arm, mesh_referee
+from svmpc.studies.arm_plants import plant_factory, plant_identity
 from svmpc.studies.arm_run_identity import arm_run_identity
 from svmpc.studies.arm_study import PlantFriction, TrialResult, run_trial
 from svmpc.studies.arm_values import make_value_function
@@ -59,6 +61,7 @@ class ArmStudyWorkload:
     friction: PlantFriction | None
     record_replay: bool
     referee: str = "mesh"  # "mesh": the URDF's collision meshes also judge every substep; "none"
+    plant: str = "svmpc"  # the closed loop's plant (svmpc.studies.arm_study.PLANTS)
 
     def build(self) -> "ArmTrialContext":
         robot = build_arm(self.scenario)
@@ -71,7 +74,8 @@ class ArmStudyWorkload:
                 "value": self.value,
                 "settings": asdict(self.settings),
                 "friction": None if self.friction is None else asdict(self.friction),
-                "record_replay": self.record_replay, "referee": self.referee, "trials": trials}
+                "record_replay": self.record_replay, "referee": self.referee, "trials": trials,
+                **plant_identity(self.plant)}
 
 
 class ArmTrialContext:
@@ -83,6 +87,7 @@ class ArmTrialContext:
         self._controllers: dict[str, MpcController] = {}
         self.referee: MeshReferee | None = (mesh_referee(workload.scenario, robot)
                                             if workload.referee == "mesh" else None)
+        self.plant_factory = plant_factory(workload.plant, workload.scenario, robot)  # None: svmpc's plant
 
     def controller(self, method: str) -> MpcController:
         if method not in self._controllers:
@@ -97,7 +102,8 @@ def run_arm_trial(context: ArmTrialContext, job: tuple[str, int, np.ndarray]) ->
     w = context.workload
     return run_trial(method, trial, x0, w.scenario, context.robot, context.methods[method], w.settings,
                      record=w.record_replay and trial == 0, friction=w.friction,
-                     controller=context.controller(method), referee=context.referee)
+                     controller=context.controller(method), referee=context.referee,
+                     plant_factory=context.plant_factory)
 
 
 @dataclass(frozen=True)
@@ -109,6 +115,7 @@ class ArmTrialCheck:
     record_replay: bool
     refereed: bool = True  # the trials carry the mesh referee's verdict (the study's default referee)
     time_step: float = 0.01  # s, the task's control period (arrival times are whole steps of it)
+    contacts: bool = False  # the trials carry MuJoCo's contact verdict (the MuJoCo plant)
 
     def __call__(self, job: tuple[str, int, np.ndarray], result: object) -> None:
         method, trial, x0 = job
@@ -130,6 +137,10 @@ class ArmTrialCheck:
             raise ValueError("its mesh referee fields do not match the study's referee")
         if self.refereed and bool(result.mesh_collided) != (float(result.mesh_min_distance) < 0.0):  # type: ignore[arg-type]
             raise ValueError("its mesh collision verdict disagrees with its mesh clearance")
+        if (result.contact_min_distance is not None) != self.contacts or (result.contact_collided is not None) != self.contacts:
+            raise ValueError("its MuJoCo contact fields do not match the study's plant")
+        if self.contacts and bool(result.contact_collided) != (float(result.contact_min_distance) < 0.0):  # type: ignore[arg-type]
+            raise ValueError("its MuJoCo contact verdict disagrees with its contact distance")
         start = tuple(self.robot.ee_position(np.array(x0[: self.robot.nq], dtype=float)))
         if not all(len(p) == 3 for p in result.ee_path) or result.ee_path[0] != start:
             raise ValueError("its end-effector path does not start at the job's initial state")

@@ -1,0 +1,104 @@
+"""The arm study's plants: svmpc's (pinocchio ABA, :class:`~svmpc.studies.arm_study.ArmPlant`) or MuJoCo's.
+
+``--plant mujoco`` runs the closed loop in MuJoCo (:mod:`svmpc.simulation.mujoco_arm`: the scenario's URDF
+compiled by MuJoCo, torque motors, the URDF's inertias, the scenario's obstacles as geoms).
+:class:`MujocoArmPlant` is :class:`~svmpc.studies.arm_study.ArmPlant` with MuJoCo's step in place of
+ABA's substep, so the study judges both plants by the same checks (the spheres, the joint limits, the
+acceleration box, the mesh referee) on the states each plant produces, and it adds MuJoCo's own verdict:
+the smallest signed distance among MuJoCo's robot-obstacle contacts over every step and whether it went
+below 0 (a link's collision geometry, a mesh's convex hull as MuJoCo collides it, touched an obstacle).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from typing import Callable
+
+import numpy as np
+
+from svmpc.control.mpc_controller import MpcController
+from svmpc.errors import ConfigError
+from svmpc.geometry.mesh_referee import MeshReferee
+from svmpc.scenarios.arm_scenario import ArmScenario
+from svmpc.simulation.mujoco_arm import CONTACT_GAP, MujocoArm, MujocoArmSim, build_mujoco_arm, mujoco_version
+from svmpc.studies.arm_study import PLANTS, ArmPlant, PlantFriction, TrialResult
+from svmpc.systems.fixed_base_arm import FixedBaseArm
+
+PlantFactory = Callable[[ArmScenario, FixedBaseArm, "PlantFriction | None", "MeshReferee | None"], ArmPlant]
+
+
+def check_plant(name: str, where: str = "plant") -> str:
+    """``name`` if it is one of :data:`~svmpc.studies.arm_study.PLANTS`, else ConfigError (one line)."""
+    if name not in PLANTS:
+        raise ConfigError(f"{where} must be one of {', '.join(PLANTS)}, got {name!r}")
+    return name
+
+
+class MujocoArmPlant(ArmPlant):
+    """The arm study's plant stepped by MuJoCo (one MuJoCo step per substep, at the substep's length).
+
+    ``arm`` is a prebuilt :class:`~svmpc.simulation.mujoco_arm.MujocoArm` of the scenario (a worker builds
+    it once); each plant has its own MjData.  ``contact_min_distance`` keeps the smallest signed distance
+    among MuJoCo's robot-obstacle contacts after every substep (at most the detection gap, 5 cm), and
+    ``contact_entered`` whether it went below 0."""
+
+    def __init__(self, scenario: ArmScenario, robot: FixedBaseArm, friction: PlantFriction | None = None,
+                 referee: MeshReferee | None = None, arm: MujocoArm | None = None):
+        super().__init__(scenario, robot, friction, referee)
+        self.mujoco_arm = arm if arm is not None else build_mujoco_arm(scenario, robot)
+        if not math.isclose(self.mujoco_arm.timestep, self.h, rel_tol=1e-12):
+            raise ConfigError(f"the MuJoCo model steps {self.mujoco_arm.timestep:g} s, the plant's substep is "
+                              f"{self.h:g} s: build it from this scenario")
+        self.sim = MujocoArmSim(self.mujoco_arm)
+        self.contact_min_distance, self.contact_entered = CONTACT_GAP, False
+        self._at: tuple[np.ndarray, np.ndarray] | None = None  # the state MuJoCo's data holds
+
+    def _substep(self, q: np.ndarray, v: np.ndarray, torque: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        at = self._at
+        if at is None or not (np.array_equal(at[0], q) and np.array_equal(at[1], v)):
+            self.sim.set_state(q, v)  # the trial's start (or a state set from outside)
+        q, v, a = self.sim.step(torque)
+        self._at = (q, v)
+        distance = self.sim.contact_distance()
+        self.contact_min_distance = min(self.contact_min_distance, distance)
+        self.contact_entered |= distance < 0.0
+        return q.copy(), v.copy(), a
+
+    def description(self) -> str:
+        return self.mujoco_arm.describe()
+
+    def trial_result(self, method: str, trial: int, cost: float, final: float, controller: MpcController,
+                     path: list) -> TrialResult:
+        result = super().trial_result(method, trial, cost, final, controller, path)
+        return replace(result, contact_min_distance=float(self.contact_min_distance),
+                       contact_collided=bool(self.contact_entered))
+
+
+def plant_factory(name: str, scenario: ArmScenario, robot: FixedBaseArm) -> PlantFactory | None:
+    """What :func:`~svmpc.studies.arm_study.run_trial` builds its plant with: None for svmpc's plant, a
+    factory of :class:`MujocoArmPlant` sharing one compiled model for ``mujoco``."""
+    if check_plant(name) == "svmpc":
+        return None
+    arm = build_mujoco_arm(scenario, robot)
+
+    def make(scenario: ArmScenario, robot: FixedBaseArm, friction: PlantFriction | None,
+             referee: MeshReferee | None) -> ArmPlant:
+        return MujocoArmPlant(scenario, robot, friction, referee, arm)
+
+    return make
+
+
+def describe_plant(name: str, scenario: ArmScenario, robot: FixedBaseArm) -> str:
+    """One line: what the plant ``name`` is for ``scenario`` (MuJoCo's model is compiled to say it)."""
+    if check_plant(name) == "svmpc":
+        return ArmPlant(scenario, robot).description()
+    return build_mujoco_arm(scenario, robot).describe()
+
+
+def plant_identity(name: str) -> dict:
+    """What a plant adds to a job record's fingerprint: nothing for svmpc's (records written before the
+    choice existed still resume), the name and MuJoCo's version for MuJoCo's."""
+    if check_plant(name) == "svmpc":
+        return {}
+    return {"plant": name, "mujoco": mujoco_version()}
