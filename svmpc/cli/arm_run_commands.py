@@ -29,6 +29,8 @@ def arm_run(
     out: Optional[Path] = typer.Option(None, "--out", show_default=False,
                                        help="Output folder (default: runs/run-<scenario name>)."),
     replay: bool = typer.Option(False, "--replay", help="Also write replay_<method>.html (3-D, offline)."),
+    plant: str = typer.Option("svmpc", "--plant", help="svmpc: pinocchio ABA; mujoco: the rollout in MuJoCo from "
+                              "the same URDF, with MuJoCo's contact verdicts (the plain rollout; docs/arms.md)."),
     goal: Optional[str] = typer.Option(None, "--goal", show_default=False, rich_help_panel=TASK,
                                        help="Reach x,y,z (m) or a place of the file and stop there."),
     task: Optional[Path] = typer.Option(None, "--task", show_default=False, rich_help_panel=TASK,
@@ -79,6 +81,12 @@ def arm_run(
             raise ConfigError("--replay draws the plain rollout: drop it with --goal, --task or --command")
     elif timeout is not None:
         raise ConfigError("--timeout needs --goal, --task or --command")
+    from svmpc.studies.arm_study import PLANTS
+
+    if plant not in PLANTS:
+        raise ConfigError(f"--plant must be one of {', '.join(PLANTS)}, got {plant!r}")
+    if tasked and plant != "svmpc":
+        raise ConfigError("--plant mujoco runs the plain rollout: drop it with --goal, --task or --command")
     loaded = load_arm_scenario(scenario)
     loaded = loaded if tasked else with_steps(loaded, steps)
     out = check_output_dir(out or default_run_dir(f"run-{loaded.name}"))
@@ -92,7 +100,7 @@ def arm_run(
     from svmpc.plots.arm_figures import plot_ee_trajectories
     from svmpc.studies.arm_rollout import method_line, run_rollout, write_rollout
 
-    rollout = run_rollout(loaded, robot, x0, drawn_seed, value, record=replay, announce=typer.echo)
+    rollout = run_rollout(loaded, robot, x0, drawn_seed, value, record=replay, announce=typer.echo, plant=plant)
     for method, result in rollout.results.items():
         typer.echo(method_line(method, result))
     paths = [write_rollout(rollout, out), out / "rollout.png"]

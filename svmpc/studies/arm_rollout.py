@@ -114,11 +114,15 @@ class ArmRollout:
 
 def run_rollout(scenario: ArmScenario, robot: FixedBaseArm, start: np.ndarray | None = None,
                 seed: int | None = None, value: str = "braking", record: bool = False,
-                announce: Callable[[str], None] | None = None) -> ArmRollout:
+                announce: Callable[[str], None] | None = None, plant: str = "svmpc") -> ArmRollout:
     """The baseline and (unless ``value == "none"``) SV-MPC with the braking set, from ``start`` or a drawn one.
 
-    ``announce(line)`` is told the start before the rollouts; ``record`` keeps what the replays need."""
+    ``announce(line)`` is told the start before the rollouts; ``record`` keeps what the replays need;
+    ``plant`` is the study's (:data:`~svmpc.studies.arm_study.PLANTS`: "mujoco" steps the loop in MuJoCo)."""
+    from svmpc.studies.arm_plants import describe_plant, plant_factory
+
     check_value_name(value)
+    factory = plant_factory(plant, scenario, robot)  # checks the name (and MuJoCo's model) first
     braking = braking_value_function(scenario, robot)
     x0 = np.array(start, dtype=float) if start is not None else draw_start(scenario, robot, braking, seed)
     level, clearance, line = describe_start(scenario, robot, braking, x0)
@@ -128,11 +132,12 @@ def run_rollout(scenario: ArmScenario, robot: FixedBaseArm, start: np.ndarray | 
     if value == "braking":
         methods["sv-mpc-braking"] = braking
     settings = arm_settings(scenario)
-    trials = {method: [run_trial(method, 0, x0, scenario, robot, vf, settings, record=record)]
+    trials = {method: [run_trial(method, 0, x0, scenario, robot, vf, settings, record=record, plant_factory=factory)]
               for method, vf in methods.items()}
     lo, hi = np.array(scenario.acceleration_lower), np.array(scenario.acceleration_upper)
     study = StudyResult(scenario, x0[None, :], trials, {m: summarise(m, r) for m, r in trials.items()},
-                        braking.torque_margin(x0), braking.box_margin(x0, lo, hi))
+                        braking.torque_margin(x0), braking.box_margin(x0, lo, hi), plant=plant,
+                        plant_description=describe_plant(plant, scenario, robot))
     return ArmRollout(study, value, None if start is not None else seed, level, clearance)
 
 
@@ -153,6 +158,9 @@ def method_line(method: str, result: TrialResult) -> str:
            if result.acceleration_violation_steps else "")
     arrival = (f"arrived in {result.arrival_time:.2f} s" if result.arrived and result.arrival_time is not None
                else "not arrived")
+    if result.contact_collided is not None and result.contact_min_distance is not None:
+        box += (f", MuJoCo contacts: {'IN CONTACT' if result.contact_collided else 'none'} "
+                f"(closest {result.contact_min_distance:+.3f} m)")
     return (f"{method}: {'FAILED (' + ', '.join(why) + ')' if why else 'safe'}, {arrival}, "
             f"min clearance {result.min_distance:.3f} m, cost {result.cost:.3f}, "
             f"{result.fallbacks} fallback steps, final distance {result.final_distance:.3f} m, "
@@ -171,10 +179,12 @@ def rollout_record(rollout: ArmRollout) -> dict:
             "fallback_steps": r.fallbacks, "acceleration_violation_steps": r.acceleration_violation_steps,
             "max_acceleration_excess_rad_s2": r.max_acceleration_excess, "solve_ms": solve_ms(r),
             "ee_path": [list(p) for p in r.ee_path], "closest_distances_m": list(r.closest_distances),
+            "contact_collided": r.contact_collided, "contact_min_distance_m": r.contact_min_distance,
         }
     return {"scenario": scenario.to_dict(), "start": rollout.start.tolist(), "seed": rollout.seed,
             "start_braking_value": rollout.start_value, "start_clearance_m": rollout.start_clearance,
             "steps": scenario.task.steps, "time_step": scenario.task.time_step, "value": rollout.value,
+            "plant": {"name": rollout.study.plant, "description": rollout.study.plant_description},
             "methods": methods}
 
 

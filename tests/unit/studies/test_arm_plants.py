@@ -71,3 +71,15 @@ def test_cli_plant_option(tmp_path: Path) -> None:
                            "--plant", "mujoco", "--out", tmp_path / "run", cwd=tmp_path)
     assert run.returncode == 0, run.stderr
     assert "MuJoCo contact collisions" in (tmp_path / "run" / "table.md").read_text()
+
+
+def test_cli_run_plain_rollout_on_mujoco(tmp_path: Path) -> None:
+    run = svmpc_in_process("run", "--scenario", PANDA, "--steps", "2", "--value", "none", "--plant", "mujoco",
+                           "--out", tmp_path / "run", cwd=tmp_path)
+    assert run.returncode == 0, run.stderr
+    assert "MuJoCo contacts: none" in run.stdout
+    record = json.loads((tmp_path / "run" / "rollout.json").read_text())
+    assert record["plant"]["name"] == "mujoco" and record["methods"]["baseline"]["contact_collided"] is False
+    tasked = svmpc_in_process("run", "--scenario", PANDA, "--plant", "mujoco", "--goal", "table",
+                              "--out", tmp_path / "task", cwd=tmp_path)
+    assert tasked.returncode == 2 and "plain rollout" in tasked.stderr and "Traceback" not in tasked.stderr
