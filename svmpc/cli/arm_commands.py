@@ -32,8 +32,7 @@ def arm(
     replay: bool = typer.Option(False, "--replay", help="Also write replay_<method>.html (3-D, offline)."),
     referee: str = typer.Option("mesh", "--referee", help="mesh: also judge every substep by the URDF's collision "
                                 "meshes (the table's mesh columns); none: do not (docs/arms.md)."),
-    plant: str = typer.Option("svmpc", "--plant", help="svmpc: pinocchio ABA; mujoco: the closed loop in MuJoCo "
-                              "from the same URDF, with MuJoCo's contact verdicts (docs/arms.md).",
+    plant: str = typer.Option("svmpc", "--plant", help="svmpc (ABA) or mujoco (docs/arms.md).",
                               rich_help_panel=PLANT),
     damping: float = typer.Option(0.0, "--plant-damping", help="Unmodelled joint damping (N·m·s/rad).",
                                   rich_help_panel=PLANT),
@@ -43,7 +42,7 @@ def arm(
     resume: bool = resume_option(),
 ) -> None:
     """The arm study: results.json, table.md, ee_trajectories.png and spheres.png (docs/arms.md); the trials
-    on the local pool or Ray (--cluster), recorded in OUT/jobs.jsonl (--resume skips the finished ones)."""
+    on the local pool or Ray (--cluster), recorded in OUT/jobs.jsonl for --resume."""
     from svmpc.cli.output_paths import check_output_dir
     from dataclasses import replace
 
