@@ -45,9 +45,10 @@ plants share a file, not a parser:
 
 from __future__ import annotations
 
+import copy
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from xml.etree import ElementTree
 
 import numpy as np
@@ -188,11 +189,25 @@ class MujocoArm:
     qpos_index: np.ndarray
     dof_index: np.ndarray
     actuator_index: np.ndarray
+    body_index: np.ndarray  # the MuJoCo body that svmpc's joint i moves (its link, with the links fused to it)
     robot_geoms: np.ndarray
     obstacle_geoms: np.ndarray
     robot_geom_links: tuple[str, ...]  # the body (link) of each robot geom
     timestep: float
     version: str
+
+    def with_link_scales(self, scales: tuple[float, ...] | list[float]) -> "MujocoArm":
+        """A copy whose link i (svmpc's joint order) has its mass and rotational inertia times ``scales[i]``
+        (:func:`~svmpc.simulation.arm_plant.scaled_links` on pinocchio's side)."""
+        factors = np.asarray(scales, dtype=float)
+        if factors.shape != self.body_index.shape:
+            raise ConfigError(f"link scales: expected {len(self.body_index)}, got {factors.size}")
+        mujoco = _mujoco()
+        model = copy.copy(self.model)
+        model.body_mass[self.body_index] *= factors
+        model.body_inertia[self.body_index] *= factors[:, None]
+        mujoco.mj_setConst(model, mujoco.MjData(model))  # the constants that depend on the masses
+        return replace(self, model=model)
 
     def describe(self) -> str:
         """One line: what this plant is."""
@@ -260,6 +275,7 @@ def build_mujoco_arm(scenario: ArmScenario, robot: FixedBaseArm) -> MujocoArm:
         qpos_index=np.array([model.jnt_qposadr[j] for j in joint_ids], dtype=int),
         dof_index=np.array([model.jnt_dofadr[j] for j in joint_ids], dtype=int),
         actuator_index=np.array([model.actuator(f"motor_{n}").id for n in robot.joint_names], dtype=int),
+        body_index=np.array([model.jnt_bodyid[j] for j in joint_ids], dtype=int),
         robot_geoms=robot_ids,
         obstacle_geoms=obstacle_ids,
         robot_geom_links=tuple(model.body(int(model.geom_bodyid[g])).name for g in robot_ids),

@@ -22,10 +22,12 @@ from svmpc.errors import ConfigError
 from svmpc.geometry.mesh_referee import MeshReferee
 from svmpc.scenarios.arm_scenario import ArmScenario
 from svmpc.simulation.mujoco_arm import CONTACT_GAP, MujocoArm, MujocoArmSim, build_mujoco_arm, mujoco_version
-from svmpc.studies.arm_study import PLANTS, ArmPlant, PlantFriction, TrialResult
+from svmpc.control.torque_observer import TorqueObserver
+from svmpc.studies.arm_study import PLANTS, ArmPlant, PlantError, TrialResult
 from svmpc.systems.fixed_base_arm import FixedBaseArm
 
-PlantFactory = Callable[[ArmScenario, FixedBaseArm, "PlantFriction | None", "MeshReferee | None"], ArmPlant]
+PlantFactory = Callable[[ArmScenario, FixedBaseArm, "PlantError | None", "MeshReferee | None", int,
+                         "TorqueObserver | None"], ArmPlant]
 
 
 def check_plant(name: str, where: str = "plant") -> str:
@@ -39,14 +41,18 @@ class MujocoArmPlant(ArmPlant):
     """The arm study's plant stepped by MuJoCo (one MuJoCo step per substep, at the substep's length).
 
     ``arm`` is a prebuilt :class:`~svmpc.simulation.mujoco_arm.MujocoArm` of the scenario (a worker builds
-    it once); each plant has its own MjData.  ``contact_min_distance`` keeps the smallest signed distance
-    among MuJoCo's robot-obstacle contacts after every substep (at most the detection gap, 5 cm), and
-    ``contact_entered`` whether it went below 0."""
+    it once); each plant has its own MjData.  The plant error's friction torques are applied in MuJoCo
+    as on :class:`ArmPlant` (added to the command at every substep) and its link inertias are scaled in a
+    copy of the MuJoCo model (the same corner per trial).  ``contact_min_distance`` keeps the smallest
+    signed distance among MuJoCo's robot-obstacle contacts after every substep (at most the detection
+    gap, 5 cm), and ``contact_entered`` whether it went below 0."""
 
-    def __init__(self, scenario: ArmScenario, robot: FixedBaseArm, friction: PlantFriction | None = None,
-                 referee: MeshReferee | None = None, arm: MujocoArm | None = None):
-        super().__init__(scenario, robot, friction, referee)
-        self.mujoco_arm = arm if arm is not None else build_mujoco_arm(scenario, robot)
+    def __init__(self, scenario: ArmScenario, robot: FixedBaseArm, friction: PlantError | None = None,
+                 referee: MeshReferee | None = None, trial: int = 0, observer: TorqueObserver | None = None,
+                 arm: MujocoArm | None = None):
+        super().__init__(scenario, robot, friction, referee, trial, observer)
+        arm = arm if arm is not None else build_mujoco_arm(scenario, robot)
+        self.mujoco_arm = arm if self.scales is None else arm.with_link_scales(self.scales)
         if not math.isclose(self.mujoco_arm.timestep, self.h, rel_tol=1e-12):
             raise ConfigError(f"the MuJoCo model steps {self.mujoco_arm.timestep:g} s, the plant's substep is "
                               f"{self.h:g} s: build it from this scenario")
@@ -82,9 +88,9 @@ def plant_factory(name: str, scenario: ArmScenario, robot: FixedBaseArm) -> Plan
         return None
     arm = build_mujoco_arm(scenario, robot)
 
-    def make(scenario: ArmScenario, robot: FixedBaseArm, friction: PlantFriction | None,
-             referee: MeshReferee | None) -> ArmPlant:
-        return MujocoArmPlant(scenario, robot, friction, referee, arm)
+    def make(scenario: ArmScenario, robot: FixedBaseArm, friction: PlantError | None,
+             referee: MeshReferee | None, trial: int = 0, observer: TorqueObserver | None = None) -> ArmPlant:
+        return MujocoArmPlant(scenario, robot, friction, referee, trial, observer, arm)
 
     return make
 

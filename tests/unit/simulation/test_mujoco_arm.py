@@ -17,7 +17,7 @@ from svmpc.scenarios.arm_scenario import load_arm_scenario  # noqa: E402
 from svmpc.scenarios.arm_setup import build_arm, mesh_referee  # noqa: E402
 from svmpc.simulation.mujoco_arm import CONTACT_GAP, MujocoArmSim, build_mujoco_arm  # noqa: E402
 from svmpc.studies.arm_plants import MujocoArmPlant, check_plant  # noqa: E402
-from svmpc.studies.arm_study import ArmPlant  # noqa: E402
+from svmpc.studies.arm_study import ArmPlant, PlantError  # noqa: E402
 
 ARMS = ["panda_table", "ur5_shelf", "iiwa_cylinder"]
 
@@ -91,6 +91,22 @@ def test_zero_torque_fall_matches_pinocchio_aba(name: str) -> None:
     assert np.abs(a[1]).max() > 0.05  # it did fall
     assert b[0] == pytest.approx(a[0], abs=1e-9) and b[1] == pytest.approx(a[1], abs=1e-8)
     assert theirs.contact_min_distance > 0.0 and not theirs.contact_entered
+
+
+def test_plant_error_is_the_same_on_both_plants() -> None:
+    """Friction torques and a seeded corner of +/-20 % link inertias (trial 3): the plants still agree."""
+    scenario = _scenario("panda_table")
+    robot = build_arm(scenario)
+    error = PlantError(damping=0.5, coulomb=0.2, inertia=0.2)
+    ours, theirs = ArmPlant(scenario, robot, error, trial=3), MujocoArmPlant(scenario, robot, error, trial=3)
+    assert ours.scales == theirs.scales and len(set(ours.scales)) == 2
+    q0, u = np.array(scenario.initial_states.posture), np.full(robot.nq, 0.5)
+    a = b = (q0, np.array(scenario.initial_states.velocity))
+    for _ in range(10):
+        a, b = ours.step(*a, u), theirs.step(*b, u)
+    nominal = ArmPlant(scenario, robot).step(q0, np.array(scenario.initial_states.velocity), u)
+    assert np.abs(nominal[1] - ours.step(q0, np.array(scenario.initial_states.velocity), u)[1]).max() > 1e-4
+    assert b[0] == pytest.approx(a[0], abs=1e-9) and b[1] == pytest.approx(a[1], abs=1e-8)
 
 
 def test_contacts_see_a_penetrating_obstacle_and_not_a_clear_one() -> None:
