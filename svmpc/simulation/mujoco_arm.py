@@ -235,7 +235,7 @@ def build_mujoco_arm(scenario: ArmScenario, robot: FixedBaseArm) -> MujocoArm:
             _lock_joint(mujoco, spec, joint, value)
             continue
         joint.limited = mujoco.mjtLimited.mjLIMITED_FALSE
-        joint.damping = np.zeros_like(np.asarray(joint.damping, dtype=float))  # (a polynomial in 4.x)
+        joint.damping = np.zeros_like(np.asarray(joint.damping, dtype=float))  # three coefficients here
         joint.stiffness = np.zeros_like(np.asarray(joint.stiffness, dtype=float))
         joint.frictionloss, joint.armature = 0.0, 0.0
     for equality in list(spec.equalities):  # a URDF <mimic> of a locked joint: nothing left to couple
@@ -247,7 +247,8 @@ def build_mujoco_arm(scenario: ArmScenario, robot: FixedBaseArm) -> MujocoArm:
         actuator.set_to_motor()
         actuator.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
         actuator.forcelimited = mujoco.mjtLimited.mjLIMITED_FALSE
-    for geom in spec.geoms:  # before the obstacles: every geom here is the robot's
+    for geom in spec.geoms:  # before the obstacles: every geom here is the robot's (a base geom, which
+        # collides with nothing, is dropped by the URDF importer's discardvisual; its body keeps its inertia)
         moving = _moves(spec, geom.parent)
         geom.contype, geom.conaffinity = int(moving), 0  # robot-robot pairs never collide
         geom.margin, geom.gap = 0.0, CONTACT_GAP if moving else 0.0  # detected within the gap, pushed on contact
