@@ -16,6 +16,8 @@ Constraint rows (CSQP inequality rows, ordered by name as Crocoddyl does):
   8 by default, or every pair when there are fewer), nodes 1..h-1 and the
   baseline's terminal node (scaled x10).  Every pair >= 0 exactly when the K
   smallest are; the QP sees the K nearest pairs' linearisations;
+* ``c_self`` (``[collision] self = true`` only): the same for the arm's own sphere pairs
+  (svmpc.geometry.self_collision), the ``self_rows`` nearest (4 by default), on the same nodes;
 * ``d_limits``: joint ranges and speed limits, nodes 1..h-1 and the baseline's
   terminal node;
 * ``e_value``: V_s(x_h) >= margin on the SV-MPC terminal node (scaled x100).
@@ -39,6 +41,7 @@ import pinocchio as pin
 
 from svmpc.control.node_backend import build_with_backend, check_backend, resolved_backend
 from svmpc.control.problem_builder import NodeModels, TerminalValueRow
+from svmpc.control.self_collision_rows import DEFAULT_SELF_ROWS, SelfCollisionResidual
 from svmpc.errors import ConfigError, StateError
 from svmpc.geometry.arm_collision import ArmCollision
 from svmpc.safety.value_function import SafetyValueFunction
@@ -98,6 +101,7 @@ class ArmMargins:
     speed_fraction: float = 0.98
     acceleration_fraction: float = 0.97
     collision_rows: int = 8
+    self_rows: int = DEFAULT_SELF_ROWS  # the nearest self pairs per node ([collision] self = true only)
     step_end_nodes: int = 1  # nodes 0..N-1 also bound the acceleration at the step's end (the plant holds u;
     # it applies node 0's torque only, the rest is replanned: on the iiwa, 8 trials, 1 node gave a lower
     # mean cost than all 15, 1.27 against 1.44, both with 0 steps over the box)
@@ -417,6 +421,8 @@ class ArmProblemBuilder:
                 ),
             )
             scales.append(np.full(rows.nr, s.collision))
+            if self.collision.self_collision is not None:
+                scales.append(self._self_rows(manager, nu))
             limits = crocoddyl.ResidualModelState(self.state, np.zeros(self.state_dim), nu)
             v_max = self.margins.speed_fraction * self.robot.v_max
             lo = np.concatenate([self.robot.q_lower, -v_max])
@@ -442,6 +448,17 @@ class ArmProblemBuilder:
             )
             scales.append(np.full(1, value_row.scale))
         return manager, (np.concatenate(scales) if scales else np.zeros(0))
+
+    def _self_rows(self, manager: crocoddyl.ConstraintModelManager, nu: int) -> np.ndarray:
+        """Add ``c_self``: the ``self_rows`` nearest sphere pairs of the arm >= the collision margin (scaled as
+        the collision rows); returns the rows' scales."""
+        scale, count = self.scaling.collision, self.margins.self_rows
+        pairs = self.collision.self_collision
+        rows = (self._compiled.self_collision(self.state, nu, count, scale) if self._compiled is not None
+                else SelfCollisionResidual(self.state, nu, pairs, scale, count))
+        manager.addConstraint("c_self", crocoddyl.ConstraintModelResidual(
+            self.state, rows, np.full(rows.nr, scale * self.margins.collision), np.full(rows.nr, np.inf)))
+        return np.full(rows.nr, scale)
 
     def _node(
         self, task: ArmGoalTask, dt: float, terminal: bool, control_rows: bool, path_rows: bool,

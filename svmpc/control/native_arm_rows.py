@@ -3,8 +3,8 @@
 :class:`ArmRowFactory` converts the arm's spheres and obstacles into the compiled rows' input once
 and makes the residuals that
 :class:`~svmpc.control.arm_problem.ArmProblemBuilder` puts into its constraint manager: the K
-nearest sphere-obstacle distances, the step-end acceleration, row scaling and the braking value
-row.  They compute what the Python residuals of :mod:`svmpc.control.arm_problem` and
+nearest sphere-obstacle distances, the nearest self-collision sphere pairs (``[collision] self``), the
+step-end acceleration, row scaling and the braking value row (with the self pairs when the arm has them).  They compute what the Python residuals of :mod:`svmpc.control.arm_problem` and
 :class:`~svmpc.safety.braking_value.BrakingValueFunction` compute (the tests compare them to
 round-off); the verified extension of the braking set
 (:class:`~svmpc.safety.braking_extension.BrakingExtensionValueFunction`) is its relaxed braking
@@ -33,6 +33,12 @@ class ArmRowFactory:
     def __init__(self, collision: ArmCollision) -> None:
         self.module = arm_rows_module()
         self.spheres, self.obstacles = self._geometry(collision)
+        self.self_pairs = self._self_pairs(collision)
+
+    def _self_pairs(self, collision: ArmCollision) -> Any:
+        """The compiled self-collision pairs of ``collision`` (None without them)."""
+        pairs = collision.self_collision
+        return None if pairs is None else self.module.SelfPairs(**pairs.arrays())
 
     def _geometry(self, collision: ArmCollision) -> tuple[Any, Any]:
         solids = collision.fused_solids
@@ -61,11 +67,19 @@ class ArmRowFactory:
             np.asarray(robot.q_lower, dtype=float), np.asarray(robot.q_upper, dtype=float),
             np.asarray(robot.v_max, dtype=float), vf.collision.spheres.reach_radii(), vf.sample_dt,
             vf.cylinder_relaxation)
+        if vf.collision.self_collision is not None:
+            value.set_self_pairs(self._self_pairs(vf.collision), vf.collision.self_collision.reach_radii())
         return self.module.BrakingValueResidual(state, nu, value, float(scale))
 
     def collision(self, state: Any, nu: int, rows: int, scale: float) -> Any:
         """r = scale * the ``rows`` smallest sphere-obstacle distances, ascending."""
         return self.module.SphereObstacleResidual(state, nu, self.spheres, self.obstacles, int(rows), float(scale))
+
+    def self_collision(self, state: Any, nu: int, rows: int, scale: float) -> Any:
+        """r = scale * the ``rows`` smallest self-collision pair distances, ascending."""
+        if self.self_pairs is None:
+            raise ConfigError("compiled arm rows: this arm has no self-collision pairs")
+        return self.module.SelfPairResidual(state, nu, self.self_pairs, int(rows), float(scale))
 
     def step_end_acceleration(self, state: Any, nu: int, dt: float, scale: np.ndarray) -> Any:
         """r = scale * ABA(q1, v1, u) after the node's Euler step under the held torque."""

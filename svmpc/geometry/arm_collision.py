@@ -14,6 +14,8 @@ Pairs are ordered sphere-major: row s * k + o is sphere s against obstacle o.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 # Levi-Civita symbol as a (9, 3) matrix: (c x g)_i = sum_jk eps_ijk c_j g_k = (outer(c, g).ravel() @ _EPS9)_i
@@ -25,6 +27,9 @@ for _i, _j, _k, _sign in ((0, 1, 2, 1.0), (0, 2, 1, -1.0), (1, 2, 0, 1.0), (1, 0
 from svmpc.errors import ConfigError
 from svmpc.geometry.arm_spheres import _SKEW9, SphereModel
 from svmpc.geometry.solid_shapes import AXIS_EPS, Capsule, Cylinder, HalfSpace, OrientedBox, SolidShape, Sphere
+
+if TYPE_CHECKING:
+    from svmpc.geometry.self_collision import SelfCollision
 
 
 class SolidFamily:
@@ -179,7 +184,11 @@ def _families(obstacles: tuple[SolidShape, ...]) -> list[tuple[np.ndarray, objec
 class ArmCollision:
     """Sphere-obstacle pair distances of an arm (m spheres, k obstacles)."""
 
-    def __init__(self, spheres: SphereModel, obstacles: tuple[SolidShape, ...] | list[SolidShape]) -> None:
+    def __init__(self, spheres: SphereModel, obstacles: tuple[SolidShape, ...] | list[SolidShape],
+                 self_collision: "SelfCollision | None" = None) -> None:
+        """``self_collision``: the arm's sphere pairs kept apart from each other as well (None: no self pairs;
+        svmpc.geometry.self_collision); the methods here are the sphere-obstacle pairs only."""
+        self.self_collision = self_collision
         obstacles = tuple(obstacles)
         if not obstacles:
             raise ConfigError("arm collision: needs at least one obstacle")

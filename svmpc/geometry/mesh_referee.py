@@ -27,6 +27,7 @@ the scenario, not of a rollout.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import coal
 import numpy as np
@@ -35,6 +36,9 @@ import pinocchio as pin
 from svmpc.errors import ConfigError
 from svmpc.geometry.arm_collision import SolidFamily
 from svmpc.geometry.solid_shapes import Capsule, Cylinder, HalfSpace, OrientedBox, SolidShape, Sphere
+
+if TYPE_CHECKING:
+    from svmpc.geometry.mesh_self_referee import MeshSelfReferee
 
 
 def _rotation_to(axis: np.ndarray) -> np.ndarray:
@@ -83,7 +87,11 @@ class MeshReferee:
     """
 
     def __init__(self, model: pin.Model, geometry: pin.GeometryModel,
-                 obstacles: tuple[SolidShape, ...] | list[SolidShape], where: str = "mesh referee") -> None:
+                 obstacles: tuple[SolidShape, ...] | list[SolidShape], where: str = "mesh referee",
+                 self_referee: "MeshSelfReferee | None" = None) -> None:
+        """``self_referee``: the meshes' self-collision referee too (svmpc.geometry.mesh_self_referee; None:
+        obstacles only); the methods here are the mesh-obstacle pairs."""
+        self.self_referee = self_referee
         obstacles = tuple(obstacles)
         if not obstacles:
             raise ConfigError(f"{where}: the mesh referee needs at least one obstacle")

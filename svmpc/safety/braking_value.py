@@ -8,7 +8,8 @@ monotonically.  Then
 
     V_b(x) = min( min_s [ min_k D_s(q(t_k)) - (dt_s / 2) sum_i rho_si |v_i| ],
                   stop margins q_stop - q_lo, q_hi - q_stop,
-                  speed margins v_max - |v| )
+                  speed margins v_max - |v|,
+                  min_ij [ min_k D_ij(q(t_k)) - (dt_s / 2) sum_l (rho_il + rho_jl) |v_l| ] )
 
 with samples t_k every dt_s up to T = max_i t_i, D_s the signed distance of
 collision sphere s to the nearest obstacle (distance of its centre minus its
@@ -19,7 +20,10 @@ only shrink, so between samples centre s moves at most (dt_s / 2) sum_i rho_si
 minimum minus that term is a lower bound of the continuous minimum.  V_b(x) >= 0
 implies the braking trajectory keeps every sphere out of every obstacle, the
 joints in range and the speeds within limits, and then the arm rests safely
-forever.
+forever.  With self-collision on (``collision.self_collision``) the last term
+adds the arm's own sphere pairs (D_ij = |c_i - c_j| - r_i - r_j,
+svmpc.geometry.self_collision): both centres move, so the inter-sample bound
+is the sum of the two spheres' rho, and D_ij is 1-Lipschitz in each centre.
 
 **Soundness condition.**  The braking policy is admissible only if the torque
 limits can realise it: |RNEA(q(t), v(t), a_brake(t))_i| <= tau_max_i along the
@@ -93,6 +97,8 @@ class BrakingValueFunction:
         if not (math.isfinite(self.cylinder_relaxation) and self.cylinder_relaxation >= 0.0):
             raise ConfigError("braking value: cylinder_relaxation must be finite and >= 0")
         self._radii = collision.spheres.reach_radii()  # (m, n)
+        self.self_collision = collision.self_collision  # the arm's sphere pairs (None: obstacles only)
+        self._pair_radii = None if self.self_collision is None else self.self_collision.reach_radii()  # (p, n)
 
     @classmethod
     def from_scenario(cls, scenario: "ArmScenario",
@@ -237,13 +243,23 @@ class BrakingValueFunction:
         stop_margins = np.concatenate([q_stop - robot.q_lower, robot.q_upper - q_stop])
         speed_margins = robot.v_max - np.abs(v)
         i_stop, i_speed = int(np.argmin(stop_margins)), int(np.argmin(speed_margins))
-        terms = (cyl_value, float(stop_margins[i_stop]), float(speed_margins[i_speed]))
+        terms: tuple[float, ...] = (cyl_value, float(stop_margins[i_stop]), float(speed_margins[i_speed]))
+        if self.self_collision is not None:  # the arm's own sphere pairs along the same path (never relaxed)
+            pairs = self.self_collision.pair_distances_along(qt) - 0.5 * self.sample_dt * (self._pair_radii @ np.abs(v))
+            self_sample, self_pair = np.unravel_index(int(np.argmin(pairs)), pairs.shape)
+            terms += (float(pairs[self_sample, self_pair]),)
         active = int(np.argmin(terms))
         value = terms[active]
         if not gradient:
             return value, None
         grad = np.zeros(2 * n)
-        if active == 0:
+        if active == 3:
+            tau = np.minimum(float(times[self_sample]), ti)
+            _, jacobians = self.self_collision.pair_distances_and_jacobians(q + v * tau - 0.5 * s * b * tau**2)
+            g_q = jacobians[self_pair]
+            grad[:n] = g_q
+            grad[n:] = g_q * tau - 0.5 * self.sample_dt * self._pair_radii[self_pair] * s
+        elif active == 0:
             tau = np.minimum(best_t, ti)
             qt = q + v * tau - 0.5 * s * b * tau**2
             distances, jacobians = self.collision.pair_distances_and_jacobians(qt)

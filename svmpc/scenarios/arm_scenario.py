@@ -43,6 +43,7 @@ from svmpc.config.toml_fields import (
 from svmpc.errors import ConfigError
 from svmpc.geometry.arm_spheres import CollisionSphere
 from svmpc.geometry.solid_shapes import SolidShape, solid_shape_from_table
+from svmpc.scenarios.arm_self_collision import SELF_COLLISION_KEYS, parse_self_collision, self_collision_description
 from svmpc.systems.fixed_base_arm import ArmSpec, build_arm_model
 from svmpc.systems.robot_descriptions import model_from_urdf_text, resolve_urdf
 from svmpc.systems.urdf_files import read_urdf
@@ -98,6 +99,10 @@ class ArmScenario:
     node_backend: str = "auto"  # [mpc] node_backend: auto | native | python (svmpc.control.node_backend)
     source: str = field(default="<memory>", compare=False)
     places: tuple[tuple[str, tuple[float, float, float]], ...] = ()  # [[places]]: labels, not in the safety hash
+    # [collision] self: also keep the arm's spheres apart from each other (svmpc.geometry.self_collision);
+    # srdf_disabled: the link pairs the robot's SRDF disables (None: no SRDF, the adjacency fallback)
+    self_collision: bool = False
+    srdf_disabled: tuple[tuple[str, str], ...] | None = None
 
     def place_positions(self) -> dict[str, tuple[float, float, float]]:
         """The named end-effector places a task may refer to, name -> (x, y, z) in m."""
@@ -123,7 +128,9 @@ class ArmScenario:
                                  for k in ("position_lower", "position_upper", "velocity", "torque")}},
             "collision": {"mode": self.sphere_mode, "max_spheres": self.max_spheres, "padding": self.padding,
                           "spheres": [{"link": s.link, "center": list(s.center), "radius": s.radius}
-                                      for s in self.spheres]},
+                                      for s in self.spheres],
+                          **({"self": self_collision_description(self.srdf_disabled)} if self.self_collision
+                             else {})},
             "obstacles": [shape.describe() for shape in self.obstacles],
             "acceleration": {"lower": list(self.acceleration_lower), "upper": list(self.acceleration_upper),
                              "braking_fraction": self.braking_fraction},
@@ -158,6 +165,8 @@ def parse_arm_scenario(data: Mapping[str, Any], source: str = "<memory>") -> Arm
     robot_name, spec = _parse_robot(robot_table, f"{where}.robot")
     n = len(spec.joints)
     mode, spheres, max_spheres, padding = _parse_collision(data.get("collision", {}), f"{where}.collision")
+    self_collision, srdf_disabled = parse_self_collision(data.get("collision", {}), f"{where}.collision", mode,
+                                                         robot_table)
     obstacles = _parse_obstacles(data.get("obstacles"), f"{where}.obstacles")
     box = sub_table(data, "acceleration", where)
     lower, upper = _parse_box(box, f"{where}.acceleration", n)
@@ -178,7 +187,8 @@ def parse_arm_scenario(data: Mapping[str, Any], source: str = "<memory>") -> Arm
         node_backend = read_node_backend(mpc, f"{where}.mpc")
     places = _parse_places(data.get("places", []), f"{where}.places", obstacles)
     scenario = ArmScenario(name, robot_name, spec, mode, spheres, max_spheres, padding, obstacles, lower, upper,
-                           task, initial, braking_fraction, row_scale, node_backend, source, places)
+                           task, initial, braking_fraction, row_scale, node_backend, source, places,
+                           self_collision, srdf_disabled)
     check_braking_time(scenario, f"{where}.acceleration", ("lower", "upper"))
     return scenario
 
@@ -296,7 +306,7 @@ def _parse_robot(table: Mapping[str, Any], where: str) -> tuple[str, ArmSpec]:
 def _parse_collision(table: Any, where: str) -> tuple[str, tuple[CollisionSphere, ...], int, float]:
     if not isinstance(table, Mapping):
         raise ConfigError(f"{where}: expected a table")
-    reject_unknown_keys(table, {"mode", "max_spheres", "padding", "spheres"}, where)
+    reject_unknown_keys(table, {"mode", "max_spheres", "padding", "spheres"} | SELF_COLLISION_KEYS, where)
     mode = table.get("mode", "default")
     if mode not in SPHERE_MODES:
         raise ConfigError(f"{where}.mode: expected one of {', '.join(SPHERE_MODES)}, got {mode!r}")

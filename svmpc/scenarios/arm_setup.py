@@ -4,7 +4,8 @@
 spheres (the end-effector point, spheres fitted to the URDF's collision
 geometry and grown by the scenario's padding, or the listed ones; listed
 spheres replace the fitted ones of their link) with the obstacles; :func:`mesh_referee`
-the URDF's collision meshes against the obstacles (the study's stricter referee).
+the URDF's collision meshes against the obstacles (the study's stricter referee), and against each
+other with ``[collision] self = true`` (svmpc.geometry.mesh_self_referee).
 """
 
 from __future__ import annotations
@@ -57,7 +58,12 @@ def arm_collision(scenario: ArmScenario, robot: FixedBaseArm) -> ArmCollision:
     spheres = collision_spheres(scenario, robot)
     if not spheres:
         raise ConfigError(f"{scenario.name}: the arm has no collision spheres")
-    return ArmCollision(SphereModel(robot.model, spheres), tuple(scenario.obstacles))
+    pairs = None
+    if scenario.self_collision:
+        from svmpc.scenarios.arm_self_collision import self_collision
+
+        pairs = self_collision(scenario, robot, spheres)
+    return ArmCollision(SphereModel(robot.model, spheres), tuple(scenario.obstacles), pairs)
 
 
 def mesh_referee(scenario: ArmScenario, robot: FixedBaseArm) -> MeshReferee:
@@ -67,4 +73,11 @@ def mesh_referee(scenario: ArmScenario, robot: FixedBaseArm) -> MeshReferee:
     description = RobotDescription(name=scenario.robot_name, urdf_path=scenario.robot.urdf_path,
                                    package_dirs=scenario.robot.package_dirs, source="scenario")
     geometry = load_collision_model(description, robot.model)
-    return MeshReferee(robot.model, geometry, scenario.obstacles, where=scenario.name)
+    self_referee = None
+    if scenario.self_collision:
+        from svmpc.geometry.mesh_self_referee import MeshSelfReferee
+        from svmpc.geometry.self_collision import SelfPairRule
+
+        self_referee = MeshSelfReferee(robot.model, geometry, SelfPairRule(scenario.srdf_disabled), robot.q_lower,
+                                       robot.q_upper, where=scenario.name)
+    return MeshReferee(robot.model, geometry, scenario.obstacles, where=scenario.name, self_referee=self_referee)

@@ -72,6 +72,12 @@ class TrialResult:
     # arrival (the scenario's [task] arrival_radius / arrival_speed at a control instant): the trial ends there
     arrived: bool = False
     arrival_time: float | None = None  # s from the start (None: not arrived before the timeout)
+    # self-collision ([collision] self = true; None otherwise), every substep: two of the arm's spheres overlap
+    # (a failure, as an obstacle collision), and the mesh self referee's verdict (None: not refereed)
+    self_collided: bool | None = None
+    self_min_distance: float | None = None  # m, the smallest sphere-pair distance
+    mesh_self_collided: bool | None = None  # two URDF collision meshes of links that can touch met
+    mesh_self_min_distance: float | None = None  # m, the smallest mesh-pair distance (0: in contact)
 
     @property
     def reached(self) -> bool:
@@ -100,13 +106,17 @@ def initial_states(
     posture, posture_jitter = np.array(cfg.posture), np.array(cfg.posture_jitter)
     velocity, velocity_jitter = np.array(cfg.velocity), np.array(cfg.velocity_jitter)
     states: list[np.ndarray] = []
-    rejected = {"in collision": 0, "straight way to the goal not blocked": 0, "outside the braking set": 0}
+    rejected = {"in collision": 0, "in self-collision": 0, "straight way to the goal not blocked": 0,
+                "outside the braking set": 0}
     for _ in range(2000 * count):
         q = posture + rng.uniform(-posture_jitter, posture_jitter)
         v = velocity + rng.uniform(-velocity_jitter, velocity_jitter)
         x = np.concatenate([q, v])
         if float(collision.pair_distances(q).min()) < 0.0:
             rejected["in collision"] += 1
+            continue
+        if collision.self_collision is not None and collision.self_collision.min_distance(q) < 0.0:
+            rejected["in self-collision"] += 1
             continue
         if cfg.blocked_path and not segment_hits_obstacle(robot.ee_position(q), goal, collision):
             rejected["straight way to the goal not blocked"] += 1
@@ -262,6 +272,11 @@ class ArmPlant:
         self.step_margin = math.inf  # the last step's failure margin (min over its substeps)
         self.referee = referee
         self.mesh_min_distance, self.mesh_entered = math.inf, False
+        # [collision] self = true: the arm's sphere pairs, and the meshes' (with a referee)
+        self.self_pairs = self.collision.self_collision
+        self.self_min_distance, self.self_entered = math.inf, False
+        self.self_referee = None if referee is None else referee.self_referee
+        self.mesh_self_min_distance, self.mesh_self_entered = math.inf, False
 
     def step(self, q: np.ndarray, v: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """One MPC period under the torques ``u``: the new (q, v)."""
@@ -286,6 +301,14 @@ class ArmPlant:
             step_closest = min(step_closest, d)
             self.min_distance = min(self.min_distance, d)
             self.entered |= d < 0.0
+            if self.self_pairs is not None:
+                d_self = self.self_pairs.min_distance(q)
+                self.self_min_distance = min(self.self_min_distance, d_self)
+                self.self_entered |= d_self < 0.0
+                d = min(d, d_self)  # the step's failure margin
+                if self.self_referee is not None:
+                    self.mesh_self_min_distance = self.self_referee.min_distance_below(q, self.mesh_self_min_distance)
+                    self.mesh_self_entered |= self.mesh_self_min_distance <= 0.0
             if self.referee is not None:  # only a pair that can lower the running minimum is computed
                 self.mesh_min_distance = self.referee.min_distance_below(q, self.mesh_min_distance)
                 self.mesh_entered |= self.mesh_min_distance < 0.0
@@ -303,8 +326,12 @@ class ArmPlant:
                    float(np.min(self.speed_limit - np.abs(v))))
 
     def failure_margin(self, q: np.ndarray, v: np.ndarray) -> float:
-        """l at (q, v): min(sphere-obstacle distances, joint-range margins, speed margins)."""
-        return min(float(self.collision.pair_distances(q).min()), self._limit_margin(q, v))
+        """l at (q, v): min(sphere-obstacle distances, self pair distances if checked, joint-range margins, speed
+        margins)."""
+        d = float(self.collision.pair_distances(q).min())
+        if self.self_pairs is not None:
+            d = min(d, self.self_pairs.min_distance(q))
+        return min(d, self._limit_margin(q, v))
 
     def closed_loop_plant(self) -> Plant:
         """This plant on states x = (q, v) (its counters keep what the study judges)."""
@@ -331,7 +358,7 @@ class ArmPlant:
         return TrialResult(
             method=method,
             trial=trial,
-            success=not self.entered and not self.limits_bad,
+            success=not self.entered and not self.self_entered and not self.limits_bad,
             collided=self.entered,
             joint_limits_violated=self.limits_bad,
             min_distance=float(self.min_distance),
@@ -346,6 +373,10 @@ class ArmPlant:
             closest_distances=tuple(self.closest),
             mesh_min_distance=None if self.referee is None else float(self.mesh_min_distance),
             mesh_collided=None if self.referee is None else bool(self.mesh_entered),
+            self_collided=None if self.self_pairs is None else bool(self.self_entered),
+            self_min_distance=None if self.self_pairs is None else float(self.self_min_distance),
+            mesh_self_collided=None if self.self_referee is None else bool(self.mesh_self_entered),
+            mesh_self_min_distance=None if self.self_referee is None else float(self.mesh_self_min_distance),
         )
 
 
@@ -371,6 +402,10 @@ class MethodSummary:
     reach_rate: float = 0.0
     time_to_goal_median: float | None = None  # s, over the reaching trials (None: none reached)
     time_to_goal_max: float | None = None  # s
+    self_collisions: int | None = None  # trials in which two of the arm's spheres overlapped (None: not checked)
+    self_min_distance: float | None = None  # m, the smallest sphere-pair distance over the trials
+    mesh_self_collisions: int | None = None  # trials in which two URDF meshes of the arm met (None: not refereed)
+    mesh_self_min_distance: float | None = None  # m (0: in contact)
 
 
 def summarise(method: str, results: list[TrialResult]) -> MethodSummary:
@@ -382,6 +417,8 @@ def summarise(method: str, results: list[TrialResult]) -> MethodSummary:
     n = len(results)
     successes = sum(r.success for r in results)
     arrivals = [float(r.arrival_time) for r in results if r.reached and r.arrival_time is not None]
+    checked = [r for r in results if r.self_min_distance is not None]
+    meshes = [r for r in results if r.mesh_self_min_distance is not None]
     return MethodSummary(
         method=method,
         trials=n,
@@ -401,6 +438,11 @@ def summarise(method: str, results: list[TrialResult]) -> MethodSummary:
         reach_rate=len(arrivals) / n,
         time_to_goal_median=float(np.median(arrivals)) if arrivals else None,
         time_to_goal_max=max(arrivals) if arrivals else None,
+        self_collisions=sum(bool(r.self_collided) for r in checked) if checked else None,
+        self_min_distance=min(float(r.self_min_distance) for r in checked) if checked else None,  # type: ignore[arg-type]
+        mesh_self_collisions=sum(bool(r.mesh_self_collided) for r in meshes) if meshes else None,
+        mesh_self_min_distance=(min(float(r.mesh_self_min_distance) for r in meshes)  # type: ignore[arg-type]
+                                if meshes else None),
     )
 
 
@@ -481,7 +523,7 @@ def run_study(
     jobs = [(method, i, x0) for method in methods for i, x0 in enumerate(x0s)]
     batch = JobBatch(run_arm_trial, workload, "arm trials", local_context=ArmTrialContext(workload, robot, methods),
                      check=ArmTrialCheck(robot, scenario.task.steps, record_replay, referee != "none",
-                                         scenario.task.time_step))
+                                         scenario.task.time_step, scenario.self_collision))
     runner = executor if executor is not None else LocalExecutor(min(max(int(workers), 1), len(jobs)))
     report = None if progress is None else (lambda done, total: progress("arm trials", done, total))
     opened = None if record is None else record.open(workload.fingerprint_description(len(x0s)), len(jobs))
@@ -508,14 +550,15 @@ def write_outputs(result: StudyResult, out: Path) -> list[Path]:
         "initial_states": result.initial_states.tolist(),
         "braking_torque_margin_min_Nm": result.braking_torque_margin_min,
         "braking_box_margin_min_rad_s2": result.braking_box_margin_min,
-        "summaries": {m: asdict(s) for m, s in result.summaries.items()},
+        "summaries": {m: _without_unchecked_self(asdict(s)) for m, s in result.summaries.items()},
         "value_notes": result.value_notes,
         "goal": {"position": list(result.scenario.task.goal), "arrival_radius_m": result.scenario.task.arrival_radius,
                  "arrival_speed_rad_s": result.scenario.task.arrival_speed, "timeout_s": result.scenario.task.duration,
                  **({} if result.goal_reach is None else result.goal_reach.to_dict())},
         "paired_cost_vs_braking": {m: p for m in result.summaries if (p := result.paired_cost(m))},
         "trials": {
-            m: [{k: v for k, v in asdict(r).items() if k not in ("solve_times", "joint_path", "plan_paths")}
+            m: [_without_unchecked_self({k: v for k, v in asdict(r).items()
+                                         if k not in ("solve_times", "joint_path", "plan_paths")})
                 for r in rs]
             for m, rs in result.trials.items()
         },
@@ -524,6 +567,25 @@ def write_outputs(result: StudyResult, out: Path) -> list[Path]:
     write_text_atomic(paths[0], json.dumps(payload, indent=1) + "\n")
     write_text_atomic(paths[1], format_table(result))
     return paths
+
+
+SELF_FIELDS = ("self_collided", "self_min_distance", "mesh_self_collided", "mesh_self_min_distance",
+               "self_collisions", "mesh_self_collisions")
+
+
+def _without_unchecked_self(fields: dict) -> dict:
+    """``fields`` less the self-collision ones that are None (not checked): a scenario without
+    ``[collision] self`` writes the results.json it wrote before."""
+    return {k: v for k, v in fields.items() if not (k in SELF_FIELDS and v is None)}
+
+
+def self_cells(summary: MethodSummary, refereed: bool) -> str:
+    """The self-collision cells of a table row: ``0 | +0.0123 |`` (and the meshes' when refereed)."""
+    def cells(count: int | None, clearance: float | None) -> str:
+        return " - | - |" if count is None or clearance is None else f" {count} | {clearance:+.4f} |"
+
+    return cells(summary.self_collisions, summary.self_min_distance) + (
+        cells(summary.mesh_self_collisions, summary.mesh_self_min_distance) if refereed else "")
 
 
 def reach_cells(summary: MethodSummary) -> str:
@@ -537,10 +599,14 @@ def format_table(result: StudyResult) -> str:
     """The summary table as Markdown (with the mesh referee's columns when the trials were refereed)."""
     refereed = any(s.mesh_collisions is not None for s in result.summaries.values())
     mesh_header = " mesh collisions | min mesh clearance (m) |" if refereed else ""
+    checked = any(s.self_collisions is not None for s in result.summaries.values())
+    self_header = ((" self-collisions (spheres) | min self clearance (m) |"
+                    + (" mesh self-collisions | min mesh self clearance (m) |" if refereed else "")) if checked else "")
     lines = [
         "| method | success | reach | time to goal, median / max (s) | mean cost | collisions | joint-limit viol. "
-        "| accel-viol. steps (max excess, rad/s^2) | fallbacks | solve median / p95 (ms) |" + mesh_header,
-        "|---|---|---|---|---|---|---|---|---|---|" + ("---|---|" if refereed else ""),
+        "| accel-viol. steps (max excess, rad/s^2) | fallbacks | solve median / p95 (ms) |" + mesh_header + self_header,
+        "|---|---|---|---|---|---|---|---|---|---|" + ("---|---|" if refereed else "")
+        + (("---|---|" * (2 if refereed else 1)) if checked else ""),
     ]
     for s in result.summaries.values():
         mesh = ""
@@ -553,6 +619,7 @@ def format_table(result: StudyResult) -> str:
             f"{s.collisions} | {s.joint_limit_violations} | {s.acceleration_violation_steps} "
             f"({s.max_acceleration_excess:.2f}) | "
             f"{s.fallbacks} | {s.solve_time_median_ms:.2f} / {s.solve_time_p95_ms:.2f} |" + mesh
+            + (self_cells(s, refereed) if checked else "")
         )
     lines.append("")
     task = result.scenario.task
@@ -569,6 +636,13 @@ def format_table(result: StudyResult) -> str:
                      "mesh collisions count the trials in which a URDF collision mesh touched an obstacle at some plant "
                      "substep (the mesh referee, coal's distances), and the clearance is the smallest signed "
                      "mesh-obstacle distance over the trials (negative: in contact).")
+    if checked:
+        lines.append("Self-collisions ([collision] self = true): trials in which two of the arm's collision spheres on "
+                     "links that can touch overlapped at some plant substep (a failure: success counts them); "
+                     + ("mesh self-collisions: trials in which two of the URDF's collision meshes of such links met "
+                        "(the mesh self referee, coal; its clearance is 0 in contact, as coal reports no depth "
+                        "between meshes). " if refereed else "")
+                     + "Which pairs: docs/arms.md, Self-collision.")
     bounds = [r.friction_acceleration_bound for rs in result.trials.values() for r in rs]
     if max(bounds, default=0.0) > 0.0:
         lines.append(f"Unmodelled plant friction can change an acceleration by at most {max(bounds):.2f} rad/s^2 "

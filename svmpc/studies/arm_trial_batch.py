@@ -109,6 +109,7 @@ class ArmTrialCheck:
     record_replay: bool
     refereed: bool = True  # the trials carry the mesh referee's verdict (the study's default referee)
     time_step: float = 0.01  # s, the task's control period (arrival times are whole steps of it)
+    self_collision: bool = False  # the trials carry self-collision verdicts ([collision] self = true)
 
     def __call__(self, job: tuple[str, int, np.ndarray], result: object) -> None:
         method, trial, x0 = job
@@ -130,9 +131,21 @@ class ArmTrialCheck:
             raise ValueError("its mesh referee fields do not match the study's referee")
         if self.refereed and bool(result.mesh_collided) != (float(result.mesh_min_distance) < 0.0):  # type: ignore[arg-type]
             raise ValueError("its mesh collision verdict disagrees with its mesh clearance")
+        self._check_self(result)
         start = tuple(self.robot.ee_position(np.array(x0[: self.robot.nq], dtype=float)))
         if not all(len(p) == 3 for p in result.ee_path) or result.ee_path[0] != start:
             raise ValueError("its end-effector path does not start at the job's initial state")
+
+    def _check_self(self, result: TrialResult) -> None:
+        """The self-collision fields: present exactly when checked, the verdicts agreeing with the clearances."""
+        checked = (result.self_collided is not None, result.self_min_distance is not None)
+        meshes = (result.mesh_self_collided is not None, result.mesh_self_min_distance is not None)
+        if checked != (self.self_collision,) * 2 or meshes != (self.self_collision and self.refereed,) * 2:
+            raise ValueError("its self-collision fields do not match the study's self-collision check")
+        if self.self_collision and bool(result.self_collided) != (float(result.self_min_distance) < 0.0):  # type: ignore[arg-type]
+            raise ValueError("its self-collision verdict disagrees with its self clearance")
+        if meshes[0] and bool(result.mesh_self_collided) != (float(result.mesh_self_min_distance) <= 0.0):  # type: ignore[arg-type]
+            raise ValueError("its mesh self-collision verdict disagrees with its mesh self clearance")
 
     def _steps_run(self, result: TrialResult) -> int:
         """The steps the trial ran: all of them, or up to its arrival (whole steps, at most all)."""

@@ -4,6 +4,8 @@
 // * SphereObstacleResidual: the K smallest sphere-obstacle signed distances, ascending, and their
 //   Jacobians (svmpc/geometry/arm_collision.py's fused kernel: boxes, spheres, capsules, cylinders
 //   and planes as rounded boxes in their own frames);
+// * SelfPairResidual: the K smallest self-collision sphere-pair distances (self_pairs.hpp;
+//   svmpc/control/self_collision_rows.py's twin);
 // * StepEndAccelerationResidual: ABA(q1, v1, u) after the node's Euler step under the held torque u
 //   (svmpc/control/arm_problem.py's StepEndAcceleration);
 // * BrakingValue and BrakingValueResidual: the certified braking value V_b(x) and its gradient
@@ -28,6 +30,7 @@
 #include "arm_geometry.hpp"
 #include "braking_value.hpp"
 #include "plan_check.hpp"
+#include "self_pairs.hpp"
 
 using crocoddyl::DataCollectorAbstract;
 using crocoddyl::ResidualDataAbstract;
@@ -147,6 +150,89 @@ struct SphereObstacleDataTpl : public crocoddyl::ResidualDataAbstractTpl<Scalar>
         order(model->pairs()) {}
   pinocchio::Data* pinocchio;
   std::vector<Eigen::Vector3d, Eigen::aligned_allocator<Eigen::Vector3d>> centers;
+  std::vector<double> distances;
+  std::vector<long> order;
+};
+
+// r = the `rows` smallest self-collision pair distances of the arm, ascending (ties by pair index), times
+// `scale`; every pair in pair order when rows >= pairs (svmpc/control/self_collision_rows.py's twin).
+template <typename Scalar>
+struct SelfPairDataTpl;
+
+template <typename Scalar>
+class SelfPairResidualTpl : public crocoddyl::ResidualModelAbstractTpl<Scalar> {
+ public:
+  typedef crocoddyl::ResidualModelAbstractTpl<Scalar> Base;
+  typedef SelfPairDataTpl<Scalar> Data;
+
+  SelfPairResidualTpl(std::shared_ptr<StateMultibody> state, std::size_t nu, std::shared_ptr<SelfPairs> pairs,
+                      std::size_t rows, double scale)
+      : Base(state, clamp_rows(rows, pairs), nu, true, false, false), pairs_(pairs), scale_(scale) {
+    if (pairs_->spheres.mask.cols() != static_cast<long>(state->get_nv()))
+      throw std::invalid_argument("self pairs: the mask's columns differ from the model's joint speeds");
+    for (int j : pairs_->spheres.joints)
+      if (j < 0 || j >= state->get_pinocchio()->njoints) throw std::invalid_argument("self pairs: no such joint");
+  }
+
+  void calc(const std::shared_ptr<ResidualDataAbstract>& data, const VectorRef&, const VectorRef&) override {
+    Data* d = static_cast<Data*>(data.get());
+    pairs_->centers(d->pinocchio->oMi, &d->centers);
+    const long p = pairs_->size();
+    for (long k = 0; k < p; ++k) d->distances[k] = pairs_->distance(k, d->centers);
+    std::iota(d->order.begin(), d->order.end(), 0L);
+    if (static_cast<long>(this->nr_) < p) {
+      const std::vector<double>& distances = d->distances;
+      std::partial_sort(d->order.begin(), d->order.begin() + this->nr_, d->order.end(), [&distances](long a, long b) {
+        const double da = std::isnan(distances[a]) ? INFINITY : distances[a];
+        const double db = std::isnan(distances[b]) ? INFINITY : distances[b];
+        return da < db || (da == db && a < b);
+      });
+    }
+    for (long i = 0; i < static_cast<long>(this->nr_); ++i) d->r[i] = scale_ * d->distances[d->order[i]];
+  }
+  void calc(const std::shared_ptr<ResidualDataAbstract>& data, const VectorRef& x) override {
+    calc(data, x, this->unone_);
+  }
+
+  // (calcDiff follows calc at the same point: calc's centres and order stand)
+  void calcDiff(const std::shared_ptr<ResidualDataAbstract>& data, const VectorRef&, const VectorRef&) override {
+    Data* d = static_cast<Data*>(data.get());
+    d->Rx.setZero();
+    const long nv = pairs_->spheres.mask.cols();
+    for (long i = 0; i < static_cast<long>(this->nr_); ++i)
+      pairs_->distance_derivative(d->order[i], d->centers, d->pinocchio->J, scale_, d->Rx.row(i).head(nv));
+  }
+  void calcDiff(const std::shared_ptr<ResidualDataAbstract>& data, const VectorRef& x) override {
+    calcDiff(data, x, this->unone_);
+  }
+
+  std::shared_ptr<ResidualDataAbstract> createData(DataCollectorAbstract* const collector) override {
+    return std::allocate_shared<Data>(Eigen::aligned_allocator<Data>(), this, collector);
+  }
+  std::shared_ptr<SelfPairs> pairs() const { return pairs_; }
+  long pair_count() const { return pairs_->size(); }
+
+ private:
+  static std::size_t clamp_rows(std::size_t rows, const std::shared_ptr<SelfPairs>& pairs) {
+    if (!pairs) throw std::invalid_argument("self rows need self pairs");
+    return std::max<std::size_t>(1, std::min(rows, static_cast<std::size_t>(pairs->size())));
+  }
+  std::shared_ptr<SelfPairs> pairs_;
+  double scale_;
+};
+
+template <typename Scalar>
+struct SelfPairDataTpl : public crocoddyl::ResidualDataAbstractTpl<Scalar> {
+  EIGEN_MAKE_ALIGNED_OPERATOR_NEW
+  typedef crocoddyl::ResidualDataAbstractTpl<Scalar> Base;
+  template <template <typename> class Model>
+  SelfPairDataTpl(Model<Scalar>* const model, DataCollectorAbstract* const collector)
+      : Base(model, collector),
+        pinocchio(shared_pinocchio(collector)),
+        distances(model->pair_count()),
+        order(model->pair_count()) {}
+  pinocchio::Data* pinocchio;
+  Centers centers;
   std::vector<double> distances;
   std::vector<long> order;
 };
@@ -369,6 +455,7 @@ struct BrakingValueDataTpl : public crocoddyl::ResidualDataAbstractTpl<Scalar> {
 };
 
 typedef SphereObstacleResidualTpl<double> SphereObstacleResidual;
+typedef SelfPairResidualTpl<double> SelfPairResidual;
 typedef StepEndAccelerationResidualTpl<double> StepEndAccelerationResidual;
 typedef ScaledResidualTpl<double> ScaledResidual;
 typedef BrakingValueResidualTpl<double> BrakingValueResidual;
@@ -409,6 +496,16 @@ BOOST_PYTHON_MODULE(svmpc_arm_rows) {
           (bp::arg("state"), bp::arg("nu"), bp::arg("spheres"), bp::arg("obstacles"), bp::arg("rows"),
            bp::arg("scale"))))
       .add_property("pairs", &SphereObstacleResidual::pairs);
+  bp::class_<SelfPairs, std::shared_ptr<SelfPairs>, boost::noncopyable>(
+      "SelfPairs", bp::init<bp::list, MatrixXd, VectorXd, MatrixXd, MatrixXd>(
+                       (bp::arg("joints"), bp::arg("offsets"), bp::arg("radii"), bp::arg("mask"), bp::arg("pairs"))))
+      .add_property("size", &SelfPairs::size);
+  bp::class_<SelfPairResidual, bp::bases<ResidualModelAbstract>, std::shared_ptr<SelfPairResidual>,
+             boost::noncopyable>(
+      "SelfPairResidual", bp::init<std::shared_ptr<StateMultibody>, std::size_t, std::shared_ptr<SelfPairs>,
+                                   std::size_t, double>(
+                              (bp::arg("state"), bp::arg("nu"), bp::arg("pairs"), bp::arg("rows"), bp::arg("scale"))))
+      .add_property("pairs", &SelfPairResidual::pair_count);
   bp::class_<StepEndAccelerationResidual, bp::bases<ResidualModelAbstract>,
              std::shared_ptr<StepEndAccelerationResidual>, boost::noncopyable>(
       "StepEndAccelerationResidual",
@@ -424,7 +521,8 @@ BOOST_PYTHON_MODULE(svmpc_arm_rows) {
                           (bp::arg("state"), bp::arg("spheres"), bp::arg("obstacles"), bp::arg("a_lo"),
                            bp::arg("a_hi"), bp::arg("q_lower"), bp::arg("q_upper"), bp::arg("v_max"),
                            bp::arg("reach"), bp::arg("sample_dt"), bp::arg("cylinder_relaxation"))))
-      .add_property("state_dim", &BrakingValue::state_dim);
+      .add_property("state_dim", &BrakingValue::state_dim)
+      .def("set_self_pairs", &BrakingValue::set_self_pairs, (bp::arg("pairs"), bp::arg("reach")));
   bp::class_<BrakingValueResidual, bp::bases<ResidualModelAbstract>, std::shared_ptr<BrakingValueResidual>,
              boost::noncopyable>(
       "BrakingValueResidual", bp::init<std::shared_ptr<StateMultibody>, std::size_t, std::shared_ptr<BrakingValue>,

@@ -8,6 +8,7 @@
 #include <pinocchio/algorithm/kinematics.hpp>
 
 #include "arm_geometry.hpp"
+#include "self_pairs.hpp"
 
 using crocoddyl::StateMultibody;
 
@@ -33,6 +34,16 @@ class BrakingValue {
   }
   long state_dim() const { return 2 * n_; }
 
+  // Add the arm's self-collision pairs to the value (their reach radii: rho_i + rho_j, (p, n)).
+  void set_self_pairs(std::shared_ptr<SelfPairs> pairs, const MatrixXd& reach) {
+    if (!pairs || reach.rows() != pairs->size() || reach.cols() != n_ || pairs->spheres.mask.cols() != n_)
+      throw std::invalid_argument("braking value: self pairs and their reach radii (p, n) must agree");
+    for (int j : pairs->spheres.joints)
+      if (j < 0 || j >= model_->njoints) throw std::invalid_argument("braking value: self pairs name no such joint");
+    self_ = pairs;
+    self_reach_ = reach;
+  }
+
   // V_b(x); its gradient into `gradient` (size 2n).
   double evaluate(const VectorRef& x, Eigen::Ref<VectorXd> gradient) {
     const long n = n_, m = spheres_->size(), k = obstacles_->size();
@@ -45,6 +56,9 @@ class BrakingValue {
       s[i] = v[i] > 0.0 ? 1.0 : (v[i] < 0.0 ? -1.0 : 0.0);
     }
     const VectorXd slack = 0.5 * sample_dt_ * (reach_ * v.cwiseAbs());
+    const VectorXd self_slack = self_ ? VectorXd(0.5 * sample_dt_ * (self_reach_ * v.cwiseAbs())) : VectorXd();
+    double self_value = INFINITY, self_t = 0.0;
+    long self_pair = 0;
     const double horizon = ti.maxCoeff();
     const double samples = std::ceil(horizon / sample_dt_ - 1e-12);
     // a diverged iterate (speeds far beyond any limit) would sample for hours: refused, so the solve fails
@@ -66,6 +80,13 @@ class BrakingValue {
         const double bounded = nearest - slack[sphere];
         if (bounded < best) best = bounded, best_t = t, best_sphere = sphere;
       }
+      if (self_) {
+        self_->centers(data_.oMi, &self_centers_);
+        for (long pair = 0; pair < self_->size(); ++pair) {
+          const double bounded = self_->distance(pair, self_centers_) - self_slack[pair];
+          if (bounded < self_value) self_value = bounded, self_t = t, self_pair = pair;
+        }
+      }
     }
     double cyl_value = best + relaxation_;
     bool now_active = false;
@@ -83,6 +104,16 @@ class BrakingValue {
       if (margin < speed) speed = margin, i_speed = i;
     }
     gradient.setZero();
+    // the active term: the first smallest of (obstacles, stop, speed, self pairs), as the Python argmin
+    if (self_value < cyl_value && self_value < stop && self_value < speed) {
+      const VectorXd qt = braked(q, v, b, ti, s, self_t);
+      forward(qt, true);
+      self_->centers(data_.oMi, &self_centers_);
+      self_->distance_derivative(self_pair, self_centers_, data_.J, 1.0, gradient.head(n));
+      for (long i = 0; i < n; ++i)
+        gradient[n + i] = gradient[i] * std::min(self_t, ti[i]) - 0.5 * sample_dt_ * self_reach_(self_pair, i) * s[i];
+      return self_value;
+    }
     if (cyl_value <= stop && cyl_value <= speed) {
       const VectorXd qt = braked(q, v, b, ti, s, best_t);
       forward(qt, true);
@@ -143,4 +174,7 @@ class BrakingValue {
   double sample_dt_, relaxation_;
   long n_;
   std::vector<Eigen::Vector3d, Eigen::aligned_allocator<Eigen::Vector3d>> centers_;
+  std::shared_ptr<SelfPairs> self_;  // the arm's self-collision pairs (null: obstacles only)
+  MatrixXd self_reach_;
+  Centers self_centers_;
 };

@@ -25,6 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from svmpc.errors import ConfigError
 from svmpc.geometry.jax_shapes import obstacle_distances
 from svmpc.geometry.solid_shapes import SolidShape
 from svmpc.systems.jax_kinematics import ArmKinematics, sphere_centers
@@ -61,6 +62,9 @@ class ArmSafetySpec:
         """The spec of an arm scenario (its robot built unless given): spheres x obstacles, limits, box."""
         from svmpc.scenarios.arm_setup import arm_collision, build_arm
 
+        if scenario.self_collision:  # the batched (JAX) values here know the sphere-obstacle pairs only
+            raise ConfigError(f"{scenario.name}: learned and extended arm values do not support [collision] "
+                              "self = true yet; use the braking value (--value braking)")
         robot = robot or build_arm(scenario)
         collision = arm_collision(scenario, robot)
         spheres = collision.spheres
