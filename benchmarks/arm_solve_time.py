@@ -1,7 +1,7 @@
 """Per-step solve time of the arm MPC (baseline and SV-MPC with V_b) on any arm scenario.
 
 Usage: python benchmarks/arm_solve_time.py [--scenario F] [--trials N] [--backends B,..] [--threads T,..]
-                                           [--profile]
+                                           [--profile] [--without-self]
 
 The default scenario is the paper's iiwa file.  Every combination of node backend (``python``: the
 rows written in Python; ``native``: the compiled rows, svmpc.control.native_arm_rows) and Crocoddyl
@@ -13,6 +13,10 @@ the rejected plans and the rollouts' mean cost.  Targets (issue 17): the iiwa at
 <= 2.5 ms, p99 <= 8 ms, max <= 12 ms; the Panda with >= 20 spheres and 3 obstacles median <= 3 ms,
 p99 <= 10 ms.  ``--profile`` prints where an SV-MPC step's time goes on the first combination
 (cProfile, top functions by own time: Python only; C++ shows as its caller's own time).
+``--without-self`` (a scenario with ``[collision] self = true``) also runs every combination with the
+self-collision check off, from the same initial states (drawn with it on), and times one running node's and
+the terminal node's calc + calcDiff with and without the self pairs at seeded states (the rows' own cost:
+the closed loops differ, since without the check the arms go elsewhere).
 """
 
 from __future__ import annotations
@@ -21,12 +25,13 @@ import argparse
 import cProfile
 import os
 import pstats
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from svmpc.control.arm_controllers import arm_settings, braking_value_function
 from svmpc.control.node_backend import check_backend
+from svmpc.control.self_collision_rows import DEFAULT_SELF_ROWS
 from svmpc.scenarios.arm_scenario import load_arm_scenario
 from svmpc.scenarios.shipped import load_shipped
 from svmpc.scenarios.arm_setup import arm_collision, build_arm
@@ -49,6 +54,8 @@ def main() -> None:
     parser.add_argument("--backends", default="native", help="comma list of python, native (default native)")
     parser.add_argument("--threads", default="1", help="comma list of Crocoddyl thread counts (default 1)")
     parser.add_argument("--profile", action="store_true")
+    parser.add_argument("--without-self", action="store_true",
+                        help="also run with [collision] self off, from the same initial states")
     args = parser.parse_args()
     backends = [check_backend(b) for b in args.backends.split(",")]
     threads = [int(t) for t in args.threads.split(",")]
@@ -61,38 +68,91 @@ def main() -> None:
     print(f"{scenario.name}: {robot.nq} joints, {collision.spheres.size} spheres, {len(scenario.obstacles)} "
           f"obstacles; h = {base.horizon}, dt = {base.time_step}, SQP <= {base.max_sqp_iterations}, "
           f"QP <= {base.max_qp_iterations}, {args.trials} rollouts of {scenario.task.steps} steps")
+    variants = {"": (scenario, braking)}
+    if args.without_self:
+        if not scenario.self_collision:
+            parser.error("--without-self needs a scenario with [collision] self = true")
+        plain = replace(scenario, self_collision=False, srdf_disabled=None)
+        variants[" (no self)"] = (plain, braking_value_function(plain, robot))
+        pairs = collision.self_collision
+        print(f"self-collision: {pairs.pair_count} sphere pairs of {pairs.spheres.size} spheres, "
+              f"the {min(pairs.pair_count, DEFAULT_SELF_ROWS)} nearest as rows per node")
     combos = [(backend, count) for backend in sorted(backends, key=lambda b: b == "python") for count in threads]
-    tallies = {(m, b, t): Tally() for m in ("baseline", "sv-mpc-braking") for b, t in combos}
+    tallies = {(m + suffix, b, t): Tally() for suffix in variants for m in ("baseline", "sv-mpc-braking")
+               for b, t in combos}
     profile = cProfile.Profile() if args.profile else None
     for backend, count in combos:
         for i, x0 in enumerate(x0s):
             os.environ["SVMPC_NODE_BACKEND"] = backend  # the study's builders are on auto
             settings = arm_settings(scenario, threads=count)
-            for method, vf in (("baseline", None), ("sv-mpc-braking", braking)):
-                tally = tallies[(method, backend, count)]
-                profiling = profile is not None and vf is not None and (backend, count) == combos[0]
-                if profiling:
-                    profile.enable()
-                records = []
-                result = run_trial(method, i, x0, scenario, robot, vf, settings,
-                                   observe=lambda c: records.append(c.records[-1]))
-                if profiling:
-                    profile.disable()
-                tally.solve += [r.solve_time * 1e3 for r in records]
-                tally.step += [r.step_time * 1e3 for r in records]
-                tally.qp += [r.qp_iterations for r in records]
-                tally.rejected += sum(r.used_fallback for r in records)
-                tally.costs.append(result.cost)
-    print(f"{'method':16s} {'backend':8s} {'thr':>3s}  solve median / p99 / max ms   step median / p99 ms  "
+            for suffix, (variant, value) in variants.items():
+                for method, vf in (("baseline", None), ("sv-mpc-braking", value)):
+                    _rollout(tallies[(method + suffix, backend, count)], method, i, x0, variant, robot, vf, settings,
+                             profile if profile is not None and vf is not None and (backend, count) == combos[0]
+                             and not suffix else None)
+    print(f"{'method':26s} {'backend':8s} {'thr':>3s}  solve median / p99 / max ms   step median / p99 ms  "
           f"over 10 ms  QP iters  rejected  mean cost")
     for (method, backend, count), tally in tallies.items():
         solve, step = np.array(tally.solve), np.array(tally.step)
-        print(f"{method:16s} {backend:8s} {count:3d}  {np.median(solve):6.2f} / {np.percentile(solve, 99):6.2f} / "
+        print(f"{method:26s} {backend:8s} {count:3d}  {np.median(solve):6.2f} / {np.percentile(solve, 99):6.2f} / "
               f"{solve.max():6.2f}      {np.median(step):6.2f} / {np.percentile(step, 99):6.2f}     "
               f"{np.mean(step > 10.0):6.1%}   {np.median(tally.qp):6.0f}   {tally.rejected:5d} / {solve.size}"
               f"   {np.mean(tally.costs):.4f}")
+    if args.without_self:
+        print("node calc + calcDiff (median / max us over 500 seeded states, |v| <= v_max):")
+        for backend, _ in combos:
+            for suffix, (variant, value) in variants.items():
+                running, terminal = _node_times(variant, robot, value, backend)
+                print(f"  {backend:8s} {suffix or ' (self)':10s} running node {running[0]:7.1f} / {running[1]:7.1f}"
+                      f"   terminal node (V_b row) {terminal[0]:7.1f} / {terminal[1]:7.1f}")
     if profile is not None:
         pstats.Stats(profile).sort_stats("tottime").print_stats(12)
+
+
+def _node_times(scenario, robot, value, backend: str) -> tuple[tuple[float, float], tuple[float, float]]:
+    """(median, max) us of calc + calcDiff of running node 1 and of the SV-MPC terminal node."""
+    import time
+
+    from svmpc.control.arm_problem import ArmGoalTask, ArmProblemBuilder
+    from svmpc.control.problem_builder import TerminalValueRow
+
+    settings = arm_settings(scenario)
+    builder = ArmProblemBuilder.from_scenario(scenario, robot, backend=backend)
+    models = builder.build(ArmGoalTask(goal=scenario.task.goal), settings.horizon, settings.time_step,
+                           TerminalValueRow(value, settings.value_margin, settings.value_scale))
+    rng = np.random.default_rng(0)
+    states = [np.concatenate([rng.uniform(robot.q_lower, robot.q_upper), rng.uniform(-robot.v_max, robot.v_max)])
+              for _ in range(500)]
+    out = []
+    for model, control in ((models.running[1], np.zeros(robot.nq)), (models.terminal, None)):
+        data, times = model.createData(), []
+        for x in states:
+            start = time.perf_counter()
+            if control is None:
+                model.calc(data, x)
+                model.calcDiff(data, x)
+            else:
+                model.calc(data, x, control)
+                model.calcDiff(data, x, control)
+            times.append((time.perf_counter() - start) * 1e6)
+        out.append((float(np.median(times)), float(np.max(times))))
+    return out[0], out[1]
+
+
+def _rollout(tally: Tally, method: str, trial: int, x0: np.ndarray, scenario, robot, vf, settings,
+             profile: cProfile.Profile | None) -> None:
+    """One rollout of ``method``, its steps' times added to ``tally`` (profiled when ``profile`` is given)."""
+    if profile is not None:
+        profile.enable()
+    records = []
+    result = run_trial(method, trial, x0, scenario, robot, vf, settings, observe=lambda c: records.append(c.records[-1]))
+    if profile is not None:
+        profile.disable()
+    tally.solve += [r.solve_time * 1e3 for r in records]
+    tally.step += [r.step_time * 1e3 for r in records]
+    tally.qp += [r.qp_iterations for r in records]
+    tally.rejected += sum(r.used_fallback for r in records)
+    tally.costs.append(result.cost)
 
 
 if __name__ == "__main__":

@@ -54,6 +54,7 @@ if TYPE_CHECKING:
 # scenario's box is checked against it when parsed (svmpc.scenarios.arm_scenario.check_braking_time); here
 # it refuses a diverged solver iterate's endless path.
 MAX_SAMPLES = MAX_BRAKING_SAMPLES
+_SELF_CHUNK = 2048  # braking-path samples per vectorised evaluation of the self pairs
 
 
 def braking_acceleration(v: np.ndarray, a_lo: np.ndarray, a_hi: np.ndarray, control_dt: float) -> np.ndarray:
@@ -99,6 +100,9 @@ class BrakingValueFunction:
         self._radii = collision.spheres.reach_radii()  # (m, n)
         self.self_collision = collision.self_collision  # the arm's sphere pairs (None: obstacles only)
         self._pair_radii = None if self.self_collision is None else self.self_collision.reach_radii()  # (p, n)
+        # the smallest a self pair's distance can be: -(r_i + r_j) (centres apart by >= 0)
+        self._self_floor = (0.0 if self.self_collision is None
+                            else -float(np.max(self.self_collision.spheres.radii()[self.self_collision.pairs].sum(axis=1))))
 
     @classmethod
     def from_scenario(cls, scenario: "ArmScenario",
@@ -244,10 +248,20 @@ class BrakingValueFunction:
         speed_margins = robot.v_max - np.abs(v)
         i_stop, i_speed = int(np.argmin(stop_margins)), int(np.argmin(speed_margins))
         terms: tuple[float, ...] = (cyl_value, float(stop_margins[i_stop]), float(speed_margins[i_speed]))
+        self_sample = self_pair = 0
         if self.self_collision is not None:  # the arm's own sphere pairs along the same path (never relaxed)
-            pairs = self.self_collision.pair_distances_along(qt) - 0.5 * self.sample_dt * (self._pair_radii @ np.abs(v))
-            self_sample, self_pair = np.unravel_index(int(np.argmin(pairs)), pairs.shape)
-            terms += (float(pairs[self_sample, self_pair]),)
+            pair_slack = 0.5 * self.sample_dt * (self._pair_radii @ np.abs(v))  # (p,)
+            # a pair distance is >= -(r_i + r_j): when even that, less the largest slack, is not below the stop
+            # and speed terms (a diverged iterate's speeds), the self term cannot be the minimum (argmin's ties go
+            # to the earlier terms) and its samples are skipped: the same value, without sampling
+            if self._self_floor - float(pair_slack.max()) < min(terms[1], terms[2]):
+                best_self = math.inf
+                for start in range(0, len(qt), _SELF_CHUNK):  # (T, p) in chunks: bounded memory on long paths
+                    chunk = self.self_collision.pair_distances_along(qt[start:start + _SELF_CHUNK]) - pair_slack
+                    k, pair = np.unravel_index(int(np.argmin(chunk)), chunk.shape)
+                    if chunk[k, pair] < best_self:
+                        best_self, self_sample, self_pair = float(chunk[k, pair]), start + int(k), int(pair)
+                terms += (best_self,)
         active = int(np.argmin(terms))
         value = terms[active]
         if not gradient:

@@ -95,7 +95,7 @@ def box_braking_time(scenario: ArmScenario) -> float:
 class BrakingOutcome:
     """One braking rollout on the plant."""
 
-    min_clearance: float  # m, the closest sphere-obstacle approach (< 0: in an obstacle)
+    min_clearance: float  # m, the closest sphere-obstacle (and, with [collision] self, sphere-pair) approach
     collided: bool
     limits_violated: bool  # a joint range or speed limit left
     stopped: bool  # every joint at rest, held for HOLD_STEPS periods, in time
@@ -117,6 +117,8 @@ def brake_on_plant(scenario: ArmScenario, robot: FixedBaseArm, policy: BrakingPo
     tau_max = np.asarray(robot.torque_limits, dtype=float)
     q, v = np.array(x0[:n], dtype=float), np.array(x0[n:], dtype=float)
     clearance = float(plant.collision.pair_distances(q).min())
+    if plant.self_pairs is not None:  # [collision] self = true: the arm's own sphere pairs are part of the promise
+        clearance = min(clearance, plant.self_pairs.min_distance(q))
     budget = math.ceil((model_braking_time(scenario, v) + STOP_MARGIN_S) / dt) + HOLD_STEPS
     saturated, finite, resting, steps = False, True, 0, 0
     while steps < budget and resting < HOLD_STEPS:
@@ -135,8 +137,8 @@ def brake_on_plant(scenario: ArmScenario, robot: FixedBaseArm, policy: BrakingPo
             finite = False
             break
         resting = resting + 1 if float(np.max(np.abs(v), initial=0.0)) <= REST_SPEED else 0
-    clearance = min(clearance, float(plant.min_distance))
-    return BrakingOutcome(min_clearance=clearance, collided=clearance < 0.0 or plant.entered,
+    clearance = min(clearance, float(plant.min_distance), float(plant.self_min_distance))
+    return BrakingOutcome(min_clearance=clearance, collided=clearance < 0.0 or plant.entered or plant.self_entered,
                           limits_violated=plant.limits_bad, stopped=finite and resting >= HOLD_STEPS,
                           finite=finite, saturated=saturated, left_box=plant.acceleration_steps > 0, steps=steps)
 

@@ -640,8 +640,8 @@ def format_table(result: StudyResult) -> str:
         lines.append("Self-collisions ([collision] self = true): trials in which two of the arm's collision spheres on "
                      "links that can touch overlapped at some plant substep (a failure: success counts them); "
                      + ("mesh self-collisions: trials in which two of the URDF's collision meshes of such links met "
-                        "(the mesh self referee, coal; its clearance is 0 in contact, as coal reports no depth "
-                        "between meshes). " if refereed else "")
+                        "(the mesh self referee, coal; its clearance is <= 0 in contact: 0 between two meshes, as "
+                        "coal reports no depth there). " if refereed else "")
                      + "Which pairs: docs/arms.md, Self-collision.")
     bounds = [r.friction_acceleration_bound for rs in result.trials.values() for r in rs]
     if max(bounds, default=0.0) > 0.0:

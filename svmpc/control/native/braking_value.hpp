@@ -42,6 +42,9 @@ class BrakingValue {
       if (j < 0 || j >= model_->njoints) throw std::invalid_argument("braking value: self pairs name no such joint");
     self_ = pairs;
     self_reach_ = reach;
+    self_floor_ = 0.0;
+    for (long p = 0; p < pairs->size(); ++p)
+      self_floor_ = std::min(self_floor_, -(pairs->spheres.radii[pairs->first[p]] + pairs->spheres.radii[pairs->second[p]]));
   }
 
   // V_b(x); its gradient into `gradient` (size 2n).
@@ -67,6 +70,22 @@ class BrakingValue {
       throw std::invalid_argument("braking value: the braking path from this state needs more than " +
                                   std::to_string(static_cast<long>(kMaxSamples)) + " samples");
     const long count = static_cast<long>(samples);
+    // the stop and speed terms (they do not depend on the samples)
+    VectorXd q_stop(n);
+    for (long i = 0; i < n; ++i) q_stop[i] = q[i] + v[i] * ti[i] - 0.5 * s[i] * b[i] * ti[i] * ti[i];
+    long i_stop = 0, i_speed = 0;
+    double stop = INFINITY, speed = INFINITY;
+    for (long i = 0; i < 2 * n; ++i) {
+      const double margin = i < n ? q_stop[i] - q_lower_[i] : q_upper_[i - n] - q_stop[i - n];
+      if (margin < stop) stop = margin, i_stop = i;
+    }
+    for (long i = 0; i < n; ++i) {
+      const double margin = v_max_[i] - std::abs(v[i]);
+      if (margin < speed) speed = margin, i_speed = i;
+    }
+    // the self pairs cannot be the minimum when even -(r_i + r_j) less the largest slack is not below the stop and
+    // speed terms (the Python value's shortcut: the same value without sampling them)
+    const bool sample_self = self_ && self_floor_ - self_slack.maxCoeff() < std::min(stop, speed);
     double best = INFINITY, best_t = 0.0, now = INFINITY;
     long best_sphere = 0;
     for (long sample = 0; sample <= count; ++sample) {
@@ -80,7 +99,7 @@ class BrakingValue {
         const double bounded = nearest - slack[sphere];
         if (bounded < best) best = bounded, best_t = t, best_sphere = sphere;
       }
-      if (self_) {
+      if (sample_self) {
         self_->centers(data_.oMi, &self_centers_);
         for (long pair = 0; pair < self_->size(); ++pair) {
           const double bounded = self_->distance(pair, self_centers_) - self_slack[pair];
@@ -91,18 +110,6 @@ class BrakingValue {
     double cyl_value = best + relaxation_;
     bool now_active = false;
     if (relaxation_ > 0.0 && now < cyl_value) cyl_value = now, best_t = 0.0, now_active = true;
-    VectorXd q_stop(n);
-    for (long i = 0; i < n; ++i) q_stop[i] = q[i] + v[i] * ti[i] - 0.5 * s[i] * b[i] * ti[i] * ti[i];
-    long i_stop = 0, i_speed = 0;
-    double stop = INFINITY, speed = INFINITY;
-    for (long i = 0; i < 2 * n; ++i) {
-      const double margin = i < n ? q_stop[i] - q_lower_[i] : q_upper_[i - n] - q_stop[i - n];
-      if (margin < stop) stop = margin, i_stop = i;
-    }
-    for (long i = 0; i < n; ++i) {
-      const double margin = v_max_[i] - std::abs(v[i]);
-      if (margin < speed) speed = margin, i_speed = i;
-    }
     gradient.setZero();
     // the active term: the first smallest of (obstacles, stop, speed, self pairs), as the Python argmin
     if (self_value < cyl_value && self_value < stop && self_value < speed) {
@@ -176,5 +183,6 @@ class BrakingValue {
   std::vector<Eigen::Vector3d, Eigen::aligned_allocator<Eigen::Vector3d>> centers_;
   std::shared_ptr<SelfPairs> self_;  // the arm's self-collision pairs (null: obstacles only)
   MatrixXd self_reach_;
+  double self_floor_ = 0.0;  // the smallest a self pair's distance can be, -max(r_i + r_j)
   Centers self_centers_;
 };

@@ -116,3 +116,16 @@ def test_learned_values_refuse_self_collision(panda):
     scenario, robot, _, _ = panda
     with pytest.raises(ConfigError, match="self = true"):
         ArmSafetySpec.from_scenario(scenario, robot)
+
+
+def test_a_diverged_iterate_skips_the_self_samples_and_keeps_the_value(panda, monkeypatch):
+    """Far beyond the speed limits the speed term is below anything a self pair can reach: V_b is that term,
+    computed without sampling the pairs (a solver's diverged iterate would otherwise sample them for long)."""
+    _, robot, on, off = panda
+    x = np.concatenate([np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]), np.full(robot.nq, 60.0)])
+    calls = []
+    monkeypatch.setattr(type(on.collision.self_collision), "pair_distances_along",
+                        lambda self, qs: calls.append(len(qs)) or np.zeros((len(qs), self.pair_count)))
+    value, grad = on.value_and_gradient(x)
+    assert not calls and value < float(np.min(robot.v_max)) - 60.0 + 1e-9  # a stop or speed term
+    assert value == off.value(x) and np.array_equal(grad, off.value_and_gradient(x)[1])

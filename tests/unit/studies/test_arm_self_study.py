@@ -73,3 +73,21 @@ def test_without_self_collision_the_outputs_have_no_self_fields(tmp_path: Path):
     for fields in (data["summaries"]["baseline"], data["trials"]["baseline"][0]):
         assert not set(fields) & set(SELF_FIELDS)
     assert np.isfinite(trial.min_distance)
+
+
+def test_braking_on_the_plant_counts_self_collisions():
+    """svmpc verify's braking rollouts: a start whose braking path folds the arm into itself fails."""
+    from svmpc.safety.braking_value import BrakingValueFunction
+    from svmpc.scenarios.arm_setup import build_arm
+    from svmpc.studies.arm_braking_check import brake_on_plant
+
+    scenario = load_arm_scenario(SELF)
+    robot = build_arm(scenario)
+    value = BrakingValueFunction.from_scenario(scenario, robot)
+    # clear of itself now (nearest pair 8 cm) but folding fast: braking stops with a self pair 7 cm deep
+    x = np.concatenate([[0.0, -0.3, 0.0, -2.356, 0.0, 1.571, 0.785], [0.0, 0.8, 0.0, -2.0, 0.0, -1.0, 0.0]])
+    assert value.collision.self_collision.min_distance(x[: robot.nq]) > 0.05 and value.value(x) < 0.0
+    outcome = brake_on_plant(scenario, robot, value, x)
+    assert outcome.collided and outcome.min_clearance < -0.02 and not outcome.limits_violated
+    start = np.concatenate([np.array(scenario.initial_states.posture), np.zeros(robot.nq)])  # at rest, clear
+    assert not brake_on_plant(scenario, robot, value, start).failed
