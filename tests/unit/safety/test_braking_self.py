@@ -129,3 +129,15 @@ def test_a_diverged_iterate_skips_the_self_samples_and_keeps_the_value(panda, mo
     value, grad = on.value_and_gradient(x)
     assert not calls and value < float(np.min(robot.v_max)) - 60.0 + 1e-9  # a stop or speed term
     assert value == off.value(x) and np.array_equal(grad, off.value_and_gradient(x)[1])
+
+
+def test_the_model_error_tube_widens_the_self_term_too(panda, self_limited):
+    """With a deceleration error bound each centre may leave the model's path by rho . (tube v^2): the self
+    term subtracts both spheres', and its gradient stays the active term's."""
+    _, robot, on, _ = panda
+    tubed = BrakingValueFunction(robot, on.collision, on.a_lo, on.a_hi, on.tau_max, on.sample_dt, on.control_dt,
+                                 on.plant_substeps, decel_error=np.full(robot.nq, 0.1))
+    for x in self_limited[:3]:
+        value, grad = tubed.value_and_gradient(x)
+        assert value < on.value(x)
+        check_gradient(tubed.value, grad, x, rtol=1e-4, atol=1e-6, step=1e-7)
