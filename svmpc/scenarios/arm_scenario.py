@@ -44,6 +44,7 @@ from svmpc.config.toml_fields import (
 from svmpc.errors import ConfigError
 from svmpc.geometry.arm_spheres import CollisionSphere
 from svmpc.geometry.solid_shapes import SolidShape, solid_shape_from_table
+from svmpc.scenarios.arm_self_collision import SELF_COLLISION_KEYS, parse_self_collision, self_collision_description
 from svmpc.systems.fixed_base_arm import ArmSpec, build_arm_model
 from svmpc.systems.robot_descriptions import model_from_urdf_text, resolve_urdf
 from svmpc.systems.urdf_files import read_urdf
@@ -100,6 +101,10 @@ class ArmScenario:
     source: str = field(default="<memory>", compare=False)
     places: tuple[tuple[str, tuple[float, float, float]], ...] = ()  # [[places]]: labels, not in the safety hash
     model_error: ModelErrorBounds | None = None  # [model_error]: how far the model may be off (None: exact)
+    # [collision] self: also keep the arm's spheres apart from each other (svmpc.geometry.self_collision);
+    # srdf_disabled: the link pairs the robot's SRDF disables (None: no SRDF, the adjacency fallback)
+    self_collision: bool = False
+    srdf_disabled: tuple[tuple[str, str], ...] | None = None
 
     def place_positions(self) -> dict[str, tuple[float, float, float]]:
         """The named end-effector places a task may refer to, name -> (x, y, z) in m."""
@@ -125,7 +130,9 @@ class ArmScenario:
                                  for k in ("position_lower", "position_upper", "velocity", "torque")}},
             "collision": {"mode": self.sphere_mode, "max_spheres": self.max_spheres, "padding": self.padding,
                           "spheres": [{"link": s.link, "center": list(s.center), "radius": s.radius}
-                                      for s in self.spheres]},
+                                      for s in self.spheres],
+                          **({"self": self_collision_description(self.srdf_disabled)} if self.self_collision
+                             else {})},
             "obstacles": [shape.describe() for shape in self.obstacles],
             "acceleration": {"lower": list(self.acceleration_lower), "upper": list(self.acceleration_upper),
                              "braking_fraction": self.braking_fraction},
@@ -162,6 +169,8 @@ def parse_arm_scenario(data: Mapping[str, Any], source: str = "<memory>") -> Arm
     robot_name, spec = _parse_robot(robot_table, f"{where}.robot")
     n = len(spec.joints)
     mode, spheres, max_spheres, padding = _parse_collision(data.get("collision", {}), f"{where}.collision")
+    self_collision, srdf_disabled = parse_self_collision(data.get("collision", {}), f"{where}.collision", mode,
+                                                         robot_table)
     obstacles = _parse_obstacles(data.get("obstacles"), f"{where}.obstacles")
     box = sub_table(data, "acceleration", where)
     lower, upper = _parse_box(box, f"{where}.acceleration", n)
@@ -184,7 +193,8 @@ def parse_arm_scenario(data: Mapping[str, Any], source: str = "<memory>") -> Arm
     scenario = ArmScenario(name, robot_name, spec, mode, spheres, max_spheres, padding, obstacles, lower, upper,
                            task, initial, braking_fraction, row_scale, node_backend, source, places,
                            parse_model_error(sub_table(data, "model_error", where), f"{where}.model_error")
-                           if "model_error" in data else None)
+                           if "model_error" in data else None,
+                           self_collision=self_collision, srdf_disabled=srdf_disabled)
     check_braking_time(scenario, f"{where}.acceleration", ("lower", "upper"))
     return scenario
 
@@ -302,7 +312,7 @@ def _parse_robot(table: Mapping[str, Any], where: str) -> tuple[str, ArmSpec]:
 def _parse_collision(table: Any, where: str) -> tuple[str, tuple[CollisionSphere, ...], int, float]:
     if not isinstance(table, Mapping):
         raise ConfigError(f"{where}: expected a table")
-    reject_unknown_keys(table, {"mode", "max_spheres", "padding", "spheres"}, where)
+    reject_unknown_keys(table, {"mode", "max_spheres", "padding", "spheres"} | SELF_COLLISION_KEYS, where)
     mode = table.get("mode", "default")
     if mode not in SPHERE_MODES:
         raise ConfigError(f"{where}.mode: expected one of {', '.join(SPHERE_MODES)}, got {mode!r}")
