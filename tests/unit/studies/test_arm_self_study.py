@@ -52,10 +52,10 @@ def test_the_record_check_holds_the_self_fields(study):
     robot = build_arm(scenario)
     trial = result.trials["baseline"][0]
     job = ("baseline", 0, result.initial_states[0])
-    check = ArmTrialCheck(robot, 60, False, True, scenario.task.time_step, True)
+    check = ArmTrialCheck(robot, 60, False, True, scenario.task.time_step, self_collision=True)
     check(job, trial)
     with pytest.raises(ValueError, match="self-collision fields"):
-        ArmTrialCheck(robot, 60, False, True, scenario.task.time_step, False)(job, trial)
+        ArmTrialCheck(robot, 60, False, True, scenario.task.time_step, self_collision=False)(job, trial)
     with pytest.raises(ValueError, match="self-collision verdict disagrees"):
         check(job, replace(trial, self_collided=not trial.self_collided))
     with pytest.raises(ValueError, match="mesh self-collision verdict disagrees"):
