@@ -241,7 +241,7 @@ def study(
                                      "do not (docs/verification.md)."),
     starts: str = typer.Option("uniform", "--starts",
                                help="Initial states: uniform in {V >= delta}, band: {delta <= V < delta + 0.1}, or "
-                                    "corner: within 0.25 of an obstacle's corner."),
+                                    "corner: within delta + 0.25 of an obstacle's corner."),
     cluster: Optional[str] = cluster_option(),
     resume: bool = resume_option(),
 ) -> None:

@@ -38,7 +38,7 @@ from svmpc.simulation.system_plant import check_referee, scenario_plant
 
 CLOSED_LOOP_BETA = 1e-6  # confidence 1 - beta of the study's closed-loop scenario bound (as verify's default)
 STARTS = ("uniform", "band", "corner")  # where a study's initial states are drawn (StudyConfig.starts)
-CORNER_RADIUS = 0.25  # "corner" starts: the position within this of an obstacle's corner (l's unit)
+CORNER_RADIUS = 0.25  # "corner" starts: the position within delta + this of an obstacle's corner (l's unit)
 
 
 @dataclass(frozen=True)
@@ -73,7 +73,7 @@ class StudyConfig:
     reference_horizon: int | None = None  # SV-MPC at this horizon (default: the middle horizon)
     referee: str = "continuous"  # the second judge (svmpc.simulation.system_plant.REFEREES)
     starts: str = "uniform"  # "uniform" in {V >= delta}; "band": in {delta <= V < delta + DEFAULT_BAND};
-    # "corner": in {V >= delta} with the position within CORNER_RADIUS of an obstacle's corner
+    # "corner": in {V >= delta} with the position within delta + CORNER_RADIUS of an obstacle's corner
 
     def __post_init__(self) -> None:
         check_referee(self.referee)
@@ -166,8 +166,9 @@ def draw_initial_states(scenario: Scenario, vf: GridValueFunction, count: int, s
 
     The default level is the value's certified level (``svmpc verify``), else 0.  With ``band`` the
     states lie in the boundary band level <= V_s < level + band (where SV-MPC's plans end); with
-    ``corner_radius`` their position lies that close to an obstacle's corner (where a coarse grid's
-    interpolated V reaches furthest into the obstacle).
+    ``corner_radius`` their position lies within level + corner_radius of an obstacle's corner (V >= level
+    keeps a state about level from every obstacle; a corner is where a coarse grid's interpolated V
+    reaches furthest into the obstacle).
     """
     if level is None:
         level = certified_level(vf) or 0.0
@@ -181,7 +182,7 @@ def draw_initial_states(scenario: Scenario, vf: GridValueFunction, count: int, s
         if not len(corners):
             raise ConfigError(f"scenario '{scenario.name}': --starts corner needs an obstacle with corners "
                               "(a box or a polygon)")
-        near = (corners, tuple(scenario.system.position_axes), float(corner_radius))
+        near = (corners, tuple(scenario.system.position_axes), float(level + corner_radius))
     return sample_superlevel_set(vf, count, level, np.random.default_rng(seed), lower, upper, below=below,
                                  near=near)
 
@@ -367,7 +368,7 @@ def assemble_results(
         "initial_states": initial_states.tolist(),
         "initial_states_from": initial_set_description(vf) + (
             f"; starts in its boundary band {{delta <= V < delta + {DEFAULT_BAND:g}}}" if config.starts == "band" else
-            f"; starts within {CORNER_RADIUS:g} of an obstacle's corner" if config.starts == "corner" else ""),
+            f"; starts within delta + {CORNER_RADIUS:g} of an obstacle's corner" if config.starts == "corner" else ""),
         "trials": [o.summary() for o in outcomes],
     }
 
