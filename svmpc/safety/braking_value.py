@@ -8,7 +8,8 @@ monotonically.  Then
 
     V_b(x) = min( min_s [ min_k D_s(q(t_k)) - (dt_s / 2) sum_i rho_si |v_i| ],
                   stop margins q_stop - q_lo, q_hi - q_stop,
-                  speed margins v_max - |v| )
+                  speed margins v_max - |v|,
+                  min_ij [ min_k D_ij(q(t_k)) - (dt_s / 2) sum_l (rho_il + rho_jl) |v_l| ] )
 
 with samples t_k every dt_s up to T = max_i t_i, D_s the signed distance of
 collision sphere s to the nearest obstacle (distance of its centre minus its
@@ -19,7 +20,10 @@ only shrink, so between samples centre s moves at most (dt_s / 2) sum_i rho_si
 minimum minus that term is a lower bound of the continuous minimum.  V_b(x) >= 0
 implies the braking trajectory keeps every sphere out of every obstacle, the
 joints in range and the speeds within limits, and then the arm rests safely
-forever.
+forever.  With self-collision on (``collision.self_collision``) the last term
+adds the arm's own sphere pairs (D_ij = |c_i - c_j| - r_i - r_j,
+svmpc.geometry.self_collision): both centres move, so the inter-sample bound
+is the sum of the two spheres' rho, and D_ij is 1-Lipschitz in each centre.
 
 **Soundness condition.**  The braking policy is admissible only if the torque
 limits can realise it: |RNEA(q(t), v(t), a_brake(t))_i| <= tau_max_i along the
@@ -50,6 +54,7 @@ if TYPE_CHECKING:
 # scenario's box is checked against it when parsed (svmpc.scenarios.arm_scenario.check_braking_time); here
 # it refuses a diverged solver iterate's endless path.
 MAX_SAMPLES = MAX_BRAKING_SAMPLES
+_SELF_CHUNK = 2048  # braking-path samples per vectorised evaluation of the self pairs
 
 
 def braking_acceleration(v: np.ndarray, a_lo: np.ndarray, a_hi: np.ndarray, control_dt: float) -> np.ndarray:
@@ -109,6 +114,11 @@ class BrakingValueFunction:
                                   f"{slowest[j]:.3g}: braking cannot be certified")
             if not np.any(self.decel_error > 0.0):
                 self.decel_error = None
+        self.self_collision = collision.self_collision  # the arm's sphere pairs (None: obstacles only)
+        self._pair_radii = None if self.self_collision is None else self.self_collision.reach_radii()  # (p, n)
+        # the smallest a self pair's distance can be: -(r_i + r_j) (centres apart by >= 0)
+        self._self_floor = (0.0 if self.self_collision is None
+                            else -float(np.max(self.self_collision.spheres.radii()[self.self_collision.pairs].sum(axis=1))))
 
     @classmethod
     def from_scenario(cls, scenario: "ArmScenario",
@@ -268,13 +278,36 @@ class BrakingValueFunction:
             stop_margins = stop_margins - np.concatenate([tube * v**2, tube * v**2])
         speed_margins = robot.v_max - np.abs(v)
         i_stop, i_speed = int(np.argmin(stop_margins)), int(np.argmin(speed_margins))
-        terms = (cyl_value, float(stop_margins[i_stop]), float(speed_margins[i_speed]))
+        terms: tuple[float, ...] = (cyl_value, float(stop_margins[i_stop]), float(speed_margins[i_speed]))
+        self_sample = self_pair = 0
+        if self.self_collision is not None:  # the arm's own sphere pairs along the same path (never relaxed)
+            pair_slack = 0.5 * self.sample_dt * (self._pair_radii @ np.abs(v))  # (p,)
+            if self.decel_error is not None:  # both centres may leave the model's path by the model error's tube
+                pair_slack = pair_slack + self._pair_radii @ (tube * v**2)
+            # a pair distance is >= -(r_i + r_j): when even that, less the largest slack, is not below the stop
+            # and speed terms (a diverged iterate's speeds), the self term cannot be the minimum (argmin's ties go
+            # to the earlier terms) and its samples are skipped: the same value, without sampling
+            if self._self_floor - float(pair_slack.max()) < min(terms[1], terms[2]):
+                best_self = math.inf
+                for start in range(0, len(qt), _SELF_CHUNK):  # (T, p) in chunks: bounded memory on long paths
+                    chunk = self.self_collision.pair_distances_along(qt[start:start + _SELF_CHUNK]) - pair_slack
+                    k, pair = np.unravel_index(int(np.argmin(chunk)), chunk.shape)
+                    if chunk[k, pair] < best_self:
+                        best_self, self_sample, self_pair = float(chunk[k, pair]), start + int(k), int(pair)
+                terms += (best_self,)
         active = int(np.argmin(terms))
         value = terms[active]
         if not gradient:
             return value, None
         grad = np.zeros(2 * n)
-        if active == 0:
+        if active == 3:
+            tau = np.minimum(float(times[self_sample]), ti)
+            _, jacobians = self.self_collision.pair_distances_and_jacobians(q + v * tau - 0.5 * s * b * tau**2)
+            g_q = jacobians[self_pair]
+            grad[:n] = g_q
+            grad[n:] = (g_q * tau - 0.5 * self.sample_dt * self._pair_radii[self_pair] * s
+                        - 2.0 * self._pair_radii[self_pair] * tube * v)
+        elif active == 0:
             tau = np.minimum(best_t, ti)
             qt = q + v * tau - 0.5 * s * b * tau**2
             distances, jacobians = self.collision.pair_distances_and_jacobians(qt)
