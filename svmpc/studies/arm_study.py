@@ -382,7 +382,7 @@ class ArmPlant:
                 self.mesh_entered |= self.mesh_min_distance < 0.0
             self.substeps_done += 1
             if self.movers is not None:
-                self.movers.judge(q, v, self.substeps_done * h)
+                self.movers.judge(q, v, self.substeps_done * self.h)
             self.limits_bad |= bool(np.any(q < robot.q_lower) or np.any(q > robot.q_upper))
             self.limits_bad |= bool(np.any(np.abs(v) > self.speed_limit))
             step_margin = min(step_margin, d, self._limit_margin(q, v))
@@ -604,6 +604,9 @@ def run_study(
         raise ConfigError(f"referee must be one of {', '.join(REFEREES)}, got {referee!r}")
     if plant not in PLANTS:
         raise ConfigError(f"plant must be one of {', '.join(PLANTS)}, got {plant!r}")
+    if plant != "svmpc" and scenario is not None and scenario.movers:
+        raise ConfigError(f"{scenario.name}: moving obstacles ([[movers]]) run on svmpc's plant only, "
+                          f"not --plant {plant} (yet)")
     if scenario is None:
         from svmpc.scenarios.shipped import load_shipped
 
