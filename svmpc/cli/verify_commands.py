@@ -20,6 +20,21 @@ def band_option() -> float:
                         "each level draws N more states (0: uniform states only).")
 
 
+def deterministic_option() -> bool:
+    """``--deterministic``: the deterministic check beside the scenario approach."""
+    return typer.Option(False, "--deterministic", help="Also run the deterministic check: every grid cell of "
+                        "{V >= delta}, sound interval bounds over one control period, failing cells removed to a "
+                        "fixpoint; reports delta_det beside the scenario-approach delta.")
+
+
+def det_substeps_option() -> int:
+    """``--det-substeps N``: validated interval substeps per control period."""
+    from svmpc.safety.deterministic_certificate import DEFAULT_SUBSTEPS
+
+    return typer.Option(DEFAULT_SUBSTEPS, "--det-substeps", help="Validated interval substeps per control period "
+                        "in the deterministic check (1-64).")
+
+
 def parse_levels(text: str, minimum: float | None = 0.0) -> tuple[float, ...]:
     """``--levels``: comma-separated finite numbers (each at least ``minimum`` unless it is None)."""
     import math
@@ -37,7 +52,8 @@ def parse_levels(text: str, minimum: float | None = 0.0) -> tuple[float, ...]:
 
 
 def _certify(vf, value_path: Path, failure_margin, box, horizon: float, time_step: float, eps: float,
-             beta: float, seed: int, levels: str, disturbance=None, state_names=None, band: float = 0.1) -> None:
+             beta: float, seed: int, levels: str, disturbance=None, state_names=None, band: float = 0.1,
+             failure=None, deterministic: bool = False, det_substeps: int = 4) -> None:
     from svmpc.cli.output_paths import check_output_file
     from svmpc.config.limits import check_seed
     from svmpc.safety.grid_certificate import CERTIFICATE_KEY, certify_level
@@ -46,15 +62,27 @@ def _certify(vf, value_path: Path, failure_margin, box, horizon: float, time_ste
 
     check_seed(seed)
     check_output_file(value_path, "--value")  # the certificate is written into it at the end
+    chosen = parse_levels(levels)
     against = "" if disturbance is None else ", worst-case rate disturbance"
     typer.echo(f"N = {required_samples(eps, beta)} states per level (eps {eps:g}, beta {beta:g}), safe policy on "
                f"the plant{against} for {horizon:g} s, seed {seed}")
     certificate = certify_level(vf, failure_margin, box, horizon, time_step, eps=eps, beta=beta, seed=seed,
-                                levels=parse_levels(levels), log=typer.echo, disturbance=disturbance,
+                                levels=chosen, log=typer.echo, disturbance=disturbance,
                                 state_names=state_names, band=None if band == 0 else band)
     vf.metadata[CERTIFICATE_KEY] = certificate.to_dict()
-    save_value_function(vf, value_path)
     typer.echo(certificate.summary())
+    if deterministic:
+        from svmpc.safety.deterministic_certificate import DETERMINISTIC_KEY, deterministic_certificate
+
+        checked = deterministic_certificate(vf, failure, time_step, det_substeps, chosen, disturbance, state_names,
+                                            log=typer.echo, seed=seed)
+        vf.metadata[DETERMINISTIC_KEY] = checked.to_dict()
+        typer.echo(checked.summary())
+        det = "none" if checked.level is None else f"{checked.level:g}"
+        typer.echo(f"certified levels: scenario approach delta = {certificate.level:g} (eps {eps:g}, beta "
+                   f"{beta:g}); deterministic delta_det = {det} ({checked.wall_time_s:.0f} s, peak memory "
+                   f"{checked.peak_memory_mb:.0f} MB)")
+    save_value_function(vf, value_path)
     typer.echo(f"wrote the certificate into {value_path}: studies and stress suites using it now draw their "
                f"initial states from {{V >= {certificate.level:g}}} and SV-MPC demands V(x_h) >= "
                f"max(value_margin, {certificate.level:g})")
@@ -70,13 +98,20 @@ def verify_scenario(
     levels: str = typer.Option("0,0.02,0.05,0.1,0.15,0.2,0.3,0.5", "--levels", help=LEVELS_HELP),
     cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory."),
     band: float = band_option(),
+    deterministic: bool = deterministic_option(),
+    det_substeps: int = det_substeps_option(),
 ) -> None:
     """Certify a level of a planar scenario's grid value and write it into the artifact."""
     from svmpc.safety.scenario_value import resolve_value
     from svmpc.scenarios import load_scenario
 
     loaded = load_scenario(scenario)
+    if deterministic:  # refuse what the deterministic check cannot bound before any long work
+        from svmpc.safety.deterministic_certificate import check_deterministic_inputs
+
+        check_deterministic_inputs(loaded.system, loaded.failure, det_substeps, loaded.task.time_step)
     vf, path = resolve_value(loaded, value, cache, log=typer.echo)
     _certify(vf, path, loaded.failure.margin_grid, loaded.sampling_box(), loaded.task.duration,
              loaded.task.time_step, eps, beta, seed, levels,
-             loaded.disturbance if loaded.robust else None, loaded.system.state_names, band)
+             loaded.disturbance if loaded.robust else None, loaded.system.state_names, band,
+             loaded.failure, deterministic, det_substeps)

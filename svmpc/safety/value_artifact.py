@@ -190,6 +190,8 @@ def _check_metadata_fields(path: Path, metadata: dict[str, Any]) -> None:
         raise ArtifactError(f"{path}: metadata scenario 'name' must be a string")
     if "certificate" in metadata:
         _check_certificate(path, metadata["certificate"])
+    if "deterministic_certificate" in metadata:  # svmpc verify --deterministic (absent from older files)
+        _check_deterministic_certificate(path, metadata["deterministic_certificate"])
 
 
 def _check_certificate(path: Path, certificate: Any) -> None:
@@ -206,6 +208,15 @@ def _check_certificate(path: Path, certificate: Any) -> None:
             raise ArtifactError(f"{path}: metadata certificate '{key}' must be a finite number")
     if not isinstance(certificate.get("levels_tried", []), list):
         raise ArtifactError(f"{path}: metadata certificate 'levels_tried' must be a list")
+
+
+def _check_deterministic_certificate(path: Path, certificate: Any) -> None:
+    """The deterministic check's record: a table whose level is a finite number or null."""
+    if not isinstance(certificate, dict):
+        raise ArtifactError(f"{path}: metadata 'deterministic_certificate' must be a table")
+    level = certificate.get("level")
+    if level is not None and not (_is_number(level) and np.isfinite(level)):
+        raise ArtifactError(f"{path}: metadata deterministic_certificate 'level' must be a finite number or null")
 
 
 def _checked_spec(path: Path, arrays: dict[str, np.ndarray], metadata: dict[str, Any]) -> GridSpec:
