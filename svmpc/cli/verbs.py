@@ -38,7 +38,8 @@ def _verb(name: str, help: str) -> typer.Typer:
 
 
 value_app = _verb("value", "Compute a safety value function.")
-verify_app = _verb("verify", "Certify a safety value function's level (scenario approach).")
+verify_app = _verb("verify", "Certify a safety value function's level (scenario approach; --deterministic adds "
+                             "a check by interval bounds).")
 run_app = _verb("run", "One rollout, or one task, of SV-MPC and of the baseline.")
 study_app = _verb("study", "SV-MPC against the baseline on seeded trials: results.json, table.md, figures.")
 compare_app = _verb("compare", "SV-MPC against the baseline and safety filters, under disturbance.")

@@ -157,3 +157,15 @@ def test_dynamics_it_cannot_bound_are_refused():
     vf = _pyramid(_plane_system(lambda x: jnp.stack([jnp.fmod(x[0], 0.5), -x[1]])), nodes=3)
     with pytest.raises(ConfigError, match="cannot bound the dynamics"):
         _run(vf, FAR)
+
+
+def test_a_disturbance_box_shrinks_what_is_certified_and_is_recorded():
+    from svmpc.systems.rate_disturbance import RateDisturbance
+
+    vf = _pyramid(_plane_system(lambda x: -x))
+    calm = _run(vf, FAR)
+    push = RateDisturbance((0, 1), (0.9, 0.9), 2)  # every end box wider: corner cells leave the grid
+    gusty = deterministic_certificate(vf, FAR, 0.05, 2, (0.0,), push, ("px", "py"), progress=False,
+                                      log=lambda _: None)
+    assert gusty.disturbance == push.describe(("px", "py"))
+    assert gusty.levels_tried[0]["first_pass"] < calm.levels_tried[0]["first_pass"]
