@@ -35,7 +35,8 @@ rule; the control period is the scenario's time step.
 Why it can come out empty: a union of grid cells can only be invariant if the flow enters it, or
 runs along it, across every face of its boundary.  A robot that cannot stop at once (every cell of a
 car holds states with v > 0, heading one way) leaves any union of cells through the face ahead of
-it, whatever the grid and the period; the check then reports how close each level came.
+it whenever one period moves a state less than half a cell along every axis (docs/verification.md
+has the argument); the check then reports how close each level came.
 """
 
 from __future__ import annotations
@@ -415,8 +416,7 @@ def _fixpoints(grid: GridCells, data: _CellData, levels: list[float], log: Calla
     for level in levels:
         candidate = cell_min >= level
         passing = candidate & local
-        first = int(np.count_nonzero(passing)) - int(np.count_nonzero(_leaving(grid, data, passing,
-                                                                                np.flatnonzero(passing))))
+        first = int(np.count_nonzero(passing)) - int(_leaving(grid, data, passing, np.flatnonzero(passing)).size)
         if previous is not None and not np.any(previous):  # inside the lower level's empty set
             members, sizes = previous, []
         else:  # the greatest invariant set only shrinks as the level rises: start from the last one
@@ -511,7 +511,8 @@ def _diagnostics(data: _CellData, candidate: np.ndarray, first: int, grid: GridC
     return {
         "local_pass": local / total, "first_pass": first / total,
         **{f"fails: {name}": float(share) for name, share in failing.items()},
-        "most_failing": max(failing, key=failing.get),
+        "most_failing": (max(failing, key=failing.get) if any(failing.values())
+                         else "none" if np.any(candidate) else "none (no cell in the set)"),
         "ambiguous_controls": float(np.count_nonzero(data.ambiguous[candidate]) / total),
         "end box within its own cell": float(np.count_nonzero(own[candidate]) / total),
         "end box width / cell width (median, per axis)": [float(v) for v in np.median(growth, axis=0)]

@@ -169,3 +169,12 @@ def test_a_disturbance_box_shrinks_what_is_certified_and_is_recorded():
                                       log=lambda _: None)
     assert gusty.disturbance == push.describe(("px", "py"))
     assert gusty.levels_tried[0]["first_pass"] < calm.levels_tried[0]["first_pass"]
+
+
+def test_the_first_pass_is_the_first_removal_round():
+    vf = _pyramid(_plane_system(lambda x: -x))
+    speck = Disc((-0.85, -0.85), 0.01)  # inside cell (1, 1): the corner cell (0, 0), flat id 0, flows into it
+    failure = PlanarFailureGeometry((0, 1), arena=Arena(-3.0, 3.0, -3.0, 3.0), obstacles=(speck,))
+    certificate = _run(vf, failure, period=0.01)
+    row = certificate.levels_tried[0]
+    assert row["local_pass"] == 399 and row["first_pass"] == certificate.checks["cells left after each round"][0]
