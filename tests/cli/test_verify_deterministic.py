@@ -25,7 +25,8 @@ def _verify(tmp_path, *extra):
 
 def test_the_deterministic_check_reports_beside_the_scenario_certificate(tmp_path):
     text = (REPO_ROOT / "examples" / "dubins4d.toml").read_text()
-    text = text.replace("shape = [31, 31, 24, 11]", "shape = [17, 17, 12, 6]").replace("duration = 6.0", "duration = 0.2")
+    text = text.replace("shape = [31, 31, 24, 11]", "shape = [17, 17, 12, 6]")
+    text = text.replace("duration = 6.0", "duration = 0.2")
     (tmp_path / "tiny.toml").write_text(text)
     assert svmpc_in_process("value", "--scenario", "tiny.toml", "--out", "v.npz", cwd=tmp_path).returncode == 0
     done = _verify(tmp_path, "--deterministic", "--det-substeps", "2")
@@ -52,7 +53,8 @@ def test_the_deterministic_check_reports_beside_the_scenario_certificate(tmp_pat
 def test_bad_deterministic_input_is_one_line_and_exit_2(tmp_path):
     (tmp_path / "tiny.toml").write_text(tiny_unicycle_text())
     (tmp_path / "fmod_car.py").write_text(FMOD_SYSTEM)
-    (tmp_path / "fmod.toml").write_text(tiny_unicycle_text(**{'kind = "unicycle3d"': 'python = "fmod_car.py:make_system"'}))
+    fmod = tiny_unicycle_text(**{'kind = "unicycle3d"': 'python = "fmod_car.py:make_system"'})
+    (tmp_path / "fmod.toml").write_text(fmod)
     cases = [
         (("--scenario", "tiny.toml", "--deterministic", "--det-substeps", "0"), "--det-substeps"),
         (("--scenario", "tiny.toml", "--deterministic", "--det-substeps", "65"), "--det-substeps"),

@@ -41,7 +41,8 @@ def test_a_contracting_system_far_from_obstacles_is_certified_everywhere():
     assert certificate.invariant_cells == 400 and certificate.share_of_safe_set == pytest.approx(1.0, abs=0.01)
     first, second = certificate.levels_tried
     assert first["fixpoint_cells"] == first["candidate_cells"] == 400 and first["rounds"] == 0
-    assert second["fixpoint_cells"] == second["candidate_cells"] == 196 and second["covered_level"] == pytest.approx(0.3)
+    assert second["fixpoint_cells"] == second["candidate_cells"] == 196
+    assert second["covered_level"] == pytest.approx(0.3)
     assert "delta_det = 0" in certificate.summary()
 
 
