@@ -74,6 +74,15 @@ class TrialResult:
     # arrival (the scenario's [task] arrival_radius / arrival_speed at a control instant): the trial ends there
     arrived: bool = False
     arrival_time: float | None = None  # s from the start (None: not arrived before the timeout)
+    # MuJoCo's robot-obstacle contacts (the MuJoCo plant only, svmpc.studies.arm_plants; None: svmpc's plant)
+    contact_min_distance: float | None = None  # m, the smallest signed contact distance (at most the 5 cm gap)
+    contact_collided: bool | None = None  # a link's collision geometry touched or entered an obstacle
+    # self-collision ([collision] self = true; None otherwise), every substep: two of the arm's spheres overlap
+    # (a failure, as an obstacle collision), and the mesh self referee's verdict (None: not refereed)
+    self_collided: bool | None = None
+    self_min_distance: float | None = None  # m, the smallest sphere-pair distance
+    mesh_self_collided: bool | None = None  # two URDF collision meshes of links that can touch met
+    mesh_self_min_distance: float | None = None  # m, the smallest mesh-pair distance (0: in contact)
 
     @property
     def reached(self) -> bool:
@@ -82,6 +91,7 @@ class TrialResult:
 
 
 REFEREES = ("mesh", "none")  # the study's second judge: the URDF's collision meshes, or none
+PLANTS = ("svmpc", "mujoco")  # the closed loop's plant: pinocchio ABA (ArmPlant) or MuJoCo (arm_plants)
 
 
 def segment_hits_obstacle(p0: np.ndarray, p1: np.ndarray, collision: ArmCollision, samples: int = 200) -> bool:
@@ -102,13 +112,17 @@ def initial_states(
     posture, posture_jitter = np.array(cfg.posture), np.array(cfg.posture_jitter)
     velocity, velocity_jitter = np.array(cfg.velocity), np.array(cfg.velocity_jitter)
     states: list[np.ndarray] = []
-    rejected = {"in collision": 0, "straight way to the goal not blocked": 0, "outside the braking set": 0}
+    rejected = {"in collision": 0, "in self-collision": 0, "straight way to the goal not blocked": 0,
+                "outside the braking set": 0}
     for _ in range(2000 * count):
         q = posture + rng.uniform(-posture_jitter, posture_jitter)
         v = velocity + rng.uniform(-velocity_jitter, velocity_jitter)
         x = np.concatenate([q, v])
         if float(collision.pair_distances(q).min()) < 0.0:
             rejected["in collision"] += 1
+            continue
+        if collision.self_collision is not None and collision.self_collision.min_distance(q) < 0.0:
+            rejected["in self-collision"] += 1
             continue
         if cfg.blocked_path and not segment_hits_obstacle(robot.ee_position(q), goal, collision):
             rejected["straight way to the goal not blocked"] += 1
@@ -139,6 +153,7 @@ def run_trial(
     referee: MeshReferee | None = None,
     routed: bool | None = None,
     torque_observer: bool = False,
+    plant_factory: "Callable[..., ArmPlant] | None" = None,
 ) -> TrialResult:
     """Roll one controller out on the plant until it arrives or the task's duration (its timeout) has
     passed (``observe(controller)`` after every step).
@@ -155,13 +170,15 @@ def run_trial(
     (:func:`~svmpc.scenarios.arm_setup.mesh_referee`) also judges every substep by the URDF's meshes;
     ``friction`` is what the plant has that the model lacks (:class:`PlantError`; its link inertias are
     trial ``trial``'s corner); ``torque_observer`` puts a :class:`~svmpc.control.torque_observer.TorqueObserver`
-    between the controller and the plant."""
+    between the controller and the plant;
+    ``plant_factory(scenario, robot, friction, referee, trial, observer)`` builds another plant than
+    :class:`ArmPlant` (:func:`~svmpc.studies.arm_plants.plant_factory`: MuJoCo's)."""
     if controller is None:
         controller = make_arm_controller(scenario, value_function, settings, robot)
     stated = scenario.model_error
     observer = (TorqueObserver(robot, scenario.task.time_step, scenario.task.plant_substeps)
                 if torque_observer or (stated is not None and stated.observer) else None)
-    plant = ArmPlant(scenario, robot, friction, referee, trial, observer)
+    plant = (plant_factory or ArmPlant)(scenario, robot, friction, referee, trial, observer)
     trace = EndEffectorTrace(robot, np.array(scenario.task.goal), scenario.task.time_step, x0, record, observe)
     route = None
     if scenario.task.route == "joint" if routed is None else routed:
@@ -291,10 +308,15 @@ class ArmPlant:
         self.step_margin = math.inf  # the last step's failure margin (min over its substeps)
         self.referee = referee
         self.mesh_min_distance, self.mesh_entered = math.inf, False
+        # [collision] self = true: the arm's sphere pairs, and the meshes' (with a referee)
+        self.self_pairs = self.collision.self_collision
+        self.self_min_distance, self.self_entered = math.inf, False
+        self.self_referee = None if referee is None else referee.self_referee
+        self.mesh_self_min_distance, self.mesh_self_entered = math.inf, False
 
     def step(self, q: np.ndarray, v: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """One MPC period under the torques ``u``: the new (q, v)."""
-        robot, model, data, h = self.robot, self.model, self.data, self.h
+        robot, model, data = self.robot, self.model, self.data
         a_lo, a_hi = self.a_lo, self.a_hi
         q0, v0 = q, v
         if self.observer is not None:
@@ -302,22 +324,28 @@ class ArmPlant:
         step_bad = False
         step_closest = step_margin = math.inf
         for _ in range(self.substeps):
-            a = pin.aba(model, data, q, v, u if self.friction is None else u + self.friction.torque(v))
             if self.friction is not None:
                 inverse = pin.computeMinverse(model, data, q)
                 inverse = np.triu(inverse) + np.triu(inverse, 1).T
                 bound = np.abs(inverse) @ (self.friction.damping * np.abs(v) + self.friction.coulomb)
                 self.friction_bound = max(self.friction_bound, float(np.max(bound)))
+            q, v, a = self._substep(q, v, u if self.friction is None else u + self.friction.torque(v))
             excess = float(np.max(np.maximum(a_lo - a, a - a_hi)))
             if excess > 1e-2 * float(np.min(a_hi)):
                 step_bad = True
             self.acceleration_excess = max(self.acceleration_excess, excess)
-            v = v + h * a
-            q = q + h * v
             d = float(self.collision.pair_distances(q).min())
             step_closest = min(step_closest, d)
             self.min_distance = min(self.min_distance, d)
             self.entered |= d < 0.0
+            if self.self_pairs is not None:
+                d_self = self.self_pairs.min_distance(q)
+                self.self_min_distance = min(self.self_min_distance, d_self)
+                self.self_entered |= d_self < 0.0
+                d = min(d, d_self)  # the step's failure margin
+                if self.self_referee is not None:
+                    self.mesh_self_min_distance = self.self_referee.min_distance_below(q, self.mesh_self_min_distance)
+                    self.mesh_self_entered |= self.mesh_self_min_distance <= 0.0
             if self.referee is not None:  # only a pair that can lower the running minimum is computed
                 self.mesh_min_distance = self.referee.min_distance_below(q, self.mesh_min_distance)
                 self.mesh_entered |= self.mesh_min_distance < 0.0
@@ -331,14 +359,28 @@ class ArmPlant:
             self.observer.observe(q0, v0, u, v)
         return q, v
 
+    def _substep(self, q: np.ndarray, v: np.ndarray, torque: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One substep of the integrator under ``torque``: the new (q, v) and the acceleration it used."""
+        a = pin.aba(self.model, self.data, q, v, torque)
+        v = v + self.h * a
+        return q + self.h * v, v, a
+
+    def description(self) -> str:
+        """One line: the plant's dynamics and integrator."""
+        return f"pinocchio ABA, {self.substeps} semi-implicit Euler substeps"
+
     def _limit_margin(self, q: np.ndarray, v: np.ndarray) -> float:
         robot = self.robot
         return min(float(np.min(q - robot.q_lower)), float(np.min(robot.q_upper - q)),
                    float(np.min(self.speed_limit - np.abs(v))))
 
     def failure_margin(self, q: np.ndarray, v: np.ndarray) -> float:
-        """l at (q, v): min(sphere-obstacle distances, joint-range margins, speed margins)."""
-        return min(float(self.collision.pair_distances(q).min()), self._limit_margin(q, v))
+        """l at (q, v): min(sphere-obstacle distances, self pair distances if checked, joint-range margins, speed
+        margins)."""
+        d = float(self.collision.pair_distances(q).min())
+        if self.self_pairs is not None:
+            d = min(d, self.self_pairs.min_distance(q))
+        return min(d, self._limit_margin(q, v))
 
     def closed_loop_plant(self) -> Plant:
         """This plant on states x = (q, v) (its counters keep what the study judges)."""
@@ -355,7 +397,7 @@ class ArmPlant:
                 return self.step_margin  # over the substeps, so a graze between control instants counts
             return self.failure_margin(np.asarray(x[:n], dtype=float), np.asarray(x[n:], dtype=float))
 
-        text = f"pinocchio ABA, {self.substeps} semi-implicit Euler substeps"
+        text = self.description()
         if self.friction is not None:
             text += f"; joint friction {self.friction.damping:g} N·m·s/rad, {self.friction.coulomb:g} N·m"
         if self.scales is not None:
@@ -369,7 +411,7 @@ class ArmPlant:
         return TrialResult(
             method=method,
             trial=trial,
-            success=not self.entered and not self.limits_bad,
+            success=not self.entered and not self.self_entered and not self.limits_bad,
             collided=self.entered,
             joint_limits_violated=self.limits_bad,
             min_distance=float(self.min_distance),
@@ -384,6 +426,10 @@ class ArmPlant:
             closest_distances=tuple(self.closest),
             mesh_min_distance=None if self.referee is None else float(self.mesh_min_distance),
             mesh_collided=None if self.referee is None else bool(self.mesh_entered),
+            self_collided=None if self.self_pairs is None else bool(self.self_entered),
+            self_min_distance=None if self.self_pairs is None else float(self.self_min_distance),
+            mesh_self_collided=None if self.self_referee is None else bool(self.mesh_self_entered),
+            mesh_self_min_distance=None if self.self_referee is None else float(self.mesh_self_min_distance),
         )
 
 
@@ -409,6 +455,12 @@ class MethodSummary:
     reach_rate: float = 0.0
     time_to_goal_median: float | None = None  # s, over the reaching trials (None: none reached)
     time_to_goal_max: float | None = None  # s
+    contact_collisions: int | None = None  # trials in which MuJoCo's contacts went below 0 (None: svmpc's plant)
+    contact_min_distance: float | None = None  # m, the smallest MuJoCo contact distance over the trials
+    self_collisions: int | None = None  # trials in which two of the arm's spheres overlapped (None: not checked)
+    self_min_distance: float | None = None  # m, the smallest sphere-pair distance over the trials
+    mesh_self_collisions: int | None = None  # trials in which two URDF meshes of the arm met (None: not refereed)
+    mesh_self_min_distance: float | None = None  # m (0: in contact)
 
 
 def summarise(method: str, results: list[TrialResult]) -> MethodSummary:
@@ -420,6 +472,9 @@ def summarise(method: str, results: list[TrialResult]) -> MethodSummary:
     n = len(results)
     successes = sum(r.success for r in results)
     arrivals = [float(r.arrival_time) for r in results if r.reached and r.arrival_time is not None]
+    contacts = [r for r in results if r.contact_min_distance is not None]
+    checked = [r for r in results if r.self_min_distance is not None]
+    meshes = [r for r in results if r.mesh_self_min_distance is not None]
     return MethodSummary(
         method=method,
         trials=n,
@@ -439,6 +494,13 @@ def summarise(method: str, results: list[TrialResult]) -> MethodSummary:
         reach_rate=len(arrivals) / n,
         time_to_goal_median=float(np.median(arrivals)) if arrivals else None,
         time_to_goal_max=max(arrivals) if arrivals else None,
+        contact_collisions=sum(bool(r.contact_collided) for r in contacts) if contacts else None,
+        contact_min_distance=min(float(r.contact_min_distance) for r in contacts) if contacts else None,  # type: ignore[arg-type]
+        self_collisions=sum(bool(r.self_collided) for r in checked) if checked else None,
+        self_min_distance=min(float(r.self_min_distance) for r in checked) if checked else None,  # type: ignore[arg-type]
+        mesh_self_collisions=sum(bool(r.mesh_self_collided) for r in meshes) if meshes else None,
+        mesh_self_min_distance=(min(float(r.mesh_self_min_distance) for r in meshes)  # type: ignore[arg-type]
+                                if meshes else None),
     )
 
 
@@ -454,6 +516,8 @@ class StudyResult:
     braking_box_margin_min: float = math.inf
     value_notes: dict[str, str] = field(default_factory=dict)
     goal_reach: GoalReach | None = None  # the goal's verdict (reachable with a witness, or why not)
+    plant: str = "svmpc"  # PLANTS: the plant the closed loops ran on
+    plant_description: str = "pinocchio ABA"  # what that plant is (its dynamics, integrator, version)
 
     def paired_cost(self, method: str, reference: str = "sv-mpc-braking") -> dict[str, float] | None:
         """Trial-by-trial cost of ``method`` against ``reference`` over the trials both succeed in."""
@@ -482,6 +546,7 @@ def run_study(
     log: Callable[[str], None] = print,
     referee: str = "mesh",
     torque_observer: bool = False,
+    plant: str = "svmpc",
 ) -> StudyResult:
     """Run the baseline and (unless ``value == "none"``) SV-MPC from the same initial states.
 
@@ -493,9 +558,13 @@ def run_study(
     pure function of its job, so the results are the same on any executor.
     ``referee`` "mesh" also judges every plant substep by the URDF's collision meshes
     (:class:`~svmpc.geometry.mesh_referee.MeshReferee`; success stays the spheres'), "none" does not.
+    ``plant`` "svmpc" runs the closed loops on :class:`ArmPlant`, "mujoco" in MuJoCo
+    (:class:`~svmpc.studies.arm_plants.MujocoArmPlant`; the trials also carry MuJoCo's contact verdicts).
     """
     if referee not in REFEREES:
         raise ConfigError(f"referee must be one of {', '.join(REFEREES)}, got {referee!r}")
+    if plant not in PLANTS:
+        raise ConfigError(f"plant must be one of {', '.join(PLANTS)}, got {plant!r}")
     if scenario is None:
         from svmpc.scenarios.shipped import load_shipped
 
@@ -514,13 +583,17 @@ def run_study(
     from svmpc.studies.arm_trial_batch import ArmStudyWorkload, ArmTrialCheck, ArmTrialContext, run_arm_trial, \
         study_value_functions
 
+    from svmpc.studies.arm_plants import describe_plant
+
+    plant_text = describe_plant(plant, scenario, robot)  # MuJoCo's: its model is built (and checked) here first
     methods = study_value_functions(value, scenario, robot, braking)
     friction = None if friction is None or friction.is_zero else friction
-    workload = ArmStudyWorkload(scenario, value, settings, friction, record_replay, referee, torque_observer)
+    workload = ArmStudyWorkload(scenario, value, settings, friction, record_replay, referee, torque_observer, plant)
     jobs = [(method, i, x0) for method in methods for i, x0 in enumerate(x0s)]
     batch = JobBatch(run_arm_trial, workload, "arm trials", local_context=ArmTrialContext(workload, robot, methods),
                      check=ArmTrialCheck(robot, scenario.task.steps, record_replay, referee != "none",
-                                         scenario.task.time_step))
+                                         scenario.task.time_step, contacts=plant == "mujoco",
+                                         self_collision=scenario.self_collision))
     runner = executor if executor is not None else LocalExecutor(min(max(int(workers), 1), len(jobs)))
     report = None if progress is None else (lambda done, total: progress("arm trials", done, total))
     opened = None if record is None else record.open(workload.fingerprint_description(len(x0s)), len(jobs))
@@ -529,7 +602,7 @@ def run_study(
     summaries = {m: summarise(m, r) for m, r in results.items()}
     notes = {m: vf.describe() for m, vf in methods.items() if vf is not None and hasattr(vf, "describe")}
     return StudyResult(scenario, x0s, results, summaries, torque_margin, box_margin, notes,
-                       study_goal_reach(scenario, robot, braking, settings.value_margin))
+                       study_goal_reach(scenario, robot, braking, settings.value_margin), plant, plant_text)
 
 
 def study_goal_reach(scenario: ArmScenario, robot: FixedBaseArm, braking: SafetyValueFunction,
@@ -544,17 +617,19 @@ def write_outputs(result: StudyResult, out: Path) -> list[Path]:
     out.mkdir(parents=True, exist_ok=True)
     payload = {
         "scenario": result.scenario.to_dict(),
+        "plant": {"name": result.plant, "description": result.plant_description},
         "initial_states": result.initial_states.tolist(),
         "braking_torque_margin_min_Nm": result.braking_torque_margin_min,
         "braking_box_margin_min_rad_s2": result.braking_box_margin_min,
-        "summaries": {m: asdict(s) for m, s in result.summaries.items()},
+        "summaries": {m: _without_unchecked_self(asdict(s)) for m, s in result.summaries.items()},
         "value_notes": result.value_notes,
         "goal": {"position": list(result.scenario.task.goal), "arrival_radius_m": result.scenario.task.arrival_radius,
                  "arrival_speed_rad_s": result.scenario.task.arrival_speed, "timeout_s": result.scenario.task.duration,
                  **({} if result.goal_reach is None else result.goal_reach.to_dict())},
         "paired_cost_vs_braking": {m: p for m in result.summaries if (p := result.paired_cost(m))},
         "trials": {
-            m: [{k: v for k, v in asdict(r).items() if k not in ("solve_times", "joint_path", "plan_paths")}
+            m: [_without_unchecked_self({k: v for k, v in asdict(r).items()
+                                         if k not in ("solve_times", "joint_path", "plan_paths")})
                 for r in rs]
             for m, rs in result.trials.items()
         },
@@ -563,6 +638,25 @@ def write_outputs(result: StudyResult, out: Path) -> list[Path]:
     write_text_atomic(paths[0], json.dumps(payload, indent=1) + "\n")
     write_text_atomic(paths[1], format_table(result))
     return paths
+
+
+SELF_FIELDS = ("self_collided", "self_min_distance", "mesh_self_collided", "mesh_self_min_distance",
+               "self_collisions", "mesh_self_collisions")
+
+
+def _without_unchecked_self(fields: dict) -> dict:
+    """``fields`` less the self-collision ones that are None (not checked): a scenario without
+    ``[collision] self`` writes the results.json it wrote before."""
+    return {k: v for k, v in fields.items() if not (k in SELF_FIELDS and v is None)}
+
+
+def self_cells(summary: MethodSummary, refereed: bool) -> str:
+    """The self-collision cells of a table row: ``0 | +0.0123 |`` (and the meshes' when refereed)."""
+    def cells(count: int | None, clearance: float | None) -> str:
+        return " - | - |" if count is None or clearance is None else f" {count} | {clearance:+.4f} |"
+
+    return cells(summary.self_collisions, summary.self_min_distance) + (
+        cells(summary.mesh_self_collisions, summary.mesh_self_min_distance) if refereed else "")
 
 
 def reach_cells(summary: MethodSummary) -> str:
@@ -575,23 +669,33 @@ def reach_cells(summary: MethodSummary) -> str:
 def format_table(result: StudyResult) -> str:
     """The summary table as Markdown (with the mesh referee's columns when the trials were refereed)."""
     refereed = any(s.mesh_collisions is not None for s in result.summaries.values())
+    contacts = any(s.contact_collisions is not None for s in result.summaries.values())
     mesh_header = " mesh collisions | min mesh clearance (m) |" if refereed else ""
+    mesh_header += " MuJoCo contact collisions | min contact distance (m) |" if contacts else ""
+    checked = any(s.self_collisions is not None for s in result.summaries.values())
+    self_header = ((" self-collisions (spheres) | min self clearance (m) |"
+                    + (" mesh self-collisions | min mesh self clearance (m) |" if refereed else "")) if checked else "")
     lines = [
         "| method | success | reach | time to goal, median / max (s) | mean cost | collisions | joint-limit viol. "
-        "| accel-viol. steps (max excess, rad/s^2) | fallbacks | solve median / p95 (ms) |" + mesh_header,
-        "|---|---|---|---|---|---|---|---|---|---|" + ("---|---|" if refereed else ""),
+        "| accel-viol. steps (max excess, rad/s^2) | fallbacks | solve median / p95 (ms) |" + mesh_header + self_header,
+        "|---|---|---|---|---|---|---|---|---|---|" + ("---|---|" if refereed else "") + ("---|---|" if contacts else "")
+        + (("---|---|" * (2 if refereed else 1)) if checked else ""),
     ]
     for s in result.summaries.values():
         mesh = ""
         if refereed:
             mesh = (" - | - |" if s.mesh_collisions is None or s.mesh_min_distance is None
                     else f" {s.mesh_collisions} | {s.mesh_min_distance:+.4f} |")
+        if contacts:
+            mesh += (" - | - |" if s.contact_collisions is None or s.contact_min_distance is None
+                     else f" {s.contact_collisions} | {s.contact_min_distance:+.4f} |")
         lines.append(
             f"| {s.method} | {s.successes}/{s.trials} ({100 * s.success_rate:.0f}%) | {reach_cells(s)} | "
             f"{s.mean_cost:.3f} | "
             f"{s.collisions} | {s.joint_limit_violations} | {s.acceleration_violation_steps} "
             f"({s.max_acceleration_excess:.2f}) | "
             f"{s.fallbacks} | {s.solve_time_median_ms:.2f} / {s.solve_time_p95_ms:.2f} |" + mesh
+            + (self_cells(s, refereed) if checked else "")
         )
     lines.append("")
     task = result.scenario.task
@@ -608,6 +712,19 @@ def format_table(result: StudyResult) -> str:
                      "mesh collisions count the trials in which a URDF collision mesh touched an obstacle at some plant "
                      "substep (the mesh referee, coal's distances), and the clearance is the smallest signed "
                      "mesh-obstacle distance over the trials (negative: in contact).")
+    if result.plant != "svmpc":
+        lines.append(f"Plant: {result.plant_description}.")
+    if contacts:
+        lines.append("MuJoCo contact collisions count the trials in which one of MuJoCo's robot-obstacle contacts "
+                     "(a link's collision geometry, meshes as their convex hulls) had a negative distance after some "
+                     "MuJoCo step; the distance is the smallest over the trials, capped at the 0.05 m detection gap.")
+    if checked:
+        lines.append("Self-collisions ([collision] self = true): trials in which two of the arm's collision spheres on "
+                     "links that can touch overlapped at some plant substep (a failure: success counts them); "
+                     + ("mesh self-collisions: trials in which two of the URDF's collision meshes of such links met "
+                        "(the mesh self referee, coal; its clearance is <= 0 in contact: 0 between two meshes, as "
+                        "coal reports no depth there). " if refereed else "")
+                     + "Which pairs: docs/arms.md, Self-collision.")
     bounds = [r.friction_acceleration_bound for rs in result.trials.values() for r in rs]
     if max(bounds, default=0.0) > 0.0:
         lines.append(f"Unmodelled plant friction can change an acceleration by at most {max(bounds):.2f} rad/s^2 "

@@ -8,6 +8,7 @@
 #include <pinocchio/algorithm/kinematics.hpp>
 
 #include "arm_geometry.hpp"
+#include "self_pairs.hpp"
 
 using crocoddyl::StateMultibody;
 
@@ -33,6 +34,19 @@ class BrakingValue {
   }
   long state_dim() const { return 2 * n_; }
 
+  // Add the arm's self-collision pairs to the value (their reach radii: rho_i + rho_j, (p, n)).
+  void set_self_pairs(std::shared_ptr<SelfPairs> pairs, const MatrixXd& reach) {
+    if (!pairs || reach.rows() != pairs->size() || reach.cols() != n_ || pairs->spheres.mask.cols() != n_)
+      throw std::invalid_argument("braking value: self pairs and their reach radii (p, n) must agree");
+    for (int j : pairs->spheres.joints)
+      if (j < 0 || j >= model_->njoints) throw std::invalid_argument("braking value: self pairs name no such joint");
+    self_ = pairs;
+    self_reach_ = reach;
+    self_floor_ = 0.0;
+    for (long p = 0; p < pairs->size(); ++p)
+      self_floor_ = std::min(self_floor_, -(pairs->spheres.radii[pairs->first[p]] + pairs->spheres.radii[pairs->second[p]]));
+  }
+
   // V_b(x); its gradient into `gradient` (size 2n).
   double evaluate(const VectorRef& x, Eigen::Ref<VectorXd> gradient) {
     const long n = n_, m = spheres_->size(), k = obstacles_->size();
@@ -45,6 +59,9 @@ class BrakingValue {
       s[i] = v[i] > 0.0 ? 1.0 : (v[i] < 0.0 ? -1.0 : 0.0);
     }
     const VectorXd slack = 0.5 * sample_dt_ * (reach_ * v.cwiseAbs());
+    const VectorXd self_slack = self_ ? VectorXd(0.5 * sample_dt_ * (self_reach_ * v.cwiseAbs())) : VectorXd();
+    double self_value = INFINITY, self_t = 0.0;
+    long self_pair = 0;
     const double horizon = ti.maxCoeff();
     const double samples = std::ceil(horizon / sample_dt_ - 1e-12);
     // a diverged iterate (speeds far beyond any limit) would sample for hours: refused, so the solve fails
@@ -53,6 +70,22 @@ class BrakingValue {
       throw std::invalid_argument("braking value: the braking path from this state needs more than " +
                                   std::to_string(static_cast<long>(kMaxSamples)) + " samples");
     const long count = static_cast<long>(samples);
+    // the stop and speed terms (they do not depend on the samples)
+    VectorXd q_stop(n);
+    for (long i = 0; i < n; ++i) q_stop[i] = q[i] + v[i] * ti[i] - 0.5 * s[i] * b[i] * ti[i] * ti[i];
+    long i_stop = 0, i_speed = 0;
+    double stop = INFINITY, speed = INFINITY;
+    for (long i = 0; i < 2 * n; ++i) {
+      const double margin = i < n ? q_stop[i] - q_lower_[i] : q_upper_[i - n] - q_stop[i - n];
+      if (margin < stop) stop = margin, i_stop = i;
+    }
+    for (long i = 0; i < n; ++i) {
+      const double margin = v_max_[i] - std::abs(v[i]);
+      if (margin < speed) speed = margin, i_speed = i;
+    }
+    // the self pairs cannot be the minimum when even -(r_i + r_j) less the largest slack is not below the stop and
+    // speed terms (the Python value's shortcut: the same value without sampling them)
+    const bool sample_self = self_ && self_floor_ - self_slack.maxCoeff() < std::min(stop, speed);
     double best = INFINITY, best_t = 0.0, now = INFINITY;
     long best_sphere = 0;
     for (long sample = 0; sample <= count; ++sample) {
@@ -66,23 +99,28 @@ class BrakingValue {
         const double bounded = nearest - slack[sphere];
         if (bounded < best) best = bounded, best_t = t, best_sphere = sphere;
       }
+      if (sample_self) {
+        self_->centers(data_.oMi, &self_centers_);
+        for (long pair = 0; pair < self_->size(); ++pair) {
+          const double bounded = self_->distance(pair, self_centers_) - self_slack[pair];
+          if (bounded < self_value) self_value = bounded, self_t = t, self_pair = pair;
+        }
+      }
     }
     double cyl_value = best + relaxation_;
     bool now_active = false;
     if (relaxation_ > 0.0 && now < cyl_value) cyl_value = now, best_t = 0.0, now_active = true;
-    VectorXd q_stop(n);
-    for (long i = 0; i < n; ++i) q_stop[i] = q[i] + v[i] * ti[i] - 0.5 * s[i] * b[i] * ti[i] * ti[i];
-    long i_stop = 0, i_speed = 0;
-    double stop = INFINITY, speed = INFINITY;
-    for (long i = 0; i < 2 * n; ++i) {
-      const double margin = i < n ? q_stop[i] - q_lower_[i] : q_upper_[i - n] - q_stop[i - n];
-      if (margin < stop) stop = margin, i_stop = i;
-    }
-    for (long i = 0; i < n; ++i) {
-      const double margin = v_max_[i] - std::abs(v[i]);
-      if (margin < speed) speed = margin, i_speed = i;
-    }
     gradient.setZero();
+    // the active term: the first smallest of (obstacles, stop, speed, self pairs), as the Python argmin
+    if (self_value < cyl_value && self_value < stop && self_value < speed) {
+      const VectorXd qt = braked(q, v, b, ti, s, self_t);
+      forward(qt, true);
+      self_->centers(data_.oMi, &self_centers_);
+      self_->distance_derivative(self_pair, self_centers_, data_.J, 1.0, gradient.head(n));
+      for (long i = 0; i < n; ++i)
+        gradient[n + i] = gradient[i] * std::min(self_t, ti[i]) - 0.5 * sample_dt_ * self_reach_(self_pair, i) * s[i];
+      return self_value;
+    }
     if (cyl_value <= stop && cyl_value <= speed) {
       const VectorXd qt = braked(q, v, b, ti, s, best_t);
       forward(qt, true);
@@ -143,4 +181,8 @@ class BrakingValue {
   double sample_dt_, relaxation_;
   long n_;
   std::vector<Eigen::Vector3d, Eigen::aligned_allocator<Eigen::Vector3d>> centers_;
+  std::shared_ptr<SelfPairs> self_;  // the arm's self-collision pairs (null: obstacles only)
+  MatrixXd self_reach_;
+  double self_floor_ = 0.0;  // the smallest a self pair's distance can be, -max(r_i + r_j)
+  Centers self_centers_;
 };
