@@ -220,14 +220,16 @@ def value_arm(
     check_seed(seed)
     loaded = load_arm_scenario(scenario)
     out = check_output_dir(out or default_run_dir(f"value-{loaded.name}"))
+    error_report = (None if model_error is None and loaded.model_error is None
+                    else _model_error_report(loaded, model_error, seed))  # first: the braking set may refuse it
     value = braking_value_function(loaded, build_arm(loaded))
     with named_progress(log=typer.echo) as report:
         result = braking_set_report(loaded, value, samples=samples, seed=seed, progress=report)
     for line in result.lines():
         typer.echo(line)
     record = {**result.to_dict(), "scenario_file": str(scenario), "scenario_hash": loaded.safety_hash()}
-    if model_error is not None or loaded.model_error is not None:
-        record["model_error"] = _model_error_report(loaded, model_error, seed)
+    if error_report is not None:
+        record["model_error"] = error_report
     path = write_json_atomic(out / "value_report.json", record)
     typer.echo(f"wrote {path}")
 

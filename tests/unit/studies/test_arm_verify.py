@@ -70,6 +70,16 @@ def test_value_reports_the_braking_set(tmp_path, svmpc_main):
     assert "in the braking set" in out and "smallest torque margin" in out
 
 
+def test_value_reports_the_model_error_search_both_ways(tmp_path, svmpc_main):
+    status, out, err = svmpc_main(["value", "--scenario", ARM, "--samples", "10", "--model-error", "0.1",
+                                   "--out", "r"], tmp_path)
+    assert status == 0, err
+    searches = json.loads((tmp_path / "r" / "value_report.json").read_text())["model_error"]["searches"]
+    assert [s["observer"] for s in searches] == [False, True]
+    assert all(not s["certified"] and 0.0 < s["largest_certifiable_inertia"] < 0.1 for s in searches)
+    assert "with the torque observer" in out and "certifiable: link inertias within" in out
+
+
 @pytest.mark.parametrize("args, words", [
     (["verify", "--levels", "a,b"], "--levels"),
     (["verify", "--levels", "-1"], "--levels"),
