@@ -23,7 +23,7 @@ from svmpc.plots.arm_replay import write_arm_replay
 from svmpc.safety.braking_value import BrakingValueFunction
 from svmpc.scenarios.arm_setup import build_arm
 from svmpc.scenarios.shipped import load_shipped
-from svmpc.simulation.arm_plant import arm_plant
+from svmpc.studies.arm_study import ArmPlant
 from svmpc.systems.urdf_visuals import reduced_visual_model
 
 
@@ -43,7 +43,7 @@ def main() -> None:
     robot = build_arm(scenario)
     NQ = robot.nq
     braking = BrakingValueFunction.from_scenario(scenario, robot)
-    plant = arm_plant(scenario)
+    plant = ArmPlant(scenario, robot).closed_loop_plant()
     steps = scenario.task.steps if args.steps is None else args.steps
     dt, horizon = scenario.task.time_step, scenario.task.planning_horizon
 

@@ -6,7 +6,7 @@
   control box (:func:`weakened_actuators`): for the Dubins car both the
   acceleration and the turn-rate bounds are K x 10 % lower than the model's;
 - the arm: every link's mass and rotational inertia is (1 + 0.1 K) times the
-  model's (:func:`svmpc.simulation.arm_plant.arm_plant`): the same torque
+  model's (:func:`svmpc.studies.arm_compare.compare_plant`): the same torque
   accelerates the arm less, so braking takes longer than the value assumes.
 """
 

@@ -198,7 +198,7 @@ class MujocoArm:
 
     def with_link_scales(self, scales: tuple[float, ...] | list[float]) -> "MujocoArm":
         """A copy whose link i (svmpc's joint order) has its mass and rotational inertia times ``scales[i]``
-        (:func:`~svmpc.simulation.arm_plant.scaled_links` on pinocchio's side)."""
+        (:func:`~svmpc.simulation.inertia_error.scaled_links` on pinocchio's side)."""
         factors = np.asarray(scales, dtype=float)
         if factors.shape != self.body_index.shape:
             raise ConfigError(f"link scales: expected {len(self.body_index)}, got {factors.size}")

@@ -3,7 +3,7 @@
 The value is the braking value V_b (its safe policy: brake every joint); the
 controllers are the arm's SV-MPC, its baseline MPC, and the least-restrictive
 and CBF-QP filters around the baseline MPC.  The plant
-(:func:`svmpc.simulation.arm_plant.arm_plant`) adds a joint-acceleration
+(:func:`compare_plant`, the study's :class:`ArmPlant`) adds a joint-acceleration
 disturbance of bound B rad/s^2 on every joint (the unit of ``--disturbance`` on
 an arm: 1 rad/s^2) and scales the links' masses and inertias by (1 + 0.1 K).
 A rollout fails when the plant's state leaves the failure margin's set: a
@@ -26,11 +26,11 @@ from svmpc.errors import ConfigError
 from svmpc.execution import Executor, RecordSettings
 from svmpc.scenarios.arm_scenario import ArmScenario
 from svmpc.scenarios.arm_setup import build_arm
-from svmpc.simulation.arm_plant import arm_plant
+from svmpc.simulation.model_mismatch import MISMATCH_UNIT, check_mismatch
 from svmpc.simulation.closed_loop import Controller, Plant
 from svmpc.simulation.disturbance_models import DisturbanceDraw
 from svmpc.studies.arm_run_identity import arm_run_identity
-from svmpc.studies.arm_study import initial_states
+from svmpc.studies.arm_study import ArmPlant, initial_states
 from svmpc.studies.compare_study import (
     CompareConfig,
     ComparisonSetup,
@@ -95,7 +95,7 @@ class ArmBench:
         config = self.config
         draw = DisturbanceDraw(self._unit.scaled(config.levels[level_index]), config.mode,
                                (config.seed, trial, level_index))
-        return arm_plant(self.scenario, config.mismatch, draw, adversary=self.value_function)
+        return compare_plant(self.scenario, self.robot, config.mismatch, draw, adversary=self.value_function)
 
     def goal_distance(self, state: np.ndarray) -> float:
         return float(np.linalg.norm(self.robot.ee_position(state[: self.robot.nq]) - self._goal))
@@ -143,3 +143,22 @@ def run_arm_comparison(scenario: ArmScenario, config: CompareConfig, progress: b
     ``record`` keeps the finished rollouts (``--resume`` skips them), fingerprinted by the scenario, its
     safety hash, its URDF's SHA-256, the value and the config (not the workers)."""
     return run_setup_comparison(arm_comparison_setup(scenario, config), config, progress, log, executor, record)
+
+
+def compare_plant(scenario: ArmScenario, robot: Any, mismatch: float = 0.0, draw: DisturbanceDraw | None = None,
+                  adversary: Any | None = None) -> Plant:
+    """The study's plant (:class:`~svmpc.studies.arm_study.ArmPlant`) for compare and sweep: every link's mass
+    and inertia x (1 + 0.1 K), a bounded joint-acceleration disturbance (``adversary``: the worst case's value)."""
+    factor = 1.0 + MISMATCH_UNIT * check_mismatch(mismatch)
+    sample = draw.sampler(adversary) if draw is not None and not draw.disturbance.is_zero else None
+    n = robot.nq
+    push = None if sample is None else (lambda x: np.asarray(sample(x), dtype=float)[n:])
+    plant = ArmPlant(scenario, robot, push=push,
+                     scales=None if factor == 1.0 else (factor,) * (robot.model.njoints - 1)).closed_loop_plant()
+    text = f"pinocchio ABA, {scenario.task.plant_substeps} semi-implicit Euler substeps"
+    if mismatch:
+        text += f"; link masses and inertias x {factor:g}"
+    if sample is not None:
+        text += (f"; {draw.mode} joint-acceleration disturbance |d| <= "
+                 f"{float(np.max(draw.disturbance.bound_vector)):g} rad/s^2")
+    return dataclasses.replace(plant, description=text)

@@ -43,7 +43,8 @@ from svmpc.safety.value_function import SafetyValueFunction
 from svmpc.scenarios.arm_scenario import ArmScenario
 from svmpc.scenarios.arm_setup import arm_collision, build_arm
 from svmpc.systems.fixed_base_arm import FixedBaseArm
-from svmpc.simulation.arm_plant import MAX_INERTIA_ERROR, link_scales, scaled_links
+from svmpc.config.model_error_bounds import MAX_INERTIA_SHARE as MAX_INERTIA_ERROR
+from svmpc.simulation.inertia_error import link_scales, scaled_links
 from svmpc.simulation.closed_loop import Plant, run_closed_loop
 from svmpc.studies.arm_arrival import ArrivalWatch, trial_route
 
@@ -265,7 +266,7 @@ class EndEffectorTrace:
 class PlantError:
     """What the plant has and the MPC's model does not: joint friction tau_f = -damping v - coulomb
     tanh(v / 0.01) (per joint), and each link's mass and rotational inertia times 1 +/- ``inertia``
-    (a seeded corner per trial and link: :func:`~svmpc.simulation.arm_plant.link_scales`)."""
+    (a seeded corner per trial and link: :func:`~svmpc.simulation.inertia_error.link_scales`)."""
 
     damping: float = 0.0  # N·m·s/rad
     coulomb: float = 0.0  # N·m
@@ -312,14 +313,18 @@ class ArmPlant:
 
     def __init__(self, scenario: ArmScenario, robot: FixedBaseArm,
                  friction: PlantError | None = None, referee: MeshReferee | None = None,
-                 trial: int = 0, observer: TorqueObserver | None = None, movers: "MoverJudge | None" = None):
+                 trial: int = 0, observer: TorqueObserver | None = None, movers: "MoverJudge | None" = None,
+                 push: Callable[[np.ndarray], np.ndarray] | None = None,
+                 scales: tuple[float, ...] | None = None):
         self.robot = robot
+        # a joint-acceleration disturbance: push(x) at each period's start state, added at every substep
+        self.push, self._push_now = push, None
         self.movers = movers  # judges every substep against the moving obstacles (svmpc.studies.arm_movers)
         self.substeps_done = 0
         error = None if friction is None or friction.is_zero else friction
         self.friction = error if error is not None and error.has_friction else None
         # the plant's dynamics: the model's, or with every link's inertia at a seeded corner of +/- inertia
-        self.scales = (None if error is None or error.inertia == 0.0
+        self.scales = (scales if scales is not None else None if error is None or error.inertia == 0.0
                        else link_scales(robot, error.inertia, scenario.initial_states.seed, trial))
         self.model = robot.model if self.scales is None else scaled_links(robot.model, self.scales)
         self.observer = observer
@@ -352,6 +357,8 @@ class ArmPlant:
         q0, v0 = q, v
         if self.observer is not None:
             u = self.observer.command(u)
+        if self.push is not None:
+            self._push_now = np.asarray(self.push(np.concatenate([q, v])), dtype=float)
         step_bad = False
         step_closest = step_margin = math.inf
         for _ in range(self.substeps):
@@ -396,6 +403,8 @@ class ArmPlant:
     def _substep(self, q: np.ndarray, v: np.ndarray, torque: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """One substep of the integrator under ``torque``: the new (q, v) and the acceleration it used."""
         a = pin.aba(self.model, self.data, q, v, torque)
+        if self._push_now is not None:
+            a = a + self._push_now
         v = v + self.h * a
         return q + self.h * v, v, a
 

@@ -9,7 +9,7 @@ import pytest
 from svmpc.safety.braking_value import BrakingValueFunction
 from svmpc.scenarios.arm_scenario import load_arm_scenario
 from svmpc.scenarios.arm_setup import build_arm
-from svmpc.simulation.arm_plant import arm_plant
+from svmpc.studies.arm_study import ArmPlant
 
 from derivative_checks import check_gradient
 from shipped_files import REPO_ROOT
@@ -46,7 +46,7 @@ def test_braking_brakes_at_the_share_of_the_box(case) -> None:  # type: ignore[n
 
 def test_braking_set_is_safe_under_the_braking_policy(case) -> None:  # type: ignore[no-untyped-def]
     scenario, robot, value = case
-    plant = arm_plant(scenario)
+    plant = ArmPlant(scenario, robot).closed_loop_plant()
     states = _sample_safe(scenario, robot, value, 4, seed=3)
     assert len(states) == 4
     for x0 in states:

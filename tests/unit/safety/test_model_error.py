@@ -14,7 +14,7 @@ from svmpc.safety.braking_value import BrakingValueFunction
 from svmpc.safety.model_error import acceleration_witness, certifiable_inertia
 from svmpc.scenarios.arm_scenario import load_arm_scenario, parse_arm_scenario
 from svmpc.scenarios.arm_setup import build_arm
-from svmpc.simulation.arm_plant import link_scales, scaled_links
+from svmpc.simulation.inertia_error import link_scales, scaled_links
 from svmpc.config.toml_fields import read_toml
 
 from derivative_checks import check_gradient
