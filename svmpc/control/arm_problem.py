@@ -46,6 +46,7 @@ import pinocchio as pin
 
 from svmpc.control.node_backend import build_with_backend, check_backend, resolved_backend
 from svmpc.control.problem_builder import NodeModels, TerminalValueRow
+from svmpc.control.pair_distance_rows import CollisionResidual
 from svmpc.control.self_collision_rows import DEFAULT_SELF_ROWS, SelfCollisionResidual
 from svmpc.errors import ConfigError, StateError
 from svmpc.geometry.arm_collision import ArmCollision
@@ -110,43 +111,6 @@ class ArmMargins:
     step_end_nodes: int = 1  # nodes 0..N-1 also bound the acceleration at the step's end (the plant holds u;
     # it applies node 0's torque only, the rest is replanned: on the iiwa, 8 trials, 1 node gave a lower
     # mean cost than all 15, 1.27 against 1.44, both with 0 steps over the box)
-
-
-class CollisionResidual(crocoddyl.ResidualModelAbstract):
-    """r(x) = the ``rows`` smallest sphere-obstacle signed distances, ascending (q-dependent)."""
-
-    def __init__(self, state: crocoddyl.StateMultibody, nu: int, collision: ArmCollision, scale: float = 1.0,
-                 rows: int = 8):
-        self.pairs = collision.spheres.size * len(collision.obstacles)
-        self.rows = max(1, min(int(rows), self.pairs))
-        crocoddyl.ResidualModelAbstract.__init__(self, state, self.rows, nu, True, False, False)
-        self.scale = float(scale)
-        self.collision = collision
-        self.nq = state.nq
-        self._key: bytes | None = None
-        self._cached: tuple[np.ndarray, np.ndarray] = (np.zeros(self.rows), np.zeros((self.rows, self.nq)))
-
-    def _evaluate(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        key = q.tobytes()
-        if key != self._key:
-            distances, jacobians = self.collision.pair_distances_and_jacobians(q)
-            if self.rows < self.pairs:  # ties in pair order, as the compiled rows
-                nearest = np.argsort(distances, kind="stable")[: self.rows]
-                distances, jacobians = distances[nearest], jacobians[nearest]
-            self._key, self._cached = key, (distances, jacobians)
-        return self._cached
-
-    def calc(self, data: Any, x: np.ndarray, u: np.ndarray | None = None) -> None:
-        data.r[:] = self.scale * self._evaluate(np.asarray(x[: self.nq], dtype=float))[0]
-
-    def calcDiff(self, data: Any, x: np.ndarray, u: np.ndarray | None = None) -> None:
-        jac = self._evaluate(np.asarray(x[: self.nq], dtype=float))[1]
-        rx = np.zeros((self.rows, 2 * self.nq))
-        rx[:, : self.nq] = self.scale * jac
-        data.Rx = rx
-
-    def createData(self, collector: Any) -> Any:
-        return crocoddyl.ResidualDataAbstract(self, collector)
 
 
 class StepEndAcceleration(crocoddyl.ResidualModelAbstract):
