@@ -16,6 +16,15 @@ from svmpc.simulation.system_plant import scenario_plant
 from svmpc.studies.scenario_study import draw_initial_states, goal_distance_cost
 
 
+def load_planar(path: str | None) -> Scenario:
+    """The scenario of ``--scenario`` (a planar scenario file), default the shipped ``dubins``."""
+    if path is None:
+        return load_shipped("dubins")
+    from svmpc.scenarios import load_scenario
+
+    return load_scenario(path)
+
+
 @dataclass(frozen=True)
 class DubinsBench:
     """What a paired benchmark on the Dubins car shares between its controllers."""

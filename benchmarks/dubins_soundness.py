@@ -20,17 +20,7 @@ import numpy as np
 from svmpc.safety.scenario_value import cached_value_path, load_value
 from svmpc.safety.superlevel_sampling import sample_superlevel_set
 from svmpc.simulation.safe_policy_rollouts import check_safe_policy
-
-
-def load(path: str | None):
-    """The scenario of ``--scenario`` (a planar scenario file), default the shipped ``dubins``."""
-    if path is None:
-        from svmpc.scenarios.shipped import load_shipped
-
-        return load_shipped("dubins")
-    from svmpc.scenarios import load_scenario
-
-    return load_scenario(path)
+from dubins_bench import load_planar  # benchmarks/dubins_bench.py (run as python benchmarks/NAME.py)
 
 
 def main() -> None:
@@ -42,7 +32,7 @@ def main() -> None:
     parser.add_argument("--margins", default="0,0.02,0.05,0.1")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
-    scenario = load(args.scenario)
+    scenario = load_planar(args.scenario)
     vf = load_value(cached_value_path(scenario), scenario)
     failure = scenario.failure
     lower, upper = scenario.sampling_box()

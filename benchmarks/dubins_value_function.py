@@ -22,17 +22,7 @@ import numpy as np
 
 from svmpc.safety.scenario_value import cached_value_path, compute_value
 from svmpc.safety.value_artifact import save_value_function
-
-
-def load(path: str | None):
-    """The scenario of ``--scenario`` (a planar scenario file), default the shipped ``dubins``."""
-    if path is None:
-        from svmpc.scenarios.shipped import load_shipped
-
-        return load_shipped("dubins")
-    from svmpc.scenarios import load_scenario
-
-    return load_scenario(path)
+from dubins_bench import load_planar  # benchmarks/dubins_bench.py (run as python benchmarks/NAME.py)
 
 
 def main() -> None:
@@ -41,7 +31,7 @@ def main() -> None:
     parser.add_argument("--out", default=None)
     parser.add_argument("--peer-seconds", type=float, default=0.3)
     args = parser.parse_args()
-    scenario = load(args.scenario)
+    scenario = load_planar(args.scenario)
     start = time.perf_counter()
     vf = compute_value(scenario, progress=True, report_to=lambda r: print(r.summary()))
     total = time.perf_counter() - start

@@ -22,17 +22,7 @@ import numpy as np
 
 from svmpc.safety.scenario_value import cached_value_path, load_value
 from svmpc.safety.superlevel_sampling import sample_superlevel_set
-
-
-def load(path: str | None):
-    """The scenario of ``--scenario`` (a planar scenario file), default the shipped ``dubins``."""
-    if path is None:
-        from svmpc.scenarios.shipped import load_shipped
-
-        return load_shipped("dubins")
-    from svmpc.scenarios import load_scenario
-
-    return load_scenario(path)
+from dubins_bench import load_planar  # benchmarks/dubins_bench.py (run as python benchmarks/NAME.py)
 
 
 def main() -> None:
@@ -43,7 +33,7 @@ def main() -> None:
     parser.add_argument("--width", type=float, default=0.01, help="band width above each level")
     parser.add_argument("--seed", type=int, default=1)
     args = parser.parse_args()
-    scenario = load(args.scenario)
+    scenario = load_planar(args.scenario)
     vf = load_value(cached_value_path(scenario), scenario)
     lower, upper = scenario.sampling_box()
     dt = scenario.task.time_step
