@@ -23,7 +23,6 @@ Finding no witness among the samples is evidence, not proof: it is reported as "
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -129,7 +128,7 @@ def acceleration_witness(robot: FixedBaseArm, bounds: ModelErrorBounds, lower: n
     singles = _single_link_models(model)
     rng = np.random.default_rng([int(seed), 0x40DE])
     worst = np.zeros(n)
-    best_ratio, best_scales, best_state, best_joint = -1.0, (), (), 0
+    best_ratio, best_scales, best_state = -1.0, (), ()
     for _ in range(int(samples)):
         s = 1.0 + bounds.inertia * rng.choice((-1.0, 1.0), size=len(singles))
         q = rng.uniform(robot.q_lower, robot.q_upper)
@@ -153,7 +152,7 @@ def acceleration_witness(robot: FixedBaseArm, bounds: ModelErrorBounds, lower: n
         ratios = error / spare
         j = int(np.argmax(ratios))
         if ratios[j] > best_ratio:
-            best_ratio, best_joint = float(ratios[j]), j
+            best_ratio = float(ratios[j])
             best_scales, best_state = tuple(float(f) for f in s), tuple(float(x) for x in np.concatenate([q, v]))
     joint = int(np.argmax(worst / spare))
     return ErrorWitness(observer, int(samples), tuple(float(e) for e in worst), tuple(float(x) for x in spare),
