@@ -7,8 +7,8 @@
 The two runs must start from the same initial states (the same scenario, seed and trial count).  Per
 method and trial it compares the study's verdicts: success (no sphere collision, no limit left), the
 sphere collision, a joint limit left, the mesh referee's collision (coal, the URDF's triangle meshes) and
-arrival at the goal;
-and MuJoCo's own contact verdict (its contacts, meshes as convex hulls) against the mesh referee's in
+arrival at the goal, and where the study has them the self-collision verdicts (spheres, meshes) and the
+movers' (collisions while moving and contacts at rest, spheres and meshes); and MuJoCo's own contact verdict (its contacts, meshes as convex hulls) against the mesh referee's in
 either run.  It prints a Markdown table (one row per trial, the disagreeing ones marked) and a summary
 with the largest differences of the measured figures; exit status 0 when every verdict agrees.
 """
@@ -19,6 +19,9 @@ import json
 import sys
 
 VERDICTS = ("success", "collided", "joint_limits_violated", "mesh_collided", "arrived")
+# compared where both runs have them ([collision] self = true; [[movers]])
+OPTIONAL_VERDICTS = ("self_collided", "mesh_self_collided", "mover_collided", "mover_rest_contact",
+                     "mesh_mover_collided", "mesh_mover_rest_contact")
 
 
 def _mark(value: object) -> str:
@@ -38,15 +41,22 @@ def compare(ours: dict, theirs: dict) -> tuple[list[str], int]:
              "| method | trial | success A / B | sphere collision A / B | limit left A / B | mesh collision A / B "
              "| MuJoCo contact B | arrived (s) A / B | final distance A / B (m) | agree |",
              "|---|---|---|---|---|---|---|---|---|---|"]
+    first = next(iter(ours["trials"].values()), [{}])[0] if ours["trials"] else {}
+    verdicts = VERDICTS + tuple(k for k in OPTIONAL_VERDICTS if first.get(k) is not None)
     disagreements, total = 0, 0
     largest = {"final_distance": 0.0, "min_distance": 0.0, "mesh_min_distance": 0.0, "arrival_time": 0.0}
     contact_vs_mesh = [0, 0, 0]  # agree with the mesh referee of run B, of run A, trials
+    mover_vs_mesh = [0, 0]  # MuJoCo's mover contacts while moving agree with B's mesh verdict on the movers, trials
     for method in ours["trials"]:
         for a, b in zip(ours["trials"][method], theirs["trials"][method]):
             total += 1
-            same = all(a[k] == b[k] for k in VERDICTS)
+            same = all(a.get(k) == b.get(k) for k in verdicts)
             disagreements += not same
             contact = b.get("contact_collided")
+            mover_contact = b.get("contact_mover_collided")
+            if mover_contact is not None and a.get("mesh_mover_collided") is not None:
+                mover_vs_mesh[0] += mover_contact == b["mesh_mover_collided"]
+                mover_vs_mesh[1] += 1
             if contact is not None:
                 contact_vs_mesh[0] += contact == b["mesh_collided"]
                 contact_vs_mesh[1] += contact == a["mesh_collided"]
@@ -60,10 +70,13 @@ def compare(ours: dict, theirs: dict) -> tuple[list[str], int]:
                 f"{_mark(b['joint_limits_violated'])} | {_mark(a['mesh_collided'])} / "
                 f"{_mark(b['mesh_collided'])} | {_mark(contact)} | {_arrival(a)} / {_arrival(b)} | "
                 f"{a['final_distance']:.4f} / {b['final_distance']:.4f} | {'yes' if same else '**NO**'} |")
-    lines += ["", f"verdicts ({', '.join(VERDICTS)}) agree in {total - disagreements} of {total} trials"]
+    lines += ["", f"verdicts ({', '.join(verdicts)}) agree in {total - disagreements} of {total} trials"]
     if contact_vs_mesh[2]:
         lines.append(f"MuJoCo's contact verdict agrees with the mesh referee in {contact_vs_mesh[0]} of "
                      f"{contact_vs_mesh[2]} trials on B's states and {contact_vs_mesh[1]} on A's")
+    if mover_vs_mesh[1]:
+        lines.append(f"MuJoCo's mover contacts while moving agree with the mesh referee's movers verdict in "
+                     f"{mover_vs_mesh[0]} of {mover_vs_mesh[1]} trials on B's states")
     lines.append("largest |A - B|: " + ", ".join(f"{k} {v:.2e}" for k, v in largest.items()))
     return lines, disagreements
 

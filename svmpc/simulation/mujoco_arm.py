@@ -28,6 +28,10 @@ plants share a file, not a parser:
   of svmpc's plant: free of contact the two plants differ only by round-off.
 - **Obstacles**: each scenario obstacle (:mod:`svmpc.geometry.solid_shapes`) a
   geom of the world body (plane, box, sphere, capsule, cylinder).
+- **Movers** (``[[movers]]``): each a capsule or sphere geom on a mocap body that
+  :meth:`MujocoArmSim.step` moves to the mover's position at the end of every step
+  (a kinematic body: it pushes the arm it meets and nothing pushes it), so MuJoCo
+  judges the person at the same substeps as svmpc's plant does.
 - **Contacts**: only between the moving links' collision geoms and the
   obstacles (robot-robot pairs are filtered out by ``contype``/``conaffinity``;
   so are geoms of links welded to the world, which the mesh referee skips too).
@@ -192,6 +196,8 @@ class MujocoArm:
     body_index: np.ndarray  # the MuJoCo body that svmpc's joint i moves (its link, with the links fused to it)
     robot_geoms: np.ndarray
     obstacle_geoms: np.ndarray
+    mover_geoms: np.ndarray  # one geom per scenario mover, on the mocap body mover_mocap[i]
+    mover_mocap: np.ndarray
     robot_geom_links: tuple[str, ...]  # the body (link) of each robot geom
     timestep: float
     version: str
@@ -213,7 +219,8 @@ class MujocoArm:
         """One line: what this plant is."""
         return (f"MuJoCo {self.version}, semi-implicit Euler at {1e3 * self.timestep:g} ms, torque motors on "
                 f"{len(self.joint_names)} joints, contacts between {len(self.robot_geoms)} link geoms and "
-                f"{len(self.obstacle_geoms)} obstacles")
+                f"{len(self.obstacle_geoms)} obstacles"
+                + (f" and {len(self.mover_geoms)} movers" if len(self.mover_geoms) else ""))
 
 
 def build_mujoco_arm(scenario: ArmScenario, robot: FixedBaseArm) -> MujocoArm:
@@ -254,6 +261,10 @@ def build_mujoco_arm(scenario: ArmScenario, robot: FixedBaseArm) -> MujocoArm:
         geom.margin, geom.gap = 0.0, CONTACT_GAP if moving else 0.0  # detected within the gap, pushed on contact
     for index, shape in enumerate(scenario.obstacles):
         _obstacle_geom(mujoco, spec.worldbody, shape, f"obstacle_{index}")
+    for index, mover in enumerate(scenario.movers):  # its shape about its position, on a body svmpc moves
+        body = spec.worldbody.add_body()
+        body.name, body.mocap, body.pos = f"mover_{index}", True, mover.for_trial(0).position_at(0.0)
+        _obstacle_geom(mujoco, body, mover.shape_at(np.zeros(3)), f"mover_{index}")
     timestep = scenario.task.time_step / scenario.task.plant_substeps
     spec.option.timestep = timestep
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_EULER
@@ -267,6 +278,9 @@ def build_mujoco_arm(scenario: ArmScenario, robot: FixedBaseArm) -> MujocoArm:
                           f"{', '.join(robot.joint_names)}")
     joint_ids = [model.joint(name).id for name in robot.joint_names]
     obstacle_ids = np.array([model.geom(f"obstacle_{i}").id for i in range(len(scenario.obstacles))], dtype=int)
+    mover_ids = np.array([model.geom(f"mover_{i}").id for i in range(len(scenario.movers))], dtype=int)
+    mocap_ids = np.array([model.body_mocapid[model.body(f"mover_{i}").id] for i in range(len(scenario.movers))],
+                         dtype=int)
     robot_ids = np.flatnonzero(model.geom_contype == 1)
     if not len(robot_ids):
         raise ConfigError(f"{urdf.name} has no collision geometry on a moving link: MuJoCo has no contact to judge")
@@ -279,6 +293,8 @@ def build_mujoco_arm(scenario: ArmScenario, robot: FixedBaseArm) -> MujocoArm:
         body_index=np.array([model.jnt_bodyid[j] for j in joint_ids], dtype=int),
         robot_geoms=robot_ids,
         obstacle_geoms=obstacle_ids,
+        mover_geoms=mover_ids,
+        mover_mocap=mocap_ids,
         robot_geom_links=tuple(model.body(int(model.geom_bodyid[g])).name for g in robot_ids),
         timestep=timestep,
         version=str(mujoco.__version__),
@@ -290,7 +306,8 @@ class MujocoArmSim:
 
     :meth:`step` is one MuJoCo step (``mj_step2`` then ``mj_step1``, so after it the contacts are the new
     state's); :meth:`contact_distance` is the smallest signed distance among the robot-obstacle contacts
-    MuJoCo found there, at most :data:`CONTACT_GAP` (nothing closer)."""
+    MuJoCo found there, at most :data:`CONTACT_GAP` (nothing closer); :meth:`mover_contact_distance` the same
+    among the robot-mover contacts."""
 
     def __init__(self, arm: MujocoArm) -> None:
         self.mujoco = _mujoco()
@@ -300,11 +317,16 @@ class MujocoArmSim:
         self._robot[arm.robot_geoms] = True
         self._obstacle = np.zeros(arm.model.ngeom, dtype=bool)
         self._obstacle[arm.obstacle_geoms] = True
+        self._mover = np.zeros(arm.model.ngeom, dtype=bool)
+        self._mover[arm.mover_geoms] = True
 
     def set_state(self, q: np.ndarray, v: np.ndarray) -> None:
-        """Put the arm at (q, v) at rest otherwise, and compute what the next step needs (contacts too)."""
+        """Put the arm at (q, v) at rest otherwise, and compute what the next step needs (contacts too);
+        the movers stay where they are."""
         arm, data = self.arm, self.data
+        movers = data.mocap_pos.copy()
         self.mujoco.mj_resetData(arm.model, data)
+        data.mocap_pos[:] = movers
         data.qpos[arm.qpos_index] = q
         data.qvel[arm.dof_index] = v
         self.mujoco.mj_step1(arm.model, data)
@@ -313,12 +335,21 @@ class MujocoArmSim:
         """(q, v) in svmpc's joint order (copies)."""
         return self.data.qpos[self.arm.qpos_index].copy(), self.data.qvel[self.arm.dof_index].copy()
 
-    def step(self, torque: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """One time step under ``torque`` (svmpc's joint order): the new (q, v) and the acceleration used."""
+    def move_movers(self, positions: np.ndarray) -> None:
+        """Put mover i's body at ``positions[i]`` (its shape's centre, m); the contacts follow at the next
+        :meth:`set_state` or :meth:`step`."""
+        self.data.mocap_pos[self.arm.mover_mocap] = positions
+
+    def step(self, torque: np.ndarray, mover_positions: np.ndarray | None = None
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One time step under ``torque`` (svmpc's joint order): the new (q, v) and the acceleration used.
+        ``mover_positions`` (one row per mover) are where the movers are at the step's end."""
         arm, data = self.arm, self.data
         data.ctrl[arm.actuator_index] = torque
         self.mujoco.mj_step2(arm.model, data)
         acceleration = data.qacc[arm.dof_index].copy()
+        if mover_positions is not None:
+            self.move_movers(mover_positions)
         self.mujoco.mj_step1(arm.model, data)
         q, v = self.state()
         return q, v, acceleration
@@ -326,6 +357,16 @@ class MujocoArmSim:
     def contact_distance(self) -> float:
         """The smallest signed robot-obstacle contact distance at the current state (m, <= CONTACT_GAP)."""
         return self.closest_contact()[0]
+
+    def mover_contact_distance(self) -> float:
+        """The smallest signed robot-mover contact distance at the current state (m, <= CONTACT_GAP)."""
+        data, best = self.data, CONTACT_GAP
+        for k in range(data.ncon):
+            contact = data.contact[k]
+            g1, g2 = int(contact.geom1), int(contact.geom2)
+            if ((self._robot[g1] and self._mover[g2]) or (self._robot[g2] and self._mover[g1])) and contact.dist < best:
+                best = float(contact.dist)
+        return best
 
     def closest_contact(self) -> tuple[float, str, int]:
         """(distance, the robot geom's link, the obstacle's index) of the closest robot-obstacle contact;

@@ -7,6 +7,8 @@ ABA's substep, so the study judges both plants by the same checks (the spheres, 
 acceleration box, the mesh referee) on the states each plant produces, and it adds MuJoCo's own verdict:
 the smallest signed distance among MuJoCo's robot-obstacle contacts over every step and whether it went
 below 0 (a link's collision geometry, a mesh's convex hull as MuJoCo collides it, touched an obstacle).
+Among ``[[movers]]`` MuJoCo moves each mover's geom along its true track and gives its verdict on them
+too: the closest robot-mover contact while the arm moves, and contacts while moving and at rest.
 """
 
 from __future__ import annotations
@@ -23,11 +25,12 @@ from svmpc.geometry.mesh_referee import MeshReferee
 from svmpc.scenarios.arm_scenario import ArmScenario
 from svmpc.simulation.mujoco_arm import CONTACT_GAP, MujocoArm, MujocoArmSim, build_mujoco_arm, mujoco_version
 from svmpc.control.torque_observer import TorqueObserver
+from svmpc.studies.arm_movers import REST_SPEED, MoverJudge
 from svmpc.studies.arm_study import PLANTS, ArmPlant, PlantError, TrialResult
 from svmpc.systems.fixed_base_arm import FixedBaseArm
 
 PlantFactory = Callable[[ArmScenario, FixedBaseArm, "PlantError | None", "MeshReferee | None", int,
-                         "TorqueObserver | None"], ArmPlant]
+                         "TorqueObserver | None", "MoverJudge | None"], ArmPlant]
 
 
 def check_plant(name: str, where: str = "plant") -> str:
@@ -45,12 +48,14 @@ class MujocoArmPlant(ArmPlant):
     as on :class:`ArmPlant` (added to the command at every substep) and its link inertias are scaled in a
     copy of the MuJoCo model (the same corner per trial).  ``contact_min_distance`` keeps the smallest
     signed distance among MuJoCo's robot-obstacle contacts after every substep (at most the detection
-    gap, 5 cm), and ``contact_entered`` whether it went below 0."""
+    gap, 5 cm), and ``contact_entered`` whether it went below 0.  With ``movers`` (the trial's
+    :class:`~svmpc.studies.arm_movers.MoverJudge`) MuJoCo's mover geoms follow the true tracks, and the
+    robot-mover contacts are kept apart: the closest while the arm moves, contacts while moving and at rest."""
 
     def __init__(self, scenario: ArmScenario, robot: FixedBaseArm, friction: PlantError | None = None,
                  referee: MeshReferee | None = None, trial: int = 0, observer: TorqueObserver | None = None,
-                 arm: MujocoArm | None = None):
-        super().__init__(scenario, robot, friction, referee, trial, observer)
+                 arm: MujocoArm | None = None, movers: MoverJudge | None = None):
+        super().__init__(scenario, robot, friction, referee, trial, observer, movers=movers)
         arm = arm if arm is not None else build_mujoco_arm(scenario, robot)
         self.mujoco_arm = arm if self.scales is None else arm.with_link_scales(self.scales)
         if not math.isclose(self.mujoco_arm.timestep, self.h, rel_tol=1e-12):
@@ -59,16 +64,30 @@ class MujocoArmPlant(ArmPlant):
         self.sim = MujocoArmSim(self.mujoco_arm)
         self.contact_min_distance, self.contact_entered = CONTACT_GAP, False
         self._at: tuple[np.ndarray, np.ndarray] | None = None  # the state MuJoCo's data holds
+        self.mover_contact_moving, self.mover_contact_collided, self.mover_contact_at_rest = CONTACT_GAP, False, False
+        if movers is not None:
+            self.sim.move_movers(self._mover_positions(0.0))
+
+    def _mover_positions(self, time: float) -> np.ndarray:
+        assert self.movers is not None
+        return np.array([mover.position_at(time) for mover in self.movers.movers], dtype=float).reshape(-1, 3)
 
     def _substep(self, q: np.ndarray, v: np.ndarray, torque: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         at = self._at
         if at is None or not (np.array_equal(at[0], q) and np.array_equal(at[1], v)):
             self.sim.set_state(q, v)  # the trial's start (or a state set from outside)
-        q, v, a = self.sim.step(torque)
+        movers = None if self.movers is None else self._mover_positions((self.substeps_done + 1) * self.h)
+        q, v, a = self.sim.step(torque, movers)
         self._at = (q, v)
         distance = self.sim.contact_distance()
         self.contact_min_distance = min(self.contact_min_distance, distance)
         self.contact_entered |= distance < 0.0
+        if movers is not None:
+            d, moving = self.sim.mover_contact_distance(), bool(np.max(np.abs(v)) > REST_SPEED)
+            if moving:
+                self.mover_contact_moving = min(self.mover_contact_moving, d)
+            self.mover_contact_collided |= moving and d < 0.0
+            self.mover_contact_at_rest |= not moving and d < 0.0
         return q.copy(), v.copy(), a
 
     def description(self) -> str:
@@ -77,8 +96,13 @@ class MujocoArmPlant(ArmPlant):
     def trial_result(self, method: str, trial: int, cost: float, final: float, controller: MpcController,
                      path: list) -> TrialResult:
         result = super().trial_result(method, trial, cost, final, controller, path)
-        return replace(result, contact_min_distance=float(self.contact_min_distance),
-                       contact_collided=bool(self.contact_entered))
+        result = replace(result, contact_min_distance=float(self.contact_min_distance),
+                         contact_collided=bool(self.contact_entered))
+        if self.movers is None:
+            return result
+        return replace(result, contact_mover_moving_min_distance=float(self.mover_contact_moving),
+                       contact_mover_collided=self.mover_contact_collided,
+                       contact_mover_rest_contact=self.mover_contact_at_rest)
 
 
 def plant_factory(name: str, scenario: ArmScenario, robot: FixedBaseArm) -> PlantFactory | None:
@@ -89,8 +113,9 @@ def plant_factory(name: str, scenario: ArmScenario, robot: FixedBaseArm) -> Plan
     arm = build_mujoco_arm(scenario, robot)
 
     def make(scenario: ArmScenario, robot: FixedBaseArm, friction: PlantError | None,
-             referee: MeshReferee | None, trial: int = 0, observer: TorqueObserver | None = None) -> ArmPlant:
-        return MujocoArmPlant(scenario, robot, friction, referee, trial, observer, arm)
+             referee: MeshReferee | None, trial: int = 0, observer: TorqueObserver | None = None,
+             movers: MoverJudge | None = None) -> ArmPlant:
+        return MujocoArmPlant(scenario, robot, friction, referee, trial, observer, arm, movers)
 
     return make
 

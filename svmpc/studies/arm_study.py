@@ -97,6 +97,11 @@ class TrialResult:
     mesh_mover_moving_min_distance: float | None = None
     mesh_mover_collided: bool | None = None
     mesh_mover_rest_contact: bool | None = None
+    # MuJoCo's robot-mover contacts (the MuJoCo plant among movers; None otherwise): the closest while moving
+    # (at most the 5 cm gap), contacts while moving and at rest
+    contact_mover_moving_min_distance: float | None = None
+    contact_mover_collided: bool | None = None
+    contact_mover_rest_contact: bool | None = None
     protective_stops: int = 0  # SSM: protective stops triggered
     protective_stop_steps: int = 0  # SSM: control steps spent stopped
 
@@ -191,17 +196,14 @@ def run_trial(
     ``plant_factory(scenario, robot, friction, referee, trial, observer)`` builds another plant than
     :class:`ArmPlant` (:func:`~svmpc.studies.arm_plants.plant_factory`: MuJoCo's); ``movers``
     (:class:`~svmpc.studies.arm_movers.MoverTrial`) feeds the movers' observations to the controller
-    before every step and judges every substep of svmpc's plant against their true positions."""
+    before every step and judges every plant substep against their true positions."""
     if controller is None:
         controller = make_arm_controller(scenario, value_function, settings, robot)
     stated = scenario.model_error
     observer = (TorqueObserver(robot, scenario.task.time_step, scenario.task.plant_substeps)
                 if torque_observer or (stated is not None and stated.observer) else None)
-    if movers is not None and plant_factory is not None:
-        raise ConfigError(f"{scenario.name}: moving obstacles ([[movers]]) run on svmpc's plant only")
-    plant = (ArmPlant(scenario, robot, friction, referee, trial, observer, movers=movers.judge)
-             if movers is not None else (plant_factory or ArmPlant)(scenario, robot, friction, referee, trial,
-                                                                     observer))
+    plant = (plant_factory or ArmPlant)(scenario, robot, friction, referee, trial, observer,
+                                        movers=None if movers is None else movers.judge)
     trace = EndEffectorTrace(robot, np.array(scenario.task.goal), scenario.task.time_step, x0, record, observe)
     route = None
     if scenario.task.route == "joint" if routed is None else routed:
@@ -613,9 +615,6 @@ def run_study(
         raise ConfigError(f"referee must be one of {', '.join(REFEREES)}, got {referee!r}")
     if plant not in PLANTS:
         raise ConfigError(f"plant must be one of {', '.join(PLANTS)}, got {plant!r}")
-    if plant != "svmpc" and scenario is not None and scenario.movers:
-        raise ConfigError(f"{scenario.name}: moving obstacles ([[movers]]) run on svmpc's plant only, "
-                          f"not --plant {plant} (yet)")
     if scenario is None:
         from svmpc.scenarios.shipped import load_shipped
 
@@ -644,7 +643,7 @@ def run_study(
     batch = JobBatch(run_arm_trial, workload, "arm trials", local_context=ArmTrialContext(workload, robot, methods),
                      check=ArmTrialCheck(robot, scenario.task.steps, record_replay, referee != "none",
                                          scenario.task.time_step, contacts=plant == "mujoco",
-                                         self_collision=scenario.self_collision))
+                                         self_collision=scenario.self_collision, movers=bool(scenario.movers)))
     runner = executor if executor is not None else LocalExecutor(min(max(int(workers), 1), len(jobs)))
     report = None if progress is None else (lambda done, total: progress("arm trials", done, total))
     opened = None if record is None else record.open(workload.fingerprint_description(len(x0s)), len(jobs))

@@ -151,6 +151,7 @@ class ArmTrialCheck:
     time_step: float = 0.01  # s, the task's control period (arrival times are whole steps of it)
     contacts: bool = False  # the trials carry MuJoCo's contact verdict (the MuJoCo plant)
     self_collision: bool = False  # the trials carry self-collision verdicts ([collision] self = true)
+    movers: bool = False  # the scenario has [[movers]] (with contacts: MuJoCo's mover verdicts too)
 
     def __call__(self, job: tuple[str, int, np.ndarray], result: object) -> None:
         method, trial, x0 = job
@@ -177,6 +178,11 @@ class ArmTrialCheck:
         if self.contacts and bool(result.contact_collided) != (float(result.contact_min_distance) < 0.0):  # type: ignore[arg-type]
             raise ValueError("its MuJoCo contact verdict disagrees with its contact distance")
         self._check_self(result)
+        mujoco_movers = (result.contact_mover_collided, result.contact_mover_rest_contact,
+                         result.contact_mover_moving_min_distance)
+        if any(f is not None for f in mujoco_movers) != (self.contacts and self.movers) or (
+                self.contacts and self.movers and any(f is None for f in mujoco_movers)):
+            raise ValueError("its MuJoCo mover contact fields do not match the study's plant and movers")
         start = tuple(self.robot.ee_position(np.array(x0[: self.robot.nq], dtype=float)))
         if not all(len(p) == 3 for p in result.ee_path) or result.ee_path[0] != start:
             raise ValueError("its end-effector path does not start at the job's initial state")

@@ -139,3 +139,20 @@ def test_contacts_see_a_penetrating_obstacle_and_not_a_clear_one() -> None:
 def test_bad_plant_name_is_one_line() -> None:
     with pytest.raises(ConfigError, match="plant must be one of svmpc, mujoco, got 'bogus'"):
         check_plant("bogus")
+
+
+def test_movers_follow_their_positions_and_contacts_are_kept_apart() -> None:
+    scenario = _scenario("panda_people")
+    robot = build_arm(scenario)
+    q = np.array(scenario.initial_states.posture)
+    hand = robot.ee_position(q)
+    arm = build_mujoco_arm(scenario, robot)
+    assert len(arm.mover_geoms) == 1 and "1 movers" in arm.describe()
+    sim = MujocoArmSim(arm)
+    sim.move_movers(np.array([hand]))  # the person's capsule through the hand
+    sim.set_state(q, np.zeros(robot.nq))
+    assert sim.mover_contact_distance() < 0.0
+    assert sim.contact_distance() > 0.0  # the table's obstacles are another verdict
+    far = hand + np.array([3.0, 0.0, 0.0])
+    sim.step(np.zeros(robot.nq), np.array([far]))  # moved away at the step's end: the contacts are the new ones
+    assert sim.mover_contact_distance() == CONTACT_GAP

@@ -25,3 +25,19 @@ def test_study_among_people_runs_every_method_and_judges_the_movers() -> None:
     assert "People (moving obstacles)" in table and "| ssm | 0 | 0 |" in table
     with pytest.raises(ConfigError, match="braking value only"):
         run_study(scenario, trials=1, steps=2, value="none", referee="none", log=lambda line: None)
+
+
+def test_study_among_people_on_mujoco_moves_the_person_and_gives_mujocos_verdict() -> None:
+    pytest.importorskip("mujoco")
+    scenario = load_arm_scenario(REPO_ROOT / "examples" / "arms" / "panda_people.toml")
+    result = run_study(scenario, trials=1, steps=25, referee="mesh", plant="mujoco", log=lambda line: None)
+    ours = run_study(scenario, trials=1, steps=25, referee="mesh", log=lambda line: None)
+    for method, trials in result.trials.items():
+        (trial,), (other,) = trials, ours.trials[method]
+        assert trial.contact_mover_collided is False and trial.contact_mover_rest_contact is False
+        assert trial.contact_mover_moving_min_distance == pytest.approx(0.05)  # the person is beyond the gap
+        assert other.contact_mover_collided is None  # svmpc's plant has no MuJoCo verdict
+        # free of contact the plants agree, and the judge saw the same person at the same substeps
+        assert trial.mover_min_distance == pytest.approx(other.mover_min_distance, abs=1e-6)
+        assert trial.ee_path[-1] == pytest.approx(other.ee_path[-1], abs=1e-6)
+    assert "MuJoCo contacts while moving" in format_table(result)
