@@ -65,7 +65,7 @@ def compare(
     from svmpc.studies.compare_study import run_grid_comparison
     from svmpc.studies.scenario_study import ScenarioSource
 
-    loaded = load_scenario(scenario)
+    loaded = load_scenario(scenario).refuse_mover("compare")
     if any(b > 0.0 for b in levels) and not loaded.robust:
         raise ConfigError(f"{scenario}: no [disturbance] table, which defines the unit of --disturbance: "
                           f"use --disturbance 0")
@@ -147,7 +147,7 @@ def _robustness(scenario: Path, trials: int, horizon: int, disturbance: str, mod
 
     chosen = parse_disturbance_levels(disturbance, "--disturbance")
     check_run_options(out, trials=trials, seed=seed, horizon=horizon)
-    loaded = load_scenario(scenario)
+    loaded = load_scenario(scenario).refuse_mover("compare --robust")
     if not loaded.robust:
         raise ConfigError(f"{scenario}: no [disturbance] table (or every bound is 0): nothing to be robust to")
     config = RobustnessConfig(trials=trials, horizon=horizon, scales=chosen, mode=mode, seed=seed,

@@ -162,7 +162,7 @@ def run(
     if task is not None and command is not None:
         raise ConfigError("give either --task or --command, not both")
     planner = planner_options(planner_url, model, api_key_env, planner_timeout, command)
-    loaded = load_scenario(scenario)
+    loaded = load_scenario(scenario).refuse_mover("run")
     spec = client = None
     if task is not None or command is not None:
         from svmpc.cli.task_run_output import check_timeout, read_task
@@ -329,7 +329,7 @@ def bench_soundness(
     check_run_length(duration, time_step, "--duration/--time-step")
     check_seed(seed)
     deltas = parse_levels(levels, minimum=None)
-    loaded = load_scenario(scenario)
+    loaded = load_scenario(scenario).refuse_mover("bench soundness")
     vf, _ = resolve_value(loaded, value, cache, log=typer.echo)
     lower, upper = loaded.sampling_box()
     typer.echo(f"scenario '{loaded.name}', grid {list(vf.spec.shape)}, spacings "

@@ -42,7 +42,7 @@ def stress_scenario(
     from svmpc.studies.stress_suite import StressConfig, run_stress, stress_markdown
 
     check_run_options(out, trials=trials, seed=seed, horizon=horizon)
-    loaded = load_scenario(scenario)
+    loaded = load_scenario(scenario).refuse_mover("stress")
     config = StressConfig(trials=trials, horizon=horizon, seed=seed,
                           workers=resolve_workers(workers, 2 * trials, typer.echo), **_families(families))
     typer.echo(f"scenario '{loaded.name}' ({loaded.source}); {trials} adversarial trials x 2 methods, "

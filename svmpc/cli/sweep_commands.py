@@ -58,7 +58,7 @@ def sweep(
     from svmpc.studies.compare_study import grid_comparison_setup
     from svmpc.studies.scenario_study import ScenarioSource
 
-    loaded = load_scenario(scenario)
+    loaded = load_scenario(scenario).refuse_mover("sweep")
     if any(b > 0.0 for b in parse_sweep_grid(grid).disturbances) and not loaded.robust:
         raise ConfigError(f"{scenario}: no [disturbance] table, which defines the unit of --grid disturbance: "
                           f"sweep disturbance=0 only")

@@ -400,7 +400,7 @@ def _parse_mover(table: Any, where: str) -> MovingObstacle:
         track = _parse_waypoints(table["waypoints"], f"{where}.waypoints")
         check_track(track, max_speed, f"{where}.waypoints")
     else:
-        crossing = _parse_crossing(table["crossing"], f"{where}.crossing", max_speed)
+        crossing = parse_crossing(table["crossing"], f"{where}.crossing", max_speed)
     return MovingObstacle(name, shape, radius, max_speed, half_length, axis, track, crossing)  # type: ignore[arg-type]
 
 
@@ -430,7 +430,8 @@ def _range(table: Mapping[str, Any], key: str, where: str, default: Any = None, 
     return float(low), float(high)
 
 
-def _parse_crossing(table: Any, where: str, max_speed: float) -> MoverCrossing:
+def parse_crossing(table: Any, where: str, max_speed: float) -> MoverCrossing:
+    """A ``crossing`` table: seeded straight tracks (:class:`MoverCrossing`), ConfigError (one line) otherwise."""
     if not isinstance(table, Mapping):
         raise ConfigError(f"{where}: expected a table")
     reject_unknown_keys(table, {"seed", "speed", "closest_approach", "start_distance", "start_time", "center",

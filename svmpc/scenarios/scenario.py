@@ -25,6 +25,7 @@ from svmpc.config.scenario_tables import (Landmark, MpcConfig, StudyDefaults, Ta
 from svmpc.config.toml_fields import canonical_sha256
 from svmpc.errors import ConfigError
 from svmpc.geometry import Arena, CombinedFailure, PlanarFailureGeometry
+from svmpc.geometry.planar_mover import PlanarMover
 from svmpc.scenarios.custom_cost import CustomCost
 from svmpc.systems.jax_system import JaxControlAffineSystem
 from svmpc.systems.rate_disturbance import RateDisturbance
@@ -47,6 +48,9 @@ class Scenario:
     disturbance: RateDisturbance | None = None  # bounded rate disturbance: the value is then robust to it
     study: StudyDefaults = StudyDefaults()  # what 'svmpc study' runs by default ([study] of a file)
     value_solve: ValueSolveConfig = ValueSolveConfig()  # how the value is solved ([value]: devices); not hashed
+    # a disc agent ([mover], svmpc.geometry.planar_mover): the state is then relative to the agent's centre, the
+    # failure set the disc around the origin, and the agent's speed a disturbance on the position rates
+    mover: PlanarMover | None = None
 
     def __post_init__(self) -> None:
         system = self.system
@@ -66,6 +70,8 @@ class Scenario:
                 f"scenario '{self.name}': the failure geometry uses state axes {planar.position_axes} as position, "
                 f"the system {tuple(system.position_axes)}"
             )
+        if self.mover is not None:
+            self._check_mover()
         if self.cost is not None:
             self.cost.check(system.state_dim, system.control_dim)
         for label, point in (("task.goal", self.task.goal), *((f"landmark {m.name}", m.position)
@@ -89,8 +95,11 @@ class Scenario:
         return None if planar is None else planar.arena
 
     def grid_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """Bounds of the value grid: the system's state box, the position axes spanning the arena plus padding."""
+        """Bounds of the value grid: the system's state box, the position axes spanning the arena plus padding
+        (with a mover: +/- its value_extent around the agent)."""
         lower, upper = self.system.state_lower.copy(), self.system.state_upper.copy()
+        if self.mover is not None:
+            return self._relative_box(lower, upper)
         arena = self.arena
         if arena is not None:
             pad = self.value_grid.padding
@@ -100,13 +109,46 @@ class Scenario:
         return lower, upper
 
     def sampling_box(self) -> tuple[np.ndarray, np.ndarray]:
-        """The box studies draw initial states from: inside the arena, every other axis over its bounds."""
+        """The box studies draw initial states from: inside the arena, every other axis over its bounds (with a
+        mover: relative positions within its value_extent)."""
         lower, upper = self.system.state_lower.copy(), self.system.state_upper.copy()
+        if self.mover is not None:
+            return self._relative_box(lower, upper)
         arena = self.arena
         if arena is not None:
             a0, a1 = self.system.position_axes
             lower[a0], upper[a0] = arena.x_min, arena.x_max
             lower[a1], upper[a1] = arena.y_min, arena.y_max
+        return lower, upper
+
+    def refuse_mover(self, verb: str) -> "Scenario":
+        """``self``, or ConfigError (one line) when it has a [mover] and ``verb`` does not move agents."""
+        if self.mover is not None:
+            raise ConfigError(f"scenario '{self.name}' has a [mover]: 'svmpc {verb}' does not move agents; "
+                              "'svmpc value', 'verify' and 'study' do")
+        return self
+
+    def _check_mover(self) -> None:
+        """A mover's scenario: the failure set is the agent's disc alone and the disturbance covers its speed."""
+        mover, planar = self.mover, self.planar_geometry
+        assert mover is not None
+        if (planar is None or planar is not self.failure or planar.arena is not None or len(planar.obstacles) != 1
+                or planar.obstacles[0].kind != "disc" or tuple(planar.obstacles[0].center) != (0.0, 0.0)
+                or planar.obstacles[0].radius != mover.radius):
+            raise ConfigError(f"scenario '{self.name}': with a [mover] the failure set is the agent's disc at the "
+                              "origin of the relative state, alone (no [arena], no [[obstacles]])")
+        bounds = dict(zip(self.system.state_names, [0.0] * self.system.state_dim))
+        if self.disturbance is not None:
+            bounds.update(self.disturbance.describe(self.system.state_names))
+        for axis in self.system.position_axes:
+            if bounds[self.system.state_names[axis]] < mover.max_speed:
+                raise ConfigError(f"scenario '{self.name}': the disturbance on {self.system.state_names[axis]} must "
+                                  f"cover the mover's max_speed {mover.max_speed:g}")
+
+    def _relative_box(self, lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        assert self.mover is not None
+        for axis in self.system.position_axes:
+            lower[axis], upper[axis] = -self.mover.value_extent, self.mover.value_extent
         return lower, upper
 
     # ------------------------------------------------------------------ identity
@@ -133,6 +175,9 @@ class Scenario:
                   "value_grid": asdict(self.value_grid)}
         if self.robust:
             record["disturbance"] = self.disturbance_description()
+        if self.mover is not None:
+            record["mover"] = {"radius": self.mover.radius, "max_speed": self.mover.max_speed,
+                               "value_extent": self.mover.value_extent}
         return record
 
     def safety_hash(self) -> str:
@@ -148,7 +193,8 @@ class Scenario:
                 "landmarks": [asdict(m) for m in self.landmarks],
                 "custom_cost": None if self.cost is None else self.cost.name, "source": self.source,
                 "disturbance": self.disturbance_description(), "study": asdict(self.study),
-                **({"value": asdict(self.value_solve)} if self.value_solve != ValueSolveConfig() else {})}
+                **({"value": asdict(self.value_solve)} if self.value_solve != ValueSolveConfig() else {}),
+                **({"mover": self.mover.describe()} if self.mover is not None else {})}
 
     def landmark_positions(self) -> dict[str, tuple[float, float]]:
         return {m.name: m.position for m in self.landmarks}

@@ -39,6 +39,9 @@
     [mpc]                    # optional; see svmpc.config.scenario_tables.MpcConfig
     [study]                  # optional: trials, horizons, reference_horizon of 'svmpc study' 
     [[landmarks]]            # optional named places
+    [mover]                  # optional: a disc agent of bounded speed (svmpc.geometry.planar_mover);
+    radius = 0.5             # then no [arena] and no [[obstacles]]: the state is relative to the agent
+    max_speed = 1.0
 
 The built-in systems are listed in :mod:`svmpc.systems.builtin_systems`.
 """
@@ -53,14 +56,15 @@ from svmpc.config.scenario_tables import (parse_disturbance, parse_landmarks, pa
                                           parse_value_grid, parse_value_solve)
 from svmpc.config.toml_fields import read_float, read_name, read_toml, reject_unknown_keys, sub_table
 from svmpc.errors import ConfigError
-from svmpc.geometry import Arena, PlanarFailureGeometry, shape_from_table
+from svmpc.geometry import Arena, Disc, PlanarFailureGeometry, shape_from_table
+from svmpc.geometry.planar_mover import parse_planar_mover
 from svmpc.scenarios.scenario import Scenario
 from svmpc.systems.builtin_systems import builtin_system
 from svmpc.systems.python_factory import system_from_factory
 from svmpc.systems.rate_disturbance import disturbance_from_bounds
 
 TOP_LEVEL_KEYS = {"name", "system", "arena", "obstacles", "task", "value_grid", "mpc", "landmarks", "disturbance",
-                  "study", "value"}
+                  "study", "value", "mover"}
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -105,7 +109,13 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<memory>") -> Scenari
         if not isinstance(table, Mapping):
             raise ConfigError(f"{where}.obstacles[{index}]: expected a table with a kind")
         obstacles.append(shape_from_table(table, f"{where}.obstacles[{index}]"))
-    if arena is None and not obstacles:
+    mover = parse_planar_mover(data["mover"], f"{where}.mover") if "mover" in data else None
+    if mover is not None:
+        if arena is not None or obstacles:
+            raise ConfigError(f"{where}: a scenario with a [mover] has no [arena] and no [[obstacles]] (its value is "
+                              "over the state relative to the agent, whose disc is the failure set)")
+        obstacles = [Disc((0.0, 0.0), mover.radius)]
+    elif arena is None and not obstacles:
         raise ConfigError(f"{where}: give an [arena] or at least one [[obstacles]] (the failure set is empty)")
     failure = PlanarFailureGeometry(system.position_axes, arena, tuple(obstacles))
 
@@ -120,7 +130,13 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<memory>") -> Scenari
     if "disturbance" in data:
         bounds = parse_disturbance(data["disturbance"], f"{where}.disturbance", system.state_names)
         disturbance = disturbance_from_bounds(bounds, system.state_names, f"{where}.disturbance")
+    if mover is not None:  # the agent's velocity: a disturbance on the relative position rates
+        bounds = {} if disturbance is None else disturbance.describe(system.state_names)
+        for axis in system.position_axes:
+            axis_name = system.state_names[axis]
+            bounds[axis_name] = bounds.get(axis_name, 0.0) + mover.max_speed
+        disturbance = disturbance_from_bounds(bounds, system.state_names, f"{where}.mover")
     study = parse_study(data.get("study", {}), f"{where}.study")
     solve = parse_value_solve(data.get("value", {}), f"{where}.value", grid.shape)
     return Scenario(name, system, failure, task, grid, mpc, landmarks, None, system_record, source, disturbance,
-                    study, solve)
+                    study, solve, mover)

@@ -146,6 +146,10 @@ class TrialOutcome:
     # the referee's (l along the continuous path; None: not refereed)
     referee_min_margin: float | None = None
     referee_failure_step: int | None = None
+    # among a moving agent ([mover], svmpc.studies.mover_trials): the arrival time (None: not arrived), and
+    # the plans whose first step SV-MPC's one-period check refused
+    arrival_time: float | None = None
+    one_step_overrides: int = 0
 
     def summary(self) -> dict[str, Any]:
         timing = percentiles_ms(self.solve_times)
@@ -156,6 +160,7 @@ class TrialOutcome:
             "fallback_steps": self.fallback_steps, "rejected_plan": self.rejected_plan,
             "solve_ms_median": timing["median"], "solve_ms_max": timing["max"],
             "qp_iterations_median": float(np.median(self.qp_iterations)) if self.qp_iterations.size else 0.0,
+            "arrival_time": self.arrival_time, "one_step_overrides": self.one_step_overrides,
         }
 
 
@@ -237,6 +242,10 @@ def run_trial(context: StudyContext, job: tuple[int, Method, np.ndarray]) -> Tri
     """One rollout of ``method`` from ``initial_state``: a pure function of the job (and the workload)."""
     trial, method, initial_state = job
     scenario = context.scenario
+    if scenario.mover is not None:
+        from svmpc.studies.mover_trials import run_mover_trial
+
+        return run_mover_trial(context, job, TrialOutcome)
     result = run_closed_loop(context.controller(method), scenario_plant(scenario, referee=context.referee),
                              initial_state, scenario.task.steps, running_cost=goal_distance_cost(scenario),
                              stop_on_failure=True)
@@ -349,6 +358,10 @@ def assemble_results(
         row["closed_loop_eps_bound"] = (float(epsilon_bound(len(rollouts), row["referee_collisions"],
                                                             CLOSED_LOOP_BETA))
                                         if row["referee_collisions"] is not None else None)
+        if scenario.mover is not None:
+            from svmpc.studies.mover_trials import reach_columns
+
+            row.update(reach_columns(rollouts))
         rows.append(row)
     return {
         "study": study_name,
@@ -359,8 +372,8 @@ def assemble_results(
         "config": {"trials": config.trials, "horizons": list(config.horizons), "seed": config.seed,
                    "workers": config.workers, "reference": reference_method.name, "referee": config.referee,
                    "starts": config.starts},
-        "plant": scenario_plant(scenario).description,
-        "referee": scenario_plant(scenario, referee=config.referee).referee or None,
+        "plant": _plant(scenario, "none").description,
+        "referee": _plant(scenario, config.referee).referee or None,
         "closed_loop_beta": CLOSED_LOOP_BETA,
         "cost_definition": "sum over executed steps of dt * ||position - goal|| (m*s)",
         "wall_time_s": wall,
@@ -371,6 +384,15 @@ def assemble_results(
             f"; starts within delta + {CORNER_RADIUS:g} of an obstacle's corner" if config.starts == "corner" else ""),
         "trials": [o.summary() for o in outcomes],
     }
+
+
+def _plant(scenario: Scenario, referee: str) -> Any:
+    """The plant a study's rollouts run on (a trial's among a mover: its description is the same for all)."""
+    if scenario.mover is None:
+        return scenario_plant(scenario, referee=referee)
+    from svmpc.simulation.mover_plant import MoverPlant
+
+    return MoverPlant(scenario, 0, np.zeros(scenario.system.state_dim), referee).plant()
 
 
 def initial_set_description(vf: GridValueFunction) -> str:

@@ -29,11 +29,13 @@ def table_rows(results: dict[str, Any]) -> tuple[list[str], list[list[str]]]:
     published = published_for(results)
     paper_column = published is not None
     refereed = any(row.get("referee_collisions") is not None for row in results["table"])
+    mover = any("reached" in row for row in results["table"])
     header = [
         "Method", "Rollout success rate", f"% trajectories with higher cost than {reference}",
         "Mean cost (m s, successful)", "Solve ms median / p95", "Fallback steps",
         "Trials with a rejected plan",
     ] + (["Referee: collisions / min clearance"] if refereed else []) + (
+        ["Reach, time to goal median / max (s)", "One-period overrides"] if mover else []) + (
         ["Paper: success / higher cost"] if paper_column else [])
     rows = []
     for row in results["table"]:
@@ -51,6 +53,11 @@ def table_rows(results: dict[str, Any]) -> tuple[list[str], list[list[str]]]:
         if refereed:
             clearance = row.get("referee_min_margin")
             cells.append("-" if clearance is None else f"{row['referee_collisions']} / {clearance:+.4f}")
+        if mover:
+            median, largest = row["time_to_goal_median"], row["time_to_goal_max"]
+            cells.append(f"{row['reached']}/{row['trials']}" + ("" if median is None else
+                                                                 f", {median:.2f} / {largest:.2f}"))
+            cells.append(str(row["one_step_overrides"]))
         if paper_column:
             paper = published.rows.get(row["method"], ("?", "?"))
             cells.append(f"{paper[0]} / {paper[1]}")
