@@ -46,7 +46,7 @@ import pinocchio as pin
 
 from svmpc.control.node_backend import build_with_backend, check_backend, resolved_backend
 from svmpc.control.problem_builder import NodeModels, TerminalValueRow
-from svmpc.control.pair_distance_rows import CollisionResidual
+from svmpc.control.pair_distance_rows import CollisionResidual, ScalarResidual
 from svmpc.control.self_collision_rows import DEFAULT_SELF_ROWS, SelfCollisionResidual
 from svmpc.errors import ConfigError, StateError
 from svmpc.geometry.arm_collision import ArmCollision
@@ -164,35 +164,17 @@ def _symmetric(upper: np.ndarray) -> np.ndarray:
     return np.triu(upper) + np.triu(upper, 1).T
 
 
-class ValueResidual(crocoddyl.ResidualModelAbstract):
+class ValueResidual(ScalarResidual):
     """r(x) = V_s(x) for any SafetyValueFunction (1 row)."""
 
     def __init__(
         self, state: crocoddyl.StateMultibody, nu: int, value_function: SafetyValueFunction, scale: float = 1.0
     ):
-        crocoddyl.ResidualModelAbstract.__init__(self, state, 1, nu, True, True, False)
-        self.scale = float(scale)
+        super().__init__(state, nu, scale)
         self.value_function = value_function
-        self._key: bytes | None = None
-        self._cached: tuple[float, np.ndarray] = (0.0, np.zeros(state.nx))
 
-    def _evaluate(self, x: np.ndarray) -> tuple[float, np.ndarray]:
-        # calcDiff follows calc at the same x: evaluate V and its gradient once
-        x = np.asarray(x, dtype=float)
-        key = x.tobytes()
-        if key != self._key:
-            value, grad = self.value_function.value_and_gradient(x, extrapolate=True)
-            self._key, self._cached = key, (float(value), np.asarray(grad, dtype=float))
-        return self._cached
-
-    def calc(self, data: Any, x: np.ndarray, u: np.ndarray | None = None) -> None:
-        data.r[0] = self.scale * self._evaluate(x)[0]
-
-    def calcDiff(self, data: Any, x: np.ndarray, u: np.ndarray | None = None) -> None:
-        data.Rx = self.scale * self._evaluate(x)[1].reshape(1, -1)
-
-    def createData(self, collector: Any) -> Any:
-        return crocoddyl.ResidualDataAbstract(self, collector)
+    def value_and_gradient(self, x: np.ndarray) -> tuple[float, np.ndarray]:
+        return self.value_function.value_and_gradient(x, extrapolate=True)
 
 
 class ArmProblemBuilder:

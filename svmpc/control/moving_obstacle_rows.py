@@ -30,6 +30,7 @@ import crocoddyl
 import numpy as np
 
 from svmpc.control.mpc_controller import MpcController
+from svmpc.control.pair_distance_rows import CollisionResidual, ScalarResidual
 from svmpc.errors import SvmpcError
 from svmpc.geometry.arm_collision import SolidFamily
 from svmpc.geometry.arm_mover_clearance import ArmMoverClearance
@@ -100,73 +101,39 @@ class MoverRowSet:
                 obstacles.move(o, origins[o], mover.radius + mover.max_speed * growth)
 
 
-class MoverCollisionResidual(crocoddyl.ResidualModelAbstract):
+class MoverCollisionResidual(CollisionResidual):
     """r(x) = scale * the ``rows`` smallest sphere-mover clearances after ``growth_time`` s, ascending."""
 
     def __init__(self, state: crocoddyl.StateMultibody, nu: int, clearance: ArmMoverClearance, growth_time: float,
                  scale: float = 1.0, rows: int = 8) -> None:
-        self.pairs = clearance.pair_count
-        self.rows = max(1, min(int(rows), self.pairs))
-        crocoddyl.ResidualModelAbstract.__init__(self, state, self.rows, nu, True, False, False)
-        self.clearance, self.growth_time, self.scale = clearance, float(growth_time), float(scale)
-        self.nq = state.nq
-        self._key: tuple[bytes, int] | None = None
-        self._cached: tuple[np.ndarray, np.ndarray] = (np.zeros(self.rows), np.zeros((self.rows, self.nq)))
+        super().__init__(state, nu, clearance, scale, rows)
+        self.clearance, self.growth_time = clearance, float(growth_time)
 
-    def _evaluate(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        key = (q.tobytes(), self.clearance.observations.version)
-        if key != self._key:
-            if not np.all(np.isfinite(q)):  # a diverged iterate: infeasible, and no exception into the solver
-                self._key, self._cached = key, (np.full(self.rows, UNUSABLE), np.zeros((self.rows, self.nq)))
-                return self._cached
-            distances, jacobians = self.clearance.pair_distances_and_jacobians(q, self.growth_time)
-            if self.rows < self.pairs:  # ties in pair order, as the compiled rows
-                nearest = np.argsort(distances, kind="stable")[: self.rows]
-                distances, jacobians = distances[nearest], jacobians[nearest]
-            self._key, self._cached = key, (distances, jacobians)
-        return self._cached
+    def _version(self) -> int:
+        return self.clearance.observations.version
 
-    def calc(self, data: Any, x: np.ndarray, u: np.ndarray | None = None) -> None:
-        data.r[:] = self.scale * self._evaluate(np.asarray(x[: self.nq], dtype=float))[0]
-
-    def calcDiff(self, data: Any, x: np.ndarray, u: np.ndarray | None = None) -> None:
-        rx = np.zeros((self.rows, 2 * self.nq))
-        rx[:, : self.nq] = self.scale * self._evaluate(np.asarray(x[: self.nq], dtype=float))[1]
-        data.Rx = rx
-
-    def createData(self, collector: Any) -> Any:
-        return crocoddyl.ResidualDataAbstract(self, collector)
+    def _pairs(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if not np.all(np.isfinite(q)):  # a diverged iterate: infeasible, and no exception into the solver
+            return np.full(self.pairs, UNUSABLE), np.zeros((self.pairs, self.nq))
+        return self.clearance.pair_distances_and_jacobians(q, self.growth_time)
 
 
-class MoverValueResidual(crocoddyl.ResidualModelAbstract):
+class MoverValueResidual(ScalarResidual):
     """r(x) = scale * W(x; start_time) (1 row): the braking certificate against the movers from this node."""
 
     def __init__(self, state: crocoddyl.StateMultibody, nu: int, term: MoverBrakingTerm, start_time: float,
                  scale: float = 1.0) -> None:
-        crocoddyl.ResidualModelAbstract.__init__(self, state, 1, nu, True, True, False)
-        self.term, self.start_time, self.scale = term, float(start_time), float(scale)
-        self._key: tuple[bytes, int] | None = None
-        self._cached: tuple[float, np.ndarray] = (0.0, np.zeros(state.nx))
+        super().__init__(state, nu, scale)
+        self.term, self.start_time = term, float(start_time)
 
-    def _evaluate(self, x: np.ndarray) -> tuple[float, np.ndarray]:
-        x = np.asarray(x, dtype=float)
-        key = (x.tobytes(), self.term.clearance.observations.version)
-        if key != self._key:
-            try:
-                self._cached = self.term.value_and_gradient(x, self.start_time)
-            except SvmpcError:  # a diverged iterate (not finite): infeasible, and no exception into the solver
-                self._cached = (UNUSABLE, np.zeros(x.size))
-            self._key = key
-        return self._cached
+    def _version(self) -> int:
+        return self.term.clearance.observations.version
 
-    def calc(self, data: Any, x: np.ndarray, u: np.ndarray | None = None) -> None:
-        data.r[0] = self.scale * self._evaluate(x)[0]
-
-    def calcDiff(self, data: Any, x: np.ndarray, u: np.ndarray | None = None) -> None:
-        data.Rx = self.scale * self._evaluate(x)[1].reshape(1, -1)
-
-    def createData(self, collector: Any) -> Any:
-        return crocoddyl.ResidualDataAbstract(self, collector)
+    def value_and_gradient(self, x: np.ndarray) -> tuple[float, np.ndarray]:
+        try:
+            return self.term.value_and_gradient(x, self.start_time)
+        except SvmpcError:  # a diverged iterate (not finite): infeasible, and no exception into the solver
+            return UNUSABLE, np.zeros(x.size)
 
 
 class MoverMpcController(MpcController):

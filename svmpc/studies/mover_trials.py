@@ -21,8 +21,10 @@ from svmpc.simulation.mover_plant import MoverPlant
 ARRIVAL_RADIUS = 0.25  # m
 
 
-def run_mover_trial(context: Any, job: tuple[int, Any, np.ndarray], outcome_type: Any) -> Any:
-    """One rollout among the agent: an ``outcome_type`` (the planar study's TrialOutcome) with its arrival."""
+def run_mover_trial(context: Any, job: tuple[int, Any, np.ndarray]) -> Any:
+    """One rollout among the agent: the planar study's TrialOutcome, with its arrival."""
+    from svmpc.studies.scenario_study import outcome_of
+
     trial, method, initial_state = job
     scenario = context.scenario
     plant = MoverPlant(scenario, trial, initial_state, referee=context.referee)
@@ -41,17 +43,8 @@ def run_mover_trial(context: Any, job: tuple[int, Any, np.ndarray], outcome_type
 
     result = run_closed_loop(controller, plant.plant(), initial_state, scenario.task.steps, running_cost=cost,
                              stop_on_failure=True, stop_when=arrived)
-    records = result.records
-    return outcome_type(
-        trial=trial, method=method.key, failed=result.failed, failure_step=result.failure_step,
-        min_margin=result.min_margin, cost=result.cost, fallback_steps=result.fallback_count,
-        rejected_plan=result.fallback_count > 0,
-        solve_times=np.array([r.solve_time for r in records]),
-        qp_iterations=np.array([r.qp_iterations for r in records]), states=result.states,
-        referee_min_margin=result.referee_min_margin, referee_failure_step=result.referee_failure_step,
-        arrival_time=None if not arrival or result.failed else arrival[0] * dt,
-        one_step_overrides=controller.overridden,
-    )
+    return outcome_of(result, trial, method, one_step_overrides=controller.overridden,
+                      arrival_time=None if not arrival or result.failed else arrival[0] * dt)
 
 
 def reach_columns(rollouts: list) -> dict[str, Any]:

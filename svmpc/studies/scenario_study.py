@@ -245,10 +245,15 @@ def run_trial(context: StudyContext, job: tuple[int, Method, np.ndarray]) -> Tri
     if scenario.mover is not None:
         from svmpc.studies.mover_trials import run_mover_trial
 
-        return run_mover_trial(context, job, TrialOutcome)
+        return run_mover_trial(context, job)
     result = run_closed_loop(context.controller(method), scenario_plant(scenario, referee=context.referee),
                              initial_state, scenario.task.steps, running_cost=goal_distance_cost(scenario),
                              stop_on_failure=True)
+    return outcome_of(result, trial, method)
+
+
+def outcome_of(result: Any, trial: int, method: Method, **extra: Any) -> TrialOutcome:
+    """The :class:`TrialOutcome` of a rollout's :class:`~svmpc.simulation.closed_loop.RolloutResult`."""
     records = result.records
     return TrialOutcome(
         trial=trial, method=method.key, failed=result.failed, failure_step=result.failure_step,
@@ -256,7 +261,7 @@ def run_trial(context: StudyContext, job: tuple[int, Method, np.ndarray]) -> Tri
         rejected_plan=result.fallback_count > 0,
         solve_times=np.array([r.solve_time for r in records]),
         qp_iterations=np.array([r.qp_iterations for r in records]), states=result.states,
-        referee_min_margin=result.referee_min_margin, referee_failure_step=result.referee_failure_step,
+        referee_min_margin=result.referee_min_margin, referee_failure_step=result.referee_failure_step, **extra,
     )
 
 
