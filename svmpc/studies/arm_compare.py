@@ -129,7 +129,8 @@ def arm_comparison_setup(scenario: ArmScenario, config: CompareConfig) -> Compar
         initial_states_from="the scenario's [initial_states] recipe within {V_b >= 0}, seeded with --seed",
         cost_definition="sum over executed steps of dt * ||FK(q) - goal|| (m*s)",
         failure_definition="a collision sphere in an obstacle, a joint out of range or over its speed limit, "
-                           "at any plant substep",
+                           "at any plant substep" + ("; two of the arm's checked spheres overlapping "
+                                                     "([collision] self = true)" if seeded.self_collision else ""),
         goal_tolerance=bench.goal_tolerance)
     return ComparisonSetup(seeded.to_dict(), ArmCompareSpec(seeded, config), bench, states,
                            {**arm_run_identity(seeded), "value": "braking"}, facts, source=seeded.source)

@@ -135,15 +135,20 @@ class ArmStressOutcome:
     mesh_collided: bool | None = None
     goal_reachable: bool = False  # the last goal has a witness (svmpc.safety.arm_goal_reach.goal_witness)
     arrival_time: float | None = None  # s: first arrival at the last goal after it was set (None: never)
+    # [collision] self = true (None otherwise): two of the arm's checked spheres overlapped; two of its meshes met
+    self_collided: bool | None = None
+    mesh_self_collided: bool | None = None
 
     @property
     def reached(self) -> bool:
-        """Arrived at its last goal, a reachable one, with no collision and no limit left."""
-        return self.goal_reachable and self.arrival_time is not None and not self.collided and not self.limits_violated
+        """Arrived at its last goal, a reachable one, with no collision (self-collision included) and no limit left."""
+        return (self.goal_reachable and self.arrival_time is not None and not self.collided
+                and not self.self_collided and not self.limits_violated)
 
     def summary(self) -> dict[str, Any]:
         return {"trial": self.trial, "family": self.family, "method": self.method, "collided": self.collided,
                 "mesh_collided": self.mesh_collided, "mesh_min_distance": self.mesh_min_distance,
+                "self_collided": self.self_collided, "mesh_self_collided": self.mesh_self_collided,
                 "limits_violated": self.limits_violated, "min_distance": self.min_distance,
                 "fallback_steps": self.fallback_steps, "safe_control_steps": self.safe_control_steps,
                 "unsafe_solver_steps": self.unsafe_solver_steps,
@@ -368,7 +373,9 @@ def run_arm_stress_job(context: ArmStressContext, job: tuple[str, ArmStressTrial
         wall_s=time.perf_counter() - start, solve_times=tuple(r.solve_time for r in records),
         mesh_min_distance=None if context.referee is None else float(plant.mesh_min_distance),
         mesh_collided=None if context.referee is None else bool(plant.mesh_entered),
-        goal_reachable=reach.reachable, arrival_time=None if arrival is None else arrival * scenario.task.time_step)
+        goal_reachable=reach.reachable, arrival_time=None if arrival is None else arrival * scenario.task.time_step,
+        self_collided=None if plant.self_pairs is None else bool(plant.self_entered),
+        mesh_self_collided=None if plant.self_referee is None else bool(plant.mesh_self_entered))
 
 
 @dataclass(frozen=True)
@@ -430,7 +437,10 @@ def run_arm_stress(scenario: ArmScenario, config: ArmStressConfig, progress: boo
                    "families": list(config.families), "referee": config.referee},
         "method_names": METHODS,
         "collision_definition": "the arm study's check (svmpc.studies.arm_study.ArmPlant): a collision sphere "
-                                "inside an obstacle at any plant substep",
+                                "inside an obstacle at any plant substep" + (
+                                    "; self-collisions (two checked spheres overlapping, two of the URDF's "
+                                    "meshes meeting) are counted apart and a self-collision is no reach"
+                                    if scenario.self_collision else ""),
         "limit_definition": "a joint out of its range or over its speed limit (1e-3 relative) at any plant substep",
         "referee_definition": None if config.referee == "none" else (
             "the mesh referee (svmpc.geometry.mesh_referee): a URDF collision mesh touches an obstacle at a plant "
@@ -465,6 +475,10 @@ def _row(method: str, outcomes: list[ArmStressOutcome]) -> dict[str, Any]:
                             if outcomes and outcomes[0].mesh_min_distance is not None else None),
         "mesh_min_distance": (min(float(o.mesh_min_distance) for o in outcomes)  # type: ignore[arg-type]
                               if outcomes and outcomes[0].mesh_min_distance is not None else None),
+        "self_collisions": (sum(bool(o.self_collided) for o in outcomes)
+                            if outcomes and outcomes[0].self_collided is not None else None),
+        "mesh_self_collisions": (sum(bool(o.mesh_self_collided) for o in outcomes)
+                                 if outcomes and outcomes[0].mesh_self_collided is not None else None),
         "reachable_goals": sum(o.goal_reachable for o in outcomes),
         "reached": sum(o.reached for o in outcomes),
         "time_to_goal_median_s": (float(np.median(arrivals)) if (arrivals := [float(o.arrival_time) for o in outcomes
@@ -476,6 +490,14 @@ def _reach(row: dict[str, Any]) -> str:
     """The reach cells of a row: reached of the reachable goals, and the median time to goal."""
     time_cell = "-" if row.get("time_to_goal_median_s") is None else f"{row['time_to_goal_median_s']:.2f}"
     return f" {row['reached']}/{row['reachable_goals']} | {time_cell} |"
+
+
+def _self(row: dict[str, Any]) -> str:
+    """The self-collision cell of a row ('' when the scenario checks none): spheres, meshes."""
+    if row.get("self_collisions") is None:
+        return ""
+    meshes = row.get("mesh_self_collisions")
+    return f" {row['self_collisions']}, {'-' if meshes is None else meshes} |"
 
 
 def _mesh(row: dict[str, Any]) -> str:
@@ -493,6 +515,8 @@ def arm_stress_markdown(results: dict[str, Any]) -> str:
     refereed = bool(results.get("referee_definition"))
     mesh_header, mesh_rule = (" mesh collisions | min mesh clearance m |", "---|---|") if refereed else ("", "")
     referee = f" Referee: {results['referee_definition']}." if refereed else ""
+    checks_self = any(row.get("self_collisions") is not None for row in results["table"])
+    self_header, self_rule = (" self-collisions (spheres, meshes) |", "---|") if checks_self else ("", "")
     lines = [f"'{results['scenario']['name']}' adversarial goal suite ({c['trials']} trials x 2 methods, horizon "
              f"{c['horizon']}, {c['steps']} steps, seed {c['seed']}, {results['wall_time_s']:.0f} s).", "",
              f"Collision: {results['collision_definition']}. Limit violation: {results['limit_definition']}."
@@ -501,17 +525,18 @@ def arm_stress_markdown(results: dict[str, Any]) -> str:
              f"set, with no collision or limit left, among the rollouts whose last goal is reachable (a rest "
              f"configuration there in the braking set was found); the suite runs its fixed steps.", "",
              "| Method | " + " | ".join(columns) + " | min distance m | solve ms median / p95 |" + mesh_header
-             + " reached / reachable goals | time to goal median s |",
-             "|---" * (len(columns) + 3) + "|" + mesh_rule + "---|---|"]
+             + self_header + " reached / reachable goals | time to goal median s |",
+             "|---" * (len(columns) + 3) + "|" + mesh_rule + self_rule + "---|---|"]
     for row in results["table"]:
         lines.append(f"| {row['name']} | " + " | ".join(str(row[k]) for k in columns)
                      + f" | {row['min_distance']:.4f} | {row['solve_ms_median']:.2f} / {row['solve_ms_p95']:.2f} |"
-                     + _mesh(row) + _reach(row))
+                     + _mesh(row) + _self(row) + _reach(row))
     lines += ["", "| Family | Method | rollouts | collisions | limit violations | rollouts with fallback | "
-              "fallback steps | min distance m |" + mesh_header + " reached / reachable goals | time to goal median s |",
-              "|---|---|---|---|---|---|---|---|" + mesh_rule + "---|---|"]
+              "fallback steps | min distance m |" + mesh_header + self_header
+              + " reached / reachable goals | time to goal median s |",
+              "|---|---|---|---|---|---|---|---|" + mesh_rule + self_rule + "---|---|"]
     for row in results["families"]:
         lines.append(f"| {row['family']} | {row['name']} | {row['rollouts']} | {row['collisions']} | "
                      f"{row['limit_violations']} | {row['rollouts_with_fallback']} | {row['fallback_steps']} | "
-                     f"{row['min_distance']:.4f} |" + _mesh(row) + _reach(row))
+                     f"{row['min_distance']:.4f} |" + _mesh(row) + _self(row) + _reach(row))
     return "\n".join(lines) + "\n"

@@ -104,3 +104,20 @@ def test_the_step_after_a_rejected_plan_gets_the_retry_qp_budget(panda):
     controller.records.append(SimpleNamespace(used_fallback=False))
     watch.before_step(2, x, controller)
     assert controller.solver.max_qp_iters == controller.settings.max_qp_iterations
+
+
+def test_the_stress_suite_counts_self_collisions_where_the_scenario_checks_them():
+    from svmpc.scenarios.arm_scenario import load_arm_scenario
+    from svmpc.studies.arm_stress import ArmStressConfig, arm_stress_markdown, run_arm_stress
+
+    from shipped_files import REPO_ROOT
+
+    scenario = load_arm_scenario(REPO_ROOT / "examples" / "arms" / "panda_self.toml")
+    results = run_arm_stress(replace(scenario, task=scenario.task.with_steps(3)),
+                             ArmStressConfig(trials=1, families=("jumping_goal",), referee="mesh", workers=1),
+                             progress=False, log=lambda _: None)
+    for row in results["table"]:
+        assert row["self_collisions"] == 0 and row["mesh_self_collisions"] == 0  # 3 steps from a safe start
+    assert all(r["self_collided"] is False for r in results["rollouts"])
+    text = arm_stress_markdown(results)
+    assert "self-collisions (spheres, meshes)" in text and "self-collisions (two checked spheres" in text
