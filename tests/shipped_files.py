@@ -87,7 +87,7 @@ def tiny_pursuit_text(**replacements: str) -> str:
     """examples/dubins4d_pursuit.toml on a 21x21x12x6 grid and a 1 s task, with ``old=new`` text replacements
     (each must occur): a planar scenario with a moving agent whose value and study take seconds."""
     text = (REPO_ROOT / "examples" / "dubins4d_pursuit.toml").read_text()
-    text = text.replace("shape = [41, 41, 24, 11]", "shape = [21, 21, 12, 6]").replace("duration = 6.0",
+    text = text.replace("shape = [61, 61, 32, 11]", "shape = [21, 21, 12, 6]").replace("duration = 6.0",
                                                                                       "duration = 1.0")
     for old, new in replacements.items():
         assert old in text, old
