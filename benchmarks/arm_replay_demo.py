@@ -23,7 +23,7 @@ from svmpc.plots.arm_replay import write_arm_replay
 from svmpc.safety.braking_value import BrakingValueFunction
 from svmpc.scenarios.arm_setup import build_arm
 from svmpc.scenarios.shipped import load_shipped
-from svmpc.studies.arm_study import ArmPlant
+from svmpc.studies.arm_trial import ArmPlant
 from svmpc.systems.urdf_visuals import reduced_visual_model
 
 

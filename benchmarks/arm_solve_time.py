@@ -35,7 +35,7 @@ from svmpc.control.self_collision_rows import DEFAULT_SELF_ROWS
 from svmpc.scenarios.arm_scenario import load_arm_scenario
 from svmpc.scenarios.shipped import load_shipped
 from svmpc.scenarios.arm_setup import arm_collision, build_arm
-from svmpc.studies.arm_study import initial_states, run_trial
+from svmpc.studies.arm_trial import initial_states, run_trial
 
 
 @dataclass

@@ -55,7 +55,8 @@ def arm(
     from svmpc.scenarios.arm_scenario import load_arm_scenario
     from svmpc.plots.arm_figures import write_figures
     from svmpc.errors import ConfigError
-    from svmpc.studies.arm_study import PLANTS, REFEREES, PlantError, format_table, run_study, write_outputs
+    from svmpc.studies.arm_study import format_table, run_study, write_outputs
+    from svmpc.studies.arm_trial import PLANTS, REFEREES, PlantError
 
     if trials is not None:
         check_trials(trials)

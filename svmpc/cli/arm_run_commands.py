@@ -81,7 +81,7 @@ def arm_run(
             raise ConfigError("--replay draws the plain rollout: drop it with --goal, --task or --command")
     elif timeout is not None:
         raise ConfigError("--timeout needs --goal, --task or --command")
-    from svmpc.studies.arm_study import PLANTS
+    from svmpc.studies.arm_trial import PLANTS
 
     if plant not in PLANTS:
         raise ConfigError(f"--plant must be one of {', '.join(PLANTS)}, got {plant!r}")

@@ -308,6 +308,10 @@ def native_model_class() -> type:
             self.value_constraint = value_row
             self._task = task
 
+        def set_value_level(self, level: float) -> None:
+            """Demand V_s(x_h) >= level and l(x_h) >= level on this terminal node (terminal_level_bounds)."""
+            self.g_lb, self.g_ub = terminal_level_bounds(self.node_rows, level)
+
         def calc(self, data: Any, x: np.ndarray, u: np.ndarray | None = None) -> None:
             """Python-side calls (the solvers call the C++ model directly); u = None: terminal-style."""
             if u is None:

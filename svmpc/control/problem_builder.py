@@ -90,18 +90,17 @@ def set_terminal_value_margin(models: NodeModels, margin: float) -> None:
     """Set the level of the terminal value row V_s(x_h) >= margin of models whose terminal node has one.
 
     For a terminal model exposing ``value_row_index`` and ``value_constraint`` (a TerminalValueRow).
-    A terminal with the failure rows too (``node_rows``, :func:`~svmpc.control.node_rows.terminal_level_bounds`)
-    demands l(x_h) >= margin as well: the true V_s never exceeds l.
+    A terminal with the failure rows too has ``set_value_level`` (the planar nodes,
+    :func:`~svmpc.control.node_rows.terminal_level_bounds`): it demands l(x_h) >= margin as well, since
+    the true V_s never exceeds l.
     """
     terminal = models.terminal
     row = terminal.value_row_index
     if row < 0:
         raise ConfigError("this problem has no terminal value row")
-    rows = getattr(terminal, "node_rows", None)
-    if rows is not None:
-        from svmpc.control.node_rows import terminal_level_bounds  # (node_rows imports this module)
-
-        terminal.g_lb, terminal.g_ub = terminal_level_bounds(rows, margin)
+    set_level = getattr(terminal, "set_value_level", None)
+    if set_level is not None:
+        set_level(margin)
         return
     lower = np.array(terminal.g_lb, dtype=float)
     lower[row] = margin * terminal.value_constraint.scale

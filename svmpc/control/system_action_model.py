@@ -120,6 +120,10 @@ class SystemActionModel(crocoddyl.ActionModelAbstract):
         self.row_names = names
         self.row_scales = rows.scales.copy()
 
+    def set_value_level(self, level: float) -> None:
+        """Demand V_s(x_h) >= level and l(x_h) >= level on this terminal node (:func:`terminal_level_bounds`)."""
+        self.g_lb, self.g_ub = terminal_level_bounds(self.node_rows, level)
+
     @property
     def task(self) -> GoalDistanceCost:
         return self._task

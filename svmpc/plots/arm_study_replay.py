@@ -13,7 +13,8 @@ from svmpc.scenarios.arm_setup import arm_collision, build_arm
 from svmpc.systems.urdf_visuals import reduced_visual_model
 
 if TYPE_CHECKING:
-    from svmpc.studies.arm_study import StudyResult, TrialResult
+    from svmpc.studies.arm_study import StudyResult
+    from svmpc.studies.arm_trial import TrialResult
 
 
 def _locked_joints(result: "StudyResult") -> dict[str, float]:

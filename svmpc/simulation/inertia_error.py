@@ -2,7 +2,7 @@
 
 :func:`link_scales` picks the corners of a +/- bound box for a trial (the study's ``--plant-inertia``);
 :func:`scaled_links` applies factors to a copy of the pinocchio model.  The plant that integrates them is
-the study's (:class:`~svmpc.studies.arm_study.ArmPlant`), for compare and sweep too.
+the study's (:class:`~svmpc.studies.arm_trial.ArmPlant`), for compare and sweep too.
 """
 
 from __future__ import annotations

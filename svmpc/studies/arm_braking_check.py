@@ -5,7 +5,7 @@ SV-MPC's terminal set for an arm is the analytic braking set of
 the braking path *in the model* (every joint decelerating at its bound, sampled
 every 10 ms).  That is sound only as far as the model, the sampling and the torque
 limits go.  :func:`certify_braking_level` checks it by the scenario approach on
-the plant the study judges (:class:`~svmpc.studies.arm_study.ArmPlant`: ABA with
+the plant the study judges (:class:`~svmpc.studies.arm_trial.ArmPlant`: ABA with
 ``plant_substeps`` semi-implicit Euler substeps per control period): for each
 candidate level delta in increasing order, N = required_samples(eps, beta) states
 are drawn uniformly from the study's ``[initial_states]`` box and kept if
@@ -38,7 +38,7 @@ from svmpc.config.limits import MAX_CHECK_SAMPLES
 from svmpc.errors import ConfigError, StateError
 from svmpc.safety.scenario_approach import check_eps_beta, epsilon_bound, required_samples
 from svmpc.scenarios.arm_scenario import ArmScenario, braking_time
-from svmpc.studies.arm_study import ArmPlant
+from svmpc.studies.arm_trial import ArmPlant
 from svmpc.systems.fixed_base_arm import FixedBaseArm
 
 Progress = Callable[[str, int, int], None]  # (name, done, total), as svmpc.progress_report.named_progress

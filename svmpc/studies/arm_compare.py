@@ -30,7 +30,7 @@ from svmpc.simulation.model_mismatch import MISMATCH_UNIT, check_mismatch
 from svmpc.simulation.closed_loop import Controller, Plant
 from svmpc.simulation.disturbance_models import DisturbanceDraw
 from svmpc.studies.arm_run_identity import arm_run_identity
-from svmpc.studies.arm_study import ArmPlant, initial_states
+from svmpc.studies.arm_trial import ArmPlant, initial_states
 from svmpc.studies.compare_study import (
     CompareConfig,
     ComparisonSetup,
@@ -148,7 +148,7 @@ def run_arm_comparison(scenario: ArmScenario, config: CompareConfig, progress: b
 
 def compare_plant(scenario: ArmScenario, robot: Any, mismatch: float = 0.0, draw: DisturbanceDraw | None = None,
                   adversary: Any | None = None) -> Plant:
-    """The study's plant (:class:`~svmpc.studies.arm_study.ArmPlant`) for compare and sweep: every link's mass
+    """The study's plant (:class:`~svmpc.studies.arm_trial.ArmPlant`) for compare and sweep: every link's mass
     and inertia x (1 + 0.1 K), a bounded joint-acceleration disturbance (``adversary``: the worst case's value)."""
     factor = 1.0 + MISMATCH_UNIT * check_mismatch(mismatch)
     sample = draw.sampler(adversary) if draw is not None and not draw.disturbance.is_zero else None

@@ -42,7 +42,7 @@ from svmpc.scenarios.arm_setup import arm_collision
 from svmpc.systems.fixed_base_arm import FixedBaseArm
 
 if TYPE_CHECKING:
-    from svmpc.studies.arm_study import StudyResult, TrialResult
+    from svmpc.studies.arm_study import StudyResult
 
 MOVER_METHODS = ("baseline", "ssm", "sv-mpc-braking")
 REST_SPEED = 0.01  # rad/s: the arm is at rest while every joint is slower than this

@@ -1,8 +1,8 @@
-"""The arm study's plants: svmpc's (pinocchio ABA, :class:`~svmpc.studies.arm_study.ArmPlant`) or MuJoCo's.
+"""The arm study's plants: svmpc's (pinocchio ABA, :class:`~svmpc.studies.arm_trial.ArmPlant`) or MuJoCo's.
 
 ``--plant mujoco`` runs the closed loop in MuJoCo (:mod:`svmpc.simulation.mujoco_arm`: the scenario's URDF
 compiled by MuJoCo, torque motors, the URDF's inertias, the scenario's obstacles as geoms).
-:class:`MujocoArmPlant` is :class:`~svmpc.studies.arm_study.ArmPlant` with MuJoCo's step in place of
+:class:`MujocoArmPlant` is :class:`~svmpc.studies.arm_trial.ArmPlant` with MuJoCo's step in place of
 ABA's substep, so the study judges both plants by the same checks (the spheres, the joint limits, the
 acceleration box, the mesh referee) on the states each plant produces, and it adds MuJoCo's own verdict:
 the smallest signed distance among MuJoCo's robot-obstacle contacts over every step and whether it went
@@ -26,7 +26,7 @@ from svmpc.scenarios.arm_scenario import ArmScenario
 from svmpc.simulation.mujoco_arm import CONTACT_GAP, MujocoArm, MujocoArmSim, build_mujoco_arm, mujoco_version
 from svmpc.control.torque_observer import TorqueObserver
 from svmpc.studies.arm_movers import REST_SPEED, MoverJudge
-from svmpc.studies.arm_study import PLANTS, ArmPlant, PlantError, TrialResult
+from svmpc.studies.arm_trial import PLANTS, ArmPlant, PlantError, TrialResult
 from svmpc.systems.fixed_base_arm import FixedBaseArm
 
 PlantFactory = Callable[[ArmScenario, FixedBaseArm, "PlantError | None", "MeshReferee | None", int,
@@ -34,7 +34,7 @@ PlantFactory = Callable[[ArmScenario, FixedBaseArm, "PlantError | None", "MeshRe
 
 
 def check_plant(name: str, where: str = "plant") -> str:
-    """``name`` if it is one of :data:`~svmpc.studies.arm_study.PLANTS`, else ConfigError (one line)."""
+    """``name`` if it is one of :data:`~svmpc.studies.arm_trial.PLANTS`, else ConfigError (one line)."""
     if name not in PLANTS:
         raise ConfigError(f"{where} must be one of {', '.join(PLANTS)}, got {name!r}")
     return name
@@ -106,7 +106,7 @@ class MujocoArmPlant(ArmPlant):
 
 
 def plant_factory(name: str, scenario: ArmScenario, robot: FixedBaseArm) -> PlantFactory | None:
-    """What :func:`~svmpc.studies.arm_study.run_trial` builds its plant with: None for svmpc's plant, a
+    """What :func:`~svmpc.studies.arm_trial.run_trial` builds its plant with: None for svmpc's plant, a
     factory of :class:`MujocoArmPlant` sharing one compiled model for ``mujoco``."""
     if check_plant(name) == "svmpc":
         return None

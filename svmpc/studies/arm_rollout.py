@@ -23,7 +23,8 @@ from svmpc.errors import ConfigError
 from svmpc.safety.value_function import SafetyValueFunction
 from svmpc.scenarios.arm_scenario import ArmScenario
 from svmpc.scenarios.arm_setup import arm_collision
-from svmpc.studies.arm_study import StudyResult, TrialResult, initial_states, run_trial, summarise
+from svmpc.studies.arm_study import StudyResult, summarise
+from svmpc.studies.arm_trial import TrialResult, initial_states, run_trial
 from svmpc.systems.fixed_base_arm import FixedBaseArm
 
 ROLLOUT_VALUES = ("braking", "none")  # --value: SV-MPC with the braking set, or the baseline alone
@@ -118,7 +119,7 @@ def run_rollout(scenario: ArmScenario, robot: FixedBaseArm, start: np.ndarray | 
     """The baseline and (unless ``value == "none"``) SV-MPC with the braking set, from ``start`` or a drawn one.
 
     ``announce(line)`` is told the start before the rollouts; ``record`` keeps what the replays need;
-    ``plant`` is the study's (:data:`~svmpc.studies.arm_study.PLANTS`: "mujoco" steps the loop in MuJoCo)."""
+    ``plant`` is the study's (:data:`~svmpc.studies.arm_trial.PLANTS`: "mujoco" steps the loop in MuJoCo)."""
     from svmpc.studies.arm_plants import describe_plant, plant_factory
 
     check_value_name(value)

@@ -16,7 +16,7 @@ steps.  The families:
 
 SV-MPC (braking value) and the baseline MPC run every trial from the same state
 with the same schedule.  A collision is judged by the arm study's own check
-(:class:`svmpc.studies.arm_study.ArmPlant`): the closest collision sphere is
+(:class:`svmpc.studies.arm_trial.ArmPlant`): the closest collision sphere is
 inside an obstacle at any plant substep; a limit violation, a joint out of range
 or over its speed limit at any substep.  With ``referee = "mesh"`` (the default)
 the URDF's collision meshes judge every substep too
@@ -46,7 +46,7 @@ from svmpc.scenarios.arm_scenario import ArmScenario
 from svmpc.scenarios.arm_setup import arm_collision, build_arm, mesh_referee
 from svmpc.studies.arm_compare import arm_run_scenario
 from svmpc.studies.arm_run_identity import arm_run_identity
-from svmpc.studies.arm_study import REFEREES, ArmPlant, initial_states, segment_hits_obstacle
+from svmpc.studies.arm_trial import REFEREES, ArmPlant, initial_states, segment_hits_obstacle
 from svmpc.systems.fixed_base_arm import FixedBaseArm
 
 ARM_FAMILIES = (
@@ -436,7 +436,7 @@ def run_arm_stress(scenario: ArmScenario, config: ArmStressConfig, progress: boo
                    "steps": scenario.task.steps, "value_margin": context.settings.value_margin,
                    "families": list(config.families), "referee": config.referee},
         "method_names": METHODS,
-        "collision_definition": "the arm study's check (svmpc.studies.arm_study.ArmPlant): a collision sphere "
+        "collision_definition": "the arm study's check (svmpc.studies.arm_trial.ArmPlant): a collision sphere "
                                 "inside an obstacle at any plant substep" + (
                                     "; self-collisions (two checked spheres overlapping, two of the URDF's "
                                     "meshes meeting) are counted apart and a self-collision is no reach"

@@ -8,7 +8,7 @@ in an obstacle, a joint range or speed limit left).  To arrive at rest the
 joint-velocity weight of the goal cost rises near the goal by ``stop``
 exp(-d^2 / (2 STOP_RADIUS^2)), d the measured end-effector distance, set
 between MPC steps (far away it is the study's weight, so the approach is
-unchanged).  The plant is the study's :class:`~svmpc.studies.arm_study.ArmPlant`.
+unchanged).  The plant is the study's :class:`~svmpc.studies.arm_trial.ArmPlant`.
 
 The task is given (``svmpc run --scenario ARM --goal``/``--task``: applied at
 step 0) or comes from a planner in the background
@@ -32,7 +32,7 @@ from svmpc.control.settings import MpcSettings
 from svmpc.safety.value_function import SafetyValueFunction
 from svmpc.scenarios.arm_scenario import ArmScenario
 from svmpc.studies.arm_arrival import STOP_RADIUS, stop_velocity_weight  # noqa: F401 (STOP_RADIUS: re-exported)
-from svmpc.studies.arm_study import ArmPlant, TrialResult
+from svmpc.studies.arm_trial import ArmPlant, TrialResult
 from svmpc.systems.fixed_base_arm import FixedBaseArm
 from svmpc.tasks.arm_task_holder import ArmTaskHolder
 from svmpc.tasks.arm_task_spec import ArmTarget, ArmTaskSpec, ArmWorkspace, hold_arm_task

@@ -29,7 +29,7 @@ from svmpc.geometry.mesh_referee import MeshReferee
 from svmpc.scenarios.arm_setup import build_arm, mesh_referee
 from svmpc.studies.arm_plants import plant_factory, plant_identity
 from svmpc.studies.arm_run_identity import arm_run_identity
-from svmpc.studies.arm_study import PlantError, TrialResult, run_trial
+from svmpc.studies.arm_trial import PlantError, TrialResult, run_trial
 from svmpc.studies.arm_values import make_value_function
 from svmpc.systems.fixed_base_arm import FixedBaseArm
 
@@ -66,7 +66,7 @@ class ArmStudyWorkload:
     record_replay: bool
     referee: str = "mesh"  # "mesh": the URDF's collision meshes also judge every substep; "none"
     torque_observer: bool = False  # a joint-torque observer between the controller and the plant
-    plant: str = "svmpc"  # the closed loop's plant (svmpc.studies.arm_study.PLANTS)
+    plant: str = "svmpc"  # the closed loop's plant (svmpc.studies.arm_trial.PLANTS)
 
     def build(self) -> "ArmTrialContext":
         robot = build_arm(self.scenario)

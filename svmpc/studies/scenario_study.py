@@ -416,7 +416,7 @@ def run_rollout(scenario: Scenario, value_function: GridValueFunction, initial_s
     Returns a :class:`~svmpc.simulation.closed_loop.RolloutResult` (states, controls, per-step
     records, ``failed``, ``min_margin``, ``cost`` = sum of dt * distance to the goal).  An arm scenario
     (its task's horizon; ``horizon`` is the planar one) returns the study's
-    :class:`~svmpc.studies.arm_study.TrialResult` (success, collided, min_distance, cost, fallbacks...).
+    :class:`~svmpc.studies.arm_trial.TrialResult` (success, collided, min_distance, cost, fallbacks...).
     """
     from svmpc.scenarios.arm_scenario import ArmScenario
 
@@ -432,7 +432,7 @@ def _arm_rollout(scenario: Any, value_function: Any, initial_state: Any, steps: 
     from svmpc.control.arm_controllers import arm_settings
     from svmpc.scenarios.arm_setup import build_arm
     from svmpc.studies.arm_rollout import parse_start, with_steps
-    from svmpc.studies.arm_study import run_trial
+    from svmpc.studies.arm_trial import run_trial
 
     scenario = with_steps(scenario, steps)
     robot = build_arm(scenario)

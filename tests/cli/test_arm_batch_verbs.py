@@ -69,7 +69,7 @@ def panda():
 
 
 def test_the_goal_kinds_are_what_they_say(panda):
-    from svmpc.studies.arm_study import segment_hits_obstacle
+    from svmpc.studies.arm_trial import segment_hits_obstacle
 
     scenario, robot, _, sampler = panda
     rng = np.random.default_rng(3)

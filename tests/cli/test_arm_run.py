@@ -22,7 +22,7 @@ def test_run_writes_both_methods_from_the_studys_first_state(svmpc_main, tmp_pat
     from svmpc.control.arm_controllers import braking_value_function
     from svmpc.scenarios.arm_scenario import load_arm_scenario
     from svmpc.scenarios.arm_setup import build_arm
-    from svmpc.studies.arm_study import initial_states
+    from svmpc.studies.arm_trial import initial_states
 
     status, out, err = svmpc_main(["run", "--scenario", str(PANDA), "--steps", "3"], tmp_path)
     assert status == 0, err

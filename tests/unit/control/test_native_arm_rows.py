@@ -30,7 +30,7 @@ from svmpc.safety.braking_value import BrakingValueFunction
 from svmpc.scenarios.arm_scenario import load_arm_scenario
 from svmpc.scenarios.shipped import load_shipped
 from svmpc.scenarios.arm_setup import arm_collision, build_arm
-from svmpc.studies.arm_study import initial_states, run_trial
+from svmpc.studies.arm_trial import initial_states, run_trial
 
 from derivative_checks import numeric_jacobian
 

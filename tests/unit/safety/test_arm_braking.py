@@ -9,7 +9,7 @@ import pytest
 from svmpc.safety.braking_value import BrakingValueFunction
 from svmpc.scenarios.arm_scenario import load_arm_scenario
 from svmpc.scenarios.arm_setup import build_arm
-from svmpc.studies.arm_study import ArmPlant
+from svmpc.studies.arm_trial import ArmPlant
 
 from derivative_checks import check_gradient
 from shipped_files import REPO_ROOT

@@ -182,7 +182,7 @@ def test_missing_urdf_file_is_one_line() -> None:
 
 def test_limits_that_empty_the_braking_set_are_one_line() -> None:
     from svmpc.control.arm_controllers import braking_value_function
-    from svmpc.studies.arm_study import initial_states
+    from svmpc.studies.arm_trial import initial_states
 
     data = _with("robot.limits", {"velocity": [0.05] * 6})  # every draw moves faster than the speed limits
     data["initial_states"]["velocity"] = [0.5] * 6

@@ -17,7 +17,7 @@ from svmpc.scenarios.arm_scenario import load_arm_scenario  # noqa: E402
 from svmpc.scenarios.arm_setup import build_arm, mesh_referee  # noqa: E402
 from svmpc.simulation.mujoco_arm import CONTACT_GAP, MujocoArmSim, build_mujoco_arm  # noqa: E402
 from svmpc.studies.arm_plants import MujocoArmPlant, check_plant  # noqa: E402
-from svmpc.studies.arm_study import ArmPlant, PlantError  # noqa: E402
+from svmpc.studies.arm_trial import ArmPlant, PlantError
 
 ARMS = ["panda_table", "ur5_shelf", "iiwa_cylinder"]
 

@@ -15,7 +15,8 @@ from svmpc.control.arm_controllers import arm_settings, braking_value_function
 from svmpc.scenarios.arm_scenario import load_arm_scenario
 from svmpc.scenarios.arm_setup import build_arm
 from svmpc.studies.arm_arrival import ArrivalWatch
-from svmpc.studies.arm_study import format_table, run_study, run_trial, write_outputs
+from svmpc.studies.arm_study import format_table, run_study, write_outputs
+from svmpc.studies.arm_trial import run_trial
 
 ARMS = REPO_ROOT / "examples" / "arms"
 

@@ -14,7 +14,7 @@ from cli_runner import svmpc_in_process  # noqa: E402
 from shipped_files import REPO_ROOT  # noqa: E402
 from svmpc.scenarios.arm_scenario import load_arm_scenario  # noqa: E402
 from svmpc.scenarios.arm_setup import build_arm  # noqa: E402
-from svmpc.studies.arm_study import format_table, run_study, write_outputs  # noqa: E402
+from svmpc.studies.arm_study import format_table, run_study, write_outputs
 from svmpc.studies.arm_trial_batch import ArmStudyWorkload, ArmTrialCheck  # noqa: E402
 
 PANDA = REPO_ROOT / "examples" / "arms" / "panda_table.toml"

@@ -11,7 +11,8 @@ import pytest
 from svmpc.scenarios.arm_scenario import load_arm_scenario
 from svmpc.plots.arm_study_replay import write_study_replay
 from svmpc.plots.arm_figures import write_figures
-from svmpc.studies.arm_study import PlantError, format_table, run_study, write_outputs
+from svmpc.studies.arm_study import format_table, run_study, write_outputs
+from svmpc.studies.arm_trial import PlantError
 from shipped_files import REPO_ROOT
 
 ROOT = REPO_ROOT

@@ -14,7 +14,8 @@ import pytest
 from shipped_files import REPO_ROOT
 from svmpc.execution import LocalExecutor, RecordSettings
 from svmpc.scenarios.arm_scenario import load_arm_scenario
-from svmpc.studies.arm_study import PlantError, run_study, write_outputs
+from svmpc.studies.arm_study import run_study, write_outputs
+from svmpc.studies.arm_trial import PlantError
 from interrupted_executor import InterruptedExecutor
 
 ARMS = REPO_ROOT / "examples" / "arms"

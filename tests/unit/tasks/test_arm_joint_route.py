@@ -10,7 +10,7 @@ from svmpc.control.arm_controllers import braking_value_function
 from svmpc.scenarios.arm_scenario import load_arm_scenario
 from svmpc.scenarios.arm_setup import arm_collision, build_arm
 from svmpc.studies.arm_arrival import ROUTE_JOINT_MARGIN, trial_route
-from svmpc.studies.arm_study import initial_states
+from svmpc.studies.arm_trial import initial_states
 from svmpc.tasks.arm_joint_route import DEFAULT_CLEARANCE, JointRoutePursuit, plan_joint_route, segment_free
 
 LOWER, UPPER = np.array([-2.0, -2.0]), np.array([2.0, 2.0])
