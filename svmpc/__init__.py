@@ -62,7 +62,7 @@ _EXPORTS = {
     # control, simulation, studies
     "GoalDistanceCost": "svmpc.control.task_cost", "SystemProblemBuilder": "svmpc.control.system_problem",
     "MpcController": "svmpc.control.mpc_controller", "MpcSettings": "svmpc.control.settings",
-    "Controller": "svmpc.control.mpc_controller",
+    "Controller": "svmpc.control.scenario_controller",
     "scenario_plant": "svmpc.simulation.system_plant", "run_rollout": "svmpc.studies.scenario_study",
     "compare_methods": "svmpc.studies.scenario_study",
     "run_study": "svmpc.studies.scenario_study", "StudyConfig": "svmpc.studies.scenario_study",
@@ -79,7 +79,6 @@ __all__ = ["__version__", *sorted(_EXPORTS)]
 
 
 _ALIASES = {  # public name -> the name in its module
-    "Controller": "MpcController",  # the MPC with its fallback
     "load_scenario": "load_any_scenario",  # either kind, from a file or a shipped name
 }
 

@@ -105,40 +105,6 @@ class MpcController:
         self.builder.set_task(self.models, task)
         self._task = task
 
-    @classmethod
-    def for_scenario(cls, scenario: Any, value_function: SafetyValueFunction | None = None,
-                     horizon: int | None = None, builder: ProblemBuilder | None = None) -> "MpcController":
-        """SV-MPC of a scenario with ``value_function`` (the baseline without), planar or arm.
-
-        Planar: at ``horizon`` (default 20), its settings the scenario's ``[mpc]`` table and task, its
-        cost the goal distance of ``[task]``; with a certified value (``svmpc verify``), SV-MPC demands
-        V(x_h) >= max(value_margin, level).  Arm: the study's controller (the task's planning horizon
-        unless ``horizon``).  ``controller.step(x)`` returns the control and its record.
-        """
-        from svmpc.scenarios.arm_scenario import ArmScenario
-
-        if isinstance(scenario, ArmScenario):
-            from svmpc.control.arm_controllers import arm_settings, make_arm_controller
-
-            settings = arm_settings(scenario) if horizon is None else arm_settings(scenario, horizon=horizon)
-            return make_arm_controller(scenario, value_function, settings)
-        from svmpc.control.system_problem import SystemProblemBuilder
-        from svmpc.control.task_cost import GoalDistanceCost
-        from svmpc.safety.grid_certificate import certified_level
-
-        horizon = 20 if horizon is None else horizon
-        mpc = scenario.mpc
-        level = certified_level(value_function)
-        settings = MpcSettings(
-            horizon=horizon, time_step=scenario.task.time_step, max_sqp_iterations=mpc.max_sqp_iterations,
-            max_qp_iterations=mpc.max_qp_iterations, constraint_tolerance=mpc.constraint_tolerance,
-            value_margin=mpc.value_margin if level is None else max(mpc.value_margin, level),
-            line_search=mpc.line_search,
-        )
-        builder = builder or SystemProblemBuilder(scenario, path_margin=mpc.path_margin, backend=mpc.node_backend)
-        task = GoalDistanceCost(goal=scenario.task.goal, heading_weight=scenario.task.heading_weight)
-        return cls(builder, task, settings, value_function)
-
     def with_settings(self, **changes: Any) -> "MpcController":
         """A new controller on the same problem, task and value, with ``changes`` to its settings."""
         settings = dataclasses.replace(self.settings, **changes)

@@ -23,6 +23,15 @@ import pinocchio as pin
 from svmpc.errors import ConfigError
 
 DEFAULT_SPACING = 0.01  # m between surface samples
+BOUND_TOLERANCE = 1e-6  # m: slack on a referee's lower bounds (GJK/EPA's tolerance) before a pair is skipped
+
+
+def convex_hull(vertices: np.ndarray) -> coal.ConvexBase:
+    """The convex hull of a mesh's vertices (coal's qhull): it holds the mesh, so bounds its distances below."""
+    points = coal.StdVec_Vec3s()
+    for point in vertices:
+        points.append(point)
+    return coal.ConvexBase.convexHull(points, False, "")
 
 
 @dataclass(frozen=True)

@@ -35,6 +35,7 @@ import pinocchio as pin
 
 from svmpc.errors import ConfigError
 from svmpc.geometry.arm_collision import SolidFamily
+from svmpc.geometry.collision_meshes import BOUND_TOLERANCE, convex_hull
 from svmpc.geometry.solid_shapes import Capsule, Cylinder, HalfSpace, OrientedBox, SolidShape, Sphere
 
 if TYPE_CHECKING:
@@ -116,7 +117,7 @@ class MeshReferee:
             hull, vertices = None, None
             if isinstance(shape, coal.BVHModelBase):
                 vertices = np.array(shape.vertices(), dtype=float).reshape(-1, 3)
-                hull = _convex_hull(vertices)
+                hull = convex_hull(vertices)
             self._hulls.append(hull)
             self._vertices.append(vertices)
         self._radii = np.array(radii)
@@ -221,7 +222,7 @@ class MeshReferee:
         meshes: list[tuple[float, int, int]] = []
         for pair in np.argsort(balls, axis=None):
             robot_object, index = divmod(int(pair), k)
-            if balls[robot_object, index] - _BOUND_TOLERANCE >= best:
+            if balls[robot_object, index] - BOUND_TOLERANCE >= best:
                 break
             hull = self._hulls[robot_object]
             if hull is None:
@@ -234,7 +235,7 @@ class MeshReferee:
             meshes.append((self._distance(hull, coal.Transform3s(rotation, translation), obstacle, at),
                            robot_object, index))
         for bound, robot_object, index in sorted(meshes):
-            if bound - _BOUND_TOLERANCE >= best:
+            if bound - BOUND_TOLERANCE >= best:
                 break
             distance = self._pair(robot_object, index, placements[robot_object])
             if distance < best:
@@ -245,14 +246,3 @@ class MeshReferee:
 
     def _distance(self, shape, transform, obstacle, at) -> float:  # type: ignore[no-untyped-def]
         return float(coal.distance(shape, transform, obstacle, at, self._request, coal.DistanceResult()))
-
-
-def _convex_hull(vertices: np.ndarray) -> coal.ConvexBase:
-    """The convex hull of a mesh's vertices (coal's qhull): it holds the mesh, so bounds its distances below."""
-    points = coal.StdVec_Vec3s()
-    for point in vertices:
-        points.append(point)
-    return coal.ConvexBase.convexHull(points, False, "")
-
-
-_BOUND_TOLERANCE = 1e-6  # m: slack on the lower bounds (GJK/EPA's tolerance) before a pair is skipped

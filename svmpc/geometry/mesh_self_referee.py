@@ -27,7 +27,7 @@ import numpy as np
 import pinocchio as pin
 
 from svmpc.errors import ConfigError
-from svmpc.geometry.mesh_referee import _BOUND_TOLERANCE, _convex_hull
+from svmpc.geometry.collision_meshes import BOUND_TOLERANCE, convex_hull
 from svmpc.geometry.self_collision import SelfPairRule
 from svmpc.systems.srdf_files import LinkPair, link_pair
 
@@ -59,7 +59,7 @@ class MeshSelfReferee:
             centres.append(np.array(shape.aabb_center, dtype=float))
             radii.append(float(shape.aabb_radius))
             if isinstance(shape, coal.BVHModelBase):
-                self._hulls.append(_convex_hull(np.array(shape.vertices(), dtype=float).reshape(-1, 3)))
+                self._hulls.append(convex_hull(np.array(shape.vertices(), dtype=float).reshape(-1, 3)))
             else:
                 self._hulls.append(shape)
         self._centres, self._radii = np.array(centres), np.array(radii)
@@ -156,11 +156,11 @@ class MeshSelfReferee:
         best, where = ceiling, -1
         hulls: list[tuple[float, int]] = []
         for k in np.argsort(balls):
-            if balls[k] - _BOUND_TOLERANCE >= best:
+            if balls[k] - BOUND_TOLERANCE >= best:
                 break
             hulls.append((self._distance(int(a[k]), int(b[k]), placements, hull=True), int(k)))
         for bound, k in sorted(hulls):
-            if bound - _BOUND_TOLERANCE >= best:
+            if bound - BOUND_TOLERANCE >= best:
                 break
             distance = self._distance(int(a[k]), int(b[k]), placements)
             if distance < best:

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
@@ -41,8 +41,6 @@ from svmpc.scenarios.arm_scenario import ArmScenario
 from svmpc.scenarios.arm_setup import arm_collision
 from svmpc.systems.fixed_base_arm import FixedBaseArm
 
-if TYPE_CHECKING:
-    from svmpc.studies.arm_study import StudyResult
 
 MOVER_METHODS = ("baseline", "ssm", "sv-mpc-braking")
 REST_SPEED = 0.01  # rad/s: the arm is at rest while every joint is slower than this
@@ -165,41 +163,3 @@ def mover_referee(scenario: ArmScenario, robot: FixedBaseArm) -> MeshReferee:
 
     movers = tuple(m.for_trial(0) for m in scenario.movers)
     return mesh_referee(replace(scenario, obstacles=tuple(m.shape_at(m.position_at(0.0)) for m in movers)), robot)
-
-
-def _verdicts(rs: list, collided: str, at_rest: str, closest: str) -> list[str]:
-    """One judge's cells: trials with a collision while moving, with a contact at rest, the closest while moving."""
-    moving = [getattr(r, closest) for r in rs if getattr(r, closest) is not None]
-    return [str(sum(bool(getattr(r, collided)) for r in rs)), str(sum(bool(getattr(r, at_rest)) for r in rs)),
-            f"{min(moving):+.3f}" if moving else "-"]
-
-
-def mover_table(result: "StudyResult") -> str:
-    """The movers' columns: collisions while moving and contacts at rest (spheres; meshes; MuJoCo's contacts on
-    its plant), the closest approach while moving, protective stops."""
-    trials = result.trials
-    refereed = any(r.mesh_mover_collided is not None for rs in trials.values() for r in rs)
-    mujoco = any(r.contact_mover_collided is not None for rs in trials.values() for r in rs)
-    header = ("| method | collisions while moving (spheres) | contacts at rest (spheres) | "
-              "min clearance while moving (m) |" + (" collisions while moving (meshes) | contacts at rest (meshes) | "
-                                                    "min mesh clearance while moving (m) |" if refereed else "")
-              + (" MuJoCo contacts while moving | MuJoCo contacts at rest | min MuJoCo contact while moving (m) |"
-                 if mujoco else "")
-              + " protective stops (trials) | stop steps |")
-    lines = ["", "People (moving obstacles):", "", header, "|" + "---|" * (header.count("|") - 1)]
-    for method, rs in trials.items():
-        cells = [method] + _verdicts(rs, "mover_collided", "mover_rest_contact", "mover_moving_min_distance")
-        if refereed:
-            cells += _verdicts(rs, "mesh_mover_collided", "mesh_mover_rest_contact", "mesh_mover_moving_min_distance")
-        if mujoco:
-            cells += _verdicts(rs, "contact_mover_collided", "contact_mover_rest_contact",
-                               "contact_mover_moving_min_distance")
-        cells += [f"{sum(r.protective_stops for r in rs)} ({sum(r.protective_stops > 0 for r in rs)})",
-                  str(sum(r.protective_stop_steps for r in rs))]
-        lines.append("| " + " | ".join(cells) + " |")
-    lines.append("")
-    lines.append(f"A collision is a contact with a mover at a plant substep while some joint moves faster than "
-                 f"{REST_SPEED:g} rad/s; a contact at rest (a person walking into the standing arm) is counted apart. "
-                 "Success and reach also require no collision with a mover; the collisions column above counts the "
-                 "static obstacles.")
-    return "\n".join(lines) + "\n"

@@ -36,6 +36,7 @@ from svmpc.safety.value_function import SafetyValueFunction
 from svmpc.scenarios.arm_scenario import ArmScenario
 from svmpc.scenarios.arm_setup import build_arm
 from svmpc.systems.fixed_base_arm import FixedBaseArm
+from svmpc.studies.arm_movers import REST_SPEED, initial_mover_margin
 from svmpc.studies.arm_plants import describe_plant
 from svmpc.studies.arm_trial import PLANTS, REFEREES, PlantError, TrialResult, initial_states
 from svmpc.studies.arm_trial_batch import (ArmStudyWorkload, ArmTrialCheck, ArmTrialContext, run_arm_trial,
@@ -206,8 +207,6 @@ def run_study(
     summaries = {m: summarise(m, r) for m, r in results.items()}
     notes = {m: vf.describe() for m, vf in methods.items() if vf is not None and hasattr(vf, "describe")}
     if scenario.movers:
-        from svmpc.studies.arm_movers import initial_mover_margin
-
         notes["movers"] = (f"the braking certificate against each trial's movers at its start, min W(x0; 0) = "
                            f"{initial_mover_margin(scenario, braking, x0s):+.3f} m (>= 0: every start is certified)")
     return StudyResult(scenario, x0s, results, summaries, torque_margin, box_margin, notes,
@@ -348,11 +347,48 @@ def format_table(result: StudyResult) -> str:
     for method, note in result.value_notes.items():
         lines.append(f"{method}: {note}")
     if result.scenario.movers:
-        from svmpc.studies.arm_movers import mover_table
 
         lines.append(mover_table(result))
     lines.append(f"Braking soundness: min torque margin over the initial states' braking trajectories "
                  f"{result.braking_torque_margin_min:.1f} N·m (>= 0 means the torque limits realise braking); "
                  f"min acceleration-box margin of the braking rollouts {result.braking_box_margin_min:.2f} rad/s^2 "
                  f"(braking at {result.scenario.braking_fraction:g} of the box; >= 0 means braking keeps the coffee).")
+    return "\n".join(lines) + "\n"
+
+
+def _verdicts(rs: list, collided: str, at_rest: str, closest: str) -> list[str]:
+    """One judge's cells: trials with a collision while moving, with a contact at rest, the closest while moving."""
+    moving = [getattr(r, closest) for r in rs if getattr(r, closest) is not None]
+    return [str(sum(bool(getattr(r, collided)) for r in rs)), str(sum(bool(getattr(r, at_rest)) for r in rs)),
+            f"{min(moving):+.3f}" if moving else "-"]
+
+
+def mover_table(result: StudyResult) -> str:
+    """The movers' columns: collisions while moving and contacts at rest (spheres; meshes; MuJoCo's contacts on
+    its plant), the closest approach while moving, protective stops."""
+    trials = result.trials
+    refereed = any(r.mesh_mover_collided is not None for rs in trials.values() for r in rs)
+    mujoco = any(r.contact_mover_collided is not None for rs in trials.values() for r in rs)
+    header = ("| method | collisions while moving (spheres) | contacts at rest (spheres) | "
+              "min clearance while moving (m) |" + (" collisions while moving (meshes) | contacts at rest (meshes) | "
+                                                    "min mesh clearance while moving (m) |" if refereed else "")
+              + (" MuJoCo contacts while moving | MuJoCo contacts at rest | min MuJoCo contact while moving (m) |"
+                 if mujoco else "")
+              + " protective stops (trials) | stop steps |")
+    lines = ["", "People (moving obstacles):", "", header, "|" + "---|" * (header.count("|") - 1)]
+    for method, rs in trials.items():
+        cells = [method] + _verdicts(rs, "mover_collided", "mover_rest_contact", "mover_moving_min_distance")
+        if refereed:
+            cells += _verdicts(rs, "mesh_mover_collided", "mesh_mover_rest_contact", "mesh_mover_moving_min_distance")
+        if mujoco:
+            cells += _verdicts(rs, "contact_mover_collided", "contact_mover_rest_contact",
+                               "contact_mover_moving_min_distance")
+        cells += [f"{sum(r.protective_stops for r in rs)} ({sum(r.protective_stops > 0 for r in rs)})",
+                  str(sum(r.protective_stop_steps for r in rs))]
+        lines.append("| " + " | ".join(cells) + " |")
+    lines.append("")
+    lines.append(f"A collision is a contact with a mover at a plant substep while some joint moves faster than "
+                 f"{REST_SPEED:g} rad/s; a contact at rest (a person walking into the standing arm) is counted apart. "
+                 "Success and reach also require no collision with a mover; the collisions column above counts the "
+                 "static obstacles.")
     return "\n".join(lines) + "\n"

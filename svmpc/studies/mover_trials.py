@@ -17,14 +17,13 @@ import numpy as np
 from svmpc.control.relative_frame import RelativeFrameController
 from svmpc.simulation.closed_loop import run_closed_loop
 from svmpc.simulation.mover_plant import MoverPlant
+from svmpc.studies.planar_outcome import outcome_of
 
 ARRIVAL_RADIUS = 0.25  # m
 
 
 def run_mover_trial(context: Any, job: tuple[int, Any, np.ndarray]) -> Any:
     """One rollout among the agent: the planar study's TrialOutcome, with its arrival."""
-    from svmpc.studies.scenario_study import outcome_of
-
     trial, method, initial_state = job
     scenario = context.scenario
     plant = MoverPlant(scenario, trial, initial_state, referee=context.referee)

@@ -22,6 +22,7 @@ import numpy as np
 from svmpc.config.input_files import parse_toml_text, read_text_file
 from svmpc.config.limits import MAX_SCENARIO_FILE_BYTES, MAX_TRIALS
 from svmpc.control import MpcController
+from svmpc.control.scenario_controller import controller_for_scenario
 from svmpc.errors import ConfigError
 from svmpc.geometry.planar_shapes import shape_corners
 from svmpc.execution import Executor, JobBatch, LocalExecutor, RecordSettings, StagedFile
@@ -35,6 +36,8 @@ from svmpc.scenarios.scenario_file import parse_scenario
 from svmpc.simulation.closed_loop import run_closed_loop
 from svmpc.simulation.metrics import higher_cost_share, percentiles_ms, referee_verdict, success_rate
 from svmpc.simulation.system_plant import check_referee, scenario_plant
+from svmpc.studies.mover_trials import reach_columns, run_mover_trial
+from svmpc.studies.planar_outcome import TrialOutcome, outcome_of
 
 CLOSED_LOOP_BETA = 1e-6  # confidence 1 - beta of the study's closed-loop scenario bound (as verify's default)
 STARTS = ("uniform", "band", "corner")  # where a study's initial states are drawn (StudyConfig.starts)
@@ -128,42 +131,6 @@ class ScenarioSource:
         return load_value(path, self.scenario)
 
 
-@dataclass(frozen=True)
-class TrialOutcome:
-    """One rollout of one method from one initial state."""
-
-    trial: int
-    method: str
-    failed: bool
-    failure_step: int | None
-    min_margin: float
-    cost: float
-    fallback_steps: int
-    rejected_plan: bool
-    solve_times: np.ndarray
-    qp_iterations: np.ndarray
-    states: np.ndarray
-    # the referee's (l along the continuous path; None: not refereed)
-    referee_min_margin: float | None = None
-    referee_failure_step: int | None = None
-    # among a moving agent ([mover], svmpc.studies.mover_trials): the arrival time (None: not arrived), and
-    # the plans whose first step SV-MPC's one-period check refused
-    arrival_time: float | None = None
-    one_step_overrides: int = 0
-
-    def summary(self) -> dict[str, Any]:
-        timing = percentiles_ms(self.solve_times)
-        return {
-            "trial": self.trial, "method": self.method, "success": not self.failed,
-            "failure_step": self.failure_step, "min_margin": self.min_margin, "cost": self.cost,
-            "referee_min_margin": self.referee_min_margin, "referee_failure_step": self.referee_failure_step,
-            "fallback_steps": self.fallback_steps, "rejected_plan": self.rejected_plan,
-            "solve_ms_median": timing["median"], "solve_ms_max": timing["max"],
-            "qp_iterations_median": float(np.median(self.qp_iterations)) if self.qp_iterations.size else 0.0,
-            "arrival_time": self.arrival_time, "one_step_overrides": self.one_step_overrides,
-        }
-
-
 def draw_initial_states(scenario: Scenario, vf: GridValueFunction, count: int, seed: int,
                         level: float | None = None, band: float | None = None,
                         corner_radius: float | None = None) -> np.ndarray:
@@ -194,9 +161,9 @@ def draw_initial_states(scenario: Scenario, vf: GridValueFunction, count: int, s
 
 def build_controller(scenario: Scenario, method: Method, value_function: Any,
                      builder: Any | None = None) -> MpcController:
-    """The MPC of ``method`` (the value function is used by SV-MPC only): :meth:`MpcController.for_scenario`."""
-    return MpcController.for_scenario(scenario, value_function if method.uses_value else None, method.horizon,
-                                      builder)
+    """The MPC of ``method`` (the value function is used by SV-MPC only): :func:`controller_for_scenario`."""
+    return controller_for_scenario(scenario, value_function if method.uses_value else None, method.horizon,
+                                   builder)
 
 
 def goal_distance_cost(scenario: Scenario) -> Callable[[np.ndarray, np.ndarray], float]:
@@ -243,26 +210,11 @@ def run_trial(context: StudyContext, job: tuple[int, Method, np.ndarray]) -> Tri
     trial, method, initial_state = job
     scenario = context.scenario
     if scenario.mover is not None:
-        from svmpc.studies.mover_trials import run_mover_trial
-
         return run_mover_trial(context, job)
     result = run_closed_loop(context.controller(method), scenario_plant(scenario, referee=context.referee),
                              initial_state, scenario.task.steps, running_cost=goal_distance_cost(scenario),
                              stop_on_failure=True)
     return outcome_of(result, trial, method)
-
-
-def outcome_of(result: Any, trial: int, method: Method, **extra: Any) -> TrialOutcome:
-    """The :class:`TrialOutcome` of a rollout's :class:`~svmpc.simulation.closed_loop.RolloutResult`."""
-    records = result.records
-    return TrialOutcome(
-        trial=trial, method=method.key, failed=result.failed, failure_step=result.failure_step,
-        min_margin=result.min_margin, cost=result.cost, fallback_steps=result.fallback_count,
-        rejected_plan=result.fallback_count > 0,
-        solve_times=np.array([r.solve_time for r in records]),
-        qp_iterations=np.array([r.qp_iterations for r in records]), states=result.states,
-        referee_min_margin=result.referee_min_margin, referee_failure_step=result.referee_failure_step, **extra,
-    )
 
 
 def check_trial(job: tuple[int, Method, np.ndarray], outcome: Any) -> None:
@@ -364,8 +316,6 @@ def assemble_results(
                                                             CLOSED_LOOP_BETA))
                                         if row["referee_collisions"] is not None else None)
         if scenario.mover is not None:
-            from svmpc.studies.mover_trials import reach_columns
-
             row.update(reach_columns(rollouts))
         rows.append(row)
     return {

@@ -8,6 +8,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from svmpc.control.scenario_controller import controller_for_scenario
 from svmpc.config.scenario_tables import TaskConfig, ValueGridConfig
 from svmpc.control import GoalDistanceCost, MpcController, MpcSettings
 from svmpc.control.arm_controllers import arm_settings
@@ -98,7 +99,7 @@ def test_the_merit_line_search_does_not_cycle_where_the_filter_did():
     start = np.array([3.57404277, -4.66414425, 1.44296773, 0.52696686])
     rejected = {}
     for line_search in ("merit", "filter"):
-        reference = MpcController.for_scenario(scenario, None, horizon=40)
+        reference = controller_for_scenario(scenario, None, horizon=40)
         settings = dataclasses.replace(reference.settings, line_search=line_search)
         controller = MpcController(reference.builder, reference.task, settings, None)
         rollout = run_closed_loop(controller, plant, start, 56)

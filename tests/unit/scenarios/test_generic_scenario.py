@@ -14,6 +14,7 @@ import pytest
 
 import svmpc.config.limits as limits
 import svmpc.safety.scenario_value as scenario_value
+from svmpc.control.scenario_controller import controller_for_scenario
 from svmpc.config.limits import estimated_solve_bytes
 from svmpc.config.scenario_tables import ValueGridConfig
 from svmpc.errors import ArtifactError, ConfigError
@@ -366,13 +367,12 @@ def test_safety_hash_covers_user_failure_functions_and_combined_parts(coarse_sce
 
 
 def test_mpc_line_search_reaches_the_controller():
-    from svmpc.control.mpc_controller import MpcController
 
     assert parse_scenario(_variant()).mpc.line_search == "merit"  # the default, as MpcSettings'
     scenario = parse_scenario(_variant(lambda d: d.setdefault("mpc", {}).update(line_search="filter")))
     assert scenario.mpc.line_search == "filter"
     vf = compute_value(parse_scenario(_variant(lambda d: d["value_grid"].update(shape=[9, 9, 8]))),
                        progress=False, allow_unconverged=True)
-    assert MpcController.for_scenario(scenario, vf).settings.line_search == "filter"
+    assert controller_for_scenario(scenario, vf).settings.line_search == "filter"
     with pytest.raises(ConfigError, match="line_search"):
         parse_scenario(_variant(lambda d: d.setdefault("mpc", {}).update(line_search="armijo")))

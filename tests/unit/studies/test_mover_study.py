@@ -10,7 +10,7 @@ import pytest
 
 from cli_runner import svmpc_in_process
 from shipped_files import tiny_pursuit_text
-from svmpc.control.mpc_controller import MpcController
+from svmpc.control.scenario_controller import controller_for_scenario
 from svmpc.control.relative_frame import RelativeFrameController
 from svmpc.control.step_record import ControlSource
 from svmpc.safety.scenario_value import compute_value
@@ -28,7 +28,7 @@ def test_the_controller_plans_in_the_agents_frame_and_checks_one_period(pursuit:
     scenario = load_scenario(pursuit / "pursuit.toml")
     value = compute_value(scenario, progress=False)
     agent = np.array([1.0, -2.0])
-    controller = RelativeFrameController(MpcController.for_scenario(scenario, value), scenario, lambda: agent)
+    controller = RelativeFrameController(controller_for_scenario(scenario, value), scenario, lambda: agent)
     x = np.array([-2.0, 0.5, 0.0, 1.0])  # relative to the agent
     control, record = controller.step(x)
     assert controller.inner.task.goal == pytest.approx((3.0 - 1.0, 0.0 + 2.0))  # the goal in the agent's frame
