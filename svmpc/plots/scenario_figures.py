@@ -38,7 +38,8 @@ def view_box(scenario: Scenario) -> tuple[float, float, float, float]:
 
 
 def draw_scene(ax, scenario: Scenario) -> None:
-    """Arena walls, obstacles of every kind, goal and landmarks."""
+    """Arena walls, obstacles of every kind, goal and landmarks (with a [mover]: the agent's frame, the disc
+    the agent, no goal, since the goal moves in that frame)."""
     x0, x1, y0, y1 = view_box(scenario)
     arena = scenario.arena
     if arena is not None:
@@ -56,14 +57,16 @@ def draw_scene(ax, scenario: Scenario) -> None:
     for landmark in scenario.landmarks:
         ax.plot(*landmark.position, marker="^", ms=7, color="0.2", zorder=4)
         ax.annotate(landmark.name, landmark.position, textcoords="offset points", xytext=(4, 4), fontsize=7)
-    ax.plot(*scenario.task.goal, marker="*", ms=16, color="gold", mec="black", zorder=5, label="goal")
+    if scenario.mover is None:
+        ax.plot(*scenario.task.goal, marker="*", ms=16, color="gold", mec="black", zorder=5, label="goal")
     ax.set_xlim(x0, x1)
     ax.set_ylim(y0, y1)
     ax.set_aspect("equal")
     names = scenario.system.state_names
     a0, a1 = scenario.system.position_axes
-    ax.set_xlabel(names[a0])
-    ax.set_ylabel(names[a1])
+    frame = "" if scenario.mover is None else " relative to the agent (the disc)"
+    ax.set_xlabel(names[a0] + frame)
+    ax.set_ylabel(names[a1] + frame)
 
 
 def draw_zero_level_set(ax, scenario: Scenario, vf: GridValueFunction, slice_state: np.ndarray,
