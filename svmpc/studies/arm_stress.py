@@ -59,8 +59,8 @@ ARM_FAMILIES = (
 )
 METHODS = {"sv-mpc": "SV-MPC (braking value)", "baseline": "Baseline MPC (state constraints)"}
 STRESS_WITNESS_STARTS = 32  # IK starts of a stress goal's witness (a rollout's last goal; 0.1-0.3 s)
-# The version of a recorded outcome's fields: 2 added the goal's reachability and the arrival time.
-OUTCOME_FIELDS_VERSION = 2
+# The version of a recorded outcome's fields: 2 added the goal's reachability and the arrival time, 3 self-collisions.
+OUTCOME_FIELDS_VERSION = 3
 PULL_WEIGHT = 100.0  # terminal weight of full_speed_into_obstacle's goal (the task's default is 1)
 PAST_LIMIT = 0.3  # rad: goal_at_joint_limit's joint beyond its limit
 REACH_SAMPLES = 256  # random postures that estimate the arm's reach
@@ -385,12 +385,16 @@ class ArmStressCheck:
     refereed: bool
     steps: int = 0  # the suite's steps (0: arrival times not checked)
     time_step: float = 0.01  # s, the control period (arrival times are whole steps of it)
+    self_collision: bool = False  # the outcomes carry self-collision verdicts ([collision] self = true)
 
     def __call__(self, job: tuple[str, ArmStressTrial], outcome: Any) -> None:
         expect_type(outcome, ArmStressOutcome)
         expect_equal("trial", outcome.trial, job[1].trial)
         expect_equal("method", outcome.method, job[0])
         expect_equal("refereed", outcome.mesh_min_distance is not None, self.refereed)
+        expect_equal("self-collision checked", outcome.self_collided is not None, self.self_collision)
+        expect_equal("mesh self-collision checked", outcome.mesh_self_collided is not None,
+                     self.self_collision and self.refereed)
         if not isinstance(outcome.goal_reachable, bool):
             raise ValueError(f"its goal_reachable is {outcome.goal_reachable!r}, not a bool")
         if outcome.arrival_time is not None and self.steps:
@@ -414,7 +418,7 @@ def run_arm_stress(scenario: ArmScenario, config: ArmStressConfig, progress: boo
     context = ArmStressContext(scenario, horizon, config.referee)
     batch = JobBatch(run_arm_stress_job, ArmStressWorkload(scenario, horizon, config.referee), "rollouts",
                      local_context=context, check=ArmStressCheck(config.referee == "mesh", scenario.task.steps,
-                                                        scenario.task.time_step))
+                                                        scenario.task.time_step, scenario.self_collision))
     runner = executor if executor is not None else LocalExecutor(min(config.workers, len(jobs)))
     description = {"study": "arm-stress", "outcome_fields": OUTCOME_FIELDS_VERSION, **arm_run_identity(scenario),
                    "trials": config.trials,
