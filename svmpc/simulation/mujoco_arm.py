@@ -29,9 +29,12 @@ plants share a file, not a parser:
 - **Obstacles**: each scenario obstacle (:mod:`svmpc.geometry.solid_shapes`) a
   geom of the world body (plane, box, sphere, capsule, cylinder).
 - **Movers** (``[[movers]]``): each a capsule or sphere geom on a mocap body that
-  :meth:`MujocoArmSim.step` moves to the mover's position at the end of every step
-  (a kinematic body: it pushes the arm it meets and nothing pushes it), so MuJoCo
-  judges the person at the same substeps as svmpc's plant does.
+  :meth:`MujocoArmSim.step` moves to the mover's position at the end of every step.
+  They take part in no contact (``conaffinity`` 2, a bit no link geom has): a person who
+  walks into the arm would push it, and that push is in neither plant, so the
+  two plants move the arm alike.  MuJoCo's own collision functions measure the
+  robot-mover distance (``mj_geomDistance`` for every link geom, meshes as their
+  convex hulls) at the same substeps as svmpc's judge.
 - **Contacts**: only between the moving links' collision geoms and the
   obstacles (robot-robot pairs are filtered out by ``contype``/``conaffinity``;
   so are geoms of links welded to the world, which the mesh referee skips too).
@@ -265,6 +268,9 @@ def build_mujoco_arm(scenario: ArmScenario, robot: FixedBaseArm) -> MujocoArm:
         body = spec.worldbody.add_body()
         body.name, body.mocap, body.pos = f"mover_{index}", True, mover.for_trial(0).position_at(0.0)
         _obstacle_geom(mujoco, body, mover.shape_at(np.zeros(3)), f"mover_{index}")
+    for geom in spec.geoms:  # measured (mover_contact_distance), never in contact: no link geom has contype bit 2
+        if geom.name.startswith("mover_"):  # (0 and 0 would read as a visual geom, which the compiler discards)
+            geom.contype, geom.conaffinity = 0, 2
     timestep = scenario.task.time_step / scenario.task.plant_substeps
     spec.option.timestep = timestep
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_EULER
@@ -359,13 +365,13 @@ class MujocoArmSim:
         return self.closest_contact()[0]
 
     def mover_contact_distance(self) -> float:
-        """The smallest signed robot-mover contact distance at the current state (m, <= CONTACT_GAP)."""
-        data, best = self.data, CONTACT_GAP
-        for k in range(data.ncon):
-            contact = data.contact[k]
-            g1, g2 = int(contact.geom1), int(contact.geom2)
-            if ((self._robot[g1] and self._mover[g2]) or (self._robot[g2] and self._mover[g1])) and contact.dist < best:
-                best = float(contact.dist)
+        """The smallest signed robot-mover distance at the current state (m, <= CONTACT_GAP): MuJoCo's
+        ``mj_geomDistance`` between every link geom and every mover geom (movers are in no contact)."""
+        best, model, data = CONTACT_GAP, self.arm.model, self.data
+        for robot in self.arm.robot_geoms:
+            for mover in self.arm.mover_geoms:
+                best = min(best, float(self.mujoco.mj_geomDistance(model, data, int(robot), int(mover), CONTACT_GAP,
+                                                                   None)))
         return best
 
     def closest_contact(self) -> tuple[float, str, int]:

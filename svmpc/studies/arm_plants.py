@@ -7,8 +7,9 @@ ABA's substep, so the study judges both plants by the same checks (the spheres, 
 acceleration box, the mesh referee) on the states each plant produces, and it adds MuJoCo's own verdict:
 the smallest signed distance among MuJoCo's robot-obstacle contacts over every step and whether it went
 below 0 (a link's collision geometry, a mesh's convex hull as MuJoCo collides it, touched an obstacle).
-Among ``[[movers]]`` MuJoCo moves each mover's geom along its true track and gives its verdict on them
-too: the closest robot-mover contact while the arm moves, and contacts while moving and at rest.
+Among ``[[movers]]`` MuJoCo moves each mover's geom along its true track (in no contact: its push on the arm
+is in neither plant) and gives its verdict on them too, by its own collision functions: the closest
+robot-mover distance while the arm moves, and contacts while moving and at rest.
 """
 
 from __future__ import annotations
@@ -49,8 +50,8 @@ class MujocoArmPlant(ArmPlant):
     copy of the MuJoCo model (the same corner per trial).  ``contact_min_distance`` keeps the smallest
     signed distance among MuJoCo's robot-obstacle contacts after every substep (at most the detection
     gap, 5 cm), and ``contact_entered`` whether it went below 0.  With ``movers`` (the trial's
-    :class:`~svmpc.studies.arm_movers.MoverJudge`) MuJoCo's mover geoms follow the true tracks, and the
-    robot-mover contacts are kept apart: the closest while the arm moves, contacts while moving and at rest."""
+    :class:`~svmpc.studies.arm_movers.MoverJudge`) MuJoCo's mover geoms follow the true tracks, and MuJoCo's
+    robot-mover distances are kept apart: the closest while the arm moves, contacts while moving and at rest."""
 
     def __init__(self, scenario: ArmScenario, robot: FixedBaseArm, friction: PlantError | None = None,
                  referee: MeshReferee | None = None, trial: int = 0, observer: TorqueObserver | None = None,

@@ -390,5 +390,7 @@ def mover_table(result: StudyResult) -> str:
     lines.append(f"A collision is a contact with a mover at a plant substep while some joint moves faster than "
                  f"{REST_SPEED:g} rad/s; a contact at rest (a person walking into the standing arm) is counted apart. "
                  "Success and reach also require no collision with a mover; the collisions column above counts the "
-                 "static obstacles.")
+                 "static obstacles." + (" MuJoCo's columns: its own robot-mover distance (mj_geomDistance, meshes as "
+                                        "convex hulls) at every step; the movers take part in no contact, so their "
+                                        "push on the arm is in neither plant." if mujoco else ""))
     return "\n".join(lines) + "\n"

@@ -153,6 +153,8 @@ def test_movers_follow_their_positions_and_contacts_are_kept_apart() -> None:
     sim.set_state(q, np.zeros(robot.nq))
     assert sim.mover_contact_distance() < 0.0
     assert sim.contact_distance() > 0.0  # the table's obstacles are another verdict
+    mover = int(arm.mover_geoms[0])  # measured, never in contact: the person's push is in neither plant
+    assert all(mover not in (int(c.geom1), int(c.geom2)) for c in sim.data.contact[: sim.data.ncon])
     far = hand + np.array([3.0, 0.0, 0.0])
     sim.step(np.zeros(robot.nq), np.array([far]))  # moved away at the step's end: the contacts are the new ones
     assert sim.mover_contact_distance() == CONTACT_GAP
