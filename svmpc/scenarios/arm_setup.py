@@ -5,14 +5,18 @@ spheres (the end-effector point, spheres fitted to the URDF's collision
 geometry and grown by the scenario's padding, or the listed ones; listed
 spheres replace the fitted ones of their link) with the obstacles; :func:`mesh_referee`
 the URDF's collision meshes against the obstacles (the study's stricter referee), and against each
-other with ``[collision] self = true`` (svmpc.geometry.mesh_self_referee).
+other with ``[collision] self = true`` (svmpc.geometry.mesh_self_referee); :func:`self_collision` the
+sphere pairs that ``[collision] self = true`` checks.
 """
 
 from __future__ import annotations
 
+import pinocchio as pin
+
 from svmpc.errors import ConfigError
 from svmpc.geometry.arm_collision import ArmCollision
-from svmpc.geometry.arm_spheres import CollisionSphere, SphereModel, default_spheres
+from svmpc.geometry.arm_spheres import MAX_SPHERES_PER_OBJECT, CollisionSphere, SphereModel, default_spheres
+from svmpc.geometry.self_collision import SelfCollision, SelfPairRule, SelfPairSelection, select_sphere_pairs
 from svmpc.geometry.mesh_referee import MeshReferee
 from svmpc.scenarios.arm_scenario import ArmScenario
 from svmpc.systems.fixed_base_arm import FixedBaseArm
@@ -60,8 +64,6 @@ def arm_collision(scenario: ArmScenario, robot: FixedBaseArm) -> ArmCollision:
         raise ConfigError(f"{scenario.name}: the arm has no collision spheres")
     pairs = None
     if scenario.self_collision:
-        from svmpc.scenarios.arm_self_collision import self_collision
-
         pairs = self_collision(scenario, robot, spheres)
     return ArmCollision(SphereModel(robot.model, spheres), tuple(scenario.obstacles), pairs)
 
@@ -76,8 +78,49 @@ def mesh_referee(scenario: ArmScenario, robot: FixedBaseArm) -> MeshReferee:
     self_referee = None
     if scenario.self_collision:
         from svmpc.geometry.mesh_self_referee import MeshSelfReferee
-        from svmpc.geometry.self_collision import SelfPairRule
 
         self_referee = MeshSelfReferee(robot.model, geometry, SelfPairRule(scenario.srdf_disabled), robot.q_lower,
                                        robot.q_upper, where=scenario.name)
     return MeshReferee(robot.model, geometry, scenario.obstacles, where=scenario.name, self_referee=self_referee)
+
+
+_SELECTIONS: dict[tuple, tuple[tuple[CollisionSphere, ...], SelfPairSelection]] = {}
+
+
+def self_collision(scenario: ArmScenario, robot: FixedBaseArm,
+                   spheres: tuple[CollisionSphere, ...]) -> SelfCollision:
+    """The scenario's self-collision pairs among ``spheres`` (the arm's) and the base's fitted spheres.
+
+    The pair selection (a seeded sample of the joint ranges) is computed once per process and arm.
+    """
+    key = (scenario.robot.key(), scenario.sphere_mode, scenario.padding, tuple(spheres), scenario.srdf_disabled,
+           tuple(robot.q_lower), tuple(robot.q_upper))
+    if key not in _SELECTIONS:
+        every = tuple(spheres) + (_base_spheres(robot, scenario.padding) if scenario.sphere_mode == "default" else ())
+        model = SphereModel(robot.model, every)
+        selection = select_sphere_pairs(model, SelfPairRule(scenario.srdf_disabled), robot.q_lower, robot.q_upper)
+        _SELECTIONS[key] = (every, selection)
+    every, selection = _SELECTIONS[key]
+    if len(selection.pairs) == 0:
+        raise ConfigError(f"{scenario.name}: [collision] self = true, but no pair of the arm's spheres can touch "
+                          f"(skipped: {selection.skipped})")
+    return SelfCollision(SphereModel(robot.model, every), selection.pairs, selection)
+
+
+def _base_spheres(robot: FixedBaseArm, padding: float) -> tuple[CollisionSphere, ...]:
+    """Spheres fitted to the collision geometry of the links no joint moves (grown by ``padding``)."""
+    from svmpc.systems.robot_descriptions import RobotDescription, load_collision_model
+
+    spec = robot.spec
+    description = RobotDescription(name="scenario", urdf_path=spec.urdf_path, package_dirs=spec.package_dirs,
+                                   source="scenario")
+    geometry = load_collision_model(description, robot.model)
+    base = pin.GeometryModel()
+    for obj in geometry.geometryObjects:
+        if obj.parentJoint == 0:
+            base.addGeometryObject(obj)
+    if base.ngeoms == 0:
+        return ()
+    fitted = default_spheres(robot.model, base, max_spheres=MAX_SPHERES_PER_OBJECT * base.ngeoms,
+                             include_fixed_links=True)
+    return tuple(CollisionSphere(s.link, s.center, s.radius + padding) for s in fitted)
