@@ -6,10 +6,12 @@ held where it was observed is the scenario's ordinary MPC.  Before every step th
 the agent's position, moves the goal into the agent's frame and drops the last plan's tail (it was
 planned against an agent that has moved since).  What keeps the robot safe while the agent moves:
 
-* SV-MPC applies the plan's first control only if the plan's next state keeps V >= 0 for every
+* SV-MPC applies the plan's first control only if the plan's next state keeps V >= level for every
   position the agent can reach in one control period (V at ``ONE_STEP_DIRECTIONS`` points on the
-  circle of radius max_speed * dt, and at its centre); otherwise it applies the value's safe policy,
-  which the robust value (solved against every agent velocity in the speed box) keeps safe;
+  circle of radius max_speed * dt, and at its centre), the level being the terminal rule's (the
+  certified level with a certificate: the set the safe policy is certified from); otherwise it applies
+  the value's safe policy, which the robust value (solved against every agent velocity in the speed
+  box) keeps safe;
 * the path rows and the terminal row see the agent where it was observed: they shape the plan, they
   are not what the guarantee rests on.
 
@@ -69,7 +71,8 @@ class RelativeFrameController:
         if vf is None or record.source != ControlSource.SOLVER:
             return control, record
         planned = inner.planned_states
-        if planned is not None and self.one_step_safe(np.asarray(planned[1], dtype=float)):
+        level = 0.0 if record.terminal_margin is None else float(record.terminal_margin)
+        if planned is not None and self.one_step_safe(np.asarray(planned[1], dtype=float), level):
             return control, record
         x = inner.builder.check_state(state)
         lower, upper = inner.builder.control_lower(), inner.builder.control_upper()
@@ -79,9 +82,9 @@ class RelativeFrameController:
         inner.records[-1] = record
         return control, record
 
-    def one_step_safe(self, next_state: np.ndarray) -> bool:
-        """V >= 0 at ``next_state`` with the agent moved anywhere on its one-period circle (and not at all)."""
+    def one_step_safe(self, next_state: np.ndarray, level: float = 0.0) -> bool:
+        """V >= ``level`` at ``next_state`` with the agent moved anywhere on its one-period circle (and not at all)."""
         states = np.repeat(next_state[None, :], len(self._displacements), axis=0)
         states[:, list(self.axes)] -= self._displacements
         values, _ = self.inner.value_function.values_and_gradients(states, extrapolate=True)
-        return bool(np.all(np.isfinite(values)) and np.min(values) >= 0.0)
+        return bool(np.all(np.isfinite(values)) and np.min(values) >= level)

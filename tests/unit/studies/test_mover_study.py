@@ -37,6 +37,9 @@ def test_the_controller_plans_in_the_agents_frame_and_checks_one_period(pursuit:
     near = np.array([0.55, 0.0, np.pi, 2.0])  # heading into the agent at full speed
     assert not controller.one_step_safe(near)
     assert controller.one_step_safe(np.array([3.5, 0.0, 0.0, 2.0]))
+    far = np.array([3.5, 0.0, 0.0, 2.0])  # the check holds the terminal rule's level, not just V >= 0
+    value = float(controller.value_function.value_and_gradient(far)[0])
+    assert controller.one_step_safe(far, value - 0.05) and not controller.one_step_safe(far, value + 0.05)
 
 
 def test_study_among_a_pursuer_records_reach_and_the_referee(pursuit: Path, tmp_path: Path) -> None:
