@@ -42,8 +42,7 @@ class RelativeFrameController:
         self.inner, self.agent = inner, agent
         self.goal = np.array(scenario.task.goal, dtype=float)
         self.axes = tuple(scenario.system.position_axes)
-        self.time_step = float(scenario.task.time_step)
-        reach = scenario.mover.max_speed * self.time_step
+        reach = scenario.mover.max_speed * float(scenario.task.time_step)
         angles = np.linspace(0.0, 2.0 * math.pi, ONE_STEP_DIRECTIONS, endpoint=False)
         self._displacements = np.vstack([np.zeros(2), reach * np.column_stack([np.cos(angles), np.sin(angles)])])
         self.overridden = 0  # plans whose first step the one-period check refused

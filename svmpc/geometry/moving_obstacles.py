@@ -59,6 +59,17 @@ def check_track(track: Sequence[Waypoint], max_speed: float, where: str) -> None
                               f"faster than its max_speed {max_speed:g} m/s")
 
 
+def track_position(track: Sequence[Waypoint], time: float) -> np.ndarray:
+    """Where ``track`` (at least one waypoint) is at ``time`` (s): piecewise linear, held at both ends."""
+    if time <= track[0].time:
+        return np.array(track[0].position, dtype=float)
+    for a, b in zip(track, track[1:]):
+        if time <= b.time:
+            w = (time - a.time) / (b.time - a.time)
+            return (1.0 - w) * np.array(a.position) + w * np.array(b.position)
+    return np.array(track[-1].position, dtype=float)
+
+
 @dataclass(frozen=True)
 class MoverCrossing:
     """Seeded straight tracks across a workspace, one per study trial.
@@ -137,16 +148,9 @@ class MovingObstacle:
     # -- where it is ------------------------------------------------------------------------
     def position_at(self, time: float) -> np.ndarray:
         """The track's position at ``time`` (s): piecewise linear, held before the first and after the last."""
-        track = self.track
-        if not track:
+        if not self.track:
             raise ConfigError(f"mover {self.name!r}: no scripted track (draw one with for_trial)")
-        if time <= track[0].time:
-            return np.array(track[0].position, dtype=float)
-        for a, b in zip(track, track[1:]):
-            if time <= b.time:
-                w = (time - a.time) / (b.time - a.time)
-                return (1.0 - w) * np.array(a.position) + w * np.array(b.position)
-        return np.array(track[-1].position, dtype=float)
+        return track_position(self.track, time)
 
     def for_trial(self, trial: int) -> "MovingObstacle":
         """The mover on trial ``trial``'s track: its crossing's draw, or its scripted track when it has none."""

@@ -31,7 +31,7 @@ import numpy as np
 
 from svmpc.config.toml_fields import read_choice, read_float, reject_unknown_keys
 from svmpc.errors import ConfigError
-from svmpc.geometry.moving_obstacles import MoverCrossing, parse_crossing
+from svmpc.geometry.moving_obstacles import MoverCrossing, Waypoint, parse_crossing, track_position
 
 TRACKS = ("pursuit", "crossing")
 DEFAULT_VALUE_EXTENT = 4.0  # m
@@ -59,17 +59,20 @@ class PlanarMover:
         if self.value_extent <= self.radius:
             raise ConfigError(f"mover: value_extent {self.value_extent:g} m must exceed the radius {self.radius:g} m")
 
-    def start(self, trial: int) -> np.ndarray:
-        """Where the agent is at time 0 of trial ``trial``: its crossing's start, the origin for pursuit (a
-        study places the robot relative to it)."""
-        if self.crossing is None:
-            return np.zeros(2)
-        return np.array(self.crossing.track(trial)[0].position[:2], dtype=float)
+    def trial_track(self, trial: int) -> tuple[Waypoint, ...] | None:
+        """Trial ``trial``'s track (its crossing's draw; None for pursuit, which has none ahead of time)."""
+        return None if self.crossing is None else self.crossing.track(trial)
 
-    def walk(self, trial: int, time: float, position: np.ndarray, robot: np.ndarray, dt: float) -> np.ndarray:
-        """Where the agent is at ``time + dt``, from ``position`` at ``time``, the robot at ``robot``."""
-        if self.crossing is not None:
-            return _track_position(self.crossing, trial, time + dt)
+    def start(self, track: tuple[Waypoint, ...] | None) -> np.ndarray:
+        """Where the agent is at time 0 on ``track`` (:meth:`trial_track`): its start, the origin for pursuit (a
+        study places the robot relative to it)."""
+        return np.zeros(2) if track is None else np.array(track[0].position[:2], dtype=float)
+
+    def walk(self, track: tuple[Waypoint, ...] | None, time: float, position: np.ndarray, robot: np.ndarray,
+             dt: float) -> np.ndarray:
+        """Where the agent is at ``time + dt`` on ``track``, from ``position`` at ``time``, the robot at ``robot``."""
+        if track is not None:
+            return track_position(track, time + dt)[:2]
         away = np.asarray(robot, dtype=float) - position
         distance = float(np.hypot(*away))
         step = min(self.max_speed * dt, distance)
@@ -79,17 +82,6 @@ class PlanarMover:
         return {"radius": self.radius, "max_speed": self.max_speed, "track": self.track,
                 "crossing": None if self.crossing is None else self.crossing.describe(),
                 "value_extent": self.value_extent}
-
-
-def _track_position(crossing: MoverCrossing, trial: int, time: float) -> np.ndarray:
-    track = crossing.track(trial)
-    if time <= track[0].time:
-        return np.array(track[0].position[:2], dtype=float)
-    for a, b in zip(track, track[1:]):
-        if time <= b.time:
-            w = (time - a.time) / (b.time - a.time)
-            return (1.0 - w) * np.array(a.position[:2]) + w * np.array(b.position[:2])
-    return np.array(track[-1].position[:2], dtype=float)
 
 
 def parse_planar_mover(table: Any, where: str) -> PlanarMover:

@@ -11,6 +11,8 @@ agent's position at the same instants (the agent linear in time over the period)
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from svmpc.scenarios.scenario import Scenario
@@ -23,7 +25,7 @@ class MoverPlant:
     """One trial's plant among a moving agent: :meth:`plant` is the closed loop's :class:`Plant`.
 
     ``agent`` is where the agent is now (the controller reads it); ``path`` the robot's absolute
-    states and ``agents`` the agent's positions at every control instant."""
+    states at every control instant."""
 
     def __init__(self, scenario: Scenario, trial: int, relative_start: np.ndarray, referee: str = "continuous",
                  substeps: int = PLANT_SUBSTEPS):
@@ -34,9 +36,9 @@ class MoverPlant:
         self.axes = list(scenario.system.position_axes)
         self.dt = float(scenario.task.time_step)
         self.time = 0.0
-        self.agent = self.mover.start(self.trial)
-        start = np.asarray(relative_start, dtype=float)
-        self.path, self.agents = [self.absolute(start)], [self.agent.copy()]
+        self.track = self.mover.trial_track(self.trial)  # drawn once per trial (None: pursuit)
+        self.agent = self.mover.start(self.track)
+        self.path = [self.absolute(np.asarray(relative_start, dtype=float))]
 
     def absolute(self, relative: np.ndarray) -> np.ndarray:
         """The absolute state of ``relative`` with the agent where it is now."""
@@ -58,14 +60,13 @@ class MoverPlant:
         system = self.scenario.system
         path = rk4_dense_path(system, x, np.asarray(control, dtype=float), self.dt, self.substeps)
         start = self.agent
-        end = self.mover.walk(self.trial, self.time, start, x[self.axes], self.dt)
+        end = self.mover.walk(self.track, self.time, start, x[self.axes], self.dt)
         count = self.substeps * DENSE_SAMPLES
         share = (np.arange(1, count + 1, dtype=float) / count)[:, None]
         agents = (1.0 - share) * start + share * end
         along = float(np.min(np.hypot(*(path.samples[:, self.axes] - agents).T)) - self.mover.radius)
         self.agent, self.time = end, self.time + self.dt
         self.path.append(np.array(path.end, dtype=float))
-        self.agents.append(end.copy())
         return self.relative(path.end), along
 
     def plant(self) -> Plant:
@@ -73,9 +74,9 @@ class MoverPlant:
         m = self.mover
         description = (f"RK4, {self.substeps} substeps of {self.dt / self.substeps * 1e3:g} ms; a disc agent of "
                        f"radius {m.radius:g} m at up to {m.max_speed:g} m/s ({m.track})")
-        if self.referee == "continuous":
-            words = (f"the distance to the agent's disc along the robot's path every "
-                     f"{self.dt / self.substeps / DENSE_SAMPLES * 1e3:.3g} ms, the agent at the same instants")
-            return Plant(step=lambda x, u: self._step(x, u)[0], failure_margin=self.margin,
-                         description=description, refereed_step=self._step, referee=words)
-        return Plant(step=lambda x, u: self._step(x, u)[0], failure_margin=self.margin, description=description)
+        plant = Plant(step=lambda x, u: self._step(x, u)[0], failure_margin=self.margin, description=description)
+        if self.referee == "none":
+            return plant
+        words = (f"the distance to the agent's disc along the robot's path every "
+                 f"{self.dt / self.substeps / DENSE_SAMPLES * 1e3:.3g} ms, the agent at the same instants")
+        return replace(plant, refereed_step=self._step, referee=words)

@@ -5,11 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from shipped_files import tiny_pursuit_text
+from shipped_files import tiny_pursuit_scenario, tiny_pursuit_text
 from svmpc.config.input_files import parse_toml_text
 from svmpc.errors import ConfigError
 from svmpc.geometry.planar_mover import PlanarMover, parse_planar_mover
-from svmpc.scenarios.scenario_file import parse_scenario
 
 CROSSING = """
 [mover.crossing]
@@ -20,33 +19,31 @@ start_distance = 3.0
 """
 
 
-def _scenario(text: str):
-    return parse_scenario(parse_toml_text(text, "pursuit.toml", ConfigError), "pursuit.toml")
-
-
 def test_the_relative_scenario_is_the_agents_disc_with_its_speed_as_disturbance() -> None:
-    scenario = _scenario(tiny_pursuit_text())
+    scenario = tiny_pursuit_scenario(tiny_pursuit_text())
     planar = scenario.planar_geometry
     assert planar.arena is None and planar.obstacles[0].radius == 0.5
     assert scenario.disturbance_description() == {"px": 1.0, "py": 1.0}
     lower, upper = scenario.grid_bounds()
     assert (lower[:2] == -4.0).all() and (upper[:2] == 4.0).all()
     assert "mover" in scenario.safety_dict()  # another agent, another value
-    faster = _scenario(tiny_pursuit_text(**{"max_speed = 1.0 ": "max_speed = 1.5 "}))
+    faster = tiny_pursuit_scenario(tiny_pursuit_text(**{"max_speed = 1.0 ": "max_speed = 1.5 "}))
     assert faster.safety_hash() != scenario.safety_hash()
 
 
 def test_pursuit_heads_for_the_robot_and_a_crossing_follows_its_track() -> None:
     mover = PlanarMover(radius=0.5, max_speed=1.0)
-    here = mover.walk(0, 0.0, np.zeros(2), np.array([3.0, 4.0]), 0.1)
+    assert mover.trial_track(0) is None and mover.start(None) == pytest.approx([0.0, 0.0])
+    here = mover.walk(None, 0.0, np.zeros(2), np.array([3.0, 4.0]), 0.1)
     assert here == pytest.approx([0.06, 0.08])  # 0.1 m towards the robot
-    assert mover.walk(0, 0.0, np.zeros(2), np.array([0.01, 0.0]), 0.1) == pytest.approx([0.01, 0.0])
+    assert mover.walk(None, 0.0, np.zeros(2), np.array([0.01, 0.0]), 0.1) == pytest.approx([0.01, 0.0])
     table = parse_toml_text(tiny_pursuit_text(**{'track = "pursuit"': 'track = "crossing"'}) + CROSSING, "x",
                             ConfigError)["mover"]
     crossing = parse_planar_mover(table, "mover")
-    start = crossing.start(7)
+    track = crossing.trial_track(7)
+    start = crossing.start(track)
     assert np.hypot(*start) == pytest.approx(3.0, abs=1e-9)  # start_distance from the centre
-    positions = [crossing.walk(7, t, start, np.zeros(2), 0.01) for t in np.arange(0.0, 3.0, 0.01)]
+    positions = [crossing.walk(track, t, start, np.zeros(2), 0.01) for t in np.arange(0.0, 3.0, 0.01)]
     steps = np.hypot(*np.diff(np.array(positions), axis=0).T)
     assert steps.max() <= 1.0 * 0.01 + 1e-12  # never faster than its bound
 
@@ -61,5 +58,5 @@ def test_pursuit_heads_for_the_robot_and_a_crossing_follows_its_track() -> None:
 ])
 def test_bad_mover_tables_are_one_line(change: dict, message: str) -> None:
     with pytest.raises(ConfigError, match=message) as error:
-        _scenario(tiny_pursuit_text(**change))
+        tiny_pursuit_scenario(tiny_pursuit_text(**change))
     assert "\n" not in str(error.value)
