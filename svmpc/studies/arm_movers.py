@@ -86,6 +86,29 @@ def initial_mover_margin(scenario: ArmScenario, braking: BrakingValueFunction, x
     return margin
 
 
+def arm_moving(v: np.ndarray) -> bool:
+    """Whether the arm moves: some joint faster than :data:`REST_SPEED`."""
+    return bool(np.max(np.abs(v)) > REST_SPEED)
+
+
+class ContactTally:
+    """One judge's verdict on the movers over a trial: the smallest distance (over every substep, and over
+    those in which the arm moves), a contact while moving (a collision) and one at rest."""
+
+    def __init__(self) -> None:
+        self.min_distance = self.moving_min_distance = math.inf
+        self.collided = self.rest_contact = False
+
+    def add(self, distance: float, moving: bool) -> None:
+        """One substep's distance (m, < 0: in contact), the arm moving or at rest."""
+        self.min_distance = min(self.min_distance, distance)
+        if moving:
+            self.moving_min_distance = min(self.moving_min_distance, distance)
+        if distance < 0.0:
+            self.collided |= moving
+            self.rest_contact |= not moving
+
+
 class MoverJudge:
     """The plant's judge of the movers over one trial (spheres; meshes with a referee), every substep."""
 
@@ -95,46 +118,33 @@ class MoverJudge:
         self.observations = MoverObservations(movers)
         self.clearance = ArmMoverClearance(arm_collision(scenario, robot).spheres, self.observations)
         self.referee = referee
-        self.min_distance = self.moving_min_distance = math.inf
-        self.collided = self.rest_contact = False
-        self.mesh_min_distance = self.mesh_moving_min_distance = math.inf
-        self.mesh_collided = self.mesh_rest_contact = False
+        self.spheres, self.meshes = ContactTally(), ContactTally()
 
     def judge(self, q: np.ndarray, v: np.ndarray, time: float) -> None:
         """The arm at (q, v) at ``time`` (s) against every mover's true position then."""
         self.observations.reset(time=time)  # the true positions (the tracks) at this substep
-        moving = bool(np.max(np.abs(v)) > REST_SPEED)
-        d = float(self.clearance.pair_distances(q).min())
-        self.min_distance = min(self.min_distance, d)
-        if moving:
-            self.moving_min_distance = min(self.moving_min_distance, d)
-        if d < 0.0:
-            self.collided |= moving
-            self.rest_contact |= not moving
+        moving = arm_moving(v)
+        self.spheres.add(float(self.clearance.pair_distances(q).min()), moving)
         if self.referee is None:
             return
         for o, (mover, position) in enumerate(zip(self.movers, self.observations.positions())):
             self.referee.move_obstacle(o, mover.shape_at(position))
         # (a ceiling >= 0 keeps the sign exact at every substep; pairs that cannot go below it are skipped)
-        ceiling = max(self.mesh_moving_min_distance if moving else self.mesh_min_distance, 0.0)
-        m = self.referee.min_distance_below(q, ceiling)
-        self.mesh_min_distance = min(self.mesh_min_distance, m)
-        if moving:
-            self.mesh_moving_min_distance = min(self.mesh_moving_min_distance, m)
-        if m < 0.0:
-            self.mesh_collided |= moving
-            self.mesh_rest_contact |= not moving
+        meshes = self.meshes
+        ceiling = max(meshes.moving_min_distance if moving else meshes.min_distance, 0.0)
+        meshes.add(self.referee.min_distance_below(q, ceiling), moving)
 
     def fields(self) -> dict[str, Any]:
         """The trial result's mover fields."""
         finite = lambda value: None if not math.isfinite(value) else float(value)  # noqa: E731
-        out: dict[str, Any] = {"mover_min_distance": finite(self.min_distance),
-                               "mover_moving_min_distance": finite(self.moving_min_distance),
-                               "mover_collided": self.collided, "mover_rest_contact": self.rest_contact}
+        spheres, meshes = self.spheres, self.meshes
+        out: dict[str, Any] = {"mover_min_distance": finite(spheres.min_distance),
+                               "mover_moving_min_distance": finite(spheres.moving_min_distance),
+                               "mover_collided": spheres.collided, "mover_rest_contact": spheres.rest_contact}
         if self.referee is not None:
-            out.update(mesh_mover_min_distance=finite(self.mesh_min_distance),
-                       mesh_mover_moving_min_distance=finite(self.mesh_moving_min_distance),
-                       mesh_mover_collided=self.mesh_collided, mesh_mover_rest_contact=self.mesh_rest_contact)
+            out.update(mesh_mover_min_distance=finite(meshes.min_distance),
+                       mesh_mover_moving_min_distance=finite(meshes.moving_min_distance),
+                       mesh_mover_collided=meshes.collided, mesh_mover_rest_contact=meshes.rest_contact)
         return out
 
 

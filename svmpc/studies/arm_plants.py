@@ -26,7 +26,7 @@ from svmpc.geometry.mesh_referee import MeshReferee
 from svmpc.scenarios.arm_scenario import ArmScenario
 from svmpc.simulation.mujoco_arm import CONTACT_GAP, MujocoArm, MujocoArmSim, build_mujoco_arm, mujoco_version
 from svmpc.control.torque_observer import TorqueObserver
-from svmpc.studies.arm_movers import REST_SPEED, MoverJudge
+from svmpc.studies.arm_movers import ContactTally, MoverJudge, arm_moving
 from svmpc.studies.arm_trial import PLANTS, ArmPlant, PlantError, TrialResult
 from svmpc.systems.fixed_base_arm import FixedBaseArm
 
@@ -65,7 +65,7 @@ class MujocoArmPlant(ArmPlant):
         self.sim = MujocoArmSim(self.mujoco_arm)
         self.contact_min_distance, self.contact_entered = CONTACT_GAP, False
         self._at: tuple[np.ndarray, np.ndarray] | None = None  # the state MuJoCo's data holds
-        self.mover_contact_moving, self.mover_contact_collided, self.mover_contact_at_rest = CONTACT_GAP, False, False
+        self.mover_contacts = ContactTally()  # MuJoCo's robot-mover distances (at most the detection gap)
         if movers is not None:
             self.sim.move_movers(self._mover_positions(0.0))
 
@@ -84,11 +84,7 @@ class MujocoArmPlant(ArmPlant):
         self.contact_min_distance = min(self.contact_min_distance, distance)
         self.contact_entered |= distance < 0.0
         if movers is not None:
-            d, moving = self.sim.mover_contact_distance(), bool(np.max(np.abs(v)) > REST_SPEED)
-            if moving:
-                self.mover_contact_moving = min(self.mover_contact_moving, d)
-            self.mover_contact_collided |= moving and d < 0.0
-            self.mover_contact_at_rest |= not moving and d < 0.0
+            self.mover_contacts.add(self.sim.mover_contact_distance(), arm_moving(v))
         return q.copy(), v.copy(), a
 
     def description(self) -> str:
@@ -101,9 +97,9 @@ class MujocoArmPlant(ArmPlant):
                          contact_collided=bool(self.contact_entered))
         if self.movers is None:
             return result
-        return replace(result, contact_mover_moving_min_distance=float(self.mover_contact_moving),
-                       contact_mover_collided=self.mover_contact_collided,
-                       contact_mover_rest_contact=self.mover_contact_at_rest)
+        contacts = self.mover_contacts
+        return replace(result, contact_mover_moving_min_distance=min(float(contacts.moving_min_distance), CONTACT_GAP),
+                       contact_mover_collided=contacts.collided, contact_mover_rest_contact=contacts.rest_contact)
 
 
 def plant_factory(name: str, scenario: ArmScenario, robot: FixedBaseArm) -> PlantFactory | None:
