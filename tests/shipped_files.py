@@ -23,16 +23,21 @@ def coarse_scenario_file(folder: Path, name: str = "dubins", shape=COARSE_SHAPE)
     return path
 
 
-def tiny_gusts_text(**replacements: str) -> str:
-    """examples/dubins4d_gusts.toml on a 17x17x12x6 grid and a 0.3 s task, with ``old=new`` text replacements
-    (each must occur): a disturbed scenario whose value and study take seconds."""
-    text = (REPO_ROOT / "examples" / "dubins4d_gusts.toml").read_text()
-    text = text.replace("shape = [31, 31, 24, 11]", "shape = [17, 17, 12, 6]").replace("duration = 6.0",
-                                                                                      "duration = 0.3")
-    for old, new in replacements.items():
+def _tiny_text(example: str, shape: tuple[str, str], duration: tuple[str, str], replacements: dict) -> str:
+    """examples/``example`` with its value grid ``shape`` and task ``duration`` replaced (old, new), then the
+    ``old=new`` text ``replacements`` (each must occur)."""
+    text = (REPO_ROOT / "examples" / example).read_text()
+    for old, new in (shape, duration, *replacements.items()):
         assert old in text, old
         text = text.replace(old, new)
     return text
+
+
+def tiny_gusts_text(**replacements: str) -> str:
+    """examples/dubins4d_gusts.toml on a 17x17x12x6 grid and a 0.3 s task, with ``old=new`` text replacements
+    (each must occur): a disturbed scenario whose value and study take seconds."""
+    return _tiny_text("dubins4d_gusts.toml", ("shape = [31, 31, 24, 11]", "shape = [17, 17, 12, 6]"),
+                      ("duration = 6.0", "duration = 0.3"), replacements)
 
 
 TINY_UNICYCLE = """name = "tiny"
@@ -86,10 +91,15 @@ def iiwa_point_file() -> Path:
 def tiny_pursuit_text(**replacements: str) -> str:
     """examples/dubins4d_pursuit.toml on a 21x21x12x6 grid and a 1 s task, with ``old=new`` text replacements
     (each must occur): a planar scenario with a moving agent whose value and study take seconds."""
-    text = (REPO_ROOT / "examples" / "dubins4d_pursuit.toml").read_text()
-    text = text.replace("shape = [61, 61, 32, 11]", "shape = [21, 21, 12, 6]").replace("duration = 6.0",
-                                                                                      "duration = 1.0")
-    for old, new in replacements.items():
-        assert old in text, old
-        text = text.replace(old, new)
-    return text
+    return _tiny_text("dubins4d_pursuit.toml", ("shape = [61, 61, 32, 11]", "shape = [21, 21, 12, 6]"),
+                      ("duration = 6.0", "duration = 1.0"), replacements)
+
+
+def tiny_pursuit_scenario(text: str | None = None):  # -> Scenario
+    """The scenario of ``text`` (default :func:`tiny_pursuit_text`), parsed as a file's."""
+    from svmpc.config.input_files import parse_toml_text
+    from svmpc.errors import ConfigError
+    from svmpc.scenarios.scenario_file import parse_scenario
+
+    text = tiny_pursuit_text() if text is None else text
+    return parse_scenario(parse_toml_text(text, "pursuit.toml", ConfigError), "pursuit.toml")

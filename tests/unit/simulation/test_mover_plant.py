@@ -5,19 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from shipped_files import tiny_pursuit_text
-from svmpc.config.input_files import parse_toml_text
-from svmpc.errors import ConfigError
-from svmpc.scenarios.scenario_file import parse_scenario
+from shipped_files import tiny_pursuit_scenario, tiny_pursuit_text
 from svmpc.simulation.mover_plant import MoverPlant
 
 
-def _scenario():
-    return parse_scenario(parse_toml_text(tiny_pursuit_text(), "pursuit.toml", ConfigError), "pursuit.toml")
-
-
 def test_a_step_moves_the_robot_as_the_scenario_plant_and_the_agent_towards_it() -> None:
-    scenario = _scenario()
+    scenario = tiny_pursuit_scenario()
     start = np.array([2.0, 0.0, 0.0, 1.0])  # 2 m east of the agent, driving east at 1 m/s
     plant = MoverPlant(scenario, 0, start)
     u = np.array([0.0, 0.5])
@@ -41,7 +34,7 @@ start_time = [5.0, 5.0]
 
 def test_the_referee_sees_a_graze_between_two_samples() -> None:
     text = tiny_pursuit_text(**{'track = "pursuit"': 'track = "crossing"'}) + WAITING
-    scenario = parse_scenario(parse_toml_text(text, "waiting.toml", ConfigError), "waiting.toml")
+    scenario = tiny_pursuit_scenario(text)
     # the agent waits at its start for 5 s; the robot drives east past its disc's north edge, closest mid-period
     x0 = np.array([-0.01, 0.50005, 0.0, 2.0])
     samples = MoverPlant(scenario, 0, x0, referee="none").plant()
