@@ -41,7 +41,7 @@ def compare(ours: dict, theirs: dict) -> tuple[list[str], int]:
              "| method | trial | success A / B | sphere collision A / B | limit left A / B | mesh collision A / B "
              "| MuJoCo contact B | arrived (s) A / B | final distance A / B (m) | agree |",
              "|---|---|---|---|---|---|---|---|---|---|"]
-    first = next(iter(ours["trials"].values()), [{}])[0] if ours["trials"] else {}
+    first = next((trials[0] for trials in ours["trials"].values() if trials), {})
     verdicts = VERDICTS + tuple(k for k in OPTIONAL_VERDICTS if first.get(k) is not None)
     disagreements, total = 0, 0
     largest = {"final_distance": 0.0, "min_distance": 0.0, "mesh_min_distance": 0.0, "arrival_time": 0.0}
