@@ -148,38 +148,38 @@ def _moves(spec, body) -> bool:  # type: ignore[no-untyped-def]
     return False
 
 
-def _obstacle_geom(mujoco, body, shape: SolidShape, name: str) -> None:  # type: ignore[no-untyped-def]
-    """``shape`` as a geom of ``body`` (the world)."""
+def _obstacle_geom(mujoco, body, shape: SolidShape, name: str):  # type: ignore[no-untyped-def]
+    """``shape`` as a geom of ``body`` (the world, or a mover's mocap body); the geom."""
     geom = body.add_geom()
     geom.name = name
     geom.contype, geom.conaffinity, geom.margin, geom.gap = 0, 1, 0.0, 0.0  # collides with the robot's geoms only
     quat = np.zeros(4)
     if isinstance(shape, Sphere):
         geom.type, geom.size, geom.pos = mujoco.mjtGeom.mjGEOM_SPHERE, [shape.radius, 0, 0], shape.center
-        return
+        return geom
     if isinstance(shape, OrientedBox):
         mujoco.mju_mat2Quat(quat, np.array(shape.rotation, dtype=float).reshape(-1))
         geom.type, geom.size, geom.pos, geom.quat = mujoco.mjtGeom.mjGEOM_BOX, shape.half_extents, shape.center, quat
-        return
+        return geom
     if isinstance(shape, Cylinder):
         axis = np.array(shape.axis)
         mujoco.mju_quatZ2Vec(quat, axis)
         geom.type, geom.size = mujoco.mjtGeom.mjGEOM_CYLINDER, [shape.radius, shape.half_length, 0]
         geom.pos, geom.quat = shape.center, quat
-        return
+        return geom
     if isinstance(shape, Capsule):
         start, end = np.array(shape.start), np.array(shape.end)
         mujoco.mju_quatZ2Vec(quat, end - start)
         geom.type = mujoco.mjtGeom.mjGEOM_CAPSULE
         geom.size = [shape.radius, 0.5 * float(np.linalg.norm(end - start)), 0]
         geom.pos, geom.quat = 0.5 * (start + end), quat
-        return
+        return geom
     if isinstance(shape, HalfSpace):  # MuJoCo's plane: the half-space below its local xy plane, normal +z
         normal = np.array(shape.normal)
         mujoco.mju_quatZ2Vec(quat, normal)
         geom.type, geom.size = mujoco.mjtGeom.mjGEOM_PLANE, [0, 0, 1]
         geom.pos, geom.quat = shape.offset * normal, quat
-        return
+        return geom
     raise ConfigError(f"the MuJoCo plant has no geom for a {type(shape).__name__} obstacle")
 
 
@@ -267,10 +267,9 @@ def build_mujoco_arm(scenario: ArmScenario, robot: FixedBaseArm) -> MujocoArm:
     for index, mover in enumerate(scenario.movers):  # its shape about its position, on a body svmpc moves
         body = spec.worldbody.add_body()
         body.name, body.mocap, body.pos = f"mover_{index}", True, mover.for_trial(0).position_at(0.0)
-        _obstacle_geom(mujoco, body, mover.shape_at(np.zeros(3)), f"mover_{index}")
-    for geom in spec.geoms:  # measured (mover_contact_distance), never in contact: no link geom has contype bit 2
-        if geom.name.startswith("mover_"):  # (0 and 0 would read as a visual geom, which the compiler discards)
-            geom.contype, geom.conaffinity = 0, 2
+        geom = _obstacle_geom(mujoco, body, mover.shape_at(np.zeros(3)), f"mover_{index}")
+        # measured (mover_contact_distance), never in contact: no link geom has contype bit 2
+        geom.conaffinity = 2  # (0 and 0 would read as a visual geom, which the compiler discards)
     timestep = scenario.task.time_step / scenario.task.plant_substeps
     spec.option.timestep = timestep
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_EULER
