@@ -69,8 +69,7 @@ _EXPORTS = {
     "ScenarioSource": "svmpc.studies.scenario_study", "draw_initial_states": "svmpc.studies.scenario_study",
     "check_safe_policy": "svmpc.simulation.safe_policy_rollouts",
     "DisturbanceDraw": "svmpc.simulation.disturbance_models",
-    "run_robustness_study": "svmpc.studies.robustness_study",
-    "RobustnessConfig": "svmpc.studies.robustness_study",
+    "run_grid_comparison": "svmpc.studies.compare_study", "CompareConfig": "svmpc.studies.compare_study",
     # figures
     "single_rollout_figure": "svmpc.plots.scenario_figures", "rollouts_figure": "svmpc.plots.scenario_figures",
 }

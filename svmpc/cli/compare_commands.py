@@ -18,9 +18,10 @@ from svmpc.cli.output_paths import write_results
 
 DISTURBANCE_HELP = "Disturbance bounds B1,B2,...: B x the scenario's \\[disturbance] table."
 CONTROLLERS = ",".join(("sv-mpc", "baseline", "lr-filter", "cbf-filter"))
-CONTROLLERS_HELP = "Controllers: sv-mpc, baseline, lr-filter, cbf-filter, lr-filter-task, cbf-filter-task."
+CONTROLLERS_HELP = ("Controllers: sv-mpc, baseline, lr-filter, cbf-filter, lr-filter-task, cbf-filter-task, "
+                    "sv-mpc-nominal.")
 MISMATCH_HELP = "Model error K: the plant's control box x (1 - 0.1 K)."
-ROBUST_HELP = "Robust value vs nominal value vs baseline (robustness.png; docs/value_function.md)."
+ROBUST_HELP = "The robust value against the nominal one: sv-mpc, sv-mpc-nominal, baseline (docs/value_function.md)."
 
 
 @compare_app.command("planar", hidden=True)  # reached as 'svmpc compare --scenario F' for a [system] file
@@ -48,17 +49,14 @@ def compare(
 
     from svmpc.config.limits import resolve_workers
 
-    if robust:
-        if controllers != CONTROLLERS or mismatch != 0.0 or alpha != 5.0:
-            raise ConfigError("--robust runs the robust value, the nominal value and the baseline: drop "
-                              "--controllers, --mismatch and --alpha")
-        _robustness(scenario, 30 if trials is None else trials, horizon, disturbance, mode, workers, seed,
-                    out or Path("runs/robustness"), cache, cluster, resume)
-        return
-    trials = 20 if trials is None else trials
-    out = out or Path("runs/compare")
+    from svmpc.studies.compare_study import ROBUST_CONTROLLERS
+
+    if robust and controllers != CONTROLLERS:
+        raise ConfigError("--robust runs sv-mpc (robust value), sv-mpc-nominal and baseline: drop --controllers")
+    trials = (30 if robust else 20) if trials is None else trials
+    out = out or Path("runs/robustness" if robust else "runs/compare")
     levels = parse_disturbance_levels(disturbance, "--disturbance")
-    chosen = parse_controllers(controllers)
+    chosen = ROBUST_CONTROLLERS if robust else parse_controllers(controllers)
     check_run_options(out, trials=trials, seed=seed, horizon=horizon)
     from svmpc.safety.scenario_value import resolve_value
     from svmpc.scenarios import load_scenario
@@ -66,6 +64,8 @@ def compare(
     from svmpc.studies.scenario_study import ScenarioSource
 
     loaded = load_scenario(scenario).refuse_mover("compare")
+    if "sv-mpc-nominal" in chosen and not loaded.robust:
+        raise ConfigError(f"{scenario}: no [disturbance] table (or every bound is 0): nothing to be robust to")
     if any(b > 0.0 for b in levels) and not loaded.robust:
         raise ConfigError(f"{scenario}: no [disturbance] table, which defines the unit of --disturbance: "
                           f"use --disturbance 0")
@@ -76,8 +76,13 @@ def compare(
                f"seed {seed}")
     with batch_executor(cluster, config.workers) as executor:
         _, value_path = resolve_value(loaded, None, cache, log=typer.echo)
+        nominal_path = None
+        if "sv-mpc-nominal" in chosen:
+            _, nominal_path = resolve_value(loaded.nominal(), None, cache,
+                                            log=lambda line: typer.echo(f"nominal {line}"))
         results = run_grid_comparison(ScenarioSource(loaded), str(value_path), config, log=typer.echo,
-                                      executor=executor, record=job_record(out, resume))
+                                      executor=executor, record=job_record(out, resume),
+                                      nominal_path=None if nominal_path is None else str(nominal_path))
     _write_comparison(results, out)
 
 
@@ -130,34 +135,3 @@ def _write_comparison(results, out: Path) -> None:  # type: ignore[no-untyped-de
     from svmpc.studies.compare_study import comparison_markdown
 
     write_results(out, results, comparison_markdown(results), compare_figure, "compare.png")
-
-
-def _robustness(scenario: Path, trials: int, horizon: int, disturbance: str, mode: str, workers: int, seed: int,
-                out: Path, cache: Path, cluster: Optional[str], resume: bool) -> None:
-    """SV-MPC with the robust value against the nominal value and the baseline, under bounded disturbances."""
-    from svmpc.errors import ConfigError
-    from svmpc.plots.robustness_figures import robustness_figure
-    from svmpc.safety.scenario_value import resolve_value
-    from svmpc.scenarios import load_scenario
-    from svmpc.simulation.disturbance_models import parse_disturbance_levels
-    from svmpc.studies.robustness_study import RobustnessConfig, robustness_table_markdown, run_robustness_study
-    from svmpc.studies.scenario_study import ScenarioSource
-
-    from svmpc.config.limits import resolve_workers
-
-    chosen = parse_disturbance_levels(disturbance, "--disturbance")
-    check_run_options(out, trials=trials, seed=seed, horizon=horizon)
-    loaded = load_scenario(scenario).refuse_mover("compare --robust")
-    if not loaded.robust:
-        raise ConfigError(f"{scenario}: no [disturbance] table (or every bound is 0): nothing to be robust to")
-    config = RobustnessConfig(trials=trials, horizon=horizon, scales=chosen, mode=mode, seed=seed,
-                              workers=resolve_workers(workers, 3 * len(chosen) * trials, typer.echo))
-    typer.echo(f"scenario '{loaded.name}': disturbance {loaded.disturbance_description()}, {config.mode}, scales "
-               f"{list(config.scales)}, {config.trials} trials x 3 controllers per scale, seed {config.seed}")
-    with batch_executor(cluster, config.workers) as executor:
-        _, robust_path = resolve_value(loaded, None, cache, log=lambda line: typer.echo(f"robust {line}"))
-        _, nominal_path = resolve_value(loaded.nominal(), None, cache,
-                                        log=lambda line: typer.echo(f"nominal {line}"))
-        results = run_robustness_study(ScenarioSource(loaded), str(robust_path), str(nominal_path), config,
-                                       log=typer.echo, executor=executor, record=job_record(out, resume))
-    write_results(out, results, robustness_table_markdown(results), robustness_figure, "robustness.png")

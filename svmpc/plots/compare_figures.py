@@ -7,7 +7,7 @@ from typing import Any
 
 from svmpc.plots.figure_files import plt, save_figure_atomic
 
-STYLES = {"sv-mpc": ("#3182bd", "o-"), "baseline": ("#e6550d", "^-"), "lr-filter": ("#31a354", "s--"),
+STYLES = {"sv-mpc": ("#3182bd", "o-"), "sv-mpc-nominal": ("#9ecae1", "o:"), "baseline": ("#e6550d", "^-"), "lr-filter": ("#31a354", "s--"),
           "cbf-filter": ("#756bb1", "D--"), "lr-filter-task": ("#a1d99b", "s:"), "cbf-filter-task": ("#bcbddc", "D:")}
 
 

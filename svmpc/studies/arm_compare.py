@@ -59,7 +59,7 @@ def check_arm_controllers(controllers: tuple[str, ...]) -> None:
     """Refuse (ConfigError) a controller an arm does not have: the filters around a task MPC."""
     unsupported = [k for k in controllers if k not in ARM_CONTROLLERS]
     if unsupported:
-        raise ConfigError(f"--controllers: {unsupported[0]} is not available on an arm (no task MPC); "
+        raise ConfigError(f"--controllers: {unsupported[0]} is not available on an arm (no task MPC, no nominal value); "
                           f"use {', '.join(ARM_CONTROLLERS)}")
 
 

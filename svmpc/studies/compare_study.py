@@ -11,7 +11,10 @@ a picklable *spec* rebuilds the bench in each worker process.
 Controllers (keys of :data:`CONTROLLERS`): SV-MPC, the state-constrained
 baseline MPC, and the least-restrictive and CBF-QP filters around the baseline
 MPC (``lr-filter``, ``cbf-filter``) or around the unconstrained task MPC
-(``lr-filter-task``, ``cbf-filter-task``; grid systems only).
+(``lr-filter-task``, ``cbf-filter-task``; grid systems only).  On a scenario with
+a ``[disturbance]`` table every value-based controller uses the *robust* value
+(solved against the disturbance); ``sv-mpc-nominal`` is SV-MPC with the *nominal*
+value, solved without it (``svmpc compare --robust``: :data:`ROBUST_CONTROLLERS`).
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ from svmpc.simulation.metrics import higher_cost_share, percentiles_ms, referee_
 from svmpc.simulation.model_mismatch import check_mismatch, weakened_actuators
 from svmpc.simulation.system_plant import scenario_plant
 from svmpc.safety.grid_certificate import certified_level
+from svmpc.safety.scenario_value import load_value
 from svmpc.studies.scenario_study import (
     Method,
     ScenarioSource,
@@ -47,6 +51,7 @@ from svmpc.studies.scenario_study import (
 
 CONTROLLERS = {
     "sv-mpc": "SV-MPC",
+    "sv-mpc-nominal": "SV-MPC, nominal value",
     "baseline": "Baseline MPC (state constraints)",
     "lr-filter": "LR filter (baseline MPC)",
     "cbf-filter": "CBF-QP filter (baseline MPC)",
@@ -54,6 +59,7 @@ CONTROLLERS = {
     "cbf-filter-task": "CBF-QP filter (task MPC)",
 }
 DEFAULT_CONTROLLERS = ("sv-mpc", "baseline", "lr-filter", "cbf-filter")
+ROBUST_CONTROLLERS = ("sv-mpc", "sv-mpc-nominal", "baseline")  # the robust value against the nominal one
 REFERENCE = "sv-mpc"
 GRID_GOAL_TOLERANCE = 0.2  # m: "reached the goal" for the time-to-goal column
 
@@ -190,10 +196,16 @@ def outcome_of(result: RolloutResult, trial: int, key: str, level: float, bench:
 
 # ---------------------------------------------------------------- grid systems
 class GridBench:
-    """A grid scenario: its value (robust if the scenario has a [disturbance] table), MPCs and filters."""
+    """A grid scenario: its value (robust if the scenario has a [disturbance] table), MPCs and filters;
+    ``nominal_value`` (the value solved without the disturbance) serves ``sv-mpc-nominal``."""
 
-    def __init__(self, source: ScenarioSource, value_function: Any, config: CompareConfig):
+    def __init__(self, source: ScenarioSource, value_function: Any, config: CompareConfig,
+                 nominal_value: Any = None):
         scenario = source.scenario
+        if "sv-mpc-nominal" in config.controllers and nominal_value is None:
+            raise ConfigError("--controllers: sv-mpc-nominal needs the nominal value of a scenario with a "
+                              "[disturbance] table (svmpc compare --robust)")
+        self.nominal_value = nominal_value
         if config.value_margin is not None:
             scenario = dataclasses.replace(scenario, mpc=dataclasses.replace(scenario.mpc,
                                                                              value_margin=config.value_margin))
@@ -219,6 +231,8 @@ class GridBench:
         scenario, horizon, vf = self.scenario, self.config.horizon, self.value_function
         if key in ("sv-mpc", "baseline"):
             return build_controller(scenario, Method(key == "sv-mpc", horizon), vf)
+        if key == "sv-mpc-nominal":
+            return build_controller(scenario, Method(True, horizon), self.nominal_value)
         builder = SystemProblemBuilder(scenario, path_rows=not key.endswith("-task"))
         nominal = build_controller(scenario, Method(False, horizon), vf, builder=builder)
         return make_filter(key, nominal, vf, self.model, self.level, self.config.alpha)
@@ -243,15 +257,21 @@ class GridBench:
 
 @dataclass(frozen=True)
 class GridCompareSpec:
-    """Rebuilds a :class:`GridBench` in a worker: the scenario source, the value artifact's bytes, the config."""
+    """Rebuilds a :class:`GridBench` in a worker: the scenario source, the value artifacts' bytes, the config."""
 
     source: ScenarioSource
     value: StagedFile
     config: CompareConfig
+    nominal: StagedFile | None = None  # the nominal value (sv-mpc-nominal)
 
     def build(self) -> GridBench:
         with self.value.local_copy() as path:
-            return GridBench(self.source, self.source.load_value(path), self.config)
+            value = self.source.load_value(path)
+        nominal = None
+        if self.nominal is not None:
+            with self.nominal.local_copy() as path:
+                nominal = load_value(path, self.source.scenario.nominal())
+        return GridBench(self.source, value, self.config, nominal)
 
 
 # ---------------------------------------------------------------- worker side
@@ -331,25 +351,37 @@ class ComparisonSetup:
         return dataclasses.replace(self.spec, config=config).build()
 
 
-def grid_comparison_setup(source: ScenarioSource, value_path: str, config: CompareConfig) -> ComparisonSetup:
-    """A grid scenario with its value artifact (initial states seeded with ``config.seed``)."""
+def grid_comparison_setup(source: ScenarioSource, value_path: str, config: CompareConfig,
+                          nominal_path: str | None = None) -> ComparisonSetup:
+    """A grid scenario with its value artifact (initial states seeded with ``config.seed``) and, for
+    ``sv-mpc-nominal``, the nominal value's artifact."""
     scenario = source.scenario
-    bench = GridBench(source, source.load_value(value_path), config)
+    nominal = None if nominal_path is None else load_value(nominal_path, scenario.nominal())
+    bench = GridBench(source, source.load_value(value_path), config, nominal)
     initial_states = draw_initial_states(scenario, bench.value_function, config.trials, config.seed)
-    spec = GridCompareSpec(source, StagedFile.read(value_path), config)
+    spec = GridCompareSpec(source, StagedFile.read(value_path), config,
+                           None if nominal_path is None else StagedFile.read(nominal_path))
+    identity = {"scenario": scenario.to_dict(), "value_sha256": spec.value.sha256}
+    if spec.nominal is not None:
+        identity["nominal_value_sha256"] = spec.nominal.sha256
     unit = scenario.disturbance_description() if scenario.robust else None
     facts = dict(
         disturbance_unit=unit, unit_text=", ".join(f"|d_{k}| <= {v:g}" for k, v in (unit or {}).items()),
         plant=bench.plant(0, 0).description + "; disturbance held over each control period",
         mismatch_text=f"plant actuators saturate at {1 - 0.1 * config.mismatch:g} x the model's control box",
-        value={"safety_hash": bench.value_function.metadata.get("safety_hash"),
-               "certified_level": certified_level(bench.value_function)},
+        value=_value_record(bench.value_function),
+        **({} if nominal is None else {"nominal_value": _value_record(nominal)}),
         level=bench.level, initial_states_from=initial_set_description(bench.value_function),
         cost_definition="sum over executed steps of dt * ||position - goal|| (m*s)",
         goal_tolerance=bench.goal_tolerance)
-    return ComparisonSetup(scenario.to_dict(), spec, bench, initial_states,
-                           {"scenario": scenario.to_dict(), "value_sha256": spec.value.sha256}, facts,
+    return ComparisonSetup(scenario.to_dict(), spec, bench, initial_states, identity, facts,
                            source.rebuildable, scenario.source)
+
+
+def _value_record(vf: Any) -> dict[str, Any]:
+    """What results.json says of a value: its safety hash, certified level and disturbance bounds."""
+    return {"safety_hash": vf.metadata.get("safety_hash"), "certified_level": certified_level(vf),
+            "disturbance": (vf.metadata.get("solver") or {}).get("disturbance")}
 
 
 def run_setup_comparison(setup: ComparisonSetup, config: CompareConfig, progress: bool = True,
@@ -364,10 +396,11 @@ def run_setup_comparison(setup: ComparisonSetup, config: CompareConfig, progress
 
 def run_grid_comparison(source: ScenarioSource, value_path: str, config: CompareConfig, progress: bool = True,
                         log: Callable[[str], None] = print, executor: Executor | None = None,
-                        record: RecordSettings | None = None) -> dict[str, Any]:
-    """The comparison on a grid scenario (:func:`run_setup_comparison`)."""
-    return run_setup_comparison(grid_comparison_setup(source, value_path, config), config, progress, log,
-                                executor, record)
+                        record: RecordSettings | None = None, nominal_path: str | None = None) -> dict[str, Any]:
+    """The comparison on a grid scenario (:func:`run_setup_comparison`); ``nominal_path``: the nominal
+    value's artifact, for ``sv-mpc-nominal``."""
+    return run_setup_comparison(grid_comparison_setup(source, value_path, config, nominal_path), config,
+                                progress, log, executor, record)
 
 
 # ---------------------------------------------------------------- results

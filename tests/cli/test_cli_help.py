@@ -98,7 +98,7 @@ def test_bench_takes_a_benchmark_name_and_a_scenario():
     (["arm", "--scenario", EXAMPLE["arm"]], "'svmpc arm --scenario F' is now 'svmpc study --scenario F'"),
     (["robustness", "--scenario", EXAMPLE["planar"]], "is now 'svmpc compare --scenario F --robust'"),
     (["compare", "--arm"], "is now 'svmpc compare kuka'"),
-    (["compare", "--scenario", EXAMPLE["planar"], "--robust", "--mismatch", "1"], "drop --controllers"),
+    (["compare", "--scenario", EXAMPLE["planar"], "--robust", "--controllers", "sv-mpc"], "drop --controllers"),
 ])
 def test_shape_errors_are_one_line_exit_2(args, fragment, svmpc_main, tmp_path):
     if "OLD_KUKA" in args:  # a file in the removed paper-iiwa format

@@ -121,15 +121,23 @@ def test_robust_certificate_and_study_end_to_end(tmp_path):
                   "--out", "out", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     results = json.loads((tmp_path / "out" / "results.json").read_text())
-    assert {(r["scale"], r["controller"]) for r in results["table"]} == {
-        (s, c) for s in (0.0, 1.0) for c in ("svmpc-robust", "svmpc-nominal", "baseline")}
-    assert results["values"]["robust"]["certified_level"] is not None
-    assert results["values"]["robust"]["disturbance"] == {"theta": 0.5, "v": 1.0}
-    assert results["values"]["nominal"]["disturbance"] is None
+    assert {(r["disturbance_bound"], r["controller"]) for r in results["table"]} == {
+        (s, c) for s in (0.0, 1.0) for c in ("sv-mpc", "sv-mpc-nominal", "baseline")}
+    assert results["value"]["certified_level"] is not None
+    assert results["value"]["disturbance"] == {"theta": 0.5, "v": 1.0}
+    assert results["nominal_value"]["disturbance"] is None
     assert "certified set" in results["initial_states_from"]
     # the referee (l along the continuous path, disturbance held) judged every rollout, and sees more
     assert all(r["referee_failures"] >= r["failures"] for r in results["table"])
-    assert (tmp_path / "out" / "robustness.png").stat().st_size > 0
+    assert (tmp_path / "out" / "compare.png").stat().st_size > 0
+
+
+def test_the_nominal_controller_needs_a_robust_scenario(tmp_path):
+    scenario = tmp_path / "calm.toml"
+    scenario.write_text(tiny_gusts_text(**{"theta = 0.5": "theta = 0.0", "v = 1.0": "v = 0.0"}))
+    done = svmpc_in_process("compare", "--scenario", str(scenario), "--controllers", "sv-mpc,sv-mpc-nominal",
+                            "--disturbance", "0", cwd=tmp_path)
+    assert done.returncode == 2 and "nothing to be robust to" in done.stderr
 
 
 @pytest.mark.parametrize("args, fragment", [
