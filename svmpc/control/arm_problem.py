@@ -332,12 +332,14 @@ class ArmProblemBuilder:
     def _constraints(
         self, control_rows: bool, path_rows: bool, value_row: TerminalValueRow | None, step_end: bool = False,
         node_time: float = 0.0,
-    ) -> tuple[crocoddyl.ConstraintModelManager, np.ndarray]:
+    ) -> tuple[crocoddyl.ConstraintModelManager, np.ndarray, np.ndarray]:
+        """The node's rows, their scales and their plan-check tolerances (0: the controller's own)."""
         nu = self.actuation.nu
         s = self.scaling
         compiled = self._compiled
         manager = crocoddyl.ConstraintModelManager(self.state, nu)
         scales: list[np.ndarray] = []
+        tolerances: list[np.ndarray] = []
         if control_rows:
             acc = crocoddyl.ResidualModelJointAcceleration(self.state, nu)
             manager.addConstraint(
@@ -349,6 +351,7 @@ class ArmProblemBuilder:
                 ),
             )
             scales.append(self._acceleration_scale())
+            tolerances.append(self._acceleration_tolerance())
             if step_end:
                 end = (compiled.step_end_acceleration(self.state, nu, self.time_step, self._acceleration_scale())
                        if compiled is not None
@@ -362,6 +365,7 @@ class ArmProblemBuilder:
                     ),
                 )
                 scales.append(self._acceleration_scale())
+                tolerances.append(self._acceleration_tolerance())
             tau = crocoddyl.ResidualModelControl(self.state, nu)
             manager.addConstraint(
                 "b_torque",
@@ -422,7 +426,9 @@ class ArmProblemBuilder:
                 manager.addConstraint("e_value_movers", crocoddyl.ConstraintModelResidual(
                     self.state, moving, np.full(1, value_row.scale * value_row.margin), np.full(1, np.inf)))
                 scales.append(np.full(1, value_row.scale))
-        return manager, (np.concatenate(scales) if scales else np.zeros(0))
+        scale = np.concatenate(scales) if scales else np.zeros(0)
+        tolerance = np.concatenate(tolerances) if tolerances else np.zeros(0)
+        return manager, scale, np.concatenate([tolerance, np.zeros(scale.size - tolerance.size)])
 
     def _self_rows(self, manager: crocoddyl.ConstraintModelManager, nu: int) -> np.ndarray:
         """Add ``c_self``: the ``self_rows`` nearest sphere pairs of the arm >= the collision margin (scaled as
@@ -438,8 +444,9 @@ class ArmProblemBuilder:
     def _node(
         self, task: ArmGoalTask, dt: float, terminal: bool, control_rows: bool, path_rows: bool,
         value_row: TerminalValueRow | None, step_end: bool = False, node_time: float = 0.0,
-    ) -> tuple[crocoddyl.IntegratedActionModelEuler, np.ndarray]:
-        constraints, scales = self._constraints(control_rows, path_rows, value_row, step_end, node_time)
+    ) -> tuple[crocoddyl.IntegratedActionModelEuler, np.ndarray, np.ndarray]:
+        constraints, scales, tolerances = self._constraints(control_rows, path_rows, value_row, step_end,
+                                                            node_time)
         dam = crocoddyl.DifferentialActionModelFreeFwdDynamics(
             self.state, self.actuation, self._costs(task, terminal), constraints
         )
@@ -451,7 +458,7 @@ class ArmProblemBuilder:
             model.calc(data, x)
         else:
             model.calc(data, x, np.zeros(self.n))
-        return model, scales
+        return model, scales, tolerances
 
     def build(
         self, task: ArmGoalTask, horizon: int, time_step: float, value_row: TerminalValueRow | None
@@ -471,9 +478,10 @@ class ArmProblemBuilder:
         terminal = self._node(task, time_step, True, False, value_row is None, value_row,
                               node_time=horizon * time_step)
         return NodeModels(
-            running=tuple(m for m, _ in nodes),
+            running=tuple(m for m, _, _ in nodes),
             terminal=terminal[0],
-            row_scales=tuple(s for _, s in nodes) + (terminal[1],),
+            row_scales=tuple(s for _, s, _ in nodes) + (terminal[1],),
+            row_tolerances=tuple(t for _, _, t in nodes) + (terminal[2],),
         )
 
     def _compiled_rows(self) -> Any:
@@ -484,6 +492,16 @@ class ArmProblemBuilder:
         from svmpc.control.native_arm_rows import ArmRowFactory
 
         return build_with_backend(backend, lambda: ArmRowFactory(self.collision))
+
+    def _acceleration_tolerance(self) -> np.ndarray:
+        """The plan check's tolerance on the acceleration rows (rad/s^2, one per joint): half of the rows'
+        back-off from the box, so that an accepted plan stays inside the true box with half the back-off
+        left for the plant.  The rows are scaled by ~diag M(q), which is ~0.01 on a wrist joint: CSQP's
+        few ADMM iterations leave a scaled residual of ~1e-4 there, i.e. 0.01-0.02 rad/s^2, above the
+        controller's 5e-3, and a plan that brakes or accelerates on the box was rejected at every step
+        (docs/arms.md, "Plans on the acceleration box")."""
+        box = np.maximum(np.abs(self.a_lo), np.abs(self.a_hi))
+        return 0.5 * (1.0 - self.margins.acceleration_fraction) * box
 
     def _acceleration_scale(self) -> np.ndarray:
         """The acceleration rows' multipliers, one per joint."""

@@ -86,7 +86,7 @@ class MpcController:
         self._lb = [np.asarray(m.g_lb, dtype=float) for m in (*self.models.running, self.models.terminal)]
         self._ub = [np.asarray(m.g_ub, dtype=float) for m in (*self.models.running, self.models.terminal)]
         self._all_ub = np.concatenate(self._ub)
-        self._all_scales = np.concatenate(self.models.row_scales)
+        self._all_scales = check_scales(self.models, s.constraint_tolerance)
         self._all_lb = np.concatenate(self._lb)
         self._checked_plan = _native_plan_check(self.models, builder)
         self.records: list[StepRecord] = []
@@ -318,6 +318,17 @@ def _native_plan_check(models: NodeModels, builder: ProblemBuilder) -> Any:
         return violation, cost, np.reshape(xs, (-1, nx)), np.reshape(us, (-1, nu))
 
     return check
+
+
+def check_scales(models: NodeModels, tolerance: float) -> np.ndarray:
+    """The divisors of the plan check: each row's scale, times its own tolerance over ``tolerance`` where a row
+    has a larger one (:attr:`NodeModels.row_tolerances`), so that "violation <= tolerance" holds a row to its own
+    tolerance; the violation is then in units of ``tolerance``'s rows."""
+    scales = np.concatenate(models.row_scales)
+    if models.row_tolerances is None:
+        return scales
+    own = np.concatenate(models.row_tolerances)
+    return scales * np.maximum(own / tolerance, 1.0)
 
 
 def shifted_duals(duals: list[np.ndarray]) -> list[np.ndarray]:

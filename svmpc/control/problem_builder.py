@@ -42,11 +42,13 @@ class TerminalValueRow:
 
 @dataclass(frozen=True)
 class NodeModels:
-    """The action models of one shooting problem and the row scales of each node."""
+    """The action models of one shooting problem, the row scales of each node and, optionally, each row's
+    plan-check tolerance (unscaled; 0 or None: the controller's ``constraint_tolerance``)."""
 
     running: tuple[Any, ...]
     terminal: Any
     row_scales: tuple[np.ndarray, ...]
+    row_tolerances: tuple[np.ndarray, ...] | None = None
 
     @property
     def horizon(self) -> int:

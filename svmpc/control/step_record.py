@@ -23,7 +23,8 @@ class StepRecord:
     solve_time: float  # s, wall time of the solve (model calls included)
     sqp_iterations: int
     qp_iterations: int
-    constraint_violation: float  # largest unscaled bound violation or dynamics gap of the new plan
+    constraint_violation: float  # largest unscaled bound violation or dynamics gap of the new plan (a row with
+    # a tolerance of its own, NodeModels.row_tolerances, counts in units of MpcSettings.constraint_tolerance)
     cost: float
     source: ControlSource
     control: tuple[float, ...]
