@@ -38,7 +38,17 @@ from svmpc.config.limits import (
     MIN_ARRIVAL_SPEED,
 )
 from svmpc.config.toml_fields import unknown_fields_message
-from svmpc.tasks.task_spec import MAX_LABEL_CHARS, TaskError, _bounded, _check_text, _number, _short
+from svmpc.tasks.task_fields import (
+    MAX_LABEL_CHARS,
+    TaskError,
+    bounded,
+    check_text,
+    number,
+    read_fields,
+    read_label,
+    read_route,
+    short,
+)
 
 MAX_ARM_WAYPOINTS = 8
 MAX_ARM_WEIGHT = 10.0
@@ -145,39 +155,26 @@ def hold_arm_task(position: Sequence[float]) -> ArmTaskSpec:
 
 def parse_arm_task(data: Any, places: Places, workspace: ArmWorkspace, where: str = "arm task") -> ArmTaskSpec:
     """Validate parsed JSON against the format, the scenario's places and the workspace."""
-    if not isinstance(data, Mapping):
-        raise TaskError(f"{where}: expected an object with a 'goal', got {_short(data)}")
-    unknown = sorted(map(str, set(data) - ARM_FIELDS))
-    if unknown:
-        raise TaskError(unknown_fields_message(where, unknown, ARM_FIELDS))
-    if "goal" not in data:
-        raise TaskError(f"{where}: missing field 'goal'")
-    goal = _target(data["goal"], places, workspace, f"{where}.goal")
-    raw = data.get("waypoints", [])
-    if not isinstance(raw, list):
-        raise TaskError(f"{where}.waypoints: expected a list of targets, got {_short(raw)}")
-    if len(raw) > MAX_ARM_WAYPOINTS:
-        raise TaskError(f"{where}.waypoints: at most {MAX_ARM_WAYPOINTS} waypoints, got {len(raw)}")
-    waypoints = tuple(_target(w, places, workspace, f"{where}.waypoints[{i}]") for i, w in enumerate(raw))
+    read_fields(data, ARM_FIELDS, where)
+    goal, waypoints = read_route(data, lambda raw, at: _target(raw, places, workspace, at), MAX_ARM_WAYPOINTS,
+                                 where)
     weights = _weights(data.get("weights", {}), f"{where}.weights")
-    label = data.get("label", "")
-    if not isinstance(label, str) or len(label) > MAX_LABEL_CHARS:
-        raise TaskError(f"{where}.label: expected a string of at most {MAX_LABEL_CHARS} characters")
+    label = read_label(data, where)
     return ArmTaskSpec(
         goal=goal, waypoints=waypoints,
-        waypoint_radius=_bounded(data, "waypoint_radius", DEFAULT_WAYPOINT_RADIUS, 0.01, 0.5, "m", where),
-        arrival_radius=_bounded(data, "arrival_radius", DEFAULT_ARRIVAL_RADIUS, MIN_ARRIVAL_RADIUS, MAX_ARRIVAL_RADIUS, "m",
+        waypoint_radius=bounded(data, "waypoint_radius", DEFAULT_WAYPOINT_RADIUS, 0.01, 0.5, "m", where),
+        arrival_radius=bounded(data, "arrival_radius", DEFAULT_ARRIVAL_RADIUS, MIN_ARRIVAL_RADIUS, MAX_ARRIVAL_RADIUS, "m",
                                 where),
-        arrival_speed=_bounded(data, "arrival_speed", DEFAULT_ARRIVAL_SPEED, MIN_ARRIVAL_SPEED, MAX_ARRIVAL_SPEED,
+        arrival_speed=bounded(data, "arrival_speed", DEFAULT_ARRIVAL_SPEED, MIN_ARRIVAL_SPEED, MAX_ARRIVAL_SPEED,
                                "rad/s", where),
         weights=weights,
-        timeout=_bounded(data, "timeout", DEFAULT_ARM_TIMEOUT, 0.01, MAX_ARM_TIMEOUT, "s", where),
-        label=" ".join(label.split()))
+        timeout=bounded(data, "timeout", DEFAULT_ARM_TIMEOUT, 0.01, MAX_ARM_TIMEOUT, "s", where),
+        label=label)
 
 
 def parse_arm_task_json(text: str, places: Places, workspace: ArmWorkspace, where: str = "arm task") -> ArmTaskSpec:
     """Parse a JSON document (NaN, Infinity and duplicate keys refused), then :func:`parse_arm_task`."""
-    _check_text(text, "JSON", where)
+    check_text(text, "JSON", where)
     return parse_arm_task(parse_json_text(text, where, TaskError, strict=True), places, workspace, where)
 
 
@@ -200,13 +197,13 @@ def parse_arm_goal(text: str, places: Places, workspace: ArmWorkspace, where: st
         except ValueError:
             values = []
         if len(values) != 3 or not all(math.isfinite(v) for v in values):
-            raise TaskError(f"{where}: expected x,y,z (3 finite numbers, m) or a place name, got {_short(text)}")
+            raise TaskError(f"{where}: expected x,y,z (3 finite numbers, m) or a place name, got {short(text)}")
         raw: Any = values
     else:
         raw = text
         if raw not in places:
             known = ", ".join(sorted(places)) or "none (the scenario has no [[places]])"
-            raise TaskError(f"{where}: unknown place {_short(text)} (known: {known}); or give x,y,z in m")
+            raise TaskError(f"{where}: unknown place {short(text)} (known: {known}); or give x,y,z in m")
     return _target(raw, places, workspace, where)
 
 
@@ -254,14 +251,14 @@ def arm_task_schema(place_names: Sequence[str] = ()) -> dict[str, Any]:
 def _target(raw: Any, places: Places, workspace: ArmWorkspace, where: str) -> ArmTarget:
     if isinstance(raw, str):
         if raw not in places:
-            raise TaskError(f"{where}: unknown place {_short(raw)}; known: {', '.join(sorted(places)) or 'none'}")
+            raise TaskError(f"{where}: unknown place {short(raw)}; known: {', '.join(sorted(places)) or 'none'}")
         x, y, z = (float(c) for c in places[raw])
         target = ArmTarget((x, y, z), raw)
     elif isinstance(raw, list) and len(raw) == 3:
-        x, y, z = (_number(value, f"{where}[{i}]") for i, value in enumerate(raw))
+        x, y, z = (number(value, f"{where}[{i}]") for i, value in enumerate(raw))
         target = ArmTarget((x, y, z))
     else:
-        raise TaskError(f"{where}: expected a place name or [x, y, z], got {_short(raw)}")
+        raise TaskError(f"{where}: expected a place name or [x, y, z], got {short(raw)}")
     why = workspace.problem(target.position)
     if why:
         raise TaskError(f"{where}: {target.describe()} {why}")
@@ -270,12 +267,12 @@ def _target(raw: Any, places: Places, workspace: ArmWorkspace, where: str) -> Ar
 
 def _weights(raw: Any, where: str) -> ArmTaskWeights:
     if not isinstance(raw, Mapping):
-        raise TaskError(f"{where}: expected an object with terminal/stop, got {_short(raw)}")
+        raise TaskError(f"{where}: expected an object with terminal/stop, got {short(raw)}")
     unknown = sorted(map(str, set(raw) - ARM_WEIGHT_FIELDS))
     if unknown:
         raise TaskError(unknown_fields_message(where, unknown, ARM_WEIGHT_FIELDS))
     default = ArmTaskWeights()
-    values = {name: _bounded(raw, name, getattr(default, name), 0.0, MAX_ARM_WEIGHT, "(weight)", where)
+    values = {name: bounded(raw, name, getattr(default, name), 0.0, MAX_ARM_WEIGHT, "(weight)", where)
               for name in sorted(ARM_WEIGHT_FIELDS)}
     return ArmTaskWeights(**values)
 

@@ -12,6 +12,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from svmpc.tasks.task_fields import MAX_LABEL_CHARS
 from svmpc.tasks.task_spec import (
     DEFAULT_ARRIVAL_SPEED,
     DEFAULT_STOP_DECELERATION,
@@ -19,7 +20,6 @@ from svmpc.tasks.task_spec import (
     DEFAULT_WAYPOINT_RADIUS,
     MAX_TIMEOUT,
     MAX_COORDINATE,
-    MAX_LABEL_CHARS,
     MAX_WAYPOINTS,
     MAX_WEIGHT,
     MIN_CONTROL_WEIGHT,

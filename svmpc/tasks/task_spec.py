@@ -31,13 +31,21 @@ from typing import Any, Mapping
 from svmpc.config.input_files import parse_json_text, parse_toml_text, read_text_file
 from svmpc.config.limits import MAX_TASK_FILE_BYTES, MAX_TASK_TEXT_CHARS
 from svmpc.config.toml_fields import unknown_fields_message
-from svmpc.errors import ConfigError
+from svmpc.tasks.task_fields import (
+    TaskError,
+    bounded,
+    check_text,
+    number,
+    read_fields,
+    read_label,
+    read_route,
+    short,
+)
 
 MAX_COORDINATE = 1.0e4  # m; any finite goal is a direction, this only keeps numbers sane
 MAX_WEIGHT = 1.0e5
 MIN_CONTROL_WEIGHT = 1.0e-5
 MAX_WAYPOINTS = 32
-MAX_LABEL_CHARS = 200
 MAX_TEXT_CHARS = MAX_TASK_TEXT_CHARS  # svmpc.config.limits: the same bound for JSON and TOML
 DEFAULT_WAYPOINT_RADIUS = 0.3
 DEFAULT_TIMEOUT = 30.0  # s
@@ -47,10 +55,6 @@ DEFAULT_STOP_DECELERATION = 1.0  # m/s^2
 TOP_LEVEL_FIELDS = frozenset({"goal", "waypoints", "waypoint_radius", "weights", "label", "stop_at_goal",
                               "stop_deceleration", "arrival_speed", "timeout"})
 WEIGHT_FIELDS = frozenset({"distance", "terminal", "control", "heading", "stop"})
-
-
-class TaskError(ConfigError):
-    """A task specification (or a planner's reply) is malformed; the last valid task stays active."""
 
 
 @dataclass(frozen=True)
@@ -151,64 +155,34 @@ Landmarks = Mapping[str, tuple[float, float]]
 
 def parse_task_spec(data: Any, landmarks: Landmarks, where: str = "task") -> TaskSpec:
     """Validate already-parsed JSON/TOML data against the format and the scenario's landmarks."""
-    if not isinstance(data, Mapping):
-        raise TaskError(f"{where}: expected an object with a 'goal', got {_short(data)}")
-    unknown = sorted(set(data) - TOP_LEVEL_FIELDS)
-    if unknown:
-        raise TaskError(unknown_fields_message(where, unknown, TOP_LEVEL_FIELDS))
-    if "goal" not in data:
-        raise TaskError(f"{where}: missing field 'goal'")
-    goal = _parse_target(data["goal"], landmarks, f"{where}.goal")
-    raw_waypoints = data.get("waypoints", [])
-    if not isinstance(raw_waypoints, list):
-        raise TaskError(f"{where}.waypoints: expected a list of targets, got {_short(raw_waypoints)}")
-    if len(raw_waypoints) > MAX_WAYPOINTS:
-        raise TaskError(f"{where}.waypoints: at most {MAX_WAYPOINTS} waypoints, got {len(raw_waypoints)}")
-    waypoints = tuple(_parse_target(w, landmarks, f"{where}.waypoints[{i}]") for i, w in enumerate(raw_waypoints))
-    radius = _number(data.get("waypoint_radius", DEFAULT_WAYPOINT_RADIUS), f"{where}.waypoint_radius")
+    read_fields(data, TOP_LEVEL_FIELDS, where)
+    goal, waypoints = read_route(data, lambda raw, at: _parse_target(raw, landmarks, at), MAX_WAYPOINTS, where)
+    radius = number(data.get("waypoint_radius", DEFAULT_WAYPOINT_RADIUS), f"{where}.waypoint_radius")
     if not 0.01 <= radius <= 10.0:
         raise TaskError(f"{where}.waypoint_radius: must be in [0.01, 10] m, got {radius:g}")
     weights = _parse_weights(data.get("weights", {}), f"{where}.weights")
-    label = data.get("label", "")
-    if not isinstance(label, str) or len(label) > MAX_LABEL_CHARS:
-        raise TaskError(f"{where}.label: expected a string of at most {MAX_LABEL_CHARS} characters")
+    label = read_label(data, where)
     stop_at_goal = data.get("stop_at_goal", True)
     if not isinstance(stop_at_goal, bool):
-        raise TaskError(f"{where}.stop_at_goal: expected true or false, got {_short(stop_at_goal)}")
-    stop_deceleration = _bounded(data, "stop_deceleration", DEFAULT_STOP_DECELERATION, 0.01, 100.0, "m/s^2", where)
-    arrival_speed = _bounded(data, "arrival_speed", DEFAULT_ARRIVAL_SPEED, 1e-3, 10.0, "m/s", where)
-    timeout = _bounded(data, "timeout", DEFAULT_TIMEOUT, 0.01, MAX_TIMEOUT, "s", where)
+        raise TaskError(f"{where}.stop_at_goal: expected true or false, got {short(stop_at_goal)}")
+    stop_deceleration = bounded(data, "stop_deceleration", DEFAULT_STOP_DECELERATION, 0.01, 100.0, "m/s^2", where)
+    arrival_speed = bounded(data, "arrival_speed", DEFAULT_ARRIVAL_SPEED, 1e-3, 10.0, "m/s", where)
+    timeout = bounded(data, "timeout", DEFAULT_TIMEOUT, 0.01, MAX_TIMEOUT, "s", where)
     return TaskSpec(goal=goal, waypoints=waypoints, waypoint_radius=radius, weights=weights,
-                    label=" ".join(label.split()), stop_at_goal=stop_at_goal, stop_deceleration=stop_deceleration,
+                    label=label, stop_at_goal=stop_at_goal, stop_deceleration=stop_deceleration,
                     arrival_speed=arrival_speed, timeout=timeout)
-
-
-def _bounded(data: Mapping[str, Any], key: str, default: float, low: float, high: float, unit: str,
-             where: str) -> float:
-    value = _number(data.get(key, default), f"{where}.{key}")
-    if not low <= value <= high:
-        raise TaskError(f"{where}.{key}: must be in [{low:g}, {high:g}] {unit}, got {value:g}")
-    return value
 
 
 def parse_task_json(text: str, landmarks: Landmarks, where: str = "task") -> TaskSpec:
     """Parse a JSON document (NaN, Infinity and duplicate keys are refused)."""
-    _check_text(text, "JSON", where)
+    check_text(text, "JSON", where)
     return parse_task_spec(parse_json_text(text, where, TaskError, strict=True), landmarks, where)
 
 
 def parse_task_toml(text: str, landmarks: Landmarks, where: str = "task") -> TaskSpec:
     """Parse a TOML document (TOML's nan/inf are refused by the field checks)."""
-    _check_text(text, "TOML", where)
+    check_text(text, "TOML", where)
     return parse_task_spec(parse_toml_text(text, where, TaskError), landmarks, where)
-
-
-def _check_text(text: Any, syntax: str, where: str) -> None:
-    """The size and type limits every task text (file or planner reply) shares."""
-    if not isinstance(text, str):
-        raise TaskError(f"{where}: expected {syntax} text, got {type(text).__name__}")
-    if len(text) > MAX_TEXT_CHARS:
-        raise TaskError(f"{where}: text too long ({len(text)} characters, at most {MAX_TEXT_CHARS})")
 
 
 def load_task_spec(path: str | Path, landmarks: Landmarks) -> TaskSpec:
@@ -227,12 +201,12 @@ def _parse_target(raw: Any, landmarks: Landmarks, where: str) -> Target:
     if isinstance(raw, str):
         if raw not in landmarks:
             known = ", ".join(sorted(landmarks)) or "none"
-            raise TaskError(f"{where}: unknown landmark {_short(raw)}; known: {known}")
+            raise TaskError(f"{where}: unknown landmark {short(raw)}; known: {known}")
         x, y = landmarks[raw]
         return Target(position=(float(x), float(y)), landmark=raw)
     if not isinstance(raw, list) or len(raw) != 2:
-        raise TaskError(f"{where}: expected a landmark name or [x, y], got {_short(raw)}")
-    x, y = (_number(value, f"{where}[{i}]") for i, value in enumerate(raw))
+        raise TaskError(f"{where}: expected a landmark name or [x, y], got {short(raw)}")
+    x, y = (number(value, f"{where}[{i}]") for i, value in enumerate(raw))
     if max(abs(x), abs(y)) > MAX_COORDINATE:
         raise TaskError(f"{where}: coordinates must be within +-{MAX_COORDINATE:g} m, got [{x:g}, {y:g}]")
     return Target(position=(x, y))
@@ -240,31 +214,13 @@ def _parse_target(raw: Any, landmarks: Landmarks, where: str) -> Target:
 
 def _parse_weights(raw: Any, where: str) -> TaskWeights:
     if not isinstance(raw, Mapping):
-        raise TaskError(f"{where}: expected an object with distance/terminal/control, got {_short(raw)}")
+        raise TaskError(f"{where}: expected an object with distance/terminal/control, got {short(raw)}")
     unknown = sorted(set(raw) - WEIGHT_FIELDS)
     if unknown:
         raise TaskError(unknown_fields_message(where, unknown, WEIGHT_FIELDS))
     default = TaskWeights()
-    values = {name: _number(raw.get(name, getattr(default, name)), f"{where}.{name}") for name in WEIGHT_FIELDS}
+    values = {name: number(raw.get(name, getattr(default, name)), f"{where}.{name}") for name in WEIGHT_FIELDS}
     try:
         return TaskWeights(**values)
     except TaskError as exc:
         raise TaskError(str(exc).replace("task.weights", where, 1)) from None
-
-
-def _number(value: Any, where: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise TaskError(f"{where}: expected a number, got {_short(value)}")
-    try:
-        number = float(value)
-    except OverflowError:
-        raise TaskError(f"{where}: number too large") from None
-    if not math.isfinite(number):
-        raise TaskError(f"{where}: must be finite, got {number}")
-    return number
-
-
-def _short(value: Any, limit: int = 60) -> str:
-    text = repr(value)
-    text = " ".join(text.split())
-    return text if len(text) <= limit else text[: limit - 3] + "..."
