@@ -242,6 +242,8 @@ def study(
     starts: str = typer.Option("uniform", "--starts",
                                help="Initial states: uniform in {V >= delta}, band: {delta <= V < delta + 0.1}, or "
                                     "corner: within delta + 0.25 of an obstacle's corner."),
+    baseline: bool = typer.Option(True, "--baseline/--no-baseline",
+                                  help="Also run the baseline (--no-baseline: SV-MPC alone, half the rollouts)."),
     cluster: Optional[str] = cluster_option(),
     resume: bool = resume_option(),
 ) -> None:
@@ -267,11 +269,12 @@ def study(
     out = default_run_dir(loaded.name) if out is None else out
     check_run_options(out, trials=trials, seed=seed)
     reference = defaults.reference_horizon if defaults.reference_horizon in chosen else None
+    methods = (2 if baseline else 1) * len(chosen)
     config = StudyConfig(trials=trials, horizons=chosen, seed=seed, reference_horizon=reference,
-                         workers=resolve_workers(workers, 2 * len(chosen) * trials, typer.echo), referee=referee,
-                         starts=starts)
+                         workers=resolve_workers(workers, methods * trials, typer.echo), referee=referee,
+                         starts=starts, baseline=baseline)
     typer.echo(f"scenario '{loaded.name}' ({loaded.source}): {config.trials} trials x "
-               f"{2 * len(config.horizons)} methods, seed {config.seed}, {config.workers} workers")
+               f"{methods} methods, seed {config.seed}, {config.workers} workers")
     with batch_executor(cluster, config.workers) as executor:
         _, value_path = resolve_value(loaded, value, cache, log=typer.echo)
         results, outcomes = run_study(ScenarioSource(loaded), value_path, config, log=typer.echo,
@@ -280,12 +283,12 @@ def study(
     from svmpc.safety.scenario_value import load_value
 
     vf = load_value(value_path, loaded)
-    names = {m.key: m.name for m in study_methods(config.horizons)}
+    names = {m.key: m.name for m in study_methods(config.horizons, config.baseline)}
     example = pick_example_trial(outcomes, config.reference.key)
     shortest = min(config.horizons)
     figure = out / "rollouts.png"
     rollouts_figure(loaded, vf, example_rollouts(outcomes, example), example,
-                    rollouts_of(outcomes, [f"svmpc-{shortest}", f"baseline-{shortest}"]), names,
+                    rollouts_of(outcomes, [f"svmpc-{shortest}"] + [f"baseline-{shortest}"] * config.baseline), names,
                     config.horizons, figure)
     header, rows = table_rows(results)
     table = Table(title=f"{loaded.name} ({config.trials} trials, seed {config.seed})")

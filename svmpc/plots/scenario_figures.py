@@ -107,7 +107,8 @@ def rollouts_figure(
     horizons: Sequence[int],
     path: Path,
 ) -> None:
-    """Left: one trial, every method, over the V_s = 0 slice at its start. Right: every trial of two methods."""
+    """Left: one trial, every method, over the V_s = 0 slice at its start. Right: every trial of the methods of
+    ``all_rollouts`` (SV-MPC and the baseline at the shortest horizon, or SV-MPC alone)."""
     fig, (left, right) = plt.subplots(1, 2, figsize=(15, 7))
     start = next(iter(example.values()))[0][0] if example else (vf.spec.lower + np.array(vf.spec.upper)) / 2
     draw_scene(left, scenario)
@@ -124,7 +125,8 @@ def rollouts_figure(
         for states, failed in rollouts:
             draw_rollout(right, scenario, states, failed, color, None, lw=0.6, alpha=0.5)
         right.plot([], [], color=color, lw=2, label=f"{names.get(key, key)}: {failures} failures")
-    right.set_title("Every trial of two methods (X = entered the failure set)")
+    shown = " and ".join(names.get(key, key) for key in all_rollouts) or "no method"
+    right.set_title(f"Every trial of {shown} (X = entered the failure set)")
     right.legend(loc="upper center", bbox_to_anchor=(0.5, -0.09), ncol=2, fontsize=8)
     save_figure_atomic(fig, path)
 

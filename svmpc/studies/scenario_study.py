@@ -60,9 +60,9 @@ class Method:
         return f"{'svmpc' if self.uses_value else 'baseline'}-{self.horizon}"
 
 
-def study_methods(horizons: tuple[int, ...]) -> list[Method]:
-    """SV-MPC at every horizon, then the baseline at every horizon (the paper's row order)."""
-    return [Method(True, h) for h in horizons] + [Method(False, h) for h in horizons]
+def study_methods(horizons: tuple[int, ...], baseline: bool = True) -> list[Method]:
+    """SV-MPC at every horizon, then (``baseline``) the baseline at every horizon (the paper's row order)."""
+    return [Method(True, h) for h in horizons] + ([Method(False, h) for h in horizons] if baseline else [])
 
 
 @dataclass(frozen=True)
@@ -77,6 +77,7 @@ class StudyConfig:
     referee: str = "continuous"  # the second judge (svmpc.simulation.system_plant.REFEREES)
     starts: str = "uniform"  # "uniform" in {V >= delta}; "band": in {delta <= V < delta + DEFAULT_BAND};
     # "corner": in {V >= delta} with the position within delta + CORNER_RADIUS of an obstacle's corner
+    baseline: bool = True  # also run the baseline (False: SV-MPC alone, e.g. a long run of the referee)
 
     def __post_init__(self) -> None:
         check_referee(self.referee)
@@ -260,7 +261,7 @@ def run_study(
     initial_states = draw_initial_states(scenario, vf, config.trials, config.seed,
                                          band=DEFAULT_BAND if config.starts == "band" else None,
                                          corner_radius=CORNER_RADIUS if config.starts == "corner" else None)
-    methods = study_methods(config.horizons)
+    methods = study_methods(config.horizons, config.baseline)
     jobs = [(trial, method, initial_states[trial]) for method in methods for trial in range(config.trials)]
     runner = study_executor(source, min(config.workers, len(jobs)), executor, log)
     batch = JobBatch(run_trial, StudyWorkload(source, StagedFile.read(value_path), config.referee), "rollouts",
@@ -270,6 +271,8 @@ def run_study(
                    "horizons": list(config.horizons), "seed": config.seed, "referee": config.referee}
     if config.starts != "uniform":  # a uniform study's fingerprint is what it was before starts existed
         description["starts"] = config.starts
+    if not config.baseline:
+        description["baseline"] = False
     start = time.perf_counter()
     outcomes: list[TrialOutcome] = runner.run(batch, jobs, progress=progress, log=log,
                                               record=None if record is None else record.open(description, len(jobs)))
@@ -326,7 +329,7 @@ def assemble_results(
         "value_function": {"convergence": vf.metadata.get("convergence"), "created": vf.metadata.get("created")},
         "config": {"trials": config.trials, "horizons": list(config.horizons), "seed": config.seed,
                    "workers": config.workers, "reference": reference_method.name, "referee": config.referee,
-                   "starts": config.starts},
+                   "starts": config.starts, "baseline": config.baseline},
         "plant": _plant(scenario, "none").description,
         "referee": _plant(scenario, config.referee).referee or None,
         "closed_loop_beta": CLOSED_LOOP_BETA,

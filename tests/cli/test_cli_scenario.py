@@ -77,6 +77,14 @@ def test_value_run_study(tmp_path, tiny):
     results = json.loads((band / "results.json").read_text())
     assert results["config"]["starts"] == "band" and "boundary band" in results["initial_states_from"]
 
+    alone = tmp_path / "alone"  # --no-baseline: SV-MPC's rollouts only (a long run of the referee)
+    done = svmpc_in_process("study", "--scenario", str(tiny), "--value", str(value), "--trials", "2", "--horizons", "10",
+                            "--workers", "1", "--no-baseline", "--out", str(alone), cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    results = json.loads((alone / "results.json").read_text())
+    assert [row["key"] for row in results["table"]] == ["svmpc-10"] and results["config"]["baseline"] is False
+    assert {t["method"] for t in results["trials"]} == {"svmpc-10"} and (alone / "rollouts.png").exists()
+
 
 @pytest.mark.parametrize("replacement, fragment", [
     ({"radius = 0.9": "radius = -0.9"}, "radius"),
