@@ -64,6 +64,13 @@ REFERENCE = "sv-mpc"
 GRID_GOAL_TOLERANCE = 0.2  # m: "reached the goal" for the time-to-goal column
 
 
+def controller_name(key: str, config: "CompareConfig") -> str:
+    """The table's name of ``key``; SV-MPC says which value it has when the nominal one runs beside it."""
+    if key == "sv-mpc" and "sv-mpc-nominal" in config.controllers:
+        return "SV-MPC, robust value"
+    return CONTROLLERS[key]
+
+
 def parse_controllers(text: str) -> tuple[str, ...]:
     """Comma-separated controller keys, known and distinct, else ConfigError."""
     keys = tuple(part.strip() for part in str(text).split(","))
@@ -408,7 +415,7 @@ def comparison_results(scenario: dict[str, Any], config: CompareConfig, outcomes
                        wall: float, initial_states: np.ndarray, **facts: Any) -> dict[str, Any]:
     """results.json's content: config, facts about the system, the table and every trial."""
     return {"study": "compare", "scenario": scenario, "config": config.to_dict(), **facts, "wall_time_s": wall,
-            "controller_names": {k: CONTROLLERS[k] for k in config.controllers},
+            "controller_names": {k: controller_name(k, config) for k in config.controllers},
             "table": comparison_table(outcomes, config), "initial_states": np.asarray(initial_states).tolist(),
             "trials": [o.summary() for o in outcomes]}
 
@@ -427,7 +434,7 @@ def comparison_table(outcomes: list[CompareOutcome], config: CompareConfig) -> l
             solve = np.concatenate([o.solve_times for o in rollouts]) if rollouts else np.zeros(0)
             referee_failures, referee_clearance = referee_verdict(rollouts)
             row: dict[str, Any] = {
-                "disturbance_bound": level, "controller": key, "name": CONTROLLERS[key], "trials": len(rollouts),
+                "disturbance_bound": level, "controller": key, "name": controller_name(key, config), "trials": len(rollouts),
                 "failures": int(sum(failed)), "success_rate": success_rate(failed),
                 "referee_failures": referee_failures, "referee_min_clearance": referee_clearance,
                 "mean_cost_successful": float(np.mean(successful)) if successful else None,
