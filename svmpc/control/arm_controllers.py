@@ -44,6 +44,8 @@ def arm_settings(scenario: ArmScenario, **overrides: float) -> MpcSettings:
         line_search="filter",
         cold_start_sqp_iterations=2,
         restart_after_rejection=False,
+        # a tail that has drifted below the terminal level gives way to braking (MpcSettings.tail_guard)
+        tail_guard=True,
     )
     base.update(overrides)
     return MpcSettings(**base)  # type: ignore[arg-type]

@@ -79,8 +79,15 @@ class FeasiblePlanFallback:
             return np.zeros((0, 0))
         return self._controls[self._next :]
 
-    def next_control(self, state: np.ndarray) -> tuple[np.ndarray | None, ControlSource]:
-        """The fallback control at ``state``, or (None, UNSAFE_SOLVER) when nothing certified is left."""
+    def next_control(self, state: np.ndarray, guard_level: float | None = None
+                     ) -> tuple[np.ndarray | None, ControlSource]:
+        """The fallback control at ``state``, or (None, UNSAFE_SOLVER) when nothing certified is left.
+
+        With ``guard_level`` (and a value function) the tail is dropped as soon as V(state) < guard_level:
+        the state has drifted from the plan, and the safe policy takes over while it is still certified."""
+        if self.tail_left > 0 and guard_level is not None and self.value_function is not None:
+            if not float(self.value_function.value(state)) >= guard_level:
+                self._controls, self._states, self._end_state, self._next = None, None, None, 0
         if self.tail_left > 0:
             self._announce_tail_end()
             j = self._next

@@ -175,7 +175,7 @@ class MpcController:
             self.fallback.accept(us, xs)
             control, source = us[0].copy(), ControlSource.SOLVER
         else:
-            control, source = self.fallback.next_control(x)
+            control, source = self.fallback.next_control(x, terminal_margin if s.tail_guard else None)
             if control is None:
                 finite = us is not None and np.all(np.isfinite(us[0]))
                 control = us[0].copy() if finite else np.zeros(self.builder.control_dim)

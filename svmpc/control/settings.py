@@ -69,6 +69,13 @@ class MpcSettings:
     from the fallback's remaining tail (the controls the plant is now given),
     instead of from the rejected plan shifted; measured fewer rejected plans in
     a row where the problem stays infeasible for a while (a start in the band).
+    ``tail_guard``: a fallback step applies the last plan's tail only while V_s at
+    the actual state is at least the terminal level; below it the tail has drifted
+    from its plan (the plant is not the model), and the safe policy takes over at
+    once, from a state where it is still certified, instead of when the tail runs
+    out.  On for arms (``arm_settings``): on the paper's iiwa file a 14-step tail
+    left the braking set and the braking policy then passed a joint limit by
+    2.2 mrad; off on the planar systems, whose studies were measured without it.
     """
 
     horizon: int = 20
@@ -89,6 +96,7 @@ class MpcSettings:
     threads: int = 1
     line_search: str = "merit"
     merit_penalty: float | None = None
+    tail_guard: bool = False
 
     def __post_init__(self) -> None:
         if self.horizon < 2:
