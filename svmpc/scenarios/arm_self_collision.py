@@ -17,11 +17,9 @@ from __future__ import annotations
 
 from typing import Any, Mapping
 
-import numpy as np
-
 from svmpc.config.input_files import check_path_argument
 from svmpc.errors import ConfigError
-from svmpc.geometry.self_collision import SelfCollision, SelfPairRule
+from svmpc.geometry.self_collision import SelfPairRule
 from svmpc.systems.srdf_files import LinkPair, read_srdf_disabled
 
 SELF_COLLISION_KEYS = {"self", "srdf"}
@@ -61,10 +59,3 @@ def parse_self_collision(table: Any, where: str, mode: str,
 def self_collision_description(srdf_disabled: tuple[LinkPair, ...] | None) -> dict:
     """What the self-collision check depends on beyond the spheres (part of the scenario's safety hash)."""
     return SelfPairRule(srdf_disabled).describe()
-
-
-def self_pairs_in_contact(collision: SelfCollision, q: np.ndarray) -> list[tuple[str, str, float]]:
-    """The overlapping sphere pairs at q: (link, link, distance), nearest first."""
-    distances = collision.pair_distances(q)
-    links = collision.pair_links()
-    return [(links[k][0], links[k][1], float(distances[k])) for k in np.argsort(distances) if distances[k] < 0.0]
