@@ -269,7 +269,7 @@ def study(
     out = default_run_dir(loaded.name) if out is None else out
     check_run_options(out, trials=trials, seed=seed)
     reference = defaults.reference_horizon if defaults.reference_horizon in chosen else None
-    methods = (2 if baseline else 1) * len(chosen)
+    methods = len(study_methods(chosen, baseline))
     config = StudyConfig(trials=trials, horizons=chosen, seed=seed, reference_horizon=reference,
                          workers=resolve_workers(workers, methods * trials, typer.echo), referee=referee,
                          starts=starts, baseline=baseline)

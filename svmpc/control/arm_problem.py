@@ -427,6 +427,8 @@ class ArmProblemBuilder:
                     self.state, moving, np.full(1, value_row.scale * value_row.margin), np.full(1, np.inf)))
                 scales.append(np.full(1, value_row.scale))
         scale = np.concatenate(scales) if scales else np.zeros(0)
+        # the acceleration rows, the only ones with a tolerance of their own, come first (rows are ordered by
+        # name); every row after them keeps the controller's (0)
         tolerance = np.concatenate(tolerances) if tolerances else np.zeros(0)
         return manager, scale, np.concatenate([tolerance, np.zeros(scale.size - tolerance.size)])
 

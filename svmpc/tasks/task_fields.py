@@ -20,8 +20,8 @@ class TaskError(ConfigError):
     """A task specification (or a planner's reply) is malformed; the last valid task stays active."""
 
 
-def read_fields(data: Any, known: Collection[str], where: str) -> Mapping[str, Any]:
-    """``data`` as an object of ``known`` fields with a ``goal``."""
+def read_fields(data: Any, known: Collection[str], where: str) -> None:
+    """Refuse ``data`` unless it is an object of ``known`` fields with a ``goal``."""
     if not isinstance(data, Mapping):
         raise TaskError(f"{where}: expected an object with a 'goal', got {short(data)}")
     unknown = sorted(map(str, set(data) - set(known)))
@@ -29,7 +29,6 @@ def read_fields(data: Any, known: Collection[str], where: str) -> Mapping[str, A
         raise TaskError(unknown_fields_message(where, unknown, known))
     if "goal" not in data:
         raise TaskError(f"{where}: missing field 'goal'")
-    return data
 
 
 def read_route(data: Mapping[str, Any], read_target: Callable[[Any, str], T], max_waypoints: int,

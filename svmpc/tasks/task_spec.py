@@ -157,9 +157,7 @@ def parse_task_spec(data: Any, landmarks: Landmarks, where: str = "task") -> Tas
     """Validate already-parsed JSON/TOML data against the format and the scenario's landmarks."""
     read_fields(data, TOP_LEVEL_FIELDS, where)
     goal, waypoints = read_route(data, lambda raw, at: _parse_target(raw, landmarks, at), MAX_WAYPOINTS, where)
-    radius = number(data.get("waypoint_radius", DEFAULT_WAYPOINT_RADIUS), f"{where}.waypoint_radius")
-    if not 0.01 <= radius <= 10.0:
-        raise TaskError(f"{where}.waypoint_radius: must be in [0.01, 10] m, got {radius:g}")
+    radius = bounded(data, "waypoint_radius", DEFAULT_WAYPOINT_RADIUS, 0.01, 10.0, "m", where)
     weights = _parse_weights(data.get("weights", {}), f"{where}.weights")
     label = read_label(data, where)
     stop_at_goal = data.get("stop_at_goal", True)
