@@ -41,6 +41,8 @@ def arm(
                                             "(uniform then seeded corners; default: the scenario's model_error).", rich_help_panel=PLANT),
     observer: bool = typer.Option(False, "--torque-observer", help="Add the last period's missed torque to "
                                   "every command.", rich_help_panel=PLANT),
+    baseline: bool = typer.Option(True, "--baseline/--no-baseline",
+                                  help="Also run the baseline (--no-baseline: SV-MPC alone; SSM stays among movers)."),
     cluster: Optional[str] = cluster_option(),
     resume: bool = resume_option(),
 ) -> None:
@@ -85,7 +87,7 @@ def arm(
         result = run_study(loaded, trials=trials, value=value, steps=steps, progress=report,
                            record_replay=replay, friction=plant_friction, executor=executor,
                            record=job_record(out, resume), log=typer.echo, referee=referee,
-                           torque_observer=observer, plant=plant)
+                           torque_observer=observer, plant=plant, baseline=baseline)
     paths = write_outputs(result, out) + write_figures(result, out)
     paths.append(_spheres_figure(result, out / "spheres.png"))
     if replay:

@@ -157,8 +157,10 @@ def run_study(
     referee: str = "mesh",
     torque_observer: bool = False,
     plant: str = "svmpc",
+    baseline: bool = True,
 ) -> StudyResult:
-    """Run the baseline and (unless ``value == "none"``) SV-MPC from the same initial states.
+    """Run the baseline (unless ``baseline`` is False) and (unless ``value == "none"``) SV-MPC from the same
+    initial states.
 
     Any value other than braking runs beside SV-MPC with the braking set, so the
     table compares the two on the same states (``progress("arm trials", done, total)``).
@@ -191,9 +193,12 @@ def run_study(
     box_margin = min(braking.box_margin(x, np.array(scenario.acceleration_lower), np.array(scenario.acceleration_upper))
                      for x in x0s)
     plant_text = describe_plant(plant, scenario, robot)  # MuJoCo's: its model is built (and checked) here first
-    methods = study_value_functions(value, scenario, robot, braking)
+    if not baseline and value == "none":
+        raise ConfigError("value 'none' runs the baseline only; it cannot be left out as well")
+    methods = study_value_functions(value, scenario, robot, braking, baseline)
     friction = None if friction is None or friction.is_zero else friction
-    workload = ArmStudyWorkload(scenario, value, settings, friction, record_replay, referee, torque_observer, plant)
+    workload = ArmStudyWorkload(scenario, value, settings, friction, record_replay, referee, torque_observer, plant,
+                                baseline)
     jobs = [(method, i, x0) for method in methods for i, x0 in enumerate(x0s)]
     batch = JobBatch(run_arm_trial, workload, "arm trials", local_context=ArmTrialContext(workload, robot, methods),
                      check=ArmTrialCheck(robot, scenario.task.steps, record_replay, referee != "none",

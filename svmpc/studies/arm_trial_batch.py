@@ -40,14 +40,15 @@ TRIAL_FIELDS_VERSION = 2
 
 
 def study_value_functions(value: str, scenario: ArmScenario, robot: FixedBaseArm,
-                          braking: SafetyValueFunction) -> dict[str, SafetyValueFunction | None]:
-    """The study's methods and their value functions: the baseline (None), then SV-MPC (``value``; with
-    SV-MPC on the braking set beside it when ``value`` is another one)."""
+                          braking: SafetyValueFunction, baseline: bool = True) -> dict[str, SafetyValueFunction | None]:
+    """The study's methods and their value functions: the baseline (None; left out with ``baseline=False``),
+    then SV-MPC (``value``; with SV-MPC on the braking set beside it when ``value`` is another one)."""
     if scenario.movers:  # the baseline, SSM and SV-MPC among moving obstacles (svmpc.studies.arm_movers)
         from svmpc.studies.arm_movers import mover_methods
 
-        return mover_methods(value, braking)  # type: ignore[arg-type]
-    methods: dict[str, SafetyValueFunction | None] = {"baseline": None}
+        movers = mover_methods(value, braking)  # type: ignore[arg-type]
+        return movers if baseline else {k: v for k, v in movers.items() if k != "baseline"}
+    methods: dict[str, SafetyValueFunction | None] = {"baseline": None} if baseline else {}
     if value != "none":
         if value != "braking":
             methods["sv-mpc-braking"] = braking
@@ -67,11 +68,13 @@ class ArmStudyWorkload:
     referee: str = "mesh"  # "mesh": the URDF's collision meshes also judge every substep; "none"
     torque_observer: bool = False  # a joint-torque observer between the controller and the plant
     plant: str = "svmpc"  # the closed loop's plant (svmpc.studies.arm_trial.PLANTS)
+    baseline: bool = True  # False: SV-MPC (and SSM among movers) without the baseline
 
     def build(self) -> "ArmTrialContext":
         robot = build_arm(self.scenario)
         braking = braking_value_function(self.scenario, robot)
-        return ArmTrialContext(self, robot, study_value_functions(self.value, self.scenario, robot, braking))
+        return ArmTrialContext(self, robot, study_value_functions(self.value, self.scenario, robot, braking,
+                                                                               self.baseline))
 
     def fingerprint_description(self, trials: int) -> dict:
         """What the trials depend on, for the job record's fingerprint (not the workers or the cluster)."""
@@ -81,6 +84,7 @@ class ArmStudyWorkload:
                 "friction": None if self.friction is None else asdict(self.friction),
                 "record_replay": self.record_replay, "referee": self.referee, "trials": trials,
                 **({"torque_observer": True} if self.torque_observer else {}),
+                **({} if self.baseline else {"baseline": False}),
                 **plant_identity(self.plant)}
 
 

@@ -124,3 +124,21 @@ def test_cli_refuses_a_model_error_the_box_cannot_absorb(tmp_path: Path) -> None
                            cwd=ROOT)
     assert run.returncode == 2 and "cannot be certified" in run.stderr and "Traceback" not in run.stderr
     assert len(run.stderr.strip().splitlines()) == 1
+
+
+def test_no_baseline_runs_sv_mpc_alone_with_the_same_trials(tmp_path: Path) -> None:
+    from svmpc.control.arm_controllers import arm_settings
+    from svmpc.errors import ConfigError
+    from svmpc.studies.arm_trial_batch import ArmStudyWorkload
+
+    scenario = load_arm_scenario(ROOT / "examples" / "arms" / "panda_table.toml")
+    both = run_study(scenario, trials=1, steps=3, referee="none", log=lambda _: None)
+    alone = run_study(scenario, trials=1, steps=3, referee="none", log=lambda _: None, baseline=False)
+    assert set(alone.trials) == {"sv-mpc-braking"} and set(both.trials) == {"baseline", "sv-mpc-braking"}
+    assert alone.trials["sv-mpc-braking"][0].ee_path == both.trials["sv-mpc-braking"][0].ee_path
+    assert "| baseline |" not in format_table(alone)
+    workload = ArmStudyWorkload(scenario, "braking", arm_settings(scenario), None, False)
+    assert "baseline" not in workload.fingerprint_description(1)  # records written before the option resume
+    assert replace(workload, baseline=False).fingerprint_description(1)["baseline"] is False
+    with pytest.raises(ConfigError, match="baseline only"):
+        run_study(scenario, trials=1, steps=2, value="none", baseline=False)
