@@ -1,7 +1,13 @@
-"""Benchmark: svmpc's CSQP step against CasADi (sqpmethod + qrqp, IPOPT) on the same closed-loop problem.
+"""Benchmark: svmpc's CSQP step against CasADi's solvers on the same closed-loop problem.
 
     python benchmarks/casadi_comparison.py [--rollouts N] [--steps N] [--horizons 20,40] [--seed S]
-        [--solvers svmpc,sqpmethod,ipopt] [--json PATH] [--figure PATH] [--python-nodes] [--filter-line-search]
+        [--solvers svmpc,sqpmethod,sqpmethod-rti,fatrop,ipopt] [--json PATH] [--figure PATH] [--python-nodes]
+        [--filter-line-search] [--rti]
+
+The peers: sqpmethod + qrqp (at most CSQP's SQP iterations), sqpmethod-rti (one SQP iteration a step: a
+real-time iteration), fatrop (an interior point method that factors the optimal control problem's stages
+by a Riccati recursion; CasADi finds the stages from the variables' order) and IPOPT.  ``--rti`` adds
+svmpc-rti, CSQP with one SQP iteration a step; every plan of every row passes the same plan check.
 
 Needs the ``bench`` extra (``pip install -e '.[bench]'``: casadi).  The shipped ``dubins`` scenario
 (svmpc/config/scenarios/dubins.toml), its value function (cache/), seeded initial states (``svmpc bench
@@ -185,37 +191,49 @@ class CasadiMpc:
         xs_, us_ = ca.SX.sym("xs", n), ca.SX.sym("us", m)
         step = ca.Function("step", [xs_, us_], [_symbolic_step(ca, models.running[0], xs_, us_)])
         self._step = step
+        # Stage-wise order (x_0, u_0, x_1, ..., x_h; node k's gap, then its rows, x_0 = p among node 0's), which
+        # fatrop's structure detection reads as the optimal control problem; the other solvers take the same one.
         cost = 0
-        g, lbg, ubg = [X[:, 0] - x0], [np.zeros(n)], [np.zeros(n)]
+        g, lbg, ubg, equality, w_parts = [], [], [], [], []
         for k, model in enumerate((*models.running, models.terminal)):
             running = k < h
             xk, uk = X[:, k], (U[:, k] if running else None)
+            w_parts += [xk] + ([uk] if running else [])
             cost = cost + _node_cost(ca, model, xk, uk)
-            if running:
-                g.append(X[:, k + 1] - step(xk, uk))
-                lbg.append(np.zeros(n))
-                ubg.append(np.zeros(n))
+            blocks = [(X[:, k + 1] - step(xk, uk), np.zeros(n), np.zeros(n))] if running else []
+            if k == 0:
+                blocks.append((X[:, 0] - x0, np.zeros(n), np.zeros(n)))
             rows = _node_rows(ca, model, xk, uk, value)
             if rows:
-                g.append(ca.vertcat(*rows))
-                lbg.append(np.asarray(model.g_lb, dtype=float) / model.row_scales)
-                ubg.append(np.asarray(model.g_ub, dtype=float) / model.row_scales)
+                blocks.append((ca.vertcat(*rows), np.asarray(model.g_lb, dtype=float) / model.row_scales,
+                               np.asarray(model.g_ub, dtype=float) / model.row_scales))
+            for expression, lower, upper in blocks:
+                g.append(expression)
+                lbg.append(lower)
+                ubg.append(upper)
+                equality += [bool(e) for e in np.equal(lower, upper)]
         self.value_row = -1
         self._terminal_rows = slice(sum(a.size for a in lbg) - len(models.terminal.row_names), None)
         if models.terminal.value_row_index >= 0:
             self.value_row = self._terminal_rows.start + models.terminal.value_row_index
-        w = ca.vertcat(ca.vec(X), ca.vec(U))
+        w = ca.vertcat(*w_parts)
         problem = {"x": w, "p": x0, "f": cost, "g": ca.vertcat(*g)}
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
         self._g = ca.Function("g", [w, x0], [problem["g"]])
+        quiet = {"print_time": False}
         if solver == "ipopt":
-            options = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+            options = {**quiet, "ipopt.print_level": 0, "ipopt.sb": "yes",
                        "ipopt.warm_start_init_point": "yes", "ipopt.max_iter": 100}
             self.nlp = ca.nlpsol("ipopt", "ipopt", problem, options)
-        elif solver == "sqpmethod":
-            options = {"qpsol": "qrqp", "max_iter": reference.settings.max_sqp_iterations,
+        elif solver == "fatrop":  # interior point with a Riccati recursion over the stages (CasADi 3.8's)
+            options = {**quiet, "structure_detection": "auto", "equality": equality,
+                       "fatrop": {"print_level": 0, "max_iter": 100, "mu_init": 1e-1}}
+            self.nlp = ca.nlpsol("fatrop", "fatrop", problem, options)
+        elif solver in ("sqpmethod", "sqpmethod-rti"):  # -rti: one SQP iteration a step (real-time iteration)
+            iterations = 1 if solver.endswith("-rti") else reference.settings.max_sqp_iterations
+            options = {**quiet, "qpsol": "qrqp", "max_iter": iterations,
                        "print_header": False, "print_iteration": False, "print_status": False,
-                       "print_time": False, "convexify_strategy": "regularize", "error_on_fail": False,
+                       "convexify_strategy": "regularize", "error_on_fail": False,
                        "qpsol_options": {"print_iter": False, "print_header": False, "print_info": False,
                                          "error_on_fail": False}}
             self.nlp = ca.nlpsol("sqp", "sqpmethod", problem, options)
@@ -235,9 +253,11 @@ class CasadiMpc:
 
     def _unpack(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         n, m, h = self.n, self.m, self.h
-        xs = w[: n * (h + 1)].reshape(h + 1, n)
-        us = w[n * (h + 1):].reshape(h, m)
-        return xs, us
+        stages = w[: (n + m) * h].reshape(h, n + m)
+        return np.vstack([stages[:, :n], w[(n + m) * h:][None]]), stages[:, n:].copy()
+
+    def _pack(self, xs: np.ndarray, us: np.ndarray) -> np.ndarray:
+        return np.concatenate([np.hstack([xs[:-1], us]).reshape(-1), xs[-1]])
 
     def _initial_guess(self, x: np.ndarray) -> np.ndarray:
         if self._w is None:
@@ -248,12 +268,12 @@ class CasadiMpc:
             xs = [x]
             for u in us:
                 xs.append(np.asarray(self._step(xs[-1], u)).reshape(-1))
-            return np.concatenate([np.array(xs).reshape(-1), us.reshape(-1)])
+            return self._pack(np.array(xs), us)
         xs, us = self._unpack(self._w)
         xs = np.vstack([xs[1:], xs[-1:]])
         us = np.vstack([us[1:], us[-1:]])
         xs[0] = x
-        return np.concatenate([xs.reshape(-1), us.reshape(-1)])
+        return self._pack(xs, us)
 
     def step(self, state: Any) -> tuple[np.ndarray, StepRecord]:
         x = np.asarray(state, dtype=float)
@@ -352,18 +372,22 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=0, help="steps per rollout (0: the task's 200)")
     parser.add_argument("--horizons", default="20,40")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--solvers", default="svmpc,sqpmethod,ipopt")
+    parser.add_argument("--solvers", default="svmpc,sqpmethod,sqpmethod-rti,fatrop,ipopt",
+                        help="svmpc and CasADi's sqpmethod (+ qrqp), sqpmethod-rti (one SQP iteration a step), "
+                             "fatrop, ipopt")
     parser.add_argument("--json", type=Path, default=None)
     parser.add_argument("--figure", type=Path, default=None, help="histogram of step times (PNG)")
     parser.add_argument("--python-nodes", action="store_true",
                         help="also run svmpc with its Python node models (svmpc-py)")
     parser.add_argument("--filter-line-search", action="store_true",
                         help="also run svmpc with CSQP's filter line search (svmpc-filt; the default is the merit one)")
+    parser.add_argument("--rti", action="store_true",
+                        help="also run svmpc as a real-time iteration (svmpc-rti: one SQP iteration a step)")
     args = parser.parse_args()
     if args.rollouts < 1 or args.steps < 0:
         parser.error("--rollouts must be >= 1 and --steps >= 0")
     solvers = args.solvers.split(",")
-    unknown = set(solvers) - {"svmpc", "sqpmethod", "ipopt"}
+    unknown = set(solvers) - {"svmpc", "sqpmethod", "sqpmethod-rti", "fatrop", "ipopt"}
     if unknown:
         parser.error(f"unknown solvers {sorted(unknown)}")
     if solvers[0] != "svmpc":
@@ -379,6 +403,8 @@ def main() -> None:
         controllers = {"svmpc": CpuTimed(reference)}
         if args.python_nodes:
             controllers["svmpc-py"] = CpuTimed(_controller(scenario, Method(True, horizon), vf, "python"))
+        if args.rti:
+            controllers["svmpc-rti"] = CpuTimed(reference.with_settings(max_sqp_iterations=1))
         if args.filter_line_search:
             controllers["svmpc-filt"] = CpuTimed(reference.with_settings(line_search="filter"))
         for name in solvers[1:]:  # CasADi's problem is the Python node models' own code on CasADi symbols

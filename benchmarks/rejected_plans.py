@@ -7,14 +7,16 @@ constraint tolerance (the fallback then acts).  Controllers, each from :class:`s
 defaults with one change: "current" (the defaults: merit line search, 10 SQP iterations on a cold
 start, a cold start after a rejected plan), "filter" (CSQP's own filter line search), "cold 3" (3 SQP
 iterations on a cold start too), "no restart" (the rejected plan, shifted, is the next warm start) and
-"previous" (all three: main before this change).  Each start state (``svmpc bench mpc``'s) is run
+"previous" (all three: main before this change); with ``--variants``, also "sqp 2", "rti" (one SQP
+iteration a step), "qp 100" (at most 100 ADMM iterations a QP) and "rti qp 100".  Each start state (``svmpc bench mpc``'s) is run
 by every controller in turn.  The scenario is the shipped ``dubins`` with its cached value.
 
 Printed per controller: rejected plans, of which in the first 3 steps of a rollout (after the cold
 start), whose worst violation is a row of node 1 (x_1's position is x_0's Euler step: no control
 moves it, so no solver can repair it) or a dynamics gap; failures (the plant's l < 0), the mean
-closed-loop cost and its change against "current", QP and SQP iterations per step.  The counts do not
-depend on machine load; no times are printed.
+closed-loop cost and its change against "current", QP iterations per step (mean, 99th percentile, max:
+a step's time is about proportional to them) and SQP iterations per step.  The counts do not depend on
+machine load; no times are printed.
 """
 
 from __future__ import annotations
@@ -38,7 +40,12 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "cold 3": {"cold_start_sqp_iterations": 3},
     "no restart": {"restart_after_rejection": False},
     "previous": {"line_search": "filter", "cold_start_sqp_iterations": 3, "restart_after_rejection": False},
+    "sqp 2": {"max_sqp_iterations": 2},
+    "rti": {"max_sqp_iterations": 1},  # real-time iteration: one SQP iteration a step, the plan check behind it
+    "qp 100": {"max_qp_iterations": 100},
+    "rti qp 100": {"max_sqp_iterations": 1, "max_qp_iterations": 100},
 }
+DEFAULT_VARIANTS = "current,filter,cold 3,no restart,previous"
 
 
 class _Classified:
@@ -95,19 +102,25 @@ def main() -> None:
     parser.add_argument("--horizons", default="20,40")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", type=Path, default=None)
+    parser.add_argument("--variants", default=DEFAULT_VARIANTS,
+                        help=f"comma separated, 'current' first or added (of: {', '.join(VARIANTS)})")
     args = parser.parse_args()
+    chosen = ["current"] + [v for v in args.variants.split(",") if v != "current"]
+    unknown = [v for v in chosen if v not in VARIANTS]
+    if unknown:
+        parser.error(f"unknown variants {unknown}")
     if args.rollouts < 1 or args.steps < 0:
         parser.error("--rollouts must be >= 1 and --steps >= 0")
     bench = dubins_bench(args.rollouts, args.seed, args.steps)
     scenario, vf, steps, starts, plant, cost = (bench.scenario, bench.vf, bench.steps, bench.starts, bench.plant,
                                                 bench.cost)
     result: dict[str, Any] = {"rollouts": args.rollouts, "steps": steps, "seed": args.seed, "horizons": {}}
-    print(f"{'h':>3} {'controller':<10} {'rejected':>9} {'steps 0-2':>9} {'node 1':>7} {'gap':>5} {'other':>6} "
-          f"{'fails':>5} {'mean cost':>10} {'vs current':>10} {'QP/step':>8} {'SQP/step':>8}")
+    print(f"{'h':>3} {'controller':<11} {'rejected':>9} {'steps 0-2':>9} {'node 1':>7} {'gap':>5} {'other':>6} "
+          f"{'fails':>5} {'mean cost':>10} {'vs current':>10} {'QP/step mean/p99/max':>21} {'SQP/step':>8}")
     for horizon in (int(h) for h in args.horizons.split(",")):
         reference = build_controller(scenario, Method(True, horizon), vf)
         controllers = {name: _Classified(reference.with_settings(**changes), reference.with_settings(**changes))
-                       for name, changes in VARIANTS.items()}
+                       for name, changes in ((v, VARIANTS[v]) for v in chosen)}
         done: dict[str, list] = {name: [] for name in controllers}
         for x0 in starts:
             for name, controller in controllers.items():
@@ -122,14 +135,17 @@ def main() -> None:
                 "failures": sum(1 for r in rollouts if r.failed),
                 "mean_cost": float(np.mean([r.cost for r in rollouts])),
                 "qp_per_step": float(np.mean([r.qp_iterations for r in records])),
+                "qp_per_step_p99": float(np.percentile([r.qp_iterations for r in records], 99)),
+                "qp_per_step_max": int(max(r.qp_iterations for r in records)),
                 "sqp_per_step": float(np.mean([r.sqp_iterations for r in records])),
             }
         base = entry["current"]["mean_cost"]
         for name, s in entry.items():
-            print(f"{horizon:>3} {name:<10} {s['rejected']:>9d} {s['rejected_first_steps']:>9d} {s['node_1_row']:>7d} "
+            print(f"{horizon:>3} {name:<11} {s['rejected']:>9d} {s['rejected_first_steps']:>9d} {s['node_1_row']:>7d} "
                   f"{s['dynamics_gap']:>5d} {s['other_row'] + s['no_plan']:>6d} {s['failures']:>5d} "
                   f"{s['mean_cost']:>10.4f} {100 * (s['mean_cost'] / base - 1):>+9.2f}% "
-                  f"{s['qp_per_step']:>8.1f} {s['sqp_per_step']:>8.2f}")
+                  f"{s['qp_per_step']:>8.1f} / {s['qp_per_step_p99']:>5.0f} / {s['qp_per_step_max']:>4d} "
+                  f"{s['sqp_per_step']:>8.2f}")
         result["horizons"][str(horizon)] = entry
     if args.json is not None:
         from svmpc.atomic_files import write_text_atomic
