@@ -44,6 +44,8 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "rti": {"max_sqp_iterations": 1},  # real-time iteration: one SQP iteration a step, the plan check behind it
     "qp 100": {"max_qp_iterations": 100},
     "rti qp 100": {"max_sqp_iterations": 1, "max_qp_iterations": 100},
+    "sqp 2 qp 100": {"max_sqp_iterations": 2, "max_qp_iterations": 100},
+    "qp 50": {"max_qp_iterations": 50},
 }
 DEFAULT_VARIANTS = "current,filter,cold 3,no restart,previous"
 

@@ -43,6 +43,9 @@ def arm(
                                   "every command.", rich_help_panel=PLANT),
     baseline: bool = typer.Option(True, "--baseline/--no-baseline",
                                   help="Also run the baseline (--no-baseline: SV-MPC alone; SSM stays among movers)."),
+    starts: str = typer.Option("uniform", "--starts", help="Initial states: uniform (the scenario's "
+                               "[initial_states]) or band: the same postures, their velocity scaled up until "
+                               "0 <= V_b < 0.02 m (the braking set's boundary band)."),
     cluster: Optional[str] = cluster_option(),
     resume: bool = resume_option(),
 ) -> None:
@@ -58,7 +61,7 @@ def arm(
     from svmpc.plots.arm_figures import write_figures
     from svmpc.errors import ConfigError
     from svmpc.studies.arm_study import format_table, run_study, write_outputs
-    from svmpc.studies.arm_trial import PLANTS, REFEREES, PlantError
+    from svmpc.studies.arm_trial import ARM_STARTS, PLANTS, REFEREES, PlantError
 
     if trials is not None:
         check_trials(trials)
@@ -68,6 +71,8 @@ def arm(
         raise ConfigError(f"--referee must be one of {', '.join(REFEREES)}, got {referee!r}")
     if plant not in PLANTS:
         raise ConfigError(f"--plant must be one of {', '.join(PLANTS)}, got {plant!r}")
+    if starts not in ARM_STARTS:
+        raise ConfigError(f"--starts must be one of {', '.join(ARM_STARTS)} for an arm, got {starts!r}")
     if route is not None and route not in ROUTES:
         raise ConfigError(f"--route must be one of {', '.join(ROUTES)}, got {route!r}")
     if horizon is not None:
@@ -87,7 +92,7 @@ def arm(
         result = run_study(loaded, trials=trials, value=value, steps=steps, progress=report,
                            record_replay=replay, friction=plant_friction, executor=executor,
                            record=job_record(out, resume), log=typer.echo, referee=referee,
-                           torque_observer=observer, plant=plant, baseline=baseline)
+                           torque_observer=observer, plant=plant, baseline=baseline, starts=starts)
     paths = write_outputs(result, out) + write_figures(result, out)
     paths.append(_spheres_figure(result, out / "spheres.png"))
     if replay:

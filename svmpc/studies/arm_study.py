@@ -158,6 +158,7 @@ def run_study(
     torque_observer: bool = False,
     plant: str = "svmpc",
     baseline: bool = True,
+    starts: str = "uniform",
 ) -> StudyResult:
     """Run the baseline (unless ``baseline`` is False) and (unless ``value == "none"``) SV-MPC from the same
     initial states.
@@ -170,6 +171,8 @@ def run_study(
     pure function of its job, so the results are the same on any executor.
     ``referee`` "mesh" also judges every plant substep by the URDF's collision meshes
     (:class:`~svmpc.geometry.mesh_referee.MeshReferee`; success stays the spheres'), "none" does not.
+    ``starts`` "band" draws the initial states in the braking set's boundary band
+    (:func:`~svmpc.studies.arm_trial.initial_states`).
     ``plant`` "svmpc" runs the closed loops on :class:`ArmPlant`, "mujoco" in MuJoCo
     (:class:`~svmpc.studies.arm_plants.MujocoArmPlant`; the trials also carry MuJoCo's contact verdicts).
     """
@@ -188,7 +191,7 @@ def run_study(
     robot = build_arm(scenario)
     settings = settings or arm_settings(scenario)
     braking = braking_value_function(scenario, robot)
-    x0s = initial_states(scenario, robot, braking, trials)
+    x0s = initial_states(scenario, robot, braking, trials, starts)
     torque_margin = min(braking.torque_margin(x) for x in x0s)
     box_margin = min(braking.box_margin(x, np.array(scenario.acceleration_lower), np.array(scenario.acceleration_upper))
                      for x in x0s)
@@ -198,7 +201,7 @@ def run_study(
     methods = study_value_functions(value, scenario, robot, braking, baseline)
     friction = None if friction is None or friction.is_zero else friction
     workload = ArmStudyWorkload(scenario, value, settings, friction, record_replay, referee, torque_observer, plant,
-                                baseline)
+                                baseline, starts)
     jobs = [(method, i, x0) for method in methods for i, x0 in enumerate(x0s)]
     batch = JobBatch(run_arm_trial, workload, "arm trials", local_context=ArmTrialContext(workload, robot, methods),
                      check=ArmTrialCheck(robot, scenario.task.steps, record_replay, referee != "none",

@@ -109,10 +109,23 @@ def segment_hits_obstacle(p0: np.ndarray, p1: np.ndarray, collision: ArmCollisio
     return any(bool(np.any(shape.signed_distance(points) < 0.0)) for shape in collision.obstacles)
 
 
+ARM_STARTS = ("uniform", "band")  # the scenario's initial-state box, or its states pushed into the boundary band
+BAND_WIDTH = 0.02  # m: band starts have 0 <= V_b(x0) < BAND_WIDTH
+
+
 def initial_states(
-    scenario: ArmScenario, robot: FixedBaseArm, braking: SafetyValueFunction, count: int | None = None
+    scenario: ArmScenario, robot: FixedBaseArm, braking: SafetyValueFunction, count: int | None = None,
+    starts: str = "uniform",
 ) -> np.ndarray:
-    """Seeded initial states from {V_b >= 0}, collision free, whose straight way to the goal is blocked."""
+    """Seeded initial states from {V_b >= 0}, collision free, whose straight way to the goal is blocked.
+
+    ``starts = "band"`` keeps the same draws' postures and pushes each into the boundary band
+    {0 <= V_b < BAND_WIDTH}: a level is drawn uniform in the band and the velocity scaled up (bisection on the
+    factor, at most to the joints' speed limits) until V_b falls to it; a draw whose fastest version stays
+    above the level is skipped.
+    """
+    if starts not in ARM_STARTS:
+        raise ConfigError(f"starts must be one of {', '.join(ARM_STARTS)}, got {starts!r}")
     cfg = scenario.initial_states
     count = cfg.count if count is None else count
     rng = np.random.default_rng(cfg.seed)
@@ -122,7 +135,7 @@ def initial_states(
     velocity, velocity_jitter = np.array(cfg.velocity), np.array(cfg.velocity_jitter)
     states: list[np.ndarray] = []
     rejected = {"in collision": 0, "in self-collision": 0, "straight way to the goal not blocked": 0,
-                "outside the braking set": 0}
+                "outside the braking set": 0, "not pushed into the band": 0}
     for _ in range(2000 * count):
         q = posture + rng.uniform(-posture_jitter, posture_jitter)
         v = velocity + rng.uniform(-velocity_jitter, velocity_jitter)
@@ -139,12 +152,44 @@ def initial_states(
         if braking.value(x) < 0.0:
             rejected["outside the braking set"] += 1
             continue
+        if starts == "band":
+            x = _into_band(x, robot, braking, float(rng.uniform(0.0, BAND_WIDTH)))
+            if x is None:
+                rejected["not pushed into the band"] += 1
+                continue
         states.append(x)
         if len(states) == count:
             return np.array(states)
     reasons = ", ".join(f"{n} {why}" for why, n in rejected.items() if n)
     raise ConfigError(f"{scenario.name}: could draw only {len(states)} of {count} initial states in "
                       f"{2000 * count} draws (rejected: {reasons}); widen [initial_states] or check the limits")
+
+
+def _into_band(x: np.ndarray, robot: FixedBaseArm, braking: SafetyValueFunction, level: float,
+               iterations: int = 30) -> np.ndarray | None:
+    """``x`` with its velocity scaled so that 0 <= V_b <= ``level`` (< BAND_WIDTH), just below it, or None (no
+    factor up to the speed limits reaches it)."""
+    q, v = x[: robot.nq], x[robot.nq:]
+
+    def scaled(factor: float) -> np.ndarray:
+        return np.concatenate([q, factor * v])
+
+    if braking.value(x) <= level:
+        return x
+    speed = np.max(np.abs(v) / robot.v_max)
+    if speed <= 0.0:
+        return None
+    low, high = 1.0, 1.0 / speed  # V_b > level at low
+    if high <= low or braking.value(scaled(high)) > level:
+        return None
+    for _ in range(iterations):  # keep V_b(low) > level >= V_b(high)
+        middle = 0.5 * (low + high)
+        if braking.value(scaled(middle)) > level:
+            low = middle
+        else:
+            high = middle
+    x = scaled(high)
+    return x if braking.value(x) >= 0.0 else None
 
 
 def run_trial(

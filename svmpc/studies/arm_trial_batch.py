@@ -69,6 +69,7 @@ class ArmStudyWorkload:
     torque_observer: bool = False  # a joint-torque observer between the controller and the plant
     plant: str = "svmpc"  # the closed loop's plant (svmpc.studies.arm_trial.PLANTS)
     baseline: bool = True  # False: SV-MPC (and SSM among movers) without the baseline
+    starts: str = "uniform"  # the initial states (svmpc.studies.arm_trial.ARM_STARTS)
 
     def build(self) -> "ArmTrialContext":
         robot = build_arm(self.scenario)
@@ -85,6 +86,7 @@ class ArmStudyWorkload:
                 "record_replay": self.record_replay, "referee": self.referee, "trials": trials,
                 **({"torque_observer": True} if self.torque_observer else {}),
                 **({} if self.baseline else {"baseline": False}),
+                **({} if self.starts == "uniform" else {"starts": self.starts}),
                 **plant_identity(self.plant)}
 
 

@@ -142,3 +142,34 @@ def test_no_baseline_runs_sv_mpc_alone_with_the_same_trials(tmp_path: Path) -> N
     assert replace(workload, baseline=False).fingerprint_description(1)["baseline"] is False
     with pytest.raises(ConfigError, match="baseline only"):
         run_study(scenario, trials=1, steps=2, value="none", baseline=False)
+
+
+def test_band_starts_lie_in_the_braking_sets_boundary_band() -> None:
+    import numpy as np
+
+    from svmpc.control.arm_controllers import braking_value_function
+    from svmpc.errors import ConfigError
+    from svmpc.scenarios.arm_setup import build_arm
+    from svmpc.studies.arm_trial import BAND_WIDTH, initial_states
+
+    scenario = load_arm_scenario(ROOT / "examples" / "arms" / "iiwa_cylinder.toml")
+    robot = build_arm(scenario)
+    braking = braking_value_function(scenario, robot)
+    uniform = initial_states(scenario, robot, braking, 4)
+    band = initial_states(scenario, robot, braking, 4, "band")
+    values = [braking.value(x) for x in band]
+    assert all(0.0 <= v <= BAND_WIDTH for v in values), values
+    assert np.all(np.abs(band[:, robot.nq:]) <= robot.v_max + 1e-12)
+    assert np.array_equal(band[0, :robot.nq], uniform[0, :robot.nq])  # the same first posture, pushed
+    assert np.array_equal(initial_states(scenario, robot, braking, 4), uniform)  # uniform draws unchanged
+    with pytest.raises(ConfigError, match="starts must be one of"):
+        initial_states(scenario, robot, braking, 1, "corner")
+
+
+def test_cli_refuses_corner_starts_for_an_arm(tmp_path: Path) -> None:
+    from cli_runner import svmpc_in_process
+
+    run = svmpc_in_process("study", "--scenario", ROOT / "examples" / "arms" / "panda_table.toml", "--trials", "1",
+                           "--starts", "corner", "--out", tmp_path / "o", cwd=ROOT)
+    assert run.returncode == 2 and "--starts must be one of uniform, band" in run.stderr
+    assert "Traceback" not in run.stderr
