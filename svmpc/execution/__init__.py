@@ -6,6 +6,8 @@ a module-level ``run_job(context, job)`` and a picklable *workload* whose
 worker process.  A job is a pure function of its inputs, so results are the
 same in any order, on any number of workers, locally or on the cluster.
 
+- :mod:`~svmpc.execution.batch_run`: one study's run (the executor picked, the record kept, the wall time),
+  the same for every study of either kind.
 - :mod:`~svmpc.execution.local_executor`: this process or a spawn pool (the default).
 - :mod:`~svmpc.execution.ray_executor`: Ray, imported only when asked for (``--cluster``).
 - :mod:`~svmpc.execution.executor_choice`: the ``--cluster`` value to an executor.

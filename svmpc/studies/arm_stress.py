@@ -37,7 +37,8 @@ from svmpc.control.arm_controllers import arm_settings, braking_value_function, 
 from svmpc.control.arm_problem import ArmGoalTask
 from svmpc.control.step_record import ControlSource
 from svmpc.errors import ConfigError
-from svmpc.execution import Executor, JobBatch, LocalExecutor, RecordSettings
+from svmpc.execution import Executor, JobBatch, RecordSettings
+from svmpc.execution.batch_run import run_batch
 from svmpc.execution.result_checks import expect_equal, expect_type
 from svmpc.geometry.arm_collision import ArmCollision
 from svmpc.safety.arm_goal_reach import goal_witness
@@ -419,16 +420,14 @@ def run_arm_stress(scenario: ArmScenario, config: ArmStressConfig, progress: boo
     batch = JobBatch(run_arm_stress_job, ArmStressWorkload(scenario, horizon, config.referee), "rollouts",
                      local_context=context, check=ArmStressCheck(config.referee == "mesh", scenario.task.steps,
                                                         scenario.task.time_step, scenario.self_collision))
-    runner = executor if executor is not None else LocalExecutor(min(config.workers, len(jobs)))
     description = {"study": "arm-stress", "outcome_fields": OUTCOME_FIELDS_VERSION, **arm_run_identity(scenario),
                    "trials": config.trials,
                    "horizon": horizon, "seed": config.seed, "steps": scenario.task.steps,
                    "families": list(config.families), "referee": config.referee}
-    start = time.perf_counter()
-    outcomes = runner.run(batch, jobs, progress=progress, log=log,
-                          record=None if record is None else record.open(description, len(jobs)))
-    wall = time.perf_counter() - start
-    log(f"{len(jobs)} adversarial rollouts of {scenario.task.steps} steps in {wall:.1f} s on {runner.description}")
+    run = run_batch(batch, jobs, executor=executor, workers=config.workers, record=record, description=description,
+                    progress=progress, log=log)
+    outcomes, wall = run.results, run.wall
+    log(f"{len(jobs)} adversarial rollouts of {scenario.task.steps} steps in {wall:.1f} s on {run.where}")
     initial_values = [context.braking.value(np.array(t.initial_state)) for t in trials]
     table = [_row(method, [o for o in outcomes if o.method == method]) for method in METHODS]
     families = [{"family": family, **_row(method, chosen)} for family in config.families for method in METHODS

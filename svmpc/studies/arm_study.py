@@ -30,7 +30,8 @@ from svmpc.atomic_files import write_text_atomic
 from svmpc.control.arm_controllers import arm_settings, braking_value_function
 from svmpc.control.settings import MpcSettings
 from svmpc.errors import ConfigError
-from svmpc.execution import Executor, JobBatch, LocalExecutor, RecordSettings
+from svmpc.execution import Executor, JobBatch, RecordSettings
+from svmpc.execution.batch_run import run_batch
 from svmpc.safety.arm_goal_reach import GoalReach, goal_witness
 from svmpc.safety.value_function import SafetyValueFunction
 from svmpc.scenarios.arm_scenario import ArmScenario
@@ -180,6 +181,8 @@ def run_study(
         raise ConfigError(f"referee must be one of {', '.join(REFEREES)}, got {referee!r}")
     if plant not in PLANTS:
         raise ConfigError(f"plant must be one of {', '.join(PLANTS)}, got {plant!r}")
+    if not baseline and value == "none":
+        raise ConfigError("value 'none' runs the baseline only; it cannot be left out as well")
     if scenario is None:
         from svmpc.scenarios.shipped import load_shipped
 
@@ -196,8 +199,6 @@ def run_study(
     box_margin = min(braking.box_margin(x, np.array(scenario.acceleration_lower), np.array(scenario.acceleration_upper))
                      for x in x0s)
     plant_text = describe_plant(plant, scenario, robot)  # MuJoCo's: its model is built (and checked) here first
-    if not baseline and value == "none":
-        raise ConfigError("value 'none' runs the baseline only; it cannot be left out as well")
     methods = study_value_functions(value, scenario, robot, braking, baseline)
     friction = None if friction is None or friction.is_zero else friction
     workload = ArmStudyWorkload(scenario, value, settings, friction, record_replay, referee, torque_observer, plant,
@@ -207,10 +208,10 @@ def run_study(
                      check=ArmTrialCheck(robot, scenario.task.steps, record_replay, referee != "none",
                                          scenario.task.time_step, contacts=plant == "mujoco",
                                          self_collision=scenario.self_collision, movers=bool(scenario.movers)))
-    runner = executor if executor is not None else LocalExecutor(min(max(int(workers), 1), len(jobs)))
     report = None if progress is None else (lambda done, total: progress("arm trials", done, total))
-    opened = None if record is None else record.open(workload.fingerprint_description(len(x0s)), len(jobs))
-    done: list[TrialResult] = runner.run(batch, jobs, progress=False, log=log, record=opened, on_complete=report)
+    done: list[TrialResult] = run_batch(batch, jobs, executor=executor, workers=workers, record=record,
+                                        description=workload.fingerprint_description(len(x0s)), progress=False,
+                                        log=log, on_complete=report).results
     results = {method: done[k * len(x0s):(k + 1) * len(x0s)] for k, method in enumerate(methods)}
     summaries = {m: summarise(m, r) for m, r in results.items()}
     notes = {m: vf.describe() for m, vf in methods.items() if vf is not None and hasattr(vf, "describe")}

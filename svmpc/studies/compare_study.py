@@ -20,7 +20,6 @@ value, solved without it (``svmpc compare --robust``: :data:`ROBUST_CONTROLLERS`
 from __future__ import annotations
 
 import dataclasses
-import time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Protocol
 
@@ -31,7 +30,8 @@ from svmpc.control.filter_models import system_filter_model
 from svmpc.control.safety_filters import CbfQpFilter, FilterModel, LeastRestrictiveFilter
 from svmpc.control.system_problem import SystemProblemBuilder
 from svmpc.errors import ConfigError
-from svmpc.execution import Executor, JobBatch, LocalExecutor, RecordSettings, StagedFile
+from svmpc.execution import Executor, JobBatch, RecordSettings, StagedFile
+from svmpc.execution.batch_run import run_batch
 from svmpc.execution.result_checks import expect_equal, expect_type, expect_vector
 from svmpc.simulation.closed_loop import Controller, Plant, RolloutResult, run_closed_loop
 from svmpc.simulation.disturbance_models import DISTURBANCE_MODES, DisturbanceDraw, check_disturbance_levels
@@ -317,22 +317,15 @@ def run_comparison(spec: Any, bench: Bench, initial_states: np.ndarray, config: 
     """
     jobs = [(trial, key, i, initial_states[trial]) for i in range(len(config.levels))
             for key in config.controllers for trial in range(len(initial_states))]
-    if not rebuildable:
-        executor = LocalExecutor(1)
-    runner = executor if executor is not None else LocalExecutor(min(config.workers, len(jobs)))
-    opened = None
-    if record is not None:
-        settings = {k: v for k, v in config.to_dict().items() if k != "workers"}
-        opened = record.open({"study": "compare", **(identity or {}), "config": settings}, len(jobs))
-    start = time.perf_counter()
+    settings = {k: v for k, v in config.to_dict().items() if k != "workers"}
     batch = JobBatch(run_compare_job, spec, "rollouts", local_context=bench, check=check_compare_job)
-    outcomes = runner.run(batch, jobs,
-                          progress=progress, log=log, record=opened)
-    wall = time.perf_counter() - start
+    run = run_batch(batch, jobs, executor=executor, workers=config.workers, in_process=not rebuildable,
+                    record=record, description={"study": "compare", **(identity or {}), "config": settings},
+                    progress=progress, log=log)
     order = {key: i for i, key in enumerate(config.controllers)}
-    outcomes.sort(key=lambda o: (o.level, order[o.controller], o.trial))
-    log(f"{len(jobs)} rollouts of {bench.steps} steps in {wall:.1f} s on {runner.description}")
-    return outcomes, wall
+    outcomes = sorted(run.results, key=lambda o: (o.level, order[o.controller], o.trial))
+    log(f"{len(jobs)} rollouts of {bench.steps} steps in {run.wall:.1f} s on {run.where}")
+    return outcomes, run.wall
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,6 @@ in code runs in this process.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
@@ -25,7 +24,8 @@ from svmpc.control import MpcController
 from svmpc.control.scenario_controller import controller_for_scenario
 from svmpc.errors import ConfigError
 from svmpc.geometry.planar_shapes import shape_corners
-from svmpc.execution import Executor, JobBatch, LocalExecutor, RecordSettings, StagedFile
+from svmpc.execution import Executor, JobBatch, RecordSettings, StagedFile
+from svmpc.execution.batch_run import run_batch
 from svmpc.execution.result_checks import expect_equal, expect_failure_step, expect_states, expect_type, expect_vector
 from svmpc.safety.grid_certificate import DEFAULT_BAND, certificate_of, certified_level
 from svmpc.safety.grid_value_function import GridValueFunction
@@ -230,16 +230,6 @@ def check_trial(job: tuple[int, Method, np.ndarray], outcome: Any) -> None:
     expect_vector("qp_iterations", outcome.qp_iterations, rows - 1, "iu")
 
 
-def study_executor(source: ScenarioSource, workers: int, executor: Executor | None,
-                   log: Callable[[str], None]) -> Executor:
-    """``executor``, or the local pool of ``workers``; this process for a scenario built in code."""
-    if not source.rebuildable:
-        if workers != 1 or executor is not None:
-            log("note: a scenario built in code runs in this process")
-        return LocalExecutor(1)
-    return executor if executor is not None else LocalExecutor(workers)
-
-
 # ---------------------------------------------------------------- driver side
 def run_study(
     source: ScenarioSource,
@@ -263,7 +253,6 @@ def run_study(
                                          corner_radius=CORNER_RADIUS if config.starts == "corner" else None)
     methods = study_methods(config.horizons, config.baseline)
     jobs = [(trial, method, initial_states[trial]) for method in methods for trial in range(config.trials)]
-    runner = study_executor(source, min(config.workers, len(jobs)), executor, log)
     batch = JobBatch(run_trial, StudyWorkload(source, StagedFile.read(value_path), config.referee), "rollouts",
                      local_context=StudyContext(scenario, vf, config.referee), check=check_trial)
     description = {"study": study_name, "scenario": scenario.to_dict(), "safety_hash": vf.metadata.get("safety_hash"),
@@ -273,13 +262,11 @@ def run_study(
         description["starts"] = config.starts
     if not config.baseline:
         description["baseline"] = False
-    start = time.perf_counter()
-    outcomes: list[TrialOutcome] = runner.run(batch, jobs, progress=progress, log=log,
-                                              record=None if record is None else record.open(description, len(jobs)))
-    wall = time.perf_counter() - start
-    outcomes.sort(key=lambda o: (o.method, o.trial))
-    log(f"{len(jobs)} rollouts of {scenario.task.steps} steps in {wall:.1f} s on {runner.description}")
-    results = assemble_results(scenario, vf, config, methods, initial_states, outcomes, wall, study_name)
+    run = run_batch(batch, jobs, executor=executor, workers=config.workers, in_process=not source.rebuildable,
+                    record=record, description=description, progress=progress, log=log)
+    outcomes: list[TrialOutcome] = sorted(run.results, key=lambda o: (o.method, o.trial))
+    log(f"{len(jobs)} rollouts of {scenario.task.steps} steps in {run.wall:.1f} s on {run.where}")
+    results = assemble_results(scenario, vf, config, methods, initial_states, outcomes, run.wall, study_name)
     return results, outcomes
 
 

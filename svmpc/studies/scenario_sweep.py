@@ -16,7 +16,6 @@ All cells' rollouts form one batch of the executor, recorded as they finish.
 from __future__ import annotations
 
 import dataclasses
-import time
 from dataclasses import dataclass
 from typing import Any, Callable
 
@@ -24,7 +23,8 @@ import numpy as np
 
 from svmpc.config.limits import check_trials
 from svmpc.errors import ConfigError
-from svmpc.execution import Executor, JobBatch, LocalExecutor, RecordSettings
+from svmpc.execution import Executor, JobBatch, RecordSettings
+from svmpc.execution.batch_run import run_batch
 from svmpc.simulation.disturbance_models import DISTURBANCE_MODES
 from svmpc.simulation.metrics import referee_cell
 from svmpc.studies.compare_study import (
@@ -134,17 +134,13 @@ def run_sweep(setup: ComparisonSetup, config: SweepConfig, progress: bool = True
             for key in cell_controllers(config.grid, cell) for trial in range(config.trials)]
     batch = JobBatch(run_sweep_job, SweepWorkload(setup.spec, config), "rollouts",
                      local_context=SweepContext(setup.spec, config, setup.bench), check=check_sweep_job)
-    if not setup.rebuildable:
-        executor = LocalExecutor(1)
-    runner = executor if executor is not None else LocalExecutor(min(config.workers, len(jobs)))
     description = {"study": "sweep", **setup.identity, "grid": config.grid.to_dict(), "trials": config.trials,
                    "mode": config.mode, "seed": config.seed}
-    start = time.perf_counter()
-    outcomes = runner.run(batch, jobs, progress=progress, log=log,
-                          record=None if record is None else record.open(description, len(jobs)))
-    wall = time.perf_counter() - start
+    run = run_batch(batch, jobs, executor=executor, workers=config.workers, in_process=not setup.rebuildable,
+                    record=record, description=description, progress=progress, log=log)
+    outcomes, wall = run.results, run.wall
     steps = setup.bench.steps
-    log(f"{len(jobs)} rollouts ({len(cells)} cells) of {steps} steps in {wall:.1f} s on {runner.description}")
+    log(f"{len(jobs)} rollouts ({len(cells)} cells) of {steps} steps in {wall:.1f} s on {run.where}")
     rows, trials = [], []
     for index, cell in enumerate(cells):
         mine = [o for (c, *_), o in zip(jobs, outcomes) if c == index]

@@ -38,7 +38,8 @@ import numpy as np
 from svmpc.config.limits import check_trials
 from svmpc.control.step_record import ControlSource
 from svmpc.errors import ConfigError
-from svmpc.execution import Executor, JobBatch, JobRecord, LocalExecutor, RecordSettings, StagedFile
+from svmpc.execution import Executor, JobBatch, JobRecord, RecordSettings, StagedFile
+from svmpc.execution.batch_run import pick_executor
 from svmpc.execution.result_checks import expect_equal, expect_failure_step, expect_states, expect_type
 from svmpc.geometry import Disc
 from svmpc.safety.value_function import SafetyValueFunction
@@ -474,10 +475,7 @@ def run_stress(
     jobs = [(method, trial) for method in methods for trial in trials]
     if config.workers > 1 and value_path is None and executor is None:
         raise ConfigError("run_stress: workers > 1 needs the value function's file (value_path)")
-    if value_path is None or not source.rebuildable:
-        runner: Executor = LocalExecutor(1)
-    else:
-        runner = executor if executor is not None else LocalExecutor(min(config.workers, len(jobs)))
+    runner = pick_executor(executor, config.workers, len(jobs), in_process=value_path is None or not source.rebuildable)
     staged = None if value_path is None else StagedFile.read(value_path)
     batch = JobBatch(run_stress_job, StressWorkload(source, staged, steps), "rollouts",
                      local_context=StressContext(scenario, value_function, steps), check=check_stress_job)

@@ -135,3 +135,25 @@ def test_a_cluster_without_ray_installed_is_one_error(monkeypatch):
     with pytest.raises(ExecutionError, match=r"svmpc\[cluster\]"):
         executor_for("auto", 2)
     assert isinstance(executor_for(None, 2), LocalExecutor)
+
+
+def test_run_batch_picks_the_executor_keeps_the_record_and_times_the_run(tmp_path):
+    from svmpc.execution import RecordSettings
+    from svmpc.execution.batch_run import pick_executor, run_batch
+
+    jobs = [3, 1, 4]
+    context = {"offset": 0.0, "calls": 0}
+    batch = JobBatch(square_job, SquareWorkload(0.0), "squares", local_context=context)
+    notes: list[str] = []
+    assert pick_executor(None, 8, 2).workers == 2 and pick_executor(None, 0, 5).workers == 1
+    assert pick_executor(LocalExecutor(2), 1, 5).workers == 2
+    assert pick_executor(LocalExecutor(2), 4, 5, in_process=True, log=notes.append).workers == 1
+    assert notes == ["note: a scenario built in code runs in this process"]
+    record = RecordSettings(tmp_path / "jobs.jsonl")
+    run = run_batch(batch, jobs, record=record, description={"run": "a"}, progress=False, log=notes.append)
+    assert run.results == [9.0, 1.0, 16.0] and run.wall >= 0.0 and "process" in run.where
+    again = run_batch(batch, jobs, record=RecordSettings(tmp_path / "jobs.jsonl", resume=True),
+                      description={"run": "a"}, progress=False, log=notes.append)
+    assert again.results == run.results and context["calls"] == 3  # every job came back from the record
+    with pytest.raises(ValueError, match="needs the run's description"):
+        run_batch(batch, jobs, record=record, progress=False)
