@@ -18,19 +18,15 @@ PLANT = "Plant"
 def arm(
     scenario: Path = typer.Option(..., "--scenario", help="Arm scenario TOML (examples/arms/*.toml)."),
     trials: Optional[int] = typer.Option(None, "--trials", min=1, help="Initial states (default: the scenario's)."),
-    value: str = typer.Option("braking", "--value", help="SV-MPC's value: braking (certified), none (baseline "
-                              "only), extended[:DIR] or learned[:DIR] (docs/learned_value.md)."),
-    out: Optional[Path] = typer.Option(None, "--out", help="Output folder (default: results/arm/<scenario name>)."),
-    steps: Optional[int] = typer.Option(None, "--steps", min=1, help="The timeout in MPC steps (default: the "
-                                        "task's duration); a trial ends earlier on arrival."),
-    horizon: Optional[int] = typer.Option(None, "--horizon", help="The MPC's planning horizon in steps (default: "
-                                          "the scenario's)."),
-    route: Optional[str] = typer.Option(None, "--route", help="joint (around the obstacles) or none (straight at "
-                                        "the goal); default: the scenario's."),
-    workers: int = typer.Option(1, "--workers", min=0, help="Processes for the trials (0: one per core)."),
-    replay: bool = typer.Option(False, "--replay", help="Also write replay_<method>.html (3-D, offline)."),
-    referee: str = typer.Option("mesh", "--referee", help="mesh: also judge every substep by the URDF's collision "
-                                "meshes; none: do not."),
+    value: str = typer.Option("braking", "--value", help="SV-MPC's value: braking, none, extended[:DIR] "
+                              "or learned[:DIR]."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Output folder (default: results/arm/NAME)."),
+    steps: Optional[int] = typer.Option(None, "--steps", min=1, help="Timeout in steps (default: the task's)."),
+    horizon: Optional[int] = typer.Option(None, "--horizon", help="Horizon (default: the scenario's)."),
+    route: Optional[str] = typer.Option(None, "--route", help="joint or none (default: the scenario's)."),
+    workers: int = typer.Option(1, "--workers", min=0, help="Processes (0: one per core)."),
+    replay: bool = typer.Option(False, "--replay", help="Also write replay_<method>.html (3-D)."),
+    referee: str = typer.Option("mesh", "--referee", help="mesh (URDF meshes, docs/arms.md) or none."),
     plant: str = typer.Option("svmpc", "--plant", help="svmpc (ABA) or mujoco (docs/arms.md).",
                               rich_help_panel=PLANT),
     damping: float = typer.Option(0.0, "--plant-damping", help="Unmodelled joint damping (N·m·s/rad).",
@@ -42,10 +38,8 @@ def arm(
     observer: bool = typer.Option(False, "--torque-observer", help="Add the last period's missed torque to "
                                   "every command.", rich_help_panel=PLANT),
     baseline: bool = typer.Option(True, "--baseline/--no-baseline",
-                                  help="Also run the baseline (--no-baseline: SV-MPC alone; SSM stays among movers)."),
-    starts: str = typer.Option("uniform", "--starts", help="Initial states: uniform (the scenario's "
-                               "[initial_states]) or band: the same postures, their velocity scaled up until "
-                               "0 <= V_b < 0.02 m (the braking set's boundary band)."),
+                                  help="Also run the baseline."),
+    starts: str = typer.Option("uniform", "--starts", help="uniform or band (docs/arms.md)."),
     cluster: Optional[str] = cluster_option(),
     resume: bool = resume_option(),
 ) -> None:
