@@ -346,10 +346,6 @@ class ComparisonSetup:
     rebuildable: bool = True
     source: str = "<memory>"  # the scenario file
 
-    def bench_for(self, config: CompareConfig) -> Bench:
-        """The bench with ``config`` (another horizon, mismatch or margin)."""
-        return dataclasses.replace(self.spec, config=config).build()
-
 
 def grid_comparison_setup(source: ScenarioSource, value_path: str, config: CompareConfig,
                           nominal_path: str | None = None) -> ComparisonSetup:

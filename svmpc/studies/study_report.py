@@ -7,13 +7,6 @@ from typing import Any
 
 from svmpc.atomic_files import write_json_atomic, write_text_atomic
 
-def shows_paper_column(results: dict[str, Any]) -> bool:
-    """Whether a published table (:mod:`svmpc.studies.published_results`) belongs beside these results."""
-    from svmpc.studies.published_results import published_for
-
-    return published_for(results) is not None
-
-
 def _percent(value: float | None) -> str:
     return "-" if value is None or value != value else f"{100 * value:.1f}%"
 

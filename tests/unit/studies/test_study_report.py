@@ -4,7 +4,8 @@ import copy
 
 from svmpc.scenarios.shipped import load_shipped
 from svmpc.studies.published_results import PUBLISHED
-from svmpc.studies.study_report import markdown_table, shows_paper_column, table_rows
+from svmpc.studies.published_results import published_for
+from svmpc.studies.study_report import markdown_table, table_rows
 
 PAPER_TABLE = next(table.rows for table in PUBLISHED if table.scenario == "dubins")
 
@@ -27,7 +28,7 @@ def _results(safety_hash: str) -> dict:
 
 def test_paper_column_for_the_default_scenario():
     results = _results(load_shipped("dubins").safety_hash())
-    assert shows_paper_column(results)
+    assert published_for(results) is not None
     header, rows = table_rows(results)
     assert header[-1] == "Paper: success / higher cost" and all(len(r) == len(header) for r in rows)
     assert rows[1][-1] == f"{PAPER_TABLE['Baseline (20)'][0]} / {PAPER_TABLE['Baseline (20)'][1]}"
@@ -38,8 +39,8 @@ def test_no_paper_column_for_another_scenario():
     default = _results(load_shipped("dubins").safety_hash())
     other = copy.deepcopy(default)
     other["safety_hash"] = "0" * 64
-    assert not shows_paper_column(other) and not shows_paper_column({k: v for k, v in other.items()
-                                                                      if k != "safety_hash"})
+    assert published_for(other) is None
+    assert published_for({k: v for k, v in other.items() if k != "safety_hash"}) is None
     header, rows = table_rows(other)
     assert "Paper" not in " ".join(header) and all(len(r) == len(header) == 7 for r in rows)
     table = markdown_table(other)
