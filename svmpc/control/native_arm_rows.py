@@ -69,6 +69,7 @@ class ArmRowFactory:
             np.asarray(robot.q_lower, dtype=float), np.asarray(robot.q_upper, dtype=float),
             np.asarray(robot.v_max, dtype=float), vf.collision.spheres.reach_radii(), vf.sample_dt,
             vf.cylinder_relaxation)
+        value.set_obstacle_floors(np.asarray(vf.obstacle_floors, dtype=float))
         if vf.collision.self_collision is not None:
             value.set_self_pairs(self._self_pairs(vf.collision), vf.collision.self_collision.reach_radii())
         return self.module.BrakingValueResidual(state, nu, value, float(scale))

@@ -215,6 +215,34 @@ class ArmCollision:
         sphere, capsule, cylinder or plane."""
         return self._single if isinstance(self._single, SolidFamily) else None
 
+    def obstacle_floors(self) -> np.ndarray:
+        """(m,) a lower bound of each sphere's nearest sphere-obstacle distance over every configuration.
+
+        A box, sphere, capsule or cylinder's signed distance is >= -(its smallest half extent) - rounding
+        everywhere; a plane's is >= its height at the sphere's reach ball's centre less the ball's radius
+        (:meth:`~svmpc.geometry.arm_spheres.SphereModel.reach_balls`).  -inf where no bound is known (a shape
+        outside the fused family, a chain with a prismatic joint).  The braking value skips the obstacle
+        samples of a state whose stop or speed term is already below this (a solver's diverged iterate).
+        """
+        solids = self.fused_solids
+        balls = getattr(self.spheres, "reach_balls", None)
+        if solids is None:
+            return np.full(self._m, -np.inf)
+        half = solids._h[:, :, 0]  # (k, 3)
+        rounding = solids._rounding[:, 0]
+        planes = np.isfinite(solids._h_signed[:, 2, 0])
+        bounded = np.where(planes, -np.inf, -half.min(axis=1) - rounding)  # (k,)
+        floors = np.tile(bounded, (self._m, 1))  # (m, k)
+        if planes.any():
+            if balls is None:
+                floors[:, planes] = -np.inf
+            else:
+                centres, radii = balls()
+                heights = centres @ solids._r[planes][:, :, 2].T - solids._t[planes][:, 2, 0]  # (m, planes)
+                with np.errstate(invalid="ignore"):
+                    floors[:, planes] = np.where(np.isfinite(radii)[:, None], heights - radii[:, None], -np.inf)
+        return floors.min(axis=1) - self._radii
+
     @property
     def pair_count(self) -> int:
         """m * k."""

@@ -190,6 +190,30 @@ class SphereModel:
         cross = ((c.T @ _SKEW9).reshape(3 * m, 3) @ jacobian[3:]).reshape(m, 3, nv)
         return c.T, (jacobian[:3] - cross) * self.mask[:, None, :]
 
+    def reach_balls(self) -> tuple[np.ndarray, np.ndarray]:
+        """(centres (m, 3), radii (m,)): sphere s's centre lies within radii[s] of centres[s] for every q.
+
+        The ball is about the first moving joint of the sphere's chain (its origin is fixed in the world
+        frame); its radius is the chain length from there to the centre, as :meth:`reach_radii`.  A chain
+        with a prismatic joint has no such ball for every q (a braking path may run past its stroke):
+        radius inf.  A sphere on the fixed base: its own centre, radius 0.
+        """
+        model = self.model
+        centres, radii = np.zeros((self.size, 3)), np.zeros(self.size)
+        for s in range(self.size):
+            joint = self._joints[self._slot[s]]
+            chain = list(model.supports[joint])[1:]
+            if not chain:
+                centres[s] = self._offsets[s]
+                continue
+            if any(_joint_kind(model, k) == "prismatic" for k in chain):
+                radii[s] = np.inf
+                continue
+            centres[s] = model.jointPlacements[chain[0]].translation
+            radii[s] = float(np.linalg.norm(self._offsets[s])) + sum(
+                float(np.linalg.norm(model.jointPlacements[k].translation)) for k in chain[1:])
+        return centres, radii
+
     def reach_radii(self) -> np.ndarray:
         """rho (m, nv) with ||d centre_s / dt|| <= sum_i rho[s, i] |v_i| for every q and v.
 

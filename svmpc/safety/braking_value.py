@@ -116,6 +116,7 @@ class BrakingValueFunction:
                 self.decel_error = None
         self.self_collision = collision.self_collision  # the arm's sphere pairs (None: obstacles only)
         self._pair_radii = None if self.self_collision is None else self.self_collision.reach_radii()  # (p, n)
+        self.obstacle_floors = collision.obstacle_floors()  # (m,) below every sphere-obstacle distance, any q
         # the smallest a self pair's distance can be: -(r_i + r_j) (centres apart by >= 0)
         self._self_floor = (0.0 if self.self_collision is None
                             else -float(np.max(self.self_collision.spheres.radii()[self.self_collision.pairs].sum(axis=1))))
@@ -262,23 +263,28 @@ class BrakingValueFunction:
         times = self.sample_times(v)  # the first sample is t = 0: the distance now
         tau = np.minimum(times[:, None], ti[None, :])
         qt = q + v * tau - 0.5 * s * b * tau**2  # (T, n)
-        per_sphere = self.collision.pair_distances_along(qt).min(axis=2)  # (T, m)
-        now = float(per_sphere[0].min())
-        bounded = per_sphere - slack[None, :]
-        sample, best_sphere = np.unravel_index(int(np.argmin(bounded)), bounded.shape)
-        best, best_t = float(bounded[sample, best_sphere]), float(times[sample])
-        relaxation = self.cylinder_relaxation
-        cyl_value = best + relaxation
-        now_active = False
-        if relaxation > 0.0 and now < cyl_value:  # relaxed: still outside the obstacles now
-            cyl_value, best_t, now_active = now, 0.0, True
         q_stop = q + v * ti - 0.5 * s * b * ti**2
         stop_margins = np.concatenate([q_stop - robot.q_lower, robot.q_upper - q_stop])
         if self.decel_error is not None:
             stop_margins = stop_margins - np.concatenate([tube * v**2, tube * v**2])
         speed_margins = robot.v_max - np.abs(v)
         i_stop, i_speed = int(np.argmin(stop_margins)), int(np.argmin(speed_margins))
-        terms: tuple[float, ...] = (cyl_value, float(stop_margins[i_stop]), float(speed_margins[i_speed]))
+        stop, speed = float(stop_margins[i_stop]), float(speed_margins[i_speed])
+        cyl_value, best_t, best_sphere, now_active = math.inf, 0.0, 0, False
+        # every sphere-obstacle distance is >= the sphere's floor: when even that, less the slack, is above the
+        # stop or speed term (a diverged iterate's speeds), the obstacle term cannot be the minimum and its
+        # samples are skipped (the same value and gradient, without sampling)
+        if float(np.min(self.obstacle_floors - slack)) <= min(stop, speed):
+            per_sphere = self.collision.pair_distances_along(qt).min(axis=2)  # (T, m)
+            now = float(per_sphere[0].min())
+            bounded = per_sphere - slack[None, :]
+            sample, best_sphere = np.unravel_index(int(np.argmin(bounded)), bounded.shape)
+            best, best_t = float(bounded[sample, best_sphere]), float(times[sample])
+            relaxation = self.cylinder_relaxation
+            cyl_value = best + relaxation
+            if relaxation > 0.0 and now < cyl_value:  # relaxed: still outside the obstacles now
+                cyl_value, best_t, now_active = now, 0.0, True
+        terms: tuple[float, ...] = (cyl_value, stop, speed)
         self_sample = self_pair = 0
         if self.self_collision is not None:  # the arm's own sphere pairs along the same path (never relaxed)
             pair_slack = 0.5 * self.sample_dt * (self._pair_radii @ np.abs(v))  # (p,)

@@ -523,7 +523,8 @@ BOOST_PYTHON_MODULE(svmpc_arm_rows) {
                            bp::arg("a_hi"), bp::arg("q_lower"), bp::arg("q_upper"), bp::arg("v_max"),
                            bp::arg("reach"), bp::arg("sample_dt"), bp::arg("cylinder_relaxation"))))
       .add_property("state_dim", &BrakingValue::state_dim)
-      .def("set_self_pairs", &BrakingValue::set_self_pairs, (bp::arg("pairs"), bp::arg("reach")));
+      .def("set_self_pairs", &BrakingValue::set_self_pairs, (bp::arg("pairs"), bp::arg("reach")))
+      .def("set_obstacle_floors", &BrakingValue::set_obstacle_floors, (bp::arg("floors")));
   bp::class_<BrakingValueResidual, bp::bases<ResidualModelAbstract>, std::shared_ptr<BrakingValueResidual>,
              boost::noncopyable>(
       "BrakingValueResidual", bp::init<std::shared_ptr<StateMultibody>, std::size_t, std::shared_ptr<BrakingValue>,

@@ -47,6 +47,13 @@ class BrakingValue {
       self_floor_ = std::min(self_floor_, -(pairs->spheres.radii[pairs->first[p]] + pairs->spheres.radii[pairs->second[p]]));
   }
 
+  // Lower bounds of each sphere's nearest sphere-obstacle distance over every configuration (m; the Python
+  // ArmCollision.obstacle_floors): a state whose stop or speed term is below them skips the obstacle samples.
+  void set_obstacle_floors(const VectorXd& floors) {
+    if (floors.size() != spheres_->size()) throw std::invalid_argument("braking value: one obstacle floor per sphere");
+    floors_ = floors;
+  }
+
   // V_b(x); its gradient into `gradient` (size 2n).
   double evaluate(const VectorRef& x, Eigen::Ref<VectorXd> gradient) {
     const long n = n_, m = spheres_->size(), k = obstacles_->size();
@@ -86,12 +93,14 @@ class BrakingValue {
     // the self pairs cannot be the minimum when even -(r_i + r_j) less the largest slack is not below the stop and
     // speed terms (the Python value's shortcut: the same value without sampling them)
     const bool sample_self = self_ && self_floor_ - self_slack.maxCoeff() < std::min(stop, speed);
+    // and the obstacles cannot be when every sphere's floor less its slack is above them (the Python value's)
+    const bool sample_obstacles = floors_.size() == 0 || (floors_ - slack).minCoeff() <= std::min(stop, speed);
     double best = INFINITY, best_t = 0.0, now = INFINITY;
     long best_sphere = 0;
-    for (long sample = 0; sample <= count; ++sample) {
+    for (long sample = 0; sample <= count && (sample_obstacles || sample_self); ++sample) {
       const double t = sample < count ? sample * sample_dt_ : horizon;
       forward(braked(q, v, b, ti, s, t), false);
-      for (long sphere = 0; sphere < m; ++sphere) {
+      for (long sphere = 0; sample_obstacles && sphere < m; ++sphere) {
         double nearest = INFINITY;
         for (long o = 0; o < k; ++o)
           nearest = std::min(nearest, obstacles_->distance(o, centers_[sphere], nullptr) - spheres_->radii[sphere]);
@@ -184,5 +193,6 @@ class BrakingValue {
   std::shared_ptr<SelfPairs> self_;  // the arm's self-collision pairs (null: obstacles only)
   MatrixXd self_reach_;
   double self_floor_ = 0.0;  // the smallest a self pair's distance can be, -max(r_i + r_j)
+  VectorXd floors_;  // per sphere, below every sphere-obstacle distance (empty: always sample the obstacles)
   Centers self_centers_;
 };
