@@ -9,7 +9,8 @@ thread count runs the same seeded rollouts.  The compiled combinations run first
 its multithreading off for the whole process once a model written in Python exists, so a thread
 count above 1 only acts before the first ``python`` run.  It prints the solve time per step (CSQP's solve, the value row
 included) and the whole step's (the plan check, warm start and records too), the QP iterations,
-the rejected plans and the rollouts' mean cost.  Targets (issue 17): the iiwa at h = 15 median
+the rejected plans and the rollouts' mean cost, and for the iiwa and the Panda whether SV-MPC's solve fits a
+1 kHz torque loop (p99 at most 1 and 2 ms on one thread).  Earlier targets (issue 17): the iiwa at h = 15 median
 <= 2.5 ms, p99 <= 8 ms, max <= 12 ms; the Panda with >= 20 spheres and 3 obstacles median <= 3 ms,
 p99 <= 10 ms.  ``--profile`` prints where an SV-MPC step's time goes on the first combination
 (cProfile, top functions by own time: Python only; C++ shows as its caller's own time).
@@ -45,6 +46,9 @@ class Tally:
     qp: list[int] = field(default_factory=list)
     rejected: int = 0
     costs: list[float] = field(default_factory=list)
+
+
+ONE_KHZ_P99_MS = {"iiwa": 1.0, "panda": 2.0}  # issue 34: SV-MPC's solve p99 at h = 15, one thread, per robot
 
 
 def main() -> None:
@@ -98,6 +102,15 @@ def main() -> None:
               f"{solve.max():6.2f}      {np.median(step):6.2f} / {np.percentile(step, 99):6.2f}     "
               f"{np.mean(step > 10.0):6.1%}   {np.median(tally.qp):6.0f}   {tally.rejected:5d} / {solve.size}"
               f"   {np.mean(tally.costs):.4f}")
+    target = ONE_KHZ_P99_MS.get(scenario.robot_name)
+    for (method, backend, count), tally in tallies.items():
+        if target is None or method != "sv-mpc-braking" or count != 1:
+            continue
+        p99 = float(np.percentile(tally.solve, 99))
+        verdict = "met" if p99 <= target else f"MISSED by {p99 - target:.2f} ms"
+        print(f"1 kHz loop, {scenario.robot_name} (SV-MPC solve p99 <= {target:g} ms, one thread): {backend} "
+              f"{p99:.2f} ms, {verdict}; median {np.median(tally.qp):.0f} QP iterations a step (the QP is most of "
+              f"a solve: docs/performance.md, Arms)")
     if args.without_self:
         print("node calc + calcDiff (median / max us over 500 seeded states, |v| <= v_max):")
         for backend, _ in combos:
