@@ -83,10 +83,12 @@ class FeasiblePlanFallback:
                      ) -> tuple[np.ndarray | None, ControlSource]:
         """The fallback control at ``state``, or (None, UNSAFE_SOLVER) when nothing certified is left.
 
-        With ``guard_level`` (and a value function) the tail is dropped as soon as V(state) < guard_level:
-        the state has drifted from the plan, and the safe policy takes over while it is still certified."""
+        With ``guard_level`` (and a value function) the tail is dropped as soon as 0 <= V(state) < guard_level:
+        the state has drifted below the plan's terminal level, and the safe policy takes over while it is
+        still certified.  Below 0 the safe policy is not certified, and the tail is kept: a plan may pass
+        through states outside {V >= 0} (a swerve its rows keep clear), and braking there can collide."""
         if self.tail_left > 0 and guard_level is not None and self.value_function is not None:
-            if not float(self.value_function.value(state)) >= guard_level:
+            if 0.0 <= float(self.value_function.value(state)) < guard_level:
                 self._controls, self._states, self._end_state, self._next = None, None, None, 0
         if self.tail_left > 0:
             self._announce_tail_end()

@@ -69,13 +69,15 @@ class MpcSettings:
     from the fallback's remaining tail (the controls the plant is now given),
     instead of from the rejected plan shifted; measured fewer rejected plans in
     a row where the problem stays infeasible for a while (a start in the band).
-    ``tail_guard``: a fallback step applies the last plan's tail only while V_s at
-    the actual state is at least the terminal level; below it the tail has drifted
-    from its plan (the plant is not the model), and the safe policy takes over at
-    once, from a state where it is still certified, instead of when the tail runs
-    out.  On for arms (``arm_settings``): on the paper's iiwa file a 14-step tail
-    left the braking set and the braking policy then passed a joint limit by
-    2.2 mrad; off on the planar systems, whose studies were measured without it.
+    ``tail_guard``: a fallback step drops the last plan's tail when V_s at the actual
+    state is in [0, terminal level): the tail has drifted from its plan (the plant
+    is not the model), and the safe policy takes over at once, from a state where
+    it is still certified, instead of when the tail runs out.  Below 0 the tail is
+    kept (braking there is not certified; the plan may pass outside the set on a
+    swerve its rows keep clear).  On for arms (``arm_settings``): on the paper's
+    iiwa file a 14-step tail left the braking set and the braking policy then passed
+    a joint limit by 2.2 mrad; off on the planar systems, whose studies were
+    measured without it.
     """
 
     horizon: int = 20

@@ -1,5 +1,5 @@
-"""The fallback's tail guard (MpcSettings.tail_guard): the last plan's tail is applied only while V at the
-actual state is at least the terminal level; below it the safe policy takes over for good."""
+"""The fallback's tail guard (MpcSettings.tail_guard): the last plan's tail is dropped when V at the actual
+state is in [0, terminal level), and the safe policy takes over for good; below 0 the tail is kept."""
 
 from __future__ import annotations
 
@@ -38,6 +38,33 @@ def test_the_tail_runs_while_the_state_keeps_the_level_then_the_safe_policy():
     assert source is ControlSource.SAFE_CONTROL and control[0] == -1.0
     _, source = fallback.next_control(np.array([0.5]), guard_level=0.1)  # the dropped tail does not come back
     assert source is ControlSource.SAFE_CONTROL and fallback.tail_left == 0
+
+
+def test_outside_the_set_the_tail_is_kept():
+    """Below V = 0 braking is not certified: a plan passing outside {V >= 0} (a swerve its rows keep clear) goes
+    on; braking there drove the Panda into the table from boundary-band starts (6 of 300 on the nominal plant)."""
+    fallback = _fallback()
+    sources = [fallback.next_control(np.array([x]), guard_level=0.1)[1] for x in (-0.02, -0.01, 0.03)]
+    assert sources == [ControlSource.PLAN_TAIL, ControlSource.PLAN_TAIL, ControlSource.SAFE_CONTROL]
+
+
+def test_a_band_start_that_braked_into_the_table_arrives():
+    """panda_table, --starts band, trial 1 of 300 (seed 0): with the tail dropped below V = 0 the braking policy
+    left the set and the arm hit the table (27 mm deep by its spheres); keeping the tail there it arrives."""
+    from svmpc.control.arm_controllers import braking_value_function
+    from svmpc.scenarios.arm_scenario import load_arm_scenario
+    from svmpc.scenarios.arm_setup import build_arm
+    from svmpc.studies.arm_trial import initial_states, run_trial
+
+    from shipped_files import REPO_ROOT
+
+    scenario = load_arm_scenario(REPO_ROOT / "examples" / "arms" / "panda_table.toml")
+    robot = build_arm(scenario)
+    braking = braking_value_function(scenario, robot)
+    x0 = initial_states(scenario, robot, braking, 2, "band")[1]
+    assert 0.0 <= braking.value(x0) < 0.02
+    result = run_trial("sv-mpc-braking", 1, x0, scenario, robot, braking, arm_settings(scenario))
+    assert result.success and not result.collided and result.min_distance > 0.0
 
 
 def test_without_a_level_the_tail_runs_out_first():
