@@ -228,19 +228,13 @@ class ArmCollision:
         balls = getattr(self.spheres, "reach_balls", None)
         if solids is None:
             return np.full(self._m, -np.inf)
-        half = solids._h[:, :, 0]  # (k, 3)
-        rounding = solids._rounding[:, 0]
+        # -(smallest half extent) - rounding per obstacle: -inf for a plane, whose half extents are all inf
+        floors = np.tile(-solids._h[:, :, 0].min(axis=1) - solids._rounding[:, 0], (self._m, 1))  # (m, k)
         planes = np.isfinite(solids._h_signed[:, 2, 0])
-        bounded = np.where(planes, -np.inf, -half.min(axis=1) - rounding)  # (k,)
-        floors = np.tile(bounded, (self._m, 1))  # (m, k)
-        if planes.any():
-            if balls is None:
-                floors[:, planes] = -np.inf
-            else:
-                centres, radii = balls()
-                heights = centres @ solids._r[planes][:, :, 2].T - solids._t[planes][:, 2, 0]  # (m, planes)
-                with np.errstate(invalid="ignore"):
-                    floors[:, planes] = np.where(np.isfinite(radii)[:, None], heights - radii[:, None], -np.inf)
+        if planes.any() and balls is not None:
+            centres, radii = balls()  # an unbounded ball (radius inf) leaves the plane's floor at -inf
+            heights = centres @ solids._r[planes][:, :, 2].T - solids._t[planes][:, 2, 0]  # (m, planes)
+            floors[:, planes] = heights - radii[:, None]
         return floors.min(axis=1) - self._radii
 
     @property
