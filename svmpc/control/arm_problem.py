@@ -242,19 +242,28 @@ class ArmProblemBuilder:
         return self.robot.check_state(state)
 
     def tail_control(self, state: np.ndarray, planned: np.ndarray, planned_next: np.ndarray,
-                     planned_control: np.ndarray, time_step: float) -> np.ndarray:
+                     planned_control: np.ndarray, time_step: float, as_planned: bool = False) -> np.ndarray:
         """A fallback tail step: the zero-order-hold torque realising the plan's mean acceleration of this step
         ((v_next - v) / dt on the Euler model, within the braking share of the box) from the actual state,
         clipped to the torque box.  When the held torque's drift would still leave the acceleration box during
-        the step (checked on the model's substeps), the target shrinks towards 0 (x0.75, up to 4 times)."""
+        the step (checked on the model's substeps), the target shrinks towards 0 (x0.75, up to 4 times).
+
+        ``as_planned`` (the state is outside the braking set, where braking is not certified and the plan
+        is): the plan's acceleration within the whole box, neither cut to the braking share nor shrunk.  On
+        ``panda_people`` at +/-10 % (trial 267) the shrink, which cannot undo a drift that comes from the
+        state, cut the target to a third for 14 steps; the arm ended 0.058 m outside the set and braked into
+        the table."""
         n = self.n
         a = (planned_next[n:] - planned[n:]) / time_step
-        if self.braking_fraction < 1.0:
-            a = np.clip(a, self.braking_fraction * self.a_lo, self.braking_fraction * self.a_hi)
+        share = 1.0 if as_planned else self.braking_fraction
+        if share < 1.0:
+            a = np.clip(a, share * self.a_lo, share * self.a_hi)
+        elif as_planned:
+            a = np.clip(a, self.a_lo, self.a_hi)
         q, v = state[:n], state[n:]
-        for _ in range(5):
+        for _ in range(1 if as_planned else 5):
             tau = np.clip(self.robot.zoh_torque(q, v, a, time_step, self.plant_substeps), -self.tau_max, self.tau_max)
-            if self._box_excess(q, v, tau, time_step) <= 0.0:
+            if as_planned or self._box_excess(q, v, tau, time_step) <= 0.0:
                 break
             a = 0.75 * a
         return tau

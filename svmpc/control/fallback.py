@@ -17,8 +17,8 @@ from typing import Callable
 from svmpc.control.step_record import ControlSource
 from svmpc.safety.value_function import SafetyValueFunction
 
-# (actual state, planned state, planned next state, planned control, time step) -> control
-TailControl = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float], np.ndarray]
+# (actual state, planned state, planned next state, planned control, time step, as planned) -> control
+TailControl = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, bool], np.ndarray]
 
 PREPARE_HOOK = "prepare_safe_control"  # optional method of a value function: see FeasiblePlanFallback
 
@@ -36,6 +36,9 @@ class FeasiblePlanFallback:
     plan's control as is: the arm realises the plan's *accelerations* from the actual state,
     because its planned torques, applied open loop on the plant, drift from the plan (a
     joint passed its speed limit by 0.016 rad/s after 14 open-loop steps in one study trial).
+    Its last argument, ``as_planned``, is True where V(state) < 0: outside {V >= 0} the safe policy is
+    not certified and the plan is the only certified path, so the tail must realise it as planned
+    rather than trade it for comfort (the arm's shrink that keeps a held torque's drift in the box).
     """
 
     def __init__(self, value_function: SafetyValueFunction | None, tail_control: TailControl | None = None,
@@ -87,16 +90,18 @@ class FeasiblePlanFallback:
         the state has drifted below the plan's terminal level, and the safe policy takes over while it is
         still certified.  Below 0 the safe policy is not certified, and the tail is kept: a plan may pass
         through states outside {V >= 0} (a swerve its rows keep clear), and braking there can collide."""
-        if self.tail_left > 0 and guard_level is not None and self.value_function is not None:
-            if 0.0 <= float(self.value_function.value(state)) < guard_level:
-                self._controls, self._states, self._end_state, self._next = None, None, None, 0
+        value = (float(self.value_function.value(state))
+                 if self.tail_left > 0 and self.value_function is not None else None)
+        if value is not None and guard_level is not None and 0.0 <= value < guard_level:
+            self._controls, self._states, self._end_state, self._next = None, None, None, 0
         if self.tail_left > 0:
             self._announce_tail_end()
             j = self._next
             control = self._controls[j].copy()
             if self.tail_control is not None and self._states is not None and j + 1 < len(self._states):
                 control = np.asarray(self.tail_control(state, self._states[j], self._states[j + 1], control,
-                                                       self.time_step), dtype=float)
+                                                       self.time_step, value is not None and value < 0.0),
+                                     dtype=float)
             self._next += 1
             return control, ControlSource.PLAN_TAIL
         if self.value_function is not None:

@@ -83,8 +83,8 @@ class ProblemBuilder(Protocol):
         """Upper control bounds."""
         ...
 
-    # Optional: ``tail_control(state, planned_state, planned_next_state, planned_control, time_step)``,
-    # the control a fallback tail step applies at the actual state (see FeasiblePlanFallback);
+    # Optional: ``tail_control(state, planned_state, planned_next_state, planned_control, time_step,
+    # as_planned)``, the control a fallback tail step applies at the actual state (see FeasiblePlanFallback);
     # without it the tail applies the planned controls open loop.
 
 

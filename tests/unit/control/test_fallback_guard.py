@@ -76,3 +76,42 @@ def test_without_a_level_the_tail_runs_out_first():
 def test_the_guard_is_on_for_arms_and_off_for_planar_systems():
     assert arm_settings(load_shipped("kuka")).tail_guard
     assert not MpcSettings().tail_guard
+
+
+def test_outside_the_set_the_tail_is_told_to_follow_the_plan_as_planned():
+    seen = []
+
+    def tail_control(state, planned, planned_next, control, time_step, as_planned):
+        seen.append(as_planned)
+        return control
+
+    fallback = FeasiblePlanFallback(_Value(), tail_control, 0.01)  # type: ignore[arg-type]
+    fallback.accept(np.zeros((4, 1)), np.zeros((5, 1)))
+    for x in (0.5, -0.01, 0.2):
+        fallback.next_control(np.array([x]))
+    assert seen == [False, True, False]
+
+
+def test_a_perturbed_plant_that_braked_into_the_table_from_outside_the_set_arrives(monkeypatch):
+    """panda_people at +/-10 % with the observer, trial 267 of 300 (seed 0): the tail, started outside the
+    braking set, shrank the plan's accelerations to keep the held torque's drift in the box, ended 0.058 m
+    outside the set and braked into the table (45 mm deep by its spheres, 7 mm by the meshes).  Realised as
+    planned it arrives.  On the compiled nodes, as the study ran it (the Python nodes' round-off gives
+    another rollout, which arrives either way)."""
+    monkeypatch.setenv("SVMPC_NODE_BACKEND", "native")
+    from svmpc.control.arm_controllers import braking_value_function
+    from svmpc.scenarios.arm_scenario import load_arm_scenario
+    from svmpc.scenarios.arm_setup import build_arm
+    from svmpc.studies.arm_trial import PlantError, initial_states
+    from svmpc.studies.arm_trial_batch import ArmStudyWorkload, run_arm_trial
+
+    from shipped_files import REPO_ROOT
+
+    scenario = load_arm_scenario(REPO_ROOT / "examples" / "arms" / "panda_people.toml")
+    robot = build_arm(scenario)
+    x0 = initial_states(scenario, robot, braking_value_function(scenario, robot), 300, "uniform")[267]
+    workload = ArmStudyWorkload(scenario, "braking", arm_settings(scenario), PlantError(0.0, 0.0, 0.1), False,
+                                "mesh", True, "svmpc", False)
+    result = run_arm_trial(workload.build(), ("sv-mpc-braking", 267, x0))
+    assert not result.collided and result.min_distance > 0.0 and not result.mesh_collided
+    assert result.arrived

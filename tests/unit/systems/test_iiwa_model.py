@@ -165,3 +165,22 @@ def test_tail_tracking_keeps_the_plant_on_the_plans_speeds(scenario: ArmScenario
     # open loop the speed error grows every step; tracked, it stays the first step's (no accumulation)
     assert errors["open loop"] > 5.0 * first
     assert errors["tracked"] < first + 2e-3
+
+
+def test_tail_as_planned_realises_the_plans_acceleration(scenario: ArmScenario, robot: FixedBaseArm) -> None:
+    """Outside the braking set the tail realises the plan's mean acceleration (within the box) on the model,
+    whatever the held torque's drift does to the box during the step; inside it may shrink the target."""
+    from svmpc.control.arm_problem import ArmProblemBuilder
+
+    builder = ArmProblemBuilder.from_scenario(scenario, robot)
+    dt, sub, n = scenario.task.time_step, scenario.task.plant_substeps, robot.nq
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        q = rng.uniform(0.5 * robot.q_lower, 0.5 * robot.q_upper)
+        v = rng.uniform(-0.7 * robot.v_max, 0.7 * robot.v_max)
+        a = rng.uniform(builder.a_lo, builder.a_hi)
+        x, x_next = np.concatenate([q, v]), np.concatenate([q + dt * (v + dt * a), v + dt * a])
+        tau = builder.tail_control(x, x, x_next, np.zeros(n), dt, True)
+        want = np.clip(robot.zoh_torque(q, v, a, dt, sub), -builder.tau_max, builder.tau_max)
+        np.testing.assert_allclose(tau, want)
+        assert np.all(np.abs(builder.tail_control(x, x, x_next, np.zeros(n), dt, False)) <= builder.tau_max + 1e-12)
