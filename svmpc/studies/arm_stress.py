@@ -45,6 +45,7 @@ from svmpc.safety.arm_goal_reach import goal_witness
 from svmpc.safety.value_function import SafetyValueFunction
 from svmpc.scenarios.arm_scenario import ArmScenario
 from svmpc.scenarios.arm_setup import arm_collision, build_arm, mesh_referee
+from svmpc.simulation.closed_loop import run_closed_loop
 from svmpc.studies.arm_compare import arm_run_scenario
 from svmpc.studies.arm_run_identity import arm_run_identity
 from svmpc.studies.arm_trial import REFEREES, ArmPlant, initial_states, segment_hits_obstacle
@@ -346,20 +347,25 @@ def run_arm_stress_job(context: ArmStressContext, job: tuple[str, ArmStressTrial
     plant = ArmPlant(scenario, robot, referee=context.referee)
     n = robot.nq
     x0 = np.array(trial.initial_state)
-    q, v = x0[:n].copy(), x0[n:].copy()
     schedule = {change.step: change for change in trial.goals}
-    goal = np.array(scenario.task.goal, dtype=float)
-    arrival: int | None = None  # the first step count at which the arm is at its current goal, at rest
-    for k in range(scenario.task.steps):
+    at = {"goal": np.array(scenario.task.goal, dtype=float), "arrival": None, "x": x0}
+    # "arrival": the first step count at which the arm is at its current goal, at rest
+
+    def before_step(k: int, _x: np.ndarray, controller: Any) -> None:
         change = schedule.get(k)
         if change is not None:
             controller.set_task(ArmGoalTask(goal=change.goal, terminal_weight=change.weight))
-            goal = np.array(change.goal)
-            arrival = None
-        u, _ = controller.step(np.concatenate([q, v]))
-        q, v = plant.step(q, v, u)
-        if arrival is None and scenario.task.arrived(float(np.linalg.norm(robot.ee_position(q) - goal)), v):
-            arrival = k + 1
+            at["goal"], at["arrival"] = np.array(change.goal), None
+
+    def after_step(k: int, x: np.ndarray, _controller: Any) -> None:
+        at["x"] = x
+        distance = float(np.linalg.norm(robot.ee_position(x[:n]) - at["goal"]))
+        if at["arrival"] is None and scenario.task.arrived(distance, x[n:]):
+            at["arrival"] = k
+
+    run_closed_loop(controller, plant.closed_loop_plant(), x0, scenario.task.steps, stop_on_failure=False,
+                    before_step=before_step, after_step=after_step)
+    goal, arrival, q = at["goal"], at["arrival"], at["x"][:n]
     reach = goal_witness(robot, context.braking, goal, scenario.task.arrival_radius, context.settings.value_margin,
                          x0[:n], starts=STRESS_WITNESS_STARTS, seed=trial.trial)
     records = controller.records

@@ -31,6 +31,7 @@ from svmpc.control.arm_problem import ArmGoalTask
 from svmpc.control.settings import MpcSettings
 from svmpc.safety.value_function import SafetyValueFunction
 from svmpc.scenarios.arm_scenario import ArmScenario
+from svmpc.simulation.closed_loop import run_closed_loop
 from svmpc.studies.arm_arrival import STOP_RADIUS, stop_velocity_weight  # noqa: F401 (STOP_RADIUS: re-exported)
 from svmpc.studies.arm_trial import ArmPlant, TrialResult
 from svmpc.systems.fixed_base_arm import FixedBaseArm
@@ -89,49 +90,52 @@ def run_arm_task(method: str, scenario: ArmScenario, robot: FixedBaseArm,
     dt = scenario.task.time_step
     controller = make_arm_controller(scenario, value_function, settings, robot)
     plant = ArmPlant(scenario, robot)
-    q, v = initial_state[:n].copy(), initial_state[n:].copy()
-    p = robot.ee_position(q)
+    p = robot.ee_position(initial_state[:n])
     holder = ArmTaskHolder(controller, task if task is not None else hold_arm_task(p), arm_goal_cost)
     clock = LoopClock(dt, realtime)
     path = [tuple(float(c) for c in p)]
-    applied: int | None = 0 if task is not None else None
-    limit = timeout_steps(holder.spec.timeout if timeout is None else timeout, dt) if task is not None else 0
-    status, arrival, cost = None, None, 0.0
+    run = {"applied": 0 if task is not None else None, "status": None, "arrival": None, "cost": 0.0,
+           "x": np.array(initial_state, dtype=float)}
+    limit = [timeout_steps(holder.spec.timeout if timeout is None else timeout, dt) if task is not None else 0]
+
+    def before_step(k: int, x: np.ndarray, _controller: Any) -> None:
+        clock.tick(k)
+        if background is not None:
+            if k == 0:
+                background.submit(command, 0)
+            for request in background.apply(holder, k):
+                if request.status == ACCEPTED:
+                    run["applied"] = k
+                    limit[0] = timeout_steps(holder.spec.timeout if timeout is None else timeout, dt)
+        holder.update(k, robot.ee_position(x[:n]))
+
+    def after_step(done: int, x: np.ndarray, _controller: Any) -> None:
+        run["x"] = x
+        p_now = robot.ee_position(x[:n])
+        path.append(tuple(float(c) for c in p_now))
+        distance = float(np.linalg.norm(p_now - np.array(holder.spec.goal.position)))
+        run["cost"] += dt * distance
+        applied = run["applied"]
+        if plant.entered or plant.limits_bad:
+            run["status"] = FAILED
+        elif applied is not None:
+            spec = holder.spec
+            if (holder.on_final_target and distance <= spec.arrival_radius
+                    and float(np.max(np.abs(x[n:]))) <= spec.arrival_speed):
+                run["status"], run["arrival"] = ARRIVED, done
+            elif done - applied >= limit[0]:
+                run["status"] = TIMED_OUT
+        elif background is not None and background.pending == 0 and background.requests:
+            run["status"] = NO_TASK
+
     try:
-        for k in range(max_steps):
-            clock.tick(k)
-            if background is not None:
-                if k == 0:
-                    background.submit(command, 0)
-                for request in background.apply(holder, k):
-                    if request.status == ACCEPTED:
-                        applied = k
-                        limit = timeout_steps(holder.spec.timeout if timeout is None else timeout, dt)
-            holder.update(k, p)
-            u, _ = controller.step(np.concatenate([q, v]))
-            q, v = plant.step(q, v, u)
-            p = robot.ee_position(q)
-            path.append(tuple(float(c) for c in p))
-            distance = float(np.linalg.norm(p - np.array(holder.spec.goal.position)))
-            cost += dt * distance
-            if plant.entered or plant.limits_bad:
-                status = FAILED
-                break
-            if applied is not None:
-                spec = holder.spec
-                if (holder.on_final_target and distance <= spec.arrival_radius
-                        and float(np.max(np.abs(v))) <= spec.arrival_speed):
-                    status, arrival = ARRIVED, k + 1
-                    break
-                if k + 1 - applied >= limit:
-                    status = TIMED_OUT
-                    break
-            elif background is not None and background.pending == 0 and background.requests:
-                status = NO_TASK
-                break
+        run_closed_loop(controller, plant.closed_loop_plant(), initial_state, max_steps, stop_on_failure=False,
+                        before_step=before_step, after_step=after_step,
+                        stop_when=lambda _k, _x: run["status"] is not None)
     finally:
         if background is not None:
             background.close()
+    status, arrival, cost, applied, v = run["status"], run["arrival"], run["cost"], run["applied"], run["x"][n:]
     steps = len(path) - 1
     goal = np.array(holder.spec.goal.position)
     final = float(np.linalg.norm(np.array(path[-1]) - goal))
