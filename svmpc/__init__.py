@@ -16,6 +16,7 @@ The public API (imported lazily, so ``import svmpc`` stays cheap)::
     controller = svmpc.Controller.for_scenario(scenario, value)
     u, record = controller.step(x)                             # one SV-MPC step from the state x
     result = svmpc.run_rollout(scenario, value, x)             # SV-MPC on the RK4 plant
+    report = svmpc.run_study(scenario)                         # SV-MPC against the baseline, seeded trials
 
     arm = svmpc.load_scenario("examples/arms/panda_table.toml")  # an arm: the same four calls
     braking = svmpc.compute_value(arm)                         # its certified braking set V_b
@@ -65,7 +66,8 @@ _EXPORTS = {
     "Controller": "svmpc.control.scenario_controller",
     "scenario_plant": "svmpc.simulation.system_plant", "run_rollout": "svmpc.studies.scenario_study",
     "compare_methods": "svmpc.studies.scenario_study",
-    "run_study": "svmpc.studies.scenario_study", "StudyConfig": "svmpc.studies.scenario_study",
+    "run_study": "svmpc.studies.study_engine", "StudyConfig": "svmpc.studies.scenario_study",
+    "ArmStudyConfig": "svmpc.studies.arm_study",
     "ScenarioSource": "svmpc.studies.scenario_study", "draw_initial_states": "svmpc.studies.scenario_study",
     "check_safe_policy": "svmpc.simulation.safe_policy_rollouts",
     "DisturbanceDraw": "svmpc.simulation.disturbance_models",

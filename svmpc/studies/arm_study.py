@@ -31,7 +31,8 @@ from svmpc.control.arm_controllers import arm_settings, braking_value_function
 from svmpc.control.settings import MpcSettings
 from svmpc.errors import ConfigError
 from svmpc.execution import Executor, JobBatch, RecordSettings
-from svmpc.execution.batch_run import run_batch
+from svmpc.config.limits import check_trials
+from svmpc.execution.batch_run import BatchRun
 from svmpc.safety.arm_goal_reach import GoalReach, goal_witness
 from svmpc.safety.value_function import SafetyValueFunction
 from svmpc.scenarios.arm_scenario import ArmScenario
@@ -39,9 +40,10 @@ from svmpc.scenarios.arm_setup import build_arm
 from svmpc.systems.fixed_base_arm import FixedBaseArm
 from svmpc.studies.arm_movers import REST_SPEED, initial_mover_margin
 from svmpc.studies.arm_plants import describe_plant
-from svmpc.studies.arm_trial import PLANTS, REFEREES, PlantError, TrialResult, initial_states
+from svmpc.studies.arm_trial import ARM_STARTS, PLANTS, REFEREES, PlantError, TrialResult, initial_states
 from svmpc.studies.arm_trial_batch import (ArmStudyWorkload, ArmTrialCheck, ArmTrialContext, run_arm_trial,
                                            study_value_functions)
+from svmpc.studies.study_engine import StudyTrials, run_study_kind
 
 
 @dataclass(frozen=True)
@@ -141,6 +143,111 @@ class StudyResult:
         return {"pairs": len(pairs), "lower_cost_share": float(np.mean(diff < -1e-6)),
                 "mean_cost_difference": float(diff.mean()), "median_cost_difference": float(np.median(diff))}
 
+    @property
+    def results(self) -> dict:
+        """results.json's content."""
+        return results_payload(self)
+
+    @property
+    def table(self) -> str:
+        """table.md's content."""
+        return format_table(self)
+
+    def write(self, out: Path) -> list[Path]:
+        """results.json and table.md in ``out`` (the figures: :func:`svmpc.plots.arm_figures.write_figures`)."""
+        return write_outputs(self, out)
+
+
+@dataclass(frozen=True)
+class ArmStudyConfig:
+    """What an arm study runs: trials (default: the scenario's), SV-MPC's value, the plant and the judges."""
+
+    trials: int | None = None  # initial states (default: the scenario's [initial_states] count)
+    value: str = "braking"  # SV-MPC's value (svmpc.studies.arm_values); "none": the baseline only
+    steps: int | None = None  # the task's timeout in steps (default: the task's)
+    friction: PlantError | None = None  # what the plant has that the model lacks
+    workers: int = 1
+    referee: str = "mesh"  # "mesh": the URDF's collision meshes also judge every substep; "none"
+    torque_observer: bool = False  # a joint-torque observer between the controller and the plant
+    plant: str = "svmpc"  # the closed loops' plant (PLANTS)
+    baseline: bool = True  # also run the baseline
+    starts: str = "uniform"  # ARM_STARTS: the scenario's box, or its states pushed into the boundary band
+    record_replay: bool = False  # keep trial 0's joint path and plans (for a replay)
+
+    def __post_init__(self) -> None:
+        if self.referee not in REFEREES:
+            raise ConfigError(f"referee must be one of {', '.join(REFEREES)}, got {self.referee!r}")
+        if self.plant not in PLANTS:
+            raise ConfigError(f"plant must be one of {', '.join(PLANTS)}, got {self.plant!r}")
+        if self.starts not in ARM_STARTS:
+            raise ConfigError(f"starts must be one of {', '.join(ARM_STARTS)} for an arm, got {self.starts!r}")
+        if not self.baseline and self.value == "none":
+            raise ConfigError("value 'none' runs the baseline only; it cannot be left out as well")
+        if self.trials is not None:
+            check_trials(self.trials)
+        if self.workers < 1:
+            raise ConfigError(f"workers must be >= 1, got {self.workers}")
+
+
+class ArmStudy:
+    """The arm kind of :mod:`svmpc.studies.study_engine`: the baseline (unless left out) and SV-MPC (unless
+    ``value == "none"``) from the same initial states, on the arm's plant.
+
+    Any value other than braking runs beside SV-MPC with the braking set, so the
+    table compares the two on the same states.
+    Each trial is a pure function of its job, so the results are the same on any executor.
+    ``referee`` "mesh" also judges every plant substep by the URDF's collision meshes
+    (:class:`~svmpc.geometry.mesh_referee.MeshReferee`; success stays the spheres'), "none" does not.
+    ``starts`` "band" draws the initial states in the braking set's boundary band
+    (:func:`~svmpc.studies.arm_trial.initial_states`).
+    ``plant`` "svmpc" runs the closed loops on :class:`ArmPlant`, "mujoco" in MuJoCo
+    (:class:`~svmpc.studies.arm_plants.MujocoArmPlant`; the trials also carry MuJoCo's contact verdicts).
+    """
+
+    def __init__(self, scenario: ArmScenario, config: ArmStudyConfig, settings: MpcSettings | None = None):
+        if config.steps is not None:
+            scenario = scenario.with_task(scenario.task.with_steps(config.steps))
+        self.scenario, self.config = scenario, config
+        self.robot = build_arm(scenario)
+        self.settings = settings or arm_settings(scenario)
+        self.braking = braking_value_function(scenario, self.robot)
+        self.x0s = np.zeros((0, 0))
+        self.methods: dict[str, SafetyValueFunction | None] = {}
+        self.plant_text = ""
+
+    def trials(self) -> StudyTrials:
+        scenario, robot, config = self.scenario, self.robot, self.config
+        self.x0s = initial_states(scenario, robot, self.braking, config.trials, config.starts)
+        self.plant_text = describe_plant(config.plant, scenario, robot)  # MuJoCo's: its model is built (and checked) here first
+        self.methods = study_value_functions(config.value, scenario, robot, self.braking, config.baseline)
+        friction = None if config.friction is None or config.friction.is_zero else config.friction
+        workload = ArmStudyWorkload(scenario, config.value, self.settings, friction, config.record_replay,
+                                    config.referee, config.torque_observer, config.plant, config.baseline,
+                                    config.starts)
+        jobs = [(method, i, x0) for method in self.methods for i, x0 in enumerate(self.x0s)]
+        batch = JobBatch(run_arm_trial, workload, "arm trials",
+                         local_context=ArmTrialContext(workload, robot, self.methods),
+                         check=ArmTrialCheck(robot, scenario.task.steps, config.record_replay, config.referee != "none",
+                                             scenario.task.time_step, contacts=config.plant == "mujoco",
+                                             self_collision=scenario.self_collision, movers=bool(scenario.movers)))
+        return StudyTrials(batch, jobs, workload.fingerprint_description(len(self.x0s)))
+
+    def report(self, run: BatchRun, log: Callable[[str], None]) -> "StudyResult":
+        scenario, robot, braking, x0s = self.scenario, self.robot, self.braking, self.x0s
+        done: list[TrialResult] = run.results
+        results = {method: done[k * len(x0s):(k + 1) * len(x0s)] for k, method in enumerate(self.methods)}
+        summaries = {m: summarise(m, r) for m, r in results.items()}
+        notes = {m: vf.describe() for m, vf in self.methods.items() if vf is not None and hasattr(vf, "describe")}
+        if scenario.movers:
+            notes["movers"] = (f"the braking certificate against each trial's movers at its start, min W(x0; 0) = "
+                               f"{initial_mover_margin(scenario, braking, x0s):+.3f} m (>= 0: every start is certified)")
+        torque_margin = min(braking.torque_margin(x) for x in x0s)
+        box_margin = min(braking.box_margin(x, np.array(scenario.acceleration_lower),
+                                            np.array(scenario.acceleration_upper)) for x in x0s)
+        return StudyResult(scenario, x0s, results, summaries, torque_margin, box_margin, notes,
+                           study_goal_reach(scenario, robot, braking, self.settings.value_margin), self.config.plant,
+                           self.plant_text)
+
 
 def run_study(
     scenario: ArmScenario | None = None,
@@ -161,65 +268,23 @@ def run_study(
     baseline: bool = True,
     starts: str = "uniform",
 ) -> StudyResult:
-    """Run the baseline (unless ``baseline`` is False) and (unless ``value == "none"``) SV-MPC from the same
-    initial states.
+    """:class:`ArmStudy` (default: the paper's iiwa, ``kuka``) on the study engine, its options as keywords
+    (``progress("arm trials", done, total)``).
 
-    Any value other than braking runs beside SV-MPC with the braking set, so the
-    table compares the two on the same states (``progress("arm trials", done, total)``).
     The trials are one :class:`~svmpc.execution.JobBatch`: ``executor`` runs them
     (default: a local pool of ``workers``, this process for one), ``record`` keeps
-    the finished ones as they complete (``--resume`` skips them).  Each trial is a
-    pure function of its job, so the results are the same on any executor.
-    ``referee`` "mesh" also judges every plant substep by the URDF's collision meshes
-    (:class:`~svmpc.geometry.mesh_referee.MeshReferee`; success stays the spheres'), "none" does not.
-    ``starts`` "band" draws the initial states in the braking set's boundary band
-    (:func:`~svmpc.studies.arm_trial.initial_states`).
-    ``plant`` "svmpc" runs the closed loops on :class:`ArmPlant`, "mujoco" in MuJoCo
-    (:class:`~svmpc.studies.arm_plants.MujocoArmPlant`; the trials also carry MuJoCo's contact verdicts).
-    """
-    if referee not in REFEREES:
-        raise ConfigError(f"referee must be one of {', '.join(REFEREES)}, got {referee!r}")
-    if plant not in PLANTS:
-        raise ConfigError(f"plant must be one of {', '.join(PLANTS)}, got {plant!r}")
-    if not baseline and value == "none":
-        raise ConfigError("value 'none' runs the baseline only; it cannot be left out as well")
+    the finished ones as they complete (``--resume`` skips them)."""
+    config = ArmStudyConfig(trials, value, steps, friction, workers, referee, torque_observer, plant, baseline,
+                            starts, record_replay)
     if scenario is None:
         from svmpc.scenarios.shipped import load_shipped
 
         scenario = load_shipped("kuka")  # the paper's iiwa
-    if steps is not None:
-        task = scenario.task
-        scenario = scenario.with_task(
-            task.with_steps(steps))
-    robot = build_arm(scenario)
-    settings = settings or arm_settings(scenario)
-    braking = braking_value_function(scenario, robot)
-    x0s = initial_states(scenario, robot, braking, trials, starts)
-    torque_margin = min(braking.torque_margin(x) for x in x0s)
-    box_margin = min(braking.box_margin(x, np.array(scenario.acceleration_lower), np.array(scenario.acceleration_upper))
-                     for x in x0s)
-    plant_text = describe_plant(plant, scenario, robot)  # MuJoCo's: its model is built (and checked) here first
-    methods = study_value_functions(value, scenario, robot, braking, baseline)
-    friction = None if friction is None or friction.is_zero else friction
-    workload = ArmStudyWorkload(scenario, value, settings, friction, record_replay, referee, torque_observer, plant,
-                                baseline, starts)
-    jobs = [(method, i, x0) for method in methods for i, x0 in enumerate(x0s)]
-    batch = JobBatch(run_arm_trial, workload, "arm trials", local_context=ArmTrialContext(workload, robot, methods),
-                     check=ArmTrialCheck(robot, scenario.task.steps, record_replay, referee != "none",
-                                         scenario.task.time_step, contacts=plant == "mujoco",
-                                         self_collision=scenario.self_collision, movers=bool(scenario.movers)))
     report = None if progress is None else (lambda done, total: progress("arm trials", done, total))
-    done: list[TrialResult] = run_batch(batch, jobs, executor=executor, workers=workers, record=record,
-                                        description=workload.fingerprint_description(len(x0s)), progress=False,
-                                        log=log, on_complete=report).results
-    results = {method: done[k * len(x0s):(k + 1) * len(x0s)] for k, method in enumerate(methods)}
-    summaries = {m: summarise(m, r) for m, r in results.items()}
-    notes = {m: vf.describe() for m, vf in methods.items() if vf is not None and hasattr(vf, "describe")}
-    if scenario.movers:
-        notes["movers"] = (f"the braking certificate against each trial's movers at its start, min W(x0; 0) = "
-                           f"{initial_mover_margin(scenario, braking, x0s):+.3f} m (>= 0: every start is certified)")
-    return StudyResult(scenario, x0s, results, summaries, torque_margin, box_margin, notes,
-                       study_goal_reach(scenario, robot, braking, settings.value_margin), plant, plant_text)
+    result = run_study_kind(ArmStudy(scenario, config, settings), executor=executor, workers=workers, record=record,
+                            progress=False, log=log, on_complete=report)
+    assert isinstance(result, StudyResult)
+    return result
 
 
 def study_goal_reach(scenario: ArmScenario, robot: FixedBaseArm, braking: SafetyValueFunction,
@@ -229,10 +294,9 @@ def study_goal_reach(scenario: ArmScenario, robot: FixedBaseArm, braking: Safety
                         np.array(scenario.initial_states.posture), seed=scenario.initial_states.seed)
 
 
-def write_outputs(result: StudyResult, out: Path) -> list[Path]:
-    """results.json and table.md in ``out`` (the figures: :func:`svmpc.plots.arm_figures.write_figures`)."""
-    out.mkdir(parents=True, exist_ok=True)
-    payload = {
+def results_payload(result: StudyResult) -> dict:
+    """The study as JSON-compatible data (results.json)."""
+    return {
         "scenario": result.scenario.to_dict(),
         "plant": {"name": result.plant, "description": result.plant_description},
         "initial_states": result.initial_states.tolist(),
@@ -251,8 +315,13 @@ def write_outputs(result: StudyResult, out: Path) -> list[Path]:
             for m, rs in result.trials.items()
         },
     }
+
+
+def write_outputs(result: StudyResult, out: Path) -> list[Path]:
+    """results.json and table.md in ``out`` (the figures: :func:`svmpc.plots.arm_figures.write_figures`)."""
+    out.mkdir(parents=True, exist_ok=True)
     paths = [out / "results.json", out / "table.md"]
-    write_text_atomic(paths[0], json.dumps(payload, indent=1) + "\n")
+    write_text_atomic(paths[0], json.dumps(results_payload(result), indent=1) + "\n")
     write_text_atomic(paths[1], format_table(result))
     return paths
 

@@ -25,7 +25,7 @@ from svmpc.control.scenario_controller import controller_for_scenario
 from svmpc.errors import ConfigError
 from svmpc.geometry.planar_shapes import shape_corners
 from svmpc.execution import Executor, JobBatch, RecordSettings, StagedFile
-from svmpc.execution.batch_run import run_batch
+from svmpc.execution.batch_run import BatchRun
 from svmpc.execution.result_checks import expect_equal, expect_failure_step, expect_states, expect_type, expect_vector
 from svmpc.safety.grid_certificate import DEFAULT_BAND, certificate_of, certified_level
 from svmpc.safety.grid_value_function import GridValueFunction
@@ -38,6 +38,7 @@ from svmpc.simulation.metrics import higher_cost_share, percentiles_ms, referee_
 from svmpc.simulation.system_plant import check_referee, scenario_plant
 from svmpc.studies.mover_trials import reach_columns, run_mover_trial
 from svmpc.studies.planar_outcome import TrialOutcome, outcome_of
+from svmpc.studies.study_engine import StudyTrials, run_study_kind
 
 CLOSED_LOOP_BETA = 1e-6  # confidence 1 - beta of the study's closed-loop scenario bound (as verify's default)
 STARTS = ("uniform", "band", "corner")  # where a study's initial states are drawn (StudyConfig.starts)
@@ -231,6 +232,65 @@ def check_trial(job: tuple[int, Method, np.ndarray], outcome: Any) -> None:
 
 
 # ---------------------------------------------------------------- driver side
+@dataclass(frozen=True)
+class PlanarStudyReport:
+    """A planar study's report: ``results`` (results.json), the rollouts' ``outcomes``, ``table`` and ``write``."""
+
+    results: dict[str, Any]
+    outcomes: list[TrialOutcome]
+
+    @property
+    def table(self) -> str:
+        from svmpc.studies.study_report import markdown_table
+
+        return markdown_table(self.results)
+
+    def write(self, out: Path) -> list[Path]:
+        """results.json and table.md in ``out``."""
+        from svmpc.studies.study_report import write_results
+
+        return list(write_results(self.results, out))
+
+
+class PlanarStudy:
+    """The planar kind of :mod:`svmpc.studies.study_engine`: starts drawn from the certified set of a grid
+    value, SV-MPC and the baseline at every horizon, rollouts on the scenario's RK4 plant (the referee
+    judging the continuous path)."""
+
+    def __init__(self, source: ScenarioSource, value_path: Path, config: StudyConfig, study_name: str = "study"):
+        self.source, self.value_path, self.config, self.study_name = source, Path(value_path), config, study_name
+        self.value_function = source.load_value(value_path)
+        self.methods = study_methods(config.horizons, config.baseline)
+        self.initial_states = np.zeros((0, 0))
+
+    def trials(self) -> StudyTrials:
+        scenario, vf, config = self.source.scenario, self.value_function, self.config
+        self.initial_states = draw_initial_states(
+            scenario, vf, config.trials, config.seed, band=DEFAULT_BAND if config.starts == "band" else None,
+            corner_radius=CORNER_RADIUS if config.starts == "corner" else None)
+        jobs = [(trial, method, self.initial_states[trial]) for method in self.methods
+                for trial in range(config.trials)]
+        batch = JobBatch(run_trial, StudyWorkload(self.source, StagedFile.read(self.value_path), config.referee),
+                         "rollouts", local_context=StudyContext(scenario, vf, config.referee), check=check_trial)
+        description = {"study": self.study_name, "scenario": scenario.to_dict(),
+                       "safety_hash": vf.metadata.get("safety_hash"), "value_sha256": batch.workload.value.sha256,
+                       "trials": config.trials, "horizons": list(config.horizons), "seed": config.seed,
+                       "referee": config.referee}
+        if config.starts != "uniform":  # a uniform study's fingerprint is what it was before starts existed
+            description["starts"] = config.starts
+        if not config.baseline:
+            description["baseline"] = False
+        return StudyTrials(batch, jobs, description, in_process=not self.source.rebuildable)
+
+    def report(self, run: BatchRun, log: Callable[[str], None]) -> PlanarStudyReport:
+        scenario = self.source.scenario
+        outcomes: list[TrialOutcome] = sorted(run.results, key=lambda o: (o.method, o.trial))
+        log(f"{len(run.results)} rollouts of {scenario.task.steps} steps in {run.wall:.1f} s on {run.where}")
+        results = assemble_results(scenario, self.value_function, self.config, self.methods, self.initial_states,
+                                   outcomes, run.wall, self.study_name)
+        return PlanarStudyReport(results, outcomes)
+
+
 def run_study(
     source: ScenarioSource,
     value_path: Path,
@@ -241,33 +301,16 @@ def run_study(
     executor: Executor | None = None,
     record: RecordSettings | None = None,
 ) -> tuple[dict[str, Any], list[TrialOutcome]]:
-    """Run every method on the same seeded initial states; return the results and the outcomes.
+    """Run every method on the same seeded initial states; return the results and the outcomes
+    (:class:`PlanarStudy` on the study engine; ``svmpc.run_study`` takes either kind).
 
     ``executor`` runs the rollouts (default: a local pool of ``config.workers``);
     ``record`` keeps the finished rollouts as they complete (``--resume`` skips them).
     """
-    scenario = source.scenario
-    vf = source.load_value(value_path)
-    initial_states = draw_initial_states(scenario, vf, config.trials, config.seed,
-                                         band=DEFAULT_BAND if config.starts == "band" else None,
-                                         corner_radius=CORNER_RADIUS if config.starts == "corner" else None)
-    methods = study_methods(config.horizons, config.baseline)
-    jobs = [(trial, method, initial_states[trial]) for method in methods for trial in range(config.trials)]
-    batch = JobBatch(run_trial, StudyWorkload(source, StagedFile.read(value_path), config.referee), "rollouts",
-                     local_context=StudyContext(scenario, vf, config.referee), check=check_trial)
-    description = {"study": study_name, "scenario": scenario.to_dict(), "safety_hash": vf.metadata.get("safety_hash"),
-                   "value_sha256": batch.workload.value.sha256, "trials": config.trials,
-                   "horizons": list(config.horizons), "seed": config.seed, "referee": config.referee}
-    if config.starts != "uniform":  # a uniform study's fingerprint is what it was before starts existed
-        description["starts"] = config.starts
-    if not config.baseline:
-        description["baseline"] = False
-    run = run_batch(batch, jobs, executor=executor, workers=config.workers, in_process=not source.rebuildable,
-                    record=record, description=description, progress=progress, log=log)
-    outcomes: list[TrialOutcome] = sorted(run.results, key=lambda o: (o.method, o.trial))
-    log(f"{len(jobs)} rollouts of {scenario.task.steps} steps in {run.wall:.1f} s on {run.where}")
-    results = assemble_results(scenario, vf, config, methods, initial_states, outcomes, run.wall, study_name)
-    return results, outcomes
+    report = run_study_kind(PlanarStudy(source, value_path, config, study_name), executor=executor,
+                            workers=config.workers, record=record, progress=progress, log=log)
+    assert isinstance(report, PlanarStudyReport)
+    return report.results, report.outcomes
 
 
 def assemble_results(
