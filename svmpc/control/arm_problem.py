@@ -251,8 +251,8 @@ class ArmProblemBuilder:
         ``as_planned`` (the state is outside the braking set, where braking is not certified and the plan
         is): the plan's acceleration within the whole box, neither cut to the braking share nor shrunk.  On
         ``panda_people`` at +/-10 % (trial 267) the shrink, which cannot undo a drift that comes from the
-        state, cut the target to a third for 14 steps; the arm ended 0.058 m outside the set and braked into
-        the table."""
+        state, cut the target to a third for 14 steps; the arm ended 0.058 m outside the set and braked into a
+        static obstacle."""
         n = self.n
         a = (planned_next[n:] - planned[n:]) / time_step
         share = 1.0 if as_planned else self.braking_fraction

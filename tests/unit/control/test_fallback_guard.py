@@ -92,10 +92,10 @@ def test_outside_the_set_the_tail_is_told_to_follow_the_plan_as_planned():
     assert seen == [False, True, False]
 
 
-def test_a_perturbed_plant_that_braked_into_the_table_from_outside_the_set_arrives(monkeypatch):
+def test_a_perturbed_plant_that_braked_into_an_obstacle_from_outside_the_set_arrives(monkeypatch):
     """panda_people at +/-10 % with the observer, trial 267 of 300 (seed 0): the tail, started outside the
     braking set, shrank the plan's accelerations to keep the held torque's drift in the box, ended 0.058 m
-    outside the set and braked into the table (45 mm deep by its spheres, 7 mm by the meshes).  Realised as
+    outside the set and braked into a static obstacle (45 mm deep by its spheres, 7 mm by the meshes).  Realised as
     planned it arrives.  On the compiled nodes, as the study ran it (the Python nodes' round-off gives
     another rollout, which arrives either way)."""
     monkeypatch.setenv("SVMPC_NODE_BACKEND", "native")
