@@ -54,7 +54,7 @@ def arm(
     from svmpc.scenarios.arm_scenario import load_arm_scenario
     from svmpc.plots.arm_figures import write_figures
     from svmpc.errors import ConfigError
-    from svmpc.studies.arm_study import format_table, run_study, write_outputs
+    from svmpc.studies.arm_study import run_study
     from svmpc.studies.arm_trial import ARM_STARTS, PLANTS, REFEREES, PlantError
 
     if trials is not None:
@@ -87,13 +87,13 @@ def arm(
                            record_replay=replay, friction=plant_friction, executor=executor,
                            record=job_record(out, resume), log=typer.echo, referee=referee,
                            torque_observer=observer, plant=plant, baseline=baseline, starts=starts)
-    paths = write_outputs(result, out) + write_figures(result, out)
+    paths = result.write(out) + write_figures(result, out)
     paths.append(_spheres_figure(result, out / "spheres.png"))
     if replay:
         from svmpc.plots.arm_study_replay import write_study_replay
 
         paths += write_study_replay(result, out)
-    typer.echo(format_table(result))
+    typer.echo(result.table)
     typer.echo("wrote " + ", ".join(str(p) for p in paths))
 
 

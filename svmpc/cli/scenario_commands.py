@@ -255,8 +255,9 @@ def study(
     from svmpc.safety.scenario_value import resolve_value
     from svmpc.scenarios import load_scenario
     from svmpc.studies.example_trials import example_rollouts, pick_example_trial, rollouts_of
-    from svmpc.studies.study_report import table_rows, write_results
-    from svmpc.studies.scenario_study import ScenarioSource, StudyConfig, run_study, study_methods
+    from svmpc.studies.study_report import table_rows
+    from svmpc.studies.scenario_study import PlanarStudy, ScenarioSource, StudyConfig, study_methods
+    from svmpc.studies.study_engine import run_study_kind
 
     from svmpc.cli.option_values import check_run_options, parse_horizons
     from svmpc.cli.output_paths import default_run_dir
@@ -277,9 +278,10 @@ def study(
                f"{methods} methods, seed {config.seed}, {config.workers} workers")
     with batch_executor(cluster, config.workers) as executor:
         _, value_path = resolve_value(loaded, value, cache, log=typer.echo)
-        results, outcomes = run_study(ScenarioSource(loaded), value_path, config, log=typer.echo,
-                                      executor=executor, record=job_record(out, resume))
-    json_path, table_path = write_results(results, out)
+        report = run_study_kind(PlanarStudy(ScenarioSource(loaded), value_path, config), executor=executor,
+                                workers=config.workers, record=job_record(out, resume), log=typer.echo)
+    results, outcomes = report.results, report.outcomes  # type: ignore[attr-defined]
+    json_path, table_path = report.write(out)
     from svmpc.safety.scenario_value import load_value
 
     vf = load_value(value_path, loaded)
