@@ -12,7 +12,7 @@ the mesh referee).  :func:`run_study` picks the kind from the scenario.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Callable, Protocol
 
@@ -79,9 +79,11 @@ def run_study(scenario: Any, value: Any = None, config: Any = None, *, executor:
     if isinstance(scenario, ArmScenario):
         from svmpc.studies.arm_study import ArmStudy, ArmStudyConfig
 
-        config = ArmStudyConfig(value=value or "braking") if config is None else config
+        config = ArmStudyConfig() if config is None else config
         if not isinstance(config, ArmStudyConfig):
             raise TypeError(f"an arm scenario's study takes an ArmStudyConfig, not {type(config).__name__}")
+        if value is not None:
+            config = replace(config, value=str(value))
         return run_study_kind(ArmStudy(scenario, config), executor=executor, workers=config.workers,
                               record=record, log=log, progress=False)
     from svmpc.studies.scenario_study import PlanarStudy, ScenarioSource, StudyConfig
@@ -94,5 +96,8 @@ def run_study(scenario: Any, value: Any = None, config: Any = None, *, executor:
         from svmpc.safety.scenario_value import resolve_value
 
         _, value = resolve_value(source.scenario, None, Path(cache), log=log)
+    if not isinstance(value, (str, Path)):
+        raise TypeError("a planar study's value is the path of a saved value (svmpc.save_value_function), "
+                        f"not {type(value).__name__}: its workers load the file")
     return run_study_kind(PlanarStudy(source, Path(value), config), executor=executor, workers=config.workers,
                           record=record, log=log)

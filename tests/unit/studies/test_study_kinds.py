@@ -46,6 +46,8 @@ def test_a_config_of_the_other_kind_is_refused(coarse_dubins_scenario):
         svmpc.run_study(arm, config=StudyConfig())
     with pytest.raises(TypeError, match="StudyConfig"):
         svmpc.run_study(coarse_dubins_scenario, "v.npz", ArmStudyConfig())
+    with pytest.raises(TypeError, match="path of a saved value"):
+        svmpc.run_study(coarse_dubins_scenario, object(), StudyConfig())
 
 
 @pytest.mark.parametrize("fields, message", [({"starts": "corner"}, "starts"), ({"referee": "x"}, "referee"),
