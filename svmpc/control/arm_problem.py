@@ -249,9 +249,10 @@ class ArmProblemBuilder:
         the step (checked on the model's substeps), the target shrinks towards 0 (x0.75, up to 4 times).
 
         ``as_planned`` (the state is outside the braking set, where braking is not certified and the plan
-        is): the plan's acceleration within the whole box, neither cut to the braking share nor shrunk.  On
-        ``panda_people`` at +/-10 % (trial 267) the shrink, which cannot undo a drift that comes from the
-        state, cut the target to a third for 14 steps; the arm ended 0.058 m outside the set and braked into a
+        is): the plan's acceleration within the whole box, not cut to the braking share, and shrunk only
+        when a shrink keeps the box; when none does (the drift comes from the state, which no target
+        undoes), the plan's.  On ``panda_people`` at +/-10 % (trial 267) the shrink that could not keep the
+        box cut the target to a third for 14 steps; the arm ended 0.058 m outside the set and braked into a
         static obstacle."""
         n = self.n
         a = (planned_next[n:] - planned[n:]) / time_step
@@ -261,12 +262,14 @@ class ArmProblemBuilder:
         elif as_planned:
             a = np.clip(a, self.a_lo, self.a_hi)
         q, v = state[:n], state[n:]
-        for _ in range(1 if as_planned else 5):
+        first = None
+        for _ in range(5):
             tau = np.clip(self.robot.zoh_torque(q, v, a, time_step, self.plant_substeps), -self.tau_max, self.tau_max)
-            if as_planned or self._box_excess(q, v, tau, time_step) <= 0.0:
-                break
+            first = tau if first is None else first
+            if self._box_excess(q, v, tau, time_step) <= 0.0:
+                return tau
             a = 0.75 * a
-        return tau
+        return first if as_planned else tau
 
     def _box_excess(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, time_step: float) -> float:
         """How far the held torque's acceleration leaves the box over one step of the model's substeps."""

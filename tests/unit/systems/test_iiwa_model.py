@@ -168,19 +168,26 @@ def test_tail_tracking_keeps_the_plant_on_the_plans_speeds(scenario: ArmScenario
 
 
 def test_tail_as_planned_realises_the_plans_acceleration(scenario: ArmScenario, robot: FixedBaseArm) -> None:
-    """Outside the braking set the tail realises the plan's mean acceleration (within the box) on the model,
-    whatever the held torque's drift does to the box during the step; inside it may shrink the target."""
+    """Outside the braking set the tail realises the plan's mean acceleration (within the whole box) on the
+    model, unless a shrunk target keeps the held torque's acceleration in the box: a shrink that cannot keep
+    the box only leaves the plan."""
     from svmpc.control.arm_problem import ArmProblemBuilder
 
     builder = ArmProblemBuilder.from_scenario(scenario, robot)
     dt, sub, n = scenario.task.time_step, scenario.task.plant_substeps, robot.nq
     rng = np.random.default_rng(7)
-    for _ in range(20):
+    kept = 0
+    for _ in range(40):
         q = rng.uniform(0.5 * robot.q_lower, 0.5 * robot.q_upper)
-        v = rng.uniform(-0.7 * robot.v_max, 0.7 * robot.v_max)
+        v = rng.uniform(-0.9 * robot.v_max, 0.9 * robot.v_max)
         a = rng.uniform(builder.a_lo, builder.a_hi)
         x, x_next = np.concatenate([q, v]), np.concatenate([q + dt * (v + dt * a), v + dt * a])
         tau = builder.tail_control(x, x, x_next, np.zeros(n), dt, True)
-        want = np.clip(robot.zoh_torque(q, v, a, dt, sub), -builder.tau_max, builder.tau_max)
-        np.testing.assert_allclose(tau, want)
+        planned = np.clip(robot.zoh_torque(q, v, a, dt, sub), -builder.tau_max, builder.tau_max)
+        if builder._box_excess(q, v, planned, dt) <= 0.0:  # the plan keeps the box: the plan
+            np.testing.assert_allclose(tau, planned)
+            kept += 1
+        elif not np.allclose(tau, planned):  # else the plan's, or a shrink that keeps the box
+            assert builder._box_excess(q, v, tau, dt) <= 0.0
         assert np.all(np.abs(builder.tail_control(x, x, x_next, np.zeros(n), dt, False)) <= builder.tau_max + 1e-12)
+    assert kept > 0
