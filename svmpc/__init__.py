@@ -64,9 +64,9 @@ _EXPORTS = {
     "GoalDistanceCost": "svmpc.control.task_cost", "SystemProblemBuilder": "svmpc.control.system_problem",
     "MpcController": "svmpc.control.mpc_controller", "MpcSettings": "svmpc.control.settings",
     "Controller": "svmpc.control.scenario_controller",
-    "scenario_plant": "svmpc.simulation.system_plant", "run_rollout": "svmpc.studies.scenario_study",
+    "scenario_plant": "svmpc.simulation.system_plant", "run_rollout": "svmpc.studies.study_kinds",
     "compare_methods": "svmpc.studies.scenario_study",
-    "run_study": "svmpc.studies.study_engine", "StudyConfig": "svmpc.studies.scenario_study",
+    "run_study": "svmpc.studies.study_kinds", "StudyConfig": "svmpc.studies.scenario_study",
     "ArmStudyConfig": "svmpc.studies.arm_study",
     "ScenarioSource": "svmpc.studies.scenario_study", "draw_initial_states": "svmpc.studies.scenario_study",
     "check_safe_policy": "svmpc.simulation.safe_policy_rollouts",
@@ -81,6 +81,7 @@ __all__ = ["__version__", *sorted(_EXPORTS)]
 
 _ALIASES = {  # public name -> the name in its module
     "load_scenario": "load_any_scenario",  # either kind, from a file or a shipped name
+    "run_study": "run_any_study", "run_rollout": "run_any_rollout",  # either kind
 }
 
 

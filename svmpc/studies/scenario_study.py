@@ -397,31 +397,13 @@ def run_rollout(scenario: Scenario, value_function: GridValueFunction, initial_s
     """One closed-loop rollout of SV-MPC (``uses_value``) or the baseline on the scenario's plant.
 
     Returns a :class:`~svmpc.simulation.closed_loop.RolloutResult` (states, controls, per-step
-    records, ``failed``, ``min_margin``, ``cost`` = sum of dt * distance to the goal).  An arm scenario
-    (its task's horizon; ``horizon`` is the planar one) returns the study's
-    :class:`~svmpc.studies.arm_trial.TrialResult` (success, collided, min_distance, cost, fallbacks...).
+    records, ``failed``, ``min_margin``, ``cost`` = sum of dt * distance to the goal).
+    ``svmpc.run_rollout`` (:func:`~svmpc.studies.study_kinds.run_any_rollout`) also takes an arm scenario.
     """
-    from svmpc.scenarios.arm_scenario import ArmScenario
-
-    if isinstance(scenario, ArmScenario):
-        return _arm_rollout(scenario, value_function if uses_value else None, initial_state, steps)
     x0 = scenario.check_state(initial_state)
     controller = build_controller(scenario, Method(uses_value, horizon), value_function)
     return run_closed_loop(controller, scenario_plant(scenario), x0, steps or scenario.task.steps,
                            running_cost=goal_distance_cost(scenario))
-
-
-def _arm_rollout(scenario: Any, value_function: Any, initial_state: Any, steps: int | None) -> Any:
-    from svmpc.control.arm_controllers import arm_settings
-    from svmpc.scenarios.arm_setup import build_arm
-    from svmpc.studies.arm_rollout import parse_start, with_steps
-    from svmpc.studies.arm_trial import run_trial
-
-    scenario = with_steps(scenario, steps)
-    robot = build_arm(scenario)
-    x0 = parse_start(",".join(repr(float(v)) for v in np.asarray(initial_state, dtype=float).ravel()), robot)
-    method = "baseline" if value_function is None else "sv-mpc"
-    return run_trial(method, 0, x0, scenario, robot, value_function, arm_settings(scenario))
 
 
 def compare_methods(scenario: Scenario, value_function: GridValueFunction, start: Any = None, seed: int = 0,

@@ -7,12 +7,13 @@ kind turns the finished trials into its report (:meth:`StudyKind.report`), which
 writes ``results.json`` and ``table.md``.  The kinds are
 :class:`~svmpc.studies.scenario_study.PlanarStudy` (a grid value, horizons, the continuous-time referee)
 and :class:`~svmpc.studies.arm_study.ArmStudy` (the braking set or a learned value, the arm's plant,
-the mesh referee).  :func:`run_study` picks the kind from the scenario.
+the mesh referee).  :func:`svmpc.studies.study_kinds.run_any_study` (``svmpc.run_study``) picks the kind
+from the scenario.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Protocol
 
@@ -61,43 +62,3 @@ def run_study_kind(kind: StudyKind, *, executor: Executor | None = None, workers
                     record=record, description=trials.description, progress=progress, log=log,
                     on_complete=on_complete)
     return kind.report(run, log)
-
-
-def run_study(scenario: Any, value: Any = None, config: Any = None, *, executor: Executor | None = None,
-              record: RecordSettings | None = None, cache: str | Path = "cache",
-              log: Callable[[str], None] = print) -> StudyReport:
-    """SV-MPC against the baseline on seeded trials, for either kind of scenario.
-
-    A planar scenario (or its :class:`~svmpc.studies.scenario_study.ScenarioSource`): ``value`` is the
-    path of its saved value (default: ``cache``'s, computed if missing), ``config`` a
-    :class:`~svmpc.studies.scenario_study.StudyConfig`.  An arm scenario: ``value`` names SV-MPC's value
-    (``"braking"``, the default, ``"extended"``, ``"learned"``...), ``config`` an
-    :class:`~svmpc.studies.arm_study.ArmStudyConfig`.  The report's ``table`` is table.md;
-    ``report.write(out)`` writes results.json and table.md there."""
-    from svmpc.scenarios.arm_scenario import ArmScenario
-
-    if isinstance(scenario, ArmScenario):
-        from svmpc.studies.arm_study import ArmStudy, ArmStudyConfig
-
-        config = ArmStudyConfig() if config is None else config
-        if not isinstance(config, ArmStudyConfig):
-            raise TypeError(f"an arm scenario's study takes an ArmStudyConfig, not {type(config).__name__}")
-        if value is not None:
-            config = replace(config, value=str(value))
-        return run_study_kind(ArmStudy(scenario, config), executor=executor, workers=config.workers,
-                              record=record, log=log, progress=False)
-    from svmpc.studies.scenario_study import PlanarStudy, ScenarioSource, StudyConfig
-
-    source = scenario if isinstance(scenario, ScenarioSource) else ScenarioSource(scenario)
-    config = StudyConfig() if config is None else config
-    if not isinstance(config, StudyConfig):
-        raise TypeError(f"a planar scenario's study takes a StudyConfig, not {type(config).__name__}")
-    if value is None:
-        from svmpc.safety.scenario_value import resolve_value
-
-        _, value = resolve_value(source.scenario, None, Path(cache), log=log)
-    if not isinstance(value, (str, Path)):
-        raise TypeError("a planar study's value is the path of a saved value (svmpc.save_value_function), "
-                        f"not {type(value).__name__}: its workers load the file")
-    return run_study_kind(PlanarStudy(source, Path(value), config), executor=executor, workers=config.workers,
-                          record=record, log=log)
