@@ -38,7 +38,6 @@ from svmpc.control.arm_problem import ArmGoalTask
 from svmpc.control.step_record import ControlSource
 from svmpc.errors import ConfigError
 from svmpc.execution import Executor, JobBatch, RecordSettings
-from svmpc.execution.batch_run import run_batch
 from svmpc.execution.result_checks import expect_equal, expect_type
 from svmpc.geometry.arm_collision import ArmCollision
 from svmpc.safety.arm_goal_reach import goal_witness
@@ -48,6 +47,7 @@ from svmpc.scenarios.arm_setup import arm_collision, build_arm, mesh_referee
 from svmpc.simulation.closed_loop import run_closed_loop
 from svmpc.studies.arm_compare import arm_run_scenario
 from svmpc.studies.arm_run_identity import arm_run_identity
+from svmpc.studies.study_engine import ResultsReport, StudyRun, StudyTrials, run_study_kind
 from svmpc.studies.arm_trial import REFEREES, ArmPlant, initial_states, segment_hits_obstacle
 from svmpc.systems.fixed_base_arm import FixedBaseArm
 
@@ -411,29 +411,53 @@ class ArmStressCheck:
 
 
 # ---------------------------------------------------------------- the suite
+class ArmStress:
+    """The arm's stress suite as a kind of :mod:`svmpc.studies.study_engine`: both methods on every
+    adversarial goal schedule (the scenario's recipe seeded with ``config.seed``)."""
+
+    def __init__(self, scenario: ArmScenario, config: ArmStressConfig):
+        self.scenario, self.config = arm_run_scenario(scenario, seed=config.seed), config
+        self.horizon = config.horizon or self.scenario.task.planning_horizon
+        self.context = ArmStressContext(self.scenario, self.horizon, config.referee)
+        self.stress_trials: list[ArmStressTrial] = []
+
+    def trials(self) -> StudyTrials:
+        scenario, config, horizon = self.scenario, self.config, self.horizon
+        self.stress_trials = trials = draw_arm_stress_trials(scenario, config)
+        jobs = [(method, trial) for method in METHODS for trial in trials]
+        batch = JobBatch(run_arm_stress_job, ArmStressWorkload(scenario, horizon, config.referee), "rollouts",
+                         local_context=self.context,
+                         check=ArmStressCheck(config.referee == "mesh", scenario.task.steps, scenario.task.time_step,
+                                              scenario.self_collision))
+        description = {"study": "arm-stress", "outcome_fields": OUTCOME_FIELDS_VERSION, **arm_run_identity(scenario),
+                       "trials": config.trials,
+                       "horizon": horizon, "seed": config.seed, "steps": scenario.task.steps,
+                       "families": list(config.families), "referee": config.referee}
+        return StudyTrials(batch, jobs, description)
+
+    def report(self, run: StudyRun, log: Callable[[str], None]) -> ResultsReport:
+        results = arm_stress_results(self, run.results, run.wall)
+        log(f"{len(run.results)} adversarial rollouts of {self.scenario.task.steps} steps in {run.wall:.1f} s on "
+            f"{run.where}")
+        return ResultsReport(results, arm_stress_markdown(results), run.results)
+
+
 def run_arm_stress(scenario: ArmScenario, config: ArmStressConfig, progress: bool = True,
                    log: Callable[[str], None] = print, executor: Executor | None = None,
                    record: RecordSettings | None = None) -> dict[str, Any]:
-    """Both methods on every trial (the scenario's recipe seeded with ``config.seed``); the results as JSON data.
+    """Both methods on every trial (:class:`ArmStress` on the study engine); the results as JSON data.
 
     ``record`` keeps the finished rollouts (``--resume`` skips them), fingerprinted by the scenario, its
     safety hash, its URDF's SHA-256 and the suite's settings (not the workers)."""
-    scenario = arm_run_scenario(scenario, seed=config.seed)
-    horizon = config.horizon or scenario.task.planning_horizon
-    trials = draw_arm_stress_trials(scenario, config)
-    jobs = [(method, trial) for method in METHODS for trial in trials]
-    context = ArmStressContext(scenario, horizon, config.referee)
-    batch = JobBatch(run_arm_stress_job, ArmStressWorkload(scenario, horizon, config.referee), "rollouts",
-                     local_context=context, check=ArmStressCheck(config.referee == "mesh", scenario.task.steps,
-                                                        scenario.task.time_step, scenario.self_collision))
-    description = {"study": "arm-stress", "outcome_fields": OUTCOME_FIELDS_VERSION, **arm_run_identity(scenario),
-                   "trials": config.trials,
-                   "horizon": horizon, "seed": config.seed, "steps": scenario.task.steps,
-                   "families": list(config.families), "referee": config.referee}
-    run = run_batch(batch, jobs, executor=executor, workers=config.workers, record=record, description=description,
-                    progress=progress, log=log)
-    outcomes, wall = run.results, run.wall
-    log(f"{len(jobs)} adversarial rollouts of {scenario.task.steps} steps in {wall:.1f} s on {run.where}")
+    report = run_study_kind(ArmStress(scenario, config), executor=executor, workers=config.workers, record=record,
+                            progress=progress, log=log)
+    return report.results
+
+
+def arm_stress_results(suite: ArmStress, outcomes: list[ArmStressOutcome], wall: float) -> dict[str, Any]:
+    """The suite's results as JSON data: the summary, the per-family table, the scripts and every rollout."""
+    scenario, config, horizon, context = suite.scenario, suite.config, suite.horizon, suite.context
+    trials = suite.stress_trials
     initial_values = [context.braking.value(np.array(t.initial_state)) for t in trials]
     table = [_row(method, [o for o in outcomes if o.method == method]) for method in METHODS]
     families = [{"family": family, **_row(method, chosen)} for family in config.families for method in METHODS

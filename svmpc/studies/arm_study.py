@@ -32,7 +32,6 @@ from svmpc.control.settings import MpcSettings
 from svmpc.errors import ConfigError
 from svmpc.execution import Executor, JobBatch, RecordSettings
 from svmpc.config.limits import check_trials
-from svmpc.execution.batch_run import BatchRun
 from svmpc.safety.arm_goal_reach import GoalReach, goal_witness
 from svmpc.safety.value_function import SafetyValueFunction
 from svmpc.scenarios.arm_scenario import ArmScenario
@@ -43,7 +42,7 @@ from svmpc.studies.arm_plants import describe_plant
 from svmpc.studies.arm_trial import ARM_STARTS, PLANTS, REFEREES, PlantError, TrialResult, initial_states
 from svmpc.studies.arm_trial_batch import (ArmStudyWorkload, ArmTrialCheck, ArmTrialContext, run_arm_trial,
                                            study_value_functions)
-from svmpc.studies.study_engine import StudyTrials, run_study_kind
+from svmpc.studies.study_engine import StudyRun, StudyTrials, run_study_kind
 
 
 @dataclass(frozen=True)
@@ -232,7 +231,7 @@ class ArmStudy:
                                              self_collision=scenario.self_collision, movers=bool(scenario.movers)))
         return StudyTrials(batch, jobs, workload.fingerprint_description(len(self.x0s)))
 
-    def report(self, run: BatchRun, log: Callable[[str], None]) -> "StudyResult":
+    def report(self, run: StudyRun, log: Callable[[str], None]) -> "StudyResult":
         scenario, robot, braking, x0s = self.scenario, self.robot, self.braking, self.x0s
         done: list[TrialResult] = run.results
         results = {method: done[k * len(x0s):(k + 1) * len(x0s)] for k, method in enumerate(self.methods)}

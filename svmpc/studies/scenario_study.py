@@ -25,7 +25,6 @@ from svmpc.control.scenario_controller import controller_for_scenario
 from svmpc.errors import ConfigError
 from svmpc.geometry.planar_shapes import shape_corners
 from svmpc.execution import Executor, JobBatch, RecordSettings, StagedFile
-from svmpc.execution.batch_run import BatchRun
 from svmpc.execution.result_checks import expect_equal, expect_failure_step, expect_states, expect_type, expect_vector
 from svmpc.safety.grid_certificate import DEFAULT_BAND, certificate_of, certified_level
 from svmpc.safety.grid_value_function import GridValueFunction
@@ -38,7 +37,7 @@ from svmpc.simulation.metrics import higher_cost_share, percentiles_ms, referee_
 from svmpc.simulation.system_plant import check_referee, scenario_plant
 from svmpc.studies.mover_trials import reach_columns, run_mover_trial
 from svmpc.studies.planar_outcome import TrialOutcome, outcome_of
-from svmpc.studies.study_engine import StudyTrials, run_study_kind
+from svmpc.studies.study_engine import StudyRun, StudyTrials, run_study_kind
 
 CLOSED_LOOP_BETA = 1e-6  # confidence 1 - beta of the study's closed-loop scenario bound (as verify's default)
 STARTS = ("uniform", "band", "corner")  # where a study's initial states are drawn (StudyConfig.starts)
@@ -282,7 +281,7 @@ class PlanarStudy:
             description["baseline"] = False
         return StudyTrials(batch, jobs, description, in_process=not self.source.rebuildable)
 
-    def report(self, run: BatchRun, log: Callable[[str], None]) -> PlanarStudyReport:
+    def report(self, run: StudyRun, log: Callable[[str], None]) -> PlanarStudyReport:
         scenario = self.source.scenario
         outcomes: list[TrialOutcome] = sorted(run.results, key=lambda o: (o.method, o.trial))
         log(f"{len(run.results)} rollouts of {scenario.task.steps} steps in {run.wall:.1f} s on {run.where}")

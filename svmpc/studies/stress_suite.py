@@ -38,8 +38,7 @@ import numpy as np
 from svmpc.config.limits import check_trials
 from svmpc.control.step_record import ControlSource
 from svmpc.errors import ConfigError
-from svmpc.execution import Executor, JobBatch, JobRecord, RecordSettings, StagedFile
-from svmpc.execution.batch_run import pick_executor
+from svmpc.execution import Executor, JobBatch, RecordSettings, StagedFile
 from svmpc.execution.result_checks import expect_equal, expect_failure_step, expect_states, expect_type
 from svmpc.geometry import Disc
 from svmpc.safety.value_function import SafetyValueFunction
@@ -54,6 +53,7 @@ from svmpc.studies.scenario_study import (
     draw_initial_states,
     initial_set_description,
 )
+from svmpc.studies.study_engine import ResultsReport, StudyRun, StudyTrials, run_study_kind
 from svmpc.tasks import LanguageModelPlanner, TaskHolder, TaskSpec, parse_task_spec
 
 FAMILIES = (
@@ -447,6 +447,50 @@ def check_stress_job(job: tuple[Method, StressTrial], outcome: Any) -> None:
 
 
 # ---------------------------------------------------------------- driver
+class PlanarStress:
+    """The planar stress suite as a kind of :mod:`svmpc.studies.study_engine`: the adversarial rollouts
+    (recorded), then every failed one replayed with the nominal task and no script (the replays), which
+    tells whether the adversary caused the failure or the start was lost anyway."""
+
+    def __init__(self, source: ScenarioSource, value_function: SafetyValueFunction, config: StressConfig,
+                 value_path: Path | None = None):
+        self.source, self.value_function, self.config, self.value_path = source, value_function, config, value_path
+        self.steps = config.steps or source.scenario.task.steps
+        self.methods = [Method(True, config.horizon), Method(False, config.horizon)]
+        self.stress_trials: list[StressTrial] = []
+
+    def trials(self) -> StudyTrials:
+        scenario, config, steps = self.source.scenario, self.config, self.steps
+        self.stress_trials = trials = draw_stress_trials(scenario, self.value_function, config)
+        jobs = [(method, trial) for method in self.methods for trial in trials]
+        staged = None if self.value_path is None else StagedFile.read(self.value_path)
+        batch = JobBatch(run_stress_job, StressWorkload(self.source, staged, steps), "rollouts",
+                         local_context=StressContext(scenario, self.value_function, steps), check=check_stress_job)
+        value_id = (staged.sha256 if staged is not None
+                    else (getattr(self.value_function, "metadata", None) or {}).get("safety_hash"))
+        description = {"study": "stress", "scenario": scenario.to_dict(), "value": value_id,
+                       "trials": config.trials, "horizon": config.horizon, "seed": config.seed, "steps": steps,
+                       "families": list(config.families)}
+        by_key = {m.key: m for m in self.methods}
+
+        def replays(outcomes: list[StressOutcome]) -> list[tuple[Method, StressTrial]]:
+            return [(by_key[o.method], replace(trials[o.trial], replies=())) for o in outcomes if o.failed]
+
+        return StudyTrials(batch, jobs, description,
+                           in_process=self.value_path is None or not self.source.rebuildable, replays=replays)
+
+    def report(self, run: StudyRun, log: Callable[[str], None]) -> ResultsReport:
+        scenario, trials = self.source.scenario, self.stress_trials
+        outcomes: list[StressOutcome] = sorted(run.results, key=lambda o: (o.method, o.trial))
+        nominal = {(o.method, o.trial): o.failed for o in run.replayed}
+        log(f"{len(run.results)} adversarial rollouts of {self.steps} steps (+ {len(nominal)} nominal replays of "
+            f"failed ones) in {run.wall:.1f} s on {run.where}")
+        initial_values = self.value_function.values_at(np.array([t.initial_state for t in trials]))
+        results = assemble_stress_results(scenario, self.config, self.steps, self.methods, trials, outcomes,
+                                          run.wall, initial_values, nominal, self.value_function)
+        return ResultsReport(results, stress_markdown(results), outcomes)
+
+
 def run_stress(
     source: ScenarioSource,
     value_function: SafetyValueFunction,
@@ -457,7 +501,8 @@ def run_stress(
     executor: Executor | None = None,
     record: RecordSettings | None = None,
 ) -> tuple[dict[str, Any], list[StressOutcome]]:
-    """Run SV-MPC and the baseline on every trial; return the results and the outcomes.
+    """Run SV-MPC and the baseline on every trial (:class:`PlanarStress` on the study engine); return the
+    results and the outcomes.
 
     ``executor`` runs the rollouts (default: a local pool of ``config.workers``); ``record`` keeps the
     finished adversarial rollouts (``--resume`` skips them; the few nominal replays are rerun).
@@ -465,54 +510,17 @@ def run_stress(
     With ``workers > 1`` the worker processes load the value function from ``value_path``
     (a scenario built in code runs in this process).
     """
-    scenario = source.scenario
     if not source.rebuildable and config.workers > 1:
         log(f"note: a scenario built in code runs in this process (workers {config.workers} -> 1)")
         config = replace(config, workers=1)
-    steps = config.steps or scenario.task.steps
-    trials = draw_stress_trials(scenario, value_function, config)
-    methods = [Method(True, config.horizon), Method(False, config.horizon)]
-    jobs = [(method, trial) for method in methods for trial in trials]
     if config.workers > 1 and value_path is None and executor is None:
         raise ConfigError("run_stress: workers > 1 needs the value function's file (value_path)")
-    runner = pick_executor(executor, config.workers, len(jobs), in_process=value_path is None or not source.rebuildable)
-    staged = None if value_path is None else StagedFile.read(value_path)
-    batch = JobBatch(run_stress_job, StressWorkload(source, staged, steps), "rollouts",
-                     local_context=StressContext(scenario, value_function, steps), check=check_stress_job)
-    opened = None
-    if record is not None:
-        value_id = (staged.sha256 if staged is not None
-                    else (getattr(value_function, "metadata", None) or {}).get("safety_hash"))
-        description = {"study": "stress", "scenario": scenario.to_dict(), "value": value_id,
-                       "trials": config.trials, "horizon": config.horizon, "seed": config.seed, "steps": steps,
-                       "families": list(config.families)}
-        opened = record.open(description, len(jobs))
-    start = time.perf_counter()
-    outcomes, nominal = _run_both_phases(runner, batch, jobs, trials, progress, opened, log)
-    wall = time.perf_counter() - start
-    outcomes.sort(key=lambda o: (o.method, o.trial))
-    log(f"{len(jobs)} adversarial rollouts of {steps} steps (+ {len(nominal)} nominal replays of failed ones) "
-        f"in {wall:.1f} s on {runner.description}")
-    initial_values = value_function.values_at(np.array([t.initial_state for t in trials]))
-    return assemble_stress_results(scenario, config, steps, methods, trials, outcomes, wall,
-                                   initial_values, nominal, value_function), outcomes
-
-
-def _run_both_phases(
-    runner: Executor, batch: JobBatch, jobs: list, trials: list[StressTrial],
-    progress: Callable[[int, int], None] | None, record: JobRecord | None = None,
-    log: Callable[[str], None] = print,
-) -> tuple[list[StressOutcome], dict[tuple[str, int], bool]]:
-    """The adversarial rollouts (kept in ``record``), then every failed one replayed with the nominal
-    task and no script.
-
-    The replay tells whether the adversary caused the failure or the start was lost anyway.
-    """
-    outcomes = runner.run(batch, jobs, progress=False, on_complete=progress, record=record, log=log)
-    methods = {m.key: m for m, _ in jobs}
-    replays = [(methods[o.method], replace(trials[o.trial], replies=())) for o in outcomes if o.failed]
-    nominal = {(o.method, o.trial): o.failed for o in runner.run(batch, replays, progress=False, log=log)}
-    return outcomes, nominal
+    if value_path is None or not source.rebuildable:  # no worker could load the value or the scenario
+        executor, config = None, replace(config, workers=1)
+    report = run_study_kind(PlanarStress(source, value_function, config, value_path), executor=executor,
+                            workers=config.workers, record=record, progress=False, log=log, on_complete=progress)
+    assert isinstance(report, ResultsReport)
+    return report.results, report.detail
 
 
 def _row(name: str, outcomes: list[StressOutcome], values: np.ndarray, margin: float,
