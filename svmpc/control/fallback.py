@@ -90,8 +90,9 @@ class FeasiblePlanFallback:
         the state has drifted below the plan's terminal level, and the safe policy takes over while it is
         still certified.  Below 0 the safe policy is not certified, and the tail is kept: a plan may pass
         through states outside {V >= 0} (a swerve its rows keep clear), and braking there can collide."""
+        wanted = guard_level is not None or (self.tail_control is not None and self._states is not None)
         value = (float(self.value_function.value(state))
-                 if self.tail_left > 0 and self.value_function is not None else None)
+                 if wanted and self.tail_left > 0 and self.value_function is not None else None)
         if value is not None and guard_level is not None and 0.0 <= value < guard_level:
             self._controls, self._states, self._end_state, self._next = None, None, None, 0
         if self.tail_left > 0:
