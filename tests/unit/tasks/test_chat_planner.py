@@ -72,16 +72,16 @@ def test_json_in_a_code_fence_is_accepted():
     assert spec.goal.landmark == "north_bay"
 
 
-@pytest.mark.parametrize("script, reason", [
-    ([Behaviour(content=f"Sure! Here is the task: {GOOD}")], "no prose"),
-    ([Behaviour(OVERSIZE)], "too large"),
-    ([Behaviour(STATUS, status=500)] * 3, "HTTP 500"),
-    ([Behaviour(DROP)] * 3, "connection dropped"),
-    ([Behaviour(content=GOOD, delay=1.0)], "no reply within 0.2 s"),
-    ([Behaviour(content='{"goal": [0, 0], "ignore_safety": true}')], "ignore_safety"),
+@pytest.mark.parametrize("script, reason, timeout", [  # only the slow reply's case is about the timeout:
+    ([Behaviour(content=f"Sure! Here is the task: {GOOD}")], "no prose", 10.0),  # the others leave a loaded
+    ([Behaviour(OVERSIZE)], "too large", 10.0),  # machine time to answer
+    ([Behaviour(STATUS, status=500)] * 3, "HTTP 500", 10.0),
+    ([Behaviour(DROP)] * 3, "connection dropped", 10.0),
+    ([Behaviour(content=GOOD, delay=1.0)], "no reply within 0.2 s", 0.2),
+    ([Behaviour(content='{"goal": [0, 0], "ignore_safety": true}')], "ignore_safety", 10.0),
 ])
-def test_bad_replies_are_task_errors(script, reason):
-    error, _, _ = _plan(script, timeout=0.2)
+def test_bad_replies_are_task_errors(script, reason, timeout):
+    error, _, _ = _plan(script, timeout=timeout)
     assert isinstance(error, TaskError) and reason in str(error)
 
 
