@@ -60,12 +60,9 @@ def write_results(out: Path, results: Any, table: str, draw: Optional[Callable[[
     written paths printed."""
     import typer
 
-    from svmpc.atomic_files import write_json_atomic, write_text_atomic
+    from svmpc.studies.study_report import write_results_and_table
 
-    out.mkdir(parents=True, exist_ok=True)
-    paths = [out / "results.json", out / "table.md"]
-    write_json_atomic(paths[0], results)
-    write_text_atomic(paths[1], table)
+    paths = list(write_results_and_table(out, results, table))
     if draw is not None:
         paths.append(out / figure)
         draw(results, paths[-1])

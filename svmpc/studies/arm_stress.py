@@ -47,8 +47,8 @@ from svmpc.scenarios.arm_setup import arm_collision, build_arm, mesh_referee
 from svmpc.simulation.closed_loop import run_closed_loop
 from svmpc.studies.arm_compare import arm_run_scenario
 from svmpc.studies.arm_run_identity import arm_run_identity
-from svmpc.studies.study_engine import ResultsReport, StudyRun, StudyTrials, run_study_kind
 from svmpc.studies.arm_trial import REFEREES, ArmPlant, initial_states, segment_hits_obstacle
+from svmpc.studies.study_engine import ResultsReport, StudyRun, StudyTrials, run_study_kind
 from svmpc.systems.fixed_base_arm import FixedBaseArm
 
 ARM_FAMILIES = (

@@ -69,13 +69,9 @@ class ResultsReport:
 
     def write(self, out: Path) -> list[Path]:
         """results.json and table.md in ``out``."""
-        from svmpc.atomic_files import write_json_atomic, write_text_atomic
+        from svmpc.studies.study_report import write_results_and_table
 
-        out.mkdir(parents=True, exist_ok=True)
-        paths = [out / "results.json", out / "table.md"]
-        write_json_atomic(paths[0], self.results)
-        write_text_atomic(paths[1], self.table)
-        return paths
+        return list(write_results_and_table(out, self.results, self.table))
 
 
 class StudyKind(Protocol):

@@ -92,9 +92,14 @@ def markdown_table(results: dict[str, Any]) -> str:
 
 
 def write_results(results: dict[str, Any], out_dir: Path) -> tuple[Path, Path]:
-    """``results.json`` and ``table.md`` in ``out_dir``."""
+    """``results.json`` and ``table.md`` (:func:`markdown_table`) in ``out_dir``."""
+    return write_results_and_table(out_dir, results, markdown_table(results))
+
+
+def write_results_and_table(out_dir: Path, results: dict[str, Any], table: str) -> tuple[Path, Path]:
+    """``results.json`` (``results``) and ``table.md`` (``table``) in ``out_dir``, each written atomically."""
     out_dir.mkdir(parents=True, exist_ok=True)
     json_path, table_path = out_dir / "results.json", out_dir / "table.md"
     write_json_atomic(json_path, results)
-    write_text_atomic(table_path, markdown_table(results))
+    write_text_atomic(table_path, table)
     return json_path, table_path
