@@ -95,8 +95,8 @@ def run_arm_task(method: str, scenario: ArmScenario, robot: FixedBaseArm,
     clock = LoopClock(dt, realtime)
     path = [tuple(float(c) for c in p)]
     run = {"applied": 0 if task is not None else None, "status": None, "arrival": None, "cost": 0.0,
-           "x": np.array(initial_state, dtype=float)}
-    limit = [timeout_steps(holder.spec.timeout if timeout is None else timeout, dt) if task is not None else 0]
+           "x": np.array(initial_state, dtype=float),
+           "limit": timeout_steps(holder.spec.timeout if timeout is None else timeout, dt) if task is not None else 0}
 
     def before_step(k: int, x: np.ndarray, _controller: Any) -> None:
         clock.tick(k)
@@ -106,7 +106,7 @@ def run_arm_task(method: str, scenario: ArmScenario, robot: FixedBaseArm,
             for request in background.apply(holder, k):
                 if request.status == ACCEPTED:
                     run["applied"] = k
-                    limit[0] = timeout_steps(holder.spec.timeout if timeout is None else timeout, dt)
+                    run["limit"] = timeout_steps(holder.spec.timeout if timeout is None else timeout, dt)
         holder.update(k, robot.ee_position(x[:n]))
 
     def after_step(done: int, x: np.ndarray, _controller: Any) -> None:
@@ -123,7 +123,7 @@ def run_arm_task(method: str, scenario: ArmScenario, robot: FixedBaseArm,
             if (holder.on_final_target and distance <= spec.arrival_radius
                     and float(np.max(np.abs(x[n:]))) <= spec.arrival_speed):
                 run["status"], run["arrival"] = ARRIVED, done
-            elif done - applied >= limit[0]:
+            elif done - applied >= run["limit"]:
                 run["status"] = TIMED_OUT
         elif background is not None and background.pending == 0 and background.requests:
             run["status"] = NO_TASK
