@@ -26,6 +26,7 @@ shapes do not match the job it claims, or a record over
 from __future__ import annotations
 
 import fcntl
+import functools
 import hashlib
 import io
 import json
@@ -70,8 +71,24 @@ class RecordSettings:
     resume: bool = False
 
     def open(self, description: dict[str, Any], jobs: int) -> "JobRecord":
-        """The record of the run that ``description`` (JSON-compatible) names, with ``jobs`` jobs, locked."""
-        return JobRecord(self.path, canonical_sha256(description), jobs, self.resume)
+        """The record of the run that ``description`` (JSON-compatible) names, with ``jobs`` jobs, locked.
+
+        The fingerprint also names the code (:func:`code_digest`): ``--resume`` on a record that older or
+        edited code wrote starts it afresh instead of mixing its results with this code's."""
+        fingerprint = canonical_sha256({"run": description, "code": code_digest()})
+        return JobRecord(self.path, fingerprint, jobs, self.resume)
+
+
+@functools.lru_cache(maxsize=1)
+def code_digest() -> str:
+    """SHA-256 of the svmpc package's Python sources and shipped data (paths and bytes, in path order)."""
+    root = Path(__file__).resolve().parents[1]
+    digest = hashlib.sha256()
+    for path in sorted(root.rglob("*")):
+        if path.suffix in (".py", ".toml", ".json", ".npz", ".h", ".hpp", ".cpp", ".c") and path.is_file():
+            digest.update(path.relative_to(root).as_posix().encode() + b"\0")
+            digest.update(hashlib.sha256(path.read_bytes()).digest())
+    return digest.hexdigest()
 
 
 class JobRecord:
@@ -187,7 +204,7 @@ class JobRecord:
             raise ArtifactError(f"{self.path}: not an svmpc job record of this format; {_START_AFRESH}")
         if header["fingerprint"] != self.fingerprint or header["jobs"] != self.jobs \
                 or isinstance(header["jobs"], bool):
-            raise ArtifactError(f"{self.path} records another run (other options, scenario or value); "
+            raise ArtifactError(f"{self.path} records another run (other options, scenario, value or svmpc code); "
                                 f"{_START_AFRESH}")
         return True
 

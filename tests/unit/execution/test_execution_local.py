@@ -157,3 +157,22 @@ def test_run_batch_picks_the_executor_keeps_the_record_and_times_the_run(tmp_pat
     assert again.results == run.results and context["calls"] == 3  # every job came back from the record
     with pytest.raises(ValueError, match="needs the run's description"):
         run_batch(batch, jobs, record=record, progress=False)
+
+
+def test_a_record_written_by_other_code_is_not_resumed(tmp_path, monkeypatch):
+    """The record's fingerprint names the code: ``--resume`` after an edit or an upgrade is refused in one
+    line, the record kept as it was."""
+    from svmpc.errors import ArtifactError
+    from svmpc.execution import RecordSettings, job_record
+    from svmpc.execution.batch_run import run_batch
+
+    jobs = [3, 1, 4]
+    batch = JobBatch(square_job, SquareWorkload(0.0), "squares", local_context={"offset": 0.0, "calls": 0})
+    path = tmp_path / "jobs.jsonl"
+    run_batch(batch, jobs, record=RecordSettings(path), description={"run": "a"}, progress=False)
+    assert len(job_record.code_digest()) == 64
+    before = path.read_bytes()
+    monkeypatch.setattr(job_record, "code_digest", lambda: "0" * 64)  # as if svmpc's sources had changed
+    with pytest.raises(ArtifactError, match="svmpc code"):
+        run_batch(batch, jobs, record=RecordSettings(path, resume=True), description={"run": "a"}, progress=False)
+    assert path.read_bytes() == before
