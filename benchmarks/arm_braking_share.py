@@ -23,7 +23,7 @@ def main() -> None:
     parser.add_argument("--samples", type=int, default=20000)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
-    kuka = load_shipped("kuka")
+    kuka = load_shipped("kuka-paper")
     spec = ArmSafetySpec.from_scenario(kuka, build_arm(kuka))
     lo, hi = (np.asarray(b) for b in spec.state_box())
     states = np.random.default_rng(args.seed).uniform(lo, hi, (args.samples, lo.size))

@@ -2,7 +2,7 @@
 
 Usage: python benchmarks/arm_replay_demo.py [--out runs/arm_replay_demo.html] [--steps N]
 
-The arm starts from the shipped ``kuka`` scenario's nominal initial state (its
+The arm starts from the shipped ``kuka-paper`` scenario's nominal initial state (its
 ``[initial_states]`` posture and velocity, no jitter: A1 turning towards the goal) and
 runs the braking policy V_b.safe_control on the arm plant.  At each step the
 "plan" drawn is the braking policy's own prediction of the end-effector path
@@ -39,7 +39,7 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=None, help="control steps (default: the task's)")
     args = parser.parse_args()
 
-    scenario = load_shipped("kuka")
+    scenario = load_shipped("kuka-paper")
     robot = build_arm(scenario)
     NQ = robot.nq
     braking = BrakingValueFunction.from_scenario(scenario, robot)

@@ -3,8 +3,8 @@
 Usage: python benchmarks/arm_solve_time.py [--scenario F] [--trials N] [--backends B,..] [--threads T,..]
                                            [--profile] [--without-self]
 
-The default scenario is the paper's iiwa file.  Every combination of node backend (``python``: the
-rows written in Python; ``native``: the compiled rows, svmpc.control.native_arm_rows) and Crocoddyl
+The default scenario is the paper's iiwa file (kuka-paper, the end-effector point).  Every combination
+of node backend (``python``: the rows written in Python; ``native``: the compiled rows, svmpc.control.native_arm_rows) and Crocoddyl
 thread count runs the same seeded rollouts.  The compiled combinations run first: Crocoddyl turns
 its multithreading off for the whole process once a model written in Python exists, so a thread
 count above 1 only acts before the first ``python`` run.  It prints the solve time per step (CSQP's solve, the value row
@@ -53,7 +53,7 @@ ONE_KHZ_P99_MS = {"iiwa": 1.0, "panda": 2.0}  # issue 34: SV-MPC's solve p99 at 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--scenario", default=None, help="arm scenario TOML (default: the paper's iiwa)")
+    parser.add_argument("--scenario", default=None, help="arm scenario TOML (default: the paper's iiwa, kuka-paper)")
     parser.add_argument("--trials", type=int, default=3)
     parser.add_argument("--backends", default="native", help="comma list of python, native (default native)")
     parser.add_argument("--threads", default="1", help="comma list of Crocoddyl thread counts (default 1)")
@@ -63,7 +63,7 @@ def main() -> None:
     args = parser.parse_args()
     backends = [check_backend(b) for b in args.backends.split(",")]
     threads = [int(t) for t in args.threads.split(",")]
-    scenario = load_arm_scenario(args.scenario) if args.scenario else load_shipped("kuka")
+    scenario = load_arm_scenario(args.scenario) if args.scenario else load_shipped("kuka-paper")
     robot = build_arm(scenario)
     collision = arm_collision(scenario, robot)
     braking = braking_value_function(scenario, robot)

@@ -15,7 +15,7 @@ from svmpc.safety.braking_extension import BatchBrakingValue, sample_extension
 
 def arm_extension_setup(level: float, count: int, seed: int):
     """(scenario, robot, spec, V_b, batch V_b, ``count`` states of E_level, the relaxation each needs)."""
-    scenario = load_arm_scenario(shipped_scenario_path("kuka.toml"))
+    scenario = load_arm_scenario(shipped_scenario_path("kuka_paper.toml"))
     robot = build_arm(scenario)
     spec = ArmSafetySpec.from_scenario(scenario, robot)
     braking = BrakingValueFunction.from_scenario(scenario, robot)

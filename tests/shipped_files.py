@@ -77,13 +77,13 @@ def tiny_unicycle_text(**replacements: str) -> str:
 
 @functools.lru_cache(maxsize=1)
 def iiwa_point_file() -> Path:
-    """examples/arms/iiwa_cylinder.toml with the paper's body, the end-effector point only: the cheapest arm
+    """svmpc/config/scenarios/kuka.toml with the paper's body, the end-effector point only: the cheapest arm
     (one sphere), written once per test process."""
-    text = (REPO_ROOT / "examples" / "arms" / "iiwa_cylinder.toml").read_text()
+    text = (REPO_ROOT / "svmpc" / "config" / "scenarios" / "kuka.toml").read_text()
     whole = 'mode = "default"                   # spheres fitted to every moving link\'s collision mesh\nmax_spheres = 32'
     assert whole in text
     path = Path(tempfile.mkdtemp(prefix="svmpc-iiwa-point-")) / "iiwa_point.toml"
-    path.write_text(text.replace(whole, 'mode = "end-effector"').replace('name = "iiwa-cylinder"',
+    path.write_text(text.replace(whole, 'mode = "end-effector"').replace('name = "kuka"',
                                                                       'name = "iiwa-point"'))
     return path
 
@@ -103,3 +103,10 @@ def tiny_pursuit_scenario(text: str | None = None):  # -> Scenario
 
     text = tiny_pursuit_text() if text is None else text
     return parse_scenario(parse_toml_text(text, "pursuit.toml", ConfigError), "pursuit.toml")
+
+
+def arm_file(name: str) -> Path:
+    """The arm scenario file ``name``: a shipped one (``kuka``, ``kuka-paper``) or examples/arms/NAME.toml."""
+    from svmpc.scenarios.shipped import SHIPPED
+
+    return shipped_path(name) if name in SHIPPED else REPO_ROOT / "examples" / "arms" / f"{name}.toml"

@@ -6,8 +6,8 @@ plant by the scenario approach (svmpc.studies.arm_braking_check).  Beyond it, fo
 ``value --learned`` trains a DeepReach value into a folder DIR, ``verify --mode learned --value DIR``
 verifies its extension of the braking set (written beside the weights), ``verify --mode extended --value
 DIR`` the braking set's relaxed extension (DIR/extension.json); the study then reads them as ``--value
-learned:DIR`` / ``extended:DIR`` (docs/learned_value.md).  For the shipped kuka.toml the folder defaults to
-the records shipped with svmpc.
+learned:DIR`` / ``extended:DIR`` (docs/learned_value.md).  For the shipped kuka_paper.toml (the records were made
+for the paper's setting) the folder defaults to the records shipped with svmpc.
 """
 
 from __future__ import annotations
@@ -22,9 +22,9 @@ from svmpc.cli.verbs import value_app, verify_app
 
 ARM_LEVELS_HELP = ("Candidate levels delta (m of clearance), tried in increasing order; the first with no failure "
                    "is certified.")
-TRAINING_LABEL_POOL = 20_000  # braking-value labels of a CLI training run (the shipped kuka's: 50,000)
+TRAINING_LABEL_POOL = 20_000  # braking-value labels of a CLI training run (the shipped kuka-paper's: 50,000)
 VALUE_DIR_HELP = ("extended / learned: the value folder (the learned checkpoint, or where extension.json goes); "
-                  "default: the shipped records for the shipped kuka scenario, runs/value-<scenario name> otherwise.")
+                  "default: the shipped records for the shipped kuka-paper scenario, runs/value-<scenario name> otherwise.")
 MODES = ("braking", "extended", "learned")
 MODE_ALIASES = {"braking-extension": "extended", "union": "learned"}  # the old names of svmpc verify kuka
 
@@ -194,7 +194,7 @@ def value_arm(
     samples: int = typer.Option(2000, "--samples", help="States drawn from the \\[initial_states] box."),
     seed: int = typer.Option(0, "--seed", help="Seed of the sampled states (--learned: of the training)."),
     out: Optional[Path] = typer.Option(None, "--out", help="Output folder (default: runs/value-<scenario name>; "
-                                       "--learned: the checkpoint folder, the shipped one for the shipped kuka)."),
+                                       "--learned: the checkpoint folder, the shipped one for the shipped kuka-paper)."),
     learned: bool = typer.Option(False, "--learned", help="Train a learned (DeepReach) value of the arm instead."),
     minutes: float = typer.Option(10.0, "--minutes", min=0.01, help="--learned: wall-time budget of the training."),
     width: int = typer.Option(64, "--width", min=8, max=1024, help="--learned: hidden units per layer (3 layers)."),

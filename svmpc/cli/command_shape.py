@@ -6,7 +6,7 @@ A verb is a :class:`SystemGroup`.  Its sub-commands are named after scenario
 and runs that kind's command with ``--scenario F``.  A shipped scenario's name
 (:mod:`svmpc.scenarios.shipped`, e.g. ``svmpc study dubins``) is the same as
 ``--scenario`` with its file (``dubins``: the paper's car, planar; ``kuka``: the paper's
-iiwa, an arm).
+iiwa, an arm, checked whole; ``kuka-paper``: the paper's end-effector-only setting).
 
 Shape errors are click usage errors: one line, exit status 2 (svmpc.cli.app).
 """

@@ -1,7 +1,7 @@
 """``svmpc compare``: SV-MPC against the baseline MPC and safety filters, under disturbance and model mismatch.
 
 ``svmpc compare --scenario F``: a planar file (``--robust``: the robust value against the nominal one, the
-robustness study) or an arm file (braking value; the paper's iiwa is svmpc/config/scenarios/kuka.toml).
+robustness study) or an arm file (braking value; the shipped iiwa is svmpc/config/scenarios/kuka.toml).
 """
 
 from __future__ import annotations

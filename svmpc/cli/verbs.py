@@ -13,7 +13,8 @@ from svmpc.cli.command_shape import RootGroup, SystemGroup
 ROOT_HELP = """Safety Value MPC: MPC with a Hamilton-Jacobi safety value function as terminal constraint.
 
 Every verb has one shape: svmpc VERB [NAME | --scenario F] [OPTIONS]. NAME is a shipped scenario
-(dubins: the paper's car; kuka: the paper's iiwa arm); F is a scenario TOML, whose tables give its
+(dubins: the paper's car; kuka: the paper's iiwa arm, checked whole;
+kuka-paper: the same arm in the paper's end-effector-only setting); F is a scenario TOML, whose tables give its
 kind: \\[system] planar (examples/*.toml), \\[robot] arm (examples/arms/). bench takes a benchmark
 name first: svmpc bench NAME --scenario F. svmpc dubins and svmpc kuka are svmpc study dubins and
 svmpc study kuka."""
@@ -58,5 +59,5 @@ def dubins_alias() -> None:  # pragma: no cover  (svmpc.cli.command_shape.RootGr
 
 @app.command("kuka", rich_help_panel=PAPER_PANEL)
 def kuka_alias() -> None:  # pragma: no cover  (svmpc.cli.command_shape.RootGroup routes it to the study)
-    """The paper's arm study (Figure 2): svmpc study kuka (the shipped arm scenario kuka, the iiwa)."""
+    """The paper's arm study (Figure 2's task): svmpc study kuka (the iiwa, whole body; kuka-paper: end effector only)."""
     raise AssertionError("svmpc kuka is routed to svmpc study kuka")

@@ -9,8 +9,9 @@ that move at a bounded speed (``[[movers]]``, :mod:`svmpc.geometry.moving_obstac
 ``examples/arms/*.toml`` are annotated examples; :func:`load_arm_scenario`
 validates a file strictly and returns a frozen :class:`ArmScenario`.
 
-The paper's iiwa is the shipped file ``svmpc/config/scenarios/kuka.toml``: its
-end effector is one sphere of radius 0 and its cylinder the only obstacle.
+The paper's iiwa is the shipped file ``svmpc/config/scenarios/kuka.toml``, checked with
+its whole body; ``kuka_paper.toml`` is the paper's own setting, whose end effector is one
+sphere of radius 0 (its links unchecked) and its cylinder the only obstacle.
 """
 
 from __future__ import annotations

@@ -35,7 +35,7 @@ def file_kind(data: dict[str, Any], where: str) -> str:
 
 
 def load_any_scenario(path_or_name: str | Path) -> Any:  # -> Scenario | ArmScenario
-    """A scenario of either kind from its file, or a shipped scenario by name (``dubins``, ``kuka``)."""
+    """A scenario of either kind from its file, or a shipped scenario by name (``dubins``, ``kuka``, ``kuka-paper``)."""
     from svmpc.scenarios.shipped import SHIPPED, load_shipped
 
     if isinstance(path_or_name, str) and path_or_name in SHIPPED:

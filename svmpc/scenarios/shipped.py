@@ -14,7 +14,8 @@ from svmpc.errors import ConfigError
 
 SHIPPED = {  # name -> (file under svmpc/config/scenarios, its kind: svmpc.cli.command_shape.KINDS)
     "dubins": ("dubins.toml", "planar"),
-    "kuka": ("kuka.toml", "arm"),
+    "kuka": ("kuka.toml", "arm"),  # the paper's iiwa, checked with its whole body
+    "kuka-paper": ("kuka_paper.toml", "arm"),  # the paper's own setting: the end-effector point only
 }
 
 

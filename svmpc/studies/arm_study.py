@@ -267,7 +267,7 @@ def run_study(
     baseline: bool = True,
     starts: str = "uniform",
 ) -> StudyResult:
-    """:class:`ArmStudy` (default: the paper's iiwa, ``kuka``) on the study engine, its options as keywords
+    """:class:`ArmStudy` (default: the shipped iiwa, ``kuka``) on the study engine, its options as keywords
     (``progress("arm trials", done, total)``).
 
     The trials are one :class:`~svmpc.execution.JobBatch`: ``executor`` runs them
@@ -278,7 +278,7 @@ def run_study(
     if scenario is None:
         from svmpc.scenarios.shipped import load_shipped
 
-        scenario = load_shipped("kuka")  # the paper's iiwa
+        scenario = load_shipped("kuka")  # the paper's iiwa, checked whole
     report = None if progress is None else (lambda done, total: progress("arm trials", done, total))
     result = run_study_kind(ArmStudy(scenario, config, settings), executor=executor, workers=workers, record=record,
                             progress=False, log=log, on_complete=report)

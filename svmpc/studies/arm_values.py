@@ -8,7 +8,8 @@ verified constant) read a verification record made for the scenario's safety has
 DIR``, then ``svmpc verify --scenario F --mode learned --value DIR``), ``extended:DIR``
 the record DIR/extension.json (``svmpc verify --scenario F --mode extended --value
 DIR``).  Without ``:DIR`` they read the records shipped for the paper's iiwa
-(svmpc/config/scenarios/kuka.toml).  A missing record, or one made for another
+in the paper's setting
+(svmpc/config/scenarios/kuka_paper.toml).  A missing record, or one made for another
 scenario, is a one-line ArtifactError.  Their factories import JAX, so they are
 imported when asked for.
 """

@@ -8,7 +8,7 @@ offset in that link's frame).  State x = (q, v) in R^(2n), control u = joint
 torques in R^n, with n the number of controlled joints.
 
 The Kuka iiwa of the paper is one configuration, given as data: the shipped scenario
-``svmpc/config/scenarios/kuka.toml`` (pybullet's URDF, A7 locked, data-sheet limits).
+``svmpc/config/scenarios/kuka.toml`` and ``kuka_paper.toml`` (pybullet's URDF, A7 locked, data-sheet limits).
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
 Names resolve to URDFs that installed packages carry (nothing is downloaded):
 
 * ``iiwa``: pybullet_data's ``kuka_iiwa/model.urdf`` (the paper's arm: the shipped
-  scenario svmpc/config/scenarios/kuka.toml).
+  scenarios svmpc/config/scenarios/kuka.toml and kuka_paper.toml).
 * ``panda``, ``ur3``, ``ur5``, ``ur10``, ``xarm7``, ``kinova``, ``z1``:
   example-robot-data 5.0.0 (a dependency of crocoddyl; its files live under
   ``cmeel.prefix/share/example-robot-data/robots``, found with

@@ -92,6 +92,7 @@ ARM_SCENARIO_NOTES: dict[str, str] = {
     ),
 }
 ARM_SCENARIO_NOTES["kuka"] = ARM_SCENARIO_NOTES["kuka-default"]  # the same iiwa and places as an arm file
+ARM_SCENARIO_NOTES["kuka-paper"] = ARM_SCENARIO_NOTES["kuka-default"]  # the paper's setting of the same arm
 
 
 def arm_prompt_section(name: str, places: Mapping[str, tuple[float, float, float]], obstacle: str = "") -> str:

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 ROOT = REPO_ROOT
-KUKA = ROOT / "svmpc" / "config" / "scenarios" / "kuka.toml"
+KUKA = ROOT / "svmpc" / "config" / "scenarios" / "kuka_paper.toml"
 PANDA = ROOT / "examples" / "arms" / "panda_table.toml"
 
 

@@ -15,7 +15,7 @@ from shipped_files import REPO_ROOT
 from svmpc.tasks.stub_chat_server import Behaviour, StubChatServer
 
 ROOT = REPO_ROOT
-KUKA = ROOT / "svmpc" / "config" / "scenarios" / "kuka.toml"
+KUKA = ROOT / "svmpc" / "config" / "scenarios" / "kuka_paper.toml"
 PANDA = ROOT / "examples" / "arms" / "panda_table.toml"
 UR5 = ROOT / "examples" / "arms" / "ur5_shelf.toml"
 URL = "http://127.0.0.1:9/v1"

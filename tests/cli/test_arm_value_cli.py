@@ -60,7 +60,7 @@ def test_verify_extended_on_a_foreign_record_folder_is_refused(tmp_path, svmpc_m
 
     from svmpc.safety.braking_extension import RECORD_PATH
 
-    shutil.copy(RECORD_PATH, tmp_path / "extension.json")  # the paper's iiwa record, not iiwa-cylinder's
+    shutil.copy(RECORD_PATH, tmp_path / "extension.json")  # the paper's iiwa record, not the whole-arm kuka's
     code, _, stderr = svmpc_main(["study", "--scenario", IIWA, "--value", f"extended:{tmp_path}", "--trials", "1",
                                   "--steps", "1", "--out", str(tmp_path / "S")], tmp_path)
     assert code == 2 and "made for another scenario" in stderr, stderr

@@ -59,4 +59,4 @@ def test_resume_skips_the_finished_jobs_and_gives_the_same_results(name, folder,
 def test_stress_options_before_the_system_are_refused(tmp_path, svmpc_main):
     status, _, err = svmpc_main(["stress", "--resume", "dubins"], tmp_path)
     lines = [line for line in err.splitlines() if line.strip()]
-    assert status == 2 and len(lines) == 1 and "give a scenario name (dubins | kuka) or --scenario F" in lines[0], lines
+    assert status == 2 and len(lines) == 1 and "give a scenario name (dubins | kuka | kuka-paper) or --scenario F" in lines[0], lines

@@ -20,7 +20,7 @@ from shipped_files import REPO_ROOT
 
 REPO = REPO_ROOT
 EXAMPLE = REPO / "examples" / "dubins4d.toml"
-KUKA = str(REPO / "svmpc" / "config" / "scenarios" / "kuka.toml")
+KUKA = str(REPO / "svmpc" / "config" / "scenarios" / "kuka_paper.toml")
 KEY = "sk-paths-test-0b7e"
 
 

@@ -45,7 +45,7 @@ def test_compare_end_to_end_on_a_tiny_grid_scenario(tmp_path):
 
 @pytest.mark.slow
 def test_compare_end_to_end_on_the_arm(tmp_path):
-    kuka = REPO_ROOT / "svmpc" / "config" / "scenarios" / "kuka.toml"
+    kuka = REPO_ROOT / "svmpc" / "config" / "scenarios" / "kuka_paper.toml"
     done = svmpc_in_process("compare", "--scenario", str(kuka), "--trials", "2", "--disturbance", "0,2", "--mismatch", "2", "--workers", "1",
                   "--out", "arm", cwd=tmp_path)
     assert done.returncode == 0, done.stderr

@@ -80,10 +80,10 @@ def test_bench_takes_a_benchmark_name_and_a_scenario():
 
 
 @pytest.mark.parametrize("args, fragment", [
-    (["study"], "give a scenario name (dubins | kuka) or --scenario F"),
-    (["study", "--trials", "3"], "give a scenario name (dubins | kuka) or --scenario F"),
-    (["run"], "give a scenario name (dubins | kuka) or --scenario F"),
-    (["sweep"], "give a scenario name (dubins | kuka) or --scenario F"),
+    (["study"], "give a scenario name (dubins | kuka | kuka-paper) or --scenario F"),
+    (["study", "--trials", "3"], "give a scenario name (dubins | kuka | kuka-paper) or --scenario F"),
+    (["run"], "give a scenario name (dubins | kuka | kuka-paper) or --scenario F"),
+    (["sweep"], "give a scenario name (dubins | kuka | kuka-paper) or --scenario F"),
     (["study", "unicycle", "--trials", "3"], "unknown system 'unicycle'"),
     (["study", "unicycle3d"], "--scenario examples/unicycle3d.toml"),
     (["study", "planar"], "unknown system 'planar'"),

@@ -10,7 +10,7 @@ ROOT = REPO_ROOT
 FILES = {"planar": ROOT / "examples" / "double_integrator2d.toml", "arm": ROOT / "examples" / "arms" / "panda_table.toml",
          "python": ROOT / "examples" / "my_robot.toml", "dubins": "dubins"}
 VERBS = ("value", "verify", "run", "study", "compare", "stress", "sweep")
-KUKA = ROOT / "svmpc" / "config" / "scenarios" / "kuka.toml"  # a small arm: 6 joints, one sphere
+KUKA = ROOT / "svmpc" / "config" / "scenarios" / "kuka_paper.toml"  # a small arm: 6 joints, one sphere
 
 
 @pytest.mark.parametrize("kind", list(FILES))

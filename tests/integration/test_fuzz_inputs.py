@@ -210,7 +210,7 @@ def test_fuzzed_checkpoint_manifest(data):
         copy = Path(folder) / "ckpt"
         shutil.copytree(source, copy)
         (copy / "manifest.json").write_bytes(payload)
-        _only_our_errors(lambda: load_checkpoint(copy, _KUKA.setdefault("s", load_shipped("kuka"))))
+        _only_our_errors(lambda: load_checkpoint(copy, _KUKA.setdefault("s", load_shipped("kuka-paper"))))
         _only(copy, {p.name for p in source.iterdir()})
 
 

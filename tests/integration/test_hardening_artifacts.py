@@ -193,7 +193,7 @@ def checkpoint_copy(tmp_path):
 def kuka():
     from svmpc.scenarios.shipped import load_shipped
 
-    return load_shipped("kuka")  # the paper's iiwa, for which the shipped checkpoint was trained
+    return load_shipped("kuka-paper")  # the paper's iiwa, for which the shipped checkpoint was trained
 
 
 def _edit_manifest(folder, edit):

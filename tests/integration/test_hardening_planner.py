@@ -27,7 +27,7 @@ from svmpc.tasks.chat_completions_client import (
 from svmpc.tasks.stub_chat_server import ECHO_KEY, RAW, REDIRECT, STATUS, TRICKLE, Behaviour, StubChatServer
 
 KEY = "kq7Zx-hardening-3e9f1b2a"
-KUKA = str(REPO_ROOT / "svmpc" / "config" / "scenarios" / "kuka.toml")
+KUKA = str(REPO_ROOT / "svmpc" / "config" / "scenarios" / "kuka_paper.toml")
 LANDMARKS = {"dock": (4.0, 0.0), "north_bay": (0.0, 4.0)}
 GOOD = '{"goal": "dock"}'
 

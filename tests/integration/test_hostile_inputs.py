@@ -83,7 +83,7 @@ blocked_path = false
 {extra}"""
 
 
-KUKA_TEXT = (REPO_ROOT / "svmpc/config/scenarios/kuka.toml").read_text()  # the paper's iiwa, an arm file
+KUKA_TEXT = (REPO_ROOT / "svmpc/config/scenarios/kuka_paper.toml").read_text()  # the paper's iiwa, an arm file
 # The removed [arm] + [cylinder] format of the paper's iiwa (a file of it is refused, with the way to kuka.toml).
 OLD_KUKA_FORMAT = """name = "kuka-default"
 [arm]

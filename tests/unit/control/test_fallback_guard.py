@@ -74,7 +74,7 @@ def test_without_a_level_the_tail_runs_out_first():
 
 
 def test_the_guard_is_on_for_arms_and_off_for_planar_systems():
-    assert arm_settings(load_shipped("kuka")).tail_guard
+    assert arm_settings(load_shipped("kuka-paper")).tail_guard
     assert not MpcSettings().tail_guard
 
 

@@ -51,7 +51,7 @@ def test_the_solver_gets_the_merit_line_search_and_keeps_it_after_a_reset():
 
 
 def test_arms_keep_the_filter_their_cold_start_and_warm_start():
-    settings = arm_settings(load_shipped("kuka"))
+    settings = arm_settings(load_shipped("kuka-paper"))
     assert settings.line_search == "filter"
     assert settings.cold_start_sqp_iterations == settings.max_sqp_iterations
     assert settings.restart_after_rejection is False

@@ -52,7 +52,7 @@ OBSTACLES = (  # every kind the fused kernel holds, placed so that random postur
 
 @pytest.fixture(scope="module")
 def iiwa():
-    scenario = load_shipped("kuka")
+    scenario = load_shipped("kuka-paper")
     return scenario, build_arm(scenario)
 
 
@@ -326,7 +326,7 @@ def test_an_arm_scenario_chooses_its_rows_in_its_mpc_table(tmp_path, monkeypatch
     from svmpc.scenarios.arm_scenario import load_arm_scenario
 
     monkeypatch.delenv("SVMPC_NODE_BACKEND", raising=False)
-    text = open("examples/arms/iiwa_cylinder.toml").read()
+    text = open("svmpc/config/scenarios/kuka.toml").read()
     for backend, compiled in (("python", False), ("native", True)):
         path = tmp_path / f"{backend}.toml"
         path.write_text(text + f'\n[mpc]\nnode_backend = "{backend}"\n')

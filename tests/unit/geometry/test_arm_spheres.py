@@ -84,7 +84,7 @@ def test_reach_radii_reproduce_the_iiwa_end_effector_bound():
 
     from svmpc.scenarios.shipped import load_shipped
 
-    spec = load_shipped("kuka").robot  # the paper's iiwa: A7 locked, the end effector lbr_iiwa_link_7
+    spec = load_shipped("kuka-paper").robot  # the paper's iiwa: A7 locked, the end effector lbr_iiwa_link_7
     assert spec.end_effector == "lbr_iiwa_link_7"
     for offset in ((0.0, 0.0, 0.0), (0.0, 0.05, 0.126)):
         arm = FixedBaseArm(replace(spec, tool_offset=offset))

@@ -94,7 +94,7 @@ def test_no_collision_geometry_is_one_line(tmp_path):
 
 @pytest.fixture(scope="module")
 def kuka():
-    scenario = load_shipped("kuka")
+    scenario = load_shipped("kuka-paper")
     robot = build_arm(scenario)
     return scenario, robot, mesh_referee(scenario, robot)
 

@@ -26,7 +26,7 @@ from svmpc.scenarios.arm_setup import build_arm
 from svmpc.systems.jax_kinematics import ArmKinematics, ee_position, point_positions, sphere_centers
 
 REPO = REPO_ROOT
-ARMS = {"iiwa": shipped_scenario_path("kuka.toml"), "panda": REPO / "examples/arms/panda_table.toml",
+ARMS = {"iiwa": shipped_scenario_path("kuka_paper.toml"), "panda": REPO / "examples/arms/panda_table.toml",
         "ur5": REPO / "examples/arms/ur5_shelf.toml"}
 
 

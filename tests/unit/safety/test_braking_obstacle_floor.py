@@ -12,14 +12,14 @@ from svmpc.safety.braking_value import BrakingValueFunction
 from svmpc.scenarios.arm_scenario import load_arm_scenario
 from svmpc.scenarios.arm_setup import arm_collision, build_arm
 
-from shipped_files import REPO_ROOT
+from shipped_files import arm_file
 
-FILES = ("panda_table", "panda_self", "ur5_shelf", "iiwa_cylinder")
+FILES = ("panda_table", "panda_self", "ur5_shelf", "kuka")
 
 
 @pytest.fixture(scope="module", params=FILES)
 def arm(request):
-    scenario = load_arm_scenario(REPO_ROOT / "examples" / "arms" / f"{request.param}.toml")
+    scenario = load_arm_scenario(arm_file(request.param))
     robot = build_arm(scenario)
     return scenario, robot, BrakingValueFunction.from_scenario(scenario, robot)
 

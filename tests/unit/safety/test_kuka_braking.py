@@ -16,7 +16,7 @@ from derivative_checks import numeric_jacobian
 
 @pytest.fixture(scope="module")
 def setup():
-    scenario = load_shipped("kuka")
+    scenario = load_shipped("kuka-paper")
     robot = build_arm(scenario)
     return scenario, robot, braking_value_function(scenario, robot)
 

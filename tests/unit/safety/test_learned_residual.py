@@ -81,7 +81,7 @@ def test_separable_hamiltonian_respects_asymmetric_box() -> None:
 
 @pytest.mark.slow  # ~33 s of DeepReach training
 def test_short_training_lowers_the_loss() -> None:
-    spec = ArmValueProblem(ArmSafetySpec.from_scenario(load_arm_scenario(shipped_scenario_path("kuka.toml"))))
+    spec = ArmValueProblem(ArmSafetySpec.from_scenario(load_arm_scenario(shipped_scenario_path("kuka_paper.toml"))))
     config = TrainingConfig(minutes=2.0, max_iterations=150, width=32, batch_size=256, label_batch_size=128,
                             label_pool=1024, curriculum_fraction=0.01, log_every=1000)
     key = jax.random.PRNGKey(5)
@@ -105,7 +105,7 @@ def test_per_joint_range_values_are_exact(side: int) -> None:
     """Each closed-form joint-range value has zero residual for its own 1-joint failure."""
     from svmpc.safety.learned.arm_hj_residual import joint_range_values
 
-    spec = ArmSafetySpec.from_scenario(load_arm_scenario(shipped_scenario_path("kuka.toml")))
+    spec = ArmSafetySpec.from_scenario(load_arm_scenario(shipped_scenario_path("kuka_paper.toml")))
     j = side % 6
     lower = side < 6
     margin = (lambda x: x[j] - spec.q_lower[j]) if lower else (lambda x: spec.q_upper[j] - x[j])

@@ -33,7 +33,7 @@ DT = 0.01
 
 @pytest.fixture(scope="module")
 def scenario():
-    return load_arm_scenario(shipped_scenario_path("kuka.toml"))
+    return load_arm_scenario(shipped_scenario_path("kuka_paper.toml"))
 
 
 @pytest.fixture(scope="module")
@@ -164,7 +164,7 @@ def test_verification_draws_are_not_the_training_draws(spec) -> None:
 def test_verify_rejects_an_unknown_mode(tmp_path) -> None:
     from cli_runner import svmpc_in_process
 
-    done = svmpc_in_process("verify", "kuka", "--mode", "both", cwd=tmp_path)
+    done = svmpc_in_process("verify", "kuka-paper", "--mode", "both", cwd=tmp_path)
     lines = [line for line in done.stderr.splitlines() if line.strip()]
     assert done.returncode == 2 and len(lines) == 1, done.stderr
     assert "--mode must be" in lines[0] and "both" in lines[0]

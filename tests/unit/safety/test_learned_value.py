@@ -29,7 +29,7 @@ NET = NetworkConfig(input_dim=13, width=16, depth=2, omega0=5.0)
 
 @pytest.fixture(scope="module")
 def scenario():
-    return load_arm_scenario(shipped_scenario_path("kuka.toml"))
+    return load_arm_scenario(shipped_scenario_path("kuka_paper.toml"))
 
 
 @pytest.fixture()
@@ -111,8 +111,8 @@ def test_learned_factories_need_a_record_of_the_scenario(tmp_path) -> None:
     from svmpc.scenarios.arm_scenario import load_arm_scenario
     from svmpc.studies.arm_values import VALUE_FACTORIES, make_value_function
 
-    general = load_arm_scenario(REPO_ROOT / "examples" / "arms" / "iiwa_cylinder.toml")
-    with pytest.raises(ArtifactError, match="no learned value shipped for scenario 'iiwa-cylinder'"):
+    general = load_arm_scenario(REPO_ROOT / "svmpc" / "config" / "scenarios" / "kuka.toml")
+    with pytest.raises(ArtifactError, match="no learned value shipped for scenario 'kuka'"):
         make_value_function("learned", general, build_arm(general))
     with pytest.raises(ArtifactError, match="no learned-value checkpoint"):
         make_value_function(f"learned:{tmp_path}", general, build_arm(general))

@@ -63,10 +63,10 @@ def test_whole_arm_scenarios_have_many_spheres() -> None:
 
 
 def test_iiwa_example_matches_the_paper_file() -> None:
-    """examples/arms/iiwa_cylinder.toml is kuka.toml's arm (rounded limits), braking at the default 0.8 and
+    """svmpc/config/scenarios/kuka.toml is kuka.toml's arm (rounded limits), braking at the default 0.8 and
     checked with its whole body, of which the paper's end-effector point is one sphere."""
-    paper = load_shipped("kuka")
-    general = load_arm_scenario(ROOT / "examples" / "arms" / "iiwa_cylinder.toml")
+    paper = load_shipped("kuka-paper")
+    general = load_arm_scenario(ROOT / "svmpc" / "config" / "scenarios" / "kuka.toml")
     a, b = build_arm(paper), build_arm(general)
     for name in ("q_lower", "q_upper", "v_max", "torque_limits", "reach_radii"):
         np.testing.assert_allclose(getattr(a, name), getattr(b, name), atol=1e-5)
@@ -95,13 +95,13 @@ def test_paper_scenario_is_a_plain_arm_with_the_checkpoints_hash() -> None:
 
     from svmpc.safety.learned.checkpoint import default_checkpoint_path
 
-    kuka = load_shipped("kuka")
+    kuka = load_shipped("kuka-paper")
     robot = build_arm(kuka)
     assert type(robot) is FixedBaseArm and robot.nq == 6
     assert kuka.braking_fraction == 1.0
     manifest = json.loads((default_checkpoint_path() / "manifest.json").read_text())
     assert manifest["safety_hash"] == kuka.safety_hash()
-    example = load_arm_scenario(ROOT / "examples" / "arms" / "iiwa_cylinder.toml")
+    example = load_arm_scenario(ROOT / "svmpc" / "config" / "scenarios" / "kuka.toml")
     assert example.safety_hash() != kuka.safety_hash()  # another braking fraction is another value
 
 

@@ -6,6 +6,7 @@ import pytest
 
 from svmpc.errors import ConfigError
 from svmpc.scenarios import load_scenario
+from svmpc.scenarios.arm_scenario import load_arm_scenario
 from svmpc.scenarios.shipped import load_shipped, shipped_names, shipped_path
 
 
@@ -85,16 +86,16 @@ def test_a_name_and_a_file_together_are_refused(tmp_path, svmpc_main):
     assert status == 2 and "not both" in err
 
 
-def test_shipped_kuka_arm_file_holds_the_papers_iiwa_scenario():
-    """kuka.toml is the paper's iiwa case study (Figure 2): its key values, pinned."""
+def test_shipped_kuka_paper_file_holds_the_papers_iiwa_scenario():
+    """kuka_paper.toml is the paper's iiwa case study (Figure 2) as the paper set it: its key values, pinned."""
     import math
 
     from svmpc.control.arm_problem import ArmRowScaling, acceleration_row_scale
     from svmpc.geometry.solid_shapes import Cylinder
     from svmpc.scenarios.arm_setup import build_arm
 
-    kuka = load_shipped("kuka")
-    assert kuka.name == "kuka" and kuka.robot_name == "iiwa"
+    kuka = load_shipped("kuka-paper")
+    assert kuka.name == "kuka-paper" and kuka.robot_name == "iiwa"
     assert kuka.robot.joints == tuple(f"lbr_iiwa_joint_{i}" for i in range(1, 7))
     assert kuka.robot.locked == {"lbr_iiwa_joint_7": 0.0} and kuka.robot.end_effector == "lbr_iiwa_link_7"
     assert kuka.robot.tool_offset == (0.0, 0.0, 0.0)
@@ -125,6 +126,38 @@ def test_shipped_kuka_arm_file_holds_the_papers_iiwa_scenario():
     assert acceleration_row_scale(kuka, build_arm(kuka)) == tuple(ArmRowScaling().acceleration)
     assert kuka.place_positions() == {"shelf": (0.42, 0.52, 0.55), "tray": (0.42, -0.52, 0.55),
                                       "bin": (0.8, 0.05, 0.3), "home": (0.0, 0.3, 0.9)}
+
+
+def test_shipped_kuka_is_the_papers_arm_checked_whole():
+    """kuka.toml: the paper file's arm, cylinder, box and starts, with whole-arm spheres and the default
+    braking share; its safety differs from kuka_paper.toml's only in the collision model and the share."""
+    from svmpc.scenarios.arm_scenario import DEFAULT_BRAKING_FRACTION
+
+    whole, paper = load_shipped("kuka"), load_shipped("kuka-paper")
+    assert whole.name == "kuka" and whole.sphere_mode == "default" and whole.max_spheres == 32  # fitted to the meshes
+    assert whole.braking_fraction == DEFAULT_BRAKING_FRACTION < 1.0
+    assert whole.robot.urdf_path == paper.robot.urdf_path and whole.robot.joints == paper.robot.joints
+    assert whole.robot.locked == paper.robot.locked and whole.robot.torque == paper.robot.torque
+    for field in ("position_lower", "position_upper", "velocity"):
+        assert getattr(whole.robot, field) == pytest.approx(getattr(paper.robot, field), abs=1e-5)
+    assert whole.obstacles == paper.obstacles
+    assert (whole.acceleration_lower, whole.acceleration_upper) == (paper.acceleration_lower,
+                                                                    paper.acceleration_upper)
+    assert whole.task.goal == paper.task.goal and whole.task.planning_horizon == paper.task.planning_horizon
+    assert whole.place_positions() == paper.place_positions()
+    assert whole.safety_hash() != paper.safety_hash()  # a value made for one is refused by the other
+
+
+def test_every_shipped_arm_file_but_the_papers_own_checks_the_whole_arm():
+    """Issue 31 item 4: the end-effector-only setting is the paper's, and only kuka_paper.toml uses it."""
+    from svmpc.scenarios.shipped import shipped_kind
+
+    from shipped_files import REPO_ROOT, arm_file
+
+    names = [name for name in shipped_names() if shipped_kind(name) == "arm"]
+    names += [path.stem for path in sorted((REPO_ROOT / "examples" / "arms").glob("*.toml"))]
+    point_only = [name for name in names if load_arm_scenario(arm_file(name)).sphere_mode == "end-effector"]
+    assert point_only == ["kuka-paper"]
 
 
 @pytest.mark.parametrize("verb", ["value", "verify", "run", "study", "compare", "stress", "sweep"])

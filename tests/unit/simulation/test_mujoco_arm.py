@@ -10,7 +10,7 @@ import pytest
 
 pytest.importorskip("mujoco")
 
-from shipped_files import REPO_ROOT  # noqa: E402
+from shipped_files import arm_file  # noqa: E402
 from svmpc.errors import ConfigError  # noqa: E402
 from svmpc.geometry.solid_shapes import Capsule, Cylinder, HalfSpace, OrientedBox, Sphere  # noqa: E402
 from svmpc.scenarios.arm_scenario import load_arm_scenario  # noqa: E402
@@ -19,11 +19,11 @@ from svmpc.simulation.mujoco_arm import CONTACT_GAP, MujocoArmSim, build_mujoco_
 from svmpc.studies.arm_plants import MujocoArmPlant, check_plant  # noqa: E402
 from svmpc.studies.arm_trial import ArmPlant, PlantError
 
-ARMS = ["panda_table", "ur5_shelf", "iiwa_cylinder"]
+ARMS = ["panda_table", "ur5_shelf", "kuka"]
 
 
 def _scenario(name: str):
-    return load_arm_scenario(REPO_ROOT / "examples" / "arms" / f"{name}.toml")
+    return load_arm_scenario(arm_file(name))
 
 
 def _mass_matrix(sim: MujocoArmSim) -> np.ndarray:
@@ -77,7 +77,7 @@ def test_locked_joints_are_welded_at_their_values() -> None:
     assert np.abs(_mass_matrix(other) - _mass_matrix(sim)).max() > 1e-6  # the lock's value matters
 
 
-@pytest.mark.parametrize("name", ["panda_table", "iiwa_cylinder"])
+@pytest.mark.parametrize("name", ["panda_table", "kuka"])
 def test_zero_torque_fall_matches_pinocchio_aba(name: str) -> None:
     """Gravity alone for 0.1 s from the scenario's posture at rest: MuJoCo's plant and svmpc's agree."""
     scenario = _scenario(name)

@@ -67,7 +67,7 @@ def test_mesh_referee_columns_are_written_and_round_trip(tmp_path: Path) -> None
     from svmpc.scenarios.shipped import load_shipped
     from svmpc.studies.arm_trial_batch import ArmTrialCheck
 
-    scenario = load_shipped("kuka")
+    scenario = load_shipped("kuka-paper")
     result = run_study(scenario, trials=1, steps=5, value="none", log=lambda _: None)
     write_outputs(result, tmp_path)
     data = json.loads((tmp_path / "results.json").read_text())
@@ -152,7 +152,7 @@ def test_band_starts_lie_in_the_braking_sets_boundary_band() -> None:
     from svmpc.scenarios.arm_setup import build_arm
     from svmpc.studies.arm_trial import BAND_WIDTH, initial_states
 
-    scenario = load_arm_scenario(ROOT / "examples" / "arms" / "iiwa_cylinder.toml")
+    scenario = load_arm_scenario(ROOT / "svmpc" / "config" / "scenarios" / "kuka.toml")
     robot = build_arm(scenario)
     braking = braking_value_function(scenario, robot)
     uniform = initial_states(scenario, robot, braking, 4)

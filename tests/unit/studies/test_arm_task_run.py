@@ -23,7 +23,7 @@ from svmpc.tasks.arm_task_spec import ArmTarget, ArmTaskSpec, parse_arm_goal, pa
 from svmpc.tasks.task_run import ARRIVED, TIMED_OUT
 
 ROOT = REPO_ROOT
-KUKA = ROOT / "svmpc" / "config" / "scenarios" / "kuka.toml"
+KUKA = ROOT / "svmpc" / "config" / "scenarios" / "kuka_paper.toml"
 ARMS = [KUKA, ROOT / "examples" / "arms" / "panda_table.toml", ROOT / "examples" / "arms" / "ur5_shelf.toml"]
 
 

@@ -34,7 +34,7 @@ def test_value_none_runs_baseline_only() -> None:
 
 
 def test_unknown_value_is_one_line_error() -> None:
-    kuka = load_shipped("kuka")
+    kuka = load_shipped("kuka-paper")
     with pytest.raises(ConfigError, match="unknown value function 'no-such-value'"):
         make_value_function("no-such-value", kuka, build_arm(kuka))
 

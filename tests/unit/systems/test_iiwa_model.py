@@ -20,7 +20,7 @@ from derivative_checks import check_gradient, numeric_residual_derivatives
 
 @pytest.fixture(scope="module")
 def scenario() -> ArmScenario:
-    return load_shipped("kuka")
+    return load_shipped("kuka-paper")
 
 
 @pytest.fixture(scope="module")
@@ -89,15 +89,15 @@ def test_scenario_defaults_and_validation(scenario: ArmScenario) -> None:
     s = scenario
     assert s.task.duration == 1.0 and s.task.time_step == 0.01 and s.task.planning_horizon == 15
     assert s.task.steps == 100
-    raw = read_toml(shipped_path("kuka"))
+    raw = read_toml(shipped_path("kuka-paper"))
     raw["robot"]["limits"]["torque"] = [-320.0, 320, 176, 176, 110, 40]
     with pytest.raises(ConfigError, match="torque"):
         parse_arm_scenario(raw)
-    raw = read_toml(shipped_path("kuka"))
+    raw = read_toml(shipped_path("kuka-paper"))
     raw["obstacles"][0]["colour"] = "red"
     with pytest.raises(ConfigError, match="unknown field"):
         parse_arm_scenario(raw)
-    raw = read_toml(shipped_path("kuka"))
+    raw = read_toml(shipped_path("kuka-paper"))
     raw["acceleration"]["lower"][0] = 1.0
     with pytest.raises(ConfigError, match="lower < 0 < upper"):
         parse_arm_scenario(raw)

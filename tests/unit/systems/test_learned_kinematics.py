@@ -23,7 +23,7 @@ def joint_margins(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.nda
 
 @pytest.fixture(scope="module")
 def setup():
-    scenario = load_shipped("kuka")
+    scenario = load_shipped("kuka-paper")
     robot = build_arm(scenario)
     spec = ArmSafetySpec.from_scenario(scenario, robot)
     lo, hi = spec.state_box()

@@ -36,7 +36,7 @@ def test_iiwa_is_the_urdf_the_paper_study_loads():
     from svmpc.scenarios.shipped import load_shipped
 
     pybullet_iiwa = os.path.join(pybullet_data.getDataPath(), "kuka_iiwa", "model.urdf")
-    assert robot_description("iiwa").urdf_path == pybullet_iiwa == load_shipped("kuka").robot.urdf_path
+    assert robot_description("iiwa").urdf_path == pybullet_iiwa == load_shipped("kuka-paper").robot.urdf_path
     assert "example-robot-data 5.0.0" in robot_description("panda").source
 
 

@@ -29,7 +29,7 @@ from svmpc.tasks.chat_completions_client import ChatCompletionsClient
 from svmpc.tasks.stub_chat_server import DROP, OVERSIZE, STATUS, Behaviour, StubChatServer, closed_port_url
 
 KEY = "sk-arm-test-77a1e"
-KUKA = REPO_ROOT / "svmpc" / "config" / "scenarios" / "kuka.toml"
+KUKA = REPO_ROOT / "svmpc" / "config" / "scenarios" / "kuka_paper.toml"
 
 
 @pytest.fixture(scope="module")

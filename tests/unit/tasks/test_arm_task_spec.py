@@ -52,7 +52,7 @@ def _parse(task):
 # ---------------------------------------------------------------- an arm file's places
 @pytest.fixture(scope="module")
 def kuka():
-    scenario = load_shipped("kuka")
+    scenario = load_shipped("kuka-paper")
     return scenario, build_arm(scenario)
 
 
@@ -63,7 +63,7 @@ def _kuka_workspace(scenario, robot):
 
 
 def _scenario_with(places):
-    data = read_toml(shipped_path("kuka"))
+    data = read_toml(shipped_path("kuka-paper"))
     data["places"] = places
     return parse_arm_scenario(data)
 
@@ -272,7 +272,7 @@ def test_fuzzed_arm_task_texts_and_places_tables(data):
     task = '{"goal": "shelf", "waypoints": ["tray", [0.3, 0.3, 0.8]], "weights": {"terminal": 1, "stop": 2}}'
     text = data.draw(mutated_text(task)).decode("utf-8", "replace")
     _only_our_errors(lambda: parse_arm_task_json(text, PLACES, WORKSPACE))
-    toml = shipped_path("kuka").read_text()
+    toml = shipped_path("kuka-paper").read_text()
     places = toml[toml.index("[[places]]"):]
     mutated = toml[:toml.index("[[places]]")].encode() + data.draw(mutated_text(places))
     with tempfile.TemporaryDirectory() as folder:
