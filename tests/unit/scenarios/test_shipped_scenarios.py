@@ -171,3 +171,10 @@ def test_svmpc_kuka_is_the_kuka_study(tmp_path, svmpc_main):
     status, out, err = svmpc_main(["kuka", "--help"], tmp_path)
     assert status == 0, err
     assert f"svmpcstudy--scenario{shipped_path('kuka')}" in "".join(out.split())
+
+
+@pytest.mark.parametrize("verb", ["value", "verify", "run", "study", "compare", "stress", "sweep"])
+def test_every_verb_takes_kuka_paper_as_the_papers_arm_file(tmp_path, svmpc_main, verb):
+    status, out, err = svmpc_main([verb, "kuka-paper", "--help"], tmp_path)
+    assert status == 0, err
+    assert f"--scenario{shipped_path('kuka-paper')}" in "".join(out.split())  # routed to kuka_paper.toml
