@@ -254,8 +254,9 @@ def _model_error_report(loaded, share: Optional[float], seed: int) -> dict:  # t
                f"Coulomb {bounds.coulomb:g} N·m (seeded search, seed {seed})")
     for observer in (False, True):
         witness = acceleration_witness(robot, replace(bounds, observer=observer), lower, upper,
-                                       loaded.braking_fraction, observer, seed=seed)
-        best = certifiable_inertia(robot, lower, upper, loaded.braking_fraction, observer, seed=seed)
+                                       loaded.braking_fraction, observer, seed=seed, period=loaded.task.time_step)
+        best = certifiable_inertia(robot, lower, upper, loaded.braking_fraction, observer, seed=seed,
+                                   period=loaded.task.time_step, bounds=bounds)
         typer.echo(f"  {witness.line()}; certifiable: link inertias within +/-{100 * best:.1f} %")
         report["searches"].append({"observer": observer, "certified": witness.certified, "samples": witness.samples,
                                    "error_rad_s2": list(witness.error), "spare_rad_s2": list(witness.spare),

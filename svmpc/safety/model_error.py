@@ -16,14 +16,18 @@ with the witness.  Two ways of commanding:
   braking policy send);
 - ``observer = True``: the same plus the last period's missed torque
   (:class:`~svmpc.control.torque_observer.TorqueObserver`): what is left is the inertia error times the jump
-  of the commanded acceleration between two periods, and the change of the missed torque over one period.
+  of the commanded acceleration between two periods, taken at its worst over the box (the sup of a linear
+  map: sum_j |A_ij| (upper_j - lower_j), exact), and the change of the friction torque since the period the
+  estimate was made from: damping times the speed change over 1.5 periods at the box's largest acceleration,
+  plus 2 coulomb (a joint whose speed crosses zero flips its friction).  The observer needs one period before
+  it has an estimate: the first period after it starts is the torques-held case.
 
 Finding no witness among the samples is evidence, not proof: it is reported as "no witness in N".
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -49,11 +53,13 @@ def certified_decel_error(scenario: Any, robot: FixedBaseArm) -> np.ndarray | No
     if key not in _CERTIFIED:
         witness = acceleration_witness(robot, bounds, np.array(scenario.acceleration_lower),
                                        np.array(scenario.acceleration_upper), scenario.braking_fraction,
-                                       bounds.observer, seed=scenario.initial_states.seed)
+                                       bounds.observer, seed=scenario.initial_states.seed,
+                                       period=scenario.task.time_step)
         if not witness.certified:
             best = certifiable_inertia(robot, np.array(scenario.acceleration_lower),
                                        np.array(scenario.acceleration_upper), scenario.braking_fraction,
-                                       bounds.observer, seed=scenario.initial_states.seed)
+                                       bounds.observer, seed=scenario.initial_states.seed,
+                                       period=scenario.task.time_step, bounds=bounds)
             raise ConfigError(f"{scenario.name}: [model_error] cannot be certified: {witness.line()}; this box "
                               f"certifies link inertias within +/-{100 * best:.1f} % at most (docs/arms.md, "
                               f"\"Model error\")")
@@ -113,8 +119,9 @@ def _mass(model: pin.Model, data: pin.Data, q: np.ndarray) -> np.ndarray:
 
 def acceleration_witness(robot: FixedBaseArm, bounds: ModelErrorBounds, lower: np.ndarray, upper: np.ndarray,
                          braking_fraction: float, observer: bool, samples: int = DEFAULT_WITNESS_SAMPLES,
-                         seed: int = 0) -> ErrorWitness:
-    """The largest acceleration error over seeded plants (link corners), states and commands in the box.
+                         seed: int = 0, *, period: float) -> ErrorWitness:
+    """The largest acceleration error over seeded plants (link corners), states and commands in the box
+    (``period``: the control period, s, over which the observer's estimate goes stale).
 
     The plant's dynamics are linear in its links' factors s: M(s) = sum_l s_l M_l, and the torque a link's
     inertia needs, tau_l(q, v, a), likewise, so one set of single-link models gives every corner.
@@ -126,6 +133,9 @@ def acceleration_witness(robot: FixedBaseArm, bounds: ModelErrorBounds, lower: n
     if not np.all(spare > 0.0):
         spare = np.maximum(spare, 1e-12)  # braking at the whole box leaves nothing: any error is a witness
     singles = _single_link_models(model)
+    # the observer's friction drift: the torque change since the estimate's period (rad/s^2 of speed change
+    # over 1.5 periods at the box's largest acceleration), and a Coulomb flip at a zero crossing
+    drift = bounds.damping * 1.5 * float(period) * np.maximum(-lower, upper) + 2.0 * bounds.coulomb
     rng = np.random.default_rng([int(seed), 0x40DE])
     worst = np.zeros(n)
     best_ratio, best_scales, best_state = -1.0, (), ()
@@ -139,11 +149,11 @@ def acceleration_witness(robot: FixedBaseArm, bounds: ModelErrorBounds, lower: n
         plant_mass = sum(f * m for f, m in zip(s, masses))
         friction = bounds.damping * np.abs(v) + bounds.coulomb  # the worst sign: against the error's
         if observer:
-            # the commanded acceleration jumps from a_prev to a within one period; the missed torque of the
-            # previous period is known, so what is left is the inertia error times the jump (at the same state)
-            jump = a - rng.uniform(lower, upper)
-            residual = (plant_mass - nominal) @ jump
-            error = np.abs(np.linalg.solve(plant_mass, residual))
+            # the commanded acceleration jumps from a_prev to a between two periods; the missed torque of the
+            # previous period is known, so what is left is the inertia error times the jump (at the same state),
+            # at its worst over the box, and the friction's drift
+            gain = np.abs(np.linalg.solve(plant_mass, plant_mass - nominal))
+            error = gain @ (upper - lower) + np.abs(np.linalg.inv(plant_mass)) @ drift
         else:
             torques = [pin.rnea(m, d, q, v, a) for m, d in singles]
             residual = sum((f - 1.0) * t for f, t in zip(s, torques))  # M(s) a + h(s) - (M a + h)
@@ -160,12 +170,15 @@ def acceleration_witness(robot: FixedBaseArm, bounds: ModelErrorBounds, lower: n
 
 
 def certifiable_inertia(robot: FixedBaseArm, lower: np.ndarray, upper: np.ndarray, braking_fraction: float,
-                        observer: bool, samples: int = 500, seed: int = 0, steps: int = 12) -> float:
-    """The largest inertia share (bisection on [0, 0.5)) for which the search finds no witness."""
+                        observer: bool, samples: int = 500, seed: int = 0, steps: int = 12, *, period: float,
+                        bounds: ModelErrorBounds | None = None) -> float:
+    """The largest inertia share (bisection on [0, 0.5)) for which the search finds no witness, with the
+    friction of ``bounds`` (none by default)."""
     low, high = 0.0, MAX_INERTIA_SHARE
     for _ in range(steps):
         middle = 0.5 * (low + high)
-        found = acceleration_witness(robot, ModelErrorBounds(inertia=middle), lower, upper, braking_fraction,
-                                     observer, samples, seed)
+        stated = ModelErrorBounds(inertia=middle) if bounds is None else replace(bounds, inertia=middle)
+        found = acceleration_witness(robot, stated, lower, upper, braking_fraction, observer, samples, seed,
+                                     period=period)
         low, high = (middle, high) if found.certified else (low, middle)
     return low
