@@ -137,8 +137,8 @@ def load_extension_record(scenario: ArmScenario, path: Path | None = None) -> Ve
     """The shipped (or given) record for this scenario, or ArtifactError with what to run."""
     target = extension_record_path(path)
     if path is None and not _shipped_for(scenario):
-        raise ArtifactError(f"no verified extension shipped for scenario '{scenario.name}'; run '{RERUN}' and "
-                            "use --value extended:DIR")
+        raise ArtifactError(f"no verified extension shipped for scenario '{scenario.name}' (the shipped one is "
+                            f"kuka-paper's); run '{RERUN}' and use --value extended:DIR")
     return load_record(target, scenario, EXTENSION_MODE, rerun=RERUN)
 
 

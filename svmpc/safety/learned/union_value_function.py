@@ -65,8 +65,9 @@ class BrakingUnionValueFunction:
         """The union from a checkpoint folder (the shipped one by default) and its verified delta."""
         folder = Path(path) if path is not None else default_checkpoint_path()
         if path is None and not _shipped_for(folder, scenario):
-            raise ArtifactError(f"no learned value shipped for scenario '{scenario.name}'; train one with 'svmpc "
-                                "value --scenario F --learned --out DIR', verify it, and use --value learned:DIR")
+            raise ArtifactError(f"no learned value shipped for scenario '{scenario.name}' (the shipped one is "
+                                "kuka-paper's); train one with 'svmpc value --scenario F --learned --out DIR', verify "
+                                "it, and use --value learned:DIR")
         return cls(load_checkpoint(folder, scenario), scenario, robot, delta)
 
     @property
