@@ -75,15 +75,16 @@ def trial_movers(scenario: ArmScenario, trial: int) -> tuple[MovingObstacle, ...
     return tuple(m.for_trial(trial) for m in scenario.movers)
 
 
-def initial_mover_margin(scenario: ArmScenario, braking: BrakingValueFunction, x0s: np.ndarray) -> float:
-    """min over the trials of the braking certificate against trial i's movers at its start, W(x0_i; 0) (m)."""
+def initial_mover_margins(scenario: ArmScenario, braking: BrakingValueFunction, x0s: np.ndarray) -> np.ndarray:
+    """The braking certificate against trial i's movers at its start, W(x0_i; 0) (m), for every trial."""
     observations = MoverObservations(scenario.movers)
     term = MoverBrakingTerm(braking, ArmMoverClearance(braking.collision.spheres, observations))
-    margin = math.inf
+    margins = np.empty(len(x0s))
     for i, x0 in enumerate(x0s):
         observations.reset(trial_movers(scenario, i))
-        margin = min(margin, term.value(x0))
-    return margin
+        margins[i] = term.value(x0)
+    return margins
+
 
 
 def arm_moving(v: np.ndarray) -> bool:

@@ -37,7 +37,7 @@ from svmpc.safety.value_function import SafetyValueFunction
 from svmpc.scenarios.arm_scenario import ArmScenario
 from svmpc.scenarios.arm_setup import build_arm
 from svmpc.systems.fixed_base_arm import FixedBaseArm
-from svmpc.studies.arm_movers import REST_SPEED, initial_mover_margin
+from svmpc.studies.arm_movers import REST_SPEED, initial_mover_margins
 from svmpc.studies.arm_plants import describe_plant
 from svmpc.studies.arm_trial import ARM_STARTS, PLANTS, REFEREES, PlantError, TrialResult, initial_states
 from svmpc.studies.arm_trial_batch import (ArmStudyWorkload, ArmTrialCheck, ArmTrialContext, run_arm_trial,
@@ -238,8 +238,12 @@ class ArmStudy:
         summaries = {m: summarise(m, r) for m, r in results.items()}
         notes = {m: vf.describe() for m, vf in self.methods.items() if vf is not None and hasattr(vf, "describe")}
         if scenario.movers:
+            margins = initial_mover_margins(scenario, braking, x0s)
+            below = int(np.sum(margins < 0.0))
+            verdict = ("every start is certified" if below == 0 else
+                       f"{below} of {len(margins)} starts are outside the certified set against their movers")
             notes["movers"] = (f"the braking certificate against each trial's movers at its start, min W(x0; 0) = "
-                               f"{initial_mover_margin(scenario, braking, x0s):+.3f} m (>= 0: every start is certified)")
+                               f"{float(np.min(margins)):+.3f} m ({verdict})")
         torque_margin = min(braking.torque_margin(x) for x in x0s)
         box_margin = min(braking.box_margin(x, np.array(scenario.acceleration_lower),
                                             np.array(scenario.acceleration_upper)) for x in x0s)
