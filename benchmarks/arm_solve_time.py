@@ -14,7 +14,8 @@ the rejected plans and the rollouts' mean cost, and for the iiwa and the Panda w
 <= 2.5 ms, p99 <= 8 ms, max <= 12 ms; the Panda with >= 20 spheres and 3 obstacles median <= 3 ms,
 p99 <= 10 ms.  ``--profile`` prints where an SV-MPC step's time goes on the first combination
 (cProfile, top functions by own time: Python only; C++ shows as its caller's own time).
-``--without-self`` (a scenario with ``[collision] self = true``) also runs every combination with the
+``--carry-rho`` also runs every combination with CSQP's ADMM penalty carried from one solve to the next
+(``MpcSettings.carry_rho``).  ``--without-self`` (a scenario with ``[collision] self = true``) also runs every combination with the
 self-collision check off, from the same initial states (drawn with it on), and times one running node's and
 the terminal node's calc + calcDiff with and without the self pairs at seeded states (the rows' own cost:
 the closed loops differ, since without the check the arms go elsewhere).
@@ -60,6 +61,8 @@ def main() -> None:
     parser.add_argument("--profile", action="store_true")
     parser.add_argument("--without-self", action="store_true",
                         help="also run with [collision] self off, from the same initial states")
+    parser.add_argument("--carry-rho", action="store_true",
+                        help="also run every combination with MpcSettings.carry_rho (CSQP's penalty carried over)")
     args = parser.parse_args()
     backends = [check_backend(b) for b in args.backends.split(",")]
     threads = [int(t) for t in args.threads.split(",")]
@@ -72,12 +75,14 @@ def main() -> None:
     print(f"{scenario.name}: {robot.nq} joints, {collision.spheres.size} spheres, {len(scenario.obstacles)} "
           f"obstacles; h = {base.horizon}, dt = {base.time_step}, SQP <= {base.max_sqp_iterations}, "
           f"QP <= {base.max_qp_iterations}, {args.trials} rollouts of {scenario.task.steps} steps")
-    variants = {"": (scenario, braking)}
+    variants = {"": (scenario, braking, {})}
+    if args.carry_rho:
+        variants[" (carry rho)"] = (scenario, braking, {"carry_rho": True})
     if args.without_self:
         if not scenario.self_collision:
             parser.error("--without-self needs a scenario with [collision] self = true")
         plain = replace(scenario, self_collision=False, srdf_disabled=None)
-        variants[" (no self)"] = (plain, braking_value_function(plain, robot))
+        variants[" (no self)"] = (plain, braking_value_function(plain, robot), {})
         pairs = collision.self_collision
         print(f"self-collision: {pairs.pair_count} sphere pairs of {pairs.spheres.size} spheres, "
               f"the {min(pairs.pair_count, DEFAULT_SELF_ROWS)} nearest as rows per node")
@@ -89,9 +94,10 @@ def main() -> None:
         for i, x0 in enumerate(x0s):
             os.environ["SVMPC_NODE_BACKEND"] = backend  # the study's builders are on auto
             settings = arm_settings(scenario, threads=count)
-            for suffix, (variant, value) in variants.items():
+            for suffix, (variant, value, changes) in variants.items():
                 for method, vf in (("baseline", None), ("sv-mpc-braking", value)):
-                    _rollout(tallies[(method + suffix, backend, count)], method, i, x0, variant, robot, vf, settings,
+                    _rollout(tallies[(method + suffix, backend, count)], method, i, x0, variant, robot, vf,
+                             replace(settings, **changes),
                              profile if profile is not None and vf is not None and (backend, count) == combos[0]
                              and not suffix else None)
     print(f"{'method':26s} {'backend':8s} {'thr':>3s}  solve median / p99 / max ms   step median / p99 ms  "
@@ -104,7 +110,7 @@ def main() -> None:
               f"   {np.mean(tally.costs):.4f}")
     target = ONE_KHZ_P99_MS.get(scenario.robot_name)
     for (method, backend, count), tally in tallies.items():
-        if target is None or method != "sv-mpc-braking" or count != 1:
+        if target is None or not method.startswith("sv-mpc-braking") or count != 1:
             continue
         p99 = float(np.percentile(tally.solve, 99))
         verdict = "met" if p99 <= target else f"MISSED by {p99 - target:.2f} ms"
@@ -114,7 +120,9 @@ def main() -> None:
     if args.without_self:
         print("node calc + calcDiff (median / max us over 500 seeded states, |v| <= v_max):")
         for backend, _ in combos:
-            for suffix, (variant, value) in variants.items():
+            for suffix, (variant, value, _) in variants.items():
+                if suffix == " (carry rho)":
+                    continue
                 running, terminal = _node_times(variant, robot, value, backend)
                 print(f"  {backend:8s} {suffix or ' (self)':10s} running node {running[0]:7.1f} / {running[1]:7.1f}"
                       f"   terminal node (V_b row) {terminal[0]:7.1f} / {terminal[1]:7.1f}")

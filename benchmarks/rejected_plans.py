@@ -46,6 +46,9 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "rti qp 100": {"max_sqp_iterations": 1, "max_qp_iterations": 100},
     "sqp 2 qp 100": {"max_sqp_iterations": 2, "max_qp_iterations": 100},
     "qp 50": {"max_qp_iterations": 50},
+    "carry rho": {"carry_rho": True},  # the ADMM penalty carried across solves (native/carried_rho_csqp.cpp)
+    "carry rho qp 100": {"carry_rho": True, "max_qp_iterations": 100},
+    "carry rho sqp 2": {"carry_rho": True, "max_sqp_iterations": 2},
 }
 DEFAULT_VARIANTS = "current,filter,cold 3,no restart,previous"
 

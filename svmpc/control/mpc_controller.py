@@ -206,7 +206,12 @@ class MpcController:
     # -- internals ----------------------------------------------------------------------
     def _new_solver(self) -> Any:
         """A CSQP solver on this controller's problem, with its budget and QP counter."""
-        solver = mim_solvers.SolverCSQP(self.problem)
+        if self.settings.carry_rho:
+            from svmpc.control.native_build import carried_rho_module
+
+            solver = carried_rho_module().CarriedRhoCSQP(self.problem)
+        else:
+            solver = mim_solvers.SolverCSQP(self.problem)
         solver.max_qp_iters = self.settings.max_qp_iterations
         solver.termination_tolerance = self.settings.termination_tolerance
         solver.rho_update_interval = self.settings.rho_update_interval

@@ -39,7 +39,9 @@ class MpcSettings:
     this, decides feasibility); ``rho_update_interval`` is how often (in ADMM
     iterations) CSQP checks QP convergence and may adapt its penalty rho, which it
     does when its estimate differs from rho by more than ``adaptive_rho_tolerance``
-    (an integer factor; rho restarts at 0.1 every solve, so it must adapt quickly).  CSQP keeps its
+    (an integer factor).  CSQP restarts rho at 0.1 every solve; with ``carry_rho`` a
+    subclass of CSQP (compiled at first use, ``native/carried_rho_csqp.cpp``) starts
+    each solve from the rho the last one ended with instead.  CSQP keeps its
     QP duals between solves (``reset_y`` is off), which is the dual warm start;
     ``shift_duals`` moves them one node earlier first, like the primal plan
     (measured worse: off by default).  ``time_budget`` (s) is the real-time mode:
@@ -99,6 +101,7 @@ class MpcSettings:
     line_search: str = "merit"
     merit_penalty: float | None = None
     tail_guard: bool = False
+    carry_rho: bool = False
 
     def __post_init__(self) -> None:
         if self.horizon < 2:
