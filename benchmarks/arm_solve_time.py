@@ -14,8 +14,8 @@ the rejected plans and the rollouts' mean cost, and for the iiwa and the Panda w
 <= 2.5 ms, p99 <= 8 ms, max <= 12 ms; the Panda with >= 20 spheres and 3 obstacles median <= 3 ms,
 p99 <= 10 ms.  ``--profile`` prints where an SV-MPC step's time goes on the first combination
 (cProfile, top functions by own time: Python only; C++ shows as its caller's own time).
-``--carry-rho`` also runs every combination with CSQP's ADMM penalty carried from one solve to the next
-(``MpcSettings.carry_rho``).  ``--without-self`` (a scenario with ``[collision] self = true``) also runs every combination with the
+``--interior-point`` also runs every combination with svmpc's interior-point QP inside CSQP's SQP
+(``MpcSettings.qp_solver``).  ``--without-self`` (a scenario with ``[collision] self = true``) also runs every combination with the
 self-collision check off, from the same initial states (drawn with it on), and times one running node's and
 the terminal node's calc + calcDiff with and without the self pairs at seeded states (the rows' own cost:
 the closed loops differ, since without the check the arms go elsewhere).
@@ -61,8 +61,8 @@ def main() -> None:
     parser.add_argument("--profile", action="store_true")
     parser.add_argument("--without-self", action="store_true",
                         help="also run with [collision] self off, from the same initial states")
-    parser.add_argument("--carry-rho", action="store_true",
-                        help="also run every combination with MpcSettings.carry_rho (CSQP's penalty carried over)")
+    parser.add_argument("--interior-point", action="store_true",
+                        help="also run every combination with the interior-point QP (MpcSettings.qp_solver)")
     args = parser.parse_args()
     backends = [check_backend(b) for b in args.backends.split(",")]
     threads = [int(t) for t in args.threads.split(",")]
@@ -76,8 +76,8 @@ def main() -> None:
           f"obstacles; h = {base.horizon}, dt = {base.time_step}, SQP <= {base.max_sqp_iterations}, "
           f"QP <= {base.max_qp_iterations}, {args.trials} rollouts of {scenario.task.steps} steps")
     variants = {"": (scenario, braking, {})}
-    if args.carry_rho:
-        variants[" (carry rho)"] = (scenario, braking, {"carry_rho": True})
+    if args.interior_point:
+        variants[" (IPM QP)"] = (scenario, braking, {"qp_solver": "interior-point"})
     if args.without_self:
         if not scenario.self_collision:
             parser.error("--without-self needs a scenario with [collision] self = true")
@@ -121,7 +121,7 @@ def main() -> None:
         print("node calc + calcDiff (median / max us over 500 seeded states, |v| <= v_max):")
         for backend, _ in combos:
             for suffix, (variant, value, _) in variants.items():
-                if suffix == " (carry rho)":
+                if suffix == " (IPM QP)":
                     continue
                 running, terminal = _node_times(variant, robot, value, backend)
                 print(f"  {backend:8s} {suffix or ' (self)':10s} running node {running[0]:7.1f} / {running[1]:7.1f}"

@@ -2,12 +2,14 @@
 
     python benchmarks/casadi_comparison.py [--rollouts N] [--steps N] [--horizons 20,40] [--seed S]
         [--solvers svmpc,sqpmethod,sqpmethod-rti,fatrop,ipopt] [--json PATH] [--figure PATH] [--python-nodes]
-        [--filter-line-search] [--rti]
+        [--filter-line-search] [--rti] [--admm]
 
 The peers: sqpmethod + qrqp (at most CSQP's SQP iterations), sqpmethod-rti (one SQP iteration a step: a
 real-time iteration), fatrop (an interior point method that factors the optimal control problem's stages
 by a Riccati recursion; CasADi finds the stages from the variables' order) and IPOPT.  ``--rti`` adds
-svmpc-rti, CSQP with one SQP iteration a step; every plan of every row passes the same plan check.
+svmpc-rti, CSQP with one SQP iteration a step, and ``--admm`` svmpc-admm, CSQP's own ADMM QP in place of
+svmpc's interior-point QP (the default, ``MpcSettings.qp_solver``); every plan of every row passes the same
+plan check.
 
 Needs the ``bench`` extra (``pip install -e '.[bench]'``: casadi).  The shipped ``dubins`` scenario
 (svmpc/config/scenarios/dubins.toml), its value function (cache/), seeded initial states (``svmpc bench
@@ -383,6 +385,8 @@ def main() -> None:
                         help="also run svmpc with CSQP's filter line search (svmpc-filt; the default is the merit one)")
     parser.add_argument("--rti", action="store_true",
                         help="also run svmpc as a real-time iteration (svmpc-rti: one SQP iteration a step)")
+    parser.add_argument("--admm", action="store_true",
+                        help="also run svmpc with CSQP's own ADMM QP (svmpc-admm; the default is the interior-point QP)")
     args = parser.parse_args()
     if args.rollouts < 1 or args.steps < 0:
         parser.error("--rollouts must be >= 1 and --steps >= 0")
@@ -405,6 +409,8 @@ def main() -> None:
             controllers["svmpc-py"] = CpuTimed(_controller(scenario, Method(True, horizon), vf, "python"))
         if args.rti:
             controllers["svmpc-rti"] = CpuTimed(reference.with_settings(max_sqp_iterations=1))
+        if args.admm:
+            controllers["svmpc-admm"] = CpuTimed(reference.with_settings(qp_solver="admm"))
         if args.filter_line_search:
             controllers["svmpc-filt"] = CpuTimed(reference.with_settings(line_search="filter"))
         for name in solvers[1:]:  # CasADi's problem is the Python node models' own code on CasADi symbols

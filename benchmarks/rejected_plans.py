@@ -8,7 +8,8 @@ defaults with one change: "current" (the defaults: merit line search, 10 SQP ite
 start, a cold start after a rejected plan), "filter" (CSQP's own filter line search), "cold 3" (3 SQP
 iterations on a cold start too), "no restart" (the rejected plan, shifted, is the next warm start) and
 "previous" (all three: main before this change); with ``--variants``, also "sqp 2", "rti" (one SQP
-iteration a step), "qp 100" (at most 100 ADMM iterations a QP) and "rti qp 100".  Each start state (``svmpc bench mpc``'s) is run
+iteration a step), "admm" (CSQP's own ADMM QP in place of the default interior-point QP), "qp 100" (ADMM, at most 100
+iterations a QP) and "rti qp 100".  Each start state (``svmpc bench mpc``'s) is run
 by every controller in turn.  The scenario is the shipped ``dubins`` with its cached value.
 
 Printed per controller: rejected plans, of which in the first 3 steps of a rollout (after the cold
@@ -42,13 +43,12 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "previous": {"line_search": "filter", "cold_start_sqp_iterations": 3, "restart_after_rejection": False},
     "sqp 2": {"max_sqp_iterations": 2},
     "rti": {"max_sqp_iterations": 1},  # real-time iteration: one SQP iteration a step, the plan check behind it
-    "qp 100": {"max_qp_iterations": 100},
-    "rti qp 100": {"max_sqp_iterations": 1, "max_qp_iterations": 100},
-    "sqp 2 qp 100": {"max_sqp_iterations": 2, "max_qp_iterations": 100},
-    "qp 50": {"max_qp_iterations": 50},
-    "carry rho": {"carry_rho": True},  # the ADMM penalty carried across solves (native/carried_rho_csqp.cpp)
-    "carry rho qp 100": {"carry_rho": True, "max_qp_iterations": 100},
-    "carry rho sqp 2": {"carry_rho": True, "max_sqp_iterations": 2},
+    # ADMM iteration caps (on CSQP's ADMM QP)
+    "qp 100": {"qp_solver": "admm", "max_qp_iterations": 100},
+    "rti qp 100": {"qp_solver": "admm", "max_sqp_iterations": 1, "max_qp_iterations": 100},
+    "sqp 2 qp 100": {"qp_solver": "admm", "max_sqp_iterations": 2, "max_qp_iterations": 100},
+    "qp 50": {"qp_solver": "admm", "max_qp_iterations": 50},
+    "admm": {"qp_solver": "admm"},  # CSQP's own ADMM QP (the default before the interior-point QP)
 }
 DEFAULT_VARIANTS = "current,filter,cold 3,no restart,previous"
 

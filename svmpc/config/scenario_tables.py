@@ -118,6 +118,8 @@ NODE_BACKENDS = ("python", "native", "auto")
 
 
 LINE_SEARCHES = ("merit", "filter")  # [mpc] line_search, MpcSettings.line_search
+# the QP inside CSQP's SQP: svmpc's interior-point method (the planar default) or CSQP's own ADMM
+QP_SOLVERS = ("interior-point", "admm")  # [mpc] qp_solver, MpcSettings.qp_solver
 
 
 @dataclass(frozen=True)
@@ -135,6 +137,9 @@ class MpcConfig:
     # how CSQP accepts an SQP step: "merit" (the default; the filter let the SQP cycle at long
     # horizons, docs/performance.md section 7) or "filter"
     line_search: str = "merit"
+    # the QP of each SQP iteration: "interior-point" (the default: its tail is 4x shorter than ADMM's and it
+    # rejects no plan more, docs/performance.md, "The QP") or "admm" (CSQP's own)
+    qp_solver: str = "interior-point"
 
 
 @dataclass(frozen=True)
@@ -229,7 +234,7 @@ def parse_mpc(table: Any, where: str) -> MpcConfig:
         raise ConfigError(f"{where}: expected a table")
     reject_unknown_keys(
         table, {"max_sqp_iterations", "max_qp_iterations", "constraint_tolerance", "value_margin",
-                "path_margin", "node_backend", "line_search"}, where,
+                "path_margin", "node_backend", "line_search", "qp_solver"}, where,
     )
     line_search = table.get("line_search", MpcConfig.line_search)
     if line_search not in LINE_SEARCHES:
@@ -246,7 +251,16 @@ def parse_mpc(table: Any, where: str) -> MpcConfig:
         path_margin=_path_margin(table, where, default.path_margin),
         node_backend=read_node_backend(table, where, default.node_backend),
         line_search=line_search,
+        qp_solver=read_qp_solver(table, where, default.qp_solver),
     )
+
+
+def read_qp_solver(table: Mapping[str, Any], where: str, default: str) -> str:
+    """``table.qp_solver``: one of :data:`QP_SOLVERS` (a planar or an arm scenario's ``[mpc]``)."""
+    value = table.get("qp_solver", default)
+    if value not in QP_SOLVERS:
+        raise ConfigError(f"{where}.qp_solver: expected one of {', '.join(QP_SOLVERS)}, got {value!r}")
+    return value
 
 
 def read_node_backend(table: Mapping[str, Any], where: str, default: str = "auto") -> str:

@@ -19,11 +19,12 @@ import mim_solvers
 import numpy as np
 
 from svmpc.control.fallback import FeasiblePlanFallback
-from svmpc.control.native_build import arm_rows_module, loaded_native_module
+from svmpc.control.native_build import arm_rows_module, interior_point_module, loaded_native_module
 from svmpc.control.problem_builder import NodeModels, ProblemBuilder, TerminalValueRow, row_violation
 from svmpc.control.settings import MpcSettings
 from svmpc.control.step_record import ControlSource, StepRecord
 from svmpc.errors import StateError
+from svmpc.systems.c_code import NativeBuildError
 from svmpc.safety.value_function import SafetyValueFunction
 
 
@@ -206,11 +207,8 @@ class MpcController:
     # -- internals ----------------------------------------------------------------------
     def _new_solver(self) -> Any:
         """A CSQP solver on this controller's problem, with its budget and QP counter."""
-        if self.settings.carry_rho:
-            from svmpc.control.native_build import carried_rho_module
-
-            solver = carried_rho_module().CarriedRhoCSQP(self.problem)
-        else:
+        solver = _interior_point_solver(self.problem) if self.settings.qp_solver == "interior-point" else None
+        if solver is None:
             solver = mim_solvers.SolverCSQP(self.problem)
         solver.max_qp_iters = self.settings.max_qp_iterations
         solver.termination_tolerance = self.settings.termination_tolerance
@@ -301,6 +299,23 @@ class MpcController:
         if u.shape != (self.builder.control_dim,) or not np.all(np.isfinite(u)):
             raise StateError(f"fallback produced an invalid control {u.tolist()}")
         return u
+
+
+_WARNED_QP: list[str] = []  # why the interior-point QP is unavailable, logged once per process
+
+
+def _interior_point_solver(problem: Any) -> Any:
+    """CSQP with svmpc's interior-point QP on ``problem`` (``MpcSettings.qp_solver``), or None (logged once)
+    where its extension cannot be built: the caller then runs CSQP's own ADMM QP."""
+    try:
+        module = interior_point_module()
+    except NativeBuildError as exc:
+        if not _WARNED_QP:
+            _WARNED_QP.append(str(exc))
+            _LOG.warning("MpcSettings.qp_solver = 'interior-point' is unavailable (%s); CSQP's ADMM QP runs instead",
+                         exc)
+        return None
+    return module.InteriorPointCSQP(problem)
 
 
 def _native_plan_check(models: NodeModels, builder: ProblemBuilder) -> Any:

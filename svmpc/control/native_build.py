@@ -2,7 +2,7 @@
 
 * ``native_nodes.cpp``: the planar systems' node model (:func:`native_module`);
 * ``arm_rows.cpp``: an arm's constraint residuals on pinocchio (:func:`arm_rows_module`);
-* ``carried_rho_csqp.cpp``: CSQP with its ADMM penalty carried across solves (:func:`carried_rho_module`);
+* ``interior_point_csqp.cpp``: CSQP's SQP around an interior-point QP (:func:`interior_point_module`);
 
 both with the MPC's plan check (``native/plan_check.hpp``).
 
@@ -78,9 +78,9 @@ def arm_rows_module() -> ModuleType:
     return _extension("svmpc_arm_rows", "arm_rows.cpp", ("crocoddyl", "pinocchio_default"), _PINOCCHIO_DEFINES, "20 s")
 
 
-def carried_rho_module() -> ModuleType:
-    """The extension with CSQP whose ADMM penalty carries over from one solve to the next, built on first use."""
-    return _extension("svmpc_carried_rho", "carried_rho_csqp.cpp", ("crocoddyl", "mim_solvers"), (), "10 s")
+def interior_point_module() -> ModuleType:
+    """The extension with CSQP's SQP around an interior-point QP (``interior_point_csqp.cpp``), built on first use."""
+    return _extension("svmpc_interior_point", "interior_point_csqp.cpp", ("crocoddyl", "mim_solvers"), (), "15 s")
 
 
 # what pinocchio's CMake targets (pinocchio_headers, pinocchio_default) add to a compile: its joint variant

@@ -40,7 +40,7 @@ def controller_for_scenario(scenario: Any, value_function: SafetyValueFunction |
         horizon=horizon, time_step=scenario.task.time_step, max_sqp_iterations=mpc.max_sqp_iterations,
         max_qp_iterations=mpc.max_qp_iterations, constraint_tolerance=mpc.constraint_tolerance,
         value_margin=mpc.value_margin if level is None else max(mpc.value_margin, level),
-        line_search=mpc.line_search,
+        line_search=mpc.line_search, qp_solver=mpc.qp_solver,
     )
     builder = builder or SystemProblemBuilder(scenario, path_margin=mpc.path_margin, backend=mpc.node_backend)
     task = GoalDistanceCost(goal=scenario.task.goal, heading_weight=scenario.task.heading_weight)

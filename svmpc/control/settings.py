@@ -6,7 +6,7 @@ import math
 from dataclasses import dataclass
 
 from svmpc.config.limits import DEFAULT_VALUE_MARGIN
-from svmpc.config.scenario_tables import LINE_SEARCHES  # MpcSettings.line_search, as [mpc] line_search
+from svmpc.config.scenario_tables import LINE_SEARCHES, QP_SOLVERS  # as [mpc] line_search and qp_solver
 from svmpc.errors import ConfigError
 
 
@@ -39,9 +39,8 @@ class MpcSettings:
     this, decides feasibility); ``rho_update_interval`` is how often (in ADMM
     iterations) CSQP checks QP convergence and may adapt its penalty rho, which it
     does when its estimate differs from rho by more than ``adaptive_rho_tolerance``
-    (an integer factor).  CSQP restarts rho at 0.1 every solve; with ``carry_rho`` a
-    subclass of CSQP (compiled at first use, ``native/carried_rho_csqp.cpp``) starts
-    each solve from the rho the last one ended with instead.  CSQP keeps its
+    (an integer factor; rho restarts at 0.1 every solve, so it must adapt quickly:
+    starting it from the last solve's rho was measured worse, docs/performance.md).  CSQP keeps its
     QP duals between solves (``reset_y`` is off), which is the dual warm start;
     ``shift_duals`` moves them one node earlier first, like the primal plan
     (measured worse: off by default).  ``time_budget`` (s) is the real-time mode:
@@ -53,6 +52,16 @@ class MpcSettings:
     Python was ever made: Crocoddyl then turns multithreading off for good); 1 by
     default, since studies run one process per core.  One controller alone on a
     machine gains from more (docs/performance.md, "Arms").
+
+    ``qp_solver`` is the QP of each SQP iteration.  "interior-point" (the default):
+    svmpc's primal-dual interior-point method with a Riccati recursion over the stages
+    (``native/interior_point_csqp.cpp``, compiled at first use, about 20 s once), inside
+    CSQP's SQP, line search and plan check; 10-25 iterations a QP where ADMM takes up to
+    its cap.  A QP it cannot solve in its budget (an infeasible one) goes to ADMM.
+    "admm": CSQP's own ADMM QP (``max_qp_iterations``, ``rho_update_interval``, ...).
+    Where the extension cannot be built, "interior-point" runs ADMM and logs why once.
+    The arms keep ADMM (``arm_settings``): an interior-point iteration factorises the
+    whole horizon, and on a 6-joint arm 18 of them cost more than ADMM's 100.
 
     ``line_search`` is how CSQP accepts an SQP step.  "merit" (the default): the
     first of the step lengths 1, 1/2, ... that lowers the exact-penalty merit
@@ -101,7 +110,7 @@ class MpcSettings:
     line_search: str = "merit"
     merit_penalty: float | None = None
     tail_guard: bool = False
-    carry_rho: bool = False
+    qp_solver: str = "interior-point"
 
     def __post_init__(self) -> None:
         if self.horizon < 2:
@@ -122,6 +131,8 @@ class MpcSettings:
             raise ConfigError(f"MpcSettings.threads must be an integer in [1, 256], got {self.threads!r}")
         if self.time_budget is not None and not self.time_budget > 0.0:
             raise ConfigError(f"MpcSettings.time_budget must be > 0 (seconds) or None, got {self.time_budget}")
+        if self.qp_solver not in QP_SOLVERS:
+            raise ConfigError(f"MpcSettings.qp_solver must be one of {', '.join(QP_SOLVERS)}, got {self.qp_solver!r}")
         if self.line_search not in LINE_SEARCHES:
             raise ConfigError(f"MpcSettings.line_search must be one of {', '.join(LINE_SEARCHES)}, "
                               f"got {self.line_search!r}")

@@ -31,7 +31,7 @@ from svmpc.config.limits import (
     check_seed,
     check_trials,
 )
-from svmpc.config.scenario_tables import parse_named_points, read_node_backend
+from svmpc.config.scenario_tables import parse_named_points, read_node_backend, read_qp_solver
 from svmpc.config.model_error_bounds import ModelErrorBounds, parse_model_error
 from svmpc.config.toml_fields import (
     canonical_sha256,
@@ -110,6 +110,8 @@ class ArmScenario:
     srdf_disabled: tuple[tuple[str, str], ...] | None = None
     # [[movers]]: obstacles of bounded speed (svmpc.geometry.moving_obstacles); in the safety hash when present
     movers: tuple[MovingObstacle, ...] = ()
+    # [mpc] qp_solver: the QP inside CSQP's SQP, "admm" (the arms' default) or "interior-point"
+    qp_solver: str = "admm"
 
     def place_positions(self) -> dict[str, tuple[float, float, float]]:
         """The named end-effector places a task may refer to, name -> (x, y, z) in m."""
@@ -188,20 +190,22 @@ def parse_arm_scenario(data: Mapping[str, Any], source: str = "<memory>") -> Arm
         if float(shape.signed_distance(_row(task.goal))[0]) <= 0.0:
             raise ConfigError(f"{where}.task.goal: {list(task.goal)} lies inside obstacle {i} ({type(shape).__name__})")
     initial = _parse_initial(sub_table(data, "initial_states", where), f"{where}.initial_states", n)
-    row_scale, node_backend = None, "auto"
+    row_scale, node_backend, qp_solver = None, "auto", "admm"
     if "mpc" in data:
         mpc = sub_table(data, "mpc", where)
-        reject_unknown_keys(mpc, {"acceleration_row_scale", "node_backend"}, f"{where}.mpc")
+        reject_unknown_keys(mpc, {"acceleration_row_scale", "node_backend", "qp_solver"}, f"{where}.mpc")
         row_scale = read_vector(mpc, "acceleration_row_scale", f"{where}.mpc", n, positive=True, default=None,
                                 per="one per controlled joint")
         node_backend = read_node_backend(mpc, f"{where}.mpc")
+        qp_solver = read_qp_solver(mpc, f"{where}.mpc", "admm")
     places = _parse_places(data.get("places", []), f"{where}.places", obstacles)
     movers = parse_movers(data.get("movers"), f"{where}.movers")
     scenario = ArmScenario(name, robot_name, spec, mode, spheres, max_spheres, padding, obstacles, lower, upper,
                            task, initial, braking_fraction, row_scale, node_backend, source, places,
                            parse_model_error(sub_table(data, "model_error", where), f"{where}.model_error")
                            if "model_error" in data else None,
-                           self_collision=self_collision, srdf_disabled=srdf_disabled, movers=movers)
+                           self_collision=self_collision, srdf_disabled=srdf_disabled, movers=movers,
+                           qp_solver=qp_solver)
     check_braking_time(scenario, f"{where}.acceleration", ("lower", "upper"))
     return scenario
 

@@ -1,0 +1,439 @@
+// CSQP's SQP with an interior-point QP in place of its ADMM QP.
+//
+// mim_solvers' SolverCSQP solves each SQP subproblem (an LQR with two-sided bounds on
+// G_x dx + G_u du) by ADMM: cheap iterations, but hundreds of them where rows become active or
+// the problem is ill conditioned.  This subclass overrides only SolverCSQP::computeDirection with a
+// primal-dual interior-point method (Mehrotra's predictor-corrector) whose every iteration is one
+// Riccati factorisation over the stages and two solves with it, so the same QP converges in 10-25
+// iterations.  The SQP around it (its line search, merit function, KKT test, callbacks, time
+// budget, the Python attributes) is SolverCSQP's: the step goes into dx_/du_, the bound multipliers
+// into y_ (CSQP's sign: upper bound > 0, lower < 0) and the costates into Vx_ (with Vxx_ = 0, so
+// CSQP's lag_mul_ = Vx_ + Vxx_ dx are the costates), which is all its line search and KKT test read.
+//
+// The QP at an iterate (xs, us), in the tangent space (dx_0 = 0; node 0's rows act on du only, as
+// in CSQP):
+//   min  sum_t 1/2 [dx;du]' [Lxx Lxu; Lux Luu] [dx;du] + Lx' dx + Lu' du  +  1/2 dx_T' LxxT dx_T + LxT' dx_T
+//   s.t. dx_{t+1} = Fx dx_t + Fu du_t + fs_{t+1},   lb - g <= Gx dx + Gu du <= ub - g.
+// Each finite bound is a one-sided row a' w <= b (a = +-G's row) with a slack s >= 0 and a
+// multiplier z >= 0.  Eliminating (ds, dz) from the Newton system leaves an LQR whose stage
+// Hessian is H + G' diag(sigma) G (sigma = z/s summed over a row's two sides), solved for the new
+// point directly: the dynamics are linear, so every iterate is dynamically feasible.
+// A QP with a row lb == ub (no interior), or one this method does not solve in its iteration
+// budget (an infeasible QP diverges), is handed to CSQP's ADMM.
+// Built at run time by svmpc/control/native_build.py against the headers in the mim_solvers wheel.
+#include <Eigen/Cholesky>
+#include <algorithm>
+#include <boost/python.hpp>
+#include <chrono>
+#include <cmath>
+#include <crocoddyl/core/optctrl/shooting.hpp>
+#include <limits>
+#include <memory>
+#include <mim_solvers/csqp.hpp>
+#include <stdexcept>
+#include <vector>
+
+namespace bp = boost::python;
+using Eigen::MatrixXd;
+using Eigen::VectorXd;
+
+// One node's QP data and work space (sized once per problem shape).
+struct Stage {
+  std::size_t ndx = 0, nu = 0, nc = 0, m = 0;
+  std::vector<std::size_t> row;  // one-sided row i -> constraint row k
+  VectorXd sign, b;              // a_i = sign_i G_k,  a_i' w <= b_i
+  VectorXd s, z, ds, dz, rp, sigma, c, corr, gw, gw_new, weight, wc;
+  VectorXd x, u, lam, xn, un, ln, p, kff, h, qx, qu;
+  MatrixXd P, Qxx, Quu, Qux, KQ, PFu, PFx, WGx, WGu;
+  Eigen::LLT<MatrixXd> llt;
+};
+
+class InteriorPointCSQP : public mim_solvers::SolverCSQP {
+ public:
+  explicit InteriorPointCSQP(std::shared_ptr<crocoddyl::ShootingProblem> problem)
+      : mim_solvers::SolverCSQP(problem) {}
+
+  bool solve(const std::vector<VectorXd>& init_xs, const std::vector<VectorXd>& init_us, const std::size_t maxiter,
+             const bool is_feasible, const double reginit) override {
+    started_ = std::chrono::steady_clock::now();
+    return mim_solvers::SolverCSQP::solve(init_xs, init_us, maxiter, is_feasible, reginit);
+  }
+
+  void computeDirection(const bool recalcDiff) override {
+    const auto start = std::chrono::steady_clock::now();
+    const bool interior = prepare();
+    if (!(interior && interior_point())) {
+      // no interior (an equality row) or not solved in the budget: CSQP's ADMM QP
+      const std::size_t spent = interior ? qp_iters_ : 0;
+      mim_solvers::SolverCSQP::computeDirection(recalcDiff);
+      qp_iters_ += spent;
+      admm_fallbacks_ += 1;
+    }
+    qp_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  }
+
+  double tolerance_ = 1e-6;          // on the complementarity, primal and dual residuals (infinity norm)
+  std::size_t max_iterations_ = 50;  // interior-point iterations per QP (then ADMM)
+  double diverged_ = 1e4;            // mu this far above the least it reached: diverging (then ADMM)
+  std::size_t admm_fallbacks_ = 0;   // QPs handed to ADMM since construction
+  std::size_t solved_ = 0;           // QPs this method solved since construction
+  bool converged_ = false;           // the last QP was solved by this method
+  double qp_seconds_ = 0.0;          // wall time spent in the QP since construction
+  double last_mu_ = 0.0, last_primal_ = 0.0, last_dual_ = 0.0;  // the last QP's residuals at its end
+
+ private:
+  // The one-sided rows of every node (false when a row has lb == ub: no interior).
+  bool prepare() {
+    const std::size_t T = problem_->get_T();
+    const auto& models = problem_->get_runningModels();
+    const auto& datas = problem_->get_runningDatas();
+    const double inf = std::numeric_limits<double>::infinity();
+    stages_.resize(T + 1);
+    m_total_ = 0;
+    for (std::size_t t = 0; t <= T; ++t) {
+      const bool terminal = t == T;
+      const auto& model = terminal ? problem_->get_terminalModel() : models[t];
+      const auto& data = terminal ? problem_->get_terminalData() : datas[t];
+      Stage& st = stages_[t];
+      const std::size_t ndx = model->get_state()->get_ndx();
+      const std::size_t nu = terminal ? 0 : model->get_nu();
+      const std::size_t nc = model->get_ng();
+      const VectorXd& lb = model->get_g_lb();
+      const VectorXd& ub = model->get_g_ub();
+      std::size_t m = 0;
+      for (std::size_t k = 0; k < nc; ++k) {
+        if (std::isfinite(lb[k]) && std::isfinite(ub[k]) && std::fabs(ub[k] - lb[k]) <= 1e-6) return false;
+        m += (ub[k] < inf) + (lb[k] > -inf);
+      }
+      if (st.ndx != ndx || st.nu != nu || st.nc != nc || st.m != m) allocate(st, ndx, nu, nc, m);
+      std::size_t i = 0;
+      for (std::size_t k = 0; k < nc; ++k) {
+        if (ub[k] < inf) {
+          st.row[i] = k, st.sign[i] = 1.0, st.b[i] = ub[k] - data->g[k];
+          ++i;
+        }
+        if (lb[k] > -inf) {
+          st.row[i] = k, st.sign[i] = -1.0, st.b[i] = data->g[k] - lb[k];
+          ++i;
+        }
+      }
+      m_total_ += m;
+    }
+    return true;
+  }
+
+  static void allocate(Stage& st, std::size_t ndx, std::size_t nu, std::size_t nc, std::size_t m) {
+    st.ndx = ndx, st.nu = nu, st.nc = nc, st.m = m;
+    st.row.assign(m, 0);
+    for (VectorXd* v : {&st.sign, &st.b, &st.s, &st.z, &st.ds, &st.dz, &st.rp, &st.sigma, &st.c, &st.corr}) {
+      v->setZero(m);
+    }
+    for (VectorXd* v : {&st.gw, &st.gw_new, &st.weight, &st.wc}) v->setZero(nc);
+    for (VectorXd* v : {&st.x, &st.lam, &st.xn, &st.ln, &st.p, &st.h, &st.qx}) v->setZero(ndx);
+    for (VectorXd* v : {&st.u, &st.un, &st.kff, &st.qu}) v->setZero(nu);
+    st.P.setZero(ndx, ndx), st.Qxx.setZero(ndx, ndx), st.PFx.setZero(ndx, ndx);
+    st.Quu.setZero(nu, nu), st.Qux.setZero(nu, ndx), st.KQ.setZero(nu, ndx), st.PFu.setZero(ndx, nu);
+    st.WGx.setZero(nc, ndx), st.WGu.setZero(nc, nu);
+  }
+
+  const crocoddyl::ActionDataAbstract& data(std::size_t t) const {
+    return t == problem_->get_T() ? *problem_->get_terminalData() : *problem_->get_runningDatas()[t];
+  }
+
+  // G w of node t (node 0: Gu du only), into out
+  void constraint_values(std::size_t t, const VectorXd& x, const VectorXd& u, VectorXd& out) const {
+    const Stage& st = stages_[t];
+    if (st.nc == 0) return;
+    const auto& d = data(t);
+    if (t > 0) {
+      out.noalias() = d.Gx * x;
+    } else {
+      out.setZero();
+    }
+    if (st.nu > 0) out.noalias() += d.Gu * u;
+  }
+
+  // The LQR with stage Hessian H + G' diag(weight) G and gradient L + G' wc, for the rows' sigma and c:
+  // factorised when refactor, then solved for the new point (xn, un) and its costates ln.
+  void lqr(bool refactor) {
+    const std::size_t T = problem_->get_T();
+    for (std::size_t t = 0; t <= T; ++t) {  // per constraint row: the two sides' weights and linear terms
+      Stage& st = stages_[t];
+      st.wc.setZero();
+      if (refactor) st.weight.setZero();
+      for (std::size_t i = 0; i < st.m; ++i) {
+        st.wc[st.row[i]] += st.sign[i] * st.c[i];
+        if (refactor) st.weight[st.row[i]] += st.sigma[i];
+      }
+    }
+    const auto& dT = data(T);
+    Stage& last = stages_[T];
+    if (refactor) {
+      last.P = dT.Lxx;
+      if (last.nc > 0) {
+        last.WGx.noalias() = last.weight.asDiagonal() * dT.Gx;
+        last.P.noalias() += dT.Gx.transpose().lazyProduct(last.WGx);
+      }
+      if (!std::isnan(preg_)) last.P.diagonal().array() += preg_;
+    }
+    last.p = dT.Lx;
+    if (last.nc > 0) last.p.noalias() += dT.Gx.transpose() * last.wc;
+    for (int t = static_cast<int>(T) - 1; t >= 0; --t) {
+      Stage& st = stages_[t];
+      const Stage& next = stages_[t + 1];
+      const auto& d = data(t);
+      st.h = next.p;
+      st.h.noalias() += next.P * fs_[t + 1];
+      st.qx = d.Lx;
+      st.qx.noalias() += d.Fx.transpose() * st.h;
+      st.qu = d.Lu;
+      st.qu.noalias() += d.Fu.transpose() * st.h;
+      if (st.nc > 0) {
+        if (t > 0) st.qx.noalias() += d.Gx.transpose() * st.wc;
+        st.qu.noalias() += d.Gu.transpose() * st.wc;
+      }
+      if (refactor) {
+        st.PFu.noalias() = next.P.lazyProduct(d.Fu);
+        st.PFx.noalias() = next.P.lazyProduct(d.Fx);
+        st.Quu = d.Luu;
+        st.Quu.noalias() += d.Fu.transpose().lazyProduct(st.PFu);
+        st.Qux = d.Lxu.transpose();
+        st.Qux.noalias() += st.PFu.transpose().lazyProduct(d.Fx);
+        st.Qxx = d.Lxx;
+        st.Qxx.noalias() += d.Fx.transpose().lazyProduct(st.PFx);
+        if (st.nc > 0) {
+          st.WGu.noalias() = st.weight.asDiagonal() * d.Gu;
+          st.Quu.noalias() += d.Gu.transpose().lazyProduct(st.WGu);
+          if (t > 0) {
+            st.WGx.noalias() = st.weight.asDiagonal() * d.Gx;
+            st.Qux.noalias() += st.WGu.transpose().lazyProduct(d.Gx);
+            st.Qxx.noalias() += d.Gx.transpose().lazyProduct(st.WGx);
+          }
+        }
+        if (!std::isnan(dreg_)) st.Quu.diagonal().array() += dreg_;
+        st.llt.compute(st.Quu);
+        if (st.llt.info() != Eigen::Success) {
+          throw std::runtime_error("interior-point QP: Quu is not positive definite");  // CSQP regularises
+        }
+        st.KQ = st.Qux;
+        st.llt.solveInPlace(st.KQ);
+        st.P = st.Qxx;
+        st.P.noalias() -= st.Qux.transpose().lazyProduct(st.KQ);
+        st.P = 0.5 * (st.P + st.P.transpose()).eval();
+        if (!std::isnan(preg_)) st.P.diagonal().array() += preg_;
+      }
+      st.kff = st.qu;
+      st.llt.solveInPlace(st.kff);
+      st.p = st.qx;
+      st.p.noalias() -= st.KQ.transpose() * st.qu;  // Qux' k with k = -Quu^-1 qu
+    }
+    // forward: u_t = -Quu^-1 (Qux x_t + qu), costate lambda_t = P_t x_t + p_t
+    stages_[0].xn.setZero();  // x_0 is fixed
+    for (std::size_t t = 0; t < T; ++t) {
+      Stage& st = stages_[t];
+      const auto& d = data(t);
+      st.un = -st.kff;
+      st.un.noalias() -= st.KQ * st.xn;
+      Stage& next = stages_[t + 1];
+      next.xn = fs_[t + 1];
+      next.xn.noalias() += d.Fx * st.xn;
+      next.xn.noalias() += d.Fu * st.un;
+    }
+    for (std::size_t t = 0; t <= T; ++t) {
+      Stage& st = stages_[t];
+      st.ln = st.p;
+      st.ln.noalias() += st.P * st.xn;
+    }
+  }
+
+  // ds = -rp - A (w_new - w) for the LQR's new point, and the largest step keeping s and z >= 0
+  void slack_step(Stage& st, std::size_t t) {
+    constraint_values(t, st.xn, st.un, st.gw_new);
+    for (std::size_t i = 0; i < st.m; ++i) {
+      st.ds[i] = -st.rp[i] - st.sign[i] * (st.gw_new[st.row[i]] - st.gw[st.row[i]]);
+    }
+  }
+
+  static double step_to_boundary(const VectorXd& v, const VectorXd& dv, double alpha) {
+    for (Eigen::Index i = 0; i < v.size(); ++i) {
+      if (dv[i] < 0.0) alpha = std::min(alpha, -v[i] / dv[i]);
+    }
+    return alpha;
+  }
+
+  bool out_of_time() const {
+    const double budget = get_max_solve_time();
+    if (!std::isfinite(budget)) return false;
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - started_).count() >= budget;
+  }
+
+  // true when the QP met the tolerance (its solution is then published to CSQP), false otherwise
+  bool interior_point() {
+    const std::size_t T = problem_->get_T();
+    converged_ = false;
+    // start: the QP without its rows, then slacks pushed inside
+    for (std::size_t t = 0; t <= T; ++t) {
+      stages_[t].sigma.setZero();
+      stages_[t].c.setZero();
+    }
+    lqr(true);
+    for (std::size_t t = 0; t <= T; ++t) {
+      Stage& st = stages_[t];
+      st.x = st.xn, st.u = st.un, st.lam = st.ln;
+      constraint_values(t, st.x, st.u, st.gw);
+      for (std::size_t i = 0; i < st.m; ++i) {
+        st.s[i] = std::max(st.b[i] - st.sign[i] * st.gw[st.row[i]], 1e-2);
+        st.z[i] = 1e-2 / st.s[i];
+      }
+    }
+    qp_iters_ = 1;
+    if (m_total_ == 0) return publish();
+    const double count = static_cast<double>(m_total_);
+    double best_mu = std::numeric_limits<double>::infinity();
+    for (std::size_t it = 1; it <= max_iterations_; ++it) {
+      qp_iters_ = it;
+      double mu = 0.0, primal = 0.0;
+      for (std::size_t t = 0; t <= T; ++t) {
+        Stage& st = stages_[t];
+        constraint_values(t, st.x, st.u, st.gw);
+        for (std::size_t i = 0; i < st.m; ++i) {
+          st.rp[i] = st.sign[i] * st.gw[st.row[i]] + st.s[i] - st.b[i];
+        }
+        if (st.m > 0) primal = std::max(primal, st.rp.lpNorm<Eigen::Infinity>());
+        mu += st.s.dot(st.z);
+      }
+      mu /= count;
+      const double dual = dual_residual();
+      last_mu_ = mu, last_primal_ = primal, last_dual_ = dual;
+      if (mu <= tolerance_ && primal <= tolerance_ && dual <= tolerance_) {
+        converged_ = true;
+        break;
+      }
+      if (!std::isfinite(mu) || !std::isfinite(primal) || !std::isfinite(dual) || out_of_time()) break;
+      best_mu = std::min(best_mu, mu);
+      if (it > 5 && mu > diverged_ * std::max(best_mu, tolerance_)) break;  // an infeasible QP
+      // predictor (affine scaling): r_c = s z
+      for (std::size_t t = 0; t <= T; ++t) {
+        Stage& st = stages_[t];
+        st.sigma = st.z.cwiseQuotient(st.s);
+        st.c = st.z - st.sigma.cwiseProduct(st.b);
+      }
+      lqr(true);
+      double alpha_p = 1.0, alpha_d = 1.0;
+      for (std::size_t t = 0; t <= T; ++t) {
+        Stage& st = stages_[t];
+        slack_step(st, t);
+        st.dz = -st.z - st.sigma.cwiseProduct(st.ds);
+        alpha_p = step_to_boundary(st.s, st.ds, alpha_p);
+        alpha_d = step_to_boundary(st.z, st.dz, alpha_d);
+      }
+      double mu_aff = 0.0;
+      for (std::size_t t = 0; t <= T; ++t) {
+        const Stage& st = stages_[t];
+        mu_aff += (st.s + alpha_p * st.ds).dot(st.z + alpha_d * st.dz);
+      }
+      const double centering = std::pow(std::min(1.0, mu_aff / count / mu), 3);
+      // corrector: r_c = s z - centering mu + ds_aff dz_aff, on the same factorisation
+      for (std::size_t t = 0; t <= T; ++t) {
+        Stage& st = stages_[t];
+        st.corr = st.ds.cwiseProduct(st.dz);
+        st.c = st.z - st.sigma.cwiseProduct(st.b) +
+               (VectorXd::Constant(st.m, centering * mu) - st.corr).cwiseQuotient(st.s);
+      }
+      lqr(false);
+      double alpha = 1.0;
+      for (std::size_t t = 0; t <= T; ++t) {
+        Stage& st = stages_[t];
+        slack_step(st, t);
+        // dz = (-r_c - z ds) / s
+        st.dz = (VectorXd::Constant(st.m, centering * mu) - st.corr - st.z.cwiseProduct(st.s + st.ds))
+                    .cwiseQuotient(st.s);
+        alpha = step_to_boundary(st.s, st.ds, alpha);
+        alpha = step_to_boundary(st.z, st.dz, alpha);
+      }
+      alpha = std::min(1.0, 0.995 * alpha);
+      for (std::size_t t = 0; t <= T; ++t) {
+        Stage& st = stages_[t];
+        st.x += alpha * (st.xn - st.x);
+        st.lam += alpha * (st.ln - st.lam);
+        if (t < T) st.u += alpha * (st.un - st.u);
+        st.s += alpha * st.ds;
+        st.z += alpha * st.dz;
+      }
+    }
+    return converged_ ? publish() : false;
+  }
+
+  // the QP's stationarity residual (infinity norm) at the current iterate
+  double dual_residual() {
+    const std::size_t T = problem_->get_T();
+    double worst = 0.0;
+    for (std::size_t t = 0; t <= T; ++t) {
+      Stage& st = stages_[t];
+      const auto& d = data(t);
+      st.wc.setZero();
+      for (std::size_t i = 0; i < st.m; ++i) st.wc[st.row[i]] += st.sign[i] * st.z[i];
+      if (t < T) {
+        const Stage& next = stages_[t + 1];
+        st.qu = d.Lu;
+        st.qu.noalias() += d.Luu * st.u;
+        st.qu.noalias() += d.Lxu.transpose() * st.x;
+        st.qu.noalias() += d.Fu.transpose() * next.lam;
+        if (st.nc > 0) st.qu.noalias() += d.Gu.transpose() * st.wc;
+        worst = std::max(worst, st.qu.lpNorm<Eigen::Infinity>());
+        if (t == 0) continue;  // x_0 is fixed
+        st.qx = d.Lx;
+        st.qx.noalias() += d.Lxx * st.x;
+        st.qx.noalias() += d.Lxu * st.u;
+        st.qx.noalias() += d.Fx.transpose() * next.lam;
+      } else {
+        st.qx = d.Lx;
+        st.qx.noalias() += d.Lxx * st.x;
+      }
+      if (st.nc > 0) st.qx.noalias() += d.Gx.transpose() * st.wc;
+      st.qx -= st.lam;
+      worst = std::max(worst, st.qx.lpNorm<Eigen::Infinity>());
+    }
+    return worst;
+  }
+
+  // hand the QP's solution to CSQP's SQP: the step, the bound multipliers, the costates
+  bool publish() {
+    const std::size_t T = problem_->get_T();
+    for (std::size_t t = 0; t <= T; ++t) {
+      const Stage& st = stages_[t];
+      dx_[t] = st.x;
+      dxtilde_[t] = st.x;
+      Vx_[t] = st.lam;
+      Vxx_[t].setZero();
+      y_[t].setZero();
+      for (std::size_t i = 0; i < st.m; ++i) y_[t][st.row[i]] += st.sign[i] * st.z[i];
+      if (t < T) {
+        du_[t] = st.u;
+        dutilde_[t] = st.u;
+      }
+    }
+    solved_ += 1;
+    return true;
+  }
+
+  std::chrono::steady_clock::time_point started_ = std::chrono::steady_clock::now();
+  std::vector<Stage> stages_;
+  std::size_t m_total_ = 0;
+};
+
+BOOST_PYTHON_MODULE(svmpc_interior_point) {
+  bp::import("mim_solvers");  // registers SolverCSQP, the base class
+  bp::class_<InteriorPointCSQP, bp::bases<mim_solvers::SolverCSQP>, boost::noncopyable>(
+      "InteriorPointCSQP", bp::init<std::shared_ptr<crocoddyl::ShootingProblem>>(bp::arg("problem")))
+      .def_readwrite("ipm_tolerance", &InteriorPointCSQP::tolerance_)
+      .def_readwrite("ipm_max_iterations", &InteriorPointCSQP::max_iterations_)
+      .def_readwrite("ipm_divergence", &InteriorPointCSQP::diverged_)
+      .def_readonly("ipm_solved", &InteriorPointCSQP::solved_)
+      .def_readonly("admm_fallbacks", &InteriorPointCSQP::admm_fallbacks_)
+      .def_readonly("ipm_converged", &InteriorPointCSQP::converged_)
+      .def_readonly("qp_seconds", &InteriorPointCSQP::qp_seconds_)
+      .def_readonly("ipm_mu", &InteriorPointCSQP::last_mu_)
+      .def_readonly("ipm_primal", &InteriorPointCSQP::last_primal_)
+      .def_readonly("ipm_dual", &InteriorPointCSQP::last_dual_);
+}
