@@ -26,6 +26,7 @@
 #include <boost/python.hpp>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <crocoddyl/core/optctrl/shooting.hpp>
 #include <limits>
 #include <memory>
@@ -43,6 +44,7 @@ struct Stage {
   std::vector<std::size_t> row;  // one-sided row i -> constraint row k
   VectorXd sign, b;              // a_i = sign_i G_k,  a_i' w <= b_i
   VectorXd s, z, ds, dz, rp, sigma, c, corr, gw, gw_new, weight, wc;
+  VectorXd e, zeta, de, dzeta, rt, ee, rc1, rc2, corr_t;  // the elastic slack t (e), its multiplier, ...
   VectorXd x, u, lam, xn, un, ln, p, kff, h, qx, qu;
   MatrixXd P, Qxx, Quu, Qux, KQ, PFu, PFx, WGx, WGu;
   Eigen::LLT<MatrixXd> llt;
@@ -72,12 +74,15 @@ class InteriorPointCSQP : public mim_solvers::SolverCSQP {
     qp_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   }
 
+  double proximal_ = 1e-4;           // proximal weight of the Newton steps (the solution is unchanged)
+  double mu_floor_scale_ = 1.0;      // the centring target is at least this x 0.1 x the infeasibility
+  double elastic_ = 1e4;             // the L1 weight of a row's violation (above every multiplier of a feasible QP)
   double tolerance_ = 1e-6;          // on the complementarity, primal and dual residuals (infinity norm)
   std::size_t max_iterations_ = 50;  // interior-point iterations per QP (then ADMM)
-  double diverged_ = 1e4;            // mu this far above the least it reached: diverging (then ADMM)
   std::size_t admm_fallbacks_ = 0;   // QPs handed to ADMM since construction
   std::size_t solved_ = 0;           // QPs this method solved since construction
   bool converged_ = false;           // the last QP was solved by this method
+  bool trace_ = false;               // print each iteration to stderr (debugging)
   double qp_seconds_ = 0.0;          // wall time spent in the QP since construction
   double last_mu_ = 0.0, last_primal_ = 0.0, last_dual_ = 0.0;  // the last QP's residuals at its end
 
@@ -125,7 +130,8 @@ class InteriorPointCSQP : public mim_solvers::SolverCSQP {
   static void allocate(Stage& st, std::size_t ndx, std::size_t nu, std::size_t nc, std::size_t m) {
     st.ndx = ndx, st.nu = nu, st.nc = nc, st.m = m;
     st.row.assign(m, 0);
-    for (VectorXd* v : {&st.sign, &st.b, &st.s, &st.z, &st.ds, &st.dz, &st.rp, &st.sigma, &st.c, &st.corr}) {
+    for (VectorXd* v : {&st.sign, &st.b, &st.s, &st.z, &st.ds, &st.dz, &st.rp, &st.sigma, &st.c, &st.corr, &st.e,
+                        &st.zeta, &st.de, &st.dzeta, &st.rt, &st.ee, &st.rc1, &st.rc2, &st.corr_t}) {
       v->setZero(m);
     }
     for (VectorXd* v : {&st.gw, &st.gw_new, &st.weight, &st.wc}) v->setZero(nc);
@@ -175,9 +181,11 @@ class InteriorPointCSQP : public mim_solvers::SolverCSQP {
         last.P.noalias() += dT.Gx.transpose().lazyProduct(last.WGx);
       }
       if (!std::isnan(preg_)) last.P.diagonal().array() += preg_;
+      last.P.diagonal().array() += proximal_;
     }
     last.p = dT.Lx;
     if (last.nc > 0) last.p.noalias() += dT.Gx.transpose() * last.wc;
+    last.p.noalias() -= proximal_ * last.x;
     for (int t = static_cast<int>(T) - 1; t >= 0; --t) {
       Stage& st = stages_[t];
       const Stage& next = stages_[t + 1];
@@ -192,6 +200,8 @@ class InteriorPointCSQP : public mim_solvers::SolverCSQP {
         if (t > 0) st.qx.noalias() += d.Gx.transpose() * st.wc;
         st.qu.noalias() += d.Gu.transpose() * st.wc;
       }
+      st.qx.noalias() -= proximal_ * st.x;
+      st.qu.noalias() -= proximal_ * st.u;
       if (refactor) {
         st.PFu.noalias() = next.P.lazyProduct(d.Fu);
         st.PFx.noalias() = next.P.lazyProduct(d.Fx);
@@ -211,6 +221,8 @@ class InteriorPointCSQP : public mim_solvers::SolverCSQP {
           }
         }
         if (!std::isnan(dreg_)) st.Quu.diagonal().array() += dreg_;
+        st.Quu.diagonal().array() += proximal_;
+        st.Qxx.diagonal().array() += proximal_;
         st.llt.compute(st.Quu);
         if (st.llt.info() != Eigen::Success) {
           throw std::runtime_error("interior-point QP: Quu is not positive definite");  // CSQP regularises
@@ -246,14 +258,6 @@ class InteriorPointCSQP : public mim_solvers::SolverCSQP {
     }
   }
 
-  // ds = -rp - A (w_new - w) for the LQR's new point, and the largest step keeping s and z >= 0
-  void slack_step(Stage& st, std::size_t t) {
-    constraint_values(t, st.xn, st.un, st.gw_new);
-    for (std::size_t i = 0; i < st.m; ++i) {
-      st.ds[i] = -st.rp[i] - st.sign[i] * (st.gw_new[st.row[i]] - st.gw[st.row[i]]);
-    }
-  }
-
   static double step_to_boundary(const VectorXd& v, const VectorXd& dv, double alpha) {
     for (Eigen::Index i = 0; i < v.size(); ++i) {
       if (dv[i] < 0.0) alpha = std::min(alpha, -v[i] / dv[i]);
@@ -267,29 +271,38 @@ class InteriorPointCSQP : public mim_solvers::SolverCSQP {
     return std::chrono::duration<double>(std::chrono::steady_clock::now() - started_).count() >= budget;
   }
 
-  // true when the QP met the tolerance (its solution is then published to CSQP), false otherwise
+  // true when the QP met the tolerance (its solution is then published to CSQP), false otherwise.
+  // Elastic form: each row a'w + s - t = b with s, t >= 0 and t penalised by elastic_ in the cost, so
+  // that every QP has a solution (an infeasible linearisation gets the step of least L1 violation) and
+  // a feasible one keeps its solution while its multipliers are below elastic_.  Per row: z is s's
+  // multiplier (the row's), zeta = elastic_ - z is t's.
   bool interior_point() {
     const std::size_t T = problem_->get_T();
+    const double M = elastic_;
     converged_ = false;
-    // start: the QP without its rows, then slacks pushed inside
     for (std::size_t t = 0; t <= T; ++t) {
-      stages_[t].sigma.setZero();
-      stages_[t].c.setZero();
+      Stage& st = stages_[t];
+      st.sigma.setZero();
+      st.c.setZero();
+      st.x.setZero();  // the proximal term's centre: the SQP iterate itself
+      st.u.setZero();
     }
-    lqr(true);
+    lqr(true);  // start: the QP without its rows, slacks split so that a'w + s - t = b
     for (std::size_t t = 0; t <= T; ++t) {
       Stage& st = stages_[t];
       st.x = st.xn, st.u = st.un, st.lam = st.ln;
       constraint_values(t, st.x, st.u, st.gw);
       for (std::size_t i = 0; i < st.m; ++i) {
-        st.s[i] = std::max(st.b[i] - st.sign[i] * st.gw[st.row[i]], 1e-2);
-        st.z[i] = 1e-2 / st.s[i];
+        const double gap = st.b[i] - st.sign[i] * st.gw[st.row[i]];
+        st.s[i] = std::max(gap, 0.0) + 1e-2;
+        st.e[i] = std::max(-gap, 0.0) + 1e-2;  // the elastic slack t
+        st.z[i] = std::min(1e-2 / st.s[i], 0.5 * M);
+        st.zeta[i] = M - st.z[i];
       }
     }
     qp_iters_ = 1;
     if (m_total_ == 0) return publish();
-    const double count = static_cast<double>(m_total_);
-    double best_mu = std::numeric_limits<double>::infinity();
+    const double count = 2.0 * static_cast<double>(m_total_);
     for (std::size_t it = 1; it <= max_iterations_; ++it) {
       qp_iters_ = it;
       double mu = 0.0, primal = 0.0;
@@ -297,10 +310,11 @@ class InteriorPointCSQP : public mim_solvers::SolverCSQP {
         Stage& st = stages_[t];
         constraint_values(t, st.x, st.u, st.gw);
         for (std::size_t i = 0; i < st.m; ++i) {
-          st.rp[i] = st.sign[i] * st.gw[st.row[i]] + st.s[i] - st.b[i];
+          st.rp[i] = st.sign[i] * st.gw[st.row[i]] + st.s[i] - st.e[i] - st.b[i];
+          st.rt[i] = M - st.z[i] - st.zeta[i];
         }
-        if (st.m > 0) primal = std::max(primal, st.rp.lpNorm<Eigen::Infinity>());
-        mu += st.s.dot(st.z);
+        if (st.m > 0) primal = std::max({primal, st.rp.lpNorm<Eigen::Infinity>(), st.rt.lpNorm<Eigen::Infinity>()});
+        mu += st.s.dot(st.z) + st.e.dot(st.zeta);
       }
       mu /= count;
       const double dual = dual_residual();
@@ -310,55 +324,72 @@ class InteriorPointCSQP : public mim_solvers::SolverCSQP {
         break;
       }
       if (!std::isfinite(mu) || !std::isfinite(primal) || !std::isfinite(dual) || out_of_time()) break;
-      best_mu = std::min(best_mu, mu);
-      if (it > 5 && mu > diverged_ * std::max(best_mu, tolerance_)) break;  // an infeasible QP
-      // predictor (affine scaling): r_c = s z
-      for (std::size_t t = 0; t <= T; ++t) {
-        Stage& st = stages_[t];
-        st.sigma = st.z.cwiseQuotient(st.s);
-        st.c = st.z - st.sigma.cwiseProduct(st.b);
-      }
-      lqr(true);
-      double alpha_p = 1.0, alpha_d = 1.0;
-      for (std::size_t t = 0; t <= T; ++t) {
-        Stage& st = stages_[t];
-        slack_step(st, t);
-        st.dz = -st.z - st.sigma.cwiseProduct(st.ds);
-        alpha_p = step_to_boundary(st.s, st.ds, alpha_p);
-        alpha_d = step_to_boundary(st.z, st.dz, alpha_d);
-      }
-      double mu_aff = 0.0;
-      for (std::size_t t = 0; t <= T; ++t) {
-        const Stage& st = stages_[t];
-        mu_aff += (st.s + alpha_p * st.ds).dot(st.z + alpha_d * st.dz);
-      }
-      const double centering = std::pow(std::min(1.0, mu_aff / count / mu), 3);
-      // corrector: r_c = s z - centering mu + ds_aff dz_aff, on the same factorisation
-      for (std::size_t t = 0; t <= T; ++t) {
-        Stage& st = stages_[t];
-        st.corr = st.ds.cwiseProduct(st.dz);
-        st.c = st.z - st.sigma.cwiseProduct(st.b) +
-               (VectorXd::Constant(st.m, centering * mu) - st.corr).cwiseQuotient(st.s);
-      }
-      lqr(false);
-      double alpha = 1.0;
-      for (std::size_t t = 0; t <= T; ++t) {
-        Stage& st = stages_[t];
-        slack_step(st, t);
-        // dz = (-r_c - z ds) / s
-        st.dz = (VectorXd::Constant(st.m, centering * mu) - st.corr - st.z.cwiseProduct(st.s + st.ds))
-                    .cwiseQuotient(st.s);
-        alpha = step_to_boundary(st.s, st.ds, alpha);
-        alpha = step_to_boundary(st.z, st.dz, alpha);
-      }
-      alpha = std::min(1.0, 0.995 * alpha);
-      for (std::size_t t = 0; t <= T; ++t) {
-        Stage& st = stages_[t];
-        st.x += alpha * (st.xn - st.x);
-        st.lam += alpha * (st.ln - st.lam);
-        if (t < T) st.u += alpha * (st.un - st.u);
-        st.s += alpha * st.ds;
-        st.z += alpha * st.dz;
+      // predictor (affine scaling, target 0) and corrector (Mehrotra's centring and second-order term)
+      double centering = 0.0;
+      for (int pass = 0; pass < 2; ++pass) {
+        for (std::size_t t = 0; t <= T; ++t) {
+          Stage& st = stages_[t];
+          // (the centring target never falls below a tenth of the infeasibility: where mu ran ahead of the
+          // residuals, the iterates stuck to the boundary with the dual residual left at 1e2)
+          const double target = pass == 0 ? 0.0 : std::max(centering * mu, 0.1 * std::min(mu_floor_scale_ * std::max(primal, dual), 1.0));
+          for (std::size_t i = 0; i < st.m; ++i) {
+            // r_c1 = s z - target + corr1, r_c2 = t zeta - target + corr2 (corr: the predictor's products)
+            const double rc1 = st.s[i] * st.z[i] - target + (pass ? st.corr[i] : 0.0);
+            const double rc2 = st.e[i] * st.zeta[i] - target + (pass ? st.corr_t[i] : 0.0);
+            const double D = st.s[i] / st.z[i] + st.e[i] / st.zeta[i];
+            st.sigma[i] = 1.0 / D;
+            st.ee[i] = st.rp[i] - rc1 / st.z[i] + (rc2 + st.e[i] * st.rt[i]) / st.zeta[i];
+            st.rc1[i] = rc1, st.rc2[i] = rc2;
+          }
+          // the LQR's linear term per row: z + sigma (ee - a'w)
+          for (std::size_t i = 0; i < st.m; ++i) {
+            st.c[i] = st.z[i] + st.sigma[i] * (st.ee[i] - st.sign[i] * st.gw[st.row[i]]);
+          }
+        }
+        lqr(pass == 0);
+        double alpha_p = 1.0, alpha_d = 1.0;
+        for (std::size_t t = 0; t <= T; ++t) {
+          Stage& st = stages_[t];
+          constraint_values(t, st.xn, st.un, st.gw_new);
+          for (std::size_t i = 0; i < st.m; ++i) {
+            const double a_dw = st.sign[i] * (st.gw_new[st.row[i]] - st.gw[st.row[i]]);
+            st.dz[i] = st.sigma[i] * (a_dw + st.ee[i]);
+            st.ds[i] = (-st.rc1[i] - st.s[i] * st.dz[i]) / st.z[i];
+            st.dzeta[i] = st.rt[i] - st.dz[i];
+            st.de[i] = (-st.rc2[i] - st.e[i] * st.dzeta[i]) / st.zeta[i];
+          }
+          alpha_p = step_to_boundary(st.s, st.ds, alpha_p);
+          alpha_p = step_to_boundary(st.e, st.de, alpha_p);
+          alpha_d = step_to_boundary(st.z, st.dz, alpha_d);
+          alpha_d = step_to_boundary(st.zeta, st.dzeta, alpha_d);
+        }
+        if (pass == 0) {
+          double mu_aff = 0.0;
+          for (std::size_t t = 0; t <= T; ++t) {
+            Stage& st = stages_[t];
+            mu_aff += (st.s + alpha_p * st.ds).dot(st.z + alpha_d * st.dz) +
+                      (st.e + alpha_p * st.de).dot(st.zeta + alpha_d * st.dzeta);
+            st.corr = st.ds.cwiseProduct(st.dz);
+            st.corr_t = st.de.cwiseProduct(st.dzeta);
+          }
+          centering = std::pow(std::min(1.0, mu_aff / count / mu), 3);
+          continue;
+        }
+        const double alpha = std::min(1.0, 0.995 * std::min(alpha_p, alpha_d));
+        for (std::size_t t = 0; t <= T; ++t) {
+          Stage& st = stages_[t];
+          st.x += alpha * (st.xn - st.x);
+          if (t < T) st.u += alpha * (st.un - st.u);
+          st.lam += alpha * (st.ln - st.lam);
+          st.s += alpha * st.ds;
+          st.e += alpha * st.de;
+          st.z += alpha * st.dz;
+          st.zeta += alpha * st.dzeta;
+        }
+        if (trace_) {
+          std::fprintf(stderr, "it %zu mu %.2e primal %.2e dual %.2e centring %.2e step %.3g\n", it, mu, primal, dual,
+                       centering, alpha);
+        }
       }
     }
     return converged_ ? publish() : false;
@@ -428,7 +459,10 @@ BOOST_PYTHON_MODULE(svmpc_interior_point) {
       "InteriorPointCSQP", bp::init<std::shared_ptr<crocoddyl::ShootingProblem>>(bp::arg("problem")))
       .def_readwrite("ipm_tolerance", &InteriorPointCSQP::tolerance_)
       .def_readwrite("ipm_max_iterations", &InteriorPointCSQP::max_iterations_)
-      .def_readwrite("ipm_divergence", &InteriorPointCSQP::diverged_)
+      .def_readwrite("ipm_proximal", &InteriorPointCSQP::proximal_)
+      .def_readwrite("ipm_elastic", &InteriorPointCSQP::elastic_)
+      .def_readwrite("ipm_mu_floor", &InteriorPointCSQP::mu_floor_scale_)
+      .def_readwrite("ipm_trace", &InteriorPointCSQP::trace_)
       .def_readonly("ipm_solved", &InteriorPointCSQP::solved_)
       .def_readonly("admm_fallbacks", &InteriorPointCSQP::admm_fallbacks_)
       .def_readonly("ipm_converged", &InteriorPointCSQP::converged_)
