@@ -44,7 +44,7 @@ struct Stage {
   std::vector<std::size_t> row;  // one-sided row i -> constraint row k
   VectorXd sign, b;              // a_i = sign_i G_k,  a_i' w <= b_i
   VectorXd s, z, ds, dz, rp, sigma, c, corr, gw, gw_new, weight, wc;
-  VectorXd e, zeta, de, dzeta, rt, ee, rc1, rc2, corr_t;  // the elastic slack t (e), its multiplier, ...
+  VectorXd e, zeta, de, dzeta, rt, ee, rc1, rc2, corr_t, inv_z, inv_zeta;  // the elastic slack t (e), its multiplier
   VectorXd x, u, lam, xn, un, ln, p, kff, h, qx, qu;
   MatrixXd P, Qxx, Quu, Qux, KQ, PFu, PFx, WGx, WGu;
   Eigen::LLT<MatrixXd> llt;
@@ -131,7 +131,7 @@ class InteriorPointCSQP : public mim_solvers::SolverCSQP {
     st.ndx = ndx, st.nu = nu, st.nc = nc, st.m = m;
     st.row.assign(m, 0);
     for (VectorXd* v : {&st.sign, &st.b, &st.s, &st.z, &st.ds, &st.dz, &st.rp, &st.sigma, &st.c, &st.corr, &st.e,
-                        &st.zeta, &st.de, &st.dzeta, &st.rt, &st.ee, &st.rc1, &st.rc2, &st.corr_t}) {
+                        &st.zeta, &st.de, &st.dzeta, &st.rt, &st.ee, &st.rc1, &st.rc2, &st.corr_t, &st.inv_z, &st.inv_zeta}) {
       v->setZero(m);
     }
     for (VectorXd* v : {&st.gw, &st.gw_new, &st.weight, &st.wc}) v->setZero(nc);
@@ -307,8 +307,7 @@ class InteriorPointCSQP : public mim_solvers::SolverCSQP {
       qp_iters_ = it;
       double mu = 0.0, primal = 0.0;
       for (std::size_t t = 0; t <= T; ++t) {
-        Stage& st = stages_[t];
-        constraint_values(t, st.x, st.u, st.gw);
+        Stage& st = stages_[t];  // (st.gw = G w: set at the start, then moved along with w)
         for (std::size_t i = 0; i < st.m; ++i) {
           st.rp[i] = st.sign[i] * st.gw[st.row[i]] + st.s[i] - st.e[i] - st.b[i];
           st.rt[i] = M - st.z[i] - st.zeta[i];
@@ -324,6 +323,15 @@ class InteriorPointCSQP : public mim_solvers::SolverCSQP {
         break;
       }
       if (!std::isfinite(mu) || !std::isfinite(primal) || !std::isfinite(dual) || out_of_time()) break;
+      // the rows' barrier weights sigma = 1 / (s/z + t/zeta), the same in both passes
+      for (std::size_t t = 0; t <= T; ++t) {
+        Stage& st = stages_[t];
+        for (std::size_t i = 0; i < st.m; ++i) {
+          st.inv_z[i] = 1.0 / st.z[i];
+          st.inv_zeta[i] = 1.0 / st.zeta[i];
+          st.sigma[i] = 1.0 / (st.s[i] * st.inv_z[i] + st.e[i] * st.inv_zeta[i]);
+        }
+      }
       // predictor (affine scaling, target 0) and corrector (Mehrotra's centring and second-order term)
       double centering = 0.0;
       for (int pass = 0; pass < 2; ++pass) {
@@ -336,9 +344,7 @@ class InteriorPointCSQP : public mim_solvers::SolverCSQP {
             // r_c1 = s z - target + corr1, r_c2 = t zeta - target + corr2 (corr: the predictor's products)
             const double rc1 = st.s[i] * st.z[i] - target + (pass ? st.corr[i] : 0.0);
             const double rc2 = st.e[i] * st.zeta[i] - target + (pass ? st.corr_t[i] : 0.0);
-            const double D = st.s[i] / st.z[i] + st.e[i] / st.zeta[i];
-            st.sigma[i] = 1.0 / D;
-            st.ee[i] = st.rp[i] - rc1 / st.z[i] + (rc2 + st.e[i] * st.rt[i]) / st.zeta[i];
+            st.ee[i] = st.rp[i] - rc1 * st.inv_z[i] + (rc2 + st.e[i] * st.rt[i]) * st.inv_zeta[i];
             st.rc1[i] = rc1, st.rc2[i] = rc2;
           }
           // the LQR's linear term per row: z + sigma (ee - a'w)
@@ -354,9 +360,9 @@ class InteriorPointCSQP : public mim_solvers::SolverCSQP {
           for (std::size_t i = 0; i < st.m; ++i) {
             const double a_dw = st.sign[i] * (st.gw_new[st.row[i]] - st.gw[st.row[i]]);
             st.dz[i] = st.sigma[i] * (a_dw + st.ee[i]);
-            st.ds[i] = (-st.rc1[i] - st.s[i] * st.dz[i]) / st.z[i];
+            st.ds[i] = (-st.rc1[i] - st.s[i] * st.dz[i]) * st.inv_z[i];
             st.dzeta[i] = st.rt[i] - st.dz[i];
-            st.de[i] = (-st.rc2[i] - st.e[i] * st.dzeta[i]) / st.zeta[i];
+            st.de[i] = (-st.rc2[i] - st.e[i] * st.dzeta[i]) * st.inv_zeta[i];
           }
           alpha_p = step_to_boundary(st.s, st.ds, alpha_p);
           alpha_p = step_to_boundary(st.e, st.de, alpha_p);
@@ -380,6 +386,7 @@ class InteriorPointCSQP : public mim_solvers::SolverCSQP {
           Stage& st = stages_[t];
           st.x += alpha * (st.xn - st.x);
           if (t < T) st.u += alpha * (st.un - st.u);
+          st.gw += alpha * (st.gw_new - st.gw);  // G w is linear in w
           st.lam += alpha * (st.ln - st.lam);
           st.s += alpha * st.ds;
           st.e += alpha * st.de;
