@@ -4,7 +4,7 @@
 // G_x dx + G_u du) by ADMM: cheap iterations, but hundreds of them where rows become active or
 // the problem is ill conditioned.  This subclass overrides only SolverCSQP::computeDirection with a
 // primal-dual interior-point method (Mehrotra's predictor-corrector) whose every iteration is one
-// Riccati factorisation over the stages and two solves with it, so the same QP converges in 10-25
+// Riccati factorisation over the stages and two solves with it, so a QP converges in 10-30
 // iterations.  The SQP around it (its line search, merit function, KKT test, callbacks, time
 // budget, the Python attributes) is SolverCSQP's: the step goes into dx_/du_, the bound multipliers
 // into y_ (CSQP's sign: upper bound > 0, lower < 0) and the costates into Vx_ (with Vxx_ = 0, so
@@ -14,13 +14,18 @@
 // in CSQP):
 //   min  sum_t 1/2 [dx;du]' [Lxx Lxu; Lux Luu] [dx;du] + Lx' dx + Lu' du  +  1/2 dx_T' LxxT dx_T + LxT' dx_T
 //   s.t. dx_{t+1} = Fx dx_t + Fu du_t + fs_{t+1},   lb - g <= Gx dx + Gu du <= ub - g.
-// Each finite bound is a one-sided row a' w <= b (a = +-G's row) with a slack s >= 0 and a
-// multiplier z >= 0.  Eliminating (ds, dz) from the Newton system leaves an LQR whose stage
-// Hessian is H + G' diag(sigma) G (sigma = z/s summed over a row's two sides), solved for the new
-// point directly: the dynamics are linear, so every iterate is dynamically feasible.
-// A QP with a row lb == ub (no interior), or one this method does not solve in its iteration
-// budget (an infeasible QP diverges), is handed to CSQP's ADMM.
+// Each finite bound is a one-sided row a' w <= b (a = +-G's row), made elastic: a' w + s - t = b
+// with slacks s, t >= 0 and M t in the cost (M = elastic_, above the multipliers of a feasible QP),
+// so every QP has a solution and an infeasible linearisation gets the step of least L1 violation.
+// Eliminating the slacks and multipliers from the Newton system leaves an LQR whose stage Hessian is
+// H + G' diag(sigma) G (sigma = 1 / (s/z + t/zeta), summed over a row's two sides), solved for the
+// new point directly: the dynamics are linear, so every iterate is dynamically feasible.  A small
+// proximal term steadies the Newton steps without moving the solution, and the centring target
+// stays above a tenth of the infeasibility (else mu can run ahead and stick the iterates to the
+// boundary).  A QP with a row lb == ub (no interior), or one not solved in max_iterations_, is
+// handed to CSQP's ADMM.
 // Built at run time by svmpc/control/native_build.py against the headers in the mim_solvers wheel.
+// Tests: tests/unit/control/test_interior_point_qp.py (against a dense QP solved by proxsuite).
 #include <Eigen/Cholesky>
 #include <algorithm>
 #include <boost/python.hpp>

@@ -169,15 +169,19 @@ def test_a_qp_without_interior_goes_to_admm():
     assert np.isfinite(record.cost)
 
 
-def test_an_infeasible_qp_goes_to_admm():
+def test_an_infeasible_qp_gets_the_step_of_least_violation():
+    """Elastic rows: a linearisation no step can satisfy is still solved (no hand-over to ADMM); the
+    impossible row keeps a violation and its multiplier sits at the elastic weight."""
     controller = _controller("python")
     model = controller.models.running[3]
     lb = np.array(model.g_lb)
     lb[2] = 2.9  # speed >= 2.9 m/s at node 3, from 0.5 m/s with |dv/dt| <= 3: no plan reaches it
     model.g_lb = lb
-    control, record = controller.step(np.array([-2.5, -0.6, 0.3, 0.5]))
-    assert controller.solver.admm_fallbacks >= 1
+    control, _ = controller.step(np.array([-2.5, -0.6, 0.3, 0.5]))
+    solver = controller.solver
+    assert solver.admm_fallbacks == 0 and solver.ipm_solved >= 1 and solver.ipm_converged
     assert np.all(np.isfinite(control))
+    assert np.array(solver.y[3])[2] == pytest.approx(-solver.ipm_elastic, rel=1e-3)  # lower bound: y < 0
 
 
 def test_bad_qp_solver_names_are_refused():
