@@ -28,7 +28,7 @@ def doctor() -> None:
     if backend == "cpu":
         typer.echo("  (no GPU seen by JAX: the grid solve and the training run on the CPU; docs/scale.md says how "
                    "to install JAX with CUDA)")
-    from svmpc.control.native_build import arm_rows_module, cache_directory, native_available
+    from svmpc.control.native_build import arm_rows_module, cache_directory, interior_point_module, native_available
 
     typer.echo("native node backend: checking (the first check compiles it, about 15 s)")
     available, why = native_available()
@@ -37,6 +37,9 @@ def doctor() -> None:
     typer.echo("compiled arm rows: checking (the first check compiles them, about 20 s)")
     available, why = native_available(arm_rows_module)
     typer.echo("  available" if available else f"  unavailable, the arm MPC runs its python rows: {why}")
+    typer.echo("interior-point QP: checking (the first check compiles it, about 20 s)")
+    available, why = native_available(interior_point_module)
+    typer.echo("  available" if available else f"  unavailable, the MPC runs CSQP's ADMM QP: {why}")
     broken = [c.distribution for c in checks if not c.ok]
     typer.echo("the pinned stack imports cleanly" if not broken else f"PROBLEMS: {', '.join(broken)}")
     if broken:
