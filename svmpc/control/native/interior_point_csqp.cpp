@@ -285,6 +285,7 @@ class InteriorPointCSQP : public mim_solvers::SolverCSQP {
     const std::size_t T = problem_->get_T();
     const double M = elastic_;
     converged_ = false;
+    bool timed_out = false;
     for (std::size_t t = 0; t <= T; ++t) {
       Stage& st = stages_[t];
       st.sigma.setZero();
@@ -327,7 +328,11 @@ class InteriorPointCSQP : public mim_solvers::SolverCSQP {
         converged_ = true;
         break;
       }
-      if (!std::isfinite(mu) || !std::isfinite(primal) || !std::isfinite(dual) || out_of_time()) break;
+      if (!std::isfinite(mu) || !std::isfinite(primal) || !std::isfinite(dual)) break;
+      if (out_of_time()) {  // the real-time budget: the current iterate is the step (CSQP then stops)
+        timed_out = true;
+        break;
+      }
       // the rows' barrier weights sigma = 1 / (s/z + t/zeta), the same in both passes
       for (std::size_t t = 0; t <= T; ++t) {
         Stage& st = stages_[t];
@@ -404,7 +409,7 @@ class InteriorPointCSQP : public mim_solvers::SolverCSQP {
         }
       }
     }
-    return converged_ ? publish() : false;
+    return converged_ || timed_out ? publish() : false;
   }
 
   // the QP's stationarity residual (infinity norm) at the current iterate

@@ -204,3 +204,15 @@ def test_without_the_extension_admm_runs_and_says_why(monkeypatch, caplog):
         controller = _controller()
     assert type(controller.solver).__name__ == "SolverCSQP"
     assert any("ADMM" in r.getMessage() and "compiler" in r.getMessage() for r in caplog.records)
+
+
+def test_a_budget_that_runs_out_mid_qp_keeps_the_interior_point_iterate():
+    """With MpcSettings.time_budget the interior-point QP stops at the budget and its current iterate is the
+    step (CSQP then stops): the QP is not handed to ADMM with no time left, and the plan is checked as ever."""
+    controller = _controller(time_budget=3e-4)
+    x = np.array([-2.5, -0.6, 0.3, 0.5])
+    for _ in range(5):
+        control, record = controller.step(x)
+        assert np.all(np.isfinite(control))
+        assert record.used_fallback == (record.constraint_violation > controller.settings.constraint_tolerance)
+    assert controller.solver.admm_fallbacks == 0
