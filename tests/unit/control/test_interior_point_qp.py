@@ -216,3 +216,18 @@ def test_a_budget_that_runs_out_mid_qp_keeps_the_interior_point_iterate():
         assert np.all(np.isfinite(control))
         assert record.used_fallback == (record.constraint_violation > controller.settings.constraint_tolerance)
     assert controller.solver.admm_fallbacks == 0
+
+
+def test_an_arm_file_chooses_its_qp_and_a_bad_name_is_refused():
+    from svmpc.config.toml_fields import read_toml
+    from svmpc.control.arm_controllers import arm_settings
+    from svmpc.scenarios.arm_scenario import parse_arm_scenario
+    from shipped_files import arm_file
+
+    data = read_toml(arm_file("kuka-paper"))
+    assert arm_settings(parse_arm_scenario(data)).qp_solver == "admm"  # the arms' default
+    mpc = dict(data.get("mpc", {}))
+    chosen = parse_arm_scenario({**data, "mpc": {**mpc, "qp_solver": "interior-point"}})
+    assert chosen.qp_solver == "interior-point" and arm_settings(chosen).qp_solver == "interior-point"
+    with pytest.raises(ConfigError, match="qp_solver"):
+        parse_arm_scenario({**data, "mpc": {**mpc, "qp_solver": "osqp"}})
