@@ -46,9 +46,10 @@ def arm_settings(scenario: ArmScenario, **overrides: float) -> MpcSettings:
         restart_after_rejection=False,
         # a tail that has drifted below the terminal level gives way to braking (MpcSettings.tail_guard)
         tail_guard=True,
-        # CSQP's ADMM QP: the interior-point QP found better plans on the iiwa (kuka-paper, 3 x 100 steps:
-        # 0 rejected plans against 13, cost 0.96 against 1.39) but took 2.5-3x as long a step (median
-        # 18.5 iterations of ~125 us, each a Riccati factorisation of the horizon; docs/performance.md, "Arms")
+        # CSQP's ADMM QP unless the file says otherwise: the interior-point QP found better plans on the
+        # iiwa (kuka-paper, 3 x 100 steps: 0 rejected plans against 13, cost 0.95 against 1.39; not on the
+        # Panda) but took 3-4x as long a step (each of its iterations a Riccati factorisation of the
+        # horizon; docs/performance.md, "Arms")
         qp_solver=scenario.qp_solver,
     )
     base.update(overrides)

@@ -56,12 +56,13 @@ class MpcSettings:
     ``qp_solver`` is the QP of each SQP iteration.  "interior-point" (the default):
     svmpc's primal-dual interior-point method with a Riccati recursion over the stages
     (``native/interior_point_csqp.cpp``, compiled at first use, about 20 s once), inside
-    CSQP's SQP, line search and plan check; 10-25 iterations a QP where ADMM takes up to
-    its cap.  A QP it cannot solve in its budget (an infeasible one) goes to ADMM.
-    "admm": CSQP's own ADMM QP (``max_qp_iterations``, ``rho_update_interval``, ...).
-    Where the extension cannot be built, "interior-point" runs ADMM and logs why once.
-    The arms keep ADMM (``arm_settings``): an interior-point iteration factorises the
-    whole horizon, and on a 6-joint arm 18 of them cost more than ADMM's 100.
+    CSQP's SQP, line search and plan check; 10-30 iterations a QP where ADMM takes up to
+    its cap.  Its rows are elastic, so an infeasible linearisation gets the step of least
+    violation; a QP it does not solve in 50 iterations, or one with an equality row, goes
+    to ADMM.  "admm": CSQP's own ADMM QP (``max_qp_iterations``, ``rho_update_interval``,
+    ...).  Where the extension cannot be built, "interior-point" runs ADMM and logs why
+    once.  The arms keep ADMM (``arm_settings``): an interior-point iteration factorises
+    the whole horizon, and on a 6-joint arm its ~30 a QP cost 3-4x ADMM's 50.
 
     ``line_search`` is how CSQP accepts an SQP step.  "merit" (the default): the
     first of the step lengths 1, 1/2, ... that lowers the exact-penalty merit
