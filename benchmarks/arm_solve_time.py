@@ -120,8 +120,8 @@ def main() -> None:
     if args.without_self:
         print("node calc + calcDiff (median / max us over 500 seeded states, |v| <= v_max):")
         for backend, _ in combos:
-            for suffix, (variant, value, _) in variants.items():
-                if suffix == " (IPM QP)":
+            for suffix, (variant, value, changes) in variants.items():
+                if changes:  # a controller setting: the same nodes as the variant without it
                     continue
                 running, terminal = _node_times(variant, robot, value, backend)
                 print(f"  {backend:8s} {suffix or ' (self)':10s} running node {running[0]:7.1f} / {running[1]:7.1f}"

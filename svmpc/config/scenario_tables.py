@@ -236,9 +236,6 @@ def parse_mpc(table: Any, where: str) -> MpcConfig:
         table, {"max_sqp_iterations", "max_qp_iterations", "constraint_tolerance", "value_margin",
                 "path_margin", "node_backend", "line_search", "qp_solver"}, where,
     )
-    line_search = table.get("line_search", MpcConfig.line_search)
-    if line_search not in LINE_SEARCHES:
-        raise ConfigError(f"{where}.line_search: expected one of {', '.join(LINE_SEARCHES)}, got {line_search!r}")
     default = MpcConfig()
     return MpcConfig(
         max_sqp_iterations=read_int(table, "max_sqp_iterations", where, minimum=1,
@@ -250,25 +247,14 @@ def parse_mpc(table: Any, where: str) -> MpcConfig:
         value_margin=read_float(table, "value_margin", where, minimum=0.0, default=default.value_margin),
         path_margin=_path_margin(table, where, default.path_margin),
         node_backend=read_node_backend(table, where, default.node_backend),
-        line_search=line_search,
-        qp_solver=read_qp_solver(table, where, default.qp_solver),
+        line_search=read_choice(table, "line_search", where, LINE_SEARCHES, default.line_search),
+        qp_solver=read_choice(table, "qp_solver", where, QP_SOLVERS, default.qp_solver),
     )
-
-
-def read_qp_solver(table: Mapping[str, Any], where: str, default: str) -> str:
-    """``table.qp_solver``: one of :data:`QP_SOLVERS` (a planar or an arm scenario's ``[mpc]``)."""
-    value = table.get("qp_solver", default)
-    if value not in QP_SOLVERS:
-        raise ConfigError(f"{where}.qp_solver: expected one of {', '.join(QP_SOLVERS)}, got {value!r}")
-    return value
 
 
 def read_node_backend(table: Mapping[str, Any], where: str, default: str = "auto") -> str:
     """``table.node_backend``: one of :data:`NODE_BACKENDS` (a planar or an arm scenario's ``[mpc]``)."""
-    value = table.get("node_backend", default)
-    if value not in NODE_BACKENDS:
-        raise ConfigError(f"{where}.node_backend: expected one of {', '.join(NODE_BACKENDS)}, got {value!r}")
-    return value
+    return read_choice(table, "node_backend", where, NODE_BACKENDS, default)
 
 
 def _path_margin(table: Mapping[str, Any], where: str, default: float) -> float:

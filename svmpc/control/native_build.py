@@ -4,7 +4,7 @@
 * ``arm_rows.cpp``: an arm's constraint residuals on pinocchio (:func:`arm_rows_module`);
 * ``interior_point_csqp.cpp``: CSQP's SQP around an interior-point QP (:func:`interior_point_module`);
 
-both with the MPC's plan check (``native/plan_check.hpp``).
+the first two with the MPC's plan check (``native/plan_check.hpp``).
 
 Each extension is compiled once per machine, the first time it is needed
 (about 15 s for the node model, about 20 s for the arm's rows), against the C++ headers that ship in the pinned

@@ -31,10 +31,11 @@ from svmpc.config.limits import (
     check_seed,
     check_trials,
 )
-from svmpc.config.scenario_tables import parse_named_points, read_node_backend, read_qp_solver
+from svmpc.config.scenario_tables import QP_SOLVERS, parse_named_points, read_node_backend
 from svmpc.config.model_error_bounds import ModelErrorBounds, parse_model_error
 from svmpc.config.toml_fields import (
     canonical_sha256,
+    read_choice,
     read_float,
     read_int,
     read_name,
@@ -197,7 +198,7 @@ def parse_arm_scenario(data: Mapping[str, Any], source: str = "<memory>") -> Arm
         row_scale = read_vector(mpc, "acceleration_row_scale", f"{where}.mpc", n, positive=True, default=None,
                                 per="one per controlled joint")
         node_backend = read_node_backend(mpc, f"{where}.mpc")
-        qp_solver = read_qp_solver(mpc, f"{where}.mpc", "admm")
+        qp_solver = read_choice(mpc, "qp_solver", f"{where}.mpc", QP_SOLVERS, "admm")
     places = _parse_places(data.get("places", []), f"{where}.places", obstacles)
     movers = parse_movers(data.get("movers"), f"{where}.movers")
     scenario = ArmScenario(name, robot_name, spec, mode, spheres, max_spheres, padding, obstacles, lower, upper,
