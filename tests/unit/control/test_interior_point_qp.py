@@ -144,6 +144,25 @@ def test_the_step_and_multipliers_are_the_dense_qp_solution(x0):
     assert np.allclose(y_flat, z_ref, atol=1e-3 * max(1.0, np.abs(z_ref).max()))
 
 
+def test_the_fixed_size_kernel_is_the_dynamic_one():
+    """The kernel with compile-time sizes (4 states, 2 controls here) computes the dynamic kernel's step,
+    multipliers and closed loop, up to round-off; a shape without one runs the dynamic kernel."""
+    x0 = np.array([-1.05, 0.0, 0.0, 2.0])
+    results = {}
+    for fixed in (True, False):
+        controller = _controller()
+        controller.solver.ipm_fixed_size = fixed
+        controller.step(x0)
+        xs, us = np.array(controller.solver.xs), np.array(controller.solver.us)
+        results[fixed] = (_ipm_step(controller, xs, us), controller.solver.ipm_kernel, xs, us)
+    (dx, du, y), kernel, xs, us = results[True]
+    (dx_d, du_d, y_d), kernel_d, xs_d, us_d = results[False]
+    assert (kernel, kernel_d) == ("4x2", "dynamic")
+    assert np.allclose(xs, xs_d, atol=1e-9) and np.allclose(us, us_d, atol=1e-9)
+    assert np.allclose(dx, dx_d, atol=1e-9) and np.allclose(du, du_d, atol=1e-9)
+    assert all(np.allclose(a, b, atol=1e-6) for a, b in zip(y, y_d))
+
+
 @pytest.mark.parametrize("backend", ["native", "python"])
 def test_the_closed_loop_is_the_admm_one(backend):
     plant = scenario_plant(_scenario())
