@@ -79,8 +79,12 @@ def arm_rows_module() -> ModuleType:
 
 
 def interior_point_module() -> ModuleType:
-    """The extension with CSQP's SQP around an interior-point QP (``interior_point_csqp.cpp``), built on first use."""
-    return _extension("svmpc_interior_point", "interior_point_csqp.cpp", ("crocoddyl", "mim_solvers"), (), "15 s")
+    """The extension with CSQP's SQP around an interior-point QP (``interior_point_csqp.cpp``), built on first use.
+
+    Built with NDEBUG, as the Crocoddyl and mim_solvers wheels are: Eigen's index checks in its
+    inner loops cost about a fifth of the QP's time, and no class it shares with those libraries
+    changes layout with NDEBUG."""
+    return _extension("svmpc_interior_point", "interior_point_csqp.cpp", ("crocoddyl", "mim_solvers"), ("NDEBUG",), "40 s")
 
 
 # what pinocchio's CMake targets (pinocchio_headers, pinocchio_default) add to a compile: its joint variant
@@ -100,7 +104,7 @@ def _extension(name: str, source_name: str, libraries: tuple[str, ...], defines:
     # the key covers the headers too (native/*.hpp, included by the sources)
     text = "\0".join(path.read_text() for path in [source, *sorted(_SOURCES.glob("*.hpp"))])
     suffix = importlib.machinery.EXTENSION_SUFFIXES[0]
-    key = hashlib.sha256(f"{text}\0{crocoddyl.__version__}\0{suffix}\0{sys.version}".encode()).hexdigest()[:16]
+    key = hashlib.sha256(f"{text}\0{defines}\0{crocoddyl.__version__}\0{suffix}\0{sys.version}".encode()).hexdigest()[:16]
     target = cache_directory() / f"{name}-{key}{suffix}"
     if not target.exists():
         _compile_extension(source, target, libraries, defines, duration)
