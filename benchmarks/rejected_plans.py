@@ -8,7 +8,8 @@ defaults with one change: "current" (the defaults: merit line search, 10 SQP ite
 start, a cold start after a rejected plan), "filter" (CSQP's own filter line search), "cold 3" (3 SQP
 iterations on a cold start too), "no restart" (the rejected plan, shifted, is the next warm start) and
 "previous" (all three: main before this change); with ``--variants``, also "sqp 2", "rti" (one SQP
-iteration a step), "admm" (CSQP's own ADMM QP in place of the default interior-point QP), "qp 100" (ADMM, at most 100
+iteration a step), "admm" (CSQP's own ADMM QP in place of the default interior-point QP), "cold qp" (every
+interior-point QP from its cold start, MpcSettings.qp_warm_start = False), "qp 100" (ADMM, at most 100
 iterations a QP) and "rti qp 100".  Each start state (``svmpc bench mpc``'s) is run
 by every controller in turn.  The scenario is the shipped ``dubins`` with its cached value.
 
@@ -49,6 +50,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "sqp 2 qp 100": {"qp_solver": "admm", "max_sqp_iterations": 2, "max_qp_iterations": 100},
     "qp 50": {"qp_solver": "admm", "max_qp_iterations": 50},
     "admm": {"qp_solver": "admm"},  # CSQP's own ADMM QP (the default before the interior-point QP)
+    "cold qp": {"qp_warm_start": False},  # every interior-point QP from its cold start
 }
 DEFAULT_VARIANTS = "current,filter,cold 3,no restart,previous"
 

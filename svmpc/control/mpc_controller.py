@@ -210,6 +210,8 @@ class MpcController:
         solver = _interior_point_solver(self.problem) if self.settings.qp_solver == "interior-point" else None
         if solver is None:
             solver = mim_solvers.SolverCSQP(self.problem)
+        else:
+            solver.ipm_warm_start = self.settings.qp_warm_start
         solver.max_qp_iters = self.settings.max_qp_iterations
         solver.termination_tolerance = self.settings.termination_tolerance
         solver.rho_update_interval = self.settings.rho_update_interval

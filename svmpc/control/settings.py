@@ -63,6 +63,9 @@ class MpcSettings:
     ...).  Where the extension cannot be built, "interior-point" runs ADMM and logs why
     once.  The arms keep ADMM (``arm_settings``): an interior-point iteration factorises
     the whole horizon, and on a 6-joint arm its ~30 a QP cost 3-4x ADMM's 50.
+    ``qp_warm_start`` (interior-point only, default True) starts each QP after the first
+    from the step 0 and the previous QP's multipliers: about half the iterations of a
+    cold start, the same plans to the QP's tolerance (docs/performance.md, section 9).
 
     ``line_search`` is how CSQP accepts an SQP step.  "merit" (the default): the
     first of the step lengths 1, 1/2, ... that lowers the exact-penalty merit
@@ -112,6 +115,7 @@ class MpcSettings:
     merit_penalty: float | None = None
     tail_guard: bool = False
     qp_solver: str = "interior-point"
+    qp_warm_start: bool = True
 
     def __post_init__(self) -> None:
         if self.horizon < 2:
@@ -132,6 +136,8 @@ class MpcSettings:
             raise ConfigError(f"MpcSettings.threads must be an integer in [1, 256], got {self.threads!r}")
         if self.time_budget is not None and not self.time_budget > 0.0:
             raise ConfigError(f"MpcSettings.time_budget must be > 0 (seconds) or None, got {self.time_budget}")
+        if not isinstance(self.qp_warm_start, bool):
+            raise ConfigError(f"MpcSettings.qp_warm_start must be True or False, got {self.qp_warm_start!r}")
         if self.qp_solver not in QP_SOLVERS:
             raise ConfigError(f"MpcSettings.qp_solver must be one of {', '.join(QP_SOLVERS)}, got {self.qp_solver!r}")
         if self.line_search not in LINE_SEARCHES:

@@ -23,7 +23,10 @@
 // proximal term steadies the Newton steps without moving the solution, and the centring target
 // stays above a tenth of the infeasibility (else mu can run ahead and stick the iterates to the
 // boundary).  A QP with a row lb == ub (no interior), or one not solved in max_iterations_, is
-// handed to CSQP's ADMM.
+// handed to CSQP's ADMM.  Once a QP of the same shape has been solved, the next one starts warm: from
+// the step 0 (the SQP iterate, which is the shifted plan at a solve's first QP and near the solution
+// at its later ones), the last QP's costates, and its multipliers pushed off zero; slacks from the rows'
+// values at the step 0.  It needs about half the iterations of the cold start (the LQR without rows).
 // The QP's arithmetic is a kernel templated on the state and control sizes: for the small sizes of
 // the planar systems and the arms (the list in make_kernel) Eigen's matrices have their sizes fixed at
 // compile time, so the 4 x 4 products of a planar Riccati step are unrolled instead of dispatched at
@@ -64,9 +67,12 @@ class InteriorPointCSQP : public mim_solvers::SolverCSQP {
   explicit InteriorPointCSQP(std::shared_ptr<crocoddyl::ShootingProblem> problem)
       : mim_solvers::SolverCSQP(problem) {}
 
+  // (mim_solvers' Python binding calls SolverCSQP::solve by its qualified name, which skips an override:
+  // the module binds this class's own "solve" to it, see solve_from_python)
   bool solve(const std::vector<VectorXd>& init_xs, const std::vector<VectorXd>& init_us, const std::size_t maxiter,
              const bool is_feasible, const double reginit) override {
     started_ = std::chrono::steady_clock::now();
+    qps_in_solve_ = 0;
     return mim_solvers::SolverCSQP::solve(init_xs, init_us, maxiter, is_feasible, reginit);
   }
 
@@ -79,9 +85,13 @@ class InteriorPointCSQP : public mim_solvers::SolverCSQP {
   std::size_t max_iterations_ = 50;  // interior-point iterations per QP (then ADMM)
   std::size_t admm_fallbacks_ = 0;   // QPs handed to ADMM since construction
   std::size_t solved_ = 0;           // QPs this method solved since construction
+  std::size_t warm_starts_ = 0;      // QPs it started warm (ipm_warm_start) since construction
+  std::size_t qps_in_solve_ = 0;     // QPs the current solve() has begun
   bool converged_ = false;           // the last QP was solved by this method
   bool trace_ = false;               // print each iteration to stderr (debugging)
   bool fixed_size_ = true;           // use a kernel with compile-time sizes where one exists for the shape
+  bool warm_start_ = true;           // start a QP from the step 0 and the previous QP's multipliers
+  double warm_floor_ = 1e-3;         // the warm start's least slack and multiplier
   std::string kernel_name_ = "none"; // the kernel of the last QP: "NXxNU" (fixed sizes) or "dynamic"
   double qp_seconds_ = 0.0;          // wall time spent in the QP since construction
   double last_mu_ = 0.0, last_primal_ = 0.0, last_dual_ = 0.0;  // the last QP's residuals at its end
@@ -389,14 +399,24 @@ class RiccatiKernel final : public QpKernel {
     }
     sigma_.setZero();
     c_.setZero();
-    lqr(true);  // start: the QP without its rows, slacks split so that a'w + s - t = b
-    for (std::size_t t = 0; t <= T; ++t) {
-      Stage& st = stages_[t];
-      st.x = st.xn, st.u = st.un, st.lam = st.ln;
-      constraint_values(t, st.x, st.u, st.gw);
-      gather(t, st.gw, aw_);
-    }
-    {
+    const bool warm = sv_.warm_start_ && solved_rows_ == m_total_;
+    solved_rows_ = -1;  // (until this QP is published)
+    if (warm) sv_.warm_starts_ += 1;
+    if (warm) {  // after a solved QP (this solve's last, or the previous solve's): the step 0, its costates and multipliers
+      const double floor = sv_.warm_floor_;
+      aw_.setZero();
+      s_ = b_.array().max(0.0) + floor;
+      e_ = (-b_.array()).max(0.0) + floor;
+      z_ = z_.array().max(floor).min(M - floor);
+      zeta_ = M - z_.array();
+    } else {
+      lqr(true);  // start: the QP without its rows, slacks split so that a'w + s - t = b
+      for (std::size_t t = 0; t <= T; ++t) {
+        Stage& st = stages_[t];
+        st.x = st.xn, st.u = st.un, st.lam = st.ln;
+        constraint_values(t, st.x, st.u, st.gw);
+        gather(t, st.gw, aw_);
+      }
       const Eigen::ArrayXd gap = (b_ - aw_).array();
       s_ = gap.max(0.0) + 1e-2;
       e_ = (-gap).max(0.0) + 1e-2;
@@ -534,6 +554,7 @@ class RiccatiKernel final : public QpKernel {
       }
     }
     sv_.solved_ += 1;
+    solved_rows_ = m_total_;
     return true;
   }
 
@@ -542,6 +563,7 @@ class RiccatiKernel final : public QpKernel {
   std::vector<Node> nodes_;
   VectorXd zeros_;
   Index m_total_ = -1;
+  Index solved_rows_ = -1;  // the rows of the last QP this kernel solved (-1: none; its z_ and costates are kept)
   // the one-sided rows of every node, node by node: a_i = sign_i G_{row_i}, a_i' w <= b_i
   std::vector<Index> row_;
   VectorXd sign_, b_, s_, z_, ds_, dz_, rp_, sigma_, c_, corr_, aw_, aw_new_;
@@ -584,6 +606,7 @@ QpKernel& InteriorPointCSQP::kernel() {
 
 void InteriorPointCSQP::computeDirection(const bool recalcDiff) {
   const auto start = std::chrono::steady_clock::now();
+  qps_in_solve_ += 1;
   QpKernel& qp = kernel();
   const bool interior = qp.prepare();
   if (!(interior && qp.solve())) {
@@ -596,10 +619,20 @@ void InteriorPointCSQP::computeDirection(const bool recalcDiff) {
   qp_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 }
 
+bool solve_from_python(InteriorPointCSQP& self, const std::vector<VectorXd>& init_xs = crocoddyl::DEFAULT_VECTOR,
+                       const std::vector<VectorXd>& init_us = crocoddyl::DEFAULT_VECTOR, std::size_t maxiter = 100,
+                       bool is_feasible = false, double reginit = NAN) {
+  return self.solve(init_xs, init_us, maxiter, is_feasible, reginit);
+}
+BOOST_PYTHON_FUNCTION_OVERLOADS(solve_overloads, solve_from_python, 1, 6)
+
 BOOST_PYTHON_MODULE(svmpc_interior_point) {
   bp::import("mim_solvers");  // registers SolverCSQP, the base class
   bp::class_<InteriorPointCSQP, bp::bases<mim_solvers::SolverCSQP>, boost::noncopyable>(
       "InteriorPointCSQP", bp::init<std::shared_ptr<crocoddyl::ShootingProblem>>(bp::arg("problem")))
+      .def("solve", solve_from_python,
+           solve_overloads(bp::args("self", "init_xs", "init_us", "maxiter", "is_feasible", "regInit"),
+                           "CSQP's solve, with the interior-point QP's clock started"))
       .def_readwrite("ipm_tolerance", &InteriorPointCSQP::tolerance_)
       .def_readwrite("ipm_max_iterations", &InteriorPointCSQP::max_iterations_)
       .def_readwrite("ipm_proximal", &InteriorPointCSQP::proximal_)
@@ -607,8 +640,12 @@ BOOST_PYTHON_MODULE(svmpc_interior_point) {
       .def_readwrite("ipm_mu_floor", &InteriorPointCSQP::mu_floor_scale_)
       .def_readwrite("ipm_trace", &InteriorPointCSQP::trace_)
       .def_readwrite("ipm_fixed_size", &InteriorPointCSQP::fixed_size_)
+      .def_readwrite("ipm_warm_start", &InteriorPointCSQP::warm_start_)
+      .def_readwrite("ipm_warm_floor", &InteriorPointCSQP::warm_floor_)
       .def_readonly("ipm_kernel", &InteriorPointCSQP::kernel_name_)
       .def_readonly("ipm_solved", &InteriorPointCSQP::solved_)
+      .def_readonly("ipm_warm_starts", &InteriorPointCSQP::warm_starts_)
+      .def_readonly("qps_in_solve", &InteriorPointCSQP::qps_in_solve_)
       .def_readonly("admm_fallbacks", &InteriorPointCSQP::admm_fallbacks_)
       .def_readonly("ipm_converged", &InteriorPointCSQP::converged_)
       .def_readonly("qp_seconds", &InteriorPointCSQP::qp_seconds_)

@@ -237,6 +237,38 @@ def test_a_budget_that_runs_out_mid_qp_keeps_the_interior_point_iterate():
     assert controller.solver.admm_fallbacks == 0
 
 
+def test_the_budget_clock_starts_at_each_solve():
+    """The QP's time budget counts from the start of the solve that runs it, not from the solver's
+    construction (mim_solvers' binding calls SolverCSQP::solve by name, so the class binds its own)."""
+    import time
+
+    controller = _controller(time_budget=0.05)
+    time.sleep(0.1)  # longer than the budget, before the first solve
+    _, record = controller.step(np.array([-2.5, -0.6, 0.3, 0.5]))
+    solver = controller.solver
+    assert solver.ipm_converged and not solver.max_solve_time_reached
+    assert solver.qps_in_solve == solver.ipm_solved  # the count restarts at the (first) solve
+    assert not record.used_fallback
+
+
+def test_the_warm_start_keeps_the_closed_loop_with_fewer_iterations():
+    """Each QP after the first starts from the step 0 and the previous multipliers
+    (MpcSettings.qp_warm_start): the closed loop of cold starts, in fewer interior-point iterations."""
+    plant = scenario_plant(_scenario())
+    x0 = np.array([-2.5, -0.6, 0.3, 0.5])
+    runs, warm_starts = {}, {}
+    for warm in (True, False):
+        controller = _controller(qp_warm_start=warm)
+        runs[warm] = run_closed_loop(controller, plant, x0, 120)
+        warm_starts[warm] = controller.solver.ipm_warm_starts
+    assert warm_starts[True] > 0 and warm_starts[False] == 0
+    assert not runs[True].failed and runs[True].cost == pytest.approx(runs[False].cost, rel=1e-5)
+    iterations = {warm: sum(r.qp_iterations for r in run.records) for warm, run in runs.items()}
+    assert iterations[True] < 0.9 * iterations[False]
+    with pytest.raises(ConfigError, match="qp_warm_start"):
+        MpcSettings(qp_warm_start="yes")
+
+
 def test_an_arm_file_chooses_its_qp_and_a_bad_name_is_refused():
     from svmpc.config.toml_fields import read_toml
     from svmpc.control.arm_controllers import arm_settings
