@@ -55,7 +55,7 @@ class MpcSettings:
 
     ``qp_solver`` is the QP of each SQP iteration.  "interior-point" (the default):
     svmpc's primal-dual interior-point method with a Riccati recursion over the stages
-    (``native/interior_point_csqp.cpp``, compiled at first use, about 20 s once), inside
+    (``native/interior_point_csqp.cpp``, compiled at first use, about 40 s once), inside
     CSQP's SQP, line search and plan check; 10-30 iterations a QP where ADMM takes up to
     its cap.  Its rows are elastic, so an infeasible linearisation gets the step of least
     violation; a QP it does not solve in 50 iterations, or one with an equality row, goes
