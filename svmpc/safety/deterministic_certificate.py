@@ -324,7 +324,7 @@ def control_options(system: Any, grad_lo: np.ndarray, grad_hi: np.ndarray, matri
 def _local_checks(grid: GridCells, flow: FlowEnclosure, margin: MarginBound, candidates: np.ndarray,
                   time_step: float, substeps: int, progress: bool, log: Callable[[str], None]) -> _CellData:
     system = grid.vf.system
-    d, m = grid.ndim, system.control_dim
+    d = grid.ndim
     choices = np.stack([system.control_lower, np.clip(0.0, system.control_lower, system.control_upper),
                         system.control_upper], axis=1)  # (m, 3)
     count = candidates.size

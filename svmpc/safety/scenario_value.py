@@ -20,7 +20,7 @@ import numpy as np
 
 from svmpc.config.limits import check_grid_fits, check_value_devices
 from svmpc.config.scenario_tables import ValueGridConfig
-from svmpc.errors import ConfigError, ConvergenceError, EmptySafeSetError
+from svmpc.errors import ConvergenceError, EmptySafeSetError
 from svmpc.safety.grid_spec import GridSpec
 from svmpc.safety.grid_value_function import GridValueFunction
 from svmpc.safety.value_artifact import check_value_for, load_or_compute, read_value_function
