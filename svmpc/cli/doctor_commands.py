@@ -37,7 +37,7 @@ def doctor() -> None:
     typer.echo("compiled arm rows: checking (the first check compiles them, about 20 s)")
     available, why = native_available(arm_rows_module)
     typer.echo("  available" if available else f"  unavailable, the arm MPC runs its python rows: {why}")
-    typer.echo("interior-point QP: checking (the first check compiles it, about 20 s)")
+    typer.echo("interior-point QP: checking (the first check compiles it, about 40 s)")
     available, why = native_available(interior_point_module)
     typer.echo("  available" if available else f"  unavailable, the MPC runs CSQP's ADMM QP: {why}")
     broken = [c.distribution for c in checks if not c.ok]
