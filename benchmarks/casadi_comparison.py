@@ -27,6 +27,10 @@ every plan goes through the same check: a plan whose worst dynamics gap or unsca
 exceeds the scenario's constraint tolerance is rejected and svmpc's fallback supplies the control.
 Closed loops run side by side from the same states; times are the solver call only (the plan check
 is excluded for every solver), in wall ms on this machine (shared: compare ratios).
+
+After each horizon's rows a verdict line: whether svmpc is ahead of every CasADi peer run (below
+its median and p99, no more rejected plans) and whether its p99 is inside issue 34's target for
+that horizon (1.5 ms at h = 20, 3 ms at h = 40; on an idle machine).
 """
 
 from __future__ import annotations
@@ -57,6 +61,8 @@ from svmpc.studies.scenario_study import Method, build_controller
 from dubins_bench import dubins_bench  # benchmarks/dubins_bench.py (run as python benchmarks/NAME.py)
 
 PERIOD_MS = 10.0
+P99_TARGET_MS = {20: 1.5, 40: 3.0}  # issue 34's targets for svmpc's p99 step (idle machine)
+PEERS = ("sqpmethod", "sqpmethod-rti", "fatrop", "ipopt")
 
 
 def _controller(scenario: Any, method: Method, vf: GridValueFunction, backend: str) -> MpcController:
@@ -368,6 +374,24 @@ def summary(rollouts: list, cpu_times: list[float]) -> dict[str, float]:
             "mean_cost": float(np.mean([r.cost for r in rollouts])), "times_ms": times.tolist()}
 
 
+def verdict(horizon: int, entry: dict[str, dict[str, Any]]) -> str:
+    """One line: svmpc against every CasADi peer in ``entry`` (median, p99, rejected) and its p99 target."""
+    base = entry["svmpc"]
+    peers = [name for name in PEERS if name in entry]
+    parts = []
+    if peers:
+        checks = {"median": all(base["median_ms"] < entry[n]["median_ms"] for n in peers),
+                  "p99": all(base["p99_ms"] < entry[n]["p99_ms"] for n in peers),
+                  "rejected": all(base["rejected"] <= entry[n]["rejected"] for n in peers)}
+        parts.append(f"ahead of {', '.join(peers)} on " +
+                     ", ".join(f"{k} {'yes' if v else 'NO'}" for k, v in checks.items()))
+    target = P99_TARGET_MS.get(horizon)
+    if target is not None:
+        met = base["p99_ms"] <= target
+        parts.append(f"p99 {base['p99_ms']:.2f} ms against the {target:g} ms target: {'met' if met else 'MISSED'}")
+    return f"    h = {horizon}, svmpc: " + ("; ".join(parts) if parts else "no peer run")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--rollouts", type=int, default=8)
@@ -429,6 +453,7 @@ def main() -> None:
                   f"   {s['median_ms'] / base['median_ms']:.2f} / {s['p99_ms'] / base['p99_ms']:.2f}"
                   f"   {s['cpu_step_median_ms']:.2f} / {s['cpu_step_p99_ms']:.2f}"
                   f" ({s['cpu_step_median_ms'] / base['cpu_step_median_ms']:.2f})")
+        print(verdict(horizon, entry))
     if args.json is not None:
         from svmpc.atomic_files import write_text_atomic
 
