@@ -163,6 +163,39 @@ def test_the_fixed_size_kernel_is_the_dynamic_one():
     assert all(np.allclose(a, b, atol=1e-6) for a, b in zip(y, y_d))
 
 
+@pytest.mark.parametrize("system, x0, kernel", [
+    ("unicycle3d", (-2.5, -0.6, 0.3), "3x1"),
+    ("kinematic_car5d", (-2.5, -0.6, 0.3, 0.5, 0.0), "5x2"),
+])
+def test_each_fixed_size_kernel_runs_the_dynamic_ones_closed_loop(system, x0, kernel):
+    """The other compile-time shapes (one control; five states) against the dynamic kernel, on a closed loop."""
+    failure = PlanarFailureGeometry((0, 1), Arena(-4.0, 4.0, -4.0, 4.0), (Disc((0.0, 0.0), 0.8),))
+    dims = builtin_system(system).state_dim
+    scenario = Scenario(system, builtin_system(system), failure, TaskConfig(GOAL, 1.0, 0.01),
+                        ValueGridConfig((11,) * dims, 0.5, "low", 1e-3, 0.5, 0.1))
+    plant = scenario_plant(scenario)
+    runs, kernels = {}, {}
+    for fixed in (True, False):
+        controller = MpcController(SystemProblemBuilder(scenario, backend="native"), GoalDistanceCost(goal=GOAL),
+                                   MpcSettings(horizon=12))
+
+        class Configured:  # the kernel choice survives the closed loop's reset (a new solver)
+            records = property(lambda self: controller.records)
+
+            def reset(self) -> None:
+                controller.reset()
+                controller.solver.ipm_fixed_size = fixed
+
+            def step(self, state):
+                return controller.step(state)
+
+        runs[fixed] = run_closed_loop(Configured(), plant, np.array(x0), 60)
+        kernels[fixed] = controller.solver.ipm_kernel
+    assert kernels == {True: kernel, False: "dynamic"}
+    assert not runs[True].failed and runs[True].cost == pytest.approx(runs[False].cost, rel=1e-9)
+    assert [r.qp_iterations for r in runs[True].records] == [r.qp_iterations for r in runs[False].records]
+
+
 @pytest.mark.parametrize("backend", ["native", "python"])
 def test_the_closed_loop_is_the_admm_one(backend):
     plant = scenario_plant(_scenario())
