@@ -28,6 +28,7 @@ the certificate holds against that adversary.
 
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import asdict, dataclass, field
 from typing import Any, Callable, Sequence
@@ -43,6 +44,8 @@ from svmpc.systems.rate_disturbance import RateDisturbance
 
 DEFAULT_LEVELS = (0.0, 0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.5)
 CERTIFICATE_KEY = "certificate"
+_LOG = logging.getLogger(__name__)
+_WARNED: set[str] = set()  # unreadable certificates already logged (once each per process)
 PATH_CHECK = "; l checked along the continuous path (RK4 dense output), not only at the control samples"
 DEFAULT_BAND = 0.1  # width of the boundary band {delta <= V < delta + band} drawn beside the uniform states
 
@@ -82,14 +85,23 @@ class LevelCertificate:
 
 
 def certificate_of(vf: Any) -> LevelCertificate | None:
-    """The certificate stored in a value's metadata, or None."""
+    """The certificate stored in a value's metadata, or None (logged once when one is stored but cannot be
+    read, e.g. written by another version of svmpc: the value then counts as uncertified)."""
     data = getattr(vf, "metadata", {}).get(CERTIFICATE_KEY)
-    if not isinstance(data, dict):
+    if data is None:
         return None
-    try:
-        return LevelCertificate(**data)
-    except TypeError:
-        return None
+    if isinstance(data, dict):
+        try:
+            return LevelCertificate(**data)
+        except TypeError as exc:
+            why = str(exc)
+    else:
+        why = f"a {type(data).__name__}, not a table"
+    if why not in _WARNED:
+        _WARNED.add(why)
+        _LOG.warning("the value's stored certificate cannot be read (%s): it is ignored and the value counts as "
+                     "uncertified; run `svmpc verify` again", why)
+    return None
 
 
 def certified_level(value_function: Any) -> float | None:

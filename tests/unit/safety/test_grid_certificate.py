@@ -100,3 +100,23 @@ def test_verify_writes_the_certificate_and_the_study_uses_it(tmp_path):
     assert min(vf.values_at(np.array(results["initial_states"]))) >= certificate.level
     bad = svmpc("verify", "--scenario", str(scenario), "--value", str(value), "--eps", "2")
     assert bad.returncode == 2 and "eps" in bad.stderr
+
+
+def test_an_unreadable_certificate_is_ignored_and_said_once(caplog):
+    """A certificate stored by another version (an unknown field) or of the wrong type counts as none, with
+    one warning each: the study then says the value carries no certificate, and the log says why."""
+    import logging
+    import types
+
+    from svmpc.safety import grid_certificate
+
+    grid_certificate._WARNED.clear()
+    stale = types.SimpleNamespace(metadata={"certificate": {"level": 0.2, "retired_field": 1}})
+    wrong = types.SimpleNamespace(metadata={"certificate": [0.2]})
+    with caplog.at_level(logging.WARNING, logger="svmpc.safety.grid_certificate"):
+        assert certificate_of(stale) is None and certificate_of(stale) is None
+        assert certificate_of(wrong) is None
+        assert certificate_of(types.SimpleNamespace(metadata={})) is None
+    messages = [r.getMessage() for r in caplog.records]
+    assert len(messages) == 2 and all("svmpc verify" in m for m in messages)
+    assert "retired_field" in messages[0] and "list" in messages[1]
