@@ -15,7 +15,8 @@ the rejected plans and the rollouts' mean cost, and for the iiwa and the Panda w
 p99 <= 10 ms.  ``--profile`` prints where an SV-MPC step's time goes on the first combination
 (cProfile, top functions by own time: Python only; C++ shows as its caller's own time).
 ``--interior-point`` also runs every combination with svmpc's interior-point QP inside CSQP's SQP
-(``MpcSettings.qp_solver``).  ``--without-self`` (a scenario with ``[collision] self = true``) also runs every combination with the
+(``MpcSettings.qp_solver``), ``--rti`` as a real-time iteration (one SQP iteration a step, the plan
+check behind it).  ``--without-self`` (a scenario with ``[collision] self = true``) also runs every combination with the
 self-collision check off, from the same initial states (drawn with it on), and times one running node's and
 the terminal node's calc + calcDiff with and without the self pairs at seeded states (the rows' own cost:
 the closed loops differ, since without the check the arms go elsewhere).
@@ -63,6 +64,8 @@ def main() -> None:
                         help="also run with [collision] self off, from the same initial states")
     parser.add_argument("--interior-point", action="store_true",
                         help="also run every combination with the interior-point QP (MpcSettings.qp_solver)")
+    parser.add_argument("--rti", action="store_true",
+                        help="also run every combination as a real-time iteration (one SQP iteration a step)")
     args = parser.parse_args()
     backends = [check_backend(b) for b in args.backends.split(",")]
     threads = [int(t) for t in args.threads.split(",")]
@@ -78,6 +81,8 @@ def main() -> None:
     variants = {"": (scenario, braking, {})}
     if args.interior_point:
         variants[" (IPM QP)"] = (scenario, braking, {"qp_solver": "interior-point"})
+    if args.rti:
+        variants[" (RTI)"] = (scenario, braking, {"max_sqp_iterations": 1})
     if args.without_self:
         if not scenario.self_collision:
             parser.error("--without-self needs a scenario with [collision] self = true")
