@@ -28,7 +28,7 @@
 // at its later ones), the last QP's costates, and its multipliers pushed off zero; slacks from the rows'
 // values at the step 0.  It needs about half the iterations of the cold start (the LQR without rows).
 // The QP's arithmetic is a kernel templated on the state and control sizes: for the small sizes of
-// the planar systems and the arms (the list in make_kernel) Eigen's matrices have their sizes fixed at
+// the planar systems (the list in InteriorPointCSQP::kernel) Eigen's matrices have their sizes fixed at
 // compile time, so the 4 x 4 products of a planar Riccati step are unrolled instead of dispatched at
 // run time; any other shape runs the same code on dynamic sizes.  The one-sided rows of all nodes are
 // held in one array each, so their per-row arithmetic is whole-array Eigen expressions.
@@ -55,7 +55,7 @@ using Eigen::Index;
 using Eigen::MatrixXd;
 using Eigen::VectorXd;
 
-// The interior-point QP of one problem shape (see make_kernel).
+// The interior-point QP of one problem shape (see InteriorPointCSQP::kernel).
 struct QpKernel {
   virtual ~QpKernel() = default;
   virtual bool prepare() = 0;  // the rows at the current iterate; false when a row has lb == ub (no interior)
@@ -401,8 +401,8 @@ class RiccatiKernel final : public QpKernel {
     c_.setZero();
     const bool warm = sv_.warm_start_ && solved_rows_ == m_total_;
     solved_rows_ = -1;  // (until this QP is published)
-    if (warm) sv_.warm_starts_ += 1;
     if (warm) {  // after a solved QP (this solve's last, or the previous solve's): the step 0, its costates and multipliers
+      sv_.warm_starts_ += 1;
       const double floor = sv_.warm_floor_;
       aw_.setZero();
       s_ = b_.array().max(0.0) + floor;
@@ -592,7 +592,7 @@ QpKernel& InteriorPointCSQP::kernel() {
   if (kernel_ && T == kernel_T_ && nx == kernel_nx_ && nu == kernel_nu_ && fixed == kernel_fixed_) return *kernel_;
   kernel_T_ = T, kernel_nx_ = nx, kernel_nu_ = nu, kernel_fixed_ = fixed;
   kernel_.reset();
-  // planar systems (2-6 states), arms of 6 and 7 joints (12 and 14)
+  // the planar systems' shapes (an arm's 12 x 6 gained nothing: docs/performance.md, "Arms")
   if (!(fixed && (fixed_kernel<2, 1>(*this, nx, nu, kernel_, kernel_name_) ||
                   fixed_kernel<3, 1>(*this, nx, nu, kernel_, kernel_name_) ||
                   fixed_kernel<3, 2>(*this, nx, nu, kernel_, kernel_name_) ||
