@@ -143,13 +143,15 @@ CASES = {
     "429_then_success": ([Behaviour(STATUS, status=429, retry_after="0.05"), Behaviour(content='{"goal": "dock"}')],
                          1, {}),
     "500": ([Behaviour(STATUS, status=500)], 0, {}),
-    "reply_after_the_timeout": ([Behaviour(content='{"goal": "dock"}', delay=0.6)], 0, {"client_timeout": 5.0}),
+    "reply_after_the_timeout": ([Behaviour(content='{"goal": "dock"}', delay=0.6)], 0, {"deadline": 0.3}),
     "dropped_connection": ([Behaviour(DROP)], 0, {}),
     "server_down": (None, 0, {}),
 }
 
 
-def _live(scenario, value, script, deadline=0.3, client_timeout=0.25, timeout=0.6):
+def _live(scenario, value, script, deadline=5.0, client_timeout=5.0, timeout=0.6):
+    """SV-MPC with ``script``'s server behind the planner. Only the late-reply case is about the deadline:
+    the others leave a loaded machine (whose first control step holds the MPC's cold start) time to answer."""
     generic = scenario
     landmarks = scenario.landmark_positions()
     if script is None:
