@@ -38,6 +38,7 @@ from svmpc.control.self_collision_rows import DEFAULT_SELF_ROWS
 from svmpc.scenarios.arm_scenario import load_arm_scenario
 from svmpc.scenarios.shipped import load_shipped
 from svmpc.scenarios.arm_setup import arm_collision, build_arm
+from svmpc.studies.arm_arrival import RETRY_QP_ITERATIONS
 from svmpc.studies.arm_trial import initial_states, run_trial
 
 
@@ -46,6 +47,7 @@ class Tally:
     solve: list[float] = field(default_factory=list)
     step: list[float] = field(default_factory=list)
     qp: list[int] = field(default_factory=list)
+    retry: list[bool] = field(default_factory=list)  # the step after a rejected plan (the study's QP retry)
     rejected: int = 0
     costs: list[float] = field(default_factory=list)
 
@@ -119,9 +121,14 @@ def main() -> None:
             continue
         p99 = float(np.percentile(tally.solve, 99))
         verdict = "met" if p99 <= target else f"MISSED by {p99 - target:.2f} ms"
-        print(f"1 kHz loop, {scenario.robot_name} (SV-MPC solve p99 <= {target:g} ms, one thread): {backend} "
-              f"{p99:.2f} ms, {verdict}; median {np.median(tally.qp):.0f} QP iterations a step (the QP is most of "
-              f"a solve: docs/performance.md, Arms)")
+        print(f"1 kHz loop, {scenario.robot_name}{method[len('sv-mpc-braking'):]} (SV-MPC solve p99 <= {target:g} ms, "
+              f"one thread): {backend} {p99:.2f} ms, {verdict}; median {np.median(tally.qp):.0f} QP iterations a "
+              f"step (the QP is most of a solve: docs/performance.md, Arms)")
+        solve, retry = np.array(tally.solve), np.array(tally.retry)
+        if retry.any() and (~retry).any():
+            print(f"  of which {retry.sum()} steps after a rejected plan (the study retries with "
+                  f"{RETRY_QP_ITERATIONS} QP iterations): median {np.median(solve[retry]):.2f} ms; the other steps "
+                  f"median / p99 {np.median(solve[~retry]):.2f} / {np.percentile(solve[~retry], 99):.2f} ms")
     if args.without_self:
         print("node calc + calcDiff (median / max us over 500 seeded states, |v| <= v_max):")
         for backend, _ in combos:
@@ -177,6 +184,7 @@ def _rollout(tally: Tally, method: str, trial: int, x0: np.ndarray, scenario, ro
     tally.solve += [r.solve_time * 1e3 for r in records]
     tally.step += [r.step_time * 1e3 for r in records]
     tally.qp += [r.qp_iterations for r in records]
+    tally.retry += [False] + [r.used_fallback for r in records[:-1]]
     tally.rejected += sum(r.used_fallback for r in records)
     tally.costs.append(result.cost)
 
