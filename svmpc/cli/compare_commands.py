@@ -15,12 +15,13 @@ from svmpc.cli.verbs import compare_app
 from svmpc.cli.execution_options import batch_executor, cluster_option, job_record, resume_option
 from svmpc.cli.option_values import check_run_options
 from svmpc.cli.output_paths import write_results
+from svmpc.cli.verify_commands import certify_option, ensure_certified
 
 DISTURBANCE_HELP = "Disturbance bounds B1,B2,...: B x the scenario's \\[disturbance] table."
 CONTROLLERS = ",".join(("sv-mpc", "baseline", "lr-filter", "cbf-filter"))
 CONTROLLERS_HELP = ("Controllers: sv-mpc, baseline, lr-filter, cbf-filter, lr-filter-task, cbf-filter-task, "
                     "sv-mpc-nominal.")
-MISMATCH_HELP = "Model error K: the plant's control box x (1 - 0.1 K)."
+MISMATCH_HELP = "Model error K: the plant's box x (1 - 0.1 K)."
 ROBUST_HELP = "The robust value against the nominal one: sv-mpc, sv-mpc-nominal, baseline (docs/value_function.md)."
 
 
@@ -36,9 +37,10 @@ def compare(
     alpha: float = typer.Option(5.0, "--alpha", help="CBF-QP filter's class-K gain alpha (1/s), > 0."),
     horizon: int = typer.Option(20, "--horizon", help="MPC horizon (steps)."),
     workers: int = typer.Option(0, "--workers", help="Worker processes (0: one per core)."),
-    seed: int = typer.Option(0, "--seed", help="Seed of the initial states and the disturbance draws."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the starts and the disturbance draws."),
     out: Optional[Path] = typer.Option(None, "--out", help="Output directory (runs/compare; --robust runs/robustness)."),
     cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory."),
+    certify: bool = certify_option(),
     cluster: Optional[str] = cluster_option(),
     resume: bool = resume_option(),
 ) -> None:
@@ -75,11 +77,15 @@ def compare(
                f"({mode}), mismatch K = {mismatch:g}, {trials} trials x {len(chosen)} controllers per bound, "
                f"seed {seed}")
     with batch_executor(cluster, config.workers) as executor:
-        _, value_path = resolve_value(loaded, None, cache, log=typer.echo)
+        vf, value_path = resolve_value(loaded, None, cache, log=typer.echo)
+        if certify:
+            ensure_certified(loaded, vf, value_path)
         nominal_path = None
         if "sv-mpc-nominal" in chosen:
-            _, nominal_path = resolve_value(loaded.nominal(), None, cache,
-                                            log=lambda line: typer.echo(f"nominal {line}"))
+            nominal, nominal_path = resolve_value(loaded.nominal(), None, cache,
+                                                  log=lambda line: typer.echo(f"nominal {line}"))
+            if certify:
+                ensure_certified(loaded.nominal(), nominal, nominal_path)
         results = run_grid_comparison(ScenarioSource(loaded), str(value_path), config, log=typer.echo,
                                       executor=executor, record=job_record(out, resume),
                                       nominal_path=None if nominal_path is None else str(nominal_path))

@@ -10,6 +10,7 @@ import typer
 from svmpc.cli.learned_options import (learned_option, minutes_option, samples_option, seed_option,
                                        time_horizon_option, width_option)
 from svmpc.cli.verbs import bench_app, run_app, study_app, value_app
+from svmpc.cli.verify_commands import certify_option, ensure_certified
 from svmpc.cli.planner_options import (api_key_env_option, clearance_option, model_option, planner_timeout_option,
                                        planner_url_option, route_option, task_timeout_option)
 from svmpc.cli.execution_options import batch_executor, cluster_option, job_record, resume_option
@@ -225,8 +226,8 @@ def study(
     scenario: Path = typer.Option(..., "--scenario", help=SCENARIO_HELP),
     value: Optional[Path] = typer.Option(None, "--value", help="Value artifact (default: cache, computed if missing)."),
     trials: Optional[int] = typer.Option(None, "--trials", show_default=False,
-                                         help="Seeded initial states drawn from {V_s >= 0} (default: the "
-                                              "scenario's \\[study] trials, else 20)."),
+                                         help="Seeded initial states (default: the scenario's "
+                                              "\\[study] trials, else 20)."),
     horizons: Optional[str] = typer.Option(None, "--horizons", show_default=False,
                                            help="Planning horizons, comma separated (default: the scenario's "
                                                 "\\[study] horizons, else 10,20)."),
@@ -244,6 +245,7 @@ def study(
                                     "corner: within delta + 0.25 of an obstacle's corner."),
     baseline: bool = typer.Option(True, "--baseline/--no-baseline",
                                   help="Also run the baseline (--no-baseline: SV-MPC alone, half the rollouts)."),
+    certify: bool = certify_option(),
     cluster: Optional[str] = cluster_option(),
     resume: bool = resume_option(),
 ) -> None:
@@ -277,7 +279,9 @@ def study(
     typer.echo(f"scenario '{loaded.name}' ({loaded.source}): {config.trials} trials x "
                f"{methods} methods, seed {config.seed}, {config.workers} workers")
     with batch_executor(cluster, config.workers) as executor:
-        _, value_path = resolve_value(loaded, value, cache, log=typer.echo)
+        resolved, value_path = resolve_value(loaded, value, cache, log=typer.echo)
+        if certify:
+            ensure_certified(loaded, resolved, value_path)
         report = run_study_kind(PlanarStudy(ScenarioSource(loaded), value_path, config), executor=executor,
                                 workers=config.workers, record=job_record(out, resume), log=typer.echo)
     results, outcomes = report.results, report.outcomes  # type: ignore[attr-defined]

@@ -14,6 +14,7 @@ from svmpc.cli.verbs import stress_app
 from svmpc.cli.execution_options import batch_executor, cluster_option, job_record, resume_option
 from svmpc.cli.option_values import check_run_options
 from svmpc.cli.output_paths import write_results
+from svmpc.cli.verify_commands import certify_option, ensure_certified
 
 FAMILIES_HELP = "Comma-separated families (default: the six of docs/tasks.md; also http_planner)."
 
@@ -29,6 +30,7 @@ def stress_scenario(
     cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory."),
     value: Optional[Path] = typer.Option(None, "--value", help="Value artifact (default: cache, computed if missing)."),
     families: str = typer.Option("", "--families", help=FAMILIES_HELP),
+    certify: bool = certify_option(),
     cluster: Optional[str] = cluster_option(),
     resume: bool = resume_option(),
 ) -> None:
@@ -49,6 +51,8 @@ def stress_scenario(
                f"horizon {horizon}, seed {seed}, {config.workers} workers")
     with batch_executor(cluster, config.workers) as executor:
         vf, value_path = resolve_value(loaded, value, cache, log=typer.echo)
+        if certify:
+            ensure_certified(loaded, vf, value_path)
         with ProgressReport("rollouts", 2 * trials, log=typer.echo) as bar:
             results, outcomes = run_stress(ScenarioSource(loaded), vf, config, value_path=value_path,
                                            progress=lambda done, total: bar.advance(done - bar.completed),

@@ -12,6 +12,7 @@ from svmpc.cli.verbs import sweep_app
 from svmpc.cli.execution_options import batch_executor, cluster_option, job_record, resume_option
 from svmpc.cli.option_values import check_run_options, parse_sweep_grid
 from svmpc.cli.output_paths import write_results
+from svmpc.cli.verify_commands import certify_option, ensure_certified
 
 GRID_HELP = ("NAME=V1,V2,... items: horizon (MPC steps), disturbance (B: x the \\[disturbance] table; on an arm "
              "B rad/s^2 per joint), mismatch (K: control box x (1 - 0.1 K); on an arm masses x (1 + 0.1 K)), "
@@ -48,6 +49,7 @@ def sweep(
     out: Path = typer.Option(Path("runs/sweep"), "--out", help="Output directory."),
     cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory."),
     value: Optional[Path] = typer.Option(None, "--value", help="Value artifact (default: cache, computed if missing)."),
+    certify: bool = certify_option(),
     cluster: Optional[str] = cluster_option(),
     resume: bool = resume_option(),
 ) -> None:
@@ -64,7 +66,9 @@ def sweep(
                           f"sweep disturbance=0 only")
 
     def setup_of(config: Any) -> Any:
-        _, value_path = resolve_value(loaded, value, cache, log=typer.echo)
+        vf, value_path = resolve_value(loaded, value, cache, log=typer.echo)
+        if certify:
+            ensure_certified(loaded, vf, value_path)
         return grid_comparison_setup(ScenarioSource(loaded), str(value_path), config)
 
     _run(out, grid, trials, mode, workers, seed, cluster, resume, f"scenario '{loaded.name}'", setup_of)

@@ -10,6 +10,8 @@ import typer
 from svmpc.cli.verbs import verify_app
 
 LEVELS_HELP = "Candidate levels delta, tried in increasing order; the first with no failure is certified."
+DEFAULT_EPS, DEFAULT_BETA, DEFAULT_SEED = 0.01, 1e-6, 0  # svmpc verify's defaults, also those of a study's own check
+DEFAULT_LEVELS = "0,0.02,0.05,0.1,0.15,0.2,0.3,0.5"
 
 
 def band_option() -> float:
@@ -53,7 +55,7 @@ def parse_levels(text: str, minimum: float | None = 0.0) -> tuple[float, ...]:
 
 def _certify(vf, value_path: Path, failure_margin, box, horizon: float, time_step: float, eps: float,
              beta: float, seed: int, levels: str, disturbance=None, state_names=None, band: float = 0.1,
-             failure=None, deterministic: bool = False, det_substeps: int = 4) -> None:
+             failure=None, deterministic: bool = False, det_substeps: int = 4, quick: bool = False) -> None:
     from svmpc.cli.output_paths import check_output_file
     from svmpc.config.limits import check_seed
     from svmpc.safety.grid_certificate import CERTIFICATE_KEY, certify_level
@@ -68,7 +70,7 @@ def _certify(vf, value_path: Path, failure_margin, box, horizon: float, time_ste
                f"the plant{against} for {horizon:g} s, seed {seed}")
     certificate = certify_level(vf, failure_margin, box, horizon, time_step, eps=eps, beta=beta, seed=seed,
                                 levels=chosen, log=typer.echo, disturbance=disturbance,
-                                state_names=state_names, band=None if band == 0 else band)
+                                state_names=state_names, band=None if band == 0 else band, quick=quick)
     vf.metadata[CERTIFICATE_KEY] = certificate.to_dict()
     typer.echo(certificate.summary())
     if deterministic:
@@ -92,10 +94,10 @@ def _certify(vf, value_path: Path, failure_margin, box, horizon: float, time_ste
 def verify_scenario(
     scenario: Path = typer.Option(..., "--scenario", help="Planar scenario TOML (examples/*.toml)."),
     value: Optional[Path] = typer.Option(None, "--value", help="Value artifact (default: cache, computed if missing)."),
-    eps: float = typer.Option(0.01, "--eps", help="Failure-probability bound."),
-    beta: float = typer.Option(1e-6, "--beta", help="Confidence parameter (the bound holds with 1 - beta)."),
-    seed: int = typer.Option(0, "--seed", help="Seed of the sampled states."),
-    levels: str = typer.Option("0,0.02,0.05,0.1,0.15,0.2,0.3,0.5", "--levels", help=LEVELS_HELP),
+    eps: float = typer.Option(DEFAULT_EPS, "--eps", help="Failure-probability bound."),
+    beta: float = typer.Option(DEFAULT_BETA, "--beta", help="Confidence parameter (the bound holds with 1 - beta)."),
+    seed: int = typer.Option(DEFAULT_SEED, "--seed", help="Seed of the sampled states."),
+    levels: str = typer.Option(DEFAULT_LEVELS, "--levels", help=LEVELS_HELP),
     cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory."),
     band: float = band_option(),
     deterministic: bool = deterministic_option(),
@@ -111,7 +113,38 @@ def verify_scenario(
 
         check_deterministic_inputs(loaded.system, loaded.failure, det_substeps, loaded.task.time_step)
     vf, path = resolve_value(loaded, value, cache, log=typer.echo)
+    _certify_scenario(loaded, vf, path, eps, beta, seed, levels, band, deterministic, det_substeps)
+
+
+def _certify_scenario(loaded, vf, path: Path, eps: float, beta: float, seed: int, levels: str, band: float,
+                      deterministic: bool = False, det_substeps: int = 4, quick: bool = False) -> None:
     _certify(vf, path, loaded.failure.margin_grid, loaded.sampling_box(), loaded.task.duration,
              loaded.task.time_step, eps, beta, seed, levels,
              loaded.disturbance if loaded.robust else None, loaded.system.state_names, band,
-             loaded.failure, deterministic, det_substeps)
+             loaded.failure, deterministic, det_substeps, quick)
+
+
+def certify_option() -> bool:
+    """``--certify/--no-certify`` of the verbs that draw starts from a grid value (default: certify)."""
+    return typer.Option(True, "--certify/--no-certify",
+                        help="Certify an uncertified grid value first.")
+
+
+def ensure_certified(loaded, vf, path: Path) -> None:
+    """Certify ``vf`` (the planar scenario ``loaded``'s value, stored at ``path``) with ``svmpc verify``'s
+    defaults unless it is not a grid value or carries a certificate already.  The check is the quick one
+    (a level ends at its first failure): the same states and the same certified level as ``verify``."""
+    from svmpc.errors import ConvergenceError
+    from svmpc.safety.grid_certificate import DEFAULT_BAND, certificate_of
+    from svmpc.safety.grid_value_function import GridValueFunction
+
+    if not isinstance(vf, GridValueFunction) or certificate_of(vf) is not None:
+        return
+    typer.echo("the value carries no certificate: certifying it first, with `svmpc verify`'s defaults "
+               "(--no-certify: starts from {V >= 0}, certified by nothing)")
+    try:
+        _certify_scenario(loaded, vf, path, DEFAULT_EPS, DEFAULT_BETA, DEFAULT_SEED, DEFAULT_LEVELS, DEFAULT_BAND,
+                          quick=True)
+    except ConvergenceError as exc:
+        raise ConvergenceError(f"{exc}; or run with --no-certify (starts from {{V >= 0}}, certified by nothing)"
+                               ) from None

@@ -114,16 +114,20 @@ def certified_level(value_function: Any) -> float | None:
 
 def safe_policy_failures(vf: GridValueFunction, states: np.ndarray, failure_margin: Callable[[np.ndarray], np.ndarray],
                          steps: int, time_step: float, substeps: int,
-                         disturbance: RateDisturbance | None = None, continuous: bool = True) -> np.ndarray:
+                         disturbance: RateDisturbance | None = None, continuous: bool = True,
+                         stop_at_first: bool = False) -> np.ndarray:
     """Which states enter the failure set when driven by the safe policy.
 
     ``continuous``: l is checked along the path between the samples (RK4's dense output), else
     after every control period only.  With a ``disturbance`` the plant applies its worst case
-    against ``vf`` (held over each period).
+    against ``vf`` (held over each period).  ``stop_at_first``: stop after the control period in
+    which the first state fails (the states that failed by then; the others are not followed).
     """
     x = np.array(states, dtype=float)
     failed = failure_margin(x) < 0.0
     for _ in range(steps):
+        if stop_at_first and failed.any():
+            break
         controls = vf.safe_controls(x)
         push = None
         if disturbance is not None:
@@ -153,11 +157,15 @@ def certify_level(
     disturbance: RateDisturbance | None = None,
     state_names: tuple[str, ...] | None = None,
     band: float | None = DEFAULT_BAND,
+    quick: bool = False,
 ) -> LevelCertificate:
     """The smallest of ``levels`` (tried in increasing order) at which no sampled state fails.
 
     With a ``disturbance`` the plant applies its worst case (see :func:`safe_policy_failures`).
     With a ``band`` (> 0) every level also draws N states from {level <= V < level + band}.
+    ``quick``: a level's check runs its band draw first and ends at the first failure (the other
+    draw is then not run), so a failed level records one draw's count up to that point
+    (``"stopped": True``); the same states are drawn and the same level is certified as without it.
 
     Raises ConvergenceError when every level fails.
     """
@@ -172,19 +180,35 @@ def certify_level(
 
     def failures_among(states: np.ndarray) -> int:
         return int(np.count_nonzero(safe_policy_failures(vf, states, failure_margin, steps, time_step,
-                                                         substeps, disturbance)))
+                                                         substeps, disturbance, stop_at_first=quick)))
 
     for level in sorted(float(v) for v in levels):
-        rng = np.random.default_rng([seed, len(tried)])
-        failures = failures_among(sample_superlevel_set(vf, n, level, rng, lower, upper))
+        index = len(tried)
+        uniform = sample_superlevel_set(vf, n, level, np.random.default_rng([seed, index]), lower, upper)
+        in_band = None if band is None else sample_superlevel_set(
+            vf, n, level, np.random.default_rng([seed, index, 1]), lower, upper, below=level + band)
+        if quick:  # the band first (where failures show), each draw only until its first failure
+            draws = [("band_failures", in_band)] if in_band is not None else []
+            entry = {"level": level}
+            for key, states in [*draws, ("failures", uniform)]:
+                entry[key] = failures_among(states)
+                if entry[key]:
+                    where = f"the band {{{level:g} <= V < {level + band:g}}}" if key == "band_failures" else \
+                        f"{{V >= {level:g}}}"
+                    entry["stopped"] = True
+                    tried.append(entry)
+                    log(f"level {level:g}: a state of {where} failed under the safe policy (the quick check stops "
+                        f"at the first failure; `svmpc verify` counts them all)")
+                    break
+            if entry.get("stopped"):
+                continue
+        failures = entry["failures"] if quick else failures_among(uniform)
         bound = float(epsilon_bound(n, failures, beta))
         entry = {"level": level, "failures": failures, "eps_bound": bound}
         line = (f"level {level:g}: {failures} of {n} states failed under the safe policy within {horizon_s:g} s "
                 f"(eps bound {bound:.4f} at confidence 1 - {beta:g})")
-        if band is not None:
-            band_states = sample_superlevel_set(vf, n, level, np.random.default_rng([seed, len(tried), 1]),
-                                                lower, upper, below=level + band)
-            entry["band_failures"] = band_failures = failures_among(band_states)
+        if in_band is not None:
+            entry["band_failures"] = band_failures = 0 if quick else failures_among(in_band)
             entry["band_eps_bound"] = float(epsilon_bound(n, band_failures, beta))
             line += f"; {band_failures} of {n} in the band {{{level:g} <= V < {level + band:g}}}"
             failures += band_failures

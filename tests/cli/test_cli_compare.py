@@ -33,7 +33,7 @@ def test_compare_end_to_end_on_a_tiny_grid_scenario(tmp_path):
     (tmp_path / "gusts.toml").write_text(tiny_gusts_text())
     done = svmpc_in_process("compare", "--scenario", "gusts.toml", "--trials", "2", "--disturbance", "0,1", "--mismatch", "1",
                   "--controllers", "sv-mpc,baseline,lr-filter,cbf-filter-task", "--alpha", "3", "--workers", "1",
-                  "--seed", "4", "--out", "out", cwd=tmp_path)
+                  "--seed", "4", "--out", "out", "--no-certify", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     results = _check_outputs(tmp_path / "out", {0.0, 1.0}, {"sv-mpc", "baseline", "lr-filter", "cbf-filter-task"}, 2)
     for row in results["table"]:  # the referee judged every rollout (l along the continuous path), and sees more

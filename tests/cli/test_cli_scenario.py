@@ -60,7 +60,7 @@ def test_value_run_study(tmp_path, tiny):
     assert set(record["methods"]) == {"svmpc-20", "baseline-20"} and (tmp_path / "run" / "rollout.png").exists()
 
     out = tmp_path / "study"
-    done = svmpc_in_process("study", "--scenario", str(tiny), "--value", str(value), "--trials", "2", "--horizons", "10",
+    done = svmpc_in_process("study", "--no-certify", "--scenario", str(tiny), "--value", str(value), "--trials", "2", "--horizons", "10",
                   "--workers", "2", "--out", str(out), "--cache", str(tmp_path / "cache"), cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     assert "computing" not in done.stdout and not (tmp_path / "cache").exists()
@@ -71,14 +71,14 @@ def test_value_run_study(tmp_path, tiny):
     assert "closed loop by the scenario approach" in (out / "table.md").read_text().lower()
 
     band = tmp_path / "band"
-    done = svmpc_in_process("study", "--scenario", str(tiny), "--value", str(value), "--trials", "2", "--horizons", "10",
+    done = svmpc_in_process("study", "--no-certify", "--scenario", str(tiny), "--value", str(value), "--trials", "2", "--horizons", "10",
                             "--workers", "1", "--starts", "band", "--out", str(band), cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     results = json.loads((band / "results.json").read_text())
     assert results["config"]["starts"] == "band" and "boundary band" in results["initial_states_from"]
 
     alone = tmp_path / "alone"  # --no-baseline: SV-MPC's rollouts only (a long run of the referee)
-    done = svmpc_in_process("study", "--scenario", str(tiny), "--value", str(value), "--trials", "2", "--horizons", "10",
+    done = svmpc_in_process("study", "--no-certify", "--scenario", str(tiny), "--value", str(value), "--trials", "2", "--horizons", "10",
                             "--workers", "1", "--no-baseline", "--out", str(alone), cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     results = json.loads((alone / "results.json").read_text())
@@ -126,7 +126,7 @@ def test_value_of_another_scenario_and_bad_start(tmp_path, tiny, tiny_value):
 def test_stress_and_soundness_on_a_scenario_file(tmp_path, tiny, tiny_value):
     value = tiny_value
     done = svmpc_in_process("stress", "--scenario", str(tiny), "--value", str(value), "--trials", "6", "--workers", "1",
-                  "--out", str(tmp_path / "stress"), cwd=tmp_path)
+                  "--out", str(tmp_path / "stress"), "--no-certify", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     results = json.loads((tmp_path / "stress" / "results.json").read_text())
     assert results["study"] == "stress" and results["scenario"] == "dubins-mixed"

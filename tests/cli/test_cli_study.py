@@ -26,7 +26,9 @@ def test_value_then_study_smoke_run(tmp_path, tiny_scenario):
     done = svmpc_in_process("study", "--scenario", str(tiny_scenario), "--trials", "2", "--horizons", "10",
                   "--workers", "2", "--out", str(out), "--cache", str(tmp_path / "cache"), cwd=tmp_path)
     assert done.returncode == 0, done.stderr
+    assert "the value carries no certificate: certifying it first" in done.stdout  # a fresh value is checked first
     results = json.loads((out / "results.json").read_text())
+    assert results["initial_states_from"].startswith("the certified set {V >= ")
     assert [row["method"] for row in results["table"]] == ["SV-MPC (10)", "Baseline (10)"]
     assert len(results["trials"]) == 4
     assert (out / "table.md").read_text().startswith("Study: 2 initial states")
@@ -39,7 +41,7 @@ def test_value_then_study_smoke_run(tmp_path, tiny_scenario):
     again = svmpc_in_process("study", "--scenario", str(tiny_scenario), "--trials", "1", "--horizons", "10",
                    "--workers", "1", "--out", str(out), "--cache", str(tmp_path / "cache"), cwd=tmp_path)
     assert again.returncode == 0, again.stderr
-    assert "reusing cache" in again.stdout
+    assert "reusing cache" in again.stdout and "certifying" not in again.stdout  # the certificate was kept
 
 
 @pytest.mark.parametrize(
@@ -62,3 +64,31 @@ def test_malformed_scenario_is_one_line_error(tmp_path):
     bad.write_text(shipped_path("dubins").read_text().replace("radius = 1.0", "radius = -2"))
     done = svmpc_in_process("value", "--scenario", str(bad), cwd=tmp_path)
     assert done.returncode == 2 and "must be > 0" in done.stderr and "Traceback" not in done.stderr
+
+
+def test_a_value_that_no_level_certifies_is_refused_with_the_way_out(monkeypatch, coarse_dubins_value):
+    """ensure_certified (study, stress, compare, sweep): certify an uncertified grid value, and when no
+    level certifies, say that --no-certify runs uncertified; a certified or non-grid value is left alone."""
+    import types
+
+    from svmpc.cli import verify_commands
+    from svmpc.errors import ConvergenceError
+    from svmpc.safety import grid_certificate
+
+    calls = []
+
+    def no_level(*args, **kwargs):
+        calls.append(args)
+        raise ConvergenceError("no level certified: every level tried (0, 0.1) had failures under the safe policy")
+
+    monkeypatch.setattr(verify_commands, "_certify_scenario", no_level)
+    loaded = types.SimpleNamespace(source="s.toml")
+    verify_commands.ensure_certified(loaded, types.SimpleNamespace(metadata={}), Path("v.npz"))  # not a grid value
+    assert calls == []
+    assert grid_certificate.certificate_of(coarse_dubins_value) is None
+    with pytest.raises(ConvergenceError, match=r"no level certified.*; or run with --no-certify"):
+        verify_commands.ensure_certified(loaded, coarse_dubins_value, Path("v.npz"))
+    assert len(calls) == 1
+    monkeypatch.setattr(grid_certificate, "certificate_of", lambda vf: object())  # certified already
+    verify_commands.ensure_certified(loaded, coarse_dubins_value, Path("v.npz"))
+    assert len(calls) == 1

@@ -52,7 +52,7 @@ PAGES = ["README.md", *sorted(p.relative_to(ROOT).as_posix() for p in (ROOT / "d
 RUN_ELSEWHERE = {"docs/arms.md": "tests/docs/test_docs_arms.py",
                  "docs/custom_systems.md": "tests/docs/test_docs_custom_systems.py"}
 SHELL = {"bash", "console", "sh", "shell", ""}
-TIMEOUT_S = 120  # one block or command in the default suite
+TIMEOUT_S = 300  # one block or command in the default suite (a hang guard: a first study certifies its value)
 SLOW_TIMEOUT_S = 3 * 3600  # one block or command under -m slow (full studies, training)
 COPIED = ["examples", "svmpc/config/scenarios"]  # what the docs' relative paths name
 MARKER = re.compile(r"^\s*<!--\s*(test|file):\s*(.*?)\s*-->\s*$")

@@ -261,7 +261,7 @@ def test_a_study_from_the_cli_runs_the_compiled_nodes_on_auto(tmp_path, svmpc_ma
     (tmp_path / "tiny.toml").write_text(text.replace("duration = 6.0", "duration = 0.3"))
     monkeypatch.setattr(native_action_model, "_NODES", {})
     status, out, err = svmpc_main(["study", "--scenario", "tiny.toml", "--trials", "2", "--horizons", "10",
-                                   "--workers", "1", "--cache", "cache", "--out", "out"], tmp_path)
+                                   "--workers", "1", "--cache", "cache", "--out", "out", "--no-certify"], tmp_path)
     assert status == 0, err
     assert native_action_model._NODES, "the study did not build compiled nodes"
     assert (tmp_path / "out" / "results.json").exists()

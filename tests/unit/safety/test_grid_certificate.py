@@ -41,6 +41,26 @@ def test_certify_level_finds_the_first_level_without_failures(coarse_dubins_scen
     assert failed.sum() <= 2  # eps = 0.2: a bound on the rate, so a few are allowed, not most
 
 
+def test_the_quick_check_certifies_the_same_level_from_the_same_states(coarse_dubins_scenario, coarse_dubins_value):
+    """quick (the band first, a level ends at its first failure; what a study runs on an uncertified
+    value): the same certified level as the full check, a failed level's count a lower bound of the full one."""
+    scenario = coarse_dubins_scenario
+    common = dict(horizon_s=1.0, time_step=0.01, eps=0.2, beta=0.1, seed=3, levels=(0.0, 0.1, 0.3, 0.6),
+                  log=lambda line: None)
+    full = certify_level(coarse_dubins_value, scenario.failure.margin_grid, scenario.sampling_box(), **common)
+    quick = certify_level(coarse_dubins_value, scenario.failure.margin_grid, scenario.sampling_box(), quick=True,
+                          **common)
+    assert quick.level == full.level and quick.samples == full.samples
+    assert len(quick.levels_tried) == len(full.levels_tried) >= 2
+    for fast, slow in zip(quick.levels_tried[:-1], full.levels_tried[:-1]):
+        assert fast["stopped"] and fast["level"] == slow["level"]
+        if fast["band_failures"]:  # the band (drawn first) failed: the uniform draw was not run
+            assert "failures" not in fast and 1 <= fast["band_failures"] <= slow["band_failures"]
+        else:  # the band passed, whole, as in the full check; then the uniform draw failed
+            assert slow["band_failures"] == 0 and 1 <= fast["failures"] <= slow["failures"]
+    assert quick.levels_tried[-1] == full.levels_tried[-1]
+
+
 def test_the_band_draw_lies_in_the_band(coarse_dubins_scenario, coarse_dubins_value):
     from svmpc.safety.superlevel_sampling import sample_superlevel_set
 

@@ -117,7 +117,7 @@ def test_robust_certificate_and_study_end_to_end(tmp_path):
     assert done.returncode == 0, done.stderr
     assert "against the worst-case disturbance" in done.stdout
     done = svmpc_in_process("compare", "--scenario", str(scenario), "--robust", "--trials", "2", "--disturbance", "0,1",
-                  "--workers", "1",
+                  "--workers", "1", "--no-certify",  # the robust value is certified above; the nominal is not
                   "--out", "out", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     results = json.loads((tmp_path / "out" / "results.json").read_text())

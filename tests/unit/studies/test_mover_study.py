@@ -44,9 +44,10 @@ def test_the_controller_plans_in_the_agents_frame_and_checks_one_period(pursuit:
 
 def test_study_among_a_pursuer_records_reach_and_the_referee(pursuit: Path, tmp_path: Path) -> None:
     run = svmpc_in_process("study", "--scenario", pursuit / "pursuit.toml", "--trials", 2, "--workers", 1,
-                           "--out", tmp_path / "out", "--cache", tmp_path / "cache", cwd=tmp_path)
+                           "--out", tmp_path / "out", "--cache", tmp_path / "cache", "--no-certify", cwd=tmp_path)
     assert run.returncode == 0, run.stderr
     results = json.loads((tmp_path / "out" / "results.json").read_text())
+    assert "no certificate" in results["initial_states_from"]
     for row in results["table"]:
         assert {"reached", "time_to_goal_median", "one_step_overrides"} <= set(row)
         assert row["referee_collisions"] is not None

@@ -137,7 +137,8 @@ def test_margins_run_svmpc_in_every_cell_and_the_baseline_once(tiny):
 def test_sweep_command_end_to_end(tiny, tmp_path, svmpc_main):
     path, _, _, cache = tiny
     status, out, err = svmpc_main(["sweep", "--scenario", str(path), "--grid", "horizon=10 disturbance=0,1",
-                                         "--trials", "1", "--workers", "1", "--cache", str(cache), "--out", "out"],
+                                         "--trials", "1", "--workers", "1", "--cache", str(cache), "--out", "out",
+                                  "--no-certify"],
                                         tmp_path)
     assert status == 0, err
     results = json.loads((tmp_path / "out" / "results.json").read_text())
