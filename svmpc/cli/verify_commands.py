@@ -58,15 +58,15 @@ def _certify(vf, value_path: Path, failure_margin, box, horizon: float, time_ste
              failure=None, deterministic: bool = False, det_substeps: int = 4, quick: bool = False) -> None:
     from svmpc.cli.output_paths import check_output_file
     from svmpc.config.limits import check_seed
-    from svmpc.safety.grid_certificate import CERTIFICATE_KEY, certify_level
-    from svmpc.safety.scenario_approach import required_samples
+    from svmpc.safety.grid_certificate import CERTIFICATE_KEY, certificate_samples, certify_level
     from svmpc.safety.value_artifact import save_value_function
 
     check_seed(seed)
     check_output_file(value_path, "--value")  # the certificate is written into it at the end
     chosen = parse_levels(levels)
     against = "" if disturbance is None else ", worst-case rate disturbance"
-    typer.echo(f"N = {required_samples(eps, beta)} states per level (eps {eps:g}, beta {beta:g}), safe policy on "
+    n = certificate_samples(eps, beta, None if band == 0 else band)
+    typer.echo(f"N = {n} states per level (eps {eps:g}, beta {beta:g}), safe policy on "
                f"the plant{against} for {horizon:g} s, seed {seed}")
     certificate = certify_level(vf, failure_margin, box, horizon, time_step, eps=eps, beta=beta, seed=seed,
                                 levels=chosen, log=typer.echo, disturbance=disturbance,

@@ -88,7 +88,8 @@ MAX_SIMULATION_STEPS = 100_000
 # on this machine, and the per-trial records of more would not fit in memory.
 MAX_TRIALS = 100_000
 # Rollouts an arm's braking-set check may ask for (N per level of svmpc verify, --samples of svmpc value):
-# each is ~0.1-0.3 s, so the bound is ~3-8 hours a level; as the studies' trial bound.
+# each is ~0.1-0.3 s, so the bound is ~3-8 hours a level; as the studies' trial bound.  Also the states of
+# one draw of a grid certificate (run as one batch: its dense path samples take ~100 MB at this bound).
 MAX_CHECK_SAMPLES = 100_000
 # Planning horizon (MPC nodes): the QP grows linearly and its solve faster; at h = 40 a step
 # already takes ~14 ms, at 1000 it takes seconds.  Two nodes is the least a plan can have.

@@ -35,6 +35,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from svmpc.config.limits import MAX_CHECK_SAMPLES
 from svmpc.errors import ConfigError, ConvergenceError
 from svmpc.safety.grid_value_function import GridValueFunction
 from svmpc.safety.scenario_approach import check_eps_beta, epsilon_bound, required_samples
@@ -142,6 +143,19 @@ def safe_policy_failures(vf: GridValueFunction, states: np.ndarray, failure_marg
     return failed
 
 
+def certificate_samples(eps: float, beta: float, band: float | None = DEFAULT_BAND) -> int:
+    """N states a draw for (eps, beta), refused in one line beyond ``MAX_CHECK_SAMPLES`` or when the two
+    draws' confidence 1 - 2 beta would not be positive."""
+    n = required_samples(eps, beta)
+    if n > MAX_CHECK_SAMPLES:
+        count = f"{n:,}" if n < 10**12 else f"{float(n):.3g}"
+        raise ConfigError(f"eps = {eps:g}, beta = {beta:g} need N = {count} states a draw, more than "
+                          f"{MAX_CHECK_SAMPLES:,}: raise --eps or --beta")
+    if band is not None and not 2.0 * beta < 1.0:
+        raise ConfigError(f"with the band draw the confidence is 1 - 2 beta: need beta < 0.5, got {beta:g}")
+    return n
+
+
 def certify_level(
     vf: GridValueFunction,
     failure_margin: Callable[[np.ndarray], np.ndarray],
@@ -170,13 +184,13 @@ def certify_level(
     Raises ConvergenceError when every level fails.
     """
     check_eps_beta(eps, beta)
-    n = required_samples(eps, beta)
+    if band is not None and not (np.isfinite(band) and band > 0.0):
+        raise ConfigError(f"--band must be a positive number, got {band}")
+    n = certificate_samples(eps, beta, band)
     steps = int(round(horizon_s / time_step))
     lower, upper = (np.asarray(b, dtype=float) for b in sampling_box)
     tried: list[dict[str, float]] = []
     start = time.perf_counter()
-    if band is not None and not (np.isfinite(band) and band > 0.0):
-        raise ConfigError(f"--band must be a positive number, got {band}")
 
     def failures_among(states: np.ndarray) -> int:
         return int(np.count_nonzero(safe_policy_failures(vf, states, failure_margin, steps, time_step,

@@ -26,7 +26,7 @@ def check_eps_beta(eps: float, beta: float) -> None:
 def required_samples(eps: float, beta: float) -> int:
     """Smallest N with N >= (2/eps)(ln(1/beta) + 1) (zero-violation form)."""
     check_eps_beta(eps, beta)
-    return int(math.ceil((2.0 / eps) * (math.log(1.0 / beta) + 1.0) - 1e-9))
+    return int(math.ceil((2.0 / eps) * (-math.log(beta) + 1.0) - 1e-9))  # -log: 1 / beta overflows below 1e-308
 
 
 def epsilon_bound(samples: int | np.ndarray, violations: int | np.ndarray, beta: float) -> np.ndarray | float:

@@ -20,7 +20,7 @@ def make_system():
 
 def _verify(tmp_path, *extra):
     return svmpc_in_process("verify", "--scenario", tmp_path / "tiny.toml", "--value", tmp_path / "v.npz",
-                            "--eps", "0.5", "--beta", "0.5", "--levels", "0,0.3", *extra, cwd=tmp_path)
+                            "--eps", "0.5", "--beta", "0.4", "--levels", "0,0.3", *extra, cwd=tmp_path)
 
 
 def test_the_deterministic_check_reports_beside_the_scenario_certificate(tmp_path):

@@ -2,6 +2,8 @@
 
 import json
 
+import re
+
 import numpy as np
 import pytest
 
@@ -87,7 +89,22 @@ def test_no_level_certified_is_a_clear_error(coarse_dubins_scenario, coarse_dubi
 
     with pytest.raises(ConvergenceError, match="no level certified"):
         certify_level(coarse_dubins_value, everything_fails, scenario.sampling_box(), 0.1, 0.01, eps=0.5,
-                      beta=0.5, levels=(0.0, 0.1))
+                      beta=0.4, levels=(0.0, 0.1))
+
+
+@pytest.mark.parametrize("eps, beta, message", [
+    (1e-300, 1e-6, "need N = 2.96e+301 states a draw, more than 100,000"),  # was numpy's dimension error
+    (1e-8, 1e-6, "need N = 2,963,102,112 states a draw"),  # was a 353 GiB allocation
+    (0.01, 1e-320, "need N = 147,566 states a draw"),  # 1 / beta overflowed
+    (0.5, 0.5, "confidence is 1 - 2 beta: need beta < 0.5"),
+])
+def test_a_draw_too_large_or_without_confidence_is_refused(eps, beta, message):
+    from svmpc.errors import ConfigError
+    from svmpc.safety.grid_certificate import certificate_samples
+
+    with pytest.raises(ConfigError, match=re.escape(message)):
+        certificate_samples(eps, beta)
+    assert certificate_samples(0.01, 1e-6) == 2964 and certificate_samples(0.5, 0.5, band=None) == 7
 
 
 def test_verify_writes_the_certificate_and_the_study_uses_it(tmp_path):
