@@ -16,8 +16,12 @@ def learned_option() -> Any:
                         "compare its zero level set with the grid's (--out: a checkpoint folder).")
 
 
+MAX_TRAINING_MINUTES = 7 * 24 * 60.0  # a week: a finite budget (inf passed typer's min= and crashed the schedule)
+MAX_TIME_HORIZON_S = 100.0  # V(x, T)'s horizon: finite (inf wrote a checkpoint with horizon Infinity)
+
+
 def minutes_option() -> Any:
-    return typer.Option(3.0, "--minutes", min=0.05, help="Training wall-time budget.", rich_help_panel=LEARNED)
+    return typer.Option(3.0, "--minutes", min=0.05, max=MAX_TRAINING_MINUTES, help="Training wall-time budget.", rich_help_panel=LEARNED)
 
 
 def seed_option() -> Any:
@@ -35,4 +39,4 @@ def samples_option() -> Any:
 
 
 def time_horizon_option() -> Any:
-    return typer.Option(1.5, "--time-horizon", min=0.01, help="Horizon T (s) of V(x, T).", rich_help_panel=LEARNED)
+    return typer.Option(1.5, "--time-horizon", min=0.01, max=MAX_TIME_HORIZON_S, help="Horizon T (s) of V(x, T).", rich_help_panel=LEARNED)

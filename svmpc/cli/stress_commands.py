@@ -29,7 +29,7 @@ def stress_scenario(
     out: Path = typer.Option(Path("runs/stress"), "--out", help="Output directory."),
     cache: Path = typer.Option(Path("cache"), "--cache", help="Value-function cache directory."),
     value: Optional[Path] = typer.Option(None, "--value", help="Value artifact (default: cache, computed if missing)."),
-    families: str = typer.Option("", "--families", help=FAMILIES_HELP),
+    families: Optional[str] = typer.Option(None, "--families", show_default=False, help=FAMILIES_HELP),
     certify: bool = certify_option(),
     cluster: Optional[str] = cluster_option(),
     resume: bool = resume_option(),
@@ -70,7 +70,7 @@ def stress_arm(
     workers: int = typer.Option(0, "--workers", help="Worker processes (0: number of cores)."),
     seed: int = typer.Option(0, "--seed", help="Seed of the initial states and the goal schedules."),
     out: Path = typer.Option(Path("runs/stress"), "--out", help="Output directory."),
-    families: str = typer.Option("", "--families", help="Comma-separated families (default: the six of "
+    families: Optional[str] = typer.Option(None, "--families", show_default=False, help="Comma-separated families (default: the six of "
                                  "docs/arms.md)."),
     referee: str = typer.Option("mesh", "--referee", help="mesh: also judge every plant substep by the URDF's "
                                 "collision meshes (coal), reported beside the spheres' verdict; none: leave it out."),
@@ -98,7 +98,13 @@ def stress_arm(
     write_results(out, results, arm_stress_markdown(results))
 
 
-def _families(text: str) -> dict:
-    """``--families a,b`` as StressConfig's keyword (nothing when empty: the default families)."""
+def _families(text: str | None) -> dict:
+    """``--families a,b`` as StressConfig's keyword (nothing when not given: the default families)."""
+    if text is None:
+        return {}
     names = tuple(part.strip() for part in text.split(",") if part.strip())
-    return {"families": names} if names else {}
+    if not names:
+        from svmpc.errors import ConfigError
+
+        raise ConfigError(f"--families names no family: {text!r} (leave it out for the default families)")
+    return {"families": names}

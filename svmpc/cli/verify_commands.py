@@ -33,8 +33,8 @@ def det_substeps_option() -> int:
     """``--det-substeps N``: validated interval substeps per control period."""
     from svmpc.safety.deterministic_certificate import DEFAULT_SUBSTEPS
 
-    return typer.Option(DEFAULT_SUBSTEPS, "--det-substeps", help="Validated interval substeps per control period "
-                        "in the deterministic check (1-64).")
+    return typer.Option(DEFAULT_SUBSTEPS, "--det-substeps", min=1, max=64, help="Validated interval substeps per "
+                        "control period in the deterministic check (1-64).")
 
 
 def parse_levels(text: str, minimum: float | None = 0.0) -> tuple[float, ...]:
@@ -112,6 +112,10 @@ def verify_scenario(
         from svmpc.safety.deterministic_certificate import check_deterministic_inputs
 
         check_deterministic_inputs(loaded.system, loaded.failure, det_substeps, loaded.task.time_step)
+    from svmpc.safety.grid_certificate import certificate_samples
+
+    certificate_samples(eps, beta, None if band == 0 else band)  # refused before the value is computed
+    parse_levels(levels)
     vf, path = resolve_value(loaded, value, cache, log=typer.echo)
     _certify_scenario(loaded, vf, path, eps, beta, seed, levels, band, deterministic, det_substeps)
 

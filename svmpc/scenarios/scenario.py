@@ -23,7 +23,7 @@ import numpy as np
 from svmpc.config.scenario_tables import (Landmark, MpcConfig, StudyDefaults, TaskConfig, ValueGridConfig,
                                           ValueSolveConfig)
 from svmpc.config.toml_fields import canonical_sha256
-from svmpc.errors import ConfigError
+from svmpc.errors import ConfigError, StateError
 from svmpc.geometry import Arena, CombinedFailure, PlanarFailureGeometry
 from svmpc.geometry.planar_mover import PlanarMover
 from svmpc.scenarios.custom_cost import CustomCost
@@ -204,8 +204,17 @@ class Scenario:
         return replace(self, task=replace(self.task, goal=(float(goal[0]), float(goal[1]))))
 
     def check_state(self, state: Any) -> np.ndarray:
-        """``state`` as a finite vector of the system's size (StateError otherwise)."""
-        return self.system.check_state(state)
+        """``state`` as a finite vector of the system's size, each saturated axis (a speed the plant clamps)
+        within its range (StateError otherwise)."""
+        x = self.system.check_state(state)
+        names = getattr(self.system, "state_names", None) or ()
+        for axis in getattr(self.system, "saturated_axes", ()):
+            value = float(x[axis.state_index])
+            if not axis.lower <= value <= axis.upper:
+                name = names[axis.state_index] if axis.state_index < len(names) else f"x[{axis.state_index}]"
+                raise StateError(f"state {name} = {value:g} is outside its range [{axis.lower:g}, {axis.upper:g}] "
+                                 f"(the plant saturates it there)")
+        return x
 
 
 def _inside(arena: Arena, point: tuple[float, ...]) -> bool:

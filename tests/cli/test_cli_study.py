@@ -50,6 +50,13 @@ def test_value_then_study_smoke_run(tmp_path, tiny_scenario):
         (["study", "--scenario", "/no/such/file.toml"], "scenario file not found"),
         (["dubins", "--trials", "0"], "--trials must be an integer in [1,"),
         (["dubins", "--horizons", "ten"], "--horizons"),
+        # found by a bad-input sweep: each was a traceback, a silent default or a silent wrong answer
+        (["stress", "dubins", "--families", ","], "--families names no family"),
+        (["value", "dubins", "--learned", "--minutes", "inf"], "--minutes"),
+        (["value", "dubins", "--learned", "--time-horizon", "inf"], "--time-horizon"),
+        (["run", "dubins", "--start=0,0,0,50"], "state v = 50 is outside its range"),
+        (["verify", "dubins", "--eps", "1e-8"], "need N = 2,963,102,112 states a draw, more than 100,000"),
+        (["verify", "dubins", "--beta", "1e-320"], "need N = 147,566 states a draw"),
     ],
 )
 def test_bad_input_gives_one_line_error(tmp_path, args, message):
