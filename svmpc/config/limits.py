@@ -17,6 +17,9 @@ from svmpc.errors import ConfigError
 # ---------------------------------------------------------------- input files
 # A scenario file is a few hundred lines; one with thousands of obstacles is ~100 KB.
 MAX_SCENARIO_FILE_BYTES = 1 * 2**20
+# The largest magnitude a scenario file's real number may have: SI units of a robot's world stay far below it,
+# and beyond it grids, rates and distances overflow (an arena bound of 1e308 became inf in float32).
+MAX_FILE_NUMBER = 1e9
 # A task is a goal, <= 32 waypoints and four weights: a few hundred characters.  The same bound
 # holds for a planner's reply, which may come from an untrusted language model.
 MAX_TASK_TEXT_CHARS = 64_000

@@ -14,6 +14,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping
 
+from svmpc.config.limits import MAX_FILE_NUMBER
 from svmpc.errors import ConfigError
 
 
@@ -82,6 +83,8 @@ def read_float(
     value = float(value)
     if not math.isfinite(value):
         raise ConfigError(f"{where}.{key}: must be finite, got {value}")
+    if abs(value) > MAX_FILE_NUMBER:
+        raise ConfigError(f"{where}.{key}: {value:g} is larger in magnitude than {MAX_FILE_NUMBER:g}")
     if strictly_positive and value <= 0.0:
         raise ConfigError(f"{where}.{key}: must be > 0, got {value}")
     if minimum is not None and value < minimum:

@@ -224,6 +224,8 @@ CASES = [
     Case("scenario-posture-nan", _with_chain(chain_urdf(), arm_toml(posture="[nan, 0.1, 0.1]")), STUDY,
          "posture[0]: expected a finite number"),
     Case("scenario-huge-duration", _with_chain(chain_urdf(), arm_toml().replace("duration = 0.05", "duration = 1e308")),
+         STUDY, "1e+308 is larger in magnitude than 1e+09"),
+    Case("scenario-long-duration", _with_chain(chain_urdf(), arm_toml().replace("duration = 0.05", "duration = 1e8")),
          STUDY, "steps, more than"),
     Case("scenario-huge-integer", _with_chain(chain_urdf(), arm_toml().replace("count = 1", "count = " + "9" * 5000)),
          STUDY, "invalid TOML"),
