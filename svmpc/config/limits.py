@@ -87,6 +87,11 @@ MAX_VALUE_PROCESSES = MAX_VALUE_DEVICES
 # Steps of one simulated run (duration / time_step, or --steps): an MPC step takes 1-15 ms, so
 # 100,000 steps is up to ~25 min for one rollout; more is a typo (time_step = 1e-300).
 MAX_SIMULATION_STEPS = 100_000
+# CFL steps of one HJ value solve up to its max_time (the shipped car takes ~1,200; a step of a 50^3 x 30
+# grid ~50 ms, so the bound is ~14 hours); beyond it the grid is far finer than the rates.
+MAX_SOLVER_STEPS = 1_000_000
+# Convergence checks of one solve (max_time / check_interval): each is a device round trip.
+MAX_CONVERGENCE_CHECKS = 100_000
 # Trials of a study or stress suite: each costs ~1 s per method; 100,000 x 6 methods is a week
 # on this machine, and the per-trial records of more would not fit in memory.
 MAX_TRIALS = 100_000

@@ -13,8 +13,8 @@ import re
 from dataclasses import dataclass
 from typing import Any, Callable, Mapping, Sequence
 
-from svmpc.config.limits import (DEFAULT_VALUE_MARGIN, MAX_HORIZON, MAX_TRIALS, MAX_VALUE_DEVICES, MIN_HORIZON,
-                                 check_grid_nodes, check_run_length)
+from svmpc.config.limits import (DEFAULT_VALUE_MARGIN, MAX_CONVERGENCE_CHECKS, MAX_HORIZON, MAX_TRIALS,
+                                 MAX_VALUE_DEVICES, MIN_HORIZON, check_grid_nodes, check_run_length)
 from svmpc.config.toml_fields import (
     read_choice,
     read_float,
@@ -79,6 +79,9 @@ class ValueGridConfig:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ConfigError(f"value grid {name}: expected a finite number > 0, got {value!r}")
+        if self.max_time / self.check_interval > MAX_CONVERGENCE_CHECKS:
+            raise ConfigError(f"value grid: max_time / check_interval = {self.max_time / self.check_interval:.3g} "
+                              f"convergence checks, more than {MAX_CONVERGENCE_CHECKS:,}: raise check_interval")
 
 
 @dataclass(frozen=True)

@@ -127,7 +127,8 @@ def solve_converged_avoid(
         if not settings.uses_fused_kernel:
             raise ValueError("a sharded solve runs on the fused kernel only")
         target = sharding.put(np.asarray(failure_margin, dtype=np.float32))
-    advance = _advance_function(system, spec, target, settings, disturbance, sharding)
+    advance, time_step = _advance_function(system, spec, target, settings, disturbance, sharding)
+    _check_step_count(settings, time_step, spec)
     values = target
     simulated, steps, residual, converged = 0.0, 0, float("inf"), False
     start = wall_clock.perf_counter()
@@ -161,17 +162,36 @@ def solve_converged_avoid(
 
 
 
+def _check_step_count(settings: ConvergenceSettings, time_step: float | None, spec: GridSpec) -> None:
+    """Refuse a solve whose CFL steps up to ``max_time`` exceed MAX_SOLVER_STEPS, before the first (an
+    XLA loop of billions of steps cannot be interrupted): e.g. an axis a thousand times finer than the rates."""
+    from svmpc.config.limits import MAX_SOLVER_STEPS
+    from svmpc.errors import ConfigError
+
+    if time_step is None or not np.isfinite(time_step) or time_step <= 0.0:
+        return
+    needed = settings.max_time / time_step
+    if needed > MAX_SOLVER_STEPS:
+        widths = ", ".join(f"{(hi - lo) / max(n - 1, 1):.3g}" for lo, hi, n in zip(spec.lower, spec.upper, spec.shape))
+        raise ConfigError(f"the HJ solve's CFL step is {time_step:.3g} s (cell widths {widths} against the "
+                          f"system's rates), so max_time = {settings.max_time:g} s takes {needed:.3g} steps, more "
+                          f"than {MAX_SOLVER_STEPS:,}: widen the narrowest axis or lower max_time")
+
+
 def _advance_function(system, spec, target, settings: ConvergenceSettings, disturbance, sharding=None):
-    """``advance(time, values, target_time) -> (values, steps)`` of the chosen kernel."""
+    """``advance(time, values, target_time) -> (values, steps)`` of the chosen kernel, and its CFL step
+    (None: the hj_reachability kernel chooses its own)."""
     if settings.uses_fused_kernel:
         from svmpc.safety.fused_scheme import build_advance
 
         if sharding is None:
-            return build_advance(system, spec, target, disturbance, settings.accuracy)[0]
-        return build_advance(system, spec, target, disturbance, settings.accuracy, sharding)[0]
+            advance, time_step = build_advance(system, spec, target, disturbance, settings.accuracy)
+        else:
+            advance, time_step = build_advance(system, spec, target, disturbance, settings.accuracy, sharding)
+        return advance, float(time_step)
     grid = hj_grid(spec)
     solver_settings = hj.SolverSettings.with_accuracy(
         settings.accuracy, value_postprocessor=lambda t, v: jnp.minimum(v, target)
     )
     dynamics = HjAvoidDynamics(system, disturbance)
-    return functools.partial(_advance, solver_settings, dynamics, grid)
+    return functools.partial(_advance, solver_settings, dynamics, grid), None

@@ -136,6 +136,10 @@ REJECTED = {
     "landmark-outside": (lambda d: d["landmarks"][0].update(position=[9.0, 0.0]), "landmarks[0].position"),
     "no-failure-set": (lambda d: (d.pop("arena"), d.pop("obstacles")), "arena"),
     "empty-name": (lambda d: d.update(name=""), "name"),
+    # found by a bad-input sweep: an arena bound of -1e308 overflowed float32 and the value was saved
+    "number-beyond-1e9": (lambda d: d["arena"].update(x_min=-1e308), "arena.x_min"),
+    "system-parameter-beyond-1e9": (lambda d: d["system"].update(speed=1e300), "system.speed"),
+    "grid-checks-beyond-the-cap": (lambda d: d["value_grid"].update(check_interval=1e-9), "check_interval"),
 }
 
 
@@ -376,3 +380,16 @@ def test_mpc_line_search_reaches_the_controller():
     assert controller_for_scenario(scenario, vf).settings.line_search == "filter"
     with pytest.raises(ConfigError, match="line_search"):
         parse_scenario(_variant(lambda d: d.setdefault("mpc", {}).update(line_search="armijo")))
+
+
+def test_a_solve_of_too_many_cfl_steps_is_refused_before_its_first_step(tmp_path):
+    """max_speed = 1e-12 made the speed axes' cells 3e-13 wide: ~1e14 CFL steps in one uninterruptible XLA
+    loop (the sweep's process ignored SIGTERM). It is refused before the first step, in one line."""
+    text = (REPO_ROOT / "examples" / "double_integrator2d.toml").read_text()
+    text = text.replace("max_speed = 1.5", "max_speed = 1e-12").replace("shape = [31, 31, 13, 13]",
+                                                                          "shape = [11, 11, 7, 7]")
+    path = tmp_path / "slow.toml"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=r"CFL step is .* steps, more than 1,000,000") as info:
+        compute_value(load_scenario(path), progress=False, allow_unconverged=True)
+    assert "\n" not in str(info.value)
