@@ -237,6 +237,8 @@ def certify_level(
             method = LevelCertificate.method + PATH_CHECK
             if band is not None:
                 method += f"; also N uniform samples of the band {{level <= V < level + {band:g}}}"
+            if quick:
+                method += "; quick: the band drawn first, a failed level's check stopped at its first failure"
             return LevelCertificate(level, eps, beta, n, horizon_s, time_step, substeps, seed, tried, share,
                                     time.perf_counter() - start, disturbance=described, band=band, method=method)
     raise ConvergenceError(f"no level certified: every level tried ({', '.join(f'{v:g}' for v in levels)}) had "
