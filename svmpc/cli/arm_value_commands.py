@@ -18,6 +18,8 @@ from typing import Optional
 import typer
 
 from svmpc.cli.learned_commands import command_line
+from svmpc.cli.learned_options import MAX_TRAINING_MINUTES, at_most
+from svmpc.config.limits import MAX_CHECK_SAMPLES
 from svmpc.cli.verbs import value_app, verify_app
 
 ARM_LEVELS_HELP = ("Candidate levels delta (m of clearance), tried in increasing order; the first with no failure "
@@ -55,8 +57,8 @@ def verify_arm(
                              "braking set's relaxed extension (plan-then-brake policy); learned: a learned value's "
                              "extension of it (lookahead policy)."),
     value_dir: Optional[Path] = typer.Option(None, "--value", help=VALUE_DIR_HELP),
-    volume_samples: int = typer.Option(50_000, "--volume-samples", min=1000, help="extended / learned: Monte "
-                                       "Carlo samples of the safe-set volumes."),
+    volume_samples: int = typer.Option(50_000, "--volume-samples", min=1000, callback=at_most(100 * MAX_CHECK_SAMPLES),
+                                       help="extended / learned: Monte Carlo samples of the safe-set volumes."),
 ) -> None:
     """Certify a level of an arm's braking set on the plant: verification.json (docs/arms.md)."""
     mode = MODE_ALIASES.get(mode, mode)
@@ -196,7 +198,8 @@ def value_arm(
     out: Optional[Path] = typer.Option(None, "--out", help="Output folder (default: runs/value-<scenario name>; "
                                        "--learned: the checkpoint folder, the shipped one for the shipped kuka-paper)."),
     learned: bool = typer.Option(False, "--learned", help="Train a learned (DeepReach) value of the arm instead."),
-    minutes: float = typer.Option(10.0, "--minutes", min=0.01, help="--learned: wall-time budget of the training."),
+    minutes: float = typer.Option(10.0, "--minutes", min=0.01, callback=at_most(MAX_TRAINING_MINUTES),
+                                   help="--learned: wall-time budget of the training."),
     width: int = typer.Option(64, "--width", min=8, max=1024, help="--learned: hidden units per layer (3 layers)."),
     model_error: Optional[float] = typer.Option(None, "--model-error", help="Also search for a plant with link "
                                                 "inertias off by +/- this share that leaves the box (default: the "

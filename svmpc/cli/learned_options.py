@@ -20,7 +20,7 @@ MAX_TRAINING_MINUTES = 7 * 24 * 60.0  # a week: a finite budget (inf passed type
 MAX_TIME_HORIZON_S = 100.0  # V(x, T)'s horizon: finite (inf wrote a checkpoint with horizon Infinity)
 
 
-def _at_most(bound: float) -> Any:
+def at_most(bound: float) -> Any:
     """A typer callback refusing a value above ``bound`` (inf included) without widening the help's range."""
     def check(value: float) -> float:
         if value is not None and not value <= bound:
@@ -31,7 +31,7 @@ def _at_most(bound: float) -> Any:
 
 
 def minutes_option() -> Any:
-    return typer.Option(3.0, "--minutes", min=0.05, callback=_at_most(MAX_TRAINING_MINUTES), help="Training wall-time budget.", rich_help_panel=LEARNED)
+    return typer.Option(3.0, "--minutes", min=0.05, callback=at_most(MAX_TRAINING_MINUTES), help="Training wall-time budget.", rich_help_panel=LEARNED)
 
 
 def seed_option() -> Any:
@@ -49,4 +49,4 @@ def samples_option() -> Any:
 
 
 def time_horizon_option() -> Any:
-    return typer.Option(1.5, "--time-horizon", min=0.01, callback=_at_most(MAX_TIME_HORIZON_S), help="Horizon T (s) of V(x, T).", rich_help_panel=LEARNED)
+    return typer.Option(1.5, "--time-horizon", min=0.01, callback=at_most(MAX_TIME_HORIZON_S), help="Horizon T (s) of V(x, T).", rich_help_panel=LEARNED)

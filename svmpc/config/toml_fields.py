@@ -130,6 +130,8 @@ def read_vector(table: Mapping[str, Any], key: str, where: str, length: int | No
     for index, item in enumerate(value):
         if isinstance(item, bool) or not isinstance(item, (int, float)) or not math.isfinite(item):
             raise ConfigError(f"{where}.{key}[{index}]: expected a finite number, got {item!r}")
+        if abs(item) > MAX_FILE_NUMBER:
+            raise ConfigError(f"{where}.{key}[{index}]: {item:g} is larger in magnitude than {MAX_FILE_NUMBER:g}")
         if positive and float(item) <= 0.0:
             raise ConfigError(f"{where}.{key}[{index}]: must be > 0, got {item}")
         out.append(float(item))

@@ -260,7 +260,14 @@ class MpcController:
                 us[: min(h, len(tail))] = tail[:h]
             self.problem.x0 = x
             rollout = getattr(self.builder, "rollout", None)
-            xs = rollout(self.models, x, us) if rollout is not None else np.array(self.problem.rollout(list(us)))
+            try:
+                xs = rollout(self.models, x, us) if rollout is not None else np.array(self.problem.rollout(list(us)))
+            except (ValueError, ArithmeticError, StateError):  # a node refused a diverged state (a long fall)
+                xs = None
+            if xs is None or not np.all(np.isfinite(xs)):
+                # the open-loop rollout diverged (an arm falling for seconds under zero torque at a long
+                # horizon): start from the state held at every node; CSQP's multiple shooting closes the gaps
+                xs = np.repeat(x[None, :], h + 1, axis=0)
             return list(xs), list(us)
         xs = np.vstack([self._xs[1:], self._xs[-1:]])
         us = np.vstack([self._us[1:], self._us[-1:]])

@@ -30,6 +30,9 @@ from svmpc.errors import ConfigError, StateError
 from svmpc.geometry.solid_shapes import AXIS_EPS, Capsule, SolidShape, Sphere
 
 DEFAULT_MAX_SPEED = 1.6  # m/s: the walking speed ISO 13855 uses for approaching people
+# m/s: a mover's speed bound at most (a thrown object; 1e9 m/s grew the observed set over everything and the
+# solver's line search aborted the process on non-finite rows)
+MAX_MOVER_SPEED = 100.0
 MOVER_SHAPES = ("capsule", "sphere")
 MAX_MOVERS = 8
 MAX_WAYPOINTS = 1000
@@ -133,6 +136,9 @@ class MovingObstacle:
             value = getattr(self, key)
             if not (math.isfinite(value) and value > 0.0):
                 raise ConfigError(f"mover {self.name!r}: {key} must be finite and > 0, got {value}")
+        if self.max_speed > MAX_MOVER_SPEED:
+            raise ConfigError(f"mover {self.name!r}: max_speed {self.max_speed:g} m/s is more than "
+                              f"{MAX_MOVER_SPEED:g} m/s")
         if self.shape == "capsule" and not (math.isfinite(self.half_length) and self.half_length > 0.0):
             raise ConfigError(f"mover {self.name!r}: a capsule needs half_length > 0, got {self.half_length}")
         if self.shape == "sphere" and self.half_length != 0.0:

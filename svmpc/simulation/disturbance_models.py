@@ -24,12 +24,15 @@ from svmpc.systems.rate_disturbance import RateDisturbance
 
 DISTURBANCE_MODES = ("worst-case", "random", "constant")
 MAX_DISTURBANCE_LEVELS = 16  # bounds (or scales) of one sweep: each multiplies the study's rollouts
+MAX_DISTURBANCE_LEVEL = 1000.0  # a bound (a multiple of the scenario's [disturbance], or rad/s^2 on an arm)
 
 
 def check_disturbance_levels(levels: tuple[float, ...], option: str) -> tuple[float, ...]:
     """1-MAX_DISTURBANCE_LEVELS distinct finite levels >= 0 (bounds or scales of a sweep), else ConfigError."""
     if not all(np.isfinite(b) and b >= 0.0 for b in levels):
         raise ConfigError(f"{option}: every bound must be a finite number >= 0, got {list(levels)!r:.80}")
+    if max(levels, default=0.0) > MAX_DISTURBANCE_LEVEL:  # 1e300 diverged the rollouts to non-finite states
+        raise ConfigError(f"{option}: every bound must be at most {MAX_DISTURBANCE_LEVEL:g}, got {list(levels)!r:.80}")
     if not levels or len(set(levels)) != len(levels) or len(levels) > MAX_DISTURBANCE_LEVELS:
         raise ConfigError(f"{option}: expected 1-{MAX_DISTURBANCE_LEVELS} distinct bounds, got {list(levels)!r:.80}")
     return levels

@@ -297,6 +297,9 @@ class EndEffectorTrace:
         self.cost += self.time_step * float(np.linalg.norm(p - self.goal))
 
 
+MAX_PLANT_FRICTION = 1e4  # N·m·s/rad and N·m: above the torque limits of any arm (the shipped: <= 320 N·m)
+
+
 @dataclass(frozen=True)
 class PlantError:
     """What the plant has and the MPC's model does not: joint friction tau_f = -damping v - coulomb
@@ -312,6 +315,10 @@ class PlantError:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ConfigError(f"plant {name} must be finite and >= 0, got {value}")
+        for name in ("damping", "coulomb"):  # beyond this the plant's rollout diverges to non-finite states
+            if getattr(self, name) > MAX_PLANT_FRICTION:
+                raise ConfigError(f"plant {name} {getattr(self, name):g} is more than {MAX_PLANT_FRICTION:g} "
+                                  f"(N·m·s/rad, N·m): more than any arm's torque limits")
         if self.inertia >= MAX_INERTIA_ERROR:
             raise ConfigError(f"--plant-inertia must be below {MAX_INERTIA_ERROR:g} (a link's mass stays "
                               f"positive), got {self.inertia:g}")

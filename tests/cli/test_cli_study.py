@@ -57,6 +57,8 @@ def test_value_then_study_smoke_run(tmp_path, tiny_scenario):
         (["run", "dubins", "--start=0,0,0,50"], "state v = 50 is outside its range"),
         (["verify", "dubins", "--eps", "1e-8"], "need N = 2,963,102,112 states a draw, more than 100,000"),
         (["verify", "dubins", "--beta", "1e-320"], "need N = 147,566 states a draw"),
+        (["verify", "kuka-paper", "--volume-samples", "100000000000"], "--volume-samples"),  # was 8.7 TiB
+        (["value", "kuka-paper", "--learned", "--minutes", "inf"], "--minutes"),
     ],
 )
 def test_bad_input_gives_one_line_error(tmp_path, args, message):

@@ -225,6 +225,22 @@ CASES = [
          "posture[0]: expected a finite number"),
     Case("scenario-huge-duration", _with_chain(chain_urdf(), arm_toml().replace("duration = 0.05", "duration = 1e308")),
          STUDY, "1e+308 is larger in magnitude than 1e+09"),
+    # an arm sweep's findings: a huge vector entry aborted the solver (exit 134) or overflowed a norm; a mover at
+    # 1e9 m/s aborted it; huge plant friction or disturbance diverged the rollouts to a misleading error
+    Case("obstacle-centre-1e300", _with_chain(chain_urdf(), arm_toml().replace("center = [0.5, 0.0, 0.3]",
+                                                                                "center = [1e300, 0.0, 0.3]")),
+         STUDY, "obstacles[0].center[0]: 1e+300 is larger in magnitude than 1e+09"),
+    Case("goal-1e300", _with_chain(chain_urdf(), arm_toml().replace("goal = [0.3, 0.3, 0.3]", "goal = [1e300, 0.3, 0.3]")),
+         STUDY, "task.goal[0]: 1e+300 is larger in magnitude"),
+    Case("mover-1e9-m-per-s", _with_chain(chain_urdf(), arm_toml() + '[[movers]]\nname = "p"\nshape = "sphere"\n'
+                                          'radius = 0.1\nmax_speed = 1e9\n'
+                                          'waypoints = [{time = 0.0, position = [1.0, 1.0, 0.5]}]\n'),
+         STUDY, "max_speed 1e+09 m/s is more than 100 m/s"),
+    Case("plant-damping-1e6", _with_chain(chain_urdf(), arm_toml()), STUDY + ["--plant-damping", "1e6"],
+         "plant damping 1e+06 is more than 10000"),
+    Case("compare-disturbance-1e300", _with_chain(chain_urdf(), arm_toml()),
+         ["compare", "--scenario", "s.toml", "--out", "out", "--disturbance", "0,1e300"],
+         "every bound must be at most 1000"),
     Case("scenario-long-duration", _with_chain(chain_urdf(), arm_toml().replace("duration = 0.05", "duration = 1e8")),
          STUDY, "steps, more than"),
     Case("scenario-huge-integer", _with_chain(chain_urdf(), arm_toml().replace("count = 1", "count = " + "9" * 5000)),
