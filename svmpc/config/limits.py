@@ -87,6 +87,15 @@ MAX_VALUE_PROCESSES = MAX_VALUE_DEVICES
 # Steps of one simulated run (duration / time_step, or --steps): an MPC step takes 1-15 ms, so
 # 100,000 steps is up to ~25 min for one rollout; more is a typo (time_step = 1e-300).
 MAX_SIMULATION_STEPS = 100_000
+# m/s: a mover's speed bound at most (a thrown object); 1e9 m/s grew the observed set over everything and
+# the solver's line search aborted the process on non-finite rows.
+MAX_MOVER_SPEED = 100.0
+# N·m·s/rad and N·m: a study plant's unmodelled damping and Coulomb friction at most, above the torque
+# limits of any arm (the shipped: <= 320 N·m); beyond it the rollouts diverge to non-finite states.
+MAX_PLANT_FRICTION = 1e4
+# A disturbance bound of compare / sweep at most (a multiple of the scenario's [disturbance], or rad/s^2 on
+# an arm); 1e300 diverged the rollouts.
+MAX_DISTURBANCE_LEVEL = 1000.0
 # CFL steps of one HJ value solve up to its max_time (the shipped car takes ~1,200; a step of a 50^3 x 30
 # grid ~50 ms, so the bound is ~14 hours); beyond it the grid is far finer than the rates.
 MAX_SOLVER_STEPS = 1_000_000

@@ -25,14 +25,12 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from svmpc.config.limits import MAX_MOVER_SPEED
 from svmpc.config.toml_fields import read_float, read_int, read_vector, reject_unknown_keys
 from svmpc.errors import ConfigError, StateError
 from svmpc.geometry.solid_shapes import AXIS_EPS, Capsule, SolidShape, Sphere
 
 DEFAULT_MAX_SPEED = 1.6  # m/s: the walking speed ISO 13855 uses for approaching people
-# m/s: a mover's speed bound at most (a thrown object; 1e9 m/s grew the observed set over everything and the
-# solver's line search aborted the process on non-finite rows)
-MAX_MOVER_SPEED = 100.0
 MOVER_SHAPES = ("capsule", "sphere")
 MAX_MOVERS = 8
 MAX_WAYPOINTS = 1000

@@ -18,13 +18,13 @@ from typing import Any, Callable
 
 import numpy as np
 
+from svmpc.config.limits import MAX_DISTURBANCE_LEVEL
 from svmpc.errors import ConfigError, StateError
 from svmpc.simulation.closed_loop import Plant
 from svmpc.systems.rate_disturbance import RateDisturbance
 
 DISTURBANCE_MODES = ("worst-case", "random", "constant")
 MAX_DISTURBANCE_LEVELS = 16  # bounds (or scales) of one sweep: each multiplies the study's rollouts
-MAX_DISTURBANCE_LEVEL = 1000.0  # a bound (a multiple of the scenario's [disturbance], or rad/s^2 on an arm)
 
 
 def check_disturbance_levels(levels: tuple[float, ...], option: str) -> tuple[float, ...]:

@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Callable
 import numpy as np
 import pinocchio as pin
 
+from svmpc.config.limits import MAX_PLANT_FRICTION
 from svmpc.config.model_error_bounds import MAX_INERTIA_SHARE as MAX_INERTIA_ERROR
 from svmpc.control.arm_controllers import braking_value_function, make_arm_controller
 from svmpc.control.mpc_controller import MpcController
@@ -295,9 +296,6 @@ class EndEffectorTrace:
         if self.record:
             self.joints.append(tuple(float(c) for c in q))
         self.cost += self.time_step * float(np.linalg.norm(p - self.goal))
-
-
-MAX_PLANT_FRICTION = 1e4  # N·m·s/rad and N·m: above the torque limits of any arm (the shipped: <= 320 N·m)
 
 
 @dataclass(frozen=True)
