@@ -157,3 +157,12 @@ def test_an_unreadable_certificate_is_ignored_and_said_once(caplog):
     messages = [r.getMessage() for r in caplog.records]
     assert len(messages) == 2 and all("svmpc verify" in m for m in messages)
     assert "retired_field" in messages[0] and "list" in messages[1]
+
+
+def test_the_clis_default_levels_are_the_certificates():
+    """svmpc verify's --levels default (a string, so that the CLI imports no solver) and the study's own check
+    use the library's DEFAULT_LEVELS."""
+    from svmpc.cli.verify_commands import DEFAULT_LEVELS as CLI_LEVELS
+    from svmpc.safety.grid_certificate import DEFAULT_LEVELS
+
+    assert tuple(float(v) for v in CLI_LEVELS.split(",")) == DEFAULT_LEVELS
