@@ -141,10 +141,12 @@ def read_vector(table: Mapping[str, Any], key: str, where: str, length: int | No
 
 
 def read_name(table: Mapping[str, Any], where: str, default: str) -> str:
-    """Read the optional non-empty string ``name`` (``default`` when absent)."""
+    """Read the optional non-empty string ``name`` without control characters (``default`` when absent)."""
     name = table.get("name", default)
     if not isinstance(name, str) or not name:
         raise ConfigError(f"{where}.name: expected a non-empty string")
+    if any(ord(c) < 32 or ord(c) == 127 for c in name):  # a NUL reached matplotlib's titles as missing glyphs
+        raise ConfigError(f"{where}.name: control characters are not allowed, got {name!r}")
     return name
 
 

@@ -136,6 +136,7 @@ REJECTED = {
     "landmark-outside": (lambda d: d["landmarks"][0].update(position=[9.0, 0.0]), "landmarks[0].position"),
     "no-failure-set": (lambda d: (d.pop("arena"), d.pop("obstacles")), "arena"),
     "empty-name": (lambda d: d.update(name=""), "name"),
+    "name-with-a-nul": (lambda d: d.update(name="a\u0000b"), "name: control characters"),
     # found by a bad-input sweep: an arena bound of -1e308 overflowed float32 and the value was saved
     "number-beyond-1e9": (lambda d: d["arena"].update(x_min=-1e308), "arena.x_min"),
     "system-parameter-beyond-1e9": (lambda d: d["system"].update(speed=1e300), "system.speed"),
