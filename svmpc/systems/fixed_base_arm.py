@@ -109,6 +109,12 @@ def _reduce(full: pin.Model, spec: ArmSpec) -> tuple[pin.Model, list[int], np.nd
         value = float(spec.locked.get(name, 0.0))
         if not math.isfinite(value):
             raise ConfigError(f"locked joint '{name}': value must be finite, got {value}")
+        if name in spec.locked and full.joints[jid].nq == 1:  # a value given must lie in the URDF's range
+            index = full.joints[jid].idx_q
+            low, high = float(full.lowerPositionLimit[index]), float(full.upperPositionLimit[index])
+            if math.isfinite(low) and math.isfinite(high) and low < high and not low <= value <= high:
+                raise ConfigError(f"locked joint '{name}': value {value:g} is outside its URDF range "
+                                  f"[{low:g}, {high:g}]")
         if full.joints[jid].nq == 1:
             q_full[full.joints[jid].idx_q] = value
         locked_ids.append(jid)

@@ -45,6 +45,7 @@ def test_limit_overrides_replace_the_urdf() -> None:
     (dict(joints=PANDA_JOINTS, locked={"panda_joint1": 0.0}), "both controlled and locked"),
     (dict(joints=PANDA_JOINTS, end_effector="nowhere"), "end effector"),
     (dict(joints=PANDA_JOINTS, locked={"panda_finger_joint1": float("nan")}), "finite"),
+    (dict(joints=PANDA_JOINTS, locked={"panda_finger_joint1": 100.0}), r"value 100 is outside its URDF range \[0, 0.04\]"),
 ])
 def test_bad_arm_specs_are_config_errors(spec: dict, message: str) -> None:
     d = robot_description("panda")
