@@ -31,7 +31,8 @@ def at_most(bound: float) -> Any:
 
 
 def minutes_option() -> Any:
-    return typer.Option(3.0, "--minutes", min=0.05, callback=at_most(MAX_TRAINING_MINUTES), help="Training wall-time budget.", rich_help_panel=LEARNED)
+    return typer.Option(3.0, "--minutes", min=0.05, callback=at_most(MAX_TRAINING_MINUTES),
+                        help="Training wall-time budget.", rich_help_panel=LEARNED)
 
 
 def seed_option() -> Any:
@@ -49,4 +50,5 @@ def samples_option() -> Any:
 
 
 def time_horizon_option() -> Any:
-    return typer.Option(1.5, "--time-horizon", min=0.01, callback=at_most(MAX_TIME_HORIZON_S), help="Horizon T (s) of V(x, T).", rich_help_panel=LEARNED)
+    return typer.Option(1.5, "--time-horizon", min=0.01, callback=at_most(MAX_TIME_HORIZON_S),
+                        help="Horizon T (s) of V(x, T).", rich_help_panel=LEARNED)

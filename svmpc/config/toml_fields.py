@@ -63,6 +63,12 @@ def sub_table(table: Mapping[str, Any], key: str, where: str) -> Mapping[str, An
     return value
 
 
+def check_file_number(value: float, label: str) -> None:
+    """Refuse a finite number of a scenario file beyond ``MAX_FILE_NUMBER`` in magnitude (``label``: its field)."""
+    if abs(value) > MAX_FILE_NUMBER:
+        raise ConfigError(f"{label}: {value:g} is larger in magnitude than {MAX_FILE_NUMBER:g}")
+
+
 def read_float(
     table: Mapping[str, Any],
     key: str,
@@ -83,8 +89,7 @@ def read_float(
     value = float(value)
     if not math.isfinite(value):
         raise ConfigError(f"{where}.{key}: must be finite, got {value}")
-    if abs(value) > MAX_FILE_NUMBER:
-        raise ConfigError(f"{where}.{key}: {value:g} is larger in magnitude than {MAX_FILE_NUMBER:g}")
+    check_file_number(value, f"{where}.{key}")
     if strictly_positive and value <= 0.0:
         raise ConfigError(f"{where}.{key}: must be > 0, got {value}")
     if minimum is not None and value < minimum:
@@ -130,8 +135,7 @@ def read_vector(table: Mapping[str, Any], key: str, where: str, length: int | No
     for index, item in enumerate(value):
         if isinstance(item, bool) or not isinstance(item, (int, float)) or not math.isfinite(item):
             raise ConfigError(f"{where}.{key}[{index}]: expected a finite number, got {item!r}")
-        if abs(item) > MAX_FILE_NUMBER:
-            raise ConfigError(f"{where}.{key}[{index}]: {item:g} is larger in magnitude than {MAX_FILE_NUMBER:g}")
+        check_file_number(item, f"{where}.{key}[{index}]")
         if positive and float(item) <= 0.0:
             raise ConfigError(f"{where}.{key}[{index}]: must be > 0, got {item}")
         out.append(float(item))

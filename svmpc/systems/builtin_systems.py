@@ -20,7 +20,7 @@ import math
 from dataclasses import dataclass
 from typing import Any, Callable, Mapping
 
-from svmpc.config.limits import MAX_FILE_NUMBER
+from svmpc.config.toml_fields import check_file_number
 from svmpc.errors import ConfigError
 from svmpc.systems.control_affine import SaturatedAxis
 from svmpc.systems.jax_system import JaxControlAffineSystem, StateAxis
@@ -192,8 +192,7 @@ def builtin_system(name: str, parameters: Mapping[str, Any] | None = None,
         value = given.get(key, default)
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
             raise ConfigError(f"{where}.{key}: must be a finite number, got {value!r}")
-        if abs(value) > MAX_FILE_NUMBER:
-            raise ConfigError(f"{where}.{key}: {value:g} is larger in magnitude than {MAX_FILE_NUMBER:g}")
+        check_file_number(value, f"{where}.{key}")
         if key in entry.positive and not value > 0:
             raise ConfigError(f"{where}.{key}: must be > 0, got {value}")
         if key not in entry.positive and value < 0:
